@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Installs every build and test dependency from Debian 12 packages. Nothing else is downloaded.
+set -euo pipefail
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update
+$SUDO apt-get install -y --no-install-recommends \
+  build-essential cmake pkg-config git \
+  libopencv-dev libeigen3-dev libgeographiclib-dev libhdf5-dev hdf5-tools \
+  libcli11-dev catch2 nlohmann-json3-dev libfftw3-dev libssl-dev \
+  python3 python3-h5py python3-onnx python3-numpy libonnx-testdata

@@ -1,0 +1,47 @@
+cmake_minimum_required(VERSION 3.22)
+# C is enabled because FindHDF5 needs it.
+project(mpr VERSION 0.1.0 DESCRIPTION "Multimodal visual place recognition route maps (after OpenMPR)"
+        LANGUAGES C CXX)
+
+option(MPR_BUILD_TESTS "Build the Catch2 test suites and tool tests" ON)
+option(MPR_BUILD_TOOLS "Build the command-line tools" ON)
+option(MPR_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+option(MPR_WITH_CNN "Build the CNN descriptor (OpenCV DNN)" ON)
+set(MPR_SANITIZE "" CACHE STRING "Sanitizers to build with: empty, 'address;undefined' or 'thread'")
+set(MPR_DATASETS_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/datasets" CACHE PATH
+    "Real place-recognition datasets (tests; overridden at run time by env MPR_DATASETS_DIR)")
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(GNUInstallDirs)
+include(MprDependencies)
+include(MprTargets)
+
+add_subdirectory(libmap)
+add_subdirectory(libmatch)
+if(MPR_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()
+if(MPR_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MPR_BUILD_BENCHMARKS)
+  add_subdirectory(tests/bench)
+endif()
+
+# Package config so that another CMake project can find_package(mpr) and link mpr::map / mpr::match.
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/mprConfig.cmake.in "${CMAKE_CURRENT_BINARY_DIR}/mprConfig.cmake"
+                              INSTALL_DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/mpr")
+write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/mprConfigVersion.cmake"
+                                 COMPATIBILITY SameMajorVersion)
+install(EXPORT mprTargets NAMESPACE mpr:: DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/mpr")
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/mprConfig.cmake"
+              "${CMAKE_CURRENT_BINARY_DIR}/mprConfigVersion.cmake"
+              cmake/MprGeographicLib.cmake
+        DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/mpr")
+install(DIRECTORY schemas/ DESTINATION "${CMAKE_INSTALL_DATADIR}/mpr/schemas")

@@ -1,0 +1,24 @@
+# Tests mirror the libraries: one Catch2 executable per library target, registered with
+# catch_discover_tests, plus ctest cases for every tool (tests/tools).
+include(Catch)
+
+add_library(mpr_test_main STATIC common/test_main.cc common/test_support.cc)
+target_include_directories(mpr_test_main PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(mpr_test_main PUBLIC Catch2::Catch2 mpr_map_core)
+target_compile_definitions(mpr_test_main PUBLIC
+  MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}"
+  MPR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  MPR_BINARY_DIR="${PROJECT_BINARY_DIR}")
+
+# mpr_test(<name> SOURCES ... DEPS ...): one Catch2 executable.
+function(mpr_test name)
+  cmake_parse_arguments(A "" "" "SOURCES;DEPS" ${ARGN})
+  mpr_add_executable(NAME ${name} SOURCES ${A_SOURCES} DEPS mpr_test_main ${A_DEPS})
+  catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600)
+endfunction()
+
+add_subdirectory(map)
+add_subdirectory(match)
+if(MPR_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()

@@ -1,0 +1,1 @@
+# (test executables of libmatch targets are added here by their owners)

@@ -1,0 +1,9 @@
+# ctest cases for the command-line tools: help, end-to-end runs, expected failures.
+# mpr_tool_test(<name> <script> [args...]) runs tests/tools/<script> with bash; the script gets
+# the tools' directory as $1 then its own args. Environment: MPR_DATASETS_DIR.
+function(mpr_tool_test name script)
+  add_test(NAME tool:${name}
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script} $<TARGET_FILE_DIR:mapinfo> ${ARGN})
+  set_tests_properties(tool:${name} PROPERTIES TIMEOUT 900
+    ENVIRONMENT "MPR_DATASETS_DIR_DEFAULT=${MPR_DATASETS_DIR};MPR_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+endfunction()

@@ -1,0 +1,14 @@
+# Command-line tools: each is one thin CLI11 source file over one library call.
+# mpr_tool(<name> <deps...>) builds tools/<name>.cc into the executable <name>.
+function(mpr_tool name)
+  mpr_add_executable(NAME ${name} INSTALL SOURCES ${name}.cc ${CMAKE_CURRENT_SOURCE_DIR}/tool_common.cc
+                     DEPS CLI11::CLI11 mpr_tool_common ${ARGN})
+endfunction()
+
+# Shared CLI helpers (exit codes, "error: ..." printing, progress reporting). Not installed.
+add_library(mpr_tool_common INTERFACE)
+target_include_directories(mpr_tool_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(mpr_tool_common INTERFACE mpr_map_core)
+
+mpr_tool(mapimport mpr_map_import)
+mpr_tool(mapinfo mpr_map_ops mpr_map_import)

@@ -1,0 +1,72 @@
+#include "tool_common.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+
+namespace mpr::tools {
+namespace {
+double NowSeconds() {
+  using Clock = std::chrono::steady_clock;
+  return std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
+int Fail(const std::string& message) {
+  std::fprintf(stderr, "error: %s\n", message.c_str());
+  return kExitError;
+}
+
+int Fail(const map::Status& status) { return Fail(status.message()); }
+
+void Warn(const std::string& message) { std::fprintf(stderr, "warning: %s\n", message.c_str()); }
+
+int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    return body();
+  } catch (const std::exception& e) {
+    return Fail(e.what());
+  }
+}
+
+bool StderrIsTerminal() { return isatty(STDERR_FILENO) == 1; }
+
+Progress::Progress(std::string label, size_t total, bool quiet)
+    : label_(std::move(label)), total_(total), quiet_(quiet), tty_(StderrIsTerminal()),
+      start_s_(NowSeconds()) {}
+
+void Progress::Update(size_t done) {
+  if (quiet_) return;
+  const double now = NowSeconds();
+  const double min_interval = tty_ ? 0.1 : 5.0;
+  if (now - last_print_s_ < min_interval && done != total_) return;
+  last_print_s_ = now;
+  const double elapsed = now - start_s_;
+  const double rate = elapsed > 0 ? done / elapsed : 0.0;
+  const double eta = rate > 0 && total_ >= done ? (total_ - done) / rate : 0.0;
+  const double frac = total_ ? static_cast<double>(done) / total_ : 1.0;
+  if (tty_) {
+    const int width = 30;
+    const int filled = static_cast<int>(std::round(frac * width));
+    std::string bar(filled, '#');
+    bar.resize(width, '.');
+    std::fprintf(stderr, "\r%s [%s] %zu/%zu %.1f/s ETA %.0fs ", label_.c_str(), bar.c_str(), done,
+                 total_, rate, eta);
+  } else {
+    std::fprintf(stderr, "%s: %zu/%zu (%.0f%%) %.1f/s ETA %.0fs\n", label_.c_str(), done, total_,
+                 100.0 * frac, rate, eta);
+  }
+  std::fflush(stderr);
+}
+
+void Progress::Finish() {
+  if (!quiet_ && tty_) std::fprintf(stderr, "\n");
+}
+
+}  // namespace mpr::tools

@@ -1,0 +1,50 @@
+// Helpers shared by the command-line tools: uniform error reporting and exit codes.
+// Exit codes: 0 ok, 1 data or runtime error, CLI11's own codes (>= 100) for usage errors.
+#pragma once
+
+#include <cstdio>
+#include <exception>
+#include <functional>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "mpr/map/status.h"
+
+namespace mpr::tools {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitError = 1;
+
+/// Prints "error: <message>" to stderr and returns kExitError.
+int Fail(const std::string& message);
+/// Prints the status as "error: <message>" and returns kExitError.
+int Fail(const map::Status& status);
+/// Prints "warning: <message>" to stderr.
+void Warn(const std::string& message);
+
+/// Parses with CLI11 and runs `body`; catches CLI11 parse errors (their exit codes) and any
+/// exception once (exit 1), so each tool's main is `return RunTool(app, argc, argv, body)`.
+int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
+
+/// True when stderr is a terminal (progress bars only then).
+bool StderrIsTerminal();
+
+/// Progress reporter for long jobs: a bar with rate and ETA on a terminal, a plain line every
+/// few seconds otherwise, nothing when quiet. Call Update(done) from one thread.
+class Progress {
+ public:
+  Progress(std::string label, size_t total, bool quiet);
+  void Update(size_t done);
+  void Finish();
+
+ private:
+  std::string label_;
+  size_t total_;
+  bool quiet_;
+  bool tty_;
+  double start_s_;
+  double last_print_s_ = -1e9;
+};
+
+}  // namespace mpr::tools
