@@ -22,7 +22,7 @@ if(MPR_WITH_CNN)
 endif()
 
 mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/map_view.cc src/matcher.cc
+  SOURCES src/map_view.cc src/matcher.cc src/cone.cc
   PUBLIC_DEPS mpr_match_descriptors mpr_map_reader)
 
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}

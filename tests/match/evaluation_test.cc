@@ -1,0 +1,1 @@
+// Evaluation tests: being written (helper matcher).
