@@ -6,7 +6,6 @@ project(mpr VERSION 0.1.0 DESCRIPTION "Multimodal visual place recognition route
 option(MPR_BUILD_TESTS "Build the Catch2 test suites and tool tests" ON)
 option(MPR_BUILD_TOOLS "Build the command-line tools" ON)
 option(MPR_BUILD_BENCHMARKS "Build the benchmark programs" ON)
-option(MPR_WITH_CNN "Build the CNN descriptor (OpenCV DNN)" ON)
 set(MPR_SANITIZE "" CACHE STRING "Sanitizers to build with: empty, 'address;undefined' or 'thread'")
 set(MPR_DATASETS_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/datasets" CACHE PATH
     "Real place-recognition datasets (tests; overridden at run time by env MPR_DATASETS_DIR)")

@@ -9,17 +9,16 @@
 set(MATCH_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
 mpr_add_library(NAME mpr_match_descriptors ALIAS match_descriptors INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/descriptor.cc src/preprocess.cc src/gist.cc src/ldb.cc src/orb_bow.cc
-          src/vocabulary.cc src/bow_index.cc
+  SOURCES src/descriptor.cc src/preprocess.cc src/gist.cc src/ldb.cc src/distance.cc
+          src/orb_bow.cc src/vocabulary.cc src/bow_index.cc
   PUBLIC_DEPS mpr_map_core opencv_core opencv_imgproc
-  PRIVATE_DEPS opencv_features2d opencv_imgcodecs Threads::Threads OpenSSL::Crypto)
+  PRIVATE_DEPS opencv_features2d opencv_imgcodecs Threads::Threads OpenSSL::Crypto fftw3f)
 
-if(MPR_WITH_CNN)
-  mpr_add_library(NAME mpr_match_cnn ALIAS match_cnn INCLUDE_ROOT ${MATCH_ROOT}
-    SOURCES src/cnn.cc
-    PUBLIC_DEPS mpr_match_descriptors
-    PRIVATE_DEPS opencv_dnn)
-endif()
+# Only the map builder and tools that ask for it link the DNN module; the matcher does not.
+mpr_add_library(NAME mpr_match_cnn ALIAS match_cnn INCLUDE_ROOT ${MATCH_ROOT}
+  SOURCES src/cnn.cc
+  PUBLIC_DEPS mpr_match_descriptors
+  PRIVATE_DEPS opencv_dnn)
 
 mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/map_view.cc src/matcher.cc src/cone.cc
@@ -32,16 +31,15 @@ mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
 
 mpr_add_library(NAME mpr_match_build ALIAS match_build INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/map_builder.cc
-  PUBLIC_DEPS mpr_match_descriptors mpr_map_import mpr_map_writer
+  PUBLIC_DEPS mpr_match_descriptors mpr_match_cnn mpr_map_import mpr_map_writer mpr_map_reader
   PRIVATE_DEPS opencv_imgcodecs Threads::Threads)
+target_compile_definitions(mpr_match_build PRIVATE MPR_VERSION="${PROJECT_VERSION}")
 
 add_library(mpr_match INTERFACE)
 add_library(mpr::match ALIAS mpr_match)
 set_target_properties(mpr_match PROPERTIES EXPORT_NAME match)
 target_link_libraries(mpr_match INTERFACE mpr_match_descriptors mpr_match_matcher mpr_match_eval
                                           mpr_match_build)
-if(MPR_WITH_CNN)
-  target_link_libraries(mpr_match INTERFACE mpr_match_cnn)
-endif()
+target_link_libraries(mpr_match INTERFACE mpr_match_cnn)
 install(TARGETS mpr_match EXPORT mprTargets)
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

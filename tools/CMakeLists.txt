@@ -12,3 +12,5 @@ target_link_libraries(mpr_tool_common INTERFACE mpr_map_core)
 
 mpr_tool(mapimport mpr_map_import)
 mpr_tool(mapinfo mpr_map_ops mpr_map_import)
+mpr_tool(mapbuild mpr_match_build mpr_match_cnn)
+mpr_tool(mapvocab mpr_match_build mpr_map_writer)

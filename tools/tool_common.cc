@@ -38,7 +38,10 @@ int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& bo
 bool StderrIsTerminal() { return isatty(STDERR_FILENO) == 1; }
 
 Progress::Progress(std::string label, size_t total, bool quiet)
-    : label_(std::move(label)), total_(total), quiet_(quiet), tty_(StderrIsTerminal()),
+    : label_(std::move(label)),
+      total_(total),
+      quiet_(quiet),
+      tty_(StderrIsTerminal()),
       start_s_(NowSeconds()) {}
 
 void Progress::Update(size_t done) {

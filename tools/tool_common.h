@@ -36,6 +36,11 @@ class Progress {
  public:
   Progress(std::string label, size_t total, bool quiet);
   void Update(size_t done);
+  /// Same, also setting the total (for jobs whose size is known only once they run).
+  void Update(size_t done, size_t total) {
+    total_ = total;
+    Update(done);
+  }
   void Finish();
 
  private:

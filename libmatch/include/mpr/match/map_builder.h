@@ -102,16 +102,16 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
                                     const BuildProgress& progress = {});
 
 struct VocabularyBuildOptions {
-  std::vector<std::string> traversals;  ///< Input traversal paths, >= 1.
-  std::string output;                   ///< Vocabulary file to write (.h5).
+  std::vector<std::string> traversals;              ///< Input traversal paths, >= 1.
+  std::string output;                               ///< Vocabulary file to write (.h5).
   std::vector<std::string> modalities = {"color"};  ///< Modalities whose ORB features train it
                                                     ///< ("color", "infrared").
-  int image_width = 320;                ///< Working image size, px (as the maps that use it).
+  int image_width = 320;  ///< Working image size, px (as the maps that use it).
   int image_height = 240;
-  OrbOptions orb;                       ///< ORB parameters.
-  VocabularyOptions vocabulary;         ///< Tree shape, iterations, seed, subsample.
-  int frame_stride = 1;                 ///< Use every n-th frame, >= 1.
-  int threads = 0;                      ///< Worker threads for ORB extraction; 0 = all cores.
+  OrbOptions orb;                ///< ORB parameters.
+  VocabularyOptions vocabulary;  ///< Tree shape, iterations, seed, subsample.
+  int frame_stride = 1;          ///< Use every n-th frame, >= 1.
+  int threads = 0;               ///< Worker threads for ORB extraction; 0 = all cores.
 
   Status Validate() const;
 };

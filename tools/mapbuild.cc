@@ -1,0 +1,166 @@
+// mapbuild: database traversals -> one route map (HDF5). A thin shell over mpr::match::BuildMap.
+#include <cstdio>
+#include <sstream>
+
+#include "mpr/map/file_util.h"
+#include "mpr/match/cnn.h"
+#include "mpr/match/map_builder.h"
+#include "tool_common.h"
+
+namespace {
+
+// "320x240" -> (320, 240).
+bool ParseSize(const std::string& s, int* w, int* h) {
+  char x = 0;
+  std::istringstream in(s);
+  return static_cast<bool>(in >> *w >> x >> *h) && x == 'x' && in.peek() == EOF;
+}
+
+// "K/N" (1-based K) -> 0-based index and count.
+bool ParseShard(const std::string& s, int* index, int* count) {
+  char slash = 0;
+  int k = 0;
+  std::istringstream in(s);
+  if (!(in >> k >> slash >> *count) || slash != '/' || in.peek() != EOF) return false;
+  if (*count < 1 || k < 1 || k > *count) return false;
+  *index = k - 1;
+  return true;
+}
+
+std::vector<std::string> SplitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::string item;
+  std::istringstream in(s);
+  while (std::getline(in, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  mpr::match::BuildOptions o;
+  std::string channels, image_size = "320x240", shard = "1/1";
+  bool quiet = false;
+  std::vector<std::string> cnn_layers;
+
+  CLI::App app{
+      "mapbuild: turn database traversals (multimodal images + GNSS) into one route map.\n"
+      "Each traversal (manifest CSV, OpenMPR folder, image folder or list) becomes a segment."};
+  app.set_config("--config", "",
+                 "Read options from a TOML/INI config file (same names as the "
+                 "long options, e.g. image-size = \"320x240\")");
+  app.add_option("--traversal", o.traversals, "Database traversal (repeatable)")->required();
+  app.add_option("-o,--output", o.output, "Output map file (.h5), written atomically")->required();
+  app.add_option("--channels", channels,
+                 "Comma-separated channels, e.g. gist/color,ldb/ir,bow/color (default: the "
+                 "paper's channels the inputs' modalities allow)");
+  app.add_option("--image-size", image_size, "Working image size WxH, pixels")
+      ->capture_default_str();
+  app.add_option("--vocabulary", o.vocabulary_path,
+                 "Reuse this vocabulary file (from mapvocab); default: train from the inputs");
+  app.add_option("--threads", o.threads, "Worker threads (0 = all cores)")->capture_default_str();
+  app.add_option("--shard", shard,
+                 "Build the K-th (1-based) of N equal frame ranges, K/N; merge the shards with "
+                 "mapmerge (needs --vocabulary for BoW channels)")
+      ->capture_default_str();
+  app.add_flag("--skip-bad-frames", o.skip_bad_frames,
+               "Skip unreadable/bad frames (counted and recorded in the provenance) instead of "
+               "stopping with an error");
+  app.add_flag("-q,--quiet", quiet, "No progress or summary on stderr");
+  // Grid and matcher defaults.
+  app.add_option("--cell-size-m", o.cell_size_m,
+                 "GNSS grid index cell edge, metres (0 = the GNSS gating radius)")
+      ->capture_default_str();
+  app.add_option("--gnss-radius-m", o.matcher.gnss_radius_m,
+                 "Default GNSS gating radius stored in the map, metres")
+      ->capture_default_str();
+  app.add_option("--n-q", o.matcher.n_q, "Default sequence window length, frames")
+      ->capture_default_str();
+  app.add_option("--v-min", o.matcher.v_min, "Default minimum velocity ratio (query/database)")
+      ->capture_default_str();
+  app.add_option("--v-max", o.matcher.v_max, "Default maximum velocity ratio")
+      ->capture_default_str();
+  app.add_option("--threshold", o.matcher.threshold, "Default fused-score threshold, [0, 1)")
+      ->capture_default_str();
+  // Descriptor parameters.
+  app.add_option("--gist-internal-width", o.gist.internal_width,
+                 "GIST internal image width, pixels")
+      ->capture_default_str();
+  app.add_option("--gist-internal-height", o.gist.internal_height,
+                 "GIST internal image height, pixels")
+      ->capture_default_str();
+  app.add_option("--gist-scales", o.gist.num_scales, "GIST Gabor scales")->capture_default_str();
+  app.add_option("--gist-orientations", o.gist.num_orientations, "GIST orientations per scale")
+      ->capture_default_str();
+  app.add_option("--gist-grid", o.gist.grid, "GIST averaging grid cells per side")
+      ->capture_default_str();
+  app.add_option("--ldb-alpha", o.ldb.alpha, "LDB illumination-invariant alpha (color)")
+      ->capture_default_str();
+  app.add_option("--depth-min-mm", o.gist.depth_conversion.min_mm,
+                 "Depth near clamp for GIST/LDB depth channels, millimetres")
+      ->capture_default_str();
+  app.add_option("--depth-max-mm", o.gist.depth_conversion.max_mm,
+                 "Depth far clamp for GIST/LDB depth channels, millimetres")
+      ->capture_default_str();
+  app.add_option("--orb-features", o.orb.num_features, "ORB keypoints per image (max)")
+      ->capture_default_str();
+  app.add_option("--orb-scale-factor", o.orb.scale_factor, "ORB pyramid scale factor")
+      ->capture_default_str();
+  app.add_option("--orb-levels", o.orb.num_levels, "ORB pyramid levels")->capture_default_str();
+  app.add_option("--orb-fast-threshold", o.orb.fast_threshold, "ORB FAST threshold, grey levels")
+      ->capture_default_str();
+  app.add_option("--vocab-branching", o.vocabulary.branching,
+                 "Vocabulary branching factor (when training)")
+      ->capture_default_str();
+  app.add_option("--vocab-depth", o.vocabulary.depth, "Vocabulary depth (levels)")
+      ->capture_default_str();
+  app.add_option("--vocab-seed", o.vocabulary.seed, "Vocabulary training seed")
+      ->capture_default_str();
+  app.add_option("--vocab-max-descriptors", o.vocabulary.max_descriptors,
+                 "Descriptors used for clustering (0 = all)")
+      ->capture_default_str();
+  app.add_option("--vocab-frame-stride", o.vocabulary_frame_stride,
+                 "Train the vocabulary on every n-th frame")
+      ->capture_default_str();
+  app.add_option("--cnn-model", o.cnn.model_path,
+                 "CNN model (.onnx, or .caffemodel with --cnn-config) for cnn/color");
+  app.add_option("--cnn-config", o.cnn.config_path, "Caffe prototxt for --cnn-model");
+  app.add_option("--cnn-layers", cnn_layers, "CNN layer names whose outputs are concatenated")
+      ->delimiter(',');
+  app.add_option("--cnn-input-size", o.cnn.input_width, "CNN input width and height, pixels");
+
+  return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    if (!ParseSize(image_size, &o.image_width, &o.image_height)) {
+      return mpr::tools::Fail("--image-size: expected WxH such as 320x240, got '" + image_size +
+                              "'");
+    }
+    if (!ParseShard(shard, &o.shard_index, &o.shard_count)) {
+      return mpr::tools::Fail("--shard: expected K/N with 1 <= K <= N, got '" + shard + "'");
+    }
+    o.channels = SplitList(channels);
+    o.ldb.depth_conversion = o.gist.depth_conversion;
+    if (!cnn_layers.empty()) o.cnn.layers = cnn_layers;
+    if (o.cnn.input_width > 0) o.cnn.input_height = o.cnn.input_width;
+    if (!o.cnn.model_path.empty()) mpr::match::RegisterCnnExtractor();
+    mpr::map::InstallCleanupSignalHandlers();
+    mpr::tools::Progress bar("mapbuild", 0, quiet);
+    auto summary =
+        mpr::match::BuildMap(o, [&](size_t done, size_t total) { bar.Update(done, total); });
+    bar.Finish();
+    if (!summary.ok()) return mpr::tools::Fail(summary.status());
+    for (const std::string& w : summary->warnings) mpr::tools::Warn(w);
+    for (const std::string& s : summary->skipped_frames) mpr::tools::Warn("skipped " + s);
+    if (!quiet) {
+      std::fprintf(stderr,
+                   "mapbuild: wrote %s: %lld frames, %lld skipped, %zu channels, %.1f s "
+                   "(%.1f frames/s), %lld bytes\n",
+                   o.output.c_str(), static_cast<long long>(summary->frames),
+                   static_cast<long long>(summary->skipped), summary->channels.size(),
+                   summary->seconds, summary->frames_per_second,
+                   static_cast<long long>(summary->file_bytes));
+    }
+    return mpr::tools::kExitOk;
+  });
+}
