@@ -16,7 +16,7 @@ mpr_add_library(NAME mpr_map_core ALIAS map_core INCLUDE_ROOT ${MAP_ROOT}
 
 mpr_add_library(NAME mpr_map_import ALIAS map_import INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/manifest.cc src/import_openmpr.cc src/import_images.cc src/ground_truth.cc
-          src/traversal_loader.cc
+          src/traversal_loader.cc src/csv.cc src/import_common.cc src/derived_gnss.cc
   PUBLIC_DEPS mpr_map_core
   PRIVATE_DEPS opencv_core opencv_imgcodecs)
 
@@ -37,9 +37,10 @@ mpr_add_library(NAME mpr_map_writer ALIAS map_writer INCLUDE_ROOT ${MAP_ROOT}
   PRIVATE_DEPS mpr_map_h5 mpr_hdf5)
 
 mpr_add_library(NAME mpr_map_ops ALIAS map_ops INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/map_info.cc src/map_merge.cc src/map_trim.cc
+  SOURCES src/map_info.cc src/map_merge.cc src/map_trim.cc src/map_ops_common.cc src/geofence.cc
   PUBLIC_DEPS mpr_map_reader mpr_map_writer
   PRIVATE_DEPS mpr_GeographicLib)
+target_compile_definitions(mpr_map_ops PRIVATE MPR_VERSION="${PROJECT_VERSION}")
 
 add_library(mpr_map INTERFACE)
 add_library(mpr::map ALIAS mpr_map)

@@ -1,0 +1,65 @@
+// Private helpers shared by map_merge.cc and map_trim.cc (not installed).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/route_map.h"
+#include "mpr/map/status.h"
+
+namespace mpr::map::internal {
+
+/// Where one segment's frames lie in its source traversal (see "Segment origins" in
+/// map_ops.h). first_frame / last_frame are traversal frame indices, -1 = unknown.
+struct SegmentOrigin {
+  std::string source;
+  std::string name;
+  int64_t frame_count = 0;
+  int64_t first_frame = -1;
+  int64_t last_frame = -1;
+
+  /// The segment holds every traversal frame from first to last (no frame missing).
+  bool dense() const {
+    return first_frame >= 0 && last_frame >= first_frame &&
+           last_frame - first_frame + 1 == frame_count;
+  }
+  /// Traversal index of the segment's local frame k (0-based), -1 if unknown: known for every
+  /// k of a dense segment, else only for the first and last frame.
+  int64_t SourceIndex(int64_t k) const;
+};
+
+/// The origins of map.segments (one per segment), found as map_ops.h documents.
+std::vector<SegmentOrigin> FindSegmentOrigins(const RouteMap& map);
+
+/// JSON array for Provenance::config["segment_origins"].
+nlohmann::json OriginsToJson(const std::vector<SegmentOrigin>& origins);
+
+/// A provenance entry stamped with this library's version and the current UTC time.
+Provenance MakeProvenance(const std::string& tool, nlohmann::json config,
+                          std::vector<ProvenanceInput> inputs);
+
+/// Rebuilds map->grid from the frames' UTM positions with the given cell size.
+Status RebuildGrid(double cell_size_m, RouteMap* map);
+
+/// "float32" / "uint8".
+const char* ElementTypeName(ElementType type);
+
+/// Where two JSON values first differ, e.g. "params.levels: 3 vs 4" (with `prefix` "params");
+/// "" when equal.
+std::string DescribeJsonDifference(const nlohmann::json& a, const nlohmann::json& b,
+                                   const std::string& prefix);
+
+/// An empty channel with the header (name, kind, modality, metric, element type, dimension,
+/// params) of `src`; a sparse channel gets bow_indptr = {0}.
+Channel CopyChannelHeader(const Channel& src);
+
+/// Appends rows [begin, end) of `src` to `dst` (same header). Precondition: the rows exist.
+void AppendChannelRows(const Channel& src, int64_t begin, int64_t end, Channel* dst);
+
+/// Removes the weights of channels the map no longer has.
+void PruneMatcherWeights(RouteMap* map);
+
+}  // namespace mpr::map::internal
