@@ -4,7 +4,7 @@
 #   map_import  traversal manifests, OpenMPR / image-list importers, ground truth   (core)
 #   map_h5      private RAII layer over HDF5 (no hid_t escapes it)                  (core)
 #   map_reader  read + validate + upgrade map files                                 (core, h5)
-#   map_writer  write map files atomically                                          (core, h5)
+#   map_writer  write map files atomically (validates through map_reader)           (core, h5, reader)
 #   map_ops     info / GeoJSON, merge, trim                                         (reader, writer)
 set(MAP_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
@@ -33,7 +33,7 @@ mpr_add_library(NAME mpr_map_reader ALIAS map_reader INCLUDE_ROOT ${MAP_ROOT}
 
 mpr_add_library(NAME mpr_map_writer ALIAS map_writer INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/map_writer.cc
-  PUBLIC_DEPS mpr_map_core
+  PUBLIC_DEPS mpr_map_core mpr_map_reader
   PRIVATE_DEPS mpr_map_h5 mpr_hdf5)
 
 mpr_add_library(NAME mpr_map_ops ALIAS map_ops INCLUDE_ROOT ${MAP_ROOT}

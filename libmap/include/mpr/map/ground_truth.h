@@ -41,7 +41,9 @@ struct GroundTruth {
 ///    the ground-truth column, converted from 1-based to 0-based; -1 = not in map. The row
 ///    count must equal num_queries.
 /// Errors name file:line.
-Result<GroundTruth> ReadGroundTruth(const std::string& path, size_t num_queries = 0);
+/// `num_db` > 0 additionally refuses database indices >= num_db (naming the line).
+Result<GroundTruth> ReadGroundTruth(const std::string& path, size_t num_queries = 0,
+                                    size_t num_db = 0);
 
 /// Writes the CSV form (with a comment header), atomically.
 Status WriteGroundTruth(const GroundTruth& gt, const std::string& path);

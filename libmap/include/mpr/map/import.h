@@ -19,6 +19,9 @@ struct LoadOptions {
   /// Open every image's header (color, depth, infrared) to check that it exists, has a known
   /// format and decodes; off = only check that the files exist (faster on huge traversals).
   bool check_images = true;
+  /// Also decode every image fully (slow; catches truncated files and, for depth, checks that
+  /// it is one channel of 8 or 16 bits). Implies check_images.
+  bool decode_images = false;
 
   Status Validate() const { return Status::Ok(); }
 };
