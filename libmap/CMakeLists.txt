@@ -17,6 +17,7 @@ mpr_add_library(NAME mpr_map_core ALIAS map_core INCLUDE_ROOT ${MAP_ROOT}
 mpr_add_library(NAME mpr_map_import ALIAS map_import INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/manifest.cc src/import_openmpr.cc src/import_images.cc src/ground_truth.cc
           src/traversal_loader.cc src/csv.cc src/import_common.cc src/derived_gnss.cc
+          src/import_job.cc
   PUBLIC_DEPS mpr_map_core
   PRIVATE_DEPS opencv_core opencv_imgcodecs)
 
