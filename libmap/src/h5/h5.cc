@@ -1,1 +1,901 @@
-// placeholder: to be written
+#include "h5/h5.h"
+
+#include <hdf5.h>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cstring>
+#include <mutex>
+#include <sstream>
+#include <utility>
+
+#include "mpr/map/file_util.h"
+
+namespace mpr::map::h5 {
+
+// ---------------------------------------------------------------------------------------------
+// Lock and error silencing.
+
+namespace {
+
+std::recursive_mutex& GlobalMutex() {
+  static std::recursive_mutex mutex;
+  return mutex;
+}
+
+// Turns HDF5's automatic error printing off for this thread while alive (HDF5 error stacks are
+// per thread in a thread-safe build), restoring the previous handler afterwards.
+class ErrorSilencer {
+ public:
+  ErrorSilencer() {
+    H5Eget_auto2(H5E_DEFAULT, &func_, &data_);
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  }
+  ~ErrorSilencer() { H5Eset_auto2(H5E_DEFAULT, func_, data_); }
+  ErrorSilencer(const ErrorSilencer&) = delete;
+  ErrorSilencer& operator=(const ErrorSilencer&) = delete;
+
+ private:
+  H5E_auto2_t func_ = nullptr;
+  void* data_ = nullptr;
+};
+
+}  // namespace
+
+struct Lock::Impl {
+  std::unique_lock<std::recursive_mutex> lock{GlobalMutex()};
+  ErrorSilencer silencer;
+};
+
+Lock::Lock() : impl_(std::make_unique<Impl>()) {}
+Lock::~Lock() = default;
+
+namespace {
+
+// Collects the messages of the current HDF5 error stack, innermost first, and clears it.
+std::string ErrorStackText() {
+  std::vector<std::string> messages;
+  auto walker = [](unsigned, const H5E_error2_t* err, void* data) -> herr_t {
+    auto* out = static_cast<std::vector<std::string>*>(data);
+    std::string text = err->desc != nullptr ? err->desc : "";
+    char minor[256] = {0};
+    if (H5Eget_msg(err->min_num, nullptr, minor, sizeof(minor)) > 0 && minor[0] != '\0') {
+      text += text.empty() ? minor : std::string(" (") + minor + ")";
+    }
+    if (!text.empty() && std::find(out->begin(), out->end(), text) == out->end()) {
+      out->push_back(text);
+    }
+    return 0;
+  };
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, walker, &messages);
+  H5Eclear2(H5E_DEFAULT);
+  std::string joined;
+  for (size_t i = 0; i < messages.size() && i < 4; ++i) {
+    if (i) joined += "; ";
+    joined += messages[i];
+  }
+  return joined.empty() ? "unknown HDF5 error" : joined;
+}
+
+// "<where>: <what> failed: <stack>".
+Status H5Failure(StatusCode code, const std::string& where, const std::string& what) {
+  return Status(code, where + ": " + what + " failed: " + ErrorStackText());
+}
+
+std::string JoinPath(const std::string& base, const std::string& child) {
+  if (child.empty()) return base;
+  if (base.empty() || base == "/") return "/" + child;
+  return base + "/" + child;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Handles.
+
+// Owns one hid_t and closes it with the matching H5*close function.
+class Handle {
+ public:
+  using Closer = herr_t (*)(hid_t);
+  Handle() = default;
+  Handle(hid_t id, Closer closer) : id_(id), closer_(closer) {}
+  ~Handle() { Reset(); }
+  Handle(Handle&& other) noexcept : id_(other.id_), closer_(other.closer_) { other.id_ = -1; }
+  Handle& operator=(Handle&& other) noexcept {
+    if (this != &other) {
+      Reset();
+      id_ = other.id_;
+      closer_ = other.closer_;
+      other.id_ = -1;
+    }
+    return *this;
+  }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+
+  hid_t id() const { return id_; }
+  bool valid() const { return id_ >= 0; }
+  void Reset() {
+    if (id_ >= 0 && closer_ != nullptr) {
+      ErrorSilencer silencer;
+      closer_(id_);
+      H5Eclear2(H5E_DEFAULT);
+    }
+    id_ = -1;
+  }
+  // Closes now and reports failure (false).
+  bool Close() {
+    if (id_ < 0) return true;
+    const herr_t rc = closer_(id_);
+    id_ = -1;
+    return rc >= 0;
+  }
+
+ private:
+  hid_t id_ = -1;
+  Closer closer_ = nullptr;
+};
+
+namespace {
+
+Handle TypeHandle(hid_t id) { return Handle(id, &H5Tclose); }
+Handle SpaceHandle(hid_t id) { return Handle(id, &H5Sclose); }
+Handle PlistHandle(hid_t id) { return Handle(id, &H5Pclose); }
+Handle DatasetHandle(hid_t id) { return Handle(id, &H5Dclose); }
+Handle AttributeHandle(hid_t id) { return Handle(id, &H5Aclose); }
+
+#define MPR_H5_GUARD() ::mpr::map::h5::Lock _mpr_h5_lock
+
+// Memory and file types per C++ element type.
+template <typename T>
+struct TypeTraits;
+template <>
+struct TypeTraits<double> {
+  static hid_t Memory() { return H5T_NATIVE_DOUBLE; }
+  static hid_t File() { return H5T_IEEE_F64LE; }
+  static constexpr DType kDType = DType::kFloat64;
+};
+template <>
+struct TypeTraits<float> {
+  static hid_t Memory() { return H5T_NATIVE_FLOAT; }
+  static hid_t File() { return H5T_IEEE_F32LE; }
+  static constexpr DType kDType = DType::kFloat32;
+};
+template <>
+struct TypeTraits<int64_t> {
+  static hid_t Memory() { return H5T_NATIVE_INT64; }
+  static hid_t File() { return H5T_STD_I64LE; }
+  static constexpr DType kDType = DType::kInt64;
+};
+template <>
+struct TypeTraits<int32_t> {
+  static hid_t Memory() { return H5T_NATIVE_INT32; }
+  static hid_t File() { return H5T_STD_I32LE; }
+  static constexpr DType kDType = DType::kInt32;
+};
+template <>
+struct TypeTraits<uint32_t> {
+  static hid_t Memory() { return H5T_NATIVE_UINT32; }
+  static hid_t File() { return H5T_STD_U32LE; }
+  static constexpr DType kDType = DType::kUint32;
+};
+template <>
+struct TypeTraits<uint8_t> {
+  static hid_t Memory() { return H5T_NATIVE_UINT8; }
+  static hid_t File() { return H5T_STD_U8LE; }
+  static constexpr DType kDType = DType::kUint8;
+};
+
+DType ClassifyType(hid_t type) {
+  const H5T_class_t cls = H5Tget_class(type);
+  const size_t size = H5Tget_size(type);
+  if (cls == H5T_FLOAT) {
+    if (size == 8) return DType::kFloat64;
+    if (size == 4) return DType::kFloat32;
+  } else if (cls == H5T_INTEGER) {
+    const bool is_signed = H5Tget_sign(type) == H5T_SGN_2;
+    if (is_signed && size == 8) return DType::kInt64;
+    if (is_signed && size == 4) return DType::kInt32;
+    if (!is_signed && size == 4) return DType::kUint32;
+    if (!is_signed && size == 1) return DType::kUint8;
+  } else if (cls == H5T_STRING) {
+    return DType::kString;
+  }
+  return DType::kOther;
+}
+
+Result<Handle> VlenStringType() {
+  Handle type = TypeHandle(H5Tcopy(H5T_C_S1));
+  if (!type.valid() || H5Tset_size(type.id(), H5T_VARIABLE) < 0 ||
+      H5Tset_cset(type.id(), H5T_CSET_UTF8) < 0) {
+    return H5Failure(StatusCode::kInternal, "HDF5", "creating a string type");
+  }
+  return type;
+}
+
+std::vector<uint64_t> SpaceDims(hid_t space) {
+  const int rank = H5Sget_simple_extent_ndims(space);
+  std::vector<uint64_t> dims;
+  if (rank <= 0) return dims;
+  std::vector<hsize_t> h(static_cast<size_t>(rank));
+  H5Sget_simple_extent_dims(space, h.data(), nullptr);
+  dims.assign(h.begin(), h.end());
+  return dims;
+}
+
+// Reads the strings held by a string-typed object of `count` elements. `read` performs the
+// H5Dread/H5Aread into the given memory type and buffer.
+template <typename ReadFn>
+Result<std::vector<std::string>> ReadStringElements(hid_t file_type, hid_t space, size_t count,
+                                                    const std::string& where, ReadFn read) {
+  std::vector<std::string> out;
+  out.reserve(count);
+  if (count == 0) return out;
+  const H5T_cset_t cset = H5Tget_cset(file_type);
+  if (H5Tis_variable_str(file_type) > 0) {
+    Handle mem = TypeHandle(H5Tcopy(H5T_C_S1));
+    H5Tset_size(mem.id(), H5T_VARIABLE);
+    H5Tset_cset(mem.id(), cset);
+    std::vector<char*> ptrs(count, nullptr);
+    if (read(mem.id(), ptrs.data()) < 0) {
+      return H5Failure(StatusCode::kCorrupt, where, "reading strings");
+    }
+    for (char* p : ptrs) out.emplace_back(p != nullptr ? p : "");
+    H5Dvlen_reclaim(mem.id(), space, H5P_DEFAULT, ptrs.data());
+  } else {
+    const size_t size = H5Tget_size(file_type);
+    Handle mem = TypeHandle(H5Tcopy(H5T_C_S1));
+    H5Tset_size(mem.id(), size);
+    H5Tset_cset(mem.id(), cset);
+    H5Tset_strpad(mem.id(), H5T_STR_NULLPAD);
+    std::vector<char> buffer(size * count, '\0');
+    if (read(mem.id(), buffer.data()) < 0) {
+      return H5Failure(StatusCode::kCorrupt, where, "reading strings");
+    }
+    const H5T_str_t pad = H5Tget_strpad(file_type);
+    for (size_t i = 0; i < count; ++i) {
+      const char* begin = buffer.data() + i * size;
+      size_t len = strnlen(begin, size);
+      if (pad == H5T_STR_SPACEPAD) {
+        while (len > 0 && begin[len - 1] == ' ') --len;
+      }
+      out.emplace_back(begin, len);
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+const char* DTypeName(DType type) {
+  switch (type) {
+    case DType::kFloat64:
+      return "float64";
+    case DType::kFloat32:
+      return "float32";
+    case DType::kInt64:
+      return "int64";
+    case DType::kInt32:
+      return "int32";
+    case DType::kUint32:
+      return "uint32";
+    case DType::kUint8:
+      return "uint8";
+    case DType::kString:
+      return "string";
+    case DType::kOther:
+      break;
+  }
+  return "unsupported type";
+}
+
+uint64_t DatasetInfo::num_elements() const {
+  uint64_t n = 1;
+  for (uint64_t d : dims) n *= d;
+  return n;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Group.
+
+Group::Group() = default;
+Group::~Group() = default;
+Group::Group(Group&&) noexcept = default;
+Group& Group::operator=(Group&&) noexcept = default;
+
+std::string Group::Where(const std::string& child) const {
+  return file_ + ": " + JoinPath(path_, child);
+}
+
+namespace {
+
+// Type of the object at `name` below `loc` (H5I_GROUP, H5I_DATASET), H5I_BADID if the path
+// does not resolve. Checks each component so that a missing intermediate group is not an error.
+H5I_type_t ObjectType(hid_t loc, const std::string& name) {
+  if (name.empty()) return H5I_BADID;
+  size_t pos = 0;
+  while (true) {
+    const size_t slash = name.find('/', pos);
+    const std::string prefix = name.substr(0, slash);
+    if (prefix.empty() || H5Lexists(loc, prefix.c_str(), H5P_DEFAULT) <= 0) return H5I_BADID;
+    if (slash == std::string::npos) break;
+    pos = slash + 1;
+  }
+  const hid_t obj = H5Oopen(loc, name.c_str(), H5P_DEFAULT);
+  if (obj < 0) {
+    H5Eclear2(H5E_DEFAULT);
+    return H5I_BADID;
+  }
+  const H5I_type_t type = H5Iget_type(obj);
+  H5Oclose(obj);
+  return type;
+}
+
+}  // namespace
+
+bool Group::Has(const std::string& name) const {
+  MPR_H5_GUARD();
+  return ObjectType(handle_->id(), name) != H5I_BADID;
+}
+
+bool Group::HasGroup(const std::string& name) const {
+  MPR_H5_GUARD();
+  return ObjectType(handle_->id(), name) == H5I_GROUP;
+}
+
+bool Group::HasDataset(const std::string& name) const {
+  MPR_H5_GUARD();
+  return ObjectType(handle_->id(), name) == H5I_DATASET;
+}
+
+bool Group::HasAttribute(const std::string& name) const {
+  MPR_H5_GUARD();
+  const htri_t rc = H5Aexists(handle_->id(), name.c_str());
+  H5Eclear2(H5E_DEFAULT);
+  return rc > 0;
+}
+
+Result<Group> Group::OpenGroup(const std::string& name) const {
+  MPR_H5_GUARD();
+  const H5I_type_t type = ObjectType(handle_->id(), name);
+  if (type == H5I_BADID) return Status::Corrupt(Where(name) + ": required group is missing");
+  if (type != H5I_GROUP) return Status::Corrupt(Where(name) + ": is not a group");
+  const hid_t id = H5Gopen2(handle_->id(), name.c_str(), H5P_DEFAULT);
+  if (id < 0) return H5Failure(StatusCode::kCorrupt, Where(name), "opening group");
+  Group g;
+  g.handle_ = std::make_shared<Handle>(id, &H5Gclose);
+  g.file_ = file_;
+  g.path_ = JoinPath(path_, name);
+  g.verify_checksums_ = verify_checksums_;
+  return g;
+}
+
+Result<Group> Group::CreateGroup(const std::string& name) {
+  MPR_H5_GUARD();
+  Handle lcpl = PlistHandle(H5Pcreate(H5P_LINK_CREATE));
+  H5Pset_create_intermediate_group(lcpl.id(), 1);
+  const hid_t id = H5Gcreate2(handle_->id(), name.c_str(), lcpl.id(), H5P_DEFAULT, H5P_DEFAULT);
+  if (id < 0) return H5Failure(StatusCode::kIoError, Where(name), "creating group");
+  Group g;
+  g.handle_ = std::make_shared<Handle>(id, &H5Gclose);
+  g.file_ = file_;
+  g.path_ = JoinPath(path_, name);
+  g.verify_checksums_ = verify_checksums_;
+  return g;
+}
+
+Result<std::vector<std::string>> Group::ChildNames() const {
+  MPR_H5_GUARD();
+  std::vector<std::string> names;
+  auto cb = [](hid_t, const char* name, const H5L_info_t*, void* data) -> herr_t {
+    static_cast<std::vector<std::string>*>(data)->emplace_back(name);
+    return 0;
+  };
+  if (H5Literate(handle_->id(), H5_INDEX_NAME, H5_ITER_INC, nullptr, cb, &names) < 0) {
+    return H5Failure(StatusCode::kCorrupt, Where(), "listing group members");
+  }
+  return names;
+}
+
+Result<std::vector<std::string>> Group::AttributeNames() const {
+  MPR_H5_GUARD();
+  std::vector<std::string> names;
+  auto cb = [](hid_t, const char* name, const H5A_info_t*, void* data) -> herr_t {
+    static_cast<std::vector<std::string>*>(data)->emplace_back(name);
+    return 0;
+  };
+  if (H5Aiterate2(handle_->id(), H5_INDEX_NAME, H5_ITER_INC, nullptr, cb, &names) < 0) {
+    return H5Failure(StatusCode::kCorrupt, Where(), "listing attributes");
+  }
+  return names;
+}
+
+Status Group::Move(const std::string& from, const std::string& to) {
+  MPR_H5_GUARD();
+  Handle lcpl = PlistHandle(H5Pcreate(H5P_LINK_CREATE));
+  H5Pset_create_intermediate_group(lcpl.id(), 1);
+  if (H5Lmove(handle_->id(), from.c_str(), handle_->id(), to.c_str(), lcpl.id(), H5P_DEFAULT) < 0) {
+    return H5Failure(StatusCode::kIoError, Where(from), "renaming to " + JoinPath(path_, to));
+  }
+  return Status::Ok();
+}
+
+Status Group::Remove(const std::string& name) {
+  MPR_H5_GUARD();
+  if (H5Ldelete(handle_->id(), name.c_str(), H5P_DEFAULT) < 0) {
+    return H5Failure(StatusCode::kIoError, Where(name), "removing");
+  }
+  return Status::Ok();
+}
+
+// --- Attributes ---------------------------------------------------------------------------
+
+namespace {
+
+Status WriteScalarAttribute(hid_t loc, const std::string& where, const std::string& name,
+                            hid_t file_type, hid_t mem_type, const void* value) {
+  if (H5Aexists(loc, name.c_str()) > 0 && H5Adelete(loc, name.c_str()) < 0) {
+    return H5Failure(StatusCode::kIoError, where, "replacing attribute " + name);
+  }
+  H5Eclear2(H5E_DEFAULT);
+  Handle space = SpaceHandle(H5Screate(H5S_SCALAR));
+  Handle attr = AttributeHandle(
+      H5Acreate2(loc, name.c_str(), file_type, space.id(), H5P_DEFAULT, H5P_DEFAULT));
+  if (!attr.valid() || H5Awrite(attr.id(), mem_type, value) < 0) {
+    return H5Failure(StatusCode::kIoError, where, "writing attribute " + name);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status Group::WriteAttribute(const std::string& name, int32_t value) {
+  MPR_H5_GUARD();
+  return WriteScalarAttribute(handle_->id(), Where(), name, H5T_STD_I32LE, H5T_NATIVE_INT32,
+                              &value);
+}
+
+Status Group::WriteAttribute(const std::string& name, int64_t value) {
+  MPR_H5_GUARD();
+  return WriteScalarAttribute(handle_->id(), Where(), name, H5T_STD_I64LE, H5T_NATIVE_INT64,
+                              &value);
+}
+
+Status Group::WriteAttribute(const std::string& name, double value) {
+  MPR_H5_GUARD();
+  return WriteScalarAttribute(handle_->id(), Where(), name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                              &value);
+}
+
+Status Group::WriteAttribute(const std::string& name, const std::string& value) {
+  MPR_H5_GUARD();
+  MPR_ASSIGN_OR_RETURN(Handle type, VlenStringType());
+  const char* ptr = value.c_str();
+  return WriteScalarAttribute(handle_->id(), Where(), name, type.id(), type.id(), &ptr);
+}
+
+Result<DatasetInfo> Group::AttributeInfo(const std::string& name) const {
+  MPR_H5_GUARD();
+  if (H5Aexists(handle_->id(), name.c_str()) <= 0) {
+    H5Eclear2(H5E_DEFAULT);
+    return Status::Corrupt(Where() + ": required attribute '" + name + "' is missing");
+  }
+  Handle attr = AttributeHandle(H5Aopen(handle_->id(), name.c_str(), H5P_DEFAULT));
+  if (!attr.valid()) return H5Failure(StatusCode::kCorrupt, Where(), "opening attribute " + name);
+  Handle type = TypeHandle(H5Aget_type(attr.id()));
+  Handle space = SpaceHandle(H5Aget_space(attr.id()));
+  DatasetInfo info;
+  info.dtype = ClassifyType(type.id());
+  info.dims = SpaceDims(space.id());
+  return info;
+}
+
+namespace {
+
+// Opens a scalar attribute, checks it is scalar (or a 1-element 1-D array) and of the given
+// class. Returns the attribute handle; `type` receives its file type.
+Result<Handle> OpenScalarAttribute(hid_t loc, const std::string& where, const std::string& name,
+                                   H5T_class_t want_class, const char* want_name, Handle* type) {
+  if (H5Aexists(loc, name.c_str()) <= 0) {
+    H5Eclear2(H5E_DEFAULT);
+    return Status::Corrupt(where + ": required attribute '" + name + "' is missing");
+  }
+  Handle attr = AttributeHandle(H5Aopen(loc, name.c_str(), H5P_DEFAULT));
+  if (!attr.valid()) return H5Failure(StatusCode::kCorrupt, where, "opening attribute " + name);
+  *type = TypeHandle(H5Aget_type(attr.id()));
+  Handle space = SpaceHandle(H5Aget_space(attr.id()));
+  const hssize_t n = H5Sget_simple_extent_npoints(space.id());
+  if (H5Tget_class(type->id()) != want_class) {
+    return Status::Corrupt(where + ": attribute '" + name + "' has type " +
+                           DTypeName(ClassifyType(type->id())) + ", expected " + want_name);
+  }
+  if (n != 1) {
+    return Status::Corrupt(where + ": attribute '" + name + "' has " + std::to_string(n) +
+                           " elements, expected a scalar");
+  }
+  return attr;
+}
+
+}  // namespace
+
+Result<int64_t> Group::ReadInt64Attribute(const std::string& name) const {
+  MPR_H5_GUARD();
+  Handle type;
+  MPR_ASSIGN_OR_RETURN(Handle attr, OpenScalarAttribute(handle_->id(), Where(), name, H5T_INTEGER,
+                                                        "an integer", &type));
+  if (H5Tget_sign(type.id()) == H5T_SGN_NONE && H5Tget_size(type.id()) >= 8) {
+    uint64_t v = 0;
+    if (H5Aread(attr.id(), H5T_NATIVE_UINT64, &v) < 0) {
+      return H5Failure(StatusCode::kCorrupt, Where(), "reading attribute " + name);
+    }
+    if (v > static_cast<uint64_t>(INT64_MAX)) {
+      return Status::Corrupt(Where() + ": attribute '" + name + "' = " + std::to_string(v) +
+                             " does not fit int64");
+    }
+    return static_cast<int64_t>(v);
+  }
+  int64_t v = 0;
+  if (H5Aread(attr.id(), H5T_NATIVE_INT64, &v) < 0) {
+    return H5Failure(StatusCode::kCorrupt, Where(), "reading attribute " + name);
+  }
+  return v;
+}
+
+Result<int32_t> Group::ReadInt32Attribute(const std::string& name) const {
+  MPR_ASSIGN_OR_RETURN(int64_t v, ReadInt64Attribute(name));
+  if (v < INT32_MIN || v > INT32_MAX) {
+    return Status::Corrupt(Where() + ": attribute '" + name + "' = " + std::to_string(v) +
+                           " does not fit int32");
+  }
+  return static_cast<int32_t>(v);
+}
+
+Result<double> Group::ReadDoubleAttribute(const std::string& name) const {
+  MPR_H5_GUARD();
+  Handle type;
+  MPR_ASSIGN_OR_RETURN(
+      Handle attr, OpenScalarAttribute(handle_->id(), Where(), name, H5T_FLOAT, "a float", &type));
+  double v = 0;
+  if (H5Aread(attr.id(), H5T_NATIVE_DOUBLE, &v) < 0) {
+    return H5Failure(StatusCode::kCorrupt, Where(), "reading attribute " + name);
+  }
+  return v;
+}
+
+Result<std::string> Group::ReadStringAttribute(const std::string& name) const {
+  MPR_H5_GUARD();
+  Handle type;
+  MPR_ASSIGN_OR_RETURN(Handle attr, OpenScalarAttribute(handle_->id(), Where(), name, H5T_STRING,
+                                                        "a string", &type));
+  Handle space = SpaceHandle(H5Aget_space(attr.id()));
+  const hid_t attr_id = attr.id();
+  MPR_ASSIGN_OR_RETURN(
+      std::vector<std::string> values,
+      ReadStringElements(type.id(), space.id(), 1, Where() + " attribute " + name,
+                         [attr_id](hid_t mem, void* buf) { return H5Aread(attr_id, mem, buf); }));
+  return values.front();
+}
+
+// --- Datasets -----------------------------------------------------------------------------
+
+template <typename T>
+Status Group::WriteArrayImpl(const std::string& name, const std::vector<uint64_t>& dims,
+                             const T* data, const ArrayOptions& options) {
+  MPR_H5_GUARD();
+  if (dims.empty()) return Status::Internal(Where(name) + ": WriteArray needs rank >= 1");
+  if (options.deflate_level < 0 || options.deflate_level > 9 || options.target_chunk_bytes == 0) {
+    return Status::Internal(Where(name) + ": bad ArrayOptions");
+  }
+  const std::vector<hsize_t> h(dims.begin(), dims.end());
+  uint64_t count = 1;
+  for (uint64_t d : dims) count *= d;
+  Handle dcpl = PlistHandle(H5Pcreate(H5P_DATASET_CREATE));
+  Handle space;
+  if (options.compressed) {
+    // Row chunks: whole rows, about target_chunk_bytes each. Every dimension is extendible
+    // (unlimited), which also makes zero-size extents legal for a chunked dataset.
+    std::vector<hsize_t> max_dims(h.size(), H5S_UNLIMITED);
+    std::vector<hsize_t> chunk(h.size());
+    uint64_t row_elems = 1;
+    for (size_t i = 1; i < h.size(); ++i) {
+      chunk[i] = std::max<hsize_t>(1, h[i]);
+      row_elems *= chunk[i];
+    }
+    const uint64_t row_bytes = row_elems * sizeof(T);
+    const uint64_t rows = std::max<uint64_t>(1, options.target_chunk_bytes / row_bytes);
+    chunk[0] = static_cast<hsize_t>(std::max<uint64_t>(1, std::min<uint64_t>(rows, h[0])));
+    space = SpaceHandle(H5Screate_simple(static_cast<int>(h.size()), h.data(), max_dims.data()));
+    if (H5Pset_chunk(dcpl.id(), static_cast<int>(chunk.size()), chunk.data()) < 0 ||
+        H5Pset_shuffle(dcpl.id()) < 0 ||
+        H5Pset_deflate(dcpl.id(), static_cast<unsigned>(options.deflate_level)) < 0 ||
+        H5Pset_fletcher32(dcpl.id()) < 0) {
+      return H5Failure(StatusCode::kInternal, Where(name), "setting chunking and filters");
+    }
+  } else {
+    space = SpaceHandle(H5Screate_simple(static_cast<int>(h.size()), h.data(), nullptr));
+  }
+  Handle dset = DatasetHandle(H5Dcreate2(handle_->id(), name.c_str(), TypeTraits<T>::File(),
+                                         space.id(), H5P_DEFAULT, dcpl.id(), H5P_DEFAULT));
+  if (!dset.valid()) return H5Failure(StatusCode::kIoError, Where(name), "creating dataset");
+  if (count > 0 &&
+      H5Dwrite(dset.id(), TypeTraits<T>::Memory(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0) {
+    return H5Failure(StatusCode::kIoError, Where(name), "writing dataset");
+  }
+  if (!dset.Close()) return H5Failure(StatusCode::kIoError, Where(name), "closing dataset");
+  return Status::Ok();
+}
+
+Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
+                         const double* data, const ArrayOptions& options) {
+  return WriteArrayImpl(name, dims, data, options);
+}
+Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
+                         const float* data, const ArrayOptions& options) {
+  return WriteArrayImpl(name, dims, data, options);
+}
+Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
+                         const int64_t* data, const ArrayOptions& options) {
+  return WriteArrayImpl(name, dims, data, options);
+}
+Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
+                         const int32_t* data, const ArrayOptions& options) {
+  return WriteArrayImpl(name, dims, data, options);
+}
+Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
+                         const uint32_t* data, const ArrayOptions& options) {
+  return WriteArrayImpl(name, dims, data, options);
+}
+Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
+                         const uint8_t* data, const ArrayOptions& options) {
+  return WriteArrayImpl(name, dims, data, options);
+}
+
+Status Group::WriteStrings(const std::string& name, const std::vector<std::string>& values) {
+  MPR_H5_GUARD();
+  MPR_ASSIGN_OR_RETURN(Handle type, VlenStringType());
+  const hsize_t n = values.size();
+  Handle space = SpaceHandle(H5Screate_simple(1, &n, nullptr));
+  Handle dset = DatasetHandle(H5Dcreate2(handle_->id(), name.c_str(), type.id(), space.id(),
+                                         H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+  if (!dset.valid()) return H5Failure(StatusCode::kIoError, Where(name), "creating dataset");
+  if (n > 0) {
+    std::vector<const char*> ptrs;
+    ptrs.reserve(values.size());
+    for (const std::string& s : values) ptrs.push_back(s.c_str());
+    if (H5Dwrite(dset.id(), type.id(), H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data()) < 0) {
+      return H5Failure(StatusCode::kIoError, Where(name), "writing dataset");
+    }
+  }
+  if (!dset.Close()) return H5Failure(StatusCode::kIoError, Where(name), "closing dataset");
+  return Status::Ok();
+}
+
+namespace {
+
+Result<Handle> OpenDataset(hid_t loc, const std::string& where, const std::string& name) {
+  const H5I_type_t type = ObjectType(loc, name);
+  if (type == H5I_BADID) return Status::Corrupt(where + ": required dataset is missing");
+  if (type != H5I_DATASET) return Status::Corrupt(where + ": is not a dataset");
+  Handle dset = DatasetHandle(H5Dopen2(loc, name.c_str(), H5P_DEFAULT));
+  if (!dset.valid()) return H5Failure(StatusCode::kCorrupt, where, "opening dataset");
+  return dset;
+}
+
+}  // namespace
+
+Result<DatasetInfo> Group::DatasetInfoOf(const std::string& name) const {
+  MPR_H5_GUARD();
+  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), Where(name), name));
+  Handle type = TypeHandle(H5Dget_type(dset.id()));
+  Handle space = SpaceHandle(H5Dget_space(dset.id()));
+  Handle dcpl = PlistHandle(H5Dget_create_plist(dset.id()));
+  DatasetInfo info;
+  info.dtype = ClassifyType(type.id());
+  info.dims = SpaceDims(space.id());
+  if (H5Pget_layout(dcpl.id()) == H5D_CHUNKED) {
+    info.chunked = true;
+    std::vector<hsize_t> chunk(std::max<size_t>(1, info.dims.size()));
+    const int rank = H5Pget_chunk(dcpl.id(), static_cast<int>(chunk.size()), chunk.data());
+    if (rank > 0) info.chunk_dims.assign(chunk.begin(), chunk.begin() + rank);
+  }
+  const int nfilters = H5Pget_nfilters(dcpl.id());
+  for (int i = 0; i < nfilters; ++i) {
+    unsigned flags = 0;
+    size_t nelmts = 0;
+    unsigned filter_config = 0;
+    const H5Z_filter_t f = H5Pget_filter2(dcpl.id(), static_cast<unsigned>(i), &flags, &nelmts,
+                                          nullptr, 0, nullptr, &filter_config);
+    if (f == H5Z_FILTER_DEFLATE) info.deflate = true;
+    if (f == H5Z_FILTER_SHUFFLE) info.shuffle = true;
+    if (f == H5Z_FILTER_FLETCHER32) info.fletcher32 = true;
+  }
+  return info;
+}
+
+template <typename T>
+Status Group::ReadArrayImpl(const std::string& name, std::vector<T>* out,
+                            std::vector<uint64_t>* dims) const {
+  MPR_H5_GUARD();
+  const std::string where = Where(name);
+  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), where, name));
+  Handle type = TypeHandle(H5Dget_type(dset.id()));
+  const DType stored = ClassifyType(type.id());
+  if (stored != TypeTraits<T>::kDType) {
+    return Status::Corrupt(where + ": dataset has element type " + std::string(DTypeName(stored)) +
+                           ", expected " + DTypeName(TypeTraits<T>::kDType));
+  }
+  Handle space = SpaceHandle(H5Dget_space(dset.id()));
+  if (H5Sget_simple_extent_type(space.id()) != H5S_SIMPLE) {
+    return Status::Corrupt(where + ": dataset is not a simple (array) dataspace");
+  }
+  std::vector<uint64_t> shape = SpaceDims(space.id());
+  uint64_t count = 1;
+  for (uint64_t d : shape) count *= d;
+  // Guard against absurd sizes from corrupt metadata before allocating.
+  if (count > (uint64_t{1} << 40) / sizeof(T)) {
+    return Status::Corrupt(where + ": dataset claims " + std::to_string(count) + " elements");
+  }
+  out->assign(static_cast<size_t>(count), T{});
+  if (count > 0) {
+    Handle dxpl = PlistHandle(H5Pcreate(H5P_DATASET_XFER));
+    H5Pset_edc_check(dxpl.id(), verify_checksums_ ? H5Z_ENABLE_EDC : H5Z_DISABLE_EDC);
+    if (H5Dread(dset.id(), TypeTraits<T>::Memory(), H5S_ALL, H5S_ALL, dxpl.id(), out->data()) < 0) {
+      out->clear();
+      return H5Failure(StatusCode::kCorrupt, where,
+                       "reading dataset (checksum, decompression or I/O error)");
+    }
+  }
+  if (dims != nullptr) *dims = std::move(shape);
+  return Status::Ok();
+}
+
+Status Group::ReadArray(const std::string& name, std::vector<double>* out,
+                        std::vector<uint64_t>* dims) const {
+  return ReadArrayImpl(name, out, dims);
+}
+Status Group::ReadArray(const std::string& name, std::vector<float>* out,
+                        std::vector<uint64_t>* dims) const {
+  return ReadArrayImpl(name, out, dims);
+}
+Status Group::ReadArray(const std::string& name, std::vector<int64_t>* out,
+                        std::vector<uint64_t>* dims) const {
+  return ReadArrayImpl(name, out, dims);
+}
+Status Group::ReadArray(const std::string& name, std::vector<int32_t>* out,
+                        std::vector<uint64_t>* dims) const {
+  return ReadArrayImpl(name, out, dims);
+}
+Status Group::ReadArray(const std::string& name, std::vector<uint32_t>* out,
+                        std::vector<uint64_t>* dims) const {
+  return ReadArrayImpl(name, out, dims);
+}
+Status Group::ReadArray(const std::string& name, std::vector<uint8_t>* out,
+                        std::vector<uint64_t>* dims) const {
+  return ReadArrayImpl(name, out, dims);
+}
+
+Result<std::vector<std::string>> Group::ReadStrings(const std::string& name) const {
+  MPR_H5_GUARD();
+  const std::string where = Where(name);
+  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), where, name));
+  Handle type = TypeHandle(H5Dget_type(dset.id()));
+  if (H5Tget_class(type.id()) != H5T_STRING) {
+    return Status::Corrupt(where + ": dataset has element type " +
+                           std::string(DTypeName(ClassifyType(type.id()))) + ", expected string");
+  }
+  Handle space = SpaceHandle(H5Dget_space(dset.id()));
+  const std::vector<uint64_t> shape = SpaceDims(space.id());
+  if (shape.size() != 1) return Status::Corrupt(where + ": string dataset must be 1-D");
+  if (shape[0] > (uint64_t{1} << 32)) {
+    return Status::Corrupt(where + ": dataset claims " + std::to_string(shape[0]) + " strings");
+  }
+  Handle dxpl = PlistHandle(H5Pcreate(H5P_DATASET_XFER));
+  H5Pset_edc_check(dxpl.id(), verify_checksums_ ? H5Z_ENABLE_EDC : H5Z_DISABLE_EDC);
+  const hid_t dset_id = dset.id();
+  const hid_t dxpl_id = dxpl.id();
+  return ReadStringElements(type.id(), space.id(), static_cast<size_t>(shape[0]), where,
+                            [dset_id, dxpl_id](hid_t mem, void* buf) {
+                              return H5Dread(dset_id, mem, H5S_ALL, H5S_ALL, dxpl_id, buf);
+                            });
+}
+
+// ---------------------------------------------------------------------------------------------
+// File.
+
+File::File() = default;
+File::~File() = default;
+File::File(File&&) noexcept = default;
+File& File::operator=(File&&) noexcept = default;
+
+Group File::Root() const {
+  MPR_H5_GUARD();
+  Group g;
+  g.handle_ = std::make_shared<Handle>(H5Gopen2(handle_->id(), "/", H5P_DEFAULT), &H5Gclose);
+  g.file_ = path_;
+  g.path_ = "/";
+  g.verify_checksums_ = verify_checksums_;
+  return g;
+}
+
+namespace {
+
+Status CheckReadable(const std::string& path) {
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0) return Status::NotFound(path + ": no such file");
+  if (!S_ISREG(st.st_mode)) return Status::IoError(path + ": not a regular file");
+  const htri_t is_hdf5 = H5Fis_hdf5(path.c_str());
+  if (is_hdf5 <= 0) {
+    H5Eclear2(H5E_DEFAULT);
+    return Status::Corrupt(path + ": not an HDF5 file (no HDF5 signature)");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<File> File::Open(const std::string& path, Mode mode, bool verify_checksums) {
+  MPR_H5_GUARD();
+  MPR_RETURN_IF_ERROR(CheckReadable(path));
+  const hid_t id =
+      H5Fopen(path.c_str(), mode == Mode::kReadOnly ? H5F_ACC_RDONLY : H5F_ACC_RDWR, H5P_DEFAULT);
+  if (id < 0) {
+    return H5Failure(StatusCode::kCorrupt, path, "opening HDF5 file (truncated or damaged?)");
+  }
+  File f;
+  f.handle_ = std::make_shared<Handle>(id, &H5Fclose);
+  f.path_ = path;
+  f.verify_checksums_ = verify_checksums;
+  return f;
+}
+
+Result<File> File::OpenInMemoryCopy(const std::string& path, bool verify_checksums) {
+  MPR_H5_GUARD();
+  MPR_RETURN_IF_ERROR(CheckReadable(path));
+  MPR_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
+  Handle fapl = PlistHandle(H5Pcreate(H5P_FILE_ACCESS));
+  // Core driver without backing store: the image is copied into memory and never written back.
+  if (H5Pset_fapl_core(fapl.id(), 1 << 20, 0) < 0 ||
+      H5Pset_file_image(fapl.id(), bytes.data(), bytes.size()) < 0) {
+    return H5Failure(StatusCode::kInternal, path, "setting up an in-memory file image");
+  }
+  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, fapl.id());
+  if (id < 0) {
+    return H5Failure(StatusCode::kCorrupt, path, "opening HDF5 file image (truncated or damaged?)");
+  }
+  File f;
+  f.handle_ = std::make_shared<Handle>(id, &H5Fclose);
+  f.path_ = path;
+  f.verify_checksums_ = verify_checksums;
+  return f;
+}
+
+Result<File> File::Create(const std::string& path) {
+  MPR_H5_GUARD();
+  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (id < 0) return H5Failure(StatusCode::kIoError, path, "creating HDF5 file");
+  File f;
+  f.handle_ = std::make_shared<Handle>(id, &H5Fclose);
+  f.path_ = path;
+  return f;
+}
+
+Status File::Close() {
+  MPR_H5_GUARD();
+  if (!handle_ || !handle_->valid()) return Status::Ok();
+  const ssize_t open_objects = H5Fget_obj_count(handle_->id(), H5F_OBJ_ALL | H5F_OBJ_LOCAL);
+  if (H5Fflush(handle_->id(), H5F_SCOPE_GLOBAL) < 0) {
+    return H5Failure(StatusCode::kIoError, path_, "flushing HDF5 file");
+  }
+  if (open_objects > 1) {
+    return Status::Internal(path_ + ": closing an HDF5 file with " +
+                            std::to_string(open_objects - 1) + " objects still open");
+  }
+  if (handle_.use_count() > 1) {
+    return Status::Internal(path_ + ": closing an HDF5 file that is still shared");
+  }
+  if (!handle_->Close()) return H5Failure(StatusCode::kIoError, path_, "closing HDF5 file");
+  handle_.reset();
+  return Status::Ok();
+}
+
+}  // namespace mpr::map::h5

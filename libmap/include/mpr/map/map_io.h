@@ -31,6 +31,8 @@ namespace mpr::map {
 struct ReadOptions {
   /// Channel names ("gist/color", ...) to load; empty = all. The other channels are not in
   /// the result at all and their datasets are not read. Unknown name = kNotFound naming it.
+  /// The vocabulary's arrays are read only if a selected channel is a BoW channel (or all
+  /// channels are selected); its scalars and fingerprint are always read.
   std::vector<std::string> channels;
   /// false: only metadata, frames, segments, grid, matcher params, provenance and the channel
   /// headers (name, kind, modality, metric, element type, dimension, params) are loaded; the
@@ -78,9 +80,16 @@ Status WriteVocabularyFile(const VocabularyData& vocabulary, const std::string& 
 /// Checks the vocabulary tree: sizes agree (node_descriptor = nodes x descriptor_bytes),
 /// root is node 0 with parent -1, parents precede children (BFS order), at most `branching`
 /// children per node, node depth <= `depth`, leaves <-> words a bijection onto 0..words-1,
-/// IDF finite and >= 0, fingerprint 64 lowercase hex chars. (The fingerprint's value is
-/// defined by the vocabulary trainer in libmatch and is not recomputed here.) An empty
-/// vocabulary (no nodes, no words, empty fingerprint) is valid.
+/// IDF finite and >= 0, fingerprint 64 lowercase hex chars equal to
+/// ComputeVocabularyFingerprint(). An empty vocabulary (no nodes, no words, empty fingerprint)
+/// is valid.
 Status ValidateVocabulary(const VocabularyData& vocabulary);
+
+/// Lowercase hex SHA-256 of the vocabulary's content, exactly as match::VocabularyFingerprint
+/// (libmatch vocabulary.h) defines it: "mpr-vocabulary-v1\0", int32 branching, depth,
+/// descriptor_bytes, uint64 nodes, node_parent (int32), node_descriptor (bytes), node_word
+/// (int32), uint64 words, word_idf (float32 bit patterns), all little-endian. Computed here too
+/// so that libmap can validate a map without linking libmatch.
+std::string ComputeVocabularyFingerprint(const VocabularyData& vocabulary);
 
 }  // namespace mpr::map
