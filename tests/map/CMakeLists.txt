@@ -1,2 +1,10 @@
-mpr_test(mpr_map_core_tests SOURCES status_test.cc file_util_test.cc
+mpr_test(mpr_map_core_tests SOURCES status_test.cc file_util_test.cc geodesy_test.cc grid_index_test.cc
          DEPS mpr_map_core)
+mpr_test(mpr_map_import_tests SOURCES import_test.cc
+         DEPS mpr_map_import opencv_core opencv_imgcodecs)
+mpr_test(mpr_map_ops_tests SOURCES map_ops_test.cc ops_test_maps.cc
+         DEPS mpr_map_ops)
+# Map file format (mapio): round trips, schema conformance, upgrades, corruption; raw HDF5 is
+# used by the tests themselves to build old-layout and damaged files.
+mpr_test(mpr_map_io_tests SOURCES map_io_test.cc map_test_util.cc map_test_compare.cc
+         DEPS mpr_map_reader mpr_map_writer mpr_map_ops mpr_hdf5)
