@@ -5,3 +5,8 @@ mpr_test(mpr_match_matcher_tests SOURCES cone_test.cc
          DEPS mpr_match_matcher)
 mpr_test(mpr_match_eval_tests SOURCES evaluation_test.cc
          DEPS mpr_match_eval)
+
+# Descriptors (helpers "gistldb" and "bow").
+mpr_test(mpr_match_descriptors_tests
+         SOURCES descriptor_test.cc gist_test.cc ldb_test.cc
+         DEPS mpr_match_descriptors opencv_imgcodecs)

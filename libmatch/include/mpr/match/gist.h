@@ -26,7 +26,8 @@
 // M gives the exact full-resolution response at every (N/M)-th pixel (no approximation in the
 // samples); only the cell averages use the lattice instead of every pixel. M is the smallest
 // lattice that divides the FFT grid, keeps cell and padding boundaries on lattice points and
-// holds `oversampling` x the filter's frequency support (where G > support_threshold).
+// holds `oversampling` x the filter's frequency extent (where G >= lattice_level); gains
+// <= support_threshold are dropped from the (sparse) filters.
 // `decimate = false` computes every pixel (the reference the tests compare against).
 // FFTW3 plans and all filters are made once per options value and shared (immutable) by every
 // extractor with the same options, across threads.
@@ -60,7 +61,9 @@ struct GistOptions {
   double contrast_epsilon = 0.2;   ///< Added to the local standard deviation, > 0.
   bool decimate = true;            ///< Evaluate responses on a decimated lattice (see above).
   double oversampling = 1.0;       ///< Lattice size / filter support width, in [1, 4].
-  double support_threshold = 1e-3;   ///< Filter values below this are dropped, in [0, 0.1].
+  double support_threshold = 1e-4;   ///< Filter gains <= this are dropped (sparsity), [0, 0.1].
+  double lattice_level = 0.05;       ///< Gain level bounding the filter extent that sizes the
+                                     ///< decimated lattice, in (0, 0.5].
   DepthConversion depth_conversion;  ///< Used by gist/depth only.
 
   /// Names the bad field.

@@ -1,0 +1,243 @@
+// LDB: bits against a brute-force reference, layout, determinism, the illumination-invariant
+// transform, JPEG robustness on real images, params round trip, errors.
+#include "mpr/match/ldb.h"
+
+#include <cmath>
+#include <random>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "common/test_support.h"
+#include "mpr/match/distance.h"
+#include "mpr/match/preprocess.h"
+
+namespace mpr::match {
+namespace {
+
+cv::Mat Gardens(int index) {
+  char name[64];
+  std::snprintf(name, sizeof(name), "gardens_point/day_left/Image%03d.jpg", index);
+  if (!mpr::test::HaveDataset(name)) return cv::Mat();
+  auto img = LoadImage(mpr::test::DatasetPath(name), Modality::kColor);
+  REQUIRE(img.ok());
+  auto pre = Preprocess(*img, Modality::kColor, 320, 240);
+  REQUIRE(pre.ok());
+  return *pre;
+}
+
+// Mean of image over columns [x0, x1) and rows [y0, y1), by direct summation.
+double Mean(const cv::Mat& img, int x0, int y0, int x1, int y1) {
+  double s = 0.0;
+  for (int y = y0; y < y1; ++y) {
+    for (int x = x0; x < x1; ++x) {
+      s += img.type() == CV_8UC1 ? img.at<uint8_t>(y, x) : img.at<float>(y, x);
+    }
+  }
+  return s / ((x1 - x0) * (y1 - y0));
+}
+
+// LDB as the header defines it, with no integral image.
+std::vector<uint8_t> BruteForceLdb(const cv::Mat& img, const LdbOptions& o) {
+  std::vector<bool> bits;
+  for (int g : o.grids) {
+    std::vector<double> q[3];
+    for (int r = 0; r < g; ++r) {
+      for (int c = 0; c < g; ++c) {
+        const int x0 = c * img.cols / g, x1 = (c + 1) * img.cols / g;
+        const int y0 = r * img.rows / g, y1 = (r + 1) * img.rows / g;
+        const int xm = x0 + (x1 - x0) / 2, ym = y0 + (y1 - y0) / 2;
+        q[0].push_back(Mean(img, x0, y0, x1, y1));
+        q[1].push_back(xm > x0 ? Mean(img, xm, y0, x1, y1) - Mean(img, x0, y0, xm, y1) : 0.0);
+        q[2].push_back(ym > y0 ? Mean(img, x0, ym, x1, y1) - Mean(img, x0, y0, x1, ym) : 0.0);
+      }
+    }
+    for (int i = 0; i < g * g; ++i) {
+      for (int j = i + 1; j < g * g; ++j) {
+        for (int t = 0; t < 3; ++t) bits.push_back(q[t][i] > q[t][j]);
+      }
+    }
+  }
+  std::vector<uint8_t> out((bits.size() + 7) / 8, 0);
+  for (size_t k = 0; k < bits.size(); ++k) {
+    if (bits[k]) out[k / 8] |= static_cast<uint8_t>(1u << (k % 8));
+  }
+  return out;
+}
+
+TEST_CASE("ldb layout: 1386 bits in 174 bytes, padding zero", "[ldb]") {
+  LdbOptions o;
+  CHECK(o.NumBits() == 1386);
+  CHECK(o.NumBytes() == 174);
+  std::mt19937 rng(3);
+  cv::Mat img(240, 320, CV_8UC1);
+  cv::randu(img, 0, 256);
+  std::vector<uint8_t> d;
+  REQUIRE(ComputeLdb(img, o, &d).ok());
+  REQUIRE(d.size() == 174);
+  CHECK((d[173] >> 2) == 0);  // Bits 1386..1391 are padding.
+}
+
+TEST_CASE("ldb equals a brute-force reference on random and real images", "[ldb]") {
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 6; ++trial) {
+    const int w = 20 + static_cast<int>(rng() % 300), h = 12 + static_cast<int>(rng() % 200);
+    cv::Mat img(h, w, CV_8UC1);
+    cv::theRNG().state = 1000 + trial;
+    cv::randu(img, 0, 256);
+    cv::GaussianBlur(img, img, cv::Size(0, 0), 1 + trial);  // Structure, not only noise.
+    LdbOptions o;
+    if (trial == 5) o.grids = {1, 7, 3};
+    std::vector<uint8_t> d;
+    REQUIRE(ComputeLdb(img, o, &d).ok());
+    INFO("trial " << trial << " size " << w << "x" << h);
+    CHECK(d == BruteForceLdb(img, o));
+  }
+  const cv::Mat real = Gardens(42);
+  if (real.empty()) return;
+  LdbOptions o;
+  std::vector<uint8_t> d;
+  const cv::Mat grey = ToGrey(real);
+  REQUIRE(ComputeLdb(grey, o, &d).ok());
+  CHECK(d == BruteForceLdb(grey, o));
+  // Float input (the color transform): compare where no two compared values are near-equal,
+  // which the random test above covers; here require near-identity (<= 2 bits of 1386).
+  const cv::Mat inv = IlluminationInvariant(real, 0.47);
+  REQUIRE(ComputeLdb(inv, o, &d).ok());
+  const auto ref = BruteForceLdb(inv, o);
+  CHECK(HammingDistance(d.data(), ref.data(), d.size()) <= 2);
+}
+
+TEST_CASE("illumination-invariant transform: finite at zero pixels, invariant to scaling",
+          "[ldb]") {
+  cv::Mat bgr(2, 2, CV_8UC3, cv::Scalar(0, 0, 0));
+  bgr.at<cv::Vec3b>(0, 1) = cv::Vec3b(255, 255, 255);
+  bgr.at<cv::Vec3b>(1, 0) = cv::Vec3b(10, 200, 30);
+  const cv::Mat t = IlluminationInvariant(bgr, 0.47);
+  REQUIRE(t.type() == CV_32FC1);
+  for (int i = 0; i < 4; ++i) CHECK(std::isfinite(t.at<float>(i / 2, i % 2)));
+  CHECK(t.at<float>(0, 1) == Approx(0.5));  // log(1) terms vanish.
+  CHECK(t.at<float>(0, 0) == Approx(0.5));  // Grey pixels: the log terms cancel.
+  const double expect =
+      0.5 + std::log(200 / 255.0) - 0.47 * std::log(10 / 255.0) - 0.53 * std::log(30 / 255.0);
+  CHECK(t.at<float>(1, 0) == Approx(expect).epsilon(1e-5));
+
+  const cv::Mat real = Gardens(90);
+  if (real.empty()) return;
+  auto x = CreateExtractor("ldb/color", {}, ExtractorContext{});
+  REQUIRE(x.ok());
+  cv::Mat dark;
+  real.convertTo(dark, CV_8UC3, 0.6);
+  Descriptor a, b, c;
+  REQUIRE((*x)->Extract(real, &a).ok());
+  REQUIRE((*x)->Extract(dark, &b).ok());
+  REQUIRE((*x)->Extract(Gardens(10), &c).ok());
+  const int self = HammingDistance(a.u8.data(), b.u8.data(), 174);
+  const int other = HammingDistance(a.u8.data(), c.u8.data(), 174);
+  INFO("x0.6: " << self << " bits, other place: " << other << " bits");
+  CHECK(self < other / 4);
+}
+
+TEST_CASE("ldb: two JPEG qualities of one image are closer than different places", "[ldb]") {
+  const std::vector<int> places = {0, 40, 80, 120, 160, 199};
+  for (const char* channel : {"ldb/color", "ldb/infrared"}) {
+    auto x = CreateExtractor(channel, {}, ExtractorContext{});
+    REQUIRE(x.ok());
+    const bool grey = (*x)->modality() == Modality::kInfrared;
+    std::vector<std::vector<uint8_t>> q95, q40;
+    for (int i : places) {
+      const cv::Mat img = Gardens(i);
+      if (img.empty()) return;
+      std::vector<uint8_t> buf;
+      cv::Mat a, b;
+      REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 95}));
+      a = cv::imdecode(buf, cv::IMREAD_COLOR);
+      REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 40}));
+      b = cv::imdecode(buf, cv::IMREAD_COLOR);
+      if (grey) a = ToGrey(a), b = ToGrey(b);
+      Descriptor da, db;
+      REQUIRE((*x)->Extract(a, &da).ok());
+      REQUIRE((*x)->Extract(b, &db).ok());
+      q95.push_back(da.u8);
+      q40.push_back(db.u8);
+    }
+    for (size_t i = 0; i < q95.size(); ++i) {
+      const int same = HammingDistance(q95[i].data(), q40[i].data(), 174);
+      for (size_t j = 0; j < q40.size(); ++j) {
+        if (j == i) continue;
+        INFO(channel << " place " << places[i] << " vs " << places[j]);
+        CHECK(same < HammingDistance(q95[i].data(), q40[j].data(), 174));
+      }
+    }
+  }
+}
+
+TEST_CASE("ldb determinism, params round trip and depth", "[ldb]") {
+  const cv::Mat img = Gardens(5);
+  if (img.empty()) return;
+  for (const char* channel : {"ldb/color", "ldb/infrared"}) {
+    for (const nlohmann::json& p :
+         {nlohmann::json::object(), nlohmann::json{{"grids", {3, 6}}, {"alpha", 0.3}}}) {
+      if (std::string(channel) == "ldb/infrared" && p.contains("alpha")) continue;
+      auto a = CreateExtractor(channel, p, ExtractorContext{});
+      REQUIRE(a.ok());
+      auto b = CreateExtractor(channel, (*a)->params(), ExtractorContext{});
+      REQUIRE(b.ok());
+      CHECK((*b)->params() == (*a)->params());
+      const cv::Mat input = (*a)->modality() == Modality::kColor ? img : ToGrey(img);
+      Descriptor da, db, da2;
+      REQUIRE((*a)->Extract(input, &da).ok());
+      REQUIRE((*a)->Extract(input, &da2).ok());
+      REQUIRE((*b)->Extract(input, &db).ok());
+      CHECK(da.u8 == da2.u8);
+      CHECK(da.u8 == db.u8);
+      CHECK(static_cast<int64_t>(da.u8.size()) == (*a)->dimension());
+    }
+  }
+  CHECK((*CreateExtractor("ldb/color", {}, ExtractorContext{}))->params().contains("alpha"));
+  CHECK_FALSE(
+      (*CreateExtractor("ldb/infrared", {}, ExtractorContext{}))->params().contains("alpha"));
+
+  if (!mpr::test::HaveDataset("sevenscenes_stairs_mini/seq-01/frame-000000.depth.png")) return;
+  auto x = CreateExtractor("ldb/depth", {{"depth_conversion", {{"scale", "inverse"}}}},
+                           ExtractorContext{});
+  REQUIRE(x.ok());
+  CHECK((*x)->params()["depth_conversion"]["scale"] == "inverse");
+  auto depth =
+      LoadImage(mpr::test::DatasetPath("sevenscenes_stairs_mini/seq-01/frame-000000.depth.png"),
+                Modality::kDepth);
+  REQUIRE(depth.ok());
+  auto pre = Preprocess(*depth, Modality::kDepth, 320, 240);
+  REQUIRE(pre.ok());
+  Descriptor d;
+  REQUIRE((*x)->Extract(*pre, &d).ok());
+  CHECK(d.u8.size() == 174);
+  std::vector<uint8_t> direct;
+  REQUIRE(ComputeLdb(DepthTo8Bit(*pre, DepthConversion::FromJson({{"scale", "inverse"}}).value()),
+                     LdbOptions{}, &direct)
+              .ok());
+  CHECK(direct == d.u8);
+}
+
+TEST_CASE("ldb refuses wrong images and bad options", "[ldb]") {
+  auto x = CreateExtractor("ldb/color", {}, ExtractorContext{});
+  REQUIRE(x.ok());
+  Descriptor d;
+  Status s = (*x)->Extract(cv::Mat(240, 320, CV_8UC1), &d);
+  CHECK_FALSE(s.ok());
+  CHECK_THAT(s.message(), Catch::Contains("ldb/color"));
+  CHECK_FALSE((*x)->Extract(cv::Mat(100, 100, CV_8UC3), &d).ok());
+  std::vector<uint8_t> out;
+  CHECK_FALSE(ComputeLdb(cv::Mat(3, 3, CV_8UC1), LdbOptions{}, &out).ok());
+  CHECK_FALSE(ComputeLdb(cv::Mat(30, 30, CV_16UC1), LdbOptions{}, &out).ok());
+  for (const nlohmann::json& p : {nlohmann::json{{"grids", {2, 2}}}, nlohmann::json{{"grids", {}}},
+                                  nlohmann::json{{"alpha", 2}}, nlohmann::json{{"bits", 3}}}) {
+    auto bad = CreateExtractor("ldb/color", p, ExtractorContext{});
+    INFO(p.dump());
+    REQUIRE_FALSE(bad.ok());
+    CHECK_THAT(bad.status().message(), Catch::Contains(p.begin().key()));
+  }
+}
+
+}  // namespace
+}  // namespace mpr::match
