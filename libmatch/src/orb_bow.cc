@@ -178,51 +178,52 @@ Result<std::unique_ptr<Extractor>> CreateBowExtractor(const ChannelName& channel
   const std::string name = channel.ToString();
   MPR_ASSIGN_OR_RETURN(const KindFacts* facts, FindKind("bow"));
   if (channel.kind != "bow") {
-    return Status::InvalidArgument(name + ": not a bag-of-words channel");
+    return Status::InvalidArgument("not a bag-of-words channel");
   }
   const bool accepted = (channel.modality == Modality::kColor && facts->accepts_color) ||
                         (channel.modality == Modality::kDepth && facts->accepts_depth) ||
                         (channel.modality == Modality::kInfrared && facts->accepts_infrared);
   if (!accepted) {
-    return Status::InvalidArgument(name + ": the bag-of-words kind does not accept modality " +
+    return Status::InvalidArgument(std::string("the bag-of-words kind does not accept modality ") +
                                    ModalityName(channel.modality));
   }
   if (context.vocabulary == nullptr || context.vocabulary->empty()) {
-    return Status::InvalidArgument(name + ": needs a vocabulary (none given)");
+    return Status::InvalidArgument("needs a vocabulary (none given)");
   }
   if (context.image_width < 1 || context.image_height < 1) {
-    return Status::InvalidArgument(name + ": bad working image size");
+    return Status::InvalidArgument("bad working image size");
   }
   if (!params.is_object() && !params.is_null()) {
-    return Status::InvalidArgument(name + ": params must be a JSON object");
+    return Status::InvalidArgument("params must be a JSON object");
   }
   nlohmann::json orb_json = params.is_null() ? nlohmann::json::object() : params;
   std::string wanted;
   if (const auto it = orb_json.find(kFingerprintKey); it != orb_json.end()) {
     if (!it->is_string()) {
-      return Status::InvalidArgument(name + ": param '" + kFingerprintKey + "' must be a string");
+      return Status::InvalidArgument(std::string("param '") + kFingerprintKey +
+                                     "' must be a string");
     }
     wanted = it->get<std::string>();
     orb_json.erase(kFingerprintKey);
   }
   auto orb = OrbOptions::FromJson(orb_json);
-  if (!orb.ok()) return orb.status().WithContext(name);
+  if (!orb.ok()) return orb.status();
 
   const map::VocabularyData& vocab = *context.vocabulary;
   if (vocab.descriptor_bytes != 32) {
-    return Status::Mismatch(name + ": vocabulary has " + std::to_string(vocab.descriptor_bytes) +
+    return Status::Mismatch("vocabulary has " + std::to_string(vocab.descriptor_bytes) +
                             "-byte words; ORB descriptors have 32 bytes");
   }
   auto voc = Vocabulary::Create(&vocab);
-  if (!voc.ok()) return voc.status().WithContext(name);
+  if (!voc.ok()) return voc.status();
   const std::string actual = VocabularyFingerprint(vocab);
   if (!vocab.fingerprint.empty() && vocab.fingerprint != actual) {
-    return Status::Corrupt(name + ": the vocabulary's stored fingerprint " + vocab.fingerprint +
+    return Status::Corrupt("the vocabulary's stored fingerprint " + vocab.fingerprint +
                            " does not match its content (" + actual + ")");
   }
   if (!wanted.empty() && wanted != actual) {
-    return Status::Mismatch(name + ": made with vocabulary " + wanted +
-                            " but the given vocabulary is " + actual);
+    return Status::Mismatch("made with vocabulary " + wanted + " but the given vocabulary is " +
+                            actual);
   }
   return std::unique_ptr<Extractor>(
       std::make_unique<BowExtractor>(name, facts, channel.modality, *orb, std::move(*voc), actual,

@@ -141,18 +141,40 @@ class Trainer {
         d2[i] = d * d;
       }
     });
+    // Greedy k-means++ (Arthur & Vassilvitskii 2007, section 6): of `trials` D^2-sampled
+    // candidates take the one that lowers the potential most (first drawn on ties). Plain
+    // k-means++ often seeds two centres in one cluster, a local minimum k-majority never leaves.
+    const int trials = 2 + static_cast<int>(std::log(static_cast<double>(k)));
     for (size_t c = 1; c < k; ++c) {
       uint64_t total = 0;
       for (uint64_t v : d2) total += v;
       // total > 0 because there are more than k distinct descriptors.
-      uint64_t r = rng.Below(total);
-      size_t pick = 0;
-      for (; pick < n; ++pick) {
-        if (r < d2[pick]) break;
-        r -= d2[pick];
+      size_t best_pick = 0;
+      uint64_t best_potential = std::numeric_limits<uint64_t>::max();
+      for (int t = 0; t < trials; ++t) {
+        uint64_t r = rng.Below(total);
+        size_t pick = 0;
+        for (; pick + 1 < n; ++pick) {
+          if (r < d2[pick]) break;
+          r -= d2[pick];
+        }
+        const uint8_t* cand = Desc(members[pick]);
+        std::atomic<uint64_t> potential{0};
+        ParallelRanges(threads, n, [&](size_t b, size_t e) {
+          uint64_t local = 0;
+          for (size_t i = b; i < e; ++i) {
+            const uint64_t d = Hamming(Desc(members[i]), cand, bytes_);
+            local += std::min(d2[i], d * d);
+          }
+          potential += local;  // Integer sums: the same for any split.
+        });
+        if (potential < best_potential) {
+          best_potential = potential;
+          best_pick = pick;
+        }
       }
       uint8_t* center = centers.data() + c * bytes_;
-      std::memcpy(center, Desc(members[pick]), bytes_);
+      std::memcpy(center, Desc(members[best_pick]), bytes_);
       ParallelRanges(threads, n, [&](size_t b, size_t e) {
         for (size_t i = b; i < e; ++i) {
           const uint64_t d = Hamming(Desc(members[i]), center, bytes_);
@@ -163,6 +185,7 @@ class Trainer {
 
     // k-majority iterations.
     std::vector<uint32_t> assign(n, std::numeric_limits<uint32_t>::max());
+    std::vector<int> dist(n, 0);  // Distance of each member to its centre.
     const size_t bits = static_cast<size_t>(bytes_) * 8;
     for (int it = 0; it < options_.max_iterations; ++it) {
       std::atomic<bool> changed{false};
@@ -179,6 +202,7 @@ class Trainer {
               best = static_cast<uint32_t>(c);
             }
           }
+          dist[i] = best_d;
           if (assign[i] != best) {
             assign[i] = best;
             local_changed = true;
@@ -217,7 +241,19 @@ class Trainer {
         for (size_t c = 0; c < k; ++c) sizes[c] += part_sizes[p][c];
       }
       for (size_t c = 0; c < k; ++c) {
-        if (sizes[c] == 0) continue;  // Empty: keep the centre; dropped at the end if still empty.
+        if (sizes[c] == 0) {
+          // An empty cluster restarts at the member farthest from its centre (ties to the
+          // lowest position), the usual remedy for a centre lost to a neighbour; a cluster still
+          // empty after the last iteration is dropped.
+          size_t far = 0;
+          for (size_t i = 1; i < n; ++i) {
+            if (dist[i] > dist[far]) far = i;
+          }
+          if (dist[far] == 0) continue;
+          std::memcpy(centers.data() + c * bytes_, Desc(members[far]), bytes_);
+          dist[far] = 0;
+          continue;
+        }
         uint8_t* center = centers.data() + c * bytes_;
         for (int byte = 0; byte < bytes_; ++byte) {
           uint8_t v = 0;

@@ -19,14 +19,18 @@
 
 namespace mpr::match {
 
-/// Parameters of the ORB detector/descriptor (OpenCV's cv::ORB, Harris score, WTA_K = 2).
+/// Parameters of the ORB detector/descriptor (OpenCV's cv::ORB, first level 0, WTA_K = 2,
+/// Harris ranking). Defaults differ from OpenCV's in edge_threshold (31) and fast_threshold (20):
+/// at the paper's 320x240 those give a median of 826 keypoints on Gardens Point frames (measured
+/// on 10 frames, min 659), because the upper pyramid levels are mostly border; 19 and 12 give
+/// a median of 990 (min 933), the paper's "about 1000".
 struct OrbOptions {
   int num_features = 1000;    ///< Maximum keypoints kept per image, >= 1.
   float scale_factor = 1.2f;  ///< Pyramid decimation ratio between levels, in (1, 4].
   int num_levels = 8;         ///< Pyramid levels, in [1, 32].
-  int edge_threshold = 31;    ///< Border (px, at each level) where no keypoint is detected, >= 0.
+  int edge_threshold = 19;    ///< Border (px, at each level) where no keypoint is detected, >= 0.
   int patch_size = 31;        ///< Side of the oriented BRIEF patch, px, >= 2.
-  int fast_threshold = 20;    ///< FAST intensity difference threshold, grey levels, in [1, 255].
+  int fast_threshold = 12;    ///< FAST intensity difference threshold, grey levels, in [1, 255].
 
   /// OK, or an invalid-argument error naming the bad field.
   Status Validate() const;
