@@ -1,8 +1,8 @@
 # (test executables of libmatch targets are added here by their owners)
 
 # Online matcher (helper "matcher").
-mpr_test(mpr_match_matcher_tests SOURCES cone_test.cc
-         DEPS mpr_match_matcher)
+mpr_test(mpr_match_matcher_tests SOURCES cone_test.cc matcher_test.cc
+         DEPS mpr_match_matcher mpr_map_writer opencv_imgcodecs)
 mpr_test(mpr_match_eval_tests SOURCES evaluation_test.cc
          DEPS mpr_match_eval)
 
@@ -11,3 +11,7 @@ mpr_test(mpr_match_descriptors_tests
          SOURCES descriptor_test.cc gist_test.cc ldb_test.cc
                  orb_bow_test.cc vocabulary_test.cc bow_index_test.cc
          DEPS mpr_match_descriptors opencv_imgcodecs)
+
+# Map building (lead).
+mpr_test(mpr_match_build_tests SOURCES map_builder_test.cc
+         DEPS mpr_match_build mpr_map_reader opencv_imgcodecs opencv_imgproc)
