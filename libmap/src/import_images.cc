@@ -79,8 +79,10 @@ Status ApplyGnssCsv(const std::string& csv, const std::vector<internal::ListEntr
       auto a = by_abs.find(internal::AbsolutePath(file, csv_dir));
       if (a != by_abs.end()) k = a->second;
     }
-    if (k < 0) {
-      auto n = by_name.find(internal::BaseName(file));
+    // By file name only for a bare name: a row with a folder ("winter/x.png") that matches
+    // nothing is an error, never silently paired with another folder's "x.png".
+    if (k < 0 && file.find('/') == std::string::npos) {
+      auto n = by_name.find(file);
       if (n != by_name.end()) {
         if (n->second < 0) {
           return Status::InvalidArgument(w + ": frame_file '" + file +

@@ -364,6 +364,7 @@ TEST_CASE("ImportImages: GNSS CSV rows name images; errors name file and line", 
         {"frame_file,lat_deg,lon_deg\nimgs/9.png,1,2\n",
          "gps.csv:2: frame_file 'imgs/9.png' "
          "names no image"},
+        {"frame_file,lat_deg,lon_deg\nother/0.png,1,2\n", "gps.csv:2: frame_file 'other/0.png'"},
         {"frame_file,lat_deg,lon_deg\nimgs/0.png,1,2\nimgs/0.png,1,2\n",
          "gps.csv:3: second GNSS row"},
         {"frame_file,lat_deg,lon_deg\nimgs/0.png,91,2\n", "gps.csv:2: latitude 91"},

@@ -7,3 +7,4 @@ function(mpr_tool_test name script)
   set_tests_properties(tool:${name} PROPERTIES TIMEOUT 900
     ENVIRONMENT "MPR_DATASETS_DIR_DEFAULT=${MPR_DATASETS_DIR};MPR_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endfunction()
+mpr_tool_test(mapimport mapimport_test.sh)

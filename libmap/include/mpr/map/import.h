@@ -58,7 +58,8 @@ struct ImageImportOptions {
   std::string images;
   /// Optional GNSS CSV with a header naming frame_file, lat_deg, lon_deg and optionally alt_m,
   /// accuracy_m, timestamp_s. frame_file is matched against the image path as listed, then
-  /// relative to the CSV's folder, then by file name (must then be unique). Frames without a
+  /// relative to the CSV's folder, then, if it is a bare file name without a folder, by file
+  /// name (must then be unique). Frames without a
   /// row have no fix. Empty = no GNSS.
   std::string gnss_csv;
   /// Optional depth images, list file or folder; paired with color by order, equal count.

@@ -1,0 +1,115 @@
+#!/usr/bin/env bash
+# ctest cases for mapimport: help, end-to-end imports of real datasets, derived GNSS, failures.
+set -euo pipefail
+TOOLS="$1"
+MAPIMPORT="$TOOLS/mapimport"
+DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
+TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
+
+fail() { echo "FAIL: $*" >&2; exit 1; }
+# expect_fail <code> <regex> <cmd...>: command must exit with <code> and print <regex> on stderr.
+expect_fail() {
+  local code="$1" regex="$2"
+  shift 2
+  set +e
+  "$@" >"$TMP/out" 2>"$TMP/err"
+  local rc=$?
+  set -e
+  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
+  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
+}
+
+# --help
+"$MAPIMPORT" --help >"$TMP/help"
+for opt in --openmpr --images --gnss --depth --infrared --output --derive-gnss-track \
+           --derive-seed --derive-speed-mps --gnss-noise-m --noise-seed; do
+  grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
+done
+
+# Usage errors: CLI11 exit codes (>= 100), and no input.
+expect_fail 106 "required" "$MAPIMPORT" --images x
+expect_fail 1 "give an input" "$MAPIMPORT" -o "$TMP/x.csv"
+expect_fail 108 "excludes" "$MAPIMPORT" --openmpr a --images b -o "$TMP/x.csv"
+expect_fail 107 "requires" "$MAPIMPORT" --gnss g.csv --openmpr a -o "$TMP/x.csv"
+
+# Data errors name the file and line; nothing is written.
+printf 'a.png\nmissing.png\n' >"$TMP/list.txt"
+printf 'not an image' >"$TMP/a.png"
+expect_fail 1 "list.txt:1: color image .* cannot be read" "$MAPIMPORT" --images "$TMP/list.txt" \
+  -o "$TMP/bad.csv"
+[[ ! -e "$TMP/bad.csv" ]] || fail "output written on error"
+expect_fail 1 "no such file" "$MAPIMPORT" --images "$TMP/nothing.txt" -o "$TMP/bad.csv"
+
+if [[ -z "$DATA" || ! -d "$DATA/nordland_64x32" ]]; then
+  echo "datasets not found: skipping the real-data cases"
+  [[ "${CI:-}" != "true" ]] || fail "datasets missing in CI"
+  exit 0
+fi
+
+# Gardens Point list.
+"$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" -o "$TMP/left.csv" >"$TMP/out"
+grep -q "200 frames, 0 GNSS fixes, modalities color" "$TMP/out" || fail "summary: $(cat "$TMP/out")"
+[[ $(grep -vc '^#' "$TMP/left.csv") -eq 201 ]] || fail "left.csv row count"
+head -3 "$TMP/left.csv" | grep -q '^frame_id,timestamp_s,color$' || fail "left.csv header"
+
+# Corridor folder.
+"$MAPIMPORT" --images "$DATA/corridor/ref" -o "$TMP/ref.csv" | grep -q "111 frames"
+
+# Nordland summer with GPS; a GNSS row naming an unknown image is an error with its line.
+"$MAPIMPORT" --images "$DATA/nordland_64x32/summer.txt" --gnss "$DATA/nordland_64x32/gps_summer.csv" \
+  -o "$TMP/summer.csv" | grep -q "1788 frames, 1417 GNSS fixes"
+grep -q '^summer/images-00210.png,20,.*,63.43698,10.40567$' "$TMP/summer.csv" || fail "summer fix"
+expect_fail 1 "gps_winter.csv:2: frame_file 'winter/images-00210.png' names no image" \
+  "$MAPIMPORT" --images "$DATA/nordland_64x32/summer.txt" \
+  --gnss "$DATA/nordland_64x32/gps_winter.csv" -o "$TMP/x.csv"
+
+# Derived GNSS: day_left and day_right laid on the same real track coincide frame by frame.
+TRACK="$DATA/gnss_tracks/fit_garmin_fenix2_run_lake_loops/track.csv"
+"$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" --derive-gnss-track "$TRACK" \
+  --derive-seed 7 -o "$TMP/left_gnss.csv" >"$TMP/out" 2>"$TMP/err"
+grep -q "200 frames, 200 GNSS fixes" "$TMP/out" || fail "derived summary"
+grep -q "note: derived: gnss laid along track" "$TMP/err" || fail "derived note on stderr"
+grep -q "^# derived: gnss laid along track .*seed 7" "$TMP/left_gnss.csv" || fail "manifest label"
+"$MAPIMPORT" --images "$DATA/gardens_point/day_right.txt" --derive-gnss-track "$TRACK" \
+  --derive-seed 7 -o "$TMP/right_gnss.csv" >/dev/null 2>&1
+diff <(grep -v '^#' "$TMP/left_gnss.csv" | cut -d, -f4-) \
+     <(grep -v '^#' "$TMP/right_gnss.csv" | cut -d, -f4-) >/dev/null || fail "left/right differ"
+# Noise on top, deterministic for a seed; re-importing the manifest keeps the labels.
+for run in 1 2; do
+  "$MAPIMPORT" --traversal "$TMP/right_gnss.csv" --gnss-noise-m 3 --noise-seed 11 \
+    -o "$TMP/noisy$run.csv" >/dev/null 2>&1
+done
+cmp -s "$TMP/noisy1.csv" "$TMP/noisy2.csv" || fail "noise not deterministic"
+grep -q "^# derived: gnss noise" "$TMP/noisy1.csv" || fail "noise label"
+grep -q "^# derived: gnss laid along track" "$TMP/noisy1.csv" || fail "track label kept"
+"$MAPIMPORT" --traversal "$TMP/right_gnss.csv" --gnss-noise-m 3 --noise-seed 12 \
+  -o "$TMP/noisy3.csv" >/dev/null 2>&1
+! cmp -s "$TMP/noisy1.csv" "$TMP/noisy3.csv" || fail "different seeds gave the same noise"
+expect_fail 1 "longer than track" "$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" \
+  --derive-gnss-track "$TRACK" --derive-speed-mps 200 -o "$TMP/x.csv"
+expect_fail 1 "no GNSS fix" "$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" \
+  --gnss-noise-m 3 -o "$TMP/x.csv"
+
+# OpenMPR layout built from the real 7-Scenes RGB-D files (PNG-renamed JPEG color is fine for
+# OpenCV, which detects the format by content; infrared is a copy of the depth file's folder
+# layout only: this checks the layout, not the modality).
+S="$DATA/sevenscenes_stairs_mini/seq-01"
+mkdir -p "$TMP/omp"
+for k in 0 1 2; do
+  p=$((k * 5 + 1))  # prefixes 1, 6, 11: numeric order differs from lexicographic
+  cp "$S/frame-00000$k.color.jpg" "$TMP/omp/${p}color.png"
+  cp "$S/frame-00000$k.depth.png" "$TMP/omp/${p}depth.png"
+  cp "$S/frame-00000$k.color.jpg" "$TMP/omp/${p}rightIR.png"
+done
+printf '1\t3016.1234\t12009.8765\t0\t0\t1\n2\t3016.1240\t12009.8770\t0\t0\t0\n3\t3016.1250\t12009.8780\t0\t0\t0\n' \
+  >"$TMP/omp/of.txt"
+"$MAPIMPORT" --openmpr "$TMP/omp" -o "$TMP/omp.csv" | grep -q "3 frames, 3 GNSS fixes, modalities color+depth+infrared"
+grep -v '^#' "$TMP/omp.csv" | sed -n 2p | grep -q '^1color.png,0,.*,30.26872333' || fail "omp row 1"
+grep -v '^#' "$TMP/omp.csv" | sed -n 4p | grep -q '^11color.png,2,' || fail "omp numeric order"
+printf '1\t3016.1234\t12009.8765\n2\t3061.0\t12009.8770\n3\t3016.1250\t12009.8780\n' >"$TMP/omp/of.txt"
+expect_fail 1 "of.txt:2: latitude: NMEA value 3061 has minutes" "$MAPIMPORT" --openmpr "$TMP/omp" \
+  -o "$TMP/x.csv"
+rm "$TMP/omp/6depth.png"
+expect_fail 1 "6color.png has no matching 6depth.png" "$MAPIMPORT" --openmpr "$TMP/omp" -o "$TMP/x.csv"
+echo "mapimport: all cases passed"
