@@ -483,6 +483,20 @@ Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& option
   return DecodeMap(opened.file.Root(), options);
 }
 
+Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path) {
+  h5::Lock lock;
+  MPR_ASSIGN_OR_RETURN(h5::File file, h5::File::Open(path, h5::File::Mode::kReadOnly));
+  h5::Group root = file.Root();
+  MPR_ASSIGN_OR_RETURN(std::string format_name, root.ReadStringAttribute("format"));
+  if (format_name != format::kMapFormat) {
+    return Status::Corrupt(path + ": root attribute 'format' is '" + format_name + "', expected '" +
+                           format::kMapFormat + "'");
+  }
+  MPR_ASSIGN_OR_RETURN(int major, root.ReadInt32Attribute("schema_version_major"));
+  MPR_ASSIGN_OR_RETURN(int minor, root.ReadInt32Attribute("schema_version_minor"));
+  return std::make_pair(major, minor);
+}
+
 Result<VocabularyData> ReadVocabularyFile(const std::string& path) {
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,

@@ -82,7 +82,9 @@ Status ValidateSegmentsAndFrames(const RouteMap& map) {
     if (!std::isnan(f.timestamp_s) && !std::isfinite(f.timestamp_s)) {
       return Status::Corrupt(FrameName(map, i) + ".timestamp_s is infinite");
     }
-    MPR_RETURN_IF_ERROR(CheckFix(f.fix, FrameName(map, i)));
+    if (Status fix = CheckFix(f.fix, FrameName(map, i)); !fix.ok()) {
+      return Status::Corrupt(fix.message());
+    }
     if (f.gnss_valid()) {
       any_fix = true;
       if (!std::isfinite(f.easting_m) || !std::isfinite(f.northing_m)) {

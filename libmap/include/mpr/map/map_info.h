@@ -90,4 +90,28 @@ nlohmann::json RouteGeoJson(const RouteMap& map);
 /// Writes RouteGeoJson(map) atomically to `path` (pretty-printed, trailing newline).
 Status WriteRouteGeoJson(const RouteMap& map, const std::string& path);
 
+/// What `mapinfo` does, as one library call.
+struct MapInfoOptions {
+  std::string map_path;      ///< Map file to summarise. Required.
+  bool validate = false;     ///< Also run ValidateRouteMap on the map read (checksums verified).
+  std::string geojson_path;  ///< If non-empty, write the route GeoJSON here (atomically), unless
+                             ///< validation was requested and failed.
+
+  /// Error (kInvalidArgument) naming the bad field.
+  Status Validate() const;
+};
+
+/// Outcome of RunMapInfo.
+struct MapInfoResult {
+  MapSummary summary;
+  bool validated = false;  ///< Validation was requested.
+  Status validation;       ///< Its outcome (OK when passed or not requested).
+  bool geojson_written = false;
+};
+
+/// Reads the map once (every dataset, checksums verified), summarises it, optionally validates
+/// it and writes its GeoJSON. A map that cannot be read is an error; a map that reads but
+/// fails validation is a result with a non-OK `validation` (the summary is still filled).
+Result<MapInfoResult> RunMapInfo(const MapInfoOptions& options);
+
 }  // namespace mpr::map

@@ -20,6 +20,7 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "mpr/map/route_map.h"
@@ -50,6 +51,10 @@ struct ReadOptions {
 /// Reads a map file. Older schema versions are upgraded in memory (result has the current
 /// schema version); a newer major version is kUnsupportedVersion.
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options = {});
+
+/// The schema version (major, minor) a map file was written with, from its root attributes,
+/// without upgrading or reading anything else. Errors: missing/unreadable file, not a map.
+Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path);
 
 /// Validates `map` (ValidateRouteMap) and writes it atomically to `path`: a temporary file in
 /// the same directory is renamed onto `path` only when complete, so on any failure `path` is
