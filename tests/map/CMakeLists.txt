@@ -8,5 +8,3 @@ mpr_test(mpr_map_ops_tests SOURCES map_ops_test.cc ops_test_maps.cc
 # used by the tests themselves to build old-layout and damaged files.
 mpr_test(mpr_map_io_tests SOURCES map_io_test.cc map_test_util.cc map_test_compare.cc
          DEPS mpr_map_reader mpr_map_writer mpr_map_ops mpr_hdf5)
-mpr_test(mpr_map_ops_tests SOURCES map_ops_test.cc ops_test_maps.cc
-         DEPS mpr_map_ops)
