@@ -113,8 +113,6 @@ Result<std::vector<std::string>> ChooseChannels(const std::vector<const RouteMap
   return kept;
 }
 
-bool SameNonNegative(int64_t a, int64_t b) { return a >= 0 && a == b; }
-
 }  // namespace
 
 Status MergeOptions::Validate() const {
@@ -227,8 +225,7 @@ Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const Mer
         const Segment& prev = out.segments.back();
         const SegmentOrigin& po = out_origins.back();
         const SegmentOrigin& so = origins[s];
-        join = prev.source == seg.source && prev.name == seg.name && po.last_frame >= 0 &&
-               SameNonNegative(so.first_frame, po.last_frame + 1);
+        join = prev.source == seg.source && prev.name == seg.name && po.ContinuedBy(so);
       }
       if (join) {
         Segment& prev = out.segments.back();

@@ -28,6 +28,11 @@ int64_t SegmentOrigin::SourceIndex(int64_t k) const {
   return -1;
 }
 
+bool SegmentOrigin::ContinuedBy(const SegmentOrigin& next) const {
+  return !space.empty() && space == next.space && source == next.source && name == next.name &&
+         last_frame >= 0 && next.first_frame >= 0 && next.first_frame == last_frame + 1;
+}
+
 namespace {
 
 int64_t JsonIndex(const json& j, const char* key) {
@@ -37,6 +42,23 @@ int64_t JsonIndex(const json& j, const char* key) {
   return v < 0 ? -1 : v;
 }
 
+std::string JsonString(const json& j, const char* key) {
+  auto it = j.find(key);
+  return it != j.end() && it->is_string() ? it->get<std::string>() : std::string();
+}
+
+std::vector<SegmentOrigin> UnknownOrigins(const RouteMap& map) {
+  std::vector<SegmentOrigin> out;
+  for (const Segment& seg : map.segments) {
+    SegmentOrigin o;
+    o.source = seg.source;
+    o.name = seg.name;
+    o.frame_count = seg.frame_count;
+    out.push_back(std::move(o));
+  }
+  return out;
+}
+
 // Parses a recorded origins array; empty if it does not describe `map`'s segments.
 std::vector<SegmentOrigin> OriginsFromJson(const json& j, const RouteMap& map) {
   std::vector<SegmentOrigin> out;
@@ -44,18 +66,14 @@ std::vector<SegmentOrigin> OriginsFromJson(const json& j, const RouteMap& map) {
   for (size_t s = 0; s < j.size(); ++s) {
     const json& e = j[s];
     if (!e.is_object()) return {};
+    const Segment& seg = map.segments[s];
     SegmentOrigin o;
-    auto str = [&](const char* key) -> std::string {
-      auto it = e.find(key);
-      return it != e.end() && it->is_string() ? it->get<std::string>() : std::string("\x01");
-    };
-    o.source = str("source");
-    o.name = str("name");
-    auto fc = e.find("frame_count");
-    o.frame_count = fc != e.end() && fc->is_number_integer() ? fc->get<int64_t>() : -1;
+    o.source = JsonString(e, "source");
+    o.name = JsonString(e, "name");
+    o.space = JsonString(e, "space");
+    o.frame_count = JsonIndex(e, "frame_count");
     o.first_frame = JsonIndex(e, "first_frame");
     o.last_frame = JsonIndex(e, "last_frame");
-    const Segment& seg = map.segments[s];
     if (o.source != seg.source || o.name != seg.name || o.frame_count != seg.frame_count) {
       return {};
     }
@@ -69,33 +87,56 @@ std::vector<SegmentOrigin> OriginsFromJson(const json& j, const RouteMap& map) {
   return out;
 }
 
+// Origins of a map made by mapbuild from its provenance.config["shard"] record (map_builder.h:
+// {"index", "count", "first_frame", "end_frame", "total_frames"} over the concatenated frames
+// of config["traversals"]); empty if `entry` is no such record or does not fit the map.
+std::vector<SegmentOrigin> OriginsFromBuild(const Provenance& entry, const RouteMap& map) {
+  if (!entry.config.is_object()) return {};
+  auto shard = entry.config.find("shard");
+  if (shard == entry.config.end() || !shard->is_object()) return {};
+  const int64_t first = JsonIndex(*shard, "first_frame");
+  const int64_t end = JsonIndex(*shard, "end_frame");
+  const int64_t total = JsonIndex(*shard, "total_frames");
+  if (first < 0 || end <= first || total < end) return {};
+  const int64_t skipped = static_cast<int64_t>(entry.skipped_frames.size());
+  if (static_cast<int64_t>(map.frames.size()) + skipped != end - first) return {};
+  auto traversals = entry.config.find("traversals");
+  const std::string listed = traversals == entry.config.end() ? "" : traversals->dump();
+  const std::string space =
+      "mapbuild:" + Sha256Hex(listed.data(), listed.size()) + ":" + std::to_string(total);
+  std::vector<SegmentOrigin> out = UnknownOrigins(map);
+  for (size_t s = 0; s < out.size(); ++s) {
+    SegmentOrigin& o = out[s];
+    o.space = space;
+    if (skipped == 0) {  // map frame i is global frame first + i
+      o.first_frame = first + map.segments[s].first_frame;
+      o.last_frame = o.first_frame + o.frame_count - 1;
+    }
+  }
+  // With skipped frames only the shard's ends are known; a build does not split segments at
+  // skipped frames, so joining shards there matches one build.
+  if (!out.empty()) {
+    out.front().first_frame = first;
+    out.back().last_frame = end - 1;
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<SegmentOrigin> FindSegmentOrigins(const RouteMap& map) {
   for (auto it = map.provenance.rbegin(); it != map.provenance.rend(); ++it) {
-    if (!it->config.is_object()) continue;
-    auto o = it->config.find("segment_origins");
-    if (o == it->config.end()) continue;
-    std::vector<SegmentOrigin> found = OriginsFromJson(*o, map);
-    if (!found.empty() || map.segments.empty()) return found;
-  }
-  bool sharded = false;
-  for (const Provenance& p : map.provenance) {
-    if (p.config.is_object() && p.config.contains("shard")) sharded = true;
-  }
-  std::vector<SegmentOrigin> out;
-  for (const Segment& seg : map.segments) {
-    SegmentOrigin o;
-    o.source = seg.source;
-    o.name = seg.name;
-    o.frame_count = seg.frame_count;
-    if (!sharded && seg.frame_count > 0) {
-      o.first_frame = 0;
-      o.last_frame = seg.frame_count - 1;
+    if (it->config.is_object()) {
+      auto o = it->config.find("segment_origins");
+      if (o != it->config.end()) {
+        std::vector<SegmentOrigin> found = OriginsFromJson(*o, map);
+        if (!found.empty()) return found;
+      }
     }
-    out.push_back(std::move(o));
+    std::vector<SegmentOrigin> built = OriginsFromBuild(*it, map);
+    if (!built.empty()) return built;
   }
-  return out;
+  return UnknownOrigins(map);
 }
 
 json OriginsToJson(const std::vector<SegmentOrigin>& origins) {
@@ -103,6 +144,7 @@ json OriginsToJson(const std::vector<SegmentOrigin>& origins) {
   for (const SegmentOrigin& o : origins) {
     a.push_back({{"source", o.source},
                  {"name", o.name},
+                 {"space", o.space},
                  {"frame_count", o.frame_count},
                  {"first_frame", o.first_frame},
                  {"last_frame", o.last_frame}});

@@ -12,23 +12,29 @@
 
 namespace mpr::map::internal {
 
-/// Where one segment's frames lie in its source traversal (see "Segment origins" in
-/// map_ops.h). first_frame / last_frame are traversal frame indices, -1 = unknown.
+/// Where one segment's frames lie (see "Segment origins" in map_ops.h): positions
+/// first_frame..last_frame (inclusive, -1 = unknown) in the frame numbering `space` (e.g. the
+/// concatenated frames of one mapbuild's traversals); positions in different spaces are not
+/// comparable.
 struct SegmentOrigin {
   std::string source;
   std::string name;
+  std::string space;
   int64_t frame_count = 0;
   int64_t first_frame = -1;
   int64_t last_frame = -1;
 
-  /// The segment holds every traversal frame from first to last (no frame missing).
+  /// The segment holds every position from first to last (no frame missing).
   bool dense() const {
     return first_frame >= 0 && last_frame >= first_frame &&
            last_frame - first_frame + 1 == frame_count;
   }
-  /// Traversal index of the segment's local frame k (0-based), -1 if unknown: known for every
-  /// k of a dense segment, else only for the first and last frame.
+  /// Position of the segment's local frame k (0-based), -1 if unknown: known for every k of a
+  /// dense segment, else only for the first and last frame.
   int64_t SourceIndex(int64_t k) const;
+  /// `next` starts right after this segment ends: same source, name and space, known
+  /// positions, next.first_frame == last_frame + 1.
+  bool ContinuedBy(const SegmentOrigin& next) const;
 };
 
 /// The origins of map.segments (one per segment), found as map_ops.h documents.

@@ -82,7 +82,7 @@ json TrimConfig(const TrimOptions& o) {
   if (o.min_spacing_m > 0) c["min_spacing_m"] = o.min_spacing_m;
   if (!o.keep_channels.empty()) c["keep_channels"] = o.keep_channels;
   if (!o.drop_channels.empty()) c["drop_channels"] = o.drop_channels;
-  c["split_segments"] = o.split_segments;
+  c["split_min_gap_frames"] = o.split_min_gap_frames;
   return c;
 }
 
@@ -143,6 +143,10 @@ Status TrimOptions::Validate() const {
   }
   if (!keep_channels.empty() && !drop_channels.empty()) {
     return Status::InvalidArgument("keep_channels and drop_channels are exclusive");
+  }
+  if (split_min_gap_frames < 0) {
+    return Status::InvalidArgument(
+        "split_min_gap_frames = " + std::to_string(split_min_gap_frames) + " must be >= 0");
   }
   if (tool.empty()) return Status::InvalidArgument("tool must not be empty");
   return Status::Ok();
@@ -271,8 +275,10 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
     for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
       if (!keep[i]) continue;
       bool gap = false;
-      if (prev >= 0 && options.split_segments) {
-        for (int64_t k = prev + 1; k < i && !gap; ++k) gap = !base[k];
+      if (prev >= 0 && options.split_min_gap_frames > 0) {
+        int64_t removed = 0;  // by the non-spacing filters, between the two kept frames
+        for (int64_t k = prev + 1; k < i; ++k) removed += !base[k];
+        gap = removed >= options.split_min_gap_frames;
       }
       if (prev < 0 || gap) {
         Segment ns;
@@ -284,6 +290,7 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
         SegmentOrigin o;
         o.source = seg.source;
         o.name = seg.name;
+        o.space = origin.space;
         o.first_frame = origin.SourceIndex(i - seg.first_frame);
         out_origins.push_back(o);
         ++pieces;

@@ -8,24 +8,27 @@
 // report sizes. Results always pass ValidateRouteMap. Pure functions, no shared state:
 // thread-safe (file I/O serialises on the HDF5 lock of map_io.h).
 //
-// Segment origins (how merge recognises shards of one traversal).
+// Segment origins (how merge recognises shards and trims of one build).
 // Cone votes never cross segments, so a merge may join the last segment of input i and the
-// first segment of input i+1 into one segment only if they are the same piece of the same
-// traversal cut in two: same `source`, same `name`, and the second starts at the traversal
-// frame right after the one the first ends with. Where a segment's frames sit in its source
-// traversal is recorded in the provenance: an entry's `config["segment_origins"]` is an array
-// with one object per segment of the map that step produced,
-//   {"source": str, "name": str, "frame_count": int,
-//    "first_frame": int, "last_frame": int}   (traversal frame indices, 0-based, inclusive;
-//                                               -1 = unknown)
-// MergeMaps and TrimMap write it in their provenance entry; a sharded `mapbuild --shard K/N`
-// should write it too. To find a map's origins, the provenance is searched from the newest
-// entry backwards for a `segment_origins` that matches the map's segments (same count, and per
-// segment the same source, name and frame_count). Without one: if no provenance entry has a
-// `config["shard"]` (a plain build of whole traversals), segment s is assumed to hold frames
-// 0 .. frame_count-1 of its source; otherwise the origins are unknown and nothing is joined.
-// So merging the shards (or consecutive trims) of one traversal gives one segment, exactly as
-// one build (or the untrimmed map) has.
+// first segment of input i+1 into one segment only if they are one piece of a traversal cut in
+// two: same `source`, same `name`, and the second starts at the frame right after the one the
+// first ends with. Positions are counted in a "frame space": for a map made by `mapbuild`, the
+// concatenated frames of its traversals (provenance.config["shard"] = {"first_frame",
+// "end_frame", "total_frames", ...} and config["traversals"], map_builder.h); the space is
+// named after the traversal list and the total, so only shards of the same build
+// configuration are comparable. Without skipped frames map frame i of a build is position
+// first_frame + i; with skipped frames only the shard's two ends are known (a build does not
+// split segments at skipped frames, so joining there still equals one build).
+// MergeMaps and TrimMap record the origins of the map they produce in their provenance entry:
+//   config["segment_origins"] = [{"source": str, "name": str, "space": str,
+//                                 "frame_count": int, "first_frame": int, "last_frame": int},
+//                                ...]   (one per segment; positions inclusive, -1 = unknown)
+// so merge(trim(A, first half), trim(A, second half)) gives A's segments back. A map's origins
+// are found by searching its provenance from the newest entry backwards for a
+// `segment_origins` that matches its segments (count, and per segment source, name and
+// frame_count) or a mapbuild shard record that fits its frame count; without either they are
+// unknown and nothing is joined.
+
 #pragma once
 
 #include <cstdint>
@@ -200,12 +203,15 @@ struct TrimOptions {
   std::vector<std::string> keep_channels;
   /// Channels to remove; same rules. Removing every channel is an error.
   std::vector<std::string> drop_channels;
-  /// Split a segment where the frame/time/segment/geofence filters removed frames from its
-  /// middle, so that cone votes (which assume consecutive frames are route neighbours) never
-  /// cross the gap. Frames removed only by the spacing filter do not split: the kept frames
-  /// stay neighbours along the route, just further apart. The pieces keep the segment's name
-  /// and source; their origins (see above) say where each piece lies.
-  bool split_segments = true;
+  /// Split a segment where the frame/time/segment/geofence filters removed at least this many
+  /// consecutive frames from its middle, so that cone votes (which assume consecutive frames
+  /// are route neighbours) never cross the gap; >= 0, 0 = never split, 1 (default) = split at
+  /// every gap. Frames removed by the spacing filter do not count: the kept frames stay
+  /// neighbours along the route, just further apart. Note that a geofence removes the frames
+  /// without a fix inside it (a GNSS outage, e.g. a tunnel), so the segment splits there too
+  /// unless this is raised above the outage length. The pieces keep the segment's name and
+  /// source; their origins (see above) say where each piece lies.
+  int64_t split_min_gap_frames = 1;
   /// Display name of the input (its path), for provenance; may be empty.
   std::string input_name;
   /// Hex SHA-256 of the input file, for provenance; may be empty.
@@ -233,9 +239,9 @@ struct TrimSummary {
 
 /// Returns a new map holding the frames `options` keeps (in order, re-indexed) with their rows
 /// in every kept channel (BoW rows follow their frames), segments recomputed (split at gaps,
-/// see split_segments; segments left empty disappear), the grid index rebuilt with the input's
-/// cell size, the UTM zone kept (0 if no kept frame has a fix), the vocabulary kept while a BoW
-/// channel remains, matcher weights of dropped channels removed, and the input's provenance
+/// see split_min_gap_frames; segments left empty disappear), the grid index rebuilt with the
+/// input's cell size, the UTM zone kept (0 if no kept frame has a fix), the vocabulary kept while a
+/// BoW channel remains, matcher weights of dropped channels removed, and the input's provenance
 /// plus a trim entry (config: the filters and segment_origins; inputs: the map). Errors:
 /// invalid options (kInvalidArgument), a segment/frame bound outside the map
 /// (kInvalidArgument), unknown channel (kNotFound), nothing left (kInvalidArgument "no frame
