@@ -91,9 +91,9 @@ expect_fail 1 "longer than track" "$MAPIMPORT" --images "$DATA/gardens_point/day
 expect_fail 1 "no GNSS fix" "$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" \
   --gnss-noise-m 3 -o "$TMP/x.csv"
 
-# OpenMPR layout built from the real 7-Scenes RGB-D files (PNG-renamed JPEG color is fine for
-# OpenCV, which detects the format by content; infrared is a copy of the depth file's folder
-# layout only: this checks the layout, not the modality).
+# OpenMPR layout built from the real 7-Scenes RGB-D files (the JPEG color is copied under a .png
+# name, which OpenCV reads by content; infrared is a copy of the color image, since the fixture
+# has none: this checks the layout, not the modality).
 S="$DATA/sevenscenes_stairs_mini/seq-01"
 mkdir -p "$TMP/omp"
 for k in 0 1 2; do
