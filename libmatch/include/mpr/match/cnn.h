@@ -27,8 +27,10 @@ namespace mpr::match {
 struct CnnOptions {
   std::string model_path;   ///< Weights: .onnx, or Caffe .caffemodel (then config_path is set).
   std::string config_path;  ///< Caffe .prototxt; empty for ONNX.
-  std::vector<std::string> layers;  ///< Layer names whose outputs are used, in order; >= 1.
-                                    ///< Empty at creation = the network's final output only.
+  std::vector<std::string> layers;  ///< Layer names whose outputs are used, in order. A name
+                                    ///< is looked up as given, then (ONNX) as "onnx_node!<name>"
+                                    ///< (OpenCV 4.6 names ONNX layers so). Empty at creation =
+                                    ///< the network's unconnected outputs, recorded in params().
   int input_width = 224;  ///< Network input size, px, in [1, 4096]; the image is resized to it.
   int input_height = 224;
   double scale = 1.0;  ///< Multiplier applied after mean subtraction (blobFromImage), > 0.
@@ -63,6 +65,11 @@ Result<std::unique_ptr<Extractor>> CreateCnnExtractor(const ChannelName& channel
 /// Registers CreateCnnExtractor as kind "cnn" with RegisterExtractorKind (descriptor.h).
 /// Idempotent and thread-safe. Call it before CreateExtractor("cnn/color", ...).
 void RegisterCnnExtractor();
+
+/// `count` distinct indices drawn uniformly from [0, full_size) with a seeded splitmix64 stream
+/// (the same list on every platform), sorted increasingly: a stored subsample for CnnOptions
+/// (the paper keeps 8192). Error if count < 1 or count > full_size.
+Result<std::vector<int64_t>> RandomSubsample(int64_t full_size, int64_t count, uint64_t seed);
 
 /// The flattened output size of each of options.layers (or of the final output if empty), found
 /// by one forward pass on a black input; for choosing a subsample. Fails like
