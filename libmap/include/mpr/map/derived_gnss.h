@@ -3,9 +3,10 @@
 // labelled as derived: a "; derived: ..." note is appended to Traversal::source, which
 // WriteManifest turns into a `# derived: ...` line (schemas/traversal_manifest.md).
 //
-// Deterministic: the same inputs and seed give bit-identical output on every platform (the
-// random numbers come from std::mt19937_64, whose sequence the C++ standard fixes, converted to
-// uniforms/normals by code in this library, not by std:: distributions). Thread-safe.
+// Deterministic: the same inputs and seed give the same output (the random numbers come from
+// std::mt19937_64, whose sequence the C++ standard fixes, converted to uniforms/normals by code
+// in this library, not by implementation-defined std:: distributions; only libm's rounding of
+// log/cos/exp could differ across platforms). Thread-safe (no shared state).
 #pragma once
 
 #include <cstdint>

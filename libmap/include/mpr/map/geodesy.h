@@ -46,10 +46,11 @@ struct UtmPoint {
 };
 
 /// Projects (lat, lon) onto UTM zone `zone` (1..60) of hemisphere `north`, even when the point
-/// lies outside that zone (a forced zone, so a route crossing a zone or the equator stays one
-/// continuous plane). Errors: non-finite or out-of-range lat/lon, zone outside 1..60, or a
-/// point too far from the zone's central meridian for UTM (GeographicLib's limit: easting
-/// outside [0, 1000] km or northing outside [-100, 10100] km in the chosen hemisphere).
+/// lies outside that zone (a forced zone, so a route crossing a zone boundary or the equator
+/// stays one continuous plane; a southern point in a northern projection gets a negative
+/// northing). Errors: non-finite or out-of-range lat/lon, zone outside 1..60, or a point too far
+/// from the zone's central meridian (GeographicLib refuses eastings outside [0, 1000] km, about
+/// +-4.5 degrees of longitude at the equator, more at high latitudes).
 Result<UtmPoint> ToUtm(double lat_deg, double lon_deg, int zone, bool north);
 
 /// Projects onto the position's own standard zone and hemisphere.
@@ -60,11 +61,12 @@ Result<UtmPoint> ToUtm(double lat_deg, double lon_deg);
 /// input, bad zone, coordinates outside GeographicLib's UTM limits (see ToUtm).
 Result<GnssFix> FromUtm(double easting_m, double northing_m, int zone, bool north);
 
-/// One UTM zone for a whole map: the standard zone (UtmZoneFor) of the point (median latitude,
-/// median longitude) of the valid fixes, and the hemisphere of that median latitude (north if
-/// >= 0). Medians are robust to a few outlying fixes; for a route crossing a zone boundary it
-/// picks the zone holding most of the route's longitude span's middle, so every fix projects
-/// continuously with a forced zone (ToUtm). Longitudes are unwrapped around the first fix
+/// One UTM zone for a whole map: the standard zone (UtmZoneFor, with the Norway/Svalbard
+/// exceptions) of the point (median latitude, median longitude) of the valid fixes, and the
+/// hemisphere of that median latitude (north if >= 0). Medians are robust to a few outlying
+/// fixes. For a route crossing a zone boundary this is the zone of the route's middle; every fix
+/// then projects continuously with the forced zone (ToUtm) as long as the route stays within
+/// GeographicLib's range of it (see ToUtm). Longitudes are unwrapped around the first fix
 /// before taking the median, so a route crossing the antimeridian works. Invalid fixes
 /// (valid() false) are ignored. Error (kNotFound) when no fix is valid.
 Result<std::pair<int, bool>> ChooseMapZone(const std::vector<GnssFix>& fixes);
