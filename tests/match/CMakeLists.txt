@@ -4,7 +4,7 @@
 mpr_test(mpr_match_matcher_tests SOURCES cone_test.cc matcher_test.cc
          DEPS mpr_match_matcher mpr_map_writer opencv_imgcodecs)
 mpr_test(mpr_match_eval_tests SOURCES evaluation_test.cc
-         DEPS mpr_match_eval)
+         DEPS mpr_match_eval opencv_imgcodecs)
 
 # Descriptors (helpers "gistldb" and "bow").
 mpr_test(mpr_match_descriptors_tests
