@@ -1,6 +1,7 @@
 #include "mpr/map/import.h"
 
 #include <algorithm>
+#include <cctype>
 #include <filesystem>
 #include <map>
 #include <regex>
@@ -154,6 +155,26 @@ Result<std::vector<OfTxtRow>> ReadOfTxt(const std::string& path) {
 
 }  // namespace internal
 
+namespace {
+// A prefix with leading zeros of its digit runs removed: "01" and "1" get the same key.
+std::string NumericKey(const std::string& s) {
+  std::string out;
+  for (size_t i = 0; i < s.size();) {
+    if (std::isdigit(static_cast<unsigned char>(s[i]))) {
+      size_t e = i;
+      while (e < s.size() && std::isdigit(static_cast<unsigned char>(s[e]))) ++e;
+      size_t b = i;
+      while (b + 1 < e && s[b] == '0') ++b;
+      out.append(s, b, e - b);
+      i = e;
+    } else {
+      out += s[i++];
+    }
+  }
+  return out;
+}
+}  // namespace
+
 Result<Traversal> ImportOpenMpr(const std::string& dir_in, const LoadOptions& options) {
   std::error_code ec;
   if (!fs::is_directory(dir_in, ec)) {
@@ -219,9 +240,9 @@ Result<Traversal> ImportOpenMpr(const std::string& dir_in, const LoadOptions& op
       return Status::InvalidArgument(dir + ": " + files.color + " has no matching " + p +
                                      "rightIR.png (other frames have infrared)");
     }
-    if (k > 0 && !internal::NaturalLess(prefixes[k - 1], p)) {
+    if (k > 0 && NumericKey(prefixes[k - 1]) == NumericKey(p)) {
       return Status::InvalidArgument(dir + ": prefixes '" + prefixes[k - 1] + "' and '" + p +
-                                     "' have the same numeric order");
+                                     "' have the same numeric order (ambiguous frame order)");
     }
     TraversalFrame f;
     f.id = files.color;

@@ -589,6 +589,15 @@ TEST_CASE("ImportOpenMpr: header layout and strict errors", "[openmpr][real]") {
     REQUIRE_FALSE(t.ok());
     CHECK_THAT(t.status().message(), Catch::Contains("no 12color.png"));
   }
+  SECTION("prefixes with the same numeric order") {
+    run("1\t3016.1\t12009.8\n2\t3016.1\t12009.8\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n");
+    for (const char* kind : {"color", "depth", "rightIR"}) {
+      fs::copy_file(dir + "/2" + kind + ".png", dir + "/02" + kind + ".png");
+    }
+    Result<Traversal> t = ImportOpenMpr(dir);
+    REQUIRE_FALSE(t.ok());
+    CHECK_THAT(t.status().message(), Catch::Contains("same numeric order"));
+  }
   SECTION("no of.txt") {
     fs::remove(dir + "/of.txt");
     Result<Traversal> t = ImportOpenMpr(dir);
