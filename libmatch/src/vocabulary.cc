@@ -43,6 +43,14 @@ uint64_t StreamSeed(uint64_t seed, uint64_t stream) {
   return rng.Next();
 }
 
+// The hot loops are built twice, with and without the popcnt instruction; the loader picks
+// (GCC function multi-versioning), so no global -mpopcnt flag is needed.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define MPR_POPCNT_CLONES __attribute__((target_clones("popcnt", "default")))
+#else
+#define MPR_POPCNT_CLONES
+#endif
+
 inline int Hamming(const uint8_t* a, const uint8_t* b, int bytes) {
   int d = 0;
   int i = 0;
@@ -55,6 +63,76 @@ inline int Hamming(const uint8_t* a, const uint8_t* b, int bytes) {
   for (; i < bytes; ++i) d += __builtin_popcount(static_cast<unsigned>(a[i] ^ b[i]));
   return d;
 }
+
+// Nearest of `count` consecutive centres (ties to the lowest); its distance in *dist.
+MPR_POPCNT_CLONES
+int NearestCenter(const uint8_t* x, const uint8_t* centers, int count, int bytes, int* dist) {
+  int best = 0;
+  int best_d = std::numeric_limits<int>::max();
+  if (bytes == 32) {  // ORB: four 64-bit words, unrolled.
+    uint64_t q[4];
+    std::memcpy(q, x, 32);
+    for (int c = 0; c < count; ++c) {
+      uint64_t w[4];
+      std::memcpy(w, centers + static_cast<size_t>(c) * 32, 32);
+      const int d = __builtin_popcountll(q[0] ^ w[0]) + __builtin_popcountll(q[1] ^ w[1]) +
+                    __builtin_popcountll(q[2] ^ w[2]) + __builtin_popcountll(q[3] ^ w[3]);
+      if (d < best_d) {
+        best_d = d;
+        best = c;
+      }
+    }
+  } else {
+    for (int c = 0; c < count; ++c) {
+      const int d = Hamming(x, centers + static_cast<size_t>(c) * bytes, bytes);
+      if (d < best_d) {
+        best_d = d;
+        best = c;
+      }
+    }
+  }
+  *dist = best_d;
+  return best;
+}
+
+// out[i] = squared distance of descriptor members[i] to `center`, for i in [begin, end); with
+// `keep_min`, out[i] = min(out[i], that). Returns the sum of the resulting out[i].
+MPR_POPCNT_CLONES
+uint64_t SquaredDistances(const uint8_t* data, const uint32_t* members, size_t begin, size_t end,
+                          const uint8_t* center, int bytes, bool keep_min, uint64_t* out) {
+  uint64_t sum = 0;
+  for (size_t i = begin; i < end; ++i) {
+    const uint64_t d = Hamming(data + static_cast<size_t>(members[i]) * bytes, center, bytes);
+    const uint64_t d2 = d * d;
+    out[i] = keep_min ? std::min(out[i], d2) : d2;
+    sum += out[i];
+  }
+  return sum;
+}
+
+// Sum over i of min(current[i], squared distance to `center`): the k-means++ potential.
+MPR_POPCNT_CLONES
+uint64_t Potential(const uint8_t* data, const uint32_t* members, size_t begin, size_t end,
+                   const uint8_t* center, int bytes, const uint64_t* current) {
+  uint64_t sum = 0;
+  for (size_t i = begin; i < end; ++i) {
+    const uint64_t d = Hamming(data + static_cast<size_t>(members[i]) * bytes, center, bytes);
+    sum += std::min(current[i], d * d);
+  }
+  return sum;
+}
+
+// kSpread[b] has byte i = bit i of b: adding it to a 64-bit word counts 8 bits in 8 byte lanes.
+struct SpreadTable {
+  uint64_t v[256];
+  SpreadTable() {
+    for (int b = 0; b < 256; ++b) {
+      v[b] = 0;
+      for (int i = 0; i < 8; ++i) v[b] |= static_cast<uint64_t>((b >> i) & 1) << (8 * i);
+    }
+  }
+};
+const SpreadTable kSpread;
 
 // Runs fn(begin, end) over [0, n) split into at most `threads` contiguous ranges. Only used for
 // loops whose results do not depend on the split (per-element outputs, integer sums).
@@ -136,10 +214,8 @@ class Trainer {
     std::vector<uint64_t> d2(n);
     std::memcpy(centers.data(), Desc(members[rng.Below(n)]), bytes_);
     ParallelRanges(threads, n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) {
-        const uint64_t d = Hamming(Desc(members[i]), centers.data(), bytes_);
-        d2[i] = d * d;
-      }
+      SquaredDistances(data_.data(), members.data(), b, e, centers.data(), bytes_, false,
+                       d2.data());
     });
     // Greedy k-means++ (Arthur & Vassilvitskii 2007, section 6): of `trials` D^2-sampled
     // candidates take the one that lowers the potential most (first drawn on ties). Plain
@@ -161,12 +237,8 @@ class Trainer {
         const uint8_t* cand = Desc(members[pick]);
         std::atomic<uint64_t> potential{0};
         ParallelRanges(threads, n, [&](size_t b, size_t e) {
-          uint64_t local = 0;
-          for (size_t i = b; i < e; ++i) {
-            const uint64_t d = Hamming(Desc(members[i]), cand, bytes_);
-            local += std::min(d2[i], d * d);
-          }
-          potential += local;  // Integer sums: the same for any split.
+          // Integer sums: the same for any split.
+          potential += Potential(data_.data(), members.data(), b, e, cand, bytes_, d2.data());
         });
         if (potential < best_potential) {
           best_potential = potential;
@@ -176,10 +248,7 @@ class Trainer {
       uint8_t* center = centers.data() + c * bytes_;
       std::memcpy(center, Desc(members[best_pick]), bytes_);
       ParallelRanges(threads, n, [&](size_t b, size_t e) {
-        for (size_t i = b; i < e; ++i) {
-          const uint64_t d = Hamming(Desc(members[i]), center, bytes_);
-          d2[i] = std::min(d2[i], d * d);
-        }
+        SquaredDistances(data_.data(), members.data(), b, e, center, bytes_, true, d2.data());
       });
     }
 
@@ -192,16 +261,9 @@ class Trainer {
       ParallelRanges(threads, n, [&](size_t b, size_t e) {
         bool local_changed = false;
         for (size_t i = b; i < e; ++i) {
-          const uint8_t* x = Desc(members[i]);
-          uint32_t best = 0;
-          int best_d = std::numeric_limits<int>::max();
-          for (size_t c = 0; c < k; ++c) {
-            const int d = Hamming(x, centers.data() + c * bytes_, bytes_);
-            if (d < best_d) {
-              best_d = d;
-              best = static_cast<uint32_t>(c);
-            }
-          }
+          int best_d = 0;
+          const uint32_t best = static_cast<uint32_t>(NearestCenter(
+              Desc(members[i]), centers.data(), static_cast<int>(k), bytes_, &best_d));
           dist[i] = best_d;
           if (assign[i] != best) {
             assign[i] = best;
@@ -225,15 +287,29 @@ class Trainer {
         auto& ps = part_sizes[p];
         po.assign(k * bits, 0);
         ps.assign(k, 0);
+        // Byte-lane counters (at most 255 adds before a flush into the 32-bit counts).
+        std::vector<uint64_t> lanes(k * bytes_, 0);
+        std::vector<uint32_t> pending(k, 0);
+        auto flush = [&](size_t c) {
+          uint32_t* row = po.data() + c * bits;
+          uint64_t* lane = lanes.data() + c * bytes_;
+          for (int byte = 0; byte < bytes_; ++byte) {
+            for (int bit = 0; bit < 8; ++bit)
+              row[byte * 8 + bit] += (lane[byte] >> (8 * bit)) & 0xff;
+            lane[byte] = 0;
+          }
+          pending[c] = 0;
+        };
         for (size_t i = b; i < e; ++i) {
           const uint8_t* x = Desc(members[i]);
           const uint32_t c = assign[i];
           ++ps[c];
-          uint32_t* row = po.data() + c * bits;
-          for (int byte = 0; byte < bytes_; ++byte) {
-            const uint8_t v = x[byte];
-            for (int bit = 0; bit < 8; ++bit) row[byte * 8 + bit] += (v >> bit) & 1u;
-          }
+          uint64_t* lane = lanes.data() + static_cast<size_t>(c) * bytes_;
+          for (int byte = 0; byte < bytes_; ++byte) lane[byte] += kSpread.v[x[byte]];
+          if (++pending[c] == 255) flush(c);
+        }
+        for (size_t c = 0; c < k; ++c) {
+          if (pending[c] > 0) flush(c);
         }
       });
       for (size_t p = 0; p < parts; ++p) {
@@ -595,16 +671,9 @@ uint32_t Vocabulary::Quantize(const uint8_t* descriptor) const {
   while (child_count_[node] > 0) {
     const int32_t begin = child_begin_[node];
     const int32_t end = begin + child_count_[node];
-    int32_t best = begin;
-    int best_d = std::numeric_limits<int>::max();
-    for (int32_t c = begin; c < end; ++c) {
-      const int d = Hamming(descriptor, centers + static_cast<size_t>(c) * bytes, bytes);
-      if (d < best_d) {
-        best_d = d;
-        best = c;
-      }
-    }
-    node = best;
+    int dist = 0;
+    node = begin + NearestCenter(descriptor, centers + static_cast<size_t>(begin) * bytes,
+                                 end - begin, bytes, &dist);
   }
   return static_cast<uint32_t>(data_->node_word[node]);
 }

@@ -41,13 +41,15 @@ struct VocabularyOptions {
 /// Clustering: starting at the root with all (or the subsampled) descriptors, each node's
 /// descriptors are split by k-majority clustering (k-medians in Hamming space: assign to the
 /// nearest centre, ties to the lowest index; a centre is the bitwise majority of its members,
-/// a tie giving 0), initialised k-means++-style (first centre uniform, then each with
-/// probability proportional to the squared Hamming distance to the nearest chosen centre) from
-/// a random stream seeded by (seed, node index), for at most max_iterations or until the
-/// assignment is stable; clusters left empty are dropped. A node with at most k distinct
-/// descriptors gets one leaf child per distinct descriptor; a node at `depth`, or holding a
-/// single distinct descriptor, is a leaf. Nodes are numbered breadth-first (children of a node
-/// are consecutive, in cluster order); words are the leaves in node order.
+/// a tie giving 0), for at most max_iterations or until the assignment is stable. Seeding is
+/// greedy k-means++ (Arthur & Vassilvitskii 2007): first centre uniform, then of 2 + floor(ln k)
+/// candidates drawn with probability proportional to the squared Hamming distance to the nearest
+/// chosen centre, the one lowering the potential most; the random stream is seeded by (seed,
+/// node index). A cluster left empty restarts at the member farthest from its centre; one still
+/// empty at the end is dropped. A node with at most k distinct descriptors gets one leaf child
+/// per distinct descriptor; a node at `depth`, or holding a single distinct descriptor, is a
+/// leaf. Nodes are numbered breadth-first (children of a node are consecutive, in cluster
+/// order); words are the leaves in node order.
 ///
 /// Weights: idf(w) = log(N / n_w), N = number of images given (including ones with no
 /// descriptors), n_w = images with at least one descriptor quantised (Vocabulary::Quantize) to
