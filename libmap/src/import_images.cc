@@ -181,7 +181,6 @@ Result<Traversal> ImportImages(const ImageImportOptions& options) {
   }
   if (!options.gnss_csv.empty()) {
     MPR_RETURN_IF_ERROR(ApplyGnssCsv(options.gnss_csv, color, &t));
-    t.source += " + gnss " + internal::AbsolutePath(options.gnss_csv, ".");
   }
   MPR_RETURN_IF_ERROR(internal::CheckFramesAndWarn(options.images, where, &t));
   // Depth/infrared images are named by their own lists in errors.

@@ -308,7 +308,7 @@ TEST_CASE("ImportImages: Nordland summer with its real GPS", "[images][real]") {
     }
   }
   CHECK(found);
-  CHECK_THAT(t->source, Catch::Contains("gps_summer.csv"));
+  CHECK(t->source == DatasetPath("nordland_64x32/summer.txt"));  // a path, nothing appended
   // The whole route projects into one zone continuously.
   std::vector<GnssFix> fixes;
   for (const TraversalFrame& f : t->frames) fixes.push_back(f.fix);
