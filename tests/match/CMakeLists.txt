@@ -20,3 +20,7 @@ mpr_test(mpr_match_build_tests SOURCES map_builder_test.cc
 if(MPR_WITH_CNN)
   mpr_test(mpr_match_cnn_tests SOURCES cnn_test.cc DEPS mpr_match_cnn)
 endif()
+
+# Tuning (helper "tune").
+mpr_test(mpr_match_tune_tests SOURCES genetic_test.cc tuning_test.cc
+         DEPS mpr_match_tune mpr_map_writer)

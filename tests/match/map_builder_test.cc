@@ -232,8 +232,8 @@ TEST_CASE("depth and infrared channels from an RGB-D traversal", "[build]") {
   REQUIRE(m.ok());
   CHECK(m->frames.size() == 12);
   CHECK(m->FindChannel("gist/depth")->dimension == 384);
-  CHECK(m->FindChannel("ldb/ir") != nullptr);
-  CHECK(m->FindChannel("bow/ir") != nullptr);
+  CHECK(m->FindChannel("ldb/infrared") != nullptr);
+  CHECK(m->FindChannel("bow/infrared") != nullptr);
 }
 
 TEST_CASE("BuildOptions::Validate names the bad field", "[build]") {
