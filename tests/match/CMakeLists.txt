@@ -17,9 +17,7 @@ mpr_test(mpr_match_build_tests SOURCES map_builder_test.cc
          DEPS mpr_match_build mpr_map_reader opencv_imgcodecs opencv_imgproc)
 
 # CNN descriptor (helper "bow"); the test generates its model with /usr/bin/python3 + onnx.
-if(MPR_WITH_CNN)
-  mpr_test(mpr_match_cnn_tests SOURCES cnn_test.cc DEPS mpr_match_cnn)
-endif()
+mpr_test(mpr_match_cnn_tests SOURCES cnn_test.cc DEPS mpr_match_cnn)
 
 # Tuning (helper "tune").
 mpr_test(mpr_match_tune_tests SOURCES genetic_test.cc tuning_test.cc
