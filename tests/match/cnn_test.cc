@@ -246,6 +246,47 @@ TEST_CASE("CNN refuses a model whose hash differs and reports load errors as val
   }
 }
 
+TEST_CASE("CNN loads a Caffe prototxt + caffemodel pair and checks both hashes", "[cnn]") {
+  RegisterCnnExtractor();
+  mpr::test::TempDir dir;
+  // A weight-free Caffe network (an empty .caffemodel is a valid, empty NetParameter).
+  const std::string proto = dir.File("deploy.prototxt");
+  const std::string weights = dir.File("tiny.caffemodel");
+  {
+    std::ofstream(proto)
+        << "name: \"tiny\"\n"
+           "input: \"data\"\n"
+           "input_dim: 1 input_dim: 3 input_dim: 48 input_dim: 64\n"
+           "layer { name: \"pool1\" type: \"Pooling\" bottom: \"data\" "
+           "top: \"pool1\" pooling_param { pool: MAX kernel_size: 4 stride: 4 } }\n"
+           "layer { name: \"neg\" type: \"Power\" bottom: \"pool1\" "
+           "top: \"neg\" power_param { scale: -1 } }\n";
+    std::ofstream(weights).flush();
+  }
+  nlohmann::json p = {{"model_path", weights}, {"config_path", proto}, {"layers", {"pool1", "neg"}},
+                      {"input_width", 64},     {"input_height", 48},   {"mean", {0.0, 0.0, 0.0}}};
+  auto ex = CreateExtractor("cnn/color", p, ExtractorContext());
+  INFO(ex.status().ToString());
+  REQUIRE(ex.ok());
+  CHECK((*ex)->dimension() == 2 * 3 * 12 * 16);
+  const nlohmann::json params = (*ex)->params();
+  CHECK(params["config_sha256"] == *map::Sha256File(proto));
+  CHECK(params["model_sha256"] == *map::Sha256File(weights));
+  Descriptor d;
+  REQUIRE((*ex)->Extract(RandomImage(2), &d).ok());
+  const size_t half = 3 * 12 * 16;
+  for (size_t i = 0; i < half; ++i) {
+    CHECK(d.f32[i] >= 0.0f);
+    CHECK(d.f32[half + i] == -d.f32[i]);  // "neg" = -pool1, in the requested order.
+  }
+  // Editing the prototxt is caught by its hash.
+  { std::ofstream(proto, std::ios::app) << "# edited\n"; }
+  auto refused = CreateExtractor("cnn/color", params, ExtractorContext());
+  REQUIRE(!refused.ok());
+  CHECK(refused.status().code() == map::StatusCode::kMismatch);
+  CHECK_THAT(refused.status().message(), Catch::Contains(proto));
+}
+
 TEST_CASE("CnnOptions JSON round trip", "[cnn]") {
   CnnOptions o;
   o.model_path = "/models/googlenet_places365.caffemodel";
