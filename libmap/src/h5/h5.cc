@@ -2,6 +2,7 @@
 
 #include <hdf5.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstring>
@@ -858,7 +859,10 @@ Result<File> File::OpenInMemoryCopy(const std::string& path, bool verify_checksu
       H5Pset_file_image(fapl.id(), bytes.data(), bytes.size()) < 0) {
     return H5Failure(StatusCode::kInternal, path, "setting up an in-memory file image");
   }
-  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, fapl.id());
+  // The core driver refuses to open an image under the name of an existing file, so the image
+  // gets a name that does not exist; messages keep using `path`.
+  const std::string image_name = path + ".in-memory-image-" + std::to_string(getpid());
+  const hid_t id = H5Fopen(image_name.c_str(), H5F_ACC_RDWR, fapl.id());
   if (id < 0) {
     return H5Failure(StatusCode::kCorrupt, path, "opening HDF5 file image (truncated or damaged?)");
   }
