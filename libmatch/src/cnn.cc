@@ -357,6 +357,14 @@ Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
     o.mean = cv::Scalar(0, 0, 0, 0);
     for (size_t c = 0; c < m.size(); ++c) o.mean[static_cast<int>(c)] = m[c];
   }
+  if (const auto it = json.find("subsample"); it != json.end()) {
+    for (size_t i = 0; i < it->size(); ++i) {
+      if (!(*it)[i].is_number_integer()) {
+        return Status::InvalidArgument("CNN option 'subsample' element " + std::to_string(i) +
+                                       " is not an integer: " + (*it)[i].dump());
+      }
+    }
+  }
   for (const char* key : {"input_width", "input_height"}) {
     if (json.contains(key) && !json[key].is_number_integer()) {
       return Status::InvalidArgument(std::string("CNN option '") + key + "' must be an integer");

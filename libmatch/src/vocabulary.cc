@@ -394,8 +394,10 @@ nlohmann::json VocabularyOptions::ToJson() const {
           {"threads", threads}};
 }
 
-Result<map::VocabularyData> TrainVocabulary(const std::vector<cv::Mat>& per_image_descriptors,
-                                            const VocabularyOptions& options) {
+Result<map::VocabularyData> TrainVocabulary(
+    const std::vector<cv::Mat>& per_image_descriptors, const VocabularyOptions& options,
+    const std::function<void(size_t done, size_t total)>& progress) {
+  const size_t progress_total = static_cast<size_t>(options.depth) + 1;
   MPR_RETURN_IF_ERROR(options.Validate());
   if (per_image_descriptors.empty()) {
     return Status::InvalidArgument("vocabulary training: no images given");
@@ -520,6 +522,7 @@ Result<map::VocabularyData> TrainVocabulary(const std::vector<cv::Mat>& per_imag
     // makes them leaves.
     level_nodes = std::move(next_nodes);
     level_members = std::move(next_members);
+    if (progress) progress(static_cast<size_t>(level) + 1, progress_total);
   }
 
   // Words: leaves in node order.
@@ -563,6 +566,7 @@ Result<map::VocabularyData> TrainVocabulary(const std::vector<cv::Mat>& per_imag
     }
   }
 
+  if (progress) progress(progress_total, progress_total);
   v.params = {{"training", options.ToJson()},
               {"num_images", per_image_descriptors.size()},
               {"num_descriptors", total},

@@ -174,6 +174,10 @@ TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
   CHECK(!CreateExtractor("cnn/color", p, ExtractorContext()).ok());
   p["subsample"] = {-1};
   CHECK(!CreateExtractor("cnn/color", p, ExtractorContext()).ok());
+  p["subsample"] = {1, 2.5};
+  auto fractional = CreateExtractor("cnn/color", p, ExtractorContext());
+  REQUIRE(!fractional.ok());
+  CHECK_THAT(fractional.status().message(), Catch::Contains("element 1"));
 }
 
 TEST_CASE("CNN refuses a model whose hash differs and reports load errors as values", "[cnn]") {

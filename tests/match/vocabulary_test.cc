@@ -153,8 +153,13 @@ TEST_CASE("vocabulary training is deterministic for a seed, whatever the thread 
   o.seed = 42;
   auto a = TrainVocabulary(images, o);
   REQUIRE(a.ok());
-  auto b = TrainVocabulary(images, o);
+  std::vector<std::pair<size_t, size_t>> calls;
+  auto b = TrainVocabulary(images, o,
+                           [&](size_t done, size_t total) { calls.emplace_back(done, total); });
   REQUIRE(b.ok());
+  REQUIRE(!calls.empty());
+  CHECK(calls.back() == std::make_pair(size_t{4}, size_t{4}));  // depth 3 + IDF.
+  for (size_t i = 1; i < calls.size(); ++i) CHECK(calls[i].first > calls[i - 1].first);
   o.threads = 2;
   auto c = TrainVocabulary(images, o);
   REQUIRE(c.ok());

@@ -60,8 +60,11 @@ struct VocabularyOptions {
 /// "num_clustered"}; the caller may add more (ORB parameters, sources). fingerprint is set.
 /// Errors: no images, fewer than 2 images, no descriptors at all, mismatched column counts or
 /// type (naming the image index), invalid options.
-Result<map::VocabularyData> TrainVocabulary(const std::vector<cv::Mat>& per_image_descriptors,
-                                            const VocabularyOptions& options);
+/// `progress` (optional) is called from the calling thread after each tree level and after the
+/// IDF pass, with done in [1, total], total = depth + 1.
+Result<map::VocabularyData> TrainVocabulary(
+    const std::vector<cv::Mat>& per_image_descriptors, const VocabularyOptions& options,
+    const std::function<void(size_t done, size_t total)>& progress = {});
 
 /// Lowercase hex SHA-256 of the canonical serialisation of a vocabulary's content (not params,
 /// not the stored fingerprint). Serialisation, all integers little-endian:
