@@ -16,8 +16,9 @@ namespace mpr::map {
 
 /// Options shared by every importer.
 struct LoadOptions {
-  /// Open every image's header (color, depth, infrared) to check that it exists, has a known
-  /// format and decodes; off = only check that the files exist (faster on huge traversals).
+  /// Check that every image (color, depth, infrared) exists and that OpenCV has a decoder for
+  /// its content (cv::haveImageReader reads the file's signature); off = only check that the
+  /// files exist (faster on huge traversals).
   bool check_images = true;
   /// Also decode every image fully (slow; catches truncated files and, for depth, checks that
   /// it is one channel of 8 or 16 bits). Implies check_images.
@@ -53,14 +54,15 @@ Result<Traversal> ImportOpenMpr(const std::string& dir, const LoadOptions& optio
 /// Where an image traversal comes from.
 struct ImageImportOptions {
   /// Color images: a list file (one path per line, relative to the list's folder, `#`
-  /// comments and blank lines skipped) or a folder (every .png/.jpg/.jpeg/.bmp/.tif/.tiff/.ppm/
-  /// .pgm file, sorted by natural order: digit runs compare numerically). Required.
+  /// comments and blank lines skipped) or a folder (every file with an image extension,
+  /// .png/.jpg/.jpeg/.bmp/.tif/.tiff/.ppm/.pgm/.pnm/.webp/.jp2/.exr/.hdr, sorted by natural
+  /// order: digit runs compare numerically). Required.
   std::string images;
   /// Optional GNSS CSV with a header naming frame_file, lat_deg, lon_deg and optionally alt_m,
   /// accuracy_m, timestamp_s. frame_file is matched against the image path as listed, then
   /// relative to the CSV's folder, then, if it is a bare file name without a folder, by file
-  /// name (must then be unique). Frames without a
-  /// row have no fix. Empty = no GNSS.
+  /// name (must then be unique). Frames without a row have no fix (and, when the CSV has a
+  /// timestamp column, no timestamp). Empty = no GNSS.
   std::string gnss_csv;
   /// Optional depth images, list file or folder; paired with color by order, equal count.
   std::string depth;
@@ -79,17 +81,20 @@ struct ImageImportOptions {
 };
 
 /// Imports an image list/folder with optional GNSS, depth and infrared (see the options).
-/// Frame ids are the color image paths relative to the list's (or folder's) directory.
+/// Frame ids are the color image paths as listed (lexically normalised) for a list, the file
+/// names for a folder. Traversal::source is the absolute list/folder path.
 /// Errors name the file and line: missing/unreadable image, duplicate frame, depth/infrared
 /// count mismatch, GNSS row naming an unknown image or repeating one, missing GNSS columns,
 /// lat/lon out of range or NaN, empty traversal. Non-monotonic GNSS timestamps are a warning.
 Result<Traversal> ImportImages(const ImageImportOptions& options);
 
 /// Loads a traversal from any supported layout, autodetected:
-///  - a file ending in .csv whose first non-comment line is a manifest header -> ReadManifest;
-///  - a folder containing of.txt -> ImportOpenMpr;
-///  - a folder of images -> ImportImages (no GNSS);
-///  - any other text file -> an image list -> ImportImages (no GNSS).
+///  - a folder containing of.txt (or the of.txt file itself) -> ImportOpenMpr;
+///  - another folder -> ImportImages on the folder (no GNSS);
+///  - a file whose first non-comment line is a CSV header with frame_id and color ->
+///    ReadManifest;
+///  - another .csv file -> error (e.g. a GNSS CSV, which goes with an image list);
+///  - any other file -> an image list -> ImportImages (no GNSS).
 /// When nothing fits, the error lists the layouts tried and why each was rejected.
 Result<Traversal> LoadTraversal(const std::string& path, const LoadOptions& options = {});
 
