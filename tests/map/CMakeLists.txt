@@ -15,3 +15,8 @@ if(MPR_BUILD_TOOLS)
                      DEPS mpr_map_ops CLI11::CLI11)
   target_include_directories(make_ops_test_map PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 endif()
+if(MPR_BUILD_TOOLS)
+  # Synthetic maps for the mapinfo tool tests (tests/tools/mapinfo_test.sh). Not installed.
+  mpr_add_executable(NAME make_test_map SOURCES make_test_map.cc map_test_util.cc
+                     DEPS mpr_map_writer CLI11::CLI11)
+endif()
