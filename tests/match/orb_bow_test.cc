@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/test_support.h"
+#include "mpr/match/bow_index.h"
 #include "mpr/match/preprocess.h"
 #include "mpr/match/vocabulary.h"
 
@@ -295,6 +296,43 @@ TEST_CASE("the bow extractor rebuilds from its params and refuses another vocabu
     CHECK(!(*ex)->Extract(cv::Mat(240, 320, CV_16UC1, cv::Scalar(0)), &d).ok());
     CHECK(!(*ex)->Extract(img, nullptr).ok());
   }
+}
+
+TEST_CASE("BoW place recognition on Gardens Point day_left -> day_right", "[bow][dataset]") {
+  if (!mpr::test::HaveDataset("gardens_point/day_right.txt")) return;
+  // The vocabulary is trained on every 8th map frame (GardensVocabulary); the map holds all 200
+  // day_left frames; every day_right frame is a query (ground truth: same index, +-5 frames).
+  const map::VocabularyData& vocab = GardensVocabulary();
+  ExtractorContext ctx;
+  ctx.vocabulary = &vocab;
+  auto ex = CreateExtractor("bow/color", nlohmann::json::object(), ctx);
+  REQUIRE(ex.ok());
+  map::Channel channel = MakeChannelHeader(**ex);
+  channel.bow_indptr.push_back(0);
+  for (const std::string& path : GardensList("day_left")) {
+    Descriptor d;
+    REQUIRE((*ex)->Extract(LoadWorking(path), &d).ok());
+    for (const auto& [w, x] : d.bow) {
+      channel.bow_word.push_back(w);
+      channel.bow_weight.push_back(x);
+    }
+    channel.bow_indptr.push_back(static_cast<int64_t>(channel.bow_word.size()));
+  }
+  auto index = BowInvertedIndex::Build(channel, vocab.num_words());
+  REQUIRE(index.ok());
+  const std::vector<std::string> queries = GardensList("day_right");
+  int correct = 0;
+  for (size_t i = 0; i < queries.size(); ++i) {
+    Descriptor q;
+    REQUIRE((*ex)->Extract(LoadWorking(queries[i]), &q).ok());
+    const auto best = index->Best(q.bow, nullptr);
+    if (std::abs(best.first - static_cast<int64_t>(i)) <= 5) ++correct;
+  }
+  const double recall = static_cast<double>(correct) / queries.size();
+  INFO("recall@1 (tolerance 5) = " << recall);
+  // Measured 0.73 with this vocabulary (k 10, 4 levels, 25 frames, seed 1; 0.80 with one
+  // trained on all 200 frames); a broken quantiser, weighting or index falls to chance (~0.05).
+  CHECK(recall >= 0.65);
 }
 
 }  // namespace
