@@ -330,8 +330,8 @@ TEST_CASE("BoW place recognition on Gardens Point day_left -> day_right", "[bow]
   }
   const double recall = static_cast<double>(correct) / queries.size();
   INFO("recall@1 (tolerance 5) = " << recall);
-  // Measured 0.73 with this vocabulary (k 10, 4 levels, 25 frames, seed 1; 0.80 with one
-  // trained on all 200 frames); a broken quantiser, weighting or index falls to chance (~0.05).
+  // Measured 0.73 with this vocabulary (k 10, 4 levels, 25 frames, seed 1; 0.80 from every 4th
+  // frame, 0.79 from all 200); a broken quantiser, weighting or index falls to chance (~0.05).
   CHECK(recall >= 0.65);
 }
 
