@@ -260,8 +260,16 @@ Result<Traversal> ImportOpenMpr(const std::string& dir_in, const LoadOptions& op
   }
   std::vector<std::string> where;
   for (size_t k = 0; k < rows.size(); ++k) {
-    t.frames[k].fix = rows[k].fix;
     where.push_back(of_txt + ":" + std::to_string(rows[k].line) + " (" + t.frames[k].id + ")");
+    t.frames[k].fix = rows[k].fix;
+    // A logger without a fix writes zeros; (0, 0) in the Gulf of Guinea is never a walker's
+    // position, and taking it literally would put one frame thousands of km off the route.
+    if (rows[k].fix.valid() && rows[k].fix.lat_deg == 0 && rows[k].fix.lon_deg == 0) {
+      t.frames[k].fix = GnssFix{};
+      t.warnings.push_back(where.back() +
+                           ": latitude and longitude are both 0 (receiver without a fix); "
+                           "treated as no fix");
+    }
   }
   MPR_RETURN_IF_ERROR(internal::CheckFramesAndWarn(dir, where, &t));
   MPR_RETURN_IF_ERROR(internal::CheckTraversalImages(t, where, options));

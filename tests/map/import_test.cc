@@ -543,10 +543,18 @@ TEST_CASE("ImportOpenMpr: header layout and strict errors", "[openmpr][real]") {
     REQUIRE(t.ok());
     CHECK_FALSE(t->frames[2].fix.valid());  // empty lat/lon = no fix
     CHECK(t->NumFixes() == 3);
+    CHECK(t->warnings.empty());
     // A database of.txt has no ground-truth column.
     Result<GroundTruth> gt = ReadGroundTruth(dir + "/of.txt");
     REQUIRE_FALSE(gt.ok());
     CHECK_THAT(gt.status().message(), Catch::Contains("of.txt:2: no ground-truth column"));
+    Result<Traversal> zero =
+        run("1\t3016.1\t12009.8\n2\t0.0\t0.0000\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n");
+    REQUIRE(zero.ok());
+    CHECK_FALSE(zero->frames[1].fix.valid());
+    REQUIRE(zero->warnings.size() == 1);
+    CHECK_THAT(zero->warnings[0], Catch::Contains("of.txt:2 (2color.png): latitude and longitude "
+                                                  "are both 0"));
   }
   struct Case {
     std::string of, expect;
