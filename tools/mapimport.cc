@@ -10,6 +10,8 @@
 //        [--noise-correlation-s 30]]
 #include <cstdio>
 
+#include <nlohmann/json.hpp>
+
 #include "mpr/map/file_util.h"
 #include "mpr/map/import_job.h"
 #include "tool_common.h"
@@ -68,6 +70,10 @@ int main(int argc, char** argv) {
                  "Noise correlation time, seconds")
       ->check(CLI::PositiveNumber)
       ->needs(noise);
+  bool json = false;
+  app.add_flag("--json", json,
+               "Print the summary as one JSON object on stdout (output, frames, fixes, depth, "
+               "infrared, derived, warnings) instead of the one-line summary");
   return mpr::tools::RunTool(app, argc, argv, [&]() {
     if (job.openmpr.empty() && job.images.images.empty() && job.traversal.empty()) {
       return mpr::tools::Fail(
@@ -86,7 +92,15 @@ int main(int argc, char** argv) {
     if (!t.ok()) return mpr::tools::Fail(t.status());
     for (const std::string& w : t->warnings) mpr::tools::Warn(w);
     for (const std::string& d : summary.derived) std::fprintf(stderr, "note: %s\n", d.c_str());
-    std::printf("wrote %s: %s\n", job.output.c_str(), summary.ToString().c_str());
+    if (json) {
+      const nlohmann::json j = {{"output", job.output},         {"frames", summary.frames},
+                                {"fixes", summary.fixes},       {"depth", summary.depth},
+                                {"infrared", summary.infrared}, {"derived", summary.derived},
+                                {"warnings", t->warnings}};
+      std::printf("%s\n", j.dump().c_str());
+    } else {
+      std::printf("wrote %s: %s\n", job.output.c_str(), summary.ToString().c_str());
+    }
     return mpr::tools::kExitOk;
   });
 }

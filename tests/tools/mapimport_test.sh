@@ -53,6 +53,15 @@ grep -q "200 frames, 0 GNSS fixes, modalities color" "$TMP/out" || fail "summary
 [[ $(grep -vc '^#' "$TMP/left.csv") -eq 201 ]] || fail "left.csv row count"
 head -3 "$TMP/left.csv" | grep -q '^frame_id,timestamp_s,color$' || fail "left.csv header"
 
+# --json summary, parsed back.
+"$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" -o "$TMP/left.csv" --json >"$TMP/out.json"
+/usr/bin/python3 - "$TMP/out.json" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j["frames"] == 200 and j["fixes"] == 0 and j["depth"] is False, j
+assert j["derived"] == [] and j["warnings"] == [], j
+PY
+
 # Corridor folder.
 "$MAPIMPORT" --images "$DATA/corridor/ref" -o "$TMP/ref.csv" | grep -q "111 frames"
 
