@@ -21,6 +21,11 @@ Status LdbOptions::Validate() const {
       return Status::InvalidArgument("ldb.grids: grid size " + std::to_string(g) + " repeated");
     }
   }
+  if (color_transform != "illumination_invariant" && color_transform != "grey") {
+    return Status::InvalidArgument(
+        "ldb.color_transform must be \"illumination_invariant\" or \"grey\", got \"" +
+        color_transform + "\"");
+  }
   if (!(alpha >= 0.0 && alpha <= 1.0)) {
     return Status::InvalidArgument("ldb.alpha must be in [0, 1], got " + std::to_string(alpha));
   }
@@ -28,7 +33,10 @@ Status LdbOptions::Validate() const {
 }
 
 nlohmann::json LdbOptions::ToJson() const {
-  return {{"grids", grids}, {"alpha", alpha}, {"depth_conversion", depth_conversion.ToJson()}};
+  return {{"grids", grids},
+          {"color_transform", color_transform},
+          {"alpha", alpha},
+          {"depth_conversion", depth_conversion.ToJson()}};
 }
 
 Result<LdbOptions> LdbOptions::FromJson(const nlohmann::json& j) {
@@ -48,6 +56,11 @@ Result<LdbOptions> LdbOptions::FromJson(const nlohmann::json& j) {
         }
         o.grids.push_back(g.get<int>());
       }
+    } else if (key == "color_transform") {
+      if (!it->is_string()) {
+        return Status::InvalidArgument("ldb.color_transform must be a string, got " + it->dump());
+      }
+      o.color_transform = it->get<std::string>();
     } else if (key == "alpha") {
       if (!it->is_number()) {
         return Status::InvalidArgument("ldb.alpha must be a number, got " + it->dump());
@@ -159,7 +172,8 @@ class LdbExtractor final : public Extractor {
 
   nlohmann::json params() const override {
     nlohmann::json j = options_.ToJson();
-    if (modality_ != Modality::kColor) j.erase("alpha");
+    if (modality_ != Modality::kColor) j.erase("color_transform");
+    if (modality_ != Modality::kColor || options_.color_transform == "grey") j.erase("alpha");
     if (modality_ != Modality::kDepth) j.erase("depth_conversion");
     return j;
   }
@@ -174,7 +188,9 @@ class LdbExtractor final : public Extractor {
                                      std::to_string(size_.height) + " (call Preprocess first)");
     }
     cv::Mat input;
-    if (modality_ == Modality::kColor) {
+    if (modality_ == Modality::kColor && options_.color_transform == "grey") {
+      input = ToGrey(image);
+    } else if (modality_ == Modality::kColor) {
       input = IlluminationInvariant(image, options_.alpha);
     } else {
       input = ToDescribable8Bit(image, modality_, options_.depth_conversion);

@@ -195,6 +195,18 @@ TEST_CASE("ldb determinism, params round trip and depth", "[ldb]") {
     }
   }
   CHECK((*CreateExtractor("ldb/color", {}, ExtractorContext{}))->params().contains("alpha"));
+  {
+    auto grey = CreateExtractor("ldb/color", {{"color_transform", "grey"}}, ExtractorContext{});
+    REQUIRE(grey.ok());
+    CHECK_FALSE((*grey)->params().contains("alpha"));
+    auto again = CreateExtractor("ldb/color", (*grey)->params(), ExtractorContext{});
+    REQUIRE(again.ok());
+    Descriptor dg, dd;
+    REQUIRE((*again)->Extract(img, &dg).ok());
+    std::vector<uint8_t> direct;
+    REQUIRE(ComputeLdb(ToGrey(img), LdbOptions{}, &direct).ok());
+    CHECK(dg.u8 == direct);
+  }
   CHECK_FALSE(
       (*CreateExtractor("ldb/infrared", {}, ExtractorContext{}))->params().contains("alpha"));
 
@@ -231,7 +243,8 @@ TEST_CASE("ldb refuses wrong images and bad options", "[ldb]") {
   CHECK_FALSE(ComputeLdb(cv::Mat(3, 3, CV_8UC1), LdbOptions{}, &out).ok());
   CHECK_FALSE(ComputeLdb(cv::Mat(30, 30, CV_16UC1), LdbOptions{}, &out).ok());
   for (const nlohmann::json& p : {nlohmann::json{{"grids", {2, 2}}}, nlohmann::json{{"grids", {}}},
-                                  nlohmann::json{{"alpha", 2}}, nlohmann::json{{"bits", 3}}}) {
+                                  nlohmann::json{{"alpha", 2}}, nlohmann::json{{"bits", 3}},
+                                  nlohmann::json{{"color_transform", "hsv"}}}) {
     auto bad = CreateExtractor("ldb/color", p, ExtractorContext{});
     INFO(p.dump());
     REQUIRE_FALSE(bad.ok());

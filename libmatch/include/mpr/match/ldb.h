@@ -24,6 +24,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -36,6 +37,10 @@ namespace mpr::match {
 
 struct LdbOptions {
   std::vector<int> grids = {2, 3, 4, 5};  ///< Grid sizes, each in [1, 32], no repeats.
+  /// Color input (ldb/color only): "illumination_invariant" (the paper's transform, default)
+  /// or "grey" (cv::COLOR_BGR2GRAY). See docs/descriptors.md: on same-day viewpoint change
+  /// (Gardens Point) the invariant image retrieves worse than grey.
+  std::string color_transform = "illumination_invariant";
   double alpha = 0.47;  ///< Illumination-invariant transform weight (color only), in [0, 1].
   DepthConversion depth_conversion;  ///< Used by ldb/depth only.
 
@@ -59,7 +64,8 @@ cv::Mat IlluminationInvariant(const cv::Mat& bgr, double alpha);
 Status ComputeLdb(const cv::Mat& image, const LdbOptions& options, std::vector<uint8_t>* out);
 
 /// The "ldb" extractor of a channel (174 bytes by default). params() is LdbOptions::ToJson(),
-/// "alpha" only on color channels and "depth_conversion" only on depth channels.
+/// "color_transform" and "alpha" only on color channels (alpha only with the invariant
+/// transform) and "depth_conversion" only on depth channels.
 Result<std::unique_ptr<Extractor>> CreateLdbExtractor(const ChannelName& channel,
                                                       const nlohmann::json& params,
                                                       const ExtractorContext& context);
