@@ -71,7 +71,7 @@ TEST_CASE("Manifest round-trips every field", "[manifest]") {
   t.source = dir.File("orig") + "; derived: gnss laid along track x (seed 1)";
   for (int k = 0; k < 4; ++k) {
     TraversalFrame f;
-    f.id = k == 2 ? "frame, \"two\"" : "f" + std::to_string(k);
+    f.id = k == 2 ? "frame, \"two\"" : k == 3 ? "#three\nlines" : "f" + std::to_string(k);
     f.timestamp_s = 1600000000.25 + k;
     f.color_path = dir.File("img/" + std::to_string(k) + "color.png");
     f.depth_path = dir.File("img/" + std::to_string(k) + "depth.png");
