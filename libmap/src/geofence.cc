@@ -29,31 +29,41 @@ bool InsideRing(const Ring& ring, double lon, double lat) {
   return inside;
 }
 
+// `where` is a JSON path inside the document ("" = the top level, "features[2].geometry");
+// ParseGeoJsonFence prefixes the source name.
+std::string At(const std::string& where, const std::string& message) {
+  return where.empty() ? message : where + ": " + message;
+}
+std::string Member(const std::string& where, const std::string& name) {
+  return where.empty() ? name : where + "." + name;
+}
+
 Status ParseRing(const json& j, const std::string& where, Ring* ring) {
-  if (!j.is_array()) return Status::ParseError(where + ": a linear ring must be an array");
+  if (!j.is_array()) return Status::ParseError(At(where, "a linear ring must be an array"));
   if (j.size() < 4) {
-    return Status::ParseError(where + ": a linear ring needs at least 4 positions (got " +
-                              std::to_string(j.size()) + ")");
+    return Status::ParseError(At(
+        where, "a linear ring needs at least 4 positions (got " + std::to_string(j.size()) + ")"));
   }
   ring->clear();
   for (size_t k = 0; k < j.size(); ++k) {
     const json& p = j[k];
     const std::string pw = where + "[" + std::to_string(k) + "]";
     if (!p.is_array() || p.size() < 2 || !p[0].is_number() || !p[1].is_number()) {
-      return Status::ParseError(pw + ": a position must be [lon, lat(, alt)] numbers");
+      return Status::ParseError(At(pw, "a position must be [lon, lat(, alt)] numbers"));
     }
     const double lon = p[0].get<double>(), lat = p[1].get<double>();
     if (!std::isfinite(lon) || lon < -180.0 || lon > 180.0) {
-      return Status::ParseError(pw + ": longitude " + p[0].dump() + " is outside [-180, 180]");
+      return Status::ParseError(At(pw, "longitude " + p[0].dump() + " is outside [-180, 180]"));
     }
     if (!std::isfinite(lat) || lat < -90.0 || lat > 90.0) {
-      return Status::ParseError(pw + ": latitude " + p[1].dump() + " is outside [-90, 90]");
+      return Status::ParseError(At(pw, "latitude " + p[1].dump() + " is outside [-90, 90]"));
     }
     ring->emplace_back(lon, lat);
   }
   if (ring->front() != ring->back()) {
-    return Status::ParseError(where + ": linear ring is not closed (first position " +
-                              j.front().dump() + " != last " + j.back().dump() + ")");
+    return Status::ParseError(At(where, "linear ring is not closed (first position " +
+                                            j.front().dump() + " != last " + j.back().dump() +
+                                            ")"));
   }
   ring->pop_back();
   return Status::Ok();
@@ -61,7 +71,7 @@ Status ParseRing(const json& j, const std::string& where, Ring* ring) {
 
 Status ParsePolygonCoordinates(const json& j, const std::string& where, GeoPolygon* poly) {
   if (!j.is_array() || j.empty()) {
-    return Status::ParseError(where + ": Polygon coordinates must be a non-empty array of rings");
+    return Status::ParseError(At(where, "Polygon coordinates must be a non-empty array of rings"));
   }
   poly->rings.clear();
   for (size_t r = 0; r < j.size(); ++r) {
@@ -73,18 +83,18 @@ Status ParsePolygonCoordinates(const json& j, const std::string& where, GeoPolyg
 }
 
 Status ParseGeometry(const json& g, const std::string& where, GeoFence* fence) {
-  if (!g.is_object()) return Status::ParseError(where + ": geometry must be an object");
+  if (!g.is_object()) return Status::ParseError(At(where, "geometry must be an object"));
   auto type = g.find("type");
   if (type == g.end() || !type->is_string()) {
-    return Status::ParseError(where + ": missing string member 'type'");
+    return Status::ParseError(At(where, "missing string member 'type'"));
   }
   const std::string t = type->get<std::string>();
   if (t != "Polygon" && t != "MultiPolygon") {
-    return Status::ParseError(where + ": type '" + t + "' is not a Polygon or MultiPolygon");
+    return Status::ParseError(At(where, "type '" + t + "' is not a Polygon or MultiPolygon"));
   }
   auto coords = g.find("coordinates");
-  if (coords == g.end()) return Status::ParseError(where + ": missing member 'coordinates'");
-  const std::string cw = where + ".coordinates";
+  if (coords == g.end()) return Status::ParseError(At(where, "missing member 'coordinates'"));
+  const std::string cw = Member(where, "coordinates");
   if (t == "Polygon") {
     GeoPolygon poly;
     MPR_RETURN_IF_ERROR(ParsePolygonCoordinates(*coords, cw, &poly));
@@ -92,7 +102,7 @@ Status ParseGeometry(const json& g, const std::string& where, GeoFence* fence) {
     return Status::Ok();
   }
   if (!coords->is_array() || coords->empty()) {
-    return Status::ParseError(cw + ": MultiPolygon coordinates must be a non-empty array");
+    return Status::ParseError(At(cw, "MultiPolygon coordinates must be a non-empty array"));
   }
   for (size_t p = 0; p < coords->size(); ++p) {
     GeoPolygon poly;
@@ -106,9 +116,9 @@ Status ParseGeometry(const json& g, const std::string& where, GeoFence* fence) {
 Status ParseFeature(const json& f, const std::string& where, GeoFence* fence) {
   auto geom = f.find("geometry");
   if (geom == f.end() || geom->is_null()) {
-    return Status::ParseError(where + ": Feature has no geometry");
+    return Status::ParseError(At(where, "Feature has no geometry"));
   }
-  return ParseGeometry(*geom, where + ".geometry", fence);
+  return ParseGeometry(*geom, Member(where, "geometry"), fence);
 }
 
 }  // namespace
@@ -179,14 +189,16 @@ Result<GeoFence> ParseGeoJsonFence(const std::string& text, const std::string& s
     }
     for (size_t i = 0; i < features->size(); ++i) {
       const json& f = (*features)[i];
-      const std::string where = source_name + ": features[" + std::to_string(i) + "]";
-      if (!f.is_object()) return Status::ParseError(where + ": must be a Feature object");
-      MPR_RETURN_IF_ERROR(ParseFeature(f, where, &fence));
+      const std::string where = "features[" + std::to_string(i) + "]";
+      if (!f.is_object()) {
+        return Status::ParseError(source_name + ": " + where + ": must be a Feature object");
+      }
+      MPR_RETURN_IF_ERROR(ParseFeature(f, where, &fence).WithContext(source_name));
     }
   } else if (t == "Feature") {
-    MPR_RETURN_IF_ERROR(ParseFeature(doc, source_name, &fence));
+    MPR_RETURN_IF_ERROR(ParseFeature(doc, "", &fence).WithContext(source_name));
   } else {
-    MPR_RETURN_IF_ERROR(ParseGeometry(doc, source_name, &fence));
+    MPR_RETURN_IF_ERROR(ParseGeometry(doc, "", &fence).WithContext(source_name));
   }
   if (fence.polygons.empty()) {
     return Status::ParseError(source_name + ": no Polygon or MultiPolygon found");

@@ -350,6 +350,14 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
                                      "; refusing to overwrite an input map");
     }
   }
+  for (size_t i = 0; i < input_paths.size(); ++i) {
+    for (size_t j = i + 1; j < input_paths.size(); ++j) {
+      if (SameFile(input_paths[i], input_paths[j])) {
+        return Status::InvalidArgument("input " + input_paths[j] + " is the same file as input " +
+                                       input_paths[i] + " (a map cannot be merged with itself)");
+      }
+    }
+  }
   FileOpReport report;
   report.input_paths = input_paths;
   report.output_path = output_path;

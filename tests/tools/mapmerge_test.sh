@@ -1,0 +1,147 @@
+#!/usr/bin/env bash
+# ctest cases for mapmerge: help, merging shards (across UTM zones) back into one build,
+# channel mismatches, --common-channels, id clashes, usage and data errors.
+# $1 = tools directory, $2 = the test-only make_ops_test_map program.
+set -euo pipefail
+TOOLS="$1"
+MAKE_MAP="$2"
+MAPMERGE="$TOOLS/mapmerge"
+MAPINFO="$TOOLS/mapinfo"
+PY=/usr/bin/python3
+DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
+GPS="$DATA/nordland_64x32/gps_summer.csv"
+TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
+
+fail() { echo "FAIL: $*" >&2; exit 1; }
+# expect_fail <code> <regex> <cmd...>: command must exit with <code> and print <regex> on stderr.
+expect_fail() {
+  local code="$1" regex="$2"
+  shift 2
+  set +e
+  "$@" >"$TMP/out" 2>"$TMP/err"
+  local rc=$?
+  set -e
+  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
+  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
+}
+# same_content A B: every HDF5 dataset and attribute outside /provenance is identical.
+same_content() {
+  "$PY" - "$1" "$2" <<'EOF'
+import sys, h5py, numpy as np
+def items(path):
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if name.startswith("provenance"):
+                return
+            for k, v in obj.attrs.items():
+                out["@" + name + "/" + k] = np.asarray(v).tobytes() if not isinstance(v, (str, bytes)) else v
+            if isinstance(obj, h5py.Dataset):
+                out[name] = obj[()].tobytes() if obj.dtype.kind != "O" else repr(list(obj[()]))
+        for k, v in f.attrs.items():
+            out["@/" + k] = np.asarray(v).tobytes() if not isinstance(v, (str, bytes)) else v
+        f.visititems(visit)
+    return out
+a, b = items(sys.argv[1]), items(sys.argv[2])
+diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+if diff:
+    print("differ:", diff[:10], file=sys.stderr)
+    sys.exit(1)
+print(len(a), "objects equal")
+EOF
+}
+
+# --help documents every option.
+"$MAPMERGE" --help >"$TMP/help"
+for opt in --output --common-channels --prefix-ids --no-join-shards --grid-cell-size-m --json; do
+  grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
+done
+
+if [[ ! -f "$GPS" ]]; then
+  if [[ "${CI:-}" == "true" ]]; then fail "dataset missing: $GPS"; fi
+  echo "SKIPPED: dataset not found: $GPS (set MPR_DATASETS_DIR)"
+  exit 0
+fi
+
+# One build of two traversals over 1200 real fixes (UTM zone 32 into 33), and its 3 shards as
+# `mapbuild --shard K/3` writes them (each in its own zone).
+SPEC=(--gps "$GPS" --frames 120 --segments 50 --segments 70 --track-stride 10)
+"$MAKE_MAP" "$TMP/full.h5" "${SPEC[@]}"
+for k in 1 2 3; do "$MAKE_MAP" "$TMP/shard$k.h5" "${SPEC[@]}" --shard "$k/3"; done
+zones=$(for k in 1 2 3; do "$MAPINFO" --json "$TMP/shard$k.h5" | "$PY" -c \
+  'import json,sys; print(json.load(sys.stdin)["utm"]["zone"])'; done | sort -u | wc -l)
+[[ "$zones" -eq 2 ]] || fail "the shards should lie in two UTM zones"
+sha_before=$(sha256sum "$TMP/shard1.h5" "$TMP/shard2.h5" "$TMP/shard3.h5")
+
+"$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" "$TMP/shard3.h5" -o "$TMP/merged.h5" >"$TMP/out"
+grep -q "merged 3 maps" "$TMP/out" || fail "summary missing"
+grep -Eq "frames: +120 in 2 segments \(2 joined" "$TMP/out" || { cat "$TMP/out"; fail "segments"; }
+grep -Eq "re-projected" "$TMP/out" || fail "zone line missing"
+"$MAPINFO" --validate "$TMP/merged.h5" >/dev/null || fail "merged map does not validate"
+same_content "$TMP/merged.h5" "$TMP/full.h5" || fail "merged shards differ from one build"
+[[ "$(sha256sum "$TMP/shard1.h5" "$TMP/shard2.h5" "$TMP/shard3.h5")" == "$sha_before" ]] ||
+  fail "an input was modified"
+# The merge's provenance names every input with its hash.
+"$MAPINFO" --json "$TMP/merged.h5" | "$PY" -c '
+import json, sys
+j = json.load(sys.stdin)
+p = j["provenance"][-1]
+assert p["tool"] == "mapmerge", p
+assert len(p["inputs"]) == 3 and all(len(i["sha256"]) == 64 for i in p["inputs"]), p["inputs"]
+assert len(j["provenance"]) == 4
+' || fail "merge provenance"
+# --json summary.
+"$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/m12.h5" --json >"$TMP/json"
+"$PY" -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["frames"] == 80 and j["joined_segments"] == 1, j' \
+  "$TMP/json" || fail "--json summary"
+# --no-join-shards keeps the pieces apart.
+"$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/apart.h5" --no-join-shards >"$TMP/out"
+grep -Eq "in 3 segments \(0 joined" "$TMP/out" || { cat "$TMP/out"; fail "--no-join-shards"; }
+
+# Channel mismatches name the map, the channel and what differs.
+OTHER=(--gps "$GPS" --frames 40 --track-offset 700 --source /surveys/other.csv)
+"$MAKE_MAP" "$TMP/scales4.h5" "${OTHER[@]}" --gist-scales 4 --id-prefix scales4-
+expect_fail 1 "channel 'gist/color' of .*scales4.h5 differs .*params.scales: 3 vs 4" \
+  "$MAPMERGE" "$TMP/full.h5" "$TMP/scales4.h5" -o "$TMP/x.h5"
+"$MAKE_MAP" "$TMP/vocab.h5" "${OTHER[@]}" --vocabulary-seed 99 --id-prefix vocab-
+expect_fail 1 "bow/color.*vocabulary fingerprint" \
+  "$MAPMERGE" "$TMP/full.h5" "$TMP/vocab.h5" -o "$TMP/x.h5"
+"$MAKE_MAP" "$TMP/noldb.h5" "${OTHER[@]}" --channels gist/color,bow/color --id-prefix noldb-
+expect_fail 1 "noldb.h5 has no channel 'ldb/color'.*--common-channels" \
+  "$MAPMERGE" "$TMP/full.h5" "$TMP/noldb.h5" -o "$TMP/x.h5"
+[[ ! -e "$TMP/x.h5" ]] || fail "a failed merge left an output"
+# --common-channels keeps what all share and agree on.
+"$MAPMERGE" "$TMP/full.h5" "$TMP/noldb.h5" "$TMP/scales4.h5" -o "$TMP/common.h5" \
+  --common-channels >"$TMP/out"
+grep -Eq "channels: +bow/color$" "$TMP/out" || { cat "$TMP/out"; fail "--common-channels"; }
+grep -Eq "dropped: +gist/color \(.*params.scales" "$TMP/out" || fail "dropped reason"
+grep -Eq "dropped: +ldb/color \(missing in .*noldb.h5" "$TMP/out" || fail "dropped reason"
+"$MAPINFO" --validate "$TMP/common.h5" >/dev/null || fail "common-channels output invalid"
+
+# Frame id clashes: refused naming both maps; --prefix-ids resolves them.
+cp "$TMP/full.h5" "$TMP/copy.h5"
+expect_fail 1 "frame id 'frame-000000' occurs in both .*full.h5 and .*copy.h5" \
+  "$MAPMERGE" "$TMP/full.h5" "$TMP/copy.h5" -o "$TMP/x.h5"
+"$MAPMERGE" "$TMP/full.h5" "$TMP/copy.h5" -o "$TMP/prefixed.h5" --prefix-ids >/dev/null
+"$MAPINFO" --validate "$TMP/prefixed.h5" >/dev/null || fail "prefixed output invalid"
+
+expect_fail 1 "is the same file as input .*full.h5 \(a map cannot be merged with itself\)" \
+  "$MAPMERGE" "$TMP/full.h5" "$TMP/./full.h5" -o "$TMP/x.h5"
+
+# Output equal to an input is refused (also via another spelling), nothing is touched.
+sha_full=$(sha256sum <"$TMP/full.h5")
+expect_fail 1 "same file as input" "$MAPMERGE" "$TMP/full.h5" "$TMP/vocab.h5" -o "$TMP/./full.h5"
+ln -s "$TMP/full.h5" "$TMP/link.h5"
+expect_fail 1 "refusing to overwrite" "$MAPMERGE" "$TMP/vocab.h5" "$TMP/full.h5" -o "$TMP/link.h5"
+[[ "$(sha256sum <"$TMP/full.h5")" == "$sha_full" ]] || fail "input modified"
+
+# Usage errors (CLI11 codes) and unreadable inputs.
+expect_fail 106 "required" "$MAPMERGE" "$TMP/full.h5" "$TMP/copy.h5"
+expect_fail 105 "" "$MAPMERGE" "$TMP/full.h5" "$TMP/missing.h5" -o "$TMP/x.h5"
+expect_fail 114 "" "$MAPMERGE" "$TMP/full.h5" -o "$TMP/x.h5"
+printf 'not a map' >"$TMP/junk.h5"
+expect_fail 1 "junk.h5" "$MAPMERGE" "$TMP/full.h5" "$TMP/junk.h5" -o "$TMP/x.h5"
+[[ ! -e "$TMP/x.h5" ]] || fail "a failed merge left an output"
+ls "$TMP" | grep -q '\.tmp-' && fail "temporary file left behind"
+echo "mapmerge tests passed"

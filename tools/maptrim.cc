@@ -1,0 +1,150 @@
+// maptrim MAP -o OUT.h5 [--frames A:B] [--time A:B] [--segment N]
+//         [--bbox LAT0,LON0,LAT1,LON1] [--polygon FILE.geojson] [--min-spacing-m X]
+//         [--keep-channels LIST | --drop-channels LIST] [--split-min-gap-frames N] [--json]
+// Writes a smaller map: the frames every given filter keeps, the chosen channels. Thin shell
+// over mpr::map::TrimMapFile (map_ops.h, which documents every rule).
+#include <cstdio>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/file_util.h"
+#include "mpr/map/map_ops.h"
+#include "tool_common.h"
+
+namespace {
+
+std::string Bytes(int64_t b) {
+  char buf[64];
+  if (b < 0) return "?";
+  if (b < 1024) {
+    std::snprintf(buf, sizeof buf, "%lld B", static_cast<long long>(b));
+  } else if (b < 1024 * 1024) {
+    std::snprintf(buf, sizeof buf, "%.1f KiB", b / 1024.0);
+  } else {
+    std::snprintf(buf, sizeof buf, "%.2f MiB", b / (1024.0 * 1024.0));
+  }
+  return buf;
+}
+
+// A CLI11 check running one of map_ops.h's parsers (so a bad value is a usage error).
+template <typename Parse>
+CLI::Validator ParsedBy(Parse parse, const std::string& description) {
+  return CLI::Validator(
+      [parse](std::string& value) -> std::string {
+        auto r = parse(value);
+        return r.ok() ? std::string() : r.status().message();
+      },
+      description);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string input, output, frames, time, bbox, polygon, keep, drop;
+  int segment = -1;
+  bool json = false;
+  mpr::map::TrimOptions options;
+  CLI::App app{
+      "maptrim: write a smaller route map. Every given filter must keep a frame (they "
+      "intersect); --min-spacing-m then thins what is left. Segments are split where "
+      "the filters remove frames from their middle, so sequence votes never cross a gap. "
+      "Frames without a GNSS fix are outside any geofence (--bbox, --polygon) and are kept by "
+      "--min-spacing-m. BoW rows follow the kept frames; the vocabulary is dropped with the "
+      "last BoW channel."};
+  app.add_option("MAP", input, "Input map (.h5)")->required()->check(CLI::ExistingFile);
+  app.add_option("-o,--output", output, "Output map (.h5), written atomically; must not be MAP")
+      ->required();
+  app.add_option("--frames", frames,
+                 "Frame index range A:B, half-open [A, B), 0-based; A: or :B leave a side open")
+      ->check(ParsedBy(mpr::map::ParseFrameRange, "A:B"));
+  app.add_option("--time", time,
+                 "Timestamp range A:B in seconds (the map's timestamp_s), half-open; frames "
+                 "without a timestamp are outside")
+      ->check(ParsedBy(mpr::map::ParseTimeRange, "A:B"));
+  app.add_option("--segment", segment, "Keep only this segment (0-based index)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--bbox", bbox,
+                 "Geofence box LAT0,LON0,LAT1,LON1: two opposite corners, degrees, inclusive")
+      ->check(ParsedBy(mpr::map::ParseGeoBox, "LAT0,LON0,LAT1,LON1"));
+  app.add_option("--polygon", polygon,
+                 "Geofence: GeoJSON file with a Polygon or MultiPolygon (a Feature or "
+                 "FeatureCollection of them); holes are respected");
+  app.add_option("--min-spacing-m", options.min_spacing_m,
+                 "Keep a frame only if it is at least this far (metres, UTM) from the last kept "
+                 "frame of its segment; 0 = off")
+      ->check(CLI::NonNegativeNumber);
+  auto* keep_opt = app.add_option("--keep-channels", keep,
+                                  "Comma-separated channels to keep (e.g. gist/color,ldb/color)")
+                       ->check(ParsedBy(mpr::map::ParseNameList, "LIST"));
+  app.add_option("--drop-channels", drop, "Comma-separated channels to remove")
+      ->check(ParsedBy(mpr::map::ParseNameList, "LIST"))
+      ->excludes(keep_opt);
+  app.add_option("--split-min-gap-frames", options.split_min_gap_frames,
+                 "Split a segment where at least this many consecutive frames were removed from "
+                 "its middle (0 = never split)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_flag("--json", json, "Print the summary as one JSON object");
+  return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    mpr::map::InstallCleanupSignalHandlers();
+    // The values were checked by the validators above; parse them into the options.
+    if (!frames.empty()) options.frames = *mpr::map::ParseFrameRange(frames);
+    if (!time.empty()) options.time = *mpr::map::ParseTimeRange(time);
+    if (segment >= 0) options.segment = segment;
+    if (!bbox.empty()) options.bbox = *mpr::map::ParseGeoBox(bbox);
+    if (!keep.empty()) options.keep_channels = *mpr::map::ParseNameList(keep);
+    if (!drop.empty()) options.drop_channels = *mpr::map::ParseNameList(drop);
+    if (!polygon.empty()) {
+      auto fence = mpr::map::ReadGeoJsonFenceFile(polygon);
+      if (!fence.ok()) return mpr::tools::Fail(fence.status().WithContext("--polygon"));
+      options.polygon = std::move(fence).value();
+    }
+    mpr::map::TrimSummary s;
+    auto report = mpr::map::TrimMapFile(input, output, options, &s);
+    if (!report.ok()) return mpr::tools::Fail(report.status());
+    const int64_t in_bytes = report->input_file_bytes[0];
+    const int64_t out_bytes = report->output_file_bytes;
+    if (json) {
+      nlohmann::json j;
+      j["input"] = input;
+      j["output"] = output;
+      j["input_file_bytes"] = in_bytes;
+      j["output_file_bytes"] = out_bytes;
+      j["frames_in"] = s.input_frames;
+      j["frames_out"] = s.output_frames;
+      j["removed_by_filters"] = s.removed_by_filters;
+      j["removed_by_spacing"] = s.removed_by_spacing;
+      j["segments_in"] = s.input_segments;
+      j["segments_out"] = s.output_segments;
+      j["split_segments"] = s.split_segments;
+      j["channels"] = s.channels;
+      j["dropped_channels"] = nlohmann::json::array();
+      for (const auto& d : s.dropped_channels) j["dropped_channels"].push_back(d.name);
+      j["vocabulary_dropped"] = s.vocabulary_dropped;
+      std::printf("%s\n", j.dump(2).c_str());
+      return mpr::tools::kExitOk;
+    }
+    std::printf("trimmed %s into %s\n", input.c_str(), output.c_str());
+    std::printf("  frames:    %lld -> %lld (%lld removed by filters, %lld by spacing)\n",
+                static_cast<long long>(s.input_frames), static_cast<long long>(s.output_frames),
+                static_cast<long long>(s.removed_by_filters),
+                static_cast<long long>(s.removed_by_spacing));
+    std::printf("  segments:  %lld -> %lld (%lld extra from splits at gaps)\n",
+                static_cast<long long>(s.input_segments), static_cast<long long>(s.output_segments),
+                static_cast<long long>(s.split_segments));
+    std::string channels;
+    for (const std::string& c : s.channels) channels += (channels.empty() ? "" : ", ") + c;
+    std::printf("  channels:  %s\n", channels.empty() ? "(none)" : channels.c_str());
+    for (const auto& d : s.dropped_channels) {
+      std::printf("  dropped:   %s\n", d.name.c_str());
+    }
+    if (s.vocabulary_dropped) std::printf("  vocabulary dropped (no BoW channel left)\n");
+    const int64_t saved = in_bytes >= 0 && out_bytes >= 0 ? in_bytes - out_bytes : 0;
+    std::printf("  file size: %s -> %s (%s %s, %.1f%%)\n", Bytes(in_bytes).c_str(),
+                Bytes(out_bytes).c_str(), saved >= 0 ? "saved" : "grew by",
+                Bytes(saved >= 0 ? saved : -saved).c_str(),
+                in_bytes > 0 ? 100.0 * saved / in_bytes : 0.0);
+    return mpr::tools::kExitOk;
+  });
+}
