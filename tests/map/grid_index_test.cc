@@ -267,3 +267,27 @@ TEST_CASE("GridIndex::Validate catches every structural violation", "[grid]") {
     CHECK_THAT(good.Validate(e, {1, 2}).message(), Catch::Contains("northings"));
   }
 }
+
+TEST_CASE("GridIndex: points exactly on the circle and on cell borders", "[grid]") {
+  // An integer lattice: with integer centres and radii many points lie exactly at distance r
+  // (3-4-5 triangles) and exactly on cell borders (multiples of the cell size).
+  std::vector<double> e, n;
+  for (int x = -30; x <= 30; ++x) {
+    for (int y = -30; y <= 30; ++y) {
+      e.push_back(x);
+      n.push_back(y);
+    }
+  }
+  for (double cell : {5.0, 1.0, 15.0, 0.5}) {
+    Result<GridIndex> g = GridIndex::Build(e, n, cell);
+    REQUIRE(g.ok());
+    REQUIRE(g->Validate(e, n).ok());
+    for (int qx = -25; qx <= 25; qx += 5) {
+      for (int qy = -25; qy <= 25; qy += 5) {
+        for (double r : {0.0, 1.0, 5.0, 10.0, 13.0, 25.0}) {
+          REQUIRE(g->FramesWithin(e, n, qx, qy, r) == BruteForce(e, n, qx, qy, r));
+        }
+      }
+    }
+  }
+}
