@@ -1,3 +1,11 @@
 # Benchmarks: programs that print measured figures (never timed unit tests).
 # `cmake --build build --target bench` builds them all and runs them.
 add_custom_target(bench)
+
+# Descriptor extraction at 320x240, one thread (helper "gistldb").
+mpr_add_executable(NAME bench_descriptors SOURCES bench_descriptors.cc DEPS mpr_match_descriptors)
+target_compile_definitions(bench_descriptors PRIVATE
+  MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}")
+add_custom_target(run_bench_descriptors COMMAND bench_descriptors DEPENDS bench_descriptors
+                  USES_TERMINAL)
+add_dependencies(bench run_bench_descriptors)
