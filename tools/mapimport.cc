@@ -7,7 +7,7 @@
 //   mapimport --traversal ANY -o traversal.csv        (re-import, e.g. to add derived GNSS)
 //   ... [--derive-gnss-track TRACK.csv [--derive-seed N] [--derive-speed-mps 1.4]
 //        [--derive-fit-track]] [--gnss-noise-m SIGMA [--noise-seed N]
-//        [--noise-correlation-s 30]]
+//        [--noise-correlation-s 30]] [--frame-interval-s 1] [--json]
 #include <cstdio>
 
 #include <nlohmann/json.hpp>
