@@ -4,6 +4,7 @@
 #   match_cnn          CNN activations through OpenCV DNN (optional)        (descriptors)
 #   match_matcher      read-only map view + online matcher                  (descriptors, map_reader)
 #   match_eval         metrics, PR curves, pictures                         (matcher, map_import)
+#   match_tune         GA weight search, sweeps, parameter files, plots     (eval, map_writer)
 #   match_build        mapbuild / mapvocab pipelines                        (descriptors, map_import, map_writer)
 # The on-device matcher links neither the map writer nor the DNN module.
 set(MATCH_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
@@ -29,6 +30,12 @@ mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
   PUBLIC_DEPS mpr_match_matcher mpr_map_import
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 
+# Tuning (genetic weight search, sweeps, threshold) and parameter files.
+mpr_add_library(NAME mpr_match_tune ALIAS match_tune INCLUDE_ROOT ${MATCH_ROOT}
+  SOURCES src/genetic.cc src/tuning.cc src/params_file.cc src/tune_plots.cc src/tune_job.cc
+  PUBLIC_DEPS mpr_match_eval
+  PRIVATE_DEPS mpr_map_writer opencv_imgproc opencv_imgcodecs Threads::Threads)
+
 mpr_add_library(NAME mpr_match_build ALIAS match_build INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/map_builder.cc
   PUBLIC_DEPS mpr_match_descriptors mpr_match_cnn mpr_map_import mpr_map_writer mpr_map_reader
@@ -39,7 +46,7 @@ add_library(mpr_match INTERFACE)
 add_library(mpr::match ALIAS mpr_match)
 set_target_properties(mpr_match PROPERTIES EXPORT_NAME match)
 target_link_libraries(mpr_match INTERFACE mpr_match_descriptors mpr_match_matcher mpr_match_eval
-                                          mpr_match_build)
+                                          mpr_match_build mpr_match_tune)
 target_link_libraries(mpr_match INTERFACE mpr_match_cnn)
 install(TARGETS mpr_match EXPORT mprTargets)
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

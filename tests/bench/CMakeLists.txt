@@ -9,3 +9,8 @@ target_compile_definitions(bench_descriptors PRIVATE
 add_custom_target(run_bench_descriptors COMMAND bench_descriptors DEPENDS bench_descriptors
                   USES_TERMINAL)
 add_dependencies(bench run_bench_descriptors)
+
+# Tuner: paper-size genetic search + sweeps on a 200 x 200 problem (helper "tune").
+mpr_add_executable(NAME bench_tune SOURCES bench_tune.cc DEPS mpr_match_tune)
+add_custom_target(run_bench_tune COMMAND bench_tune DEPENDS bench_tune USES_TERMINAL)
+add_dependencies(bench run_bench_tune)
