@@ -6,6 +6,7 @@ project(mpr VERSION 0.1.0 DESCRIPTION "Multimodal visual place recognition route
 option(MPR_BUILD_TESTS "Build the Catch2 test suites and tool tests" ON)
 option(MPR_BUILD_TOOLS "Build the command-line tools" ON)
 option(MPR_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+option(MPR_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang only; see .ci/fuzz.sh)" OFF)
 set(MPR_SANITIZE "" CACHE STRING "Sanitizers to build with: empty, 'address;undefined' or 'thread'")
 set(MPR_DATASETS_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/datasets" CACHE PATH
     "Real place-recognition datasets (tests; overridden at run time by env MPR_DATASETS_DIR)")
@@ -30,6 +31,11 @@ if(MPR_BUILD_TESTS)
 endif()
 if(MPR_BUILD_BENCHMARKS)
   add_subdirectory(tests/bench)
+endif()
+# Fuzz targets: their corpus replays are ordinary tests; the libFuzzer binaries need
+# MPR_BUILD_FUZZERS (tests/fuzz/CMakeLists.txt).
+if(MPR_BUILD_FUZZERS OR MPR_BUILD_TESTS)
+  add_subdirectory(tests/fuzz)
 endif()
 
 # Package config so that another CMake project can find_package(mpr) and link mpr::map / mpr::match.

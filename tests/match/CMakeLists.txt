@@ -22,3 +22,5 @@ mpr_test(mpr_match_cnn_tests SOURCES cnn_test.cc DEPS mpr_match_cnn)
 # Tuning (helper "tune").
 mpr_test(mpr_match_tune_tests SOURCES genetic_test.cc tuning_test.cc
          DEPS mpr_match_tune mpr_map_writer)
+# Concurrency (helper "reliability"): matchers sharing one MapView in threads equal serial runs.
+mpr_test(mpr_match_concurrency_tests SOURCES concurrency_test.cc DEPS mpr_match_matcher)
