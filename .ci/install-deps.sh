@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Installs every build and test dependency from Debian 12 packages. Nothing else is downloaded.
+# clang-14 + libclang-rt-14-dev: libFuzzer for .ci/fuzz.sh.
 set -euo pipefail
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
@@ -9,4 +10,5 @@ $SUDO apt-get install -y --no-install-recommends \
   build-essential cmake pkg-config git \
   libopencv-dev libeigen3-dev libgeographiclib-dev libhdf5-dev hdf5-tools \
   libcli11-dev catch2 nlohmann-json3-dev libfftw3-dev libssl-dev \
-  python3 python3-h5py python3-onnx python3-numpy libonnx-testdata
+  python3 python3-h5py python3-onnx python3-numpy libonnx-testdata \
+  clang-14 libclang-rt-14-dev

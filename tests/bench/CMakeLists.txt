@@ -14,3 +14,10 @@ add_dependencies(bench run_bench_descriptors)
 mpr_add_executable(NAME bench_tune SOURCES bench_tune.cc DEPS mpr_match_tune)
 add_custom_target(run_bench_tune COMMAND bench_tune DEPENDS bench_tune USES_TERMINAL)
 add_dependencies(bench run_bench_tune)
+
+# Long-run memory: 100k PushDescriptors queries on a synthetic 10k-frame map, RSS every 10k
+# (helper "reliability").
+mpr_add_executable(NAME bench_stream_memory SOURCES bench_stream_memory.cc DEPS mpr_match_matcher)
+add_custom_target(run_bench_stream_memory COMMAND bench_stream_memory DEPENDS bench_stream_memory
+                  USES_TERMINAL)
+add_dependencies(bench run_bench_stream_memory)

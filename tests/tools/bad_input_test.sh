@@ -1,0 +1,169 @@
+#!/usr/bin/env bash
+# Bad-input table (issue 8): malformed inputs to mapimport, mapbuild, mapmatch and mapinfo. Each
+# row runs one tool on one bad input and checks exit code 1 and a specific message on stderr
+# (the messages are listed in README.md, "Error messages"). Hand-crafted untrusted maps
+# (craft_bad_maps.py: out-of-range grid offsets, BoW word ids beyond the vocabulary, segment
+# bounds beyond the frames, descriptor dimensions disagreeing with the extractor, a flipped
+# bit in a descriptor chunk, a zero-frame map) must be refused by mapinfo --validate and by
+# mapmatch with a message naming the object.
+#   bad_input_test.sh TOOLS_DIR
+set -euo pipefail
+TOOLS=$1
+SRC=${MPR_SOURCE_DIR:-$(cd "$(dirname "$0")/../.." && pwd)}
+PY=/usr/bin/python3
+PNG="$PY $SRC/tests/tools/write_test_png.py"
+DATA=${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}/gardens_point
+if [ ! -f "$DATA/day_left.txt" ]; then
+  if [ "${CI:-}" = true ]; then echo "FAIL: no dataset at $DATA" >&2; exit 1; fi
+  echo "SKIP: no dataset at $DATA"; exit 0
+fi
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+ROWS=0
+FAILED=0
+
+# expect NAME PATTERN CMD...: CMD must exit 1 and print a line matching the extended regular
+# expression PATTERN on stderr.
+expect() {
+  local name=$1 pattern=$2
+  shift 2
+  local rc=0
+  "$@" >"$T/out.txt" 2>"$T/err.txt" || rc=$?
+  ROWS=$((ROWS + 1))
+  if [ $rc -ne 1 ]; then
+    echo "FAIL [$name]: exit $rc, expected 1; stderr: $(head -c 600 "$T/err.txt")" >&2
+    FAILED=$((FAILED + 1))
+  elif ! grep -Eq "$pattern" "$T/err.txt"; then
+    echo "FAIL [$name]: stderr does not match /$pattern/: $(head -c 600 "$T/err.txt")" >&2
+    FAILED=$((FAILED + 1))
+  else
+    echo "ok [$name]: $(grep -E "$pattern" "$T/err.txt" | head -1 | sed "s|$T/||g" | cut -c1-220)"
+  fi
+}
+
+# ---- inputs ---------------------------------------------------------------------------------
+mkdir -p "$T/img"
+for i in 0 1 2 3 4 5; do
+  cp "$(sed -n "$((i + 1))p" "$DATA/day_left.txt" | sed "s|^|$DATA/|")" "$T/img/f$i.jpg"
+done
+ls "$T"/img/f*.jpg > "$T/good.txt"
+: > "$T/empty.txt"
+: > "$T/empty.csv"
+printf 'frame_file,lat_deg,lon_deg\n' > "$T/gnss_header_only.csv"
+printf 'frame_file,latitude\nf0.jpg,1.0\n' > "$T/gnss_wrong_columns.csv"
+printf 'frame_file,lat_deg,lon_deg\nf0.jpg,nan,153.0\n' > "$T/gnss_nan.csv"
+printf 'frame_file,lat_deg,lon_deg\nf0.jpg,95.0,153.0\n' > "$T/gnss_lat_range.csv"
+printf 'frame_file,lat_deg,lon_deg\nf0.jpg,-27.0,200.0\n' > "$T/gnss_lon_range.csv"
+printf 'frame_file,lat_deg,lon_deg\nf0.jpg,-27.0\n' > "$T/gnss_short_row.csv"
+printf 'frame_file,lat_deg,lon_deg\nnope.jpg,-27.0,153.0\n' > "$T/gnss_unknown_image.csv"
+printf 'frame_id,timestamp_s,color\n' > "$T/manifest_no_frames.csv"
+printf 'frame_id,timestamp_s,color\nf0,0,%s,extra\n' "$T/img/f0.jpg" > "$T/manifest_wrong_count.csv"
+printf 'frame_id,timestamp_s,picture\nf0,0,%s\n' "$T/img/f0.jpg" > "$T/manifest_wrong_column.csv"
+printf 'frame_id,timestamp_s,color,lat_deg,lon_deg\nf0,0,%s,nan,153\n' "$T/img/f0.jpg" > "$T/manifest_nan.csv"
+printf 'frame_id,timestamp_s,color,lat_deg,lon_deg\nf0,0,%s,-91,153\n' "$T/img/f0.jpg" > "$T/manifest_lat.csv"
+# Images of the wrong type: text named .png, 16-bit color, a 2-channel PNG, a 1x1 image.
+echo "not an image" > "$T/img/text.png"
+$PNG "$T/img/color16.png" 64 48 16 3
+$PNG "$T/img/rgba.png" 64 48 8 4
+$PNG "$T/img/tiny.png" 1 1 8 3
+echo "$T/img/text.png" > "$T/text_list.txt"
+printf '%s\n' "$T/img/f0.jpg" "$T/img/color16.png" "$T/img/f1.jpg" > "$T/color16_list.txt"
+printf '%s\n' "$T/img/f0.jpg" "$T/img/tiny.png" "$T/img/f1.jpg" > "$T/tiny_list.txt"
+# Depth: three color frames, two depth images (missing modality for one frame).
+$PNG "$T/img/d0.png" 64 48 16 1
+$PNG "$T/img/d1.png" 64 48 16 1
+$PNG "$T/img/d_rgb.png" 64 48 8 3
+printf '%s\n' "$T/img/d0.png" "$T/img/d1.png" > "$T/depth2.txt"
+head -3 "$T/good.txt" > "$T/good3.txt"
+printf '%s\n' "$T/img/d0.png" "$T/img/d1.png" "$T/img/d_rgb.png" > "$T/depth_rgb.txt"
+
+# ---- mapimport --------------------------------------------------------------------------------
+MI="$TOOLS/mapimport"
+expect "mapimport: empty image list" "image list has no entries" \
+  "$MI" --images "$T/empty.txt" -o "$T/m.csv"
+expect "mapimport: empty GNSS CSV" "gnss.*|empty" \
+  "$MI" --images "$T/good.txt" --gnss "$T/empty.csv" -o "$T/m.csv"
+expect "mapimport: GNSS wrong columns" "lat_deg|lon_deg|column" \
+  "$MI" --images "$T/good.txt" --gnss "$T/gnss_wrong_columns.csv" -o "$T/m.csv"
+expect "mapimport: GNSS NaN latitude" "gnss_nan.csv:2" \
+  "$MI" --images "$T/good.txt" --gnss "$T/gnss_nan.csv" -o "$T/m.csv"
+expect "mapimport: GNSS latitude 95" "gnss_lat_range.csv:2.*(range|95)" \
+  "$MI" --images "$T/good.txt" --gnss "$T/gnss_lat_range.csv" -o "$T/m.csv"
+expect "mapimport: GNSS longitude 200" "gnss_lon_range.csv:2.*(range|200)" \
+  "$MI" --images "$T/good.txt" --gnss "$T/gnss_lon_range.csv" -o "$T/m.csv"
+expect "mapimport: GNSS short row" "gnss_short_row.csv:2" \
+  "$MI" --images "$T/good.txt" --gnss "$T/gnss_short_row.csv" -o "$T/m.csv"
+expect "mapimport: GNSS row naming an unknown image" "gnss_unknown_image.csv:2.*nope.jpg" \
+  "$MI" --images "$T/good.txt" --gnss "$T/gnss_unknown_image.csv" -o "$T/m.csv"
+expect "mapimport: empty manifest file" "empty.txt" \
+  "$MI" --traversal "$T/empty.txt" -o "$T/m.csv"
+expect "mapimport: manifest without frames" "manifest_no_frames.csv.*(no frames|empty)" \
+  "$MI" --traversal "$T/manifest_no_frames.csv" -o "$T/m.csv"
+expect "mapimport: manifest wrong field count" "manifest_wrong_count.csv:2" \
+  "$MI" --traversal "$T/manifest_wrong_count.csv" -o "$T/m.csv"
+expect "mapimport: manifest NaN latitude" "manifest_nan.csv:2" \
+  "$MI" --traversal "$T/manifest_nan.csv" -o "$T/m.csv"
+expect "mapimport: manifest latitude -91" "manifest_lat.csv:2" \
+  "$MI" --traversal "$T/manifest_lat.csv" -o "$T/m.csv"
+expect "mapimport: text file named .png" "text.png.*no image decoder" \
+  "$MI" --images "$T/text_list.txt" -o "$T/m.csv"
+expect "mapimport: depth count differs from color" "depth" \
+  "$MI" --images "$T/good3.txt" --depth "$T/depth2.txt" -o "$T/m.csv"
+expect "mapimport: 3-channel depth image" "d_rgb.png.*channel" \
+  "$MI" --images "$T/good3.txt" --depth "$T/depth_rgb.txt" --decode-images -o "$T/m.csv"
+
+# ---- mapbuild ---------------------------------------------------------------------------------
+MB="$TOOLS/mapbuild"
+B=(--channels gist/color,ldb/color --image-size 64x48 --threads 1 -q)
+expect "mapbuild: 16-bit color image" "color16.png.*8-bit" \
+  "$MB" --traversal "$T/color16_list.txt" -o "$T/b.h5" "${B[@]}"
+expect "mapbuild: text file named .png" "text.png" \
+  "$MB" --traversal "$T/text_list.txt" -o "$T/b.h5" "${B[@]}"
+expect "mapbuild: depth channel without depth images" "depth" \
+  "$MB" --traversal "$T/good3.txt" --channels gist/depth -o "$T/b.h5" --image-size 64x48 -q
+expect "mapbuild: infrared channel without infrared images" "infrared" \
+  "$MB" --traversal "$T/good3.txt" --channels ldb/infrared -o "$T/b.h5" --image-size 64x48 -q
+expect "mapbuild: image size 0x48" "image_width|image size|0x48" \
+  "$MB" --traversal "$T/good3.txt" -o "$T/b.h5" --channels gist/color --image-size 0x48 -q
+expect "mapbuild: empty traversal list" "image list has no entries" \
+  "$MB" --traversal "$T/empty.txt" -o "$T/b.h5" "${B[@]}"
+expect "mapbuild: GNSS CSV as traversal" "csv" \
+  "$MB" --traversal "$T/gnss_nan.csv" -o "$T/b.h5" "${B[@]}"
+[ ! -e "$T/b.h5" ] || { echo "FAIL: a failed mapbuild left $T/b.h5" >&2; FAILED=$((FAILED + 1)); }
+
+# ---- a good map (real images), then untrusted copies of it ------------------------------------
+"$MB" --traversal "$T/good.txt" -o "$T/good.h5" --channels gist/color,ldb/color,bow/color \
+  --image-size 160x120 --vocab-branching 4 --vocab-depth 2 --threads 2 -q
+"$TOOLS/mapinfo" --validate "$T/good.h5" >/dev/null
+$PY "$SRC/tests/tools/craft_bad_maps.py" "$T/good.h5" "$T/bad" >/dev/null
+
+MM="$TOOLS/mapmatch"
+MP="$TOOLS/mapinfo"
+for tool in mapinfo mapmatch; do
+  run() {
+    if [ "$tool" = mapinfo ]; then "$MP" --validate "$1"; else "$MM" --map "$1" --query "$T/good.txt" -q; fi
+  }
+  expect "$tool: grid cell_offset out of range" "grid/cell_offset" run "$T/bad/grid_offset.h5"
+  expect "$tool: grid frame_index beyond frames" "grid/frame_index" run "$T/bad/grid_frame_index.h5"
+  expect "$tool: BoW word id beyond the vocabulary" "channels/bow/color/word" run "$T/bad/bow_word.h5"
+  expect "$tool: BoW indptr beyond the entries" "channels/bow/color/indptr" run "$T/bad/bow_indptr.h5"
+  expect "$tool: segment beyond the frames" "segments" run "$T/bad/segment_bounds.h5"
+  expect "$tool: negative segment start" "segments" run "$T/bad/segment_negative.h5"
+  expect "$tool: dimension attribute != data" "channels/gist/color" run "$T/bad/dimension_attr.h5"
+  expect "$tool: vocabulary parent out of range" "vocabulary/node_parent" run "$T/bad/vocab_parent.h5"
+  expect "$tool: flipped bit in a descriptor chunk" "channels/ldb/color/data" run "$T/bad/flipped_bit.h5"
+done
+expect "mapmatch: descriptor params disagree with stored dimension" "gist/color.*dimension|dimension.*gist/color" \
+  "$MM" --map "$T/bad/dimension_params.h5" --query "$T/good.txt" -q
+expect "mapmatch: zero-frame map" "no frames|0 frames|empty" \
+  "$MM" --map "$T/bad/zero_frames.h5" --query "$T/good.txt" -q
+expect "mapmatch: not an HDF5 file" "good.txt" "$MM" --map "$T/good.txt" --query "$T/good.txt" -q
+expect "mapinfo: empty file" "empty.txt" "$MP" "$T/empty.txt"
+expect "mapinfo: missing file" "nothere.h5" "$MP" "$T/nothere.h5"
+expect "mapmatch: 16-bit color query image" "color16.png.*8-bit" \
+  "$MM" --map "$T/good.h5" --query "$T/color16_list.txt" -q
+expect "mapmatch: query without the depth a channel needs" "depth" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --channels gist/depth -q
+
+echo "$ROWS rows, $FAILED failed"
+[ "$FAILED" -eq 0 ]
