@@ -26,7 +26,7 @@ mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_
   PUBLIC_DEPS mpr_match_descriptors mpr_map_reader)
 
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/evaluation.cc src/plots.cc src/descriptor_eval.cc
+  SOURCES src/evaluation.cc src/plots.cc src/query_stream.cc src/descriptor_eval.cc
   PUBLIC_DEPS mpr_match_matcher mpr_map_import
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 

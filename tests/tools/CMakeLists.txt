@@ -16,3 +16,8 @@ mpr_tool_test(mapeval_descriptors mapeval_descriptors_test.sh)
 mpr_tool_test(bad_input bad_input_test.sh)
 mpr_tool_test(crash_safety crash_safety_test.sh)
 mpr_tool_test(mapbuild mapbuild_test.sh)
+
+# mapmatch (helper "matcher"): the test builds its own small map with real descriptors.
+mpr_add_executable(NAME make_match_test_map SOURCES make_match_test_map.cc
+                   DEPS mpr_match_descriptors mpr_map_import mpr_map_writer)
+mpr_tool_test(mapmatch mapmatch_test.sh $<TARGET_FILE:make_match_test_map>)

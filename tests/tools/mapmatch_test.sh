@@ -1,0 +1,119 @@
+#!/usr/bin/env bash
+# mapmatch end to end on a small real map: Nordland summer (database, real GPS) against winter
+# (query) from examples/nordland, GIST + LDB at 64x32. $1 = tools dir, $2 = make_match_test_map.
+set -euo pipefail
+TOOLS="$1"
+MAKE_MAP="$2"
+SRC="${MPR_SOURCE_DIR:?}"
+EX="$SRC/examples/nordland"
+PY=/usr/bin/python3
+T="$(mktemp -d)"
+trap 'rm -rf "$T"' EXIT
+M="$TOOLS/mapmatch"
+
+fail() { echo "FAIL: $*" >&2; exit 1; }
+expect_rc() {  # expect_rc CODE PATTERN -- command...
+  local want="$1" pat="$2"; shift 3
+  set +e
+  "$@" >"$T/out" 2>"$T/err"
+  local rc=$?
+  set -e
+  [[ $rc -eq $want ]] || { cat "$T/err" >&2; fail "exit $rc, expected $want: $*"; }
+  grep -q -- "$pat" "$T/err" || { cat "$T/err" >&2; fail "stderr lacks '$pat': $*"; }
+}
+
+# --help
+"$M" --help | grep -q -- "--ground-truth" || fail "--help"
+
+# The map (real descriptors, real GPS; the gate radius suits a train: 500 m).
+"$MAKE_MAP" "$T/summer.h5" "$EX/summer.txt" "$EX/gps_summer.csv" 64 32 500 gist/color ldb/color
+
+# Query manifest with the winter GPS (the same track as summer: this test checks the tool, not
+# the accuracy of GNSS; frames without a fix stay empty, so they are matched ungated).
+{
+  echo "frame_id,color,lat_deg,lon_deg"
+  awk -F, -v d="$EX" 'NR==FNR { if (FNR > 1) { lat[$1] = $2; lon[$1] = $3 }; next }
+                      { print $1 "," d "/" $1 "," lat[$1] "," lon[$1] }' \
+    "$EX/gps_winter.csv" "$EX/winter.txt"
+} >"$T/winter.csv"
+
+# 1. End to end with ground truth, --json, all outputs.
+"$M" --map "$T/summer.h5" --query "$T/winter.csv" --ground-truth "$EX/gt.csv" --tolerance 5 \
+  --output "$T/results.jsonl" --plot "$T/matrix.png" --pr-curve "$T/pr.png" --json -q \
+  >"$T/eval.json"
+"$PY" - "$T/eval.json" "$T/results.jsonl" <<'EOF'
+import json, sys
+e = json.load(open(sys.argv[1]))
+for k in ["precision", "recall", "f1", "mean_error", "tp", "fp", "fn", "tn", "recall_at_1",
+          "recall_at_5", "auc_pr", "recall_at_100p"]:
+    assert k in e, k
+assert e["tp"] + e["fp"] + e["fn"] + e["tn"] == 240, e
+assert e["num_queries"] == 240
+assert abs(e["precision"] - e["tp"] / (e["tp"] + e["fp"])) < 1e-12
+# GNSS-gated GIST+LDB on this route: measured well above chance (1 in ~24 for +-5 frames).
+assert e["precision"] > 0.8 and e["recall"] > 0.8, e
+rows = [json.loads(l) for l in open(sys.argv[2])]
+assert len(rows) == 240
+assert [r["query_index"] for r in rows] == list(range(240))
+assert all(r["status"] in ("matched", "not_in_map", "no_candidates") for r in rows)
+gated = [r for r in rows if r["gated"]]
+assert len(gated) > 200 and all(r["num_candidates"] < 240 for r in gated)
+assert any(not r["has_fix"] and not r["gated"] for r in rows)  # Frames without a fix.
+EOF
+for png in matrix pr; do
+  head -c 8 "$T/$png.png" | od -An -tx1 | grep -q "89 50 4e 47 0d 0a 1a 0a" || fail "$png.png"
+done
+
+# 2. Human-readable output and parameter overrides; without GNSS the result differs.
+"$M" --map "$T/summer.h5" --query "$T/winter.csv" --ground-truth "$EX/gt.csv" -q \
+  --weights "gist/color=1.5,ldb/color=0.8" --n-q 5 --v-min 0.5 --v-max 2 --threshold 0.2 \
+  --gnss-radius-m 800 >"$T/human.txt"
+grep -q "^precision" "$T/human.txt" || fail "human output"
+grep -q "recall@5" "$T/human.txt" || fail "human output recall@5"
+"$M" --map "$T/summer.h5" --query "$T/winter.csv" --ground-truth "$EX/gt.csv" -q --no-gnss \
+  --channels gist/color --json --output "$T/nognss.csv" >"$T/nognss.json"
+"$PY" - "$T/nognss.json" "$T/eval.json" "$T/nognss.csv" <<'EOF'
+import csv, json, sys
+ungated, gated = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+assert ungated["fp"] > gated["fp"], (ungated, gated)   # Gating removes far-away false matches.
+rows = list(csv.DictReader(open(sys.argv[3])))
+assert len(rows) == 240 and all(r["gated"] == "0" for r in rows)
+assert rows[0]["channel_frames"].startswith("gist/color=")
+EOF
+
+# 3. Streaming: each row is answered on stdout before the next one is written.
+coproc MM { "$M" --map "$T/summer.h5" --stdin 2>"$T/stream.err"; }
+TO=${MM[1]}
+FROM=${MM[0]}
+sed -n 1p "$T/winter.csv" >&$TO
+for i in 2 3 4; do
+  sed -n "${i}p" "$T/winter.csv" >&$TO
+  read -r -t 60 line <&$FROM || fail "no answer to row $i"
+  echo "$line" | "$PY" -c "import json,sys; r=json.loads(sys.stdin.read()); \
+assert r['query_index'] == $((i - 2)), r; assert r['status'] == 'matched', r"
+done
+echo "bad,row" >&$TO
+read -r -t 60 line <&$FROM || fail "no answer to a bad row"
+echo "$line" | grep -q '"status":"error"' || fail "bad row: $line"
+echo "$line" | grep -q 'stdin:5' || fail "bad row names the line: $line"
+MM_WAIT=$MM_PID
+eval "exec ${TO}>&-"
+wait "$MM_WAIT" || fail "stream exit code"
+
+# 4. Bad inputs.
+expect_rc 1 "missing.h5" -- "$M" --map "$T/missing.h5" --query "$T/winter.csv"
+expect_rc 105 "CHANNEL=WEIGHT" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" --weights gist/color
+expect_rc 1 "not enabled" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" -q \
+  --weights "gist/infrared=1"
+expect_rc 1 "v_max" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" -q --v-min 2 --v-max 1
+expect_rc 1 "gist/depth" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" -q \
+  --channels gist/depth
+expect_rc 106 "--query" -- "$M" --map "$T/summer.h5"
+expect_rc 108 "excludes" -- "$M" --map "$T/summer.h5" --stdin --json
+expect_rc 1 "gt.csv" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" -q \
+  --ground-truth "$T/gt.csv"
+echo "0,0" >"$T/short_gt.csv"
+expect_rc 1 "short_gt.csv" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" -q \
+  --ground-truth "$T/short_gt.csv" --output "$T/failed.jsonl"
+[[ ! -e "$T/failed.jsonl" ]] || fail "output written by a failed run"
+echo "mapmatch tests passed"

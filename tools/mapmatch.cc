@@ -1,0 +1,300 @@
+// mapmatch: runs query frames against a route map with the online matcher (libmatch matcher.h)
+// and evaluates the results against ground truth (evaluation.h), draws the query-by-database
+// picture and the precision-recall curve (plots.h). With --stdin, answers manifest rows as they
+// arrive (query_stream.h).
+#include <cstdio>
+#include <iostream>
+#include <sstream>
+#include <string>
+
+#include "mpr/map/file_util.h"
+#include "mpr/map/ground_truth.h"
+#include "mpr/map/import.h"
+#include "mpr/match/evaluation.h"
+#include "mpr/match/map_view.h"
+#include "mpr/match/matcher.h"
+#include "mpr/match/plots.h"
+#include "mpr/match/query_stream.h"
+#include "tool_common.h"
+
+namespace {
+
+using mpr::map::Status;
+
+struct Args {
+  std::string map_path, query, ground_truth, output, plot, pr_curve, weights, channels;
+  int tolerance = 5;
+  bool json = false, stdin_mode = false, quiet = false, no_gnss = false, no_verify = false;
+  std::optional<int> n_q;
+  std::optional<double> v_min, v_max, threshold, gnss_radius_m;
+  double gnss_accuracy_sigma = 0;
+  int top_k = 5;
+  std::string stdin_base = ".";
+};
+
+std::vector<std::string> SplitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    const size_t a = item.find_first_not_of(' '), b = item.find_last_not_of(' ');
+    if (a != std::string::npos) out.push_back(item.substr(a, b - a + 1));
+  }
+  return out;
+}
+
+// "gist/color=1.5,ldb/ir=0.8" -> map. Error text for CLI11's validator ("" = ok).
+std::string ParseWeights(const std::string& text, std::map<std::string, double>* out) {
+  for (const std::string& item : SplitList(text)) {
+    const size_t eq = item.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 == item.size()) {
+      return "expected CHANNEL=WEIGHT, got '" + item + "'";
+    }
+    const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
+    char* end = nullptr;
+    const double w = std::strtod(value.c_str(), &end);
+    if (end != value.c_str() + value.size())
+      return "'" + value + "' is not a number in '" + item + "'";
+    if (out) (*out)[name] = w;
+  }
+  return "";
+}
+
+std::string Fmt(double v, int decimals = 4) {
+  if (!std::isfinite(v)) return "n/a";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
+  return buf;
+}
+
+int WriteResults(const std::string& path, const std::vector<mpr::match::MatchResult>& results) {
+  const bool csv = path.size() >= 4 && path.compare(path.size() - 4, 4, ".csv") == 0;
+  std::string text;
+  if (csv) text = mpr::match::MatchResultCsvHeader() + "\n";
+  for (const auto& r : results) {
+    text += csv ? mpr::match::MatchResultToCsvRow(r) : mpr::match::MatchResultToJson(r).dump();
+    text += "\n";
+  }
+  Status s = mpr::map::WriteFileAtomically(path, text);
+  return s.ok() ? mpr::tools::kExitOk : mpr::tools::Fail(s);
+}
+
+void PrintEvaluation(const mpr::match::Evaluation& e) {
+  std::printf("queries          %lld (in map: %lld), tolerance +-%d frames\n",
+              static_cast<long long>(e.num_queries), static_cast<long long>(e.num_in_map),
+              e.tolerance);
+  std::printf("precision        %s\n", Fmt(e.precision).c_str());
+  std::printf("recall           %s\n", Fmt(e.recall).c_str());
+  std::printf("f1               %s\n", Fmt(e.f1).c_str());
+  std::printf("mean error       %s frames (over %lld reported in-map queries)\n",
+              Fmt(e.mean_error, 2).c_str(), static_cast<long long>(e.num_error_samples));
+  std::printf("tp / fp / fn / tn  %lld / %lld / %lld / %lld\n", static_cast<long long>(e.tp),
+              static_cast<long long>(e.fp), static_cast<long long>(e.fn),
+              static_cast<long long>(e.tn));
+  std::printf("recall@1         %s\n", Fmt(e.recall_at_1).c_str());
+  std::printf("recall@5         %s\n", Fmt(e.recall_at_5).c_str());
+  std::printf("auc (PR)         %s\n", Fmt(e.auc_pr).c_str());
+  std::printf("recall@100%%P     %s\n", Fmt(e.recall_at_100p).c_str());
+}
+
+int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
+  std::string line;
+  int64_t line_no = 0;
+  std::optional<mpr::match::ManifestRowParser> parser;
+  std::vector<mpr::match::MatchResult> results;
+  const auto needed = mpr::match::NeededModalities(matcher);
+  while (std::getline(std::cin, line)) {
+    ++line_no;
+    if (!parser) {
+      const size_t t = line.find_first_not_of(" \t\r");
+      if (t == std::string::npos || line[t] == '#') continue;
+      auto p = mpr::match::ManifestRowParser::Create(line, line_no, a.stdin_base);
+      if (!p.ok()) return mpr::tools::Fail(p.status());
+      parser.emplace(std::move(p).value());
+      continue;
+    }
+    auto row = parser->ParseRow(line, line_no);
+    mpr::match::MatchResult r;
+    if (!row.ok()) {
+      r.status = mpr::match::MatchStatus::kError;
+      r.error = row.status();
+    } else if (!row->has_value()) {
+      continue;
+    } else {
+      auto q = mpr::match::LoadQueryFrame(**row, needed);
+      if (q.ok()) {
+        r = matcher.Push(*q);
+      } else {
+        r.status = mpr::match::MatchStatus::kError;
+        r.error = q.status();
+        r.query_id = (*row)->id;
+      }
+    }
+    if (r.status == mpr::match::MatchStatus::kError) mpr::tools::Warn(r.error.message());
+    std::cout << mpr::match::MatchResultToJson(r).dump() << std::endl;  // Flushed.
+    if (!a.output.empty()) results.push_back(std::move(r));
+  }
+  if (!parser) return mpr::tools::Fail("stdin: no manifest header line was read");
+  if (!a.output.empty()) return WriteResults(a.output, results);
+  return mpr::tools::kExitOk;
+}
+
+int Run(const Args& a) {
+  using namespace mpr::match;
+  std::map<std::string, double> weights;
+  ParseWeights(a.weights, &weights);
+  MapViewOptions vo;
+  vo.channels = SplitList(a.channels);
+  vo.verify_checksums = !a.no_verify;
+  auto view = MapView::Open(a.map_path, vo);
+  if (!view.ok()) return mpr::tools::Fail(view.status());
+  MatcherOptions mo;
+  mo.weights = weights;
+  mo.n_q = a.n_q;
+  mo.v_min = a.v_min;
+  mo.v_max = a.v_max;
+  mo.threshold = a.threshold;
+  mo.gnss_radius_m = a.gnss_radius_m;
+  mo.gnss_gating = !a.no_gnss;
+  mo.gnss_accuracy_sigma = a.gnss_accuracy_sigma;
+  mo.top_k = std::max(a.top_k, 5);
+  auto matcher = Matcher::Create(*view, mo);
+  if (!matcher.ok()) return mpr::tools::Fail(matcher.status());
+
+  if (a.stdin_mode) return RunStdin(*matcher, a);
+
+  auto traversal = mpr::map::LoadTraversal(a.query);
+  if (!traversal.ok()) return mpr::tools::Fail(traversal.status());
+  for (const std::string& w : traversal->warnings) mpr::tools::Warn(w);
+  std::optional<mpr::map::GroundTruth> gt;
+  if (!a.ground_truth.empty()) {
+    auto g = mpr::map::ReadGroundTruth(a.ground_truth, traversal->frames.size());
+    if (!g.ok()) return mpr::tools::Fail(g.status());
+    gt = std::move(g).value();
+  }
+  mpr::tools::Progress progress("matching", traversal->frames.size(), a.quiet);
+  const std::vector<MatchResult> results =
+      MatchTraversal(*matcher, *traversal, [&](size_t done, size_t) { progress.Update(done); });
+  progress.Finish();
+  size_t errors = 0, matched = 0;
+  double match_us = 0, extract_us = 0;
+  std::string first_error;
+  for (const MatchResult& r : results) {
+    if (r.status == MatchStatus::kError) {
+      if (errors++ == 0) first_error = r.error.message();
+    }
+    matched += r.matched();
+    match_us += r.matching_us;
+    extract_us += r.extraction_us;
+  }
+  if (!a.output.empty()) {
+    if (int rc = WriteResults(a.output, results); rc != mpr::tools::kExitOk) return rc;
+  }
+  std::vector<QueryOutcome> outcomes;
+  for (const MatchResult& r : results) outcomes.push_back(OutcomeOf(r));
+  std::optional<Evaluation> eval;
+  if (gt) {
+    EvaluationOptions eo;
+    eo.tolerance = a.tolerance;
+    auto e = Evaluate(outcomes, *gt, eo);
+    if (!e.ok()) return mpr::tools::Fail(e.status());
+    eval = std::move(e).value();
+  }
+  if (!a.plot.empty()) {
+    MatrixPlotOptions po;
+    po.tolerance = a.tolerance;
+    po.title = "mapmatch: " + traversal->name + " against " + a.map_path;
+    if (po.title.size() > 90) po.title = "mapmatch: " + traversal->name;
+    Status s =
+        WriteMatchMatrixPlot(a.plot, outcomes, gt ? &*gt : nullptr, (*view)->num_frames(), po);
+    if (!s.ok()) return mpr::tools::Fail(s);
+  }
+  if (!a.pr_curve.empty()) {
+    Status s = WritePrCurvePlot(a.pr_curve, *eval);
+    if (!s.ok()) return mpr::tools::Fail(s);
+  }
+  const double n = results.empty() ? 1.0 : static_cast<double>(results.size());
+  if (a.json) {
+    nlohmann::json j = eval ? EvaluationToJson(*eval) : nlohmann::json::object();
+    j["queries"] = results.size();
+    j["matched"] = matched;
+    j["errors"] = errors;
+    j["mean_matching_us"] = match_us / n;
+    j["mean_extraction_us"] = extract_us / n;
+    std::cout << j.dump() << std::endl;
+  } else {
+    std::printf(
+        "matched %zu of %zu query frames against %lld map frames; mean time per query: "
+        "extraction %.1f ms, matching %.3f ms\n",
+        matched, results.size(), static_cast<long long>((*view)->num_frames()),
+        extract_us / n / 1000.0, match_us / n / 1000.0);
+    if (eval) PrintEvaluation(*eval);
+    if (!a.output.empty()) std::printf("results: %s\n", a.output.c_str());
+    if (!a.plot.empty()) std::printf("query-by-database picture: %s\n", a.plot.c_str());
+    if (!a.pr_curve.empty()) std::printf("precision-recall curve: %s\n", a.pr_curve.c_str());
+  }
+  if (errors > 0) {
+    return mpr::tools::Fail(std::to_string(errors) + " of " + std::to_string(results.size()) +
+                            " query frames failed; first: " + first_error);
+  }
+  return mpr::tools::kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  mpr::map::InstallCleanupSignalHandlers();
+  CLI::App app{
+      "mapmatch: match query frames against a route map with the online OpenMPR matcher "
+      "(GNSS gate, per-channel best match, cone sequence score, weighted fusion, threshold), "
+      "and evaluate the results against ground truth."};
+  Args a;
+  app.add_option("--map", a.map_path, "Route map file (.h5)")->required();
+  auto* query =
+      app.add_option("--query", a.query,
+                     "Query traversal: manifest .csv, OpenMPR folder, image folder or image list");
+  auto* gt = app.add_option("--ground-truth", a.ground_truth,
+                            "Ground truth (query_index,db_index... CSV or OpenMPR of.txt)");
+  app.add_option("--tolerance", a.tolerance, "Accepted frames: true index +- this, frames")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  auto* output = app.add_option("--output", a.output,
+                                "Per-query results: one JSON line each (.jsonl), or CSV if the "
+                                "name ends in .csv; written atomically");
+  auto* plot = app.add_option("--plot", a.plot, "Query-by-database picture (PNG)");
+  auto* pr = app.add_option("--pr-curve", a.pr_curve, "Precision-recall curve (PNG)");
+  auto* json = app.add_flag("--json", a.json, "Print the evaluation as one JSON object on stdout");
+  auto* stdin_flag = app.add_flag(
+      "--stdin", a.stdin_mode,
+      "Streaming: read a manifest header line then rows from stdin, answer each row with one "
+      "JSON line on stdout (flushed) before reading the next");
+  app.add_option("--stdin-base", a.stdin_base,
+                 "Folder that relative image paths of --stdin rows are relative to")
+      ->capture_default_str();
+  app.add_option("--weights", a.weights,
+                 "Channel weights overriding the map's, e.g. \"gist/color=1.5,ldb/ir=0.8\"")
+      ->check(CLI::Validator([](std::string& s) { return ParseWeights(s, nullptr); },
+                             "CHANNEL=W,...", "weights"));
+  app.add_option("--channels", a.channels,
+                 "Comma-separated channels to load and match (default: all in the map)");
+  app.add_option("--n-q", a.n_q, "Sequence window length, queries (>= 1)");
+  app.add_option("--v-min", a.v_min, "Minimum velocity ratio (>= 0)");
+  app.add_option("--v-max", a.v_max, "Maximum velocity ratio (>= v-min)");
+  app.add_option("--threshold", a.threshold, "Fused score threshold in [0, 1)");
+  app.add_option("--gnss-radius-m", a.gnss_radius_m, "GNSS gate radius, metres (> 0)");
+  app.add_option("--gnss-accuracy-sigma", a.gnss_accuracy_sigma,
+                 "Widen the gate to this many times a fix's accuracy_m (0 = fixed radius)")
+      ->capture_default_str();
+  app.add_flag("--no-gnss", a.no_gnss, "Ignore query GNSS fixes (match ungated)");
+  app.add_option("--top-k", a.top_k, "Candidates kept per query (>= 5, for recall@5)")
+      ->capture_default_str();
+  app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");
+  app.add_flag("-q,--quiet", a.quiet, "No progress on stderr");
+  stdin_flag->excludes(query)->excludes(gt)->excludes(json)->excludes(plot)->excludes(pr);
+  pr->needs(gt);
+  (void)output;
+  app.callback([&]() {
+    if (!a.stdin_mode && a.query.empty()) throw CLI::RequiredError("--query (or --stdin)");
+  });
+  return mpr::tools::RunTool(app, argc, argv, [&]() { return Run(a); });
+}
