@@ -1,0 +1,120 @@
+#!/usr/bin/env bash
+# mapbuild / mapvocab end to end on real images: help, builds, config file, thread
+# determinism, vocabulary reuse, shards, SIGINT cleanup, CLI failures.
+set -euo pipefail
+BIN=$1
+DATA=${MPR_DATASETS_DIR:-$MPR_DATASETS_DIR_DEFAULT}
+if [ ! -d "$DATA/gardens_point" ]; then
+  if [ "${CI:-}" = true ]; then echo "FAIL: datasets missing in CI: $DATA"; exit 1; fi
+  echo "SKIPPED: datasets not found at $DATA (set MPR_DATASETS_DIR)"; exit 0
+fi
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+expect_fail() {  # expect_fail <pattern> <cmd...>: exit code 1 and the pattern on stderr
+  local pat=$1; shift
+  set +e; "$@" >"$T/out" 2>"$T/err"; local rc=$?; set -e
+  [ $rc -eq 1 ] || { cat "$T/err"; fail "expected exit 1, got $rc: $*"; }
+  grep -q -- "$pat" "$T/err" || { cat "$T/err"; fail "expected '$pat' in stderr of: $*"; }
+}
+
+head -n 12 "$DATA/gardens_point/day_left.txt" | sed "s|^|$DATA/gardens_point/|" > "$T/db.txt"
+head -n 8 "$DATA/gardens_point/day_right.txt" | sed "s|^|$DATA/gardens_point/|" > "$T/q.txt"
+
+# --help documents options with units.
+"$BIN/mapbuild" --help > "$T/help"
+grep -q -- "--gnss-radius-m" "$T/help" || fail "help lacks --gnss-radius-m"
+grep -q "metres" "$T/help" || fail "help lacks units"
+"$BIN/mapvocab" --help | grep -q -- "--branching" || fail "mapvocab help"
+
+# A build with all color channels, validated by mapinfo.
+"$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/a.h5" --channels gist/color,ldb/color,bow/color \
+  --vocab-branching 4 --vocab-depth 3 --threads 1 --quiet
+"$BIN/mapinfo" "$T/a.h5" --validate > /dev/null
+"$BIN/mapinfo" "$T/a.h5" --json > "$T/a.json"
+/usr/bin/python3 - "$T/a.json" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+names = sorted(c["name"] for c in j["channels"])
+assert names == ["bow/color", "gist/color", "ldb/color"], names
+assert j["frames"] == 12, j["frames"]
+PY
+
+# Same bytes in the descriptor datasets with 2 threads.
+"$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/b.h5" --channels gist/color,ldb/color,bow/color \
+  --vocab-branching 4 --vocab-depth 3 --threads 2 --quiet
+for ds in /channels/gist/color/data /channels/ldb/color/data /channels/bow/color/word \
+          /channels/bow/color/weight /vocabulary/node_descriptor /vocabulary/node_parent \
+          /vocabulary/word_idf; do
+  h5diff -q "$T/a.h5" "$T/b.h5" "$ds" "$ds" || fail "$ds differs between 1 and 2 threads"
+done
+
+# Options from a config file (CLI11 TOML/INI).
+cat > "$T/build.toml" <<CFG
+channels = "gist/color"
+image-size = "160x120"
+gnss-radius-m = 20
+CFG
+"$BIN/mapbuild" --config "$T/build.toml" --traversal "$T/db.txt" -o "$T/c.h5" --quiet
+"$BIN/mapinfo" "$T/c.h5" --json > "$T/c.json"
+/usr/bin/python3 - "$T/c.json" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert [c["name"] for c in j["channels"]] == ["gist/color"], j["channels"]
+assert j["matcher"]["gnss_radius_m"] == 20, j["matcher"]
+PY
+
+# A vocabulary from mapvocab is reused (same fingerprint in the map).
+"$BIN/mapvocab" --traversal "$T/db.txt" --traversal "$T/q.txt" -o "$T/vocab.h5" \
+  --branching 4 --depth 3 --quiet
+"$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/d.h5" --channels bow/color \
+  --vocabulary "$T/vocab.h5" --quiet
+h5diff -q "$T/vocab.h5" "$T/d.h5" /vocabulary/node_descriptor /vocabulary/node_descriptor \
+  || fail "map vocabulary differs from the reused one"
+
+# Shards: 2 of 2, each a valid map; together all frames.
+"$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/s1.h5" --channels gist/color --shard 1/2 --quiet
+"$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/s2.h5" --channels gist/color --shard 2/2 --quiet
+n1=$("$BIN/mapinfo" "$T/s1.h5" --json | /usr/bin/python3 -c 'import json,sys; print(json.load(sys.stdin)["frames"])')
+n2=$("$BIN/mapinfo" "$T/s2.h5" --json | /usr/bin/python3 -c 'import json,sys; print(json.load(sys.stdin)["frames"])')
+[ $((n1 + n2)) -eq 12 ] || fail "shards hold $n1 + $n2 frames, expected 12"
+if [ -x "$BIN/mapmerge" ]; then
+  "$BIN/mapmerge" "$T/s1.h5" "$T/s2.h5" -o "$T/merged.h5" > /dev/null
+  "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/whole.h5" --channels gist/color --quiet
+  for ds in /channels/gist/color/data /frames/id /segments/first_frame /segments/frame_count \
+            /grid/frame_index; do
+    h5diff -q "$T/whole.h5" "$T/merged.h5" "$ds" "$ds" || fail "merged shards differ in $ds"
+  done
+fi
+
+# SIGINT during a build: no output, no temporary file left.
+sed "s|^|$DATA/gardens_point/|" "$DATA/gardens_point/day_left.txt" > "$T/all.txt"
+mkdir "$T/int"
+"$BIN/mapbuild" --traversal "$T/all.txt" -o "$T/int/map.h5" --channels gist/color,ldb/color \
+  --threads 1 --quiet &
+pid=$!
+sleep 1.5
+kill -INT $pid || true
+set +e; wait $pid; rc=$?; set -e
+if [ -e "$T/int/map.h5" ]; then
+  "$BIN/mapinfo" "$T/int/map.h5" --validate > /dev/null || fail "partial map after SIGINT"
+else
+  [ $rc -ne 0 ] || fail "interrupted build exited 0 without output"
+fi
+leftover=$(find "$T/int" -name '*.tmp-*' | wc -l)
+[ "$leftover" -eq 0 ] || fail "temporary files left after SIGINT: $(ls -a "$T/int")"
+
+# CLI failures: exit 1 with a message naming the problem; nothing written.
+expect_fail "bow/depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels bow/depth
+expect_fail "nosuch" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels nosuch/color
+expect_fail "image-size" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --image-size 320by240
+expect_fail "shard" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --shard 3/2
+expect_fail "missing.txt" "$BIN/mapbuild" --traversal "$T/missing.txt" -o "$T/x.h5"
+expect_fail "depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels gist/depth
+expect_fail "vocabulary" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" \
+  --channels bow/color --shard 1/2
+expect_fail "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
+[ ! -e "$T/x.h5" ] || fail "a failed build left $T/x.h5"
+set +e; "$BIN/mapbuild" -o "$T/x.h5" 2>/dev/null; rc=$?; set -e
+[ $rc -ne 0 ] && [ $rc -ne 1 ] || fail "missing --traversal should be a CLI11 usage error, got $rc"
+echo "mapbuild tests passed"
