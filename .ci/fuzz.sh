@@ -30,6 +30,8 @@ cmake --build "$FUZZ_DIR" -j"$JOBS" --target "${TARGETS[@]}"
 
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
+# Real maps are ~60-110 KB (HDF5 object headers and chunk indices); text inputs stay small.
+max_len_for() { if [ "$1" = fuzz_map_loader ]; then echo 131072; else echo 8192; fi; }
 mkdir -p "$FUZZ_DIR/artifacts"
 status=0
 summary=()
@@ -40,7 +42,7 @@ for t in "${TARGETS[@]}"; do
   log="$FUZZ_DIR/$t.log"
   echo "== $t: ${FUZZ_SECONDS}s"
   set +e
-  "$FUZZ_DIR/tests/fuzz/$t" -max_total_time="$FUZZ_SECONDS" -max_len=65536 -timeout=20 \
+  "$FUZZ_DIR/tests/fuzz/$t" -max_total_time="$FUZZ_SECONDS" -max_len="$(max_len_for "$t")" -timeout=20 \
       -rss_limit_mb=4096 -print_final_stats=1 -artifact_prefix="$FUZZ_DIR/artifacts/$t-" \
       "$work" >"$log" 2>&1
   rc=$?
