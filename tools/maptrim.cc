@@ -80,10 +80,11 @@ int main(int argc, char** argv) {
   app.add_option("--drop-channels", drop, "Comma-separated channels to remove")
       ->check(ParsedBy(mpr::map::ParseNameList, "LIST"))
       ->excludes(keep_opt);
-  app.add_option("--split-min-gap-frames", options.split_min_gap_frames,
-                 "Split a segment where at least this many consecutive frames were removed from "
-                 "its middle (0 = never split)")
-      ->capture_default_str()
+  int64_t split_min_gap = -1;
+  app.add_option("--split-min-gap-frames", split_min_gap,
+                 "Split a segment where at least this many frames were removed between two kept "
+                 "ones (0 = never split; default: the smallest gap the map's v_min cannot "
+                 "bridge, 2 for v_min = 0.4)")
       ->check(CLI::NonNegativeNumber);
   app.add_flag("--json", json, "Print the summary as one JSON object");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
@@ -92,6 +93,7 @@ int main(int argc, char** argv) {
     if (!frames.empty()) options.frames = *mpr::map::ParseFrameRange(frames);
     if (!time.empty()) options.time = *mpr::map::ParseTimeRange(time);
     if (segment >= 0) options.segment = segment;
+    if (split_min_gap >= 0) options.split_min_gap_frames = split_min_gap;
     if (!bbox.empty()) options.bbox = *mpr::map::ParseGeoBox(bbox);
     if (!keep.empty()) options.keep_channels = *mpr::map::ParseNameList(keep);
     if (!drop.empty()) options.drop_channels = *mpr::map::ParseNameList(drop);

@@ -1,6 +1,7 @@
 // TrimMap / TrimMapFile: a smaller map from a bigger one (map_ops.h).
 #include "mpr/map/map_ops.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <set>
@@ -82,8 +83,15 @@ json TrimConfig(const TrimOptions& o) {
   if (o.min_spacing_m > 0) c["min_spacing_m"] = o.min_spacing_m;
   if (!o.keep_channels.empty()) c["keep_channels"] = o.keep_channels;
   if (!o.drop_channels.empty()) c["drop_channels"] = o.drop_channels;
-  c["split_min_gap_frames"] = o.split_min_gap_frames;
+  if (o.split_min_gap_frames) c["split_min_gap_frames"] = *o.split_min_gap_frames;
   return c;
+}
+
+// floor(1/v_min - 1) + 1 (TrimOptions::split_min_gap_frames), guarded against v_min <= 0.
+int64_t DefaultMinGap(double v_min, int64_t frames) {
+  if (!(v_min > 0) || !std::isfinite(v_min)) return 1;
+  const double g = std::floor(1.0 / v_min - 1.0) + 1.0;
+  return g >= static_cast<double>(frames) + 1 ? frames + 1 : std::max<int64_t>(1, g);
 }
 
 }  // namespace
@@ -144,9 +152,9 @@ Status TrimOptions::Validate() const {
   if (!keep_channels.empty() && !drop_channels.empty()) {
     return Status::InvalidArgument("keep_channels and drop_channels are exclusive");
   }
-  if (split_min_gap_frames < 0) {
+  if (split_min_gap_frames && *split_min_gap_frames < 0) {
     return Status::InvalidArgument(
-        "split_min_gap_frames = " + std::to_string(split_min_gap_frames) + " must be >= 0");
+        "split_min_gap_frames = " + std::to_string(*split_min_gap_frames) + " must be >= 0");
   }
   if (tool.empty()) return Status::InvalidArgument("tool must not be empty");
   return Status::Ok();
@@ -259,7 +267,10 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
     }
   }
 
-  // Frames and segments; a segment is split where the non-spacing filters left a gap.
+  // Frames and segments; a segment is split where the non-spacing filters left a gap the
+  // sequence search cannot bridge (see TrimOptions::split_min_gap_frames).
+  const int64_t min_gap = options.split_min_gap_frames ? *options.split_min_gap_frames
+                                                       : DefaultMinGap(input.matcher.v_min, n);
   RouteMap out;
   out.image_width = input.image_width;
   out.image_height = input.image_height;
@@ -275,10 +286,10 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
     for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
       if (!keep[i]) continue;
       bool gap = false;
-      if (prev >= 0 && options.split_min_gap_frames > 0) {
+      if (prev >= 0 && min_gap > 0) {
         int64_t removed = 0;  // by the non-spacing filters, between the two kept frames
         for (int64_t k = prev + 1; k < i; ++k) removed += !base[k];
-        gap = removed >= options.split_min_gap_frames;
+        gap = removed >= min_gap;
       }
       if (prev < 0 || gap) {
         Segment ns;
@@ -334,6 +345,7 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
 
   out.provenance = input.provenance;
   json config = TrimConfig(options);
+  config["split_min_gap_frames"] = min_gap;  // the effective value
   config["segment_origins"] = internal::OriginsToJson(out_origins);
   std::vector<ProvenanceInput> prov_inputs;
   ProvenanceInput pi;
@@ -407,6 +419,7 @@ Result<FileOpReport> TrimMapFile(const std::string& input_path, const std::strin
     // Describe the request as given, in the provenance entry and the summary.
     json& config = trimmed->provenance.back().config;
     json c = TrimConfig(opts);
+    c["split_min_gap_frames"] = config["split_min_gap_frames"];
     c["segment_origins"] = config["segment_origins"];
     config = std::move(c);
     local.dropped_channels = dropped;

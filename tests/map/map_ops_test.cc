@@ -615,11 +615,17 @@ TEST_CASE("trim by time range and segment", "[map_ops][trim]") {
   CHECK(t.frames.size() == 49);
   CHECK(t.frames.front().id == "frame-000020");
   CHECK(t.frames.back().id == "frame-000069");
-  // Segment 0 keeps 20..39; segment 1 is split at the removed frame 55.
-  CHECK(s.output_segments == 3);
-  CHECK(s.split_segments == 1);
-  o.split_min_gap_frames = 2;  // a one-frame gap no longer splits
-  CHECK(Trim(a, o).segments.size() == 2);
+  // Segment 0 keeps 20..39. By default (v_min 0.4: gaps of >= 2 frames split) the single
+  // removed frame 55 does not split segment 1; with split_min_gap_frames = 1 it does.
+  CHECK(s.output_segments == 2);
+  CHECK(s.split_segments == 0);
+  o.split_min_gap_frames = 1;
+  TrimSummary s1;
+  CHECK(Trim(a, o, &s1).segments.size() == 3);
+  CHECK(s1.split_segments == 1);
+  a.matcher.v_min = 0.9;  // the default follows the map's velocity limit: now 1 frame splits
+  o.split_min_gap_frames.reset();
+  CHECK(Trim(a, o).segments.size() == 3);
 
   TrimOptions seg;
   seg.segment = 1;

@@ -196,7 +196,10 @@ struct TrimOptions {
   /// with a fix is kept only if it is >= min_spacing_m from the last kept frame with a fix of
   /// that segment (the first frame with a fix of each segment is kept). Frames without a fix
   /// cannot be measured and are kept (they do not move the reference point): dropping them
-  /// would silently delete the GNSS-less stretches of a route.
+  /// would silently delete the GNSS-less stretches of a route. Matching: thinning a route to
+  /// every f-th frame makes a query at the original rate advance 1/f map frames per frame, so
+  /// the matcher's v_min must stay <= 1/f (the stored matcher params are not changed; thinning
+  /// to every 2nd frame with the paper's v_min = 0.4 leaves little margin).
   double min_spacing_m = 0.0;
   /// Channels to keep (names); empty = all. Unknown name = kNotFound naming it and listing the
   /// map's channels. Exclusive with drop_channels.
@@ -204,14 +207,16 @@ struct TrimOptions {
   /// Channels to remove; same rules. Removing every channel is an error.
   std::vector<std::string> drop_channels;
   /// Split a segment where the frame/time/segment/geofence filters removed at least this many
-  /// consecutive frames from its middle, so that cone votes (which assume consecutive frames
-  /// are route neighbours) never cross the gap; >= 0, 0 = never split, 1 (default) = split at
-  /// every gap. Frames removed by the spacing filter do not count: the kept frames stay
-  /// neighbours along the route, just further apart. Note that a geofence removes the frames
-  /// without a fix inside it (a GNSS outage, e.g. a tunnel), so the segment splits there too
-  /// unless this is raised above the outage length. The pieces keep the segment's name and
-  /// source; their origins (see above) say where each piece lies.
-  int64_t split_min_gap_frames = 1;
+  /// frames between two kept frames, so that cone votes (which treat consecutive map frames as
+  /// route neighbours) never cross a gap; >= 0, 0 = never split. Unset (default): the smallest
+  /// gap the sequence search cannot bridge with the map's stored velocity limits: across a gap
+  /// of g frames the map advances one frame while a query at the original rate advances g+1,
+  /// a velocity ratio 1/(g+1), allowed while >= matcher.v_min; so the default is
+  /// floor(1/v_min - 1) + 1 (2 for the paper's v_min = 0.4: single dropped frames, e.g. a lone
+  /// frame without a fix inside a geofence, do not split). Frames removed by the spacing filter
+  /// never count: thinning keeps route neighbours as neighbours, just further apart. The pieces
+  /// keep the segment's name and source; their origins (see above) say where each lies.
+  std::optional<int64_t> split_min_gap_frames;
   /// Display name of the input (its path), for provenance; may be empty.
   std::string input_name;
   /// Hex SHA-256 of the input file, for provenance; may be empty.
