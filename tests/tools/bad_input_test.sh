@@ -132,8 +132,15 @@ expect "mapbuild: GNSS CSV as traversal" "csv" \
 [ ! -e "$T/b.h5" ] || { echo "FAIL: a failed mapbuild left $T/b.h5" >&2; FAILED=$((FAILED + 1)); }
 
 # ---- a good map (real images), then untrusted copies of it ------------------------------------
-"$MB" --traversal "$T/good.txt" -o "$T/good.h5" --channels gist/color,ldb/color,bow/color \
-  --image-size 160x120 --vocab-branching 4 --vocab-depth 2 --threads 2 -q
+# Six real frames with synthetic GNSS fixes 5.5 m apart (so the map has a grid index).
+{
+  echo "frame_id,timestamp_s,color,lat_deg,lon_deg"
+  for i in 0 1 2 3 4 5; do
+    awk -v i=$i -v p="$T/img/f$i.jpg" 'BEGIN { printf "f%d,%d,%s,%.6f,153.028300\n", i, i, p, -27.4773 + i * 0.00005 }'
+  done
+} > "$T/good_gnss.csv"
+"$MB" --traversal "$T/good_gnss.csv" -o "$T/good.h5" --channels gist/color,ldb/color,bow/color \
+  --vocab-branching 6 --vocab-depth 3 --threads 2 -q
 "$TOOLS/mapinfo" --validate "$T/good.h5" >/dev/null
 $PY "$SRC/tests/tools/craft_bad_maps.py" "$T/good.h5" "$T/bad" >/dev/null
 

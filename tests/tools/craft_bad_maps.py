@@ -115,7 +115,8 @@ def main():
         params = json.loads(raw.decode() if isinstance(raw, bytes) else raw)
         # One more averaging cell per side: the extractor would make a longer row than stored.
         params["grid"] = int(params.get("grid", 4)) + 1
-        g.attrs.modify("params", json.dumps(params))
+        del g.attrs["params"]
+        g.attrs["params"] = np.bytes_(json.dumps(params, separators=(",", ":")))
     written.append(p)
 
     p = copy(good, outdir, "vocab_parent.h5")
