@@ -56,6 +56,10 @@ Status GistOptions::Validate() const {
   MPR_RETURN_IF_ERROR(CheckRange("internal_width", internal_width, 16, 1024, false, false));
   MPR_RETURN_IF_ERROR(CheckRange("internal_height", internal_height, 16, 1024, false, false));
   MPR_RETURN_IF_ERROR(CheckRange("padding", padding, 0, 256, false, false));
+  if (padding >= std::min(internal_width, internal_height)) {
+    return Status::InvalidArgument("gist.padding " + std::to_string(padding) +
+                                   " must be smaller than the internal image size");
+  }
   MPR_RETURN_IF_ERROR(CheckRange("num_scales", num_scales, 1, 8, false, false));
   MPR_RETURN_IF_ERROR(CheckRange("num_orientations", num_orientations, 1, 32, false, false));
   MPR_RETURN_IF_ERROR(CheckRange("grid", grid, 1, 16, false, false));

@@ -49,7 +49,7 @@ namespace mpr::match {
 struct GistOptions {
   int internal_width = 128;        ///< Internal image width, px, in [16, 1024].
   int internal_height = 96;        ///< Internal image height, px, in [16, 1024].
-  int padding = 16;                ///< Mirror padding on each side, px, in [0, 256].
+  int padding = 16;                ///< Mirror padding per side, px, [0, 256], < internal size.
   int num_scales = 3;              ///< Gabor scales, in [1, 8].
   int num_orientations = 8;        ///< Gabor orientations per scale, in [1, 32].
   int grid = 4;                    ///< Cells per side for magnitude averaging, in [1, 16].
