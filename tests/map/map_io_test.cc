@@ -484,3 +484,36 @@ TEST_CASE("vocabulary files round-trip", "[map_io]") {
   REQUIRE(map_as_vocab.status().code() == StatusCode::kCorrupt);
   REQUIRE(Contains(map_as_vocab.status().message(), "mpr-route-map"));
 }
+
+TEST_CASE("random single-byte damage anywhere never crashes the reader", "[map_io]") {
+  // Every byte region of a file is hit (metadata, strings, chunks, free space); a damaged map
+  // must come back as an error or as a map that still validates, never as a crash.
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(1234);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  const std::string original = *ReadFileToString(path);
+  std::mt19937 rng(99);
+  int errors = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    std::string damaged = original;
+    const size_t offset = rng() % damaged.size();
+    damaged[offset] = static_cast<char>(damaged[offset] ^ (1 + rng() % 255));
+    const std::string file = dir.File("d.h5");
+    REQUIRE(WriteFileAtomically(file, damaged).ok());
+    const Status st = ValidateMapFile(file);
+    if (!st.ok()) {
+      ++errors;
+      REQUIRE(Contains(st.message(), "d.h5"));
+    } else {
+      // Undetected damage must not have changed anything the map holds.
+      INFO("byte " << offset << " changed without detection");
+      Result<RouteMap> back = ReadRouteMap(file);
+      REQUIRE(back.ok());
+      RequireMapsEqual(map, *back);
+    }
+  }
+  WARN("random damage: " << errors << " of 300 single-byte changes detected; the rest hit "
+                         << "bytes the map does not depend on");
+  REQUIRE(errors > 0);
+}

@@ -44,7 +44,8 @@ std::string TypeName(hid_t t) {
     return std::string(s ? "int" : "uint") + std::to_string(8 * size);
   }
   if (cls == H5T_STRING) {
-    return H5Tis_variable_str(t) > 0 && H5Tget_cset(t) == H5T_CSET_UTF8 ? "string" : "string?";
+    // Fixed-length UTF-8 (the writer never uses variable-length strings, see h5.cc).
+    return H5Tis_variable_str(t) <= 0 && H5Tget_cset(t) == H5T_CSET_UTF8 ? "string" : "string?";
   }
   return "other";
 }
@@ -69,10 +70,9 @@ herr_t AttrCallback(hid_t loc, const char* name, const H5A_info_t*, void* data) 
     H5Aread(a, H5T_NATIVE_INT64, &v);
     attr.value = v;
   } else if (attr.npoints == 1 && attr.dtype == "string") {
-    char* p = nullptr;
-    H5Aread(a, t, &p);
-    attr.value = std::string(p ? p : "");
-    H5free_memory(p);
+    std::vector<char> buf(H5Tget_size(t) + 1, '\0');
+    H5Aread(a, t, buf.data());
+    attr.value = std::string(buf.data());
   }
   H5Sclose(s);
   H5Tclose(t);
@@ -381,8 +381,9 @@ TEST_CASE("stock tools read a written map", "[schema]") {
     const std::string script =
         "import h5py, json, sys\n"
         "f = h5py.File(sys.argv[1], 'r')\n"
+        "s = lambda v: v.decode() if isinstance(v, bytes) else str(v)\n"
         "print(json.dumps({\n"
-        " 'format': f.attrs['format'],\n"
+        " 'format': s(f.attrs['format']),\n"
         " 'major': int(f.attrs['schema_version_major']),\n"
         " 'frames': int(f['frames'].attrs['count']),\n"
         " 'first_id': f['frames/id'].asstr()[0],\n"

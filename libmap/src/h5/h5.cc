@@ -205,13 +205,48 @@ DType ClassifyType(hid_t type) {
   return DType::kOther;
 }
 
-Result<Handle> VlenStringType() {
+// Strings are written fixed-length (UTF-8, NUL-padded, width = longest string, at least 1):
+// they then live inline in the attribute or in checksummed dataset chunks. Variable-length
+// strings would live in HDF5's global heap, which has no checksum and whose corruption makes
+// HDF5 1.10 read out of bounds (seen when fuzzing map files).
+Result<Handle> FixedStringType(size_t width) {
   Handle type = TypeHandle(H5Tcopy(H5T_C_S1));
-  if (!type.valid() || H5Tset_size(type.id(), H5T_VARIABLE) < 0 ||
-      H5Tset_cset(type.id(), H5T_CSET_UTF8) < 0) {
+  if (!type.valid() || H5Tset_size(type.id(), std::max<size_t>(1, width)) < 0 ||
+      H5Tset_strpad(type.id(), H5T_STR_NULLPAD) < 0 || H5Tset_cset(type.id(), H5T_CSET_UTF8) < 0) {
     return H5Failure(StatusCode::kInternal, "HDF5", "creating a string type");
   }
   return type;
+}
+
+// Row-chunked, shuffle + deflate + Fletcher32 creation properties for an array of `dims` with
+// `element_bytes` per element; every dimension extendible (so zero extents are legal).
+Status SetCompressedLayout(const std::vector<hsize_t>& dims, uint64_t element_bytes,
+                           const ArrayOptions& options, hid_t dcpl,
+                           std::vector<hsize_t>* max_dims) {
+  max_dims->assign(dims.size(), H5S_UNLIMITED);
+  std::vector<hsize_t> chunk(dims.size());
+  uint64_t row_elems = 1;
+  for (size_t i = 1; i < dims.size(); ++i) {
+    chunk[i] = std::max<hsize_t>(1, dims[i]);
+    row_elems *= chunk[i];
+  }
+  const uint64_t row_bytes = row_elems * element_bytes;
+  const uint64_t rows = std::max<uint64_t>(1, options.target_chunk_bytes / row_bytes);
+  chunk[0] = static_cast<hsize_t>(std::max<uint64_t>(1, std::min<uint64_t>(rows, dims[0])));
+  if (H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()) < 0 ||
+      H5Pset_shuffle(dcpl) < 0 ||
+      H5Pset_deflate(dcpl, static_cast<unsigned>(options.deflate_level)) < 0 ||
+      H5Pset_fletcher32(dcpl) < 0) {
+    return H5Failure(StatusCode::kInternal, "HDF5", "setting chunking and filters");
+  }
+  return Status::Ok();
+}
+
+Status CheckNoNul(const std::string& value, const std::string& where) {
+  if (value.find('\0') != std::string::npos) {
+    return Status::InvalidArgument(where + ": string contains a NUL character");
+  }
+  return Status::Ok();
 }
 
 std::vector<uint64_t> SpaceDims(hid_t space) {
@@ -470,9 +505,11 @@ Status Group::WriteAttribute(const std::string& name, double value) {
 
 Status Group::WriteAttribute(const std::string& name, const std::string& value) {
   MPR_H5_GUARD();
-  MPR_ASSIGN_OR_RETURN(Handle type, VlenStringType());
-  const char* ptr = value.c_str();
-  return WriteScalarAttribute(handle_->id(), Where(), name, type.id(), type.id(), &ptr);
+  MPR_RETURN_IF_ERROR(CheckNoNul(value, Where() + " attribute " + name));
+  MPR_ASSIGN_OR_RETURN(Handle type, FixedStringType(value.size()));
+  std::string padded = value;
+  padded.resize(std::max<size_t>(1, value.size()), '\0');
+  return WriteScalarAttribute(handle_->id(), Where(), name, type.id(), type.id(), padded.data());
 }
 
 Result<DatasetInfo> Group::AttributeInfo(const std::string& name) const {
@@ -593,25 +630,10 @@ Status Group::WriteArrayImpl(const std::string& name, const std::vector<uint64_t
   Handle dcpl = PlistHandle(H5Pcreate(H5P_DATASET_CREATE));
   Handle space;
   if (options.compressed) {
-    // Row chunks: whole rows, about target_chunk_bytes each. Every dimension is extendible
-    // (unlimited), which also makes zero-size extents legal for a chunked dataset.
-    std::vector<hsize_t> max_dims(h.size(), H5S_UNLIMITED);
-    std::vector<hsize_t> chunk(h.size());
-    uint64_t row_elems = 1;
-    for (size_t i = 1; i < h.size(); ++i) {
-      chunk[i] = std::max<hsize_t>(1, h[i]);
-      row_elems *= chunk[i];
-    }
-    const uint64_t row_bytes = row_elems * sizeof(T);
-    const uint64_t rows = std::max<uint64_t>(1, options.target_chunk_bytes / row_bytes);
-    chunk[0] = static_cast<hsize_t>(std::max<uint64_t>(1, std::min<uint64_t>(rows, h[0])));
+    std::vector<hsize_t> max_dims;
+    MPR_RETURN_IF_ERROR(
+        SetCompressedLayout(h, sizeof(T), options, dcpl.id(), &max_dims).WithContext(Where(name)));
     space = SpaceHandle(H5Screate_simple(static_cast<int>(h.size()), h.data(), max_dims.data()));
-    if (H5Pset_chunk(dcpl.id(), static_cast<int>(chunk.size()), chunk.data()) < 0 ||
-        H5Pset_shuffle(dcpl.id()) < 0 ||
-        H5Pset_deflate(dcpl.id(), static_cast<unsigned>(options.deflate_level)) < 0 ||
-        H5Pset_fletcher32(dcpl.id()) < 0) {
-      return H5Failure(StatusCode::kInternal, Where(name), "setting chunking and filters");
-    }
   } else {
     space = SpaceHandle(H5Screate_simple(static_cast<int>(h.size()), h.data(), nullptr));
   }
@@ -653,17 +675,27 @@ Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& d
 
 Status Group::WriteStrings(const std::string& name, const std::vector<std::string>& values) {
   MPR_H5_GUARD();
-  MPR_ASSIGN_OR_RETURN(Handle type, VlenStringType());
-  const hsize_t n = values.size();
-  Handle space = SpaceHandle(H5Screate_simple(1, &n, nullptr));
+  size_t width = 1;
+  for (size_t i = 0; i < values.size(); ++i) {
+    MPR_RETURN_IF_ERROR(CheckNoNul(values[i], Where(name) + " row " + std::to_string(i)));
+    width = std::max(width, values[i].size());
+  }
+  MPR_ASSIGN_OR_RETURN(Handle type, FixedStringType(width));
+  const std::vector<hsize_t> dims = {values.size()};
+  std::vector<hsize_t> max_dims;
+  Handle dcpl = PlistHandle(H5Pcreate(H5P_DATASET_CREATE));
+  MPR_RETURN_IF_ERROR(SetCompressedLayout(dims, width, ArrayOptions{}, dcpl.id(), &max_dims)
+                          .WithContext(Where(name)));
+  Handle space = SpaceHandle(H5Screate_simple(1, dims.data(), max_dims.data()));
   Handle dset = DatasetHandle(H5Dcreate2(handle_->id(), name.c_str(), type.id(), space.id(),
-                                         H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+                                         H5P_DEFAULT, dcpl.id(), H5P_DEFAULT));
   if (!dset.valid()) return H5Failure(StatusCode::kIoError, Where(name), "creating dataset");
-  if (n > 0) {
-    std::vector<const char*> ptrs;
-    ptrs.reserve(values.size());
-    for (const std::string& s : values) ptrs.push_back(s.c_str());
-    if (H5Dwrite(dset.id(), type.id(), H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data()) < 0) {
+  if (!values.empty()) {
+    std::vector<char> buffer(width * values.size(), '\0');
+    for (size_t i = 0; i < values.size(); ++i) {
+      std::copy(values[i].begin(), values[i].end(), buffer.begin() + i * width);
+    }
+    if (H5Dwrite(dset.id(), type.id(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()) < 0) {
       return H5Failure(StatusCode::kIoError, Where(name), "writing dataset");
     }
   }
@@ -875,7 +907,14 @@ Result<File> File::OpenInMemoryCopy(const std::string& path, bool verify_checksu
 
 Result<File> File::Create(const std::string& path) {
   MPR_H5_GUARD();
-  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  // HDF5 1.10 file format: superblock, object headers, heaps and chunk indexes all carry
+  // checksums (with the 1.8 format a damaged v1 B-tree chunk index silently reads as fill
+  // values), and attributes may exceed 64 KiB. Every HDF5 >= 1.10 (h5py, h5dump) reads it.
+  Handle fapl = PlistHandle(H5Pcreate(H5P_FILE_ACCESS));
+  if (H5Pset_libver_bounds(fapl.id(), H5F_LIBVER_V110, H5F_LIBVER_V110) < 0) {
+    return H5Failure(StatusCode::kInternal, path, "setting the file format version");
+  }
+  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.id());
   if (id < 0) return H5Failure(StatusCode::kIoError, path, "creating HDF5 file");
   File f;
   f.handle_ = std::make_shared<Handle>(id, &H5Fclose);

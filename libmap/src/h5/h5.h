@@ -99,6 +99,7 @@ class Group {
   Status Remove(const std::string& name);
 
   // --- Scalar attributes (an existing attribute of that name is replaced) ------------------
+  // String attributes are fixed-length UTF-8 (NUL-padded); a NUL inside is kInvalidArgument.
   Status WriteAttribute(const std::string& name, int32_t value);
   Status WriteAttribute(const std::string& name, int64_t value);
   Status WriteAttribute(const std::string& name, double value);
@@ -131,7 +132,9 @@ class Group {
                     const uint32_t* data, const ArrayOptions& options = {});
   Status WriteArray(const std::string& name, const std::vector<uint64_t>& dims, const uint8_t* data,
                     const ArrayOptions& options = {});
-  /// Writes a 1-D dataset of variable-length UTF-8 strings (contiguous, no filters).
+  /// Writes a 1-D dataset of fixed-length UTF-8 strings (NUL-padded to the longest, at least
+  /// 1 byte), chunked with deflate + Fletcher32 like numeric arrays. A string containing a NUL
+  /// character is kInvalidArgument (it could not be read back).
   Status WriteStrings(const std::string& name, const std::vector<std::string>& values);
 
   Result<DatasetInfo> DatasetInfoOf(const std::string& name) const;
