@@ -4,8 +4,9 @@
 # (the messages are listed in README.md, "Error messages"). Hand-crafted untrusted maps
 # (craft_bad_maps.py: out-of-range grid offsets, BoW word ids beyond the vocabulary, segment
 # bounds beyond the frames, descriptor dimensions disagreeing with the extractor, a flipped
-# bit in a descriptor chunk, a zero-frame map) must be refused by mapinfo --validate and by
-# mapmatch with a message naming the object.
+# bit in a descriptor chunk) must be refused by mapinfo --validate and by mapmatch with a message
+# naming the HDF5 object; extractor parameters that disagree with the stored dimension and a
+# zero-frame map (valid by the schema, so mapinfo describes it) are refused by mapmatch.
 #   bad_input_test.sh TOOLS_DIR
 set -euo pipefail
 TOOLS=$1
@@ -162,7 +163,15 @@ for tool in mapinfo mapmatch; do
 done
 expect "mapmatch: descriptor params disagree with stored dimension" "gist/color.*dimension|dimension.*gist/color" \
   "$MM" --map "$T/bad/dimension_params.h5" --query "$T/good.txt" -q
-expect "mapmatch: zero-frame map" "no frames|0 frames|empty" \
+# A zero-frame map is valid by the schema (N = 0, S = 0): mapinfo describes it, mapmatch refuses.
+if "$MP" --validate "$T/bad/zero_frames.h5" | grep -q "frames: *0 "; then
+  echo "ok [mapinfo: zero-frame map is valid and described]"
+else
+  echo "FAIL [mapinfo: zero-frame map]" >&2
+  FAILED=$((FAILED + 1))
+fi
+ROWS=$((ROWS + 1))
+expect "mapmatch: zero-frame map" "zero_frames.h5.*no frames" \
   "$MM" --map "$T/bad/zero_frames.h5" --query "$T/good.txt" -q
 expect "mapmatch: not an HDF5 file" "good.txt" "$MM" --map "$T/good.txt" --query "$T/good.txt" -q
 expect "mapinfo: empty file" "empty.txt" "$MP" "$T/empty.txt"
