@@ -29,6 +29,10 @@ expect_fail() {
 same_content() {
   "$PY" - "$1" "$2" <<'EOF'
 import sys, h5py, numpy as np
+def norm(v):  # string attributes compare by value, whatever their HDF5 string type
+    if isinstance(v, bytes):
+        return v.decode()
+    return v if isinstance(v, str) else np.asarray(v).tobytes()
 def items(path):
     out = {}
     with h5py.File(path, "r") as f:
@@ -36,11 +40,11 @@ def items(path):
             if name.startswith("provenance"):
                 return
             for k, v in obj.attrs.items():
-                out["@" + name + "/" + k] = np.asarray(v).tobytes() if not isinstance(v, (str, bytes)) else v
+                out["@" + name + "/" + k] = norm(v)
             if isinstance(obj, h5py.Dataset):
-                out[name] = obj[()].tobytes() if obj.dtype.kind != "O" else repr(list(obj[()]))
+                out[name] = obj[()].tobytes() if obj.dtype.kind not in "OSU" else [norm(x) for x in obj[()]]
         for k, v in f.attrs.items():
-            out["@/" + k] = np.asarray(v).tobytes() if not isinstance(v, (str, bytes)) else v
+            out["@/" + k] = norm(v)
         f.visititems(visit)
     return out
 a, b = items(sys.argv[1]), items(sys.argv[2])
@@ -98,6 +102,22 @@ assert len(j["provenance"]) == 4
 # --no-join-shards keeps the pieces apart.
 "$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/apart.h5" --no-join-shards >"$TMP/out"
 grep -Eq "in 3 segments \(0 joined" "$TMP/out" || { cat "$TMP/out"; fail "--no-join-shards"; }
+
+# Real shards: `mapbuild --shard K/3` on the bundled Nordland example (real images and GPS),
+# merged, equal one `mapbuild` of the whole traversal (every dataset outside /provenance).
+EXAMPLE="${MPR_SOURCE_DIR:-}/examples/nordland"
+if [[ -x "$TOOLS/mapbuild" && -x "$TOOLS/mapimport" && -f "$EXAMPLE/summer.txt" ]]; then
+  "$TOOLS/mapimport" --images "$EXAMPLE/summer.txt" --gnss "$EXAMPLE/gps_summer.csv" \
+    -o "$TMP/summer.csv" >/dev/null 2>&1
+  BUILD=(--traversal "$TMP/summer.csv" --channels gist/color,ldb/color --image-size 64x32 --quiet)
+  "$TOOLS/mapbuild" "${BUILD[@]}" -o "$TMP/real_full.h5" >/dev/null
+  for k in 1 2 3; do "$TOOLS/mapbuild" "${BUILD[@]}" --shard "$k/3" -o "$TMP/real$k.h5" >/dev/null; done
+  "$MAPMERGE" "$TMP/real1.h5" "$TMP/real2.h5" "$TMP/real3.h5" -o "$TMP/real_merged.h5" >"$TMP/out"
+  grep -Eq "frames: +240 in 1 segments \(2 joined" "$TMP/out" || { cat "$TMP/out"; fail "real shards"; }
+  same_content "$TMP/real_merged.h5" "$TMP/real_full.h5" || fail "merged real shards differ from one build"
+else
+  echo "note: mapbuild/mapimport not built or examples missing: real-shard case not run"
+fi
 
 # Channel mismatches name the map, the channel and what differs.
 OTHER=(--gps "$GPS" --frames 40 --track-offset 700 --source /surveys/other.csv)

@@ -65,6 +65,10 @@ for f in h1 h2; do "$MAPINFO" --validate "$TMP/$f.h5" >/dev/null || fail "$f inv
 grep -Eq "150 in 2 segments \(1 joined" "$TMP/out" || { cat "$TMP/out"; fail "halves not joined"; }
 "$PY" - "$TMP/back.h5" "$TMP/a.h5" <<'EOF' || fail "merge of the halves differs from A"
 import sys, h5py, numpy as np
+def norm(v):  # string attributes compare by value, whatever their HDF5 string type
+    if isinstance(v, bytes):
+        return v.decode()
+    return v if isinstance(v, str) else np.asarray(v).tobytes()
 def items(path):
     out = {}
     with h5py.File(path, "r") as f:
@@ -72,9 +76,9 @@ def items(path):
             if name.startswith("provenance"):
                 return
             for k, v in obj.attrs.items():
-                out["@" + name + "/" + k] = repr(v) if isinstance(v, (str, bytes)) else np.asarray(v).tobytes()
+                out["@" + name + "/" + k] = norm(v)
             if isinstance(obj, h5py.Dataset):
-                out[name] = obj[()].tobytes() if obj.dtype.kind != "O" else repr(list(obj[()]))
+                out[name] = obj[()].tobytes() if obj.dtype.kind not in "OSU" else [norm(x) for x in obj[()]]
         f.visititems(visit)
     return out
 a, b = items(sys.argv[1]), items(sys.argv[2])

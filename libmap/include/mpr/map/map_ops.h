@@ -5,7 +5,8 @@
 // Both operations work on in-memory RouteMap values (MergeMaps, TrimMap) and never modify their
 // inputs; the *File variants read the inputs, refuse an output path naming an input
 // (SameFile), write the result atomically with WriteRouteMap (which validates it first), and
-// report sizes. Results always pass ValidateRouteMap. Pure functions, no shared state:
+// report sizes. Given valid inputs the results pass ValidateRouteMap (the *File variants
+// check it before writing: an invalid result is never written). Pure functions, no shared state:
 // thread-safe (file I/O serialises on the HDF5 lock of map_io.h).
 //
 // Segment origins (how merge recognises shards and trims of one build).
