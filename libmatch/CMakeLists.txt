@@ -27,6 +27,7 @@ mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_
 
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/evaluation.cc src/plots.cc src/query_stream.cc src/descriptor_eval.cc
+          src/matcher_eval.cc
   PUBLIC_DEPS mpr_match_matcher mpr_map_import
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 

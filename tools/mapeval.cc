@@ -5,6 +5,7 @@
 #include <memory>
 #include <sstream>
 
+#include "mapeval_matcher.h"
 #include "mpr/match/descriptor_eval.h"
 #include "tool_common.h"
 
@@ -70,7 +71,10 @@ int main(int argc, char** argv) {
   desc->add_flag("--json", json, "Print the result as JSON instead of a table");
   desc->add_flag("-q,--quiet", quiet, "No progress on stderr");
 
+  mpr::tools::MapevalMatcherCommand matcher(&app);  // `mapeval matcher` (mapeval_matcher.cc)
+
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    if (matcher.parsed()) return matcher.Run();
     if (!desc->parsed()) return mpr::tools::Fail("unknown subcommand");
     if (int rc = ParseSize(image_size, "--image-size", &d.image_width, &d.image_height)) return rc;
     if (int rc = ParseSize(sad_size, "--sad-size", &d.sad.width, &d.sad.height)) return rc;

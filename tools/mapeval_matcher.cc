@@ -1,0 +1,105 @@
+#include "mapeval_matcher.h"
+
+#include <cstdio>
+#include <memory>
+
+#include "mpr/match/map_builder.h"
+#include "tool_common.h"
+
+namespace mpr::tools {
+
+MapevalMatcherCommand::MapevalMatcherCommand(CLI::App* app) {
+  command_ = app->add_subcommand(
+      "matcher",
+      "The online matcher on Gardens Point day_left->day_right, Corridor ref->query and Nordland "
+      "summer->winter with the paper's default parameters: fused vs each channel vs n_q = 1 vs "
+      "a SeqSLAM-style SAD baseline (same cone), with GNSS-gated rows where there is GNSS "
+      "(real on Nordland, derived on Gardens Point); prints one table");
+  command_
+      ->add_option("--datasets", standard_.datasets_dir,
+                   "The shared datasets folder (gardens_point/, corridor/, nordland_64x32/, "
+                   "gnss_tracks/)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  command_
+      ->add_option("--only", standard_.only,
+                   "Datasets to run, comma-separated: gardens_point, corridor, nordland")
+      ->delimiter(',');
+  command_->add_option("--tolerance", standard_.tolerance, "Ground-truth tolerance, frames")
+      ->capture_default_str();
+  command_
+      ->add_option("--max-frames", standard_.max_frames,
+                   "Use only the first N frames of each traversal (0 = all)")
+      ->capture_default_str();
+  command_
+      ->add_option("--gardens-track", standard_.gardens_track,
+                   "Real GNSS track laid along Gardens Point (relative to --datasets)")
+      ->capture_default_str();
+  command_
+      ->add_option("--gardens-gnss-radius-m", standard_.gardens_gnss_radius_m,
+                   "Gardens Point gate radius, metres")
+      ->capture_default_str();
+  command_
+      ->add_option("--nordland-gnss-radius-m", standard_.nordland_gnss_radius_m,
+                   "Nordland gate radius, metres")
+      ->capture_default_str();
+  command_->add_option("--nordland-noise-log", standard_.nordland_noise_log,
+                       "gnss_tracks/summary.json entry sizing the Nordland query noise "
+                       "(default: the largest median cross-pass distance)");
+  command_->add_option("--seed", standard_.seed, "Seed of the derived GNSS and noise")
+      ->capture_default_str();
+  command_->add_option("--work-dir", work_dir_,
+                       "Directory for the derived manifests (default: a temporary one, removed)");
+  command_->add_option("--threads", threads_, "Worker threads (0 = all cores)")
+      ->capture_default_str();
+  command_->add_flag("--json", json_, "Print the result as JSON instead of the table");
+  command_->add_flag("-q,--quiet", quiet_, "No progress on stderr");
+}
+
+int MapevalMatcherCommand::Run() {
+  auto datasets = mpr::match::StandardEvalDatasets(standard_);
+  if (!datasets.ok()) return Fail(datasets.status());
+  mpr::match::MatcherEvalOptions o;
+  o.datasets = std::move(*datasets);
+  o.work_dir = work_dir_;
+  o.threads = threads_;
+  std::unique_ptr<Progress> bar;
+  std::string stage;
+  auto r = mpr::match::EvaluateMatchers(
+      o, [](const mpr::match::BuildOptions& b) { return mpr::match::BuildRouteMap(b, nullptr); },
+      [&](const std::string& s, size_t done, size_t total) {
+        if (s != stage) {
+          if (bar) bar->Finish();
+          stage = s;
+          bar = std::make_unique<Progress>("mapeval: " + s, total, quiet_);
+        }
+        bar->Update(done, total);
+      });
+  if (bar) bar->Finish();
+  if (!r.ok()) return Fail(r.status());
+  if (json_) {
+    std::printf("%s\n", r->ToJson().dump(2).c_str());
+    return kExitOk;
+  }
+  for (const auto& d : r->datasets) {
+    std::printf(
+        "%s: database %lld frames (%lld fixes), query %lld frames (%lld fixes), "
+        "tolerance %d, channels",
+        d.name.c_str(), static_cast<long long>(d.database_frames),
+        static_cast<long long>(d.database_fixes), static_cast<long long>(d.query_frames),
+        static_cast<long long>(d.query_fixes), d.tolerance);
+    for (const auto& c : d.channels) {
+      std::printf(" %s(%.3f)", c.c_str(), d.params.weights.count(c) ? d.params.weights.at(c) : 0.0);
+    }
+    std::printf(
+        "; n_q %d, v_min %.2f, v_max %.2f, t %.2f; map built in %.1f s, query "
+        "load+extract %.1f ms/frame\n",
+        d.params.n_q, d.params.v_min, d.params.v_max, d.params.threshold, d.build_seconds,
+        d.query_extraction_ms);
+    for (const auto& n : d.notes) std::printf("  note: %s\n", n.c_str());
+  }
+  std::printf("\n%s", r->ToTable().c_str());
+  return kExitOk;
+}
+
+}  // namespace mpr::tools

@@ -1,0 +1,32 @@
+// `mapeval matcher`: the matcher evaluation table of issue 5 (mpr::match::EvaluateMatchers over
+// StandardEvalDatasets). Registered on mapeval's CLI11 app by mapeval.cc.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "mpr/match/matcher_eval.h"
+
+namespace mpr::tools {
+
+/// Adds the `matcher` subcommand to `app` (which must outlive this object).
+class MapevalMatcherCommand {
+ public:
+  explicit MapevalMatcherCommand(CLI::App* app);
+  /// True when the subcommand was given on the command line.
+  bool parsed() const { return command_->parsed(); }
+  /// Runs it (after parsing); returns the exit code.
+  int Run();
+
+ private:
+  CLI::App* command_ = nullptr;
+  mpr::match::StandardEvalOptions standard_;
+  std::string work_dir_;
+  int threads_ = 0;
+  bool json_ = false;
+  bool quiet_ = false;
+};
+
+}  // namespace mpr::tools
