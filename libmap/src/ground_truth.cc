@@ -104,6 +104,9 @@ Result<GroundTruth> FromCsv(const std::string& path, const std::string& text, si
       }
       values.push_back(v);
     }
+    if (values.empty()) {
+      return Status::ParseError(w + ": no query index (the line holds only separators)");
+    }
     const int64_t q = values[0];
     if (q < 0) return Status::ParseError(w + ": negative query index " + std::to_string(q));
     if (num_queries != 0 && q >= static_cast<int64_t>(num_queries)) {
