@@ -475,7 +475,19 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
 
 }  // namespace
 
+Status ReadOptions::Validate() const {
+  std::set<std::string> seen;
+  for (const std::string& name : channels) {
+    if (name.empty()) return Status::InvalidArgument("ReadOptions.channels: empty channel name");
+    if (!seen.insert(name).second) {
+      return Status::InvalidArgument("ReadOptions.channels: '" + name + "' listed twice");
+    }
+  }
+  return Status::Ok();
+}
+
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(
       internal::OpenedMap opened,

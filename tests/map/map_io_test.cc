@@ -205,6 +205,10 @@ TEST_CASE("channel subsets and header-only reads", "[map_io]") {
   REQUIRE(Contains(bad.status().message(), "cnn/depth"));
   REQUIRE(Contains(bad.status().message(), "gist/color"));
 
+  ReadOptions twice;
+  twice.channels = {"gist/color", "gist/color"};
+  REQUIRE(ReadRouteMap(path, twice).status().code() == StatusCode::kInvalidArgument);
+
   ReadOptions headers;
   headers.load_descriptors = false;
   Result<RouteMap> h = ReadRouteMap(path, headers);

@@ -43,13 +43,17 @@ struct ReadOptions {
   /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
   /// naming the dataset). false skips the check (faster; corruption may go unnoticed).
   bool verify_checksums = true;
-  /// Check every structural invariant the reader relies on (shapes, CSR offsets, word ids,
-  /// segment bounds, grid offsets) before trusting it. Always on; full semantic checks (UTM
-  /// against lat/lon, L1 norms, ...) are ValidateRouteMap's job.
+
+  /// kInvalidArgument naming `channels` if a name is empty or listed twice.
+  Status Validate() const;
 };
 
 /// Reads a map file. Older schema versions are upgraded in memory (result has the current
-/// schema version); a newer major version is kUnsupportedVersion.
+/// schema version); a newer major version is kUnsupportedVersion. Every shape, element type
+/// and index the decoder relies on (array lengths, CSR offsets, word ids, segment bounds, grid
+/// offsets, gnss_valid vs coordinates) is checked before use (kCorrupt naming the object); the
+/// full semantic checks (UTM vs lat/lon, L1 norms, grid vs positions, ...) are
+/// ValidateRouteMap's.
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options = {});
 
 /// The schema version (major, minor) a map file was written with, from its root attributes,
