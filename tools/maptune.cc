@@ -182,6 +182,8 @@ int main(int argc, char** argv) {
   app.add_option("--evaluate-on", eval_queries, "Held-apart query traversal (repeatable)");
   app.add_option("--evaluate-gt", eval_gts, "Ground truth of the preceding --evaluate-on");
   app.add_option("--evaluate-map", o.evaluation_map, "Map of the evaluation walks (default --map)");
+  app.add_option("--evaluate-tolerance", o.evaluation_tolerance_frames,
+                 "Ground-truth tolerance of the evaluation walks, frames (default --tolerance)");
   app.add_option("--evaluate-params", o.evaluate_params,
                  "Evaluate this parameter file (no tuning) against paper defaults");
   app.add_flag("--check-images", o.check_images, "Open every image header while loading");

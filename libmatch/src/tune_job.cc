@@ -193,7 +193,8 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     MPR_ASSIGN_OR_RETURN(TuningProblem test, MakeTuningProblem(*eval_view, mo));
     MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, mo, threads, options.check_images,
                                  progress, &test));
-    const int tol = options.tune.tolerance_frames;
+    const int tol = options.evaluation_tolerance_frames >= 0 ? options.evaluation_tolerance_frames
+                                                             : options.tune.tolerance_frames;
     nlohmann::json rows = nlohmann::json::array();
     const map::MatcherParams paper = PaperDefaults(test.channels);
     const std::vector<std::pair<std::string, map::MatcherParams>> sets = {

@@ -37,9 +37,9 @@ void FillRates(ThresholdMetrics* m) {
   m->f1 = s > 0 ? 2.0 * m->precision * m->recall / s : 0.0;
 }
 
-QueryOutcome MakeOutcome(const map::GroundTruth& gt, size_t query, int64_t frame, double score,
-                         int tolerance) {
-  QueryOutcome o;
+TuneOutcome MakeOutcome(const map::GroundTruth& gt, size_t query, int64_t frame, double score,
+                        int tolerance) {
+  TuneOutcome o;
   o.in_map = gt.InMap(query);
   if (frame == kNoMatch) return o;
   o.has_votes = true;
@@ -51,11 +51,11 @@ QueryOutcome MakeOutcome(const map::GroundTruth& gt, size_t query, int64_t frame
 
 // Reusable buffer for the curve of one candidate (fitness calls are hot in the GA).
 struct CurveScratch {
-  std::vector<const QueryOutcome*> voted;
+  std::vector<const TuneOutcome*> voted;
   std::vector<ThresholdMetrics> curve;
 };
 
-void BuildCurve(const std::vector<QueryOutcome>& outcomes, CurveScratch* s) {
+void BuildCurve(const std::vector<TuneOutcome>& outcomes, CurveScratch* s) {
   s->voted.clear();
   int64_t in_map = 0, unvoted_not_in_map = 0;
   for (const auto& o : outcomes) {
@@ -67,7 +67,7 @@ void BuildCurve(const std::vector<QueryOutcome>& outcomes, CurveScratch* s) {
     }
   }
   std::sort(s->voted.begin(), s->voted.end(),
-            [](const QueryOutcome* a, const QueryOutcome* b) { return a->score > b->score; });
+            [](const TuneOutcome* a, const TuneOutcome* b) { return a->score > b->score; });
   s->curve.clear();
   const int64_t total_not_in_map = static_cast<int64_t>(outcomes.size()) - in_map;
   ThresholdMetrics m;
@@ -81,7 +81,7 @@ void BuildCurve(const std::vector<QueryOutcome>& outcomes, CurveScratch* s) {
   while (k < s->voted.size()) {
     const double score = s->voted[k]->score;
     while (k < s->voted.size() && s->voted[k]->score == score) {
-      const QueryOutcome& o = *s->voted[k];
+      const TuneOutcome& o = *s->voted[k];
       if (o.accepted) {
         ++m.tp;
       } else {
@@ -109,7 +109,7 @@ void BuildCurve(const std::vector<QueryOutcome>& outcomes, CurveScratch* s) {
 }
 
 double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
-                        const std::vector<QueryOutcome>& outcomes, FitnessMetric metric,
+                        const std::vector<TuneOutcome>& outcomes, FitnessMetric metric,
                         double target, double fixed_threshold) {
   double best = 0.0;
   switch (metric) {
@@ -336,7 +336,7 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
 
 // ---------------------------------------------------------------------------------------------
 
-ThresholdMetrics EvaluateAtThreshold(const std::vector<QueryOutcome>& outcomes, double threshold) {
+ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, double threshold) {
   ThresholdMetrics m;
   m.threshold = threshold;
   int64_t reported_in_map = 0, error_sum = 0;
@@ -364,7 +364,7 @@ ThresholdMetrics EvaluateAtThreshold(const std::vector<QueryOutcome>& outcomes, 
   return m;
 }
 
-std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<QueryOutcome>& outcomes) {
+std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<TuneOutcome>& outcomes) {
   CurveScratch s;
   BuildCurve(outcomes, &s);
   return s.curve;
@@ -379,8 +379,8 @@ double AveragePrecision(const std::vector<ThresholdMetrics>& curve) {
   return std::clamp(ap, 0.0, 1.0);
 }
 
-Result<std::vector<QueryOutcome>> ScoreWithCone(const TuningProblem& problem,
-                                                const ScoreParams& params, int tolerance_frames) {
+Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
+                                               const ScoreParams& params, int tolerance_frames) {
   ConeOptions co;
   co.n_q = params.n_q;
   co.v_min = params.v_min;
@@ -389,7 +389,7 @@ Result<std::vector<QueryOutcome>> ScoreWithCone(const TuningProblem& problem,
   co.segment_starts = problem.segment_starts;
   co.num_frames = problem.num_frames;
   MPR_ASSIGN_OR_RETURN(ConeScorer scorer, ConeScorer::Create(co));
-  std::vector<QueryOutcome> out;
+  std::vector<TuneOutcome> out;
   out.reserve(problem.num_queries());
   for (const auto& q : problem.queries) {
     scorer.Reset();
@@ -402,42 +402,75 @@ Result<std::vector<QueryOutcome>> ScoreWithCone(const TuningProblem& problem,
   return out;
 }
 
-void ScoreWindowOne(const TuningProblem& problem, const std::vector<double>& weights,
-                    int tolerance_frames, std::vector<QueryOutcome>* out) {
-  out->clear();
-  const size_t nc = weights.size();
-  // The same sum, in the same order, as ConeScorer's weight_sum_.
-  double weight_sum = 0.0;
-  for (double w : weights) weight_sum += w;
+WindowOneScorer::WindowOneScorer(const TuningProblem& problem, int tolerance_frames) {
+  query_groups_.push_back(0);
   for (const auto& q : problem.queries) {
     for (size_t i = 0; i < q.best.size(); ++i) {
       const std::vector<int64_t>& b = q.best[i];
-      int64_t best_frame = kNoMatch;
-      double best_score = 0.0;
-      if (weight_sum > 0) {
-        for (size_t c = 0; c < nc; ++c) {
-          const int64_t f = b[c];
-          if (f == kNoMatch) continue;
-          bool seen = false;  // Frame already scored from an earlier channel.
-          for (size_t e = 0; e < c; ++e) seen = seen || b[e] == f;
-          if (seen) continue;
-          // ConeScorer: num = sum over channels, in order, of lambda_c * (count_c / w) with
-          // w = 1 and count_c in {0, 1}; the zero terms add +0.0 and change nothing.
-          double num = 0.0;
-          for (size_t e = c; e < nc; ++e) {
-            if (b[e] == f) num += weights[e] * (1.0 / 1.0);
-          }
-          const double score = num / weight_sum;
-          if (!(score > 0)) continue;
-          if (score > best_score || (score == best_score && f < best_frame)) {
-            best_score = score;
-            best_frame = f;
-          }
+      in_map_.push_back(q.ground_truth.InMap(i));
+      for (size_t c = 0; c < b.size(); ++c) {
+        const int64_t f = b[c];
+        if (f == kNoMatch) continue;
+        bool seen = false;  // Frame already grouped from an earlier channel.
+        for (size_t e = 0; e < c; ++e) seen = seen || b[e] == f;
+        if (seen) continue;
+        Group g;
+        g.frame = f;
+        g.first_channel = static_cast<uint32_t>(channels_.size());
+        for (size_t e = c; e < b.size(); ++e) {
+          if (b[e] == f) channels_.push_back(static_cast<uint32_t>(e));
         }
+        g.num_channels = static_cast<uint32_t>(channels_.size()) - g.first_channel;
+        g.accepted = q.ground_truth.Accepts(i, f, tolerance_frames);
+        g.error_frames = q.ground_truth.InMap(i) ? q.ground_truth.Distance(i, f) : -1;
+        groups_.push_back(g);
       }
-      out->push_back(MakeOutcome(q.ground_truth, i, best_frame, best_score, tolerance_frames));
+      query_groups_.push_back(static_cast<uint32_t>(groups_.size()));
     }
   }
+}
+
+void WindowOneScorer::Score(const std::vector<double>& weights,
+                            std::vector<TuneOutcome>* out) const {
+  const size_t nq = in_map_.size();
+  out->resize(nq);
+  // The same sum, in the same order, as ConeScorer's weight_sum_.
+  double weight_sum = 0.0;
+  for (double w : weights) weight_sum += w;
+  for (size_t q = 0; q < nq; ++q) {
+    TuneOutcome& o = (*out)[q];
+    o = TuneOutcome{};
+    o.in_map = in_map_[q];
+    if (!(weight_sum > 0)) continue;
+    const Group* best = nullptr;
+    double best_score = 0.0;
+    for (uint32_t k = query_groups_[q]; k < query_groups_[q + 1]; ++k) {
+      const Group& g = groups_[k];
+      // ConeScorer: num = sum over channels, in channel order, of lambda_c * (count_c / w) with
+      // w = 1 and count_c in {0, 1}; the zero terms add +0.0 and change nothing.
+      double num = 0.0;
+      for (uint32_t e = g.first_channel; e < g.first_channel + g.num_channels; ++e) {
+        num += weights[channels_[e]] * (1.0 / 1.0);
+      }
+      const double score = num / weight_sum;
+      if (!(score > 0)) continue;
+      if (best == nullptr || score > best_score || (score == best_score && g.frame < best->frame)) {
+        best_score = score;
+        best = &g;
+      }
+    }
+    if (best != nullptr) {
+      o.has_votes = true;
+      o.score = best_score;
+      o.accepted = best->accepted;
+      o.error_frames = o.in_map ? best->error_frames : -1;
+    }
+  }
+}
+
+void ScoreWindowOne(const TuningProblem& problem, const std::vector<double>& weights,
+                    int tolerance_frames, std::vector<TuneOutcome>* out) {
+  WindowOneScorer(problem, tolerance_frames).Score(weights, out);
 }
 
 const char* FitnessMetricName(FitnessMetric metric) {
@@ -488,7 +521,7 @@ Result<WeightCombine> ParseWeightCombine(const std::string& name) {
   return Status::InvalidArgument("combine '" + name + "' is not one of mean, best");
 }
 
-double Fitness(const std::vector<QueryOutcome>& outcomes, FitnessMetric metric, double target,
+double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
                double fixed_threshold) {
   if (metric == FitnessMetric::kF1AtThreshold) {
     return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
@@ -583,13 +616,14 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   // Step 1: weights.
   auto t0 = std::chrono::steady_clock::now();
   if (options.search_weights) {
+    const WindowOneScorer window_one(problem, tol);
     GeneticOptions go = options.genetic;
     go.threads = options.threads;
     const GeneticFitness fitness = [&](const std::vector<double>& genes) {
-      thread_local std::vector<QueryOutcome> outcomes;
+      thread_local std::vector<TuneOutcome> outcomes;
       thread_local CurveScratch scratch;
       if (options.weight_search_n_q == 1) {
-        ScoreWindowOne(problem, genes, tol, &outcomes);
+        window_one.Score(genes, &outcomes);
       } else {
         ScoreParams sp = result.params;
         sp.weights = genes;
@@ -641,7 +675,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     result.params.weights = combined;
   }
   {
-    std::vector<QueryOutcome> outcomes;
+    std::vector<TuneOutcome> outcomes;
     if (options.weight_search_n_q == 1) {
       ScoreWindowOne(problem, result.params.weights, tol, &outcomes);
     } else {
@@ -721,7 +755,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   }
 
   // Step 3: threshold.
-  MPR_ASSIGN_OR_RETURN(std::vector<QueryOutcome> outcomes,
+  MPR_ASSIGN_OR_RETURN(std::vector<TuneOutcome> outcomes,
                        ScoreWithCone(problem, result.params, tol));
   result.pr_curve = PrecisionRecallCurve(outcomes);
   result.average_precision = AveragePrecision(result.pr_curve);
@@ -764,7 +798,7 @@ Result<EvaluationSummary> EvaluateParams(const TuningProblem& problem, const Sco
                                    "': " + std::to_string(params.weights.size()) + " weights for " +
                                    std::to_string(problem.channels.size()) + " channels");
   }
-  MPR_ASSIGN_OR_RETURN(std::vector<QueryOutcome> outcomes,
+  MPR_ASSIGN_OR_RETURN(std::vector<TuneOutcome> outcomes,
                        ScoreWithCone(problem, params, tolerance_frames));
   EvaluationSummary s;
   s.label = label;

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <random>
 #include <string>
 #include <thread>
@@ -49,8 +50,12 @@ int main(int argc, char** argv) {
   TuneOptions o;  // Paper sizes: 15 x 500 x 80; sweeps 0.10..0.75 and 3..79.
   o.threads = threads;
   const auto t0 = std::chrono::steady_clock::now();
+  const std::clock_t c0 = std::clock();
   auto r = Tune(p, o);
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // Process CPU time of all threads: on a shared, loaded machine wall time includes waiting for
+  // a core; CPU time / threads is what the run costs on an idle machine (close to it).
+  const double cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
   if (!r.ok()) {
     std::fprintf(stderr, "error: %s\n", r.status().ToString().c_str());
     return 1;
@@ -67,7 +72,11 @@ int main(int argc, char** argv) {
       1e6 * r->seconds_weights / r->genetic.evaluations);
   std::printf("  sweeps (%zu v_min + %zu n_q points) and threshold: %.2f s\n", r->v_sweep.size(),
               r->n_q_sweep.size(), r->seconds_sweeps);
-  std::printf("  total: %.2f s; train F1 %.3f at n_q %d, v_min %.2f, t %.4f\n", total, r->chosen.f1,
-              r->params.n_q, r->params.v_min, r->threshold);
+  double load[1] = {0.0};
+  if (getloadavg(load, 1) != 1) load[0] = -1;
+  std::printf("  process CPU time (all threads): %.2f s; 1-minute load average at the end %.1f\n",
+              cpu, load[0]);
+  std::printf("  total wall: %.2f s; train F1 %.3f at n_q %d, v_min %.2f, t %.4f\n", total,
+              r->chosen.f1, r->params.n_q, r->params.v_min, r->threshold);
   return 0;
 }

@@ -58,8 +58,8 @@ TuningProblem RandomProblem(std::mt19937_64& rng, int channels, std::vector<int6
 }
 
 // The dense formula of algorithm.md section 3, straight from the definition.
-std::vector<QueryOutcome> DenseOutcomes(const TuningProblem& p, const ScoreParams& s, int tol) {
-  std::vector<QueryOutcome> out;
+std::vector<TuneOutcome> DenseOutcomes(const TuningProblem& p, const ScoreParams& s, int tol) {
+  std::vector<TuneOutcome> out;
   auto seg_of = [&](int64_t j) {
     int64_t s_ = 0;
     while (s_ + 1 < static_cast<int64_t>(p.segment_starts.size()) && p.segment_starts[s_ + 1] <= j)
@@ -93,7 +93,7 @@ std::vector<QueryOutcome> DenseOutcomes(const TuningProblem& p, const ScoreParam
           best = j;
         }
       }
-      QueryOutcome o;
+      TuneOutcome o;
       o.in_map = q.ground_truth.InMap(i);
       if (best != kNoMatch) {
         o.has_votes = true;
@@ -107,7 +107,7 @@ std::vector<QueryOutcome> DenseOutcomes(const TuningProblem& p, const ScoreParam
   return out;
 }
 
-void CheckSame(const std::vector<QueryOutcome>& a, const std::vector<QueryOutcome>& b) {
+void CheckSame(const std::vector<TuneOutcome>& a, const std::vector<TuneOutcome>& b) {
   REQUIRE(a.size() == b.size());
   for (size_t i = 0; i < a.size(); ++i) {
     INFO("query " << i);
@@ -135,14 +135,14 @@ TEST_CASE("batched n_q = 1 scorer equals ConeScorer bit for bit on random proble
     if (!(sum > 0)) s.weights[0] = 0.3;
     auto cone = ScoreWithCone(p, s, 2);
     REQUIRE(cone.ok());
-    std::vector<QueryOutcome> fast;
+    std::vector<TuneOutcome> fast;
     ScoreWindowOne(p, s.weights, 2, &fast);
     CheckSame(fast, *cone);
   }
   // All-zero weights: nothing has votes.
   std::mt19937_64 r2(2);
   TuningProblem p = RandomProblem(r2, 3, {30}, 1, 20, 0.5, 0.1);
-  std::vector<QueryOutcome> none;
+  std::vector<TuneOutcome> none;
   ScoreWindowOne(p, {0, 0, 0}, 1, &none);
   for (const auto& o : none) CHECK_FALSE(o.has_votes);
 }
@@ -200,7 +200,7 @@ TEST_CASE("precision-recall curve: every point equals a brute-force threshold ev
   CHECK(ap > 0);
   CHECK(ap <= 1);
   // Hand-made case for the definitions: TP, FP (wrong place), FP (not in map), FN, TN.
-  std::vector<QueryOutcome> hand(5);
+  std::vector<TuneOutcome> hand(5);
   hand[0] = {0.9, true, true, true, 1};
   hand[1] = {0.8, true, false, true, 20};
   hand[2] = {0.7, true, false, false, -1};

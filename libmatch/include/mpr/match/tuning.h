@@ -102,7 +102,7 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path);
 // Scoring and metrics.
 
 /// One query's decision before thresholding.
-struct QueryOutcome {
+struct TuneOutcome {
   double score = 0.0;         ///< S(i, j*) in [0, 1]; 0 when no frame has votes.
   bool has_votes = false;     ///< Some frame has S > 0 (a match can be reported).
   bool accepted = false;      ///< j* is accepted by the ground truth (within the tolerance).
@@ -120,14 +120,14 @@ struct ThresholdMetrics {
 };
 
 /// Metrics of outcomes at threshold t (reported iff has_votes and score > t).
-ThresholdMetrics EvaluateAtThreshold(const std::vector<QueryOutcome>& outcomes, double threshold);
+ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, double threshold);
 
 /// The precision-recall curve over t: one point per distinct score s of a query with votes,
 /// at t just below s (the midpoint to the next lower distinct score, or to 0 below the lowest), in
 /// order of decreasing t (increasing recall), preceded by the "report nothing" point at the
 /// highest score (or 0 if no query has votes). Every point's t reproduces its counts through
 /// EvaluateAtThreshold.
-std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<QueryOutcome>& outcomes);
+std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<TuneOutcome>& outcomes);
 
 /// Area under the precision-recall curve (step interpolation: sum over points of
 /// (recall_k - recall_{k-1}) * precision_k), in [0, 1].
@@ -143,15 +143,40 @@ struct ScoreParams {
 
 /// The outcomes of every query of `problem` under `params`, through ConeScorer (one Reset per
 /// traversal), ground truth tolerance `tolerance_frames` >= 0. Fails on invalid params.
-Result<std::vector<QueryOutcome>> ScoreWithCone(const TuningProblem& problem,
-                                                const ScoreParams& params, int tolerance_frames);
+Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
+                                               const ScoreParams& params, int tolerance_frames);
 
 /// The batched scorer for n_q = 1 (any v_min, v_max: a window of one query makes them
-/// irrelevant): the same outcomes as ScoreWithCone with n_q = 1, bit for bit, in
-/// O(queries * C). `weights` in problem channel order, each >= 0; a zero sum gives every query
-/// "no votes". `out` is resized.
+/// irrelevant): the same outcomes as ScoreWithCone with n_q = 1, bit for bit. Everything that
+/// does not depend on the weights (each query's distinct voted frames, which channels vote for
+/// each, whether the ground truth accepts it) is computed once at construction, so scoring a
+/// weight vector costs O(sum over queries of the channels that have a match). Immutable after
+/// construction: Score is thread-safe. Holds no reference to the problem.
+class WindowOneScorer {
+ public:
+  /// Precondition: problem.Validate() is OK; tolerance_frames >= 0.
+  WindowOneScorer(const TuningProblem& problem, int tolerance_frames);
+  /// Outcomes of every query for `weights` (problem channel order, each >= 0; a zero sum gives
+  /// every query "no votes"). `out` is resized.
+  void Score(const std::vector<double>& weights, std::vector<TuneOutcome>* out) const;
+
+ private:
+  struct Group {  // One distinct frame voted for by some channels of a query.
+    int64_t frame;
+    uint32_t first_channel;  // Index into channels_ of its first voting channel.
+    uint32_t num_channels;
+    bool accepted;
+    int64_t error_frames;
+  };
+  std::vector<uint32_t> channels_;  // Voting channels of each group, ascending.
+  std::vector<Group> groups_;
+  std::vector<uint32_t> query_groups_;  // Query q's groups: [query_groups_[q], [q+1]).
+  std::vector<bool> in_map_;
+};
+
+/// ScoreWindowOne(problem, w, tol, out) = WindowOneScorer(problem, tol).Score(w, out).
 void ScoreWindowOne(const TuningProblem& problem, const std::vector<double>& weights,
-                    int tolerance_frames, std::vector<QueryOutcome>* out);
+                    int tolerance_frames, std::vector<TuneOutcome>* out);
 
 /// How candidates are compared before the threshold is chosen.
 enum class FitnessMetric {
@@ -184,7 +209,7 @@ const char* WeightCombineName(WeightCombine combine);  ///< "mean", "best".
 Result<WeightCombine> ParseWeightCombine(const std::string& name);
 
 /// The fitness of outcomes by `metric` (target/threshold as in TuneOptions).
-double Fitness(const std::vector<QueryOutcome>& outcomes, FitnessMetric metric, double target,
+double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
                double fixed_threshold);
 
 // ---------------------------------------------------------------------------------------------
