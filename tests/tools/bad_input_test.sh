@@ -178,7 +178,7 @@ expect "mapinfo: empty file" "empty.txt" "$MP" "$T/empty.txt"
 expect "mapinfo: missing file" "nothere.h5" "$MP" "$T/nothere.h5"
 expect "mapmatch: 16-bit color query image" "color16.png.*8-bit" \
   "$MM" --map "$T/good.h5" --query "$T/color16_list.txt" -q
-expect "mapmatch: query without the depth a channel needs" "depth" \
+expect "mapmatch: a channel the map does not have" "no channel .gist/depth. in the map" \
   "$MM" --map "$T/good.h5" --query "$T/good3.txt" --channels gist/depth -q
 
 echo "$ROWS rows, $FAILED failed"

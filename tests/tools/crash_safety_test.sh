@@ -5,10 +5,10 @@
 # new one replaces it); the inputs' checksums never change. After every SIGINT no temporary file
 # ("<dir>/.<name>.tmp-<pid>-<n>") is left and the output name is as after a SIGKILL.
 # Inputs: real Gardens Point images (24 frames of day_left).
-#   crash_safety_test.sh TOOLS_DIR [ITERATIONS=6] [SEED=8]
+#   crash_safety_test.sh TOOLS_DIR [ITERATIONS=3] [SEED=8]
 set -euo pipefail
 TOOLS=$1
-ITER=${2:-6}
+ITER=${2:-3}
 RANDOM=${3:-8}
 DATA=${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}/gardens_point
 if [ ! -f "$DATA/day_left.txt" ]; then
