@@ -13,6 +13,7 @@
 #include "mpr/match/evaluation.h"
 #include "mpr/match/map_view.h"
 #include "mpr/match/matcher.h"
+#include "mpr/match/params_file.h"
 #include "mpr/match/plots.h"
 #include "mpr/match/query_stream.h"
 #include "tool_common.h"
@@ -23,6 +24,7 @@ using mpr::map::Status;
 
 struct Args {
   std::string map_path, query, ground_truth, output, plot, pr_curve, weights, channels;
+  std::string params;  // Parameter file (maptune --params-out); explicit options win.
   int tolerance = 5;
   bool json = false, stdin_mode = false, quiet = false, no_gnss = false, no_verify = false;
   std::optional<int> n_q;
@@ -158,6 +160,12 @@ int Run(const Args& a) {
   mo.gnss_gating = !a.no_gnss;
   mo.gnss_accuracy_sigma = a.gnss_accuracy_sigma;
   mo.top_k = std::max(a.top_k, 5);
+  if (!a.params.empty()) {
+    auto file = ReadMatcherParamsFile(a.params);
+    if (!file.ok()) return mpr::tools::Fail(file.status());
+    mo.channels = (*view)->ChannelNames();  // Only the loaded channels take file weights.
+    ApplyMatcherParamsFile(*file, &mo);
+  }
   auto matcher = Matcher::Create(*view, mo);
   if (!matcher.ok()) return mpr::tools::Fail(matcher.status());
 
@@ -277,6 +285,8 @@ int main(int argc, char** argv) {
                              "CHANNEL=W,...", "weights"));
   app.add_option("--channels", a.channels,
                  "Comma-separated channels to load and match (default: all in the map)");
+  app.add_option("--params", a.params,
+                 "Matcher parameter file (maptune --params-out); explicit options override it");
   app.add_option("--n-q", a.n_q, "Sequence window length, queries (>= 1)");
   app.add_option("--v-min", a.v_min, "Minimum velocity ratio (>= 0)");
   app.add_option("--v-max", a.v_max, "Maximum velocity ratio (>= v-min)");

@@ -21,3 +21,4 @@ mpr_tool_test(mapbuild mapbuild_test.sh)
 mpr_add_executable(NAME make_match_test_map SOURCES make_match_test_map.cc
                    DEPS mpr_match_descriptors mpr_map_import mpr_map_writer)
 mpr_tool_test(mapmatch mapmatch_test.sh $<TARGET_FILE:make_match_test_map>)
+mpr_tool_test(mapmatch_params mapmatch_params_test.sh)
