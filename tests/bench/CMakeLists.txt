@@ -21,3 +21,11 @@ mpr_add_executable(NAME bench_stream_memory SOURCES bench_stream_memory.cc DEPS 
 add_custom_target(run_bench_stream_memory COMMAND bench_stream_memory DEPENDS bench_stream_memory
                   USES_TERMINAL)
 add_dependencies(bench run_bench_stream_memory)
+
+# Matcher: per-query time against 1k..1M-frame synthetic maps with/without GNSS gating,
+# end-to-end with extraction, map load time and peak RSS (helper "mateval").
+mpr_add_executable(NAME bench_matcher SOURCES bench_matcher.cc
+                   DEPS mpr_match_matcher mpr_match_build mpr_map_writer opencv_imgcodecs)
+target_compile_definitions(bench_matcher PRIVATE MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}")
+add_custom_target(run_bench_matcher COMMAND bench_matcher DEPENDS bench_matcher USES_TERMINAL)
+add_dependencies(bench run_bench_matcher)

@@ -27,3 +27,6 @@ mpr_test(mpr_map_ops_match_tests SOURCES map_ops_match_test.cc ../map/ops_test_m
          DEPS mpr_map_ops mpr_match_matcher)
 # Concurrency (helper "reliability"): matchers sharing one MapView in threads equal serial runs.
 mpr_test(mpr_match_concurrency_tests SOURCES concurrency_test.cc DEPS mpr_match_matcher)
+# Matcher evaluation on real data (helper "mateval").
+mpr_test(mpr_match_matcher_eval_tests SOURCES matcher_eval_test.cc
+         DEPS mpr_match_eval mpr_match_build)
