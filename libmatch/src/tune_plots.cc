@@ -17,7 +17,7 @@ namespace mpr::match {
 namespace {
 
 constexpr int kWidth = 800, kHeight = 520;
-constexpr int kLeft = 80, kRight = 30, kTop = 50, kBottom = 70;
+constexpr int kLeft = 100, kRight = 30, kTop = 50, kBottom = 70;
 const cv::Scalar kWhite(255, 255, 255), kBlack(0, 0, 0), kGrey(200, 200, 200);
 const cv::Scalar kBlue(180, 90, 20), kRed(40, 40, 220), kOrange(0, 140, 255);
 constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
