@@ -12,13 +12,15 @@ mpr_tool_test(mapmerge mapmerge_test.sh $<TARGET_FILE:make_ops_test_map>)
 mpr_tool_test(maptrim maptrim_test.sh $<TARGET_FILE:make_ops_test_map>)
 mpr_tool_test(mapinfo mapinfo_test.sh $<TARGET_FILE:make_test_map>)
 mpr_tool_test(maptune maptune_test.sh)
-mpr_tool_test(mapeval_descriptors mapeval_descriptors_test.sh)
-mpr_tool_test(bad_input bad_input_test.sh)
-mpr_tool_test(crash_safety crash_safety_test.sh)
-mpr_tool_test(mapbuild mapbuild_test.sh)
 
 # mapmatch (helper "matcher"): the test builds its own small map with real descriptors.
 mpr_add_executable(NAME make_match_test_map SOURCES make_match_test_map.cc
                    DEPS mpr_match_descriptors mpr_map_import mpr_map_writer)
 mpr_tool_test(mapmatch mapmatch_test.sh $<TARGET_FILE:make_match_test_map>)
+mpr_tool_test(mapeval_descriptors mapeval_descriptors_test.sh)
+# Reliability (helper "reliability"): bad-input table and untrusted maps; kills at random points.
+mpr_tool_test(bad_input bad_input_test.sh)
+mpr_tool_test(crash_safety crash_safety_test.sh)
+mpr_tool_test(mapbuild mapbuild_test.sh)
+mpr_tool_test(package package_test.sh)
 mpr_tool_test(mapmatch_params mapmatch_params_test.sh)
