@@ -6,7 +6,7 @@ SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update
-$SUDO apt-get install -y --no-install-recommends \
+$SUDO apt-get install -y \
   build-essential cmake pkg-config git \
   libopencv-dev libeigen3-dev libgeographiclib-dev libhdf5-dev hdf5-tools \
   libcli11-dev catch2 nlohmann-json3-dev libfftw3-dev libssl-dev \
