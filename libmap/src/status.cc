@@ -4,16 +4,26 @@ namespace mpr::map {
 
 const char* StatusCodeName(StatusCode code) {
   switch (code) {
-    case StatusCode::kOk: return "ok";
-    case StatusCode::kInvalidArgument: return "invalid argument";
-    case StatusCode::kNotFound: return "not found";
-    case StatusCode::kIoError: return "I/O error";
-    case StatusCode::kParseError: return "parse error";
-    case StatusCode::kCorrupt: return "corrupt";
-    case StatusCode::kUnsupportedVersion: return "unsupported version";
-    case StatusCode::kMismatch: return "mismatch";
-    case StatusCode::kCancelled: return "cancelled";
-    case StatusCode::kInternal: return "internal error";
+    case StatusCode::kOk:
+      return "ok";
+    case StatusCode::kInvalidArgument:
+      return "invalid argument";
+    case StatusCode::kNotFound:
+      return "not found";
+    case StatusCode::kIoError:
+      return "I/O error";
+    case StatusCode::kParseError:
+      return "parse error";
+    case StatusCode::kCorrupt:
+      return "corrupt";
+    case StatusCode::kUnsupportedVersion:
+      return "unsupported version";
+    case StatusCode::kMismatch:
+      return "mismatch";
+    case StatusCode::kCancelled:
+      return "cancelled";
+    case StatusCode::kInternal:
+      return "internal error";
   }
   return "unknown";
 }

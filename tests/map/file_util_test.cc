@@ -48,8 +48,7 @@ TEST_CASE("WriteFileAtomically replaces the file in one step", "[file_util]") {
 }
 
 TEST_CASE("SHA-256 of known vectors", "[file_util]") {
-  CHECK(Sha256Hex("abc", 3) ==
-        "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  CHECK(Sha256Hex("abc", 3) == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
   test::TempDir dir;
   REQUIRE(WriteFileAtomically(dir.File("abc"), "abc").ok());
   auto h = Sha256File(dir.File("abc"));

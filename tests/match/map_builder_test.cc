@@ -197,9 +197,8 @@ TEST_CASE("depth and infrared channels from an RGB-D traversal", "[build]") {
   int k = 0;
   for (const char* seq : {"seq-01", "seq-02", "seq-03", "seq-04"}) {
     for (int f = 0; f < 3; ++f, ++k) {
-      const std::string base =
-          test::DatasetPath(std::string("sevenscenes_stairs_mini/") + seq + "/frame-00000" +
-                            std::to_string(f));
+      const std::string base = test::DatasetPath(std::string("sevenscenes_stairs_mini/") + seq +
+                                                 "/frame-00000" + std::to_string(f));
       color << base << ".color.jpg\n";
       depth << base << ".depth.png\n";
       cv::Mat grey = cv::imread(base + ".color.jpg", cv::IMREAD_GRAYSCALE);

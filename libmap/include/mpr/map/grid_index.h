@@ -16,11 +16,11 @@
 namespace mpr::map {
 
 struct GridIndex {
-  double cell_size_m = 15.0;           ///< Cell edge, metres, > 0 (default: the gating radius).
-  std::vector<int64_t> cell_x;         ///< Per non-empty cell, floor(easting / cell_size_m).
-  std::vector<int64_t> cell_y;         ///< Per non-empty cell, floor(northing / cell_size_m).
-  std::vector<int64_t> cell_offset;    ///< Size cells+1, non-decreasing, starts at 0.
-  std::vector<int64_t> frame_index;    ///< Frame indices grouped by cell.
+  double cell_size_m = 15.0;         ///< Cell edge, metres, > 0 (default: the gating radius).
+  std::vector<int64_t> cell_x;       ///< Per non-empty cell, floor(easting / cell_size_m).
+  std::vector<int64_t> cell_y;       ///< Per non-empty cell, floor(northing / cell_size_m).
+  std::vector<int64_t> cell_offset;  ///< Size cells+1, non-decreasing, starts at 0.
+  std::vector<int64_t> frame_index;  ///< Frame indices grouped by cell.
 
   size_t num_cells() const { return cell_x.size(); }
 

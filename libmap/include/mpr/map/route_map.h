@@ -28,11 +28,11 @@ struct MapFrame {
   std::string color_source;   ///< Source image names (as imported), for provenance/inspection.
   std::string depth_source;
   std::string infrared_source;
-  GnssFix fix;                ///< WGS84 fix (lat/lon/alt/accuracy), NaN where unknown.
-  double easting_m = kNaN;    ///< UTM easting in the map's zone (RouteMap::utm_zone), metres.
-  double northing_m = kNaN;   ///< UTM northing in the map's zone, metres (false northing applied
-                              ///< for the southern hemisphere).
-  int32_t segment = 0;        ///< Index into RouteMap::segments.
+  GnssFix fix;               ///< WGS84 fix (lat/lon/alt/accuracy), NaN where unknown.
+  double easting_m = kNaN;   ///< UTM easting in the map's zone (RouteMap::utm_zone), metres.
+  double northing_m = kNaN;  ///< UTM northing in the map's zone, metres (false northing applied
+                             ///< for the southern hemisphere).
+  int32_t segment = 0;       ///< Index into RouteMap::segments.
 
   bool gnss_valid() const { return fix.valid(); }
 };
@@ -63,8 +63,8 @@ struct Channel {
   int64_t dimension = 0;  ///< Elements per row (bytes for binary; vocabulary words for BoW).
   nlohmann::json params;  ///< Extractor parameters, enough to rebuild the identical extractor.
 
-  std::vector<float> f32;   ///< Dense float rows (kFloat32).
-  std::vector<uint8_t> u8;  ///< Dense byte rows (kUint8).
+  std::vector<float> f32;           ///< Dense float rows (kFloat32).
+  std::vector<uint8_t> u8;          ///< Dense byte rows (kUint8).
   std::vector<int64_t> bow_indptr;  ///< Sparse rows: size frames+1 (kind "bow").
   std::vector<uint32_t> bow_word;
   std::vector<float> bow_weight;
@@ -76,15 +76,15 @@ struct Channel {
 /// A hierarchical binary vocabulary (DBoW-style), as stored in a map or vocabulary file.
 /// Nodes are in breadth-first order; node 0 is the root (no descriptor). Leaves are words.
 struct VocabularyData {
-  int32_t branching = 0;               ///< k, children per node (<= k).
-  int32_t depth = 0;                   ///< Levels below the root.
-  int32_t descriptor_bytes = 32;       ///< Bytes per binary descriptor (ORB: 32).
-  std::vector<int32_t> node_parent;    ///< Per node; -1 for the root.
+  int32_t branching = 0;                 ///< k, children per node (<= k).
+  int32_t depth = 0;                     ///< Levels below the root.
+  int32_t descriptor_bytes = 32;         ///< Bytes per binary descriptor (ORB: 32).
+  std::vector<int32_t> node_parent;      ///< Per node; -1 for the root.
   std::vector<uint8_t> node_descriptor;  ///< nodes x descriptor_bytes (root row is zeros).
-  std::vector<int32_t> node_word;      ///< Word id of a leaf node, -1 for inner nodes.
-  std::vector<float> word_idf;         ///< Per word, IDF weight >= 0.
-  nlohmann::json params;               ///< Training parameters (seed, images, ORB params...).
-  std::string fingerprint;             ///< Hex SHA-256 of the content above (not params).
+  std::vector<int32_t> node_word;        ///< Word id of a leaf node, -1 for inner nodes.
+  std::vector<float> word_idf;           ///< Per word, IDF weight >= 0.
+  nlohmann::json params;                 ///< Training parameters (seed, images, ORB params...).
+  std::string fingerprint;               ///< Hex SHA-256 of the content above (not params).
 
   bool empty() const { return node_parent.empty(); }
   int64_t num_nodes() const { return static_cast<int64_t>(node_parent.size()); }
@@ -103,7 +103,7 @@ struct MatcherParams {
 
 /// One input of a map build.
 struct ProvenanceInput {
-  std::string role;    ///< "traversal", "image", "vocabulary", "model", "map".
+  std::string role;  ///< "traversal", "image", "vocabulary", "model", "map".
   std::string path;
   std::string sha256;  ///< Hex digest of the file's contents ("" if not hashed).
 };
@@ -122,16 +122,16 @@ struct Provenance {
 struct RouteMap {
   int32_t schema_major = kSchemaVersionMajor;
   int32_t schema_minor = kSchemaVersionMinor;
-  int32_t image_width = 320;   ///< Working image size the descriptors were computed at, px.
+  int32_t image_width = 320;  ///< Working image size the descriptors were computed at, px.
   int32_t image_height = 240;
-  int32_t utm_zone = 0;        ///< 1..60, the one zone used for every frame; 0 = no fixes.
-  bool utm_north = true;       ///< Hemisphere of the UTM projection.
+  int32_t utm_zone = 0;   ///< 1..60, the one zone used for every frame; 0 = no fixes.
+  bool utm_north = true;  ///< Hemisphere of the UTM projection.
   std::vector<MapFrame> frames;
   std::vector<Segment> segments;
   std::vector<Channel> channels;
-  VocabularyData vocabulary;   ///< Empty if no BoW channel.
+  VocabularyData vocabulary;  ///< Empty if no BoW channel.
   MatcherParams matcher;
-  GridIndex grid;              ///< Over (easting_m, northing_m) of frames with a fix.
+  GridIndex grid;                      ///< Over (easting_m, northing_m) of frames with a fix.
   std::vector<Provenance> provenance;  ///< One entry per build; merges append the inputs'.
 
   const Channel* FindChannel(const std::string& name) const;  ///< nullptr if absent.

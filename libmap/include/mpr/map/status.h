@@ -35,7 +35,9 @@ class [[nodiscard]] Status {
   Status(StatusCode code, std::string message) : code_(code), message_(std::move(message)) {}
 
   static Status Ok() { return Status(); }
-  static Status InvalidArgument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
+  static Status InvalidArgument(std::string m) {
+    return {StatusCode::kInvalidArgument, std::move(m)};
+  }
   static Status NotFound(std::string m) { return {StatusCode::kNotFound, std::move(m)}; }
   static Status IoError(std::string m) { return {StatusCode::kIoError, std::move(m)}; }
   static Status ParseError(std::string m) { return {StatusCode::kParseError, std::move(m)}; }
@@ -66,7 +68,7 @@ class [[nodiscard]] Status {
 template <typename T>
 class [[nodiscard]] Result {
  public:
-  Result(T value) : value_(std::move(value)) {}  // NOLINT(google-explicit-constructor)
+  Result(T value) : value_(std::move(value)) {}         // NOLINT(google-explicit-constructor)
   Result(Status status) : status_(std::move(status)) {  // NOLINT(google-explicit-constructor)
     if (status_.ok()) status_ = Status::Internal("Result constructed from an OK status");
   }
@@ -90,10 +92,10 @@ class [[nodiscard]] Result {
 }  // namespace mpr::map
 
 /// Returns early from the enclosing function with the status of `expr` if it is not OK.
-#define MPR_RETURN_IF_ERROR(expr)                     \
-  do {                                                \
-    ::mpr::map::Status _mpr_status = (expr);          \
-    if (!_mpr_status.ok()) return _mpr_status;        \
+#define MPR_RETURN_IF_ERROR(expr)              \
+  do {                                         \
+    ::mpr::map::Status _mpr_status = (expr);   \
+    if (!_mpr_status.ok()) return _mpr_status; \
   } while (0)
 
 #define MPR_CONCAT_INNER_(a, b) a##b

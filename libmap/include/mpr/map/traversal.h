@@ -25,12 +25,12 @@ struct GnssFix {
 /// One frame of a traversal. Image paths are absolute or relative to the manifest's directory
 /// as written in the file; after loading (LoadTraversal) they are absolute.
 struct TraversalFrame {
-  std::string id;               ///< Unique within the traversal, non-empty.
-  double timestamp_s = kNaN;    ///< Seconds (any epoch, e.g. Unix), NaN = unknown.
-  std::string color_path;       ///< 8-bit BGR image. Required.
-  std::string depth_path;       ///< 16-bit mm or 8-bit depth image; empty = none.
-  std::string infrared_path;    ///< 8-bit near-infrared image; empty = none.
-  GnssFix fix;                  ///< Optional GNSS fix.
+  std::string id;             ///< Unique within the traversal, non-empty.
+  double timestamp_s = kNaN;  ///< Seconds (any epoch, e.g. Unix), NaN = unknown.
+  std::string color_path;     ///< 8-bit BGR image. Required.
+  std::string depth_path;     ///< 16-bit mm or 8-bit depth image; empty = none.
+  std::string infrared_path;  ///< 8-bit near-infrared image; empty = none.
+  GnssFix fix;                ///< Optional GNSS fix.
 };
 
 /// An ordered traversal. `source` describes where it came from (manifest path, OpenMPR folder,

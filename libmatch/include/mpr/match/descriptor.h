@@ -52,7 +52,7 @@ struct KindFacts {
   const char* kind;               ///< "gist", "ldb", "bow", "cnn".
   map::ElementType element_type;  ///< Storage of a row.
   Metric metric;
-  bool higher_is_closer;          ///< True for similarities (BoW), false for distances.
+  bool higher_is_closer;  ///< True for similarities (BoW), false for distances.
   bool accepts_color, accepts_depth, accepts_infrared;
   double paper_weight_color, paper_weight_depth, paper_weight_infrared;  ///< Table 3; 0 = n/a.
 };
@@ -80,7 +80,7 @@ class Extractor;
 /// What an extractor may need beyond its own parameters. Pointers are borrowed and must
 /// outlive the extractors created with them.
 struct ExtractorContext {
-  int image_width = 320;   ///< Working image size, px.
+  int image_width = 320;  ///< Working image size, px.
   int image_height = 240;
   const map::VocabularyData* vocabulary = nullptr;  ///< Required for "bow".
 };
