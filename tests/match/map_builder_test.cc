@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 
 #include <catch2/catch.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -232,6 +233,56 @@ TEST_CASE("depth and infrared channels from an RGB-D traversal", "[build]") {
   CHECK(m->frames.size() == 12);
   CHECK(m->FindChannel("gist/depth")->dimension == 384);
   CHECK(m->FindChannel("ldb/infrared") != nullptr);
+  CHECK(m->FindChannel("bow/infrared") != nullptr);
+}
+
+TEST_CASE("mapbuild from a generated OpenMPR-layout folder with depth and infrared", "[build]") {
+  if (!test::HaveDataset("sevenscenes_stairs_mini/frames_poses.csv")) return;
+  test::TempDir dir;
+  // <prefix>color.png / depth.png / rightIR.png and a tab-separated of.txt with NMEA
+  // ddmm.mmmm positions. Color and 16-bit depth are real 7-Scenes frames; infrared is DERIVED
+  // (grey of the color image) and the positions are made up along a line near Hangzhou, as
+  // the paper's data was recorded there: only the layout and the build path are tested.
+  std::ofstream of(dir.File("of.txt"));
+  int k = 0;
+  for (const char* seq : {"seq-01", "seq-02", "seq-03", "seq-04"}) {
+    for (int f = 0; f < 3; ++f, ++k) {
+      const std::string base = test::DatasetPath(std::string("sevenscenes_stairs_mini/") + seq +
+                                                 "/frame-00000" + std::to_string(f));
+      cv::Mat color = cv::imread(base + ".color.jpg", cv::IMREAD_COLOR);
+      cv::Mat depth = cv::imread(base + ".depth.png", cv::IMREAD_UNCHANGED);
+      REQUIRE(depth.type() == CV_16UC1);
+      cv::Mat grey;
+      cv::cvtColor(color, grey, cv::COLOR_BGR2GRAY);
+      const std::string prefix = dir.File(std::to_string(k + 1));
+      REQUIRE(cv::imwrite(prefix + "color.png", color));
+      REQUIRE(cv::imwrite(prefix + "depth.png", depth));
+      REQUIRE(cv::imwrite(prefix + "rightIR.png", grey));
+      // 30 deg 15.9000 N, 120 deg 7.2000 E, moving ~2 m north per frame.
+      of << k + 1 << "\t" << std::fixed << std::setprecision(6) << 3015.9 + 0.001 * k << "\t"
+         << 12007.2 << "\t0\t0\t" << (k % 5 == 0 ? 1 : 0) << "\n";
+    }
+  }
+  of.close();
+  BuildOptions o;
+  o.traversals = {dir.path()};
+  o.vocabulary.branching = 4;
+  o.vocabulary.depth = 2;
+  o.output = dir.File("map.h5");
+  auto s = BuildMap(o);
+  REQUIRE(s.ok());
+  CHECK(s->channels.size() == 8);
+  auto m = map::ReadRouteMap(o.output);
+  REQUIRE(m.ok());
+  REQUIRE(m->frames.size() == 12);
+  CHECK(m->utm_zone == 51);
+  CHECK(m->frames[0].fix.lat_deg == Approx(30.265).epsilon(1e-9));
+  CHECK(m->frames[0].fix.lon_deg == Approx(120.12).epsilon(1e-9));
+  CHECK(m->frames[11].northing_m - m->frames[0].northing_m == Approx(11 * 1.853).epsilon(0.01));
+  CHECK(m->grid.frame_index.size() == 12);
+  CHECK_THAT(m->frames[0].depth_source, Catch::EndsWith("1depth.png"));
+  CHECK_THAT(m->frames[11].infrared_source, Catch::EndsWith("12rightIR.png"));
+  CHECK(m->FindChannel("gist/depth") != nullptr);
   CHECK(m->FindChannel("bow/infrared") != nullptr);
 }
 
