@@ -98,6 +98,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--ldb-alpha", o.ldb.alpha, "LDB illumination-invariant alpha (color)")
       ->capture_default_str();
+  std::vector<std::string> ldb_planes;
+  app.add_option("--ldb-planes", ldb_planes,
+                 "LDB planes of every ldb channel, from intensity,gradient,invariant (default: "
+                 "all three on color, intensity,gradient on depth and infrared)")
+      ->delimiter(',');
   app.add_option("--depth-min-mm", o.gist.depth_conversion.min_mm,
                  "Depth near clamp for GIST/LDB depth channels, millimetres")
       ->capture_default_str();
@@ -141,6 +146,11 @@ int main(int argc, char** argv) {
     }
     o.channels = SplitList(channels);
     o.ldb.depth_conversion = o.gist.depth_conversion;
+    if (!ldb_planes.empty()) {
+      auto parsed = mpr::match::LdbOptions::FromJson({{"planes", ldb_planes}});
+      if (!parsed.ok()) return mpr::tools::Fail("--ldb-planes: " + parsed.status().message());
+      o.ldb.planes = parsed->planes;
+    }
     if (!cnn_layers.empty()) o.cnn.layers = cnn_layers;
     if (o.cnn.input_width > 0) o.cnn.input_height = o.cnn.input_width;
     if (!o.cnn.model_path.empty()) mpr::match::RegisterCnnExtractor();

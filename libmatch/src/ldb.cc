@@ -9,6 +9,37 @@
 
 namespace mpr::match {
 
+const char* LdbPlaneName(LdbPlane plane) {
+  switch (plane) {
+    case LdbPlane::kIntensity:
+      return "intensity";
+    case LdbPlane::kGradient:
+      return "gradient";
+    case LdbPlane::kInvariant:
+      return "invariant";
+  }
+  return "?";
+}
+
+namespace {
+
+Result<LdbPlane> ParseLdbPlane(const std::string& name) {
+  for (LdbPlane p : {LdbPlane::kIntensity, LdbPlane::kGradient, LdbPlane::kInvariant}) {
+    if (name == LdbPlaneName(p)) return p;
+  }
+  return Status::InvalidArgument("ldb.planes: unknown plane \"" + name +
+                                 "\" (expected intensity, gradient or invariant)");
+}
+
+}  // namespace
+
+std::vector<LdbPlane> DefaultLdbPlanes(Modality modality) {
+  if (modality == Modality::kColor) {
+    return {LdbPlane::kIntensity, LdbPlane::kGradient, LdbPlane::kInvariant};
+  }
+  return {LdbPlane::kIntensity, LdbPlane::kGradient};
+}
+
 Status LdbOptions::Validate() const {
   if (grids.empty()) return Status::InvalidArgument("ldb.grids must not be empty");
   std::set<int> seen;
@@ -21,10 +52,12 @@ Status LdbOptions::Validate() const {
       return Status::InvalidArgument("ldb.grids: grid size " + std::to_string(g) + " repeated");
     }
   }
-  if (color_transform != "illumination_invariant" && color_transform != "grey") {
-    return Status::InvalidArgument(
-        "ldb.color_transform must be \"illumination_invariant\" or \"grey\", got \"" +
-        color_transform + "\"");
+  std::set<LdbPlane> seen_planes;
+  for (LdbPlane p : planes) {
+    if (!seen_planes.insert(p).second) {
+      return Status::InvalidArgument(std::string("ldb.planes: plane \"") + LdbPlaneName(p) +
+                                     "\" repeated");
+    }
   }
   if (!(alpha >= 0.0 && alpha <= 1.0)) {
     return Status::InvalidArgument("ldb.alpha must be in [0, 1], got " + std::to_string(alpha));
@@ -32,16 +65,43 @@ Status LdbOptions::Validate() const {
   return depth_conversion.Validate();
 }
 
+Status LdbOptions::ValidateFor(Modality modality) const {
+  MPR_RETURN_IF_ERROR(Validate());
+  if (modality != Modality::kColor &&
+      std::find(planes.begin(), planes.end(), LdbPlane::kInvariant) != planes.end()) {
+    return Status::InvalidArgument(
+        std::string("ldb.planes: \"invariant\" needs a color image, the channel is ") +
+        ModalityName(modality));
+  }
+  return Status::Ok();
+}
+
+std::vector<LdbPlane> LdbOptions::ResolvedPlanes(Modality modality) const {
+  return planes.empty() ? DefaultLdbPlanes(modality) : planes;
+}
+
+int LdbOptions::DescriptorBytes(Modality modality) const {
+  return NumBytes() * static_cast<int>(ResolvedPlanes(modality).size());
+}
+
 nlohmann::json LdbOptions::ToJson() const {
-  return {{"grids", grids},
-          {"color_transform", color_transform},
-          {"alpha", alpha},
-          {"depth_conversion", depth_conversion.ToJson()}};
+  nlohmann::json j = {{"grids", grids}, {"alpha", alpha}};
+  if (!planes.empty()) {
+    nlohmann::json names = nlohmann::json::array();
+    for (LdbPlane p : planes) names.push_back(LdbPlaneName(p));
+    j["planes"] = names;
+  }
+  j["depth_conversion"] = depth_conversion.ToJson();
+  return j;
 }
 
 Result<LdbOptions> LdbOptions::FromJson(const nlohmann::json& j) {
   LdbOptions o;
   if (!j.is_object()) return Status::InvalidArgument("ldb params must be a JSON object");
+  if (j.contains("planes") && j.contains("color_transform")) {
+    return Status::InvalidArgument(
+        "ldb: give \"planes\" or the older \"color_transform\", not both");
+  }
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string& key = it.key();
     if (key == "grids") {
@@ -56,11 +116,32 @@ Result<LdbOptions> LdbOptions::FromJson(const nlohmann::json& j) {
         }
         o.grids.push_back(g.get<int>());
       }
-    } else if (key == "color_transform") {
-      if (!it->is_string()) {
-        return Status::InvalidArgument("ldb.color_transform must be a string, got " + it->dump());
+    } else if (key == "planes") {
+      if (!it->is_array() || it->empty()) {
+        return Status::InvalidArgument("ldb.planes must be a non-empty array of plane names, got " +
+                                       it->dump());
       }
-      o.color_transform = it->get<std::string>();
+      o.planes.clear();
+      for (const auto& p : *it) {
+        if (!p.is_string()) {
+          return Status::InvalidArgument("ldb.planes must be an array of strings, got " +
+                                         it->dump());
+        }
+        MPR_ASSIGN_OR_RETURN(LdbPlane plane, ParseLdbPlane(p.get<std::string>()));
+        o.planes.push_back(plane);
+      }
+    } else if (key == "color_transform") {
+      // Maps written before "planes": the one-plane extractor that wrote them.
+      const std::string t = it->is_string() ? it->get<std::string>() : std::string();
+      if (t == "illumination_invariant") {
+        o.planes = {LdbPlane::kInvariant};
+      } else if (t == "grey") {
+        o.planes = {LdbPlane::kIntensity};
+      } else {
+        return Status::InvalidArgument(
+            "ldb.color_transform must be \"illumination_invariant\" or \"grey\", got " +
+            it->dump() + " (newer maps use \"planes\")");
+      }
     } else if (key == "alpha") {
       if (!it->is_number()) {
         return Status::InvalidArgument("ldb.alpha must be a number, got " + it->dump());
@@ -87,17 +168,27 @@ cv::Mat IlluminationInvariant(const cv::Mat& bgr, double alpha) {
   // lookups per pixel.
   std::array<float, 256> lg;
   for (int v = 0; v < 256; ++v) lg[v] = static_cast<float>(std::log(std::max(v, 1) / 255.0));
-  const float a = static_cast<float>(alpha), b = static_cast<float>(1.0 - alpha);
+  const float a = static_cast<float>(alpha);
   cv::Mat out(bgr.size(), CV_32FC1);
   for (int r = 0; r < bgr.rows; ++r) {
     const uint8_t* src = bgr.ptr<uint8_t>(r);
     float* dst = out.ptr<float>(r);
     for (int c = 0; c < bgr.cols; ++c) {
       const uint8_t* p = src + 3 * c;  // B, G, R
-      dst[c] = 0.5f + lg[p[1]] - a * lg[p[0]] - b * lg[p[2]];
+      // 0.5 + log G - a log B - (1 - a) log R, arranged so that R = G = B gives exactly 0.5.
+      const float lr = lg[p[2]];
+      dst[c] = 0.5f + (lg[p[1]] - lr) - a * (lg[p[0]] - lr);
     }
   }
   return out;
+}
+
+cv::Mat GradientMagnitude(const cv::Mat& grey) {
+  cv::Mat gx, gy, mag;
+  cv::Sobel(grey, gx, CV_32F, 1, 0, 3, 1.0, 0.0, cv::BORDER_REFLECT_101);
+  cv::Sobel(grey, gy, CV_32F, 0, 1, 3, 1.0, 0.0, cv::BORDER_REFLECT_101);
+  cv::magnitude(gx, gy, mag);
+  return mag;
 }
 
 Status ComputeLdb(const cv::Mat& image, const LdbOptions& options, std::vector<uint8_t>* out) {
@@ -162,18 +253,24 @@ class LdbExtractor final : public Extractor {
       : name_(channel.ToString()),
         modality_(channel.modality),
         options_(options),
+        planes_(options.ResolvedPlanes(channel.modality)),
         facts_(facts),
         size_(context.image_width, context.image_height) {}
 
   const std::string& channel() const override { return name_; }
   const KindFacts& facts() const override { return facts_; }
   Modality modality() const override { return modality_; }
-  int64_t dimension() const override { return options_.NumBytes(); }
+  int64_t dimension() const override {
+    return static_cast<int64_t>(options_.NumBytes()) * static_cast<int64_t>(planes_.size());
+  }
 
   nlohmann::json params() const override {
-    nlohmann::json j = options_.ToJson();
-    if (modality_ != Modality::kColor) j.erase("color_transform");
-    if (modality_ != Modality::kColor || options_.color_transform == "grey") j.erase("alpha");
+    LdbOptions resolved = options_;
+    resolved.planes = planes_;
+    nlohmann::json j = resolved.ToJson();
+    if (std::find(planes_.begin(), planes_.end(), LdbPlane::kInvariant) == planes_.end()) {
+      j.erase("alpha");
+    }
     if (modality_ != Modality::kDepth) j.erase("depth_conversion");
     return j;
   }
@@ -187,17 +284,29 @@ class LdbExtractor final : public Extractor {
                                      std::to_string(size_.width) + "x" +
                                      std::to_string(size_.height) + " (call Preprocess first)");
     }
-    cv::Mat input;
-    if (modality_ == Modality::kColor && options_.color_transform == "grey") {
-      input = ToGrey(image);
-    } else if (modality_ == Modality::kColor) {
-      input = IlluminationInvariant(image, options_.alpha);
-    } else {
-      input = ToDescribable8Bit(image, modality_, options_.depth_conversion);
-    }
+    const cv::Mat intensity = modality_ == Modality::kColor
+                                  ? ToGrey(image)
+                                  : ToDescribable8Bit(image, modality_, options_.depth_conversion);
     out->f32.clear();
     out->bow.clear();
-    s = ComputeLdb(input, options_, &out->u8);
+    out->u8.clear();
+    out->u8.reserve(static_cast<size_t>(dimension()));
+    std::vector<uint8_t> bits;
+    for (LdbPlane plane : planes_) {
+      switch (plane) {
+        case LdbPlane::kIntensity:
+          s = ComputeLdb(intensity, options_, &bits);
+          break;
+        case LdbPlane::kGradient:
+          s = ComputeLdb(GradientMagnitude(intensity), options_, &bits);
+          break;
+        case LdbPlane::kInvariant:
+          s = ComputeLdb(IlluminationInvariant(image, options_.alpha), options_, &bits);
+          break;
+      }
+      if (!s.ok()) break;
+      out->u8.insert(out->u8.end(), bits.begin(), bits.end());
+    }
     return s.ok() ? s : s.WithContext(name_);
   }
 
@@ -205,6 +314,7 @@ class LdbExtractor final : public Extractor {
   std::string name_;
   Modality modality_;
   LdbOptions options_;
+  std::vector<LdbPlane> planes_;
   const KindFacts& facts_;
   cv::Size size_;
 };
@@ -216,6 +326,7 @@ Result<std::unique_ptr<Extractor>> CreateLdbExtractor(const ChannelName& channel
                                                       const ExtractorContext& context) {
   MPR_ASSIGN_OR_RETURN(const KindFacts* facts, FindKind("ldb"));
   MPR_ASSIGN_OR_RETURN(LdbOptions options, LdbOptions::FromJson(params));
+  MPR_RETURN_IF_ERROR(options.ValidateFor(channel.modality));
   const int max_grid = *std::max_element(options.grids.begin(), options.grids.end());
   if (context.image_width < max_grid || context.image_height < max_grid) {
     return Status::InvalidArgument("ldb.grids: grid " + std::to_string(max_grid) +

@@ -373,8 +373,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
   std::vector<double> inv_dev(ndb, 0.0);
   const bool has_ldb_color =
       std::find(info.channels.begin(), info.channels.end(), "ldb/color") != info.channels.end();
-  LdbOptions inv_opts = ds.ldb;
-  inv_opts.color_transform = "illumination_invariant";
+  const LdbOptions& inv_opts = ds.ldb;
   MPR_RETURN_IF_ERROR(ParallelFor(
       ndb, nthreads,
       [&](size_t j, int) -> Status {
@@ -405,9 +404,11 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
       info.notes.push_back(
           "checked: the paper's illumination-invariant image 0.5 + log G - a log B - (1-a) log R "
           "is constant on grey images (measured max |I - 0.5| = " +
-          Fmt("%.2g", dev) + " over the database), so its LDB bits compare rounding noise (" +
-          std::to_string(distinct.size()) + " distinct descriptors in " + std::to_string(ndb) +
-          " frames); ldb/color here uses color_transform = '" + ds.ldb.color_transform + "'");
+          Fmt("%.2g", dev) +
+          " over the database): all its cell comparisons tie, so the invariant plane of ldb/color "
+          "adds no distance (" +
+          std::to_string(distinct.size()) + " distinct invariant-plane descriptors in " +
+          std::to_string(ndb) + " frames); its intensity and gradient planes do the work");
     }
   }
 
@@ -735,7 +736,6 @@ Result<std::vector<MatcherEvalDataset>> StandardEvalDatasets(const StandardEvalO
       d.image_height = 64;
       d.gist.internal_width = 128;
       d.gist.internal_height = 64;
-      d.ldb.color_transform = "grey";
       d.ground_truth = JoinPath(root, "nordland_64x32/gt_same_index.csv");
       d.tolerance = options.tolerance;
       d.max_frames = options.max_frames;
@@ -765,8 +765,9 @@ Result<std::vector<MatcherEvalDataset>> StandardEvalDatasets(const StandardEvalO
           "descriptors only; bow/color (ORB) skipped: ORB's 31 px patch and edge border leave "
           "almost no keypoints on a 64x32 image, and up-sampling would invent no texture");
       d.notes.push_back(
-          "ldb/color uses color_transform 'grey' (the paper's invariant transform is constant "
-          "on grey images, see the check below); weight = the paper's ldb/color weight");
+          "ldb/color with its default planes (intensity, gradient, invariant; the invariant "
+          "plane is constant on grey images, see the check below); weight = the paper's "
+          "ldb/color weight");
       out.push_back(std::move(d));
     }
     return out;

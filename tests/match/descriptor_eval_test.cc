@@ -129,9 +129,10 @@ TEST_CASE("EvaluateDescriptors equals a brute-force recomputation on real frames
     int best[3] = {-1, -1, -1};
     double bv[3] = {0, 0, 0};
     for (int d = 0; d < 40; ++d) {
-      const double v[3] = {L2Distance(gq[qi].f32.data(), gd[d].f32.data(), 1152),
-                           double(HammingDistance(lq[qi].u8.data(), ld[d].u8.data(), 174)),
-                           SadDistance(sq[qi], sd[d])};
+      const double v[3] = {
+          L2Distance(gq[qi].f32.data(), gd[d].f32.data(), 1152),
+          double(HammingDistance(lq[qi].u8.data(), ld[d].u8.data(), lq[qi].u8.size())),
+          SadDistance(sq[qi], sd[d])};
       for (int c = 0; c < 3; ++c) {
         if (best[c] < 0 || v[c] < bv[c]) best[c] = d, bv[c] = v[c];
       }

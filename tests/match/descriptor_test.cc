@@ -97,9 +97,9 @@ TEST_CASE("factory builds gist and ldb with the documented dimensions", "[descri
   for (const Expect& e : {Expect{"gist/color", 1152, map::ElementType::kFloat32},
                           Expect{"gist/ir", 384, map::ElementType::kFloat32},
                           Expect{"gist/depth", 384, map::ElementType::kFloat32},
-                          Expect{"ldb/color", 174, map::ElementType::kUint8},
-                          Expect{"ldb/infrared", 174, map::ElementType::kUint8},
-                          Expect{"ldb/depth", 174, map::ElementType::kUint8}}) {
+                          Expect{"ldb/color", 522, map::ElementType::kUint8},
+                          Expect{"ldb/infrared", 348, map::ElementType::kUint8},
+                          Expect{"ldb/depth", 348, map::ElementType::kUint8}}) {
     auto x = CreateExtractor(e.channel, nlohmann::json::object(), ctx);
     REQUIRE(x.ok());
     CHECK((*x)->dimension() == e.dim);

@@ -1,7 +1,9 @@
-// LDB: bits against a brute-force reference, layout, determinism, the illumination-invariant
-// transform, JPEG robustness on real images, params round trip, errors.
+// LDB: bits against a brute-force reference, layout, planes, determinism, the
+// illumination-invariant transform, JPEG robustness on real images, params round trip (also of
+// maps written before planes existed), errors.
 #include "mpr/match/ldb.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -65,10 +67,15 @@ std::vector<uint8_t> BruteForceLdb(const cv::Mat& img, const LdbOptions& o) {
   return out;
 }
 
-TEST_CASE("ldb layout: 1386 bits in 174 bytes, padding zero", "[ldb]") {
+TEST_CASE("ldb layout: 1386 bits in 174 bytes per plane, padding zero", "[ldb]") {
   LdbOptions o;
   CHECK(o.NumBits() == 1386);
   CHECK(o.NumBytes() == 174);
+  CHECK(o.DescriptorBytes(Modality::kColor) == 3 * 174);
+  CHECK(o.DescriptorBytes(Modality::kInfrared) == 2 * 174);
+  CHECK(o.DescriptorBytes(Modality::kDepth) == 2 * 174);
+  o.planes = {LdbPlane::kInvariant};
+  CHECK(o.DescriptorBytes(Modality::kColor) == 174);
   std::mt19937 rng(3);
   cv::Mat img(240, 320, CV_8UC1);
   cv::randu(img, 0, 256);
@@ -116,8 +123,8 @@ TEST_CASE("illumination-invariant transform: finite at zero pixels, invariant to
   const cv::Mat t = IlluminationInvariant(bgr, 0.47);
   REQUIRE(t.type() == CV_32FC1);
   for (int i = 0; i < 4; ++i) CHECK(std::isfinite(t.at<float>(i / 2, i % 2)));
-  CHECK(t.at<float>(0, 1) == Approx(0.5));  // log(1) terms vanish.
-  CHECK(t.at<float>(0, 0) == Approx(0.5));  // Grey pixels: the log terms cancel.
+  CHECK(t.at<float>(0, 1) == 0.5f);  // Grey pixels: the log terms cancel exactly.
+  CHECK(t.at<float>(0, 0) == 0.5f);
   const double expect =
       0.5 + std::log(200 / 255.0) - 0.47 * std::log(10 / 255.0) - 0.53 * std::log(30 / 255.0);
   CHECK(t.at<float>(1, 0) == Approx(expect).epsilon(1e-5));
@@ -132,10 +139,71 @@ TEST_CASE("illumination-invariant transform: finite at zero pixels, invariant to
   REQUIRE((*x)->Extract(real, &a).ok());
   REQUIRE((*x)->Extract(dark, &b).ok());
   REQUIRE((*x)->Extract(Gardens(10), &c).ok());
-  const int self = HammingDistance(a.u8.data(), b.u8.data(), 174);
-  const int other = HammingDistance(a.u8.data(), c.u8.data(), 174);
+  // The invariant plane (the last 174 bytes) is what the scaling must not move.
+  const uint8_t* ia = a.u8.data() + 2 * 174;
+  const int self = HammingDistance(ia, b.u8.data() + 2 * 174, 174);
+  const int other = HammingDistance(ia, c.u8.data() + 2 * 174, 174);
   INFO("x0.6: " << self << " bits, other place: " << other << " bits");
   CHECK(self < other / 4);
+
+  // Every grey pixel maps to exactly 0.5: on a grey image every comparison of the invariant
+  // plane ties, its bits are all zero and it adds no distance between grey images.
+  const cv::Mat grey3 = [&] {
+    cv::Mat g, g3;
+    cv::cvtColor(real, g, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(g, g3, cv::COLOR_GRAY2BGR);
+    return g3;
+  }();
+  Descriptor dg;
+  REQUIRE((*x)->Extract(grey3, &dg).ok());
+  CHECK(std::all_of(dg.u8.begin() + 2 * 174, dg.u8.end(), [](uint8_t v) { return v == 0; }));
+}
+
+TEST_CASE("ldb planes: the descriptor is the planes' LDBs in order", "[ldb]") {
+  // Gradient plane: the Sobel magnitude of a ramp f = 3x is 8 * 3 inside the image.
+  cv::Mat ramp(20, 30, CV_8UC1);
+  for (int y = 0; y < ramp.rows; ++y) {
+    for (int x = 0; x < ramp.cols; ++x) ramp.at<uint8_t>(y, x) = static_cast<uint8_t>(3 * x);
+  }
+  const cv::Mat mag = GradientMagnitude(ramp);
+  REQUIRE(mag.type() == CV_32FC1);
+  CHECK(mag.at<float>(10, 15) == Approx(24.0));
+  CHECK(mag.at<float>(0, 15) == Approx(24.0));  // Reflected border: rows add nothing.
+
+  const cv::Mat img = Gardens(77);
+  if (img.empty()) return;
+  const LdbOptions o;
+  std::vector<uint8_t> grey_bits, grad_bits, inv_bits;
+  REQUIRE(ComputeLdb(ToGrey(img), o, &grey_bits).ok());
+  REQUIRE(ComputeLdb(GradientMagnitude(ToGrey(img)), o, &grad_bits).ok());
+  REQUIRE(ComputeLdb(IlluminationInvariant(img, 0.47), o, &inv_bits).ok());
+  auto concat = [](std::initializer_list<const std::vector<uint8_t>*> parts) {
+    std::vector<uint8_t> all;
+    for (const auto* p : parts) all.insert(all.end(), p->begin(), p->end());
+    return all;
+  };
+  struct Case {
+    nlohmann::json params;
+    std::vector<uint8_t> expect;
+  };
+  for (const Case& c :
+       {Case{nlohmann::json::object(), concat({&grey_bits, &grad_bits, &inv_bits})},
+        Case{{{"planes", {"invariant", "intensity"}}}, concat({&inv_bits, &grey_bits})},
+        Case{{{"planes", {"gradient"}}}, grad_bits}}) {
+    auto x = CreateExtractor("ldb/color", c.params, ExtractorContext{});
+    REQUIRE(x.ok());
+    Descriptor d;
+    REQUIRE((*x)->Extract(img, &d).ok());
+    INFO(c.params.dump());
+    CHECK(d.u8 == c.expect);
+    CHECK((*x)->dimension() == static_cast<int64_t>(c.expect.size()));
+  }
+  auto ir = CreateExtractor("ldb/infrared", {}, ExtractorContext{});
+  REQUIRE(ir.ok());
+  Descriptor d;
+  REQUIRE((*ir)->Extract(ToGrey(img), &d).ok());
+  CHECK(d.u8 == concat({&grey_bits, &grad_bits}));
+  CHECK((*ir)->params()["planes"] == nlohmann::json{"intensity", "gradient"});
 }
 
 TEST_CASE("ldb: two JPEG qualities of one image are closer than different places", "[ldb]") {
@@ -162,11 +230,12 @@ TEST_CASE("ldb: two JPEG qualities of one image are closer than different places
       q40.push_back(db.u8);
     }
     for (size_t i = 0; i < q95.size(); ++i) {
-      const int same = HammingDistance(q95[i].data(), q40[i].data(), 174);
+      const size_t n = q95[i].size();
+      const int same = HammingDistance(q95[i].data(), q40[i].data(), n);
       for (size_t j = 0; j < q40.size(); ++j) {
         if (j == i) continue;
         INFO(channel << " place " << places[i] << " vs " << places[j]);
-        CHECK(same < HammingDistance(q95[i].data(), q40[j].data(), 174));
+        CHECK(same < HammingDistance(q95[i].data(), q40[j].data(), n));
       }
     }
   }
@@ -196,15 +265,26 @@ TEST_CASE("ldb determinism, params round trip and depth", "[ldb]") {
   }
   CHECK((*CreateExtractor("ldb/color", {}, ExtractorContext{}))->params().contains("alpha"));
   {
+    // Maps written before planes existed name the one plane by "color_transform".
     auto grey = CreateExtractor("ldb/color", {{"color_transform", "grey"}}, ExtractorContext{});
     REQUIRE(grey.ok());
     CHECK_FALSE((*grey)->params().contains("alpha"));
+    CHECK((*grey)->params()["planes"] == nlohmann::json{"intensity"});
     auto again = CreateExtractor("ldb/color", (*grey)->params(), ExtractorContext{});
     REQUIRE(again.ok());
-    Descriptor dg, dd;
+    Descriptor dg;
     REQUIRE((*again)->Extract(img, &dg).ok());
     std::vector<uint8_t> direct;
     REQUIRE(ComputeLdb(ToGrey(img), LdbOptions{}, &direct).ok());
+    CHECK(dg.u8 == direct);
+    auto paper = CreateExtractor("ldb/color",
+                                 {{"color_transform", "illumination_invariant"}, {"alpha", 0.4}},
+                                 ExtractorContext{});
+    REQUIRE(paper.ok());
+    CHECK((*paper)->params()["planes"] == nlohmann::json{"invariant"});
+    CHECK((*paper)->params()["alpha"] == 0.4);
+    REQUIRE((*paper)->Extract(img, &dg).ok());
+    REQUIRE(ComputeLdb(IlluminationInvariant(img, 0.4), LdbOptions{}, &direct).ok());
     CHECK(dg.u8 == direct);
   }
   CHECK_FALSE(
@@ -223,11 +303,12 @@ TEST_CASE("ldb determinism, params round trip and depth", "[ldb]") {
   REQUIRE(pre.ok());
   Descriptor d;
   REQUIRE((*x)->Extract(*pre, &d).ok());
-  CHECK(d.u8.size() == 174);
-  std::vector<uint8_t> direct;
-  REQUIRE(ComputeLdb(DepthTo8Bit(*pre, DepthConversion::FromJson({{"scale", "inverse"}}).value()),
-                     LdbOptions{}, &direct)
-              .ok());
+  CHECK(d.u8.size() == 2 * 174);
+  const cv::Mat d8 = DepthTo8Bit(*pre, DepthConversion::FromJson({{"scale", "inverse"}}).value());
+  std::vector<uint8_t> direct, grad;
+  REQUIRE(ComputeLdb(d8, LdbOptions{}, &direct).ok());
+  REQUIRE(ComputeLdb(GradientMagnitude(d8), LdbOptions{}, &grad).ok());
+  direct.insert(direct.end(), grad.begin(), grad.end());
   CHECK(direct == d.u8);
 }
 
@@ -242,14 +323,23 @@ TEST_CASE("ldb refuses wrong images and bad options", "[ldb]") {
   std::vector<uint8_t> out;
   CHECK_FALSE(ComputeLdb(cv::Mat(3, 3, CV_8UC1), LdbOptions{}, &out).ok());
   CHECK_FALSE(ComputeLdb(cv::Mat(30, 30, CV_16UC1), LdbOptions{}, &out).ok());
-  for (const nlohmann::json& p : {nlohmann::json{{"grids", {2, 2}}}, nlohmann::json{{"grids", {}}},
-                                  nlohmann::json{{"alpha", 2}}, nlohmann::json{{"bits", 3}},
-                                  nlohmann::json{{"color_transform", "hsv"}}}) {
+  for (const nlohmann::json& p :
+       {nlohmann::json{{"grids", {2, 2}}}, nlohmann::json{{"grids", {}}},
+        nlohmann::json{{"alpha", 2}}, nlohmann::json{{"bits", 3}},
+        nlohmann::json{{"color_transform", "hsv"}}, nlohmann::json{{"planes", {"hsv"}}},
+        nlohmann::json{{"planes", nlohmann::json::array()}},
+        nlohmann::json{{"planes", {"gradient", "gradient"}}},
+        nlohmann::json{{"planes", "intensity"}},
+        nlohmann::json{{"color_transform", "grey"}, {"planes", {"intensity"}}}}) {
     auto bad = CreateExtractor("ldb/color", p, ExtractorContext{});
     INFO(p.dump());
     REQUIRE_FALSE(bad.ok());
     CHECK_THAT(bad.status().message(), Catch::Contains(p.begin().key()));
   }
+  auto ir =
+      CreateExtractor("ldb/infrared", {{"planes", {"intensity", "invariant"}}}, ExtractorContext{});
+  REQUIRE_FALSE(ir.ok());
+  CHECK_THAT(ir.status().message(), Catch::Contains("invariant") && Catch::Contains("infrared"));
 }
 
 }  // namespace

@@ -72,7 +72,7 @@ TEST_CASE("mapbuild on real Gardens Point images writes a valid map", "[build]")
   CHECK(m->segments.size() == 1);
   CHECK(m->channels.size() == 3);
   CHECK(m->FindChannel("gist/color")->dimension == 1152);
-  CHECK(m->FindChannel("ldb/color")->dimension == 174);
+  CHECK(m->FindChannel("ldb/color")->dimension == 522);
   CHECK(m->FindChannel("bow/color")->dimension == m->vocabulary.num_words());
   CHECK(m->matcher.weights.at("gist/color") == Approx(1.579));
   CHECK(m->provenance.size() == 1);

@@ -4,7 +4,8 @@
 function(mpr_tool_test name script)
   add_test(NAME tool:${name}
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script} $<TARGET_FILE_DIR:mapinfo> ${ARGN})
-  set_tests_properties(tool:${name} PROPERTIES TIMEOUT 900
+  # Exit code 77: the script skips (datasets missing outside CI).
+  set_tests_properties(tool:${name} PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77
     ENVIRONMENT "MPR_DATASETS_DIR_DEFAULT=${MPR_DATASETS_DIR};MPR_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endfunction()
 mpr_tool_test(mapimport mapimport_test.sh)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# ctest cases for `mapeval descriptors`: help, the Gardens Point retrieval check (GIST and LDB
-# must beat the SAD baseline on the day_left -> day_right viewpoint change), failures.
+# ctest cases for `mapeval descriptors`: help, the retrieval check of issue 3 (every GIST, LDB
+# and BoW channel must beat the SAD baseline on Gardens Point day_left -> day_right and Corridor
+# ref -> query, both viewpoint change), failures.
 set -euo pipefail
 TOOLS="$1"
 MAPEVAL="$TOOLS/mapeval"
@@ -31,7 +32,13 @@ for opt in --database --query --ground-truth --tolerance --channels --image-size
 done
 
 GP="$DATA/gardens_point"
-[[ -f "$GP/day_left.txt" ]] || fail "dataset missing: $GP/day_left.txt"
+CO="$DATA/corridor"
+for need in "$GP/day_left.txt" "$CO/ref.txt"; do
+  [[ -f "$need" ]] && continue
+  [[ "${CI:-}" == true ]] && fail "dataset missing in CI: $need (set MPR_DATASETS_DIR)"
+  echo "SKIPPED: dataset missing: $need (set MPR_DATASETS_DIR)"
+  exit 77
+done
 
 # Usage errors: CLI11 codes (>= 100).
 set +e
@@ -58,31 +65,38 @@ expect_fail 1 "scales" "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" \
 expect_fail 1 "not valid JSON" "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" \
   --query "$GP/day_right.txt" --ground-truth "$GP/gt_same_index.csv" --channel-params '{'
 
-# The retrieval check (real images, 200 x 200 frames).
+# The quality bar (issue 3): on both viewpoint-change sets every real descriptor of color and
+# (derived) infrared beats the SAD baseline of the same run, single frame, tolerance 5 frames.
+CHANNELS=gist/color,ldb/color,bow/color,gist/infrared,ldb/infrared,bow/infrared
 "$MAPEVAL" descriptors -q --json --database "$GP/day_left.txt" --query "$GP/day_right.txt" \
   --ground-truth "$GP/gt_same_index.csv" --tolerance 5 --infrared-from-color \
-  --channels gist/color,gist/infrared,ldb/color,ldb/infrared >"$TMP/r.json"
-"$PY" - "$TMP/r.json" <<'PYEOF'
+  --channels "$CHANNELS" >"$TMP/gardens.json"
+"$MAPEVAL" descriptors -q --json --database "$CO/ref.txt" --query "$CO/query.txt" \
+  --ground-truth "$CO/gt_vprbench_pm2.csv" --tolerance 5 --infrared-from-color \
+  --channels "$CHANNELS" >"$TMP/corridor.json"
+"$PY" - "$TMP/gardens.json" 200 "$TMP/corridor.json" 111 <<'PYEOF'
 import json, sys
-r = json.load(open(sys.argv[1]))
-rows = {c["channel"]: c for c in r["channels"]}
-assert r["database_frames"] == 200 and r["query_frames"] == 200, r
-assert r["tolerance_frames"] == 5
-for name in ("gist/color", "gist/infrared", "ldb/color", "ldb/infrared", "sad"):
-    c = rows[name]
-    assert c["queries"] == 200, (name, c)
-    assert 0 <= c["correct"] <= 200 and abs(c["recall_at_1"] - c["correct"] / 200) < 1e-12
-sad = rows["sad"]["recall_at_1"]
-for name in ("gist/color", "gist/infrared", "ldb/infrared"):
-    if not rows[name]["recall_at_1"] > sad:
-        sys.exit("%s recall@1 %.3f does not beat the SAD baseline %.3f"
-                 % (name, rows[name]["recall_at_1"], sad))
-# ldb/color (the paper's illumination-invariant transform) is reported, not required to win:
-# docs/descriptors.md records that it loses to the baseline on this same-day set.
-assert any("derived" in n for n in r["notes"]), r["notes"]
-print("gist/color %.3f gist/infrared %.3f ldb/infrared %.3f ldb/color %.3f sad %.3f" % (
-    rows["gist/color"]["recall_at_1"], rows["gist/infrared"]["recall_at_1"],
-    rows["ldb/infrared"]["recall_at_1"], rows["ldb/color"]["recall_at_1"], sad))
+channels = ("gist/color", "ldb/color", "bow/color", "gist/infrared", "ldb/infrared",
+            "bow/infrared")
+failures = []
+for path, n in ((sys.argv[1], int(sys.argv[2])), (sys.argv[3], int(sys.argv[4]))):
+    r = json.load(open(path))
+    rows = {c["channel"]: c for c in r["channels"]}
+    assert r["database_frames"] == n and r["query_frames"] == n, r
+    assert r["tolerance_frames"] == 5
+    for name in channels + ("sad",):
+        c = rows[name]
+        assert c["queries"] == n, (name, c)
+        assert 0 <= c["correct"] <= n and abs(c["recall_at_1"] - c["correct"] / n) < 1e-12
+    assert any("derived" in note for note in r["notes"]), r["notes"]
+    sad = rows["sad"]["recall_at_1"]
+    print("%s: %s, sad %.3f" % (path.split("/")[-1], ", ".join(
+        "%s %.3f" % (name, rows[name]["recall_at_1"]) for name in channels), sad))
+    failures += ["%s: %s recall@1 %.3f does not beat the SAD baseline %.3f"
+                 % (path, name, rows[name]["recall_at_1"], sad)
+                 for name in channels if not rows[name]["recall_at_1"] > sad]
+if failures:
+    sys.exit("\n".join(failures))
 PYEOF
 
 # The text table has the same channels.
