@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "mapeval_matcher.h"
+#include "mpr/match/cnn.h"
 #include "mpr/match/descriptor_eval.h"
 #include "tool_common.h"
 
@@ -53,7 +54,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   desc->add_option("--channel-params", params_json,
                    "Extractor params as JSON keyed by channel, e.g. "
-                   "'{\"gist/color\":{\"internal_width\":64}}'");
+                   "'{\"gist/color\":{\"internal_width\":64}}'; cnn/color needs at least "
+                   "'{\"cnn/color\":{\"model_path\":\"net.onnx\"}}' (your model; none ships)");
   desc->add_option("--channel-params-file", params_file, "Same, read from a JSON file")
       ->check(CLI::ExistingFile);
   desc->add_option("--sad-size", sad_size, "Baseline down-sampled size WxH")->capture_default_str();
@@ -76,6 +78,7 @@ int main(int argc, char** argv) {
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     if (matcher.parsed()) return matcher.Run();
     if (!desc->parsed()) return mpr::tools::Fail("unknown subcommand");
+    mpr::match::RegisterCnnExtractor();
     if (int rc = ParseSize(image_size, "--image-size", &d.image_width, &d.image_height)) return rc;
     if (int rc = ParseSize(sad_size, "--sad-size", &d.sad.width, &d.sad.height)) return rc;
     if (!params_json.empty() && !params_file.empty()) {

@@ -101,7 +101,9 @@ Result<cv::Mat> LoadModality(const TraversalFrame& frame, Modality m, int width,
   *sha256 = *hash;
   auto image = LoadImage(path, m);
   if (!image.ok()) return image.status();
-  return Preprocess(*image, m, width, height);
+  auto pre = Preprocess(*image, m, width, height);
+  if (!pre.ok()) return pre.status().WithContext(path);
+  return pre;
 }
 
 Status CheckChannelsAgainstInputs(const std::vector<ChannelName>& channels,

@@ -113,6 +113,19 @@ Result<cv::Mat> Preprocess(const cv::Mat& image, Modality modality, int width, i
                                    std::to_string(height) + " is outside [8, 8192] px");
   }
   MPR_RETURN_IF_ERROR(CheckModalityImage(image, modality));
+  const std::string size = std::to_string(image.cols) + "x" + std::to_string(image.rows);
+  if (image.cols < kMinImageSide || image.rows < kMinImageSide) {
+    return Status::InvalidArgument(std::string(ModalityName(modality)) + " image is " + size +
+                                   " px, smaller than the " + std::to_string(kMinImageSide) + "x" +
+                                   std::to_string(kMinImageSide) + " px minimum");
+  }
+  if (width > kMaxEnlargement * image.cols || height > kMaxEnlargement * image.rows) {
+    return Status::InvalidArgument(std::string(ModalityName(modality)) + " image is " + size +
+                                   " px: enlarging it to the working size " +
+                                   std::to_string(width) + "x" + std::to_string(height) +
+                                   " would take more than " + std::to_string(kMaxEnlargement) +
+                                   "x per side (choose a smaller --image-size)");
+  }
   if (image.cols == width && image.rows == height) return image;
   cv::Mat out;
   int interpolation = cv::INTER_NEAREST;

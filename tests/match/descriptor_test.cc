@@ -251,6 +251,22 @@ TEST_CASE("LoadImage gives the documented types and names the file on errors", "
   CHECK_THAT(bad16.status().message(), Catch::Contains("8-bit"));
 }
 
+TEST_CASE("Preprocess refuses tiny images and extreme enlargement", "[preprocess]") {
+  for (const cv::Size size : {cv::Size(1, 1), cv::Size(7, 40), cv::Size(40, 7)}) {
+    auto r = Preprocess(cv::Mat(size, CV_8UC3, cv::Scalar(1, 2, 3)), Modality::kColor, 32, 32);
+    REQUIRE_FALSE(r.ok());
+    CHECK_THAT(r.status().message(),
+               Catch::Contains(std::to_string(size.width) + "x" + std::to_string(size.height)) &&
+                   Catch::Contains("8x8 px minimum"));
+  }
+  // 40x30 -> 320x240 is exactly 8x per side: accepted; one pixel more is refused.
+  CHECK(Preprocess(cv::Mat(30, 40, CV_8UC1, cv::Scalar(9)), Modality::kInfrared, 320, 240).ok());
+  auto big = Preprocess(cv::Mat(30, 40, CV_16UC1, cv::Scalar(900)), Modality::kDepth, 321, 240);
+  REQUIRE_FALSE(big.ok());
+  CHECK_THAT(big.status().message(),
+             Catch::Contains("depth image is 40x30") && Catch::Contains("more than 8x"));
+}
+
 TEST_CASE("depth preprocessing keeps 16-bit values and uses nearest neighbour", "[preprocess]") {
   if (!mpr::test::HaveDataset("sevenscenes_stairs_mini/seq-02/frame-000001.depth.png")) return;
   auto depth =

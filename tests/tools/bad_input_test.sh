@@ -62,14 +62,16 @@ printf 'frame_id,timestamp_s,color\nf0,0,%s,extra\n' "$T/img/f0.jpg" > "$T/manif
 printf 'frame_id,timestamp_s,picture\nf0,0,%s\n' "$T/img/f0.jpg" > "$T/manifest_wrong_column.csv"
 printf 'frame_id,timestamp_s,color,lat_deg,lon_deg\nf0,0,%s,nan,153\n' "$T/img/f0.jpg" > "$T/manifest_nan.csv"
 printf 'frame_id,timestamp_s,color,lat_deg,lon_deg\nf0,0,%s,-91,153\n' "$T/img/f0.jpg" > "$T/manifest_lat.csv"
-# Images of the wrong type: text named .png, 16-bit color, a 2-channel PNG, a 1x1 image.
+# Images of the wrong type or size: text named .png, 16-bit color, a 4-channel PNG, a 1x1 image.
 echo "not an image" > "$T/img/text.png"
 $PNG "$T/img/color16.png" 64 48 16 3
 $PNG "$T/img/rgba.png" 64 48 8 4
 $PNG "$T/img/tiny.png" 1 1 8 3
+$PNG "$T/img/small.png" 40 30 8 3
 echo "$T/img/text.png" > "$T/text_list.txt"
 printf '%s\n' "$T/img/f0.jpg" "$T/img/color16.png" "$T/img/f1.jpg" > "$T/color16_list.txt"
 printf '%s\n' "$T/img/f0.jpg" "$T/img/tiny.png" "$T/img/f1.jpg" > "$T/tiny_list.txt"
+printf '%s\n' "$T/img/small.png" > "$T/small_list.txt"
 # Depth: three color frames, two depth images (missing modality for one frame).
 $PNG "$T/img/d0.png" 64 48 16 1
 $PNG "$T/img/d1.png" 64 48 16 1
@@ -120,6 +122,10 @@ expect "mapbuild: 16-bit color image" "color16.png.*8-bit" \
   "$MB" --traversal "$T/color16_list.txt" -o "$T/b.h5" "${B[@]}"
 expect "mapbuild: text file named .png" "text.png" \
   "$MB" --traversal "$T/text_list.txt" -o "$T/b.h5" "${B[@]}"
+expect "mapbuild: 1x1 image" "tiny.png.*1x1 px, smaller than the 8x8 px minimum" \
+  "$MB" --traversal "$T/tiny_list.txt" -o "$T/b.h5" "${B[@]}"
+expect "mapbuild: a 40x30 image at a 640x480 working size" "small.png.*40x30 px.*more than 8x" \
+  "$MB" --traversal "$T/small_list.txt" -o "$T/b.h5" --channels gist/color --image-size 640x480 -q
 expect "mapbuild: depth channel without depth images" "depth" \
   "$MB" --traversal "$T/good3.txt" --channels gist/depth -o "$T/b.h5" --image-size 64x48 -q
 expect "mapbuild: infrared channel without infrared images" "infrared" \
@@ -178,6 +184,8 @@ expect "mapinfo: empty file" "empty.txt" "$MP" "$T/empty.txt"
 expect "mapinfo: missing file" "nothere.h5" "$MP" "$T/nothere.h5"
 expect "mapmatch: 16-bit color query image" "color16.png.*8-bit" \
   "$MM" --map "$T/good.h5" --query "$T/color16_list.txt" -q
+expect "mapmatch: 1x1 query image" "tiny.*1x1 px, smaller than the 8x8 px minimum" \
+  "$MM" --map "$T/good.h5" --query "$T/tiny_list.txt" -q
 expect "mapmatch: a channel the map does not have" "no channel .gist/depth. in the map" \
   "$MM" --map "$T/good.h5" --query "$T/good3.txt" --channels gist/depth -q
 

@@ -99,6 +99,28 @@ if failures:
     sys.exit("\n".join(failures))
 PYEOF
 
+# cnn/color through the same command, with a small real ONNX network generated here (random
+# weights fixed by the seed: this checks the plumbing, not CNN features; no model ships).
+if "$PY" "$MPR_SOURCE_DIR/tests/match/make_tiny_cnn.py" "$TMP/tiny.onnx" 3; then
+  "$MAPEVAL" descriptors -q --json --database "$GP/day_left.txt" --query "$GP/day_right.txt" \
+    --ground-truth "$GP/gt_same_index.csv" --channels cnn/color \
+    --channel-params "{\"cnn/color\":{\"model_path\":\"$TMP/tiny.onnx\",\"layers\":[\"relu2\"],\"input_width\":64,\"input_height\":48}}" \
+    >"$TMP/cnn.json"
+  "$PY" - "$TMP/cnn.json" <<'PYEOF'
+import json, sys
+rows = {c["channel"]: c for c in json.load(open(sys.argv[1]))["channels"]}
+c = rows["cnn/color"]
+assert c["queries"] == 200 and 0 <= c["correct"] <= 200, c
+print("cnn/color (random tiny net) recall@1 %.3f, sad %.3f" % (c["recall_at_1"],
+                                                             rows["sad"]["recall_at_1"]))
+PYEOF
+  expect_fail 1 "model_path" "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" \
+    --query "$GP/day_right.txt" --ground-truth "$GP/gt_same_index.csv" --channels cnn/color
+else
+  [[ "${CI:-}" == true ]] && fail "python3-onnx missing in CI"
+  echo "note: python3-onnx missing; cnn/color case skipped"
+fi
+
 # The text table has the same channels.
 "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" --query "$GP/day_right.txt" \
   --ground-truth "$GP/gt_same_index.csv" --channels ldb/color --threads 1 >"$TMP/table.txt"

@@ -29,10 +29,17 @@ Result<cv::Mat> LoadImage(const std::string& path, Modality modality);
 /// modality, the expected and the actual type and size.
 Status CheckModalityImage(const cv::Mat& image, Modality modality);
 
+/// Smallest image side Preprocess accepts, px.
+inline constexpr int kMinImageSide = 8;
+/// Largest enlargement per side Preprocess makes (working size / image size).
+inline constexpr int kMaxEnlargement = 8;
+
 /// Resizes to the working size `width` x `height` (px, each in [8, 8192]): cv::INTER_AREA for
 /// color and infrared (INTER_LINEAR when enlarging), cv::INTER_NEAREST for depth (never blended
 /// across depth edges, 16-bit values kept exactly). An image already at the working size is
-/// returned as is (shared data, not copied). Fails on a type CheckModalityImage refuses.
+/// returned as is (shared data, not copied). Fails on a type CheckModalityImage refuses, on an
+/// image with a side below kMinImageSide px and on one that would have to be enlarged more than
+/// kMaxEnlargement times on either side (an up-sampled thumbnail describes nothing real).
 Result<cv::Mat> Preprocess(const cv::Mat& image, Modality modality, int width, int height);
 
 /// How a depth image becomes the 8-bit image GIST and LDB describe. Recorded in the params of
