@@ -160,6 +160,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   ga->add_option("--fitness-threshold", t.fitness_threshold, "t of f1-at-threshold")
       ->capture_default_str();
+  ga->add_option("--weight-search-n-q", t.weight_search_n_q,
+                 "Sequence window while searching the weights (1 = the paper; larger windows "
+                 "score every candidate through the cone search: slower, but a useless channel "
+                 "can then be pushed to weight 0)")
+      ->capture_default_str();
   ga->add_flag("--no-weight-search", no_weights, "Keep the map's stored weights");
   // Sweeps and threshold.
   auto* sw = app.add_option_group("sweeps and threshold");

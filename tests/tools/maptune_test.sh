@@ -28,7 +28,7 @@ expect_fail() {
 for opt in --map --query --ground-truth --tolerance --write --params-out --report --seed --threads \
            --population --generations --elite --crossover-rate --mutation-rate --restarts --combine \
            --fitness --threshold-objective --required-precision --v-min-values --n-q-range \
-           --evaluate-on --evaluate-gt --save-matches --load-matches; do
+           --evaluate-on --evaluate-gt --save-matches --load-matches --weight-search-n-q; do
   grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
 done
 
@@ -83,6 +83,17 @@ assert s["params"]["n_q"] == p["n_q"] and s["params"]["weights"] == p["weights"]
 r = s["result"]
 assert len(r["v_min_sweep"]) == 14 and len(r["n_q_sweep"]) == 77
 assert len(r["weight_search"]["runs"]) == 2 and s["training"][0]["queries"] == 56
+EOF
+
+# The weight search through the cone (--weight-search-n-q > 1) is recorded; 0 is refused.
+expect_fail 1 "weight_search_n_q" "$MAPTUNE" --map "$TMP/map.h5" \
+  --load-matches "$TMP/matches.json" "${SMALL[@]}" --weight-search-n-q 0
+"$MAPTUNE" --map "$TMP/map.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" \
+  --weight-search-n-q 4 -q >"$TMP/nq4.json"
+$PY - "$TMP/nq4.json" <<'EOF' || fail "--weight-search-n-q not applied"
+import json, sys
+ws = json.load(open(sys.argv[1]))["result"]["weight_search"]
+assert ws["n_q"] == 4, ws.get("n_q")
 EOF
 
 # Same seed, other thread count, and from the cache: the same parameters.
