@@ -8,18 +8,13 @@
 # naming the HDF5 object; extractor parameters that disagree with the stored dimension and a
 # zero-frame map (valid by the schema, so mapinfo describes it) are refused by mapmatch.
 #   bad_input_test.sh TOOLS_DIR
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS=$1
 SRC=${MPR_SOURCE_DIR:-$(cd "$(dirname "$0")/../.." && pwd)}
-PY=/usr/bin/python3
 PNG="$PY $SRC/tests/tools/write_test_png.py"
-DATA=${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}/gardens_point
-if [ ! -f "$DATA/day_left.txt" ]; then
-  if [ "${CI:-}" = true ]; then echo "FAIL: no dataset at $DATA" >&2; exit 1; fi
-  echo "SKIP: no dataset at $DATA"; exit 0
-fi
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
+DATA=$DATA/gardens_point
+need_dataset "$DATA/day_left.txt"
+T=$TMP
 ROWS=0
 FAILED=0
 

@@ -6,18 +6,13 @@
 # ("<dir>/.<name>.tmp-<pid>-<n>") is left and the output name is as after a SIGKILL.
 # Inputs: real Gardens Point images (24 frames of day_left).
 #   crash_safety_test.sh TOOLS_DIR [ITERATIONS=3] [SEED=8]
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS=$1
 ITER=${2:-3}
 RANDOM=${3:-8}
-DATA=${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}/gardens_point
-if [ ! -f "$DATA/day_left.txt" ]; then
-  if [ "${CI:-}" = true ]; then echo "FAIL: no dataset at $DATA" >&2; exit 1; fi
-  echo "SKIP: no dataset at $DATA"; exit 0
-fi
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
+DATA=$DATA/gardens_point
+need_dataset "$DATA/day_left.txt"
+T=$TMP
 
 # 24 frames, absolute paths.
 head -24 "$DATA/day_left.txt" | sed "s|^|$DATA/|" > "$T/list.txt"

@@ -1,22 +1,10 @@
 #!/usr/bin/env bash
 # mapbuild / mapvocab end to end on real images: help, builds, config file, thread
 # determinism, vocabulary reuse, shards, SIGINT cleanup, CLI failures.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 BIN=$1
-DATA=${MPR_DATASETS_DIR:-$MPR_DATASETS_DIR_DEFAULT}
-if [ ! -d "$DATA/gardens_point" ]; then
-  if [ "${CI:-}" = true ]; then echo "FAIL: datasets missing in CI: $DATA"; exit 1; fi
-  echo "SKIPPED: datasets not found at $DATA (set MPR_DATASETS_DIR)"; exit 0
-fi
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail() { echo "FAIL: $*"; exit 1; }
-expect_fail() {  # expect_fail <pattern> <cmd...>: exit code 1 and the pattern on stderr
-  local pat=$1; shift
-  set +e; "$@" >"$T/out" 2>"$T/err"; local rc=$?; set -e
-  [ $rc -eq 1 ] || { cat "$T/err"; fail "expected exit 1, got $rc: $*"; }
-  grep -q -- "$pat" "$T/err" || { cat "$T/err"; fail "expected '$pat' in stderr of: $*"; }
-}
+need_dataset "$DATA/gardens_point"
+T=$TMP
 
 head -n 12 "$DATA/gardens_point/day_left.txt" | sed "s|^|$DATA/gardens_point/|" > "$T/db.txt"
 head -n 8 "$DATA/gardens_point/day_right.txt" | sed "s|^|$DATA/gardens_point/|" > "$T/q.txt"
@@ -105,15 +93,15 @@ leftover=$(find "$T/int" -name '*.tmp-*' | wc -l)
 [ "$leftover" -eq 0 ] || fail "temporary files left after SIGINT: $(ls -a "$T/int")"
 
 # CLI failures: exit 1 with a message naming the problem; nothing written.
-expect_fail "bow/depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels bow/depth
-expect_fail "nosuch" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels nosuch/color
-expect_fail "image-size" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --image-size 320by240
-expect_fail "shard" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --shard 3/2
-expect_fail "missing.txt" "$BIN/mapbuild" --traversal "$T/missing.txt" -o "$T/x.h5"
-expect_fail "depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels gist/depth
-expect_fail "vocabulary" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" \
+expect_fail 1 "bow/depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels bow/depth
+expect_fail 1 "nosuch" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels nosuch/color
+expect_fail 1 "image-size" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --image-size 320by240
+expect_fail 1 "shard" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --shard 3/2
+expect_fail 1 "missing.txt" "$BIN/mapbuild" --traversal "$T/missing.txt" -o "$T/x.h5"
+expect_fail 1 "depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels gist/depth
+expect_fail 1 "vocabulary" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" \
   --channels bow/color --shard 1/2
-expect_fail "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
+expect_fail 1 "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
 [ ! -e "$T/x.h5" ] || fail "a failed build left $T/x.h5"
 set +e; "$BIN/mapbuild" -o "$T/x.h5" 2>/dev/null; rc=$?; set -e
 [ $rc -ne 0 ] && [ $rc -ne 1 ] || fail "missing --traversal should be a CLI11 usage error, got $rc"

@@ -2,26 +2,10 @@
 # ctest cases for `mapeval descriptors`: help, the retrieval check of issue 3 (every GIST, LDB
 # and BoW channel must beat the SAD baseline on Gardens Point day_left -> day_right and Corridor
 # ref -> query, both viewpoint change), failures.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAPEVAL="$TOOLS/mapeval"
-DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
-PY=/usr/bin/python3
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
-# expect_fail <code> <regex> <cmd...>: command must exit with <code> and print <regex> on stderr.
-expect_fail() {
-  local code="$1" regex="$2"
-  shift 2
-  set +e
-  "$@" >"$TMP/out" 2>"$TMP/err"
-  local rc=$?
-  set -e
-  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
-  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
-}
 
 "$MAPEVAL" --help >"$TMP/help"
 grep -q descriptors "$TMP/help" || fail "--help lacks the descriptors subcommand"
@@ -33,12 +17,7 @@ done
 
 GP="$DATA/gardens_point"
 CO="$DATA/corridor"
-for need in "$GP/day_left.txt" "$CO/ref.txt"; do
-  [[ -f "$need" ]] && continue
-  [[ "${CI:-}" == true ]] && fail "dataset missing in CI: $need (set MPR_DATASETS_DIR)"
-  echo "SKIPPED: dataset missing: $need (set MPR_DATASETS_DIR)"
-  exit 77
-done
+need_dataset "$GP/day_left.txt" "$CO/ref.txt"
 
 # Usage errors: CLI11 codes (>= 100).
 set +e

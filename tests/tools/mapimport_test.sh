@@ -1,24 +1,9 @@
 #!/usr/bin/env bash
 # ctest cases for mapimport: help, end-to-end imports of real datasets, derived GNSS, failures.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAPIMPORT="$TOOLS/mapimport"
-DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
-# expect_fail <code> <regex> <cmd...>: command must exit with <code> and print <regex> on stderr.
-expect_fail() {
-  local code="$1" regex="$2"
-  shift 2
-  set +e
-  "$@" >"$TMP/out" 2>"$TMP/err"
-  local rc=$?
-  set -e
-  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
-  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
-}
 
 # --help
 "$MAPIMPORT" --help >"$TMP/help"
@@ -41,11 +26,7 @@ expect_fail 1 "list.txt:1: color image .* cannot be read" "$MAPIMPORT" --images 
 [[ ! -e "$TMP/bad.csv" ]] || fail "output written on error"
 expect_fail 1 "no such file" "$MAPIMPORT" --images "$TMP/nothing.txt" -o "$TMP/bad.csv"
 
-if [[ -z "$DATA" || ! -d "$DATA/nordland_64x32" ]]; then
-  echo "datasets not found: skipping the real-data cases"
-  [[ "${CI:-}" != "true" ]] || fail "datasets missing in CI"
-  exit 0
-fi
+need_dataset "$DATA/nordland_64x32"
 
 # Gardens Point list.
 "$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" -o "$TMP/left.csv" >"$TMP/out"

@@ -1,26 +1,11 @@
 #!/usr/bin/env bash
 # ctest cases for mapinfo: help, usage errors, summary, --json, --validate (good, broken,
 # corrupt), --geojson parsed back. $1 = tools dir, $2 = make_test_map (synthetic maps).
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAKE_MAP="$2"
 MAPINFO="$TOOLS/mapinfo"
-PY=/usr/bin/python3
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
-# expect_fail <code> <regex> <cmd...>: command must exit with <code> and print <regex> on stderr.
-expect_fail() {
-  local code="$1" regex="$2"
-  shift 2
-  set +e
-  "$@" >"$TMP/out" 2>"$TMP/err"
-  local rc=$?
-  set -e
-  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
-  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
-}
 have_h5py() { [[ -x $PY ]] && $PY -c 'import h5py' 2>/dev/null; }
 
 # --help

@@ -1,22 +1,14 @@
 #!/usr/bin/env bash
 # ctest cases for `mapmatch --params FILE` (a maptune parameter file): the file's values are
 # used, explicit options override them, and a bad file is an error naming it.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAPMATCH="$TOOLS/mapmatch"
 MAPBUILD="$TOOLS/mapbuild"
-DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
-PY=/usr/bin/python3
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
 
 "$MAPMATCH" --help | grep -q -- "--params" || fail "--help lacks --params"
 CORRIDOR="$DATA/corridor"
-if [[ ! -f "$CORRIDOR/ref.txt" ]]; then
-  echo "SKIPPED: dataset not found: $CORRIDOR (set MPR_DATASETS_DIR)"
-  exit 0
-fi
+need_dataset "$CORRIDOR/ref.txt"
 "$MAPBUILD" --traversal "$CORRIDOR/ref.txt" -o "$TMP/map.h5" --channels gist/color,ldb/color \
   --threads 2 -q
 awk -v d="$CORRIDOR" 'NR<=30 {print d "/" $0}' "$CORRIDOR/query.txt" >"$TMP/q.txt"

@@ -1,17 +1,14 @@
 #!/usr/bin/env bash
 # mapmatch end to end on a small real map: Nordland summer (database, real GPS) against winter
 # (query) from examples/nordland, GIST + LDB at 64x32. $1 = tools dir, $2 = make_match_test_map.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAKE_MAP="$2"
 SRC="${MPR_SOURCE_DIR:?}"
 EX="$SRC/examples/nordland"
-PY=/usr/bin/python3
-T="$(mktemp -d)"
-trap 'rm -rf "$T"' EXIT
+T=$TMP
 M="$TOOLS/mapmatch"
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
 expect_rc() {  # expect_rc CODE PATTERN -- command...
   local want="$1" pat="$2"; shift 3
   set +e

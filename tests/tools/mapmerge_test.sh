@@ -2,29 +2,13 @@
 # ctest cases for mapmerge: help, merging shards (across UTM zones) back into one build,
 # channel mismatches, --common-channels, id clashes, usage and data errors.
 # $1 = tools directory, $2 = the test-only make_ops_test_map program.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAKE_MAP="$2"
 MAPMERGE="$TOOLS/mapmerge"
 MAPINFO="$TOOLS/mapinfo"
-PY=/usr/bin/python3
-DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
 GPS="$DATA/nordland_64x32/gps_summer.csv"
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
-# expect_fail <code> <regex> <cmd...>: command must exit with <code> and print <regex> on stderr.
-expect_fail() {
-  local code="$1" regex="$2"
-  shift 2
-  set +e
-  "$@" >"$TMP/out" 2>"$TMP/err"
-  local rc=$?
-  set -e
-  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
-  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
-}
 # same_content A B: every HDF5 dataset and attribute outside /provenance is identical.
 same_content() {
   "$PY" - "$1" "$2" <<'EOF'
@@ -62,11 +46,7 @@ for opt in --output --common-channels --prefix-ids --no-join-shards --grid-cell-
   grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
 done
 
-if [[ ! -f "$GPS" ]]; then
-  if [[ "${CI:-}" == "true" ]]; then fail "dataset missing: $GPS"; fi
-  echo "SKIPPED: dataset not found: $GPS (set MPR_DATASETS_DIR)"
-  exit 0
-fi
+need_dataset "$GPS"
 
 # One build of two traversals over 1200 real fixes (UTM zone 32 into 33), and its 3 shards as
 # `mapbuild --shard K/3` writes them (each in its own zone).

@@ -2,29 +2,14 @@
 # ctest cases for maptrim: help, trims by frames / time / segment / bbox / polygon / spacing /
 # channels, merge(trim(A, first half), trim(A, second half)) == A, sizes saved, failures.
 # $1 = tools directory, $2 = the test-only make_ops_test_map program.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAKE_MAP="$2"
 MAPTRIM="$TOOLS/maptrim"
 MAPMERGE="$TOOLS/mapmerge"
 MAPINFO="$TOOLS/mapinfo"
-PY=/usr/bin/python3
-DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
 GPS="$DATA/nordland_64x32/gps_summer.csv"
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
-expect_fail() {
-  local code="$1" regex="$2"
-  shift 2
-  set +e
-  "$@" >"$TMP/out" 2>"$TMP/err"
-  local rc=$?
-  set -e
-  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
-  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
-}
 # info MAP EXPR: evaluates a Python expression over `j`, mapinfo --json of MAP.
 info() {
   "$MAPINFO" --json "$1" | "$PY" -c "import json,sys; j=json.load(sys.stdin); print($2)"
@@ -45,11 +30,7 @@ for opt in --output --frames --time --segment --bbox --polygon --min-spacing-m -
   grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
 done
 
-if [[ ! -f "$GPS" ]]; then
-  if [[ "${CI:-}" == "true" ]]; then fail "dataset missing: $GPS"; fi
-  echo "SKIPPED: dataset not found: $GPS (set MPR_DATASETS_DIR)"
-  exit 0
-fi
+need_dataset "$GPS"
 
 # A: 150 frames over 600 real fixes, two segments, every 13th frame without a fix.
 "$MAKE_MAP" "$TMP/a.h5" --gps "$GPS" --frames 150 --segments 60 --segments 90 --track-stride 4

@@ -2,26 +2,11 @@
 # ctest cases for maptune: help, usage and data errors, an end-to-end tuning run on a real map
 # (Corridor, built with mapbuild), parameter file and report, determinism across thread counts,
 # the matches cache, evaluation on the held-apart half, and --write read back from the map.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAPTUNE="$TOOLS/maptune"
 MAPBUILD="$TOOLS/mapbuild"
-DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
-PY=/usr/bin/python3
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
-expect_fail() {
-  local code="$1" regex="$2"
-  shift 2
-  set +e
-  "$@" >"$TMP/out" 2>"$TMP/err"
-  local rc=$?
-  set -e
-  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
-  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
-}
 
 # --help names the fixed interface and the search options.
 "$MAPTUNE" --help >"$TMP/help"
@@ -37,10 +22,7 @@ expect_fail 106 "required" "$MAPTUNE" --query q.txt --ground-truth g.csv
 expect_fail 108 "excludes" "$MAPTUNE" --map m.h5 --write --params-out p.json --query q --ground-truth g
 
 CORRIDOR="$DATA/corridor"
-if [[ ! -f "$CORRIDOR/ref.txt" ]]; then
-  echo "SKIPPED: dataset not found: $CORRIDOR (set MPR_DATASETS_DIR)"
-  exit 0
-fi
+need_dataset "$CORRIDOR/ref.txt"
 
 # A real map: the Corridor reference walk, GIST and LDB on color.
 "$MAPBUILD" --traversal "$CORRIDOR/ref.txt" -o "$TMP/map.h5" --channels gist/color,ldb/color \

@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
 # Installs the build into a temporary prefix and builds tests/package against it with
 # find_package(mpr): the exported package config and targets must work for another project.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS=$1
 BUILD=$(cd "$TOOLS/.." && pwd)
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
+T=$TMP
 cmake --install "$BUILD" --prefix "$T/prefix" > "$T/install.log"
 cmake -S "$MPR_SOURCE_DIR/tests/package" -B "$T/build" -DCMAKE_PREFIX_PATH="$T/prefix" \
   -DCMAKE_BUILD_TYPE=Release > "$T/configure.log" || { cat "$T/configure.log"; exit 1; }

@@ -1,0 +1,39 @@
+# Shared by the tool test scripts (sourced, not run): strict mode, a scratch directory, the
+# datasets root and the checks every script uses.
+#   TMP            scratch directory, removed when the script exits
+#   PY             the Python interpreter used for JSON and HDF5 checks
+#   DATA           the datasets root: env MPR_DATASETS_DIR, else the CMake cache entry
+#                  (passed by ctest as MPR_DATASETS_DIR_DEFAULT)
+#   fail MSG...                      print FAIL: MSG on stderr and exit 1
+#   expect_fail CODE REGEX CMD...    CMD must exit with CODE and print REGEX on stderr
+#   need_dataset PATH...             a missing path fails the test in CI (CI=true) and skips it
+#                                    elsewhere (exit 77 = ctest SKIP_RETURN_CODE)
+set -euo pipefail
+PY=/usr/bin/python3
+DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
+TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
+
+fail() {
+  echo "FAIL: $*" >&2
+  exit 1
+}
+
+expect_fail() {
+  local code="$1" regex="$2"
+  shift 2
+  local rc=0
+  "$@" >"$TMP/out" 2>"$TMP/err" || rc=$?
+  [[ $rc -eq $code ]] || { cat "$TMP/err" >&2; fail "expected exit $code, got $rc: $*"; }
+  grep -Eq -- "$regex" "$TMP/err" || { cat "$TMP/err" >&2; fail "stderr lacks /$regex/: $*"; }
+}
+
+need_dataset() {
+  local p
+  for p in "$@"; do
+    [[ -e "$p" ]] && continue
+    [[ "${CI:-}" == true ]] && fail "dataset missing in CI: $p (set MPR_DATASETS_DIR)"
+    echo "SKIPPED: dataset missing: $p (set MPR_DATASETS_DIR)"
+    exit 77
+  done
+}
