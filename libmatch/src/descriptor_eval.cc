@@ -341,7 +341,7 @@ Result<DescriptorEvalResult> EvaluateDescriptors(const DescriptorEvalOptions& op
     std::atomic<size_t> done{0};
     const std::string stage =
         std::string("describing ") + (is_db ? "database " : "query ") + t->source;
-    MPR_RETURN_IF_ERROR(ParallelFor(n, threads, [&, is_db = is_db](size_t i) -> Status {
+    MPR_RETURN_IF_ERROR(ParallelFor(n, threads, [&, t = t, is_db = is_db](size_t i) -> Status {
       std::map<Modality, cv::Mat> images;
       for (ChannelState& c : channels) {
         auto it = images.find(c.modality);

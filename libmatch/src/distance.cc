@@ -8,8 +8,11 @@ namespace mpr::match {
 namespace {
 
 // Two builds of the popcount loop; the loader picks the popcnt one on CPUs that have it
-// (GCC function multi-versioning), without a global -mpopcnt flag.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+// (GCC function multi-versioning), without a global -mpopcnt flag. Not in sanitizer builds: the
+// ifunc resolver runs during relocation, before the sanitizer runtime is initialised, and its
+// instrumented code crashes there (measured: SIGSEGV at start-up under ThreadSanitizer).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && \
+    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
 __attribute__((target_clones("popcnt", "default")))
 #endif
 int HammingImpl(const uint8_t* a, const uint8_t* b, size_t bytes) {
