@@ -44,8 +44,10 @@ uint64_t StreamSeed(uint64_t seed, uint64_t stream) {
 }
 
 // The hot loops are built twice, with and without the popcnt instruction; the loader picks
-// (GCC function multi-versioning), so no global -mpopcnt flag is needed.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+// (GCC function multi-versioning), so no global -mpopcnt flag is needed. Not in sanitizer
+// builds (the ifunc resolvers run before the sanitizer runtime; see distance.cc).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && \
+    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
 #define MPR_POPCNT_CLONES __attribute__((target_clones("popcnt", "default")))
 #else
 #define MPR_POPCNT_CLONES

@@ -1,11 +1,12 @@
 // Matcher benchmark (helper "mateval"), issue 5 "Speed and memory":
 //  1. Per-query matching time (descriptors given, PushDescriptors) against SYNTHETIC maps of 1k,
 //     10k, 100k and 1M frames, with and without GNSS gating (gate 15 m). Descriptors are random
-//     with realistic sizes: gist/color 1152 floats, ldb/color 174 bytes, bow/color ~300 words of
-//     a 100 000-word vocabulary. At 1M frames only ldb/color is kept (gist alone would be 4.6 GB
-//     and bow ~5 GB with its inverted index, too much for the shared 23 GB machine). Frames lie
-//     1 m apart along a serpentine path (rows of 10 km, 100 m apart) in UTM zone 32N; queries
-//     walk the route at 0.8..1.2 frames per query with noisy descriptors and a fix 3 m off.
+//     with realistic sizes: gist/color 1152 floats, ldb/color 522 bytes (three planes), bow/color
+//     ~300 words of a 100 000-word vocabulary. At 1M frames only ldb/color is kept (gist alone
+//     would be 4.6 GB and bow ~5 GB with its inverted index, too much for the shared 23 GB
+//     machine). Frames lie 1 m apart along a serpentine path (rows of 10 km, 100 m apart) in UTM
+//     zone 32N; queries walk the route at 0.8..1.2 frames per query with noisy descriptors and a
+//     fix 3 m off.
 //  2. Map load time (MapView::Open, i.e. ReadRouteMap + view) and peak resident memory (VmHWM of
 //     a fresh child process per map and channel set) for 10k- and 100k-frame map files with
 //     gist/color + ldb/color (no bow: a file needs a trained vocabulary), loading one channel
@@ -51,7 +52,7 @@ namespace fs = std::filesystem;
 using mpr::match::Descriptor;
 
 constexpr int kGistDim = 1152;
-constexpr int kLdbBytes = 174;
+constexpr int kLdbBytes = 522;  // ldb/color with its default three planes (ldb.h).
 constexpr int kWords = 100000;
 constexpr int kWordsPerFrame = 300;
 constexpr int kZone = 32;
