@@ -28,8 +28,12 @@ cmake -S . -B "$FUZZ_DIR" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
       -DMPR_BUILD_TESTS=OFF -DMPR_BUILD_BENCHMARKS=OFF
 cmake --build "$FUZZ_DIR" -j"$JOBS" --target "${TARGETS[@]}"
 
-export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
+# fast_unwind_on_malloc=0: full allocation stacks through libraries built without frame
+# pointers (HDF5), so that the one narrow suppression in tests/lsan_suppressions.txt matches.
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:fast_unwind_on_malloc=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
+# Leaks inside Debian libraries we cannot free (each one documented there).
+export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan_suppressions.txt:print_suppressions=0}
 # Real maps are ~60-110 KB (HDF5 object headers and chunk indices); text inputs stay small.
 max_len_for() { if [ "$1" = fuzz_map_loader ]; then echo 131072; else echo 8192; fi; }
 mkdir -p "$FUZZ_DIR/artifacts"
