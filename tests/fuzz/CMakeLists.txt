@@ -30,6 +30,12 @@ function(mpr_fuzz_target name)
   if(MPR_BUILD_TESTS)
     add_test(NAME fuzz_replay:${name} COMMAND ${name}_replay ${FUZZ_DIR}/corpus/${name})
     set_tests_properties(fuzz_replay:${name} PROPERTIES TIMEOUT 600)
+    if("address" IN_LIST MPR_SANITIZE)
+      # Full allocation stacks through HDF5 (no frame pointers there), so that the one narrow
+      # suppression of an HDF5-internal leak on corrupt files matches (docs/reliability.md).
+      set_tests_properties(fuzz_replay:${name} PROPERTIES ENVIRONMENT
+        "ASAN_OPTIONS=detect_leaks=1:halt_on_error=1:abort_on_error=1:fast_unwind_on_malloc=0;LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/tests/lsan_suppressions.txt:print_suppressions=0")
+    endif()
   endif()
   if(MPR_BUILD_FUZZERS)
     add_executable(${name} ${name}.cc)
