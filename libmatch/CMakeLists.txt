@@ -11,7 +11,7 @@ set(MATCH_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
 mpr_add_library(NAME mpr_match_descriptors ALIAS match_descriptors INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/descriptor.cc src/preprocess.cc src/gist.cc src/ldb.cc src/distance.cc
-          src/orb_bow.cc src/vocabulary.cc src/bow_index.cc
+          src/orb_bow.cc src/vocabulary.cc src/bow_index.cc src/parallel.cc
   PUBLIC_DEPS mpr_map_core opencv_core opencv_imgproc
   PRIVATE_DEPS opencv_features2d opencv_imgcodecs Threads::Threads OpenSSL::Crypto fftw3f)
 

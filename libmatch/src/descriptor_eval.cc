@@ -18,6 +18,7 @@
 #include "mpr/map/import.h"
 #include "mpr/match/distance.h"
 #include "mpr/match/orb_bow.h"
+#include "mpr/match/parallel.h"
 #include "mpr/match/preprocess.h"
 
 namespace mpr::match {
@@ -153,28 +154,6 @@ std::string DescriptorEvalResult::ToTable() const {
 
 namespace {
 
-// Runs fn(i) for i in [0, n) on `threads` workers; returns the error of the lowest failing i.
-Status ParallelFor(size_t n, int threads, const std::function<Status(size_t)>& fn) {
-  std::atomic<size_t> next{0};
-  std::mutex mutex;
-  size_t first_bad = n;
-  Status bad;
-  auto work = [&] {
-    for (size_t i = next++; i < n; i = next++) {
-      Status s = fn(i);
-      if (!s.ok()) {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (i < first_bad) first_bad = i, bad = s;
-      }
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
-  return bad;
-}
-
 const std::string& PathOf(const map::TraversalFrame& f, Modality m, bool ir_from_color) {
   switch (m) {
     case Modality::kDepth:
@@ -229,9 +208,7 @@ int64_t NowNs() {
 Result<DescriptorEvalResult> EvaluateDescriptors(const DescriptorEvalOptions& options,
                                                  const EvalProgress& progress) {
   MPR_RETURN_IF_ERROR(options.Validate());
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = ResolveThreadCount(options.threads);
   map::LoadOptions load;
   load.check_images = false;  // Every image is decoded below anyway; errors name the file.
   auto db_t = map::LoadTraversal(options.database, load);
@@ -291,7 +268,7 @@ Result<DescriptorEvalResult> EvaluateDescriptors(const DescriptorEvalOptions& op
       MPR_ASSIGN_OR_RETURN(OrbOptions orb, OrbOptions::FromJson(orb_json));
       std::vector<cv::Mat> per_image(db_t->frames.size());
       std::atomic<size_t> done{0};
-      MPR_RETURN_IF_ERROR(ParallelFor(per_image.size(), threads, [&](size_t i) -> Status {
+      MPR_RETURN_IF_ERROR(ParallelFor(per_image.size(), threads, [&](size_t i, int) -> Status {
         const std::string& path =
             PathOf(db_t->frames[i], name.modality, options.infrared_from_color);
         MPR_ASSIGN_OR_RETURN(cv::Mat raw, LoadImage(path, name.modality));
@@ -341,7 +318,7 @@ Result<DescriptorEvalResult> EvaluateDescriptors(const DescriptorEvalOptions& op
     std::atomic<size_t> done{0};
     const std::string stage =
         std::string("describing ") + (is_db ? "database " : "query ") + t->source;
-    MPR_RETURN_IF_ERROR(ParallelFor(n, threads, [&, t = t, is_db = is_db](size_t i) -> Status {
+    MPR_RETURN_IF_ERROR(ParallelFor(n, threads, [&, t = t, is_db = is_db](size_t i, int) -> Status {
       std::map<Modality, cv::Mat> images;
       for (ChannelState& c : channels) {
         auto it = images.find(c.modality);
@@ -373,7 +350,7 @@ Result<DescriptorEvalResult> EvaluateDescriptors(const DescriptorEvalOptions& op
   const size_t nq = q_t->frames.size(), nd = db_t->frames.size();
   std::vector<std::vector<int64_t>> best(channels.size(), std::vector<int64_t>(nq, -1));
   std::atomic<size_t> done{0};
-  MPR_RETURN_IF_ERROR(ParallelFor(nq, threads, [&](size_t q) -> Status {
+  MPR_RETURN_IF_ERROR(ParallelFor(nq, threads, [&](size_t q, int) -> Status {
     for (size_t ci = 0; ci < channels.size(); ++ci) {
       const ChannelState& c = channels[ci];
       int64_t arg = -1;

@@ -138,37 +138,6 @@ double GeneticRng::Normal() {
   return r * std::cos(a);
 }
 
-int ResolveThreadCount(int threads) {
-  if (threads > 0) return threads;
-  const unsigned hc = std::thread::hardware_concurrency();
-  return hc == 0 ? 1 : static_cast<int>(hc);
-}
-
-void ParallelFor(int64_t n, int threads, const std::function<void(int64_t)>& body) {
-  if (n <= 0) return;
-  const int t = static_cast<int>(std::min<int64_t>(ResolveThreadCount(threads), n));
-  if (t <= 1) {
-    for (int64_t i = 0; i < n; ++i) body(i);
-    return;
-  }
-  // Small blocks from a shared counter: balances uneven work without a fixed partition.
-  const int64_t block = std::max<int64_t>(1, n / (static_cast<int64_t>(t) * 16));
-  std::atomic<int64_t> next{0};
-  auto worker = [&]() {
-    for (;;) {
-      const int64_t begin = next.fetch_add(block);
-      if (begin >= n) return;
-      const int64_t end = std::min(n, begin + block);
-      for (int64_t i = begin; i < end; ++i) body(i);
-    }
-  };
-  std::vector<std::thread> pool;
-  pool.reserve(t - 1);
-  for (int k = 1; k < t; ++k) pool.emplace_back(worker);
-  worker();
-  for (auto& th : pool) th.join();
-}
-
 Result<GeneticSummary> RunGenetic(int dimension, const GeneticFitness& fitness,
                                   const GeneticOptions& options, const GeneticProgress& progress) {
   MPR_RETURN_IF_ERROR(options.Validate());
@@ -195,11 +164,17 @@ Result<GeneticSummary> RunGenetic(int dimension, const GeneticFitness& fitness,
       std::vector<int> order;
       if (g > 0) order = Rank(pop);
       const int elites = g > 0 ? options.elite_count : 0;
-      ParallelFor(n, options.threads, [&](int64_t k) {
+      ParallelForOptions each;
+      each.threads = options.threads;
+      // Small blocks from the shared counter balance uneven fitness costs.
+      each.block = static_cast<size_t>(std::max<int64_t>(
+          1, n / (static_cast<int64_t>(ResolveThreadCount(options.threads)) * 16)));
+      const Status bred = ParallelFor(static_cast<size_t>(n), each, [&](size_t slot, int) {
+        const int64_t k = static_cast<int64_t>(slot);
         Individual& child = next[k];
         if (k < elites) {
           child = pop[order[k]];
-          return;
+          return Status::Ok();
         }
         GeneticRng rng(options.seed, static_cast<uint64_t>(r), static_cast<uint64_t>(g),
                        static_cast<uint64_t>(k));
@@ -226,7 +201,9 @@ Result<GeneticSummary> RunGenetic(int dimension, const GeneticFitness& fitness,
         }
         child.fitness = Sanitize(fitness(child.genes));
         evaluations.fetch_add(1, std::memory_order_relaxed);
+        return Status::Ok();
       });
+      MPR_RETURN_IF_ERROR(bred);
       std::swap(pop, next);
 
       double best = kNegInf, lowest_finite = std::numeric_limits<double>::infinity();

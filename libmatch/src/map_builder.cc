@@ -14,6 +14,7 @@
 #include "mpr/map/geodesy.h"
 #include "mpr/map/import.h"
 #include "mpr/map/map_io.h"
+#include "mpr/match/parallel.h"
 #include "mpr/match/preprocess.h"
 
 namespace mpr::match {
@@ -27,12 +28,6 @@ double NowSeconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-int ResolveThreads(int threads) {
-  if (threads > 0) return threads;
-  const unsigned hw = std::thread::hardware_concurrency();
-  return hw == 0 ? 1 : static_cast<int>(hw);
-}
-
 const std::string& PathFor(const TraversalFrame& f, Modality m) {
   switch (m) {
     case Modality::kColor:
@@ -43,37 +38,6 @@ const std::string& PathFor(const TraversalFrame& f, Modality m) {
       return f.infrared_path;
   }
   return f.color_path;
-}
-
-// Runs fn(i) for i in [0, n) on `threads` workers; the calling thread reports progress.
-// fn must be thread-safe; each index is processed exactly once.
-void ParallelFor(size_t n, int threads, const std::function<void(size_t)>& fn,
-                 const BuildProgress& progress) {
-  std::atomic<size_t> next{0};
-  std::atomic<size_t> done{0};
-  std::mutex mu;
-  std::condition_variable cv;
-  auto worker = [&] {
-    for (;;) {
-      const size_t i = next.fetch_add(1);
-      if (i >= n) break;
-      fn(i);
-      done.fetch_add(1);
-      cv.notify_one();
-    }
-  };
-  const int workers = std::max(1, std::min<int>(threads, static_cast<int>(n)));
-  std::vector<std::thread> pool;
-  for (int t = 0; t < workers; ++t) pool.emplace_back(worker);
-  {
-    std::unique_lock<std::mutex> lock(mu);
-    while (done.load() < n) {
-      cv.wait_for(lock, std::chrono::milliseconds(200));
-      if (progress) progress(done.load(), n);
-    }
-  }
-  for (auto& t : pool) t.join();
-  if (progress) progress(n, n);
 }
 
 struct InputFrame {
@@ -156,29 +120,24 @@ Result<std::vector<cv::Mat>> OrbForVocabulary(const std::vector<const TraversalF
                                               const BuildProgress& progress) {
   const size_t n = frames.size() * modalities.size();
   std::vector<cv::Mat> out(n);
-  std::vector<std::string> errors(n);
-  ParallelFor(
-      n, threads,
-      [&](size_t k) {
-        const TraversalFrame& f = *frames[k / modalities.size()];
-        const Modality m = modalities[k % modalities.size()];
-        std::string sha;
-        auto img = LoadModality(f, m, width, height, &sha);
-        if (!img.ok()) {
-          errors[k] = "frame " + f.id + " (" + PathFor(f, m) + "): " + img.status().message();
-          return;
-        }
-        auto d = ExtractOrbDescriptors(*img, orb);
-        if (!d.ok()) {
-          errors[k] = "frame " + f.id + " (" + PathFor(f, m) + "): " + d.status().message();
-          return;
-        }
-        out[k] = std::move(d).value();
-      },
-      progress);
-  for (const std::string& e : errors) {
-    if (!e.empty()) return Status::InvalidArgument("vocabulary training: " + e);
-  }
+  ParallelForOptions each;
+  each.threads = threads;
+  each.progress = progress;
+  MPR_RETURN_IF_ERROR(ParallelFor(n, each, [&](size_t k, int) {
+    const TraversalFrame& f = *frames[k / modalities.size()];
+    const Modality m = modalities[k % modalities.size()];
+    auto failed = [&](const Status& s) {
+      return Status::InvalidArgument("vocabulary training: frame " + f.id + " (" + PathFor(f, m) +
+                                     "): " + s.message());
+    };
+    std::string sha;
+    auto img = LoadModality(f, m, width, height, &sha);
+    if (!img.ok()) return failed(img.status());
+    auto d = ExtractOrbDescriptors(*img, orb);
+    if (!d.ok()) return failed(d.status());
+    out[k] = std::move(d).value();
+    return Status::Ok();
+  }));
   return out;
 }
 
@@ -335,7 +294,7 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   // Vocabulary.
   bool need_bow = std::any_of(channels.begin(), channels.end(),
                               [](const ChannelName& c) { return c.kind == "bow"; });
-  const int threads = ResolveThreads(options.threads);
+  const int threads = ResolveThreadCount(options.threads);
   if (need_bow) {
     if (!options.vocabulary_path.empty()) {
       MPR_ASSIGN_OR_RETURN(out.vocabulary, map::ReadVocabularyFile(options.vocabulary_path));
@@ -406,36 +365,39 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   const size_t n = end - first;
   std::vector<FrameOutput> results(n);
   const double t_extract = NowSeconds();
-  ParallelFor(
-      n, threads,
-      [&](size_t k) {
-        const InputFrame& in = all[first + k];
-        FrameOutput& r = results[k];
-        std::map<Modality, cv::Mat> images;
-        r.image_sha256.resize(modalities.size());
-        for (size_t mi = 0; mi < modalities.size(); ++mi) {
-          auto img = LoadModality(*in.frame, modalities[mi], options.image_width,
-                                  options.image_height, &r.image_sha256[mi]);
-          if (!img.ok()) {
-            r.error = "frame " + in.frame->id + " (" + PathFor(*in.frame, modalities[mi]) +
-                      "): " + img.status().message();
-            return;
-          }
-          images[modalities[mi]] = std::move(img).value();
-        }
-        r.descriptors.resize(extractors.size());
-        for (size_t c = 0; c < extractors.size(); ++c) {
-          const Modality m = extractors[c]->modality();
-          Status s = extractors[c]->Extract(images[m], &r.descriptors[c]);
-          if (!s.ok()) {
-            r.error = "frame " + in.frame->id + " (" + PathFor(*in.frame, m) + "): channel " +
-                      extractors[c]->channel() + ": " + s.message();
-            return;
-          }
-        }
-        r.ok = true;
-      },
-      progress);
+  ParallelForOptions each;
+  each.threads = threads;
+  each.progress = progress;
+  // Frame errors are recorded per frame (--skip-bad-frames decides later), so the body never
+  // fails and every frame is attempted.
+  MPR_RETURN_IF_ERROR(ParallelFor(n, each, [&](size_t k, int) {
+    const InputFrame& in = all[first + k];
+    FrameOutput& r = results[k];
+    std::map<Modality, cv::Mat> images;
+    r.image_sha256.resize(modalities.size());
+    for (size_t mi = 0; mi < modalities.size(); ++mi) {
+      auto img = LoadModality(*in.frame, modalities[mi], options.image_width, options.image_height,
+                              &r.image_sha256[mi]);
+      if (!img.ok()) {
+        r.error = "frame " + in.frame->id + " (" + PathFor(*in.frame, modalities[mi]) +
+                  "): " + img.status().message();
+        return Status::Ok();
+      }
+      images[modalities[mi]] = std::move(img).value();
+    }
+    r.descriptors.resize(extractors.size());
+    for (size_t c = 0; c < extractors.size(); ++c) {
+      const Modality m = extractors[c]->modality();
+      Status s = extractors[c]->Extract(images[m], &r.descriptors[c]);
+      if (!s.ok()) {
+        r.error = "frame " + in.frame->id + " (" + PathFor(*in.frame, m) + "): channel " +
+                  extractors[c]->channel() + ": " + s.message();
+        return Status::Ok();
+      }
+    }
+    r.ok = true;
+    return Status::Ok();
+  }));
   sum.extraction_seconds = NowSeconds() - t_extract;
 
   // Bad frames.
@@ -626,7 +588,7 @@ Result<map::VocabularyData> TrainVocabularyFromTraversals(const VocabularyBuildO
       }
       sources.push_back({{"path", t.source}, {"sha256", SourceFileSha(t.source)}});
     }
-    const int threads = ResolveThreads(options.threads);
+    const int threads = ResolveThreadCount(options.threads);
     MPR_ASSIGN_OR_RETURN(std::vector<cv::Mat> orb,
                          OrbForVocabulary(frames, modalities, options.image_width,
                                           options.image_height, options.orb, threads, progress));

@@ -24,6 +24,7 @@
 #include "mpr/match/ldb.h"
 #include "mpr/match/map_view.h"
 #include "mpr/match/matcher.h"
+#include "mpr/match/parallel.h"
 #include "mpr/match/preprocess.h"
 
 namespace mpr::match {
@@ -36,60 +37,12 @@ double SecondsSince(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-int ThreadCount(int requested) {
-  if (requested > 0) return requested;
-  const unsigned hw = std::thread::hardware_concurrency();
-  return hw == 0 ? 1 : static_cast<int>(hw);
-}
-
-// Runs body(i) for i in [0, n) on `threads` workers; returns the first error (by index).
-Status ParallelFor(size_t n, int threads, const std::function<Status(size_t, int)>& body,
-                   const std::function<void(size_t)>& on_done = {}) {
-  std::atomic<size_t> next{0};
-  std::atomic<size_t> done{0};
-  std::mutex mu;
-  size_t first_bad = n;
-  Status first_status;
-  auto work = [&](int worker) {
-    for (;;) {
-      const size_t i = next.fetch_add(1);
-      if (i >= n) return;
-      Status s = body(i, worker);
-      if (!s.ok()) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (i < first_bad) {
-          first_bad = i;
-          first_status = s;
-        }
-        next.store(n);
-      }
-      done.fetch_add(1);
-    }
-  };
-  const int t = std::max(1, std::min<int>(threads, static_cast<int>(std::max<size_t>(n, 1))));
-  std::vector<std::thread> pool;
-  for (int w = 1; w < t; ++w) pool.emplace_back(work, w);
-  if (on_done) {
-    // The calling thread works too and reports progress between items.
-    for (;;) {
-      const size_t i = next.fetch_add(1);
-      if (i >= n) break;
-      Status s = body(i, 0);
-      if (!s.ok()) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (i < first_bad) {
-          first_bad = i;
-          first_status = s;
-        }
-        next.store(n);
-      }
-      on_done(done.fetch_add(1) + 1);
-    }
-  } else {
-    work(0);
-  }
-  for (auto& th : pool) th.join();
-  return first_status;
+// ParallelFor options on `threads` threads that pass the finished count to `on_done`.
+ParallelForOptions Reporting(int threads, std::function<void(size_t)> on_done) {
+  ParallelForOptions o;
+  o.threads = threads;
+  o.progress = [on_done = std::move(on_done)](size_t done, size_t) { on_done(done); };
+  return o;
 }
 
 // Imports one side, truncates it and writes its manifest (derived notes kept as comments).
@@ -313,7 +266,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
   bo.ldb = ds.ldb;
   bo.orb = ds.orb;
   bo.vocabulary = ds.vocabulary;
-  bo.vocabulary.threads = ThreadCount(threads);
+  bo.vocabulary.threads = ResolveThreadCount(threads);
   bo.threads = threads;
   if (ds.gnss_radius_m > 0) bo.matcher.gnss_radius_m = ds.gnss_radius_m;
   report("building map", 0, 1);
@@ -329,7 +282,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
   info.params = view->stored_params();
 
   // Query descriptors (once), fixes and baseline images.
-  const int nthreads = ThreadCount(threads);
+  const int nthreads = ResolveThreadCount(threads);
   std::vector<std::unique_ptr<Matcher>> extractors;
   for (int w = 0; w < nthreads; ++w) {
     auto m = Matcher::Create(view, {});
@@ -343,7 +296,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
   q.fixes.resize(nq);
   std::vector<double> q_ms(nq, 0.0);
   MPR_RETURN_IF_ERROR(ParallelFor(
-      nq, nthreads,
+      nq, Reporting(nthreads, [&](size_t done) { report("query descriptors", done, nq); }),
       [&](size_t i, int worker) -> Status {
         const auto t0 = Clock::now();
         const map::TraversalFrame& f = qt.frames[i];
@@ -359,8 +312,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
         q.sad[i] = SadBaselineImage(*img, ds.sad);
         q.fixes[i] = f.fix;
         return Status::Ok();
-      },
-      [&](size_t done) { report("query descriptors", done, nq); }));
+      }));
   double sum_ms = 0.0;
   for (double v : q_ms) sum_ms += v;
   info.query_extraction_ms = nq ? sum_ms / static_cast<double>(nq) : 0.0;
@@ -375,7 +327,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
       std::find(info.channels.begin(), info.channels.end(), "ldb/color") != info.channels.end();
   const LdbOptions& inv_opts = ds.ldb;
   MPR_RETURN_IF_ERROR(ParallelFor(
-      ndb, nthreads,
+      ndb, Reporting(nthreads, [&](size_t done) { report("database baseline images", done, ndb); }),
       [&](size_t j, int) -> Status {
         const map::TraversalFrame& f = db.frames[j];
         auto img = LoadImage(f.color_path, Modality::kColor);
@@ -392,8 +344,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
           MPR_RETURN_IF_ERROR(ComputeLdb(inv, inv_opts, &inv_ldb[j]));
         }
         return Status::Ok();
-      },
-      [&](size_t done) { report("database baseline images", done, ndb); }));
+      }));
   const int64_t grey_count = std::count(grey.begin(), grey.end(), 1);
   if (grey_count == static_cast<int64_t>(ndb) && ndb > 0) {
     info.notes.push_back("every database image is grey (R = G = B in all " + std::to_string(ndb) +

@@ -219,70 +219,54 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
   QueryMatches out;
   out.name = traversal.source.empty() ? traversal.name : traversal.source;
   out.best.assign(n, std::vector<int64_t>(channels.size(), kNoMatch));
-  std::vector<Status> errors(n);
-  std::atomic<int64_t> next{0}, done{0};
   std::atomic<bool> cancel{false};
-  auto work = [&](int w) {
+  ParallelForOptions each;
+  each.threads = workers;
+  if (progress) {
+    // Callbacks stay on the calling thread; a false answer cancels the remaining frames.
+    each.progress = [&](size_t done, size_t total) {
+      if (!cancel.load() && !progress("descriptors", done, total)) cancel.store(true);
+    };
+  }
+  MPR_RETURN_IF_ERROR(ParallelFor(static_cast<size_t>(n), each, [&](size_t i, int w) -> Status {
+    if (cancel.load()) return Status::Cancelled("descriptor extraction cancelled");
     Matcher& matcher = matchers[w];
-    for (;;) {
-      const int64_t i = next.fetch_add(1);
-      if (i >= n || cancel.load()) return;
-      const map::TraversalFrame& f = traversal.frames[i];
-      QueryFrame q;
-      q.id = f.id;
-      q.fix = f.fix;
-      Status st;
-      auto load = [&](bool needed, const std::string& path, Modality m, cv::Mat* image) {
-        if (!needed || !st.ok()) return;
-        if (path.empty()) {
-          st = Status::NotFound(std::string("no ") + ModalityName(m) + " image");
-          return;
-        }
-        auto img = LoadImage(path, m);
-        if (!img.ok()) {
-          st = img.status();
-        } else {
-          *image = std::move(img).value();
-        }
-      };
-      load(need[static_cast<int>(Modality::kColor)], f.color_path, Modality::kColor, &q.color);
-      load(need[static_cast<int>(Modality::kDepth)], f.depth_path, Modality::kDepth, &q.depth);
-      load(need[static_cast<int>(Modality::kInfrared)], f.infrared_path, Modality::kInfrared,
-           &q.infrared);
-      if (st.ok()) {
-        matcher.Reset();  // Only the best matches matter; keep the window trivially small.
-        const MatchResult r = matcher.Push(q);
-        if (r.status == MatchStatus::kError) {
-          st = r.error;
-        } else {
-          for (size_t c = 0; c < r.channels.size(); ++c) out.best[i][c] = r.channels[c].frame;
-        }
+    const map::TraversalFrame& f = traversal.frames[i];
+    QueryFrame q;
+    q.id = f.id;
+    q.fix = f.fix;
+    Status st;
+    auto load = [&](bool needed, const std::string& path, Modality m, cv::Mat* image) {
+      if (!needed || !st.ok()) return;
+      if (path.empty()) {
+        st = Status::NotFound(std::string("no ") + ModalityName(m) + " image");
+        return;
       }
-      if (!st.ok()) {
-        errors[i] = st.WithContext(out.name + ": frame " + std::to_string(i) + " ('" + f.id + "')");
-        cancel.store(true);
+      auto img = LoadImage(path, m);
+      if (!img.ok()) {
+        st = img.status();
+      } else {
+        *image = std::move(img).value();
       }
-      done.fetch_add(1);
+    };
+    load(need[static_cast<int>(Modality::kColor)], f.color_path, Modality::kColor, &q.color);
+    load(need[static_cast<int>(Modality::kDepth)], f.depth_path, Modality::kDepth, &q.depth);
+    load(need[static_cast<int>(Modality::kInfrared)], f.infrared_path, Modality::kInfrared,
+         &q.infrared);
+    if (st.ok()) {
+      matcher.Reset();  // Only the best matches matter; keep the window trivially small.
+      const MatchResult r = matcher.Push(q);
+      if (r.status == MatchStatus::kError) {
+        st = r.error;
+      } else {
+        for (size_t c = 0; c < r.channels.size(); ++c) out.best[i][c] = r.channels[c].frame;
+      }
     }
-  };
-  std::vector<std::thread> pool;
-  for (int w = 1; w < workers; ++w) pool.emplace_back(work, w);
-  if (!progress) {
-    work(0);
-  } else {
-    // The calling thread only reports progress (callbacks stay on it) while the pool works.
-    pool.emplace_back(work, 0);
-    while (done.load() < n && !cancel.load()) {
-      if (!progress("descriptors", done.load(), n)) cancel.store(true);
-      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    if (!st.ok()) {
+      return st.WithContext(out.name + ": frame " + std::to_string(i) + " ('" + f.id + "')");
     }
-  }
-  for (auto& t : pool) t.join();
-  for (const auto& e : errors) {
-    if (!e.ok()) return e;
-  }
-  if (cancel.load() && done.load() < n) return Status::Cancelled("descriptor extraction cancelled");
-  if (progress) progress("descriptors", n, n);
+    return Status::Ok();
+  }));
   return out;
 }
 
@@ -691,26 +675,22 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   // Steps 2 and 3: sweeps, each point through ConeScorer, points in parallel.
   t0 = std::chrono::steady_clock::now();
   auto score_points = [&](std::vector<SweepPoint>* points, const char* stage) -> Status {
-    std::vector<Status> errors(points->size());
-    ParallelFor(static_cast<int64_t>(points->size()), options.threads, [&](int64_t k) {
+    MPR_RETURN_IF_ERROR(ParallelFor(points->size(), options.threads, [&](size_t k, int) {
       SweepPoint& p = (*points)[k];
       ScoreParams sp = result.params;
       sp.n_q = p.n_q;
       sp.v_min = p.v_min;
       sp.v_max = p.v_max;
       auto outcomes = ScoreWithCone(problem, sp, tol);
-      if (!outcomes.ok()) {
-        errors[k] = outcomes.status();
-        return;
-      }
+      if (!outcomes.ok()) return outcomes.status();
       CurveScratch s;
       BuildCurve(*outcomes, &s);
       p.fitness = FitnessFromCurve(s.curve, *outcomes, options.fitness, options.fitness_target,
                                    options.fitness_threshold);
       p.max_f1 = 0.0;
       for (const auto& m : s.curve) p.max_f1 = std::max(p.max_f1, m.f1);
-    });
-    for (const auto& e : errors) MPR_RETURN_IF_ERROR(e);
+      return Status::Ok();
+    }));
     if (progress && !progress(stage, 1, 1)) return Status::Cancelled("tuning cancelled");
     return Status::Ok();
   };

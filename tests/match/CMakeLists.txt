@@ -8,7 +8,7 @@ mpr_test(mpr_match_eval_tests SOURCES evaluation_test.cc query_stream_test.cc de
 
 # Descriptors (helpers "gistldb" and "bow").
 mpr_test(mpr_match_descriptors_tests
-         SOURCES descriptor_test.cc gist_test.cc ldb_test.cc
+         SOURCES descriptor_test.cc gist_test.cc ldb_test.cc parallel_test.cc
                  orb_bow_test.cc vocabulary_test.cc bow_index_test.cc
          DEPS mpr_match_descriptors opencv_imgcodecs)
 

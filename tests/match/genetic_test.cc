@@ -1,6 +1,6 @@
 // The genetic algorithm: known optima of synthetic fitness functions (interior and on the box
 // boundary), determinism across thread counts and seeds, evaluation counts, cancellation,
-// option validation, and the random streams and ParallelFor it is built on.
+// option validation, and the random streams it is built on (ParallelFor: parallel_test.cc).
 #include "mpr/match/genetic.h"
 
 #include <atomic>
@@ -186,18 +186,6 @@ TEST_CASE("random streams: ranges, moments, independence of tuples", "[genetic][
   const uint64_t xa = a.Next();
   CHECK(xa != b.Next());
   CHECK(xa == c.Next());
-}
-
-TEST_CASE("ParallelFor visits every index exactly once", "[genetic][parallel]") {
-  for (int threads : {0, 1, 2, 7}) {
-    for (int64_t n : {0, 1, 5, 1000}) {
-      std::vector<std::atomic<int>> seen(n);
-      ParallelFor(n, threads, [&](int64_t i) { ++seen[i]; });
-      for (int64_t i = 0; i < n; ++i) CHECK(seen[i].load() == 1);
-    }
-  }
-  CHECK(ResolveThreadCount(3) == 3);
-  CHECK(ResolveThreadCount(0) >= 1);
 }
 
 }  // namespace

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "mpr/map/status.h"
+#include "mpr/match/parallel.h"  // ParallelFor, ResolveThreadCount (the GA's thread pool)
 
 namespace mpr::match {
 
@@ -82,14 +83,6 @@ struct GeneticSummary {
 Result<GeneticSummary> RunGenetic(int dimension, const GeneticFitness& fitness,
                                   const GeneticOptions& options,
                                   const GeneticProgress& progress = {});
-
-/// Calls body(i) for every i in [0, n), on `threads` threads (0 = all cores, 1 = the calling
-/// thread only), in an unspecified order; returns when all are done. body must be thread-safe
-/// and must not throw. Used by the GA and the tuning sweeps.
-void ParallelFor(int64_t n, int threads, const std::function<void(int64_t)>& body);
-
-/// The number of threads `threads` means (0 -> hardware concurrency, at least 1).
-int ResolveThreadCount(int threads);
 
 /// Deterministic random stream of the GA (xoshiro256**), seeded from a tuple of integers.
 /// Exposed for tests and for reproducible helpers. Not thread-safe per object.
