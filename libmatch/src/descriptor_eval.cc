@@ -10,7 +10,6 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <thread>
 
 #include <opencv2/imgproc.hpp>
 

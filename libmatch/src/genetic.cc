@@ -6,7 +6,6 @@
 #include <limits>
 #include <numeric>
 #include <string>
-#include <thread>
 
 namespace mpr::match {
 namespace {

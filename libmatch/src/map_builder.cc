@@ -1,14 +1,10 @@
 #include "mpr/match/map_builder.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
-#include <condition_variable>
 #include <filesystem>
 #include <map>
 #include <memory>
-#include <mutex>
-#include <thread>
 
 #include "mpr/map/file_util.h"
 #include "mpr/map/geodesy.h"

@@ -4,11 +4,8 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <limits>
-#include <mutex>
 #include <sstream>
-#include <thread>
 #include <utility>
 
 #include "mpr/map/file_util.h"
