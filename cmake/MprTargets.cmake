@@ -8,7 +8,9 @@ function(mpr_apply_sanitizers target)
   if(MPR_SANITIZE)
     string(REPLACE ";" "," _san "${MPR_SANITIZE}")
     target_compile_options(${target} PRIVATE -fsanitize=${_san} -fno-omit-frame-pointer -g)
-    target_link_options(${target} PRIVATE -fsanitize=${_san})
+    # PUBLIC: whoever links an instrumented static library (our tests, an installed consumer)
+    # needs the sanitizer runtime too.
+    target_link_options(${target} PUBLIC -fsanitize=${_san})
   endif()
 endfunction()
 

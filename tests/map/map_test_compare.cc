@@ -72,7 +72,8 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
     REQUIRE(x.dimension == y.dimension);
     REQUIRE(x.params == y.params);
     REQUIRE(x.f32.size() == y.f32.size());
-    REQUIRE(std::memcmp(x.f32.data(), y.f32.data(), x.f32.size() * sizeof(float)) == 0);
+    REQUIRE((x.f32.empty() ||
+             std::memcmp(x.f32.data(), y.f32.data(), x.f32.size() * sizeof(float)) == 0));
     REQUIRE(x.u8 == y.u8);
     REQUIRE(x.bow_indptr == y.bow_indptr);
     REQUIRE(x.bow_word == y.bow_word);
