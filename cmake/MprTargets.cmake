@@ -7,7 +7,8 @@ endfunction()
 function(mpr_apply_sanitizers target)
   if(MPR_SANITIZE)
     string(REPLACE ";" "," _san "${MPR_SANITIZE}")
-    target_compile_options(${target} PRIVATE -fsanitize=${_san} -fno-omit-frame-pointer -g)
+    # Debug information comes from the build type (.ci/sanitize.sh: -O1 -g1, line tables).
+    target_compile_options(${target} PRIVATE -fsanitize=${_san} -fno-omit-frame-pointer)
     # PUBLIC: whoever links an instrumented static library (our tests, an installed consumer)
     # needs the sanitizer runtime too.
     target_link_options(${target} PUBLIC -fsanitize=${_san})
