@@ -25,6 +25,14 @@ add_subdirectory(libmatch)
 if(MPR_BUILD_TOOLS)
   add_subdirectory(tools)
 endif()
+# Tests that feed corrupt HDF5 files (tests/, tests/fuzz): under ASan they unwind every
+# allocation fully (HDF5 has no frame pointers), so that the one narrow suppression of an
+# HDF5-internal leak on corrupt object headers (tests/lsan_suppressions.txt, exported by
+# .ci/sanitize.sh) matches.
+set(MPR_CORRUPT_HDF5_ASAN_OPTIONS "")
+if("address" IN_LIST MPR_SANITIZE)
+  set(MPR_CORRUPT_HDF5_ASAN_OPTIONS "ASAN_OPTIONS=detect_leaks=1:halt_on_error=1:abort_on_error=1:detect_stack_use_after_return=1:fast_unwind_on_malloc=0")
+endif()
 if(MPR_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -11,10 +11,16 @@ target_compile_definitions(mpr_test_main PUBLIC
   MPR_BINARY_DIR="${PROJECT_BINARY_DIR}")
 
 # mpr_test(<name> SOURCES ... DEPS ...): one Catch2 executable.
+# mpr_test(<name> [CORRUPT_HDF5] SOURCES ... DEPS ...): a Catch2 executable, one ctest per case.
 function(mpr_test name)
-  cmake_parse_arguments(A "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(A "CORRUPT_HDF5" "" "SOURCES;DEPS" ${ARGN})
   mpr_add_executable(NAME ${name} SOURCES ${A_SOURCES} DEPS mpr_test_main ${A_DEPS})
-  catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600)
+  if(A_CORRUPT_HDF5 AND MPR_CORRUPT_HDF5_ASAN_OPTIONS)
+    catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600
+                         ENVIRONMENT "${MPR_CORRUPT_HDF5_ASAN_OPTIONS}")
+  else()
+    catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600)
+  endif()
 endfunction()
 
 add_subdirectory(map)

@@ -34,7 +34,7 @@ function(mpr_fuzz_target name)
       # Full allocation stacks through HDF5 (no frame pointers there), so that the one narrow
       # suppression of an HDF5-internal leak on corrupt files matches (docs/reliability.md).
       set_tests_properties(fuzz_replay:${name} PROPERTIES ENVIRONMENT
-        "ASAN_OPTIONS=detect_leaks=1:halt_on_error=1:abort_on_error=1:fast_unwind_on_malloc=0;LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/tests/lsan_suppressions.txt:print_suppressions=0")
+        "${MPR_CORRUPT_HDF5_ASAN_OPTIONS};LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/tests/lsan_suppressions.txt:print_suppressions=0")
     endif()
   endif()
   if(MPR_BUILD_FUZZERS)

@@ -7,7 +7,7 @@ mpr_test(mpr_map_ops_tests SOURCES map_ops_test.cc ops_test_maps.cc
 # Map file format (mapio): round trips, schema conformance, upgrades, corruption; raw HDF5 is
 # used by the tests themselves to build old-layout and damaged files.
 # map_info_test also checks that libmap's vocabulary fingerprint equals libmatch's.
-mpr_test(mpr_map_io_tests SOURCES map_io_test.cc map_schema_test.cc map_upgrade_test.cc
+mpr_test(mpr_map_io_tests CORRUPT_HDF5 SOURCES map_io_test.cc map_schema_test.cc map_upgrade_test.cc
          map_info_test.cc map_test_util.cc map_test_compare.cc
          DEPS mpr_map_reader mpr_map_writer mpr_map_ops mpr_hdf5 mpr_match_descriptors)
 # Test-only map writer for the mapmerge / maptrim tool tests (not installed).
