@@ -284,9 +284,14 @@ class LdbExtractor final : public Extractor {
                                      std::to_string(size_.width) + "x" +
                                      std::to_string(size_.height) + " (call Preprocess first)");
     }
-    const cv::Mat intensity = modality_ == Modality::kColor
-                                  ? ToGrey(image)
-                                  : ToDescribable8Bit(image, modality_, options_.depth_conversion);
+    // The intensity plane, made once and only when a plane needs it (the paper's one-plane
+    // ldb/color describes the invariant image alone).
+    cv::Mat intensity;
+    if (planes_ != std::vector<LdbPlane>{LdbPlane::kInvariant}) {
+      intensity = modality_ == Modality::kColor
+                      ? ToGrey(image)
+                      : ToDescribable8Bit(image, modality_, options_.depth_conversion);
+    }
     out->f32.clear();
     out->bow.clear();
     out->u8.clear();
