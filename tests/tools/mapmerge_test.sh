@@ -10,35 +10,7 @@ MAPINFO="$TOOLS/mapinfo"
 GPS="$DATA/nordland_64x32/gps_summer.csv"
 
 # same_content A B: every HDF5 dataset and attribute outside /provenance is identical.
-same_content() {
-  "$PY" - "$1" "$2" <<'EOF'
-import sys, h5py, numpy as np
-def norm(v):  # string attributes compare by value, whatever their HDF5 string type
-    if isinstance(v, bytes):
-        return v.decode()
-    return v if isinstance(v, str) else np.asarray(v).tobytes()
-def items(path):
-    out = {}
-    with h5py.File(path, "r") as f:
-        def visit(name, obj):
-            if name.startswith("provenance"):
-                return
-            for k, v in obj.attrs.items():
-                out["@" + name + "/" + k] = norm(v)
-            if isinstance(obj, h5py.Dataset):
-                out[name] = obj[()].tobytes() if obj.dtype.kind not in "OSU" else [norm(x) for x in obj[()]]
-        for k, v in f.attrs.items():
-            out["@/" + k] = norm(v)
-        f.visititems(visit)
-    return out
-a, b = items(sys.argv[1]), items(sys.argv[2])
-diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-if diff:
-    print("differ:", diff[:10], file=sys.stderr)
-    sys.exit(1)
-print(len(a), "objects equal")
-EOF
-}
+same_content() { "$PY" "$(dirname "${BASH_SOURCE[0]}")/same_map_content.py" "$1" "$2"; }
 
 # --help documents every option.
 "$MAPMERGE" --help >"$TMP/help"

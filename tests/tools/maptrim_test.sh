@@ -44,30 +44,8 @@ grep -Eq "file size: .* -> .* \(saved " "$TMP/out" || { cat "$TMP/out"; fail "su
 for f in h1 h2; do "$MAPINFO" --validate "$TMP/$f.h5" >/dev/null || fail "$f invalid"; done
 "$MAPMERGE" "$TMP/h1.h5" "$TMP/h2.h5" -o "$TMP/back.h5" >"$TMP/out"
 grep -Eq "150 in 2 segments \(1 joined" "$TMP/out" || { cat "$TMP/out"; fail "halves not joined"; }
-"$PY" - "$TMP/back.h5" "$TMP/a.h5" <<'EOF' || fail "merge of the halves differs from A"
-import sys, h5py, numpy as np
-def norm(v):  # string attributes compare by value, whatever their HDF5 string type
-    if isinstance(v, bytes):
-        return v.decode()
-    return v if isinstance(v, str) else np.asarray(v).tobytes()
-def items(path):
-    out = {}
-    with h5py.File(path, "r") as f:
-        def visit(name, obj):
-            if name.startswith("provenance"):
-                return
-            for k, v in obj.attrs.items():
-                out["@" + name + "/" + k] = norm(v)
-            if isinstance(obj, h5py.Dataset):
-                out[name] = obj[()].tobytes() if obj.dtype.kind not in "OSU" else [norm(x) for x in obj[()]]
-        f.visititems(visit)
-    return out
-a, b = items(sys.argv[1]), items(sys.argv[2])
-diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-if diff:
-    print("differ:", diff[:10], file=sys.stderr)
-    sys.exit(1)
-EOF
+"$PY" "$(dirname "${BASH_SOURCE[0]}")/same_map_content.py" "$TMP/back.h5" "$TMP/a.h5" >/dev/null ||
+  fail "merge of the halves differs from A"
 
 # Time range: frame i has timestamp 1.7e9 + 10 i; [A, B) keeps frames 20..39.
 "$MAPTRIM" "$TMP/a.h5" -o "$TMP/t.h5" --time 1700000200:1700000400 >/dev/null
