@@ -254,6 +254,8 @@ class LdbExtractor final : public Extractor {
         modality_(channel.modality),
         options_(options),
         planes_(options.ResolvedPlanes(channel.modality)),
+        needs_intensity_(std::any_of(planes_.begin(), planes_.end(),
+                                     [](LdbPlane p) { return p != LdbPlane::kInvariant; })),
         facts_(facts),
         size_(context.image_width, context.image_height) {}
 
@@ -287,7 +289,7 @@ class LdbExtractor final : public Extractor {
     // The intensity plane, made once and only when a plane needs it (the paper's one-plane
     // ldb/color describes the invariant image alone).
     cv::Mat intensity;
-    if (planes_ != std::vector<LdbPlane>{LdbPlane::kInvariant}) {
+    if (needs_intensity_) {
       intensity = modality_ == Modality::kColor
                       ? ToGrey(image)
                       : ToDescribable8Bit(image, modality_, options_.depth_conversion);
@@ -320,6 +322,7 @@ class LdbExtractor final : public Extractor {
   Modality modality_;
   LdbOptions options_;
   std::vector<LdbPlane> planes_;
+  bool needs_intensity_;  ///< Some plane is the intensity image or derived from it.
   const KindFacts& facts_;
   cv::Size size_;
 };
