@@ -1,23 +1,25 @@
 # libmap: the route-map format, geodesy, grid index, traversal import and map operations.
-# Layering (each line depends only on those above it):
-#   map_core    status, file utilities, route-map model, geodesy, grid index
-#   map_import  traversal manifests, OpenMPR / image-list importers, ground truth   (core)
-#   map_h5      private RAII layer over HDF5 (no hid_t escapes it)                  (core)
-#   map_reader  read + validate + upgrade map files                                 (core, h5)
-#   map_writer  write map files atomically (validates through map_reader)           (core, h5, reader)
-#   map_ops     info / GeoJSON, merge, trim                                         (reader, writer)
+# One CMake target per folder: sources in src/<module>/, public headers in
+# include/mpr/map/<module>/ (the GeographicLib arrangement: public headers apart, grouped like
+# the sources). Layering (each line depends only on those above it):
+#   core    map_core    status, text formatting, atomic files, route-map model, geodesy, grid
+#   import  map_import  manifests, OpenMPR / image-list importers, ground truth  (core)
+#   h5      map_h5      private RAII layer over HDF5 and the file's object names (core)
+#   reader  map_reader  read + validate + upgrade map files                      (core, h5)
+#   writer  map_writer  write map files atomically (validates through reader)    (core, h5, reader)
+#   ops     map_ops     info / GeoJSON, merge, trim                              (reader, writer)
 set(MAP_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
 mpr_add_library(NAME mpr_map_core ALIAS map_core INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/status.cc src/file_util.cc src/route_map.cc src/traversal.cc src/geodesy.cc
-          src/grid_index.cc
+  SOURCES src/core/status.cc src/core/text_format.cc src/core/file_util.cc src/core/route_map.cc src/core/traversal.cc src/core/geodesy.cc
+          src/core/grid_index.cc
   PUBLIC_DEPS nlohmann_json::nlohmann_json
   PRIVATE_DEPS mpr_GeographicLib OpenSSL::Crypto)
 
 mpr_add_library(NAME mpr_map_import ALIAS map_import INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/manifest.cc src/import_openmpr.cc src/import_images.cc src/ground_truth.cc
-          src/traversal_loader.cc src/csv.cc src/import_common.cc src/derived_gnss.cc
-          src/import_job.cc
+  SOURCES src/import/manifest.cc src/import/import_openmpr.cc src/import/import_images.cc src/import/ground_truth.cc
+          src/import/traversal_loader.cc src/import/csv.cc src/import/import_common.cc src/import/derived_gnss.cc
+          src/import/import_job.cc
   PUBLIC_DEPS mpr_map_core
   PRIVATE_DEPS opencv_core opencv_imgcodecs)
 
@@ -28,17 +30,17 @@ mpr_add_library(NAME mpr_map_h5 ALIAS map_h5 INCLUDE_ROOT ${MAP_ROOT}
 target_link_libraries(mpr_map_h5 INTERFACE $<BUILD_INTERFACE:mpr_hdf5>)
 
 mpr_add_library(NAME mpr_map_reader ALIAS map_reader INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/map_reader.cc src/map_validate.cc src/map_upgrade.cc
+  SOURCES src/reader/map_reader.cc src/reader/map_validate.cc src/reader/map_upgrade.cc
   PUBLIC_DEPS mpr_map_core
   PRIVATE_DEPS mpr_map_h5 mpr_hdf5)
 
 mpr_add_library(NAME mpr_map_writer ALIAS map_writer INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/map_writer.cc
+  SOURCES src/writer/map_writer.cc
   PUBLIC_DEPS mpr_map_core mpr_map_reader
   PRIVATE_DEPS mpr_map_h5 mpr_hdf5)
 
 mpr_add_library(NAME mpr_map_ops ALIAS map_ops INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/map_info.cc src/map_merge.cc src/map_trim.cc src/map_ops_common.cc src/geofence.cc
+  SOURCES src/ops/map_info.cc src/ops/map_merge.cc src/ops/map_trim.cc src/ops/map_ops_common.cc src/ops/geofence.cc
   PUBLIC_DEPS mpr_map_reader mpr_map_writer
   PRIVATE_DEPS mpr_GeographicLib)
 target_compile_definitions(mpr_map_ops PRIVATE MPR_VERSION="${PROJECT_VERSION}")

@@ -1,44 +1,48 @@
 # libmatch: descriptors, the online matcher, evaluation, map building and tuning.
-# Layering (each line depends only on those above it, and on libmap):
-#   match_descriptors  descriptor interface + GIST, LDB, ORB bag of words   (map_core)
-#   match_cnn          CNN activations through OpenCV DNN (optional)        (descriptors)
-#   match_matcher      read-only map view + online matcher                  (descriptors, map_reader)
-#   match_eval         metrics, PR curves, pictures                         (matcher, map_import)
-#   match_tune         GA weight search, sweeps, parameter files, plots     (eval, map_writer)
-#   match_build        mapbuild / mapvocab pipelines                        (descriptors, map_import, map_writer)
+# One CMake target per folder: sources in src/<module>/, public headers in
+# include/mpr/match/<module>/. Layering (each line depends only on those above it, and on
+# libmap):
+#   descriptors  match_descriptors  descriptor interface, GIST, LDB, ORB BoW  (map_core)
+#   cnn          match_cnn          CNN activations through OpenCV DNN        (descriptors)
+#   matcher      match_matcher      read-only map view + online matcher       (descriptors, map_reader)
+#   eval         match_eval         metrics, PR curves, pictures, harnesses   (matcher, map_import)
+#   tune         match_tune         GA weight search, sweeps, params files    (eval, map_writer)
+#   build        match_build        mapbuild / mapvocab pipelines             (descriptors, map_import, map_writer)
+# The on-device matcher (src/matcher/) includes only mpr/match/descriptors/, mpr/match/matcher/
+# and mpr/map/{core,reader}/ headers.
 # The on-device matcher links neither the map writer nor the DNN module.
 set(MATCH_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
 mpr_add_library(NAME mpr_match_descriptors ALIAS match_descriptors INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/descriptor.cc src/preprocess.cc src/gist.cc src/ldb.cc src/distance.cc
-          src/orb_bow.cc src/vocabulary.cc src/bow_index.cc src/parallel.cc
+  SOURCES src/descriptors/descriptor.cc src/descriptors/preprocess.cc src/descriptors/gist.cc src/descriptors/ldb.cc src/descriptors/distance.cc
+          src/descriptors/orb_bow.cc src/descriptors/vocabulary.cc src/descriptors/bow_index.cc src/descriptors/parallel.cc
   PUBLIC_DEPS mpr_map_core opencv_core opencv_imgproc
   PRIVATE_DEPS opencv_features2d opencv_imgcodecs Threads::Threads OpenSSL::Crypto fftw3f)
 
 # Only the map builder and tools that ask for it link the DNN module; the matcher does not.
 mpr_add_library(NAME mpr_match_cnn ALIAS match_cnn INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/cnn.cc
+  SOURCES src/cnn/cnn.cc
   PUBLIC_DEPS mpr_match_descriptors
   PRIVATE_DEPS opencv_dnn)
 
 mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/map_view.cc src/matcher.cc src/cone.cc
+  SOURCES src/matcher/map_view.cc src/matcher/matcher.cc src/matcher/cone.cc
   PUBLIC_DEPS mpr_match_descriptors mpr_map_reader)
 
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/evaluation.cc src/plots.cc src/query_stream.cc src/descriptor_eval.cc
-          src/matcher_eval.cc
+  SOURCES src/eval/evaluation.cc src/eval/plots.cc src/eval/query_stream.cc src/eval/descriptor_eval.cc
+          src/eval/matcher_eval.cc
   PUBLIC_DEPS mpr_match_matcher mpr_map_import
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 
 # Tuning (genetic weight search, sweeps, threshold) and parameter files.
 mpr_add_library(NAME mpr_match_tune ALIAS match_tune INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/genetic.cc src/tuning.cc src/params_file.cc src/tune_plots.cc src/tune_job.cc
+  SOURCES src/tune/genetic.cc src/tune/tuning.cc src/tune/params_file.cc src/tune/tune_plots.cc src/tune/tune_job.cc
   PUBLIC_DEPS mpr_match_eval
   PRIVATE_DEPS mpr_map_writer opencv_imgproc opencv_imgcodecs Threads::Threads)
 
 mpr_add_library(NAME mpr_match_build ALIAS match_build INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/map_builder.cc
+  SOURCES src/build/map_builder.cc
   PUBLIC_DEPS mpr_match_descriptors mpr_match_cnn mpr_map_import mpr_map_writer mpr_map_reader
   PRIVATE_DEPS opencv_imgcodecs Threads::Threads)
 target_compile_definitions(mpr_match_build PRIVATE MPR_VERSION="${PROJECT_VERSION}")

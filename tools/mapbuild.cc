@@ -2,9 +2,9 @@
 #include <cstdio>
 #include <sstream>
 
-#include "mpr/map/file_util.h"
-#include "mpr/match/cnn.h"
-#include "mpr/match/map_builder.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/match/cnn/cnn.h"
+#include "mpr/match/build/map_builder.h"
 #include "tool_common.h"
 
 namespace {

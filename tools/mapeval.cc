@@ -6,8 +6,8 @@
 #include <sstream>
 
 #include "mapeval_matcher.h"
-#include "mpr/match/cnn.h"
-#include "mpr/match/descriptor_eval.h"
+#include "mpr/match/cnn/cnn.h"
+#include "mpr/match/eval/descriptor_eval.h"
 #include "tool_common.h"
 
 namespace {

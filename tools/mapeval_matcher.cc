@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <memory>
 
-#include "mpr/match/map_builder.h"
+#include "mpr/match/build/map_builder.h"
 #include "tool_common.h"
 
 namespace mpr::tools {

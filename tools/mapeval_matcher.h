@@ -7,7 +7,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "mpr/match/matcher_eval.h"
+#include "mpr/match/eval/matcher_eval.h"
 
 namespace mpr::tools {
 

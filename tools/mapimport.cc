@@ -12,8 +12,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "mpr/map/file_util.h"
-#include "mpr/map/import_job.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/import/import_job.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {

@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <string>
 
-#include "mpr/map/map_info.h"
+#include "mpr/map/ops/map_info.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {

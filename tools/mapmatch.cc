@@ -7,15 +7,15 @@
 #include <sstream>
 #include <string>
 
-#include "mpr/map/file_util.h"
-#include "mpr/map/ground_truth.h"
-#include "mpr/map/import.h"
-#include "mpr/match/evaluation.h"
-#include "mpr/match/map_view.h"
-#include "mpr/match/matcher.h"
-#include "mpr/match/params_file.h"
-#include "mpr/match/plots.h"
-#include "mpr/match/query_stream.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/import/ground_truth.h"
+#include "mpr/map/import/import.h"
+#include "mpr/match/eval/evaluation.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
+#include "mpr/match/tune/params_file.h"
+#include "mpr/match/eval/plots.h"
+#include "mpr/match/eval/query_stream.h"
 #include "tool_common.h"
 
 namespace {

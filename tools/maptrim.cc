@@ -8,8 +8,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "mpr/map/file_util.h"
-#include "mpr/map/map_ops.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/ops/map_ops.h"
 #include "tool_common.h"
 
 namespace {

@@ -6,9 +6,9 @@
 #include <string>
 #include <vector>
 
-#include "mpr/map/file_util.h"
-#include "mpr/match/cnn.h"
-#include "mpr/match/tune_job.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/match/cnn/cnn.h"
+#include "mpr/match/tune/tune_job.h"
 #include "tool_common.h"
 
 namespace {

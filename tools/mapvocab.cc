@@ -4,9 +4,10 @@
 #include <cstdio>
 #include <sstream>
 
-#include "mpr/map/file_util.h"
-#include "mpr/map/map_io.h"
-#include "mpr/match/map_builder.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+#include "mpr/match/build/map_builder.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {

@@ -9,7 +9,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "mpr/map/status.h"
+#include "mpr/map/core/status.h"
 
 namespace mpr::tools {
 

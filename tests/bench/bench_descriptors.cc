@@ -20,10 +20,10 @@
 
 #include <opencv2/core.hpp>
 
-#include "mpr/match/descriptor.h"
-#include "mpr/match/orb_bow.h"
-#include "mpr/match/preprocess.h"
-#include "mpr/match/vocabulary.h"
+#include "mpr/match/descriptors/descriptor.h"
+#include "mpr/match/descriptors/orb_bow.h"
+#include "mpr/match/descriptors/preprocess.h"
+#include "mpr/match/descriptors/vocabulary.h"
 
 namespace {
 

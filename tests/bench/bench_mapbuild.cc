@@ -17,9 +17,10 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "mpr/map/import.h"
-#include "mpr/map/map_io.h"
-#include "mpr/match/map_builder.h"
+#include "mpr/map/import/import.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+#include "mpr/match/build/map_builder.h"
 
 namespace fs = std::filesystem;
 using namespace mpr;

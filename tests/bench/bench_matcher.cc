@@ -38,13 +38,14 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "mpr/map/geodesy.h"
-#include "mpr/map/import.h"
-#include "mpr/map/map_io.h"
-#include "mpr/match/map_builder.h"
-#include "mpr/match/map_view.h"
-#include "mpr/match/matcher.h"
-#include "mpr/match/preprocess.h"
+#include "mpr/map/core/geodesy.h"
+#include "mpr/map/import/import.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+#include "mpr/match/build/map_builder.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
+#include "mpr/match/descriptors/preprocess.h"
 
 namespace {
 

@@ -17,9 +17,9 @@
 #include <string>
 #include <vector>
 
-#include "mpr/map/geodesy.h"
-#include "mpr/match/map_view.h"
-#include "mpr/match/matcher.h"
+#include "mpr/map/core/geodesy.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
 
 namespace {
 

@@ -15,8 +15,8 @@
 #include <string>
 #include <thread>
 
-#include "mpr/match/descriptor.h"
-#include "mpr/match/tuning.h"
+#include "mpr/match/descriptors/descriptor.h"
+#include "mpr/match/tune/tuning.h"
 
 int main(int argc, char** argv) {
   using namespace mpr::match;

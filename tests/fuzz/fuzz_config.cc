@@ -14,7 +14,7 @@
 #include <CLI/CLI.hpp>
 
 #include "fuzz_util.h"
-#include "mpr/match/params_file.h"
+#include "mpr/match/tune/params_file.h"
 
 namespace {
 

@@ -5,7 +5,7 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "mpr/map/ground_truth.h"
+#include "mpr/map/import/ground_truth.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string path = mpr::fuzz::WriteScratchFile("gt.csv", data, size);

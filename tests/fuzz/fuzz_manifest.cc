@@ -6,7 +6,7 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "mpr/map/import.h"
+#include "mpr/map/import/import.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const bool init = [] {

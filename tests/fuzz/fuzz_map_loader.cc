@@ -10,9 +10,9 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "mpr/map/map_io.h"
-#include "mpr/match/map_view.h"
-#include "mpr/match/matcher.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string path = mpr::fuzz::WriteScratchFile("map.h5", data, size);

@@ -7,9 +7,9 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "mpr/map/ground_truth.h"
-#include "mpr/map/import.h"
-#include "openmpr_layout.h"
+#include "mpr/map/import/ground_truth.h"
+#include "mpr/map/import/import.h"
+#include "import/openmpr_layout.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const bool init = [] {

@@ -1,32 +1,25 @@
-# (test executables of libmatch targets are added here by their owners)
-
-# Online matcher (helper "matcher").
-mpr_test(mpr_match_matcher_tests SOURCES cone_test.cc matcher_test.cc
-         DEPS mpr_match_matcher mpr_map_writer opencv_imgcodecs)
-mpr_test(mpr_match_eval_tests SOURCES evaluation_test.cc query_stream_test.cc descriptor_eval_test.cc
-         DEPS mpr_match_eval opencv_imgcodecs)
-
-# Descriptors (helpers "gistldb" and "bow").
+# libmatch tests, one folder per library target (libmatch/src/<module>).
 mpr_test(mpr_match_descriptors_tests
-         SOURCES descriptor_test.cc gist_test.cc ldb_test.cc parallel_test.cc
-                 orb_bow_test.cc vocabulary_test.cc bow_index_test.cc
+         SOURCES descriptors/descriptor_test.cc descriptors/gist_test.cc descriptors/ldb_test.cc
+                 descriptors/parallel_test.cc descriptors/orb_bow_test.cc
+                 descriptors/vocabulary_test.cc descriptors/bow_index_test.cc
          DEPS mpr_match_descriptors opencv_imgcodecs)
-
-# Map building (lead).
-mpr_test(mpr_match_build_tests SOURCES map_builder_test.cc
-         DEPS mpr_match_build mpr_map_reader opencv_imgcodecs opencv_imgproc)
-
-# CNN descriptor (helper "bow"); the test generates its model with /usr/bin/python3 + onnx.
-mpr_test(mpr_match_cnn_tests SOURCES cnn_test.cc DEPS mpr_match_cnn)
-
-# Tuning (helper "tune").
-mpr_test(mpr_match_tune_tests SOURCES genetic_test.cc tuning_test.cc
+# The CNN test generates its model with /usr/bin/python3 + onnx (cnn/make_tiny_cnn.py).
+mpr_test(mpr_match_cnn_tests SOURCES cnn/cnn_test.cc DEPS mpr_match_cnn)
+# Online matcher: cone vs the dense formula, matcher, trimmed / merged maps through the matcher.
+mpr_test(mpr_match_matcher_tests
+         SOURCES matcher/cone_test.cc matcher/matcher_test.cc matcher/map_ops_match_test.cc
+                 ../map/ops/ops_test_maps.cc
+         DEPS mpr_match_matcher mpr_map_writer mpr_map_ops opencv_imgcodecs)
+# Matchers sharing one MapView in threads equal serial runs. Its own executable so that
+# .ci/sanitize.sh can run it alone under ThreadSanitizer.
+mpr_test(mpr_match_concurrency_tests SOURCES matcher/concurrency_test.cc DEPS mpr_match_matcher)
+# Evaluation: metrics, query streams, descriptor and matcher evaluation on real data.
+mpr_test(mpr_match_eval_tests
+         SOURCES eval/evaluation_test.cc eval/query_stream_test.cc eval/descriptor_eval_test.cc
+                 eval/matcher_eval_test.cc
+         DEPS mpr_match_eval mpr_match_build opencv_imgcodecs)
+mpr_test(mpr_match_tune_tests SOURCES tune/genetic_test.cc tune/tuning_test.cc
          DEPS mpr_match_tune mpr_map_writer)
-# map_ops (helper "mapops"): trimmed / merged maps still match queries through the matcher.
-mpr_test(mpr_map_ops_match_tests SOURCES map_ops_match_test.cc ../map/ops_test_maps.cc
-         DEPS mpr_map_ops mpr_match_matcher)
-# Concurrency (helper "reliability"): matchers sharing one MapView in threads equal serial runs.
-mpr_test(mpr_match_concurrency_tests SOURCES concurrency_test.cc DEPS mpr_match_matcher)
-# Matcher evaluation on real data (helper "mateval").
-mpr_test(mpr_match_matcher_eval_tests SOURCES matcher_eval_test.cc
-         DEPS mpr_match_eval mpr_match_build)
+mpr_test(mpr_match_build_tests SOURCES build/map_builder_test.cc
+         DEPS mpr_match_build mpr_map_reader opencv_imgcodecs opencv_imgproc)

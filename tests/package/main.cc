@@ -1,8 +1,8 @@
 // Uses one public API of each library through the installed package.
 #include <cstdio>
 
-#include <mpr/map/geodesy.h>
-#include <mpr/match/descriptor.h>
+#include <mpr/map/core/geodesy.h>
+#include <mpr/match/descriptors/descriptor.h>
 
 int main() {
   auto utm = mpr::map::ToUtm(65.0, 13.2);

@@ -6,11 +6,12 @@
 #include <string>
 #include <vector>
 
-#include "mpr/map/geodesy.h"
-#include "mpr/map/import.h"
-#include "mpr/map/map_io.h"
-#include "mpr/match/descriptor.h"
-#include "mpr/match/preprocess.h"
+#include "mpr/map/core/geodesy.h"
+#include "mpr/map/import/import.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+#include "mpr/match/descriptors/descriptor.h"
+#include "mpr/match/descriptors/preprocess.h"
 
 namespace {
 int Fail(const std::string& m) {

@@ -80,7 +80,7 @@ PYEOF
 
 # cnn/color through the same command, with a small real ONNX network generated here (random
 # weights fixed by the seed: this checks the plumbing, not CNN features; no model ships).
-if "$PY" "$MPR_SOURCE_DIR/tests/match/make_tiny_cnn.py" "$TMP/tiny.onnx" 3; then
+if "$PY" "$MPR_SOURCE_DIR/tests/match/cnn/make_tiny_cnn.py" "$TMP/tiny.onnx" 3; then
   "$MAPEVAL" descriptors -q --json --database "$GP/day_left.txt" --query "$GP/day_right.txt" \
     --ground-truth "$GP/gt_same_index.csv" --channels cnn/color \
     --channel-params "{\"cnn/color\":{\"model_path\":\"$TMP/tiny.onnx\",\"layers\":[\"relu2\"],\"input_width\":64,\"input_height\":48}}" \

@@ -11,5 +11,5 @@ cmake -S "$MPR_SOURCE_DIR/tests/package" -B "$T/build" -DCMAKE_PREFIX_PATH="$T/p
 cmake --build "$T/build" > "$T/build.log" || { cat "$T/build.log"; exit 1; }
 "$T/build/consumer"
 [ -x "$T/prefix/bin/mapbuild" ] || { echo "FAIL: mapbuild not installed"; exit 1; }
-[ -f "$T/prefix/include/mpr/map/route_map.h" ] || { echo "FAIL: headers not installed"; exit 1; }
+[ -f "$T/prefix/include/mpr/map/core/route_map.h" ] || { echo "FAIL: headers not installed"; exit 1; }
 echo "package test passed"

@@ -10,7 +10,7 @@
 #include <sstream>
 #include <utility>
 
-#include "mpr/map/file_util.h"
+#include "mpr/map/core/file_util.h"
 
 namespace mpr::map::h5 {
 

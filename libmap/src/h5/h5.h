@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "mpr/map/status.h"
+#include "mpr/map/core/status.h"
 
 namespace mpr::map::h5 {
 

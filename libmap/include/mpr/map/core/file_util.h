@@ -1,0 +1,60 @@
+// File helpers shared by every writer: atomic output and content hashes.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mpr/map/core/status.h"
+
+namespace mpr::map {
+
+/// An output file written under a temporary name in the same directory as `final_path` and
+/// renamed onto it only by Commit(). If the object is destroyed without Commit() (error, early
+/// return, exception) the temporary file is removed, so `final_path` never holds a partial file.
+/// A SIGKILL can leave the temporary file (named "<final>.tmp-<pid>-<n>") but never a partial
+/// final file. Temporary files created by this process are also removed on SIGINT / SIGTERM
+/// when InstallCleanupSignalHandlers() was called. Not thread-safe per object.
+class AtomicOutput {
+ public:
+  /// Picks the temporary name; does not create anything.
+  explicit AtomicOutput(std::string final_path);
+  ~AtomicOutput();
+  AtomicOutput(const AtomicOutput&) = delete;
+  AtomicOutput& operator=(const AtomicOutput&) = delete;
+
+  /// Path to write to (the temporary file).
+  const std::string& temp_path() const { return temp_path_; }
+  const std::string& final_path() const { return final_path_; }
+  /// fsyncs the temporary file and renames it onto final_path.
+  Status Commit();
+
+ private:
+  std::string final_path_;
+  std::string temp_path_;
+  bool committed_ = false;
+};
+
+/// Writes `contents` atomically to `path` (via AtomicOutput).
+Status WriteFileAtomically(const std::string& path, const std::string& contents);
+
+/// Installs SIGINT/SIGTERM handlers that delete every live AtomicOutput temporary file and then
+/// re-raise the signal with the default action (exit status 128+signal). Idempotent.
+void InstallCleanupSignalHandlers();
+
+/// Reads a whole file. Error names the path.
+Result<std::string> ReadFileToString(const std::string& path);
+
+/// Lowercase hex SHA-256 of a file's contents (streamed). Error names the path.
+Result<std::string> Sha256File(const std::string& path);
+/// Lowercase hex SHA-256 of a byte buffer.
+std::string Sha256Hex(const void* data, size_t size);
+
+/// True if both paths name the same existing file (same device and inode) or are equal after
+/// normalisation; used to refuse "output == input".
+bool SameFile(const std::string& a, const std::string& b);
+
+/// Current UTC time as ISO 8601 ("2026-12-13T22:58:54Z").
+std::string UtcNowIso8601();
+
+}  // namespace mpr::map

@@ -1,0 +1,141 @@
+// The in-memory route map: everything a map file (schemas/route_map_v1.md) holds.
+//
+// A RouteMap is plain data; map_io.h reads and writes it, map_ops.h merges and trims it, and
+// libmatch builds a read-only matching view from it. Frame indices are 0-based positions in
+// `frames`; every per-frame array has frames.size() rows.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/core/grid_index.h"
+#include "mpr/map/core/traversal.h"
+
+namespace mpr::map {
+
+/// Schema version this library writes. Readers refuse a newer major and upgrade older ones.
+inline constexpr int kSchemaVersionMajor = 1;
+inline constexpr int kSchemaVersionMinor = 0;
+
+/// One database frame.
+struct MapFrame {
+  std::string id;             ///< Unique within the map.
+  double timestamp_s = kNaN;  ///< Seconds, NaN = unknown.
+  std::string color_source;   ///< Source image names (as imported), for provenance/inspection.
+  std::string depth_source;
+  std::string infrared_source;
+  GnssFix fix;               ///< WGS84 fix (lat/lon/alt/accuracy), NaN where unknown.
+  double easting_m = kNaN;   ///< UTM easting in the map's zone (RouteMap::utm_zone), metres.
+  double northing_m = kNaN;  ///< UTM northing in the map's zone, metres (false northing applied
+                             ///< for the southern hemisphere).
+  int32_t segment = 0;       ///< Index into RouteMap::segments.
+
+  bool gnss_valid() const { return fix.valid(); }
+};
+
+/// A contiguous run of frames from one traversal. Segments are ordered and cover all frames:
+/// segments[s].first_frame == sum of earlier frame_counts. Cone votes never cross segments.
+struct Segment {
+  std::string name;         ///< e.g. the traversal name.
+  int64_t first_frame = 0;  ///< Index of the first frame.
+  int64_t frame_count = 0;  ///< Number of frames, >= 1.
+  std::string source;       ///< Traversal source path.
+};
+
+/// Element storage of a descriptor channel.
+enum class ElementType { kFloat32, kUint8 };
+
+/// One descriptor channel (descriptor kind on one modality), e.g. "gist/color".
+/// Dense channels store a frames x dimension row-major matrix in `f32` (kFloat32) or `u8`
+/// (kUint8, packed bits for Hamming). Sparse BoW channels (kind "bow") store a CSR matrix:
+/// row r has entries [bow_indptr[r], bow_indptr[r+1]) of (bow_word, bow_weight), words strictly
+/// increasing within a row, weights > 0, each row L1-normalised.
+struct Channel {
+  std::string name;      ///< "<kind>/<modality>".
+  std::string kind;      ///< "gist", "ldb", "bow", "cnn" (see libmatch descriptor table).
+  std::string modality;  ///< "color", "depth", "infrared".
+  std::string metric;    ///< "l2", "hamming", "bow_l1".
+  ElementType element_type = ElementType::kFloat32;
+  int64_t dimension = 0;  ///< Elements per row (bytes for binary; vocabulary words for BoW).
+  nlohmann::json params;  ///< Extractor parameters, enough to rebuild the identical extractor.
+
+  std::vector<float> f32;           ///< Dense float rows (kFloat32).
+  std::vector<uint8_t> u8;          ///< Dense byte rows (kUint8).
+  std::vector<int64_t> bow_indptr;  ///< Sparse rows: size frames+1 (kind "bow").
+  std::vector<uint32_t> bow_word;
+  std::vector<float> bow_weight;
+
+  bool sparse() const { return kind == "bow"; }
+  int64_t num_rows() const;  ///< Rows held (dense: size/dimension; sparse: indptr.size()-1).
+};
+
+/// A hierarchical binary vocabulary (DBoW-style), as stored in a map or vocabulary file.
+/// Nodes are in breadth-first order; node 0 is the root (no descriptor). Leaves are words.
+struct VocabularyData {
+  int32_t branching = 0;                 ///< k, children per node (<= k).
+  int32_t depth = 0;                     ///< Levels below the root.
+  int32_t descriptor_bytes = 32;         ///< Bytes per binary descriptor (ORB: 32).
+  std::vector<int32_t> node_parent;      ///< Per node; -1 for the root.
+  std::vector<uint8_t> node_descriptor;  ///< nodes x descriptor_bytes (root row is zeros).
+  std::vector<int32_t> node_word;        ///< Word id of a leaf node, -1 for inner nodes.
+  std::vector<float> word_idf;           ///< Per word, IDF weight >= 0.
+  nlohmann::json params;                 ///< Training parameters (seed, images, ORB params...).
+  std::string fingerprint;               ///< Hex SHA-256 of the content above (not params).
+
+  bool empty() const { return node_parent.empty(); }
+  int64_t num_nodes() const { return static_cast<int64_t>(node_parent.size()); }
+  int64_t num_words() const { return static_cast<int64_t>(word_idf.size()); }
+};
+
+/// Default matcher parameters stored in the map (paper defaults, algorithm.md section 3).
+struct MatcherParams {
+  std::map<std::string, double> weights;  ///< Per channel name, >= 0.
+  int32_t n_q = 10;                       ///< Sequence window length, >= 1.
+  double v_min = 0.4;                     ///< Min velocity ratio, > 0.
+  double v_max = 2.5;                     ///< Max velocity ratio, >= v_min.
+  double threshold = 0.16;                ///< Fused score threshold in [0, 1).
+  double gnss_radius_m = 15.0;            ///< GNSS gate radius, metres, > 0.
+};
+
+/// One input of a map build.
+struct ProvenanceInput {
+  std::string role;  ///< "traversal", "image", "vocabulary", "model", "map".
+  std::string path;
+  std::string sha256;  ///< Hex digest of the file's contents ("" if not hashed).
+};
+
+/// How a map (or one merged part of it) was made.
+struct Provenance {
+  std::string tool;          ///< e.g. "mapbuild".
+  std::string tool_version;  ///< Project version.
+  std::string created_utc;   ///< ISO 8601.
+  nlohmann::json config;     ///< The effective options.
+  std::vector<ProvenanceInput> inputs;
+  std::vector<std::string> skipped_frames;  ///< "<source>: <reason>" of skipped bad frames.
+};
+
+/// A whole route map.
+struct RouteMap {
+  int32_t schema_major = kSchemaVersionMajor;
+  int32_t schema_minor = kSchemaVersionMinor;
+  int32_t image_width = 320;  ///< Working image size the descriptors were computed at, px.
+  int32_t image_height = 240;
+  int32_t utm_zone = 0;   ///< 1..60, the one zone used for every frame; 0 = no fixes.
+  bool utm_north = true;  ///< Hemisphere of the UTM projection.
+  std::vector<MapFrame> frames;
+  std::vector<Segment> segments;
+  std::vector<Channel> channels;
+  VocabularyData vocabulary;  ///< Empty if no BoW channel.
+  MatcherParams matcher;
+  GridIndex grid;                      ///< Over (easting_m, northing_m) of frames with a fix.
+  std::vector<Provenance> provenance;  ///< One entry per build; merges append the inputs'.
+
+  const Channel* FindChannel(const std::string& name) const;  ///< nullptr if absent.
+  Channel* FindChannel(const std::string& name);
+};
+
+}  // namespace mpr::map

@@ -1,0 +1,28 @@
+// Text formatting shared by every library and tool: numbers in messages and reports, quoting
+// names in messages, JSON numbers that may be NaN, and RFC 4180 CSV fields. One home, so that a
+// message, a JSON report and a CSV row print the same value the same way.
+// Pure functions; thread-safe; locale-independent ('.' as the decimal point).
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace mpr::map {
+
+/// `v` with up to `significant_digits` significant digits (printf "%.*g"), e.g. 0.16, 1e-05,
+/// 12345.6789; "nan", "inf", "-inf" for non-finite values. significant_digits in [1, 17].
+std::string Num(double v, int significant_digits = 12);
+/// `v` with exactly `decimals` digits after the point (printf "%.*f"), decimals in [0, 17].
+std::string FixedNum(double v, int decimals);
+/// `s` in single quotes, for names inside messages: Quote("a.h5") = "'a.h5'".
+std::string Quote(const std::string& s);
+/// A JSON number, or null when `v` is not finite (JSON has no NaN).
+nlohmann::json NumOrNull(double v);
+/// `s` as one CSV field: unchanged unless it holds a comma, quote, CR or LF; then quoted with
+/// inner quotes doubled (RFC 4180).
+std::string CsvField(const std::string& s);
+/// Num(v) for a finite `v`, "" (an empty CSV field = unknown) otherwise.
+std::string CsvNum(double v);
+
+}  // namespace mpr::map

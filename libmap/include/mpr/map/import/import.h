@@ -1,0 +1,101 @@
+// Traversal import: manifests (schemas/traversal_manifest.md), the OpenMPR dataset layout and
+// image lists/folders with an optional GNSS CSV, plus one autodetecting loader every tool uses.
+//
+// All functions are stateless and thread-safe; they read files and never print. Bad input is a
+// Status naming the file and (1-based) line; non-fatal findings (e.g. non-monotonic timestamps)
+// go into Traversal::warnings as "<file>:<line>: <text>". Image paths in a returned Traversal
+// are absolute. Images are opened through OpenCV imgcodecs (a private dependency).
+#pragma once
+
+#include <string>
+
+#include "mpr/map/core/status.h"
+#include "mpr/map/core/traversal.h"
+
+namespace mpr::map {
+
+/// Options shared by every importer.
+struct LoadOptions {
+  /// Check that every image (color, depth, infrared) exists and that OpenCV has a decoder for
+  /// its content (cv::haveImageReader reads the file's signature); off = only check that the
+  /// files exist (faster on huge traversals).
+  bool check_images = true;
+  /// Also decode every image fully (slow; catches truncated files and, for depth, checks that
+  /// it is one channel of 8 or 16 bits). Implies check_images.
+  bool decode_images = false;
+
+  Status Validate() const { return Status::Ok(); }
+};
+
+/// Reads a traversal manifest (CSV, schemas/traversal_manifest.md). Relative image paths are
+/// made absolute relative to the manifest's directory. `# derived: ...` comment lines are
+/// appended to Traversal::source ("<path>; derived: ..."), so derived GNSS stays labelled.
+/// Errors: unreadable file, malformed CSV, missing/unknown/duplicate columns, bad values, empty
+/// traversal, duplicate frame id, missing or unreadable image (with check_images) — each
+/// naming file:line.
+Result<Traversal> ReadManifest(const std::string& path, const LoadOptions& options = {});
+
+/// Writes `t` as a manifest, atomically (temporary file + rename). Paths under the manifest's
+/// directory are written relative to it, others absolute. Derived-data notes in t.source
+/// ("; derived: ...") become `# derived: ...` comment lines. Optional columns that no frame
+/// uses are omitted. Numbers are written with round-trip precision. Error: empty traversal,
+/// invalid frames (empty id/color path, duplicate id, bad fix), or I/O failure.
+Status WriteManifest(const Traversal& t, const std::string& path);
+
+/// Imports an OpenMPR dataset folder (`<prefix>color.png`, `<prefix>depth.png`,
+/// `<prefix>rightIR.png`, tab-separated `of.txt`; layout in schemas/traversal_manifest.md,
+/// section "OpenMPR layout"). Frames are paired by numeric prefix, sorted numerically; row k of
+/// of.txt gives frame k's NMEA lat/lon. The ground-truth / key-position column is not part of
+/// a Traversal (read it with ReadGroundTruth). Timestamps are frame index * 1 s (the paper
+/// records one frame per second). Errors: no of.txt, a prefix missing one of its three images,
+/// row count != frame count, malformed of.txt rows (file:line), unreadable images.
+Result<Traversal> ImportOpenMpr(const std::string& dir, const LoadOptions& options = {});
+
+/// Where an image traversal comes from.
+struct ImageImportOptions {
+  /// Color images: a list file (one path per line, relative to the list's folder, `#`
+  /// comments and blank lines skipped) or a folder (every file with an image extension,
+  /// .png/.jpg/.jpeg/.bmp/.tif/.tiff/.ppm/.pgm/.pnm/.webp/.jp2/.exr/.hdr, sorted by natural
+  /// order: digit runs compare numerically). Required.
+  std::string images;
+  /// Optional GNSS CSV with a header naming frame_file, lat_deg, lon_deg and optionally alt_m,
+  /// accuracy_m, timestamp_s. frame_file is matched against the image path as listed, then
+  /// relative to the CSV's folder, then, if it is a bare file name without a folder, by file
+  /// name (must then be unique). Frames without a row have no fix (and, when the CSV has a
+  /// timestamp column, no timestamp). Empty = no GNSS.
+  std::string gnss_csv;
+  /// Optional depth images, list file or folder; paired with color by order, equal count.
+  std::string depth;
+  /// Optional near-infrared images, list file or folder; paired by order, equal count.
+  std::string infrared;
+  /// Seconds between frames, > 0, used for timestamps (frame index * interval) when the GNSS
+  /// CSV gives none.
+  double frame_interval_s = 1.0;
+  /// Traversal name; empty = stem of the list file or folder name.
+  std::string name;
+  /// Image checking (see LoadOptions).
+  LoadOptions load;
+
+  /// Names the bad field: empty images, frame_interval_s not finite and > 0.
+  Status Validate() const;
+};
+
+/// Imports an image list/folder with optional GNSS, depth and infrared (see the options).
+/// Frame ids are the color image paths as listed (lexically normalised) for a list, the file
+/// names for a folder. Traversal::source is the absolute list/folder path.
+/// Errors name the file and line: missing/unreadable image, duplicate frame, depth/infrared
+/// count mismatch, GNSS row naming an unknown image or repeating one, missing GNSS columns,
+/// lat/lon out of range or NaN, empty traversal. Non-monotonic GNSS timestamps are a warning.
+Result<Traversal> ImportImages(const ImageImportOptions& options);
+
+/// Loads a traversal from any supported layout, autodetected:
+///  - a folder containing of.txt (or the of.txt file itself) -> ImportOpenMpr;
+///  - another folder -> ImportImages on the folder (no GNSS);
+///  - a file whose first non-comment line is a CSV header with frame_id and color ->
+///    ReadManifest;
+///  - another .csv file -> error (e.g. a GNSS CSV, which goes with an image list);
+///  - any other file -> an image list -> ImportImages (no GNSS).
+/// When nothing fits, the error lists the layouts tried and why each was rejected.
+Result<Traversal> LoadTraversal(const std::string& path, const LoadOptions& options = {});
+
+}  // namespace mpr::map

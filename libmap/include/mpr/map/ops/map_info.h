@@ -1,0 +1,117 @@
+// Summaries of route maps (`mapinfo`) and GeoJSON export of the route.
+//
+// Pure functions over a RouteMap or a map file; they never print. Thread-safe (no shared
+// state beyond the HDF5 lock taken by the reader).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/core/route_map.h"
+#include "mpr/map/core/status.h"
+
+namespace mpr::map {
+
+/// Per-channel facts for the summary.
+struct ChannelSummary {
+  std::string name;  ///< "<kind>/<modality>".
+  std::string kind;
+  std::string modality;
+  std::string metric;
+  std::string element_type;  ///< "float32" or "uint8".
+  int64_t dimension = 0;     ///< Elements per row (BoW: vocabulary words).
+  int64_t rows = 0;          ///< Rows held (== frames in a complete map).
+  int64_t nonzeros = 0;      ///< BoW: stored (word, weight) entries; dense: rows * dimension.
+  int64_t bytes = 0;         ///< Uncompressed in-memory size of the channel's arrays, bytes.
+  nlohmann::json params;     ///< Extractor parameters.
+};
+
+/// Everything `mapinfo` prints about a map.
+struct MapSummary {
+  std::string path;              ///< File summarised ("" when built from memory).
+  int64_t file_size_bytes = -1;  ///< Size of the file, bytes; -1 when built from memory.
+  int32_t schema_major = 0;      ///< Version the file was written with (before any upgrade).
+  int32_t schema_minor = 0;
+  int32_t image_width = 0;  ///< Working image size, px.
+  int32_t image_height = 0;
+  int64_t frames = 0;           ///< Frames in the map.
+  int64_t frames_with_fix = 0;  ///< Frames with a valid GNSS fix.
+  /// Route length, metres: sum over segments of the UTM distances between consecutive frames
+  /// *with a fix* within the segment (frames without a fix are skipped, not bridged across
+  /// segments). 0 without fixes.
+  double route_length_m = 0.0;
+  bool has_bbox = false;      ///< False when no frame has a fix (bbox fields then NaN).
+  double min_lat_deg = kNaN;  ///< Bounding box of the fixes, degrees.
+  double max_lat_deg = kNaN;
+  double min_lon_deg = kNaN;
+  double max_lon_deg = kNaN;
+  int32_t utm_zone = 0;  ///< 1..60, 0 = no fixes.
+  bool utm_north = true;
+  std::vector<Segment> segments;
+  std::vector<ChannelSummary> channels;
+  std::string vocabulary_fingerprint;  ///< "" without a vocabulary.
+  int64_t vocabulary_words = 0;
+  int64_t vocabulary_nodes = 0;
+  int32_t vocabulary_branching = 0;
+  int32_t vocabulary_depth = 0;
+  MatcherParams matcher;
+  double grid_cell_size_m = 0.0;  ///< Grid index cell edge, metres.
+  int64_t grid_cells = 0;         ///< Non-empty grid cells.
+  std::vector<Provenance> provenance;
+
+  /// One JSON object with every field above (NaN bbox fields become null). Keys: path,
+  /// file_size_bytes, schema_version {major, minor}, image_size {width, height}, frames,
+  /// frames_with_fix, route_length_m, bbox {min_lat_deg, max_lat_deg, min_lon_deg,
+  /// max_lon_deg} or null, utm {zone, north}, segments [...], channels [...], vocabulary
+  /// {fingerprint, words, nodes, branching, depth} or null, matcher {...}, grid {cell_size_m,
+  /// cells}, provenance [...].
+  nlohmann::json ToJson() const;
+  /// Human-readable multi-line summary (ends with a newline).
+  std::string ToText() const;
+};
+
+/// Summary of an in-memory map (path empty, file size -1).
+MapSummary SummarizeMap(const RouteMap& map);
+
+/// Reads the map (with descriptors, to count BoW entries; checksums verified) and summarises
+/// it, including the file size and the version the file was written with.
+Result<MapSummary> SummarizeMapFile(const std::string& path);
+
+/// The route as a GeoJSON FeatureCollection (RFC 7946, lon/lat order, WGS84): one LineString
+/// Feature per segment over its frames with a fix (properties: type "segment", segment index,
+/// name, source, frames, frames_with_fix; segments with fewer than two fixes get no
+/// LineString), then one Point Feature per frame with a fix (properties: type "frame", id,
+/// index, segment, timestamp_s or null, alt_m / accuracy_m or null).
+nlohmann::json RouteGeoJson(const RouteMap& map);
+
+/// Writes RouteGeoJson(map) atomically to `path` (pretty-printed, trailing newline).
+Status WriteRouteGeoJson(const RouteMap& map, const std::string& path);
+
+/// What `mapinfo` does, as one library call.
+struct MapInfoOptions {
+  std::string map_path;      ///< Map file to summarise. Required.
+  bool validate = false;     ///< Also run ValidateRouteMap on the map read (checksums verified).
+  std::string geojson_path;  ///< If non-empty, write the route GeoJSON here (atomically), unless
+                             ///< validation was requested and failed.
+
+  /// Error (kInvalidArgument) naming the bad field.
+  Status Validate() const;
+};
+
+/// Outcome of RunMapInfo.
+struct MapInfoResult {
+  MapSummary summary;
+  bool validated = false;  ///< Validation was requested.
+  Status validation;       ///< Its outcome (OK when passed or not requested).
+  bool geojson_written = false;
+};
+
+/// Reads the map once (every dataset, checksums verified), summarises it, optionally validates
+/// it and writes its GeoJSON. A map that cannot be read is an error; a map that reads but
+/// fails validation is a result with a non-OK `validation` (the summary is still filled).
+Result<MapInfoResult> RunMapInfo(const MapInfoOptions& options);
+
+}  // namespace mpr::map

@@ -1,0 +1,297 @@
+// Map operations for surveyors: merge several route maps into one, trim a map down (by frame
+// range, time, segment, geofence, spacing, channels). The tools `mapmerge` and `maptrim` are
+// thin shells over MergeMapFiles / TrimMapFile.
+//
+// Both operations work on in-memory RouteMap values (MergeMaps, TrimMap) and never modify their
+// inputs; the *File variants read the inputs, refuse an output path naming an input
+// (SameFile), write the result atomically with WriteRouteMap (which validates it first), and
+// report sizes. Given valid inputs the results pass ValidateRouteMap (the *File variants
+// check it before writing: an invalid result is never written). Pure functions, no shared state:
+// thread-safe (file I/O serialises on the HDF5 lock of map_io.h).
+//
+// Segment origins (how merge recognises shards and trims of one build).
+// Cone votes never cross segments, so a merge may join the last segment of input i and the
+// first segment of input i+1 into one segment only if they are one piece of a traversal cut in
+// two: same `source`, same `name`, and the second starts at the frame right after the one the
+// first ends with. Positions are counted in a "frame space": for a map made by `mapbuild`, the
+// concatenated frames of its traversals (provenance.config["shard"] = {"first_frame",
+// "end_frame", "total_frames", ...} and config["traversals"], map_builder.h); the space is
+// named after the traversal list and the total, so only shards of the same build
+// configuration are comparable. Without skipped frames map frame i of a build is position
+// first_frame + i; with skipped frames only the shard's two ends are known (a build does not
+// split segments at skipped frames, so joining there still equals one build).
+// MergeMaps and TrimMap record the origins of the map they produce in their provenance entry:
+//   config["segment_origins"] = [{"source": str, "name": str, "space": str,
+//                                 "frame_count": int, "first_frame": int, "last_frame": int},
+//                                ...]   (one per segment; positions inclusive, -1 = unknown)
+// so merge(trim(A, first half), trim(A, second half)) gives A's segments back. A map's origins
+// are found by searching its provenance from the newest entry backwards for a
+// `segment_origins` that matches its segments (count, and per segment source, name and
+// frame_count) or a mapbuild shard record that fits its frame count; without either they are
+// unknown and nothing is joined.
+
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/core/route_map.h"
+#include "mpr/map/core/status.h"
+
+namespace mpr::map {
+
+// ------------------------------------------------------------------------------------------
+// Merge
+
+/// How MergeMaps combines its inputs.
+struct MergeOptions {
+  /// false: every input must have the same channel set, each channel identical in kind,
+  /// modality, metric, element type, dimension and params (and BoW channels the same
+  /// vocabulary fingerprint), else kMismatch naming the input, the channel and what differs.
+  /// true: keep only the channels that every input has and that agree in all of these; the
+  /// others are dropped (MergeSummary::dropped_channels says why). No channel left = error.
+  bool common_channels = false;
+  /// Display name of each input (its path) for messages and provenance; empty = "input #k"
+  /// (1-based). If set, one entry per input.
+  std::vector<std::string> input_names;
+  /// Hex SHA-256 of each input file, recorded in the merge provenance entry; empty or one
+  /// entry per input ("" = not hashed).
+  std::vector<std::string> input_sha256;
+  /// Prepended to the frame ids of each input (e.g. "north:"), so maps whose ids clash can be
+  /// merged; empty = ids are kept and a clash is kMismatch naming both inputs and the id. If
+  /// set, one entry per input.
+  std::vector<std::string> id_prefixes;
+  /// Join consecutive inputs' segments that continue each other (see "Segment origins" above).
+  bool join_shards = true;
+  /// Grid index cell edge of the output, metres. 0 = the inputs' common cell size (inputs that
+  /// differ are kMismatch naming both sizes); > 0 = rebuild with this size.
+  double grid_cell_size_m = 0.0;
+  /// Provenance entry of the merge: tool name written as Provenance::tool.
+  std::string tool = "mapmerge";
+
+  Status Validate() const;  ///< Checks field values alone (not against the inputs).
+};
+
+/// A channel that MergeMaps (common_channels) or TrimMap dropped, and why.
+struct DroppedChannel {
+  std::string name;
+  std::string reason;  ///< e.g. "missing in input #2", "params differ in b.h5: ...".
+};
+
+/// What MergeMaps did.
+struct MergeSummary {
+  std::vector<int64_t> input_frames;  ///< Frames of each input.
+  int64_t output_frames = 0;
+  int64_t output_segments = 0;
+  int64_t joined_segments = 0;        ///< Segment pairs joined because they continue each other.
+  std::vector<std::string> channels;  ///< Channels of the output, in output order.
+  std::vector<DroppedChannel> dropped_channels;  ///< Only with common_channels.
+  int32_t utm_zone = 0;                          ///< Output zone, 0 = no fixes.
+  bool utm_north = true;
+  int64_t reprojected_frames = 0;  ///< Frames re-projected because their input's zone differed.
+};
+
+/// Merges `inputs` (non-null, at least one; borrowed, not modified) into a new map, in order:
+/// - frames: input 0's frames, then input 1's, ...; re-indexed; ids kept (or prefixed). Ids must
+///   be unique across inputs (kMismatch naming both inputs and the id).
+/// - segments: each input keeps its segments in order (first_frame shifted), except that
+///   consecutive inputs' boundary segments that continue each other are joined (join_shards).
+/// - UTM: the zone and hemisphere are those ChooseMapZone (geodesy.h) picks for the fixes of
+///   all inputs together, i.e. what one build of the union would use; frames of an input in
+///   another zone/hemisphere are re-projected from their lat/lon (ToUtm with the forced zone).
+/// - grid index: rebuilt over the merged positions (cell size: see grid_cell_size_m).
+/// - channels: in input 0's order; rows concatenated. See MergeOptions::common_channels.
+/// - vocabulary: input 0's if a BoW channel is kept (all inputs then share its fingerprint),
+///   else none.
+/// - image size: must be equal in every input (kMismatch), the descriptors depend on it.
+/// - matcher params: input 0's (weights of dropped channels removed).
+/// - provenance: every input's entries in order, then one merge entry (tool, version, time,
+///   config {common_channels, join_shards, id_prefixes, grid_cell_size_m, dropped_channels,
+///   segment_origins}, inputs {role "map", path, sha256} per input).
+/// Errors name the input (MergeOptions::input_names, else "input #k") and the object at fault.
+/// `summary` (optional, out) receives what was done.
+Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const MergeOptions& options,
+                           MergeSummary* summary = nullptr);
+
+// ------------------------------------------------------------------------------------------
+// Geofences
+
+/// A lat/lon box, boundaries inclusive. Does not cross the antimeridian (min_lon <= max_lon);
+/// use a MultiPolygon split at +-180 for that.
+struct GeoBox {
+  double min_lat_deg = 0;  ///< Degrees, [-90, 90], <= max_lat_deg.
+  double min_lon_deg = 0;  ///< Degrees, [-180, 180], <= max_lon_deg.
+  double max_lat_deg = 0;
+  double max_lon_deg = 0;
+
+  Status Validate() const;
+  bool Contains(double lat_deg, double lon_deg) const;  ///< False for non-finite input.
+};
+
+/// One polygon: rings[0] the outer boundary, rings[1..] holes (GeoJSON, RFC 7946 3.1.6).
+/// A ring is a list of (lon_deg, lat_deg) vertices, closed implicitly (the closing vertex of
+/// the GeoJSON ring is not stored), >= 3 vertices.
+struct GeoPolygon {
+  std::vector<std::vector<std::pair<double, double>>> rings;
+};
+
+/// A union of polygons (a GeoJSON Polygon is a one-element MultiPolygon). Point-in-polygon is
+/// planar in (lon, lat) degrees by ray casting (even-odd rule per ring): a point is inside a
+/// polygon if inside its outer ring and in none of its holes, and inside the fence if inside
+/// any polygon. Points exactly on an edge may fall either side (no tolerance is applied).
+/// Edges are straight in lon/lat, not geodesics; a polygon must not cross the antimeridian
+/// (RFC 7946 3.1.9: split it). Plain data; Contains is const and thread-safe.
+struct GeoFence {
+  std::vector<GeoPolygon> polygons;
+  std::string source;  ///< Where it was read from (file path), for messages and provenance.
+
+  bool Contains(double lat_deg, double lon_deg) const;  ///< False for non-finite input.
+};
+
+/// Parses GeoJSON text holding polygons: a Polygon or MultiPolygon geometry, a Feature with
+/// such a geometry, or a FeatureCollection whose features all have one (their union). Rings
+/// must have >= 4 positions, first == last, finite lon in [-180, 180] and lat in [-90, 90].
+/// Holes are respected. Errors (kParseError) start with `source_name` and name the offending
+/// feature / polygon / ring / position ("fence.geojson: features[2].geometry: type 'Point' is
+/// not a Polygon or MultiPolygon").
+Result<GeoFence> ParseGeoJsonFence(const std::string& text, const std::string& source_name);
+/// Reads and parses a GeoJSON file (kNotFound / kIoError naming the path if unreadable).
+Result<GeoFence> ReadGeoJsonFenceFile(const std::string& path);
+
+// ------------------------------------------------------------------------------------------
+// Trim
+
+/// Half-open range [begin, end) of frame indices; a missing side is unbounded.
+struct FrameRange {
+  std::optional<int64_t> begin;  ///< First frame kept, >= 0.
+  std::optional<int64_t> end;    ///< One past the last frame kept, >= begin.
+};
+
+/// Half-open range [begin_s, end_s) of MapFrame::timestamp_s; a missing side is unbounded.
+struct TimeRange {
+  std::optional<double> begin_s;  ///< Seconds, finite.
+  std::optional<double> end_s;    ///< Seconds, finite, >= begin_s.
+};
+
+/// What TrimMap keeps. Every filter that is set must accept a frame for it to be kept (the
+/// filters intersect); the spacing filter is applied last, on the frames the others kept.
+struct TrimOptions {
+  /// Keep frames with index in the range (indices of the input map). A bound beyond the map's
+  /// frame count is kInvalidArgument (not clamped), so a typo is not silently accepted.
+  std::optional<FrameRange> frames;
+  /// Keep frames whose timestamp is in the range. Frames without a timestamp (NaN) are outside
+  /// every time range.
+  std::optional<TimeRange> time;
+  /// Keep only the frames of this segment (index into the input's segments, >= 0).
+  std::optional<int32_t> segment;
+  /// Keep frames whose fix is inside the box. Frames without a fix are outside any geofence.
+  std::optional<GeoBox> bbox;
+  /// Keep frames whose fix is inside the polygons. Frames without a fix are outside.
+  std::optional<GeoFence> polygon;
+  /// Spacing, metres (UTM, Euclidean), >= 0; 0 = off. Walking each segment in order, a frame
+  /// with a fix is kept only if it is >= min_spacing_m from the last kept frame with a fix of
+  /// that segment (the first frame with a fix of each segment is kept). Frames without a fix
+  /// cannot be measured and are kept (they do not move the reference point): dropping them
+  /// would silently delete the GNSS-less stretches of a route. Matching: thinning a route to
+  /// every f-th frame makes a query at the original rate advance 1/f map frames per frame, so
+  /// the matcher's v_min must stay <= 1/f (the stored matcher params are not changed; thinning
+  /// to every 2nd frame with the paper's v_min = 0.4 leaves little margin).
+  double min_spacing_m = 0.0;
+  /// Channels to keep (names); empty = all. Unknown name = kNotFound naming it and listing the
+  /// map's channels. Exclusive with drop_channels.
+  std::vector<std::string> keep_channels;
+  /// Channels to remove; same rules. Removing every channel is an error.
+  std::vector<std::string> drop_channels;
+  /// Split a segment where the frame/time/segment/geofence filters removed at least this many
+  /// frames between two kept frames, so that cone votes (which treat consecutive map frames as
+  /// route neighbours) never cross a gap; >= 0, 0 = never split. Unset (default): the smallest
+  /// gap the sequence search cannot bridge with the map's stored velocity limits: across a gap
+  /// of g frames the map advances one frame while a query at the original rate advances g+1,
+  /// a velocity ratio 1/(g+1), allowed while >= matcher.v_min; so the default is
+  /// floor(1/v_min - 1) + 1 (2 for the paper's v_min = 0.4: single dropped frames, e.g. a lone
+  /// frame without a fix inside a geofence, do not split). Frames removed by the spacing filter
+  /// never count: thinning keeps route neighbours as neighbours, just further apart. The pieces
+  /// keep the segment's name and source; their origins (see above) say where each lies.
+  std::optional<int64_t> split_min_gap_frames;
+  /// Display name of the input (its path), for provenance; may be empty.
+  std::string input_name;
+  /// Hex SHA-256 of the input file, for provenance; may be empty.
+  std::string input_sha256;
+  /// Provenance entry of the trim: tool name written as Provenance::tool.
+  std::string tool = "maptrim";
+
+  Status Validate() const;  ///< Checks field values alone (not against a map).
+};
+
+/// What TrimMap did.
+struct TrimSummary {
+  int64_t input_frames = 0;
+  int64_t output_frames = 0;
+  int64_t removed_by_filters = 0;  ///< Frames removed by frame/time/segment/geofence filters.
+  int64_t removed_by_spacing = 0;  ///< Frames the spacing filter removed after those.
+  int64_t input_segments = 0;
+  int64_t output_segments = 0;
+  int64_t split_segments = 0;                    ///< Extra segments created by splitting at gaps.
+  std::vector<std::string> channels;             ///< Channels of the output.
+  std::vector<DroppedChannel> dropped_channels;  ///< Removed by keep/drop.
+  bool vocabulary_dropped = false;               ///< The input's vocabulary was removed
+                                                 ///< because no BoW channel remains.
+};
+
+/// Returns a new map holding the frames `options` keeps (in order, re-indexed) with their rows
+/// in every kept channel (BoW rows follow their frames), segments recomputed (split at gaps,
+/// see split_min_gap_frames; segments left empty disappear), the grid index rebuilt with the
+/// input's cell size, the UTM zone kept (0 if no kept frame has a fix), the vocabulary kept while a
+/// BoW channel remains, matcher weights of dropped channels removed, and the input's provenance
+/// plus a trim entry (config: the filters and segment_origins; inputs: the map). Errors:
+/// invalid options (kInvalidArgument), a segment/frame bound outside the map
+/// (kInvalidArgument), unknown channel (kNotFound), nothing left (kInvalidArgument "no frame
+/// passes the filters" / "no channel left"). `summary` (optional, out) says what was done.
+Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options,
+                         TrimSummary* summary = nullptr);
+
+// ------------------------------------------------------------------------------------------
+// Command-line value parsers (shared by the tools and tests). Errors are kInvalidArgument
+// quoting the text and saying what is expected.
+
+/// "A:B", "A:", ":B" or ":" with non-negative integers A <= B.
+Result<FrameRange> ParseFrameRange(const std::string& text);
+/// "A:B", "A:", ":B" with finite decimal seconds A <= B.
+Result<TimeRange> ParseTimeRange(const std::string& text);
+/// "LAT0,LON0,LAT1,LON1": two opposite corners in any order, degrees.
+Result<GeoBox> ParseGeoBox(const std::string& text);
+/// "a,b,c": comma-separated non-empty names, no duplicates.
+Result<std::vector<std::string>> ParseNameList(const std::string& text);
+
+// ------------------------------------------------------------------------------------------
+// File operations (what the tools call)
+
+/// Sizes reported by the file operations.
+struct FileOpReport {
+  std::vector<std::string> input_paths;
+  std::vector<int64_t> input_file_bytes;  ///< Size of each input file, bytes.
+  std::string output_path;
+  int64_t output_file_bytes = 0;  ///< Size of the written output, bytes.
+};
+
+/// Reads every input (all channels, checksums verified), hashes it, merges (options'
+/// input_names / input_sha256 are filled from the paths when empty), and writes `output_path`
+/// atomically (validated first). Refuses (kInvalidArgument) an empty input list and an output
+/// path that names an input (SameFile). One input is accepted (a copy with a merge entry).
+/// Inputs are never opened for writing.
+Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
+                                   const std::string& output_path, const MergeOptions& options,
+                                   MergeSummary* summary = nullptr);
+
+/// Reads the input (only the channels that will be kept, checksums verified), trims it and
+/// writes `output_path` atomically (validated first). Refuses (kInvalidArgument) an output path
+/// that names the input. options.input_name / input_sha256 are filled from the path when empty.
+Result<FileOpReport> TrimMapFile(const std::string& input_path, const std::string& output_path,
+                                 const TrimOptions& options, TrimSummary* summary = nullptr);
+
+}  // namespace mpr::map

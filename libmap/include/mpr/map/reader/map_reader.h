@@ -1,0 +1,95 @@
+// Reading and validating route-map files (writing: mpr/map/writer/map_writer.h) (HDF5, schemas/route_map_v1.md).
+//
+// The on-disk layout is documented in schemas/route_map_v1.md and listed object by object in
+// schemas/route_map_v1.schema.json (a test checks the writer against it in both directions).
+// HDF5 stays private to these functions: nothing here exposes an HDF5 type.
+//
+// Versioning: the root attributes `schema_version_major` / `schema_version_minor` name the
+// layout. ReadRouteMap refuses a file whose major version is newer than kSchemaVersionMajor
+// (StatusCode::kUnsupportedVersion, naming the file and both versions) and upgrades older
+// layouts in memory (see map_upgrade.cc; v0 is the documented pre-release layout). A newer
+// minor version of the same major is read (unknown extra objects are ignored).
+//
+// Errors: every failure names the file and the HDF5 object (group/dataset/attribute) at fault.
+// A failed checksum or a decompression error is StatusCode::kCorrupt naming the dataset; a
+// missing required object is kCorrupt; a file that is not HDF5 or does not exist is kNotFound /
+// kIoError / kCorrupt with the path.
+//
+// Thread-safety: the Debian HDF5 build is not thread-safe; these functions take a process-wide
+// lock around every HDF5 call, so they may be called from several threads (they serialise).
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "mpr/map/core/route_map.h"
+#include "mpr/map/core/status.h"
+
+namespace mpr::map {
+
+/// What ReadRouteMap loads.
+struct ReadOptions {
+  /// Channel names ("gist/color", ...) to load; empty = all. The other channels are not in
+  /// the result at all and their datasets are not read. Unknown name = kNotFound naming it.
+  /// The vocabulary's arrays are read only if a selected channel is a BoW channel (or all
+  /// channels are selected); its scalars and fingerprint are always read.
+  std::vector<std::string> channels;
+  /// false: only metadata, frames, segments, grid, matcher params, provenance and the channel
+  /// headers (name, kind, modality, metric, element type, dimension, params) are loaded; the
+  /// channels' arrays and the vocabulary's arrays stay empty (vocabulary scalars and
+  /// fingerprint are still read). Such a map does not pass ValidateRouteMap.
+  bool load_descriptors = true;
+  /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
+  /// naming the dataset). false skips the check (faster; corruption may go unnoticed).
+  bool verify_checksums = true;
+
+  /// kInvalidArgument naming `channels` if a name is empty or listed twice.
+  Status Validate() const;
+};
+
+/// Reads a map file. Older schema versions are upgraded in memory (result has the current
+/// schema version); a newer major version is kUnsupportedVersion. Every shape, element type
+/// and index the decoder relies on (array lengths, CSR offsets, word ids, segment bounds, grid
+/// offsets, gnss_valid vs coordinates) is checked before use (kCorrupt naming the object); the
+/// full semantic checks (UTM vs lat/lon, L1 norms, grid vs positions, ...) are
+/// ValidateRouteMap's.
+Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options = {});
+
+/// The schema version (major, minor) a map file was written with, from its root attributes,
+/// without upgrading or reading anything else. Errors: missing/unreadable file, not a map.
+Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path);
+
+/// Checks every in-memory invariant of the schema; the message names the first violation
+/// ("frames[12].lat_deg = 95 is outside [-90, 90]"). Checks: segments cover the frames in
+/// order; frame ids non-empty and unique; lat/lon ranges; fix <-> finite UTM; UTM agrees with
+/// lat/lon in the map's zone (within 0.01 m); utm_zone in 1..60 iff some frame has a fix;
+/// channel names/kinds/metrics/element types/shapes; BoW rows sorted, weights > 0,
+/// L1-normalised, word ids < vocabulary words; vocabulary tree structure and fingerprint;
+/// grid index consistent with the positions; matcher parameter ranges; image size > 0.
+Status ValidateRouteMap(const RouteMap& map);
+
+/// Reads the whole file (every dataset, checksums verified) and validates it. The message
+/// names the file and the first violation.
+Status ValidateMapFile(const std::string& path);
+
+/// Reads a standalone vocabulary file (same /vocabulary group layout as in a map, plus the
+/// root `format` = "mpr-vocabulary" and version attributes). Structure is validated.
+Result<VocabularyData> ReadVocabularyFile(const std::string& path);
+
+/// Checks the vocabulary tree: sizes agree (node_descriptor = nodes x descriptor_bytes),
+/// root is node 0 with parent -1, parents precede children (BFS order), at most `branching`
+/// children per node, node depth <= `depth`, leaves <-> words a bijection onto 0..words-1,
+/// IDF finite and >= 0, fingerprint 64 lowercase hex chars equal to
+/// ComputeVocabularyFingerprint(). An empty vocabulary (no nodes, no words, empty fingerprint)
+/// is valid.
+Status ValidateVocabulary(const VocabularyData& vocabulary);
+
+/// Lowercase hex SHA-256 of the vocabulary's content, exactly as match::VocabularyFingerprint
+/// (libmatch vocabulary.h) defines it: "mpr-vocabulary-v1\0", int32 branching, depth,
+/// descriptor_bytes, uint64 nodes, node_parent (int32), node_descriptor (bytes), node_word
+/// (int32), uint64 words, word_idf (float32 bit patterns), all little-endian. Computed here too
+/// so that libmap can validate a map without linking libmatch.
+std::string ComputeVocabularyFingerprint(const VocabularyData& vocabulary);
+
+}  // namespace mpr::map

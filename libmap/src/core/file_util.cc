@@ -1,0 +1,187 @@
+#include "mpr/map/core/file_util.h"
+
+#include <fcntl.h>
+#include <openssl/evp.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <mutex>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace mpr::map {
+namespace {
+
+// Live temporary paths, for the signal handler. A fixed-size table of C strings so that the
+// handler only reads plain memory and calls unlink() (async-signal-safe).
+constexpr int kMaxLive = 64;
+constexpr int kMaxPath = 4096;
+char g_live_paths[kMaxLive][kMaxPath];
+std::atomic<bool> g_live_used[kMaxLive];
+std::mutex g_live_mutex;
+std::atomic<unsigned> g_counter{0};
+
+int RegisterLive(const std::string& path) {
+  std::lock_guard<std::mutex> lock(g_live_mutex);
+  if (path.size() >= kMaxPath) return -1;
+  for (int i = 0; i < kMaxLive; ++i) {
+    if (!g_live_used[i].load()) {
+      std::memcpy(g_live_paths[i], path.c_str(), path.size() + 1);
+      g_live_used[i].store(true);
+      return i;
+    }
+  }
+  return -1;
+}
+
+void UnregisterLive(const std::string& path) {
+  std::lock_guard<std::mutex> lock(g_live_mutex);
+  for (int i = 0; i < kMaxLive; ++i) {
+    if (g_live_used[i].load() && path == g_live_paths[i]) g_live_used[i].store(false);
+  }
+}
+
+extern "C" void CleanupSignalHandler(int sig) {
+  for (int i = 0; i < kMaxLive; ++i) {
+    if (g_live_used[i].load()) unlink(g_live_paths[i]);
+  }
+  std::signal(sig, SIG_DFL);
+  std::raise(sig);
+}
+
+std::string ErrnoText() { return std::strerror(errno); }
+
+}  // namespace
+
+AtomicOutput::AtomicOutput(std::string final_path) : final_path_(std::move(final_path)) {
+  fs::path p(final_path_);
+  std::string name = p.filename().string();
+  std::string dir = p.parent_path().string();
+  temp_path_ = (dir.empty() ? std::string() : dir + "/") + "." + name + ".tmp-" +
+               std::to_string(getpid()) + "-" + std::to_string(g_counter.fetch_add(1));
+  RegisterLive(temp_path_);
+}
+
+AtomicOutput::~AtomicOutput() {
+  if (!committed_) std::remove(temp_path_.c_str());
+  UnregisterLive(temp_path_);
+}
+
+Status AtomicOutput::Commit() {
+  if (committed_) return Status::Internal("AtomicOutput committed twice: " + final_path_);
+  int fd = open(temp_path_.c_str(), O_RDONLY);
+  if (fd < 0) {
+    return Status::IoError("cannot open temporary file " + temp_path_ + ": " + ErrnoText());
+  }
+  if (fsync(fd) != 0) {
+    const std::string err = ErrnoText();
+    close(fd);
+    return Status::IoError("cannot flush " + temp_path_ + ": " + err);
+  }
+  close(fd);
+  if (std::rename(temp_path_.c_str(), final_path_.c_str()) != 0) {
+    return Status::IoError("cannot rename " + temp_path_ + " to " + final_path_ + ": " +
+                           ErrnoText());
+  }
+  committed_ = true;
+  return Status::Ok();
+}
+
+Status WriteFileAtomically(const std::string& path, const std::string& contents) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path(), std::ios::binary | std::ios::trunc);
+    if (!f) return Status::IoError("cannot create " + out.temp_path() + ": " + ErrnoText());
+    f.write(contents.data(), static_cast<std::streamsize>(contents.size()));
+    f.flush();
+    if (!f) return Status::IoError("cannot write " + out.temp_path() + ": " + ErrnoText());
+  }
+  return out.Commit();
+}
+
+void InstallCleanupSignalHandlers() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    std::signal(SIGINT, CleanupSignalHandler);
+    std::signal(SIGTERM, CleanupSignalHandler);
+    std::signal(SIGHUP, CleanupSignalHandler);
+  });
+}
+
+Result<std::string> ReadFileToString(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return Status::NotFound("cannot open " + path + ": " + ErrnoText());
+  std::ostringstream ss;
+  ss << f.rdbuf();
+  if (f.bad()) return Status::IoError("cannot read " + path);
+  return ss.str();
+}
+
+namespace {
+std::string ToHex(const unsigned char* d, unsigned n) {
+  static const char* kHex = "0123456789abcdef";
+  std::string s(2 * n, '0');
+  for (unsigned i = 0; i < n; ++i) {
+    s[2 * i] = kHex[d[i] >> 4];
+    s[2 * i + 1] = kHex[d[i] & 15];
+  }
+  return s;
+}
+struct MdCtxDeleter {
+  void operator()(EVP_MD_CTX* c) const { EVP_MD_CTX_free(c); }
+};
+}  // namespace
+
+Result<std::string> Sha256File(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return Status::NotFound("cannot open " + path + ": " + ErrnoText());
+  std::unique_ptr<EVP_MD_CTX, MdCtxDeleter> ctx(EVP_MD_CTX_new());
+  if (!ctx || EVP_DigestInit_ex(ctx.get(), EVP_sha256(), nullptr) != 1) {
+    return Status::Internal("SHA-256 initialisation failed");
+  }
+  std::vector<char> buf(1 << 16);
+  while (f) {
+    f.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    const std::streamsize n = f.gcount();
+    if (n > 0) EVP_DigestUpdate(ctx.get(), buf.data(), static_cast<size_t>(n));
+  }
+  if (f.bad()) return Status::IoError("cannot read " + path);
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned len = 0;
+  EVP_DigestFinal_ex(ctx.get(), md, &len);
+  return ToHex(md, len);
+}
+
+std::string Sha256Hex(const void* data, size_t size) {
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned len = 0;
+  EVP_Digest(data, size, md, &len, EVP_sha256(), nullptr);
+  return ToHex(md, len);
+}
+
+bool SameFile(const std::string& a, const std::string& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
+}
+
+std::string UtcNowIso8601() {
+  std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+}  // namespace mpr::map

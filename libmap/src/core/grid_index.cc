@@ -1,0 +1,253 @@
+#include "mpr/map/core/grid_index.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <string>
+#include <utility>
+
+namespace mpr::map {
+namespace {
+
+// Cell coordinates must stay exactly representable and far from int64 overflow, also after
+// adding the query radius; 2^52 cells of >= 1 mm is far beyond any Earth coordinate.
+constexpr double kMaxCellCoord = 4503599627370496.0;  // 2^52
+
+bool CellOf(double v, double cell_size_m, int64_t* cell) {
+  const double c = std::floor(v / cell_size_m);
+  if (!(std::abs(c) <= kMaxCellCoord)) return false;
+  *cell = static_cast<int64_t>(c);
+  return true;
+}
+
+std::string Num(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+
+// The single distance predicate shared by the index and any brute-force reference:
+// squared Euclidean distance <= squared radius.
+inline bool Within(double e, double n, double qe, double qn, double r2) {
+  const double dx = e - qe, dy = n - qn;
+  return dx * dx + dy * dy <= r2;
+}
+
+}  // namespace
+
+Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
+                                   const std::vector<double>& northing_m, double cell_size_m) {
+  if (!(std::isfinite(cell_size_m) && cell_size_m > 0)) {
+    return Status::InvalidArgument("grid index: cell_size_m = " + Num(cell_size_m) +
+                                   " must be finite and > 0");
+  }
+  if (easting_m.size() != northing_m.size()) {
+    return Status::InvalidArgument("grid index: " + std::to_string(easting_m.size()) +
+                                   " eastings but " + std::to_string(northing_m.size()) +
+                                   " northings");
+  }
+  struct Entry {
+    int64_t cx, cy, frame;
+  };
+  std::vector<Entry> entries;
+  entries.reserve(easting_m.size());
+  for (size_t i = 0; i < easting_m.size(); ++i) {
+    const double e = easting_m[i], n = northing_m[i];
+    if (std::isnan(e) && std::isnan(n)) continue;  // No fix.
+    if (!std::isfinite(e) || !std::isfinite(n)) {
+      return Status::InvalidArgument("grid index: frame " + std::to_string(i) + " has position (" +
+                                     Num(e) + ", " + Num(n) +
+                                     "); expected both finite or both NaN (no fix)");
+    }
+    Entry entry{0, 0, static_cast<int64_t>(i)};
+    if (!CellOf(e, cell_size_m, &entry.cx) || !CellOf(n, cell_size_m, &entry.cy)) {
+      return Status::InvalidArgument("grid index: frame " + std::to_string(i) + " position (" +
+                                     Num(e) + ", " + Num(n) + ") is too large for cell size " +
+                                     Num(cell_size_m) + " m");
+    }
+    entries.push_back(entry);
+  }
+  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
+    if (a.cx != b.cx) return a.cx < b.cx;
+    if (a.cy != b.cy) return a.cy < b.cy;
+    return a.frame < b.frame;
+  });
+  GridIndex g;
+  g.cell_size_m = cell_size_m;
+  g.cell_offset.push_back(0);
+  g.frame_index.reserve(entries.size());
+  for (size_t k = 0; k < entries.size(); ++k) {
+    if (k == 0 || entries[k].cx != entries[k - 1].cx || entries[k].cy != entries[k - 1].cy) {
+      if (k != 0) g.cell_offset.push_back(static_cast<int64_t>(k));
+      g.cell_x.push_back(entries[k].cx);
+      g.cell_y.push_back(entries[k].cy);
+    }
+    g.frame_index.push_back(entries[k].frame);
+  }
+  if (!entries.empty()) g.cell_offset.push_back(static_cast<int64_t>(entries.size()));
+  return g;
+}
+
+std::vector<int64_t> GridIndex::FramesWithin(const std::vector<double>& frame_easting_m,
+                                             const std::vector<double>& frame_northing_m,
+                                             double easting_m, double northing_m,
+                                             double radius_m) const {
+  std::vector<int64_t> out;
+  if (!std::isfinite(easting_m) || !std::isfinite(northing_m) || !(radius_m >= 0) ||
+      std::isnan(radius_m) || num_cells() == 0) {
+    return out;
+  }
+  const double r2 = radius_m * radius_m;
+  const size_t num_frames = std::min(frame_easting_m.size(), frame_northing_m.size());
+  auto test_cell = [&](size_t c) {
+    for (int64_t k = cell_offset[c]; k < cell_offset[c + 1]; ++k) {
+      const int64_t f = frame_index[k];
+      if (f < 0 || static_cast<size_t>(f) >= num_frames) continue;
+      if (Within(frame_easting_m[f], frame_northing_m[f], easting_m, northing_m, r2)) {
+        out.push_back(f);
+      }
+    }
+  };
+  // Cell range of the query square, widened by a rounding margin so that every point the
+  // predicate accepts lies in a visited cell (dx*dx + dy*dy <= r*r only implies |dx| <= r up to
+  // a few ulps of the coordinates).
+  const double margin = 1e-9 * std::max({1.0, std::abs(easting_m), std::abs(northing_m), radius_m});
+  const double lo_x = std::floor((easting_m - radius_m - margin) / cell_size_m);
+  const double hi_x = std::floor((easting_m + radius_m + margin) / cell_size_m);
+  const double lo_y = std::floor((northing_m - radius_m - margin) / cell_size_m);
+  const double hi_y = std::floor((northing_m + radius_m + margin) / cell_size_m);
+  const double columns = hi_x - lo_x + 1;
+  if (!(columns <= static_cast<double>(num_cells())) || !(std::abs(lo_x) <= kMaxCellCoord) ||
+      !(std::abs(hi_x) <= kMaxCellCoord) || !(std::abs(lo_y) <= kMaxCellCoord) ||
+      !(std::abs(hi_y) <= kMaxCellCoord)) {
+    // The query covers more columns than there are cells (or is beyond any cell): scanning
+    // every cell is cheaper and needs no cell arithmetic.
+    for (size_t c = 0; c < num_cells(); ++c) test_cell(c);
+  } else {
+    const int64_t x0 = static_cast<int64_t>(lo_x), x1 = static_cast<int64_t>(hi_x);
+    const int64_t y0 = static_cast<int64_t>(lo_y), y1 = static_cast<int64_t>(hi_y);
+    // Cells are sorted by (x, y): find the first cell >= (x0, y0), then walk.
+    size_t lo = 0, hi = num_cells();
+    auto less = [&](size_t c, int64_t x, int64_t y) {
+      return cell_x[c] < x || (cell_x[c] == x && cell_y[c] < y);
+    };
+    for (int64_t x = x0; x <= x1; ++x) {
+      // Binary search for the first cell not less than (x, y0) in [lo, num_cells).
+      hi = num_cells();
+      while (lo < hi) {
+        const size_t mid = lo + (hi - lo) / 2;
+        if (less(mid, x, y0)) {
+          lo = mid + 1;
+        } else {
+          hi = mid;
+        }
+      }
+      if (lo == num_cells()) break;
+      if (cell_x[lo] > x) {
+        x = cell_x[lo] - 1;  // Skip empty columns (the loop increments).
+        continue;
+      }
+      size_t c = lo;
+      for (; c < num_cells() && cell_x[c] == x && cell_y[c] <= y1; ++c) test_cell(c);
+      lo = c;
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+Status GridIndex::Validate(const std::vector<double>& easting_m,
+                           const std::vector<double>& northing_m) const {
+  auto fail = [](const std::string& m) { return Status::Corrupt("grid index: " + m); };
+  if (!(std::isfinite(cell_size_m) && cell_size_m > 0)) {
+    return fail("cell_size_m = " + Num(cell_size_m) + " must be finite and > 0");
+  }
+  if (easting_m.size() != northing_m.size()) {
+    return fail(std::to_string(easting_m.size()) + " eastings but " +
+                std::to_string(northing_m.size()) + " northings");
+  }
+  if (cell_y.size() != cell_x.size()) {
+    return fail("cell_x has " + std::to_string(cell_x.size()) + " entries but cell_y has " +
+                std::to_string(cell_y.size()));
+  }
+  const size_t cells = cell_x.size();
+  if (cells == 0) {
+    if (!(cell_offset.empty() || (cell_offset.size() == 1 && cell_offset[0] == 0))) {
+      return fail("no cells, but cell_offset has " + std::to_string(cell_offset.size()) +
+                  " entries (expected none or a single 0)");
+    }
+    if (!frame_index.empty()) {
+      return fail("no cells, but frame_index has " + std::to_string(frame_index.size()) +
+                  " entries");
+    }
+  } else {
+    if (cell_offset.size() != cells + 1) {
+      return fail("cell_offset has " + std::to_string(cell_offset.size()) + " entries, expected " +
+                  std::to_string(cells + 1) + " (cells + 1)");
+    }
+    if (cell_offset[0] != 0) {
+      return fail("cell_offset[0] = " + std::to_string(cell_offset[0]) + ", expected 0");
+    }
+    for (size_t c = 0; c < cells; ++c) {
+      if (cell_offset[c + 1] <= cell_offset[c]) {
+        return fail("cell " + std::to_string(c) + " is empty or has decreasing offsets (" +
+                    std::to_string(cell_offset[c]) + ", " + std::to_string(cell_offset[c + 1]) +
+                    ")");
+      }
+    }
+    if (cell_offset[cells] != static_cast<int64_t>(frame_index.size())) {
+      return fail("cell_offset[last] = " + std::to_string(cell_offset[cells]) +
+                  " but frame_index has " + std::to_string(frame_index.size()) + " entries");
+    }
+    for (size_t c = 1; c < cells; ++c) {
+      if (!(cell_x[c - 1] < cell_x[c] ||
+            (cell_x[c - 1] == cell_x[c] && cell_y[c - 1] < cell_y[c]))) {
+        return fail("cells " + std::to_string(c - 1) + " and " + std::to_string(c) +
+                    " are not strictly sorted by (x, y): (" + std::to_string(cell_x[c - 1]) + ", " +
+                    std::to_string(cell_y[c - 1]) + ") then (" + std::to_string(cell_x[c]) + ", " +
+                    std::to_string(cell_y[c]) + ")");
+      }
+    }
+  }
+  const size_t num_frames = easting_m.size();
+  std::vector<char> seen(num_frames, 0);
+  for (size_t c = 0; c < cells; ++c) {
+    for (int64_t k = cell_offset[c]; k < cell_offset[c + 1]; ++k) {
+      const int64_t f = frame_index[k];
+      const std::string where = "frame_index[" + std::to_string(k) + "] = " + std::to_string(f);
+      if (f < 0 || static_cast<size_t>(f) >= num_frames) {
+        return fail(where + " is outside [0, " + std::to_string(num_frames) + ")");
+      }
+      if (k > cell_offset[c] && frame_index[k - 1] >= f) {
+        return fail(where + " is not greater than the previous index in cell " + std::to_string(c));
+      }
+      if (seen[f]) return fail(where + ": frame listed more than once");
+      seen[f] = 1;
+      const double e = easting_m[f], n = northing_m[f];
+      if (!std::isfinite(e) || !std::isfinite(n)) {
+        return fail(where + ": frame has no finite position but is in cell " + std::to_string(c));
+      }
+      int64_t cx = 0, cy = 0;
+      if (!CellOf(e, cell_size_m, &cx) || !CellOf(n, cell_size_m, &cy) || cx != cell_x[c] ||
+          cy != cell_y[c]) {
+        return fail(where + ": position (" + Num(e) + ", " + Num(n) + ") falls in cell (" +
+                    std::to_string(cx) + ", " + std::to_string(cy) + "), not in cell " +
+                    std::to_string(c) + " (" + std::to_string(cell_x[c]) + ", " +
+                    std::to_string(cell_y[c]) + ")");
+      }
+    }
+  }
+  for (size_t f = 0; f < num_frames; ++f) {
+    const bool has_fix = !(std::isnan(easting_m[f]) && std::isnan(northing_m[f]));
+    if (has_fix && !seen[f]) {
+      if (!std::isfinite(easting_m[f]) || !std::isfinite(northing_m[f])) {
+        return fail("frame " + std::to_string(f) + " has a partial or infinite position (" +
+                    Num(easting_m[f]) + ", " + Num(northing_m[f]) + ")");
+      }
+      return fail("frame " + std::to_string(f) + " has a position but is in no cell");
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace mpr::map

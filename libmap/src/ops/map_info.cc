@@ -1,0 +1,350 @@
+// Map summaries (mapinfo) and GeoJSON export.
+#include "mpr/map/ops/map_info.h"
+
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/reader/map_reader.h"
+
+namespace mpr::map {
+namespace {
+
+nlohmann::json NumberOrNull(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
+
+std::string Fixed(double v, int decimals) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
+  return buf;
+}
+
+std::string Bytes(int64_t b) {
+  const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
+  double v = static_cast<double>(b);
+  int u = 0;
+  while (v >= 1024 && u < 4) {
+    v /= 1024;
+    ++u;
+  }
+  return u == 0 ? std::to_string(b) + " B" : Fixed(v, 1) + " " + units[u];
+}
+
+nlohmann::json ProvenanceJson(const Provenance& p) {
+  nlohmann::json inputs = nlohmann::json::array();
+  for (const ProvenanceInput& in : p.inputs) {
+    inputs.push_back({{"role", in.role}, {"path", in.path}, {"sha256", in.sha256}});
+  }
+  return {{"tool", p.tool},
+          {"tool_version", p.tool_version},
+          {"created_utc", p.created_utc},
+          {"config", p.config},
+          {"inputs", inputs},
+          {"skipped_frames", p.skipped_frames}};
+}
+
+}  // namespace
+
+MapSummary SummarizeMap(const RouteMap& map) {
+  MapSummary s;
+  s.schema_major = map.schema_major;
+  s.schema_minor = map.schema_minor;
+  s.image_width = map.image_width;
+  s.image_height = map.image_height;
+  s.frames = static_cast<int64_t>(map.frames.size());
+  s.utm_zone = map.utm_zone;
+  s.utm_north = map.utm_north;
+  s.segments = map.segments;
+  for (const MapFrame& f : map.frames) {
+    if (!f.gnss_valid()) continue;
+    ++s.frames_with_fix;
+    if (!s.has_bbox) {
+      s.has_bbox = true;
+      s.min_lat_deg = s.max_lat_deg = f.fix.lat_deg;
+      s.min_lon_deg = s.max_lon_deg = f.fix.lon_deg;
+    } else {
+      s.min_lat_deg = std::min(s.min_lat_deg, f.fix.lat_deg);
+      s.max_lat_deg = std::max(s.max_lat_deg, f.fix.lat_deg);
+      s.min_lon_deg = std::min(s.min_lon_deg, f.fix.lon_deg);
+      s.max_lon_deg = std::max(s.max_lon_deg, f.fix.lon_deg);
+    }
+  }
+  // Route length: consecutive fixes within each segment, in the map's UTM plane.
+  for (const Segment& seg : map.segments) {
+    const MapFrame* prev = nullptr;
+    for (int64_t i = seg.first_frame;
+         i < seg.first_frame + seg.frame_count && i < static_cast<int64_t>(map.frames.size());
+         ++i) {
+      const MapFrame& f = map.frames[i];
+      if (!f.gnss_valid() || !std::isfinite(f.easting_m) || !std::isfinite(f.northing_m)) continue;
+      if (prev != nullptr) {
+        s.route_length_m +=
+            std::hypot(f.easting_m - prev->easting_m, f.northing_m - prev->northing_m);
+      }
+      prev = &f;
+    }
+  }
+  for (const Channel& c : map.channels) {
+    ChannelSummary cs;
+    cs.name = c.name;
+    cs.kind = c.kind;
+    cs.modality = c.modality;
+    cs.metric = c.metric;
+    cs.element_type = c.element_type == ElementType::kFloat32 ? "float32" : "uint8";
+    cs.dimension = c.dimension;
+    cs.rows = c.num_rows();
+    cs.params = c.params;
+    if (c.sparse()) {
+      cs.nonzeros = static_cast<int64_t>(c.bow_word.size());
+      cs.bytes = static_cast<int64_t>(c.bow_indptr.size() * sizeof(int64_t) +
+                                      c.bow_word.size() * sizeof(uint32_t) +
+                                      c.bow_weight.size() * sizeof(float));
+    } else {
+      cs.nonzeros = cs.rows * c.dimension;
+      cs.bytes = static_cast<int64_t>(c.f32.size() * sizeof(float) + c.u8.size());
+    }
+    s.channels.push_back(std::move(cs));
+  }
+  s.vocabulary_fingerprint = map.vocabulary.fingerprint;
+  s.vocabulary_words = map.vocabulary.num_words();
+  s.vocabulary_nodes = map.vocabulary.num_nodes();
+  s.vocabulary_branching = map.vocabulary.branching;
+  s.vocabulary_depth = map.vocabulary.depth;
+  s.matcher = map.matcher;
+  s.grid_cell_size_m = map.grid.cell_size_m;
+  s.grid_cells = static_cast<int64_t>(map.grid.num_cells());
+  s.provenance = map.provenance;
+  return s;
+}
+
+namespace {
+
+Result<MapSummary> SummarizeReadMap(const RouteMap& map, const std::string& path) {
+  MapSummary s = SummarizeMap(map);
+  s.path = path;
+  struct stat st;
+  if (stat(path.c_str(), &st) == 0) s.file_size_bytes = static_cast<int64_t>(st.st_size);
+  // The version the file was written with (an older one was upgraded while reading).
+  MPR_ASSIGN_OR_RETURN(auto version, ReadMapSchemaVersion(path));
+  s.schema_major = version.first;
+  s.schema_minor = version.second;
+  return s;
+}
+
+}  // namespace
+
+Result<MapSummary> SummarizeMapFile(const std::string& path) {
+  MPR_ASSIGN_OR_RETURN(RouteMap map, ReadRouteMap(path));
+  return SummarizeReadMap(map, path);
+}
+
+Status MapInfoOptions::Validate() const {
+  if (map_path.empty()) return Status::InvalidArgument("map_path: no map file given");
+  if (!geojson_path.empty() && SameFile(geojson_path, map_path)) {
+    return Status::InvalidArgument("geojson_path: " + geojson_path + " is the map file itself");
+  }
+  return Status::Ok();
+}
+
+Result<MapInfoResult> RunMapInfo(const MapInfoOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  MPR_ASSIGN_OR_RETURN(RouteMap map, ReadRouteMap(options.map_path));
+  MapInfoResult result;
+  MPR_ASSIGN_OR_RETURN(result.summary, SummarizeReadMap(map, options.map_path));
+  if (options.validate) {
+    result.validated = true;
+    result.validation = ValidateRouteMap(map).WithContext(options.map_path);
+  }
+  if (!options.geojson_path.empty() && result.validation.ok()) {
+    MPR_RETURN_IF_ERROR(WriteRouteGeoJson(map, options.geojson_path));
+    result.geojson_written = true;
+  }
+  return result;
+}
+
+nlohmann::json MapSummary::ToJson() const {
+  nlohmann::json j;
+  j["path"] = path;
+  j["file_size_bytes"] = file_size_bytes;
+  j["schema_version"] = {{"major", schema_major}, {"minor", schema_minor}};
+  j["image_size"] = {{"width", image_width}, {"height", image_height}};
+  j["frames"] = frames;
+  j["frames_with_fix"] = frames_with_fix;
+  j["route_length_m"] = route_length_m;
+  if (has_bbox) {
+    j["bbox"] = {{"min_lat_deg", min_lat_deg},
+                 {"max_lat_deg", max_lat_deg},
+                 {"min_lon_deg", min_lon_deg},
+                 {"max_lon_deg", max_lon_deg}};
+  } else {
+    j["bbox"] = nullptr;
+  }
+  j["utm"] = {{"zone", utm_zone}, {"north", utm_north}};
+  nlohmann::json segs = nlohmann::json::array();
+  for (const Segment& seg : segments) {
+    segs.push_back({{"name", seg.name},
+                    {"first_frame", seg.first_frame},
+                    {"frame_count", seg.frame_count},
+                    {"source", seg.source}});
+  }
+  j["segments"] = segs;
+  nlohmann::json chans = nlohmann::json::array();
+  for (const ChannelSummary& c : channels) {
+    chans.push_back({{"name", c.name},
+                     {"kind", c.kind},
+                     {"modality", c.modality},
+                     {"metric", c.metric},
+                     {"element_type", c.element_type},
+                     {"dimension", c.dimension},
+                     {"rows", c.rows},
+                     {"nonzeros", c.nonzeros},
+                     {"bytes", c.bytes},
+                     {"params", c.params}});
+  }
+  j["channels"] = chans;
+  if (vocabulary_nodes > 0) {
+    j["vocabulary"] = {{"fingerprint", vocabulary_fingerprint},
+                       {"words", vocabulary_words},
+                       {"nodes", vocabulary_nodes},
+                       {"branching", vocabulary_branching},
+                       {"depth", vocabulary_depth}};
+  } else {
+    j["vocabulary"] = nullptr;
+  }
+  nlohmann::json weights = nlohmann::json::object();
+  for (const auto& [name, w] : matcher.weights) weights[name] = w;
+  j["matcher"] = {{"weights", weights},
+                  {"n_q", matcher.n_q},
+                  {"v_min", matcher.v_min},
+                  {"v_max", matcher.v_max},
+                  {"threshold", matcher.threshold},
+                  {"gnss_radius_m", matcher.gnss_radius_m}};
+  j["grid"] = {{"cell_size_m", grid_cell_size_m}, {"cells", grid_cells}};
+  nlohmann::json prov = nlohmann::json::array();
+  for (const Provenance& p : provenance) prov.push_back(ProvenanceJson(p));
+  j["provenance"] = prov;
+  return j;
+}
+
+std::string MapSummary::ToText() const {
+  std::ostringstream o;
+  if (!path.empty()) o << "map:            " << path << "\n";
+  if (file_size_bytes >= 0) {
+    o << "file size:      " << Bytes(file_size_bytes) << " (" << file_size_bytes << " bytes)\n";
+  }
+  o << "schema version: " << schema_major << "." << schema_minor << "\n";
+  o << "image size:     " << image_width << "x" << image_height << " px\n";
+  o << "frames:         " << frames << " (" << frames_with_fix << " with a GNSS fix)\n";
+  o << "route length:   " << Fixed(route_length_m, 1) << " m\n";
+  if (has_bbox) {
+    o << "bounding box:   lat " << Fixed(min_lat_deg, 7) << " .. " << Fixed(max_lat_deg, 7)
+      << ", lon " << Fixed(min_lon_deg, 7) << " .. " << Fixed(max_lon_deg, 7) << " deg\n";
+    o << "UTM zone:       " << utm_zone << (utm_north ? "N" : "S") << "\n";
+  } else {
+    o << "bounding box:   none (no GNSS fixes)\n";
+    o << "UTM zone:       none\n";
+  }
+  o << "segments:       " << segments.size() << "\n";
+  for (size_t i = 0; i < segments.size(); ++i) {
+    const Segment& s = segments[i];
+    o << "  [" << i << "] " << s.name << ": frames " << s.first_frame << ".."
+      << (s.first_frame + s.frame_count - 1) << " (" << s.frame_count << ")";
+    if (!s.source.empty()) o << ", from " << s.source;
+    o << "\n";
+  }
+  o << "channels:       " << channels.size() << "\n";
+  for (const ChannelSummary& c : channels) {
+    o << "  " << c.name << ": " << c.metric << ", " << c.element_type << " x " << c.dimension;
+    if (c.kind == "bow") o << " words, " << c.nonzeros << " entries";
+    o << ", " << c.rows << " rows, " << Bytes(c.bytes) << "\n";
+  }
+  if (vocabulary_nodes > 0) {
+    o << "vocabulary:     " << vocabulary_words << " words, " << vocabulary_nodes
+      << " nodes (k=" << vocabulary_branching << ", L=" << vocabulary_depth << "), fingerprint "
+      << vocabulary_fingerprint << "\n";
+  } else {
+    o << "vocabulary:     none\n";
+  }
+  o << "matcher:        n_q=" << matcher.n_q << " v=[" << matcher.v_min << ", " << matcher.v_max
+    << "] threshold=" << matcher.threshold << " gnss_radius=" << matcher.gnss_radius_m << " m\n";
+  if (!matcher.weights.empty()) {
+    o << "  weights:";
+    for (const auto& [name, w] : matcher.weights) o << " " << name << "=" << w;
+    o << "\n";
+  }
+  o << "grid index:     " << grid_cells << " cells of " << grid_cell_size_m << " m\n";
+  o << "provenance:     " << provenance.size() << (provenance.size() == 1 ? " entry" : " entries")
+    << "\n";
+  for (size_t i = 0; i < provenance.size(); ++i) {
+    const Provenance& p = provenance[i];
+    o << "  [" << i << "] " << p.tool << " " << p.tool_version;
+    if (!p.created_utc.empty()) o << " at " << p.created_utc;
+    o << ", " << p.inputs.size() << " inputs";
+    if (!p.skipped_frames.empty()) o << ", " << p.skipped_frames.size() << " skipped frames";
+    o << "\n";
+    for (const ProvenanceInput& in : p.inputs) {
+      o << "      " << in.role << ": " << in.path;
+      if (!in.sha256.empty()) o << " (sha256 " << in.sha256.substr(0, 16) << "...)";
+      o << "\n";
+    }
+  }
+  return o.str();
+}
+
+nlohmann::json RouteGeoJson(const RouteMap& map) {
+  nlohmann::json features = nlohmann::json::array();
+  for (size_t s = 0; s < map.segments.size(); ++s) {
+    const Segment& seg = map.segments[s];
+    nlohmann::json coords = nlohmann::json::array();
+    for (int64_t i = seg.first_frame;
+         i < seg.first_frame + seg.frame_count && i < static_cast<int64_t>(map.frames.size());
+         ++i) {
+      const MapFrame& f = map.frames[i];
+      if (f.gnss_valid()) coords.push_back({f.fix.lon_deg, f.fix.lat_deg});
+    }
+    if (coords.size() < 2) continue;  // RFC 7946: a LineString has >= 2 positions
+    const int64_t fixes = static_cast<int64_t>(coords.size());
+    features.push_back({{"type", "Feature"},
+                        {"geometry", {{"type", "LineString"}, {"coordinates", coords}}},
+                        {"properties",
+                         {{"type", "segment"},
+                          {"segment", s},
+                          {"name", seg.name},
+                          {"source", seg.source},
+                          {"frames", seg.frame_count},
+                          {"frames_with_fix", fixes}}}});
+  }
+  for (size_t i = 0; i < map.frames.size(); ++i) {
+    const MapFrame& f = map.frames[i];
+    if (!f.gnss_valid()) continue;
+    features.push_back(
+        {{"type", "Feature"},
+         {"geometry", {{"type", "Point"}, {"coordinates", {f.fix.lon_deg, f.fix.lat_deg}}}},
+         {"properties",
+          {{"type", "frame"},
+           {"id", f.id},
+           {"index", i},
+           {"segment", f.segment},
+           {"timestamp_s", NumberOrNull(f.timestamp_s)},
+           {"alt_m", NumberOrNull(f.fix.alt_m)},
+           {"accuracy_m", NumberOrNull(f.fix.accuracy_m)}}}});
+  }
+  return {{"type", "FeatureCollection"}, {"features", features}};
+}
+
+Status WriteRouteGeoJson(const RouteMap& map, const std::string& path) {
+  std::string text;
+  try {
+    text = RouteGeoJson(map).dump(1) + "\n";
+  } catch (const std::exception& e) {
+    return Status::InvalidArgument(path + ": cannot serialise the route as GeoJSON: " + e.what());
+  }
+  return WriteFileAtomically(path, text);
+}
+
+}  // namespace mpr::map

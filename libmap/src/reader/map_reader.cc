@@ -1,0 +1,522 @@
+// Reads route maps and vocabularies (schemas/route_map_v1.md). Every shape, element type and
+// index the decoder relies on is checked before it is used, so a damaged or hostile file gives
+// a kCorrupt error naming the object, never an out-of-range access.
+#include "mpr/map/reader/map_reader.h"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+#include <utility>
+
+#include "h5/h5.h"
+#include "h5/map_format.h"
+#include "map_upgrade.h"
+
+namespace mpr::map {
+namespace {
+
+std::string DimsText(const std::vector<uint64_t>& dims) {
+  std::string s = "[";
+  for (size_t i = 0; i < dims.size(); ++i) s += (i ? ", " : "") + std::to_string(dims[i]);
+  return s + "]";
+}
+
+// Reads a numeric dataset and checks its shape.
+template <typename T>
+Status ReadExact(const h5::Group& g, const std::string& name, const std::vector<uint64_t>& shape,
+                 std::vector<T>* out) {
+  std::vector<uint64_t> dims;
+  MPR_RETURN_IF_ERROR(g.ReadArray(name, out, &dims));
+  if (dims != shape) {
+    return Status::Corrupt(g.Where(name) + ": shape " + DimsText(dims) + ", expected " +
+                           DimsText(shape));
+  }
+  return Status::Ok();
+}
+
+// Checks a dataset's shape and element type without reading it.
+Status CheckShape(const h5::Group& g, const std::string& name, h5::DType dtype,
+                  const std::vector<uint64_t>& shape) {
+  MPR_ASSIGN_OR_RETURN(h5::DatasetInfo info, g.DatasetInfoOf(name));
+  if (info.dtype != dtype) {
+    return Status::Corrupt(g.Where(name) + ": element type " + h5::DTypeName(info.dtype) +
+                           ", expected " + h5::DTypeName(dtype));
+  }
+  if (info.dims != shape) {
+    return Status::Corrupt(g.Where(name) + ": shape " + DimsText(info.dims) + ", expected " +
+                           DimsText(shape));
+  }
+  return Status::Ok();
+}
+
+Result<std::vector<std::string>> ReadStringsExact(const h5::Group& g, const std::string& name,
+                                                  uint64_t n) {
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> v, g.ReadStrings(name));
+  if (v.size() != n) {
+    return Status::Corrupt(g.Where(name) + ": " + std::to_string(v.size()) + " strings, expected " +
+                           std::to_string(n));
+  }
+  return v;
+}
+
+Result<nlohmann::json> ReadJsonAttribute(const h5::Group& g, const std::string& name) {
+  MPR_ASSIGN_OR_RETURN(std::string text, g.ReadStringAttribute(name));
+  nlohmann::json value = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (value.is_discarded()) {
+    return Status::Corrupt(g.Where() + ": attribute '" + name + "' is not valid JSON");
+  }
+  return value;
+}
+
+Result<int64_t> ReadCount(const h5::Group& g) {
+  MPR_ASSIGN_OR_RETURN(int64_t n, g.ReadInt64Attribute("count"));
+  if (n < 0 || n > (int64_t{1} << 40)) {
+    return Status::Corrupt(g.Where() + ": attribute 'count' = " + std::to_string(n) +
+                           " is out of range");
+  }
+  return n;
+}
+
+Status ReadFrames(const h5::Group& root, RouteMap* map) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("frames"));
+  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
+  const uint64_t n = static_cast<uint64_t>(count);
+  const std::vector<uint64_t> shape = {n};
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> id, ReadStringsExact(g, "id", n));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> color, ReadStringsExact(g, "color_source", n));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> depth, ReadStringsExact(g, "depth_source", n));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> infrared,
+                       ReadStringsExact(g, "infrared_source", n));
+  std::vector<double> timestamp, lat, lon, alt, acc, east, north;
+  std::vector<uint8_t> valid;
+  std::vector<int32_t> segment;
+  MPR_RETURN_IF_ERROR(ReadExact(g, "timestamp_s", shape, &timestamp));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "lat_deg", shape, &lat));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "lon_deg", shape, &lon));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "alt_m", shape, &alt));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "accuracy_m", shape, &acc));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "easting_m", shape, &east));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "northing_m", shape, &north));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "gnss_valid", shape, &valid));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "segment", shape, &segment));
+  map->frames.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    MapFrame& f = map->frames[i];
+    f.id = std::move(id[i]);
+    f.color_source = std::move(color[i]);
+    f.depth_source = std::move(depth[i]);
+    f.infrared_source = std::move(infrared[i]);
+    f.timestamp_s = timestamp[i];
+    f.fix.lat_deg = lat[i];
+    f.fix.lon_deg = lon[i];
+    f.fix.alt_m = alt[i];
+    f.fix.accuracy_m = acc[i];
+    f.easting_m = east[i];
+    f.northing_m = north[i];
+    f.segment = segment[i];
+    // gnss_valid is redundant with the coordinates (kept for stock tools); they must agree.
+    if (valid[i] > 1 || (valid[i] == 1) != f.gnss_valid()) {
+      return Status::Corrupt(g.Where("gnss_valid") + ": row " + std::to_string(i) + " is " +
+                             std::to_string(valid[i]) + " but lat/lon are " +
+                             (f.gnss_valid() ? "finite" : "not both finite"));
+    }
+  }
+  return Status::Ok();
+}
+
+Status ReadSegments(const h5::Group& root, RouteMap* map) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("segments"));
+  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
+  const uint64_t n = static_cast<uint64_t>(count);
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> name, ReadStringsExact(g, "name", n));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> source, ReadStringsExact(g, "source", n));
+  std::vector<int64_t> first, frames;
+  MPR_RETURN_IF_ERROR(ReadExact(g, "first_frame", {n}, &first));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "frame_count", {n}, &frames));
+  const int64_t total = static_cast<int64_t>(map->frames.size());
+  int64_t next = 0;
+  map->segments.resize(n);
+  for (size_t s = 0; s < n; ++s) {
+    if (first[s] != next || frames[s] < 1 || frames[s] > total - next) {
+      return Status::Corrupt(g.Where() + ": segment " + std::to_string(s) + " (first_frame " +
+                             std::to_string(first[s]) + ", frame_count " +
+                             std::to_string(frames[s]) + ") does not continue at frame " +
+                             std::to_string(next) + " within " + std::to_string(total) + " frames");
+    }
+    next += frames[s];
+    map->segments[s] = Segment{std::move(name[s]), first[s], frames[s], std::move(source[s])};
+  }
+  if (next != total) {
+    return Status::Corrupt(g.Where() + ": segments cover " + std::to_string(next) + " of " +
+                           std::to_string(total) + " frames");
+  }
+  for (size_t i = 0; i < map->frames.size(); ++i) {
+    const int32_t s = map->frames[i].segment;
+    if (s < 0 || static_cast<uint64_t>(s) >= n) {
+      return Status::Corrupt(root.Where("frames/segment") + ": row " + std::to_string(i) + " = " +
+                             std::to_string(s) + " is not a segment index (< " + std::to_string(n) +
+                             ")");
+    }
+  }
+  return Status::Ok();
+}
+
+Status ReadVocabularyGroup(const h5::Group& root, bool load_arrays, VocabularyData* v) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("vocabulary"));
+  MPR_ASSIGN_OR_RETURN(v->branching, g.ReadInt32Attribute("branching"));
+  MPR_ASSIGN_OR_RETURN(v->depth, g.ReadInt32Attribute("depth"));
+  MPR_ASSIGN_OR_RETURN(v->descriptor_bytes, g.ReadInt32Attribute("descriptor_bytes"));
+  MPR_ASSIGN_OR_RETURN(int64_t nodes, g.ReadInt64Attribute("node_count"));
+  MPR_ASSIGN_OR_RETURN(int64_t words, g.ReadInt64Attribute("word_count"));
+  MPR_ASSIGN_OR_RETURN(v->fingerprint, g.ReadStringAttribute("fingerprint"));
+  MPR_ASSIGN_OR_RETURN(v->params, ReadJsonAttribute(g, "params"));
+  if (nodes < 1 || words < 1 || words > nodes || v->descriptor_bytes < 1 ||
+      v->descriptor_bytes > 4096) {
+    return Status::Corrupt(g.Where() + ": node_count " + std::to_string(nodes) + ", word_count " +
+                           std::to_string(words) + ", descriptor_bytes " +
+                           std::to_string(v->descriptor_bytes) + " are inconsistent");
+  }
+  const uint64_t un = static_cast<uint64_t>(nodes);
+  const uint64_t uw = static_cast<uint64_t>(words);
+  const uint64_t ub = static_cast<uint64_t>(v->descriptor_bytes);
+  if (!load_arrays) {
+    MPR_RETURN_IF_ERROR(CheckShape(g, "node_parent", h5::DType::kInt32, {un}));
+    MPR_RETURN_IF_ERROR(CheckShape(g, "node_descriptor", h5::DType::kUint8, {un, ub}));
+    MPR_RETURN_IF_ERROR(CheckShape(g, "node_word", h5::DType::kInt32, {un}));
+    MPR_RETURN_IF_ERROR(CheckShape(g, "word_idf", h5::DType::kFloat32, {uw}));
+    return Status::Ok();
+  }
+  MPR_RETURN_IF_ERROR(ReadExact(g, "node_parent", {un}, &v->node_parent));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "node_descriptor", {un, ub}, &v->node_descriptor));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "node_word", {un}, &v->node_word));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "word_idf", {uw}, &v->word_idf));
+  for (size_t i = 0; i < un; ++i) {
+    if (v->node_parent[i] < -1 || v->node_parent[i] >= nodes) {
+      return Status::Corrupt(g.Where("node_parent") + ": row " + std::to_string(i) + " = " +
+                             std::to_string(v->node_parent[i]) + " is not a node index");
+    }
+    if (v->node_word[i] < -1 || v->node_word[i] >= words) {
+      return Status::Corrupt(g.Where("node_word") + ": row " + std::to_string(i) + " = " +
+                             std::to_string(v->node_word[i]) + " is not a word index");
+    }
+  }
+  return Status::Ok();
+}
+
+struct ChannelEntry {
+  int32_t index = 0;
+  std::string group;  // relative to /channels
+};
+
+Status ReadChannel(const h5::Group& g, int64_t frames, bool load, int64_t vocabulary_words,
+                   Channel* c) {
+  MPR_ASSIGN_OR_RETURN(c->name, g.ReadStringAttribute("name"));
+  MPR_ASSIGN_OR_RETURN(c->kind, g.ReadStringAttribute("kind"));
+  MPR_ASSIGN_OR_RETURN(c->modality, g.ReadStringAttribute("modality"));
+  MPR_ASSIGN_OR_RETURN(c->metric, g.ReadStringAttribute("metric"));
+  MPR_ASSIGN_OR_RETURN(std::string element, g.ReadStringAttribute("element_type"));
+  MPR_ASSIGN_OR_RETURN(c->dimension, g.ReadInt64Attribute("dimension"));
+  MPR_ASSIGN_OR_RETURN(int64_t rows, g.ReadInt64Attribute("rows"));
+  MPR_ASSIGN_OR_RETURN(c->params, ReadJsonAttribute(g, "params"));
+  if (element == format::kElementFloat32) {
+    c->element_type = ElementType::kFloat32;
+  } else if (element == format::kElementUint8) {
+    c->element_type = ElementType::kUint8;
+  } else {
+    return Status::Corrupt(g.Where() + ": element_type '" + element + "' is not float32 or uint8");
+  }
+  if (g.path() != "/channels/" + c->kind + "/" + c->modality ||
+      c->name != c->kind + "/" + c->modality) {
+    return Status::Corrupt(g.Where() + ": channel name '" + c->name + "' (kind '" + c->kind +
+                           "', modality '" + c->modality + "') does not match its group");
+  }
+  if (c->dimension < 1 || c->dimension > (int64_t{1} << 31)) {
+    return Status::Corrupt(g.Where() + ": dimension " + std::to_string(c->dimension) +
+                           " is out of range");
+  }
+  if (rows != frames) {
+    return Status::Corrupt(g.Where() + ": rows = " + std::to_string(rows) + " but the map has " +
+                           std::to_string(frames) + " frames");
+  }
+  const uint64_t n = static_cast<uint64_t>(frames);
+  const uint64_t dim = static_cast<uint64_t>(c->dimension);
+  if (!c->sparse()) {
+    const h5::DType dtype =
+        c->element_type == ElementType::kFloat32 ? h5::DType::kFloat32 : h5::DType::kUint8;
+    if (!load) return CheckShape(g, "data", dtype, {n, dim});
+    if (c->element_type == ElementType::kFloat32) return ReadExact(g, "data", {n, dim}, &c->f32);
+    return ReadExact(g, "data", {n, dim}, &c->u8);
+  }
+  // Sparse BoW rows (CSR).
+  if (!load) {
+    MPR_RETURN_IF_ERROR(CheckShape(g, "indptr", h5::DType::kInt64, {n + 1}));
+    MPR_ASSIGN_OR_RETURN(h5::DatasetInfo word_info, g.DatasetInfoOf("word"));
+    MPR_RETURN_IF_ERROR(CheckShape(g, "word", h5::DType::kUint32, word_info.dims));
+    return CheckShape(g, "weight", h5::DType::kFloat32, word_info.dims);
+  }
+  MPR_RETURN_IF_ERROR(ReadExact(g, "indptr", {n + 1}, &c->bow_indptr));
+  std::vector<uint64_t> dims;
+  MPR_RETURN_IF_ERROR(g.ReadArray("word", &c->bow_word, &dims));
+  if (dims.size() != 1) return Status::Corrupt(g.Where("word") + ": must be 1-D");
+  const uint64_t nnz = dims[0];
+  MPR_RETURN_IF_ERROR(ReadExact(g, "weight", {nnz}, &c->bow_weight));
+  if (c->bow_indptr[0] != 0 || static_cast<uint64_t>(c->bow_indptr[n]) != nnz) {
+    return Status::Corrupt(g.Where("indptr") + ": must start at 0 and end at the entry count " +
+                           std::to_string(nnz) + " (is " + std::to_string(c->bow_indptr[0]) +
+                           " .. " + std::to_string(c->bow_indptr[n]) + ")");
+  }
+  for (size_t r = 0; r < n; ++r) {
+    if (c->bow_indptr[r + 1] < c->bow_indptr[r]) {
+      return Status::Corrupt(g.Where("indptr") + ": decreases at row " + std::to_string(r));
+    }
+  }
+  const uint64_t word_limit =
+      vocabulary_words > 0 ? std::min<uint64_t>(dim, static_cast<uint64_t>(vocabulary_words)) : dim;
+  for (size_t k = 0; k < nnz; ++k) {
+    if (c->bow_word[k] >= word_limit) {
+      return Status::Corrupt(g.Where("word") + ": entry " + std::to_string(k) + " = " +
+                             std::to_string(c->bow_word[k]) + " is not below " +
+                             std::to_string(word_limit) +
+                             " (channel dimension / vocabulary words)");
+    }
+  }
+  return Status::Ok();
+}
+
+Status ReadChannels(const h5::Group& root, const ReadOptions& options, RouteMap* map,
+                    bool* need_vocabulary) {
+  MPR_ASSIGN_OR_RETURN(h5::Group channels, root.OpenGroup("channels"));
+  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(channels));
+  // Discover /channels/<kind>/<modality> groups (metadata only).
+  std::vector<ChannelEntry> entries;
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> kinds, channels.ChildNames());
+  for (const std::string& kind : kinds) {
+    MPR_ASSIGN_OR_RETURN(h5::Group kind_group, channels.OpenGroup(kind));
+    MPR_ASSIGN_OR_RETURN(std::vector<std::string> modalities, kind_group.ChildNames());
+    for (const std::string& modality : modalities) {
+      MPR_ASSIGN_OR_RETURN(h5::Group c, kind_group.OpenGroup(modality));
+      MPR_ASSIGN_OR_RETURN(int32_t index, c.ReadInt32Attribute("index"));
+      entries.push_back({index, kind + "/" + modality});
+    }
+  }
+  if (static_cast<int64_t>(entries.size()) != count) {
+    return Status::Corrupt(channels.Where() + ": count = " + std::to_string(count) + " but " +
+                           std::to_string(entries.size()) + " channel groups exist");
+  }
+  std::sort(entries.begin(), entries.end(),
+            [](const ChannelEntry& a, const ChannelEntry& b) { return a.index < b.index; });
+  for (size_t i = 0; i < entries.size(); ++i) {
+    if (entries[i].index != static_cast<int32_t>(i)) {
+      return Status::Corrupt(channels.Where(entries[i].group) + ": index " +
+                             std::to_string(entries[i].index) +
+                             " (channel indices must be 0..count-1, each once)");
+    }
+  }
+  // Which channels to load.
+  std::set<std::string> wanted(options.channels.begin(), options.channels.end());
+  for (const std::string& name : wanted) {
+    const bool known = std::any_of(entries.begin(), entries.end(),
+                                   [&](const ChannelEntry& e) { return e.group == name; });
+    if (!known) {
+      std::string available;
+      for (const ChannelEntry& e : entries) available += (available.empty() ? "" : ", ") + e.group;
+      return Status::NotFound(root.file() + ": no channel '" + name + "' in the map (has: " +
+                              (available.empty() ? "none" : available) + ")");
+    }
+  }
+  *need_vocabulary = false;
+  for (const ChannelEntry& e : entries) {
+    if (!wanted.empty() && wanted.count(e.group) == 0) continue;
+    if (e.group.rfind("bow/", 0) == 0) *need_vocabulary = true;
+  }
+  const int64_t vocabulary_words = map->vocabulary.num_words();
+  for (const ChannelEntry& e : entries) {
+    if (!wanted.empty() && wanted.count(e.group) == 0) continue;
+    MPR_ASSIGN_OR_RETURN(h5::Group g, channels.OpenGroup(e.group));
+    Channel c;
+    MPR_RETURN_IF_ERROR(ReadChannel(g, static_cast<int64_t>(map->frames.size()),
+                                    options.load_descriptors, vocabulary_words, &c));
+    map->channels.push_back(std::move(c));
+  }
+  return Status::Ok();
+}
+
+Status ReadGrid(const h5::Group& root, RouteMap* map) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("grid"));
+  GridIndex& grid = map->grid;
+  MPR_ASSIGN_OR_RETURN(grid.cell_size_m, g.ReadDoubleAttribute("cell_size_m"));
+  std::vector<uint64_t> dims;
+  MPR_RETURN_IF_ERROR(g.ReadArray("cell_x", &grid.cell_x, &dims));
+  if (dims.size() != 1) return Status::Corrupt(g.Where("cell_x") + ": must be 1-D");
+  const uint64_t cells = dims[0];
+  MPR_RETURN_IF_ERROR(ReadExact(g, "cell_y", {cells}, &grid.cell_y));
+  MPR_RETURN_IF_ERROR(g.ReadArray("cell_offset", &grid.cell_offset, &dims));
+  if (dims.size() != 1 || (dims[0] != cells + 1 && !(cells == 0 && dims[0] == 0))) {
+    return Status::Corrupt(g.Where("cell_offset") + ": shape " + DimsText(dims) +
+                           ", expected [cells + 1] = [" + std::to_string(cells + 1) + "]");
+  }
+  MPR_RETURN_IF_ERROR(g.ReadArray("frame_index", &grid.frame_index, &dims));
+  if (dims.size() != 1) return Status::Corrupt(g.Where("frame_index") + ": must be 1-D");
+  if (!(grid.cell_size_m > 0) || !std::isfinite(grid.cell_size_m)) {
+    return Status::Corrupt(g.Where() + ": cell_size_m = " + std::to_string(grid.cell_size_m) +
+                           " must be finite and > 0");
+  }
+  if (!grid.cell_offset.empty()) {
+    if (grid.cell_offset.front() != 0 ||
+        grid.cell_offset.back() != static_cast<int64_t>(grid.frame_index.size())) {
+      return Status::Corrupt(g.Where("cell_offset") + ": must start at 0 and end at " +
+                             std::to_string(grid.frame_index.size()));
+    }
+    for (size_t c = 0; c + 1 < grid.cell_offset.size(); ++c) {
+      if (grid.cell_offset[c + 1] < grid.cell_offset[c]) {
+        return Status::Corrupt(g.Where("cell_offset") + ": decreases at cell " + std::to_string(c));
+      }
+    }
+  } else if (!grid.frame_index.empty()) {
+    return Status::Corrupt(g.Where("frame_index") + ": entries without cells");
+  }
+  const int64_t frames = static_cast<int64_t>(map->frames.size());
+  for (size_t k = 0; k < grid.frame_index.size(); ++k) {
+    if (grid.frame_index[k] < 0 || grid.frame_index[k] >= frames) {
+      return Status::Corrupt(g.Where("frame_index") + ": entry " + std::to_string(k) + " = " +
+                             std::to_string(grid.frame_index[k]) + " is not a frame index");
+    }
+  }
+  return Status::Ok();
+}
+
+Status ReadMatcher(const h5::Group& root, RouteMap* map) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("matcher"));
+  MatcherParams& m = map->matcher;
+  MPR_ASSIGN_OR_RETURN(nlohmann::json weights, ReadJsonAttribute(g, "weights"));
+  if (!weights.is_object()) return Status::Corrupt(g.Where() + ": 'weights' must be a JSON object");
+  m.weights.clear();
+  for (const auto& [name, w] : weights.items()) {
+    if (!w.is_number()) {
+      return Status::Corrupt(g.Where() + ": weight of '" + name + "' is not a number");
+    }
+    m.weights[name] = w.get<double>();
+  }
+  MPR_ASSIGN_OR_RETURN(m.n_q, g.ReadInt32Attribute("n_q"));
+  MPR_ASSIGN_OR_RETURN(m.v_min, g.ReadDoubleAttribute("v_min"));
+  MPR_ASSIGN_OR_RETURN(m.v_max, g.ReadDoubleAttribute("v_max"));
+  MPR_ASSIGN_OR_RETURN(m.threshold, g.ReadDoubleAttribute("threshold"));
+  MPR_ASSIGN_OR_RETURN(m.gnss_radius_m, g.ReadDoubleAttribute("gnss_radius_m"));
+  return Status::Ok();
+}
+
+Status ReadProvenance(const h5::Group& root, RouteMap* map) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("provenance"));
+  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
+  for (int64_t i = 0; i < count; ++i) {
+    MPR_ASSIGN_OR_RETURN(h5::Group e, g.OpenGroup(std::to_string(i)));
+    Provenance p;
+    MPR_ASSIGN_OR_RETURN(p.tool, e.ReadStringAttribute("tool"));
+    MPR_ASSIGN_OR_RETURN(p.tool_version, e.ReadStringAttribute("tool_version"));
+    MPR_ASSIGN_OR_RETURN(p.created_utc, e.ReadStringAttribute("created_utc"));
+    MPR_ASSIGN_OR_RETURN(p.config, ReadJsonAttribute(e, "config"));
+    MPR_ASSIGN_OR_RETURN(std::vector<std::string> role, e.ReadStrings("input_role"));
+    MPR_ASSIGN_OR_RETURN(std::vector<std::string> path,
+                         ReadStringsExact(e, "input_path", role.size()));
+    MPR_ASSIGN_OR_RETURN(std::vector<std::string> sha,
+                         ReadStringsExact(e, "input_sha256", role.size()));
+    for (size_t k = 0; k < role.size(); ++k) {
+      p.inputs.push_back({std::move(role[k]), std::move(path[k]), std::move(sha[k])});
+    }
+    MPR_ASSIGN_OR_RETURN(p.skipped_frames, e.ReadStrings("skipped_frames"));
+    map->provenance.push_back(std::move(p));
+  }
+  return Status::Ok();
+}
+
+Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
+  RouteMap map;
+  map.schema_major = kSchemaVersionMajor;
+  map.schema_minor = kSchemaVersionMinor;
+  MPR_ASSIGN_OR_RETURN(map.image_width, root.ReadInt32Attribute("image_width_px"));
+  MPR_ASSIGN_OR_RETURN(map.image_height, root.ReadInt32Attribute("image_height_px"));
+  MPR_ASSIGN_OR_RETURN(map.utm_zone, root.ReadInt32Attribute("utm_zone"));
+  MPR_ASSIGN_OR_RETURN(std::string hemisphere, root.ReadStringAttribute("utm_hemisphere"));
+  if (hemisphere != "north" && hemisphere != "south") {
+    return Status::Corrupt(root.Where() + ": utm_hemisphere '" + hemisphere +
+                           "' is not 'north' or 'south'");
+  }
+  map.utm_north = hemisphere == "north";
+  if (map.utm_zone < 0 || map.utm_zone > 60) {
+    return Status::Corrupt(root.Where() + ": utm_zone " + std::to_string(map.utm_zone) +
+                           " is outside 0..60");
+  }
+  MPR_RETURN_IF_ERROR(ReadFrames(root, &map));
+  MPR_RETURN_IF_ERROR(ReadSegments(root, &map));
+  // Vocabulary before channels (BoW word ids are checked against it). Its arrays are loaded
+  // with the descriptors, unless a channel subset without any BoW channel was asked for.
+  const bool has_vocabulary = root.HasGroup("vocabulary");
+  bool need_vocabulary = false;
+  {
+    // Discover which channels are wanted before deciding on the vocabulary arrays.
+    RouteMap probe;
+    probe.frames.resize(map.frames.size());
+    ReadOptions headers = options;
+    headers.load_descriptors = false;
+    MPR_RETURN_IF_ERROR(ReadChannels(root, headers, &probe, &need_vocabulary));
+  }
+  if (has_vocabulary) {
+    MPR_RETURN_IF_ERROR(ReadVocabularyGroup(
+        root, options.load_descriptors && (need_vocabulary || options.channels.empty()),
+        &map.vocabulary));
+  }
+  bool unused = false;
+  MPR_RETURN_IF_ERROR(ReadChannels(root, options, &map, &unused));
+  MPR_RETURN_IF_ERROR(ReadGrid(root, &map));
+  MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
+  MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));
+  return map;
+}
+
+}  // namespace
+
+Status ReadOptions::Validate() const {
+  std::set<std::string> seen;
+  for (const std::string& name : channels) {
+    if (name.empty()) return Status::InvalidArgument("ReadOptions.channels: empty channel name");
+    if (!seen.insert(name).second) {
+      return Status::InvalidArgument("ReadOptions.channels: '" + name + "' listed twice");
+    }
+  }
+  return Status::Ok();
+}
+
+Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  h5::Lock lock;
+  MPR_ASSIGN_OR_RETURN(
+      internal::OpenedMap opened,
+      internal::OpenMapForReading(path, format::kMapFormat, options.verify_checksums));
+  return DecodeMap(opened.file.Root(), options);
+}
+
+Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path) {
+  h5::Lock lock;
+  MPR_ASSIGN_OR_RETURN(h5::File file, h5::File::Open(path, h5::File::Mode::kReadOnly));
+  h5::Group root = file.Root();
+  MPR_ASSIGN_OR_RETURN(std::string format_name, root.ReadStringAttribute("format"));
+  if (format_name != format::kMapFormat) {
+    return Status::Corrupt(path + ": root attribute 'format' is '" + format_name + "', expected '" +
+                           format::kMapFormat + "'");
+  }
+  MPR_ASSIGN_OR_RETURN(int major, root.ReadInt32Attribute("schema_version_major"));
+  MPR_ASSIGN_OR_RETURN(int minor, root.ReadInt32Attribute("schema_version_minor"));
+  return std::make_pair(major, minor);
+}
+
+Result<VocabularyData> ReadVocabularyFile(const std::string& path) {
+  h5::Lock lock;
+  MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
+                       internal::OpenMapForReading(path, format::kVocabularyFormat, true));
+  VocabularyData v;
+  MPR_RETURN_IF_ERROR(ReadVocabularyGroup(opened.file.Root(), true, &v));
+  MPR_RETURN_IF_ERROR(ValidateVocabulary(v).WithContext(path));
+  return v;
+}
+
+}  // namespace mpr::map

@@ -1,0 +1,112 @@
+// Evaluation of a query traversal's results against ground truth (algorithm.md section 4;
+// Cheng et al. 2019, Section 4.1).
+//
+// Definitions (every count is over queries 0..n-1; P = number of in-map queries, i.e. with a
+// non-empty ground-truth set):
+//  - A reported frame accepted by the ground truth (true index +- tolerance) is a TP; a
+//    reported frame outside the set, or for an empty set, is an FP; no report for a non-empty
+//    set is an FN; no report for an empty set is a TN.
+//  - precision = TP / (TP + FP), defined as 1 when nothing was reported (no false report was
+//    made); recall = TP / (TP + FN) as the paper defines it (an in-map query with a wrong report
+//    is an FP, not an FN, so it is in neither term), defined when TP + FN = 0 as 1 if P = 0
+//    (nothing to find) and 0 otherwise (every in-map query got a wrong report);
+//    F1 = 2 P R / (P + R), 0 when P + R = 0.
+//  - mean_error = mean of |reported - nearest listed true index| (GroundTruth::Distance) over
+//    reported queries with a non-empty set (TPs and the FPs of in-map queries); NaN if none.
+//  - recall@K: the fraction of in-map queries whose top-K frames by fused score
+//    (MatchResult::top, (score desc, frame asc), only frames with score > 0) contain an accepted
+//    frame, whatever the threshold. NaN when P = 0. Requires MatcherOptions::top_k >= K.
+//  - PR curve over the threshold: every query with a best frame j* (score > 0) is a candidate,
+//    correct iff j* is accepted. For each distinct candidate score s, in decreasing order, the
+//    operating point "report every query with score >= s" (the matcher's rule score > t for
+//    any t in [s_next, s), s_next = the next lower distinct score or 0; PrPoint::threshold is
+//    that t = s_next), with precision and recall as above (FN = in-map queries not reported
+//    at that point). Queries without candidates are never reported. Lowering the threshold
+//    only adds reports, so TP grows and FN shrinks: recall is non-decreasing along the curve.
+//  - auc_pr: step-wise area, sum_k (R_k - R_{k-1}) * P_k over the points in curve order with
+//    R_0 = 0 (average precision; no interpolation, recall beyond the last point adds nothing).
+//    NaN when P = 0.
+//  - recall_at_100p: the largest R_k over points with FP_k = 0; 0 if there is none; NaN when
+//    P = 0.
+// Pure functions; thread-safe.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/import/ground_truth.h"
+#include "mpr/map/core/status.h"
+#include "mpr/match/matcher/matcher.h"
+
+namespace mpr::match {
+
+/// One query's outcome, as evaluated.
+struct QueryOutcome {
+  bool reported = false;     ///< The matcher reported a frame (status kMatched).
+  int64_t best_frame = -1;   ///< j* (the reported frame when reported); -1 = no candidate.
+  double score = 0.0;        ///< S(j*) in [0, 1]; 0 when best_frame == -1.
+  std::vector<int64_t> top;  ///< Top-K frames by fused score.
+};
+
+/// The outcome of a MatchResult (errors and kNoCandidates: not reported, no candidate).
+QueryOutcome OutcomeOf(const MatchResult& result);
+
+enum class QueryClass { kTruePositive, kFalsePositive, kFalseNegative, kTrueNegative };
+/// "tp", "fp", "fn", "tn".
+const char* QueryClassName(QueryClass c);
+
+struct EvaluationOptions {
+  int tolerance = 5;  ///< Accepted frames: true index +- tolerance, frames, >= 0 (paper 5).
+  /// K values of recall@K, each >= 1 (1 and 5 are always reported as recall_at_1/_5).
+  std::vector<int> recall_at = {1, 5};
+
+  Status Validate() const;
+};
+
+/// One point of the precision-recall curve.
+struct PrPoint {
+  double min_score = 0.0;  ///< s: queries with score >= s are reported.
+  double threshold = 0.0;  ///< A matcher threshold t giving this point (t = s_next, see top).
+  int64_t tp = 0;
+  int64_t fp = 0;
+  double precision = 1.0;
+  double recall = 0.0;
+};
+
+/// The evaluation summary.
+struct Evaluation {
+  int tolerance = 5;
+  int64_t num_queries = 0;
+  int64_t num_in_map = 0;  ///< P.
+  int64_t tp = 0, fp = 0, fn = 0, tn = 0;
+  double precision = 1.0;
+  double recall = 1.0;
+  double f1 = 0.0;
+  double mean_error = 0.0;        ///< Frames; NaN when no reported in-map query.
+  int64_t num_error_samples = 0;  ///< Queries averaged into mean_error.
+  double recall_at_1 = 0.0;
+  double recall_at_5 = 0.0;
+  std::vector<std::pair<int, double>> recall_at_k;  ///< (K, recall@K) per EvaluationOptions.
+  std::vector<PrPoint> pr_curve;  ///< In decreasing min_score (increasing recall) order.
+  double auc_pr = 0.0;
+  double recall_at_100p = 0.0;
+  std::vector<QueryClass> classes;  ///< Per query, at the matcher's own threshold.
+};
+
+/// Evaluates `outcomes` (one per query, in query order) against `gt`. Errors: the counts
+/// differ (naming both), invalid options.
+Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map::GroundTruth& gt,
+                            const EvaluationOptions& options = {});
+/// Convenience: Evaluate(OutcomeOf(r) for r in results).
+Result<Evaluation> Evaluate(const std::vector<MatchResult>& results, const map::GroundTruth& gt,
+                            const EvaluationOptions& options = {});
+
+/// JSON object with precision, recall, f1, mean_error (null if NaN), tp, fp, fn, tn,
+/// recall_at_1, recall_at_5, recall_at (object "K" -> value), auc_pr, recall_at_100p,
+/// num_queries, num_in_map, tolerance, and the pr_curve if `with_curve`.
+nlohmann::json EvaluationToJson(const Evaluation& e, bool with_curve = false);
+
+}  // namespace mpr::match

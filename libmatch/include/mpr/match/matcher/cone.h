@@ -1,0 +1,129 @@
+// The online cone score of OpenMPR in interval form (algorithm.md section 3, steps 3-5;
+// Cheng et al. 2019, Section 3.3 and Figure 3).
+//
+// The dense formula: for query i (counted from the last Reset) with window k = max(0, i-n_q+1)
+// .. i of length w = min(n_q, i+1), and per-channel best matches b_c(k) (or "undefined"),
+//   S_c(i, j) = #{k in window : b_c(k) defined, seg(b_c(k)) == seg(j),
+//                               j - (i-k)*v_max <= b_c(k) <= j - (i-k)*v_min} / w
+//   S(i, j)   = (sum_c lambda_c * S_c(i, j)) / (sum_c lambda_c).
+// Each defined b = b_c(k) thus votes for the integer interval of j (within b's segment) where
+//   b <= j - d*v_min   and   j - d*v_max <= b,     d = i - k,
+// both comparisons evaluated exactly as written, in IEEE double (j, d, b converted to double,
+// products rounded once, then the difference rounded once). Both predicates are monotone in j
+// (rounding is monotone), so the interval ends are found exactly by binary search inside the
+// segment: the interval form gives bit-for-bit the same scores as the dense formula, not an
+// approximation of it. The scorer keeps only the last n_q best matches per channel, and scores
+// only the union of the vote intervals (a sweep over their end points): per-query cost is
+// O(C * n_q * (log C*n_q + log segment_length)), independent of the number of map frames.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "mpr/map/core/status.h"
+
+namespace mpr::match {
+
+using map::Result;
+using map::Status;
+
+/// "No best match" in a channel for one query (the channel abstained, e.g. an empty GNSS gate).
+inline constexpr int64_t kNoMatch = -1;
+
+/// The dense predicate of algorithm.md section 3.3, in the exact floating-point form the scorer
+/// uses: true iff j - d*v_max <= b <= j - d*v_min (d = i - k >= 0). Segments are not checked
+/// here. Exposed so that reference implementations (tests, tuning) use the very same arithmetic.
+inline bool ConeContains(int64_t j, int64_t b, int64_t d, double v_min, double v_max) {
+  const double dj = static_cast<double>(j);
+  const double db = static_cast<double>(b);
+  const double dd = static_cast<double>(d);
+  return dj - dd * v_max <= db && db <= dj - dd * v_min;
+}
+
+/// Options of a ConeScorer.
+struct ConeOptions {
+  int n_q = 10;                 ///< Window length, queries, >= 1.
+  double v_min = 0.4;           ///< Minimum velocity ratio (database frames per query), >= 0.
+  double v_max = 2.5;           ///< Maximum velocity ratio, finite, >= v_min.
+  std::vector<double> weights;  ///< lambda_c per channel, each finite and >= 0, sum > 0.
+  /// First frame of each segment, strictly increasing, starting at 0; segment s covers
+  /// [segment_starts[s], segment_starts[s+1]) and the last one ends at num_frames.
+  std::vector<int64_t> segment_starts = {0};
+  int64_t num_frames = 0;  ///< Database frames, >= 1.
+
+  /// OK, or an InvalidArgument naming the bad field.
+  Status Validate() const;
+};
+
+/// A maximal run of consecutive database frames [first, last] of one segment with the same
+/// fused score > 0. Frames outside every run have score exactly 0.
+struct ScoreRun {
+  int64_t first = 0;
+  int64_t last = 0;
+  int32_t segment = 0;
+  double score = 0.0;
+};
+
+/// One database frame and its fused score.
+struct ScoredFrame {
+  int64_t frame = -1;
+  double score = 0.0;
+};
+
+/// The decision for one query.
+struct ConeDecision {
+  /// argmax_j S(i, j), ties broken by the lowest j; kNoMatch if S is 0 everywhere (no votes at
+  /// all: then no frame is a candidate and nothing can be reported, never frame 0).
+  int64_t best_frame = kNoMatch;
+  double best_score = 0.0;  ///< S(i, best_frame), in [0, 1]; 0 if best_frame == kNoMatch.
+  /// Highest S(i, j) over frames j outside the winner's neighbourhood: j in another segment or
+  /// |j - best_frame| > margin_radius_frames. 0 if there is none (or no winner).
+  double runner_up_score = 0.0;
+  /// The up-to-top_k frames with the highest scores > 0, ordered by (score desc, frame asc).
+  std::vector<ScoredFrame> top;
+};
+
+/// Online cone scorer for C channels. Push the best matches of each query in order, then
+/// Score(). Not thread-safe (it holds the walk's history); copyable and movable.
+class ConeScorer {
+ public:
+  /// Fails with the options' validation error.
+  static Result<ConeScorer> Create(ConeOptions options);
+
+  /// Starts a new walk: the next Push is query i = 0 again.
+  void Reset();
+
+  /// Appends query i's best matches, one per channel (size == weights.size()), each kNoMatch or
+  /// a frame index in [0, num_frames). Fails (state unchanged) on a wrong size or index.
+  Status Push(const std::vector<int64_t>& best);
+
+  /// Queries pushed since the last Reset (the current query is number count-1).
+  int64_t queries_since_reset() const { return count_; }
+  /// Current window length w = min(n_q, i+1); 0 before the first Push.
+  int64_t window_length() const;
+
+  /// The score function S(i, .) of the latest query as maximal runs of equal positive score,
+  /// in increasing frame order. Empty before the first Push.
+  std::vector<ScoreRun> ScoreRuns() const;
+
+  /// The decision for the latest query (see ConeDecision). top_k >= 0;
+  /// margin_radius_frames >= 0.
+  ConeDecision Decide(int top_k, int64_t margin_radius_frames) const;
+  /// The same, from runs already computed by ScoreRuns().
+  static ConeDecision DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
+                                     int64_t margin_radius_frames);
+
+  const ConeOptions& options() const { return options_; }
+
+ private:
+  explicit ConeScorer(ConeOptions options);
+  int32_t SegmentOf(int64_t frame) const;
+
+  ConeOptions options_;
+  double weight_sum_ = 0.0;
+  int64_t count_ = 0;  // Queries since Reset.
+  // history_[c][slot]: best match of query q in slot q % n_q.
+  std::vector<std::vector<int64_t>> history_;
+};
+
+}  // namespace mpr::match

@@ -1,0 +1,166 @@
+// A read-only view of a route map in the form the online matcher needs (algorithm.md section 3):
+// per-channel descriptor rows (float rows for L2, packed byte rows for Hamming, an inverted index
+// for bag of words), frame positions in the map's UTM zone, segments and the GNSS grid index.
+//
+// Ownership and thread-safety: a MapView owns all its data (it takes the RouteMap by move or
+// reads it from a file) and is immutable once created; it is handed out as
+// std::shared_ptr<const MapView>, so any number of Matchers, on any number of threads, can share
+// one view concurrently without locking. Every const method is thread-safe. Nothing refers back
+// to the file after loading.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/core/route_map.h"
+#include "mpr/map/core/status.h"
+#include "mpr/map/core/traversal.h"
+#include "mpr/match/descriptors/bow_index.h"
+#include "mpr/match/descriptors/descriptor.h"
+
+namespace mpr::match {
+
+/// What a MapView loads.
+struct MapViewOptions {
+  /// Channels to load ("gist/color", "ldb/ir", ...; "ir" is accepted for "infrared"). Empty =
+  /// every channel of the map. Only these channels' arrays are read from a file; the others are
+  /// dropped from the view. A name the map does not have is an error naming it.
+  std::vector<std::string> channels;
+  /// Verify the map file's HDF5 checksums while reading (Open only). false is faster.
+  bool verify_checksums = true;
+
+  /// OK, or an InvalidArgument naming the malformed channel name.
+  Status Validate() const;
+};
+
+/// The best database frame of one channel for one query.
+struct BestMatch {
+  int64_t frame = -1;  ///< Frame index, or -1 when the channel has no match (see FindBest).
+  /// The channel's distance to `frame`: L2 distance (not squared), Hamming bit count, or for
+  /// BoW the similarity in (0, 1] (higher is closer). NaN when frame == -1.
+  double distance = map::kNaN;
+};
+
+/// One descriptor channel of a MapView: its facts and rows. Owned by the MapView; immutable.
+class ChannelView {
+ public:
+  const std::string& name() const { return data_->name; }  ///< Canonical, e.g. "gist/color".
+  const std::string& kind() const { return data_->kind; }
+  Modality modality() const { return modality_; }
+  Metric metric() const { return metric_; }
+  bool higher_is_closer() const { return metric_ == Metric::kBowL1; }
+  /// Elements per row: floats (L2), bytes (Hamming) or vocabulary words (BoW).
+  int64_t dimension() const { return data_->dimension; }
+  /// Extractor parameters stored with the channel (rebuild the identical extractor).
+  const nlohmann::json& params() const { return data_->params; }
+  /// The stored channel (metadata and arrays).
+  const map::Channel& channel() const { return *data_; }
+
+  /// Checks `query` has the member this channel uses with the right size (f32 of `dimension`
+  /// floats, u8 of `dimension` bytes, or a BoW vector with sorted words, weights finite > 0).
+  /// The message names the channel and the sizes.
+  Status CheckDescriptor(const Descriptor& query) const;
+
+  /// Exact best match of `query` among `candidates` (sorted unique frame indices in
+  /// [0, num_frames); nullptr = every frame): the smallest L2 distance (float kernel, squared
+  /// distances compared), the smallest Hamming distance (popcount), or the largest BoW
+  /// similarity (through the inverted index, restricted to the candidates). Ties go to the lowest
+  /// frame index. No match (frame -1) when there are no candidates, when every L2 distance is
+  /// NaN, or for BoW when the best similarity is 0 (the query shares no word with any
+  /// candidate: a zero similarity is no evidence, so the channel abstains rather than vote for
+  /// an arbitrary frame). Cost: O(|candidates| * dimension) for dense channels.
+  /// Fails only on a descriptor CheckDescriptor refuses.
+  Result<BestMatch> FindBest(const Descriptor& query, const std::vector<int64_t>* candidates) const;
+
+ private:
+  friend class MapView;
+  ChannelView() = default;
+
+  const map::Channel* data_ = nullptr;  // Points into the owning MapView's RouteMap.
+  Modality modality_ = Modality::kColor;
+  Metric metric_ = Metric::kL2;
+  std::optional<BowInvertedIndex> bow_;  // kBowL1 only.
+  int64_t num_rows_ = 0;
+};
+
+/// The read-only matching view of a route map. See the file comment for ownership and threads.
+class MapView {
+ public:
+  /// Reads `path` loading only options.channels (ReadOptions::channels), checks that the data
+  /// the matcher indexes into is consistent, and builds the BoW inverted indices. Errors name
+  /// the file and the object at fault.
+  static Result<std::shared_ptr<const MapView>> Open(const std::string& path,
+                                                     const MapViewOptions& options = {});
+  /// Takes ownership of an in-memory map (channels not in options.channels are dropped). A grid
+  /// index is built (cell = the stored gnss_radius_m) if the map has positioned frames but no
+  /// grid. The same consistency checks as Open; `source` names the map in messages.
+  static Result<std::shared_ptr<const MapView>> FromRouteMap(map::RouteMap map,
+                                                             const MapViewOptions& options = {},
+                                                             const std::string& source = "");
+
+  MapView(const MapView&) = delete;
+  MapView& operator=(const MapView&) = delete;
+
+  /// Where the view came from (the file path, or the `source` given to FromRouteMap).
+  const std::string& source() const { return source_; }
+  int64_t num_frames() const { return static_cast<int64_t>(map_.frames.size()); }
+  const map::MapFrame& frame(int64_t j) const { return map_.frames[j]; }
+  const std::vector<map::MapFrame>& frames() const { return map_.frames; }
+  const std::vector<map::Segment>& segments() const { return map_.segments; }
+  /// segments()[s].first_frame for every s (increasing, starting at 0).
+  const std::vector<int64_t>& segment_starts() const { return segment_starts_; }
+  /// Segment of frame j (precondition: 0 <= j < num_frames()).
+  int32_t SegmentOf(int64_t j) const { return map_.frames[j].segment; }
+  /// The matcher parameters stored in the map (defaults of MatcherOptions).
+  const map::MatcherParams& stored_params() const { return map_.matcher; }
+  int image_width() const { return map_.image_width; }
+  int image_height() const { return map_.image_height; }
+  const map::VocabularyData& vocabulary() const { return map_.vocabulary; }
+  /// The whole loaded map (only the selected channels are in it).
+  const map::RouteMap& route_map() const { return map_; }
+
+  const std::vector<ChannelView>& channels() const { return channels_; }
+  /// The channel named `name` (aliases as in MapViewOptions), nullptr if not in the view.
+  const ChannelView* FindChannel(const std::string& name) const;
+  /// Canonical names of the channels in the view, in map order.
+  std::vector<std::string> ChannelNames() const;
+
+  /// UTM zone (1..60) of the map's positions, 0 when no frame has a fix.
+  int utm_zone() const { return map_.utm_zone; }
+  bool utm_north() const { return map_.utm_north; }
+  /// Number of frames with a GNSS position (they are the only frames a gated query can match).
+  int64_t num_positioned_frames() const { return num_positioned_; }
+  /// Per-frame UTM easting/northing in the map's zone, metres (NaN = no fix).
+  const std::vector<double>& easting_m() const { return easting_m_; }
+  const std::vector<double>& northing_m() const { return northing_m_; }
+
+  /// The GNSS gate: frames (increasing) whose UTM position (map zone, forced) lies within
+  /// `radius_m` (> 0) metres of `fix`, found through the grid index; the same set a linear scan
+  /// over the positions gives. Distances are planar UTM distances (within 0.1% of the geodesic
+  /// ones for a radius of metres to kilometres). Errors: the fix is not valid(), the map has no
+  /// positions, or the fix cannot be projected into the map's zone.
+  Result<std::vector<int64_t>> FramesNear(const map::GnssFix& fix, double radius_m) const;
+
+ private:
+  MapView() = default;
+  static Result<std::shared_ptr<const MapView>> Finish(std::unique_ptr<MapView> view,
+                                                       const MapViewOptions& options);
+
+  std::string source_;
+  map::RouteMap map_;
+  std::vector<ChannelView> channels_;
+  std::vector<int64_t> segment_starts_;
+  std::vector<double> easting_m_;
+  std::vector<double> northing_m_;
+  int64_t num_positioned_ = 0;
+};
+
+/// Canonical form of a user-written channel name ("ldb/ir" -> "ldb/infrared"); error names it.
+Result<std::string> CanonicalChannelName(const std::string& name);
+
+}  // namespace mpr::match

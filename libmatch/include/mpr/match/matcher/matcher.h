@@ -1,0 +1,193 @@
+// The on-device online matcher of OpenMPR (Cheng et al. 2019, Section 3; algorithm.md
+// section 3): a query frame goes in, the place on the route (or "not in map") comes out at once.
+//
+// Per query i (counted from the last Reset):
+//  1. GNSS gate: with a fix, the candidates are the map frames within gnss_radius_m of it (grid
+//     index; frames without a fix are never candidates then). Without a fix the query is
+//     ungated (every frame is a candidate). A fix whose gate is empty: every channel abstains
+//     for this query; the result is kNoCandidates, and the abstention is kept in the window, so
+//     later queries see "undefined" for it. A map with no positioned frame cannot gate: its
+//     queries are ungated (MatchResult::gated says so).
+//  2. Per enabled channel, the exact best candidate (MapView / ChannelView::FindBest).
+//  3. Cone scores over the last n_q best matches, votes confined to the voting match's segment,
+//     divided by w = min(n_q, i+1) (cone.h: interval form, exactly the dense formula).
+//  4. Fusion S = sum_c lambda_c S_c / sum_c lambda_c.
+//  5. j* = argmax_j S (ties: lowest j); reported iff S(j*) > threshold.
+// Only past and present queries are used (causal).
+//
+// Errors are values: no function here throws (every entry point catches at the boundary and
+// returns a Status / an error MatchResult). A Matcher is not thread-safe (it holds the walk);
+// use one Matcher per walk/thread. Matchers share their MapView (std::shared_ptr<const MapView>).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "mpr/map/core/status.h"
+#include "mpr/map/core/traversal.h"
+#include "mpr/match/matcher/cone.h"
+#include "mpr/match/descriptors/descriptor.h"
+#include "mpr/match/matcher/map_view.h"
+
+namespace mpr::match {
+
+/// Matcher parameters. Unset (std::nullopt / empty) fields take the value stored in the map
+/// (map::MatcherParams, paper defaults when the map was built with defaults).
+struct MatcherOptions {
+  /// Enabled channels (aliases like "ldb/ir" accepted). Empty = every channel in the MapView.
+  std::vector<std::string> channels;
+  /// Weight lambda_c per channel, finite and >= 0, overriding the stored weight. Enabled
+  /// channels without an entry take the map's stored weight, else their paper weight
+  /// (Table 3), else 1. Every key must be an enabled channel. The enabled weights must sum
+  /// to > 0. A channel with weight 0 cannot change S and is not searched.
+  std::map<std::string, double> weights;
+  std::optional<int> n_q;               ///< Sequence window, queries, >= 1 (paper 10).
+  std::optional<double> v_min;          ///< Min velocity ratio, map frames/query, >= 0 (0.4).
+  std::optional<double> v_max;          ///< Max velocity ratio, finite, >= v_min (2.5).
+  std::optional<double> threshold;      ///< Fused score threshold t in [0, 1) (paper 0.16).
+  std::optional<double> gnss_radius_m;  ///< GNSS gate radius g, metres, finite > 0 (15).
+  /// false: ignore query fixes (every query ungated).
+  bool gnss_gating = true;
+  /// If > 0 and a query fix has an accuracy_m, the gate radius becomes
+  /// max(gnss_radius_m, gnss_accuracy_sigma * accuracy_m) (a poor fix widens its own gate).
+  /// 0 = the paper's fixed radius. Finite, >= 0.
+  double gnss_accuracy_sigma = 0.0;
+  /// Candidate frames kept in MatchResult::top (for recall@K), >= 0.
+  int top_k = 5;
+  /// Radius of the winner's neighbourhood excluded when finding the runner-up, frames, >= 0
+  /// (default 5, the paper's ground-truth tolerance). See MatchResult::margin.
+  int64_t margin_radius_frames = 5;
+  /// false: no extractors are built (for maps whose extractor cannot be rebuilt here, e.g. a
+  /// CNN model file absent); then only PushDescriptors works and Push returns an error.
+  bool create_extractors = true;
+
+  /// Checks every field against `view`; the message names the field ("v_max = 0.3 is below
+  /// v_min = 0.4", "channels: unknown channel 'gist/ir'", "weights['ldb/color'] = -1 ...").
+  Status Validate(const MapView& view) const;
+  /// This options object with every unset field filled from `view` (channels canonical, in
+  /// map order; weights for exactly the enabled channels). Fails like Validate.
+  Result<MatcherOptions> Resolve(const MapView& view) const;
+};
+
+/// Outcome class of one query.
+enum class MatchStatus {
+  kMatched,       ///< S(j*) > threshold: frame_index is the place.
+  kNotInMap,      ///< Candidates existed but S(j*) <= threshold (or no channel had a match).
+  kNoCandidates,  ///< The query's GNSS gate was empty: every channel abstained.
+  kError,         ///< Bad input (missing image, wrong descriptor size...): see `error`.
+};
+/// "matched", "not_in_map", "no_candidates", "error".
+const char* MatchStatusName(MatchStatus status);
+
+/// One channel's part of a result.
+struct ChannelMatch {
+  std::string channel;          ///< Canonical name.
+  double weight = 0.0;          ///< lambda_c used.
+  int64_t frame = -1;           ///< Best candidate b_c(i), -1 = abstained / no match.
+  double distance = map::kNaN;  ///< Its distance (L2, Hamming bits) or BoW similarity; NaN if none.
+};
+
+/// The answer to one query. Frame facts (id, segment, position) describe best_frame.
+struct MatchResult {
+  MatchStatus status = MatchStatus::kError;
+  Status error;              ///< Set when status == kError (state was not changed then).
+  int64_t query_index = -1;  ///< i, counted from the last Reset (-1 for errors).
+  std::string query_id;      ///< Echo of QueryFrame::id ("" for PushDescriptors).
+
+  int64_t frame_index = -1;  ///< The reported map frame j*; -1 unless kMatched.
+  int64_t best_frame = -1;   ///< j* whether or not above the threshold; -1 if S == 0 everywhere.
+  std::string frame_id;      ///< Id of best_frame ("" if none).
+  int32_t segment = -1;      ///< Segment of best_frame.
+  std::string segment_name;
+  double score = 0.0;  ///< S(i, j*) in [0, 1] (0 if no frame has votes).
+  /// Highest S(i, j) over frames outside the winner's neighbourhood (another segment, or more
+  /// than margin_radius_frames from j*); 0 if none. A second frame of the same plateau as j* is
+  /// not a rival, which is why this is not simply the second-highest frame.
+  double runner_up_score = 0.0;
+  double margin = 0.0;           ///< score - runner_up_score, >= 0.
+  std::vector<ScoredFrame> top;  ///< Up to top_k frames by (score desc, frame asc), score > 0.
+
+  std::vector<ChannelMatch> channels;  ///< One per enabled channel, in options order.
+  bool has_fix = false;                ///< The query came with a valid fix.
+  bool gated = false;                  ///< The GNSS gate was applied.
+  int64_t num_candidates = 0;          ///< Frames in the gate (all frames when ungated).
+
+  /// Position of best_frame (NaN if none or the frame has no fix); UTM in the map's zone.
+  double lat_deg = map::kNaN;
+  double lon_deg = map::kNaN;
+  double easting_m = map::kNaN;
+  double northing_m = map::kNaN;
+  int utm_zone = 0;
+  bool utm_north = true;
+
+  double extraction_us = 0.0;  ///< Preprocessing + descriptor extraction, microseconds.
+  double matching_us = 0.0;    ///< Gate + best-candidate search + cone + fusion, microseconds.
+
+  bool matched() const { return status == MatchStatus::kMatched; }
+};
+
+/// JSON object of a result (keys as the field names; status as MatchStatusName; NaN -> null).
+nlohmann::json MatchResultToJson(const MatchResult& result);
+/// CSV header and row of the scalar fields (top frames joined by ';').
+std::string MatchResultCsvHeader();
+std::string MatchResultToCsvRow(const MatchResult& result);
+
+/// A query frame. Images may be at any size (Preprocess resizes them to the map's working
+/// size) and must have LoadImage's types (color CV_8UC3, infrared CV_8UC1, depth CV_16UC1 or
+/// CV_8UC1). Only the modalities of enabled channels are needed; a needed one missing is an
+/// error result (no silent fallback).
+struct QueryFrame {
+  std::string id;  ///< Echoed in the result.
+  cv::Mat color;
+  cv::Mat depth;
+  cv::Mat infrared;
+  map::GnssFix fix;  ///< Optional: an invalid fix (NaN lat/lon) = no fix.
+};
+
+/// The online matcher. Create with Matcher::Create; movable, not copyable.
+class Matcher {
+ public:
+  /// Validates `options` against the view, resolves defaults from the map and (unless
+  /// create_extractors is false) builds each enabled channel's extractor from its stored params
+  /// (CreateExtractor), so Push computes the descriptors the map holds.
+  static Result<Matcher> Create(std::shared_ptr<const MapView> view,
+                                const MatcherOptions& options = {});
+
+  Matcher(Matcher&&) noexcept;
+  Matcher& operator=(Matcher&&) noexcept;
+  ~Matcher();
+
+  /// Extracts the enabled channels' descriptors and matches (see file comment). Never throws.
+  MatchResult Push(const QueryFrame& frame);
+  /// Matches precomputed descriptors (replay, tuning): one per enabled channel (others in the
+  /// map are ignored). `fix` invalid = no fix. Never throws.
+  MatchResult PushDescriptors(const std::map<std::string, Descriptor>& descriptors,
+                              const map::GnssFix& fix = {});
+  /// The descriptors Push would match, without matching (state unchanged). Keys are the enabled
+  /// channels' canonical names.
+  Status ComputeDescriptors(const QueryFrame& frame,
+                            std::map<std::string, Descriptor>* descriptors) const;
+  /// Starts a new walk (the window is emptied; the next query is i = 0).
+  void Reset();
+
+  /// The resolved options (every field set).
+  const MatcherOptions& options() const;
+  /// Enabled channel names, canonical, in map order.
+  const std::vector<std::string>& channels() const;
+  const MapView& view() const;
+  int64_t queries_since_reset() const;
+
+ private:
+  struct Impl;
+  explicit Matcher(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mpr::match

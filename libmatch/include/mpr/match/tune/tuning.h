@@ -1,0 +1,323 @@
+// Tuning of the matcher's parameters on training traversals (Cheng et al. 2019, Section 4.2;
+// algorithm.md section 5), and the evaluation of a parameter set on held-apart traversals.
+//
+// The expensive part of matching, the per-channel best match b_c(i) of every query, does not
+// depend on the fusion weights, the window n_q, the velocity limits or the threshold. So the
+// tuner computes it once per query traversal (ComputeQueryMatches, through the Matcher's own
+// GNSS gate and exact search) and scores every candidate parameter set from these best
+// matches alone:
+//  1. Weights lambda in [0,1]^C: genetic search (genetic.h) with n_q = 1, as the paper. With
+//     n_q = 1 the cone score of frame j is the summed weight of the channels whose best match is
+//     j, so a batched scorer (ScoreWindowOne) evaluates a candidate in O(queries * C); it gives
+//     bit-for-bit the decisions of ConeScorer (tested). The restarts are combined by their mean
+//     (the paper) or the best run; each run's vector is first divided by its largest component
+//     (fusion is scale-invariant, so this changes no run's fitness and makes the mean
+//     meaningful).
+//  2. v_min over a grid (default 0.10, 0.15, ..., 0.75) with v_max = 1/v_min, at n_q =
+//     sweep_n_q (paper value 10), then n_q over n_q_min..n_q_max (3..79) at the chosen v_min.
+//     Every candidate is scored through ConeScorer itself.
+//  3. The threshold t from the precision-recall curve of the final (lambda, n_q, v_min, v_max):
+//     the largest F1, or the largest recall with precision >= required_precision.
+// Until step 3 candidates are compared by `fitness` (default: the F1 at the best threshold for
+// that candidate, so the earlier steps do not depend on a threshold chosen later).
+//
+// Evaluation semantics (algorithm.md section 4): a query is reported iff S(i, j*) > t (and some
+// frame has votes). Reported and accepted by the ground truth (true index +- tolerance): TP;
+// reported otherwise (wrong place, or the query is not in the map): FP; not reported with a
+// non-empty ground truth: FN; not reported with an empty one: TN. Precision = TP/(TP+FP)
+// (1 when nothing is reported), recall = TP/(TP+FN) (1 when no query is in the map), F1 =
+// 2PR/(P+R) (0 when P+R = 0).
+//
+// Libraries do not print: progress goes through the optional callback. Every function here is
+// thread-safe (no shared state); the tuner itself uses `threads` workers.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mpr/map/import/ground_truth.h"
+#include "mpr/map/core/route_map.h"
+#include "mpr/map/core/status.h"
+#include "mpr/map/core/traversal.h"
+#include "mpr/match/matcher/cone.h"
+#include "mpr/match/tune/genetic.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
+
+namespace mpr::match {
+
+// ---------------------------------------------------------------------------------------------
+// Training data: per-channel best matches.
+
+/// The per-channel best matches of one query traversal against a map, and its ground truth.
+struct QueryMatches {
+  std::string name;  ///< Where it came from (traversal source), for messages and reports.
+  /// best[i][c]: b_c(i), the best frame of channel c (TuningProblem::channels order) for query
+  /// i, or kNoMatch (the channel abstained: empty GNSS gate, or no BoW word in common).
+  std::vector<std::vector<int64_t>> best;
+  map::GroundTruth ground_truth;  ///< One entry per query (true_db indices are map frames).
+};
+
+/// Everything the tuner scores candidates from. Plain data.
+struct TuningProblem {
+  std::vector<std::string> channels;          ///< Canonical names, the order of best[i].
+  std::vector<int64_t> segment_starts = {0};  ///< Of the map (cone votes stay in a segment).
+  int64_t num_frames = 0;                     ///< Map frames, >= 1.
+  double gnss_radius_m = 15.0;                ///< Gate radius the best matches were found with.
+  std::vector<QueryMatches> queries;          ///< Each walk is scored from its own start.
+
+  /// Checks sizes and ranges; the message names the traversal and query at fault.
+  Status Validate() const;
+  int64_t num_queries() const;  ///< Sum over the traversals.
+};
+
+/// Called from the calling thread with (done, total) work units; return false to cancel.
+using TuneProgress = std::function<bool(const std::string& stage, int64_t done, int64_t total)>;
+
+/// Computes b_c(i) for every frame of `traversal` with the Matcher's gate and exact search
+/// (images loaded with LoadImage, descriptors extracted as Matcher::Push would, on `threads`
+/// workers, each with its own Matcher over the shared view). `options` selects the channels and
+/// the GNSS settings (only channels, gnss_radius_m, gnss_gating and gnss_accuracy_sigma matter;
+/// fusion parameters are irrelevant here). A frame that fails (unreadable image) is an error
+/// naming it. The ground truth is left empty.
+Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
+                                         const map::Traversal& traversal,
+                                         const MatcherOptions& options, int threads,
+                                         const TuneProgress& progress = {});
+
+/// An empty problem for `view` with the channels `options` enables (resolved, map order).
+Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOptions& options);
+
+/// Reads (JSON) / writes (atomically) a problem, so that tuning can be repeated without
+/// extracting descriptors again (maptune --save-matches / --load-matches).
+Status WriteTuningProblem(const TuningProblem& problem, const std::string& path);
+Result<TuningProblem> ReadTuningProblem(const std::string& path);
+
+// ---------------------------------------------------------------------------------------------
+// Scoring and metrics.
+
+/// One query's decision before thresholding.
+struct TuneOutcome {
+  double score = 0.0;         ///< S(i, j*) in [0, 1]; 0 when no frame has votes.
+  bool has_votes = false;     ///< Some frame has S > 0 (a match can be reported).
+  bool accepted = false;      ///< j* is accepted by the ground truth (within the tolerance).
+  bool in_map = false;        ///< The ground truth is non-empty.
+  int64_t error_frames = -1;  ///< |j* - nearest true index| (-1 if no votes or not in map).
+};
+
+/// Counts and rates at one threshold (see the file comment for the definitions).
+struct ThresholdMetrics {
+  double threshold = 0.0;
+  int64_t tp = 0, fp = 0, fn = 0, tn = 0;
+  double precision = 1.0, recall = 1.0, f1 = 0.0;
+  /// Mean |reported - true| over reported in-map queries, frames; NaN if there is none.
+  double mean_localization_error_frames = map::kNaN;
+};
+
+/// Metrics of outcomes at threshold t (reported iff has_votes and score > t).
+ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, double threshold);
+
+/// The precision-recall curve over t: one point per distinct score s of a query with votes,
+/// at t just below s (the midpoint to the next lower distinct score, or to 0 below the lowest), in
+/// order of decreasing t (increasing recall), preceded by the "report nothing" point at the
+/// highest score (or 0 if no query has votes). Every point's t reproduces its counts through
+/// EvaluateAtThreshold.
+std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<TuneOutcome>& outcomes);
+
+/// Area under the precision-recall curve (step interpolation: sum over points of
+/// (recall_k - recall_{k-1}) * precision_k), in [0, 1].
+double AveragePrecision(const std::vector<ThresholdMetrics>& curve);
+
+/// Parameters of the fused cone score (n_q, velocities, weights in problem channel order).
+struct ScoreParams {
+  std::vector<double> weights;
+  int n_q = 10;
+  double v_min = 0.4;
+  double v_max = 2.5;
+};
+
+/// The outcomes of every query of `problem` under `params`, through ConeScorer (one Reset per
+/// traversal), ground truth tolerance `tolerance_frames` >= 0. Fails on invalid params.
+Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
+                                               const ScoreParams& params, int tolerance_frames);
+
+/// The batched scorer for n_q = 1 (any v_min, v_max: a window of one query makes them
+/// irrelevant): the same outcomes as ScoreWithCone with n_q = 1, bit for bit. Everything that
+/// does not depend on the weights (each query's distinct voted frames, which channels vote for
+/// each, whether the ground truth accepts it) is computed once at construction, so scoring a
+/// weight vector costs O(sum over queries of the channels that have a match). Immutable after
+/// construction: Score is thread-safe. Holds no reference to the problem.
+class WindowOneScorer {
+ public:
+  /// Precondition: problem.Validate() is OK; tolerance_frames >= 0.
+  WindowOneScorer(const TuningProblem& problem, int tolerance_frames);
+  /// Outcomes of every query for `weights` (problem channel order, each >= 0; a zero sum gives
+  /// every query "no votes"). `out` is resized.
+  void Score(const std::vector<double>& weights, std::vector<TuneOutcome>* out) const;
+
+ private:
+  struct Group {  // One distinct frame voted for by some channels of a query.
+    int64_t frame;
+    uint32_t first_channel;  // Index into channels_ of its first voting channel.
+    uint32_t num_channels;
+    bool accepted;
+    int64_t error_frames;
+  };
+  std::vector<uint32_t> channels_;  // Voting channels of each group, ascending.
+  std::vector<Group> groups_;
+  std::vector<uint32_t> query_groups_;  // Query q's groups: [query_groups_[q], [q+1]).
+  std::vector<bool> in_map_;
+};
+
+/// ScoreWindowOne(problem, w, tol, out) = WindowOneScorer(problem, tol).Score(w, out).
+void ScoreWindowOne(const TuningProblem& problem, const std::vector<double>& weights,
+                    int tolerance_frames, std::vector<TuneOutcome>* out);
+
+/// How candidates are compared before the threshold is chosen.
+enum class FitnessMetric {
+  kF1,                 ///< Largest F1 over thresholds (the paper's F score at its best t).
+  kF1AtThreshold,      ///< F1 at the fixed threshold `fitness_threshold`.
+  kRecallAtPrecision,  ///< Largest recall with precision >= `fitness_target`.
+  kPrecisionAtRecall,  ///< Largest precision with recall >= `fitness_target`.
+  kAveragePrecision,   ///< Area under the precision-recall curve.
+};
+/// "f1", "f1-at-threshold", "recall-at-precision", "precision-at-recall", "ap".
+const char* FitnessMetricName(FitnessMetric metric);
+Result<FitnessMetric> ParseFitnessMetric(const std::string& name);
+
+/// How the threshold is picked from the precision-recall curve.
+enum class ThresholdObjective {
+  kMaxF1,              ///< The point with the largest F1 (ties: the higher threshold).
+  kRecallAtPrecision,  ///< The largest recall with precision >= required_precision (ties: the
+                       ///< higher precision); if no point qualifies, an error.
+};
+/// "max-f1", "recall-at-precision".
+const char* ThresholdObjectiveName(ThresholdObjective objective);
+Result<ThresholdObjective> ParseThresholdObjective(const std::string& name);
+
+/// How the restarts' weight vectors become one.
+enum class WeightCombine {
+  kMean,  ///< Mean of the (max-normalised) runs: the paper.
+  kBest,  ///< The (max-normalised) run with the highest fitness.
+};
+const char* WeightCombineName(WeightCombine combine);  ///< "mean", "best".
+Result<WeightCombine> ParseWeightCombine(const std::string& name);
+
+/// The fitness of outcomes by `metric` (target/threshold as in TuneOptions).
+double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
+               double fixed_threshold);
+
+// ---------------------------------------------------------------------------------------------
+// The tuner.
+
+struct TuneOptions {
+  GeneticOptions genetic;  ///< Weight search (genetic.threads is overridden by `threads`).
+  WeightCombine combine = WeightCombine::kMean;  ///< How restarts combine (paper: mean).
+  FitnessMetric fitness = FitnessMetric::kF1;    ///< Comparison of candidates in steps 1-2.
+  double fitness_target = 0.9;      ///< Precision or recall target of the *-at-* metrics, (0, 1].
+  double fitness_threshold = 0.16;  ///< t of kF1AtThreshold, [0, 1).
+  int tolerance_frames = 5;         ///< Ground-truth tolerance, frames, >= 0 (paper 5).
+
+  bool search_weights = true;  ///< false: keep initial.weights (step 1 skipped).
+  /// Window during the weight search, >= 1. 1 = the paper (and the fast batched scorer); a
+  /// larger window scores each candidate through ConeScorer at initial.v_min/v_max (slower).
+  int weight_search_n_q = 1;
+  /// v_min grid, each finite > 0 (v_max = 1/v_min); empty = skip (keep initial v_min/v_max).
+  std::vector<double> v_min_values = {0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40,
+                                      0.45, 0.50, 0.55, 0.60, 0.65, 0.70, 0.75};
+  int sweep_n_q = 10;  ///< n_q during the v_min sweep, >= 1 (paper default 10).
+  int n_q_min = 3;     ///< n_q sweep range, 1 <= n_q_min <= n_q_max (paper 3..79); n_q_min = 0
+  int n_q_max = 79;    ///< skips the n_q sweep (keep initial.n_q).
+  int n_q_step = 1;    ///< >= 1.
+  ThresholdObjective threshold_objective = ThresholdObjective::kMaxF1;
+  double required_precision = 0.95;  ///< For kRecallAtPrecision, (0, 1].
+  bool choose_threshold = true;      ///< false: keep initial.threshold.
+
+  /// Starting / fixed values for the steps that are skipped (weights in problem channel order;
+  /// empty = all 1). n_q, v_min, v_max, threshold as the matcher's.
+  ScoreParams initial;
+  double initial_threshold = 0.16;
+
+  int threads = 0;  ///< Workers, >= 0 (0 = all cores). Results do not depend on it.
+
+  /// OK, or an InvalidArgument naming the bad field.
+  Status Validate() const;
+};
+
+/// One point of a sweep.
+struct SweepPoint {
+  double v_min = 0.0, v_max = 0.0;
+  int n_q = 0;
+  double fitness = 0.0;  ///< By TuneOptions::fitness.
+  double max_f1 = 0.0;   ///< Largest F1 over thresholds.
+};
+
+struct TuneResult {
+  std::vector<std::string> channels;             ///< Problem channel order.
+  std::string fitness_metric = "f1";             ///< FitnessMetricName of the fitness used.
+  int weight_search_n_q = 1;                     ///< Window used during the weight search.
+  ScoreParams params;                            ///< Tuned weights, n_q, v_min, v_max.
+  double threshold = 0.16;                       ///< Tuned t.
+  GeneticSummary genetic;                        ///< Empty runs if the weight search was skipped.
+  std::vector<std::vector<double>> run_weights;  ///< Each run's max-normalised best vector.
+  double weights_fitness = 0.0;       ///< Fitness of the combined weights at weight_search_n_q.
+  std::vector<SweepPoint> v_sweep;    ///< In grid order.
+  std::vector<SweepPoint> n_q_sweep;  ///< In increasing n_q.
+  std::vector<ThresholdMetrics> pr_curve;  ///< Of the final parameters on the training data.
+  ThresholdMetrics chosen;                 ///< The point picked (training data).
+  double average_precision = 0.0;          ///< Of pr_curve.
+  double seconds_weights = 0.0, seconds_sweeps = 0.0;  ///< Wall-clock time of the steps.
+
+  /// The result as matcher parameters (weights keyed by channel; gnss radius of the problem).
+  map::MatcherParams ToMatcherParams(double gnss_radius_m) const;
+};
+
+/// Runs steps 1-3 on `problem`. Deterministic for options.genetic.seed whatever the thread
+/// count. Fails on invalid options/problem, a problem without ground truth, or cancellation.
+Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options,
+                        const TuneProgress& progress = {});
+
+// ---------------------------------------------------------------------------------------------
+// Evaluation of a parameter set (honest train/test comparison).
+
+struct EvaluationSummary {
+  std::string label;  ///< e.g. "paper defaults", "tuned".
+  ScoreParams params;
+  double threshold = 0.16;
+  ThresholdMetrics at_threshold;  ///< At `threshold`.
+  double max_f1 = 0.0;            ///< Best F1 over thresholds (optimistic: t chosen on test).
+  double average_precision = 0.0;
+  double recall_at_full_precision = 0.0;  ///< Largest recall with precision 1 (0 if none).
+  int64_t num_queries = 0;
+};
+
+/// Scores `problem` with params/threshold through ConeScorer and summarises.
+Result<EvaluationSummary> EvaluateParams(const TuningProblem& problem, const ScoreParams& params,
+                                         double threshold, int tolerance_frames,
+                                         const std::string& label);
+
+/// Score parameters from matcher parameters, in `channels` order (a channel without a weight
+/// gets PaperWeight, else 1). The paper defaults: PaperDefaults(channels).
+ScoreParams ScoreParamsFromMatcher(const map::MatcherParams& params,
+                                   const std::vector<std::string>& channels);
+map::MatcherParams PaperDefaults(const std::vector<std::string>& channels);
+
+// ---------------------------------------------------------------------------------------------
+// Output: JSON, pictures.
+
+nlohmann::json TuneResultToJson(const TuneResult& result);
+nlohmann::json EvaluationToJson(const EvaluationSummary& summary);
+nlohmann::json ThresholdMetricsToJson(const ThresholdMetrics& m);
+
+/// Writes the pictures of a tuning run into directory `dir` (created if missing): f1_vs_vmin.png,
+/// f1_vs_nq.png, pr_curve.png (the chosen point marked), weights.png (bar chart; paper weights
+/// beside, scaled to the same maximum, for channels the paper has). Sweeps that were skipped
+/// give no picture. Errors name the file.
+Status WriteTunePlots(const TuneResult& result, const std::string& dir);
+
+}  // namespace mpr::match

@@ -1,0 +1,609 @@
+#include "mpr/match/build/map_builder.h"
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <memory>
+
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/core/geodesy.h"
+#include "mpr/map/import/import.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+#include "mpr/match/descriptors/parallel.h"
+#include "mpr/match/descriptors/preprocess.h"
+
+namespace mpr::match {
+namespace {
+
+using map::RouteMap;
+using map::Traversal;
+using map::TraversalFrame;
+
+double NowSeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+const std::string& PathFor(const TraversalFrame& f, Modality m) {
+  switch (m) {
+    case Modality::kColor:
+      return f.color_path;
+    case Modality::kDepth:
+      return f.depth_path;
+    case Modality::kInfrared:
+      return f.infrared_path;
+  }
+  return f.color_path;
+}
+
+struct InputFrame {
+  const Traversal* traversal = nullptr;
+  size_t traversal_index = 0;  // which input
+  const TraversalFrame* frame = nullptr;
+};
+
+struct FrameOutput {
+  bool ok = false;
+  std::string error;
+  std::vector<Descriptor> descriptors;    // per channel, in channel order
+  std::vector<std::string> image_sha256;  // per modality used
+};
+
+// Loads and preprocesses one modality image of a frame; hashes the file for provenance.
+Result<cv::Mat> LoadModality(const TraversalFrame& frame, Modality m, int width, int height,
+                             std::string* sha256) {
+  const std::string& path = PathFor(frame, m);
+  if (path.empty()) {
+    return Status::NotFound(std::string("frame has no ") + ModalityName(m) + " image");
+  }
+  auto hash = map::Sha256File(path);
+  if (!hash.ok()) return hash.status();
+  *sha256 = *hash;
+  auto image = LoadImage(path, m);
+  if (!image.ok()) return image.status();
+  auto pre = Preprocess(*image, m, width, height);
+  if (!pre.ok()) return pre.status().WithContext(path);
+  return pre;
+}
+
+Status CheckChannelsAgainstInputs(const std::vector<ChannelName>& channels,
+                                  const std::vector<Traversal>& traversals) {
+  for (const ChannelName& c : channels) {
+    for (const Traversal& t : traversals) {
+      if (c.modality == Modality::kDepth && !t.HasDepth()) {
+        return Status::InvalidArgument("channel " + c.ToString() +
+                                       " needs depth images but "
+                                       "traversal " +
+                                       t.source + " has none for some frames");
+      }
+      if (c.modality == Modality::kInfrared && !t.HasInfrared()) {
+        return Status::InvalidArgument("channel " + c.ToString() +
+                                       " needs infrared images but "
+                                       "traversal " +
+                                       t.source + " has none for some frames");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+// Hash of a traversal's defining file (manifest or list); folders are described by the digest
+// of their images instead.
+std::string SourceFileSha(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return "";
+  auto h = map::Sha256File(path);
+  return h.ok() ? *h : "";
+}
+
+Result<std::vector<Traversal>> LoadTraversals(const std::vector<std::string>& paths,
+                                              bool check_images) {
+  std::vector<Traversal> out;
+  map::LoadOptions load;
+  load.check_images = check_images;
+  for (const std::string& p : paths) {
+    auto t = map::LoadTraversal(p, load);
+    if (!t.ok()) return t.status();
+    out.push_back(std::move(t).value());
+  }
+  return out;
+}
+
+// ORB descriptors of the given frames and modalities, in (frame, modality) order.
+Result<std::vector<cv::Mat>> OrbForVocabulary(const std::vector<const TraversalFrame*>& frames,
+                                              const std::vector<Modality>& modalities, int width,
+                                              int height, const OrbOptions& orb, int threads,
+                                              const BuildProgress& progress) {
+  const size_t n = frames.size() * modalities.size();
+  std::vector<cv::Mat> out(n);
+  ParallelForOptions each;
+  each.threads = threads;
+  each.progress = progress;
+  MPR_RETURN_IF_ERROR(ParallelFor(n, each, [&](size_t k, int) {
+    const TraversalFrame& f = *frames[k / modalities.size()];
+    const Modality m = modalities[k % modalities.size()];
+    auto failed = [&](const Status& s) {
+      return Status::InvalidArgument("vocabulary training: frame " + f.id + " (" + PathFor(f, m) +
+                                     "): " + s.message());
+    };
+    std::string sha;
+    auto img = LoadModality(f, m, width, height, &sha);
+    if (!img.ok()) return failed(img.status());
+    auto d = ExtractOrbDescriptors(*img, orb);
+    if (!d.ok()) return failed(d.status());
+    out[k] = std::move(d).value();
+    return Status::Ok();
+  }));
+  return out;
+}
+
+}  // namespace
+
+std::vector<std::string> DefaultChannels(bool has_depth, bool has_infrared, bool has_cnn_model) {
+  std::vector<std::string> out;
+  for (const std::string& name : PaperChannels()) {
+    auto c = ParseChannelName(name);
+    if (!c.ok()) continue;
+    if (c->kind == "cnn" && !has_cnn_model) continue;
+    if (c->modality == Modality::kDepth && !has_depth) continue;
+    if (c->modality == Modality::kInfrared && !has_infrared) continue;
+    out.push_back(name);
+  }
+  return out;
+}
+
+Status BuildOptions::Validate() const {
+  if (traversals.empty()) return Status::InvalidArgument("traversals: at least one is required");
+  if (image_width < 16 || image_width > 4096) {
+    return Status::InvalidArgument("image_width: " + std::to_string(image_width) +
+                                   " px is outside [16, 4096]");
+  }
+  if (image_height < 16 || image_height > 4096) {
+    return Status::InvalidArgument("image_height: " + std::to_string(image_height) +
+                                   " px is outside [16, 4096]");
+  }
+  if (!(cell_size_m >= 0.0)) return Status::InvalidArgument("cell_size_m: must be >= 0");
+  if (threads < 0) return Status::InvalidArgument("threads: must be >= 0");
+  if (shard_count < 1) return Status::InvalidArgument("shard_count: must be >= 1");
+  if (shard_index < 0 || shard_index >= shard_count) {
+    return Status::InvalidArgument("shard_index: " + std::to_string(shard_index) +
+                                   " is outside [0, " + std::to_string(shard_count) + ")");
+  }
+  if (vocabulary_frame_stride < 1) {
+    return Status::InvalidArgument("vocabulary_frame_stride: must be >= 1");
+  }
+  for (const std::string& c : channels) {
+    auto parsed = ParseChannelName(c);
+    if (!parsed.ok()) return parsed.status().WithContext("channels");
+  }
+  MPR_RETURN_IF_ERROR(gist.Validate().WithContext("gist"));
+  MPR_RETURN_IF_ERROR(ldb.Validate().WithContext("ldb"));
+  MPR_RETURN_IF_ERROR(orb.Validate().WithContext("orb"));
+  MPR_RETURN_IF_ERROR(vocabulary.Validate().WithContext("vocabulary"));
+  const map::MatcherParams& m = matcher;
+  if (m.n_q < 1) return Status::InvalidArgument("matcher.n_q: must be >= 1");
+  if (!(m.v_min > 0.0)) return Status::InvalidArgument("matcher.v_min: must be > 0");
+  if (!(m.v_max >= m.v_min)) return Status::InvalidArgument("matcher.v_max: must be >= v_min");
+  if (!(m.threshold >= 0.0 && m.threshold < 1.0)) {
+    return Status::InvalidArgument("matcher.threshold: must be in [0, 1)");
+  }
+  if (!(m.gnss_radius_m > 0.0))
+    return Status::InvalidArgument("matcher.gnss_radius_m: must be > 0");
+  for (const auto& [name, w] : m.weights) {
+    if (!(w >= 0.0)) return Status::InvalidArgument("matcher.weights: " + name + " is negative");
+  }
+  return Status::Ok();
+}
+
+nlohmann::json BuildOptions::ToJson() const {
+  nlohmann::json m = {{"n_q", matcher.n_q},
+                      {"v_min", matcher.v_min},
+                      {"v_max", matcher.v_max},
+                      {"threshold", matcher.threshold},
+                      {"gnss_radius_m", matcher.gnss_radius_m},
+                      {"weights", matcher.weights}};
+  nlohmann::json j = {{"traversals", traversals},
+                      {"channels", channels},
+                      {"image_width", image_width},
+                      {"image_height", image_height},
+                      {"gist", gist.ToJson()},
+                      {"ldb", ldb.ToJson()},
+                      {"orb", orb.ToJson()},
+                      {"vocabulary_path", vocabulary_path},
+                      {"vocabulary", vocabulary.ToJson()},
+                      {"vocabulary_frame_stride", vocabulary_frame_stride},
+                      {"cell_size_m", cell_size_m},
+                      {"matcher", m},
+                      {"threads", threads},
+                      {"shard_index", shard_index},
+                      {"shard_count", shard_count},
+                      {"skip_bad_frames", skip_bad_frames}};
+  if (!cnn.model_path.empty()) j["cnn"] = cnn.ToJson();
+  return j;
+}
+
+Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* summary,
+                                    const BuildProgress& progress) {
+  const double t0 = NowSeconds();
+  MPR_RETURN_IF_ERROR(options.Validate());
+  BuildSummary local_summary;
+  BuildSummary& sum = summary ? *summary : local_summary;
+  sum = BuildSummary();
+
+  MPR_ASSIGN_OR_RETURN(std::vector<Traversal> traversals,
+                       LoadTraversals(options.traversals, options.check_images));
+  for (const Traversal& t : traversals) {
+    for (const std::string& w : t.warnings) sum.warnings.push_back(t.source + ": " + w);
+  }
+
+  // Channels.
+  bool all_depth = true, all_ir = true;
+  for (const Traversal& t : traversals) {
+    all_depth = all_depth && t.HasDepth();
+    all_ir = all_ir && t.HasInfrared();
+  }
+  std::vector<std::string> channel_names =
+      options.channels.empty() ? DefaultChannels(all_depth, all_ir, !options.cnn.model_path.empty())
+                               : options.channels;
+  std::vector<ChannelName> channels;
+  for (const std::string& n : channel_names) {
+    MPR_ASSIGN_OR_RETURN(ChannelName c, ParseChannelName(n));
+    for (const ChannelName& prev : channels) {
+      if (prev.ToString() == c.ToString()) {
+        return Status::InvalidArgument("channels: " + c.ToString() + " is listed twice");
+      }
+    }
+    channels.push_back(c);
+  }
+  if (channels.empty()) return Status::InvalidArgument("channels: none to build");
+  MPR_RETURN_IF_ERROR(CheckChannelsAgainstInputs(channels, traversals));
+
+  // Global frame list and this shard's range.
+  std::vector<InputFrame> all;
+  for (size_t ti = 0; ti < traversals.size(); ++ti) {
+    for (const TraversalFrame& f : traversals[ti].frames) all.push_back({&traversals[ti], ti, &f});
+  }
+  const size_t total = all.size();
+  const size_t first = total * static_cast<size_t>(options.shard_index) / options.shard_count;
+  const size_t end = total * static_cast<size_t>(options.shard_index + 1) / options.shard_count;
+  if (first >= end) {
+    return Status::InvalidArgument("shard " + std::to_string(options.shard_index + 1) + "/" +
+                                   std::to_string(options.shard_count) + " is empty (" +
+                                   std::to_string(total) + " frames in all)");
+  }
+
+  RouteMap out;
+  out.image_width = options.image_width;
+  out.image_height = options.image_height;
+  map::Provenance prov;
+  prov.tool = "mapbuild";
+  prov.tool_version = MPR_VERSION;
+  prov.created_utc = map::UtcNowIso8601();
+  prov.config = options.ToJson();
+  prov.config["channels"] = channel_names;
+  prov.config["shard"] = {{"index", options.shard_index},
+                          {"count", options.shard_count},
+                          {"first_frame", first},
+                          {"end_frame", end},
+                          {"total_frames", total}};
+
+  // Vocabulary.
+  bool need_bow = std::any_of(channels.begin(), channels.end(),
+                              [](const ChannelName& c) { return c.kind == "bow"; });
+  const int threads = ResolveThreadCount(options.threads);
+  if (need_bow) {
+    if (!options.vocabulary_path.empty()) {
+      MPR_ASSIGN_OR_RETURN(out.vocabulary, map::ReadVocabularyFile(options.vocabulary_path));
+      prov.inputs.push_back(
+          {"vocabulary", options.vocabulary_path, SourceFileSha(options.vocabulary_path)});
+    } else {
+      if (options.shard_count > 1) {
+        return Status::InvalidArgument(
+            "vocabulary_path: shards with a BoW channel must share a vocabulary (train one with "
+            "mapvocab and pass --vocabulary)");
+      }
+      std::vector<Modality> modalities;
+      for (const ChannelName& c : channels) {
+        if (c.kind == "bow" &&
+            std::find(modalities.begin(), modalities.end(), c.modality) == modalities.end()) {
+          modalities.push_back(c.modality);
+        }
+      }
+      std::vector<const TraversalFrame*> frames;
+      for (size_t i = 0; i < total; i += options.vocabulary_frame_stride) {
+        frames.push_back(all[i].frame);
+      }
+      MPR_ASSIGN_OR_RETURN(std::vector<cv::Mat> orb,
+                           OrbForVocabulary(frames, modalities, options.image_width,
+                                            options.image_height, options.orb, threads, {}));
+      VocabularyOptions vo = options.vocabulary;
+      vo.threads = threads;
+      MPR_ASSIGN_OR_RETURN(out.vocabulary, TrainVocabulary(orb, vo));
+      out.vocabulary.params["orb"] = options.orb.ToJson();
+      out.vocabulary.params["image_width"] = options.image_width;
+      out.vocabulary.params["image_height"] = options.image_height;
+      out.vocabulary.params["trained_by"] = "mapbuild";
+      sum.vocabulary_trained = true;
+    }
+  }
+
+  // Extractors, from the options; their params() go into the map.
+  ExtractorContext ctx;
+  ctx.image_width = options.image_width;
+  ctx.image_height = options.image_height;
+  ctx.vocabulary = need_bow ? &out.vocabulary : nullptr;
+  std::vector<std::unique_ptr<Extractor>> extractors;
+  for (const ChannelName& c : channels) {
+    nlohmann::json params;
+    if (c.kind == "gist") params = options.gist.ToJson();
+    if (c.kind == "ldb") params = options.ldb.ToJson();
+    if (c.kind == "bow") params = options.orb.ToJson();
+    if (c.kind == "cnn") {
+      if (options.cnn.model_path.empty()) {
+        return Status::InvalidArgument("channel cnn/color needs a CNN model (cnn.model_path)");
+      }
+      params = options.cnn.ToJson();
+    }
+    MPR_ASSIGN_OR_RETURN(auto e, CreateExtractor(c.ToString(), params, ctx));
+    extractors.push_back(std::move(e));
+  }
+  if (!options.cnn.model_path.empty()) {
+    prov.inputs.push_back({"model", options.cnn.model_path, SourceFileSha(options.cnn.model_path)});
+  }
+  std::vector<Modality> modalities;
+  for (const ChannelName& c : channels) {
+    if (std::find(modalities.begin(), modalities.end(), c.modality) == modalities.end()) {
+      modalities.push_back(c.modality);
+    }
+  }
+
+  // Extraction: one output slot per frame.
+  const size_t n = end - first;
+  std::vector<FrameOutput> results(n);
+  const double t_extract = NowSeconds();
+  ParallelForOptions each;
+  each.threads = threads;
+  each.progress = progress;
+  // Frame errors are recorded per frame (--skip-bad-frames decides later), so the body never
+  // fails and every frame is attempted.
+  MPR_RETURN_IF_ERROR(ParallelFor(n, each, [&](size_t k, int) {
+    const InputFrame& in = all[first + k];
+    FrameOutput& r = results[k];
+    std::map<Modality, cv::Mat> images;
+    r.image_sha256.resize(modalities.size());
+    for (size_t mi = 0; mi < modalities.size(); ++mi) {
+      auto img = LoadModality(*in.frame, modalities[mi], options.image_width, options.image_height,
+                              &r.image_sha256[mi]);
+      if (!img.ok()) {
+        r.error = "frame " + in.frame->id + " (" + PathFor(*in.frame, modalities[mi]) +
+                  "): " + img.status().message();
+        return Status::Ok();
+      }
+      images[modalities[mi]] = std::move(img).value();
+    }
+    r.descriptors.resize(extractors.size());
+    for (size_t c = 0; c < extractors.size(); ++c) {
+      const Modality m = extractors[c]->modality();
+      Status s = extractors[c]->Extract(images[m], &r.descriptors[c]);
+      if (!s.ok()) {
+        r.error = "frame " + in.frame->id + " (" + PathFor(*in.frame, m) + "): channel " +
+                  extractors[c]->channel() + ": " + s.message();
+        return Status::Ok();
+      }
+    }
+    r.ok = true;
+    return Status::Ok();
+  }));
+  sum.extraction_seconds = NowSeconds() - t_extract;
+
+  // Bad frames.
+  for (size_t k = 0; k < n; ++k) {
+    if (results[k].ok) continue;
+    const InputFrame& in = all[first + k];
+    const std::string msg = in.traversal->source + ": " + results[k].error;
+    if (!options.skip_bad_frames) {
+      return Status::InvalidArgument(msg + " (use --skip-bad-frames to skip bad frames)");
+    }
+    sum.skipped_frames.push_back(msg);
+  }
+  sum.skipped = static_cast<int64_t>(sum.skipped_frames.size());
+  prov.skipped_frames = sum.skipped_frames;
+
+  // Frames and segments.
+  const bool prefix_ids = traversals.size() > 1;
+  std::vector<std::string> image_digest_input(traversals.size());
+  std::vector<map::GnssFix> fixes;
+  for (size_t k = 0; k < n; ++k) {
+    if (!results[k].ok) continue;
+    const InputFrame& in = all[first + k];
+    const TraversalFrame& f = *in.frame;
+    for (const std::string& h : results[k].image_sha256)
+      image_digest_input[in.traversal_index] += h;
+    map::MapFrame mf;
+    mf.id = prefix_ids ? in.traversal->name + "/" + f.id : f.id;
+    mf.timestamp_s = f.timestamp_s;
+    mf.color_source = f.color_path;
+    mf.depth_source = f.depth_path;
+    mf.infrared_source = f.infrared_path;
+    mf.fix = f.fix;
+    if (out.segments.empty() || out.segments.back().source != in.traversal->source ||
+        static_cast<size_t>(out.segments.back().first_frame) +
+                static_cast<size_t>(out.segments.back().frame_count) !=
+            out.frames.size() ||
+        out.segments.back().name != in.traversal->name) {
+      out.segments.push_back(
+          {in.traversal->name, static_cast<int64_t>(out.frames.size()), 0, in.traversal->source});
+    }
+    out.segments.back().frame_count++;
+    mf.segment = static_cast<int32_t>(out.segments.size()) - 1;
+    fixes.push_back(f.fix);
+    out.frames.push_back(std::move(mf));
+  }
+  if (out.frames.empty()) return Status::InvalidArgument("every frame was skipped: empty map");
+  for (size_t ti = 0; ti < traversals.size(); ++ti) {
+    prov.inputs.push_back(
+        {"traversal", traversals[ti].source, SourceFileSha(options.traversals[ti])});
+    if (!image_digest_input[ti].empty()) {
+      prov.inputs.push_back(
+          {"images", traversals[ti].source,
+           map::Sha256Hex(image_digest_input[ti].data(), image_digest_input[ti].size())});
+    }
+  }
+
+  // Positions: one zone for the map, grid index.
+  std::vector<double> easting(out.frames.size(), map::kNaN), northing(out.frames.size(), map::kNaN);
+  const bool any_fix =
+      std::any_of(fixes.begin(), fixes.end(), [](const map::GnssFix& f) { return f.valid(); });
+  if (any_fix) {
+    MPR_ASSIGN_OR_RETURN(auto zone, map::ChooseMapZone(fixes));
+    out.utm_zone = zone.first;
+    out.utm_north = zone.second;
+    MPR_RETURN_IF_ERROR(map::ProjectFixes(fixes, zone.first, zone.second, &easting, &northing));
+  }
+  for (size_t i = 0; i < out.frames.size(); ++i) {
+    out.frames[i].easting_m = easting[i];
+    out.frames[i].northing_m = northing[i];
+  }
+  out.matcher = options.matcher;
+  const double cell = options.cell_size_m > 0 ? options.cell_size_m : out.matcher.gnss_radius_m;
+  MPR_ASSIGN_OR_RETURN(out.grid, map::GridIndex::Build(easting, northing, cell));
+
+  // Channels.
+  for (size_t c = 0; c < extractors.size(); ++c) {
+    map::Channel ch = MakeChannelHeader(*extractors[c]);
+    const int64_t dim = ch.dimension;
+    if (ch.sparse()) {
+      ch.bow_indptr.push_back(0);
+    } else if (ch.element_type == map::ElementType::kFloat32) {
+      ch.f32.reserve(out.frames.size() * dim);
+    } else {
+      ch.u8.reserve(out.frames.size() * dim);
+    }
+    for (size_t k = 0; k < n; ++k) {
+      if (!results[k].ok) continue;
+      Descriptor& d = results[k].descriptors[c];
+      if (ch.sparse()) {
+        for (const auto& [w, v] : d.bow) {
+          ch.bow_word.push_back(w);
+          ch.bow_weight.push_back(v);
+        }
+        ch.bow_indptr.push_back(static_cast<int64_t>(ch.bow_word.size()));
+      } else if (ch.element_type == map::ElementType::kFloat32) {
+        if (static_cast<int64_t>(d.f32.size()) != dim) {
+          return Status::Internal(ch.name + ": descriptor size differs from the dimension");
+        }
+        ch.f32.insert(ch.f32.end(), d.f32.begin(), d.f32.end());
+      } else {
+        if (static_cast<int64_t>(d.u8.size()) != dim) {
+          return Status::Internal(ch.name + ": descriptor size differs from the dimension");
+        }
+        ch.u8.insert(ch.u8.end(), d.u8.begin(), d.u8.end());
+      }
+      d = Descriptor();  // free as we go
+    }
+    if (out.matcher.weights.find(ch.name) == out.matcher.weights.end()) {
+      out.matcher.weights[ch.name] = PaperWeight(ch.name) > 0 ? PaperWeight(ch.name) : 1.0;
+    }
+    sum.channels.push_back(ch.name);
+    out.channels.push_back(std::move(ch));
+  }
+  // Weights only for built channels.
+  for (auto it = out.matcher.weights.begin(); it != out.matcher.weights.end();) {
+    it = out.FindChannel(it->first) ? std::next(it) : out.matcher.weights.erase(it);
+  }
+  out.provenance.push_back(std::move(prov));
+
+  sum.frames = static_cast<int64_t>(out.frames.size());
+  sum.seconds = NowSeconds() - t0;
+  sum.frames_per_second = sum.extraction_seconds > 0 ? n / sum.extraction_seconds : 0.0;
+  return out;
+}
+
+Result<BuildSummary> BuildMap(const BuildOptions& options, const BuildProgress& progress) {
+  try {
+    if (options.output.empty()) return Status::InvalidArgument("output: a map path is required");
+    for (const std::string& t : options.traversals) {
+      if (map::SameFile(t, options.output)) {
+        return Status::InvalidArgument("output " + options.output + " is also an input");
+      }
+    }
+    const double t0 = NowSeconds();
+    BuildSummary sum;
+    MPR_ASSIGN_OR_RETURN(RouteMap route, BuildRouteMap(options, &sum, progress));
+    MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, options.output));
+    std::error_code ec;
+    sum.file_bytes = static_cast<int64_t>(std::filesystem::file_size(options.output, ec));
+    sum.seconds = NowSeconds() - t0;
+    return sum;
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("map build failed: ") + e.what());
+  }
+}
+
+Status VocabularyBuildOptions::Validate() const {
+  if (traversals.empty()) return Status::InvalidArgument("traversals: at least one is required");
+  if (modalities.empty()) return Status::InvalidArgument("modalities: at least one is required");
+  for (const std::string& m : modalities) {
+    auto parsed = ParseModality(m == "ir" ? "infrared" : m);
+    if (!parsed.ok()) return parsed.status().WithContext("modalities");
+    if (*parsed == Modality::kDepth) {
+      return Status::InvalidArgument("modalities: ORB bag of words is not computed on depth");
+    }
+  }
+  if (image_width < 16 || image_height < 16) {
+    return Status::InvalidArgument("image_width/image_height: must be >= 16 px");
+  }
+  if (frame_stride < 1) return Status::InvalidArgument("frame_stride: must be >= 1");
+  if (threads < 0) return Status::InvalidArgument("threads: must be >= 0");
+  MPR_RETURN_IF_ERROR(orb.Validate().WithContext("orb"));
+  return vocabulary.Validate().WithContext("vocabulary");
+}
+
+Result<map::VocabularyData> TrainVocabularyFromTraversals(const VocabularyBuildOptions& options,
+                                                          const BuildProgress& progress) {
+  try {
+    MPR_RETURN_IF_ERROR(options.Validate());
+    MPR_ASSIGN_OR_RETURN(std::vector<Traversal> traversals,
+                         LoadTraversals(options.traversals, true));
+    std::vector<Modality> modalities;
+    for (const std::string& m : options.modalities) {
+      MPR_ASSIGN_OR_RETURN(Modality mod, ParseModality(m == "ir" ? "infrared" : m));
+      for (const Traversal& t : traversals) {
+        if (mod == Modality::kInfrared && !t.HasInfrared()) {
+          return Status::InvalidArgument("modalities: traversal " + t.source +
+                                         " has no infrared images");
+        }
+      }
+      modalities.push_back(mod);
+    }
+    std::vector<const TraversalFrame*> frames;
+    nlohmann::json sources = nlohmann::json::array();
+    for (const Traversal& t : traversals) {
+      for (size_t i = 0; i < t.frames.size(); i += options.frame_stride) {
+        frames.push_back(&t.frames[i]);
+      }
+      sources.push_back({{"path", t.source}, {"sha256", SourceFileSha(t.source)}});
+    }
+    const int threads = ResolveThreadCount(options.threads);
+    MPR_ASSIGN_OR_RETURN(std::vector<cv::Mat> orb,
+                         OrbForVocabulary(frames, modalities, options.image_width,
+                                          options.image_height, options.orb, threads, progress));
+    VocabularyOptions vo = options.vocabulary;
+    vo.threads = threads;
+    MPR_ASSIGN_OR_RETURN(map::VocabularyData v, TrainVocabulary(orb, vo));
+    v.params["orb"] = options.orb.ToJson();
+    v.params["image_width"] = options.image_width;
+    v.params["image_height"] = options.image_height;
+    v.params["modalities"] = options.modalities;
+    v.params["frame_stride"] = options.frame_stride;
+    v.params["sources"] = sources;
+    v.params["trained_by"] = "mapvocab";
+    v.params["created_utc"] = map::UtcNowIso8601();
+    return v;
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("vocabulary training failed: ") + e.what());
+  }
+}
+
+}  // namespace mpr::match

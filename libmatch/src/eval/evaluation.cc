@@ -1,0 +1,218 @@
+#include "mpr/match/eval/evaluation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+namespace mpr::match {
+namespace {
+
+nlohmann::json NumOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nullptr; }
+
+bool AnyAccepted(const map::GroundTruth& gt, size_t q, const std::vector<int64_t>& top, int k,
+                 int tolerance) {
+  const size_t n = std::min<size_t>(top.size(), static_cast<size_t>(k));
+  for (size_t r = 0; r < n; ++r) {
+    if (gt.Accepts(q, top[r], tolerance)) return true;
+  }
+  return false;
+}
+
+// Recall with the 0/0 case as documented in the header.
+double Recall(int64_t tp, int64_t fn, int64_t num_in_map) {
+  if (tp + fn > 0) return static_cast<double>(tp) / (tp + fn);
+  return num_in_map == 0 ? 1.0 : 0.0;
+}
+
+}  // namespace
+
+QueryOutcome OutcomeOf(const MatchResult& r) {
+  QueryOutcome o;
+  if (r.status == MatchStatus::kError || r.status == MatchStatus::kNoCandidates) return o;
+  o.reported = r.status == MatchStatus::kMatched;
+  o.best_frame = r.best_frame;
+  o.score = r.best_frame >= 0 ? r.score : 0.0;
+  o.top.reserve(r.top.size());
+  for (const ScoredFrame& f : r.top) o.top.push_back(f.frame);
+  return o;
+}
+
+const char* QueryClassName(QueryClass c) {
+  switch (c) {
+    case QueryClass::kTruePositive:
+      return "tp";
+    case QueryClass::kFalsePositive:
+      return "fp";
+    case QueryClass::kFalseNegative:
+      return "fn";
+    case QueryClass::kTrueNegative:
+      return "tn";
+  }
+  return "?";
+}
+
+Status EvaluationOptions::Validate() const {
+  if (tolerance < 0) {
+    return Status::InvalidArgument("tolerance = " + std::to_string(tolerance) + " must be >= 0");
+  }
+  for (size_t i = 0; i < recall_at.size(); ++i) {
+    if (recall_at[i] < 1) {
+      return Status::InvalidArgument("recall_at[" + std::to_string(i) +
+                                     "] = " + std::to_string(recall_at[i]) + " must be >= 1");
+    }
+  }
+  return Status::Ok();
+}
+
+Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map::GroundTruth& gt,
+                            const EvaluationOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  if (outcomes.size() != gt.num_queries()) {
+    return Status::Mismatch("evaluation: " + std::to_string(outcomes.size()) +
+                            " query results but the ground truth has " +
+                            std::to_string(gt.num_queries()) + " queries");
+  }
+  const int tol = options.tolerance;
+  Evaluation e;
+  e.tolerance = tol;
+  e.num_queries = static_cast<int64_t>(outcomes.size());
+  double error_sum = 0;
+  for (size_t q = 0; q < outcomes.size(); ++q) {
+    const QueryOutcome& o = outcomes[q];
+    const bool in_map = gt.InMap(q);
+    e.num_in_map += in_map ? 1 : 0;
+    const bool reported = o.reported && o.best_frame >= 0;
+    QueryClass c;
+    if (reported) {
+      c = gt.Accepts(q, o.best_frame, tol) ? QueryClass::kTruePositive : QueryClass::kFalsePositive;
+      if (in_map) {
+        error_sum += static_cast<double>(gt.Distance(q, o.best_frame));
+        ++e.num_error_samples;
+      }
+    } else {
+      c = in_map ? QueryClass::kFalseNegative : QueryClass::kTrueNegative;
+    }
+    e.classes.push_back(c);
+    e.tp += c == QueryClass::kTruePositive;
+    e.fp += c == QueryClass::kFalsePositive;
+    e.fn += c == QueryClass::kFalseNegative;
+    e.tn += c == QueryClass::kTrueNegative;
+  }
+  e.precision = e.tp + e.fp > 0 ? static_cast<double>(e.tp) / (e.tp + e.fp) : 1.0;
+  e.recall = Recall(e.tp, e.fn, e.num_in_map);
+  e.f1 = e.precision + e.recall > 0 ? 2 * e.precision * e.recall / (e.precision + e.recall) : 0.0;
+  e.mean_error = e.num_error_samples > 0 ? error_sum / e.num_error_samples : map::kNaN;
+
+  // recall@K.
+  std::vector<int> ks = options.recall_at;
+  for (int k : {1, 5}) {
+    if (std::find(ks.begin(), ks.end(), k) == ks.end()) ks.push_back(k);
+  }
+  std::sort(ks.begin(), ks.end());
+  for (int k : ks) {
+    double value = map::kNaN;
+    if (e.num_in_map > 0) {
+      int64_t hit = 0;
+      for (size_t q = 0; q < outcomes.size(); ++q) {
+        if (gt.InMap(q) && AnyAccepted(gt, q, outcomes[q].top, k, tol)) ++hit;
+      }
+      value = static_cast<double>(hit) / e.num_in_map;
+    }
+    if (k == 1) e.recall_at_1 = value;
+    if (k == 5) e.recall_at_5 = value;
+    if (std::find(options.recall_at.begin(), options.recall_at.end(), k) !=
+        options.recall_at.end()) {
+      e.recall_at_k.emplace_back(k, value);
+    }
+  }
+
+  // PR curve over the threshold.
+  std::vector<size_t> cand;
+  for (size_t q = 0; q < outcomes.size(); ++q) {
+    if (outcomes[q].best_frame >= 0 && outcomes[q].score > 0) cand.push_back(q);
+  }
+  std::sort(cand.begin(), cand.end(), [&](size_t a, size_t b) {
+    return outcomes[a].score != outcomes[b].score ? outcomes[a].score > outcomes[b].score : a < b;
+  });
+  int64_t tp = 0, fp = 0, fp_in_map = 0;
+  for (size_t i = 0; i < cand.size();) {
+    const double s = outcomes[cand[i]].score;
+    for (; i < cand.size() && outcomes[cand[i]].score == s; ++i) {
+      const size_t q = cand[i];
+      if (gt.Accepts(q, outcomes[q].best_frame, tol)) {
+        ++tp;
+      } else {
+        ++fp;
+        fp_in_map += gt.InMap(q) ? 1 : 0;
+      }
+    }
+    PrPoint p;
+    p.min_score = s;
+    p.threshold = i < cand.size() ? outcomes[cand[i]].score : 0.0;
+    p.tp = tp;
+    p.fp = fp;
+    p.precision = static_cast<double>(tp) / (tp + fp);
+    p.recall = Recall(tp, e.num_in_map - tp - fp_in_map, e.num_in_map);
+    e.pr_curve.push_back(p);
+  }
+  if (e.num_in_map == 0) {
+    e.auc_pr = map::kNaN;
+    e.recall_at_100p = map::kNaN;
+  } else {
+    double prev_recall = 0;
+    e.auc_pr = 0;
+    e.recall_at_100p = 0;
+    for (const PrPoint& p : e.pr_curve) {
+      e.auc_pr += (p.recall - prev_recall) * p.precision;
+      prev_recall = p.recall;
+      if (p.fp == 0) e.recall_at_100p = std::max(e.recall_at_100p, p.recall);
+    }
+  }
+  return e;
+}
+
+Result<Evaluation> Evaluate(const std::vector<MatchResult>& results, const map::GroundTruth& gt,
+                            const EvaluationOptions& options) {
+  std::vector<QueryOutcome> outcomes;
+  outcomes.reserve(results.size());
+  for (const MatchResult& r : results) outcomes.push_back(OutcomeOf(r));
+  return Evaluate(outcomes, gt, options);
+}
+
+nlohmann::json EvaluationToJson(const Evaluation& e, bool with_curve) {
+  nlohmann::json j;
+  j["precision"] = e.precision;
+  j["recall"] = e.recall;
+  j["f1"] = e.f1;
+  j["mean_error"] = NumOrNull(e.mean_error);
+  j["num_error_samples"] = e.num_error_samples;
+  j["tp"] = e.tp;
+  j["fp"] = e.fp;
+  j["fn"] = e.fn;
+  j["tn"] = e.tn;
+  j["recall_at_1"] = NumOrNull(e.recall_at_1);
+  j["recall_at_5"] = NumOrNull(e.recall_at_5);
+  nlohmann::json rk = nlohmann::json::object();
+  for (const auto& [k, v] : e.recall_at_k) rk[std::to_string(k)] = NumOrNull(v);
+  j["recall_at"] = rk;
+  j["auc_pr"] = NumOrNull(e.auc_pr);
+  j["recall_at_100p"] = NumOrNull(e.recall_at_100p);
+  j["num_queries"] = e.num_queries;
+  j["num_in_map"] = e.num_in_map;
+  j["tolerance"] = e.tolerance;
+  if (with_curve) {
+    nlohmann::json c = nlohmann::json::array();
+    for (const PrPoint& p : e.pr_curve) {
+      c.push_back({{"min_score", p.min_score},
+                   {"threshold", p.threshold},
+                   {"tp", p.tp},
+                   {"fp", p.fp},
+                   {"precision", p.precision},
+                   {"recall", p.recall}});
+    }
+    j["pr_curve"] = c;
+  }
+  return j;
+}
+
+}  // namespace mpr::match

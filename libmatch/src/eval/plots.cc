@@ -1,0 +1,237 @@
+#include "mpr/match/eval/plots.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "mpr/map/core/file_util.h"
+
+namespace mpr::match {
+namespace {
+
+const cv::Scalar kBlack(0, 0, 0), kWhite(255, 255, 255), kGrid(225, 225, 225);
+const cv::Scalar kBand(250, 225, 190);  // Light blue (BGR).
+const cv::Scalar kGreen(40, 170, 40), kRed(30, 30, 220), kBlue(200, 90, 20);
+constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
+
+Status CheckSize(int w, int h, const char* what) {
+  if (w < 200 || w > 8000) {
+    return Status::InvalidArgument(std::string(what) + ".width = " + std::to_string(w) +
+                                   " must be in [200, 8000]");
+  }
+  if (h < 200 || h > 8000) {
+    return Status::InvalidArgument(std::string(what) + ".height = " + std::to_string(h) +
+                                   " must be in [200, 8000]");
+  }
+  return Status::Ok();
+}
+
+// Tick step 1, 2 or 5 x 10^k giving at most `max_ticks` ticks over [0, range].
+double NiceStep(double range, int max_ticks) {
+  if (range <= 0) return 1;
+  const double raw = range / std::max(1, max_ticks);
+  const double p = std::pow(10.0, std::floor(std::log10(raw)));
+  for (double m : {1.0, 2.0, 5.0, 10.0}) {
+    if (m * p >= raw) return std::max(1.0, m * p);
+  }
+  return std::max(1.0, 10 * p);
+}
+
+std::string Fmt(double v, int decimals) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
+  return buf;
+}
+
+void Text(cv::Mat& img, const std::string& s, cv::Point p, double scale, const cv::Scalar& c,
+          int thickness = 1) {
+  cv::putText(img, s, p, kFont, scale, c, thickness, cv::LINE_AA);
+}
+
+cv::Size TextSize(const std::string& s, double scale, int thickness = 1) {
+  int base = 0;
+  return cv::getTextSize(s, kFont, scale, thickness, &base);
+}
+
+// Text centred horizontally at x, baseline at y.
+void TextCentered(cv::Mat& img, const std::string& s, int x, int y, double scale,
+                  const cv::Scalar& c, int thickness = 1) {
+  Text(img, s, {x - TextSize(s, scale, thickness).width / 2, y}, scale, c, thickness);
+}
+
+// Vertical text (rotated 90 degrees counter-clockwise), centred at (x, y).
+void TextVertical(cv::Mat& img, const std::string& s, int x, int y, double scale,
+                  const cv::Scalar& c) {
+  const cv::Size ts = TextSize(s, scale);
+  cv::Mat tmp(ts.height + 8, ts.width + 4, img.type(), kWhite);
+  Text(tmp, s, {2, ts.height + 2}, scale, c);
+  cv::Mat rot;
+  cv::rotate(tmp, rot, cv::ROTATE_90_COUNTERCLOCKWISE);
+  const int x0 = std::clamp(x - rot.cols / 2, 0, img.cols - rot.cols);
+  const int y0 = std::clamp(y - rot.rows / 2, 0, img.rows - rot.rows);
+  rot.copyTo(img(cv::Rect(x0, y0, rot.cols, rot.rows)));
+}
+
+Status WritePng(const std::string& path, const cv::Mat& img) {
+  std::vector<uchar> buf;
+  try {
+    if (!cv::imencode(".png", img, buf)) {
+      return Status::IoError(path + ": PNG encoding failed");
+    }
+  } catch (const cv::Exception& e) {
+    return Status::IoError(path + ": PNG encoding failed: " + e.what());
+  }
+  return map::WriteFileAtomically(path, std::string(buf.begin(), buf.end()));
+}
+
+// The plot area and its axes.
+struct Axes {
+  cv::Rect area;
+  double x_max = 1, y_max = 1;  // Data ranges [0, x_max] x [0, y_max].
+  int X(double v) const { return area.x + static_cast<int>(std::lround(v / x_max * area.width)); }
+  int Y(double v) const {
+    return area.y + area.height - static_cast<int>(std::lround(v / y_max * area.height));
+  }
+};
+
+void DrawAxes(cv::Mat& img, const Axes& ax, double x_step, double y_step, int x_decimals,
+              int y_decimals, const std::string& x_label, const std::string& y_label, bool grid) {
+  const double fs = 0.45;
+  for (double v = 0; v <= ax.x_max + 1e-9; v += x_step) {
+    const int x = ax.X(v);
+    if (grid) cv::line(img, {x, ax.area.y}, {x, ax.area.y + ax.area.height}, kGrid, 1);
+    cv::line(img, {x, ax.area.y + ax.area.height}, {x, ax.area.y + ax.area.height + 5}, kBlack, 1);
+    TextCentered(img, Fmt(v, x_decimals), x, ax.area.y + ax.area.height + 20, fs, kBlack);
+  }
+  for (double v = 0; v <= ax.y_max + 1e-9; v += y_step) {
+    const int y = ax.Y(v);
+    if (grid) cv::line(img, {ax.area.x, y}, {ax.area.x + ax.area.width, y}, kGrid, 1);
+    cv::line(img, {ax.area.x - 5, y}, {ax.area.x, y}, kBlack, 1);
+    const std::string s = Fmt(v, y_decimals);
+    Text(img, s, {ax.area.x - 8 - TextSize(s, fs).width, y + 5}, fs, kBlack);
+  }
+  cv::rectangle(img, ax.area, kBlack, 1);
+  TextCentered(img, x_label, ax.area.x + ax.area.width / 2, ax.area.y + ax.area.height + 42, 0.55,
+               kBlack);
+  TextVertical(img, y_label, 14, ax.area.y + ax.area.height / 2, 0.55, kBlack);
+}
+
+}  // namespace
+
+Status MatrixPlotOptions::Validate() const {
+  MPR_RETURN_IF_ERROR(CheckSize(width, height, "matrix plot"));
+  if (tolerance < 0) return Status::InvalidArgument("matrix plot.tolerance must be >= 0");
+  return Status::Ok();
+}
+
+Status PrPlotOptions::Validate() const { return CheckSize(width, height, "PR plot"); }
+
+Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutcome>& outcomes,
+                            const map::GroundTruth* gt, int64_t num_db_frames,
+                            const MatrixPlotOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  if (num_db_frames < 1) return Status::InvalidArgument("matrix plot: the map has no frames");
+  if (gt && gt->num_queries() != outcomes.size()) {
+    return Status::Mismatch("matrix plot: " + std::to_string(outcomes.size()) +
+                            " query results but the ground truth has " +
+                            std::to_string(gt->num_queries()) + " queries");
+  }
+  cv::Mat img(options.height, options.width, CV_8UC3, kWhite);
+  Axes ax;
+  ax.area = cv::Rect(72, 40, options.width - 72 - 24, options.height - 40 - 62);
+  const int64_t nq = std::max<int64_t>(1, static_cast<int64_t>(outcomes.size()));
+  ax.x_max = static_cast<double>(nq);
+  ax.y_max = static_cast<double>(num_db_frames);
+  // Ground-truth band: per query column, the accepted database frames.
+  if (gt) {
+    for (size_t q = 0; q < outcomes.size(); ++q) {
+      const int x0 = ax.X(static_cast<double>(q));
+      const int x1 = std::max(x0 + 1, ax.X(static_cast<double>(q + 1)));
+      for (int64_t t : gt->true_db[q]) {
+        const double lo = std::max<double>(0, t - options.tolerance);
+        const double hi = std::min<double>(num_db_frames, t + options.tolerance + 1);
+        if (hi <= lo) continue;
+        const int y0 = ax.Y(hi), y1 = std::max(ax.Y(hi) + 1, ax.Y(lo));
+        cv::rectangle(img, cv::Rect(x0, y0, x1 - x0, y1 - y0), kBand, cv::FILLED);
+      }
+    }
+  }
+  DrawAxes(img, ax, NiceStep(ax.x_max, 10), NiceStep(ax.y_max, 10), 0, 0, "query frame",
+           "database frame", false);
+  const double cell = std::min(static_cast<double>(ax.area.width) / nq,
+                               static_cast<double>(ax.area.height) / num_db_frames);
+  const int radius = std::clamp(static_cast<int>(cell / 2), 2, 5);
+  int64_t n_tp = 0, n_fp = 0;
+  for (size_t q = 0; q < outcomes.size(); ++q) {
+    const QueryOutcome& o = outcomes[q];
+    if (!o.reported || o.best_frame < 0) continue;
+    cv::Scalar color = kBlue;
+    if (gt) {
+      const bool ok = gt->Accepts(q, o.best_frame, options.tolerance);
+      color = ok ? kGreen : kRed;
+      (ok ? n_tp : n_fp) += 1;
+    }
+    const cv::Point c(ax.X(q + 0.5), ax.Y(o.best_frame + 0.5));
+    cv::circle(img, c, radius, color, cv::FILLED, cv::LINE_AA);
+  }
+  TextCentered(img, options.title, options.width / 2, 26, 0.6, kBlack, 1);
+  // Legend (top left inside the plot).
+  int ly = ax.area.y + 18;
+  const int lx = ax.area.x + 10;
+  auto legend = [&](const cv::Scalar& c, const std::string& s, bool band) {
+    if (band) {
+      cv::rectangle(img, cv::Rect(lx, ly - 9, 14, 10), c, cv::FILLED);
+    } else {
+      cv::circle(img, {lx + 7, ly - 4}, 5, c, cv::FILLED, cv::LINE_AA);
+    }
+    Text(img, s, {lx + 20, ly}, 0.45, kBlack);
+    ly += 18;
+  };
+  if (gt) {
+    legend(kBand, "ground truth +-" + std::to_string(options.tolerance), true);
+    legend(kGreen, "true positive (" + std::to_string(n_tp) + ")", false);
+    legend(kRed, "false positive (" + std::to_string(n_fp) + ")", false);
+  } else {
+    legend(kBlue, "reported match", false);
+  }
+  return WritePng(path, img);
+}
+
+Status WritePrCurvePlot(const std::string& path, const Evaluation& e,
+                        const PrPlotOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  cv::Mat img(options.height, options.width, CV_8UC3, kWhite);
+  Axes ax;
+  ax.area = cv::Rect(72, 40, options.width - 72 - 24, options.height - 40 - 62);
+  DrawAxes(img, ax, 0.1, 0.1, 1, 1, "recall", "precision", true);
+  // Step curve in the order of the points (increasing recall), starting at recall 0.
+  if (!e.pr_curve.empty()) {
+    std::vector<cv::Point> pts;
+    pts.emplace_back(ax.X(0.0), ax.Y(e.pr_curve.front().precision));
+    for (const PrPoint& p : e.pr_curve) {
+      pts.emplace_back(ax.X(p.recall), pts.back().y);
+      pts.emplace_back(ax.X(p.recall), ax.Y(p.precision));
+    }
+    cv::polylines(img, pts, false, kBlue, 2, cv::LINE_AA);
+    for (const PrPoint& p : e.pr_curve) {
+      cv::circle(img, {ax.X(p.recall), ax.Y(p.precision)}, 2, kBlue, cv::FILLED, cv::LINE_AA);
+    }
+  } else {
+    TextCentered(img, "no query had a candidate", ax.area.x + ax.area.width / 2,
+                 ax.area.y + ax.area.height / 2, 0.6, kRed);
+  }
+  // The matcher's own operating point.
+  if (std::isfinite(e.precision) && std::isfinite(e.recall) && e.tp + e.fp > 0) {
+    cv::circle(img, {ax.X(e.recall), ax.Y(e.precision)}, 7, kRed, 2, cv::LINE_AA);
+    Text(img, "operating point: P " + Fmt(e.precision, 3) + ", R " + Fmt(e.recall, 3),
+         {ax.area.x + 10, ax.area.y + ax.area.height - 12}, 0.45, kRed);
+  }
+  const std::string auc = std::isfinite(e.auc_pr) ? Fmt(e.auc_pr, 3) : "n/a";
+  TextCentered(img, options.title + " (AUC " + auc + ")", options.width / 2, 26, 0.6, kBlack);
+  return WritePng(path, img);
+}
+
+}  // namespace mpr::match

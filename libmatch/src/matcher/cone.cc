@@ -1,0 +1,224 @@
+#include "mpr/match/matcher/cone.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <utility>
+
+namespace mpr::match {
+namespace {
+
+// First j in [lo, hi] with b <= j - d*v_min (monotone false..true), hi+1 if none.
+int64_t FirstAtOrAboveLower(int64_t lo, int64_t hi, int64_t b, int64_t d, double v_min) {
+  const double db = static_cast<double>(b);
+  const double p = static_cast<double>(d) * v_min;
+  int64_t a = lo, e = hi + 1;  // Answer in [a, e].
+  while (a < e) {
+    const int64_t m = a + (e - a) / 2;
+    if (db <= static_cast<double>(m) - p) {
+      e = m;
+    } else {
+      a = m + 1;
+    }
+  }
+  return a;
+}
+
+// Last j in [lo, hi] with j - d*v_max <= b (monotone true..false), lo-1 if none.
+int64_t LastAtOrBelowUpper(int64_t lo, int64_t hi, int64_t b, int64_t d, double v_max) {
+  const double db = static_cast<double>(b);
+  const double q = static_cast<double>(d) * v_max;
+  int64_t a = lo - 1, e = hi;  // Answer in [a, e].
+  while (a < e) {
+    const int64_t m = e - (e - a) / 2;
+    if (static_cast<double>(m) - q <= db) {
+      a = m;
+    } else {
+      e = m - 1;
+    }
+  }
+  return a;
+}
+
+struct Event {
+  int64_t pos;
+  int32_t channel;
+  int32_t delta;
+};
+
+}  // namespace
+
+Status ConeOptions::Validate() const {
+  if (n_q < 1) return Status::InvalidArgument("n_q must be >= 1, got " + std::to_string(n_q));
+  if (!std::isfinite(v_min) || v_min < 0) {
+    return Status::InvalidArgument("v_min must be finite and >= 0, got " + std::to_string(v_min));
+  }
+  if (!std::isfinite(v_max) || v_max < v_min) {
+    return Status::InvalidArgument("v_max must be finite and >= v_min (" + std::to_string(v_min) +
+                                   "), got " + std::to_string(v_max));
+  }
+  if (weights.empty()) return Status::InvalidArgument("weights: at least one channel is needed");
+  double sum = 0;
+  for (size_t c = 0; c < weights.size(); ++c) {
+    if (!std::isfinite(weights[c]) || weights[c] < 0) {
+      return Status::InvalidArgument("weights[" + std::to_string(c) +
+                                     "] must be finite and >= 0, got " +
+                                     std::to_string(weights[c]));
+    }
+    sum += weights[c];
+  }
+  if (!(sum > 0)) return Status::InvalidArgument("weights: the sum of the weights must be > 0");
+  if (num_frames < 1) {
+    return Status::InvalidArgument("num_frames must be >= 1, got " + std::to_string(num_frames));
+  }
+  if (segment_starts.empty() || segment_starts[0] != 0) {
+    return Status::InvalidArgument("segment_starts must start with 0");
+  }
+  for (size_t s = 1; s < segment_starts.size(); ++s) {
+    if (segment_starts[s] <= segment_starts[s - 1] || segment_starts[s] >= num_frames) {
+      return Status::InvalidArgument("segment_starts[" + std::to_string(s) +
+                                     "] must be increasing and < num_frames, got " +
+                                     std::to_string(segment_starts[s]));
+    }
+  }
+  return Status::Ok();
+}
+
+ConeScorer::ConeScorer(ConeOptions options) : options_(std::move(options)) {
+  for (double w : options_.weights) weight_sum_ += w;
+  history_.assign(options_.weights.size(), std::vector<int64_t>(options_.n_q, kNoMatch));
+}
+
+Result<ConeScorer> ConeScorer::Create(ConeOptions options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  return ConeScorer(std::move(options));
+}
+
+void ConeScorer::Reset() {
+  count_ = 0;
+  for (auto& h : history_) std::fill(h.begin(), h.end(), kNoMatch);
+}
+
+Status ConeScorer::Push(const std::vector<int64_t>& best) {
+  if (best.size() != history_.size()) {
+    return Status::InvalidArgument("cone scorer: expected " + std::to_string(history_.size()) +
+                                   " best matches, got " + std::to_string(best.size()));
+  }
+  for (size_t c = 0; c < best.size(); ++c) {
+    if (best[c] != kNoMatch && (best[c] < 0 || best[c] >= options_.num_frames)) {
+      return Status::InvalidArgument("cone scorer: best match of channel " + std::to_string(c) +
+                                     " is " + std::to_string(best[c]) + ", outside [0, " +
+                                     std::to_string(options_.num_frames) + ")");
+    }
+  }
+  const int64_t slot = count_ % options_.n_q;
+  for (size_t c = 0; c < best.size(); ++c) history_[c][slot] = best[c];
+  ++count_;
+  return Status::Ok();
+}
+
+int64_t ConeScorer::window_length() const { return std::min<int64_t>(options_.n_q, count_); }
+
+int32_t ConeScorer::SegmentOf(int64_t frame) const {
+  const auto& st = options_.segment_starts;
+  return static_cast<int32_t>(std::upper_bound(st.begin(), st.end(), frame) - st.begin() - 1);
+}
+
+std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
+  std::vector<ScoreRun> runs;
+  const int64_t w = window_length();
+  if (w == 0) return runs;
+  const int64_t i = count_ - 1;
+  const int num_channels = static_cast<int>(history_.size());
+  const auto& st = options_.segment_starts;
+
+  std::vector<Event> events;
+  events.reserve(2 * num_channels * w);
+  for (int c = 0; c < num_channels; ++c) {
+    for (int64_t k = i - w + 1; k <= i; ++k) {
+      const int64_t b = history_[c][k % options_.n_q];
+      if (b == kNoMatch) continue;
+      const int64_t d = i - k;
+      const int32_t s = SegmentOf(b);
+      const int64_t seg_lo = st[s];
+      const int64_t seg_hi =
+          (s + 1 < static_cast<int32_t>(st.size()) ? st[s + 1] : options_.num_frames) - 1;
+      const int64_t lo = FirstAtOrAboveLower(seg_lo, seg_hi, b, d, options_.v_min);
+      const int64_t hi = LastAtOrBelowUpper(seg_lo, seg_hi, b, d, options_.v_max);
+      if (lo > hi) continue;
+      events.push_back({lo, c, +1});
+      events.push_back({hi + 1, c, -1});
+    }
+  }
+  if (events.empty()) return runs;
+  std::sort(events.begin(), events.end(),
+            [](const Event& a, const Event& b) { return a.pos < b.pos; });
+
+  std::vector<int64_t> counts(num_channels, 0);
+  int64_t active = 0;  // Number of open intervals.
+  const double wd = static_cast<double>(w);
+  size_t e = 0;
+  while (e < events.size()) {
+    const int64_t pos = events[e].pos;
+    for (; e < events.size() && events[e].pos == pos; ++e) {
+      counts[events[e].channel] += events[e].delta;
+      active += events[e].delta;
+    }
+    if (active == 0 || e == events.size()) continue;
+    const int64_t end = events[e].pos - 1;  // Constant counts on [pos, end].
+    // Same arithmetic, in the same channel order, as the dense formula S = sum(l*S_c) / sum(l).
+    double num = 0.0;
+    for (int c = 0; c < num_channels; ++c) {
+      num += options_.weights[c] * (static_cast<double>(counts[c]) / wd);
+    }
+    const double score = num / weight_sum_;
+    if (!(score > 0)) continue;  // Only zero-weight channels vote here.
+    const int32_t seg = SegmentOf(pos);
+    if (!runs.empty() && runs.back().last + 1 == pos && runs.back().segment == seg &&
+        runs.back().score == score) {
+      runs.back().last = end;
+    } else {
+      runs.push_back({pos, end, seg, score});
+    }
+  }
+  return runs;
+}
+
+ConeDecision ConeScorer::DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
+                                        int64_t margin_radius_frames) {
+  ConeDecision out;
+  const ScoreRun* best = nullptr;
+  for (const ScoreRun& r : runs) {
+    if (best == nullptr || r.score > best->score) best = &r;  // Strict: the lowest j wins ties.
+  }
+  if (best == nullptr) return out;
+  out.best_frame = best->first;
+  out.best_score = best->score;
+  const int64_t ex_lo = out.best_frame - margin_radius_frames;
+  const int64_t ex_hi = out.best_frame + margin_radius_frames;
+  for (const ScoreRun& r : runs) {
+    const bool outside = r.segment != best->segment || r.first < ex_lo || r.last > ex_hi;
+    if (outside) out.runner_up_score = std::max(out.runner_up_score, r.score);
+  }
+  if (top_k > 0) {
+    std::vector<const ScoreRun*> order;
+    order.reserve(runs.size());
+    for (const ScoreRun& r : runs) order.push_back(&r);
+    std::sort(order.begin(), order.end(), [](const ScoreRun* a, const ScoreRun* b) {
+      return a->score != b->score ? a->score > b->score : a->first < b->first;
+    });
+    for (const ScoreRun* r : order) {
+      for (int64_t j = r->first; j <= r->last && static_cast<int>(out.top.size()) < top_k; ++j) {
+        out.top.push_back({j, r->score});
+      }
+      if (static_cast<int>(out.top.size()) >= top_k) break;
+    }
+  }
+  return out;
+}
+
+ConeDecision ConeScorer::Decide(int top_k, int64_t margin_radius_frames) const {
+  return DecideFromRuns(ScoreRuns(), top_k, margin_radius_frames);
+}
+
+}  // namespace mpr::match

@@ -1,0 +1,322 @@
+#include "mpr/match/matcher/map_view.h"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include "mpr/map/core/geodesy.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/match/descriptors/distance.h"
+
+namespace mpr::match {
+namespace {
+
+std::string Quote(const std::string& s) { return "'" + s + "'"; }
+
+// Consistency of everything the view and the matcher index into. Cheap (O(frames + entries)),
+// so it runs for files and in-memory maps alike; untrusted maps cannot make the matcher read
+// out of bounds.
+Status CheckMatchable(const map::RouteMap& m) {
+  const int64_t n = static_cast<int64_t>(m.frames.size());
+  if (n == 0) return Status::Corrupt("the map has no frames");
+  if (m.segments.empty()) return Status::Corrupt("the map has no segments");
+  int64_t next = 0;
+  for (size_t s = 0; s < m.segments.size(); ++s) {
+    const map::Segment& seg = m.segments[s];
+    if (seg.first_frame != next || seg.frame_count < 1 || seg.frame_count > n - next) {
+      return Status::Corrupt("segments[" + std::to_string(s) + "] covers frames " +
+                             std::to_string(seg.first_frame) + " + " +
+                             std::to_string(seg.frame_count) + ", expected to start at " +
+                             std::to_string(next) + " within " + std::to_string(n) + " frames");
+    }
+    for (int64_t j = seg.first_frame; j < seg.first_frame + seg.frame_count; ++j) {
+      if (m.frames[j].segment != static_cast<int32_t>(s)) {
+        return Status::Corrupt("frames[" + std::to_string(j) +
+                               "].segment = " + std::to_string(m.frames[j].segment) +
+                               ", but segments[" + std::to_string(s) + "] covers it");
+      }
+    }
+    next += seg.frame_count;
+  }
+  if (next != n) {
+    return Status::Corrupt("segments cover " + std::to_string(next) + " of " + std::to_string(n) +
+                           " frames");
+  }
+  if (m.image_width < 8 || m.image_height < 8) {
+    return Status::Corrupt("image size " + std::to_string(m.image_width) + "x" +
+                           std::to_string(m.image_height) + " is too small");
+  }
+  for (const map::Channel& c : m.channels) {
+    const std::string where = "channel " + Quote(c.name) + ": ";
+    auto metric = ParseMetric(c.metric);
+    if (!metric.ok()) return Status::Corrupt(where + metric.status().message());
+    if (c.dimension <= 0) return Status::Corrupt(where + "dimension must be > 0");
+    if (*metric == Metric::kBowL1) {
+      if (!c.sparse()) return Status::Corrupt(where + "metric bow_l1 needs kind 'bow'");
+    } else {
+      const bool want_f32 = *metric == Metric::kL2;
+      const auto want_type = want_f32 ? map::ElementType::kFloat32 : map::ElementType::kUint8;
+      if (c.sparse() || c.element_type != want_type) {
+        return Status::Corrupt(where + "metric " + c.metric + " needs dense " +
+                               (want_f32 ? "float32" : "uint8") + " rows");
+      }
+      const size_t size = want_f32 ? c.f32.size() : c.u8.size();
+      if (size != static_cast<size_t>(n) * static_cast<size_t>(c.dimension)) {
+        return Status::Corrupt(where + "holds " + std::to_string(size) + " elements, expected " +
+                               std::to_string(n) + " frames x " + std::to_string(c.dimension));
+      }
+    }
+    if (c.num_rows() != n) {
+      return Status::Corrupt(where + "has " + std::to_string(c.num_rows()) + " rows for " +
+                             std::to_string(n) + " frames");
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<std::string> CanonicalChannelName(const std::string& name) {
+  auto parsed = ParseChannelName(name);
+  if (!parsed.ok()) return parsed.status();
+  return parsed->ToString();
+}
+
+Status MapViewOptions::Validate() const {
+  for (size_t i = 0; i < channels.size(); ++i) {
+    auto c = CanonicalChannelName(channels[i]);
+    if (!c.ok()) {
+      return Status::InvalidArgument("channels[" + std::to_string(i) + "] = " + Quote(channels[i]) +
+                                     ": " + c.status().message());
+    }
+  }
+  return Status::Ok();
+}
+
+// ---------------------------------------------------------------------------------------------
+// ChannelView
+
+Status ChannelView::CheckDescriptor(const Descriptor& query) const {
+  const std::string where = "descriptor for channel " + Quote(name()) + ": ";
+  switch (metric_) {
+    case Metric::kL2:
+      if (static_cast<int64_t>(query.f32.size()) != dimension()) {
+        return Status::InvalidArgument(where + "expected " + std::to_string(dimension()) +
+                                       " floats, got " + std::to_string(query.f32.size()));
+      }
+      break;
+    case Metric::kHamming:
+      if (static_cast<int64_t>(query.u8.size()) != dimension()) {
+        return Status::InvalidArgument(where + "expected " + std::to_string(dimension()) +
+                                       " bytes, got " + std::to_string(query.u8.size()));
+      }
+      break;
+    case Metric::kBowL1:
+      for (size_t e = 0; e < query.bow.size(); ++e) {
+        if (e > 0 && query.bow[e].first <= query.bow[e - 1].first) {
+          return Status::InvalidArgument(where + "BoW words must be strictly increasing (entry " +
+                                         std::to_string(e) + ")");
+        }
+        if (!(std::isfinite(query.bow[e].second) && query.bow[e].second > 0)) {
+          return Status::InvalidArgument(where + "BoW weight of entry " + std::to_string(e) +
+                                         " must be finite and > 0");
+        }
+      }
+      break;
+  }
+  return Status::Ok();
+}
+
+Result<BestMatch> ChannelView::FindBest(const Descriptor& query,
+                                        const std::vector<int64_t>* candidates) const {
+  MPR_RETURN_IF_ERROR(CheckDescriptor(query));
+  BestMatch best;
+  const int64_t count = candidates ? static_cast<int64_t>(candidates->size()) : num_rows_;
+  if (count == 0) return best;
+  const size_t dim = static_cast<size_t>(dimension());
+  auto frame_at = [&](int64_t r) { return candidates ? (*candidates)[r] : r; };
+  switch (metric_) {
+    case Metric::kL2: {
+      const float* rows = data_->f32.data();
+      const float* q = query.f32.data();
+      float best_sq = 0;
+      for (int64_t r = 0; r < count; ++r) {
+        const int64_t j = frame_at(r);
+        const float d = SquaredL2Distance(q, rows + static_cast<size_t>(j) * dim, dim);
+        if (d < best_sq || (best.frame < 0 && !std::isnan(d))) {  // Strict: lowest j on ties.
+          best_sq = d;
+          best.frame = j;
+        }
+      }
+      if (best.frame >= 0) best.distance = std::sqrt(static_cast<double>(best_sq));
+      break;
+    }
+    case Metric::kHamming: {
+      const uint8_t* rows = data_->u8.data();
+      const uint8_t* q = query.u8.data();
+      int best_bits = 0;
+      for (int64_t r = 0; r < count; ++r) {
+        const int64_t j = frame_at(r);
+        const int d = HammingDistance(q, rows + static_cast<size_t>(j) * dim, dim);
+        if (best.frame < 0 || d < best_bits) {
+          best_bits = d;
+          best.frame = j;
+        }
+      }
+      best.distance = best_bits;
+      break;
+    }
+    case Metric::kBowL1: {
+      const auto [row, sim] = bow_->Best(query.bow, candidates);
+      if (row >= 0 && sim > 0) {
+        best.frame = row;
+        best.distance = sim;
+      }
+      break;
+    }
+  }
+  return best;
+}
+
+// ---------------------------------------------------------------------------------------------
+// MapView
+
+Result<std::shared_ptr<const MapView>> MapView::Open(const std::string& path,
+                                                     const MapViewOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  map::ReadOptions read;
+  for (const std::string& c : options.channels) read.channels.push_back(*CanonicalChannelName(c));
+  read.load_descriptors = true;
+  read.verify_checksums = options.verify_checksums;
+  auto m = map::ReadRouteMap(path, read);
+  if (!m.ok()) return m.status();
+  auto view = std::unique_ptr<MapView>(new MapView());
+  view->source_ = path;
+  view->map_ = std::move(m).value();
+  return Finish(std::move(view), options);
+}
+
+Result<std::shared_ptr<const MapView>> MapView::FromRouteMap(map::RouteMap route_map,
+                                                             const MapViewOptions& options,
+                                                             const std::string& source) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  auto view = std::unique_ptr<MapView>(new MapView());
+  view->source_ = source.empty() ? "in-memory map" : source;
+  view->map_ = std::move(route_map);
+  return Finish(std::move(view), options);
+}
+
+Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> view,
+                                                       const MapViewOptions& options) {
+  map::RouteMap& m = view->map_;
+  const std::string& src = view->source_;
+  // Channel selection (a file read already dropped the others; in-memory maps drop them here).
+  if (!options.channels.empty()) {
+    std::vector<std::string> wanted;
+    for (const std::string& c : options.channels) wanted.push_back(*CanonicalChannelName(c));
+    for (const std::string& w : wanted) {
+      bool found = false;
+      for (const map::Channel& c : m.channels) {
+        auto canon = CanonicalChannelName(c.name);
+        found = found || (canon.ok() && *canon == w);
+      }
+      if (!found) {
+        std::string have;
+        for (const map::Channel& c : m.channels) have += (have.empty() ? "" : ", ") + c.name;
+        return Status::NotFound(src + ": the map has no channel " + Quote(w) +
+                                " (it has: " + (have.empty() ? "none" : have) + ")");
+      }
+    }
+    std::vector<map::Channel> kept;
+    for (map::Channel& c : m.channels) {
+      auto canon = CanonicalChannelName(c.name);
+      if (canon.ok() && std::find(wanted.begin(), wanted.end(), *canon) != wanted.end()) {
+        kept.push_back(std::move(c));
+      }
+    }
+    m.channels = std::move(kept);
+  }
+  if (Status s = CheckMatchable(m); !s.ok()) return s.WithContext(src);
+
+  const int64_t n = static_cast<int64_t>(m.frames.size());
+  view->segment_starts_.reserve(m.segments.size());
+  for (const map::Segment& s : m.segments) view->segment_starts_.push_back(s.first_frame);
+  view->easting_m_.resize(n);
+  view->northing_m_.resize(n);
+  for (int64_t j = 0; j < n; ++j) {
+    const map::MapFrame& f = m.frames[j];
+    const bool positioned =
+        f.gnss_valid() && std::isfinite(f.easting_m) && std::isfinite(f.northing_m);
+    view->easting_m_[j] = positioned ? f.easting_m : map::kNaN;
+    view->northing_m_[j] = positioned ? f.northing_m : map::kNaN;
+    view->num_positioned_ += positioned ? 1 : 0;
+  }
+  if (view->num_positioned_ > 0 && (m.utm_zone < 1 || m.utm_zone > 60)) {
+    return Status::Corrupt(
+        src + ": frames have UTM positions but utm_zone = " + std::to_string(m.utm_zone));
+  }
+  if (view->num_positioned_ > 0 && m.grid.num_cells() == 0) {
+    const double cell = std::isfinite(m.matcher.gnss_radius_m) && m.matcher.gnss_radius_m > 0
+                            ? m.matcher.gnss_radius_m
+                            : 15.0;
+    auto grid = map::GridIndex::Build(view->easting_m_, view->northing_m_, cell);
+    if (!grid.ok()) return grid.status().WithContext(src);
+    m.grid = std::move(grid).value();
+  }
+  if (Status s = m.grid.Validate(view->easting_m_, view->northing_m_); !s.ok()) {
+    return s.WithContext(src);
+  }
+
+  view->channels_.reserve(m.channels.size());
+  for (const map::Channel& c : m.channels) {
+    ChannelView cv;
+    cv.data_ = &c;
+    cv.num_rows_ = n;
+    cv.metric_ = *ParseMetric(c.metric);
+    auto mod = ParseModality(c.modality);
+    if (!mod.ok()) return mod.status().WithContext(src + ": channel " + Quote(c.name));
+    cv.modality_ = *mod;
+    if (cv.metric_ == Metric::kBowL1) {
+      auto index = BowInvertedIndex::Build(c, c.dimension);
+      if (!index.ok()) return index.status().WithContext(src);
+      cv.bow_.emplace(std::move(index).value());
+    }
+    view->channels_.push_back(std::move(cv));
+  }
+  return std::shared_ptr<const MapView>(std::move(view));
+}
+
+const ChannelView* MapView::FindChannel(const std::string& name) const {
+  auto canon = CanonicalChannelName(name);
+  const std::string& want = canon.ok() ? *canon : name;
+  for (const ChannelView& c : channels_) {
+    if (c.name() == want) return &c;
+    auto cc = CanonicalChannelName(c.name());
+    if (cc.ok() && *cc == want) return &c;
+  }
+  return nullptr;
+}
+
+std::vector<std::string> MapView::ChannelNames() const {
+  std::vector<std::string> names;
+  for (const ChannelView& c : channels_) {
+    auto canon = CanonicalChannelName(c.name());
+    names.push_back(canon.ok() ? *canon : c.name());
+  }
+  return names;
+}
+
+Result<std::vector<int64_t>> MapView::FramesNear(const map::GnssFix& fix, double radius_m) const {
+  if (!fix.valid()) return Status::InvalidArgument("GNSS gate: the query has no valid fix");
+  if (!(std::isfinite(radius_m) && radius_m > 0)) {
+    return Status::InvalidArgument("GNSS gate: radius must be finite and > 0");
+  }
+  if (num_positioned_ == 0) {
+    return Status::InvalidArgument("GNSS gate: " + source_ + " has no frame with a GNSS fix");
+  }
+  auto p = map::ToUtm(fix.lat_deg, fix.lon_deg, map_.utm_zone, map_.utm_north);
+  if (!p.ok()) return p.status().WithContext("GNSS gate");
+  return map_.grid.FramesWithin(easting_m_, northing_m_, p->easting_m, p->northing_m, radius_m);
+}
+
+}  // namespace mpr::match

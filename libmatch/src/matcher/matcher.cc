@@ -1,0 +1,541 @@
+#include "mpr/match/matcher/matcher.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <sstream>
+#include <utility>
+
+#include "mpr/match/descriptors/preprocess.h"
+
+namespace mpr::match {
+namespace {
+
+std::string Quote(const std::string& s) { return "'" + s + "'"; }
+
+std::string Num(double v) {
+  std::ostringstream os;
+  os.precision(12);
+  os << v;
+  return os.str();
+}
+
+double MicrosSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+}
+
+nlohmann::json NumOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nullptr; }
+
+std::string CsvField(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
+std::string CsvNum(double v) { return std::isfinite(v) ? Num(v) : ""; }
+
+MatchResult ErrorResult(Status status, const std::string& id) {
+  MatchResult r;
+  r.status = MatchStatus::kError;
+  r.error = std::move(status);
+  r.query_id = id;
+  return r;
+}
+
+const cv::Mat& ImageOf(const QueryFrame& f, Modality m) {
+  switch (m) {
+    case Modality::kColor:
+      return f.color;
+    case Modality::kDepth:
+      return f.depth;
+    case Modality::kInfrared:
+      return f.infrared;
+  }
+  return f.color;
+}
+
+}  // namespace
+
+const char* MatchStatusName(MatchStatus status) {
+  switch (status) {
+    case MatchStatus::kMatched:
+      return "matched";
+    case MatchStatus::kNotInMap:
+      return "not_in_map";
+    case MatchStatus::kNoCandidates:
+      return "no_candidates";
+    case MatchStatus::kError:
+      return "error";
+  }
+  return "error";
+}
+
+// ---------------------------------------------------------------------------------------------
+// Options
+
+Result<MatcherOptions> MatcherOptions::Resolve(const MapView& view) const {
+  MatcherOptions r = *this;
+  const std::vector<std::string> have = view.ChannelNames();
+  auto list_have = [&]() {
+    std::string s;
+    for (const std::string& h : have) s += (s.empty() ? "" : ", ") + h;
+    return s.empty() ? std::string("none") : s;
+  };
+  // Channels, canonical, in map order.
+  std::vector<std::string> wanted;
+  for (size_t i = 0; i < channels.size(); ++i) {
+    auto c = CanonicalChannelName(channels[i]);
+    if (!c.ok()) {
+      return Status::InvalidArgument("channels[" + std::to_string(i) + "] = " + Quote(channels[i]) +
+                                     ": " + c.status().message());
+    }
+    if (std::find(have.begin(), have.end(), *c) == have.end()) {
+      return Status::InvalidArgument("channels: unknown channel " + Quote(*c) + " (the map view " +
+                                     view.source() + " has: " + list_have() + ")");
+    }
+    if (std::find(wanted.begin(), wanted.end(), *c) != wanted.end()) {
+      return Status::InvalidArgument("channels: " + Quote(*c) + " is listed twice");
+    }
+    wanted.push_back(*c);
+  }
+  r.channels.clear();
+  for (const std::string& h : have) {
+    if (wanted.empty() || std::find(wanted.begin(), wanted.end(), h) != wanted.end()) {
+      r.channels.push_back(h);
+    }
+  }
+  if (r.channels.empty()) {
+    return Status::InvalidArgument("channels: the map view " + view.source() +
+                                   " has no descriptor channel to match with");
+  }
+  // Weights: explicit, else stored, else paper, else 1.
+  std::map<std::string, double> explicit_w;
+  for (const auto& [name, w] : weights) {
+    auto c = CanonicalChannelName(name);
+    if (!c.ok()) {
+      return Status::InvalidArgument("weights[" + Quote(name) + "]: " + c.status().message());
+    }
+    if (std::find(r.channels.begin(), r.channels.end(), *c) == r.channels.end()) {
+      return Status::InvalidArgument("weights[" + Quote(name) +
+                                     "]: the channel is not enabled (enabled: " +
+                                     [&] {
+                                       std::string s;
+                                       for (const auto& e : r.channels)
+                                         s += (s.empty() ? "" : ", ") + e;
+                                       return s;
+                                     }() +
+                                     ")");
+    }
+    if (!(std::isfinite(w) && w >= 0)) {
+      return Status::InvalidArgument("weights[" + Quote(name) + "] = " + Num(w) +
+                                     " must be finite and >= 0");
+    }
+    explicit_w[*c] = w;
+  }
+  std::map<std::string, double> stored_w;
+  for (const auto& [name, w] : view.stored_params().weights) {
+    auto c = CanonicalChannelName(name);
+    if (c.ok()) stored_w[*c] = w;
+  }
+  r.weights.clear();
+  double sum = 0;
+  for (const std::string& c : r.channels) {
+    double w;
+    if (auto e = explicit_w.find(c); e != explicit_w.end()) {
+      w = e->second;
+    } else if (auto s = stored_w.find(c); s != stored_w.end()) {
+      w = s->second;
+      if (!(std::isfinite(w) && w >= 0)) {
+        return Status::InvalidArgument("weights[" + Quote(c) + "] = " + Num(w) +
+                                       " (stored in the map) must be finite and >= 0");
+      }
+    } else {
+      w = PaperWeight(c) > 0 ? PaperWeight(c) : 1.0;
+    }
+    r.weights[c] = w;
+    sum += w;
+  }
+  if (!(sum > 0)) {
+    return Status::InvalidArgument("weights: the weights of the enabled channels sum to 0");
+  }
+  const map::MatcherParams& p = view.stored_params();
+  auto origin = [](bool given) {
+    return given ? std::string() : std::string(" (stored in the map)");
+  };
+  const bool nq_given = n_q.has_value(), vmin_given = v_min.has_value(),
+             vmax_given = v_max.has_value(), t_given = threshold.has_value(),
+             g_given = gnss_radius_m.has_value();
+  r.n_q = n_q.value_or(p.n_q);
+  r.v_min = v_min.value_or(p.v_min);
+  r.v_max = v_max.value_or(p.v_max);
+  r.threshold = threshold.value_or(p.threshold);
+  r.gnss_radius_m = gnss_radius_m.value_or(p.gnss_radius_m);
+  if (*r.n_q < 1) {
+    return Status::InvalidArgument("n_q = " + std::to_string(*r.n_q) + origin(nq_given) +
+                                   " must be >= 1");
+  }
+  if (!(std::isfinite(*r.v_min) && *r.v_min >= 0)) {
+    return Status::InvalidArgument("v_min = " + Num(*r.v_min) + origin(vmin_given) +
+                                   " must be finite and >= 0");
+  }
+  if (!std::isfinite(*r.v_max) || *r.v_max < *r.v_min) {
+    return Status::InvalidArgument("v_max = " + Num(*r.v_max) + origin(vmax_given) +
+                                   " must be finite and >= v_min = " + Num(*r.v_min));
+  }
+  if (!(std::isfinite(*r.threshold) && *r.threshold >= 0 && *r.threshold < 1)) {
+    return Status::InvalidArgument("threshold = " + Num(*r.threshold) + origin(t_given) +
+                                   " must be in [0, 1)");
+  }
+  if (!(std::isfinite(*r.gnss_radius_m) && *r.gnss_radius_m > 0)) {
+    return Status::InvalidArgument("gnss_radius_m = " + Num(*r.gnss_radius_m) + origin(g_given) +
+                                   " must be finite and > 0");
+  }
+  if (!(std::isfinite(gnss_accuracy_sigma) && gnss_accuracy_sigma >= 0)) {
+    return Status::InvalidArgument("gnss_accuracy_sigma = " + Num(gnss_accuracy_sigma) +
+                                   " must be finite and >= 0");
+  }
+  if (top_k < 0 || top_k > 100000) {
+    return Status::InvalidArgument("top_k = " + std::to_string(top_k) + " must be in [0, 100000]");
+  }
+  if (margin_radius_frames < 0) {
+    return Status::InvalidArgument(
+        "margin_radius_frames = " + std::to_string(margin_radius_frames) + " must be >= 0");
+  }
+  return r;
+}
+
+Status MatcherOptions::Validate(const MapView& view) const {
+  auto r = Resolve(view);
+  return r.ok() ? Status::Ok() : r.status();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Serialisation
+
+nlohmann::json MatchResultToJson(const MatchResult& r) {
+  nlohmann::json j;
+  j["query_index"] = r.query_index;
+  j["query_id"] = r.query_id;
+  j["status"] = MatchStatusName(r.status);
+  if (r.status == MatchStatus::kError) j["error"] = r.error.message();
+  j["frame_index"] = r.frame_index;
+  j["best_frame"] = r.best_frame;
+  j["frame_id"] = r.frame_id;
+  j["segment"] = r.segment;
+  j["segment_name"] = r.segment_name;
+  j["score"] = r.score;
+  j["runner_up_score"] = r.runner_up_score;
+  j["margin"] = r.margin;
+  nlohmann::json top = nlohmann::json::array();
+  for (const ScoredFrame& f : r.top) top.push_back({{"frame", f.frame}, {"score", f.score}});
+  j["top"] = top;
+  nlohmann::json ch = nlohmann::json::array();
+  for (const ChannelMatch& c : r.channels) {
+    ch.push_back({{"channel", c.channel},
+                  {"weight", c.weight},
+                  {"frame", c.frame},
+                  {"distance", NumOrNull(c.distance)}});
+  }
+  j["channels"] = ch;
+  j["has_fix"] = r.has_fix;
+  j["gated"] = r.gated;
+  j["num_candidates"] = r.num_candidates;
+  j["lat_deg"] = NumOrNull(r.lat_deg);
+  j["lon_deg"] = NumOrNull(r.lon_deg);
+  j["easting_m"] = NumOrNull(r.easting_m);
+  j["northing_m"] = NumOrNull(r.northing_m);
+  j["utm_zone"] = r.utm_zone;
+  j["utm_north"] = r.utm_north;
+  j["extraction_us"] = r.extraction_us;
+  j["matching_us"] = r.matching_us;
+  return j;
+}
+
+std::string MatchResultCsvHeader() {
+  return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,score,"
+         "runner_up_score,margin,has_fix,gated,num_candidates,lat_deg,lon_deg,easting_m,"
+         "northing_m,utm_zone,extraction_us,matching_us,top_frames,channel_frames,error";
+}
+
+std::string MatchResultToCsvRow(const MatchResult& r) {
+  std::string top, ch;
+  for (const ScoredFrame& f : r.top) top += (top.empty() ? "" : ";") + std::to_string(f.frame);
+  for (const ChannelMatch& c : r.channels) {
+    ch += (ch.empty() ? "" : ";") + c.channel + "=" + std::to_string(c.frame);
+  }
+  std::ostringstream os;
+  os << r.query_index << ',' << CsvField(r.query_id) << ',' << MatchStatusName(r.status) << ','
+     << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
+     << ',' << Num(r.score) << ',' << Num(r.runner_up_score) << ',' << Num(r.margin) << ','
+     << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
+     << CsvNum(r.lat_deg) << ',' << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ','
+     << CsvNum(r.northing_m) << ',' << r.utm_zone << ',' << Num(r.extraction_us) << ','
+     << Num(r.matching_us) << ',' << top << ',' << CsvField(ch) << ','
+     << CsvField(r.status == MatchStatus::kError ? r.error.message() : "");
+  return os.str();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Matcher
+
+struct Matcher::Impl {
+  std::shared_ptr<const MapView> view;
+  MatcherOptions options;  // Resolved.
+  std::vector<std::string> channels;
+  std::vector<const ChannelView*> channel_views;
+  std::vector<double> weights;
+  std::vector<std::unique_ptr<Extractor>> extractors;  // Parallel to channels; null if weight 0.
+  ConeScorer scorer;
+
+  MatchResult Match(const std::map<std::string, Descriptor>& descriptors, const map::GnssFix& fix,
+                    const std::string& id, double extraction_us);
+};
+
+Matcher::Matcher(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Matcher::Matcher(Matcher&&) noexcept = default;
+Matcher& Matcher::operator=(Matcher&&) noexcept = default;
+Matcher::~Matcher() = default;
+
+Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
+                                const MatcherOptions& options) {
+  try {
+    if (!view) return Status::InvalidArgument("matcher: no map view given");
+    auto resolved = options.Resolve(*view);
+    if (!resolved.ok()) return resolved.status();
+    ConeOptions cone;
+    cone.n_q = *resolved->n_q;
+    cone.v_min = *resolved->v_min;
+    cone.v_max = *resolved->v_max;
+    cone.segment_starts = view->segment_starts();
+    cone.num_frames = view->num_frames();
+    std::vector<const ChannelView*> cvs;
+    std::vector<std::unique_ptr<Extractor>> extractors;
+    for (const std::string& c : resolved->channels) {
+      const ChannelView* cv = view->FindChannel(c);
+      if (cv == nullptr) return Status::Internal("matcher: resolved channel " + c + " vanished");
+      cvs.push_back(cv);
+      const double w = resolved->weights.at(c);
+      cone.weights.push_back(w);
+      std::unique_ptr<Extractor> ex;
+      if (resolved->create_extractors && w > 0) {
+        ExtractorContext ctx;
+        ctx.image_width = view->image_width();
+        ctx.image_height = view->image_height();
+        ctx.vocabulary = &view->vocabulary();
+        auto e = CreateExtractor(c, cv->params(), ctx);
+        if (!e.ok()) {
+          return e.status().WithContext(
+              "matcher: cannot rebuild the extractor of channel " + c + " from " + view->source() +
+              " (create_extractors = false allows descriptor input only)");
+        }
+        if ((*e)->dimension() != cv->dimension()) {
+          return Status::Mismatch("matcher: the extractor of channel " + c + " gives " +
+                                  std::to_string((*e)->dimension()) + " elements but " +
+                                  view->source() + " stores " + std::to_string(cv->dimension()));
+        }
+        ex = std::move(e).value();
+      }
+      extractors.push_back(std::move(ex));
+    }
+    auto scorer = ConeScorer::Create(cone);
+    if (!scorer.ok()) return scorer.status().WithContext("matcher");
+    auto impl = std::unique_ptr<Impl>(new Impl{std::move(view), *resolved, resolved->channels,
+                                               std::move(cvs), cone.weights, std::move(extractors),
+                                               std::move(scorer).value()});
+    return Matcher(std::move(impl));
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("matcher: unexpected exception: ") + e.what());
+  } catch (...) {
+    return Status::Internal("matcher: unexpected exception");
+  }
+}
+
+Status Matcher::ComputeDescriptors(const QueryFrame& frame,
+                                   std::map<std::string, Descriptor>* descriptors) const {
+  try {
+    descriptors->clear();
+    const Impl& m = *impl_;
+    if (!m.options.create_extractors) {
+      return Status::InvalidArgument(
+          "matcher: created with create_extractors = false; push descriptors instead");
+    }
+    std::map<Modality, cv::Mat> prepared;
+    for (size_t c = 0; c < m.channels.size(); ++c) {
+      if (!m.extractors[c]) continue;  // Weight 0.
+      const Modality mod = m.channel_views[c]->modality();
+      auto it = prepared.find(mod);
+      if (it == prepared.end()) {
+        const cv::Mat& img = ImageOf(frame, mod);
+        if (img.empty()) {
+          return Status::InvalidArgument("query frame " + Quote(frame.id) + " has no " +
+                                         ModalityName(mod) + " image, needed by channel " +
+                                         m.channels[c]);
+        }
+        auto p = Preprocess(img, mod, m.view->image_width(), m.view->image_height());
+        if (!p.ok()) {
+          return p.status().WithContext("query frame " + Quote(frame.id) + ", " +
+                                        ModalityName(mod) + " image");
+        }
+        it = prepared.emplace(mod, std::move(p).value()).first;
+      }
+      Descriptor d;
+      Status s = m.extractors[c]->Extract(it->second, &d);
+      if (!s.ok()) return s.WithContext("query frame " + Quote(frame.id) + ", " + m.channels[c]);
+      (*descriptors)[m.channels[c]] = std::move(d);
+    }
+    return Status::Ok();
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("matcher: unexpected exception while extracting: ") +
+                            e.what());
+  } catch (...) {
+    return Status::Internal("matcher: unexpected exception while extracting");
+  }
+}
+
+MatchResult Matcher::Push(const QueryFrame& frame) {
+  try {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::map<std::string, Descriptor> descriptors;
+    Status s = ComputeDescriptors(frame, &descriptors);
+    if (!s.ok()) return ErrorResult(s, frame.id);
+    return impl_->Match(descriptors, frame.fix, frame.id, MicrosSince(t0));
+  } catch (const std::exception& e) {
+    return ErrorResult(Status::Internal(std::string("matcher: unexpected exception: ") + e.what()),
+                       frame.id);
+  } catch (...) {
+    return ErrorResult(Status::Internal("matcher: unexpected exception"), frame.id);
+  }
+}
+
+MatchResult Matcher::PushDescriptors(const std::map<std::string, Descriptor>& descriptors,
+                                     const map::GnssFix& fix) {
+  try {
+    // Accept aliases ("ldb/ir") as keys too.
+    bool canonical = true;
+    for (const auto& kv : descriptors) {
+      if (std::find(impl_->channels.begin(), impl_->channels.end(), kv.first) ==
+          impl_->channels.end()) {
+        canonical = false;
+      }
+    }
+    if (canonical) return impl_->Match(descriptors, fix, "", 0.0);
+    std::map<std::string, Descriptor> renamed;
+    for (const auto& [name, d] : descriptors) {
+      auto c = CanonicalChannelName(name);
+      const std::string key = c.ok() ? *c : name;
+      if (renamed.count(key)) {
+        return ErrorResult(Status::InvalidArgument("descriptors: channel " + key +
+                                                   " given twice (as " + Quote(name) + ")"),
+                           "");
+      }
+      renamed[key] = d;
+    }
+    return impl_->Match(renamed, fix, "", 0.0);
+  } catch (const std::exception& e) {
+    return ErrorResult(Status::Internal(std::string("matcher: unexpected exception: ") + e.what()),
+                       "");
+  } catch (...) {
+    return ErrorResult(Status::Internal("matcher: unexpected exception"), "");
+  }
+}
+
+MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descriptors,
+                                 const map::GnssFix& fix, const std::string& id,
+                                 double extraction_us) {
+  const auto t0 = std::chrono::steady_clock::now();
+  MatchResult r;
+  r.query_id = id;
+  r.extraction_us = extraction_us;
+  const size_t nc = channels.size();
+  // 0. Inputs: every searched channel needs its descriptor, of the right shape.
+  std::vector<const Descriptor*> q(nc, nullptr);
+  for (size_t c = 0; c < nc; ++c) {
+    if (!(weights[c] > 0)) continue;
+    auto it = descriptors.find(channels[c]);
+    if (it == descriptors.end()) {
+      return ErrorResult(Status::InvalidArgument("descriptors: channel " + channels[c] +
+                                                 " is enabled but has no descriptor"),
+                         id);
+    }
+    Status s = channel_views[c]->CheckDescriptor(it->second);
+    if (!s.ok()) return ErrorResult(s, id);
+    q[c] = &it->second;
+  }
+  // 1. GNSS gate.
+  r.has_fix = fix.valid();
+  r.gated = r.has_fix && options.gnss_gating && view->num_positioned_frames() > 0;
+  std::vector<int64_t> gate;
+  if (r.gated) {
+    double radius = *options.gnss_radius_m;
+    if (options.gnss_accuracy_sigma > 0 && std::isfinite(fix.accuracy_m) && fix.accuracy_m > 0) {
+      radius = std::max(radius, options.gnss_accuracy_sigma * fix.accuracy_m);
+    }
+    auto g = view->FramesNear(fix, radius);
+    if (!g.ok()) return ErrorResult(g.status().WithContext("query " + Quote(id)), id);
+    gate = std::move(g).value();
+    r.num_candidates = static_cast<int64_t>(gate.size());
+  } else {
+    r.num_candidates = view->num_frames();
+  }
+  // 2. Best match per channel (all abstain for an empty gate).
+  std::vector<int64_t> best(nc, kNoMatch);
+  r.channels.resize(nc);
+  const bool empty_gate = r.gated && gate.empty();
+  for (size_t c = 0; c < nc; ++c) {
+    ChannelMatch& cm = r.channels[c];
+    cm.channel = channels[c];
+    cm.weight = weights[c];
+    if (q[c] == nullptr || empty_gate) continue;
+    auto b = channel_views[c]->FindBest(*q[c], r.gated ? &gate : nullptr);
+    if (!b.ok()) return ErrorResult(b.status(), id);
+    cm.frame = b->frame;
+    cm.distance = b->distance;
+    best[c] = b->frame;
+  }
+  // 3-5. Cone, fusion, decision. The window records the abstentions too.
+  Status s = scorer.Push(best);
+  if (!s.ok()) return ErrorResult(s, id);
+  r.query_index = scorer.queries_since_reset() - 1;
+  if (empty_gate) {
+    r.status = MatchStatus::kNoCandidates;
+  } else {
+    const ConeDecision d = scorer.Decide(options.top_k, options.margin_radius_frames);
+    r.best_frame = d.best_frame;
+    r.score = d.best_score;
+    r.runner_up_score = d.runner_up_score;
+    r.margin = d.best_score - d.runner_up_score;
+    r.top = d.top;
+    const bool reported = d.best_frame != kNoMatch && d.best_score > *options.threshold;
+    r.status = reported ? MatchStatus::kMatched : MatchStatus::kNotInMap;
+    if (reported) r.frame_index = d.best_frame;
+    if (d.best_frame != kNoMatch) {
+      const map::MapFrame& f = view->frame(d.best_frame);
+      r.frame_id = f.id;
+      r.segment = f.segment;
+      r.segment_name = view->segments()[f.segment].name;
+      if (f.gnss_valid()) {
+        r.lat_deg = f.fix.lat_deg;
+        r.lon_deg = f.fix.lon_deg;
+        r.easting_m = view->easting_m()[d.best_frame];
+        r.northing_m = view->northing_m()[d.best_frame];
+        r.utm_zone = view->utm_zone();
+        r.utm_north = view->utm_north();
+      }
+    }
+  }
+  r.matching_us = MicrosSince(t0);
+  return r;
+}
+
+void Matcher::Reset() { impl_->scorer.Reset(); }
+const MatcherOptions& Matcher::options() const { return impl_->options; }
+const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }
+const MapView& Matcher::view() const { return *impl_->view; }
+int64_t Matcher::queries_since_reset() const { return impl_->scorer.queries_since_reset(); }
+
+}  // namespace mpr::match

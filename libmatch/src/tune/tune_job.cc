@@ -1,0 +1,229 @@
+#include "mpr/match/tune/tune_job.h"
+
+#include <filesystem>
+#include <utility>
+
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/import/ground_truth.h"
+#include "mpr/map/import/import.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/tune/params_file.h"
+
+namespace mpr::match {
+namespace {
+
+// Best matches of each walk against `view`, with its ground truth.
+Status AddWalks(const std::shared_ptr<const MapView>& view, const std::vector<QuerySpec>& walks,
+                const MatcherOptions& matcher, int threads, bool check_images,
+                const TuneProgress& progress, TuningProblem* problem) {
+  map::LoadOptions load;
+  load.check_images = check_images;
+  for (const auto& w : walks) {
+    MPR_ASSIGN_OR_RETURN(map::Traversal t, map::LoadTraversal(w.traversal, load));
+    MPR_ASSIGN_OR_RETURN(map::GroundTruth gt,
+                         map::ReadGroundTruth(w.ground_truth, t.frames.size(),
+                                              static_cast<size_t>(view->num_frames())));
+    TuneProgress p;
+    if (progress) {
+      p = [&](const std::string& stage, int64_t done, int64_t total) {
+        return progress(stage + " " + w.traversal, done, total);
+      };
+    }
+    MPR_ASSIGN_OR_RETURN(QueryMatches q, ComputeQueryMatches(view, t, matcher, threads, p));
+    q.name = w.traversal;
+    q.ground_truth = std::move(gt);
+    problem->queries.push_back(std::move(q));
+  }
+  return Status::Ok();
+}
+
+nlohmann::json WalksJson(const TuningProblem& p) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& q : p.queries) {
+    int64_t in_map = 0;
+    for (size_t i = 0; i < q.best.size(); ++i) in_map += q.ground_truth.InMap(i) ? 1 : 0;
+    a.push_back({{"traversal", q.name}, {"queries", q.best.size()}, {"queries_in_map", in_map}});
+  }
+  return a;
+}
+
+nlohmann::json ParamsJson(const map::MatcherParams& p) {
+  return {{"weights", p.weights},     {"n_q", p.n_q},
+          {"v_min", p.v_min},         {"v_max", p.v_max},
+          {"threshold", p.threshold}, {"gnss_radius_m", p.gnss_radius_m}};
+}
+
+}  // namespace
+
+Status TuneJobOptions::Validate() const {
+  if (map_path.empty()) return Status::InvalidArgument("map: no map file given");
+  const bool tuning = evaluate_params.empty();
+  if (tuning && training.empty() && load_matches.empty()) {
+    return Status::InvalidArgument("query: at least one training traversal (or --load-matches)");
+  }
+  if (!training.empty() && !load_matches.empty()) {
+    return Status::InvalidArgument("load_matches: cannot be combined with training traversals");
+  }
+  for (size_t k = 0; k < training.size(); ++k) {
+    if (training[k].traversal.empty() || training[k].ground_truth.empty()) {
+      return Status::InvalidArgument("query[" + std::to_string(k) +
+                                     "]: each query needs a traversal and a ground truth");
+    }
+  }
+  for (size_t k = 0; k < evaluation.size(); ++k) {
+    if (evaluation[k].traversal.empty() || evaluation[k].ground_truth.empty()) {
+      return Status::InvalidArgument(
+          "evaluate_on[" + std::to_string(k) +
+          "]: each evaluation walk needs a traversal and a ground truth");
+    }
+  }
+  if (write_map && !params_out.empty()) {
+    return Status::InvalidArgument("write_map: choose either writing the map or params_out");
+  }
+  if (!tuning && evaluation.empty()) {
+    return Status::InvalidArgument("evaluate_params: needs evaluation walks (--evaluate-on)");
+  }
+  if (!tuning && (write_map || !params_out.empty())) {
+    return Status::InvalidArgument("evaluate_params: nothing is tuned, so nothing can be written");
+  }
+  return tune.Validate();
+}
+
+Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgress& progress) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  if (options.write_map) {
+    // Fail before hours of work if the map cannot be written back.
+    std::error_code ec;
+    const auto perms = std::filesystem::status(options.map_path, ec).permissions();
+    if (!ec && (perms & std::filesystem::perms::owner_write) == std::filesystem::perms::none) {
+      return Status::IoError(options.map_path + ": the map is not writable (--write)");
+    }
+  }
+  const int threads = options.tune.threads;
+  MapViewOptions vo;
+  vo.channels = options.matcher.channels;
+  MPR_ASSIGN_OR_RETURN(std::shared_ptr<const MapView> view, MapView::Open(options.map_path, vo));
+  MPR_ASSIGN_OR_RETURN(TuningProblem problem, MakeTuningProblem(*view, options.matcher));
+
+  nlohmann::json summary;
+  summary["map"] = {{"path", options.map_path},
+                    {"frames", view->num_frames()},
+                    {"segments", view->segments().size()},
+                    {"channels", problem.channels},
+                    {"stored_params", ParamsJson(view->stored_params())}};
+  summary["outputs"] = nlohmann::json::object();
+
+  map::MatcherParams final_params;
+  std::string tuned_label = "tuned";
+  if (options.evaluate_params.empty()) {
+    if (!options.load_matches.empty()) {
+      MPR_ASSIGN_OR_RETURN(TuningProblem loaded, ReadTuningProblem(options.load_matches));
+      if (loaded.channels != problem.channels || loaded.num_frames != problem.num_frames ||
+          loaded.segment_starts != problem.segment_starts) {
+        return Status::Mismatch(options.load_matches +
+                                ": the saved matches were computed on another map or channel "
+                                "set than " +
+                                options.map_path);
+      }
+      problem = std::move(loaded);
+    } else {
+      MPR_RETURN_IF_ERROR(AddWalks(view, options.training, options.matcher, threads,
+                                   options.check_images, progress, &problem));
+    }
+    if (!options.save_matches.empty()) {
+      MPR_RETURN_IF_ERROR(WriteTuningProblem(problem, options.save_matches));
+      summary["outputs"]["matches"] = options.save_matches;
+    }
+    summary["training"] = WalksJson(problem);
+    TuneOptions to = options.tune;
+    if (to.initial.weights.empty()) {
+      to.initial = ScoreParamsFromMatcher(view->stored_params(), problem.channels);
+      to.initial_threshold = view->stored_params().threshold;
+    }
+    MPR_ASSIGN_OR_RETURN(TuneResult result, Tune(problem, to, progress));
+    final_params = result.ToMatcherParams(problem.gnss_radius_m);
+    summary["result"] = TuneResultToJson(result);
+    summary["params"] = ParamsJson(final_params);
+    const nlohmann::json provenance = {{"tool", "maptune"},
+                                       {"created_utc", map::UtcNowIso8601()},
+                                       {"map", options.map_path},
+                                       {"training", summary["training"]},
+                                       {"seed", options.tune.genetic.seed},
+                                       {"fitness", result.fitness_metric},
+                                       {"train_f1", result.chosen.f1}};
+    if (!options.params_out.empty()) {
+      MPR_RETURN_IF_ERROR(WriteMatcherParamsFile(
+          ParamsFileFromMatcherParams(final_params, provenance), options.params_out));
+      summary["outputs"]["params"] = options.params_out;
+    }
+    if (options.write_map) {
+      MPR_RETURN_IF_ERROR(WriteMatcherParamsIntoMap(options.map_path, final_params));
+      summary["outputs"]["map"] = options.map_path;
+    }
+    if (!options.report_dir.empty()) {
+      MPR_RETURN_IF_ERROR(WriteTunePlots(result, options.report_dir));
+      summary["outputs"]["plots"] = {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png",
+                                     "weights.png"};
+    }
+  } else {
+    MPR_ASSIGN_OR_RETURN(MatcherParamsFile file, ReadMatcherParamsFile(options.evaluate_params));
+    MatcherOptions mo = options.matcher;
+    mo.channels = problem.channels;
+    ApplyMatcherParamsFile(file, &mo);
+    MPR_ASSIGN_OR_RETURN(MatcherOptions resolved, mo.Resolve(*view));
+    final_params.weights = resolved.weights;
+    final_params.n_q = *resolved.n_q;
+    final_params.v_min = *resolved.v_min;
+    final_params.v_max = *resolved.v_max;
+    final_params.threshold = *resolved.threshold;
+    final_params.gnss_radius_m = *resolved.gnss_radius_m;
+    summary["params"] = ParamsJson(final_params);
+    tuned_label = "params file";
+  }
+
+  if (!options.evaluation.empty()) {
+    std::shared_ptr<const MapView> eval_view = view;
+    if (!options.evaluation_map.empty()) {
+      MapViewOptions evo;
+      evo.channels = problem.channels;
+      MPR_ASSIGN_OR_RETURN(eval_view, MapView::Open(options.evaluation_map, evo));
+    }
+    MatcherOptions mo = options.matcher;
+    mo.channels = problem.channels;
+    MPR_ASSIGN_OR_RETURN(TuningProblem test, MakeTuningProblem(*eval_view, mo));
+    MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, mo, threads, options.check_images,
+                                 progress, &test));
+    const int tol = options.evaluation_tolerance_frames >= 0 ? options.evaluation_tolerance_frames
+                                                             : options.tune.tolerance_frames;
+    nlohmann::json rows = nlohmann::json::array();
+    const map::MatcherParams paper = PaperDefaults(test.channels);
+    const std::vector<std::pair<std::string, map::MatcherParams>> sets = {
+        {"paper defaults", paper},
+        {"map stored", eval_view->stored_params()},
+        {tuned_label, final_params}};
+    for (const auto& [label, params] : sets) {
+      MPR_ASSIGN_OR_RETURN(EvaluationSummary s,
+                           EvaluateParams(test, ScoreParamsFromMatcher(params, test.channels),
+                                          params.threshold, tol, label));
+      nlohmann::json row = EvaluationToJson(s);
+      row["channels"] = test.channels;
+      rows.push_back(row);
+    }
+    summary["evaluation"] = {
+        {"map", options.evaluation_map.empty() ? options.map_path : options.evaluation_map},
+        {"walks", WalksJson(test)},
+        {"tolerance_frames", tol},
+        {"results", rows}};
+  }
+  if (!options.report_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(options.report_dir, ec);
+    if (ec) return Status::IoError(options.report_dir + ": " + ec.message());
+    const std::string path = options.report_dir + "/summary.json";
+    MPR_RETURN_IF_ERROR(map::WriteFileAtomically(path, summary.dump(2) + "\n"));
+    summary["outputs"]["summary"] = path;
+  }
+  return summary;
+}
+
+}  // namespace mpr::match

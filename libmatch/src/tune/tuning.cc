@@ -1,0 +1,891 @@
+#include "mpr/match/tune/tuning.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <utility>
+
+#include "mpr/map/core/file_util.h"
+#include "mpr/match/descriptors/descriptor.h"
+#include "mpr/match/descriptors/preprocess.h"
+
+namespace mpr::match {
+namespace {
+
+std::string Num(double v) {
+  std::ostringstream s;
+  s.precision(10);
+  s << v;
+  return s.str();
+}
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+// Precision/recall/F1 from counts, with the 0/0 cases of the file comment.
+void FillRates(ThresholdMetrics* m) {
+  m->precision = (m->tp + m->fp) == 0 ? 1.0 : static_cast<double>(m->tp) / (m->tp + m->fp);
+  m->recall = (m->tp + m->fn) == 0 ? 1.0 : static_cast<double>(m->tp) / (m->tp + m->fn);
+  const double s = m->precision + m->recall;
+  m->f1 = s > 0 ? 2.0 * m->precision * m->recall / s : 0.0;
+}
+
+TuneOutcome MakeOutcome(const map::GroundTruth& gt, size_t query, int64_t frame, double score,
+                        int tolerance) {
+  TuneOutcome o;
+  o.in_map = gt.InMap(query);
+  if (frame == kNoMatch) return o;
+  o.has_votes = true;
+  o.score = score;
+  o.accepted = gt.Accepts(query, frame, tolerance);
+  if (o.in_map) o.error_frames = gt.Distance(query, frame);
+  return o;
+}
+
+// Reusable buffer for the curve of one candidate (fitness calls are hot in the GA).
+struct CurveScratch {
+  std::vector<const TuneOutcome*> voted;
+  std::vector<ThresholdMetrics> curve;
+};
+
+void BuildCurve(const std::vector<TuneOutcome>& outcomes, CurveScratch* s) {
+  s->voted.clear();
+  int64_t in_map = 0, unvoted_not_in_map = 0;
+  for (const auto& o : outcomes) {
+    if (o.in_map) ++in_map;
+    if (o.has_votes) {
+      s->voted.push_back(&o);
+    } else if (!o.in_map) {
+      ++unvoted_not_in_map;
+    }
+  }
+  std::sort(s->voted.begin(), s->voted.end(),
+            [](const TuneOutcome* a, const TuneOutcome* b) { return a->score > b->score; });
+  s->curve.clear();
+  const int64_t total_not_in_map = static_cast<int64_t>(outcomes.size()) - in_map;
+  ThresholdMetrics m;
+  m.threshold = s->voted.empty() ? 0.0 : s->voted.front()->score;
+  m.fn = in_map;
+  m.tn = total_not_in_map;
+  FillRates(&m);
+  s->curve.push_back(m);
+  int64_t reported_in_map = 0, error_sum = 0;
+  size_t k = 0;
+  while (k < s->voted.size()) {
+    const double score = s->voted[k]->score;
+    while (k < s->voted.size() && s->voted[k]->score == score) {
+      const TuneOutcome& o = *s->voted[k];
+      if (o.accepted) {
+        ++m.tp;
+      } else {
+        ++m.fp;
+      }
+      if (o.in_map) {
+        ++reported_in_map;
+        error_sum += o.error_frames;
+      } else {
+        --m.tn;
+      }
+      ++k;
+    }
+    const double lower = k < s->voted.size() ? s->voted[k]->score : 0.0;
+    double t = lower + (score - lower) / 2;
+    if (!(t < score)) t = lower;  // Adjacent doubles: `lower` itself still separates them.
+    m.threshold = t;
+    m.fn = in_map - reported_in_map;
+    m.mean_localization_error_frames =
+        reported_in_map > 0 ? static_cast<double>(error_sum) / reported_in_map : map::kNaN;
+    FillRates(&m);
+    s->curve.push_back(m);
+  }
+  (void)unvoted_not_in_map;
+}
+
+double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
+                        const std::vector<TuneOutcome>& outcomes, FitnessMetric metric,
+                        double target, double fixed_threshold) {
+  double best = 0.0;
+  switch (metric) {
+    case FitnessMetric::kF1:
+      for (const auto& p : curve) best = std::max(best, p.f1);
+      return best;
+    case FitnessMetric::kF1AtThreshold:
+      return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
+    case FitnessMetric::kRecallAtPrecision:
+      for (const auto& p : curve) {
+        if (p.precision >= target) best = std::max(best, p.recall);
+      }
+      return best;
+    case FitnessMetric::kPrecisionAtRecall:
+      for (const auto& p : curve) {
+        if (p.recall >= target) best = std::max(best, p.precision);
+      }
+      return best;
+    case FitnessMetric::kAveragePrecision:
+      return AveragePrecision(curve);
+  }
+  return 0.0;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+
+Status TuningProblem::Validate() const {
+  if (channels.empty()) return Status::InvalidArgument("tuning problem: no channels");
+  if (num_frames < 1) {
+    return Status::InvalidArgument("tuning problem: num_frames = " + std::to_string(num_frames) +
+                                   " must be >= 1");
+  }
+  if (segment_starts.empty() || segment_starts[0] != 0) {
+    return Status::InvalidArgument("tuning problem: segment_starts must start with 0");
+  }
+  for (size_t s = 1; s < segment_starts.size(); ++s) {
+    if (segment_starts[s] <= segment_starts[s - 1] || segment_starts[s] >= num_frames) {
+      return Status::InvalidArgument("tuning problem: segment_starts[" + std::to_string(s) +
+                                     "] = " + std::to_string(segment_starts[s]) +
+                                     " is not increasing within [0, num_frames)");
+    }
+  }
+  const size_t c = channels.size();
+  for (const auto& q : queries) {
+    if (q.ground_truth.num_queries() != q.best.size()) {
+      return Status::InvalidArgument(
+          "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.best.size()) +
+          " queries but ground truth for " + std::to_string(q.ground_truth.num_queries()));
+    }
+    for (size_t i = 0; i < q.best.size(); ++i) {
+      if (q.best[i].size() != c) {
+        return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
+                                       std::to_string(i) + " has " +
+                                       std::to_string(q.best[i].size()) + " best matches for " +
+                                       std::to_string(c) + " channels");
+      }
+      for (int64_t b : q.best[i]) {
+        if (b != kNoMatch && (b < 0 || b >= num_frames)) {
+          return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
+                                         std::to_string(i) + ": best match " + std::to_string(b) +
+                                         " is outside [0, " + std::to_string(num_frames) + ")");
+        }
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+int64_t TuningProblem::num_queries() const {
+  int64_t n = 0;
+  for (const auto& q : queries) n += static_cast<int64_t>(q.best.size());
+  return n;
+}
+
+Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOptions& options) {
+  MPR_ASSIGN_OR_RETURN(MatcherOptions resolved, options.Resolve(view));
+  TuningProblem p;
+  p.channels = resolved.channels;
+  p.segment_starts = view.segment_starts();
+  p.num_frames = view.num_frames();
+  p.gnss_radius_m = *resolved.gnss_radius_m;
+  return p;
+}
+
+Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
+                                         const map::Traversal& traversal,
+                                         const MatcherOptions& options, int threads,
+                                         const TuneProgress& progress) {
+  if (!view) return Status::InvalidArgument("ComputeQueryMatches: no map view");
+  const int64_t n = static_cast<int64_t>(traversal.frames.size());
+  if (n == 0) return Status::InvalidArgument("traversal '" + traversal.source + "' has no frames");
+  MatcherOptions opts = options;
+  opts.create_extractors = true;
+  const int workers = static_cast<int>(std::min<int64_t>(ResolveThreadCount(threads), n));
+  std::vector<Matcher> matchers;
+  for (int w = 0; w < workers; ++w) {
+    auto m = Matcher::Create(view, opts);
+    if (!m.ok()) return m.status();
+    matchers.push_back(std::move(m).value());
+  }
+  const std::vector<std::string>& channels = matchers[0].channels();
+  bool need[3] = {false, false, false};
+  for (const auto& c : channels) need[static_cast<int>(view->FindChannel(c)->modality())] = true;
+
+  QueryMatches out;
+  out.name = traversal.source.empty() ? traversal.name : traversal.source;
+  out.best.assign(n, std::vector<int64_t>(channels.size(), kNoMatch));
+  std::atomic<bool> cancel{false};
+  ParallelForOptions each;
+  each.threads = workers;
+  if (progress) {
+    // Callbacks stay on the calling thread; a false answer cancels the remaining frames.
+    each.progress = [&](size_t done, size_t total) {
+      if (!cancel.load() && !progress("descriptors", done, total)) cancel.store(true);
+    };
+  }
+  MPR_RETURN_IF_ERROR(ParallelFor(static_cast<size_t>(n), each, [&](size_t i, int w) -> Status {
+    if (cancel.load()) return Status::Cancelled("descriptor extraction cancelled");
+    Matcher& matcher = matchers[w];
+    const map::TraversalFrame& f = traversal.frames[i];
+    QueryFrame q;
+    q.id = f.id;
+    q.fix = f.fix;
+    Status st;
+    auto load = [&](bool needed, const std::string& path, Modality m, cv::Mat* image) {
+      if (!needed || !st.ok()) return;
+      if (path.empty()) {
+        st = Status::NotFound(std::string("no ") + ModalityName(m) + " image");
+        return;
+      }
+      auto img = LoadImage(path, m);
+      if (!img.ok()) {
+        st = img.status();
+      } else {
+        *image = std::move(img).value();
+      }
+    };
+    load(need[static_cast<int>(Modality::kColor)], f.color_path, Modality::kColor, &q.color);
+    load(need[static_cast<int>(Modality::kDepth)], f.depth_path, Modality::kDepth, &q.depth);
+    load(need[static_cast<int>(Modality::kInfrared)], f.infrared_path, Modality::kInfrared,
+         &q.infrared);
+    if (st.ok()) {
+      matcher.Reset();  // Only the best matches matter; keep the window trivially small.
+      const MatchResult r = matcher.Push(q);
+      if (r.status == MatchStatus::kError) {
+        st = r.error;
+      } else {
+        for (size_t c = 0; c < r.channels.size(); ++c) out.best[i][c] = r.channels[c].frame;
+      }
+    }
+    if (!st.ok()) {
+      return st.WithContext(out.name + ": frame " + std::to_string(i) + " ('" + f.id + "')");
+    }
+    return Status::Ok();
+  }));
+  return out;
+}
+
+Status WriteTuningProblem(const TuningProblem& problem, const std::string& path) {
+  MPR_RETURN_IF_ERROR(problem.Validate());
+  nlohmann::json j;
+  j["format"] = "mpr-tuning-matches";
+  j["version"] = 1;
+  j["channels"] = problem.channels;
+  j["segment_starts"] = problem.segment_starts;
+  j["num_frames"] = problem.num_frames;
+  j["gnss_radius_m"] = problem.gnss_radius_m;
+  j["queries"] = nlohmann::json::array();
+  for (const auto& q : problem.queries) {
+    j["queries"].push_back(
+        {{"name", q.name}, {"best", q.best}, {"ground_truth", q.ground_truth.true_db}});
+  }
+  return map::WriteFileAtomically(path, j.dump() + "\n");
+}
+
+Result<TuningProblem> ReadTuningProblem(const std::string& path) {
+  MPR_ASSIGN_OR_RETURN(std::string text, map::ReadFileToString(path));
+  TuningProblem p;
+  try {
+    const nlohmann::json j = nlohmann::json::parse(text);
+    if (j.value("format", "") != "mpr-tuning-matches") {
+      return Status::ParseError(path + ": \"format\" is not \"mpr-tuning-matches\"");
+    }
+    if (j.at("version").get<int>() != 1) {
+      return Status::UnsupportedVersion(path + ": version " + j.at("version").dump() +
+                                        " (this build reads 1)");
+    }
+    p.channels = j.at("channels").get<std::vector<std::string>>();
+    p.segment_starts = j.at("segment_starts").get<std::vector<int64_t>>();
+    p.num_frames = j.at("num_frames").get<int64_t>();
+    p.gnss_radius_m = j.at("gnss_radius_m").get<double>();
+    for (const auto& q : j.at("queries")) {
+      QueryMatches m;
+      m.name = q.at("name").get<std::string>();
+      m.best = q.at("best").get<std::vector<std::vector<int64_t>>>();
+      m.ground_truth.true_db = q.at("ground_truth").get<std::vector<std::vector<int64_t>>>();
+      p.queries.push_back(std::move(m));
+    }
+  } catch (const std::exception& e) {
+    return Status::ParseError(path + ": " + e.what());
+  }
+  Status st = p.Validate();
+  if (!st.ok()) return st.WithContext(path);
+  return p;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, double threshold) {
+  ThresholdMetrics m;
+  m.threshold = threshold;
+  int64_t reported_in_map = 0, error_sum = 0;
+  for (const auto& o : outcomes) {
+    const bool reported = o.has_votes && o.score > threshold;
+    if (reported) {
+      if (o.accepted) {
+        ++m.tp;
+      } else {
+        ++m.fp;
+      }
+      if (o.in_map) {
+        ++reported_in_map;
+        error_sum += o.error_frames;
+      }
+    } else if (o.in_map) {
+      ++m.fn;
+    } else {
+      ++m.tn;
+    }
+  }
+  m.mean_localization_error_frames =
+      reported_in_map > 0 ? static_cast<double>(error_sum) / reported_in_map : map::kNaN;
+  FillRates(&m);
+  return m;
+}
+
+std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<TuneOutcome>& outcomes) {
+  CurveScratch s;
+  BuildCurve(outcomes, &s);
+  return s.curve;
+}
+
+double AveragePrecision(const std::vector<ThresholdMetrics>& curve) {
+  double ap = 0.0, prev_recall = 0.0;
+  for (size_t k = 0; k < curve.size(); ++k) {
+    if (k > 0) ap += (curve[k].recall - prev_recall) * curve[k].precision;
+    prev_recall = curve[k].recall;
+  }
+  return std::clamp(ap, 0.0, 1.0);
+}
+
+Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
+                                               const ScoreParams& params, int tolerance_frames) {
+  ConeOptions co;
+  co.n_q = params.n_q;
+  co.v_min = params.v_min;
+  co.v_max = params.v_max;
+  co.weights = params.weights;
+  co.segment_starts = problem.segment_starts;
+  co.num_frames = problem.num_frames;
+  MPR_ASSIGN_OR_RETURN(ConeScorer scorer, ConeScorer::Create(co));
+  std::vector<TuneOutcome> out;
+  out.reserve(problem.num_queries());
+  for (const auto& q : problem.queries) {
+    scorer.Reset();
+    for (size_t i = 0; i < q.best.size(); ++i) {
+      MPR_RETURN_IF_ERROR(scorer.Push(q.best[i]));
+      const ConeDecision d = scorer.Decide(0, 0);
+      out.push_back(MakeOutcome(q.ground_truth, i, d.best_frame, d.best_score, tolerance_frames));
+    }
+  }
+  return out;
+}
+
+WindowOneScorer::WindowOneScorer(const TuningProblem& problem, int tolerance_frames) {
+  query_groups_.push_back(0);
+  for (const auto& q : problem.queries) {
+    for (size_t i = 0; i < q.best.size(); ++i) {
+      const std::vector<int64_t>& b = q.best[i];
+      in_map_.push_back(q.ground_truth.InMap(i));
+      for (size_t c = 0; c < b.size(); ++c) {
+        const int64_t f = b[c];
+        if (f == kNoMatch) continue;
+        bool seen = false;  // Frame already grouped from an earlier channel.
+        for (size_t e = 0; e < c; ++e) seen = seen || b[e] == f;
+        if (seen) continue;
+        Group g;
+        g.frame = f;
+        g.first_channel = static_cast<uint32_t>(channels_.size());
+        for (size_t e = c; e < b.size(); ++e) {
+          if (b[e] == f) channels_.push_back(static_cast<uint32_t>(e));
+        }
+        g.num_channels = static_cast<uint32_t>(channels_.size()) - g.first_channel;
+        g.accepted = q.ground_truth.Accepts(i, f, tolerance_frames);
+        g.error_frames = q.ground_truth.InMap(i) ? q.ground_truth.Distance(i, f) : -1;
+        groups_.push_back(g);
+      }
+      query_groups_.push_back(static_cast<uint32_t>(groups_.size()));
+    }
+  }
+}
+
+void WindowOneScorer::Score(const std::vector<double>& weights,
+                            std::vector<TuneOutcome>* out) const {
+  const size_t nq = in_map_.size();
+  out->resize(nq);
+  // The same sum, in the same order, as ConeScorer's weight_sum_.
+  double weight_sum = 0.0;
+  for (double w : weights) weight_sum += w;
+  for (size_t q = 0; q < nq; ++q) {
+    TuneOutcome& o = (*out)[q];
+    o = TuneOutcome{};
+    o.in_map = in_map_[q];
+    if (!(weight_sum > 0)) continue;
+    const Group* best = nullptr;
+    double best_score = 0.0;
+    for (uint32_t k = query_groups_[q]; k < query_groups_[q + 1]; ++k) {
+      const Group& g = groups_[k];
+      // ConeScorer: num = sum over channels, in channel order, of lambda_c * (count_c / w) with
+      // w = 1 and count_c in {0, 1}; the zero terms add +0.0 and change nothing.
+      double num = 0.0;
+      for (uint32_t e = g.first_channel; e < g.first_channel + g.num_channels; ++e) {
+        num += weights[channels_[e]] * (1.0 / 1.0);
+      }
+      const double score = num / weight_sum;
+      if (!(score > 0)) continue;
+      if (best == nullptr || score > best_score || (score == best_score && g.frame < best->frame)) {
+        best_score = score;
+        best = &g;
+      }
+    }
+    if (best != nullptr) {
+      o.has_votes = true;
+      o.score = best_score;
+      o.accepted = best->accepted;
+      o.error_frames = o.in_map ? best->error_frames : -1;
+    }
+  }
+}
+
+void ScoreWindowOne(const TuningProblem& problem, const std::vector<double>& weights,
+                    int tolerance_frames, std::vector<TuneOutcome>* out) {
+  WindowOneScorer(problem, tolerance_frames).Score(weights, out);
+}
+
+const char* FitnessMetricName(FitnessMetric metric) {
+  switch (metric) {
+    case FitnessMetric::kF1:
+      return "f1";
+    case FitnessMetric::kF1AtThreshold:
+      return "f1-at-threshold";
+    case FitnessMetric::kRecallAtPrecision:
+      return "recall-at-precision";
+    case FitnessMetric::kPrecisionAtRecall:
+      return "precision-at-recall";
+    case FitnessMetric::kAveragePrecision:
+      return "ap";
+  }
+  return "?";
+}
+
+Result<FitnessMetric> ParseFitnessMetric(const std::string& name) {
+  for (FitnessMetric m :
+       {FitnessMetric::kF1, FitnessMetric::kF1AtThreshold, FitnessMetric::kRecallAtPrecision,
+        FitnessMetric::kPrecisionAtRecall, FitnessMetric::kAveragePrecision}) {
+    if (name == FitnessMetricName(m)) return m;
+  }
+  return Status::InvalidArgument("fitness metric '" + name +
+                                 "' is not one of f1, f1-at-threshold, recall-at-precision, "
+                                 "precision-at-recall, ap");
+}
+
+const char* ThresholdObjectiveName(ThresholdObjective objective) {
+  return objective == ThresholdObjective::kMaxF1 ? "max-f1" : "recall-at-precision";
+}
+
+Result<ThresholdObjective> ParseThresholdObjective(const std::string& name) {
+  if (name == "max-f1") return ThresholdObjective::kMaxF1;
+  if (name == "recall-at-precision") return ThresholdObjective::kRecallAtPrecision;
+  return Status::InvalidArgument("threshold objective '" + name +
+                                 "' is not one of max-f1, recall-at-precision");
+}
+
+const char* WeightCombineName(WeightCombine combine) {
+  return combine == WeightCombine::kMean ? "mean" : "best";
+}
+
+Result<WeightCombine> ParseWeightCombine(const std::string& name) {
+  if (name == "mean") return WeightCombine::kMean;
+  if (name == "best") return WeightCombine::kBest;
+  return Status::InvalidArgument("combine '" + name + "' is not one of mean, best");
+}
+
+double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
+               double fixed_threshold) {
+  if (metric == FitnessMetric::kF1AtThreshold) {
+    return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
+  }
+  CurveScratch s;
+  BuildCurve(outcomes, &s);
+  return FitnessFromCurve(s.curve, outcomes, metric, target, fixed_threshold);
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Status TuneOptions::Validate() const {
+  auto bad = [](const std::string& field, const std::string& value, const std::string& why) {
+    return Status::InvalidArgument("tuning options: " + field + " = " + value + " " + why);
+  };
+  MPR_RETURN_IF_ERROR(genetic.Validate());
+  if (!(fitness_target > 0 && fitness_target <= 1)) {
+    return bad("fitness_target", Num(fitness_target), "must be in (0, 1]");
+  }
+  if (!(fitness_threshold >= 0 && fitness_threshold < 1)) {
+    return bad("fitness_threshold", Num(fitness_threshold), "must be in [0, 1)");
+  }
+  if (tolerance_frames < 0)
+    return bad("tolerance_frames", std::to_string(tolerance_frames), "must be >= 0");
+  for (size_t k = 0; k < v_min_values.size(); ++k) {
+    if (!(std::isfinite(v_min_values[k]) && v_min_values[k] > 0)) {
+      return bad("v_min_values[" + std::to_string(k) + "]", Num(v_min_values[k]),
+                 "must be finite and > 0");
+    }
+  }
+  if (weight_search_n_q < 1) {
+    return bad("weight_search_n_q", std::to_string(weight_search_n_q), "must be >= 1");
+  }
+  if (sweep_n_q < 1) return bad("sweep_n_q", std::to_string(sweep_n_q), "must be >= 1");
+  if (n_q_min != 0 && (n_q_min < 1 || n_q_max < n_q_min)) {
+    return bad("n_q_min..n_q_max", std::to_string(n_q_min) + ".." + std::to_string(n_q_max),
+               "must satisfy 1 <= n_q_min <= n_q_max (or n_q_min = 0 to skip)");
+  }
+  if (n_q_step < 1) return bad("n_q_step", std::to_string(n_q_step), "must be >= 1");
+  if (!(required_precision > 0 && required_precision <= 1)) {
+    return bad("required_precision", Num(required_precision), "must be in (0, 1]");
+  }
+  for (size_t c = 0; c < initial.weights.size(); ++c) {
+    if (!(std::isfinite(initial.weights[c]) && initial.weights[c] >= 0)) {
+      return bad("initial.weights[" + std::to_string(c) + "]", Num(initial.weights[c]),
+                 "must be finite and >= 0");
+    }
+  }
+  if (initial.n_q < 1) return bad("initial.n_q", std::to_string(initial.n_q), "must be >= 1");
+  if (!(initial.v_min >= 0 && std::isfinite(initial.v_max) && initial.v_max >= initial.v_min)) {
+    return bad("initial.v_min/v_max", Num(initial.v_min) + "/" + Num(initial.v_max),
+               "must satisfy 0 <= v_min <= v_max, finite");
+  }
+  if (!(initial_threshold >= 0 && initial_threshold < 1)) {
+    return bad("initial_threshold", Num(initial_threshold), "must be in [0, 1)");
+  }
+  if (threads < 0) return bad("threads", std::to_string(threads), "must be >= 0");
+  return Status::Ok();
+}
+
+map::MatcherParams TuneResult::ToMatcherParams(double gnss_radius_m) const {
+  map::MatcherParams p;
+  for (size_t c = 0; c < channels.size(); ++c) p.weights[channels[c]] = params.weights[c];
+  p.n_q = params.n_q;
+  p.v_min = params.v_min;
+  p.v_max = params.v_max;
+  p.threshold = threshold;
+  p.gnss_radius_m = gnss_radius_m;
+  return p;
+}
+
+Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options,
+                        const TuneProgress& progress) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  MPR_RETURN_IF_ERROR(problem.Validate());
+  if (problem.num_queries() == 0) return Status::InvalidArgument("tuning: no training queries");
+  const size_t nc = problem.channels.size();
+  if (!options.initial.weights.empty() && options.initial.weights.size() != nc) {
+    return Status::InvalidArgument("tuning options: initial.weights has " +
+                                   std::to_string(options.initial.weights.size()) +
+                                   " entries for " + std::to_string(nc) + " channels");
+  }
+  const int tol = options.tolerance_frames;
+  TuneResult result;
+  result.channels = problem.channels;
+  result.fitness_metric = FitnessMetricName(options.fitness);
+  result.weight_search_n_q = options.weight_search_n_q;
+  result.params = options.initial;
+  if (result.params.weights.empty()) result.params.weights.assign(nc, 1.0);
+  result.threshold = options.initial_threshold;
+
+  // Step 1: weights.
+  auto t0 = std::chrono::steady_clock::now();
+  if (options.search_weights) {
+    const WindowOneScorer window_one(problem, tol);
+    GeneticOptions go = options.genetic;
+    go.threads = options.threads;
+    const GeneticFitness fitness = [&](const std::vector<double>& genes) {
+      thread_local std::vector<TuneOutcome> outcomes;
+      thread_local CurveScratch scratch;
+      if (options.weight_search_n_q == 1) {
+        window_one.Score(genes, &outcomes);
+      } else {
+        ScoreParams sp = result.params;
+        sp.weights = genes;
+        sp.n_q = options.weight_search_n_q;
+        double sum = 0.0;
+        for (double g : genes) sum += g;
+        if (!(sum > 0)) return -std::numeric_limits<double>::infinity();
+        auto scored = ScoreWithCone(problem, sp, tol);
+        if (!scored.ok()) return -std::numeric_limits<double>::infinity();
+        outcomes = std::move(scored).value();
+      }
+      if (options.fitness == FitnessMetric::kF1AtThreshold) {
+        return EvaluateAtThreshold(outcomes, options.fitness_threshold).f1;
+      }
+      BuildCurve(outcomes, &scratch);
+      return FitnessFromCurve(scratch.curve, outcomes, options.fitness, options.fitness_target,
+                              options.fitness_threshold);
+    };
+    const int64_t total = static_cast<int64_t>(go.restarts) * go.generations;
+    GeneticProgress gp;
+    if (progress) {
+      gp = [&](int r, int g) {
+        return progress("weights", static_cast<int64_t>(r) * go.generations + g + 1, total);
+      };
+    }
+    MPR_ASSIGN_OR_RETURN(result.genetic, RunGenetic(static_cast<int>(nc), fitness, go, gp));
+    for (const auto& run : result.genetic.runs) {
+      std::vector<double> w = run.best_genes;
+      const double mx = *std::max_element(w.begin(), w.end());
+      if (mx > 0) {
+        for (double& x : w) x /= mx;
+      }
+      result.run_weights.push_back(std::move(w));
+    }
+    std::vector<double> combined(nc, 0.0);
+    if (options.combine == WeightCombine::kBest) {
+      combined = result.run_weights[result.genetic.best_run];
+    } else {
+      for (const auto& w : result.run_weights) {
+        for (size_t c = 0; c < nc; ++c) combined[c] += w[c];
+      }
+      for (double& x : combined) x /= static_cast<double>(result.run_weights.size());
+    }
+    double sum = 0.0;
+    for (double x : combined) sum += x;
+    if (!(sum > 0)) {
+      return Status::Internal("tuning: the weight search ended with all weights 0");
+    }
+    result.params.weights = combined;
+  }
+  {
+    std::vector<TuneOutcome> outcomes;
+    if (options.weight_search_n_q == 1) {
+      ScoreWindowOne(problem, result.params.weights, tol, &outcomes);
+    } else {
+      ScoreParams sp = result.params;
+      sp.n_q = options.weight_search_n_q;
+      MPR_ASSIGN_OR_RETURN(outcomes, ScoreWithCone(problem, sp, tol));
+    }
+    result.weights_fitness =
+        Fitness(outcomes, options.fitness, options.fitness_target, options.fitness_threshold);
+  }
+  result.seconds_weights = Seconds(t0);
+
+  // Steps 2 and 3: sweeps, each point through ConeScorer, points in parallel.
+  t0 = std::chrono::steady_clock::now();
+  auto score_points = [&](std::vector<SweepPoint>* points, const char* stage) -> Status {
+    MPR_RETURN_IF_ERROR(ParallelFor(points->size(), options.threads, [&](size_t k, int) {
+      SweepPoint& p = (*points)[k];
+      ScoreParams sp = result.params;
+      sp.n_q = p.n_q;
+      sp.v_min = p.v_min;
+      sp.v_max = p.v_max;
+      auto outcomes = ScoreWithCone(problem, sp, tol);
+      if (!outcomes.ok()) return outcomes.status();
+      CurveScratch s;
+      BuildCurve(*outcomes, &s);
+      p.fitness = FitnessFromCurve(s.curve, *outcomes, options.fitness, options.fitness_target,
+                                   options.fitness_threshold);
+      p.max_f1 = 0.0;
+      for (const auto& m : s.curve) p.max_f1 = std::max(p.max_f1, m.f1);
+      return Status::Ok();
+    }));
+    if (progress && !progress(stage, 1, 1)) return Status::Cancelled("tuning cancelled");
+    return Status::Ok();
+  };
+  if (!options.v_min_values.empty()) {
+    for (double v : options.v_min_values) {
+      SweepPoint p;
+      p.v_min = v;
+      p.v_max = 1.0 / v;
+      p.n_q = options.sweep_n_q;
+      result.v_sweep.push_back(p);
+    }
+    MPR_RETURN_IF_ERROR(score_points(&result.v_sweep, "v_min sweep"));
+    // Best fitness; on a tie the v_min nearest the paper's 0.4 (then the smaller).
+    const SweepPoint* best = &result.v_sweep[0];
+    for (const auto& p : result.v_sweep) {
+      if (p.fitness > best->fitness ||
+          (p.fitness == best->fitness &&
+           (std::abs(p.v_min - 0.4) < std::abs(best->v_min - 0.4) ||
+            (std::abs(p.v_min - 0.4) == std::abs(best->v_min - 0.4) && p.v_min < best->v_min)))) {
+        best = &p;
+      }
+    }
+    result.params.v_min = best->v_min;
+    result.params.v_max = best->v_max;
+    result.params.n_q = options.sweep_n_q;
+  }
+  if (options.n_q_min != 0) {
+    for (int n = options.n_q_min; n <= options.n_q_max; n += options.n_q_step) {
+      SweepPoint p;
+      p.v_min = result.params.v_min;
+      p.v_max = result.params.v_max;
+      p.n_q = n;
+      result.n_q_sweep.push_back(p);
+    }
+    MPR_RETURN_IF_ERROR(score_points(&result.n_q_sweep, "n_q sweep"));
+    // Best fitness; on a tie the smaller n_q (less computation, as the paper argues).
+    const SweepPoint* best = &result.n_q_sweep[0];
+    for (const auto& p : result.n_q_sweep) {
+      if (p.fitness > best->fitness) best = &p;
+    }
+    result.params.n_q = best->n_q;
+  }
+
+  // Step 3: threshold.
+  MPR_ASSIGN_OR_RETURN(std::vector<TuneOutcome> outcomes,
+                       ScoreWithCone(problem, result.params, tol));
+  result.pr_curve = PrecisionRecallCurve(outcomes);
+  result.average_precision = AveragePrecision(result.pr_curve);
+  if (options.choose_threshold) {
+    const ThresholdMetrics* best = nullptr;
+    for (const auto& p : result.pr_curve) {
+      if (!(p.threshold < 1.0)) continue;  // The matcher's t must be < 1.
+      if (options.threshold_objective == ThresholdObjective::kMaxF1) {
+        if (best == nullptr || p.f1 > best->f1) best = &p;
+      } else if (p.precision >= options.required_precision) {
+        if (best == nullptr || p.recall > best->recall ||
+            (p.recall == best->recall && p.precision > best->precision)) {
+          best = &p;
+        }
+      }
+    }
+    if (best == nullptr || (options.threshold_objective == ThresholdObjective::kRecallAtPrecision &&
+                            best->recall == 0)) {
+      return Status::InvalidArgument(
+          "tuning: no threshold reaches precision " + Num(options.required_precision) +
+          " with a recall > 0 on the training queries (lower --required-precision)");
+    }
+    result.chosen = *best;
+    result.threshold = best->threshold;
+  } else {
+    result.chosen = EvaluateAtThreshold(outcomes, result.threshold);
+  }
+  result.seconds_sweeps = Seconds(t0);
+  return result;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Result<EvaluationSummary> EvaluateParams(const TuningProblem& problem, const ScoreParams& params,
+                                         double threshold, int tolerance_frames,
+                                         const std::string& label) {
+  MPR_RETURN_IF_ERROR(problem.Validate());
+  if (params.weights.size() != problem.channels.size()) {
+    return Status::InvalidArgument("evaluation '" + label +
+                                   "': " + std::to_string(params.weights.size()) + " weights for " +
+                                   std::to_string(problem.channels.size()) + " channels");
+  }
+  MPR_ASSIGN_OR_RETURN(std::vector<TuneOutcome> outcomes,
+                       ScoreWithCone(problem, params, tolerance_frames));
+  EvaluationSummary s;
+  s.label = label;
+  s.params = params;
+  s.threshold = threshold;
+  s.num_queries = static_cast<int64_t>(outcomes.size());
+  s.at_threshold = EvaluateAtThreshold(outcomes, threshold);
+  const auto curve = PrecisionRecallCurve(outcomes);
+  for (const auto& p : curve) {
+    s.max_f1 = std::max(s.max_f1, p.f1);
+    if (p.precision >= 1.0)
+      s.recall_at_full_precision = std::max(s.recall_at_full_precision, p.recall);
+  }
+  s.average_precision = AveragePrecision(curve);
+  return s;
+}
+
+ScoreParams ScoreParamsFromMatcher(const map::MatcherParams& params,
+                                   const std::vector<std::string>& channels) {
+  ScoreParams s;
+  for (const auto& c : channels) {
+    auto it = params.weights.find(c);
+    const double paper = PaperWeight(c);
+    s.weights.push_back(it != params.weights.end() ? it->second : (paper > 0 ? paper : 1.0));
+  }
+  s.n_q = params.n_q;
+  s.v_min = params.v_min;
+  s.v_max = params.v_max;
+  return s;
+}
+
+map::MatcherParams PaperDefaults(const std::vector<std::string>& channels) {
+  map::MatcherParams p;  // n_q 10, v 0.4 / 2.5, t 0.16, g 15 m.
+  for (const auto& c : channels) {
+    const double paper = PaperWeight(c);
+    p.weights[c] = paper > 0 ? paper : 1.0;
+  }
+  return p;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+nlohmann::json ThresholdMetricsToJson(const ThresholdMetrics& m) {
+  nlohmann::json j = {
+      {"threshold", m.threshold}, {"tp", m.tp},         {"fp", m.fp}, {"fn", m.fn}, {"tn", m.tn},
+      {"precision", m.precision}, {"recall", m.recall}, {"f1", m.f1}};
+  j["mean_localization_error_frames"] = std::isfinite(m.mean_localization_error_frames)
+                                            ? nlohmann::json(m.mean_localization_error_frames)
+                                            : nlohmann::json(nullptr);
+  return j;
+}
+
+nlohmann::json TuneResultToJson(const TuneResult& r) {
+  nlohmann::json j;
+  nlohmann::json weights = nlohmann::json::object();
+  for (size_t c = 0; c < r.channels.size(); ++c) weights[r.channels[c]] = r.params.weights[c];
+  j["params"] = {{"weights", weights},
+                 {"n_q", r.params.n_q},
+                 {"v_min", r.params.v_min},
+                 {"v_max", r.params.v_max},
+                 {"threshold", r.threshold}};
+  j["channels"] = r.channels;
+  j["fitness_metric"] = r.fitness_metric;
+  nlohmann::json runs = nlohmann::json::array();
+  for (size_t k = 0; k < r.genetic.runs.size(); ++k) {
+    runs.push_back({{"best_fitness", r.genetic.runs[k].best_fitness},
+                    {"weights", r.run_weights[k]},
+                    {"best_per_generation", r.genetic.runs[k].best_per_generation},
+                    {"mean_per_generation", r.genetic.runs[k].mean_per_generation}});
+  }
+  j["weight_search"] = {{"runs", runs},
+                        {"evaluations", r.genetic.evaluations},
+                        {"best_run", r.genetic.best_run},
+                        {"n_q", r.weight_search_n_q},
+                        {"combined_fitness", r.weights_fitness},
+                        {"seconds", r.seconds_weights}};
+  auto sweep = [](const std::vector<SweepPoint>& pts) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const auto& p : pts) {
+      a.push_back({{"v_min", p.v_min},
+                   {"v_max", p.v_max},
+                   {"n_q", p.n_q},
+                   {"fitness", p.fitness},
+                   {"max_f1", p.max_f1}});
+    }
+    return a;
+  };
+  j["v_min_sweep"] = sweep(r.v_sweep);
+  j["n_q_sweep"] = sweep(r.n_q_sweep);
+  nlohmann::json curve = nlohmann::json::array();
+  for (const auto& p : r.pr_curve) curve.push_back(ThresholdMetricsToJson(p));
+  j["pr_curve"] = curve;
+  j["chosen"] = ThresholdMetricsToJson(r.chosen);
+  j["average_precision"] = r.average_precision;
+  j["seconds_sweeps"] = r.seconds_sweeps;
+  return j;
+}
+
+nlohmann::json EvaluationToJson(const EvaluationSummary& s) {
+  return {{"label", s.label},
+          {"weights", s.params.weights},
+          {"n_q", s.params.n_q},
+          {"v_min", s.params.v_min},
+          {"v_max", s.params.v_max},
+          {"threshold", s.threshold},
+          {"at_threshold", ThresholdMetricsToJson(s.at_threshold)},
+          {"max_f1", s.max_f1},
+          {"average_precision", s.average_precision},
+          {"recall_at_full_precision", s.recall_at_full_precision},
+          {"num_queries", s.num_queries}};
+}
+
+}  // namespace mpr::match

@@ -1,0 +1,69 @@
+#include "mpr/map/core/file_util.h"
+
+#include <filesystem>
+
+#include <catch2/catch.hpp>
+
+#include "common/test_support.h"
+
+namespace fs = std::filesystem;
+
+namespace mpr::map {
+namespace {
+
+size_t CountFiles(const std::string& dir) {
+  size_t n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) n += e.is_regular_file() ? 1 : 0;
+  return n;
+}
+
+TEST_CASE("AtomicOutput leaves nothing without Commit", "[file_util]") {
+  test::TempDir dir;
+  const std::string target = dir.File("out.bin");
+  {
+    AtomicOutput out(target);
+    CHECK(fs::path(out.temp_path()).parent_path() == fs::path(target).parent_path());
+    std::FILE* f = std::fopen(out.temp_path().c_str(), "wb");
+    REQUIRE(f);
+    std::fputs("partial", f);
+    std::fclose(f);
+    CHECK_FALSE(fs::exists(target));
+  }
+  CHECK_FALSE(fs::exists(target));
+  CHECK(CountFiles(dir.path()) == 0);
+}
+
+TEST_CASE("WriteFileAtomically replaces the file in one step", "[file_util]") {
+  test::TempDir dir;
+  const std::string target = dir.File("a.txt");
+  REQUIRE(WriteFileAtomically(target, "first").ok());
+  REQUIRE(WriteFileAtomically(target, "second").ok());
+  auto back = ReadFileToString(target);
+  REQUIRE(back.ok());
+  CHECK(*back == "second");
+  CHECK(CountFiles(dir.path()) == 1);
+  Status s = WriteFileAtomically(dir.File("missing/dir/x"), "x");
+  CHECK_FALSE(s.ok());
+  CHECK_THAT(s.message(), Catch::Contains("missing/dir"));
+}
+
+TEST_CASE("SHA-256 of known vectors", "[file_util]") {
+  CHECK(Sha256Hex("abc", 3) == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  test::TempDir dir;
+  REQUIRE(WriteFileAtomically(dir.File("abc"), "abc").ok());
+  auto h = Sha256File(dir.File("abc"));
+  REQUIRE(h.ok());
+  CHECK(*h == Sha256Hex("abc", 3));
+  CHECK_FALSE(Sha256File(dir.File("nope")).ok());
+  CHECK_THAT(Sha256File(dir.File("nope")).status().message(), Catch::Contains("nope"));
+}
+
+TEST_CASE("SameFile detects aliases", "[file_util]") {
+  test::TempDir dir;
+  REQUIRE(WriteFileAtomically(dir.File("m.h5"), "x").ok());
+  CHECK(SameFile(dir.File("m.h5"), dir.path() + "/./m.h5"));
+  CHECK_FALSE(SameFile(dir.File("m.h5"), dir.File("n.h5")));
+}
+
+}  // namespace
+}  // namespace mpr::map

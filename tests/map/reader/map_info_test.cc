@@ -1,0 +1,160 @@
+// Map summaries and GeoJSON (map_info.h), and the vocabulary fingerprint shared with libmatch.
+#include "mpr/map/ops/map_info.h"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <opencv2/core.hpp>
+
+#include "common/test_support.h"
+#include "map/reader/map_test_util.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/core/geodesy.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+#include "mpr/match/descriptors/vocabulary.h"
+
+using namespace mpr::map;
+using mpr::test::TempDir;
+
+TEST_CASE("summary figures agree with brute-force recomputation", "[map_info]") {
+  for (uint32_t seed = 1; seed <= 6; ++seed) {
+    mpr::test::RandomMapOptions o;
+    o.start = static_cast<int>(seed % 4);
+    o.fix_fraction = 0.75;
+    const RouteMap map = mpr::test::MakeRandomMap(seed, o);
+    const MapSummary s = SummarizeMap(map);
+    REQUIRE(s.frames == static_cast<int64_t>(map.frames.size()));
+    // Route length: geodesic distances between consecutive fixes of a segment (independent of
+    // the UTM plane; the two agree to well below 0.5% for metre steps near the central
+    // meridian, within 1% at a zone edge).
+    double geodesic = 0;
+    int64_t fixes = 0;
+    double min_lat = 90, max_lat = -90;
+    for (const Segment& seg : map.segments) {
+      const MapFrame* prev = nullptr;
+      for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
+        const MapFrame& f = map.frames[i];
+        if (!f.gnss_valid()) continue;
+        ++fixes;
+        min_lat = std::min(min_lat, f.fix.lat_deg);
+        max_lat = std::max(max_lat, f.fix.lat_deg);
+        if (prev) {
+          geodesic +=
+              GeodesicDistanceM(prev->fix.lat_deg, prev->fix.lon_deg, f.fix.lat_deg, f.fix.lon_deg);
+        }
+        prev = &f;
+      }
+    }
+    REQUIRE(s.frames_with_fix == fixes);
+    REQUIRE(s.route_length_m == Approx(geodesic).epsilon(0.01));
+    REQUIRE(s.min_lat_deg == min_lat);
+    REQUIRE(s.max_lat_deg == max_lat);
+    REQUIRE(s.channels.size() == map.channels.size());
+    REQUIRE(s.channels[0].bytes ==
+            static_cast<int64_t>(map.channels[0].f32.size() * sizeof(float)));
+    REQUIRE(s.vocabulary_words == map.vocabulary.num_words());
+    const nlohmann::json j = s.ToJson();
+    REQUIRE(j["frames"] == s.frames);
+    REQUIRE(j["channels"].size() == map.channels.size());
+    REQUIRE(j["vocabulary"]["fingerprint"] == map.vocabulary.fingerprint);
+    const std::string text = s.ToText();
+    REQUIRE(text.find("frames:") != std::string::npos);
+    REQUIRE(text.find(map.vocabulary.fingerprint) != std::string::npos);
+  }
+}
+
+TEST_CASE("summary of a map without fixes or channels", "[map_info]") {
+  mpr::test::RandomMapOptions o;
+  o.fix_fraction = 0;
+  o.bow = o.dense_f32 = o.dense_u8 = false;
+  const RouteMap map = mpr::test::MakeRandomMap(11, o);
+  const MapSummary s = SummarizeMap(map);
+  REQUIRE(s.route_length_m == 0);
+  REQUIRE_FALSE(s.has_bbox);
+  const nlohmann::json j = s.ToJson();
+  REQUIRE(j["bbox"].is_null());
+  REQUIRE(j["vocabulary"].is_null());
+  REQUIRE(j.dump().find("NaN") == std::string::npos);
+  REQUIRE(RouteGeoJson(map)["features"].empty());
+}
+
+TEST_CASE("GeoJSON: one LineString per segment, one Point per frame with a fix", "[map_info]") {
+  TempDir dir;
+  const RouteMap map = mpr::test::MakeRandomMap(21);
+  REQUIRE(WriteRouteGeoJson(map, dir.File("r.geojson")).ok());
+  Result<std::string> text = ReadFileToString(dir.File("r.geojson"));
+  REQUIRE(text.ok());
+  const nlohmann::json g = nlohmann::json::parse(*text);
+  REQUIRE(g["type"] == "FeatureCollection");
+  size_t points = 0;
+  std::vector<size_t> line_points(map.segments.size(), 0);
+  for (const nlohmann::json& f : g["features"]) {
+    const nlohmann::json& p = f["properties"];
+    if (f["geometry"]["type"] == "Point") {
+      const MapFrame& fr = map.frames.at(p["index"].get<size_t>());
+      REQUIRE(p["id"] == fr.id);
+      REQUIRE(p["segment"] == fr.segment);
+      REQUIRE(f["geometry"]["coordinates"][0] == fr.fix.lon_deg);
+      REQUIRE(f["geometry"]["coordinates"][1] == fr.fix.lat_deg);
+      ++points;
+    } else {
+      REQUIRE(f["geometry"]["type"] == "LineString");
+      line_points.at(p["segment"].get<size_t>()) = f["geometry"]["coordinates"].size();
+    }
+  }
+  size_t fixes = 0;
+  for (size_t s = 0; s < map.segments.size(); ++s) {
+    size_t n = 0;
+    for (int64_t i = map.segments[s].first_frame;
+         i < map.segments[s].first_frame + map.segments[s].frame_count; ++i) {
+      n += map.frames[i].gnss_valid();
+    }
+    fixes += n;
+    REQUIRE(line_points[s] == (n >= 2 ? n : 0));
+  }
+  REQUIRE(points == fixes);
+}
+
+TEST_CASE("RunMapInfo reads once, validates, writes GeoJSON only if valid", "[map_info]") {
+  TempDir dir;
+  const RouteMap map = mpr::test::MakeRandomMap(31);
+  REQUIRE(WriteRouteMap(map, dir.File("m.h5")).ok());
+  MapInfoOptions o;
+  REQUIRE(o.Validate().code() == StatusCode::kInvalidArgument);
+  o.map_path = dir.File("m.h5");
+  o.validate = true;
+  o.geojson_path = dir.File("m.h5");
+  REQUIRE(RunMapInfo(o).status().code() == StatusCode::kInvalidArgument);
+  o.geojson_path = dir.File("r.geojson");
+  Result<MapInfoResult> r = RunMapInfo(o);
+  REQUIRE(r.ok());
+  REQUIRE(r->validated);
+  REQUIRE(r->validation.ok());
+  REQUIRE(r->geojson_written);
+  REQUIRE(r->summary.file_size_bytes > 0);
+  REQUIRE(r->summary.path == o.map_path);
+}
+
+TEST_CASE("libmap's fingerprint equals libmatch's VocabularyFingerprint", "[map_info]") {
+  std::mt19937 rng(3);
+  for (int i = 0; i < 5; ++i) {
+    const VocabularyData v = mpr::test::MakeRandomVocabulary(&rng, 3 + i, 2 + i % 2, 32);
+    REQUIRE(ComputeVocabularyFingerprint(v) == mpr::match::VocabularyFingerprint(v));
+  }
+  // A trained vocabulary validates with libmap's checks.
+  std::vector<cv::Mat> images;
+  for (int k = 0; k < 4; ++k) {
+    cv::Mat d(200, 32, CV_8U);
+    cv::randu(d, 0, 256);
+    images.push_back(d);
+  }
+  mpr::match::VocabularyOptions options;
+  options.branching = 4;
+  options.depth = 3;
+  Result<VocabularyData> trained = mpr::match::TrainVocabulary(images, options);
+  INFO(trained.status().ToString());
+  REQUIRE(trained.ok());
+  const Status valid = ValidateVocabulary(*trained);
+  INFO(valid.ToString());
+  REQUIRE(valid.ok());
+}

@@ -1,0 +1,524 @@
+// Route-map file format: round trips, channel subsets, versions, corruption, atomic writes,
+// validation of every invariant.
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+
+#include <hdf5.h>
+
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+
+#include "common/test_support.h"
+#include "map/reader/map_test_util.h"
+#include "mpr/map/core/file_util.h"
+
+namespace fs = std::filesystem;
+using namespace mpr::map;
+using mpr::test::MakeRandomMap;
+using mpr::test::RandomMapOptions;
+using mpr::test::RequireMapsEqual;
+using mpr::test::TempDir;
+
+namespace {
+
+bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
+
+// Overwrites a scalar int32 attribute of the root group with the raw HDF5 API.
+void SetRootIntAttribute(const std::string& path, const char* name, int32_t value) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  const hid_t a = H5Aopen(f, name, H5P_DEFAULT);
+  REQUIRE(a >= 0);
+  REQUIRE(H5Awrite(a, H5T_NATIVE_INT32, &value) >= 0);
+  H5Aclose(a);
+  H5Fclose(f);
+}
+
+// Overwrites element `index` of a 1-D dataset.
+template <typename T>
+void SetElement(const std::string& path, const char* dataset, hsize_t index, T value, hid_t type) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  const hid_t d = H5Dopen2(f, dataset, H5P_DEFAULT);
+  REQUIRE(d >= 0);
+  const hid_t space = H5Dget_space(d);
+  H5Sselect_elements(space, H5S_SELECT_SET, 1, &index);
+  const hsize_t one = 1;
+  const hid_t mem = H5Screate_simple(1, &one, nullptr);
+  REQUIRE(H5Dwrite(d, type, mem, space, H5P_DEFAULT, &value) >= 0);
+  H5Sclose(mem);
+  H5Sclose(space);
+  H5Dclose(d);
+  H5Fclose(f);
+}
+
+// File offset and size of the first chunk of a chunked dataset.
+std::pair<haddr_t, hsize_t> FirstChunk(const std::string& path, const char* dataset) {
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  const hid_t d = H5Dopen2(f, dataset, H5P_DEFAULT);
+  REQUIRE(d >= 0);
+  hsize_t offset[2] = {0, 0};
+  unsigned filter_mask = 0;
+  haddr_t addr = 0;
+  hsize_t size = 0;
+  const hid_t space = H5Dget_space(d);
+  REQUIRE(H5Dget_chunk_info(d, space, 0, offset, &filter_mask, &addr, &size) >= 0);
+  H5Sclose(space);
+  H5Dclose(d);
+  H5Fclose(f);
+  return {addr, size};
+}
+
+void FlipByte(const std::string& path, uint64_t offset) {
+  std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+  REQUIRE(f.good());
+  f.seekg(static_cast<std::streamoff>(offset));
+  char c = 0;
+  f.read(&c, 1);
+  c = static_cast<char>(c ^ 0x5a);
+  f.seekp(static_cast<std::streamoff>(offset));
+  f.write(&c, 1);
+}
+
+std::vector<std::string> DirEntries(const std::string& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+}  // namespace
+
+TEST_CASE("random maps round-trip every field", "[map_io]") {
+  TempDir dir;
+  int count = 0;
+  for (int start = 0; start < 4; ++start) {
+    for (uint32_t seed = 1; seed <= 3; ++seed) {
+      RandomMapOptions o;
+      o.start = start;
+      o.segments = 1 + static_cast<int>(seed % 3);
+      o.fix_fraction = seed == 2 ? 1.0 : 0.7;
+      const RouteMap map = MakeRandomMap(seed * 100 + start, o);
+      REQUIRE(ValidateRouteMap(map).ok());
+      const std::string path = dir.File("m" + std::to_string(count++) + ".h5");
+      const Status written = WriteRouteMap(map, path);
+      INFO(written.ToString());
+      REQUIRE(written.ok());
+      Result<RouteMap> back = ReadRouteMap(path);
+      INFO(back.status().ToString());
+      REQUIRE(back.ok());
+      RequireMapsEqual(map, *back);
+      REQUIRE(ValidateMapFile(path).ok());
+    }
+  }
+  // Only the final files remain (no temporary files).
+  REQUIRE(DirEntries(dir.path()).size() == static_cast<size_t>(count));
+}
+
+TEST_CASE("empty optional parts round-trip", "[map_io]") {
+  TempDir dir;
+  SECTION("no fixes at all (zone 0, empty grid)") {
+    RandomMapOptions o;
+    o.fix_fraction = 0.0;
+    const RouteMap map = MakeRandomMap(7, o);
+    REQUIRE(map.utm_zone == 0);
+    REQUIRE(map.grid.frame_index.empty());
+    REQUIRE(WriteRouteMap(map, dir.File("nofix.h5")).ok());
+    Result<RouteMap> back = ReadRouteMap(dir.File("nofix.h5"));
+    REQUIRE(back.ok());
+    RequireMapsEqual(map, *back);
+  }
+  SECTION("no channels, no vocabulary, no provenance") {
+    RandomMapOptions o;
+    o.dense_f32 = o.dense_u8 = o.bow = o.provenance = false;
+    const RouteMap map = MakeRandomMap(8, o);
+    REQUIRE(WriteRouteMap(map, dir.File("bare.h5")).ok());
+    Result<RouteMap> back = ReadRouteMap(dir.File("bare.h5"));
+    REQUIRE(back.ok());
+    RequireMapsEqual(map, *back);
+  }
+  SECTION("zero frames") {
+    RandomMapOptions o;
+    o.segments = 0;
+    const RouteMap map = MakeRandomMap(9, o);
+    REQUIRE(map.frames.empty());
+    const Status st = WriteRouteMap(map, dir.File("empty.h5"));
+    INFO(st.ToString());
+    REQUIRE(st.ok());
+    Result<RouteMap> back = ReadRouteMap(dir.File("empty.h5"));
+    INFO(back.status().ToString());
+    REQUIRE(back.ok());
+    RequireMapsEqual(map, *back);
+    REQUIRE(ValidateMapFile(dir.File("empty.h5")).ok());
+  }
+  SECTION("all BoW rows empty (zero entries)") {
+    RandomMapOptions o;
+    o.dense_f32 = o.dense_u8 = false;
+    RouteMap map = MakeRandomMap(10, o);
+    Channel* bow = map.FindChannel("bow/color");
+    REQUIRE(bow != nullptr);
+    bow->bow_word.clear();
+    bow->bow_weight.clear();
+    std::fill(bow->bow_indptr.begin(), bow->bow_indptr.end(), 0);
+    REQUIRE(WriteRouteMap(map, dir.File("nobow.h5")).ok());
+    Result<RouteMap> back = ReadRouteMap(dir.File("nobow.h5"));
+    REQUIRE(back.ok());
+    RequireMapsEqual(map, *back);
+  }
+}
+
+TEST_CASE("channel subsets and header-only reads", "[map_io]") {
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(21);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+
+  ReadOptions one;
+  one.channels = {"ldb/infrared"};
+  Result<RouteMap> sub = ReadRouteMap(path, one);
+  REQUIRE(sub.ok());
+  REQUIRE(sub->channels.size() == 1);
+  REQUIRE(sub->channels[0].name == "ldb/infrared");
+  REQUIRE(sub->channels[0].u8 == map.FindChannel("ldb/infrared")->u8);
+  REQUIRE(sub->frames.size() == map.frames.size());
+  REQUIRE(sub->vocabulary.node_parent.empty());  // no BoW channel selected
+  REQUIRE(sub->vocabulary.fingerprint == map.vocabulary.fingerprint);
+
+  ReadOptions bow;
+  bow.channels = {"bow/color", "gist/color"};
+  Result<RouteMap> sub2 = ReadRouteMap(path, bow);
+  REQUIRE(sub2.ok());
+  REQUIRE(sub2->channels.size() == 2);
+  REQUIRE(sub2->channels[0].name == "gist/color");  // file order, not request order
+  mpr::test::RequireVocabulariesEqual(sub2->vocabulary, map.vocabulary);
+
+  ReadOptions unknown;
+  unknown.channels = {"cnn/depth"};
+  Result<RouteMap> bad = ReadRouteMap(path, unknown);
+  REQUIRE_FALSE(bad.ok());
+  REQUIRE(bad.status().code() == StatusCode::kNotFound);
+  REQUIRE(Contains(bad.status().message(), "cnn/depth"));
+  REQUIRE(Contains(bad.status().message(), "gist/color"));
+
+  ReadOptions twice;
+  twice.channels = {"gist/color", "gist/color"};
+  REQUIRE(ReadRouteMap(path, twice).status().code() == StatusCode::kInvalidArgument);
+
+  ReadOptions headers;
+  headers.load_descriptors = false;
+  Result<RouteMap> h = ReadRouteMap(path, headers);
+  REQUIRE(h.ok());
+  REQUIRE(h->channels.size() == map.channels.size());
+  for (size_t c = 0; c < map.channels.size(); ++c) {
+    REQUIRE(h->channels[c].name == map.channels[c].name);
+    REQUIRE(h->channels[c].dimension == map.channels[c].dimension);
+    REQUIRE(h->channels[c].params == map.channels[c].params);
+    REQUIRE(h->channels[c].f32.empty());
+    REQUIRE(h->channels[c].u8.empty());
+    REQUIRE(h->channels[c].bow_indptr.empty());
+  }
+  REQUIRE(h->grid.frame_index == map.grid.frame_index);
+  REQUIRE(h->frames.size() == map.frames.size());
+}
+
+TEST_CASE("versions: newer major refused, newer minor read", "[map_io]") {
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(31);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  Result<std::pair<int, int>> v = ReadMapSchemaVersion(path);
+  REQUIRE(v.ok());
+  REQUIRE(*v == std::make_pair(kSchemaVersionMajor, kSchemaVersionMinor));
+
+  SetRootIntAttribute(path, "schema_version_minor", 7);
+  Result<RouteMap> minor = ReadRouteMap(path);
+  INFO(minor.status().ToString());
+  REQUIRE(minor.ok());
+  RequireMapsEqual(map, *minor);
+
+  SetRootIntAttribute(path, "schema_version_major", kSchemaVersionMajor + 1);
+  Result<RouteMap> major = ReadRouteMap(path);
+  REQUIRE_FALSE(major.ok());
+  REQUIRE(major.status().code() == StatusCode::kUnsupportedVersion);
+  const std::string& m = major.status().message();
+  INFO(m);
+  REQUIRE(Contains(m, path));
+  REQUIRE(Contains(m, std::to_string(kSchemaVersionMajor + 1) + ".7"));
+  REQUIRE(
+      Contains(m, std::to_string(kSchemaVersionMajor) + "." + std::to_string(kSchemaVersionMinor)));
+  REQUIRE(ValidateMapFile(path).code() == StatusCode::kUnsupportedVersion);
+}
+
+TEST_CASE("missing, foreign and truncated files give clear errors", "[map_io]") {
+  TempDir dir;
+  Result<RouteMap> missing = ReadRouteMap(dir.File("nope.h5"));
+  REQUIRE(missing.status().code() == StatusCode::kNotFound);
+  REQUIRE(Contains(missing.status().message(), "nope.h5"));
+
+  REQUIRE(WriteFileAtomically(dir.File("text.h5"), "hello, not hdf5\n").ok());
+  Result<RouteMap> text = ReadRouteMap(dir.File("text.h5"));
+  REQUIRE(text.status().code() == StatusCode::kCorrupt);
+  REQUIRE(Contains(text.status().message(), "not an HDF5 file"));
+
+  const RouteMap map = MakeRandomMap(41);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  REQUIRE(WriteVocabularyFile(map.vocabulary, dir.File("v.h5")).ok());
+  Result<RouteMap> vocab_as_map = ReadRouteMap(dir.File("v.h5"));
+  REQUIRE(vocab_as_map.status().code() == StatusCode::kCorrupt);
+  REQUIRE(Contains(vocab_as_map.status().message(), "mpr-vocabulary"));
+
+  const auto size = fs::file_size(path);
+  for (double fraction : {0.0, 0.01, 0.3, 0.5, 0.9, 0.999}) {
+    const std::string cut = dir.File("cut.h5");
+    fs::copy_file(path, cut, fs::copy_options::overwrite_existing);
+    fs::resize_file(cut, static_cast<uintmax_t>(size * fraction));
+    Result<RouteMap> r = ReadRouteMap(cut);
+    INFO("fraction " << fraction << ": " << r.status().ToString());
+    REQUIRE_FALSE(r.ok());
+    REQUIRE(Contains(r.status().message(), "cut.h5"));
+    REQUIRE(ValidateMapFile(cut).code() != StatusCode::kOk);
+  }
+}
+
+TEST_CASE("a bit-flipped descriptor chunk is a Corrupt error naming the dataset", "[map_io]") {
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(51);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  const auto [addr, size] = FirstChunk(path, "/channels/gist/color/data");
+  REQUIRE(size > 8);
+  FlipByte(path, addr + size / 2);
+
+  Result<RouteMap> r = ReadRouteMap(path);
+  REQUIRE_FALSE(r.ok());
+  INFO(r.status().ToString());
+  REQUIRE(r.status().code() == StatusCode::kCorrupt);
+  REQUIRE(Contains(r.status().message(), "/channels/gist/color/data"));
+  REQUIRE(Contains(r.status().message(), path));
+  REQUIRE(ValidateMapFile(path).code() == StatusCode::kCorrupt);
+
+  // Other channels do not touch the damaged dataset: a subset read still works.
+  ReadOptions other;
+  other.channels = {"ldb/infrared", "bow/color"};
+  Result<RouteMap> ok = ReadRouteMap(path, other);
+  INFO(ok.status().ToString());
+  REQUIRE(ok.ok());
+  REQUIRE(ok->channels.size() == 2);
+
+  // Without checksum verification the damaged chunk either fails to inflate (error) or reads
+  // as different numbers; it never crashes.
+  ReadOptions unchecked;
+  unchecked.verify_checksums = false;
+  Result<RouteMap> u = ReadRouteMap(path, unchecked);
+  if (u.ok()) {
+    REQUIRE(u->FindChannel("gist/color")->f32 != map.FindChannel("gist/color")->f32);
+  } else {
+    REQUIRE(Contains(u.status().message(), "/channels/gist/color/data"));
+  }
+}
+
+TEST_CASE("reader checks redundant and index fields", "[map_io]") {
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(61, RandomMapOptions{1, 20, 20, 1.0});
+  const std::string path = dir.File("m.h5");
+  SECTION("gnss_valid disagrees with coordinates") {
+    REQUIRE(WriteRouteMap(map, path).ok());
+    SetElement<uint8_t>(path, "/frames/gnss_valid", 3, 0, H5T_NATIVE_UINT8);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(r.status().message(), "/frames/gnss_valid"));
+    REQUIRE(Contains(r.status().message(), "row 3"));
+  }
+  SECTION("segment index out of range") {
+    REQUIRE(WriteRouteMap(map, path).ok());
+    SetElement<int32_t>(path, "/frames/segment", 5, 9, H5T_NATIVE_INT32);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(r.status().message(), "/frames/segment"));
+  }
+  SECTION("BoW word id beyond the vocabulary") {
+    REQUIRE(WriteRouteMap(map, path).ok());
+    SetElement<uint32_t>(path, "/channels/bow/color/word", 0, 1u << 30, H5T_NATIVE_UINT32);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(r.status().message(), "/channels/bow/color/word"));
+  }
+  SECTION("CSR offsets not monotone") {
+    REQUIRE(WriteRouteMap(map, path).ok());
+    SetElement<int64_t>(path, "/channels/bow/color/indptr", 2, 0, H5T_NATIVE_INT64);
+    SetElement<int64_t>(path, "/channels/bow/color/indptr", 1, 5, H5T_NATIVE_INT64);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(r.status().message(), "/channels/bow/color/indptr"));
+  }
+  SECTION("grid frame index out of range") {
+    REQUIRE(WriteRouteMap(map, path).ok());
+    SetElement<int64_t>(path, "/grid/frame_index", 0, 1000, H5T_NATIVE_INT64);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(r.status().message(), "/grid/frame_index"));
+  }
+  SECTION("UTM moved: reads, but fails validation") {
+    REQUIRE(WriteRouteMap(map, path).ok());
+    SetElement<double>(path, "/frames/easting_m", 4, map.frames[4].easting_m + 3.0,
+                       H5T_NATIVE_DOUBLE);
+    REQUIRE(ReadRouteMap(path).ok());
+    const Status st = ValidateMapFile(path);
+    REQUIRE(st.code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(st.message(), path));
+    REQUIRE(Contains(st.message(), "frames[4]"));
+  }
+}
+
+TEST_CASE("writes are atomic", "[map_io]") {
+  TempDir dir;
+  RouteMap map = MakeRandomMap(71);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  const std::string before = *ReadFileToString(path);
+
+  SECTION("an invalid map leaves the existing file untouched and no temporary") {
+    map.frames[2].id = map.frames[1].id;
+    const Status st = WriteRouteMap(map, path);
+    REQUIRE(st.code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(st.message(), "duplicate frame id"));
+    REQUIRE(*ReadFileToString(path) == before);
+    REQUIRE(DirEntries(dir.path()) == std::vector<std::string>{"m.h5"});
+  }
+  SECTION("a failing rename (target is a directory) leaves no temporary") {
+    fs::create_directory(dir.File("adir"));
+    const Status st = WriteRouteMap(map, dir.File("adir"));
+    REQUIRE_FALSE(st.ok());
+    REQUIRE(fs::is_directory(dir.File("adir")));
+    REQUIRE(DirEntries(dir.path()) == (std::vector<std::string>{"adir", "m.h5"}));
+  }
+  SECTION("a missing directory is an error naming the path") {
+    const Status st = WriteRouteMap(map, dir.File("no/such/dir/m.h5"));
+    REQUIRE_FALSE(st.ok());
+    REQUIRE(Contains(st.message(), "no/such/dir"));
+  }
+}
+
+TEST_CASE("ValidateRouteMap names the first violation", "[map_io]") {
+  const RouteMap good = MakeRandomMap(81, RandomMapOptions{2, 10, 10, 1.0});
+  REQUIRE(ValidateRouteMap(good).ok());
+  struct Case {
+    const char* expect;
+    std::function<void(RouteMap&)> mutate;
+  };
+  const std::vector<Case> cases = {
+      {"duplicate frame id", [](RouteMap& m) { m.frames[3].id = m.frames[0].id; }},
+      {"frames[2].id is empty", [](RouteMap& m) { m.frames[2].id.clear(); }},
+      {"frames[1]", [](RouteMap& m) { m.frames[1].fix.lat_deg = 95; }},
+      {"no fix but UTM",
+       [](RouteMap& m) { m.frames[1].fix.lat_deg = m.frames[1].fix.lon_deg = kNaN; }},
+      {"m from the projection", [](RouteMap& m) { m.frames[6].northing_m += 0.5; }},
+      {"utm_zone", [](RouteMap& m) { m.utm_zone = 0; }},
+      {"segments[1].first_frame", [](RouteMap& m) { m.segments[1].first_frame += 1; }},
+      {"segments cover", [](RouteMap& m) { m.segments.pop_back(); }},
+      {"lies in segment", [](RouteMap& m) { m.frames[12].segment = 0; }},
+      {"not L1-normalised",
+       [](RouteMap& m) {
+         Channel* c = m.FindChannel("bow/color");
+         c->bow_weight[c->bow_indptr[0]] *= 2;
+       }},
+      {"strictly increasing",
+       [](RouteMap& m) {
+         Channel* c = m.FindChannel("bow/color");
+         for (size_t r = 0; r + 1 < c->bow_indptr.size(); ++r) {
+           if (c->bow_indptr[r + 1] - c->bow_indptr[r] >= 2) {
+             std::swap(c->bow_word[c->bow_indptr[r]], c->bow_word[c->bow_indptr[r] + 1]);
+             return;
+           }
+         }
+       }},
+      {"holds", [](RouteMap& m) { m.FindChannel("gist/color")->f32.pop_back(); }},
+      {"not finite", [](RouteMap& m) { m.FindChannel("gist/color")->f32[5] = NAN; }},
+      {"metric hamming needs",
+       [](RouteMap& m) { m.FindChannel("ldb/infrared")->element_type = ElementType::kFloat32; }},
+      {"vocabulary words", [](RouteMap& m) { m.FindChannel("bow/color")->dimension += 1; }},
+      {"fingerprint", [](RouteMap& m) { m.vocabulary.word_idf[0] += 1.0f; }},
+      {"vocabulary node", [](RouteMap& m) { m.vocabulary.node_parent[1] = 5; }},
+      {"grid index", [](RouteMap& m) { m.grid.frame_index.pop_back(); }},
+      {"matcher.threshold", [](RouteMap& m) { m.matcher.threshold = 1.5; }},
+      {"matcher.v_max", [](RouteMap& m) { m.matcher.v_max = 0.1; }},
+      {"matcher.n_q", [](RouteMap& m) { m.matcher.n_q = 0; }},
+      {"not in the map", [](RouteMap& m) { m.matcher.weights["cnn/color"] = 1; }},
+      {"duplicate channel name", [](RouteMap& m) { m.channels.push_back(m.channels[0]); }},
+      {"image size", [](RouteMap& m) { m.image_width = 0; }},
+      {"sha256", [](RouteMap& m) { m.provenance[0].inputs[0].sha256 = "xyz"; }},
+  };
+  for (const Case& c : cases) {
+    RouteMap m = good;
+    c.mutate(m);
+    const Status st = ValidateRouteMap(m);
+    INFO("expect '" << c.expect << "', got: " << st.ToString());
+    REQUIRE(st.code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(st.message(), c.expect));
+  }
+}
+
+TEST_CASE("vocabulary files round-trip", "[map_io]") {
+  TempDir dir;
+  std::mt19937 rng(5);
+  const VocabularyData v = mpr::test::MakeRandomVocabulary(&rng, 5, 3, 32);
+  REQUIRE(ValidateVocabulary(v).ok());
+  REQUIRE(WriteVocabularyFile(v, dir.File("v.h5")).ok());
+  Result<VocabularyData> back = ReadVocabularyFile(dir.File("v.h5"));
+  INFO(back.status().ToString());
+  REQUIRE(back.ok());
+  mpr::test::RequireVocabulariesEqual(v, *back);
+
+  REQUIRE(WriteVocabularyFile(VocabularyData{}, dir.File("empty.h5")).code() ==
+          StatusCode::kInvalidArgument);
+  VocabularyData bad = v;
+  bad.fingerprint = std::string(64, '0');
+  REQUIRE(WriteVocabularyFile(bad, dir.File("bad.h5")).code() == StatusCode::kCorrupt);
+  REQUIRE_FALSE(fs::exists(dir.File("bad.h5")));
+
+  const RouteMap map = MakeRandomMap(91);
+  REQUIRE(WriteRouteMap(map, dir.File("m.h5")).ok());
+  Result<VocabularyData> map_as_vocab = ReadVocabularyFile(dir.File("m.h5"));
+  REQUIRE(map_as_vocab.status().code() == StatusCode::kCorrupt);
+  REQUIRE(Contains(map_as_vocab.status().message(), "mpr-route-map"));
+}
+
+TEST_CASE("random single-byte damage anywhere never crashes the reader", "[map_io]") {
+  // Every byte region of a file is hit (metadata, strings, chunks, free space); a damaged map
+  // must come back as an error or as a map that still validates, never as a crash.
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(1234);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  const std::string original = *ReadFileToString(path);
+  std::mt19937 rng(99);
+  int errors = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    std::string damaged = original;
+    const size_t offset = rng() % damaged.size();
+    damaged[offset] = static_cast<char>(damaged[offset] ^ (1 + rng() % 255));
+    const std::string file = dir.File("d.h5");
+    REQUIRE(WriteFileAtomically(file, damaged).ok());
+    const Status st = ValidateMapFile(file);
+    if (!st.ok()) {
+      ++errors;
+      REQUIRE(Contains(st.message(), "d.h5"));
+    } else {
+      // Undetected damage must not have changed anything the map holds.
+      INFO("byte " << offset << " changed without detection");
+      Result<RouteMap> back = ReadRouteMap(file);
+      REQUIRE(back.ok());
+      RequireMapsEqual(map, *back);
+    }
+  }
+  WARN("random damage: " << errors << " of 300 single-byte changes detected; the rest hit "
+                         << "bytes the map does not depend on");
+  REQUIRE(errors > 0);
+}

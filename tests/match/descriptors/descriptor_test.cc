@@ -1,0 +1,351 @@
+// Descriptor interface: names, facts table, factory, registry, channel header; preprocessing;
+// distance kernels against naive references.
+#include "mpr/match/descriptors/descriptor.h"
+
+#include <atomic>
+#include <cmath>
+#include <random>
+#include <set>
+#include <thread>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "common/test_support.h"
+#include "mpr/match/descriptors/distance.h"
+#include "mpr/match/descriptors/preprocess.h"
+
+namespace mpr::match {
+namespace {
+
+TEST_CASE("modality and metric names round-trip; ir is an alias", "[descriptor]") {
+  for (Modality m : {Modality::kColor, Modality::kDepth, Modality::kInfrared}) {
+    auto parsed = ParseModality(ModalityName(m));
+    REQUIRE(parsed.ok());
+    CHECK(*parsed == m);
+  }
+  auto ir = ParseModality("ir");
+  REQUIRE(ir.ok());
+  CHECK(*ir == Modality::kInfrared);
+  auto bad = ParseModality("thermal");
+  REQUIRE_FALSE(bad.ok());
+  CHECK_THAT(bad.status().message(), Catch::Contains("thermal"));
+  for (Metric m : {Metric::kL2, Metric::kHamming, Metric::kBowL1}) {
+    auto parsed = ParseMetric(MetricName(m));
+    REQUIRE(parsed.ok());
+    CHECK(*parsed == m);
+  }
+  CHECK_FALSE(ParseMetric("cosine").ok());
+}
+
+TEST_CASE("channel names parse to canonical form and refuse bad combinations", "[descriptor]") {
+  auto c = ParseChannelName("gist/ir");
+  REQUIRE(c.ok());
+  CHECK(c->kind == "gist");
+  CHECK(c->modality == Modality::kInfrared);
+  CHECK(c->ToString() == "gist/infrared");
+  CHECK(ParseChannelName("ldb/depth")->ToString() == "ldb/depth");
+
+  auto depth_bow = ParseChannelName("bow/depth");
+  REQUIRE_FALSE(depth_bow.ok());
+  CHECK_THAT(depth_bow.status().message(), Catch::Contains("bow/depth"));
+  auto unknown = ParseChannelName("sift/color");
+  REQUIRE_FALSE(unknown.ok());
+  CHECK_THAT(unknown.status().message(), Catch::Contains("sift"));
+  CHECK_FALSE(ParseChannelName("gist").ok());
+  CHECK_FALSE(ParseChannelName("gist/color/x").ok());
+  CHECK_FALSE(ParseChannelName("cnn/depth").ok());
+}
+
+TEST_CASE("facts table and the paper's Table 3 weights", "[descriptor]") {
+  const auto& kinds = AllKinds();
+  REQUIRE(kinds.size() == 4);
+  CHECK(std::string(kinds[0].kind) == "gist");
+  CHECK(std::string(kinds[1].kind) == "ldb");
+  CHECK(std::string(kinds[2].kind) == "bow");
+  CHECK(std::string(kinds[3].kind) == "cnn");
+  CHECK((*FindKind("ldb"))->metric == Metric::kHamming);
+  CHECK((*FindKind("ldb"))->element_type == map::ElementType::kUint8);
+  CHECK((*FindKind("bow"))->higher_is_closer);
+  CHECK_FALSE((*FindKind("gist"))->higher_is_closer);
+  CHECK_FALSE(FindKind("orb").ok());
+
+  const auto& paper = PaperChannels();
+  REQUIRE(paper.size() == 9);
+  const std::vector<std::pair<std::string, double>> table3 = {
+      {"bow/color", 1.245},  {"bow/infrared", 1.685},  {"gist/color", 1.579},
+      {"gist/depth", 1.091}, {"gist/infrared", 0.987}, {"ldb/color", 0.526},
+      {"ldb/depth", 0.623},  {"ldb/infrared", 0.840},  {"cnn/color", 1.422}};
+  for (size_t i = 0; i < table3.size(); ++i) {
+    CHECK(paper[i] == table3[i].first);
+    auto parsed = ParseChannelName(paper[i]);
+    REQUIRE(parsed.ok());
+    CHECK(parsed->ToString() == paper[i]);
+    CHECK(PaperWeight(paper[i]) == table3[i].second);
+  }
+  CHECK(PaperWeight("gist/ir") == 0.987);
+  CHECK(PaperWeight("nonsense") == 0.0);
+}
+
+TEST_CASE("factory builds gist and ldb with the documented dimensions", "[descriptor]") {
+  ExtractorContext ctx;
+  struct Expect {
+    const char* channel;
+    int64_t dim;
+    map::ElementType type;
+  };
+  for (const Expect& e : {Expect{"gist/color", 1152, map::ElementType::kFloat32},
+                          Expect{"gist/ir", 384, map::ElementType::kFloat32},
+                          Expect{"gist/depth", 384, map::ElementType::kFloat32},
+                          Expect{"ldb/color", 522, map::ElementType::kUint8},
+                          Expect{"ldb/infrared", 348, map::ElementType::kUint8},
+                          Expect{"ldb/depth", 348, map::ElementType::kUint8}}) {
+    auto x = CreateExtractor(e.channel, nlohmann::json::object(), ctx);
+    REQUIRE(x.ok());
+    CHECK((*x)->dimension() == e.dim);
+    map::Channel header = MakeChannelHeader(**x);
+    CHECK(header.name == (*x)->channel());
+    CHECK(header.dimension == e.dim);
+    CHECK(header.element_type == e.type);
+    CHECK(header.params == (*x)->params());
+    CHECK(header.modality == ModalityName((*x)->modality()));
+    CHECK(header.kind == std::string((*x)->facts().kind));
+    CHECK(header.metric == MetricName((*x)->facts().metric));
+    CHECK(header.f32.empty());
+    CHECK(header.u8.empty());
+  }
+  CHECK((*CreateExtractor("gist/ir", nullptr, ctx))->channel() == "gist/infrared");
+}
+
+TEST_CASE("factory errors name the channel and the bad key", "[descriptor]") {
+  ExtractorContext ctx;
+  auto unknown_key = CreateExtractor("gist/color", {{"scales", 3}}, ctx);
+  REQUIRE_FALSE(unknown_key.ok());
+  CHECK_THAT(unknown_key.status().message(), Catch::Contains("scales"));
+  CHECK_THAT(unknown_key.status().message(), Catch::Contains("gist/color"));
+  auto bad_value = CreateExtractor("ldb/ir", {{"grids", {2, 40}}}, ctx);
+  REQUIRE_FALSE(bad_value.ok());
+  CHECK_THAT(bad_value.status().message(), Catch::Contains("grids"));
+  auto not_object = CreateExtractor("ldb/ir", nlohmann::json::array({1}), ctx);
+  REQUIRE_FALSE(not_object.ok());
+  ExtractorContext tiny;
+  tiny.image_width = 4;
+  CHECK_FALSE(CreateExtractor("gist/color", {}, tiny).ok());
+  auto bow = CreateExtractor("bow/color", {}, ctx);  // No vocabulary in the context.
+  CHECK_FALSE(bow.ok());
+}
+
+// A minimal extractor for the registry test: dimension and params only.
+class FakeExtractor : public Extractor {
+ public:
+  explicit FakeExtractor(const ChannelName& c) : name_(c.ToString()) {}
+  const std::string& channel() const override { return name_; }
+  const KindFacts& facts() const override { return **FindKind("cnn"); }
+  Modality modality() const override { return Modality::kColor; }
+  int64_t dimension() const override { return 7; }
+  nlohmann::json params() const override { return {{"fake", true}}; }
+  Status Extract(const cv::Mat&, Descriptor* out) const override {
+    out->f32.assign(7, 1.0f);
+    return Status::Ok();
+  }
+
+ private:
+  std::string name_;
+};
+
+TEST_CASE("registry: cnn is created through a registered creator, thread-safely", "[descriptor]") {
+  // Before registration in this process the kind is not available; the test binary never
+  // links the real CNN module.
+  ExtractorContext ctx;
+  std::atomic<int> calls{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&calls] {
+      for (int i = 0; i < 50; ++i) {
+        RegisterExtractorKind(
+            "cnn",
+            [&calls](const ChannelName& c, const nlohmann::json&,
+                     const ExtractorContext&) -> Result<std::unique_ptr<Extractor>> {
+              ++calls;
+              return std::unique_ptr<Extractor>(new FakeExtractor(c));
+            });
+        auto x = CreateExtractor("cnn/color", {}, ExtractorContext{});
+        if (!x.ok() || (*x)->dimension() != 7) ++calls;  // Would break the count below.
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  CHECK(calls.load() == 200);
+  auto x = CreateExtractor("cnn/color", {}, ctx);
+  REQUIRE(x.ok());
+  CHECK((*x)->params() == nlohmann::json({{"fake", true}}));
+}
+
+TEST_CASE("Hamming distance equals a naive bit count on random data", "[distance]") {
+  std::mt19937 rng(12345);
+  std::uniform_int_distribution<int> byte(0, 255);
+  for (size_t bytes : {0, 1, 7, 8, 9, 31, 32, 174, 175, 1000}) {
+    for (size_t offset : {0, 1, 3}) {  // Unaligned starts.
+      std::vector<uint8_t> a(bytes + offset), b(bytes + offset);
+      for (auto& v : a) v = static_cast<uint8_t>(byte(rng));
+      for (auto& v : b) v = static_cast<uint8_t>(byte(rng));
+      int naive = 0;
+      for (size_t i = 0; i < bytes; ++i) {
+        for (int k = 0; k < 8; ++k)
+          naive += ((a[offset + i] >> k) & 1) != ((b[offset + i] >> k) & 1);
+      }
+      CHECK(HammingDistance(a.data() + offset, b.data() + offset, bytes) == naive);
+      CHECK(HammingDistance(a.data() + offset, a.data() + offset, bytes) == 0);
+    }
+  }
+}
+
+TEST_CASE("L2 distance equals a double-precision reference", "[distance]") {
+  std::mt19937 rng(7);
+  std::normal_distribution<float> normal(0.0f, 10.0f);
+  for (size_t n : {0, 1, 5, 8, 13, 384, 1152, 8192}) {
+    std::vector<float> a(n), b(n);
+    for (auto& v : a) v = normal(rng);
+    for (auto& v : b) v = normal(rng);
+    double ref = 0.0;
+    for (size_t i = 0; i < n; ++i) ref += (double(a[i]) - b[i]) * (double(a[i]) - b[i]);
+    CHECK(SquaredL2Distance(a.data(), b.data(), n) == Approx(ref).epsilon(1e-5).margin(1e-6));
+    CHECK(L2Distance(a.data(), b.data(), n) == Approx(std::sqrt(ref)).epsilon(1e-5).margin(1e-6));
+    CHECK(L2Distance(a.data(), a.data(), n) == 0.0f);
+  }
+}
+
+TEST_CASE("LoadImage gives the documented types and names the file on errors", "[preprocess]") {
+  if (!mpr::test::HaveDataset("sevenscenes_stairs_mini/seq-01/frame-000000.depth.png")) return;
+  const std::string depth_path =
+      mpr::test::DatasetPath("sevenscenes_stairs_mini/seq-01/frame-000000.depth.png");
+  const std::string color_path =
+      mpr::test::DatasetPath("sevenscenes_stairs_mini/seq-01/frame-000000.color.jpg");
+  auto depth = LoadImage(depth_path, Modality::kDepth);
+  REQUIRE(depth.ok());
+  CHECK(depth->type() == CV_16UC1);
+  CHECK(depth->size() == cv::Size(640, 480));
+  auto color = LoadImage(color_path, Modality::kColor);
+  REQUIRE(color.ok());
+  CHECK(color->type() == CV_8UC3);
+  auto ir = LoadImage(color_path, Modality::kInfrared);  // Color file as IR -> grey.
+  REQUIRE(ir.ok());
+  CHECK(ir->type() == CV_8UC1);
+
+  auto missing = LoadImage("/nonexistent/x.png", Modality::kColor);
+  REQUIRE_FALSE(missing.ok());
+  CHECK_THAT(missing.status().message(), Catch::Contains("/nonexistent/x.png"));
+  auto depth_as_color = LoadImage(depth_path, Modality::kColor);
+  REQUIRE_FALSE(depth_as_color.ok());
+  CHECK_THAT(depth_as_color.status().message(), Catch::Contains(depth_path));
+  auto color_as_depth = LoadImage(color_path, Modality::kDepth);
+  REQUIRE_FALSE(color_as_depth.ok());
+  CHECK_THAT(color_as_depth.status().message(), Catch::Contains(color_path));
+
+  mpr::test::TempDir dir;
+  cv::Mat c16(10, 12, CV_16UC3, cv::Scalar(1000, 2000, 3000));
+  REQUIRE(cv::imwrite(dir.File("c16.png"), c16));
+  auto bad16 = LoadImage(dir.File("c16.png"), Modality::kColor);
+  REQUIRE_FALSE(bad16.ok());
+  CHECK_THAT(bad16.status().message(), Catch::Contains("c16.png"));
+  CHECK_THAT(bad16.status().message(), Catch::Contains("8-bit"));
+}
+
+TEST_CASE("Preprocess refuses tiny images and extreme enlargement", "[preprocess]") {
+  for (const cv::Size size : {cv::Size(1, 1), cv::Size(7, 40), cv::Size(40, 7)}) {
+    auto r = Preprocess(cv::Mat(size, CV_8UC3, cv::Scalar(1, 2, 3)), Modality::kColor, 32, 32);
+    REQUIRE_FALSE(r.ok());
+    CHECK_THAT(r.status().message(),
+               Catch::Contains(std::to_string(size.width) + "x" + std::to_string(size.height)) &&
+                   Catch::Contains("8x8 px minimum"));
+  }
+  // 40x30 -> 320x240 is exactly 8x per side: accepted; one pixel more is refused.
+  CHECK(Preprocess(cv::Mat(30, 40, CV_8UC1, cv::Scalar(9)), Modality::kInfrared, 320, 240).ok());
+  auto big = Preprocess(cv::Mat(30, 40, CV_16UC1, cv::Scalar(900)), Modality::kDepth, 321, 240);
+  REQUIRE_FALSE(big.ok());
+  CHECK_THAT(big.status().message(),
+             Catch::Contains("depth image is 40x30") && Catch::Contains("more than 8x"));
+}
+
+TEST_CASE("depth preprocessing keeps 16-bit values and uses nearest neighbour", "[preprocess]") {
+  if (!mpr::test::HaveDataset("sevenscenes_stairs_mini/seq-02/frame-000001.depth.png")) return;
+  auto depth =
+      LoadImage(mpr::test::DatasetPath("sevenscenes_stairs_mini/seq-02/frame-000001.depth.png"),
+                Modality::kDepth);
+  REQUIRE(depth.ok());
+  auto small = Preprocess(*depth, Modality::kDepth, 320, 240);
+  REQUIRE(small.ok());
+  CHECK(small->type() == CV_16UC1);
+  CHECK(small->size() == cv::Size(320, 240));
+  // Every output value exists in the input (nothing blended), and the range is kept.
+  std::set<uint16_t> values(depth->begin<uint16_t>(), depth->end<uint16_t>());
+  size_t foreign = 0;
+  for (auto it = small->begin<uint16_t>(); it != small->end<uint16_t>(); ++it) {
+    foreign += values.count(*it) == 0;
+  }
+  CHECK(foreign == 0);
+  double in_max = 0, out_max = 0;
+  cv::minMaxLoc(*depth, nullptr, &in_max);
+  cv::minMaxLoc(*small, nullptr, &out_max);
+  CHECK(out_max > 255);
+  CHECK(out_max <= in_max);
+  // Exactly OpenCV's nearest-neighbour sampling of the 2x grid.
+  cv::Mat expected;
+  cv::resize(*depth, expected, cv::Size(320, 240), 0, 0, cv::INTER_NEAREST);
+  CHECK(cv::countNonZero(expected != *small) == 0);
+  // Color at the same size is area-averaged (a blend), as documented.
+  auto color =
+      LoadImage(mpr::test::DatasetPath("sevenscenes_stairs_mini/seq-02/frame-000001.color.jpg"),
+                Modality::kColor);
+  REQUIRE(color.ok());
+  auto csmall = Preprocess(*color, Modality::kColor, 320, 240);
+  REQUIRE(csmall.ok());
+  CHECK(csmall->type() == CV_8UC3);
+  cv::Mat area;
+  cv::resize(*color, area, cv::Size(320, 240), 0, 0, cv::INTER_AREA);
+  CHECK(cv::norm(area, *csmall, cv::NORM_INF) == 0);
+  // Wrong type for the modality is an error value naming the modality.
+  auto wrong = Preprocess(*color, Modality::kDepth, 320, 240);
+  REQUIRE_FALSE(wrong.ok());
+  CHECK_THAT(wrong.status().message(), Catch::Contains("depth"));
+  CHECK_FALSE(Preprocess(*color, Modality::kColor, 2, 240).ok());
+}
+
+TEST_CASE("DepthTo8Bit follows the documented mapping", "[preprocess]") {
+  cv::Mat d(1, 8, CV_16UC1);
+  const uint16_t v[8] = {0, 65535, 100, 300, 8000, 9000, 4150, 600};
+  for (int i = 0; i < 8; ++i) d.at<uint16_t>(0, i) = v[i];
+  DepthConversion lin;
+  cv::Mat l = DepthTo8Bit(d, lin);
+  REQUIRE(l.type() == CV_8UC1);
+  CHECK(l.at<uint8_t>(0, 0) == 0);    // invalid
+  CHECK(l.at<uint8_t>(0, 1) == 0);    // invalid
+  CHECK(l.at<uint8_t>(0, 2) == 1);    // clamped to min
+  CHECK(l.at<uint8_t>(0, 3) == 1);    // min
+  CHECK(l.at<uint8_t>(0, 4) == 255);  // max
+  CHECK(l.at<uint8_t>(0, 5) == 255);  // clamped to max
+  CHECK(l.at<uint8_t>(0, 6) == 128);  // midpoint: 1 + round(127)
+  DepthConversion inv;
+  inv.scale = DepthConversion::Scale::kInverse;
+  cv::Mat i8 = DepthTo8Bit(d, inv);
+  CHECK(i8.at<uint8_t>(0, 3) == 255);  // near is bright
+  CHECK(i8.at<uint8_t>(0, 4) == 1);
+  const double t = (1.0 / 600 - 1.0 / 8000) / (1.0 / 300 - 1.0 / 8000);
+  CHECK(i8.at<uint8_t>(0, 7) == 1 + std::lround(254 * t));
+  cv::Mat d8(2, 2, CV_8UC1, cv::Scalar(42));
+  CHECK(cv::countNonZero(DepthTo8Bit(d8, lin) != d8) == 0);
+  CHECK(DepthTo8Bit(cv::Mat(2, 2, CV_32FC1), lin).empty());
+
+  auto json = inv.ToJson();
+  auto back = DepthConversion::FromJson(json);
+  REQUIRE(back.ok());
+  CHECK(back->ToJson() == json);
+  auto bad = DepthConversion::FromJson({{"min_mm", 9000}});
+  REQUIRE_FALSE(bad.ok());
+  CHECK_THAT(bad.status().message(), Catch::Contains("max_mm"));
+  CHECK_FALSE(DepthConversion::FromJson({{"scale", "log"}}).ok());
+  CHECK_FALSE(DepthConversion::FromJson({{"near", 1}}).ok());
+}
+
+}  // namespace
+}  // namespace mpr::match

@@ -1,0 +1,234 @@
+// Evaluation metrics on hand-computed examples, and the PNG pictures.
+#include "mpr/match/eval/evaluation.h"
+
+#include <cmath>
+#include <fstream>
+
+#include <catch2/catch.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "common/test_support.h"
+#include "mpr/match/eval/plots.h"
+
+namespace mpr::match {
+namespace {
+
+QueryOutcome Out(bool reported, int64_t frame, double score, std::vector<int64_t> top) {
+  QueryOutcome o;
+  o.reported = reported;
+  o.best_frame = frame;
+  o.score = score;
+  o.top = std::move(top);
+  return o;
+}
+
+// 8 queries, tolerance 1. Ground truth: q3 and q6 are not in the map.
+map::GroundTruth HandGroundTruth() {
+  map::GroundTruth gt;
+  gt.true_db = {{10}, {11}, {12}, {}, {14}, {15}, {}, {17}};
+  return gt;
+}
+
+std::vector<QueryOutcome> HandOutcomes() {
+  return {
+      Out(true, 10, 0.9, {10, 11}),  // q0 TP, error 0
+      Out(true, 13, 0.8, {13, 11}),  // q1 FP (|13-11| = 2 > 1), error 2; top-5 has 11
+      Out(false, 12, 0.1, {12}),     // q2 FN (below threshold), top-1 correct
+      Out(true, 30, 0.7, {30}),      // q3 FP (not in map)
+      Out(true, 15, 0.9, {15}),      // q4 TP (|15-14| = 1), error 1
+      Out(false, -1, 0.0, {}),       // q5 FN (no candidate)
+      Out(false, 5, 0.05, {5}),      // q6 TN (below threshold, not in map)
+      Out(true, 17, 0.5, {17}),      // q7 TP, error 0
+  };
+}
+
+bool IsPng(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  unsigned char sig[8] = {0};
+  in.read(reinterpret_cast<char*>(sig), 8);
+  const unsigned char want[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+  return in.good() && std::equal(sig, sig + 8, want);
+}
+
+}  // namespace
+
+TEST_CASE("evaluation of a hand-computed example", "[eval]") {
+  EvaluationOptions opt;
+  opt.tolerance = 1;
+  opt.recall_at = {1, 2, 5};
+  auto e = Evaluate(HandOutcomes(), HandGroundTruth(), opt);
+  REQUIRE(e.ok());
+  CHECK(e->num_queries == 8);
+  CHECK(e->num_in_map == 6);
+  CHECK(e->tp == 3);
+  CHECK(e->fp == 2);
+  CHECK(e->fn == 2);
+  CHECK(e->tn == 1);
+  CHECK(e->precision == Approx(3.0 / 5.0));
+  CHECK(e->recall == Approx(3.0 / 5.0));
+  CHECK(e->f1 == Approx(0.6));
+  CHECK(e->mean_error == Approx(3.0 / 4.0));  // q0 0, q1 2, q4 1, q7 0.
+  CHECK(e->num_error_samples == 4);
+  CHECK(e->recall_at_1 == Approx(4.0 / 6.0));  // q0, q2, q4, q7.
+  CHECK(e->recall_at_5 == Approx(5.0 / 6.0));  // + q1 through frame 11.
+  REQUIRE(e->recall_at_k.size() == 3);
+  CHECK(e->recall_at_k[1].first == 2);
+  CHECK(e->recall_at_k[1].second == Approx(5.0 / 6.0));
+  // PR curve: scores 0.9 (q0 TP, q4 TP), 0.8 (q1 FP in map), 0.7 (q3 FP), 0.5 (q7 TP),
+  // 0.1 (q2 TP), 0.05 (q6 FP). Recall = TP / (TP + FN), FN = in-map queries not reported.
+  REQUIRE(e->pr_curve.size() == 6);
+  const double want_p[] = {1.0, 2.0 / 3.0, 0.5, 0.6, 4.0 / 6.0, 4.0 / 7.0};
+  const double want_r[] = {2.0 / 6.0, 2.0 / 5.0, 2.0 / 5.0, 3.0 / 5.0, 4.0 / 5.0, 4.0 / 5.0};
+  const double want_t[] = {0.8, 0.7, 0.5, 0.1, 0.05, 0.0};
+  for (int k = 0; k < 6; ++k) {
+    INFO("point " << k);
+    CHECK(e->pr_curve[k].precision == Approx(want_p[k]));
+    CHECK(e->pr_curve[k].recall == Approx(want_r[k]));
+    CHECK(e->pr_curve[k].threshold == Approx(want_t[k]));
+  }
+  // The matcher's operating point (threshold between 0.1 and 0.5) lies on the curve.
+  CHECK(e->pr_curve[3].precision == Approx(e->precision));
+  CHECK(e->pr_curve[3].recall == Approx(e->recall));
+  // Step-wise area: 1/3*1 + (2/5-1/3)*2/3 + 0 + (3/5-2/5)*3/5 + (4/5-3/5)*4/6 + 0 = 142/225.
+  CHECK(e->auc_pr == Approx(142.0 / 225.0));
+  CHECK(e->recall_at_100p == Approx(1.0 / 3.0));
+  REQUIRE(e->classes.size() == 8);
+  CHECK(e->classes[1] == QueryClass::kFalsePositive);
+  CHECK(e->classes[6] == QueryClass::kTrueNegative);
+  const auto j = EvaluationToJson(*e, true);
+  for (const char* key : {"precision", "recall", "f1", "mean_error", "tp", "fp", "fn", "tn",
+                          "recall_at_1", "recall_at_5", "auc_pr", "recall_at_100p"}) {
+    CHECK(j.contains(key));
+  }
+  CHECK(j["pr_curve"].size() == 6);
+  CHECK(j["recall_at"]["2"] == Approx(5.0 / 6.0));
+}
+
+TEST_CASE("evaluation 0/0 cases are defined", "[eval]") {
+  map::GroundTruth gt;
+  gt.true_db = {{3}, {4}, {}};
+  // Nothing reported, no candidates.
+  std::vector<QueryOutcome> none(3);
+  auto e = Evaluate(none, gt);
+  REQUIRE(e.ok());
+  CHECK(e->precision == 1.0);  // No false report.
+  CHECK(e->recall == 0.0);
+  CHECK(e->f1 == 0.0);
+  CHECK(std::isnan(e->mean_error));
+  CHECK(e->pr_curve.empty());
+  CHECK(e->auc_pr == 0.0);
+  CHECK(e->recall_at_100p == 0.0);
+  CHECK(EvaluationToJson(*e)["mean_error"].is_null());
+  // Every in-map query reported wrongly: TP + FN = 0, recall 0.
+  std::vector<QueryOutcome> wrong = {Out(true, 50, 0.5, {50}), Out(true, 60, 0.5, {60}),
+                                     Out(false, -1, 0, {})};
+  e = Evaluate(wrong, gt);
+  REQUIRE(e.ok());
+  CHECK(e->fp == 2);
+  CHECK(e->recall == 0.0);
+  CHECK(e->precision == 0.0);
+  // No in-map query at all: recall 1 if nothing is reported, the rest undefined (NaN).
+  map::GroundTruth empty;
+  empty.true_db = {{}, {}};
+  std::vector<QueryOutcome> quiet(2);
+  e = Evaluate(quiet, empty);
+  REQUIRE(e.ok());
+  CHECK(e->tn == 2);
+  CHECK(e->precision == 1.0);
+  CHECK(e->recall == 1.0);
+  CHECK(e->f1 == 1.0);
+  CHECK(std::isnan(e->auc_pr));
+  CHECK(std::isnan(e->recall_at_1));
+  // Count mismatch and bad options are errors.
+  auto bad = Evaluate(quiet, gt);
+  REQUIRE_FALSE(bad.ok());
+  CHECK_THAT(bad.status().message(), Catch::Contains("2 query results") && Catch::Contains("3"));
+  EvaluationOptions o;
+  o.tolerance = -1;
+  CHECK_THAT(Evaluate(quiet, empty, o).status().message(), Catch::Contains("tolerance"));
+}
+
+TEST_CASE("outcomes of match results", "[eval]") {
+  MatchResult r;
+  r.status = MatchStatus::kNotInMap;
+  r.best_frame = 7;
+  r.score = 0.1;
+  r.top = {{7, 0.1}, {8, 0.05}};
+  QueryOutcome o = OutcomeOf(r);
+  CHECK_FALSE(o.reported);
+  CHECK(o.best_frame == 7);
+  CHECK(o.top == std::vector<int64_t>{7, 8});
+  r.status = MatchStatus::kNoCandidates;
+  o = OutcomeOf(r);
+  CHECK(o.best_frame == -1);
+  CHECK(o.score == 0.0);
+  r.status = MatchStatus::kMatched;
+  r.frame_index = 7;
+  CHECK(OutcomeOf(r).reported);
+}
+
+TEST_CASE("plots are valid PNGs of the requested size with the documented colours",
+          "[eval][plots]") {
+  mpr::test::TempDir tmp;
+  EvaluationOptions opt;
+  opt.tolerance = 1;
+  auto e = Evaluate(HandOutcomes(), HandGroundTruth(), opt);
+  REQUIRE(e.ok());
+  MatrixPlotOptions mo;
+  mo.width = 640;
+  mo.height = 480;
+  mo.tolerance = 1;
+  const std::string matrix = tmp.File("matrix.png");
+  const map::GroundTruth gt = HandGroundTruth();
+  REQUIRE(WriteMatchMatrixPlot(matrix, HandOutcomes(), &gt, 40, mo).ok());
+  REQUIRE(IsPng(matrix));
+  cv::Mat img = cv::imread(matrix, cv::IMREAD_COLOR);
+  REQUIRE(img.cols == 640);
+  REQUIRE(img.rows == 480);
+  // Plot area (72, 40, 640-96, 480-102): q0 -> TP dot at frame 10 (green), q3 -> FP at 30 (red).
+  const cv::Rect area(72, 40, 640 - 72 - 24, 480 - 40 - 62);
+  auto at = [&](double q, double db) {
+    const int x = area.x + static_cast<int>(std::lround(q / 8.0 * area.width));
+    const int y = area.y + area.height - static_cast<int>(std::lround(db / 40.0 * area.height));
+    return img.at<cv::Vec3b>(y, x);
+  };
+  const cv::Vec3b tp = at(0.5, 10.5), fp = at(3.5, 30.5), band = at(5.5, 15.5);
+  CHECK(tp[1] > 150);
+  CHECK(tp[2] < 100);  // Green.
+  CHECK(fp[2] > 180);
+  CHECK(fp[1] < 100);        // Red.
+  CHECK(band[0] > band[2]);  // Light blue band around q5's true frame 15, no dot (FN).
+  CHECK(band[0] < 255);
+  const std::string pr = tmp.File("pr.png");
+  PrPlotOptions po;
+  po.width = 500;
+  po.height = 400;
+  REQUIRE(WritePrCurvePlot(pr, *e, po).ok());
+  REQUIRE(IsPng(pr));
+  cv::Mat p = cv::imread(pr, cv::IMREAD_COLOR);
+  CHECK(p.cols == 500);
+  CHECK(p.rows == 400);
+  // Not blank: the curve (blue) is drawn.
+  int blue = 0;
+  for (int y = 0; y < p.rows; ++y) {
+    for (int x = 0; x < p.cols; ++x) {
+      const cv::Vec3b v = p.at<cv::Vec3b>(y, x);
+      blue += v[0] > 150 && v[2] < 80;
+    }
+  }
+  CHECK(blue > 100);
+  // Bad sizes and mismatched ground truth are errors; nothing is written then.
+  mo.width = 10;
+  CHECK_THAT(WriteMatchMatrixPlot(tmp.File("x.png"), HandOutcomes(), &gt, 40, mo).message(),
+             Catch::Contains("width"));
+  mo.width = 640;
+  map::GroundTruth short_gt;
+  short_gt.true_db = {{1}};
+  CHECK_FALSE(WriteMatchMatrixPlot(tmp.File("x.png"), HandOutcomes(), &short_gt, 40, mo).ok());
+  CHECK_FALSE(std::ifstream(tmp.File("x.png")).good());
+  // Without ground truth: every match in blue.
+  REQUIRE(WriteMatchMatrixPlot(tmp.File("nogt.png"), HandOutcomes(), nullptr, 40, mo).ok());
+  CHECK(IsPng(tmp.File("nogt.png")));
+}
+
+}  // namespace mpr::match

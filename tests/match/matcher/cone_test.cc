@@ -1,0 +1,315 @@
+// The interval-form cone scorer against the dense query-by-database formula of algorithm.md
+// section 3 (a straightforward reference over a full matrix), on random inputs.
+#include "mpr/match/matcher/cone.h"
+
+#include <algorithm>
+#include <random>
+#include <vector>
+
+#include <catch2/catch.hpp>
+
+namespace mpr::match {
+namespace {
+
+// Dense reference: the whole score matrix S(i, j) for every query i of one walk, straight from
+// the formula. best[i][c] = b_c(i) or -1.
+struct DenseReference {
+  int n_q;
+  double v_min, v_max;
+  std::vector<double> weights;
+  std::vector<int> segment_of;  // Per database frame.
+
+  std::vector<std::vector<double>> Matrix(const std::vector<std::vector<int64_t>>& best) const {
+    const int num_db = static_cast<int>(segment_of.size());
+    std::vector<std::vector<double>> s(best.size(), std::vector<double>(num_db, 0.0));
+    double lambda_sum = 0;
+    for (double l : weights) lambda_sum += l;
+    for (int i = 0; i < static_cast<int>(best.size()); ++i) {
+      const int k0 = std::max(0, i - n_q + 1);
+      const int w = i - k0 + 1;
+      for (int j = 0; j < num_db; ++j) {
+        double num = 0;
+        for (size_t c = 0; c < weights.size(); ++c) {
+          int count = 0;
+          for (int k = k0; k <= i; ++k) {
+            const int64_t b = best[k][c];
+            if (b < 0) continue;
+            if (segment_of[b] != segment_of[j]) continue;
+            const double dj = j, db = static_cast<double>(b), dk = i - k;
+            if (dj - dk * v_max <= db && db <= dj - dk * v_min) ++count;
+          }
+          num += weights[c] * (static_cast<double>(count) / w);
+        }
+        s[i][j] = num / lambda_sum;
+      }
+    }
+    return s;
+  }
+};
+
+struct Scenario {
+  ConeOptions options;
+  std::vector<int> segment_of;
+  std::vector<std::vector<int64_t>> best;  // One walk.
+};
+
+Scenario RandomScenario(std::mt19937_64& rng) {
+  Scenario sc;
+  std::uniform_int_distribution<int> frames_d(1, 160), channels_d(1, 5), nq_d(1, 14);
+  const int num_db = frames_d(rng);
+  const int num_ch = channels_d(rng);
+  // Velocity limits: "nice" values that hit interval end points exactly, and random ones.
+  static const double kNice[] = {0.0, 0.1, 0.25, 0.4, 0.5, 1.0 / 3.0, 0.75, 1.0};
+  std::uniform_int_distribution<int> nice_d(0, 7), mode_d(0, 3);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  double v_min = mode_d(rng) < 2 ? kNice[nice_d(rng)] : u01(rng);
+  double v_max;
+  switch (mode_d(rng)) {
+    case 0:
+      v_max = v_min > 0 ? 1.0 / v_min : 2.5;
+      break;
+    case 1:
+      v_max = v_min;
+      break;
+    case 2:
+      v_max = v_min + 3.0 * u01(rng);
+      break;
+    default:
+      v_max = v_min + std::floor(4.0 * u01(rng)) * 0.5;
+      break;
+  }
+  sc.options.n_q = nq_d(rng);
+  sc.options.v_min = v_min;
+  sc.options.v_max = v_max;
+  for (int c = 0; c < num_ch; ++c) {
+    // Some zero weights, some integers (exact ties), some arbitrary.
+    const int m = mode_d(rng);
+    sc.options.weights.push_back(m == 0 ? 0.0 : m == 1 ? 1.0 : 0.05 + 2.0 * u01(rng));
+  }
+  if (sc.options.weights[0] == 0.0) sc.options.weights[0] = 0.7;
+  // Segments: up to 4 random cut points.
+  std::vector<int64_t> starts = {0};
+  const int cuts = std::uniform_int_distribution<int>(0, std::min(3, num_db - 1))(rng);
+  for (int s = 0; s < cuts; ++s) {
+    starts.push_back(std::uniform_int_distribution<int64_t>(1, num_db - 1)(rng));
+  }
+  std::sort(starts.begin(), starts.end());
+  starts.erase(std::unique(starts.begin(), starts.end()), starts.end());
+  sc.options.segment_starts = starts;
+  sc.options.num_frames = num_db;
+  sc.segment_of.resize(num_db);
+  for (int j = 0; j < num_db; ++j) {
+    sc.segment_of[j] =
+        static_cast<int>(std::upper_bound(starts.begin(), starts.end(), j) - starts.begin() - 1);
+  }
+  // Best matches: a noisy walk along the database plus random jumps and undefined entries.
+  const int num_q = std::uniform_int_distribution<int>(1, 40)(rng);
+  std::uniform_int_distribution<int64_t> frame_d(0, num_db - 1);
+  std::vector<double> pos(num_ch);
+  for (int c = 0; c < num_ch; ++c) pos[c] = static_cast<double>(frame_d(rng));
+  const double speed = 0.3 + 2.0 * u01(rng);
+  for (int q = 0; q < num_q; ++q) {
+    std::vector<int64_t> row(num_ch);
+    const bool abstain_all = u01(rng) < 0.08;  // An empty GNSS gate.
+    for (int c = 0; c < num_ch; ++c) {
+      pos[c] += speed;
+      if (pos[c] >= num_db) pos[c] = 0;
+      const double r = u01(rng);
+      if (abstain_all || r < 0.15) {
+        row[c] = kNoMatch;
+      } else if (r < 0.45) {
+        row[c] = frame_d(rng);
+      } else {
+        row[c] = std::min<int64_t>(num_db - 1, static_cast<int64_t>(pos[c]));
+      }
+    }
+    sc.best.push_back(row);
+  }
+  return sc;
+}
+
+// Expands runs into a dense vector, checking the runs' own invariants on the way.
+std::vector<double> Expand(const std::vector<ScoreRun>& runs, const Scenario& sc) {
+  std::vector<double> v(sc.segment_of.size(), 0.0);
+  int64_t prev_last = -1;
+  for (const ScoreRun& r : runs) {
+    REQUIRE(r.first > prev_last);
+    REQUIRE(r.first <= r.last);
+    REQUIRE(r.last < static_cast<int64_t>(v.size()));
+    REQUIRE(r.score > 0);
+    REQUIRE(sc.segment_of[r.first] == r.segment);
+    REQUIRE(sc.segment_of[r.last] == r.segment);
+    for (int64_t j = r.first; j <= r.last; ++j) v[j] = r.score;
+    prev_last = r.last;
+  }
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("interval cone scores equal the dense formula on random inputs", "[cone]") {
+  std::mt19937_64 rng(20191);
+  int queries_checked = 0, matched = 0;
+  for (int trial = 0; trial < 600; ++trial) {
+    const Scenario sc = RandomScenario(rng);
+    DenseReference ref{sc.options.n_q, sc.options.v_min, sc.options.v_max, sc.options.weights,
+                       sc.segment_of};
+    const auto dense = ref.Matrix(sc.best);
+    auto scorer = ConeScorer::Create(sc.options);
+    REQUIRE(scorer.ok());
+    const int top_k = 1 + trial % 7;
+    const int64_t radius = trial % 6;
+    for (size_t i = 0; i < sc.best.size(); ++i) {
+      REQUIRE(scorer->Push(sc.best[i]).ok());
+      const std::vector<double> got = Expand(scorer->ScoreRuns(), sc);
+      const std::vector<double>& want = dense[i];
+      for (size_t j = 0; j < want.size(); ++j) {
+        INFO("trial " << trial << " query " << i << " frame " << j);
+        REQUIRE(std::abs(got[j] - want[j]) <= 1e-12);
+        REQUIRE(got[j] == want[j]);  // Same arithmetic: bit-for-bit.
+      }
+      // Decision: argmax with the lowest j winning ties, nothing when S == 0 everywhere.
+      int64_t want_best = kNoMatch;
+      double want_score = 0;
+      for (size_t j = 0; j < want.size(); ++j) {
+        if (want[j] > want_score) {
+          want_score = want[j];
+          want_best = static_cast<int64_t>(j);
+        }
+      }
+      const ConeDecision d = scorer->Decide(top_k, radius);
+      INFO("trial " << trial << " query " << i);
+      REQUIRE(d.best_frame == want_best);
+      REQUIRE(d.best_score == want_score);
+      // Runner-up outside the winner's neighbourhood.
+      double want_runner = 0;
+      if (want_best != kNoMatch) {
+        for (size_t j = 0; j < want.size(); ++j) {
+          const bool outside = sc.segment_of[j] != sc.segment_of[want_best] ||
+                               std::abs(static_cast<int64_t>(j) - want_best) > radius;
+          if (outside) want_runner = std::max(want_runner, want[j]);
+        }
+      }
+      REQUIRE(d.runner_up_score == want_runner);
+      // Top-K: frames with score > 0 by (score desc, frame asc).
+      std::vector<int64_t> order;
+      for (size_t j = 0; j < want.size(); ++j) {
+        if (want[j] > 0) order.push_back(static_cast<int64_t>(j));
+      }
+      std::stable_sort(order.begin(), order.end(),
+                       [&](int64_t a, int64_t b) { return want[a] > want[b]; });
+      order.resize(std::min<size_t>(order.size(), top_k));
+      REQUIRE(d.top.size() == order.size());
+      for (size_t r = 0; r < order.size(); ++r) {
+        REQUIRE(d.top[r].frame == order[r]);
+        REQUIRE(d.top[r].score == want[order[r]]);
+      }
+      if (d.best_frame != kNoMatch) ++matched;
+      ++queries_checked;
+    }
+  }
+  CHECK(queries_checked > 5000);
+  CHECK(matched > queries_checked / 2);
+}
+
+TEST_CASE("cone votes never cross a segment boundary", "[cone]") {
+  ConeOptions o;
+  o.n_q = 3;
+  o.v_min = 1.0;
+  o.v_max = 1.0;
+  o.weights = {1.0};
+  o.segment_starts = {0, 10};
+  o.num_frames = 20;
+  auto scorer = ConeScorer::Create(o);
+  REQUIRE(scorer.ok());
+  // Walk 7, 8, 9 at one frame per query: the next frame would be 10, the first frame of the
+  // next segment. Query 3 matches nothing: the past votes would point at 10 and 11.
+  REQUIRE(scorer->Push({7}).ok());
+  REQUIRE(scorer->Push({8}).ok());
+  REQUIRE(scorer->Push({9}).ok());
+  ConeDecision d = scorer->Decide(5, 0);
+  CHECK(d.best_frame == 9);
+  CHECK(d.best_score == Approx(1.0));
+  REQUIRE(scorer->Push({kNoMatch}).ok());
+  d = scorer->Decide(5, 0);
+  // Votes of 8 (d=2 -> 10) and 9 (d=1 -> 10) stop at frame 9, the end of segment 0: nothing.
+  CHECK(d.best_frame == kNoMatch);
+  CHECK(d.top.empty());
+  CHECK(scorer->ScoreRuns().empty());
+}
+
+TEST_CASE("cone window is divided by w = min(n_q, i+1) and reset starts a new walk", "[cone]") {
+  ConeOptions o;
+  o.n_q = 4;
+  o.v_min = 0.5;
+  o.v_max = 2.0;
+  o.weights = {1.0, 3.0};
+  o.num_frames = 100;
+  auto scorer = ConeScorer::Create(o);
+  REQUIRE(scorer.ok());
+  REQUIRE(scorer->Push({50, kNoMatch}).ok());
+  // i = 0, w = 1: S(50) = (1 * 1/1 + 3 * 0) / 4.
+  ConeDecision d = scorer->Decide(1, 0);
+  CHECK(d.best_frame == 50);
+  CHECK(d.best_score == Approx(0.25));
+  REQUIRE(scorer->Push({51, 51}).ok());
+  // i = 1, w = 2: j = 51 gets the vote of 51 (both channels) and of 50 (d=1: [50.5, 52]).
+  d = scorer->Decide(1, 0);
+  CHECK(d.best_frame == 51);
+  CHECK(d.best_score == Approx((1.0 * 2.0 / 2 + 3.0 * 1.0 / 2) / 4.0));
+  scorer->Reset();
+  CHECK(scorer->queries_since_reset() == 0);
+  CHECK(scorer->window_length() == 0);
+  CHECK(scorer->ScoreRuns().empty());
+  REQUIRE(scorer->Push({kNoMatch, 10}).ok());
+  d = scorer->Decide(1, 0);
+  CHECK(d.best_frame == 10);
+  CHECK(d.best_score == Approx(0.75));  // w = 1 again; the old walk does not vote.
+}
+
+TEST_CASE("an all-abstaining window reports no frame, never frame 0", "[cone]") {
+  ConeOptions o;
+  o.weights = {1.0, 1.0};
+  o.num_frames = 30;
+  auto scorer = ConeScorer::Create(o);
+  REQUIRE(scorer.ok());
+  for (int q = 0; q < 12; ++q) REQUIRE(scorer->Push({kNoMatch, kNoMatch}).ok());
+  const ConeDecision d = scorer->Decide(5, 3);
+  CHECK(d.best_frame == kNoMatch);
+  CHECK(d.best_score == 0.0);
+  CHECK(d.runner_up_score == 0.0);
+  CHECK(d.top.empty());
+}
+
+TEST_CASE("cone options are validated with the field named", "[cone]") {
+  auto message = [](ConeOptions o) { return o.Validate().message(); };
+  ConeOptions ok;
+  ok.weights = {1.0};
+  ok.num_frames = 5;
+  REQUIRE(ok.Validate().ok());
+  ConeOptions o = ok;
+  o.n_q = 0;
+  CHECK_THAT(message(o), Catch::Contains("n_q"));
+  o = ok;
+  o.v_min = -0.1;
+  CHECK_THAT(message(o), Catch::Contains("v_min"));
+  o = ok;
+  o.v_max = 0.3;
+  CHECK_THAT(message(o), Catch::Contains("v_max"));
+  o = ok;
+  o.weights = {-1.0};
+  CHECK_THAT(message(o), Catch::Contains("weights[0]"));
+  o = ok;
+  o.weights = {0.0, 0.0};
+  CHECK_THAT(message(o), Catch::Contains("sum"));
+  o = ok;
+  o.segment_starts = {0, 3, 3};
+  CHECK_THAT(message(o), Catch::Contains("segment_starts[2]"));
+  auto scorer = ConeScorer::Create(ok);
+  REQUIRE(scorer.ok());
+  CHECK_THAT(scorer->Push({7}).message(), Catch::Contains("outside [0, 5)"));
+  CHECK_THAT(scorer->Push({1, 2}).message(), Catch::Contains("expected 1"));
+  CHECK(scorer->queries_since_reset() == 0);
+}
+
+}  // namespace mpr::match

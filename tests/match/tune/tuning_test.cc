@@ -1,0 +1,563 @@
+// Tuning: the batched n_q = 1 scorer against ConeScorer (bit for bit), ConeScorer-based scoring
+// against the dense formula, the precision-recall curve against brute-force thresholds, the
+// search on a constructed problem (a useless channel gets a near-zero weight), the sweeps'
+// ranges, determinism across thread counts, parameter files and map write-back read by the
+// matcher's option resolution.
+#include "mpr/match/tune/tuning.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <random>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "common/test_support.h"
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/reader/map_reader.h"
+#include "mpr/map/writer/map_writer.h"
+#include "mpr/match/tune/params_file.h"
+
+namespace mpr::match {
+namespace {
+
+// A random problem: `traversals` walks of `queries` queries over a map of the given segments;
+// best matches follow the true frame with probability `p_good` per channel, else are random
+// or (probability p_none) absent.
+TuningProblem RandomProblem(std::mt19937_64& rng, int channels, std::vector<int64_t> segments,
+                            int traversals, int queries, double p_good, double p_none) {
+  TuningProblem p;
+  for (int c = 0; c < channels; ++c) p.channels.push_back("gist/color" + std::to_string(c));
+  p.segment_starts.clear();
+  int64_t n = 0;
+  for (int64_t s : segments) {
+    p.segment_starts.push_back(n);
+    n += s;
+  }
+  p.num_frames = n;
+  std::uniform_real_distribution<double> u(0, 1);
+  std::uniform_int_distribution<int64_t> frame(0, n - 1);
+  for (int t = 0; t < traversals; ++t) {
+    QueryMatches q;
+    q.name = "walk" + std::to_string(t);
+    for (int i = 0; i < queries; ++i) {
+      const int64_t truth = std::min<int64_t>(n - 1, i * n / queries);
+      const bool in_map = u(rng) < 0.85;
+      q.ground_truth.true_db.push_back(in_map ? std::vector<int64_t>{truth}
+                                              : std::vector<int64_t>{});
+      std::vector<int64_t> b(channels);
+      for (int c = 0; c < channels; ++c) {
+        const double r = u(rng);
+        b[c] = r < p_none ? kNoMatch : (r < p_none + p_good ? truth : frame(rng));
+      }
+      q.best.push_back(b);
+    }
+    p.queries.push_back(std::move(q));
+  }
+  return p;
+}
+
+// The dense formula of algorithm.md section 3, straight from the definition.
+std::vector<TuneOutcome> DenseOutcomes(const TuningProblem& p, const ScoreParams& s, int tol) {
+  std::vector<TuneOutcome> out;
+  auto seg_of = [&](int64_t j) {
+    int64_t s_ = 0;
+    while (s_ + 1 < static_cast<int64_t>(p.segment_starts.size()) && p.segment_starts[s_ + 1] <= j)
+      ++s_;
+    return s_;
+  };
+  double wsum = 0;
+  for (double w : s.weights) wsum += w;
+  for (const auto& q : p.queries) {
+    for (int64_t i = 0; i < static_cast<int64_t>(q.best.size()); ++i) {
+      const int64_t k0 = std::max<int64_t>(0, i - s.n_q + 1);
+      const double w = static_cast<double>(i - k0 + 1);
+      int64_t best = kNoMatch;
+      double best_score = 0;
+      for (int64_t j = 0; j < p.num_frames; ++j) {
+        double num = 0;
+        for (size_t c = 0; c < p.channels.size(); ++c) {
+          int64_t count = 0;
+          for (int64_t k = k0; k <= i; ++k) {
+            const int64_t b = q.best[k][c];
+            if (b != kNoMatch && seg_of(b) == seg_of(j) &&
+                ConeContains(j, b, i - k, s.v_min, s.v_max)) {
+              ++count;
+            }
+          }
+          num += s.weights[c] * (static_cast<double>(count) / w);
+        }
+        const double score = num / wsum;
+        if (score > 0 && score > best_score) {
+          best_score = score;
+          best = j;
+        }
+      }
+      TuneOutcome o;
+      o.in_map = q.ground_truth.InMap(i);
+      if (best != kNoMatch) {
+        o.has_votes = true;
+        o.score = best_score;
+        o.accepted = q.ground_truth.Accepts(i, best, tol);
+        if (o.in_map) o.error_frames = q.ground_truth.Distance(i, best);
+      }
+      out.push_back(o);
+    }
+  }
+  return out;
+}
+
+void CheckSame(const std::vector<TuneOutcome>& a, const std::vector<TuneOutcome>& b) {
+  REQUIRE(a.size() == b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    INFO("query " << i);
+    CHECK(a[i].has_votes == b[i].has_votes);
+    CHECK(a[i].score == b[i].score);  // Bit for bit.
+    CHECK(a[i].accepted == b[i].accepted);
+    CHECK(a[i].in_map == b[i].in_map);
+    CHECK(a[i].error_frames == b[i].error_frames);
+  }
+}
+
+TEST_CASE("batched n_q = 1 scorer equals ConeScorer bit for bit on random problems",
+          "[tuning][scorer]") {
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int channels = 1 + trial % 5;
+    TuningProblem p = RandomProblem(rng, channels, {13, 7, 20}, 2, 60, 0.4, 0.15);
+    ScoreParams s;
+    s.n_q = 1;
+    for (int c = 0; c < channels; ++c) s.weights.push_back(u(rng) < 0.2 ? 0.0 : u(rng));
+    if (trial % 7 == 0) s.weights.assign(channels, 0.5);  // Many exact ties.
+    double sum = 0;
+    for (double w : s.weights) sum += w;
+    if (!(sum > 0)) s.weights[0] = 0.3;
+    auto cone = ScoreWithCone(p, s, 2);
+    REQUIRE(cone.ok());
+    std::vector<TuneOutcome> fast;
+    ScoreWindowOne(p, s.weights, 2, &fast);
+    CheckSame(fast, *cone);
+  }
+  // All-zero weights: nothing has votes.
+  std::mt19937_64 r2(2);
+  TuningProblem p = RandomProblem(r2, 3, {30}, 1, 20, 0.5, 0.1);
+  std::vector<TuneOutcome> none;
+  ScoreWindowOne(p, {0, 0, 0}, 1, &none);
+  for (const auto& o : none) CHECK_FALSE(o.has_votes);
+}
+
+TEST_CASE("ScoreWithCone equals the dense formula for any window and velocities",
+          "[tuning][scorer]") {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 12; ++trial) {
+    TuningProblem p = RandomProblem(rng, 3, {25, 15}, 2, 40, 0.5, 0.1);
+    ScoreParams s;
+    s.n_q = 1 + trial * 3;
+    s.v_min = 0.1 + 0.6 * u(rng);
+    s.v_max = 1.0 / s.v_min;
+    s.weights = {u(rng), u(rng), 0.1 + u(rng)};
+    auto cone = ScoreWithCone(p, s, 3);
+    REQUIRE(cone.ok());
+    CheckSame(*cone, DenseOutcomes(p, s, 3));
+  }
+}
+
+TEST_CASE("precision-recall curve: every point equals a brute-force threshold evaluation",
+          "[tuning][metrics]") {
+  std::mt19937_64 rng(4);
+  TuningProblem p = RandomProblem(rng, 3, {80}, 2, 70, 0.5, 0.1);
+  auto outcomes = ScoreWithCone(p, {{0.5, 0.3, 0.9}, 8, 0.4, 2.5}, 5);
+  REQUIRE(outcomes.ok());
+  const auto curve = PrecisionRecallCurve(*outcomes);
+  REQUIRE(curve.size() >= 3);
+  CHECK(curve.front().tp + curve.front().fp == 0);  // "Report nothing" first.
+  for (size_t k = 0; k < curve.size(); ++k) {
+    const ThresholdMetrics brute = EvaluateAtThreshold(*outcomes, curve[k].threshold);
+    CHECK(brute.tp == curve[k].tp);
+    CHECK(brute.fp == curve[k].fp);
+    CHECK(brute.fn == curve[k].fn);
+    CHECK(brute.tn == curve[k].tn);
+    CHECK(brute.f1 == Approx(curve[k].f1));
+    if (k > 0) {
+      CHECK(curve[k].threshold < curve[k - 1].threshold);
+      CHECK(curve[k].recall >= curve[k - 1].recall);
+    }
+    if (std::isfinite(brute.mean_localization_error_frames)) {
+      CHECK(brute.mean_localization_error_frames ==
+            Approx(curve[k].mean_localization_error_frames));
+    }
+  }
+  // Max F1 over a dense grid of thresholds never beats the curve's best point.
+  double best_curve = 0;
+  for (const auto& m : curve) best_curve = std::max(best_curve, m.f1);
+  for (int k = 0; k <= 1000; ++k) {
+    CHECK(EvaluateAtThreshold(*outcomes, k / 1000.0).f1 <= best_curve + 1e-12);
+  }
+  CHECK(Fitness(*outcomes, FitnessMetric::kF1, 0.9, 0.16) == best_curve);
+  const double ap = AveragePrecision(curve);
+  CHECK(ap > 0);
+  CHECK(ap <= 1);
+  // Hand-made case for the definitions: TP, FP (wrong place), FP (not in map), FN, TN.
+  std::vector<TuneOutcome> hand(5);
+  hand[0] = {0.9, true, true, true, 1};
+  hand[1] = {0.8, true, false, true, 20};
+  hand[2] = {0.7, true, false, false, -1};
+  hand[3] = {0.1, true, true, true, 0};
+  hand[4] = {0.0, false, false, false, -1};
+  const ThresholdMetrics m = EvaluateAtThreshold(hand, 0.5);
+  CHECK(m.tp == 1);
+  CHECK(m.fp == 2);
+  CHECK(m.fn == 1);
+  CHECK(m.tn == 1);
+  CHECK(m.precision == Approx(1.0 / 3));
+  CHECK(m.recall == Approx(0.5));
+  CHECK(m.mean_localization_error_frames == Approx(10.5));
+}
+
+// 3 channels over 200 queries x 200 frames: channel 0 good, channel 1 fair, channel 2 random.
+TuningProblem Constructed(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  TuningProblem p;
+  p.channels = {"gist/color", "ldb/color", "bow/color"};
+  p.num_frames = 200;
+  std::uniform_real_distribution<double> u(0, 1);
+  std::uniform_int_distribution<int64_t> frame(0, 199), jitter(-2, 2);
+  QueryMatches q;
+  q.name = "constructed";
+  for (int64_t i = 0; i < 200; ++i) {
+    q.ground_truth.true_db.push_back({i});
+    const auto near = [&](double p_good) {
+      return u(rng) < p_good ? std::clamp<int64_t>(i + jitter(rng), 0, 199) : frame(rng);
+    };
+    q.best.push_back({near(0.7), near(0.45), frame(rng)});
+  }
+  p.queries.push_back(q);
+  return p;
+}
+
+TuneOptions SmallTune(int threads) {
+  TuneOptions o;
+  o.genetic.population = 60;
+  o.genetic.generations = 25;
+  o.genetic.restarts = 4;
+  o.genetic.elite_count = 3;
+  o.genetic.seed = 9;
+  o.threads = threads;
+  return o;
+}
+
+TEST_CASE("paper search (n_q = 1): a useless channel never decides a query alone",
+          "[tuning][search]") {
+  // With n_q = 1 a frame's score is the summed weight of the channels voting for it, so F1
+  // depends only on how sums of weights compare: a random channel does harm only by
+  // outweighing the channels it disagrees with, and below that every weight scores the same
+  // (up to chance coincidences of its random votes). So the paper's search can only be asked to
+  // keep it below the useful channels; the next test shows the near-zero weight a sequence
+  // window makes identifiable (docs/tuning.md).
+  const TuningProblem p = Constructed(5);
+  auto r = Tune(p, SmallTune(2));
+  INFO(r.status().ToString());
+  REQUIRE(r.ok());
+  const auto& w = r->params.weights;
+  REQUIRE(w.size() == 3);
+  INFO("weights " << w[0] << " " << w[1] << " " << w[2]);
+  CHECK(w[0] == 1.0);  // The best channel is the largest in every (max-normalised) run.
+  for (const auto& rw : r->run_weights) CHECK(rw[2] < rw[0]);
+  // Every run's weights are max-normalised, the combined ones are their mean.
+  REQUIRE(r->run_weights.size() == 4);
+  for (size_t c = 0; c < 3; ++c) {
+    double mean = 0;
+    for (const auto& rw : r->run_weights) mean += rw[c] / 4;
+    CHECK(w[c] == Approx(mean));
+  }
+  // The tuned result beats equal weights at the same n_q / v / t on train.
+  auto tuned_eval = EvaluateParams(p, r->params, r->threshold, 5, "tuned");
+  ScoreParams equal = r->params;
+  equal.weights = {1, 1, 1};
+  auto eq = EvaluateParams(p, equal, r->threshold, 5, "equal");
+  REQUIRE((tuned_eval.ok() && eq.ok()));
+  CHECK(tuned_eval->max_f1 >= eq->max_f1);
+  CHECK(r->chosen.f1 == Approx(tuned_eval->at_threshold.f1));
+}
+
+TEST_CASE("search with a sequence window gives a useless channel a near-zero weight",
+          "[tuning][search]") {
+  const TuningProblem p = Constructed(5);
+  TuneOptions o = SmallTune(2);
+  o.weight_search_n_q = 10;
+  o.v_min_values.clear();
+  o.n_q_min = 0;
+  auto r = Tune(p, o);
+  INFO(r.status().ToString());
+  REQUIRE(r.ok());
+  const auto& w = r->params.weights;
+  INFO("weights " << w[0] << " " << w[1] << " " << w[2]);
+  CHECK(w[2] < 0.1 * std::max(w[0], w[1]));
+  CHECK(w[0] > 0.3);
+  CHECK(w[1] > 0.3);
+}
+
+TEST_CASE("sweeps cover their ranges; the threshold follows the objective", "[tuning][sweeps]") {
+  const TuningProblem p = Constructed(6);
+  TuneOptions o = SmallTune(2);
+  o.genetic.generations = 5;
+  auto r = Tune(p, o);
+  REQUIRE(r.ok());
+  REQUIRE(r->v_sweep.size() == 14);
+  CHECK(r->v_sweep.front().v_min == Approx(0.10));
+  CHECK(r->v_sweep.back().v_min == Approx(0.75));
+  for (const auto& s : r->v_sweep) {
+    CHECK(s.v_max == Approx(1.0 / s.v_min));
+    CHECK(s.n_q == 10);
+  }
+  REQUIRE(r->n_q_sweep.size() == 77);
+  for (size_t k = 0; k < r->n_q_sweep.size(); ++k) {
+    CHECK(r->n_q_sweep[k].n_q == 3 + static_cast<int>(k));
+    CHECK(r->n_q_sweep[k].v_min == r->params.v_min);
+  }
+  double best_nq = 0;
+  for (const auto& s : r->n_q_sweep) best_nq = std::max(best_nq, s.fitness);
+  CHECK(r->chosen.f1 == Approx(best_nq));  // Default fitness = max F1 = threshold objective.
+  CHECK(r->threshold >= 0);
+  CHECK(r->threshold < 1);
+  // A sequence window helps on this problem (isolated errors are outvoted).
+  CHECK(r->n_q_sweep.back().max_f1 >= 0);
+  CHECK(best_nq > r->weights_fitness);
+
+  // Recall at a required precision.
+  o.threshold_objective = ThresholdObjective::kRecallAtPrecision;
+  o.required_precision = 0.99;
+  auto q = Tune(p, o);
+  REQUIRE(q.ok());
+  CHECK(q->chosen.precision >= 0.99);
+  for (const auto& m : q->pr_curve) {
+    if (m.precision >= 0.99) CHECK(m.recall <= q->chosen.recall);
+  }
+  // Skipped steps keep the initial values.
+  TuneOptions skip = o;
+  skip.search_weights = false;
+  skip.v_min_values.clear();
+  skip.n_q_min = 0;
+  skip.choose_threshold = false;
+  skip.initial = {{0.2, 0.3, 0.4}, 7, 0.5, 2.0};
+  skip.initial_threshold = 0.3;
+  auto s = Tune(p, skip);
+  REQUIRE(s.ok());
+  CHECK(s->params.weights == std::vector<double>{0.2, 0.3, 0.4});
+  CHECK(s->params.n_q == 7);
+  CHECK(s->params.v_min == 0.5);
+  CHECK(s->threshold == 0.3);
+  CHECK(s->v_sweep.empty());
+  CHECK(s->n_q_sweep.empty());
+}
+
+TEST_CASE("tuning is deterministic whatever the thread count", "[tuning][determinism]") {
+  const TuningProblem p = Constructed(7);
+  TuneOptions o = SmallTune(1);
+  o.genetic.generations = 8;
+  auto a = Tune(p, o);
+  o.threads = 2;
+  auto b = Tune(p, o);
+  o.threads = 4;
+  auto c = Tune(p, o);
+  REQUIRE((a.ok() && b.ok() && c.ok()));
+  for (const auto* r : {&b, &c}) {
+    CHECK((*r)->params.weights == a->params.weights);
+    CHECK((*r)->params.n_q == a->params.n_q);
+    CHECK((*r)->params.v_min == a->params.v_min);
+    CHECK((*r)->threshold == a->threshold);
+    CHECK(TuneResultToJson(**r)["v_min_sweep"] == TuneResultToJson(*a)["v_min_sweep"]);
+  }
+}
+
+TEST_CASE("tuning options and problems are validated, naming the field", "[tuning][options]") {
+  TuneOptions o;
+  CHECK(o.Validate().ok());
+  o.v_min_values = {0.2, -1};
+  CHECK_THAT(o.Validate().message(), Catch::Contains("v_min_values[1]"));
+  o = {};
+  o.n_q_min = 10;
+  o.n_q_max = 5;
+  CHECK_THAT(o.Validate().message(), Catch::Contains("n_q_min"));
+  o = {};
+  o.required_precision = 0;
+  CHECK_THAT(o.Validate().message(), Catch::Contains("required_precision"));
+  o = {};
+  o.genetic.population = 1;
+  CHECK_THAT(o.Validate().message(), Catch::Contains("population"));
+  TuningProblem p = Constructed(1);
+  p.queries[0].best[17][1] = 500;
+  CHECK_THAT(p.Validate().message(), Catch::Contains("query 17"));
+  p = Constructed(1);
+  p.queries[0].ground_truth.true_db.pop_back();
+  CHECK_THAT(p.Validate().message(), Catch::Contains("ground truth"));
+  CHECK(ParseFitnessMetric("ap").ok());
+  CHECK_FALSE(ParseFitnessMetric("accuracy").ok());
+  CHECK(ParseThresholdObjective("recall-at-precision").ok());
+  CHECK(ParseWeightCombine("best").ok());
+}
+
+TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") {
+  test::TempDir dir;
+  const TuningProblem p = Constructed(2);
+  REQUIRE(WriteTuningProblem(p, dir.File("m.json")).ok());
+  auto back = ReadTuningProblem(dir.File("m.json"));
+  REQUIRE(back.ok());
+  CHECK(back->channels == p.channels);
+  CHECK(back->queries[0].best == p.queries[0].best);
+  CHECK(back->queries[0].ground_truth.true_db == p.queries[0].ground_truth.true_db);
+  REQUIRE(map::WriteFileAtomically(dir.File("bad.json"), "{\"format\": \"x\"}").ok());
+  CHECK_THAT(ReadTuningProblem(dir.File("bad.json")).status().message(),
+             Catch::Contains("bad.json"));
+}
+
+// A small valid map with two dense channels (no BoW, so no vocabulary is needed).
+map::RouteMap SmallMap() {
+  std::mt19937_64 rng(8);
+  std::normal_distribution<float> g(0, 1);
+  map::RouteMap m;
+  for (int j = 0; j < 30; ++j) {
+    map::MapFrame f;
+    f.id = "f" + std::to_string(j);
+    m.frames.push_back(f);
+  }
+  m.segments.push_back({"walk", 0, 30, "synthetic"});
+  map::Channel a;
+  a.name = "gist/color";
+  a.kind = "gist";
+  a.modality = "color";
+  a.metric = "l2";
+  a.element_type = map::ElementType::kFloat32;
+  a.dimension = 8;
+  for (int k = 0; k < 30 * 8; ++k) a.f32.push_back(g(rng));
+  map::Channel b;
+  b.name = "ldb/color";
+  b.kind = "ldb";
+  b.modality = "color";
+  b.metric = "hamming";
+  b.element_type = map::ElementType::kUint8;
+  b.dimension = 4;
+  for (int k = 0; k < 30 * 4; ++k) b.u8.push_back(static_cast<uint8_t>(rng()));
+  m.channels = {a, b};
+  m.matcher.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
+  return m;
+}
+
+map::MatcherParams Tuned() {
+  map::MatcherParams p;
+  p.weights = {{"gist/color", 0.8125}, {"ldb/color", 0.0625}};
+  p.n_q = 17;
+  p.v_min = 0.35;
+  p.v_max = 1.0 / 0.35;
+  p.threshold = 0.2375;
+  p.gnss_radius_m = 20.0;
+  return p;
+}
+
+TEST_CASE("parameter files round-trip and are read back by the matcher's option resolution",
+          "[tuning][params]") {
+  test::TempDir dir;
+  const std::string path = dir.File("params.json");
+  REQUIRE(
+      WriteMatcherParamsFile(ParamsFileFromMatcherParams(Tuned(), {{"tool", "test"}}), path).ok());
+  auto file = ReadMatcherParamsFile(path);
+  INFO(file.status().ToString());
+  REQUIRE(file.ok());
+  CHECK(file->weights == Tuned().weights);
+  CHECK(*file->n_q == 17);
+  CHECK(*file->v_max == 1.0 / 0.35);  // Exact: JSON numbers round-trip.
+  CHECK(file->provenance["tool"] == "test");
+
+  auto view = MapView::FromRouteMap(SmallMap(), {}, "small");
+  REQUIRE(view.ok());
+  MatcherOptions cli;
+  cli.threshold = 0.5;  // Given explicitly: wins over the file.
+  cli.weights["ldb/color"] = 0.25;
+  ApplyMatcherParamsFile(*file, &cli);
+  auto resolved = cli.Resolve(**view);
+  INFO(resolved.status().ToString());
+  REQUIRE(resolved.ok());
+  CHECK(resolved->weights.at("gist/color") == 0.8125);
+  CHECK(resolved->weights.at("ldb/color") == 0.25);
+  CHECK(*resolved->n_q == 17);
+  CHECK(*resolved->v_min == 0.35);
+  CHECK(*resolved->threshold == 0.5);
+  CHECK(*resolved->gnss_radius_m == 20.0);
+  // A channel subset ignores the file's other weights.
+  MatcherOptions subset;
+  subset.channels = {"gist/color"};
+  ApplyMatcherParamsFile(*file, &subset);
+  CHECK(subset.weights.count("ldb/color") == 0);
+  CHECK(subset.Resolve(**view).ok());
+
+  // Bad files name the file and the field.
+  auto bad = [&](const std::string& text) {
+    REQUIRE(map::WriteFileAtomically(dir.File("bad.json"), text).ok());
+    return ReadMatcherParamsFile(dir.File("bad.json")).status().message();
+  };
+  CHECK_THAT(bad("not json"), Catch::Contains("bad.json"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"n_q":0})"), Catch::Contains("n_q"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"nq":3})"),
+             Catch::Contains("\"nq\""));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":9})"), Catch::Contains("version 9"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"weights":{"gist/color":-1}})"),
+             Catch::Contains("weights['gist/color']"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"v_min":0.5,"v_max":0.2})"),
+             Catch::Contains("v_max"));
+  CHECK_THAT(bad(R"({"format":"other","version":1})"), Catch::Contains("format"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"weights":{"sift/color":1}})"),
+             Catch::Contains("weights"));
+}
+
+TEST_CASE("tuned parameters written into a map are the matcher's defaults on reopening",
+          "[tuning][params]") {
+  test::TempDir dir;
+  const std::string path = dir.File("map.h5");
+  REQUIRE(map::WriteRouteMap(SmallMap(), path).ok());
+  REQUIRE(WriteMatcherParamsIntoMap(path, Tuned()).ok());
+  auto view = MapView::Open(path);
+  INFO(view.status().ToString());
+  REQUIRE(view.ok());
+  auto resolved = MatcherOptions{}.Resolve(**view);
+  REQUIRE(resolved.ok());
+  CHECK(resolved->weights.at("gist/color") == 0.8125);
+  CHECK(resolved->weights.at("ldb/color") == 0.0625);
+  CHECK(*resolved->n_q == 17);
+  CHECK(*resolved->v_max == 1.0 / 0.35);
+  CHECK(*resolved->threshold == 0.2375);
+  CHECK(*resolved->gnss_radius_m == 20.0);
+  // The descriptors are untouched.
+  auto m = map::ReadRouteMap(path);
+  REQUIRE(m.ok());
+  CHECK(m->channels[0].f32 == SmallMap().channels[0].f32);
+  // A weight for a channel the map lacks is refused and leaves the file as it was.
+  map::MatcherParams wrong = Tuned();
+  wrong.weights["bow/color"] = 1.0;
+  const auto before = map::Sha256File(path);
+  const Status st = WriteMatcherParamsIntoMap(path, wrong);
+  CHECK_FALSE(st.ok());
+  CHECK_THAT(st.message(), Catch::Contains("bow/color"));
+  CHECK(map::Sha256File(path).value() == before.value());
+}
+
+TEST_CASE("the report pictures are written", "[tuning][plots]") {
+  const TuningProblem p = Constructed(3);
+  TuneOptions o = SmallTune(2);
+  o.genetic.generations = 3;
+  auto r = Tune(p, o);
+  REQUIRE(r.ok());
+  test::TempDir dir;
+  REQUIRE(WriteTunePlots(*r, dir.File("report")).ok());
+  for (const char* f : {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png", "weights.png"}) {
+    CHECK(std::filesystem::file_size(dir.File(std::string("report/") + f)) > 1000);
+  }
+  const nlohmann::json j = TuneResultToJson(*r);
+  CHECK(j["params"]["weights"].size() == 3);
+  CHECK(j["n_q_sweep"].size() == 77);
+}
+
+}  // namespace
+}  // namespace mpr::match
