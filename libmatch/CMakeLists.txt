@@ -27,6 +27,7 @@ mpr_add_library(NAME mpr_match_cnn ALIAS match_cnn INCLUDE_ROOT ${MATCH_ROOT}
 
 mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/matcher/map_view.cc src/matcher/matcher.cc src/matcher/cone.cc
+          src/matcher/calibration.cc
   PUBLIC_DEPS mpr_match_descriptors mpr_map_reader)
 
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}

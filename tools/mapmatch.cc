@@ -28,7 +28,9 @@ struct Args {
   int tolerance = 5;
   bool json = false, stdin_mode = false, quiet = false, no_gnss = false, no_verify = false;
   std::optional<int> n_q;
-  std::optional<double> v_min, v_max, threshold, gnss_radius_m;
+  std::optional<double> v_min, v_max, threshold, gnss_radius_m, confidence_threshold;
+  std::string decision = "calibrated";
+  mpr::match::CalibrationOptions calibration;
   double gnss_accuracy_sigma = 0;
   int top_k = 5;
   std::string stdin_base = ".";
@@ -85,6 +87,17 @@ void PrintEvaluation(const mpr::match::Evaluation& e) {
   std::printf("queries          %lld (in map: %lld), tolerance +-%d frames\n",
               static_cast<long long>(e.num_queries), static_cast<long long>(e.num_in_map),
               e.tolerance);
+  std::printf("off-route safety (queries not in the map: %lld)\n",
+              static_cast<long long>(e.num_not_in_map));
+  std::printf("  false alarms   %lld (rate %s)\n", static_cast<long long>(e.false_alarms),
+              Fmt(e.false_alarm_rate).c_str());
+  std::printf("  in-map precision %s, in-map recall %s\n", Fmt(e.inmap_precision).c_str(),
+              Fmt(e.inmap_recall).c_str());
+  std::printf("literature (a wrong in-map report is an FP and a miss)\n");
+  std::printf("  precision %s, recall %s, f1 %s, AP %s, recall@100%%P %s\n",
+              Fmt(e.lit_precision).c_str(), Fmt(e.lit_recall).c_str(), Fmt(e.lit_f1).c_str(),
+              Fmt(e.lit_average_precision).c_str(), Fmt(e.lit_recall_at_100p).c_str());
+  std::printf("paper (a wrong in-map report is an FP only)\n");
   std::printf("precision        %s\n", Fmt(e.precision).c_str());
   std::printf("recall           %s\n", Fmt(e.recall).c_str());
   std::printf("f1               %s\n", Fmt(e.f1).c_str());
@@ -156,10 +169,17 @@ int Run(const Args& a) {
   mo.v_min = a.v_min;
   mo.v_max = a.v_max;
   mo.threshold = a.threshold;
+  mo.confidence_threshold = a.confidence_threshold;
+  mo.calibration = a.calibration;
+  {
+    auto rule = mpr::match::ParseDecisionRule(a.decision);
+    if (!rule.ok()) return mpr::tools::Fail(rule.status());
+    mo.decision = *rule;
+  }
   mo.gnss_radius_m = a.gnss_radius_m;
   mo.gnss_gating = !a.no_gnss;
   mo.gnss_accuracy_sigma = a.gnss_accuracy_sigma;
-  mo.top_k = std::max(a.top_k, 5);
+  mo.top_k = std::max(a.top_k, 10);
   if (!a.params.empty()) {
     auto file = ReadMatcherParamsFile(a.params);
     if (!file.ok()) return mpr::tools::Fail(file.status());
@@ -204,6 +224,7 @@ int Run(const Args& a) {
   if (gt) {
     EvaluationOptions eo;
     eo.tolerance = a.tolerance;
+    eo.recall_at = {1, 5, 10};
     auto e = Evaluate(outcomes, *gt, eo);
     if (!e.ok()) return mpr::tools::Fail(e.status());
     eval = std::move(e).value();
@@ -290,13 +311,29 @@ int main(int argc, char** argv) {
   app.add_option("--n-q", a.n_q, "Sequence window length, queries (>= 1)");
   app.add_option("--v-min", a.v_min, "Minimum velocity ratio (>= 0)");
   app.add_option("--v-max", a.v_max, "Maximum velocity ratio (>= v-min)");
-  app.add_option("--threshold", a.threshold, "Fused score threshold in [0, 1)");
+  app.add_option("--threshold", a.threshold,
+                 "Fused score threshold in [0, 1) of the paper's decision (--decision paper)");
+  app.add_option("--decision", a.decision,
+                 "calibrated (default: votes weighed by distinctiveness against the map's own "
+                 "null sample, report when the confidence exceeds --confidence-threshold) or "
+                 "paper (fused score > --threshold)")
+      ->check(CLI::IsMember({"calibrated", "paper"}));
+  app.add_option("--calibration-walk-length", a.calibration.walk_length,
+                 "Calibrated decision, when the map carries no null sample: frames per pseudo "
+                 "walk (>= 1)");
+  app.add_option("--calibration-exclusion-frames", a.calibration.exclusion_radius_frames,
+                 "... frames removed on each side of a pseudo walk (>= 0)");
+  app.add_option("--calibration-rival-radius-frames", a.calibration.rival_radius_frames,
+                 "... neighbourhood of a best match without rivals, frames (>= 0)");
+  app.add_option("--confidence-threshold", a.confidence_threshold,
+                 "Calibrated decision: report when the fused score beats this fraction of the "
+                 "map's off-map pseudo walks, in [0, 1) (default 0.9)");
   app.add_option("--gnss-radius-m", a.gnss_radius_m, "GNSS gate radius, metres (> 0)");
   app.add_option("--gnss-accuracy-sigma", a.gnss_accuracy_sigma,
                  "Widen the gate to this many times a fix's accuracy_m (0 = fixed radius)")
       ->capture_default_str();
   app.add_flag("--no-gnss", a.no_gnss, "Ignore query GNSS fixes (match ungated)");
-  app.add_option("--top-k", a.top_k, "Candidates kept per query (>= 5, for recall@5)")
+  app.add_option("--top-k", a.top_k, "Candidates kept per query (at least 10 are kept, for recall@10)")
       ->capture_default_str();
   app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");
   app.add_flag("-q,--quiet", a.quiet, "No progress on stderr");

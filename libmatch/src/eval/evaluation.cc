@@ -4,10 +4,16 @@
 #include <cmath>
 #include <numeric>
 
+#include "mpr/map/core/text_format.h"
+
 namespace mpr::match {
 namespace {
 
-nlohmann::json NumOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nullptr; }
+using map::NumOrNull;
+
+double Ratio(int64_t num, int64_t den) {
+  return den > 0 ? static_cast<double>(num) / static_cast<double>(den) : map::kNaN;
+}
 
 bool AnyAccepted(const map::GroundTruth& gt, size_t q, const std::vector<int64_t>& top, int k,
                  int tolerance) {
@@ -31,7 +37,9 @@ QueryOutcome OutcomeOf(const MatchResult& r) {
   if (r.status == MatchStatus::kError || r.status == MatchStatus::kNoCandidates) return o;
   o.reported = r.status == MatchStatus::kMatched;
   o.best_frame = r.best_frame;
-  o.score = r.best_frame >= 0 ? r.score : 0.0;
+  // The value the decision thresholds: the confidence (calibrated) or the fused score (paper).
+  const double value = r.decision == DecisionRule::kCalibrated ? r.confidence : r.score;
+  o.score = r.best_frame >= 0 && std::isfinite(value) ? value : 0.0;
   o.top.reserve(r.top.size());
   for (const ScoredFrame& f : r.top) o.top.push_back(f.frame);
   return o;
@@ -103,6 +111,46 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
   e.f1 = e.precision + e.recall > 0 ? 2 * e.precision * e.recall / (e.precision + e.recall) : 0.0;
   e.mean_error = e.num_error_samples > 0 ? error_sum / e.num_error_samples : map::kNaN;
 
+  // Off-route safety and the literature's counting (a wrong report on an in-map query is an FP
+  // and a miss).
+  int64_t reported_in_map = 0, false_alarms = 0;
+  for (size_t q = 0; q < outcomes.size(); ++q) {
+    const bool reported = outcomes[q].reported && outcomes[q].best_frame >= 0;
+    if (!reported) continue;
+    if (gt.InMap(q)) {
+      ++reported_in_map;
+    } else {
+      ++false_alarms;
+    }
+  }
+  e.num_not_in_map = e.num_queries - e.num_in_map;
+  e.false_alarms = false_alarms;
+  e.false_alarm_rate = Ratio(false_alarms, e.num_not_in_map);
+  e.inmap_precision = Ratio(e.tp, reported_in_map);
+  e.inmap_recall = Ratio(e.tp, e.num_in_map);
+  e.lit_precision = e.tp + e.fp > 0 ? static_cast<double>(e.tp) / (e.tp + e.fp) : 1.0;
+  e.lit_recall = e.num_in_map > 0 ? static_cast<double>(e.tp) / e.num_in_map : map::kNaN;
+  e.lit_f1 = std::isfinite(e.lit_recall) && e.lit_precision + e.lit_recall > 0
+                 ? 2 * e.lit_precision * e.lit_recall / (e.lit_precision + e.lit_recall)
+                 : map::kNaN;
+  // Frames from leaving the map (first query of a run of not-in-map queries) until the first
+  // query that is not reported, and from rejoining it until the first correct report. A run
+  // that ends before the answer comes counts its whole length (censored) and is flagged.
+  for (size_t q = 1; q < outcomes.size(); ++q) {
+    const bool in_map = gt.InMap(q);
+    if (in_map == gt.InMap(q - 1)) continue;
+    int64_t frames = 0;
+    bool answered = false;
+    for (size_t k = q; k < outcomes.size() && gt.InMap(k) == in_map; ++k, ++frames) {
+      const bool reported = outcomes[k].reported && outcomes[k].best_frame >= 0;
+      if (in_map ? (reported && gt.Accepts(k, outcomes[k].best_frame, tol)) : !reported) {
+        answered = true;
+        break;
+      }
+    }
+    (in_map ? e.frames_to_relocalise : e.frames_to_not_in_map).push_back({frames, !answered});
+  }
+
   // recall@K.
   std::vector<int> ks = options.recall_at;
   for (int k : {1, 5}) {
@@ -153,19 +201,30 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
     p.fp = fp;
     p.precision = static_cast<double>(tp) / (tp + fp);
     p.recall = Recall(tp, e.num_in_map - tp - fp_in_map, e.num_in_map);
+    p.lit_recall = e.num_in_map > 0 ? static_cast<double>(tp) / e.num_in_map : map::kNaN;
+    p.false_alarms = fp - fp_in_map;
     e.pr_curve.push_back(p);
   }
   if (e.num_in_map == 0) {
     e.auc_pr = map::kNaN;
     e.recall_at_100p = map::kNaN;
+    e.lit_average_precision = map::kNaN;
+    e.lit_recall_at_100p = map::kNaN;
   } else {
-    double prev_recall = 0;
+    double prev_recall = 0, prev_lit = 0;
     e.auc_pr = 0;
     e.recall_at_100p = 0;
+    e.lit_average_precision = 0;
+    e.lit_recall_at_100p = 0;
     for (const PrPoint& p : e.pr_curve) {
       e.auc_pr += (p.recall - prev_recall) * p.precision;
       prev_recall = p.recall;
-      if (p.fp == 0) e.recall_at_100p = std::max(e.recall_at_100p, p.recall);
+      e.lit_average_precision += (p.lit_recall - prev_lit) * p.precision;
+      prev_lit = p.lit_recall;
+      if (p.fp == 0) {
+        e.recall_at_100p = std::max(e.recall_at_100p, p.recall);
+        e.lit_recall_at_100p = std::max(e.lit_recall_at_100p, p.lit_recall);
+      }
     }
   }
   return e;
@@ -199,6 +258,26 @@ nlohmann::json EvaluationToJson(const Evaluation& e, bool with_curve) {
   j["recall_at_100p"] = NumOrNull(e.recall_at_100p);
   j["num_queries"] = e.num_queries;
   j["num_in_map"] = e.num_in_map;
+  j["num_not_in_map"] = e.num_not_in_map;
+  j["false_alarms"] = e.false_alarms;
+  j["false_alarm_rate"] = NumOrNull(e.false_alarm_rate);
+  j["inmap_precision"] = NumOrNull(e.inmap_precision);
+  j["inmap_recall"] = NumOrNull(e.inmap_recall);
+  nlohmann::json lit;
+  lit["precision"] = e.lit_precision;
+  lit["recall"] = NumOrNull(e.lit_recall);
+  lit["f1"] = NumOrNull(e.lit_f1);
+  lit["average_precision"] = NumOrNull(e.lit_average_precision);
+  lit["recall_at_100p"] = NumOrNull(e.lit_recall_at_100p);
+  lit["recall_at"] = rk;
+  j["literature"] = lit;
+  auto delays = [](const std::vector<TransitionDelay>& v) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const TransitionDelay& d : v) a.push_back({{"frames", d.frames}, {"censored", d.censored}});
+    return a;
+  };
+  j["frames_to_not_in_map"] = delays(e.frames_to_not_in_map);
+  j["frames_to_relocalise"] = delays(e.frames_to_relocalise);
   j["tolerance"] = e.tolerance;
   if (with_curve) {
     nlohmann::json c = nlohmann::json::array();

@@ -43,7 +43,8 @@ int64_t LastAtOrBelowUpper(int64_t lo, int64_t hi, int64_t b, int64_t d, double 
 struct Event {
   int64_t pos;
   int32_t channel;
-  int32_t delta;
+  double delta;  // +vote weight where an interval opens, -vote weight after it closes.
+  int32_t open;  // +1 / -1: intervals open at this point.
 };
 
 }  // namespace
@@ -87,6 +88,7 @@ Status ConeOptions::Validate() const {
 ConeScorer::ConeScorer(ConeOptions options) : options_(std::move(options)) {
   for (double w : options_.weights) weight_sum_ += w;
   history_.assign(options_.weights.size(), std::vector<int64_t>(options_.n_q, kNoMatch));
+  confidence_.assign(options_.weights.size(), std::vector<double>(options_.n_q, 1.0));
 }
 
 Result<ConeScorer> ConeScorer::Create(ConeOptions options) {
@@ -99,10 +101,23 @@ void ConeScorer::Reset() {
   for (auto& h : history_) std::fill(h.begin(), h.end(), kNoMatch);
 }
 
-Status ConeScorer::Push(const std::vector<int64_t>& best) {
+Status ConeScorer::Push(const std::vector<int64_t>& best, const std::vector<double>* confidence) {
   if (best.size() != history_.size()) {
     return Status::InvalidArgument("cone scorer: expected " + std::to_string(history_.size()) +
                                    " best matches, got " + std::to_string(best.size()));
+  }
+  if (confidence != nullptr) {
+    if (confidence->size() != best.size()) {
+      return Status::InvalidArgument("cone scorer: expected " + std::to_string(best.size()) +
+                                     " confidences, got " + std::to_string(confidence->size()));
+    }
+    for (size_t c = 0; c < confidence->size(); ++c) {
+      const double q = (*confidence)[c];
+      if (!(q >= 0 && q <= 1)) {
+        return Status::InvalidArgument("cone scorer: confidence of channel " + std::to_string(c) +
+                                       " is " + std::to_string(q) + ", outside [0, 1]");
+      }
+    }
   }
   for (size_t c = 0; c < best.size(); ++c) {
     if (best[c] != kNoMatch && (best[c] < 0 || best[c] >= options_.num_frames)) {
@@ -112,7 +127,10 @@ Status ConeScorer::Push(const std::vector<int64_t>& best) {
     }
   }
   const int64_t slot = count_ % options_.n_q;
-  for (size_t c = 0; c < best.size(); ++c) history_[c][slot] = best[c];
+  for (size_t c = 0; c < best.size(); ++c) {
+    history_[c][slot] = best[c];
+    confidence_[c][slot] = confidence ? (*confidence)[c] : 1.0;
+  }
   ++count_;
   return Status::Ok();
 }
@@ -146,15 +164,18 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
       const int64_t lo = FirstAtOrAboveLower(seg_lo, seg_hi, b, d, options_.v_min);
       const int64_t hi = LastAtOrBelowUpper(seg_lo, seg_hi, b, d, options_.v_max);
       if (lo > hi) continue;
-      events.push_back({lo, c, +1});
-      events.push_back({hi + 1, c, -1});
+      const double q = confidence_[c][k % options_.n_q];
+      events.push_back({lo, c, q, +1});
+      events.push_back({hi + 1, c, -q, -1});
     }
   }
   if (events.empty()) return runs;
   std::sort(events.begin(), events.end(),
             [](const Event& a, const Event& b) { return a.pos < b.pos; });
 
-  std::vector<int64_t> counts(num_channels, 0);
+  // Sums of vote weights per channel: counts of votes when every weight is 1 (the paper's
+  // cone), sums of multiples of 1/1024 otherwise; exact in double either way.
+  std::vector<double> counts(num_channels, 0.0);
   int64_t active = 0;  // Number of open intervals.
   const double wd = static_cast<double>(w);
   size_t e = 0;
@@ -162,14 +183,14 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
     const int64_t pos = events[e].pos;
     for (; e < events.size() && events[e].pos == pos; ++e) {
       counts[events[e].channel] += events[e].delta;
-      active += events[e].delta;
+      active += events[e].open;
     }
     if (active == 0 || e == events.size()) continue;
     const int64_t end = events[e].pos - 1;  // Constant counts on [pos, end].
     // Same arithmetic, in the same channel order, as the dense formula S = sum(l*S_c) / sum(l).
     double num = 0.0;
     for (int c = 0; c < num_channels; ++c) {
-      num += options_.weights[c] * (static_cast<double>(counts[c]) / wd);
+      num += options_.weights[c] * (counts[c] / wd);
     }
     const double score = num / weight_sum_;
     if (!(score > 0)) continue;  // Only zero-weight channels vote here.
@@ -194,9 +215,13 @@ ConeDecision ConeScorer::DecideFromRuns(const std::vector<ScoreRun>& runs, int t
   if (best == nullptr) return out;
   out.best_frame = best->first;
   out.best_score = best->score;
-  const int64_t ex_lo = out.best_frame - margin_radius_frames;
-  const int64_t ex_hi = out.best_frame + margin_radius_frames;
+  // The winner's neighbourhood is its whole plateau (every frame of the winning run scores the
+  // same and is the same place) widened by the radius on both sides; a run is a rival if any of
+  // its frames lies outside it.
+  const int64_t ex_lo = best->first - margin_radius_frames;
+  const int64_t ex_hi = best->last + margin_radius_frames;
   for (const ScoreRun& r : runs) {
+    if (&r == best) continue;
     const bool outside = r.segment != best->segment || r.first < ex_lo || r.last > ex_hi;
     if (outside) out.runner_up_score = std::max(out.runner_up_score, r.score);
   }

@@ -7,37 +7,21 @@
 #include <sstream>
 #include <utility>
 
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/descriptors/preprocess.h"
 
 namespace mpr::match {
 namespace {
 
-std::string Quote(const std::string& s) { return "'" + s + "'"; }
-
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(12);
-  os << v;
-  return os.str();
-}
+using map::CsvField;
+using map::CsvNum;
+using map::Num;
+using map::NumOrNull;
+using map::Quote;
 
 double MicrosSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
 }
-
-nlohmann::json NumOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nullptr; }
-
-std::string CsvField(const std::string& s) {
-  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
-
-std::string CsvNum(double v) { return std::isfinite(v) ? Num(v) : ""; }
 
 MatchResult ErrorResult(Status status, const std::string& id) {
   MatchResult r;
@@ -73,6 +57,23 @@ const char* MatchStatusName(MatchStatus status) {
       return "error";
   }
   return "error";
+}
+
+const char* DecisionRuleName(DecisionRule rule) {
+  return rule == DecisionRule::kPaper ? "paper" : "calibrated";
+}
+
+Result<DecisionRule> ParseDecisionRule(const std::string& name) {
+  if (name == "calibrated") return DecisionRule::kCalibrated;
+  if (name == "paper") return DecisionRule::kPaper;
+  return Status::InvalidArgument("decision " + Quote(name) + " is not one of: calibrated, paper");
+}
+
+MatchStatus DecideOutcome(bool empty_gate, int64_t best_frame, double decision_value,
+                          double threshold) {
+  if (empty_gate) return MatchStatus::kNoCandidates;
+  if (best_frame == kNoMatch || !(decision_value > threshold)) return MatchStatus::kNotInMap;
+  return MatchStatus::kMatched;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -199,6 +200,13 @@ Result<MatcherOptions> MatcherOptions::Resolve(const MapView& view) const {
     return Status::InvalidArgument("gnss_accuracy_sigma = " + Num(gnss_accuracy_sigma) +
                                    " must be finite and >= 0");
   }
+  r.confidence_threshold = confidence_threshold.value_or(kDefaultConfidenceThreshold);
+  if (!(std::isfinite(*r.confidence_threshold) && *r.confidence_threshold >= 0 &&
+        *r.confidence_threshold < 1)) {
+    return Status::InvalidArgument("confidence_threshold = " + Num(*r.confidence_threshold) +
+                                   " must be in [0, 1)");
+  }
+  if (Status s = calibration.Validate(); !s.ok()) return s;
   if (top_k < 0 || top_k > 100000) {
     return Status::InvalidArgument("top_k = " + std::to_string(top_k) + " must be in [0, 100000]");
   }
@@ -231,6 +239,8 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["score"] = r.score;
   j["runner_up_score"] = r.runner_up_score;
   j["margin"] = r.margin;
+  j["confidence"] = NumOrNull(r.confidence);
+  j["decision"] = DecisionRuleName(r.decision);
   nlohmann::json top = nlohmann::json::array();
   for (const ScoredFrame& f : r.top) top.push_back({{"frame", f.frame}, {"score", f.score}});
   j["top"] = top;
@@ -239,7 +249,9 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
     ch.push_back({{"channel", c.channel},
                   {"weight", c.weight},
                   {"frame", c.frame},
-                  {"distance", NumOrNull(c.distance)}});
+                  {"distance", NumOrNull(c.distance)},
+                  {"ratio", NumOrNull(c.ratio)},
+                  {"vote_weight", c.vote_weight}});
   }
   j["channels"] = ch;
   j["has_fix"] = r.has_fix;
@@ -258,7 +270,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
 
 std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,score,"
-         "runner_up_score,margin,has_fix,gated,num_candidates,lat_deg,lon_deg,easting_m,"
+         "runner_up_score,margin,confidence,decision,has_fix,gated,num_candidates,lat_deg,lon_deg,easting_m,"
          "northing_m,utm_zone,extraction_us,matching_us,top_frames,channel_frames,error";
 }
 
@@ -272,7 +284,7 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
   os << r.query_index << ',' << CsvField(r.query_id) << ',' << MatchStatusName(r.status) << ','
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
      << ',' << Num(r.score) << ',' << Num(r.runner_up_score) << ',' << Num(r.margin) << ','
-     << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
+     << CsvNum(r.confidence) << ',' << DecisionRuleName(r.decision) << ',' << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << CsvNum(r.lat_deg) << ',' << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ','
      << CsvNum(r.northing_m) << ',' << r.utm_zone << ',' << Num(r.extraction_us) << ','
      << Num(r.matching_us) << ',' << top << ',' << CsvField(ch) << ','
@@ -291,6 +303,24 @@ struct Matcher::Impl {
   std::vector<double> weights;
   std::vector<std::unique_ptr<Extractor>> extractors;  // Parallel to channels; null if weight 0.
   ConeScorer scorer;
+  // Calibrated decision: the map's null sample (parallel to channels; null for weight 0) and
+  // the sorted null fused scores per window length (null_scores[w-1]).
+  std::shared_ptr<const Calibration> calibration;
+  std::vector<const ChannelCalibration*> channel_nulls;
+  std::vector<std::vector<double>> null_scores;
+
+  // The steps of one query (file comment of matcher.h).
+  Status CheckInputs(const std::map<std::string, Descriptor>& descriptors,
+                     std::vector<const Descriptor*>* q) const;
+  Status Gate(const map::GnssFix& fix, MatchResult* r, std::vector<int64_t>* gate) const;
+  Status BestPerChannel(const std::vector<const Descriptor*>& q, const std::vector<int64_t>* gate,
+                        bool empty_gate, MatchResult* r, std::vector<int64_t>* best,
+                        std::vector<double>* vote_weight) const;
+  void Decide(bool empty_gate, MatchResult* r) const;
+  void DescribeBestFrame(MatchResult* r) const;
+  // The null sample of the searched channels (the view's stored one, else computed from the
+  // map's own descriptors) and the null fused scores for these exact cone options.
+  Status PrepareCalibration(const ConeOptions& cone);
 
   MatchResult Match(const std::map<std::string, Descriptor>& descriptors, const map::GnssFix& fix,
                     const std::string& id, double extraction_us);
@@ -346,7 +376,10 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
     if (!scorer.ok()) return scorer.status().WithContext("matcher");
     auto impl = std::unique_ptr<Impl>(new Impl{std::move(view), *resolved, resolved->channels,
                                                std::move(cvs), cone.weights, std::move(extractors),
-                                               std::move(scorer).value()});
+                                               std::move(scorer).value(), nullptr, {}, {}});
+    if (resolved->decision == DecisionRule::kCalibrated) {
+      MPR_RETURN_IF_ERROR(impl->PrepareCalibration(cone));
+    }
     return Matcher(std::move(impl));
   } catch (const std::exception& e) {
     return Status::Internal(std::string("matcher: unexpected exception: ") + e.what());
@@ -444,6 +477,132 @@ MatchResult Matcher::PushDescriptors(const std::map<std::string, Descriptor>& de
   }
 }
 
+Status Matcher::Impl::PrepareCalibration(const ConeOptions& cone) {
+  std::vector<std::string> searched;
+  for (size_t c = 0; c < channels.size(); ++c) {
+    if (weights[c] > 0) searched.push_back(channels[c]);
+  }
+  calibration = view->calibration();
+  bool complete = calibration != nullptr;
+  for (const std::string& c : searched) complete = complete && calibration->Find(c) != nullptr;
+  if (!complete) {
+    auto computed = ComputeCalibration(*view, searched, options.calibration);
+    if (!computed.ok()) return computed.status().WithContext("matcher: calibration");
+    calibration = std::make_shared<const Calibration>(std::move(computed).value());
+  }
+  channel_nulls.assign(channels.size(), nullptr);
+  for (size_t c = 0; c < channels.size(); ++c) {
+    if (weights[c] > 0) channel_nulls[c] = calibration->Find(channels[c]);
+  }
+  auto null = NullScores(*calibration, channels, cone);
+  if (!null.ok()) return null.status().WithContext("matcher: calibration");
+  null_scores = std::move(null).value();
+  return Status::Ok();
+}
+
+Status Matcher::Impl::CheckInputs(const std::map<std::string, Descriptor>& descriptors,
+                                  std::vector<const Descriptor*>* q) const {
+  // Every searched channel needs its descriptor, of the right shape.
+  q->assign(channels.size(), nullptr);
+  for (size_t c = 0; c < channels.size(); ++c) {
+    if (!(weights[c] > 0)) continue;
+    auto it = descriptors.find(channels[c]);
+    if (it == descriptors.end()) {
+      return Status::InvalidArgument("descriptors: channel " + channels[c] +
+                                     " is enabled but has no descriptor");
+    }
+    MPR_RETURN_IF_ERROR(channel_views[c]->CheckDescriptor(it->second));
+    (*q)[c] = &it->second;
+  }
+  return Status::Ok();
+}
+
+Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
+                           std::vector<int64_t>* gate) const {
+  r->has_fix = fix.valid();
+  r->gated = r->has_fix && options.gnss_gating && view->num_positioned_frames() > 0;
+  if (!r->gated) {
+    r->num_candidates = view->num_frames();
+    return Status::Ok();
+  }
+  double radius = *options.gnss_radius_m;
+  if (options.gnss_accuracy_sigma > 0 && std::isfinite(fix.accuracy_m) && fix.accuracy_m > 0) {
+    radius = std::max(radius, options.gnss_accuracy_sigma * fix.accuracy_m);
+  }
+  auto g = view->FramesNear(fix, radius);
+  if (!g.ok()) return g.status().WithContext("query " + Quote(r->query_id));
+  *gate = std::move(g).value();
+  r->num_candidates = static_cast<int64_t>(gate->size());
+  return Status::Ok();
+}
+
+Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
+                                     const std::vector<int64_t>* gate, bool empty_gate,
+                                     MatchResult* r, std::vector<int64_t>* best,
+                                     std::vector<double>* vote_weight) const {
+  const size_t nc = channels.size();
+  best->assign(nc, kNoMatch);
+  vote_weight->assign(nc, 1.0);
+  r->channels.resize(nc);
+  const bool calibrated = options.decision == DecisionRule::kCalibrated;
+  for (size_t c = 0; c < nc; ++c) {
+    ChannelMatch& cm = r->channels[c];
+    cm.channel = channels[c];
+    cm.weight = weights[c];
+    if (q[c] == nullptr || empty_gate) continue;  // Weight 0, or every channel abstains.
+    MPR_ASSIGN_OR_RETURN(BestMatch b, channel_views[c]->FindBest(*q[c], gate));
+    cm.frame = b.frame;
+    cm.distance = b.distance;
+    (*best)[c] = b.frame;
+    if (calibrated && b.frame != kNoMatch) {
+      MPR_ASSIGN_OR_RETURN(cm.ratio,
+                           DistinctivenessRatio(*view, *channel_views[c], *q[c], b, gate,
+                                                calibration->options.rival_radius_frames, true));
+      cm.vote_weight = ChannelConfidence(*channel_nulls[c], cm.ratio);
+      (*vote_weight)[c] = cm.vote_weight;
+    }
+  }
+  return Status::Ok();
+}
+
+void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
+  r->decision = options.decision;
+  if (empty_gate) {
+    r->status = DecideOutcome(true, kNoMatch, 0.0, 0.0);
+    return;
+  }
+  const ConeDecision d = scorer.Decide(options.top_k, options.margin_radius_frames);
+  r->best_frame = d.best_frame;
+  r->score = d.best_score;
+  r->runner_up_score = d.runner_up_score;
+  r->margin = d.best_score - d.runner_up_score;
+  r->top = d.top;
+  if (options.decision == DecisionRule::kCalibrated) {
+    const int64_t w = scorer.window_length();
+    r->confidence = ScoreConfidence(null_scores[static_cast<size_t>(w - 1)], d.best_score);
+    r->status = DecideOutcome(false, d.best_frame, r->confidence, *options.confidence_threshold);
+  } else {
+    r->status = DecideOutcome(false, d.best_frame, d.best_score, *options.threshold);
+  }
+  if (r->status == MatchStatus::kMatched) r->frame_index = d.best_frame;
+}
+
+void Matcher::Impl::DescribeBestFrame(MatchResult* r) const {
+  if (r->best_frame == kNoMatch) return;
+  const map::MapFrame& f = view->frame(r->best_frame);
+  r->frame_id = f.id;
+  r->segment = f.segment;
+  r->segment_name = view->segments()[f.segment].name;
+  if (f.gnss_valid()) {
+    r->lat_deg = f.fix.lat_deg;
+    r->lon_deg = f.fix.lon_deg;
+    r->easting_m = view->easting_m()[r->best_frame];
+    r->northing_m = view->northing_m()[r->best_frame];
+    r->utm_zone = view->utm_zone();
+    r->utm_north = view->utm_north();
+  }
+}
+
 MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descriptors,
                                  const map::GnssFix& fix, const std::string& id,
                                  double extraction_us) {
@@ -451,83 +610,25 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   MatchResult r;
   r.query_id = id;
   r.extraction_us = extraction_us;
-  const size_t nc = channels.size();
-  // 0. Inputs: every searched channel needs its descriptor, of the right shape.
-  std::vector<const Descriptor*> q(nc, nullptr);
-  for (size_t c = 0; c < nc; ++c) {
-    if (!(weights[c] > 0)) continue;
-    auto it = descriptors.find(channels[c]);
-    if (it == descriptors.end()) {
-      return ErrorResult(Status::InvalidArgument("descriptors: channel " + channels[c] +
-                                                 " is enabled but has no descriptor"),
-                         id);
-    }
-    Status s = channel_views[c]->CheckDescriptor(it->second);
-    if (!s.ok()) return ErrorResult(s, id);
-    q[c] = &it->second;
-  }
-  // 1. GNSS gate.
-  r.has_fix = fix.valid();
-  r.gated = r.has_fix && options.gnss_gating && view->num_positioned_frames() > 0;
+  std::vector<const Descriptor*> q;
+  if (Status s = CheckInputs(descriptors, &q); !s.ok()) return ErrorResult(s, id);
   std::vector<int64_t> gate;
-  if (r.gated) {
-    double radius = *options.gnss_radius_m;
-    if (options.gnss_accuracy_sigma > 0 && std::isfinite(fix.accuracy_m) && fix.accuracy_m > 0) {
-      radius = std::max(radius, options.gnss_accuracy_sigma * fix.accuracy_m);
-    }
-    auto g = view->FramesNear(fix, radius);
-    if (!g.ok()) return ErrorResult(g.status().WithContext("query " + Quote(id)), id);
-    gate = std::move(g).value();
-    r.num_candidates = static_cast<int64_t>(gate.size());
-  } else {
-    r.num_candidates = view->num_frames();
-  }
-  // 2. Best match per channel (all abstain for an empty gate).
-  std::vector<int64_t> best(nc, kNoMatch);
-  r.channels.resize(nc);
+  if (Status s = Gate(fix, &r, &gate); !s.ok()) return ErrorResult(s, id);
   const bool empty_gate = r.gated && gate.empty();
-  for (size_t c = 0; c < nc; ++c) {
-    ChannelMatch& cm = r.channels[c];
-    cm.channel = channels[c];
-    cm.weight = weights[c];
-    if (q[c] == nullptr || empty_gate) continue;
-    auto b = channel_views[c]->FindBest(*q[c], r.gated ? &gate : nullptr);
-    if (!b.ok()) return ErrorResult(b.status(), id);
-    cm.frame = b->frame;
-    cm.distance = b->distance;
-    best[c] = b->frame;
+  std::vector<int64_t> best;
+  std::vector<double> vote_weight;
+  if (Status s = BestPerChannel(q, r.gated ? &gate : nullptr, empty_gate, &r, &best, &vote_weight);
+      !s.ok()) {
+    return ErrorResult(s, id);
   }
-  // 3-5. Cone, fusion, decision. The window records the abstentions too.
-  Status s = scorer.Push(best);
-  if (!s.ok()) return ErrorResult(s, id);
+  // The window records abstentions too (an empty gate leaves "undefined" for later queries).
+  const bool calibrated = options.decision == DecisionRule::kCalibrated;
+  if (Status s = scorer.Push(best, calibrated ? &vote_weight : nullptr); !s.ok()) {
+    return ErrorResult(s, id);
+  }
   r.query_index = scorer.queries_since_reset() - 1;
-  if (empty_gate) {
-    r.status = MatchStatus::kNoCandidates;
-  } else {
-    const ConeDecision d = scorer.Decide(options.top_k, options.margin_radius_frames);
-    r.best_frame = d.best_frame;
-    r.score = d.best_score;
-    r.runner_up_score = d.runner_up_score;
-    r.margin = d.best_score - d.runner_up_score;
-    r.top = d.top;
-    const bool reported = d.best_frame != kNoMatch && d.best_score > *options.threshold;
-    r.status = reported ? MatchStatus::kMatched : MatchStatus::kNotInMap;
-    if (reported) r.frame_index = d.best_frame;
-    if (d.best_frame != kNoMatch) {
-      const map::MapFrame& f = view->frame(d.best_frame);
-      r.frame_id = f.id;
-      r.segment = f.segment;
-      r.segment_name = view->segments()[f.segment].name;
-      if (f.gnss_valid()) {
-        r.lat_deg = f.fix.lat_deg;
-        r.lon_deg = f.fix.lon_deg;
-        r.easting_m = view->easting_m()[d.best_frame];
-        r.northing_m = view->northing_m()[d.best_frame];
-        r.utm_zone = view->utm_zone();
-        r.utm_north = view->utm_north();
-      }
-    }
-  }
+  Decide(empty_gate, &r);
+  DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
   return r;
 }

@@ -28,6 +28,17 @@
 //    NaN when P = 0.
 //  - recall_at_100p: the largest R_k over points with FP_k = 0; 0 if there is none; NaN when
 //    P = 0.
+//  - Off-route safety: false_alarm_rate = reports on not-in-map queries / not-in-map queries
+//    (NaN without such queries); inmap_precision = correct reports / reports on in-map
+//    queries; inmap_recall = correct reports / in-map queries (NaN when the denominators are 0).
+//    frames_to_not_in_map / frames_to_relocalise: per transition of the ground truth (leaving /
+//    rejoining the map), frames until the first unreported / first correct query.
+//  - The literature's counting (VPR-Bench, Lowry et al. 2016) beside the paper's: a wrong report
+//    on an in-map query is an FP *and* a miss, so lit_recall = TP / P (= inmap_recall),
+//    lit_f1 from lit_precision (= precision) and lit_recall, lit_average_precision and
+//    lit_recall_at_100p over the same curve with recall = TP / P.
+//  - QueryOutcome::score is the value the matcher's decision thresholds: the fused score
+//    under the paper's rule, the confidence under the calibrated one; the curve sweeps it.
 // Pure functions; thread-safe.
 #pragma once
 
@@ -74,6 +85,14 @@ struct PrPoint {
   int64_t fp = 0;
   double precision = 1.0;
   double recall = 0.0;
+  double lit_recall = 0.0;    ///< TP / P (literature counting).
+  int64_t false_alarms = 0;   ///< Reports on not-in-map queries at this point.
+};
+
+/// Frames from a ground-truth transition until the matcher's answer changed accordingly.
+struct TransitionDelay {
+  int64_t frames = 0;
+  bool censored = false;  ///< The run ended first (frames = its length).
 };
 
 /// The evaluation summary.
@@ -94,6 +113,19 @@ struct Evaluation {
   double auc_pr = 0.0;
   double recall_at_100p = 0.0;
   std::vector<QueryClass> classes;  ///< Per query, at the matcher's own threshold.
+
+  int64_t num_not_in_map = 0;
+  int64_t false_alarms = 0;
+  double false_alarm_rate = map::kNaN;
+  double inmap_precision = map::kNaN;
+  double inmap_recall = map::kNaN;
+  double lit_precision = 1.0;
+  double lit_recall = map::kNaN;
+  double lit_f1 = map::kNaN;
+  double lit_average_precision = map::kNaN;
+  double lit_recall_at_100p = map::kNaN;
+  std::vector<TransitionDelay> frames_to_not_in_map;
+  std::vector<TransitionDelay> frames_to_relocalise;
 };
 
 /// Evaluates `outcomes` (one per query, in query order) against `gt`. Errors: the counts

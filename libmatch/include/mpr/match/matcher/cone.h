@@ -77,7 +77,8 @@ struct ConeDecision {
   int64_t best_frame = kNoMatch;
   double best_score = 0.0;  ///< S(i, best_frame), in [0, 1]; 0 if best_frame == kNoMatch.
   /// Highest S(i, j) over frames j outside the winner's neighbourhood: j in another segment or
-  /// |j - best_frame| > margin_radius_frames. 0 if there is none (or no winner).
+  /// more than margin_radius_frames from the winning plateau (the run of equal score that
+  /// holds best_frame). 0 if there is none (or no winner).
   double runner_up_score = 0.0;
   /// The up-to-top_k frames with the highest scores > 0, ordered by (score desc, frame asc).
   std::vector<ScoredFrame> top;
@@ -94,8 +95,11 @@ class ConeScorer {
   void Reset();
 
   /// Appends query i's best matches, one per channel (size == weights.size()), each kNoMatch or
-  /// a frame index in [0, num_frames). Fails (state unchanged) on a wrong size or index.
-  Status Push(const std::vector<int64_t>& best);
+  /// a frame index in [0, num_frames). `confidence` (optional, one per channel, in [0, 1])
+  /// weighs each vote: S_c then counts sum of confidences instead of votes. nullptr = every
+  /// vote weighs 1 (the paper's cone, bit for bit). Use multiples of 1/1024 for exact sums.
+  /// Fails (state unchanged) on a wrong size, index or confidence.
+  Status Push(const std::vector<int64_t>& best, const std::vector<double>* confidence = nullptr);
 
   /// Queries pushed since the last Reset (the current query is number count-1).
   int64_t queries_since_reset() const { return count_; }
@@ -124,6 +128,7 @@ class ConeScorer {
   int64_t count_ = 0;  // Queries since Reset.
   // history_[c][slot]: best match of query q in slot q % n_q.
   std::vector<std::vector<int64_t>> history_;
+  std::vector<std::vector<double>> confidence_;  // Vote weight of each history_ entry.
 };
 
 }  // namespace mpr::match

@@ -25,6 +25,8 @@
 
 namespace mpr::match {
 
+struct Calibration;  // calibration.h
+
 /// What a MapView loads.
 struct MapViewOptions {
   /// Channels to load ("gist/color", "ldb/ir", ...; "ir" is accepted for "infrared"). Empty =
@@ -146,6 +148,10 @@ class MapView {
   /// positions, or the fix cannot be projected into the map's zone.
   Result<std::vector<int64_t>> FramesNear(const map::GnssFix& fix, double radius_m) const;
 
+  /// The null sample the map carries for the calibrated decision (calibration.h), nullptr if
+  /// the map has none (then the matcher draws it from the map's descriptors when created).
+  std::shared_ptr<const Calibration> calibration() const { return calibration_; }
+
  private:
   MapView() = default;
   static Result<std::shared_ptr<const MapView>> Finish(std::unique_ptr<MapView> view,
@@ -157,6 +163,7 @@ class MapView {
   std::vector<int64_t> segment_starts_;
   std::vector<double> easting_m_;
   std::vector<double> northing_m_;
+  std::shared_ptr<const Calibration> calibration_;
   int64_t num_positioned_ = 0;
 };
 

@@ -12,7 +12,12 @@
 //  3. Cone scores over the last n_q best matches, votes confined to the voting match's segment,
 //     divided by w = min(n_q, i+1) (cone.h: interval form, exactly the dense formula).
 //  4. Fusion S = sum_c lambda_c S_c / sum_c lambda_c.
-//  5. j* = argmax_j S (ties: lowest j); reported iff S(j*) > threshold.
+//  5. j* = argmax_j S (ties: lowest j). The decision (DecisionRule):
+//     - kCalibrated (default): step 2 also measures each channel's distinctiveness against the
+//       map's own null sample (calibration.h) and the cone counts each vote with that
+//       confidence; the result's `confidence` is the fraction of the map's off-map pseudo walks
+//       whose fused score is below S(j*); reported iff confidence > confidence_threshold.
+//     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
 // Errors are values: no function here throws (every entry point catches at the boundary and
@@ -32,11 +37,27 @@
 
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
+#include "mpr/match/matcher/calibration.h"
 #include "mpr/match/matcher/cone.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/matcher/map_view.h"
 
 namespace mpr::match {
+
+/// How a query's outcome is decided (see the file comment, step 5).
+enum class DecisionRule {
+  kCalibrated,  ///< Distinctiveness-weighted votes, confidence against the map's null walks.
+  kPaper,       ///< The paper's rule: unweighted votes, fused score > threshold.
+};
+/// "calibrated", "paper".
+const char* DecisionRuleName(DecisionRule rule);
+/// Parses DecisionRuleName's names; the error lists them.
+Result<DecisionRule> ParseDecisionRule(const std::string& name);
+
+/// Default confidence threshold of the calibrated decision: report when the fused score beats
+/// 90% of the map's own off-map pseudo walks. Chosen on Gardens Point half/last-part maps and
+/// reported on the others (docs/decision.md).
+inline constexpr double kDefaultConfidenceThreshold = 0.9;
 
 /// Matcher parameters. Unset (std::nullopt / empty) fields take the value stored in the map
 /// (map::MatcherParams, paper defaults when the map was built with defaults).
@@ -52,6 +73,12 @@ struct MatcherOptions {
   std::optional<double> v_min;          ///< Min velocity ratio, map frames/query, >= 0 (0.4).
   std::optional<double> v_max;          ///< Max velocity ratio, finite, >= v_min (2.5).
   std::optional<double> threshold;      ///< Fused score threshold t in [0, 1) (paper 0.16).
+  DecisionRule decision = DecisionRule::kCalibrated;  ///< See the file comment, step 5.
+  /// Calibrated decision: report iff confidence > this, in [0, 1). Unset: the map's stored
+  /// value, else kDefaultConfidenceThreshold.
+  std::optional<double> confidence_threshold;
+  /// How the null sample is drawn when the map does not carry one (calibrated decision only).
+  CalibrationOptions calibration;
   std::optional<double> gnss_radius_m;  ///< GNSS gate radius g, metres, finite > 0 (15).
   /// false: ignore query fixes (every query ungated).
   bool gnss_gating = true;
@@ -78,11 +105,18 @@ struct MatcherOptions {
 
 /// Outcome class of one query.
 enum class MatchStatus {
-  kMatched,       ///< S(j*) > threshold: frame_index is the place.
-  kNotInMap,      ///< Candidates existed but S(j*) <= threshold (or no channel had a match).
+  kMatched,       ///< The decision accepted j*: frame_index is the place.
+  kNotInMap,      ///< Candidates existed but the decision refused j* (or no channel matched).
   kNoCandidates,  ///< The query's GNSS gate was empty: every channel abstained.
   kError,         ///< Bad input (missing image, wrong descriptor size...): see `error`.
 };
+
+/// The one rule that turns a scored query into its outcome, shared by the matcher, the tuner
+/// and the evaluation baselines: kNoCandidates for an empty gate (whatever the scores),
+/// kNotInMap without a best frame or when `decision_value` <= `threshold`, else kMatched.
+/// `decision_value` is the fused score S(j*) (paper rule) or the confidence (calibrated).
+MatchStatus DecideOutcome(bool empty_gate, int64_t best_frame, double decision_value,
+                          double threshold);
 /// "matched", "not_in_map", "no_candidates", "error".
 const char* MatchStatusName(MatchStatus status);
 
@@ -92,6 +126,10 @@ struct ChannelMatch {
   double weight = 0.0;          ///< lambda_c used.
   int64_t frame = -1;           ///< Best candidate b_c(i), -1 = abstained / no match.
   double distance = map::kNaN;  ///< Its distance (L2, Hamming bits) or BoW similarity; NaN if none.
+  /// Calibrated decision: distinctiveness ratio of the match (calibration.h) and the vote
+  /// weight it gave; NaN / 1 under the paper's rule.
+  double ratio = map::kNaN;
+  double vote_weight = 1.0;
 };
 
 /// The answer to one query. Frame facts (id, segment, position) describe best_frame.
@@ -112,6 +150,11 @@ struct MatchResult {
   /// not a rival, which is why this is not simply the second-highest frame.
   double runner_up_score = 0.0;
   double margin = 0.0;           ///< score - runner_up_score, >= 0.
+  /// Calibrated decision: fraction of the map's off-map pseudo walks (same window length) whose
+  /// fused score is below `score`, in [0, 1]; the decision compares it with
+  /// confidence_threshold. NaN under the paper's rule.
+  double confidence = map::kNaN;
+  DecisionRule decision = DecisionRule::kCalibrated;  ///< The rule that decided.
   std::vector<ScoredFrame> top;  ///< Up to top_k frames by (score desc, frame asc), score > 0.
 
   std::vector<ChannelMatch> channels;  ///< One per enabled channel, in options order.

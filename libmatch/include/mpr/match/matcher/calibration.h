@@ -1,0 +1,110 @@
+// A calibrated "not in map" decision: each channel's best match is weighed by how distinctive it
+// is, measured against the map's own null distribution, so that a fused score means the same on
+// every route, in every condition and for every channel set (docs/decision.md).
+//
+// Distinctiveness ratio of one channel for one query (lower = more distinctive):
+//   r = d(best) / d(rival)   (distances: L2, Hamming bits)
+//   r = s(rival) / s(best)   (similarities: BoW)
+// where the rival is the closest candidate outside the best match's neighbourhood (another
+// segment, or more than rival_radius_frames from it). r is in [0, 1]; r = 1 when there is no
+// rival or d(rival) = 0. A place that is in the map gives a best match
+// much closer than any other place (small r); a place that is not in the map gives a best match
+// that is merely the least bad of many similar ones (r near 1), whatever the condition.
+//
+// The null distribution comes from the map itself: pseudo-queries are map frames whose own
+// neighbourhood (their walk block +- exclusion_radius_frames, within their segment) is removed
+// from the candidates, i.e. places that are "not in the map" but were seen by the same camera
+// on the same route. Their ratios give, per channel, F_c(r) = P_null(ratio > r); a query's
+// confidence in channel c is q_c = F_c(r_c): the fraction of off-map places that would look
+// less distinctive. For off-map queries q_c is uniform on [0, 1]; for in-map ones it is near 1.
+// Confidences are quantised to multiples of 1/1024 so that the cone's sums of soft votes are
+// exact in double arithmetic (scores are reproducible bit for bit).
+//
+// The pseudo-queries are grouped in walks (walk_length consecutive frames of one segment, each
+// walk removed as a whole), so the matcher can run its own cone over them and obtain the null
+// distribution of the fused sequence score for its exact options (weights, n_q, velocities):
+// NullScores. The calibrated decision reports a place iff the fraction of null walk scores below
+// the query's fused score (its `confidence`) exceeds a threshold (kDefaultConfidenceThreshold,
+// matcher.h; chosen on one dataset and reported on the others in docs/decision.md).
+//
+// Pure functions over a MapView; thread-safe; no state.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mpr/map/core/status.h"
+#include "mpr/match/descriptors/descriptor.h"
+#include "mpr/match/matcher/cone.h"
+#include "mpr/match/matcher/map_view.h"
+
+namespace mpr::match {
+
+/// How the null distribution is sampled.
+struct CalibrationOptions {
+  /// Consecutive frames per pseudo walk, >= 1 (the paper's n_q).
+  int walk_length = 10;
+  /// Frames on each side of a walk also removed from its candidates, >= 0 (2 x walk_length):
+  /// the frames that still show the places of the walk's ends are not "elsewhere".
+  int64_t exclusion_radius_frames = 20;
+  /// Neighbourhood of a best match inside which no rival is sought, frames, >= 0 (the
+  /// paper's ground-truth tolerance, 5).
+  int64_t rival_radius_frames = 5;
+  /// At most this many pseudo-queries (whole walks, evenly spread over the map), >= 1. The cost
+  /// is about 2 x max_pseudo_queries full searches per channel.
+  int max_pseudo_queries = 1200;
+
+  Status Validate() const;
+};
+
+/// One channel's null sample, parallel to Calibration::frame.
+struct ChannelCalibration {
+  std::string channel;          ///< Canonical name.
+  std::vector<int64_t> best;    ///< Best match of each pseudo-query (kNoMatch = none).
+  std::vector<float> ratio;     ///< Its distinctiveness ratio, in [0, 1] (1 for none).
+  std::vector<float> sorted;    ///< `ratio` sorted ascending (for Confidence).
+};
+
+/// The map's null sample.
+struct Calibration {
+  CalibrationOptions options;
+  std::vector<int64_t> frame;         ///< The pseudo-queries' map frames, walk after walk.
+  std::vector<uint8_t> walk_start;    ///< 1 where a new walk begins (the cone is reset).
+  std::vector<ChannelCalibration> channels;
+
+  const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
+};
+
+/// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought
+/// among `candidates` (sorted frame indices; nullptr = all frames) outside the best match's
+/// neighbourhood; if none is left there and `widen` is true, among all frames outside it (a
+/// small GNSS gate must not leave the ratio undefined). 1 when best.frame < 0 or no rival
+/// exists. Fails only on a descriptor the channel refuses.
+Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& channel,
+                                    const Descriptor& query, const BestMatch& best,
+                                    const std::vector<int64_t>* candidates,
+                                    int64_t rival_radius_frames, bool widen);
+
+/// Confidence q = P_null(ratio > r) of one channel, quantised down to a multiple of 1/1024.
+/// An empty null sample gives 0 (no evidence that anything is distinctive).
+double ChannelConfidence(const ChannelCalibration& null, double ratio);
+
+/// Samples the null distribution of every channel in `channels` (canonical names in `view`).
+Result<Calibration> ComputeCalibration(const MapView& view,
+                                       const std::vector<std::string>& channels,
+                                       const CalibrationOptions& options = {});
+
+/// Runs the cone with `cone` options (weights parallel to `channels`) over the pseudo walks
+/// and returns the fused best score of every pseudo-query, sorted ascending, and per window
+/// length: result[w-1] for w = 1..n_q (a query's window length is min(n_q, i+1)). Channels of
+/// `channels` missing from `calibration` fail.
+Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
+                                                    const std::vector<std::string>& channels,
+                                                    const ConeOptions& cone);
+
+/// Fraction of `sorted_null` strictly below `score` ("confidence" of a fused score); 0 for an
+/// empty sample.
+double ScoreConfidence(const std::vector<double>& sorted_null, double score);
+
+}  // namespace mpr::match

@@ -1,0 +1,228 @@
+#include "mpr/match/matcher/calibration.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "mpr/map/core/text_format.h"
+
+namespace mpr::match {
+namespace {
+
+// Confidences are multiples of 1/kConfidenceSteps (exact sums in double).
+constexpr double kConfidenceSteps = 1024.0;
+
+// The channel's distance of a match in "lower is closer" form.
+double Dissimilarity(const ChannelView& channel, const BestMatch& m) {
+  if (m.frame < 0 || !std::isfinite(m.distance)) return map::kNaN;
+  return channel.higher_is_closer() ? 1.0 - m.distance : m.distance;
+}
+
+// Row j of a stored channel as a query descriptor.
+Descriptor RowDescriptor(const ChannelView& channel, int64_t j) {
+  const map::Channel& c = channel.channel();
+  Descriptor d;
+  const size_t dim = static_cast<size_t>(c.dimension);
+  if (c.sparse()) {
+    for (int64_t p = c.bow_indptr[j]; p < c.bow_indptr[j + 1]; ++p) {
+      d.bow.emplace_back(c.bow_word[p], c.bow_weight[p]);
+    }
+  } else if (c.element_type == map::ElementType::kFloat32) {
+    d.f32.assign(c.f32.begin() + j * dim, c.f32.begin() + (j + 1) * dim);
+  } else {
+    d.u8.assign(c.u8.begin() + j * dim, c.u8.begin() + (j + 1) * dim);
+  }
+  return d;
+}
+
+// Frames of `from` (nullptr = 0..n-1) that are outside [lo, hi] of segment `seg`.
+std::vector<int64_t> Outside(const MapView& view, const std::vector<int64_t>* from, int32_t seg,
+                             int64_t lo, int64_t hi) {
+  std::vector<int64_t> out;
+  auto keep = [&](int64_t j) { return view.SegmentOf(j) != seg || j < lo || j > hi; };
+  if (from) {
+    out.reserve(from->size());
+    for (int64_t j : *from) {
+      if (keep(j)) out.push_back(j);
+    }
+  } else {
+    out.reserve(static_cast<size_t>(view.num_frames()));
+    for (int64_t j = 0; j < view.num_frames(); ++j) {
+      if (keep(j)) out.push_back(j);
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+Status CalibrationOptions::Validate() const {
+  if (walk_length < 1) {
+    return Status::InvalidArgument("calibration walk_length = " + std::to_string(walk_length) +
+                                   " must be >= 1");
+  }
+  if (exclusion_radius_frames < 0) {
+    return Status::InvalidArgument("calibration exclusion_radius_frames = " +
+                                   std::to_string(exclusion_radius_frames) + " must be >= 0");
+  }
+  if (rival_radius_frames < 0) {
+    return Status::InvalidArgument("calibration rival_radius_frames = " +
+                                   std::to_string(rival_radius_frames) + " must be >= 0");
+  }
+  if (max_pseudo_queries < 1) {
+    return Status::InvalidArgument("calibration max_pseudo_queries = " +
+                                   std::to_string(max_pseudo_queries) + " must be >= 1");
+  }
+  return Status::Ok();
+}
+
+const ChannelCalibration* Calibration::Find(const std::string& channel) const {
+  for (const ChannelCalibration& c : channels) {
+    if (c.channel == channel) return &c;
+  }
+  return nullptr;
+}
+
+Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& channel,
+                                    const Descriptor& query, const BestMatch& best,
+                                    const std::vector<int64_t>* candidates,
+                                    int64_t rival_radius_frames, bool widen) {
+  const double d1 = Dissimilarity(channel, best);
+  if (!std::isfinite(d1)) return 1.0;
+  const int32_t seg = view.SegmentOf(best.frame);
+  const int64_t lo = best.frame - rival_radius_frames, hi = best.frame + rival_radius_frames;
+  std::vector<int64_t> rivals = Outside(view, candidates, seg, lo, hi);
+  if (rivals.empty() && candidates != nullptr && widen) rivals = Outside(view, nullptr, seg, lo, hi);
+  if (rivals.empty()) return 1.0;
+  MPR_ASSIGN_OR_RETURN(BestMatch rival, channel.FindBest(query, &rivals));
+  if (channel.higher_is_closer()) {
+    // Similarities: the rival's share of the best one's (a rival sharing no word scores 0).
+    const double s1 = best.distance;
+    const double s2 = rival.frame >= 0 && std::isfinite(rival.distance) ? rival.distance : 0.0;
+    if (!(s1 > 0)) return 1.0;
+    return std::clamp(s2 / s1, 0.0, 1.0);
+  }
+  const double d2 = Dissimilarity(channel, rival);
+  if (!(std::isfinite(d2) && d2 > 0)) return 1.0;
+  return std::clamp(d1 / d2, 0.0, 1.0);
+}
+
+double ChannelConfidence(const ChannelCalibration& null, double ratio) {
+  if (null.sorted.empty() || !std::isfinite(ratio)) return 0.0;
+  // Null ratios strictly above `ratio`.
+  const auto above = null.sorted.end() - std::upper_bound(null.sorted.begin(), null.sorted.end(),
+                                                           static_cast<float>(ratio));
+  const double q = static_cast<double>(above) / static_cast<double>(null.sorted.size());
+  return std::floor(q * kConfidenceSteps) / kConfidenceSteps;
+}
+
+Result<Calibration> ComputeCalibration(const MapView& view,
+                                       const std::vector<std::string>& channels,
+                                       const CalibrationOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  Calibration cal;
+  cal.options = options;
+  const int64_t n = view.num_frames();
+  // Walks: consecutive runs of walk_length frames inside each segment, evenly spread.
+  std::vector<std::pair<int64_t, int64_t>> walks;  // [first, last]
+  for (size_t s = 0; s < view.segments().size(); ++s) {
+    const int64_t first = view.segments()[s].first_frame;
+    const int64_t end = first + view.segments()[s].frame_count;
+    for (int64_t a = first; a < end; a += options.walk_length) {
+      walks.emplace_back(a, std::min<int64_t>(end, a + options.walk_length) - 1);
+    }
+  }
+  const int64_t max_walks =
+      std::max<int64_t>(1, options.max_pseudo_queries / std::max(1, options.walk_length));
+  std::vector<std::pair<int64_t, int64_t>> chosen;
+  if (static_cast<int64_t>(walks.size()) <= max_walks) {
+    chosen = walks;
+  } else {
+    for (int64_t w = 0; w < max_walks; ++w) {
+      chosen.push_back(walks[static_cast<size_t>(w * static_cast<int64_t>(walks.size()) / max_walks)]);
+    }
+  }
+  for (const auto& [a, b] : chosen) {
+    for (int64_t j = a; j <= b; ++j) {
+      cal.frame.push_back(j);
+      cal.walk_start.push_back(j == a ? 1 : 0);
+    }
+  }
+  for (const std::string& name : channels) {
+    const ChannelView* cv = view.FindChannel(name);
+    if (cv == nullptr) return Status::NotFound("calibration: no channel " + map::Quote(name));
+    ChannelCalibration cc;
+    cc.channel = cv->name();
+    for (const auto& [a, b] : chosen) {
+      const int32_t seg = view.SegmentOf(a);
+      // The walk and its surroundings are "not in the map" for its pseudo-queries.
+      const std::vector<int64_t> candidates = Outside(
+          view, nullptr, seg, a - options.exclusion_radius_frames, b + options.exclusion_radius_frames);
+      for (int64_t j = a; j <= b; ++j) {
+        const Descriptor q = RowDescriptor(*cv, j);
+        BestMatch best;
+        if (!candidates.empty()) {
+          MPR_ASSIGN_OR_RETURN(best, cv->FindBest(q, &candidates));
+        }
+        double r = 1.0;
+        if (best.frame >= 0) {
+          MPR_ASSIGN_OR_RETURN(r, DistinctivenessRatio(view, *cv, q, best, &candidates,
+                                                       options.rival_radius_frames, false));
+        }
+        cc.best.push_back(best.frame);
+        cc.ratio.push_back(static_cast<float>(r));
+      }
+    }
+    cc.sorted = cc.ratio;
+    std::sort(cc.sorted.begin(), cc.sorted.end());
+    cal.channels.push_back(std::move(cc));
+  }
+  (void)n;
+  return cal;
+}
+
+Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
+                                                    const std::vector<std::string>& channels,
+                                                    const ConeOptions& cone) {
+  std::vector<const ChannelCalibration*> cc;
+  for (const std::string& c : channels) {
+    const ChannelCalibration* f = calibration.Find(c);
+    if (f == nullptr) {
+      return Status::NotFound("calibration: the map's null sample has no channel " + map::Quote(c));
+    }
+    cc.push_back(f);
+  }
+  MPR_ASSIGN_OR_RETURN(ConeScorer scorer, ConeScorer::Create(cone));
+  const int nq = cone.n_q;
+  std::vector<std::vector<double>> out(static_cast<size_t>(nq));
+  const size_t m = calibration.frame.size();
+  std::vector<int64_t> best(cc.size());
+  std::vector<double> conf(cc.size());
+  // Every pseudo-query position p and window length w: the cone restarted at p-w+1 (inside
+  // p's walk), so each window length gets a sample from every position of every walk.
+  size_t walk_begin = 0;
+  for (size_t p = 0; p < m; ++p) {
+    if (calibration.walk_start[p]) walk_begin = p;
+    for (int w = 1; w <= nq && p + 1 >= walk_begin + static_cast<size_t>(w); ++w) {
+      scorer.Reset();
+      for (size_t k = p + 1 - static_cast<size_t>(w); k <= p; ++k) {
+        for (size_t c = 0; c < cc.size(); ++c) {
+          best[c] = cc[c]->best[k];
+          conf[c] = ChannelConfidence(*cc[c], cc[c]->ratio[k]);
+        }
+        MPR_RETURN_IF_ERROR(scorer.Push(best, &conf));
+      }
+      out[static_cast<size_t>(w - 1)].push_back(scorer.Decide(0, 0).best_score);
+    }
+  }
+  for (auto& v : out) std::sort(v.begin(), v.end());
+  return out;
+}
+
+double ScoreConfidence(const std::vector<double>& sorted_null, double score) {
+  if (sorted_null.empty()) return 0.0;
+  const auto below = std::lower_bound(sorted_null.begin(), sorted_null.end(), score) -
+                     sorted_null.begin();
+  return static_cast<double>(below) / static_cast<double>(sorted_null.size());
+}
+
+}  // namespace mpr::match
