@@ -3,7 +3,11 @@
 # used, explicit options override them, and a bad file is an error naming it.
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
-MAPMATCH="$TOOLS/mapmatch"
+# These cases check the paper's decision rule (the calibrated default is tested by
+# offroute_test.sh and the matcher unit tests).
+printf '#!/bin/sh\nexec "%s" --decision paper "$@"\n' "$TOOLS/mapmatch" >"$TMP/mapmatch_paper"
+chmod +x "$TMP/mapmatch_paper"
+MAPMATCH="$TMP/mapmatch_paper"
 MAPBUILD="$TOOLS/mapbuild"
 
 "$MAPMATCH" --help | grep -q -- "--params" || fail "--help lacks --params"

@@ -7,7 +7,11 @@ MAKE_MAP="$2"
 SRC="${MPR_SOURCE_DIR:?}"
 EX="$SRC/examples/nordland"
 T=$TMP
-M="$TOOLS/mapmatch"
+# These cases check the paper's decision rule (the calibrated default is tested by
+# offroute_test.sh and the matcher unit tests).
+printf '#!/bin/sh\nexec "%s" --decision paper "$@"\n' "$TOOLS/mapmatch" >"$TMP/mapmatch_paper"
+chmod +x "$TMP/mapmatch_paper"
+M="$TMP/mapmatch_paper"
 
 expect_rc() {  # expect_rc CODE PATTERN -- command...
   local want="$1" pat="$2"; shift 3

@@ -101,6 +101,9 @@ Result<MatcherEvalRow> RunMatcherRow(const std::shared_ptr<const MapView>& view,
                                      const std::vector<std::string>& channels, int n_q,
                                      bool gated) {
   MatcherOptions mo;
+  // The paper's rule: these tables compare descriptors and sequence search with the paper
+  // (docs/evaluation.md); off-route safety is measured by tests/tools/offroute_eval.py.
+  mo.decision = DecisionRule::kPaper;
   mo.channels = channels;
   mo.n_q = n_q;
   mo.gnss_gating = gated;

@@ -101,6 +101,7 @@ TEST_CASE("GNSS gating removes far-away false matches (Nordland, real GPS + nois
   mpr::test::TempDir dir;
   const NordlandFixture* fx = Nordland(dir);
   MatcherOptions ungated;
+  ungated.decision = DecisionRule::kPaper;
   ungated.n_q = 1;  // Single frame: the reported frame is the channel's best visual match.
   ungated.threshold = 0.0;
   ungated.gnss_gating = false;
@@ -154,6 +155,7 @@ TEST_CASE("a query without a GNSS fix is matched ungated", "[matcher_eval][data]
   // Nordland's GPS starts at images-00210: the first 20 winter frames have no fix.
   REQUIRE_FALSE(fx->winter.frames[0].fix.valid());
   MatcherOptions gated;
+  gated.decision = DecisionRule::kPaper;
   gated.n_q = 1;
   gated.gnss_radius_m = kRadiusM;
   gated.create_extractors = false;

@@ -237,6 +237,7 @@ TEST_CASE("views opened in parallel from one in-memory map are identical",
   const map::RouteMap m = RandomMap(5, 200, 2);
   const std::vector<Query> walk = Walk(m, 9, 20, 1.0, 100);
   MatcherOptions o;
+  o.decision = DecisionRule::kPaper;
   o.create_extractors = false;
   auto reference = MapView::FromRouteMap(m, {}, "ref");
   REQUIRE(reference.ok());

@@ -19,7 +19,9 @@ struct DenseReference {
   std::vector<double> weights;
   std::vector<int> segment_of;  // Per database frame.
 
-  std::vector<std::vector<double>> Matrix(const std::vector<std::vector<int64_t>>& best) const {
+  // conf[k][c]: vote weight of b_c(k) (empty = every vote weighs 1, the paper's cone).
+  std::vector<std::vector<double>> Matrix(const std::vector<std::vector<int64_t>>& best,
+                                          const std::vector<std::vector<double>>& conf = {}) const {
     const int num_db = static_cast<int>(segment_of.size());
     std::vector<std::vector<double>> s(best.size(), std::vector<double>(num_db, 0.0));
     double lambda_sum = 0;
@@ -30,15 +32,15 @@ struct DenseReference {
       for (int j = 0; j < num_db; ++j) {
         double num = 0;
         for (size_t c = 0; c < weights.size(); ++c) {
-          int count = 0;
+          double count = 0;
           for (int k = k0; k <= i; ++k) {
             const int64_t b = best[k][c];
             if (b < 0) continue;
             if (segment_of[b] != segment_of[j]) continue;
             const double dj = j, db = static_cast<double>(b), dk = i - k;
-            if (dj - dk * v_max <= db && db <= dj - dk * v_min) ++count;
+            if (dj - dk * v_max <= db && db <= dj - dk * v_min) count += conf.empty() ? 1.0 : conf[k][c];
           }
-          num += weights[c] * (static_cast<double>(count) / w);
+          num += weights[c] * (count / w);
         }
         s[i][j] = num / lambda_sum;
       }
@@ -181,12 +183,20 @@ TEST_CASE("interval cone scores equal the dense formula on random inputs", "[con
       INFO("trial " << trial << " query " << i);
       REQUIRE(d.best_frame == want_best);
       REQUIRE(d.best_score == want_score);
-      // Runner-up outside the winner's neighbourhood.
+      // Runner-up outside the winner's neighbourhood: its plateau (the frames around it of the
+      // same segment and score) widened by the radius.
       double want_runner = 0;
       if (want_best != kNoMatch) {
+        int64_t p_lo = want_best, p_hi = want_best;
+        const int seg = sc.segment_of[want_best];
+        while (p_lo > 0 && sc.segment_of[p_lo - 1] == seg && want[p_lo - 1] == want_score) --p_lo;
+        while (p_hi + 1 < static_cast<int64_t>(want.size()) && sc.segment_of[p_hi + 1] == seg &&
+               want[p_hi + 1] == want_score) {
+          ++p_hi;
+        }
         for (size_t j = 0; j < want.size(); ++j) {
-          const bool outside = sc.segment_of[j] != sc.segment_of[want_best] ||
-                               std::abs(static_cast<int64_t>(j) - want_best) > radius;
+          const int64_t jj = static_cast<int64_t>(j);
+          const bool outside = sc.segment_of[j] != seg || jj < p_lo - radius || jj > p_hi + radius;
           if (outside) want_runner = std::max(want_runner, want[j]);
         }
       }
@@ -210,6 +220,59 @@ TEST_CASE("interval cone scores equal the dense formula on random inputs", "[con
   }
   CHECK(queries_checked > 5000);
   CHECK(matched > queries_checked / 2);
+}
+
+TEST_CASE("confidence-weighted votes equal the dense formula, and weight 1 is the paper's cone",
+          "[cone]") {
+  std::mt19937_64 rng(77);
+  std::uniform_int_distribution<int> step(0, 1024);
+  for (int trial = 0; trial < 300; ++trial) {
+    const Scenario sc = RandomScenario(rng);
+    std::vector<std::vector<double>> conf(sc.best.size());
+    for (auto& row : conf) {
+      for (size_t c = 0; c < sc.options.weights.size(); ++c) row.push_back(step(rng) / 1024.0);
+    }
+    DenseReference ref{sc.options.n_q, sc.options.v_min, sc.options.v_max, sc.options.weights,
+                       sc.segment_of};
+    const auto dense = ref.Matrix(sc.best, conf);
+    auto soft = ConeScorer::Create(sc.options);
+    auto ones = ConeScorer::Create(sc.options);
+    auto paper = ConeScorer::Create(sc.options);
+    REQUIRE((soft.ok() && ones.ok() && paper.ok()));
+    const std::vector<double> unit(sc.options.weights.size(), 1.0);
+    for (size_t i = 0; i < sc.best.size(); ++i) {
+      REQUIRE(soft->Push(sc.best[i], &conf[i]).ok());
+      REQUIRE(ones->Push(sc.best[i], &unit).ok());
+      REQUIRE(paper->Push(sc.best[i]).ok());
+      const std::vector<double> got = Expand(soft->ScoreRuns(), sc);
+      for (size_t j = 0; j < got.size(); ++j) {
+        INFO("trial " << trial << " query " << i << " frame " << j);
+        REQUIRE(got[j] == dense[i][j]);  // Multiples of 1/1024: exact sums.
+      }
+      REQUIRE(Expand(ones->ScoreRuns(), sc) == Expand(paper->ScoreRuns(), sc));
+    }
+  }
+  auto s = ConeScorer::Create(ConeOptions{3, 0.4, 2.5, {1.0}, {0}, 10});
+  REQUIRE(s.ok());
+  const std::vector<double> bad = {1.5};
+  CHECK(!s->Push({2}, &bad).ok());
+  const std::vector<double> two = {0.5, 0.5};
+  CHECK(!s->Push({2}, &two).ok());
+}
+
+TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {
+  // A plateau of 12 equal frames (wider than the radius 5) and a lower rival run far away:
+  // the runner-up is the rival, not another frame of the winning plateau.
+  std::vector<ScoreRun> runs = {{10, 21, 0, 0.8}, {40, 42, 0, 0.3}};
+  const ConeDecision d = ConeScorer::DecideFromRuns(runs, 3, 5);
+  CHECK(d.best_frame == 10);
+  CHECK(d.runner_up_score == 0.3);
+  // A run touching the plateau's widened neighbourhood only is not a rival; one reaching
+  // beyond it is.
+  runs = {{10, 21, 0, 0.8}, {22, 26, 0, 0.5}};
+  CHECK(ConeScorer::DecideFromRuns(runs, 1, 5).runner_up_score == 0.0);
+  runs = {{10, 21, 0, 0.8}, {22, 27, 0, 0.5}};
+  CHECK(ConeScorer::DecideFromRuns(runs, 1, 5).runner_up_score == 0.5);
 }
 
 TEST_CASE("cone votes never cross a segment boundary", "[cone]") {

@@ -61,6 +61,7 @@ std::vector<std::string> RunQueries(const RouteMap& map, const std::vector<Query
   INFO(view.status().ToString());
   REQUIRE(view.ok());
   MatcherOptions options;
+  options.decision = DecisionRule::kPaper;
   options.create_extractors = false;
   options.v_min = v_min;
   auto matcher = Matcher::Create(*view, options);

@@ -140,6 +140,7 @@ std::shared_ptr<const MapView> View(map::RouteMap m, const MapViewOptions& o = {
 
 MatcherOptions DescriptorOnly() {
   MatcherOptions o;
+  o.decision = DecisionRule::kPaper;
   o.create_extractors = false;
   return o;
 }
@@ -401,6 +402,7 @@ TEST_CASE("matcher options are validated, naming the field", "[matcher][options]
     return m.status().message();
   };
   MatcherOptions o;
+  o.decision = DecisionRule::kPaper;
   o.channels = {"gist/depth"};
   CHECK_THAT(msg(o), Catch::Contains("channels: unknown channel 'gist/depth'") &&
                          Catch::Contains("gist/color"));

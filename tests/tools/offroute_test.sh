@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Off-route safety on real data (tests/tools/offroute_eval.py): maps of part of Gardens Point
+# day_left, queried with the whole of day_right. With the default (calibrated) decision a walker
+# who leaves the mapped part gets "not in map": false-alarm rate <= 2% and in-map precision
+# >= 0.98 on every recipe; the paper's fixed threshold reports most off-route queries (shown,
+# so the comparison stays measured). The threshold was chosen on this dataset; other datasets
+# are reported by the same script (docs/decision.md), not asserted here.
+#   $1 tools dir
+source "$(dirname "$0")/lib.sh"
+BIN="$1"
+need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
+$PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
+  --recipes half,gap,last --json "$TMP/rows.json" --work "$TMP"
+$PY - "$TMP/rows.json" <<'PY'
+import json, sys
+rows = json.load(open(sys.argv[1]))
+bad = []
+for r in rows:
+    tag = f"{r['dataset']}/{r['recipe']}/{r['decision']}"
+    if r["decision"] == "calibrated":
+        if not r["false_alarm_rate"] <= 0.02:
+            bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
+        if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
+            bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
+    elif r["false_alarm_rate"] < 0.5:
+        bad.append(f"{tag}: the paper's rule no longer reports most off-route queries "
+                   f"({r['false_alarm_rate']}): re-measure and update docs/decision.md")
+if bad:
+    print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
+    sys.exit(1)
+print("OK: calibrated decision safe on every recipe")
+PY
