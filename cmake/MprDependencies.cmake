@@ -1,9 +1,10 @@
 # Every dependency comes from a Debian 12 package (see .ci/install-deps.sh).
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d dnn)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio features2d dnn)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(HDF5 1.10 REQUIRED COMPONENTS C)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenSSL REQUIRED)
+find_package(pugixml REQUIRED)  # GPX logs (libmap import)
 find_package(Threads REQUIRED)
 include(MprGeographicLib)
 # CLI11: the tools, and the config-file fuzz target (tests/fuzz, built with the tests).

@@ -3,7 +3,8 @@
 # include/mpr/map/<module>/ (the GeographicLib arrangement: public headers apart, grouped like
 # the sources). Layering (each line depends only on those above it):
 #   core    map_core    status, text formatting, atomic files, route-map model, geodesy, grid
-#   import  map_import  manifests, OpenMPR / image-list importers, ground truth  (core)
+#   import  map_import  manifests, OpenMPR / image-list importers, ground truth, GNSS logs,
+#                       video  (core)
 #   h5      map_h5      private RAII layer over HDF5 and the file's object names (core)
 #   reader  map_reader  read + validate + upgrade map files                      (core, h5)
 #   writer  map_writer  write map files atomically (validates through reader)    (core, h5, reader)
@@ -19,9 +20,9 @@ mpr_add_library(NAME mpr_map_core ALIAS map_core INCLUDE_ROOT ${MAP_ROOT}
 mpr_add_library(NAME mpr_map_import ALIAS map_import INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/import/manifest.cc src/import/import_openmpr.cc src/import/import_images.cc src/import/ground_truth.cc
           src/import/traversal_loader.cc src/import/csv.cc src/import/import_common.cc src/import/derived_gnss.cc
-          src/import/import_job.cc
+          src/import/import_job.cc src/import/gnss_log.cc src/import/gpx_log.cc
   PUBLIC_DEPS mpr_map_core
-  PRIVATE_DEPS opencv_core opencv_imgcodecs)
+  PRIVATE_DEPS opencv_core opencv_imgcodecs pugixml::pugixml)
 
 mpr_add_library(NAME mpr_map_h5 ALIAS map_h5 INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/h5/h5.cc

@@ -3,7 +3,7 @@ mpr_test(mpr_map_core_tests
          SOURCES core/status_test.cc core/file_util_test.cc core/geodesy_test.cc
                  core/grid_index_test.cc
          DEPS mpr_map_core)
-mpr_test(mpr_map_import_tests SOURCES import/import_test.cc
+mpr_test(mpr_map_import_tests SOURCES import/import_test.cc import/gnss_log_test.cc
          DEPS mpr_map_import opencv_core opencv_imgcodecs)
 mpr_test(mpr_map_ops_tests SOURCES ops/map_ops_test.cc ops/ops_test_maps.cc
          DEPS mpr_map_ops)

@@ -1,0 +1,382 @@
+// GNSS log readers (GPX, NMEA, our CSV, gpsbabel) against the real logs of
+// datasets/gnss_tracks, whose track.csv / track_nmea_gga.csv were decoded independently; plus
+// the incremental NMEA parser, time interpolation and bad input.
+#include "mpr/map/import/gnss_log.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "common/test_support.h"
+
+using namespace mpr::map;
+using mpr::test::DatasetPath;
+using mpr::test::HaveDataset;
+using mpr::test::TempDir;
+
+namespace {
+
+void WriteText(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+}
+
+// A reference CSV read with plain stream parsing (independent of the library's CSV reader):
+// header names -> column values per row; an empty field is NaN.
+struct RefTable {
+  std::vector<std::string> names;
+  std::vector<std::vector<double>> rows;
+  int Col(const std::string& n) const {
+    for (size_t i = 0; i < names.size(); ++i) {
+      if (names[i] == n) return static_cast<int>(i);
+    }
+    FAIL("no column " << n);
+    return -1;
+  }
+};
+
+RefTable ReadRef(const std::string& path) {
+  std::ifstream in(path);
+  REQUIRE(in.good());
+  RefTable t;
+  std::string line;
+  std::getline(in, line);
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  std::stringstream hs(line);
+  for (std::string f; std::getline(hs, f, ',');) t.names.push_back(f);
+  while (std::getline(in, line)) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    std::vector<double> row;
+    std::stringstream ls(line);
+    for (std::string f; std::getline(ls, f, ',');) row.push_back(f.empty() ? kNaN : std::stod(f));
+    while (row.size() < t.names.size()) row.push_back(kNaN);  // trailing empty fields
+    t.rows.push_back(row);
+  }
+  return t;
+}
+
+// The documented rule: a point not later than the previous kept one is dropped.
+RefTable DropNonIncreasing(const RefTable& t) {
+  RefTable out;
+  out.names = t.names;
+  const int tc = t.Col("utc_unix_s");
+  for (const auto& r : t.rows) {
+    if (!out.rows.empty() && !(r[tc] > out.rows.back()[tc])) continue;
+    out.rows.push_back(r);
+  }
+  return out;
+}
+
+// Compares a log with a reference track: same count, and per point time, lat/lon (to the
+// reference's decimals) and, where the reference has one and alt_tol_m >= 0, altitude.
+void CompareWithTrack(const GnssLog& log, const RefTable& ref, double latlon_tol_deg,
+                      double alt_tol_m) {
+  REQUIRE(log.points.size() == ref.rows.size());
+  const int tc = ref.Col("utc_unix_s"), la = ref.Col("lat"), lo = ref.Col("lon");
+  int ac = -1;
+  for (size_t i = 0; i < ref.names.size(); ++i) {
+    if (ref.names[i] == "alt_m" || ref.names[i] == "alt_msl_m") ac = static_cast<int>(i);
+  }
+  size_t alts = 0;
+  for (size_t i = 0; i < ref.rows.size(); ++i) {
+    const GnssLogPoint& p = log.points[i];
+    INFO("point " << i << " of " << log.source);
+    REQUIRE(std::abs(p.utc_unix_s - ref.rows[i][tc]) < 1e-3);
+    REQUIRE(std::abs(p.fix.lat_deg - ref.rows[i][la]) <= latlon_tol_deg);
+    REQUIRE(std::abs(p.fix.lon_deg - ref.rows[i][lo]) <= latlon_tol_deg);
+    if (alt_tol_m >= 0 && ac >= 0 && std::isfinite(ref.rows[i][ac])) {
+      REQUIRE(std::abs(p.fix.alt_m - ref.rows[i][ac]) <= alt_tol_m);
+      ++alts;
+    }
+  }
+  INFO(alts << " altitudes compared");
+}
+
+std::string Checksummed(const std::string& body) {
+  unsigned sum = 0;
+  for (char c : body) sum ^= static_cast<unsigned char>(c);
+  char buf[8];
+  std::snprintf(buf, sizeof(buf), "*%02X", sum);
+  return "$" + body + buf;
+}
+
+}  // namespace
+
+TEST_CASE("GPX logs read with pugixml match their decoded tracks", "[gnss_log][dataset]") {
+  for (const char* dir : {"gpx_cerknica_lake/cerknicko-jezero.gpx",
+                          "gpx_visnjan_car/around-visnjan-with-car.gpx"}) {
+    const std::string rel = std::string("gnss_tracks/") + dir;
+    if (!HaveDataset(rel)) return;
+    const std::string folder = rel.substr(0, rel.rfind('/'));
+    Result<GnssLog> log = ReadGnssLog(DatasetPath(rel));  // auto-detected
+    REQUIRE(log.ok());
+    CHECK(log->format == "gpx");
+    CompareWithTrack(*log, DropNonIncreasing(ReadRef(DatasetPath(folder + "/track.csv"))), 1e-7,
+                     0.0);
+    // <ele> is read (track.csv leaves altitude empty for these two logs).
+    CHECK(std::isfinite(log->points.front().fix.alt_m));
+  }
+}
+
+TEST_CASE("FIT logs through gpsbabel match their decoded tracks", "[gnss_log][dataset]") {
+  struct Case {
+    const char* file;
+    size_t dropped;  // samples with the same second as the one before (FIT sub-second)
+  };
+  for (const Case& c :
+       {Case{"fit_garmin_edge500_ride_out_and_back/sample-activity.fit", 3},
+        Case{"fit_garmin_edge810_bike_laps/Edge810-Vector-2013-08-16-15-35-10.fit", 0},
+        Case{"fit_garmin_fenix2_run_lake_loops/activity-small-fenix2-run.fit", 0},
+        Case{"fit_garmin_fr110_run/2013-02-06-12-11-14.fit", 7},
+        Case{"fit_wahoo_elemnt_ride_shanghai/2019-02-17-062644-ELEMNT-297E-195-0.fit", 0}}) {
+    const std::string rel = std::string("gnss_tracks/") + c.file;
+    if (!HaveDataset(rel)) return;
+    const std::string folder = rel.substr(0, rel.rfind('/'));
+    Result<GnssLog> log = ReadGnssLog(DatasetPath(rel));  // .fit -> gpsbabel garmin_fit
+    INFO(c.file);
+    REQUIRE(log.ok());
+    CHECK(log->format == "gpsbabel:garmin_fit");
+    const RefTable ref = ReadRef(DatasetPath(folder + "/track.csv"));
+    const RefTable kept = DropNonIncreasing(ref);
+    CHECK(ref.rows.size() - kept.rows.size() == c.dropped);
+    CHECK(log->skipped == static_cast<int64_t>(c.dropped));
+    // track.csv has 7 decimals (half a unit: 5e-8 deg) and altitude to 0.1 m.
+    CompareWithTrack(*log, kept, 5.1e-8, 0.051);
+  }
+}
+
+TEST_CASE("our CSV reader reads track.csv exactly", "[gnss_log][dataset]") {
+  const std::string rel = "gnss_tracks/fit_garmin_fenix2_run_lake_loops/track.csv";
+  if (!HaveDataset(rel)) return;
+  Result<GnssLog> log = ReadGnssLog(DatasetPath(rel));
+  REQUIRE(log.ok());
+  CHECK(log->format == "csv");
+  CompareWithTrack(*log, ReadRef(DatasetPath(rel)), 0.0, 0.0);
+  CHECK(std::isnan(log->points[0].fix.accuracy_m));  // no HDOP, no accuracy: none invented
+}
+
+TEST_CASE("NMEA log (Septentrio, 4Seasons) matches its GGA decoding", "[gnss_log][dataset]") {
+  const std::string rel = "gnss_tracks/4seasons_2020-10-07_14-47-51/septentrio.nmea";
+  if (!HaveDataset(rel)) return;
+  Result<GnssLog> log = ReadGnssLog(DatasetPath(rel));
+  REQUIRE(log.ok());
+  CHECK(log->format == "nmea");
+  const RefTable ref =
+      ReadRef(DatasetPath("gnss_tracks/4seasons_2020-10-07_14-47-51/track_nmea_gga.csv"));
+  // The file's first line is a cut-off sentence (malformed) and its first GGA comes before any
+  // RMC date (skipped); every other epoch is one fix.
+  CompareWithTrack(*log, ref, 1e-9, -1);  // altitude checked below (ellipsoidal here)
+  const int alt = ref.Col("alt_msl_m"), sep = ref.Col("geoid_sep_m"), hdop = ref.Col("hdop"),
+            q = ref.Col("fix_quality");
+  for (size_t i = 0; i < ref.rows.size(); ++i) {
+    const GnssLogPoint& p = log->points[i];
+    REQUIRE(std::abs(p.fix.alt_m - (ref.rows[i][alt] + ref.rows[i][sep])) < 1e-9);
+    REQUIRE(p.hdop == ref.rows[i][hdop]);
+    REQUIRE(p.fix_quality == static_cast<int>(ref.rows[i][q]));
+    // Septentrio writes GST: accuracy from the lat/lon sigmas (sub-metre here), not HDOP * 5.
+    REQUIRE(p.fix.accuracy_m > 0);
+    REQUIRE(p.fix.accuracy_m < p.hdop * 5.0);
+  }
+  CHECK(log->details.find("1 malformed") != std::string::npos);
+  CHECK(log->details.find("1 epoch(s) before any date") != std::string::npos);
+}
+
+TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gnss_log]") {
+  NmeaParser parser;
+  std::vector<GnssLogPoint> out;
+  // GGA before any RMC: no date yet.
+  parser.FeedLine(Checksummed("GPGGA,235958.00,4811.7614623,N,01137.1671785,E,1,05,2.0,500.0,M,47.5,M,,"), &out, 1);
+  CHECK(out.empty());
+  parser.FeedLine(Checksummed("GNRMC,235959.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,311220,,,A"), &out, 2);
+  CHECK(out.empty());  // the 23:59:58 epoch completed, but had no date
+  CHECK(parser.counts().no_date == 1);
+  // A bad checksum and a missing one are skipped and counted.
+  std::string bad = Checksummed("GPGGA,235959.50,4811.7,N,01137.1,E,1,05,2.0,500.0,M,47.5,M,,");
+  bad[bad.size() - 1] = bad[bad.size() - 1] == '0' ? '1' : '0';
+  parser.FeedLine(bad, &out, 3);
+  parser.FeedLine("$GPGGA,235959.60,4811.7,N,01137.1,E,1,05,2.0,500.0,M,47.5,M,,", &out, 4);
+  CHECK(parser.counts().bad_checksum == 1);
+  CHECK(parser.counts().no_checksum == 1);
+  REQUIRE(out.empty());
+  // Next epoch (after midnight, no RMC): the 23:59:59 RMC epoch is emitted; date rolls over.
+  parser.FeedLine(Checksummed("GLGGA,000000.00,4811.7613024,S,01137.1665137,W,2,05,1.5,500.0,M,47.5,M,,") + "\r\n", &out, 5);
+  REQUIRE(out.size() == 1);
+  CHECK(FormatIso8601Utc(out[0].utc_unix_s) == "2020-12-31T23:59:59.000Z");
+  CHECK(out[0].fix.lat_deg == Approx(48 + 11.7613024 / 60).epsilon(1e-12));
+  CHECK(std::isnan(out[0].fix.accuracy_m));  // RMC has no HDOP
+  // A talker we do not take, a void RMC epoch, and an other sentence.
+  parser.FeedLine(Checksummed("BDGGA,000001.00,4811.7,N,01137.1,E,1,05,2.0,500.0,M,47.5,M,,"), &out, 6);
+  parser.FeedLine(Checksummed("GPRMC,000002.00,V,,,,,,,010121,,,N"), &out, 7);
+  parser.FeedLine(Checksummed("GPGSV,3,1,11,03,03,111,00,04,15,270,00,06,01,010,00,13,06,292,00"), &out, 8);
+  parser.FeedLine(Checksummed("GAGGA,000003.00,4811.7613024,N,01137.1665137,E,1,05,2.0,500.0,M,47.5,M,,"), &out, 9);
+  parser.Flush(&out);
+  REQUIRE(out.size() == 3);
+  CHECK(FormatIso8601Utc(out[1].utc_unix_s) == "2021-01-01T00:00:00.000Z");
+  CHECK(out[1].fix.lat_deg < 0);
+  CHECK(out[1].fix.lon_deg < 0);
+  CHECK(out[1].fix.alt_m == Approx(547.5));
+  CHECK(out[1].fix.accuracy_m == Approx(1.5 * 5.0));  // HDOP * uere_m
+  CHECK(out[1].fix_quality == 2);
+  CHECK(FormatIso8601Utc(out[2].utc_unix_s) == "2021-01-01T00:00:03.000Z");
+  const NmeaCounts& c = parser.counts();
+  CHECK(c.other_talker == 1);
+  CHECK(c.void_fix == 1);
+  CHECK(c.other_sentence == 1);
+  CHECK(c.fixes == 3);
+  // Skipped lines are kept as warnings (epochs skipped for no date / void are only counted).
+  REQUIRE(parser.warnings().size() == 3);
+  CHECK(parser.warnings()[0].rfind("line 3: bad checksum", 0) == 0);
+  CHECK(parser.warnings()[1] == "line 4: no checksum ('*hh')");
+  CHECK(parser.warnings()[2] == "line 6: talker BD is not GP/GN/GL/GA/GB");
+}
+
+TEST_CASE("NMEA: GGA-only logs need a date; nothing usable is an error", "[gnss_log]") {
+  TempDir dir;
+  std::string gga;
+  for (int s = 0; s < 3; ++s) {
+    gga += Checksummed("GPGGA,12000" + std::to_string(s) +
+                       ".0,4811.76,N,01137.16,E,1,05,1.0,500.0,M,47.5,M,,") + "\n";
+  }
+  WriteText(dir.File("gga.nmea"), gga);
+  Result<GnssLog> none = ReadNmeaLog(dir.File("gga.nmea"));
+  REQUIRE_FALSE(none.ok());
+  CHECK(none.status().message().find("no RMC date") != std::string::npos);
+  GnssLogOptions o;
+  o.nmea_date = "2024-02-29";
+  Result<GnssLog> dated = ReadNmeaLog(dir.File("gga.nmea"), o);
+  REQUIRE(dated.ok());
+  REQUIRE(dated->points.size() == 3);
+  CHECK(FormatIso8601Utc(dated->points[0].utc_unix_s) == "2024-02-29T12:00:00.000Z");
+  // Every checksum wrong: the error names the file and the counts.
+  std::string all_bad = gga;
+  for (size_t p = all_bad.find('*'); p != std::string::npos; p = all_bad.find('*', p + 1)) {
+    all_bad[p + 1] = all_bad[p + 1] == 'F' ? '0' : 'F';
+  }
+  WriteText(dir.File("bad.nmea"), all_bad);
+  Result<GnssLog> bad = ReadNmeaLog(dir.File("bad.nmea"), o);
+  REQUIRE_FALSE(bad.ok());
+  CHECK(bad.status().message().find("bad.nmea: no usable fix (0 fixes from 3 lines; skipped: 3 bad checksum)") != std::string::npos);
+  o.nmea_date = "2023-02-29";
+  CHECK_FALSE(o.Validate().ok());
+}
+
+TEST_CASE("GPX: errors name the element; no track points is an error", "[gnss_log]") {
+  TempDir dir;
+  const std::string head =
+      "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" xmlns=\"http://www.topografix.com/GPX/1/1\">\n";
+  WriteText(dir.File("wpt.gpx"), head + "<wpt lat=\"1\" lon=\"2\"/>\n</gpx>\n");
+  Result<GnssLog> r = ReadGpxLog(dir.File("wpt.gpx"));
+  REQUIRE_FALSE(r.ok());
+  CHECK(r.status().message().find("wpt.gpx: GPX has no track points") != std::string::npos);
+  CHECK(r.status().message().find("1 waypoint(s)") != std::string::npos);
+  WriteText(dir.File("lat.gpx"), head + "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\"><time>2020-01-01T00:00:00Z</time></trkpt>\n"
+                                        "<trkpt lat=\"north\" lon=\"2\"/>\n</trkseg></trk></gpx>\n");
+  r = ReadGpxLog(dir.File("lat.gpx"));
+  REQUIRE_FALSE(r.ok());
+  INFO(r.status().message());
+  CHECK(r.status().message().find("lat.gpx:5: trk[1]/trkseg[1]/trkpt[2]: lat 'north' is not a number") != std::string::npos);
+  WriteText(dir.File("broken.gpx"), head + "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\">\n</trk></gpx>\n");
+  r = ReadGnssLog(dir.File("broken.gpx"));
+  REQUIRE_FALSE(r.ok());
+  CHECK(r.status().message().find("broken.gpx:5: not well-formed XML") != std::string::npos);
+  // hdop -> accuracy; fix none skipped; a point without time skipped; 1.0 namespace; offsets.
+  WriteText(dir.File("ok.gpx"),
+            "<gpx version=\"1.0\" xmlns=\"http://www.topografix.com/GPX/1/0\"><trk><trkseg>"
+            "<trkpt lat=\"45.5\" lon=\"13.5\"><ele>100</ele><geoidheight>47</geoidheight>"
+            "<time>2020-12-18T07:15:50+01:00</time><hdop>1.2</hdop><fix>3d</fix></trkpt>"
+            "<trkpt lat=\"45.6\" lon=\"13.6\"><time>2020-12-18T06:15:51Z</time><fix>none</fix></trkpt>"
+            "<trkpt lat=\"45.6\" lon=\"13.6\"></trkpt>"
+            "<trkpt lat=\"45.7\" lon=\"13.7\"><time>2020-12-18T06:15:52.5Z</time></trkpt>"
+            "</trkseg></trk></gpx>");
+  r = ReadGnssLog(dir.File("ok.gpx"));
+  REQUIRE(r.ok());
+  REQUIRE(r->points.size() == 2);
+  CHECK(FormatIso8601Utc(r->points[0].utc_unix_s) == "2020-12-18T06:15:50.000Z");
+  CHECK(r->points[0].fix.alt_m == 147);
+  CHECK(r->points[0].fix.accuracy_m == Approx(6.0));
+  CHECK(r->points[0].fix_quality == 1);
+  CHECK(r->points[1].utc_unix_s - r->points[0].utc_unix_s == Approx(2.5));
+  CHECK(std::isnan(r->points[1].fix.accuracy_m));
+  CHECK(r->skipped == 2);
+}
+
+TEST_CASE("gpsbabel: a missing program and a failing conversion are clear errors", "[gnss_log]") {
+  TempDir dir;
+  WriteText(dir.File("x.fit"), "not a fit file");
+  GnssLogOptions o;
+  o.gpsbabel_program = dir.File("no-gpsbabel");
+  Result<GnssLog> r = ReadGnssLog(dir.File("x.fit"), o);
+  REQUIRE_FALSE(r.ok());
+  CHECK(r.status().message().find("needs the gpsbabel program, which was not found") != std::string::npos);
+  CHECK(r.status().message().find("install the Debian package gpsbabel") != std::string::npos);
+  o = GnssLogOptions();
+  if (!std::ifstream("/usr/bin/gpsbabel").good()) {
+    WARN("gpsbabel not installed; conversion failure not checked");
+    return;
+  }
+  r = ReadGnssLog(dir.File("x.fit"), o);
+  REQUIRE_FALSE(r.ok());
+  CHECK(r.status().message().find("x.fit: gpsbabel -i garmin_fit failed") != std::string::npos);
+  GnssLogFormat f;
+  std::string fmt;
+  REQUIRE(ParseGnssLogFormat("gpsbabel:kml", &f, &fmt).ok());
+  CHECK(f == GnssLogFormat::kGpsbabel);
+  CHECK(fmt == "kml");
+  CHECK_FALSE(ParseGnssLogFormat("fit", &f, &fmt).ok());
+  o.format = GnssLogFormat::kGpsbabel;
+  o.gpsbabel_format = "kml; rm -rf /";
+  CHECK_FALSE(o.Validate().ok());
+}
+
+TEST_CASE("InterpolateFix: linear in time, none in long gaps or outside the log", "[gnss_log]") {
+  GnssLog log;
+  auto add = [&](double t, double lat, double lon, double acc) {
+    GnssLogPoint p;
+    p.utc_unix_s = t;
+    p.fix.lat_deg = lat;
+    p.fix.lon_deg = lon;
+    p.fix.alt_m = t;
+    p.fix.accuracy_m = acc;
+    log.points.push_back(p);
+  };
+  add(100, 10.0, 20.0, 3);
+  add(102, 10.002, 20.004, 5);
+  add(130, 10.1, 20.1, 5);  // a 28 s gap (tunnel)
+  add(131, 10.2, 179.9999, kNaN);
+  add(132, 10.3, -179.9999, kNaN);
+  FixInterpolationOptions o;
+  GnssFix f = InterpolateFix(log, 101.5, o);
+  REQUIRE(f.valid());
+  CHECK(f.lat_deg == Approx(10.0015));
+  CHECK(f.lon_deg == Approx(20.003));
+  CHECK(f.alt_m == Approx(101.5));
+  CHECK(f.accuracy_m == 5);
+  CHECK(InterpolateFix(log, 100, o).lat_deg == 10.0);
+  CHECK(InterpolateFix(log, 132, o).lat_deg == 10.3);
+  CHECK_FALSE(InterpolateFix(log, 99.999, o).valid());
+  CHECK_FALSE(InterpolateFix(log, 132.001, o).valid());
+  CHECK_FALSE(InterpolateFix(log, 110, o).valid());  // inside the 28 s gap
+  o.max_gap_s = 30;
+  CHECK(InterpolateFix(log, 110, o).valid());
+  // Across the antimeridian the short way.
+  f = InterpolateFix(log, 131.5, o);
+  CHECK(std::abs(std::abs(f.lon_deg) - 180) < 1e-3);
+  CHECK(std::isnan(f.accuracy_m));
+  o.max_gap_s = 0;
+  CHECK_FALSE(o.Validate().ok());
+}
+
+TEST_CASE("ISO 8601 times", "[gnss_log]") {
+  double t = 0;
+  REQUIRE(ParseIso8601Utc("1970-01-01T00:00:00Z", &t));
+  CHECK(t == 0);
+  REQUIRE(ParseIso8601Utc("2020-10-07T12:46:37.7Z", &t));
+  CHECK(t == Approx(1602074797.7).margin(1e-6));
+  REQUIRE(ParseIso8601Utc("2020-10-07 14:46:37.7+02:00", &t));
+  CHECK(t == Approx(1602074797.7).margin(1e-6));
+  CHECK(FormatIso8601Utc(1602074797.7) == "2020-10-07T12:46:37.700Z");
+  CHECK_FALSE(ParseIso8601Utc("2020-13-07T12:46:37Z", &t));
+  CHECK_FALSE(ParseIso8601Utc("2020-10-07T12:46", &t));
+  CHECK_FALSE(ParseIso8601Utc("2020-10-07T12:46:37Zjunk", &t));
+}
