@@ -5,6 +5,9 @@
 //   mapimport --images LIST_OR_DIR [--gnss GNSS.csv] [--depth LIST] [--infrared LIST]
 //             -o traversal.csv
 //   mapimport --traversal ANY -o traversal.csv        (re-import, e.g. to add derived GNSS)
+//   mapimport --video FILE --gnss-log FILE [--gnss-format auto|gpx|nmea|csv|gpsbabel:FMT]
+//             [--video-start-utc ISO8601] [--time-offset-s X] (--every-s S | --every-m M)
+//             --frames-dir DIR -o traversal.csv
 //   ... [--derive-gnss-track TRACK.csv [--derive-seed N] [--derive-speed-mps 1.4]
 //        [--derive-fit-track]] [--gnss-noise-m SIGMA [--noise-seed N]
 //        [--noise-correlation-s 30]] [--frame-interval-s 1] [--json]
@@ -13,6 +16,8 @@
 #include <nlohmann/json.hpp>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
+#include "mpr/map/import/gnss_log.h"
 #include "mpr/map/import/import_job.h"
 #include "tool_common.h"
 
@@ -29,8 +34,68 @@ int main(int argc, char** argv) {
                                 "Color images: a list file (one path per line) or a folder");
   auto* traversal = app.add_option("--traversal", job.traversal,
                                    "Any traversal (manifest, OpenMPR folder, image list/folder)");
-  openmpr->excludes(images)->excludes(traversal);
-  images->excludes(traversal);
+  auto* video = app.add_option("--video", job.video.video,
+                               "Video file (decoded with OpenCV/FFmpeg); needs --gnss-log, "
+                               "--every-s or --every-m, and --frames-dir");
+  openmpr->excludes(images)->excludes(traversal)->excludes(video);
+  images->excludes(traversal)->excludes(video);
+  traversal->excludes(video);
+  auto* gnss_log = app.add_option("--gnss-log", job.video.gnss_log,
+                                  "GNSS log of the video: GPX, NMEA 0183, our track CSV, or any "
+                                  "format gpsbabel reads (FIT, KML, TCX, ...)")
+                       ->needs(video);
+  std::string gnss_format = "auto";
+  app.add_option("--gnss-format", gnss_format,
+                 "Log format: auto, gpx, nmea, csv or gpsbabel:FMT (e.g. gpsbabel:garmin_fit)")
+      ->needs(gnss_log);
+  std::string start_utc;
+  app.add_option("--video-start-utc", start_utc,
+                 "UTC time of the first frame, ISO 8601 (default: the MP4/MOV creation time)")
+      ->needs(video);
+  app.add_option("--time-offset-s", job.video.time_offset_s,
+                 "Seconds added to every frame time (camera clock correction)")
+      ->needs(video);
+  auto* every_s = app.add_option("--every-s", job.video.every_s,
+                                 "Keep one frame per this many seconds of video")
+                      ->check(CLI::PositiveNumber)
+                      ->needs(video);
+  auto* every_m = app.add_option("--every-m", job.video.every_m,
+                                 "Keep one frame per this many metres walked (from the fixes; "
+                                 "time fallback where there is none)")
+                      ->check(CLI::PositiveNumber)
+                      ->needs(video);
+  every_s->excludes(every_m);
+  app.add_option("--fallback-every-s", job.video.fallback_every_s,
+                 "With --every-m: seconds between kept frames where there is no fix")
+      ->check(CLI::PositiveNumber)
+      ->needs(every_m);
+  app.add_option("--max-gap-s", job.video.interpolation.max_gap_s,
+                 "Longest log gap, seconds, across which a fix is interpolated (default 10)")
+      ->check(CLI::PositiveNumber)
+      ->needs(video);
+  app.add_option("--hdop-uere-m", job.video.log.uere_m,
+                 "accuracy_m = HDOP * this (metres, default 5) when the log has no GST")
+      ->check(CLI::Range(1e-3, 100.0))
+      ->needs(gnss_log);
+  app.add_option("--nmea-date", job.video.log.nmea_date,
+                 "UTC date YYYY-MM-DD for NMEA logs without RMC sentences")
+      ->needs(gnss_log);
+  app.add_option("--frames-dir", job.video.frames_dir,
+                 "Folder for the kept frames (created; files named by frame time)")
+      ->needs(video);
+  app.add_option("--frame-format", job.video.image_format, "Frame image format: jpg or png")
+      ->check(CLI::IsMember({"jpg", "png"}))
+      ->needs(video);
+  app.add_option("--jpeg-quality", job.video.jpeg_quality, "JPEG quality of the frames, 1-100")
+      ->check(CLI::Range(1, 100))
+      ->needs(video);
+  app.add_option("--derived-note", job.video.derived_note,
+                 "Label the import as derived (e.g. a made-up video): the text goes into the "
+                 "manifest's '# derived:' line")
+      ->needs(video);
+  app.add_flag("--skip-bad-frames", job.video.skip_bad_frames,
+               "Keep the frames before the damage of a truncated or damaged video")
+      ->needs(video);
   app.add_option("--gnss", job.images.gnss_csv,
                  "GNSS CSV naming each image (frame_file,lat_deg,lon_deg[,alt_m,accuracy_m,"
                  "timestamp_s])")
@@ -75,10 +140,27 @@ int main(int argc, char** argv) {
                "Print the summary as one JSON object on stdout (output, frames, fixes, depth, "
                "infrared, derived, warnings) instead of the one-line summary");
   return mpr::tools::RunTool(app, argc, argv, [&]() {
-    if (job.openmpr.empty() && job.images.images.empty() && job.traversal.empty()) {
+    if (job.openmpr.empty() && job.images.images.empty() && job.traversal.empty() &&
+        job.video.video.empty()) {
       return mpr::tools::Fail(
-          "give an input: --openmpr DIR, --images LIST_OR_DIR or "
-          "--traversal PATH (see --help)");
+          "give an input: --openmpr DIR, --images LIST_OR_DIR, --traversal PATH or "
+          "--video FILE --gnss-log FILE (see --help)");
+    }
+    if (!job.video.video.empty()) {
+      if (job.video.gnss_log.empty()) return mpr::tools::Fail("--video needs --gnss-log FILE");
+      if (every_s->count() + every_m->count() != 1) {
+        return mpr::tools::Fail("--video needs one of --every-s S or --every-m M");
+      }
+      if (job.video.frames_dir.empty()) return mpr::tools::Fail("--video needs --frames-dir DIR");
+      mpr::map::Status f = mpr::map::ParseGnssLogFormat(gnss_format, &job.video.log.format,
+                                                        &job.video.log.gpsbabel_format);
+      if (!f.ok()) return mpr::tools::Fail(f);
+      if (!start_utc.empty() &&
+          !mpr::map::ParseIso8601Utc(start_utc, &job.video.video_start_utc_s)) {
+        return mpr::tools::Fail("--video-start-utc " + mpr::map::Quote(start_utc) +
+                                " is not an ISO 8601 time (e.g. 2024-05-01T09:30:00Z)");
+      }
+      if (job.video.name.empty()) job.video.name = job.images.name;
     }
     job.load.check_images = !no_check;
     job.load.decode_images = decode;
@@ -97,7 +179,26 @@ int main(int argc, char** argv) {
                                 {"fixes", summary.fixes},       {"depth", summary.depth},
                                 {"infrared", summary.infrared}, {"derived", summary.derived},
                                 {"warnings", t->warnings}};
-      std::printf("%s\n", j.dump().c_str());
+      nlohmann::json out = j;
+      if (!job.video.video.empty()) {
+        const mpr::map::VideoImportSummary& v = summary.video;
+        out["video"] = {{"start_utc", mpr::map::FormatIso8601Utc(v.video_start_utc_s)},
+                        {"start_from", v.start_from},
+                        {"fps", mpr::map::NumOrNull(v.fps)},
+                        {"width", v.width},
+                        {"height", v.height},
+                        {"container_frames", v.container_frames},
+                        {"decoded", v.decoded},
+                        {"kept", v.kept},
+                        {"with_fix", v.with_fix},
+                        {"outside_log", v.outside_log},
+                        {"in_gap", v.in_gap},
+                        {"truncated", v.truncated},
+                        {"log_format", v.log_format},
+                        {"log_points", v.log_points},
+                        {"log_details", v.log_details}};
+      }
+      std::printf("%s\n", out.dump().c_str());
     } else {
       std::printf("wrote %s: %s\n", job.output.c_str(), summary.ToString().c_str());
     }

@@ -3,10 +3,12 @@
 namespace mpr::map {
 
 Status ImportJobOptions::Validate() const {
-  const int inputs = !openmpr.empty() + !images.images.empty() + !traversal.empty();
+  const int inputs =
+      !openmpr.empty() + !images.images.empty() + !traversal.empty() + !video.video.empty();
   if (inputs != 1) {
     return Status::InvalidArgument(
-        "input: give exactly one of an OpenMPR folder, an image list/folder or a traversal (" +
+        "input: give exactly one of an OpenMPR folder, an image list/folder, a traversal or a "
+        "video (" +
         std::to_string(inputs) + " given)");
   }
   if (images.images.empty() &&
@@ -15,6 +17,10 @@ Status ImportJobOptions::Validate() const {
         "images: GNSS CSV, depth and infrared lists go with an image list/folder input");
   }
   if (!images.images.empty()) MPR_RETURN_IF_ERROR(images.Validate());
+  if (!video.video.empty()) {
+    Status s = video.Validate();
+    if (!s.ok()) return s.WithContext("video");
+  }
   MPR_RETURN_IF_ERROR(load.Validate());
   if (!derive_track.empty()) {
     Status s = derive.Validate();
@@ -33,14 +39,17 @@ std::string ImportSummary::ToString() const {
   if (depth) s += "+depth";
   if (infrared) s += "+infrared";
   if (!derived.empty()) s += "; derived GNSS (" + std::to_string(derived.size()) + " step(s))";
+  if (!details.empty()) s += "; " + details;
   return s;
 }
 
 Result<Traversal> RunImportJob(const ImportJobOptions& options, ImportSummary* summary) {
   MPR_RETURN_IF_ERROR(options.Validate());
+  VideoImportSummary video_summary;
   Result<Traversal> loaded = !options.openmpr.empty() ? ImportOpenMpr(options.openmpr, options.load)
-                             : !options.images.images.empty()
-                                 ? ImportImages(options.images)
+                             : !options.images.images.empty() ? ImportImages(options.images)
+                             : !options.video.video.empty()
+                                 ? ImportVideo(options.video, &video_summary)
                                  : LoadTraversal(options.traversal, options.load);
   if (!loaded.ok()) return loaded.status();
   Traversal t = std::move(loaded).value();
@@ -56,6 +65,10 @@ Result<Traversal> RunImportJob(const ImportJobOptions& options, ImportSummary* s
     summary->depth = t.HasDepth();
     summary->infrared = t.HasInfrared();
     summary->derived = DerivedNotes(t);
+    if (!options.video.video.empty()) {
+      summary->details = video_summary.ToString();
+      summary->video = video_summary;
+    }
   }
   return t;
 }

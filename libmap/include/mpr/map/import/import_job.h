@@ -6,6 +6,7 @@
 
 #include "mpr/map/import/derived_gnss.h"
 #include "mpr/map/import/import.h"
+#include "mpr/map/import/video_import.h"
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
 
@@ -17,6 +18,7 @@ struct ImportJobOptions {
   std::string openmpr;        ///< OpenMPR folder (ImportOpenMpr); empty = not this input.
   ImageImportOptions images;  ///< Used when images.images is non-empty.
   std::string traversal;      ///< Any layout (LoadTraversal); empty = not this input.
+  VideoImportOptions video;   ///< Used when video.video is non-empty (ImportVideo).
   LoadOptions load;           ///< Image checks for the openmpr / traversal inputs.
 
   /// GNSS track CSV to lay along the traversal (DeriveGnssFromTrack); empty = none.
@@ -38,8 +40,11 @@ struct ImportSummary {
   bool depth = false;                ///< Every frame has depth.
   bool infrared = false;             ///< Every frame has infrared.
   std::vector<std::string> derived;  ///< DerivedNotes of the result.
+  std::string details;               ///< Input-specific facts (VideoImportSummary::ToString).
+  VideoImportSummary video;          ///< For a video input.
 
-  /// "200 frames, 0 GNSS fixes, modalities color+depth" (+ "; derived GNSS" when derived).
+  /// "200 frames, 0 GNSS fixes, modalities color+depth" (+ "; derived GNSS" when derived,
+  /// + "; <details>" when there are details).
   std::string ToString() const;
 };
 
