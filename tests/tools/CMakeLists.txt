@@ -29,3 +29,8 @@ mpr_tool_test(mapbuild mapbuild_test.sh)
 mpr_tool_test(package package_test.sh)
 mpr_tool_test(mapmatch_params mapmatch_params_test.sh)
 mpr_tool_test(map_regression map_regression_test.sh)
+
+# mapimport --video: a derived test video from real frames (OpenCV VideoWriter).
+mpr_add_executable(NAME make_test_video SOURCES make_test_video.cc
+                   DEPS opencv_core opencv_imgcodecs opencv_imgproc opencv_videoio CLI11::CLI11)
+mpr_tool_test(mapimport_video mapimport_video_test.sh $<TARGET_FILE:make_test_video>)
