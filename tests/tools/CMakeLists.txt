@@ -20,7 +20,7 @@ mpr_add_executable(NAME make_match_test_map SOURCES make_match_test_map.cc
 mpr_tool_test(mapmatch mapmatch_test.sh $<TARGET_FILE:make_match_test_map>)
 mpr_tool_test(mapeval_descriptors mapeval_descriptors_test.sh)
 # Reliability (helper "reliability"): bad-input table and untrusted maps; kills at random points.
-mpr_tool_test(bad_input bad_input_test.sh)
+mpr_tool_test(bad_input bad_input_test.sh $<TARGET_FILE:make_test_video>)
 if(MPR_CORRUPT_HDF5_ASAN_OPTIONS)  # crafted and bit-flipped maps (tests/CMakeLists.txt)
   set_property(TEST tool:bad_input APPEND PROPERTY ENVIRONMENT "${MPR_CORRUPT_HDF5_ASAN_OPTIONS}")
 endif()

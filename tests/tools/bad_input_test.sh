@@ -7,9 +7,13 @@
 # bit in a descriptor chunk) must be refused by mapinfo --validate and by mapmatch with a message
 # naming the HDF5 object; extractor parameters that disagree with the stored dimension and a
 # zero-frame map (valid by the schema, so mapinfo describes it) are refused by mapmatch.
-#   bad_input_test.sh TOOLS_DIR
+# mapimport --video rows: a file that is not a video, a truncated video (and the frames before
+# the damage kept with --skip-bad-frames), GNSS logs without usable points, gpsbabel missing, a
+# log that does not overlap the video.
+#   bad_input_test.sh TOOLS_DIR MAKE_TEST_VIDEO
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS=$1
+MKVIDEO=$2
 SRC=${MPR_SOURCE_DIR:-$(cd "$(dirname "$0")/../.." && pwd)}
 PNG="$PY $SRC/tests/tools/write_test_png.py"
 DATA=$DATA/gardens_point
@@ -109,6 +113,55 @@ expect "mapimport: depth count differs from color" "depth" \
   "$MI" --images "$T/good3.txt" --depth "$T/depth2.txt" -o "$T/m.csv"
 expect "mapimport: 3-channel depth image" "d_rgb.png.*channel" \
   "$MI" --images "$T/good3.txt" --depth "$T/depth_rgb.txt" --decode-images -o "$T/m.csv"
+
+# ---- mapimport --video ------------------------------------------------------------------------
+# A derived 3 s MJPG video (the six real frames, 5 video frames each at 10 fps), a hand-made
+# 5-point GPX track over the same seconds, and damaged or unusable variants.
+"$MKVIDEO" --list "$T/good.txt" -o "$T/v.avi" --fps 10 --hold 5 --fourcc MJPG >/dev/null
+head -c $(($(stat -c %s "$T/v.avi") / 2)) "$T/v.avi" > "$T/trunc.avi"
+echo "not a video" > "$T/notvideo.mp4"
+{
+  echo '<gpx version="1.1" xmlns="http://www.topografix.com/GPX/1/1"><trk><trkseg>'
+  for s in 0 1 2 3 4; do
+    echo "<trkpt lat=\"-27.4773\" lon=\"153.028$s\"><time>2020-01-01T00:00:0${s}Z</time></trkpt>"
+  done
+  echo '</trkseg></trk></gpx>'
+} > "$T/walk.gpx"
+echo '<gpx version="1.1"><wpt lat="1" lon="2"/></gpx>' > "$T/wpt.gpx"
+printf '%s\r\n' '$GPGGA,000000.00,2728.638,S,15301.698,E,1,08,1.0,10.0,M,0.0,M,,*00' \
+  '$GPRMC,000000.00,A,2728.638,S,15301.698,E,0.0,0.0,010120,,,A*00' \
+  '$GPGGA,000001.00,2728.638,S,15301.698,E,1,08,1.0,10.0,M,0.0,M,,*00' > "$T/badsum.nmea"
+printf 'FIT?' > "$T/x.fit"
+V=(--video-start-utc 2020-01-01T00:00:00Z --every-s 0.5)
+expect "mapimport: a file that is not a video" "notvideo.mp4: cannot be opened as a video" \
+  "$MI" --video "$T/notvideo.mp4" --gnss-log "$T/walk.gpx" "${V[@]}" --frames-dir "$T/vf" -o "$T/v.csv"
+expect "mapimport: truncated video" "trunc.avi: truncated or damaged: decoding stopped after [0-9]+ of the 30 frames the container lists" \
+  "$MI" --video "$T/trunc.avi" --gnss-log "$T/walk.gpx" "${V[@]}" --frames-dir "$T/vf" -o "$T/v.csv"
+if [ -e "$T/v.csv" ] || [ -n "$(ls -A "$T/vf" 2>/dev/null)" ]; then
+  echo "FAIL [mapimport: truncated video left files behind]" >&2
+  FAILED=$((FAILED + 1))
+fi
+ROWS=$((ROWS + 1))
+if "$MI" --video "$T/trunc.avi" --gnss-log "$T/walk.gpx" "${V[@]}" --frames-dir "$T/vf" \
+     -o "$T/v.csv" --skip-bad-frames >"$T/out.txt" 2>"$T/err.txt" &&
+   grep -q "the frames before it are kept" "$T/err.txt" &&
+   [ "$(grep -vc '^#' "$T/v.csv")" -gt 1 ] && [ "$(grep -vc '^#' "$T/v.csv")" -lt 7 ]; then
+  echo "ok [mapimport: truncated video with --skip-bad-frames keeps $(($(grep -vc '^#' "$T/v.csv") - 1)) frames]"
+else
+  echo "FAIL [mapimport: truncated video with --skip-bad-frames]: $(cat "$T/err.txt")" >&2
+  FAILED=$((FAILED + 1))
+fi
+ROWS=$((ROWS + 1))
+expect "mapimport: GPX without track points" "wpt.gpx: GPX has no track points .*1 waypoint" \
+  "$MI" --video "$T/v.avi" --gnss-log "$T/wpt.gpx" "${V[@]}" --frames-dir "$T/vf2" -o "$T/v2.csv"
+expect "mapimport: NMEA with bad checksums only" "badsum.nmea: no usable fix \(0 fixes from 3 lines; skipped: 3 bad checksum\)" \
+  "$MI" --video "$T/v.avi" --gnss-log "$T/badsum.nmea" "${V[@]}" --frames-dir "$T/vf2" -o "$T/v2.csv"
+expect "mapimport: gpsbabel not installed" "x.fit: reading format 'garmin_fit' needs the gpsbabel program, which was not found" \
+  env PATH=/nonexistent "$MI" --video "$T/v.avi" --gnss-log "$T/x.fit" "${V[@]}" --frames-dir "$T/vf2" -o "$T/v2.csv"
+expect "mapimport: log and video do not overlap" "the GNSS log .*walk.gpx \(2020-01-01T00:00:00.000Z .. 2020-01-01T00:00:04.000Z\) does not overlap the video .*v.avi \(2021-01-01T00:00:00.000Z .. 2021-01-01T00:00:03.000Z" \
+  "$MI" --video "$T/v.avi" --gnss-log "$T/walk.gpx" --video-start-utc 2021-01-01T00:00:00Z \
+  --every-s 0.5 --frames-dir "$T/vf2" -o "$T/v2.csv"
+[ ! -e "$T/v2.csv" ] || { echo "FAIL: a failed video import left $T/v2.csv" >&2; FAILED=$((FAILED + 1)); }
 
 # ---- mapbuild ---------------------------------------------------------------------------------
 MB="$TOOLS/mapbuild"
