@@ -105,4 +105,42 @@ expect_fail 1 "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
 [ ! -e "$T/x.h5" ] || fail "a failed build left $T/x.h5"
 set +e; "$BIN/mapbuild" -o "$T/x.h5" 2>/dev/null; rc=$?; set -e
 [ $rc -ne 0 ] && [ $rc -ne 1 ] || fail "missing --traversal should be a CLI11 usage error, got $rc"
+# --skip-bad-frames skips an unreadable image in a list or a manifest (one corrupt JPEG must
+# not stop the build) and records it in the provenance; without the flag it is an error.
+mkdir -p "$T/bad"
+echo "not a JPEG" > "$T/bad/broken.jpg"
+{ head -n 3 "$T/db.txt"; echo "$T/bad/broken.jpg"; sed -n 4,6p "$T/db.txt"; } > "$T/withbad.txt"
+{
+  echo "frame_id,timestamp_s,color"
+  k=0
+  while read -r p; do echo "f$k,$k,$p"; k=$((k + 1)); done < "$T/withbad.txt"
+} > "$T/withbad.csv"
+for input in withbad.txt withbad.csv; do
+  expect_fail 1 "broken.jpg.* cannot be read" "$BIN/mapbuild" --traversal "$T/$input" \
+    -o "$T/skip.h5" --channels gist/color --quiet
+  "$BIN/mapbuild" --traversal "$T/$input" -o "$T/skip.h5" --channels gist/color,bow/color \
+    --vocab-branching 4 --vocab-depth 2 --skip-bad-frames --quiet
+  "$BIN/mapinfo" "$T/skip.h5" --json > "$T/skip.json"
+  "$PY" - "$T/skip.json" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j["frames"] == 6, j["frames"]
+def find(o):
+    if isinstance(o, dict):
+        for k, v in o.items():
+            if k == "skipped_frames":
+                return v
+            r = find(v)
+            if r is not None:
+                return r
+    if isinstance(o, list):
+        for v in o:
+            r = find(v)
+            if r is not None:
+                return r
+skipped = find(j)
+assert skipped and len(skipped) == 1 and "broken.jpg" in skipped[0], skipped
+PY
+done
+
 echo "mapbuild tests passed"

@@ -97,11 +97,14 @@ std::string SourceFileSha(const std::string& path) {
   return h.ok() ? *h : "";
 }
 
+// With skip_bad_frames the importers only check that the images exist: an unreadable image
+// must reach the per-frame extraction, which skips it and records it in the provenance,
+// instead of stopping the whole load.
 Result<std::vector<Traversal>> LoadTraversals(const std::vector<std::string>& paths,
-                                              bool check_images) {
+                                              bool check_images, bool skip_bad_frames = false) {
   std::vector<Traversal> out;
   map::LoadOptions load;
-  load.check_images = check_images;
+  load.check_images = check_images && !skip_bad_frames;
   for (const std::string& p : paths) {
     auto t = map::LoadTraversal(p, load);
     if (!t.ok()) return t.status();
@@ -114,7 +117,8 @@ Result<std::vector<Traversal>> LoadTraversals(const std::vector<std::string>& pa
 Result<std::vector<cv::Mat>> OrbForVocabulary(const std::vector<const TraversalFrame*>& frames,
                                               const std::vector<Modality>& modalities, int width,
                                               int height, const OrbOptions& orb, int threads,
-                                              const BuildProgress& progress) {
+                                              const BuildProgress& progress,
+                                              bool skip_bad_frames = false) {
   const size_t n = frames.size() * modalities.size();
   std::vector<cv::Mat> out(n);
   ParallelForOptions each;
@@ -129,6 +133,9 @@ Result<std::vector<cv::Mat>> OrbForVocabulary(const std::vector<const TraversalF
     };
     std::string sha;
     auto img = LoadModality(f, m, width, height, &sha);
+    // A bad frame gives no descriptors (an empty Mat, as a frame without keypoints); the map
+    // build skips and records it when it extracts the frame's channels.
+    if (!img.ok() && skip_bad_frames) return Status::Ok();
     if (!img.ok()) return failed(img.status());
     auto d = ExtractOrbDescriptors(*img, orb);
     if (!d.ok()) return failed(d.status());
@@ -232,7 +239,8 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   sum = BuildSummary();
 
   MPR_ASSIGN_OR_RETURN(std::vector<Traversal> traversals,
-                       LoadTraversals(options.traversals, options.check_images));
+                       LoadTraversals(options.traversals, options.check_images,
+                                      options.skip_bad_frames));
   for (const Traversal& t : traversals) {
     for (const std::string& w : t.warnings) sum.warnings.push_back(t.source + ": " + w);
   }
@@ -316,7 +324,8 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
       }
       MPR_ASSIGN_OR_RETURN(std::vector<cv::Mat> orb,
                            OrbForVocabulary(frames, modalities, options.image_width,
-                                            options.image_height, options.orb, threads, {}));
+                                            options.image_height, options.orb, threads, {},
+                                            options.skip_bad_frames));
       VocabularyOptions vo = options.vocabulary;
       vo.threads = threads;
       MPR_ASSIGN_OR_RETURN(out.vocabulary, TrainVocabulary(orb, vo));
