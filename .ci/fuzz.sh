@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Bounded libFuzzer run over every fuzz target in tests/fuzz (issue 8; results in
+# Bounded libFuzzer run over every fuzz target in tests/fuzz (results in
 # docs/reliability.md). Builds with clang-14 (Debian: clang-14, libclang-rt-14-dev) in
 # $FUZZ_DIR (default build-fuzz) with -DMPR_BUILD_FUZZERS=ON and the libraries instrumented
 # (-fsanitize=fuzzer-no-link,address,undefined), then runs each target for $FUZZ_SECONDS

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Sanitizer runs (issue 8; results in docs/reliability.md):
+# Sanitizer runs (results in docs/reliability.md):
 #  1. the whole ctest suite built with AddressSanitizer + UndefinedBehaviorSanitizer
 #     (-DMPR_SANITIZE="address;undefined", build dir $ASAN_DIR, default build-asan);
 #  2. the matcher concurrency test and the ParallelFor tests built with ThreadSanitizer

@@ -15,7 +15,7 @@ mpr_tool(mapinfo mpr_map_ops mpr_map_import)
 mpr_tool(mapbuild mpr_match_build mpr_match_cnn)
 mpr_tool(mapvocab mpr_match_build mpr_map_writer)
 mpr_tool(mapeval mpr_match_eval)
-# `mapeval matcher` (helper "mateval"): its own source; it passes the map builder to match_eval.
+# `mapeval matcher`: its own source; it passes the map builder to match_eval.
 target_sources(mapeval PRIVATE mapeval_matcher.cc)
 target_link_libraries(mapeval PRIVATE mpr_match_build)
 mpr_tool(mapmerge mpr_map_ops)

@@ -2,12 +2,12 @@
 # `cmake --build build --target bench` builds them all and runs them.
 add_custom_target(bench)
 
-# Tuner: paper-size genetic search + sweeps on a 200 x 200 problem (helper "tune").
+# Tuner: paper-size genetic search + sweeps on a 200 x 200 problem.
 mpr_add_executable(NAME bench_tune SOURCES bench_tune.cc DEPS mpr_match_tune)
 add_custom_target(run_bench_tune COMMAND bench_tune DEPENDS bench_tune USES_TERMINAL)
 add_dependencies(bench run_bench_tune)
 
-# Descriptor extraction at 320x240, one thread (helper "gistldb").
+# Descriptor extraction at 320x240, one thread.
 mpr_add_executable(NAME bench_descriptors SOURCES bench_descriptors.cc DEPS mpr_match_descriptors)
 target_compile_definitions(bench_descriptors PRIVATE
   MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}")
@@ -15,15 +15,14 @@ add_custom_target(run_bench_descriptors COMMAND bench_descriptors DEPENDS bench_
                   USES_TERMINAL)
 add_dependencies(bench run_bench_descriptors)
 
-# Long-run memory: 100k PushDescriptors queries on a synthetic 10k-frame map, RSS every 10k
-# (helper "reliability").
+# Long-run memory: 100k PushDescriptors queries on a synthetic 10k-frame map, RSS every 10k.
 mpr_add_executable(NAME bench_stream_memory SOURCES bench_stream_memory.cc DEPS mpr_match_matcher)
 add_custom_target(run_bench_stream_memory COMMAND bench_stream_memory DEPENDS bench_stream_memory
                   USES_TERMINAL)
 add_dependencies(bench run_bench_stream_memory)
 
 # Map building: frames/s color-only and color+depth+infrared; stored bytes per frame per
-# channel (lead).
+# channel.
 mpr_add_executable(NAME bench_mapbuild SOURCES bench_mapbuild.cc
                    DEPS mpr_match_build mpr_map_reader opencv_imgcodecs)
 target_compile_definitions(bench_mapbuild PRIVATE MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}")
@@ -31,7 +30,7 @@ add_custom_target(run_bench_mapbuild COMMAND bench_mapbuild DEPENDS bench_mapbui
 add_dependencies(bench run_bench_mapbuild)
 
 # Matcher: per-query time against 1k..1M-frame synthetic maps with/without GNSS gating,
-# end-to-end with extraction, map load time and peak RSS (helper "mateval").
+# end-to-end with extraction, map load time and peak RSS.
 mpr_add_executable(NAME bench_matcher SOURCES bench_matcher.cc
                    DEPS mpr_match_matcher mpr_match_build mpr_map_writer opencv_imgcodecs)
 target_compile_definitions(bench_matcher PRIVATE MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}")

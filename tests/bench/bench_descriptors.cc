@@ -1,4 +1,4 @@
-// Descriptor extraction benchmark (issue 3, "Speed"): per-channel extraction time at the
+// Descriptor extraction benchmark: per-channel extraction time at the
 // working size 320x240, single-threaded, median over many calls on real images, and the total
 // of the eight non-CNN channels for one color + depth + infrared frame.
 //

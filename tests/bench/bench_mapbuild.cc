@@ -1,4 +1,4 @@
-// Benchmark of mapbuild (issue 4): frames/s on this machine for a color-only and a
+// Benchmark of mapbuild: frames/s on this machine for a color-only and a
 // color+depth+infrared configuration, and stored map bytes per frame per channel.
 //
 // Data: color-only = Gardens Point day_left (200 real 960x540 JPEGs). Color+depth+infrared =

@@ -1,4 +1,4 @@
-// Matcher benchmark (helper "mateval"), issue 5 "Speed and memory":
+// Matcher benchmark, speed and memory:
 //  1. Per-query matching time (descriptors given, PushDescriptors) against SYNTHETIC maps of 1k,
 //     10k, 100k and 1M frames, with and without GNSS gating (gate 15 m). Descriptors are random
 //     with realistic sizes: gist/color 1152 floats, ldb/color 522 bytes (three planes), bow/color

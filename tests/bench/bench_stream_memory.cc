@@ -1,4 +1,4 @@
-// Long-run memory benchmark (helper "reliability"): one Matcher takes a stream of 100 000
+// Long-run memory benchmark: one Matcher takes a stream of 100 000
 // queries through PushDescriptors and the process RSS (VmRSS of /proc/self/status) is printed
 // every 10 000 queries. The map is synthetic: 10 000 frames in 4 segments, positioned every 2 m,
 // with a 64-float L2 channel (gist/color), a 32-byte Hamming channel (ldb/color) and a BoW

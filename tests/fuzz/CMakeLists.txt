@@ -1,4 +1,4 @@
-# Fuzz targets (helper "reliability"; docs/reliability.md).
+# Fuzz targets (results in docs/reliability.md).
 #
 # Every target <t> is one source defining LLVMFuzzerTestOneInput. It is always built as a plain
 # executable <t>_replay (normal compiler, replay_main.cc) and registered as the ctest case

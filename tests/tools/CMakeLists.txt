@@ -14,12 +14,12 @@ mpr_tool_test(maptrim maptrim_test.sh $<TARGET_FILE:make_ops_test_map>)
 mpr_tool_test(mapinfo mapinfo_test.sh $<TARGET_FILE:make_test_map>)
 mpr_tool_test(maptune maptune_test.sh)
 
-# mapmatch (helper "matcher"): the test builds its own small map with real descriptors.
+# mapmatch: the test builds its own small map with real descriptors.
 mpr_add_executable(NAME make_match_test_map SOURCES make_match_test_map.cc
                    DEPS mpr_match_descriptors mpr_map_import mpr_map_writer)
 mpr_tool_test(mapmatch mapmatch_test.sh $<TARGET_FILE:make_match_test_map>)
 mpr_tool_test(mapeval_descriptors mapeval_descriptors_test.sh)
-# Reliability (helper "reliability"): bad-input table and untrusted maps; kills at random points.
+# Reliability: bad-input table and untrusted maps; kills at random points.
 mpr_tool_test(bad_input bad_input_test.sh)
 if(MPR_CORRUPT_HDF5_ASAN_OPTIONS)  # crafted and bit-flipped maps (tests/CMakeLists.txt)
   set_property(TEST tool:bad_input APPEND PROPERTY ENVIRONMENT "${MPR_CORRUPT_HDF5_ASAN_OPTIONS}")

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Bad-input table (issue 8): malformed inputs to mapimport, mapbuild, mapmatch and mapinfo. Each
+# Bad-input table: malformed inputs to mapimport, mapbuild, mapmatch and mapinfo. Each
 # row runs one tool on one bad input and checks exit code 1 and a specific message on stderr
 # (the messages are listed in README.md, "Error messages"). Hand-crafted untrusted maps
 # (craft_bad_maps.py: out-of-range grid offsets, BoW word ids beyond the vocabulary, segment

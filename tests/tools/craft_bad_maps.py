@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Hand-crafted untrusted route maps for the reliability tests (helper "reliability").
+"""Hand-crafted untrusted route maps for the reliability tests.
 
   craft_bad_maps.py GOOD.h5 OUTDIR
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Crash safety of the map writers (issue 8): mapbuild, mapvocab, mapmerge and maptrim are killed
+# Crash safety of the map writers: mapbuild, mapvocab, mapmerge and maptrim are killed
 # at seeded random moments. After every SIGKILL the output name either does not exist or holds
 # a complete map that passes `mapinfo --validate` (an older complete map stays intact until the
 # new one replaces it); the inputs' checksums never change. After every SIGINT no temporary file

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# ctest cases for `mapeval descriptors`: help, the retrieval check of issue 3 (every GIST, LDB
+# ctest cases for `mapeval descriptors`: help, the retrieval quality bar (every GIST, LDB
 # and BoW channel must beat the SAD baseline on Gardens Point day_left -> day_right and Corridor
 # ref -> query, both viewpoint change), failures.
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
@@ -44,7 +44,7 @@ expect_fail 1 "scales" "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" \
 expect_fail 1 "not valid JSON" "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" \
   --query "$GP/day_right.txt" --ground-truth "$GP/gt_same_index.csv" --channel-params '{'
 
-# The quality bar (issue 3): on both viewpoint-change sets every real descriptor of color and
+# The quality bar: on both viewpoint-change sets every real descriptor of color and
 # (derived) infrared beats the SAD baseline of the same run, single frame, tolerance 5 frames.
 CHANNELS=gist/color,ldb/color,bow/color,gist/infrared,ldb/infrared,bow/infrared
 "$MAPEVAL" descriptors -q --json --database "$GP/day_left.txt" --query "$GP/day_right.txt" \

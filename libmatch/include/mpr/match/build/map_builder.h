@@ -1,4 +1,4 @@
-// Map building: database traversals -> a complete route map (issue 4, `mapbuild`), and
+// Map building: database traversals -> a complete route map (what `mapbuild` runs), and
 // vocabulary training from traversals (`mapvocab`).
 //
 // Pipeline of BuildMap():

@@ -1,5 +1,5 @@
-// Image loading and preprocessing shared by every extractor (issue 3, "Preprocessing";
-// algorithm.md section 1): one working size per map, depth resized with nearest neighbour and
+// Image loading and preprocessing shared by every extractor (algorithm.md
+// section 1): one working size per map, depth resized with nearest neighbour and
 // its 16-bit range kept, a documented depth -> 8-bit conversion for GIST and LDB, and grey
 // conversion where a descriptor needs it.
 //

@@ -1,4 +1,5 @@
-// Single-frame retrieval quality of descriptor channels (issue 3, "Quality bar"): every query
+// Single-frame retrieval quality of descriptor channels (the check that every descriptor beats a
+// trivial baseline): every query
 // frame is matched to the database frame with the best descriptor distance (no GNSS gate, no
 // sequence), and recall@1 counts queries whose best match is within `tolerance` frames of the
 // ground truth (algorithm.md section 4). A trivial baseline runs in the same evaluation:
