@@ -14,23 +14,6 @@
 #include "mpr/map/ops/map_ops.h"
 #include "tool_common.h"
 
-namespace {
-
-std::string Bytes(int64_t b) {
-  char buf[64];
-  if (b < 0) return "?";
-  if (b < 1024) {
-    std::snprintf(buf, sizeof buf, "%lld B", static_cast<long long>(b));
-  } else if (b < 1024 * 1024) {
-    std::snprintf(buf, sizeof buf, "%.1f KiB", b / 1024.0);
-  } else {
-    std::snprintf(buf, sizeof buf, "%.2f MiB", b / (1024.0 * 1024.0));
-  }
-  return buf;
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   std::vector<std::string> inputs;
   std::string output;
@@ -109,7 +92,7 @@ int main(int argc, char** argv) {
     for (size_t k = 0; k < inputs.size(); ++k) {
       std::printf("  input %zu:  %s (%lld frames, %s)\n", k + 1, inputs[k].c_str(),
                   static_cast<long long>(summary.input_frames[k]),
-                  Bytes(report->input_file_bytes[k]).c_str());
+                  mpr::tools::FileSize(report->input_file_bytes[k]).c_str());
     }
     std::printf("  frames:    %lld in %lld segments (%lld joined across inputs)\n",
                 static_cast<long long>(summary.output_frames),
@@ -128,8 +111,9 @@ int main(int argc, char** argv) {
     } else {
       std::printf("  utm zone:  none (no frame has a fix)\n");
     }
-    std::printf("  file size: %s (inputs together %s)\n", Bytes(report->output_file_bytes).c_str(),
-                Bytes(in_bytes).c_str());
+    std::printf("  file size: %s (inputs together %s)\n",
+                mpr::tools::FileSize(report->output_file_bytes).c_str(),
+                mpr::tools::FileSize(in_bytes).c_str());
     return mpr::tools::kExitOk;
   });
 }

@@ -14,19 +14,6 @@
 
 namespace {
 
-std::string Bytes(int64_t b) {
-  char buf[64];
-  if (b < 0) return "?";
-  if (b < 1024) {
-    std::snprintf(buf, sizeof buf, "%lld B", static_cast<long long>(b));
-  } else if (b < 1024 * 1024) {
-    std::snprintf(buf, sizeof buf, "%.1f KiB", b / 1024.0);
-  } else {
-    std::snprintf(buf, sizeof buf, "%.2f MiB", b / (1024.0 * 1024.0));
-  }
-  return buf;
-}
-
 // A CLI11 check running one of map_ops.h's parsers (so a bad value is a usage error).
 template <typename Parse>
 CLI::Validator ParsedBy(Parse parse, const std::string& description) {
@@ -143,9 +130,9 @@ int main(int argc, char** argv) {
     }
     if (s.vocabulary_dropped) std::printf("  vocabulary dropped (no BoW channel left)\n");
     const int64_t saved = in_bytes >= 0 && out_bytes >= 0 ? in_bytes - out_bytes : 0;
-    std::printf("  file size: %s -> %s (%s %s, %.1f%%)\n", Bytes(in_bytes).c_str(),
-                Bytes(out_bytes).c_str(), saved >= 0 ? "saved" : "grew by",
-                Bytes(saved >= 0 ? saved : -saved).c_str(),
+    std::printf("  file size: %s -> %s (%s %s, %.1f%%)\n", mpr::tools::FileSize(in_bytes).c_str(),
+                mpr::tools::FileSize(out_bytes).c_str(), saved >= 0 ? "saved" : "grew by",
+                mpr::tools::FileSize(saved >= 0 ? saved : -saved).c_str(),
                 in_bytes > 0 ? 100.0 * saved / in_bytes : 0.0);
     return mpr::tools::kExitOk;
   });

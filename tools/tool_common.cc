@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 
+#include "mpr/map/core/text_format.h"
+
 namespace mpr::tools {
 namespace {
 double NowSeconds() {
@@ -19,6 +21,13 @@ int Fail(const std::string& message) {
 }
 
 int Fail(const map::Status& status) { return Fail(status.message()); }
+
+std::string FileSize(int64_t bytes) {
+  if (bytes < 0) return "?";
+  if (bytes < 1024) return std::to_string(bytes) + " B";
+  if (bytes < 1024 * 1024) return map::FixedNum(static_cast<double>(bytes) / 1024.0, 1) + " KiB";
+  return map::FixedNum(static_cast<double>(bytes) / (1024.0 * 1024.0), 2) + " MiB";
+}
 
 void Warn(const std::string& message) { std::fprintf(stderr, "warning: %s\n", message.c_str()); }
 

@@ -2,6 +2,7 @@
 // Exit codes: 0 ok, 1 data or runtime error, CLI11's own codes (>= 100) for usage errors.
 #pragma once
 
+#include <cstdint>
 #include <cstdio>
 #include <exception>
 #include <functional>
@@ -26,6 +27,10 @@ void Warn(const std::string& message);
 /// Parses with CLI11 and runs `body`; catches CLI11 parse errors (their exit codes) and any
 /// exception once (exit 1), so each tool's main is `return RunTool(app, argc, argv, body)`.
 int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
+
+/// A file size for the tools' summaries: "512 B", "1.5 KiB", "2.25 MiB" (MiB above 1 MiB);
+/// "?" for a negative (unknown) size.
+std::string FileSize(int64_t bytes);
 
 /// True when stderr is a terminal (progress bars only then).
 bool StderrIsTerminal();

@@ -9,6 +9,8 @@
 #include <exception>
 #include <sstream>
 
+#include "mpr/map/core/text_format.h"
+
 namespace mpr::map {
 namespace {
 
@@ -17,13 +19,6 @@ constexpr double kFalseNorthingSouth = 10000000.0;  // UTM false northing, south
 bool LatLonInRange(double lat_deg, double lon_deg) {
   return std::isfinite(lat_deg) && std::isfinite(lon_deg) && std::abs(lat_deg) <= 90.0 &&
          lon_deg >= -180.0 && lon_deg <= 180.0;
-}
-
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(12);
-  os << v;
-  return os.str();
 }
 
 double Median(std::vector<double> v) {

@@ -6,6 +6,8 @@
 #include <string>
 #include <utility>
 
+#include "mpr/map/core/text_format.h"
+
 namespace mpr::map {
 namespace {
 
@@ -20,12 +22,6 @@ bool CellOf(double v, double cell_size_m, int64_t* cell) {
   return true;
 }
 
-std::string Num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.17g", v);
-  return buf;
-}
-
 // The single distance predicate shared by the index and any brute-force reference:
 // squared Euclidean distance <= squared radius.
 inline bool Within(double e, double n, double qe, double qn, double r2) {
@@ -38,7 +34,7 @@ inline bool Within(double e, double n, double qe, double qn, double r2) {
 Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
                                    const std::vector<double>& northing_m, double cell_size_m) {
   if (!(std::isfinite(cell_size_m) && cell_size_m > 0)) {
-    return Status::InvalidArgument("grid index: cell_size_m = " + Num(cell_size_m) +
+    return Status::InvalidArgument("grid index: cell_size_m = " + Num(cell_size_m, 17) +
                                    " must be finite and > 0");
   }
   if (easting_m.size() != northing_m.size()) {
@@ -56,14 +52,14 @@ Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
     if (std::isnan(e) && std::isnan(n)) continue;  // No fix.
     if (!std::isfinite(e) || !std::isfinite(n)) {
       return Status::InvalidArgument("grid index: frame " + std::to_string(i) + " has position (" +
-                                     Num(e) + ", " + Num(n) +
+                                     Num(e, 17) + ", " + Num(n, 17) +
                                      "); expected both finite or both NaN (no fix)");
     }
     Entry entry{0, 0, static_cast<int64_t>(i)};
     if (!CellOf(e, cell_size_m, &entry.cx) || !CellOf(n, cell_size_m, &entry.cy)) {
       return Status::InvalidArgument("grid index: frame " + std::to_string(i) + " position (" +
-                                     Num(e) + ", " + Num(n) + ") is too large for cell size " +
-                                     Num(cell_size_m) + " m");
+                                     Num(e, 17) + ", " + Num(n, 17) +
+                                     ") is too large for cell size " + Num(cell_size_m, 17) + " m");
     }
     entries.push_back(entry);
   }
@@ -160,7 +156,7 @@ Status GridIndex::Validate(const std::vector<double>& easting_m,
                            const std::vector<double>& northing_m) const {
   auto fail = [](const std::string& m) { return Status::Corrupt("grid index: " + m); };
   if (!(std::isfinite(cell_size_m) && cell_size_m > 0)) {
-    return fail("cell_size_m = " + Num(cell_size_m) + " must be finite and > 0");
+    return fail("cell_size_m = " + Num(cell_size_m, 17) + " must be finite and > 0");
   }
   if (easting_m.size() != northing_m.size()) {
     return fail(std::to_string(easting_m.size()) + " eastings but " +
@@ -230,7 +226,7 @@ Status GridIndex::Validate(const std::vector<double>& easting_m,
       int64_t cx = 0, cy = 0;
       if (!CellOf(e, cell_size_m, &cx) || !CellOf(n, cell_size_m, &cy) || cx != cell_x[c] ||
           cy != cell_y[c]) {
-        return fail(where + ": position (" + Num(e) + ", " + Num(n) + ") falls in cell (" +
+        return fail(where + ": position (" + Num(e, 17) + ", " + Num(n, 17) + ") falls in cell (" +
                     std::to_string(cx) + ", " + std::to_string(cy) + "), not in cell " +
                     std::to_string(c) + " (" + std::to_string(cell_x[c]) + ", " +
                     std::to_string(cell_y[c]) + ")");
@@ -242,7 +238,7 @@ Status GridIndex::Validate(const std::vector<double>& easting_m,
     if (has_fix && !seen[f]) {
       if (!std::isfinite(easting_m[f]) || !std::isfinite(northing_m[f])) {
         return fail("frame " + std::to_string(f) + " has a partial or infinite position (" +
-                    Num(easting_m[f]) + ", " + Num(northing_m[f]) + ")");
+                    Num(easting_m[f], 17) + ", " + Num(northing_m[f], 17) + ")");
       }
       return fail("frame " + std::to_string(f) + " has a position but is in no cell");
     }

@@ -8,6 +8,7 @@
 #include "csv.h"
 #include "import_common.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 
 namespace mpr::map {
 namespace {
@@ -21,12 +22,6 @@ double Normal(std::mt19937_64& rng) {
   const double u1 = 1.0 - Uniform01(rng);  // (0, 1]
   const double u2 = Uniform01(rng);
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
-}
-
-std::string Fmt(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.6g", v);
-  return buf;
 }
 
 }  // namespace
@@ -113,10 +108,10 @@ Status DeriveGnssFromTrack(const GnssTrack& track, const DeriveTrackOptions& opt
                                               : options.speed_mps * options.frame_interval_s;
   const double span = spacing * static_cast<double>(n - 1);
   if (span > length * (1 + 1e-12)) {
-    return Status::InvalidArgument("derive gnss: the traversal spans " + Fmt(span) + " m (" +
-                                   std::to_string(n) + " frames x " + Fmt(spacing) +
-                                   " m), longer than track " + track.source + " (" + Fmt(length) +
-                                   " m); lower the speed or fit the traversal to the track");
+    return Status::InvalidArgument(
+        "derive gnss: the traversal spans " + Num(span, 6) + " m (" + std::to_string(n) +
+        " frames x " + Num(spacing, 6) + " m), longer than track " + track.source + " (" +
+        Num(length, 6) + " m); lower the speed or fit the traversal to the track");
   }
   std::mt19937_64 rng(options.seed);
   const double start = options.seed == 0 ? 0.0 : Uniform01(rng) * std::max(0.0, length - span);
@@ -131,11 +126,11 @@ Status DeriveGnssFromTrack(const GnssTrack& track, const DeriveTrackOptions& opt
     fix.accuracy_m = kNaN;
     t->frames[k].fix = fix;
   }
-  t->source += "; derived: gnss laid along track " + track.source + " (start " + Fmt(start) +
-               " m, spacing " + Fmt(spacing) + " m, " +
+  t->source += "; derived: gnss laid along track " + track.source + " (start " + Num(start, 6) +
+               " m, spacing " + Num(spacing, 6) + " m, " +
                (options.fit_to_track ? std::string("fit to track")
-                                     : "speed " + Fmt(options.speed_mps) + " m/s x " +
-                                           Fmt(options.frame_interval_s) + " s") +
+                                     : "speed " + Num(options.speed_mps, 6) + " m/s x " +
+                                           Num(options.frame_interval_s, 6) + " s") +
                ", seed " + std::to_string(options.seed) + ")";
   return Status::Ok();
 }
@@ -190,10 +185,10 @@ Status AddGnssNoise(const GnssNoiseOptions& options, Traversal* t) {
     f.fix = OffsetByMetres(f.fix, x, y);
     if (options.set_accuracy && options.sigma_m > 0) f.fix.accuracy_m = options.sigma_m * M_SQRT2;
   }
-  t->source += "; derived: gnss noise (Gauss-Markov per axis, sigma " + Fmt(options.sigma_m) +
-               " m, correlation " + Fmt(options.correlation_time_s) + " s, dt from " +
+  t->source += "; derived: gnss noise (Gauss-Markov per axis, sigma " + Num(options.sigma_m, 6) +
+               " m, correlation " + Num(options.correlation_time_s, 6) + " s, dt from " +
                (use_time ? std::string("timestamps")
-                         : "frame interval " + Fmt(options.frame_interval_s) + " s") +
+                         : "frame interval " + Num(options.frame_interval_s, 6) + " s") +
                ", seed " + std::to_string(options.seed) + ")";
   return Status::Ok();
 }

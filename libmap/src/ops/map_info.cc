@@ -9,20 +9,11 @@
 #include <sstream>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/reader/map_reader.h"
 
 namespace mpr::map {
 namespace {
-
-nlohmann::json NumberOrNull(double v) {
-  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
-}
-
-std::string Fixed(double v, int decimals) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
-  return buf;
-}
 
 std::string Bytes(int64_t b) {
   const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
@@ -32,7 +23,7 @@ std::string Bytes(int64_t b) {
     v /= 1024;
     ++u;
   }
-  return u == 0 ? std::to_string(b) + " B" : Fixed(v, 1) + " " + units[u];
+  return u == 0 ? std::to_string(b) + " B" : FixedNum(v, 1) + " " + units[u];
 }
 
 nlohmann::json ProvenanceJson(const Provenance& p) {
@@ -240,10 +231,10 @@ std::string MapSummary::ToText() const {
   o << "schema version: " << schema_major << "." << schema_minor << "\n";
   o << "image size:     " << image_width << "x" << image_height << " px\n";
   o << "frames:         " << frames << " (" << frames_with_fix << " with a GNSS fix)\n";
-  o << "route length:   " << Fixed(route_length_m, 1) << " m\n";
+  o << "route length:   " << FixedNum(route_length_m, 1) << " m\n";
   if (has_bbox) {
-    o << "bounding box:   lat " << Fixed(min_lat_deg, 7) << " .. " << Fixed(max_lat_deg, 7)
-      << ", lon " << Fixed(min_lon_deg, 7) << " .. " << Fixed(max_lon_deg, 7) << " deg\n";
+    o << "bounding box:   lat " << FixedNum(min_lat_deg, 7) << " .. " << FixedNum(max_lat_deg, 7)
+      << ", lon " << FixedNum(min_lon_deg, 7) << " .. " << FixedNum(max_lon_deg, 7) << " deg\n";
     o << "UTM zone:       " << utm_zone << (utm_north ? "N" : "S") << "\n";
   } else {
     o << "bounding box:   none (no GNSS fixes)\n";
@@ -330,9 +321,9 @@ nlohmann::json RouteGeoJson(const RouteMap& map) {
            {"id", f.id},
            {"index", i},
            {"segment", f.segment},
-           {"timestamp_s", NumberOrNull(f.timestamp_s)},
-           {"alt_m", NumberOrNull(f.fix.alt_m)},
-           {"accuracy_m", NumberOrNull(f.fix.accuracy_m)}}}});
+           {"timestamp_s", NumOrNull(f.timestamp_s)},
+           {"alt_m", NumOrNull(f.fix.alt_m)},
+           {"accuracy_m", NumOrNull(f.fix.accuracy_m)}}}});
   }
   return {{"type", "FeatureCollection"}, {"features", features}};
 }

@@ -9,6 +9,7 @@
 
 #include "map_ops_internal.h"
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
 
@@ -20,12 +21,6 @@ using nlohmann::json;
 
 std::string FormatRange(const std::optional<int64_t>& a, const std::optional<int64_t>& b) {
   return (a ? std::to_string(*a) : "") + ":" + (b ? std::to_string(*b) : "");
-}
-
-std::string FormatSeconds(double s) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.17g", s);
-  return buf;
 }
 
 std::string ChannelList(const RouteMap& map) {
@@ -68,8 +63,8 @@ json TrimConfig(const TrimOptions& o) {
   json c = json::object();
   if (o.frames) c["frames"] = FormatRange(o.frames->begin, o.frames->end);
   if (o.time) {
-    c["time"] = (o.time->begin_s ? FormatSeconds(*o.time->begin_s) : "") + ":" +
-                (o.time->end_s ? FormatSeconds(*o.time->end_s) : "");
+    c["time"] = (o.time->begin_s ? Num(*o.time->begin_s, 17) : "") + ":" +
+                (o.time->end_s ? Num(*o.time->end_s, 17) : "");
   }
   if (o.segment) c["segment"] = *o.segment;
   if (o.bbox) {
@@ -118,8 +113,8 @@ Status TrimOptions::Validate() const {
       return Status::InvalidArgument("time: bounds must be finite seconds");
     }
     if (time->begin_s && time->end_s && *time->begin_s > *time->end_s) {
-      return Status::InvalidArgument("time: begin " + FormatSeconds(*time->begin_s) + " > end " +
-                                     FormatSeconds(*time->end_s));
+      return Status::InvalidArgument("time: begin " + Num(*time->begin_s, 17) + " > end " +
+                                     Num(*time->end_s, 17));
     }
   }
   if (segment && *segment < 0) {

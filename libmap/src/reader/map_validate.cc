@@ -9,6 +9,7 @@
 #include "h5/h5.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 
 namespace mpr::map {
 namespace {
@@ -18,12 +19,6 @@ namespace {
 constexpr double kUtmToleranceM = 0.01;
 // BoW rows must sum to 1 to this tolerance (float32 weights).
 constexpr double kL1Tolerance = 1e-4;
-
-std::string Num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.10g", v);
-  return buf;
-}
 
 bool IsLowerHex64(const std::string& s) {
   if (s.size() != 64) return false;
@@ -113,11 +108,11 @@ Status ValidateSegmentsAndFrames(const RouteMap& map) {
       }
       const double d = std::hypot(p->easting_m - f.easting_m, p->northing_m - f.northing_m);
       if (!(d <= kUtmToleranceM)) {
-        return Status::Corrupt(FrameName(map, i) + ": UTM (" + Num(f.easting_m) + ", " +
-                               Num(f.northing_m) + ") is " + Num(d) +
+        return Status::Corrupt(FrameName(map, i) + ": UTM (" + Num(f.easting_m, 10) + ", " +
+                               Num(f.northing_m, 10) + ") is " + Num(d, 10) +
                                " m from the projection of its lat/lon in zone " +
                                std::to_string(map.utm_zone) + (map.utm_north ? "N" : "S") + " (" +
-                               Num(p->easting_m) + ", " + Num(p->northing_m) + ")");
+                               Num(p->easting_m, 10) + ", " + Num(p->northing_m, 10) + ")");
       }
     }
   }
@@ -191,14 +186,14 @@ Status ValidateChannel(const RouteMap& map, const Channel& c, size_t index,
         }
         const float w = c.bow_weight[k];
         if (!(w > 0) || !std::isfinite(w)) {
-          return Status::Corrupt(where + ": row " + std::to_string(r) + " weight " + Num(w) +
+          return Status::Corrupt(where + ": row " + std::to_string(r) + " weight " + Num(w, 10) +
                                  " must be finite and > 0");
         }
         sum += w;
       }
       if (e > b && std::fabs(sum - 1.0) > kL1Tolerance) {
         return Status::Corrupt(where + ": row " + std::to_string(r) +
-                               " is not L1-normalised (sum " + Num(sum) + ")");
+                               " is not L1-normalised (sum " + Num(sum, 10) + ")");
       }
     }
     return Status::Ok();
@@ -242,17 +237,17 @@ Status ValidateMatcher(const RouteMap& map) {
   const MatcherParams& m = map.matcher;
   if (m.n_q < 1) return Status::Corrupt("matcher.n_q = " + std::to_string(m.n_q) + " must be >= 1");
   if (!(m.v_min > 0) || !std::isfinite(m.v_min)) {
-    return Status::Corrupt("matcher.v_min = " + Num(m.v_min) + " must be finite and > 0");
+    return Status::Corrupt("matcher.v_min = " + Num(m.v_min, 10) + " must be finite and > 0");
   }
   if (!(m.v_max >= m.v_min) || !std::isfinite(m.v_max)) {
-    return Status::Corrupt("matcher.v_max = " + Num(m.v_max) +
-                           " must be finite and >= v_min = " + Num(m.v_min));
+    return Status::Corrupt("matcher.v_max = " + Num(m.v_max, 10) +
+                           " must be finite and >= v_min = " + Num(m.v_min, 10));
   }
   if (!(m.threshold >= 0 && m.threshold < 1)) {
-    return Status::Corrupt("matcher.threshold = " + Num(m.threshold) + " must be in [0, 1)");
+    return Status::Corrupt("matcher.threshold = " + Num(m.threshold, 10) + " must be in [0, 1)");
   }
   if (!(m.gnss_radius_m > 0) || !std::isfinite(m.gnss_radius_m)) {
-    return Status::Corrupt("matcher.gnss_radius_m = " + Num(m.gnss_radius_m) +
+    return Status::Corrupt("matcher.gnss_radius_m = " + Num(m.gnss_radius_m, 10) +
                            " must be finite and > 0");
   }
   for (const auto& [name, w] : m.weights) {
@@ -261,7 +256,7 @@ Status ValidateMatcher(const RouteMap& map) {
                              "', which is not in the map");
     }
     if (!(w >= 0) || !std::isfinite(w)) {
-      return Status::Corrupt("matcher.weights['" + name + "'] = " + Num(w) +
+      return Status::Corrupt("matcher.weights['" + name + "'] = " + Num(w, 10) +
                              " must be finite and >= 0");
     }
   }
@@ -389,7 +384,7 @@ Status ValidateVocabulary(const VocabularyData& v) {
     if (!seen[w]) return Status::Corrupt("vocabulary word " + std::to_string(w) + " has no leaf");
     if (!(v.word_idf[w] >= 0) || !std::isfinite(v.word_idf[w])) {
       return Status::Corrupt("vocabulary.word_idf[" + std::to_string(w) +
-                             "] = " + Num(v.word_idf[w]) + " must be finite and >= 0");
+                             "] = " + Num(v.word_idf[w], 10) + " must be finite and >= 0");
     }
   }
   if (!IsLowerHex64(v.fingerprint)) {
@@ -419,7 +414,7 @@ Status ValidateRouteMap(const RouteMap& map) {
   // Group paths /channels/<kind>/<modality> must not collide with each other's prefixes, which
   // the [a-z0-9_-] rule plus unique names already guarantees.
   if (!(map.grid.cell_size_m > 0) || !std::isfinite(map.grid.cell_size_m)) {
-    return Status::Corrupt("grid.cell_size_m = " + Num(map.grid.cell_size_m) +
+    return Status::Corrupt("grid.cell_size_m = " + Num(map.grid.cell_size_m, 10) +
                            " must be finite and > 0");
   }
   std::vector<double> east(map.frames.size()), north(map.frames.size());

@@ -8,9 +8,12 @@
 #include <opencv2/imgproc.hpp>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 
 namespace mpr::match {
 namespace {
+
+using map::FixedNum;
 
 const cv::Scalar kBlack(0, 0, 0), kWhite(255, 255, 255), kGrid(225, 225, 225);
 const cv::Scalar kBand(250, 225, 190);  // Light blue (BGR).
@@ -38,12 +41,6 @@ double NiceStep(double range, int max_ticks) {
     if (m * p >= raw) return std::max(1.0, m * p);
   }
   return std::max(1.0, 10 * p);
-}
-
-std::string Fmt(double v, int decimals) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
-  return buf;
 }
 
 void Text(cv::Mat& img, const std::string& s, cv::Point p, double scale, const cv::Scalar& c,
@@ -104,13 +101,13 @@ void DrawAxes(cv::Mat& img, const Axes& ax, double x_step, double y_step, int x_
     const int x = ax.X(v);
     if (grid) cv::line(img, {x, ax.area.y}, {x, ax.area.y + ax.area.height}, kGrid, 1);
     cv::line(img, {x, ax.area.y + ax.area.height}, {x, ax.area.y + ax.area.height + 5}, kBlack, 1);
-    TextCentered(img, Fmt(v, x_decimals), x, ax.area.y + ax.area.height + 20, fs, kBlack);
+    TextCentered(img, FixedNum(v, x_decimals), x, ax.area.y + ax.area.height + 20, fs, kBlack);
   }
   for (double v = 0; v <= ax.y_max + 1e-9; v += y_step) {
     const int y = ax.Y(v);
     if (grid) cv::line(img, {ax.area.x, y}, {ax.area.x + ax.area.width, y}, kGrid, 1);
     cv::line(img, {ax.area.x - 5, y}, {ax.area.x, y}, kBlack, 1);
-    const std::string s = Fmt(v, y_decimals);
+    const std::string s = FixedNum(v, y_decimals);
     Text(img, s, {ax.area.x - 8 - TextSize(s, fs).width, y + 5}, fs, kBlack);
   }
   cv::rectangle(img, ax.area, kBlack, 1);
@@ -226,10 +223,10 @@ Status WritePrCurvePlot(const std::string& path, const Evaluation& e,
   // The matcher's own operating point.
   if (std::isfinite(e.precision) && std::isfinite(e.recall) && e.tp + e.fp > 0) {
     cv::circle(img, {ax.X(e.recall), ax.Y(e.precision)}, 7, kRed, 2, cv::LINE_AA);
-    Text(img, "operating point: P " + Fmt(e.precision, 3) + ", R " + Fmt(e.recall, 3),
+    Text(img, "operating point: P " + FixedNum(e.precision, 3) + ", R " + FixedNum(e.recall, 3),
          {ax.area.x + 10, ax.area.y + ax.area.height - 12}, 0.45, kRed);
   }
-  const std::string auc = std::isfinite(e.auc_pr) ? Fmt(e.auc_pr, 3) : "n/a";
+  const std::string auc = std::isfinite(e.auc_pr) ? FixedNum(e.auc_pr, 3) : "n/a";
   TextCentered(img, options.title + " (AUC " + auc + ")", options.width / 2, 26, 0.6, kBlack);
   return WritePng(path, img);
 }

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
 #include "mpr/match/matcher/map_view.h"
@@ -12,12 +13,7 @@
 namespace mpr::match {
 namespace {
 
-std::string Num(double v) {
-  std::ostringstream s;
-  s.precision(17);
-  s << v;
-  return s.str();
-}
+using map::Num;
 
 }  // namespace
 
@@ -26,26 +22,27 @@ Status MatcherParamsFile::Validate() const {
     auto canonical = CanonicalChannelName(name);
     if (!canonical.ok()) return canonical.status().WithContext("weights");
     if (!(std::isfinite(w) && w >= 0)) {
-      return Status::InvalidArgument("weights['" + name + "'] = " + Num(w) +
+      return Status::InvalidArgument("weights['" + name + "'] = " + Num(w, 17) +
                                      " must be finite and >= 0");
     }
   }
   if (n_q && *n_q < 1)
     return Status::InvalidArgument("n_q = " + std::to_string(*n_q) + " must be >= 1");
   if (v_min && !(std::isfinite(*v_min) && *v_min >= 0)) {
-    return Status::InvalidArgument("v_min = " + Num(*v_min) + " must be finite and >= 0");
+    return Status::InvalidArgument("v_min = " + Num(*v_min, 17) + " must be finite and >= 0");
   }
   if (v_max && !std::isfinite(*v_max)) {
-    return Status::InvalidArgument("v_max = " + Num(*v_max) + " must be finite");
+    return Status::InvalidArgument("v_max = " + Num(*v_max, 17) + " must be finite");
   }
   if (v_min && v_max && *v_max < *v_min) {
-    return Status::InvalidArgument("v_max = " + Num(*v_max) + " is below v_min = " + Num(*v_min));
+    return Status::InvalidArgument("v_max = " + Num(*v_max, 17) +
+                                   " is below v_min = " + Num(*v_min, 17));
   }
   if (threshold && !(*threshold >= 0 && *threshold < 1)) {
-    return Status::InvalidArgument("threshold = " + Num(*threshold) + " must be in [0, 1)");
+    return Status::InvalidArgument("threshold = " + Num(*threshold, 17) + " must be in [0, 1)");
   }
   if (gnss_radius_m && !(std::isfinite(*gnss_radius_m) && *gnss_radius_m > 0)) {
-    return Status::InvalidArgument("gnss_radius_m = " + Num(*gnss_radius_m) +
+    return Status::InvalidArgument("gnss_radius_m = " + Num(*gnss_radius_m, 17) +
                                    " must be finite and > 0");
   }
   return Status::Ok();

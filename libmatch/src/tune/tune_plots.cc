@@ -10,23 +10,20 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/tune/tuning.h"
 
 namespace mpr::match {
 namespace {
 
+using map::FixedNum;
+
 constexpr int kWidth = 800, kHeight = 520;
 constexpr int kLeft = 100, kRight = 30, kTop = 50, kBottom = 70;
 const cv::Scalar kWhite(255, 255, 255), kBlack(0, 0, 0), kGrey(200, 200, 200);
 const cv::Scalar kBlue(180, 90, 20), kRed(40, 40, 220), kOrange(0, 140, 255);
 constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
-
-std::string Fmt(double v, int decimals) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
-  return buf;
-}
 
 void Text(cv::Mat* img, const std::string& s, cv::Point at, double scale, const cv::Scalar& color,
           bool center = false) {
@@ -55,12 +52,12 @@ Frame MakeFrame(const std::string& title, const std::string& xlabel, const std::
   for (int k = 0; k <= 5; ++k) {
     const double y = f.y0 + (f.y1 - f.y0) * k / 5.0;
     cv::line(f.img, f.Map(f.x0, y), f.Map(f.x1, y), kGrey, 1);
-    Text(&f.img, Fmt(y, 2), f.Map(f.x0, y) + cv::Point(-55, 5), 0.45, kBlack);
+    Text(&f.img, FixedNum(y, 2), f.Map(f.x0, y) + cv::Point(-55, 5), 0.45, kBlack);
   }
   for (int k = 0; k <= x_ticks; ++k) {
     const double x = f.x0 + (f.x1 - f.x0) * k / x_ticks;
     cv::line(f.img, f.Map(x, f.y0), f.Map(x, f.y1), kGrey, 1);
-    Text(&f.img, Fmt(x, x_decimals), f.Map(x, f.y0) + cv::Point(0, 20), 0.45, kBlack, true);
+    Text(&f.img, FixedNum(x, x_decimals), f.Map(x, f.y0) + cv::Point(0, 20), 0.45, kBlack, true);
   }
   cv::rectangle(f.img, f.Map(f.x0, f.y1), f.Map(f.x1, f.y0), kBlack, 1);
   Text(&f.img, title, {kWidth / 2, 30}, 0.65, kBlack, true);
@@ -111,7 +108,7 @@ Status SweepPlot(const std::vector<SweepPoint>& pts, bool by_v_min, double chose
   draw(false, kBlue);
   if (metric != "f1") draw(true, kOrange);
   cv::line(f.img, f.Map(chosen, 0.0), f.Map(chosen, y1), kRed, 1, cv::LINE_AA);
-  Text(&f.img, "chosen " + (by_v_min ? Fmt(chosen, 2) : Fmt(chosen, 0)),
+  Text(&f.img, "chosen " + (by_v_min ? FixedNum(chosen, 2) : FixedNum(chosen, 0)),
        f.Map(chosen, y1) + cv::Point(5, 15), 0.45, kRed);
   Text(&f.img, "blue: max F1 over t", {kLeft + 10, kTop + 20}, 0.45, kBlue);
   if (metric != "f1")
@@ -142,8 +139,9 @@ Status WriteTunePlots(const TuneResult& r, const std::string& dir) {
     }
     const cv::Point c = f.Map(r.chosen.recall, r.chosen.precision);
     cv::circle(f.img, c, 7, kRed, 2, cv::LINE_AA);
-    const std::string label = "t = " + Fmt(r.threshold, 3) + "  P = " + Fmt(r.chosen.precision, 3) +
-                              "  R = " + Fmt(r.chosen.recall, 3) + "  F1 = " + Fmt(r.chosen.f1, 3);
+    const std::string label =
+        "t = " + FixedNum(r.threshold, 3) + "  P = " + FixedNum(r.chosen.precision, 3) +
+        "  R = " + FixedNum(r.chosen.recall, 3) + "  F1 = " + FixedNum(r.chosen.f1, 3);
     Text(&f.img, label, {kLeft + 10, kHeight - kBottom - 15}, 0.5, kRed);
     MPR_RETURN_IF_ERROR(Save(f.img, dir + "/pr_curve.png"));
   }
@@ -165,7 +163,7 @@ Status WriteTunePlots(const TuneResult& r, const std::string& dir) {
       const double x = c * slot;
       const double w = r.params.weights[c];
       cv::rectangle(f.img, f.Map(x + 0.15, w), f.Map(x + 0.5, 0.0), kBlue, cv::FILLED);
-      Text(&f.img, Fmt(w, 3), f.Map(x + 0.32, w) + cv::Point(0, -6), 0.45, kBlack, true);
+      Text(&f.img, FixedNum(w, 3), f.Map(x + 0.32, w) + cv::Point(0, -6), 0.45, kBlack, true);
       const double paper = PaperWeight(r.channels[c]);
       if (paper > 0 && pmax > 0) {
         const double pw = paper / pmax * wmax;
