@@ -31,7 +31,7 @@ mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_
 
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/eval/evaluation.cc src/eval/plots.cc src/eval/query_stream.cc src/eval/descriptor_eval.cc
-          src/eval/matcher_eval.cc
+          src/eval/matcher_eval.cc src/eval/eval_datasets.cc
   PUBLIC_DEPS mpr_match_matcher mpr_map_import
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
 

@@ -15,9 +15,17 @@ mpr_tool(mapinfo mpr_map_ops mpr_map_import)
 mpr_tool(mapbuild mpr_match_build mpr_match_cnn)
 mpr_tool(mapvocab mpr_match_build mpr_map_writer)
 mpr_tool(mapeval mpr_match_eval)
-# `mapeval matcher`: its own source; it passes the map builder to match_eval.
+# `mapeval matcher`: its own source; it passes the map builder to match_eval. Its dataset
+# descriptions (eval_datasets.json) are built into the tool, so that an installed mapeval runs
+# without the source tree, and installed as share/mpr/eval_datasets.json to copy and edit.
 target_sources(mapeval PRIVATE mapeval_matcher.cc)
 target_link_libraries(mapeval PRIVATE mpr_match_build)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS eval_datasets.json)
+file(READ eval_datasets.json MPR_EVAL_DATASETS_JSON)
+configure_file(eval_datasets_builtin.h.in ${CMAKE_CURRENT_BINARY_DIR}/eval_datasets_builtin.h
+               @ONLY)
+target_include_directories(mapeval PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+install(FILES eval_datasets.json DESTINATION ${CMAKE_INSTALL_DATADIR}/mpr)
 mpr_tool(mapmerge mpr_map_ops)
 mpr_tool(maptrim mpr_map_ops)
 mpr_tool(maptune mpr_match_tune mpr_match_cnn)

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <memory>
 
+#include "eval_datasets_builtin.h"
 #include "mpr/match/build/map_builder.h"
 #include "tool_common.h"
 
@@ -11,42 +12,35 @@ namespace mpr::tools {
 MapevalMatcherCommand::MapevalMatcherCommand(CLI::App* app) {
   command_ = app->add_subcommand(
       "matcher",
-      "The online matcher on Gardens Point day_left->day_right, Corridor ref->query and Nordland "
-      "summer->winter with the paper's default parameters: fused vs each channel vs n_q = 1 vs "
-      "a SeqSLAM-style SAD baseline (same cone), with GNSS-gated rows where there is GNSS "
-      "(real on Nordland, derived on Gardens Point); prints one table");
+      "The online matcher on the datasets of a description file (built in: Gardens Point "
+      "day_left->day_right, Corridor ref->query and Nordland summer->winter) with the paper's "
+      "default parameters: fused vs each channel vs n_q = 1 vs a SeqSLAM-style SAD baseline "
+      "(same cone), with GNSS-gated rows where there is GNSS (real on Nordland, derived on "
+      "Gardens Point); prints one table");
   command_
-      ->add_option("--datasets", standard_.datasets_dir,
-                   "The shared datasets folder (gardens_point/, corridor/, nordland_64x32/, "
-                   "gnss_tracks/)")
+      ->add_option("--datasets", datasets_.datasets_dir,
+                   "The shared datasets folder; every path of the description file is relative "
+                   "to it")
       ->required()
       ->check(CLI::ExistingDirectory);
   command_
-      ->add_option("--only", standard_.only,
-                   "Datasets to run, comma-separated: gardens_point, corridor, nordland")
+      ->add_option("--datasets-file", datasets_file_,
+                   "Dataset descriptions (JSON, format mpr_eval_datasets; see "
+                   "mpr/match/eval/eval_datasets.h). Default: the built-in copy of "
+                   "tools/eval_datasets.json, installed as share/mpr/eval_datasets.json")
+      ->check(CLI::ExistingFile);
+  command_
+      ->add_option("--only", datasets_.only,
+                   "Datasets to run, comma-separated names of the description file (built in: "
+                   "gardens_point, corridor, nordland)")
       ->delimiter(',');
-  command_->add_option("--tolerance", standard_.tolerance, "Ground-truth tolerance, frames")
+  command_->add_option("--tolerance", datasets_.tolerance, "Ground-truth tolerance, frames")
       ->capture_default_str();
   command_
-      ->add_option("--max-frames", standard_.max_frames,
+      ->add_option("--max-frames", datasets_.max_frames,
                    "Use only the first N frames of each traversal (0 = all)")
       ->capture_default_str();
-  command_
-      ->add_option("--gardens-track", standard_.gardens_track,
-                   "Real GNSS track laid along Gardens Point (relative to --datasets)")
-      ->capture_default_str();
-  command_
-      ->add_option("--gardens-gnss-radius-m", standard_.gardens_gnss_radius_m,
-                   "Gardens Point gate radius, metres")
-      ->capture_default_str();
-  command_
-      ->add_option("--nordland-gnss-radius-m", standard_.nordland_gnss_radius_m,
-                   "Nordland gate radius, metres")
-      ->capture_default_str();
-  command_->add_option("--nordland-noise-log", standard_.nordland_noise_log,
-                       "gnss_tracks/summary.json entry sizing the Nordland query noise "
-                       "(default: the largest median cross-pass distance)");
-  command_->add_option("--seed", standard_.seed, "Seed of the derived GNSS and noise")
+  command_->add_option("--seed", datasets_.seed, "Base seed of the derived GNSS and noise")
       ->capture_default_str();
   command_->add_option("--work-dir", work_dir_,
                        "Directory for the derived manifests (default: a temporary one, removed)");
@@ -57,7 +51,11 @@ MapevalMatcherCommand::MapevalMatcherCommand(CLI::App* app) {
 }
 
 int MapevalMatcherCommand::Run() {
-  auto datasets = mpr::match::StandardEvalDatasets(standard_);
+  // Without --datasets-file: the copy of tools/eval_datasets.json built into the tool.
+  auto datasets = datasets_file_.empty() ? mpr::match::ParseEvalDatasets(
+                                               nlohmann::json::parse(kBuiltinEvalDatasets),
+                                               "eval_datasets.json (built into mapeval)", datasets_)
+                                         : mpr::match::ReadEvalDatasets(datasets_file_, datasets_);
   if (!datasets.ok()) return Fail(datasets.status());
   mpr::match::MatcherEvalOptions o;
   o.datasets = std::move(*datasets);

@@ -1,5 +1,6 @@
-// `mapeval matcher`: the matcher evaluation table of issue 5 (mpr::match::EvaluateMatchers over
-// StandardEvalDatasets). Registered on mapeval's CLI11 app by mapeval.cc.
+// `mapeval matcher`: the matcher evaluation table (mpr::match::EvaluateMatchers) over the
+// datasets of a description file (mpr::match::ReadEvalDatasets; by default the built-in copy of
+// tools/eval_datasets.json). Registered on mapeval's CLI11 app by mapeval.cc.
 #pragma once
 
 #include <string>
@@ -7,7 +8,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "mpr/match/eval/matcher_eval.h"
+#include "mpr/match/eval/eval_datasets.h"
 
 namespace mpr::tools {
 
@@ -22,7 +23,8 @@ class MapevalMatcherCommand {
 
  private:
   CLI::App* command_ = nullptr;
-  mpr::match::StandardEvalOptions standard_;
+  mpr::match::EvalDatasetsOptions datasets_;
+  std::string datasets_file_;  ///< "" = the built-in descriptions.
   std::string work_dir_;
   int threads_ = 0;
   bool json_ = false;

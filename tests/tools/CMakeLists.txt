@@ -19,6 +19,7 @@ mpr_add_executable(NAME make_match_test_map SOURCES make_match_test_map.cc
                    DEPS mpr_match_descriptors mpr_map_import mpr_map_writer)
 mpr_tool_test(mapmatch mapmatch_test.sh $<TARGET_FILE:make_match_test_map>)
 mpr_tool_test(mapeval_descriptors mapeval_descriptors_test.sh)
+mpr_tool_test(mapeval_matcher mapeval_matcher_test.sh)
 # Reliability: bad-input table and untrusted maps; kills at random points.
 mpr_tool_test(bad_input bad_input_test.sh)
 if(MPR_CORRUPT_HDF5_ASAN_OPTIONS)  # crafted and bit-flipped maps (tests/CMakeLists.txt)

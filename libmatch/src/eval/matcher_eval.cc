@@ -6,7 +6,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <set>
@@ -14,20 +13,22 @@
 
 #include <opencv2/core.hpp>
 
-#include "mpr/map/import/derived_gnss.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
-#include "mpr/match/matcher/cone.h"
 #include "mpr/match/descriptors/ldb.h"
-#include "mpr/match/matcher/map_view.h"
-#include "mpr/match/matcher/matcher.h"
 #include "mpr/match/descriptors/parallel.h"
 #include "mpr/match/descriptors/preprocess.h"
+#include "mpr/match/matcher/cone.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
 
 namespace mpr::match {
 namespace {
 
 namespace fs = std::filesystem;
+using map::FixedNum;
+using map::Num;
 using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point t0) {
@@ -79,12 +80,6 @@ bool IsGrey(const cv::Mat& bgr) {
   std::vector<cv::Mat> ch;
   cv::split(bgr, ch);
   return cv::countNonZero(ch[0] != ch[1]) == 0 && cv::countNonZero(ch[1] != ch[2]) == 0;
-}
-
-std::string Fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), f, v);
-  return buf;
 }
 
 // Per-query inputs, computed once.
@@ -352,7 +347,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
       info.notes.push_back(
           "checked: the paper's illumination-invariant image 0.5 + log G - a log B - (1-a) log R "
           "is constant on grey images (measured max |I - 0.5| = " +
-          Fmt("%.2g", dev) +
+          Num(dev, 2) +
           " over the database): all its cell comparisons tie, so the invariant plane of ldb/color "
           "adds no distance (" +
           std::to_string(distinct.size()) + " distinct invariant-plane descriptors in " +
@@ -402,10 +397,6 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
   for (auto& r : rows) out->rows.push_back(std::move(r));
   out->datasets.push_back(std::move(info));
   return Status::Ok();
-}
-
-std::string JoinPath(const std::string& dir, const std::string& rel) {
-  return (fs::path(dir) / rel).string();
 }
 
 }  // namespace
@@ -499,8 +490,8 @@ std::string MatcherEvalResult::ToTable() const {
     if (!last.empty() && r.dataset != last) o << "\n";
     last = r.dataset;
     const Evaluation& e = r.evaluation;
-    const std::string gnss = r.gated ? Fmt("%.0f", r.gnss_radius_m) : "-";
-    const std::string err = std::isfinite(e.mean_error) ? Fmt("%.1f", e.mean_error) : "n/a";
+    const std::string gnss = r.gated ? FixedNum(r.gnss_radius_m, 0) : "-";
+    const std::string err = std::isfinite(e.mean_error) ? FixedNum(e.mean_error, 1) : "n/a";
     std::snprintf(line, sizeof(line),
                   "%-14s %-12s %4d %7s %6.3f %6.3f %6.3f %8s %6.3f %6.3f %6.0f\n",
                   r.dataset.c_str(), r.method.c_str(), r.n_q, gnss.c_str(), e.precision, e.recall,
@@ -547,181 +538,6 @@ nlohmann::json MatcherEvalResult::ToJson() const {
     j["rows"].push_back(std::move(e));
   }
   return j;
-}
-
-Status StandardEvalOptions::Validate() const {
-  if (datasets_dir.empty()) return Status::InvalidArgument("datasets_dir is empty");
-  for (const std::string& o : only) {
-    if (o != "gardens_point" && o != "corridor" && o != "nordland") {
-      return Status::InvalidArgument("only: unknown dataset '" + o +
-                                     "' (gardens_point, corridor, nordland)");
-    }
-  }
-  if (tolerance < 0) return Status::InvalidArgument("tolerance is < 0");
-  if (max_frames < 0) return Status::InvalidArgument("max_frames is < 0");
-  auto positive = [](double v) { return std::isfinite(v) && v > 0; };
-  if (!positive(gardens_speed_mps)) return Status::InvalidArgument("gardens_speed_mps must be > 0");
-  if (!positive(gardens_frame_interval_s)) {
-    return Status::InvalidArgument("gardens_frame_interval_s must be > 0");
-  }
-  if (!positive(gardens_gnss_radius_m)) {
-    return Status::InvalidArgument("gardens_gnss_radius_m must be > 0");
-  }
-  if (!positive(nordland_frame_interval_s)) {
-    return Status::InvalidArgument("nordland_frame_interval_s must be > 0");
-  }
-  if (!positive(nordland_gnss_radius_m)) {
-    return Status::InvalidArgument("nordland_gnss_radius_m must be > 0");
-  }
-  return Status::Ok();
-}
-
-Result<std::vector<MatcherEvalDataset>> StandardEvalDatasets(const StandardEvalOptions& options) {
-  try {
-    MPR_RETURN_IF_ERROR(options.Validate());
-    const std::string& root = options.datasets_dir;
-    auto want = [&](const std::string& n) {
-      return options.only.empty() ||
-             std::find(options.only.begin(), options.only.end(), n) != options.only.end();
-    };
-    auto need = [&](const std::string& rel) -> Status {
-      if (!fs::exists(JoinPath(root, rel))) {
-        return Status::NotFound(JoinPath(root, rel) + ": not found");
-      }
-      return Status::Ok();
-    };
-    // Real receiver statistics.
-    const std::string summary_path = JoinPath(root, "gnss_tracks/summary.json");
-    MPR_RETURN_IF_ERROR(need("gnss_tracks/summary.json"));
-    std::ifstream in(summary_path);
-    nlohmann::json summary = nlohmann::json::parse(in, nullptr, false);
-    if (summary.is_discarded() || !summary.is_array()) {
-      return Status::ParseError(summary_path + ": not a JSON array");
-    }
-    auto median_of = [&](const std::string& log, std::string* picked) -> Result<double> {
-      double best = -1;
-      for (const auto& e : summary) {
-        if (!e.is_object() || !e.contains("name") || !e.contains("median_cross_pass_dist_m") ||
-            !e["median_cross_pass_dist_m"].is_number()) {
-          continue;
-        }
-        const std::string n = e["name"].get<std::string>();
-        const double d = e["median_cross_pass_dist_m"].get<double>();
-        if (log.empty() ? d > best : n == log) {
-          best = d;
-          *picked = n;
-        }
-      }
-      if (best < 0) {
-        return Status::NotFound(summary_path + ": no entry '" + log +
-                                "' with median_cross_pass_dist_m");
-      }
-      return best;
-    };
-
-    std::vector<MatcherEvalDataset> out;
-    if (want("gardens_point")) {
-      MPR_RETURN_IF_ERROR(need("gardens_point/day_left.txt"));
-      MPR_RETURN_IF_ERROR(need(options.gardens_track));
-      MatcherEvalDataset d;
-      d.name = "gardens_point";
-      d.channels = {"gist/color", "ldb/color", "bow/color"};
-      d.ground_truth = JoinPath(root, "gardens_point/gt_same_index.csv");
-      d.tolerance = options.tolerance;
-      d.max_frames = options.max_frames;
-      d.gnss_radius_m = options.gardens_gnss_radius_m;
-      const std::string log = fs::path(options.gardens_track).parent_path().filename().string();
-      std::string picked;
-      MPR_ASSIGN_OR_RETURN(double median, median_of(log, &picked));
-      const double sigma = map::SigmaFromCrossPassMedian(median);
-      for (int side = 0; side < 2; ++side) {
-        map::ImportJobOptions& j = side == 0 ? d.database : d.query;
-        j.images.images = JoinPath(
-            root, side == 0 ? "gardens_point/day_left.txt" : "gardens_point/day_right.txt");
-        j.images.frame_interval_s = options.gardens_frame_interval_s;
-        j.derive_track = JoinPath(root, options.gardens_track);
-        j.derive.speed_mps = options.gardens_speed_mps;
-        j.derive.frame_interval_s = options.gardens_frame_interval_s;
-        j.derive.seed = options.seed;  // Same start on both sides: same position for frame i.
-        j.add_noise = true;
-        j.noise.sigma_m = sigma;
-        j.noise.frame_interval_s = options.gardens_frame_interval_s;
-        j.noise.seed = options.seed * 2 + 1 + side;  // Independent noise per side.
-      }
-      d.notes.push_back(
-          "derived GNSS: the real track " + options.gardens_track + " laid along both day_left " +
-          "and day_right (same position for frame i; assumed " +
-          Fmt("%.1f", options.gardens_speed_mps) + " m/s, " +
-          Fmt("%.1f", options.gardens_frame_interval_s) +
-          " s per frame), then independent seeded noise per side, sigma " + Fmt("%.2f", sigma) +
-          " m per axis from that log's median cross-pass distance " + Fmt("%.2f", median) +
-          " m (summary.json); gate " + Fmt("%.0f", options.gardens_gnss_radius_m) + " m");
-      out.push_back(std::move(d));
-    }
-    if (want("corridor")) {
-      MPR_RETURN_IF_ERROR(need("corridor/ref.txt"));
-      MatcherEvalDataset d;
-      d.name = "corridor";
-      d.channels = {"gist/color", "ldb/color", "bow/color"};
-      d.database.images.images = JoinPath(root, "corridor/ref.txt");
-      d.query.images.images = JoinPath(root, "corridor/query.txt");
-      d.ground_truth = JoinPath(root, "corridor/gt_vprbench_pm2.csv");
-      d.tolerance = options.tolerance;
-      d.max_frames = options.max_frames;
-      d.notes.push_back("no GNSS (indoor); ground truth lists same index +-2, the tolerance " +
-                        std::to_string(options.tolerance) +
-                        " applies around each listed index: accepted = same index +-" +
-                        std::to_string(options.tolerance + 2));
-      d.notes.push_back("160x120 images up-sampled to the 320x240 working size");
-      out.push_back(std::move(d));
-    }
-    if (want("nordland")) {
-      MPR_RETURN_IF_ERROR(need("nordland_64x32/summer.txt"));
-      MatcherEvalDataset d;
-      d.name = "nordland";
-      d.channels = {"gist/color", "ldb/color"};
-      d.image_width = 128;
-      d.image_height = 64;
-      d.gist.internal_width = 128;
-      d.gist.internal_height = 64;
-      d.ground_truth = JoinPath(root, "nordland_64x32/gt_same_index.csv");
-      d.tolerance = options.tolerance;
-      d.max_frames = options.max_frames;
-      d.gnss_radius_m = options.nordland_gnss_radius_m;
-      d.database.images.images = JoinPath(root, "nordland_64x32/summer.txt");
-      d.database.images.gnss_csv = JoinPath(root, "nordland_64x32/gps_summer.csv");
-      d.database.images.frame_interval_s = options.nordland_frame_interval_s;
-      d.query.images.images = JoinPath(root, "nordland_64x32/winter.txt");
-      d.query.images.gnss_csv = JoinPath(root, "nordland_64x32/gps_winter.csv");
-      d.query.images.frame_interval_s = options.nordland_frame_interval_s;
-      std::string picked;
-      MPR_ASSIGN_OR_RETURN(double median, median_of(options.nordland_noise_log, &picked));
-      const double sigma = map::SigmaFromCrossPassMedian(median);
-      d.query.add_noise = true;
-      d.query.noise.sigma_m = sigma;
-      d.query.noise.frame_interval_s = options.nordland_frame_interval_s;
-      d.query.noise.seed = options.seed * 2 + 7;
-      d.notes.push_back(
-          "GNSS: the train's real GPS (one track for both seasons); seeded noise on the winter "
-          "(query) side only, sigma " +
-          Fmt("%.2f", sigma) + " m per axis from the median cross-pass distance " +
-          Fmt("%.2f", median) + " m of '" + picked +
-          "' (summary.json, the largest there: conservative); gate " +
-          Fmt("%.0f", options.nordland_gnss_radius_m) + " m (frames ~250 m apart)");
-      d.notes.push_back(
-          "64x32 grey images at a 128x64 working size (GIST internal 128x64): whole-image "
-          "descriptors only; bow/color (ORB) skipped: ORB's 31 px patch and edge border leave "
-          "almost no keypoints on a 64x32 image, and up-sampling would invent no texture");
-      d.notes.push_back(
-          "ldb/color with its default planes (intensity, gradient, invariant; the invariant "
-          "plane is constant on grey images, see the check below); weight = the paper's "
-          "ldb/color weight");
-      out.push_back(std::move(d));
-    }
-    return out;
-  } catch (const std::exception& e) {
-    return Status::Internal(std::string("standard datasets: ") + e.what());
-  }
 }
 
 }  // namespace mpr::match

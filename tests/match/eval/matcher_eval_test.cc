@@ -1,6 +1,7 @@
-// Matcher evaluation (issue 5, "Demo and datasets") on real data: GNSS gating on Nordland
-// (the train's real GPS, seeded noise on the winter side) removes far-away false matches, a
-// query without a fix is matched ungated, and the evaluation table has GNSS-gated Nordland rows.
+// Matcher evaluation on real data: GNSS gating on Nordland (the train's real GPS, seeded noise
+// on the winter side) removes far-away false matches, a query without a fix is matched ungated,
+// and the evaluation table has GNSS-gated Nordland rows. The Nordland recipe is the one
+// `mapeval matcher` runs (tools/eval_datasets.json, read with ReadEvalDatasets).
 #include "mpr/match/eval/matcher_eval.h"
 
 #include <algorithm>
@@ -15,9 +16,10 @@
 #include "mpr/map/import/import.h"
 #include "mpr/map/import/import_job.h"
 #include "mpr/match/build/map_builder.h"
+#include "mpr/match/descriptors/preprocess.h"
+#include "mpr/match/eval/eval_datasets.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
-#include "mpr/match/descriptors/preprocess.h"
 
 namespace mpr::match {
 namespace {
@@ -25,11 +27,16 @@ namespace {
 constexpr int64_t kFrames = 300;    // First 300 frames of each season (~75 km of track).
 constexpr double kRadiusM = 500.0;  // Train gate.
 
+// The recipes of `mapeval matcher`.
+Result<std::vector<MatcherEvalDataset>> ToolDatasets(const EvalDatasetsOptions& options) {
+  return ReadEvalDatasets(mpr::test::SourcePath("tools/eval_datasets.json"), options);
+}
+
 RouteMapBuildFn Builder() {
   return [](const BuildOptions& o) { return BuildRouteMap(o, nullptr); };
 }
 
-// The Nordland subset of StandardEvalDatasets, its map and the winter queries' descriptors.
+// The Nordland dataset of tools/eval_datasets.json, its map and the winter queries' descriptors.
 struct NordlandFixture {
   std::shared_ptr<const MapView> view;
   map::Traversal winter;
@@ -39,15 +46,15 @@ struct NordlandFixture {
 const NordlandFixture* Nordland(const mpr::test::TempDir& dir) {
   static std::unique_ptr<NordlandFixture> keep;
   if (keep) return keep.get();
-  StandardEvalOptions so;
+  EvalDatasetsOptions so;
   so.datasets_dir = mpr::test::DatasetsDir();
   so.only = {"nordland"};
   so.max_frames = kFrames;
-  so.nordland_gnss_radius_m = kRadiusM;
-  auto sets = StandardEvalDatasets(so);
+  auto sets = ToolDatasets(so);
   REQUIRE(sets.ok());
   REQUIRE(sets->size() == 1);
   const MatcherEvalDataset& ds = sets->front();
+  REQUIRE(ds.gnss_radius_m == kRadiusM);
   auto fx = std::make_unique<NordlandFixture>();
 
   map::ImportJobOptions db = ds.database;
@@ -183,11 +190,11 @@ TEST_CASE("a query without a GNSS fix is matched ungated", "[matcher_eval][data]
 
 TEST_CASE("the evaluation table has GNSS-gated rows for Nordland", "[matcher_eval][data]") {
   if (!mpr::test::HaveDataset("nordland_64x32/summer.txt")) return;
-  StandardEvalOptions so;
+  EvalDatasetsOptions so;
   so.datasets_dir = mpr::test::DatasetsDir();
   so.only = {"nordland"};
   so.max_frames = kFrames;
-  auto sets = StandardEvalDatasets(so);
+  auto sets = ToolDatasets(so);
   REQUIRE(sets.ok());
   MatcherEvalOptions o;
   o.datasets = *sets;
@@ -235,11 +242,13 @@ TEST_CASE("matcher evaluation options name the bad field", "[matcher_eval]") {
   d.tolerance = -1;
   o.datasets = {d};
   CHECK(o.Validate().message().find("tolerance") != std::string::npos);
-  StandardEvalOptions so;
+  EvalDatasetsOptions so;
   CHECK(so.Validate().message().find("datasets_dir") != std::string::npos);
   so.datasets_dir = "/nonexistent";
   so.only = {"kitti"};
-  CHECK(so.Validate().message().find("kitti") != std::string::npos);
+  auto unknown = ToolDatasets(so);
+  REQUIRE_FALSE(unknown.ok());
+  CHECK(unknown.status().message().find("kitti") != std::string::npos);
   auto none = EvaluateMatchers(o, {});
   CHECK_FALSE(none.ok());
 }

@@ -1,6 +1,6 @@
-// The matcher evaluation of issue 5 ("Demo and datasets"): database and query traversals of
-// real datasets go through the library (import / derived GNSS, BuildRouteMap, MapView, Matcher)
-// and every configuration of one table is scored against the ground truth (evaluation.h):
+// The matcher evaluation: database and query traversals go through the library (import /
+// derived GNSS, BuildRouteMap, MapView, Matcher) and every configuration of one table is scored
+// against the ground truth (evaluation.h):
 //  - "fused": every built channel, the map's stored (paper) parameters (algorithm.md section 3:
 //    n_q 10, v_min 0.4, v_max 2.5, t 0.16, Table 3 weights);
 //  - each channel alone, same parameters;
@@ -14,6 +14,9 @@
 //    gated by the query fix (queries without a fix are ungated, as the matcher does).
 // Query descriptors are computed once per frame (Matcher::ComputeDescriptors) and replayed with
 // PushDescriptors for every configuration, so rows differ only in their matcher options.
+// Which datasets, and how their traversals and GNSS are made, is the caller's: a
+// MatcherEvalDataset per database/query pair, written by hand or read from a description file
+// (eval_datasets.h; `mapeval matcher` reads tools/eval_datasets.json).
 //
 // The map builder lives in mpr::match_build, which links the DNN module and the map writer; so
 // that this evaluation library (linked by mapmatch) does not, the caller passes the builder:
@@ -32,12 +35,12 @@
 
 #include <nlohmann/json.hpp>
 
-#include "mpr/map/import/import_job.h"
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
+#include "mpr/map/import/import_job.h"
+#include "mpr/match/build/map_builder.h"
 #include "mpr/match/eval/descriptor_eval.h"
 #include "mpr/match/eval/evaluation.h"
-#include "mpr/match/build/map_builder.h"
 
 namespace mpr::match {
 
@@ -46,7 +49,7 @@ using RouteMapBuildFn = std::function<Result<map::RouteMap>(const BuildOptions& 
 
 /// One dataset of the table: how to get its two traversals, its ground truth, its channels.
 struct MatcherEvalDataset {
-  std::string name;  ///< Label in the table, e.g. "gardens_point". Non-empty.
+  std::string name;  ///< Label in the table. Non-empty.
   /// How the database / query traversals are imported (and GNSS derived or noised); `output`
   /// is ignored (the evaluation writes the manifests into its work directory).
   map::ImportJobOptions database;
@@ -131,37 +134,5 @@ using MatcherEvalProgress =
 Result<MatcherEvalResult> EvaluateMatchers(const MatcherEvalOptions& options,
                                            const RouteMapBuildFn& build,
                                            const MatcherEvalProgress& progress = {});
-
-/// Where the standard table's inputs come from.
-struct StandardEvalOptions {
-  std::string datasets_dir;  ///< The shared datasets folder (README.md there). Required.
-  /// Which datasets: any of "gardens_point", "corridor", "nordland"; empty = all three.
-  std::vector<std::string> only;
-  int tolerance = 5;       ///< Ground-truth tolerance on every dataset, frames, >= 0.
-  int64_t max_frames = 0;  ///< MatcherEvalDataset::max_frames for every dataset.
-  /// Real track laid along both Gardens Point traversals (same positions for frame i), relative
-  /// to datasets_dir. Noise per side sized from this log's median cross-pass distance in
-  /// gnss_tracks/summary.json (SigmaFromCrossPassMedian).
-  std::string gardens_track = "gnss_tracks/fit_garmin_fenix2_run_lake_loops/track.csv";
-  double gardens_speed_mps = 1.4;         ///< Assumed walking speed, m/s, > 0.
-  double gardens_frame_interval_s = 2.0;  ///< Assumed seconds between frames, > 0.
-  double gardens_gnss_radius_m = 15.0;    ///< The paper's walking gate, metres, > 0.
-  /// summary.json entry whose median cross-pass distance sizes the Nordland query noise; ""
-  /// = the largest median in summary.json (the worst receiver: a conservative choice).
-  std::string nordland_noise_log;
-  double nordland_frame_interval_s = 10.0;  ///< Nordland frames are ~10 s apart, > 0.
-  double nordland_gnss_radius_m = 500.0;    ///< Train gate (frames ~250 m apart), metres, > 0.
-  uint64_t seed = 1;                        ///< Base seed of the derived start point and noise.
-
-  Status Validate() const;
-};
-
-/// The three datasets of issue 5 with their channels, derived GNSS and notes: Gardens Point
-/// day_left -> day_right (gist/ldb/bow color; a real track laid along both, independent noise
-/// per side, gate 15 m), Corridor ref -> query (no GNSS), Nordland summer -> winter (working
-/// size 128x64 with GIST internal 128x64; gist/color and ldb/color with the grey transform;
-/// the real train GPS with seeded noise on the winter side only; gate 500 m). Errors name the
-/// missing file.
-Result<std::vector<MatcherEvalDataset>> StandardEvalDatasets(const StandardEvalOptions& options);
 
 }  // namespace mpr::match
