@@ -20,6 +20,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "bench_util.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/descriptors/orb_bow.h"
 #include "mpr/match/descriptors/preprocess.h"
@@ -27,29 +28,9 @@
 
 namespace {
 
+using mpr::bench::Die;
+using mpr::bench::Median;
 using mpr::match::Modality;
-
-std::string DatasetsDir() {
-  const char* env = std::getenv("MPR_DATASETS_DIR");
-  return env && *env ? env : MPR_DEFAULT_DATASETS_DIR;
-}
-
-double ThreadCpuMs() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-[[noreturn]] void Die(const std::string& what) {
-  std::fprintf(stderr, "bench_descriptors: error: %s\n", what.c_str());
-  std::exit(1);
-}
 
 cv::Mat Load(const std::string& path, Modality m) {
   auto img = mpr::match::LoadImage(path, m);
@@ -71,7 +52,7 @@ struct Frame {
 int main(int argc, char** argv) {
   const int rounds = argc > 1 ? std::atoi(argv[1]) : 30;
   if (rounds < 1) Die("rounds must be >= 1");
-  const std::string root = DatasetsDir();
+  const std::string root = mpr::bench::DatasetsDir(MPR_DEFAULT_DATASETS_DIR);
 
   std::vector<Frame> frames;
   for (const char* seq : {"seq-01", "seq-02", "seq-03", "seq-04"}) {
@@ -141,14 +122,14 @@ int main(int argc, char** argv) {
     std::vector<double> ms;
     for (int r = 0; r < rounds; ++r) {
       for (const Frame& f : frames) {
-        const double t0 = ThreadCpuMs();
-        const mpr::map::Status s = x->Extract(f.Of(x->modality()), &out);
-        ms.push_back(ThreadCpuMs() - t0);
+        mpr::map::Status s;
+        ms.push_back(mpr::bench::ThreadCpuUsOf([&] { s = x->Extract(f.Of(x->modality()), &out); }) *
+                     1e-3);
         if (!s.ok()) Die(s.ToString());
       }
     }
     const double med = Median(ms);
-    std::sort(ms.begin(), ms.end());
+    ms = mpr::bench::Sorted(ms);
     sum_medians += med;
     std::printf("%-14s %12.3f %12.3f %10lld\n", x->channel().c_str(), med,
                 ms[static_cast<size_t>(0.9 * (ms.size() - 1))],
@@ -158,11 +139,12 @@ int main(int argc, char** argv) {
   std::vector<double> total;
   for (int r = 0; r < rounds; ++r) {
     for (const Frame& f : frames) {
-      const double t0 = ThreadCpuMs();
-      for (const auto& x : extractors) {
-        if (!x->Extract(f.Of(x->modality()), &out).ok()) Die("extraction failed");
-      }
-      total.push_back(ThreadCpuMs() - t0);
+      total.push_back(mpr::bench::ThreadCpuUsOf([&] {
+                        for (const auto& x : extractors) {
+                          if (!x->Extract(f.Of(x->modality()), &out).ok()) Die("extraction failed");
+                        }
+                      }) *
+                      1e-3);
     }
   }
   std::printf("%-14s %12.3f   (sum of per-channel medians %.3f)\n", "eight channels", Median(total),

@@ -17,6 +17,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "bench_util.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
@@ -26,11 +27,6 @@ namespace fs = std::filesystem;
 using namespace mpr;
 
 namespace {
-
-std::string Datasets() {
-  const char* env = std::getenv("MPR_DATASETS_DIR");
-  return env && *env ? env : MPR_DEFAULT_DATASETS_DIR;
-}
 
 double Now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -93,7 +89,7 @@ int Run(const std::string& label, match::BuildOptions o, const std::string& dir)
 
 int main(int argc, char** argv) {
   const int threads = argc > 1 ? std::atoi(argv[1]) : 2;
-  const std::string data = Datasets();
+  const std::string data = bench::DatasetsDir(MPR_DEFAULT_DATASETS_DIR);
   if (!fs::exists(data + "/gardens_point/day_left.txt")) {
     std::fprintf(stderr, "error: datasets not found at %s (set MPR_DATASETS_DIR)\n", data.c_str());
     return 1;

@@ -38,18 +38,21 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "bench_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
 #include "mpr/match/build/map_builder.h"
+#include "mpr/match/descriptors/preprocess.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
-#include "mpr/match/descriptors/preprocess.h"
 
 namespace {
 
 namespace fs = std::filesystem;
+using mpr::bench::Die;
+using mpr::bench::ThreadCpuUs;
 using mpr::match::Descriptor;
 
 constexpr int kGistDim = 1152;
@@ -58,32 +61,6 @@ constexpr int kWords = 100000;
 constexpr int kWordsPerFrame = 300;
 constexpr int kZone = 32;
 constexpr double kE0 = 500000.0, kN0 = 7000000.0;
-
-[[noreturn]] void Die(const std::string& m) {
-  std::fprintf(stderr, "error: %s\n", m.c_str());
-  std::exit(1);
-}
-
-double ThreadCpuUs() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
-}
-
-long StatusKiB(const char* key) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  const size_t n = std::strlen(key);
-  while (std::getline(in, line)) {
-    if (line.compare(0, n, key) == 0) return std::strtol(line.c_str() + n, nullptr, 10);
-  }
-  return -1;
-}
-
-std::string DatasetsDir() {
-  const char* env = std::getenv("MPR_DATASETS_DIR");
-  return env && *env ? env : MPR_DEFAULT_DATASETS_DIR;
-}
 
 void Position(int64_t j, double* e, double* n) {
   const int64_t row = j / 10000, col = j % 10000;
@@ -111,26 +88,16 @@ mpr::map::RouteMap SyntheticMap(int64_t n, const Synthetic& s, std::mt19937_64& 
   }
   std::normal_distribution<float> gauss(0.0f, 1.0f);
   if (s.gist) {
-    mpr::map::Channel c;
-    c.name = "gist/color";
-    c.kind = "gist";
-    c.modality = "color";
-    c.metric = "l2";
-    c.element_type = mpr::map::ElementType::kFloat32;
-    c.dimension = kGistDim;
+    mpr::map::Channel c =
+        mpr::bench::EmptyColorChannel("gist", "l2", mpr::map::ElementType::kFloat32, kGistDim);
     c.f32.resize(static_cast<size_t>(n) * kGistDim);
     for (float& x : c.f32) x = gauss(rng);
     m.channels.push_back(std::move(c));
     m.matcher.weights["gist/color"] = 1.579;
   }
   if (s.ldb) {
-    mpr::map::Channel c;
-    c.name = "ldb/color";
-    c.kind = "ldb";
-    c.modality = "color";
-    c.metric = "hamming";
-    c.element_type = mpr::map::ElementType::kUint8;
-    c.dimension = kLdbBytes;
+    mpr::map::Channel c =
+        mpr::bench::EmptyColorChannel("ldb", "hamming", mpr::map::ElementType::kUint8, kLdbBytes);
     c.u8.resize(static_cast<size_t>(n) * kLdbBytes);
     for (size_t i = 0; i < c.u8.size(); i += 8) {
       const uint64_t r = rng();
@@ -140,13 +107,8 @@ mpr::map::RouteMap SyntheticMap(int64_t n, const Synthetic& s, std::mt19937_64& 
     m.matcher.weights["ldb/color"] = 0.526;
   }
   if (s.bow) {
-    mpr::map::Channel c;
-    c.name = "bow/color";
-    c.kind = "bow";
-    c.modality = "color";
-    c.metric = "bow_l1";
-    c.element_type = mpr::map::ElementType::kFloat32;
-    c.dimension = kWords;
+    mpr::map::Channel c =
+        mpr::bench::EmptyColorChannel("bow", "bow_l1", mpr::map::ElementType::kFloat32, kWords);
     c.bow_indptr.reserve(static_cast<size_t>(n) + 1);
     c.bow_indptr.push_back(0);
     std::uniform_int_distribution<uint32_t> word(0, kWords - 1);
@@ -219,15 +181,13 @@ Timing TimeQueries(mpr::match::Matcher& matcher, const mpr::map::RouteMap& m, in
       if (!g.ok()) Die(g.status().ToString());
       fix = *g;
     }
-    const double t0 = ThreadCpuUs();
-    auto r = matcher.PushDescriptors(desc, fix);
-    us.push_back(ThreadCpuUs() - t0);
+    mpr::match::MatchResult r;
+    us.push_back(mpr::bench::ThreadCpuUsOf([&] { r = matcher.PushDescriptors(desc, fix); }));
     if (r.status == mpr::match::MatchStatus::kError) Die(r.error.ToString());
     matched += r.matched() && std::llabs(r.frame_index - j) <= 5;
   }
   Timing t;
-  std::vector<double> s = us;
-  std::sort(s.begin(), s.end());
+  const std::vector<double> s = mpr::bench::Sorted(us);
   t.median_us = s[s.size() / 2];
   t.p90_us = s[s.size() * 9 / 10];
   for (double v : s) t.mean_us += v / static_cast<double>(s.size());
@@ -264,7 +224,8 @@ void PerQuery(bool quick) {
       std::fflush(stdout);
     }
     std::printf("%9s rss after this map: %ld MiB (VmHWM so far %ld MiB)\n", "",
-                StatusKiB("VmRSS:") / 1024, StatusKiB("VmHWM:") / 1024);
+                mpr::bench::ProcStatusKiB("VmRSS:") / 1024,
+                mpr::bench::ProcStatusKiB("VmHWM:") / 1024);
   }
 }
 
@@ -275,7 +236,7 @@ void LoadChild(const std::string& path, const std::string& channels) {
     std::string c;
     while (std::getline(ss, c, ',')) o.channels.push_back(c);
   }
-  const long before = StatusKiB("VmHWM:");
+  const long before = mpr::bench::ProcStatusKiB("VmHWM:");
   const auto t0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpuUs();
   auto v = mpr::match::MapView::Open(path, o);
@@ -283,7 +244,7 @@ void LoadChild(const std::string& path, const std::string& channels) {
   const double wall_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   if (!v.ok()) Die(v.status().ToString());
-  std::printf("%.1f %.1f %ld %ld\n", wall_ms, cpu_ms, StatusKiB("VmHWM:"), before);
+  std::printf("%.1f %.1f %ld %ld\n", wall_ms, cpu_ms, mpr::bench::ProcStatusKiB("VmHWM:"), before);
 }
 
 void Load(const char* self) {
@@ -332,7 +293,8 @@ void Load(const char* self) {
 void EndToEnd() {
   std::printf(
       "\n== 3. end to end per query frame (Matcher::Push: preprocess + extract + match) ==\n");
-  const std::string root = DatasetsDir() + "/sevenscenes_stairs_mini";
+  const std::string root =
+      mpr::bench::DatasetsDir(MPR_DEFAULT_DATASETS_DIR) + "/sevenscenes_stairs_mini";
   if (!fs::exists(root)) {
     std::printf("skipped: %s not found\n", root.c_str());
     return;
@@ -387,18 +349,15 @@ void EndToEnd() {
   for (int round = 0; round < 10; ++round) {
     matcher->Reset();
     for (const auto& q : frames) {
-      const double t0 = ThreadCpuUs();
-      auto r = matcher->Push(q);
-      total.push_back((ThreadCpuUs() - t0) * 1e-3);
+      mpr::match::MatchResult r;
+      total.push_back(mpr::bench::ThreadCpuUsOf([&] { r = matcher->Push(q); }) * 1e-3);
       if (r.status == mpr::match::MatchStatus::kError) Die(r.error.ToString());
       extract.push_back(r.extraction_us * 1e-3);
       match.push_back(r.matching_us * 1e-3);
     }
   }
-  auto median = [](std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return v[v.size() / 2];
-  };
+  // The upper median (the value at rank n/2), as in the per-query table.
+  auto median = [](const std::vector<double>& v) { return mpr::bench::Sorted(v)[v.size() / 2]; };
   std::printf(
       "frames: 12 real 640x480 color + 16-bit depth (7-Scenes stairs), infrared derived, "
       "working size 320x240; %zu pushes\n",

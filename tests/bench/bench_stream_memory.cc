@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
@@ -24,15 +25,6 @@
 namespace {
 
 using mpr::match::Descriptor;
-
-long RssKiB() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind("VmRSS:", 0) == 0) return std::strtol(line.c_str() + 6, nullptr, 10);
-  }
-  return -1;
-}
 
 constexpr int kDim = 64;
 constexpr int kBytes = 32;
@@ -67,31 +59,16 @@ mpr::map::RouteMap SyntheticMap(int64_t n, std::mt19937_64& rng) {
   }
   std::normal_distribution<float> g(0.0f, 1.0f);
   std::uniform_int_distribution<int> byte(0, 255), word(0, kWords - 1);
-  mpr::map::Channel l2;
-  l2.name = "gist/color";
-  l2.kind = "gist";
-  l2.modality = "color";
-  l2.metric = "l2";
-  l2.element_type = mpr::map::ElementType::kFloat32;
-  l2.dimension = kDim;
+  mpr::map::Channel l2 =
+      mpr::bench::EmptyColorChannel("gist", "l2", mpr::map::ElementType::kFloat32, kDim);
   l2.f32.resize(static_cast<size_t>(n) * kDim);
   for (float& x : l2.f32) x = g(rng);
-  mpr::map::Channel ham;
-  ham.name = "ldb/color";
-  ham.kind = "ldb";
-  ham.modality = "color";
-  ham.metric = "hamming";
-  ham.element_type = mpr::map::ElementType::kUint8;
-  ham.dimension = kBytes;
+  mpr::map::Channel ham =
+      mpr::bench::EmptyColorChannel("ldb", "hamming", mpr::map::ElementType::kUint8, kBytes);
   ham.u8.resize(static_cast<size_t>(n) * kBytes);
   for (uint8_t& x : ham.u8) x = static_cast<uint8_t>(byte(rng));
-  mpr::map::Channel bow;
-  bow.name = "bow/color";
-  bow.kind = "bow";
-  bow.modality = "color";
-  bow.metric = "bow_l1";
-  bow.element_type = mpr::map::ElementType::kFloat32;
-  bow.dimension = kWords;
+  mpr::map::Channel bow =
+      mpr::bench::EmptyColorChannel("bow", "bow_l1", mpr::map::ElementType::kFloat32, kWords);
   bow.bow_indptr.push_back(0);
   for (int64_t j = 0; j < n; ++j) {
     std::vector<uint32_t> words;
@@ -119,7 +96,7 @@ int main(int argc, char** argv) {
       "bench_stream_memory: %lld queries, synthetic map of %lld frames "
       "(gist/color 64 floats, ldb/color 32 bytes, bow/color 10000 words)\n",
       static_cast<long long>(queries), static_cast<long long>(frames));
-  std::printf("rss before map: %ld KiB\n", RssKiB());
+  std::printf("rss before map: %ld KiB\n", mpr::bench::ProcStatusKiB("VmRSS:"));
   auto view = mpr::match::MapView::FromRouteMap(SyntheticMap(frames, rng), {}, "synthetic");
   if (!view.ok()) {
     std::fprintf(stderr, "error: %s\n", view.status().ToString().c_str());
@@ -133,7 +110,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "error: %s\n", matcher.status().ToString().c_str());
     return 1;
   }
-  std::printf("rss after map and matcher: %ld KiB\n", RssKiB());
+  std::printf("rss after map and matcher: %ld KiB\n", mpr::bench::ProcStatusKiB("VmRSS:"));
   std::printf("%10s %12s %10s %12s\n", "queries", "rss_KiB", "matched", "us_per_query");
   std::normal_distribution<float> noise(0.0f, 0.3f);
   std::uniform_real_distribution<double> speed_dist(0.5, 2.0);
@@ -176,8 +153,9 @@ int main(int argc, char** argv) {
     if (i % 10000 == 0) {
       const auto now = std::chrono::steady_clock::now();
       const double us = std::chrono::duration<double, std::micro>(now - block_start).count();
-      std::printf("%10lld %12ld %10lld %12.1f\n", static_cast<long long>(i), RssKiB(),
-                  static_cast<long long>(matched), us / 10000.0);
+      std::printf("%10lld %12ld %10lld %12.1f\n", static_cast<long long>(i),
+                  mpr::bench::ProcStatusKiB("VmRSS:"), static_cast<long long>(matched),
+                  us / 10000.0);
       std::fflush(stdout);
       block_start = now;
     }

@@ -9,15 +9,16 @@ mpr_test(mpr_match_cnn_tests SOURCES cnn/cnn_test.cc DEPS mpr_match_cnn)
 # Online matcher: cone vs the dense formula, matcher, trimmed / merged maps through the matcher.
 mpr_test(mpr_match_matcher_tests
          SOURCES matcher/cone_test.cc matcher/matcher_test.cc matcher/map_ops_match_test.cc
-                 ../map/ops/ops_test_maps.cc
+                 matcher/synthetic_map.cc ../map/ops/ops_test_maps.cc
          DEPS mpr_match_matcher mpr_map_writer mpr_map_ops opencv_imgcodecs)
 # Matchers sharing one MapView in threads equal serial runs. Its own executable so that
 # .ci/sanitize.sh can run it alone under ThreadSanitizer.
-mpr_test(mpr_match_concurrency_tests SOURCES matcher/concurrency_test.cc DEPS mpr_match_matcher)
+mpr_test(mpr_match_concurrency_tests SOURCES matcher/concurrency_test.cc matcher/synthetic_map.cc
+         DEPS mpr_match_matcher)
 # Evaluation: metrics, query streams, descriptor and matcher evaluation on real data.
 mpr_test(mpr_match_eval_tests
          SOURCES eval/evaluation_test.cc eval/query_stream_test.cc eval/descriptor_eval_test.cc
-                 eval/matcher_eval_test.cc
+                 eval/eval_datasets_test.cc eval/matcher_eval_test.cc
          DEPS mpr_match_eval mpr_match_build opencv_imgcodecs)
 mpr_test(mpr_match_tune_tests SOURCES tune/genetic_test.cc tune/tuning_test.cc
          DEPS mpr_match_tune mpr_map_writer)

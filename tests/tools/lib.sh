@@ -8,6 +8,9 @@
 #   expect_fail CODE REGEX CMD...    CMD must exit with CODE and print REGEX on stderr
 #   need_dataset PATH...             a missing path fails the test in CI (CI=true) and skips it
 #                                    elsewhere (exit 77 = ctest SKIP_RETURN_CODE)
+#   help_lists CMD... -- WORD...     `CMD... --help` must mention every WORD (an option name)
+#   same_content A.h5 B.h5           every HDF5 dataset and attribute outside /provenance is
+#                                    identical (same_map_content.py)
 set -euo pipefail
 PY=/usr/bin/python3
 DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
@@ -37,3 +40,16 @@ need_dataset() {
     exit 77
   done
 }
+
+help_lists() {
+  local cmd=()
+  while [[ $# -gt 0 && "$1" != "--" ]]; do cmd+=("$1"); shift; done
+  shift
+  "${cmd[@]}" --help >"$TMP/help"
+  local w
+  for w in "$@"; do
+    grep -q -- "$w" "$TMP/help" || fail "${cmd[*]##*/} --help lacks $w"
+  done
+}
+
+same_content() { "$PY" "$(dirname "${BASH_SOURCE[0]}")/same_map_content.py" "$1" "$2"; }

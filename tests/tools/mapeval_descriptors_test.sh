@@ -9,11 +9,8 @@ MAPEVAL="$TOOLS/mapeval"
 
 "$MAPEVAL" --help >"$TMP/help"
 grep -q descriptors "$TMP/help" || fail "--help lacks the descriptors subcommand"
-"$MAPEVAL" descriptors --help >"$TMP/help"
-for opt in --database --query --ground-truth --tolerance --channels --image-size \
-           --channel-params --sad-size --sad-patch --infrared-from-color --json --threads; do
-  grep -q -- "$opt" "$TMP/help" || fail "descriptors --help lacks $opt"
-done
+help_lists "$MAPEVAL" descriptors -- --database --query --ground-truth --tolerance --channels \
+  --image-size --channel-params --sad-size --sad-patch --infrared-from-color --json --threads
 
 GP="$DATA/gardens_point"
 CO="$DATA/corridor"

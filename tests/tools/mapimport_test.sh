@@ -6,11 +6,8 @@ MAPIMPORT="$TOOLS/mapimport"
 
 
 # --help
-"$MAPIMPORT" --help >"$TMP/help"
-for opt in --openmpr --images --gnss --depth --infrared --output --derive-gnss-track \
-           --derive-seed --derive-speed-mps --gnss-noise-m --noise-seed; do
-  grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
-done
+help_lists "$MAPIMPORT" -- --openmpr --images --gnss --depth --infrared --output \
+  --derive-gnss-track --derive-seed --derive-speed-mps --gnss-noise-m --noise-seed
 
 # Usage errors: CLI11 exit codes (>= 100), and no input.
 expect_fail 106 "required" "$MAPIMPORT" --images x

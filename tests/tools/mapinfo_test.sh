@@ -9,10 +9,7 @@ MAPINFO="$TOOLS/mapinfo"
 have_h5py() { [[ -x $PY ]] && $PY -c 'import h5py' 2>/dev/null; }
 
 # --help
-"$MAPINFO" --help >"$TMP/help"
-for opt in MAP --json --validate --geojson; do
-  grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
-done
+help_lists "$MAPINFO" -- MAP --json --validate --geojson
 
 # Usage errors: CLI11's codes (>= 100).
 set +e

@@ -9,14 +9,9 @@ MAPMERGE="$TOOLS/mapmerge"
 MAPINFO="$TOOLS/mapinfo"
 GPS="$DATA/nordland_64x32/gps_summer.csv"
 
-# same_content A B: every HDF5 dataset and attribute outside /provenance is identical.
-same_content() { "$PY" "$(dirname "${BASH_SOURCE[0]}")/same_map_content.py" "$1" "$2"; }
-
 # --help documents every option.
-"$MAPMERGE" --help >"$TMP/help"
-for opt in --output --common-channels --prefix-ids --no-join-shards --grid-cell-size-m --json; do
-  grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
-done
+help_lists "$MAPMERGE" -- --output --common-channels --prefix-ids --no-join-shards \
+  --grid-cell-size-m --json
 
 need_dataset "$GPS"
 

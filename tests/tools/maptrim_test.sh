@@ -24,11 +24,8 @@ print("\n".join(f["properties"]["id"] for f in g["features"] if f["properties"][
 ' "$TMP/ids.geojson"
 }
 
-"$MAPTRIM" --help >"$TMP/help"
-for opt in --output --frames --time --segment --bbox --polygon --min-spacing-m --keep-channels \
-           --drop-channels --split-min-gap-frames --json; do
-  grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
-done
+help_lists "$MAPTRIM" -- --output --frames --time --segment --bbox --polygon --min-spacing-m \
+  --keep-channels --drop-channels --split-min-gap-frames --json
 
 need_dataset "$GPS"
 
@@ -44,7 +41,7 @@ grep -Eq "file size: .* -> .* \(saved " "$TMP/out" || { cat "$TMP/out"; fail "su
 for f in h1 h2; do "$MAPINFO" --validate "$TMP/$f.h5" >/dev/null || fail "$f invalid"; done
 "$MAPMERGE" "$TMP/h1.h5" "$TMP/h2.h5" -o "$TMP/back.h5" >"$TMP/out"
 grep -Eq "150 in 2 segments \(1 joined" "$TMP/out" || { cat "$TMP/out"; fail "halves not joined"; }
-"$PY" "$(dirname "${BASH_SOURCE[0]}")/same_map_content.py" "$TMP/back.h5" "$TMP/a.h5" >/dev/null ||
+same_content "$TMP/back.h5" "$TMP/a.h5" >/dev/null ||
   fail "merge of the halves differs from A"
 
 # Time range: frame i has timestamp 1.7e9 + 10 i; [A, B) keeps frames 20..39.

@@ -9,13 +9,10 @@ MAPBUILD="$TOOLS/mapbuild"
 
 
 # --help names the fixed interface and the search options.
-"$MAPTUNE" --help >"$TMP/help"
-for opt in --map --query --ground-truth --tolerance --write --params-out --report --seed --threads \
-           --population --generations --elite --crossover-rate --mutation-rate --restarts --combine \
-           --fitness --threshold-objective --required-precision --v-min-values --n-q-range \
-           --evaluate-on --evaluate-gt --save-matches --load-matches --weight-search-n-q; do
-  grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
-done
+help_lists "$MAPTUNE" -- --map --query --ground-truth --tolerance --write --params-out --report \
+  --seed --threads --population --generations --elite --crossover-rate --mutation-rate \
+  --restarts --combine --fitness --threshold-objective --required-precision --v-min-values \
+  --n-q-range --evaluate-on --evaluate-gt --save-matches --load-matches --weight-search-n-q
 
 # Usage errors (CLI11 codes) and option errors.
 expect_fail 106 "required" "$MAPTUNE" --query q.txt --ground-truth g.csv

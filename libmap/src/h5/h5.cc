@@ -150,42 +150,20 @@ Handle AttributeHandle(hid_t id) { return Handle(id, &H5Aclose); }
 // Memory and file types per C++ element type.
 template <typename T>
 struct TypeTraits;
-template <>
-struct TypeTraits<double> {
-  static hid_t Memory() { return H5T_NATIVE_DOUBLE; }
-  static hid_t File() { return H5T_IEEE_F64LE; }
-  static constexpr DType kDType = DType::kFloat64;
-};
-template <>
-struct TypeTraits<float> {
-  static hid_t Memory() { return H5T_NATIVE_FLOAT; }
-  static hid_t File() { return H5T_IEEE_F32LE; }
-  static constexpr DType kDType = DType::kFloat32;
-};
-template <>
-struct TypeTraits<int64_t> {
-  static hid_t Memory() { return H5T_NATIVE_INT64; }
-  static hid_t File() { return H5T_STD_I64LE; }
-  static constexpr DType kDType = DType::kInt64;
-};
-template <>
-struct TypeTraits<int32_t> {
-  static hid_t Memory() { return H5T_NATIVE_INT32; }
-  static hid_t File() { return H5T_STD_I32LE; }
-  static constexpr DType kDType = DType::kInt32;
-};
-template <>
-struct TypeTraits<uint32_t> {
-  static hid_t Memory() { return H5T_NATIVE_UINT32; }
-  static hid_t File() { return H5T_STD_U32LE; }
-  static constexpr DType kDType = DType::kUint32;
-};
-template <>
-struct TypeTraits<uint8_t> {
-  static hid_t Memory() { return H5T_NATIVE_UINT8; }
-  static hid_t File() { return H5T_STD_U8LE; }
-  static constexpr DType kDType = DType::kUint8;
-};
+#define MPR_H5_TYPE_TRAITS(T, memory_type, file_type, dtype) \
+  template <>                                                \
+  struct TypeTraits<T> {                                     \
+    static hid_t Memory() { return memory_type; }            \
+    static hid_t File() { return file_type; }                \
+    static constexpr DType kDType = dtype;                   \
+  }
+MPR_H5_TYPE_TRAITS(double, H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, DType::kFloat64);
+MPR_H5_TYPE_TRAITS(float, H5T_NATIVE_FLOAT, H5T_IEEE_F32LE, DType::kFloat32);
+MPR_H5_TYPE_TRAITS(int64_t, H5T_NATIVE_INT64, H5T_STD_I64LE, DType::kInt64);
+MPR_H5_TYPE_TRAITS(int32_t, H5T_NATIVE_INT32, H5T_STD_I32LE, DType::kInt32);
+MPR_H5_TYPE_TRAITS(uint32_t, H5T_NATIVE_UINT32, H5T_STD_U32LE, DType::kUint32);
+MPR_H5_TYPE_TRAITS(uint8_t, H5T_NATIVE_UINT8, H5T_STD_U8LE, DType::kUint8);
+#undef MPR_H5_TYPE_TRAITS
 
 DType ClassifyType(hid_t type) {
   const H5T_class_t cls = H5Tget_class(type);
@@ -483,24 +461,29 @@ Status WriteScalarAttribute(hid_t loc, const std::string& where, const std::stri
   return Status::Ok();
 }
 
+// A scalar attribute of a numeric type, stored with TypeTraits<T>'s little-endian file type.
+template <typename T>
+Status WriteNumericAttribute(hid_t loc, const std::string& where, const std::string& name,
+                             T value) {
+  return WriteScalarAttribute(loc, where, name, TypeTraits<T>::File(), TypeTraits<T>::Memory(),
+                              &value);
+}
+
 }  // namespace
 
 Status Group::WriteAttribute(const std::string& name, int32_t value) {
   MPR_H5_GUARD();
-  return WriteScalarAttribute(handle_->id(), Where(), name, H5T_STD_I32LE, H5T_NATIVE_INT32,
-                              &value);
+  return WriteNumericAttribute(handle_->id(), Where(), name, value);
 }
 
 Status Group::WriteAttribute(const std::string& name, int64_t value) {
   MPR_H5_GUARD();
-  return WriteScalarAttribute(handle_->id(), Where(), name, H5T_STD_I64LE, H5T_NATIVE_INT64,
-                              &value);
+  return WriteNumericAttribute(handle_->id(), Where(), name, value);
 }
 
 Status Group::WriteAttribute(const std::string& name, double value) {
   MPR_H5_GUARD();
-  return WriteScalarAttribute(handle_->id(), Where(), name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
-                              &value);
+  return WriteNumericAttribute(handle_->id(), Where(), name, value);
 }
 
 Status Group::WriteAttribute(const std::string& name, const std::string& value) {
@@ -554,6 +537,17 @@ Result<Handle> OpenScalarAttribute(hid_t loc, const std::string& where, const st
   return attr;
 }
 
+// The value of an attribute opened by OpenScalarAttribute, converted by HDF5 to `mem_type`.
+template <typename T>
+Result<T> ReadAttributeValue(const Handle& attr, hid_t mem_type, const std::string& where,
+                             const std::string& name) {
+  T v{};
+  if (H5Aread(attr.id(), mem_type, &v) < 0) {
+    return H5Failure(StatusCode::kCorrupt, where, "reading attribute " + name);
+  }
+  return v;
+}
+
 }  // namespace
 
 Result<int64_t> Group::ReadInt64Attribute(const std::string& name) const {
@@ -562,21 +556,15 @@ Result<int64_t> Group::ReadInt64Attribute(const std::string& name) const {
   MPR_ASSIGN_OR_RETURN(Handle attr, OpenScalarAttribute(handle_->id(), Where(), name, H5T_INTEGER,
                                                         "an integer", &type));
   if (H5Tget_sign(type.id()) == H5T_SGN_NONE && H5Tget_size(type.id()) >= 8) {
-    uint64_t v = 0;
-    if (H5Aread(attr.id(), H5T_NATIVE_UINT64, &v) < 0) {
-      return H5Failure(StatusCode::kCorrupt, Where(), "reading attribute " + name);
-    }
+    MPR_ASSIGN_OR_RETURN(uint64_t v,
+                         ReadAttributeValue<uint64_t>(attr, H5T_NATIVE_UINT64, Where(), name));
     if (v > static_cast<uint64_t>(INT64_MAX)) {
       return Status::Corrupt(Where() + ": attribute '" + name + "' = " + std::to_string(v) +
                              " does not fit int64");
     }
     return static_cast<int64_t>(v);
   }
-  int64_t v = 0;
-  if (H5Aread(attr.id(), H5T_NATIVE_INT64, &v) < 0) {
-    return H5Failure(StatusCode::kCorrupt, Where(), "reading attribute " + name);
-  }
-  return v;
+  return ReadAttributeValue<int64_t>(attr, H5T_NATIVE_INT64, Where(), name);
 }
 
 Result<int32_t> Group::ReadInt32Attribute(const std::string& name) const {
@@ -593,11 +581,7 @@ Result<double> Group::ReadDoubleAttribute(const std::string& name) const {
   Handle type;
   MPR_ASSIGN_OR_RETURN(
       Handle attr, OpenScalarAttribute(handle_->id(), Where(), name, H5T_FLOAT, "a float", &type));
-  double v = 0;
-  if (H5Aread(attr.id(), H5T_NATIVE_DOUBLE, &v) < 0) {
-    return H5Failure(StatusCode::kCorrupt, Where(), "reading attribute " + name);
-  }
-  return v;
+  return ReadAttributeValue<double>(attr, H5T_NATIVE_DOUBLE, Where(), name);
 }
 
 Result<std::string> Group::ReadStringAttribute(const std::string& name) const {
@@ -648,30 +632,19 @@ Status Group::WriteArrayImpl(const std::string& name, const std::vector<uint64_t
   return Status::Ok();
 }
 
-Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
-                         const double* data, const ArrayOptions& options) {
-  return WriteArrayImpl(name, dims, data, options);
-}
-Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
-                         const float* data, const ArrayOptions& options) {
-  return WriteArrayImpl(name, dims, data, options);
-}
-Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
-                         const int64_t* data, const ArrayOptions& options) {
-  return WriteArrayImpl(name, dims, data, options);
-}
-Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
-                         const int32_t* data, const ArrayOptions& options) {
-  return WriteArrayImpl(name, dims, data, options);
-}
-Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
-                         const uint32_t* data, const ArrayOptions& options) {
-  return WriteArrayImpl(name, dims, data, options);
-}
-Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims,
-                         const uint8_t* data, const ArrayOptions& options) {
-  return WriteArrayImpl(name, dims, data, options);
-}
+// The public overloads, one per element type of TypeTraits, all WriteArrayImpl<T>.
+#define MPR_H5_WRITE_ARRAY(T)                                                          \
+  Status Group::WriteArray(const std::string& name, const std::vector<uint64_t>& dims, \
+                           const T* data, const ArrayOptions& options) {               \
+    return WriteArrayImpl(name, dims, data, options);                                  \
+  }
+MPR_H5_WRITE_ARRAY(double)
+MPR_H5_WRITE_ARRAY(float)
+MPR_H5_WRITE_ARRAY(int64_t)
+MPR_H5_WRITE_ARRAY(int32_t)
+MPR_H5_WRITE_ARRAY(uint32_t)
+MPR_H5_WRITE_ARRAY(uint8_t)
+#undef MPR_H5_WRITE_ARRAY
 
 Status Group::WriteStrings(const std::string& name, const std::vector<std::string>& values) {
   MPR_H5_GUARD();
@@ -782,30 +755,19 @@ Status Group::ReadArrayImpl(const std::string& name, std::vector<T>* out,
   return Status::Ok();
 }
 
-Status Group::ReadArray(const std::string& name, std::vector<double>* out,
-                        std::vector<uint64_t>* dims) const {
-  return ReadArrayImpl(name, out, dims);
-}
-Status Group::ReadArray(const std::string& name, std::vector<float>* out,
-                        std::vector<uint64_t>* dims) const {
-  return ReadArrayImpl(name, out, dims);
-}
-Status Group::ReadArray(const std::string& name, std::vector<int64_t>* out,
-                        std::vector<uint64_t>* dims) const {
-  return ReadArrayImpl(name, out, dims);
-}
-Status Group::ReadArray(const std::string& name, std::vector<int32_t>* out,
-                        std::vector<uint64_t>* dims) const {
-  return ReadArrayImpl(name, out, dims);
-}
-Status Group::ReadArray(const std::string& name, std::vector<uint32_t>* out,
-                        std::vector<uint64_t>* dims) const {
-  return ReadArrayImpl(name, out, dims);
-}
-Status Group::ReadArray(const std::string& name, std::vector<uint8_t>* out,
-                        std::vector<uint64_t>* dims) const {
-  return ReadArrayImpl(name, out, dims);
-}
+// The public overloads, one per element type of TypeTraits, all ReadArrayImpl<T>.
+#define MPR_H5_READ_ARRAY(T)                                            \
+  Status Group::ReadArray(const std::string& name, std::vector<T>* out, \
+                          std::vector<uint64_t>* dims) const {          \
+    return ReadArrayImpl(name, out, dims);                              \
+  }
+MPR_H5_READ_ARRAY(double)
+MPR_H5_READ_ARRAY(float)
+MPR_H5_READ_ARRAY(int64_t)
+MPR_H5_READ_ARRAY(int32_t)
+MPR_H5_READ_ARRAY(uint32_t)
+MPR_H5_READ_ARRAY(uint8_t)
+#undef MPR_H5_READ_ARRAY
 
 Result<std::vector<std::string>> Group::ReadStrings(const std::string& name) const {
   MPR_H5_GUARD();

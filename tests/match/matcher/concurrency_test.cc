@@ -16,83 +16,28 @@
 #include "mpr/map/core/geodesy.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
+#include "synthetic_map.h"
 
 namespace mpr::match {
 namespace {
 
-constexpr int kDim = 32;
 constexpr int kBytes = 32;
-constexpr int kWords = 500;
 
+// Three segments of `frames_per_segment` frames side by side, 3 m apart, frames 5 m apart
+// northwards.
 map::RouteMap RandomMap(uint64_t seed, int64_t frames_per_segment, int segments) {
   std::mt19937_64 rng(seed);
-  map::RouteMap m;
-  const map::GnssFix origin{-27.4773, 153.0283, map::kNaN, map::kNaN};
-  m.utm_zone = map::UtmZoneFor(origin.lat_deg, origin.lon_deg);
-  m.utm_north = false;
-  int64_t n = 0;
-  for (int s = 0; s < segments; ++s) {
-    map::Segment seg;
-    seg.name = "walk" + std::to_string(s);
-    seg.first_frame = n;
-    seg.frame_count = frames_per_segment;
-    m.segments.push_back(seg);
-    for (int64_t k = 0; k < frames_per_segment; ++k, ++n) {
-      map::MapFrame f;
-      f.id = "f" + std::to_string(n);
-      f.segment = s;
-      // Segments run side by side, 3 m apart, northwards.
-      f.fix = map::OffsetByMetres(origin, 3.0 * s, 5.0 * k);
-      auto p = map::ToUtm(f.fix.lat_deg, f.fix.lon_deg, m.utm_zone, m.utm_north);
-      REQUIRE(p.ok());
-      f.easting_m = p->easting_m;
-      f.northing_m = p->northing_m;
-      m.frames.push_back(f);
-    }
-  }
-  std::normal_distribution<float> g(0.0f, 1.0f);
-  std::uniform_int_distribution<int> byte(0, 255), word(0, kWords - 1), len(1, 20);
-  map::Channel l2;
-  l2.name = "gist/color";
-  l2.kind = "gist";
-  l2.modality = "color";
-  l2.metric = "l2";
-  l2.element_type = map::ElementType::kFloat32;
-  l2.dimension = kDim;
-  for (int64_t i = 0; i < n * kDim; ++i) l2.f32.push_back(g(rng));
-  map::Channel ham;
-  ham.name = "ldb/color";
-  ham.kind = "ldb";
-  ham.modality = "color";
-  ham.metric = "hamming";
-  ham.element_type = map::ElementType::kUint8;
-  ham.dimension = kBytes;
-  for (int64_t i = 0; i < n * kBytes; ++i) ham.u8.push_back(static_cast<uint8_t>(byte(rng)));
-  map::Channel bow;
-  bow.name = "bow/color";
-  bow.kind = "bow";
-  bow.modality = "color";
-  bow.metric = "bow_l1";
-  bow.element_type = map::ElementType::kFloat32;
-  bow.dimension = kWords;
-  bow.bow_indptr.push_back(0);
-  for (int64_t j = 0; j < n; ++j) {
-    std::vector<uint32_t> words;
-    for (int e = len(rng); e > 0; --e) words.push_back(static_cast<uint32_t>(word(rng)));
-    std::sort(words.begin(), words.end());
-    words.erase(std::unique(words.begin(), words.end()), words.end());
-    std::vector<float> w(words.size());
-    float sum = 0;
-    for (float& x : w) sum += (x = 0.1f + std::abs(g(rng)));
-    for (size_t e = 0; e < words.size(); ++e) {
-      bow.bow_word.push_back(words[e]);
-      bow.bow_weight.push_back(w[e] / sum);
-    }
-    bow.bow_indptr.push_back(static_cast<int64_t>(bow.bow_word.size()));
-  }
-  m.channels = {l2, ham, bow};
-  m.matcher.weights = {{"gist/color", 1.0}, {"ldb/color", 0.5}, {"bow/color", 0.8}};
-  return m;
+  testing::SyntheticMapOptions o;
+  o.segment_sizes.assign(static_cast<size_t>(segments), frames_per_segment);
+  o.segment_prefix = "walk";
+  o.l2_dimension = 32;
+  o.hamming_bytes = kBytes;
+  o.words = 500;
+  o.min_words = 1;
+  o.max_words = 20;
+  o.offset_m = [](int s, int64_t k, int64_t) { return std::pair{3.0 * s, 5.0 * k}; };
+  o.weights = {{"gist/color", 1.0}, {"ldb/color", 0.5}, {"bow/color", 0.8}};
+  return testing::SyntheticMap(rng, o);
 }
 
 struct Query {
@@ -112,23 +57,17 @@ std::vector<Query> Walk(const map::RouteMap& m, uint64_t seed, int64_t start, do
   for (int i = 0; i < count; ++i) {
     const int64_t j = std::min<int64_t>(n - 1, start + std::llround(i * speed));
     Query q;
+    q.descriptors = testing::DescriptorsOf(m, j);
     for (const map::Channel& c : m.channels) {
-      Descriptor d;
+      Descriptor& d = q.descriptors[c.name];
       if (c.metric == "l2") {
-        d.f32.assign(c.f32.begin() + j * c.dimension, c.f32.begin() + (j + 1) * c.dimension);
         for (float& x : d.f32) x += noise(rng);
       } else if (c.metric == "hamming") {
-        d.u8.assign(c.u8.begin() + j * c.dimension, c.u8.begin() + (j + 1) * c.dimension);
         for (int k = 0; k < 6; ++k) {
           const int b = bit(rng);
           d.u8[b / 8] ^= static_cast<uint8_t>(1u << (b % 8));
         }
-      } else {
-        for (int64_t e = c.bow_indptr[j]; e < c.bow_indptr[j + 1]; ++e) {
-          d.bow.emplace_back(c.bow_word[e], c.bow_weight[e]);
-        }
       }
-      q.descriptors[c.name] = d;
     }
     if (i % 3 == 0) q.fix = map::OffsetByMetres(m.frames[j].fix, 2.0, 0.0);
     walk.push_back(q);

@@ -16,117 +16,41 @@
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
-#include "mpr/match/matcher/map_view.h"
 #include "mpr/match/descriptors/preprocess.h"
+#include "mpr/match/matcher/map_view.h"
+#include "synthetic_map.h"
 
 namespace mpr::match {
 namespace {
 
 constexpr int kL2Dim = 24;
-constexpr int kHamBytes = 16;
 constexpr int kWords = 200;
 
-// A synthetic map: random L2 rows (gist/color), random bit rows (ldb/color), random sparse BoW
-// rows (bow/color), in the given segments. Frames are optionally positioned every `spacing_m`
-// metres northwards from a real place (Brisbane, Gardens Point).
+// The shared synthetic map (synthetic_map.h) with frames optionally positioned every
+// `spacing_m` metres northwards.
 map::RouteMap SyntheticMap(std::mt19937_64& rng, const std::vector<int64_t>& segment_sizes,
                            double spacing_m) {
-  map::RouteMap m;
-  int64_t n = 0;
-  for (size_t s = 0; s < segment_sizes.size(); ++s) {
-    map::Segment seg;
-    seg.name = "seg" + std::to_string(s);
-    seg.first_frame = n;
-    seg.frame_count = segment_sizes[s];
-    m.segments.push_back(seg);
-    for (int64_t k = 0; k < segment_sizes[s]; ++k) {
-      map::MapFrame f;
-      f.id = "f" + std::to_string(n);
-      f.segment = static_cast<int32_t>(s);
-      m.frames.push_back(f);
-      ++n;
-    }
-  }
+  testing::SyntheticMapOptions o;
+  o.segment_sizes = segment_sizes;
+  o.l2_dimension = kL2Dim;
+  o.hamming_bytes = 16;
+  o.words = kWords;
   if (spacing_m > 0) {
-    const map::GnssFix origin{-27.4773, 153.0283, map::kNaN, map::kNaN};
-    m.utm_zone = map::UtmZoneFor(origin.lat_deg, origin.lon_deg);
-    m.utm_north = false;
-    for (int64_t j = 0; j < n; ++j) {
-      map::MapFrame& f = m.frames[j];
-      f.fix = map::OffsetByMetres(origin, 0.0, spacing_m * j);
-      auto p = map::ToUtm(f.fix.lat_deg, f.fix.lon_deg, m.utm_zone, m.utm_north);
-      REQUIRE(p.ok());
-      f.easting_m = p->easting_m;
-      f.northing_m = p->northing_m;
-    }
+    o.offset_m = [spacing_m](int, int64_t, int64_t j) { return std::pair{0.0, spacing_m * j}; };
   }
-  std::normal_distribution<float> g(0.0f, 1.0f);
-  std::uniform_int_distribution<int> byte(0, 255), word(0, kWords - 1), len(0, 12);
-  map::Channel l2;
-  l2.name = "gist/color";
-  l2.kind = "gist";
-  l2.modality = "color";
-  l2.metric = "l2";
-  l2.element_type = map::ElementType::kFloat32;
-  l2.dimension = kL2Dim;
-  for (int64_t i = 0; i < n * kL2Dim; ++i) l2.f32.push_back(g(rng));
-  map::Channel ham;
-  ham.name = "ldb/color";
-  ham.kind = "ldb";
-  ham.modality = "color";
-  ham.metric = "hamming";
-  ham.element_type = map::ElementType::kUint8;
-  ham.dimension = kHamBytes;
-  for (int64_t i = 0; i < n * kHamBytes; ++i) ham.u8.push_back(static_cast<uint8_t>(byte(rng)));
-  map::Channel bow;
-  bow.name = "bow/color";
-  bow.kind = "bow";
-  bow.modality = "color";
-  bow.metric = "bow_l1";
-  bow.element_type = map::ElementType::kFloat32;
-  bow.dimension = kWords;
-  bow.bow_indptr.push_back(0);
-  for (int64_t j = 0; j < n; ++j) {
-    std::vector<uint32_t> words;
-    const int count = len(rng);
-    for (int e = 0; e < count; ++e) words.push_back(static_cast<uint32_t>(word(rng)));
-    std::sort(words.begin(), words.end());
-    words.erase(std::unique(words.begin(), words.end()), words.end());
-    std::vector<float> w(words.size());
-    float sum = 0;
-    for (float& x : w) sum += (x = 0.1f + std::abs(g(rng)));
-    for (size_t e = 0; e < words.size(); ++e) {
-      bow.bow_word.push_back(words[e]);
-      bow.bow_weight.push_back(w[e] / sum);
-    }
-    bow.bow_indptr.push_back(static_cast<int64_t>(bow.bow_word.size()));
-  }
-  m.channels = {l2, ham, bow};
-  m.matcher.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
-  return m;
+  return testing::SyntheticMap(rng, o);
 }
 
 // The descriptors of map frame j (optionally with L2 noise), as a query.
 std::map<std::string, Descriptor> DescriptorsOf(const map::RouteMap& m, int64_t j,
                                                 std::mt19937_64* rng = nullptr,
                                                 float noise = 0.0f) {
-  std::map<std::string, Descriptor> out;
+  std::map<std::string, Descriptor> out = testing::DescriptorsOf(m, j);
+  if (rng == nullptr) return out;
   for (const map::Channel& c : m.channels) {
-    Descriptor d;
-    if (c.metric == "l2") {
-      d.f32.assign(c.f32.begin() + j * c.dimension, c.f32.begin() + (j + 1) * c.dimension);
-      if (rng) {
-        std::normal_distribution<float> g(0.0f, noise);
-        for (float& x : d.f32) x += g(*rng);
-      }
-    } else if (c.metric == "hamming") {
-      d.u8.assign(c.u8.begin() + j * c.dimension, c.u8.begin() + (j + 1) * c.dimension);
-    } else {
-      for (int64_t e = c.bow_indptr[j]; e < c.bow_indptr[j + 1]; ++e) {
-        d.bow.emplace_back(c.bow_word[e], c.bow_weight[e]);
-      }
-    }
-    out[c.name] = d;
+    if (c.metric != "l2") continue;
+    std::normal_distribution<float> g(0.0f, noise);
+    for (float& x : out[c.name].f32) x += g(*rng);
   }
   return out;
 }
