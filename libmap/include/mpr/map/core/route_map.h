@@ -1,8 +1,9 @@
 // The in-memory route map: everything a map file (schemas/route_map_v1.md) holds.
 //
-// A RouteMap is plain data; map_io.h reads and writes it, map_ops.h merges and trims it, and
-// libmatch builds a read-only matching view from it. Frame indices are 0-based positions in
-// `frames`; every per-frame array has frames.size() rows.
+// A RouteMap is plain data; reader/map_reader.h reads it, writer/map_writer.h writes it,
+// ops/map_ops.h merges and trims it, and libmatch builds a read-only matching view from it.
+// Frame indices are 0-based positions in `frames`; every per-frame array has frames.size()
+// rows.
 #pragma once
 
 #include <cstdint>

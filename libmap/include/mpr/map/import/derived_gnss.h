@@ -1,7 +1,8 @@
 // Derived GNSS for traversals that have none, and seeded noise for traversals whose fixes are
-// too perfect (e.g. Nordland winter, which carries the summer GPS). Everything produced here is
-// labelled as derived: a "; derived: ..." note is appended to Traversal::source, which
-// WriteManifest turns into a `# derived: ...` line (schemas/traversal_manifest.md).
+// too perfect (e.g. a query traversal that carries the database traversal's GPS). Everything
+// produced here is labelled as derived: a "; derived: ..." note is appended to
+// Traversal::source, which WriteManifest turns into a `# derived: ...` line
+// (schemas/traversal_manifest.md).
 //
 // Deterministic: the same inputs and seed give the same output (the random numbers come from
 // std::mt19937_64, whose sequence the C++ standard fixes, converted to uniforms/normals by code

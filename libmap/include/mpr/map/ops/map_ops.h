@@ -7,7 +7,7 @@
 // (SameFile), write the result atomically with WriteRouteMap (which validates it first), and
 // report sizes. Given valid inputs the results pass ValidateRouteMap (the *File variants
 // check it before writing: an invalid result is never written). Pure functions, no shared state:
-// thread-safe (file I/O serialises on the HDF5 lock of map_io.h).
+// thread-safe (file I/O serialises on the HDF5 lock of the map reader and writer).
 //
 // Segment origins (how merge recognises shards and trims of one build).
 // Cone votes never cross segments, so a merge may join the last segment of input i and the

@@ -77,7 +77,7 @@ struct GistOptions {
   int ValuesPerChannel() const { return num_scales * num_orientations * grid * grid; }
 };
 
-class GistFilterBank;  // Private: filters, lattices, FFTW plans (src/gist.cc).
+class GistFilterBank;  // Private: filters, lattices, FFTW plans (src/descriptors/gist.cc).
 
 /// GIST of one grey or color image. Immutable after construction; Compute() is const and
 /// thread-safe (scratch buffers are per call).

@@ -37,7 +37,7 @@ struct TuneJobOptions {
   std::vector<QuerySpec> evaluation;
   std::string evaluation_map;  ///< Map of the evaluation walks ("" = map_path).
   /// Ground-truth tolerance on the evaluation walks, frames (-1 = tune.tolerance_frames). A
-  /// ground truth that already lists every accepted frame (Corridor's +-2) wants 0.
+  /// ground truth that already lists every accepted frame (e.g. same index +-2) wants 0.
   int evaluation_tolerance_frames = -1;
   /// Skip tuning and evaluate this parameter file instead of a tuned result (needs evaluation).
   std::string evaluate_params;
