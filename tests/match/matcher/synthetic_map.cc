@@ -8,6 +8,22 @@
 #include "mpr/map/core/geodesy.h"
 
 namespace mpr::match::testing {
+namespace {
+
+// "<kind>/color" with its metric, element type and dimension, no rows yet.
+map::Channel ColorChannel(const std::string& kind, const std::string& metric, map::ElementType type,
+                          int64_t dimension) {
+  map::Channel c;
+  c.name = kind + "/color";
+  c.kind = kind;
+  c.modality = "color";
+  c.metric = metric;
+  c.element_type = type;
+  c.dimension = dimension;
+  return c;
+}
+
+}  // namespace
 
 map::RouteMap SyntheticMap(std::mt19937_64& rng, const SyntheticMapOptions& options) {
   map::RouteMap m;
@@ -41,29 +57,12 @@ map::RouteMap SyntheticMap(std::mt19937_64& rng, const SyntheticMapOptions& opti
   std::normal_distribution<float> g(0.0f, 1.0f);
   std::uniform_int_distribution<int> byte(0, 255), word(0, options.words - 1),
       len(options.min_words, options.max_words);
-  map::Channel l2;
-  l2.name = "gist/color";
-  l2.kind = "gist";
-  l2.modality = "color";
-  l2.metric = "l2";
-  l2.element_type = map::ElementType::kFloat32;
-  l2.dimension = options.l2_dimension;
+  map::Channel l2 = ColorChannel("gist", "l2", map::ElementType::kFloat32, options.l2_dimension);
   for (int64_t i = 0; i < n * l2.dimension; ++i) l2.f32.push_back(g(rng));
-  map::Channel ham;
-  ham.name = "ldb/color";
-  ham.kind = "ldb";
-  ham.modality = "color";
-  ham.metric = "hamming";
-  ham.element_type = map::ElementType::kUint8;
-  ham.dimension = options.hamming_bytes;
+  map::Channel ham =
+      ColorChannel("ldb", "hamming", map::ElementType::kUint8, options.hamming_bytes);
   for (int64_t i = 0; i < n * ham.dimension; ++i) ham.u8.push_back(static_cast<uint8_t>(byte(rng)));
-  map::Channel bow;
-  bow.name = "bow/color";
-  bow.kind = "bow";
-  bow.modality = "color";
-  bow.metric = "bow_l1";
-  bow.element_type = map::ElementType::kFloat32;
-  bow.dimension = options.words;
+  map::Channel bow = ColorChannel("bow", "bow_l1", map::ElementType::kFloat32, options.words);
   bow.bow_indptr.push_back(0);
   for (int64_t j = 0; j < n; ++j) {
     std::vector<uint32_t> words;
