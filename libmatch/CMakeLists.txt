@@ -7,7 +7,7 @@
 #   matcher      match_matcher      read-only map view + online matcher       (descriptors, map_reader)
 #   eval         match_eval         metrics, PR curves, pictures, harnesses   (matcher, map_import)
 #   tune         match_tune         GA weight search, sweeps, params files    (eval, map_writer)
-#   build        match_build        mapbuild / mapvocab pipelines             (descriptors, map_import, map_writer)
+#   build        match_build        mapbuild / mapvocab pipelines             (descriptors, matcher, map_import, map_writer)
 # The on-device matcher (src/matcher/) includes only mpr/match/descriptors/, mpr/match/matcher/
 # and mpr/map/{core,reader}/ headers.
 # The on-device matcher links neither the map writer nor the DNN module.
@@ -44,7 +44,8 @@ mpr_add_library(NAME mpr_match_tune ALIAS match_tune INCLUDE_ROOT ${MATCH_ROOT}
 
 mpr_add_library(NAME mpr_match_build ALIAS match_build INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/build/map_builder.cc
-  PUBLIC_DEPS mpr_match_descriptors mpr_match_cnn mpr_map_import mpr_map_writer mpr_map_reader
+  PUBLIC_DEPS mpr_match_descriptors mpr_match_cnn mpr_match_matcher mpr_map_import mpr_map_writer
+              mpr_map_reader
   PRIVATE_DEPS opencv_imgcodecs Threads::Threads)
 target_compile_definitions(mpr_match_build PRIVATE MPR_VERSION="${PROJECT_VERSION}")
 

@@ -69,6 +69,10 @@ int main(int argc, char** argv) {
                "Skip unreadable/bad frames (counted and recorded in the provenance) instead of "
                "stopping with an error");
   app.add_flag("-q,--quiet", quiet, "No progress or summary on stderr");
+  bool no_calibration = false;
+  app.add_flag("--no-calibration", no_calibration,
+               "Do not store the calibrated decision's null sample (the matcher then draws it "
+               "at start-up; shards never store one)");
   // Grid and matcher defaults.
   app.add_option("--cell-size-m", o.cell_size_m,
                  "GNSS grid index cell edge, metres (0 = the GNSS gating radius)")
@@ -137,6 +141,7 @@ int main(int argc, char** argv) {
   app.add_option("--cnn-input-size", o.cnn.input_width, "CNN input width and height, pixels");
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    o.calibrate = !no_calibration;
     if (!ParseSize(image_size, &o.image_width, &o.image_height)) {
       return mpr::tools::Fail("--image-size: expected WxH such as 320x240, got '" + image_size +
                               "'");

@@ -36,3 +36,4 @@ mpr_tool_test(offroute offroute_test.sh)
 mpr_add_executable(NAME make_test_video SOURCES make_test_video.cc
                    DEPS opencv_core opencv_imgcodecs opencv_imgproc opencv_videoio CLI11::CLI11)
 mpr_tool_test(mapimport_video mapimport_video_test.sh $<TARGET_FILE:make_test_video>)
+mpr_tool_test(mapcalibrate mapcalibrate_test.sh)

@@ -106,6 +106,9 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.vocabulary_nodes = map.vocabulary.num_nodes();
   s.vocabulary_branching = map.vocabulary.branching;
   s.vocabulary_depth = map.vocabulary.depth;
+  s.calibration_pseudo_queries = static_cast<int64_t>(map.calibration.frame.size());
+  s.calibration_channels = static_cast<int64_t>(map.calibration.channels.size());
+  s.calibration_walk_length = map.calibration.walk_length;
   s.matcher = map.matcher;
   s.grid_cell_size_m = map.grid.cell_size_m;
   s.grid_cells = static_cast<int64_t>(map.grid.num_cells());
@@ -207,6 +210,13 @@ nlohmann::json MapSummary::ToJson() const {
   } else {
     j["vocabulary"] = nullptr;
   }
+  if (calibration_pseudo_queries > 0) {
+    j["calibration"] = {{"pseudo_queries", calibration_pseudo_queries},
+                        {"channels", calibration_channels},
+                        {"walk_length", calibration_walk_length}};
+  } else {
+    j["calibration"] = nullptr;
+  }
   nlohmann::json weights = nlohmann::json::object();
   for (const auto& [name, w] : matcher.weights) weights[name] = w;
   j["matcher"] = {{"weights", weights},
@@ -260,6 +270,13 @@ std::string MapSummary::ToText() const {
       << vocabulary_fingerprint << "\n";
   } else {
     o << "vocabulary:     none\n";
+  }
+  if (calibration_pseudo_queries > 0) {
+    o << "calibration:    " << calibration_pseudo_queries << " pseudo-queries, "
+      << calibration_channels << " channel(s), walks of " << calibration_walk_length
+      << " frames\n";
+  } else {
+    o << "calibration:    none (the matcher draws it at start-up; mapcalibrate stores it)\n";
   }
   o << "matcher:        n_q=" << matcher.n_q << " v=[" << matcher.v_min << ", " << matcher.v_max
     << "] threshold=" << matcher.threshold << " gnss_radius=" << matcher.gnss_radius_m << " m\n";

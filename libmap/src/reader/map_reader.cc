@@ -405,6 +405,55 @@ Status ReadMatcher(const h5::Group& root, RouteMap* map) {
   return Status::Ok();
 }
 
+// The optional null sample of the calibrated decision (schema >= 1.1). Shapes and indices are
+// checked here; ValidateRouteMap checks the rest.
+Status ReadCalibration(const h5::Group& root, RouteMap* map) {
+  if (!root.HasGroup("calibration")) return Status::Ok();
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("calibration"));
+  CalibrationData& c = map->calibration;
+  MPR_ASSIGN_OR_RETURN(c.walk_length, g.ReadInt32Attribute("walk_length"));
+  MPR_ASSIGN_OR_RETURN(c.exclusion_radius_frames, g.ReadInt64Attribute("exclusion_radius_frames"));
+  MPR_ASSIGN_OR_RETURN(c.rival_radius_frames, g.ReadInt64Attribute("rival_radius_frames"));
+  MPR_ASSIGN_OR_RETURN(c.max_pseudo_queries, g.ReadInt32Attribute("max_pseudo_queries"));
+  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
+  const uint64_t n = static_cast<uint64_t>(count);
+  MPR_RETURN_IF_ERROR(ReadExact(g, "frame", {n}, &c.frame));
+  MPR_RETURN_IF_ERROR(ReadExact(g, "walk_start", {n}, &c.walk_start));
+  const int64_t frames = static_cast<int64_t>(map->frames.size());
+  for (uint64_t i = 0; i < n; ++i) {
+    if (c.frame[i] < 0 || c.frame[i] >= frames) {
+      return Status::Corrupt(g.Where("frame") + ": entry " + std::to_string(i) + " = " +
+                             std::to_string(c.frame[i]) + " is not a frame index");
+    }
+  }
+  MPR_ASSIGN_OR_RETURN(h5::Group channels, g.OpenGroup("channels"));
+  MPR_ASSIGN_OR_RETURN(int64_t num_channels, ReadCount(channels));
+  for (const Channel& ch : map->channels) {
+    // Only the loaded channels' samples are read.
+    if (!channels.HasGroup(ch.kind)) continue;
+    MPR_ASSIGN_OR_RETURN(h5::Group kind, channels.OpenGroup(ch.kind));
+    if (!kind.HasGroup(ch.modality)) continue;
+    CalibrationChannelData cc;
+    cc.channel = ch.name;
+    MPR_ASSIGN_OR_RETURN(h5::Group cg, kind.OpenGroup(ch.modality));
+    MPR_RETURN_IF_ERROR(ReadExact(cg, "best", {n}, &cc.best));
+    MPR_RETURN_IF_ERROR(ReadExact(cg, "ratio", {n}, &cc.ratio));
+    for (uint64_t i = 0; i < n; ++i) {
+      if (cc.best[i] < -1 || cc.best[i] >= frames) {
+        return Status::Corrupt(cg.Where("best") + ": entry " + std::to_string(i) + " = " +
+                               std::to_string(cc.best[i]) + " is not a frame index or -1");
+      }
+      if (!(cc.ratio[i] >= 0 && cc.ratio[i] <= 1)) {
+        return Status::Corrupt(cg.Where("ratio") + ": entry " + std::to_string(i) +
+                               " is outside [0, 1]");
+      }
+    }
+    c.channels.push_back(std::move(cc));
+  }
+  (void)num_channels;
+  return Status::Ok();
+}
+
 Status ReadProvenance(const h5::Group& root, RouteMap* map) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("provenance"));
   MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
@@ -469,6 +518,7 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   MPR_RETURN_IF_ERROR(ReadChannels(root, options, &map, &unused));
   MPR_RETURN_IF_ERROR(ReadGrid(root, &map));
   MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
+  MPR_RETURN_IF_ERROR(ReadCalibration(root, &map));
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));
   return map;
 }

@@ -399,6 +399,56 @@ Status ValidateVocabulary(const VocabularyData& v) {
   return Status::Ok();
 }
 
+namespace {
+
+Status ValidateCalibration(const RouteMap& map) {
+  const CalibrationData& c = map.calibration;
+  if (c.empty()) {
+    if (!c.channels.empty()) return Status::Corrupt("calibration: channels without pseudo-queries");
+    return Status::Ok();
+  }
+  const int64_t frames = static_cast<int64_t>(map.frames.size());
+  if (c.walk_length < 1 || c.exclusion_radius_frames < 0 || c.rival_radius_frames < 0 ||
+      c.max_pseudo_queries < 1) {
+    return Status::Corrupt("calibration: walk_length " + std::to_string(c.walk_length) +
+                           ", exclusion_radius_frames " +
+                           std::to_string(c.exclusion_radius_frames) + ", rival_radius_frames " +
+                           std::to_string(c.rival_radius_frames) + ", max_pseudo_queries " +
+                           std::to_string(c.max_pseudo_queries) + ": out of range");
+  }
+  if (c.walk_start.size() != c.frame.size() || c.walk_start[0] != 1) {
+    return Status::Corrupt("calibration: walk_start must have one entry per pseudo-query and "
+                           "start with 1");
+  }
+  for (size_t i = 0; i < c.frame.size(); ++i) {
+    if (c.frame[i] < 0 || c.frame[i] >= frames) {
+      return Status::Corrupt("calibration.frame[" + std::to_string(i) + "] = " +
+                             std::to_string(c.frame[i]) + " is not a frame index");
+    }
+    if (c.walk_start[i] > 1) {
+      return Status::Corrupt("calibration.walk_start[" + std::to_string(i) + "] is not 0 or 1");
+    }
+  }
+  for (const CalibrationChannelData& cc : c.channels) {
+    if (map.FindChannel(cc.channel) == nullptr) {
+      return Status::Corrupt("calibration: channel '" + cc.channel + "' is not in the map");
+    }
+    if (cc.best.size() != c.frame.size() || cc.ratio.size() != c.frame.size()) {
+      return Status::Corrupt("calibration: channel '" + cc.channel +
+                             "' does not have one best match and ratio per pseudo-query");
+    }
+    for (size_t i = 0; i < cc.best.size(); ++i) {
+      if (cc.best[i] < -1 || cc.best[i] >= frames || !(cc.ratio[i] >= 0 && cc.ratio[i] <= 1)) {
+        return Status::Corrupt("calibration: channel '" + cc.channel + "' entry " +
+                               std::to_string(i) + " is out of range");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status ValidateRouteMap(const RouteMap& map) {
   if (map.image_width < 1 || map.image_height < 1 || map.image_width > 65535 ||
       map.image_height > 65535) {
@@ -424,6 +474,7 @@ Status ValidateRouteMap(const RouteMap& map) {
   }
   MPR_RETURN_IF_ERROR(map.grid.Validate(east, north).WithContext("grid index"));
   MPR_RETURN_IF_ERROR(ValidateMatcher(map));
+  MPR_RETURN_IF_ERROR(ValidateCalibration(map));
   MPR_RETURN_IF_ERROR(ValidateProvenance(map));
   return Status::Ok();
 }

@@ -159,6 +159,27 @@ Status WriteMatcher(const MatcherParams& m, h5::Group& root) {
   return Status::Ok();
 }
 
+Status WriteCalibration(const CalibrationData& c, h5::Group& root) {
+  if (c.empty()) return Status::Ok();
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("calibration"));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("walk_length", c.walk_length));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("exclusion_radius_frames", c.exclusion_radius_frames));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("rival_radius_frames", c.rival_radius_frames));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("max_pseudo_queries", c.max_pseudo_queries));
+  const size_t n = c.frame.size();
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("count", static_cast<int64_t>(n)));
+  MPR_RETURN_IF_ERROR(g.WriteArray("frame", Dims1(n), c.frame.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("walk_start", Dims1(n), c.walk_start.data()));
+  MPR_ASSIGN_OR_RETURN(h5::Group channels, g.CreateGroup("channels"));
+  MPR_RETURN_IF_ERROR(channels.WriteAttribute("count", static_cast<int64_t>(c.channels.size())));
+  for (const CalibrationChannelData& cc : c.channels) {
+    MPR_ASSIGN_OR_RETURN(h5::Group ch, channels.CreateGroup(cc.channel));
+    MPR_RETURN_IF_ERROR(ch.WriteArray("best", Dims1(n), cc.best.data()));
+    MPR_RETURN_IF_ERROR(ch.WriteArray("ratio", Dims1(n), cc.ratio.data()));
+  }
+  return Status::Ok();
+}
+
 Status WriteProvenance(const std::vector<Provenance>& list, h5::Group& root) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("provenance"));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("count", static_cast<int64_t>(list.size())));
@@ -204,6 +225,7 @@ Status WriteMapContents(const RouteMap& map, h5::Group& root) {
   if (!map.vocabulary.empty()) MPR_RETURN_IF_ERROR(WriteVocabularyGroup(map.vocabulary, root));
   MPR_RETURN_IF_ERROR(WriteGrid(map.grid, root));
   MPR_RETURN_IF_ERROR(WriteMatcher(map.matcher, root));
+  MPR_RETURN_IF_ERROR(WriteCalibration(map.calibration, root));
   MPR_RETURN_IF_ERROR(WriteProvenance(map.provenance, root));
   return Status::Ok();
 }

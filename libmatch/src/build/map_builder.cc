@@ -1,5 +1,7 @@
 #include "mpr/match/build/map_builder.h"
 
+#include "mpr/match/matcher/calibration.h"
+
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
@@ -200,6 +202,7 @@ Status BuildOptions::Validate() const {
   for (const auto& [name, w] : m.weights) {
     if (!(w >= 0.0)) return Status::InvalidArgument("matcher.weights: " + name + " is negative");
   }
+  if (Status c = calibration.Validate(); !c.ok()) return c;
   return Status::Ok();
 }
 
@@ -540,6 +543,13 @@ Result<BuildSummary> BuildMap(const BuildOptions& options, const BuildProgress& 
     const double t0 = NowSeconds();
     BuildSummary sum;
     MPR_ASSIGN_OR_RETURN(RouteMap route, BuildRouteMap(options, &sum, progress));
+    if (options.calibrate && options.shard_count == 1 && !route.frames.empty()) {
+      // The null sample of the calibrated decision, from the map's own descriptors, so the
+      // device does not draw it at start-up. Shards get none: it spans the whole map, and a
+      // merge renumbers frames (mapcalibrate adds it to a merged map).
+      MPR_ASSIGN_OR_RETURN(map::CalibrationData cal, CalibrateRouteMap(route, options.calibration));
+      route.calibration = std::move(cal);
+    }
     MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, options.output));
     std::error_code ec;
     sum.file_bytes = static_cast<int64_t>(std::filesystem::file_size(options.output, ec));
@@ -612,6 +622,31 @@ Result<map::VocabularyData> TrainVocabularyFromTraversals(const VocabularyBuildO
     return v;
   } catch (const std::exception& e) {
     return Status::Internal(std::string("vocabulary training failed: ") + e.what());
+  }
+}
+
+Result<CalibrateSummary> CalibrateMapFile(const std::string& input, const std::string& output,
+                                          const CalibrationOptions& options) {
+  try {
+    const double t0 = NowSeconds();
+    CalibrateSummary sum;
+    MPR_ASSIGN_OR_RETURN(auto version, map::ReadMapSchemaVersion(input));
+    sum.schema_major_before = version.first;
+    sum.schema_minor_before = version.second;
+    MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input));
+    if (route.frames.empty()) return Status::InvalidArgument(input + ": the map has no frames");
+    sum.had_calibration = !route.calibration.empty();
+    auto cal = CalibrateRouteMap(route, options);
+    if (!cal.ok()) return cal.status().WithContext(input);
+    route.calibration = std::move(cal).value();
+    sum.frames = static_cast<int64_t>(route.frames.size());
+    sum.pseudo_queries = static_cast<int64_t>(route.calibration.frame.size());
+    sum.channels = static_cast<int>(route.calibration.channels.size());
+    MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, output.empty() ? input : output));
+    sum.seconds = NowSeconds() - t0;
+    return sum;
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("calibration failed: ") + e.what());
   }
 }
 

@@ -121,13 +121,16 @@ Result<Calibration> ComputeCalibration(const MapView& view,
   MPR_RETURN_IF_ERROR(options.Validate());
   Calibration cal;
   cal.options = options;
-  const int64_t n = view.num_frames();
-  // Walks: consecutive runs of walk_length frames inside each segment, evenly spread.
+  // Walks: runs of walk_length consecutive frames inside one segment, one starting at every
+  // frame where a whole walk fits (a segment shorter than a walk is one walk). When there are
+  // more than the budget allows, evenly spread ones are kept; on a small map the walks overlap,
+  // so the null sample's tail is drawn from many walks rather than a handful.
   std::vector<std::pair<int64_t, int64_t>> walks;  // [first, last]
   for (size_t s = 0; s < view.segments().size(); ++s) {
     const int64_t first = view.segments()[s].first_frame;
     const int64_t end = first + view.segments()[s].frame_count;
-    for (int64_t a = first; a < end; a += options.walk_length) {
+    const int64_t last_start = std::max(first, end - options.walk_length);
+    for (int64_t a = first; a <= last_start; ++a) {
       walks.emplace_back(a, std::min<int64_t>(end, a + options.walk_length) - 1);
     }
   }
@@ -176,7 +179,6 @@ Result<Calibration> ComputeCalibration(const MapView& view,
     std::sort(cc.sorted.begin(), cc.sorted.end());
     cal.channels.push_back(std::move(cc));
   }
-  (void)n;
   return cal;
 }
 
@@ -216,6 +218,49 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
   }
   for (auto& v : out) std::sort(v.begin(), v.end());
   return out;
+}
+
+Result<map::CalibrationData> CalibrateRouteMap(const map::RouteMap& map,
+                                              const CalibrationOptions& options) {
+  map::RouteMap copy = map;
+  copy.calibration = {};
+  MPR_ASSIGN_OR_RETURN(std::shared_ptr<const MapView> view,
+                       MapView::FromRouteMap(std::move(copy), {}, "map being calibrated"));
+  MPR_ASSIGN_OR_RETURN(Calibration c, ComputeCalibration(*view, view->ChannelNames(), options));
+  return ToCalibrationData(c);
+}
+
+map::CalibrationData ToCalibrationData(const Calibration& c) {
+  map::CalibrationData d;
+  d.walk_length = c.options.walk_length;
+  d.exclusion_radius_frames = c.options.exclusion_radius_frames;
+  d.rival_radius_frames = c.options.rival_radius_frames;
+  d.max_pseudo_queries = c.options.max_pseudo_queries;
+  d.frame = c.frame;
+  d.walk_start = c.walk_start;
+  for (const ChannelCalibration& cc : c.channels) d.channels.push_back({cc.channel, cc.best, cc.ratio});
+  return d;
+}
+
+Calibration FromCalibrationData(const map::CalibrationData& d) {
+  Calibration c;
+  c.options.walk_length = d.walk_length;
+  c.options.exclusion_radius_frames = d.exclusion_radius_frames;
+  c.options.rival_radius_frames = d.rival_radius_frames;
+  c.options.max_pseudo_queries = d.max_pseudo_queries;
+  c.frame = d.frame;
+  c.walk_start = d.walk_start;
+  for (const map::CalibrationChannelData& cd : d.channels) {
+    ChannelCalibration cc;
+    auto canonical = CanonicalChannelName(cd.channel);
+    cc.channel = canonical.ok() ? *canonical : cd.channel;
+    cc.best = cd.best;
+    cc.ratio = cd.ratio;
+    cc.sorted = cc.ratio;
+    std::sort(cc.sorted.begin(), cc.sorted.end());
+    c.channels.push_back(std::move(cc));
+  }
+  return c;
 }
 
 double ScoreConfidence(const std::vector<double>& sorted_null, double score) {

@@ -1,5 +1,7 @@
 #include "mpr/match/matcher/map_view.h"
 
+#include "mpr/match/matcher/calibration.h"
+
 #include <algorithm>
 #include <cmath>
 #include <utility>
@@ -282,6 +284,9 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
       cv.bow_.emplace(std::move(index).value());
     }
     view->channels_.push_back(std::move(cv));
+  }
+  if (!m.calibration.empty()) {
+    view->calibration_ = std::make_shared<const Calibration>(FromCalibrationData(m.calibration));
   }
   return std::shared_ptr<const MapView>(std::move(view));
 }

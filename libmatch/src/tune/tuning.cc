@@ -158,6 +158,12 @@ Status TuningProblem::Validate() const {
           "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.best.size()) +
           " queries but ground truth for " + std::to_string(q.ground_truth.num_queries()));
     }
+    if (!q.empty_gate.empty() && q.empty_gate.size() != q.best.size()) {
+      return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' has " +
+                                     std::to_string(q.empty_gate.size()) +
+                                     " empty-gate flags for " + std::to_string(q.best.size()) +
+                                     " queries");
+    }
     for (size_t i = 0; i < q.best.size(); ++i) {
       if (q.best[i].size() != c) {
         return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
@@ -202,6 +208,17 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
   if (n == 0) return Status::InvalidArgument("traversal '" + traversal.source + "' has no frames");
   MatcherOptions opts = options;
   opts.create_extractors = true;
+  // Only the per-channel best matches and the gate are recorded; no decision is needed.
+  opts.decision = DecisionRule::kPaper;
+  // Every channel is searched, whatever weight the map stores: a channel whose stored weight
+  // is 0 (a genetic search can produce 0) would otherwise never get best matches, and no later
+  // re-tune could bring it back.
+  {
+    MPR_ASSIGN_OR_RETURN(MatcherOptions resolved, opts.Resolve(*view));
+    opts.channels = resolved.channels;
+    opts.weights.clear();
+    for (const std::string& c : resolved.channels) opts.weights[c] = 1.0;
+  }
   const int workers = static_cast<int>(std::min<int64_t>(ResolveThreadCount(threads), n));
   std::vector<Matcher> matchers;
   for (int w = 0; w < workers; ++w) {
@@ -216,6 +233,7 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
   QueryMatches out;
   out.name = traversal.source.empty() ? traversal.name : traversal.source;
   out.best.assign(n, std::vector<int64_t>(channels.size(), kNoMatch));
+  out.empty_gate.assign(n, 0);
   std::atomic<bool> cancel{false};
   ParallelForOptions each;
   each.threads = workers;
@@ -257,6 +275,7 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
         st = r.error;
       } else {
         for (size_t c = 0; c < r.channels.size(); ++c) out.best[i][c] = r.channels[c].frame;
+        out.empty_gate[i] = r.status == MatchStatus::kNoCandidates ? 1 : 0;
       }
     }
     if (!st.ok()) {
@@ -279,7 +298,10 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
   j["queries"] = nlohmann::json::array();
   for (const auto& q : problem.queries) {
     j["queries"].push_back(
-        {{"name", q.name}, {"best", q.best}, {"ground_truth", q.ground_truth.true_db}});
+        {{"name", q.name},
+         {"best", q.best},
+         {"empty_gate", q.empty_gate},
+         {"ground_truth", q.ground_truth.true_db}});
   }
   return map::WriteFileAtomically(path, j.dump() + "\n");
 }
@@ -304,6 +326,7 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
       QueryMatches m;
       m.name = q.at("name").get<std::string>();
       m.best = q.at("best").get<std::vector<std::vector<int64_t>>>();
+      if (q.contains("empty_gate")) m.empty_gate = q.at("empty_gate").get<std::vector<uint8_t>>();
       m.ground_truth.true_db = q.at("ground_truth").get<std::vector<std::vector<int64_t>>>();
       p.queries.push_back(std::move(m));
     }
@@ -376,6 +399,10 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
     scorer.Reset();
     for (size_t i = 0; i < q.best.size(); ++i) {
       MPR_RETURN_IF_ERROR(scorer.Push(q.best[i]));
+      if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
+        out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, tolerance_frames));
+        continue;
+      }
       const ConeDecision d = scorer.Decide(0, 0);
       out.push_back(MakeOutcome(q.ground_truth, i, d.best_frame, d.best_score, tolerance_frames));
     }

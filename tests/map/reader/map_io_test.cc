@@ -104,6 +104,7 @@ TEST_CASE("random maps round-trip every field", "[map_io]") {
       o.start = start;
       o.segments = 1 + static_cast<int>(seed % 3);
       o.fix_fraction = seed == 2 ? 1.0 : 0.7;
+      o.calibration = seed != 3;  // Round trip of the optional null sample too.
       const RouteMap map = MakeRandomMap(seed * 100 + start, o);
       REQUIRE(ValidateRouteMap(map).ok());
       const std::string path = dir.File("m" + std::to_string(count++) + ".h5");

@@ -91,6 +91,18 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
   REQUIRE(a.grid.cell_y == b.grid.cell_y);
   REQUIRE(a.grid.cell_offset == b.grid.cell_offset);
   REQUIRE(a.grid.frame_index == b.grid.frame_index);
+  REQUIRE(a.calibration.walk_length == b.calibration.walk_length);
+  REQUIRE(a.calibration.exclusion_radius_frames == b.calibration.exclusion_radius_frames);
+  REQUIRE(a.calibration.rival_radius_frames == b.calibration.rival_radius_frames);
+  REQUIRE(a.calibration.max_pseudo_queries == b.calibration.max_pseudo_queries);
+  REQUIRE(a.calibration.frame == b.calibration.frame);
+  REQUIRE(a.calibration.walk_start == b.calibration.walk_start);
+  REQUIRE(a.calibration.channels.size() == b.calibration.channels.size());
+  for (size_t c = 0; c < a.calibration.channels.size(); ++c) {
+    REQUIRE(a.calibration.channels[c].channel == b.calibration.channels[c].channel);
+    REQUIRE(a.calibration.channels[c].best == b.calibration.channels[c].best);
+    REQUIRE(a.calibration.channels[c].ratio == b.calibration.channels[c].ratio);
+  }
   REQUIRE(a.provenance.size() == b.provenance.size());
   for (size_t p = 0; p < a.provenance.size(); ++p) {
     const map::Provenance& x = a.provenance[p];

@@ -205,6 +205,27 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
       map.provenance.push_back(prov);
     }
   }
+  if (o.calibration && !map.frames.empty()) {
+    map::CalibrationData& c = map.calibration;
+    c.walk_length = 4;
+    c.exclusion_radius_frames = 3;
+    c.rival_radius_frames = 2;
+    c.max_pseudo_queries = 50;
+    const int64_t n = static_cast<int64_t>(map.frames.size());
+    for (int64_t j = 0; j < std::min<int64_t>(n, 12); ++j) {
+      c.frame.push_back(j);
+      c.walk_start.push_back(j % 4 == 0 ? 1 : 0);
+    }
+    for (const map::Channel& ch : map.channels) {
+      map::CalibrationChannelData cc;
+      cc.channel = ch.name;
+      for (size_t k = 0; k < c.frame.size(); ++k) {
+        cc.best.push_back(k % 5 == 0 ? -1 : static_cast<int64_t>(rng() % n));
+        cc.ratio.push_back(static_cast<float>(rng() % 1001) / 1000.0f);
+      }
+      c.channels.push_back(std::move(cc));
+    }
+  }
   return map;
 }
 

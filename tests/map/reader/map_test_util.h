@@ -19,6 +19,7 @@ struct RandomMapOptions {
   bool dense_u8 = true;       ///< Add ldb/infrared (hamming, uint8).
   bool bow = true;            ///< Add bow/color (sparse) and a vocabulary.
   bool provenance = true;     ///< Add provenance entries.
+  bool calibration = false;   ///< Add a (random but valid) calibration null sample.
   int start = 0;              ///< Start position: 0 Oslo (32N), 1 Sydney (56S), 2 astride the
                               ///< zone 31/32 boundary near 6 E, 3 near the equator.
 };

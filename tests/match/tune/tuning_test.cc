@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <random>
+#include <sstream>
 
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
@@ -17,6 +18,7 @@
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
+#include "mpr/match/descriptors/preprocess.h"
 #include "mpr/match/tune/params_file.h"
 
 namespace mpr::match {
@@ -541,6 +543,167 @@ TEST_CASE("tuned parameters written into a map are the matcher's defaults on reo
   CHECK_FALSE(st.ok());
   CHECK_THAT(st.message(), Catch::Contains("bow/color"));
   CHECK(map::Sha256File(path).value() == before.value());
+}
+
+TEST_CASE("the tuner's cone scoring decides every query as the matcher does, gated walks too",
+          "[tuning][consistency]") {
+  // SmallMap's frames laid 11 m apart along a meridian; a walk whose fixes leave the route
+  // for a while (empty GNSS gates) and come back. The matcher's per-query results give the
+  // problem's inputs exactly as ComputeQueryMatches records them (per-channel best frame,
+  // empty gate); ScoreWithCone with the same parameters must then reach the same decision.
+  map::RouteMap m = SmallMap();
+  m.utm_zone = 32;
+  m.utm_north = true;
+  for (int j = 0; j < 30; ++j) {
+    map::MapFrame& f = m.frames[j];
+    f.fix.lat_deg = 59.9 + j * 1e-4;
+    f.fix.lon_deg = 10.75;
+    auto u = map::ToUtm(f.fix.lat_deg, f.fix.lon_deg, 32, true);
+    REQUIRE(u.ok());
+    f.easting_m = u->easting_m;
+    f.northing_m = u->northing_m;
+  }
+  m.matcher.gnss_radius_m = 15.0;
+  auto view = MapView::FromRouteMap(m);
+  INFO(view.status().ToString());
+  REQUIRE(view.ok());
+  MatcherOptions mo;
+  mo.decision = DecisionRule::kPaper;
+  mo.create_extractors = false;
+  mo.n_q = 4;
+  mo.threshold = 0.3;
+  mo.weights = {{"gist/color", 0.75}, {"ldb/color", 0.25}};
+  auto matcher = Matcher::Create(*view, mo);
+  REQUIRE(matcher.ok());
+  std::mt19937_64 rng(5);
+  std::normal_distribution<float> g(0, 0.3f);
+  QueryMatches q;
+  q.name = "gated walk";
+  std::vector<MatchResult> results;
+  for (int i = 0; i < 28; ++i) {
+    const int truth = i;
+    std::map<std::string, Descriptor> d;
+    Descriptor a, b;
+    for (int k = 0; k < 8; ++k) a.f32.push_back(m.channels[0].f32[truth * 8 + k] + g(rng));
+    for (int k = 0; k < 4; ++k) b.u8.push_back(m.channels[1].u8[truth * 4 + k]);
+    d["gist/color"] = a;
+    d["ldb/color"] = b;
+    map::GnssFix fix = m.frames[truth].fix;
+    const bool away = i >= 10 && i < 16;  // 500 m east of the route: empty gate.
+    if (away) fix.lon_deg += 0.009;
+    MatchResult r = matcher->PushDescriptors(d, fix);
+    REQUIRE(r.status != MatchStatus::kError);
+    CHECK((r.status == MatchStatus::kNoCandidates) == away);
+    std::vector<int64_t> best;
+    for (const ChannelMatch& c : r.channels) best.push_back(c.frame);
+    q.best.push_back(best);
+    q.empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
+    q.ground_truth.true_db.push_back(away ? std::vector<int64_t>{} : std::vector<int64_t>{truth});
+    results.push_back(r);
+  }
+  TuningProblem p;
+  p.channels = matcher->channels();
+  p.segment_starts = {0};
+  p.num_frames = 30;
+  p.queries = {q};
+  REQUIRE(p.Validate().ok());
+  ScoreParams sp;
+  sp.weights = {0.75, 0.25};
+  sp.n_q = 4;
+  sp.v_min = *matcher->options().v_min;
+  sp.v_max = *matcher->options().v_max;
+  auto outcomes = ScoreWithCone(p, sp, 0);
+  REQUIRE(outcomes.ok());
+  REQUIRE(outcomes->size() == results.size());
+  for (size_t i = 0; i < results.size(); ++i) {
+    INFO("query " << i);
+    const TuneOutcome& o = (*outcomes)[i];
+    const bool tuner_reports = o.has_votes && o.score > 0.3;
+    CHECK(tuner_reports == results[i].matched());
+    if (results[i].status != MatchStatus::kNoCandidates) CHECK(o.score == results[i].score);
+  }
+  // The window still holds the queries before the gap: without the empty-gate flags the
+  // cone would report some of the gated queries (the matcher's "no candidates").
+  QueryMatches unflagged = q;
+  unflagged.empty_gate.clear();
+  p.queries = {unflagged};
+  auto naive = ScoreWithCone(p, sp, 0);
+  REQUIRE(naive.ok());
+  int reported_in_gap = 0;
+  for (int i = 10; i < 16; ++i) reported_in_gap += (*naive)[i].has_votes && (*naive)[i].score > 0.3;
+  CHECK(reported_in_gap > 0);
+}
+
+TEST_CASE("a channel whose stored weight is 0 still gets best matches for re-tuning",
+          "[tuning][zero-weight]") {
+  // A map of 12 real frames (examples/nordland, 64x32) with gist/color and ldb/color; the
+  // map stores weight 0 for ldb/color (as a genetic search may write). Its best matches must
+  // still be computed, or no re-tune could ever give the channel a weight again.
+  const std::string list = test::SourcePath("examples/nordland/summer.txt");
+  auto text = map::ReadFileToString(list);
+  REQUIRE(text.ok());
+  std::vector<std::string> paths;
+  {
+    std::istringstream in(*text);
+    std::string line;
+    while (std::getline(in, line) && paths.size() < 12) {
+      if (!line.empty() && line[0] != '#') paths.push_back(test::SourcePath("examples/nordland/" + line));
+    }
+  }
+  REQUIRE(paths.size() == 12);
+  map::RouteMap m;
+  m.image_width = 64;
+  m.image_height = 32;
+  m.segments.push_back({"summer", 0, 12, list});
+  map::Traversal walk;
+  walk.name = "summer";
+  walk.source = list;
+  for (size_t j = 0; j < paths.size(); ++j) {
+    map::MapFrame f;
+    f.id = "f" + std::to_string(j);
+    m.frames.push_back(f);
+    map::TraversalFrame t;
+    t.id = f.id;
+    t.color_path = paths[j];
+    walk.frames.push_back(t);
+  }
+  ExtractorContext ctx;
+  ctx.image_width = 64;
+  ctx.image_height = 32;
+  for (const std::string name : {"gist/color", "ldb/color"}) {
+    auto ex = CreateExtractor(name, nlohmann::json::object(), ctx);
+    REQUIRE(ex.ok());
+    map::Channel c;
+    c.name = name;
+    c.kind = (*ex)->facts().kind;
+    c.modality = "color";
+    c.metric = name == "gist/color" ? "l2" : "hamming";
+    c.element_type = (*ex)->facts().element_type;
+    c.dimension = (*ex)->dimension();
+    c.params = (*ex)->params();
+    for (const std::string& p : paths) {
+      auto img = LoadImage(p, Modality::kColor);
+      REQUIRE(img.ok());
+      auto pre = Preprocess(*img, Modality::kColor, 64, 32);
+      REQUIRE(pre.ok());
+      Descriptor d;
+      REQUIRE((*ex)->Extract(*pre, &d).ok());
+      c.f32.insert(c.f32.end(), d.f32.begin(), d.f32.end());
+      c.u8.insert(c.u8.end(), d.u8.begin(), d.u8.end());
+    }
+    m.channels.push_back(c);
+  }
+  m.matcher.weights = {{"gist/color", 1.0}, {"ldb/color", 0.0}};
+  auto view = MapView::FromRouteMap(m);
+  INFO(view.status().ToString());
+  REQUIRE(view.ok());
+  auto matches = ComputeQueryMatches(*view, walk, MatcherOptions{}, 1, nullptr);
+  INFO(matches.status().ToString());
+  REQUIRE(matches.ok());
+  REQUIRE(matches->best.size() == 12);
+  int ldb_found = 0;
+  for (size_t i = 0; i < 12; ++i) ldb_found += matches->best[i][1] == static_cast<int64_t>(i);
+  CHECK(ldb_found >= 10);  // The map's own frames: each finds itself.
 }
 
 TEST_CASE("the report pictures are written", "[tuning][plots]") {

@@ -20,7 +20,7 @@ namespace mpr::map {
 
 /// Schema version this library writes. Readers refuse a newer major and upgrade older ones.
 inline constexpr int kSchemaVersionMajor = 1;
-inline constexpr int kSchemaVersionMinor = 0;
+inline constexpr int kSchemaVersionMinor = 1;  ///< 1.1 adds the optional /calibration.
 
 /// One database frame.
 struct MapFrame {
@@ -119,6 +119,28 @@ struct Provenance {
   std::vector<std::string> skipped_frames;  ///< "<source>: <reason>" of skipped bad frames.
 };
 
+/// One channel's part of the null sample (parallel to CalibrationData::frame).
+struct CalibrationChannelData {
+  std::string channel;        ///< Channel name, as in `channels`.
+  std::vector<int64_t> best;  ///< Best match of each pseudo-query, frame index or -1.
+  std::vector<float> ratio;   ///< Its distinctiveness ratio, in [0, 1].
+};
+
+/// The map's own null sample for the calibrated "not in map" decision (libmatch
+/// calibration.h describes how it is drawn and used). Empty in maps written before schema 1.1
+/// and after operations that renumber frames (merge, trim): the matcher then draws it itself.
+struct CalibrationData {
+  int32_t walk_length = 0;              ///< Frames per pseudo walk, >= 1.
+  int64_t exclusion_radius_frames = 0;  ///< Frames removed beside each walk, >= 0.
+  int64_t rival_radius_frames = 0;      ///< No rival within this many frames of a best match.
+  int32_t max_pseudo_queries = 0;       ///< The sampling budget it was drawn with, >= 1.
+  std::vector<int64_t> frame;           ///< Pseudo-query frames, walk after walk.
+  std::vector<uint8_t> walk_start;      ///< 1 where a walk begins, else 0.
+  std::vector<CalibrationChannelData> channels;
+
+  bool empty() const { return frame.empty(); }
+};
+
 /// A whole route map.
 struct RouteMap {
   int32_t schema_major = kSchemaVersionMajor;
@@ -134,6 +156,7 @@ struct RouteMap {
   MatcherParams matcher;
   GridIndex grid;                      ///< Over (easting_m, northing_m) of frames with a fix.
   std::vector<Provenance> provenance;  ///< One entry per build; merges append the inputs'.
+  CalibrationData calibration;         ///< Optional (schema >= 1.1).
 
   const Channel* FindChannel(const std::string& name) const;  ///< nullptr if absent.
   Channel* FindChannel(const std::string& name);

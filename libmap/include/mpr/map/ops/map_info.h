@@ -57,6 +57,11 @@ struct MapSummary {
   int64_t vocabulary_nodes = 0;
   int32_t vocabulary_branching = 0;
   int32_t vocabulary_depth = 0;
+  /// The calibrated decision's stored null sample: pseudo-queries (0 = none: the matcher draws
+  /// it at start-up; mapcalibrate stores it), channels sampled, walk length in frames.
+  int64_t calibration_pseudo_queries = 0;
+  int64_t calibration_channels = 0;
+  int32_t calibration_walk_length = 0;
   MatcherParams matcher;
   double grid_cell_size_m = 0.0;  ///< Grid index cell edge, metres.
   int64_t grid_cells = 0;         ///< Non-empty grid cells.

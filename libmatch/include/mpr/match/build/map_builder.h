@@ -40,6 +40,7 @@
 #include "mpr/match/descriptors/ldb.h"
 #include "mpr/match/descriptors/orb_bow.h"
 #include "mpr/match/descriptors/vocabulary.h"
+#include "mpr/match/matcher/calibration.h"
 
 namespace mpr::match {
 
@@ -59,6 +60,10 @@ struct BuildOptions {
   OrbOptions orb;                       ///< ORB parameters (all bow channels).
   CnnOptions cnn;                       ///< CNN model and layers (cnn/color); model_path "" = none.
   std::string vocabulary_path;          ///< Reuse this vocabulary file; "" = train from inputs.
+  /// Store the calibrated decision's null sample in the map (not for shards). Costs about
+  /// 2 x calibration.max_pseudo_queries searches per channel after extraction.
+  bool calibrate = true;
+  CalibrationOptions calibration;       ///< How the null sample is drawn.
   VocabularyOptions vocabulary;         ///< Training options when vocabulary_path is "".
   int vocabulary_frame_stride = 1;      ///< Train on every n-th frame, >= 1.
   double cell_size_m = 0.0;             ///< Grid cell edge, metres, >= 0; 0 = gnss radius.
@@ -120,5 +125,23 @@ struct VocabularyBuildOptions {
 /// returns it (params record ORB options, image size, sources).
 Result<map::VocabularyData> TrainVocabularyFromTraversals(const VocabularyBuildOptions& options,
                                                           const BuildProgress& progress = {});
+
+/// What CalibrateMapFile did.
+struct CalibrateSummary {
+  int64_t frames = 0;
+  int64_t pseudo_queries = 0;
+  int channels = 0;
+  int schema_major_before = 0, schema_minor_before = 0;  ///< The input's schema version.
+  bool had_calibration = false;                         ///< The input carried one (replaced).
+  double seconds = 0.0;
+};
+
+/// Reads the map at `input` (any supported schema version: older ones are upgraded), draws
+/// the calibrated decision's null sample of every channel from its stored descriptors and
+/// writes the map with it atomically to `output` ("" or the input's path = in place, only
+/// once the new file is complete). This is the upgrade path of maps older than schema 1.1,
+/// and of merged or trimmed maps (which carry no sample).
+Result<CalibrateSummary> CalibrateMapFile(const std::string& input, const std::string& output,
+                                          const CalibrationOptions& options = {});
 
 }  // namespace mpr::match

@@ -21,7 +21,7 @@
 // exact in double arithmetic (scores are reproducible bit for bit).
 //
 // The pseudo-queries are grouped in walks (walk_length consecutive frames of one segment, each
-// walk removed as a whole), so the matcher can run its own cone over them and obtain the null
+// walk removed as a whole; walks may overlap), so the matcher can run its own cone over them and obtain the null
 // distribution of the fused sequence score for its exact options (weights, n_q, velocities):
 // NullScores. The calibrated decision reports a place iff the fraction of null walk scores below
 // the query's fused score (its `confidence`) exceeds a threshold (kDefaultConfidenceThreshold,
@@ -51,8 +51,9 @@ struct CalibrationOptions {
   /// Neighbourhood of a best match inside which no rival is sought, frames, >= 0 (the
   /// paper's ground-truth tolerance, 5).
   int64_t rival_radius_frames = 5;
-  /// At most this many pseudo-queries (whole walks, evenly spread over the map), >= 1. The cost
-  /// is about 2 x max_pseudo_queries full searches per channel.
+  /// At most this many pseudo-queries (whole walks; a walk may start at every frame, and when
+  /// there are more, evenly spread ones are kept), >= 1. The cost is about
+  /// 2 x max_pseudo_queries full searches per channel.
   int max_pseudo_queries = 1200;
 
   Status Validate() const;
@@ -102,6 +103,16 @@ Result<Calibration> ComputeCalibration(const MapView& view,
 Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
                                                     const std::vector<std::string>& channels,
                                                     const ConeOptions& cone);
+
+/// Draws the null sample of every channel of an in-memory map, in its stored form (for map
+/// writers: mapbuild, mapcalibrate). Fails like ComputeCalibration, or if `map` is not
+/// matchable (MapView::FromRouteMap). Copies the map once.
+Result<map::CalibrationData> CalibrateRouteMap(const map::RouteMap& map,
+                                              const CalibrationOptions& options = {});
+
+/// The stored form of a calibration (RouteMap::calibration) and back (sorted ratios rebuilt).
+map::CalibrationData ToCalibrationData(const Calibration& calibration);
+Calibration FromCalibrationData(const map::CalibrationData& data);
 
 /// Fraction of `sorted_null` strictly below `score` ("confidence" of a fused score); 0 for an
 /// empty sample.

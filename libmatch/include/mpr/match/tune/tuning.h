@@ -60,7 +60,13 @@ struct QueryMatches {
   /// best[i][c]: b_c(i), the best frame of channel c (TuningProblem::channels order) for query
   /// i, or kNoMatch (the channel abstained: empty GNSS gate, or no BoW word in common).
   std::vector<std::vector<int64_t>> best;
+  /// empty_gate[i] = 1: query i's GNSS gate held no frame, so the matcher answers
+  /// "no candidates" whatever the window holds (DecideOutcome); the scorers do the same. Empty
+  /// = no query had an empty gate.
+  std::vector<uint8_t> empty_gate;
   map::GroundTruth ground_truth;  ///< One entry per query (true_db indices are map frames).
+
+  bool EmptyGate(size_t i) const { return i < empty_gate.size() && empty_gate[i] != 0; }
 };
 
 /// Everything the tuner scores candidates from. Plain data.

@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# mapcalibrate and the stored null sample of the calibrated decision: mapbuild stores it (schema
+# 1.1), --no-calibration leaves it out, mapcalibrate adds it (also to a map marked schema 1.0,
+# the upgrade path), the matcher's decisions are the same whether the sample is stored or drawn
+# at start-up, trimmed maps carry none, and bad input fails with the file named.
+#   $1 tools dir
+source "$(dirname "$0")/lib.sh"
+BIN="$1"
+EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
+T=$TMP
+"$BIN/mapcalibrate" --help | grep -q "null sample" || fail "--help"
+"$BIN/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" -o "$T/summer.csv" 2>/dev/null
+"$BIN/mapimport" --images "$EX/winter.txt" --gnss "$EX/gps_winter.csv" --gnss-noise-m 10 \
+  --noise-seed 7 --frame-interval-s 10 -o "$T/winter.csv" 2>/dev/null
+build() {
+  "$BIN/mapbuild" --traversal "$T/summer.csv" --channels gist/color,ldb/color --image-size 64x32 \
+    --gist-internal-width 64 --gist-internal-height 32 --gnss-radius-m 500 --quiet "$@"
+}
+build -o "$T/with.h5"
+build -o "$T/without.h5" --no-calibration
+q() { "$BIN/mapinfo" "$1" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; print(c['pseudo_queries'] if c else 0)"; }
+[[ $(q "$T/with.h5") -gt 100 ]] || fail "mapbuild stored no calibration"
+[[ $(q "$T/without.h5") -eq 0 ]] || fail "--no-calibration stored one"
+"$BIN/mapinfo" "$T/without.h5" | grep -q "calibration:    none" || fail "mapinfo text lacks 'none'"
+
+# Decisions: stored sample == sample drawn at start-up.
+for m in with without; do
+  "$BIN/mapmatch" --map "$T/$m.h5" --query "$T/winter.csv" --output "$T/$m.jsonl" 2>/dev/null
+done
+$PY - "$T/with.jsonl" "$T/without.jsonl" <<'PY'
+import json, sys
+a = [json.loads(l) for l in open(sys.argv[1])]
+b = [json.loads(l) for l in open(sys.argv[2])]
+assert len(a) == len(b) == 240, (len(a), len(b))
+for x, y in zip(a, b):
+    for k in ("status", "best_frame", "frame_index", "score", "confidence"):
+        assert x[k] == y[k], (x["query_index"], k, x[k], y[k])
+assert any(x["confidence"] is not None for x in a)
+PY
+
+# The upgrade path: a map marked schema 1.0 without the group gets it, in place, and reads as 1.1.
+cp "$T/without.h5" "$T/old.h5"
+$PY - "$T/old.h5" <<'PY'
+import h5py, sys, numpy as np
+with h5py.File(sys.argv[1], "r+") as f:
+    f.attrs["schema_version_minor"] = np.int32(0)
+PY
+"$BIN/mapcalibrate" "$T/old.h5" --json >"$T/cal.json"
+$PY -c "import json; d=json.load(open('$T/cal.json')); assert d['schema_before']=='1.0' and d['pseudo_queries']>100, d"
+[[ $(q "$T/old.h5") -eq $(q "$T/with.h5") ]] || fail "mapcalibrate sample size differs from mapbuild's"
+"$BIN/mapinfo" "$T/old.h5" --validate >/dev/null || fail "calibrated map does not validate"
+"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 1), v" \
+  || fail "not upgraded to 1.1"
+
+# Trimmed maps carry no sample (frame indices change); mapcalibrate -o adds it to a copy.
+"$BIN/maptrim" "$T/with.h5" -o "$T/trim.h5" --frames 0:120 >/dev/null
+[[ $(q "$T/trim.h5") -eq 0 ]] || fail "a trimmed map kept the null sample"
+"$BIN/mapcalibrate" "$T/trim.h5" -o "$T/trim_cal.h5" >/dev/null
+[[ $(q "$T/trim_cal.h5") -gt 0 ]] || fail "mapcalibrate -o wrote no sample"
+[[ $(q "$T/trim.h5") -eq 0 ]] || fail "mapcalibrate -o changed its input"
+
+# Bad input.
+expect_fail 1 "nothere.h5" "$BIN/mapcalibrate" "$T/nothere.h5"
+echo "not a map" >"$T/bad.h5"
+expect_fail 1 "bad.h5" "$BIN/mapcalibrate" "$T/bad.h5"
+expect_fail 1 "walk_length" "$BIN/mapcalibrate" "$T/with.h5" --walk-length 0
+[[ ! -e "$T/nothere.h5" ]] || fail "a failed run left a file"
+echo "mapcalibrate tests passed"
