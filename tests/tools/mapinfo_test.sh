@@ -80,6 +80,10 @@ for p in points:
     assert s["bbox"]["min_lat_deg"] <= lat <= s["bbox"]["max_lat_deg"]
     assert s["bbox"]["min_lon_deg"] <= lon <= s["bbox"]["max_lon_deg"]
     assert 0 <= p["properties"]["segment"] < 3
+    for key in ("alt_m", "accuracy_m", "timestamp_s"):  # numbers (or null), never strings
+        v = p["properties"][key]
+        assert v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)), (key, v)
+assert any(isinstance(p["properties"]["alt_m"], float) for p in points), "no altitude exported"
 assert sum(l["properties"]["frames_with_fix"] for l in lines) == sum(n for n in per_segment if n >= 2)
 PYEOF
 

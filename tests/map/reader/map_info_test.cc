@@ -3,6 +3,7 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <map>
 #include <opencv2/core.hpp>
 
 #include "common/test_support.h"
@@ -87,6 +88,7 @@ TEST_CASE("GeoJSON: one LineString per segment, one Point per frame with a fix",
   const nlohmann::json g = nlohmann::json::parse(*text);
   REQUIRE(g["type"] == "FeatureCollection");
   size_t points = 0;
+  std::map<std::string, size_t> finite;
   std::vector<size_t> line_points(map.segments.size(), 0);
   for (const nlohmann::json& f : g["features"]) {
     const nlohmann::json& p = f["properties"];
@@ -96,6 +98,19 @@ TEST_CASE("GeoJSON: one LineString per segment, one Point per frame with a fix",
       REQUIRE(p["segment"] == fr.segment);
       REQUIRE(f["geometry"]["coordinates"][0] == fr.fix.lon_deg);
       REQUIRE(f["geometry"]["coordinates"][1] == fr.fix.lat_deg);
+      // Numbers, not strings; null when unknown.
+      for (const auto& [key, v] : {std::pair<const char*, double>{"alt_m", fr.fix.alt_m},
+                                   {"accuracy_m", fr.fix.accuracy_m},
+                                   {"timestamp_s", fr.timestamp_s}}) {
+        INFO(key << " of frame " << fr.id << ": " << p[key].dump());
+        if (std::isfinite(v)) {
+          REQUIRE(p[key].is_number());
+          REQUIRE(p[key].get<double>() == v);
+          ++finite[key];
+        } else {
+          REQUIRE(p[key].is_null());
+        }
+      }
       ++points;
     } else {
       REQUIRE(f["geometry"]["type"] == "LineString");
@@ -113,6 +128,10 @@ TEST_CASE("GeoJSON: one LineString per segment, one Point per frame with a fix",
     REQUIRE(line_points[s] == (n >= 2 ? n : 0));
   }
   REQUIRE(points == fixes);
+  REQUIRE(finite["alt_m"] > 0);  // the map has known and unknown values of both
+  REQUIRE(finite["accuracy_m"] > 0);
+  REQUIRE(finite["alt_m"] < points);
+  REQUIRE(finite["accuracy_m"] < points);
 }
 
 TEST_CASE("RunMapInfo reads once, validates, writes GeoJSON only if valid", "[map_info]") {
