@@ -5,6 +5,7 @@ find_package(HDF5 1.10 REQUIRED COMPONENTS C)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(pugixml REQUIRED)  # GPX logs (libmap import)
+find_package(exiv2 REQUIRED)    # EXIF geotags of photos (libmap import)
 find_package(Threads REQUIRED)
 include(MprGeographicLib)
 # CLI11: the tools, and the config-file fuzz target (tests/fuzz, built with the tests).

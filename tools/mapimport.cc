@@ -42,8 +42,13 @@ int main(int argc, char** argv) {
   traversal->excludes(video);
   auto* gnss_log = app.add_option("--gnss-log", job.video.gnss_log,
                                   "GNSS log of the video: GPX, NMEA 0183, our track CSV, or any "
-                                  "format gpsbabel reads (FIT, KML, TCX, ...)")
-                       ->needs(video);
+                                  "format gpsbabel reads (FIT, KML, TCX, ...); with --images, "
+                                  "photos are matched to it by EXIF capture time");
+  auto* from_exif = app.add_flag("--gnss-from-exif", job.images.gnss_from_exif,
+                                 "Photos' fixes and capture times from their EXIF geotags "
+                                 "(ordered by capture time)")
+                        ->needs(images)
+                        ->excludes(gnss_log);
   std::string gnss_format = "auto";
   app.add_option("--gnss-format", gnss_format,
                  "Log format: auto, gpx, nmea, csv or gpsbabel:FMT (e.g. gpsbabel:garmin_fit)")
@@ -52,9 +57,9 @@ int main(int argc, char** argv) {
   app.add_option("--video-start-utc", start_utc,
                  "UTC time of the first frame, ISO 8601 (default: the MP4/MOV creation time)")
       ->needs(video);
-  app.add_option("--time-offset-s", job.video.time_offset_s,
-                 "Seconds added to every frame time (camera clock correction)")
-      ->needs(video);
+  auto* time_offset = app.add_option("--time-offset-s", job.video.time_offset_s,
+                                     "Seconds added to every frame / photo capture time "
+                                     "(camera clock correction)");
   auto* every_s = app.add_option("--every-s", job.video.every_s,
                                  "Keep one frame per this many seconds of video")
                       ->check(CLI::PositiveNumber)
@@ -72,7 +77,7 @@ int main(int argc, char** argv) {
   app.add_option("--max-gap-s", job.video.interpolation.max_gap_s,
                  "Longest log gap, seconds, across which a fix is interpolated (default 10)")
       ->check(CLI::PositiveNumber)
-      ->needs(video);
+      ->needs(gnss_log);
   app.add_option("--hdop-uere-m", job.video.log.uere_m,
                  "accuracy_m = HDOP * this (metres, default 5) when the log has no GST")
       ->check(CLI::Range(1e-3, 100.0))
@@ -161,6 +166,27 @@ int main(int argc, char** argv) {
                                 " is not an ISO 8601 time (e.g. 2024-05-01T09:30:00Z)");
       }
       if (job.video.name.empty()) job.video.name = job.images.name;
+    } else if (!job.video.gnss_log.empty()) {
+      if (job.images.images.empty()) return mpr::tools::Fail("--gnss-log needs --video or --images");
+      if (!job.images.gnss_csv.empty()) {
+        return mpr::tools::Fail("--gnss-log and --gnss are alternatives: give one");
+      }
+      mpr::map::Status f = mpr::map::ParseGnssLogFormat(gnss_format, &job.video.log.format,
+                                                        &job.video.log.gpsbabel_format);
+      if (!f.ok()) return mpr::tools::Fail(f);
+      job.images.gnss_log = job.video.gnss_log;
+      job.images.log = job.video.log;
+      job.images.interpolation = job.video.interpolation;
+      job.video = mpr::map::VideoImportOptions();
+    }
+    if (time_offset->count() > 0) {
+      if (job.video.video.empty() && job.images.gnss_log.empty() && !job.images.gnss_from_exif) {
+        return mpr::tools::Fail("--time-offset-s goes with --video, --gnss-log or --gnss-from-exif");
+      }
+      job.images.time_offset_s = job.video.time_offset_s;
+    }
+    if (job.images.gnss_from_exif && !job.images.gnss_csv.empty()) {
+      return mpr::tools::Fail("--gnss-from-exif and --gnss are alternatives: give one");
     }
     job.load.check_images = !no_check;
     job.load.decode_images = decode;

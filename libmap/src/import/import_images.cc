@@ -5,9 +5,12 @@
 #include <map>
 #include <unordered_map>
 
+#include <algorithm>
+
 #include "csv.h"
 #include "import_common.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/import/exif.h"
 
 namespace fs = std::filesystem;
 
@@ -130,8 +133,68 @@ Status ImageImportOptions::Validate() const {
   if (!(std::isfinite(frame_interval_s) && frame_interval_s > 0)) {
     return Status::InvalidArgument("frame_interval_s: must be finite and > 0");
   }
+  if ((!gnss_csv.empty()) + gnss_from_exif + (!gnss_log.empty()) > 1) {
+    return Status::InvalidArgument(
+        "gnss: give at most one of a GNSS CSV, EXIF geotags and a GNSS log");
+  }
+  if (!std::isfinite(time_offset_s)) return Status::InvalidArgument("time_offset_s: not finite");
+  if (!gnss_log.empty()) {
+    Status s = log.Validate();
+    if (!s.ok()) return s.WithContext("log");
+    MPR_RETURN_IF_ERROR(interpolation.Validate());
+  }
   return load.Validate();
 }
+
+namespace {
+
+// Fixes and capture times from EXIF (and a log), then frames in capture-time order.
+Status ApplyExif(const ImageImportOptions& options, const std::vector<std::string>& where,
+                 Traversal* t) {
+  GnssLog log;
+  if (!options.gnss_log.empty()) {
+    MPR_ASSIGN_OR_RETURN(log, ReadGnssLog(options.gnss_log, options.log));
+    for (const std::string& w : log.warnings) t->warnings.push_back(w);
+  }
+  std::vector<size_t> untimed;
+  for (size_t k = 0; k < t->frames.size(); ++k) {
+    TraversalFrame& f = t->frames[k];
+    Result<PhotoGeotag> g = ReadPhotoGeotag(f.color_path);
+    if (!g.ok()) return g.status().WithContext(where[k]);
+    f.timestamp_s = std::isfinite(g->capture_utc_s) ? g->capture_utc_s + options.time_offset_s
+                                                    : kNaN;
+    if (!std::isfinite(f.timestamp_s)) untimed.push_back(k);
+    if (options.gnss_from_exif) {
+      f.fix = g->fix;
+    } else {
+      f.fix = InterpolateFix(log, f.timestamp_s, options.interpolation);
+    }
+  }
+  for (size_t i = 0; i < untimed.size() && i < 5; ++i) {
+    t->warnings.push_back(where[untimed[i]] + ": photo has no EXIF capture time" +
+                          (options.gnss_log.empty() ? "" : " (no fix from the log)") +
+                          "; placed after the timed photos");
+  }
+  if (untimed.size() > 5) {
+    t->warnings.push_back(std::to_string(untimed.size() - 5) +
+                          " more photos without an EXIF capture time");
+  }
+  std::stable_sort(t->frames.begin(), t->frames.end(),
+                   [](const TraversalFrame& a, const TraversalFrame& b) {
+                     const bool ta = std::isfinite(a.timestamp_s), tb = std::isfinite(b.timestamp_s);
+                     if (ta != tb) return ta;
+                     return ta && a.timestamp_s < b.timestamp_s;
+                   });
+  if (!options.gnss_log.empty() && t->NumFixes() == 0) {
+    return Status::InvalidArgument(
+        "no photo of " + options.images + " got a fix from the GNSS log " + options.gnss_log +
+        " (" + FormatIso8601Utc(log.start_s()) + " .. " + FormatIso8601Utc(log.end_s()) +
+        "); check the photos' capture times and the time offset");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
 
 Result<Traversal> ImportImages(const ImageImportOptions& options) {
   MPR_RETURN_IF_ERROR(options.Validate());
@@ -195,6 +258,9 @@ Result<Traversal> ImportImages(const ImageImportOptions& options) {
       MPR_RETURN_IF_ERROR(internal::CheckImage(t.frames[k].infrared_path, "infrared",
                                                Where(options.infrared, infrared[k]), options.load));
     }
+  }
+  if (options.gnss_from_exif || !options.gnss_log.empty()) {
+    MPR_RETURN_IF_ERROR(ApplyExif(options, where, &t));
   }
   return t;
 }

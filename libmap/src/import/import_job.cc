@@ -65,6 +65,13 @@ Result<Traversal> RunImportJob(const ImportJobOptions& options, ImportSummary* s
     summary->depth = t.HasDepth();
     summary->infrared = t.HasInfrared();
     summary->derived = DerivedNotes(t);
+    if (options.images.gnss_from_exif || !options.images.gnss_log.empty()) {
+      summary->details = std::to_string(t.frames.size() - t.NumFixes()) +
+                         " photo(s) without a fix (" +
+                         (options.images.gnss_from_exif ? "no EXIF GPS position"
+                                                        : "outside the log or in its gaps") +
+                         ")";
+    }
     if (!options.video.video.empty()) {
       summary->details = video_summary.ToString();
       summary->video = video_summary;

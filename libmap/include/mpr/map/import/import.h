@@ -11,6 +11,7 @@
 
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
+#include "mpr/map/import/gnss_log.h"
 
 namespace mpr::map {
 
@@ -75,8 +76,25 @@ struct ImageImportOptions {
   std::string name;
   /// Image checking (see LoadOptions).
   LoadOptions load;
+  /// Geotagged photos: each image's fix and capture time come from its EXIF (ReadPhotoGeotag,
+  /// exif.h); a photo without GPS gets no fix. Excludes gnss_csv.
+  bool gnss_from_exif = false;
+  /// Photos matched to a GNSS log by EXIF capture time (+ time_offset_s): the fix is
+  /// interpolated in the log (InterpolateFix, with `interpolation`). Excludes gnss_csv and
+  /// gnss_from_exif. Empty = none.
+  std::string gnss_log;
+  GnssLogOptions log;                     ///< How to read gnss_log.
+  FixInterpolationOptions interpolation;  ///< Gap limit for gnss_log.
+  /// Seconds added to EXIF capture times, finite (e.g. -7200 for a camera clock on UTC+2
+  /// without an EXIF offset tag).
+  double time_offset_s = 0.0;
 
-  /// Names the bad field: empty images, frame_interval_s not finite and > 0.
+  /// With gnss_from_exif or gnss_log, frames are ordered by capture time (stable; photos
+  /// without one keep their list order after all timed photos, with a warning) and
+  /// timestamp_s is the UTC capture time (NaN without one).
+
+  /// Names the bad field: empty images, frame_interval_s not finite and > 0, conflicting GNSS
+  /// sources.
   Status Validate() const;
 };
 
