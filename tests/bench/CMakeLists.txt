@@ -37,3 +37,12 @@ mpr_add_executable(NAME bench_matcher SOURCES bench_matcher.cc
 target_compile_definitions(bench_matcher PRIVATE MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}")
 add_custom_target(run_bench_matcher COMMAND bench_matcher DEPENDS bench_matcher USES_TERMINAL)
 add_dependencies(bench run_bench_matcher)
+
+# Video import: 1080p H.264 (derived from real stills), one kept frame per second, one core.
+if(MPR_BUILD_TOOLS AND MPR_BUILD_TESTS)
+  add_custom_target(run_bench_video_import
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bench_video_import.sh $<TARGET_FILE_DIR:mapimport>
+            $<TARGET_FILE:make_test_video> 3
+    DEPENDS mapimport make_test_video USES_TERMINAL)
+  add_dependencies(bench run_bench_video_import)
+endif()

@@ -8,7 +8,8 @@ MAPIMPORT="$TOOLS/mapimport"
 # --help
 "$MAPIMPORT" --help >"$TMP/help"
 for opt in --openmpr --images --gnss --depth --infrared --output --derive-gnss-track \
-           --derive-seed --derive-speed-mps --gnss-noise-m --noise-seed; do
+           --derive-seed --derive-speed-mps --gnss-noise-m --noise-seed --gnss-from-exif \
+           --gnss-log --video; do
   grep -q -- "$opt" "$TMP/help" || fail "--help lacks $opt"
 done
 
@@ -17,6 +18,11 @@ expect_fail 106 "required" "$MAPIMPORT" --images x
 expect_fail 1 "give an input" "$MAPIMPORT" -o "$TMP/x.csv"
 expect_fail 108 "excludes" "$MAPIMPORT" --openmpr a --images b -o "$TMP/x.csv"
 expect_fail 107 "requires" "$MAPIMPORT" --gnss g.csv --openmpr a -o "$TMP/x.csv"
+expect_fail 1 "--gnss-from-exif and --gnss are alternatives" "$MAPIMPORT" --images a \
+  --gnss-from-exif --gnss g.csv -o "$TMP/x.csv"
+expect_fail 1 "--gnss-log and --gnss are alternatives" "$MAPIMPORT" --images a \
+  --gnss-log g.gpx --gnss g.csv -o "$TMP/x.csv"
+expect_fail 1 "--time-offset-s goes with" "$MAPIMPORT" --images a --time-offset-s 2 -o "$TMP/x.csv"
 
 # Data errors name the file and line; nothing is written.
 printf 'a.png\nmissing.png\n' >"$TMP/list.txt"
