@@ -167,7 +167,8 @@ int main(int argc, char** argv) {
       }
       if (job.video.name.empty()) job.video.name = job.images.name;
     } else if (!job.video.gnss_log.empty()) {
-      if (job.images.images.empty()) return mpr::tools::Fail("--gnss-log needs --video or --images");
+      if (job.images.images.empty())
+        return mpr::tools::Fail("--gnss-log needs --video or --images");
       if (!job.images.gnss_csv.empty()) {
         return mpr::tools::Fail("--gnss-log and --gnss are alternatives: give one");
       }
@@ -181,7 +182,8 @@ int main(int argc, char** argv) {
     }
     if (time_offset->count() > 0) {
       if (job.video.video.empty() && job.images.gnss_log.empty() && !job.images.gnss_from_exif) {
-        return mpr::tools::Fail("--time-offset-s goes with --video, --gnss-log or --gnss-from-exif");
+        return mpr::tools::Fail(
+            "--time-offset-s goes with --video, --gnss-log or --gnss-from-exif");
       }
       job.images.time_offset_s = job.video.time_offset_s;
     }

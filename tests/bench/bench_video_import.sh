@@ -22,22 +22,23 @@ if [ ! -s "$VIDEO" ]; then
   "$MKVIDEO" --list "$W/both.txt" -o "$VIDEO" --fps 30 --hold "$HOLD" --size 1920x1080 \
     --fourcc avc1
 fi
-FRAMES=$((400 * HOLD))
-DURATION=$(/usr/bin/python3 -c "print($FRAMES / 30)")
-/usr/bin/python3 "$SRC/tests/tools/track_to_log.py" "$TRACK" 600 "$(( ${DURATION%.*} + 10 ))" \
-  "$W/log.gpx" "$W/log.nmea" >/dev/null
+# A log window longer than any video made here (400 stills x 15 frames / 30 fps = 200 s).
+/usr/bin/python3 "$SRC/tests/tools/track_to_log.py" "$TRACK" 600 260 "$W/log.gpx" "$W/log.nmea" \
+  >/dev/null
 rm -rf "$W/frames"
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 /usr/bin/time -f "%U %S %e %M" -o "$W/time.txt" taskset -c 0 "$TOOLS/mapimport" \
   --video "$VIDEO" --gnss-log "$W/log.nmea" --video-start-utc 2015-08-15T14:55:08Z --every-s 1 \
-  --frames-dir "$W/frames" -o "$W/out.csv"
+  --frames-dir "$W/frames" -o "$W/out.csv" --json >"$W/out.json"
 read -r USER SYS WALL RSS <"$W/time.txt"
-/usr/bin/python3 - "$USER" "$SYS" "$WALL" "$RSS" "$DURATION" "$HOLD" <<'PY'
-import sys
-user, sys_, wall, rss, dur, hold = map(float, sys.argv[1:])
+/usr/bin/python3 - "$USER" "$SYS" "$WALL" "$RSS" "$HOLD" "$W/out.json" <<'PY'
+import json, sys
+user, sys_, wall, rss, hold = map(float, sys.argv[1:6])
+v = json.load(open(sys.argv[6]))["video"]
+dur = v["decoded"] / v["fps"]
 cpu = user + sys_
-print("video: %.1f s of 1920x1080 H.264 at 30 fps (%d distinct stills held %d frames each)"
-      % (dur, 400, hold))
+print("video: %.1f s, %d frames of %dx%d H.264 at %g fps (stills held %d frames each); "
+      "%d frames kept" % (dur, v["decoded"], v["width"], v["height"], v["fps"], hold, v["kept"]))
 print("cpu %.2f s (user %.2f + sys %.2f), wall %.2f s, peak RSS %.0f MB" % (cpu, user, sys_, wall, rss / 1024))
 print("speed: %.1fx real time per CPU second, %.1fx per wall second" % (dur / cpu, dur / wall))
 PY

@@ -32,7 +32,8 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "error: %s: cannot be read\n", list.c_str());
     return 1;
   }
-  const std::string dir = list.find('/') == std::string::npos ? "." : list.substr(0, list.rfind('/'));
+  const std::string dir =
+      list.find('/') == std::string::npos ? "." : list.substr(0, list.rfind('/'));
   std::vector<std::string> paths;
   for (std::string line; std::getline(in, line);) {
     if (line.empty() || line[0] == '#') continue;
@@ -44,7 +45,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   cv::Size frame_size;
-  if (!size.empty() && std::sscanf(size.c_str(), "%dx%d", &frame_size.width, &frame_size.height) != 2) {
+  if (!size.empty() &&
+      std::sscanf(size.c_str(), "%dx%d", &frame_size.width, &frame_size.height) != 2) {
     std::fprintf(stderr, "error: --size %s is not WxH\n", size.c_str());
     return 1;
   }
@@ -66,7 +68,8 @@ int main(int argc, char** argv) {
         !writer.open(out, cv::CAP_FFMPEG,
                      cv::VideoWriter::fourcc(fourcc[0], fourcc[1], fourcc[2], fourcc[3]), fps,
                      frame_size)) {
-      std::fprintf(stderr, "error: %s: cannot open a %s video writer\n", out.c_str(), fourcc.c_str());
+      std::fprintf(stderr, "error: %s: cannot open a %s video writer\n", out.c_str(),
+                   fourcc.c_str());
       return 1;
     }
     for (int k = 0; k < hold; ++k) writer.write(resized);

@@ -31,7 +31,8 @@ bool AllDigits(std::string_view s) {
 // "YYYY-MM-DD" -> days since 1970; false when malformed.
 bool ParseDate(const std::string& s, int64_t* days) {
   if (s.size() != 10 || s[4] != '-' || s[7] != '-') return false;
-  if (!AllDigits(std::string_view(s).substr(0, 4)) || !AllDigits(std::string_view(s).substr(5, 2)) ||
+  if (!AllDigits(std::string_view(s).substr(0, 4)) ||
+      !AllDigits(std::string_view(s).substr(5, 2)) ||
       !AllDigits(std::string_view(s).substr(8, 2))) {
     return false;
   }
@@ -160,10 +161,14 @@ Status FinishLog(GnssLog* log) {
 Status ParseGnssLogFormat(const std::string& text, GnssLogFormat* format,
                           std::string* gpsbabel_format) {
   gpsbabel_format->clear();
-  if (text == "auto") *format = GnssLogFormat::kAuto;
-  else if (text == "gpx") *format = GnssLogFormat::kGpx;
-  else if (text == "nmea") *format = GnssLogFormat::kNmea;
-  else if (text == "csv") *format = GnssLogFormat::kCsv;
+  if (text == "auto")
+    *format = GnssLogFormat::kAuto;
+  else if (text == "gpx")
+    *format = GnssLogFormat::kGpx;
+  else if (text == "nmea")
+    *format = GnssLogFormat::kNmea;
+  else if (text == "csv")
+    *format = GnssLogFormat::kCsv;
   else if (text.rfind("gpsbabel:", 0) == 0 && text.size() > 9) {
     *format = GnssLogFormat::kGpsbabel;
     *gpsbabel_format = text.substr(9);
@@ -176,7 +181,8 @@ Status ParseGnssLogFormat(const std::string& text, GnssLogFormat* format,
 
 Status GnssLogOptions::Validate() const {
   if (format == GnssLogFormat::kGpsbabel && gpsbabel_format.empty()) {
-    return Status::InvalidArgument("gpsbabel_format: empty (give gpsbabel:FMT, e.g. gpsbabel:garmin_fit)");
+    return Status::InvalidArgument(
+        "gpsbabel_format: empty (give gpsbabel:FMT, e.g. gpsbabel:garmin_fit)");
   }
   if (!gpsbabel_format.empty()) {
     for (char c : gpsbabel_format) {
@@ -306,14 +312,14 @@ void NmeaParser::FeedLine(std::string_view line, std::vector<GnssLogPoint>* out,
   };
   if (type == "GGA") {
     if (f.size() < 10) {
-      Skip(&counts_.malformed, line_number, name + ": " + std::to_string(f.size()) +
-                                                " fields, at least 10 expected");
+      Skip(&counts_.malformed, line_number,
+           name + ": " + std::to_string(f.size()) + " fields, at least 10 expected");
       return;
     }
     int64_t quality = 0;
     if (!internal::ParseInt64(std::string(f[6]), &quality) || quality < 0) {
-      Skip(&counts_.malformed, line_number, name + ": fix quality '" + std::string(f[6]) +
-                                                "' is not a number");
+      Skip(&counts_.malformed, line_number,
+           name + ": fix quality '" + std::string(f[6]) + "' is not a number");
       return;
     }
     GnssLogPoint p;
@@ -338,30 +344,30 @@ void NmeaParser::FeedLine(std::string_view line, std::vector<GnssLogPoint>* out,
     if (quality == 0) epoch_.void_fix = true;
   } else if (type == "RMC") {
     if (f.size() < 10) {
-      Skip(&counts_.malformed, line_number, name + ": " + std::to_string(f.size()) +
-                                                " fields, at least 10 expected");
+      Skip(&counts_.malformed, line_number,
+           name + ": " + std::to_string(f.size()) + " fields, at least 10 expected");
       return;
     }
     const bool valid = f[2] == "A";
     if (!valid && f[2] != "V") {
-      Skip(&counts_.malformed, line_number, name + ": status '" + std::string(f[2]) +
-                                                "' is neither A nor V");
+      Skip(&counts_.malformed, line_number,
+           name + ": status '" + std::string(f[2]) + "' is neither A nor V");
       return;
     }
     int64_t day = -1;
     const std::string_view d = f[9];
     if (!d.empty()) {
       if (d.size() != 6 || !AllDigits(d)) {
-        Skip(&counts_.malformed, line_number, name + ": date '" + std::string(d) +
-                                                  "' is not ddmmyy");
+        Skip(&counts_.malformed, line_number,
+             name + ": date '" + std::string(d) + "' is not ddmmyy");
         return;
       }
       const int dd = (d[0] - '0') * 10 + (d[1] - '0'), mm = (d[2] - '0') * 10 + (d[3] - '0');
       const int yy = (d[4] - '0') * 10 + (d[5] - '0');
       const int year = yy < 80 ? 2000 + yy : 1900 + yy;
       if (mm < 1 || mm > 12 || dd < 1 || dd > internal::DaysInMonth(year, mm)) {
-        Skip(&counts_.malformed, line_number, name + ": date '" + std::string(d) +
-                                                  "' is not a calendar date");
+        Skip(&counts_.malformed, line_number,
+             name + ": date '" + std::string(d) + "' is not a calendar date");
         return;
       }
       day = internal::DaysFromCivil(year, mm, dd);
@@ -485,12 +491,18 @@ Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& option
   for (size_t i = 0; i < h.fields.size(); ++i) {
     const std::string& f = h.fields[i];
     const int c = static_cast<int>(i);
-    if (f == "utc_unix_s" || f == "timestamp_s") t_c = c;
-    else if (f == "lat" || f == "lat_deg") lat_c = c;
-    else if (f == "lon" || f == "lon_deg") lon_c = c;
-    else if (f == "alt_m") alt_c = c;
-    else if (f == "accuracy_m") acc_c = c;
-    else if (f == "hdop") hdop_c = c;
+    if (f == "utc_unix_s" || f == "timestamp_s")
+      t_c = c;
+    else if (f == "lat" || f == "lat_deg")
+      lat_c = c;
+    else if (f == "lon" || f == "lon_deg")
+      lon_c = c;
+    else if (f == "alt_m")
+      alt_c = c;
+    else if (f == "accuracy_m")
+      acc_c = c;
+    else if (f == "hdop")
+      hdop_c = c;
   }
   const std::string w0 = path + ":" + std::to_string(h.line);
   if (lat_c < 0 || lon_c < 0) {
@@ -553,11 +565,16 @@ Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& option
 Result<GnssLog> ReadGnssLog(const std::string& path, const GnssLogOptions& options) {
   MPR_RETURN_IF_ERROR(options.Validate());
   switch (options.format) {
-    case GnssLogFormat::kGpx: return ReadGpxLog(path, options);
-    case GnssLogFormat::kNmea: return ReadNmeaLog(path, options);
-    case GnssLogFormat::kCsv: return ReadCsvLog(path, options);
-    case GnssLogFormat::kGpsbabel: return ReadGpsbabelLog(path, options.gpsbabel_format, options);
-    case GnssLogFormat::kAuto: break;
+    case GnssLogFormat::kGpx:
+      return ReadGpxLog(path, options);
+    case GnssLogFormat::kNmea:
+      return ReadNmeaLog(path, options);
+    case GnssLogFormat::kCsv:
+      return ReadCsvLog(path, options);
+    case GnssLogFormat::kGpsbabel:
+      return ReadGpsbabelLog(path, options.gpsbabel_format, options);
+    case GnssLogFormat::kAuto:
+      break;
   }
   MPR_ASSIGN_OR_RETURN(std::string text, ReadFileToString(path));
   size_t i = 0;
@@ -574,7 +591,8 @@ Result<GnssLog> ReadGnssLog(const std::string& path, const GnssLogOptions& optio
       size_t end = head.find('\n', start);
       if (end == std::string::npos) end = head.size();
       const std::string l = head.substr(start, end - start);
-      if (l.size() > 7 && l[0] == '$' && (l.compare(3, 4, "GGA,") == 0 || l.compare(3, 4, "RMC,") == 0)) {
+      if (l.size() > 7 && l[0] == '$' &&
+          (l.compare(3, 4, "GGA,") == 0 || l.compare(3, 4, "RMC,") == 0)) {
         return ReadNmeaLog(path, options);
       }
       start = end + 1;
@@ -600,9 +618,10 @@ Result<GnssLog> ReadGnssLog(const std::string& path, const GnssLogOptions& optio
     if (ext == e) return ReadGpsbabelLog(path, fmt, options);
   }
   return Status::InvalidArgument(
-      path + ": unknown GNSS log format (not GPX, no NMEA GGA/RMC sentence in the first 50 "
-             "lines, not a CSV with a lat column, and the extension " + Quote(ext) +
-      " names no gpsbabel format); give the format (gpx, nmea, csv or gpsbabel:FMT)");
+      path +
+      ": unknown GNSS log format (not GPX, no NMEA GGA/RMC sentence in the first 50 "
+      "lines, not a CSV with a lat column, and the extension " +
+      Quote(ext) + " names no gpsbabel format); give the format (gpx, nmea, csv or gpsbabel:FMT)");
 }
 
 // ---- time ----------------------------------------------------------------------------------
@@ -610,14 +629,15 @@ Result<GnssLog> ReadGnssLog(const std::string& path, const GnssLogOptions& optio
 bool ParseIso8601Utc(const std::string& text, double* unix_s) {
   const std::string& s = text;
   // YYYY-MM-DD[T| ]hh:mm:ss[.fff][Z|+hh:mm|-hh:mm|+hhmm]
-  if (s.size() < 19 || s[4] != '-' || s[7] != '-' || (s[10] != 'T' && s[10] != 't' && s[10] != ' ') ||
-      s[13] != ':' || s[16] != ':') {
+  if (s.size() < 19 || s[4] != '-' || s[7] != '-' ||
+      (s[10] != 'T' && s[10] != 't' && s[10] != ' ') || s[13] != ':' || s[16] != ':') {
     return false;
   }
   int64_t days = 0;
   if (!ParseDate(s.substr(0, 10), &days)) return false;
   const std::string_view sv(s);
-  if (!AllDigits(sv.substr(11, 2)) || !AllDigits(sv.substr(14, 2)) || !AllDigits(sv.substr(17, 2))) {
+  if (!AllDigits(sv.substr(11, 2)) || !AllDigits(sv.substr(14, 2)) ||
+      !AllDigits(sv.substr(17, 2))) {
     return false;
   }
   const int h = std::stoi(s.substr(11, 2)), mi = std::stoi(s.substr(14, 2));
@@ -687,14 +707,12 @@ Status FixInterpolationOptions::Validate() const {
 
 GnssFix InterpolateFix(const GnssLog& log, double t_s, const FixInterpolationOptions& options) {
   const std::vector<GnssLogPoint>& p = log.points;
-  if (p.empty() || !std::isfinite(t_s) || t_s < p.front().utc_unix_s ||
-      t_s > p.back().utc_unix_s) {
+  if (p.empty() || !std::isfinite(t_s) || t_s < p.front().utc_unix_s || t_s > p.back().utc_unix_s) {
     return GnssFix();
   }
   // First point later than t_s; t_s lies in [p[k-1], p[k]).
-  const auto it = std::upper_bound(p.begin(), p.end(), t_s, [](double t, const GnssLogPoint& q) {
-    return t < q.utc_unix_s;
-  });
+  const auto it = std::upper_bound(
+      p.begin(), p.end(), t_s, [](double t, const GnssLogPoint& q) { return t < q.utc_unix_s; });
   if (it == p.end()) return p.back().fix;  // t_s == end
   const GnssLogPoint& b = *it;
   const GnssLogPoint& a = *(it - 1);

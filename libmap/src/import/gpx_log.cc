@@ -172,9 +172,12 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
             ++no_fix;
             continue;
           }
-          if (s == "2d" || s == "3d") p.fix_quality = 1;
-          else if (s == "dgps") p.fix_quality = 2;
-          else if (s == "pps") p.fix_quality = 3;
+          if (s == "2d" || s == "3d")
+            p.fix_quality = 1;
+          else if (s == "dgps")
+            p.fix_quality = 2;
+          else if (s == "pps")
+            p.fix_quality = 3;
           else {
             return Status::ParseError(where + "/fix: " + Quote(s) +
                                       " is not one of none, 2d, 3d, dgps, pps");
@@ -197,10 +200,10 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
   if (trkpt == 0) {
     return Status::InvalidArgument(
         path + ": GPX has no track points (<trk>/<trkseg>/<trkpt>)" +
-        (rtept + wpt > 0 ? "; it has " + std::to_string(rtept) + " route point(s) and " +
-                               std::to_string(wpt) +
-                               " waypoint(s), which are planned positions, not a recording"
-                         : ""));
+        (rtept + wpt > 0
+             ? "; it has " + std::to_string(rtept) + " route point(s) and " + std::to_string(wpt) +
+                   " waypoint(s), which are planned positions, not a recording"
+             : ""));
   }
   log.skipped = no_time + no_fix;
   if (log.skipped > 0) {
@@ -240,13 +243,14 @@ Result<GnssLog> ReadGpsbabelLog(const std::string& path, const std::string& gpsb
   }
   const std::string gpx = tmp.path() + "/log.gpx", err = tmp.path() + "/stderr.txt";
   const std::string input = internal::AbsolutePath(path, ".");
-  std::vector<std::string> args = {program, "-i", gpsbabel_format, "-f", input,
-                                   "-o", "gpx,gpxver=1.1", "-F", gpx};
+  std::vector<std::string> args = {
+      program, "-i", gpsbabel_format, "-f", input, "-o", "gpx,gpxver=1.1", "-F", gpx};
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   const pid_t pid = fork();
-  if (pid < 0) return Status::IoError("cannot start gpsbabel: " + std::string(std::strerror(errno)));
+  if (pid < 0)
+    return Status::IoError("cannot start gpsbabel: " + std::string(std::strerror(errno)));
   if (pid == 0) {
     // Child: stdout and stderr to a file, then exec. Only async-signal-safe calls here.
     const int fd = ::open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
@@ -266,16 +270,17 @@ Result<GnssLog> ReadGpsbabelLog(const std::string& path, const std::string& gpsb
     std::string m = msg.ok() ? *msg : "";
     while (!m.empty() && (m.back() == '\n' || m.back() == '\r')) m.pop_back();
     if (m.size() > 600) m = m.substr(0, 600) + "...";
-    return Status::InvalidArgument(
-        path + ": gpsbabel -i " + gpsbabel_format + " failed (" +
-        (WIFEXITED(wstatus) ? "exit " + std::to_string(WEXITSTATUS(wstatus))
-                            : std::string("killed by a signal")) +
-        ")" + (m.empty() ? "" : ": " + m));
+    return Status::InvalidArgument(path + ": gpsbabel -i " + gpsbabel_format + " failed (" +
+                                   (WIFEXITED(wstatus)
+                                        ? "exit " + std::to_string(WEXITSTATUS(wstatus))
+                                        : std::string("killed by a signal")) +
+                                   ")" + (m.empty() ? "" : ": " + m));
   }
   Result<std::string> text = ReadFileToString(gpx);
   if (!text.ok()) return Status::IoError(path + ": gpsbabel wrote no GPX output");
   // Messages should name the user's file, not our temporary one.
-  Result<GnssLog> log = ParseGpxText(*text, path + " (via gpsbabel " + gpsbabel_format + ")", input, o);
+  Result<GnssLog> log =
+      ParseGpxText(*text, path + " (via gpsbabel " + gpsbabel_format + ")", input, o);
   if (!log.ok()) return log.status();
   log->format = "gpsbabel:" + gpsbabel_format;
   return log;

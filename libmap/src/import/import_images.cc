@@ -161,8 +161,8 @@ Status ApplyExif(const ImageImportOptions& options, const std::vector<std::strin
     TraversalFrame& f = t->frames[k];
     Result<PhotoGeotag> g = ReadPhotoGeotag(f.color_path);
     if (!g.ok()) return g.status().WithContext(where[k]);
-    f.timestamp_s = std::isfinite(g->capture_utc_s) ? g->capture_utc_s + options.time_offset_s
-                                                    : kNaN;
+    f.timestamp_s =
+        std::isfinite(g->capture_utc_s) ? g->capture_utc_s + options.time_offset_s : kNaN;
     if (!std::isfinite(f.timestamp_s)) untimed.push_back(k);
     if (options.gnss_from_exif) {
       f.fix = g->fix;
@@ -179,12 +179,12 @@ Status ApplyExif(const ImageImportOptions& options, const std::vector<std::strin
     t->warnings.push_back(std::to_string(untimed.size() - 5) +
                           " more photos without an EXIF capture time");
   }
-  std::stable_sort(t->frames.begin(), t->frames.end(),
-                   [](const TraversalFrame& a, const TraversalFrame& b) {
-                     const bool ta = std::isfinite(a.timestamp_s), tb = std::isfinite(b.timestamp_s);
-                     if (ta != tb) return ta;
-                     return ta && a.timestamp_s < b.timestamp_s;
-                   });
+  std::stable_sort(
+      t->frames.begin(), t->frames.end(), [](const TraversalFrame& a, const TraversalFrame& b) {
+        const bool ta = std::isfinite(a.timestamp_s), tb = std::isfinite(b.timestamp_s);
+        if (ta != tb) return ta;
+        return ta && a.timestamp_s < b.timestamp_s;
+      });
   if (!options.gnss_log.empty() && t->NumFixes() == 0) {
     return Status::InvalidArgument(
         "no photo of " + options.images + " got a fix from the GNSS log " + options.gnss_log +

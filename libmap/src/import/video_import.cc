@@ -46,9 +46,7 @@ class WrittenFiles {
   bool released_ = false;
 };
 
-std::string Range(double a, double b) {
-  return FormatIso8601Utc(a) + " .. " + FormatIso8601Utc(b);
-}
+std::string Range(double a, double b) { return FormatIso8601Utc(a) + " .. " + FormatIso8601Utc(b); }
 
 }  // namespace
 
@@ -80,8 +78,9 @@ Result<double> ReadMp4CreationTime(const std::string& path) {
     }
     if (!in_moov && pos == 0 && type != "ftyp" && type != "moov" && type != "mdat" &&
         type != "free" && type != "wide" && type != "skip") {
-      return Status::InvalidArgument(path + ": not an MP4/MOV file (no ISO base media boxes), "
-                                            "so it has no creation time to read");
+      return Status::InvalidArgument(path +
+                                     ": not an MP4/MOV file (no ISO base media boxes), "
+                                     "so it has no creation time to read");
     }
     if (!in_moov && type == "moov") {
       in_moov = true;
@@ -137,8 +136,7 @@ Status VideoImportOptions::Validate() const {
     return Status::InvalidArgument("derived_note: must be one line");
   }
   if (image_format != "jpg" && image_format != "png") {
-    return Status::InvalidArgument("image_format: " + Quote(image_format) +
-                                   " is not jpg or png");
+    return Status::InvalidArgument("image_format: " + Quote(image_format) + " is not jpg or png");
   }
   if (jpeg_quality < 1 || jpeg_quality > 100) {
     return Status::InvalidArgument("jpeg_quality: " + std::to_string(jpeg_quality) +
@@ -153,11 +151,10 @@ std::string VideoImportSummary::ToString() const {
   std::string s = std::to_string(decoded) + " video frames decoded (" + std::to_string(width) +
                   "x" + std::to_string(height) + ", " + fps_text + " fps" +
                   (truncated ? ", truncated" : "") + "), " + std::to_string(kept) + " kept, " +
-                  std::to_string(with_fix) + " with a GNSS fix (" +
-                  std::to_string(outside_log) + " outside the log, " + std::to_string(in_gap) +
-                  " in gaps); start " + FormatIso8601Utc(video_start_utc_s) + " from " +
-                  start_from + "; log " + log_format + ": " + std::to_string(log_points) +
-                  " points";
+                  std::to_string(with_fix) + " with a GNSS fix (" + std::to_string(outside_log) +
+                  " outside the log, " + std::to_string(in_gap) + " in gaps); start " +
+                  FormatIso8601Utc(video_start_utc_s) + " from " + start_from + "; log " +
+                  log_format + ": " + std::to_string(log_points) + " points";
   if (!log_details.empty()) s += " (" + log_details + ")";
   return s;
 }
@@ -223,15 +220,16 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
   WrittenFiles written;
   const bool by_time = !std::isnan(options.every_s);
   std::vector<int> encode_params;
-  if (options.image_format == "jpg") encode_params = {cv::IMWRITE_JPEG_QUALITY, options.jpeg_quality};
+  if (options.image_format == "jpg")
+    encode_params = {cv::IMWRITE_JPEG_QUALITY, options.jpeg_quality};
 
   cv::Mat frame;
   std::vector<unsigned char> encoded;
   double first_pts = kNaN, prev_pts = kNaN;
-  double next_time_keep = 0;          // every_s: next multiple (video seconds)
-  double last_kept_pts = kNaN;        // every_m fallback
-  double walked_m = 0;                // every_m: path since the last kept frame
-  GnssFix prev_fix;                   // previous decoded frame's fix
+  double next_time_keep = 0;    // every_s: next multiple (video seconds)
+  double last_kept_pts = kNaN;  // every_m fallback
+  double walked_m = 0;          // every_m: path since the last kept frame
+  GnssFix prev_fix;             // previous decoded frame's fix
   bool prev_had_fix = false;
   const double frame_period = sum.fps > 0 ? 1.0 / sum.fps : 0.0;
   for (;;) {
@@ -317,11 +315,10 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
   }
   // The container's count may be an estimate (duration * fps); one frame of slack.
   if (sum.container_frames > 0 && sum.decoded + 1 < sum.container_frames) {
-    const std::string what = options.video + ": truncated or damaged: decoding stopped after " +
-                             std::to_string(sum.decoded) + " of the " +
-                             std::to_string(sum.container_frames) +
-                             " frames the container lists (at " + Num(prev_pts - first_pts, 6) +
-                             " s)";
+    const std::string what =
+        options.video + ": truncated or damaged: decoding stopped after " +
+        std::to_string(sum.decoded) + " of the " + std::to_string(sum.container_frames) +
+        " frames the container lists (at " + Num(prev_pts - first_pts, 6) + " s)";
     if (!options.skip_bad_frames) {
       return Status::Corrupt(what + "; use --skip-bad-frames to keep the frames before it");
     }

@@ -238,9 +238,9 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   BuildSummary& sum = summary ? *summary : local_summary;
   sum = BuildSummary();
 
-  MPR_ASSIGN_OR_RETURN(std::vector<Traversal> traversals,
-                       LoadTraversals(options.traversals, options.check_images,
-                                      options.skip_bad_frames));
+  MPR_ASSIGN_OR_RETURN(
+      std::vector<Traversal> traversals,
+      LoadTraversals(options.traversals, options.check_images, options.skip_bad_frames));
   for (const Traversal& t : traversals) {
     for (const std::string& w : t.warnings) sum.warnings.push_back(t.source + ": " + w);
   }
@@ -322,10 +322,10 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
       for (size_t i = 0; i < total; i += options.vocabulary_frame_stride) {
         frames.push_back(all[i].frame);
       }
-      MPR_ASSIGN_OR_RETURN(std::vector<cv::Mat> orb,
-                           OrbForVocabulary(frames, modalities, options.image_width,
-                                            options.image_height, options.orb, threads, {},
-                                            options.skip_bad_frames));
+      MPR_ASSIGN_OR_RETURN(
+          std::vector<cv::Mat> orb,
+          OrbForVocabulary(frames, modalities, options.image_width, options.image_height,
+                           options.orb, threads, {}, options.skip_bad_frames));
       VocabularyOptions vo = options.vocabulary;
       vo.threads = threads;
       MPR_ASSIGN_OR_RETURN(out.vocabulary, TrainVocabulary(orb, vo));

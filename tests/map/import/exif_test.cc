@@ -192,7 +192,8 @@ TEST_CASE("geotagged photos: ordered by capture time, from EXIF or matched to a 
     const GnssLogPoint& b = track->points[101 + 3 * rank];
     REQUIRE(f.fix.valid());
     const double u = (f.timestamp_s - a.utc_unix_s) / (b.utc_unix_s - a.utc_unix_s);
-    CHECK(f.fix.lat_deg == Approx(a.fix.lat_deg + u * (b.fix.lat_deg - a.fix.lat_deg)).margin(1e-12));
+    CHECK(f.fix.lat_deg ==
+          Approx(a.fix.lat_deg + u * (b.fix.lat_deg - a.fix.lat_deg)).margin(1e-12));
   }
   CHECK_FALSE(t->frames[5].fix.valid());
 
@@ -204,7 +205,8 @@ TEST_CASE("geotagged photos: ordered by capture time, from EXIF or matched to a 
   ImportSummary summary;
   REQUIRE(RunImportJob(job, &summary).ok());
   CHECK(summary.fixes == 4);
-  CHECK(summary.ToString().find("2 photo(s) without a fix (no EXIF GPS position)") != std::string::npos);
+  CHECK(summary.ToString().find("2 photo(s) without a fix (no EXIF GPS position)") !=
+        std::string::npos);
 
   // Photos whose times the log does not cover: an error naming the log's range.
   o.time_offset_s = 1e6;

@@ -104,8 +104,8 @@ std::string Checksummed(const std::string& body) {
 }  // namespace
 
 TEST_CASE("GPX logs read with pugixml match their decoded tracks", "[gnss_log][dataset]") {
-  for (const char* dir : {"gpx_cerknica_lake/cerknicko-jezero.gpx",
-                          "gpx_visnjan_car/around-visnjan-with-car.gpx"}) {
+  for (const char* dir :
+       {"gpx_cerknica_lake/cerknicko-jezero.gpx", "gpx_visnjan_car/around-visnjan-with-car.gpx"}) {
     const std::string rel = std::string("gnss_tracks/") + dir;
     if (!HaveDataset(rel)) return;
     const std::string folder = rel.substr(0, rel.rfind('/'));
@@ -186,9 +186,12 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
   NmeaParser parser;
   std::vector<GnssLogPoint> out;
   // GGA before any RMC: no date yet.
-  parser.FeedLine(Checksummed("GPGGA,235958.00,4811.7614623,N,01137.1671785,E,1,05,2.0,500.0,M,47.5,M,,"), &out, 1);
+  parser.FeedLine(
+      Checksummed("GPGGA,235958.00,4811.7614623,N,01137.1671785,E,1,05,2.0,500.0,M,47.5,M,,"), &out,
+      1);
   CHECK(out.empty());
-  parser.FeedLine(Checksummed("GNRMC,235959.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,311220,,,A"), &out, 2);
+  parser.FeedLine(
+      Checksummed("GNRMC,235959.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,311220,,,A"), &out, 2);
   CHECK(out.empty());  // the 23:59:58 epoch completed, but had no date
   CHECK(parser.counts().no_date == 1);
   // A bad checksum and a missing one are skipped and counted.
@@ -200,16 +203,23 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
   CHECK(parser.counts().no_checksum == 1);
   REQUIRE(out.empty());
   // Next epoch (after midnight, no RMC): the 23:59:59 RMC epoch is emitted; date rolls over.
-  parser.FeedLine(Checksummed("GLGGA,000000.00,4811.7613024,S,01137.1665137,W,2,05,1.5,500.0,M,47.5,M,,") + "\r\n", &out, 5);
+  parser.FeedLine(
+      Checksummed("GLGGA,000000.00,4811.7613024,S,01137.1665137,W,2,05,1.5,500.0,M,47.5,M,,") +
+          "\r\n",
+      &out, 5);
   REQUIRE(out.size() == 1);
   CHECK(FormatIso8601Utc(out[0].utc_unix_s) == "2020-12-31T23:59:59.000Z");
   CHECK(out[0].fix.lat_deg == Approx(48 + 11.7613024 / 60).epsilon(1e-12));
   CHECK(std::isnan(out[0].fix.accuracy_m));  // RMC has no HDOP
   // A talker we do not take, a void RMC epoch, and an other sentence.
-  parser.FeedLine(Checksummed("BDGGA,000001.00,4811.7,N,01137.1,E,1,05,2.0,500.0,M,47.5,M,,"), &out, 6);
+  parser.FeedLine(Checksummed("BDGGA,000001.00,4811.7,N,01137.1,E,1,05,2.0,500.0,M,47.5,M,,"), &out,
+                  6);
   parser.FeedLine(Checksummed("GPRMC,000002.00,V,,,,,,,010121,,,N"), &out, 7);
-  parser.FeedLine(Checksummed("GPGSV,3,1,11,03,03,111,00,04,15,270,00,06,01,010,00,13,06,292,00"), &out, 8);
-  parser.FeedLine(Checksummed("GAGGA,000003.00,4811.7613024,N,01137.1665137,E,1,05,2.0,500.0,M,47.5,M,,"), &out, 9);
+  parser.FeedLine(Checksummed("GPGSV,3,1,11,03,03,111,00,04,15,270,00,06,01,010,00,13,06,292,00"),
+                  &out, 8);
+  parser.FeedLine(
+      Checksummed("GAGGA,000003.00,4811.7613024,N,01137.1665137,E,1,05,2.0,500.0,M,47.5,M,,"), &out,
+      9);
   parser.Flush(&out);
   REQUIRE(out.size() == 3);
   CHECK(FormatIso8601Utc(out[1].utc_unix_s) == "2021-01-01T00:00:00.000Z");
@@ -236,7 +246,8 @@ TEST_CASE("NMEA: GGA-only logs need a date; nothing usable is an error", "[gnss_
   std::string gga;
   for (int s = 0; s < 3; ++s) {
     gga += Checksummed("GPGGA,12000" + std::to_string(s) +
-                       ".0,4811.76,N,01137.16,E,1,05,1.0,500.0,M,47.5,M,,") + "\n";
+                       ".0,4811.76,N,01137.16,E,1,05,1.0,500.0,M,47.5,M,,") +
+           "\n";
   }
   WriteText(dir.File("gga.nmea"), gga);
   Result<GnssLog> none = ReadNmeaLog(dir.File("gga.nmea"));
@@ -256,7 +267,9 @@ TEST_CASE("NMEA: GGA-only logs need a date; nothing usable is an error", "[gnss_
   WriteText(dir.File("bad.nmea"), all_bad);
   Result<GnssLog> bad = ReadNmeaLog(dir.File("bad.nmea"), o);
   REQUIRE_FALSE(bad.ok());
-  CHECK(bad.status().message().find("bad.nmea: no usable fix (0 fixes from 3 lines; skipped: 3 bad checksum)") != std::string::npos);
+  CHECK(bad.status().message().find(
+            "bad.nmea: no usable fix (0 fixes from 3 lines; skipped: 3 bad checksum)") !=
+        std::string::npos);
   o.nmea_date = "2023-02-29";
   CHECK_FALSE(o.Validate().ok());
 }
@@ -264,31 +277,39 @@ TEST_CASE("NMEA: GGA-only logs need a date; nothing usable is an error", "[gnss_
 TEST_CASE("GPX: errors name the element; no track points is an error", "[gnss_log]") {
   TempDir dir;
   const std::string head =
-      "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" xmlns=\"http://www.topografix.com/GPX/1/1\">\n";
+      "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" "
+      "xmlns=\"http://www.topografix.com/GPX/1/1\">\n";
   WriteText(dir.File("wpt.gpx"), head + "<wpt lat=\"1\" lon=\"2\"/>\n</gpx>\n");
   Result<GnssLog> r = ReadGpxLog(dir.File("wpt.gpx"));
   REQUIRE_FALSE(r.ok());
   CHECK(r.status().message().find("wpt.gpx: GPX has no track points") != std::string::npos);
   CHECK(r.status().message().find("1 waypoint(s)") != std::string::npos);
-  WriteText(dir.File("lat.gpx"), head + "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\"><time>2020-01-01T00:00:00Z</time></trkpt>\n"
-                                        "<trkpt lat=\"north\" lon=\"2\"/>\n</trkseg></trk></gpx>\n");
+  WriteText(
+      dir.File("lat.gpx"),
+      head +
+          "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\"><time>2020-01-01T00:00:00Z</time></trkpt>\n"
+          "<trkpt lat=\"north\" lon=\"2\"/>\n</trkseg></trk></gpx>\n");
   r = ReadGpxLog(dir.File("lat.gpx"));
   REQUIRE_FALSE(r.ok());
   INFO(r.status().message());
-  CHECK(r.status().message().find("lat.gpx:5: trk[1]/trkseg[1]/trkpt[2]: lat 'north' is not a number") != std::string::npos);
-  WriteText(dir.File("broken.gpx"), head + "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\">\n</trk></gpx>\n");
+  CHECK(r.status().message().find(
+            "lat.gpx:5: trk[1]/trkseg[1]/trkpt[2]: lat 'north' is not a number") !=
+        std::string::npos);
+  WriteText(dir.File("broken.gpx"),
+            head + "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\">\n</trk></gpx>\n");
   r = ReadGnssLog(dir.File("broken.gpx"));
   REQUIRE_FALSE(r.ok());
   CHECK(r.status().message().find("broken.gpx:5: not well-formed XML") != std::string::npos);
   // hdop -> accuracy; fix none skipped; a point without time skipped; 1.0 namespace; offsets.
-  WriteText(dir.File("ok.gpx"),
-            "<gpx version=\"1.0\" xmlns=\"http://www.topografix.com/GPX/1/0\"><trk><trkseg>"
-            "<trkpt lat=\"45.5\" lon=\"13.5\"><ele>100</ele><geoidheight>47</geoidheight>"
-            "<time>2020-12-18T07:15:50+01:00</time><hdop>1.2</hdop><fix>3d</fix></trkpt>"
-            "<trkpt lat=\"45.6\" lon=\"13.6\"><time>2020-12-18T06:15:51Z</time><fix>none</fix></trkpt>"
-            "<trkpt lat=\"45.6\" lon=\"13.6\"></trkpt>"
-            "<trkpt lat=\"45.7\" lon=\"13.7\"><time>2020-12-18T06:15:52.5Z</time></trkpt>"
-            "</trkseg></trk></gpx>");
+  WriteText(
+      dir.File("ok.gpx"),
+      "<gpx version=\"1.0\" xmlns=\"http://www.topografix.com/GPX/1/0\"><trk><trkseg>"
+      "<trkpt lat=\"45.5\" lon=\"13.5\"><ele>100</ele><geoidheight>47</geoidheight>"
+      "<time>2020-12-18T07:15:50+01:00</time><hdop>1.2</hdop><fix>3d</fix></trkpt>"
+      "<trkpt lat=\"45.6\" lon=\"13.6\"><time>2020-12-18T06:15:51Z</time><fix>none</fix></trkpt>"
+      "<trkpt lat=\"45.6\" lon=\"13.6\"></trkpt>"
+      "<trkpt lat=\"45.7\" lon=\"13.7\"><time>2020-12-18T06:15:52.5Z</time></trkpt>"
+      "</trkseg></trk></gpx>");
   r = ReadGnssLog(dir.File("ok.gpx"));
   REQUIRE(r.ok());
   REQUIRE(r->points.size() == 2);
@@ -308,7 +329,8 @@ TEST_CASE("gpsbabel: a missing program and a failing conversion are clear errors
   o.gpsbabel_program = dir.File("no-gpsbabel");
   Result<GnssLog> r = ReadGnssLog(dir.File("x.fit"), o);
   REQUIRE_FALSE(r.ok());
-  CHECK(r.status().message().find("needs the gpsbabel program, which was not found") != std::string::npos);
+  CHECK(r.status().message().find("needs the gpsbabel program, which was not found") !=
+        std::string::npos);
   CHECK(r.status().message().find("install the Debian package gpsbabel") != std::string::npos);
   o = GnssLogOptions();
   if (!std::ifstream("/usr/bin/gpsbabel").good()) {

@@ -4,11 +4,11 @@
 
 #include <string>
 
+#include "mpr/map/core/status.h"
+#include "mpr/map/core/traversal.h"
 #include "mpr/map/import/derived_gnss.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/import/video_import.h"
-#include "mpr/map/core/status.h"
-#include "mpr/map/core/traversal.h"
 
 namespace mpr::map {
 

@@ -38,7 +38,7 @@ struct VideoImportOptions {
   /// decoded frames since the last kept frame. Frames without a fix fall back to time: one per
   /// fallback_every_s; the first frame with a fix after frames without one is kept.
   double every_m = kNaN;
-  double fallback_every_s = 1.0;  ///< > 0, see every_m.
+  double fallback_every_s = 1.0;          ///< > 0, see every_m.
   FixInterpolationOptions interpolation;  ///< The log's gap limit.
   /// Folder for the frame images, created if missing. Required. Files are named
   /// "<video stem>_<milliseconds from the first frame, 9 digits>.<image_format>".
