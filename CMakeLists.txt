@@ -6,6 +6,7 @@ project(mpr VERSION 0.1.0 DESCRIPTION "Multimodal visual place recognition route
 option(MPR_BUILD_TESTS "Build the Catch2 test suites and tool tests" ON)
 option(MPR_BUILD_TOOLS "Build the command-line tools" ON)
 option(MPR_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+option(MPR_BUILD_PYTHON "Build the mpr Python module (needs Debian's pybind11-dev)" ON)
 option(MPR_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang only; see .ci/fuzz.sh)" OFF)
 set(MPR_SANITIZE "" CACHE STRING "Sanitizers to build with: empty, 'address;undefined' or 'thread'")
 set(MPR_DATASETS_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/datasets" CACHE PATH

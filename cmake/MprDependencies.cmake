@@ -1,5 +1,5 @@
 # Every dependency comes from a Debian 12 package (see .ci/install-deps.sh).
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d dnn)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d dnn videoio)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(HDF5 1.10 REQUIRED COMPONENTS C)
 find_package(nlohmann_json 3 REQUIRED)
@@ -21,4 +21,24 @@ if(NOT TARGET mpr_hdf5)
     INTERFACE_INCLUDE_DIRECTORIES "${HDF5_C_INCLUDE_DIRS}"
     INTERFACE_LINK_LIBRARIES "${HDF5_C_LIBRARIES}"
     INTERFACE_COMPILE_DEFINITIONS "${HDF5_C_DEFINITIONS}")
+endif()
+
+# Python module: Debian's pybind11 for the system Python 3 (/usr/bin/python3). Not built under
+# sanitizers: an instrumented extension cannot be loaded into the uninstrumented interpreter.
+set(MPR_PYTHON_FOUND OFF)
+if(MPR_BUILD_PYTHON AND NOT MPR_SANITIZE)
+  set(PYBIND11_FINDPYTHON ON)
+  if(NOT Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(pybind11 2.6 CONFIG QUIET)
+  if(pybind11_FOUND)
+    set(MPR_PYTHON_FOUND ON)
+    set(MPR_PYTHON_INSTALL_DIR "${CMAKE_INSTALL_LIBDIR}/python3/dist-packages" CACHE PATH
+        "Where the mpr Python module is installed (relative to the prefix)")
+  else()
+    message(STATUS "pybind11 not found: the mpr Python module is not built (apt-get install pybind11-dev)")
+  endif()
+elseif(MPR_BUILD_PYTHON)
+  message(STATUS "MPR_SANITIZE is set: the mpr Python module is not built")
 endif()

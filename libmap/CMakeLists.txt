@@ -5,7 +5,8 @@
 #   core    map_core    status, text formatting, atomic files, route-map model, geodesy, grid
 #   import  map_import  manifests, OpenMPR / image-list importers, ground truth  (core)
 #   h5      map_h5      private RAII layer over HDF5 and the file's object names (core)
-#   reader  map_reader  read + validate + upgrade map files                      (core, h5)
+#   sign    map_sign    Ed25519 map signatures, trusted key sets (OpenSSL)       (core)
+#   reader  map_reader  read + validate + upgrade map files                      (core, h5, sign)
 #   writer  map_writer  write map files atomically (validates through reader)    (core, h5, reader)
 #   ops     map_ops     info / GeoJSON, merge, trim                              (reader, writer)
 set(MAP_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
@@ -29,9 +30,15 @@ mpr_add_library(NAME mpr_map_h5 ALIAS map_h5 INCLUDE_ROOT ${MAP_ROOT}
   PRIVATE_DEPS mpr_hdf5)
 target_link_libraries(mpr_map_h5 INTERFACE $<BUILD_INTERFACE:mpr_hdf5>)
 
+# Signatures are checked on plain bytes, before HDF5 sees the file: no HDF5 here.
+mpr_add_library(NAME mpr_map_sign ALIAS map_sign INCLUDE_ROOT ${MAP_ROOT}
+  SOURCES src/sign/map_signature.cc
+  PUBLIC_DEPS mpr_map_core
+  PRIVATE_DEPS OpenSSL::Crypto)
+
 mpr_add_library(NAME mpr_map_reader ALIAS map_reader INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/reader/map_reader.cc src/reader/map_validate.cc src/reader/map_upgrade.cc
-  PUBLIC_DEPS mpr_map_core
+  PUBLIC_DEPS mpr_map_core mpr_map_sign
   PRIVATE_DEPS mpr_map_h5 mpr_hdf5)
 
 mpr_add_library(NAME mpr_map_writer ALIAS map_writer INCLUDE_ROOT ${MAP_ROOT}
@@ -41,6 +48,7 @@ mpr_add_library(NAME mpr_map_writer ALIAS map_writer INCLUDE_ROOT ${MAP_ROOT}
 
 mpr_add_library(NAME mpr_map_ops ALIAS map_ops INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/ops/map_info.cc src/ops/map_merge.cc src/ops/map_trim.cc src/ops/map_ops_common.cc src/ops/geofence.cc
+          src/ops/strip_sources.cc
   PUBLIC_DEPS mpr_map_reader mpr_map_writer
   PRIVATE_DEPS mpr_GeographicLib)
 target_compile_definitions(mpr_map_ops PRIVATE MPR_VERSION="${PROJECT_VERSION}")
@@ -48,7 +56,7 @@ target_compile_definitions(mpr_map_ops PRIVATE MPR_VERSION="${PROJECT_VERSION}")
 add_library(mpr_map INTERFACE)
 add_library(mpr::map ALIAS mpr_map)
 set_target_properties(mpr_map PROPERTIES EXPORT_NAME map)
-target_link_libraries(mpr_map INTERFACE mpr_map_core mpr_map_import mpr_map_reader mpr_map_writer
+target_link_libraries(mpr_map INTERFACE mpr_map_core mpr_map_import mpr_map_sign mpr_map_reader mpr_map_writer
                                         mpr_map_ops)
 install(TARGETS mpr_map EXPORT mprTargets)
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

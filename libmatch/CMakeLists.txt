@@ -55,3 +55,8 @@ target_link_libraries(mpr_match INTERFACE mpr_match_descriptors mpr_match_matche
 target_link_libraries(mpr_match INTERFACE mpr_match_cnn)
 install(TARGETS mpr_match EXPORT mprTargets)
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# The Python module (src/python/): over match_matcher and map_reader only.
+if(MPR_PYTHON_FOUND)
+  add_subdirectory(src/python)
+endif()

@@ -10,6 +10,7 @@
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
+#include "mpr/map/sign/map_signature.h"
 #include "mpr/match/eval/evaluation.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
@@ -32,6 +33,7 @@ struct Args {
   double gnss_accuracy_sigma = 0;
   int top_k = 5;
   std::string stdin_base = ".";
+  std::vector<std::string> trusted_keys;  // PEM public keys; non-empty = signed maps only
 };
 
 std::vector<std::string> SplitList(const std::string& s) {
@@ -148,6 +150,11 @@ int Run(const Args& a) {
   MapViewOptions vo;
   vo.channels = SplitList(a.channels);
   vo.verify_checksums = !a.no_verify;
+  if (!a.trusted_keys.empty()) {
+    auto keys = mpr::map::ReadTrustedKeys(a.trusted_keys);
+    if (!keys.ok()) return mpr::tools::Fail(keys.status().WithContext("--trusted-keys"));
+    vo.trusted_keys = std::move(keys).value();
+  }
   auto view = MapView::Open(a.map_path, vo);
   if (!view.ok()) return mpr::tools::Fail(view.status());
   MatcherOptions mo;
@@ -299,6 +306,10 @@ int main(int argc, char** argv) {
   app.add_option("--top-k", a.top_k, "Candidates kept per query (>= 5, for recall@5)")
       ->capture_default_str();
   app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");
+  app.add_option("--trusted-keys", a.trusted_keys,
+                 "PEM Ed25519 public keys (files, comma-separated): refuse, before parsing it, a "
+                 "map not signed by one of them (mapsign)")
+      ->delimiter(',');
   app.add_flag("-q,--quiet", a.quiet, "No progress on stderr");
   stdin_flag->excludes(query)->excludes(gt)->excludes(json)->excludes(plot)->excludes(pr);
   pr->needs(gt);

@@ -12,6 +12,7 @@
 
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/ops/map_ops.h"
+#include "mpr/map/sign/map_signature.h"
 #include "tool_common.h"
 
 namespace {
@@ -62,9 +63,17 @@ int main(int argc, char** argv) {
                  "Grid index cell edge of the output, metres (default: the inputs' common size; "
                  "inputs that differ need this)")
       ->check(CLI::PositiveNumber);
+  std::string sign_key;
+  app.add_option("--sign-key", sign_key,
+                 "Sign the output with this PEM Ed25519 private key (OUT.sig, as mapsign); "
+                 "without it a stale OUT.sig is removed");
   app.add_flag("--json", json, "Print the summary as one JSON object");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     mpr::map::InstallCleanupSignalHandlers();
+    if (!sign_key.empty()) {
+      auto id = mpr::map::CheckSigningKey(sign_key);
+      if (!id.ok()) return mpr::tools::Fail(id.status().WithContext("--sign-key"));
+    }
     options.join_shards = !no_join;
     if (prefix_ids) {
       std::set<std::string> seen;
@@ -80,11 +89,15 @@ int main(int argc, char** argv) {
     mpr::map::MergeSummary summary;
     auto report = mpr::map::MergeMapFiles(inputs, output, options, &summary);
     if (!report.ok()) return mpr::tools::Fail(report.status());
+    auto signature = mpr::map::SignOrUnsignAfterWrite(output, sign_key);
+    if (!signature.ok()) return mpr::tools::Fail(signature.status());
+    const std::string signed_by = *signature ? (*signature)->key_id : "";
     int64_t in_bytes = 0;
     for (int64_t b : report->input_file_bytes) in_bytes += b;
     if (json) {
       nlohmann::json j;
       j["output"] = output;
+      j["signed_by"] = signed_by.empty() ? nlohmann::json(nullptr) : nlohmann::json(signed_by);
       j["output_file_bytes"] = report->output_file_bytes;
       j["inputs"] = nlohmann::json::array();
       for (size_t k = 0; k < inputs.size(); ++k) {
@@ -130,6 +143,7 @@ int main(int argc, char** argv) {
     }
     std::printf("  file size: %s (inputs together %s)\n", Bytes(report->output_file_bytes).c_str(),
                 Bytes(in_bytes).c_str());
+    if (!signed_by.empty()) std::printf("  signed:    by key %s (%s)\n", signed_by.c_str(), mpr::map::SignaturePath(output).c_str());
     return mpr::tools::kExitOk;
   });
 }

@@ -10,6 +10,7 @@
 
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/ops/map_ops.h"
+#include "mpr/map/sign/map_signature.h"
 #include "tool_common.h"
 
 namespace {
@@ -86,9 +87,20 @@ int main(int argc, char** argv) {
                  "ones (0 = never split; default: the smallest gap the map's v_min cannot "
                  "bridge, 2 for v_min = 0.4)")
       ->check(CLI::NonNegativeNumber);
+  app.add_flag("--drop-sources", options.drop_sources,
+               "Ship without the survey machine's paths: image names become relative to their "
+               "segment's folder, traversal and provenance paths become file names (hashes kept)");
+  std::string sign_key;
+  app.add_option("--sign-key", sign_key,
+                 "Sign the output with this PEM Ed25519 private key (OUT.sig, as mapsign); "
+                 "without it a stale OUT.sig is removed");
   app.add_flag("--json", json, "Print the summary as one JSON object");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     mpr::map::InstallCleanupSignalHandlers();
+    if (!sign_key.empty()) {
+      auto id = mpr::map::CheckSigningKey(sign_key);
+      if (!id.ok()) return mpr::tools::Fail(id.status().WithContext("--sign-key"));
+    }
     // The values were checked by the validators above; parse them into the options.
     if (!frames.empty()) options.frames = *mpr::map::ParseFrameRange(frames);
     if (!time.empty()) options.time = *mpr::map::ParseTimeRange(time);
@@ -105,12 +117,16 @@ int main(int argc, char** argv) {
     mpr::map::TrimSummary s;
     auto report = mpr::map::TrimMapFile(input, output, options, &s);
     if (!report.ok()) return mpr::tools::Fail(report.status());
+    auto signature = mpr::map::SignOrUnsignAfterWrite(output, sign_key);
+    if (!signature.ok()) return mpr::tools::Fail(signature.status());
+    const std::string signed_by = *signature ? (*signature)->key_id : "";
     const int64_t in_bytes = report->input_file_bytes[0];
     const int64_t out_bytes = report->output_file_bytes;
     if (json) {
       nlohmann::json j;
       j["input"] = input;
       j["output"] = output;
+      j["signed_by"] = signed_by.empty() ? nlohmann::json(nullptr) : nlohmann::json(signed_by);
       j["input_file_bytes"] = in_bytes;
       j["output_file_bytes"] = out_bytes;
       j["frames_in"] = s.input_frames;
@@ -147,6 +163,7 @@ int main(int argc, char** argv) {
                 Bytes(out_bytes).c_str(), saved >= 0 ? "saved" : "grew by",
                 Bytes(saved >= 0 ? saved : -saved).c_str(),
                 in_bytes > 0 ? 100.0 * saved / in_bytes : 0.0);
+    if (!signed_by.empty()) std::printf("  signed:    by key %s (%s)\n", signed_by.c_str(), mpr::map::SignaturePath(output).c_str());
     return mpr::tools::kExitOk;
   });
 }

@@ -29,3 +29,10 @@ mpr_tool_test(mapbuild mapbuild_test.sh)
 mpr_tool_test(package package_test.sh)
 mpr_tool_test(mapmatch_params mapmatch_params_test.sh)
 mpr_tool_test(map_regression map_regression_test.sh)
+
+# Video input: a helper that re-encodes real frames as a video (derived data, for tests).
+mpr_add_executable(NAME make_test_video SOURCES make_test_video.cc
+                   DEPS opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
+# examples/device built against an installed tree and run on a video.
+mpr_tool_test(device_example device_example_test.sh $<TARGET_FILE:make_match_test_map>
+              $<TARGET_FILE:make_test_video>)

@@ -1,6 +1,9 @@
 // Map summaries (mapinfo) and GeoJSON export.
 #include "mpr/map/ops/map_info.h"
 
+#include "mpr/map/ops/map_ops.h"
+#include "mpr/map/sign/map_signature.h"
+
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -119,6 +122,17 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.grid_cell_size_m = map.grid.cell_size_m;
   s.grid_cells = static_cast<int64_t>(map.grid.num_cells());
   s.provenance = map.provenance;
+  for (const MapFrame& f : map.frames) {
+    s.frames_with_source_names +=
+        !f.color_source.empty() || !f.depth_source.empty() || !f.infrared_source.empty();
+    s.absolute_source_paths += IsAbsoluteSourcePath(f.color_source) +
+                               IsAbsoluteSourcePath(f.depth_source) +
+                               IsAbsoluteSourcePath(f.infrared_source);
+  }
+  for (const Segment& seg : map.segments) s.absolute_source_paths += IsAbsoluteSourcePath(seg.source);
+  for (const Provenance& p : map.provenance) {
+    for (const ProvenanceInput& in : p.inputs) s.absolute_source_paths += IsAbsoluteSourcePath(in.path);
+  }
   return s;
 }
 
@@ -133,6 +147,19 @@ Result<MapSummary> SummarizeReadMap(const RouteMap& map, const std::string& path
   MPR_ASSIGN_OR_RETURN(auto version, ReadMapSchemaVersion(path));
   s.schema_major = version.first;
   s.schema_minor = version.second;
+  auto sig = ReadMapSignature(path);
+  if (!sig.ok()) {
+    s.signature_present = true;
+    s.signature_error = sig.status().message();
+  } else if (sig->has_value()) {
+    s.signature_present = true;
+    s.signature_key_id = (*sig)->key_id;
+    TrustedKeys own;
+    own.keys.push_back((*sig)->public_key);
+    const Status v = VerifyMapFile(path, own);
+    s.signature_valid = v.ok();
+    s.signature_error = v.ok() ? "" : v.message();
+  }
   return s;
 }
 
@@ -228,6 +255,12 @@ nlohmann::json MapSummary::ToJson() const {
   nlohmann::json prov = nlohmann::json::array();
   for (const Provenance& p : provenance) prov.push_back(ProvenanceJson(p));
   j["provenance"] = prov;
+  j["sources"] = {{"frames_with_names", frames_with_source_names},
+                  {"absolute_paths", absolute_source_paths}};
+  j["signature"] = signature_present ? nlohmann::json{{"key_id", signature_key_id},
+                                                      {"valid", signature_valid},
+                                                      {"error", signature_error}}
+                                     : nlohmann::json(nullptr);
   return j;
 }
 
@@ -278,6 +311,16 @@ std::string MapSummary::ToText() const {
     o << "\n";
   }
   o << "grid index:     " << grid_cells << " cells of " << grid_cell_size_m << " m\n";
+  o << "source names:   " << frames_with_source_names << " frames name their images; "
+    << absolute_source_paths << " absolute paths of the survey machine"
+    << (absolute_source_paths > 0 ? " (maptrim --drop-sources removes them)" : "") << "\n";
+  if (!signature_present) {
+    if (!path.empty()) o << "signature:      none (mapsign)\n";
+  } else if (signature_valid) {
+    o << "signature:      Ed25519 by key " << signature_key_id << ", valid for this file\n";
+  } else {
+    o << "signature:      INVALID: " << signature_error << "\n";
+  }
   o << "provenance:     " << provenance.size() << (provenance.size() == 1 ? " entry" : " entries")
     << "\n";
   for (size_t i = 0; i < provenance.size(); ++i) {

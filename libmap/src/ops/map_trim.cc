@@ -85,6 +85,7 @@ json TrimConfig(const TrimOptions& o) {
   if (!o.keep_channels.empty()) c["keep_channels"] = o.keep_channels;
   if (!o.drop_channels.empty()) c["drop_channels"] = o.drop_channels;
   if (o.split_min_gap_frames) c["split_min_gap_frames"] = *o.split_min_gap_frames;
+  if (o.drop_sources) c["drop_sources"] = true;
   return c;
 }
 
@@ -356,6 +357,7 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
   prov_inputs.push_back(std::move(pi));
   out.provenance.push_back(
       internal::MakeProvenance(options.tool, std::move(config), std::move(prov_inputs)));
+  if (options.drop_sources) StripSourcePaths(&out);
 
   if (summary != nullptr) {
     *summary = TrimSummary();
@@ -426,6 +428,7 @@ Result<FileOpReport> TrimMapFile(const std::string& input_path, const std::strin
     local.dropped_channels = dropped;
     local.vocabulary_dropped = had_vocabulary && trimmed->vocabulary.empty();
   }
+  if (opts.drop_sources) StripSourcePaths(&*trimmed);  // the rebuilt config too
   if (summary != nullptr) *summary = local;
   MPR_RETURN_IF_ERROR(WriteRouteMap(*trimmed, output_path));
   const auto out_size = std::filesystem::file_size(output_path, ec);

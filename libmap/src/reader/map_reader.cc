@@ -488,6 +488,7 @@ Status ReadOptions::Validate() const {
 
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options) {
   MPR_RETURN_IF_ERROR(options.Validate());
+  MPR_RETURN_IF_ERROR(VerifyMapFile(path, options.trusted_keys));  // before HDF5 sees it
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(
       internal::OpenedMap opened,

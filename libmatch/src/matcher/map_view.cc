@@ -188,6 +188,7 @@ Result<std::shared_ptr<const MapView>> MapView::Open(const std::string& path,
   for (const std::string& c : options.channels) read.channels.push_back(*CanonicalChannelName(c));
   read.load_descriptors = true;
   read.verify_checksums = options.verify_checksums;
+  read.trusted_keys = options.trusted_keys;
   auto m = map::ReadRouteMap(path, read);
   if (!m.ok()) return m.status();
   auto view = std::unique_ptr<MapView>(new MapView());

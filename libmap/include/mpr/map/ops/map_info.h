@@ -61,13 +61,26 @@ struct MapSummary {
   double grid_cell_size_m = 0.0;  ///< Grid index cell edge, metres.
   int64_t grid_cells = 0;         ///< Non-empty grid cells.
   std::vector<Provenance> provenance;
+  /// What the map tells about the machine it was made on (StripSourcePaths, map_ops.h):
+  int64_t frames_with_source_names = 0;  ///< Frames naming at least one source image.
+  /// Frame image names, segment sources and provenance input paths that are absolute
+  /// (IsAbsoluteSourcePath): 0 after `maptrim --drop-sources`.
+  int64_t absolute_source_paths = 0;
+  /// The detached signature "<map>.sig" (map_signature.h); files only.
+  bool signature_present = false;
+  std::string signature_key_id;  ///< Key that signed, "" if unsigned.
+  /// The file's bytes are the signed ones and the signature verifies with the key it names
+  /// (whether that key is trusted is for the reader's trusted key set to decide).
+  bool signature_valid = false;
+  std::string signature_error;  ///< Why not valid ("" if valid or unsigned).
 
   /// One JSON object with every field above (NaN bbox fields become null). Keys: path,
   /// file_size_bytes, schema_version {major, minor}, image_size {width, height}, frames,
   /// frames_with_fix, route_length_m, bbox {min_lat_deg, max_lat_deg, min_lon_deg,
   /// max_lon_deg} or null, utm {zone, north}, segments [...], channels [...], vocabulary
   /// {fingerprint, words, nodes, branching, depth} or null, matcher {...}, grid {cell_size_m,
-  /// cells}, provenance [...].
+  /// cells}, provenance [...], sources {frames_with_names, absolute_paths}, signature
+  /// {key_id, valid, error} or null.
   nlohmann::json ToJson() const;
   /// Human-readable multi-line summary (ends with a newline).
   std::string ToText() const;

@@ -218,6 +218,9 @@ struct TrimOptions {
   /// never count: thinning keeps route neighbours as neighbours, just further apart. The pieces
   /// keep the segment's name and source; their origins (see above) say where each lies.
   std::optional<int64_t> split_min_gap_frames;
+  /// Ship without the survey machine's paths: after trimming, StripSourcePaths (below) is
+  /// applied to the result (its own trim entry included). Hashes are kept.
+  bool drop_sources = false;
   /// Display name of the input (its path), for provenance; may be empty.
   std::string input_name;
   /// Hex SHA-256 of the input file, for provenance; may be empty.
@@ -254,6 +257,26 @@ struct TrimSummary {
 /// passes the filters" / "no channel left"). `summary` (optional, out) says what was done.
 Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options,
                          TrimSummary* summary = nullptr);
+
+/// What StripSourcePaths changed.
+struct StripSummary {
+  int64_t frame_sources = 0;     ///< Frame image names shortened (color, depth, infrared).
+  int64_t segment_sources = 0;   ///< Segment sources shortened.
+  int64_t provenance_paths = 0;  ///< Provenance input paths and config/skipped-frame strings.
+};
+
+/// Removes where the surveyor's files lay from a map, so it can ship: every frame image name
+/// becomes relative to the deepest folder holding all of that modality's images of its segment
+/// (so "/home/s/walk1/img/0001.png" -> "0001.png", or "left/0001.png" when a segment mixes
+/// folders); segment sources, provenance input paths and, in provenance configs and skipped
+/// frame notes, every absolute path and every string equal to a segment source or input path
+/// become their file name. SHA-256 digests, frame ids and everything else stay, so merges still
+/// recognise shards (a segment's source and its recorded origin change alike). Idempotent.
+StripSummary StripSourcePaths(RouteMap* map);
+
+/// True if `path` looks like a path of the machine that made the map (starts with '/' or '~',
+/// or a drive letter "C:\" / "C:/").
+bool IsAbsoluteSourcePath(const std::string& path);
 
 // ------------------------------------------------------------------------------------------
 // Command-line value parsers (shared by the tools and tests). Errors are kInvalidArgument

@@ -25,6 +25,7 @@
 
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
+#include "mpr/map/sign/map_signature.h"
 
 namespace mpr::map {
 
@@ -43,6 +44,10 @@ struct ReadOptions {
   /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
   /// naming the dataset). false skips the check (faster; corruption may go unnoticed).
   bool verify_checksums = true;
+  /// Non-empty: the file must carry a valid signature by one of these keys
+  /// (VerifyMapFile, map_signature.h), checked on the file's bytes before HDF5 opens it; a
+  /// refused map is never parsed. Empty: no signature check.
+  TrustedKeys trusted_keys;
 
   /// kInvalidArgument naming `channels` if a name is empty or listed twice.
   Status Validate() const;

@@ -20,6 +20,7 @@
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
+#include "mpr/map/sign/map_signature.h"
 #include "mpr/match/descriptors/bow_index.h"
 #include "mpr/match/descriptors/descriptor.h"
 
@@ -33,6 +34,9 @@ struct MapViewOptions {
   std::vector<std::string> channels;
   /// Verify the map file's HDF5 checksums while reading (Open only). false is faster.
   bool verify_checksums = true;
+  /// Non-empty: Open refuses a map not signed by one of these keys, before HDF5 opens it
+  /// (map::ReadOptions::trusted_keys). Empty: no signature check.
+  map::TrustedKeys trusted_keys;
 
   /// OK, or an InvalidArgument naming the malformed channel name.
   Status Validate() const;

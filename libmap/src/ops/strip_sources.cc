@@ -1,0 +1,129 @@
+// StripSourcePaths (map_ops.h): the rules are documented there.
+#include <algorithm>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "mpr/map/ops/map_ops.h"
+
+namespace mpr::map {
+namespace {
+
+std::string BaseName(const std::string& p) {
+  std::string s = p;
+  while (s.size() > 1 && (s.back() == '/' || s.back() == '\\')) s.pop_back();
+  const size_t slash = s.find_last_of("/\\");
+  return slash == std::string::npos ? s : s.substr(slash + 1);
+}
+
+// The folder prefix (ending in '/', or "") shared by every path.
+std::string CommonFolder(const std::vector<const std::string*>& paths) {
+  if (paths.empty()) return "";
+  std::string prefix = *paths[0];
+  const size_t slash = prefix.find_last_of('/');
+  prefix = slash == std::string::npos ? "" : prefix.substr(0, slash + 1);
+  for (const std::string* p : paths) {
+    while (!prefix.empty() && p->compare(0, prefix.size(), prefix) != 0) {
+      prefix.pop_back();
+      const size_t s = prefix.find_last_of('/');
+      prefix = s == std::string::npos ? "" : prefix.substr(0, s + 1);
+    }
+  }
+  return prefix;
+}
+
+}  // namespace
+
+bool IsAbsoluteSourcePath(const std::string& path) {
+  if (path.empty()) return false;
+  if (path[0] == '/' || path[0] == '~' || path[0] == '\\') return true;
+  return path.size() >= 3 && std::isalpha(static_cast<unsigned char>(path[0])) && path[1] == ':' &&
+         (path[2] == '/' || path[2] == '\\');
+}
+
+StripSummary StripSourcePaths(RouteMap* map) {
+  StripSummary sum;
+  // Frame image names, relative to their segment's common folder per modality.
+  for (const Segment& seg : map->segments) {
+    const int64_t end = std::min<int64_t>(seg.first_frame + seg.frame_count,
+                                          static_cast<int64_t>(map->frames.size()));
+    for (std::string MapFrame::*field :
+         {&MapFrame::color_source, &MapFrame::depth_source, &MapFrame::infrared_source}) {
+      std::vector<const std::string*> paths;
+      for (int64_t i = seg.first_frame; i < end; ++i) {
+        const std::string& p = map->frames[i].*field;
+        if (!p.empty()) paths.push_back(&p);
+      }
+      const std::string prefix = CommonFolder(paths);
+      for (int64_t i = seg.first_frame; i < end; ++i) {
+        std::string& p = map->frames[i].*field;
+        if (p.empty()) continue;
+        std::string stripped = p.substr(prefix.size());
+        if (IsAbsoluteSourcePath(stripped) || stripped.empty()) stripped = BaseName(p);
+        if (stripped != p) {
+          p = std::move(stripped);
+          ++sum.frame_sources;
+        }
+      }
+    }
+  }
+  // Paths named elsewhere: segment sources and provenance inputs become file names.
+  std::set<std::string> known;
+  for (Segment& seg : map->segments) {
+    if (seg.source.empty()) continue;
+    known.insert(seg.source);
+    const std::string b = BaseName(seg.source);
+    if (b != seg.source) {
+      seg.source = b;
+      ++sum.segment_sources;
+    }
+  }
+  for (Provenance& p : map->provenance) {
+    for (ProvenanceInput& in : p.inputs) {
+      if (in.path.empty()) continue;
+      known.insert(in.path);
+      const std::string b = BaseName(in.path);
+      if (b != in.path) {
+        in.path = b;
+        ++sum.provenance_paths;
+      }
+    }
+  }
+  auto strip = [&](std::string* s) {
+    if (IsAbsoluteSourcePath(*s) || known.count(*s) > 0) {
+      const std::string b = BaseName(*s);
+      if (b != *s) {
+        *s = b;
+        ++sum.provenance_paths;
+      }
+    }
+  };
+  // Every string in a config (recursively): absolute paths and known paths.
+  std::vector<nlohmann::json*> stack;
+  for (Provenance& p : map->provenance) stack.push_back(&p.config);
+  while (!stack.empty()) {
+    nlohmann::json* j = stack.back();
+    stack.pop_back();
+    if (j->is_string()) {
+      std::string s = j->get<std::string>();
+      const std::string before = s;
+      strip(&s);
+      if (s != before) *j = s;
+    } else if (j->is_structured()) {
+      for (auto& child : *j) stack.push_back(&child);
+    }
+  }
+  // Skipped-frame notes "<source>: <reason>".
+  for (Provenance& p : map->provenance) {
+    for (std::string& note : p.skipped_frames) {
+      const size_t colon = note.find(": ");
+      std::string head = colon == std::string::npos ? note : note.substr(0, colon);
+      const std::string before = head;
+      strip(&head);
+      if (head != before) note = head + (colon == std::string::npos ? "" : note.substr(colon));
+    }
+  }
+  return sum;
+}
+
+}  // namespace mpr::map

@@ -1,0 +1,262 @@
+"""Tests of the `mpr` Python module (run by ctest with /usr/bin/python3).
+
+usage: mpr_module_test.py MAKE_MATCH_TEST_MAP MAKE_TEST_MAP SOURCE_DIR
+The maps are made by the C++ test helpers: a real one (examples/nordland summer, real GPS,
+GIST + LDB at 64x32) and a synthetic one with a BoW channel (tests/map/reader/make_test_map).
+Every array read_map returns is compared with h5py's reading of the same file.
+"""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import unittest
+
+import h5py
+import numpy as np
+
+import mpr
+
+MAKE_MATCH_MAP, MAKE_TEST_MAP, SRC = sys.argv[1:4]
+EX = os.path.join(SRC, "examples", "nordland")
+TMP = tempfile.mkdtemp()
+REAL = os.path.join(TMP, "summer.h5")
+SYNTH = os.path.join(TMP, "synth.h5")
+subprocess.run([MAKE_MATCH_MAP, REAL, os.path.join(EX, "summer.txt"),
+                os.path.join(EX, "gps_summer.csv"), "64", "32", "500", "gist/color", "ldb/color"],
+               check=True)
+subprocess.run([MAKE_TEST_MAP, SYNTH, "--seed", "7", "--segments", "2"], check=True)
+WINTER = [os.path.join(EX, line.strip()) for line in open(os.path.join(EX, "winter.txt"))
+          if line.strip() and not line.startswith("#")]
+
+
+def h5str(ds):
+    return [x.decode() if isinstance(x, bytes) else x for x in ds[()]]
+
+
+class ReadMapTest(unittest.TestCase):
+    def check_against_h5py(self, path):
+        m = mpr.read_map(path)
+        with h5py.File(path, "r") as f:
+            n = int(f["frames"].attrs["count"])
+            self.assertEqual(m.num_frames, n)
+            self.assertEqual(m.frame_ids, h5str(f["frames/id"]))
+            for k in ["lat_deg", "lon_deg", "easting_m", "northing_m", "alt_m", "accuracy_m",
+                      "timestamp_s"]:
+                a = getattr(m, k)
+                self.assertEqual(a.dtype, np.float64, k)
+                self.assertEqual(a.shape, (n,), k)
+                np.testing.assert_array_equal(a, f["frames/" + k][()], err_msg=k)
+            np.testing.assert_array_equal(m.segment, f["frames/segment"][()])
+            self.assertEqual([s["name"] for s in m.segments], h5str(f["segments/name"]))
+            self.assertEqual([s["frame_count"] for s in m.segments],
+                             list(f["segments/frame_count"][()]))
+            for name, rows in m.channels.items():
+                g = f["channels/" + name]
+                info = m.channel_info[name]
+                metric = g.attrs["metric"]
+                self.assertEqual(info["metric"], metric.decode() if isinstance(metric, bytes) else metric)
+                self.assertEqual(info["dimension"], int(g.attrs["dimension"]))
+                if info["kind"] == "bow":
+                    self.assertEqual(rows["shape"], (n, info["dimension"]))
+                    np.testing.assert_array_equal(rows["indptr"], g["indptr"][()])
+                    np.testing.assert_array_equal(rows["indices"], g["word"][()])
+                    np.testing.assert_array_equal(rows["data"], g["weight"][()])
+                    self.assertEqual(rows["indptr"].dtype, np.int64)
+                    self.assertEqual(rows["indices"].dtype, np.uint32)
+                    self.assertEqual(rows["data"].dtype, np.float32)
+                    self.assertEqual(len(rows["indptr"]), n + 1)
+                else:
+                    self.assertEqual(rows.shape, (n, info["dimension"]))
+                    np.testing.assert_array_equal(rows, g["data"][()])
+            self.assertEqual(set(m.channels), set(m.channel_info))
+            self.assertEqual(m.matcher_params["n_q"], int(f["matcher"].attrs["n_q"]))
+        return m
+
+    def test_real_map(self):
+        m = self.check_against_h5py(REAL)
+        self.assertEqual(m.matcher_params["gnss_radius_m"], 500)
+        self.assertEqual(set(m.channels), {"gist/color", "ldb/color"})
+        self.assertEqual(m.channels["ldb/color"].dtype, np.uint8)
+        self.assertEqual(m.channels["gist/color"].dtype, np.float32)
+        self.assertEqual((m.image_width, m.image_height), (64, 32))
+        self.assertEqual(m.utm_zone, 33)  # Nordland railway, Norway
+        # The real GPS of gps_summer.csv, frame by frame.
+        gps = {}
+        for line in open(os.path.join(EX, "gps_summer.csv")).read().splitlines()[1:]:
+            name, lat, lon = line.split(",")
+            gps[os.path.basename(name)] = (float(lat), float(lon))
+        checked = 0
+        for i, fid in enumerate(m.frame_ids):
+            key = os.path.basename(m.color_sources[i])
+            if key in gps:
+                self.assertAlmostEqual(m.lat_deg[i], gps[key][0], places=9)
+                self.assertAlmostEqual(m.lon_deg[i], gps[key][1], places=9)
+                checked += 1
+        self.assertGreater(checked, 100)
+
+    def test_sparse_bow_map(self):
+        m = self.check_against_h5py(SYNTH)
+        bow = m.channels["bow/color"]
+        indptr, idx, data = bow["indptr"], bow["indices"], bow["data"]
+        for r in range(m.num_frames):  # The documented row form: each row L1-normalised.
+            row = data[indptr[r]:indptr[r + 1]]
+            if len(row):
+                self.assertAlmostEqual(float(row.sum()), 1.0, places=4)
+                self.assertTrue(np.all(np.diff(idx[indptr[r]:indptr[r + 1]].astype(np.int64)) > 0))
+        self.assertEqual(len(m.segments), 2)
+        self.assertIsNotNone(m.vocabulary_fingerprint)
+
+    def test_only_some_channels(self):
+        m = mpr.read_map(REAL, channels="gist/color")
+        self.assertEqual(list(m.channels), ["gist/color"])
+
+    def test_errors_carry_library_message(self):
+        with self.assertRaises(mpr.Error) as e:
+            mpr.read_map(os.path.join(TMP, "nothere.h5"))
+        self.assertIn("nothere.h5: no such file", str(e.exception))
+        self.assertEqual(e.exception.code, "not found")
+        text = os.path.join(TMP, "text.h5")
+        open(text, "w").write("not a map\n")
+        with self.assertRaisesRegex(mpr.Error, "text.h5: not an HDF5 file"):
+            mpr.read_map(text)
+        with self.assertRaisesRegex(mpr.Error, "no channel 'gist/depth'"):
+            mpr.Matcher(REAL, channels=["gist/depth"])
+        with self.assertRaisesRegex(mpr.Error, "v_max"):
+            mpr.Matcher(REAL, v_min=1.0, v_max=0.5)
+        with self.assertRaisesRegex(TypeError, "unknown option 'bogus'"):
+            mpr.Matcher(REAL, bogus=1)
+
+
+class MatcherTest(unittest.TestCase):
+    def test_push_path_and_array_agree(self):
+        a = mpr.Matcher(REAL, gnss_gating=False)
+        b = mpr.Matcher(REAL, gnss_gating=False)
+        for i, path in enumerate(WINTER[:30]):
+            ra = a.push(path, id="w%d" % i)
+            img = mpr.load_image(path)
+            self.assertEqual(img.dtype, np.uint8)
+            self.assertEqual(img.shape[2], 3)
+            rb = b.push(img, id="w%d" % i)
+            for r in (ra, rb):
+                for k in ["status", "best_frame", "frame_index", "score", "lat_deg", "query_index",
+                          "channels", "top", "gated", "num_candidates"]:
+                    self.assertIn(k, r)
+            for k in ["status", "best_frame", "frame_index", "score", "top", "query_id"]:
+                self.assertEqual(ra[k], rb[k], k)
+            self.assertEqual(ra["query_index"], i)
+            self.assertFalse(ra["gated"])
+
+    def test_matches_like_mapmatch_json(self):
+        # The dict is mapmatch's JSON line: same keys as MatchResultToJson.
+        r = mpr.Matcher(REAL).push(WINTER[50])
+        self.assertEqual(json.loads(json.dumps(r)), r)
+        self.assertIn(r["status"], ("matched", "not_in_map", "no_candidates"))
+
+    def test_fix_gates(self):
+        m = mpr.read_map(REAL)
+        j = int(np.flatnonzero(np.isfinite(m.lat_deg))[100])
+        fix = (float(m.lat_deg[j]), float(m.lon_deg[j]))
+        mt = mpr.Matcher(REAL)
+        r = mt.push(WINTER[j], fix=fix)
+        self.assertTrue(r["gated"] and r["has_fix"])
+        self.assertLess(r["num_candidates"], m.num_frames)
+        r = mt.push(WINTER[j + 1], fix={"lat_deg": fix[0], "lon_deg": fix[1], "accuracy_m": 5.0})
+        self.assertTrue(r["gated"])
+        r = mt.push(WINTER[j + 2])
+        self.assertFalse(r["gated"] or r["has_fix"])
+        with self.assertRaisesRegex(ValueError, "unknown key 'lat'"):
+            mt.push(WINTER[j], fix={"lat": 1, "lon_deg": 2})
+
+    def test_push_descriptors_replays_map_rows(self):
+        m = mpr.read_map(REAL)
+        mt = mpr.Matcher(REAL, gnss_gating=False)
+        start = 150
+        for j in range(start, start + 15):
+            r = mt.push_descriptors({c: m.channels[c][j] for c in mt.channels})
+        # After a full window of exact rows, the sequence sits on the last replayed frame.
+        self.assertEqual(r["best_frame"], start + 14)
+        self.assertEqual(r["status"], "matched")
+        self.assertEqual(mt.queries_since_reset, 15)
+        mt.reset()
+        self.assertEqual(mt.queries_since_reset, 0)
+        r = mt.push_descriptors({c: m.channels[c][7] for c in mt.channels})
+        self.assertEqual(r["query_index"], 0)
+        with self.assertRaisesRegex(mpr.Error, "gist/color"):
+            mt.push_descriptors({"gist/color": np.zeros(3, np.float32),
+                                 "ldb/color": m.channels["ldb/color"][0]})
+        self.assertEqual(mt.queries_since_reset, 1)  # An error leaves the walk unchanged.
+
+    def test_bad_images(self):
+        mt = mpr.Matcher(REAL)
+        with self.assertRaisesRegex(mpr.Error, "nope.png"):
+            mt.push(os.path.join(TMP, "nope.png"))
+        with self.assertRaisesRegex(TypeError, "uint8"):
+            mt.push(np.zeros((32, 64, 3), np.float32))
+        with self.assertRaisesRegex(mpr.Error, "smaller than the 8x8"):
+            mt.push(np.zeros((2, 2, 3), np.uint8))
+        with self.assertRaisesRegex(ValueError, "C-contiguous"):
+            mt.push(np.zeros((32, 64, 3), np.uint8)[:, ::2])
+        self.assertEqual(mt.queries_since_reset, 0)
+
+    def test_gil_released_while_matching(self):
+        # A Python thread records the time of every loop turn while this thread pushes large
+        # frames. With the GIL held through a push, that thread could not run for the push's
+        # whole C++ part; released, its samples cover the push without a long gap.
+        mt = mpr.Matcher(REAL, gnss_gating=False)
+        rng = np.random.default_rng(3)  # seeded noise frame (derived data, not a camera image)
+        big = rng.integers(0, 256, size=(1800, 2400, 3), dtype=np.uint8)
+        samples, stop = [], threading.Event()
+
+        def tick():
+            while not stop.is_set():
+                samples.append(time.perf_counter())
+
+        t = threading.Thread(target=tick)
+        t.start()
+        spans = []
+        for _ in range(8):
+            t0 = time.perf_counter()
+            mt.push(big)
+            spans.append((t0, time.perf_counter()))
+        stop.set()
+        t.join()
+        ratios = []
+        for t0, t1 in spans:
+            inside = [t0] + [s for s in samples if t0 < s < t1] + [t1]
+            ratios.append(max(b - a for a, b in zip(inside, inside[1:])) / (t1 - t0))
+        ratios.sort()
+        # Measured on the 2-core machine: median 0.2 released, 0.6 with the GIL held.
+        self.assertLess(ratios[len(ratios) // 2], 0.4, (ratios, spans))
+
+    def test_threads_with_own_matchers_agree(self):
+        ref = mpr.Matcher(REAL, gnss_gating=False)
+        want = [ref.push(p)["best_frame"] for p in WINTER[:40]]
+        out = {}
+
+        def run(k):
+            mt = mpr.Matcher(REAL, gnss_gating=False)
+            out[k] = [mt.push(p)["best_frame"] for p in WINTER[:40]]
+
+        ts = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+        self.assertEqual(out[0], want)
+        self.assertEqual(out[1], want)
+
+    def test_options(self):
+        mt = mpr.Matcher(REAL, n_q=5, threshold=0.2, weights={"gist/color": 2.0})
+        o = mt.options
+        self.assertEqual(o["n_q"], 5)
+        self.assertEqual(o["threshold"], 0.2)
+        self.assertEqual(o["weights"]["gist/color"], 2.0)
+        self.assertEqual(o["gnss_radius_m"], 500)
+        self.assertEqual(mt.num_frames, mpr.read_map(REAL).num_frames)
+
+
+if __name__ == "__main__":
+    unittest.main(argv=[sys.argv[0]], verbosity=2)
