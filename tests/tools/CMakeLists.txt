@@ -36,3 +36,5 @@ mpr_add_executable(NAME make_test_video SOURCES make_test_video.cc
 # examples/device built against an installed tree and run on a video.
 mpr_tool_test(device_example device_example_test.sh $<TARGET_FILE:make_match_test_map>
               $<TARGET_FILE:make_test_video>)
+# Maps fit to ship: --drop-sources, signatures (mapsign, --sign-key, --trusted-keys).
+mpr_tool_test(mapsign mapsign_test.sh $<TARGET_FILE:make_match_test_map>)
