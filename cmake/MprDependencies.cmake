@@ -4,6 +4,8 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(HDF5 1.10 REQUIRED COMPONENTS C)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenSSL REQUIRED)
+find_package(pugixml REQUIRED)  # GPX logs (libmap import)
+find_package(exiv2 REQUIRED)    # EXIF geotags of photos (libmap import)
 find_package(Threads REQUIRED)
 include(MprGeographicLib)
 # CLI11: the tools, and the config-file fuzz target (tests/fuzz, built with the tests).
@@ -13,6 +15,11 @@ endif()
 if(MPR_BUILD_TESTS)
   find_package(Catch2 2 REQUIRED)
 endif()
+
+# gpsd's client library (Debian libgps-dev), for the live gpsd fix source (match_live). A plain
+# library path, so the exported targets need no imported target for it.
+find_library(MPR_LIBGPS NAMES gps REQUIRED)
+find_path(MPR_LIBGPS_INCLUDE_DIR gps.h REQUIRED)
 
 # HDF5 as an imported target (kept PRIVATE to the map I/O libraries).
 if(NOT TARGET mpr_hdf5)

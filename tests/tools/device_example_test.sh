@@ -27,7 +27,7 @@ done
 [ "$(wc -l <"$SRC/examples/device/device_match.cc")" -le 100 ] || fail "example over 100 lines"
 
 "$MAKE_MAP" "$T/summer.h5" "$EX/summer.txt" "$EX/gps_summer.csv" 64 32 500 gist/color ldb/color
-"$MAKE_VIDEO" "$T/video.avi" 10 "$EX/summer.txt" 640 480
+"$MAKE_VIDEO" --list "$EX/summer.txt" -o "$T/video.avi" --fps 10 --size 640x480 --fourcc MJPG
 "$APP" "$T/summer.h5" "$T/video.avi" >"$T/out.txt" 2>"$T/err.txt"
 grep -q "240 frames read, 240 processed" "$T/err.txt" || { cat "$T/err.txt"; fail "summary"; }
 "$PY" - "$T/out.txt" "$EX/summer.txt" <<'PYEOF'
