@@ -5,6 +5,7 @@
 #   descriptors  match_descriptors  descriptor interface, GIST, LDB, ORB BoW  (map_core)
 #   cnn          match_cnn          CNN activations through OpenCV DNN        (descriptors)
 #   matcher      match_matcher      read-only map view + online matcher       (descriptors, map_reader)
+#   live         match_live         video/camera frames, NMEA/gpsd fixes      (matcher, map_import)
 #   eval         match_eval         metrics, PR curves, pictures, harnesses   (matcher, map_import)
 #   tune         match_tune         GA weight search, sweeps, params files    (eval, map_writer)
 #   build        match_build        mapbuild / mapvocab pipelines             (descriptors, map_import, map_writer)
@@ -29,6 +30,13 @@ mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_
   SOURCES src/matcher/map_view.cc src/matcher/matcher.cc src/matcher/cone.cc
   PUBLIC_DEPS mpr_match_descriptors mpr_map_reader)
 
+# Live input (video files, cameras, NMEA streams, gpsd) for mapmatch and device apps.
+mpr_add_library(NAME mpr_match_live ALIAS match_live INCLUDE_ROOT ${MATCH_ROOT}
+  SOURCES src/live/frame_source.cc src/live/fix_source.cc src/live/live_matching.cc
+  PUBLIC_DEPS mpr_match_matcher
+  PRIVATE_DEPS mpr_map_import opencv_videoio Threads::Threads ${MPR_LIBGPS})
+target_include_directories(mpr_match_live PRIVATE ${MPR_LIBGPS_INCLUDE_DIR})
+
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/eval/evaluation.cc src/eval/plots.cc src/eval/query_stream.cc src/eval/descriptor_eval.cc
           src/eval/matcher_eval.cc
@@ -50,7 +58,7 @@ target_compile_definitions(mpr_match_build PRIVATE MPR_VERSION="${PROJECT_VERSIO
 add_library(mpr_match INTERFACE)
 add_library(mpr::match ALIAS mpr_match)
 set_target_properties(mpr_match PROPERTIES EXPORT_NAME match)
-target_link_libraries(mpr_match INTERFACE mpr_match_descriptors mpr_match_matcher mpr_match_eval
+target_link_libraries(mpr_match INTERFACE mpr_match_descriptors mpr_match_matcher mpr_match_live mpr_match_eval
                                           mpr_match_build mpr_match_tune)
 target_link_libraries(mpr_match INTERFACE mpr_match_cnn)
 install(TARGETS mpr_match EXPORT mprTargets)

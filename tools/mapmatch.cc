@@ -3,6 +3,7 @@
 // picture and the precision-recall curve (plots.h). With --stdin, answers manifest rows as they
 // arrive (query_stream.h).
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <sstream>
 #include <string>
@@ -17,6 +18,7 @@
 #include "mpr/match/tune/params_file.h"
 #include "mpr/match/eval/plots.h"
 #include "mpr/match/eval/query_stream.h"
+#include "mpr/match/live/live_input.h"
 #include "tool_common.h"
 
 namespace {
@@ -34,7 +36,60 @@ struct Args {
   int top_k = 5;
   std::string stdin_base = ".";
   std::vector<std::string> trusted_keys;  // PEM public keys; non-empty = signed maps only
+  // Live input (live_input.h): a video file or camera, fixes from NMEA or gpsd.
+  std::string video, gnss_nmea, gpsd;
+  int camera = -1;
+  double every_s = 0, max_fix_age_s = 2.0;
+  bool realtime = false;
 };
+
+// --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
+int RunLive(mpr::match::Matcher& matcher, const Args& a) {
+  mpr::match::FrameSourceOptions fo;
+  fo.video_path = a.video;
+  fo.camera_index = a.camera;
+  fo.every_s = a.every_s;
+  fo.realtime = a.realtime;
+  auto frames = mpr::match::FrameSource::Open(fo);
+  if (!frames.ok()) return mpr::tools::Fail(frames.status());
+  std::unique_ptr<mpr::match::FixSource> fixes;
+  if (!a.gnss_nmea.empty() || !a.gpsd.empty()) {
+    auto f = a.gpsd.empty() ? mpr::match::OpenNmeaFixSource(a.gnss_nmea)
+                            : mpr::match::OpenGpsdFixSource(a.gpsd);
+    if (!f.ok()) return mpr::tools::Fail(f.status());
+    fixes = std::move(f).value();
+  }
+  std::ofstream out;
+  if (!a.output.empty()) {
+    out.open(a.output);
+    if (!out) return mpr::tools::Fail(a.output + ": cannot be written");
+  }
+  mpr::match::LiveMatchOptions lo;
+  lo.max_fix_age_s = a.max_fix_age_s;
+  int64_t processed = 0, errors = 0;
+  const mpr::map::Status s = mpr::match::RunLiveMatching(
+      matcher, **frames, fixes.get(), lo,
+      [&](const mpr::match::LiveResult& r) {
+        ++processed;
+        if (r.result.status == mpr::match::MatchStatus::kError) {
+          ++errors;
+          mpr::tools::Warn(r.result.error.message());
+        }
+        const std::string line = mpr::match::LiveResultToJson(r).dump();
+        std::cout << line << std::endl;  // Flushed.
+        if (out.is_open()) out << line << std::endl;
+        return true;
+      },
+      [](const std::string& notice) { mpr::tools::Warn(notice); });
+  if (!a.quiet) {
+    std::fprintf(stderr, "%s: %lld frames processed, %lld dropped (newest-frame policy), %lld skipped "
+                 "(--every-s)\n", (*frames)->name().c_str(), static_cast<long long>(processed),
+                 static_cast<long long>((*frames)->dropped()), static_cast<long long>((*frames)->skipped()));
+  }
+  if (!s.ok()) return mpr::tools::Fail(s);
+  if (errors > 0) return mpr::tools::Fail(std::to_string(errors) + " frames failed");
+  return mpr::tools::kExitOk;
+}
 
 std::vector<std::string> SplitList(const std::string& s) {
   std::vector<std::string> out;
@@ -177,6 +232,7 @@ int Run(const Args& a) {
   if (!matcher.ok()) return mpr::tools::Fail(matcher.status());
 
   if (a.stdin_mode) return RunStdin(*matcher, a);
+  if (!a.video.empty() || a.camera >= 0) return RunLive(*matcher, a);
 
   auto traversal = mpr::map::LoadTraversal(a.query);
   if (!traversal.ok()) return mpr::tools::Fail(traversal.status());
@@ -311,11 +367,38 @@ int main(int argc, char** argv) {
                  "map not signed by one of them (mapsign)")
       ->delimiter(',');
   app.add_flag("-q,--quiet", a.quiet, "No progress on stderr");
+  auto* video = app.add_option("--video", a.video,
+                               "Live input: a video file; every kept frame is matched, one JSON "
+                               "line each (with frame_time_s, dropped_frames, fix) on stdout");
+  auto* camera = app.add_option("--camera", a.camera,
+                                "Live input: camera index (V4L2); the newest frame is matched, "
+                                "older ones are dropped and counted")
+                     ->check(CLI::NonNegativeNumber);
+  app.add_option("--every-s", a.every_s, "Match one frame per this many seconds of video time")
+      ->check(CLI::NonNegativeNumber);
+  app.add_flag("--realtime", a.realtime,
+               "Play --video at its frame rate as a camera would (newest-frame policy)")
+      ->needs(video);
+  auto* nmea = app.add_option("--gnss-nmea", a.gnss_nmea,
+                              "Live fixes: NMEA 0183 stream (serial device, pipe, - for stdin, or "
+                              "a log, replayed in real time)");
+  app.add_option("--gpsd", a.gpsd, "Live fixes from gpsd at HOST:PORT (libgps)")->excludes(nmea);
+  app.add_option("--max-fix-age-s", a.max_fix_age_s,
+                 "A live fix older than this gates nothing (the frame is matched ungated)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  video->excludes(camera)->excludes(query)->excludes(gt)->excludes(stdin_flag);
+  camera->excludes(query)->excludes(gt)->excludes(stdin_flag);
   stdin_flag->excludes(query)->excludes(gt)->excludes(json)->excludes(plot)->excludes(pr);
   pr->needs(gt);
   (void)output;
   app.callback([&]() {
-    if (!a.stdin_mode && a.query.empty()) throw CLI::RequiredError("--query (or --stdin)");
+    if (!a.stdin_mode && a.query.empty() && a.video.empty() && a.camera < 0) {
+      throw CLI::RequiredError("--query (or --stdin, --video, --camera)");
+    }
+    if ((!a.gnss_nmea.empty() || !a.gpsd.empty()) && a.video.empty() && a.camera < 0) {
+      throw CLI::ValidationError("--gnss-nmea/--gpsd need --video or --camera");
+    }
   });
   return mpr::tools::RunTool(app, argc, argv, [&]() { return Run(a); });
 }

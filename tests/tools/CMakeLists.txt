@@ -39,3 +39,6 @@ mpr_tool_test(device_example device_example_test.sh $<TARGET_FILE:make_match_tes
               $<TARGET_FILE:make_test_video>)
 # Maps fit to ship: --drop-sources, signatures (mapsign, --sign-key, --trusted-keys).
 mpr_tool_test(mapsign mapsign_test.sh $<TARGET_FILE:make_match_test_map>)
+# mapmatch live input (video, realtime policy, NMEA, gpsd via gpsfake).
+mpr_tool_test(mapmatch_live mapmatch_live_test.sh $<TARGET_FILE:make_match_test_map>
+              $<TARGET_FILE:make_test_video>)

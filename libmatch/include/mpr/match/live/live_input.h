@@ -1,0 +1,150 @@
+// Live input for the on-device matcher: frames from a video file or a camera (OpenCV video
+// I/O), GNSS fixes from an NMEA 0183 stream or from gpsd (libgps), and the loop that matches
+// each processed frame with the newest fresh fix.
+//
+// Frame policy. A video file is a recording: every frame is read in order and every kept frame
+// is processed (kept: one per `every_s` seconds of video time, or all), however slow the
+// matcher. A live source (a camera, or a file with `realtime`, paced at its frame rate) runs
+// on its own reader thread that keeps only the newest frame: when a frame arrives before the
+// matcher took the previous one, the previous one is dropped and counted, so nothing queues and
+// the answer is always about the newest picture.
+//
+// Fix policy. A fix source keeps the newest fix and the steady-clock time it arrived. A frame
+// is gated by that fix only when it arrived at most `max_fix_age_s` before the frame is matched
+// (default 2 s: a 1 Hz receiver's fix is then at most one missed epoch old; walking at 1.4 m/s
+// that is under 3 m of travel, well inside the 15 m gate). Older fixes, no fix yet, and a source
+// that failed or went away: the frame is matched ungated and the result says why. Age is
+// measured on this machine's clock at arrival, not from the fix's UTC time, so a device clock
+// that is off does not matter.
+//
+// Threads: each source owns one reader thread, stopped and joined by its destructor; their
+// public methods are thread-safe. RunLiveMatching runs on the caller's thread. No function
+// here prints: notices (a source failing, gpsd going away and back) go to a callback.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "mpr/map/core/status.h"
+#include "mpr/map/core/traversal.h"
+#include "mpr/match/matcher/matcher.h"
+
+namespace mpr::match {
+
+/// Where frames come from. Exactly one of video_path / camera_index.
+struct FrameSourceOptions {
+  std::string video_path;  ///< A video file OpenCV (FFmpeg) reads.
+  int camera_index = -1;   ///< A camera (V4L2 /dev/videoN), >= 0; -1 = none.
+  /// Process one frame per every_s seconds of video time (file) or of arrival time (camera);
+  /// 0 = every frame. Finite, >= 0.
+  double every_s = 0.0;
+  /// Treat the video file as a live source paced at its frame rate (reader thread, newest
+  /// frame only, drops counted): how a camera faster than the matcher behaves.
+  bool realtime = false;
+  /// A live source that delivers no frame for this long is an error (never hang), seconds, > 0.
+  double stall_timeout_s = 5.0;
+
+  Status Validate() const;  ///< Names the bad field.
+};
+
+/// One frame to process.
+struct LiveFrame {
+  cv::Mat image;        ///< 8-bit BGR, as the source delivered it.
+  double time_s = 0.0;  ///< Video time (file), or seconds since the source opened (camera).
+  int64_t index = 0;    ///< 0-based index of the frame in the stream (drops and skips count).
+};
+
+/// A video file or camera. Create with Open.
+class FrameSource {
+ public:
+  /// Opens the source; errors: "FILE: cannot be opened as a video", "camera N cannot be opened".
+  static Result<std::unique_ptr<FrameSource>> Open(const FrameSourceOptions& options);
+  virtual ~FrameSource() = default;
+  /// The next frame to process; std::nullopt at the end of a file. Errors: a file that ends
+  /// before the frame count its header gives ("ended after K of N frames"), a live source that
+  /// stopped delivering for stall_timeout_s.
+  virtual Result<std::optional<LiveFrame>> Next() = 0;
+  virtual bool live() const = 0;
+  /// Frames a live source replaced by a newer one before they were processed.
+  virtual int64_t dropped() const = 0;
+  /// Frames not processed because of every_s.
+  virtual int64_t skipped() const = 0;
+  virtual std::string name() const = 0;  ///< "video.avi", "camera 0".
+};
+
+/// A fix as it arrived.
+struct ArrivedFix {
+  map::GnssFix fix;
+  double utc_unix_s = map::kNaN;  ///< The receiver's time, NaN if unknown.
+  double arrival_s = 0.0;         ///< SteadySeconds() when it arrived.
+};
+
+/// Seconds of the monotonic clock the sources and RunLiveMatching share.
+double SteadySeconds();
+
+/// A source of GNSS fixes on its own thread.
+class FixSource {
+ public:
+  virtual ~FixSource() = default;
+  /// The newest fix so far, if any. Thread-safe.
+  virtual std::optional<ArrivedFix> Newest() const = 0;
+  /// Notices since the last call (source lost / back, garbage lines...). Thread-safe.
+  virtual std::vector<std::string> TakeNotices() = 0;
+  virtual std::string name() const = 0;
+};
+
+/// An NMEA 0183 stream read with the importer's parser (map::NmeaParser, gnss_log.h): a
+/// serial device, a pipe, "-" (standard input), or a recorded log. A regular file is replayed
+/// in real time by its fixes' UTC times (its first fix arrives at once), so a log recorded with
+/// a video plays along with it; a device or pipe is read as it comes. Lines the parser skips
+/// (bad checksum, garbage) are counted; the first few are reported as notices. The end of the
+/// stream is a notice (fixes then age out).
+Result<std::unique_ptr<FixSource>> OpenNmeaFixSource(const std::string& path);
+
+/// gpsd (host:port, e.g. "127.0.0.1:2947") through libgps, watched in JSON mode. When gpsd is
+/// not running or goes away, the source reports it once, keeps retrying every retry_s seconds
+/// and reports when it is back; meanwhile it has no fresh fix. Never blocks the caller.
+/// Errors: a malformed "HOST:PORT".
+Result<std::unique_ptr<FixSource>> OpenGpsdFixSource(const std::string& host_port,
+                                                     double retry_s = 1.0);
+
+/// How RunLiveMatching gates frames.
+struct LiveMatchOptions {
+  /// Newest fix older than this (seconds since it arrived) is not used, > 0, finite.
+  double max_fix_age_s = 2.0;
+  Status Validate() const;
+};
+
+/// One processed frame.
+struct LiveResult {
+  MatchResult result;
+  double frame_time_s = 0.0;
+  int64_t frame_index = 0;
+  int64_t dropped_frames = 0;  ///< Total so far (FrameSource::dropped).
+  /// "fresh" (gated by the fix), "stale" (newest fix too old), "none" (no fix yet, or no fix
+  /// source).
+  std::string fix_state = "none";
+  double fix_age_s = map::kNaN;  ///< Age of the newest fix when matched, NaN if none.
+};
+
+/// Reads `frames` to its end (or until `on_result` returns false), matching each with
+/// `matcher` (fixes from `fixes`, may be null), and calls `on_result` per processed frame and
+/// `on_notice` for the sources' notices. A frame the matcher refuses is a result with status
+/// kError (the walk goes on). Returns the frame source's error, if it failed.
+Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
+                       const LiveMatchOptions& options,
+                       const std::function<bool(const LiveResult&)>& on_result,
+                       const std::function<void(const std::string&)>& on_notice);
+
+/// The JSON line of a live result: MatchResultToJson plus frame_time_s, frame_index,
+/// dropped_frames, fix ("fresh", "stale", "none") and fix_age_s (null if none).
+nlohmann::json LiveResultToJson(const LiveResult& result);
+
+}  // namespace mpr::match

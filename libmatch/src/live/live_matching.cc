@@ -1,0 +1,65 @@
+// RunLiveMatching (live_input.h).
+#include <cmath>
+
+#include "mpr/map/core/text_format.h"
+#include "mpr/match/live/live_input.h"
+
+namespace mpr::match {
+
+Status LiveMatchOptions::Validate() const {
+  if (!(max_fix_age_s > 0) || !std::isfinite(max_fix_age_s)) {
+    return Status::InvalidArgument("max_fix_age_s = " + std::to_string(max_fix_age_s) +
+                                   " is not finite > 0");
+  }
+  return Status::Ok();
+}
+
+Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
+                       const LiveMatchOptions& options,
+                       const std::function<bool(const LiveResult&)>& on_result,
+                       const std::function<void(const std::string&)>& on_notice) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  auto notices = [&]() {
+    if (fixes == nullptr || !on_notice) return;
+    for (const std::string& n : fixes->TakeNotices()) on_notice(n);
+  };
+  while (true) {
+    auto next = frames.Next();
+    notices();
+    if (!next.ok()) return next.status();
+    if (!next->has_value()) return Status::Ok();
+    LiveFrame& f = **next;
+    QueryFrame q;
+    q.id = "frame" + std::to_string(f.index);
+    q.color = f.image;
+    LiveResult out;
+    out.frame_time_s = f.time_s;
+    out.frame_index = f.index;
+    if (fixes != nullptr) {
+      if (auto fix = fixes->Newest()) {
+        out.fix_age_s = SteadySeconds() - fix->arrival_s;
+        if (out.fix_age_s <= options.max_fix_age_s) {
+          q.fix = fix->fix;
+          out.fix_state = "fresh";
+        } else {
+          out.fix_state = "stale";
+        }
+      }
+    }
+    out.result = matcher.Push(q);
+    out.dropped_frames = frames.dropped();
+    if (on_result && !on_result(out)) return Status::Ok();
+  }
+}
+
+nlohmann::json LiveResultToJson(const LiveResult& r) {
+  nlohmann::json j = MatchResultToJson(r.result);
+  j["frame_time_s"] = r.frame_time_s;
+  j["frame_index"] = r.frame_index;
+  j["dropped_frames"] = r.dropped_frames;
+  j["fix"] = r.fix_state;
+  j["fix_age_s"] = map::NumOrNull(r.fix_age_s);
+  return j;
+}
+
+}  // namespace mpr::match

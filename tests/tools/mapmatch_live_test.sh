@@ -1,0 +1,132 @@
+#!/usr/bin/env bash
+# mapmatch live input: --video (every kept frame, --every-s), --realtime (newest-frame policy,
+# drops counted), --gnss-nmea (a file replayed in real time, stdin, garbage lines), --gpsd with a
+# real gpsd (gpsfake on 127.0.0.1 replaying the real 4Seasons NMEA log), gpsd absent and gpsd
+# going away (matching goes on ungated and says so), an absent camera and a truncated video.
+# Videos are derived (real Nordland summer frames enlarged to 640x480, MJPG). The NMEA log laid
+# along the map's route is derived from the map's own real GPS (one epoch per video frame).
+# $1 = tools dir, $2 = make_match_test_map, $3 = make_test_video.
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
+TOOLS=$1
+MAKE_MAP=$2
+MAKE_VIDEO=$3
+EX="${MPR_SOURCE_DIR:?}/examples/nordland"
+T=$TMP
+M="$TOOLS/mapmatch"
+NMEA_REAL="$DATA/gnss_tracks/4seasons_2020-10-07_14-47-51/septentrio.nmea"
+export PATH="$PATH:/usr/sbin"  # gpsfake starts /usr/sbin/gpsd
+
+"$M" --help | grep -q -- "--gpsd" || fail "--help"
+"$MAKE_MAP" "$T/m.h5" "$EX/summer.txt" "$EX/gps_summer.csv" 64 32 500 gist/color ldb/color
+"$MAKE_VIDEO" --list "$EX/summer.txt" -o "$T/v.avi" --fps 10 --size 640x480 --fourcc MJPG >/dev/null
+# check FILE.jsonl PYTHON: rows = the JSON lines.
+check() { "$PY" -c "import json, sys; rows = [json.loads(l) for l in open('$1')]; $2"; }
+
+# 1. A file: every frame, in order, with its video time; nothing dropped; no fix source.
+"$M" --map "$T/m.h5" --video "$T/v.avi" --output "$T/o.jsonl" >"$T/stdout.jsonl" 2>"$T/err"
+cmp -s "$T/o.jsonl" "$T/stdout.jsonl" || fail "--output differs from stdout"
+grep -q "v.avi: 240 frames processed, 0 dropped" "$T/err" || { cat "$T/err"; fail "summary"; }
+check "$T/o.jsonl" '
+assert len(rows) == 240
+assert [r["frame_index"] for r in rows] == list(range(240))
+assert all(abs(r["frame_time_s"] - i / 10) < 1e-6 for i, r in enumerate(rows))
+assert all(r["dropped_frames"] == 0 and r["fix"] == "none" and not r["gated"] for r in rows)
+for k in ("status", "best_frame", "score", "lat_deg", "query_index", "channels"): assert k in rows[0], k
+good = sum(r["status"] == "matched" and abs(r["frame_index"] - r["best_frame"]) <= 5 for r in rows)
+assert good > 200, good  # the video shows the map frames (re-encoded)'
+# --every-s 2: one frame per 2 s of video time.
+"$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 2 -q >"$T/o.jsonl"
+check "$T/o.jsonl" 'assert [r["frame_index"] for r in rows] == list(range(0, 240, 20)), rows'
+
+# 2. Live policy: the file played as a camera at 1000 fps, faster than the matcher. Every frame
+# is either processed or dropped (counted); nothing queues.
+"$MAKE_VIDEO" --list "$EX/summer.txt" -o "$T/fast.avi" --fps 1000 --size 640x480 --fourcc MJPG >/dev/null
+"$M" --map "$T/m.h5" --video "$T/fast.avi" --realtime >"$T/o.jsonl" 2>"$T/err"
+check "$T/o.jsonl" '
+d = rows[-1]["dropped_frames"]
+assert d > 0 and len(rows) + d == 240, (len(rows), d)
+idx = [r["frame_index"] for r in rows]
+assert idx == sorted(idx) and len(set(idx)) == len(idx)
+assert all(a["dropped_frames"] <= b["dropped_frames"] for a, b in zip(rows, rows[1:]))'
+grep -q "dropped (newest-frame policy)" "$T/err" || fail "drop summary"
+
+# 3. NMEA along the route (derived from the map's real GPS, one epoch per frame at 10 Hz), played
+# in real time with the video: frames are gated by fresh fixes and matched within the gate.
+"$PY" - "$EX/gps_summer.csv" "$EX/summer.txt" "$T/route.nmea" <<'PYEOF'
+import sys, datetime
+gps = {}
+for line in open(sys.argv[1]).read().splitlines()[1:]:
+    f, lat, lon = line.split(","); gps[f] = (float(lat), float(lon))
+frames = [l.strip() for l in open(sys.argv[2]) if l.strip()]
+def ck(b):
+    s = 0
+    for c in b: s ^= ord(c)
+    return "$%s*%02X" % (b, s)
+def dm(v, lat):
+    h = ("N" if v >= 0 else "S") if lat else ("E" if v >= 0 else "W"); v = abs(v); d = int(v)
+    return ("%02d%07.4f" if lat else "%03d%07.4f") % (d, (v - d) * 60), h
+t0 = datetime.datetime(2024, 6, 1, 12, 0, 0)
+with open(sys.argv[3], "w") as out:
+    out.write("this is not NMEA\n$GPGGA,garbage*00\n")  # garbage: reported, skipped
+    for i, f in enumerate(frames):
+        if f not in gps: continue
+        t = t0 + datetime.timedelta(seconds=i / 10)
+        hms = t.strftime("%H%M%S") + ".%02d" % (t.microsecond // 10000)
+        (la, lh), (lo, loh) = dm(gps[f][0], True), dm(gps[f][1], False)
+        out.write(ck("GPRMC,%s,A,%s,%s,%s,%s,0.0,0.0,%s,,," % (hms, la, lh, lo, loh, t.strftime("%d%m%y"))) + "\r\n")
+        out.write(ck("GPGGA,%s,%s,%s,%s,%s,1,08,0.9,10.0,M,0.0,M,," % (hms, la, lh, lo, loh)) + "\r\n")
+PYEOF
+"$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --gnss-nmea "$T/route.nmea" >"$T/o.jsonl" 2>"$T/err"
+grep -q "route.nmea: line 1" "$T/err" || { cat "$T/err"; fail "garbage line not reported"; }
+check "$T/o.jsonl" '
+fresh = [r for r in rows if r["fix"] == "fresh"]
+assert len(fresh) > 0.8 * len(rows), (len(fresh), len(rows))
+assert all(r["gated"] and r["num_candidates"] < 240 and r["fix_age_s"] <= 2 for r in fresh)
+good = sum(r["status"] == "matched" and abs(r["frame_index"] - r["best_frame"]) <= 5 for r in fresh)
+assert good > 0.8 * len(fresh), good'
+# The same stream on stdin (a pipe is read as it comes).
+"$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gnss-nmea - <"$T/route.nmea" >"$T/o.jsonl" 2>"$T/err"
+grep -q "NMEA stdin: end of the NMEA stream" "$T/err" || { cat "$T/err"; fail "stdin end"; }
+check "$T/o.jsonl" 'assert len(rows) == 6 and all(r["fix"] in ("fresh", "stale", "none") for r in rows)'
+
+# 4. gpsd absent: said once, every frame ungated, exit 0, no hang.
+timeout 120 "$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gpsd 127.0.0.1:1 >"$T/o.jsonl" 2>"$T/err" \
+  || { cat "$T/err"; fail "gpsd absent: exit"; }
+grep -q "gpsd 127.0.0.1:1: not reachable" "$T/err" || { cat "$T/err"; fail "gpsd absent message"; }
+check "$T/o.jsonl" 'assert len(rows) == 6 and all(r["fix"] == "none" and not r["gated"] for r in rows)'
+expect_fail 1 "not HOST:PORT" "$M" --map "$T/m.h5" --video "$T/v.avi" --gpsd nohost
+
+# 5. A real gpsd (gpsfake on 127.0.0.1) replaying the real 4Seasons NMEA log (Munich, far from
+# this map: gated frames have an empty gate), then gone mid-run.
+need_dataset "$NMEA_REAL"
+command -v gpsfake >/dev/null || fail "gpsfake missing (apt-get install gpsd gpsd-clients)"
+head -3000 "$NMEA_REAL" | tail -n +2 >"$T/real.nmea"  # whole lines only
+PORT=$((20000 + RANDOM % 20000))
+gpsfake -q -n -c 0.01 -P "$PORT" "$T/real.nmea" >"$T/gpsfake.log" 2>&1 &
+GPSFAKE=$!
+trap 'kill $GPSFAKE 2>/dev/null || true; rm -rf "$TMP"' EXIT
+for _ in $(seq 50); do gpspipe -w -n 3 "127.0.0.1:$PORT" >/dev/null 2>&1 && break; sleep 0.2; done
+"$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --gpsd "127.0.0.1:$PORT" >"$T/o.jsonl" 2>"$T/err" &
+MM=$!
+sleep 12
+kill "$GPSFAKE"; wait "$GPSFAKE" 2>/dev/null || true
+timeout 60 tail --pid="$MM" -f /dev/null || fail "mapmatch hung after gpsd went away"
+wait "$MM" || { cat "$T/err"; fail "mapmatch exit after gpsd went away"; }
+grep -q "gpsd 127.0.0.1:$PORT: connection lost" "$T/err" || { cat "$T/err"; fail "lost message"; }
+check "$T/o.jsonl" '
+assert len(rows) == 240
+fresh = [r for r in rows if r["fix"] == "fresh"]
+assert len(fresh) > 30, len(fresh)
+assert all(r["gated"] and r["status"] == "no_candidates" for r in fresh)  # Munich vs Norway
+tail = rows[-30:]  # the last 3 s, over 8 s after gpsd went away
+assert all(r["fix"] == "stale" and not r["gated"] and r["status"] != "no_candidates" for r in tail)'
+
+# 6. Bad sources: an absent camera, a missing video, a truncated video.
+expect_fail 1 "camera 97 cannot be opened" "$M" --map "$T/m.h5" --camera 97
+expect_fail 1 "nope.avi: cannot be opened as a video" "$M" --map "$T/m.h5" --video "$T/nope.avi"
+head -c $(($(stat -c %s "$T/v.avi") / 2)) "$T/v.avi" >"$T/half.avi"
+expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
+  "$M" --map "$T/m.h5" --video "$T/half.avi" --output "$T/half.jsonl"
+[ "$(wc -l <"$T/half.jsonl")" -gt 50 ] || fail "the frames before the cut were not written"
+expect_fail 1 "no such file or device" "$M" --map "$T/m.h5" --video "$T/v.avi" --gnss-nmea "$T/nope.nmea"
+echo "mapmatch live test passed"
