@@ -82,9 +82,12 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
       },
       [](const std::string& notice) { mpr::tools::Warn(notice); });
   if (!a.quiet) {
-    std::fprintf(stderr, "%s: %lld frames processed, %lld dropped (newest-frame policy), %lld skipped "
-                 "(--every-s)\n", (*frames)->name().c_str(), static_cast<long long>(processed),
-                 static_cast<long long>((*frames)->dropped()), static_cast<long long>((*frames)->skipped()));
+    std::fprintf(stderr,
+                 "%s: %lld frames processed, %lld dropped (newest-frame policy), %lld skipped "
+                 "(--every-s)\n",
+                 (*frames)->name().c_str(), static_cast<long long>(processed),
+                 static_cast<long long>((*frames)->dropped()),
+                 static_cast<long long>((*frames)->skipped()));
   }
   if (!s.ok()) return mpr::tools::Fail(s);
   if (errors > 0) return mpr::tools::Fail(std::to_string(errors) + " frames failed");

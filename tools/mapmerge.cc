@@ -143,7 +143,10 @@ int main(int argc, char** argv) {
     }
     std::printf("  file size: %s (inputs together %s)\n", Bytes(report->output_file_bytes).c_str(),
                 Bytes(in_bytes).c_str());
-    if (!signed_by.empty()) std::printf("  signed:    by key %s (%s)\n", signed_by.c_str(), mpr::map::SignaturePath(output).c_str());
+    if (!signed_by.empty()) {
+      std::printf("  signed:    by key %s (%s)\n", signed_by.c_str(),
+                  mpr::map::SignaturePath(output).c_str());
+    }
     return mpr::tools::kExitOk;
   });
 }

@@ -21,8 +21,8 @@ int main(int argc, char** argv) {
   bool verify = false;
   app.add_option("MAP", maps, "Route map files (.h5)")->required()->check(CLI::ExistingFile);
   auto* key_opt = app.add_option("--key", key, "PEM Ed25519 private key to sign with");
-  auto* verify_flag =
-      app.add_flag("--verify", verify, "Verify instead of signing (exit 1 naming the first map refused)");
+  auto* verify_flag = app.add_flag(
+      "--verify", verify, "Verify instead of signing (exit 1 naming the first map refused)");
   app.add_option("--trusted-keys", trusted,
                  "PEM files of the trusted Ed25519 public keys (with --verify)")
       ->delimiter(',')

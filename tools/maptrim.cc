@@ -163,7 +163,10 @@ int main(int argc, char** argv) {
                 Bytes(out_bytes).c_str(), saved >= 0 ? "saved" : "grew by",
                 Bytes(saved >= 0 ? saved : -saved).c_str(),
                 in_bytes > 0 ? 100.0 * saved / in_bytes : 0.0);
-    if (!signed_by.empty()) std::printf("  signed:    by key %s (%s)\n", signed_by.c_str(), mpr::map::SignaturePath(output).c_str());
+    if (!signed_by.empty()) {
+      std::printf("  signed:    by key %s (%s)\n", signed_by.c_str(),
+                  mpr::map::SignaturePath(output).c_str());
+    }
     return mpr::tools::kExitOk;
   });
 }

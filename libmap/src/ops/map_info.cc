@@ -129,9 +129,13 @@ MapSummary SummarizeMap(const RouteMap& map) {
                                IsAbsoluteSourcePath(f.depth_source) +
                                IsAbsoluteSourcePath(f.infrared_source);
   }
-  for (const Segment& seg : map.segments) s.absolute_source_paths += IsAbsoluteSourcePath(seg.source);
+  for (const Segment& seg : map.segments) {
+    s.absolute_source_paths += IsAbsoluteSourcePath(seg.source);
+  }
   for (const Provenance& p : map.provenance) {
-    for (const ProvenanceInput& in : p.inputs) s.absolute_source_paths += IsAbsoluteSourcePath(in.path);
+    for (const ProvenanceInput& in : p.inputs) {
+      s.absolute_source_paths += IsAbsoluteSourcePath(in.path);
+    }
   }
   return s;
 }

@@ -129,7 +129,8 @@ Result<TrustedKeys> ReadTrustedKeys(const std::vector<std::string>& paths) {
       out.sources.push_back(path + "#" + std::to_string(block));
     }
     if (block == 0) {
-      return Status::ParseError(path + ": no '" + begin + "' block (expected PEM Ed25519 public "
+      return Status::ParseError(path + ": no '" + begin +
+                                "' block (expected PEM Ed25519 public "
                                 "keys, as `openssl pkey -pubout` writes)");
     }
   }
@@ -146,20 +147,22 @@ Result<std::optional<MapSignature>> ReadMapSignature(const std::string& map_path
   int line_no = 0;
   MapSignature s;
   bool seen[6] = {};
-  const char* keys[6] = {"algorithm", "key_id", "public_key", "file_size", "file_sha256",
-                         "signature"};
+  const char* keys[6] = {"algorithm", "key_id",      "public_key",
+                         "file_size", "file_sha256", "signature"};
   auto bad = [&](const std::string& what) {
     return Status::Corrupt(sig_path + ":" + std::to_string(line_no) + ": " + what);
   };
   while (std::getline(in, line)) {
     ++line_no;
     if (line_no == 1) {
-      if (line != kHeader) return bad("expected '" + std::string(kHeader) + "', got '" + line + "'");
+      if (line != kHeader)
+        return bad("expected '" + std::string(kHeader) + "', got '" + line + "'");
       continue;
     }
     if (line.empty()) continue;
     const size_t sp = line.find(' ');
-    const std::string k = line.substr(0, sp), v = sp == std::string::npos ? "" : line.substr(sp + 1);
+    const std::string k = line.substr(0, sp),
+                      v = sp == std::string::npos ? "" : line.substr(sp + 1);
     int idx = -1;
     for (int i = 0; i < 6; ++i) {
       if (k == keys[i]) idx = i;

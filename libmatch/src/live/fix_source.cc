@@ -54,7 +54,8 @@ void SleepUnlessStopped(double s, const std::atomic<bool>& stop) {
 
 class NmeaSource : public FixSource {
  public:
-  NmeaSource(int fd, std::string name, bool replay) : fd_(fd), name_(std::move(name)), replay_(replay) {
+  NmeaSource(int fd, std::string name, bool replay)
+      : fd_(fd), name_(std::move(name)), replay_(replay) {
     thread_ = std::thread([this] { Run(); });
   }
   ~NmeaSource() override {
@@ -107,9 +108,11 @@ class NmeaSource : public FixSource {
         parser.Flush(&points);
         Emit(&points);
         ReportSkips(parser, &reported);
-        box_.Notice(name_ + ": " + (n < 0 ? std::string("read failed: ") + std::strerror(errno)
-                                          : std::string("end of the NMEA stream")) +
-                    " (" + parser.counts().ToString() + "); frames are matched ungated once "
+        box_.Notice(name_ + ": " +
+                    (n < 0 ? std::string("read failed: ") + std::strerror(errno)
+                           : std::string("end of the NMEA stream")) +
+                    " (" + parser.counts().ToString() +
+                    "); frames are matched ungated once "
                     "the last fix is too old");
         return;
       }
@@ -233,7 +236,8 @@ Result<std::unique_ptr<FixSource>> OpenGpsdFixSource(const std::string& host_por
   const std::string port = colon == std::string::npos ? "" : host_port.substr(colon + 1);
   if (host.empty() || port.empty() || port.find_first_not_of("0123456789") != std::string::npos ||
       port.size() > 5 || std::stoi(port) < 1 || std::stoi(port) > 65535) {
-    return Status::InvalidArgument("gpsd: '" + host_port + "' is not HOST:PORT (e.g. 127.0.0.1:2947)");
+    return Status::InvalidArgument("gpsd: '" + host_port +
+                                   "' is not HOST:PORT (e.g. 127.0.0.1:2947)");
   }
   if (!(retry_s > 0) || !std::isfinite(retry_s)) {
     return Status::InvalidArgument("gpsd: retry_s must be finite > 0");

@@ -100,12 +100,14 @@ class LiveSource : public FrameSource {
     const auto timeout = std::chrono::duration<double>(options_.stall_timeout_s);
     while (true) {
       if (!cv_.wait_for(lock, timeout, [this] { return has_frame_ || ended_; })) {
-        return Status::IoError(name_ + ": no frame for " + std::to_string(options_.stall_timeout_s) +
+        return Status::IoError(name_ + ": no frame for " +
+                               std::to_string(options_.stall_timeout_s) +
                                " s (camera stalled or unplugged)");
       }
       if (!has_frame_) {
         if (frames_ == 0) return Status::IoError(name_ + ": no frame could be read");
-        if (!options_.realtime) return Status::IoError(name_ + ": the camera stopped delivering frames");
+        if (!options_.realtime)
+          return Status::IoError(name_ + ": the camera stopped delivering frames");
         return std::optional<LiveFrame>();  // the paced file ended
       }
       LiveFrame f = std::move(newest_);

@@ -206,13 +206,14 @@ std::vector<std::string> ChannelList(const py::handle& h, const char* what) {
   try {
     return h.cast<std::vector<std::string>>();
   } catch (const py::cast_error&) {
-    throw py::type_error(std::string(what) + ": expected a list of channel names or a "
+    throw py::type_error(std::string(what) +
+                         ": expected a list of channel names or a "
                          "comma-separated string");
   }
 }
 
 PyMap ReadMap(const std::string& path, py::object channels, bool verify_checksums,
-             py::object trusted_keys) {
+              py::object trusted_keys) {
   mpr::map::ReadOptions o;
   if (!channels.is_none()) o.channels = ChannelList(channels, "channels");
   if (!trusted_keys.is_none()) {
@@ -239,13 +240,14 @@ cv::Mat MatFromArray(const py::array& a, const char* what, bool allow_u16) {
                          py::str(static_cast<py::handle>(dt)).cast<std::string>());
   }
   if (!(a.flags() & py::array::c_style)) {
-    throw py::value_error(std::string(what) + ": the array must be C-contiguous "
+    throw py::value_error(std::string(what) +
+                          ": the array must be C-contiguous "
                           "(numpy.ascontiguousarray)");
   }
   const int depth = u8 ? CV_8U : CV_16U;
   if (a.ndim() == 2) {
-    return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)), CV_MAKETYPE(depth, 1),
-                   const_cast<void*>(a.data()));
+    return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)),
+                   CV_MAKETYPE(depth, 1), const_cast<void*>(a.data()));
   }
   if (a.ndim() == 3 && (a.shape(2) == 1 || a.shape(2) == 3 || a.shape(2) == 4)) {
     return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)),
@@ -283,12 +285,17 @@ mpr::map::GnssFix FixArg(const py::object& fix) {
     for (auto item : d) {
       const std::string k = py::str(item.first);
       const double v = item.second.is_none() ? mpr::map::kNaN : item.second.cast<double>();
-      if (k == "lat_deg") f.lat_deg = v;
-      else if (k == "lon_deg") f.lon_deg = v;
-      else if (k == "alt_m") f.alt_m = v;
-      else if (k == "accuracy_m") f.accuracy_m = v;
-      else throw py::value_error("fix: unknown key '" + k +
-                                 "' (known: lat_deg, lon_deg, alt_m, accuracy_m)");
+      if (k == "lat_deg")
+        f.lat_deg = v;
+      else if (k == "lon_deg")
+        f.lon_deg = v;
+      else if (k == "alt_m")
+        f.alt_m = v;
+      else if (k == "accuracy_m")
+        f.accuracy_m = v;
+      else
+        throw py::value_error("fix: unknown key '" + k +
+                              "' (known: lat_deg, lon_deg, alt_m, accuracy_m)");
     }
     if (!d.contains("lat_deg") || !d.contains("lon_deg")) {
       throw py::value_error("fix: needs lat_deg and lon_deg");
@@ -388,7 +395,8 @@ class PyMatcher {
       if (py::isinstance<py::dict>(v)) {  // BoW: {"indices": words, "data": weights}
         py::dict s = py::reinterpret_borrow<py::dict>(v);
         if (!s.contains("indices") || !s.contains("data")) {
-          throw py::value_error("descriptors['" + name + "']: a BoW row needs 'indices' and 'data'");
+          throw py::value_error("descriptors['" + name +
+                                "']: a BoW row needs 'indices' and 'data'");
         }
         auto w = s["indices"].cast<std::vector<uint32_t>>();
         auto x = s["data"].cast<std::vector<float>>();
@@ -489,11 +497,13 @@ PYBIND11_MODULE(mpr, m) {
                     "arrays, lists and dicts.")
       .def_readonly("path", &PyMap::path)
       .def_readonly("num_frames", &PyMap::num_frames)
-      .def_property_readonly("schema_version",
-                             [](const PyMap& p) { return py::make_tuple(p.schema_major, p.schema_minor); })
+      .def_property_readonly(
+          "schema_version",
+          [](const PyMap& p) { return py::make_tuple(p.schema_major, p.schema_minor); })
       .def_readonly("image_width", &PyMap::image_width, "Working image width, px")
       .def_readonly("image_height", &PyMap::image_height, "Working image height, px")
-      .def_readonly("utm_zone", &PyMap::utm_zone, "UTM zone 1..60 of easting/northing, 0 = no fixes")
+      .def_readonly("utm_zone", &PyMap::utm_zone,
+                    "UTM zone 1..60 of easting/northing, 0 = no fixes")
       .def_readonly("utm_north", &PyMap::utm_north)
       .def_readonly("frame_ids", &PyMap::frame_ids, "Per frame: its id (list of str)")
       .def_readonly("color_sources", &PyMap::color_sources,
@@ -534,13 +544,14 @@ PYBIND11_MODULE(mpr, m) {
         "Loads an image as the matcher does: color -> uint8 (H, W, 3) BGR, infrared -> uint8 "
         "(H, W), depth -> uint16 or uint8 (H, W).");
 
-  py::class_<PyMatcher>(m, "Matcher",
-                        "Matcher(path, **options): the online matcher over the map at `path`.\n"
-                        "Options (unset = the map's stored value): channels, weights (dict), n_q, "
-                        "v_min, v_max, threshold, gnss_radius_m, gnss_gating (bool), "
-                        "gnss_accuracy_sigma, top_k, margin_radius_frames, verify_checksums, trusted_keys "
-                        "(PEM public key files: only maps signed by one of them are opened).\n"
-                        "Calls on one Matcher are serialised; use one Matcher per walk.")
+  py::class_<PyMatcher>(
+      m, "Matcher",
+      "Matcher(path, **options): the online matcher over the map at `path`.\n"
+      "Options (unset = the map's stored value): channels, weights (dict), n_q, "
+      "v_min, v_max, threshold, gnss_radius_m, gnss_gating (bool), "
+      "gnss_accuracy_sigma, top_k, margin_radius_frames, verify_checksums, trusted_keys "
+      "(PEM public key files: only maps signed by one of them are opened).\n"
+      "Calls on one Matcher are serialised; use one Matcher per walk.")
       .def(py::init<const std::string&, const py::kwargs&>(), py::arg("path"))
       .def("push", &PyMatcher::Push, py::arg("image"), py::arg("fix") = py::none(),
            py::arg("depth") = py::none(), py::arg("infrared") = py::none(), py::arg("id") = "",

@@ -63,7 +63,7 @@ struct MapSignature {
   std::string key_id;
   Ed25519PublicKey public_key{};
   uint64_t file_size = 0;
-  std::string file_sha256;             ///< 64 lowercase hex.
+  std::string file_sha256;  ///< 64 lowercase hex.
   std::array<uint8_t, 64> signature{};
 };
 
