@@ -25,3 +25,6 @@ if(MPR_BUILD_TOOLS)
                      DEPS mpr_map_writer CLI11::CLI11)
   target_include_directories(make_test_map PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 endif()
+# Map signatures (map_sign) and source-path stripping (map_ops).
+mpr_test(mpr_map_sign_tests SOURCES sign/map_signature_test.cc
+         DEPS mpr_map_sign mpr_map_reader mpr_map_ops OpenSSL::Crypto)
