@@ -4,7 +4,7 @@
 // The signature is a detached text file beside the map, SignaturePath(map) = "<map>.sig", so
 // the map file itself stays a plain HDF5 file that every HDF5 tool reads unchanged, and the
 // signature covers every byte of it (nothing is excluded, as a user block inside the file
-// would have to exclude itself). Format (schemas/map_signature.md), one "key value" per line:
+// would have to exclude itself). Format, one "key value" per line:
 //   mpr-map-signature 1
 //   algorithm ed25519
 //   key_id <16 hex: the first 8 bytes of SHA-256 of the raw 32-byte public key>
