@@ -20,10 +20,19 @@ mpr_add_library(NAME mpr_match_descriptors ALIAS match_descriptors INCLUDE_ROOT 
   PRIVATE_DEPS opencv_features2d opencv_imgcodecs Threads::Threads OpenSSL::Crypto fftw3f)
 
 # Only the map builder and tools that ask for it link the DNN module; the matcher does not.
+# The shipped network is committed converted (src/cnn/networks/README.md says why) and compiled
+# into the library with .incbin; its hash, taken here, is part of the compile command so that a
+# changed file rebuilds the object (also through ccache) and is checked against the linked bytes.
+set(MPR_SHIPPED_MOBILENET ${MATCH_ROOT}/src/cnn/networks/mobilenet_v1_0.5_trunk.onnx)
+file(SHA256 ${MPR_SHIPPED_MOBILENET} MPR_SHIPPED_MOBILENET_SHA256)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${MPR_SHIPPED_MOBILENET})
 mpr_add_library(NAME mpr_match_cnn ALIAS match_cnn INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/cnn/cnn.cc
+  SOURCES src/cnn/cnn.cc src/cnn/shipped_networks.cc
   PUBLIC_DEPS mpr_match_descriptors
-  PRIVATE_DEPS opencv_dnn)
+  PRIVATE_DEPS opencv_dnn opencv_imgproc)
+set_source_files_properties(src/cnn/shipped_networks.cc PROPERTIES
+  OBJECT_DEPENDS ${MPR_SHIPPED_MOBILENET}
+  COMPILE_DEFINITIONS "MPR_SHIPPED_MOBILENET_FILE=\"${MPR_SHIPPED_MOBILENET}\";MPR_SHIPPED_MOBILENET_SHA256=\"${MPR_SHIPPED_MOBILENET_SHA256}\"")
 
 mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/matcher/map_view.cc src/matcher/matcher.cc src/matcher/cone.cc

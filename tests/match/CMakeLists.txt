@@ -4,8 +4,9 @@ mpr_test(mpr_match_descriptors_tests
                  descriptors/parallel_test.cc descriptors/orb_bow_test.cc
                  descriptors/vocabulary_test.cc descriptors/bow_index_test.cc
          DEPS mpr_match_descriptors opencv_imgcodecs)
-# The CNN test generates its model with /usr/bin/python3 + onnx (cnn/make_tiny_cnn.py).
-mpr_test(mpr_match_cnn_tests SOURCES cnn/cnn_test.cc DEPS mpr_match_cnn)
+# The CNN tests generate models with /usr/bin/python3 + onnx (cnn/make_tiny_cnn.py, and the
+# converter and numpy reference in libmatch/src/cnn/networks/).
+mpr_test(mpr_match_cnn_tests SOURCES cnn/cnn_test.cc cnn/cnn_network_test.cc DEPS mpr_match_cnn opencv_imgproc)
 # Online matcher: cone vs the dense formula, matcher, trimmed / merged maps through the matcher.
 mpr_test(mpr_match_matcher_tests
          SOURCES matcher/cone_test.cc matcher/matcher_test.cc matcher/map_ops_match_test.cc

@@ -9,6 +9,7 @@
 #include <utility>
 
 #include <opencv2/dnn.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "mpr/map/core/file_util.h"
 #include "mpr/match/descriptors/preprocess.h"
@@ -31,9 +32,63 @@ struct LoadedModel {
   std::vector<uchar> model_bytes;
   std::vector<uchar> config_bytes;
   std::vector<std::string> cv_layers;  // OpenCV names of options.layers.
-  std::vector<int64_t> layer_sizes;    // Flattened output size per layer.
+  std::vector<int64_t> layer_sizes;    // Values per layer after pooling (flattened size).
   int64_t full_size = 0;
 };
+
+constexpr char kBuiltinPrefix[] = "builtin:";
+
+bool IsBuiltin(const std::string& path) { return path.rfind(kBuiltinPrefix, 0) == 0; }
+
+std::string BaseName(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
+// Pools one layer output (read as C x rest, C = size of dimension 1 for >= 2-D outputs) into
+// `flat`, as the options say. Returns the number of values appended.
+int64_t PoolInto(const cv::Mat& out, const CnnOptions& o, std::vector<float>* flat) {
+  const float* p = out.ptr<float>();
+  const int64_t total = static_cast<int64_t>(out.total()) * out.channels();
+  if (o.pooling == "flatten" || out.dims < 2) {
+    flat->insert(flat->end(), p, p + total);
+    return total;
+  }
+  const int64_t channels = out.size[1];
+  const int64_t per = channels > 0 ? total / channels : 0;
+  for (int64_t c = 0; c < channels; ++c) {
+    const float* q = p + c * per;
+    double acc = 0.0;
+    if (o.pooling == "average") {
+      for (int64_t i = 0; i < per; ++i) acc += q[i];
+      flat->push_back(static_cast<float>(per > 0 ? acc / static_cast<double>(per) : 0.0));
+    } else {  // "gem"
+      for (int64_t i = 0; i < per; ++i) acc += std::pow(std::max<double>(q[i], 1e-6), o.gem_p);
+      const double mean = per > 0 ? acc / static_cast<double>(per) : 0.0;
+      flat->push_back(static_cast<float>(std::pow(mean, 1.0 / o.gem_p)));
+    }
+  }
+  return channels;
+}
+
+// The network input for a CV_8UC3 BGR image: blobFromImage's NCHW blob, or for "nhwc" the same
+// values (resize, optional R/B swap, minus mean, times scale) as a 1 x H x W x 3 tensor.
+cv::Mat MakeInput(const cv::Mat& image, const CnnOptions& o) {
+  const cv::Size size(o.input_width, o.input_height);
+  if (o.input_layout != "nhwc") {
+    return cv::dnn::blobFromImage(image, o.scale, size, o.mean, o.swap_rb, /*crop=*/false,
+                                  CV_32F);
+  }
+  cv::Mat resized;
+  cv::resize(image, resized, size, 0, 0, cv::INTER_LINEAR);
+  if (o.swap_rb) cv::cvtColor(resized, resized, cv::COLOR_BGR2RGB);
+  cv::Mat f;
+  resized.convertTo(f, CV_32F);
+  f -= cv::Scalar(o.mean[0], o.mean[1], o.mean[2]);
+  f *= o.scale;
+  const int dims[4] = {1, o.input_height, o.input_width, 3};
+  return cv::Mat(4, dims, CV_32F, f.data).clone();
+}
 
 Result<cv::dnn::Net> MakeNet(const LoadedModel& m) {
   try {
@@ -61,9 +116,7 @@ Status Forward(cv::dnn::Net& net, const LoadedModel& m, const cv::Mat& image,
                std::vector<float>* flat, std::vector<int64_t>* sizes = nullptr) {
   const CnnOptions& o = m.options;
   try {
-    cv::Mat blob = cv::dnn::blobFromImage(image, o.scale, cv::Size(o.input_width, o.input_height),
-                                          o.mean, o.swap_rb, /*crop=*/false, CV_32F);
-    net.setInput(blob);
+    net.setInput(MakeInput(image, o));
     std::vector<cv::Mat> outs;
     net.forward(outs, m.cv_layers);
     if (outs.size() != m.cv_layers.size()) {
@@ -75,14 +128,12 @@ Status Forward(cv::dnn::Net& net, const LoadedModel& m, const cv::Mat& image,
       cv::Mat out = outs[i];
       if (out.depth() != CV_32F) out.convertTo(out, CV_32F);
       if (!out.isContinuous()) out = out.clone();
-      const int64_t total = static_cast<int64_t>(out.total()) * out.channels();
+      const int64_t total = PoolInto(out, o, flat);
       if (!m.layer_sizes.empty() && total != m.layer_sizes[i]) {
         return Status::Internal("layer '" + o.layers[i] + "' gave " + std::to_string(total) +
                                 " values, " + std::to_string(m.layer_sizes[i]) + " at creation");
       }
       if (sizes != nullptr) sizes->push_back(total);
-      const float* p = out.ptr<float>();
-      flat->insert(flat->end(), p, p + total);
     }
     return Status::Ok();
   } catch (const std::exception& e) {
@@ -91,20 +142,63 @@ Status Forward(cv::dnn::Net& net, const LoadedModel& m, const cv::Mat& image,
   }
 }
 
-Result<std::string> ReadBytes(const std::string& path, const char* role, std::vector<uchar>* out) {
+// The bytes of a model or config (see cnn.h for the order: shipped, embedded and trusted,
+// file) and their hash. `expected` is the stored hash ("" = none yet).
+Result<std::string> FetchBytes(const std::string& path, const std::string& expected,
+                               const char* role, const ExtractorContext& context,
+                               std::vector<uchar>* out) {
+  if (IsBuiltin(path)) {
+    const std::string name = path.substr(sizeof(kBuiltinPrefix) - 1);
+    std::string known;
+    for (const ShippedNetwork& n : ShippedNetworks()) {
+      if (n.name == name) {
+        out->assign(n.bytes, n.bytes + n.size);
+        return n.sha256;
+      }
+      known += (known.empty() ? "" : ", ") + n.name;
+    }
+    return Status::NotFound(std::string("CNN ") + role + " " + path +
+                            ": this build ships no such network (ships: " + known + ")");
+  }
+  if (!expected.empty() && context.networks != nullptr) {
+    for (const map::EmbeddedNetwork& e : *context.networks) {
+      if (e.sha256 != expected) continue;
+      if (!IsTrustedNetwork(e.sha256, context.trusted_network_sha256)) {
+        return Status::Mismatch(
+            std::string("the map carries the CNN ") + role + " '" + e.file_name +
+            "' with SHA-256 " + e.sha256 +
+            ", which is not on this device's allow-list of trusted networks (OpenCV's model "
+            "parsers are not hardened against malicious files); if you trust it, pass "
+            "--trust-network " + e.sha256 + " (or the file)");
+      }
+      const std::string hash = map::Sha256Hex(e.bytes.data(), e.bytes.size());
+      if (hash != e.sha256) {
+        return Status::Corrupt(std::string("the map's embedded CNN ") + role + " " + e.sha256 +
+                               " has SHA-256 " + hash);
+      }
+      out->assign(e.bytes.begin(), e.bytes.end());
+      return hash;
+    }
+  }
   auto contents = map::ReadFileToString(path);
   if (!contents.ok()) return contents.status().WithContext(std::string("CNN ") + role);
   out->assign(contents->begin(), contents->end());
   return map::Sha256Hex(contents->data(), contents->size());
 }
 
-// Reads, hashes and loads the model, resolves the layers and measures their outputs.
-Result<LoadedModel> Load(const CnnOptions& options) {
+// Fetches, hashes and loads the model, resolves the layers and measures their outputs.
+Result<LoadedModel> Load(const CnnOptions& options, const ExtractorContext& context) {
   MPR_RETURN_IF_ERROR(options.Validate());
   LoadedModel m;
   m.options = options;
   CnnOptions& o = m.options;
-  if (EndsWith(o.model_path, ".onnx")) {
+  if (IsBuiltin(o.model_path)) {
+    m.framework = "onnx";
+    if (!o.config_path.empty()) {
+      return Status::InvalidArgument("CNN option config_path must be empty for the shipped " +
+                                     o.model_path + " (" + o.config_path + ")");
+    }
+  } else if (EndsWith(o.model_path, ".onnx")) {
     m.framework = "onnx";
     if (!o.config_path.empty()) {
       return Status::InvalidArgument("CNN option config_path must be empty for an ONNX model (" +
@@ -121,7 +215,7 @@ Result<LoadedModel> Load(const CnnOptions& options) {
                                    " is neither .onnx nor .caffemodel");
   }
   MPR_ASSIGN_OR_RETURN(const std::string model_hash,
-                       ReadBytes(o.model_path, "model", &m.model_bytes));
+                       FetchBytes(o.model_path, o.model_sha256, "model", context, &m.model_bytes));
   if (!o.model_sha256.empty() && o.model_sha256 != model_hash) {
     return Status::Mismatch("CNN model " + o.model_path + " has SHA-256 " + model_hash +
                             " but the channel was made with " + o.model_sha256);
@@ -129,7 +223,8 @@ Result<LoadedModel> Load(const CnnOptions& options) {
   o.model_sha256 = model_hash;
   if (!o.config_path.empty()) {
     MPR_ASSIGN_OR_RETURN(const std::string config_hash,
-                         ReadBytes(o.config_path, "config", &m.config_bytes));
+                         FetchBytes(o.config_path, o.config_sha256, "config", context,
+                                    &m.config_bytes));
     if (!o.config_sha256.empty() && o.config_sha256 != config_hash) {
       return Status::Mismatch("CNN config " + o.config_path + " has SHA-256 " + config_hash +
                               " but the channel was made with " + o.config_sha256);
@@ -253,10 +348,16 @@ class CnnExtractor final : public Extractor {
       out->f32.resize(sub.size());
       for (size_t i = 0; i < sub.size(); ++i) out->f32[i] = flat[sub[i]];
     }
+    double norm2 = 0.0;
     for (float v : out->f32) {
       if (!std::isfinite(v)) {
         return Status::InvalidArgument(channel_ + ": the network produced a non-finite value");
       }
+      norm2 += static_cast<double>(v) * v;
+    }
+    if (model_.options.l2_normalize && norm2 > 0.0) {
+      const float inv = static_cast<float>(1.0 / std::sqrt(norm2));
+      for (float& v : out->f32) v *= inv;
     }
     return Status::Ok();
   }
@@ -303,6 +404,15 @@ Status CnnOptions::Validate() const {
   for (int c = 0; c < 4; ++c) {
     if (!std::isfinite(mean[c])) return bad("mean[" + std::to_string(c) + "] is not finite");
   }
+  if (input_layout != "nchw" && input_layout != "nhwc") {
+    return bad("input_layout = '" + input_layout + "' is neither 'nchw' nor 'nhwc'");
+  }
+  if (pooling != "flatten" && pooling != "average" && pooling != "gem") {
+    return bad("pooling = '" + pooling + "' is not 'flatten', 'average' or 'gem'");
+  }
+  if (!std::isfinite(gem_p) || gem_p < 1.0 || gem_p > 16.0) {
+    return bad("gem_p = " + std::to_string(gem_p) + " is outside [1, 16]");
+  }
   for (size_t i = 0; i < subsample.size(); ++i) {
     if (subsample[i] < 0) {
       return bad("subsample[" + std::to_string(i) + "] = " + std::to_string(subsample[i]) + " < 0");
@@ -322,7 +432,11 @@ nlohmann::json CnnOptions::ToJson() const {
           {"swap_rb", swap_rb},
           {"subsample", subsample},
           {"model_sha256", model_sha256},
-          {"config_sha256", config_sha256}};
+          {"config_sha256", config_sha256},
+          {"input_layout", input_layout},
+          {"pooling", pooling},
+          {"gem_p", gem_p},
+          {"l2_normalize", l2_normalize}};
 }
 
 Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
@@ -331,7 +445,8 @@ Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
   }
   static const std::set<std::string> kKeys = {
       "model_path", "config_path", "layers",    "input_width",  "input_height", "scale",
-      "mean",       "swap_rb",     "subsample", "model_sha256", "config_sha256"};
+      "mean",       "swap_rb",     "subsample", "model_sha256", "config_sha256",
+      "input_layout", "pooling", "gem_p", "l2_normalize"};
   for (auto it = json.begin(); it != json.end(); ++it) {
     if (!kKeys.count(it.key()))
       return Status::InvalidArgument("unknown CNN option '" + it.key() + "'");
@@ -347,6 +462,10 @@ Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
   MPR_RETURN_IF_ERROR(Get(json, "subsample", &o.subsample));
   MPR_RETURN_IF_ERROR(Get(json, "model_sha256", &o.model_sha256));
   MPR_RETURN_IF_ERROR(Get(json, "config_sha256", &o.config_sha256));
+  MPR_RETURN_IF_ERROR(Get(json, "input_layout", &o.input_layout));
+  MPR_RETURN_IF_ERROR(Get(json, "pooling", &o.pooling));
+  MPR_RETURN_IF_ERROR(Get(json, "gem_p", &o.gem_p));
+  MPR_RETURN_IF_ERROR(Get(json, "l2_normalize", &o.l2_normalize));
   if (const auto it = json.find("mean"); it != json.end()) {
     std::vector<double> m;
     MPR_RETURN_IF_ERROR(Get(json, "mean", &m));
@@ -391,7 +510,9 @@ Result<std::unique_ptr<Extractor>> CreateCnnExtractor(const ChannelName& channel
   }
   MPR_ASSIGN_OR_RETURN(CnnOptions options,
                        CnnOptions::FromJson(params.is_null() ? nlohmann::json::object() : params));
-  MPR_ASSIGN_OR_RETURN(LoadedModel model, Load(options));
+  auto loaded = Load(options, context);
+  if (!loaded.ok()) return loaded.status().WithContext(channel.ToString());
+  LoadedModel model = std::move(loaded).value();
   MPR_ASSIGN_OR_RETURN(cv::dnn::Net net, MakeNet(model));
   return std::unique_ptr<Extractor>(
       std::make_unique<CnnExtractor>(channel.ToString(), facts, channel.modality, std::move(model),
@@ -436,8 +557,75 @@ Result<std::vector<int64_t>> RandomSubsample(int64_t full_size, int64_t count, u
 }
 
 Result<std::vector<int64_t>> CnnLayerSizes(const CnnOptions& options) {
-  MPR_ASSIGN_OR_RETURN(LoadedModel model, Load(options));
+  MPR_ASSIGN_OR_RETURN(LoadedModel model, Load(options, ExtractorContext()));
   return model.layer_sizes;
+}
+
+CnnOptions ShippedCnnOptions() {
+  CnnOptions o;
+  const ShippedNetwork& n = ShippedNetworks().front();
+  o.model_path = kBuiltinPrefix + n.name;
+  o.model_sha256 = n.sha256;
+  // The layer, input size and pooling measured best across datasets in docs/descriptors.md.
+  o.layers = {"MobilenetV1/MobilenetV1/Conv2d_13_pointwise/Relu6"};
+  o.input_width = 288;
+  o.input_height = 160;
+  o.input_layout = "nhwc";
+  o.swap_rb = true;  // The network was trained on RGB.
+  o.mean = cv::Scalar(128.0, 128.0, 128.0, 0.0);  // (x - 128) / 128, the quantised input's map.
+  o.scale = 1.0 / 128.0;
+  o.pooling = "gem";
+  o.gem_p = 3.0;
+  o.l2_normalize = true;
+  return o;
+}
+
+bool IsTrustedNetwork(const std::string& sha256, const std::vector<std::string>& trusted) {
+  for (const ShippedNetwork& n : ShippedNetworks()) {
+    if (n.sha256 == sha256) return true;
+  }
+  return std::find(trusted.begin(), trusted.end(), sha256) != trusted.end();
+}
+
+Result<std::string> ParseTrustedNetwork(const std::string& file_or_sha256) {
+  const bool hex = file_or_sha256.size() == 64 &&
+                   std::all_of(file_or_sha256.begin(), file_or_sha256.end(),
+                               [](unsigned char c) { return std::isxdigit(c) != 0; });
+  if (hex) {
+    std::string lower = file_or_sha256;
+    for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return lower;
+  }
+  auto contents = map::ReadFileToString(file_or_sha256);
+  if (!contents.ok()) {
+    return contents.status().WithContext(
+        "--trust-network '" + file_or_sha256 + "' is neither a 64-digit SHA-256 nor a file");
+  }
+  return map::Sha256Hex(contents->data(), contents->size());
+}
+
+Result<std::vector<map::EmbeddedNetwork>> NetworkFilesToEmbed(const nlohmann::json& params) {
+  MPR_ASSIGN_OR_RETURN(CnnOptions o,
+                       CnnOptions::FromJson(params.is_null() ? nlohmann::json::object() : params));
+  std::vector<map::EmbeddedNetwork> files;
+  const std::pair<const std::string*, const std::string*> roles[] = {
+      {&o.model_path, &o.model_sha256}, {&o.config_path, &o.config_sha256}};
+  for (const auto& [path, expected] : roles) {
+    if (path->empty() || IsBuiltin(*path)) continue;
+    auto contents = map::ReadFileToString(*path);
+    if (!contents.ok()) return contents.status().WithContext("CNN network to embed in the map");
+    map::EmbeddedNetwork e;
+    e.sha256 = map::Sha256Hex(contents->data(), contents->size());
+    if (!expected->empty() && *expected != e.sha256) {
+      return Status::Mismatch("CNN network " + *path + " has SHA-256 " + e.sha256 +
+                              " but the channel was made with " + *expected +
+                              " (did the file change during the build?)");
+    }
+    e.file_name = BaseName(*path);
+    e.bytes.assign(contents->begin(), contents->end());
+    files.push_back(std::move(e));
+  }
+  return files;
 }
 
 }  // namespace mpr::match

@@ -91,6 +91,15 @@ struct VocabularyData {
   int64_t num_words() const { return static_cast<int64_t>(word_idf.size()); }
 };
 
+/// A network file carried inside the map (a "cnn" channel's model or Caffe config), so that a
+/// device needs only the map. Stored as /networks/<sha256> (schemas/route_map_v1.md). Whether
+/// it may be loaded is decided by the CNN module (an allow-list of hashes), not here.
+struct EmbeddedNetwork {
+  std::string sha256;          ///< Lowercase hex SHA-256 of `bytes` (64 digits); the key.
+  std::string file_name;       ///< Base name of the file it came from, for people.
+  std::vector<uint8_t> bytes;  ///< The file's contents, >= 1 byte.
+};
+
 /// Default matcher parameters stored in the map (paper defaults, algorithm.md section 3).
 struct MatcherParams {
   std::map<std::string, double> weights;  ///< Per channel name, >= 0.
@@ -130,6 +139,9 @@ struct RouteMap {
   std::vector<Segment> segments;
   std::vector<Channel> channels;
   VocabularyData vocabulary;  ///< Empty if no BoW channel.
+  /// Network files of CNN channels, sorted by sha256, no duplicates; empty = none (maps
+  /// without the optional /networks group, and maps using only shipped networks).
+  std::vector<EmbeddedNetwork> networks;
   MatcherParams matcher;
   GridIndex grid;                      ///< Over (easting_m, northing_m) of frames with a fix.
   std::vector<Provenance> provenance;  ///< One entry per build; merges append the inputs'.

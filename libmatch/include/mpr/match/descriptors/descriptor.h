@@ -83,6 +83,11 @@ struct ExtractorContext {
   int image_width = 320;  ///< Working image size, px.
   int image_height = 240;
   const map::VocabularyData* vocabulary = nullptr;  ///< Required for "bow".
+  /// Network files carried by the map ("cnn"; RouteMap::networks); null = none.
+  const std::vector<map::EmbeddedNetwork>* networks = nullptr;
+  /// Hex SHA-256 hashes of embedded networks this device trusts beyond the shipped ones
+  /// ("cnn"; see mpr/match/cnn/cnn.h). An embedded network not trusted is refused.
+  std::vector<std::string> trusted_network_sha256;
 };
 
 /// Computes one channel's descriptor from a preprocessed image. Immutable; thread-safe.
