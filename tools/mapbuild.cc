@@ -130,11 +130,19 @@ int main(int argc, char** argv) {
                  "Train the vocabulary on every n-th frame")
       ->capture_default_str();
   app.add_option("--cnn-model", o.cnn.model_path,
-                 "CNN model (.onnx, or .caffemodel with --cnn-config) for cnn/color");
+                 "Your own CNN model (.onnx, or .caffemodel with --cnn-config) for cnn/color; "
+                 "default: the shipped MobileNetV1-0.5 trunk. The file is stored in the map");
   app.add_option("--cnn-config", o.cnn.config_path, "Caffe prototxt for --cnn-model");
-  app.add_option("--cnn-layers", cnn_layers, "CNN layer names whose outputs are concatenated")
+  app.add_option("--cnn-layers", cnn_layers, "CNN layer names whose outputs are used")
       ->delimiter(',');
-  app.add_option("--cnn-input-size", o.cnn.input_width, "CNN input width and height, pixels");
+  std::optional<int> cnn_input_size;
+  app.add_option("--cnn-input-size", cnn_input_size, "CNN input width and height, pixels");
+  std::string cnn_options;
+  app.add_option("--cnn-options", cnn_options,
+                 "JSON object of cnn/color params (input_layout nchw|nhwc, swap_rb, mean, scale, "
+                 "input_width, input_height, layers, pooling flatten|average|gem, gem_p, "
+                 "l2_normalize, subsample) over the shipped network's options, or over the "
+                 "plain defaults with --cnn-model");
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     if (!ParseSize(image_size, &o.image_width, &o.image_height)) {
@@ -151,9 +159,31 @@ int main(int argc, char** argv) {
       if (!parsed.ok()) return mpr::tools::Fail("--ldb-planes: " + parsed.status().message());
       o.ldb.planes = parsed->planes;
     }
-    if (!cnn_layers.empty()) o.cnn.layers = cnn_layers;
-    if (o.cnn.input_width > 0) o.cnn.input_height = o.cnn.input_width;
-    if (!o.cnn.model_path.empty()) mpr::match::RegisterCnnExtractor();
+    if (!o.cnn.model_path.empty() || !cnn_options.empty() || !cnn_layers.empty() ||
+        cnn_input_size) {
+      // Options over the shipped network's (no --cnn-model) or over the plain defaults.
+      mpr::match::CnnOptions base;
+      if (o.cnn.model_path.empty()) {
+        base = mpr::match::ShippedCnnOptions();
+      } else {
+        base.model_path = o.cnn.model_path;
+        base.config_path = o.cnn.config_path;
+      }
+      nlohmann::json j = base.ToJson();
+      if (!cnn_options.empty()) {
+        nlohmann::json extra = nlohmann::json::parse(cnn_options, nullptr, false);
+        if (!extra.is_object()) {
+          return mpr::tools::Fail("--cnn-options: not a JSON object: " + cnn_options);
+        }
+        for (auto it = extra.begin(); it != extra.end(); ++it) j[it.key()] = it.value();
+      }
+      if (!cnn_layers.empty()) j["layers"] = cnn_layers;
+      if (cnn_input_size) j["input_width"] = j["input_height"] = *cnn_input_size;
+      auto parsed = mpr::match::CnnOptions::FromJson(j);
+      if (!parsed.ok()) return mpr::tools::Fail("--cnn-options: " + parsed.status().message());
+      o.cnn = std::move(parsed).value();
+    }
+    mpr::match::RegisterCnnExtractor();
     mpr::map::InstallCleanupSignalHandlers();
     mpr::tools::Progress bar("mapbuild", 0, quiet);
     auto summary =

@@ -1,5 +1,6 @@
 // mapeval: evaluation commands. `mapeval descriptors` prints the single-frame recall@1 of
 // descriptor channels and of the SeqSLAM-style SAD baseline (mpr::match::EvaluateDescriptors).
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -54,8 +55,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   desc->add_option("--channel-params", params_json,
                    "Extractor params as JSON keyed by channel, e.g. "
-                   "'{\"gist/color\":{\"internal_width\":64}}'; cnn/color needs at least "
-                   "'{\"cnn/color\":{\"model_path\":\"net.onnx\"}}' (your model; none ships)");
+                   "'{\"gist/color\":{\"internal_width\":64}}'; cnn/color params without "
+                   "model_path apply over the shipped network's options");
   desc->add_option("--channel-params-file", params_file, "Same, read from a JSON file")
       ->check(CLI::ExistingFile);
   desc->add_option("--sad-size", sad_size, "Baseline down-sampled size WxH")->capture_default_str();
@@ -96,6 +97,19 @@ int main(int argc, char** argv) {
         return mpr::tools::Fail(
             std::string(params_file.empty() ? "--channel-params" : params_file) +
             ": not valid JSON");
+      }
+    }
+    // cnn/color without a model of the user's: the shipped network, user keys over its options.
+    if (std::find(d.channels.begin(), d.channels.end(), "cnn/color") != d.channels.end()) {
+      if (d.channel_params.is_null()) d.channel_params = nlohmann::json::object();
+      if (!d.channel_params.is_object()) {
+        return mpr::tools::Fail("--channel-params: expected a JSON object keyed by channel");
+      }
+      const nlohmann::json user = d.channel_params.value("cnn/color", nlohmann::json::object());
+      if (user.is_object() && !user.contains("model_path")) {
+        nlohmann::json base = mpr::match::ShippedCnnOptions().ToJson();
+        for (auto it = user.begin(); it != user.end(); ++it) base[it.key()] = it.value();
+        d.channel_params["cnn/color"] = base;
       }
     }
     std::unique_ptr<mpr::tools::Progress> bar;

@@ -10,6 +10,7 @@
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
+#include "mpr/match/cnn/cnn.h"
 #include "mpr/match/eval/evaluation.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
@@ -32,6 +33,7 @@ struct Args {
   double gnss_accuracy_sigma = 0;
   int top_k = 5;
   std::string stdin_base = ".";
+  std::vector<std::string> trust_network;  // --trust-network FILE|SHA256, repeatable.
 };
 
 std::vector<std::string> SplitList(const std::string& s) {
@@ -166,6 +168,12 @@ int Run(const Args& a) {
     mo.channels = (*view)->ChannelNames();  // Only the loaded channels take file weights.
     ApplyMatcherParamsFile(*file, &mo);
   }
+  for (const std::string& t : a.trust_network) {
+    auto sha = ParseTrustedNetwork(t);
+    if (!sha.ok()) return mpr::tools::Fail(sha.status());
+    mo.trusted_network_sha256.push_back(*sha);
+  }
+  RegisterCnnExtractor();
   auto matcher = Matcher::Create(*view, mo);
   if (!matcher.ok()) return mpr::tools::Fail(matcher.status());
 
@@ -299,6 +307,9 @@ int main(int argc, char** argv) {
   app.add_option("--top-k", a.top_k, "Candidates kept per query (>= 5, for recall@5)")
       ->capture_default_str();
   app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");
+  app.add_option("--trust-network", a.trust_network,
+                 "Trust a CNN network embedded in the map: its file, or its SHA-256 (repeatable; "
+                 "the shipped networks are always trusted, others are refused)");
   app.add_flag("-q,--quiet", a.quiet, "No progress on stderr");
   stdin_flag->excludes(query)->excludes(gt)->excludes(json)->excludes(plot)->excludes(pr);
   pr->needs(gt);

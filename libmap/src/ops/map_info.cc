@@ -115,6 +115,9 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.vocabulary_nodes = map.vocabulary.num_nodes();
   s.vocabulary_branching = map.vocabulary.branching;
   s.vocabulary_depth = map.vocabulary.depth;
+  for (const EmbeddedNetwork& n : map.networks) {
+    s.networks.push_back({n.sha256, n.file_name, static_cast<int64_t>(n.bytes.size())});
+  }
   s.matcher = map.matcher;
   s.grid_cell_size_m = map.grid.cell_size_m;
   s.grid_cells = static_cast<int64_t>(map.grid.num_cells());
@@ -216,6 +219,10 @@ nlohmann::json MapSummary::ToJson() const {
   } else {
     j["vocabulary"] = nullptr;
   }
+  j["networks"] = nlohmann::json::array();
+  for (const Network& n : networks) {
+    j["networks"].push_back({{"sha256", n.sha256}, {"file_name", n.file_name}, {"bytes", n.bytes}});
+  }
   nlohmann::json weights = nlohmann::json::object();
   for (const auto& [name, w] : matcher.weights) weights[name] = w;
   j["matcher"] = {{"weights", weights},
@@ -269,6 +276,10 @@ std::string MapSummary::ToText() const {
       << vocabulary_fingerprint << "\n";
   } else {
     o << "vocabulary:     none\n";
+  }
+  for (const Network& n : networks) {
+    o << "network:        " << n.file_name << ", " << n.bytes << " bytes, SHA-256 " << n.sha256
+      << " (embedded)\n";
   }
   o << "matcher:        n_q=" << matcher.n_q << " v=[" << matcher.v_min << ", " << matcher.v_max
     << "] threshold=" << matcher.threshold << " gnss_radius=" << matcher.gnss_radius_m << " m\n";

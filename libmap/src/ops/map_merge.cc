@@ -292,6 +292,7 @@ Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const Mer
   if (any_sparse) out.vocabulary = first.vocabulary;
   out.matcher = first.matcher;
   internal::PruneMatcherWeights(&out);
+  internal::KeepReferencedNetworks(inputs, &out);
 
   const double cell =
       options.grid_cell_size_m > 0.0 ? options.grid_cell_size_m : first.grid.cell_size_m;

@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
+#include <map>
 #include <set>
 #include <utility>
 
@@ -238,6 +239,30 @@ void AppendChannelRows(const Channel& src, int64_t begin, int64_t end, Channel* 
     dst->u8.insert(dst->u8.end(), src.u8.begin() + begin * src.dimension,
                    src.u8.begin() + end * src.dimension);
   }
+}
+
+namespace {
+void CollectStrings(const nlohmann::json& j, std::set<std::string>* out) {
+  if (j.is_string()) {
+    out->insert(j.get<std::string>());
+  } else if (j.is_array() || j.is_object()) {
+    for (const auto& v : j) CollectStrings(v, out);
+  }
+}
+}  // namespace
+
+void KeepReferencedNetworks(const std::vector<const RouteMap*>& sources, RouteMap* out) {
+  std::set<std::string> mentioned;
+  for (const Channel& c : out->channels) CollectStrings(c.params, &mentioned);
+  std::map<std::string, const EmbeddedNetwork*> kept;
+  for (const RouteMap* m : sources) {
+    for (const EmbeddedNetwork& n : m->networks) {
+      if (mentioned.count(n.sha256) && !kept.count(n.sha256)) kept[n.sha256] = &n;
+    }
+  }
+  std::vector<EmbeddedNetwork> networks;
+  for (const auto& [sha, n] : kept) networks.push_back(*n);
+  out->networks = std::move(networks);
 }
 
 void PruneMatcherWeights(RouteMap* map) {

@@ -68,4 +68,9 @@ void AppendChannelRows(const Channel& src, int64_t begin, int64_t end, Channel* 
 /// Removes the weights of channels the map no longer has.
 void PruneMatcherWeights(RouteMap* map);
 
+/// Sets out->networks to the networks of `sources` (deduplicated by hash, sorted) that some
+/// channel of `out` refers to: a network is referred to when its sha256 appears as a string
+/// value anywhere in a channel's params (the CNN kind records model_sha256/config_sha256).
+void KeepReferencedNetworks(const std::vector<const RouteMap*>& sources, RouteMap* out);
+
 }  // namespace mpr::map::internal

@@ -342,6 +342,7 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
   if (any_sparse) out.vocabulary = input.vocabulary;
   out.matcher = input.matcher;
   internal::PruneMatcherWeights(&out);
+  internal::KeepReferencedNetworks({&input}, &out);
   MPR_RETURN_IF_ERROR(internal::RebuildGrid(input.grid.cell_size_m, &out));
 
   out.provenance = input.provenance;

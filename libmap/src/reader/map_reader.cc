@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "h5/h5.h"
+#include "mpr/map/core/file_util.h"
 #include "h5/map_format.h"
 #include "map_upgrade.h"
 
@@ -199,6 +200,31 @@ Status ReadVocabularyGroup(const h5::Group& root, bool load_arrays, VocabularyDa
       return Status::Corrupt(g.Where("node_word") + ": row " + std::to_string(i) + " = " +
                              std::to_string(v->node_word[i]) + " is not a word index");
     }
+  }
+  return Status::Ok();
+}
+
+// The optional /networks group (absent in maps without embedded networks, which stay valid).
+Status ReadNetworks(const h5::Group& root, RouteMap* map) {
+  if (!root.Has("networks")) return Status::Ok();
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("networks"));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> names, g.ChildNames());
+  for (const std::string& name : names) {
+    MPR_ASSIGN_OR_RETURN(h5::Group e, g.OpenGroup(name));
+    EmbeddedNetwork n;
+    n.sha256 = name;
+    MPR_ASSIGN_OR_RETURN(n.file_name, e.ReadStringAttribute("file_name"));
+    MPR_ASSIGN_OR_RETURN(int64_t size, e.ReadInt64Attribute("size_bytes"));
+    if (size < 1) {
+      return Status::Corrupt(e.Where() + ": size_bytes " + std::to_string(size) + " < 1");
+    }
+    MPR_RETURN_IF_ERROR(ReadExact(e, "bytes", {static_cast<uint64_t>(size)}, &n.bytes));
+    const std::string hash = Sha256Hex(n.bytes.data(), n.bytes.size());
+    if (hash != name) {
+      return Status::Corrupt(e.Where("bytes") + ": content has SHA-256 " + hash +
+                             ", not the group's name");
+    }
+    map->networks.push_back(std::move(n));
   }
   return Status::Ok();
 }
@@ -467,6 +493,7 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   }
   bool unused = false;
   MPR_RETURN_IF_ERROR(ReadChannels(root, options, &map, &unused));
+  MPR_RETURN_IF_ERROR(ReadNetworks(root, &map));
   MPR_RETURN_IF_ERROR(ReadGrid(root, &map));
   MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));

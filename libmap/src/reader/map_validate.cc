@@ -284,6 +284,28 @@ Status ValidateProvenance(const RouteMap& map) {
   return Status::Ok();
 }
 
+Status ValidateNetworks(const RouteMap& map) {
+  for (size_t i = 0; i < map.networks.size(); ++i) {
+    const EmbeddedNetwork& n = map.networks[i];
+    const std::string where = "networks[" + std::to_string(i) + "]";
+    if (!IsLowerHex64(n.sha256)) {
+      return Status::Corrupt(where + ".sha256 '" + n.sha256 + "' is not 64 lowercase hex digits");
+    }
+    if (i > 0 && !(map.networks[i - 1].sha256 < n.sha256)) {
+      return Status::Corrupt(where + ": networks are not sorted by sha256 without duplicates");
+    }
+    if (n.bytes.empty()) return Status::Corrupt(where + " (" + n.sha256 + ") has no bytes");
+    if (n.file_name.find('\0') != std::string::npos) {
+      return Status::Corrupt(where + ".file_name contains a NUL character");
+    }
+    const std::string hash = Sha256Hex(n.bytes.data(), n.bytes.size());
+    if (hash != n.sha256) {
+      return Status::Corrupt(where + ": bytes have SHA-256 " + hash + ", not " + n.sha256);
+    }
+  }
+  return Status::Ok();
+}
+
 void AppendLe32(std::string* out, uint32_t v) {
   for (int i = 0; i < 4; ++i) out->push_back(static_cast<char>((v >> (8 * i)) & 0xff));
 }
@@ -430,6 +452,7 @@ Status ValidateRouteMap(const RouteMap& map) {
   MPR_RETURN_IF_ERROR(map.grid.Validate(east, north).WithContext("grid index"));
   MPR_RETURN_IF_ERROR(ValidateMatcher(map));
   MPR_RETURN_IF_ERROR(ValidateProvenance(map));
+  MPR_RETURN_IF_ERROR(ValidateNetworks(map));
   return Status::Ok();
 }
 

@@ -133,6 +133,19 @@ Status WriteVocabularyGroup(const VocabularyData& v, h5::Group& root) {
   return Status::Ok();
 }
 
+// /networks/<sha256>/bytes (uint8) with attributes file_name and size_bytes, one group per
+// embedded network file.
+Status WriteNetworks(const std::vector<EmbeddedNetwork>& networks, h5::Group& root) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("networks"));
+  for (const EmbeddedNetwork& n : networks) {
+    MPR_ASSIGN_OR_RETURN(h5::Group e, g.CreateGroup(n.sha256));
+    MPR_RETURN_IF_ERROR(e.WriteAttribute("file_name", n.file_name));
+    MPR_RETURN_IF_ERROR(e.WriteAttribute("size_bytes", static_cast<int64_t>(n.bytes.size())));
+    MPR_RETURN_IF_ERROR(e.WriteArray("bytes", Dims1(n.bytes.size()), n.bytes.data()));
+  }
+  return Status::Ok();
+}
+
 Status WriteGrid(const GridIndex& grid, h5::Group& root) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("grid"));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("cell_size_m", grid.cell_size_m));
@@ -202,6 +215,7 @@ Status WriteMapContents(const RouteMap& map, h5::Group& root) {
   MPR_RETURN_IF_ERROR(WriteSegments(map, root));
   MPR_RETURN_IF_ERROR(WriteChannels(map, root));
   if (!map.vocabulary.empty()) MPR_RETURN_IF_ERROR(WriteVocabularyGroup(map.vocabulary, root));
+  if (!map.networks.empty()) MPR_RETURN_IF_ERROR(WriteNetworks(map.networks, root));
   MPR_RETURN_IF_ERROR(WriteGrid(map.grid, root));
   MPR_RETURN_IF_ERROR(WriteMatcher(map.matcher, root));
   MPR_RETURN_IF_ERROR(WriteProvenance(map.provenance, root));

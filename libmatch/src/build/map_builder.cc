@@ -340,16 +340,33 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
     if (c.kind == "ldb") params = options.ldb.ToJson();
     if (c.kind == "bow") params = options.orb.ToJson();
     if (c.kind == "cnn") {
-      if (options.cnn.model_path.empty()) {
-        return Status::InvalidArgument("channel cnn/color needs a CNN model (cnn.model_path)");
-      }
-      params = options.cnn.ToJson();
+      // No model given: the network shipped in mpr::match_cnn, with its measured options.
+      RegisterCnnExtractor();
+      params = options.cnn.model_path.empty() ? ShippedCnnOptions().ToJson() : options.cnn.ToJson();
     }
     MPR_ASSIGN_OR_RETURN(auto e, CreateExtractor(c.ToString(), params, ctx));
+    if (c.kind == "cnn") {
+      // The network travels in the map (a shipped one is in every build and is not copied).
+      const nlohmann::json used = e->params();
+      MPR_ASSIGN_OR_RETURN(std::vector<map::EmbeddedNetwork> files, NetworkFilesToEmbed(used));
+      for (map::EmbeddedNetwork& f : files) {
+        prov.inputs.push_back({"model", used.value("model_path", std::string()), f.sha256});
+        const bool known = std::any_of(out.networks.begin(), out.networks.end(),
+                                       [&f](const map::EmbeddedNetwork& x) {
+                                         return x.sha256 == f.sha256;
+                                       });
+        if (!known) out.networks.push_back(std::move(f));
+      }
+      if (files.empty()) {
+        prov.inputs.push_back({"model", used.value("model_path", std::string()),
+                               used.value("model_sha256", std::string())});
+      }
+      std::sort(out.networks.begin(), out.networks.end(),
+                [](const map::EmbeddedNetwork& a, const map::EmbeddedNetwork& b) {
+                  return a.sha256 < b.sha256;
+                });
+    }
     extractors.push_back(std::move(e));
-  }
-  if (!options.cnn.model_path.empty()) {
-    prov.inputs.push_back({"model", options.cnn.model_path, SourceFileSha(options.cnn.model_path)});
   }
   std::vector<Modality> modalities;
   for (const ChannelName& c : channels) {

@@ -510,9 +510,7 @@ Result<std::unique_ptr<Extractor>> CreateCnnExtractor(const ChannelName& channel
   }
   MPR_ASSIGN_OR_RETURN(CnnOptions options,
                        CnnOptions::FromJson(params.is_null() ? nlohmann::json::object() : params));
-  auto loaded = Load(options, context);
-  if (!loaded.ok()) return loaded.status().WithContext(channel.ToString());
-  LoadedModel model = std::move(loaded).value();
+  MPR_ASSIGN_OR_RETURN(LoadedModel model, Load(options, context));
   MPR_ASSIGN_OR_RETURN(cv::dnn::Net net, MakeNet(model));
   return std::unique_ptr<Extractor>(
       std::make_unique<CnnExtractor>(channel.ToString(), facts, channel.modality, std::move(model),

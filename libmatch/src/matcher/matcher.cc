@@ -327,6 +327,8 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
         ctx.image_width = view->image_width();
         ctx.image_height = view->image_height();
         ctx.vocabulary = &view->vocabulary();
+        ctx.networks = &view->route_map().networks;  // Loaded only if trusted (cnn.h).
+        ctx.trusted_network_sha256 = options.trusted_network_sha256;
         auto e = CreateExtractor(c, cv->params(), ctx);
         if (!e.ok()) {
           return e.status().WithContext(

@@ -121,6 +121,46 @@ TEST_CASE("random maps round-trip every field", "[map_io]") {
   REQUIRE(DirEntries(dir.path()).size() == static_cast<size_t>(count));
 }
 
+TEST_CASE("embedded networks round-trip, are hash-checked, and maps without them read",
+          "[map_io]") {
+  TempDir dir;
+  RandomMapOptions o;
+  o.networks = 3;
+  const RouteMap map = MakeRandomMap(77, o);
+  REQUIRE(map.networks.size() == 3);
+  const std::string path = dir.File("n.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  Result<RouteMap> back = ReadRouteMap(path);
+  INFO(back.status().ToString());
+  REQUIRE(back.ok());
+  RequireMapsEqual(map, *back);
+  REQUIRE(ValidateMapFile(path).ok());
+
+  // A map without the group reads with no networks (the group is optional).
+  const RouteMap plain = MakeRandomMap(78);
+  REQUIRE(WriteRouteMap(plain, dir.File("p.h5")).ok());
+  Result<RouteMap> p = ReadRouteMap(dir.File("p.h5"));
+  REQUIRE(p.ok());
+  REQUIRE(p->networks.empty());
+
+  // One changed byte of a network: the reader names the group and both hashes.
+  const EmbeddedNetwork& first = map.networks[0];
+  const std::string bytes_path = "/networks/" + first.sha256 + "/bytes";
+  SetElement<uint8_t>(path, bytes_path.c_str(), 0,
+                      static_cast<uint8_t>(first.bytes[0] ^ 0x5a), H5T_NATIVE_UINT8);
+  Result<RouteMap> bad = ReadRouteMap(path);
+  REQUIRE(bad.status().code() == StatusCode::kCorrupt);
+  REQUIRE(Contains(bad.status().message(), "/networks/" + first.sha256));
+  REQUIRE(Contains(bad.status().message(), "SHA-256"));
+
+  // The writer refuses a network whose hash is not its content's.
+  RouteMap wrong = map;
+  wrong.networks[1].bytes.push_back(1);
+  const Status w = WriteRouteMap(wrong, dir.File("w.h5"));
+  REQUIRE_FALSE(w.ok());
+  REQUIRE(Contains(w.message(), "networks[1]"));
+}
+
 TEST_CASE("empty optional parts round-trip", "[map_io]") {
   TempDir dir;
   SECTION("no fixes at all (zone 0, empty grid)") {

@@ -181,6 +181,7 @@ int64_t Resolve(const std::string& sym, const std::string& path,
   if (sym == "cells") return len("/grid/cell_x");
   if (sym == "inputs") return len(parent + "/input_role");
   if (sym == "skipped") return -1;
+  if (sym == "size_bytes") return attr(parent, "size_bytes");
   if (sym == "fixes") {
     Result<RouteMap> m = ReadRouteMap(file);
     REQUIRE(m.ok());
@@ -316,7 +317,8 @@ TEST_CASE("writer output matches the machine-readable schema in both directions"
   REQUIRE(schema["schema_version"]["major"] == kSchemaVersionMajor);
   REQUIRE(schema["schema_version"]["minor"] == kSchemaVersionMinor);
   TempDir dir;
-  std::vector<mpr::test::RandomMapOptions> variants(5);
+  std::vector<mpr::test::RandomMapOptions> variants(6);
+  variants[5].networks = 2;
   variants[1].fix_fraction = 0;
   variants[2].bow = false;
   variants[2].provenance = false;

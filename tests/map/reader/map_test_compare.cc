@@ -80,6 +80,13 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
     REQUIRE(x.bow_weight == y.bow_weight);
   }
   RequireVocabulariesEqual(a.vocabulary, b.vocabulary);
+  REQUIRE(a.networks.size() == b.networks.size());
+  for (size_t i = 0; i < a.networks.size(); ++i) {
+    INFO("network " << i);
+    REQUIRE(a.networks[i].sha256 == b.networks[i].sha256);
+    REQUIRE(a.networks[i].file_name == b.networks[i].file_name);
+    REQUIRE(a.networks[i].bytes == b.networks[i].bytes);
+  }
   REQUIRE(a.matcher.weights == b.matcher.weights);
   REQUIRE(a.matcher.n_q == b.matcher.n_q);
   REQUIRE(a.matcher.v_min == b.matcher.v_min);

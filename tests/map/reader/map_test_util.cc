@@ -187,6 +187,34 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
   map.matcher.v_max = 2.0 + unit(rng);
   map.matcher.threshold = 0.9 * unit(rng);
   map.matcher.gnss_radius_m = 5.0 + 25.0 * unit(rng);
+  if (o.networks > 0) {
+    Channel c;
+    c.kind = "cnn";
+    c.modality = "color";
+    c.name = "cnn/color";
+    c.metric = "l2";
+    c.element_type = ElementType::kFloat32;
+    c.dimension = 16;
+    c.params = {{"model_path", "/models/net0.onnx"}, {"other_sha256", nlohmann::json::array()}};
+    for (int k = 0; k < o.networks; ++k) {
+      EmbeddedNetwork e;
+      e.file_name = "net" + std::to_string(k) + ".onnx";
+      e.bytes.resize(1 + rng() % 5000);
+      for (uint8_t& b : e.bytes) b = static_cast<uint8_t>(rng());
+      e.sha256 = Sha256Hex(e.bytes.data(), e.bytes.size());
+      if (k == 0) {
+        c.params["model_sha256"] = e.sha256;
+      } else {
+        c.params["other_sha256"].push_back(e.sha256);
+      }
+      map.networks.push_back(std::move(e));
+    }
+    std::sort(map.networks.begin(), map.networks.end(),
+              [](const EmbeddedNetwork& a, const EmbeddedNetwork& b) { return a.sha256 < b.sha256; });
+    c.f32.resize(n * c.dimension);
+    for (float& x : c.f32) x = normal(rng);
+    map.channels.push_back(c);
+  }
   if (o.provenance) {
     for (int p = 0; p < 2; ++p) {
       Provenance prov;

@@ -19,6 +19,8 @@ struct RandomMapOptions {
   bool dense_u8 = true;       ///< Add ldb/infrared (hamming, uint8).
   bool bow = true;            ///< Add bow/color (sparse) and a vocabulary.
   bool provenance = true;     ///< Add provenance entries.
+  int networks = 0;           ///< Embedded network files (random bytes), each referred to by
+                              ///< the params (model_sha256) of one added cnn/color channel.
   int start = 0;              ///< Start position: 0 Oslo (32N), 1 Sydney (56S), 2 astride the
                               ///< zone 31/32 boundary near 6 E, 3 near the equator.
 };

@@ -57,6 +57,13 @@ struct MapSummary {
   int64_t vocabulary_nodes = 0;
   int32_t vocabulary_branching = 0;
   int32_t vocabulary_depth = 0;
+  /// One embedded network file (RouteMap::networks), without its bytes.
+  struct Network {
+    std::string sha256;
+    std::string file_name;
+    int64_t bytes = 0;
+  };
+  std::vector<Network> networks;
   MatcherParams matcher;
   double grid_cell_size_m = 0.0;  ///< Grid index cell edge, metres.
   int64_t grid_cells = 0;         ///< Non-empty grid cells.
@@ -66,8 +73,8 @@ struct MapSummary {
   /// file_size_bytes, schema_version {major, minor}, image_size {width, height}, frames,
   /// frames_with_fix, route_length_m, bbox {min_lat_deg, max_lat_deg, min_lon_deg,
   /// max_lon_deg} or null, utm {zone, north}, segments [...], channels [...], vocabulary
-  /// {fingerprint, words, nodes, branching, depth} or null, matcher {...}, grid {cell_size_m,
-  /// cells}, provenance [...].
+  /// {fingerprint, words, nodes, branching, depth} or null, networks [{sha256, file_name,
+  /// bytes}], matcher {...}, grid {cell_size_m, cells}, provenance [...].
   nlohmann::json ToJson() const;
   /// Human-readable multi-line summary (ends with a newline).
   std::string ToText() const;

@@ -67,6 +67,10 @@ struct MatcherOptions {
   /// false: no extractors are built (for maps whose extractor cannot be rebuilt here, e.g. a
   /// CNN model file absent); then only PushDescriptors works and Push returns an error.
   bool create_extractors = true;
+  /// Hex SHA-256 hashes of network files embedded in the map that this device trusts, beyond
+  /// the networks shipped in mpr::match_cnn. A CNN channel whose embedded network is not
+  /// trusted is refused at creation (mpr/match/cnn/cnn.h explains why).
+  std::vector<std::string> trusted_network_sha256;
 
   /// Checks every field against `view`; the message names the field ("v_max = 0.3 is below
   /// v_min = 0.4", "channels: unknown channel 'gist/ir'", "weights['ldb/color'] = -1 ...").
