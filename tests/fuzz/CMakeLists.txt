@@ -48,7 +48,7 @@ function(mpr_fuzz_target name)
   endif()
 endfunction()
 
-mpr_fuzz_target(fuzz_map_loader DEPS mpr_map_reader mpr_match_matcher)
+mpr_fuzz_target(fuzz_map_loader DEPS mpr_map_reader mpr_match_matcher mpr_match_cnn)
 mpr_fuzz_target(fuzz_manifest DEPS mpr_map_import)
 mpr_fuzz_target(fuzz_openmpr DEPS mpr_map_import)
 mpr_fuzz_target(fuzz_gnss_csv DEPS mpr_map_import)

@@ -2,7 +2,10 @@
 // .h5 file and read with mpr::map::ReadRouteMap (checksums verified); a map that loads is then
 // validated (ValidateRouteMap) and opened as a matcher view (MapView::FromRouteMap, which builds
 // the grid and BoW inverted indices), and one query of every channel's first row is matched, so
-// every index the matcher would follow is exercised. Any result is fine; a crash, a sanitizer
+// every index the matcher would follow is exercised. A map with embedded networks
+// (/networks) also has every cnn channel whose model_sha256 names one of them rebuilt with an
+// empty allow-list: that must be refused before any byte reaches OpenCV's model parser (a
+// success is a finding: the target traps). Any other result is fine; a crash, a sanitizer
 // report or a hang is a finding.
 #include <cstddef>
 #include <cstdint>
@@ -11,6 +14,7 @@
 
 #include "fuzz_util.h"
 #include "mpr/map/reader/map_reader.h"
+#include "mpr/match/cnn/cnn.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
 
@@ -19,6 +23,29 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   auto map = mpr::map::ReadRouteMap(path);
   if (!map.ok()) return 0;
   (void)mpr::map::ValidateRouteMap(*map);
+  if (!map->networks.empty()) {
+    mpr::match::RegisterCnnExtractor();
+    mpr::match::ExtractorContext ctx;
+    ctx.image_width = map->image_width > 0 && map->image_width <= 4096 ? map->image_width : 64;
+    ctx.image_height = map->image_height > 0 && map->image_height <= 4096 ? map->image_height : 48;
+    ctx.networks = &map->networks;
+    for (const mpr::map::Channel& c : map->channels) {
+      if (c.kind != "cnn" || !c.params.is_object()) continue;
+      const auto sha = c.params.find("model_sha256");
+      if (sha == c.params.end() || !sha->is_string()) continue;
+      const auto model = c.params.find("model_path");
+      if (model != c.params.end() && model->is_string() &&
+          model->get<std::string>().rfind("builtin:", 0) == 0) {
+        continue;  // A shipped network: trusted, and not from the map's bytes.
+      }
+      bool embedded = false;
+      for (const mpr::map::EmbeddedNetwork& n : map->networks) {
+        embedded = embedded || n.sha256 == sha->get<std::string>();
+      }
+      if (!embedded || mpr::match::IsTrustedNetwork(sha->get<std::string>(), {})) continue;
+      if (mpr::match::CreateExtractor(c.name, c.params, ctx).ok()) __builtin_trap();
+    }
+  }
   auto view = mpr::match::MapView::FromRouteMap(*map, {}, path);
   if (!view.ok()) return 0;
   mpr::match::MatcherOptions options;

@@ -28,4 +28,6 @@ mpr_tool_test(crash_safety crash_safety_test.sh)
 mpr_tool_test(mapbuild mapbuild_test.sh)
 mpr_tool_test(package package_test.sh)
 mpr_tool_test(mapmatch_params mapmatch_params_test.sh)
+# cnn/color: the shipped network by default, a user network carried in the map, allow-list.
+mpr_tool_test(cnn_network cnn_network_test.sh)
 mpr_tool_test(map_regression map_regression_test.sh)
