@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "mpr/match/build/map_builder.h"
+#include "mpr/match/cnn/cnn.h"
 #include "tool_common.h"
 
 namespace mpr::tools {
@@ -25,6 +26,14 @@ MapevalMatcherCommand::MapevalMatcherCommand(CLI::App* app) {
       ->add_option("--only", standard_.only,
                    "Datasets to run, comma-separated: gardens_point, corridor, nordland")
       ->delimiter(',');
+  command_
+      ->add_option("--add-channels", standard_.extra_channels,
+                   "Channels added to every dataset's own, comma-separated (e.g. cnn/color: the "
+                   "shipped network)")
+      ->delimiter(',');
+  command_->add_option("--cnn-options", cnn_options_,
+                       "JSON object of cnn/color params over the shipped network's options "
+                       "(with --add-channels cnn/color), e.g. '{\"pooling\":\"flatten\"}'");
   command_->add_option("--tolerance", standard_.tolerance, "Ground-truth tolerance, frames")
       ->capture_default_str();
   command_
@@ -58,6 +67,16 @@ MapevalMatcherCommand::MapevalMatcherCommand(CLI::App* app) {
 
 int MapevalMatcherCommand::Run() {
   auto datasets = mpr::match::StandardEvalDatasets(standard_);
+  if (datasets.ok() && !cnn_options_.empty()) {
+    // cnn channels: the shipped network's options with these keys over them.
+    nlohmann::json j = mpr::match::ShippedCnnOptions().ToJson();
+    const nlohmann::json extra = nlohmann::json::parse(cnn_options_, nullptr, false);
+    if (!extra.is_object()) return mpr::tools::Fail("--cnn-options: not a JSON object");
+    for (auto it = extra.begin(); it != extra.end(); ++it) j[it.key()] = it.value();
+    auto cnn = mpr::match::CnnOptions::FromJson(j);
+    if (!cnn.ok()) return mpr::tools::Fail("--cnn-options: " + cnn.status().message());
+    for (auto& d : *datasets) d.cnn = *cnn;
+  }
   if (!datasets.ok()) return Fail(datasets.status());
   mpr::match::MatcherEvalOptions o;
   o.datasets = std::move(*datasets);

@@ -24,6 +24,7 @@ class MapevalMatcherCommand {
   CLI::App* command_ = nullptr;
   mpr::match::StandardEvalOptions standard_;
   std::string work_dir_;
+  std::string cnn_options_;  // --cnn-options JSON (over the shipped CNN options).
   int threads_ = 0;
   bool json_ = false;
   bool quiet_ = false;

@@ -8,7 +8,8 @@ add_custom_target(run_bench_tune COMMAND bench_tune DEPENDS bench_tune USES_TERM
 add_dependencies(bench run_bench_tune)
 
 # Descriptor extraction at 320x240, one thread (helper "gistldb").
-mpr_add_executable(NAME bench_descriptors SOURCES bench_descriptors.cc DEPS mpr_match_descriptors)
+mpr_add_executable(NAME bench_descriptors SOURCES bench_descriptors.cc
+                   DEPS mpr_match_descriptors mpr_match_cnn)
 target_compile_definitions(bench_descriptors PRIVATE
   MPR_DEFAULT_DATASETS_DIR="${MPR_DATASETS_DIR}")
 add_custom_target(run_bench_descriptors COMMAND bench_descriptors DEPENDS bench_descriptors

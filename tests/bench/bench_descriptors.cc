@@ -1,6 +1,7 @@
 // Descriptor extraction benchmark (issue 3, "Speed"): per-channel extraction time at the
 // working size 320x240, single-threaded, median over many calls on real images, and the total
-// of the eight non-CNN channels for one color + depth + infrared frame.
+// of the eight non-CNN channels for one color + depth + infrared frame; then cnn/color with the
+// shipped network on one OpenCV thread, and every color channel plus CNN for one frame.
 //
 // Frames: the 12 registered color/depth pairs of the 7-Scenes "stairs" fixture
 // (sevenscenes_stairs_mini, 640x480, preprocessed to 320x240). No dataset here has infrared:
@@ -20,6 +21,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "mpr/match/cnn/cnn.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/descriptors/orb_bow.h"
 #include "mpr/match/descriptors/preprocess.h"
@@ -170,5 +172,51 @@ int main(int argc, char** argv) {
   std::printf(
       "times are thread CPU time (CLOCK_THREAD_CPUTIME_ID) of Extract() on "
       "preprocessed images\n");
+
+  // cnn/color with the shipped network and options (ShippedCnnOptions), OpenCV limited to one
+  // thread (cv::setNumThreads(1)) so that thread CPU time is the whole cost; wall time too.
+  cv::setNumThreads(1);
+  mpr::match::RegisterCnnExtractor();
+  ctx.image_width = 320;
+  ctx.image_height = 240;
+  auto cnn = mpr::match::CreateExtractor("cnn/color", mpr::match::ShippedCnnOptions().ToJson(), ctx);
+  if (!cnn.ok()) Die(cnn.status().ToString());
+  for (const Frame& f : frames) {
+    if (!(*cnn)->Extract(f.color, &out).ok()) Die("extraction failed: cnn/color");
+  }
+  std::vector<double> cpu, wall, color_total;
+  for (int r = 0; r < rounds; ++r) {
+    for (const Frame& f : frames) {
+      const auto w0 = std::chrono::steady_clock::now();
+      const double t0 = ThreadCpuMs();
+      if (!(*cnn)->Extract(f.color, &out).ok()) Die("extraction failed: cnn/color");
+      cpu.push_back(ThreadCpuMs() - t0);
+      wall.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - w0).count());
+    }
+  }
+  // Every color channel plus CNN for one frame (the on-device budget with a color camera).
+  for (int r = 0; r < rounds; ++r) {
+    for (const Frame& f : frames) {
+      const double t0 = ThreadCpuMs();
+      for (const auto& x : extractors) {
+        if (x->modality() != Modality::kColor) continue;
+        if (!x->Extract(f.color, &out).ok()) Die("extraction failed");
+      }
+      if (!(*cnn)->Extract(f.color, &out).ok()) Die("extraction failed: cnn/color");
+      color_total.push_back(ThreadCpuMs() - t0);
+    }
+  }
+  const nlohmann::json p = (*cnn)->params();
+  std::printf("cnn/color: %s, layer %s, %dx%d input, pooling %s, OpenCV threads 1\n",
+              p["model_path"].get<std::string>().c_str(), p["layers"][0].get<std::string>().c_str(),
+              p["input_width"].get<int>(), p["input_height"].get<int>(),
+              p["pooling"].get<std::string>().c_str());
+  std::sort(cpu.begin(), cpu.end());
+  std::printf("%-14s %12.3f %12.3f %10lld   (wall median %.3f ms)\n", "cnn/color", Median(cpu),
+              cpu[static_cast<size_t>(0.9 * (cpu.size() - 1))],
+              static_cast<long long>((*cnn)->dimension()), Median(wall));
+  std::printf("%-14s %12.3f   (gist, ldb, bow on color + cnn/color, thread CPU)\n",
+              "color + cnn", Median(color_total));
   return 0;
 }

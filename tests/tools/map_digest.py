@@ -2,8 +2,9 @@
 """Content digest of a route map and, optionally, of a matcher's per-query output.
 
 Prints one `name sha256` line per map object that carries the map's meaning (descriptor arrays,
-frame coordinates, grid index, segments, vocabulary, matcher parameters), leaving out what
-differs between two builds of the same input (provenance: build time, host, absolute paths).
+frame coordinates, grid index, segments, vocabulary, embedded networks, matcher parameters),
+leaving out what differs between two builds of the same input (provenance: build time, host,
+absolute paths).
 With --results FILE.jsonl it adds one line for the per-query decisions (status, best frame,
 reported frame, score rounded to 1e-9). Two builds are the same when their digests are equal.
 """
@@ -15,7 +16,7 @@ import sys
 import h5py
 import numpy as np
 
-MEANINGFUL_GROUPS = ("channels", "grid", "vocabulary", "segments")
+MEANINGFUL_GROUPS = ("channels", "grid", "vocabulary", "segments", "networks")
 # Paths of the survey machine (differ between checkouts), not meaning.
 SKIPPED = ("/segments/source",)
 FRAME_FIELDS = ("id", "segment", "lat_deg", "lon_deg", "alt_m", "accuracy_m", "easting_m",

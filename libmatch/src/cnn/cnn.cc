@@ -564,8 +564,9 @@ CnnOptions ShippedCnnOptions() {
   const ShippedNetwork& n = ShippedNetworks().front();
   o.model_path = kBuiltinPrefix + n.name;
   o.model_sha256 = n.sha256;
-  // The layer, input size and pooling measured best across datasets in docs/descriptors.md.
-  o.layers = {"MobilenetV1/MobilenetV1/Conv2d_13_pointwise/Relu6"};
+  // The layer, input size and pooling measured best across three datasets
+  // (docs/descriptors.md): Conv2d_11 (256 channels, stride 16), GeM p = 3, at 288 x 160.
+  o.layers = {"MobilenetV1/MobilenetV1/Conv2d_11_pointwise/Relu6"};
   o.input_width = 288;
   o.input_height = 160;
   o.input_layout = "nhwc";

@@ -262,6 +262,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
   bo.gist = ds.gist;
   bo.ldb = ds.ldb;
   bo.orb = ds.orb;
+  bo.cnn = ds.cnn;
   bo.vocabulary = ds.vocabulary;
   bo.vocabulary.threads = ResolveThreadCount(threads);
   bo.threads = threads;
@@ -717,6 +718,13 @@ Result<std::vector<MatcherEvalDataset>> StandardEvalDatasets(const StandardEvalO
           "plane is constant on grey images, see the check below); weight = the paper's "
           "ldb/color weight");
       out.push_back(std::move(d));
+    }
+    for (MatcherEvalDataset& d : out) {
+      for (const std::string& c : options.extra_channels) {
+        if (std::find(d.channels.begin(), d.channels.end(), c) == d.channels.end()) {
+          d.channels.push_back(c);
+        }
+      }
     }
     return out;
   } catch (const std::exception& e) {

@@ -204,10 +204,11 @@ TEST_CASE("shipped options: pooling, L2 normalisation, layout round-trip and are
   CHECK(back->pooling == "gem");
   CHECK(back->l2_normalize);
 
-  // GeM over the 5 x 9 grid of 512 channels at 288 x 160, unit length; average pooling gives
-  // the channel means of the flattened output.
+  // GeM over Conv2d_11's 10 x 18 grid of 256 channels at 288 x 160, unit length; average
+  // and GeM pooling without normalisation are the channel means / generalised means of the
+  // flattened output.
   const std::vector<float> gem = Extract(shipped.ToJson());
-  REQUIRE(gem.size() == 512);
+  REQUIRE(gem.size() == 256);
   double n2 = 0;
   for (float v : gem) n2 += double(v) * v;
   CHECK(n2 == Approx(1.0).epsilon(1e-5));
@@ -215,23 +216,24 @@ TEST_CASE("shipped options: pooling, L2 normalisation, layout round-trip and are
   flat["pooling"] = "flatten";
   flat["l2_normalize"] = false;
   const std::vector<float> all = Extract(flat);
-  REQUIRE(all.size() == 512 * 5 * 9);
+  constexpr size_t kCells = 10 * 18;
+  REQUIRE(all.size() == 256 * kCells);
   nlohmann::json avg = flat;
   avg["pooling"] = "average";
   const std::vector<float> mean = Extract(avg);
-  REQUIRE(mean.size() == 512);
-  for (size_t c = 0; c < 512; c += 37) {
-    double m = 0;
-    for (size_t i = 0; i < 45; ++i) m += all[c * 45 + i];
-    CHECK(mean[c] == Approx(m / 45).margin(1e-5));
-  }
+  REQUIRE(mean.size() == 256);
   nlohmann::json gem_raw = flat;
   gem_raw["pooling"] = "gem";
   const std::vector<float> g = Extract(gem_raw);
-  for (size_t c = 0; c < 512; c += 37) {
-    double m = 0;
-    for (size_t i = 0; i < 45; ++i) m += std::pow(std::max(double(all[c * 45 + i]), 1e-6), 3.0);
-    CHECK(g[c] == Approx(std::cbrt(m / 45)).epsilon(1e-4));
+  REQUIRE(g.size() == 256);
+  for (size_t c = 0; c < 256; c += 17) {
+    double m = 0, m3 = 0;
+    for (size_t i = 0; i < kCells; ++i) {
+      m += all[c * kCells + i];
+      m3 += std::pow(std::max(double(all[c * kCells + i]), 1e-6), 3.0);
+    }
+    CHECK(mean[c] == Approx(m / kCells).margin(1e-5));
+    CHECK(g[c] == Approx(std::cbrt(m3 / kCells)).epsilon(1e-4));
   }
 
   for (const auto& [key, value, text] :

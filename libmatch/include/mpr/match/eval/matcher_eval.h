@@ -62,6 +62,7 @@ struct MatcherEvalDataset {
   GistOptions gist;              ///< GIST parameters (gist channels).
   LdbOptions ldb;                ///< LDB parameters (ldb channels).
   OrbOptions orb;                ///< ORB parameters (bow channels).
+  CnnOptions cnn;  ///< CNN parameters (cnn channels); model_path "" = the shipped network.
   VocabularyOptions vocabulary;  ///< BoW vocabulary, trained from the database images only.
   SadBaselineOptions sad;        ///< The baseline's image.
   /// GNSS gate radius for the gated rows, metres; 0 = no gated rows (no GNSS). > 0 requires
@@ -152,6 +153,9 @@ struct StandardEvalOptions {
   double nordland_frame_interval_s = 10.0;  ///< Nordland frames are ~10 s apart, > 0.
   double nordland_gnss_radius_m = 500.0;    ///< Train gate (frames ~250 m apart), metres, > 0.
   uint64_t seed = 1;                        ///< Base seed of the derived start point and noise.
+  /// Channels added to every dataset's own list (e.g. "cnn/color", built with the shipped
+  /// network); each must be valid for the dataset's images. Empty = the lists above only.
+  std::vector<std::string> extra_channels;
 
   Status Validate() const;
 };
