@@ -1,10 +1,12 @@
 #include "mapeval_matcher.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 
 #include "eval_datasets_builtin.h"
 #include "mpr/match/build/map_builder.h"
+#include "mpr/match/cnn/cnn.h"
 #include "tool_common.h"
 
 namespace mpr::tools {
@@ -34,6 +36,14 @@ MapevalMatcherCommand::MapevalMatcherCommand(CLI::App* app) {
                    "Datasets to run, comma-separated names of the description file (built in: "
                    "gardens_point, corridor, nordland)")
       ->delimiter(',');
+  command_
+      ->add_option("--add-channels", extra_channels_,
+                   "Channels added to every dataset's own, comma-separated (e.g. cnn/color: the "
+                   "shipped network)")
+      ->delimiter(',');
+  command_->add_option("--cnn-options", cnn_options_,
+                       "JSON object of cnn/color params over the shipped network's options "
+                       "(with --add-channels cnn/color), e.g. '{\"pooling\":\"flatten\"}'");
   command_->add_option("--tolerance", datasets_.tolerance, "Ground-truth tolerance, frames")
       ->capture_default_str();
   command_
@@ -56,6 +66,25 @@ int MapevalMatcherCommand::Run() {
                                                nlohmann::json::parse(kBuiltinEvalDatasets),
                                                "eval_datasets.json (built into mapeval)", datasets_)
                                          : mpr::match::ReadEvalDatasets(datasets_file_, datasets_);
+  if (datasets.ok()) {
+    for (auto& d : *datasets) {
+      for (const std::string& c : extra_channels_) {
+        if (std::find(d.channels.begin(), d.channels.end(), c) == d.channels.end()) {
+          d.channels.push_back(c);
+        }
+      }
+    }
+  }
+  if (datasets.ok() && !cnn_options_.empty()) {
+    // cnn channels: the shipped network's options with these keys over them.
+    nlohmann::json j = mpr::match::ShippedCnnOptions().ToJson();
+    const nlohmann::json extra = nlohmann::json::parse(cnn_options_, nullptr, false);
+    if (!extra.is_object()) return mpr::tools::Fail("--cnn-options: not a JSON object");
+    for (auto it = extra.begin(); it != extra.end(); ++it) j[it.key()] = it.value();
+    auto cnn = mpr::match::CnnOptions::FromJson(j);
+    if (!cnn.ok()) return mpr::tools::Fail("--cnn-options: " + cnn.status().message());
+    for (auto& d : *datasets) d.cnn = *cnn;
+  }
   if (!datasets.ok()) return Fail(datasets.status());
   mpr::match::MatcherEvalOptions o;
   o.datasets = std::move(*datasets);

@@ -12,6 +12,7 @@
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/sign/map_signature.h"
+#include "mpr/match/cnn/cnn.h"
 #include "mpr/match/eval/evaluation.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
@@ -43,6 +44,7 @@ struct Args {
   int camera = -1;
   double every_s = 0, max_fix_age_s = 2.0;
   bool realtime = false;
+  std::vector<std::string> trust_network;  // --trust-network FILE|SHA256, repeatable.
 };
 
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
@@ -251,6 +253,12 @@ int Run(const Args& a) {
     mo.channels = (*view)->ChannelNames();  // Only the loaded channels take file weights.
     ApplyMatcherParamsFile(*file, &mo);
   }
+  for (const std::string& t : a.trust_network) {
+    auto sha = ParseTrustedNetwork(t);
+    if (!sha.ok()) return mpr::tools::Fail(sha.status());
+    mo.trusted_network_sha256.push_back(*sha);
+  }
+  RegisterCnnExtractor();
   auto matcher = Matcher::Create(*view, mo);
   if (!matcher.ok()) return mpr::tools::Fail(matcher.status());
 
@@ -406,6 +414,9 @@ int main(int argc, char** argv) {
                  "PEM Ed25519 public keys (files, comma-separated): refuse, before parsing it, a "
                  "map not signed by one of them (mapsign)")
       ->delimiter(',');
+  app.add_option("--trust-network", a.trust_network,
+                 "Trust a CNN network embedded in the map: its file, or its SHA-256 (repeatable; "
+                 "the shipped networks are always trusted, others are refused)");
   app.add_flag("-q,--quiet", a.quiet, "No progress on stderr");
   auto* video = app.add_option("--video", a.video,
                                "Live input: a video file; every kept frame is matched, one JSON "

@@ -260,6 +260,7 @@ Status RunDataset(const MatcherEvalDataset& ds, const std::string& work_dir, int
   bo.gist = ds.gist;
   bo.ldb = ds.ldb;
   bo.orb = ds.orb;
+  bo.cnn = ds.cnn;
   bo.vocabulary = ds.vocabulary;
   bo.vocabulary.threads = ResolveThreadCount(threads);
   bo.threads = threads;

@@ -65,6 +65,7 @@ struct MatcherEvalDataset {
   GistOptions gist;              ///< GIST parameters (gist channels).
   LdbOptions ldb;                ///< LDB parameters (ldb channels).
   OrbOptions orb;                ///< ORB parameters (bow channels).
+  CnnOptions cnn;  ///< CNN parameters (cnn channels); model_path "" = the shipped network.
   VocabularyOptions vocabulary;  ///< BoW vocabulary, trained from the database images only.
   SadBaselineOptions sad;        ///< The baseline's image.
   /// GNSS gate radius for the gated rows, metres; 0 = no gated rows (no GNSS). > 0 requires
