@@ -170,9 +170,9 @@ int main(int argc, char** argv) {
   for (int r = 0; r < rounds; ++r) {
     for (const Frame& f : frames) {
       const auto w0 = std::chrono::steady_clock::now();
-      const double t0 = ThreadCpuMs();
+      const double t0 = (mpr::bench::ThreadCpuUs() / 1000.0);
       if (!(*cnn)->Extract(f.color, &out).ok()) Die("extraction failed: cnn/color");
-      cpu.push_back(ThreadCpuMs() - t0);
+      cpu.push_back((mpr::bench::ThreadCpuUs() / 1000.0) - t0);
       wall.push_back(
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - w0).count());
     }
@@ -180,13 +180,13 @@ int main(int argc, char** argv) {
   // Every color channel plus CNN for one frame (the on-device budget with a color camera).
   for (int r = 0; r < rounds; ++r) {
     for (const Frame& f : frames) {
-      const double t0 = ThreadCpuMs();
+      const double t0 = (mpr::bench::ThreadCpuUs() / 1000.0);
       for (const auto& x : extractors) {
         if (x->modality() != Modality::kColor) continue;
         if (!x->Extract(f.color, &out).ok()) Die("extraction failed");
       }
       if (!(*cnn)->Extract(f.color, &out).ok()) Die("extraction failed: cnn/color");
-      color_total.push_back(ThreadCpuMs() - t0);
+      color_total.push_back((mpr::bench::ThreadCpuUs() / 1000.0) - t0);
     }
   }
   const nlohmann::json p = (*cnn)->params();
