@@ -11,8 +11,8 @@ head -n 40 "$EX/summer.txt" | sed "s|^|$EX/|" > "$T/db.txt"
 head -n 40 "$EX/winter.txt" | sed "s|^|$EX/|" > "$T/q.txt"
 $PY -c "print('query_index,db_index'); [print(f'{i},{i}') for i in range(40)]" > "$T/gt.csv"
 
-"$BIN/mapbuild" --help | grep -q -- "--cnn-options" || fail "mapbuild help lacks --cnn-options"
-"$BIN/mapmatch" --help | grep -q -- "--trust-network" || fail "mapmatch help lacks --trust-network"
+"$BIN/mapbuild" --help >"$TMP/help.txt" && grep -q -- "--cnn-options" "$TMP/help.txt" || fail "mapbuild help lacks --cnn-options"
+"$BIN/mapmatch" --help >"$TMP/help.txt" && grep -q -- "--trust-network" "$TMP/help.txt" || fail "mapmatch help lacks --trust-network"
 
 # 1. No --cnn-model: the shipped network, named by hash, nothing embedded.
 "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/shipped.h5" --channels gist/color,cnn/color \

@@ -171,6 +171,8 @@ def main():
             rewrite(f, "grid/cell_offset", [0])
             rewrite(f, "grid/frame_index", [])
         f.attrs.modify("utm_zone", np.asarray(0, dtype=f.attrs["utm_zone"].dtype))
+        if "calibration" in f:  # its pseudo-queries are frames: none are left
+            del f["calibration"]
     written.append(p)
 
     for p in written:

@@ -13,7 +13,7 @@ head -n 8 "$DATA/gardens_point/day_right.txt" | sed "s|^|$DATA/gardens_point/|" 
 "$BIN/mapbuild" --help > "$T/help"
 grep -q -- "--gnss-radius-m" "$T/help" || fail "help lacks --gnss-radius-m"
 grep -q "metres" "$T/help" || fail "help lacks units"
-"$BIN/mapvocab" --help | grep -q -- "--branching" || fail "mapvocab help"
+"$BIN/mapvocab" --help >"$TMP/help.txt" && grep -q -- "--branching" "$TMP/help.txt" || fail "mapvocab help"
 
 # A build with all color channels, validated by mapinfo.
 "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/a.h5" --channels gist/color,ldb/color,bow/color \

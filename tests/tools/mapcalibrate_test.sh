@@ -8,7 +8,7 @@ source "$(dirname "$0")/lib.sh"
 BIN="$1"
 EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
 T=$TMP
-"$BIN/mapcalibrate" --help | grep -q "null sample" || fail "--help"
+"$BIN/mapcalibrate" --help >"$TMP/help.txt" && grep -q "null sample" "$TMP/help.txt" || fail "--help"
 "$BIN/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" -o "$T/summer.csv" 2>/dev/null
 "$BIN/mapimport" --images "$EX/winter.txt" --gnss "$EX/gps_winter.csv" --gnss-noise-m 10 \
   --noise-seed 7 --frame-interval-s 10 -o "$T/winter.csv" 2>/dev/null

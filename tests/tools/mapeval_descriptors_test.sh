@@ -90,8 +90,18 @@ assert c["queries"] == 200 and 0 <= c["correct"] <= 200, c
 print("cnn/color (random tiny net) recall@1 %.3f, sad %.3f" % (c["recall_at_1"],
                                                              rows["sad"]["recall_at_1"]))
 PYEOF
-  expect_fail 1 "model_path" "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" \
-    --query "$GP/day_right.txt" --ground-truth "$GP/gt_same_index.csv" --channels cnn/color
+  # Without a model: the shipped network (libmatch/src/cnn/networks/), the single-frame goal
+  # recall@1 >= 0.95 on Gardens Point left/right.
+  "$MAPEVAL" descriptors -q --database "$GP/day_left.txt" --query "$GP/day_right.txt" \
+    --ground-truth "$GP/gt_same_index.csv" --channels cnn/color --json >"$TMP/shipped.json"
+  "$PY" - "$TMP/shipped.json" <<'PYEOF'
+import json, sys
+d = json.load(open(sys.argv[1]))
+rows = {c["channel"]: c for c in d["channels"]}
+r = rows["cnn/color"]["recall_at_1"]
+print("cnn/color (shipped network) recall@1 %.3f" % r)
+assert r >= 0.95, r
+PYEOF
 else
   [[ "${CI:-}" == true ]] && fail "python3-onnx missing in CI"
   echo "note: python3-onnx missing; cnn/color case skipped"

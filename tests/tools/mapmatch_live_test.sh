@@ -16,7 +16,7 @@ M="$TOOLS/mapmatch"
 NMEA_REAL="$DATA/gnss_tracks/4seasons_2020-10-07_14-47-51/septentrio.nmea"
 export PATH="$PATH:/usr/sbin"  # gpsfake starts /usr/sbin/gpsd
 
-"$M" --help | grep -q -- "--gpsd" || fail "--help"
+"$M" --help >"$TMP/help.txt" && grep -q -- "--gpsd" "$TMP/help.txt" || fail "--help"
 "$MAKE_MAP" "$T/m.h5" "$EX/summer.txt" "$EX/gps_summer.csv" 64 32 500 gist/color ldb/color
 "$MAKE_VIDEO" --list "$EX/summer.txt" -o "$T/v.avi" --fps 10 --size 640x480 --fourcc MJPG >/dev/null
 # check FILE.jsonl PYTHON: rows = the JSON lines.

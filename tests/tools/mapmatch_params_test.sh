@@ -10,7 +10,7 @@ chmod +x "$TMP/mapmatch_paper"
 MAPMATCH="$TMP/mapmatch_paper"
 MAPBUILD="$TOOLS/mapbuild"
 
-"$MAPMATCH" --help | grep -q -- "--params" || fail "--help lacks --params"
+"$MAPMATCH" --help >"$TMP/help.txt" && grep -q -- "--params" "$TMP/help.txt" || fail "--help lacks --params"
 CORRIDOR="$DATA/corridor"
 need_dataset "$CORRIDOR/ref.txt"
 "$MAPBUILD" --traversal "$CORRIDOR/ref.txt" -o "$TMP/map.h5" --channels gist/color,ldb/color \

@@ -24,7 +24,7 @@ expect_rc() {  # expect_rc CODE PATTERN -- command...
 }
 
 # --help
-"$M" --help | grep -q -- "--ground-truth" || fail "--help"
+"$M" --help >"$TMP/help.txt" && grep -q -- "--ground-truth" "$TMP/help.txt" || fail "--help"
 
 # The map (real descriptors, real GPS; the gate radius suits a train: 500 m).
 "$MAKE_MAP" "$T/summer.h5" "$EX/summer.txt" "$EX/gps_summer.csv" 64 32 500 gist/color ldb/color

@@ -57,7 +57,7 @@ if [[ -x "$TOOLS/mapbuild" && -x "$TOOLS/mapimport" && -f "$EXAMPLE/summer.txt" 
   "$TOOLS/mapimport" --images "$EXAMPLE/summer.txt" --gnss "$EXAMPLE/gps_summer.csv" \
     -o "$TMP/summer.csv" >/dev/null 2>&1
   BUILD=(--traversal "$TMP/summer.csv" --channels gist/color,ldb/color --image-size 64x32 --quiet)
-  "$TOOLS/mapbuild" "${BUILD[@]}" -o "$TMP/real_full.h5" >/dev/null
+  "$TOOLS/mapbuild" "${BUILD[@]}" --no-calibration -o "$TMP/real_full.h5" >/dev/null  # shards and merges carry no null sample
   for k in 1 2 3; do "$TOOLS/mapbuild" "${BUILD[@]}" --shard "$k/3" -o "$TMP/real$k.h5" >/dev/null; done
   "$MAPMERGE" "$TMP/real1.h5" "$TMP/real2.h5" "$TMP/real3.h5" -o "$TMP/real_merged.h5" >"$TMP/out"
   grep -Eq "frames: +240 in 1 segments \(2 joined" "$TMP/out" || { cat "$TMP/out"; fail "real shards"; }

@@ -13,8 +13,8 @@ T=$TMP
 S="$TOOLS/mapsign"
 info() { "$TOOLS/mapinfo" --json "$1" | "$PY" -c "import json,sys; j=json.load(sys.stdin); print($2)"; }
 
-"$S" --help | grep -q -- "--trusted-keys" || fail "--help"
-"$TOOLS/maptrim" --help | grep -q -- "--drop-sources" || fail "maptrim --help"
+"$S" --help >"$TMP/help.txt" && grep -q -- "--trusted-keys" "$TMP/help.txt" || fail "--help"
+"$TOOLS/maptrim" --help >"$TMP/help.txt" && grep -q -- "--drop-sources" "$TMP/help.txt" || fail "maptrim --help"
 openssl genpkey -algorithm ed25519 -out "$T/a.pem" 2>/dev/null
 openssl pkey -in "$T/a.pem" -pubout -out "$T/a.pub.pem"
 openssl genpkey -algorithm ed25519 -out "$T/b.pem" 2>/dev/null

@@ -121,16 +121,14 @@ Result<Calibration> ComputeCalibration(const MapView& view,
   MPR_RETURN_IF_ERROR(options.Validate());
   Calibration cal;
   cal.options = options;
-  // Walks: runs of walk_length consecutive frames inside one segment, one starting at every
-  // frame where a whole walk fits (a segment shorter than a walk is one walk). When there are
-  // more than the budget allows, evenly spread ones are kept; on a small map the walks overlap,
-  // so the null sample's tail is drawn from many walks rather than a handful.
+  // Walks: consecutive runs of walk_length frames inside each segment (not overlapping;
+  // overlapping walks were tried and let more off-route queries through on Gardens Point,
+  // docs/decision.md), evenly spread when there are more than the budget allows.
   std::vector<std::pair<int64_t, int64_t>> walks;  // [first, last]
   for (size_t s = 0; s < view.segments().size(); ++s) {
     const int64_t first = view.segments()[s].first_frame;
     const int64_t end = first + view.segments()[s].frame_count;
-    const int64_t last_start = std::max(first, end - options.walk_length);
-    for (int64_t a = first; a <= last_start; ++a) {
+    for (int64_t a = first; a < end; a += options.walk_length) {
       walks.emplace_back(a, std::min<int64_t>(end, a + options.walk_length) - 1);
     }
   }

@@ -16,6 +16,7 @@
 
 #include "common/test_support.h"
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
 #include "mpr/match/descriptors/preprocess.h"

@@ -21,7 +21,7 @@
 // exact in double arithmetic (scores are reproducible bit for bit).
 //
 // The pseudo-queries are grouped in walks (walk_length consecutive frames of one segment, each
-// walk removed as a whole; walks may overlap), so the matcher can run its own cone over them and obtain the null
+// walk removed as a whole), so the matcher can run its own cone over them and obtain the null
 // distribution of the fused sequence score for its exact options (weights, n_q, velocities):
 // NullScores. The calibrated decision reports a place iff the fraction of null walk scores below
 // the query's fused score (its `confidence`) exceeds a threshold (kDefaultConfidenceThreshold,
@@ -51,8 +51,8 @@ struct CalibrationOptions {
   /// Neighbourhood of a best match inside which no rival is sought, frames, >= 0 (the
   /// paper's ground-truth tolerance, 5).
   int64_t rival_radius_frames = 5;
-  /// At most this many pseudo-queries (whole walks; a walk may start at every frame, and when
-  /// there are more, evenly spread ones are kept), >= 1. The cost is about
+  /// At most this many pseudo-queries (whole, non-overlapping walks, evenly spread over the
+  /// map), >= 1. The cost is about
   /// 2 x max_pseudo_queries full searches per channel.
   int max_pseudo_queries = 1200;
 
