@@ -32,7 +32,7 @@ DATASETS = {
 
 
 def read_list(path):
-    base = os.path.dirname(path)
+    base = os.path.dirname(os.path.abspath(path))
     with open(path) as f:
         return [os.path.join(base, l.strip()) for l in f if l.strip() and not l.startswith("#")]
 
