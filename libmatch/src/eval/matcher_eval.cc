@@ -207,7 +207,9 @@ Result<std::vector<MatcherEvalRow>> RunSadRows(const std::shared_ptr<const MapVi
       QueryOutcome& o = outcomes[i];
       o.best_frame = d.best_frame;
       o.score = d.best_score;
-      o.reported = d.best_frame != kNoMatch && d.best_score > p.threshold;
+      // The matcher's one outcome rule (the paper's threshold: the baseline has no calibration).
+      o.reported = DecideOutcome(false, d.best_frame, d.best_score, p.threshold) ==
+                   MatchStatus::kMatched;
       for (const ScoredFrame& f : d.top) o.top.push_back(f.frame);
     }
     EvaluationOptions eo;

@@ -345,7 +345,9 @@ ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, d
   m.threshold = threshold;
   int64_t reported_in_map = 0, error_sum = 0;
   for (const auto& o : outcomes) {
-    const bool reported = o.has_votes && o.score > threshold;
+    // The matcher's one outcome rule (empty gates have no votes: TuneOutcome of kNoMatch).
+    const bool reported = DecideOutcome(false, o.has_votes ? 0 : kNoMatch, o.score, threshold) ==
+                          MatchStatus::kMatched;
     if (reported) {
       if (o.accepted) {
         ++m.tp;
