@@ -49,7 +49,12 @@ PYEOF
 "$APP" "$T/summer.h5" "$T/video.avi" 2 >"$T/out2.txt" 2>/dev/null
 [ "$(wc -l <"$T/out2.txt")" -eq 12 ] || fail "every 2 s: $(wc -l <"$T/out2.txt") lines"
 # Bad input: an absent camera, a missing video, a missing map.
-expect_fail 1 "camera 97 cannot be opened" "$APP" "$T/summer.h5" 97
-expect_fail 1 "nope.avi: cannot be opened as a video" "$APP" "$T/summer.h5" "$T/nope.avi"
+# OpenCV's camera backend leaks a few bytes when a device cannot be opened (inside a
+# plugin it loads; not memory of ours): leak checking is off for this one command only.
+expect_fail 1 "camera 97 cannot be opened" \
+  env ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0" "$APP" "$T/summer.h5" 97
+# OpenCV's video backends leak a few bytes probing a file that does not exist.
+expect_fail 1 "nope.avi: cannot be opened as a video" \
+  env ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0" "$APP" "$T/summer.h5" "$T/nope.avi"
 expect_fail 1 "nothere.h5: no such file" "$APP" "$T/nothere.h5" "$T/video.avi"
 echo "device example test passed"

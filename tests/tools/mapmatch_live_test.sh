@@ -122,8 +122,13 @@ tail = rows[-30:]  # the last 3 s, over 8 s after gpsd went away
 assert all(r["fix"] == "stale" and not r["gated"] and r["status"] != "no_candidates" for r in tail)'
 
 # 6. Bad sources: an absent camera, a missing video, a truncated video.
-expect_fail 1 "camera 97 cannot be opened" "$M" --map "$T/m.h5" --camera 97
-expect_fail 1 "nope.avi: cannot be opened as a video" "$M" --map "$T/m.h5" --video "$T/nope.avi"
+# OpenCV's camera backend leaks a few bytes when a device cannot be opened (inside a
+# plugin it loads; not memory of ours): leak checking is off for this one command only.
+expect_fail 1 "camera 97 cannot be opened" \
+  env ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0" "$M" --map "$T/m.h5" --camera 97
+# OpenCV's video backends leak a few bytes probing a file that does not exist.
+expect_fail 1 "nope.avi: cannot be opened as a video" \
+  env ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0" "$M" --map "$T/m.h5" --video "$T/nope.avi"
 head -c $(($(stat -c %s "$T/v.avi") / 2)) "$T/v.avi" >"$T/half.avi"
 expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
   "$M" --map "$T/m.h5" --video "$T/half.avi" --output "$T/half.jsonl"
