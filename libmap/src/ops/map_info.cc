@@ -317,8 +317,7 @@ std::string MapSummary::ToText() const {
   }
   if (calibration_pseudo_queries > 0) {
     o << "calibration:    " << calibration_pseudo_queries << " pseudo-queries, "
-      << calibration_channels << " channel(s), walks of " << calibration_walk_length
-      << " frames\n";
+      << calibration_channels << " channel(s), walks of " << calibration_walk_length << " frames\n";
   } else {
     o << "calibration:    none (the matcher draws it at start-up; mapcalibrate stores it)\n";
   }

@@ -9,9 +9,9 @@
 #include <utility>
 
 #include "h5/h5.h"
-#include "mpr/map/core/file_util.h"
 #include "h5/map_format.h"
 #include "map_upgrade.h"
+#include "mpr/map/core/file_util.h"
 
 namespace mpr::map {
 namespace {

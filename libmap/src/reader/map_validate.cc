@@ -439,13 +439,14 @@ Status ValidateCalibration(const RouteMap& map) {
                            std::to_string(c.max_pseudo_queries) + ": out of range");
   }
   if (c.walk_start.size() != c.frame.size() || c.walk_start[0] != 1) {
-    return Status::Corrupt("calibration: walk_start must have one entry per pseudo-query and "
-                           "start with 1");
+    return Status::Corrupt(
+        "calibration: walk_start must have one entry per pseudo-query and "
+        "start with 1");
   }
   for (size_t i = 0; i < c.frame.size(); ++i) {
     if (c.frame[i] < 0 || c.frame[i] >= frames) {
-      return Status::Corrupt("calibration.frame[" + std::to_string(i) + "] = " +
-                             std::to_string(c.frame[i]) + " is not a frame index");
+      return Status::Corrupt("calibration.frame[" + std::to_string(i) +
+                             "] = " + std::to_string(c.frame[i]) + " is not a frame index");
     }
     if (c.walk_start[i] > 1) {
       return Status::Corrupt("calibration.walk_start[" + std::to_string(i) + "] is not 0 or 1");

@@ -363,10 +363,9 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
       MPR_ASSIGN_OR_RETURN(std::vector<map::EmbeddedNetwork> files, NetworkFilesToEmbed(used));
       for (map::EmbeddedNetwork& f : files) {
         prov.inputs.push_back({"model", used.value("model_path", std::string()), f.sha256});
-        const bool known = std::any_of(out.networks.begin(), out.networks.end(),
-                                       [&f](const map::EmbeddedNetwork& x) {
-                                         return x.sha256 == f.sha256;
-                                       });
+        const bool known =
+            std::any_of(out.networks.begin(), out.networks.end(),
+                        [&f](const map::EmbeddedNetwork& x) { return x.sha256 == f.sha256; });
         if (!known) out.networks.push_back(std::move(f));
       }
       if (files.empty()) {

@@ -273,7 +273,8 @@ nlohmann::json EvaluationToJson(const Evaluation& e, bool with_curve) {
   j["literature"] = lit;
   auto delays = [](const std::vector<TransitionDelay>& v) {
     nlohmann::json a = nlohmann::json::array();
-    for (const TransitionDelay& d : v) a.push_back({{"frames", d.frames}, {"censored", d.censored}});
+    for (const TransitionDelay& d : v)
+      a.push_back({{"frames", d.frames}, {"censored", d.censored}});
     return a;
   };
   j["frames_to_not_in_map"] = delays(e.frames_to_not_in_map);

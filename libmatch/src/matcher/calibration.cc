@@ -69,8 +69,8 @@ Status CalibrationOptions::Validate() const {
                                    std::to_string(rival_radius_frames) + " must be >= 0");
   }
   if (max_pseudo_queries < 1) {
-    return Status::InvalidArgument("calibration max_pseudo_queries = " +
-                                   std::to_string(max_pseudo_queries) + " must be >= 1");
+    return Status::InvalidArgument(
+        "calibration max_pseudo_queries = " + std::to_string(max_pseudo_queries) + " must be >= 1");
   }
   return Status::Ok();
 }
@@ -91,7 +91,8 @@ Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& chan
   const int32_t seg = view.SegmentOf(best.frame);
   const int64_t lo = best.frame - rival_radius_frames, hi = best.frame + rival_radius_frames;
   std::vector<int64_t> rivals = Outside(view, candidates, seg, lo, hi);
-  if (rivals.empty() && candidates != nullptr && widen) rivals = Outside(view, nullptr, seg, lo, hi);
+  if (rivals.empty() && candidates != nullptr && widen)
+    rivals = Outside(view, nullptr, seg, lo, hi);
   if (rivals.empty()) return 1.0;
   MPR_ASSIGN_OR_RETURN(BestMatch rival, channel.FindBest(query, &rivals));
   if (channel.higher_is_closer()) {
@@ -110,7 +111,7 @@ double ChannelConfidence(const ChannelCalibration& null, double ratio) {
   if (null.sorted.empty() || !std::isfinite(ratio)) return 0.0;
   // Null ratios strictly above `ratio`.
   const auto above = null.sorted.end() - std::upper_bound(null.sorted.begin(), null.sorted.end(),
-                                                           static_cast<float>(ratio));
+                                                          static_cast<float>(ratio));
   const double q = static_cast<double>(above) / static_cast<double>(null.sorted.size());
   return std::floor(q * kConfidenceSteps) / kConfidenceSteps;
 }
@@ -139,7 +140,8 @@ Result<Calibration> ComputeCalibration(const MapView& view,
     chosen = walks;
   } else {
     for (int64_t w = 0; w < max_walks; ++w) {
-      chosen.push_back(walks[static_cast<size_t>(w * static_cast<int64_t>(walks.size()) / max_walks)]);
+      chosen.push_back(
+          walks[static_cast<size_t>(w * static_cast<int64_t>(walks.size()) / max_walks)]);
     }
   }
   for (const auto& [a, b] : chosen) {
@@ -156,8 +158,9 @@ Result<Calibration> ComputeCalibration(const MapView& view,
     for (const auto& [a, b] : chosen) {
       const int32_t seg = view.SegmentOf(a);
       // The walk and its surroundings are "not in the map" for its pseudo-queries.
-      const std::vector<int64_t> candidates = Outside(
-          view, nullptr, seg, a - options.exclusion_radius_frames, b + options.exclusion_radius_frames);
+      const std::vector<int64_t> candidates =
+          Outside(view, nullptr, seg, a - options.exclusion_radius_frames,
+                  b + options.exclusion_radius_frames);
       for (int64_t j = a; j <= b; ++j) {
         const Descriptor q = RowDescriptor(*cv, j);
         BestMatch best;
@@ -195,8 +198,13 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
   const int nq = cone.n_q;
   std::vector<std::vector<double>> out(static_cast<size_t>(nq));
   const size_t m = calibration.frame.size();
+  // Each pseudo-query's vote weight per channel, computed once (every window reuses it).
+  std::vector<std::vector<double>> weight(calibration.frame.size(), std::vector<double>(cc.size()));
+  for (size_t k = 0; k < calibration.frame.size(); ++k) {
+    for (size_t c = 0; c < cc.size(); ++c)
+      weight[k][c] = ChannelConfidence(*cc[c], cc[c]->ratio[k]);
+  }
   std::vector<int64_t> best(cc.size());
-  std::vector<double> conf(cc.size());
   // Every pseudo-query position p and window length w: the cone restarted at p-w+1 (inside
   // p's walk), so each window length gets a sample from every position of every walk.
   size_t walk_begin = 0;
@@ -205,11 +213,8 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
     for (int w = 1; w <= nq && p + 1 >= walk_begin + static_cast<size_t>(w); ++w) {
       scorer.Reset();
       for (size_t k = p + 1 - static_cast<size_t>(w); k <= p; ++k) {
-        for (size_t c = 0; c < cc.size(); ++c) {
-          best[c] = cc[c]->best[k];
-          conf[c] = ChannelConfidence(*cc[c], cc[c]->ratio[k]);
-        }
-        MPR_RETURN_IF_ERROR(scorer.Push(best, &conf));
+        for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c]->best[k];
+        MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k]));
       }
       out[static_cast<size_t>(w - 1)].push_back(scorer.Decide(0, 0).best_score);
     }
@@ -219,7 +224,7 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
 }
 
 Result<map::CalibrationData> CalibrateRouteMap(const map::RouteMap& map,
-                                              const CalibrationOptions& options) {
+                                               const CalibrationOptions& options) {
   map::RouteMap copy = map;
   copy.calibration = {};
   MPR_ASSIGN_OR_RETURN(std::shared_ptr<const MapView> view,
@@ -236,7 +241,8 @@ map::CalibrationData ToCalibrationData(const Calibration& c) {
   d.max_pseudo_queries = c.options.max_pseudo_queries;
   d.frame = c.frame;
   d.walk_start = c.walk_start;
-  for (const ChannelCalibration& cc : c.channels) d.channels.push_back({cc.channel, cc.best, cc.ratio});
+  for (const ChannelCalibration& cc : c.channels)
+    d.channels.push_back({cc.channel, cc.best, cc.ratio});
   return d;
 }
 
@@ -263,8 +269,8 @@ Calibration FromCalibrationData(const map::CalibrationData& d) {
 
 double ScoreConfidence(const std::vector<double>& sorted_null, double score) {
   if (sorted_null.empty()) return 0.0;
-  const auto below = std::lower_bound(sorted_null.begin(), sorted_null.end(), score) -
-                     sorted_null.begin();
+  const auto below =
+      std::lower_bound(sorted_null.begin(), sorted_null.end(), score) - sorted_null.begin();
   return static_cast<double>(below) / static_cast<double>(sorted_null.size());
 }
 

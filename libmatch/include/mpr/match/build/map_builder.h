@@ -63,17 +63,17 @@ struct BuildOptions {
   /// Store the calibrated decision's null sample in the map (not for shards). Costs about
   /// 2 x calibration.max_pseudo_queries searches per channel after extraction.
   bool calibrate = true;
-  CalibrationOptions calibration;       ///< How the null sample is drawn.
-  VocabularyOptions vocabulary;         ///< Training options when vocabulary_path is "".
-  int vocabulary_frame_stride = 1;      ///< Train on every n-th frame, >= 1.
-  double cell_size_m = 0.0;             ///< Grid cell edge, metres, >= 0; 0 = gnss radius.
-  map::MatcherParams matcher;           ///< Default matcher parameters stored in the map;
-                                        ///< empty weights = paper weights of the channels.
-  int threads = 0;                      ///< Worker threads, >= 0; 0 = all cores.
-  int shard_index = 0;                  ///< 0-based shard to build, in [0, shard_count).
-  int shard_count = 1;                  ///< Number of shards, >= 1.
-  bool skip_bad_frames = false;         ///< Skip (and record) bad frames instead of failing.
-  bool check_images = true;             ///< Importers open every image header while loading.
+  CalibrationOptions calibration;   ///< How the null sample is drawn.
+  VocabularyOptions vocabulary;     ///< Training options when vocabulary_path is "".
+  int vocabulary_frame_stride = 1;  ///< Train on every n-th frame, >= 1.
+  double cell_size_m = 0.0;         ///< Grid cell edge, metres, >= 0; 0 = gnss radius.
+  map::MatcherParams matcher;       ///< Default matcher parameters stored in the map;
+                                    ///< empty weights = paper weights of the channels.
+  int threads = 0;                  ///< Worker threads, >= 0; 0 = all cores.
+  int shard_index = 0;              ///< 0-based shard to build, in [0, shard_count).
+  int shard_count = 1;              ///< Number of shards, >= 1.
+  bool skip_bad_frames = false;     ///< Skip (and record) bad frames instead of failing.
+  bool check_images = true;         ///< Importers open every image header while loading.
 
   /// OK, or an invalid-argument error naming the bad field.
   Status Validate() const;
@@ -132,7 +132,7 @@ struct CalibrateSummary {
   int64_t pseudo_queries = 0;
   int channels = 0;
   int schema_major_before = 0, schema_minor_before = 0;  ///< The input's schema version.
-  bool had_calibration = false;                         ///< The input carried one (replaced).
+  bool had_calibration = false;                          ///< The input carried one (replaced).
   double seconds = 0.0;
 };
 

@@ -48,8 +48,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "mpr/map/import/ground_truth.h"
 #include "mpr/map/core/status.h"
+#include "mpr/map/import/ground_truth.h"
 #include "mpr/match/matcher/matcher.h"
 
 namespace mpr::match {
@@ -85,8 +85,8 @@ struct PrPoint {
   int64_t fp = 0;
   double precision = 1.0;
   double recall = 0.0;
-  double lit_recall = 0.0;    ///< TP / P (literature counting).
-  int64_t false_alarms = 0;   ///< Reports on not-in-map queries at this point.
+  double lit_recall = 0.0;   ///< TP / P (literature counting).
+  int64_t false_alarms = 0;  ///< Reports on not-in-map queries at this point.
 };
 
 /// Frames from a ground-truth transition until the matcher's answer changed accordingly.

@@ -61,17 +61,17 @@ struct CalibrationOptions {
 
 /// One channel's null sample, parallel to Calibration::frame.
 struct ChannelCalibration {
-  std::string channel;          ///< Canonical name.
-  std::vector<int64_t> best;    ///< Best match of each pseudo-query (kNoMatch = none).
-  std::vector<float> ratio;     ///< Its distinctiveness ratio, in [0, 1] (1 for none).
-  std::vector<float> sorted;    ///< `ratio` sorted ascending (for Confidence).
+  std::string channel;        ///< Canonical name.
+  std::vector<int64_t> best;  ///< Best match of each pseudo-query (kNoMatch = none).
+  std::vector<float> ratio;   ///< Its distinctiveness ratio, in [0, 1] (1 for none).
+  std::vector<float> sorted;  ///< `ratio` sorted ascending (for Confidence).
 };
 
 /// The map's null sample.
 struct Calibration {
   CalibrationOptions options;
-  std::vector<int64_t> frame;         ///< The pseudo-queries' map frames, walk after walk.
-  std::vector<uint8_t> walk_start;    ///< 1 where a new walk begins (the cone is reset).
+  std::vector<int64_t> frame;       ///< The pseudo-queries' map frames, walk after walk.
+  std::vector<uint8_t> walk_start;  ///< 1 where a new walk begins (the cone is reset).
   std::vector<ChannelCalibration> channels;
 
   const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
@@ -108,7 +108,7 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
 /// writers: mapbuild, mapcalibrate). Fails like ComputeCalibration, or if `map` is not
 /// matchable (MapView::FromRouteMap). Copies the map once.
 Result<map::CalibrationData> CalibrateRouteMap(const map::RouteMap& map,
-                                              const CalibrationOptions& options = {});
+                                               const CalibrationOptions& options = {});
 
 /// The stored form of a calibration (RouteMap::calibration) and back (sorted ratios rebuilt).
 map::CalibrationData ToCalibrationData(const Calibration& calibration);

@@ -37,9 +37,9 @@
 
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
+#include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/matcher/calibration.h"
 #include "mpr/match/matcher/cone.h"
-#include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/matcher/map_view.h"
 
 namespace mpr::match {
@@ -69,10 +69,10 @@ struct MatcherOptions {
   /// (Table 3), else 1. Every key must be an enabled channel. The enabled weights must sum
   /// to > 0. A channel with weight 0 cannot change S and is not searched.
   std::map<std::string, double> weights;
-  std::optional<int> n_q;               ///< Sequence window, queries, >= 1 (paper 10).
-  std::optional<double> v_min;          ///< Min velocity ratio, map frames/query, >= 0 (0.4).
-  std::optional<double> v_max;          ///< Max velocity ratio, finite, >= v_min (2.5).
-  std::optional<double> threshold;      ///< Fused score threshold t in [0, 1) (paper 0.16).
+  std::optional<int> n_q;           ///< Sequence window, queries, >= 1 (paper 10).
+  std::optional<double> v_min;      ///< Min velocity ratio, map frames/query, >= 0 (0.4).
+  std::optional<double> v_max;      ///< Max velocity ratio, finite, >= v_min (2.5).
+  std::optional<double> threshold;  ///< Fused score threshold t in [0, 1) (paper 0.16).
   DecisionRule decision = DecisionRule::kCalibrated;  ///< See the file comment, step 5.
   /// Calibrated decision: report iff confidence > this, in [0, 1). Unset: the map's stored
   /// value, else kDefaultConfidenceThreshold.
@@ -153,7 +153,7 @@ struct MatchResult {
   /// than margin_radius_frames from j*); 0 if none. A second frame of the same plateau as j* is
   /// not a rival, which is why this is not simply the second-highest frame.
   double runner_up_score = 0.0;
-  double margin = 0.0;           ///< score - runner_up_score, >= 0.
+  double margin = 0.0;  ///< score - runner_up_score, >= 0.
   /// Calibrated decision: fraction of the map's off-map pseudo walks (same window length) whose
   /// fused score is below `score`, in [0, 1]; the decision compares it with
   /// confidence_threshold. NaN under the paper's rule.

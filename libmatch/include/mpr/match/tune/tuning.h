@@ -40,14 +40,14 @@
 
 #include <nlohmann/json.hpp>
 
-#include "mpr/map/import/ground_truth.h"
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
+#include "mpr/map/import/ground_truth.h"
 #include "mpr/match/matcher/cone.h"
-#include "mpr/match/tune/genetic.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
+#include "mpr/match/tune/genetic.h"
 
 namespace mpr::match {
 
