@@ -16,7 +16,7 @@ set(MATCH_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
 mpr_add_library(NAME mpr_match_descriptors ALIAS match_descriptors INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/descriptors/descriptor.cc src/descriptors/preprocess.cc src/descriptors/gist.cc src/descriptors/ldb.cc src/descriptors/distance.cc
-          src/descriptors/orb_bow.cc src/descriptors/vocabulary.cc src/descriptors/bow_index.cc src/descriptors/parallel.cc
+          src/descriptors/orb_bow.cc src/descriptors/vocabulary.cc src/descriptors/bow_index.cc src/descriptors/parallel.cc src/descriptors/json_params.cc
   PUBLIC_DEPS mpr_map_core opencv_core opencv_imgproc
   PRIVATE_DEPS opencv_features2d opencv_imgcodecs Threads::Threads OpenSSL::Crypto fftw3f)
 

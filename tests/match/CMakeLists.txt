@@ -3,6 +3,7 @@ mpr_test(mpr_match_descriptors_tests
          SOURCES descriptors/descriptor_test.cc descriptors/gist_test.cc descriptors/ldb_test.cc
                  descriptors/parallel_test.cc descriptors/orb_bow_test.cc
                  descriptors/vocabulary_test.cc descriptors/bow_index_test.cc
+                 descriptors/json_params_test.cc
          DEPS mpr_match_descriptors opencv_imgcodecs)
 # The CNN tests generate models with /usr/bin/python3 + onnx (cnn/make_tiny_cnn.py, and the
 # converter and numpy reference in libmatch/src/cnn/networks/).

@@ -1,32 +1,27 @@
 #include "mpr/map/core/status.h"
 
+#include "mpr/map/core/enum_names.h"
+
 namespace mpr::map {
 
-const char* StatusCodeName(StatusCode code) {
-  switch (code) {
-    case StatusCode::kOk:
-      return "ok";
-    case StatusCode::kInvalidArgument:
-      return "invalid argument";
-    case StatusCode::kNotFound:
-      return "not found";
-    case StatusCode::kIoError:
-      return "I/O error";
-    case StatusCode::kParseError:
-      return "parse error";
-    case StatusCode::kCorrupt:
-      return "corrupt";
-    case StatusCode::kUnsupportedVersion:
-      return "unsupported version";
-    case StatusCode::kMismatch:
-      return "mismatch";
-    case StatusCode::kCancelled:
-      return "cancelled";
-    case StatusCode::kInternal:
-      return "internal error";
-  }
-  return "unknown";
-}
+namespace {
+
+constexpr EnumName<StatusCode> kStatusCodeNames[] = {
+    {StatusCode::kOk, "ok"},
+    {StatusCode::kInvalidArgument, "invalid argument"},
+    {StatusCode::kNotFound, "not found"},
+    {StatusCode::kIoError, "I/O error"},
+    {StatusCode::kParseError, "parse error"},
+    {StatusCode::kCorrupt, "corrupt"},
+    {StatusCode::kUnsupportedVersion, "unsupported version"},
+    {StatusCode::kMismatch, "mismatch"},
+    {StatusCode::kCancelled, "cancelled"},
+    {StatusCode::kInternal, "internal error"},
+};
+
+}  // namespace
+
+const char* StatusCodeName(StatusCode code) { return NameOf(kStatusCodeNames, code, "unknown"); }
 
 std::string Status::ToString() const {
   if (ok()) return "ok";

@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/match/descriptors/json_params.h"
 #include "mpr/match/descriptors/preprocess.h"
 
 namespace mpr::match {
@@ -311,13 +312,7 @@ class CnnExtractor final : public Extractor {
 
   Status Extract(const cv::Mat& image, Descriptor* out) const override {
     if (out == nullptr) return Status::InvalidArgument(channel_ + ": null output descriptor");
-    MPR_RETURN_IF_ERROR(CheckModalityImage(image, modality_).WithContext(channel_));
-    if (image.cols != width_ || image.rows != height_) {
-      return Status::InvalidArgument(channel_ + ": image is " + std::to_string(image.cols) + "x" +
-                                     std::to_string(image.rows) +
-                                     ", the extractor's working size is " + std::to_string(width_) +
-                                     "x" + std::to_string(height_) + " (preprocess first)");
-    }
+    MPR_RETURN_IF_ERROR(CheckExtractorInput(channel_, image, modality_, width_, height_));
     // Take a network instance (forward() mutates it), or build one from the checked bytes.
     std::unique_ptr<cv::dnn::Net> net;
     {
@@ -372,18 +367,6 @@ class CnnExtractor final : public Extractor {
   mutable std::vector<std::unique_ptr<cv::dnn::Net>> pool_;
 };
 
-template <typename T>
-Status Get(const nlohmann::json& j, const char* key, T* out) {
-  const auto it = j.find(key);
-  if (it == j.end()) return Status::Ok();
-  try {
-    *out = it->get<T>();
-  } catch (const nlohmann::json::exception&) {
-    return Status::InvalidArgument(std::string("CNN option '") + key + "' has the wrong type (" +
-                                   it->dump() + ")");
-  }
-  return Status::Ok();
-}
 
 }  // namespace
 
@@ -440,54 +423,35 @@ nlohmann::json CnnOptions::ToJson() const {
 }
 
 Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
-  if (!json.is_object()) {
-    return Status::InvalidArgument("CNN options must be a JSON object, got " + json.dump());
-  }
-  static const std::set<std::string> kKeys = {
-      "model_path", "config_path", "layers",    "input_width",  "input_height", "scale",
-      "mean",       "swap_rb",     "subsample", "model_sha256", "config_sha256",
-      "input_layout", "pooling", "gem_p", "l2_normalize"};
-  for (auto it = json.begin(); it != json.end(); ++it) {
-    if (!kKeys.count(it.key()))
-      return Status::InvalidArgument("unknown CNN option '" + it.key() + "'");
-  }
   CnnOptions o;
-  MPR_RETURN_IF_ERROR(Get(json, "model_path", &o.model_path));
-  MPR_RETURN_IF_ERROR(Get(json, "config_path", &o.config_path));
-  MPR_RETURN_IF_ERROR(Get(json, "layers", &o.layers));
-  MPR_RETURN_IF_ERROR(Get(json, "input_width", &o.input_width));
-  MPR_RETURN_IF_ERROR(Get(json, "input_height", &o.input_height));
-  MPR_RETURN_IF_ERROR(Get(json, "scale", &o.scale));
-  MPR_RETURN_IF_ERROR(Get(json, "swap_rb", &o.swap_rb));
-  MPR_RETURN_IF_ERROR(Get(json, "subsample", &o.subsample));
-  MPR_RETURN_IF_ERROR(Get(json, "model_sha256", &o.model_sha256));
-  MPR_RETURN_IF_ERROR(Get(json, "config_sha256", &o.config_sha256));
-  MPR_RETURN_IF_ERROR(Get(json, "input_layout", &o.input_layout));
-  MPR_RETURN_IF_ERROR(Get(json, "pooling", &o.pooling));
-  MPR_RETURN_IF_ERROR(Get(json, "gem_p", &o.gem_p));
-  MPR_RETURN_IF_ERROR(Get(json, "l2_normalize", &o.l2_normalize));
-  if (const auto it = json.find("mean"); it != json.end()) {
+  const ParamReader r(json, "cnn");
+  MPR_RETURN_IF_ERROR(r.CheckObject());
+  MPR_RETURN_IF_ERROR(r.CheckKeys({"model_path", "config_path", "layers", "input_width",
+                                   "input_height", "scale", "mean", "swap_rb", "subsample",
+                                   "model_sha256", "config_sha256", "input_layout", "pooling",
+                                   "gem_p", "l2_normalize"}));
+  MPR_RETURN_IF_ERROR(r.Read("model_path", &o.model_path));
+  MPR_RETURN_IF_ERROR(r.Read("config_path", &o.config_path));
+  MPR_RETURN_IF_ERROR(r.Read("layers", &o.layers));
+  MPR_RETURN_IF_ERROR(r.Read("input_width", &o.input_width));
+  MPR_RETURN_IF_ERROR(r.Read("input_height", &o.input_height));
+  MPR_RETURN_IF_ERROR(r.Read("scale", &o.scale));
+  MPR_RETURN_IF_ERROR(r.Read("swap_rb", &o.swap_rb));
+  MPR_RETURN_IF_ERROR(r.Read("subsample", &o.subsample));
+  MPR_RETURN_IF_ERROR(r.Read("model_sha256", &o.model_sha256));
+  MPR_RETURN_IF_ERROR(r.Read("config_sha256", &o.config_sha256));
+  MPR_RETURN_IF_ERROR(r.Read("input_layout", &o.input_layout));
+  MPR_RETURN_IF_ERROR(r.Read("pooling", &o.pooling));
+  MPR_RETURN_IF_ERROR(r.Read("gem_p", &o.gem_p));
+  MPR_RETURN_IF_ERROR(r.Read("l2_normalize", &o.l2_normalize));
+  if (r.Has("mean")) {
     std::vector<double> m;
-    MPR_RETURN_IF_ERROR(Get(json, "mean", &m));
+    MPR_RETURN_IF_ERROR(r.Read("mean", &m));
     if (m.empty() || m.size() > 4) {
-      return Status::InvalidArgument("CNN option 'mean' must have 1 to 4 values, got " +
-                                     it->dump());
+      return r.Error("mean", "must have 1 to 4 values, got " + json.at("mean").dump());
     }
     o.mean = cv::Scalar(0, 0, 0, 0);
     for (size_t c = 0; c < m.size(); ++c) o.mean[static_cast<int>(c)] = m[c];
-  }
-  if (const auto it = json.find("subsample"); it != json.end()) {
-    for (size_t i = 0; i < it->size(); ++i) {
-      if (!(*it)[i].is_number_integer()) {
-        return Status::InvalidArgument("CNN option 'subsample' element " + std::to_string(i) +
-                                       " is not an integer: " + (*it)[i].dump());
-      }
-    }
-  }
-  for (const char* key : {"input_width", "input_height"}) {
-    if (json.contains(key) && !json[key].is_number_integer()) {
-      return Status::InvalidArgument(std::string("CNN option '") + key + "' must be an integer");
-    }
   }
   MPR_RETURN_IF_ERROR(o.Validate());
   return o;

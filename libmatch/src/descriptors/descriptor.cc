@@ -3,50 +3,36 @@
 #include <map>
 #include <mutex>
 
+#include "mpr/map/core/enum_names.h"
+
 #include "mpr/match/descriptors/gist.h"
 #include "mpr/match/descriptors/ldb.h"
 #include "mpr/match/descriptors/orb_bow.h"
 
 namespace mpr::match {
 
-const char* ModalityName(Modality m) {
-  switch (m) {
-    case Modality::kColor:
-      return "color";
-    case Modality::kDepth:
-      return "depth";
-    case Modality::kInfrared:
-      return "infrared";
-  }
-  return "unknown";
-}
+namespace {
+
+// "ir" after "infrared": names print as "infrared", and "ir" parses as an alias.
+constexpr map::EnumName<Modality> kModalityNames[] = {{Modality::kColor, "color"},
+                                                      {Modality::kDepth, "depth"},
+                                                      {Modality::kInfrared, "infrared"},
+                                                      {Modality::kInfrared, "ir"}};
+constexpr map::EnumName<Metric> kMetricNames[] = {
+    {Metric::kL2, "l2"}, {Metric::kHamming, "hamming"}, {Metric::kBowL1, "bow_l1"}};
+
+}  // namespace
+
+const char* ModalityName(Modality m) { return map::NameOf(kModalityNames, m, "unknown"); }
 
 Result<Modality> ParseModality(const std::string& name) {
-  if (name == "color") return Modality::kColor;
-  if (name == "depth") return Modality::kDepth;
-  if (name == "infrared" || name == "ir") return Modality::kInfrared;
-  return Status::InvalidArgument("unknown modality \"" + name +
-                                 "\" (expected color, depth, infrared or ir)");
+  return map::ParseName(kModalityNames, name, "modality");
 }
 
-const char* MetricName(Metric m) {
-  switch (m) {
-    case Metric::kL2:
-      return "l2";
-    case Metric::kHamming:
-      return "hamming";
-    case Metric::kBowL1:
-      return "bow_l1";
-  }
-  return "unknown";
-}
+const char* MetricName(Metric m) { return map::NameOf(kMetricNames, m, "unknown"); }
 
 Result<Metric> ParseMetric(const std::string& name) {
-  if (name == "l2") return Metric::kL2;
-  if (name == "hamming") return Metric::kHamming;
-  if (name == "bow_l1") return Metric::kBowL1;
-  return Status::InvalidArgument("unknown metric \"" + name +
-                                 "\" (expected l2, hamming or bow_l1)");
+  return map::ParseName(kMetricNames, name, "metric");
 }
 
 const std::vector<KindFacts>& AllKinds() {

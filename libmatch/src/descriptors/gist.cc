@@ -1,5 +1,7 @@
 #include "mpr/match/descriptors/gist.h"
 
+#include "mpr/match/descriptors/json_params.h"
+
 #include <fftw3.h>
 
 #include <algorithm>
@@ -101,41 +103,37 @@ nlohmann::json GistOptions::ToJson() const {
 
 Result<GistOptions> GistOptions::FromJson(const nlohmann::json& j) {
   GistOptions o;
-  if (!j.is_object()) return Status::InvalidArgument("gist params must be a JSON object");
-  const std::map<std::string, int*> ints = {{"internal_width", &o.internal_width},
-                                            {"internal_height", &o.internal_height},
-                                            {"padding", &o.padding},
-                                            {"num_scales", &o.num_scales},
-                                            {"num_orientations", &o.num_orientations},
-                                            {"grid", &o.grid}};
-  const std::map<std::string, double*> doubles = {
-      {"max_frequency", &o.max_frequency},       {"scale_ratio", &o.scale_ratio},
-      {"radial_sigma", &o.radial_sigma},         {"angular_width", &o.angular_width},
-      {"prefilter_cutoff", &o.prefilter_cutoff}, {"contrast_epsilon", &o.contrast_epsilon},
-      {"oversampling", &o.oversampling},         {"support_threshold", &o.support_threshold},
-      {"lattice_level", &o.lattice_level}};
-  for (auto it = j.begin(); it != j.end(); ++it) {
-    const std::string& key = it.key();
-    if (auto i = ints.find(key); i != ints.end()) {
-      if (!it->is_number_integer()) {
-        return Status::InvalidArgument("gist." + key + " must be an integer, got " + it->dump());
-      }
-      *i->second = it->get<int>();
-    } else if (auto d = doubles.find(key); d != doubles.end()) {
-      if (!it->is_number()) {
-        return Status::InvalidArgument("gist." + key + " must be a number, got " + it->dump());
-      }
-      *d->second = it->get<double>();
-    } else if (key == "decimate") {
-      if (!it->is_boolean()) {
-        return Status::InvalidArgument("gist.decimate must be true or false, got " + it->dump());
-      }
-      o.decimate = it->get<bool>();
-    } else if (key == "depth_conversion") {
-      MPR_ASSIGN_OR_RETURN(o.depth_conversion, DepthConversion::FromJson(*it));
-    } else {
-      return Status::InvalidArgument("gist: unknown parameter \"" + key + "\"");
-    }
+  const ParamReader r(j, "gist");
+  MPR_RETURN_IF_ERROR(r.CheckObject());
+  MPR_RETURN_IF_ERROR(
+      r.CheckKeys({"internal_width", "internal_height", "padding", "num_scales", "num_orientations",
+                   "grid", "max_frequency", "scale_ratio", "radial_sigma", "angular_width",
+                   "prefilter_cutoff", "contrast_epsilon", "oversampling", "support_threshold",
+                   "lattice_level", "decimate", "depth_conversion"}));
+  for (const auto& [key, field] :
+       {std::pair<const char*, int*>{"internal_width", &o.internal_width},
+        {"internal_height", &o.internal_height},
+        {"padding", &o.padding},
+        {"num_scales", &o.num_scales},
+        {"num_orientations", &o.num_orientations},
+        {"grid", &o.grid}}) {
+    MPR_RETURN_IF_ERROR(r.Read(key, field));
+  }
+  for (const auto& [key, field] :
+       {std::pair<const char*, double*>{"max_frequency", &o.max_frequency},
+        {"scale_ratio", &o.scale_ratio},
+        {"radial_sigma", &o.radial_sigma},
+        {"angular_width", &o.angular_width},
+        {"prefilter_cutoff", &o.prefilter_cutoff},
+        {"contrast_epsilon", &o.contrast_epsilon},
+        {"oversampling", &o.oversampling},
+        {"support_threshold", &o.support_threshold},
+        {"lattice_level", &o.lattice_level}}) {
+    MPR_RETURN_IF_ERROR(r.Read(key, field));
+  }
+  MPR_RETURN_IF_ERROR(r.Read("decimate", &o.decimate));
+  if (r.Has("depth_conversion")) {
+    MPR_ASSIGN_OR_RETURN(o.depth_conversion, DepthConversion::FromJson(j.at("depth_conversion")));
   }
   MPR_RETURN_IF_ERROR(o.Validate());
   return o;
@@ -546,14 +544,8 @@ class GistExtractor final : public Extractor {
   }
 
   Status Extract(const cv::Mat& image, Descriptor* out) const override {
-    Status s = CheckModalityImage(image, modality_);
-    if (!s.ok()) return s.WithContext(name_);
-    if (image.size() != size_) {
-      return Status::InvalidArgument(name_ + ": image is " + std::to_string(image.cols) + "x" +
-                                     std::to_string(image.rows) + ", the working size is " +
-                                     std::to_string(size_.width) + "x" +
-                                     std::to_string(size_.height) + " (call Preprocess first)");
-    }
+    MPR_RETURN_IF_ERROR(CheckExtractorInput(name_, image, modality_, size_.width, size_.height));
+    Status s;
     out->u8.clear();
     out->bow.clear();
     if (modality_ == Modality::kColor) {

@@ -1,5 +1,7 @@
 #include "mpr/match/descriptors/ldb.h"
 
+#include "mpr/match/descriptors/json_params.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -7,31 +9,25 @@
 
 #include <opencv2/imgproc.hpp>
 
-namespace mpr::match {
+#include "mpr/map/core/enum_names.h"
 
-const char* LdbPlaneName(LdbPlane plane) {
-  switch (plane) {
-    case LdbPlane::kIntensity:
-      return "intensity";
-    case LdbPlane::kGradient:
-      return "gradient";
-    case LdbPlane::kInvariant:
-      return "invariant";
-  }
-  return "?";
-}
+namespace mpr::match {
 
 namespace {
 
+constexpr map::EnumName<LdbPlane> kLdbPlaneNames[] = {{LdbPlane::kIntensity, "intensity"},
+                                                      {LdbPlane::kGradient, "gradient"},
+                                                      {LdbPlane::kInvariant, "invariant"}};
+
 Result<LdbPlane> ParseLdbPlane(const std::string& name) {
-  for (LdbPlane p : {LdbPlane::kIntensity, LdbPlane::kGradient, LdbPlane::kInvariant}) {
-    if (name == LdbPlaneName(p)) return p;
-  }
-  return Status::InvalidArgument("ldb.planes: unknown plane \"" + name +
-                                 "\" (expected intensity, gradient or invariant)");
+  Result<LdbPlane> plane = map::ParseName(kLdbPlaneNames, name, "plane");
+  if (!plane.ok()) return plane.status().WithContext("ldb.planes");
+  return plane;
 }
 
 }  // namespace
+
+const char* LdbPlaneName(LdbPlane plane) { return map::NameOf(kLdbPlaneNames, plane, "?"); }
 
 std::vector<LdbPlane> DefaultLdbPlanes(Modality modality) {
   if (modality == Modality::kColor) {
@@ -97,61 +93,41 @@ nlohmann::json LdbOptions::ToJson() const {
 
 Result<LdbOptions> LdbOptions::FromJson(const nlohmann::json& j) {
   LdbOptions o;
-  if (!j.is_object()) return Status::InvalidArgument("ldb params must be a JSON object");
-  if (j.contains("planes") && j.contains("color_transform")) {
+  const ParamReader r(j, "ldb");
+  MPR_RETURN_IF_ERROR(r.CheckObject());
+  MPR_RETURN_IF_ERROR(
+      r.CheckKeys({"grids", "planes", "color_transform", "alpha", "depth_conversion"}));
+  if (r.Has("planes") && r.Has("color_transform")) {
     return Status::InvalidArgument(
         "ldb: give \"planes\" or the older \"color_transform\", not both");
   }
-  for (auto it = j.begin(); it != j.end(); ++it) {
-    const std::string& key = it.key();
-    if (key == "grids") {
-      if (!it->is_array()) {
-        return Status::InvalidArgument("ldb.grids must be an array of integers, got " + it->dump());
-      }
-      o.grids.clear();
-      for (const auto& g : *it) {
-        if (!g.is_number_integer()) {
-          return Status::InvalidArgument("ldb.grids must be an array of integers, got " +
-                                         it->dump());
-        }
-        o.grids.push_back(g.get<int>());
-      }
-    } else if (key == "planes") {
-      if (!it->is_array() || it->empty()) {
-        return Status::InvalidArgument("ldb.planes must be a non-empty array of plane names, got " +
-                                       it->dump());
-      }
-      o.planes.clear();
-      for (const auto& p : *it) {
-        if (!p.is_string()) {
-          return Status::InvalidArgument("ldb.planes must be an array of strings, got " +
-                                         it->dump());
-        }
-        MPR_ASSIGN_OR_RETURN(LdbPlane plane, ParseLdbPlane(p.get<std::string>()));
-        o.planes.push_back(plane);
-      }
-    } else if (key == "color_transform") {
-      // Maps written before "planes": the one-plane extractor that wrote them.
-      const std::string t = it->is_string() ? it->get<std::string>() : std::string();
-      if (t == "illumination_invariant") {
-        o.planes = {LdbPlane::kInvariant};
-      } else if (t == "grey") {
-        o.planes = {LdbPlane::kIntensity};
-      } else {
-        return Status::InvalidArgument(
-            "ldb.color_transform must be \"illumination_invariant\" or \"grey\", got " +
-            it->dump() + " (newer maps use \"planes\")");
-      }
-    } else if (key == "alpha") {
-      if (!it->is_number()) {
-        return Status::InvalidArgument("ldb.alpha must be a number, got " + it->dump());
-      }
-      o.alpha = it->get<double>();
-    } else if (key == "depth_conversion") {
-      MPR_ASSIGN_OR_RETURN(o.depth_conversion, DepthConversion::FromJson(*it));
-    } else {
-      return Status::InvalidArgument("ldb: unknown parameter \"" + key + "\"");
+  MPR_RETURN_IF_ERROR(r.Read("grids", &o.grids));
+  if (r.Has("planes")) {
+    std::vector<std::string> names;
+    MPR_RETURN_IF_ERROR(r.Read("planes", &names));
+    if (names.empty()) return r.Error("planes", "must be a non-empty array of plane names");
+    o.planes.clear();
+    for (const std::string& name : names) {
+      MPR_ASSIGN_OR_RETURN(LdbPlane plane, ParseLdbPlane(name));
+      o.planes.push_back(plane);
     }
+  }
+  if (r.Has("color_transform")) {
+    // Maps written before "planes": the one-plane extractor that wrote them.
+    std::string t;
+    MPR_RETURN_IF_ERROR(r.Read("color_transform", &t));
+    if (t == "illumination_invariant") {
+      o.planes = {LdbPlane::kInvariant};
+    } else if (t == "grey") {
+      o.planes = {LdbPlane::kIntensity};
+    } else {
+      return r.Error("color_transform", "must be \"illumination_invariant\" or \"grey\", got \"" +
+                                            t + "\" (newer maps use \"planes\")");
+    }
+  }
+  MPR_RETURN_IF_ERROR(r.Read("alpha", &o.alpha));
+  if (r.Has("depth_conversion")) {
+    MPR_ASSIGN_OR_RETURN(o.depth_conversion, DepthConversion::FromJson(j.at("depth_conversion")));
   }
   MPR_RETURN_IF_ERROR(o.Validate());
   return o;
@@ -278,14 +254,8 @@ class LdbExtractor final : public Extractor {
   }
 
   Status Extract(const cv::Mat& image, Descriptor* out) const override {
-    Status s = CheckModalityImage(image, modality_);
-    if (!s.ok()) return s.WithContext(name_);
-    if (image.size() != size_) {
-      return Status::InvalidArgument(name_ + ": image is " + std::to_string(image.cols) + "x" +
-                                     std::to_string(image.rows) + ", the working size is " +
-                                     std::to_string(size_.width) + "x" +
-                                     std::to_string(size_.height) + " (call Preprocess first)");
-    }
+    MPR_RETURN_IF_ERROR(CheckExtractorInput(name_, image, modality_, size_.width, size_.height));
+    Status s;
     // The intensity plane, made once and only when a plane needs it (the paper's one-plane
     // ldb/color describes the invariant image alone).
     cv::Mat intensity;

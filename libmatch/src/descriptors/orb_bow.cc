@@ -1,5 +1,7 @@
 #include "mpr/match/descriptors/orb_bow.h"
 
+#include "mpr/match/descriptors/json_params.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -17,22 +19,6 @@ namespace mpr::match {
 namespace {
 
 constexpr const char* kFingerprintKey = "vocabulary_fingerprint";
-
-Status ReadInt(const nlohmann::json& j, const char* key, int* out) {
-  const auto it = j.find(key);
-  if (it == j.end()) return Status::Ok();
-  if (!it->is_number_integer()) {
-    return Status::InvalidArgument(std::string("ORB option '") + key +
-                                   "' must be an integer, got " + it->dump());
-  }
-  const int64_t v = it->get<int64_t>();
-  if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max()) {
-    return Status::InvalidArgument(std::string("ORB option '") + key + "' = " + it->dump() +
-                                   " is out of range");
-  }
-  *out = static_cast<int>(v);
-  return Status::Ok();
-}
 
 class BowExtractor final : public Extractor {
  public:
@@ -59,13 +45,7 @@ class BowExtractor final : public Extractor {
 
   Status Extract(const cv::Mat& image, Descriptor* out) const override {
     if (out == nullptr) return Status::InvalidArgument(channel_ + ": null output descriptor");
-    MPR_RETURN_IF_ERROR(CheckModalityImage(image, modality_).WithContext(channel_));
-    if (image.cols != width_ || image.rows != height_) {
-      return Status::InvalidArgument(channel_ + ": image is " + std::to_string(image.cols) + "x" +
-                                     std::to_string(image.rows) +
-                                     ", the extractor's working size is " + std::to_string(width_) +
-                                     "x" + std::to_string(height_) + " (preprocess first)");
-    }
+    MPR_RETURN_IF_ERROR(CheckExtractorInput(channel_, image, modality_, width_, height_));
     auto desc = ExtractOrbDescriptors(image, orb_);
     if (!desc.ok()) return desc.status().WithContext(channel_);
     out->f32.clear();
@@ -110,30 +90,17 @@ nlohmann::json OrbOptions::ToJson() const {
 }
 
 Result<OrbOptions> OrbOptions::FromJson(const nlohmann::json& json) {
-  if (!json.is_object() && !json.is_null()) {
-    return Status::InvalidArgument("ORB options must be a JSON object, got " + json.dump());
-  }
   OrbOptions o;
-  if (json.is_null()) return o;
-  static const std::set<std::string> kKeys = {"num_features",   "scale_factor", "num_levels",
-                                              "edge_threshold", "patch_size",   "fast_threshold"};
-  for (auto it = json.begin(); it != json.end(); ++it) {
-    if (!kKeys.count(it.key())) {
-      return Status::InvalidArgument("unknown ORB option '" + it.key() + "'");
-    }
-  }
-  MPR_RETURN_IF_ERROR(ReadInt(json, "num_features", &o.num_features));
-  MPR_RETURN_IF_ERROR(ReadInt(json, "num_levels", &o.num_levels));
-  MPR_RETURN_IF_ERROR(ReadInt(json, "edge_threshold", &o.edge_threshold));
-  MPR_RETURN_IF_ERROR(ReadInt(json, "patch_size", &o.patch_size));
-  MPR_RETURN_IF_ERROR(ReadInt(json, "fast_threshold", &o.fast_threshold));
-  if (const auto it = json.find("scale_factor"); it != json.end()) {
-    if (!it->is_number()) {
-      return Status::InvalidArgument("ORB option 'scale_factor' must be a number, got " +
-                                     it->dump());
-    }
-    o.scale_factor = it->get<float>();
-  }
+  const ParamReader r(json, "orb");
+  MPR_RETURN_IF_ERROR(r.CheckObject(/*null_is_empty=*/true));
+  MPR_RETURN_IF_ERROR(r.CheckKeys({"num_features", "scale_factor", "num_levels", "edge_threshold",
+                                   "patch_size", "fast_threshold"}));
+  MPR_RETURN_IF_ERROR(r.Read("num_features", &o.num_features));
+  MPR_RETURN_IF_ERROR(r.Read("num_levels", &o.num_levels));
+  MPR_RETURN_IF_ERROR(r.Read("edge_threshold", &o.edge_threshold));
+  MPR_RETURN_IF_ERROR(r.Read("patch_size", &o.patch_size));
+  MPR_RETURN_IF_ERROR(r.Read("fast_threshold", &o.fast_threshold));
+  MPR_RETURN_IF_ERROR(r.Read("scale_factor", &o.scale_factor));
   MPR_RETURN_IF_ERROR(o.Validate());
   return o;
 }

@@ -1,5 +1,7 @@
 #include "mpr/match/descriptors/preprocess.h"
 
+#include "mpr/match/descriptors/json_params.h"
+
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -107,6 +109,18 @@ Status CheckModalityImage(const cv::Mat& image, Modality modality) {
                                  expected + ", got " + TypeName(image));
 }
 
+Status CheckExtractorInput(const std::string& channel, const cv::Mat& image, Modality modality,
+                           int width, int height) {
+  MPR_RETURN_IF_ERROR(CheckModalityImage(image, modality).WithContext(channel));
+  if (image.cols != width || image.rows != height) {
+    return Status::InvalidArgument(channel + ": image is " + std::to_string(image.cols) + "x" +
+                                   std::to_string(image.rows) + ", the working size is " +
+                                   std::to_string(width) + "x" + std::to_string(height) +
+                                   " (call Preprocess first)");
+  }
+  return Status::Ok();
+}
+
 Result<cv::Mat> Preprocess(const cv::Mat& image, Modality modality, int width, int height) {
   if (width < 8 || height < 8 || width > 8192 || height > 8192) {
     return Status::InvalidArgument("working size " + std::to_string(width) + "x" +
@@ -159,29 +173,20 @@ nlohmann::json DepthConversion::ToJson() const {
 
 Result<DepthConversion> DepthConversion::FromJson(const nlohmann::json& j) {
   DepthConversion c;
-  if (!j.is_object()) {
-    return Status::InvalidArgument("depth_conversion must be a JSON object, got " + j.dump());
-  }
-  for (auto it = j.begin(); it != j.end(); ++it) {
-    const std::string& key = it.key();
-    if (key == "min_mm" || key == "max_mm") {
-      if (!it->is_number()) {
-        return Status::InvalidArgument("depth_conversion." + key + " must be a number, got " +
-                                       it->dump());
-      }
-      (key == "min_mm" ? c.min_mm : c.max_mm) = it->get<double>();
-    } else if (key == "scale") {
-      const std::string s = it->is_string() ? it->get<std::string>() : std::string();
-      if (s == "linear") {
-        c.scale = Scale::kLinear;
-      } else if (s == "inverse") {
-        c.scale = Scale::kInverse;
-      } else {
-        return Status::InvalidArgument(
-            "depth_conversion.scale must be \"linear\" or \"inverse\", got " + it->dump());
-      }
+  const ParamReader r(j, "depth_conversion");
+  MPR_RETURN_IF_ERROR(r.CheckObject());
+  MPR_RETURN_IF_ERROR(r.CheckKeys({"min_mm", "max_mm", "scale"}));
+  MPR_RETURN_IF_ERROR(r.Read("min_mm", &c.min_mm));
+  MPR_RETURN_IF_ERROR(r.Read("max_mm", &c.max_mm));
+  if (r.Has("scale")) {
+    std::string s;
+    MPR_RETURN_IF_ERROR(r.Read("scale", &s));
+    if (s == "linear") {
+      c.scale = Scale::kLinear;
+    } else if (s == "inverse") {
+      c.scale = Scale::kInverse;
     } else {
-      return Status::InvalidArgument("depth_conversion: unknown key \"" + key + "\"");
+      return r.Error("scale", "must be \"linear\" or \"inverse\", got \"" + s + "\"");
     }
   }
   MPR_RETURN_IF_ERROR(c.Validate());

@@ -240,7 +240,7 @@ TEST_CASE("shipped options: pooling, L2 normalisation, layout round-trip and are
        {std::tuple<const char*, nlohmann::json, const char*>{"pooling", "max", "pooling = 'max'"},
         {"input_layout", "hwc", "input_layout = 'hwc'"},
         {"gem_p", 0.5, "gem_p = 0.5"},
-        {"l2_normalize", "yes", "'l2_normalize' has the wrong type"}}) {
+        {"l2_normalize", "yes", "cnn.l2_normalize must be true or false"}}) {
     nlohmann::json bad = shipped.ToJson();
     bad[key] = value;
     auto r = CnnOptions::FromJson(bad);

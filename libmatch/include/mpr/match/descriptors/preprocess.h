@@ -29,6 +29,11 @@ Result<cv::Mat> LoadImage(const std::string& path, Modality modality);
 /// modality, the expected and the actual type and size.
 Status CheckModalityImage(const cv::Mat& image, Modality modality);
 
+/// What every extractor checks before it describes an image: CheckModalityImage, and that the
+/// image is `width` x `height` px (the extractor's working size). Messages start with `channel`.
+Status CheckExtractorInput(const std::string& channel, const cv::Mat& image, Modality modality,
+                           int width, int height);
+
 /// Smallest image side Preprocess accepts, px.
 inline constexpr int kMinImageSide = 8;
 /// Largest enlargement per side Preprocess makes (working size / image size).
