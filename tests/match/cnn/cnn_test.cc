@@ -34,6 +34,25 @@ bool MakeTinyCnn(const std::string& path, int seed) {
   return true;
 }
 
+// The tiny network written to a temporary folder, with the CNN extractor registered.
+struct TinyModel {
+  explicit TinyModel(int seed) {
+    RegisterCnnExtractor();
+    made = MakeTinyCnn(path, seed);
+  }
+  mpr::test::TempDir dir;
+  std::string path = dir.File("tiny.onnx");
+  bool made = false;
+};
+
+// The cnn/color extractor for `params`; the test stops when it cannot be made.
+std::unique_ptr<Extractor> RequireCnn(const nlohmann::json& params) {
+  Result<std::unique_ptr<Extractor>> ex = CreateExtractor("cnn/color", params, ExtractorContext());
+  INFO(ex.status().ToString());
+  REQUIRE(ex.ok());
+  return std::move(ex).value();
+}
+
 cv::Mat RandomImage(uint64_t seed) {
   cv::Mat img(240, 320, CV_8UC3);
   cv::RNG rng(seed);
@@ -50,18 +69,15 @@ constexpr int64_t kRelu1Size = 4 * 24 * 32;
 constexpr int64_t kPoolSize = 8;
 
 TEST_CASE("CNN extractor: layers flattened and concatenated, deterministic", "[cnn]") {
-  RegisterCnnExtractor();
-  mpr::test::TempDir dir;
-  const std::string model = dir.File("tiny.onnx");
-  if (!MakeTinyCnn(model, 1)) return;
+  const TinyModel tiny(1);
+  if (!tiny.made) return;
+  const std::string& model = tiny.path;
 
-  auto ex = CreateExtractor("cnn/color", TinyParams(model), ExtractorContext());
-  INFO(ex.status().ToString());
-  REQUIRE(ex.ok());
-  CHECK((*ex)->channel() == "cnn/color");
-  CHECK(std::string((*ex)->facts().kind) == "cnn");
-  CHECK((*ex)->dimension() == kRelu1Size + kPoolSize);
-  const nlohmann::json params = (*ex)->params();
+  const std::unique_ptr<Extractor> ex = RequireCnn(TinyParams(model));
+  CHECK(ex->channel() == "cnn/color");
+  CHECK(std::string(ex->facts().kind) == "cnn");
+  CHECK(ex->dimension() == kRelu1Size + kPoolSize);
+  const nlohmann::json params = ex->params();
   auto hash = map::Sha256File(model);
   INFO(hash.status().ToString());
   REQUIRE(hash.ok());
@@ -71,48 +87,43 @@ TEST_CASE("CNN extractor: layers flattened and concatenated, deterministic", "[c
 
   const cv::Mat img = RandomImage(3);
   Descriptor a, b, c;
-  REQUIRE((*ex)->Extract(img, &a).ok());
-  REQUIRE((*ex)->Extract(img, &b).ok());
+  REQUIRE(ex->Extract(img, &a).ok());
+  REQUIRE(ex->Extract(img, &b).ok());
   REQUIRE(a.f32.size() == static_cast<size_t>(kRelu1Size + kPoolSize));
   CHECK(a.f32 == b.f32);
   for (float v : a.f32) CHECK(v >= 0.0f);  // Both layers follow a ReLU.
 
   // Rebuilt from its params: identical output.
-  auto rebuilt = CreateExtractor("cnn/color", params, ExtractorContext());
-  INFO(rebuilt.status().ToString());
-  REQUIRE(rebuilt.ok());
-  CHECK((*rebuilt)->params() == params);
-  REQUIRE((*rebuilt)->Extract(img, &c).ok());
+  const std::unique_ptr<Extractor> rebuilt = RequireCnn(params);
+  CHECK(rebuilt->params() == params);
+  REQUIRE(rebuilt->Extract(img, &c).ok());
   CHECK(a.f32 == c.f32);
 
   // Another image gives another descriptor.
   Descriptor d;
-  REQUIRE((*ex)->Extract(RandomImage(4), &d).ok());
+  REQUIRE(ex->Extract(RandomImage(4), &d).ok());
   CHECK(d.f32 != a.f32);
 
   // Concurrent extraction (separate network instances) gives the same values.
   std::vector<Descriptor> outs(4);
   std::vector<std::thread> threads;
   for (int t = 0; t < 4; ++t) {
-    threads.emplace_back([&, t] { REQUIRE((*ex)->Extract(img, &outs[t]).ok()); });
+    threads.emplace_back([&, t] { REQUIRE(ex->Extract(img, &outs[t]).ok()); });
   }
   for (auto& t : threads) t.join();
   for (const Descriptor& o : outs) CHECK(o.f32 == a.f32);
 }
 
 TEST_CASE("CNN layer outputs are laid out as OpenCV computes them", "[cnn]") {
-  RegisterCnnExtractor();
-  mpr::test::TempDir dir;
-  const std::string model = dir.File("tiny.onnx");
-  if (!MakeTinyCnn(model, 2)) return;
+  const TinyModel tiny(2);
+  if (!tiny.made) return;
+  const std::string& model = tiny.path;
   nlohmann::json p = TinyParams(model);
   p["layers"] = {"relu2", "pool"};
-  auto ex = CreateExtractor("cnn/color", p, ExtractorContext());
-  INFO(ex.status().ToString());
-  REQUIRE(ex.ok());
-  REQUIRE((*ex)->dimension() == 8 * 12 * 16 + 8);
+  const std::unique_ptr<Extractor> ex = RequireCnn(p);
+  REQUIRE(ex->dimension() == 8 * 12 * 16 + 8);
   Descriptor d;
-  REQUIRE((*ex)->Extract(RandomImage(9), &d).ok());
+  REQUIRE(ex->Extract(RandomImage(9), &d).ok());
   // pool[c] is the mean of relu2's channel c (NCHW flattening, layers in the given order).
   for (int ch = 0; ch < 8; ++ch) {
     double mean = 0;
@@ -127,21 +138,16 @@ TEST_CASE("CNN layer outputs are laid out as OpenCV computes them", "[cnn]") {
 
   // No layers given: the network's output ("pool") is used and recorded.
   p.erase("layers");
-  auto out_only = CreateExtractor("cnn/color", p, ExtractorContext());
-  INFO(out_only.status().ToString());
-  REQUIRE(out_only.ok());
-  CHECK((*out_only)->dimension() == kPoolSize);
-  CHECK((*out_only)->params()["layers"] == nlohmann::json({"pool"}));
+  const std::unique_ptr<Extractor> out_only = RequireCnn(p);
+  CHECK(out_only->dimension() == kPoolSize);
+  CHECK(out_only->params()["layers"] == nlohmann::json({"pool"}));
 }
 
 TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
-  RegisterCnnExtractor();
-  mpr::test::TempDir dir;
-  const std::string model = dir.File("tiny.onnx");
-  if (!MakeTinyCnn(model, 1)) return;
-  auto full = CreateExtractor("cnn/color", TinyParams(model), ExtractorContext());
-  INFO(full.status().ToString());
-  REQUIRE(full.ok());
+  const TinyModel tiny(1);
+  if (!tiny.made) return;
+  const std::string& model = tiny.path;
+  const std::unique_ptr<Extractor> full = RequireCnn(TinyParams(model));
   auto sub = RandomSubsample(kRelu1Size + kPoolSize, 100, 7);
   INFO(sub.status().ToString());
   REQUIRE(sub.ok());
@@ -154,15 +160,13 @@ TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
 
   nlohmann::json p = TinyParams(model);
   p["subsample"] = *sub;
-  auto ex = CreateExtractor("cnn/color", p, ExtractorContext());
-  INFO(ex.status().ToString());
-  REQUIRE(ex.ok());
-  CHECK((*ex)->dimension() == 100);
-  CHECK((*ex)->params()["subsample"] == nlohmann::json(*sub));
+  const std::unique_ptr<Extractor> ex = RequireCnn(p);
+  CHECK(ex->dimension() == 100);
+  CHECK(ex->params()["subsample"] == nlohmann::json(*sub));
   const cv::Mat img = RandomImage(5);
   Descriptor f, s;
-  REQUIRE((*full)->Extract(img, &f).ok());
-  REQUIRE((*ex)->Extract(img, &s).ok());
+  REQUIRE(full->Extract(img, &f).ok());
+  REQUIRE(ex->Extract(img, &s).ok());
   REQUIRE(s.f32.size() == 100);
   for (size_t i = 0; i < sub->size(); ++i) CHECK(s.f32[i] == f.f32[(*sub)[i]]);
 
@@ -181,14 +185,11 @@ TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
 }
 
 TEST_CASE("CNN refuses a model whose hash differs and reports load errors as values", "[cnn]") {
-  RegisterCnnExtractor();
-  mpr::test::TempDir dir;
-  const std::string model = dir.File("tiny.onnx");
-  if (!MakeTinyCnn(model, 1)) return;
-  auto ex = CreateExtractor("cnn/color", TinyParams(model), ExtractorContext());
-  INFO(ex.status().ToString());
-  REQUIRE(ex.ok());
-  const nlohmann::json params = (*ex)->params();
+  const TinyModel tiny(1);
+  if (!tiny.made) return;
+  const std::string& model = tiny.path;
+  const std::unique_ptr<Extractor> ex = RequireCnn(TinyParams(model));
+  const nlohmann::json params = ex->params();
 
   SECTION("model replaced by another one") {
     REQUIRE(MakeTinyCnn(model, 2));  // Other weights, same path.
@@ -207,21 +208,21 @@ TEST_CASE("CNN refuses a model whose hash differs and reports load errors as val
     CHECK_THAT(r.status().message(), Catch::Contains("inception_3a/3x3"));
   }
   SECTION("a corrupt or missing model file is an error, not an exception") {
-    const std::string junk = dir.File("junk.onnx");
+    const std::string junk = tiny.dir.File("junk.onnx");
     { std::ofstream(junk) << "this is not a protobuf"; }
     nlohmann::json p = TinyParams(junk);
     auto r = CreateExtractor("cnn/color", p, ExtractorContext());
     REQUIRE(!r.ok());
     CHECK_THAT(r.status().message(), Catch::Contains(junk));
-    p = TinyParams(dir.File("missing.onnx"));
+    p = TinyParams(tiny.dir.File("missing.onnx"));
     r = CreateExtractor("cnn/color", p, ExtractorContext());
     REQUIRE(!r.ok());
     CHECK_THAT(r.status().message(), Catch::Contains("missing.onnx"));
-    p = TinyParams(dir.File("model.pb"));
+    p = TinyParams(tiny.dir.File("model.pb"));
     r = CreateExtractor("cnn/color", p, ExtractorContext());
     REQUIRE(!r.ok());
     CHECK_THAT(r.status().message(), Catch::Contains(".onnx"));
-    p = TinyParams(dir.File("model.caffemodel"));
+    p = TinyParams(tiny.dir.File("model.caffemodel"));
     r = CreateExtractor("cnn/color", p, ExtractorContext());
     REQUIRE(!r.ok());
     CHECK_THAT(r.status().message(), Catch::Contains("prototxt"));
@@ -244,9 +245,9 @@ TEST_CASE("CNN refuses a model whose hash differs and reports load errors as val
     CHECK(!CreateExtractor("cnn/color", nlohmann::json::object(), ExtractorContext()).ok());
 
     Descriptor d;
-    CHECK(!(*ex)->Extract(cv::Mat(240, 320, CV_8UC1, cv::Scalar(0)), &d).ok());
-    CHECK(!(*ex)->Extract(cv::Mat(120, 160, CV_8UC3, cv::Scalar(0)), &d).ok());
-    CHECK(!(*ex)->Extract(RandomImage(1), nullptr).ok());
+    CHECK(!ex->Extract(cv::Mat(240, 320, CV_8UC1, cv::Scalar(0)), &d).ok());
+    CHECK(!ex->Extract(cv::Mat(120, 160, CV_8UC3, cv::Scalar(0)), &d).ok());
+    CHECK(!ex->Extract(RandomImage(1), nullptr).ok());
   }
 }
 
@@ -269,15 +270,13 @@ TEST_CASE("CNN loads a Caffe prototxt + caffemodel pair and checks both hashes",
   }
   nlohmann::json p = {{"model_path", weights}, {"config_path", proto}, {"layers", {"pool1", "neg"}},
                       {"input_width", 64},     {"input_height", 48},   {"mean", {0.0, 0.0, 0.0}}};
-  auto ex = CreateExtractor("cnn/color", p, ExtractorContext());
-  INFO(ex.status().ToString());
-  REQUIRE(ex.ok());
-  CHECK((*ex)->dimension() == 2 * 3 * 12 * 16);
-  const nlohmann::json params = (*ex)->params();
+  const std::unique_ptr<Extractor> ex = RequireCnn(p);
+  CHECK(ex->dimension() == 2 * 3 * 12 * 16);
+  const nlohmann::json params = ex->params();
   CHECK(params["config_sha256"] == *map::Sha256File(proto));
   CHECK(params["model_sha256"] == *map::Sha256File(weights));
   Descriptor d;
-  REQUIRE((*ex)->Extract(RandomImage(2), &d).ok());
+  REQUIRE(ex->Extract(RandomImage(2), &d).ok());
   const size_t half = 3 * 12 * 16;
   for (size_t i = 0; i < half; ++i) {
     CHECK(d.f32[i] >= 0.0f);

@@ -6,24 +6,14 @@
 
 #include <catch2/catch.hpp>
 
+#include "match/descriptors/bow_test_util.h"
 #include "mpr/match/descriptors/orb_bow.h"
 
 namespace mpr::match {
 namespace {
 
 BowVector RandomBow(std::mt19937_64& rng, int vocab, int max_words) {
-  std::vector<uint32_t> words;
-  const int n = static_cast<int>(rng() % (max_words + 1));
-  for (int i = 0; i < n; ++i) words.push_back(static_cast<uint32_t>(rng() % vocab));
-  std::sort(words.begin(), words.end());
-  words.erase(std::unique(words.begin(), words.end()), words.end());
-  std::vector<double> w(words.size());
-  double sum = 0;
-  for (double& x : w) sum += (x = 1.0 + static_cast<double>(rng() % 1000));
-  BowVector v;
-  for (size_t i = 0; i < words.size(); ++i)
-    v.emplace_back(words[i], static_cast<float>(w[i] / sum));
-  return v;
+  return test::RandomBow(rng, vocab, max_words, /*min_weight=*/1.0);
 }
 
 map::Channel MakeChannel(const std::vector<BowVector>& rows) {

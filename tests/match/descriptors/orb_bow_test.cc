@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/test_support.h"
+#include "match/descriptors/bow_test_util.h"
 #include "mpr/match/descriptors/bow_index.h"
 #include "mpr/match/descriptors/preprocess.h"
 #include "mpr/match/descriptors/vocabulary.h"
@@ -19,20 +20,8 @@
 namespace mpr::match {
 namespace {
 
-// A random L1-normalised sparse vector with up to `max_words` entries over `vocab` words.
 BowVector RandomBow(std::mt19937_64& rng, int vocab, int max_words) {
-  std::vector<uint32_t> words;
-  const int n = static_cast<int>(rng() % (max_words + 1));
-  for (int i = 0; i < n; ++i) words.push_back(static_cast<uint32_t>(rng() % vocab));
-  std::sort(words.begin(), words.end());
-  words.erase(std::unique(words.begin(), words.end()), words.end());
-  std::vector<double> w(words.size());
-  double sum = 0;
-  for (double& x : w) sum += (x = 0.01 + static_cast<double>(rng() % 1000));
-  BowVector v;
-  for (size_t i = 0; i < words.size(); ++i)
-    v.emplace_back(words[i], static_cast<float>(w[i] / sum));
-  return v;
+  return test::RandomBow(rng, vocab, max_words, /*min_weight=*/0.01);
 }
 
 // 1 - 0.5 * ||a - b||_1 over the union of words, the literal definition.
