@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <random>
 
 namespace fs = std::filesystem;
@@ -16,6 +17,14 @@ std::string DatasetsDir() {
   std::string out = ec ? dir : p.string();
   while (out.size() > 1 && out.back() == '/') out.pop_back();
   return out;
+}
+
+void WriteText(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.close();
+  INFO("writing " << path);
+  REQUIRE(out.good());
 }
 
 bool InCi() {

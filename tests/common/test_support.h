@@ -1,4 +1,4 @@
-// Shared test helpers: dataset location, temporary directories.
+// Shared test helpers: dataset location, temporary directories, small files.
 #pragma once
 
 #include <string>
@@ -24,6 +24,9 @@ std::string DatasetPath(const std::string& relative);
 
 /// Absolute path of a file in the source tree (e.g. "examples/route").
 std::string SourcePath(const std::string& relative);
+
+/// Writes `text` to `path` as is (binary), replacing the file; the test fails if it cannot.
+void WriteText(const std::string& path, const std::string& text);
 
 /// A fresh empty temporary directory, removed (recursively) on destruction.
 class TempDir {

@@ -114,6 +114,13 @@ Result<std::vector<CsvRecord>> ReadCsvFile(const std::string& path, char delimit
   return ParseCsv(text, path, delimiter, comments);
 }
 
+Status CheckFieldCount(const std::string& path, const CsvRecord& record, const CsvRecord& header) {
+  if (record.fields.size() == header.fields.size()) return Status::Ok();
+  return Status::ParseError(path + ":" + std::to_string(record.line) + ": " +
+                            std::to_string(record.fields.size()) + " fields, but the header has " +
+                            std::to_string(header.fields.size()));
+}
+
 std::string CsvQuote(const std::string& field, char delimiter) {
   bool need = field.find_first_of(std::string("\"\r\n") + delimiter) != std::string::npos;
   if (!field.empty() && (field[0] == '#' || field.front() == ' ' || field.back() == ' ' ||

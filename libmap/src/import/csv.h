@@ -30,6 +30,10 @@ Result<std::vector<CsvRecord>> ParseCsv(const std::string& text, const std::stri
 Result<std::vector<CsvRecord>> ReadCsvFile(const std::string& path, char delimiter = ',',
                                            std::vector<std::string>* comments = nullptr);
 
+/// OK when `record` has as many fields as `header`; else a ParseError
+/// "<path>:<line>: N fields, but the header has M".
+Status CheckFieldCount(const std::string& path, const CsvRecord& record, const CsvRecord& header);
+
 /// Quotes a field for writing if it contains the delimiter, a quote, a newline, leading or
 /// trailing spaces, or starts with '#'.
 std::string CsvQuote(const std::string& field, char delimiter = ',');

@@ -47,10 +47,7 @@ Result<GnssTrack> ReadGnssTrack(const std::string& path) {
   for (size_t r = 1; r < records.size(); ++r) {
     const internal::CsvRecord& rec = records[r];
     const std::string w = path + ":" + std::to_string(rec.line);
-    if (rec.fields.size() != h.fields.size()) {
-      return Status::ParseError(w + ": " + std::to_string(rec.fields.size()) +
-                                " fields, but the header has " + std::to_string(h.fields.size()));
-    }
+    MPR_RETURN_IF_ERROR(internal::CheckFieldCount(path, rec, h));
     if (rec.fields[lat_c].empty() && rec.fields[lon_c].empty()) continue;
     GnssFix fix;
     if (!internal::ParseDouble(rec.fields[lat_c], &fix.lat_deg) ||

@@ -518,10 +518,7 @@ Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& option
   for (size_t r = 1; r < records.size(); ++r) {
     const internal::CsvRecord& rec = records[r];
     const std::string w = path + ":" + std::to_string(rec.line);
-    if (rec.fields.size() != h.fields.size()) {
-      return Status::ParseError(w + ": " + std::to_string(rec.fields.size()) +
-                                " fields, but the header has " + std::to_string(h.fields.size()));
-    }
+    MPR_RETURN_IF_ERROR(internal::CheckFieldCount(path, rec, h));
     auto number = [&](int c, const char* what, double* v) -> Status {
       if (c < 0 || rec.fields[c].empty()) return Status::Ok();
       if (!internal::ParseDouble(rec.fields[c], v)) {

@@ -68,11 +68,7 @@ Status ApplyGnssCsv(const std::string& csv, const std::vector<internal::ListEntr
   for (size_t r = 1; r < records.size(); ++r) {
     const internal::CsvRecord& rec = records[r];
     const std::string w = csv + ":" + std::to_string(rec.line);
-    if (rec.fields.size() != header.fields.size()) {
-      return Status::ParseError(w + ": " + std::to_string(rec.fields.size()) +
-                                " fields, but the header has " +
-                                std::to_string(header.fields.size()));
-    }
+    MPR_RETURN_IF_ERROR(internal::CheckFieldCount(csv, rec, header));
     const std::string& file = rec.fields[col[kFile]];
     if (file.empty()) return Status::ParseError(w + ": empty frame_file");
     int64_t k = -1;

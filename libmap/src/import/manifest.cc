@@ -9,9 +9,9 @@
 
 #include "csv.h"
 #include "import_common.h"
-#include "mpr/map/import/derived_gnss.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/import/derived_gnss.h"
 
 namespace fs = std::filesystem;
 
@@ -93,11 +93,7 @@ Result<Traversal> ReadManifest(const std::string& path, const LoadOptions& optio
   for (size_t r = 1; r < records.size(); ++r) {
     const internal::CsvRecord& rec = records[r];
     const std::string w = path + ":" + std::to_string(rec.line);
-    if (rec.fields.size() != header.fields.size()) {
-      return Status::ParseError(w + ": " + std::to_string(rec.fields.size()) +
-                                " fields, but the header has " +
-                                std::to_string(header.fields.size()));
-    }
+    MPR_RETURN_IF_ERROR(internal::CheckFieldCount(path, rec, header));
     auto field = [&](int c) -> const std::string& {
       static const std::string kEmpty;
       return col_of[c] < 0 ? kEmpty : rec.fields[col_of[c]];

@@ -14,13 +14,9 @@ using namespace mpr::map;
 using mpr::test::DatasetPath;
 using mpr::test::HaveDataset;
 using mpr::test::TempDir;
+using mpr::test::WriteText;
 
 namespace {
-
-void WriteText(const std::string& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-}
 
 // A reference CSV read with plain stream parsing (independent of the library's CSV reader):
 // header names -> column values per row; an empty field is NaN.

@@ -12,9 +12,9 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/test_support.h"
-#include "mpr/map/import/derived_gnss.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/import/derived_gnss.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import_job.h"
 
@@ -23,13 +23,9 @@ using namespace mpr::map;
 using mpr::test::DatasetPath;
 using mpr::test::HaveDataset;
 using mpr::test::TempDir;
+using mpr::test::WriteText;
 
 namespace {
-
-void WriteText(const std::string& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-}
 
 std::string ReadText(const std::string& path) {
   Result<std::string> s = ReadFileToString(path);
