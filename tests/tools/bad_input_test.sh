@@ -81,32 +81,24 @@ printf '%s\n' "$T/img/d0.png" "$T/img/d1.png" "$T/img/d_rgb.png" > "$T/depth_rgb
 
 # ---- mapimport --------------------------------------------------------------------------------
 MI="$TOOLS/mapimport"
+# expect_gnss NAME PATTERN FILE: mapimport of the good images with the GNSS CSV $T/FILE.
+expect_gnss() { expect "$1" "$2" "$MI" --images "$T/good.txt" --gnss "$T/$3" -o "$T/m.csv"; }
+# expect_manifest NAME PATTERN FILE: mapimport of the manifest $T/FILE.
+expect_manifest() { expect "$1" "$2" "$MI" --traversal "$T/$3" -o "$T/m.csv"; }
 expect "mapimport: empty image list" "image list has no entries" \
   "$MI" --images "$T/empty.txt" -o "$T/m.csv"
-expect "mapimport: empty GNSS CSV" "gnss.*|empty" \
-  "$MI" --images "$T/good.txt" --gnss "$T/empty.csv" -o "$T/m.csv"
-expect "mapimport: GNSS wrong columns" "lat_deg|lon_deg|column" \
-  "$MI" --images "$T/good.txt" --gnss "$T/gnss_wrong_columns.csv" -o "$T/m.csv"
-expect "mapimport: GNSS NaN latitude" "gnss_nan.csv:2" \
-  "$MI" --images "$T/good.txt" --gnss "$T/gnss_nan.csv" -o "$T/m.csv"
-expect "mapimport: GNSS latitude 95" "gnss_lat_range.csv:2.*(range|95)" \
-  "$MI" --images "$T/good.txt" --gnss "$T/gnss_lat_range.csv" -o "$T/m.csv"
-expect "mapimport: GNSS longitude 200" "gnss_lon_range.csv:2.*(range|200)" \
-  "$MI" --images "$T/good.txt" --gnss "$T/gnss_lon_range.csv" -o "$T/m.csv"
-expect "mapimport: GNSS short row" "gnss_short_row.csv:2" \
-  "$MI" --images "$T/good.txt" --gnss "$T/gnss_short_row.csv" -o "$T/m.csv"
-expect "mapimport: GNSS row naming an unknown image" "gnss_unknown_image.csv:2.*nope.jpg" \
-  "$MI" --images "$T/good.txt" --gnss "$T/gnss_unknown_image.csv" -o "$T/m.csv"
-expect "mapimport: empty manifest file" "empty.txt" \
-  "$MI" --traversal "$T/empty.txt" -o "$T/m.csv"
-expect "mapimport: manifest without frames" "manifest_no_frames.csv.*(no frames|empty)" \
-  "$MI" --traversal "$T/manifest_no_frames.csv" -o "$T/m.csv"
-expect "mapimport: manifest wrong field count" "manifest_wrong_count.csv:2" \
-  "$MI" --traversal "$T/manifest_wrong_count.csv" -o "$T/m.csv"
-expect "mapimport: manifest NaN latitude" "manifest_nan.csv:2" \
-  "$MI" --traversal "$T/manifest_nan.csv" -o "$T/m.csv"
-expect "mapimport: manifest latitude -91" "manifest_lat.csv:2" \
-  "$MI" --traversal "$T/manifest_lat.csv" -o "$T/m.csv"
+expect_gnss "mapimport: empty GNSS CSV" "gnss.*|empty" empty.csv
+expect_gnss "mapimport: GNSS wrong columns" "lat_deg|lon_deg|column" gnss_wrong_columns.csv
+expect_gnss "mapimport: GNSS NaN latitude" "gnss_nan.csv:2" gnss_nan.csv
+expect_gnss "mapimport: GNSS latitude 95" "gnss_lat_range.csv:2.*(range|95)" gnss_lat_range.csv
+expect_gnss "mapimport: GNSS longitude 200" "gnss_lon_range.csv:2.*(range|200)" gnss_lon_range.csv
+expect_gnss "mapimport: GNSS short row" "gnss_short_row.csv:2" gnss_short_row.csv
+expect_gnss "mapimport: GNSS row naming an unknown image" "gnss_unknown_image.csv:2.*nope.jpg" gnss_unknown_image.csv
+expect_manifest "mapimport: empty manifest file" "empty.txt" empty.txt
+expect_manifest "mapimport: manifest without frames" "manifest_no_frames.csv.*(no frames|empty)" manifest_no_frames.csv
+expect_manifest "mapimport: manifest wrong field count" "manifest_wrong_count.csv:2" manifest_wrong_count.csv
+expect_manifest "mapimport: manifest NaN latitude" "manifest_nan.csv:2" manifest_nan.csv
+expect_manifest "mapimport: manifest latitude -91" "manifest_lat.csv:2" manifest_lat.csv
 expect "mapimport: text file named .png" "text.png.*no image decoder" \
   "$MI" --images "$T/text_list.txt" -o "$T/m.csv"
 expect "mapimport: depth count differs from color" "depth" \

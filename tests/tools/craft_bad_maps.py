@@ -60,47 +60,24 @@ def main():
     os.makedirs(outdir, exist_ok=True)
     written = []
 
-    p = copy(good, outdir, "grid_offset.h5")
-    with h5py.File(p, "r+") as f:
-        off = f["grid/cell_offset"][...]
-        off[-1] += 1000
-        f["grid/cell_offset"][...] = off
-    written.append(p)
-
-    p = copy(good, outdir, "grid_frame_index.h5")
-    with h5py.File(p, "r+") as f:
-        idx = f["grid/frame_index"][...]
-        idx[0] = 1000000
-        f["grid/frame_index"][...] = idx
-    written.append(p)
-
-    p = copy(good, outdir, "bow_word.h5")
-    with h5py.File(p, "r+") as f:
-        w = f["channels/bow/color/word"][...]
-        w[0] = 2 ** 31
-        f["channels/bow/color/word"][...] = w
-    written.append(p)
-
-    p = copy(good, outdir, "bow_indptr.h5")
-    with h5py.File(p, "r+") as f:
-        ip = f["channels/bow/color/indptr"][...]
-        ip[-1] += 50
-        f["channels/bow/color/indptr"][...] = ip
-    written.append(p)
-
-    p = copy(good, outdir, "segment_bounds.h5")
-    with h5py.File(p, "r+") as f:
-        c = f["segments/frame_count"][...]
-        c[0] += 100
-        f["segments/frame_count"][...] = c
-    written.append(p)
-
-    p = copy(good, outdir, "segment_negative.h5")
-    with h5py.File(p, "r+") as f:
-        c = f["segments/first_frame"][...]
-        c[0] = -5
-        f["segments/first_frame"][...] = c
-    written.append(p)
+    # One element of one dataset changed: (file, dataset, index, new value or a function of
+    # the old one).
+    element_edits = [
+        ("grid_offset.h5", "grid/cell_offset", -1, lambda v: v + 1000),
+        ("grid_frame_index.h5", "grid/frame_index", 0, lambda v: 1000000),
+        ("bow_word.h5", "channels/bow/color/word", 0, lambda v: 2 ** 31),
+        ("bow_indptr.h5", "channels/bow/color/indptr", -1, lambda v: v + 50),
+        ("segment_bounds.h5", "segments/frame_count", 0, lambda v: v + 100),
+        ("segment_negative.h5", "segments/first_frame", 0, lambda v: -5),
+        ("vocab_parent.h5", "vocabulary/node_parent", 1, lambda v: 999999),
+    ]
+    for name, dataset, index, change in element_edits:
+        p = copy(good, outdir, name)
+        with h5py.File(p, "r+") as f:
+            values = f[dataset][...]
+            values[index] = change(values[index])
+            f[dataset][...] = values
+        written.append(p)
 
     p = copy(good, outdir, "dimension_attr.h5")
     with h5py.File(p, "r+") as f:
@@ -117,13 +94,6 @@ def main():
         params["grid"] = int(params.get("grid", 4)) + 1
         del g.attrs["params"]
         g.attrs["params"] = np.bytes_(json.dumps(params, separators=(",", ":")))
-    written.append(p)
-
-    p = copy(good, outdir, "vocab_parent.h5")
-    with h5py.File(p, "r+") as f:
-        par = f["vocabulary/node_parent"][...]
-        par[1] = 999999
-        f["vocabulary/node_parent"][...] = par
     written.append(p)
 
     p = copy(good, outdir, "flipped_bit.h5")
