@@ -12,23 +12,79 @@ accepts the kept map frames within the tolerance of place i; no kept frame = "no
 
 For each dataset and recipe it builds the map with mapbuild, runs mapmatch --ground-truth
 --json with every decision asked for, and prints one row per run; --json writes them all.
-Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor]
+With GNSS (nordland: the train's real GPS; the query side gets seeded Gaussian noise, derived,
+sized as in tools/eval_datasets.json from the largest median cross-pass distance of
+gnss_tracks/summary.json) the gate decides first: an off-route query far from the mapped part
+gets an empty gate ("no_candidates"), one whose gate still holds map frames (near the end of
+the mapped part) must be refused from the visual evidence. The "gate" column counts the
+not-in-map queries by outcome: empty gate / refused visually / reported (a false alarm), and
+how many of them had a non-empty gate.
+Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor,nordland]
        [--decisions calibrated,paper] [--json OUT] [--work DIR]
 """
 import argparse
 import json
+import math
 import os
+import random
 import subprocess
 import sys
 import tempfile
 
 # Dataset descriptions: database list, query list, tolerance (the datasets' own conventions,
-# datasets/README.md), channels.
+# datasets/README.md), channels, extra mapbuild options, GNSS (database CSV, query CSV, gate
+# radius m, frame interval s) or None.
 DATASETS = {
     "gardens_point": ("gardens_point", "day_left.txt", "day_right.txt", 5,
-                      "gist/color,ldb/color,bow/color"),
-    "corridor": ("corridor", "ref.txt", "query.txt", 2, "gist/color,ldb/color,bow/color"),
+                      "gist/color,ldb/color,bow/color", [], None),
+    "corridor": ("corridor", "ref.txt", "query.txt", 2, "gist/color,ldb/color,bow/color", [],
+                 None),
+    # 64x32 frames: whole-image channels at a 128x64 working size, as in eval_datasets.json.
+    "nordland": ("nordland_64x32", "summer.txt", "winter.txt", 1, "gist/color,ldb/color",
+                 ["--image-size", "128x64", "--gist-internal-width", "128",
+                  "--gist-internal-height", "64"],
+                 ("gps_summer.csv", "gps_winter.csv", 500.0, 10.0)),
 }
+
+
+def query_noise_sigma_m(datasets):
+    """Per-axis sigma of the query-side noise: the largest median cross-pass distance of the real
+    receivers (gnss_tracks/summary.json) as a Rayleigh median of a two-pass difference."""
+    with open(os.path.join(datasets, "gnss_tracks", "summary.json")) as f:
+        median = max(t["median_cross_pass_dist_m"] for t in json.load(f))
+    return median / (math.sqrt(2.0) * math.sqrt(2.0 * math.log(2.0)))
+
+
+def write_noisy_gnss(src, dst, sigma_m, seed):
+    """Copies a frame_file,lat_deg,lon_deg CSV adding seeded N(0, sigma_m) metres per axis."""
+    rng = random.Random(seed)
+    with open(src) as f, open(dst, "w") as out:
+        out.write("# derived: real fixes plus seeded Gaussian noise, sigma %.2f m per axis\n" %
+                  sigma_m)
+        for n, line in enumerate(f):
+            if n == 0 or not line.strip() or line.startswith("#"):
+                out.write(line)
+                continue
+            name, lat, lon = line.strip().split(",")[:3]
+            lat, lon = float(lat), float(lon)
+            lat += rng.gauss(0, sigma_m) / 111320.0
+            lon += rng.gauss(0, sigma_m) / (111320.0 * math.cos(math.radians(lat)))
+            out.write(f"{name},{lat:.7f},{lon:.7f}\n")
+
+
+def import_manifest(tools, images, gnss_csv, interval_s, out):
+    subprocess.run([os.path.join(tools, "mapimport"), "--images", images, "--gnss", gnss_csv,
+                    "--frame-interval-s", str(interval_s), "-o", out], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def read_manifest(path):
+    """(header lines, frame rows) of a traversal manifest."""
+    with open(path) as f:
+        lines = f.readlines()
+    head = [l for l in lines if l.startswith("#")]
+    body = [l for l in lines if not l.startswith("#")]
+    return head + body[:1], body[1:]
 
 
 def read_list(path):
@@ -62,43 +118,78 @@ def main():
     rows = []
     print(f"{'dataset':14} {'recipe':6} {'decision':10} {'off':>4} {'FA rate':>8} {'inP':>6} "
           f"{'inR':>6} {'R@1':>6} {'R@5':>6} {'R@10':>6} {'litAP':>6} {'R@100P':>6} "
-          f"{'paperP':>6} {'paperR':>6} leave->NIM  rejoin->ok")
+          f"{'paperP':>6} {'paperR':>6} {'gate e/v/r (near)':17} leave->NIM  rejoin->ok")
     for name in a.names.split(","):
-        folder, dbl, ql, tol, channels = DATASETS[name]
+        folder, dbl, ql, tol, channels, build_args, gnss = DATASETS[name]
         root = os.path.join(a.datasets, folder)
         db = read_list(os.path.join(root, dbl))
         q = read_list(os.path.join(root, ql))
+        query_input = None
+        if gnss:
+            # Manifests with fixes: the whole database (split below) and the noisy query.
+            db_csv, q_csv, radius, interval = gnss
+            db_manifest = os.path.join(work, f"{name}_db_manifest.csv")
+            import_manifest(a.tools, os.path.join(root, dbl), os.path.join(root, db_csv),
+                            interval, db_manifest)
+            db_head, db_rows = read_manifest(db_manifest)
+            assert len(db_rows) == len(db), db_manifest
+            noisy = os.path.join(work, f"{name}_q_gnss_noisy.csv")
+            write_noisy_gnss(os.path.join(root, q_csv), noisy, query_noise_sigma_m(a.datasets),
+                             seed=20261217)
+            query_input = os.path.join(work, f"{name}_q_manifest.csv")
+            import_manifest(a.tools, os.path.join(root, ql), noisy, interval, query_input)
         for recipe in a.recipes.split(","):
             kept = parts(recipe, len(db))
             prefix = os.path.join(work, f"{name}_{recipe}")
             mapping = {}  # database place -> map frame index
             trav = []
             for s, (lo, hi) in enumerate(kept):
-                p = f"{prefix}_db{s}.txt"
+                p = f"{prefix}_db{s}." + ("csv" if gnss else "txt")
                 with open(p, "w") as f:
+                    if gnss:
+                        f.write("".join(db_head))
                     for i in range(lo, hi):
                         mapping[i] = len(mapping)
-                        f.write(db[i] + "\n")
+                        f.write(db_rows[i] if gnss else db[i] + "\n")
                 trav += ["--traversal", p]
-            with open(prefix + "_q.txt", "w") as f:
-                f.write("".join(x + "\n" for x in q))
+            if query_input is None:
+                query_input = prefix + "_q.txt"
+                with open(query_input, "w") as f:
+                    f.write("".join(x + "\n" for x in q))
             with open(prefix + "_gt.csv", "w") as f:
                 f.write("# derived: map of part of the database traversal; empty = not in map\n")
                 for i in range(len(q)):
                     acc = sorted(mapping[j] for j in range(i - tol, i + tol + 1) if j in mapping)
                     f.write(f"{i}," + " ".join(map(str, acc)) + "\n")
             mp = prefix + ".h5"
+            radius_args = ["--gnss-radius-m", str(gnss[2])] if gnss else []
             subprocess.run([os.path.join(a.tools, "mapbuild"), *trav, "-o", mp, "--channels",
-                            channels], check=True, stderr=subprocess.DEVNULL,
-                           stdout=subprocess.DEVNULL)
+                            channels, *build_args, *radius_args], check=True,
+                           stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
             for decision in a.decisions.split(","):
                 # The ground truth already widens by the tolerance: evaluate at tolerance 0.
+                per_query = f"{prefix}_{decision}.jsonl"
                 out = subprocess.run([os.path.join(a.tools, "mapmatch"), "--map", mp, "--query",
-                                      prefix + "_q.txt", "--ground-truth", prefix + "_gt.csv",
-                                      "--tolerance", "0", "--decision", decision, "--json"],
+                                      query_input, "--ground-truth", prefix + "_gt.csv",
+                                      "--tolerance", "0", "--decision", decision, "--json",
+                                      "--output", per_query],
                                      check=True, capture_output=True, text=True).stdout
                 e = json.loads(out)
                 e.update(dataset=name, recipe=recipe, decision=decision)
+                # Not-in-map queries by outcome, and how many had a non-empty GNSS gate.
+                nim = {i for i in range(len(q))
+                       if not any(j in mapping for j in range(i - tol, i + tol + 1))}
+                gate = {"empty_gate": 0, "refused": 0, "reported": 0, "gated_nonempty": 0}
+                with open(per_query) as f:
+                    for line in f:
+                        r = json.loads(line)
+                        if r["query_index"] not in nim:
+                            continue
+                        key = {"no_candidates": "empty_gate", "matched": "reported"}.get(
+                            r["status"], "refused")
+                        gate[key] += 1
+                        gate["gated_nonempty"] += int(r["gated"] and r["num_candidates"] > 0)
+                e["not_in_map_outcomes"] = gate
                 rows.append(e)
                 lit = e["literature"]
 
@@ -111,7 +202,9 @@ def main():
                       f"{f(e['inmap_recall'])} {f(lit['recall_at'].get('1'))} "
                       f"{f(lit['recall_at'].get('5'))} {f(lit['recall_at'].get('10'))} "
                       f"{f(lit['average_precision'])} {f(lit['recall_at_100p'])} "
-                      f"{f(e['precision'])} {f(e['recall'])} {delays('frames_to_not_in_map'):11} "
+                      f"{f(e['precision'])} {f(e['recall'])} "
+                      f"{'%d/%d/%d (%d)' % (gate['empty_gate'], gate['refused'], gate['reported'], gate['gated_nonempty']) if gnss else '-':17} "
+                      f"{delays('frames_to_not_in_map'):11} "
                       f"{delays('frames_to_relocalise')}")
     if a.json:
         with open(a.json, "w") as f:
