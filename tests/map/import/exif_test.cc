@@ -17,9 +17,7 @@
 
 namespace fs = std::filesystem;
 using namespace mpr::map;
-using mpr::test::DatasetPath;
-using mpr::test::HaveDataset;
-using mpr::test::TempDir;
+using namespace mpr::test;  // DatasetPath, HaveDataset, TempDir, WriteText
 
 namespace {
 

@@ -11,10 +11,7 @@
 #include "common/test_support.h"
 
 using namespace mpr::map;
-using mpr::test::DatasetPath;
-using mpr::test::HaveDataset;
-using mpr::test::TempDir;
-using mpr::test::WriteText;
+using namespace mpr::test;  // DatasetPath, HaveDataset, TempDir, WriteText
 
 namespace {
 
