@@ -105,11 +105,15 @@ expect_fail 1 "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
 [ ! -e "$T/x.h5" ] || fail "a failed build left $T/x.h5"
 set +e; "$BIN/mapbuild" -o "$T/x.h5" 2>/dev/null; rc=$?; set -e
 [ $rc -ne 0 ] && [ $rc -ne 1 ] || fail "missing --traversal should be a CLI11 usage error, got $rc"
-# --skip-bad-frames skips an unreadable image in a list or a manifest (one corrupt JPEG must
-# not stop the build) and records it in the provenance; without the flag it is an error.
+# --skip-bad-frames skips an unreadable or missing image in a list or a manifest (one corrupt
+# JPEG or one lost file must not stop the build) and records it in the provenance; without the
+# flag it is an error.
 mkdir -p "$T/bad"
 echo "not a JPEG" > "$T/bad/broken.jpg"
-{ head -n 3 "$T/db.txt"; echo "$T/bad/broken.jpg"; sed -n 4,6p "$T/db.txt"; } > "$T/withbad.txt"
+{
+  head -n 3 "$T/db.txt"; echo "$T/bad/broken.jpg"; sed -n 4,5p "$T/db.txt"
+  echo "$T/bad/missing.jpg"; sed -n 6p "$T/db.txt"
+} > "$T/withbad.txt"
 {
   echo "frame_id,timestamp_s,color"
   k=0
@@ -139,7 +143,8 @@ def find(o):
             if r is not None:
                 return r
 skipped = find(j)
-assert skipped and len(skipped) == 1 and "broken.jpg" in skipped[0], skipped
+assert skipped and len(skipped) == 2, skipped
+assert "broken.jpg" in skipped[0] and "missing.jpg" in skipped[1], skipped
 PY
 done
 

@@ -148,6 +148,9 @@ Result<std::vector<ListEntry>> ReadImageListOrFolder(const std::string& path) {
 
 Status CheckImage(const std::string& path, const std::string& kind, const std::string& where,
                   const LoadOptions& options) {
+  if (!options.check_exists && !options.check_images && !options.decode_images) {
+    return Status::Ok();
+  }
   std::error_code ec;
   const fs::file_status st = fs::status(path, ec);
   if (!fs::exists(st)) {

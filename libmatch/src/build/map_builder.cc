@@ -99,14 +99,15 @@ std::string SourceFileSha(const std::string& path) {
   return h.ok() ? *h : "";
 }
 
-// With skip_bad_frames the importers only check that the images exist: an unreadable image
-// must reach the per-frame extraction, which skips it and records it in the provenance,
+// With skip_bad_frames the importers do not look at the images at all: a missing or unreadable
+// image must reach the per-frame extraction, which skips it and records it in the provenance,
 // instead of stopping the whole load.
 Result<std::vector<Traversal>> LoadTraversals(const std::vector<std::string>& paths,
                                               bool check_images, bool skip_bad_frames = false) {
   std::vector<Traversal> out;
   map::LoadOptions load;
   load.check_images = check_images && !skip_bad_frames;
+  load.check_exists = !skip_bad_frames;
   for (const std::string& p : paths) {
     auto t = map::LoadTraversal(p, load);
     if (!t.ok()) return t.status();

@@ -218,6 +218,33 @@ TEST_CASE("Manifest: bad input is an error naming file and line", "[manifest]") 
   }
 }
 
+TEST_CASE("Manifest and list: a missing image is an error unless check_exists is off",
+          "[manifest]") {
+  TempDir dir;
+  WritePng(dir.File("a.png"));
+  WriteText(dir.File("m.csv"), "frame_id,color\nx,a.png\ny,gone.png\n");
+  WriteText(dir.File("l.txt"), "a.png\ngone.png\n");
+  for (const std::string input : {"m.csv:3", "l.txt:2"}) {  // file and the line of gone.png
+    INFO(input);
+    const std::string file = input.substr(0, 5);
+    Result<Traversal> strict = LoadTraversal(dir.File(file));
+    REQUIRE_FALSE(strict.ok());
+    CHECK_THAT(strict.status().message(), Catch::Contains(input + ": color image"));
+    CHECK_THAT(strict.status().message(), Catch::Contains("gone.png' does not exist"));
+    LoadOptions lenient;
+    lenient.check_images = false;
+    lenient.check_exists = false;
+    REQUIRE(lenient.Validate().ok());
+    Result<Traversal> t = LoadTraversal(dir.File(file), lenient);
+    REQUIRE(t.ok());
+    REQUIRE(t->frames.size() == 2);
+    CHECK_THAT(t->frames[1].color_path, Catch::EndsWith("gone.png"));
+  }
+  LoadOptions contradictory;
+  contradictory.check_exists = false;  // but check_images stays on
+  CHECK_FALSE(contradictory.Validate().ok());
+}
+
 TEST_CASE("WriteManifest refuses invalid traversals", "[manifest]") {
   TempDir dir;
   Traversal t;

@@ -24,8 +24,19 @@ struct LoadOptions {
   /// Also decode every image fully (slow; catches truncated files and, for depth, checks that
   /// it is one channel of 8 or 16 bits). Implies check_images.
   bool decode_images = false;
+  /// Check that every image exists (and is a regular file). Off only together with
+  /// check_images and decode_images off: the paths are taken as written, and whoever reads the
+  /// images deals with a missing one (mapbuild --skip-bad-frames skips and records it).
+  bool check_exists = true;
 
-  Status Validate() const { return Status::Ok(); }
+  /// InvalidArgument when check_exists is off but check_images or decode_images is on.
+  Status Validate() const {
+    if (!check_exists && (check_images || decode_images)) {
+      return Status::InvalidArgument(
+          "LoadOptions: checking or decoding images needs check_exists (they must exist)");
+    }
+    return Status::Ok();
+  }
 };
 
 /// Reads a traversal manifest (CSV, schemas/traversal_manifest.md). Relative image paths are
