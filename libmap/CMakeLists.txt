@@ -22,9 +22,9 @@ mpr_add_library(NAME mpr_map_import ALIAS map_import INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/import/manifest.cc src/import/import_openmpr.cc src/import/import_images.cc src/import/ground_truth.cc
           src/import/traversal_loader.cc src/import/csv.cc src/import/import_common.cc src/import/derived_gnss.cc
           src/import/import_job.cc src/import/gnss_log.cc src/import/gpx_log.cc
-          src/import/video_import.cc src/import/exif.cc
-  PUBLIC_DEPS mpr_map_core
-  PRIVATE_DEPS opencv_core opencv_imgcodecs opencv_videoio pugixml::pugixml exiv2lib)
+          src/import/video_import.cc src/import/exif.cc src/import/derived_appearance.cc
+  PUBLIC_DEPS mpr_map_core opencv_core
+  PRIVATE_DEPS opencv_imgcodecs opencv_videoio pugixml::pugixml exiv2lib)
 
 mpr_add_library(NAME mpr_map_h5 ALIAS map_h5 INCLUDE_ROOT ${MAP_ROOT}
   SOURCES src/h5/h5.cc

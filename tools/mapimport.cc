@@ -10,7 +10,8 @@
 //             --frames-dir DIR -o traversal.csv
 //   ... [--derive-gnss-track TRACK.csv [--derive-seed N] [--derive-speed-mps 1.4]
 //        [--derive-fit-track]] [--gnss-noise-m SIGMA [--noise-seed N]
-//        [--noise-correlation-s 30]] [--frame-interval-s 1] [--json]
+//        [--noise-correlation-s 30]] [--frame-interval-s 1]
+//        [--derive-night --derived-images-dir DIR [--night-seed N] [--night-exposure X]] [--json]
 #include <cstdio>
 
 #include <nlohmann/json.hpp>
@@ -140,6 +141,18 @@ int main(int argc, char** argv) {
                  "Noise correlation time, seconds")
       ->check(CLI::PositiveNumber)
       ->needs(noise);
+  auto* night = app.add_flag("--derive-night", job.derive_night,
+                             "Replace the color images by a seeded low-light model of the same "
+                             "camera at night (darker, orange light, sensor noise, auto gain), "
+                             "written to --derived-images-dir; labelled as derived");
+  app.add_option("--derived-images-dir", job.night.frames_dir,
+                 "Folder for the derived night images")
+      ->needs(night);
+  app.add_option("--night-seed", job.night.seed, "Night noise seed (frame k uses seed + k)")
+      ->needs(night);
+  app.add_option("--night-exposure", job.night.exposure,
+                 "Scene light relative to the day images, (0, 1]")
+      ->needs(night);
   bool json = false;
   app.add_flag("--json", json,
                "Print the summary as one JSON object on stdout (output, frames, fixes, depth, "
@@ -196,6 +209,9 @@ int main(int argc, char** argv) {
     job.derive.frame_interval_s = job.images.frame_interval_s;
     job.noise.frame_interval_s = job.images.frame_interval_s;
     job.add_noise = noise->count() > 0;
+    if (job.derive_night && job.night.frames_dir.empty()) {
+      return mpr::tools::Fail("--derive-night needs --derived-images-dir DIR");
+    }
     mpr::map::InstallCleanupSignalHandlers();
     mpr::map::ImportSummary summary;
     mpr::map::Result<mpr::map::Traversal> t = mpr::map::RunImportJob(job, &summary);

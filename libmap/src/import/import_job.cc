@@ -30,6 +30,7 @@ Status ImportJobOptions::Validate() const {
     Status s = noise.Validate();
     if (!s.ok()) return s.WithContext("noise");
   }
+  if (derive_night) MPR_RETURN_IF_ERROR(night.Validate());
   return Status::Ok();
 }
 
@@ -38,7 +39,7 @@ std::string ImportSummary::ToString() const {
                   " GNSS fixes, modalities color";
   if (depth) s += "+depth";
   if (infrared) s += "+infrared";
-  if (!derived.empty()) s += "; derived GNSS (" + std::to_string(derived.size()) + " step(s))";
+  if (!derived.empty()) s += "; derived data (" + std::to_string(derived.size()) + " step(s))";
   if (!details.empty()) s += "; " + details;
   return s;
 }
@@ -58,6 +59,7 @@ Result<Traversal> RunImportJob(const ImportJobOptions& options, ImportSummary* s
     MPR_RETURN_IF_ERROR(DeriveGnssFromTrack(track, options.derive, &t));
   }
   if (options.add_noise) MPR_RETURN_IF_ERROR(AddGnssNoise(options.noise, &t));
+  if (options.derive_night) MPR_RETURN_IF_ERROR(DeriveNightTraversal(options.night, &t));
   if (!options.output.empty()) MPR_RETURN_IF_ERROR(WriteManifest(t, options.output));
   if (summary) {
     summary->frames = t.frames.size();

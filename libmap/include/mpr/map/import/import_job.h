@@ -6,6 +6,7 @@
 
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
+#include "mpr/map/import/derived_appearance.h"
 #include "mpr/map/import/derived_gnss.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/import/video_import.h"
@@ -26,6 +27,8 @@ struct ImportJobOptions {
   DeriveTrackOptions derive;  ///< Derivation parameters.
   bool add_noise = false;     ///< Add seeded GNSS noise (AddGnssNoise) after any derivation.
   GnssNoiseOptions noise;     ///< Noise parameters.
+  bool derive_night = false;  ///< Replace the color images by derived night versions.
+  DerivedNightOptions night;  ///< Their parameters and folder (DeriveNightTraversal).
 
   std::string output;  ///< Manifest path to write (atomically); empty = do not write.
 
