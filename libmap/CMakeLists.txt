@@ -3,6 +3,7 @@
 # include/mpr/map/<module>/ (the GeographicLib arrangement: public headers apart, grouped like
 # the sources). Layering (each line depends only on those above it):
 #   core    map_core    status, text formatting, atomic files, route-map model, geodesy, grid
+#                       (and the compact storage of float channels)
 #   import  map_import  manifests, OpenMPR / image-list importers, ground truth, GNSS logs,
 #                       video  (core)
 #   h5      map_h5      private RAII layer over HDF5 and the file's object names (core)
@@ -13,7 +14,7 @@
 set(MAP_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
 mpr_add_library(NAME mpr_map_core ALIAS map_core INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/core/status.cc src/core/text_format.cc src/core/file_util.cc src/core/route_map.cc src/core/traversal.cc src/core/geodesy.cc
+  SOURCES src/core/status.cc src/core/text_format.cc src/core/file_util.cc src/core/route_map.cc src/core/channel_storage.cc src/core/traversal.cc src/core/geodesy.cc
           src/core/grid_index.cc
   PUBLIC_DEPS nlohmann_json::nlohmann_json
   PRIVATE_DEPS mpr_GeographicLib OpenSSL::Crypto)

@@ -2,9 +2,10 @@
 #include <cstdio>
 #include <sstream>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
-#include "mpr/match/cnn/cnn.h"
 #include "mpr/match/build/map_builder.h"
+#include "mpr/match/cnn/cnn.h"
 #include "tool_common.h"
 
 namespace {
@@ -68,6 +69,12 @@ int main(int argc, char** argv) {
   app.add_flag("--skip-bad-frames", o.skip_bad_frames,
                "Skip unreadable/bad frames (counted and recorded in the provenance) instead of "
                "stopping with an error");
+  std::vector<std::string> storage;
+  app.add_option("--storage", storage,
+                 "Storage of the float (l2) channels: float32 (default), q8 or q4 (per-dimension "
+                 "8/4-bit codes trained on the map's rows: 4x/8x smaller, matched without "
+                 "decoding); CHANNEL=STORAGE for one channel, e.g. q8 or gist/color=q4")
+      ->delimiter(',');
   app.add_flag("-q,--quiet", quiet, "No progress or summary on stderr");
   bool no_calibration = false;
   app.add_flag("--no-calibration", no_calibration,
@@ -158,6 +165,11 @@ int main(int argc, char** argv) {
       return mpr::tools::Fail("--shard: expected K/N with 1 <= K <= N, got '" + shard + "'");
     }
     o.channels = SplitList(channels);
+    if (!storage.empty()) {
+      auto spec = mpr::map::ParseStorageSpec(storage);
+      if (!spec.ok()) return mpr::tools::Fail(spec.status().WithContext("--storage"));
+      o.storage = std::move(spec).value();
+    }
     o.ldb.depth_conversion = o.gist.depth_conversion;
     if (!ldb_planes.empty()) {
       auto parsed = mpr::match::LdbOptions::FromJson({{"planes", ldb_planes}});

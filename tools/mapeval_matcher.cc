@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "eval_datasets_builtin.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/match/build/map_builder.h"
 #include "mpr/match/cnn/cnn.h"
 #include "tool_common.h"
@@ -58,6 +59,11 @@ MapevalMatcherCommand::MapevalMatcherCommand(CLI::App* app) {
       ->capture_default_str();
   command_->add_flag("--json", json_, "Print the result as JSON instead of the table");
   command_->add_flag("-q,--quiet", quiet_, "No progress on stderr");
+  command_
+      ->add_option("--storage", storage_,
+                   "Storage of the maps' float (l2) channels, as mapbuild --storage: float32 "
+                   "(default), q8, q4 or CHANNEL=STORAGE (measures the accuracy cost)")
+      ->delimiter(',');
 }
 
 int MapevalMatcherCommand::Run() {
@@ -86,6 +92,12 @@ int MapevalMatcherCommand::Run() {
     for (auto& d : *datasets) d.cnn = *cnn;
   }
   if (!datasets.ok()) return Fail(datasets.status());
+  mpr::map::StorageSpec storage;
+  if (!storage_.empty()) {
+    auto spec = mpr::map::ParseStorageSpec(storage_);
+    if (!spec.ok()) return Fail(spec.status().WithContext("--storage"));
+    storage = std::move(spec).value();
+  }
   mpr::match::MatcherEvalOptions o;
   o.datasets = std::move(*datasets);
   o.work_dir = work_dir_;
@@ -93,7 +105,12 @@ int MapevalMatcherCommand::Run() {
   std::unique_ptr<Progress> bar;
   std::string stage;
   auto r = mpr::match::EvaluateMatchers(
-      o, [](const mpr::match::BuildOptions& b) { return mpr::match::BuildRouteMap(b, nullptr); },
+      o,
+      [&](const mpr::match::BuildOptions& b) {
+        mpr::match::BuildOptions with_storage = b;
+        with_storage.storage = storage;
+        return mpr::match::BuildRouteMap(with_storage, nullptr);
+      },
       [&](const std::string& s, size_t done, size_t total) {
         if (s != stage) {
           if (bar) bar->Finish();

@@ -26,8 +26,9 @@ class MapevalMatcherCommand {
   mpr::match::EvalDatasetsOptions datasets_;
   std::string datasets_file_;  ///< "" = the built-in descriptions.
   std::string work_dir_;
-  std::string cnn_options_;  // --cnn-options JSON (over the shipped CNN options).
+  std::string cnn_options_;                  // --cnn-options JSON (over the shipped CNN options).
   std::vector<std::string> extra_channels_;  // --add-channels: added to every dataset.
+  std::vector<std::string> storage_;         // --storage: the maps' l2 channel storage.
   int threads_ = 0;
   bool json_ = false;
   bool quiet_ = false;

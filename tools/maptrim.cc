@@ -1,6 +1,7 @@
 // maptrim MAP -o OUT.h5 [--frames A:B] [--time A:B] [--segment N]
 //         [--bbox LAT0,LON0,LAT1,LON1] [--polygon FILE.geojson] [--min-spacing-m X]
-//         [--keep-channels LIST | --drop-channels LIST] [--split-min-gap-frames N] [--json]
+//         [--keep-channels LIST | --drop-channels LIST] [--split-min-gap-frames N]
+//         [--storage float32|q8|q4|CHANNEL=STORAGE,...] [--json]
 // Writes a smaller map: the frames every given filter keeps, the chosen channels. Thin shell
 // over mpr::map::TrimMapFile (map_ops.h, which documents every rule).
 #include <cstdio>
@@ -77,6 +78,11 @@ int main(int argc, char** argv) {
   app.add_flag("--drop-sources", options.drop_sources,
                "Ship without the survey machine's paths: image names become relative to their "
                "segment's folder, traversal and provenance paths become file names (hashes kept)");
+  std::vector<std::string> storage;
+  app.add_option("--storage", storage,
+                 "Convert the float (l2) channels' storage: float32, q8 or q4 (codes trained on "
+                 "the kept rows); CHANNEL=STORAGE for one channel, e.g. q8 or gist/color=q4")
+      ->delimiter(',');
   std::string sign_key;
   app.add_option("--sign-key", sign_key,
                  "Sign the output with this PEM Ed25519 private key (OUT.sig, as mapsign); "
@@ -96,6 +102,11 @@ int main(int argc, char** argv) {
     if (!bbox.empty()) options.bbox = *mpr::map::ParseGeoBox(bbox);
     if (!keep.empty()) options.keep_channels = *mpr::map::ParseNameList(keep);
     if (!drop.empty()) options.drop_channels = *mpr::map::ParseNameList(drop);
+    if (!storage.empty()) {
+      auto spec = mpr::map::ParseStorageSpec(storage);
+      if (!spec.ok()) return mpr::tools::Fail(spec.status().WithContext("--storage"));
+      options.storage = std::move(spec).value();
+    }
     if (!polygon.empty()) {
       auto fence = mpr::map::ReadGeoJsonFenceFile(polygon);
       if (!fence.ok()) return mpr::tools::Fail(fence.status().WithContext("--polygon"));

@@ -46,3 +46,11 @@ if(MPR_BUILD_TOOLS AND MPR_BUILD_TESTS)
     DEPENDS mapimport make_test_video USES_TERMINAL)
   add_dependencies(bench run_bench_video_import)
 endif()
+
+# Map memory: file size, load time and peak RSS of MapView::Open for a synthetic 1M-frame map
+# with gist/color (float32 / q8 / q4) + ldb/color, in a fresh child process per map.
+mpr_add_executable(NAME bench_map_memory SOURCES bench_map_memory.cc
+                   DEPS mpr_match_matcher mpr_map_writer)
+add_custom_target(run_bench_map_memory COMMAND bench_map_memory DEPENDS bench_map_memory
+                  USES_TERMINAL)
+add_dependencies(bench run_bench_map_memory)

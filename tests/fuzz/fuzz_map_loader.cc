@@ -1,8 +1,9 @@
 // Fuzz target: the route-map loader on untrusted bytes. The input is written to a temporary
 // .h5 file and read with mpr::map::ReadRouteMap (checksums verified); a map that loads is then
 // validated (ValidateRouteMap) and opened as a matcher view (MapView::FromRouteMap, which builds
-// the grid and BoW inverted indices), and one query of every channel's first row is matched, so
-// every index the matcher would follow is exercised. A map with embedded networks
+// the grid and BoW inverted indices), and one query of every channel's first row (decoded from
+// q8/q4 codes for quantised channels) is matched, so every index the matcher would follow is
+// exercised. A map with embedded networks
 // (/networks) also has every cnn channel whose model_sha256 names one of them rebuilt with an
 // empty allow-list: that must be refused before any byte reaches OpenCV's model parser (a
 // success is a finding: the target traps). Any other result is fine; a crash, a sanitizer
@@ -52,21 +53,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   options.create_extractors = false;
   auto matcher = mpr::match::Matcher::Create(*view, options);
   if (!matcher.ok()) return 0;
+  // Every channel's first row as the query (decoded for quantised channels), and its
+  // distances to the first and last rows through the storage's own kernel.
   std::map<std::string, mpr::match::Descriptor> query;
-  for (const mpr::map::Channel& c : map->channels) {
-    mpr::match::Descriptor d;
-    if (!c.f32.empty() && c.dimension > 0 && static_cast<int64_t>(c.f32.size()) >= c.dimension &&
-        c.bow_indptr.empty()) {
-      d.f32.assign(c.f32.begin(), c.f32.begin() + c.dimension);
-    } else if (!c.u8.empty() && c.dimension > 0 &&
-               static_cast<int64_t>(c.u8.size()) >= c.dimension) {
-      d.u8.assign(c.u8.begin(), c.u8.begin() + c.dimension);
-    } else if (c.bow_indptr.size() >= 2) {
-      for (int64_t e = c.bow_indptr[0]; e < c.bow_indptr[1]; ++e) {
-        d.bow.emplace_back(c.bow_word[e], c.bow_weight[e]);
-      }
-    }
-    query[c.name] = d;
+  for (const mpr::match::ChannelView& c : (*view)->channels()) {
+    query[c.name()] = c.Row(0);
+    (void)c.Distances(query[c.name()], {0, c.num_rows() - 1});
   }
   for (int i = 0; i < 3; ++i) (void)matcher->PushDescriptors(query);
   return 0;

@@ -5,8 +5,10 @@ namespace mpr::map {
 int64_t Channel::num_rows() const {
   if (sparse()) return bow_indptr.empty() ? 0 : static_cast<int64_t>(bow_indptr.size()) - 1;
   if (dimension <= 0) return 0;
-  const size_t n = element_type == ElementType::kFloat32 ? f32.size() : u8.size();
-  return static_cast<int64_t>(n) / dimension;
+  if (element_type == ElementType::kFloat32) return static_cast<int64_t>(f32.size()) / dimension;
+  // Quantised rows: 8-bit codes take `dimension` bytes, 4-bit codes ceil(dimension / 2).
+  const int64_t row_bytes = quantization == Quantization::kQ4 ? (dimension + 1) / 2 : dimension;
+  return static_cast<int64_t>(u8.size()) / row_bytes;
 }
 
 const Channel* RouteMap::FindChannel(const std::string& name) const {

@@ -14,6 +14,12 @@ inline constexpr const char* kVocabularyFormat = "mpr-vocabulary";  ///< ... of 
 inline constexpr const char* kElementFloat32 = "float32";
 inline constexpr const char* kElementUint8 = "uint8";
 
+/// Quantised l2 channels (schema >= 1.2): a string attribute "q8"/"q4" and two float32
+/// datasets [dimension] on the channel group (core/channel_storage.h).
+inline constexpr const char* kQuantizationAttribute = "quantization";
+inline constexpr const char* kQuantOffset = "quant_offset";
+inline constexpr const char* kQuantScale = "quant_scale";
+
 inline const char* ElementTypeName(ElementType t) {
   return t == ElementType::kFloat32 ? kElementFloat32 : kElementUint8;
 }

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <sstream>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/text_format.h"
 #include "mpr/map/reader/map_reader.h"
@@ -90,6 +91,7 @@ MapSummary SummarizeMap(const RouteMap& map) {
     cs.modality = c.modality;
     cs.metric = c.metric;
     cs.element_type = c.element_type == ElementType::kFloat32 ? "float32" : "uint8";
+    cs.storage = StorageName(c);
     cs.dimension = c.dimension;
     cs.rows = c.num_rows();
     cs.params = c.params;
@@ -100,8 +102,11 @@ MapSummary SummarizeMap(const RouteMap& map) {
                                       c.bow_weight.size() * sizeof(float));
     } else {
       cs.nonzeros = cs.rows * c.dimension;
-      cs.bytes = static_cast<int64_t>(c.f32.size() * sizeof(float) + c.u8.size());
+      cs.bytes =
+          static_cast<int64_t>(c.f32.size() * sizeof(float) + c.u8.size() +
+                               (c.quant_offset.size() + c.quant_scale.size()) * sizeof(float));
     }
+    cs.bytes_per_frame = cs.rows > 0 ? static_cast<double>(cs.bytes) / cs.rows : 0.0;
     s.channels.push_back(std::move(cs));
   }
   s.vocabulary_fingerprint = map.vocabulary.fingerprint;
@@ -228,10 +233,12 @@ nlohmann::json MapSummary::ToJson() const {
                      {"modality", c.modality},
                      {"metric", c.metric},
                      {"element_type", c.element_type},
+                     {"storage", c.storage},
                      {"dimension", c.dimension},
                      {"rows", c.rows},
                      {"nonzeros", c.nonzeros},
                      {"bytes", c.bytes},
+                     {"bytes_per_frame", c.bytes_per_frame},
                      {"params", c.params}});
   }
   j["channels"] = chans;
@@ -306,7 +313,10 @@ std::string MapSummary::ToText() const {
   for (const ChannelSummary& c : channels) {
     o << "  " << c.name << ": " << c.metric << ", " << c.element_type << " x " << c.dimension;
     if (c.kind == "bow") o << " words, " << c.nonzeros << " entries";
-    o << ", " << c.rows << " rows, " << Bytes(c.bytes) << "\n";
+    if (c.storage == "q8" || c.storage == "q4") o << ", storage " << c.storage;
+    o << ", " << c.rows << " rows, " << Bytes(c.bytes);
+    if (c.rows > 0) o << " (" << FixedNum(c.bytes_per_frame, 1) << " bytes/frame)";
+    o << "\n";
   }
   if (vocabulary_nodes > 0) {
     o << "vocabulary:     " << vocabulary_words << " words, " << vocabulary_nodes

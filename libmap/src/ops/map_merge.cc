@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "map_ops_internal.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
@@ -34,6 +35,16 @@ std::string ChannelDifference(const Channel& a, const RouteMap& map_a, const Cha
   }
   if (a.dimension != b.dimension) {
     return diff("dimension", std::to_string(a.dimension), std::to_string(b.dimension));
+  }
+  // Quantised rows are concatenated as they are, so every input must share the quantisation
+  // (not re-quantised: that would add a second rounding). Shards are built float32, merged,
+  // and the merged map converted once (maptrim --storage).
+  if (a.quantization != b.quantization) {
+    return diff("storage", StorageName(a), StorageName(b));
+  }
+  if (a.quant_offset != b.quant_offset || a.quant_scale != b.quant_scale) {
+    return "quantisation parameters (quant_offset/quant_scale trained on each input's own "
+           "rows; merge float32 maps and quantise the result with maptrim --storage)";
   }
   std::string p = internal::DescribeJsonDifference(a.params, b.params, "params");
   if (!p.empty()) return "extractor " + p;

@@ -9,6 +9,7 @@
 #include <set>
 #include <utility>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/ops/map_ops.h"
 
@@ -219,6 +220,9 @@ Channel CopyChannelHeader(const Channel& src) {
   c.element_type = src.element_type;
   c.dimension = src.dimension;
   c.params = src.params;
+  c.quantization = src.quantization;
+  c.quant_offset = src.quant_offset;
+  c.quant_scale = src.quant_scale;
   if (c.sparse()) c.bow_indptr.push_back(0);
   return c;
 }
@@ -236,8 +240,8 @@ void AppendChannelRows(const Channel& src, int64_t begin, int64_t end, Channel* 
     dst->f32.insert(dst->f32.end(), src.f32.begin() + begin * src.dimension,
                     src.f32.begin() + end * src.dimension);
   } else {
-    dst->u8.insert(dst->u8.end(), src.u8.begin() + begin * src.dimension,
-                   src.u8.begin() + end * src.dimension);
+    const int64_t row = RowBytes(src);  // Hamming bytes or packed codes.
+    dst->u8.insert(dst->u8.end(), src.u8.begin() + begin * row, src.u8.begin() + end * row);
   }
 }
 

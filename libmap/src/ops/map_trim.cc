@@ -81,6 +81,7 @@ json TrimConfig(const TrimOptions& o) {
   if (!o.drop_channels.empty()) c["drop_channels"] = o.drop_channels;
   if (o.split_min_gap_frames) c["split_min_gap_frames"] = *o.split_min_gap_frames;
   if (o.drop_sources) c["drop_sources"] = true;
+  if (!o.storage.empty()) c["storage"] = o.storage.ToJson();
   return c;
 }
 
@@ -340,6 +341,7 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
   internal::PruneMatcherWeights(&out);
   internal::KeepReferencedNetworks({&input}, &out);
   MPR_RETURN_IF_ERROR(internal::RebuildGrid(input.grid.cell_size_m, &out));
+  MPR_RETURN_IF_ERROR(ApplyStorage(options.storage, &out));
 
   out.provenance = input.provenance;
   json config = TrimConfig(options);

@@ -11,6 +11,7 @@
 #include "h5/h5.h"
 #include "h5/map_format.h"
 #include "map_upgrade.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 
 namespace mpr::map {
@@ -266,12 +267,38 @@ Status ReadChannel(const h5::Group& g, int64_t frames, bool load, int64_t vocabu
   }
   const uint64_t n = static_cast<uint64_t>(frames);
   const uint64_t dim = static_cast<uint64_t>(c->dimension);
+  // Quantised l2 channels (schema >= 1.2): the attribute `quantization` and per-dimension
+  // quant_offset / quant_scale; absent in every other channel and in older maps.
+  if (g.HasAttribute(format::kQuantizationAttribute)) {
+    MPR_ASSIGN_OR_RETURN(std::string q, g.ReadStringAttribute(format::kQuantizationAttribute));
+    if (q == QuantizationName(Quantization::kQ8)) {
+      c->quantization = Quantization::kQ8;
+    } else if (q == QuantizationName(Quantization::kQ4)) {
+      c->quantization = Quantization::kQ4;
+    } else {
+      return Status::Corrupt(g.Where() + ": quantization '" + q + "' is not q8 or q4");
+    }
+    if (c->metric != "l2" || c->element_type != ElementType::kUint8 || c->sparse()) {
+      return Status::Corrupt(g.Where() + ": quantization " + q +
+                             " needs metric l2 and element_type uint8 (has " + c->metric + ", " +
+                             element + ")");
+    }
+    if (!load) {
+      MPR_RETURN_IF_ERROR(CheckShape(g, format::kQuantOffset, h5::DType::kFloat32, {dim}));
+      MPR_RETURN_IF_ERROR(CheckShape(g, format::kQuantScale, h5::DType::kFloat32, {dim}));
+    } else {
+      MPR_RETURN_IF_ERROR(ReadExact(g, format::kQuantOffset, {dim}, &c->quant_offset));
+      MPR_RETURN_IF_ERROR(ReadExact(g, format::kQuantScale, {dim}, &c->quant_scale));
+    }
+  }
   if (!c->sparse()) {
     const h5::DType dtype =
         c->element_type == ElementType::kFloat32 ? h5::DType::kFloat32 : h5::DType::kUint8;
-    if (!load) return CheckShape(g, "data", dtype, {n, dim});
+    const uint64_t row =
+        c->quantized() ? static_cast<uint64_t>(CodeBytes(c->dimension, c->quantization)) : dim;
+    if (!load) return CheckShape(g, "data", dtype, {n, row});
     if (c->element_type == ElementType::kFloat32) return ReadExact(g, "data", {n, dim}, &c->f32);
-    return ReadExact(g, "data", {n, dim}, &c->u8);
+    return ReadExact(g, "data", {n, row}, &c->u8);
   }
   // Sparse BoW rows (CSR).
   if (!load) {

@@ -7,6 +7,7 @@
 #include <unordered_set>
 
 #include "h5/h5.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/core/text_format.h"
@@ -144,6 +145,9 @@ Status ValidateChannel(const RouteMap& map, const Channel& c, size_t index,
   const size_t n = map.frames.size();
   const size_t dim = static_cast<size_t>(c.dimension);
   if (c.sparse()) {
+    if (c.quantized() || !c.quant_offset.empty() || !c.quant_scale.empty()) {
+      return Status::Corrupt(where + ": a bow channel cannot be quantised");
+    }
     if (c.metric != "bow_l1") {
       return Status::Corrupt(where + ": a bow channel must have metric bow_l1, not '" + c.metric +
                              "'");
@@ -202,8 +206,9 @@ Status ValidateChannel(const RouteMap& map, const Channel& c, size_t index,
     return Status::Corrupt(where + ": a dense channel must not hold sparse rows");
   }
   if (c.metric == "l2") {
-    if (c.element_type != ElementType::kFloat32) {
-      return Status::Corrupt(where + ": metric l2 needs element type float32");
+    if (c.element_type != (c.quantized() ? ElementType::kUint8 : ElementType::kFloat32)) {
+      return Status::Corrupt(where + ": metric l2 needs element type " +
+                             (c.quantized() ? "uint8 (quantised codes)" : "float32"));
     }
   } else if (c.metric == "hamming") {
     if (c.element_type != ElementType::kUint8) {
@@ -212,15 +217,52 @@ Status ValidateChannel(const RouteMap& map, const Channel& c, size_t index,
   } else {
     return Status::Corrupt(where + ": metric '" + c.metric + "' is not l2 or hamming");
   }
+  if (c.quantized()) {
+    if (c.metric != "l2") {
+      return Status::Corrupt(where + ": quantization " + QuantizationName(c.quantization) +
+                             " needs metric l2, not " + c.metric);
+    }
+    for (const auto& [field, values] : {std::make_pair("quant_offset", &c.quant_offset),
+                                        std::make_pair("quant_scale", &c.quant_scale)}) {
+      if (values->size() != dim) {
+        return Status::Corrupt(where + ": " + field + " has " + std::to_string(values->size()) +
+                               " values, expected dimension = " + std::to_string(dim));
+      }
+      const bool scale = std::strcmp(field, "quant_scale") == 0;
+      for (size_t d = 0; d < dim; ++d) {
+        const float v = (*values)[d];
+        if (!std::isfinite(v) || (scale && v < 0)) {
+          return Status::Corrupt(where + ": " + field + "[" + std::to_string(d) +
+                                 "] = " + Num(v, 9) +
+                                 (scale ? " must be finite and >= 0" : " must be finite"));
+        }
+      }
+    }
+  } else if (!c.quant_offset.empty() || !c.quant_scale.empty()) {
+    return Status::Corrupt(where +
+                           ": quant_offset/quant_scale given but the channel is not "
+                           "quantised");
+  }
   const bool f32 = c.element_type == ElementType::kFloat32;
   const size_t held = f32 ? c.f32.size() : c.u8.size();
   if ((f32 ? !c.u8.empty() : !c.f32.empty())) {
     return Status::Corrupt(where + ": holds rows of the wrong element type");
   }
-  if (held != n * dim) {
+  const size_t row = f32 ? dim : static_cast<size_t>(RowBytes(c));
+  if (held != n * row) {
     return Status::Corrupt(where + ": holds " + std::to_string(held) +
-                           " elements, expected frames x dimension = " + std::to_string(n) + " x " +
-                           std::to_string(dim));
+                           " elements, expected frames x " +
+                           (c.quantized() ? "code bytes" : "dimension") + " = " +
+                           std::to_string(n) + " x " + std::to_string(row));
+  }
+  if (c.quantization == Quantization::kQ4 && dim % 2 == 1) {
+    // The unused high nibble of each row's last byte is 0, so a map has one encoding.
+    for (size_t j = 0; j < n; ++j) {
+      if (c.u8[j * row + row - 1] >> 4) {
+        return Status::Corrupt(where + ": row " + std::to_string(j) +
+                               " has a non-zero unused code nibble (odd dimension)");
+      }
+    }
   }
   if (f32) {
     for (size_t k = 0; k < c.f32.size(); ++k) {

@@ -5,6 +5,7 @@
 
 #include "h5/h5.h"
 #include "h5/map_format.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 
 namespace mpr::map {
@@ -102,7 +103,17 @@ Status WriteChannels(const RouteMap& map, h5::Group& root) {
       MPR_RETURN_IF_ERROR(g.WriteArray("word", Dims1(c.bow_word.size()), c.bow_word.data()));
       MPR_RETURN_IF_ERROR(g.WriteArray("weight", Dims1(c.bow_weight.size()), c.bow_weight.data()));
     } else {
-      const std::vector<uint64_t> dims = {rows, static_cast<uint64_t>(c.dimension)};
+      // Row length in elements: floats, Hamming bytes, or packed codes.
+      const int64_t row = c.element_type == ElementType::kFloat32 ? c.dimension : RowBytes(c);
+      const std::vector<uint64_t> dims = {rows, static_cast<uint64_t>(row)};
+      if (c.quantized()) {
+        MPR_RETURN_IF_ERROR(g.WriteAttribute(format::kQuantizationAttribute,
+                                             std::string(QuantizationName(c.quantization))));
+        MPR_RETURN_IF_ERROR(g.WriteArray(format::kQuantOffset, Dims1(c.quant_offset.size()),
+                                         c.quant_offset.data()));
+        MPR_RETURN_IF_ERROR(
+            g.WriteArray(format::kQuantScale, Dims1(c.quant_scale.size()), c.quant_scale.data()));
+      }
       if (c.element_type == ElementType::kFloat32) {
         MPR_RETURN_IF_ERROR(g.WriteArray("data", dims, c.f32.data()));
       } else {

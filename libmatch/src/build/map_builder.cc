@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/import/import.h"
@@ -182,6 +183,21 @@ Status BuildOptions::Validate() const {
   if (vocabulary_frame_stride < 1) {
     return Status::InvalidArgument("vocabulary_frame_stride: must be >= 1");
   }
+  if (shard_count > 1 && !storage.empty()) {
+    // Each shard would train its own quantisation, and mapmerge only joins identical ones.
+    return Status::InvalidArgument(
+        "storage: not with shards (each would train its own quantisation); build float32 "
+        "shards, merge them, and convert the merged map (maptrim --storage)");
+  }
+  for (const auto& [name, q] : storage.per_channel) {
+    auto parsed = ParseChannelName(name);
+    if (!parsed.ok()) return parsed.status().WithContext("storage");
+    MPR_ASSIGN_OR_RETURN(const KindFacts* facts, FindKind(parsed->kind));
+    if (facts->metric != Metric::kL2) {
+      return Status::InvalidArgument("storage: " + name +
+                                     " is not an l2 (float) channel; only those can be quantised");
+    }
+  }
   for (const std::string& c : channels) {
     auto parsed = ParseChannelName(c);
     if (!parsed.ok()) return parsed.status().WithContext("channels");
@@ -230,6 +246,7 @@ nlohmann::json BuildOptions::ToJson() const {
                       {"shard_count", shard_count},
                       {"skip_bad_frames", skip_bad_frames}};
   if (!cnn.model_path.empty()) j["cnn"] = cnn.ToJson();
+  if (!storage.empty()) j["storage"] = storage.ToJson();
   return j;
 }
 
@@ -536,6 +553,9 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
     sum.channels.push_back(ch.name);
     out.channels.push_back(std::move(ch));
   }
+  // Compact storage of the float channels, trained on the rows just built (before the
+  // calibration is drawn, so that it measures the rows the device will match against).
+  MPR_RETURN_IF_ERROR(map::ApplyStorage(options.storage, &out));
   // Weights only for built channels.
   for (auto it = out.matcher.weights.begin(); it != out.matcher.weights.end();) {
     it = out.FindChannel(it->first) ? std::next(it) : out.matcher.weights.erase(it);

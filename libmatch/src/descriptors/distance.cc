@@ -53,6 +53,44 @@ float SquaredL2Distance(const float* a, const float* b, size_t n) {
   return ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail;
 }
 
+float SquaredL2DistanceQ8(const float* r, const float* scale, const uint8_t* codes, size_t n) {
+  float acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    for (int k = 0; k < 8; ++k) {
+      const float d = r[i + k] - scale[i + k] * static_cast<float>(codes[i + k]);
+      acc[k] += d * d;
+    }
+  }
+  float tail = 0.0f;
+  for (; i < n; ++i) {
+    const float d = r[i] - scale[i] * static_cast<float>(codes[i]);
+    tail += d * d;
+  }
+  return ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail;
+}
+
+float SquaredL2DistanceQ4(const float* r, const float* scale, const uint8_t* codes, size_t n) {
+  // Eight dimensions = four code bytes per step; low nibble first.
+  float acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const uint8_t* c = codes + i / 2;
+    for (int k = 0; k < 8; ++k) {
+      const int code = (k & 1) ? (c[k >> 1] >> 4) : (c[k >> 1] & 0x0F);
+      const float d = r[i + k] - scale[i + k] * static_cast<float>(code);
+      acc[k] += d * d;
+    }
+  }
+  float tail = 0.0f;
+  for (; i < n; ++i) {
+    const int code = (i & 1) ? (codes[i >> 1] >> 4) : (codes[i >> 1] & 0x0F);
+    const float d = r[i] - scale[i] * static_cast<float>(code);
+    tail += d * d;
+  }
+  return ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail;
+}
+
 float L2Distance(const float* a, const float* b, size_t n) {
   return std::sqrt(SquaredL2Distance(a, b, n));
 }

@@ -17,23 +17,6 @@ double Dissimilarity(const ChannelView& channel, const BestMatch& m) {
   return channel.higher_is_closer() ? 1.0 - m.distance : m.distance;
 }
 
-// Row j of a stored channel as a query descriptor.
-Descriptor RowDescriptor(const ChannelView& channel, int64_t j) {
-  const map::Channel& c = channel.channel();
-  Descriptor d;
-  const size_t dim = static_cast<size_t>(c.dimension);
-  if (c.sparse()) {
-    for (int64_t p = c.bow_indptr[j]; p < c.bow_indptr[j + 1]; ++p) {
-      d.bow.emplace_back(c.bow_word[p], c.bow_weight[p]);
-    }
-  } else if (c.element_type == map::ElementType::kFloat32) {
-    d.f32.assign(c.f32.begin() + j * dim, c.f32.begin() + (j + 1) * dim);
-  } else {
-    d.u8.assign(c.u8.begin() + j * dim, c.u8.begin() + (j + 1) * dim);
-  }
-  return d;
-}
-
 // Frames of `from` (nullptr = 0..n-1) that are outside [lo, hi] of segment `seg`.
 std::vector<int64_t> Outside(const MapView& view, const std::vector<int64_t>* from, int32_t seg,
                              int64_t lo, int64_t hi) {
@@ -162,7 +145,7 @@ Result<Calibration> ComputeCalibration(const MapView& view,
           Outside(view, nullptr, seg, a - options.exclusion_radius_frames,
                   b + options.exclusion_radius_frames);
       for (int64_t j = a; j <= b; ++j) {
-        const Descriptor q = RowDescriptor(*cv, j);
+        const Descriptor q = cv->Row(j);
         BestMatch best;
         if (!candidates.empty()) {
           MPR_ASSIGN_OR_RETURN(best, cv->FindBest(q, &candidates));

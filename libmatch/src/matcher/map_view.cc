@@ -6,9 +6,11 @@
 #include <cmath>
 #include <utility>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/match/descriptors/distance.h"
+#include "mpr/match/descriptors/orb_bow.h"
 
 namespace mpr::match {
 namespace {
@@ -56,16 +58,34 @@ Status CheckMatchable(const map::RouteMap& m) {
     if (*metric == Metric::kBowL1) {
       if (!c.sparse()) return Status::Corrupt(where + "metric bow_l1 needs kind 'bow'");
     } else {
-      const bool want_f32 = *metric == Metric::kL2;
+      const bool want_f32 = *metric == Metric::kL2 && !c.quantized();
       const auto want_type = want_f32 ? map::ElementType::kFloat32 : map::ElementType::kUint8;
-      if (c.sparse() || c.element_type != want_type) {
+      if (c.sparse() || c.element_type != want_type || (c.quantized() && *metric != Metric::kL2)) {
         return Status::Corrupt(where + "metric " + c.metric + " needs dense " +
-                               (want_f32 ? "float32" : "uint8") + " rows");
+                               (want_f32 ? "float32" : "uint8") + " rows" +
+                               (c.quantized() ? " (quantised: metric l2 only)" : ""));
       }
       const size_t size = want_f32 ? c.f32.size() : c.u8.size();
-      if (size != static_cast<size_t>(n) * static_cast<size_t>(c.dimension)) {
+      const size_t row =
+          want_f32 ? static_cast<size_t>(c.dimension) : static_cast<size_t>(map::RowBytes(c));
+      if (size != static_cast<size_t>(n) * row) {
         return Status::Corrupt(where + "holds " + std::to_string(size) + " elements, expected " +
-                               std::to_string(n) + " frames x " + std::to_string(c.dimension));
+                               std::to_string(n) + " frames x " + std::to_string(row));
+      }
+      if (c.quantized()) {
+        const size_t dim = static_cast<size_t>(c.dimension);
+        if (c.quant_offset.size() != dim || c.quant_scale.size() != dim) {
+          return Status::Corrupt(where + "quant_offset/quant_scale must have " +
+                                 std::to_string(dim) + " values each (have " +
+                                 std::to_string(c.quant_offset.size()) + ", " +
+                                 std::to_string(c.quant_scale.size()) + ")");
+        }
+        for (size_t d = 0; d < dim; ++d) {
+          if (!std::isfinite(c.quant_offset[d]) || !std::isfinite(c.quant_scale[d])) {
+            return Status::Corrupt(where + "quant_offset/quant_scale[" + std::to_string(d) +
+                                   "] is not finite");
+          }
+        }
       }
     }
     if (c.num_rows() != n) {
@@ -139,12 +159,11 @@ Result<BestMatch> ChannelView::FindBest(const Descriptor& query,
   auto frame_at = [&](int64_t r) { return candidates ? (*candidates)[r] : r; };
   switch (metric_) {
     case Metric::kL2: {
-      const float* rows = data_->f32.data();
-      const float* q = query.f32.data();
+      const std::vector<float> prepared = PrepareL2(query);
       float best_sq = 0;
       for (int64_t r = 0; r < count; ++r) {
         const int64_t j = frame_at(r);
-        const float d = SquaredL2Distance(q, rows + static_cast<size_t>(j) * dim, dim);
+        const float d = SquaredL2ToRow(prepared.data(), j);
         if (d < best_sq || (best.frame < 0 && !std::isnan(d))) {  // Strict: lowest j on ties.
           best_sq = d;
           best.frame = j;
@@ -178,6 +197,79 @@ Result<BestMatch> ChannelView::FindBest(const Descriptor& query,
     }
   }
   return best;
+}
+
+std::vector<float> ChannelView::PrepareL2(const Descriptor& query) const {
+  if (!data_->quantized()) return query.f32;
+  std::vector<float> r(query.f32.size());
+  for (size_t d = 0; d < r.size(); ++d) r[d] = query.f32[d] - data_->quant_offset[d];
+  return r;
+}
+
+float ChannelView::SquaredL2ToRow(const float* prepared, int64_t j) const {
+  const size_t dim = static_cast<size_t>(dimension());
+  switch (data_->quantization) {
+    case map::Quantization::kQ8:
+      return SquaredL2DistanceQ8(prepared, data_->quant_scale.data(),
+                                 data_->u8.data() + static_cast<size_t>(j) * dim, dim);
+    case map::Quantization::kQ4:
+      return SquaredL2DistanceQ4(prepared, data_->quant_scale.data(),
+                                 data_->u8.data() + static_cast<size_t>(j) * ((dim + 1) / 2), dim);
+    case map::Quantization::kNone:
+      break;
+  }
+  return SquaredL2Distance(prepared, data_->f32.data() + static_cast<size_t>(j) * dim, dim);
+}
+
+Result<std::vector<double>> ChannelView::Distances(const Descriptor& query,
+                                                   const std::vector<int64_t>& rows) const {
+  MPR_RETURN_IF_ERROR(CheckDescriptor(query));
+  for (size_t i = 0; i < rows.size(); ++i) {
+    if (rows[i] < 0 || rows[i] >= num_rows_) {
+      return Status::InvalidArgument("channel " + Quote(name()) + ": rows[" + std::to_string(i) +
+                                     "] = " + std::to_string(rows[i]) + " is not in [0, " +
+                                     std::to_string(num_rows_) + ")");
+    }
+  }
+  std::vector<double> out(rows.size());
+  const size_t dim = static_cast<size_t>(dimension());
+  switch (metric_) {
+    case Metric::kL2: {
+      const std::vector<float> prepared = PrepareL2(query);
+      for (size_t i = 0; i < rows.size(); ++i) {
+        out[i] = std::sqrt(static_cast<double>(SquaredL2ToRow(prepared.data(), rows[i])));
+      }
+      break;
+    }
+    case Metric::kHamming:
+      for (size_t i = 0; i < rows.size(); ++i) {
+        out[i] = HammingDistance(query.u8.data(),
+                                 data_->u8.data() + static_cast<size_t>(rows[i]) * dim, dim);
+      }
+      break;
+    case Metric::kBowL1:
+      for (size_t i = 0; i < rows.size(); ++i) out[i] = BowSimilarity(query.bow, Row(rows[i]).bow);
+      break;
+  }
+  return out;
+}
+
+Descriptor ChannelView::Row(int64_t j) const {
+  Descriptor d;
+  if (j < 0 || j >= num_rows_) return d;
+  const map::Channel& c = *data_;
+  const size_t dim = static_cast<size_t>(c.dimension);
+  if (c.sparse()) {
+    for (int64_t p = c.bow_indptr[j]; p < c.bow_indptr[j + 1]; ++p) {
+      d.bow.emplace_back(c.bow_word[p], c.bow_weight[p]);
+    }
+  } else if (metric_ == Metric::kL2) {
+    d.f32.resize(dim);
+    map::DecodeRow(c, j, d.f32.data());
+  } else {
+    d.u8.assign(c.u8.begin() + j * dim, c.u8.begin() + (j + 1) * dim);
+  }
+  return d;
 }
 
 // ---------------------------------------------------------------------------------------------

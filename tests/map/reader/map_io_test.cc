@@ -11,6 +11,7 @@
 
 #include "common/test_support.h"
 #include "map/reader/map_test_util.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 
 namespace fs = std::filesystem;
@@ -147,8 +148,8 @@ TEST_CASE("embedded networks round-trip, are hash-checked, and maps without them
   // One changed byte of a network: the reader names the group and both hashes.
   const EmbeddedNetwork& first = map.networks[0];
   const std::string bytes_path = "/networks/" + first.sha256 + "/bytes";
-  SetElement<uint8_t>(path, bytes_path.c_str(), 0,
-                      static_cast<uint8_t>(first.bytes[0] ^ 0x5a), H5T_NATIVE_UINT8);
+  SetElement<uint8_t>(path, bytes_path.c_str(), 0, static_cast<uint8_t>(first.bytes[0] ^ 0x5a),
+                      H5T_NATIVE_UINT8);
   Result<RouteMap> bad = ReadRouteMap(path);
   REQUIRE(bad.status().code() == StatusCode::kCorrupt);
   REQUIRE(Contains(bad.status().message(), "/networks/" + first.sha256));
@@ -562,4 +563,140 @@ TEST_CASE("random single-byte damage anywhere never crashes the reader", "[map_i
   WARN("random damage: " << errors << " of 300 single-byte changes detected; the rest hit "
                          << "bytes the map does not depend on");
   REQUIRE(errors > 0);
+}
+
+TEST_CASE("quantised channels round-trip and are validated", "[map_io][quantized]") {
+  TempDir dir;
+  for (Quantization q : {Quantization::kQ8, Quantization::kQ4}) {
+    for (uint32_t seed = 1; seed <= 4; ++seed) {  // Odd and even dimensions.
+      INFO("storage " << QuantizationName(q) << " seed " << seed);
+      RandomMapOptions o;
+      o.gist_storage = q;
+      const RouteMap map = MakeRandomMap(900 + seed, o);
+      REQUIRE(ValidateRouteMap(map).ok());
+      const std::string path = dir.File(std::string(QuantizationName(q)) + std::to_string(seed));
+      REQUIRE(WriteRouteMap(map, path).ok());
+      Result<RouteMap> back = ReadRouteMap(path);
+      INFO(back.status().ToString());
+      REQUIRE(back.ok());
+      RequireMapsEqual(map, *back);
+      REQUIRE(back->FindChannel("gist/color")->quantization == q);
+      REQUIRE(ValidateMapFile(path).ok());
+      // A header-only read checks the shapes without loading the codes.
+      ReadOptions headers;
+      headers.load_descriptors = false;
+      REQUIRE(ReadRouteMap(path, headers).ok());
+    }
+  }
+}
+
+TEST_CASE("bad quantisation parameters are errors naming the field", "[map_io][quantized]") {
+  RandomMapOptions o;
+  o.gist_storage = Quantization::kQ8;
+  const RouteMap good = MakeRandomMap(911, o);
+  REQUIRE(ValidateRouteMap(good).ok());
+  struct Case {
+    const char* expect;
+    std::function<void(RouteMap&)> mutate;
+  };
+  const std::vector<Case> cases = {
+      {"quant_scale has", [](RouteMap& m) { m.FindChannel("gist/color")->quant_scale.pop_back(); }},
+      {"quant_offset has",
+       [](RouteMap& m) { m.FindChannel("gist/color")->quant_offset.push_back(0.0f); }},
+      {"quant_scale[2] = nan must be finite",
+       [](RouteMap& m) { m.FindChannel("gist/color")->quant_scale[2] = NAN; }},
+      {"quant_scale[1] = -0.5 must be finite and >= 0",
+       [](RouteMap& m) { m.FindChannel("gist/color")->quant_scale[1] = -0.5f; }},
+      {"quant_offset[0] = inf",
+       [](RouteMap& m) { m.FindChannel("gist/color")->quant_offset[0] = INFINITY; }},
+      {"code bytes", [](RouteMap& m) { m.FindChannel("gist/color")->u8.pop_back(); }},
+      {"needs element type uint8 (quantised codes)",
+       [](RouteMap& m) { m.FindChannel("gist/color")->element_type = ElementType::kFloat32; }},
+      {"needs metric l2",
+       [](RouteMap& m) {
+         Channel* c = m.FindChannel("ldb/infrared");
+         c->quantization = Quantization::kQ8;
+         c->quant_offset.assign(c->dimension, 0.0f);
+         c->quant_scale.assign(c->dimension, 1.0f);
+       }},
+      {"not quantised",
+       [](RouteMap& m) { m.FindChannel("ldb/infrared")->quant_scale.assign(32, 1.0f); }},
+      {"a bow channel cannot be quantised",
+       [](RouteMap& m) { m.FindChannel("bow/color")->quantization = Quantization::kQ4; }},
+  };
+  for (const Case& c : cases) {
+    RouteMap m = good;
+    c.mutate(m);
+    const Status st = ValidateRouteMap(m);
+    INFO("expect '" << c.expect << "', got: " << st.ToString());
+    REQUIRE(st.code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(st.message(), c.expect));
+    REQUIRE(Contains(st.message(), "channels["));
+  }
+  SECTION("a q4 row with a non-zero unused nibble") {
+    RandomMapOptions o4;
+    o4.gist_storage = Quantization::kQ4;
+    RouteMap m;
+    for (uint32_t seed = 1;; ++seed) {  // A map whose gist dimension is odd.
+      m = MakeRandomMap(920 + seed, o4);
+      if (m.FindChannel("gist/color")->dimension % 2 == 1) break;
+    }
+    Channel* c = m.FindChannel("gist/color");
+    c->u8[(c->dimension + 1) / 2 - 1] |= 0x10;
+    const Status st = ValidateRouteMap(m);
+    REQUIRE(Contains(st.message(), "unused code nibble"));
+  }
+}
+
+TEST_CASE("reader: damaged quantisation objects name the HDF5 object", "[map_io][quantized]") {
+  TempDir dir;
+  RandomMapOptions o;
+  o.gist_storage = Quantization::kQ8;
+  const RouteMap map = MakeRandomMap(931, o);
+  const std::string path = dir.File("q.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  SECTION("a NaN scale reads, fails validation naming quant_scale") {
+    SetElement<float>(path, "/channels/gist/color/quant_scale", 1, NAN, H5T_NATIVE_FLOAT);
+    const Status st = ValidateMapFile(path);
+    REQUIRE(st.code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(st.message(), "quant_scale[1]"));
+  }
+  SECTION("a quant_scale of the wrong size") {
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    REQUIRE(f >= 0);
+    REQUIRE(H5Ldelete(f, "/channels/gist/color/quant_scale", H5P_DEFAULT) >= 0);
+    const hsize_t three = 3;
+    const hid_t space = H5Screate_simple(1, &three, nullptr);
+    const hid_t d = H5Dcreate2(f, "/channels/gist/color/quant_scale", H5T_IEEE_F32LE, space,
+                               H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    REQUIRE(d >= 0);
+    const float v[3] = {1, 1, 1};
+    REQUIRE(H5Dwrite(d, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, v) >= 0);
+    H5Dclose(d);
+    H5Sclose(space);
+    H5Fclose(f);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(r.status().message(), "/channels/gist/color/quant_scale"));
+  }
+  SECTION("an unknown quantization name") {
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    REQUIRE(f >= 0);
+    const hid_t g = H5Gopen2(f, "/channels/gist/color", H5P_DEFAULT);
+    REQUIRE(H5Adelete(g, "quantization") >= 0);
+    const hid_t t = H5Tcopy(H5T_C_S1);
+    H5Tset_size(t, 2);
+    const hid_t s = H5Screate(H5S_SCALAR);
+    const hid_t a = H5Acreate2(g, "quantization", t, s, H5P_DEFAULT, H5P_DEFAULT);
+    REQUIRE(H5Awrite(a, t, "q7") >= 0);
+    H5Aclose(a);
+    H5Sclose(s);
+    H5Tclose(t);
+    H5Gclose(g);
+    H5Fclose(f);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(r.status().message(), "quantization 'q7'"));
+  }
 }

@@ -174,6 +174,14 @@ int64_t Resolve(const std::string& sym, const std::string& path,
   if (sym == "frames") return attr("/frames", "count");
   if (sym == "segments") return attr("/segments", "count");
   if (sym == "dimension") return attr(parent, "dimension");
+  if (sym == "row_length") {
+    // Elements of one stored row: q4 codes pack two dimensions per byte.
+    const auto& attrs = objects.at(parent).attrs;
+    const bool q4 =
+        attrs.count("quantization") && attrs.at("quantization").value.get<std::string>() == "q4";
+    const int64_t dim = attr(parent, "dimension");
+    return q4 ? (dim + 1) / 2 : dim;
+  }
   if (sym == "entries") return len(parent + "/word");
   if (sym == "nodes") return attr("/vocabulary", "node_count");
   if (sym == "words") return attr("/vocabulary", "word_count");
@@ -318,8 +326,10 @@ TEST_CASE("writer output matches the machine-readable schema in both directions"
   REQUIRE(schema["schema_version"]["major"] == kSchemaVersionMajor);
   REQUIRE(schema["schema_version"]["minor"] == kSchemaVersionMinor);
   TempDir dir;
-  std::vector<mpr::test::RandomMapOptions> variants(6);
+  std::vector<mpr::test::RandomMapOptions> variants(8);
   variants[5].networks = 2;
+  variants[6].gist_storage = Quantization::kQ8;  // Quantised channels (schema 1.2).
+  variants[7].gist_storage = Quantization::kQ4;
   variants[1].fix_fraction = 0;
   variants[2].bow = false;
   variants[2].provenance = false;

@@ -75,6 +75,13 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
     REQUIRE((x.f32.empty() ||
              std::memcmp(x.f32.data(), y.f32.data(), x.f32.size() * sizeof(float)) == 0));
     REQUIRE(x.u8 == y.u8);
+    REQUIRE(x.quantization == y.quantization);
+    REQUIRE(x.quant_offset.size() == y.quant_offset.size());
+    REQUIRE((x.quant_offset.empty() || std::memcmp(x.quant_offset.data(), y.quant_offset.data(),
+                                                   x.quant_offset.size() * sizeof(float)) == 0));
+    REQUIRE(x.quant_scale.size() == y.quant_scale.size());
+    REQUIRE((x.quant_scale.empty() || std::memcmp(x.quant_scale.data(), y.quant_scale.data(),
+                                                  x.quant_scale.size() * sizeof(float)) == 0));
     REQUIRE(x.bow_indptr == y.bow_indptr);
     REQUIRE(x.bow_word == y.bow_word);
     REQUIRE(x.bow_weight == y.bow_weight);

@@ -132,8 +132,28 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
     c.element_type = ElementType::kFloat32;
     c.dimension = 8 + rng() % 57;
     c.params = {{"orientations", 8}, {"scales", {1, 2.5, 4}}, {"name", "gist \xe2\x9c\x93"}};
-    c.f32.resize(n * c.dimension);
-    for (float& x : c.f32) x = normal(rng);
+    if (o.gist_storage == Quantization::kNone) {
+      c.f32.resize(n * c.dimension);
+      for (float& x : c.f32) x = normal(rng);
+    } else {
+      c.element_type = ElementType::kUint8;
+      c.quantization = o.gist_storage;
+      for (int64_t d = 0; d < c.dimension; ++d) {
+        c.quant_offset.push_back(normal(rng));
+        c.quant_scale.push_back(d % 7 == 3 ? 0.0f : 0.01f + 0.1f * static_cast<float>(unit(rng)));
+      }
+      const bool q4 = o.gist_storage == Quantization::kQ4;
+      const size_t row = q4 ? (c.dimension + 1) / 2 : c.dimension;
+      c.u8.resize(n * row);
+      for (size_t j = 0; j < n; ++j) {
+        for (size_t k = 0; k < row; ++k) {
+          uint8_t b = static_cast<uint8_t>(rng());
+          // An odd dimension leaves the last high nibble of a q4 row unused (0).
+          if (q4 && c.dimension % 2 == 1 && k + 1 == row) b &= 0x0F;
+          c.u8[j * row + k] = b;
+        }
+      }
+    }
     map.channels.push_back(c);
   }
   if (o.dense_u8) {
@@ -209,8 +229,9 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
       }
       map.networks.push_back(std::move(e));
     }
-    std::sort(map.networks.begin(), map.networks.end(),
-              [](const EmbeddedNetwork& a, const EmbeddedNetwork& b) { return a.sha256 < b.sha256; });
+    std::sort(
+        map.networks.begin(), map.networks.end(),
+        [](const EmbeddedNetwork& a, const EmbeddedNetwork& b) { return a.sha256 < b.sha256; });
     c.f32.resize(n * c.dimension);
     for (float& x : c.f32) x = normal(rng);
     map.channels.push_back(c);

@@ -20,10 +20,13 @@ struct RandomMapOptions {
   bool bow = true;            ///< Add bow/color (sparse) and a vocabulary.
   bool provenance = true;     ///< Add provenance entries.
   bool calibration = false;   ///< Add a (random but valid) calibration null sample.
-  int networks = 0;           ///< Embedded network files (random bytes), each referred to by
-                              ///< the params (model_sha256) of one added cnn/color channel.
-  int start = 0;              ///< Start position: 0 Oslo (32N), 1 Sydney (56S), 2 astride the
-                              ///< zone 31/32 boundary near 6 E, 3 near the equator.
+  /// Storage of gist/color: kNone float32 rows, or random q8/q4 codes with random per-dimension
+  /// offsets and scales (some scales 0).
+  mpr::map::Quantization gist_storage = mpr::map::Quantization::kNone;
+  int networks = 0;  ///< Embedded network files (random bytes), each referred to by
+                     ///< the params (model_sha256) of one added cnn/color channel.
+  int start = 0;     ///< Start position: 0 Oslo (32N), 1 Sydney (56S), 2 astride the
+                     ///< zone 31/32 boundary near 6 E, 3 near the equator.
 };
 
 /// A random map satisfying every invariant (ValidateRouteMap passes).

@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/test_support.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/match/descriptors/distance.h"
 #include "mpr/match/descriptors/preprocess.h"
 
@@ -212,6 +213,50 @@ TEST_CASE("L2 distance equals a double-precision reference", "[distance]") {
     CHECK(SquaredL2Distance(a.data(), b.data(), n) == Approx(ref).epsilon(1e-5).margin(1e-6));
     CHECK(L2Distance(a.data(), b.data(), n) == Approx(std::sqrt(ref)).epsilon(1e-5).margin(1e-6));
     CHECK(L2Distance(a.data(), a.data(), n) == 0.0f);
+  }
+}
+
+TEST_CASE("asymmetric q8/q4 kernels equal the L2 distance to the decoded row", "[distance]") {
+  // Reference: decode the codes (offset + scale * code) and take the double-precision squared L2
+  // distance to the float query (map::DecodeRow is the decoder the matcher's Row() uses).
+  std::mt19937 rng(11);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  for (map::Quantization q : {map::Quantization::kQ8, map::Quantization::kQ4}) {
+    for (size_t n : {size_t{1}, size_t{7}, size_t{8}, size_t{9}, size_t{31}, size_t{1152}}) {
+      INFO(map::QuantizationName(q) << " n = " << n);
+      map::Channel c;
+      c.name = "gist/color";
+      c.metric = "l2";
+      c.element_type = map::ElementType::kUint8;
+      c.quantization = q;
+      c.dimension = static_cast<int64_t>(n);
+      for (size_t d = 0; d < n; ++d) {
+        c.quant_offset.push_back(normal(rng));
+        c.quant_scale.push_back(d % 5 == 2 ? 0.0f : 0.02f * (1.0f + std::fabs(normal(rng))));
+      }
+      const size_t row_bytes = static_cast<size_t>(map::CodeBytes(c.dimension, q));
+      c.u8.resize(row_bytes);
+      for (size_t k = 0; k < row_bytes; ++k) c.u8[k] = static_cast<uint8_t>(rng());
+      if (q == map::Quantization::kQ4 && n % 2 == 1) c.u8.back() &= 0x0F;
+      std::vector<float> decoded(n), query(n), r(n);
+      map::DecodeRow(c, 0, decoded.data());
+      for (size_t d = 0; d < n; ++d) {
+        query[d] = decoded[d] + 0.1f * normal(rng);
+        r[d] = query[d] - c.quant_offset[d];
+      }
+      double ref = 0.0;
+      for (size_t d = 0; d < n; ++d) {
+        const double diff = double(query[d]) - double(decoded[d]);
+        ref += diff * diff;
+      }
+      const float got = q == map::Quantization::kQ8
+                            ? SquaredL2DistanceQ8(r.data(), c.quant_scale.data(), c.u8.data(), n)
+                            : SquaredL2DistanceQ4(r.data(), c.quant_scale.data(), c.u8.data(), n);
+      CHECK(got == Approx(ref).epsilon(1e-4).margin(1e-5));
+      // The float kernel on the decoded row agrees too (what a dequantised map would give).
+      CHECK(SquaredL2Distance(query.data(), decoded.data(), n) ==
+            Approx(got).epsilon(1e-4).margin(1e-5));
+    }
   }
 }
 

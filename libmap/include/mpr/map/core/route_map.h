@@ -20,7 +20,8 @@ namespace mpr::map {
 
 /// Schema version this library writes. Readers refuse a newer major and upgrade older ones.
 inline constexpr int kSchemaVersionMajor = 1;
-inline constexpr int kSchemaVersionMinor = 1;  ///< 1.1 adds the optional /calibration.
+/// 1.1 adds the optional /calibration and /networks; 1.2 quantised l2 channels.
+inline constexpr int kSchemaVersionMinor = 2;
 
 /// One database frame.
 struct MapFrame {
@@ -50,9 +51,16 @@ struct Segment {
 /// Element storage of a descriptor channel.
 enum class ElementType { kFloat32, kUint8 };
 
+/// Compact storage of an "l2" channel (core/channel_storage.h): none = float32 rows; kQ8 / kQ4 =
+/// per-dimension affine codes of 8 / 4 bits held in `u8` (schema >= 1.2).
+enum class Quantization { kNone, kQ8, kQ4 };
+
 /// One descriptor channel (descriptor kind on one modality), e.g. "gist/color".
 /// Dense channels store a frames x dimension row-major matrix in `f32` (kFloat32) or `u8`
-/// (kUint8, packed bits for Hamming). Sparse BoW channels (kind "bow") store a CSR matrix:
+/// (kUint8, packed bits for Hamming). A quantised l2 channel (quantization != kNone) has
+/// element type kUint8 and holds frames x CodeBytes(dimension) codes in `u8` plus one offset
+/// and one scale per dimension (row value = offset + scale * code; channel_storage.h).
+/// Sparse BoW channels (kind "bow") store a CSR matrix:
 /// row r has entries [bow_indptr[r], bow_indptr[r+1]) of (bow_word, bow_weight), words strictly
 /// increasing within a row, weights > 0, each row L1-normalised.
 struct Channel {
@@ -61,8 +69,12 @@ struct Channel {
   std::string modality;  ///< "color", "depth", "infrared".
   std::string metric;    ///< "l2", "hamming", "bow_l1".
   ElementType element_type = ElementType::kFloat32;
-  int64_t dimension = 0;  ///< Elements per row (bytes for binary; vocabulary words for BoW).
+  int64_t dimension = 0;  ///< Elements per row (bytes for binary; vocabulary words for BoW;
+                          ///< floats of the reconstructed row for quantised channels).
   nlohmann::json params;  ///< Extractor parameters, enough to rebuild the identical extractor.
+  Quantization quantization = Quantization::kNone;  ///< l2 channels only.
+  std::vector<float> quant_offset;                  ///< Per dimension (quantised channels), finite.
+  std::vector<float> quant_scale;  ///< Per dimension (quantised channels), finite, >= 0.
 
   std::vector<float> f32;           ///< Dense float rows (kFloat32).
   std::vector<uint8_t> u8;          ///< Dense byte rows (kUint8).
@@ -71,7 +83,8 @@ struct Channel {
   std::vector<float> bow_weight;
 
   bool sparse() const { return kind == "bow"; }
-  int64_t num_rows() const;  ///< Rows held (dense: size/dimension; sparse: indptr.size()-1).
+  bool quantized() const { return quantization != Quantization::kNone; }
+  int64_t num_rows() const;  ///< Rows held (dense: bytes / row bytes; sparse: indptr.size()-1).
 };
 
 /// A hierarchical binary vocabulary (DBoW-style), as stored in a map or vocabulary file.

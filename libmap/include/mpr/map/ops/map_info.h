@@ -21,12 +21,14 @@ struct ChannelSummary {
   std::string kind;
   std::string modality;
   std::string metric;
-  std::string element_type;  ///< "float32" or "uint8".
-  int64_t dimension = 0;     ///< Elements per row (BoW: vocabulary words).
-  int64_t rows = 0;          ///< Rows held (== frames in a complete map).
-  int64_t nonzeros = 0;      ///< BoW: stored (word, weight) entries; dense: rows * dimension.
-  int64_t bytes = 0;         ///< Uncompressed in-memory size of the channel's arrays, bytes.
-  nlohmann::json params;     ///< Extractor parameters.
+  std::string element_type;    ///< "float32" or "uint8".
+  std::string storage;         ///< "float32", "q8", "q4" (l2), "binary" (Hamming), "sparse" (BoW).
+  int64_t dimension = 0;       ///< Elements per row (BoW: vocabulary words).
+  int64_t rows = 0;            ///< Rows held (== frames in a complete map).
+  int64_t nonzeros = 0;        ///< BoW: stored (word, weight) entries; dense: rows * dimension.
+  int64_t bytes = 0;           ///< Uncompressed in-memory size of the channel's arrays, bytes.
+  double bytes_per_frame = 0;  ///< bytes / rows (0 without rows).
+  nlohmann::json params;       ///< Extractor parameters.
 };
 
 /// Everything `mapinfo` prints about a map.

@@ -40,6 +40,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
 
@@ -221,6 +222,10 @@ struct TrimOptions {
   /// Ship without the survey machine's paths: after trimming, StripSourcePaths (below) is
   /// applied to the result (its own trim entry included). Hashes are kept.
   bool drop_sources = false;
+  /// Storage of the kept l2 channels (core/channel_storage.h): convert float32 channels to
+  /// q8/q4 codes trained on the kept rows, or back; empty = keep each channel's storage. Names
+  /// must be kept l2 channels (kInvalidArgument otherwise). Applied after the frame filters.
+  StorageSpec storage;
   /// Display name of the input (its path), for provenance; may be empty.
   std::string input_name;
   /// Hex SHA-256 of the input file, for provenance; may be empty.

@@ -20,6 +20,8 @@
 //     with `cell_size_m`, default matcher parameters (paper weights for enabled channels),
 //     provenance (inputs with SHA-256: traversal files, a digest over the frame images in
 //     order, vocabulary and model files; the effective options; skipped frames).
+//  5a. Storage: l2 channels named by `storage` are quantised (codes trained on their rows),
+//     before the calibration's null sample is drawn from them.
 //  6. The map is written atomically (WriteRouteMap): an interrupted build leaves no file under
 //     the output name.
 // Bad frames (missing/unreadable image, wrong type, extractor failure) stop the build with an
@@ -33,6 +35,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
 #include "mpr/match/cnn/cnn.h"
@@ -74,6 +77,10 @@ struct BuildOptions {
   int shard_count = 1;              ///< Number of shards, >= 1.
   bool skip_bad_frames = false;     ///< Skip (and record) bad frames instead of failing.
   bool check_images = true;         ///< Importers open every image header while loading.
+  /// Storage of the l2 (float) channels: float32 (default) or per-dimension 8/4-bit codes
+  /// trained on the built rows (map/core/channel_storage.h); names must be built l2 channels.
+  /// Not with shard_count > 1 (each shard would train its own quantisation).
+  map::StorageSpec storage;
 
   /// OK, or an invalid-argument error naming the bad field.
   Status Validate() const;

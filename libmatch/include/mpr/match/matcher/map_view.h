@@ -1,6 +1,8 @@
 // A read-only view of a route map in the form the online matcher needs (algorithm.md section 3):
-// per-channel descriptor rows (float rows for L2, packed byte rows for Hamming, an inverted index
-// for bag of words), frame positions in the map's UTM zone, segments and the GNSS grid index.
+// per-channel descriptor rows (float rows or 8/4-bit quantised codes for L2, packed byte rows for
+// Hamming, an inverted index for bag of words), frame positions in the map's UTM zone, segments
+// and the GNSS grid index. Quantised rows stay quantised in memory: float queries are compared
+// with the codes directly (asymmetric distance, distance.h).
 //
 // Ownership and thread-safety: a MapView owns all its data (it takes the RouteMap by move or
 // reads it from a file) and is immutable once created; it is handed out as
@@ -60,8 +62,14 @@ class ChannelView {
   Modality modality() const { return modality_; }
   Metric metric() const { return metric_; }
   bool higher_is_closer() const { return metric_ == Metric::kBowL1; }
-  /// Elements per row: floats (L2), bytes (Hamming) or vocabulary words (BoW).
+  /// Elements per row: floats (L2, also when quantised), bytes (Hamming) or vocabulary words
+  /// (BoW).
   int64_t dimension() const { return data_->dimension; }
+  /// Storage of an L2 channel's rows: kNone (float32) or 8/4-bit codes
+  /// (map/core/channel_storage.h).
+  map::Quantization quantization() const { return data_->quantization; }
+  /// Rows (= frames of the map).
+  int64_t num_rows() const { return num_rows_; }
   /// Extractor parameters stored with the channel (rebuild the identical extractor).
   const nlohmann::json& params() const { return data_->params; }
   /// The stored channel (metadata and arrays).
@@ -81,7 +89,24 @@ class ChannelView {
   /// candidate: a zero similarity is no evidence, so the channel abstains rather than vote for
   /// an arbitrary frame). Cost: O(|candidates| * dimension) for dense channels.
   /// Fails only on a descriptor CheckDescriptor refuses.
+  /// For a quantised L2 channel the distance is the asymmetric one: from the float query to the
+  /// reconstructed row offset + scale * code, computed on the codes (query - offset once per
+  /// call); the float kernel for float32 rows.
   Result<BestMatch> FindBest(const Descriptor& query, const std::vector<int64_t>* candidates) const;
+
+  /// The channel's distance of `query` to each of `rows` (any frame indices in [0, num_rows()),
+  /// any order, repeats allowed), in the units of BestMatch::distance: L2 (not squared; for a
+  /// quantised channel the same asymmetric distance FindBest minimises), Hamming bits, or the BoW
+  /// similarity (BowSimilarity, bit-identical to the inverted index's). Per-query work (query -
+  /// offset) is done once per call. Fails on a descriptor CheckDescriptor refuses or a row out of
+  /// range (the message names it). For re-ranking candidates of an approximate index.
+  Result<std::vector<double>> Distances(const Descriptor& query,
+                                        const std::vector<int64_t>& rows) const;
+
+  /// Row `j` (0 <= j < num_rows()) as a descriptor of this channel: the floats of an L2 row
+  /// (decoded for a quantised channel: offset + scale * code), the bytes of a Hamming row, the
+  /// entries of a BoW row. Returns an empty descriptor for j out of range.
+  Descriptor Row(int64_t j) const;
 
  private:
   friend class MapView;
@@ -92,6 +117,12 @@ class ChannelView {
   Metric metric_ = Metric::kL2;
   std::optional<BowInvertedIndex> bow_;  // kBowL1 only.
   int64_t num_rows_ = 0;
+
+  // Squared L2 distance of a prepared query (query - offset for quantised rows, else the
+  // query) to row j.
+  float SquaredL2ToRow(const float* prepared, int64_t j) const;
+  // The prepared form of an L2 query (the query itself, or query - offset).
+  std::vector<float> PrepareL2(const Descriptor& query) const;
 };
 
 /// The read-only matching view of a route map. See the file comment for ownership and threads.
