@@ -8,7 +8,8 @@
 // Each map is written with WriteRouteMap, then loaded by a fresh child process (this program in
 // --load mode) that reports VmHWM (peak RSS) before and after MapView::Open, the wall and CPU
 // time of the open, and what the loaded view holds: descriptor bytes, and the frame metadata
-// (sizeof(MapFrame) per frame + the heap of its strings longer than the small-string buffer).
+// (sizeof(MapFrame) per frame + the heap of its strings longer than the small-string buffer),
+// and times an ungated gist/color FindBest over all frames (float kernel vs q8/q4 codes).
 //   bench_map_memory [--frames N] [--storage float32,q8,q4] [--dir DIR] [--keep]
 //   bench_map_memory --load MAP   (child mode)
 #include <sys/resource.h>
@@ -49,7 +50,7 @@ double CpuMs() {
 size_t StringHeap(const std::string& s) { return s.capacity() > 15 ? s.capacity() + 1 : 0; }
 
 std::string Padded(int64_t j) {
-  char buf[16];
+  char buf[24];
   std::snprintf(buf, sizeof buf, "%07lld", static_cast<long long>(j));
   return buf;
 }
@@ -147,7 +148,21 @@ int LoadChild(const std::string& path) {
     frames += StringHeap(f.id) + StringHeap(f.color_source) + StringHeap(f.depth_source) +
               StringHeap(f.infrared_source);
   }
-  std::printf("%.1f %.1f %ld %ld %zu %zu\n", wall_ms, cpu_ms, before, after, descriptors, frames);
+  // Ungated gist/color search over every frame (FindBest), thread CPU time, median of 5
+  // queries (rows of the map with noise).
+  const mpr::match::ChannelView* gist = (*view)->FindChannel("gist/color");
+  std::mt19937_64 rng(3);
+  std::normal_distribution<float> noise(0.0f, 0.1f);
+  std::vector<double> us;
+  for (int k = 0; k < 5; ++k) {
+    mpr::match::Descriptor q = gist->Row(static_cast<int64_t>(rng() % gist->num_rows()));
+    for (float& x : q.f32) x += noise(rng);
+    us.push_back(mpr::bench::ThreadCpuUsOf([&] {
+      if (!gist->FindBest(q, nullptr).ok()) Die("FindBest failed");
+    }));
+  }
+  std::printf("%.1f %.1f %ld %ld %zu %zu %.1f\n", wall_ms, cpu_ms, before, after, descriptors,
+              frames, mpr::bench::Median(us));
   return 0;
 }
 
@@ -201,16 +216,20 @@ int main(int argc, char** argv) {
     double wall = 0, cpu = 0;
     long before = 0, after = 0;
     size_t descriptors = 0, frames = 0;
-    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu", &wall, &cpu, &before, &after,
-                                &descriptors, &frames);
-    if (pclose(p) != 0 || got != 6) Die("child failed: " + cmd);
+    double scan_us = 0;
+    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu %lf", &wall, &cpu, &before, &after,
+                                &descriptors, &frames, &scan_us);
+    if (pclose(p) != 0 || got != 7) Die("child failed: " + cmd);
     const double gist_bytes = *q == mpr::map::Quantization::kNone
                                   ? 4.0 * kGistDim
                                   : static_cast<double>(mpr::map::CodeBytes(kGistDim, *q));
     std::printf("%-8s %10.0f %10.1f %10.1f %10.2f %12.2f %12.1f %12.1f %12.1f\n", s.c_str(),
                 gist_bytes, file_mib, write_s, wall / 1e3, cpu / 1e3, after / 1024.0,
                 descriptors / (1024.0 * 1024.0), frames / (1024.0 * 1024.0));
-    std::printf("%-8s (VmHWM before open: %.1f MiB)\n", "", before / 1024.0);
+    std::printf(
+        "%-8s (VmHWM before open: %.1f MiB; ungated gist/color FindBest over all "
+        "frames: %.1f ms thread CPU, median of 5)\n",
+        "", before / 1024.0, scan_us / 1e3);
     std::fflush(stdout);
     if (!keep) fs::remove(path);
   }

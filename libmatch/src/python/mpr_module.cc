@@ -25,6 +25,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
 #include "mpr/map/reader/map_reader.h"
@@ -142,6 +143,7 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
     info["modality"] = c.modality;
     info["metric"] = c.metric;
     info["dimension"] = c.dimension;
+    info["storage"] = mpr::map::StorageName(c);
     info["params"] = JsonToPy(c.params);
     p.channel_info[py::str(c.name)] = info;
     if (c.sparse()) {
@@ -152,6 +154,11 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
       s["data"] = Array1(c.bow_weight);
       s["shape"] = py::make_tuple(n, c.dimension);
       p.channels[py::str(c.name)] = s;
+    } else if (c.quantized()) {
+      // Quantised l2 rows are handed out decoded (offset + scale * code), as float32.
+      std::vector<float> rows(static_cast<size_t>(n * c.dimension));
+      for (int64_t j = 0; j < n; ++j) mpr::map::DecodeRow(c, j, rows.data() + j * c.dimension);
+      p.channels[py::str(c.name)] = Array2(rows, n, c.dimension);
     } else if (c.element_type == mpr::map::ElementType::kFloat32) {
       p.channels[py::str(c.name)] = Array2(c.f32, n, c.dimension);
     } else {
@@ -519,12 +526,14 @@ PYBIND11_MODULE(mpr, m) {
       .def_readonly("segments", &PyMap::segments,
                     "list of dicts: name, first_frame, frame_count, source")
       .def_readonly("channels", &PyMap::channels,
-                    "dict name -> rows (one per frame): float32 (N, D) for L2 channels, uint8 "
+                    "dict name -> rows (one per frame): float32 (N, D) for L2 channels (decoded "
+                    "for q8/q4 channels), uint8 "
                     "(N, bytes) for Hamming channels; a BoW channel is a CSR dict {'indptr': "
                     "int64 (N+1,), 'indices': uint32 word ids, 'data': float32 weights, "
                     "'shape': (N, words)}: row r is indices/data[indptr[r]:indptr[r+1]]")
       .def_readonly("channel_info", &PyMap::channel_info,
-                    "dict name -> {kind, modality, metric, dimension, params}")
+                    "dict name -> {kind, modality, metric, dimension, storage, params}; storage "
+                    "is float32, q8, q4 (L2), binary (Hamming) or sparse (BoW)")
       .def_readonly("matcher_params", &PyMap::matcher_params,
                     "dict: weights, n_q, v_min, v_max, threshold, gnss_radius_m")
       .def_readonly("provenance", &PyMap::provenance, "list of dicts, one per build or merge")

@@ -20,8 +20,8 @@ float L2Distance(const float* a, const float* b, size_t n);
 /// Asymmetric squared L2 distance between a float query and a row of 8-bit codes
 /// (map/core/channel_storage.h): sum over i < n of (r[i] - scale[i] * codes[i])^2, where
 /// r = query - offset is computed once per query by the caller. Equals the squared L2 distance
-/// of the query to the reconstructed row offset + scale * code up to float rounding. Same
-/// summation scheme as SquaredL2Distance.
+/// of the query to the reconstructed row offset + scale * code up to float rounding (sixteen
+/// independent partial sums, vectorisable).
 float SquaredL2DistanceQ8(const float* r, const float* scale, const uint8_t* codes, size_t n);
 
 /// The same for 4-bit codes packed two per byte (dimension 2k in the low nibble of codes[k],
