@@ -159,11 +159,13 @@ Result<BestMatch> ChannelView::FindBest(const Descriptor& query,
   auto frame_at = [&](int64_t r) { return candidates ? (*candidates)[r] : r; };
   switch (metric_) {
     case Metric::kL2: {
-      const std::vector<float> prepared = PrepareL2(query);
+      // Float rows take the query as it is; quantised rows query - offset (one copy per call).
+      const std::vector<float> shifted = PrepareL2(query);
+      const float* prepared = data_->quantized() ? shifted.data() : query.f32.data();
       float best_sq = 0;
       for (int64_t r = 0; r < count; ++r) {
         const int64_t j = frame_at(r);
-        const float d = SquaredL2ToRow(prepared.data(), j);
+        const float d = SquaredL2ToRow(prepared, j);
         if (d < best_sq || (best.frame < 0 && !std::isnan(d))) {  // Strict: lowest j on ties.
           best_sq = d;
           best.frame = j;
@@ -200,7 +202,7 @@ Result<BestMatch> ChannelView::FindBest(const Descriptor& query,
 }
 
 std::vector<float> ChannelView::PrepareL2(const Descriptor& query) const {
-  if (!data_->quantized()) return query.f32;
+  if (!data_->quantized()) return {};
   std::vector<float> r(query.f32.size());
   for (size_t d = 0; d < r.size(); ++d) r[d] = query.f32[d] - data_->quant_offset[d];
   return r;
@@ -235,9 +237,10 @@ Result<std::vector<double>> ChannelView::Distances(const Descriptor& query,
   const size_t dim = static_cast<size_t>(dimension());
   switch (metric_) {
     case Metric::kL2: {
-      const std::vector<float> prepared = PrepareL2(query);
+      const std::vector<float> shifted = PrepareL2(query);
+      const float* prepared = data_->quantized() ? shifted.data() : query.f32.data();
       for (size_t i = 0; i < rows.size(); ++i) {
-        out[i] = std::sqrt(static_cast<double>(SquaredL2ToRow(prepared.data(), rows[i])));
+        out[i] = std::sqrt(static_cast<double>(SquaredL2ToRow(prepared, rows[i])));
       }
       break;
     }

@@ -206,7 +206,8 @@ TEST_CASE("real GIST rows: the q8 view picks the float32 view's frame for nearly
       REQUIRE(b.ok());
       same += a->frame == b->frame;
     }
-    INFO(map::QuantizationName(q) << ": " << same << " of " << kFrames << " queries agree");
+    WARN(map::QuantizationName(q) << ": " << same << " of " << kFrames
+                                  << " queries: the same best frame as float32");
     if (q == map::Quantization::kQ8) {
       CHECK(same >= kFrames - 1);
     } else {

@@ -121,7 +121,7 @@ class ChannelView {
   // Squared L2 distance of a prepared query (query - offset for quantised rows, else the
   // query) to row j.
   float SquaredL2ToRow(const float* prepared, int64_t j) const;
-  // The prepared form of an L2 query (the query itself, or query - offset).
+  // query - offset for a quantised channel; empty for float rows (they take the query as is).
   std::vector<float> PrepareL2(const Descriptor& query) const;
 };
 
