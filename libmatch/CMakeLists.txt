@@ -48,7 +48,7 @@ mpr_add_library(NAME mpr_match_live ALIAS match_live INCLUDE_ROOT ${MATCH_ROOT}
 target_include_directories(mpr_match_live PRIVATE ${MPR_LIBGPS_INCLUDE_DIR})
 
 mpr_add_library(NAME mpr_match_eval ALIAS match_eval INCLUDE_ROOT ${MATCH_ROOT}
-  SOURCES src/eval/evaluation.cc src/eval/plots.cc src/eval/query_stream.cc src/eval/descriptor_eval.cc
+  SOURCES src/eval/metrics.cc src/eval/evaluation.cc src/eval/plots.cc src/eval/query_stream.cc src/eval/descriptor_eval.cc
           src/eval/matcher_eval.cc src/eval/eval_datasets.cc
   PUBLIC_DEPS mpr_match_matcher mpr_map_import
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)

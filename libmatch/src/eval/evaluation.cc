@@ -5,15 +5,12 @@
 #include <numeric>
 
 #include "mpr/map/core/text_format.h"
+#include "mpr/match/eval/metrics.h"
 
 namespace mpr::match {
 namespace {
 
 using map::NumOrNull;
-
-double Ratio(int64_t num, int64_t den) {
-  return den > 0 ? static_cast<double>(num) / static_cast<double>(den) : map::kNaN;
-}
 
 bool AnyAccepted(const map::GroundTruth& gt, size_t q, const std::vector<int64_t>& top, int k,
                  int tolerance) {
@@ -22,12 +19,6 @@ bool AnyAccepted(const map::GroundTruth& gt, size_t q, const std::vector<int64_t
     if (gt.Accepts(q, top[r], tolerance)) return true;
   }
   return false;
-}
-
-// Recall with the 0/0 case as documented in the header.
-double Recall(int64_t tp, int64_t fn, int64_t num_in_map) {
-  if (tp + fn > 0) return static_cast<double>(tp) / (tp + fn);
-  return num_in_map == 0 ? 1.0 : 0.0;
 }
 
 }  // namespace
@@ -106,9 +97,9 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
     e.fn += c == QueryClass::kFalseNegative;
     e.tn += c == QueryClass::kTrueNegative;
   }
-  e.precision = e.tp + e.fp > 0 ? static_cast<double>(e.tp) / (e.tp + e.fp) : 1.0;
-  e.recall = Recall(e.tp, e.fn, e.num_in_map);
-  e.f1 = e.precision + e.recall > 0 ? 2 * e.precision * e.recall / (e.precision + e.recall) : 0.0;
+  e.precision = PrecisionOf(e.tp, e.fp);
+  e.recall = RecallOf(e.tp, e.fn, e.num_in_map);
+  e.f1 = F1Of(e.precision, e.recall);
   e.mean_error = e.num_error_samples > 0 ? error_sum / e.num_error_samples : map::kNaN;
 
   // Off-route safety and the literature's counting (a wrong report on an in-map query is an FP
@@ -125,13 +116,13 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
   }
   e.num_not_in_map = e.num_queries - e.num_in_map;
   e.false_alarms = false_alarms;
-  e.false_alarm_rate = Ratio(false_alarms, e.num_not_in_map);
-  e.inmap_precision = Ratio(e.tp, reported_in_map);
-  e.inmap_recall = Ratio(e.tp, e.num_in_map);
-  e.lit_precision = e.tp + e.fp > 0 ? static_cast<double>(e.tp) / (e.tp + e.fp) : 1.0;
-  e.lit_recall = e.num_in_map > 0 ? static_cast<double>(e.tp) / e.num_in_map : map::kNaN;
+  e.false_alarm_rate = RatioOrNaN(false_alarms, e.num_not_in_map);
+  e.inmap_precision = RatioOrNaN(e.tp, reported_in_map);
+  e.inmap_recall = RatioOrNaN(e.tp, e.num_in_map);
+  e.lit_precision = PrecisionOf(e.tp, e.fp);
+  e.lit_recall = RatioOrNaN(e.tp, e.num_in_map);
   e.lit_f1 = std::isfinite(e.lit_recall) && e.lit_precision + e.lit_recall > 0
-                 ? 2 * e.lit_precision * e.lit_recall / (e.lit_precision + e.lit_recall)
+                 ? F1Of(e.lit_precision, e.lit_recall)
                  : map::kNaN;
   // Frames from leaving the map (first query of a run of not-in-map queries) until the first
   // query that is not reported, and from rejoining it until the first correct report. A run
@@ -174,35 +165,28 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
     }
   }
 
-  // PR curve over the threshold.
-  std::vector<size_t> cand;
+  // PR curve over the threshold (metrics.h: the sweep the tuner uses too).
+  std::vector<SweepQuery> sweep(outcomes.size());
   for (size_t q = 0; q < outcomes.size(); ++q) {
-    if (outcomes[q].best_frame >= 0 && outcomes[q].score > 0) cand.push_back(q);
+    SweepQuery& s = sweep[q];
+    s.score = outcomes[q].score;
+    s.has_best = outcomes[q].best_frame >= 0;
+    s.in_map = gt.InMap(q);
+    s.accepted = s.has_best && gt.Accepts(q, outcomes[q].best_frame, tol);
   }
-  std::sort(cand.begin(), cand.end(), [&](size_t a, size_t b) {
-    return outcomes[a].score != outcomes[b].score ? outcomes[a].score > outcomes[b].score : a < b;
-  });
-  int64_t tp = 0, fp = 0, fp_in_map = 0;
-  for (size_t i = 0; i < cand.size();) {
-    const double s = outcomes[cand[i]].score;
-    for (; i < cand.size() && outcomes[cand[i]].score == s; ++i) {
-      const size_t q = cand[i];
-      if (gt.Accepts(q, outcomes[q].best_frame, tol)) {
-        ++tp;
-      } else {
-        ++fp;
-        fp_in_map += gt.InMap(q) ? 1 : 0;
-      }
-    }
+  std::vector<uint32_t> order;
+  std::vector<SweepStep> steps;
+  SweepThreshold(sweep, &order, &steps);
+  for (const SweepStep& st : steps) {
     PrPoint p;
-    p.min_score = s;
-    p.threshold = i < cand.size() ? outcomes[cand[i]].score : 0.0;
-    p.tp = tp;
-    p.fp = fp;
-    p.precision = static_cast<double>(tp) / (tp + fp);
-    p.recall = Recall(tp, e.num_in_map - tp - fp_in_map, e.num_in_map);
-    p.lit_recall = e.num_in_map > 0 ? static_cast<double>(tp) / e.num_in_map : map::kNaN;
-    p.false_alarms = fp - fp_in_map;
+    p.min_score = st.min_score;
+    p.threshold = st.next_score;
+    p.tp = st.tp;
+    p.fp = st.fp;
+    p.precision = PrecisionOf(st.tp, st.fp);
+    p.recall = RecallOf(st.tp, e.num_in_map - st.reported_in_map, e.num_in_map);
+    p.lit_recall = RatioOrNaN(st.tp, e.num_in_map);
+    p.false_alarms = st.false_alarms;
     e.pr_curve.push_back(p);
   }
   if (e.num_in_map == 0) {
@@ -211,21 +195,19 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
     e.lit_average_precision = map::kNaN;
     e.lit_recall_at_100p = map::kNaN;
   } else {
-    double prev_recall = 0, prev_lit = 0;
-    e.auc_pr = 0;
+    AveragePrecisionSum ap, lit_ap;
     e.recall_at_100p = 0;
-    e.lit_average_precision = 0;
     e.lit_recall_at_100p = 0;
     for (const PrPoint& p : e.pr_curve) {
-      e.auc_pr += (p.recall - prev_recall) * p.precision;
-      prev_recall = p.recall;
-      e.lit_average_precision += (p.lit_recall - prev_lit) * p.precision;
-      prev_lit = p.lit_recall;
+      ap.Add(p.recall, p.precision);
+      lit_ap.Add(p.lit_recall, p.precision);
       if (p.fp == 0) {
         e.recall_at_100p = std::max(e.recall_at_100p, p.recall);
         e.lit_recall_at_100p = std::max(e.lit_recall_at_100p, p.lit_recall);
       }
     }
+    e.auc_pr = ap.value();
+    e.lit_average_precision = lit_ap.value();
   }
   return e;
 }
