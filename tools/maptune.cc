@@ -61,34 +61,53 @@ bool ParseIntRange(const std::string& s, int* a, int* b, int* step) {
   return in.peek() == EOF && *a >= 1 && *b >= *a && *step >= 1;
 }
 
+// A rate that may be null (no denominator) as "-" or "0.123".
+std::string Rate(const nlohmann::json& v) {
+  if (!v.is_number()) return "-";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3f", v.get<double>());
+  return buf;
+}
+
 void PrintTable(const nlohmann::json& summary) {
   if (summary.contains("params")) {
     const auto& p = summary["params"];
-    std::fprintf(stderr, "maptune: parameters: n_q %d, v_min %.3f, v_max %.3f, threshold %.4f\n",
+    std::fprintf(stderr, "maptune: parameters: n_q %d, v_min %.3f, v_max %.3f, threshold %.4f",
                  p["n_q"].get<int>(), p["v_min"].get<double>(), p["v_max"].get<double>(),
                  p["threshold"].get<double>());
+    if (p.contains("confidence_threshold")) {
+      std::fprintf(stderr, ", confidence threshold %.4f", p["confidence_threshold"].get<double>());
+    }
+    std::fprintf(stderr, "\n");
     for (const auto& [name, w] : p["weights"].items()) {
       std::fprintf(stderr, "  weight %-16s %.4f\n", name.c_str(), w.get<double>());
     }
   }
   if (summary.contains("result")) {
     const auto& c = summary["result"]["chosen"];
-    std::fprintf(stderr, "maptune: training: precision %.3f recall %.3f F1 %.3f (%.1f s search)\n",
-                 c["precision"].get<double>(), c["recall"].get<double>(), c["f1"].get<double>(),
+    std::fprintf(stderr,
+                 "maptune: training (%s decision): precision %.3f recall %.3f F1 %.3f, false "
+                 "alarms %s, in-map precision %s recall %s (%.1f s search)\n",
+                 summary["decision"].get<std::string>().c_str(), c["precision"].get<double>(),
+                 c["recall"].get<double>(), c["f1"].get<double>(),
+                 Rate(c["false_alarm_rate"]).c_str(), Rate(c["inmap_precision"]).c_str(),
+                 Rate(c["inmap_recall"]).c_str(),
                  summary["result"]["weight_search"]["seconds"].get<double>() +
                      summary["result"]["seconds_sweeps"].get<double>());
   }
   if (summary.contains("evaluation")) {
     std::fprintf(stderr, "maptune: evaluation on held-apart walks:\n");
-    std::fprintf(stderr, "  %-16s %9s %9s %9s %9s %9s %9s\n", "parameters", "precision", "recall",
-                 "F1", "maxF1", "AP", "R@P100");
+    std::fprintf(stderr, "  %-16s %-10s %9s %9s %9s %9s %9s %9s %7s %7s %7s\n", "parameters",
+                 "decision", "precision", "recall", "F1", "maxF1", "AP", "R@P100", "FA", "inP",
+                 "inR");
     for (const auto& r : summary["evaluation"]["results"]) {
       const auto& m = r["at_threshold"];
-      std::fprintf(stderr, "  %-16s %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f\n",
-                   r["label"].get<std::string>().c_str(), m["precision"].get<double>(),
-                   m["recall"].get<double>(), m["f1"].get<double>(), r["max_f1"].get<double>(),
-                   r["average_precision"].get<double>(),
-                   r["recall_at_full_precision"].get<double>());
+      std::fprintf(stderr, "  %-16s %-10s %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f %7s %7s %7s\n",
+                   r["label"].get<std::string>().c_str(), r["decision"].get<std::string>().c_str(),
+                   m["precision"].get<double>(), m["recall"].get<double>(), m["f1"].get<double>(),
+                   r["max_f1"].get<double>(), r["average_precision"].get<double>(),
+                   r["recall_at_full_precision"].get<double>(), Rate(m["false_alarm_rate"]).c_str(),
+                   Rate(m["inmap_precision"]).c_str(), Rate(m["inmap_recall"]).c_str());
     }
   }
 }
@@ -100,6 +119,8 @@ int main(int argc, char** argv) {
   mpr::match::TuneOptions& t = o.tune;
   std::vector<std::string> queries, gts, eval_queries, eval_gts;
   std::string channels, combine = "mean", fitness = "f1", objective = "max-f1";
+  std::string decision = "calibrated", goal;
+  double min_precision = 0.98;
   std::string v_values = "0.10:0.75:0.05", n_q_range = "3:79";
   bool no_weights = false, no_v = false, no_nq = false, keep_threshold = false, no_gnss = false;
   bool quiet = false;
@@ -110,7 +131,10 @@ int main(int argc, char** argv) {
       "Section 4.2):\n"
       "genetic search of the fusion weights at n_q = 1, then a v_min sweep (v_max = 1/v_min), an "
       "n_q sweep,\nand the threshold from the precision-recall curve. Per-channel best matches "
-      "are computed once.\nPrints a JSON summary on stdout; --evaluate-on scores paper defaults, "
+      "are computed once.\nBy default the matcher's calibrated decision is tuned (its confidence "
+      "threshold); ground truth rows\nwithout a database frame are off-route queries, and "
+      "--objective inmap-recall-at-precision\npenalises reports on them (false alarms).\n"
+      "Prints a JSON summary on stdout; --evaluate-on scores paper defaults, "
       "the map's stored and\nthe tuned parameters side by side on held-apart walks."};
   app.add_option("--map", o.map_path, "The map (.h5) to tune")->required();
   app.add_option("--query", queries,
@@ -131,6 +155,10 @@ int main(int argc, char** argv) {
                  "Comma-separated channel subset (default: all of the map)");
   app.add_option("--gnss-radius-m", gnss_radius, "GNSS gate radius, metres (default: the map's)");
   app.add_flag("--no-gnss", no_gnss, "Ignore the query fixes (ungated matching)");
+  app.add_option("--decision", decision,
+                 "Decision rule tuned: calibrated (the matcher's default; its confidence "
+                 "threshold) or paper (the fused-score threshold)")
+      ->capture_default_str();
   // Genetic search.
   auto* ga = app.add_option_group("genetic search");
   ga->add_option("--population", t.genetic.population, "Individuals per generation")
@@ -152,10 +180,10 @@ int main(int argc, char** argv) {
   ga->add_option("--restarts", t.genetic.restarts, "Independent runs")->capture_default_str();
   ga->add_option("--combine", combine, "Combine restarts: mean (paper) or best")
       ->capture_default_str();
-  ga->add_option(
-        "--fitness", fitness,
-        "f1 (best F1 over t), f1-at-threshold, recall-at-precision, precision-at-recall, ap")
-      ->capture_default_str();
+  auto* fitness_opt = ga->add_option("--fitness", fitness,
+                                     "f1 (best F1 over t), f1-at-threshold, recall-at-precision, "
+                                     "precision-at-recall, ap, inmap-recall-at-precision")
+                          ->capture_default_str();
   ga->add_option("--fitness-target", t.fitness_target, "Target of the *-at-* fitness metrics")
       ->capture_default_str();
   ga->add_option("--fitness-threshold", t.fitness_threshold, "t of f1-at-threshold")
@@ -174,7 +202,18 @@ int main(int argc, char** argv) {
   sw->add_option("--n-q-range", n_q_range, "n_q sweep A:B[:STEP]")->capture_default_str();
   sw->add_flag("--no-v-sweep", no_v, "Keep the map's stored v_min/v_max");
   sw->add_flag("--no-n-q-sweep", no_nq, "Keep the map's stored n_q");
-  sw->add_option("--threshold-objective", objective, "max-f1 or recall-at-precision")
+  auto* objective_opt = sw->add_option("--threshold-objective", objective,
+                                       "max-f1, recall-at-precision or inmap-recall-at-precision")
+                            ->capture_default_str();
+  sw->add_option("--objective", goal,
+                 "Sets --fitness and --threshold-objective together: f1 (best F1; the default) "
+                 "or inmap-recall-at-precision (the highest in-map recall whose precision, "
+                 "reports on off-route queries counted as false positives, is >= "
+                 "--min-precision)")
+      ->excludes(fitness_opt)
+      ->excludes(objective_opt);
+  sw->add_option("--min-precision", min_precision,
+                 "Precision target of --objective inmap-recall-at-precision")
       ->capture_default_str();
   sw->add_option("--required-precision", t.required_precision,
                  "Precision required by recall-at-precision")
@@ -190,7 +229,8 @@ int main(int argc, char** argv) {
   app.add_option("--evaluate-tolerance", o.evaluation_tolerance_frames,
                  "Ground-truth tolerance of the evaluation walks, frames (default --tolerance)");
   app.add_option("--evaluate-params", o.evaluate_params,
-                 "Evaluate this parameter file (no tuning) against paper defaults");
+                 "Evaluate this parameter file (no tuning) against paper defaults, on the "
+                 "--evaluate-on walks or the walks saved in --load-matches");
   app.add_flag("--check-images", o.check_images, "Open every image header while loading");
   app.add_flag("-q,--quiet", quiet, "No progress or table on stderr");
 
@@ -220,6 +260,25 @@ int main(int argc, char** argv) {
     auto obj = mpr::match::ParseThresholdObjective(objective);
     if (!obj.ok()) return mpr::tools::Fail("--threshold-objective: " + obj.status().message());
     t.threshold_objective = *obj;
+    if (goal == "f1") {
+      t.fitness = mpr::match::FitnessMetric::kF1;
+      t.threshold_objective = mpr::match::ThresholdObjective::kMaxF1;
+    } else if (goal == "inmap-recall-at-precision") {
+      if (!(min_precision > 0 && min_precision <= 1)) {
+        return mpr::tools::Fail("--min-precision = " + std::to_string(min_precision) +
+                                " must be in (0, 1]");
+      }
+      t.fitness = mpr::match::FitnessMetric::kInmapRecallAtPrecision;
+      t.fitness_target = min_precision;
+      t.threshold_objective = mpr::match::ThresholdObjective::kInmapRecallAtPrecision;
+      t.required_precision = min_precision;
+    } else if (!goal.empty()) {
+      return mpr::tools::Fail("--objective: '" + goal +
+                              "' is not one of f1, inmap-recall-at-precision");
+    }
+    auto rule = mpr::match::ParseDecisionRule(decision);
+    if (!rule.ok()) return mpr::tools::Fail("--decision: " + rule.status().message());
+    t.decision = *rule;
     if (!ParseValues(v_values, &t.v_min_values)) {
       return mpr::tools::Fail("--v-min-values: expected A:B:STEP or a,b,c, got '" + v_values + "'");
     }

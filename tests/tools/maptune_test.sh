@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # ctest cases for maptune: help, usage and data errors, an end-to-end tuning run on a real map
 # (Corridor, built with mapbuild), parameter file and report, determinism across thread counts,
-# the matches cache, evaluation on the held-apart half, and --write read back from the map.
+# the matches cache, evaluation on the held-apart half, and --write read back from the map;
+# off-route training (a map of half the route, the whole query walk): the calibrated decision
+# tuned with the false-alarm objective, its figures equal to mapmatch's for the same parameters,
+# the confidence threshold stored by --write and used by mapmatch.
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS="$1"
 MAPTUNE="$TOOLS/maptune"
@@ -12,11 +15,13 @@ MAPBUILD="$TOOLS/mapbuild"
 help_lists "$MAPTUNE" -- --map --query --ground-truth --tolerance --write --params-out --report \
   --seed --threads --population --generations --elite --crossover-rate --mutation-rate \
   --restarts --combine --fitness --threshold-objective --required-precision --v-min-values \
-  --n-q-range --evaluate-on --evaluate-gt --save-matches --load-matches --weight-search-n-q
+  --n-q-range --evaluate-on --evaluate-gt --save-matches --load-matches --weight-search-n-q \
+  --decision --objective --min-precision
 
 # Usage errors (CLI11 codes) and option errors.
 expect_fail 106 "required" "$MAPTUNE" --query q.txt --ground-truth g.csv
 expect_fail 108 "excludes" "$MAPTUNE" --map m.h5 --write --params-out p.json --query q --ground-truth g
+expect_fail 108 "excludes" "$MAPTUNE" --map m.h5 --objective f1 --fitness ap --query q --ground-truth g
 
 CORRIDOR="$DATA/corridor"
 need_dataset "$CORRIDOR/ref.txt"
@@ -121,6 +126,62 @@ assert r["params"] == w["params"]
 pp = dict(p); pp.pop("provenance"); pp.pop("format"); pp.pop("version")
 assert pp == w["params"], (pp, w["params"])
 EOF
+# Off-route training: a map of the first half of the reference walk (frames 0..55), the whole
+# query walk; ground truth rows of the second half list no map frame (not in map).
+OFF="$TMP/off"
+mkdir -p "$OFF"
+awk -v d="$CORRIDOR" 'NR<=56 {print d "/" $0}' "$CORRIDOR/ref.txt" >"$OFF/ref_half.txt"
+awk -v d="$CORRIDOR" '{print d "/" $0}' "$CORRIDOR/query.txt" >"$OFF/query.txt"
+awk -F, '/^#/ {next} {n = split($2, a, " "); out = ""
+  for (k = 1; k <= n; ++k) if (a[k] < 56) out = out (out == "" ? "" : " ") a[k]
+  print $1 "," out}' "$CORRIDOR/gt_vprbench_pm2.csv" >"$OFF/gt.csv"
+"$MAPBUILD" --traversal "$OFF/ref_half.txt" -o "$OFF/half.h5" --channels gist/color,ldb/color \
+  --threads 2 -q
+OFFQ=(--query "$OFF/query.txt" --ground-truth "$OFF/gt.csv" --tolerance 0)
+GOAL=(--objective inmap-recall-at-precision --min-precision 0.9 --n-q-range 3:12)
+expect_fail 1 "decision.*sometimes" "$MAPTUNE" --map "$OFF/half.h5" "${OFFQ[@]}" \
+  --decision sometimes
+expect_fail 1 "objective" "$MAPTUNE" --map "$OFF/half.h5" "${OFFQ[@]}" --objective best
+"$MAPTUNE" --map "$OFF/half.h5" "${OFFQ[@]}" "${SMALL[@]}" "${GOAL[@]}" \
+  --save-matches "$OFF/m.json" --params-out "$OFF/p.json" >"$OFF/tune.json" 2>"$OFF/err" ||
+  { cat "$OFF/err" >&2; fail "off-route tuning failed"; }
+# The tuned parameters evaluated on the training walk by maptune and matched by mapmatch.
+"$MAPTUNE" --map "$OFF/half.h5" --evaluate-params "$OFF/p.json" --evaluate-on "$OFF/query.txt" \
+  --evaluate-gt "$OFF/gt.csv" --evaluate-tolerance 0 -q >"$OFF/eval.json"
+"$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --ground-truth "$OFF/gt.csv" \
+  --tolerance 0 --params "$OFF/p.json" --json >"$OFF/match.json" 2>/dev/null
+# --write stores the confidence threshold; mapmatch then uses it without --params.
+cp "$OFF/half.h5" "$OFF/half_w.h5"
+"$MAPTUNE" --map "$OFF/half_w.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" "${GOAL[@]}" \
+  --tolerance 0 --write -q >"$OFF/w.json"
+"$TOOLS/mapmatch" --map "$OFF/half_w.h5" --query "$OFF/query.txt" --ground-truth "$OFF/gt.csv" \
+  --tolerance 0 --json >"$OFF/match_w.json" 2>/dev/null
+"$TOOLS/mapinfo" "$OFF/half_w.h5" --json >"$OFF/info.json"
+$PY - "$OFF" <<'EOF' || fail "maptune and mapmatch disagree on the off-route walk"
+import json, sys
+d = sys.argv[1]
+tune, ev, match, w, match_w, info, p = [json.load(open(f"{d}/{n}.json")) for n in
+                                          ("tune", "eval", "match", "w", "match_w", "info", "p")]
+assert tune["decision"] == "calibrated", tune["decision"]
+assert tune["training"][0]["queries"] == 111 and tune["training"][0]["queries_in_map"] < 111
+chosen = tune["result"]["chosen"]
+assert chosen["precision"] >= 0.9 and chosen["inmap_recall"] > 0, chosen
+assert 0 <= p["confidence_threshold"] < 1 and p["confidence_threshold"] == chosen["threshold"], p
+row = [r for r in ev["evaluation"]["results"] if r["label"] == "params file"][0]
+assert row["decision"] == "calibrated" and row["threshold"] == p["confidence_threshold"], row
+t = row["at_threshold"]
+for k in ("tp", "fp", "fn", "tn", "precision", "recall", "f1", "false_alarms",
+          "false_alarm_rate", "inmap_precision", "inmap_recall"):
+    assert t[k] == match[k], (k, t[k], match[k])
+    assert chosen[k] == match[k], (k, chosen[k], match[k])  # Training walk = this walk.
+walk = tune["training"][0]
+assert match["num_not_in_map"] == walk["queries"] - walk["queries_in_map"] > 50, (match, walk)
+assert w["params"]["confidence_threshold"] == p["confidence_threshold"], (w["params"], p)
+assert info["matcher"]["confidence_threshold"] == p["confidence_threshold"], info["matcher"]
+for k in ("tp", "fp", "fn", "tn", "false_alarms"):
+    assert match_w[k] == match[k], (k, match_w[k], match[k])
+EOF
+
 # A missing map is an error naming it; nothing is written.
 expect_fail 1 "nomap.h5" "$MAPTUNE" --map "$TMP/nomap.h5" --load-matches "$TMP/matches.json" \
   --params-out "$TMP/never.json"

@@ -13,7 +13,12 @@ accepts the kept map frames within the tolerance of place i; no kept frame = "no
 For each dataset and recipe it builds the map with mapbuild, runs mapmatch --ground-truth
 --json with every decision asked for, and prints one row per run; --json writes them all.
 Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor]
-       [--decisions calibrated,paper] [--json OUT] [--work DIR]
+       [--decisions calibrated,paper] [--json OUT] [--work DIR] [--reuse-maps]
+       [--mapmatch-arg=ARG ...] [--channels LIST]
+--work keeps the maps, query lists and ground truths (<work>/<dataset>_<recipe>.h5, _q.txt,
+_gt.csv: also the training walks of `maptune`); --reuse-maps skips building a map that is
+already there; --mapmatch-arg passes one more argument to every mapmatch run (repeatable, e.g.
+--mapmatch-arg=--params --mapmatch-arg=tuned.json).
 """
 import argparse
 import json
@@ -56,6 +61,9 @@ def main():
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")
+    ap.add_argument("--reuse-maps", action="store_true")
+    ap.add_argument("--channels", help="channels of every map (default: the dataset's)")
+    ap.add_argument("--mapmatch-arg", action="append", default=[])
     a = ap.parse_args()
     work = a.work or tempfile.mkdtemp(prefix="offroute_")
     os.makedirs(work, exist_ok=True)
@@ -65,6 +73,7 @@ def main():
           f"{'paperP':>6} {'paperR':>6} leave->NIM  rejoin->ok")
     for name in a.names.split(","):
         folder, dbl, ql, tol, channels = DATASETS[name]
+        channels = a.channels or channels
         root = os.path.join(a.datasets, folder)
         db = read_list(os.path.join(root, dbl))
         q = read_list(os.path.join(root, ql))
@@ -88,14 +97,16 @@ def main():
                     acc = sorted(mapping[j] for j in range(i - tol, i + tol + 1) if j in mapping)
                     f.write(f"{i}," + " ".join(map(str, acc)) + "\n")
             mp = prefix + ".h5"
-            subprocess.run([os.path.join(a.tools, "mapbuild"), *trav, "-o", mp, "--channels",
-                            channels], check=True, stderr=subprocess.DEVNULL,
-                           stdout=subprocess.DEVNULL)
+            if not (a.reuse_maps and os.path.exists(mp)):
+                subprocess.run([os.path.join(a.tools, "mapbuild"), *trav, "-o", mp,
+                                "--channels", channels], check=True,
+                               stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
             for decision in a.decisions.split(","):
                 # The ground truth already widens by the tolerance: evaluate at tolerance 0.
                 out = subprocess.run([os.path.join(a.tools, "mapmatch"), "--map", mp, "--query",
                                       prefix + "_q.txt", "--ground-truth", prefix + "_gt.csv",
-                                      "--tolerance", "0", "--decision", decision, "--json"],
+                                      "--tolerance", "0", "--decision", decision, "--json",
+                                      *a.mapmatch_arg],
                                      check=True, capture_output=True, text=True).stdout
                 e = json.loads(out)
                 e.update(dataset=name, recipe=recipe, decision=decision)

@@ -263,6 +263,9 @@ nlohmann::json MapSummary::ToJson() const {
                   {"v_max", matcher.v_max},
                   {"threshold", matcher.threshold},
                   {"gnss_radius_m", matcher.gnss_radius_m}};
+  if (matcher.confidence_threshold) {
+    j["matcher"]["confidence_threshold"] = *matcher.confidence_threshold;
+  }
   j["grid"] = {{"cell_size_m", grid_cell_size_m}, {"cells", grid_cells}};
   nlohmann::json prov = nlohmann::json::array();
   for (const Provenance& p : provenance) prov.push_back(ProvenanceJson(p));
@@ -326,7 +329,9 @@ std::string MapSummary::ToText() const {
       << " (embedded)\n";
   }
   o << "matcher:        n_q=" << matcher.n_q << " v=[" << matcher.v_min << ", " << matcher.v_max
-    << "] threshold=" << matcher.threshold << " gnss_radius=" << matcher.gnss_radius_m << " m\n";
+    << "] threshold=" << matcher.threshold << " gnss_radius=" << matcher.gnss_radius_m << " m";
+  if (matcher.confidence_threshold) o << " confidence_threshold=" << *matcher.confidence_threshold;
+  o << "\n";
   if (!matcher.weights.empty()) {
     o << "  weights:";
     for (const auto& [name, w] : matcher.weights) o << " " << name << "=" << w;

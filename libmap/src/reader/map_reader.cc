@@ -428,6 +428,11 @@ Status ReadMatcher(const h5::Group& root, RouteMap* map) {
   MPR_ASSIGN_OR_RETURN(m.v_max, g.ReadDoubleAttribute("v_max"));
   MPR_ASSIGN_OR_RETURN(m.threshold, g.ReadDoubleAttribute("threshold"));
   MPR_ASSIGN_OR_RETURN(m.gnss_radius_m, g.ReadDoubleAttribute("gnss_radius_m"));
+  m.confidence_threshold.reset();
+  if (g.HasAttribute("confidence_threshold")) {
+    MPR_ASSIGN_OR_RETURN(double c, g.ReadDoubleAttribute("confidence_threshold"));
+    m.confidence_threshold = c;
+  }
   return Status::Ok();
 }
 

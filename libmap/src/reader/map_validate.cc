@@ -246,6 +246,11 @@ Status ValidateMatcher(const RouteMap& map) {
   if (!(m.threshold >= 0 && m.threshold < 1)) {
     return Status::Corrupt("matcher.threshold = " + Num(m.threshold, 10) + " must be in [0, 1)");
   }
+  if (m.confidence_threshold &&
+      !(*m.confidence_threshold >= 0 && *m.confidence_threshold < 1)) {
+    return Status::Corrupt("matcher.confidence_threshold = " + Num(*m.confidence_threshold, 10) +
+                           " must be in [0, 1)");
+  }
   if (!(m.gnss_radius_m > 0) || !std::isfinite(m.gnss_radius_m)) {
     return Status::Corrupt("matcher.gnss_radius_m = " + Num(m.gnss_radius_m, 10) +
                            " must be finite and > 0");

@@ -169,6 +169,9 @@ Status WriteMatcher(const MatcherParams& m, h5::Group& root) {
   MPR_RETURN_IF_ERROR(g.WriteAttribute("v_max", m.v_max));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("threshold", m.threshold));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("gnss_radius_m", m.gnss_radius_m));
+  if (m.confidence_threshold) {
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("confidence_threshold", *m.confidence_threshold));
+  }
   return Status::Ok();
 }
 

@@ -200,7 +200,8 @@ Result<MatcherOptions> MatcherOptions::Resolve(const MapView& view) const {
     return Status::InvalidArgument("gnss_accuracy_sigma = " + Num(gnss_accuracy_sigma) +
                                    " must be finite and >= 0");
   }
-  r.confidence_threshold = confidence_threshold.value_or(kDefaultConfidenceThreshold);
+  r.confidence_threshold =
+      confidence_threshold.value_or(p.confidence_threshold.value_or(kDefaultConfidenceThreshold));
   if (!(std::isfinite(*r.confidence_threshold) && *r.confidence_threshold >= 0 &&
         *r.confidence_threshold < 1)) {
     return Status::InvalidArgument("confidence_threshold = " + Num(*r.confidence_threshold) +

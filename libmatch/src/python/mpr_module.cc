@@ -166,6 +166,9 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
   p.matcher_params["v_max"] = m.matcher.v_max;
   p.matcher_params["threshold"] = m.matcher.threshold;
   p.matcher_params["gnss_radius_m"] = m.matcher.gnss_radius_m;
+  if (m.matcher.confidence_threshold) {
+    p.matcher_params["confidence_threshold"] = *m.matcher.confidence_threshold;
+  }
   for (const auto& pr : m.provenance) {
     py::dict d;
     d["tool"] = pr.tool;

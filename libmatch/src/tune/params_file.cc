@@ -45,6 +45,10 @@ Status MatcherParamsFile::Validate() const {
     return Status::InvalidArgument("gnss_radius_m = " + Num(*gnss_radius_m, 17) +
                                    " must be finite and > 0");
   }
+  if (confidence_threshold && !(*confidence_threshold >= 0 && *confidence_threshold < 1)) {
+    return Status::InvalidArgument("confidence_threshold = " + Num(*confidence_threshold, 17) +
+                                   " must be in [0, 1)");
+  }
   return Status::Ok();
 }
 
@@ -57,6 +61,7 @@ MatcherParamsFile ParamsFileFromMatcherParams(const map::MatcherParams& params,
   f.v_max = params.v_max;
   f.threshold = params.threshold;
   f.gnss_radius_m = params.gnss_radius_m;
+  f.confidence_threshold = params.confidence_threshold;
   f.provenance = provenance.is_null() ? nlohmann::json::object() : provenance;
   return f;
 }
@@ -74,6 +79,7 @@ Status WriteMatcherParamsFile(const MatcherParamsFile& file, const std::string& 
   if (file.v_max) j["v_max"] = *file.v_max;
   if (file.threshold) j["threshold"] = *file.threshold;
   if (file.gnss_radius_m) j["gnss_radius_m"] = *file.gnss_radius_m;
+  if (file.confidence_threshold) j["confidence_threshold"] = *file.confidence_threshold;
   j["provenance"] = file.provenance;
   return map::WriteFileAtomically(path, j.dump(2) + "\n");
 }
@@ -88,9 +94,9 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path) {
   }
   if (!j.is_object()) return Status::ParseError(path + ": the top level must be a JSON object");
   MatcherParamsFile f;
-  static const std::set<std::string> kKeys = {"format",    "version",       "weights",
-                                              "n_q",       "v_min",         "v_max",
-                                              "threshold", "gnss_radius_m", "provenance"};
+  static const std::set<std::string> kKeys = {
+      "format",    "version",       "weights",    "n_q", "v_min", "v_max",
+      "threshold", "gnss_radius_m", "provenance", "confidence_threshold"};
   for (const auto& item : j.items()) {
     if (!kKeys.count(item.key())) {
       return Status::ParseError(path + ": unknown key \"" + item.key() + "\"");
@@ -135,6 +141,7 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path) {
   MPR_RETURN_IF_ERROR(number("v_max", &f.v_max));
   MPR_RETURN_IF_ERROR(number("threshold", &f.threshold));
   MPR_RETURN_IF_ERROR(number("gnss_radius_m", &f.gnss_radius_m));
+  MPR_RETURN_IF_ERROR(number("confidence_threshold", &f.confidence_threshold));
   if (j.contains("provenance")) f.provenance = j["provenance"];
   Status st = f.Validate();
   if (!st.ok()) return Status(st.code(), path + ": " + st.message());
@@ -162,6 +169,7 @@ void ApplyMatcherParamsFile(const MatcherParamsFile& file, MatcherOptions* optio
   if (!options->v_max) options->v_max = file.v_max;
   if (!options->threshold) options->threshold = file.threshold;
   if (!options->gnss_radius_m) options->gnss_radius_m = file.gnss_radius_m;
+  if (!options->confidence_threshold) options->confidence_threshold = file.confidence_threshold;
 }
 
 Status WriteMatcherParamsIntoMap(const std::string& path, const map::MatcherParams& params) {

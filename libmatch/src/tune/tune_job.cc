@@ -48,9 +48,19 @@ nlohmann::json WalksJson(const TuningProblem& p) {
 }
 
 nlohmann::json ParamsJson(const map::MatcherParams& p) {
-  return {{"weights", p.weights},     {"n_q", p.n_q},
-          {"v_min", p.v_min},         {"v_max", p.v_max},
-          {"threshold", p.threshold}, {"gnss_radius_m", p.gnss_radius_m}};
+  nlohmann::json j = {{"weights", p.weights},     {"n_q", p.n_q},
+                      {"v_min", p.v_min},         {"v_max", p.v_max},
+                      {"threshold", p.threshold}, {"gnss_radius_m", p.gnss_radius_m}};
+  if (p.confidence_threshold) j["confidence_threshold"] = *p.confidence_threshold;
+  return j;
+}
+
+// The threshold `params` give the decision `rule` (the matcher's resolution of an unset
+// confidence threshold included).
+double ThresholdOf(const map::MatcherParams& params, DecisionRule rule) {
+  return rule == DecisionRule::kCalibrated
+             ? params.confidence_threshold.value_or(kDefaultConfidenceThreshold)
+             : params.threshold;
 }
 
 }  // namespace
@@ -60,6 +70,10 @@ Status TuneJobOptions::Validate() const {
   const bool tuning = evaluate_params.empty();
   if (tuning && training.empty() && load_matches.empty()) {
     return Status::InvalidArgument("query: at least one training traversal (or --load-matches)");
+  }
+  if (!tuning && !evaluation.empty() && !load_matches.empty()) {
+    return Status::InvalidArgument(
+        "load_matches: with evaluate_params, either saved matches or --evaluate-on walks");
   }
   if (!training.empty() && !load_matches.empty()) {
     return Status::InvalidArgument("load_matches: cannot be combined with training traversals");
@@ -80,8 +94,10 @@ Status TuneJobOptions::Validate() const {
   if (write_map && !params_out.empty()) {
     return Status::InvalidArgument("write_map: choose either writing the map or params_out");
   }
-  if (!tuning && evaluation.empty()) {
-    return Status::InvalidArgument("evaluate_params: needs evaluation walks (--evaluate-on)");
+  if (!tuning && evaluation.empty() && load_matches.empty()) {
+    return Status::InvalidArgument(
+        "evaluate_params: needs evaluation walks (--evaluate-on) or saved matches "
+        "(--load-matches)");
   }
   if (!tuning && (write_map || !params_out.empty())) {
     return Status::InvalidArgument("evaluate_params: nothing is tuned, so nothing can be written");
@@ -100,10 +116,14 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     }
   }
   const int threads = options.tune.threads;
+  const DecisionRule decision = options.tune.decision;
+  // Best matches are recorded under the rule being tuned (vote weights for the calibrated one).
+  MatcherOptions matcher = options.matcher;
+  matcher.decision = decision;
   MapViewOptions vo;
   vo.channels = options.matcher.channels;
   MPR_ASSIGN_OR_RETURN(std::shared_ptr<const MapView> view, MapView::Open(options.map_path, vo));
-  MPR_ASSIGN_OR_RETURN(TuningProblem problem, MakeTuningProblem(*view, options.matcher));
+  MPR_ASSIGN_OR_RETURN(TuningProblem problem, MakeTuningProblem(*view, matcher));
 
   nlohmann::json summary;
   summary["map"] = {{"path", options.map_path},
@@ -111,6 +131,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                     {"segments", view->segments().size()},
                     {"channels", problem.channels},
                     {"stored_params", ParamsJson(view->stored_params())}};
+  summary["decision"] = DecisionRuleName(decision);
   summary["outputs"] = nlohmann::json::object();
 
   map::MatcherParams final_params;
@@ -125,10 +146,11 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 "set than " +
                                 options.map_path);
       }
+      loaded.calibration = problem.calibration;  // The map's, not saved with the matches.
       problem = std::move(loaded);
     } else {
-      MPR_RETURN_IF_ERROR(AddWalks(view, options.training, options.matcher, threads,
-                                   options.check_images, progress, &problem));
+      MPR_RETURN_IF_ERROR(AddWalks(view, options.training, matcher, threads, options.check_images,
+                                   progress, &problem));
     }
     if (!options.save_matches.empty()) {
       MPR_RETURN_IF_ERROR(WriteTuningProblem(problem, options.save_matches));
@@ -138,10 +160,10 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     TuneOptions to = options.tune;
     if (to.initial.weights.empty()) {
       to.initial = ScoreParamsFromMatcher(view->stored_params(), problem.channels);
-      to.initial_threshold = view->stored_params().threshold;
+      to.initial_threshold = ThresholdOf(view->stored_params(), decision);
     }
     MPR_ASSIGN_OR_RETURN(TuneResult result, Tune(problem, to, progress));
-    final_params = result.ToMatcherParams(problem.gnss_radius_m);
+    final_params = result.ToMatcherParams(problem.gnss_radius_m, view->stored_params());
     summary["result"] = TuneResultToJson(result);
     summary["params"] = ParamsJson(final_params);
     const nlohmann::json provenance = {{"tool", "maptune"},
@@ -149,6 +171,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                        {"map", options.map_path},
                                        {"training", summary["training"]},
                                        {"seed", options.tune.genetic.seed},
+                                       {"decision", DecisionRuleName(decision)},
                                        {"fitness", result.fitness_metric},
                                        {"train_f1", result.chosen.f1}};
     if (!options.params_out.empty()) {
@@ -177,34 +200,57 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     final_params.v_max = *resolved.v_max;
     final_params.threshold = *resolved.threshold;
     final_params.gnss_radius_m = *resolved.gnss_radius_m;
+    final_params.confidence_threshold = resolved.confidence_threshold;
     summary["params"] = ParamsJson(final_params);
     tuned_label = "params file";
   }
 
-  if (!options.evaluation.empty()) {
+  // Evaluation walks, or (a parameter file evaluated without tuning) the saved matches.
+  const bool saved_walks = !options.evaluate_params.empty() && !options.load_matches.empty() &&
+                           options.evaluation.empty();
+  if (!options.evaluation.empty() || saved_walks) {
     std::shared_ptr<const MapView> eval_view = view;
     if (!options.evaluation_map.empty()) {
       MapViewOptions evo;
       evo.channels = problem.channels;
       MPR_ASSIGN_OR_RETURN(eval_view, MapView::Open(options.evaluation_map, evo));
     }
-    MatcherOptions mo = options.matcher;
+    MatcherOptions mo = matcher;
     mo.channels = problem.channels;
     MPR_ASSIGN_OR_RETURN(TuningProblem test, MakeTuningProblem(*eval_view, mo));
-    MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, mo, threads, options.check_images,
-                                 progress, &test));
+    if (saved_walks) {
+      MPR_ASSIGN_OR_RETURN(TuningProblem loaded, ReadTuningProblem(options.load_matches));
+      if (loaded.channels != test.channels || loaded.num_frames != test.num_frames ||
+          loaded.segment_starts != test.segment_starts) {
+        return Status::Mismatch(options.load_matches +
+                                ": the saved matches were computed on another map or channel "
+                                "set than the evaluation map");
+      }
+      loaded.calibration = test.calibration;
+      test = std::move(loaded);
+    } else {
+      MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, mo, threads, options.check_images,
+                                   progress, &test));
+    }
     const int tol = options.evaluation_tolerance_frames >= 0 ? options.evaluation_tolerance_frames
                                                              : options.tune.tolerance_frames;
     nlohmann::json rows = nlohmann::json::array();
     const map::MatcherParams paper = PaperDefaults(test.channels);
-    const std::vector<std::pair<std::string, map::MatcherParams>> sets = {
-        {"paper defaults", paper},
-        {"map stored", eval_view->stored_params()},
-        {tuned_label, final_params}};
-    for (const auto& [label, params] : sets) {
+    // The paper's defaults under the paper's rule; the stored and the tuned parameters under
+    // the rule being tuned (the matcher's default is the calibrated one).
+    struct Set {
+      std::string label;
+      map::MatcherParams params;
+      DecisionRule rule;
+    };
+    const std::vector<Set> sets = {{"paper defaults", paper, DecisionRule::kPaper},
+                                   {"map stored", eval_view->stored_params(), decision},
+                                   {tuned_label, final_params, decision}};
+    for (const auto& [label, params, rule] : sets) {
+      ScoreParams sp = ScoreParamsFromMatcher(params, test.channels);
+      sp.decision = rule;
       MPR_ASSIGN_OR_RETURN(EvaluationSummary s,
-                           EvaluateParams(test, ScoreParamsFromMatcher(params, test.channels),
-                                          params.threshold, tol, label));
+                           EvaluateParams(test, sp, ThresholdOf(params, rule), tol, label));
       nlohmann::json row = EvaluationToJson(s);
       row["channels"] = test.channels;
       rows.push_back(row);

@@ -5,12 +5,14 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <utility>
 
 #include "mpr/map/core/file_util.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/descriptors/preprocess.h"
+#include "mpr/match/eval/metrics.h"
 
 namespace mpr::match {
 namespace {
@@ -26,83 +28,75 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
-// Precision/recall/F1 from counts, with the 0/0 cases of the file comment.
-void FillRates(ThresholdMetrics* m) {
-  m->precision = (m->tp + m->fp) == 0 ? 1.0 : static_cast<double>(m->tp) / (m->tp + m->fp);
-  m->recall = (m->tp + m->fn) == 0 ? 1.0 : static_cast<double>(m->tp) / (m->tp + m->fn);
-  const double s = m->precision + m->recall;
-  m->f1 = s > 0 ? 2.0 * m->precision * m->recall / s : 0.0;
+// Every rate of `m` from its counts (metrics.h: the evaluation's rates and 0/0 rule).
+void FillRates(int64_t num_in_map, int64_t num_not_in_map, int64_t reported_in_map,
+               int64_t error_sum, ThresholdMetrics* m) {
+  m->fn = num_in_map - reported_in_map;
+  m->false_alarms = num_not_in_map - m->tn;
+  m->precision = PrecisionOf(m->tp, m->fp);
+  m->recall = RecallOf(m->tp, m->fn, num_in_map);
+  m->f1 = F1Of(m->precision, m->recall);
+  m->mean_localization_error_frames =
+      reported_in_map > 0 ? static_cast<double>(error_sum) / reported_in_map : map::kNaN;
+  m->false_alarm_rate = RatioOrNaN(m->false_alarms, num_not_in_map);
+  m->inmap_precision = RatioOrNaN(m->tp, reported_in_map);
+  m->inmap_recall = RatioOrNaN(m->tp, num_in_map);
 }
 
 TuneOutcome MakeOutcome(const map::GroundTruth& gt, size_t query, int64_t frame, double score,
-                        int tolerance) {
+                        double fused_score, int tolerance) {
   TuneOutcome o;
   o.in_map = gt.InMap(query);
   if (frame == kNoMatch) return o;
   o.has_votes = true;
   o.score = score;
+  o.fused_score = fused_score;
   o.accepted = gt.Accepts(query, frame, tolerance);
   if (o.in_map) o.error_frames = gt.Distance(query, frame);
   return o;
 }
 
-// Reusable buffer for the curve of one candidate (fitness calls are hot in the GA).
+// Reusable buffers for the curve of one candidate (fitness calls are hot in the GA).
 struct CurveScratch {
-  std::vector<const TuneOutcome*> voted;
+  std::vector<SweepQuery> queries;
+  std::vector<uint32_t> order;
+  std::vector<SweepStep> steps;
   std::vector<ThresholdMetrics> curve;
 };
 
 void BuildCurve(const std::vector<TuneOutcome>& outcomes, CurveScratch* s) {
-  s->voted.clear();
-  int64_t in_map = 0, unvoted_not_in_map = 0;
-  for (const auto& o : outcomes) {
-    if (o.in_map) ++in_map;
-    if (o.has_votes) {
-      s->voted.push_back(&o);
-    } else if (!o.in_map) {
-      ++unvoted_not_in_map;
-    }
+  s->queries.resize(outcomes.size());
+  int64_t in_map = 0;
+  for (size_t q = 0; q < outcomes.size(); ++q) {
+    const TuneOutcome& o = outcomes[q];
+    SweepQuery& sq = s->queries[q];
+    sq.score = o.score;
+    sq.has_best = o.has_votes;
+    sq.accepted = o.accepted;
+    sq.in_map = o.in_map;
+    sq.error_frames = o.error_frames;
+    in_map += o.in_map ? 1 : 0;
   }
-  std::sort(s->voted.begin(), s->voted.end(),
-            [](const TuneOutcome* a, const TuneOutcome* b) { return a->score > b->score; });
+  SweepThreshold(s->queries, &s->order, &s->steps);
   s->curve.clear();
-  const int64_t total_not_in_map = static_cast<int64_t>(outcomes.size()) - in_map;
+  const int64_t not_in_map = static_cast<int64_t>(outcomes.size()) - in_map;
+  // The "report nothing" point at the highest score, then one point per step, its threshold
+  // halfway to the next lower score (so the chosen t does not sit on a training score).
   ThresholdMetrics m;
-  m.threshold = s->voted.empty() ? 0.0 : s->voted.front()->score;
-  m.fn = in_map;
-  m.tn = total_not_in_map;
-  FillRates(&m);
+  m.threshold = s->steps.empty() ? 0.0 : s->steps.front().min_score;
+  m.tn = not_in_map;
+  FillRates(in_map, not_in_map, 0, 0, &m);
   s->curve.push_back(m);
-  int64_t reported_in_map = 0, error_sum = 0;
-  size_t k = 0;
-  while (k < s->voted.size()) {
-    const double score = s->voted[k]->score;
-    while (k < s->voted.size() && s->voted[k]->score == score) {
-      const TuneOutcome& o = *s->voted[k];
-      if (o.accepted) {
-        ++m.tp;
-      } else {
-        ++m.fp;
-      }
-      if (o.in_map) {
-        ++reported_in_map;
-        error_sum += o.error_frames;
-      } else {
-        --m.tn;
-      }
-      ++k;
-    }
-    const double lower = k < s->voted.size() ? s->voted[k]->score : 0.0;
-    double t = lower + (score - lower) / 2;
-    if (!(t < score)) t = lower;  // Adjacent doubles: `lower` itself still separates them.
+  for (const SweepStep& st : s->steps) {
+    double t = st.next_score + (st.min_score - st.next_score) / 2;
+    if (!(t < st.min_score)) t = st.next_score;  // Adjacent doubles: the lower one separates.
     m.threshold = t;
-    m.fn = in_map - reported_in_map;
-    m.mean_localization_error_frames =
-        reported_in_map > 0 ? static_cast<double>(error_sum) / reported_in_map : map::kNaN;
-    FillRates(&m);
+    m.tp = st.tp;
+    m.fp = st.fp;
+    m.tn = not_in_map - st.false_alarms;
+    FillRates(in_map, not_in_map, st.reported_in_map, st.error_sum, &m);
     s->curve.push_back(m);
   }
-  (void)unvoted_not_in_map;
 }
 
 double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
@@ -127,6 +121,13 @@ double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
       return best;
     case FitnessMetric::kAveragePrecision:
       return AveragePrecision(curve);
+    case FitnessMetric::kInmapRecallAtPrecision:
+      for (const auto& p : curve) {
+        if (p.precision >= target && std::isfinite(p.inmap_recall)) {
+          best = std::max(best, p.inmap_recall);
+        }
+      }
+      return best;
   }
   return 0.0;
 }
@@ -159,10 +160,29 @@ Status TuningProblem::Validate() const {
           " queries but ground truth for " + std::to_string(q.ground_truth.num_queries()));
     }
     if (!q.empty_gate.empty() && q.empty_gate.size() != q.best.size()) {
-      return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' has " +
-                                     std::to_string(q.empty_gate.size()) +
-                                     " empty-gate flags for " + std::to_string(q.best.size()) +
-                                     " queries");
+      return Status::InvalidArgument(
+          "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.empty_gate.size()) +
+          " empty-gate flags for " + std::to_string(q.best.size()) + " queries");
+    }
+    if (!q.vote_weight.empty() && q.vote_weight.size() != q.best.size()) {
+      return Status::InvalidArgument(
+          "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.vote_weight.size()) +
+          " rows of vote weights for " + std::to_string(q.best.size()) + " queries");
+    }
+    for (size_t i = 0; i < q.vote_weight.size(); ++i) {
+      if (q.vote_weight[i].size() != c) {
+        return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
+                                       std::to_string(i) + " has " +
+                                       std::to_string(q.vote_weight[i].size()) +
+                                       " vote weights for " + std::to_string(c) + " channels");
+      }
+      for (double v : q.vote_weight[i]) {
+        if (!(v >= 0 && v <= 1)) {
+          return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
+                                         std::to_string(i) + ": vote weight " + Num(v) +
+                                         " is outside [0, 1]");
+        }
+      }
     }
     for (size_t i = 0; i < q.best.size(); ++i) {
       if (q.best[i].size() != c) {
@@ -196,6 +216,19 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
   p.segment_starts = view.segment_starts();
   p.num_frames = view.num_frames();
   p.gnss_radius_m = *resolved.gnss_radius_m;
+  if (resolved.decision == DecisionRule::kCalibrated) {
+    // The matcher's own choice (Matcher::Create): the stored sample if it covers every
+    // channel, else one drawn from the map's descriptors.
+    std::shared_ptr<const Calibration> c = view.calibration();
+    bool complete = c != nullptr;
+    for (const std::string& ch : p.channels) complete = complete && c->Find(ch) != nullptr;
+    if (!complete) {
+      auto computed = ComputeCalibration(view, p.channels, resolved.calibration);
+      if (!computed.ok()) return computed.status().WithContext("tuning: calibration");
+      c = std::make_shared<const Calibration>(std::move(computed).value());
+    }
+    p.calibration = std::move(c);
+  }
   return p;
 }
 
@@ -208,8 +241,9 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
   if (n == 0) return Status::InvalidArgument("traversal '" + traversal.source + "' has no frames");
   MatcherOptions opts = options;
   opts.create_extractors = true;
-  // Only the per-channel best matches and the gate are recorded; no decision is needed.
-  opts.decision = DecisionRule::kPaper;
+  // The per-channel best matches and the gate are recorded, and under the calibrated decision
+  // each match's vote weight (it depends on the map's null sample only, not on the fusion).
+  const bool calibrated = opts.decision == DecisionRule::kCalibrated;
   // Every channel is searched, whatever weight the map stores: a channel whose stored weight
   // is 0 (a genetic search can produce 0) would otherwise never get best matches, and no later
   // re-tune could bring it back.
@@ -234,6 +268,7 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
   out.name = traversal.source.empty() ? traversal.name : traversal.source;
   out.best.assign(n, std::vector<int64_t>(channels.size(), kNoMatch));
   out.empty_gate.assign(n, 0);
+  if (calibrated) out.vote_weight.assign(n, std::vector<double>(channels.size(), 1.0));
   std::atomic<bool> cancel{false};
   ParallelForOptions each;
   each.threads = workers;
@@ -274,7 +309,10 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
       if (r.status == MatchStatus::kError) {
         st = r.error;
       } else {
-        for (size_t c = 0; c < r.channels.size(); ++c) out.best[i][c] = r.channels[c].frame;
+        for (size_t c = 0; c < r.channels.size(); ++c) {
+          out.best[i][c] = r.channels[c].frame;
+          if (calibrated) out.vote_weight[i][c] = r.channels[c].vote_weight;
+        }
         out.empty_gate[i] = r.status == MatchStatus::kNoCandidates ? 1 : 0;
       }
     }
@@ -290,18 +328,19 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
   MPR_RETURN_IF_ERROR(problem.Validate());
   nlohmann::json j;
   j["format"] = "mpr-tuning-matches";
-  j["version"] = 1;
+  j["version"] = 2;
   j["channels"] = problem.channels;
   j["segment_starts"] = problem.segment_starts;
   j["num_frames"] = problem.num_frames;
   j["gnss_radius_m"] = problem.gnss_radius_m;
   j["queries"] = nlohmann::json::array();
   for (const auto& q : problem.queries) {
-    j["queries"].push_back(
-        {{"name", q.name},
-         {"best", q.best},
-         {"empty_gate", q.empty_gate},
-         {"ground_truth", q.ground_truth.true_db}});
+    nlohmann::json walk = {{"name", q.name},
+                           {"best", q.best},
+                           {"empty_gate", q.empty_gate},
+                           {"ground_truth", q.ground_truth.true_db}};
+    if (!q.vote_weight.empty()) walk["vote_weight"] = q.vote_weight;
+    j["queries"].push_back(std::move(walk));
   }
   return map::WriteFileAtomically(path, j.dump() + "\n");
 }
@@ -314,9 +353,10 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
     if (j.value("format", "") != "mpr-tuning-matches") {
       return Status::ParseError(path + ": \"format\" is not \"mpr-tuning-matches\"");
     }
-    if (j.at("version").get<int>() != 1) {
+    const int version = j.at("version").get<int>();
+    if (version != 1 && version != 2) {  // Version 1 has no vote weights.
       return Status::UnsupportedVersion(path + ": version " + j.at("version").dump() +
-                                        " (this build reads 1)");
+                                        " (this build reads 1 and 2)");
     }
     p.channels = j.at("channels").get<std::vector<std::string>>();
     p.segment_starts = j.at("segment_starts").get<std::vector<int64_t>>();
@@ -327,6 +367,9 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
       m.name = q.at("name").get<std::string>();
       m.best = q.at("best").get<std::vector<std::vector<int64_t>>>();
       if (q.contains("empty_gate")) m.empty_gate = q.at("empty_gate").get<std::vector<uint8_t>>();
+      if (q.contains("vote_weight")) {
+        m.vote_weight = q.at("vote_weight").get<std::vector<std::vector<double>>>();
+      }
       m.ground_truth.true_db = q.at("ground_truth").get<std::vector<std::vector<int64_t>>>();
       p.queries.push_back(std::move(m));
     }
@@ -343,8 +386,9 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
 ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, double threshold) {
   ThresholdMetrics m;
   m.threshold = threshold;
-  int64_t reported_in_map = 0, error_sum = 0;
+  int64_t in_map = 0, reported_in_map = 0, error_sum = 0;
   for (const auto& o : outcomes) {
+    in_map += o.in_map ? 1 : 0;
     // The matcher's one outcome rule (empty gates have no votes: TuneOutcome of kNoMatch).
     const bool reported = DecideOutcome(false, o.has_votes ? 0 : kNoMatch, o.score, threshold) ==
                           MatchStatus::kMatched;
@@ -358,15 +402,11 @@ ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, d
         ++reported_in_map;
         error_sum += o.error_frames;
       }
-    } else if (o.in_map) {
-      ++m.fn;
-    } else {
+    } else if (!o.in_map) {
       ++m.tn;
     }
   }
-  m.mean_localization_error_frames =
-      reported_in_map > 0 ? static_cast<double>(error_sum) / reported_in_map : map::kNaN;
-  FillRates(&m);
+  FillRates(in_map, static_cast<int64_t>(outcomes.size()) - in_map, reported_in_map, error_sum, &m);
   return m;
 }
 
@@ -377,12 +417,11 @@ std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<TuneOutcome
 }
 
 double AveragePrecision(const std::vector<ThresholdMetrics>& curve) {
-  double ap = 0.0, prev_recall = 0.0;
-  for (size_t k = 0; k < curve.size(); ++k) {
-    if (k > 0) ap += (curve[k].recall - prev_recall) * curve[k].precision;
-    prev_recall = curve[k].recall;
-  }
-  return std::clamp(ap, 0.0, 1.0);
+  if (curve.empty()) return 0.0;
+  // From the curve's first point ("report nothing": recall 0 when some query is in the map).
+  AveragePrecisionSum ap(curve.front().recall);
+  for (size_t k = 1; k < curve.size(); ++k) ap.Add(curve[k].recall, curve[k].precision);
+  return std::clamp(ap.value(), 0.0, 1.0);
 }
 
 Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
@@ -395,18 +434,41 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   co.segment_starts = problem.segment_starts;
   co.num_frames = problem.num_frames;
   MPR_ASSIGN_OR_RETURN(ConeScorer scorer, ConeScorer::Create(co));
+  const bool calibrated = params.decision == DecisionRule::kCalibrated;
+  std::vector<std::vector<double>> null_scores;
+  if (calibrated) {
+    if (!problem.calibration) {
+      return Status::InvalidArgument(
+          "tuning: the calibrated decision needs the map's null sample (the problem has none)");
+    }
+    for (const auto& q : problem.queries) {
+      if (q.vote_weight.empty() && !q.best.empty()) {
+        return Status::InvalidArgument("tuning: traversal '" + q.name +
+                                       "' has no vote weights (its matches were recorded for "
+                                       "the paper's decision); the calibrated decision needs them");
+      }
+    }
+    // The matcher's null fused scores for these exact cone options (Matcher::Create).
+    MPR_ASSIGN_OR_RETURN(null_scores, NullScores(*problem.calibration, problem.channels, co));
+  }
   std::vector<TuneOutcome> out;
   out.reserve(problem.num_queries());
   for (const auto& q : problem.queries) {
     scorer.Reset();
     for (size_t i = 0; i < q.best.size(); ++i) {
-      MPR_RETURN_IF_ERROR(scorer.Push(q.best[i]));
+      MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
-        out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, tolerance_frames));
+        out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
         continue;
       }
       const ConeDecision d = scorer.Decide(0, 0);
-      out.push_back(MakeOutcome(q.ground_truth, i, d.best_frame, d.best_score, tolerance_frames));
+      double value = d.best_score;
+      if (calibrated) {
+        const size_t w = static_cast<size_t>(scorer.window_length());
+        value = ScoreConfidence(null_scores[w - 1], d.best_score);
+      }
+      out.push_back(
+          MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));
     }
   }
   return out;
@@ -472,6 +534,7 @@ void WindowOneScorer::Score(const std::vector<double>& weights,
     if (best != nullptr) {
       o.has_votes = true;
       o.score = best_score;
+      o.fused_score = best_score;
       o.accepted = best->accepted;
       o.error_frames = o.in_map ? best->error_frames : -1;
     }
@@ -495,6 +558,8 @@ const char* FitnessMetricName(FitnessMetric metric) {
       return "precision-at-recall";
     case FitnessMetric::kAveragePrecision:
       return "ap";
+    case FitnessMetric::kInmapRecallAtPrecision:
+      return "inmap-recall-at-precision";
   }
   return "?";
 }
@@ -502,23 +567,34 @@ const char* FitnessMetricName(FitnessMetric metric) {
 Result<FitnessMetric> ParseFitnessMetric(const std::string& name) {
   for (FitnessMetric m :
        {FitnessMetric::kF1, FitnessMetric::kF1AtThreshold, FitnessMetric::kRecallAtPrecision,
-        FitnessMetric::kPrecisionAtRecall, FitnessMetric::kAveragePrecision}) {
+        FitnessMetric::kPrecisionAtRecall, FitnessMetric::kAveragePrecision,
+        FitnessMetric::kInmapRecallAtPrecision}) {
     if (name == FitnessMetricName(m)) return m;
   }
   return Status::InvalidArgument("fitness metric '" + name +
                                  "' is not one of f1, f1-at-threshold, recall-at-precision, "
-                                 "precision-at-recall, ap");
+                                 "precision-at-recall, ap, inmap-recall-at-precision");
 }
 
 const char* ThresholdObjectiveName(ThresholdObjective objective) {
-  return objective == ThresholdObjective::kMaxF1 ? "max-f1" : "recall-at-precision";
+  switch (objective) {
+    case ThresholdObjective::kMaxF1:
+      return "max-f1";
+    case ThresholdObjective::kRecallAtPrecision:
+      return "recall-at-precision";
+    case ThresholdObjective::kInmapRecallAtPrecision:
+      return "inmap-recall-at-precision";
+  }
+  return "?";
 }
 
 Result<ThresholdObjective> ParseThresholdObjective(const std::string& name) {
   if (name == "max-f1") return ThresholdObjective::kMaxF1;
   if (name == "recall-at-precision") return ThresholdObjective::kRecallAtPrecision;
+  if (name == "inmap-recall-at-precision") return ThresholdObjective::kInmapRecallAtPrecision;
   return Status::InvalidArgument("threshold objective '" + name +
-                                 "' is not one of max-f1, recall-at-precision");
+                                 "' is not one of max-f1, recall-at-precision, "
+                                 "inmap-recall-at-precision");
 }
 
 const char* WeightCombineName(WeightCombine combine) {
@@ -592,13 +668,20 @@ Status TuneOptions::Validate() const {
   return Status::Ok();
 }
 
-map::MatcherParams TuneResult::ToMatcherParams(double gnss_radius_m) const {
+map::MatcherParams TuneResult::ToMatcherParams(double gnss_radius_m,
+                                               const map::MatcherParams& other) const {
   map::MatcherParams p;
   for (size_t c = 0; c < channels.size(); ++c) p.weights[channels[c]] = params.weights[c];
   p.n_q = params.n_q;
   p.v_min = params.v_min;
   p.v_max = params.v_max;
-  p.threshold = threshold;
+  p.threshold = other.threshold;
+  p.confidence_threshold = other.confidence_threshold;
+  if (params.decision == DecisionRule::kCalibrated) {
+    p.confidence_threshold = threshold;
+  } else {
+    p.threshold = threshold;
+  }
   p.gnss_radius_m = gnss_radius_m;
   return p;
 }
@@ -620,20 +703,31 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   result.fitness_metric = FitnessMetricName(options.fitness);
   result.weight_search_n_q = options.weight_search_n_q;
   result.params = options.initial;
+  result.params.decision = options.decision;
   if (result.params.weights.empty()) result.params.weights.assign(nc, 1.0);
+  // The batched scorer knows the paper's unweighted votes only.
+  const bool window_one =
+      options.weight_search_n_q == 1 && options.decision == DecisionRule::kPaper;
+  if (options.decision == DecisionRule::kCalibrated) {
+    // Fail now, not after the search, if the problem cannot be scored under this rule.
+    ScoreParams probe = result.params;
+    probe.n_q = 1;
+    MPR_RETURN_IF_ERROR(ScoreWithCone(problem, probe, tol).status());
+  }
   result.threshold = options.initial_threshold;
 
   // Step 1: weights.
   auto t0 = std::chrono::steady_clock::now();
   if (options.search_weights) {
-    const WindowOneScorer window_one(problem, tol);
+    std::optional<WindowOneScorer> window_one_scorer;
+    if (window_one) window_one_scorer.emplace(problem, tol);
     GeneticOptions go = options.genetic;
     go.threads = options.threads;
     const GeneticFitness fitness = [&](const std::vector<double>& genes) {
       thread_local std::vector<TuneOutcome> outcomes;
       thread_local CurveScratch scratch;
-      if (options.weight_search_n_q == 1) {
-        window_one.Score(genes, &outcomes);
+      if (window_one) {
+        window_one_scorer->Score(genes, &outcomes);
       } else {
         ScoreParams sp = result.params;
         sp.weights = genes;
@@ -686,7 +780,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   }
   {
     std::vector<TuneOutcome> outcomes;
-    if (options.weight_search_n_q == 1) {
+    if (window_one) {
       ScoreWindowOne(problem, result.params.weights, tol, &outcomes);
     } else {
       ScoreParams sp = result.params;
@@ -771,18 +865,30 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       if (!(p.threshold < 1.0)) continue;  // The matcher's t must be < 1.
       if (options.threshold_objective == ThresholdObjective::kMaxF1) {
         if (best == nullptr || p.f1 > best->f1) best = &p;
-      } else if (p.precision >= options.required_precision) {
-        if (best == nullptr || p.recall > best->recall ||
-            (p.recall == best->recall && p.precision > best->precision)) {
+      } else if (options.threshold_objective == ThresholdObjective::kRecallAtPrecision) {
+        if (p.precision >= options.required_precision &&
+            (best == nullptr || p.recall > best->recall ||
+             (p.recall == best->recall && p.precision > best->precision))) {
+          best = &p;
+        }
+      } else if (p.precision >= options.required_precision && std::isfinite(p.inmap_recall)) {
+        // Points come in decreasing threshold: on a full tie the first (safer) one stays.
+        if (best == nullptr || p.inmap_recall > best->inmap_recall ||
+            (p.inmap_recall == best->inmap_recall && p.precision > best->precision)) {
           best = &p;
         }
       }
     }
-    if (best == nullptr || (options.threshold_objective == ThresholdObjective::kRecallAtPrecision &&
-                            best->recall == 0)) {
+    const bool no_recall =
+        best != nullptr &&
+        ((options.threshold_objective == ThresholdObjective::kRecallAtPrecision &&
+          best->recall == 0) ||
+         (options.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision &&
+          !(best->inmap_recall > 0)));
+    if (best == nullptr || no_recall) {
       return Status::InvalidArgument(
           "tuning: no threshold reaches precision " + Num(options.required_precision) +
-          " with a recall > 0 on the training queries (lower --required-precision)");
+          " with a recall > 0 on the training queries (lower the required precision)");
     }
     result.chosen = *best;
     result.threshold = best->threshold;
@@ -851,9 +957,14 @@ nlohmann::json ThresholdMetricsToJson(const ThresholdMetrics& m) {
   nlohmann::json j = {
       {"threshold", m.threshold}, {"tp", m.tp},         {"fp", m.fp}, {"fn", m.fn}, {"tn", m.tn},
       {"precision", m.precision}, {"recall", m.recall}, {"f1", m.f1}};
-  j["mean_localization_error_frames"] = std::isfinite(m.mean_localization_error_frames)
-                                            ? nlohmann::json(m.mean_localization_error_frames)
-                                            : nlohmann::json(nullptr);
+  auto num_or_null = [](double v) {
+    return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+  };
+  j["mean_localization_error_frames"] = num_or_null(m.mean_localization_error_frames);
+  j["false_alarms"] = m.false_alarms;
+  j["false_alarm_rate"] = num_or_null(m.false_alarm_rate);
+  j["inmap_precision"] = num_or_null(m.inmap_precision);
+  j["inmap_recall"] = num_or_null(m.inmap_recall);
   return j;
 }
 
@@ -865,6 +976,7 @@ nlohmann::json TuneResultToJson(const TuneResult& r) {
                  {"n_q", r.params.n_q},
                  {"v_min", r.params.v_min},
                  {"v_max", r.params.v_max},
+                 {"decision", DecisionRuleName(r.params.decision)},
                  {"threshold", r.threshold}};
   j["channels"] = r.channels;
   j["fitness_metric"] = r.fitness_metric;
@@ -909,6 +1021,7 @@ nlohmann::json EvaluationToJson(const EvaluationSummary& s) {
           {"n_q", s.params.n_q},
           {"v_min", s.params.v_min},
           {"v_max", s.params.v_max},
+          {"decision", DecisionRuleName(s.params.decision)},
           {"threshold", s.threshold},
           {"at_threshold", ThresholdMetricsToJson(s.at_threshold)},
           {"max_f1", s.max_f1},

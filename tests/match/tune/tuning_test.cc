@@ -457,6 +457,7 @@ map::MatcherParams Tuned() {
   p.v_max = 1.0 / 0.35;
   p.threshold = 0.2375;
   p.gnss_radius_m = 20.0;
+  p.confidence_threshold = 0.8125;
   return p;
 }
 
@@ -475,6 +476,7 @@ TEST_CASE("parameter files round-trip and are read back by the matcher's option 
   CHECK(file->provenance["tool"] == "test");
 
   auto view = MapView::FromRouteMap(SmallMap(), {}, "small");
+  INFO(view.status().ToString());
   REQUIRE(view.ok());
   MatcherOptions cli;
   cli.threshold = 0.5;  // Given explicitly: wins over the file.
@@ -489,6 +491,7 @@ TEST_CASE("parameter files round-trip and are read back by the matcher's option 
   CHECK(*resolved->v_min == 0.35);
   CHECK(*resolved->threshold == 0.5);
   CHECK(*resolved->gnss_radius_m == 20.0);
+  CHECK(*resolved->confidence_threshold == 0.8125);
   // A channel subset ignores the file's other weights.
   MatcherOptions subset;
   subset.channels = {"gist/color"};
@@ -511,6 +514,8 @@ TEST_CASE("parameter files round-trip and are read back by the matcher's option 
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"v_min":0.5,"v_max":0.2})"),
              Catch::Contains("v_max"));
   CHECK_THAT(bad(R"({"format":"other","version":1})"), Catch::Contains("format"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"confidence_threshold":1})"),
+             Catch::Contains("confidence_threshold"));
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"weights":{"sift/color":1}})"),
              Catch::Contains("weights"));
 }
@@ -532,6 +537,18 @@ TEST_CASE("tuned parameters written into a map are the matcher's defaults on reo
   CHECK(*resolved->v_max == 1.0 / 0.35);
   CHECK(*resolved->threshold == 0.2375);
   CHECK(*resolved->gnss_radius_m == 20.0);
+  CHECK(*resolved->confidence_threshold == 0.8125);
+  // A map that stores none resolves to the default.
+  {
+    const std::string plain = dir.File("plain.h5");
+    REQUIRE(map::WriteRouteMap(SmallMap(), plain).ok());
+    auto plain_view = MapView::Open(plain);
+    REQUIRE(plain_view.ok());
+    REQUIRE_FALSE((*plain_view)->stored_params().confidence_threshold.has_value());
+    auto r = MatcherOptions{}.Resolve(**plain_view);
+    REQUIRE(r.ok());
+    CHECK(*r->confidence_threshold == kDefaultConfidenceThreshold);
+  }
   // The descriptors are untouched.
   auto m = map::ReadRouteMap(path);
   REQUIRE(m.ok());

@@ -8,6 +8,7 @@
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -109,6 +110,10 @@ struct MatcherParams {
   double v_max = 2.5;                     ///< Max velocity ratio, >= v_min.
   double threshold = 0.16;                ///< Fused score threshold in [0, 1).
   double gnss_radius_m = 15.0;            ///< GNSS gate radius, metres, > 0.
+  /// Confidence threshold of the calibrated decision, [0, 1) (maptune chooses it); unset =
+  /// the matcher's default (kDefaultConfidenceThreshold). Optional attribute: maps written
+  /// before it existed read as unset.
+  std::optional<double> confidence_threshold;
 };
 
 /// One input of a map build.

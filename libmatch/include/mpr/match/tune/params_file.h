@@ -31,6 +31,8 @@ struct MatcherParamsFile {
   std::optional<double> v_max;            ///< Finite, >= v_min.
   std::optional<double> threshold;        ///< [0, 1).
   std::optional<double> gnss_radius_m;    ///< Finite, > 0.
+  /// The calibrated decision's confidence threshold, [0, 1) (MatcherOptions).
+  std::optional<double> confidence_threshold;
   nlohmann::json provenance = nlohmann::json::object();  ///< Free-form (tool, time, inputs).
 
   /// Range checks; the message names the field.

@@ -24,22 +24,28 @@ struct QuerySpec {
 struct TuneJobOptions {
   std::string map_path;             ///< The map to tune (and to write with write_map).
   std::vector<QuerySpec> training;  ///< Training walks (>= 1 unless load_matches is set).
-  /// Channels and GNSS settings of the matcher (fusion fields are ignored: they are tuned).
+  /// Channels, GNSS and calibration settings of the matcher (fusion fields and the decision are
+  /// ignored: they are tuned, under tune.decision).
   MatcherOptions matcher;
-  TuneOptions tune;          ///< The search; tune.threads is the job's thread count.
+  /// The search; tune.threads is the job's thread count. With tune.decision kCalibrated the
+  /// walks are recorded with vote weights, the map's null sample scores every candidate, the
+  /// confidence threshold is chosen and written (MatcherParams::confidence_threshold), and the
+  /// stored fused-score threshold is kept; with kPaper the reverse.
+  TuneOptions tune;
   bool write_map = false;    ///< Write the result into map_path (atomically).
   std::string params_out;    ///< Write a parameter file here ("" = no).
   std::string report_dir;    ///< summary.json and the PNG pictures here ("" = none).
   std::string save_matches;  ///< Save the training best matches here ("" = no).
   std::string load_matches;  ///< Use saved best matches instead of `training`.
-  /// Held-apart walks: paper defaults, the map's stored parameters and the tuned ones are
-  /// scored on them side by side. Empty = no evaluation.
+  /// Held-apart walks: paper defaults (paper rule), the map's stored parameters and the tuned
+  /// ones (both under tune.decision) are scored on them side by side. Empty = no evaluation.
   std::vector<QuerySpec> evaluation;
   std::string evaluation_map;  ///< Map of the evaluation walks ("" = map_path).
   /// Ground-truth tolerance on the evaluation walks, frames (-1 = tune.tolerance_frames). A
   /// ground truth that already lists every accepted frame (e.g. same index +-2) wants 0.
   int evaluation_tolerance_frames = -1;
-  /// Skip tuning and evaluate this parameter file instead of a tuned result (needs evaluation).
+  /// Skip tuning and evaluate this parameter file instead of a tuned result: on `evaluation`,
+  /// or, if that is empty, on the walks saved in load_matches (computed on the evaluation map).
   std::string evaluate_params;
   bool check_images = false;  ///< LoadOptions::check_images for the traversals.
 

@@ -16,17 +16,23 @@
 //  2. v_min over a grid (default 0.10, 0.15, ..., 0.75) with v_max = 1/v_min, at n_q =
 //     sweep_n_q (paper value 10), then n_q over n_q_min..n_q_max (3..79) at the chosen v_min.
 //     Every candidate is scored through ConeScorer itself.
-//  3. The threshold t from the precision-recall curve of the final (lambda, n_q, v_min, v_max):
-//     the largest F1, or the largest recall with precision >= required_precision.
+//  3. The threshold from the precision-recall curve of the final (lambda, n_q, v_min, v_max):
+//     the largest F1, the largest recall with precision >= required_precision, or the largest
+//     in-map recall with that precision (reports on not-in-map queries are false positives).
+// The decision rule tuned (TuneOptions::decision) is the paper's (fused score > t) or the
+// matcher's default calibrated one (confidence > threshold): then every candidate is scored
+// with the recorded vote weights and the map's null sample as the matcher scores it, the curve
+// sweeps the confidence and the threshold chosen is the confidence threshold.
 // Until step 3 candidates are compared by `fitness` (default: the F1 at the best threshold for
 // that candidate, so the earlier steps do not depend on a threshold chosen later).
 //
 // Evaluation semantics (algorithm.md section 4): a query is reported iff S(i, j*) > t (and some
 // frame has votes). Reported and accepted by the ground truth (true index +- tolerance): TP;
 // reported otherwise (wrong place, or the query is not in the map): FP; not reported with a
-// non-empty ground truth: FN; not reported with an empty one: TN. Precision = TP/(TP+FP)
-// (1 when nothing is reported), recall = TP/(TP+FN) (1 when no query is in the map), F1 =
-// 2PR/(P+R) (0 when P+R = 0).
+// non-empty ground truth: FN; not reported with an empty one: TN. Precision, recall and F1,
+// their 0/0 rule and the threshold sweep of the curve are the evaluation's own
+// (mpr/match/eval/metrics.h), so the tuner's figures for a walk equal those of Evaluate
+// (evaluation.h) for the matcher's results on it (tested).
 //
 // Libraries do not print: progress goes through the optional callback. Every function here is
 // thread-safe (no shared state); the tuner itself uses `threads` workers.
@@ -64,6 +70,11 @@ struct QueryMatches {
   /// "no candidates" whatever the window holds (DecideOutcome); the scorers do the same. Empty
   /// = no query had an empty gate.
   std::vector<uint8_t> empty_gate;
+  /// vote_weight[i][c]: the calibrated decision's vote weight q_c(i) in [0, 1] of b_c(i)
+  /// (calibration.h; MatchResult::channels[c].vote_weight as the matcher computed it). It does
+  /// not depend on the fusion parameters. Empty = not recorded: the walk can then be scored
+  /// under the paper's rule only.
+  std::vector<std::vector<double>> vote_weight;
   map::GroundTruth ground_truth;  ///< One entry per query (true_db indices are map frames).
 
   bool EmptyGate(size_t i) const { return i < empty_gate.size() && empty_gate[i] != 0; }
@@ -76,6 +87,10 @@ struct TuningProblem {
   int64_t num_frames = 0;                     ///< Map frames, >= 1.
   double gnss_radius_m = 15.0;                ///< Gate radius the best matches were found with.
   std::vector<QueryMatches> queries;          ///< Each walk is scored from its own start.
+  /// The map's null sample (every channel of `channels`), needed to score under the calibrated
+  /// decision: each candidate's null fused scores come from it exactly as the matcher's
+  /// (NullScores). Not saved with the problem (WriteTuningProblem): it belongs to the map.
+  std::shared_ptr<const Calibration> calibration;
 
   /// Checks sizes and ranges; the message names the traversal and query at fault.
   Status Validate() const;
@@ -86,6 +101,7 @@ struct TuningProblem {
 using TuneProgress = std::function<bool(const std::string& stage, int64_t done, int64_t total)>;
 
 /// Computes b_c(i) for every frame of `traversal` with the Matcher's gate and exact search
+/// (and, when options.decision is kCalibrated, each match's vote weight q_c(i))
 /// (images loaded with LoadImage, descriptors extracted as Matcher::Push would, on `threads`
 /// workers, each with its own Matcher over the shared view). `options` selects the channels and
 /// the GNSS settings (only channels, gnss_radius_m, gnss_gating and gnss_accuracy_sigma matter;
@@ -96,7 +112,9 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
                                          const MatcherOptions& options, int threads,
                                          const TuneProgress& progress = {});
 
-/// An empty problem for `view` with the channels `options` enables (resolved, map order).
+/// An empty problem for `view` with the channels `options` enables (resolved, map order). With
+/// options.decision kCalibrated it carries the map's null sample: the one stored in the map if
+/// it covers every channel, else drawn with options.calibration (as the matcher does).
 Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOptions& options);
 
 /// Reads (JSON) / writes (atomically) a problem, so that tuning can be repeated without
@@ -109,11 +127,14 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path);
 
 /// One query's decision before thresholding.
 struct TuneOutcome {
-  double score = 0.0;         ///< S(i, j*) in [0, 1]; 0 when no frame has votes.
+  /// The value the decision thresholds: S(i, j*) in [0, 1] under the paper's rule, the
+  /// confidence of S(i, j*) under the calibrated one; 0 when no frame has votes.
+  double score = 0.0;
   bool has_votes = false;     ///< Some frame has S > 0 (a match can be reported).
   bool accepted = false;      ///< j* is accepted by the ground truth (within the tolerance).
   bool in_map = false;        ///< The ground truth is non-empty.
   int64_t error_frames = -1;  ///< |j* - nearest true index| (-1 if no votes or not in map).
+  double fused_score = 0.0;   ///< S(i, j*) (= score under the paper's rule).
 };
 
 /// Counts and rates at one threshold (see the file comment for the definitions).
@@ -123,6 +144,13 @@ struct ThresholdMetrics {
   double precision = 1.0, recall = 1.0, f1 = 0.0;
   /// Mean |reported - true| over reported in-map queries, frames; NaN if there is none.
   double mean_localization_error_frames = map::kNaN;
+  /// Off-route figures (evaluation.h): reports on not-in-map queries; their rate among the
+  /// not-in-map queries; correct reports / reports on in-map queries; correct reports / in-map
+  /// queries (NaN when a denominator is 0).
+  int64_t false_alarms = 0;
+  double false_alarm_rate = map::kNaN;
+  double inmap_precision = map::kNaN;
+  double inmap_recall = map::kNaN;
 };
 
 /// Metrics of outcomes at threshold t (reported iff has_votes and score > t).
@@ -139,25 +167,31 @@ std::vector<ThresholdMetrics> PrecisionRecallCurve(const std::vector<TuneOutcome
 /// (recall_k - recall_{k-1}) * precision_k), in [0, 1].
 double AveragePrecision(const std::vector<ThresholdMetrics>& curve);
 
-/// Parameters of the fused cone score (n_q, velocities, weights in problem channel order).
+/// Parameters of the fused cone score (n_q, velocities, weights in problem channel order) and
+/// the decision rule whose value the outcomes carry.
 struct ScoreParams {
   std::vector<double> weights;
   int n_q = 10;
   double v_min = 0.4;
   double v_max = 2.5;
+  DecisionRule decision = DecisionRule::kPaper;
 };
 
 /// The outcomes of every query of `problem` under `params`, through ConeScorer (one Reset per
-/// traversal), ground truth tolerance `tolerance_frames` >= 0. Fails on invalid params.
+/// traversal), ground truth tolerance `tolerance_frames` >= 0. Under the calibrated decision
+/// the votes are weighed by the recorded vote weights and the score is the confidence of the
+/// fused score against NullScores of the problem's calibration for these exact cone options:
+/// the matcher's arithmetic step for step (tested against it). Fails on invalid params, or,
+/// for the calibrated decision, a problem without calibration or vote weights.
 Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                                const ScoreParams& params, int tolerance_frames);
 
-/// The batched scorer for n_q = 1 (any v_min, v_max: a window of one query makes them
-/// irrelevant): the same outcomes as ScoreWithCone with n_q = 1, bit for bit. Everything that
-/// does not depend on the weights (each query's distinct voted frames, which channels vote for
-/// each, whether the ground truth accepts it) is computed once at construction, so scoring a
-/// weight vector costs O(sum over queries of the channels that have a match). Immutable after
-/// construction: Score is thread-safe. Holds no reference to the problem.
+/// The batched scorer for n_q = 1 under the paper's rule (any v_min, v_max: a window of one
+/// query makes them irrelevant): the same outcomes as ScoreWithCone with n_q = 1, bit for bit.
+/// Everything that does not depend on the weights (each query's distinct voted frames, which
+/// channels vote for each, whether the ground truth accepts it) is computed once at construction,
+/// so scoring a weight vector costs O(sum over queries of the channels that have a match).
+/// Immutable after construction: Score is thread-safe. Holds no reference to the problem.
 class WindowOneScorer {
  public:
   /// Precondition: problem.Validate() is OK; tolerance_frames >= 0.
@@ -191,8 +225,12 @@ enum class FitnessMetric {
   kRecallAtPrecision,  ///< Largest recall with precision >= `fitness_target`.
   kPrecisionAtRecall,  ///< Largest precision with recall >= `fitness_target`.
   kAveragePrecision,   ///< Area under the precision-recall curve.
+  /// Largest in-map recall (correct reports / in-map queries) over the thresholds whose
+  /// precision (reports on not-in-map queries count as false positives) is >= `fitness_target`.
+  kInmapRecallAtPrecision,
 };
-/// "f1", "f1-at-threshold", "recall-at-precision", "precision-at-recall", "ap".
+/// "f1", "f1-at-threshold", "recall-at-precision", "precision-at-recall", "ap",
+/// "inmap-recall-at-precision".
 const char* FitnessMetricName(FitnessMetric metric);
 Result<FitnessMetric> ParseFitnessMetric(const std::string& name);
 
@@ -201,8 +239,12 @@ enum class ThresholdObjective {
   kMaxF1,              ///< The point with the largest F1 (ties: the higher threshold).
   kRecallAtPrecision,  ///< The largest recall with precision >= required_precision (ties: the
                        ///< higher precision); if no point qualifies, an error.
+  /// The largest in-map recall with precision >= required_precision, counting reports on
+  /// not-in-map queries as false positives (ties: the higher precision, then the higher
+  /// threshold); if no point with in-map recall > 0 qualifies, an error.
+  kInmapRecallAtPrecision,
 };
-/// "max-f1", "recall-at-precision".
+/// "max-f1", "recall-at-precision", "inmap-recall-at-precision".
 const char* ThresholdObjectiveName(ThresholdObjective objective);
 Result<ThresholdObjective> ParseThresholdObjective(const std::string& name);
 
@@ -222,6 +264,10 @@ double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, d
 // The tuner.
 
 struct TuneOptions {
+  /// The decision rule tuned: kPaper (fused-score threshold) or kCalibrated (confidence
+  /// threshold; the problem needs its calibration and vote weights). Every candidate is scored
+  /// under it, and the chosen threshold is that rule's.
+  DecisionRule decision = DecisionRule::kPaper;
   GeneticOptions genetic;  ///< Weight search (genetic.threads is overridden by `threads`).
   WeightCombine combine = WeightCombine::kMean;  ///< How restarts combine (paper: mean).
   FitnessMetric fitness = FitnessMetric::kF1;    ///< Comparison of candidates in steps 1-2.
@@ -245,7 +291,9 @@ struct TuneOptions {
   bool choose_threshold = true;      ///< false: keep initial.threshold.
 
   /// Starting / fixed values for the steps that are skipped (weights in problem channel order;
-  /// empty = all 1). n_q, v_min, v_max, threshold as the matcher's.
+  /// empty = all 1). n_q, v_min, v_max, threshold as the matcher's; initial.decision is
+  /// ignored (`decision` rules). initial_threshold is the threshold of `decision` (fused score
+  /// or confidence).
   ScoreParams initial;
   double initial_threshold = 0.16;
 
@@ -264,12 +312,12 @@ struct SweepPoint {
 };
 
 struct TuneResult {
-  std::vector<std::string> channels;             ///< Problem channel order.
-  std::string fitness_metric = "f1";             ///< FitnessMetricName of the fitness used.
-  int weight_search_n_q = 1;                     ///< Window used during the weight search.
-  ScoreParams params;                            ///< Tuned weights, n_q, v_min, v_max.
-  double threshold = 0.16;                       ///< Tuned t.
-  GeneticSummary genetic;                        ///< Empty runs if the weight search was skipped.
+  std::vector<std::string> channels;  ///< Problem channel order.
+  std::string fitness_metric = "f1";  ///< FitnessMetricName of the fitness used.
+  int weight_search_n_q = 1;          ///< Window used during the weight search.
+  ScoreParams params;                 ///< Tuned weights, n_q, v_min, v_max.
+  double threshold = 0.16;  ///< Tuned threshold of params.decision (fused t or confidence).
+  GeneticSummary genetic;   ///< Empty runs if the weight search was skipped.
   std::vector<std::vector<double>> run_weights;  ///< Each run's max-normalised best vector.
   double weights_fitness = 0.0;       ///< Fitness of the combined weights at weight_search_n_q.
   std::vector<SweepPoint> v_sweep;    ///< In grid order.
@@ -279,8 +327,11 @@ struct TuneResult {
   double average_precision = 0.0;          ///< Of pr_curve.
   double seconds_weights = 0.0, seconds_sweeps = 0.0;  ///< Wall-clock time of the steps.
 
-  /// The result as matcher parameters (weights keyed by channel; gnss radius of the problem).
-  map::MatcherParams ToMatcherParams(double gnss_radius_m) const;
+  /// The result as matcher parameters (weights keyed by channel; gnss radius of the problem):
+  /// `threshold` goes to MatcherParams::threshold (paper rule) or confidence_threshold
+  /// (calibrated); the other rule's threshold is taken from `other`.
+  map::MatcherParams ToMatcherParams(double gnss_radius_m,
+                                     const map::MatcherParams& other = {}) const;
 };
 
 /// Runs steps 1-3 on `problem`. Deterministic for options.genetic.seed whatever the thread
@@ -302,13 +353,14 @@ struct EvaluationSummary {
   int64_t num_queries = 0;
 };
 
-/// Scores `problem` with params/threshold through ConeScorer and summarises.
+/// Scores `problem` with params/threshold through ConeScorer (ScoreWithCone: under
+/// params.decision, `threshold` being that rule's) and summarises.
 Result<EvaluationSummary> EvaluateParams(const TuningProblem& problem, const ScoreParams& params,
                                          double threshold, int tolerance_frames,
                                          const std::string& label);
 
 /// Score parameters from matcher parameters, in `channels` order (a channel without a weight
-/// gets PaperWeight, else 1). The paper defaults: PaperDefaults(channels).
+/// gets PaperWeight, else 1), decision kPaper. The paper defaults: PaperDefaults(channels).
 ScoreParams ScoreParamsFromMatcher(const map::MatcherParams& params,
                                    const std::vector<std::string>& channels);
 map::MatcherParams PaperDefaults(const std::vector<std::string>& channels);

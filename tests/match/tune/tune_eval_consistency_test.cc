@@ -1,0 +1,320 @@
+// The tuner and the evaluation reach the same figures for the same walk: a walk through a small
+// positioned map that leaves the route (off-route queries whose GNSS gate still holds frames,
+// then fixes far away: empty gates) and comes back is matched by the real Matcher and evaluated
+// by Evaluate (evaluation.h); the same per-query inputs, as ComputeQueryMatches records them,
+// are scored by the tuner (EvaluateParams, the PR curve) with the same parameters.
+#include <cmath>
+#include <random>
+
+#include <catch2/catch.hpp>
+
+#include "mpr/map/core/geodesy.h"
+#include "mpr/match/eval/evaluation.h"
+#include "mpr/match/tune/tuning.h"
+
+namespace mpr::match {
+namespace {
+
+constexpr int kFrames = 40;
+
+// kFrames frames 11 m apart along a meridian (UTM zone 32), GIST-like float and LDB-like
+// binary descriptors, one segment.
+map::RouteMap PositionedMap() {
+  std::mt19937_64 rng(8);
+  std::normal_distribution<float> g(0, 1);
+  map::RouteMap m;
+  m.utm_zone = 32;
+  m.utm_north = true;
+  for (int j = 0; j < kFrames; ++j) {
+    map::MapFrame f;
+    f.id = "f" + std::to_string(j);
+    f.fix.lat_deg = 59.9 + j * 1e-4;
+    f.fix.lon_deg = 10.75;
+    auto u = map::ToUtm(f.fix.lat_deg, f.fix.lon_deg, 32, true);
+    REQUIRE(u.ok());
+    f.easting_m = u->easting_m;
+    f.northing_m = u->northing_m;
+    m.frames.push_back(f);
+  }
+  m.segments.push_back({"walk", 0, kFrames, "synthetic"});
+  map::Channel a;
+  a.name = "gist/color";
+  a.kind = "gist";
+  a.modality = "color";
+  a.metric = "l2";
+  a.element_type = map::ElementType::kFloat32;
+  a.dimension = 8;
+  for (int k = 0; k < kFrames * 8; ++k) a.f32.push_back(g(rng));
+  map::Channel b;
+  b.name = "ldb/color";
+  b.kind = "ldb";
+  b.modality = "color";
+  b.metric = "hamming";
+  b.element_type = map::ElementType::kUint8;
+  b.dimension = 4;
+  for (int k = 0; k < kFrames * 4; ++k) b.u8.push_back(static_cast<uint8_t>(rng()));
+  m.channels = {a, b};
+  m.matcher.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
+  m.matcher.gnss_radius_m = 40.0;
+  return m;
+}
+
+// The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
+// beside it (the gate holds frames; descriptors of no map place), 22-25 far away (empty gate),
+// 26-39 back on frames 26-39. Returns the matcher's results; fills the problem's walk.
+std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, QueryMatches* q) {
+  std::mt19937_64 rng(21);
+  std::normal_distribution<float> g(0, 1);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<MatchResult> results;
+  matcher->Reset();
+  q->name = "off-route walk";
+  for (int i = 0; i < kFrames; ++i) {
+    const bool off = i >= 14 && i < 22;
+    const bool away = i >= 22 && i < 26;
+    Descriptor a, b;
+    for (int k = 0; k < 8; ++k) {
+      a.f32.push_back(off ? g(rng) : m.channels[0].f32[i * 8 + k] + 0.6f * g(rng));
+    }
+    for (int k = 0; k < 4; ++k) {
+      uint8_t byte = off ? static_cast<uint8_t>(rng()) : m.channels[1].u8[i * 4 + k];
+      for (int bit = 0; bit < 8; ++bit) {
+        if (u(rng) < 0.2) byte ^= static_cast<uint8_t>(1u << bit);
+      }
+      b.u8.push_back(byte);
+    }
+    map::GnssFix fix = m.frames[i].fix;
+    if (away) fix.lon_deg += 0.009;  // 500 m east.
+    MatchResult r = matcher->PushDescriptors({{"gist/color", a}, {"ldb/color", b}}, fix);
+    REQUIRE(r.status != MatchStatus::kError);
+    REQUIRE((r.status == MatchStatus::kNoCandidates) == away);
+    std::vector<int64_t> best;
+    std::vector<double> vote;
+    for (const ChannelMatch& c : r.channels) {
+      best.push_back(c.frame);
+      vote.push_back(c.vote_weight);
+    }
+    q->best.push_back(best);
+    q->vote_weight.push_back(vote);
+    q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
+    q->ground_truth.true_db.push_back(off || away ? std::vector<int64_t>{}
+                                                  : std::vector<int64_t>{i});
+    results.push_back(r);
+  }
+  return results;
+}
+
+void CheckSameFigures(const Evaluation& e, const EvaluationSummary& s,
+                      const std::vector<ThresholdMetrics>& curve) {
+  const ThresholdMetrics& t = s.at_threshold;
+  CHECK(t.tp == e.tp);
+  CHECK(t.fp == e.fp);
+  CHECK(t.fn == e.fn);
+  CHECK(t.tn == e.tn);
+  CHECK(t.precision == e.precision);
+  CHECK(t.recall == e.recall);
+  CHECK(t.f1 == e.f1);
+  CHECK(t.false_alarms == e.false_alarms);
+  CHECK(((std::isnan(t.false_alarm_rate) && std::isnan(e.false_alarm_rate)) ||
+         t.false_alarm_rate == e.false_alarm_rate));
+  CHECK(((std::isnan(t.inmap_precision) && std::isnan(e.inmap_precision)) ||
+         t.inmap_precision == e.inmap_precision));
+  CHECK(t.inmap_recall == e.inmap_recall);
+  CHECK(((std::isnan(t.mean_localization_error_frames) && std::isnan(e.mean_error)) ||
+         t.mean_localization_error_frames == Approx(e.mean_error)));
+  CHECK(s.average_precision == Approx(e.auc_pr).margin(1e-12));
+  CHECK(s.recall_at_full_precision == e.recall_at_100p);
+  // The tuner's curve is the evaluation's, preceded by the "report nothing" point.
+  REQUIRE(curve.size() == e.pr_curve.size() + 1);
+  for (size_t k = 0; k < e.pr_curve.size(); ++k) {
+    INFO("curve point " << k);
+    CHECK(curve[k + 1].tp == e.pr_curve[k].tp);
+    CHECK(curve[k + 1].fp == e.pr_curve[k].fp);
+    CHECK(curve[k + 1].precision == e.pr_curve[k].precision);
+    CHECK(curve[k + 1].recall == e.pr_curve[k].recall);
+    CHECK(curve[k + 1].false_alarms == e.pr_curve[k].false_alarms);
+  }
+}
+
+TEST_CASE("the tuner's figures equal the evaluation's for the same walk (paper decision)",
+          "[tuning][evaluation][consistency]") {
+  const map::RouteMap m = PositionedMap();
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  for (const double threshold : {0.2, 0.45, 0.7}) {
+    INFO("threshold " << threshold);
+    MatcherOptions mo;
+    mo.decision = DecisionRule::kPaper;
+    mo.create_extractors = false;
+    mo.n_q = 4;
+    mo.threshold = threshold;
+    mo.weights = {{"gist/color", 0.7}, {"ldb/color", 0.3}};
+    auto matcher = Matcher::Create(*view, mo);
+    REQUIRE(matcher.ok());
+    TuningProblem p;
+    p.channels = matcher->channels();
+    p.num_frames = kFrames;
+    p.queries.resize(1);
+    const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
+    p.queries[0].vote_weight.clear();  // The paper's rule: every vote weighs 1.
+    REQUIRE(p.Validate().ok());
+    for (const int tol : {0, 2}) {
+      INFO("tolerance " << tol);
+      EvaluationOptions eo;
+      eo.tolerance = tol;
+      auto e = Evaluate(results, p.queries[0].ground_truth, eo);
+      REQUIRE(e.ok());
+      REQUIRE(e->false_alarms > 0);  // The walk exercises every class.
+      ScoreParams sp;
+      sp.weights = {0.7, 0.3};
+      sp.n_q = 4;
+      sp.v_min = *matcher->options().v_min;
+      sp.v_max = *matcher->options().v_max;
+      auto s = EvaluateParams(p, sp, threshold, tol, "given");
+      REQUIRE(s.ok());
+      auto outcomes = ScoreWithCone(p, sp, tol);
+      REQUIRE(outcomes.ok());
+      CheckSameFigures(*e, *s, PrecisionRecallCurve(*outcomes));
+    }
+  }
+}
+
+TEST_CASE("the tuner decides and scores as the matcher under the calibrated decision",
+          "[tuning][evaluation][consistency][calibrated]") {
+  // The map carries its null sample (as mapbuild stores it); the matcher and the tuner both
+  // use it. Vote weights are recorded from the matcher's results (as ComputeQueryMatches does).
+  map::RouteMap m = PositionedMap();
+  auto cal = CalibrateRouteMap(m);
+  REQUIRE(cal.ok());
+  m.calibration = *cal;
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  for (const int n_q : {1, 4, 12}) {
+    for (const double threshold : {0.5, 0.8, 0.95}) {
+      INFO("n_q " << n_q << ", confidence threshold " << threshold);
+      MatcherOptions mo;
+      mo.create_extractors = false;
+      mo.n_q = n_q;
+      mo.confidence_threshold = threshold;
+      mo.weights = {{"gist/color", 0.6}, {"ldb/color", 0.4}};
+      auto matcher = Matcher::Create(*view, mo);
+      REQUIRE(matcher.ok());
+      REQUIRE(matcher->options().decision == DecisionRule::kCalibrated);
+      auto problem = MakeTuningProblem(**view, mo);
+      REQUIRE(problem.ok());
+      REQUIRE(problem->calibration != nullptr);
+      TuningProblem& p = *problem;
+      p.queries.resize(1);
+      const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
+      REQUIRE(p.Validate().ok());
+      ScoreParams sp;
+      sp.weights = {0.6, 0.4};
+      sp.n_q = n_q;
+      sp.v_min = *matcher->options().v_min;
+      sp.v_max = *matcher->options().v_max;
+      sp.decision = DecisionRule::kCalibrated;
+      auto outcomes = ScoreWithCone(p, sp, 0);
+      REQUIRE(outcomes.ok());
+      REQUIRE(outcomes->size() == results.size());
+      int reported = 0;
+      for (size_t i = 0; i < results.size(); ++i) {
+        INFO("query " << i);
+        const TuneOutcome& o = (*outcomes)[i];
+        const bool tuner_reports = DecideOutcome(false, o.has_votes ? 0 : kNoMatch, o.score,
+                                                 threshold) == MatchStatus::kMatched;
+        CHECK(tuner_reports == results[i].matched());
+        reported += tuner_reports;
+        if (results[i].status != MatchStatus::kNoCandidates) {
+          CHECK(o.fused_score == results[i].score);
+          CHECK(o.score == results[i].confidence);
+        }
+      }
+      if (n_q <= 4) CHECK(reported > 0);  // Not a vacuous comparison.
+      EvaluationOptions eo;
+      eo.tolerance = 0;
+      auto e = Evaluate(results, p.queries[0].ground_truth, eo);
+      REQUIRE(e.ok());
+      auto s = EvaluateParams(p, sp, threshold, 0, "given");
+      REQUIRE(s.ok());
+      CheckSameFigures(*e, *s, PrecisionRecallCurve(*outcomes));
+      // Without vote weights the calibrated decision cannot be scored: an error, not a guess.
+      TuningProblem bare = p;
+      bare.queries[0].vote_weight.clear();
+      CHECK_FALSE(ScoreWithCone(bare, sp, 0).ok());
+    }
+  }
+}
+
+TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at the result",
+          "[tuning][calibrated][objective]") {
+  map::RouteMap m = PositionedMap();
+  auto cal = CalibrateRouteMap(m);
+  REQUIRE(cal.ok());
+  m.calibration = *cal;
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  MatcherOptions record;  // As ComputeQueryMatches records: every channel searched, weight 1.
+  record.create_extractors = false;
+  record.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
+  auto recorder = Matcher::Create(*view, record);
+  REQUIRE(recorder.ok());
+  auto problem = MakeTuningProblem(**view, record);
+  REQUIRE(problem.ok());
+  problem->queries.resize(1);
+  RunWalk(m, &*recorder, &problem->queries[0]);
+  for (const bool inmap_objective : {false, true}) {
+    INFO("objective " << (inmap_objective ? "inmap-recall-at-precision" : "f1"));
+    TuneOptions to;
+    to.decision = DecisionRule::kCalibrated;
+    to.genetic.population = 16;
+    to.genetic.generations = 4;
+    to.genetic.restarts = 1;
+    to.genetic.elite_count = 2;
+    to.v_min_values = {0.4, 0.8};
+    to.n_q_min = 1;
+    to.n_q_max = 6;
+    to.tolerance_frames = 0;
+    to.threads = 1;
+    if (inmap_objective) {
+      to.fitness = FitnessMetric::kInmapRecallAtPrecision;
+      to.fitness_target = 0.9;
+      to.threshold_objective = ThresholdObjective::kInmapRecallAtPrecision;
+      to.required_precision = 0.9;
+    }
+    auto r = Tune(*problem, to);
+    INFO(r.status().ToString());
+    REQUIRE(r.ok());
+    CHECK(r->params.decision == DecisionRule::kCalibrated);
+    if (inmap_objective) CHECK(r->chosen.precision >= 0.9);
+    const map::MatcherParams mp = r->ToMatcherParams(40.0, m.matcher);
+    REQUIRE(mp.confidence_threshold.has_value());
+    CHECK(*mp.confidence_threshold == r->threshold);
+    CHECK(mp.threshold == m.matcher.threshold);  // The paper's threshold is kept.
+    // The matcher with the tuned parameters (from the map's stored ones, as after --write).
+    map::RouteMap tuned = m;
+    tuned.matcher = mp;
+    auto tuned_view = MapView::FromRouteMap(tuned);
+    REQUIRE(tuned_view.ok());
+    MatcherOptions mo;
+    mo.create_extractors = false;
+    auto matcher = Matcher::Create(*tuned_view, mo);
+    REQUIRE(matcher.ok());
+    CHECK(*matcher->options().confidence_threshold == r->threshold);
+    QueryMatches walk;
+    const std::vector<MatchResult> results = RunWalk(m, &*matcher, &walk);
+    EvaluationOptions eo;
+    eo.tolerance = 0;
+    auto e = Evaluate(results, walk.ground_truth, eo);
+    REQUIRE(e.ok());
+    CHECK(r->chosen.tp == e->tp);
+    CHECK(r->chosen.fp == e->fp);
+    CHECK(r->chosen.fn == e->fn);
+    CHECK(r->chosen.tn == e->tn);
+    CHECK(r->chosen.false_alarms == e->false_alarms);
+    CHECK(r->chosen.precision == e->precision);
+    CHECK(r->chosen.inmap_recall == e->inmap_recall);
+  }
+}
+
+}  // namespace
+}  // namespace mpr::match
