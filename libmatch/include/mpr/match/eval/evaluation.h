@@ -10,7 +10,8 @@
 //    made); recall = TP / (TP + FN) as the paper defines it (an in-map query with a wrong report
 //    is an FP, not an FN, so it is in neither term), defined when TP + FN = 0 as 1 if P = 0
 //    (nothing to find) and 0 otherwise (every in-map query got a wrong report);
-//    F1 = 2 P R / (P + R), 0 when P + R = 0.
+//    F1 = 2 P R / (P + R), 0 when P + R = 0. These rates, their 0/0 rule and the threshold
+//    sweep of the PR curve are metrics.h, which the tuner (mpr/match/tune/tuning.h) uses too.
 //  - mean_error = mean of |reported - nearest listed true index| (GroundTruth::Distance) over
 //    reported queries with a non-empty set (TPs and the FPs of in-map queries); NaN if none.
 //  - recall@K: the fraction of in-map queries whose top-K frames by fused score
