@@ -20,7 +20,12 @@ the mapped part) must be refused from the visual evidence. The "gate" column cou
 not-in-map queries by outcome: empty gate / refused visually / reported (a false alarm), and
 how many of them had a non-empty gate.
 Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor,nordland]
-       [--decisions calibrated,paper] [--json OUT] [--work DIR]
+       [--decisions calibrated,paper] [--json OUT] [--work DIR] [--reuse-maps]
+       [--mapmatch-arg=ARG ...] [--channels LIST]
+--work keeps the maps, query lists and ground truths (<work>/<dataset>_<recipe>.h5, _q.txt,
+_gt.csv: also the training walks of `maptune`); --reuse-maps skips building a map that is
+already there; --mapmatch-arg passes one more argument to every mapmatch run (repeatable, e.g.
+--mapmatch-arg=--params --mapmatch-arg=tuned.json).
 """
 import argparse
 import json
@@ -112,6 +117,9 @@ def main():
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")
+    ap.add_argument("--reuse-maps", action="store_true")
+    ap.add_argument("--channels", help="channels of every map (default: the dataset's)")
+    ap.add_argument("--mapmatch-arg", action="append", default=[])
     a = ap.parse_args()
     work = a.work or tempfile.mkdtemp(prefix="offroute_")
     os.makedirs(work, exist_ok=True)
@@ -121,6 +129,7 @@ def main():
           f"{'paperP':>6} {'paperR':>6} {'gate e/v/r (near)':17} leave->NIM  rejoin->ok")
     for name in a.names.split(","):
         folder, dbl, ql, tol, channels, build_args, gnss = DATASETS[name]
+        channels = a.channels or channels
         root = os.path.join(a.datasets, folder)
         db = read_list(os.path.join(root, dbl))
         q = read_list(os.path.join(root, ql))
@@ -163,16 +172,17 @@ def main():
                     f.write(f"{i}," + " ".join(map(str, acc)) + "\n")
             mp = prefix + ".h5"
             radius_args = ["--gnss-radius-m", str(gnss[2])] if gnss else []
-            subprocess.run([os.path.join(a.tools, "mapbuild"), *trav, "-o", mp, "--channels",
-                            channels, *build_args, *radius_args], check=True,
-                           stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+            if not (a.reuse_maps and os.path.exists(mp)):
+                subprocess.run([os.path.join(a.tools, "mapbuild"), *trav, "-o", mp,
+                                "--channels", channels, *build_args, *radius_args], check=True,
+                               stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
             for decision in a.decisions.split(","):
                 # The ground truth already widens by the tolerance: evaluate at tolerance 0.
                 per_query = f"{prefix}_{decision}.jsonl"
                 out = subprocess.run([os.path.join(a.tools, "mapmatch"), "--map", mp, "--query",
                                       query_input, "--ground-truth", prefix + "_gt.csv",
                                       "--tolerance", "0", "--decision", decision, "--json",
-                                      "--output", per_query],
+                                      "--output", per_query, *a.mapmatch_arg],
                                      check=True, capture_output=True, text=True).stdout
                 e = json.loads(out)
                 e.update(dataset=name, recipe=recipe, decision=decision)
