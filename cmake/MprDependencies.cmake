@@ -7,6 +7,10 @@ find_package(OpenSSL REQUIRED)
 find_package(pugixml REQUIRED)  # GPX logs (libmap import)
 find_package(exiv2 REQUIRED)    # EXIF geotags of photos (libmap import)
 find_package(Threads REQUIRED)
+# FAISS (Debian libfaiss-dev) for the ungated-search graphs (libmatch ann). Its exported target
+# links OpenMP::OpenMP_CXX without finding OpenMP itself, so OpenMP comes first.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(faiss REQUIRED)
 include(MprGeographicLib)
 # CLI11: the tools, and the config-file fuzz target (tests/fuzz, built with the tests).
 if(MPR_BUILD_TOOLS OR MPR_BUILD_TESTS OR MPR_BUILD_FUZZERS)

@@ -4,7 +4,8 @@
 # libmap):
 #   descriptors  match_descriptors  descriptor interface, GIST, LDB, ORB BoW  (map_core)
 #   cnn          match_cnn          CNN activations through OpenCV DNN        (descriptors)
-#   matcher      match_matcher      read-only map view + online matcher       (descriptors, map_reader)
+#   ann          match_ann          HNSW graphs over dense channels (FAISS)   (descriptors, map_reader)
+#   matcher      match_matcher      read-only map view + online matcher       (ann, descriptors, map_reader)
 #   live         match_live         video/camera frames, NMEA/gpsd fixes      (matcher, map_import)
 #   eval         match_eval         metrics, PR curves, pictures, harnesses   (matcher, map_import)
 #   tune         match_tune         GA weight search, sweeps, params files    (eval, map_writer)
@@ -35,10 +36,17 @@ set_source_files_properties(src/cnn/shipped_networks.cc PROPERTIES
   OBJECT_DEPENDS ${MPR_SHIPPED_MOBILENET}
   COMPILE_DEFINITIONS "MPR_SHIPPED_MOBILENET_FILE=\"${MPR_SHIPPED_MOBILENET}\";MPR_SHIPPED_MOBILENET_SHA256=\"${MPR_SHIPPED_MOBILENET_SHA256}\"")
 
+# Ungated search: FAISS's HNSW graph over the channels' own rows (Debian libfaiss-dev; its
+# headers stay private, only hnsw_index.h is public).
+mpr_add_library(NAME mpr_match_ann ALIAS match_ann INCLUDE_ROOT ${MATCH_ROOT}
+  SOURCES src/ann/hnsw_index.cc
+  PUBLIC_DEPS mpr_match_descriptors mpr_map_reader
+  PRIVATE_DEPS faiss OpenMP::OpenMP_CXX)
+
 mpr_add_library(NAME mpr_match_matcher ALIAS match_matcher INCLUDE_ROOT ${MATCH_ROOT}
   SOURCES src/matcher/map_view.cc src/matcher/matcher.cc src/matcher/cone.cc
           src/matcher/calibration.cc
-  PUBLIC_DEPS mpr_match_descriptors mpr_map_reader)
+  PUBLIC_DEPS mpr_match_descriptors mpr_match_ann mpr_map_reader)
 
 # Live input (video files, cameras, NMEA streams, gpsd) for mapmatch and device apps.
 mpr_add_library(NAME mpr_match_live ALIAS match_live INCLUDE_ROOT ${MATCH_ROOT}
@@ -69,7 +77,7 @@ target_compile_definitions(mpr_match_build PRIVATE MPR_VERSION="${PROJECT_VERSIO
 add_library(mpr_match INTERFACE)
 add_library(mpr::match ALIAS mpr_match)
 set_target_properties(mpr_match PROPERTIES EXPORT_NAME match)
-target_link_libraries(mpr_match INTERFACE mpr_match_descriptors mpr_match_matcher mpr_match_live mpr_match_eval
+target_link_libraries(mpr_match INTERFACE mpr_match_descriptors mpr_match_ann mpr_match_matcher mpr_match_live mpr_match_eval
                                           mpr_match_build mpr_match_tune)
 target_link_libraries(mpr_match INTERFACE mpr_match_cnn)
 install(TARGETS mpr_match EXPORT mprTargets)

@@ -73,6 +73,16 @@ int main(int argc, char** argv) {
   app.add_flag("--no-calibration", no_calibration,
                "Do not store the calibrated decision's null sample (the matcher then draws it "
                "at start-up; shards never store one)");
+  std::string ann = "none";
+  app.add_option("--ann", ann,
+                 "Ungated-search graph of every dense channel: hnsw or none (a 1M-frame graph "
+                 "is too slow to build on a device; shards never get one, mapindex adds it)")
+      ->capture_default_str();
+  app.add_option("--ann-m", o.ann.m, "HNSW links per frame (2*m on the base layer), 2..256")
+      ->capture_default_str();
+  app.add_option("--ann-ef-construction", o.ann.ef_construction,
+                 "HNSW build beam width, 1..4096")
+      ->capture_default_str();
   // Grid and matcher defaults.
   app.add_option("--cell-size-m", o.cell_size_m,
                  "GNSS grid index cell edge, metres (0 = the GNSS gating radius)")
@@ -150,6 +160,10 @@ int main(int argc, char** argv) {
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     o.calibrate = !no_calibration;
+    if (ann != "none" && ann != "hnsw") {
+      return mpr::tools::Fail("--ann: expected hnsw or none, got '" + ann + "'");
+    }
+    o.ann_index = ann == "hnsw";
     if (!ParseSize(image_size, &o.image_width, &o.image_height)) {
       return mpr::tools::Fail("--image-size: expected WxH such as 320x240, got '" + image_size +
                               "'");

@@ -34,6 +34,9 @@ struct Args {
   std::optional<int> n_q;
   std::optional<double> v_min, v_max, threshold, gnss_radius_m, confidence_threshold;
   std::string decision = "calibrated";
+  std::string search = "auto";  // Ungated search of dense channels: auto, exact, ann.
+  int ann_ef_search = mpr::match::MatcherOptions().ann_ef_search;
+  int64_t ann_min_frames = mpr::match::kDefaultAnnMinFrames;
   mpr::match::CalibrationOptions calibration;
   double gnss_accuracy_sigma = 0;
   int top_k = 5;
@@ -243,6 +246,13 @@ int Run(const Args& a) {
     if (!rule.ok()) return mpr::tools::Fail(rule.status());
     mo.decision = *rule;
   }
+  {
+    auto search = mpr::match::ParseSearchMode(a.search);
+    if (!search.ok()) return mpr::tools::Fail(search.status().WithContext("--search"));
+    mo.search = *search;
+  }
+  mo.ann_ef_search = a.ann_ef_search;
+  mo.ann_min_frames = a.ann_min_frames;
   mo.gnss_radius_m = a.gnss_radius_m;
   mo.gnss_gating = !a.no_gnss;
   mo.gnss_accuracy_sigma = a.gnss_accuracy_sigma;
@@ -407,6 +417,17 @@ int main(int argc, char** argv) {
                  "Widen the gate to this many times a fix's accuracy_m (0 = fixed radius)")
       ->capture_default_str();
   app.add_flag("--no-gnss", a.no_gnss, "Ignore query GNSS fixes (match ungated)");
+  app.add_option("--search", a.search,
+                 "Ungated queries: auto (the map's graphs when it has them and at least "
+                 "--ann-min-frames frames), exact (every frame) or ann (the graphs; mapindex "
+                 "adds them). Gated queries are always exact; each result's 'search' says which")
+      ->capture_default_str();
+  app.add_option("--ann-ef-search", a.ann_ef_search,
+                 "Graph search: candidates kept and re-ranked exactly (1..4096)")
+      ->capture_default_str();
+  app.add_option("--ann-min-frames", a.ann_min_frames,
+                 "--search auto: use the graphs only for maps with at least this many frames")
+      ->capture_default_str();
   app.add_option("--top-k", a.top_k, "Candidates kept per query (at least 10 are kept, for recall@10)")
       ->capture_default_str();
   app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");

@@ -23,4 +23,11 @@ Channel* RouteMap::FindChannel(const std::string& name) {
   return nullptr;
 }
 
+const AnnIndexData* RouteMap::FindAnn(const std::string& channel) const {
+  for (const AnnIndexData& a : ann) {
+    if (a.channel == channel) return &a;
+  }
+  return nullptr;
+}
+
 }  // namespace mpr::map

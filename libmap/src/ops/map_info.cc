@@ -112,6 +112,12 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.calibration_pseudo_queries = static_cast<int64_t>(map.calibration.frame.size());
   s.calibration_channels = static_cast<int64_t>(map.calibration.channels.size());
   s.calibration_walk_length = map.calibration.walk_length;
+  for (const AnnIndexData& a : map.ann) {
+    s.ann.push_back({a.channel, a.method, a.m, a.ef_construction, a.max_level + 1,
+                     static_cast<int64_t>(a.levels.size() * sizeof(int32_t) +
+                                          a.offsets.size() * sizeof(int64_t) +
+                                          a.neighbors.size() * sizeof(int32_t))});
+  }
   for (const EmbeddedNetwork& n : map.networks) {
     s.networks.push_back({n.sha256, n.file_name, static_cast<int64_t>(n.bytes.size())});
   }
@@ -251,6 +257,15 @@ nlohmann::json MapSummary::ToJson() const {
   } else {
     j["calibration"] = nullptr;
   }
+  j["ann"] = nlohmann::json::array();
+  for (const Ann& a : ann) {
+    j["ann"].push_back({{"channel", a.channel},
+                        {"method", a.method},
+                        {"m", a.m},
+                        {"ef_construction", a.ef_construction},
+                        {"layers", a.layers},
+                        {"bytes", a.bytes}});
+  }
   j["networks"] = nlohmann::json::array();
   for (const Network& n : networks) {
     j["networks"].push_back({{"sha256", n.sha256}, {"file_name", n.file_name}, {"bytes", n.bytes}});
@@ -320,6 +335,14 @@ std::string MapSummary::ToText() const {
       << calibration_channels << " channel(s), walks of " << calibration_walk_length << " frames\n";
   } else {
     o << "calibration:    none (the matcher draws it at start-up; mapcalibrate stores it)\n";
+  }
+  if (ann.empty()) {
+    o << "ann index:      none (ungated queries search every frame; mapindex adds one)\n";
+  }
+  for (const Ann& a : ann) {
+    o << "ann index:      " << a.channel << ": " << a.method << " m=" << a.m
+      << " ef_construction=" << a.ef_construction << ", " << a.layers << " layers, "
+      << Bytes(a.bytes) << "\n";
   }
   for (const Network& n : networks) {
     o << "network:        " << n.file_name << ", " << n.bytes << " bytes, SHA-256 " << n.sha256

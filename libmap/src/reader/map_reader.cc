@@ -480,6 +480,41 @@ Status ReadCalibration(const h5::Group& root, RouteMap* map) {
   return Status::Ok();
 }
 
+// The optional ungated-search graphs (schema >= 1.2), of the loaded channels only. Every graph
+// is validated in full here (links in range, offsets consistent): a matcher follows its links
+// without further checks.
+Status ReadAnn(const h5::Group& root, RouteMap* map) {
+  if (!root.HasGroup("ann")) return Status::Ok();
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("ann"));
+  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
+  (void)count;
+  const uint64_t n = map->frames.size();
+  for (const Channel& ch : map->channels) {
+    if (!g.HasGroup(ch.kind)) continue;
+    MPR_ASSIGN_OR_RETURN(h5::Group kind, g.OpenGroup(ch.kind));
+    if (!kind.HasGroup(ch.modality)) continue;
+    MPR_ASSIGN_OR_RETURN(h5::Group a, kind.OpenGroup(ch.modality));
+    AnnIndexData d;
+    d.channel = ch.name;
+    MPR_ASSIGN_OR_RETURN(d.method, a.ReadStringAttribute("method"));
+    MPR_ASSIGN_OR_RETURN(d.m, a.ReadInt32Attribute("m"));
+    MPR_ASSIGN_OR_RETURN(d.ef_construction, a.ReadInt32Attribute("ef_construction"));
+    MPR_ASSIGN_OR_RETURN(d.max_level, a.ReadInt32Attribute("max_level"));
+    MPR_ASSIGN_OR_RETURN(d.entry_point, a.ReadInt32Attribute("entry_point"));
+    MPR_RETURN_IF_ERROR(ReadExact(a, "levels", {n}, &d.levels));
+    MPR_RETURN_IF_ERROR(ReadExact(a, "offsets", {n + 1}, &d.offsets));
+    std::vector<uint64_t> dims;
+    MPR_RETURN_IF_ERROR(a.ReadArray("neighbors", &d.neighbors, &dims));
+    if (dims.size() != 1) {
+      return Status::Corrupt(a.Where("neighbors") + ": shape " + DimsText(dims) +
+                             ", expected one dimension");
+    }
+    MPR_RETURN_IF_ERROR(ValidateAnnIndex(d, ch, static_cast<int64_t>(n)).WithContext(a.Where()));
+    map->ann.push_back(std::move(d));
+  }
+  return Status::Ok();
+}
+
 Status ReadProvenance(const h5::Group& root, RouteMap* map) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("provenance"));
   MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
@@ -546,6 +581,8 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   MPR_RETURN_IF_ERROR(ReadGrid(root, &map));
   MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
   MPR_RETURN_IF_ERROR(ReadCalibration(root, &map));
+  // The graphs are search structures over the descriptor rows: read with them.
+  if (options.load_descriptors) MPR_RETURN_IF_ERROR(ReadAnn(root, &map));
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));
   return map;
 }

@@ -1,7 +1,9 @@
 // Every invariant of schemas/route_map_v1.md ("Invariants"), checked on the in-memory map.
 #include "mpr/map/reader/map_reader.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstring>
 #include <set>
 #include <unordered_set>
@@ -472,6 +474,71 @@ Status ValidateCalibration(const RouteMap& map) {
 
 }  // namespace
 
+Status ValidateAnnIndex(const AnnIndexData& a, const Channel& c, int64_t n) {
+  const std::string where = "ann '" + a.channel + "': ";
+  if (c.sparse() || (c.metric != "l2" && c.metric != "hamming")) {
+    return Status::Corrupt(where + "the channel's metric " + c.metric +
+                           " is not l2 or hamming (only dense channels are indexed)");
+  }
+  if (a.method != "hnsw") return Status::Corrupt(where + "method '" + a.method + "' is not hnsw");
+  if (a.m < 2 || a.m > 256) {
+    return Status::Corrupt(where + "m = " + std::to_string(a.m) + " is outside 2..256");
+  }
+  if (a.ef_construction < 1) {
+    return Status::Corrupt(where + "ef_construction = " + std::to_string(a.ef_construction) +
+                           " must be >= 1");
+  }
+  if (n < 1 || n > std::numeric_limits<int32_t>::max()) {
+    return Status::Corrupt(where + std::to_string(n) + " frames cannot be indexed");
+  }
+  if (a.num_frames() != n) {
+    return Status::Corrupt(where + "levels has " + std::to_string(a.num_frames()) +
+                           " entries for " + std::to_string(n) + " frames");
+  }
+  if (static_cast<int64_t>(a.offsets.size()) != n + 1) {
+    return Status::Corrupt(where + "offsets has " + std::to_string(a.offsets.size()) +
+                           " entries, expected frames + 1 = " + std::to_string(n + 1));
+  }
+  if (a.offsets[0] != 0) return Status::Corrupt(where + "offsets[0] must be 0");
+  int32_t top = 0;
+  const int64_t m = a.m;
+  for (int64_t i = 0; i < n; ++i) {
+    const int32_t l = a.levels[static_cast<size_t>(i)];
+    if (l < 1 || l > 64) {
+      return Status::Corrupt(where + "levels[" + std::to_string(i) + "] = " + std::to_string(l) +
+                             " is outside 1..64");
+    }
+    top = std::max(top, l);
+    const int64_t step = 2 * m + (l - 1) * m;
+    const int64_t lo = a.offsets[static_cast<size_t>(i)], hi = a.offsets[static_cast<size_t>(i) + 1];
+    if (hi - lo != step || hi < lo) {
+      return Status::Corrupt(where + "offsets[" + std::to_string(i + 1) + "] - offsets[" +
+                             std::to_string(i) + "] = " + std::to_string(hi - lo) +
+                             ", expected 2*m + (levels-1)*m = " + std::to_string(step));
+    }
+  }
+  if (a.max_level != top - 1) {
+    return Status::Corrupt(where + "max_level = " + std::to_string(a.max_level) +
+                           ", but the highest frame is on layer " + std::to_string(top - 1));
+  }
+  if (a.entry_point < 0 || a.entry_point >= n ||
+      a.levels[static_cast<size_t>(a.entry_point)] != top) {
+    return Status::Corrupt(where + "entry_point = " + std::to_string(a.entry_point) +
+                           " is not a frame on the top layer");
+  }
+  if (static_cast<int64_t>(a.neighbors.size()) != a.offsets.back()) {
+    return Status::Corrupt(where + "neighbors has " + std::to_string(a.neighbors.size()) +
+                           " slots, offsets[frames] = " + std::to_string(a.offsets.back()));
+  }
+  for (size_t k = 0; k < a.neighbors.size(); ++k) {
+    if (a.neighbors[k] < -1 || a.neighbors[k] >= n) {
+      return Status::Corrupt(where + "neighbors[" + std::to_string(k) + "] = " +
+                             std::to_string(a.neighbors[k]) + " is not a frame index or -1");
+    }
+  }
+  return Status::Ok();
+}
+
 Status ValidateRouteMap(const RouteMap& map) {
   if (map.image_width < 1 || map.image_height < 1 || map.image_width > 65535 ||
       map.image_height > 65535) {
@@ -498,6 +565,15 @@ Status ValidateRouteMap(const RouteMap& map) {
   MPR_RETURN_IF_ERROR(map.grid.Validate(east, north).WithContext("grid index"));
   MPR_RETURN_IF_ERROR(ValidateMatcher(map));
   MPR_RETURN_IF_ERROR(ValidateCalibration(map));
+  std::set<std::string> indexed;
+  for (const AnnIndexData& a : map.ann) {
+    const Channel* c = map.FindChannel(a.channel);
+    if (c == nullptr) return Status::Corrupt("ann '" + a.channel + "': the map has no such channel");
+    MPR_RETURN_IF_ERROR(ValidateAnnIndex(a, *c, static_cast<int64_t>(map.frames.size())));
+    if (!indexed.insert(a.channel).second) {
+      return Status::Corrupt("ann '" + a.channel + "': the channel has two indices");
+    }
+  }
   MPR_RETURN_IF_ERROR(ValidateProvenance(map));
   MPR_RETURN_IF_ERROR(ValidateNetworks(map));
   return Status::Ok();

@@ -193,6 +193,25 @@ Status WriteCalibration(const CalibrationData& c, h5::Group& root) {
   return Status::Ok();
 }
 
+Status WriteAnn(const std::vector<AnnIndexData>& list, h5::Group& root) {
+  if (list.empty()) return Status::Ok();
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("ann"));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("count", static_cast<int64_t>(list.size())));
+  for (const AnnIndexData& a : list) {
+    MPR_ASSIGN_OR_RETURN(h5::Group ch, g.CreateGroup(a.channel));
+    MPR_RETURN_IF_ERROR(ch.WriteAttribute("method", a.method));
+    MPR_RETURN_IF_ERROR(ch.WriteAttribute("m", a.m));
+    MPR_RETURN_IF_ERROR(ch.WriteAttribute("ef_construction", a.ef_construction));
+    MPR_RETURN_IF_ERROR(ch.WriteAttribute("max_level", a.max_level));
+    MPR_RETURN_IF_ERROR(ch.WriteAttribute("entry_point", a.entry_point));
+    MPR_RETURN_IF_ERROR(ch.WriteArray("levels", Dims1(a.levels.size()), a.levels.data()));
+    MPR_RETURN_IF_ERROR(ch.WriteArray("offsets", Dims1(a.offsets.size()), a.offsets.data()));
+    MPR_RETURN_IF_ERROR(
+        ch.WriteArray("neighbors", Dims1(a.neighbors.size()), a.neighbors.data()));
+  }
+  return Status::Ok();
+}
+
 Status WriteProvenance(const std::vector<Provenance>& list, h5::Group& root) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("provenance"));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("count", static_cast<int64_t>(list.size())));
@@ -240,6 +259,7 @@ Status WriteMapContents(const RouteMap& map, h5::Group& root) {
   MPR_RETURN_IF_ERROR(WriteGrid(map.grid, root));
   MPR_RETURN_IF_ERROR(WriteMatcher(map.matcher, root));
   MPR_RETURN_IF_ERROR(WriteCalibration(map.calibration, root));
+  MPR_RETURN_IF_ERROR(WriteAnn(map.ann, root));
   MPR_RETURN_IF_ERROR(WriteProvenance(map.provenance, root));
   return Status::Ok();
 }

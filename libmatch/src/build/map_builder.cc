@@ -187,6 +187,7 @@ Status BuildOptions::Validate() const {
     if (!parsed.ok()) return parsed.status().WithContext("channels");
   }
   MPR_RETURN_IF_ERROR(gist.Validate().WithContext("gist"));
+  MPR_RETURN_IF_ERROR(ann.Validate().WithContext("ann"));
   MPR_RETURN_IF_ERROR(ldb.Validate().WithContext("ldb"));
   MPR_RETURN_IF_ERROR(orb.Validate().WithContext("orb"));
   MPR_RETURN_IF_ERROR(vocabulary.Validate().WithContext("vocabulary"));
@@ -230,6 +231,12 @@ nlohmann::json BuildOptions::ToJson() const {
                       {"shard_count", shard_count},
                       {"skip_bad_frames", skip_bad_frames}};
   if (!cnn.model_path.empty()) j["cnn"] = cnn.ToJson();
+  if (ann_index) {
+    j["ann"] = {{"method", "hnsw"},
+                {"m", ann.m},
+                {"ef_construction", ann.ef_construction},
+                {"seed", ann.seed}};
+  }
   return j;
 }
 
@@ -566,6 +573,11 @@ Result<BuildSummary> BuildMap(const BuildOptions& options, const BuildProgress& 
       MPR_ASSIGN_OR_RETURN(map::CalibrationData cal, CalibrateRouteMap(route, options.calibration));
       route.calibration = std::move(cal);
     }
+    if (options.ann_index && options.shard_count == 1 && !route.frames.empty()) {
+      HnswBuildOptions ann = options.ann;
+      if (ann.threads == 0) ann.threads = options.threads;
+      MPR_RETURN_IF_ERROR(AddAnnIndices(&route, {}, ann));
+    }
     MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, options.output));
     std::error_code ec;
     sum.file_bytes = static_cast<int64_t>(std::filesystem::file_size(options.output, ec));
@@ -638,6 +650,100 @@ Result<map::VocabularyData> TrainVocabularyFromTraversals(const VocabularyBuildO
     return v;
   } catch (const std::exception& e) {
     return Status::Internal(std::string("vocabulary training failed: ") + e.what());
+  }
+}
+
+Status AddAnnIndices(map::RouteMap* map, const std::vector<std::string>& channels,
+                     const HnswBuildOptions& options, std::vector<std::string>* built,
+                     std::vector<double>* seconds) {
+  MPR_RETURN_IF_ERROR(options.Validate().WithContext("ann"));
+  std::vector<const map::Channel*> chosen;
+  for (const std::string& name : channels) {
+    auto canon = CanonicalChannelName(name);
+    const map::Channel* found = nullptr;
+    for (const map::Channel& c : map->channels) {
+      auto cc = CanonicalChannelName(c.name);
+      if (c.name == name || (canon.ok() && cc.ok() && *cc == *canon)) found = &c;
+    }
+    if (found == nullptr) return Status::NotFound("ann: the map has no channel '" + name + "'");
+    if (found->sparse()) {
+      return Status::InvalidArgument("ann: channel '" + found->name +
+                                     "' is a BoW channel (its inverted index serves ungated "
+                                     "queries already)");
+    }
+    if (std::find(chosen.begin(), chosen.end(), found) == chosen.end()) chosen.push_back(found);
+  }
+  if (channels.empty()) {
+    for (const map::Channel& c : map->channels) {
+      if (!c.sparse()) chosen.push_back(&c);
+    }
+  }
+  if (seconds) seconds->clear();
+  if (built) built->clear();
+  for (const map::Channel* c : chosen) {
+    const double t0 = NowSeconds();
+    MPR_ASSIGN_OR_RETURN(map::AnnIndexData a, BuildHnswIndex(*c, options));
+    const double t = NowSeconds() - t0;
+    bool replaced = false;
+    for (map::AnnIndexData& old : map->ann) {
+      if (old.channel == c->name) {
+        old = std::move(a);
+        replaced = true;
+      }
+    }
+    if (!replaced) map->ann.push_back(std::move(a));
+    if (seconds) seconds->push_back(t);
+    if (built) built->push_back(c->name);
+  }
+  return Status::Ok();
+}
+
+Status IndexMapOptions::Validate() const {
+  if (remove && !channels.empty()) {
+    return Status::InvalidArgument("remove: drops every graph; do not name channels with it");
+  }
+  return hnsw.Validate().WithContext("ann");
+}
+
+Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& output,
+                                  const IndexMapOptions& options) {
+  try {
+    MPR_RETURN_IF_ERROR(options.Validate());
+    const double t0 = NowSeconds();
+    IndexSummary sum;
+    MPR_ASSIGN_OR_RETURN(auto version, map::ReadMapSchemaVersion(input));
+    sum.schema_major_before = version.first;
+    sum.schema_minor_before = version.second;
+    MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input));
+    if (route.frames.empty()) return Status::InvalidArgument(input + ": the map has no frames");
+    sum.frames = static_cast<int64_t>(route.frames.size());
+    const size_t before = route.ann.size();
+    if (options.remove) {
+      sum.removed = static_cast<int>(before);
+      route.ann.clear();
+    } else {
+      std::vector<std::string> old_channels;
+      for (const map::AnnIndexData& a : route.ann) old_channels.push_back(a.channel);
+      auto added =
+          AddAnnIndices(&route, options.channels, options.hnsw, &sum.channels, &sum.channel_seconds);
+      if (!added.ok()) return added.WithContext(input);
+      for (const std::string& c : sum.channels) {
+        const map::AnnIndexData* a = route.FindAnn(c);
+        sum.channel_bytes.push_back(a == nullptr ? 0
+                                                 : static_cast<int64_t>(
+                                                       a->levels.size() * sizeof(int32_t) +
+                                                       a->offsets.size() * sizeof(int64_t) +
+                                                       a->neighbors.size() * sizeof(int32_t)));
+        if (std::find(old_channels.begin(), old_channels.end(), c) != old_channels.end()) {
+          ++sum.removed;
+        }
+      }
+    }
+    MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, output.empty() ? input : output));
+    sum.seconds = NowSeconds() - t0;
+    return sum;
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("indexing failed: ") + e.what());
   }
 }
 

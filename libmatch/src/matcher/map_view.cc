@@ -180,6 +180,18 @@ Result<BestMatch> ChannelView::FindBest(const Descriptor& query,
   return best;
 }
 
+Result<BestMatch> ChannelView::FindBestApprox(const Descriptor& query, int ef,
+                                              HnswScratch* scratch,
+                                              std::vector<int64_t>* candidates) const {
+  MPR_RETURN_IF_ERROR(CheckDescriptor(query));
+  if (!ann_) {
+    return Status::InvalidArgument("channel " + Quote(name()) +
+                                   " has no ungated-search index in this map");
+  }
+  MPR_RETURN_IF_ERROR(ann_->Search(query, ef, scratch, candidates));
+  return FindBest(query, candidates);
+}
+
 // ---------------------------------------------------------------------------------------------
 // MapView
 
@@ -286,6 +298,21 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
     }
     view->channels_.push_back(std::move(cv));
   }
+  // Graphs of the loaded channels (a file read loads only those; an in-memory map may still
+  // carry graphs of channels the selection dropped, which are ignored).
+  for (map::AnnIndexData& a : m.ann) {
+    for (ChannelView& cv : view->channels_) {
+      if (cv.name() != a.channel) continue;
+      if (cv.metric_ == Metric::kBowL1) {
+        return Status::Corrupt(src + ": ann '" + a.channel + "': a BoW channel cannot be indexed");
+      }
+      if (cv.ann_) return Status::Corrupt(src + ": ann '" + a.channel + "' is given twice");
+      auto index = HnswIndex::Create(cv.channel(), std::move(a));
+      if (!index.ok()) return index.status().WithContext(src);
+      cv.ann_ = std::make_shared<const HnswIndex>(std::move(index).value());
+    }
+  }
+  m.ann.clear();
   if (!m.calibration.empty()) {
     view->calibration_ = std::make_shared<const Calibration>(FromCalibrationData(m.calibration));
   }

@@ -69,6 +69,37 @@ Result<DecisionRule> ParseDecisionRule(const std::string& name) {
   return Status::InvalidArgument("decision " + Quote(name) + " is not one of: calibrated, paper");
 }
 
+const char* SearchModeName(SearchMode mode) {
+  switch (mode) {
+    case SearchMode::kAuto:
+      return "auto";
+    case SearchMode::kExact:
+      return "exact";
+    case SearchMode::kAnn:
+      return "ann";
+  }
+  return "auto";
+}
+
+Result<SearchMode> ParseSearchMode(const std::string& name) {
+  if (name == "auto") return SearchMode::kAuto;
+  if (name == "exact") return SearchMode::kExact;
+  if (name == "ann") return SearchMode::kAnn;
+  return Status::InvalidArgument("search " + Quote(name) + " is not one of: auto, exact, ann");
+}
+
+const char* SearchPathName(SearchPath path) {
+  switch (path) {
+    case SearchPath::kGated:
+      return "gated";
+    case SearchPath::kExact:
+      return "exact";
+    case SearchPath::kAnn:
+      return "ann";
+  }
+  return "exact";
+}
+
 MatchStatus DecideOutcome(bool empty_gate, int64_t best_frame, double decision_value,
                           double threshold) {
   if (empty_gate) return MatchStatus::kNoCandidates;
@@ -214,6 +245,25 @@ Result<MatcherOptions> MatcherOptions::Resolve(const MapView& view) const {
     return Status::InvalidArgument(
         "margin_radius_frames = " + std::to_string(margin_radius_frames) + " must be >= 0");
   }
+  if (ann_min_frames < 0) {
+    return Status::InvalidArgument("ann_min_frames = " + std::to_string(ann_min_frames) +
+                                   " must be >= 0");
+  }
+  if (ann_ef_search < 1 || ann_ef_search > 4096) {
+    return Status::InvalidArgument("ann_ef_search = " + std::to_string(ann_ef_search) +
+                                   " must be in 1..4096");
+  }
+  if (search == SearchMode::kAnn) {
+    for (const std::string& c : r.channels) {
+      const ChannelView* cv = view.FindChannel(c);
+      if (cv != nullptr && cv->metric() != Metric::kBowL1 && r.weights.at(c) > 0 &&
+          cv->ann() == nullptr) {
+        return Status::InvalidArgument("search = ann: channel " + Quote(c) + " of " +
+                                       view.source() +
+                                       " has no ungated-search index (mapindex adds one)");
+      }
+    }
+  }
   return r;
 }
 
@@ -256,6 +306,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["channels"] = ch;
   j["has_fix"] = r.has_fix;
   j["gated"] = r.gated;
+  j["search"] = SearchPathName(r.search);
   j["num_candidates"] = r.num_candidates;
   j["lat_deg"] = NumOrNull(r.lat_deg);
   j["lon_deg"] = NumOrNull(r.lon_deg);
@@ -308,6 +359,11 @@ struct Matcher::Impl {
   std::shared_ptr<const Calibration> calibration;
   std::vector<const ChannelCalibration*> channel_nulls;
   std::vector<std::vector<double>> null_scores;
+  // Ungated search through the graphs: per channel whether it does (parallel to channels),
+  // and the visited marks of this matcher's searches (sized when any channel does).
+  std::vector<bool> use_ann;
+  std::unique_ptr<HnswScratch> ann_scratch;
+  std::vector<int64_t> ann_candidates;
 
   // The steps of one query (file comment of matcher.h).
   Status CheckInputs(const std::map<std::string, Descriptor>& descriptors,
@@ -315,7 +371,7 @@ struct Matcher::Impl {
   Status Gate(const map::GnssFix& fix, MatchResult* r, std::vector<int64_t>* gate) const;
   Status BestPerChannel(const std::vector<const Descriptor*>& q, const std::vector<int64_t>* gate,
                         bool empty_gate, MatchResult* r, std::vector<int64_t>* best,
-                        std::vector<double>* vote_weight) const;
+                        std::vector<double>* vote_weight);
   void Decide(bool empty_gate, MatchResult* r) const;
   void DescribeBestFrame(MatchResult* r) const;
   // The null sample of the searched channels (the view's stored one, else computed from the
@@ -376,9 +432,21 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
     }
     auto scorer = ConeScorer::Create(cone);
     if (!scorer.ok()) return scorer.status().WithContext("matcher");
+    std::vector<bool> use_ann(cvs.size(), false);
+    const bool ann_mode =
+        resolved->search == SearchMode::kAnn ||
+        (resolved->search == SearchMode::kAuto && view->num_frames() >= resolved->ann_min_frames);
+    bool any_ann = false;
+    for (size_t c = 0; c < cvs.size(); ++c) {
+      use_ann[c] = ann_mode && cone.weights[c] > 0 && cvs[c]->ann() != nullptr;
+      any_ann = any_ann || use_ann[c];
+    }
+    const int64_t num_frames = view->num_frames();
     auto impl = std::unique_ptr<Impl>(new Impl{std::move(view), *resolved, resolved->channels,
                                                std::move(cvs), cone.weights, std::move(extractors),
-                                               std::move(scorer).value(), nullptr, {}, {}});
+                                               std::move(scorer).value(), nullptr, {}, {},
+                                               std::move(use_ann), nullptr, {}});
+    if (any_ann) impl->ann_scratch = std::make_unique<HnswScratch>(num_frames);
     if (resolved->decision == DecisionRule::kCalibrated) {
       MPR_RETURN_IF_ERROR(impl->PrepareCalibration(cone));
     }
@@ -523,6 +591,7 @@ Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
                            std::vector<int64_t>* gate) const {
   r->has_fix = fix.valid();
   r->gated = r->has_fix && options.gnss_gating && view->num_positioned_frames() > 0;
+  r->search = r->gated ? SearchPath::kGated : SearchPath::kExact;  // BestPerChannel: kAnn.
   if (!r->gated) {
     r->num_candidates = view->num_frames();
     return Status::Ok();
@@ -541,7 +610,7 @@ Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
 Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
                                      const std::vector<int64_t>* gate, bool empty_gate,
                                      MatchResult* r, std::vector<int64_t>* best,
-                                     std::vector<double>* vote_weight) const {
+                                     std::vector<double>* vote_weight) {
   const size_t nc = channels.size();
   best->assign(nc, kNoMatch);
   vote_weight->assign(nc, 1.0);
@@ -552,13 +621,27 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
     cm.channel = channels[c];
     cm.weight = weights[c];
     if (q[c] == nullptr || empty_gate) continue;  // Weight 0, or every channel abstains.
-    MPR_ASSIGN_OR_RETURN(BestMatch b, channel_views[c]->FindBest(*q[c], gate));
+    // Ungated through the graph: the rival is sought among the same candidates (it is the
+    // best of them outside the winner's neighbourhood, which ef > 2 * rival radius + 1
+    // candidates always leave; if not, DistinctivenessRatio widens to every frame).
+    const bool ann = gate == nullptr && use_ann[c];
+    const std::vector<int64_t>* searched = gate;
+    BestMatch b;
+    if (ann) {
+      MPR_ASSIGN_OR_RETURN(b, channel_views[c]->FindBestApprox(*q[c], options.ann_ef_search,
+                                                               ann_scratch.get(),
+                                                               &ann_candidates));
+      searched = &ann_candidates;
+      r->search = SearchPath::kAnn;
+    } else {
+      MPR_ASSIGN_OR_RETURN(b, channel_views[c]->FindBest(*q[c], gate));
+    }
     cm.frame = b.frame;
     cm.distance = b.distance;
     (*best)[c] = b.frame;
     if (calibrated && b.frame != kNoMatch) {
       MPR_ASSIGN_OR_RETURN(cm.ratio,
-                           DistinctivenessRatio(*view, *channel_views[c], *q[c], b, gate,
+                           DistinctivenessRatio(*view, *channel_views[c], *q[c], b, searched,
                                                 calibration->options.rival_radius_frames, true));
       cm.vote_weight = ChannelConfidence(*channel_nulls[c], cm.ratio);
       (*vote_weight)[c] = cm.vote_weight;

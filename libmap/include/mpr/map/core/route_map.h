@@ -20,7 +20,8 @@ namespace mpr::map {
 
 /// Schema version this library writes. Readers refuse a newer major and upgrade older ones.
 inline constexpr int kSchemaVersionMajor = 1;
-inline constexpr int kSchemaVersionMinor = 1;  ///< 1.1 adds the optional /calibration.
+/// 1.1 adds the optional /calibration, 1.2 the optional /ann (ungated search indices).
+inline constexpr int kSchemaVersionMinor = 2;
 
 /// One database frame.
 struct MapFrame {
@@ -150,6 +151,30 @@ struct CalibrationData {
   bool empty() const { return frame.empty(); }
 };
 
+/// A navigable small-world graph (HNSW: Malkov and Yashunin, "Efficient and robust approximate
+/// nearest neighbor search using Hierarchical Navigable Small World graphs", 2018) over the rows
+/// of one dense channel (metric l2 or hamming), for searches without a GNSS gate. Only the
+/// links are stored; the rows are the channel's own. Layout (the one FAISS and hnswlib use):
+/// frame i is on layers 0 .. levels[i]-1; its link slots are
+/// neighbors[offsets[i], offsets[i+1]): 2*m slots for layer 0, then m slots for each layer
+/// above, so offsets[i+1] - offsets[i] = 2*m + (levels[i]-1)*m. A slot holds a frame index, or
+/// -1 when unused (a layer's list ends at its first -1). The reader checks all of this
+/// (ValidateAnnIndex in reader/map_reader.h). Absent in maps before schema 1.2, and dropped by
+/// operations that change the frame set (merge, trim): mapindex adds it again.
+struct AnnIndexData {
+  std::string channel;            ///< Channel name, as in `channels`.
+  std::string method = "hnsw";    ///< The only method: "hnsw".
+  int32_t m = 0;                  ///< Links per frame on layers >= 1 (2*m on layer 0), 2..256.
+  int32_t ef_construction = 0;    ///< Beam width the graph was built with, >= 1 (provenance).
+  int32_t max_level = 0;          ///< Top layer, 0-based: max(levels) - 1.
+  int32_t entry_point = 0;        ///< Frame where every search starts; on the top layer.
+  std::vector<int32_t> levels;    ///< Per frame, the number of layers it is on, 1..64.
+  std::vector<int64_t> offsets;   ///< frames + 1 entries, offsets[0] = 0 (see above).
+  std::vector<int32_t> neighbors; ///< offsets[frames] slots: frame index or -1.
+
+  int64_t num_frames() const { return static_cast<int64_t>(levels.size()); }
+};
+
 /// A whole route map.
 struct RouteMap {
   int32_t schema_major = kSchemaVersionMajor;
@@ -169,9 +194,12 @@ struct RouteMap {
   GridIndex grid;                      ///< Over (easting_m, northing_m) of frames with a fix.
   std::vector<Provenance> provenance;  ///< One entry per build; merges append the inputs'.
   CalibrationData calibration;         ///< Optional (schema >= 1.1).
+  /// Optional (schema >= 1.2): at most one index per dense channel.
+  std::vector<AnnIndexData> ann;
 
   const Channel* FindChannel(const std::string& name) const;  ///< nullptr if absent.
   Channel* FindChannel(const std::string& name);
+  const AnnIndexData* FindAnn(const std::string& channel) const;  ///< nullptr if absent.
 };
 
 }  // namespace mpr::map

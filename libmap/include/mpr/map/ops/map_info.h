@@ -62,6 +62,16 @@ struct MapSummary {
   int64_t calibration_pseudo_queries = 0;
   int64_t calibration_channels = 0;
   int32_t calibration_walk_length = 0;
+  /// One ungated-search graph (RouteMap::ann).
+  struct Ann {
+    std::string channel;
+    std::string method;  ///< "hnsw".
+    int32_t m = 0;
+    int32_t ef_construction = 0;
+    int32_t layers = 0;  ///< max_level + 1.
+    int64_t bytes = 0;   ///< In-memory size of its arrays, bytes.
+  };
+  std::vector<Ann> ann;  ///< Empty: ungated queries are searched exhaustively.
   /// One embedded network file (RouteMap::networks), without its bytes.
   struct Network {
     std::string sha256;

@@ -71,8 +71,19 @@ Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path);
 /// lat/lon in the map's zone (within 0.01 m); utm_zone in 1..60 iff some frame has a fix;
 /// channel names/kinds/metrics/element types/shapes; BoW rows sorted, weights > 0,
 /// L1-normalised, word ids < vocabulary words; vocabulary tree structure and fingerprint;
-/// grid index consistent with the positions; matcher parameter ranges; image size > 0.
+/// grid index consistent with the positions; matcher parameter ranges; image size > 0;
+/// ungated-search graphs (ValidateAnnIndex, at most one per channel).
 Status ValidateRouteMap(const RouteMap& map);
+
+/// Checks one ungated-search graph (route_map.h, AnnIndexData) against the channel it indexes
+/// (the map's channel of that name) in a map of `num_frames` frames: the channel is dense
+/// (metric l2 or hamming), method "hnsw", m in 2..256, ef_construction >= 1,
+/// one level in 1..64 per frame, max_level = max(levels) - 1, entry_point a frame on the top
+/// layer, offsets start at 0 and step by exactly 2*m + (levels[i]-1)*m, neighbors has
+/// offsets[frames] slots each a frame index or -1. The message names the channel and the field
+/// ("ann 'ldb/color': neighbors[1234] = 99999 is not a frame index or -1"). The reader runs it
+/// on every graph it loads, so a matcher never follows a link out of range.
+Status ValidateAnnIndex(const AnnIndexData& ann, const Channel& channel, int64_t num_frames);
 
 /// Reads the whole file (every dataset, checksums verified) and validates it. The message
 /// names the file and the first violation.

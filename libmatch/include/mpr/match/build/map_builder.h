@@ -40,6 +40,7 @@
 #include "mpr/match/descriptors/ldb.h"
 #include "mpr/match/descriptors/orb_bow.h"
 #include "mpr/match/descriptors/vocabulary.h"
+#include "mpr/match/ann/hnsw_index.h"
 #include "mpr/match/matcher/calibration.h"
 
 namespace mpr::match {
@@ -64,6 +65,11 @@ struct BuildOptions {
   /// 2 x calibration.max_pseudo_queries searches per channel after extraction.
   bool calibrate = true;
   CalibrationOptions calibration;   ///< How the null sample is drawn.
+  /// Store an ungated-search graph (hnsw_index.h) of every dense channel (not for shards: a
+  /// merge renumbers frames; mapindex adds graphs to a merged map). Costs about
+  /// ann.ef_construction * log(frames) distance computations per frame.
+  bool ann_index = false;
+  HnswBuildOptions ann;             ///< How the graphs are built (threads 0 = `threads`).
   VocabularyOptions vocabulary;     ///< Training options when vocabulary_path is "".
   int vocabulary_frame_stride = 1;  ///< Train on every n-th frame, >= 1.
   double cell_size_m = 0.0;         ///< Grid cell edge, metres, >= 0; 0 = gnss radius.
@@ -125,6 +131,41 @@ struct VocabularyBuildOptions {
 /// returns it (params record ORB options, image size, sources).
 Result<map::VocabularyData> TrainVocabularyFromTraversals(const VocabularyBuildOptions& options,
                                                           const BuildProgress& progress = {});
+
+/// Builds the ungated-search graph of each of `channels` of `map` (canonical or stored names;
+/// empty = every dense channel), replacing any graph those channels had. A BoW channel named
+/// explicitly is an error (its inverted index already serves ungated queries).
+/// `built` and `seconds` (optional) receive the names of the channels indexed and each graph's
+/// build wall time, seconds, in build order.
+Status AddAnnIndices(map::RouteMap* map, const std::vector<std::string>& channels,
+                     const HnswBuildOptions& options, std::vector<std::string>* built = nullptr,
+                     std::vector<double>* seconds = nullptr);
+
+/// What IndexMapFile does.
+struct IndexMapOptions {
+  std::vector<std::string> channels;  ///< Channels to index; empty = every dense channel.
+  HnswBuildOptions hnsw;              ///< Graph parameters.
+  bool remove = false;                ///< Drop every graph instead (channels must be empty).
+
+  Status Validate() const;
+};
+
+/// What IndexMapFile did.
+struct IndexSummary {
+  int64_t frames = 0;
+  std::vector<std::string> channels;  ///< Channels indexed (none when removing).
+  std::vector<double> channel_seconds;  ///< Build wall time of each, seconds.
+  std::vector<int64_t> channel_bytes;   ///< In-memory size of each graph, bytes.
+  int removed = 0;                      ///< Graphs the input had that are gone or replaced.
+  int schema_major_before = 0, schema_minor_before = 0;  ///< The input's schema version.
+  double seconds = 0.0;                                  ///< Whole run, wall time.
+};
+
+/// Reads the map at `input` (any supported schema version), builds (or removes) its
+/// ungated-search graphs and writes it atomically to `output` ("" or the input's path = in
+/// place, once the new file is complete). The way to index a merged, trimmed or older map.
+Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& output,
+                                  const IndexMapOptions& options = {});
 
 /// What CalibrateMapFile did.
 struct CalibrateSummary {

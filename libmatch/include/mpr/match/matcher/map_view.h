@@ -21,6 +21,7 @@
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
 #include "mpr/map/sign/map_signature.h"
+#include "mpr/match/ann/hnsw_index.h"
 #include "mpr/match/descriptors/bow_index.h"
 #include "mpr/match/descriptors/descriptor.h"
 
@@ -83,6 +84,18 @@ class ChannelView {
   /// Fails only on a descriptor CheckDescriptor refuses.
   Result<BestMatch> FindBest(const Descriptor& query, const std::vector<int64_t>* candidates) const;
 
+  /// The channel's ungated-search graph (hnsw_index.h), nullptr if the map has none for it
+  /// (BoW channels never have one: their inverted index is already sublinear).
+  const HnswIndex* ann() const { return ann_.get(); }
+  /// Approximate best match over every frame, through ann() (an InvalidArgument if there is
+  /// none): the graph's `ef` (1..4096) closest frames, re-ranked exactly by FindBest over them,
+  /// so the distance and the tie rule are FindBest's for the frame returned, and the frame is
+  /// the exhaustive search's whenever that frame is among the candidates. `candidates` receives
+  /// the candidate frames (sorted), for the rival search of the calibrated decision. `scratch`
+  /// must be sized for num_frames (one per thread). Cost: O(ef * log(frames) * dimension).
+  Result<BestMatch> FindBestApprox(const Descriptor& query, int ef, HnswScratch* scratch,
+                                   std::vector<int64_t>* candidates) const;
+
  private:
   friend class MapView;
   ChannelView() = default;
@@ -91,6 +104,7 @@ class ChannelView {
   Modality modality_ = Modality::kColor;
   Metric metric_ = Metric::kL2;
   std::optional<BowInvertedIndex> bow_;  // kBowL1 only.
+  std::shared_ptr<const HnswIndex> ann_;  // Dense channels with a stored graph only.
   int64_t num_rows_ = 0;
 };
 
@@ -98,7 +112,8 @@ class ChannelView {
 class MapView {
  public:
   /// Reads `path` loading only options.channels (ReadOptions::channels), checks that the data
-  /// the matcher indexes into is consistent, and builds the BoW inverted indices. Errors name
+  /// the matcher indexes into is consistent, builds the BoW inverted indices and takes the
+  /// stored ungated-search graphs of the loaded channels (no graph is built here). Errors name
   /// the file and the object at fault.
   static Result<std::shared_ptr<const MapView>> Open(const std::string& path,
                                                      const MapViewOptions& options = {});
@@ -127,7 +142,9 @@ class MapView {
   int image_width() const { return map_.image_width; }
   int image_height() const { return map_.image_height; }
   const map::VocabularyData& vocabulary() const { return map_.vocabulary; }
-  /// The whole loaded map (only the selected channels are in it).
+  /// The whole loaded map (only the selected channels are in it), except its `ann` graphs:
+  /// the view moves them into its channels' indices (ChannelView::ann()), so route_map().ann
+  /// is empty.
   const map::RouteMap& route_map() const { return map_; }
 
   const std::vector<ChannelView>& channels() const { return channels_; }

@@ -8,7 +8,12 @@
 //     for this query; the result is kNoCandidates, and the abstention is kept in the window, so
 //     later queries see "undefined" for it. A map with no positioned frame cannot gate: its
 //     queries are ungated (MatchResult::gated says so).
-//  2. Per enabled channel, the exact best candidate (MapView / ChannelView::FindBest).
+//  2. Per enabled channel, the best candidate: the exact one among the gate's frames
+//     (MapView / ChannelView::FindBest). An ungated query on a map whose dense channels carry
+//     an ungated-search graph (hnsw_index.h) may instead search through the graph
+//     (MatcherOptions::search; ChannelView::FindBestApprox: the graph's candidates re-ranked
+//     exactly); the calibrated decision then seeks the rival among the same candidates.
+//     MatchResult::search reports which path a query took.
 //  3. Cone scores over the last n_q best matches, votes confined to the voting match's segment,
 //     divided by w = min(n_q, i+1) (cone.h: interval form, exactly the dense formula).
 //  4. Fusion S = sum_c lambda_c S_c / sum_c lambda_c.
@@ -54,6 +59,31 @@ const char* DecisionRuleName(DecisionRule rule);
 /// Parses DecisionRuleName's names; the error lists them.
 Result<DecisionRule> ParseDecisionRule(const std::string& name);
 
+/// How ungated queries search the dense channels (gated queries are always exact).
+enum class SearchMode {
+  kAuto,   ///< Through a channel's graph when it has one and the map has >= ann_min_frames.
+  kExact,  ///< Exhaustively, always.
+  kAnn,    ///< Through the graphs; every searched dense channel must have one.
+};
+/// "auto", "exact", "ann".
+const char* SearchModeName(SearchMode mode);
+/// Parses SearchModeName's names; the error lists them.
+Result<SearchMode> ParseSearchMode(const std::string& name);
+
+/// The path one query's search took.
+enum class SearchPath {
+  kGated,  ///< Exact search among the GNSS gate's frames.
+  kExact,  ///< Ungated, exhaustive over every frame.
+  kAnn,    ///< Ungated, at least one dense channel through its graph (BoW: its inverted index).
+};
+/// "gated", "exact", "ann".
+const char* SearchPathName(SearchPath path);
+
+/// Default of MatcherOptions::ann_min_frames: below this an exhaustive search costs about a
+/// millisecond per channel on one core (docs/benchmarks.md), so the graph is not worth its
+/// small loss of agreement.
+inline constexpr int64_t kDefaultAnnMinFrames = 20000;
+
 /// Default confidence threshold of the calibrated decision: report when the fused score beats
 /// 90% of the map's own off-map pseudo walks. Chosen on Gardens Point half/last-part maps and
 /// reported on the others (docs/decision.md).
@@ -86,6 +116,14 @@ struct MatcherOptions {
   /// max(gnss_radius_m, gnss_accuracy_sigma * accuracy_m) (a poor fix widens its own gate).
   /// 0 = the paper's fixed radius. Finite, >= 0.
   double gnss_accuracy_sigma = 0.0;
+  /// Ungated search of the dense channels (see SearchMode). kAnn fails at creation, naming
+  /// the channel, if a searched dense channel has no graph.
+  SearchMode search = SearchMode::kAuto;
+  /// kAuto uses the graphs only for maps with at least this many frames, >= 0.
+  int64_t ann_min_frames = kDefaultAnnMinFrames;
+  /// Candidates the graph search keeps and the exact re-rank scores, 1..4096. More: higher
+  /// agreement with the exact search, slower (docs/benchmarks.md measures both).
+  int ann_ef_search = 96;
   /// Candidate frames kept in MatchResult::top (for recall@K), >= 0.
   int top_k = 5;
   /// Radius of the winner's neighbourhood excluded when finding the runner-up, frames, >= 0
@@ -164,6 +202,7 @@ struct MatchResult {
   std::vector<ChannelMatch> channels;  ///< One per enabled channel, in options order.
   bool has_fix = false;                ///< The query came with a valid fix.
   bool gated = false;                  ///< The GNSS gate was applied.
+  SearchPath search = SearchPath::kExact;  ///< The search path taken (kGated iff gated).
   int64_t num_candidates = 0;          ///< Frames in the gate (all frames when ungated).
 
   /// Position of best_frame (NaN if none or the frame has no fix); UTM in the map's zone.
