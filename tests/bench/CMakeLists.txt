@@ -46,3 +46,9 @@ if(MPR_BUILD_TOOLS AND MPR_BUILD_TESTS)
     DEPENDS mapimport make_test_video USES_TERMINAL)
   add_dependencies(bench run_bench_video_import)
 endif()
+
+# Ungated search: HNSW graph build, per-query time and agreement with the exhaustive search on
+# a synthetic random-walk map of one dense channel (1M frames by default).
+mpr_add_executable(NAME bench_ann SOURCES bench_ann.cc DEPS mpr_match_matcher)
+add_custom_target(run_bench_ann COMMAND bench_ann DEPENDS bench_ann USES_TERMINAL)
+add_dependencies(bench run_bench_ann)

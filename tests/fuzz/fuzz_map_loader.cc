@@ -1,8 +1,9 @@
 // Fuzz target: the route-map loader on untrusted bytes. The input is written to a temporary
 // .h5 file and read with mpr::map::ReadRouteMap (checksums verified); a map that loads is then
 // validated (ValidateRouteMap) and opened as a matcher view (MapView::FromRouteMap, which builds
-// the grid and BoW inverted indices), and one query of every channel's first row is matched, so
-// every index the matcher would follow is exercised. A map with embedded networks
+// the grid and BoW inverted indices, and takes the ungated-search graphs), and one query of every
+// channel's first row is matched, ungated through the graphs when the map has any, so every
+// index the matcher would follow is exercised. A map with embedded networks
 // (/networks) also has every cnn channel whose model_sha256 names one of them rebuilt with an
 // empty allow-list: that must be refused before any byte reaches OpenCV's model parser (a
 // success is a finding: the target traps). Any other result is fine; a crash, a sanitizer
@@ -50,6 +51,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!view.ok()) return 0;
   mpr::match::MatcherOptions options;
   options.create_extractors = false;
+  options.ann_min_frames = 0;  // A map with graphs is searched through them, whatever its size.
   auto matcher = mpr::match::Matcher::Create(*view, options);
   if (!matcher.ok()) return 0;
   std::map<std::string, mpr::match::Descriptor> query;

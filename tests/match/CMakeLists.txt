@@ -25,3 +25,7 @@ mpr_test(mpr_match_tune_tests SOURCES tune/genetic_test.cc tune/tuning_test.cc
          DEPS mpr_match_tune mpr_map_writer)
 mpr_test(mpr_match_build_tests SOURCES build/map_builder_test.cc
          DEPS mpr_match_build mpr_map_reader opencv_imgcodecs opencv_imgproc)
+# Ungated-search graphs: graph vs exhaustive search (synthetic and real data), stored graph
+# round trip, corrupt graphs, the matcher's search paths.
+mpr_test(mpr_match_ann_tests SOURCES ann/hnsw_index_test.cc
+         DEPS mpr_match_ann mpr_match_matcher mpr_match_build mpr_map_writer mpr_map_reader)

@@ -105,6 +105,7 @@ TEST_CASE("random maps round-trip every field", "[map_io]") {
       o.segments = 1 + static_cast<int>(seed % 3);
       o.fix_fraction = seed == 2 ? 1.0 : 0.7;
       o.calibration = seed != 3;  // Round trip of the optional null sample too.
+      o.ann = seed != 1;          // And of the optional ungated-search graphs.
       const RouteMap map = MakeRandomMap(seed * 100 + start, o);
       REQUIRE(ValidateRouteMap(map).ok());
       const std::string path = dir.File("m" + std::to_string(count++) + ".h5");
@@ -415,6 +416,71 @@ TEST_CASE("reader checks redundant and index fields", "[map_io]") {
     REQUIRE(st.code() == StatusCode::kCorrupt);
     REQUIRE(Contains(st.message(), path));
     REQUIRE(Contains(st.message(), "frames[4]"));
+  }
+}
+
+TEST_CASE("ungated-search graphs: subsets read, corrupt arrays refused naming the field",
+          "[map_io][ann]") {
+  TempDir dir;
+  RandomMapOptions o{1, 20, 20, 1.0};
+  o.ann = true;
+  const RouteMap map = MakeRandomMap(62, o);
+  REQUIRE(map.ann.size() == 2);  // gist/color and ldb/infrared.
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  SECTION("a channel subset reads only its graph; a header-only read none") {
+    ReadOptions ro;
+    ro.channels = {"ldb/infrared"};
+    Result<RouteMap> r = ReadRouteMap(path, ro);
+    REQUIRE(r.ok());
+    REQUIRE(r->ann.size() == 1);
+    CHECK(r->ann[0].channel == "ldb/infrared");
+    ro.channels.clear();
+    ro.load_descriptors = false;
+    r = ReadRouteMap(path, ro);
+    REQUIRE(r.ok());
+    CHECK(r->ann.empty());
+  }
+  SECTION("a neighbour out of range") {
+    SetElement<int32_t>(path, "/ann/ldb/infrared/neighbors", 3, 1000, H5T_NATIVE_INT32);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    CHECK(Contains(r.status().message(), "/ann/ldb/infrared"));
+    CHECK(Contains(r.status().message(), "neighbors[3] = 1000 is not a frame index"));
+  }
+  SECTION("offsets that do not follow the levels") {
+    SetElement<int64_t>(path, "/ann/gist/color/offsets", 1, 1, H5T_NATIVE_INT64);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    CHECK(Contains(r.status().message(), "/ann/gist/color"));
+    CHECK(Contains(r.status().message(), "offsets[1] - offsets[0]"));
+  }
+  SECTION("a level out of range") {
+    SetElement<int32_t>(path, "/ann/gist/color/levels", 0, 0, H5T_NATIVE_INT32);
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.status().code() == StatusCode::kCorrupt);
+    CHECK(Contains(r.status().message(), "levels[0] = 0 is outside 1..64"));
+  }
+  SECTION("in memory: entry point, max_level, sizes, channel, method") {
+    auto bad = [&](auto change, const std::string& part) {
+      RouteMap m = map;
+      change(m.ann[0]);
+      const Status st = ValidateRouteMap(m);
+      INFO(st.ToString());
+      CHECK(st.code() == StatusCode::kCorrupt);
+      CHECK(Contains(st.message(), part));
+      CHECK(WriteRouteMap(m, dir.File("bad.h5")).code() == StatusCode::kCorrupt);
+    };
+    bad([](AnnIndexData& a) { a.max_level += 1; }, "max_level");
+    bad([](AnnIndexData& a) { a.entry_point = -1; }, "entry_point = -1");
+    bad([](AnnIndexData& a) { a.neighbors.pop_back(); }, "neighbors has");
+    bad([](AnnIndexData& a) { a.levels.pop_back(); }, "levels has");
+    bad([](AnnIndexData& a) { a.channel = "gist/depth"; }, "no such channel");
+    bad([](AnnIndexData& a) { a.method = "ivf"; }, "method 'ivf'");
+    bad([](AnnIndexData& a) { a.m = 1; }, "m = 1");
+    RouteMap twice = map;
+    twice.ann.push_back(twice.ann[0]);
+    CHECK(Contains(ValidateRouteMap(twice).message(), "two indices"));
   }
 }
 

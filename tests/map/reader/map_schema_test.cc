@@ -182,6 +182,7 @@ int64_t Resolve(const std::string& sym, const std::string& path,
   if (sym == "inputs") return len(parent + "/input_role");
   if (sym == "skipped") return -1;
   if (sym == "pseudo_queries") return len("/calibration/frame");
+  if (sym == "links") return -1;  // offsets[frames]: checked by the reader, not here.
   if (sym == "size_bytes") return attr(parent, "size_bytes");
   if (sym == "fixes") {
     Result<RouteMap> m = ReadRouteMap(file);
@@ -326,6 +327,7 @@ TEST_CASE("writer output matches the machine-readable schema in both directions"
   variants[3].segments = 0;
   variants[4].dense_f32 = variants[4].dense_u8 = variants[4].bow = false;
   variants[0].calibration = variants[1].calibration = true;  // The optional /calibration group.
+  variants[0].ann = variants[2].ann = true;                  // The optional /ann group.
   for (size_t i = 0; i < variants.size(); ++i) {
     INFO("variant " << i);
     const RouteMap map = mpr::test::MakeRandomMap(300 + i, variants[i]);

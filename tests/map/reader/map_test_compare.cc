@@ -98,6 +98,19 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
   REQUIRE(a.grid.cell_y == b.grid.cell_y);
   REQUIRE(a.grid.cell_offset == b.grid.cell_offset);
   REQUIRE(a.grid.frame_index == b.grid.frame_index);
+  REQUIRE(a.ann.size() == b.ann.size());
+  for (size_t i = 0; i < a.ann.size(); ++i) {
+    INFO("ann " << a.ann[i].channel);
+    REQUIRE(a.ann[i].channel == b.ann[i].channel);
+    REQUIRE(a.ann[i].method == b.ann[i].method);
+    REQUIRE(a.ann[i].m == b.ann[i].m);
+    REQUIRE(a.ann[i].ef_construction == b.ann[i].ef_construction);
+    REQUIRE(a.ann[i].max_level == b.ann[i].max_level);
+    REQUIRE(a.ann[i].entry_point == b.ann[i].entry_point);
+    REQUIRE(a.ann[i].levels == b.ann[i].levels);
+    REQUIRE(a.ann[i].offsets == b.ann[i].offsets);
+    REQUIRE(a.ann[i].neighbors == b.ann[i].neighbors);
+  }
   REQUIRE(a.calibration.walk_length == b.calibration.walk_length);
   REQUIRE(a.calibration.exclusion_radius_frames == b.calibration.exclusion_radius_frames);
   REQUIRE(a.calibration.rival_radius_frames == b.calibration.rival_radius_frames);

@@ -254,6 +254,31 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
       c.channels.push_back(std::move(cc));
     }
   }
+  if (o.ann && !map.frames.empty()) {
+    // Random links in the stored layout (route_map.h); not a searched graph, only valid.
+    const int64_t n = static_cast<int64_t>(map.frames.size());
+    for (const map::Channel& ch : map.channels) {
+      if (ch.sparse()) continue;
+      map::AnnIndexData a;
+      a.channel = ch.name;
+      a.m = 2 + static_cast<int32_t>(rng() % 4);
+      a.ef_construction = 10 + static_cast<int32_t>(rng() % 50);
+      a.offsets.push_back(0);
+      for (int64_t j = 0; j < n; ++j) {
+        const int32_t levels = rng() % 4 == 0 ? 1 + static_cast<int32_t>(rng() % 3) : 1;
+        a.levels.push_back(levels);
+        a.offsets.push_back(a.offsets.back() + 2 * a.m + (levels - 1) * a.m);
+      }
+      a.max_level = *std::max_element(a.levels.begin(), a.levels.end()) - 1;
+      for (int64_t j = 0; j < n; ++j) {
+        if (a.levels[static_cast<size_t>(j)] == a.max_level + 1) a.entry_point = static_cast<int32_t>(j);
+      }
+      for (int64_t k = 0; k < a.offsets.back(); ++k) {
+        a.neighbors.push_back(rng() % 5 == 0 ? -1 : static_cast<int32_t>(rng() % n));
+      }
+      map.ann.push_back(std::move(a));
+    }
+  }
   return map;
 }
 

@@ -20,6 +20,7 @@ struct RandomMapOptions {
   bool bow = true;            ///< Add bow/color (sparse) and a vocabulary.
   bool provenance = true;     ///< Add provenance entries.
   bool calibration = false;   ///< Add a (random but valid) calibration null sample.
+  bool ann = false;           ///< Add a random graph of valid layout to each dense channel.
   int networks = 0;           ///< Embedded network files (random bytes), each referred to by
                               ///< the params (model_sha256) of one added cnn/color channel.
   int start = 0;              ///< Start position: 0 Oslo (32N), 1 Sydney (56S), 2 astride the
