@@ -39,6 +39,7 @@ mpr_add_executable(NAME make_test_video SOURCES make_test_video.cc
                    DEPS opencv_core opencv_imgcodecs opencv_imgproc opencv_videoio CLI11::CLI11)
 mpr_tool_test(mapimport_video mapimport_video_test.sh $<TARGET_FILE:make_test_video>)
 mpr_tool_test(mapcalibrate mapcalibrate_test.sh)
+mpr_tool_test(mapindex mapindex_test.sh)
 # examples/device built against an installed tree and run on a video.
 mpr_tool_test(device_example device_example_test.sh $<TARGET_FILE:make_match_test_map>
               $<TARGET_FILE:make_test_video>)

@@ -38,7 +38,8 @@ for x, y in zip(a, b):
 assert any(x["confidence"] is not None for x in a)
 PY
 
-# The upgrade path: a map marked schema 1.0 without the group gets it, in place, and reads as 1.1.
+# The upgrade path: a map marked schema 1.0 without the group gets it, in place, and is written
+# in the current version (1.2).
 cp "$T/without.h5" "$T/old.h5"
 $PY - "$T/old.h5" <<'PY'
 import h5py, sys, numpy as np
@@ -49,8 +50,8 @@ PY
 $PY -c "import json; d=json.load(open('$T/cal.json')); assert d['schema_before']=='1.0' and d['pseudo_queries']>100, d"
 [[ $(q "$T/old.h5") -eq $(q "$T/with.h5") ]] || fail "mapcalibrate sample size differs from mapbuild's"
 "$BIN/mapinfo" "$T/old.h5" --validate >/dev/null || fail "calibrated map does not validate"
-"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 1), v" \
-  || fail "not upgraded to 1.1"
+"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 2), v" \
+  || fail "not written as 1.2"
 
 # Trimmed maps carry no sample (frame indices change); mapcalibrate -o adds it to a copy.
 "$BIN/maptrim" "$T/with.h5" -o "$T/trim.h5" --frames 0:120 >/dev/null

@@ -339,6 +339,12 @@ class PyMatcher {
         mo.gnss_gating = v.cast<bool>();
       } else if (k == "gnss_accuracy_sigma") {
         mo.gnss_accuracy_sigma = v.cast<double>();
+      } else if (k == "search") {
+        mo.search = Unwrap(mpr::match::ParseSearchMode(v.cast<std::string>()));
+      } else if (k == "ann_ef_search") {
+        mo.ann_ef_search = v.cast<int>();
+      } else if (k == "ann_min_frames") {
+        mo.ann_min_frames = v.cast<int64_t>();
       } else if (k == "top_k") {
         mo.top_k = v.cast<int>();
       } else if (k == "margin_radius_frames") {
@@ -351,8 +357,8 @@ class PyMatcher {
         throw py::type_error(
             "Matcher: unknown option '" + k +
             "' (known: channels, weights, n_q, v_min, v_max, threshold, gnss_radius_m, "
-            "gnss_gating, gnss_accuracy_sigma, top_k, margin_radius_frames, verify_checksums, "
-            "trusted_keys)");
+            "gnss_gating, gnss_accuracy_sigma, search, ann_ef_search, ann_min_frames, top_k, "
+            "margin_radius_frames, verify_checksums, trusted_keys)");
       }
     }
     mpr::map::Result<mpr::match::Matcher> m = Status::Internal("not created");
@@ -449,6 +455,9 @@ class PyMatcher {
     d["gnss_radius_m"] = *o.gnss_radius_m;
     d["gnss_gating"] = o.gnss_gating;
     d["gnss_accuracy_sigma"] = o.gnss_accuracy_sigma;
+    d["search"] = mpr::match::SearchModeName(o.search);
+    d["ann_ef_search"] = o.ann_ef_search;
+    d["ann_min_frames"] = o.ann_min_frames;
     d["top_k"] = o.top_k;
     d["margin_radius_frames"] = o.margin_radius_frames;
     return d;
@@ -549,7 +558,9 @@ PYBIND11_MODULE(mpr, m) {
       "Matcher(path, **options): the online matcher over the map at `path`.\n"
       "Options (unset = the map's stored value): channels, weights (dict), n_q, "
       "v_min, v_max, threshold, gnss_radius_m, gnss_gating (bool), "
-      "gnss_accuracy_sigma, top_k, margin_radius_frames, verify_checksums, trusted_keys "
+      "gnss_accuracy_sigma, search ('auto', 'exact' or 'ann': how ungated queries search; each "
+      "result's 'search' says which path it took), ann_ef_search, ann_min_frames, top_k, "
+      "margin_radius_frames, verify_checksums, trusted_keys "
       "(PEM public key files: only maps signed by one of them are opened).\n"
       "Calls on one Matcher are serialised; use one Matcher per walk.")
       .def(py::init<const std::string&, const py::kwargs&>(), py::arg("path"))

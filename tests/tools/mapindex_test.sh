@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# mapindex, mapbuild --ann and the matcher's search paths: mapbuild --ann hnsw stores a graph
+# of every dense channel (schema 1.2 /ann, mapinfo shows it, --validate checks it), mapmatch
+# without GNSS reports search "ann" through it and "exact" with --search exact, with fixes
+# "gated"; mapindex adds graphs to a map without them (also one marked schema 1.1) and
+# --remove drops them; trimmed and merged maps carry none; bad input fails naming the file.
+#   $1 tools dir
+source "$(dirname "$0")/lib.sh"
+BIN="$1"
+EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
+T=$TMP
+"$BIN/mapindex" --help >"$TMP/help.txt" && grep -q "ungated-search graphs" "$TMP/help.txt" || fail "--help"
+"$BIN/mapbuild" --help >"$TMP/help_build.txt"
+grep -q -- "--ann " "$TMP/help_build.txt" || fail "mapbuild --help lacks --ann"
+"$BIN/mapmatch" --help >"$TMP/help_match.txt"
+grep -q -- "--search" "$TMP/help_match.txt" || fail "mapmatch --help lacks --search"
+"$BIN/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" -o "$T/summer.csv" 2>/dev/null
+"$BIN/mapimport" --images "$EX/winter.txt" --gnss "$EX/gps_winter.csv" --gnss-noise-m 10 \
+  --noise-seed 7 --frame-interval-s 10 -o "$T/winter.csv" 2>/dev/null
+build() {
+  "$BIN/mapbuild" --traversal "$T/summer.csv" --channels gist/color,ldb/color --image-size 64x32 \
+    --gist-internal-width 64 --gist-internal-height 32 --gnss-radius-m 500 --quiet "$@"
+}
+build -o "$T/ann.h5" --ann hnsw --ann-m 8
+build -o "$T/plain.h5"
+graphs() { "$BIN/mapinfo" "$1" --json | $PY -c "import json,sys; print(','.join(a['channel'] for a in json.load(sys.stdin)['ann']))"; }
+[[ $(graphs "$T/ann.h5") == "gist/color,ldb/color" ]] || fail "mapbuild --ann stored: $(graphs "$T/ann.h5")"
+[[ -z $(graphs "$T/plain.h5") ]] || fail "a map built without --ann has graphs"
+"$BIN/mapinfo" "$T/ann.h5" | grep -q "ann index:      ldb/color: hnsw m=8" || fail "mapinfo text lacks the graph"
+"$BIN/mapinfo" "$T/plain.h5" | grep -q "ann index:      none" || fail "mapinfo text lacks 'none'"
+"$BIN/mapinfo" "$T/ann.h5" --validate >/dev/null || fail "the indexed map does not validate"
+
+# Paths: ungated through the graph, exhaustive on request, gated with fixes.
+paths() { $PY -c "import json,sys; print(' '.join(sorted({json.loads(l)['search'] for l in open(sys.argv[1])})))" "$1"; }
+"$BIN/mapmatch" --map "$T/ann.h5" --query "$T/winter.csv" --no-gnss --search ann -q \
+  --output "$T/ann.jsonl" >/dev/null
+"$BIN/mapmatch" --map "$T/ann.h5" --query "$T/winter.csv" --no-gnss --search exact -q \
+  --output "$T/exact.jsonl" >/dev/null
+"$BIN/mapmatch" --map "$T/ann.h5" --query "$T/winter.csv" --search ann -q \
+  --output "$T/gated.jsonl" >/dev/null
+"$BIN/mapmatch" --map "$T/ann.h5" --query "$T/winter.csv" --no-gnss -q \
+  --output "$T/auto.jsonl" >/dev/null
+[[ $(paths "$T/ann.jsonl") == "ann" ]] || fail "--search ann: $(paths "$T/ann.jsonl")"
+[[ $(paths "$T/exact.jsonl") == "exact" ]] || fail "--search exact: $(paths "$T/exact.jsonl")"
+# With fixes: gated (exact) wherever the query has one, through the graph where it has none.
+$PY - "$T/gated.jsonl" <<'PY' || fail "with fixes: wrong paths"
+import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1])]
+assert all(r["search"] == ("gated" if r["has_fix"] else "ann") for r in rows)
+assert sum(r["has_fix"] for r in rows) > 200
+PY
+[[ $(paths "$T/auto.jsonl") == "exact" ]] || fail "auto on a small map: $(paths "$T/auto.jsonl")"
+"$BIN/mapmatch" --map "$T/ann.h5" --query "$T/winter.csv" --no-gnss --ann-min-frames 10 -q \
+  --output "$T/auto_low.jsonl" >/dev/null
+[[ $(paths "$T/auto_low.jsonl") == "ann" ]] || fail "auto above --ann-min-frames: $(paths "$T/auto_low.jsonl")"
+$PY - "$T/ann.jsonl" "$T/exact.jsonl" <<'PY'
+import json, sys
+a = [json.loads(l) for l in open(sys.argv[1])]
+b = [json.loads(l) for l in open(sys.argv[2])]
+assert len(a) == len(b) == 240, (len(a), len(b))
+same = sum(x["channels"][c]["frame"] == y["channels"][c]["frame"] for x, y in zip(a, b) for c in range(2))
+assert same >= 0.99 * 2 * len(a), same
+PY
+expect_fail 1 "has no ungated-search index" "$BIN/mapmatch" --map "$T/plain.h5" \
+  --query "$T/winter.csv" --no-gnss --search ann -q
+expect_fail 1 "search" "$BIN/mapmatch" --map "$T/plain.h5" --query "$T/winter.csv" --search fast -q
+
+# mapindex: adds graphs (here to a map marked schema 1.1), --channels, --remove.
+cp "$T/plain.h5" "$T/old.h5"
+$PY - "$T/old.h5" <<'PY'
+import h5py, sys, numpy as np
+with h5py.File(sys.argv[1], "r+") as f:
+    f.attrs["schema_version_minor"] = np.int32(1)
+PY
+"$BIN/mapindex" "$T/old.h5" --json --threads 1 >"$T/index.json"
+$PY -c "import json; d=json.load(open('$T/index.json')); assert d['schema_before']=='1.1' and [c['channel'] for c in d['indexed']]==['gist/color','ldb/color'], d"
+[[ $(graphs "$T/old.h5") == "gist/color,ldb/color" ]] || fail "mapindex stored: $(graphs "$T/old.h5")"
+"$BIN/mapinfo" "$T/old.h5" --validate >/dev/null || fail "mapindex output does not validate"
+"$BIN/mapindex" "$T/plain.h5" -o "$T/ldb_only.h5" --channels ldb/color >/dev/null
+[[ $(graphs "$T/ldb_only.h5") == "ldb/color" ]] || fail "--channels: $(graphs "$T/ldb_only.h5")"
+[[ -z $(graphs "$T/plain.h5") ]] || fail "mapindex -o changed its input"
+"$BIN/mapindex" "$T/ldb_only.h5" --remove >/dev/null
+[[ -z $(graphs "$T/ldb_only.h5") ]] || fail "--remove kept a graph"
+
+# Operations that change the frame set drop the graphs.
+"$BIN/maptrim" "$T/ann.h5" -o "$T/trim.h5" --frames 0:120 >/dev/null
+[[ -z $(graphs "$T/trim.h5") ]] || fail "a trimmed map kept its graphs"
+"$BIN/mapmerge" "$T/ann.h5" "$T/old.h5" -o "$T/merged.h5" --prefix-ids >/dev/null
+[[ -z $(graphs "$T/merged.h5") ]] || fail "a merged map kept graphs"
+
+# Bad input.
+expect_fail 1 "nothere.h5" "$BIN/mapindex" "$T/nothere.h5"
+echo "not a map" >"$T/bad.h5"
+expect_fail 1 "bad.h5" "$BIN/mapindex" "$T/bad.h5"
+expect_fail 1 "m = 1" "$BIN/mapindex" "$T/plain.h5" --m 1
+expect_fail 1 "no channel 'gist/depth'" "$BIN/mapindex" "$T/plain.h5" --channels gist/depth
+expect_fail 1 "expected hnsw or none" build -o "$T/x.h5" --ann ivf
+[[ ! -e "$T/nothere.h5" && ! -e "$T/x.h5" ]] || fail "a failed run left a file"
+echo "mapindex tests passed"
