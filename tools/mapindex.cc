@@ -28,8 +28,7 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   app.add_option("--m", options.hnsw.m, "Links per frame (2*m on the base layer), 2..256")
       ->capture_default_str();
-  app.add_option("--ef-construction", options.hnsw.ef_construction,
-                 "Build beam width, 1..4096")
+  app.add_option("--ef-construction", options.hnsw.ef_construction, "Build beam width, 1..4096")
       ->capture_default_str();
   app.add_option("--threads", options.hnsw.threads,
                  "Build threads (0 = all cores; 1 = reproducible graph)")

@@ -180,15 +180,14 @@ int main(int argc, char** argv) {
   const double build_cpu_s = static_cast<double>(c1.tv_sec - c0.tv_sec) +
                              1e-9 * static_cast<double>(c1.tv_nsec - c0.tv_nsec);
   if (!graph.ok()) Die(graph.status().ToString());
-  const int64_t graph_bytes = static_cast<int64_t>(graph->levels.size() * 4 +
-                                                   graph->offsets.size() * 8 +
-                                                   graph->neighbors.size() * 4);
-  std::printf("graph build: %.1f s wall on %d threads, %.1f s CPU (%.1f CPU-us per frame), %d "
-              "layers, %.1f MiB (%.1f bytes per frame)\n",
-              build_s, a.build_threads, build_cpu_s,
-              build_cpu_s * 1e6 / static_cast<double>(a.frames), graph->max_level + 1,
-              static_cast<double>(graph_bytes) / (1 << 20),
-              static_cast<double>(graph_bytes) / static_cast<double>(a.frames));
+  const int64_t graph_bytes = static_cast<int64_t>(
+      graph->levels.size() * 4 + graph->offsets.size() * 8 + graph->neighbors.size() * 4);
+  std::printf(
+      "graph build: %.1f s wall on %d threads, %.1f s CPU (%.1f CPU-us per frame), %d "
+      "layers, %.1f MiB (%.1f bytes per frame)\n",
+      build_s, a.build_threads, build_cpu_s, build_cpu_s * 1e6 / static_cast<double>(a.frames),
+      graph->max_level + 1, static_cast<double>(graph_bytes) / (1 << 20),
+      static_cast<double>(graph_bytes) / static_cast<double>(a.frames));
   std::fflush(stdout);
   m.ann.push_back(std::move(graph).value());
   auto view = mpr::match::MapView::FromRouteMap(std::move(m), {}, "synthetic");

@@ -144,7 +144,8 @@ Result<map::AnnIndexData> BuildHnswIndex(const map::Channel& channel,
       }
     }
     for (omp_lock_t& l : locks) omp_destroy_lock(&l);
-    if (failed) return Status::Internal("ann: building the graph of " + channel.name + ": " + failure);
+    if (failed)
+      return Status::Internal("ann: building the graph of " + channel.name + ": " + failure);
     map::AnnIndexData d;
     d.channel = channel.name;
     d.method = "hnsw";

@@ -318,7 +318,9 @@ struct RealCase {
   const char* query;
 };
 
-double RealAgreement(const RealCase& rc, int ef, std::string* report) {
+// Agreement rate over both channels for each beam of `efs`.
+std::vector<double> RealAgreement(const RealCase& rc, const std::vector<int>& efs,
+                                  std::string* report) {
   BuildOptions bo;
   bo.traversals = {mpr::test::DatasetPath(rc.database)};
   bo.channels = {"gist/color", "ldb/color"};
@@ -336,34 +338,38 @@ double RealAgreement(const RealCase& rc, int ef, std::string* report) {
   auto view = MapView::FromRouteMap(std::move(dbm));
   REQUIRE(view.ok());
   HnswScratch scratch((*view)->num_frames());
-  int agree = 0, total = 0;
+  std::vector<double> rates;
   std::vector<int64_t> cand;
-  for (const ChannelView& cv : (*view)->channels()) {
-    const map::Channel* qc = qm->FindChannel(cv.name());
-    REQUIRE(qc != nullptr);
-    int ch_agree = 0;
-    for (int64_t i = 0; i < qc->num_rows(); ++i) {
-      Descriptor d;
-      const size_t at = static_cast<size_t>(i * qc->dimension);
-      if (cv.metric() == Metric::kL2) {
-        d.f32.assign(qc->f32.begin() + at, qc->f32.begin() + at + qc->dimension);
-      } else {
-        d.u8.assign(qc->u8.begin() + at, qc->u8.begin() + at + qc->dimension);
+  for (int ef : efs) {
+    int agree = 0, total = 0;
+    for (const ChannelView& cv : (*view)->channels()) {
+      const map::Channel* qc = qm->FindChannel(cv.name());
+      REQUIRE(qc != nullptr);
+      int ch_agree = 0;
+      for (int64_t i = 0; i < qc->num_rows(); ++i) {
+        Descriptor d;
+        const size_t at = static_cast<size_t>(i * qc->dimension);
+        if (cv.metric() == Metric::kL2) {
+          d.f32.assign(qc->f32.begin() + at, qc->f32.begin() + at + qc->dimension);
+        } else {
+          d.u8.assign(qc->u8.begin() + at, qc->u8.begin() + at + qc->dimension);
+        }
+        auto e = cv.FindBest(d, nullptr);
+        auto a = cv.FindBestApprox(d, ef, &scratch, &cand);
+        REQUIRE(e.ok());
+        REQUIRE(a.ok());
+        ch_agree += a->frame == e->frame;
       }
-      auto e = cv.FindBest(d, nullptr);
-      auto a = cv.FindBestApprox(d, ef, &scratch, &cand);
-      REQUIRE(e.ok());
-      REQUIRE(a.ok());
-      ch_agree += a->frame == e->frame;
+      agree += ch_agree;
+      total += static_cast<int>(qc->num_rows());
+      char line[160];
+      std::snprintf(line, sizeof line, "%s %s ef=%d: %d/%lld equal; ", rc.name, cv.name().c_str(),
+                    ef, ch_agree, static_cast<long long>(qc->num_rows()));
+      *report += line;
     }
-    agree += ch_agree;
-    total += static_cast<int>(qc->num_rows());
-    char line[160];
-    std::snprintf(line, sizeof line, "%s %s ef=%d: %d/%lld equal; ", rc.name, cv.name().c_str(),
-                  ef, ch_agree, static_cast<long long>(qc->num_rows()));
-    *report += line;
+    rates.push_back(static_cast<double>(agree) / total);
   }
-  return static_cast<double>(agree) / total;
+  return rates;
 }
 
 }  // namespace
@@ -378,10 +384,11 @@ TEST_CASE("real data: graph best match equals the exhaustive one for >= 99% of q
   for (const RealCase& rc : cases) {
     if (!mpr::test::HaveDataset(rc.database)) continue;
     std::string report;
-    // The matcher's default beam (it covers half of Gardens Point, 5% of Nordland; bench_ann
-    // --real measures smaller beams too, docs/benchmarks.md).
-    const double rate = RealAgreement(rc, MatcherOptions().ann_ef_search, &report);
+    // The goal holds at the matcher's default beam (it covers half of Gardens Point but only 5%
+    // of Nordland); smaller beams are reported (docs/benchmarks.md), not checked.
+    const std::vector<double> rates =
+        RealAgreement(rc, {16, 32, MatcherOptions().ann_ef_search}, &report);
     WARN(report);
-    CHECK(rate >= 0.99);
+    CHECK(rates.back() >= 0.99);
   }
 }
