@@ -80,8 +80,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--ann-m", o.ann.m, "HNSW links per frame (2*m on the base layer), 2..256")
       ->capture_default_str();
-  app.add_option("--ann-ef-construction", o.ann.ef_construction,
-                 "HNSW build beam width, 1..4096")
+  app.add_option("--ann-ef-construction", o.ann.ef_construction, "HNSW build beam width, 1..4096")
       ->capture_default_str();
   // Grid and matcher defaults.
   app.add_option("--cell-size-m", o.cell_size_m,

@@ -3,8 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <cstring>
+#include <limits>
 #include <set>
 #include <unordered_set>
 
@@ -510,7 +510,8 @@ Status ValidateAnnIndex(const AnnIndexData& a, const Channel& c, int64_t n) {
     }
     top = std::max(top, l);
     const int64_t step = 2 * m + (l - 1) * m;
-    const int64_t lo = a.offsets[static_cast<size_t>(i)], hi = a.offsets[static_cast<size_t>(i) + 1];
+    const int64_t lo = a.offsets[static_cast<size_t>(i)],
+                  hi = a.offsets[static_cast<size_t>(i) + 1];
     if (hi - lo != step || hi < lo) {
       return Status::Corrupt(where + "offsets[" + std::to_string(i + 1) + "] - offsets[" +
                              std::to_string(i) + "] = " + std::to_string(hi - lo) +
@@ -568,7 +569,8 @@ Status ValidateRouteMap(const RouteMap& map) {
   std::set<std::string> indexed;
   for (const AnnIndexData& a : map.ann) {
     const Channel* c = map.FindChannel(a.channel);
-    if (c == nullptr) return Status::Corrupt("ann '" + a.channel + "': the map has no such channel");
+    if (c == nullptr)
+      return Status::Corrupt("ann '" + a.channel + "': the map has no such channel");
     MPR_RETURN_IF_ERROR(ValidateAnnIndex(a, *c, static_cast<int64_t>(map.frames.size())));
     if (!indexed.insert(a.channel).second) {
       return Status::Corrupt("ann '" + a.channel + "': the channel has two indices");

@@ -206,8 +206,7 @@ Status WriteAnn(const std::vector<AnnIndexData>& list, h5::Group& root) {
     MPR_RETURN_IF_ERROR(ch.WriteAttribute("entry_point", a.entry_point));
     MPR_RETURN_IF_ERROR(ch.WriteArray("levels", Dims1(a.levels.size()), a.levels.data()));
     MPR_RETURN_IF_ERROR(ch.WriteArray("offsets", Dims1(a.offsets.size()), a.offsets.data()));
-    MPR_RETURN_IF_ERROR(
-        ch.WriteArray("neighbors", Dims1(a.neighbors.size()), a.neighbors.data()));
+    MPR_RETURN_IF_ERROR(ch.WriteArray("neighbors", Dims1(a.neighbors.size()), a.neighbors.data()));
   }
   return Status::Ok();
 }

@@ -724,16 +724,16 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
     } else {
       std::vector<std::string> old_channels;
       for (const map::AnnIndexData& a : route.ann) old_channels.push_back(a.channel);
-      auto added =
-          AddAnnIndices(&route, options.channels, options.hnsw, &sum.channels, &sum.channel_seconds);
+      auto added = AddAnnIndices(&route, options.channels, options.hnsw, &sum.channels,
+                                 &sum.channel_seconds);
       if (!added.ok()) return added.WithContext(input);
       for (const std::string& c : sum.channels) {
         const map::AnnIndexData* a = route.FindAnn(c);
-        sum.channel_bytes.push_back(a == nullptr ? 0
-                                                 : static_cast<int64_t>(
-                                                       a->levels.size() * sizeof(int32_t) +
-                                                       a->offsets.size() * sizeof(int64_t) +
-                                                       a->neighbors.size() * sizeof(int32_t)));
+        sum.channel_bytes.push_back(
+            a == nullptr ? 0
+                         : static_cast<int64_t>(a->levels.size() * sizeof(int32_t) +
+                                                a->offsets.size() * sizeof(int64_t) +
+                                                a->neighbors.size() * sizeof(int32_t)));
         if (std::find(old_channels.begin(), old_channels.end(), c) != old_channels.end()) {
           ++sum.removed;
         }

@@ -180,8 +180,7 @@ Result<BestMatch> ChannelView::FindBest(const Descriptor& query,
   return best;
 }
 
-Result<BestMatch> ChannelView::FindBestApprox(const Descriptor& query, int ef,
-                                              HnswScratch* scratch,
+Result<BestMatch> ChannelView::FindBestApprox(const Descriptor& query, int ef, HnswScratch* scratch,
                                               std::vector<int64_t>* candidates) const {
   MPR_RETURN_IF_ERROR(CheckDescriptor(query));
   if (!ann_) {

@@ -442,10 +442,19 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
       any_ann = any_ann || use_ann[c];
     }
     const int64_t num_frames = view->num_frames();
-    auto impl = std::unique_ptr<Impl>(new Impl{std::move(view), *resolved, resolved->channels,
-                                               std::move(cvs), cone.weights, std::move(extractors),
-                                               std::move(scorer).value(), nullptr, {}, {},
-                                               std::move(use_ann), nullptr, {}});
+    auto impl = std::unique_ptr<Impl>(new Impl{std::move(view),
+                                               *resolved,
+                                               resolved->channels,
+                                               std::move(cvs),
+                                               cone.weights,
+                                               std::move(extractors),
+                                               std::move(scorer).value(),
+                                               nullptr,
+                                               {},
+                                               {},
+                                               std::move(use_ann),
+                                               nullptr,
+                                               {}});
     if (any_ann) impl->ann_scratch = std::make_unique<HnswScratch>(num_frames);
     if (resolved->decision == DecisionRule::kCalibrated) {
       MPR_RETURN_IF_ERROR(impl->PrepareCalibration(cone));
@@ -629,8 +638,7 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
     BestMatch b;
     if (ann) {
       MPR_ASSIGN_OR_RETURN(b, channel_views[c]->FindBestApprox(*q[c], options.ann_ef_search,
-                                                               ann_scratch.get(),
-                                                               &ann_candidates));
+                                                               ann_scratch.get(), &ann_candidates));
       searched = &ann_candidates;
       r->search = SearchPath::kAnn;
     } else {

@@ -271,7 +271,8 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
       }
       a.max_level = *std::max_element(a.levels.begin(), a.levels.end()) - 1;
       for (int64_t j = 0; j < n; ++j) {
-        if (a.levels[static_cast<size_t>(j)] == a.max_level + 1) a.entry_point = static_cast<int32_t>(j);
+        if (a.levels[static_cast<size_t>(j)] == a.max_level + 1)
+          a.entry_point = static_cast<int32_t>(j);
       }
       for (int64_t k = 0; k < a.offsets.back(); ++k) {
         a.neighbors.push_back(rng() % 5 == 0 ? -1 : static_cast<int32_t>(rng() % n));

@@ -162,15 +162,15 @@ struct CalibrationData {
 /// (ValidateAnnIndex in reader/map_reader.h). Absent in maps before schema 1.2, and dropped by
 /// operations that change the frame set (merge, trim): mapindex adds it again.
 struct AnnIndexData {
-  std::string channel;            ///< Channel name, as in `channels`.
-  std::string method = "hnsw";    ///< The only method: "hnsw".
-  int32_t m = 0;                  ///< Links per frame on layers >= 1 (2*m on layer 0), 2..256.
-  int32_t ef_construction = 0;    ///< Beam width the graph was built with, >= 1 (provenance).
-  int32_t max_level = 0;          ///< Top layer, 0-based: max(levels) - 1.
-  int32_t entry_point = 0;        ///< Frame where every search starts; on the top layer.
-  std::vector<int32_t> levels;    ///< Per frame, the number of layers it is on, 1..64.
-  std::vector<int64_t> offsets;   ///< frames + 1 entries, offsets[0] = 0 (see above).
-  std::vector<int32_t> neighbors; ///< offsets[frames] slots: frame index or -1.
+  std::string channel;             ///< Channel name, as in `channels`.
+  std::string method = "hnsw";     ///< The only method: "hnsw".
+  int32_t m = 0;                   ///< Links per frame on layers >= 1 (2*m on layer 0), 2..256.
+  int32_t ef_construction = 0;     ///< Beam width the graph was built with, >= 1 (provenance).
+  int32_t max_level = 0;           ///< Top layer, 0-based: max(levels) - 1.
+  int32_t entry_point = 0;         ///< Frame where every search starts; on the top layer.
+  std::vector<int32_t> levels;     ///< Per frame, the number of layers it is on, 1..64.
+  std::vector<int64_t> offsets;    ///< frames + 1 entries, offsets[0] = 0 (see above).
+  std::vector<int32_t> neighbors;  ///< offsets[frames] slots: frame index or -1.
 
   int64_t num_frames() const { return static_cast<int64_t>(levels.size()); }
 };

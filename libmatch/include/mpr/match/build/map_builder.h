@@ -35,12 +35,12 @@
 
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
+#include "mpr/match/ann/hnsw_index.h"
 #include "mpr/match/cnn/cnn.h"
 #include "mpr/match/descriptors/gist.h"
 #include "mpr/match/descriptors/ldb.h"
 #include "mpr/match/descriptors/orb_bow.h"
 #include "mpr/match/descriptors/vocabulary.h"
-#include "mpr/match/ann/hnsw_index.h"
 #include "mpr/match/matcher/calibration.h"
 
 namespace mpr::match {
@@ -153,7 +153,7 @@ struct IndexMapOptions {
 /// What IndexMapFile did.
 struct IndexSummary {
   int64_t frames = 0;
-  std::vector<std::string> channels;  ///< Channels indexed (none when removing).
+  std::vector<std::string> channels;    ///< Channels indexed (none when removing).
   std::vector<double> channel_seconds;  ///< Build wall time of each, seconds.
   std::vector<int64_t> channel_bytes;   ///< In-memory size of each graph, bytes.
   int removed = 0;                      ///< Graphs the input had that are gone or replaced.
