@@ -54,3 +54,8 @@ mpr_add_executable(NAME bench_map_memory SOURCES bench_map_memory.cc
 add_custom_target(run_bench_map_memory COMMAND bench_map_memory DEPENDS bench_map_memory
                   USES_TERMINAL)
 add_dependencies(bench run_bench_map_memory)
+# Ungated search: HNSW graph build, per-query time and agreement with the exhaustive search on
+# a synthetic random-walk map of one dense channel (1M frames by default).
+mpr_add_executable(NAME bench_ann SOURCES bench_ann.cc DEPS mpr_match_matcher)
+add_custom_target(run_bench_ann COMMAND bench_ann DEPENDS bench_ann USES_TERMINAL)
+add_dependencies(bench run_bench_ann)

@@ -41,6 +41,7 @@ mpr_tool_test(mapimport_video mapimport_video_test.sh $<TARGET_FILE:make_test_vi
 mpr_tool_test(mapcalibrate mapcalibrate_test.sh)
 # Compact storage of float channels: mapbuild/maptrim --storage, mapinfo, mapmatch, mapmerge.
 mpr_tool_test(storage storage_test.sh)
+mpr_tool_test(mapindex mapindex_test.sh)
 # examples/device built against an installed tree and run on a video.
 mpr_tool_test(device_example device_example_test.sh $<TARGET_FILE:make_match_test_map>
               $<TARGET_FILE:make_test_video>)

@@ -23,6 +23,7 @@ struct RandomMapOptions {
   /// Storage of gist/color: kNone float32 rows, or random q8/q4 codes with random per-dimension
   /// offsets and scales (some scales 0).
   mpr::map::Quantization gist_storage = mpr::map::Quantization::kNone;
+  bool ann = false;  ///< Add a random graph of valid layout to each dense channel.
   int networks = 0;  ///< Embedded network files (random bytes), each referred to by
                      ///< the params (model_sha256) of one added cnn/color channel.
   int start = 0;     ///< Start position: 0 Oslo (32N), 1 Sydney (56S), 2 astride the
