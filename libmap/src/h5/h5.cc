@@ -676,6 +676,179 @@ Status Group::WriteStrings(const std::string& name, const std::vector<std::strin
   return Status::Ok();
 }
 
+// --- Row-by-row dataset writing -------------------------------------------------------------
+
+namespace {
+
+hid_t FileTypeOf(DType dtype) {
+  switch (dtype) {
+    case DType::kFloat64:
+      return TypeTraits<double>::File();
+    case DType::kFloat32:
+      return TypeTraits<float>::File();
+    case DType::kInt64:
+      return TypeTraits<int64_t>::File();
+    case DType::kInt32:
+      return TypeTraits<int32_t>::File();
+    case DType::kUint32:
+      return TypeTraits<uint32_t>::File();
+    case DType::kUint8:
+      return TypeTraits<uint8_t>::File();
+    default:
+      break;
+  }
+  return -1;
+}
+
+// File and memory dataspaces selecting rows [first_row, first_row + count) of `dims`.
+Status SelectRowBlock(hid_t dataset, const std::vector<uint64_t>& dims, uint64_t first_row,
+                      uint64_t count, const std::string& where, Handle* file_space,
+                      Handle* memory_space) {
+  if (dims.empty() || first_row > dims[0] || count > dims[0] - first_row) {
+    return Status::Internal(where + ": rows " + std::to_string(first_row) + " + " +
+                            std::to_string(count) + " are outside the dataset's " +
+                            std::to_string(dims.empty() ? 0 : dims[0]) + " rows");
+  }
+  *file_space = SpaceHandle(H5Dget_space(dataset));
+  std::vector<hsize_t> start(dims.size(), 0), block(dims.begin(), dims.end());
+  start[0] = first_row;
+  block[0] = count;
+  if (!file_space->valid() || H5Sselect_hyperslab(file_space->id(), H5S_SELECT_SET, start.data(),
+                                                  nullptr, block.data(), nullptr) < 0) {
+    return H5Failure(StatusCode::kInternal, where, "selecting rows");
+  }
+  *memory_space =
+      SpaceHandle(H5Screate_simple(static_cast<int>(block.size()), block.data(), nullptr));
+  if (!memory_space->valid()) return H5Failure(StatusCode::kInternal, where, "memory dataspace");
+  return Status::Ok();
+}
+
+}  // namespace
+
+RowWriter::RowWriter() = default;
+RowWriter::~RowWriter() {
+  MPR_H5_GUARD();
+  dataset_.reset();
+}
+RowWriter::RowWriter(RowWriter&&) noexcept = default;
+RowWriter& RowWriter::operator=(RowWriter&&) noexcept = default;
+
+template <typename T>
+Status RowWriter::WriteImpl(uint64_t first_row, uint64_t count, const T* data) {
+  MPR_H5_GUARD();
+  if (!dataset_ || TypeTraits<T>::kDType != dtype_) {
+    return Status::Internal(where_ + ": writing " + DTypeName(TypeTraits<T>::kDType) +
+                            " rows into a " + DTypeName(dtype_) + " dataset");
+  }
+  if (count == 0) return Status::Ok();
+  Handle file_space, memory_space;
+  MPR_RETURN_IF_ERROR(
+      SelectRowBlock(dataset_->id(), dims_, first_row, count, where_, &file_space, &memory_space));
+  if (H5Dwrite(dataset_->id(), TypeTraits<T>::Memory(), memory_space.id(), file_space.id(),
+               H5P_DEFAULT, data) < 0) {
+    return H5Failure(StatusCode::kIoError, where_, "writing rows");
+  }
+  return Status::Ok();
+}
+
+#define MPR_H5_WRITE_ROWS(T)                                                   \
+  Status RowWriter::Write(uint64_t first_row, uint64_t count, const T* data) { \
+    return WriteImpl(first_row, count, data);                                  \
+  }
+MPR_H5_WRITE_ROWS(double)
+MPR_H5_WRITE_ROWS(float)
+MPR_H5_WRITE_ROWS(int64_t)
+MPR_H5_WRITE_ROWS(int32_t)
+MPR_H5_WRITE_ROWS(uint32_t)
+MPR_H5_WRITE_ROWS(uint8_t)
+#undef MPR_H5_WRITE_ROWS
+
+Status RowWriter::WriteStrings(uint64_t first_row, const std::vector<std::string>& values) {
+  MPR_H5_GUARD();
+  if (!dataset_ || dtype_ != DType::kString) {
+    return Status::Internal(where_ + ": writing strings into a non-string dataset");
+  }
+  if (values.empty()) return Status::Ok();
+  const size_t width = string_width_;
+  std::vector<char> buffer(width * values.size(), '\0');
+  for (size_t i = 0; i < values.size(); ++i) {
+    const std::string row = " row " + std::to_string(first_row + i);
+    MPR_RETURN_IF_ERROR(CheckNoNul(values[i], where_ + row));
+    if (values[i].size() > width) {
+      return Status::InvalidArgument(
+          where_ + row + ": string of " + std::to_string(values[i].size()) +
+          " bytes is longer than the dataset's width " + std::to_string(width));
+    }
+    std::copy(values[i].begin(), values[i].end(), buffer.begin() + i * width);
+  }
+  Handle file_space, memory_space;
+  MPR_RETURN_IF_ERROR(SelectRowBlock(dataset_->id(), dims_, first_row, values.size(), where_,
+                                     &file_space, &memory_space));
+  MPR_ASSIGN_OR_RETURN(Handle type, FixedStringType(width));
+  if (H5Dwrite(dataset_->id(), type.id(), memory_space.id(), file_space.id(), H5P_DEFAULT,
+               buffer.data()) < 0) {
+    return H5Failure(StatusCode::kIoError, where_, "writing strings");
+  }
+  return Status::Ok();
+}
+
+Result<RowWriter> Group::CreateArray(const std::string& name, DType dtype,
+                                     const std::vector<uint64_t>& dims,
+                                     const ArrayOptions& options) {
+  MPR_H5_GUARD();
+  const hid_t file_type = FileTypeOf(dtype);
+  if (file_type < 0) {
+    return Status::Internal(Where(name) + ": CreateArray needs a numeric element type");
+  }
+  if (dims.empty()) return Status::Internal(Where(name) + ": CreateArray needs rank >= 1");
+  if (options.deflate_level < 0 || options.deflate_level > 9 || options.target_chunk_bytes == 0) {
+    return Status::Internal(Where(name) + ": bad ArrayOptions");
+  }
+  const std::vector<hsize_t> h(dims.begin(), dims.end());
+  Handle dcpl = PlistHandle(H5Pcreate(H5P_DATASET_CREATE));
+  Handle space;
+  if (options.compressed) {
+    std::vector<hsize_t> max_dims;
+    MPR_RETURN_IF_ERROR(
+        SetCompressedLayout(h, H5Tget_size(file_type), options, dcpl.id(), &max_dims)
+            .WithContext(Where(name)));
+    space = SpaceHandle(H5Screate_simple(static_cast<int>(h.size()), h.data(), max_dims.data()));
+  } else {
+    space = SpaceHandle(H5Screate_simple(static_cast<int>(h.size()), h.data(), nullptr));
+  }
+  const hid_t id = H5Dcreate2(handle_->id(), name.c_str(), file_type, space.id(), H5P_DEFAULT,
+                              dcpl.id(), H5P_DEFAULT);
+  if (id < 0) return H5Failure(StatusCode::kIoError, Where(name), "creating dataset");
+  RowWriter w;
+  w.dataset_ = std::make_shared<Handle>(id, &H5Dclose);
+  w.dtype_ = dtype;
+  w.dims_ = dims;
+  w.where_ = Where(name);
+  return w;
+}
+
+Result<RowWriter> Group::CreateStrings(const std::string& name, uint64_t count, size_t width) {
+  MPR_H5_GUARD();
+  width = std::max<size_t>(1, width);
+  MPR_ASSIGN_OR_RETURN(Handle type, FixedStringType(width));
+  const std::vector<hsize_t> dims = {count};
+  std::vector<hsize_t> max_dims;
+  Handle dcpl = PlistHandle(H5Pcreate(H5P_DATASET_CREATE));
+  MPR_RETURN_IF_ERROR(SetCompressedLayout(dims, width, ArrayOptions{}, dcpl.id(), &max_dims)
+                          .WithContext(Where(name)));
+  Handle space = SpaceHandle(H5Screate_simple(1, dims.data(), max_dims.data()));
+  const hid_t id = H5Dcreate2(handle_->id(), name.c_str(), type.id(), space.id(), H5P_DEFAULT,
+                              dcpl.id(), H5P_DEFAULT);
+  if (id < 0) return H5Failure(StatusCode::kIoError, Where(name), "creating dataset");
+  RowWriter w;
+  w.dataset_ = std::make_shared<Handle>(id, &H5Dclose);
+  w.dtype_ = DType::kString;
+  w.dims_ = {count};
+  w.string_width_ = width;
+  w.where_ = Where(name);
+  return w;
+}
+
 namespace {
 
 Result<Handle> OpenDataset(hid_t loc, const std::string& where, const std::string& name) {

@@ -64,6 +64,45 @@ struct ArrayOptions {
 };
 
 class Handle;  // Owns one hid_t; defined in h5.cc.
+class Group;
+
+/// A dataset created with its final shape (Group::CreateArray / CreateStrings) and filled block
+/// of rows by block of rows (hyperslab writes), so that a large array never has to be held
+/// whole in memory. The stored result (type, chunking, filters) is exactly what WriteArray /
+/// WriteStrings would have written for the same values. Rows never written read as zeros
+/// (empty strings). Move-only; keeps the file open while alive.
+class RowWriter {
+ public:
+  RowWriter();
+  ~RowWriter();
+  RowWriter(RowWriter&&) noexcept;
+  RowWriter& operator=(RowWriter&&) noexcept;
+
+  /// Rows (first-dimension extent) of the dataset.
+  uint64_t rows() const { return dims_.empty() ? 0 : dims_[0]; }
+  /// Writes rows [first_row, first_row + count) from row-major `data` (count x the other
+  /// dimensions). The element type must be the dataset's (kInternal otherwise); rows outside
+  /// the dataset are kInternal.
+  Status Write(uint64_t first_row, uint64_t count, const double* data);
+  Status Write(uint64_t first_row, uint64_t count, const float* data);
+  Status Write(uint64_t first_row, uint64_t count, const int64_t* data);
+  Status Write(uint64_t first_row, uint64_t count, const int32_t* data);
+  Status Write(uint64_t first_row, uint64_t count, const uint32_t* data);
+  Status Write(uint64_t first_row, uint64_t count, const uint8_t* data);
+  /// String dataset: writes values.size() rows from first_row. A string longer than the
+  /// dataset's width or holding a NUL is kInvalidArgument naming the row.
+  Status WriteStrings(uint64_t first_row, const std::vector<std::string>& values);
+
+ private:
+  friend class Group;
+  template <typename T>
+  Status WriteImpl(uint64_t first_row, uint64_t count, const T* data);
+  std::shared_ptr<Handle> dataset_;
+  DType dtype_ = DType::kOther;
+  std::vector<uint64_t> dims_;
+  size_t string_width_ = 0;
+  std::string where_;
+};
 
 /// A group (or the root group) of an open file. Cheap to move; keeps the file open.
 class Group {
@@ -136,6 +175,14 @@ class Group {
   /// 1 byte), chunked with deflate + Fletcher32 like numeric arrays. A string containing a NUL
   /// character is kInvalidArgument (it could not be read back).
   Status WriteStrings(const std::string& name, const std::vector<std::string>& values);
+  /// Creates a numeric dataset of element type `dtype` (a numeric DType) and final shape `dims`
+  /// (rank >= 1) with WriteArray's storage, to be filled through the returned RowWriter.
+  Result<RowWriter> CreateArray(const std::string& name, DType dtype,
+                                const std::vector<uint64_t>& dims,
+                                const ArrayOptions& options = {});
+  /// Creates a 1-D fixed-length string dataset of `count` rows, `width` bytes per string (the
+  /// longest string to be written; at least 1), stored as WriteStrings stores it.
+  Result<RowWriter> CreateStrings(const std::string& name, uint64_t count, size_t width);
 
   Result<DatasetInfo> DatasetInfoOf(const std::string& name) const;
   /// Reads a whole numeric dataset. The stored element type must be exactly T's (kCorrupt

@@ -1,8 +1,11 @@
 // MergeMaps / MergeMapFiles: several route maps into one (map_ops.h).
 #include "mpr/map/ops/map_ops.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
+#include <memory>
 #include <set>
 #include <unordered_map>
 #include <utility>
@@ -114,6 +117,231 @@ Result<std::vector<std::string>> ChooseChannels(const std::vector<const RouteMap
   return kept;
 }
 
+// What the merge needs of one input besides its frames and rows: its header (channel headers,
+// vocabulary, networks, matcher, provenance, segments, image size, grid cell, UTM zone; the
+// frames and rows may be absent), its frame count and its segment origins.
+struct InputInfo {
+  const RouteMap* header = nullptr;
+  int64_t frames = 0;
+  std::vector<SegmentOrigin> origins;
+};
+
+// The parts of the merged map fixed by the inputs' headers.
+struct MergePlan {
+  std::vector<std::string> names;
+  std::vector<std::string> kept;
+  std::vector<DroppedChannel> dropped;
+  int64_t total_frames = 0;
+  std::vector<std::vector<int32_t>> segment_of;  // per input, per own segment: output segment
+  std::vector<SegmentOrigin> out_origins;
+  int64_t joined = 0;
+  double cell = 0;
+  bool any_sparse = false;
+};
+
+Result<std::vector<std::string>> InputNames(size_t n_in, const MergeOptions& options) {
+  auto check_size = [&](const std::vector<std::string>& v, const char* field) -> Status {
+    if (!v.empty() && v.size() != n_in) {
+      return Status::InvalidArgument(std::string(field) + " has " + std::to_string(v.size()) +
+                                     " entries for " + std::to_string(n_in) + " inputs");
+    }
+    return Status::Ok();
+  };
+  MPR_RETURN_IF_ERROR(check_size(options.input_names, "input_names"));
+  MPR_RETURN_IF_ERROR(check_size(options.input_sha256, "input_sha256"));
+  MPR_RETURN_IF_ERROR(check_size(options.id_prefixes, "id_prefixes"));
+  std::vector<std::string> names(n_in);
+  for (size_t k = 0; k < n_in; ++k) {
+    names[k] = options.input_names.empty() || options.input_names[k].empty()
+                   ? "input #" + std::to_string(k + 1)
+                   : options.input_names[k];
+  }
+  return names;
+}
+
+// Checks what every input must share, chooses the channels and joins the segments; fills the
+// plan and out's image size, segments and channel headers (no rows).
+Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, MergePlan* plan,
+                 RouteMap* out) {
+  const size_t n_in = in.size();
+  const std::vector<std::string>& names = plan->names;
+  const RouteMap& first = *in[0].header;
+  for (size_t k = 1; k < n_in; ++k) {
+    const RouteMap& m = *in[k].header;
+    if (m.image_width != first.image_width || m.image_height != first.image_height) {
+      return Status::Mismatch(
+          "working image size of " + names[k] + " (" + std::to_string(m.image_width) + "x" +
+          std::to_string(m.image_height) + ") differs from " + names[0] + " (" +
+          std::to_string(first.image_width) + "x" + std::to_string(first.image_height) +
+          "); descriptors computed at different sizes cannot be compared");
+    }
+    if (options.grid_cell_size_m == 0.0 && m.grid.cell_size_m != first.grid.cell_size_m) {
+      return Status::Mismatch("grid cell size of " + names[k] + " (" +
+                              std::to_string(m.grid.cell_size_m) + " m) differs from " + names[0] +
+                              " (" + std::to_string(first.grid.cell_size_m) +
+                              " m); set MergeOptions::grid_cell_size_m (--grid-cell-size-m)");
+    }
+  }
+  plan->total_frames = 0;
+  for (size_t k = 0; k < n_in; ++k) {
+    const RouteMap& m = *in[k].header;
+    int64_t next = 0;
+    for (const Segment& seg : m.segments) {
+      if (seg.first_frame != next || seg.frame_count < 1 || seg.frame_count > in[k].frames - next) {
+        next = -1;
+        break;
+      }
+      next += seg.frame_count;
+    }
+    if (next != in[k].frames) {
+      return Status::InvalidArgument("segments of " + names[k] + " do not cover its " +
+                                     std::to_string(in[k].frames) + " frames");
+    }
+    plan->total_frames += in[k].frames;
+  }
+  std::vector<const RouteMap*> headers;
+  for (const InputInfo& i : in) headers.push_back(i.header);
+  MPR_ASSIGN_OR_RETURN(plan->kept,
+                       ChooseChannels(headers, names, options.common_channels, &plan->dropped));
+
+  out->image_width = first.image_width;
+  out->image_height = first.image_height;
+  plan->cell = options.grid_cell_size_m > 0.0 ? options.grid_cell_size_m : first.grid.cell_size_m;
+
+  // Segments: each input keeps its own, shards of one build are joined.
+  plan->segment_of.assign(n_in, {});
+  plan->out_origins.clear();
+  plan->joined = 0;
+  int64_t frame_base = 0;
+  for (size_t k = 0; k < n_in; ++k) {
+    const RouteMap& m = *in[k].header;
+    const std::vector<SegmentOrigin>& origins = in[k].origins;
+    for (size_t s = 0; s < m.segments.size(); ++s) {
+      const Segment& seg = m.segments[s];
+      bool join = false;
+      if (options.join_shards && s == 0 && k > 0 && !out->segments.empty()) {
+        const Segment& prev = out->segments.back();
+        const SegmentOrigin& po = plan->out_origins.back();
+        join = prev.source == seg.source && prev.name == seg.name && po.ContinuedBy(origins[s]);
+      }
+      if (join) {
+        Segment& prev = out->segments.back();
+        SegmentOrigin& po = plan->out_origins.back();
+        prev.frame_count += seg.frame_count;
+        po.frame_count += seg.frame_count;
+        po.last_frame = origins[s].last_frame;
+        ++plan->joined;
+      } else {
+        Segment ns = seg;
+        ns.first_frame = frame_base + seg.first_frame;
+        out->segments.push_back(ns);
+        plan->out_origins.push_back(origins[s]);
+      }
+      plan->segment_of[k].push_back(static_cast<int32_t>(out->segments.size() - 1));
+    }
+    frame_base += in[k].frames;
+  }
+
+  // Channel headers in input 0's order.
+  plan->any_sparse = false;
+  for (const std::string& name : plan->kept) {
+    out->channels.push_back(internal::CopyChannelHeader(*first.FindChannel(name)));
+    plan->any_sparse = plan->any_sparse || out->channels.back().sparse();
+  }
+  return Status::Ok();
+}
+
+// The UTM zone of the union: what a build of all these frames would choose.
+Status ChooseZone(const std::vector<GnssFix>& fixes, RouteMap* out) {
+  bool any_fix = false;
+  for (const GnssFix& f : fixes) any_fix = any_fix || f.valid();
+  if (!any_fix) return Status::Ok();
+  MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZone(fixes));
+  out->utm_zone = zone.first;
+  out->utm_north = zone.second;
+  return Status::Ok();
+}
+
+// One frame of input k as merged: id prefixed, UTM position in the output zone. The segment
+// index is left to the caller.
+Status MergeFrame(const std::string& prefix, bool same_zone, const RouteMap& out,
+                  const std::string& input_name, MapFrame* f, int64_t* reprojected) {
+  f->id = prefix + f->id;
+  if (!f->gnss_valid()) {
+    f->easting_m = f->northing_m = kNaN;
+  } else if (!same_zone) {
+    Result<UtmPoint> p = ToUtm(f->fix.lat_deg, f->fix.lon_deg, out.utm_zone, out.utm_north);
+    if (!p.ok()) {
+      return p.status().WithContext("re-projecting frame '" + f->id + "' of " + input_name +
+                                    " into UTM zone " + std::to_string(out.utm_zone) +
+                                    (out.utm_north ? "N" : "S"));
+    }
+    f->easting_m = p->easting_m;
+    f->northing_m = p->northing_m;
+    ++*reprojected;
+  }
+  return Status::Ok();
+}
+
+Status DuplicateId(const MergePlan& plan, const std::string& id, size_t owner, size_t k) {
+  const std::string where = owner == k ? "twice in " + plan.names[k]
+                                       : "in both " + plan.names[owner] + " and " + plan.names[k];
+  return Status::Mismatch("frame id '" + id + "' occurs " + where +
+                          "; frame ids must be unique (use --prefix-ids / "
+                          "MergeOptions::id_prefixes)");
+}
+
+// Everything after frames and rows: vocabulary, matcher, networks, provenance, summary.
+void FinishMerge(const std::vector<InputInfo>& in, const MergePlan& plan,
+                 const MergeOptions& options, int64_t reprojected, RouteMap* out,
+                 MergeSummary* summary) {
+  const RouteMap& first = *in[0].header;
+  if (plan.any_sparse && out->vocabulary.empty()) out->vocabulary = first.vocabulary;
+  out->matcher = first.matcher;
+  internal::PruneMatcherWeights(out);
+  std::vector<const RouteMap*> headers;
+  for (const InputInfo& i : in) headers.push_back(i.header);
+  internal::KeepReferencedNetworks(headers, out);
+
+  // Provenance: every input's history, then this merge.
+  std::vector<ProvenanceInput> prov_inputs;
+  for (size_t k = 0; k < in.size(); ++k) {
+    out->provenance.insert(out->provenance.end(), in[k].header->provenance.begin(),
+                           in[k].header->provenance.end());
+    ProvenanceInput pi;
+    pi.role = "map";
+    pi.path = plan.names[k];
+    pi.sha256 = options.input_sha256.empty() ? "" : options.input_sha256[k];
+    prov_inputs.push_back(std::move(pi));
+  }
+  json dropped_json = json::array();
+  for (const DroppedChannel& d : plan.dropped) {
+    dropped_json.push_back({{"channel", d.name}, {"reason", d.reason}});
+  }
+  json config = {{"common_channels", options.common_channels},
+                 {"join_shards", options.join_shards},
+                 {"id_prefixes", options.id_prefixes},
+                 {"grid_cell_size_m", plan.cell},
+                 {"dropped_channels", dropped_json},
+                 {"joined_segments", plan.joined},
+                 {"segment_origins", internal::OriginsToJson(plan.out_origins)}};
+  out->provenance.push_back(
+      internal::MakeProvenance(options.tool, std::move(config), std::move(prov_inputs)));
+
+  if (summary != nullptr) {
+    *summary = MergeSummary();
+    for (const InputInfo& i : in) summary->input_frames.push_back(i.frames);
+    summary->output_frames = plan.total_frames;
+    summary->output_segments = static_cast<int64_t>(out->segments.size());
+    summary->joined_segments = plan.joined;
+    summary->channels = plan.kept;
+    summary->dropped_channels = plan.dropped;
+    summary->utm_zone = out->utm_zone;
+    summary->utm_north = out->utm_north;
+    summary->reprojected_frames = reprojected;
+  }
+}
+
 }  // namespace
 
 Status MergeOptions::Validate() const {
@@ -135,210 +363,94 @@ Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const Mer
       return Status::InvalidArgument("MergeMaps: input #" + std::to_string(k + 1) + " is null");
     }
   }
-  auto check_size = [&](const std::vector<std::string>& v, const char* field) -> Status {
-    if (!v.empty() && v.size() != n_in) {
-      return Status::InvalidArgument(std::string(field) + " has " + std::to_string(v.size()) +
-                                     " entries for " + std::to_string(n_in) + " inputs");
-    }
-    return Status::Ok();
-  };
-  MPR_RETURN_IF_ERROR(check_size(options.input_names, "input_names"));
-  MPR_RETURN_IF_ERROR(check_size(options.input_sha256, "input_sha256"));
-  MPR_RETURN_IF_ERROR(check_size(options.id_prefixes, "id_prefixes"));
-  std::vector<std::string> names(n_in);
-  for (size_t k = 0; k < n_in; ++k) {
-    names[k] = options.input_names.empty() || options.input_names[k].empty()
-                   ? "input #" + std::to_string(k + 1)
-                   : options.input_names[k];
-  }
-  const RouteMap& first = *inputs[0];
-
-  // Things every input must share.
-  for (size_t k = 1; k < n_in; ++k) {
-    const RouteMap& m = *inputs[k];
-    if (m.image_width != first.image_width || m.image_height != first.image_height) {
-      return Status::Mismatch(
-          "working image size of " + names[k] + " (" + std::to_string(m.image_width) + "x" +
-          std::to_string(m.image_height) + ") differs from " + names[0] + " (" +
-          std::to_string(first.image_width) + "x" + std::to_string(first.image_height) +
-          "); descriptors computed at different sizes cannot be compared");
-    }
-    if (options.grid_cell_size_m == 0.0 && m.grid.cell_size_m != first.grid.cell_size_m) {
-      return Status::Mismatch("grid cell size of " + names[k] + " (" +
-                              std::to_string(m.grid.cell_size_m) + " m) differs from " + names[0] +
-                              " (" + std::to_string(first.grid.cell_size_m) +
-                              " m); set MergeOptions::grid_cell_size_m (--grid-cell-size-m)");
-    }
-  }
-  int64_t total_frames = 0;
+  MergePlan plan;
+  MPR_ASSIGN_OR_RETURN(plan.names, InputNames(n_in, options));
+  std::vector<InputInfo> in(n_in);
   for (size_t k = 0; k < n_in; ++k) {
     const RouteMap& m = *inputs[k];
-    const int64_t nf = static_cast<int64_t>(m.frames.size());
+    in[k].header = &m;
+    in[k].frames = static_cast<int64_t>(m.frames.size());
     for (const Channel& c : m.channels) {
-      if (c.num_rows() != nf) {
-        return Status::InvalidArgument(
-            "channel '" + c.name + "' of " + names[k] + " has " + std::to_string(c.num_rows()) +
-            " rows for " + std::to_string(nf) + " frames (was it read without descriptors?)");
+      if (c.num_rows() != in[k].frames) {
+        return Status::InvalidArgument("channel '" + c.name + "' of " + plan.names[k] + " has " +
+                                       std::to_string(c.num_rows()) + " rows for " +
+                                       std::to_string(in[k].frames) +
+                                       " frames (was it read without descriptors?)");
       }
     }
-    total_frames += nf;
+    in[k].origins = internal::FindSegmentOrigins(m);
   }
-
-  std::vector<DroppedChannel> dropped;
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> kept,
-                       ChooseChannels(inputs, names, options.common_channels, &dropped));
-
   RouteMap out;
-  out.image_width = first.image_width;
-  out.image_height = first.image_height;
+  MPR_RETURN_IF_ERROR(PlanMerge(in, options, &plan, &out));
 
-  // One UTM zone for the union: what a build of all these frames would choose.
   std::vector<GnssFix> fixes;
-  fixes.reserve(total_frames);
+  fixes.reserve(plan.total_frames);
   for (const RouteMap* m : inputs) {
     for (const MapFrame& f : m->frames) fixes.push_back(f.fix);
   }
-  bool any_fix = false;
-  for (const GnssFix& f : fixes) any_fix = any_fix || f.valid();
-  if (any_fix) {
-    MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZone(fixes));
-    out.utm_zone = zone.first;
-    out.utm_north = zone.second;
-  }
+  MPR_RETURN_IF_ERROR(ChooseZone(fixes, &out));
 
-  // Frames (ids unique across inputs) and segments (shards joined).
-  int64_t reprojected = 0, joined = 0;
+  // Frames (ids unique across inputs), in segment order.
+  int64_t reprojected = 0;
   std::unordered_map<std::string, size_t> id_owner;
-  id_owner.reserve(total_frames);
-  std::vector<SegmentOrigin> out_origins;
-  out.frames.reserve(total_frames);
+  id_owner.reserve(plan.total_frames);
+  out.frames.reserve(plan.total_frames);
   for (size_t k = 0; k < n_in; ++k) {
     const RouteMap& m = *inputs[k];
     const std::string prefix = options.id_prefixes.empty() ? "" : options.id_prefixes[k];
     const bool same_zone = m.utm_zone == out.utm_zone && m.utm_north == out.utm_north;
-    const std::vector<SegmentOrigin> origins = internal::FindSegmentOrigins(m);
-    const int64_t frame_base = static_cast<int64_t>(out.frames.size());
     for (size_t s = 0; s < m.segments.size(); ++s) {
       const Segment& seg = m.segments[s];
-      bool join = false;
-      if (options.join_shards && s == 0 && k > 0 && !out.segments.empty() &&
-          out.frames.size() == static_cast<size_t>(frame_base)) {
-        const Segment& prev = out.segments.back();
-        const SegmentOrigin& po = out_origins.back();
-        const SegmentOrigin& so = origins[s];
-        join = prev.source == seg.source && prev.name == seg.name && po.ContinuedBy(so);
-      }
-      if (join) {
-        Segment& prev = out.segments.back();
-        SegmentOrigin& po = out_origins.back();
-        prev.frame_count += seg.frame_count;
-        po.frame_count += seg.frame_count;
-        po.last_frame = origins[s].last_frame;
-        ++joined;
-      } else {
-        Segment ns = seg;
-        ns.first_frame = frame_base + seg.first_frame;
-        out.segments.push_back(ns);
-        SegmentOrigin o = origins[s];
-        out_origins.push_back(o);
-      }
-      const int32_t out_seg = static_cast<int32_t>(out.segments.size() - 1);
       for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
         MapFrame f = m.frames[i];
-        f.id = prefix + f.id;
-        f.segment = out_seg;
-        auto [it, fresh] = id_owner.emplace(f.id, k);
-        if (!fresh) {
-          const std::string where = it->second == k
-                                        ? "twice in " + names[k]
-                                        : "in both " + names[it->second] + " and " + names[k];
-          return Status::Mismatch("frame id '" + f.id + "' occurs " + where +
-                                  "; frame ids must be unique (use --prefix-ids / "
-                                  "MergeOptions::id_prefixes)");
-        }
-        if (!f.gnss_valid()) {
-          f.easting_m = f.northing_m = kNaN;
-        } else if (!same_zone) {
-          Result<UtmPoint> p = ToUtm(f.fix.lat_deg, f.fix.lon_deg, out.utm_zone, out.utm_north);
-          if (!p.ok()) {
-            return p.status().WithContext("re-projecting frame '" + f.id + "' of " + names[k] +
-                                          " into UTM zone " + std::to_string(out.utm_zone) +
-                                          (out.utm_north ? "N" : "S"));
-          }
-          f.easting_m = p->easting_m;
-          f.northing_m = p->northing_m;
-          ++reprojected;
-        }
+        f.segment = plan.segment_of[k][s];
+        auto [it, fresh] = id_owner.emplace(prefix + f.id, k);
+        if (!fresh) return DuplicateId(plan, prefix + f.id, it->second, k);
+        MPR_RETURN_IF_ERROR(MergeFrame(prefix, same_zone, out, plan.names[k], &f, &reprojected));
         out.frames.push_back(std::move(f));
       }
-    }
-    if (out.frames.size() != static_cast<size_t>(frame_base) + m.frames.size()) {
-      return Status::InvalidArgument("segments of " + names[k] + " do not cover its " +
-                                     std::to_string(m.frames.size()) + " frames");
     }
   }
 
   // Channels: rows concatenated in input order.
-  bool any_sparse = false;
-  for (const std::string& name : kept) {
-    Channel c = internal::CopyChannelHeader(*first.FindChannel(name));
+  for (Channel& c : out.channels) {
     for (const RouteMap* m : inputs) {
-      const Channel& src = *m->FindChannel(name);
+      const Channel& src = *m->FindChannel(c.name);
       internal::AppendChannelRows(src, 0, src.num_rows(), &c);
     }
-    any_sparse = any_sparse || c.sparse();
-    out.channels.push_back(std::move(c));
   }
-  if (any_sparse) out.vocabulary = first.vocabulary;
-  out.matcher = first.matcher;
-  internal::PruneMatcherWeights(&out);
-  internal::KeepReferencedNetworks(inputs, &out);
-
-  const double cell =
-      options.grid_cell_size_m > 0.0 ? options.grid_cell_size_m : first.grid.cell_size_m;
-  MPR_RETURN_IF_ERROR(internal::RebuildGrid(cell, &out));
-
-  // Provenance: every input's history, then this merge.
-  std::vector<ProvenanceInput> prov_inputs;
-  for (size_t k = 0; k < n_in; ++k) {
-    out.provenance.insert(out.provenance.end(), inputs[k]->provenance.begin(),
-                          inputs[k]->provenance.end());
-    ProvenanceInput pi;
-    pi.role = "map";
-    pi.path = names[k];
-    pi.sha256 = options.input_sha256.empty() ? "" : options.input_sha256[k];
-    prov_inputs.push_back(std::move(pi));
-  }
-  json dropped_json = json::array();
-  for (const DroppedChannel& d : dropped) {
-    dropped_json.push_back({{"channel", d.name}, {"reason", d.reason}});
-  }
-  json config = {{"common_channels", options.common_channels},
-                 {"join_shards", options.join_shards},
-                 {"id_prefixes", options.id_prefixes},
-                 {"grid_cell_size_m", cell},
-                 {"dropped_channels", dropped_json},
-                 {"joined_segments", joined},
-                 {"segment_origins", internal::OriginsToJson(out_origins)}};
-  out.provenance.push_back(
-      internal::MakeProvenance(options.tool, std::move(config), std::move(prov_inputs)));
-
-  if (summary != nullptr) {
-    *summary = MergeSummary();
-    for (const RouteMap* m : inputs) {
-      summary->input_frames.push_back(static_cast<int64_t>(m->frames.size()));
-    }
-    summary->output_frames = static_cast<int64_t>(out.frames.size());
-    summary->output_segments = static_cast<int64_t>(out.segments.size());
-    summary->joined_segments = joined;
-    summary->channels = kept;
-    summary->dropped_channels = dropped;
-    summary->utm_zone = out.utm_zone;
-    summary->utm_north = out.utm_north;
-    summary->reprojected_frames = reprojected;
-  }
+  MPR_RETURN_IF_ERROR(internal::RebuildGrid(plan.cell, &out));
+  FinishMerge(in, plan, options, reprojected, &out, summary);
   return out;
 }
+
+namespace {
+
+// 64-bit FNV-1a of a frame id: the streaming merge keeps only these (and resolves equal hashes
+// exactly), not every id string.
+uint64_t IdHash(const std::string& prefix, const std::string& id) {
+  uint64_t h = 1469598103934665603ull;
+  for (const std::string* part : {&prefix, &id}) {
+    for (unsigned char c : *part) {
+      h ^= c;
+      h *= 1099511628211ull;
+    }
+  }
+  return h;
+}
+
+// The frames of one input as merged would be named: ids with prefix (for exact clash checks).
+Result<std::vector<std::string>> MergedIds(const std::string& path, const std::string& prefix) {
+  ReadOptions ro;
+  ro.load_descriptors = false;
+  MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path, ro));
+  std::vector<std::string> ids;
+  ids.reserve(m.frames.size());
+  for (const MapFrame& f : m.frames) ids.push_back(prefix + f.id);
+  return ids;
+}
+
+}  // namespace
 
 Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
                                    const std::string& output_path, const MergeOptions& options,
@@ -360,17 +472,35 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
       }
     }
   }
+  const size_t n_in = input_paths.size();
   FileOpReport report;
   report.input_paths = input_paths;
   report.output_path = output_path;
   MergeOptions opts = options;
   if (opts.input_names.empty()) opts.input_names = input_paths;
   const bool hash = opts.input_sha256.empty();
-  std::vector<RouteMap> maps;
-  maps.reserve(input_paths.size());
-  for (const std::string& path : input_paths) {
-    MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path));
-    maps.push_back(std::move(m));
+  MergePlan plan;
+  MPR_ASSIGN_OR_RETURN(plan.names, InputNames(n_in, opts));
+  auto prefix_of = [&](size_t k) {
+    return opts.id_prefixes.empty() ? std::string() : opts.id_prefixes[k];
+  };
+
+  // Pass 1, one input at a time: headers (no rows), frame count, segment origins, the fixes
+  // (for the zone), id hashes and string widths. Only these small per-frame values are kept.
+  std::vector<RouteMap> headers(n_in);
+  std::vector<InputInfo> in(n_in);
+  std::vector<std::vector<ChannelExtent>> extents(n_in);
+  std::vector<GnssFix> fixes;
+  std::vector<std::pair<uint64_t, int64_t>> id_hashes;  // (hash, output frame index)
+  std::vector<int64_t> frame_base(n_in, 0);
+  std::set<std::string> network_seen;
+  StreamedMapLayout layout;
+  for (size_t k = 0; k < n_in; ++k) {
+    const std::string& path = input_paths[k];
+    ReadOptions ro;
+    ro.load_descriptors = false;
+    MPR_ASSIGN_OR_RETURN(headers[k], ReadRouteMap(path, ro));
+    RouteMap& m = headers[k];
     if (hash) {
       MPR_ASSIGN_OR_RETURN(std::string digest, Sha256File(path));
       opts.input_sha256.push_back(std::move(digest));
@@ -378,12 +508,152 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     std::error_code ec;
     const auto size = std::filesystem::file_size(path, ec);
     report.input_file_bytes.push_back(ec ? -1 : static_cast<int64_t>(size));
+    MPR_ASSIGN_OR_RETURN(extents[k], ReadChannelExtents(path));
+
+    in[k].header = &m;
+    in[k].frames = static_cast<int64_t>(m.frames.size());
+    in[k].origins = internal::FindSegmentOrigins(m);
+    frame_base[k] = k == 0 ? 0 : frame_base[k - 1] + in[k - 1].frames;
+    const std::string prefix = prefix_of(k);
+    for (size_t i = 0; i < m.frames.size(); ++i) {
+      const MapFrame& f = m.frames[i];
+      if (f.fix.valid()) {
+        GnssFix fix;
+        fix.lat_deg = f.fix.lat_deg;
+        fix.lon_deg = f.fix.lon_deg;
+        fixes.push_back(fix);
+      }
+      id_hashes.push_back({IdHash(prefix, f.id), frame_base[k] + static_cast<int64_t>(i)});
+      layout.id_width = std::max(layout.id_width, prefix.size() + f.id.size());
+      layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
+      layout.depth_source_width = std::max(layout.depth_source_width, f.depth_source.size());
+      layout.infrared_source_width =
+          std::max(layout.infrared_source_width, f.infrared_source.size());
+    }
+    m.frames.clear();
+    m.frames.shrink_to_fit();
+    // One copy of each embedded network is enough (shards of one build all carry it).
+    auto& nets = m.networks;
+    nets.erase(std::remove_if(
+                   nets.begin(), nets.end(),
+                   [&](const EmbeddedNetwork& n) { return !network_seen.insert(n.sha256).second; }),
+               nets.end());
   }
-  std::vector<const RouteMap*> ptrs;
-  for (const RouteMap& m : maps) ptrs.push_back(&m);
-  MPR_ASSIGN_OR_RETURN(RouteMap merged, MergeMaps(ptrs, opts, summary));
-  maps.clear();  // free the inputs before the writer's buffers
-  MPR_RETURN_IF_ERROR(WriteRouteMap(merged, output_path));
+  RouteMap out;
+  MPR_RETURN_IF_ERROR(PlanMerge(in, opts, &plan, &out));
+  MPR_RETURN_IF_ERROR(ChooseZone(fixes, &out));
+  fixes = {};
+
+  // Frame ids unique across inputs: equal hashes are resolved on the ids themselves; the
+  // reported clash is the first one in output order, as MergeMaps reports it.
+  std::sort(id_hashes.begin(), id_hashes.end());
+  auto input_of = [&](int64_t frame) {
+    return static_cast<size_t>(std::upper_bound(frame_base.begin(), frame_base.end(), frame) -
+                               frame_base.begin() - 1);
+  };
+  int64_t clash_frame = -1, clash_owner_frame = -1;
+  std::string clash_id;
+  std::map<size_t, std::vector<std::string>> ids_of;  // inputs read back to compare ids
+  for (size_t a = 0; a < id_hashes.size();) {
+    size_t b = a + 1;
+    while (b < id_hashes.size() && id_hashes[b].first == id_hashes[a].first) ++b;
+    if (b - a > 1) {
+      std::map<std::string, int64_t> first_seen;
+      for (size_t j = a; j < b; ++j) {  // frame order within equal hashes
+        const int64_t frame = id_hashes[j].second;
+        const size_t k = input_of(frame);
+        if (ids_of.count(k) == 0) {
+          MPR_ASSIGN_OR_RETURN(ids_of[k], MergedIds(input_paths[k], prefix_of(k)));
+        }
+        const std::string& id = ids_of[k][static_cast<size_t>(frame - frame_base[k])];
+        auto [it, fresh] = first_seen.emplace(id, frame);
+        if (!fresh && (clash_frame < 0 || frame < clash_frame)) {
+          clash_frame = frame;
+          clash_owner_frame = it->second;
+          clash_id = id;
+        }
+      }
+    }
+    a = b;
+  }
+  if (clash_frame >= 0) {
+    return DuplicateId(plan, clash_id, input_of(clash_owner_frame), input_of(clash_frame));
+  }
+  id_hashes = {};
+
+  // The output, sized from the headers.
+  layout.frames = plan.total_frames;
+  for (const Channel& c : out.channels) {
+    layout.channels.push_back(c);
+    int64_t entries = 0;
+    for (size_t k = 0; k < n_in && c.sparse(); ++k) {
+      for (const ChannelExtent& e : extents[k]) {
+        if (e.name == c.name) entries += e.bow_entries;
+      }
+    }
+    layout.bow_entries.push_back(entries);
+  }
+  MPR_ASSIGN_OR_RETURN(std::unique_ptr<StreamedMapWriter> writer,
+                       StreamedMapWriter::Create(output_path, std::move(layout)));
+
+  // Pass 2, one input at a time: its frames and kept rows are read, merged, validated as a
+  // piece of the output (ValidateRouteMap: everything the merged map's validation would check
+  // of these frames and rows) and appended.
+  MatcherParams matcher = headers[0].matcher;
+  {
+    RouteMap probe;
+    probe.channels = out.channels;
+    probe.matcher = matcher;
+    internal::PruneMatcherWeights(&probe);
+    matcher = probe.matcher;
+  }
+  int64_t reprojected = 0;
+  for (size_t k = 0; k < n_in; ++k) {
+    ReadOptions ro;
+    ro.channels = plan.kept;
+    MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(input_paths[k], ro));
+    if (static_cast<int64_t>(m.frames.size()) != in[k].frames ||
+        m.segments.size() != headers[k].segments.size()) {
+      return Status::IoError(input_paths[k] + ": changed while being merged");
+    }
+    const std::string prefix = prefix_of(k);
+    const bool same_zone = m.utm_zone == out.utm_zone && m.utm_north == out.utm_north;
+    RouteMap piece;
+    piece.image_width = out.image_width;
+    piece.image_height = out.image_height;
+    piece.utm_north = out.utm_north;
+    bool any_fix = false;
+    for (MapFrame& f : m.frames) {
+      MPR_RETURN_IF_ERROR(MergeFrame(prefix, same_zone, out, plan.names[k], &f, &reprojected));
+      any_fix = any_fix || f.gnss_valid();
+    }
+    piece.utm_zone = any_fix ? out.utm_zone : 0;
+    piece.frames = std::move(m.frames);
+    piece.segments = std::move(m.segments);
+    for (const std::string& name : plan.kept)
+      piece.channels.push_back(std::move(*m.FindChannel(name)));
+    if (plan.any_sparse) piece.vocabulary = std::move(m.vocabulary);
+    piece.matcher = matcher;
+    MPR_RETURN_IF_ERROR(internal::RebuildGrid(plan.cell, &piece));
+    MPR_RETURN_IF_ERROR(
+        ValidateRouteMap(piece).WithContext(plan.names[k] + ": its frames as merged"));
+    for (size_t s = 0; s < piece.segments.size(); ++s) {
+      const Segment& seg = piece.segments[s];
+      for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
+        piece.frames[i].segment = plan.segment_of[k][s];
+      }
+    }
+    MPR_RETURN_IF_ERROR(writer->AppendFrames(piece.frames));
+    for (size_t c = 0; c < piece.channels.size(); ++c) {
+      MPR_RETURN_IF_ERROR(writer->AppendChannelRows(c, piece.channels[c]));
+    }
+    if (k == 0 && plan.any_sparse) out.vocabulary = std::move(piece.vocabulary);
+  }
+
+  MPR_ASSIGN_OR_RETURN(out.grid, writer->BuildGrid(plan.cell));
+  FinishMerge(in, plan, opts, reprojected, &out, summary);
+  MPR_RETURN_IF_ERROR(writer->Finish(std::move(out)));
+  writer.reset();
   std::error_code ec;
   const auto size = std::filesystem::file_size(output_path, ec);
   report.output_file_bytes = ec ? -1 : static_cast<int64_t>(size);

@@ -573,6 +573,38 @@ Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& option
   return DecodeMap(opened.file.Root(), options);
 }
 
+Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {
+  h5::Lock lock;
+  MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
+                       internal::OpenMapForReading(path, format::kMapFormat, true));
+  const h5::Group root = opened.file.Root();
+  MPR_ASSIGN_OR_RETURN(h5::Group channels, root.OpenGroup("channels"));
+  std::vector<std::pair<int32_t, ChannelExtent>> found;
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> kinds, channels.ChildNames());
+  for (const std::string& kind : kinds) {
+    MPR_ASSIGN_OR_RETURN(h5::Group kind_group, channels.OpenGroup(kind));
+    MPR_ASSIGN_OR_RETURN(std::vector<std::string> modalities, kind_group.ChildNames());
+    for (const std::string& modality : modalities) {
+      MPR_ASSIGN_OR_RETURN(h5::Group g, kind_group.OpenGroup(modality));
+      ChannelExtent e;
+      e.name = kind + "/" + modality;
+      MPR_ASSIGN_OR_RETURN(int32_t index, g.ReadInt32Attribute("index"));
+      MPR_ASSIGN_OR_RETURN(e.rows, g.ReadInt64Attribute("rows"));
+      if (kind == "bow") {
+        MPR_ASSIGN_OR_RETURN(h5::DatasetInfo word, g.DatasetInfoOf("word"));
+        if (word.dims.size() != 1) return Status::Corrupt(g.Where("word") + ": must be 1-D");
+        e.bow_entries = static_cast<int64_t>(word.dims[0]);
+      }
+      found.push_back({index, std::move(e)});
+    }
+  }
+  std::sort(found.begin(), found.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<ChannelExtent> out;
+  for (auto& f : found) out.push_back(std::move(f.second));
+  return out;
+}
+
 Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path) {
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(h5::File file, h5::File::Open(path, h5::File::Mode::kReadOnly));

@@ -1,6 +1,8 @@
 // Writes route maps and vocabularies in the layout of schemas/route_map_v1.md.
 #include "mpr/map/writer/map_writer.h"
 
+#include <algorithm>
+#include <set>
 #include <utility>
 
 #include "h5/h5.h"
@@ -261,6 +263,339 @@ Status WriteAtomically(const std::string& path, Fill fill) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// StreamedMapWriter
+
+namespace {
+
+// One channel's datasets and how far they are filled.
+struct StreamedChannel {
+  h5::RowWriter data;    // dense rows
+  h5::RowWriter indptr;  // BoW rows
+  h5::RowWriter word;
+  h5::RowWriter weight;
+  int64_t rows = 0;
+  int64_t entries = 0;
+};
+
+}  // namespace
+
+struct StreamedMapWriter::Impl {
+  Impl(const std::string& path, StreamedMapLayout l) : out(path), layout(std::move(l)) {}
+  // Declaration order = reverse destruction order: datasets close before the file, the file
+  // before the temporary is removed, all under the lock.
+  h5::Lock lock;
+  AtomicOutput out;
+  StreamedMapLayout layout;
+  h5::File file;
+  h5::RowWriter id, color, depth, infrared, timestamp, lat, lon, alt, acc, east, north, valid,
+      segment;
+  std::vector<StreamedChannel> channels;
+  int64_t frames = 0;
+  std::vector<double> easting, northing;                  // written positions, NaN = no fix
+  std::vector<std::pair<int32_t, int64_t>> segment_runs;  // (segment, frames) in frame order
+  bool finished = false;
+};
+
+Status StreamedMapLayout::Validate() const {
+  if (frames < 0) return Status::InvalidArgument("streamed map layout: frames < 0");
+  if (bow_entries.size() != channels.size()) {
+    return Status::InvalidArgument("streamed map layout: " + std::to_string(bow_entries.size()) +
+                                   " bow_entries for " + std::to_string(channels.size()) +
+                                   " channels");
+  }
+  // Enough to create the datasets; Finish checks the headers fully (ValidateRouteMap rules).
+  std::set<std::string> names;
+  for (size_t i = 0; i < channels.size(); ++i) {
+    const Channel& c = channels[i];
+    const std::string where = "streamed map layout: channels[" + std::to_string(i) + "]";
+    if (c.kind.empty() || c.modality.empty() || c.name != c.kind + "/" + c.modality ||
+        !names.insert(c.name).second) {
+      return Status::InvalidArgument(where + ": name '" + c.name + "' is not a unique '" +
+                                     "<kind>/<modality>'");
+    }
+    if (c.dimension < 1) {
+      return Status::InvalidArgument(where + ": dimension " + std::to_string(c.dimension) + " < 1");
+    }
+    if (bow_entries[i] < 0 || (!c.sparse() && bow_entries[i] != 0)) {
+      return Status::InvalidArgument(where + ": " + std::to_string(bow_entries[i]) +
+                                     " BoW entries");
+    }
+  }
+  return Status::Ok();
+}
+
+StreamedMapWriter::StreamedMapWriter(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+StreamedMapWriter::~StreamedMapWriter() {
+  if (impl_ == nullptr) return;
+  h5::Lock lock;  // the datasets and the file close under the lock
+  impl_.reset();
+}
+
+Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::string& path,
+                                                                     StreamedMapLayout layout) {
+  MPR_RETURN_IF_ERROR(layout.Validate().WithContext(path));
+  auto impl = std::make_unique<Impl>(path, std::move(layout));
+  Impl& w = *impl;
+  MPR_ASSIGN_OR_RETURN(w.file, h5::File::Create(w.out.temp_path()));
+  h5::Group root = w.file.Root();
+  const uint64_t n = static_cast<uint64_t>(w.layout.frames);
+  {
+    MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("frames"));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("count", w.layout.frames));
+    MPR_ASSIGN_OR_RETURN(w.id, g.CreateStrings("id", n, w.layout.id_width));
+    MPR_ASSIGN_OR_RETURN(w.color, g.CreateStrings("color_source", n, w.layout.color_source_width));
+    MPR_ASSIGN_OR_RETURN(w.depth, g.CreateStrings("depth_source", n, w.layout.depth_source_width));
+    MPR_ASSIGN_OR_RETURN(w.infrared,
+                         g.CreateStrings("infrared_source", n, w.layout.infrared_source_width));
+    const std::vector<uint64_t> d = {n};
+    MPR_ASSIGN_OR_RETURN(w.timestamp, g.CreateArray("timestamp_s", h5::DType::kFloat64, d));
+    MPR_ASSIGN_OR_RETURN(w.lat, g.CreateArray("lat_deg", h5::DType::kFloat64, d));
+    MPR_ASSIGN_OR_RETURN(w.lon, g.CreateArray("lon_deg", h5::DType::kFloat64, d));
+    MPR_ASSIGN_OR_RETURN(w.alt, g.CreateArray("alt_m", h5::DType::kFloat64, d));
+    MPR_ASSIGN_OR_RETURN(w.acc, g.CreateArray("accuracy_m", h5::DType::kFloat64, d));
+    MPR_ASSIGN_OR_RETURN(w.east, g.CreateArray("easting_m", h5::DType::kFloat64, d));
+    MPR_ASSIGN_OR_RETURN(w.north, g.CreateArray("northing_m", h5::DType::kFloat64, d));
+    MPR_ASSIGN_OR_RETURN(w.valid, g.CreateArray("gnss_valid", h5::DType::kUint8, d));
+    MPR_ASSIGN_OR_RETURN(w.segment, g.CreateArray("segment", h5::DType::kInt32, d));
+  }
+  MPR_ASSIGN_OR_RETURN(h5::Group channels, root.CreateGroup("channels"));
+  MPR_RETURN_IF_ERROR(
+      channels.WriteAttribute("count", static_cast<int64_t>(w.layout.channels.size())));
+  for (size_t i = 0; i < w.layout.channels.size(); ++i) {
+    const Channel& c = w.layout.channels[i];
+    MPR_ASSIGN_OR_RETURN(h5::Group g, channels.CreateGroup(format::ChannelGroupName(c)));
+    MPR_ASSIGN_OR_RETURN(std::string params, JsonText(c.params, "channel " + c.name + " params"));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("index", static_cast<int32_t>(i)));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("name", c.name));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("kind", c.kind));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("modality", c.modality));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("metric", c.metric));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("element_type", format::ElementTypeName(c.element_type)));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("dimension", c.dimension));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("rows", w.layout.frames));
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("params", params));
+    StreamedChannel sc;
+    if (c.sparse()) {
+      const uint64_t nnz = static_cast<uint64_t>(w.layout.bow_entries[i]);
+      MPR_ASSIGN_OR_RETURN(sc.indptr, g.CreateArray("indptr", h5::DType::kInt64, {n + 1}));
+      MPR_ASSIGN_OR_RETURN(sc.word, g.CreateArray("word", h5::DType::kUint32, {nnz}));
+      MPR_ASSIGN_OR_RETURN(sc.weight, g.CreateArray("weight", h5::DType::kFloat32, {nnz}));
+      const int64_t zero = 0;
+      MPR_RETURN_IF_ERROR(sc.indptr.Write(0, 1, &zero));
+    } else {
+      const h5::DType t =
+          c.element_type == ElementType::kFloat32 ? h5::DType::kFloat32 : h5::DType::kUint8;
+      MPR_ASSIGN_OR_RETURN(sc.data,
+                           g.CreateArray("data", t, {n, static_cast<uint64_t>(c.dimension)}));
+    }
+    w.channels.push_back(std::move(sc));
+  }
+  w.easting.reserve(n);
+  w.northing.reserve(n);
+  return std::unique_ptr<StreamedMapWriter>(new StreamedMapWriter(std::move(impl)));
+}
+
+Status StreamedMapWriter::AppendFrames(const std::vector<MapFrame>& frames) {
+  Impl& w = *impl_;
+  if (w.finished) return Status::Internal("StreamedMapWriter: frames appended after Finish");
+  const size_t n = frames.size();
+  if (static_cast<int64_t>(n) > w.layout.frames - w.frames) {
+    return Status::InvalidArgument(w.out.final_path() + ": " + std::to_string(w.frames + n) +
+                                   " frames appended to a map of " +
+                                   std::to_string(w.layout.frames));
+  }
+  std::vector<std::string> id(n), color(n), depth(n), infrared(n);
+  std::vector<double> timestamp(n), lat(n), lon(n), alt(n), acc(n), east(n), north(n);
+  std::vector<uint8_t> valid(n);
+  std::vector<int32_t> segment(n);
+  for (size_t i = 0; i < n; ++i) {
+    const MapFrame& f = frames[i];
+    id[i] = f.id;
+    color[i] = f.color_source;
+    depth[i] = f.depth_source;
+    infrared[i] = f.infrared_source;
+    timestamp[i] = f.timestamp_s;
+    lat[i] = f.fix.lat_deg;
+    lon[i] = f.fix.lon_deg;
+    alt[i] = f.fix.alt_m;
+    acc[i] = f.fix.accuracy_m;
+    east[i] = f.easting_m;
+    north[i] = f.northing_m;
+    valid[i] = f.gnss_valid() ? 1 : 0;
+    segment[i] = f.segment;
+    if (w.segment_runs.empty() || w.segment_runs.back().first != f.segment) {
+      w.segment_runs.push_back({f.segment, 0});
+    }
+    ++w.segment_runs.back().second;
+    w.easting.push_back(f.gnss_valid() ? f.easting_m : kNaN);
+    w.northing.push_back(f.gnss_valid() ? f.northing_m : kNaN);
+  }
+  const uint64_t at = static_cast<uint64_t>(w.frames);
+  MPR_RETURN_IF_ERROR(w.id.WriteStrings(at, id));
+  MPR_RETURN_IF_ERROR(w.color.WriteStrings(at, color));
+  MPR_RETURN_IF_ERROR(w.depth.WriteStrings(at, depth));
+  MPR_RETURN_IF_ERROR(w.infrared.WriteStrings(at, infrared));
+  MPR_RETURN_IF_ERROR(w.timestamp.Write(at, n, timestamp.data()));
+  MPR_RETURN_IF_ERROR(w.lat.Write(at, n, lat.data()));
+  MPR_RETURN_IF_ERROR(w.lon.Write(at, n, lon.data()));
+  MPR_RETURN_IF_ERROR(w.alt.Write(at, n, alt.data()));
+  MPR_RETURN_IF_ERROR(w.acc.Write(at, n, acc.data()));
+  MPR_RETURN_IF_ERROR(w.east.Write(at, n, east.data()));
+  MPR_RETURN_IF_ERROR(w.north.Write(at, n, north.data()));
+  MPR_RETURN_IF_ERROR(w.valid.Write(at, n, valid.data()));
+  MPR_RETURN_IF_ERROR(w.segment.Write(at, n, segment.data()));
+  w.frames += static_cast<int64_t>(n);
+  return Status::Ok();
+}
+
+Status StreamedMapWriter::AppendChannelRows(size_t channel, const Channel& rows) {
+  Impl& w = *impl_;
+  if (w.finished) return Status::Internal("StreamedMapWriter: rows appended after Finish");
+  if (channel >= w.channels.size()) {
+    return Status::Internal("StreamedMapWriter: channel " + std::to_string(channel) +
+                            " is not in the layout");
+  }
+  const Channel& c = w.layout.channels[channel];
+  StreamedChannel& sc = w.channels[channel];
+  const std::string where = w.out.final_path() + ": channel '" + c.name + "'";
+  if (rows.name != c.name || rows.element_type != c.element_type || rows.dimension != c.dimension) {
+    return Status::InvalidArgument(where + ": rows of channel '" + rows.name + "' (type " +
+                                   format::ElementTypeName(rows.element_type) + ", dimension " +
+                                   std::to_string(rows.dimension) + ") do not fit");
+  }
+  const int64_t n = rows.num_rows();
+  if (n > w.layout.frames - sc.rows) {
+    return Status::InvalidArgument(where + ": " + std::to_string(sc.rows + n) +
+                                   " rows appended to a map of " + std::to_string(w.layout.frames) +
+                                   " frames");
+  }
+  const uint64_t at = static_cast<uint64_t>(sc.rows);
+  if (c.sparse()) {
+    const int64_t nnz = static_cast<int64_t>(rows.bow_word.size());
+    if (rows.bow_indptr.empty() || rows.bow_indptr.front() != 0 || rows.bow_indptr.back() != nnz ||
+        rows.bow_weight.size() != rows.bow_word.size()) {
+      return Status::InvalidArgument(where + ": CSR rows must start at 0 and end at their " +
+                                     std::to_string(nnz) + " entries");
+    }
+    if (nnz > w.layout.bow_entries[channel] - sc.entries) {
+      return Status::InvalidArgument(where + ": more BoW entries than the layout's " +
+                                     std::to_string(w.layout.bow_entries[channel]));
+    }
+    std::vector<int64_t> indptr(rows.bow_indptr.begin() + 1, rows.bow_indptr.end());
+    for (int64_t& v : indptr) v += sc.entries;
+    MPR_RETURN_IF_ERROR(sc.indptr.Write(at + 1, indptr.size(), indptr.data()));
+    const uint64_t e = static_cast<uint64_t>(sc.entries);
+    MPR_RETURN_IF_ERROR(sc.word.Write(e, rows.bow_word.size(), rows.bow_word.data()));
+    MPR_RETURN_IF_ERROR(sc.weight.Write(e, rows.bow_weight.size(), rows.bow_weight.data()));
+    sc.entries += nnz;
+  } else if (c.element_type == ElementType::kFloat32) {
+    MPR_RETURN_IF_ERROR(sc.data.Write(at, static_cast<uint64_t>(n), rows.f32.data()));
+  } else {
+    MPR_RETURN_IF_ERROR(sc.data.Write(at, static_cast<uint64_t>(n), rows.u8.data()));
+  }
+  sc.rows += n;
+  return Status::Ok();
+}
+
+Result<GridIndex> StreamedMapWriter::BuildGrid(double cell_size_m) const {
+  return GridIndex::Build(impl_->easting, impl_->northing, cell_size_m);
+}
+
+Status StreamedMapWriter::Finish(RouteMap header) {
+  Impl& w = *impl_;
+  if (w.finished) return Status::Internal("StreamedMapWriter: Finish called twice");
+  const std::string& path = w.out.final_path();
+  // Completeness.
+  if (w.frames != w.layout.frames) {
+    return Status::InvalidArgument(path + ": " + std::to_string(w.frames) + " of " +
+                                   std::to_string(w.layout.frames) + " frames were written");
+  }
+  for (size_t i = 0; i < w.channels.size(); ++i) {
+    const StreamedChannel& sc = w.channels[i];
+    if (sc.rows != w.layout.frames || sc.entries != w.layout.bow_entries[i]) {
+      return Status::InvalidArgument(path + ": channel '" + w.layout.channels[i].name +
+                                     "': " + std::to_string(sc.rows) + " rows and " +
+                                     std::to_string(sc.entries) + " BoW entries written, " +
+                                     std::to_string(w.layout.frames) + " and " +
+                                     std::to_string(w.layout.bow_entries[i]) + " expected");
+    }
+  }
+  if (!header.calibration.empty()) {
+    return Status::InvalidArgument(path + ": a streamed map carries no calibration sample");
+  }
+  // Segments cover the written frames in order, and every frame names its segment.
+  int64_t next = 0;
+  for (size_t s = 0; s < header.segments.size(); ++s) {
+    const Segment& seg = header.segments[s];
+    if (seg.first_frame != next || seg.frame_count < 1) {
+      return Status::InvalidArgument(path + ": segment " + std::to_string(s) +
+                                     " does not continue at frame " + std::to_string(next));
+    }
+    next += seg.frame_count;
+  }
+  bool runs_match = next == w.frames && w.segment_runs.size() == header.segments.size();
+  for (size_t s = 0; runs_match && s < w.segment_runs.size(); ++s) {
+    runs_match = w.segment_runs[s].first == static_cast<int32_t>(s) &&
+                 w.segment_runs[s].second == header.segments[s].frame_count;
+  }
+  if (!runs_match) {
+    return Status::InvalidArgument(path + ": the frames' segment indices do not match the " +
+                                   std::to_string(header.segments.size()) + " segments");
+  }
+  MPR_RETURN_IF_ERROR(
+      header.grid.Validate(w.easting, w.northing).WithContext(path + ": grid index"));
+  // Everything else is checked as ValidateRouteMap checks it, on a map without frames.
+  {
+    RouteMap probe;
+    probe.image_width = header.image_width;
+    probe.image_height = header.image_height;
+    probe.vocabulary = std::move(header.vocabulary);
+    probe.networks = std::move(header.networks);
+    probe.matcher = header.matcher;
+    probe.provenance = std::move(header.provenance);
+    probe.grid.cell_size_m = header.grid.cell_size_m;
+    for (const Channel& c : w.layout.channels) {
+      Channel h = c;
+      if (h.sparse()) h.bow_indptr = {0};
+      probe.channels.push_back(std::move(h));
+    }
+    Status st = ValidateRouteMap(probe);
+    header.vocabulary = std::move(probe.vocabulary);
+    header.networks = std::move(probe.networks);
+    header.provenance = std::move(probe.provenance);
+    MPR_RETURN_IF_ERROR(st.WithContext(path + ": refusing to write an invalid map"));
+  }
+  {
+    h5::Group root = w.file.Root();
+    MPR_RETURN_IF_ERROR(WriteVersionAttributes(format::kMapFormat, root));
+    MPR_RETURN_IF_ERROR(root.WriteAttribute("image_width_px", header.image_width));
+    MPR_RETURN_IF_ERROR(root.WriteAttribute("image_height_px", header.image_height));
+    MPR_RETURN_IF_ERROR(root.WriteAttribute("utm_zone", header.utm_zone));
+    MPR_RETURN_IF_ERROR(
+        root.WriteAttribute("utm_hemisphere", header.utm_north ? "north" : "south"));
+    MPR_RETURN_IF_ERROR(WriteSegments(header, root));
+    if (!header.vocabulary.empty()) {
+      MPR_RETURN_IF_ERROR(WriteVocabularyGroup(header.vocabulary, root));
+    }
+    if (!header.networks.empty()) MPR_RETURN_IF_ERROR(WriteNetworks(header.networks, root));
+    MPR_RETURN_IF_ERROR(WriteGrid(header.grid, root));
+    MPR_RETURN_IF_ERROR(WriteMatcher(header.matcher, root));
+    MPR_RETURN_IF_ERROR(WriteProvenance(header.provenance, root));
+  }
+  // Close every dataset, then the file, then rename.
+  for (h5::RowWriter* r : {&w.id, &w.color, &w.depth, &w.infrared, &w.timestamp, &w.lat, &w.lon,
+                           &w.alt, &w.acc, &w.east, &w.north, &w.valid, &w.segment}) {
+    *r = h5::RowWriter();
+  }
+  w.channels.clear();
+  MPR_RETURN_IF_ERROR(w.file.Close());
+  MPR_RETURN_IF_ERROR(w.out.Commit());
+  w.finished = true;
+  return Status::Ok();
+}
 
 Status WriteRouteMap(const RouteMap& map, const std::string& path) {
   MPR_RETURN_IF_ERROR(

@@ -1,4 +1,5 @@
-// Reading and validating route-map files (writing: mpr/map/writer/map_writer.h) (HDF5, schemas/route_map_v1.md).
+// Reading and validating route-map files (writing: mpr/map/writer/map_writer.h) (HDF5,
+// schemas/route_map_v1.md).
 //
 // The on-disk layout is documented in schemas/route_map_v1.md and listed object by object in
 // schemas/route_map_v1.schema.json (a test checks the writer against it in both directions).
@@ -60,6 +61,18 @@ struct ReadOptions {
 /// full semantic checks (UTM vs lat/lon, L1 norms, grid vs positions, ...) are
 /// ValidateRouteMap's.
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options = {});
+
+/// Stored extent of one channel of a map file.
+struct ChannelExtent {
+  std::string name;         ///< "<kind>/<modality>".
+  int64_t rows = 0;         ///< The channel's `rows` attribute.
+  int64_t bow_entries = 0;  ///< Length of a BoW channel's word/weight arrays; 0 if dense.
+};
+
+/// Every channel's extent, in the map's channel order, from attributes and dataset shapes only
+/// (no array is read; older schema versions are upgraded first). Lets a caller size an output
+/// before reading rows (MergeMapFiles). Errors as ReadRouteMap.
+Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path);
 
 /// The schema version (major, minor) a map file was written with, from its root attributes,
 /// without upgrading or reading anything else. Errors: missing/unreadable file, not a map.

@@ -3,7 +3,10 @@
 // written. Thread-safety: as the reader (a process-wide lock serialises HDF5 calls).
 #pragma once
 
+#include <cstdint>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
@@ -16,6 +19,70 @@ namespace mpr::map {
 /// untouched and no temporary file remains. The written schema version is always the current
 /// one (map.schema_major/minor are ignored).
 Status WriteRouteMap(const RouteMap& map, const std::string& path);
+
+/// The shape of a map written piece by piece (StreamedMapWriter): known before the first row.
+struct StreamedMapLayout {
+  int64_t frames = 0;  ///< Total frames, >= 0.
+  /// Channel headers (name, kind, modality, metric, element type, dimension, params) in map
+  /// order; their row arrays are ignored.
+  std::vector<Channel> channels;
+  /// Per channel: total CSR entries (bow_word / bow_weight length) of a BoW channel, 0 for a
+  /// dense one. One entry per channel.
+  std::vector<int64_t> bow_entries;
+  /// Longest string, in bytes, of each frames string column (0 allowed: stored as width 1).
+  size_t id_width = 0;
+  size_t color_source_width = 0;
+  size_t depth_source_width = 0;
+  size_t infrared_source_width = 0;
+
+  Status Validate() const;  ///< Sizes agree, frames >= 0, headers name valid channels.
+};
+
+/// Writes a map file whose frames and channel rows arrive in order, piece by piece, so that a
+/// map larger than memory can be assembled (mapmerge of many shards): the frames and channel
+/// datasets are created with their final shapes at Create and filled by hyperslab writes; the
+/// rest (segments, vocabulary, networks, grid, matcher, provenance) is written by Finish. The
+/// file is the one WriteRouteMap would write for the same content (same objects, types,
+/// chunking and filters; HDF5 object order may differ). Atomic like WriteRouteMap: written
+/// under a temporary name, renamed onto `path` by Finish; destroying the writer without a
+/// successful Finish removes the temporary file.
+/// Validation is split: the caller validates each piece's content (MergeMapFiles runs
+/// ValidateRouteMap on every input piece); the writer checks shapes and counts as rows arrive
+/// and, in Finish, that every frame and row was written, the segments cover the frames, the
+/// grid index matches the written positions and the vocabulary is valid.
+/// Threads: holds the process-wide HDF5 lock from Create until it is destroyed; use it from
+/// one thread (other threads' map I/O waits meanwhile).
+class StreamedMapWriter {
+ public:
+  /// Creates the temporary file and the frames and channel datasets.
+  static Result<std::unique_ptr<StreamedMapWriter>> Create(const std::string& path,
+                                                           StreamedMapLayout layout);
+  ~StreamedMapWriter();
+  StreamedMapWriter(const StreamedMapWriter&) = delete;
+  StreamedMapWriter& operator=(const StreamedMapWriter&) = delete;
+
+  /// Appends frames after those already written (their `segment` indices refer to the
+  /// segments given to Finish). More frames than the layout's is kInvalidArgument.
+  Status AppendFrames(const std::vector<MapFrame>& frames);
+  /// Appends `rows`' rows to channel `channel` (index in the layout) after those already
+  /// written; `rows` has the channel's header, dense rows or CSR rows with bow_indptr starting
+  /// at 0 (offsets are shifted onto the entries already written).
+  Status AppendChannelRows(size_t channel, const Channel& rows);
+  /// The grid index (GridIndex::Build) over the positions of the frames written so far
+  /// (easting/northing of frames with a fix), so the caller need not keep them.
+  Result<GridIndex> BuildGrid(double cell_size_m) const;
+  /// Writes everything else from `header` (image size, UTM zone, segments, vocabulary,
+  /// networks, grid, matcher, provenance; its frames and channels are ignored; its
+  /// calibration must be empty, a streamed map has none), checks completeness and the header
+  /// (as ValidateRouteMap would), closes the file and renames it onto the path.
+  Status Finish(RouteMap header);
+
+  struct Impl;
+
+ private:
+  explicit StreamedMapWriter(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
 
 /// Writes a standalone vocabulary file atomically (structure validated first).
 Status WriteVocabularyFile(const VocabularyData& vocabulary, const std::string& path);
