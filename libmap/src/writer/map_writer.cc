@@ -279,6 +279,20 @@ struct StreamedChannel {
   int64_t entries = 0;
 };
 
+// The header of a channel without its rows (a BoW channel gets the empty CSR {0}).
+Channel HeaderOnly(const Channel& src) {
+  Channel c;
+  c.name = src.name;
+  c.kind = src.kind;
+  c.modality = src.modality;
+  c.metric = src.metric;
+  c.element_type = src.element_type;
+  c.dimension = src.dimension;
+  c.params = src.params;
+  if (c.sparse()) c.bow_indptr = {0};
+  return c;
+}
+
 }  // namespace
 
 struct StreamedMapWriter::Impl {
@@ -337,6 +351,7 @@ StreamedMapWriter::~StreamedMapWriter() {
 Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::string& path,
                                                                      StreamedMapLayout layout) {
   MPR_RETURN_IF_ERROR(layout.Validate().WithContext(path));
+  for (Channel& c : layout.channels) c = HeaderOnly(c);
   auto impl = std::make_unique<Impl>(path, std::move(layout));
   Impl& w = *impl;
   MPR_ASSIGN_OR_RETURN(w.file, h5::File::Create(w.out.temp_path()));
@@ -557,11 +572,7 @@ Status StreamedMapWriter::Finish(RouteMap header) {
     probe.matcher = header.matcher;
     probe.provenance = std::move(header.provenance);
     probe.grid.cell_size_m = header.grid.cell_size_m;
-    for (const Channel& c : w.layout.channels) {
-      Channel h = c;
-      if (h.sparse()) h.bow_indptr = {0};
-      probe.channels.push_back(std::move(h));
-    }
+    probe.channels = w.layout.channels;
     Status st = ValidateRouteMap(probe);
     header.vocabulary = std::move(probe.vocabulary);
     header.networks = std::move(probe.networks);

@@ -1002,4 +1002,164 @@ TEST_CASE("file operations: atomic outputs, inputs untouched, output == input re
   }
 }
 
+// The streaming MergeMapFiles (inputs read one at a time, output written row block by row
+// block) against the in-memory MergeMaps written by WriteRouteMap: same content, same
+// provenance (but the merge's time), same summary, same errors.
+TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][stream]") {
+  if (!test::HaveDataset(kGps)) return;
+  test::TempDir dir;
+  TestMapSpec spec = NordlandSpec(300);
+  spec.track_stride = 4;  // crosses from UTM zone 32 into 33
+  spec.segment_frames = {110, 190};
+  // Every element type: float32 (gist), uint8 (ldb), sparse (bow).
+  spec.channels = {"gist/color", "gist/depth", "ldb/color", "ldb/infrared", "bow/color"};
+  RouteMap full = MakeTestMap(spec);
+  // A network referenced by a channel's params travels with the merge (deduplicated).
+  EmbeddedNetwork net;
+  net.file_name = "model.onnx";
+  net.bytes = {1, 2, 3, 4, 5, 6, 7, 8, 9};
+  net.sha256 = Sha256Hex(net.bytes.data(), net.bytes.size());
+  for (Channel& c : full.channels) {
+    if (c.name == "gist/color") c.params["model_sha256"] = net.sha256;
+  }
+  REQUIRE(ValidateRouteMap(full).ok());
+  for (const bool prefixed : {false, true}) {
+    for (int n : {1, 2, 4}) {
+      INFO(n << " inputs, prefixed ids " << prefixed);
+      std::vector<RouteMap> shards;
+      std::vector<std::string> paths;
+      for (int k = 0; k < n; ++k) {
+        shards.push_back(MakeShard(full, k, n));
+        shards.back().networks = {net};
+        paths.push_back(dir.File("s" + std::to_string(n) + "_" + std::to_string(k) + ".h5"));
+        REQUIRE(WriteRouteMap(shards.back(), paths.back()).ok());
+      }
+      MergeOptions o;
+      if (prefixed) {
+        for (int k = 0; k < n; ++k) o.id_prefixes.push_back("p" + std::to_string(k) + ":");
+      }
+      // In memory, as the file merge used to do it: inputs read back whole.
+      std::vector<RouteMap> back;
+      for (const std::string& p : paths) back.push_back(*ReadRouteMap(p));
+      std::vector<const RouteMap*> ptrs;
+      for (const RouteMap& m : back) ptrs.push_back(&m);
+      MergeOptions mem_o = o;
+      mem_o.input_names = paths;
+      for (const std::string& p : paths) mem_o.input_sha256.push_back(*Sha256File(p));
+      MergeSummary mem_sum;
+      const RouteMap mem = Merge(ptrs, mem_o, &mem_sum);
+      REQUIRE(WriteRouteMap(mem, dir.File("mem.h5")).ok());
+
+      MergeSummary sum;
+      auto r = MergeMapFiles(paths, dir.File("stream.h5"), o, &sum);
+      INFO(r.status().ToString());
+      REQUIRE(r.ok());
+      REQUIRE(ValidateMapFile(dir.File("stream.h5")).ok());
+      auto a = ReadRouteMap(dir.File("mem.h5"));
+      auto b = ReadRouteMap(dir.File("stream.h5"));
+      REQUIRE(a.ok());
+      REQUIRE(b.ok());
+      CHECK(ContentDifference(*a, *b) == "");
+      CHECK(b->calibration.empty());
+      REQUIRE(b->networks.size() == 1);
+      CHECK(b->networks[0].bytes == net.bytes);
+      CHECK(b->vocabulary.fingerprint == full.vocabulary.fingerprint);
+      REQUIRE(a->provenance.size() == b->provenance.size());
+      for (size_t i = 0; i < a->provenance.size(); ++i) {
+        const Provenance &pa = a->provenance[i], &pb = b->provenance[i];
+        CHECK(pa.tool == pb.tool);
+        CHECK(pa.config == pb.config);
+        CHECK(pa.skipped_frames == pb.skipped_frames);
+        REQUIRE(pa.inputs.size() == pb.inputs.size());
+        for (size_t k = 0; k < pa.inputs.size(); ++k) {
+          CHECK(pa.inputs[k].path == pb.inputs[k].path);
+          CHECK(pa.inputs[k].sha256 == pb.inputs[k].sha256);
+        }
+        if (i + 1 < a->provenance.size()) CHECK(pa.created_utc == pb.created_utc);
+      }
+      CHECK(sum.input_frames == mem_sum.input_frames);
+      CHECK(sum.output_frames == mem_sum.output_frames);
+      CHECK(sum.output_segments == mem_sum.output_segments);
+      CHECK(sum.joined_segments == mem_sum.joined_segments);
+      CHECK(sum.channels == mem_sum.channels);
+      CHECK(sum.utm_zone == mem_sum.utm_zone);
+      CHECK(sum.reprojected_frames == mem_sum.reprojected_frames);
+      if (!prefixed) CHECK(ContentDifference(*b, full) == "");
+    }
+  }
+  // Common channels: the dropped ones are reported alike and absent from the output.
+  {
+    std::vector<RouteMap> two = {MakeShard(full, 0, 2), MakeShard(full, 1, 2)};
+    two[1].channels.erase(two[1].channels.begin() + 1);  // no gist/depth
+    two[1].matcher.weights.erase("gist/depth");
+    REQUIRE(WriteRouteMap(two[0], dir.File("c0.h5")).ok());
+    REQUIRE(WriteRouteMap(two[1], dir.File("c1.h5")).ok());
+    MergeOptions o;
+    o.common_channels = true;
+    MergeSummary mem_sum, sum;
+    MergeOptions mem_o = o;
+    mem_o.input_names = {dir.File("c0.h5"), dir.File("c1.h5")};
+    const RouteMap mem = Merge({&two[0], &two[1]}, mem_o, &mem_sum);
+    auto r = MergeMapFiles({dir.File("c0.h5"), dir.File("c1.h5")}, dir.File("c.h5"), o, &sum);
+    REQUIRE(r.ok());
+    auto b = ReadRouteMap(dir.File("c.h5"));
+    REQUIRE(b.ok());
+    CHECK(ContentDifference(mem, *b) == "");
+    REQUIRE(sum.dropped_channels.size() == 1);
+    CHECK(sum.dropped_channels[0].name == mem_sum.dropped_channels[0].name);
+    CHECK(sum.dropped_channels[0].reason == mem_sum.dropped_channels[0].reason);
+  }
+  // An id clash: the same message, no output, no temporary file.
+  {
+    const std::vector<std::string> twice = {dir.File("s2_0.h5"), dir.File("s4_0.h5")};
+    std::vector<RouteMap> back;
+    for (const std::string& p : twice) back.push_back(*ReadRouteMap(p));
+    MergeOptions named;
+    named.input_names = twice;
+    Result<RouteMap> mem = MergeMaps({&back[0], &back[1]}, named);
+    REQUIRE(!mem.ok());
+    auto r = MergeMapFiles(twice, dir.File("clash.h5"), {});
+    REQUIRE(!r.ok());
+    CHECK(r.status().ToString() == mem.status().ToString());
+    CHECK(r.status().message().find("occurs in both") != std::string::npos);
+    CHECK(!std::filesystem::exists(dir.File("clash.h5")));
+  }
+  // An input whose rows are invalid (a NaN descriptor) is refused, naming it; nothing is
+  // written. WriteRouteMap refuses such a map, the streamed writer (which leaves row checks to
+  // its caller) writes it.
+  {
+    RouteMap bad = MakeShard(full, 1, 2);
+    bad.channels[0].f32[5] = std::nanf("");
+    StreamedMapLayout layout;
+    layout.frames = static_cast<int64_t>(bad.frames.size());
+    for (const Channel& c : bad.channels) {
+      layout.channels.push_back(c);
+      layout.bow_entries.push_back(c.sparse() ? static_cast<int64_t>(c.bow_word.size()) : 0);
+    }
+    for (const MapFrame& f : bad.frames) {
+      layout.id_width = std::max(layout.id_width, f.id.size());
+      layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
+    }
+    auto w = StreamedMapWriter::Create(dir.File("bad.h5"), layout);
+    REQUIRE(w.ok());
+    REQUIRE((*w)->AppendFrames(bad.frames).ok());
+    for (size_t c = 0; c < bad.channels.size(); ++c) {
+      REQUIRE((*w)->AppendChannelRows(c, bad.channels[c]).ok());
+    }
+    RouteMap header = bad;
+    header.frames.clear();
+    const Status finished = (*w)->Finish(std::move(header));
+    INFO(finished.ToString());
+    REQUIRE(finished.ok());
+    CHECK(!ValidateMapFile(dir.File("bad.h5")).ok());
+    auto r = MergeMapFiles({dir.File("s2_0.h5"), dir.File("bad.h5")}, dir.File("nan.h5"), {});
+    REQUIRE(!r.ok());
+    CHECK(r.status().message().find(dir.File("bad.h5")) != std::string::npos);
+    CHECK(!std::filesystem::exists(dir.File("nan.h5")));
+  }
+  for (const auto& entry : std::filesystem::directory_iterator(dir.path())) {
+    CHECK(entry.path().filename().string().find(".tmp-") == std::string::npos);
+  }
+}
+
 }  // namespace mpr::map
