@@ -27,6 +27,8 @@ if(MPR_CORRUPT_HDF5_ASAN_OPTIONS)  # crafted and bit-flipped maps (tests/CMakeLi
 endif()
 mpr_tool_test(crash_safety crash_safety_test.sh)
 mpr_tool_test(mapbuild mapbuild_test.sh)
+# The sharded-build Snakemake workflow (examples/workflow), run locally with 2 cores.
+mpr_tool_test(workflow workflow_test.sh ${PROJECT_SOURCE_DIR}/examples/workflow/Snakefile)
 mpr_tool_test(package package_test.sh)
 mpr_tool_test(mapmatch_params mapmatch_params_test.sh)
 # cnn/color: the shipped network by default, a user network carried in the map, allow-list.
