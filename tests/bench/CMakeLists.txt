@@ -46,3 +46,15 @@ if(MPR_BUILD_TOOLS AND MPR_BUILD_TESTS)
     DEPENDS mapimport make_test_video USES_TERMINAL)
   add_dependencies(bench run_bench_video_import)
 endif()
+
+# Merge: synthetic shards of one build (up to 1M frames in all) merged by the mapmerge tool
+# (streaming): wall time, peak RSS of the merge process, file sizes; --in-memory also runs the
+# in-memory merge for comparison.
+if(TARGET mapmerge)
+  mpr_add_executable(NAME bench_merge SOURCES bench_merge.cc
+                     DEPS mpr_map_ops mpr_map_writer mpr_map_reader)
+  target_compile_definitions(bench_merge PRIVATE MPR_MAPMERGE="$<TARGET_FILE:mapmerge>")
+  add_dependencies(bench_merge mapmerge)
+  add_custom_target(run_bench_merge COMMAND bench_merge DEPENDS bench_merge USES_TERMINAL)
+  add_dependencies(bench run_bench_merge)
+endif()

@@ -152,20 +152,38 @@ Result<GnssFix> FromUtm(double easting_m, double northing_m, int zone, bool nort
 
 Result<std::pair<int, bool>> ChooseMapZone(const std::vector<GnssFix>& fixes) {
   std::vector<double> lats, lons;
-  double ref_lon = kNaN;
   for (const GnssFix& f : fixes) {
-    if (!f.valid() || !LatLonInRange(f.lat_deg, f.lon_deg)) continue;
-    if (std::isnan(ref_lon)) ref_lon = f.lon_deg;
+    if (!f.valid()) continue;
+    lats.push_back(f.lat_deg);
+    lons.push_back(f.lon_deg);
+  }
+  return ChooseMapZoneFromCoordinates(std::move(lats), std::move(lons));
+}
+
+Result<std::pair<int, bool>> ChooseMapZoneFromCoordinates(std::vector<double> lats,
+                                                          std::vector<double> lons) {
+  if (lats.size() != lons.size()) {
+    return Status::InvalidArgument("ChooseMapZoneFromCoordinates: " + std::to_string(lats.size()) +
+                                   " latitudes for " + std::to_string(lons.size()) + " longitudes");
+  }
+  size_t kept = 0;
+  double ref_lon = kNaN;
+  for (size_t i = 0; i < lats.size(); ++i) {
+    if (!LatLonInRange(lats[i], lons[i])) continue;
+    if (std::isnan(ref_lon)) ref_lon = lons[i];
     // Unwrap longitudes to within 180 degrees of the first fix (antimeridian crossings).
-    double lon = f.lon_deg;
+    double lon = lons[i];
     while (lon - ref_lon > 180.0) lon -= 360.0;
     while (lon - ref_lon < -180.0) lon += 360.0;
-    lats.push_back(f.lat_deg);
-    lons.push_back(lon);
+    lats[kept] = lats[i];
+    lons[kept] = lon;
+    ++kept;
   }
+  lats.resize(kept);
+  lons.resize(kept);
   if (lats.empty()) return Status::NotFound("no valid GNSS fix to choose a UTM zone from");
-  const double lat = Median(lats);
-  double lon = Median(lons);
+  const double lat = Median(std::move(lats));
+  double lon = Median(std::move(lons));
   while (lon >= 180.0) lon -= 360.0;
   while (lon < -180.0) lon += 360.0;
   const int zone = UtmZoneFor(lat, lon);

@@ -942,6 +942,63 @@ MPR_H5_READ_ARRAY(uint32_t)
 MPR_H5_READ_ARRAY(uint8_t)
 #undef MPR_H5_READ_ARRAY
 
+template <typename T>
+Status Group::ReadRowsImpl(const std::string& name, uint64_t first_row, uint64_t count,
+                           std::vector<T>* out, std::vector<uint64_t>* dims) const {
+  MPR_H5_GUARD();
+  const std::string where = Where(name);
+  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), where, name));
+  Handle type = TypeHandle(H5Dget_type(dset.id()));
+  const DType stored = ClassifyType(type.id());
+  if (stored != TypeTraits<T>::kDType) {
+    return Status::Corrupt(where + ": dataset has element type " + std::string(DTypeName(stored)) +
+                           ", expected " + DTypeName(TypeTraits<T>::kDType));
+  }
+  Handle space = SpaceHandle(H5Dget_space(dset.id()));
+  if (H5Sget_simple_extent_type(space.id()) != H5S_SIMPLE) {
+    return Status::Corrupt(where + ": dataset is not a simple (array) dataspace");
+  }
+  const std::vector<uint64_t> shape = SpaceDims(space.id());
+  if (shape.empty() || first_row > shape[0] || count > shape[0] - first_row) {
+    return Status::Corrupt(where + ": rows " + std::to_string(first_row) + " + " +
+                           std::to_string(count) + " are outside its " +
+                           std::to_string(shape.empty() ? 0 : shape[0]) + " rows");
+  }
+  uint64_t row_elems = 1;
+  for (size_t i = 1; i < shape.size(); ++i) row_elems *= shape[i];
+  if (count > 0 && row_elems > (uint64_t{1} << 40) / sizeof(T) / count) {
+    return Status::Corrupt(where + ": dataset claims " + std::to_string(row_elems) +
+                           " elements per row");
+  }
+  out->assign(static_cast<size_t>(count * row_elems), T{});
+  if (count > 0 && row_elems > 0) {
+    Handle file_space, memory_space;
+    MPR_RETURN_IF_ERROR(
+        SelectRowBlock(dset.id(), shape, first_row, count, where, &file_space, &memory_space));
+    Handle dxpl = PlistHandle(H5Pcreate(H5P_DATASET_XFER));
+    H5Pset_edc_check(dxpl.id(), verify_checksums_ ? H5Z_ENABLE_EDC : H5Z_DISABLE_EDC);
+    if (H5Dread(dset.id(), TypeTraits<T>::Memory(), memory_space.id(), file_space.id(), dxpl.id(),
+                out->data()) < 0) {
+      out->clear();
+      return H5Failure(StatusCode::kCorrupt, where,
+                       "reading rows (checksum, decompression or I/O error)");
+    }
+  }
+  if (dims != nullptr) *dims = shape;
+  return Status::Ok();
+}
+
+#define MPR_H5_READ_ROWS(T)                                                           \
+  Status Group::ReadRows(const std::string& name, uint64_t first_row, uint64_t count, \
+                         std::vector<T>* out, std::vector<uint64_t>* dims) const {    \
+    return ReadRowsImpl(name, first_row, count, out, dims);                           \
+  }
+MPR_H5_READ_ROWS(float)
+MPR_H5_READ_ROWS(uint8_t)
+MPR_H5_READ_ROWS(uint32_t)
+MPR_H5_READ_ROWS(int64_t)
+#undef MPR_H5_READ_ROWS
+
 Result<std::vector<std::string>> Group::ReadStrings(const std::string& name) const {
   MPR_H5_GUARD();
   const std::string where = Where(name);

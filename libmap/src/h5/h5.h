@@ -200,6 +200,17 @@ class Group {
                    std::vector<uint64_t>* dims) const;
   Status ReadArray(const std::string& name, std::vector<uint8_t>* out,
                    std::vector<uint64_t>* dims) const;
+  /// Reads rows [first_row, first_row + count) of a numeric dataset (all of its other
+  /// dimensions) into `out`; `dims` receives the whole dataset's shape. Element type as
+  /// ReadArray; rows outside the dataset are kCorrupt naming it and the extent.
+  Status ReadRows(const std::string& name, uint64_t first_row, uint64_t count,
+                  std::vector<float>* out, std::vector<uint64_t>* dims) const;
+  Status ReadRows(const std::string& name, uint64_t first_row, uint64_t count,
+                  std::vector<uint8_t>* out, std::vector<uint64_t>* dims) const;
+  Status ReadRows(const std::string& name, uint64_t first_row, uint64_t count,
+                  std::vector<uint32_t>* out, std::vector<uint64_t>* dims) const;
+  Status ReadRows(const std::string& name, uint64_t first_row, uint64_t count,
+                  std::vector<int64_t>* out, std::vector<uint64_t>* dims) const;
   /// Reads a 1-D string dataset (variable- or fixed-length).
   Result<std::vector<std::string>> ReadStrings(const std::string& name) const;
 
@@ -208,6 +219,9 @@ class Group {
   template <typename T>
   Status WriteArrayImpl(const std::string& name, const std::vector<uint64_t>& dims, const T* data,
                         const ArrayOptions& options);
+  template <typename T>
+  Status ReadRowsImpl(const std::string& name, uint64_t first_row, uint64_t count,
+                      std::vector<T>* out, std::vector<uint64_t>* dims) const;
   template <typename T>
   Status ReadArrayImpl(const std::string& name, std::vector<T>* out,
                        std::vector<uint64_t>* dims) const;

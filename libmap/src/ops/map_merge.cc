@@ -350,6 +350,9 @@ Status MergeOptions::Validate() const {
                                    " must be 0 (inputs' size) or a finite size > 0 metres");
   }
   if (tool.empty()) return Status::InvalidArgument("tool must not be empty");
+  if (block_rows < 0) {
+    return Status::InvalidArgument("block_rows = " + std::to_string(block_rows) + " must be >= 0");
+  }
   return Status::Ok();
 }
 
@@ -490,8 +493,8 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   std::vector<RouteMap> headers(n_in);
   std::vector<InputInfo> in(n_in);
   std::vector<std::vector<ChannelExtent>> extents(n_in);
-  std::vector<GnssFix> fixes;
-  std::vector<std::pair<uint64_t, int64_t>> id_hashes;  // (hash, output frame index)
+  std::vector<double> fix_lat, fix_lon;  // valid fixes, for the zone
+  std::vector<uint64_t> id_hashes;       // of the merged ids, for the clash check
   std::vector<int64_t> frame_base(n_in, 0);
   std::set<std::string> network_seen;
   StreamedMapLayout layout;
@@ -514,16 +517,19 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     in[k].frames = static_cast<int64_t>(m.frames.size());
     in[k].origins = internal::FindSegmentOrigins(m);
     frame_base[k] = k == 0 ? 0 : frame_base[k - 1] + in[k - 1].frames;
+    if (k == 0) {  // shards are about equal: avoid regrowing the per-frame vectors
+      const size_t estimate = m.frames.size() * n_in + 1024;
+      id_hashes.reserve(estimate);
+      fix_lat.reserve(estimate);
+      fix_lon.reserve(estimate);
+    }
     const std::string prefix = prefix_of(k);
-    for (size_t i = 0; i < m.frames.size(); ++i) {
-      const MapFrame& f = m.frames[i];
+    for (const MapFrame& f : m.frames) {
       if (f.fix.valid()) {
-        GnssFix fix;
-        fix.lat_deg = f.fix.lat_deg;
-        fix.lon_deg = f.fix.lon_deg;
-        fixes.push_back(fix);
+        fix_lat.push_back(f.fix.lat_deg);
+        fix_lon.push_back(f.fix.lon_deg);
       }
-      id_hashes.push_back({IdHash(prefix, f.id), frame_base[k] + static_cast<int64_t>(i)});
+      id_hashes.push_back(IdHash(prefix, f.id));
       layout.id_width = std::max(layout.id_width, prefix.size() + f.id.size());
       layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
       layout.depth_source_width = std::max(layout.depth_source_width, f.depth_source.size());
@@ -541,45 +547,35 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   }
   RouteMap out;
   MPR_RETURN_IF_ERROR(PlanMerge(in, opts, &plan, &out));
-  MPR_RETURN_IF_ERROR(ChooseZone(fixes, &out));
-  fixes = {};
-
-  // Frame ids unique across inputs: equal hashes are resolved on the ids themselves; the
-  // reported clash is the first one in output order, as MergeMaps reports it.
-  std::sort(id_hashes.begin(), id_hashes.end());
-  auto input_of = [&](int64_t frame) {
-    return static_cast<size_t>(std::upper_bound(frame_base.begin(), frame_base.end(), frame) -
-                               frame_base.begin() - 1);
-  };
-  int64_t clash_frame = -1, clash_owner_frame = -1;
-  std::string clash_id;
-  std::map<size_t, std::vector<std::string>> ids_of;  // inputs read back to compare ids
-  for (size_t a = 0; a < id_hashes.size();) {
-    size_t b = a + 1;
-    while (b < id_hashes.size() && id_hashes[b].first == id_hashes[a].first) ++b;
-    if (b - a > 1) {
-      std::map<std::string, int64_t> first_seen;
-      for (size_t j = a; j < b; ++j) {  // frame order within equal hashes
-        const int64_t frame = id_hashes[j].second;
-        const size_t k = input_of(frame);
-        if (ids_of.count(k) == 0) {
-          MPR_ASSIGN_OR_RETURN(ids_of[k], MergedIds(input_paths[k], prefix_of(k)));
-        }
-        const std::string& id = ids_of[k][static_cast<size_t>(frame - frame_base[k])];
-        auto [it, fresh] = first_seen.emplace(id, frame);
-        if (!fresh && (clash_frame < 0 || frame < clash_frame)) {
-          clash_frame = frame;
-          clash_owner_frame = it->second;
-          clash_id = id;
-        }
-      }
-    }
-    a = b;
+  if (!fix_lat.empty()) {
+    MPR_ASSIGN_OR_RETURN(auto zone,
+                         ChooseMapZoneFromCoordinates(std::move(fix_lat), std::move(fix_lon)));
+    out.utm_zone = zone.first;
+    out.utm_north = zone.second;
   }
-  if (clash_frame >= 0) {
-    return DuplicateId(plan, clash_id, input_of(clash_owner_frame), input_of(clash_frame));
+  fix_lat = {};
+  fix_lon = {};
+
+  // Frame ids unique across inputs: only hashes are kept; a repeated hash is resolved on the
+  // ids themselves, and the clash reported is the first one in output order, as MergeMaps
+  // reports it.
+  std::sort(id_hashes.begin(), id_hashes.end());
+  std::set<uint64_t> repeated;
+  for (size_t a = 1; a < id_hashes.size(); ++a) {
+    if (id_hashes[a] == id_hashes[a - 1]) repeated.insert(id_hashes[a]);
   }
   id_hashes = {};
+  if (!repeated.empty()) {
+    std::map<std::string, size_t> owner;  // ids with a repeated hash -> first input
+    for (size_t k = 0; k < n_in; ++k) {
+      MPR_ASSIGN_OR_RETURN(std::vector<std::string> ids, MergedIds(input_paths[k], prefix_of(k)));
+      for (const std::string& id : ids) {
+        if (repeated.count(IdHash("", id)) == 0) continue;
+        auto [it, fresh] = owner.emplace(id, k);
+        if (!fresh) return DuplicateId(plan, id, it->second, k);
+      }
+    }
+  }
 
   // The output, sized from the headers.
   layout.frames = plan.total_frames;
@@ -593,12 +589,13 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     }
     layout.bow_entries.push_back(entries);
   }
+  const std::vector<int64_t> layout_bow_entries = layout.bow_entries;
   MPR_ASSIGN_OR_RETURN(std::unique_ptr<StreamedMapWriter> writer,
                        StreamedMapWriter::Create(output_path, std::move(layout)));
 
-  // Pass 2, one input at a time: its frames and kept rows are read, merged, validated as a
-  // piece of the output (ValidateRouteMap: everything the merged map's validation would check
-  // of these frames and rows) and appended.
+  // Pass 2, one input at a time, in blocks of rows: its frames and kept rows are read,
+  // merged, validated as a piece of the output (ValidateRouteMap: everything the merged map's
+  // validation would check of these frames and rows) and appended.
   MatcherParams matcher = headers[0].matcher;
   {
     RouteMap probe;
@@ -607,47 +604,83 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     internal::PruneMatcherWeights(&probe);
     matcher = probe.matcher;
   }
+  // Rows per block: about kBlockBytes of descriptors.
+  constexpr int64_t kBlockBytes = int64_t{32} << 20;
+  int64_t row_bytes = 256;  // frame fields
+  for (size_t c = 0; c < out.channels.size(); ++c) {
+    const Channel& ch = out.channels[c];
+    if (ch.sparse()) {
+      row_bytes += 8 * (layout_bow_entries[c] / std::max<int64_t>(1, plan.total_frames) + 1);
+    } else {
+      row_bytes += ch.dimension * (ch.element_type == ElementType::kFloat32 ? 4 : 1);
+    }
+  }
+  const int64_t block_rows = opts.block_rows > 0
+                                 ? opts.block_rows
+                                 : std::clamp<int64_t>(kBlockBytes / row_bytes, 1024, 1 << 20);
   int64_t reprojected = 0;
   for (size_t k = 0; k < n_in; ++k) {
+    const std::string& path = input_paths[k];
     ReadOptions ro;
-    ro.channels = plan.kept;
-    MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(input_paths[k], ro));
+    ro.load_descriptors = false;
+    ro.load_vocabulary = k == 0 && plan.any_sparse;
+    MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path, ro));
     if (static_cast<int64_t>(m.frames.size()) != in[k].frames ||
         m.segments.size() != headers[k].segments.size()) {
-      return Status::IoError(input_paths[k] + ": changed while being merged");
+      return Status::IoError(path + ": changed while being merged");
     }
+    if (ro.load_vocabulary) out.vocabulary = std::move(m.vocabulary);
     const std::string prefix = prefix_of(k);
     const bool same_zone = m.utm_zone == out.utm_zone && m.utm_north == out.utm_north;
-    RouteMap piece;
-    piece.image_width = out.image_width;
-    piece.image_height = out.image_height;
-    piece.utm_north = out.utm_north;
-    bool any_fix = false;
-    for (MapFrame& f : m.frames) {
-      MPR_RETURN_IF_ERROR(MergeFrame(prefix, same_zone, out, plan.names[k], &f, &reprojected));
-      any_fix = any_fix || f.gnss_valid();
+    // Local segment of every frame (segments cover the frames in order).
+    std::vector<int32_t> local_segment(m.frames.size());
+    for (size_t s = 0; s < m.segments.size(); ++s) {
+      const Segment& seg = m.segments[s];
+      std::fill(local_segment.begin() + seg.first_frame,
+                local_segment.begin() + seg.first_frame + seg.frame_count, static_cast<int32_t>(s));
     }
-    piece.utm_zone = any_fix ? out.utm_zone : 0;
-    piece.frames = std::move(m.frames);
-    piece.segments = std::move(m.segments);
-    for (const std::string& name : plan.kept)
-      piece.channels.push_back(std::move(*m.FindChannel(name)));
-    if (plan.any_sparse) piece.vocabulary = std::move(m.vocabulary);
-    piece.matcher = matcher;
-    MPR_RETURN_IF_ERROR(internal::RebuildGrid(plan.cell, &piece));
-    MPR_RETURN_IF_ERROR(
-        ValidateRouteMap(piece).WithContext(plan.names[k] + ": its frames as merged"));
-    for (size_t s = 0; s < piece.segments.size(); ++s) {
-      const Segment& seg = piece.segments[s];
-      for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
-        piece.frames[i].segment = plan.segment_of[k][s];
+    const int64_t nf = in[k].frames;
+    for (int64_t b = 0; b < nf; b += block_rows) {
+      const int64_t e = std::min(nf, b + block_rows);
+      RouteMap piece;
+      piece.image_width = out.image_width;
+      piece.image_height = out.image_height;
+      piece.utm_north = out.utm_north;
+      bool any_fix = false;
+      for (int64_t i = b; i < e; ++i) {
+        MapFrame& f = m.frames[i];
+        MPR_RETURN_IF_ERROR(MergeFrame(prefix, same_zone, out, plan.names[k], &f, &reprojected));
+        any_fix = any_fix || f.gnss_valid();
+        f.segment = local_segment[i] - local_segment[b];
+        if (piece.segments.empty() || piece.segments.size() <= static_cast<size_t>(f.segment)) {
+          Segment seg = m.segments[local_segment[i]];
+          seg.first_frame = i - b;
+          seg.frame_count = 0;
+          piece.segments.push_back(seg);
+        }
+        ++piece.segments.back().frame_count;
+        piece.frames.push_back(std::move(f));
+      }
+      piece.utm_zone = any_fix ? out.utm_zone : 0;
+      MPR_ASSIGN_OR_RETURN(piece.channels, ReadChannelRows(path, plan.kept, b, e - b));
+      piece.vocabulary = std::move(out.vocabulary);
+      piece.matcher = matcher;
+      Status valid = internal::RebuildGrid(plan.cell, &piece);
+      if (valid.ok()) {
+        valid =
+            ValidateRouteMap(piece).WithContext(plan.names[k] + ": frames " + std::to_string(b) +
+                                                ".." + std::to_string(e - 1) + " as merged");
+      }
+      out.vocabulary = std::move(piece.vocabulary);
+      MPR_RETURN_IF_ERROR(valid);
+      for (int64_t i = b; i < e; ++i) {
+        piece.frames[i - b].segment = plan.segment_of[k][local_segment[i]];
+      }
+      MPR_RETURN_IF_ERROR(writer->AppendFrames(piece.frames));
+      for (size_t c = 0; c < piece.channels.size(); ++c) {
+        MPR_RETURN_IF_ERROR(writer->AppendChannelRows(c, piece.channels[c]));
       }
     }
-    MPR_RETURN_IF_ERROR(writer->AppendFrames(piece.frames));
-    for (size_t c = 0; c < piece.channels.size(); ++c) {
-      MPR_RETURN_IF_ERROR(writer->AppendChannelRows(c, piece.channels[c]));
-    }
-    if (k == 0 && plan.any_sparse) out.vocabulary = std::move(piece.vocabulary);
   }
 
   MPR_ASSIGN_OR_RETURN(out.grid, writer->BuildGrid(plan.cell));

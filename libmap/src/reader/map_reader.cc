@@ -537,7 +537,9 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   }
   if (has_vocabulary) {
     MPR_RETURN_IF_ERROR(ReadVocabularyGroup(
-        root, options.load_descriptors && (need_vocabulary || options.channels.empty()),
+        root,
+        (options.load_descriptors && (need_vocabulary || options.channels.empty())) ||
+            options.load_vocabulary,
         &map.vocabulary));
   }
   bool unused = false;
@@ -602,6 +604,83 @@ Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {
             [](const auto& a, const auto& b) { return a.first < b.first; });
   std::vector<ChannelExtent> out;
   for (auto& f : found) out.push_back(std::move(f.second));
+  return out;
+}
+
+Result<std::vector<Channel>> ReadChannelRows(const std::string& path,
+                                             const std::vector<std::string>& channels,
+                                             int64_t first_row, int64_t count,
+                                             bool verify_checksums) {
+  h5::Lock lock;
+  MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
+                       internal::OpenMapForReading(path, format::kMapFormat, verify_checksums));
+  const h5::Group root = opened.file.Root();
+  MPR_ASSIGN_OR_RETURN(h5::Group frames_group, root.OpenGroup("frames"));
+  MPR_ASSIGN_OR_RETURN(int64_t frames, ReadCount(frames_group));
+  if (first_row < 0 || count < 0 || first_row > frames || count > frames - first_row) {
+    return Status::InvalidArgument(path + ": rows " + std::to_string(first_row) + " + " +
+                                   std::to_string(count) + " are outside its " +
+                                   std::to_string(frames) + " frames");
+  }
+  int64_t vocabulary_words = 0;
+  if (root.HasGroup("vocabulary")) {
+    MPR_ASSIGN_OR_RETURN(h5::Group v, root.OpenGroup("vocabulary"));
+    MPR_ASSIGN_OR_RETURN(vocabulary_words, v.ReadInt64Attribute("word_count"));
+  }
+  MPR_ASSIGN_OR_RETURN(h5::Group channels_group, root.OpenGroup("channels"));
+  const uint64_t first = static_cast<uint64_t>(first_row), n = static_cast<uint64_t>(count);
+  std::vector<Channel> out;
+  for (const std::string& name : channels) {
+    if (!channels_group.HasGroup(name)) {
+      return Status::NotFound(path + ": no channel '" + name + "' in the map");
+    }
+    MPR_ASSIGN_OR_RETURN(h5::Group g, channels_group.OpenGroup(name));
+    Channel c;
+    MPR_RETURN_IF_ERROR(ReadChannel(g, frames, /*load=*/false, vocabulary_words, &c));
+    std::vector<uint64_t> dims;
+    if (!c.sparse()) {
+      if (c.element_type == ElementType::kFloat32) {
+        MPR_RETURN_IF_ERROR(g.ReadRows("data", first, n, &c.f32, &dims));
+      } else {
+        MPR_RETURN_IF_ERROR(g.ReadRows("data", first, n, &c.u8, &dims));
+      }
+      out.push_back(std::move(c));
+      continue;
+    }
+    MPR_RETURN_IF_ERROR(g.ReadRows("indptr", first, n + 1, &c.bow_indptr, &dims));
+    MPR_ASSIGN_OR_RETURN(h5::DatasetInfo word_info, g.DatasetInfoOf("word"));
+    const int64_t nnz = word_info.dims.size() == 1 ? static_cast<int64_t>(word_info.dims[0]) : -1;
+    const int64_t lo = c.bow_indptr.front(), hi = c.bow_indptr.back();
+    if (nnz < 0 || lo < 0 || hi < lo || hi > nnz || (first_row == 0 && lo != 0) ||
+        (first_row + count == frames && hi != nnz)) {
+      return Status::Corrupt(g.Where("indptr") + ": rows " + std::to_string(first_row) + " + " +
+                             std::to_string(count) + " span entries " + std::to_string(lo) +
+                             " .. " + std::to_string(hi) + " of " + std::to_string(nnz));
+    }
+    for (size_t r = 0; r + 1 < c.bow_indptr.size(); ++r) {
+      if (c.bow_indptr[r + 1] < c.bow_indptr[r]) {
+        return Status::Corrupt(g.Where("indptr") + ": decreases at row " +
+                               std::to_string(first + r));
+      }
+    }
+    for (int64_t& p : c.bow_indptr) p -= lo;
+    const uint64_t e0 = static_cast<uint64_t>(lo), ne = static_cast<uint64_t>(hi - lo);
+    MPR_RETURN_IF_ERROR(g.ReadRows("word", e0, ne, &c.bow_word, &dims));
+    MPR_RETURN_IF_ERROR(g.ReadRows("weight", e0, ne, &c.bow_weight, &dims));
+    const uint64_t dim = static_cast<uint64_t>(c.dimension);
+    const uint64_t word_limit =
+        vocabulary_words > 0 ? std::min<uint64_t>(dim, static_cast<uint64_t>(vocabulary_words))
+                             : dim;
+    for (size_t k = 0; k < c.bow_word.size(); ++k) {
+      if (c.bow_word[k] >= word_limit) {
+        return Status::Corrupt(g.Where("word") + ": entry " + std::to_string(e0 + k) + " = " +
+                               std::to_string(c.bow_word[k]) + " is not below " +
+                               std::to_string(word_limit) +
+                               " (channel dimension / vocabulary words)");
+      }
+    }
+    out.push_back(std::move(c));
+  }
   return out;
 }
 

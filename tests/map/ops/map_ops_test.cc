@@ -1026,6 +1026,8 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
   for (const bool prefixed : {false, true}) {
     for (int n : {1, 2, 4}) {
       INFO(n << " inputs, prefixed ids " << prefixed);
+      // Blocks of 7 rows straddle the shards' segment boundaries; 0 = one block per input.
+      const int64_t block_rows = prefixed ? 7 : 0;
       std::vector<RouteMap> shards;
       std::vector<std::string> paths;
       for (int k = 0; k < n; ++k) {
@@ -1035,6 +1037,7 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
         REQUIRE(WriteRouteMap(shards.back(), paths.back()).ok());
       }
       MergeOptions o;
+      o.block_rows = block_rows;
       if (prefixed) {
         for (int k = 0; k < n; ++k) o.id_prefixes.push_back("p" + std::to_string(k) + ":");
       }

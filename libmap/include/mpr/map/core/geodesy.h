@@ -70,6 +70,12 @@ Result<GnssFix> FromUtm(double easting_m, double northing_m, int zone, bool nort
 /// before taking the median, so a route crossing the antimeridian works. Invalid fixes
 /// (valid() false) are ignored. Error (kNotFound) when no fix is valid.
 Result<std::pair<int, bool>> ChooseMapZone(const std::vector<GnssFix>& fixes);
+/// The same choice from the coordinates of the valid fixes alone, in fix order (for callers
+/// that do not keep whole fixes, e.g. the streaming merge: 16 bytes per fix). Entries outside
+/// [-90, 90] x [-180, 180] are ignored as ChooseMapZone ignores them. Takes the vectors by
+/// value (they are reordered).
+Result<std::pair<int, bool>> ChooseMapZoneFromCoordinates(std::vector<double> lat_deg,
+                                                          std::vector<double> lon_deg);
 
 /// Projects every fix onto (zone, north). Frames whose fix is not valid() get NaN easting and
 /// northing. The error names the index of the first fix that cannot be projected.

@@ -4,10 +4,11 @@
 //
 // Both operations work on in-memory RouteMap values (MergeMaps, TrimMap) and never modify their
 // inputs; the *File variants read the inputs, refuse an output path naming an input
-// (SameFile), write the result atomically with WriteRouteMap (which validates it first), and
-// report sizes. Given valid inputs the results pass ValidateRouteMap (the *File variants
-// check it before writing: an invalid result is never written). Pure functions, no shared state:
-// thread-safe (file I/O serialises on the HDF5 lock of the map reader and writer).
+// (SameFile), write the result atomically (TrimMapFile with WriteRouteMap, which validates it
+// first; MergeMapFiles streams its inputs into a StreamedMapWriter, validating piece by
+// piece), and report sizes. Given valid inputs the results pass ValidateRouteMap (the *File
+// variants check it before writing: an invalid result is never written). Pure functions, no shared
+// state: thread-safe (file I/O serialises on the HDF5 lock of the map reader and writer).
 //
 // Segment origins (how merge recognises shards and trims of one build).
 // Cone votes never cross segments, so a merge may join the last segment of input i and the
@@ -73,6 +74,9 @@ struct MergeOptions {
   double grid_cell_size_m = 0.0;
   /// Provenance entry of the merge: tool name written as Provenance::tool.
   std::string tool = "mapmerge";
+  /// MergeMapFiles: rows of an input read, validated and written at a time, >= 0; 0 = about
+  /// 32 MiB of descriptors (at least 1024 rows). The result does not depend on it.
+  int64_t block_rows = 0;
 
   Status Validate() const;  ///< Checks field values alone (not against the inputs).
 };
@@ -302,11 +306,21 @@ struct FileOpReport {
   int64_t output_file_bytes = 0;  ///< Size of the written output, bytes.
 };
 
-/// Reads every input (all channels, checksums verified), hashes it, merges (options'
-/// input_names / input_sha256 are filled from the paths when empty), and writes `output_path`
-/// atomically (validated first). Refuses (kInvalidArgument) an empty input list and an output
-/// path that names an input (SameFile). One input is accepted (a copy with a merge entry).
-/// Inputs are never opened for writing.
+/// Merges map files into `output_path`; the result is the map MergeMaps gives for the inputs
+/// read whole (options' input_names / input_sha256 are filled from the paths when empty), but
+/// the inputs are streamed so that memory does not grow with their number: a first pass reads
+/// each input's header (no rows; its frames only to collect the fixes, id hashes and string
+/// widths), chooses the channels, zone and segments and checks id uniqueness (equal hashes
+/// resolved on the ids); a second pass reads one input at a time with its kept channels
+/// (checksums verified), validates its frames and rows as merged (ValidateRouteMap on that
+/// piece of the output) and appends them to the output (StreamedMapWriter, map_writer.h).
+/// Peak memory: one input in memory plus about 40 bytes per output frame (fixes, id hashes,
+/// positions for the grid index) plus one copy of each embedded network. The output is atomic
+/// (temporary name, renamed when complete; on error nothing is left). Refuses
+/// (kInvalidArgument) an empty input list, an input given twice and an output path that names
+/// an input (SameFile). One input is accepted (a copy with a merge entry). Inputs are never
+/// opened for writing; an input whose frame or segment count changes between the passes is
+/// kIoError.
 Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
                                    const std::string& output_path, const MergeOptions& options,
                                    MergeSummary* summary = nullptr);

@@ -42,6 +42,9 @@ struct ReadOptions {
   /// channels' arrays and the vocabulary's arrays stay empty (vocabulary scalars and
   /// fingerprint are still read). Such a map does not pass ValidateRouteMap.
   bool load_descriptors = true;
+  /// With load_descriptors false: read the vocabulary's arrays anyway (a caller that reads
+  /// the rows block by block with ReadChannelRows and validates them needs it).
+  bool load_vocabulary = false;
   /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
   /// naming the dataset). false skips the check (faster; corruption may go unnoticed).
   bool verify_checksums = true;
@@ -73,6 +76,18 @@ struct ChannelExtent {
 /// (no array is read; older schema versions are upgraded first). Lets a caller size an output
 /// before reading rows (MergeMapFiles). Errors as ReadRouteMap.
 Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path);
+
+/// Rows [first_row, first_row + count) of the named channels (in the order given), each with
+/// its header: dense rows as stored, BoW rows as CSR with bow_indptr starting at 0. Reads only
+/// those rows (hyperslabs), so a large map can be processed block by block. Checks as
+/// ReadRouteMap does for these rows (shapes, element types, CSR offsets, word ids below the
+/// channel dimension and the vocabulary's word count). Unknown channel: kNotFound naming it;
+/// rows outside the map: kInvalidArgument. An older schema version is upgraded in memory on
+/// every call (the whole file is then read each time).
+Result<std::vector<Channel>> ReadChannelRows(const std::string& path,
+                                             const std::vector<std::string>& channels,
+                                             int64_t first_row, int64_t count,
+                                             bool verify_checksums = true);
 
 /// The schema version (major, minor) a map file was written with, from its root attributes,
 /// without upgrading or reading anything else. Errors: missing/unreadable file, not a map.
