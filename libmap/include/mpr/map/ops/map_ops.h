@@ -311,12 +311,14 @@ struct FileOpReport {
 /// the inputs are streamed so that memory does not grow with their number: a first pass reads
 /// each input's header (no rows; its frames only to collect the fixes, id hashes and string
 /// widths), chooses the channels, zone and segments and checks id uniqueness (equal hashes
-/// resolved on the ids); a second pass reads one input at a time with its kept channels
-/// (checksums verified), validates its frames and rows as merged (ValidateRouteMap on that
+/// resolved on the ids); a second pass reads one input's frames at a time and its kept
+/// channels' rows block by block (ReadChannelRows, checksums verified; MergeOptions::
+/// block_rows), validates each block's frames and rows as merged (ValidateRouteMap on that
 /// piece of the output) and appends them to the output (StreamedMapWriter, map_writer.h).
-/// Peak memory: one input in memory plus about 40 bytes per output frame (fixes, id hashes,
-/// positions for the grid index) plus one copy of each embedded network. The output is atomic
-/// (temporary name, renamed when complete; on error nothing is left). Refuses
+/// Peak memory: one input's frame records plus one block of rows plus about 24 bytes per
+/// output frame (id hashes and fix coordinates in the first pass, positions for the grid index
+/// in the second) plus one copy of each embedded network (docs/benchmarks.md, "Map merge"). The
+/// output is atomic (temporary name, renamed when complete; on error nothing is left). Refuses
 /// (kInvalidArgument) an empty input list, an input given twice and an output path that names
 /// an input (SameFile). One input is accepted (a copy with a merge entry). Inputs are never
 /// opened for writing; an input whose frame or segment count changes between the passes is
