@@ -59,3 +59,14 @@ add_dependencies(bench run_bench_map_memory)
 mpr_add_executable(NAME bench_ann SOURCES bench_ann.cc DEPS mpr_match_matcher)
 add_custom_target(run_bench_ann COMMAND bench_ann DEPENDS bench_ann USES_TERMINAL)
 add_dependencies(bench run_bench_ann)
+# Merge: synthetic shards of one build (up to 1M frames in all) merged by the mapmerge tool
+# (streaming): wall time, peak RSS of the merge process, file sizes; --in-memory also runs the
+# in-memory merge for comparison.
+if(TARGET mapmerge)
+  mpr_add_executable(NAME bench_merge SOURCES bench_merge.cc
+                     DEPS mpr_map_ops mpr_map_writer mpr_map_reader)
+  target_compile_definitions(bench_merge PRIVATE MPR_MAPMERGE="$<TARGET_FILE:mapmerge>")
+  add_dependencies(bench_merge mapmerge)
+  add_custom_target(run_bench_merge COMMAND bench_merge DEPENDS bench_merge USES_TERMINAL)
+  add_dependencies(bench run_bench_merge)
+endif()

@@ -1,8 +1,11 @@
 // MergeMaps / MergeMapFiles: several route maps into one (map_ops.h).
 #include "mpr/map/ops/map_ops.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
+#include <memory>
 #include <set>
 #include <unordered_map>
 #include <utility>
@@ -125,27 +128,29 @@ Result<std::vector<std::string>> ChooseChannels(const std::vector<const RouteMap
   return kept;
 }
 
-}  // namespace
+// What the merge needs of one input besides its frames and rows: its header (channel headers,
+// vocabulary, networks, matcher, provenance, segments, image size, grid cell, UTM zone; the
+// frames and rows may be absent), its frame count and its segment origins.
+struct InputInfo {
+  const RouteMap* header = nullptr;
+  int64_t frames = 0;
+  std::vector<SegmentOrigin> origins;
+};
 
-Status MergeOptions::Validate() const {
-  if (!(grid_cell_size_m >= 0.0) || !std::isfinite(grid_cell_size_m)) {
-    return Status::InvalidArgument("grid_cell_size_m = " + std::to_string(grid_cell_size_m) +
-                                   " must be 0 (inputs' size) or a finite size > 0 metres");
-  }
-  if (tool.empty()) return Status::InvalidArgument("tool must not be empty");
-  return Status::Ok();
-}
+// The parts of the merged map fixed by the inputs' headers.
+struct MergePlan {
+  std::vector<std::string> names;
+  std::vector<std::string> kept;
+  std::vector<DroppedChannel> dropped;
+  int64_t total_frames = 0;
+  std::vector<std::vector<int32_t>> segment_of;  // per input, per own segment: output segment
+  std::vector<SegmentOrigin> out_origins;
+  int64_t joined = 0;
+  double cell = 0;
+  bool any_sparse = false;
+};
 
-Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const MergeOptions& options,
-                           MergeSummary* summary) {
-  MPR_RETURN_IF_ERROR(options.Validate());
-  const size_t n_in = inputs.size();
-  if (n_in == 0) return Status::InvalidArgument("MergeMaps: no input map");
-  for (size_t k = 0; k < n_in; ++k) {
-    if (inputs[k] == nullptr) {
-      return Status::InvalidArgument("MergeMaps: input #" + std::to_string(k + 1) + " is null");
-    }
-  }
+Result<std::vector<std::string>> InputNames(size_t n_in, const MergeOptions& options) {
   auto check_size = [&](const std::vector<std::string>& v, const char* field) -> Status {
     if (!v.empty() && v.size() != n_in) {
       return Status::InvalidArgument(std::string(field) + " has " + std::to_string(v.size()) +
@@ -162,11 +167,18 @@ Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const Mer
                    ? "input #" + std::to_string(k + 1)
                    : options.input_names[k];
   }
-  const RouteMap& first = *inputs[0];
+  return names;
+}
 
-  // Things every input must share.
+// Checks what every input must share, chooses the channels and joins the segments; fills the
+// plan and out's image size, segments and channel headers (no rows).
+Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, MergePlan* plan,
+                 RouteMap* out) {
+  const size_t n_in = in.size();
+  const std::vector<std::string>& names = plan->names;
+  const RouteMap& first = *in[0].header;
   for (size_t k = 1; k < n_in; ++k) {
-    const RouteMap& m = *inputs[k];
+    const RouteMap& m = *in[k].header;
     if (m.image_width != first.image_width || m.image_height != first.image_height) {
       return Status::Mismatch(
           "working image size of " + names[k] + " (" + std::to_string(m.image_width) + "x" +
@@ -181,175 +193,278 @@ Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const Mer
                               " m); set MergeOptions::grid_cell_size_m (--grid-cell-size-m)");
     }
   }
-  int64_t total_frames = 0;
+  plan->total_frames = 0;
   for (size_t k = 0; k < n_in; ++k) {
-    const RouteMap& m = *inputs[k];
-    const int64_t nf = static_cast<int64_t>(m.frames.size());
-    for (const Channel& c : m.channels) {
-      if (c.num_rows() != nf) {
-        return Status::InvalidArgument(
-            "channel '" + c.name + "' of " + names[k] + " has " + std::to_string(c.num_rows()) +
-            " rows for " + std::to_string(nf) + " frames (was it read without descriptors?)");
+    const RouteMap& m = *in[k].header;
+    int64_t next = 0;
+    for (const Segment& seg : m.segments) {
+      if (seg.first_frame != next || seg.frame_count < 1 || seg.frame_count > in[k].frames - next) {
+        next = -1;
+        break;
       }
+      next += seg.frame_count;
     }
-    total_frames += nf;
+    if (next != in[k].frames) {
+      return Status::InvalidArgument("segments of " + names[k] + " do not cover its " +
+                                     std::to_string(in[k].frames) + " frames");
+    }
+    plan->total_frames += in[k].frames;
   }
+  std::vector<const RouteMap*> headers;
+  for (const InputInfo& i : in) headers.push_back(i.header);
+  MPR_ASSIGN_OR_RETURN(plan->kept,
+                       ChooseChannels(headers, names, options.common_channels, &plan->dropped));
 
-  std::vector<DroppedChannel> dropped;
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> kept,
-                       ChooseChannels(inputs, names, options.common_channels, &dropped));
+  out->image_width = first.image_width;
+  out->image_height = first.image_height;
+  plan->cell = options.grid_cell_size_m > 0.0 ? options.grid_cell_size_m : first.grid.cell_size_m;
 
-  RouteMap out;
-  out.image_width = first.image_width;
-  out.image_height = first.image_height;
-
-  // One UTM zone for the union: what a build of all these frames would choose.
-  std::vector<GnssFix> fixes;
-  fixes.reserve(total_frames);
-  for (const RouteMap* m : inputs) {
-    for (const MapFrame& f : m->frames) fixes.push_back(f.fix);
-  }
-  bool any_fix = false;
-  for (const GnssFix& f : fixes) any_fix = any_fix || f.valid();
-  if (any_fix) {
-    MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZone(fixes));
-    out.utm_zone = zone.first;
-    out.utm_north = zone.second;
-  }
-
-  // Frames (ids unique across inputs) and segments (shards joined).
-  int64_t reprojected = 0, joined = 0;
-  std::unordered_map<std::string, size_t> id_owner;
-  id_owner.reserve(total_frames);
-  std::vector<SegmentOrigin> out_origins;
-  out.frames.reserve(total_frames);
+  // Segments: each input keeps its own, shards of one build are joined.
+  plan->segment_of.assign(n_in, {});
+  plan->out_origins.clear();
+  plan->joined = 0;
+  int64_t frame_base = 0;
   for (size_t k = 0; k < n_in; ++k) {
-    const RouteMap& m = *inputs[k];
-    const std::string prefix = options.id_prefixes.empty() ? "" : options.id_prefixes[k];
-    const bool same_zone = m.utm_zone == out.utm_zone && m.utm_north == out.utm_north;
-    const std::vector<SegmentOrigin> origins = internal::FindSegmentOrigins(m);
-    const int64_t frame_base = static_cast<int64_t>(out.frames.size());
+    const RouteMap& m = *in[k].header;
+    const std::vector<SegmentOrigin>& origins = in[k].origins;
     for (size_t s = 0; s < m.segments.size(); ++s) {
       const Segment& seg = m.segments[s];
       bool join = false;
-      if (options.join_shards && s == 0 && k > 0 && !out.segments.empty() &&
-          out.frames.size() == static_cast<size_t>(frame_base)) {
-        const Segment& prev = out.segments.back();
-        const SegmentOrigin& po = out_origins.back();
-        const SegmentOrigin& so = origins[s];
-        join = prev.source == seg.source && prev.name == seg.name && po.ContinuedBy(so);
+      if (options.join_shards && s == 0 && k > 0 && !out->segments.empty()) {
+        const Segment& prev = out->segments.back();
+        const SegmentOrigin& po = plan->out_origins.back();
+        join = prev.source == seg.source && prev.name == seg.name && po.ContinuedBy(origins[s]);
       }
       if (join) {
-        Segment& prev = out.segments.back();
-        SegmentOrigin& po = out_origins.back();
+        Segment& prev = out->segments.back();
+        SegmentOrigin& po = plan->out_origins.back();
         prev.frame_count += seg.frame_count;
         po.frame_count += seg.frame_count;
         po.last_frame = origins[s].last_frame;
-        ++joined;
+        ++plan->joined;
       } else {
         Segment ns = seg;
         ns.first_frame = frame_base + seg.first_frame;
-        out.segments.push_back(ns);
-        SegmentOrigin o = origins[s];
-        out_origins.push_back(o);
+        out->segments.push_back(ns);
+        plan->out_origins.push_back(origins[s]);
       }
-      const int32_t out_seg = static_cast<int32_t>(out.segments.size() - 1);
-      for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
-        MapFrame f = m.frames[i];
-        f.id = prefix + f.id;
-        f.segment = out_seg;
-        auto [it, fresh] = id_owner.emplace(f.id, k);
-        if (!fresh) {
-          const std::string where = it->second == k
-                                        ? "twice in " + names[k]
-                                        : "in both " + names[it->second] + " and " + names[k];
-          return Status::Mismatch("frame id '" + f.id + "' occurs " + where +
-                                  "; frame ids must be unique (use --prefix-ids / "
-                                  "MergeOptions::id_prefixes)");
-        }
-        if (!f.gnss_valid()) {
-          f.easting_m = f.northing_m = kNaN;
-        } else if (!same_zone) {
-          Result<UtmPoint> p = ToUtm(f.fix.lat_deg, f.fix.lon_deg, out.utm_zone, out.utm_north);
-          if (!p.ok()) {
-            return p.status().WithContext("re-projecting frame '" + f.id + "' of " + names[k] +
-                                          " into UTM zone " + std::to_string(out.utm_zone) +
-                                          (out.utm_north ? "N" : "S"));
-          }
-          f.easting_m = p->easting_m;
-          f.northing_m = p->northing_m;
-          ++reprojected;
-        }
-        out.frames.push_back(std::move(f));
-      }
+      plan->segment_of[k].push_back(static_cast<int32_t>(out->segments.size() - 1));
     }
-    if (out.frames.size() != static_cast<size_t>(frame_base) + m.frames.size()) {
-      return Status::InvalidArgument("segments of " + names[k] + " do not cover its " +
-                                     std::to_string(m.frames.size()) + " frames");
-    }
+    frame_base += in[k].frames;
   }
 
-  // Channels: rows concatenated in input order.
-  bool any_sparse = false;
-  for (const std::string& name : kept) {
-    Channel c = internal::CopyChannelHeader(*first.FindChannel(name));
-    for (const RouteMap* m : inputs) {
-      const Channel& src = *m->FindChannel(name);
-      internal::AppendChannelRows(src, 0, src.num_rows(), &c);
-    }
-    any_sparse = any_sparse || c.sparse();
-    out.channels.push_back(std::move(c));
+  // Channel headers in input 0's order.
+  plan->any_sparse = false;
+  for (const std::string& name : plan->kept) {
+    out->channels.push_back(internal::CopyChannelHeader(*first.FindChannel(name)));
+    plan->any_sparse = plan->any_sparse || out->channels.back().sparse();
   }
-  if (any_sparse) out.vocabulary = first.vocabulary;
-  out.matcher = first.matcher;
-  internal::PruneMatcherWeights(&out);
-  internal::KeepReferencedNetworks(inputs, &out);
+  return Status::Ok();
+}
 
-  const double cell =
-      options.grid_cell_size_m > 0.0 ? options.grid_cell_size_m : first.grid.cell_size_m;
-  MPR_RETURN_IF_ERROR(internal::RebuildGrid(cell, &out));
+// The UTM zone of the union: what a build of all these frames would choose.
+Status ChooseZone(const std::vector<GnssFix>& fixes, RouteMap* out) {
+  bool any_fix = false;
+  for (const GnssFix& f : fixes) any_fix = any_fix || f.valid();
+  if (!any_fix) return Status::Ok();
+  MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZone(fixes));
+  out->utm_zone = zone.first;
+  out->utm_north = zone.second;
+  return Status::Ok();
+}
+
+// One frame of input k as merged: id prefixed, UTM position in the output zone. The segment
+// index is left to the caller.
+Status MergeFrame(const std::string& prefix, bool same_zone, const RouteMap& out,
+                  const std::string& input_name, MapFrame* f, int64_t* reprojected) {
+  f->id = prefix + f->id;
+  if (!f->gnss_valid()) {
+    f->easting_m = f->northing_m = kNaN;
+  } else if (!same_zone) {
+    Result<UtmPoint> p = ToUtm(f->fix.lat_deg, f->fix.lon_deg, out.utm_zone, out.utm_north);
+    if (!p.ok()) {
+      return p.status().WithContext("re-projecting frame '" + f->id + "' of " + input_name +
+                                    " into UTM zone " + std::to_string(out.utm_zone) +
+                                    (out.utm_north ? "N" : "S"));
+    }
+    f->easting_m = p->easting_m;
+    f->northing_m = p->northing_m;
+    ++*reprojected;
+  }
+  return Status::Ok();
+}
+
+Status DuplicateId(const MergePlan& plan, const std::string& id, size_t owner, size_t k) {
+  const std::string where = owner == k ? "twice in " + plan.names[k]
+                                       : "in both " + plan.names[owner] + " and " + plan.names[k];
+  return Status::Mismatch("frame id '" + id + "' occurs " + where +
+                          "; frame ids must be unique (use --prefix-ids / "
+                          "MergeOptions::id_prefixes)");
+}
+
+// Everything after frames and rows: vocabulary, matcher, networks, provenance, summary.
+void FinishMerge(const std::vector<InputInfo>& in, const MergePlan& plan,
+                 const MergeOptions& options, int64_t reprojected, RouteMap* out,
+                 MergeSummary* summary) {
+  const RouteMap& first = *in[0].header;
+  if (plan.any_sparse && out->vocabulary.empty()) out->vocabulary = first.vocabulary;
+  out->matcher = first.matcher;
+  internal::PruneMatcherWeights(out);
+  std::vector<const RouteMap*> headers;
+  for (const InputInfo& i : in) headers.push_back(i.header);
+  internal::KeepReferencedNetworks(headers, out);
 
   // Provenance: every input's history, then this merge.
   std::vector<ProvenanceInput> prov_inputs;
-  for (size_t k = 0; k < n_in; ++k) {
-    out.provenance.insert(out.provenance.end(), inputs[k]->provenance.begin(),
-                          inputs[k]->provenance.end());
+  for (size_t k = 0; k < in.size(); ++k) {
+    out->provenance.insert(out->provenance.end(), in[k].header->provenance.begin(),
+                           in[k].header->provenance.end());
     ProvenanceInput pi;
     pi.role = "map";
-    pi.path = names[k];
+    pi.path = plan.names[k];
     pi.sha256 = options.input_sha256.empty() ? "" : options.input_sha256[k];
     prov_inputs.push_back(std::move(pi));
   }
   json dropped_json = json::array();
-  for (const DroppedChannel& d : dropped) {
+  for (const DroppedChannel& d : plan.dropped) {
     dropped_json.push_back({{"channel", d.name}, {"reason", d.reason}});
   }
   json config = {{"common_channels", options.common_channels},
                  {"join_shards", options.join_shards},
                  {"id_prefixes", options.id_prefixes},
-                 {"grid_cell_size_m", cell},
+                 {"grid_cell_size_m", plan.cell},
                  {"dropped_channels", dropped_json},
-                 {"joined_segments", joined},
-                 {"segment_origins", internal::OriginsToJson(out_origins)}};
-  out.provenance.push_back(
+                 {"joined_segments", plan.joined},
+                 {"segment_origins", internal::OriginsToJson(plan.out_origins)}};
+  out->provenance.push_back(
       internal::MakeProvenance(options.tool, std::move(config), std::move(prov_inputs)));
 
   if (summary != nullptr) {
     *summary = MergeSummary();
-    for (const RouteMap* m : inputs) {
-      summary->input_frames.push_back(static_cast<int64_t>(m->frames.size()));
-    }
-    summary->output_frames = static_cast<int64_t>(out.frames.size());
-    summary->output_segments = static_cast<int64_t>(out.segments.size());
-    summary->joined_segments = joined;
-    summary->channels = kept;
-    summary->dropped_channels = dropped;
-    summary->utm_zone = out.utm_zone;
-    summary->utm_north = out.utm_north;
+    for (const InputInfo& i : in) summary->input_frames.push_back(i.frames);
+    summary->output_frames = plan.total_frames;
+    summary->output_segments = static_cast<int64_t>(out->segments.size());
+    summary->joined_segments = plan.joined;
+    summary->channels = plan.kept;
+    summary->dropped_channels = plan.dropped;
+    summary->utm_zone = out->utm_zone;
+    summary->utm_north = out->utm_north;
     summary->reprojected_frames = reprojected;
   }
+}
+
+}  // namespace
+
+Status MergeOptions::Validate() const {
+  if (!(grid_cell_size_m >= 0.0) || !std::isfinite(grid_cell_size_m)) {
+    return Status::InvalidArgument("grid_cell_size_m = " + std::to_string(grid_cell_size_m) +
+                                   " must be 0 (inputs' size) or a finite size > 0 metres");
+  }
+  if (tool.empty()) return Status::InvalidArgument("tool must not be empty");
+  if (block_rows < 0) {
+    return Status::InvalidArgument("block_rows = " + std::to_string(block_rows) + " must be >= 0");
+  }
+  return Status::Ok();
+}
+
+Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const MergeOptions& options,
+                           MergeSummary* summary) {
+  MPR_RETURN_IF_ERROR(options.Validate());
+  const size_t n_in = inputs.size();
+  if (n_in == 0) return Status::InvalidArgument("MergeMaps: no input map");
+  for (size_t k = 0; k < n_in; ++k) {
+    if (inputs[k] == nullptr) {
+      return Status::InvalidArgument("MergeMaps: input #" + std::to_string(k + 1) + " is null");
+    }
+  }
+  MergePlan plan;
+  MPR_ASSIGN_OR_RETURN(plan.names, InputNames(n_in, options));
+  std::vector<InputInfo> in(n_in);
+  for (size_t k = 0; k < n_in; ++k) {
+    const RouteMap& m = *inputs[k];
+    in[k].header = &m;
+    in[k].frames = static_cast<int64_t>(m.frames.size());
+    for (const Channel& c : m.channels) {
+      if (c.num_rows() != in[k].frames) {
+        return Status::InvalidArgument("channel '" + c.name + "' of " + plan.names[k] + " has " +
+                                       std::to_string(c.num_rows()) + " rows for " +
+                                       std::to_string(in[k].frames) +
+                                       " frames (was it read without descriptors?)");
+      }
+    }
+    in[k].origins = internal::FindSegmentOrigins(m);
+  }
+  RouteMap out;
+  MPR_RETURN_IF_ERROR(PlanMerge(in, options, &plan, &out));
+
+  std::vector<GnssFix> fixes;
+  fixes.reserve(plan.total_frames);
+  for (const RouteMap* m : inputs) {
+    for (const MapFrame& f : m->frames) fixes.push_back(f.fix);
+  }
+  MPR_RETURN_IF_ERROR(ChooseZone(fixes, &out));
+
+  // Frames (ids unique across inputs), in segment order.
+  int64_t reprojected = 0;
+  std::unordered_map<std::string, size_t> id_owner;
+  id_owner.reserve(plan.total_frames);
+  out.frames.reserve(plan.total_frames);
+  for (size_t k = 0; k < n_in; ++k) {
+    const RouteMap& m = *inputs[k];
+    const std::string prefix = options.id_prefixes.empty() ? "" : options.id_prefixes[k];
+    const bool same_zone = m.utm_zone == out.utm_zone && m.utm_north == out.utm_north;
+    for (size_t s = 0; s < m.segments.size(); ++s) {
+      const Segment& seg = m.segments[s];
+      for (int64_t i = seg.first_frame; i < seg.first_frame + seg.frame_count; ++i) {
+        MapFrame f = m.frames[i];
+        f.segment = plan.segment_of[k][s];
+        auto [it, fresh] = id_owner.emplace(prefix + f.id, k);
+        if (!fresh) return DuplicateId(plan, prefix + f.id, it->second, k);
+        MPR_RETURN_IF_ERROR(MergeFrame(prefix, same_zone, out, plan.names[k], &f, &reprojected));
+        out.frames.push_back(std::move(f));
+      }
+    }
+  }
+
+  // Channels: rows concatenated in input order.
+  for (Channel& c : out.channels) {
+    for (const RouteMap* m : inputs) {
+      const Channel& src = *m->FindChannel(c.name);
+      internal::AppendChannelRows(src, 0, src.num_rows(), &c);
+    }
+  }
+  MPR_RETURN_IF_ERROR(internal::RebuildGrid(plan.cell, &out));
+  FinishMerge(in, plan, options, reprojected, &out, summary);
   return out;
 }
+
+namespace {
+
+// 64-bit FNV-1a of a frame id: the streaming merge keeps only these (and resolves equal hashes
+// exactly), not every id string.
+uint64_t IdHash(const std::string& prefix, const std::string& id) {
+  uint64_t h = 1469598103934665603ull;
+  for (const std::string* part : {&prefix, &id}) {
+    for (unsigned char c : *part) {
+      h ^= c;
+      h *= 1099511628211ull;
+    }
+  }
+  return h;
+}
+
+// The frames of one input as merged would be named: ids with prefix (for exact clash checks).
+Result<std::vector<std::string>> MergedIds(const std::string& path, const std::string& prefix) {
+  ReadOptions ro;
+  ro.load_descriptors = false;
+  MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path, ro));
+  std::vector<std::string> ids;
+  ids.reserve(m.frames.size());
+  for (const MapFrame& f : m.frames) ids.push_back(prefix + f.id);
+  return ids;
+}
+
+}  // namespace
 
 Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
                                    const std::string& output_path, const MergeOptions& options,
@@ -371,17 +486,35 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
       }
     }
   }
+  const size_t n_in = input_paths.size();
   FileOpReport report;
   report.input_paths = input_paths;
   report.output_path = output_path;
   MergeOptions opts = options;
   if (opts.input_names.empty()) opts.input_names = input_paths;
   const bool hash = opts.input_sha256.empty();
-  std::vector<RouteMap> maps;
-  maps.reserve(input_paths.size());
-  for (const std::string& path : input_paths) {
-    MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path));
-    maps.push_back(std::move(m));
+  MergePlan plan;
+  MPR_ASSIGN_OR_RETURN(plan.names, InputNames(n_in, opts));
+  auto prefix_of = [&](size_t k) {
+    return opts.id_prefixes.empty() ? std::string() : opts.id_prefixes[k];
+  };
+
+  // Pass 1, one input at a time: headers (no rows), frame count, segment origins, the fixes
+  // (for the zone), id hashes and string widths. Only these small per-frame values are kept.
+  std::vector<RouteMap> headers(n_in);
+  std::vector<InputInfo> in(n_in);
+  std::vector<std::vector<ChannelExtent>> extents(n_in);
+  std::vector<double> fix_lat, fix_lon;  // valid fixes, for the zone
+  std::vector<uint64_t> id_hashes;       // of the merged ids, for the clash check
+  std::vector<int64_t> frame_base(n_in, 0);
+  std::set<std::string> network_seen;
+  StreamedMapLayout layout;
+  for (size_t k = 0; k < n_in; ++k) {
+    const std::string& path = input_paths[k];
+    ReadOptions ro;
+    ro.load_descriptors = false;
+    MPR_ASSIGN_OR_RETURN(headers[k], ReadRouteMap(path, ro));
+    RouteMap& m = headers[k];
     if (hash) {
       MPR_ASSIGN_OR_RETURN(std::string digest, Sha256File(path));
       opts.input_sha256.push_back(std::move(digest));
@@ -389,12 +522,182 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     std::error_code ec;
     const auto size = std::filesystem::file_size(path, ec);
     report.input_file_bytes.push_back(ec ? -1 : static_cast<int64_t>(size));
+    MPR_ASSIGN_OR_RETURN(extents[k], ReadChannelExtents(path));
+
+    in[k].header = &m;
+    in[k].frames = static_cast<int64_t>(m.frames.size());
+    in[k].origins = internal::FindSegmentOrigins(m);
+    frame_base[k] = k == 0 ? 0 : frame_base[k - 1] + in[k - 1].frames;
+    if (k == 0) {  // shards are about equal: avoid regrowing the per-frame vectors
+      const size_t estimate = m.frames.size() * n_in + 1024;
+      id_hashes.reserve(estimate);
+      fix_lat.reserve(estimate);
+      fix_lon.reserve(estimate);
+    }
+    const std::string prefix = prefix_of(k);
+    for (const MapFrame& f : m.frames) {
+      if (f.fix.valid()) {
+        fix_lat.push_back(f.fix.lat_deg);
+        fix_lon.push_back(f.fix.lon_deg);
+      }
+      id_hashes.push_back(IdHash(prefix, f.id));
+      layout.id_width = std::max(layout.id_width, prefix.size() + f.id.size());
+      layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
+      layout.depth_source_width = std::max(layout.depth_source_width, f.depth_source.size());
+      layout.infrared_source_width =
+          std::max(layout.infrared_source_width, f.infrared_source.size());
+    }
+    m.frames.clear();
+    m.frames.shrink_to_fit();
+    // One copy of each embedded network is enough (shards of one build all carry it).
+    auto& nets = m.networks;
+    nets.erase(std::remove_if(
+                   nets.begin(), nets.end(),
+                   [&](const EmbeddedNetwork& n) { return !network_seen.insert(n.sha256).second; }),
+               nets.end());
   }
-  std::vector<const RouteMap*> ptrs;
-  for (const RouteMap& m : maps) ptrs.push_back(&m);
-  MPR_ASSIGN_OR_RETURN(RouteMap merged, MergeMaps(ptrs, opts, summary));
-  maps.clear();  // free the inputs before the writer's buffers
-  MPR_RETURN_IF_ERROR(WriteRouteMap(merged, output_path));
+  RouteMap out;
+  MPR_RETURN_IF_ERROR(PlanMerge(in, opts, &plan, &out));
+  if (!fix_lat.empty()) {
+    MPR_ASSIGN_OR_RETURN(auto zone,
+                         ChooseMapZoneFromCoordinates(std::move(fix_lat), std::move(fix_lon)));
+    out.utm_zone = zone.first;
+    out.utm_north = zone.second;
+  }
+  fix_lat = {};
+  fix_lon = {};
+
+  // Frame ids unique across inputs: only hashes are kept; a repeated hash is resolved on the
+  // ids themselves, and the clash reported is the first one in output order, as MergeMaps
+  // reports it.
+  std::sort(id_hashes.begin(), id_hashes.end());
+  std::set<uint64_t> repeated;
+  for (size_t a = 1; a < id_hashes.size(); ++a) {
+    if (id_hashes[a] == id_hashes[a - 1]) repeated.insert(id_hashes[a]);
+  }
+  id_hashes = {};
+  if (!repeated.empty()) {
+    std::map<std::string, size_t> owner;  // ids with a repeated hash -> first input
+    for (size_t k = 0; k < n_in; ++k) {
+      MPR_ASSIGN_OR_RETURN(std::vector<std::string> ids, MergedIds(input_paths[k], prefix_of(k)));
+      for (const std::string& id : ids) {
+        if (repeated.count(IdHash("", id)) == 0) continue;
+        auto [it, fresh] = owner.emplace(id, k);
+        if (!fresh) return DuplicateId(plan, id, it->second, k);
+      }
+    }
+  }
+
+  // The output, sized from the headers.
+  layout.frames = plan.total_frames;
+  for (const Channel& c : out.channels) {
+    layout.channels.push_back(c);
+    int64_t entries = 0;
+    for (size_t k = 0; k < n_in && c.sparse(); ++k) {
+      for (const ChannelExtent& e : extents[k]) {
+        if (e.name == c.name) entries += e.bow_entries;
+      }
+    }
+    layout.bow_entries.push_back(entries);
+  }
+  const std::vector<int64_t> layout_bow_entries = layout.bow_entries;
+  MPR_ASSIGN_OR_RETURN(std::unique_ptr<StreamedMapWriter> writer,
+                       StreamedMapWriter::Create(output_path, std::move(layout)));
+
+  // Pass 2, one input at a time, in blocks of rows: its frames and kept rows are read,
+  // merged, validated as a piece of the output (ValidateRouteMap: everything the merged map's
+  // validation would check of these frames and rows) and appended.
+  MatcherParams matcher = headers[0].matcher;
+  {
+    RouteMap probe;
+    probe.channels = out.channels;
+    probe.matcher = matcher;
+    internal::PruneMatcherWeights(&probe);
+    matcher = probe.matcher;
+  }
+  // Rows per block: about kBlockBytes of descriptors.
+  constexpr int64_t kBlockBytes = int64_t{32} << 20;
+  int64_t row_bytes = 256;  // frame fields
+  for (size_t c = 0; c < out.channels.size(); ++c) {
+    const Channel& ch = out.channels[c];
+    if (ch.sparse()) {
+      row_bytes += 8 * (layout_bow_entries[c] / std::max<int64_t>(1, plan.total_frames) + 1);
+    } else {
+      row_bytes += ch.dimension * (ch.element_type == ElementType::kFloat32 ? 4 : 1);
+    }
+  }
+  const int64_t block_rows = opts.block_rows > 0
+                                 ? opts.block_rows
+                                 : std::clamp<int64_t>(kBlockBytes / row_bytes, 1024, 1 << 20);
+  int64_t reprojected = 0;
+  for (size_t k = 0; k < n_in; ++k) {
+    const std::string& path = input_paths[k];
+    ReadOptions ro;
+    ro.load_descriptors = false;
+    ro.load_vocabulary = k == 0 && plan.any_sparse;
+    MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path, ro));
+    if (static_cast<int64_t>(m.frames.size()) != in[k].frames ||
+        m.segments.size() != headers[k].segments.size()) {
+      return Status::IoError(path + ": changed while being merged");
+    }
+    if (ro.load_vocabulary) out.vocabulary = std::move(m.vocabulary);
+    const std::string prefix = prefix_of(k);
+    const bool same_zone = m.utm_zone == out.utm_zone && m.utm_north == out.utm_north;
+    // Local segment of every frame (segments cover the frames in order).
+    std::vector<int32_t> local_segment(m.frames.size());
+    for (size_t s = 0; s < m.segments.size(); ++s) {
+      const Segment& seg = m.segments[s];
+      std::fill(local_segment.begin() + seg.first_frame,
+                local_segment.begin() + seg.first_frame + seg.frame_count, static_cast<int32_t>(s));
+    }
+    const int64_t nf = in[k].frames;
+    for (int64_t b = 0; b < nf; b += block_rows) {
+      const int64_t e = std::min(nf, b + block_rows);
+      RouteMap piece;
+      piece.image_width = out.image_width;
+      piece.image_height = out.image_height;
+      piece.utm_north = out.utm_north;
+      bool any_fix = false;
+      for (int64_t i = b; i < e; ++i) {
+        MapFrame& f = m.frames[i];
+        MPR_RETURN_IF_ERROR(MergeFrame(prefix, same_zone, out, plan.names[k], &f, &reprojected));
+        any_fix = any_fix || f.gnss_valid();
+        f.segment = local_segment[i] - local_segment[b];
+        if (piece.segments.empty() || piece.segments.size() <= static_cast<size_t>(f.segment)) {
+          Segment seg = m.segments[local_segment[i]];
+          seg.first_frame = i - b;
+          seg.frame_count = 0;
+          piece.segments.push_back(seg);
+        }
+        ++piece.segments.back().frame_count;
+        piece.frames.push_back(std::move(f));
+      }
+      piece.utm_zone = any_fix ? out.utm_zone : 0;
+      MPR_ASSIGN_OR_RETURN(piece.channels, ReadChannelRows(path, plan.kept, b, e - b));
+      piece.vocabulary = std::move(out.vocabulary);
+      piece.matcher = matcher;
+      Status valid = internal::RebuildGrid(plan.cell, &piece);
+      if (valid.ok()) {
+        valid =
+            ValidateRouteMap(piece).WithContext(plan.names[k] + ": frames " + std::to_string(b) +
+                                                ".." + std::to_string(e - 1) + " as merged");
+      }
+      out.vocabulary = std::move(piece.vocabulary);
+      MPR_RETURN_IF_ERROR(valid);
+      for (int64_t i = b; i < e; ++i) {
+        piece.frames[i - b].segment = plan.segment_of[k][local_segment[i]];
+      }
+      MPR_RETURN_IF_ERROR(writer->AppendFrames(piece.frames));
+      for (size_t c = 0; c < piece.channels.size(); ++c) {
+        MPR_RETURN_IF_ERROR(writer->AppendChannelRows(c, piece.channels[c]));
+      }
+    }
+  }
+
+  MPR_ASSIGN_OR_RETURN(out.grid, writer->BuildGrid(plan.cell));
+  FinishMerge(in, plan, opts, reprojected, &out, summary);
+  MPR_RETURN_IF_ERROR(writer->Finish(std::move(out)));
+  writer.reset();
   std::error_code ec;
   const auto size = std::filesystem::file_size(output_path, ec);
   report.output_file_bytes = ec ? -1 : static_cast<int64_t>(size);

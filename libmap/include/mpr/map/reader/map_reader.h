@@ -1,4 +1,5 @@
-// Reading and validating route-map files (writing: mpr/map/writer/map_writer.h) (HDF5, schemas/route_map_v1.md).
+// Reading and validating route-map files (writing: mpr/map/writer/map_writer.h) (HDF5,
+// schemas/route_map_v1.md).
 //
 // The on-disk layout is documented in schemas/route_map_v1.md and listed object by object in
 // schemas/route_map_v1.schema.json (a test checks the writer against it in both directions).
@@ -41,6 +42,9 @@ struct ReadOptions {
   /// channels' arrays and the vocabulary's arrays stay empty (vocabulary scalars and
   /// fingerprint are still read). Such a map does not pass ValidateRouteMap.
   bool load_descriptors = true;
+  /// With load_descriptors false: read the vocabulary's arrays anyway (a caller that reads
+  /// the rows block by block with ReadChannelRows and validates them needs it).
+  bool load_vocabulary = false;
   /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
   /// naming the dataset). false skips the check (faster; corruption may go unnoticed).
   bool verify_checksums = true;
@@ -60,6 +64,30 @@ struct ReadOptions {
 /// full semantic checks (UTM vs lat/lon, L1 norms, grid vs positions, ...) are
 /// ValidateRouteMap's.
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options = {});
+
+/// Stored extent of one channel of a map file.
+struct ChannelExtent {
+  std::string name;         ///< "<kind>/<modality>".
+  int64_t rows = 0;         ///< The channel's `rows` attribute.
+  int64_t bow_entries = 0;  ///< Length of a BoW channel's word/weight arrays; 0 if dense.
+};
+
+/// Every channel's extent, in the map's channel order, from attributes and dataset shapes only
+/// (no array is read; older schema versions are upgraded first). Lets a caller size an output
+/// before reading rows (MergeMapFiles). Errors as ReadRouteMap.
+Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path);
+
+/// Rows [first_row, first_row + count) of the named channels (in the order given), each with
+/// its header: dense rows as stored, BoW rows as CSR with bow_indptr starting at 0. Reads only
+/// those rows (hyperslabs), so a large map can be processed block by block. Checks as
+/// ReadRouteMap does for these rows (shapes, element types, CSR offsets, word ids below the
+/// channel dimension and the vocabulary's word count). Unknown channel: kNotFound naming it;
+/// rows outside the map: kInvalidArgument. An older schema version is upgraded in memory on
+/// every call (the whole file is then read each time).
+Result<std::vector<Channel>> ReadChannelRows(const std::string& path,
+                                             const std::vector<std::string>& channels,
+                                             int64_t first_row, int64_t count,
+                                             bool verify_checksums = true);
 
 /// The schema version (major, minor) a map file was written with, from its root attributes,
 /// without upgrading or reading anything else. Errors: missing/unreadable file, not a map.
