@@ -283,13 +283,10 @@ Status ReadChannel(const h5::Group& g, int64_t frames, bool load, int64_t vocabu
                              " needs metric l2 and element_type uint8 (has " + c->metric + ", " +
                              element + ")");
     }
-    if (!load) {
-      MPR_RETURN_IF_ERROR(CheckShape(g, format::kQuantOffset, h5::DType::kFloat32, {dim}));
-      MPR_RETURN_IF_ERROR(CheckShape(g, format::kQuantScale, h5::DType::kFloat32, {dim}));
-    } else {
-      MPR_RETURN_IF_ERROR(ReadExact(g, format::kQuantOffset, {dim}, &c->quant_offset));
-      MPR_RETURN_IF_ERROR(ReadExact(g, format::kQuantScale, {dim}, &c->quant_scale));
-    }
+    // Read even for a header-only read (2 x dimension floats): the quantisation is part of the
+    // channel's header (streamed merges copy and compare it, and decode rows read in blocks).
+    MPR_RETURN_IF_ERROR(ReadExact(g, format::kQuantOffset, {dim}, &c->quant_offset));
+    MPR_RETURN_IF_ERROR(ReadExact(g, format::kQuantScale, {dim}, &c->quant_scale));
   }
   if (!c->sparse()) {
     const h5::DType dtype =

@@ -322,6 +322,9 @@ Channel HeaderOnly(const Channel& src) {
   c.element_type = src.element_type;
   c.dimension = src.dimension;
   c.params = src.params;
+  c.quantization = src.quantization;
+  c.quant_offset = src.quant_offset;
+  c.quant_scale = src.quant_scale;
   if (c.sparse()) c.bow_indptr = {0};
   return c;
 }
@@ -436,8 +439,17 @@ Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::
     } else {
       const h5::DType t =
           c.element_type == ElementType::kFloat32 ? h5::DType::kFloat32 : h5::DType::kUint8;
-      MPR_ASSIGN_OR_RETURN(sc.data,
-                           g.CreateArray("data", t, {n, static_cast<uint64_t>(c.dimension)}));
+      // Row length in elements: floats, Hamming bytes, or packed codes (as WriteRouteMap).
+      const int64_t row = c.element_type == ElementType::kFloat32 ? c.dimension : RowBytes(c);
+      if (c.quantized()) {
+        MPR_RETURN_IF_ERROR(g.WriteAttribute(format::kQuantizationAttribute,
+                                             std::string(QuantizationName(c.quantization))));
+        MPR_RETURN_IF_ERROR(g.WriteArray(format::kQuantOffset, Dims1(c.quant_offset.size()),
+                                         c.quant_offset.data()));
+        MPR_RETURN_IF_ERROR(
+            g.WriteArray(format::kQuantScale, Dims1(c.quant_scale.size()), c.quant_scale.data()));
+      }
+      MPR_ASSIGN_OR_RETURN(sc.data, g.CreateArray("data", t, {n, static_cast<uint64_t>(row)}));
     }
     w.channels.push_back(std::move(sc));
   }
@@ -509,7 +521,9 @@ Status StreamedMapWriter::AppendChannelRows(size_t channel, const Channel& rows)
   const Channel& c = w.layout.channels[channel];
   StreamedChannel& sc = w.channels[channel];
   const std::string where = w.out.final_path() + ": channel '" + c.name + "'";
-  if (rows.name != c.name || rows.element_type != c.element_type || rows.dimension != c.dimension) {
+  if (rows.name != c.name || rows.element_type != c.element_type || rows.dimension != c.dimension ||
+      rows.quantization != c.quantization || rows.quant_offset != c.quant_offset ||
+      rows.quant_scale != c.quant_scale) {
     return Status::InvalidArgument(where + ": rows of channel '" + rows.name + "' (type " +
                                    format::ElementTypeName(rows.element_type) + ", dimension " +
                                    std::to_string(rows.dimension) + ") do not fit");
