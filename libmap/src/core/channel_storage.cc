@@ -1,5 +1,7 @@
 #include "mpr/map/core/channel_storage.h"
 
+#include "mpr/map/core/enum_names.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -73,15 +75,9 @@ std::vector<float> FloatRows(const Channel& c) {
 }  // namespace
 
 const char* QuantizationName(Quantization q) {
-  switch (q) {
-    case Quantization::kQ8:
-      return "q8";
-    case Quantization::kQ4:
-      return "q4";
-    case Quantization::kNone:
-      break;
-  }
-  return "none";
+  static constexpr EnumName<Quantization> kNames[] = {
+      {Quantization::kQ8, "q8"}, {Quantization::kQ4, "q4"}, {Quantization::kNone, "none"}};
+  return NameOf(kNames, q, "none");
 }
 
 int QuantizationBits(Quantization q) {

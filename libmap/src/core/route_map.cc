@@ -2,6 +2,22 @@
 
 namespace mpr::map {
 
+Channel Channel::HeaderOnly() const {
+  Channel c;
+  c.name = name;
+  c.kind = kind;
+  c.modality = modality;
+  c.metric = metric;
+  c.element_type = element_type;
+  c.dimension = dimension;
+  c.params = params;
+  c.quantization = quantization;
+  c.quant_offset = quant_offset;
+  c.quant_scale = quant_scale;
+  if (c.sparse()) c.bow_indptr = {0};
+  return c;
+}
+
 int64_t Channel::num_rows() const {
   if (sparse()) return bow_indptr.empty() ? 0 : static_cast<int64_t>(bow_indptr.size()) - 1;
   if (dimension <= 0) return 0;

@@ -211,21 +211,7 @@ std::string DescribeJsonDifference(const json& a, const json& b, const std::stri
   return prefix + ": " + da + " vs " + db;
 }
 
-Channel CopyChannelHeader(const Channel& src) {
-  Channel c;
-  c.name = src.name;
-  c.kind = src.kind;
-  c.modality = src.modality;
-  c.metric = src.metric;
-  c.element_type = src.element_type;
-  c.dimension = src.dimension;
-  c.params = src.params;
-  c.quantization = src.quantization;
-  c.quant_offset = src.quant_offset;
-  c.quant_scale = src.quant_scale;
-  if (c.sparse()) c.bow_indptr.push_back(0);
-  return c;
-}
+Channel CopyChannelHeader(const Channel& src) { return src.HeaderOnly(); }
 
 void AppendChannelRows(const Channel& src, int64_t begin, int64_t end, Channel* dst) {
   if (end <= begin) return;

@@ -312,23 +312,6 @@ struct StreamedChannel {
   int64_t entries = 0;
 };
 
-// The header of a channel without its rows (a BoW channel gets the empty CSR {0}).
-Channel HeaderOnly(const Channel& src) {
-  Channel c;
-  c.name = src.name;
-  c.kind = src.kind;
-  c.modality = src.modality;
-  c.metric = src.metric;
-  c.element_type = src.element_type;
-  c.dimension = src.dimension;
-  c.params = src.params;
-  c.quantization = src.quantization;
-  c.quant_offset = src.quant_offset;
-  c.quant_scale = src.quant_scale;
-  if (c.sparse()) c.bow_indptr = {0};
-  return c;
-}
-
 }  // namespace
 
 struct StreamedMapWriter::Impl {
@@ -387,7 +370,7 @@ StreamedMapWriter::~StreamedMapWriter() {
 Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::string& path,
                                                                      StreamedMapLayout layout) {
   MPR_RETURN_IF_ERROR(layout.Validate().WithContext(path));
-  for (Channel& c : layout.channels) c = HeaderOnly(c);
+  for (Channel& c : layout.channels) c = c.HeaderOnly();
   auto impl = std::make_unique<Impl>(path, std::move(layout));
   Impl& w = *impl;
   MPR_ASSIGN_OR_RETURN(w.file, h5::File::Create(w.out.temp_path()));

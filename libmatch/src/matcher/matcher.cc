@@ -7,6 +7,7 @@
 #include <sstream>
 #include <utility>
 
+#include "mpr/map/core/enum_names.h"
 #include "mpr/map/core/text_format.h"
 #include "mpr/match/descriptors/preprocess.h"
 
@@ -45,18 +46,22 @@ const cv::Mat& ImageOf(const QueryFrame& f, Modality m) {
 
 }  // namespace
 
+namespace {
+
+constexpr map::EnumName<MatchStatus> kMatchStatusNames[] = {
+    {MatchStatus::kMatched, "matched"},
+    {MatchStatus::kNotInMap, "not_in_map"},
+    {MatchStatus::kNoCandidates, "no_candidates"},
+    {MatchStatus::kError, "error"}};
+constexpr map::EnumName<SearchMode> kSearchModeNames[] = {
+    {SearchMode::kAuto, "auto"}, {SearchMode::kExact, "exact"}, {SearchMode::kAnn, "ann"}};
+constexpr map::EnumName<SearchPath> kSearchPathNames[] = {
+    {SearchPath::kGated, "gated"}, {SearchPath::kExact, "exact"}, {SearchPath::kAnn, "ann"}};
+
+}  // namespace
+
 const char* MatchStatusName(MatchStatus status) {
-  switch (status) {
-    case MatchStatus::kMatched:
-      return "matched";
-    case MatchStatus::kNotInMap:
-      return "not_in_map";
-    case MatchStatus::kNoCandidates:
-      return "no_candidates";
-    case MatchStatus::kError:
-      return "error";
-  }
-  return "error";
+  return map::NameOf(kMatchStatusNames, status, "error");
 }
 
 const char* DecisionRuleName(DecisionRule rule) {
@@ -69,36 +74,15 @@ Result<DecisionRule> ParseDecisionRule(const std::string& name) {
   return Status::InvalidArgument("decision " + Quote(name) + " is not one of: calibrated, paper");
 }
 
-const char* SearchModeName(SearchMode mode) {
-  switch (mode) {
-    case SearchMode::kAuto:
-      return "auto";
-    case SearchMode::kExact:
-      return "exact";
-    case SearchMode::kAnn:
-      return "ann";
-  }
-  return "auto";
-}
+const char* SearchModeName(SearchMode mode) { return map::NameOf(kSearchModeNames, mode, "auto"); }
 
 Result<SearchMode> ParseSearchMode(const std::string& name) {
-  if (name == "auto") return SearchMode::kAuto;
-  if (name == "exact") return SearchMode::kExact;
-  if (name == "ann") return SearchMode::kAnn;
+  Result<SearchMode> mode = map::ParseName(kSearchModeNames, name, "search");
+  if (mode.ok()) return mode;
   return Status::InvalidArgument("search " + Quote(name) + " is not one of: auto, exact, ann");
 }
 
-const char* SearchPathName(SearchPath path) {
-  switch (path) {
-    case SearchPath::kGated:
-      return "gated";
-    case SearchPath::kExact:
-      return "exact";
-    case SearchPath::kAnn:
-      return "ann";
-  }
-  return "exact";
-}
+const char* SearchPathName(SearchPath path) { return map::NameOf(kSearchPathNames, path, "exact"); }
 
 MatchStatus DecideOutcome(bool empty_gate, int64_t best_frame, double decision_value,
                           double threshold) {
@@ -322,7 +306,8 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
 
 std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,score,"
-         "runner_up_score,margin,confidence,decision,has_fix,gated,num_candidates,lat_deg,lon_deg,easting_m,"
+         "runner_up_score,margin,confidence,decision,has_fix,gated,num_candidates,lat_deg,lon_deg,"
+         "easting_m,"
          "northing_m,utm_zone,extraction_us,matching_us,top_frames,channel_frames,error";
 }
 
@@ -336,11 +321,11 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
   os << r.query_index << ',' << CsvField(r.query_id) << ',' << MatchStatusName(r.status) << ','
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
      << ',' << Num(r.score) << ',' << Num(r.runner_up_score) << ',' << Num(r.margin) << ','
-     << CsvNum(r.confidence) << ',' << DecisionRuleName(r.decision) << ',' << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
-     << CsvNum(r.lat_deg) << ',' << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ','
-     << CsvNum(r.northing_m) << ',' << r.utm_zone << ',' << Num(r.extraction_us) << ','
-     << Num(r.matching_us) << ',' << top << ',' << CsvField(ch) << ','
-     << CsvField(r.status == MatchStatus::kError ? r.error.message() : "");
+     << CsvNum(r.confidence) << ',' << DecisionRuleName(r.decision) << ',' << (r.has_fix ? 1 : 0)
+     << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ',' << CsvNum(r.lat_deg) << ','
+     << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ',' << CsvNum(r.northing_m) << ','
+     << r.utm_zone << ',' << Num(r.extraction_us) << ',' << Num(r.matching_us) << ',' << top << ','
+     << CsvField(ch) << ',' << CsvField(r.status == MatchStatus::kError ? r.error.message() : "");
   return os.str();
 }
 

@@ -87,6 +87,9 @@ struct Channel {
   bool sparse() const { return kind == "bow"; }
   bool quantized() const { return quantization != Quantization::kNone; }
   int64_t num_rows() const;  ///< Rows held (dense: bytes / row bytes; sparse: indptr.size()-1).
+  /// An empty channel with this one's header: name, kind, modality, metric, element type,
+  /// dimension, params and quantisation; a sparse channel gets bow_indptr = {0}.
+  Channel HeaderOnly() const;
 };
 
 /// A hierarchical binary vocabulary (DBoW-style), as stored in a map or vocabulary file.
