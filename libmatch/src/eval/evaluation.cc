@@ -4,6 +4,7 @@
 #include <cmath>
 #include <numeric>
 
+#include "mpr/map/core/enum_names.h"
 #include "mpr/map/core/text_format.h"
 #include "mpr/match/eval/metrics.h"
 
@@ -37,17 +38,11 @@ QueryOutcome OutcomeOf(const MatchResult& r) {
 }
 
 const char* QueryClassName(QueryClass c) {
-  switch (c) {
-    case QueryClass::kTruePositive:
-      return "tp";
-    case QueryClass::kFalsePositive:
-      return "fp";
-    case QueryClass::kFalseNegative:
-      return "fn";
-    case QueryClass::kTrueNegative:
-      return "tn";
-  }
-  return "?";
+  static constexpr map::EnumName<QueryClass> kNames[] = {{QueryClass::kTruePositive, "tp"},
+                                                         {QueryClass::kFalsePositive, "fp"},
+                                                         {QueryClass::kFalseNegative, "fn"},
+                                                         {QueryClass::kTrueNegative, "tn"}};
+  return map::NameOf(kNames, c, "?");
 }
 
 Status EvaluationOptions::Validate() const {

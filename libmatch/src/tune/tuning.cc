@@ -9,6 +9,7 @@
 #include <sstream>
 #include <utility>
 
+#include "mpr/map/core/enum_names.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/descriptors/preprocess.h"
@@ -546,55 +547,47 @@ void ScoreWindowOne(const TuningProblem& problem, const std::vector<double>& wei
   WindowOneScorer(problem, tolerance_frames).Score(weights, out);
 }
 
+namespace {
+
+constexpr map::EnumName<FitnessMetric> kFitnessMetricNames[] = {
+    {FitnessMetric::kF1, "f1"},
+    {FitnessMetric::kF1AtThreshold, "f1-at-threshold"},
+    {FitnessMetric::kRecallAtPrecision, "recall-at-precision"},
+    {FitnessMetric::kPrecisionAtRecall, "precision-at-recall"},
+    {FitnessMetric::kAveragePrecision, "ap"},
+    {FitnessMetric::kInmapRecallAtPrecision, "inmap-recall-at-precision"}};
+constexpr map::EnumName<ThresholdObjective> kThresholdObjectiveNames[] = {
+    {ThresholdObjective::kMaxF1, "max-f1"},
+    {ThresholdObjective::kRecallAtPrecision, "recall-at-precision"},
+    {ThresholdObjective::kInmapRecallAtPrecision, "inmap-recall-at-precision"}};
+
+// The table's value named `name`, or InvalidArgument "<what> '<name>' is not one of a, b, c".
+template <typename E, size_t N>
+Result<E> ParseOneOf(const map::EnumName<E> (&table)[N], const std::string& name,
+                     const char* what) {
+  Result<E> value = map::ParseName(table, name, what);
+  if (value.ok()) return value;
+  std::string names;
+  for (const map::EnumName<E>& e : table) names += std::string(names.empty() ? "" : ", ") + e.name;
+  return Status::InvalidArgument(std::string(what) + " '" + name + "' is not one of " + names);
+}
+
+}  // namespace
+
 const char* FitnessMetricName(FitnessMetric metric) {
-  switch (metric) {
-    case FitnessMetric::kF1:
-      return "f1";
-    case FitnessMetric::kF1AtThreshold:
-      return "f1-at-threshold";
-    case FitnessMetric::kRecallAtPrecision:
-      return "recall-at-precision";
-    case FitnessMetric::kPrecisionAtRecall:
-      return "precision-at-recall";
-    case FitnessMetric::kAveragePrecision:
-      return "ap";
-    case FitnessMetric::kInmapRecallAtPrecision:
-      return "inmap-recall-at-precision";
-  }
-  return "?";
+  return map::NameOf(kFitnessMetricNames, metric, "?");
 }
 
 Result<FitnessMetric> ParseFitnessMetric(const std::string& name) {
-  for (FitnessMetric m :
-       {FitnessMetric::kF1, FitnessMetric::kF1AtThreshold, FitnessMetric::kRecallAtPrecision,
-        FitnessMetric::kPrecisionAtRecall, FitnessMetric::kAveragePrecision,
-        FitnessMetric::kInmapRecallAtPrecision}) {
-    if (name == FitnessMetricName(m)) return m;
-  }
-  return Status::InvalidArgument("fitness metric '" + name +
-                                 "' is not one of f1, f1-at-threshold, recall-at-precision, "
-                                 "precision-at-recall, ap, inmap-recall-at-precision");
+  return ParseOneOf(kFitnessMetricNames, name, "fitness metric");
 }
 
 const char* ThresholdObjectiveName(ThresholdObjective objective) {
-  switch (objective) {
-    case ThresholdObjective::kMaxF1:
-      return "max-f1";
-    case ThresholdObjective::kRecallAtPrecision:
-      return "recall-at-precision";
-    case ThresholdObjective::kInmapRecallAtPrecision:
-      return "inmap-recall-at-precision";
-  }
-  return "?";
+  return map::NameOf(kThresholdObjectiveNames, objective, "?");
 }
 
 Result<ThresholdObjective> ParseThresholdObjective(const std::string& name) {
-  if (name == "max-f1") return ThresholdObjective::kMaxF1;
-  if (name == "recall-at-precision") return ThresholdObjective::kRecallAtPrecision;
-  if (name == "inmap-recall-at-precision") return ThresholdObjective::kInmapRecallAtPrecision;
-  return Status::InvalidArgument("threshold objective '" + name +
-                                 "' is not one of max-f1, recall-at-precision, "
-                                 "inmap-recall-at-precision");
+  return ParseOneOf(kThresholdObjectiveNames, name, "threshold objective");
 }
 
 const char* WeightCombineName(WeightCombine combine) {
