@@ -860,6 +860,29 @@ Result<Handle> OpenDataset(hid_t loc, const std::string& where, const std::strin
   return dset;
 }
 
+// A dataset opened for reading as elements of `expected`, with its (simple) dataspace; Corrupt
+// naming it when the stored type differs or the dataspace is not an array.
+struct ReadableDataset {
+  Handle dset;
+  Handle space;
+};
+
+Result<ReadableDataset> OpenForReading(hid_t loc, const std::string& where, const std::string& name,
+                                       DType expected) {
+  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(loc, where, name));
+  Handle type = TypeHandle(H5Dget_type(dset.id()));
+  const DType stored = ClassifyType(type.id());
+  if (stored != expected) {
+    return Status::Corrupt(where + ": dataset has element type " + std::string(DTypeName(stored)) +
+                           ", expected " + DTypeName(expected));
+  }
+  Handle space = SpaceHandle(H5Dget_space(dset.id()));
+  if (H5Sget_simple_extent_type(space.id()) != H5S_SIMPLE) {
+    return Status::Corrupt(where + ": dataset is not a simple (array) dataspace");
+  }
+  return ReadableDataset{std::move(dset), std::move(space)};
+}
+
 }  // namespace
 
 Result<DatasetInfo> Group::DatasetInfoOf(const std::string& name) const {
@@ -896,17 +919,10 @@ Status Group::ReadArrayImpl(const std::string& name, std::vector<T>* out,
                             std::vector<uint64_t>* dims) const {
   MPR_H5_GUARD();
   const std::string where = Where(name);
-  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), where, name));
-  Handle type = TypeHandle(H5Dget_type(dset.id()));
-  const DType stored = ClassifyType(type.id());
-  if (stored != TypeTraits<T>::kDType) {
-    return Status::Corrupt(where + ": dataset has element type " + std::string(DTypeName(stored)) +
-                           ", expected " + DTypeName(TypeTraits<T>::kDType));
-  }
-  Handle space = SpaceHandle(H5Dget_space(dset.id()));
-  if (H5Sget_simple_extent_type(space.id()) != H5S_SIMPLE) {
-    return Status::Corrupt(where + ": dataset is not a simple (array) dataspace");
-  }
+  MPR_ASSIGN_OR_RETURN(ReadableDataset opened,
+                       OpenForReading(handle_->id(), where, name, TypeTraits<T>::kDType));
+  const Handle& dset = opened.dset;
+  const Handle& space = opened.space;
   std::vector<uint64_t> shape = SpaceDims(space.id());
   uint64_t count = 1;
   for (uint64_t d : shape) count *= d;
@@ -947,17 +963,10 @@ Status Group::ReadRowsImpl(const std::string& name, uint64_t first_row, uint64_t
                            std::vector<T>* out, std::vector<uint64_t>* dims) const {
   MPR_H5_GUARD();
   const std::string where = Where(name);
-  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), where, name));
-  Handle type = TypeHandle(H5Dget_type(dset.id()));
-  const DType stored = ClassifyType(type.id());
-  if (stored != TypeTraits<T>::kDType) {
-    return Status::Corrupt(where + ": dataset has element type " + std::string(DTypeName(stored)) +
-                           ", expected " + DTypeName(TypeTraits<T>::kDType));
-  }
-  Handle space = SpaceHandle(H5Dget_space(dset.id()));
-  if (H5Sget_simple_extent_type(space.id()) != H5S_SIMPLE) {
-    return Status::Corrupt(where + ": dataset is not a simple (array) dataspace");
-  }
+  MPR_ASSIGN_OR_RETURN(ReadableDataset opened,
+                       OpenForReading(handle_->id(), where, name, TypeTraits<T>::kDType));
+  const Handle& dset = opened.dset;
+  const Handle& space = opened.space;
   const std::vector<uint64_t> shape = SpaceDims(space.id());
   if (shape.empty() || first_row > shape[0] || count > shape[0] - first_row) {
     return Status::Corrupt(where + ": rows " + std::to_string(first_row) + " + " +

@@ -24,43 +24,49 @@ Result<std::string> JsonText(const nlohmann::json& value, const std::string& wha
 
 std::vector<uint64_t> Dims1(size_t n) { return {static_cast<uint64_t>(n)}; }
 
+// The frame records as the columns of /frames (one vector per dataset), in frame order.
+struct FrameColumns {
+  explicit FrameColumns(const std::vector<MapFrame>& frames) {
+    for (const MapFrame& f : frames) {
+      id.push_back(f.id);
+      color.push_back(f.color_source);
+      depth.push_back(f.depth_source);
+      infrared.push_back(f.infrared_source);
+      timestamp.push_back(f.timestamp_s);
+      lat.push_back(f.fix.lat_deg);
+      lon.push_back(f.fix.lon_deg);
+      alt.push_back(f.fix.alt_m);
+      acc.push_back(f.fix.accuracy_m);
+      east.push_back(f.easting_m);
+      north.push_back(f.northing_m);
+      valid.push_back(f.gnss_valid() ? 1 : 0);
+      segment.push_back(f.segment);
+    }
+  }
+  std::vector<std::string> id, color, depth, infrared;
+  std::vector<double> timestamp, lat, lon, alt, acc, east, north;
+  std::vector<uint8_t> valid;
+  std::vector<int32_t> segment;
+};
+
 Status WriteFrames(const RouteMap& map, h5::Group& root) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("frames"));
   const size_t n = map.frames.size();
   MPR_RETURN_IF_ERROR(g.WriteAttribute("count", static_cast<int64_t>(n)));
-  std::vector<std::string> id(n), color(n), depth(n), infrared(n);
-  std::vector<double> timestamp(n), lat(n), lon(n), alt(n), acc(n), east(n), north(n);
-  std::vector<uint8_t> valid(n);
-  std::vector<int32_t> segment(n);
-  for (size_t i = 0; i < n; ++i) {
-    const MapFrame& f = map.frames[i];
-    id[i] = f.id;
-    color[i] = f.color_source;
-    depth[i] = f.depth_source;
-    infrared[i] = f.infrared_source;
-    timestamp[i] = f.timestamp_s;
-    lat[i] = f.fix.lat_deg;
-    lon[i] = f.fix.lon_deg;
-    alt[i] = f.fix.alt_m;
-    acc[i] = f.fix.accuracy_m;
-    east[i] = f.easting_m;
-    north[i] = f.northing_m;
-    valid[i] = f.gnss_valid() ? 1 : 0;
-    segment[i] = f.segment;
-  }
-  MPR_RETURN_IF_ERROR(g.WriteStrings("id", id));
-  MPR_RETURN_IF_ERROR(g.WriteStrings("color_source", color));
-  MPR_RETURN_IF_ERROR(g.WriteStrings("depth_source", depth));
-  MPR_RETURN_IF_ERROR(g.WriteStrings("infrared_source", infrared));
-  MPR_RETURN_IF_ERROR(g.WriteArray("timestamp_s", Dims1(n), timestamp.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("lat_deg", Dims1(n), lat.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("lon_deg", Dims1(n), lon.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("alt_m", Dims1(n), alt.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("accuracy_m", Dims1(n), acc.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("easting_m", Dims1(n), east.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("northing_m", Dims1(n), north.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("gnss_valid", Dims1(n), valid.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("segment", Dims1(n), segment.data()));
+  const FrameColumns c(map.frames);
+  MPR_RETURN_IF_ERROR(g.WriteStrings("id", c.id));
+  MPR_RETURN_IF_ERROR(g.WriteStrings("color_source", c.color));
+  MPR_RETURN_IF_ERROR(g.WriteStrings("depth_source", c.depth));
+  MPR_RETURN_IF_ERROR(g.WriteStrings("infrared_source", c.infrared));
+  MPR_RETURN_IF_ERROR(g.WriteArray("timestamp_s", Dims1(n), c.timestamp.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("lat_deg", Dims1(n), c.lat.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("lon_deg", Dims1(n), c.lon.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("alt_m", Dims1(n), c.alt.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("accuracy_m", Dims1(n), c.acc.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("easting_m", Dims1(n), c.east.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("northing_m", Dims1(n), c.north.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("gnss_valid", Dims1(n), c.valid.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("segment", Dims1(n), c.segment.data()));
   return Status::Ok();
 }
 
@@ -450,25 +456,8 @@ Status StreamedMapWriter::AppendFrames(const std::vector<MapFrame>& frames) {
                                    " frames appended to a map of " +
                                    std::to_string(w.layout.frames));
   }
-  std::vector<std::string> id(n), color(n), depth(n), infrared(n);
-  std::vector<double> timestamp(n), lat(n), lon(n), alt(n), acc(n), east(n), north(n);
-  std::vector<uint8_t> valid(n);
-  std::vector<int32_t> segment(n);
-  for (size_t i = 0; i < n; ++i) {
-    const MapFrame& f = frames[i];
-    id[i] = f.id;
-    color[i] = f.color_source;
-    depth[i] = f.depth_source;
-    infrared[i] = f.infrared_source;
-    timestamp[i] = f.timestamp_s;
-    lat[i] = f.fix.lat_deg;
-    lon[i] = f.fix.lon_deg;
-    alt[i] = f.fix.alt_m;
-    acc[i] = f.fix.accuracy_m;
-    east[i] = f.easting_m;
-    north[i] = f.northing_m;
-    valid[i] = f.gnss_valid() ? 1 : 0;
-    segment[i] = f.segment;
+  const FrameColumns c(frames);
+  for (const MapFrame& f : frames) {
     if (w.segment_runs.empty() || w.segment_runs.back().first != f.segment) {
       w.segment_runs.push_back({f.segment, 0});
     }
@@ -477,19 +466,19 @@ Status StreamedMapWriter::AppendFrames(const std::vector<MapFrame>& frames) {
     w.northing.push_back(f.gnss_valid() ? f.northing_m : kNaN);
   }
   const uint64_t at = static_cast<uint64_t>(w.frames);
-  MPR_RETURN_IF_ERROR(w.id.WriteStrings(at, id));
-  MPR_RETURN_IF_ERROR(w.color.WriteStrings(at, color));
-  MPR_RETURN_IF_ERROR(w.depth.WriteStrings(at, depth));
-  MPR_RETURN_IF_ERROR(w.infrared.WriteStrings(at, infrared));
-  MPR_RETURN_IF_ERROR(w.timestamp.Write(at, n, timestamp.data()));
-  MPR_RETURN_IF_ERROR(w.lat.Write(at, n, lat.data()));
-  MPR_RETURN_IF_ERROR(w.lon.Write(at, n, lon.data()));
-  MPR_RETURN_IF_ERROR(w.alt.Write(at, n, alt.data()));
-  MPR_RETURN_IF_ERROR(w.acc.Write(at, n, acc.data()));
-  MPR_RETURN_IF_ERROR(w.east.Write(at, n, east.data()));
-  MPR_RETURN_IF_ERROR(w.north.Write(at, n, north.data()));
-  MPR_RETURN_IF_ERROR(w.valid.Write(at, n, valid.data()));
-  MPR_RETURN_IF_ERROR(w.segment.Write(at, n, segment.data()));
+  MPR_RETURN_IF_ERROR(w.id.WriteStrings(at, c.id));
+  MPR_RETURN_IF_ERROR(w.color.WriteStrings(at, c.color));
+  MPR_RETURN_IF_ERROR(w.depth.WriteStrings(at, c.depth));
+  MPR_RETURN_IF_ERROR(w.infrared.WriteStrings(at, c.infrared));
+  MPR_RETURN_IF_ERROR(w.timestamp.Write(at, n, c.timestamp.data()));
+  MPR_RETURN_IF_ERROR(w.lat.Write(at, n, c.lat.data()));
+  MPR_RETURN_IF_ERROR(w.lon.Write(at, n, c.lon.data()));
+  MPR_RETURN_IF_ERROR(w.alt.Write(at, n, c.alt.data()));
+  MPR_RETURN_IF_ERROR(w.acc.Write(at, n, c.acc.data()));
+  MPR_RETURN_IF_ERROR(w.east.Write(at, n, c.east.data()));
+  MPR_RETURN_IF_ERROR(w.north.Write(at, n, c.north.data()));
+  MPR_RETURN_IF_ERROR(w.valid.Write(at, n, c.valid.data()));
+  MPR_RETURN_IF_ERROR(w.segment.Write(at, n, c.segment.data()));
   w.frames += static_cast<int64_t>(n);
   return Status::Ok();
 }
