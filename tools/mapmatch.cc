@@ -14,12 +14,12 @@
 #include "mpr/map/sign/map_signature.h"
 #include "mpr/match/cnn/cnn.h"
 #include "mpr/match/eval/evaluation.h"
-#include "mpr/match/matcher/map_view.h"
-#include "mpr/match/matcher/matcher.h"
-#include "mpr/match/tune/params_file.h"
 #include "mpr/match/eval/plots.h"
 #include "mpr/match/eval/query_stream.h"
 #include "mpr/match/live/live_input.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
+#include "mpr/match/tune/params_file.h"
 #include "tool_common.h"
 
 namespace {
@@ -428,7 +428,8 @@ int main(int argc, char** argv) {
   app.add_option("--ann-min-frames", a.ann_min_frames,
                  "--search auto: use the graphs only for maps with at least this many frames")
       ->capture_default_str();
-  app.add_option("--top-k", a.top_k, "Candidates kept per query (at least 10 are kept, for recall@10)")
+  app.add_option("--top-k", a.top_k,
+                 "Candidates kept per query (at least 10 are kept, for recall@10)")
       ->capture_default_str();
   app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");
   app.add_option("--trusted-keys", a.trusted_keys,

@@ -290,8 +290,7 @@ Status ValidateMatcher(const RouteMap& map) {
   if (!(m.threshold >= 0 && m.threshold < 1)) {
     return Status::Corrupt("matcher.threshold = " + Num(m.threshold, 10) + " must be in [0, 1)");
   }
-  if (m.confidence_threshold &&
-      !(*m.confidence_threshold >= 0 && *m.confidence_threshold < 1)) {
+  if (m.confidence_threshold && !(*m.confidence_threshold >= 0 && *m.confidence_threshold < 1)) {
     return Status::Corrupt("matcher.confidence_threshold = " + Num(*m.confidence_threshold, 10) +
                            " must be in [0, 1)");
   }

@@ -67,7 +67,8 @@ class RowDistance final : public faiss::DistanceComputer {
 Status CheckIndexable(const map::Channel& c) {
   const std::string where = "ann: channel '" + c.name + "': ";
   if (c.quantized()) {
-    return Status::InvalidArgument(where + "is stored as q8/q4 codes; ungated-search graphs are "
+    return Status::InvalidArgument(where +
+                                   "is stored as q8/q4 codes; ungated-search graphs are "
                                    "built on float32 or binary rows only");
   }
   if (c.sparse() || !((c.metric == "l2" && c.element_type == map::ElementType::kFloat32) ||

@@ -77,8 +77,7 @@ int64_t PoolInto(const cv::Mat& out, const CnnOptions& o, std::vector<float>* fl
 cv::Mat MakeInput(const cv::Mat& image, const CnnOptions& o) {
   const cv::Size size(o.input_width, o.input_height);
   if (o.input_layout != "nhwc") {
-    return cv::dnn::blobFromImage(image, o.scale, size, o.mean, o.swap_rb, /*crop=*/false,
-                                  CV_32F);
+    return cv::dnn::blobFromImage(image, o.scale, size, o.mean, o.swap_rb, /*crop=*/false, CV_32F);
   }
   cv::Mat resized;
   cv::resize(image, resized, size, 0, 0, cv::INTER_LINEAR);
@@ -170,7 +169,8 @@ Result<std::string> FetchBytes(const std::string& path, const std::string& expec
             "' with SHA-256 " + e.sha256 +
             ", which is not on this device's allow-list of trusted networks (OpenCV's model "
             "parsers are not hardened against malicious files); if you trust it, pass "
-            "--trust-network " + e.sha256 + " (or the file)");
+            "--trust-network " +
+            e.sha256 + " (or the file)");
       }
       const std::string hash = map::Sha256Hex(e.bytes.data(), e.bytes.size());
       if (hash != e.sha256) {
@@ -223,9 +223,9 @@ Result<LoadedModel> Load(const CnnOptions& options, const ExtractorContext& cont
   }
   o.model_sha256 = model_hash;
   if (!o.config_path.empty()) {
-    MPR_ASSIGN_OR_RETURN(const std::string config_hash,
-                         FetchBytes(o.config_path, o.config_sha256, "config", context,
-                                    &m.config_bytes));
+    MPR_ASSIGN_OR_RETURN(
+        const std::string config_hash,
+        FetchBytes(o.config_path, o.config_sha256, "config", context, &m.config_bytes));
     if (!o.config_sha256.empty() && o.config_sha256 != config_hash) {
       return Status::Mismatch("CNN config " + o.config_path + " has SHA-256 " + config_hash +
                               " but the channel was made with " + o.config_sha256);
@@ -367,7 +367,6 @@ class CnnExtractor final : public Extractor {
   mutable std::vector<std::unique_ptr<cv::dnn::Net>> pool_;
 };
 
-
 }  // namespace
 
 Status CnnOptions::Validate() const {
@@ -426,10 +425,10 @@ Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
   CnnOptions o;
   const ParamReader r(json, "cnn");
   MPR_RETURN_IF_ERROR(r.CheckObject());
-  MPR_RETURN_IF_ERROR(r.CheckKeys({"model_path", "config_path", "layers", "input_width",
-                                   "input_height", "scale", "mean", "swap_rb", "subsample",
-                                   "model_sha256", "config_sha256", "input_layout", "pooling",
-                                   "gem_p", "l2_normalize"}));
+  MPR_RETURN_IF_ERROR(
+      r.CheckKeys({"model_path", "config_path", "layers", "input_width", "input_height", "scale",
+                   "mean", "swap_rb", "subsample", "model_sha256", "config_sha256", "input_layout",
+                   "pooling", "gem_p", "l2_normalize"}));
   MPR_RETURN_IF_ERROR(r.Read("model_path", &o.model_path));
   MPR_RETURN_IF_ERROR(r.Read("config_path", &o.config_path));
   MPR_RETURN_IF_ERROR(r.Read("layers", &o.layers));
@@ -534,7 +533,7 @@ CnnOptions ShippedCnnOptions() {
   o.input_width = 288;
   o.input_height = 160;
   o.input_layout = "nhwc";
-  o.swap_rb = true;  // The network was trained on RGB.
+  o.swap_rb = true;                               // The network was trained on RGB.
   o.mean = cv::Scalar(128.0, 128.0, 128.0, 0.0);  // (x - 128) / 128, the quantised input's map.
   o.scale = 1.0 / 128.0;
   o.pooling = "gem";
@@ -561,8 +560,8 @@ Result<std::string> ParseTrustedNetwork(const std::string& file_or_sha256) {
   }
   auto contents = map::ReadFileToString(file_or_sha256);
   if (!contents.ok()) {
-    return contents.status().WithContext(
-        "--trust-network '" + file_or_sha256 + "' is neither a 64-digit SHA-256 nor a file");
+    return contents.status().WithContext("--trust-network '" + file_or_sha256 +
+                                         "' is neither a 64-digit SHA-256 nor a file");
   }
   return map::Sha256Hex(contents->data(), contents->size());
 }

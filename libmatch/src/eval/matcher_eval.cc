@@ -208,8 +208,8 @@ Result<std::vector<MatcherEvalRow>> RunSadRows(const std::shared_ptr<const MapVi
       o.best_frame = d.best_frame;
       o.score = d.best_score;
       // The matcher's one outcome rule (the paper's threshold: the baseline has no calibration).
-      o.reported = DecideOutcome(false, d.best_frame, d.best_score, p.threshold) ==
-                   MatchStatus::kMatched;
+      o.reported =
+          DecideOutcome(false, d.best_frame, d.best_score, p.threshold) == MatchStatus::kMatched;
       for (const ScoredFrame& f : d.top) o.top.push_back(f.frame);
     }
     EvaluationOptions eo;

@@ -95,8 +95,8 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path) {
   if (!j.is_object()) return Status::ParseError(path + ": the top level must be a JSON object");
   MatcherParamsFile f;
   static const std::set<std::string> kKeys = {
-      "format",    "version",       "weights",    "n_q", "v_min", "v_max",
-      "threshold", "gnss_radius_m", "provenance", "confidence_threshold"};
+      "format", "version",   "weights",       "n_q",        "v_min",
+      "v_max",  "threshold", "gnss_radius_m", "provenance", "confidence_threshold"};
   for (const auto& item : j.items()) {
     if (!kKeys.count(item.key())) {
       return Status::ParseError(path + ": unknown key \"" + item.key() + "\"");

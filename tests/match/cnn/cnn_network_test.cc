@@ -35,7 +35,9 @@ bool Run(const std::string& cmd) {
   return false;
 }
 
-std::string Script(const char* name) { return mpr::test::SourcePath(std::string(kNetworks) + name); }
+std::string Script(const char* name) {
+  return mpr::test::SourcePath(std::string(kNetworks) + name);
+}
 
 // The photo as the network's 8-bit RGB input of `size` x `size` (as the extractor makes it:
 // cv::resize INTER_LINEAR, then BGR -> RGB), written raw (H x W x 3) to `path`.
@@ -49,7 +51,8 @@ void WriteRgb(const cv::Mat& bgr, int w, int h, const std::string& path) {
   cv::resize(bgr, r, cv::Size(w, h), 0, 0, cv::INTER_LINEAR);
   cv::cvtColor(r, rgb, cv::COLOR_BGR2RGB);
   std::ofstream(path, std::ios::binary)
-      .write(reinterpret_cast<const char*>(rgb.data), static_cast<std::streamsize>(rgb.total() * 3));
+      .write(reinterpret_cast<const char*>(rgb.data),
+             static_cast<std::streamsize>(rgb.total() * 3));
 }
 std::vector<float> ReadFloats(const std::string& path) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
@@ -108,8 +111,8 @@ TEST_CASE("shipped network: compiled-in bytes are the committed file, the conver
   const auto& shipped = ShippedNetworks();
   REQUIRE(shipped.size() == 1);
   CHECK(shipped[0].name == "mobilenet_v1_0.5_trunk");
-  auto file = map::ReadFileToString(mpr::test::SourcePath(std::string(kNetworks) +
-                                                          "mobilenet_v1_0.5_trunk.onnx"));
+  auto file = map::ReadFileToString(
+      mpr::test::SourcePath(std::string(kNetworks) + "mobilenet_v1_0.5_trunk.onnx"));
   REQUIRE(file.ok());
   CHECK(shipped[0].size == file->size());
   CHECK(shipped[0].sha256 == map::Sha256Hex(file->data(), file->size()));
@@ -130,13 +133,15 @@ TEST_CASE("shipped network: compiled-in bytes are the committed file, the conver
   CHECK(map::Sha256Hex(again->data(), again->size()) == shipped[0].sha256);
 }
 
-TEST_CASE("shipped network: OpenCV's float run agrees with the quantised original", "[cnn][network]") {
+TEST_CASE("shipped network: OpenCV's float run agrees with the quantised original",
+          "[cnn][network]") {
   // At the trained size (128 x 128) and at the shipped size, the flattened Conv2d_13 output.
   for (const auto& [w, h] : {std::pair<int, int>{128, 128}, {288, 160}}) {
     mpr::test::TempDir dir;
     std::vector<float> ref;
     if (!Reference(std::string(kConv13) + "_dequant", w, h, dir, &ref)) return;
-    const std::vector<float> got = Extract(Options("builtin:mobilenet_v1_0.5_trunk", {kConv13}, w, h));
+    const std::vector<float> got =
+        Extract(Options("builtin:mobilenet_v1_0.5_trunk", {kConv13}, w, h));
     REQUIRE(got.size() == ref.size());
     REQUIRE(got.size() == static_cast<size_t>(512 * ((h + 31) / 32) * ((w + 31) / 32)));
     // The original rounds every activation to a grid of 6/255 (0.0235); the float graph does
@@ -251,7 +256,8 @@ TEST_CASE("shipped options: pooling, L2 normalisation, layout round-trip and are
   unknown["model_path"] = "builtin:nope";
   auto r = CreateExtractor("cnn/color", unknown, ExtractorContext());
   REQUIRE_FALSE(r.ok());
-  CHECK_THAT(r.status().message(), Catch::Contains("cnn/color") && Catch::Contains("builtin:nope") &&
+  CHECK_THAT(r.status().message(), Catch::Contains("cnn/color") &&
+                                       Catch::Contains("builtin:nope") &&
                                        Catch::Contains("mobilenet_v1_0.5_trunk"));
 }
 

@@ -665,7 +665,8 @@ TEST_CASE("a channel whose stored weight is 0 still gets best matches for re-tun
     std::istringstream in(*text);
     std::string line;
     while (std::getline(in, line) && paths.size() < 12) {
-      if (!line.empty() && line[0] != '#') paths.push_back(test::SourcePath("examples/nordland/" + line));
+      if (!line.empty() && line[0] != '#')
+        paths.push_back(test::SourcePath("examples/nordland/" + line));
     }
   }
   REQUIRE(paths.size() == 12);

@@ -67,7 +67,7 @@ struct BuildOptions {
   /// Store the calibrated decision's null sample in the map (not for shards). Costs about
   /// 2 x calibration.max_pseudo_queries searches per channel after extraction.
   bool calibrate = true;
-  CalibrationOptions calibration;   ///< How the null sample is drawn.
+  CalibrationOptions calibration;  ///< How the null sample is drawn.
   /// Store an ungated-search graph (hnsw_index.h) of every dense channel (not for shards: a
   /// merge renumbers frames; mapindex adds graphs to a merged map). Costs about
   /// ann.ef_construction * log(frames) distance computations per frame.

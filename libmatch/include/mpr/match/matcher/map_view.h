@@ -127,7 +127,7 @@ class ChannelView {
   const map::Channel* data_ = nullptr;  // Points into the owning MapView's RouteMap.
   Modality modality_ = Modality::kColor;
   Metric metric_ = Metric::kL2;
-  std::optional<BowInvertedIndex> bow_;  // kBowL1 only.
+  std::optional<BowInvertedIndex> bow_;   // kBowL1 only.
   std::shared_ptr<const HnswIndex> ann_;  // Dense channels with a stored graph only.
   int64_t num_rows_ = 0;
 

@@ -199,11 +199,11 @@ struct MatchResult {
   DecisionRule decision = DecisionRule::kCalibrated;  ///< The rule that decided.
   std::vector<ScoredFrame> top;  ///< Up to top_k frames by (score desc, frame asc), score > 0.
 
-  std::vector<ChannelMatch> channels;  ///< One per enabled channel, in options order.
-  bool has_fix = false;                ///< The query came with a valid fix.
-  bool gated = false;                  ///< The GNSS gate was applied.
+  std::vector<ChannelMatch> channels;      ///< One per enabled channel, in options order.
+  bool has_fix = false;                    ///< The query came with a valid fix.
+  bool gated = false;                      ///< The GNSS gate was applied.
   SearchPath search = SearchPath::kExact;  ///< The search path taken (kGated iff gated).
-  int64_t num_candidates = 0;          ///< Frames in the gate (all frames when ungated).
+  int64_t num_candidates = 0;              ///< Frames in the gate (all frames when ungated).
 
   /// Position of best_frame (NaN if none or the frame has no fix); UTM in the map's zone.
   double lat_deg = map::kNaN;
