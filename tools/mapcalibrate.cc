@@ -23,7 +23,7 @@ int main(int argc, char** argv) {
   app.add_option("-o,--output", output, "Output map (default: replace the input)");
   app.add_option("--walk-length", options.walk_length, "Frames per pseudo walk (>= 1)");
   app.add_option("--exclusion-frames", options.exclusion_radius_frames,
-                 "Frames removed on each side of a pseudo walk (>= 0)");
+                 "Frames removed on each side of each pseudo-query (>= 0)");
   app.add_option("--rival-radius-frames", options.rival_radius_frames,
                  "Neighbourhood of a best match without rivals, frames (>= 0)");
   app.add_option("--max-pseudo-queries", options.max_pseudo_queries,

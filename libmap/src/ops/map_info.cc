@@ -117,6 +117,7 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.calibration_pseudo_queries = static_cast<int64_t>(map.calibration.frame.size());
   s.calibration_channels = static_cast<int64_t>(map.calibration.channels.size());
   s.calibration_walk_length = map.calibration.walk_length;
+  s.calibration_exclusion = map.calibration.exclusion;
   for (const AnnIndexData& a : map.ann) {
     s.ann.push_back({a.channel, a.method, a.m, a.ef_construction, a.max_level + 1,
                      static_cast<int64_t>(a.levels.size() * sizeof(int32_t) +
@@ -260,7 +261,8 @@ nlohmann::json MapSummary::ToJson() const {
   if (calibration_pseudo_queries > 0) {
     j["calibration"] = {{"pseudo_queries", calibration_pseudo_queries},
                         {"channels", calibration_channels},
-                        {"walk_length", calibration_walk_length}};
+                        {"walk_length", calibration_walk_length},
+                        {"exclusion", calibration_exclusion}};
   } else {
     j["calibration"] = nullptr;
   }
@@ -345,7 +347,11 @@ std::string MapSummary::ToText() const {
   }
   if (calibration_pseudo_queries > 0) {
     o << "calibration:    " << calibration_pseudo_queries << " pseudo-queries, "
-      << calibration_channels << " channel(s), walks of " << calibration_walk_length << " frames\n";
+      << calibration_channels << " channel(s), walks of " << calibration_walk_length << " frames"
+      << (calibration_exclusion == "frame"
+              ? ""
+              : " (outdated sampling, not used by the matcher: run mapcalibrate)")
+      << "\n";
   } else {
     o << "calibration:    none (the matcher draws it at start-up; mapcalibrate stores it)\n";
   }

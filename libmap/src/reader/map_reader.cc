@@ -466,6 +466,11 @@ Status ReadCalibration(const h5::Group& root, RouteMap* map) {
   if (!root.HasGroup("calibration")) return Status::Ok();
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("calibration"));
   CalibrationData& c = map->calibration;
+  // Samples written before schema 1.3 carry no `exclusion` attribute: they excluded whole walks.
+  c.exclusion = "walk";
+  if (g.HasAttribute("exclusion")) {
+    MPR_ASSIGN_OR_RETURN(c.exclusion, g.ReadStringAttribute("exclusion"));
+  }
   MPR_ASSIGN_OR_RETURN(c.walk_length, g.ReadInt32Attribute("walk_length"));
   MPR_ASSIGN_OR_RETURN(c.exclusion_radius_frames, g.ReadInt64Attribute("exclusion_radius_frames"));
   MPR_ASSIGN_OR_RETURN(c.rival_radius_frames, g.ReadInt64Attribute("rival_radius_frames"));

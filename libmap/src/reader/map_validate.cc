@@ -478,6 +478,10 @@ Status ValidateCalibration(const RouteMap& map) {
     return Status::Ok();
   }
   const int64_t frames = static_cast<int64_t>(map.frames.size());
+  if (c.exclusion != "frame" && c.exclusion != "walk") {
+    return Status::Corrupt("calibration: exclusion " + Quote(c.exclusion) +
+                           " is neither \"frame\" nor \"walk\"");
+  }
   if (c.walk_length < 1 || c.exclusion_radius_frames < 0 || c.rival_radius_frames < 0 ||
       c.max_pseudo_queries < 1) {
     return Status::Corrupt("calibration: walk_length " + std::to_string(c.walk_length) +

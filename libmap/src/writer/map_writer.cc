@@ -197,6 +197,7 @@ Status WriteMatcher(const MatcherParams& m, h5::Group& root) {
 Status WriteCalibration(const CalibrationData& c, h5::Group& root) {
   if (c.empty()) return Status::Ok();
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("calibration"));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("exclusion", c.exclusion));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("walk_length", c.walk_length));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("exclusion_radius_frames", c.exclusion_radius_frames));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("rival_radius_frames", c.rival_radius_frames));

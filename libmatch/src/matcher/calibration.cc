@@ -105,9 +105,9 @@ Result<Calibration> ComputeCalibration(const MapView& view,
   MPR_RETURN_IF_ERROR(options.Validate());
   Calibration cal;
   cal.options = options;
-  // Walks: consecutive runs of walk_length frames inside each segment (not overlapping;
-  // overlapping walks were tried and let more off-route queries through on Gardens Point,
-  // docs/decision.md), evenly spread when there are more than the budget allows.
+  // Walks: consecutive runs of walk_length frames inside each segment (not overlapping),
+  // evenly spread when there are more than the budget allows. NullScores slides every window
+  // length along each walk, so a walk of L frames gives L - n_q + 1 full windows.
   std::vector<std::pair<int64_t, int64_t>> walks;  // [first, last]
   for (size_t s = 0; s < view.segments().size(); ++s) {
     const int64_t first = view.segments()[s].first_frame;
@@ -140,11 +140,11 @@ Result<Calibration> ComputeCalibration(const MapView& view,
     cc.channel = cv->name();
     for (const auto& [a, b] : chosen) {
       const int32_t seg = view.SegmentOf(a);
-      // The walk and its surroundings are "not in the map" for its pseudo-queries.
-      const std::vector<int64_t> candidates =
-          Outside(view, nullptr, seg, a - options.exclusion_radius_frames,
-                  b + options.exclusion_radius_frames);
       for (int64_t j = a; j <= b; ++j) {
+        // The pseudo-query's own place and its surroundings are "not in the map" for it.
+        const std::vector<int64_t> candidates =
+            Outside(view, nullptr, seg, j - options.exclusion_radius_frames,
+                    j + options.exclusion_radius_frames);
         const Descriptor q = cv->Row(j);
         BestMatch best;
         if (!candidates.empty()) {
@@ -199,7 +199,8 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
         for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c]->best[k];
         MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k]));
       }
-      out[static_cast<size_t>(w - 1)].push_back(scorer.Decide(0, 0).best_score);
+      const ConeDecision d = scorer.Decide(0, 0);
+      out[static_cast<size_t>(w - 1)].push_back(scorer.ConsensusScore(d.best_frame));
     }
   }
   for (auto& v : out) std::sort(v.begin(), v.end());

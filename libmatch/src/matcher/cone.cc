@@ -242,6 +242,51 @@ ConeDecision ConeScorer::DecideFromRuns(const std::vector<ScoreRun>& runs, int t
   return out;
 }
 
+std::vector<double> ConeScorer::ChannelSupport(int64_t frame) const {
+  const int num_channels = static_cast<int>(history_.size());
+  std::vector<double> support(static_cast<size_t>(num_channels), 0.0);
+  const int64_t w = window_length();
+  if (w == 0 || frame < 0 || frame >= options_.num_frames) return support;
+  const int64_t i = count_ - 1;
+  const int32_t seg = SegmentOf(frame);
+  for (int c = 0; c < num_channels; ++c) {
+    // The same sum of vote weights as the sweep in ScoreRuns (in the same order of k: exact for
+    // multiples of 1/1024), then the same division by w.
+    double count = 0.0;
+    for (int64_t k = i - w + 1; k <= i; ++k) {
+      const int64_t b = history_[c][k % options_.n_q];
+      if (b == kNoMatch || SegmentOf(b) != seg) continue;
+      if (ConeContains(frame, b, i - k, options_.v_min, options_.v_max))
+        count += confidence_[c][k % options_.n_q];
+    }
+    support[static_cast<size_t>(c)] = count / static_cast<double>(w);
+  }
+  return support;
+}
+
+double ConeScorer::ConsensusScore(int64_t frame) const {
+  const std::vector<double> support = ChannelSupport(frame);
+  // The two highest supports among the channels that count.
+  double first = 0.0, second = 0.0;
+  int counted = 0;
+  for (size_t c = 0; c < support.size(); ++c) {
+    if (!(options_.weights[c] > 0)) continue;
+    ++counted;
+    if (support[c] > first) {
+      second = first;
+      first = support[c];
+    } else if (support[c] > second) {
+      second = support[c];
+    }
+  }
+  const double cap = counted >= 2 ? second : first;
+  double num = 0.0;
+  for (size_t c = 0; c < support.size(); ++c) {
+    num += options_.weights[c] * std::min(support[c], cap);
+  }
+  return num / weight_sum_;
+}
+
 ConeDecision ConeScorer::Decide(int top_k, int64_t margin_radius_frames) const {
   return DecideFromRuns(ScoreRuns(), top_k, margin_radius_frames);
 }

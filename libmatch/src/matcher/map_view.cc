@@ -407,7 +407,9 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
     }
   }
   m.ann.clear();
-  if (!m.calibration.empty()) {
+  // A sample drawn with whole-walk exclusion (schema 1.1 and 1.2) is not the null distribution
+  // of today's decision: the matcher draws its own (mapcalibrate stores one).
+  if (!m.calibration.empty() && m.calibration.exclusion == "frame") {
     view->calibration_ = std::make_shared<const Calibration>(FromCalibrationData(m.calibration));
   }
   return std::shared_ptr<const MapView>(std::move(view));

@@ -274,6 +274,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["score"] = r.score;
   j["runner_up_score"] = r.runner_up_score;
   j["margin"] = r.margin;
+  j["consensus"] = NumOrNull(r.consensus);
   j["confidence"] = NumOrNull(r.confidence);
   j["decision"] = DecisionRuleName(r.decision);
   nlohmann::json top = nlohmann::json::array();
@@ -658,7 +659,8 @@ void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
   r->top = d.top;
   if (options.decision == DecisionRule::kCalibrated) {
     const int64_t w = scorer.window_length();
-    r->confidence = ScoreConfidence(null_scores[static_cast<size_t>(w - 1)], d.best_score);
+    r->consensus = scorer.ConsensusScore(d.best_frame);
+    r->confidence = ScoreConfidence(null_scores[static_cast<size_t>(w - 1)], r->consensus);
     r->status = DecideOutcome(false, d.best_frame, r->confidence, *options.confidence_threshold);
   } else {
     r->status = DecideOutcome(false, d.best_frame, d.best_score, *options.threshold);

@@ -466,7 +466,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       double value = d.best_score;
       if (calibrated) {
         const size_t w = static_cast<size_t>(scorer.window_length());
-        value = ScoreConfidence(null_scores[w - 1], d.best_score);
+        value = ScoreConfidence(null_scores[w - 1], scorer.ConsensusScore(d.best_frame));
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

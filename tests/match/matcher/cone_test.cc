@@ -260,6 +260,91 @@ TEST_CASE("confidence-weighted votes equal the dense formula, and weight 1 is th
   CHECK(!s->Push({2}, &two).ok());
 }
 
+// Per-channel supports S_c(i, j) of the dense formula (before fusion).
+std::vector<double> DenseSupport(const Scenario& sc, const std::vector<std::vector<double>>& conf,
+                                 int i, int j) {
+  const ConeOptions& o = sc.options;
+  const int k0 = std::max(0, i - o.n_q + 1);
+  const int w = i - k0 + 1;
+  std::vector<double> out;
+  for (size_t c = 0; c < o.weights.size(); ++c) {
+    double count = 0;
+    for (int k = k0; k <= i; ++k) {
+      const int64_t b = sc.best[k][c];
+      if (b < 0 || sc.segment_of[b] != sc.segment_of[j]) continue;
+      const double dj = j, db = static_cast<double>(b), dk = i - k;
+      if (dj - dk * o.v_max <= db && db <= dj - dk * o.v_min) count += conf[k][c];
+    }
+    out.push_back(count / w);
+  }
+  return out;
+}
+
+TEST_CASE("channel supports and the consensus score equal their dense definitions", "[cone]") {
+  std::mt19937_64 rng(91);
+  std::uniform_int_distribution<int> step(0, 1024);
+  for (int trial = 0; trial < 200; ++trial) {
+    Scenario sc = RandomScenario(rng);
+    if (trial % 4 == 0) sc.options.weights[0] = 0.0;  // A channel that does not count.
+    double wsum = 0;
+    for (double w : sc.options.weights) wsum += w;
+    if (!(wsum > 0)) sc.options.weights.back() = 1.0;
+    std::vector<std::vector<double>> conf(sc.best.size());
+    for (auto& row : conf) {
+      for (size_t c = 0; c < sc.options.weights.size(); ++c) row.push_back(step(rng) / 1024.0);
+    }
+    auto scorer = ConeScorer::Create(sc.options);
+    REQUIRE(scorer.ok());
+    const std::vector<double>& lambda = sc.options.weights;
+    double lambda_sum = 0;
+    for (double l : lambda) lambda_sum += l;
+    for (size_t i = 0; i < sc.best.size(); ++i) {
+      REQUIRE(scorer->Push(sc.best[i], &conf[i]).ok());
+      const std::vector<double> fused = Expand(scorer->ScoreRuns(), sc);
+      for (int j = 0; j < static_cast<int>(sc.segment_of.size()); ++j) {
+        INFO("trial " << trial << " query " << i << " frame " << j);
+        const std::vector<double> want = DenseSupport(sc, conf, static_cast<int>(i), j);
+        REQUIRE(scorer->ChannelSupport(j) == want);
+        // The cap: the second-highest support among channels of positive weight (the only
+        // one's own support when a single channel counts).
+        std::vector<double> counted;
+        for (size_t c = 0; c < want.size(); ++c) {
+          if (lambda[c] > 0) counted.push_back(want[c]);
+        }
+        std::sort(counted.rbegin(), counted.rend());
+        const double cap = counted.size() >= 2 ? counted[1] : counted[0];
+        double num = 0;
+        for (size_t c = 0; c < want.size(); ++c) num += lambda[c] * std::min(want[c], cap);
+        const double consensus = scorer->ConsensusScore(j);
+        REQUIRE(consensus == num / lambda_sum);
+        REQUIRE(consensus <= fused[static_cast<size_t>(j)] + 1e-12);
+        if (counted.size() == 1) REQUIRE(consensus == Approx(fused[static_cast<size_t>(j)]));
+      }
+    }
+    CHECK(scorer->ConsensusScore(kNoMatch) == 0.0);
+    CHECK(scorer->ChannelSupport(sc.options.num_frames) ==
+          std::vector<double>(lambda.size(), 0.0));
+  }
+}
+
+TEST_CASE("one channel alone cannot make a consensus", "[cone]") {
+  // Three channels; only the first keeps voting for frame 20 (a look-alike), the other two
+  // vote elsewhere: the fused score at 20 is the first channel's share, the consensus 0.
+  auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {2.0, 1.0, 1.0}, {0}, 100});
+  REQUIRE(s.ok());
+  for (int k = 0; k < 4; ++k) REQUIRE(s->Push({20, 60 + 7 * k, 90 - 9 * k}).ok());
+  const ConeDecision d = s->Decide(0, 0);
+  REQUIRE(d.best_frame >= 20);
+  CHECK(d.best_score > 0.2);
+  CHECK(s->ConsensusScore(d.best_frame) < d.best_score / 4);
+  // Two channels agreeing keep their evidence.
+  auto t = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {2.0, 1.0, 1.0}, {0}, 100});
+  REQUIRE(t.ok());
+  for (int k = 0; k < 4; ++k) REQUIRE(t->Push({20 + k, 20 + k, 90 - 9 * k}).ok());
+  const ConeDecision e = t->Decide(0, 0);
+  CHECK(t->ConsensusScore(e.best_frame) == Approx(e.best_score));
+}
+
 TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {
   // A plateau of 12 equal frames (wider than the radius 5) and a lower rival run far away:
   // the runner-up is the rival, not another frame of the winning plateau.

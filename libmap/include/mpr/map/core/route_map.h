@@ -23,7 +23,7 @@ namespace mpr::map {
 inline constexpr int kSchemaVersionMajor = 1;
 /// 1.1 adds the optional /calibration and /networks; 1.2 quantised l2 channels and the
 /// optional /ann (ungated search indices).
-inline constexpr int kSchemaVersionMinor = 2;
+inline constexpr int kSchemaVersionMinor = 3;
 
 /// One database frame.
 struct MapFrame {
@@ -161,8 +161,12 @@ struct CalibrationChannelData {
 /// calibration.h describes how it is drawn and used). Empty in maps written before schema 1.1
 /// and after operations that renumber frames (merge, trim): the matcher then draws it itself.
 struct CalibrationData {
+  /// What the exclusion radius is measured from: "frame" (each pseudo-query's own frame, schema
+  /// >= 1.3) or "walk" (the pseudo-query's whole walk: samples of schema 1.1 and 1.2, which the
+  /// matcher no longer uses; mapcalibrate redraws them).
+  std::string exclusion = "frame";
   int32_t walk_length = 0;              ///< Frames per pseudo walk, >= 1.
-  int64_t exclusion_radius_frames = 0;  ///< Frames removed beside each walk, >= 0.
+  int64_t exclusion_radius_frames = 0;  ///< Frames removed beside each pseudo-query, >= 0.
   int64_t rival_radius_frames = 0;      ///< No rival within this many frames of a best match.
   int32_t max_pseudo_queries = 0;       ///< The sampling budget it was drawn with, >= 1.
   std::vector<int64_t> frame;           ///< Pseudo-query frames, walk after walk.

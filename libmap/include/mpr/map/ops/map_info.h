@@ -64,6 +64,7 @@ struct MapSummary {
   int64_t calibration_pseudo_queries = 0;
   int64_t calibration_channels = 0;
   int32_t calibration_walk_length = 0;
+  std::string calibration_exclusion;  ///< "frame" or "walk" (outdated: mapcalibrate redraws).
   /// One ungated-search graph (RouteMap::ann).
   struct Ann {
     std::string channel;
@@ -103,7 +104,7 @@ struct MapSummary {
   /// frames_with_fix, route_length_m, bbox {min_lat_deg, max_lat_deg, min_lon_deg,
   /// max_lon_deg} or null, utm {zone, north}, segments [...], channels [...], vocabulary
   /// {fingerprint, words, nodes, branching, depth} or null, networks [{sha256, file_name,
-  /// bytes}], calibration {pseudo_queries, channels, walk_length} or null, matcher {...}, grid
+  /// bytes}], calibration {pseudo_queries, channels, walk_length, exclusion} or null, matcher {...}, grid
   /// {cell_size_m, cells}, provenance [...], sources {frames_with_names, absolute_paths},
   /// signature {key_id, valid, error} or null.
   nlohmann::json ToJson() const;

@@ -12,20 +12,26 @@
 // that is merely the least bad of many similar ones (r near 1), whatever the condition.
 //
 // The null distribution comes from the map itself: pseudo-queries are map frames whose own
-// neighbourhood (their walk block +- exclusion_radius_frames, within their segment) is removed
-// from the candidates, i.e. places that are "not in the map" but were seen by the same camera
-// on the same route. Their ratios give, per channel, F_c(r) = P_null(ratio > r); a query's
+// neighbourhood (the frame +- exclusion_radius_frames, within its segment) is removed from its
+// candidates, i.e. places that are "not in the map" but were seen by the same camera on the
+// same route. Their ratios give, per channel, F_c(r) = P_null(ratio > r); a query's
 // confidence in channel c is q_c = F_c(r_c): the fraction of off-map places that would look
 // less distinctive. For off-map queries q_c is uniform on [0, 1]; for in-map ones it is near 1.
 // Confidences are quantised to multiples of 1/1024 so that the cone's sums of soft votes are
 // exact in double arithmetic (scores are reproducible bit for bit).
 //
-// The pseudo-queries are grouped in walks (walk_length consecutive frames of one segment, each
-// walk removed as a whole), so the matcher can run its own cone over them and obtain the null
-// distribution of the fused sequence score for its exact options (weights, n_q, velocities):
-// NullScores. The calibrated decision reports a place iff the fraction of null walk scores below
-// the query's fused score (its `confidence`) exceeds a threshold (kDefaultConfidenceThreshold,
-// matcher.h; chosen on one dataset and reported on the others in docs/decision.md).
+// The pseudo-queries are grouped in walks (walk_length consecutive frames of one segment), so
+// the matcher can run its own cone over them, every window sliding along every walk, and obtain
+// the null distribution of the sequence evidence for its exact options (weights, n_q,
+// velocities): NullScores. The evidence of a window is the consensus score of its cone winner
+// (ConeScorer::ConsensusScore: the fused score with no channel counted above the second most
+// supportive one), so that a look-alike that one descriptor keeps matching while the others
+// disagree does not count as a place. The calibrated decision reports a place iff the fraction
+// of null scores below the query's consensus score (its `confidence`) exceeds a threshold
+// (kDefaultConfidenceThreshold, matcher.h; chosen on one dataset and reported on the others in
+// docs/decision.md). Exclusion around each pseudo-query (not around its whole walk) needs
+// exclusion_radius_frames >= n_q + rival_radius_frames for the votes of a window to stay away
+// from the places of all its frames; the defaults (20 >= 10 + 5) keep it.
 //
 // Pure functions over a MapView; thread-safe; no state.
 #pragma once
@@ -43,10 +49,11 @@ namespace mpr::match {
 
 /// How the null distribution is sampled.
 struct CalibrationOptions {
-  /// Consecutive frames per pseudo walk, >= 1 (the paper's n_q).
-  int walk_length = 10;
-  /// Frames on each side of a walk also removed from its candidates, >= 0 (2 x walk_length):
-  /// the frames that still show the places of the walk's ends are not "elsewhere".
+  /// Consecutive frames per pseudo walk, >= 1 (4 x the paper's n_q: each walk gives
+  /// walk_length - n_q + 1 full windows).
+  int walk_length = 40;
+  /// Frames on each side of a pseudo-query removed from its candidates, >= 0 (2 x the paper's
+  /// n_q): the frames that still show the pseudo-query's place are not "elsewhere".
   int64_t exclusion_radius_frames = 20;
   /// Neighbourhood of a best match inside which no rival is sought, frames, >= 0 (the
   /// paper's ground-truth tolerance, 5).
@@ -97,7 +104,8 @@ Result<Calibration> ComputeCalibration(const MapView& view,
                                        const CalibrationOptions& options = {});
 
 /// Runs the cone with `cone` options (weights parallel to `channels`) over the pseudo walks
-/// and returns the fused best score of every pseudo-query, sorted ascending, and per window
+/// and returns the consensus score (ConeScorer::ConsensusScore) of the cone winner of every
+/// window, sorted ascending, per window
 /// length: result[w-1] for w = 1..n_q (a query's window length is min(n_q, i+1)). Channels of
 /// `channels` missing from `calibration` fail.
 Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,

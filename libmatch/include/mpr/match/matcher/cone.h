@@ -117,6 +117,19 @@ class ConeScorer {
   static ConeDecision DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
                                      int64_t margin_radius_frames);
 
+  /// S_c(i, frame) of every channel for the latest query (the per-channel cone sums of vote
+  /// weights / w, parallel to the weights), with the same arithmetic as ScoreRuns. All 0 before
+  /// the first Push, for kNoMatch or a frame outside [0, num_frames).
+  std::vector<double> ChannelSupport(int64_t frame) const;
+
+  /// The consensus score of `frame` for the latest query: the fused score with every channel's
+  /// support capped at the second-highest support among the channels of positive weight,
+  ///   S'(i, j) = sum_c lambda_c * min(S_c(i, j), S_(2)(i, j)) / sum_c lambda_c,
+  /// so that one channel alone cannot make a place convincing (a look-alike scene that one
+  /// descriptor keeps matching while the others disagree); with one channel of positive
+  /// weight S' = S. In [0, S(i, j)]; 0 where ChannelSupport is 0.
+  double ConsensusScore(int64_t frame) const;
+
   const ConeOptions& options() const { return options_; }
 
  private:

@@ -20,8 +20,10 @@
 //  5. j* = argmax_j S (ties: lowest j). The decision (DecisionRule):
 //     - kCalibrated (default): step 2 also measures each channel's distinctiveness against the
 //       map's own null sample (calibration.h) and the cone counts each vote with that
-//       confidence; the result's `confidence` is the fraction of the map's off-map pseudo walks
-//       whose fused score is below S(j*); reported iff confidence > confidence_threshold.
+//       confidence; the result's `consensus` is S(j*) with no channel counted above the second
+//       most supportive one (ConeScorer::ConsensusScore), its `confidence` the fraction of the
+//       map's off-map pseudo walk windows (same window length) whose consensus is below it;
+//       reported iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
@@ -84,10 +86,11 @@ const char* SearchPathName(SearchPath path);
 /// small loss of agreement.
 inline constexpr int64_t kDefaultAnnMinFrames = 20000;
 
-/// Default confidence threshold of the calibrated decision: report when the fused score beats
-/// 90% of the map's own off-map pseudo walks. Chosen on Gardens Point half/last-part maps and
-/// reported on the others (docs/decision.md).
-inline constexpr double kDefaultConfidenceThreshold = 0.9;
+/// Default confidence threshold of the calibrated decision: report when the consensus score
+/// beats 97% of the map's own off-map pseudo walk windows. Chosen on Gardens Point alone (the
+/// smallest threshold with at most 2% false alarms and in-map precision >= 0.98 on its half,
+/// detour and last-part maps) and reported on the others (docs/decision.md).
+inline constexpr double kDefaultConfidenceThreshold = 0.97;
 
 /// Matcher parameters. Unset (std::nullopt / empty) fields take the value stored in the map
 /// (map::MatcherParams, paper defaults when the map was built with defaults).
@@ -192,9 +195,12 @@ struct MatchResult {
   /// not a rival, which is why this is not simply the second-highest frame.
   double runner_up_score = 0.0;
   double margin = 0.0;  ///< score - runner_up_score, >= 0.
-  /// Calibrated decision: fraction of the map's off-map pseudo walks (same window length) whose
-  /// fused score is below `score`, in [0, 1]; the decision compares it with
-  /// confidence_threshold. NaN under the paper's rule.
+  /// Calibrated decision: the consensus score of j* (ConeScorer::ConsensusScore), in
+  /// [0, score]. NaN under the paper's rule.
+  double consensus = map::kNaN;
+  /// Calibrated decision: fraction of the map's off-map pseudo walk windows (same window
+  /// length) whose consensus score is below `consensus`, in [0, 1]; the decision compares it
+  /// with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
   DecisionRule decision = DecisionRule::kCalibrated;  ///< The rule that decided.
   std::vector<ScoredFrame> top;  ///< Up to top_k frames by (score desc, frame asc), score > 0.
