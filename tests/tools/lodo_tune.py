@@ -7,7 +7,7 @@ winter, 128x64 working size, no BoW), it builds the database map with mapbuild, 
 saving the walk's best matches. For each held-out dataset H, the weights tuned on the two other
 datasets are max-normalised and averaged per channel (a channel the held-out map lacks is
 dropped); H's saved walk is then evaluated (maptune --evaluate-params --load-matches) with those
-weights at the stored n_q 10, v 0.4/2.5 and confidence threshold 0.9, beside the stored
+weights at the stored n_q 10, v 0.4/2.5 and confidence threshold 0.97 (the default), beside the stored
 defaults (the paper's Table 3 weights) and the variants below. Two channel sets:
   default  gist/color, ldb/color, bow/color (Nordland: gist, ldb): mapbuild's default set
   cnn      the same plus cnn/color (the shipped network), stored weight 1.422; rows also for
@@ -117,7 +117,7 @@ def main():
                 with open(pf, "w") as f:
                     json.dump({"format": "mpr-matcher-params", "version": 1,
                                "weights": weights or stored[h], "n_q": 10, "v_min": 0.4,
-                               "v_max": 2.5, "confidence_threshold": 0.9}, f)
+                               "v_max": 2.5, "confidence_threshold": 0.97}, f)
                 out = run([tool("maptune"), "--map", f"{work}/{h}_{cs}.h5", "--channels",
                            ",".join(CHANNELS[cs][h]), "--evaluate-params", pf, "--load-matches",
                            f"{work}/{h}_{cs}_m.json", "--tolerance", "5", "-q"])
