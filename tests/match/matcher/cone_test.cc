@@ -38,7 +38,8 @@ struct DenseReference {
             if (b < 0) continue;
             if (segment_of[b] != segment_of[j]) continue;
             const double dj = j, db = static_cast<double>(b), dk = i - k;
-            if (dj - dk * v_max <= db && db <= dj - dk * v_min) count += conf.empty() ? 1.0 : conf[k][c];
+            if (dj - dk * v_max <= db && db <= dj - dk * v_min)
+              count += conf.empty() ? 1.0 : conf[k][c];
           }
           num += weights[c] * (count / w);
         }
@@ -322,8 +323,7 @@ TEST_CASE("channel supports and the consensus score equal their dense definition
       }
     }
     CHECK(scorer->ConsensusScore(kNoMatch) == 0.0);
-    CHECK(scorer->ChannelSupport(sc.options.num_frames) ==
-          std::vector<double>(lambda.size(), 0.0));
+    CHECK(scorer->ChannelSupport(sc.options.num_frames) == std::vector<double>(lambda.size(), 0.0));
   }
 }
 

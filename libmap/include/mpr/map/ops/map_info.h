@@ -104,9 +104,9 @@ struct MapSummary {
   /// frames_with_fix, route_length_m, bbox {min_lat_deg, max_lat_deg, min_lon_deg,
   /// max_lon_deg} or null, utm {zone, north}, segments [...], channels [...], vocabulary
   /// {fingerprint, words, nodes, branching, depth} or null, networks [{sha256, file_name,
-  /// bytes}], calibration {pseudo_queries, channels, walk_length, exclusion} or null, matcher {...}, grid
-  /// {cell_size_m, cells}, provenance [...], sources {frames_with_names, absolute_paths},
-  /// signature {key_id, valid, error} or null.
+  /// bytes}], calibration {pseudo_queries, channels, walk_length, exclusion} or null, matcher
+  /// {...}, grid {cell_size_m, cells}, provenance [...], sources {frames_with_names,
+  /// absolute_paths}, signature {key_id, valid, error} or null.
   nlohmann::json ToJson() const;
   /// Human-readable multi-line summary (ends with a newline).
   std::string ToText() const;
