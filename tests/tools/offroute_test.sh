@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Off-route safety on real data (tests/tools/offroute_eval.py): maps of part of Gardens Point
 # day_left, queried with the whole of day_right. With the default (calibrated) decision a walker
-# who leaves the mapped part (half) or joins it late (last) gets "not in map": false-alarm
-# rate <= 2% and in-map precision >= 0.98. On the detour through a gap the goal is NOT met yet
-# (docs/decision.md: about 0.22); there the test holds the calibrated rule to at most a third
-# of the paper's false alarms, so a regression shows. The paper's fixed threshold reports most
-# off-route queries (shown, so the comparison stays measured). The threshold was chosen on this
-# dataset; other datasets are reported by the same script (docs/decision.md), not asserted.
+# who leaves the mapped part (half), detours through a gap (gap) or joins it late (last) gets
+# "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each; in-map recall is
+# held at its measured level less 0.05 (docs/decision.md: 0.810 / 0.927 / 0.886), so a decision
+# that buys safety by going mute shows. The paper's fixed threshold reports most off-route
+# queries (shown, so the comparison stays measured). The threshold was chosen on this dataset;
+# other datasets are reported by the same script (docs/decision.md), not asserted.
 #   $1 tools dir
 source "$(dirname "$0")/lib.sh"
 BIN="$1"
@@ -19,20 +19,19 @@ rows = json.load(open(sys.argv[1]))
 bad = []
 for r in rows:
     tag = f"{r['dataset']}/{r['recipe']}/{r['decision']}"
-    paper = next(p for p in rows if p["recipe"] == r["recipe"] and p["decision"] == "paper")
-    if r["decision"] == "calibrated" and r["recipe"] == "gap":
-        if not r["false_alarm_rate"] <= paper["false_alarm_rate"] / 3:
-            bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > a third of the paper's")
-    elif r["decision"] == "calibrated":
+    if r["decision"] == "calibrated":
         if not r["false_alarm_rate"] <= 0.02:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
+        floor = {"half": 0.76, "gap": 0.87, "last": 0.83}[r["recipe"]]
+        if r["inmap_recall"] < floor:
+            bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
     elif r["false_alarm_rate"] < 0.5:
         bad.append(f"{tag}: the paper's rule no longer reports most off-route queries "
                    f"({r['false_alarm_rate']}): re-measure and update docs/decision.md")
 if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
-print("OK: calibrated decision safe on the half and last recipes, gap far below the paper")
+print("OK: calibrated decision safe on the half, gap and last recipes")
 PY
