@@ -6,7 +6,8 @@
 //             -o traversal.csv
 //   mapimport --traversal ANY -o traversal.csv        (re-import, e.g. to add derived GNSS)
 //   mapimport --video FILE --gnss-log FILE [--gnss-format auto|gpx|nmea|csv|gpsbabel:FMT]
-//             [--video-start-utc ISO8601] [--time-offset-s X] (--every-s S | --every-m M)
+//             [--video-start-utc ISO8601] [--time-offset-s X]
+//             (--every-s S [--keyframes [--keyframe-tolerance-s T]] | --every-m M)
 //             --frames-dir DIR -o traversal.csv
 //   ... [--derive-gnss-track TRACK.csv [--derive-seed N] [--derive-speed-mps 1.4]
 //        [--derive-fit-track]] [--gnss-noise-m SIGMA [--noise-seed N]
@@ -71,6 +72,16 @@ int main(int argc, char** argv) {
                       ->check(CLI::PositiveNumber)
                       ->needs(video);
   every_s->excludes(every_m);
+  auto* keyframes = app.add_flag("--keyframes", job.video.at_keyframes,
+                                 "With --every-s: take the keyframe nearest each S-second mark "
+                                 "(within --keyframe-tolerance-s; else the exact frame) and decode "
+                                 "only keyframes and those exact frames (faster)")
+                        ->needs(every_s);
+  app.add_option("--keyframe-tolerance-s", job.video.keyframe_tolerance_s,
+                 "With --keyframes: farthest a keyframe may be from its mark, seconds, in (0, S/2] "
+                 "(default S/2)")
+      ->check(CLI::PositiveNumber)
+      ->needs(keyframes);
   app.add_option("--fallback-every-s", job.video.fallback_every_s,
                  "With --every-m: seconds between kept frames where there is no fix")
       ->check(CLI::PositiveNumber)
@@ -232,7 +243,11 @@ int main(int argc, char** argv) {
                         {"width", v.width},
                         {"height", v.height},
                         {"container_frames", v.container_frames},
+                        {"video_frames", v.video_frames},
                         {"decoded", v.decoded},
+                        {"frame_choice", v.frame_choice},
+                        {"keyframes", v.keyframes},
+                        {"exact_marks", v.exact_marks},
                         {"kept", v.kept},
                         {"with_fix", v.with_fix},
                         {"outside_log", v.outside_log},

@@ -38,7 +38,26 @@ struct VideoImportOptions {
   /// decoded frames since the last kept frame. Frames without a fix fall back to time: one per
   /// fallback_every_s; the first frame with a fix after frames without one is kept.
   double every_m = kNaN;
-  double fallback_every_s = 1.0;          ///< > 0, see every_m.
+  double fallback_every_s = 1.0;  ///< > 0, see every_m.
+  /// With every_s: take the frames at keyframes instead of decoding every frame. The marks
+  /// are k * every_s seconds from the first frame (k = 0, 1, ..., up to the last frame, half a
+  /// frame late counting); each mark gets the keyframe nearest to it (ties: the earlier) when
+  /// one lies within keyframe_tolerance_s of it, else its exact frame (the first frame at or
+  /// after it, as without this option) decoded from a second capture that seeks there. Only
+  /// keyframes and the frames up to such exact frames are decoded (FFmpeg's decoder with
+  /// skip_frame = nonkey, which OpenCV 4.6 takes from the "avdiscard" key of the
+  /// OPENCV_FFMPEG_CAPTURE_OPTIONS environment variable: ImportVideo sets it for one open and
+  /// restores it, so other threads must not read or write the environment meanwhile). Frame
+  /// times stay the frames' own presentation times; the fixes are interpolated at them. A
+  /// demuxing pass (no decoding) first lists the keyframe packets: when the marks without a
+  /// keyframe within the tolerance would cost more seeks than decoding every frame saves, or
+  /// the video does not start with a keyframe, or the keyframe decoder misbehaves, every frame
+  /// is decoded as without this option (a warning says why). Truncation is then detected from
+  /// the packet count instead of the decoded frames. Not with every_m.
+  bool at_keyframes = false;
+  /// With at_keyframes: the farthest a keyframe may be from its mark, seconds, in (0,
+  /// every_s / 2] (so no two marks share a keyframe); NaN = every_s / 2.
+  double keyframe_tolerance_s = kNaN;
   FixInterpolationOptions interpolation;  ///< The log's gap limit.
   /// Folder for the frame images, created if missing. Required. Files are named
   /// "<video stem>_<milliseconds from the first frame, 9 digits>.<image_format>".
@@ -65,22 +84,30 @@ struct VideoImportSummary {
   double fps = kNaN;                ///< Container frame rate.
   int width = 0, height = 0;        ///< Frame size, px.
   int64_t container_frames = 0;     ///< Frame count the container states (0 = unknown).
-  int64_t decoded = 0;              ///< Frames decoded.
-  int64_t kept = 0;                 ///< Frames written and listed.
-  int64_t with_fix = 0;             ///< Kept frames with a fix.
-  int64_t outside_log = 0;          ///< Kept frames outside the log's time range (no fix).
-  int64_t in_gap = 0;               ///< Kept frames inside a gap > max_gap_s (no fix).
-  bool truncated = false;           ///< Decoding stopped early (only with skip_bad_frames).
-  std::string log_format;           ///< GnssLog::format.
-  int64_t log_points = 0;           ///< Usable points of the log.
-  std::string log_details;          ///< GnssLog::details.
+  int64_t video_frames = 0;         ///< Frames in the video as read (decoded, or demuxed).
+  int64_t decoded = 0;              ///< Frames decoded (grabbed; a seek decodes more inside).
+  /// "every frame" or "keyframes" (at_keyframes used; a fallback leaves "every frame").
+  std::string frame_choice;
+  int64_t keyframes = 0;    ///< Keyframes in the video (at_keyframes only).
+  int64_t exact_marks = 0;  ///< Marks without a keyframe near them (at_keyframes).
+  int64_t kept = 0;         ///< Frames written and listed.
+  int64_t with_fix = 0;     ///< Kept frames with a fix.
+  int64_t outside_log = 0;  ///< Kept frames outside the log's time range (no fix).
+  int64_t in_gap = 0;       ///< Kept frames inside a gap > max_gap_s (no fix).
+  bool truncated = false;   ///< Decoding stopped early (only with skip_bad_frames).
+  std::string log_format;   ///< GnssLog::format.
+  int64_t log_points = 0;   ///< Usable points of the log.
+  std::string log_details;  ///< GnssLog::details.
 
-  /// One line: "1800 frames decoded (1920x1080, 30 fps), 60 kept, 58 with a fix (2 outside
-  /// the log, 0 in gaps > 10 s); log nmea: 3413 points".
+  /// One line: "1800 video frames decoded (1920x1080, 30 fps), 60 kept, 58 with a fix (2
+  /// outside the log, 0 in gaps); ..."; at keyframes "1800 video frames with 61 keyframes
+  /// (...), 83 decoded (keyframes, and the frames up to 2 marks without a keyframe near), 60
+  /// kept, ...".
   std::string ToString() const;
 };
 
-/// Progress: frames decoded so far and the container's frame count (0 = unknown).
+/// Progress: frames decoded (at_keyframes: passed over) so far and the container's frame count
+/// (0 = unknown).
 using VideoProgress = std::function<void(int64_t decoded, int64_t total)>;
 
 /// Imports the video (see the options). The traversal's frames are the kept frames in video
