@@ -510,9 +510,12 @@ Status KeyframePass(const ImportContext& c, int64_t container_frames, double fps
     const double dp = prev.ordinal >= 0 ? m - prev.rel : kInf;
     const double dc = have_cur ? cur.rel - m : kInf;
     ++k;
-    if (std::min(dp, dc) > tol) return exact_frame(m);
-    Keyframe* f = dp <= dc ? &prev : &cur;
-    if (f->ordinal == last_kept_ordinal) return Status::Ok();  // already kept for a mark
+    // The nearer keyframe (ties: the earlier), unless the mark before took it: a keyframe
+    // serves one mark.
+    const bool prev_ok = dp <= tol && prev.ordinal != last_kept_ordinal;
+    const bool cur_ok = dc <= tol && cur.ordinal != last_kept_ordinal;
+    if (!prev_ok && !cur_ok) return exact_frame(m);
+    Keyframe* f = prev_ok && (!cur_ok || dp <= dc) ? &prev : &cur;
     if (!retrieve(f)) return Status::Ok();
     last_kept_ordinal = f->ordinal;
     return keep(f->rel, f->image);

@@ -43,7 +43,9 @@ struct VideoImportOptions {
   /// are k * every_s seconds from the first frame (k = 0, 1, ..., up to the last frame, half a
   /// frame late counting); each mark gets the keyframe nearest to it (ties: the earlier) when
   /// one lies within keyframe_tolerance_s of it, else its exact frame (the first frame at or
-  /// after it, as without this option) decoded from a second capture that seeks there. Only
+  /// after it, as without this option) decoded from a second capture that seeks there. A
+  /// keyframe serves one mark: when the mark before took the nearest one, the other keyframe
+  /// around the mark is used if it is within the tolerance, else the exact frame. Only
   /// keyframes and the frames up to such exact frames are decoded (FFmpeg's decoder with
   /// skip_frame = nonkey, which OpenCV 4.6 takes from the "avdiscard" key of the
   /// OPENCV_FFMPEG_CAPTURE_OPTIONS environment variable: ImportVideo sets it for one open and
@@ -56,7 +58,7 @@ struct VideoImportOptions {
   /// the packet count instead of the decoded frames. Not with every_m.
   bool at_keyframes = false;
   /// With at_keyframes: the farthest a keyframe may be from its mark, seconds, in (0,
-  /// every_s / 2] (so no two marks share a keyframe); NaN = every_s / 2.
+  /// every_s / 2]; NaN = every_s / 2.
   double keyframe_tolerance_s = kNaN;
   FixInterpolationOptions interpolation;  ///< The log's gap limit.
   /// Folder for the frame images, created if missing. Required. Files are named
