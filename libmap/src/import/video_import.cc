@@ -372,6 +372,7 @@ bool OpenKeyframesOnly(const std::string& video, cv::VideoCapture* cap) {
 // FFmpeg's decoder on one core: a keyframe ~15 ms, another frame ~5 ms, a seek plus the
 // decoding from the keyframe before the target to it 150-350 ms).
 constexpr double kKeyframeCost = 3, kSeekCost = 48;
+constexpr double kTimeSlack = 1e-6;  // seconds
 
 // every_s with keyframes: each mark k * every_s gets the keyframe nearest to it within the
 // tolerance (ties: the earlier), else the exact frame (the first at or after the mark) from a
@@ -512,10 +513,11 @@ Status KeyframePass(const ImportContext& c, int64_t container_frames, double fps
     ++k;
     // The nearer keyframe (ties: the earlier), unless the mark before took it: a keyframe
     // serves one mark.
-    const bool prev_ok = dp <= tol && prev.ordinal != last_kept_ordinal;
-    const bool cur_ok = dc <= tol && cur.ordinal != last_kept_ordinal;
+    // (Comparisons allow kTimeSlack for the rounding of the container's times.)
+    const bool prev_ok = dp <= tol + kTimeSlack && prev.ordinal != last_kept_ordinal;
+    const bool cur_ok = dc <= tol + kTimeSlack && cur.ordinal != last_kept_ordinal;
     if (!prev_ok && !cur_ok) return exact_frame(m);
-    Keyframe* f = prev_ok && (!cur_ok || dp <= dc) ? &prev : &cur;
+    Keyframe* f = prev_ok && (!cur_ok || dp <= dc + kTimeSlack) ? &prev : &cur;
     if (!retrieve(f)) return Status::Ok();
     last_kept_ordinal = f->ordinal;
     return keep(f->rel, f->image);
@@ -550,7 +552,8 @@ Status KeyframePass(const ImportContext& c, int64_t container_frames, double fps
       if (!fallback->empty()) return Status::Ok();
     }
     // Keep the image while it may be the nearest keyframe of the next mark.
-    if (k < marks && static_cast<double>(k) * o.every_s - rel <= tol && !retrieve(&cur)) {
+    if (k < marks && static_cast<double>(k) * o.every_s - rel <= tol + kTimeSlack &&
+        !retrieve(&cur)) {
       return Status::Ok();
     }
     if (k >= marks) break;  // every mark has its frame; the remaining keyframes are not needed
