@@ -5,7 +5,7 @@
 # as GPX and as NMEA (track_to_log.py) and laid along both videos by time. Both videos are
 # imported, through GPX and through NMEA (same fixes), a map is built from the left video and
 # the right video is matched against it (ground truth: same index).
-# Also: --every-m against the track's length, the MP4 creation time as the default start,
+# Also: --keyframes, --every-m against the track's length, the MP4 creation time as the default start,
 # and the options' usage errors.
 #   mapimport_video_test.sh TOOLS_DIR MAKE_TEST_VIDEO
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
@@ -136,6 +136,36 @@ assert abs(len(m) - (1 + length // 10)) <= 2, (len(m), length)
 steps = [dist(a, b) for a, b in zip(m, m[1:])]
 assert min(steps) > 8.0, min(steps)  # never closer than M (minus the chord of a bend)
 print("every-m: %d frames over %.0f m" % (len(m), length))
+EOF
+
+# --keyframes: the keyframe nearest each 2 s mark (the mp4v video has one every 1.2 s), at
+# the frame's own time, with the fix interpolated there; only keyframes are decoded.
+expect_fail 107 "requires --every-s" "$MI" --video x.mp4 --gnss-log g.gpx --every-m 5 --keyframes \
+  --frames-dir "$T/f" -o "$T/x.csv"
+expect_fail 1 "keyframe_tolerance_s: 1.5 is outside" "$MI" --video "$T/left.mp4" \
+  --gnss-log "$T/walk.gpx" --video-start-utc "$VSTART" --every-s 2 --keyframes \
+  --keyframe-tolerance-s 1.5 --frames-dir "$T/f" -o "$T/x.csv"
+"$MI" --video "$T/left.mp4" --gnss-log "$T/walk.gpx" --video-start-utc "$VSTART" --every-s 2 \
+  --keyframes --frames-dir "$T/frames_key" -o "$T/left_key.csv" --json >"$T/left_key.json"
+"$PY" - "$T/left_key.json" "$T/left_key.csv" "$TRACK" <<'EOF'
+import bisect, csv, json, sys
+v = json.load(open(sys.argv[1]))["video"]
+assert v["frame_choice"] == "keyframes" and v["video_frames"] == 1000, v
+assert v["kept"] == 50 and v["decoded"] < 200 and v["exact_marks"] == 0, v
+rows = list(csv.DictReader(l for l in open(sys.argv[2]) if not l.startswith("#")))
+tr = list(csv.DictReader(open(sys.argv[3])))
+ts = [float(x["utc_unix_s"]) for x in tr]
+t0 = float(rows[0]["timestamp_s"])
+for k, r in enumerate(rows):
+    rel = float(r["timestamp_s"]) - t0
+    assert abs(rel * 10 - round(rel * 10)) < 1e-5, (k, rel)  # a frame of the 10 fps video
+    assert abs(rel - 2 * k) <= 1.0 + 1e-6, (k, rel)           # within S/2 of its mark
+    t = float(r["timestamp_s"])
+    i = bisect.bisect_right(ts, t) - 1
+    u = (t - ts[i]) / (ts[i + 1] - ts[i])
+    want = float(tr[i]["lat"]) + u * (float(tr[i + 1]["lat"]) - float(tr[i]["lat"]))
+    assert abs(float(r["lat_deg"]) - want) < 1e-9, (k, r["lat_deg"], want)
+print("keyframes: %d frames from %d decoded" % (v["kept"], v["decoded"]))
 EOF
 
 # The container's creation time as the start: an OpenCV-written MP4 has none (an error that

@@ -476,7 +476,10 @@ Status KeyframePass(const ImportContext& c, int64_t container_frames, double fps
     ++*exact_marks;
     const bool seek = !(std::isfinite(full_rel) && full_rel < m - half && m - full_rel <= 1.0);
     if (seek) {
-      const double target = std::max(0.0, std::floor(m * fps) - 1);
+      // The frame nearest the mark; OpenCV seeks to the keyframe at or before 16 frames
+      // earlier (a mark without a keyframe within the tolerance is that far from it for
+      // tolerances of half a second and more at 30 fps) and decodes from there.
+      const double target = std::max(0.0, std::round(m * fps));
       if (!full.set(cv::CAP_PROP_POS_FRAMES, target)) {
         *fallback = "seeking to " + Num(m, 6) + " s failed";
         return Status::Ok();
