@@ -475,11 +475,13 @@ Status KeyframePass(const ImportContext& c, int64_t container_frames, double fps
     }
     ++*exact_marks;
     const bool seek = !(std::isfinite(full_rel) && full_rel < m - half && m - full_rel <= 1.0);
+    double target = 0;
     if (seek) {
-      // The frame nearest the mark; OpenCV seeks to the keyframe at or before 16 frames
+      // The index of the first frame at or after m - half (for a constant frame rate; the
+      // loop below checks the times); OpenCV seeks to the keyframe at or before 16 frames
       // earlier (a mark without a keyframe within the tolerance is that far from it for
       // tolerances of half a second and more at 30 fps) and decodes from there.
-      const double target = std::max(0.0, std::round(m * fps));
+      target = std::max(0.0, std::ceil(m * fps - 0.5 - kTimeSlack));
       if (!full.set(cv::CAP_PROP_POS_FRAMES, target)) {
         *fallback = "seeking to " + Num(m, 6) + " s failed";
         return Status::Ok();
@@ -492,9 +494,13 @@ Status KeyframePass(const ImportContext& c, int64_t container_frames, double fps
         return Status::Ok();
       }
       ++out->decoded;
-      const double rel = full.get(cv::CAP_PROP_POS_MSEC) / 1000.0;
-      if (!std::isfinite(rel) || (std::isfinite(full_rel) && !(rel > full_rel)) ||
-          (first && seek && rel > m + half)) {
+      double rel = full.get(cv::CAP_PROP_POS_MSEC) / 1000.0;
+      // A time that does not increase (the frames the decoder flushes at the end have none)
+      // is the previous frame's plus the frame period, as in the exact pass.
+      if (std::isfinite(full_rel) && !(rel > full_rel)) rel = full_rel + period;
+      // After a seek: no time (0), or landed after the target.
+      if (!std::isfinite(rel) ||
+          (first && seek && ((target > 0 && !(rel > 0)) || rel > (target + 0.5) * period))) {
         *fallback = "the decoder gives no usable time near " + Num(m, 6) + " s";
         return Status::Ok();
       }
