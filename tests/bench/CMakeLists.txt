@@ -70,3 +70,8 @@ if(TARGET mapmerge)
   add_custom_target(run_bench_merge COMMAND bench_merge DEPENDS bench_merge USES_TERMINAL)
   add_dependencies(bench run_bench_merge)
 endif()
+
+# Video import costs on one video: decoding every frame or keyframes only, demuxing, seeking,
+# BGR conversion and image encoding (run under taskset -c 0; see docs/benchmarks.md).
+mpr_add_executable(NAME bench_video_costs SOURCES bench_video_costs.cc
+                   DEPS opencv_core opencv_imgcodecs opencv_videoio)
