@@ -17,7 +17,8 @@ T=$TMP
 
 "$MI" --help >"$T/help"
 for opt in --video --gnss-log --gnss-format --video-start-utc --time-offset-s --every-s \
-           --every-m --frames-dir --max-gap-s --skip-bad-frames --derived-note; do
+           --every-m --keyframes --keyframe-tolerance-s --frames-dir --max-gap-s \
+           --skip-bad-frames --derived-note; do
   grep -q -- "$opt" "$T/help" || fail "--help lacks $opt"
 done
 expect_fail 1 "--video needs --gnss-log" "$MI" --video x.mp4 --every-s 1 --frames-dir "$T/f" -o "$T/x.csv"

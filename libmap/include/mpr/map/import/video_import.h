@@ -3,7 +3,8 @@
 // given a fix interpolated in time from the log (gnss_log.h). Layout facts:
 // schemas/traversal_manifest.md, "Video + GNSS log".
 //
-// Stateless and thread-safe (one call decodes one video; OpenCV may use its own threads).
+// Stateless and thread-safe (one call decodes one video; OpenCV may use its own threads),
+// except that at_keyframes sets an environment variable for the moment of one open (see there).
 // Nothing is printed. Frame files are each written atomically (temporary file + rename); when
 // the import fails, the frame files it wrote are removed again, and the manifest is written by
 // the caller (RunImportJob) only on success.
