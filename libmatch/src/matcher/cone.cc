@@ -287,6 +287,24 @@ double ConeScorer::ConsensusScore(int64_t frame) const {
   return num / weight_sum_;
 }
 
+std::vector<ScoreRun> ConeScorer::RestrictRuns(const std::vector<ScoreRun>& runs,
+                                               const std::vector<int64_t>& frames) {
+  std::vector<ScoreRun> out;
+  auto f = frames.begin();
+  for (const ScoreRun& r : runs) {
+    f = std::lower_bound(f, frames.end(), r.first);
+    for (; f != frames.end() && *f <= r.last; ++f) {
+      if (!out.empty() && out.back().last + 1 == *f && out.back().segment == r.segment &&
+          out.back().score == r.score) {
+        out.back().last = *f;
+      } else {
+        out.push_back({*f, *f, r.segment, r.score});
+      }
+    }
+  }
+  return out;
+}
+
 ConeDecision ConeScorer::Decide(int top_k, int64_t margin_radius_frames) const {
   return DecideFromRuns(ScoreRuns(), top_k, margin_radius_frames);
 }

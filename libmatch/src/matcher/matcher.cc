@@ -600,6 +600,7 @@ Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
   if (!g.ok()) return g.status().WithContext("query " + Quote(r->query_id));
   *gate = std::move(g).value();
   r->num_candidates = static_cast<int64_t>(gate->size());
+  r->gate_frames = *gate;
   return Status::Ok();
 }
 
@@ -651,7 +652,12 @@ void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
     r->status = DecideOutcome(true, kNoMatch, 0.0, 0.0);
     return;
   }
-  const ConeDecision d = scorer.Decide(options.top_k, options.margin_radius_frames);
+  // A gated query's answer lies in its gate, whatever earlier votes in the window say.
+  const ConeDecision d =
+      r->gated
+          ? ConeScorer::DecideFromRuns(ConeScorer::RestrictRuns(scorer.ScoreRuns(), r->gate_frames),
+                                       options.top_k, options.margin_radius_frames)
+          : scorer.Decide(options.top_k, options.margin_radius_frames);
   r->best_frame = d.best_frame;
   r->score = d.best_score;
   r->runner_up_score = d.runner_up_score;

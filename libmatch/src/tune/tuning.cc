@@ -165,6 +165,21 @@ Status TuningProblem::Validate() const {
           "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.empty_gate.size()) +
           " empty-gate flags for " + std::to_string(q.best.size()) + " queries");
     }
+    if (!q.gate.empty() && q.gate.size() != q.best.size()) {
+      return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' has " +
+                                     std::to_string(q.gate.size()) + " gates for " +
+                                     std::to_string(q.best.size()) + " queries");
+    }
+    for (size_t i = 0; i < q.gate.size(); ++i) {
+      for (size_t k = 0; k < q.gate[i].size(); ++k) {
+        const int64_t f = q.gate[i][k];
+        if (f < 0 || f >= num_frames || (k > 0 && f <= q.gate[i][k - 1])) {
+          return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
+                                         std::to_string(i) +
+                                         ": gate frames must be increasing frame indices");
+        }
+      }
+    }
     if (!q.vote_weight.empty() && q.vote_weight.size() != q.best.size()) {
       return Status::InvalidArgument(
           "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.vote_weight.size()) +
@@ -269,6 +284,7 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
   out.name = traversal.source.empty() ? traversal.name : traversal.source;
   out.best.assign(n, std::vector<int64_t>(channels.size(), kNoMatch));
   out.empty_gate.assign(n, 0);
+  out.gate.assign(n, {});
   if (calibrated) out.vote_weight.assign(n, std::vector<double>(channels.size(), 1.0));
   std::atomic<bool> cancel{false};
   ParallelForOptions each;
@@ -315,6 +331,7 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
           if (calibrated) out.vote_weight[i][c] = r.channels[c].vote_weight;
         }
         out.empty_gate[i] = r.status == MatchStatus::kNoCandidates ? 1 : 0;
+        out.gate[i] = r.gate_frames;
       }
     }
     if (!st.ok()) {
@@ -329,7 +346,7 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
   MPR_RETURN_IF_ERROR(problem.Validate());
   nlohmann::json j;
   j["format"] = "mpr-tuning-matches";
-  j["version"] = 2;
+  j["version"] = 3;
   j["channels"] = problem.channels;
   j["segment_starts"] = problem.segment_starts;
   j["num_frames"] = problem.num_frames;
@@ -339,6 +356,7 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
     nlohmann::json walk = {{"name", q.name},
                            {"best", q.best},
                            {"empty_gate", q.empty_gate},
+                           {"gate", q.gate},
                            {"ground_truth", q.ground_truth.true_db}};
     if (!q.vote_weight.empty()) walk["vote_weight"] = q.vote_weight;
     j["queries"].push_back(std::move(walk));
@@ -355,9 +373,12 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
       return Status::ParseError(path + ": \"format\" is not \"mpr-tuning-matches\"");
     }
     const int version = j.at("version").get<int>();
-    if (version != 1 && version != 2) {  // Version 1 has no vote weights.
+    // Version 1 has no vote weights, 2 no GNSS gates (which the scorers need to decide gated
+    // queries as the matcher does): both are refused rather than scored differently.
+    if (version != 3) {
       return Status::UnsupportedVersion(path + ": version " + j.at("version").dump() +
-                                        " (this build reads 1 and 2)");
+                                        " (this build reads version 3; record the matches "
+                                        "again with this build)");
     }
     p.channels = j.at("channels").get<std::vector<std::string>>();
     p.segment_starts = j.at("segment_starts").get<std::vector<int64_t>>();
@@ -368,6 +389,7 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
       m.name = q.at("name").get<std::string>();
       m.best = q.at("best").get<std::vector<std::vector<int64_t>>>();
       if (q.contains("empty_gate")) m.empty_gate = q.at("empty_gate").get<std::vector<uint8_t>>();
+      if (q.contains("gate")) m.gate = q.at("gate").get<std::vector<std::vector<int64_t>>>();
       if (q.contains("vote_weight")) {
         m.vote_weight = q.at("vote_weight").get<std::vector<std::vector<double>>>();
       }
@@ -462,7 +484,11 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
         continue;
       }
-      const ConeDecision d = scorer.Decide(0, 0);
+      // A gated query's winner lies in its gate (the matcher's rule, Matcher::Impl::Decide).
+      const std::vector<int64_t>* gate = q.Gate(i);
+      const ConeDecision d = gate ? ConeScorer::DecideFromRuns(
+                                        ConeScorer::RestrictRuns(scorer.ScoreRuns(), *gate), 0, 0)
+                                  : scorer.Decide(0, 0);
       double value = d.best_score;
       if (calibrated) {
         const size_t w = static_cast<size_t>(scorer.window_length());

@@ -327,6 +327,54 @@ TEST_CASE("channel supports and the consensus score equal their dense definition
   }
 }
 
+TEST_CASE("runs restricted to a frame set equal the dense score on those frames", "[cone]") {
+  std::mt19937_64 rng(93);
+  for (int trial = 0; trial < 200; ++trial) {
+    const Scenario sc = RandomScenario(rng);
+    auto scorer = ConeScorer::Create(sc.options);
+    REQUIRE(scorer.ok());
+    const int64_t n = sc.options.num_frames;
+    for (size_t i = 0; i < sc.best.size(); ++i) {
+      REQUIRE(scorer->Push(sc.best[i]).ok());
+      // A random sorted subset of the frames (a "gate"), sometimes empty or everything.
+      std::vector<int64_t> frames;
+      const double keep = std::uniform_real_distribution<double>(0.0, 1.0)(rng);
+      for (int64_t j = 0; j < n; ++j) {
+        if (std::uniform_real_distribution<double>(0.0, 1.0)(rng) < keep) frames.push_back(j);
+      }
+      const std::vector<ScoreRun> runs = scorer->ScoreRuns();
+      const std::vector<double> dense = Expand(runs, sc);
+      const std::vector<ScoreRun> within = ConeScorer::RestrictRuns(runs, frames);
+      std::vector<double> want(static_cast<size_t>(n), 0.0), got(static_cast<size_t>(n), 0.0);
+      for (int64_t j : frames) want[static_cast<size_t>(j)] = dense[static_cast<size_t>(j)];
+      for (size_t r = 0; r < within.size(); ++r) {
+        const ScoreRun& x = within[r];
+        REQUIRE(x.first <= x.last);
+        REQUIRE(x.score > 0);
+        if (r > 0) {  // Maximal and ordered.
+          const ScoreRun& p = within[r - 1];
+          REQUIRE(p.last < x.first);
+          REQUIRE_FALSE((p.last + 1 == x.first && p.segment == x.segment && p.score == x.score));
+        }
+        for (int64_t j = x.first; j <= x.last; ++j) {
+          REQUIRE(std::binary_search(frames.begin(), frames.end(), j));
+          got[static_cast<size_t>(j)] = x.score;
+        }
+      }
+      REQUIRE(got == want);
+      // The decision over the restricted runs: the best frame of the set, lowest on ties.
+      const ConeDecision d = ConeScorer::DecideFromRuns(within, 0, 0);
+      int64_t best = kNoMatch;
+      for (int64_t j : frames) {
+        if (want[static_cast<size_t>(j)] > 0 &&
+            (best == kNoMatch || want[static_cast<size_t>(j)] > want[static_cast<size_t>(best)]))
+          best = j;
+      }
+      REQUIRE(d.best_frame == best);
+    }
+  }
+}
+
 TEST_CASE("one channel alone cannot make a consensus", "[cone]") {
   // Three channels; only the first keeps voting for frame 20 (a look-alike), the other two
   // vote elsewhere: the fused score at 20 is the first channel's share, the consensus 0.

@@ -252,6 +252,41 @@ TEST_CASE("GNSS gating removes a far-away false match; no fix is matched ungated
   CHECK(m3->PushDescriptors(d, poor).frame_index == 150);
 }
 
+TEST_CASE("a gated query's answer lies in its gate, whatever earlier votes say", "[matcher]") {
+  std::mt19937_64 rng(5);
+  map::RouteMap m = SyntheticMap(rng, {200}, 5.0);  // 5 m apart along a line.
+  const map::RouteMap copy = m;
+  auto view = View(std::move(m));
+  MatcherOptions o = DescriptorOnly();
+  o.threshold = 0.0;
+  auto matcher = Matcher::Create(view, o);
+  REQUIRE(matcher.ok());
+  // Eight ungated queries that look like frames 120..127 fill the window with votes there; the
+  // ninth has a fix at frame 20 and looks like frame 20: the window's strongest cone still
+  // points near 128, but the fix rules it out.
+  for (int64_t k = 0; k < 8; ++k) {
+    const MatchResult r = matcher->PushDescriptors(DescriptorsOf(copy, 120 + k));
+    REQUIRE(r.status == MatchStatus::kMatched);
+    CHECK(r.gate_frames.empty());
+  }
+  const map::GnssFix fix = copy.frames[20].fix;
+  const MatchResult r = matcher->PushDescriptors(DescriptorsOf(copy, 20), fix);
+  REQUIRE(r.gated);
+  REQUIRE(r.gate_frames.size() == static_cast<size_t>(r.num_candidates));
+  REQUIRE(std::is_sorted(r.gate_frames.begin(), r.gate_frames.end()));
+  REQUIRE(r.status == MatchStatus::kMatched);
+  CHECK(r.frame_index == 20);
+  CHECK(std::binary_search(r.gate_frames.begin(), r.gate_frames.end(), r.best_frame));
+  for (const ScoredFrame& f : r.top) {
+    CHECK(std::binary_search(r.gate_frames.begin(), r.gate_frames.end(), f.frame));
+  }
+  // Without the fix the same window answers near 128.
+  auto ungated = Matcher::Create(view, o);
+  REQUIRE(ungated.ok());
+  for (int64_t k = 0; k < 8; ++k) ungated->PushDescriptors(DescriptorsOf(copy, 120 + k));
+  CHECK(ungated->PushDescriptors(DescriptorsOf(copy, 20)).best_frame > 100);
+}
+
 TEST_CASE("an empty gate abstains, is recorded in the window, never votes for frame 0",
           "[matcher]") {
   std::mt19937_64 rng(5);

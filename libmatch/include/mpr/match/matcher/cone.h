@@ -113,9 +113,16 @@ class ConeScorer {
   /// The decision for the latest query (see ConeDecision). top_k >= 0;
   /// margin_radius_frames >= 0.
   ConeDecision Decide(int top_k, int64_t margin_radius_frames) const;
-  /// The same, from runs already computed by ScoreRuns().
+  /// The same, from runs already computed by ScoreRuns() (or restricted by RestrictRuns).
   static ConeDecision DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
                                      int64_t margin_radius_frames);
+  /// The score function of `runs` restricted to `frames` (sorted ascending, unique): the
+  /// frames of `frames` that lie in a run, as maximal runs of consecutive frames of equal score
+  /// and segment. With a GNSS gate's candidates this keeps the decision inside the gate: the
+  /// cone window may still hold votes from earlier queries elsewhere on the route, but a place
+  /// the query's own fix rules out is never the answer.
+  static std::vector<ScoreRun> RestrictRuns(const std::vector<ScoreRun>& runs,
+                                            const std::vector<int64_t>& frames);
 
   /// S_c(i, frame) of every channel for the latest query (the per-channel cone sums of vote
   /// weights / w, parallel to the weights), with the same arithmetic as ScoreRuns. All 0 before

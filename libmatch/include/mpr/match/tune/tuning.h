@@ -70,6 +70,10 @@ struct QueryMatches {
   /// "no candidates" whatever the window holds (DecideOutcome); the scorers do the same. Empty
   /// = no query had an empty gate.
   std::vector<uint8_t> empty_gate;
+  /// gate[i]: the candidate frames of query i's GNSS gate, sorted (MatchResult::gate_frames);
+  /// empty for an ungated query (and an empty gate, see empty_gate). The scorers restrict a
+  /// gated query's winner to its gate, as the matcher does. Empty = no query was gated.
+  std::vector<std::vector<int64_t>> gate;
   /// vote_weight[i][c]: the calibrated decision's vote weight q_c(i) in [0, 1] of b_c(i)
   /// (calibration.h; MatchResult::channels[c].vote_weight as the matcher computed it). It does
   /// not depend on the fusion parameters. Empty = not recorded: the walk can then be scored
@@ -78,6 +82,10 @@ struct QueryMatches {
   map::GroundTruth ground_truth;  ///< One entry per query (true_db indices are map frames).
 
   bool EmptyGate(size_t i) const { return i < empty_gate.size() && empty_gate[i] != 0; }
+  /// Query i's gate, or nullptr when it was not gated.
+  const std::vector<int64_t>* Gate(size_t i) const {
+    return i < gate.size() && !gate[i].empty() ? &gate[i] : nullptr;
+  }
 };
 
 /// Everything the tuner scores candidates from. Plain data.
