@@ -93,7 +93,7 @@ mpr::map::RouteMap SyntheticMap(const Args& a, std::mt19937_64& rng) {
   for (int64_t j = 0; j < n; ++j) m.frames[static_cast<size_t>(j)].id = std::to_string(j);
   if (a.channel == "gist") {
     mpr::map::Channel c =
-        mpr::bench::EmptyColorChannel("gist", "l2", mpr::map::ElementType::kFloat32, kGistDim);
+        mpr::test::ChannelHeader("gist", "color", "l2", mpr::map::ElementType::kFloat32, kGistDim);
     c.f32.resize(static_cast<size_t>(n) * kGistDim);
     std::normal_distribution<float> gauss(0.0f, 1.0f);
     const float rho = 0.95f, s = std::sqrt(1.0f - rho * rho);
@@ -106,8 +106,8 @@ mpr::map::RouteMap SyntheticMap(const Args& a, std::mt19937_64& rng) {
     m.channels.push_back(std::move(c));
     m.matcher.weights["gist/color"] = 1.579;
   } else {
-    mpr::map::Channel c =
-        mpr::bench::EmptyColorChannel("ldb", "hamming", mpr::map::ElementType::kUint8, kLdbBytes);
+    mpr::map::Channel c = mpr::test::ChannelHeader("ldb", "color", "hamming",
+                                                   mpr::map::ElementType::kUint8, kLdbBytes);
     c.u8.resize(static_cast<size_t>(n) * kLdbBytes);
     for (int b = 0; b < kLdbBytes; ++b) c.u8[b] = static_cast<uint8_t>(rng());
     // 2% of the bits: a binomial count of flips per row at uniform positions.

@@ -94,7 +94,7 @@ mpr::map::RouteMap SyntheticMap(int64_t n, mpr::map::Quantization storage) {
   m.grid = std::move(grid).value();
 
   mpr::map::Channel gist =
-      mpr::bench::EmptyColorChannel("gist", "l2", mpr::map::ElementType::kFloat32, kGistDim);
+      mpr::test::ChannelHeader("gist", "color", "l2", mpr::map::ElementType::kFloat32, kGistDim);
   if (storage == mpr::map::Quantization::kNone) {
     std::normal_distribution<float> g(0.0f, 1.0f);
     gist.f32.resize(static_cast<size_t>(n) * kGistDim);
@@ -115,7 +115,7 @@ mpr::map::RouteMap SyntheticMap(int64_t n, mpr::map::Quantization storage) {
   }
   m.channels.push_back(std::move(gist));
   mpr::map::Channel ldb =
-      mpr::bench::EmptyColorChannel("ldb", "hamming", mpr::map::ElementType::kUint8, kLdbBytes);
+      mpr::test::ChannelHeader("ldb", "color", "hamming", mpr::map::ElementType::kUint8, kLdbBytes);
   ldb.u8.resize(static_cast<size_t>(n) * kLdbBytes);
   for (size_t k = 0; k < ldb.u8.size(); k += 8) {
     const uint64_t r = rng();

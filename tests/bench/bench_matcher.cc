@@ -89,15 +89,15 @@ mpr::map::RouteMap SyntheticMap(int64_t n, const Synthetic& s, std::mt19937_64& 
   std::normal_distribution<float> gauss(0.0f, 1.0f);
   if (s.gist) {
     mpr::map::Channel c =
-        mpr::bench::EmptyColorChannel("gist", "l2", mpr::map::ElementType::kFloat32, kGistDim);
+        mpr::test::ChannelHeader("gist", "color", "l2", mpr::map::ElementType::kFloat32, kGistDim);
     c.f32.resize(static_cast<size_t>(n) * kGistDim);
     for (float& x : c.f32) x = gauss(rng);
     m.channels.push_back(std::move(c));
     m.matcher.weights["gist/color"] = 1.579;
   }
   if (s.ldb) {
-    mpr::map::Channel c =
-        mpr::bench::EmptyColorChannel("ldb", "hamming", mpr::map::ElementType::kUint8, kLdbBytes);
+    mpr::map::Channel c = mpr::test::ChannelHeader("ldb", "color", "hamming",
+                                                   mpr::map::ElementType::kUint8, kLdbBytes);
     c.u8.resize(static_cast<size_t>(n) * kLdbBytes);
     for (size_t i = 0; i < c.u8.size(); i += 8) {
       const uint64_t r = rng();
@@ -108,7 +108,7 @@ mpr::map::RouteMap SyntheticMap(int64_t n, const Synthetic& s, std::mt19937_64& 
   }
   if (s.bow) {
     mpr::map::Channel c =
-        mpr::bench::EmptyColorChannel("bow", "bow_l1", mpr::map::ElementType::kFloat32, kWords);
+        mpr::test::ChannelHeader("bow", "color", "bow_l1", mpr::map::ElementType::kFloat32, kWords);
     c.bow_indptr.reserve(static_cast<size_t>(n) + 1);
     c.bow_indptr.push_back(0);
     std::uniform_int_distribution<uint32_t> word(0, kWords - 1);

@@ -116,7 +116,7 @@ int WriteShard(int64_t total, int k, int n, bool mix, const std::string& path) {
   std::mt19937_64 rng(1000 + static_cast<uint64_t>(k));
   if (mix) {
     map::Channel g =
-        mpr::bench::EmptyColorChannel("gist", "l2", map::ElementType::kFloat32, kGistDim);
+        mpr::test::ChannelHeader("gist", "color", "l2", map::ElementType::kFloat32, kGistDim);
     g.params = {{"scales", 3}, {"orientations", 8}, {"grid", 4}};
     g.f32.resize(static_cast<size_t>(count) * kGistDim);
     std::uniform_real_distribution<float> u(0.0f, 1.0f);
@@ -125,7 +125,7 @@ int WriteShard(int64_t total, int k, int n, bool mix, const std::string& path) {
     m.matcher.weights["gist/color"] = 1.5;
   }
   map::Channel l =
-      mpr::bench::EmptyColorChannel("ldb", "hamming", map::ElementType::kUint8, kLdbBytes);
+      mpr::test::ChannelHeader("ldb", "color", "hamming", map::ElementType::kUint8, kLdbBytes);
   l.params = {{"planes", 3}};
   l.u8.resize(static_cast<size_t>(count) * kLdbBytes);
   for (size_t i = 0; i < l.u8.size(); i += 8) {

@@ -60,15 +60,15 @@ mpr::map::RouteMap SyntheticMap(int64_t n, std::mt19937_64& rng) {
   std::normal_distribution<float> g(0.0f, 1.0f);
   std::uniform_int_distribution<int> byte(0, 255), word(0, kWords - 1);
   mpr::map::Channel l2 =
-      mpr::bench::EmptyColorChannel("gist", "l2", mpr::map::ElementType::kFloat32, kDim);
+      mpr::test::ChannelHeader("gist", "color", "l2", mpr::map::ElementType::kFloat32, kDim);
   l2.f32.resize(static_cast<size_t>(n) * kDim);
   for (float& x : l2.f32) x = g(rng);
   mpr::map::Channel ham =
-      mpr::bench::EmptyColorChannel("ldb", "hamming", mpr::map::ElementType::kUint8, kBytes);
+      mpr::test::ChannelHeader("ldb", "color", "hamming", mpr::map::ElementType::kUint8, kBytes);
   ham.u8.resize(static_cast<size_t>(n) * kBytes);
   for (uint8_t& x : ham.u8) x = static_cast<uint8_t>(byte(rng));
   mpr::map::Channel bow =
-      mpr::bench::EmptyColorChannel("bow", "bow_l1", mpr::map::ElementType::kFloat32, kWords);
+      mpr::test::ChannelHeader("bow", "color", "bow_l1", mpr::map::ElementType::kFloat32, kWords);
   bow.bow_indptr.push_back(0);
   for (int64_t j = 0; j < n; ++j) {
     std::vector<uint32_t> words;

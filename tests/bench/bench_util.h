@@ -1,6 +1,7 @@
 // Helpers shared by the benchmark programs (tests/bench/*): thread CPU time of a call, medians,
-// fields of /proc/self/status, the datasets folder, a fatal error, and an empty descriptor
-// channel of the map model for synthetic maps. Header-only; each benchmark is one program.
+// fields of /proc/self/status, the datasets folder, a fatal error; and the tests' channel
+// headers (mpr::test::ChannelHeader) for synthetic maps. Header-only; each benchmark is one
+// program.
 #pragma once
 
 #include <time.h>
@@ -14,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "../common/test_channels.h"
 #include "mpr/map/core/route_map.h"
 
 namespace mpr::bench {
@@ -68,19 +70,6 @@ inline long ProcStatusKiB(const char* key) {
 inline std::string DatasetsDir(const char* default_dir) {
   const char* env = std::getenv("MPR_DATASETS_DIR");
   return env && *env ? env : default_dir;
-}
-
-/// A color channel "<kind>/color" with its metric, element type and dimension and no rows.
-inline map::Channel EmptyColorChannel(const std::string& kind, const std::string& metric,
-                                      map::ElementType type, int64_t dimension) {
-  map::Channel c;
-  c.name = kind + "/color";
-  c.kind = kind;
-  c.modality = "color";
-  c.metric = metric;
-  c.element_type = type;
-  c.dimension = dimension;
-  return c;
 }
 
 }  // namespace mpr::bench

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <random>
 
+#include "common/test_channels.h"
 #include "common/test_support.h"
 
 using namespace mpr::map;
@@ -17,13 +18,7 @@ bool Contains(const std::string& s, const std::string& part) {
 Channel RandomL2Channel(uint32_t seed, int64_t n, int64_t dim) {
   std::mt19937 rng(seed);
   std::normal_distribution<float> normal(0.0f, 1.0f);
-  Channel c;
-  c.kind = "gist";
-  c.modality = "color";
-  c.name = "gist/color";
-  c.metric = "l2";
-  c.element_type = ElementType::kFloat32;
-  c.dimension = dim;
+  Channel c = mpr::test::ChannelHeader("gist", "color", "l2", ElementType::kFloat32, dim);
   c.f32.resize(static_cast<size_t>(n * dim));
   for (int64_t j = 0; j < n; ++j) {
     for (int64_t d = 0; d < dim; ++d) {
@@ -34,13 +29,7 @@ Channel RandomL2Channel(uint32_t seed, int64_t n, int64_t dim) {
 }
 
 Channel HammingChannel(int64_t n) {
-  Channel c;
-  c.kind = "ldb";
-  c.modality = "color";
-  c.name = "ldb/color";
-  c.metric = "hamming";
-  c.element_type = ElementType::kUint8;
-  c.dimension = 4;
+  Channel c = mpr::test::ChannelHeader("ldb", "color", "hamming", ElementType::kUint8, 4);
   c.u8.assign(static_cast<size_t>(n * 4), 0xA5);
   return c;
 }

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <set>
 
+#include "common/test_channels.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/core/grid_index.h"
@@ -124,13 +125,7 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
 
   const size_t n = map.frames.size();
   if (o.dense_f32) {
-    Channel c;
-    c.kind = "gist";
-    c.modality = "color";
-    c.name = "gist/color";
-    c.metric = "l2";
-    c.element_type = ElementType::kFloat32;
-    c.dimension = 8 + rng() % 57;
+    Channel c = ChannelHeader("gist", "color", "l2", ElementType::kFloat32, 8 + rng() % 57);
     c.params = {{"orientations", 8}, {"scales", {1, 2.5, 4}}, {"name", "gist \xe2\x9c\x93"}};
     if (o.gist_storage == Quantization::kNone) {
       c.f32.resize(n * c.dimension);
@@ -157,13 +152,7 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
     map.channels.push_back(c);
   }
   if (o.dense_u8) {
-    Channel c;
-    c.kind = "ldb";
-    c.modality = "infrared";
-    c.name = "ldb/infrared";
-    c.metric = "hamming";
-    c.element_type = ElementType::kUint8;
-    c.dimension = 32;
+    Channel c = ChannelHeader("ldb", "infrared", "hamming", ElementType::kUint8, 32);
     c.params = {{"patch", 64}, {"levels", 3}};
     c.u8.resize(n * c.dimension);
     for (uint8_t& x : c.u8) x = static_cast<uint8_t>(rng());
@@ -171,13 +160,8 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
   }
   if (o.bow) {
     map.vocabulary = MakeRandomVocabulary(&rng, 3 + rng() % 3, 2 + rng() % 2, 32);
-    Channel c;
-    c.kind = "bow";
-    c.modality = "color";
-    c.name = "bow/color";
-    c.metric = "bow_l1";
-    c.element_type = ElementType::kFloat32;
-    c.dimension = map.vocabulary.num_words();
+    Channel c =
+        ChannelHeader("bow", "color", "bow_l1", ElementType::kFloat32, map.vocabulary.num_words());
     c.params = nlohmann::json::object();
     c.bow_indptr.push_back(0);
     for (size_t r = 0; r < n; ++r) {
@@ -208,13 +192,7 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
   map.matcher.threshold = 0.9 * unit(rng);
   map.matcher.gnss_radius_m = 5.0 + 25.0 * unit(rng);
   if (o.networks > 0) {
-    Channel c;
-    c.kind = "cnn";
-    c.modality = "color";
-    c.name = "cnn/color";
-    c.metric = "l2";
-    c.element_type = ElementType::kFloat32;
-    c.dimension = 16;
+    Channel c = ChannelHeader("cnn", "color", "l2", ElementType::kFloat32, 16);
     c.params = {{"model_path", "/models/net0.onnx"}, {"other_sha256", nlohmann::json::array()}};
     for (int k = 0; k < o.networks; ++k) {
       EmbeddedNetwork e;

@@ -9,6 +9,7 @@
 #include <random>
 #include <string>
 
+#include "common/test_channels.h"
 #include "common/test_support.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
@@ -43,13 +44,7 @@ map::RouteMap WalkMap(int64_t n, uint32_t seed, bool positioned) {
       f.fix = *g;
     }
   }
-  map::Channel g;
-  g.name = "gist/color";
-  g.kind = "gist";
-  g.modality = "color";
-  g.metric = "l2";
-  g.element_type = map::ElementType::kFloat32;
-  g.dimension = 48;
+  map::Channel g = mpr::test::ChannelHeader("gist", "color", "l2", map::ElementType::kFloat32, 48);
   std::normal_distribution<float> gauss(0.0f, 1.0f);
   g.f32.resize(static_cast<size_t>(n * g.dimension));
   for (int64_t j = 0; j < n; ++j) {
@@ -58,13 +53,8 @@ map::RouteMap WalkMap(int64_t n, uint32_t seed, bool positioned) {
       g.f32[at] = j == 0 ? gauss(rng) : 0.9f * g.f32[at - g.dimension] + 0.44f * gauss(rng);
     }
   }
-  map::Channel b;
-  b.name = "ldb/color";
-  b.kind = "ldb";
-  b.modality = "color";
-  b.metric = "hamming";
-  b.element_type = map::ElementType::kUint8;
-  b.dimension = 32;
+  map::Channel b =
+      mpr::test::ChannelHeader("ldb", "color", "hamming", map::ElementType::kUint8, 32);
   b.u8.resize(static_cast<size_t>(n * b.dimension));
   for (int64_t d = 0; d < b.dimension; ++d) b.u8[d] = static_cast<uint8_t>(rng());
   for (int64_t j = 1; j < n; ++j) {

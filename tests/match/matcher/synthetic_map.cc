@@ -5,25 +5,10 @@
 
 #include <catch2/catch.hpp>
 
+#include "common/test_channels.h"
 #include "mpr/map/core/geodesy.h"
 
 namespace mpr::match::testing {
-namespace {
-
-// "<kind>/color" with its metric, element type and dimension, no rows yet.
-map::Channel ColorChannel(const std::string& kind, const std::string& metric, map::ElementType type,
-                          int64_t dimension) {
-  map::Channel c;
-  c.name = kind + "/color";
-  c.kind = kind;
-  c.modality = "color";
-  c.metric = metric;
-  c.element_type = type;
-  c.dimension = dimension;
-  return c;
-}
-
-}  // namespace
 
 map::RouteMap SyntheticMap(std::mt19937_64& rng, const SyntheticMapOptions& options) {
   map::RouteMap m;
@@ -57,12 +42,14 @@ map::RouteMap SyntheticMap(std::mt19937_64& rng, const SyntheticMapOptions& opti
   std::normal_distribution<float> g(0.0f, 1.0f);
   std::uniform_int_distribution<int> byte(0, 255), word(0, options.words - 1),
       len(options.min_words, options.max_words);
-  map::Channel l2 = ColorChannel("gist", "l2", map::ElementType::kFloat32, options.l2_dimension);
+  map::Channel l2 = mpr::test::ChannelHeader("gist", "color", "l2", map::ElementType::kFloat32,
+                                             options.l2_dimension);
   for (int64_t i = 0; i < n * l2.dimension; ++i) l2.f32.push_back(g(rng));
-  map::Channel ham =
-      ColorChannel("ldb", "hamming", map::ElementType::kUint8, options.hamming_bytes);
+  map::Channel ham = mpr::test::ChannelHeader("ldb", "color", "hamming", map::ElementType::kUint8,
+                                              options.hamming_bytes);
   for (int64_t i = 0; i < n * ham.dimension; ++i) ham.u8.push_back(static_cast<uint8_t>(byte(rng)));
-  map::Channel bow = ColorChannel("bow", "bow_l1", map::ElementType::kFloat32, options.words);
+  map::Channel bow =
+      mpr::test::ChannelHeader("bow", "color", "bow_l1", map::ElementType::kFloat32, options.words);
   bow.bow_indptr.push_back(0);
   for (int64_t j = 0; j < n; ++j) {
     std::vector<uint32_t> words;
