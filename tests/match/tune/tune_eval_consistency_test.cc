@@ -8,6 +8,7 @@
 
 #include <catch2/catch.hpp>
 
+#include "match/tune/tune_test_maps.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/match/eval/evaluation.h"
 #include "mpr/match/tune/tuning.h"
@@ -21,42 +22,38 @@ constexpr int kFrames = 40;
 // binary descriptors, one segment.
 map::RouteMap PositionedMap() {
   std::mt19937_64 rng(8);
-  std::normal_distribution<float> g(0, 1);
   map::RouteMap m;
-  m.utm_zone = 32;
-  m.utm_north = true;
   for (int j = 0; j < kFrames; ++j) {
     map::MapFrame f;
     f.id = "f" + std::to_string(j);
-    f.fix.lat_deg = 59.9 + j * 1e-4;
-    f.fix.lon_deg = 10.75;
-    auto u = map::ToUtm(f.fix.lat_deg, f.fix.lon_deg, 32, true);
-    REQUIRE(u.ok());
-    f.easting_m = u->easting_m;
-    f.northing_m = u->northing_m;
     m.frames.push_back(f);
   }
+  testing::PlaceAlongMeridian(&m);
   m.segments.push_back({"walk", 0, kFrames, "synthetic"});
-  map::Channel a;
-  a.name = "gist/color";
-  a.kind = "gist";
-  a.modality = "color";
-  a.metric = "l2";
-  a.element_type = map::ElementType::kFloat32;
-  a.dimension = 8;
-  for (int k = 0; k < kFrames * 8; ++k) a.f32.push_back(g(rng));
-  map::Channel b;
-  b.name = "ldb/color";
-  b.kind = "ldb";
-  b.modality = "color";
-  b.metric = "hamming";
-  b.element_type = map::ElementType::kUint8;
-  b.dimension = 4;
-  for (int k = 0; k < kFrames * 4; ++k) b.u8.push_back(static_cast<uint8_t>(rng()));
-  m.channels = {a, b};
-  m.matcher.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
+  testing::AddRandomDenseChannels(&rng, &m);
   m.matcher.gnss_radius_m = 40.0;
   return m;
+}
+
+// PositionedMap carrying its null sample, as mapbuild stores it.
+map::RouteMap CalibratedMap() {
+  map::RouteMap m = PositionedMap();
+  auto cal = CalibrateRouteMap(m);
+  REQUIRE(cal.ok());
+  m.calibration = *cal;
+  return m;
+}
+
+// The tuner's parameters for the cone and decision rule `matcher` runs with; `weights` in the
+// matcher's channel order.
+ScoreParams ScoreParamsOf(const Matcher& matcher, std::vector<double> weights) {
+  ScoreParams sp;
+  sp.weights = std::move(weights);
+  sp.n_q = *matcher.options().n_q;
+  sp.v_min = *matcher.options().v_min;
+  sp.v_max = *matcher.options().v_max;
+  sp.decision = matcher.options().decision;
+  return sp;
 }
 
 // The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
@@ -165,11 +162,7 @@ TEST_CASE("the tuner's figures equal the evaluation's for the same walk (paper d
       auto e = Evaluate(results, p.queries[0].ground_truth, eo);
       REQUIRE(e.ok());
       REQUIRE(e->false_alarms > 0);  // The walk exercises every class.
-      ScoreParams sp;
-      sp.weights = {0.7, 0.3};
-      sp.n_q = 4;
-      sp.v_min = *matcher->options().v_min;
-      sp.v_max = *matcher->options().v_max;
+      const ScoreParams sp = ScoreParamsOf(*matcher, {0.7, 0.3});
       auto s = EvaluateParams(p, sp, threshold, tol, "given");
       REQUIRE(s.ok());
       auto outcomes = ScoreWithCone(p, sp, tol);
@@ -183,10 +176,7 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
           "[tuning][evaluation][consistency][calibrated]") {
   // The map carries its null sample (as mapbuild stores it); the matcher and the tuner both
   // use it. Vote weights are recorded from the matcher's results (as ComputeQueryMatches does).
-  map::RouteMap m = PositionedMap();
-  auto cal = CalibrateRouteMap(m);
-  REQUIRE(cal.ok());
-  m.calibration = *cal;
+  const map::RouteMap m = CalibratedMap();
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
   for (const int n_q : {1, 4, 12}) {
@@ -207,12 +197,7 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       p.queries.resize(1);
       const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
       REQUIRE(p.Validate().ok());
-      ScoreParams sp;
-      sp.weights = {0.6, 0.4};
-      sp.n_q = n_q;
-      sp.v_min = *matcher->options().v_min;
-      sp.v_max = *matcher->options().v_max;
-      sp.decision = DecisionRule::kCalibrated;
+      const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
       auto outcomes = ScoreWithCone(p, sp, 0);
       REQUIRE(outcomes.ok());
       REQUIRE(outcomes->size() == results.size());
@@ -247,10 +232,7 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
 
 TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at the result",
           "[tuning][calibrated][objective]") {
-  map::RouteMap m = PositionedMap();
-  auto cal = CalibrateRouteMap(m);
-  REQUIRE(cal.ok());
-  m.calibration = *cal;
+  const map::RouteMap m = CalibratedMap();
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
   MatcherOptions record;  // As ComputeQueryMatches records: every channel searched, weight 1.

@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/test_support.h"
+#include "match/tune/tune_test_maps.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
@@ -241,10 +242,11 @@ TuningProblem Constructed(uint64_t seed) {
   return p;
 }
 
-TuneOptions SmallTune(int threads) {
+// A small genetic search (population 60, 4 restarts) of `generations` generations.
+TuneOptions SmallTune(int threads, int generations = 25) {
   TuneOptions o;
   o.genetic.population = 60;
-  o.genetic.generations = 25;
+  o.genetic.generations = generations;
   o.genetic.restarts = 4;
   o.genetic.elite_count = 3;
   o.genetic.seed = 9;
@@ -305,8 +307,7 @@ TEST_CASE("search with a sequence window gives a useless channel a near-zero wei
 
 TEST_CASE("sweeps cover their ranges; the threshold follows the objective", "[tuning][sweeps]") {
   const TuningProblem p = Constructed(6);
-  TuneOptions o = SmallTune(2);
-  o.genetic.generations = 5;
+  TuneOptions o = SmallTune(2, 5);
   auto r = Tune(p, o);
   REQUIRE(r.ok());
   REQUIRE(r->v_sweep.size() == 14);
@@ -359,8 +360,7 @@ TEST_CASE("sweeps cover their ranges; the threshold follows the objective", "[tu
 
 TEST_CASE("tuning is deterministic whatever the thread count", "[tuning][determinism]") {
   const TuningProblem p = Constructed(7);
-  TuneOptions o = SmallTune(1);
-  o.genetic.generations = 8;
+  TuneOptions o = SmallTune(1, 8);
   auto a = Tune(p, o);
   o.threads = 2;
   auto b = Tune(p, o);
@@ -420,7 +420,6 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
 // A small valid map with two dense channels (no BoW, so no vocabulary is needed).
 map::RouteMap SmallMap() {
   std::mt19937_64 rng(8);
-  std::normal_distribution<float> g(0, 1);
   map::RouteMap m;
   for (int j = 0; j < 30; ++j) {
     map::MapFrame f;
@@ -428,24 +427,7 @@ map::RouteMap SmallMap() {
     m.frames.push_back(f);
   }
   m.segments.push_back({"walk", 0, 30, "synthetic"});
-  map::Channel a;
-  a.name = "gist/color";
-  a.kind = "gist";
-  a.modality = "color";
-  a.metric = "l2";
-  a.element_type = map::ElementType::kFloat32;
-  a.dimension = 8;
-  for (int k = 0; k < 30 * 8; ++k) a.f32.push_back(g(rng));
-  map::Channel b;
-  b.name = "ldb/color";
-  b.kind = "ldb";
-  b.modality = "color";
-  b.metric = "hamming";
-  b.element_type = map::ElementType::kUint8;
-  b.dimension = 4;
-  for (int k = 0; k < 30 * 4; ++k) b.u8.push_back(static_cast<uint8_t>(rng()));
-  m.channels = {a, b};
-  m.matcher.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
+  testing::AddRandomDenseChannels(&rng, &m);
   return m;
 }
 
@@ -570,17 +552,7 @@ TEST_CASE("the tuner's cone scoring decides every query as the matcher does, gat
   // problem's inputs exactly as ComputeQueryMatches records them (per-channel best frame,
   // empty gate); ScoreWithCone with the same parameters must then reach the same decision.
   map::RouteMap m = SmallMap();
-  m.utm_zone = 32;
-  m.utm_north = true;
-  for (int j = 0; j < 30; ++j) {
-    map::MapFrame& f = m.frames[j];
-    f.fix.lat_deg = 59.9 + j * 1e-4;
-    f.fix.lon_deg = 10.75;
-    auto u = map::ToUtm(f.fix.lat_deg, f.fix.lon_deg, 32, true);
-    REQUIRE(u.ok());
-    f.easting_m = u->easting_m;
-    f.northing_m = u->northing_m;
-  }
+  testing::PlaceAlongMeridian(&m);
   m.matcher.gnss_radius_m = 15.0;
   auto view = MapView::FromRouteMap(m);
   INFO(view.status().ToString());
@@ -727,8 +699,7 @@ TEST_CASE("a channel whose stored weight is 0 still gets best matches for re-tun
 
 TEST_CASE("the report pictures are written", "[tuning][plots]") {
   const TuningProblem p = Constructed(3);
-  TuneOptions o = SmallTune(2);
-  o.genetic.generations = 3;
+  TuneOptions o = SmallTune(2, 3);
   auto r = Tune(p, o);
   REQUIRE(r.ok());
   test::TempDir dir;
