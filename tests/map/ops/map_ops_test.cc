@@ -38,8 +38,8 @@ TestMapSpec NordlandSpec(int64_t frames) {
   return spec;
 }
 
-RouteMap Trim(const RouteMap& m, const TrimOptions& o, TrimSummary* s = nullptr) {
-  Result<RouteMap> r = TrimMap(m, o, s);
+// The map an operation returned, which must have succeeded and be valid.
+RouteMap RequireValidMap(Result<RouteMap> r) {
   INFO(r.status().ToString());
   REQUIRE(r.ok());
   Status v = ValidateRouteMap(*r);
@@ -48,15 +48,13 @@ RouteMap Trim(const RouteMap& m, const TrimOptions& o, TrimSummary* s = nullptr)
   return std::move(r).value();
 }
 
+RouteMap Trim(const RouteMap& m, const TrimOptions& o, TrimSummary* s = nullptr) {
+  return RequireValidMap(TrimMap(m, o, s));
+}
+
 RouteMap Merge(const std::vector<const RouteMap*>& in, const MergeOptions& o = {},
                MergeSummary* s = nullptr) {
-  Result<RouteMap> r = MergeMaps(in, o, s);
-  INFO(r.status().ToString());
-  REQUIRE(r.ok());
-  Status v = ValidateRouteMap(*r);
-  INFO(v.ToString());
-  REQUIRE(v.ok());
-  return std::move(r).value();
+  return RequireValidMap(MergeMaps(in, o, s));
 }
 
 TrimOptions FrameRangeOptions(std::optional<int64_t> a, std::optional<int64_t> b) {

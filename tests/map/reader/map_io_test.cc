@@ -8,6 +8,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 
 #include "common/test_support.h"
 #include "map/reader/map_test_util.h"
@@ -56,6 +57,63 @@ void SetElement(const std::string& path, const char* dataset, hsize_t index, T v
   H5Sclose(space);
   H5Dclose(d);
   H5Fclose(f);
+}
+
+// Writes `map` to `path`, reads it back and requires every field to be equal.
+void RequireRoundTrip(const RouteMap& map, const std::string& path) {
+  const Status written = WriteRouteMap(map, path);
+  INFO(written.ToString());
+  REQUIRE(written.ok());
+  Result<RouteMap> back = ReadRouteMap(path);
+  INFO(back.status().ToString());
+  REQUIRE(back.ok());
+  RequireMapsEqual(map, *back);
+}
+
+// Reading the map at `path` fails as corrupt with a message containing each of `parts`.
+void RequireReadCorrupt(const std::string& path, const std::vector<std::string>& parts) {
+  const Result<RouteMap> r = ReadRouteMap(path);
+  INFO(r.status().ToString());
+  REQUIRE(r.status().code() == StatusCode::kCorrupt);
+  for (const std::string& part : parts) CHECK(Contains(r.status().message(), part));
+}
+
+// A change that breaks an invariant of a valid map, and what ValidateRouteMap must then name.
+struct Invalidation {
+  const char* expect;
+  std::function<void(RouteMap&)> mutate;
+};
+
+// Each change, applied to a copy of `good`, makes ValidateRouteMap fail as corrupt naming its
+// `expect` and `also` ("" = nothing more).
+void RequireEachRefused(const RouteMap& good, const std::vector<Invalidation>& cases,
+                        const std::string& also = "") {
+  for (const Invalidation& c : cases) {
+    RouteMap m = good;
+    c.mutate(m);
+    const Status st = ValidateRouteMap(m);
+    INFO("expect '" << c.expect << "', got: " << st.ToString());
+    REQUIRE(st.code() == StatusCode::kCorrupt);
+    REQUIRE(Contains(st.message(), c.expect));
+    REQUIRE(Contains(st.message(), also));
+  }
+}
+
+// Integer elements of one dataset of a valid map file set to values the reader must refuse.
+struct Damage {
+  const char* what;     // The section name.
+  const char* dataset;  // Absolute HDF5 path of a 1-D integer dataset.
+  std::vector<std::pair<hsize_t, int64_t>> elements;  // (index, new value), written in order.
+  std::vector<std::string> message_parts;             // What the reader's error must name.
+};
+
+// Applies `d` to the map file at `path` (HDF5 converts the values to the dataset's integer
+// type; each fits it) and requires the read to fail as Damage says.
+void RequireDamageRefused(const std::string& path, const Damage& d) {
+  for (const auto& [index, value] : d.elements) {
+    SetElement<int64_t>(path, d.dataset, index, value, H5T_NATIVE_INT64);
+  }
+  RequireReadCorrupt(path, d.message_parts);
 }
 
 // File offset and size of the first chunk of a chunked dataset.
@@ -110,13 +168,7 @@ TEST_CASE("random maps round-trip every field", "[map_io]") {
       const RouteMap map = MakeRandomMap(seed * 100 + start, o);
       REQUIRE(ValidateRouteMap(map).ok());
       const std::string path = dir.File("m" + std::to_string(count++) + ".h5");
-      const Status written = WriteRouteMap(map, path);
-      INFO(written.ToString());
-      REQUIRE(written.ok());
-      Result<RouteMap> back = ReadRouteMap(path);
-      INFO(back.status().ToString());
-      REQUIRE(back.ok());
-      RequireMapsEqual(map, *back);
+      RequireRoundTrip(map, path);
       REQUIRE(ValidateMapFile(path).ok());
     }
   }
@@ -172,32 +224,20 @@ TEST_CASE("empty optional parts round-trip", "[map_io]") {
     const RouteMap map = MakeRandomMap(7, o);
     REQUIRE(map.utm_zone == 0);
     REQUIRE(map.grid.frame_index.empty());
-    REQUIRE(WriteRouteMap(map, dir.File("nofix.h5")).ok());
-    Result<RouteMap> back = ReadRouteMap(dir.File("nofix.h5"));
-    REQUIRE(back.ok());
-    RequireMapsEqual(map, *back);
+    RequireRoundTrip(map, dir.File("nofix.h5"));
   }
   SECTION("no channels, no vocabulary, no provenance") {
     RandomMapOptions o;
     o.dense_f32 = o.dense_u8 = o.bow = o.provenance = false;
     const RouteMap map = MakeRandomMap(8, o);
-    REQUIRE(WriteRouteMap(map, dir.File("bare.h5")).ok());
-    Result<RouteMap> back = ReadRouteMap(dir.File("bare.h5"));
-    REQUIRE(back.ok());
-    RequireMapsEqual(map, *back);
+    RequireRoundTrip(map, dir.File("bare.h5"));
   }
   SECTION("zero frames") {
     RandomMapOptions o;
     o.segments = 0;
     const RouteMap map = MakeRandomMap(9, o);
     REQUIRE(map.frames.empty());
-    const Status st = WriteRouteMap(map, dir.File("empty.h5"));
-    INFO(st.ToString());
-    REQUIRE(st.ok());
-    Result<RouteMap> back = ReadRouteMap(dir.File("empty.h5"));
-    INFO(back.status().ToString());
-    REQUIRE(back.ok());
-    RequireMapsEqual(map, *back);
+    RequireRoundTrip(map, dir.File("empty.h5"));
     REQUIRE(ValidateMapFile(dir.File("empty.h5")).ok());
   }
   SECTION("all BoW rows empty (zero entries)") {
@@ -209,10 +249,7 @@ TEST_CASE("empty optional parts round-trip", "[map_io]") {
     bow->bow_word.clear();
     bow->bow_weight.clear();
     std::fill(bow->bow_indptr.begin(), bow->bow_indptr.end(), 0);
-    REQUIRE(WriteRouteMap(map, dir.File("nobow.h5")).ok());
-    Result<RouteMap> back = ReadRouteMap(dir.File("nobow.h5"));
-    REQUIRE(back.ok());
-    RequireMapsEqual(map, *back);
+    RequireRoundTrip(map, dir.File("nobow.h5"));
   }
 }
 
@@ -371,45 +408,27 @@ TEST_CASE("reader checks redundant and index fields", "[map_io]") {
   TempDir dir;
   const RouteMap map = MakeRandomMap(61, RandomMapOptions{1, 20, 20, 1.0});
   const std::string path = dir.File("m.h5");
-  SECTION("gnss_valid disagrees with coordinates") {
-    REQUIRE(WriteRouteMap(map, path).ok());
-    SetElement<uint8_t>(path, "/frames/gnss_valid", 3, 0, H5T_NATIVE_UINT8);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(r.status().message(), "/frames/gnss_valid"));
-    REQUIRE(Contains(r.status().message(), "row 3"));
-  }
-  SECTION("segment index out of range") {
-    REQUIRE(WriteRouteMap(map, path).ok());
-    SetElement<int32_t>(path, "/frames/segment", 5, 9, H5T_NATIVE_INT32);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(r.status().message(), "/frames/segment"));
-  }
-  SECTION("BoW word id beyond the vocabulary") {
-    REQUIRE(WriteRouteMap(map, path).ok());
-    SetElement<uint32_t>(path, "/channels/bow/color/word", 0, 1u << 30, H5T_NATIVE_UINT32);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(r.status().message(), "/channels/bow/color/word"));
-  }
-  SECTION("CSR offsets not monotone") {
-    REQUIRE(WriteRouteMap(map, path).ok());
-    SetElement<int64_t>(path, "/channels/bow/color/indptr", 2, 0, H5T_NATIVE_INT64);
-    SetElement<int64_t>(path, "/channels/bow/color/indptr", 1, 5, H5T_NATIVE_INT64);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(r.status().message(), "/channels/bow/color/indptr"));
-  }
-  SECTION("grid frame index out of range") {
-    REQUIRE(WriteRouteMap(map, path).ok());
-    SetElement<int64_t>(path, "/grid/frame_index", 0, 1000, H5T_NATIVE_INT64);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(r.status().message(), "/grid/frame_index"));
+  REQUIRE(WriteRouteMap(map, path).ok());  // Afresh for each section.
+  const std::vector<Damage> damages = {
+      {"gnss_valid disagrees with coordinates",
+       "/frames/gnss_valid",
+       {{3, 0}},
+       {"/frames/gnss_valid", "row 3"}},
+      {"segment index out of range", "/frames/segment", {{5, 9}}, {"/frames/segment"}},
+      {"BoW word id beyond the vocabulary",
+       "/channels/bow/color/word",
+       {{0, int64_t{1} << 30}},
+       {"/channels/bow/color/word"}},
+      {"CSR offsets not monotone",
+       "/channels/bow/color/indptr",
+       {{2, 0}, {1, 5}},
+       {"/channels/bow/color/indptr"}},
+      {"grid frame index out of range", "/grid/frame_index", {{0, 1000}}, {"/grid/frame_index"}},
+  };
+  for (const Damage& d : damages) {
+    DYNAMIC_SECTION(d.what) { RequireDamageRefused(path, d); }
   }
   SECTION("UTM moved: reads, but fails validation") {
-    REQUIRE(WriteRouteMap(map, path).ok());
     SetElement<double>(path, "/frames/easting_m", 4, map.frames[4].easting_m + 3.0,
                        H5T_NATIVE_DOUBLE);
     REQUIRE(ReadRouteMap(path).ok());
@@ -442,25 +461,22 @@ TEST_CASE("ungated-search graphs: subsets read, corrupt arrays refused naming th
     REQUIRE(r.ok());
     CHECK(r->ann.empty());
   }
-  SECTION("a neighbour out of range") {
-    SetElement<int32_t>(path, "/ann/ldb/infrared/neighbors", 3, 1000, H5T_NATIVE_INT32);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    CHECK(Contains(r.status().message(), "/ann/ldb/infrared"));
-    CHECK(Contains(r.status().message(), "neighbors[3] = 1000 is not a frame index"));
-  }
-  SECTION("offsets that do not follow the levels") {
-    SetElement<int64_t>(path, "/ann/gist/color/offsets", 1, 1, H5T_NATIVE_INT64);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    CHECK(Contains(r.status().message(), "/ann/gist/color"));
-    CHECK(Contains(r.status().message(), "offsets[1] - offsets[0]"));
-  }
-  SECTION("a level out of range") {
-    SetElement<int32_t>(path, "/ann/gist/color/levels", 0, 0, H5T_NATIVE_INT32);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    CHECK(Contains(r.status().message(), "levels[0] = 0 is outside 1..64"));
+  const std::vector<Damage> damages = {
+      {"a neighbour out of range",
+       "/ann/ldb/infrared/neighbors",
+       {{3, 1000}},
+       {"/ann/ldb/infrared", "neighbors[3] = 1000 is not a frame index"}},
+      {"offsets that do not follow the levels",
+       "/ann/gist/color/offsets",
+       {{1, 1}},
+       {"/ann/gist/color", "offsets[1] - offsets[0]"}},
+      {"a level out of range",
+       "/ann/gist/color/levels",
+       {{0, 0}},
+       {"levels[0] = 0 is outside 1..64"}},
+  };
+  for (const Damage& d : damages) {
+    DYNAMIC_SECTION(d.what) { RequireDamageRefused(path, d); }
   }
   SECTION("in memory: entry point, max_level, sizes, channel, method") {
     auto bad = [&](auto change, const std::string& part) {
@@ -517,11 +533,7 @@ TEST_CASE("writes are atomic", "[map_io]") {
 TEST_CASE("ValidateRouteMap names the first violation", "[map_io]") {
   const RouteMap good = MakeRandomMap(81, RandomMapOptions{2, 10, 10, 1.0});
   REQUIRE(ValidateRouteMap(good).ok());
-  struct Case {
-    const char* expect;
-    std::function<void(RouteMap&)> mutate;
-  };
-  const std::vector<Case> cases = {
+  const std::vector<Invalidation> cases = {
       {"duplicate frame id", [](RouteMap& m) { m.frames[3].id = m.frames[0].id; }},
       {"frames[2].id is empty", [](RouteMap& m) { m.frames[2].id.clear(); }},
       {"frames[1]", [](RouteMap& m) { m.frames[1].fix.lat_deg = 95; }},
@@ -563,14 +575,7 @@ TEST_CASE("ValidateRouteMap names the first violation", "[map_io]") {
       {"image size", [](RouteMap& m) { m.image_width = 0; }},
       {"sha256", [](RouteMap& m) { m.provenance[0].inputs[0].sha256 = "xyz"; }},
   };
-  for (const Case& c : cases) {
-    RouteMap m = good;
-    c.mutate(m);
-    const Status st = ValidateRouteMap(m);
-    INFO("expect '" << c.expect << "', got: " << st.ToString());
-    REQUIRE(st.code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(st.message(), c.expect));
-  }
+  RequireEachRefused(good, cases);
 }
 
 TEST_CASE("vocabulary files round-trip", "[map_io]") {
@@ -661,11 +666,7 @@ TEST_CASE("bad quantisation parameters are errors naming the field", "[map_io][q
   o.gist_storage = Quantization::kQ8;
   const RouteMap good = MakeRandomMap(911, o);
   REQUIRE(ValidateRouteMap(good).ok());
-  struct Case {
-    const char* expect;
-    std::function<void(RouteMap&)> mutate;
-  };
-  const std::vector<Case> cases = {
+  const std::vector<Invalidation> cases = {
       {"quant_scale has", [](RouteMap& m) { m.FindChannel("gist/color")->quant_scale.pop_back(); }},
       {"quant_offset has",
        [](RouteMap& m) { m.FindChannel("gist/color")->quant_offset.push_back(0.0f); }},
@@ -690,15 +691,7 @@ TEST_CASE("bad quantisation parameters are errors naming the field", "[map_io][q
       {"a bow channel cannot be quantised",
        [](RouteMap& m) { m.FindChannel("bow/color")->quantization = Quantization::kQ4; }},
   };
-  for (const Case& c : cases) {
-    RouteMap m = good;
-    c.mutate(m);
-    const Status st = ValidateRouteMap(m);
-    INFO("expect '" << c.expect << "', got: " << st.ToString());
-    REQUIRE(st.code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(st.message(), c.expect));
-    REQUIRE(Contains(st.message(), "channels["));
-  }
+  RequireEachRefused(good, cases, "channels[");
   SECTION("a q4 row with a non-zero unused nibble") {
     RandomMapOptions o4;
     o4.gist_storage = Quantization::kQ4;
@@ -742,9 +735,7 @@ TEST_CASE("reader: damaged quantisation objects name the HDF5 object", "[map_io]
     H5Dclose(d);
     H5Sclose(space);
     H5Fclose(f);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(r.status().message(), "/channels/gist/color/quant_scale"));
+    RequireReadCorrupt(path, {"/channels/gist/color/quant_scale"});
   }
   SECTION("an unknown quantization name") {
     const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
@@ -761,8 +752,6 @@ TEST_CASE("reader: damaged quantisation objects name the HDF5 object", "[map_io]
     H5Tclose(t);
     H5Gclose(g);
     H5Fclose(f);
-    Result<RouteMap> r = ReadRouteMap(path);
-    REQUIRE(r.status().code() == StatusCode::kCorrupt);
-    REQUIRE(Contains(r.status().message(), "quantization 'q7'"));
+    RequireReadCorrupt(path, {"quantization 'q7'"});
   }
 }

@@ -18,20 +18,22 @@ using mpr::test::TempDir;
 
 namespace {
 
-void IntAttr(hid_t loc, const char* name, int32_t v) {
+// A scalar attribute stored as `file_type`, written from `v` of memory type `mem_type`.
+template <typename T>
+void ScalarAttr(hid_t loc, const char* name, hid_t file_type, hid_t mem_type, T v) {
   const hid_t s = H5Screate(H5S_SCALAR);
-  const hid_t a = H5Acreate2(loc, name, H5T_STD_I32LE, s, H5P_DEFAULT, H5P_DEFAULT);
-  REQUIRE(H5Awrite(a, H5T_NATIVE_INT32, &v) >= 0);
+  const hid_t a = H5Acreate2(loc, name, file_type, s, H5P_DEFAULT, H5P_DEFAULT);
+  REQUIRE(H5Awrite(a, mem_type, &v) >= 0);
   H5Aclose(a);
   H5Sclose(s);
 }
 
+void IntAttr(hid_t loc, const char* name, int32_t v) {
+  ScalarAttr(loc, name, H5T_STD_I32LE, H5T_NATIVE_INT32, v);
+}
+
 void Int64Attr(hid_t loc, const char* name, int64_t v) {
-  const hid_t s = H5Screate(H5S_SCALAR);
-  const hid_t a = H5Acreate2(loc, name, H5T_STD_I64LE, s, H5P_DEFAULT, H5P_DEFAULT);
-  REQUIRE(H5Awrite(a, H5T_NATIVE_INT64, &v) >= 0);
-  H5Aclose(a);
-  H5Sclose(s);
+  ScalarAttr(loc, name, H5T_STD_I64LE, H5T_NATIVE_INT64, v);
 }
 
 // Fixed-length strings on purpose: old writers used them; the reader handles both.
