@@ -26,7 +26,7 @@ mpr_test(mpr_match_eval_tests
 mpr_test(mpr_match_tune_tests SOURCES tune/genetic_test.cc tune/tuning_test.cc
                                      tune/tune_eval_consistency_test.cc
          DEPS mpr_match_tune mpr_map_writer)
-mpr_test(mpr_match_build_tests SOURCES build/map_builder_test.cc
+mpr_test(mpr_match_build_tests SOURCES build/map_builder_test.cc ../map/reader/map_test_compare.cc
          DEPS mpr_match_build mpr_map_reader opencv_imgcodecs opencv_imgproc)
 # Ungated-search graphs: graph vs exhaustive search (synthetic and real data), stored graph
 # round trip, corrupt graphs, the matcher's search paths.

@@ -13,6 +13,12 @@ bool SameDouble(double a, double b) {
   return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, sizeof(a)) == 0;
 }
 
+// Same size and the same bits (NaN payloads and the sign of zero included).
+bool SameFloats(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() &&
+         (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+}
+
 }  // namespace
 
 void RequireVocabulariesEqual(const map::VocabularyData& a, const map::VocabularyData& b) {
@@ -25,6 +31,28 @@ void RequireVocabulariesEqual(const map::VocabularyData& a, const map::Vocabular
   REQUIRE(a.word_idf == b.word_idf);
   REQUIRE(a.params == b.params);
   REQUIRE(a.fingerprint == b.fingerprint);
+}
+
+void RequireChannelsEqual(const map::Channel& x, const map::Channel& y) {
+  INFO("channel " << x.name);
+  REQUIRE(x.name == y.name);
+  REQUIRE(x.kind == y.kind);
+  REQUIRE(x.modality == y.modality);
+  REQUIRE(x.metric == y.metric);
+  REQUIRE(x.element_type == y.element_type);
+  REQUIRE(x.dimension == y.dimension);
+  REQUIRE(x.params == y.params);
+  REQUIRE(x.f32.size() == y.f32.size());
+  REQUIRE(SameFloats(x.f32, y.f32));
+  REQUIRE(x.u8 == y.u8);
+  REQUIRE(x.quantization == y.quantization);
+  REQUIRE(x.quant_offset.size() == y.quant_offset.size());
+  REQUIRE(SameFloats(x.quant_offset, y.quant_offset));
+  REQUIRE(x.quant_scale.size() == y.quant_scale.size());
+  REQUIRE(SameFloats(x.quant_scale, y.quant_scale));
+  REQUIRE(x.bow_indptr == y.bow_indptr);
+  REQUIRE(x.bow_word == y.bow_word);
+  REQUIRE(x.bow_weight == y.bow_weight);
 }
 
 void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
@@ -60,32 +88,7 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
     REQUIRE(a.segments[s].source == b.segments[s].source);
   }
   REQUIRE(a.channels.size() == b.channels.size());
-  for (size_t c = 0; c < a.channels.size(); ++c) {
-    INFO("channel " << a.channels[c].name);
-    const map::Channel& x = a.channels[c];
-    const map::Channel& y = b.channels[c];
-    REQUIRE(x.name == y.name);
-    REQUIRE(x.kind == y.kind);
-    REQUIRE(x.modality == y.modality);
-    REQUIRE(x.metric == y.metric);
-    REQUIRE(x.element_type == y.element_type);
-    REQUIRE(x.dimension == y.dimension);
-    REQUIRE(x.params == y.params);
-    REQUIRE(x.f32.size() == y.f32.size());
-    REQUIRE((x.f32.empty() ||
-             std::memcmp(x.f32.data(), y.f32.data(), x.f32.size() * sizeof(float)) == 0));
-    REQUIRE(x.u8 == y.u8);
-    REQUIRE(x.quantization == y.quantization);
-    REQUIRE(x.quant_offset.size() == y.quant_offset.size());
-    REQUIRE((x.quant_offset.empty() || std::memcmp(x.quant_offset.data(), y.quant_offset.data(),
-                                                   x.quant_offset.size() * sizeof(float)) == 0));
-    REQUIRE(x.quant_scale.size() == y.quant_scale.size());
-    REQUIRE((x.quant_scale.empty() || std::memcmp(x.quant_scale.data(), y.quant_scale.data(),
-                                                  x.quant_scale.size() * sizeof(float)) == 0));
-    REQUIRE(x.bow_indptr == y.bow_indptr);
-    REQUIRE(x.bow_word == y.bow_word);
-    REQUIRE(x.bow_weight == y.bow_weight);
-  }
+  for (size_t c = 0; c < a.channels.size(); ++c) RequireChannelsEqual(a.channels[c], b.channels[c]);
   RequireVocabulariesEqual(a.vocabulary, b.vocabulary);
   REQUIRE(a.networks.size() == b.networks.size());
   for (size_t i = 0; i < a.networks.size(); ++i) {

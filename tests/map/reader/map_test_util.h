@@ -39,6 +39,8 @@ mpr::map::VocabularyData MakeRandomVocabulary(std::mt19937* rng, int branching, 
 
 /// Field-by-field comparison (NaN == NaN, floats bit-exact); REQUIREs with messages.
 void RequireMapsEqual(const mpr::map::RouteMap& a, const mpr::map::RouteMap& b);
+/// The same for one channel (header, rows and quantisation).
+void RequireChannelsEqual(const mpr::map::Channel& a, const mpr::map::Channel& b);
 void RequireVocabulariesEqual(const mpr::map::VocabularyData& a, const mpr::map::VocabularyData& b);
 
 }  // namespace mpr::test

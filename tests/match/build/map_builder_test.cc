@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/test_support.h"
+#include "map/reader/map_test_util.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
@@ -40,17 +41,11 @@ BuildOptions SmallOptions(const std::string& traversal) {
   return o;
 }
 
+// The same channels, row for row, over the same vocabulary.
 void RequireSameChannels(const map::RouteMap& a, const map::RouteMap& b) {
   REQUIRE(a.channels.size() == b.channels.size());
   for (size_t c = 0; c < a.channels.size(); ++c) {
-    INFO(a.channels[c].name);
-    CHECK(a.channels[c].name == b.channels[c].name);
-    CHECK(a.channels[c].params == b.channels[c].params);
-    CHECK(a.channels[c].f32 == b.channels[c].f32);
-    CHECK(a.channels[c].u8 == b.channels[c].u8);
-    CHECK(a.channels[c].bow_indptr == b.channels[c].bow_indptr);
-    CHECK(a.channels[c].bow_word == b.channels[c].bow_word);
-    CHECK(a.channels[c].bow_weight == b.channels[c].bow_weight);
+    test::RequireChannelsEqual(a.channels[c], b.channels[c]);
   }
   CHECK(a.vocabulary.fingerprint == b.vocabulary.fingerprint);
 }
