@@ -10,29 +10,14 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/test_support.h"
+#include "match/descriptors/image_test_util.h"
 #include "mpr/match/descriptors/distance.h"
 #include "mpr/match/descriptors/preprocess.h"
 
 namespace mpr::match {
 namespace {
 
-// A Gardens Point day_left frame at the working size 320x240, or an empty Mat if missing.
-cv::Mat Gardens(int index, const char* side = "day_left") {
-  char name[64];
-  std::snprintf(name, sizeof(name), "gardens_point/%s/Image%03d.jpg", side, index);
-  if (!mpr::test::HaveDataset(name)) return cv::Mat();
-  auto img = LoadImage(mpr::test::DatasetPath(name), Modality::kColor);
-  REQUIRE(img.ok());
-  auto pre = Preprocess(*img, Modality::kColor, 320, 240);
-  REQUIRE(pre.ok());
-  return *pre;
-}
-
-cv::Mat Jpeg(const cv::Mat& img, int quality) {
-  std::vector<uint8_t> buf;
-  REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, quality}));
-  return cv::imdecode(buf, cv::IMREAD_COLOR);
-}
+using test::Gardens;
 
 std::vector<float> Describe(const Extractor& x, const cv::Mat& img) {
   Descriptor d;
@@ -132,26 +117,9 @@ TEST_CASE("gist prefilter: a brightness-scaled image stays close", "[gist]") {
 
 TEST_CASE("gist: two JPEG qualities of one image are closer than different places", "[gist]") {
   for (const char* channel : {"gist/color", "gist/infrared"}) {
-    auto x = CreateExtractor(channel, {}, ExtractorContext{});
-    REQUIRE(x.ok());
-    const bool grey = (*x)->modality() == Modality::kInfrared;
-    std::vector<std::vector<float>> q95, q40;
-    for (int i : kPlaces) {
-      const cv::Mat img = Gardens(i);
-      if (img.empty()) return;
-      cv::Mat a = Jpeg(img, 95), b = Jpeg(img, 40);
-      if (grey) a = ToGrey(a), b = ToGrey(b);
-      q95.push_back(Describe(**x, a));
-      q40.push_back(Describe(**x, b));
-    }
-    for (size_t i = 0; i < q95.size(); ++i) {
-      const float same = Dist(q95[i], q40[i]);
-      for (size_t j = 0; j < q40.size(); ++j) {
-        if (j == i) continue;
-        INFO(channel << " place " << kPlaces[i] << " vs " << kPlaces[j]);
-        CHECK(same < Dist(q95[i], q40[j]));
-      }
-    }
+    test::CheckJpegQualitiesCloserThanPlaces(
+        channel, kPlaces,
+        [](const Descriptor& a, const Descriptor& b) { return Dist(a.f32, b.f32); });
   }
 }
 

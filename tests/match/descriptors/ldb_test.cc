@@ -11,22 +11,14 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/test_support.h"
+#include "match/descriptors/image_test_util.h"
 #include "mpr/match/descriptors/distance.h"
 #include "mpr/match/descriptors/preprocess.h"
 
 namespace mpr::match {
 namespace {
 
-cv::Mat Gardens(int index) {
-  char name[64];
-  std::snprintf(name, sizeof(name), "gardens_point/day_left/Image%03d.jpg", index);
-  if (!mpr::test::HaveDataset(name)) return cv::Mat();
-  auto img = LoadImage(mpr::test::DatasetPath(name), Modality::kColor);
-  REQUIRE(img.ok());
-  auto pre = Preprocess(*img, Modality::kColor, 320, 240);
-  REQUIRE(pre.ok());
-  return *pre;
-}
+using test::Gardens;
 
 // Mean of image over columns [x0, x1) and rows [y0, y1), by direct summation.
 double Mean(const cv::Mat& img, int x0, int y0, int x1, int y1) {
@@ -209,35 +201,11 @@ TEST_CASE("ldb planes: the descriptor is the planes' LDBs in order", "[ldb]") {
 TEST_CASE("ldb: two JPEG qualities of one image are closer than different places", "[ldb]") {
   const std::vector<int> places = {0, 40, 80, 120, 160, 199};
   for (const char* channel : {"ldb/color", "ldb/infrared"}) {
-    auto x = CreateExtractor(channel, {}, ExtractorContext{});
-    REQUIRE(x.ok());
-    const bool grey = (*x)->modality() == Modality::kInfrared;
-    std::vector<std::vector<uint8_t>> q95, q40;
-    for (int i : places) {
-      const cv::Mat img = Gardens(i);
-      if (img.empty()) return;
-      std::vector<uint8_t> buf;
-      cv::Mat a, b;
-      REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 95}));
-      a = cv::imdecode(buf, cv::IMREAD_COLOR);
-      REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 40}));
-      b = cv::imdecode(buf, cv::IMREAD_COLOR);
-      if (grey) a = ToGrey(a), b = ToGrey(b);
-      Descriptor da, db;
-      REQUIRE((*x)->Extract(a, &da).ok());
-      REQUIRE((*x)->Extract(b, &db).ok());
-      q95.push_back(da.u8);
-      q40.push_back(db.u8);
-    }
-    for (size_t i = 0; i < q95.size(); ++i) {
-      const size_t n = q95[i].size();
-      const int same = HammingDistance(q95[i].data(), q40[i].data(), n);
-      for (size_t j = 0; j < q40.size(); ++j) {
-        if (j == i) continue;
-        INFO(channel << " place " << places[i] << " vs " << places[j]);
-        CHECK(same < HammingDistance(q95[i].data(), q40[j].data(), n));
-      }
-    }
+    test::CheckJpegQualitiesCloserThanPlaces(
+        channel, places, [](const Descriptor& a, const Descriptor& b) {
+          REQUIRE(a.u8.size() == b.u8.size());
+          return HammingDistance(a.u8.data(), b.u8.data(), a.u8.size());
+        });
   }
 }
 

@@ -13,6 +13,7 @@
 
 #include "common/test_support.h"
 #include "match/descriptors/bow_test_util.h"
+#include "match/descriptors/image_test_util.h"
 #include "mpr/match/descriptors/bow_index.h"
 #include "mpr/match/descriptors/preprocess.h"
 #include "mpr/match/descriptors/vocabulary.h"
@@ -112,19 +113,8 @@ std::vector<std::string> GardensList(const std::string& traversal) {
   return out;
 }
 
-cv::Mat LoadWorking(const std::string& path) {
-  auto img = LoadImage(path, Modality::kColor);
-  REQUIRE(img.ok());
-  auto pre = Preprocess(*img, Modality::kColor, 320, 240);
-  REQUIRE(pre.ok());
-  return *pre;
-}
-
-cv::Mat Jpeg(const cv::Mat& image, int quality) {
-  std::vector<uint8_t> buf;
-  REQUIRE(cv::imencode(".jpg", image, buf, {cv::IMWRITE_JPEG_QUALITY, quality}));
-  return cv::imdecode(buf, cv::IMREAD_COLOR);
-}
+using test::Jpeg;
+using test::LoadWorking;
 
 // One vocabulary from day_left for all real-image tests (trained once).
 const map::VocabularyData& GardensVocabulary() {
@@ -146,6 +136,13 @@ const map::VocabularyData& GardensVocabulary() {
     return *r;
   }();
   return v;
+}
+
+// The context of BoW extractors over `vocabulary` (borrowed).
+ExtractorContext ContextWith(const map::VocabularyData& vocabulary) {
+  ExtractorContext ctx;
+  ctx.vocabulary = &vocabulary;
+  return ctx;
 }
 
 TEST_CASE("ORB on real Gardens Point frames gives about 1000 keypoints", "[bow][dataset]") {
@@ -181,8 +178,7 @@ TEST_CASE("BoW of one place at two JPEG qualities is closer than different place
           "[bow][dataset]") {
   if (!mpr::test::HaveDataset("gardens_point/day_right.txt")) return;
   const map::VocabularyData& vocab = GardensVocabulary();
-  ExtractorContext ctx;
-  ctx.vocabulary = &vocab;
+  const ExtractorContext ctx = ContextWith(vocab);
   auto ex = CreateExtractor("bow/color", nlohmann::json::object(), ctx);
   REQUIRE(ex.ok());
   const std::vector<std::string> list = GardensList("day_right");
@@ -214,8 +210,7 @@ TEST_CASE("the bow extractor rebuilds from its params and refuses another vocabu
           "[bow][dataset]") {
   if (!mpr::test::HaveDataset("gardens_point/day_left.txt")) return;
   const map::VocabularyData& vocab = GardensVocabulary();
-  ExtractorContext ctx;
-  ctx.vocabulary = &vocab;
+  const ExtractorContext ctx = ContextWith(vocab);
   auto ex = CreateExtractor("bow/color", {{"num_features", 800}}, ctx);
   REQUIRE(ex.ok());
   CHECK((*ex)->channel() == "bow/color");
@@ -243,8 +238,7 @@ TEST_CASE("the bow extractor rebuilds from its params and refuses another vocabu
     map::VocabularyData other = vocab;
     other.word_idf[0] += 0.5f;
     other.fingerprint = VocabularyFingerprint(other);
-    ExtractorContext ctx2;
-    ctx2.vocabulary = &other;
+    const ExtractorContext ctx2 = ContextWith(other);
     auto refused = CreateExtractor("bow/color", params, ctx2);
     REQUIRE(!refused.ok());
     CHECK(refused.status().code() == map::StatusCode::kMismatch);
@@ -292,8 +286,7 @@ TEST_CASE("BoW place recognition on Gardens Point day_left -> day_right", "[bow]
   // The vocabulary is trained on every 8th map frame (GardensVocabulary); the map holds all 200
   // day_left frames; every day_right frame is a query (ground truth: same index, +-5 frames).
   const map::VocabularyData& vocab = GardensVocabulary();
-  ExtractorContext ctx;
-  ctx.vocabulary = &vocab;
+  const ExtractorContext ctx = ContextWith(vocab);
   auto ex = CreateExtractor("bow/color", nlohmann::json::object(), ctx);
   REQUIRE(ex.ok());
   map::Channel channel = MakeChannelHeader(**ex);

@@ -72,6 +72,18 @@ std::vector<cv::Mat> RandomImages(int images, int per_image, uint64_t seed) {
   return out;
 }
 
+// A vocabulary of `branching` x `depth` trained on `images` with `seed` (other options default).
+map::VocabularyData Trained(const std::vector<cv::Mat>& images, int branching, int depth,
+                            uint64_t seed = VocabularyOptions().seed) {
+  VocabularyOptions o;
+  o.branching = branching;
+  o.depth = depth;
+  o.seed = seed;
+  auto v = TrainVocabulary(images, o);
+  REQUIRE(v.ok());
+  return std::move(v).value();
+}
+
 // Reference descent: children found by scanning node_parent, nearest by a naive bit count, ties
 // to the lowest node index.
 uint32_t BruteForceQuantize(const map::VocabularyData& v, const uint8_t* d) {
@@ -199,53 +211,43 @@ TEST_CASE("vocabulary training is deterministic for a seed, whatever the thread 
 }
 
 TEST_CASE("the fingerprint changes when the vocabulary does", "[vocabulary]") {
-  const std::vector<cv::Mat> images = RandomImages(6, 100, 5);
-  VocabularyOptions o;
-  o.branching = 4;
-  o.depth = 2;
-  auto v = TrainVocabulary(images, o);
-  REQUIRE(v.ok());
-  const std::string fp = VocabularyFingerprint(*v);
-  CHECK(fp == v->fingerprint);
+  const map::VocabularyData v = Trained(RandomImages(6, 100, 5), 4, 2);
+  const std::string fp = VocabularyFingerprint(v);
+  CHECK(fp == v.fingerprint);
 
-  map::VocabularyData x = *v;
+  map::VocabularyData x = v;
   x.params["note"] = "params are not content";
   x.fingerprint = "stale";
   CHECK(VocabularyFingerprint(x) == fp);
 
-  x = *v;
+  x = v;
   x.node_descriptor[kBytes + 3] ^= 0x10;  // One centre bit.
   CHECK(VocabularyFingerprint(x) != fp);
-  x = *v;
+  x = v;
   x.word_idf[0] = std::nextafter(x.word_idf[0], 100.0f);  // One IDF ulp.
   CHECK(VocabularyFingerprint(x) != fp);
-  x = *v;
+  x = v;
   x.branching += 1;
   CHECK(VocabularyFingerprint(x) != fp);
-  x = *v;
+  x = v;
   std::swap(x.node_word[x.node_word.size() - 1], x.node_word[x.node_word.size() - 2]);
   CHECK(VocabularyFingerprint(x) != fp);
 }
 
 TEST_CASE("Quantize equals a brute-force descent", "[vocabulary]") {
   const std::vector<cv::Mat> images = RandomImages(10, 300, 9);
-  VocabularyOptions o;
-  o.branching = 6;
-  o.depth = 3;
-  o.seed = 1;
-  auto v = TrainVocabulary(images, o);
-  REQUIRE(v.ok());
-  auto voc = Vocabulary::Create(&*v);
+  const map::VocabularyData v = Trained(images, 6, 3, /*seed=*/1);
+  auto voc = Vocabulary::Create(&v);
   REQUIRE(voc.ok());
   std::mt19937_64 rng(123);
   for (int t = 0; t < 2000; ++t) {
     const std::vector<uint8_t> d = RandomDescriptor(rng);
-    REQUIRE(voc->Quantize(d.data()) == BruteForceQuantize(*v, d.data()));
+    REQUIRE(voc->Quantize(d.data()) == BruteForceQuantize(v, d.data()));
   }
   // Training descriptors too (they have exact or near ties with centres).
   for (int r = 0; r < images[0].rows; ++r) {
     REQUIRE(voc->Quantize(images[0].ptr<uint8_t>(r)) ==
-            BruteForceQuantize(*v, images[0].ptr<uint8_t>(r)));
+            BruteForceQuantize(v, images[0].ptr<uint8_t>(r)));
   }
   // Ties go to the lowest child: a descriptor equidistant from all root children.
   map::VocabularyData tie;
@@ -277,23 +279,19 @@ TEST_CASE("IDF is log(N / images containing the word) and Transform weights tf-i
     }
     images.push_back(m);
   }
-  VocabularyOptions o;
-  o.branching = 4;
-  o.depth = 1;
-  auto v = TrainVocabulary(images, o);
-  REQUIRE(v.ok());
-  auto voc = Vocabulary::Create(&*v);
+  const map::VocabularyData v = Trained(images, 4, 1);
+  auto voc = Vocabulary::Create(&v);
   REQUIRE(voc.ok());
   // Reference document frequencies by quantising every image.
-  std::vector<int> df(v->num_words(), 0);
+  std::vector<int> df(v.num_words(), 0);
   for (const cv::Mat& m : images) {
     std::set<uint32_t> seen;
     for (int r = 0; r < m.rows; ++r) seen.insert(voc->Quantize(m.ptr<uint8_t>(r)));
     for (uint32_t w : seen) ++df[w];
   }
-  for (int64_t w = 0; w < v->num_words(); ++w) {
+  for (int64_t w = 0; w < v.num_words(); ++w) {
     REQUIRE(df[w] > 0);
-    CHECK(v->word_idf[w] == Approx(std::log(8.0 / df[w])).margin(1e-6));
+    CHECK(v.word_idf[w] == Approx(std::log(8.0 / df[w])).margin(1e-6));
   }
   const uint32_t rare = voc->Quantize(c.prototypes[3].data());
   CHECK(df[rare] == 2);
@@ -308,13 +306,13 @@ TEST_CASE("IDF is log(N / images containing the word) and Transform weights tf-i
     sum += bow[i].second;
   }
   CHECK(sum == Approx(1.0).margin(1e-6));
-  std::vector<double> expect(v->num_words(), 0.0);
+  std::vector<double> expect(v.num_words(), 0.0);
   for (int r = 0; r < images[0].rows; ++r) {
     expect[voc->Quantize(images[0].ptr<uint8_t>(r))] += 1.0 / images[0].rows;
   }
   double norm = 0;
-  for (int64_t w = 0; w < v->num_words(); ++w) {
-    expect[w] *= v->word_idf[w];
+  for (int64_t w = 0; w < v.num_words(); ++w) {
+    expect[w] *= v.word_idf[w];
     norm += expect[w];
   }
   for (const auto& [w, x] : bow) CHECK(x == Approx(expect[w] / norm).margin(1e-6));
@@ -364,16 +362,11 @@ TEST_CASE("degenerate training input", "[vocabulary]") {
     CHECK(Vocabulary::Create(&*v)->Transform(same).empty());
   }
   SECTION("small clusters deep in the tree stop early") {
-    const std::vector<cv::Mat> images = RandomImages(4, 30, 8);
-    o.branching = 3;
-    o.depth = 6;
-    auto v = TrainVocabulary(images, o);
-    REQUIRE(v.ok());
-    auto voc = Vocabulary::Create(&*v);
-    REQUIRE(voc.ok());
+    const map::VocabularyData v = Trained(RandomImages(4, 30, 8), 3, 6);
+    REQUIRE(Vocabulary::Create(&v).ok());
     // 120 distinct descriptors: at most one leaf per distinct descriptor.
-    CHECK(v->num_words() <= 120);
-    CHECK(v->num_words() >= 27);
+    CHECK(v.num_words() <= 120);
+    CHECK(v.num_words() >= 27);
   }
   SECTION("errors") {
     auto none = TrainVocabulary({}, o);
@@ -419,44 +412,39 @@ TEST_CASE("VocabularyOptions::Validate names the field", "[vocabulary]") {
 }
 
 TEST_CASE("Vocabulary::Create refuses broken structure, naming the node", "[vocabulary]") {
-  const std::vector<cv::Mat> images = RandomImages(4, 60, 2);
-  VocabularyOptions o;
-  o.branching = 3;
-  o.depth = 2;
-  auto v = TrainVocabulary(images, o);
-  REQUIRE(v.ok());
-  REQUIRE(Vocabulary::Create(&*v).ok());
+  const map::VocabularyData v = Trained(RandomImages(4, 60, 2), 3, 2);
+  REQUIRE(Vocabulary::Create(&v).ok());
   CHECK(!Vocabulary::Create(nullptr).ok());
 
-  map::VocabularyData x = *v;
+  map::VocabularyData x = v;
   x.node_parent[2] = 5;  // Parent after child.
   auto r = Vocabulary::Create(&x);
   REQUIRE(!r.ok());
   CHECK_THAT(r.status().message(), Catch::Contains("node 2"));
 
-  x = *v;
+  x = v;
   x.node_descriptor.pop_back();
   CHECK(!Vocabulary::Create(&x).ok());
 
-  x = *v;
+  x = v;
   x.node_word[0] = 0;  // Root with a word.
   r = Vocabulary::Create(&x);
   REQUIRE(!r.ok());
   CHECK_THAT(r.status().message(), Catch::Contains("inner node 0"));
 
-  x = *v;
+  x = v;
   x.word_idf.push_back(1.0f);  // A word without a leaf.
   r = Vocabulary::Create(&x);
   REQUIRE(!r.ok());
   CHECK_THAT(r.status().message(), Catch::Contains("no leaf"));
 
-  x = *v;
+  x = v;
   x.word_idf[1] = -1.0f;
   r = Vocabulary::Create(&x);
   REQUIRE(!r.ok());
   CHECK_THAT(r.status().message(), Catch::Contains("word 1"));
 
-  x = *v;
+  x = v;
   x.depth = 1;
   CHECK(!Vocabulary::Create(&x).ok());
 }
