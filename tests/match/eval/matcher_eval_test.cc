@@ -32,6 +32,18 @@ Result<std::vector<MatcherEvalDataset>> ToolDatasets(const EvalDatasetsOptions& 
   return ReadEvalDatasets(mpr::test::SourcePath("tools/eval_datasets.json"), options);
 }
 
+// The "nordland" recipe of `mapeval matcher`, its first kFrames frames.
+MatcherEvalDataset NordlandDataset() {
+  EvalDatasetsOptions so;
+  so.datasets_dir = mpr::test::DatasetsDir();
+  so.only = {"nordland"};
+  so.max_frames = kFrames;
+  auto sets = ToolDatasets(so);
+  REQUIRE(sets.ok());
+  REQUIRE(sets->size() == 1);
+  return sets->front();
+}
+
 RouteMapBuildFn Builder() {
   return [](const BuildOptions& o) { return BuildRouteMap(o, nullptr); };
 }
@@ -46,14 +58,7 @@ struct NordlandFixture {
 const NordlandFixture* Nordland(const mpr::test::TempDir& dir) {
   static std::unique_ptr<NordlandFixture> keep;
   if (keep) return keep.get();
-  EvalDatasetsOptions so;
-  so.datasets_dir = mpr::test::DatasetsDir();
-  so.only = {"nordland"};
-  so.max_frames = kFrames;
-  auto sets = ToolDatasets(so);
-  REQUIRE(sets.ok());
-  REQUIRE(sets->size() == 1);
-  const MatcherEvalDataset& ds = sets->front();
+  const MatcherEvalDataset ds = NordlandDataset();
   REQUIRE(ds.gnss_radius_m == kRadiusM);
   auto fx = std::make_unique<NordlandFixture>();
 
@@ -192,14 +197,8 @@ TEST_CASE("a query without a GNSS fix is matched ungated", "[matcher_eval][data]
 
 TEST_CASE("the evaluation table has GNSS-gated rows for Nordland", "[matcher_eval][data]") {
   if (!mpr::test::HaveDataset("nordland_64x32/summer.txt")) return;
-  EvalDatasetsOptions so;
-  so.datasets_dir = mpr::test::DatasetsDir();
-  so.only = {"nordland"};
-  so.max_frames = kFrames;
-  auto sets = ToolDatasets(so);
-  REQUIRE(sets.ok());
   MatcherEvalOptions o;
-  o.datasets = *sets;
+  o.datasets = {NordlandDataset()};
   auto r = EvaluateMatchers(o, Builder());
   REQUIRE(r.ok());
   REQUIRE(r->datasets.size() == 1);

@@ -73,15 +73,14 @@ MatcherOptions DescriptorOnly() {
 
 TEST_CASE("best-candidate search equals a linear scan", "[matcher][best]") {
   std::mt19937_64 rng(7);
-  map::RouteMap m = SyntheticMap(rng, {90, 70}, 0.0);
-  const map::RouteMap copy = m;
-  auto view = View(std::move(m));
+  const map::RouteMap m = SyntheticMap(rng, {90, 70}, 0.0);
+  auto view = View(m);
   std::uniform_real_distribution<double> u01(0, 1);
   int compared = 0;
   for (int trial = 0; trial < 300; ++trial) {
     // A random query: a map frame perturbed, or fully random.
     const int64_t src = std::uniform_int_distribution<int64_t>(0, view->num_frames() - 1)(rng);
-    auto q = DescriptorsOf(copy, src, &rng, trial % 2 ? 0.3f : 3.0f);
+    auto q = DescriptorsOf(m, src, &rng, trial % 2 ? 0.3f : 3.0f);
     if (trial % 3 == 0) {
       for (uint8_t& b : q["ldb/color"].u8) b ^= static_cast<uint8_t>(rng());
       q["bow/color"].bow = {{static_cast<uint32_t>(rng() % kWords), 0.5f},
@@ -160,9 +159,8 @@ TEST_CASE("best-candidate search equals a linear scan", "[matcher][best]") {
 
 TEST_CASE("matcher follows a walk and reports per-channel best matches", "[matcher]") {
   std::mt19937_64 rng(11);
-  map::RouteMap m = SyntheticMap(rng, {120}, 0.0);
-  const map::RouteMap copy = m;
-  auto view = View(std::move(m));
+  const map::RouteMap m = SyntheticMap(rng, {120}, 0.0);
+  auto view = View(m);
   auto matcher = Matcher::Create(view, DescriptorOnly());
   REQUIRE(matcher.ok());
   // Stored params: paper defaults, the map's weights.
@@ -172,7 +170,7 @@ TEST_CASE("matcher follows a walk and reports per-channel best matches", "[match
   int correct = 0;
   for (int64_t q = 0; q < 40; ++q) {
     const int64_t truth = 20 + q;
-    auto d = DescriptorsOf(copy, truth, &rng, 0.2f);
+    auto d = DescriptorsOf(m, truth, &rng, 0.2f);
     MatchResult r = matcher->PushDescriptors(d);
     REQUIRE(r.status != MatchStatus::kError);
     CHECK(r.query_index == q);
@@ -192,7 +190,7 @@ TEST_CASE("matcher follows a walk and reports per-channel best matches", "[match
   CHECK(correct >= 38);
   matcher->Reset();
   CHECK(matcher->queries_since_reset() == 0);
-  MatchResult r = matcher->PushDescriptors(DescriptorsOf(copy, 5));
+  MatchResult r = matcher->PushDescriptors(DescriptorsOf(m, 5));
   CHECK(r.query_index == 0);
   CHECK(r.frame_index == 5);
   CHECK(r.score == Approx(1.0));  // w = 1 after Reset: all three channels agree on 5.
@@ -255,9 +253,8 @@ TEST_CASE("GNSS gating removes a far-away false match; no fix is matched ungated
 TEST_CASE("an empty gate abstains, is recorded in the window, never votes for frame 0",
           "[matcher]") {
   std::mt19937_64 rng(5);
-  map::RouteMap m = SyntheticMap(rng, {100}, 5.0);
-  const map::RouteMap copy = m;
-  auto view = View(std::move(m));
+  const map::RouteMap m = SyntheticMap(rng, {100}, 5.0);
+  auto view = View(m);
   MatcherOptions o = DescriptorOnly();
   o.n_q = 2;
   o.v_min = 1.0;
@@ -265,8 +262,8 @@ TEST_CASE("an empty gate abstains, is recorded in the window, never votes for fr
   o.threshold = 0.0;
   auto matcher = Matcher::Create(view, o);
   REQUIRE(matcher.ok());
-  const map::GnssFix far = map::OffsetByMetres(copy.frames[0].fix, 10000.0, 0.0);  // 10 km east.
-  MatchResult r = matcher->PushDescriptors(DescriptorsOf(copy, 0), far);
+  const map::GnssFix far = map::OffsetByMetres(m.frames[0].fix, 10000.0, 0.0);  // 10 km east.
+  MatchResult r = matcher->PushDescriptors(DescriptorsOf(m, 0), far);
   CHECK(r.status == MatchStatus::kNoCandidates);
   CHECK(r.gated);
   CHECK(r.num_candidates == 0);
@@ -276,7 +273,7 @@ TEST_CASE("an empty gate abstains, is recorded in the window, never votes for fr
   for (const ChannelMatch& c : r.channels) CHECK(c.frame == -1);
   // Next query matches frame 40 exactly in all channels; the abstention still fills the window:
   // w = 2, so S(40) = 1/2 rather than 1.
-  MatchResult next = matcher->PushDescriptors(DescriptorsOf(copy, 40), copy.frames[40].fix);
+  MatchResult next = matcher->PushDescriptors(DescriptorsOf(m, 40), m.frames[40].fix);
   CHECK(next.query_index == 1);
   CHECK(next.frame_index == 40);
   CHECK(next.score == Approx(0.5));
@@ -286,9 +283,8 @@ TEST_CASE("an empty gate abstains, is recorded in the window, never votes for fr
 
 TEST_CASE("matcher votes stay inside the voting frame's segment", "[matcher]") {
   std::mt19937_64 rng(9);
-  map::RouteMap m = SyntheticMap(rng, {30, 30}, 0.0);
-  const map::RouteMap copy = m;
-  auto view = View(std::move(m));
+  const map::RouteMap m = SyntheticMap(rng, {30, 30}, 0.0);
+  auto view = View(m);
   REQUIRE(view->segment_starts() == std::vector<int64_t>{0, 30});
   MatcherOptions o = DescriptorOnly();
   o.n_q = 3;
@@ -296,18 +292,18 @@ TEST_CASE("matcher votes stay inside the voting frame's segment", "[matcher]") {
   o.v_max = 1.0;
   auto matcher = Matcher::Create(view, o);
   REQUIRE(matcher.ok());
-  matcher->PushDescriptors(DescriptorsOf(copy, 28));
-  matcher->PushDescriptors(DescriptorsOf(copy, 29));
+  matcher->PushDescriptors(DescriptorsOf(m, 28));
+  matcher->PushDescriptors(DescriptorsOf(m, 29));
   // Query 2 looks exactly like frame 5. Without the segment rule, the votes of 28 (d = 2) and
   // 29 (d = 1) would give frame 30 (the first frame of segment 1) a score of 2/3.
-  MatchResult r = matcher->PushDescriptors(DescriptorsOf(copy, 5));
+  MatchResult r = matcher->PushDescriptors(DescriptorsOf(m, 5));
   REQUIRE(r.top.size() == 1);
   CHECK(r.top[0].frame == 5);
   CHECK(r.score == Approx(1.0 / 3.0));
   CHECK(r.best_frame == 5);
   CHECK(r.segment_name == "seg0");
   // An empty BoW vector shares no word with any frame: that channel abstains.
-  auto d = DescriptorsOf(copy, 6);
+  auto d = DescriptorsOf(m, 6);
   d["bow/color"].bow.clear();
   r = matcher->PushDescriptors(d);
   CHECK(r.channels[2].channel == "bow/color");
@@ -383,17 +379,16 @@ TEST_CASE("matcher options are validated, naming the field", "[matcher][options]
 
 TEST_CASE("bad inputs are error results and leave the walk unchanged", "[matcher]") {
   std::mt19937_64 rng(2);
-  map::RouteMap m = SyntheticMap(rng, {20}, 5.0);
-  const map::RouteMap copy = m;
-  auto view = View(std::move(m));
+  const map::RouteMap m = SyntheticMap(rng, {20}, 5.0);
+  auto view = View(m);
   auto matcher = Matcher::Create(view, DescriptorOnly());
   REQUIRE(matcher.ok());
-  auto d = DescriptorsOf(copy, 3);
+  auto d = DescriptorsOf(m, 3);
   d.erase("ldb/color");
   MatchResult r = matcher->PushDescriptors(d);
   CHECK(r.status == MatchStatus::kError);
   CHECK_THAT(r.error.message(), Catch::Contains("ldb/color"));
-  d = DescriptorsOf(copy, 3);
+  d = DescriptorsOf(m, 3);
   d["gist/color"].f32.pop_back();
   r = matcher->PushDescriptors(d);
   CHECK(r.status == MatchStatus::kError);
@@ -401,7 +396,7 @@ TEST_CASE("bad inputs are error results and leave the walk unchanged", "[matcher
   map::GnssFix crazy;
   crazy.lat_deg = 123.0;
   crazy.lon_deg = 10.0;
-  r = matcher->PushDescriptors(DescriptorsOf(copy, 3), crazy);
+  r = matcher->PushDescriptors(DescriptorsOf(m, 3), crazy);
   CHECK(r.status == MatchStatus::kError);
   QueryFrame frame;
   frame.id = "q0";
@@ -411,7 +406,7 @@ TEST_CASE("bad inputs are error results and leave the walk unchanged", "[matcher
   CHECK_THAT(r.error.message(), Catch::Contains("create_extractors"));
   CHECK(matcher->queries_since_reset() == 0);
   // Aliased keys are accepted.
-  auto alias = DescriptorsOf(copy, 3);
+  auto alias = DescriptorsOf(m, 3);
   CHECK(matcher->PushDescriptors(alias).status == MatchStatus::kMatched);
   CHECK(matcher->queries_since_reset() == 1);
   // JSON of an error and of a match.
@@ -419,40 +414,39 @@ TEST_CASE("bad inputs are error results and leave the walk unchanged", "[matcher
   const auto j = MatchResultToJson(matcher->PushDescriptors(alias));
   CHECK(j["status"] == "matched");
   CHECK(j["frame_index"] == 3);
-  CHECK(j["lat_deg"] == copy.frames[3].fix.lat_deg);  // Ungated, but frame 3 has a position.
+  CHECK(j["lat_deg"] == m.frames[3].fix.lat_deg);  // Ungated, but frame 3 has a position.
   CHECK(j["channels"].size() == 3);
 }
 
 TEST_CASE("map view: channel selection, consistency checks, sharing across threads",
           "[matcher][view]") {
   std::mt19937_64 rng(4);
-  map::RouteMap m = SyntheticMap(rng, {50, 50}, 5.0);
-  const map::RouteMap copy = m;
+  const map::RouteMap m = SyntheticMap(rng, {50, 50}, 5.0);
   MapViewOptions sel;
   sel.channels = {"ldb/color"};
-  auto only_ldb = View(copy, sel);
+  auto only_ldb = View(m, sel);
   CHECK(only_ldb->ChannelNames() == std::vector<std::string>{"ldb/color"});
   CHECK(only_ldb->route_map().channels.size() == 1);
   sel.channels = {"gist/ir"};
-  auto missing = MapView::FromRouteMap(copy, sel, "x.h5");
+  auto missing = MapView::FromRouteMap(m, sel, "x.h5");
   REQUIRE_FALSE(missing.ok());
   CHECK_THAT(missing.status().message(),
              Catch::Contains("x.h5") && Catch::Contains("gist/infrared"));
-  map::RouteMap broken = copy;
+  map::RouteMap broken = m;
   broken.channels[0].f32.resize(broken.channels[0].f32.size() - kL2Dim);
   auto b = MapView::FromRouteMap(std::move(broken), {}, "broken.h5");
   REQUIRE_FALSE(b.ok());
   CHECK_THAT(b.status().message(), Catch::Contains("broken.h5") && Catch::Contains("gist/color"));
-  map::RouteMap seg = copy;
+  map::RouteMap seg = m;
   seg.frames[60].segment = 0;
   auto s = MapView::FromRouteMap(std::move(seg), {}, "seg.h5");
   REQUIRE_FALSE(s.ok());
   CHECK_THAT(s.status().message(), Catch::Contains("frames[60].segment"));
 
   // Gate equals a linear scan over the positions.
-  auto view = View(copy);
+  auto view = View(m);
   for (int j = 0; j < 100; j += 7) {
-    const map::GnssFix fix = map::OffsetByMetres(copy.frames[j].fix, 4.0, 1.0);
+    const map::GnssFix fix = map::OffsetByMetres(m.frames[j].fix, 4.0, 1.0);
     auto gate = view->FramesNear(fix, 12.0);
     REQUIRE(gate.ok());
     auto p = map::ToUtm(fix.lat_deg, fix.lon_deg, view->utm_zone(), view->utm_north());
@@ -468,7 +462,7 @@ TEST_CASE("map view: channel selection, consistency checks, sharing across threa
 
   // Two matchers on two threads share one view and agree with a single-threaded run.
   std::vector<std::map<std::string, Descriptor>> queries;
-  for (int q = 0; q < 60; ++q) queries.push_back(DescriptorsOf(copy, (q * 3) % 100, &rng, 0.5f));
+  for (int q = 0; q < 60; ++q) queries.push_back(DescriptorsOf(m, (q * 3) % 100, &rng, 0.5f));
   auto run = [&](std::vector<int64_t>* out) {
     auto mt = Matcher::Create(view, DescriptorOnly());
     if (!mt.ok()) return;
