@@ -10,6 +10,7 @@
 #include <sstream>
 #include <utility>
 
+#include "mpr/map/core/enum_names.h"
 #include "mpr/map/core/file_util.h"
 
 namespace mpr::map::h5 {
@@ -279,29 +280,14 @@ Result<std::vector<std::string>> ReadStringElements(hid_t file_type, hid_t space
   return out;
 }
 
+constexpr EnumName<DType> kDTypeNames[] = {
+    {DType::kFloat64, "float64"}, {DType::kFloat32, "float32"}, {DType::kInt64, "int64"},
+    {DType::kInt32, "int32"},     {DType::kUint32, "uint32"},   {DType::kUint8, "uint8"},
+    {DType::kString, "string"}};
+
 }  // namespace
 
-const char* DTypeName(DType type) {
-  switch (type) {
-    case DType::kFloat64:
-      return "float64";
-    case DType::kFloat32:
-      return "float32";
-    case DType::kInt64:
-      return "int64";
-    case DType::kInt32:
-      return "int32";
-    case DType::kUint32:
-      return "uint32";
-    case DType::kUint8:
-      return "uint8";
-    case DType::kString:
-      return "string";
-    case DType::kOther:
-      break;
-  }
-  return "unsupported type";
-}
+const char* DTypeName(DType type) { return NameOf(kDTypeNames, type, "unsupported type"); }
 
 uint64_t DatasetInfo::num_elements() const {
   uint64_t n = 1;
@@ -313,6 +299,12 @@ uint64_t DatasetInfo::num_elements() const {
 // Group.
 
 Group::Group() = default;
+Group::Group(std::shared_ptr<Handle> handle, std::string file, std::string path,
+             bool verify_checksums)
+    : handle_(std::move(handle)),
+      file_(std::move(file)),
+      path_(std::move(path)),
+      verify_checksums_(verify_checksums) {}
 Group::~Group() = default;
 Group::Group(Group&&) noexcept = default;
 Group& Group::operator=(Group&&) noexcept = default;
@@ -376,12 +368,8 @@ Result<Group> Group::OpenGroup(const std::string& name) const {
   if (type != H5I_GROUP) return Status::Corrupt(Where(name) + ": is not a group");
   const hid_t id = H5Gopen2(handle_->id(), name.c_str(), H5P_DEFAULT);
   if (id < 0) return H5Failure(StatusCode::kCorrupt, Where(name), "opening group");
-  Group g;
-  g.handle_ = std::make_shared<Handle>(id, &H5Gclose);
-  g.file_ = file_;
-  g.path_ = JoinPath(path_, name);
-  g.verify_checksums_ = verify_checksums_;
-  return g;
+  return Group(std::make_shared<Handle>(id, &H5Gclose), file_, JoinPath(path_, name),
+               verify_checksums_);
 }
 
 Result<Group> Group::CreateGroup(const std::string& name) {
@@ -390,38 +378,42 @@ Result<Group> Group::CreateGroup(const std::string& name) {
   H5Pset_create_intermediate_group(lcpl.id(), 1);
   const hid_t id = H5Gcreate2(handle_->id(), name.c_str(), lcpl.id(), H5P_DEFAULT, H5P_DEFAULT);
   if (id < 0) return H5Failure(StatusCode::kIoError, Where(name), "creating group");
-  Group g;
-  g.handle_ = std::make_shared<Handle>(id, &H5Gclose);
-  g.file_ = file_;
-  g.path_ = JoinPath(path_, name);
-  g.verify_checksums_ = verify_checksums_;
-  return g;
+  return Group(std::make_shared<Handle>(id, &H5Gclose), file_, JoinPath(path_, name),
+               verify_checksums_);
 }
+
+namespace {
+
+// Callback of H5Literate (Info = H5L_info_t) and H5Aiterate2 (H5A_info_t): appends each name to
+// the std::vector<std::string> at `names`.
+template <typename Info>
+herr_t AppendName(hid_t, const char* name, const Info*, void* names) {
+  static_cast<std::vector<std::string>*>(names)->emplace_back(name);
+  return 0;
+}
+
+// The names `iterate` (H5Literate: links, H5Aiterate2: attributes) visits at `id`, in name
+// order; a failure is kCorrupt naming `where` and `what` was being listed.
+template <typename Info, typename Iterate>
+Result<std::vector<std::string>> IteratedNames(Iterate iterate, hid_t id, const std::string& where,
+                                               const char* what) {
+  std::vector<std::string> names;
+  if (iterate(id, H5_INDEX_NAME, H5_ITER_INC, nullptr, &AppendName<Info>, &names) < 0) {
+    return H5Failure(StatusCode::kCorrupt, where, what);
+  }
+  return names;
+}
+
+}  // namespace
 
 Result<std::vector<std::string>> Group::ChildNames() const {
   MPR_H5_GUARD();
-  std::vector<std::string> names;
-  auto cb = [](hid_t, const char* name, const H5L_info_t*, void* data) -> herr_t {
-    static_cast<std::vector<std::string>*>(data)->emplace_back(name);
-    return 0;
-  };
-  if (H5Literate(handle_->id(), H5_INDEX_NAME, H5_ITER_INC, nullptr, cb, &names) < 0) {
-    return H5Failure(StatusCode::kCorrupt, Where(), "listing group members");
-  }
-  return names;
+  return IteratedNames<H5L_info_t>(&H5Literate, handle_->id(), Where(), "listing group members");
 }
 
 Result<std::vector<std::string>> Group::AttributeNames() const {
   MPR_H5_GUARD();
-  std::vector<std::string> names;
-  auto cb = [](hid_t, const char* name, const H5A_info_t*, void* data) -> herr_t {
-    static_cast<std::vector<std::string>*>(data)->emplace_back(name);
-    return 0;
-  };
-  if (H5Aiterate2(handle_->id(), H5_INDEX_NAME, H5_ITER_INC, nullptr, cb, &names) < 0) {
-    return H5Failure(StatusCode::kCorrupt, Where(), "listing attributes");
-  }
-  return names;
+  return IteratedNames<H5A_info_t>(&H5Aiterate2, handle_->id(), Where(), "listing attributes");
 }
 
 Status Group::Move(const std::string& from, const std::string& to) {
@@ -1037,18 +1029,16 @@ Result<std::vector<std::string>> Group::ReadStrings(const std::string& name) con
 // File.
 
 File::File() = default;
+File::File(std::shared_ptr<Handle> handle, std::string path, bool verify_checksums)
+    : handle_(std::move(handle)), path_(std::move(path)), verify_checksums_(verify_checksums) {}
 File::~File() = default;
 File::File(File&&) noexcept = default;
 File& File::operator=(File&&) noexcept = default;
 
 Group File::Root() const {
   MPR_H5_GUARD();
-  Group g;
-  g.handle_ = std::make_shared<Handle>(H5Gopen2(handle_->id(), "/", H5P_DEFAULT), &H5Gclose);
-  g.file_ = path_;
-  g.path_ = "/";
-  g.verify_checksums_ = verify_checksums_;
-  return g;
+  return Group(std::make_shared<Handle>(H5Gopen2(handle_->id(), "/", H5P_DEFAULT), &H5Gclose),
+               path_, "/", verify_checksums_);
 }
 
 namespace {
@@ -1075,11 +1065,7 @@ Result<File> File::Open(const std::string& path, Mode mode, bool verify_checksum
   if (id < 0) {
     return H5Failure(StatusCode::kCorrupt, path, "opening HDF5 file (truncated or damaged?)");
   }
-  File f;
-  f.handle_ = std::make_shared<Handle>(id, &H5Fclose);
-  f.path_ = path;
-  f.verify_checksums_ = verify_checksums;
-  return f;
+  return File(std::make_shared<Handle>(id, &H5Fclose), path, verify_checksums);
 }
 
 Result<File> File::OpenInMemoryCopy(const std::string& path, bool verify_checksums) {
@@ -1099,11 +1085,7 @@ Result<File> File::OpenInMemoryCopy(const std::string& path, bool verify_checksu
   if (id < 0) {
     return H5Failure(StatusCode::kCorrupt, path, "opening HDF5 file image (truncated or damaged?)");
   }
-  File f;
-  f.handle_ = std::make_shared<Handle>(id, &H5Fclose);
-  f.path_ = path;
-  f.verify_checksums_ = verify_checksums;
-  return f;
+  return File(std::make_shared<Handle>(id, &H5Fclose), path, verify_checksums);
 }
 
 Result<File> File::Create(const std::string& path) {
@@ -1117,10 +1099,7 @@ Result<File> File::Create(const std::string& path) {
   }
   const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.id());
   if (id < 0) return H5Failure(StatusCode::kIoError, path, "creating HDF5 file");
-  File f;
-  f.handle_ = std::make_shared<Handle>(id, &H5Fclose);
-  f.path_ = path;
-  return f;
+  return File(std::make_shared<Handle>(id, &H5Fclose), path, /*verify_checksums=*/true);
 }
 
 Status File::Close() {

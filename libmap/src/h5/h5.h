@@ -216,6 +216,8 @@ class Group {
 
  private:
   friend class File;
+  /// The group at absolute `path` of `file`, through its open group handle.
+  Group(std::shared_ptr<Handle> handle, std::string file, std::string path, bool verify_checksums);
   template <typename T>
   Status WriteArrayImpl(const std::string& name, const std::vector<uint64_t>& dims, const T* data,
                         const ArrayOptions& options);
@@ -257,6 +259,8 @@ class File {
   Status Close();
 
  private:
+  /// The file at `path`, through its open file handle.
+  File(std::shared_ptr<Handle> handle, std::string path, bool verify_checksums);
   std::shared_ptr<Handle> handle_;
   std::string path_;
   bool verify_checksums_ = true;
