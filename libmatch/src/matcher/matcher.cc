@@ -53,6 +53,8 @@ constexpr map::EnumName<MatchStatus> kMatchStatusNames[] = {
     {MatchStatus::kNotInMap, "not_in_map"},
     {MatchStatus::kNoCandidates, "no_candidates"},
     {MatchStatus::kError, "error"}};
+constexpr map::EnumName<DecisionRule> kDecisionRuleNames[] = {
+    {DecisionRule::kCalibrated, "calibrated"}, {DecisionRule::kPaper, "paper"}};
 constexpr map::EnumName<SearchMode> kSearchModeNames[] = {
     {SearchMode::kAuto, "auto"}, {SearchMode::kExact, "exact"}, {SearchMode::kAnn, "ann"}};
 constexpr map::EnumName<SearchPath> kSearchPathNames[] = {
@@ -65,12 +67,12 @@ const char* MatchStatusName(MatchStatus status) {
 }
 
 const char* DecisionRuleName(DecisionRule rule) {
-  return rule == DecisionRule::kPaper ? "paper" : "calibrated";
+  return map::NameOf(kDecisionRuleNames, rule, "calibrated");
 }
 
 Result<DecisionRule> ParseDecisionRule(const std::string& name) {
-  if (name == "calibrated") return DecisionRule::kCalibrated;
-  if (name == "paper") return DecisionRule::kPaper;
+  Result<DecisionRule> rule = map::ParseName(kDecisionRuleNames, name, "decision");
+  if (rule.ok()) return rule;
   return Status::InvalidArgument("decision " + Quote(name) + " is not one of: calibrated, paper");
 }
 

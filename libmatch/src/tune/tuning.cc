@@ -560,6 +560,8 @@ constexpr map::EnumName<ThresholdObjective> kThresholdObjectiveNames[] = {
     {ThresholdObjective::kMaxF1, "max-f1"},
     {ThresholdObjective::kRecallAtPrecision, "recall-at-precision"},
     {ThresholdObjective::kInmapRecallAtPrecision, "inmap-recall-at-precision"}};
+constexpr map::EnumName<WeightCombine> kWeightCombineNames[] = {{WeightCombine::kMean, "mean"},
+                                                                {WeightCombine::kBest, "best"}};
 
 // The table's value named `name`, or InvalidArgument "<what> '<name>' is not one of a, b, c".
 template <typename E, size_t N>
@@ -591,13 +593,11 @@ Result<ThresholdObjective> ParseThresholdObjective(const std::string& name) {
 }
 
 const char* WeightCombineName(WeightCombine combine) {
-  return combine == WeightCombine::kMean ? "mean" : "best";
+  return map::NameOf(kWeightCombineNames, combine, "best");
 }
 
 Result<WeightCombine> ParseWeightCombine(const std::string& name) {
-  if (name == "mean") return WeightCombine::kMean;
-  if (name == "best") return WeightCombine::kBest;
-  return Status::InvalidArgument("combine '" + name + "' is not one of mean, best");
+  return ParseOneOf(kWeightCombineNames, name, "combine");
 }
 
 double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
