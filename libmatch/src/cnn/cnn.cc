@@ -461,10 +461,7 @@ Result<std::unique_ptr<Extractor>> CreateCnnExtractor(const ChannelName& channel
                                                       const ExtractorContext& context) {
   MPR_ASSIGN_OR_RETURN(const KindFacts* facts, FindKind("cnn"));
   if (channel.kind != "cnn") return Status::InvalidArgument("not a CNN channel");
-  const bool accepted = (channel.modality == Modality::kColor && facts->accepts_color) ||
-                        (channel.modality == Modality::kDepth && facts->accepts_depth) ||
-                        (channel.modality == Modality::kInfrared && facts->accepts_infrared);
-  if (!accepted) {
+  if (!facts->Accepts(channel.modality)) {
     return Status::InvalidArgument(std::string("the CNN kind does not accept modality ") +
                                    ModalityName(channel.modality));
   }

@@ -61,19 +61,19 @@ Result<const KindFacts*> FindKind(const std::string& kind) {
 
 std::string ChannelName::ToString() const { return kind + "/" + ModalityName(modality); }
 
-namespace {
-
-bool Accepts(const KindFacts& facts, Modality m) {
+bool KindFacts::Accepts(Modality m) const {
   switch (m) {
     case Modality::kColor:
-      return facts.accepts_color;
+      return accepts_color;
     case Modality::kDepth:
-      return facts.accepts_depth;
+      return accepts_depth;
     case Modality::kInfrared:
-      return facts.accepts_infrared;
+      return accepts_infrared;
   }
   return false;
 }
+
+namespace {
 
 double WeightOf(const KindFacts& facts, Modality m) {
   switch (m) {
@@ -99,7 +99,7 @@ Result<ChannelName> ParseChannelName(const std::string& name) {
   if (!facts.ok()) return facts.status().WithContext("channel \"" + name + "\"");
   auto modality = ParseModality(name.substr(slash + 1));
   if (!modality.ok()) return modality.status().WithContext("channel \"" + name + "\"");
-  if (!Accepts(**facts, *modality)) {
+  if (!(*facts)->Accepts(*modality)) {
     return Status::InvalidArgument("channel \"" + name + "\": descriptor kind \"" + (*facts)->kind +
                                    "\" is not computed on " + ModalityName(*modality) + " images");
   }

@@ -12,6 +12,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "descriptors/channel_extractor.h"
+
 namespace mpr::match {
 
 namespace {
@@ -520,49 +522,38 @@ Status Gist::Compute(const cv::Mat& image, std::vector<float>* out) const {
 
 namespace {
 
-class GistExtractor final : public Extractor {
+class GistExtractor final : public ChannelExtractor {
  public:
   GistExtractor(const ChannelName& channel, std::unique_ptr<Gist> gist, const KindFacts& facts,
                 const ExtractorContext& context)
-      : name_(channel.ToString()),
-        modality_(channel.modality),
-        gist_(std::move(gist)),
-        facts_(facts),
-        size_(context.image_width, context.image_height) {}
+      : ChannelExtractor(channel, facts, context), gist_(std::move(gist)) {}
 
-  const std::string& channel() const override { return name_; }
-  const KindFacts& facts() const override { return facts_; }
-  Modality modality() const override { return modality_; }
   int64_t dimension() const override {
     return static_cast<int64_t>(gist_->options().ValuesPerChannel()) *
-           (modality_ == Modality::kColor ? 3 : 1);
+           (modality() == Modality::kColor ? 3 : 1);
   }
   nlohmann::json params() const override {
     nlohmann::json j = gist_->options().ToJson();
-    if (modality_ != Modality::kDepth) j.erase("depth_conversion");
+    if (modality() != Modality::kDepth) j.erase("depth_conversion");
     return j;
   }
 
   Status Extract(const cv::Mat& image, Descriptor* out) const override {
-    MPR_RETURN_IF_ERROR(CheckExtractorInput(name_, image, modality_, size_.width, size_.height));
+    MPR_RETURN_IF_ERROR(CheckInput(image));
     Status s;
     out->u8.clear();
     out->bow.clear();
-    if (modality_ == Modality::kColor) {
+    if (modality() == Modality::kColor) {
       s = gist_->Compute(image, &out->f32);
     } else {
-      s = gist_->Compute(ToDescribable8Bit(image, modality_, gist_->options().depth_conversion),
+      s = gist_->Compute(ToDescribable8Bit(image, modality(), gist_->options().depth_conversion),
                          &out->f32);
     }
-    return s.ok() ? s : s.WithContext(name_);
+    return s.ok() ? s : s.WithContext(channel());
   }
 
  private:
-  std::string name_;
-  Modality modality_;
   std::unique_ptr<Gist> gist_;
-  const KindFacts& facts_;
-  cv::Size size_;
 };
 
 }  // namespace

@@ -9,6 +9,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "descriptors/channel_extractor.h"
 #include "mpr/map/core/enum_names.h"
 
 namespace mpr::match {
@@ -222,22 +223,16 @@ Status ComputeLdb(const cv::Mat& image, const LdbOptions& options, std::vector<u
 
 namespace {
 
-class LdbExtractor final : public Extractor {
+class LdbExtractor final : public ChannelExtractor {
  public:
   LdbExtractor(const ChannelName& channel, const LdbOptions& options, const KindFacts& facts,
                const ExtractorContext& context)
-      : name_(channel.ToString()),
-        modality_(channel.modality),
+      : ChannelExtractor(channel, facts, context),
         options_(options),
         planes_(options.ResolvedPlanes(channel.modality)),
         needs_intensity_(std::any_of(planes_.begin(), planes_.end(),
-                                     [](LdbPlane p) { return p != LdbPlane::kInvariant; })),
-        facts_(facts),
-        size_(context.image_width, context.image_height) {}
+                                     [](LdbPlane p) { return p != LdbPlane::kInvariant; })) {}
 
-  const std::string& channel() const override { return name_; }
-  const KindFacts& facts() const override { return facts_; }
-  Modality modality() const override { return modality_; }
   int64_t dimension() const override {
     return static_cast<int64_t>(options_.NumBytes()) * static_cast<int64_t>(planes_.size());
   }
@@ -249,20 +244,20 @@ class LdbExtractor final : public Extractor {
     if (std::find(planes_.begin(), planes_.end(), LdbPlane::kInvariant) == planes_.end()) {
       j.erase("alpha");
     }
-    if (modality_ != Modality::kDepth) j.erase("depth_conversion");
+    if (modality() != Modality::kDepth) j.erase("depth_conversion");
     return j;
   }
 
   Status Extract(const cv::Mat& image, Descriptor* out) const override {
-    MPR_RETURN_IF_ERROR(CheckExtractorInput(name_, image, modality_, size_.width, size_.height));
+    MPR_RETURN_IF_ERROR(CheckInput(image));
     Status s;
     // The intensity plane, made once and only when a plane needs it (the paper's one-plane
     // ldb/color describes the invariant image alone).
     cv::Mat intensity;
     if (needs_intensity_) {
-      intensity = modality_ == Modality::kColor
+      intensity = modality() == Modality::kColor
                       ? ToGrey(image)
-                      : ToDescribable8Bit(image, modality_, options_.depth_conversion);
+                      : ToDescribable8Bit(image, modality(), options_.depth_conversion);
     }
     out->f32.clear();
     out->bow.clear();
@@ -284,17 +279,13 @@ class LdbExtractor final : public Extractor {
       if (!s.ok()) break;
       out->u8.insert(out->u8.end(), bits.begin(), bits.end());
     }
-    return s.ok() ? s : s.WithContext(name_);
+    return s.ok() ? s : s.WithContext(channel());
   }
 
  private:
-  std::string name_;
-  Modality modality_;
   LdbOptions options_;
   std::vector<LdbPlane> planes_;
   bool needs_intensity_;  ///< Some plane is the intensity image or derived from it.
-  const KindFacts& facts_;
-  cv::Size size_;
 };
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "descriptors/channel_extractor.h"
 #include "mpr/match/descriptors/preprocess.h"
 #include "mpr/match/descriptors/vocabulary.h"
 
@@ -20,22 +21,15 @@ namespace {
 
 constexpr const char* kFingerprintKey = "vocabulary_fingerprint";
 
-class BowExtractor final : public Extractor {
+class BowExtractor final : public ChannelExtractor {
  public:
-  BowExtractor(std::string channel, const KindFacts* facts, Modality modality, OrbOptions orb,
-               Vocabulary vocabulary, std::string fingerprint, int width, int height)
-      : channel_(std::move(channel)),
-        facts_(facts),
-        modality_(modality),
+  BowExtractor(const ChannelName& channel, const KindFacts& facts, const ExtractorContext& context,
+               OrbOptions orb, Vocabulary vocabulary, std::string fingerprint)
+      : ChannelExtractor(channel, facts, context),
         orb_(orb),
         vocabulary_(std::move(vocabulary)),
-        fingerprint_(std::move(fingerprint)),
-        width_(width),
-        height_(height) {}
+        fingerprint_(std::move(fingerprint)) {}
 
-  const std::string& channel() const override { return channel_; }
-  const KindFacts& facts() const override { return *facts_; }
-  Modality modality() const override { return modality_; }
   int64_t dimension() const override { return vocabulary_.num_words(); }
   nlohmann::json params() const override {
     nlohmann::json j = orb_.ToJson();
@@ -44,10 +38,10 @@ class BowExtractor final : public Extractor {
   }
 
   Status Extract(const cv::Mat& image, Descriptor* out) const override {
-    if (out == nullptr) return Status::InvalidArgument(channel_ + ": null output descriptor");
-    MPR_RETURN_IF_ERROR(CheckExtractorInput(channel_, image, modality_, width_, height_));
+    if (out == nullptr) return Status::InvalidArgument(channel() + ": null output descriptor");
+    MPR_RETURN_IF_ERROR(CheckInput(image));
     auto desc = ExtractOrbDescriptors(image, orb_);
-    if (!desc.ok()) return desc.status().WithContext(channel_);
+    if (!desc.ok()) return desc.status().WithContext(channel());
     out->f32.clear();
     out->u8.clear();
     out->bow = vocabulary_.Transform(*desc);
@@ -55,13 +49,9 @@ class BowExtractor final : public Extractor {
   }
 
  private:
-  std::string channel_;
-  const KindFacts* facts_;
-  Modality modality_;
   OrbOptions orb_;
   Vocabulary vocabulary_;
   std::string fingerprint_;
-  int width_, height_;
 };
 
 }  // namespace
@@ -142,15 +132,11 @@ Result<cv::Mat> ExtractOrbDescriptors(const cv::Mat& image, const OrbOptions& op
 Result<std::unique_ptr<Extractor>> CreateBowExtractor(const ChannelName& channel,
                                                       const nlohmann::json& params,
                                                       const ExtractorContext& context) {
-  const std::string name = channel.ToString();
   MPR_ASSIGN_OR_RETURN(const KindFacts* facts, FindKind("bow"));
   if (channel.kind != "bow") {
     return Status::InvalidArgument("not a bag-of-words channel");
   }
-  const bool accepted = (channel.modality == Modality::kColor && facts->accepts_color) ||
-                        (channel.modality == Modality::kDepth && facts->accepts_depth) ||
-                        (channel.modality == Modality::kInfrared && facts->accepts_infrared);
-  if (!accepted) {
+  if (!facts->Accepts(channel.modality)) {
     return Status::InvalidArgument(std::string("the bag-of-words kind does not accept modality ") +
                                    ModalityName(channel.modality));
   }
@@ -193,8 +179,7 @@ Result<std::unique_ptr<Extractor>> CreateBowExtractor(const ChannelName& channel
                             actual);
   }
   return std::unique_ptr<Extractor>(
-      std::make_unique<BowExtractor>(name, facts, channel.modality, *orb, std::move(*voc), actual,
-                                     context.image_width, context.image_height));
+      std::make_unique<BowExtractor>(channel, *facts, context, *orb, std::move(*voc), actual));
 }
 
 double BowSimilarity(const BowVector& a, const BowVector& b) {

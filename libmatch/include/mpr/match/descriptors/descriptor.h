@@ -55,6 +55,9 @@ struct KindFacts {
   bool higher_is_closer;  ///< True for similarities (BoW), false for distances.
   bool accepts_color, accepts_depth, accepts_infrared;
   double paper_weight_color, paper_weight_depth, paper_weight_infrared;  ///< Table 3; 0 = n/a.
+
+  /// True if the kind is computed on images of modality `m` (accepts_color, ...).
+  bool Accepts(Modality m) const;
 };
 
 /// The table of all kinds (in a fixed order: gist, ldb, bow, cnn).
