@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 
@@ -719,6 +720,29 @@ Status AddAnnIndices(map::RouteMap* map, const std::vector<std::string>& channel
   return Status::Ok();
 }
 
+namespace {
+
+// What mapindex and mapcalibrate share: reads the map at `input` whole (its schema version into
+// *sum), refuses one without frames, lets `change` add its part, and writes the map atomically
+// to `output` ("" = back to `input`). *sum also gets the frame count and the wall time.
+template <typename Summary>
+Status RewriteMapFile(const std::string& input, const std::string& output, Summary* sum,
+                      const std::function<Status(RouteMap*)>& change) {
+  const double t0 = NowSeconds();
+  MPR_ASSIGN_OR_RETURN(auto version, map::ReadMapSchemaVersion(input));
+  sum->schema_major_before = version.first;
+  sum->schema_minor_before = version.second;
+  MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input));
+  if (route.frames.empty()) return Status::InvalidArgument(input + ": the map has no frames");
+  sum->frames = static_cast<int64_t>(route.frames.size());
+  MPR_RETURN_IF_ERROR(change(&route));
+  MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, output.empty() ? input : output));
+  sum->seconds = NowSeconds() - t0;
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status IndexMapOptions::Validate() const {
   if (remove && !channels.empty()) {
     return Status::InvalidArgument("remove: drops every graph; do not name channels with it");
@@ -730,26 +754,20 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
                                   const IndexMapOptions& options) {
   try {
     MPR_RETURN_IF_ERROR(options.Validate());
-    const double t0 = NowSeconds();
     IndexSummary sum;
-    MPR_ASSIGN_OR_RETURN(auto version, map::ReadMapSchemaVersion(input));
-    sum.schema_major_before = version.first;
-    sum.schema_minor_before = version.second;
-    MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input));
-    if (route.frames.empty()) return Status::InvalidArgument(input + ": the map has no frames");
-    sum.frames = static_cast<int64_t>(route.frames.size());
-    const size_t before = route.ann.size();
-    if (options.remove) {
-      sum.removed = static_cast<int>(before);
-      route.ann.clear();
-    } else {
+    MPR_RETURN_IF_ERROR(RewriteMapFile(input, output, &sum, [&](RouteMap* route) -> Status {
+      if (options.remove) {
+        sum.removed = static_cast<int>(route->ann.size());
+        route->ann.clear();
+        return Status::Ok();
+      }
       std::vector<std::string> old_channels;
-      for (const map::AnnIndexData& a : route.ann) old_channels.push_back(a.channel);
-      auto added = AddAnnIndices(&route, options.channels, options.hnsw, &sum.channels,
-                                 &sum.channel_seconds);
+      for (const map::AnnIndexData& a : route->ann) old_channels.push_back(a.channel);
+      auto added =
+          AddAnnIndices(route, options.channels, options.hnsw, &sum.channels, &sum.channel_seconds);
       if (!added.ok()) return added.WithContext(input);
       for (const std::string& c : sum.channels) {
-        const map::AnnIndexData* a = route.FindAnn(c);
+        const map::AnnIndexData* a = route->FindAnn(c);
         sum.channel_bytes.push_back(
             a == nullptr ? 0
                          : static_cast<int64_t>(a->levels.size() * sizeof(int32_t) +
@@ -759,9 +777,8 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
           ++sum.removed;
         }
       }
-    }
-    MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, output.empty() ? input : output));
-    sum.seconds = NowSeconds() - t0;
+      return Status::Ok();
+    }));
     return sum;
   } catch (const std::exception& e) {
     return Status::Internal(std::string("indexing failed: ") + e.what());
@@ -771,22 +788,16 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
 Result<CalibrateSummary> CalibrateMapFile(const std::string& input, const std::string& output,
                                           const CalibrationOptions& options) {
   try {
-    const double t0 = NowSeconds();
     CalibrateSummary sum;
-    MPR_ASSIGN_OR_RETURN(auto version, map::ReadMapSchemaVersion(input));
-    sum.schema_major_before = version.first;
-    sum.schema_minor_before = version.second;
-    MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input));
-    if (route.frames.empty()) return Status::InvalidArgument(input + ": the map has no frames");
-    sum.had_calibration = !route.calibration.empty();
-    auto cal = CalibrateRouteMap(route, options);
-    if (!cal.ok()) return cal.status().WithContext(input);
-    route.calibration = std::move(cal).value();
-    sum.frames = static_cast<int64_t>(route.frames.size());
-    sum.pseudo_queries = static_cast<int64_t>(route.calibration.frame.size());
-    sum.channels = static_cast<int>(route.calibration.channels.size());
-    MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, output.empty() ? input : output));
-    sum.seconds = NowSeconds() - t0;
+    MPR_RETURN_IF_ERROR(RewriteMapFile(input, output, &sum, [&](RouteMap* route) -> Status {
+      sum.had_calibration = !route->calibration.empty();
+      auto cal = CalibrateRouteMap(*route, options);
+      if (!cal.ok()) return cal.status().WithContext(input);
+      route->calibration = std::move(cal).value();
+      sum.pseudo_queries = static_cast<int64_t>(route->calibration.frame.size());
+      sum.channels = static_cast<int>(route->calibration.channels.size());
+      return Status::Ok();
+    }));
     return sum;
   } catch (const std::exception& e) {
     return Status::Internal(std::string("calibration failed: ") + e.what());
