@@ -28,16 +28,6 @@ bool ParseShard(const std::string& s, int* index, int* count) {
   return true;
 }
 
-std::vector<std::string> SplitList(const std::string& s) {
-  std::vector<std::string> out;
-  std::string item;
-  std::istringstream in(s);
-  while (std::getline(in, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -177,7 +167,7 @@ int main(int argc, char** argv) {
     if (!ParseShard(shard, &o.shard_index, &o.shard_count)) {
       return mpr::tools::Fail("--shard: expected K/N with 1 <= K <= N, got '" + shard + "'");
     }
-    o.channels = SplitList(channels);
+    o.channels = mpr::tools::SplitList(channels);
     if (!storage.empty()) {
       auto spec = mpr::map::ParseStorageSpec(storage);
       if (!spec.ok()) return mpr::tools::Fail(spec.status().WithContext("--storage"));

@@ -13,16 +13,6 @@
 
 namespace {
 
-std::vector<std::string> SplitList(const std::string& s) {
-  std::vector<std::string> out;
-  std::string item;
-  std::istringstream in(s);
-  while (std::getline(in, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
 // "A:B:S" (inclusive range with step) or "a,b,c" -> values. False on bad text.
 bool ParseValues(const std::string& s, std::vector<double>* out) {
   out->clear();
@@ -39,7 +29,7 @@ bool ParseValues(const std::string& s, std::vector<double>* out) {
     for (int k = 0; k <= n; ++k) out->push_back(a + k * step);
     return true;
   }
-  for (const auto& item : SplitList(s)) {
+  for (const auto& item : mpr::tools::SplitList(s)) {
     try {
       size_t used = 0;
       out->push_back(std::stod(item, &used));
@@ -248,7 +238,7 @@ int main(int argc, char** argv) {
     for (size_t k = 0; k < queries.size(); ++k) o.training.push_back({queries[k], gts[k]});
     for (size_t k = 0; k < eval_queries.size(); ++k)
       o.evaluation.push_back({eval_queries[k], eval_gts[k]});
-    o.matcher.channels = SplitList(channels);
+    o.matcher.channels = mpr::tools::SplitList(channels);
     o.matcher.gnss_gating = !no_gnss;
     if (gnss_radius > 0) o.matcher.gnss_radius_m = gnss_radius;
     auto c = mpr::match::ParseWeightCombine(combine);

@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <sstream>
 
 #include "mpr/map/core/text_format.h"
 
@@ -27,6 +28,16 @@ std::string FileSize(int64_t bytes) {
   if (bytes < 1024) return std::to_string(bytes) + " B";
   if (bytes < 1024 * 1024) return map::FixedNum(static_cast<double>(bytes) / 1024.0, 1) + " KiB";
   return map::FixedNum(static_cast<double>(bytes) / (1024.0 * 1024.0), 2) + " MiB";
+}
+
+std::vector<std::string> SplitList(const std::string& text) {
+  std::vector<std::string> out;
+  std::string item;
+  std::istringstream in(text);
+  while (std::getline(in, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
 }
 
 void Warn(const std::string& message) { std::fprintf(stderr, "warning: %s\n", message.c_str()); }

@@ -7,6 +7,7 @@
 #include <exception>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -31,6 +32,10 @@ int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& bo
 /// A file size for the tools' summaries: "512 B", "1.5 KiB", "2.25 MiB" (MiB above 1 MiB);
 /// "?" for a negative (unknown) size.
 std::string FileSize(int64_t bytes);
+
+/// The items of a comma-separated list option, in order, empty items dropped ("a,,b" ->
+/// {"a", "b"}); items are taken as written (not trimmed).
+std::vector<std::string> SplitList(const std::string& text);
 
 /// True when stderr is a terminal (progress bars only then).
 bool StderrIsTerminal();
