@@ -13,6 +13,7 @@
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/ops/map_ops.h"
 #include "mpr/map/sign/map_signature.h"
+#include "sign_key_option.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {
@@ -47,16 +48,12 @@ int main(int argc, char** argv) {
                  "inputs that differ need this)")
       ->check(CLI::PositiveNumber);
   std::string sign_key;
-  app.add_option("--sign-key", sign_key,
-                 "Sign the output with this PEM Ed25519 private key (OUT.sig, as mapsign); "
-                 "without it a stale OUT.sig is removed");
+  mpr::tools::AddSignKeyOption(app, &sign_key);
   app.add_flag("--json", json, "Print the summary as one JSON object");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     mpr::map::InstallCleanupSignalHandlers();
-    if (!sign_key.empty()) {
-      auto id = mpr::map::CheckSigningKey(sign_key);
-      if (!id.ok()) return mpr::tools::Fail(id.status().WithContext("--sign-key"));
-    }
+    const mpr::map::Status key = mpr::tools::CheckSignKeyOption(sign_key);
+    if (!key.ok()) return mpr::tools::Fail(key);
     options.join_shards = !no_join;
     if (prefix_ids) {
       std::set<std::string> seen;
@@ -72,9 +69,9 @@ int main(int argc, char** argv) {
     mpr::map::MergeSummary summary;
     auto report = mpr::map::MergeMapFiles(inputs, output, options, &summary);
     if (!report.ok()) return mpr::tools::Fail(report.status());
-    auto signature = mpr::map::SignOrUnsignAfterWrite(output, sign_key);
-    if (!signature.ok()) return mpr::tools::Fail(signature.status());
-    const std::string signed_by = *signature ? (*signature)->key_id : "";
+    auto signed_by_key = mpr::tools::SignOutput(output, sign_key);
+    if (!signed_by_key.ok()) return mpr::tools::Fail(signed_by_key.status());
+    const std::string signed_by = *signed_by_key;
     int64_t in_bytes = 0;
     for (int64_t b : report->input_file_bytes) in_bytes += b;
     if (json) {

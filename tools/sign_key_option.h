@@ -1,0 +1,38 @@
+// The --sign-key option of the tools that rewrite a map file (mapmerge, maptrim): the output is
+// signed as mapsign signs it, or a signature left beside it from earlier content is removed.
+// Header-only, so that only the tools including it link map_sign.
+#pragma once
+
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "mpr/map/core/status.h"
+#include "mpr/map/sign/map_signature.h"
+
+namespace mpr::tools {
+
+/// Adds --sign-key FILE to `app`, parsed into `*key_path` ("" = not given).
+inline void AddSignKeyOption(CLI::App& app, std::string* key_path) {
+  app.add_option("--sign-key", *key_path,
+                 "Sign the output with this PEM Ed25519 private key (OUT.sig, as mapsign); "
+                 "without it a stale OUT.sig is removed");
+}
+
+/// Before any work: OK when no key is given or the key can sign; otherwise the error, naming
+/// --sign-key.
+inline map::Status CheckSignKeyOption(const std::string& key_path) {
+  if (key_path.empty()) return map::Status::Ok();
+  auto id = map::CheckSigningKey(key_path);
+  return id.ok() ? map::Status::Ok() : id.status().WithContext("--sign-key");
+}
+
+/// After `output` is written: signs it with `key_path`, or removes a stale signature when no
+/// key is given. Returns the id of the key that signed it, "" when unsigned.
+inline map::Result<std::string> SignOutput(const std::string& output, const std::string& key_path) {
+  auto signature = map::SignOrUnsignAfterWrite(output, key_path);
+  if (!signature.ok()) return signature.status();
+  return *signature ? (*signature)->key_id : std::string();
+}
+
+}  // namespace mpr::tools
