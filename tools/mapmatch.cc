@@ -31,15 +31,11 @@ struct Args {
   std::string params;  // Parameter file (maptune --params-out); explicit options win.
   int tolerance = 5;
   bool json = false, stdin_mode = false, quiet = false, no_gnss = false, no_verify = false;
-  std::optional<int> n_q;
-  std::optional<double> v_min, v_max, threshold, gnss_radius_m, confidence_threshold;
+  // The matcher options the command line sets as they are (--n-q, --v-min, ..., --top-k);
+  // Run adds the ones parsed from text (weights, decision, search) and the parameter file.
+  mpr::match::MatcherOptions matcher;
   std::string decision = "calibrated";
   std::string search = "auto";  // Ungated search of dense channels: auto, exact, ann.
-  int ann_ef_search = mpr::match::MatcherOptions().ann_ef_search;
-  int64_t ann_min_frames = mpr::match::kDefaultAnnMinFrames;
-  mpr::match::CalibrationOptions calibration;
-  double gnss_accuracy_sigma = 0;
-  int top_k = 5;
   std::string stdin_base = ".";
   std::vector<std::string> trusted_keys;  // PEM public keys; non-empty = signed maps only
   // Live input (live_input.h): a video file or camera, fixes from NMEA or gpsd.
@@ -233,14 +229,8 @@ int Run(const Args& a) {
   }
   auto view = MapView::Open(a.map_path, vo);
   if (!view.ok()) return mpr::tools::Fail(view.status());
-  MatcherOptions mo;
+  MatcherOptions mo = a.matcher;
   mo.weights = weights;
-  mo.n_q = a.n_q;
-  mo.v_min = a.v_min;
-  mo.v_max = a.v_max;
-  mo.threshold = a.threshold;
-  mo.confidence_threshold = a.confidence_threshold;
-  mo.calibration = a.calibration;
   {
     auto rule = mpr::match::ParseDecisionRule(a.decision);
     if (!rule.ok()) return mpr::tools::Fail(rule.status());
@@ -251,12 +241,8 @@ int Run(const Args& a) {
     if (!search.ok()) return mpr::tools::Fail(search.status().WithContext("--search"));
     mo.search = *search;
   }
-  mo.ann_ef_search = a.ann_ef_search;
-  mo.ann_min_frames = a.ann_min_frames;
-  mo.gnss_radius_m = a.gnss_radius_m;
   mo.gnss_gating = !a.no_gnss;
-  mo.gnss_accuracy_sigma = a.gnss_accuracy_sigma;
-  mo.top_k = std::max(a.top_k, 10);
+  mo.top_k = std::max(mo.top_k, 10);
   if (!a.params.empty()) {
     auto file = ReadMatcherParamsFile(a.params);
     if (!file.ok()) return mpr::tools::Fail(file.status());
@@ -392,28 +378,28 @@ int main(int argc, char** argv) {
                  "Comma-separated channels to load and match (default: all in the map)");
   app.add_option("--params", a.params,
                  "Matcher parameter file (maptune --params-out); explicit options override it");
-  app.add_option("--n-q", a.n_q, "Sequence window length, queries (>= 1)");
-  app.add_option("--v-min", a.v_min, "Minimum velocity ratio (>= 0)");
-  app.add_option("--v-max", a.v_max, "Maximum velocity ratio (>= v-min)");
-  app.add_option("--threshold", a.threshold,
+  app.add_option("--n-q", a.matcher.n_q, "Sequence window length, queries (>= 1)");
+  app.add_option("--v-min", a.matcher.v_min, "Minimum velocity ratio (>= 0)");
+  app.add_option("--v-max", a.matcher.v_max, "Maximum velocity ratio (>= v-min)");
+  app.add_option("--threshold", a.matcher.threshold,
                  "Fused score threshold in [0, 1) of the paper's decision (--decision paper)");
   app.add_option("--decision", a.decision,
                  "calibrated (default: votes weighed by distinctiveness against the map's own "
                  "null sample, report when the confidence exceeds --confidence-threshold) or "
                  "paper (fused score > --threshold)")
       ->check(CLI::IsMember({"calibrated", "paper"}));
-  app.add_option("--calibration-walk-length", a.calibration.walk_length,
+  app.add_option("--calibration-walk-length", a.matcher.calibration.walk_length,
                  "Calibrated decision, when the map carries no null sample: frames per pseudo "
                  "walk (>= 1)");
-  app.add_option("--calibration-exclusion-frames", a.calibration.exclusion_radius_frames,
+  app.add_option("--calibration-exclusion-frames", a.matcher.calibration.exclusion_radius_frames,
                  "... frames removed on each side of a pseudo walk (>= 0)");
-  app.add_option("--calibration-rival-radius-frames", a.calibration.rival_radius_frames,
+  app.add_option("--calibration-rival-radius-frames", a.matcher.calibration.rival_radius_frames,
                  "... neighbourhood of a best match without rivals, frames (>= 0)");
-  app.add_option("--confidence-threshold", a.confidence_threshold,
+  app.add_option("--confidence-threshold", a.matcher.confidence_threshold,
                  "Calibrated decision: report when the fused score beats this fraction of the "
                  "map's off-map pseudo walks, in [0, 1) (default 0.9)");
-  app.add_option("--gnss-radius-m", a.gnss_radius_m, "GNSS gate radius, metres (> 0)");
-  app.add_option("--gnss-accuracy-sigma", a.gnss_accuracy_sigma,
+  app.add_option("--gnss-radius-m", a.matcher.gnss_radius_m, "GNSS gate radius, metres (> 0)");
+  app.add_option("--gnss-accuracy-sigma", a.matcher.gnss_accuracy_sigma,
                  "Widen the gate to this many times a fix's accuracy_m (0 = fixed radius)")
       ->capture_default_str();
   app.add_flag("--no-gnss", a.no_gnss, "Ignore query GNSS fixes (match ungated)");
@@ -422,13 +408,13 @@ int main(int argc, char** argv) {
                  "--ann-min-frames frames), exact (every frame) or ann (the graphs; mapindex "
                  "adds them). Gated queries are always exact; each result's 'search' says which")
       ->capture_default_str();
-  app.add_option("--ann-ef-search", a.ann_ef_search,
+  app.add_option("--ann-ef-search", a.matcher.ann_ef_search,
                  "Graph search: candidates kept and re-ranked exactly (1..4096)")
       ->capture_default_str();
-  app.add_option("--ann-min-frames", a.ann_min_frames,
+  app.add_option("--ann-min-frames", a.matcher.ann_min_frames,
                  "--search auto: use the graphs only for maps with at least this many frames")
       ->capture_default_str();
-  app.add_option("--top-k", a.top_k,
+  app.add_option("--top-k", a.matcher.top_k,
                  "Candidates kept per query (at least 10 are kept, for recall@10)")
       ->capture_default_str();
   app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");
