@@ -11,6 +11,11 @@
 #   help_lists CMD... -- WORD...     `CMD... --help` must mention every WORD (an option name)
 #   same_content A.h5 B.h5           every HDF5 dataset and attribute outside /provenance is
 #                                    identical (same_map_content.py)
+#   import_example BIN DIR           imports the bundled Nordland example (examples/nordland)
+#                                    with BIN/mapimport: DIR/summer.csv, and DIR/winter.csv
+#                                    (GNSS noised, seed 7, 10 m; frames 10 s apart)
+#   build_example BIN DIR ARGS...    BIN/mapbuild of DIR/summer.csv: gist/color + ldb/color at
+#                                    64x32, gate 500 m, quiet; ARGS add to it (e.g. -o OUT.h5)
 set -euo pipefail
 PY=/usr/bin/python3
 DATA="${MPR_DATASETS_DIR:-${MPR_DATASETS_DIR_DEFAULT:-}}"
@@ -53,3 +58,19 @@ help_lists() {
 }
 
 same_content() { "$PY" "$(dirname "${BASH_SOURCE[0]}")/same_map_content.py" "$1" "$2"; }
+
+import_example() {
+  local bin="$1" dir="$2" ex
+  ex="$(cd "$(dirname "${BASH_SOURCE[0]}")/../../examples/nordland" && pwd)"
+  "$bin/mapimport" --images "$ex/summer.txt" --gnss "$ex/gps_summer.csv" -o "$dir/summer.csv" \
+    2>/dev/null
+  "$bin/mapimport" --images "$ex/winter.txt" --gnss "$ex/gps_winter.csv" --gnss-noise-m 10 \
+    --noise-seed 7 --frame-interval-s 10 -o "$dir/winter.csv" 2>/dev/null
+}
+
+build_example() {
+  local bin="$1" dir="$2"
+  shift 2
+  "$bin/mapbuild" --traversal "$dir/summer.csv" --channels gist/color,ldb/color --image-size 64x32 \
+    --gist-internal-width 64 --gist-internal-height 32 --gnss-radius-m 500 --quiet "$@"
+}

@@ -6,16 +6,10 @@
 #   $1 tools dir
 source "$(dirname "$0")/lib.sh"
 BIN="$1"
-EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
 T=$TMP
 "$BIN/mapcalibrate" --help >"$TMP/help.txt" && grep -q "null sample" "$TMP/help.txt" || fail "--help"
-"$BIN/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" -o "$T/summer.csv" 2>/dev/null
-"$BIN/mapimport" --images "$EX/winter.txt" --gnss "$EX/gps_winter.csv" --gnss-noise-m 10 \
-  --noise-seed 7 --frame-interval-s 10 -o "$T/winter.csv" 2>/dev/null
-build() {
-  "$BIN/mapbuild" --traversal "$T/summer.csv" --channels gist/color,ldb/color --image-size 64x32 \
-    --gist-internal-width 64 --gist-internal-height 32 --gnss-radius-m 500 --quiet "$@"
-}
+import_example "$BIN" "$T"
+build() { build_example "$BIN" "$T" "$@"; }
 build -o "$T/with.h5"
 build -o "$T/without.h5" --no-calibration
 q() { "$BIN/mapinfo" "$1" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; print(c['pseudo_queries'] if c else 0)"; }

@@ -7,20 +7,14 @@
 #   $1 tools dir
 source "$(dirname "$0")/lib.sh"
 BIN="$1"
-EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
 T=$TMP
 "$BIN/mapindex" --help >"$TMP/help.txt" && grep -q "ungated-search graphs" "$TMP/help.txt" || fail "--help"
 "$BIN/mapbuild" --help >"$TMP/help_build.txt"
 grep -q -- "--ann " "$TMP/help_build.txt" || fail "mapbuild --help lacks --ann"
 "$BIN/mapmatch" --help >"$TMP/help_match.txt"
 grep -q -- "--search" "$TMP/help_match.txt" || fail "mapmatch --help lacks --search"
-"$BIN/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" -o "$T/summer.csv" 2>/dev/null
-"$BIN/mapimport" --images "$EX/winter.txt" --gnss "$EX/gps_winter.csv" --gnss-noise-m 10 \
-  --noise-seed 7 --frame-interval-s 10 -o "$T/winter.csv" 2>/dev/null
-build() {
-  "$BIN/mapbuild" --traversal "$T/summer.csv" --channels gist/color,ldb/color --image-size 64x32 \
-    --gist-internal-width 64 --gist-internal-height 32 --gnss-radius-m 500 --quiet "$@"
-}
+import_example "$BIN" "$T"
+build() { build_example "$BIN" "$T" "$@"; }
 build -o "$T/ann.h5" --ann hnsw --ann-m 8
 build -o "$T/plain.h5"
 graphs() { "$BIN/mapinfo" "$1" --json | $PY -c "import json,sys; print(','.join(a['channel'] for a in json.load(sys.stdin)['ann']))"; }
