@@ -5,6 +5,8 @@
 
 #include <atomic>
 #include <cmath>
+#include <functional>
+#include <utility>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -130,29 +132,22 @@ TEST_CASE("NaN fitness ranks last; progress can cancel", "[genetic]") {
 }
 
 TEST_CASE("genetic options are validated, naming the field", "[genetic][options]") {
-  auto msg = [](GeneticOptions o) { return o.Validate().message(); };
-  GeneticOptions o;
-  CHECK(o.Validate().ok());
-  o.population = 1;
-  CHECK_THAT(msg(o), Catch::Contains("population"));
-  o = {};
-  o.elite_count = 500;
-  CHECK_THAT(msg(o), Catch::Contains("elite_count"));
-  o = {};
-  o.mutation_rate = 1.5;
-  CHECK_THAT(msg(o), Catch::Contains("mutation_rate"));
-  o = {};
-  o.crossover_rate = -0.1;
-  CHECK_THAT(msg(o), Catch::Contains("crossover_rate"));
-  o = {};
-  o.tournament_size = 0;
-  CHECK_THAT(msg(o), Catch::Contains("tournament_size"));
-  o = {};
-  o.restarts = 0;
-  CHECK_THAT(msg(o), Catch::Contains("restarts"));
-  o = {};
-  o.generations = 0;
-  CHECK_THAT(msg(o), Catch::Contains("generations"));
+  CHECK(GeneticOptions().Validate().ok());
+  // One bad field each, and the name the message must give.
+  const std::vector<std::pair<std::function<void(GeneticOptions&)>, const char*>> bad = {
+      {[](GeneticOptions& o) { o.population = 1; }, "population"},
+      {[](GeneticOptions& o) { o.elite_count = 500; }, "elite_count"},
+      {[](GeneticOptions& o) { o.mutation_rate = 1.5; }, "mutation_rate"},
+      {[](GeneticOptions& o) { o.crossover_rate = -0.1; }, "crossover_rate"},
+      {[](GeneticOptions& o) { o.tournament_size = 0; }, "tournament_size"},
+      {[](GeneticOptions& o) { o.restarts = 0; }, "restarts"},
+      {[](GeneticOptions& o) { o.generations = 0; }, "generations"},
+  };
+  for (const auto& [change, field] : bad) {
+    GeneticOptions o;
+    change(o);
+    CHECK_THAT(o.Validate().message(), Catch::Contains(field));
+  }
   auto bad_dim = RunGenetic(0, [](const std::vector<double>&) { return 0.0; }, {});
   CHECK_FALSE(bad_dim.ok());
   CHECK_THAT(bad_dim.status().message(), Catch::Contains("dimension"));
