@@ -146,6 +146,7 @@ Result<std::vector<MatcherEvalRow>> RunSadRows(const std::shared_ptr<const MapVi
   // best[i] = smallest-SAD candidate (ties: lowest index); -2 = empty gate (abstain).
   std::vector<int64_t> best(nq, kNoMatch);
   std::vector<char> was_gated(nq, 0);
+  std::vector<std::vector<int64_t>> gates(nq);  // A gated query's candidates (its answer's set).
   const bool can_gate = gated && view->num_positioned_frames() > 0;
   MPR_RETURN_IF_ERROR(ParallelFor(nq, threads, [&](size_t i, int) -> Status {
     std::vector<int64_t> cand;
@@ -157,6 +158,7 @@ Result<std::vector<MatcherEvalRow>> RunSadRows(const std::shared_ptr<const MapVi
       cand = std::move(*near);
       c = &cand;
       was_gated[i] = 1;
+      gates[i] = cand;
       if (cand.empty()) {
         best[i] = -2;
         return Status::Ok();
@@ -203,7 +205,11 @@ Result<std::vector<MatcherEvalRow>> RunSadRows(const std::shared_ptr<const MapVi
         ++row.no_candidates;
         continue;
       }
-      const ConeDecision d = scorer->Decide(5, 5);
+      // As the matcher: a gated query's answer lies in its gate.
+      const ConeDecision d =
+          was_gated[i] ? ConeScorer::DecideFromRuns(
+                             ConeScorer::RestrictRuns(scorer->ScoreRuns(), gates[i]), 5, 5)
+                       : scorer->Decide(5, 5);
       QueryOutcome& o = outcomes[i];
       o.best_frame = d.best_frame;
       o.score = d.best_score;
