@@ -10,8 +10,11 @@
 // route 1.5 m per frame through a 10 km square (UTM zone 32N), grid cells of 15 m. Channels:
 // "ldb" = ldb/color only (522 random bytes per frame, the size mapbuild stores at 320x240),
 // "mix" = gist/color (1152 random floats) + ldb/color.
-//   bench_merge [frames=1000000] [shard counts=2,8,32] [channels=ldb|mix] [--in-memory] [DIR]
-// DIR (default $TMPDIR or /tmp) receives the shards and outputs; they are deleted afterwards.
+//   bench_merge [frames=1000000] [shard counts=2,8,32] [channels=ldb|mix] [--in-memory] [--keep]
+//               [DIR]
+// DIR (default $TMPDIR or /tmp) receives the shards and outputs; they are deleted afterwards
+// unless --keep is given (then the shards stay, e.g. to profile mapmerge on them by hand, and
+// their folder is printed).
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/resource.h>
@@ -175,7 +178,7 @@ double MiB(double bytes) { return bytes / (1024.0 * 1024.0); }
 int main(int argc, char** argv) {
   int64_t frames = 1000000;
   std::vector<int> counts = {2, 8, 32};
-  bool mix = false, in_memory = false;
+  bool mix = false, in_memory = false, keep = false;
   const char* tmp = std::getenv("TMPDIR");
   std::string dir = tmp && *tmp ? tmp : "/tmp";
   int positional = 0;
@@ -183,6 +186,8 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--in-memory") {
       in_memory = true;
+    } else if (a == "--keep") {
+      keep = true;
     } else if (positional == 0) {
       frames = std::atoll(a.c_str());
       ++positional;
@@ -275,8 +280,14 @@ int main(int argc, char** argv) {
                   m.wall_s * 1e6 / static_cast<double>(frames));
       std::filesystem::remove(out);
     }
-    for (const std::string& p : paths) std::filesystem::remove(p);
+    if (!keep) {
+      for (const std::string& p : paths) std::filesystem::remove(p);
+    }
   }
-  std::filesystem::remove_all(dir);
+  if (keep) {
+    std::printf("shards kept in %s\n", dir.c_str());
+  } else {
+    std::filesystem::remove_all(dir);
+  }
   return 0;
 }

@@ -42,11 +42,13 @@ Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
                                    " eastings but " + std::to_string(northing_m.size()) +
                                    " northings");
   }
-  struct Entry {
-    int64_t cx, cy, frame;
-  };
-  std::vector<Entry> entries;
-  entries.reserve(easting_m.size());
+  // The frames with a fix, sorted in place by (cell x, cell y, frame): the cells are
+  // recomputed in the comparisons rather than stored, so building needs no memory beyond the
+  // index itself (8 bytes per frame with a fix).
+  GridIndex g;
+  g.cell_size_m = cell_size_m;
+  std::vector<int64_t>& order = g.frame_index;
+  order.reserve(easting_m.size());
   for (size_t i = 0; i < easting_m.size(); ++i) {
     const double e = easting_m[i], n = northing_m[i];
     if (std::isnan(e) && std::isnan(n)) continue;  // No fix.
@@ -55,32 +57,41 @@ Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
                                      Num(e, 17) + ", " + Num(n, 17) +
                                      "); expected both finite or both NaN (no fix)");
     }
-    Entry entry{0, 0, static_cast<int64_t>(i)};
-    if (!CellOf(e, cell_size_m, &entry.cx) || !CellOf(n, cell_size_m, &entry.cy)) {
+    int64_t cx = 0, cy = 0;
+    if (!CellOf(e, cell_size_m, &cx) || !CellOf(n, cell_size_m, &cy)) {
       return Status::InvalidArgument("grid index: frame " + std::to_string(i) + " position (" +
                                      Num(e, 17) + ", " + Num(n, 17) +
                                      ") is too large for cell size " + Num(cell_size_m, 17) + " m");
     }
-    entries.push_back(entry);
+    order.push_back(static_cast<int64_t>(i));
   }
-  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
-    if (a.cx != b.cx) return a.cx < b.cx;
-    if (a.cy != b.cy) return a.cy < b.cy;
-    return a.frame < b.frame;
+  order.shrink_to_fit();
+  auto cell = [&](int64_t f) {
+    int64_t cx = 0, cy = 0;
+    CellOf(easting_m[static_cast<size_t>(f)], cell_size_m, &cx);
+    CellOf(northing_m[static_cast<size_t>(f)], cell_size_m, &cy);
+    return std::make_pair(cx, cy);
+  };
+  std::sort(order.begin(), order.end(), [&](int64_t a, int64_t b) {
+    const auto ca = cell(a), cb = cell(b);
+    if (ca != cb) return ca < cb;
+    return a < b;
   });
-  GridIndex g;
-  g.cell_size_m = cell_size_m;
-  g.cell_offset.push_back(0);
-  g.frame_index.reserve(entries.size());
-  for (size_t k = 0; k < entries.size(); ++k) {
-    if (k == 0 || entries[k].cx != entries[k - 1].cx || entries[k].cy != entries[k - 1].cy) {
-      if (k != 0) g.cell_offset.push_back(static_cast<int64_t>(k));
-      g.cell_x.push_back(entries[k].cx);
-      g.cell_y.push_back(entries[k].cy);
+  std::pair<int64_t, int64_t> previous;
+  for (size_t k = 0; k < order.size(); ++k) {
+    const auto c = cell(order[k]);
+    if (k == 0 || c != previous) {
+      g.cell_offset.push_back(static_cast<int64_t>(k));
+      g.cell_x.push_back(c.first);
+      g.cell_y.push_back(c.second);
+      previous = c;
     }
-    g.frame_index.push_back(entries[k].frame);
   }
-  if (!entries.empty()) g.cell_offset.push_back(static_cast<int64_t>(entries.size()));
+  if (order.empty()) {
+    g.cell_offset.push_back(0);
+  } else {
+    g.cell_offset.push_back(static_cast<int64_t>(order.size()));
+  }
   return g;
 }
 

@@ -220,6 +220,23 @@ Status SetCompressedLayout(const std::vector<hsize_t>& dims, uint64_t element_by
   return Status::Ok();
 }
 
+// Dataset access properties of a RowWriter's dataset: a chunk cache of one chunk. The rows are
+// written in order, so only the chunk a block of rows ends in is ever revisited (by the next
+// block); HDF5's default 1 MiB per open dataset would hold several finished chunks of each of
+// a streamed map's many datasets for nothing.
+Handle OneChunkCacheAccess(hid_t dcpl, uint64_t element_bytes) {
+  Handle dapl = PlistHandle(H5Pcreate(H5P_DATASET_ACCESS));
+  if (H5Pget_layout(dcpl) != H5D_CHUNKED) return dapl;
+  std::vector<hsize_t> chunk(H5S_MAX_RANK, 1);
+  const int rank = H5Pget_chunk(dcpl, H5S_MAX_RANK, chunk.data());
+  if (rank > 0) {
+    uint64_t bytes = element_bytes;
+    for (int i = 0; i < rank; ++i) bytes *= chunk[static_cast<size_t>(i)];
+    H5Pset_chunk_cache(dapl.id(), 11, static_cast<size_t>(bytes), 1.0);
+  }
+  return dapl;
+}
+
 Status CheckNoNul(const std::string& value, const std::string& where) {
   if (value.find('\0') != std::string::npos) {
     return Status::InvalidArgument(where + ": string contains a NUL character");
@@ -816,8 +833,9 @@ Result<RowWriter> Group::CreateArray(const std::string& name, DType dtype,
   } else {
     space = SpaceHandle(H5Screate_simple(static_cast<int>(h.size()), h.data(), nullptr));
   }
+  Handle dapl = OneChunkCacheAccess(dcpl.id(), H5Tget_size(file_type));
   const hid_t id = H5Dcreate2(handle_->id(), name.c_str(), file_type, space.id(), H5P_DEFAULT,
-                              dcpl.id(), H5P_DEFAULT);
+                              dcpl.id(), dapl.id());
   if (id < 0) return H5Failure(StatusCode::kIoError, Where(name), "creating dataset");
   RowWriter w;
   w.dataset_ = std::make_shared<Handle>(id, &H5Dclose);
@@ -837,8 +855,9 @@ Result<RowWriter> Group::CreateStrings(const std::string& name, uint64_t count, 
   MPR_RETURN_IF_ERROR(SetCompressedLayout(dims, width, ArrayOptions{}, dcpl.id(), &max_dims)
                           .WithContext(Where(name)));
   Handle space = SpaceHandle(H5Screate_simple(1, dims.data(), max_dims.data()));
+  Handle dapl = OneChunkCacheAccess(dcpl.id(), width);
   const hid_t id = H5Dcreate2(handle_->id(), name.c_str(), type.id(), space.id(), H5P_DEFAULT,
-                              dcpl.id(), H5P_DEFAULT);
+                              dcpl.id(), dapl.id());
   if (id < 0) return H5Failure(StatusCode::kIoError, Where(name), "creating dataset");
   RowWriter w;
   w.dataset_ = std::make_shared<Handle>(id, &H5Dclose);
@@ -1006,6 +1025,8 @@ MPR_H5_READ_ROWS(float)
 MPR_H5_READ_ROWS(uint8_t)
 MPR_H5_READ_ROWS(uint32_t)
 MPR_H5_READ_ROWS(int64_t)
+MPR_H5_READ_ROWS(int32_t)
+MPR_H5_READ_ROWS(double)
 #undef MPR_H5_READ_ROWS
 
 Result<std::vector<std::string>> Group::ReadStrings(const std::string& name) const {
@@ -1030,6 +1051,42 @@ Result<std::vector<std::string>> Group::ReadStrings(const std::string& name) con
   return ReadStringElements(type.id(), space.id(), static_cast<size_t>(shape[0]), where,
                             [dset_id, dxpl_id](hid_t mem, void* buf) {
                               return H5Dread(dset_id, mem, H5S_ALL, H5S_ALL, dxpl_id, buf);
+                            });
+}
+
+Result<std::vector<std::string>> Group::ReadStringRows(const std::string& name, uint64_t first_row,
+                                                       uint64_t count, uint64_t* rows) const {
+  MPR_H5_GUARD();
+  const std::string where = Where(name);
+  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), where, name));
+  Handle type = TypeHandle(H5Dget_type(dset.id()));
+  if (H5Tget_class(type.id()) != H5T_STRING) {
+    return Status::Corrupt(where + ": dataset has element type " +
+                           std::string(DTypeName(ClassifyType(type.id()))) + ", expected string");
+  }
+  Handle space = SpaceHandle(H5Dget_space(dset.id()));
+  const std::vector<uint64_t> shape = SpaceDims(space.id());
+  if (shape.size() != 1) return Status::Corrupt(where + ": string dataset must be 1-D");
+  if (first_row > shape[0] || count > shape[0] - first_row) {
+    return Status::Corrupt(where + ": rows " + std::to_string(first_row) + " + " +
+                           std::to_string(count) + " are outside its " + std::to_string(shape[0]) +
+                           " rows");
+  }
+  if (count > (uint64_t{1} << 32)) {
+    return Status::Corrupt(where + ": " + std::to_string(count) + " strings asked for");
+  }
+  if (rows != nullptr) *rows = shape[0];
+  if (count == 0) return std::vector<std::string>();
+  Handle file_space, memory_space;
+  MPR_RETURN_IF_ERROR(
+      SelectRowBlock(dset.id(), shape, first_row, count, where, &file_space, &memory_space));
+  Handle dxpl = PlistHandle(H5Pcreate(H5P_DATASET_XFER));
+  H5Pset_edc_check(dxpl.id(), verify_checksums_ ? H5Z_ENABLE_EDC : H5Z_DISABLE_EDC);
+  const hid_t dset_id = dset.id(), dxpl_id = dxpl.id();
+  const hid_t mem_space = memory_space.id(), disk_space = file_space.id();
+  return ReadStringElements(type.id(), mem_space, static_cast<size_t>(count), where,
+                            [=](hid_t mem, void* buf) {
+                              return H5Dread(dset_id, mem, mem_space, disk_space, dxpl_id, buf);
                             });
 }
 

@@ -211,8 +211,16 @@ class Group {
                   std::vector<uint32_t>* out, std::vector<uint64_t>* dims) const;
   Status ReadRows(const std::string& name, uint64_t first_row, uint64_t count,
                   std::vector<int64_t>* out, std::vector<uint64_t>* dims) const;
+  Status ReadRows(const std::string& name, uint64_t first_row, uint64_t count,
+                  std::vector<int32_t>* out, std::vector<uint64_t>* dims) const;
+  Status ReadRows(const std::string& name, uint64_t first_row, uint64_t count,
+                  std::vector<double>* out, std::vector<uint64_t>* dims) const;
   /// Reads a 1-D string dataset (variable- or fixed-length).
   Result<std::vector<std::string>> ReadStrings(const std::string& name) const;
+  /// Rows [first_row, first_row + count) of a 1-D string dataset; `rows` (if not null)
+  /// receives the dataset's length. Rows outside it are kCorrupt naming it and the extent.
+  Result<std::vector<std::string>> ReadStringRows(const std::string& name, uint64_t first_row,
+                                                  uint64_t count, uint64_t* rows = nullptr) const;
 
  private:
   friend class File;

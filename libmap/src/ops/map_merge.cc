@@ -9,6 +9,9 @@
 #include <set>
 #include <unordered_map>
 #include <utility>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #include "map_ops_internal.h"
 #include "mpr/map/core/channel_storage.h"
@@ -440,6 +443,23 @@ Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const Mer
 
 namespace {
 
+// MergeMapFiles' second pass reads, validates and writes about this many bytes of frame
+// records and rows at a time (MergeOptions::block_rows = 0).
+constexpr int64_t kBlockBytes = int64_t{8} << 20;
+// Frames of an input read at a time in the first pass (ids, fixes and widths only).
+constexpr int64_t kFrameBlockRows = int64_t{1} << 15;
+
+// Gives the pages of freed blocks back to the system. Each block's buffers (rows, frame
+// records, columns) are freed before the next block allocates them again, but glibc keeps
+// freed heap memory mapped and, its mmap threshold having grown to the block size, serves
+// the next block's buffers from a fragmented heap: without this the resident set grew by
+// about one block over the merge (measured, docs/benchmarks.md "Map merge").
+void ReleaseFreedMemory() {
+#ifdef __GLIBC__
+  malloc_trim(0);
+#endif
+}
+
 // 64-bit FNV-1a of a frame id: the streaming merge keeps only these (and resolves equal hashes
 // exactly), not every id string.
 uint64_t IdHash(const std::string& prefix, const std::string& id) {
@@ -499,8 +519,14 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     return opts.id_prefixes.empty() ? std::string() : opts.id_prefixes[k];
   };
 
-  // Pass 1, one input at a time: headers (no rows), frame count, segment origins, the fixes
-  // (for the zone), id hashes and string widths. Only these small per-frame values are kept.
+  // Frames are read in blocks of at most this many (pass 1 and pass 2), so no input's frame
+  // records are ever held whole.
+  const int64_t frame_block =
+      opts.block_rows > 0 ? opts.block_rows : std::max<int64_t>(1024, kFrameBlockRows);
+
+  // Pass 1, one input at a time: headers (no frames, grid or rows), frame count, segment
+  // origins, the fixes (for the zone), id hashes and string widths. Only these small
+  // per-frame values are kept.
   std::vector<RouteMap> headers(n_in);
   std::vector<InputInfo> in(n_in);
   std::vector<std::vector<ChannelExtent>> extents(n_in);
@@ -513,6 +539,7 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     const std::string& path = input_paths[k];
     ReadOptions ro;
     ro.load_descriptors = false;
+    ro.load_frames = false;
     MPR_ASSIGN_OR_RETURN(headers[k], ReadRouteMap(path, ro));
     RouteMap& m = headers[k];
     if (hash) {
@@ -525,30 +552,36 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     MPR_ASSIGN_OR_RETURN(extents[k], ReadChannelExtents(path));
 
     in[k].header = &m;
-    in[k].frames = static_cast<int64_t>(m.frames.size());
-    in[k].origins = internal::FindSegmentOrigins(m);
+    in[k].frames = 0;
+    for (const Segment& seg : m.segments) in[k].frames += seg.frame_count;
     frame_base[k] = k == 0 ? 0 : frame_base[k - 1] + in[k - 1].frames;
     if (k == 0) {  // shards are about equal: avoid regrowing the per-frame vectors
-      const size_t estimate = m.frames.size() * n_in + 1024;
+      const size_t estimate = static_cast<size_t>(in[k].frames) * n_in + 1024;
       id_hashes.reserve(estimate);
       fix_lat.reserve(estimate);
       fix_lon.reserve(estimate);
     }
     const std::string prefix = prefix_of(k);
-    for (const MapFrame& f : m.frames) {
-      if (f.fix.valid()) {
-        fix_lat.push_back(f.fix.lat_deg);
-        fix_lon.push_back(f.fix.lon_deg);
+    for (int64_t b = 0; b < in[k].frames; b += frame_block) {
+      MPR_ASSIGN_OR_RETURN(std::vector<MapFrame> frames,
+                           ReadFrameRows(path, b, std::min(frame_block, in[k].frames - b)));
+      for (const MapFrame& f : frames) {
+        if (f.fix.valid()) {
+          fix_lat.push_back(f.fix.lat_deg);
+          fix_lon.push_back(f.fix.lon_deg);
+        }
+        id_hashes.push_back(IdHash(prefix, f.id));
+        layout.id_width = std::max(layout.id_width, prefix.size() + f.id.size());
+        layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
+        layout.depth_source_width = std::max(layout.depth_source_width, f.depth_source.size());
+        layout.infrared_source_width =
+            std::max(layout.infrared_source_width, f.infrared_source.size());
       }
-      id_hashes.push_back(IdHash(prefix, f.id));
-      layout.id_width = std::max(layout.id_width, prefix.size() + f.id.size());
-      layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
-      layout.depth_source_width = std::max(layout.depth_source_width, f.depth_source.size());
-      layout.infrared_source_width =
-          std::max(layout.infrared_source_width, f.infrared_source.size());
+      frames = {};
+      ReleaseFreedMemory();
     }
-    m.frames.clear();
-    m.frames.shrink_to_fit();
+    // The segment origins are read from the provenance (no frame needed).
+    in[k].origins = internal::FindSegmentOrigins(m);
     // One copy of each embedded network is enough (shards of one build all carry it).
     auto& nets = m.networks;
     nets.erase(std::remove_if(
@@ -615,8 +648,7 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     internal::PruneMatcherWeights(&probe);
     matcher = probe.matcher;
   }
-  // Rows per block: about kBlockBytes of descriptors.
-  constexpr int64_t kBlockBytes = int64_t{32} << 20;
+  // Rows per block: about kBlockBytes of frame records and descriptors.
   int64_t row_bytes = 256;  // frame fields
   for (size_t c = 0; c < out.channels.size(); ++c) {
     const Channel& ch = out.channels[c];
@@ -634,37 +666,39 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     const std::string& path = input_paths[k];
     ReadOptions ro;
     ro.load_descriptors = false;
+    ro.load_frames = false;
     ro.load_vocabulary = k == 0 && plan.any_sparse;
     MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path, ro));
-    if (static_cast<int64_t>(m.frames.size()) != in[k].frames ||
-        m.segments.size() != headers[k].segments.size()) {
+    int64_t frames_now = 0;
+    for (const Segment& seg : m.segments) frames_now += seg.frame_count;
+    if (frames_now != in[k].frames || m.segments.size() != headers[k].segments.size()) {
       return Status::IoError(path + ": changed while being merged");
     }
     if (ro.load_vocabulary) out.vocabulary = std::move(m.vocabulary);
     const std::string prefix = prefix_of(k);
     const bool same_zone = m.utm_zone == out.utm_zone && m.utm_north == out.utm_north;
-    // Local segment of every frame (segments cover the frames in order).
-    std::vector<int32_t> local_segment(m.frames.size());
-    for (size_t s = 0; s < m.segments.size(); ++s) {
-      const Segment& seg = m.segments[s];
-      std::fill(local_segment.begin() + seg.first_frame,
-                local_segment.begin() + seg.first_frame + seg.frame_count, static_cast<int32_t>(s));
-    }
     const int64_t nf = in[k].frames;
+    size_t seg_at = 0;  // local segment of the block's first frame
     for (int64_t b = 0; b < nf; b += block_rows) {
       const int64_t e = std::min(nf, b + block_rows);
+      MPR_ASSIGN_OR_RETURN(std::vector<MapFrame> frames, ReadFrameRows(path, b, e - b));
       RouteMap piece;
       piece.image_width = out.image_width;
       piece.image_height = out.image_height;
       piece.utm_north = out.utm_north;
+      piece.frames.reserve(frames.size());
+      std::vector<int32_t> local_segment;  // of each frame of the block
+      local_segment.reserve(frames.size());
       bool any_fix = false;
       for (int64_t i = b; i < e; ++i) {
-        MapFrame& f = m.frames[i];
+        while (i >= m.segments[seg_at].first_frame + m.segments[seg_at].frame_count) ++seg_at;
+        local_segment.push_back(static_cast<int32_t>(seg_at));
+        MapFrame& f = frames[i - b];
         MPR_RETURN_IF_ERROR(MergeFrame(prefix, same_zone, out, plan.names[k], &f, &reprojected));
         any_fix = any_fix || f.gnss_valid();
-        f.segment = local_segment[i] - local_segment[b];
-        if (piece.segments.empty() || piece.segments.size() <= static_cast<size_t>(f.segment)) {
-          Segment seg = m.segments[local_segment[i]];
+        f.segment = local_segment.back() - local_segment.front();
+        if (piece.segments.size() <= static_cast<size_t>(f.segment)) {
+          Segment seg = m.segments[seg_at];
           seg.first_frame = i - b;
           seg.frame_count = 0;
           piece.segments.push_back(seg);
@@ -672,6 +706,7 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
         ++piece.segments.back().frame_count;
         piece.frames.push_back(std::move(f));
       }
+      frames = {};
       piece.utm_zone = any_fix ? out.utm_zone : 0;
       MPR_ASSIGN_OR_RETURN(piece.channels, ReadChannelRows(path, plan.kept, b, e - b));
       piece.vocabulary = std::move(out.vocabulary);
@@ -685,12 +720,14 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
       out.vocabulary = std::move(piece.vocabulary);
       MPR_RETURN_IF_ERROR(valid);
       for (int64_t i = b; i < e; ++i) {
-        piece.frames[i - b].segment = plan.segment_of[k][local_segment[i]];
+        piece.frames[i - b].segment = plan.segment_of[k][local_segment[i - b]];
       }
       MPR_RETURN_IF_ERROR(writer->AppendFrames(piece.frames));
       for (size_t c = 0; c < piece.channels.size(); ++c) {
         MPR_RETURN_IF_ERROR(writer->AppendChannelRows(c, piece.channels[c]));
       }
+      piece = RouteMap();
+      ReleaseFreedMemory();
     }
   }
 

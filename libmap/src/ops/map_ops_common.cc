@@ -101,7 +101,10 @@ std::vector<SegmentOrigin> OriginsFromBuild(const Provenance& entry, const Route
   const int64_t total = JsonIndex(*shard, "total_frames");
   if (first < 0 || end <= first || total < end) return {};
   const int64_t skipped = static_cast<int64_t>(entry.skipped_frames.size());
-  if (static_cast<int64_t>(map.frames.size()) + skipped != end - first) return {};
+  // The segments cover the frames (a map read with or without its frames).
+  int64_t frames = 0;
+  for (const Segment& seg : map.segments) frames += seg.frame_count;
+  if (frames + skipped != end - first) return {};
   auto traversals = entry.config.find("traversals");
   const std::string listed = traversals == entry.config.end() ? "" : traversals->dump();
   const std::string space =

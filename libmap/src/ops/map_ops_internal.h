@@ -37,7 +37,9 @@ struct SegmentOrigin {
   bool ContinuedBy(const SegmentOrigin& next) const;
 };
 
-/// The origins of map.segments (one per segment), found as map_ops.h documents.
+/// The origins of map.segments (one per segment), found as map_ops.h documents. map.frames
+/// may be empty (a header read with ReadOptions::load_frames false): frame counts are taken
+/// from the segments.
 std::vector<SegmentOrigin> FindSegmentOrigins(const RouteMap& map);
 
 /// JSON array for Provenance::config["segment_origins"].

@@ -79,31 +79,47 @@ Result<int64_t> ReadCount(const h5::Group& g) {
   return n;
 }
 
-Status ReadFrames(const h5::Group& root, RouteMap* map) {
-  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("frames"));
-  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
-  const uint64_t n = static_cast<uint64_t>(count);
-  const std::vector<uint64_t> shape = {n};
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> id, ReadStringsExact(g, "id", n));
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> color, ReadStringsExact(g, "color_source", n));
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> depth, ReadStringsExact(g, "depth_source", n));
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> infrared,
-                       ReadStringsExact(g, "infrared_source", n));
+// Frames [first, first + n) of the /frames group `g` of `count` frames, appended to `out`.
+Status ReadFrameRange(const h5::Group& g, uint64_t count, uint64_t first, uint64_t n,
+                      std::vector<MapFrame>* out) {
+  auto strings = [&](const char* name) -> Result<std::vector<std::string>> {
+    uint64_t rows = 0;
+    MPR_ASSIGN_OR_RETURN(std::vector<std::string> v, g.ReadStringRows(name, first, n, &rows));
+    if (rows != count) {
+      return Status::Corrupt(g.Where(name) + ": " + std::to_string(rows) + " strings, expected " +
+                             std::to_string(count));
+    }
+    return v;
+  };
+  auto numbers = [&](const char* name, auto* v) -> Status {
+    std::vector<uint64_t> dims;
+    MPR_RETURN_IF_ERROR(g.ReadRows(name, first, n, v, &dims));
+    if (dims != std::vector<uint64_t>{count}) {
+      return Status::Corrupt(g.Where(name) + ": shape " + DimsText(dims) + ", expected [" +
+                             std::to_string(count) + "]");
+    }
+    return Status::Ok();
+  };
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> id, strings("id"));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> color, strings("color_source"));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> depth, strings("depth_source"));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> infrared, strings("infrared_source"));
   std::vector<double> timestamp, lat, lon, alt, acc, east, north;
   std::vector<uint8_t> valid;
   std::vector<int32_t> segment;
-  MPR_RETURN_IF_ERROR(ReadExact(g, "timestamp_s", shape, &timestamp));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "lat_deg", shape, &lat));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "lon_deg", shape, &lon));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "alt_m", shape, &alt));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "accuracy_m", shape, &acc));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "easting_m", shape, &east));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "northing_m", shape, &north));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "gnss_valid", shape, &valid));
-  MPR_RETURN_IF_ERROR(ReadExact(g, "segment", shape, &segment));
-  map->frames.resize(n);
+  MPR_RETURN_IF_ERROR(numbers("timestamp_s", &timestamp));
+  MPR_RETURN_IF_ERROR(numbers("lat_deg", &lat));
+  MPR_RETURN_IF_ERROR(numbers("lon_deg", &lon));
+  MPR_RETURN_IF_ERROR(numbers("alt_m", &alt));
+  MPR_RETURN_IF_ERROR(numbers("accuracy_m", &acc));
+  MPR_RETURN_IF_ERROR(numbers("easting_m", &east));
+  MPR_RETURN_IF_ERROR(numbers("northing_m", &north));
+  MPR_RETURN_IF_ERROR(numbers("gnss_valid", &valid));
+  MPR_RETURN_IF_ERROR(numbers("segment", &segment));
+  const size_t base = out->size();
+  out->resize(base + n);
   for (size_t i = 0; i < n; ++i) {
-    MapFrame& f = map->frames[i];
+    MapFrame& f = (*out)[base + i];
     f.id = std::move(id[i]);
     f.color_source = std::move(color[i]);
     f.depth_source = std::move(depth[i]);
@@ -118,7 +134,7 @@ Status ReadFrames(const h5::Group& root, RouteMap* map) {
     f.segment = segment[i];
     // gnss_valid is redundant with the coordinates (kept for stock tools); they must agree.
     if (valid[i] > 1 || (valid[i] == 1) != f.gnss_valid()) {
-      return Status::Corrupt(g.Where("gnss_valid") + ": row " + std::to_string(i) + " is " +
+      return Status::Corrupt(g.Where("gnss_valid") + ": row " + std::to_string(first + i) + " is " +
                              std::to_string(valid[i]) + " but lat/lon are " +
                              (f.gnss_valid() ? "finite" : "not both finite"));
     }
@@ -126,7 +142,17 @@ Status ReadFrames(const h5::Group& root, RouteMap* map) {
   return Status::Ok();
 }
 
-Status ReadSegments(const h5::Group& root, RouteMap* map) {
+Status ReadFrames(const h5::Group& root, RouteMap* map) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("frames"));
+  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
+  const uint64_t n = static_cast<uint64_t>(count);
+  map->frames.clear();
+  map->frames.reserve(n);
+  return ReadFrameRange(g, n, 0, n, &map->frames);
+}
+
+// `total`: the map's frame count (the frames themselves may not be loaded).
+Status ReadSegments(const h5::Group& root, int64_t total, RouteMap* map) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("segments"));
   MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
   const uint64_t n = static_cast<uint64_t>(count);
@@ -135,7 +161,6 @@ Status ReadSegments(const h5::Group& root, RouteMap* map) {
   std::vector<int64_t> first, frames;
   MPR_RETURN_IF_ERROR(ReadExact(g, "first_frame", {n}, &first));
   MPR_RETURN_IF_ERROR(ReadExact(g, "frame_count", {n}, &frames));
-  const int64_t total = static_cast<int64_t>(map->frames.size());
   int64_t next = 0;
   map->segments.resize(n);
   for (size_t s = 0; s < n; ++s) {
@@ -333,8 +358,8 @@ Status ReadChannel(const h5::Group& g, int64_t frames, bool load, int64_t vocabu
   return Status::Ok();
 }
 
-Status ReadChannels(const h5::Group& root, const ReadOptions& options, RouteMap* map,
-                    bool* need_vocabulary) {
+Status ReadChannels(const h5::Group& root, const ReadOptions& options, int64_t frames,
+                    RouteMap* map, bool* need_vocabulary) {
   MPR_ASSIGN_OR_RETURN(h5::Group channels, root.OpenGroup("channels"));
   MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(channels));
   // Discover /channels/<kind>/<modality> groups (metadata only).
@@ -384,8 +409,7 @@ Status ReadChannels(const h5::Group& root, const ReadOptions& options, RouteMap*
     if (!wanted.empty() && wanted.count(e.group) == 0) continue;
     MPR_ASSIGN_OR_RETURN(h5::Group g, channels.OpenGroup(e.group));
     Channel c;
-    MPR_RETURN_IF_ERROR(ReadChannel(g, static_cast<int64_t>(map->frames.size()),
-                                    options.load_descriptors, vocabulary_words, &c));
+    MPR_RETURN_IF_ERROR(ReadChannel(g, frames, options.load_descriptors, vocabulary_words, &c));
     map->channels.push_back(std::move(c));
   }
   return Status::Ok();
@@ -585,8 +609,15 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
     return Status::Corrupt(root.Where() + ": utm_zone " + std::to_string(map.utm_zone) +
                            " is outside 0..60");
   }
-  MPR_RETURN_IF_ERROR(ReadFrames(root, &map));
-  MPR_RETURN_IF_ERROR(ReadSegments(root, &map));
+  int64_t frame_count = 0;
+  if (options.load_frames) {
+    MPR_RETURN_IF_ERROR(ReadFrames(root, &map));
+    frame_count = static_cast<int64_t>(map.frames.size());
+  } else {
+    MPR_ASSIGN_OR_RETURN(h5::Group frames, root.OpenGroup("frames"));
+    MPR_ASSIGN_OR_RETURN(frame_count, ReadCount(frames));
+  }
+  MPR_RETURN_IF_ERROR(ReadSegments(root, frame_count, &map));
   // Vocabulary before channels (BoW word ids are checked against it). Its arrays are loaded
   // with the descriptors, unless a channel subset without any BoW channel was asked for.
   const bool has_vocabulary = root.HasGroup("vocabulary");
@@ -594,10 +625,9 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   {
     // Discover which channels are wanted before deciding on the vocabulary arrays.
     RouteMap probe;
-    probe.frames.resize(map.frames.size());
     ReadOptions headers = options;
     headers.load_descriptors = false;
-    MPR_RETURN_IF_ERROR(ReadChannels(root, headers, &probe, &need_vocabulary));
+    MPR_RETURN_IF_ERROR(ReadChannels(root, headers, frame_count, &probe, &need_vocabulary));
   }
   if (has_vocabulary) {
     MPR_RETURN_IF_ERROR(ReadVocabularyGroup(
@@ -607,11 +637,22 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
         &map.vocabulary));
   }
   bool unused = false;
-  MPR_RETURN_IF_ERROR(ReadChannels(root, options, &map, &unused));
+  MPR_RETURN_IF_ERROR(ReadChannels(root, options, frame_count, &map, &unused));
   MPR_RETURN_IF_ERROR(ReadNetworks(root, &map));
-  MPR_RETURN_IF_ERROR(ReadGrid(root, &map));
+  // The grid index (but its cell size) and the calibration sample refer to frames: read with
+  // them.
+  if (options.load_frames) {
+    MPR_RETURN_IF_ERROR(ReadGrid(root, &map));
+  } else {  // the cell size only
+    MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("grid"));
+    MPR_ASSIGN_OR_RETURN(map.grid.cell_size_m, g.ReadDoubleAttribute("cell_size_m"));
+    if (!(map.grid.cell_size_m > 0) || !std::isfinite(map.grid.cell_size_m)) {
+      return Status::Corrupt(g.Where() + ": cell_size_m = " + std::to_string(map.grid.cell_size_m) +
+                             " must be finite and > 0");
+    }
+  }
   MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
-  MPR_RETURN_IF_ERROR(ReadCalibration(root, &map));
+  if (options.load_frames) MPR_RETURN_IF_ERROR(ReadCalibration(root, &map));
   // The graphs are search structures over the descriptor rows: read with them.
   if (options.load_descriptors) MPR_RETURN_IF_ERROR(ReadAnn(root, &map));
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));
@@ -627,6 +668,10 @@ Status ReadOptions::Validate() const {
     if (!seen.insert(name).second) {
       return Status::InvalidArgument("ReadOptions.channels: '" + name + "' listed twice");
     }
+  }
+  if (!load_frames && load_descriptors) {
+    return Status::InvalidArgument(
+        "ReadOptions.load_frames = false needs load_descriptors = false (rows without frames)");
   }
   return Status::Ok();
 }
@@ -670,6 +715,26 @@ Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {
             [](const auto& a, const auto& b) { return a.first < b.first; });
   std::vector<ChannelExtent> out;
   for (auto& f : found) out.push_back(std::move(f.second));
+  return out;
+}
+
+Result<std::vector<MapFrame>> ReadFrameRows(const std::string& path, int64_t first_row,
+                                            int64_t count, bool verify_checksums) {
+  h5::Lock lock;
+  MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
+                       internal::OpenMapForReading(path, format::kMapFormat, verify_checksums));
+  MPR_ASSIGN_OR_RETURN(h5::Group g, opened.file.Root().OpenGroup("frames"));
+  MPR_ASSIGN_OR_RETURN(int64_t frames, ReadCount(g));
+  if (first_row < 0 || count < 0 || first_row > frames || count > frames - first_row) {
+    return Status::InvalidArgument(path + ": frames " + std::to_string(first_row) + " + " +
+                                   std::to_string(count) + " are outside its " +
+                                   std::to_string(frames) + " frames");
+  }
+  std::vector<MapFrame> out;
+  out.reserve(static_cast<size_t>(count));
+  MPR_RETURN_IF_ERROR(ReadFrameRange(g, static_cast<uint64_t>(frames),
+                                     static_cast<uint64_t>(first_row), static_cast<uint64_t>(count),
+                                     &out));
   return out;
 }
 

@@ -6,6 +6,7 @@
 #include <hdf5.h>
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -268,6 +269,67 @@ TEST_CASE("channel subsets and header-only reads", "[map_io]") {
   }
   REQUIRE(h->grid.frame_index == map.grid.frame_index);
   REQUIRE(h->frames.size() == map.frames.size());
+}
+
+TEST_CASE("frame blocks and frame-less headers", "[map_io]") {
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(22);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  const int64_t n = static_cast<int64_t>(map.frames.size());
+  REQUIRE(n >= 3);
+
+  // Any block of frames is the same slice of the whole read, field by field.
+  for (const auto& [first, count] :
+       std::vector<std::pair<int64_t, int64_t>>{{0, n}, {1, n - 2}, {n - 1, 1}, {n, 0}, {0, 0}}) {
+    Result<std::vector<MapFrame>> block = ReadFrameRows(path, first, count);
+    REQUIRE(block.ok());
+    REQUIRE(static_cast<int64_t>(block->size()) == count);
+    for (int64_t i = 0; i < count; ++i) {
+      const MapFrame& a = (*block)[static_cast<size_t>(i)];
+      const MapFrame& b = map.frames[static_cast<size_t>(first + i)];
+      REQUIRE(a.id == b.id);
+      REQUIRE(a.color_source == b.color_source);
+      REQUIRE(a.depth_source == b.depth_source);
+      REQUIRE(a.infrared_source == b.infrared_source);
+      REQUIRE((a.timestamp_s == b.timestamp_s ||
+               (std::isnan(a.timestamp_s) && std::isnan(b.timestamp_s))));
+      REQUIRE(a.gnss_valid() == b.gnss_valid());
+      if (b.gnss_valid()) {
+        REQUIRE(a.fix.lat_deg == b.fix.lat_deg);
+        REQUIRE(a.fix.lon_deg == b.fix.lon_deg);
+        REQUIRE(a.easting_m == b.easting_m);
+        REQUIRE(a.northing_m == b.northing_m);
+      }
+      REQUIRE(a.segment == b.segment);
+    }
+  }
+  Result<std::vector<MapFrame>> outside = ReadFrameRows(path, n - 1, 2);
+  REQUIRE(outside.status().code() == StatusCode::kInvalidArgument);
+  REQUIRE(Contains(outside.status().message(), "outside"));
+  REQUIRE(ReadFrameRows(path, -1, 1).status().code() == StatusCode::kInvalidArgument);
+
+  // A header without frames: segments (checked against the stored count), channel headers,
+  // matcher and provenance; no frames, grid or calibration sample.
+  ReadOptions header;
+  header.load_descriptors = false;
+  header.load_frames = false;
+  Result<RouteMap> h = ReadRouteMap(path, header);
+  REQUIRE(h.ok());
+  REQUIRE(h->frames.empty());
+  REQUIRE(h->grid.frame_index.empty());
+  REQUIRE(h->calibration.empty());
+  REQUIRE(h->segments.size() == map.segments.size());
+  int64_t covered = 0;
+  for (const Segment& seg : h->segments) covered += seg.frame_count;
+  REQUIRE(covered == n);
+  REQUIRE(h->channels.size() == map.channels.size());
+  REQUIRE(h->provenance.size() == map.provenance.size());
+
+  header.load_descriptors = true;
+  Result<RouteMap> rows_without_frames = ReadRouteMap(path, header);
+  REQUIRE(rows_without_frames.status().code() == StatusCode::kInvalidArgument);
+  REQUIRE(Contains(rows_without_frames.status().message(), "load_frames"));
 }
 
 TEST_CASE("versions: newer major refused, newer minor read", "[map_io]") {

@@ -75,8 +75,9 @@ struct MergeOptions {
   double grid_cell_size_m = 0.0;
   /// Provenance entry of the merge: tool name written as Provenance::tool.
   std::string tool = "mapmerge";
-  /// MergeMapFiles: rows of an input read, validated and written at a time, >= 0; 0 = about
-  /// 32 MiB of descriptors (at least 1024 rows). The result does not depend on it.
+  /// MergeMapFiles: frames and rows of an input read, validated and written at a time, >= 0;
+  /// 0 = about 8 MiB of frame records and descriptors (at least 1024 rows). The result does
+  /// not depend on it.
   int64_t block_rows = 0;
 
   Status Validate() const;  ///< Checks field values alone (not against the inputs).
@@ -313,16 +314,18 @@ struct FileOpReport {
 
 /// Merges map files into `output_path`; the result is the map MergeMaps gives for the inputs
 /// read whole (options' input_names / input_sha256 are filled from the paths when empty), but
-/// the inputs are streamed so that memory does not grow with their number: a first pass reads
-/// each input's header (no rows; its frames only to collect the fixes, id hashes and string
-/// widths), chooses the channels, zone and segments and checks id uniqueness (equal hashes
-/// resolved on the ids); a second pass reads one input's frames at a time and its kept
-/// channels' rows block by block (ReadChannelRows, checksums verified; MergeOptions::
+/// the inputs are streamed so that memory does not grow with their number or size: a first
+/// pass reads each input's header (no frames, grid or rows: ReadOptions::load_frames false)
+/// and its frames block by block (ReadFrameRows) only to collect the fixes, id hashes and
+/// string widths, chooses the channels, zone and segments and checks id uniqueness (equal
+/// hashes resolved on the ids); a second pass reads each input's frames and kept channels'
+/// rows block by block (ReadFrameRows, ReadChannelRows, checksums verified; MergeOptions::
 /// block_rows), validates each block's frames and rows as merged (ValidateRouteMap on that
 /// piece of the output) and appends them to the output (StreamedMapWriter, map_writer.h).
-/// Peak memory: one input's frame records plus one block of rows plus about 24 bytes per
-/// output frame (id hashes and fix coordinates in the first pass, positions for the grid index
-/// in the second) plus one copy of each embedded network (docs/benchmarks.md, "Map merge"). The
+/// Peak memory: one block (about 8 MiB) plus about 24 bytes per output frame (id hashes and
+/// fix coordinates in the first pass; positions for the grid index in the second, then the
+/// grid's 8 bytes per frame with a fix) plus every input's header (segments, provenance,
+/// channel headers) and one copy of each embedded network (docs/benchmarks.md, "Map merge"). The
 /// output is atomic (temporary name, renamed when complete; on error nothing is left). Refuses
 /// (kInvalidArgument) an empty input list, an input given twice and an output path that names
 /// an input (SameFile). One input is accepted (a copy with a merge entry). Inputs are never

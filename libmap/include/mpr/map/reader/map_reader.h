@@ -45,6 +45,11 @@ struct ReadOptions {
   /// With load_descriptors false: read the vocabulary's arrays anyway (a caller that reads
   /// the rows block by block with ReadChannelRows and validates them needs it).
   bool load_vocabulary = false;
+  /// false: the frames, the grid index (but its cell size) and the calibration sample are not
+  /// read (frames, grid arrays and calibration stay empty; the segments are checked against the
+  /// stored frame count, so their frame_count values add up to it). Needs load_descriptors = false.
+  /// For a caller that reads the frames block by block with ReadFrameRows.
+  bool load_frames = true;
   /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
   /// naming the dataset). false skips the check (faster; corruption may go unnoticed).
   bool verify_checksums = true;
@@ -53,7 +58,8 @@ struct ReadOptions {
   /// refused map is never parsed. Empty: no signature check.
   TrustedKeys trusted_keys;
 
-  /// kInvalidArgument naming `channels` if a name is empty or listed twice.
+  /// kInvalidArgument naming `channels` if a name is empty or listed twice, or load_frames
+  /// = false with load_descriptors = true.
   Status Validate() const;
 };
 
@@ -76,6 +82,14 @@ struct ChannelExtent {
 /// (no array is read; older schema versions are upgraded first). Lets a caller size an output
 /// before reading rows (MergeMapFiles). Errors as ReadRouteMap.
 Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path);
+
+/// Frames [first_row, first_row + count) of a map file, as ReadRouteMap returns them (each
+/// frame's `segment` as stored), reading only those rows of the /frames datasets (hyperslabs),
+/// with the checks ReadRouteMap makes of them (shapes, gnss_valid vs coordinates). Frames
+/// outside the map: kInvalidArgument. An older schema version is upgraded in memory on every
+/// call, as for ReadChannelRows.
+Result<std::vector<MapFrame>> ReadFrameRows(const std::string& path, int64_t first_row,
+                                            int64_t count, bool verify_checksums = true);
 
 /// Rows [first_row, first_row + count) of the named channels (in the order given), each with
 /// its header: dense rows as stored, BoW rows as CSR with bow_indptr starting at 0. Reads only
