@@ -2,7 +2,7 @@
 # mapindex, mapbuild --ann and the matcher's search paths: mapbuild --ann hnsw stores a graph
 # of every dense channel (schema 1.2 /ann, mapinfo shows it, --validate checks it), mapmatch
 # without GNSS reports search "ann" through it and "exact" with --search exact, with fixes
-# "gated"; mapindex adds graphs to a map without them (also one marked schema 1.1) and
+# "gated"; graphs over q8/q4 codes agree with the exhaustive compact search; mapindex adds graphs to a map without them (also one marked schema 1.1) and
 # --remove drops them; trimmed and merged maps carry none; bad input fails naming the file.
 #   $1 tools dir
 source "$(dirname "$0")/lib.sh"
@@ -81,6 +81,47 @@ $PY -c "import json; d=json.load(open('$T/index.json')); assert d['schema_before
 [[ -z $(graphs "$T/plain.h5") ]] || fail "mapindex -o changed its input"
 "$BIN/mapindex" "$T/ldb_only.h5" --remove >/dev/null
 [[ -z $(graphs "$T/ldb_only.h5") ]] || fail "--remove kept a graph"
+
+# Compact storage: graphs over q4 / q8 codes (mapbuild --storage with --ann, mapindex on a map
+# converted by maptrim --storage), searched and re-ranked on the codes: mapmatch's ungated
+# matches through them equal the exhaustive compact search's for >= 99% of the queries; a
+# damaged stored graph of a coded channel is refused naming the field.
+build -o "$T/q4ann.h5" --storage gist/color=q4 --ann hnsw --ann-m 8
+[[ $(graphs "$T/q4ann.h5") == "gist/color,ldb/color" ]] || fail "q4 map graphs: $(graphs "$T/q4ann.h5")"
+"$BIN/mapinfo" "$T/q4ann.h5" --validate >/dev/null || fail "the q4 map with graphs does not validate"
+"$BIN/mapinfo" "$T/q4ann.h5" --json | $PY -c '
+import json, sys
+c = {c["name"]: c for c in json.load(sys.stdin)["channels"]}
+assert c["gist/color"]["storage"] == "q4", c["gist/color"]' || fail "the q4 map is not q4"
+"$BIN/mapmatch" --map "$T/q4ann.h5" --query "$T/winter.csv" --no-gnss --search ann -q \
+  --output "$T/q4ann.jsonl" >/dev/null
+"$BIN/mapmatch" --map "$T/q4ann.h5" --query "$T/winter.csv" --no-gnss --search exact -q \
+  --output "$T/q4exact.jsonl" >/dev/null
+[[ $(paths "$T/q4ann.jsonl") == "ann" ]] || fail "q4 --search ann: $(paths "$T/q4ann.jsonl")"
+$PY - "$T/q4ann.jsonl" "$T/q4exact.jsonl" <<'PY'
+import json, sys
+a = [json.loads(l) for l in open(sys.argv[1])]
+b = [json.loads(l) for l in open(sys.argv[2])]
+assert len(a) == len(b) == 240, (len(a), len(b))
+for c in range(2):
+    same = sum(x["channels"][c]["frame"] == y["channels"][c]["frame"] for x, y in zip(a, b))
+    assert same >= 0.99 * len(a), (c, same)
+PY
+[[ $? -eq 0 ]] || fail "q4 graph matches differ from the exhaustive compact search"
+"$BIN/maptrim" "$T/plain.h5" -o "$T/q8.h5" --storage q8 >/dev/null
+"$BIN/mapindex" "$T/q8.h5" --threads 1 >/dev/null
+[[ $(graphs "$T/q8.h5") == "gist/color,ldb/color" ]] || fail "mapindex on q8: $(graphs "$T/q8.h5")"
+"$BIN/mapinfo" "$T/q8.h5" --validate >/dev/null || fail "mapindex's q8 output does not validate"
+cp "$T/q4ann.h5" "$T/q4bad.h5"
+$PY - "$T/q4bad.h5" <<'PY'
+import h5py, sys
+with h5py.File(sys.argv[1], "r+") as f:
+    n = f["/ann/gist/color/neighbors"]
+    n[5] = 999999
+PY
+expect_fail 1 "neighbors.5. = 999999" "$BIN/mapinfo" "$T/q4bad.h5" --validate
+expect_fail 1 "neighbors.5. = 999999" "$BIN/mapmatch" --map "$T/q4bad.h5" \
+  --query "$T/winter.csv" --no-gnss -q
 
 # Operations that change the frame set drop the graphs.
 "$BIN/maptrim" "$T/ann.h5" -o "$T/trim.h5" --frames 0:120 >/dev/null

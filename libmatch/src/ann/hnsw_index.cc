@@ -14,6 +14,7 @@
 #include <string>
 #include <utility>
 
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/match/descriptors/distance.h"
 
@@ -23,58 +24,112 @@ namespace {
 constexpr int kMaxEf = 4096;
 
 // Exact distances on the channel's rows, as faiss::HNSW wants them (smaller is closer): the
-// squared L2 distance on float rows, the Hamming bit count on packed bytes (exact in a float).
-// The query is a row of the channel while building, the query descriptor while searching;
-// faiss's float-vector entry point (set_query) is never used.
+// squared L2 distance on float rows, the same on q8/q4 codes as the exact search computes it
+// (ChannelView::SquaredL2ToRow: the query minus the channel's offsets against scale * code),
+// the Hamming bit count on packed bytes (exact in a float). The query is a row of the channel
+// while building (a coded row enters as its reconstruction minus the offsets, scale * code,
+// so building measures the distance between reconstructions), the query descriptor while
+// searching; faiss's float-vector entry point (set_query) is never used.
 class RowDistance final : public faiss::DistanceComputer {
  public:
   explicit RowDistance(const map::Channel& c)
       : l2_(c.metric == "l2"),
+        q_(c.quantization),
         dim_(static_cast<size_t>(c.dimension)),
+        row_bytes_(static_cast<size_t>(map::RowBytes(c))),
         f32_(c.f32.data()),
-        u8_(c.u8.data()) {}
+        u8_(c.u8.data()),
+        scale_(c.quant_scale.data()),
+        offset_(c.quant_offset.data()) {
+    if (q_ != map::Quantization::kNone) {
+      query_.resize(dim_);
+      other_.resize(dim_);
+    }
+  }
 
   void SetQueryRow(idx_t i) {
+    if (q_ != map::Quantization::kNone) {
+      Reconstruct(i, query_.data());
+      qf_ = query_.data();
+      return;
+    }
     qf_ = l2_ ? f32_ + static_cast<size_t>(i) * dim_ : nullptr;
     qb_ = l2_ ? nullptr : u8_ + static_cast<size_t>(i) * dim_;
   }
   void SetQuery(const Descriptor& d) {
+    if (q_ != map::Quantization::kNone) {
+      for (size_t k = 0; k < dim_; ++k) query_[k] = d.f32[k] - offset_[k];
+      qf_ = query_.data();
+      return;
+    }
     qf_ = l2_ ? d.f32.data() : nullptr;
     qb_ = l2_ ? nullptr : d.u8.data();
   }
 
   void set_query(const float* x) override { qf_ = x; }
-  float operator()(idx_t i) override {
-    const size_t at = static_cast<size_t>(i) * dim_;
-    return l2_ ? SquaredL2Distance(qf_, f32_ + at, dim_)
-               : static_cast<float>(HammingDistance(qb_, u8_ + at, dim_));
-  }
+  float operator()(idx_t i) override { return ToRow(qf_, qb_, i); }
   float symmetric_dis(idx_t i, idx_t j) override {
-    const size_t a = static_cast<size_t>(i) * dim_, b = static_cast<size_t>(j) * dim_;
-    return l2_ ? SquaredL2Distance(f32_ + a, f32_ + b, dim_)
-               : static_cast<float>(HammingDistance(u8_ + a, u8_ + b, dim_));
+    if (q_ != map::Quantization::kNone) {
+      Reconstruct(i, other_.data());
+      return ToRow(other_.data(), nullptr, j);
+    }
+    const size_t a = static_cast<size_t>(i) * dim_;
+    return ToRow(l2_ ? f32_ + a : nullptr, l2_ ? nullptr : u8_ + a, j);
   }
 
  private:
+  // Distance of the prepared float query `qf` (or the bytes `qb`) to row j.
+  float ToRow(const float* qf, const uint8_t* qb, idx_t j) const {
+    const size_t row = static_cast<size_t>(j);
+    switch (q_) {
+      case map::Quantization::kQ8:
+        return SquaredL2DistanceQ8(qf, scale_, u8_ + row * row_bytes_, dim_);
+      case map::Quantization::kQ4:
+        return SquaredL2DistanceQ4(qf, scale_, u8_ + row * row_bytes_, dim_);
+      case map::Quantization::kNone:
+        break;
+    }
+    return l2_ ? SquaredL2Distance(qf, f32_ + row * dim_, dim_)
+               : static_cast<float>(HammingDistance(qb, u8_ + row * dim_, dim_));
+  }
+  // scale * code of coded row i (its reconstruction minus the offsets).
+  void Reconstruct(idx_t i, float* out) const {
+    const uint8_t* codes = u8_ + static_cast<size_t>(i) * row_bytes_;
+    for (size_t k = 0; k < dim_; ++k) {
+      out[k] = scale_[k] * static_cast<float>(map::CodeAt(codes, static_cast<int64_t>(k), q_));
+    }
+  }
+
   bool l2_;
-  size_t dim_;
+  map::Quantization q_;
+  size_t dim_, row_bytes_;
   const float* f32_;
   const uint8_t* u8_;
+  const float* scale_;
+  const float* offset_;
+  std::vector<float> query_, other_;  // coded channels: the prepared query, a second row
   const float* qf_ = nullptr;
   const uint8_t* qb_ = nullptr;
 };
 
 Status CheckIndexable(const map::Channel& c) {
   const std::string where = "ann: channel '" + c.name + "': ";
-  if (c.quantized()) {
-    return Status::InvalidArgument(where +
-                                   "is stored as q8/q4 codes; ungated-search graphs are "
-                                   "built on float32 or binary rows only");
+  const bool dense_l2 =
+      c.metric == "l2" && (c.quantized() ? c.element_type == map::ElementType::kUint8
+                                         : c.element_type == map::ElementType::kFloat32);
+  if (c.sparse() || !(dense_l2 || (c.metric == "hamming" &&
+                                   c.element_type == map::ElementType::kUint8 && !c.quantized()))) {
+    return Status::InvalidArgument(where + "only dense l2 (float32 rows or q8/q4 codes) or " +
+                                   "hamming (uint8) channels can be indexed, not metric " +
+                                   c.metric);
   }
-  if (c.sparse() || !((c.metric == "l2" && c.element_type == map::ElementType::kFloat32) ||
-                      (c.metric == "hamming" && c.element_type == map::ElementType::kUint8))) {
-    return Status::InvalidArgument(where + "only dense l2 (float32) or hamming (uint8) channels " +
-                                   "can be indexed, not metric " + c.metric);
+  if (c.quantized()) {
+    const size_t dim = static_cast<size_t>(c.dimension);
+    if (c.quant_scale.size() != dim || c.quant_offset.size() != dim ||
+        c.u8.size() != static_cast<size_t>(c.num_rows()) * static_cast<size_t>(map::RowBytes(c))) {
+      return Status::InvalidArgument(where + "its codes or quantisation parameters do not fit " +
+                                     "its dimension " + std::to_string(c.dimension));
+    }
   }
   const int64_t rows = c.num_rows();
   if (rows < 1 || rows > std::numeric_limits<int32_t>::max()) {

@@ -3,6 +3,7 @@
 // search paths (gated queries unchanged, auto / exact / ann).
 #include "mpr/match/ann/hnsw_index.h"
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdio>
@@ -10,6 +11,7 @@
 #include <string>
 
 #include "common/test_support.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
@@ -319,16 +321,25 @@ struct RealCase {
 };
 
 // Agreement rate over both channels for each beam of `efs`.
+// `storage` (e.g. "q4") is applied to the database map's float channels; the queries stay
+// float, as a device computes them. With compact storage the chosen frame must also be the one
+// the codes' exact distances (ChannelView::Distances) rank first among the graph's candidates.
 std::vector<double> RealAgreement(const RealCase& rc, const std::vector<int>& efs,
-                                  std::string* report) {
+                                  std::string* report, const std::string& storage = "") {
   BuildOptions bo;
   bo.traversals = {mpr::test::DatasetPath(rc.database)};
   bo.channels = {"gist/color", "ldb/color"};
   bo.threads = 2;
+  if (!storage.empty()) {
+    auto spec = map::ParseStorageSpec({storage});
+    REQUIRE(spec.ok());
+    bo.storage = *spec;
+  }
   auto db = BuildRouteMap(bo, nullptr);
   INFO(db.status().ToString());
   REQUIRE(db.ok());
   bo.traversals = {mpr::test::DatasetPath(rc.query)};
+  bo.storage = {};
   auto qm = BuildRouteMap(bo, nullptr);
   REQUIRE(qm.ok());
   HnswBuildOptions ho;
@@ -359,12 +370,22 @@ std::vector<double> RealAgreement(const RealCase& rc, const std::vector<int>& ef
         REQUIRE(e.ok());
         REQUIRE(a.ok());
         ch_agree += a->frame == e->frame;
+        if (cv.channel().quantized()) {
+          auto dist = cv.Distances(d, cand);
+          REQUIRE(dist.ok());
+          const size_t first =
+              static_cast<size_t>(std::min_element(dist->begin(), dist->end()) - dist->begin());
+          CHECK(a->frame == cand[first]);
+          CHECK(a->distance == Approx((*dist)[first]).epsilon(1e-6));
+        }
       }
       agree += ch_agree;
       total += static_cast<int>(qc->num_rows());
       char line[160];
-      std::snprintf(line, sizeof line, "%s %s ef=%d: %d/%lld equal; ", rc.name, cv.name().c_str(),
-                    ef, ch_agree, static_cast<long long>(qc->num_rows()));
+      std::snprintf(line, sizeof line, "%s %s%s%s ef=%d: %d/%lld equal; ", rc.name,
+                    cv.name().c_str(), cv.channel().quantized() ? " " : "",
+                    cv.channel().quantized() ? storage.c_str() : "", ef, ch_agree,
+                    static_cast<long long>(qc->num_rows()));
       *report += line;
     }
     rates.push_back(static_cast<double>(agree) / total);
@@ -390,5 +411,79 @@ TEST_CASE("real data: graph best match equals the exhaustive one for >= 99% of q
         RealAgreement(rc, {16, 32, MatcherOptions().ann_ef_search}, &report);
     WARN(report);
     CHECK(rates.back() >= 0.99);
+  }
+}
+
+TEST_CASE("real data, compact channels: graph best match equals the exhaustive compact one",
+          "[ann][real][quantized]") {
+  const RealCase cases[] = {
+      {"gardens_point", "gardens_point/day_left.txt", "gardens_point/day_right.txt"},
+      {"corridor", "corridor/ref.txt", "corridor/query.txt"},
+  };
+  bool any = false;
+  for (const RealCase& rc : cases) {
+    if (!mpr::test::HaveDataset(rc.database)) continue;
+    any = true;
+    for (const char* storage : {"q8", "q4"}) {
+      std::string report;
+      const std::vector<double> rates =
+          RealAgreement(rc, {16, 32, MatcherOptions().ann_ef_search}, &report, storage);
+      WARN(report);
+      CHECK(rates.back() >= 0.99);
+    }
+  }
+  if (!any) WARN("no Gardens Point or Corridor data: compact real-data agreement not checked");
+}
+
+TEST_CASE("compact channels: graphs over q8/q4 codes agree with the exhaustive compact search",
+          "[ann][quantized]") {
+  for (const map::Quantization q : {map::Quantization::kQ8, map::Quantization::kQ4}) {
+    INFO(map::QuantizationName(q));
+    map::RouteMap m = WalkMap(3000, 17, false);
+    const map::RouteMap plain = m;
+    REQUIRE(map::ConvertChannelStorage(&m.channels[0], q).ok());
+    REQUIRE(m.channels[0].quantized());
+    auto view = IndexedView(m);
+    const ChannelView& cv = view->channels()[0];
+    REQUIRE(cv.ann() != nullptr);
+    HnswScratch scratch(view->num_frames());
+    std::mt19937 rng(23);
+    int agree = 0;
+    const int queries = 300;
+    std::vector<int64_t> cand;
+    for (int k = 0; k < queries; ++k) {
+      const int64_t j = static_cast<int64_t>(rng() % 3000);
+      const Descriptor d = NoisyRow(plain.channels[0], j, &rng);  // a float query
+      auto exact = cv.FindBest(d, nullptr);
+      auto approx = cv.FindBestApprox(d, 64, &scratch, &cand);
+      REQUIRE(exact.ok());
+      REQUIRE(approx.ok());
+      CHECK(cand.size() == 64);
+      agree += approx->frame == exact->frame;
+      // Re-ranked on the codes: the first of the candidates by the exact compact distance.
+      auto dist = cv.Distances(d, cand);
+      REQUIRE(dist.ok());
+      const size_t first =
+          static_cast<size_t>(std::min_element(dist->begin(), dist->end()) - dist->begin());
+      CHECK(approx->frame == cand[first]);
+    }
+    CHECK(agree >= queries * 99 / 100);
+    // The stored graph of a coded channel round-trips and validates like any other.
+    map::RouteMap indexed = m;
+    HnswBuildOptions o;
+    o.threads = 1;
+    REQUIRE(AddAnnIndices(&indexed, {"gist/color"}, o).ok());
+    REQUIRE(indexed.ann.size() == 1);
+    CHECK(map::ValidateAnnIndex(indexed.ann[0], indexed.channels[0], 3000).ok());
+    mpr::test::TempDir dir;
+    REQUIRE(map::WriteRouteMap(indexed, dir.File("q.h5")).ok());
+    auto back = map::ReadRouteMap(dir.File("q.h5"));
+    REQUIRE(back.ok());
+    REQUIRE(back->ann.size() == 1);
+    CHECK(back->ann[0].neighbors == indexed.ann[0].neighbors);
+    CHECK(back->channels[0].quantization == q);
+    auto reopened = MapView::FromRouteMap(std::move(back).value());
+    REQUIRE(reopened.ok());
+    REQUIRE((*reopened)->channels()[0].ann() != nullptr);
   }
 }

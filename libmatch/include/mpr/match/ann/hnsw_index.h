@@ -2,7 +2,14 @@
 // GNSS gate (city-scale maps, maps without positions): a hierarchical navigable small-world
 // graph (HNSW; Malkov and Yashunin 2018), built and searched with FAISS's faiss::HNSW, over the
 // channel's own rows (no copy of the rows: distances are computed on them by the same kernels as
-// the exact search, L2 on float rows, Hamming on packed bytes, one mechanism for both metrics).
+// the exact search, L2 on float rows or on q8/q4 codes, Hamming on packed bytes, one mechanism
+// for every storage and metric).
+//
+// Why not FAISS's own scalar-quantised HNSW (IndexHNSWSQ) for compact channels: it trains its
+// own quantiser and keeps its own copy of the codes inside the index, so a q4 map would carry
+// its rows twice, with codes that differ from the ones the exact search ranks; the graph built
+// here links the map's own codes, so the candidates it returns are re-ranked on exactly the
+// distances the exact compact search computes.
 // The graph is stored in the map as plain arrays (map::AnnIndexData, checked by
 // map::ValidateAnnIndex), never as a FAISS blob: FAISS's own deserialisers are not written for
 // untrusted files.
@@ -47,8 +54,11 @@ struct HnswBuildOptions {
 };
 
 /// Builds the graph over `channel`'s rows. The channel must be dense (metric "l2" with float32
-/// rows or "hamming" with uint8 rows) with >= 1 row and < 2^31 rows. The result carries the
-/// channel's name and passes map::ValidateAnnIndex.
+/// rows or q8/q4 codes, or "hamming" with uint8 rows) with >= 1 row and < 2^31 rows. Coded
+/// rows are linked by the distance between their reconstructions (offset + scale * code) and
+/// searched with the exact compact search's asymmetric distance (float query against the
+/// codes), both computed on the stored codes: no decoded copy of the rows is made. The result
+/// carries the channel's name and passes map::ValidateAnnIndex.
 Result<map::AnnIndexData> BuildHnswIndex(const map::Channel& channel,
                                          const HnswBuildOptions& options = {});
 
