@@ -1,8 +1,12 @@
 // Ungated search benchmark: the HNSW graph path (ChannelView::FindBestApprox and the whole
 // Matcher::PushDescriptors with search = ann) against the exhaustive one, on a SYNTHETIC map of
 // one dense channel, and the agreement of the two per channel.
-//   bench_ann [--frames N] [--channel ldb|gist] [--m M] [--ef-construction E]
-//             [--ef-search E1,E2,...] [--queries Q] [--exact-queries QE] [--build-threads T]
+//   bench_ann [--frames N] [--channel ldb|gist] [--storage float32|q8|q4] [--m M]
+//             [--ef-construction E] [--ef-search E1,E2,...] [--queries Q] [--exact-queries QE]
+//             [--build-threads T]
+// --storage (gist only): the rows are quantised (map/core/channel_storage.h) after the queries
+// are drawn from the float rows, so the graph is built and searched on the codes and the
+// exhaustive reference is the exact compact search (float query against the codes).
 // Rows are a random walk along a route so that neighbours exist, as on a real route: gist/color
 // (1152 floats) an AR(1) walk x_j = 0.95 x_{j-1} + 0.31 e_j (stationary N(0, 1) per element);
 // ldb/color (522 bytes, three planes) flips each bit with probability 2% from one frame to the
@@ -27,6 +31,7 @@
 #include <vector>
 
 #include "bench_util.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/match/ann/hnsw_index.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
@@ -42,6 +47,7 @@ constexpr int kLdbBytes = 522;
 struct Args {
   int64_t frames = 1000000;
   std::string channel = "ldb";
+  std::string storage = "float32";
   int m = 16, ef_construction = 80, build_threads = 2;
   std::vector<int> ef_search = {32, 64, 96, 160};
   int queries = 1000, exact_queries = 100;
@@ -60,6 +66,8 @@ Args Parse(int argc, char** argv) {
       a.frames = std::stoll(next());
     } else if (k == "--channel") {
       a.channel = next();
+    } else if (k == "--storage") {
+      a.storage = next();
     } else if (k == "--m") {
       a.m = std::stoi(next());
     } else if (k == "--ef-construction") {
@@ -82,6 +90,10 @@ Args Parse(int argc, char** argv) {
     }
   }
   if (a.channel != "ldb" && a.channel != "gist") Die("--channel: ldb or gist");
+  if (a.storage != "float32" && a.storage != "q8" && a.storage != "q4") {
+    Die("--storage: float32, q8 or q4");
+  }
+  if (a.storage != "float32" && a.channel != "gist") Die("--storage q8/q4 needs --channel gist");
   return a;
 }
 
@@ -164,6 +176,18 @@ int main(int argc, char** argv) {
   std::printf("bench_ann: %lld frames, %s/color, m=%d ef_construction=%d\n",
               static_cast<long long>(a.frames), a.channel.c_str(), a.m, a.ef_construction);
   mpr::map::RouteMap m = SyntheticMap(a, rng);
+  // Queries from the float rows (a device computes float descriptors), then the storage.
+  const std::vector<int64_t> walk = Walk(a.frames, a.queries, rng);
+  std::vector<Descriptor> q;
+  for (int64_t j : walk) q.push_back(QueryOf(m.channels[0], j, rng));
+  if (a.storage != "float32") {
+    const auto st = mpr::map::ConvertChannelStorage(
+        &m.channels[0],
+        a.storage == "q8" ? mpr::map::Quantization::kQ8 : mpr::map::Quantization::kQ4);
+    if (!st.ok()) Die(st.ToString());
+    std::printf("gist/color stored as %s (%lld code bytes per row)\n", a.storage.c_str(),
+                static_cast<long long>(mpr::map::RowBytes(m.channels[0])));
+  }
   const long rss_rows = mpr::bench::ProcStatusKiB("VmRSS:");
 
   mpr::match::HnswBuildOptions bo;
@@ -196,10 +220,7 @@ int main(int argc, char** argv) {
   std::printf("memory: VmRSS %ld MiB with the rows, %ld MiB with rows + graph + view\n",
               rss_rows / 1024, mpr::bench::ProcStatusKiB("VmRSS:") / 1024);
 
-  // Queries and their exact answers (the exhaustive search is slow: a subset).
-  const std::vector<int64_t> walk = Walk(a.frames, a.queries, rng);
-  std::vector<Descriptor> q;
-  for (int64_t j : walk) q.push_back(QueryOf(cv.channel(), j, rng));
+  // The queries' exact answers (the exhaustive search is slow: a subset).
   const int ne = std::min(a.exact_queries, a.queries);
   std::vector<mpr::match::BestMatch> exact(static_cast<size_t>(ne));
   std::vector<double> exact_us;

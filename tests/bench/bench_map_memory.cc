@@ -10,7 +10,13 @@
 // time of the open, and what the loaded view holds: descriptor bytes, and the frame metadata
 // (sizeof(MapFrame) per frame + the heap of its strings longer than the small-string buffer),
 // and times an ungated gist/color FindBest over all frames (float kernel vs q8/q4 codes).
-//   bench_map_memory [--frames N] [--storage float32,q8,q4] [--dir DIR] [--keep]
+// --ann-ef-construction E (> 0) adds an ungated-search graph (HNSW, m 16, built with 2 threads)
+// over each of the two channels before writing (on the q8/q4 codes for compact gist), so the
+// loaded view's memory includes them; a graph's size depends on m and its level draws only,
+// not on the rows or E, so a small E (e.g. 16) measures the memory at a fraction of the
+// build time of the default 80 (graph quality is not measured here: bench_ann).
+//   bench_map_memory [--frames N] [--storage float32,q8,q4] [--ann-ef-construction E]
+//                    [--dir DIR] [--keep]
 //   bench_map_memory --load MAP   (child mode)
 #include <sys/resource.h>
 #include <unistd.h>
@@ -30,6 +36,7 @@
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/writer/map_writer.h"
+#include "mpr/match/ann/hnsw_index.h"
 #include "mpr/match/matcher/map_view.h"
 
 namespace fs = std::filesystem;
@@ -161,8 +168,12 @@ int LoadChild(const std::string& path) {
       if (!gist->FindBest(q, nullptr).ok()) Die("FindBest failed");
     }));
   }
-  std::printf("%.1f %.1f %ld %ld %zu %zu %.1f\n", wall_ms, cpu_ms, before, after, descriptors,
-              frames, mpr::bench::Median(us));
+  int64_t graphs = 0;
+  for (const mpr::match::ChannelView& cv : (*view)->channels()) {
+    if (cv.ann() != nullptr) graphs += cv.ann()->memory_bytes();
+  }
+  std::printf("%.1f %.1f %ld %ld %zu %zu %.1f %lld\n", wall_ms, cpu_ms, before, after,
+              descriptors, frames, mpr::bench::Median(us), static_cast<long long>(graphs));
   return 0;
 }
 
@@ -174,6 +185,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> storages = {"float32", "q8", "q4"};
   fs::path dir = fs::temp_directory_path() / ("mpr_bench_map_memory_" + std::to_string(getpid()));
   bool keep = false;
+  int ann_ef_construction = 0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--frames" && i + 1 < argc) {
@@ -187,8 +199,11 @@ int main(int argc, char** argv) {
       dir = argv[++i];
     } else if (a == "--keep") {
       keep = true;
+    } else if (a == "--ann-ef-construction" && i + 1 < argc) {
+      ann_ef_construction = std::stoi(argv[++i]);
     } else {
-      Die("usage: bench_map_memory [--frames N] [--storage float32,q8,q4] [--dir DIR] [--keep]");
+      Die("usage: bench_map_memory [--frames N] [--storage float32,q8,q4] "
+          "[--ann-ef-construction E] [--dir DIR] [--keep]");
     }
   }
   if (n < 1) Die("--frames must be >= 1");
@@ -203,7 +218,22 @@ int main(int argc, char** argv) {
     const std::string path = (dir / ("map_" + s + ".h5")).string();
     const auto t0 = std::chrono::steady_clock::now();
     {
-      const mpr::map::RouteMap m = SyntheticMap(n, *q);
+      mpr::map::RouteMap m = SyntheticMap(n, *q);
+      if (ann_ef_construction > 0) {
+        mpr::match::HnswBuildOptions ho;
+        ho.ef_construction = ann_ef_construction;
+        ho.threads = 2;
+        for (const mpr::map::Channel& c : m.channels) {
+          const auto tb = std::chrono::steady_clock::now();
+          auto g = mpr::match::BuildHnswIndex(c, ho);
+          if (!g.ok()) Die(g.status().ToString());
+          std::printf("(graph of %s built in %.0f s wall, ef_construction %d)\n", c.name.c_str(),
+                      std::chrono::duration<double>(std::chrono::steady_clock::now() - tb).count(),
+                      ann_ef_construction);
+          std::fflush(stdout);
+          m.ann.push_back(std::move(g).value());
+        }
+      }
       const mpr::map::Status st = mpr::map::WriteRouteMap(m, path);
       if (!st.ok()) Die(st.ToString());
     }
@@ -217,9 +247,10 @@ int main(int argc, char** argv) {
     long before = 0, after = 0;
     size_t descriptors = 0, frames = 0;
     double scan_us = 0;
-    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu %lf", &wall, &cpu, &before, &after,
-                                &descriptors, &frames, &scan_us);
-    if (pclose(p) != 0 || got != 7) Die("child failed: " + cmd);
+    long long graph_bytes = 0;
+    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu %lf %lld", &wall, &cpu, &before,
+                                &after, &descriptors, &frames, &scan_us, &graph_bytes);
+    if (pclose(p) != 0 || got != 8) Die("child failed: " + cmd);
     const double gist_bytes = *q == mpr::map::Quantization::kNone
                                   ? 4.0 * kGistDim
                                   : static_cast<double>(mpr::map::CodeBytes(kGistDim, *q));
@@ -227,9 +258,9 @@ int main(int argc, char** argv) {
                 gist_bytes, file_mib, write_s, wall / 1e3, cpu / 1e3, after / 1024.0,
                 descriptors / (1024.0 * 1024.0), frames / (1024.0 * 1024.0));
     std::printf(
-        "%-8s (VmHWM before open: %.1f MiB; ungated gist/color FindBest over all "
-        "frames: %.1f ms thread CPU, median of 5)\n",
-        "", before / 1024.0, scan_us / 1e3);
+        "%-8s (VmHWM before open: %.1f MiB; graphs in the view: %.1f MiB; ungated gist/color "
+        "FindBest over all frames: %.1f ms thread CPU, median of 5)\n",
+        "", before / 1024.0, static_cast<double>(graph_bytes) / (1024.0 * 1024.0), scan_us / 1e3);
     std::fflush(stdout);
     if (!keep) fs::remove(path);
   }

@@ -2,7 +2,7 @@
 // by the mapmerge tool, which streams them (MergeMapFiles), and optionally by the in-memory
 // path the tool used before (every shard read whole, MergeMaps, WriteRouteMap). For each
 // shard count it prints the merge's wall time, its peak RSS (ru_maxrss of the child process
-// that ran it, from wait4) and the file sizes.
+// that ran it, from wait4), its user + system CPU time and the file sizes.
 //
 // Shards: `frames` frames in all, one traversal cut into N equal shards (so the merge joins
 // them back into one segment); frame ids "f0000123", image names as a survey would record them
@@ -49,6 +49,7 @@ constexpr double kCellM = 15.0;
 
 struct Child {
   double wall_s = 0;
+  double cpu_s = 0;  // user + system CPU of the child
   long max_rss_kib = 0;
   int status = 0;
 };
@@ -60,6 +61,8 @@ Child Reap(pid_t pid, std::chrono::steady_clock::time_point t0) {
   if (wait4(pid, &c.status, 0, &ru) != pid) Die("wait4 failed");
   c.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   c.max_rss_kib = ru.ru_maxrss;
+  c.cpu_s = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+            1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
   return c;
 }
 
@@ -213,8 +216,9 @@ int main(int argc, char** argv) {
   std::printf("merge benchmark: %lld frames, channels %s, mapmerge %s\n",
               static_cast<long long>(frames), mix ? "gist/color + ldb/color" : "ldb/color",
               MPR_MAPMERGE);
-  std::printf("%7s %10s %12s %12s %12s %9s %11s %9s %10s\n", "shards", "frames/sh", "largest MiB",
-              "inputs MiB", "output MiB", "wall s", "peak RSS MiB", "RSS/shard", "s/M frames");
+  std::printf("%7s %10s %12s %12s %12s %9s %9s %11s %9s %10s\n", "shards", "frames/sh",
+              "largest MiB", "inputs MiB", "output MiB", "wall s", "CPU s", "peak RSS MiB",
+              "RSS/shard", "CPU s/M fr");
   for (int n : counts) {
     if (n < 2) Die("shard counts must be >= 2");
     std::vector<std::string> paths;
@@ -250,10 +254,11 @@ int main(int argc, char** argv) {
     if (c.status != 0) Die("mapmerge failed");
     const int64_t out_bytes = FileBytes(out);
     const double rss = static_cast<double>(c.max_rss_kib) * 1024.0;
-    std::printf("%7d %10lld %12.1f %12.1f %12.1f %9.2f %11.1f %9.2f %10.2f  streamed (mapmerge)\n",
-                n, static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(out_bytes),
-                c.wall_s, MiB(rss), rss / static_cast<double>(largest),
-                c.wall_s * 1e6 / static_cast<double>(frames));
+    std::printf(
+        "%7d %10lld %12.1f %12.1f %12.1f %9.2f %9.2f %11.1f %9.2f %10.2f  streamed (mapmerge)\n", n,
+        static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(out_bytes), c.wall_s,
+        c.cpu_s, MiB(rss), rss / static_cast<double>(largest),
+        c.cpu_s * 1e6 / static_cast<double>(frames));
     std::filesystem::remove(out);
     if (in_memory) {
       const Child m = InChild([&] {
@@ -274,10 +279,11 @@ int main(int argc, char** argv) {
       });
       if (m.status != 0) Die("in-memory merge failed");
       const double mrss = static_cast<double>(m.max_rss_kib) * 1024.0;
-      std::printf("%7d %10lld %12.1f %12.1f %12.1f %9.2f %11.1f %9.2f %10.2f  in memory (before)\n",
-                  n, static_cast<long long>(frames / n), MiB(largest), MiB(inputs),
-                  MiB(FileBytes(out)), m.wall_s, MiB(mrss), mrss / static_cast<double>(largest),
-                  m.wall_s * 1e6 / static_cast<double>(frames));
+      std::printf(
+          "%7d %10lld %12.1f %12.1f %12.1f %9.2f %9.2f %11.1f %9.2f %10.2f  in memory (before)\n",
+          n, static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(FileBytes(out)),
+          m.wall_s, m.cpu_s, MiB(mrss), mrss / static_cast<double>(largest),
+          m.cpu_s * 1e6 / static_cast<double>(frames));
       std::filesystem::remove(out);
     }
     if (!keep) {

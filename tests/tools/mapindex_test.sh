@@ -2,8 +2,9 @@
 # mapindex, mapbuild --ann and the matcher's search paths: mapbuild --ann hnsw stores a graph
 # of every dense channel (schema 1.2 /ann, mapinfo shows it, --validate checks it), mapmatch
 # without GNSS reports search "ann" through it and "exact" with --search exact, with fixes
-# "gated"; graphs over q8/q4 codes agree with the exhaustive compact search; mapindex adds graphs to a map without them (also one marked schema 1.1) and
-# --remove drops them; trimmed and merged maps carry none; bad input fails naming the file.
+# "gated"; graphs over q8/q4 codes agree with the exhaustive compact search; mapindex adds
+# graphs to a map without them (also one marked schema 1.1) and --remove drops them; trimmed
+# and merged maps carry none; bad input fails naming the file.
 #   $1 tools dir
 source "$(dirname "$0")/lib.sh"
 BIN="$1"
