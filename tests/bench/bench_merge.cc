@@ -2,7 +2,7 @@
 // by the mapmerge tool, which streams them (MergeMapFiles), and optionally by the in-memory
 // path the tool used before (every shard read whole, MergeMaps, WriteRouteMap). For each
 // shard count it prints the merge's wall time, its peak RSS (ru_maxrss of the child process
-// that ran it, from wait4) and the file sizes.
+// that ran it, from wait4), its user + system CPU time and the file sizes.
 //
 // Shards: `frames` frames in all, one traversal cut into N equal shards (so the merge joins
 // them back into one segment); frame ids "f0000123", image names as a survey would record them
@@ -10,8 +10,11 @@
 // route 1.5 m per frame through a 10 km square (UTM zone 32N), grid cells of 15 m. Channels:
 // "ldb" = ldb/color only (522 random bytes per frame, the size mapbuild stores at 320x240),
 // "mix" = gist/color (1152 random floats) + ldb/color.
-//   bench_merge [frames=1000000] [shard counts=2,8,32] [channels=ldb|mix] [--in-memory] [DIR]
-// DIR (default $TMPDIR or /tmp) receives the shards and outputs; they are deleted afterwards.
+//   bench_merge [frames=1000000] [shard counts=2,8,32] [channels=ldb|mix] [--in-memory] [--keep]
+//               [DIR]
+// DIR (default $TMPDIR or /tmp) receives the shards and outputs; they are deleted afterwards
+// unless --keep is given (then the shards stay, e.g. to profile mapmerge on them by hand, and
+// their folder is printed).
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/resource.h>
@@ -46,6 +49,7 @@ constexpr double kCellM = 15.0;
 
 struct Child {
   double wall_s = 0;
+  double cpu_s = 0;  // user + system CPU of the child
   long max_rss_kib = 0;
   int status = 0;
 };
@@ -57,6 +61,8 @@ Child Reap(pid_t pid, std::chrono::steady_clock::time_point t0) {
   if (wait4(pid, &c.status, 0, &ru) != pid) Die("wait4 failed");
   c.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   c.max_rss_kib = ru.ru_maxrss;
+  c.cpu_s = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+            1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
   return c;
 }
 
@@ -175,7 +181,7 @@ double MiB(double bytes) { return bytes / (1024.0 * 1024.0); }
 int main(int argc, char** argv) {
   int64_t frames = 1000000;
   std::vector<int> counts = {2, 8, 32};
-  bool mix = false, in_memory = false;
+  bool mix = false, in_memory = false, keep = false;
   const char* tmp = std::getenv("TMPDIR");
   std::string dir = tmp && *tmp ? tmp : "/tmp";
   int positional = 0;
@@ -183,6 +189,8 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--in-memory") {
       in_memory = true;
+    } else if (a == "--keep") {
+      keep = true;
     } else if (positional == 0) {
       frames = std::atoll(a.c_str());
       ++positional;
@@ -208,8 +216,9 @@ int main(int argc, char** argv) {
   std::printf("merge benchmark: %lld frames, channels %s, mapmerge %s\n",
               static_cast<long long>(frames), mix ? "gist/color + ldb/color" : "ldb/color",
               MPR_MAPMERGE);
-  std::printf("%7s %10s %12s %12s %12s %9s %11s %9s %10s\n", "shards", "frames/sh", "largest MiB",
-              "inputs MiB", "output MiB", "wall s", "peak RSS MiB", "RSS/shard", "s/M frames");
+  std::printf("%7s %10s %12s %12s %12s %9s %9s %11s %9s %10s\n", "shards", "frames/sh",
+              "largest MiB", "inputs MiB", "output MiB", "wall s", "CPU s", "peak RSS MiB",
+              "RSS/shard", "CPU s/M fr");
   for (int n : counts) {
     if (n < 2) Die("shard counts must be >= 2");
     std::vector<std::string> paths;
@@ -245,10 +254,11 @@ int main(int argc, char** argv) {
     if (c.status != 0) Die("mapmerge failed");
     const int64_t out_bytes = FileBytes(out);
     const double rss = static_cast<double>(c.max_rss_kib) * 1024.0;
-    std::printf("%7d %10lld %12.1f %12.1f %12.1f %9.2f %11.1f %9.2f %10.2f  streamed (mapmerge)\n",
-                n, static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(out_bytes),
-                c.wall_s, MiB(rss), rss / static_cast<double>(largest),
-                c.wall_s * 1e6 / static_cast<double>(frames));
+    std::printf(
+        "%7d %10lld %12.1f %12.1f %12.1f %9.2f %9.2f %11.1f %9.2f %10.2f  streamed (mapmerge)\n", n,
+        static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(out_bytes), c.wall_s,
+        c.cpu_s, MiB(rss), rss / static_cast<double>(largest),
+        c.cpu_s * 1e6 / static_cast<double>(frames));
     std::filesystem::remove(out);
     if (in_memory) {
       const Child m = InChild([&] {
@@ -269,14 +279,21 @@ int main(int argc, char** argv) {
       });
       if (m.status != 0) Die("in-memory merge failed");
       const double mrss = static_cast<double>(m.max_rss_kib) * 1024.0;
-      std::printf("%7d %10lld %12.1f %12.1f %12.1f %9.2f %11.1f %9.2f %10.2f  in memory (before)\n",
-                  n, static_cast<long long>(frames / n), MiB(largest), MiB(inputs),
-                  MiB(FileBytes(out)), m.wall_s, MiB(mrss), mrss / static_cast<double>(largest),
-                  m.wall_s * 1e6 / static_cast<double>(frames));
+      std::printf(
+          "%7d %10lld %12.1f %12.1f %12.1f %9.2f %9.2f %11.1f %9.2f %10.2f  in memory (before)\n",
+          n, static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(FileBytes(out)),
+          m.wall_s, m.cpu_s, MiB(mrss), mrss / static_cast<double>(largest),
+          m.cpu_s * 1e6 / static_cast<double>(frames));
       std::filesystem::remove(out);
     }
-    for (const std::string& p : paths) std::filesystem::remove(p);
+    if (!keep) {
+      for (const std::string& p : paths) std::filesystem::remove(p);
+    }
   }
-  std::filesystem::remove_all(dir);
+  if (keep) {
+    std::printf("shards kept in %s\n", dir.c_str());
+  } else {
+    std::filesystem::remove_all(dir);
+  }
   return 0;
 }
