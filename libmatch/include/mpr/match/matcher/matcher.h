@@ -208,9 +208,10 @@ struct MatchResult {
   std::vector<ChannelMatch> channels;      ///< One per enabled channel, in options order.
   bool has_fix = false;                    ///< The query came with a valid fix.
   bool gated = false;                      ///< The GNSS gate was applied.
-  /// The gate's candidate frames, sorted (gated queries only; empty otherwise). The winner of a
-  /// gated query is one of them: the score function is restricted to the gate
-  /// (ConeScorer::RestrictRuns), so no place the query's own fix rules out is reported.
+  /// The gate's candidate frames, sorted (gated queries only; empty otherwise). For a gated
+  /// query the score function is restricted to them (ConeScorer::RestrictRuns): best_frame,
+  /// runner_up_score and top are taken among the gate's frames, so no place the query's own
+  /// fix rules out is reported.
   std::vector<int64_t> gate_frames;
   SearchPath search = SearchPath::kExact;  ///< The search path taken (kGated iff gated).
   int64_t num_candidates = 0;              ///< Frames in the gate (all frames when ungated).
