@@ -1022,28 +1022,10 @@ MPR_H5_READ_ROWS(double)
 #undef MPR_H5_READ_ROWS
 
 Result<std::vector<std::string>> Group::ReadStrings(const std::string& name) const {
-  MPR_H5_GUARD();
-  const std::string where = Where(name);
-  MPR_ASSIGN_OR_RETURN(Handle dset, OpenDataset(handle_->id(), where, name));
-  Handle type = TypeHandle(H5Dget_type(dset.id()));
-  if (H5Tget_class(type.id()) != H5T_STRING) {
-    return Status::Corrupt(where + ": dataset has element type " +
-                           std::string(DTypeName(ClassifyType(type.id()))) + ", expected string");
-  }
-  Handle space = SpaceHandle(H5Dget_space(dset.id()));
-  const std::vector<uint64_t> shape = SpaceDims(space.id());
-  if (shape.size() != 1) return Status::Corrupt(where + ": string dataset must be 1-D");
-  if (shape[0] > (uint64_t{1} << 32)) {
-    return Status::Corrupt(where + ": dataset claims " + std::to_string(shape[0]) + " strings");
-  }
-  Handle dxpl = PlistHandle(H5Pcreate(H5P_DATASET_XFER));
-  H5Pset_edc_check(dxpl.id(), verify_checksums_ ? H5Z_ENABLE_EDC : H5Z_DISABLE_EDC);
-  const hid_t dset_id = dset.id();
-  const hid_t dxpl_id = dxpl.id();
-  return ReadStringElements(type.id(), space.id(), static_cast<size_t>(shape[0]), where,
-                            [dset_id, dxpl_id](hid_t mem, void* buf) {
-                              return H5Dread(dset_id, mem, H5S_ALL, H5S_ALL, dxpl_id, buf);
-                            });
+  // The whole dataset as one block of rows: the first call checks it and counts its rows.
+  uint64_t rows = 0;
+  MPR_RETURN_IF_ERROR(ReadStringRows(name, 0, 0, &rows).status());
+  return ReadStringRows(name, 0, rows, nullptr);
 }
 
 Result<std::vector<std::string>> Group::ReadStringRows(const std::string& name, uint64_t first_row,
