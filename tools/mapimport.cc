@@ -46,11 +46,11 @@ int main(int argc, char** argv) {
                                   "GNSS log of the video: GPX, NMEA 0183, our track CSV, or any "
                                   "format gpsbabel reads (FIT, KML, TCX, ...); with --images, "
                                   "photos are matched to it by EXIF capture time");
-  auto* from_exif = app.add_flag("--gnss-from-exif", job.images.gnss_from_exif,
-                                 "Photos' fixes and capture times from their EXIF geotags "
-                                 "(ordered by capture time)")
-                        ->needs(images)
-                        ->excludes(gnss_log);
+  app.add_flag("--gnss-from-exif", job.images.gnss_from_exif,
+               "Photos' fixes and capture times from their EXIF geotags "
+               "(ordered by capture time)")
+      ->needs(images)
+      ->excludes(gnss_log);
   std::string gnss_format = "auto";
   app.add_option("--gnss-format", gnss_format,
                  "Log format: auto, gpx, nmea, csv or gpsbabel:FMT (e.g. gpsbabel:garmin_fit)")

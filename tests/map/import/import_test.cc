@@ -604,21 +604,27 @@ TEST_CASE("ImportOpenMpr: header layout and strict errors", "[openmpr][real]") {
     CHECK_THAT(ErrorOf(t.status()), Catch::Contains(c.expect));
   }
   SECTION("missing depth for one prefix") {
-    run("1\t3016.1\t12009.8\n2\t3016.1\t12009.8\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n");
+    // A valid folder first, then the damage.
+    REQUIRE(run("1\t3016.1\t12009.8\n2\t3016.1\t12009.8\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n")
+                .ok());
     fs::remove(dir + "/10depth.png");
     Result<Traversal> t = ImportOpenMpr(dir);
     REQUIRE_FALSE(t.ok());
     CHECK_THAT(t.status().message(), Catch::Contains("10color.png has no matching 10depth.png"));
   }
   SECTION("IR without color") {
-    run("1\t3016.1\t12009.8\n2\t3016.1\t12009.8\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n");
+    // A valid folder first, then the damage.
+    REQUIRE(run("1\t3016.1\t12009.8\n2\t3016.1\t12009.8\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n")
+                .ok());
     fs::copy_file(dir + "/1rightIR.png", dir + "/12rightIR.png");
     Result<Traversal> t = ImportOpenMpr(dir);
     REQUIRE_FALSE(t.ok());
     CHECK_THAT(t.status().message(), Catch::Contains("no 12color.png"));
   }
   SECTION("prefixes with the same numeric order") {
-    run("1\t3016.1\t12009.8\n2\t3016.1\t12009.8\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n");
+    // A valid folder first, then the damage.
+    REQUIRE(run("1\t3016.1\t12009.8\n2\t3016.1\t12009.8\n3\t3016.1\t12009.8\n4\t3016.1\t12009.8\n")
+                .ok());
     for (const char* kind : {"color", "depth", "rightIR"}) {
       fs::copy_file(dir + "/2" + kind + ".png", dir + "/02" + kind + ".png");
     }
