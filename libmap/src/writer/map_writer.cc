@@ -89,22 +89,37 @@ Status WriteSegments(const RouteMap& map, h5::Group& root) {
   return Status::Ok();
 }
 
+// A channel group's attributes (and a quantised channel's code tables), the same for the
+// whole-map and the streamed writers; `rows` is the number of rows the group will hold.
+Status WriteChannelHeader(const Channel& c, size_t index, int64_t rows, h5::Group& g) {
+  MPR_ASSIGN_OR_RETURN(std::string params, JsonText(c.params, "channel " + c.name + " params"));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("index", static_cast<int32_t>(index)));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("name", c.name));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("kind", c.kind));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("modality", c.modality));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("metric", c.metric));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("element_type", format::ElementTypeName(c.element_type)));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("dimension", c.dimension));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("rows", rows));
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("params", params));
+  if (c.quantized()) {
+    MPR_RETURN_IF_ERROR(g.WriteAttribute(format::kQuantizationAttribute,
+                                         std::string(QuantizationName(c.quantization))));
+    MPR_RETURN_IF_ERROR(
+        g.WriteArray(format::kQuantOffset, Dims1(c.quant_offset.size()), c.quant_offset.data()));
+    MPR_RETURN_IF_ERROR(
+        g.WriteArray(format::kQuantScale, Dims1(c.quant_scale.size()), c.quant_scale.data()));
+  }
+  return Status::Ok();
+}
+
 Status WriteChannels(const RouteMap& map, h5::Group& root) {
   MPR_ASSIGN_OR_RETURN(h5::Group channels, root.CreateGroup("channels"));
   MPR_RETURN_IF_ERROR(channels.WriteAttribute("count", static_cast<int64_t>(map.channels.size())));
   for (size_t i = 0; i < map.channels.size(); ++i) {
     const Channel& c = map.channels[i];
     MPR_ASSIGN_OR_RETURN(h5::Group g, channels.CreateGroup(format::ChannelGroupName(c)));
-    MPR_ASSIGN_OR_RETURN(std::string params, JsonText(c.params, "channel " + c.name + " params"));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("index", static_cast<int32_t>(i)));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("name", c.name));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("kind", c.kind));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("modality", c.modality));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("metric", c.metric));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("element_type", format::ElementTypeName(c.element_type)));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("dimension", c.dimension));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("rows", c.num_rows()));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("params", params));
+    MPR_RETURN_IF_ERROR(WriteChannelHeader(c, i, c.num_rows(), g));
     const uint64_t rows = static_cast<uint64_t>(c.num_rows());
     if (c.sparse()) {
       MPR_RETURN_IF_ERROR(g.WriteArray("indptr", Dims1(c.bow_indptr.size()), c.bow_indptr.data()));
@@ -114,14 +129,6 @@ Status WriteChannels(const RouteMap& map, h5::Group& root) {
       // Row length in elements: floats, Hamming bytes, or packed codes.
       const int64_t row = c.element_type == ElementType::kFloat32 ? c.dimension : RowBytes(c);
       const std::vector<uint64_t> dims = {rows, static_cast<uint64_t>(row)};
-      if (c.quantized()) {
-        MPR_RETURN_IF_ERROR(g.WriteAttribute(format::kQuantizationAttribute,
-                                             std::string(QuantizationName(c.quantization))));
-        MPR_RETURN_IF_ERROR(g.WriteArray(format::kQuantOffset, Dims1(c.quant_offset.size()),
-                                         c.quant_offset.data()));
-        MPR_RETURN_IF_ERROR(
-            g.WriteArray(format::kQuantScale, Dims1(c.quant_scale.size()), c.quant_scale.data()));
-      }
       if (c.element_type == ElementType::kFloat32) {
         MPR_RETURN_IF_ERROR(g.WriteArray("data", dims, c.f32.data()));
       } else {
@@ -408,16 +415,7 @@ Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::
   for (size_t i = 0; i < w.layout.channels.size(); ++i) {
     const Channel& c = w.layout.channels[i];
     MPR_ASSIGN_OR_RETURN(h5::Group g, channels.CreateGroup(format::ChannelGroupName(c)));
-    MPR_ASSIGN_OR_RETURN(std::string params, JsonText(c.params, "channel " + c.name + " params"));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("index", static_cast<int32_t>(i)));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("name", c.name));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("kind", c.kind));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("modality", c.modality));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("metric", c.metric));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("element_type", format::ElementTypeName(c.element_type)));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("dimension", c.dimension));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("rows", w.layout.frames));
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("params", params));
+    MPR_RETURN_IF_ERROR(WriteChannelHeader(c, i, w.layout.frames, g));
     StreamedChannel sc;
     if (c.sparse()) {
       const uint64_t nnz = static_cast<uint64_t>(w.layout.bow_entries[i]);
@@ -431,14 +429,6 @@ Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::
           c.element_type == ElementType::kFloat32 ? h5::DType::kFloat32 : h5::DType::kUint8;
       // Row length in elements: floats, Hamming bytes, or packed codes (as WriteRouteMap).
       const int64_t row = c.element_type == ElementType::kFloat32 ? c.dimension : RowBytes(c);
-      if (c.quantized()) {
-        MPR_RETURN_IF_ERROR(g.WriteAttribute(format::kQuantizationAttribute,
-                                             std::string(QuantizationName(c.quantization))));
-        MPR_RETURN_IF_ERROR(g.WriteArray(format::kQuantOffset, Dims1(c.quant_offset.size()),
-                                         c.quant_offset.data()));
-        MPR_RETURN_IF_ERROR(
-            g.WriteArray(format::kQuantScale, Dims1(c.quant_scale.size()), c.quant_scale.data()));
-      }
       MPR_ASSIGN_OR_RETURN(sc.data, g.CreateArray("data", t, {n, static_cast<uint64_t>(row)}));
     }
     w.channels.push_back(std::move(sc));
