@@ -602,7 +602,6 @@ Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
   if (!g.ok()) return g.status().WithContext("query " + Quote(r->query_id));
   *gate = std::move(g).value();
   r->num_candidates = static_cast<int64_t>(gate->size());
-  r->gate_frames = *gate;
   return Status::Ok();
 }
 
@@ -710,6 +709,7 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
       !s.ok()) {
     return ErrorResult(s, id);
   }
+  r.gate_frames = std::move(gate);  // Decide restricts a gated query's answer to it.
   // The window records abstentions too (an empty gate leaves "undefined" for later queries).
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
   if (Status s = scorer.Push(best, calibrated ? &vote_weight : nullptr); !s.ok()) {

@@ -205,9 +205,9 @@ struct MatchResult {
   DecisionRule decision = DecisionRule::kCalibrated;  ///< The rule that decided.
   std::vector<ScoredFrame> top;  ///< Up to top_k frames by (score desc, frame asc), score > 0.
 
-  std::vector<ChannelMatch> channels;      ///< One per enabled channel, in options order.
-  bool has_fix = false;                    ///< The query came with a valid fix.
-  bool gated = false;                      ///< The GNSS gate was applied.
+  std::vector<ChannelMatch> channels;  ///< One per enabled channel, in options order.
+  bool has_fix = false;                ///< The query came with a valid fix.
+  bool gated = false;                  ///< The GNSS gate was applied.
   /// The gate's candidate frames, sorted (gated queries only; empty otherwise). For a gated
   /// query the score function is restricted to them (ConeScorer::RestrictRuns): best_frame,
   /// runner_up_score and top are taken among the gate's frames, so no place the query's own
