@@ -44,12 +44,12 @@ int main(int argc, char** argv) {
                           {"seconds", sum->seconds}};
       std::printf("%s\n", j.dump().c_str());
     } else {
-      std::printf("mapcalibrate: wrote %s: %lld pseudo-queries over %d channel(s) of %lld frames "
-                  "(schema %d.%d before%s), %.1f s\n",
-                  out.c_str(), static_cast<long long>(sum->pseudo_queries), sum->channels,
-                  static_cast<long long>(sum->frames), sum->schema_major_before,
-                  sum->schema_minor_before, sum->had_calibration ? ", calibration replaced" : "",
-                  sum->seconds);
+      std::printf(
+          "mapcalibrate: wrote %s: %lld pseudo-queries over %d channel(s) of %lld frames "
+          "(schema %d.%d before%s), %.1f s\n",
+          out.c_str(), static_cast<long long>(sum->pseudo_queries), sum->channels,
+          static_cast<long long>(sum->frames), sum->schema_major_before, sum->schema_minor_before,
+          sum->had_calibration ? ", calibration replaced" : "", sum->seconds);
     }
     return 0;
   });

@@ -172,8 +172,8 @@ int LoadChild(const std::string& path) {
   for (const mpr::match::ChannelView& cv : (*view)->channels()) {
     if (cv.ann() != nullptr) graphs += cv.ann()->memory_bytes();
   }
-  std::printf("%.1f %.1f %ld %ld %zu %zu %.1f %lld\n", wall_ms, cpu_ms, before, after,
-              descriptors, frames, mpr::bench::Median(us), static_cast<long long>(graphs));
+  std::printf("%.1f %.1f %ld %ld %zu %zu %.1f %lld\n", wall_ms, cpu_ms, before, after, descriptors,
+              frames, mpr::bench::Median(us), static_cast<long long>(graphs));
   return 0;
 }
 
@@ -248,8 +248,8 @@ int main(int argc, char** argv) {
     size_t descriptors = 0, frames = 0;
     double scan_us = 0;
     long long graph_bytes = 0;
-    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu %lf %lld", &wall, &cpu, &before,
-                                &after, &descriptors, &frames, &scan_us, &graph_bytes);
+    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu %lf %lld", &wall, &cpu, &before, &after,
+                                &descriptors, &frames, &scan_us, &graph_bytes);
     if (pclose(p) != 0 || got != 8) Die("child failed: " + cmd);
     const double gist_bytes = *q == mpr::map::Quantization::kNone
                                   ? 4.0 * kGistDim
