@@ -1,14 +1,18 @@
 # Command-line tools: each is one thin CLI11 source file over one library call.
 # mpr_tool(<name> <deps...>) builds tools/<name>.cc into the executable <name>.
 function(mpr_tool name)
-  mpr_add_executable(NAME ${name} INSTALL SOURCES ${name}.cc ${CMAKE_CURRENT_SOURCE_DIR}/tool_common.cc
+  mpr_add_executable(NAME ${name} INSTALL SOURCES ${name}.cc
                      DEPS CLI11::CLI11 mpr_tool_common ${ARGN})
 endfunction()
 
-# Shared CLI helpers (exit codes, "error: ..." printing, progress reporting). Not installed.
-add_library(mpr_tool_common INTERFACE)
-target_include_directories(mpr_tool_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(mpr_tool_common INTERFACE mpr_map_core)
+# Shared CLI helpers (exit codes, "error: ..." printing, progress reporting). Not installed;
+# compiled once for every tool (CLI11's header makes it one of the slower sources).
+add_library(mpr_tool_common STATIC tool_common.cc)
+target_include_directories(mpr_tool_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(mpr_tool_common PUBLIC CLI11::CLI11 mpr_map_core)
+target_compile_features(mpr_tool_common PUBLIC cxx_std_17)
+mpr_set_warnings(mpr_tool_common)
+mpr_apply_sanitizers(mpr_tool_common)
 
 mpr_tool(mapimport mpr_map_import)
 mpr_tool(mapinfo mpr_map_ops mpr_map_import)
