@@ -55,14 +55,146 @@ Status CalibrationOptions::Validate() const {
     return Status::InvalidArgument(
         "calibration max_pseudo_queries = " + std::to_string(max_pseudo_queries) + " must be >= 1");
   }
+  if (gate_band_frames < 1) {
+    return Status::InvalidArgument("calibration gate_band_frames = " +
+                                   std::to_string(gate_band_frames) + " must be >= 1");
+  }
+  if (max_gate_frames < 1) {
+    return Status::InvalidArgument("calibration max_gate_frames = " +
+                                   std::to_string(max_gate_frames) + " must be >= 1");
+  }
   return Status::Ok();
 }
 
-const ChannelCalibration* Calibration::Find(const std::string& channel) const {
+namespace {
+const ChannelCalibration* FindChannel(const std::vector<ChannelCalibration>& channels,
+                                      const std::string& channel) {
   for (const ChannelCalibration& c : channels) {
     if (c.channel == channel) return &c;
   }
   return nullptr;
+}
+}  // namespace
+
+const ChannelCalibration* Calibration::Find(const std::string& channel) const {
+  return FindChannel(channels, channel);
+}
+
+const ChannelCalibration* GateNull::Find(const std::string& channel) const {
+  return FindChannel(channels, channel);
+}
+
+int Calibration::GateNullIndex(int64_t gate_size) const {
+  if (gate_size <= 0 || gate_size > options.max_gate_frames) return -1;
+  for (size_t g = 0; g < gate_nulls.size(); ++g) {
+    if (gate_nulls[g].gate_frames >= gate_size) return static_cast<int>(g);
+  }
+  return -1;
+}
+
+std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival_radius,
+                                int64_t band, int64_t exclude_center, int64_t exclude_radius) {
+  std::vector<int64_t> out;
+  if (best < 0 || best >= view.num_frames()) return out;
+  const int32_t seg = view.SegmentOf(best);
+  const int32_t exclude_seg = exclude_center >= 0 ? view.SegmentOf(exclude_center) : -1;
+  for (int64_t j = best - rival_radius - band; j <= best + rival_radius + band; ++j) {
+    if (j < 0 || j >= view.num_frames() || std::abs(j - best) <= rival_radius) continue;
+    if (view.SegmentOf(j) != seg) continue;
+    if (exclude_center >= 0 && view.SegmentOf(j) == exclude_seg &&
+        std::abs(j - exclude_center) <= exclude_radius) {
+      continue;
+    }
+    out.push_back(j);
+  }
+  return out;
+}
+
+namespace {
+
+// The pseudo-gate of size k for pseudo-query p: k consecutive frames of p's segment just
+// outside its exclusion, ahead of it if they fit, else behind it, else the longer of the two
+// partial runs (empty when neither side has a frame).
+std::vector<int64_t> PseudoGate(const MapView& view, int64_t p, int64_t exclusion, int64_t k) {
+  const map::Segment& s = view.segments()[static_cast<size_t>(view.SegmentOf(p))];
+  const int64_t first = s.first_frame, end = s.first_frame + s.frame_count;
+  const int64_t ahead_lo = p + exclusion + 1, ahead_hi = std::min(end, ahead_lo + k);  // [lo, hi)
+  const int64_t behind_hi = p - exclusion, behind_lo = std::max(first, behind_hi - k);
+  const int64_t n_ahead = std::max<int64_t>(0, ahead_hi - ahead_lo);
+  const int64_t n_behind = std::max<int64_t>(0, behind_hi - behind_lo);
+  std::vector<int64_t> g;
+  if (n_ahead == k || (n_behind < k && n_ahead >= n_behind)) {
+    for (int64_t j = ahead_lo; j < ahead_hi; ++j) g.push_back(j);
+  } else {
+    for (int64_t j = behind_lo; j < behind_hi; ++j) g.push_back(j);
+  }
+  return g;
+}
+
+}  // namespace
+
+Status AddGateNulls(const MapView& view, Calibration* cal) {
+  MPR_RETURN_IF_ERROR(cal->options.Validate());
+  cal->gate_nulls.clear();
+  std::vector<int64_t> sizes;
+  for (int64_t k = 1; k < cal->options.max_gate_frames; k *= 2) sizes.push_back(k);
+  sizes.push_back(cal->options.max_gate_frames);
+  const int64_t excl = cal->options.exclusion_radius_frames;
+  const int64_t radius = cal->options.rival_radius_frames;
+  for (int64_t k : sizes) {
+    GateNull g;
+    g.gate_frames = k;
+    g.gate.reserve(cal->frame.size());
+    for (int64_t p : cal->frame) g.gate.push_back(PseudoGate(view, p, excl, k));
+    for (const ChannelCalibration& base : cal->channels) {
+      const ChannelView* cv = view.FindChannel(base.channel);
+      if (cv == nullptr) {
+        return Status::NotFound("calibration: no channel " + map::Quote(base.channel));
+      }
+      ChannelCalibration cc;
+      cc.channel = cv->name();
+      for (size_t i = 0; i < cal->frame.size(); ++i) {
+        const int64_t p = cal->frame[i];
+        BestMatch best;
+        double r = 1.0;
+        if (!g.gate[i].empty()) {
+          const Descriptor q = cv->Row(p);
+          MPR_ASSIGN_OR_RETURN(best, cv->FindBest(q, &g.gate[i]));
+          if (best.frame >= 0) {
+            const std::vector<int64_t> band =
+                BandFrames(view, best.frame, radius, cal->options.gate_band_frames, p, excl);
+            MPR_ASSIGN_OR_RETURN(r, DistinctivenessRatio(view, *cv, q, best, &band, radius, false));
+          }
+        }
+        cc.best.push_back(best.frame);
+        cc.ratio.push_back(static_cast<float>(r));
+      }
+      cc.sorted = cc.ratio;
+      std::sort(cc.sorted.begin(), cc.sorted.end());
+      g.channels.push_back(std::move(cc));
+    }
+    cal->gate_nulls.push_back(std::move(g));
+  }
+  return Status::Ok();
+}
+
+Result<std::shared_ptr<const Calibration>> ResolveCalibration(
+    const MapView& view, const std::vector<std::string>& channels,
+    const CalibrationOptions& options) {
+  std::shared_ptr<const Calibration> stored = view.calibration();
+  bool complete = stored != nullptr;
+  for (const std::string& c : channels) complete = complete && stored->Find(c) != nullptr;
+  Calibration cal;
+  if (complete) {
+    cal = *stored;
+    // The stored sample fixes how it was drawn; the gate options are not stored.
+    cal.options.gate_band_frames = options.gate_band_frames;
+    cal.options.max_gate_frames = options.max_gate_frames;
+  } else {
+    MPR_ASSIGN_OR_RETURN(cal, ComputeCalibration(view, channels, options));
+  }
+  MPR_RETURN_IF_ERROR(AddGateNulls(view, &cal));
+  return std::shared_ptr<const Calibration>(std::make_shared<Calibration>(std::move(cal)));
 }
 
 Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& channel,
@@ -168,10 +300,11 @@ Result<Calibration> ComputeCalibration(const MapView& view,
 
 Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
                                                     const std::vector<std::string>& channels,
-                                                    const ConeOptions& cone) {
+                                                    const ConeOptions& cone,
+                                                    const GateNull* gate) {
   std::vector<const ChannelCalibration*> cc;
   for (const std::string& c : channels) {
-    const ChannelCalibration* f = calibration.Find(c);
+    const ChannelCalibration* f = gate ? gate->Find(c) : calibration.Find(c);
     if (f == nullptr) {
       return Status::NotFound("calibration: the map's null sample has no channel " + map::Quote(c));
     }
@@ -199,7 +332,12 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
         for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c]->best[k];
         MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k]));
       }
-      const ConeDecision d = scorer.Decide(0, 0);
+      if (gate != nullptr && gate->gate[p].empty()) continue;
+      const ConeDecision d =
+          gate ? ConeScorer::DecideFromRuns(ConeScorer::RestrictRuns(scorer.ScoreRuns(),
+                                                                     gate->gate[p]),
+                                            0, 0)
+               : scorer.Decide(0, 0);
       out[static_cast<size_t>(w - 1)].push_back(scorer.ConsensusScore(d.best_frame));
     }
   }
@@ -249,6 +387,26 @@ Calibration FromCalibrationData(const map::CalibrationData& d) {
     c.channels.push_back(std::move(cc));
   }
   return c;
+}
+
+Result<NullTables> ComputeNullTables(const Calibration& calibration,
+                                     const std::vector<std::string>& channels,
+                                     const ConeOptions& cone) {
+  NullTables t;
+  MPR_ASSIGN_OR_RETURN(t.ungated, NullScores(calibration, channels, cone));
+  for (const GateNull& g : calibration.gate_nulls) {
+    MPR_ASSIGN_OR_RETURN(std::vector<std::vector<double>> n,
+                         NullScores(calibration, channels, cone, &g));
+    t.gated.push_back(std::move(n));
+  }
+  return t;
+}
+
+const std::vector<double>& NullTables::For(int gate_index, int64_t w) const {
+  const auto& table = gate_index >= 0 && static_cast<size_t>(gate_index) < gated.size()
+                          ? gated[static_cast<size_t>(gate_index)]
+                          : ungated;
+  return table[static_cast<size_t>(w - 1)];
 }
 
 double ScoreConfidence(const std::vector<double>& sorted_null, double score) {

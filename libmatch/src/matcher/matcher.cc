@@ -343,11 +343,12 @@ struct Matcher::Impl {
   std::vector<double> weights;
   std::vector<std::unique_ptr<Extractor>> extractors;  // Parallel to channels; null if weight 0.
   ConeScorer scorer;
-  // Calibrated decision: the map's null sample (parallel to channels; null for weight 0) and
-  // the sorted null fused scores per window length (null_scores[w-1]).
+  // Calibrated decision: the map's null sample (parallel to channels; null for weight 0), the
+  // same for each gate null (gate_nulls[g][c]) and the sorted null consensus scores.
   std::shared_ptr<const Calibration> calibration;
   std::vector<const ChannelCalibration*> channel_nulls;
-  std::vector<std::vector<double>> null_scores;
+  std::vector<std::vector<const ChannelCalibration*>> gate_nulls;
+  NullTables null_scores;
   // Ungated search through the graphs: per channel whether it does (parallel to channels),
   // and the visited marks of this matcher's searches (sized when any channel does).
   std::vector<bool> use_ann;
@@ -439,6 +440,7 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
                                                std::move(extractors),
                                                std::move(scorer).value(),
                                                nullptr,
+                                               {},
                                                {},
                                                {},
                                                std::move(use_ann),
@@ -550,19 +552,19 @@ Status Matcher::Impl::PrepareCalibration(const ConeOptions& cone) {
   for (size_t c = 0; c < channels.size(); ++c) {
     if (weights[c] > 0) searched.push_back(channels[c]);
   }
-  calibration = view->calibration();
-  bool complete = calibration != nullptr;
-  for (const std::string& c : searched) complete = complete && calibration->Find(c) != nullptr;
-  if (!complete) {
-    auto computed = ComputeCalibration(*view, searched, options.calibration);
-    if (!computed.ok()) return computed.status().WithContext("matcher: calibration");
-    calibration = std::make_shared<const Calibration>(std::move(computed).value());
-  }
+  auto resolved = ResolveCalibration(*view, searched, options.calibration);
+  if (!resolved.ok()) return resolved.status().WithContext("matcher: calibration");
+  calibration = std::move(resolved).value();
   channel_nulls.assign(channels.size(), nullptr);
+  gate_nulls.assign(calibration->gate_nulls.size(),
+                    std::vector<const ChannelCalibration*>(channels.size(), nullptr));
   for (size_t c = 0; c < channels.size(); ++c) {
-    if (weights[c] > 0) channel_nulls[c] = calibration->Find(channels[c]);
+    if (!(weights[c] > 0)) continue;
+    channel_nulls[c] = calibration->Find(channels[c]);
+    for (size_t g = 0; g < gate_nulls.size(); ++g)
+      gate_nulls[g][c] = calibration->gate_nulls[g].Find(channels[c]);
   }
-  auto null = NullScores(*calibration, channels, cone);
+  auto null = ComputeNullTables(*calibration, channels, cone);
   if (!null.ok()) return null.status().WithContext("matcher: calibration");
   null_scores = std::move(null).value();
   return Status::Ok();
@@ -614,6 +616,10 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
   vote_weight->assign(nc, 1.0);
   r->channels.resize(nc);
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
+  // A small gate: the rival is sought in the best match's band, against the gate null.
+  const int gate_null = calibrated && gate != nullptr
+                            ? calibration->GateNullIndex(static_cast<int64_t>(gate->size()))
+                            : -1;
   for (size_t c = 0; c < nc; ++c) {
     ChannelMatch& cm = r->channels[c];
     cm.channel = channels[c];
@@ -637,10 +643,19 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
     cm.distance = b.distance;
     (*best)[c] = b.frame;
     if (calibrated && b.frame != kNoMatch) {
-      MPR_ASSIGN_OR_RETURN(cm.ratio,
-                           DistinctivenessRatio(*view, *channel_views[c], *q[c], b, searched,
-                                                calibration->options.rival_radius_frames, true));
-      cm.vote_weight = ChannelConfidence(*channel_nulls[c], cm.ratio);
+      const int64_t radius = calibration->options.rival_radius_frames;
+      if (gate_null >= 0) {
+        const std::vector<int64_t> band =
+            BandFrames(*view, b.frame, radius, calibration->options.gate_band_frames);
+        MPR_ASSIGN_OR_RETURN(cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b,
+                                                            &band, radius, false));
+        cm.vote_weight = ChannelConfidence(*gate_nulls[static_cast<size_t>(gate_null)][c],
+                                           cm.ratio);
+      } else {
+        MPR_ASSIGN_OR_RETURN(cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b,
+                                                            searched, radius, true));
+        cm.vote_weight = ChannelConfidence(*channel_nulls[c], cm.ratio);
+      }
       (*vote_weight)[c] = cm.vote_weight;
     }
   }
@@ -667,7 +682,9 @@ void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
   if (options.decision == DecisionRule::kCalibrated) {
     const int64_t w = scorer.window_length();
     r->consensus = scorer.ConsensusScore(d.best_frame);
-    r->confidence = ScoreConfidence(null_scores[static_cast<size_t>(w - 1)], r->consensus);
+    const int gate_null =
+        r->gated ? calibration->GateNullIndex(static_cast<int64_t>(r->gate_frames.size())) : -1;
+    r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
     r->status = DecideOutcome(false, d.best_frame, r->confidence, *options.confidence_threshold);
   } else {
     r->status = DecideOutcome(false, d.best_frame, d.best_score, *options.threshold);

@@ -235,15 +235,9 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
   if (resolved.decision == DecisionRule::kCalibrated) {
     // The matcher's own choice (Matcher::Create): the stored sample if it covers every
     // channel, else one drawn from the map's descriptors.
-    std::shared_ptr<const Calibration> c = view.calibration();
-    bool complete = c != nullptr;
-    for (const std::string& ch : p.channels) complete = complete && c->Find(ch) != nullptr;
-    if (!complete) {
-      auto computed = ComputeCalibration(view, p.channels, resolved.calibration);
-      if (!computed.ok()) return computed.status().WithContext("tuning: calibration");
-      c = std::make_shared<const Calibration>(std::move(computed).value());
-    }
-    p.calibration = std::move(c);
+    auto c = ResolveCalibration(view, p.channels, resolved.calibration);
+    if (!c.ok()) return c.status().WithContext("tuning: calibration");
+    p.calibration = std::move(c).value();
   }
   return p;
 }
@@ -346,7 +340,7 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
   MPR_RETURN_IF_ERROR(problem.Validate());
   nlohmann::json j;
   j["format"] = "mpr-tuning-matches";
-  j["version"] = 3;
+  j["version"] = 4;
   j["channels"] = problem.channels;
   j["segment_starts"] = problem.segment_starts;
   j["num_frames"] = problem.num_frames;
@@ -374,10 +368,11 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
     }
     const int version = j.at("version").get<int>();
     // Version 1 has no vote weights, 2 no GNSS gates (which the scorers need to decide gated
-    // queries as the matcher does): both are refused rather than scored differently.
-    if (version != 3) {
+    // queries as the matcher does), 3 weighs small-gate votes against the whole map instead of
+    // the gate null: all are refused rather than scored differently from the matcher.
+    if (version != 4) {
       return Status::UnsupportedVersion(path + ": version " + j.at("version").dump() +
-                                        " (this build reads version 3; record the matches "
+                                        " (this build reads version 4; record the matches "
                                         "again with this build)");
     }
     p.channels = j.at("channels").get<std::vector<std::string>>();
@@ -458,7 +453,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   co.num_frames = problem.num_frames;
   MPR_ASSIGN_OR_RETURN(ConeScorer scorer, ConeScorer::Create(co));
   const bool calibrated = params.decision == DecisionRule::kCalibrated;
-  std::vector<std::vector<double>> null_scores;
+  NullTables null_scores;
   if (calibrated) {
     if (!problem.calibration) {
       return Status::InvalidArgument(
@@ -472,7 +467,8 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       }
     }
     // The matcher's null fused scores for these exact cone options (Matcher::Create).
-    MPR_ASSIGN_OR_RETURN(null_scores, NullScores(*problem.calibration, problem.channels, co));
+    MPR_ASSIGN_OR_RETURN(null_scores,
+                         ComputeNullTables(*problem.calibration, problem.channels, co));
   }
   std::vector<TuneOutcome> out;
   out.reserve(problem.num_queries());
@@ -491,8 +487,11 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                   : scorer.Decide(0, 0);
       double value = d.best_score;
       if (calibrated) {
-        const size_t w = static_cast<size_t>(scorer.window_length());
-        value = ScoreConfidence(null_scores[w - 1], scorer.ConsensusScore(d.best_frame));
+        // A small gate's query against the gate null, as the matcher (Matcher::Impl::Decide).
+        const int g = gate ? problem.calibration->GateNullIndex(static_cast<int64_t>(gate->size()))
+                           : -1;
+        value = ScoreConfidence(null_scores.For(g, scorer.window_length()),
+                                scorer.ConsensusScore(d.best_frame));
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

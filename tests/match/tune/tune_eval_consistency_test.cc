@@ -94,6 +94,7 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     q->best.push_back(best);
     q->vote_weight.push_back(vote);
     q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
+    q->gate.push_back(r.gate_frames);  // As ComputeQueryMatches records it.
     q->ground_truth.true_db.push_back(off || away ? std::vector<int64_t>{}
                                                   : std::vector<int64_t>{i});
     results.push_back(r);

@@ -33,10 +33,29 @@
 // exclusion_radius_frames >= n_q + rival_radius_frames for the votes of a window to stay away
 // from the places of all its frames; the defaults (20 >= 10 + 5) keep it.
 //
+// A GNSS gate changes the question. A gated query's candidates are the few frames near its fix,
+// so "is the best match far better than every other place in the map" is the wrong test (under
+// appearance change the right frame is rarely the nearest in the whole map), and a gate too
+// small to hold a rival leaves nothing to compare with. For a gate of at most max_gate_frames
+// frames the rival is instead sought in the best match's *band*: the frames of its segment more
+// than rival_radius_frames and at most rival_radius_frames + gate_band_frames from it, i.e. the
+// places just around the matched one ("is the walker at this place rather than near it"). The
+// null of that local ratio comes from pseudo-queries whose pseudo-gate is k consecutive frames
+// just outside their exclusion (places near the route that are not the pseudo-query's own):
+// the best pseudo-gate frame and its band give the null ratio, per channel and per gate size k
+// in {1, 2, 4, .., max_gate_frames} (a gate of g frames uses the smallest k >= g: the best of
+// more frames looks better by chance, so the null is never more lenient than the gate). The
+// windows of such pseudo-queries, their winner kept in the last pseudo-gate as the matcher
+// keeps a gated winner in its gate, give the consensus-score null of gated queries. Larger
+// gates hold rivals of their own and keep the whole-map null. These gate nulls need only the
+// map's descriptors near each pseudo-query (no search of the whole map), so they are derived
+// when a matcher or tuner starts, not stored (AddGateNulls).
+//
 // Pure functions over a MapView; thread-safe; no state.
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -62,6 +81,13 @@ struct CalibrationOptions {
   /// map), >= 1. The cost is about
   /// 2 x max_pseudo_queries full searches per channel.
   int max_pseudo_queries = 1200;
+  /// Width of a gated best match's band, frames on each side beyond rival_radius_frames,
+  /// >= 1 (2 x rival_radius_frames: as many places to each side as the neighbourhood spans).
+  /// Not stored in the map (the gate nulls are derived on load).
+  int64_t gate_band_frames = 10;
+  /// Gates of at most this many frames use the band rival and the gate nulls, >= 1; larger
+  /// gates hold rivals of their own. Not stored in the map.
+  int64_t max_gate_frames = 64;
 
   Status Validate() const;
 };
@@ -74,15 +100,52 @@ struct ChannelCalibration {
   std::vector<float> sorted;  ///< `ratio` sorted ascending (for Confidence).
 };
 
+/// The null sample of gated queries for one pseudo-gate size (see top), parallel to
+/// Calibration::frame.
+struct GateNull {
+  int64_t gate_frames = 0;  ///< k: frames per pseudo-gate.
+  /// Each pseudo-query's pseudo-gate, sorted frame indices (empty: its segment is too short
+  /// to hold one; the pseudo-query abstains).
+  std::vector<std::vector<int64_t>> gate;
+  /// Per channel: `best` = best match in the pseudo-gate, `ratio` = its band ratio.
+  std::vector<ChannelCalibration> channels;
+
+  const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
+};
+
 /// The map's null sample.
 struct Calibration {
   CalibrationOptions options;
   std::vector<int64_t> frame;       ///< The pseudo-queries' map frames, walk after walk.
   std::vector<uint8_t> walk_start;  ///< 1 where a new walk begins (the cone is reset).
   std::vector<ChannelCalibration> channels;
+  /// Gate nulls by increasing gate_frames (1, 2, 4, .., options.max_gate_frames); empty until
+  /// AddGateNulls. Derived from the map, never stored.
+  std::vector<GateNull> gate_nulls;
 
   const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
+  /// Index into gate_nulls for a gate of `gate_size` frames (the smallest k >= gate_size), or
+  /// -1: no gate (gate_size <= 0), a gate larger than options.max_gate_frames, or no gate nulls.
+  int GateNullIndex(int64_t gate_size) const;
 };
+
+/// The band of a gated best match (see top): frames of `best`'s segment with rival_radius <
+/// |j - best| <= rival_radius + band, ascending, leaving out the frames of `exclude_center`'s
+/// segment within `exclude_radius` of it (exclude_center < 0: none).
+std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival_radius,
+                                int64_t band, int64_t exclude_center = -1,
+                                int64_t exclude_radius = 0);
+
+/// Fills calibration->gate_nulls from the map's descriptors for every channel of
+/// calibration->channels (replacing any). Fails if the view lacks one of those channels.
+Status AddGateNulls(const MapView& view, Calibration* calibration);
+
+/// The matcher's and the tuner's one choice of null sample for `channels`: the view's stored
+/// one if it covers every channel, else one drawn from the map's descriptors with `options`;
+/// with its gate nulls added.
+Result<std::shared_ptr<const Calibration>> ResolveCalibration(
+    const MapView& view, const std::vector<std::string>& channels,
+    const CalibrationOptions& options);
 
 /// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought
 /// among `candidates` (sorted frame indices; nullptr = all frames) outside the best match's
@@ -108,9 +171,27 @@ Result<Calibration> ComputeCalibration(const MapView& view,
 /// window, sorted ascending, per window
 /// length: result[w-1] for w = 1..n_q (a query's window length is min(n_q, i+1)). Channels of
 /// `channels` missing from `calibration` fail.
+/// With `gate` (one of calibration.gate_nulls): the null of gated queries, each pseudo-query
+/// voting for its pseudo-gate's best frame with its band-ratio weight and the winner kept in
+/// the last pseudo-query's pseudo-gate (windows ending at a pseudo-query without one are
+/// left out).
 Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
                                                     const std::vector<std::string>& channels,
-                                                    const ConeOptions& cone);
+                                                    const ConeOptions& cone,
+                                                    const GateNull* gate = nullptr);
+
+/// Every null of the consensus score the calibrated decision compares with, for one set of
+/// cone options: ungated[w-1] and gated[g][w-1] (g parallel to Calibration::gate_nulls).
+struct NullTables {
+  std::vector<std::vector<double>> ungated;
+  std::vector<std::vector<std::vector<double>>> gated;
+  /// The sorted null of window length w for a query whose gate index is `gate_index`
+  /// (Calibration::GateNullIndex; -1 = the whole-map null).
+  const std::vector<double>& For(int gate_index, int64_t w) const;
+};
+Result<NullTables> ComputeNullTables(const Calibration& calibration,
+                                     const std::vector<std::string>& channels,
+                                     const ConeOptions& cone);
 
 /// Draws the null sample of every channel of an in-memory map, in its stored form (for map
 /// writers: mapbuild, mapcalibrate). Fails like ComputeCalibration, or if `map` is not
