@@ -11,7 +11,7 @@ mpr_test(mpr_match_cnn_tests SOURCES cnn/cnn_test.cc cnn/cnn_network_test.cc DEP
 # Online matcher: cone vs the dense formula, matcher, trimmed / merged maps through the matcher.
 mpr_test(mpr_match_matcher_tests
          SOURCES matcher/cone_test.cc matcher/matcher_test.cc matcher/map_ops_match_test.cc
-                 matcher/quantized_view_test.cc
+                 matcher/quantized_view_test.cc matcher/calibration_test.cc
                  matcher/synthetic_map.cc ../map/ops/ops_test_maps.cc
          DEPS mpr_match_matcher mpr_map_writer mpr_map_ops opencv_imgcodecs)
 # Matchers sharing one MapView in threads equal serial runs. Its own executable so that

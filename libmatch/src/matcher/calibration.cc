@@ -56,12 +56,12 @@ Status CalibrationOptions::Validate() const {
         "calibration max_pseudo_queries = " + std::to_string(max_pseudo_queries) + " must be >= 1");
   }
   if (gate_band_frames < 1) {
-    return Status::InvalidArgument("calibration gate_band_frames = " +
-                                   std::to_string(gate_band_frames) + " must be >= 1");
+    return Status::InvalidArgument(
+        "calibration gate_band_frames = " + std::to_string(gate_band_frames) + " must be >= 1");
   }
   if (max_gate_frames < 1) {
-    return Status::InvalidArgument("calibration max_gate_frames = " +
-                                   std::to_string(max_gate_frames) + " must be >= 1");
+    return Status::InvalidArgument(
+        "calibration max_gate_frames = " + std::to_string(max_gate_frames) + " must be >= 1");
   }
   return Status::Ok();
 }
@@ -97,16 +97,22 @@ std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival
   std::vector<int64_t> out;
   if (best < 0 || best >= view.num_frames()) return out;
   const int32_t seg = view.SegmentOf(best);
+  const map::Segment& s = view.segments()[static_cast<size_t>(seg)];
+  const int64_t first = s.first_frame, end = s.first_frame + s.frame_count;
   const int32_t exclude_seg = exclude_center >= 0 ? view.SegmentOf(exclude_center) : -1;
-  for (int64_t j = best - rival_radius - band; j <= best + rival_radius + band; ++j) {
-    if (j < 0 || j >= view.num_frames() || std::abs(j - best) <= rival_radius) continue;
-    if (view.SegmentOf(j) != seg) continue;
-    if (exclude_center >= 0 && view.SegmentOf(j) == exclude_seg &&
-        std::abs(j - exclude_center) <= exclude_radius) {
-      continue;
-    }
+  const size_t want = static_cast<size_t>(2 * band);
+  auto take = [&](int64_t j) {
+    if (out.size() >= want || j < first || j >= end) return;
+    if (seg == exclude_seg && std::abs(j - exclude_center) <= exclude_radius) return;
     out.push_back(j);
+  };
+  // Nearest first, the earlier frame before the later one at the same offset.
+  for (int64_t d = rival_radius + 1; out.size() < want && (best - d >= first || best + d < end);
+       ++d) {
+    take(best - d);
+    take(best + d);
   }
+  std::sort(out.begin(), out.end());
   return out;
 }
 
@@ -300,8 +306,7 @@ Result<Calibration> ComputeCalibration(const MapView& view,
 
 Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
                                                     const std::vector<std::string>& channels,
-                                                    const ConeOptions& cone,
-                                                    const GateNull* gate) {
+                                                    const ConeOptions& cone, const GateNull* gate) {
   std::vector<const ChannelCalibration*> cc;
   for (const std::string& c : channels) {
     const ChannelCalibration* f = gate ? gate->Find(c) : calibration.Find(c);
@@ -334,9 +339,8 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
       }
       if (gate != nullptr && gate->gate[p].empty()) continue;
       const ConeDecision d =
-          gate ? ConeScorer::DecideFromRuns(ConeScorer::RestrictRuns(scorer.ScoreRuns(),
-                                                                     gate->gate[p]),
-                                            0, 0)
+          gate ? ConeScorer::DecideFromRuns(
+                     ConeScorer::RestrictRuns(scorer.ScoreRuns(), gate->gate[p]), 0, 0)
                : scorer.Decide(0, 0);
       out[static_cast<size_t>(w - 1)].push_back(scorer.ConsensusScore(d.best_frame));
     }

@@ -649,8 +649,8 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
             BandFrames(*view, b.frame, radius, calibration->options.gate_band_frames);
         MPR_ASSIGN_OR_RETURN(cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b,
                                                             &band, radius, false));
-        cm.vote_weight = ChannelConfidence(*gate_nulls[static_cast<size_t>(gate_null)][c],
-                                           cm.ratio);
+        cm.vote_weight =
+            ChannelConfidence(*gate_nulls[static_cast<size_t>(gate_null)][c], cm.ratio);
       } else {
         MPR_ASSIGN_OR_RETURN(cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b,
                                                             searched, radius, true));

@@ -488,8 +488,8 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       double value = d.best_score;
       if (calibrated) {
         // A small gate's query against the gate null, as the matcher (Matcher::Impl::Decide).
-        const int g = gate ? problem.calibration->GateNullIndex(static_cast<int64_t>(gate->size()))
-                           : -1;
+        const int g =
+            gate ? problem.calibration->GateNullIndex(static_cast<int64_t>(gate->size())) : -1;
         value = ScoreConfidence(null_scores.For(g, scorer.window_length()),
                                 scorer.ConsensusScore(d.best_frame));
       }

@@ -37,9 +37,11 @@
 // so "is the best match far better than every other place in the map" is the wrong test (under
 // appearance change the right frame is rarely the nearest in the whole map), and a gate too
 // small to hold a rival leaves nothing to compare with. For a gate of at most max_gate_frames
-// frames the rival is instead sought in the best match's *band*: the frames of its segment more
-// than rival_radius_frames and at most rival_radius_frames + gate_band_frames from it, i.e. the
-// places just around the matched one ("is the walker at this place rather than near it"). The
+// frames the rival is instead sought in the best match's *band*: the 2 x gate_band_frames
+// frames of its segment nearest to it outside its neighbourhood (more than rival_radius_frames
+// away), i.e. the places just around the matched one ("is the walker at this place rather than
+// near it"); the band has that many frames wherever the segment holds them, so that the null's
+// bands (which also leave out the pseudo-query's own place) compare like with like. The
 // null of that local ratio comes from pseudo-queries whose pseudo-gate is k consecutive frames
 // just outside their exclusion (places near the route that are not the pseudo-query's own):
 // the best pseudo-gate frame and its band give the null ratio, per channel and per gate size k
@@ -129,9 +131,10 @@ struct Calibration {
   int GateNullIndex(int64_t gate_size) const;
 };
 
-/// The band of a gated best match (see top): frames of `best`'s segment with rival_radius <
-/// |j - best| <= rival_radius + band, ascending, leaving out the frames of `exclude_center`'s
-/// segment within `exclude_radius` of it (exclude_center < 0: none).
+/// The band of a gated best match (see top): the 2 x `band` frames of `best`'s segment nearest
+/// to it with |j - best| > rival_radius (the earlier first at equal offsets), leaving out the
+/// frames within `exclude_radius` of `exclude_center` (exclude_center < 0: none); fewer when
+/// the segment holds fewer. Ascending.
 std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival_radius,
                                 int64_t band, int64_t exclude_center = -1,
                                 int64_t exclude_radius = 0);

@@ -1,0 +1,341 @@
+// The calibrated decision's null samples against brute-force recomputations: the whole-map
+// pseudo-queries, the band of a gated best match, the gate nulls (pseudo-gates, their best
+// frames and band ratios), the gate-size buckets, the matcher's use of them for a small gate,
+// and the calibration of the gated confidence on off-route walks near the route.
+#include "mpr/match/matcher/calibration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include <catch2/catch.hpp>
+
+#include "mpr/map/core/geodesy.h"
+#include "mpr/match/matcher/map_view.h"
+#include "mpr/match/matcher/matcher.h"
+#include "synthetic_map.h"
+
+namespace mpr::match {
+namespace {
+
+const std::vector<std::string> kChannels = {"gist/color", "ldb/color", "bow/color"};
+
+map::RouteMap Map(std::mt19937_64& rng, const std::vector<int64_t>& segments, double spacing_m) {
+  testing::SyntheticMapOptions o;
+  o.segment_sizes = segments;
+  o.l2_dimension = 16;
+  o.hamming_bytes = 8;
+  o.words = 60;
+  o.min_words = 3;
+  if (spacing_m > 0) {
+    o.offset_m = [spacing_m](int, int64_t, int64_t j) { return std::pair{0.0, spacing_m * j}; };
+  }
+  return testing::SyntheticMap(rng, o);
+}
+
+std::shared_ptr<const MapView> View(map::RouteMap m) {
+  auto v = MapView::FromRouteMap(std::move(m), {}, "synthetic");
+  INFO(v.status().ToString());
+  REQUIRE(v.ok());
+  return *v;
+}
+
+// Distance in "lower is closer" form of `query` to frame j (BoW: 1 - similarity).
+double Dis(const ChannelView& c, const Descriptor& query, int64_t j) {
+  auto d = c.Distances(query, {j});
+  REQUIRE(d.ok());
+  return c.higher_is_closer() ? 1.0 - (*d)[0] : (*d)[0];
+}
+
+// The ratio of docs/decision.md, step 1, by brute force: best frame `b` against the closest of
+// `rivals` (1 without a rival, or when the best match is no match).
+double BruteRatio(const ChannelView& c, const Descriptor& q, int64_t b,
+                  const std::vector<int64_t>& rivals) {
+  if (b < 0 || rivals.empty()) return 1.0;
+  double best_rival = INFINITY;
+  for (int64_t j : rivals) best_rival = std::min(best_rival, Dis(c, q, j));
+  if (c.higher_is_closer()) {
+    const double s1 = 1.0 - Dis(c, q, b), s2 = std::max(0.0, 1.0 - best_rival);
+    return s1 > 0 ? std::clamp(s2 / s1, 0.0, 1.0) : 1.0;
+  }
+  const double d1 = Dis(c, q, b);
+  return best_rival > 0 ? std::clamp(d1 / best_rival, 0.0, 1.0) : 1.0;
+}
+
+// The 2 x band frames of best's segment nearest to it beyond r (earlier first at equal
+// offsets), minus the exclusion, by brute force: sort and cut.
+std::vector<int64_t> BruteBand(const MapView& v, int64_t best, int64_t r, int64_t band,
+                               int64_t ex = -1, int64_t ex_r = 0) {
+  std::vector<int64_t> all;
+  for (int64_t j = 0; j < v.num_frames(); ++j) {
+    if (v.SegmentOf(j) != v.SegmentOf(best) || std::abs(j - best) <= r) continue;
+    if (ex >= 0 && v.SegmentOf(j) == v.SegmentOf(ex) && std::abs(j - ex) <= ex_r) continue;
+    all.push_back(j);
+  }
+  std::sort(all.begin(), all.end(), [&](int64_t a, int64_t b) {
+    return std::pair{std::abs(a - best), a} < std::pair{std::abs(b - best), b};
+  });
+  all.resize(std::min(all.size(), static_cast<size_t>(2 * band)));
+  std::sort(all.begin(), all.end());
+  return all;
+}
+
+double BruteConfidence(const std::vector<float>& null_ratios, double r) {
+  const double above = static_cast<double>(std::count_if(
+      null_ratios.begin(), null_ratios.end(), [&](float x) { return x > static_cast<float>(r); }));
+  return std::floor(above / static_cast<double>(null_ratios.size()) * 1024.0) / 1024.0;
+}
+
+}  // namespace
+
+TEST_CASE("the band of a gated best match stays in its segment, outside its neighbourhood",
+          "[calibration]") {
+  std::mt19937_64 rng(1);
+  auto view = View(Map(rng, {30, 12}, 0.0));  // Frames 0..29, 30..41.
+  auto range = [](int64_t a, int64_t b) {
+    std::vector<int64_t> v;
+    for (int64_t j = a; j <= b; ++j) v.push_back(j);
+    return v;
+  };
+  // Both sides in the middle of a segment.
+  std::vector<int64_t> want = range(6, 10);
+  for (int64_t j : range(20, 24)) want.push_back(j);
+  CHECK(BandFrames(*view, 15, 4, 5) == want);
+  // Near its end the band reaches farther on the other side, to keep its size.
+  CHECK(BandFrames(*view, 28, 5, 5) == range(13, 22));
+  // Left out: the pseudo-query's own place (frames 0..20 here), and the frames beyond it stand in.
+  CHECK(BandFrames(*view, 28, 5, 5, 0, 20) == range(21, 22));
+  CHECK(BandFrames(*view, 35, 5, 10) == std::vector<int64_t>{41});  // Segment 30..41.
+  CHECK(BandFrames(*view, 35, 6, 10).empty());
+  CHECK(BandFrames(*view, -1, 5, 10).empty());
+  for (int64_t b = 0; b < view->num_frames(); ++b) {
+    for (int64_t ex : {-1, 3, 33}) {
+      CHECK(BandFrames(*view, b, 2, 4, ex, 6) == BruteBand(*view, b, 2, 4, ex, 6));
+    }
+  }
+}
+
+TEST_CASE("gate nulls equal a brute-force recomputation; gate sizes map to buckets",
+          "[calibration]") {
+  std::mt19937_64 rng(2);
+  // Segments long enough for pseudo-gates ahead, behind, partial and none at all.
+  auto view = View(Map(rng, {90, 40, 25, 15}, 0.0));
+  CalibrationOptions o;
+  o.walk_length = 7;
+  o.exclusion_radius_frames = 8;
+  o.rival_radius_frames = 2;
+  o.gate_band_frames = 3;
+  o.max_gate_frames = 24;
+  auto cal = ComputeCalibration(*view, kChannels, o);
+  REQUIRE(cal.ok());
+  REQUIRE(cal->gate_nulls.empty());
+  REQUIRE(AddGateNulls(*view, &*cal).ok());
+  std::vector<int64_t> sizes;
+  for (const GateNull& g : cal->gate_nulls) sizes.push_back(g.gate_frames);
+  CHECK(sizes == std::vector<int64_t>{1, 2, 4, 8, 16, 24});
+  CHECK(cal->GateNullIndex(0) == -1);
+  CHECK(cal->GateNullIndex(1) == 0);
+  CHECK(cal->GateNullIndex(3) == 2);
+  CHECK(cal->GateNullIndex(17) == 5);
+  CHECK(cal->GateNullIndex(24) == 5);
+  CHECK(cal->GateNullIndex(25) == -1);
+  int ahead = 0, behind = 0, partial = 0, none = 0;
+  for (const GateNull& g : cal->gate_nulls) {
+    REQUIRE(g.gate.size() == cal->frame.size());
+    for (size_t i = 0; i < cal->frame.size(); ++i) {
+      const int64_t p = cal->frame[i], k = g.gate_frames;
+      const map::Segment& s = view->segments()[static_cast<size_t>(view->SegmentOf(p))];
+      std::vector<int64_t> fwd, back;
+      for (int64_t j = p + 9; j < p + 9 + k && j < s.first_frame + s.frame_count; ++j)
+        fwd.push_back(j);
+      for (int64_t j = std::max(s.first_frame, p - 8 - k); j < p - 8; ++j) back.push_back(j);
+      const std::vector<int64_t>& want =
+          static_cast<int64_t>(fwd.size()) == k                                ? fwd
+          : static_cast<int64_t>(back.size()) == k || back.size() > fwd.size() ? back
+                                                                               : fwd;
+      INFO("k " << k << ", pseudo-query " << p);
+      CHECK(g.gate[i] == want);
+      if (want.empty()) {
+        ++none;
+      } else if (static_cast<int64_t>(want.size()) < k) {
+        ++partial;
+      } else {
+        ++(want[0] > p ? ahead : behind);
+      }
+      for (size_t c = 0; c < kChannels.size(); ++c) {
+        const ChannelView& cv = *view->FindChannel(kChannels[c]);
+        const ChannelCalibration& cc = *g.Find(kChannels[c]);
+        const int64_t b = cc.best[i];
+        if (want.empty()) {
+          CHECK(b == kNoMatch);
+          CHECK(cc.ratio[i] == 1.0f);
+          continue;
+        }
+        const Descriptor q = cv.Row(p);
+        if (b == kNoMatch) {  // BoW only: no word in common with any pseudo-gate frame.
+          CHECK(cv.higher_is_closer());
+          for (int64_t j : want) CHECK(Dis(cv, q, j) == 1.0);
+          continue;
+        }
+        REQUIRE(std::binary_search(want.begin(), want.end(), b));
+        for (int64_t j : want) CHECK(Dis(cv, q, b) <= Dis(cv, q, j));
+        const double r = BruteRatio(cv, q, b, BruteBand(*view, b, 2, 3, p, 8));
+        CHECK(cc.ratio[i] == Approx(r).margin(1e-6));
+      }
+    }
+  }
+  CHECK(ahead > 0);
+  CHECK(behind > 0);
+  CHECK(partial > 0);
+  CHECK(none > 0);
+  // The null score tables: one per gate size, each window length; gated windows whose last
+  // pseudo-query has no pseudo-gate are left out.
+  ConeOptions cone;
+  cone.n_q = 3;
+  cone.weights = {1.0, 1.0, 1.0};
+  cone.segment_starts = view->segment_starts();
+  cone.num_frames = view->num_frames();
+  auto tables = ComputeNullTables(*cal, kChannels, cone);
+  REQUIRE(tables.ok());
+  REQUIRE(tables->gated.size() == cal->gate_nulls.size());
+  for (size_t g = 0; g < cal->gate_nulls.size(); ++g) {
+    auto direct = NullScores(*cal, kChannels, cone, &cal->gate_nulls[g]);
+    REQUIRE(direct.ok());
+    CHECK(tables->gated[g] == *direct);
+    CHECK(&tables->For(static_cast<int>(g), 2) == &tables->gated[g][1]);
+    const size_t with_gate = static_cast<size_t>(
+        std::count_if(cal->gate_nulls[g].gate.begin(), cal->gate_nulls[g].gate.end(),
+                      [](const std::vector<int64_t>& v) { return !v.empty(); }));
+    CHECK((*direct)[0].size() == with_gate);
+    CHECK(std::is_sorted((*direct)[0].begin(), (*direct)[0].end()));
+  }
+  CHECK(&tables->For(-1, 1) == &tables->ungated[0]);
+  // Bad gate options are refused.
+  CalibrationOptions bad = o;
+  bad.gate_band_frames = 0;
+  CHECK_FALSE(bad.Validate().ok());
+  bad = o;
+  bad.max_gate_frames = 0;
+  CHECK_FALSE(bad.Validate().ok());
+}
+
+TEST_CASE("a small gate's votes are weighed against its band and the gate null",
+          "[calibration][matcher]") {
+  std::mt19937_64 rng(3);
+  const map::RouteMap m = Map(rng, {200}, 5.0);  // 5 m apart along a line.
+  auto view = View(m);
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.n_q = 4;
+  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  auto matcher = Matcher::Create(view, mo);
+  REQUIRE(matcher.ok());
+  auto cal = ResolveCalibration(*view, kChannels, {});
+  REQUIRE(cal.ok());
+  ConeOptions cone;
+  cone.n_q = 4;
+  cone.weights = {1.0, 1.0, 1.0};
+  cone.segment_starts = view->segment_starts();
+  cone.num_frames = view->num_frames();
+  auto tables = ComputeNullTables(**cal, kChannels, cone);
+  REQUIRE(tables.ok());
+  std::normal_distribution<float> noise(0.0f, 0.3f);
+  for (int64_t i = 0; i < 12; ++i) {
+    const int64_t at = 60 + i;
+    auto d = testing::DescriptorsOf(m, at);
+    for (float& x : d["gist/color"].f32) x += noise(rng);
+    // 15 m gate around the frame: 7 frames (at-3 .. at+3), no rival of its own.
+    const MatchResult r = matcher->PushDescriptors(d, m.frames[static_cast<size_t>(at)].fix);
+    REQUIRE(r.gated);
+    REQUIRE(r.gate_frames.size() == 7);
+    const int g = (*cal)->GateNullIndex(7);
+    REQUIRE(g == 3);  // The null of 8-frame pseudo-gates.
+    for (size_t c = 0; c < kChannels.size(); ++c) {
+      const ChannelMatch& cm = r.channels[c];
+      INFO("query " << i << ", " << cm.channel);
+      REQUIRE(cm.channel == kChannels[c]);
+      if (cm.frame < 0) continue;
+      const ChannelView& cv = *view->FindChannel(cm.channel);
+      const double want =
+          BruteRatio(cv, d[cm.channel], cm.frame, BruteBand(*view, cm.frame, 5, 10));
+      CHECK(cm.ratio == Approx(want).margin(1e-12));
+      CHECK(cm.vote_weight ==
+            BruteConfidence((*cal)->gate_nulls[3].Find(cm.channel)->ratio, cm.ratio));
+    }
+    const int64_t w = std::min<int64_t>(4, i + 1);
+    CHECK(r.confidence ==
+          ScoreConfidence(tables->gated[3][static_cast<size_t>(w - 1)], r.consensus));
+  }
+  // A gate of more than max_gate_frames frames keeps the whole-map null and its own rival.
+  MatcherOptions wide = mo;
+  wide.gnss_radius_m = 400.0;  // 161 frames.
+  auto m2 = Matcher::Create(view, wide);
+  REQUIRE(m2.ok());
+  const MatchResult r = m2->PushDescriptors(testing::DescriptorsOf(m, 100), m.frames[100].fix);
+  REQUIRE(r.gate_frames.size() > 64);
+  for (const ChannelMatch& cm : r.channels) {
+    if (cm.frame < 0) continue;
+    std::vector<int64_t> rivals;
+    for (int64_t j : r.gate_frames) {
+      if (std::abs(j - cm.frame) > 5) rivals.push_back(j);
+    }
+    const ChannelView& cv = *view->FindChannel(cm.channel);
+    CHECK(cm.ratio ==
+          Approx(BruteRatio(cv, testing::DescriptorsOf(m, 100).at(cm.channel), cm.frame, rivals))
+              .margin(1e-12));
+    CHECK(cm.vote_weight == BruteConfidence((*cal)->Find(cm.channel)->ratio, cm.ratio));
+  }
+  CHECK(r.confidence == ScoreConfidence(tables->ungated[0], r.consensus));
+}
+
+TEST_CASE("gated confidence is calibrated: walks near the route but off it are rarely reported",
+          "[calibration][matcher]") {
+  // Off-route walkers whose fixes follow the route (their gates hold map frames) but who see
+  // other places (fresh random descriptors): their gated confidence is the fraction of gate
+  // null windows below them, so it is about uniform (or lower) and exceeds 0.97 about 3% of
+  // the time at most. The same walk on the route (the frames' own descriptors with noise) is
+  // reported.
+  std::mt19937_64 rng(4);
+  const map::RouteMap m = Map(rng, {400}, 5.0);
+  auto view = View(m);
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  auto matcher = Matcher::Create(view, mo);
+  REQUIRE(matcher.ok());
+  const map::RouteMap other = Map(rng, {400}, 0.0);  // Places the map does not hold.
+  std::normal_distribution<float> noise(0.0f, 0.3f);
+  int off_reported = 0, off_total = 0, on_reported = 0, on_total = 0;
+  double off_confidence = 0;
+
+  for (int pass = 0; pass < 2; ++pass) {
+    const bool on_route = pass == 1;
+    matcher->Reset();
+    for (int64_t j = 20; j < 380; ++j) {
+      auto d = testing::DescriptorsOf(on_route ? m : other, j);
+      for (float& x : d["gist/color"].f32) x += noise(rng);
+      const MatchResult r = matcher->PushDescriptors(d, m.frames[static_cast<size_t>(j)].fix);
+      REQUIRE(r.gated);
+      REQUIRE(r.gate_frames.size() <= 64);
+      if (j < 30) continue;  // Full windows only.
+      if (on_route) {
+        ++on_total;
+        on_reported += r.matched() && std::abs(r.frame_index - j) <= 2;
+      } else {
+        ++off_total;
+        off_reported += r.matched();
+        off_confidence += r.confidence;
+      }
+    }
+  }
+  INFO("off-route: " << off_reported << " of " << off_total << " reported, mean confidence "
+                     << off_confidence / off_total << "; on route: " << on_reported << " of "
+                     << on_total);
+  // Conservative at worst: ratios of 1 (a band frame at least as close as the best) weigh 0.
+  CHECK(off_reported <= off_total * 6 / 100);
+  CHECK(off_confidence / off_total <= 0.6);
+  CHECK(off_confidence / off_total >= 0.1);  // Not mute either: the gate null is no wall.
+  CHECK(on_reported >= on_total * 9 / 10);
+}
+
+}  // namespace mpr::match
