@@ -7,6 +7,11 @@ Recipes (database frames kept, by index of the database list):
   half  frames [0, n/2): the walker leaves the map at the middle
   gap   frames [0, 0.35n) and [0.65n, n) as two segments: a detour through the gap
   last  frames [n/2, n): the walker joins the map at the middle
+  beside  (datasets with a derived GNSS track: gardens_point) frames [0, n/2) with fixes, the
+        walker with a GNSS receiver: queries [0, n/2) at their own places, then queries
+        [n/2, n) walk back along a parallel path 8 m beside the mapped half (fix of query i =
+        the fix of query n-1-i, moved 8 m east; derived): every off-route query has map frames
+        inside its gate, so only the visual evidence can refuse it
 Ground truth: query i (same index convention as the dataset: query i shows database place i)
 accepts the kept map frames within the tolerance of place i; no kept frame = "not in map".
 
@@ -50,6 +55,42 @@ DATASETS = {
                   "--gist-internal-height", "64"],
                  ("gps_summer.csv", "gps_winter.csv", 500.0, 10.0)),
 }
+
+
+# Derived GNSS for the "beside" recipe (as tools/eval_datasets.json derives it for mapeval
+# matcher): a real walking track laid along the traversal at walking speed, frame interval s,
+# gate radius m.
+DERIVED_GNSS = {
+    "gardens_point": ("gnss_tracks/fit_garmin_fenix2_run_lake_loops/track.csv", 1.4, 2.0, 15.0),
+}
+BESIDE_OFFSET_M = 8.0
+
+
+def derived_manifest(tools, images, track, speed, interval, out, noise_m=None, seed=0):
+    """Imports an image list with a real track laid along it (and seeded noise)."""
+    cmd = [os.path.join(tools, "mapimport"), "--images", images, "--derive-gnss-track", track,
+           "--derive-speed-mps", str(speed), "--frame-interval-s", str(interval), "-o", out]
+    if noise_m is not None:
+        cmd += ["--gnss-noise-m", f"{noise_m:.3f}", "--noise-seed", str(seed),
+                "--noise-correlation-s", "60"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def beside_rows(head, rows):
+    """Query rows of the "beside" recipe: the second half walks back 8 m east of the first."""
+    cols = [l for l in head if not l.startswith("#")][0].strip().split(",")
+    ilat, ilon = cols.index("lat_deg"), cols.index("lon_deg")
+    n = len(rows)
+    out = []
+    for i, r in enumerate(rows):
+        f = r.rstrip("\n").split(",")
+        if i >= n // 2:
+            src = rows[n - 1 - i].rstrip("\n").split(",")
+            lat = float(src[ilat])
+            lon = float(src[ilon]) + BESIDE_OFFSET_M / (111320.0 * math.cos(math.radians(lat)))
+            f[ilat], f[ilon] = f"{lat:.8f}", f"{lon:.8f}"
+        out.append(",".join(f) + "\n")
+    return out
 
 
 def query_noise_sigma_m(datasets):
@@ -103,6 +144,8 @@ def parts(recipe, n):
         return [(0, n // 2)]
     if recipe == "last":
         return [(n // 2, n)]
+    if recipe == "beside":
+        return [(0, n // 2)]
     if recipe == "gap":
         return [(0, int(0.35 * n)), (int(0.65 * n), n)]
     raise ValueError(recipe)
@@ -113,7 +156,7 @@ def main():
     ap.add_argument("tools")
     ap.add_argument("datasets")
     ap.add_argument("--datasets", dest="names", default="gardens_point,corridor")
-    ap.add_argument("--recipes", default="half,gap,last")
+    ap.add_argument("--recipes", default="half,gap,last,beside")
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")
@@ -147,7 +190,27 @@ def main():
                              seed=20261217)
             query_input = os.path.join(work, f"{name}_q_manifest.csv")
             import_manifest(a.tools, os.path.join(root, ql), noisy, interval, query_input)
+        base_gnss, base_query = gnss, query_input
         for recipe in a.recipes.split(","):
+            gnss, query_input = base_gnss, base_query
+            if recipe == "beside":
+                if name not in DERIVED_GNSS:
+                    print(f"{name:14} {recipe:6} (no derived GNSS track for this dataset)")
+                    continue
+                track, speed, interval, radius = DERIVED_GNSS[name]
+                track = os.path.join(a.datasets, track)
+                db_manifest = os.path.join(work, f"{name}_beside_db_manifest.csv")
+                derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
+                                 db_manifest)
+                db_head, db_rows = read_manifest(db_manifest)
+                q_manifest = os.path.join(work, f"{name}_beside_q_derived.csv")
+                derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
+                                 q_manifest, noise_m=query_noise_sigma_m(a.datasets), seed=20261218)
+                q_head, q_rows = read_manifest(q_manifest)
+                query_input = os.path.join(work, f"{name}_beside_q_manifest.csv")
+                with open(query_input, "w") as f:
+                    f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
+                gnss = (None, None, radius, interval)
             kept = parts(recipe, len(db))
             prefix = os.path.join(work, f"{name}_{recipe}")
             mapping = {}  # database place -> map frame index
@@ -162,7 +225,7 @@ def main():
                         f.write(db_rows[i] if gnss else db[i] + "\n")
                 trav += ["--traversal", p]
             if query_input is None:
-                query_input = prefix + "_q.txt"
+                query_input = base_query = prefix + "_q.txt"
                 with open(query_input, "w") as f:
                     f.write("".join(x + "\n" for x in q))
             with open(prefix + "_gt.csv", "w") as f:

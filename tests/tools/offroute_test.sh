@@ -2,9 +2,11 @@
 # Off-route safety on real data (tests/tools/offroute_eval.py): maps of part of Gardens Point
 # day_left, queried with the whole of day_right. With the default (calibrated) decision a walker
 # who leaves the mapped part (half), detours through a gap (gap) or joins it late (last) gets
-# "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each; in-map recall is
-# held at its measured level less 0.05 (docs/decision.md: 0.810 / 0.927 / 0.886), so a decision
-# that buys safety by going mute shows. The paper's fixed threshold reports most off-route
+# "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each; so does a walker
+# with a GNSS receiver who walks back on a parallel path 8 m beside the mapped half (beside:
+# derived fixes, every off-route query has map frames in its gate and must be refused from the
+# visual evidence). In-map recall is held at its measured level less 0.05 (docs/decision.md:
+# 0.810 / 0.927 / 0.886 / 0.895), so a decision that buys safety by going mute shows. The paper's fixed threshold reports most off-route
 # queries (shown, so the comparison stays measured). The threshold was chosen on this dataset;
 # other datasets are reported by the same script (docs/decision.md), not asserted.
 #   $1 tools dir
@@ -12,7 +14,7 @@ source "$(dirname "$0")/lib.sh"
 BIN="$1"
 need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
-  --recipes half,gap,last --json "$TMP/rows.json" --work "$TMP"
+  --recipes half,gap,last,beside --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" <<'PY'
 import json, sys
 rows = json.load(open(sys.argv[1]))
@@ -24,14 +26,19 @@ for r in rows:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.76, "gap": 0.87, "last": 0.83}[r["recipe"]]
+        floor = {"half": 0.76, "gap": 0.87, "last": 0.83, "beside": 0.84}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
+        if r["recipe"] == "beside":
+            g = r["not_in_map_outcomes"]
+            if g["gated_nonempty"] != r["num_not_in_map"]:
+                bad.append(f"{tag}: only {g['gated_nonempty']} of {r['num_not_in_map']} "
+                           "off-route queries had map frames in their gate")
     elif r["false_alarm_rate"] < 0.5:
         bad.append(f"{tag}: the paper's rule no longer reports most off-route queries "
                    f"({r['false_alarm_rate']}): re-measure and update docs/decision.md")
 if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
-print("OK: calibrated decision safe on the half, gap and last recipes")
+print("OK: calibrated decision safe on the half, gap, last and beside recipes")
 PY
