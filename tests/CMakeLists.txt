@@ -15,6 +15,8 @@ target_compile_definitions(mpr_test_main PUBLIC
 function(mpr_test name)
   cmake_parse_arguments(A "CORRUPT_HDF5" "" "SOURCES;DEPS" ${ARGN})
   mpr_add_executable(NAME ${name} SOURCES ${A_SOURCES} DEPS mpr_test_main ${A_DEPS})
+  # Catch2 v2 is one large header that every test source includes: parse it once per target.
+  target_precompile_headers(${name} PRIVATE <catch2/catch.hpp>)
   if(A_CORRUPT_HDF5 AND MPR_CORRUPT_HDF5_ASAN_OPTIONS)
     catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600
                          ENVIRONMENT "${MPR_CORRUPT_HDF5_ASAN_OPTIONS}")
