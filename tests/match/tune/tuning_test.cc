@@ -415,6 +415,25 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
   REQUIRE(map::WriteFileAtomically(dir.File("bad.json"), "{\"format\": \"x\"}").ok());
   CHECK_THAT(ReadTuningProblem(dir.File("bad.json")).status().message(),
              Catch::Contains("bad.json"));
+  // Older versions recorded other vote weights (version 3: small gates against the whole map)
+  // or no gates: refused, not scored differently from the matcher.
+  std::string text;
+  {
+    auto t = map::ReadFileToString(dir.File("m.json"));
+    REQUIRE(t.ok());
+    text = *t;
+  }
+  const size_t at = text.find("\"version\":4");
+  REQUIRE(at != std::string::npos);
+  for (const char* old_version : {"1", "2", "3"}) {
+    std::string older = text;
+    older.replace(at, 11, std::string("\"version\":") + old_version);
+    REQUIRE(map::WriteFileAtomically(dir.File("old.json"), older).ok());
+    const Status st = ReadTuningProblem(dir.File("old.json")).status();
+    CHECK(st.code() == map::StatusCode::kUnsupportedVersion);
+    CHECK_THAT(st.message(), Catch::Contains("version " + std::string(old_version)) &&
+                                 Catch::Contains("version 4"));
+  }
 }
 
 // A small valid map with two dense channels (no BoW, so no vocabulary is needed).
