@@ -2,7 +2,9 @@
 // by the mapmerge tool, which streams them (MergeMapFiles), and optionally by the in-memory
 // path the tool used before (every shard read whole, MergeMaps, WriteRouteMap). For each
 // shard count it prints the merge's wall time, its peak RSS (ru_maxrss of the child process
-// that ran it, from wait4), its user + system CPU time and the file sizes.
+// that ran it, from wait4), its user + system CPU time, the file sizes, and what holding the
+// largest shard in memory takes (peak RSS of a child of this benchmark that reads it whole with
+// ReadRouteMap, as a merge that loads its inputs must hold each of them).
 //
 // Shards: `frames` frames in all, one traversal cut into N equal shards (so the merge joins
 // them back into one segment); frame ids "f0000123", image names as a survey would record them
@@ -216,9 +218,9 @@ int main(int argc, char** argv) {
   std::printf("merge benchmark: %lld frames, channels %s, mapmerge %s\n",
               static_cast<long long>(frames), mix ? "gist/color + ldb/color" : "ldb/color",
               MPR_MAPMERGE);
-  std::printf("%7s %10s %12s %12s %12s %9s %9s %11s %9s %10s\n", "shards", "frames/sh",
+  std::printf("%7s %10s %12s %12s %12s %9s %9s %11s %9s %10s %9s %8s\n", "shards", "frames/sh",
               "largest MiB", "inputs MiB", "output MiB", "wall s", "CPU s", "peak RSS MiB",
-              "RSS/shard", "CPU s/M fr");
+              "RSS/shard", "CPU s/M fr", "held MiB", "RSS/held");
   for (int n : counts) {
     if (n < 2) Die("shard counts must be >= 2");
     std::vector<std::string> paths;
@@ -231,6 +233,15 @@ int main(int argc, char** argv) {
       largest = std::max(largest, FileBytes(paths.back()));
       inputs += FileBytes(paths.back());
     }
+    // What holding the largest shard in memory takes (what a merge that loads its inputs
+    // needs per input): the peak RSS of a child that reads it whole.
+    size_t largest_k = 0;
+    for (size_t k = 0; k < paths.size(); ++k) {
+      if (FileBytes(paths[k]) == largest) largest_k = k;
+    }
+    const Child held = InChild([&] { return map::ReadRouteMap(paths[largest_k]).ok() ? 0 : 1; });
+    if (held.status != 0) Die("reading " + paths[largest_k] + " failed");
+    const double held_rss = static_cast<double>(held.max_rss_kib) * 1024.0;
     const std::string out = dir + "/merged-" + std::to_string(n) + ".h5";
     // The tool, as users run it (streaming).
     std::vector<std::string> args = {MPR_MAPMERGE};
@@ -255,10 +266,11 @@ int main(int argc, char** argv) {
     const int64_t out_bytes = FileBytes(out);
     const double rss = static_cast<double>(c.max_rss_kib) * 1024.0;
     std::printf(
-        "%7d %10lld %12.1f %12.1f %12.1f %9.2f %9.2f %11.1f %9.2f %10.2f  streamed (mapmerge)\n", n,
-        static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(out_bytes), c.wall_s,
+        "%7d %10lld %12.1f %12.1f %12.1f %9.2f %9.2f %11.1f %9.2f %10.2f %9.1f %8.2f  streamed "
+        "(mapmerge)\n",
+        n, static_cast<long long>(frames / n), MiB(largest), MiB(inputs), MiB(out_bytes), c.wall_s,
         c.cpu_s, MiB(rss), rss / static_cast<double>(largest),
-        c.cpu_s * 1e6 / static_cast<double>(frames));
+        c.cpu_s * 1e6 / static_cast<double>(frames), MiB(held_rss), rss / held_rss);
     std::filesystem::remove(out);
     if (in_memory) {
       const Child m = InChild([&] {
