@@ -139,7 +139,8 @@ std::vector<int64_t> PseudoGate(const MapView& view, int64_t p, int64_t exclusio
 
 }  // namespace
 
-Status AddGateNulls(const MapView& view, Calibration* cal) {
+Status AddGateNulls(const MapView& view, const std::vector<std::string>& channels,
+                    Calibration* cal) {
   MPR_RETURN_IF_ERROR(cal->options.Validate());
   cal->gate_nulls.clear();
   std::vector<int64_t> sizes;
@@ -152,11 +153,9 @@ Status AddGateNulls(const MapView& view, Calibration* cal) {
     g.gate_frames = k;
     g.gate.reserve(cal->frame.size());
     for (int64_t p : cal->frame) g.gate.push_back(PseudoGate(view, p, excl, k));
-    for (const ChannelCalibration& base : cal->channels) {
-      const ChannelView* cv = view.FindChannel(base.channel);
-      if (cv == nullptr) {
-        return Status::NotFound("calibration: no channel " + map::Quote(base.channel));
-      }
+    for (const std::string& name : channels) {
+      const ChannelView* cv = view.FindChannel(name);
+      if (cv == nullptr) return Status::NotFound("calibration: no channel " + map::Quote(name));
       ChannelCalibration cc;
       cc.channel = cv->name();
       for (size_t i = 0; i < cal->frame.size(); ++i) {
@@ -199,7 +198,13 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
   } else {
     MPR_ASSIGN_OR_RETURN(cal, ComputeCalibration(view, channels, options));
   }
-  MPR_RETURN_IF_ERROR(AddGateNulls(view, &cal));
+  // Every channel the sample holds and the view can search (a stored sample may cover
+  // channels of weight 0, which the null tables still list).
+  std::vector<std::string> names;
+  for (const ChannelCalibration& c : cal.channels) {
+    if (view.FindChannel(c.channel) != nullptr) names.push_back(c.channel);
+  }
+  MPR_RETURN_IF_ERROR(AddGateNulls(view, names, &cal));
   return std::shared_ptr<const Calibration>(std::make_shared<Calibration>(std::move(cal)));
 }
 

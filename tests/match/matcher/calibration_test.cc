@@ -129,7 +129,11 @@ TEST_CASE("gate nulls equal a brute-force recomputation; gate sizes map to bucke
   auto cal = ComputeCalibration(*view, kChannels, o);
   REQUIRE(cal.ok());
   REQUIRE(cal->gate_nulls.empty());
-  REQUIRE(AddGateNulls(*view, &*cal).ok());
+  REQUIRE(AddGateNulls(*view, kChannels, &*cal).ok());
+  {
+    Calibration copy = *cal;
+    CHECK_FALSE(AddGateNulls(*view, {"cnn/color"}, &copy).ok());  // Not in the map.
+  }
   std::vector<int64_t> sizes;
   for (const GateNull& g : cal->gate_nulls) sizes.push_back(g.gate_frames);
   CHECK(sizes == std::vector<int64_t>{1, 2, 4, 8, 16, 24});

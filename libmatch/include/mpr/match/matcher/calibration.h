@@ -139,9 +139,11 @@ std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival
                                 int64_t band, int64_t exclude_center = -1,
                                 int64_t exclude_radius = 0);
 
-/// Fills calibration->gate_nulls from the map's descriptors for every channel of
-/// calibration->channels (replacing any). Fails if the view lacks one of those channels.
-Status AddGateNulls(const MapView& view, Calibration* calibration);
+/// Fills calibration->gate_nulls (replacing any) from the map's descriptors for `channels`
+/// (canonical names; the stored sample may hold more, e.g. for a view opened with fewer
+/// channels). Fails if the view lacks one of them.
+Status AddGateNulls(const MapView& view, const std::vector<std::string>& channels,
+                    Calibration* calibration);
 
 /// The matcher's and the tuner's one choice of null sample for `channels`: the view's stored
 /// one if it covers every channel, else one drawn from the map's descriptors with `options`;
