@@ -92,6 +92,30 @@ int Calibration::GateNullIndex(int64_t gate_size) const {
   return -1;
 }
 
+bool BandIsFull(int64_t first, int64_t end, int64_t best, int64_t rival_radius, int64_t band) {
+  if (best < first || best >= end) return false;
+  const int64_t near =
+      std::min(end - 1, best + rival_radius) - std::max(first, best - rival_radius) + 1;
+  return (end - first) - near >= 2 * band;
+}
+
+int Calibration::GateNullFor(const std::vector<int64_t>& gate,
+                             const std::vector<int64_t>& segment_starts, int64_t num_frames) const {
+  const int g = GateNullIndex(static_cast<int64_t>(gate.size()));
+  if (g < 0) return -1;
+  for (int64_t j : gate) {
+    // The segment of j: the last start <= j.
+    const auto it = std::upper_bound(segment_starts.begin(), segment_starts.end(), j);
+    if (it == segment_starts.begin()) return -1;
+    const int64_t first = *(it - 1);
+    const int64_t end = it == segment_starts.end() ? num_frames : *it;
+    if (!BandIsFull(first, end, j, options.rival_radius_frames, options.gate_band_frames)) {
+      return -1;
+    }
+  }
+  return g;
+}
+
 std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival_radius,
                                 int64_t band, int64_t exclude_center, int64_t exclude_radius) {
   std::vector<int64_t> out;
@@ -119,21 +143,19 @@ std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival
 namespace {
 
 // The pseudo-gate of size k for pseudo-query p: k consecutive frames of p's segment just
-// outside its exclusion, ahead of it if they fit, else behind it, else the longer of the two
-// partial runs (empty when neither side has a frame).
+// outside its exclusion, ahead of it if they fit, else behind it; empty when neither side holds
+// k frames (a shorter run would be a more lenient null than the gate it stands for).
 std::vector<int64_t> PseudoGate(const MapView& view, int64_t p, int64_t exclusion, int64_t k) {
   const map::Segment& s = view.segments()[static_cast<size_t>(view.SegmentOf(p))];
   const int64_t first = s.first_frame, end = s.first_frame + s.frame_count;
-  const int64_t ahead_lo = p + exclusion + 1, ahead_hi = std::min(end, ahead_lo + k);  // [lo, hi)
-  const int64_t behind_hi = p - exclusion, behind_lo = std::max(first, behind_hi - k);
-  const int64_t n_ahead = std::max<int64_t>(0, ahead_hi - ahead_lo);
-  const int64_t n_behind = std::max<int64_t>(0, behind_hi - behind_lo);
-  std::vector<int64_t> g;
-  if (n_ahead == k || (n_behind < k && n_ahead >= n_behind)) {
-    for (int64_t j = ahead_lo; j < ahead_hi; ++j) g.push_back(j);
-  } else {
-    for (int64_t j = behind_lo; j < behind_hi; ++j) g.push_back(j);
+  int64_t lo = -1;
+  if (p + exclusion + k < end) {
+    lo = p + exclusion + 1;
+  } else if (p - exclusion - k >= first) {
+    lo = p - exclusion - k;
   }
+  std::vector<int64_t> g;
+  for (int64_t j = lo; lo >= 0 && j < lo + k; ++j) g.push_back(j);
   return g;
 }
 
@@ -152,7 +174,15 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
     GateNull g;
     g.gate_frames = k;
     g.gate.reserve(cal->frame.size());
-    for (int64_t p : cal->frame) g.gate.push_back(PseudoGate(view, p, excl, k));
+    size_t usable = 0;
+    for (int64_t p : cal->frame) {
+      g.gate.push_back(PseudoGate(view, p, excl, k));
+      usable += g.gate.back().empty() ? 0 : 1;
+    }
+    // No segment holds a pseudo-gate this large (nor any larger one): such gates keep the
+    // whole-map null.
+    if (usable == 0) break;
+    const size_t want_band = static_cast<size_t>(2 * cal->options.gate_band_frames);
     for (const std::string& name : channels) {
       const ChannelView* cv = view.FindChannel(name);
       if (cv == nullptr) return Status::NotFound("calibration: no channel " + map::Quote(name));
@@ -168,16 +198,36 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
           if (best.frame >= 0) {
             const std::vector<int64_t> band =
                 BandFrames(view, best.frame, radius, cal->options.gate_band_frames, p, excl);
-            MPR_ASSIGN_OR_RETURN(r, DistinctivenessRatio(view, *cv, q, best, &band, radius, false));
+            if (band.size() < want_band) {
+              g.gate[i].clear();  // A short band: the pseudo-query abstains in every channel.
+            } else {
+              MPR_ASSIGN_OR_RETURN(r,
+                                   DistinctivenessRatio(view, *cv, q, best, &band, radius, false));
+            }
           }
         }
         cc.best.push_back(best.frame);
         cc.ratio.push_back(static_cast<float>(r));
       }
-      cc.sorted = cc.ratio;
-      std::sort(cc.sorted.begin(), cc.sorted.end());
       g.channels.push_back(std::move(cc));
     }
+    // Abstaining pseudo-queries (no pseudo-gate, or a short band in some channel) vote in no
+    // channel and are in no channel's null ratios.
+    usable = 0;
+    for (size_t i = 0; i < cal->frame.size(); ++i) {
+      const bool ok = !g.gate[i].empty();
+      usable += ok ? 1 : 0;
+      for (ChannelCalibration& cc : g.channels) {
+        if (!ok) {
+          cc.best[i] = kNoMatch;
+          cc.ratio[i] = 1.0f;
+        } else {
+          cc.sorted.push_back(cc.ratio[i]);
+        }
+      }
+    }
+    if (usable == 0) break;
+    for (ChannelCalibration& cc : g.channels) std::sort(cc.sorted.begin(), cc.sorted.end());
     cal->gate_nulls.push_back(std::move(g));
   }
   return Status::Ok();
@@ -313,8 +363,14 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
                                                     const std::vector<std::string>& channels,
                                                     const ConeOptions& cone, const GateNull* gate) {
   std::vector<const ChannelCalibration*> cc;
-  for (const std::string& c : channels) {
+  for (size_t i = 0; i < channels.size(); ++i) {
+    const std::string& c = channels[i];
     const ChannelCalibration* f = gate ? gate->Find(c) : calibration.Find(c);
+    // A channel of weight 0 never counts: it may lack a sample and then abstains.
+    if (f == nullptr && i < cone.weights.size() && !(cone.weights[i] > 0)) {
+      cc.push_back(nullptr);
+      continue;
+    }
     if (f == nullptr) {
       return Status::NotFound("calibration: the map's null sample has no channel " + map::Quote(c));
     }
@@ -328,21 +384,29 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
   std::vector<std::vector<double>> weight(calibration.frame.size(), std::vector<double>(cc.size()));
   for (size_t k = 0; k < calibration.frame.size(); ++k) {
     for (size_t c = 0; c < cc.size(); ++c)
-      weight[k][c] = ChannelConfidence(*cc[c], cc[c]->ratio[k]);
+      weight[k][c] = cc[c] ? ChannelConfidence(*cc[c], cc[c]->ratio[k]) : 0.0;
   }
   std::vector<int64_t> best(cc.size());
+  // Gate nulls: a window counts only if every pseudo-query in it has a pseudo-gate (a real
+  // gated walk has no abstaining members); last_without[p] = the latest such gap <= p.
+  std::vector<int64_t> last_without(m, -1);
+  for (size_t p = 0; gate != nullptr && p < m; ++p) {
+    last_without[p] =
+        gate->gate[p].empty() ? static_cast<int64_t>(p) : (p > 0 ? last_without[p - 1] : -1);
+  }
   // Every pseudo-query position p and window length w: the cone restarted at p-w+1 (inside
   // p's walk), so each window length gets a sample from every position of every walk.
   size_t walk_begin = 0;
   for (size_t p = 0; p < m; ++p) {
     if (calibration.walk_start[p]) walk_begin = p;
     for (int w = 1; w <= nq && p + 1 >= walk_begin + static_cast<size_t>(w); ++w) {
+      const size_t k0 = p + 1 - static_cast<size_t>(w);
+      if (gate != nullptr && last_without[p] >= static_cast<int64_t>(k0)) continue;
       scorer.Reset();
-      for (size_t k = p + 1 - static_cast<size_t>(w); k <= p; ++k) {
-        for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c]->best[k];
+      for (size_t k = k0; k <= p; ++k) {
+        for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c] ? cc[c]->best[k] : kNoMatch;
         MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k]));
       }
-      if (gate != nullptr && gate->gate[p].empty()) continue;
       const ConeDecision d =
           gate ? ConeScorer::DecideFromRuns(
                      ConeScorer::RestrictRuns(scorer.ScoreRuns(), gate->gate[p]), 0, 0)
@@ -400,21 +464,24 @@ Calibration FromCalibrationData(const map::CalibrationData& d) {
 
 Result<NullTables> ComputeNullTables(const Calibration& calibration,
                                      const std::vector<std::string>& channels,
-                                     const ConeOptions& cone) {
+                                     const ConeOptions& cone, const std::vector<bool>* needed) {
   NullTables t;
   MPR_ASSIGN_OR_RETURN(t.ungated, NullScores(calibration, channels, cone));
-  for (const GateNull& g : calibration.gate_nulls) {
-    MPR_ASSIGN_OR_RETURN(std::vector<std::vector<double>> n,
-                         NullScores(calibration, channels, cone, &g));
-    t.gated.push_back(std::move(n));
+  t.gated.resize(calibration.gate_nulls.size());
+  for (size_t g = 0; g < calibration.gate_nulls.size(); ++g) {
+    if (needed != nullptr && !(g < needed->size() && (*needed)[g])) continue;
+    MPR_ASSIGN_OR_RETURN(t.gated[g],
+                         NullScores(calibration, channels, cone, &calibration.gate_nulls[g]));
   }
   return t;
 }
 
 const std::vector<double>& NullTables::For(int gate_index, int64_t w) const {
+  static const std::vector<double> kNone;
   const auto& table = gate_index >= 0 && static_cast<size_t>(gate_index) < gated.size()
                           ? gated[static_cast<size_t>(gate_index)]
                           : ungated;
+  if (w < 1 || static_cast<size_t>(w) > table.size()) return kNone;
   return table[static_cast<size_t>(w - 1)];
 }
 

@@ -617,9 +617,10 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
   r->channels.resize(nc);
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
   // A small gate: the rival is sought in the best match's band, against the gate null.
-  const int gate_null = calibrated && gate != nullptr
-                            ? calibration->GateNullIndex(static_cast<int64_t>(gate->size()))
-                            : -1;
+  const int gate_null =
+      calibrated && gate != nullptr
+          ? calibration->GateNullFor(*gate, view->segment_starts(), view->num_frames())
+          : -1;
   for (size_t c = 0; c < nc; ++c) {
     ChannelMatch& cm = r->channels[c];
     cm.channel = channels[c];
@@ -652,8 +653,13 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
         cm.vote_weight =
             ChannelConfidence(*gate_nulls[static_cast<size_t>(gate_null)][c], cm.ratio);
       } else {
+        // Against the whole-map null: an ungated query's rival among its candidates (every
+        // frame, or the graph's), a gated one's in the whole map. A rival sought among a
+        // gate's few frames outside the neighbourhood would be the best of a handful, not of
+        // the map, and make the whole-map null lenient (a gate straddling two segments).
+        const std::vector<int64_t>* rivals = gate != nullptr ? nullptr : searched;
         MPR_ASSIGN_OR_RETURN(cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b,
-                                                            searched, radius, true));
+                                                            rivals, radius, true));
         cm.vote_weight = ChannelConfidence(*channel_nulls[c], cm.ratio);
       }
       (*vote_weight)[c] = cm.vote_weight;
@@ -682,8 +688,9 @@ void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
   if (options.decision == DecisionRule::kCalibrated) {
     const int64_t w = scorer.window_length();
     r->consensus = scorer.ConsensusScore(d.best_frame);
-    const int gate_null =
-        r->gated ? calibration->GateNullIndex(static_cast<int64_t>(r->gate_frames.size())) : -1;
+    const int gate_null = r->gated ? calibration->GateNullFor(
+                                         r->gate_frames, view->segment_starts(), view->num_frames())
+                                   : -1;
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
     r->status = DecideOutcome(false, d.best_frame, r->confidence, *options.confidence_threshold);
   } else {

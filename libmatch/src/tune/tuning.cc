@@ -467,8 +467,19 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       }
     }
     // The matcher's null fused scores for these exact cone options (Matcher::Create).
+    // Only the gate nulls of the gate sizes the walks hold (none for ungated walks).
+    std::vector<bool> needed(problem.calibration->gate_nulls.size(), false);
+    for (const auto& q : problem.queries) {
+      for (size_t i = 0; i < q.best.size(); ++i) {
+        const std::vector<int64_t>* gate = q.Gate(i);
+        const int g = gate ? problem.calibration->GateNullFor(*gate, problem.segment_starts,
+                                                              problem.num_frames)
+                           : -1;
+        if (g >= 0) needed[static_cast<size_t>(g)] = true;
+      }
+    }
     MPR_ASSIGN_OR_RETURN(null_scores,
-                         ComputeNullTables(*problem.calibration, problem.channels, co));
+                         ComputeNullTables(*problem.calibration, problem.channels, co, &needed));
   }
   std::vector<TuneOutcome> out;
   out.reserve(problem.num_queries());
@@ -488,8 +499,9 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       double value = d.best_score;
       if (calibrated) {
         // A small gate's query against the gate null, as the matcher (Matcher::Impl::Decide).
-        const int g =
-            gate ? problem.calibration->GateNullIndex(static_cast<int64_t>(gate->size())) : -1;
+        const int g = gate ? problem.calibration->GateNullFor(*gate, problem.segment_starts,
+                                                              problem.num_frames)
+                           : -1;
         value = ScoreConfidence(null_scores.For(g, scorer.window_length()),
                                 scorer.ConsensusScore(d.best_frame));
       }

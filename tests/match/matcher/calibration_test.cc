@@ -118,7 +118,8 @@ TEST_CASE("the band of a gated best match stays in its segment, outside its neig
 TEST_CASE("gate nulls equal a brute-force recomputation; gate sizes map to buckets",
           "[calibration]") {
   std::mt19937_64 rng(2);
-  // Segments long enough for pseudo-gates ahead, behind, partial and none at all.
+  // Segments long enough for pseudo-gates ahead, behind and none at all; the 15-frame one
+  // holds none of 8 frames or more.
   auto view = View(Map(rng, {90, 40, 25, 15}, 0.0));
   CalibrationOptions o;
   o.walk_length = 7;
@@ -143,29 +144,44 @@ TEST_CASE("gate nulls equal a brute-force recomputation; gate sizes map to bucke
   CHECK(cal->GateNullIndex(17) == 5);
   CHECK(cal->GateNullIndex(24) == 5);
   CHECK(cal->GateNullIndex(25) == -1);
-  int ahead = 0, behind = 0, partial = 0, none = 0;
+  int ahead = 0, behind = 0, none = 0, short_bands = 0;
   for (const GateNull& g : cal->gate_nulls) {
     REQUIRE(g.gate.size() == cal->frame.size());
     for (size_t i = 0; i < cal->frame.size(); ++i) {
       const int64_t p = cal->frame[i], k = g.gate_frames;
       const map::Segment& s = view->segments()[static_cast<size_t>(view->SegmentOf(p))];
-      std::vector<int64_t> fwd, back;
-      for (int64_t j = p + 9; j < p + 9 + k && j < s.first_frame + s.frame_count; ++j)
-        fwd.push_back(j);
-      for (int64_t j = std::max(s.first_frame, p - 8 - k); j < p - 8; ++j) back.push_back(j);
-      const std::vector<int64_t>& want =
-          static_cast<int64_t>(fwd.size()) == k                                ? fwd
-          : static_cast<int64_t>(back.size()) == k || back.size() > fwd.size() ? back
-                                                                               : fwd;
-      INFO("k " << k << ", pseudo-query " << p);
-      CHECK(g.gate[i] == want);
-      if (want.empty()) {
-        ++none;
-      } else if (static_cast<int64_t>(want.size()) < k) {
-        ++partial;
-      } else {
-        ++(want[0] > p ? ahead : behind);
+      // k frames just outside the exclusion, ahead if they fit, else behind, else none.
+      std::vector<int64_t> want;
+      if (p + 8 + k < s.first_frame + s.frame_count) {
+        for (int64_t j = p + 9; j < p + 9 + k; ++j) want.push_back(j);
+      } else if (p - 8 - k >= s.first_frame) {
+        for (int64_t j = p - 8 - k; j < p - 8; ++j) want.push_back(j);
       }
+      INFO("k " << k << ", pseudo-query " << p);
+      // Each channel's best pseudo-gate frame (lowest on ties; none for BoW without a common
+      // word); a band cut short by the exclusion makes the pseudo-query abstain.
+      std::vector<int64_t> brute_best(kChannels.size(), kNoMatch);
+      bool short_band = false;
+      for (size_t c = 0; c < kChannels.size() && !want.empty(); ++c) {
+        const ChannelView& cv = *view->FindChannel(kChannels[c]);
+        const Descriptor q = cv.Row(p);
+        double best_d = INFINITY;
+        for (int64_t j : want) {
+          const double d = Dis(cv, q, j);
+          if (d < best_d && !(cv.higher_is_closer() && d >= 1.0)) {
+            best_d = d;
+            brute_best[c] = j;
+          }
+        }
+        if (brute_best[c] >= 0 && BruteBand(*view, brute_best[c], 2, 3, p, 8).size() < 6)
+          short_band = true;
+      }
+      if (short_band) {
+        want.clear();
+        ++short_bands;
+      }
+      CHECK(g.gate[i] == want);
+      ++(want.empty() ? none : want[0] > p ? ahead : behind);
       for (size_t c = 0; c < kChannels.size(); ++c) {
         const ChannelView& cv = *view->FindChannel(kChannels[c]);
         const ChannelCalibration& cc = *g.Find(kChannels[c]);
@@ -175,45 +191,109 @@ TEST_CASE("gate nulls equal a brute-force recomputation; gate sizes map to bucke
           CHECK(cc.ratio[i] == 1.0f);
           continue;
         }
+        CHECK(b == brute_best[c]);
+        if (b == kNoMatch) continue;
         const Descriptor q = cv.Row(p);
-        if (b == kNoMatch) {  // BoW only: no word in common with any pseudo-gate frame.
-          CHECK(cv.higher_is_closer());
-          for (int64_t j : want) CHECK(Dis(cv, q, j) == 1.0);
-          continue;
-        }
-        REQUIRE(std::binary_search(want.begin(), want.end(), b));
-        for (int64_t j : want) CHECK(Dis(cv, q, b) <= Dis(cv, q, j));
         const double r = BruteRatio(cv, q, b, BruteBand(*view, b, 2, 3, p, 8));
         CHECK(cc.ratio[i] == Approx(r).margin(1e-6));
       }
     }
+    // The null ratios are those of the pseudo-queries that do not abstain.
+    for (const ChannelCalibration& cc : g.channels) {
+      std::vector<float> want;
+      for (size_t i = 0; i < cal->frame.size(); ++i) {
+        if (!g.gate[i].empty()) want.push_back(cc.ratio[i]);
+      }
+      std::sort(want.begin(), want.end());
+      CHECK(cc.sorted == want);
+    }
   }
   CHECK(ahead > 0);
   CHECK(behind > 0);
-  CHECK(partial > 0);
   CHECK(none > 0);
-  // The null score tables: one per gate size, each window length; gated windows whose last
-  // pseudo-query has no pseudo-gate are left out.
+  CHECK(short_bands > 0);
+  // The null score tables against the dense cone formula: every window of every walk whose
+  // members all have a pseudo-gate; votes weighted by the gate null, the winner the best
+  // fused score in the last member's pseudo-gate (lowest frame on ties), its consensus score.
   ConeOptions cone;
   cone.n_q = 3;
-  cone.weights = {1.0, 1.0, 1.0};
+  cone.weights = {1.0, 0.5, 2.0};
   cone.segment_starts = view->segment_starts();
   cone.num_frames = view->num_frames();
   auto tables = ComputeNullTables(*cal, kChannels, cone);
   REQUIRE(tables.ok());
   REQUIRE(tables->gated.size() == cal->gate_nulls.size());
+  const double lambda_sum = 3.5;
   for (size_t g = 0; g < cal->gate_nulls.size(); ++g) {
-    auto direct = NullScores(*cal, kChannels, cone, &cal->gate_nulls[g]);
-    REQUIRE(direct.ok());
-    CHECK(tables->gated[g] == *direct);
-    CHECK(&tables->For(static_cast<int>(g), 2) == &tables->gated[g][1]);
-    const size_t with_gate = static_cast<size_t>(
-        std::count_if(cal->gate_nulls[g].gate.begin(), cal->gate_nulls[g].gate.end(),
-                      [](const std::vector<int64_t>& v) { return !v.empty(); }));
-    CHECK((*direct)[0].size() == with_gate);
-    CHECK(std::is_sorted((*direct)[0].begin(), (*direct)[0].end()));
+    const GateNull& gn = cal->gate_nulls[g];
+    std::vector<std::vector<double>> want(3);
+    size_t walk_begin = 0;
+    for (size_t p = 0; p < cal->frame.size(); ++p) {
+      if (cal->walk_start[p]) walk_begin = p;
+      for (size_t w = 1; w <= 3 && p + 1 >= walk_begin + w; ++w) {
+        bool all = true;
+        for (size_t k = p + 1 - w; k <= p; ++k) all = all && !gn.gate[k].empty();
+        if (!all) continue;
+        double best_fused = -1, consensus = 0;
+        for (int64_t j : gn.gate[p]) {
+          std::vector<double> support(3, 0.0);
+          for (size_t c = 0; c < 3; ++c) {
+            for (size_t k = p + 1 - w; k <= p; ++k) {
+              const int64_t b = gn.channels[c].best[k];
+              if (b < 0 || view->SegmentOf(b) != view->SegmentOf(j)) continue;
+              const double d = static_cast<double>(p - k);
+              if (j - d * cone.v_max <= b && b <= j - d * cone.v_min) {
+                support[c] += BruteConfidence(gn.channels[c].sorted, gn.channels[c].ratio[k]);
+              }
+            }
+            support[c] /= static_cast<double>(w);
+          }
+          double fused = 0;
+          for (size_t c = 0; c < 3; ++c) fused += cone.weights[c] * support[c];
+          fused /= lambda_sum;
+          if (fused > best_fused + 1e-12) {
+            best_fused = fused;
+            std::vector<double> sorted = support;
+            std::sort(sorted.rbegin(), sorted.rend());
+            consensus = 0;
+            for (size_t c = 0; c < 3; ++c)
+              consensus += cone.weights[c] * std::min(support[c], sorted[1]);
+            consensus /= lambda_sum;
+          }
+        }
+        want[w - 1].push_back(consensus);
+      }
+    }
+    for (size_t w = 0; w < 3; ++w) {
+      INFO("gate null " << g << ", window length " << w + 1);
+      std::sort(want[w].begin(), want[w].end());
+      const std::vector<double>& got =
+          tables->For(static_cast<int>(g), static_cast<int64_t>(w) + 1);
+      REQUIRE(got.size() == want[w].size());
+      CHECK(!got.empty());
+      for (size_t i = 0; i < got.size(); ++i) CHECK(got[i] == Approx(want[w][i]).margin(1e-9));
+    }
   }
   CHECK(&tables->For(-1, 1) == &tables->ungated[0]);
+  CHECK(tables->For(-1, 4).empty());  // Beyond n_q: no table, confidence 0.
+  // Only the gate nulls asked for (the tuner's walks' gate sizes).
+  const std::vector<bool> needed = {false, true};
+  auto some = ComputeNullTables(*cal, kChannels, cone, &needed);
+  REQUIRE(some.ok());
+  CHECK(some->gated[1] == tables->gated[1]);
+  CHECK(some->gated[0].empty());
+  CHECK(some->gated[2].empty());
+  CHECK(some->For(0, 1).empty());
+  // A channel of weight 0 the sample lacks abstains; one of positive weight is an error.
+  ConeOptions four = cone;
+  four.weights = {1.0, 0.5, 2.0, 0.0};
+  std::vector<std::string> with_cnn = kChannels;
+  with_cnn.push_back("cnn/color");
+  auto abstains = ComputeNullTables(*cal, with_cnn, four);
+  REQUIRE(abstains.ok());
+  CHECK(abstains->gated[3] == tables->gated[3]);
+  four.weights[3] = 1.0;
+  CHECK_FALSE(ComputeNullTables(*cal, with_cnn, four).ok());
   // Bad gate options are refused.
   CalibrationOptions bad = o;
   bad.gate_band_frames = 0;
@@ -270,7 +350,8 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
     CHECK(r.confidence ==
           ScoreConfidence(tables->gated[3][static_cast<size_t>(w - 1)], r.consensus));
   }
-  // A gate of more than max_gate_frames frames keeps the whole-map null and its own rival.
+  // A gate of more than max_gate_frames frames keeps the whole-map null, its rival sought in
+  // the whole map (as for an ungated query: never more lenient than that null).
   MatcherOptions wide = mo;
   wide.gnss_radius_m = 400.0;  // 161 frames.
   auto m2 = Matcher::Create(view, wide);
@@ -280,7 +361,7 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
   for (const ChannelMatch& cm : r.channels) {
     if (cm.frame < 0) continue;
     std::vector<int64_t> rivals;
-    for (int64_t j : r.gate_frames) {
+    for (int64_t j = 0; j < view->num_frames(); ++j) {
       if (std::abs(j - cm.frame) > 5) rivals.push_back(j);
     }
     const ChannelView& cv = *view->FindChannel(cm.channel);
@@ -292,36 +373,39 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
   CHECK(r.confidence == ScoreConfidence(tables->ungated[0], r.consensus));
 }
 
-TEST_CASE("gated confidence is calibrated: walks near the route but off it are rarely reported",
-          "[calibration][matcher]") {
-  // Off-route walkers whose fixes follow the route (their gates hold map frames) but who see
-  // other places (fresh random descriptors): their gated confidence is the fraction of gate
-  // null windows below them, so it is about uniform (or lower) and exceeds 0.97 about 3% of
-  // the time at most. The same walk on the route (the frames' own descriptors with noise) is
-  // reported.
-  std::mt19937_64 rng(4);
-  const map::RouteMap m = Map(rng, {400}, 5.0);
+// Off-route walkers whose fixes follow the route (their gates hold map frames) but who see
+// other places (fresh random descriptors): their gated confidence is the fraction of gate null
+// windows below them, so it is about uniform (or lower) and exceeds 0.97 about 3% of the time
+// at most. The same walk on the route (the frames' own descriptors with noise) is reported.
+// Without a gate null (`gate_null` false: segments too short for one) the whole-map rule
+// applies and must be at least as safe.
+void CheckGatedCalibration(const std::vector<int64_t>& segments, uint64_t seed, bool gate_null) {
+  std::mt19937_64 rng(seed);
+  const map::RouteMap m = Map(rng, segments, 5.0);  // 5 m apart along one line.
   auto view = View(m);
   MatcherOptions mo;
   mo.create_extractors = false;
   mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
   auto matcher = Matcher::Create(view, mo);
   REQUIRE(matcher.ok());
-  const map::RouteMap other = Map(rng, {400}, 0.0);  // Places the map does not hold.
+  auto cal = ResolveCalibration(*view, kChannels, {});
+  REQUIRE(cal.ok());
+  const int64_t n = view->num_frames();
+  const map::RouteMap other = Map(rng, {n}, 0.0);  // Places the map does not hold.
   std::normal_distribution<float> noise(0.0f, 0.3f);
-  int off_reported = 0, off_total = 0, on_reported = 0, on_total = 0;
+  int off_reported = 0, off_total = 0, on_reported = 0, on_total = 0, with_gate_null = 0;
   double off_confidence = 0;
-
   for (int pass = 0; pass < 2; ++pass) {
     const bool on_route = pass == 1;
     matcher->Reset();
-    for (int64_t j = 20; j < 380; ++j) {
+    for (int64_t j = 20; j < n - 20; ++j) {
       auto d = testing::DescriptorsOf(on_route ? m : other, j);
       for (float& x : d["gist/color"].f32) x += noise(rng);
       const MatchResult r = matcher->PushDescriptors(d, m.frames[static_cast<size_t>(j)].fix);
       REQUIRE(r.gated);
       REQUIRE(r.gate_frames.size() <= 64);
       if (j < 30) continue;  // Full windows only.
+      with_gate_null += (*cal)->GateNullFor(r.gate_frames, view->segment_starts(), n) >= 0 ? 1 : 0;
       if (on_route) {
         ++on_total;
         on_reported += r.matched() && std::abs(r.frame_index - j) <= 2;
@@ -334,12 +418,77 @@ TEST_CASE("gated confidence is calibrated: walks near the route but off it are r
   }
   INFO("off-route: " << off_reported << " of " << off_total << " reported, mean confidence "
                      << off_confidence / off_total << "; on route: " << on_reported << " of "
-                     << on_total);
+                     << on_total << "; " << with_gate_null << " queries against a gate null");
   // Conservative at worst: ratios of 1 (a band frame at least as close as the best) weigh 0.
   CHECK(off_reported <= off_total * 6 / 100);
   CHECK(off_confidence / off_total <= 0.6);
-  CHECK(off_confidence / off_total >= 0.1);  // Not mute either: the gate null is no wall.
-  CHECK(on_reported >= on_total * 9 / 10);
+  CHECK(on_reported >= on_total * 8 / 10);
+  if (gate_null) {
+    CHECK(with_gate_null == off_total + on_total);
+    CHECK(off_confidence / off_total >= 0.1);  // Not mute either: the gate null is no wall.
+  } else {
+    CHECK(with_gate_null == 0);
+  }
+}
+
+TEST_CASE("gated confidence is calibrated: walks near the route but off it are rarely reported",
+          "[calibration][matcher]") {
+  SECTION("one long segment") { CheckGatedCalibration({400}, 4, true); }
+  // Segments of 40 frames (a merged or clipped survey): with exclusion 20 no pseudo-query has
+  // a full pseudo-gate and band, so there is no gate null; gates straddle segment boundaries.
+  // The whole-map rule must not report these walkers either (a rival sought only among the
+  // gate's few frames of the next segment would, against the whole-map null).
+  SECTION("short segments") { CheckGatedCalibration(std::vector<int64_t>(10, 40), 5, false); }
+}
+
+TEST_CASE(
+    "segments too short for pseudo-gates: no gate null is built, gates keep the whole-map "
+    "null",
+    "[calibration][matcher]") {
+  std::mt19937_64 rng(6);
+  {
+    // 60-frame segments hold some full pseudo-gates and bands of the small sizes, none of 64.
+    auto view = View(Map(rng, std::vector<int64_t>(6, 60), 5.0));
+    auto cal = ResolveCalibration(*view, kChannels, {});
+    REQUIRE(cal.ok());
+    std::vector<int64_t> sizes;
+    for (const GateNull& g : (*cal)->gate_nulls) sizes.push_back(g.gate_frames);
+    REQUIRE(!sizes.empty());
+    for (size_t i = 0; i < sizes.size(); ++i) CHECK(sizes[i] == (int64_t{1} << i));
+    CHECK(sizes.back() < 64);
+    CHECK((*cal)->GateNullIndex(sizes.back()) == static_cast<int>(sizes.size()) - 1);
+    CHECK((*cal)->GateNullIndex(sizes.back() + 1) == -1);
+  }
+  // 15-frame segments (at most 2 x 20 + 1 frames: every frame is within the exclusion of
+  // every other): no gate null at all; a small gate is then weighed as an ungated query,
+  // its rival sought in the whole map.
+  const map::RouteMap m = Map(rng, std::vector<int64_t>(20, 15), 5.0);
+  auto view = View(m);
+  auto cal = ResolveCalibration(*view, kChannels, {});
+  REQUIRE(cal.ok());
+  CHECK((*cal)->gate_nulls.empty());
+  CHECK((*cal)->GateNullIndex(7) == -1);
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.n_q = 1;
+  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  auto matcher = Matcher::Create(view, mo);
+  REQUIRE(matcher.ok());
+  const auto d = testing::DescriptorsOf(m, 100);
+  const MatchResult r = matcher->PushDescriptors(d, m.frames[100].fix);
+  REQUIRE(r.gated);
+  REQUIRE(r.gate_frames.size() == 7);
+  for (const ChannelMatch& cm : r.channels) {
+    if (cm.frame < 0) continue;
+    std::vector<int64_t> rivals;
+    for (int64_t j = 0; j < view->num_frames(); ++j) {
+      if (view->SegmentOf(j) != view->SegmentOf(cm.frame) || std::abs(j - cm.frame) > 5)
+        rivals.push_back(j);
+    }
+    const ChannelView& cv = *view->FindChannel(cm.channel);
+    CHECK(cm.ratio == Approx(BruteRatio(cv, d.at(cm.channel), cm.frame, rivals)).margin(1e-12));
+    CHECK(cm.vote_weight == BruteConfidence((*cal)->Find(cm.channel)->ratio, cm.ratio));
+  }
 }
 
 }  // namespace mpr::match

@@ -46,7 +46,10 @@
 // just outside their exclusion (places near the route that are not the pseudo-query's own):
 // the best pseudo-gate frame and its band give the null ratio, per channel and per gate size k
 // in {1, 2, 4, .., max_gate_frames} (a gate of g frames uses the smallest k >= g: the best of
-// more frames looks better by chance, so the null is never more lenient than the gate). The
+// more frames looks better by chance, so the null is never more lenient than the gate; a
+// pseudo-query whose segment holds no full pseudo-gate or whose best frame's band is cut short
+// by its exclusion abstains, and a size no segment can hold is not built, so such gates keep
+// the whole-map null, as do gates with a frame whose band would be short: GateNullFor). The
 // windows of such pseudo-queries, their winner kept in the last pseudo-gate as the matcher
 // keeps a gated winner in its gate, give the consensus-score null of gated queries. Larger
 // gates hold rivals of their own and keep the whole-map null. These gate nulls need only the
@@ -106,10 +109,14 @@ struct ChannelCalibration {
 /// Calibration::frame.
 struct GateNull {
   int64_t gate_frames = 0;  ///< k: frames per pseudo-gate.
-  /// Each pseudo-query's pseudo-gate, sorted frame indices (empty: its segment is too short
-  /// to hold one; the pseudo-query abstains).
+  /// Each pseudo-query's pseudo-gate, sorted frame indices: gate_frames consecutive frames,
+  /// or empty when its segment holds no such run outside its exclusion, or when a channel's
+  /// best pseudo-gate frame has fewer than 2 x gate_band_frames band frames left by the
+  /// exclusion (the pseudo-query abstains: it is in no null ratio and no null window; a band
+  /// of fewer frames would make the null more lenient than a query's full band).
   std::vector<std::vector<int64_t>> gate;
-  /// Per channel: `best` = best match in the pseudo-gate, `ratio` = its band ratio.
+  /// Per channel: `best` = best match in the pseudo-gate, `ratio` = its band ratio (1 for an
+  /// abstaining pseudo-query), `sorted` = the ratios of the pseudo-queries with a pseudo-gate.
   std::vector<ChannelCalibration> channels;
 
   const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
@@ -121,15 +128,27 @@ struct Calibration {
   std::vector<int64_t> frame;       ///< The pseudo-queries' map frames, walk after walk.
   std::vector<uint8_t> walk_start;  ///< 1 where a new walk begins (the cone is reset).
   std::vector<ChannelCalibration> channels;
-  /// Gate nulls by increasing gate_frames (1, 2, 4, .., options.max_gate_frames); empty until
-  /// AddGateNulls. Derived from the map, never stored.
+  /// Gate nulls by increasing gate_frames (1, 2, 4, .., options.max_gate_frames, as far as
+  /// some segment holds such a pseudo-gate); empty until AddGateNulls. Derived from the map,
+  /// never stored.
   std::vector<GateNull> gate_nulls;
 
   const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
   /// Index into gate_nulls for a gate of `gate_size` frames (the smallest k >= gate_size), or
-  /// -1: no gate (gate_size <= 0), a gate larger than options.max_gate_frames, or no gate nulls.
+  /// -1: no gate (gate_size <= 0), a gate larger than options.max_gate_frames or than every
+  /// gate null (the map's segments are too short for one), or no gate nulls.
   int GateNullIndex(int64_t gate_size) const;
+  /// The gate null a gated query with candidates `gate` (sorted frame indices) is weighed
+  /// against: GateNullIndex(gate.size()) if every gate frame's band would be full (BandIsFull:
+  /// the null's bands are full, so a query's must be too), else -1 (the whole-map rule).
+  /// `segment_starts` / `num_frames` describe the map (MapView::segment_starts()).
+  int GateNullFor(const std::vector<int64_t>& gate, const std::vector<int64_t>& segment_starts,
+                  int64_t num_frames) const;
 };
+
+/// Whether frame `best` of the segment [first, end) has a full band (BandFrames): at least
+/// 2 x band frames of the segment lie more than rival_radius from it.
+bool BandIsFull(int64_t first, int64_t end, int64_t best, int64_t rival_radius, int64_t band);
 
 /// The band of a gated best match (see top): the 2 x `band` frames of `best`'s segment nearest
 /// to it with |j - best| > rival_radius (the earlier first at equal offsets), leaving out the
@@ -178,8 +197,8 @@ Result<Calibration> ComputeCalibration(const MapView& view,
 /// `channels` missing from `calibration` fail.
 /// With `gate` (one of calibration.gate_nulls): the null of gated queries, each pseudo-query
 /// voting for its pseudo-gate's best frame with its band-ratio weight and the winner kept in
-/// the last pseudo-query's pseudo-gate (windows ending at a pseudo-query without one are
-/// left out).
+/// the last pseudo-query's pseudo-gate (windows holding a pseudo-query without a pseudo-gate
+/// are left out). A channel of cone weight 0 that the sample lacks abstains.
 Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
                                                     const std::vector<std::string>& channels,
                                                     const ConeOptions& cone,
@@ -191,12 +210,16 @@ struct NullTables {
   std::vector<std::vector<double>> ungated;
   std::vector<std::vector<std::vector<double>>> gated;
   /// The sorted null of window length w for a query whose gate index is `gate_index`
-  /// (Calibration::GateNullIndex; -1 = the whole-map null).
+  /// (Calibration::GateNullIndex; -1 = the whole-map null); an empty one (confidence 0) for a
+  /// table not computed or a w outside 1..n_q.
   const std::vector<double>& For(int gate_index, int64_t w) const;
 };
+/// All tables (the matcher), or with `needed` only the gate nulls g with (*needed)[g] (the
+/// tuner: the gate sizes its walks use; it scores many cone options).
 Result<NullTables> ComputeNullTables(const Calibration& calibration,
                                      const std::vector<std::string>& channels,
-                                     const ConeOptions& cone);
+                                     const ConeOptions& cone,
+                                     const std::vector<bool>* needed = nullptr);
 
 /// Draws the null sample of every channel of an in-memory map, in its stored form (for map
 /// writers: mapbuild, mapcalibrate). Fails like ComputeCalibration, or if `map` is not
