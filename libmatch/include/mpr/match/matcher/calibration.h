@@ -51,8 +51,10 @@
 // by its exclusion abstains, and a size no segment can hold is not built, so such gates keep
 // the whole-map null, as do gates with a frame whose band would be short: GateNullFor). The
 // windows of such pseudo-queries, their winner kept in the last pseudo-gate as the matcher
-// keeps a gated winner in its gate, give the consensus-score null of gated queries. Larger
-// gates hold rivals of their own and keep the whole-map null. These gate nulls need only the
+// keeps a gated winner in its gate, give the consensus-score null of gated queries. Every
+// other gated query (larger gates, or no gate null) keeps the whole-map null with its rival
+// sought in the whole map, as an ungated query's (Matcher: a rival among a gate's few frames
+// outside the neighbourhood would make that null lenient). These gate nulls need only the
 // map's descriptors near each pseudo-query (no search of the whole map), so they are derived
 // when a matcher or tuner starts, not stored (AddGateNulls).
 //
