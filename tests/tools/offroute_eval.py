@@ -7,11 +7,12 @@ Recipes (database frames kept, by index of the database list):
   half  frames [0, n/2): the walker leaves the map at the middle
   gap   frames [0, 0.35n) and [0.65n, n) as two segments: a detour through the gap
   last  frames [n/2, n): the walker joins the map at the middle
-  beside  (datasets with a derived GNSS track: gardens_point) frames [0, n/2) with fixes, the
-        walker with a GNSS receiver: queries [0, n/2) at their own places, then queries
-        [n/2, n) walk back along a parallel path 8 m beside the mapped half (fix of query i =
-        the fix of query n-1-i, moved 8 m east; derived): every off-route query has map frames
-        inside its gate, so only the visual evidence can refuse it
+  beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
+        frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
+        own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
+        half (fix of query i = the fix of query n-1-i, moved 8 m east; derived): every
+        off-route query with a fix has map frames inside its gate, so only the visual evidence
+        can refuse it
 Ground truth: query i (same index convention as the dataset: query i shows database place i)
 accepts the kept map frames within the tolerance of place i; no kept frame = "not in map".
 
@@ -86,9 +87,12 @@ def beside_rows(head, rows):
         f = r.rstrip("\n").split(",")
         if i >= n // 2:
             src = rows[n - 1 - i].rstrip("\n").split(",")
-            lat = float(src[ilat])
-            lon = float(src[ilon]) + BESIDE_OFFSET_M / (111320.0 * math.cos(math.radians(lat)))
-            f[ilat], f[ilon] = f"{lat:.8f}", f"{lon:.8f}"
+            if not src[ilat]:  # that frame had no fix: neither has this one
+                f[ilat] = f[ilon] = ""
+            else:
+                lat = float(src[ilat])
+                lon = float(src[ilon]) + BESIDE_OFFSET_M / (111320.0 * math.cos(math.radians(lat)))
+                f[ilat], f[ilon] = f"{lat:.8f}", f"{lon:.8f}"
         out.append(",".join(f) + "\n")
     return out
 
@@ -193,9 +197,16 @@ def main():
         base_gnss, base_query = gnss, query_input
         for recipe in a.recipes.split(","):
             gnss, query_input = base_gnss, base_query
-            if recipe == "beside":
+            if recipe == "beside" and gnss:
+                # Real fixes (the database's; the query's with their noise): the second half of
+                # the query walk takes the first half's fixes, reversed and moved 8 m east.
+                q_head, q_rows = read_manifest(base_query)
+                query_input = os.path.join(work, f"{name}_beside_q_manifest.csv")
+                with open(query_input, "w") as f:
+                    f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
+            elif recipe == "beside":
                 if name not in DERIVED_GNSS:
-                    print(f"{name:14} {recipe:6} (no derived GNSS track for this dataset)")
+                    print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
                     continue
                 track, speed, interval, radius = DERIVED_GNSS[name]
                 track = os.path.join(a.datasets, track)
