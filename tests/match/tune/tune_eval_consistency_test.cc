@@ -36,9 +36,9 @@ map::RouteMap PositionedMap() {
 }
 
 // PositionedMap carrying its null sample, as mapbuild stores it.
-map::RouteMap CalibratedMap() {
+map::RouteMap CalibratedMap(const CalibrationOptions& options = {}) {
   map::RouteMap m = PositionedMap();
-  auto cal = CalibrateRouteMap(m);
+  auto cal = CalibrateRouteMap(m, options);
   REQUIRE(cal.ok());
   m.calibration = *cal;
   return m;
@@ -177,9 +177,19 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
           "[tuning][evaluation][consistency][calibrated]") {
   // The map carries its null sample (as mapbuild stores it); the matcher and the tuner both
   // use it. Vote weights are recorded from the matcher's results (as ComputeQueryMatches does).
-  const map::RouteMap m = CalibratedMap();
+  // With the default sample the 40-frame map is too short for gate nulls (gated queries take
+  // the whole-map rule); with a small exclusion its gates of 7-8 frames use them.
+  const bool small_exclusion = GENERATE(false, true);
+  CalibrationOptions co;
+  if (small_exclusion) {
+    co.walk_length = 10;
+    co.exclusion_radius_frames = 6;
+    co.rival_radius_frames = 2;
+  }
+  const map::RouteMap m = CalibratedMap(co);
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
+  INFO("exclusion " << co.exclusion_radius_frames);
   for (const int n_q : {1, 4, 12}) {
     for (const double threshold : {0.5, 0.8, 0.95}) {
       INFO("n_q " << n_q << ", confidence threshold " << threshold);
@@ -198,6 +208,12 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       p.queries.resize(1);
       const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
       REQUIRE(p.Validate().ok());
+      int with_gate_null = 0;
+      for (const MatchResult& r : results) {
+        with_gate_null += r.gated && problem->calibration->GateNullFor(
+                                         r.gate_frames, p.segment_starts, p.num_frames) >= 0;
+      }
+      CHECK((with_gate_null > 0) == small_exclusion);
       const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
       auto outcomes = ScoreWithCone(p, sp, 0);
       REQUIRE(outcomes.ok());
