@@ -278,6 +278,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["margin"] = r.margin;
   j["consensus"] = NumOrNull(r.consensus);
   j["confidence"] = NumOrNull(r.confidence);
+  j["null_gate_frames"] = r.null_gate_frames;
   j["decision"] = DecisionRuleName(r.decision);
   nlohmann::json top = nlohmann::json::array();
   for (const ScoredFrame& f : r.top) top.push_back({{"frame", f.frame}, {"score", f.score}});
@@ -692,6 +693,9 @@ void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
                                          r->gate_frames, view->segment_starts(), view->num_frames())
                                    : -1;
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
+    if (gate_null >= 0) {
+      r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
+    }
     r->status = DecideOutcome(false, d.best_frame, r->confidence, *options.confidence_threshold);
   } else {
     r->status = DecideOutcome(false, d.best_frame, d.best_score, *options.threshold);

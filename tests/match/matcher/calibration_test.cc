@@ -346,6 +346,8 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
       CHECK(cm.vote_weight ==
             BruteConfidence((*cal)->gate_nulls[3].Find(cm.channel)->ratio, cm.ratio));
     }
+    CHECK(r.null_gate_frames == 8);
+    CHECK(MatchResultToJson(r).at("null_gate_frames") == 8);
     const int64_t w = std::min<int64_t>(4, i + 1);
     CHECK(r.confidence ==
           ScoreConfidence(tables->gated[3][static_cast<size_t>(w - 1)], r.consensus));
@@ -371,6 +373,7 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
     CHECK(cm.vote_weight == BruteConfidence((*cal)->Find(cm.channel)->ratio, cm.ratio));
   }
   CHECK(r.confidence == ScoreConfidence(tables->ungated[0], r.consensus));
+  CHECK(r.null_gate_frames == 0);
 }
 
 // Off-route walkers whose fixes follow the route (their gates hold map frames) but who see
