@@ -86,6 +86,16 @@ double BruteConfidence(const std::vector<float>& null_ratios, double r) {
   return std::floor(above / static_cast<double>(null_ratios.size()) * 1024.0) / 1024.0;
 }
 
+// Matcher options for descriptor queries (no extractors), every channel at weight 1; n_q 0 =
+// the map's.
+MatcherOptions DescriptorOptions(int n_q = 0) {
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  if (n_q > 0) mo.n_q = n_q;
+  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  return mo;
+}
+
 }  // namespace
 
 TEST_CASE("the band of a gated best match stays in its segment, outside its neighbourhood",
@@ -308,10 +318,7 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
   std::mt19937_64 rng(3);
   const map::RouteMap m = Map(rng, {200}, 5.0);  // 5 m apart along a line.
   auto view = View(m);
-  MatcherOptions mo;
-  mo.create_extractors = false;
-  mo.n_q = 4;
-  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  const MatcherOptions mo = DescriptorOptions(4);
   auto matcher = Matcher::Create(view, mo);
   REQUIRE(matcher.ok());
   auto cal = ResolveCalibration(*view, kChannels, {});
@@ -386,9 +393,7 @@ void CheckGatedCalibration(const std::vector<int64_t>& segments, uint64_t seed, 
   std::mt19937_64 rng(seed);
   const map::RouteMap m = Map(rng, segments, 5.0);  // 5 m apart along one line.
   auto view = View(m);
-  MatcherOptions mo;
-  mo.create_extractors = false;
-  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  const MatcherOptions mo = DescriptorOptions();
   auto matcher = Matcher::Create(view, mo);
   REQUIRE(matcher.ok());
   auto cal = ResolveCalibration(*view, kChannels, {});
@@ -471,10 +476,7 @@ TEST_CASE(
   REQUIRE(cal.ok());
   CHECK((*cal)->gate_nulls.empty());
   CHECK((*cal)->GateNullIndex(7) == -1);
-  MatcherOptions mo;
-  mo.create_extractors = false;
-  mo.n_q = 1;
-  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  const MatcherOptions mo = DescriptorOptions(1);
   auto matcher = Matcher::Create(view, mo);
   REQUIRE(matcher.ok());
   const auto d = testing::DescriptorsOf(m, 100);
