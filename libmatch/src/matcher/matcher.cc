@@ -360,10 +360,12 @@ struct Matcher::Impl {
   Status CheckInputs(const std::map<std::string, Descriptor>& descriptors,
                      std::vector<const Descriptor*>* q) const;
   Status Gate(const map::GnssFix& fix, MatchResult* r, std::vector<int64_t>* gate) const;
+  // gate_null: the query's gate null (Calibration::GateNullFor), -1 for the whole-map null.
+  int GateNull(const MatchResult& r) const;
   Status BestPerChannel(const std::vector<const Descriptor*>& q, const std::vector<int64_t>* gate,
-                        bool empty_gate, MatchResult* r, std::vector<int64_t>* best,
+                        bool empty_gate, int gate_null, MatchResult* r, std::vector<int64_t>* best,
                         std::vector<double>* vote_weight);
-  void Decide(bool empty_gate, MatchResult* r) const;
+  void Decide(bool empty_gate, int gate_null, MatchResult* r) const;
   void DescribeBestFrame(MatchResult* r) const;
   // The null sample of the searched channels (the view's stored one, else computed from the
   // map's own descriptors) and the null fused scores for these exact cone options.
@@ -608,20 +610,20 @@ Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
   return Status::Ok();
 }
 
+int Matcher::Impl::GateNull(const MatchResult& r) const {
+  if (options.decision != DecisionRule::kCalibrated || !r.gated) return -1;
+  return calibration->GateNullFor(r.gate_frames, view->segment_starts(), view->num_frames());
+}
+
 Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
                                      const std::vector<int64_t>* gate, bool empty_gate,
-                                     MatchResult* r, std::vector<int64_t>* best,
+                                     int gate_null, MatchResult* r, std::vector<int64_t>* best,
                                      std::vector<double>* vote_weight) {
   const size_t nc = channels.size();
   best->assign(nc, kNoMatch);
   vote_weight->assign(nc, 1.0);
   r->channels.resize(nc);
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
-  // A small gate: the rival is sought in the best match's band, against the gate null.
-  const int gate_null =
-      calibrated && gate != nullptr
-          ? calibration->GateNullFor(*gate, view->segment_starts(), view->num_frames())
-          : -1;
   for (size_t c = 0; c < nc; ++c) {
     ChannelMatch& cm = r->channels[c];
     cm.channel = channels[c];
@@ -669,7 +671,7 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
   return Status::Ok();
 }
 
-void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
+void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const {
   r->decision = options.decision;
   if (empty_gate) {
     r->status = DecideOutcome(true, kNoMatch, 0.0, 0.0);
@@ -689,9 +691,6 @@ void Matcher::Impl::Decide(bool empty_gate, MatchResult* r) const {
   if (options.decision == DecisionRule::kCalibrated) {
     const int64_t w = scorer.window_length();
     r->consensus = scorer.ConsensusScore(d.best_frame);
-    const int gate_null = r->gated ? calibration->GateNullFor(
-                                         r->gate_frames, view->segment_starts(), view->num_frames())
-                                   : -1;
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
     if (gate_null >= 0) {
       r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
@@ -731,20 +730,22 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   std::vector<int64_t> gate;
   if (Status s = Gate(fix, &r, &gate); !s.ok()) return ErrorResult(s, id);
   const bool empty_gate = r.gated && gate.empty();
+  r.gate_frames = std::move(gate);    // Decide restricts a gated query's answer to it.
+  const int gate_null = GateNull(r);  // Once per query, for the votes and the decision.
   std::vector<int64_t> best;
   std::vector<double> vote_weight;
-  if (Status s = BestPerChannel(q, r.gated ? &gate : nullptr, empty_gate, &r, &best, &vote_weight);
+  if (Status s = BestPerChannel(q, r.gated ? &r.gate_frames : nullptr, empty_gate, gate_null, &r,
+                                &best, &vote_weight);
       !s.ok()) {
     return ErrorResult(s, id);
   }
-  r.gate_frames = std::move(gate);  // Decide restricts a gated query's answer to it.
   // The window records abstentions too (an empty gate leaves "undefined" for later queries).
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
   if (Status s = scorer.Push(best, calibrated ? &vote_weight : nullptr); !s.ok()) {
     return ErrorResult(s, id);
   }
   r.query_index = scorer.queries_since_reset() - 1;
-  Decide(empty_gate, &r);
+  Decide(empty_gate, gate_null, &r);
   DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
   return r;
