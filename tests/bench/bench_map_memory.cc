@@ -8,8 +8,8 @@
 // Each map is written with WriteRouteMap, then loaded by a fresh child process (this program in
 // --load mode) that reports VmHWM (peak RSS) before and after MapView::Open, the wall and CPU
 // time of the open, and what the loaded view holds: descriptor bytes, and the frame metadata
-// (sizeof(MapFrame) per frame + the heap of its strings longer than the small-string buffer),
-// and times an ungated gist/color FindBest over all frames (float kernel vs q8/q4 codes).
+// (the view's compact frame table, MapView::frame_table_bytes), and times an ungated gist/color
+// FindBest over all frames (float kernel vs q8/q4 codes).
 // --ann-ef-construction E (> 0) adds an ungated-search graph (HNSW, m 16, built with 2 threads)
 // over each of the two channels before writing (on the q8/q4 codes for compact gist), so the
 // loaded view's memory includes them; a graph's size depends on m and its level draws only,
@@ -54,7 +54,6 @@ double CpuMs() {
 }
 
 // Heap bytes of a string beyond the std::string object (0 while it fits the SSO buffer).
-size_t StringHeap(const std::string& s) { return s.capacity() > 15 ? s.capacity() + 1 : 0; }
 
 std::string Padded(int64_t j) {
   char buf[24];
@@ -145,16 +144,13 @@ int LoadChild(const std::string& path) {
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   if (!view.ok()) Die(view.status().ToString());
   const long after = mpr::bench::ProcStatusKiB("VmHWM:");
+  const long resident = mpr::bench::ProcStatusKiB("VmRSS:");  // what stays once opened
   size_t descriptors = 0, frames = 0;
   for (const mpr::map::Channel& c : (*view)->route_map().channels) {
     descriptors += c.f32.capacity() * sizeof(float) + c.u8.capacity() +
                    (c.quant_offset.capacity() + c.quant_scale.capacity()) * sizeof(float);
   }
-  frames = (*view)->frames().capacity() * sizeof(mpr::map::MapFrame);
-  for (const mpr::map::MapFrame& f : (*view)->frames()) {
-    frames += StringHeap(f.id) + StringHeap(f.color_source) + StringHeap(f.depth_source) +
-              StringHeap(f.infrared_source);
-  }
+  frames = static_cast<size_t>((*view)->frame_table_bytes());
   // Ungated gist/color search over every frame (FindBest), thread CPU time, median of 5
   // queries (rows of the map with noise).
   const mpr::match::ChannelView* gist = (*view)->FindChannel("gist/color");
@@ -172,8 +168,9 @@ int LoadChild(const std::string& path) {
   for (const mpr::match::ChannelView& cv : (*view)->channels()) {
     if (cv.ann() != nullptr) graphs += cv.ann()->memory_bytes();
   }
-  std::printf("%.1f %.1f %ld %ld %zu %zu %.1f %lld\n", wall_ms, cpu_ms, before, after, descriptors,
-              frames, mpr::bench::Median(us), static_cast<long long>(graphs));
+  std::printf("%.1f %.1f %ld %ld %zu %zu %.1f %lld %ld\n", wall_ms, cpu_ms, before, after,
+              descriptors, frames, mpr::bench::Median(us), static_cast<long long>(graphs),
+              resident);
   return 0;
 }
 
@@ -248,9 +245,10 @@ int main(int argc, char** argv) {
     size_t descriptors = 0, frames = 0;
     double scan_us = 0;
     long long graph_bytes = 0;
-    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu %lf %lld", &wall, &cpu, &before, &after,
-                                &descriptors, &frames, &scan_us, &graph_bytes);
-    if (pclose(p) != 0 || got != 8) Die("child failed: " + cmd);
+    long resident = 0;
+    const int got = std::fscanf(p, "%lf %lf %ld %ld %zu %zu %lf %lld %ld", &wall, &cpu, &before,
+                                &after, &descriptors, &frames, &scan_us, &graph_bytes, &resident);
+    if (pclose(p) != 0 || got != 9) Die("child failed: " + cmd);
     const double gist_bytes = *q == mpr::map::Quantization::kNone
                                   ? 4.0 * kGistDim
                                   : static_cast<double>(mpr::map::CodeBytes(kGistDim, *q));
@@ -258,9 +256,10 @@ int main(int argc, char** argv) {
                 gist_bytes, file_mib, write_s, wall / 1e3, cpu / 1e3, after / 1024.0,
                 descriptors / (1024.0 * 1024.0), frames / (1024.0 * 1024.0));
     std::printf(
-        "%-8s (VmHWM before open: %.1f MiB; graphs in the view: %.1f MiB; ungated gist/color "
-        "FindBest over all frames: %.1f ms thread CPU, median of 5)\n",
-        "", before / 1024.0, static_cast<double>(graph_bytes) / (1024.0 * 1024.0), scan_us / 1e3);
+        "%-8s (VmHWM before open: %.1f MiB; VmRSS once opened: %.1f MiB; graphs in the view: %.1f "
+        "MiB; ungated gist/color FindBest over all frames: %.1f ms thread CPU, median of 5)\n",
+        "", before / 1024.0, resident / 1024.0,
+        static_cast<double>(graph_bytes) / (1024.0 * 1024.0), scan_us / 1e3);
     std::fflush(stdout);
     if (!keep) fs::remove(path);
   }

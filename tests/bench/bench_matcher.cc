@@ -161,9 +161,10 @@ struct Timing {
   double matched_frac = 0;
 };
 
-Timing TimeQueries(mpr::match::Matcher& matcher, const mpr::map::RouteMap& m, int queries,
+Timing TimeQueries(mpr::match::Matcher& matcher, const mpr::match::MapView& view, int queries,
                    bool with_fix, std::mt19937_64& rng) {
-  const int64_t n = static_cast<int64_t>(m.frames.size());
+  const mpr::map::RouteMap& m = view.route_map();  // its channels (the frames are in the view)
+  const int64_t n = view.num_frames();
   std::uniform_real_distribution<double> speed(0.8, 1.2), start(0, static_cast<double>(n) * 0.9);
   std::normal_distribution<double> off(0.0, 3.0);
   double pos = start(rng);
@@ -176,8 +177,8 @@ Timing TimeQueries(mpr::match::Matcher& matcher, const mpr::map::RouteMap& m, in
     auto desc = QueryOf(m, j, rng);
     mpr::map::GnssFix fix;
     if (with_fix) {
-      auto g = mpr::map::FromUtm(m.frames[j].easting_m + off(rng),
-                                 m.frames[j].northing_m + off(rng), kZone, true);
+      auto g = mpr::map::FromUtm(view.easting_m()[j] + off(rng), view.northing_m()[j] + off(rng),
+                                 kZone, true);
       if (!g.ok()) Die(g.status().ToString());
       fix = *g;
     }
@@ -217,7 +218,7 @@ void PerQuery(bool quick) {
       auto matcher = mpr::match::Matcher::Create(*view, o);
       if (!matcher.ok()) Die(matcher.status().ToString());
       const int queries = gated ? 2000 : (n >= 100000 ? 60 : (n >= 10000 ? 300 : 2000));
-      Timing t = TimeQueries(*matcher, (*view)->route_map(), queries, gated, rng);
+      Timing t = TimeQueries(*matcher, **view, queries, gated, rng);
       std::printf("%9lld %-30s %-8s %7d %11.1f %11.1f %11.1f %8.3f\n", static_cast<long long>(n),
                   names.c_str(), gated ? "15 m" : "none", queries, t.median_us, t.p90_us, t.mean_us,
                   t.matched_frac);

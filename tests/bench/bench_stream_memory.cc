@@ -142,7 +142,13 @@ int main(int argc, char** argv) {
       d[c.name] = std::move(x);
     }
     mpr::map::GnssFix fix;
-    if (i % 2 == 0) fix = mpr::map::OffsetByMetres(m.frames[j].fix, 1.5, -1.0);
+    if (i % 2 == 0) {
+      const mpr::match::ViewFrame f = (*view)->frame(j);
+      mpr::map::GnssFix at;
+      at.lat_deg = f.lat_deg;
+      at.lon_deg = f.lon_deg;
+      fix = mpr::map::OffsetByMetres(at, 1.5, -1.0);
+    }
     const mpr::match::MatchResult r = matcher->PushDescriptors(d, fix);
     if (r.status == mpr::match::MatchStatus::kError) {
       std::fprintf(stderr, "error at query %lld: %s\n", static_cast<long long>(i),

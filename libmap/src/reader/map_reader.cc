@@ -80,9 +80,18 @@ Result<int64_t> ReadCount(const h5::Group& g) {
 }
 
 // Frames [first, first + n) of the /frames group `g` of `count` frames, appended to `out`.
+// sources = false: the three source-name datasets are checked for their length only, not read.
 Status ReadFrameRange(const h5::Group& g, uint64_t count, uint64_t first, uint64_t n,
-                      std::vector<MapFrame>* out) {
-  auto strings = [&](const char* name) -> Result<std::vector<std::string>> {
+                      std::vector<MapFrame>* out, bool sources = true) {
+  auto strings = [&](const char* name, bool read = true) -> Result<std::vector<std::string>> {
+    if (!read) {
+      MPR_ASSIGN_OR_RETURN(h5::DatasetInfo info, g.DatasetInfoOf(name));
+      if (info.dims != std::vector<uint64_t>{count}) {
+        return Status::Corrupt(g.Where(name) + ": shape " + DimsText(info.dims) + ", expected [" +
+                               std::to_string(count) + "]");
+      }
+      return std::vector<std::string>(n);
+    }
     uint64_t rows = 0;
     MPR_ASSIGN_OR_RETURN(std::vector<std::string> v, g.ReadStringRows(name, first, n, &rows));
     if (rows != count) {
@@ -101,9 +110,9 @@ Status ReadFrameRange(const h5::Group& g, uint64_t count, uint64_t first, uint64
     return Status::Ok();
   };
   MPR_ASSIGN_OR_RETURN(std::vector<std::string> id, strings("id"));
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> color, strings("color_source"));
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> depth, strings("depth_source"));
-  MPR_ASSIGN_OR_RETURN(std::vector<std::string> infrared, strings("infrared_source"));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> color, strings("color_source", sources));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> depth, strings("depth_source", sources));
+  MPR_ASSIGN_OR_RETURN(std::vector<std::string> infrared, strings("infrared_source", sources));
   std::vector<double> timestamp, lat, lon, alt, acc, east, north;
   std::vector<uint8_t> valid;
   std::vector<int32_t> segment;
@@ -142,13 +151,43 @@ Status ReadFrameRange(const h5::Group& g, uint64_t count, uint64_t first, uint64
   return Status::Ok();
 }
 
-Status ReadFrames(const h5::Group& root, RouteMap* map) {
+// Every frame's segment must index map->segments (read before the frames).
+Status CheckFrameSegments(const h5::Group& root, const RouteMap& map, uint64_t first,
+                          const std::vector<MapFrame>& frames) {
+  const uint64_t segments = map.segments.size();
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const int32_t s = frames[i].segment;
+    if (s < 0 || static_cast<uint64_t>(s) >= segments) {
+      return Status::Corrupt(root.Where("frames/segment") + ": row " + std::to_string(first + i) +
+                             " = " + std::to_string(s) + " is not a segment index (< " +
+                             std::to_string(segments) + ")");
+    }
+  }
+  return Status::Ok();
+}
+
+// The frames into map->frames, or block by block into options.frame_sink. The segments are
+// read first.
+Status ReadFrames(const h5::Group& root, uint64_t count, const ReadOptions& options,
+                  RouteMap* map) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("frames"));
-  MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
-  const uint64_t n = static_cast<uint64_t>(count);
   map->frames.clear();
-  map->frames.reserve(n);
-  return ReadFrameRange(g, n, 0, n, &map->frames);
+  if (!options.frame_sink) {
+    map->frames.reserve(count);
+    MPR_RETURN_IF_ERROR(ReadFrameRange(g, count, 0, count, &map->frames, options.frame_sources));
+    return CheckFrameSegments(root, *map, 0, map->frames);
+  }
+  const uint64_t block_rows = static_cast<uint64_t>(kFrameSinkBlockRows);
+  std::vector<MapFrame> block;
+  for (uint64_t first = 0; first < count; first += block_rows) {
+    block.clear();
+    const uint64_t n = std::min(block_rows, count - first);
+    MPR_RETURN_IF_ERROR(ReadFrameRange(g, count, first, n, &block, options.frame_sources));
+    MPR_RETURN_IF_ERROR(CheckFrameSegments(root, *map, first, block));
+    MPR_RETURN_IF_ERROR(
+        options.frame_sink(static_cast<int64_t>(first), static_cast<int64_t>(count), &block));
+  }
+  return Status::Ok();
 }
 
 // `total`: the map's frame count (the frames themselves may not be loaded).
@@ -176,14 +215,6 @@ Status ReadSegments(const h5::Group& root, int64_t total, RouteMap* map) {
   if (next != total) {
     return Status::Corrupt(g.Where() + ": segments cover " + std::to_string(next) + " of " +
                            std::to_string(total) + " frames");
-  }
-  for (size_t i = 0; i < map->frames.size(); ++i) {
-    const int32_t s = map->frames[i].segment;
-    if (s < 0 || static_cast<uint64_t>(s) >= n) {
-      return Status::Corrupt(root.Where("frames/segment") + ": row " + std::to_string(i) + " = " +
-                             std::to_string(s) + " is not a segment index (< " + std::to_string(n) +
-                             ")");
-    }
   }
   return Status::Ok();
 }
@@ -415,7 +446,8 @@ Status ReadChannels(const h5::Group& root, const ReadOptions& options, int64_t f
   return Status::Ok();
 }
 
-Status ReadGrid(const h5::Group& root, RouteMap* map) {
+// `frames`: the map's frame count.
+Status ReadGrid(const h5::Group& root, int64_t frames, RouteMap* map) {
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("grid"));
   GridIndex& grid = map->grid;
   MPR_ASSIGN_OR_RETURN(grid.cell_size_m, g.ReadDoubleAttribute("cell_size_m"));
@@ -449,7 +481,6 @@ Status ReadGrid(const h5::Group& root, RouteMap* map) {
   } else if (!grid.frame_index.empty()) {
     return Status::Corrupt(g.Where("frame_index") + ": entries without cells");
   }
-  const int64_t frames = static_cast<int64_t>(map->frames.size());
   for (size_t k = 0; k < grid.frame_index.size(); ++k) {
     if (grid.frame_index[k] < 0 || grid.frame_index[k] >= frames) {
       return Status::Corrupt(g.Where("frame_index") + ": entry " + std::to_string(k) + " = " +
@@ -486,7 +517,8 @@ Status ReadMatcher(const h5::Group& root, RouteMap* map) {
 
 // The optional null sample of the calibrated decision (schema >= 1.1). Shapes and indices are
 // checked here; ValidateRouteMap checks the rest.
-Status ReadCalibration(const h5::Group& root, RouteMap* map) {
+// `frames`: the map's frame count.
+Status ReadCalibration(const h5::Group& root, int64_t frames, RouteMap* map) {
   if (!root.HasGroup("calibration")) return Status::Ok();
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("calibration"));
   CalibrationData& c = map->calibration;
@@ -503,7 +535,6 @@ Status ReadCalibration(const h5::Group& root, RouteMap* map) {
   const uint64_t n = static_cast<uint64_t>(count);
   MPR_RETURN_IF_ERROR(ReadExact(g, "frame", {n}, &c.frame));
   MPR_RETURN_IF_ERROR(ReadExact(g, "walk_start", {n}, &c.walk_start));
-  const int64_t frames = static_cast<int64_t>(map->frames.size());
   for (uint64_t i = 0; i < n; ++i) {
     if (c.frame[i] < 0 || c.frame[i] >= frames) {
       return Status::Corrupt(g.Where("frame") + ": entry " + std::to_string(i) + " = " +
@@ -541,12 +572,13 @@ Status ReadCalibration(const h5::Group& root, RouteMap* map) {
 // The optional ungated-search graphs (schema >= 1.2), of the loaded channels only. Every graph
 // is validated in full here (links in range, offsets consistent): a matcher follows its links
 // without further checks.
-Status ReadAnn(const h5::Group& root, RouteMap* map) {
+// `frames`: the map's frame count.
+Status ReadAnn(const h5::Group& root, int64_t frames, RouteMap* map) {
   if (!root.HasGroup("ann")) return Status::Ok();
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("ann"));
   MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
   (void)count;
-  const uint64_t n = map->frames.size();
+  const uint64_t n = static_cast<uint64_t>(frames);
   for (const Channel& ch : map->channels) {
     if (!g.HasGroup(ch.kind)) continue;
     MPR_ASSIGN_OR_RETURN(h5::Group kind, g.OpenGroup(ch.kind));
@@ -615,14 +647,14 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
                            " is outside 0..60");
   }
   int64_t frame_count = 0;
-  if (options.load_frames) {
-    MPR_RETURN_IF_ERROR(ReadFrames(root, &map));
-    frame_count = static_cast<int64_t>(map.frames.size());
-  } else {
+  {
     MPR_ASSIGN_OR_RETURN(h5::Group frames, root.OpenGroup("frames"));
     MPR_ASSIGN_OR_RETURN(frame_count, ReadCount(frames));
   }
   MPR_RETURN_IF_ERROR(ReadSegments(root, frame_count, &map));
+  if (options.load_frames) {
+    MPR_RETURN_IF_ERROR(ReadFrames(root, static_cast<uint64_t>(frame_count), options, &map));
+  }
   // Vocabulary before channels (BoW word ids are checked against it). Its arrays are loaded
   // with the descriptors, unless a channel subset without any BoW channel was asked for.
   const bool has_vocabulary = root.HasGroup("vocabulary");
@@ -647,7 +679,7 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   // The grid index (but its cell size) and the calibration sample refer to frames: read with
   // them.
   if (options.load_frames) {
-    MPR_RETURN_IF_ERROR(ReadGrid(root, &map));
+    MPR_RETURN_IF_ERROR(ReadGrid(root, frame_count, &map));
   } else {  // the cell size only
     MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("grid"));
     MPR_ASSIGN_OR_RETURN(map.grid.cell_size_m, g.ReadDoubleAttribute("cell_size_m"));
@@ -657,9 +689,9 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
     }
   }
   MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
-  if (options.load_frames) MPR_RETURN_IF_ERROR(ReadCalibration(root, &map));
+  if (options.load_frames) MPR_RETURN_IF_ERROR(ReadCalibration(root, frame_count, &map));
   // The graphs are search structures over the descriptor rows: read with them.
-  if (options.load_descriptors) MPR_RETURN_IF_ERROR(ReadAnn(root, &map));
+  if (options.load_descriptors) MPR_RETURN_IF_ERROR(ReadAnn(root, frame_count, &map));
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));
   return map;
 }
@@ -677,6 +709,9 @@ Status ReadOptions::Validate() const {
   if (!load_frames && load_descriptors) {
     return Status::InvalidArgument(
         "ReadOptions.load_frames = false needs load_descriptors = false (rows without frames)");
+  }
+  if (!load_frames && frame_sink) {
+    return Status::InvalidArgument("ReadOptions.frame_sink needs load_frames = true");
   }
   return Status::Ok();
 }

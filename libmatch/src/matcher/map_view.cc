@@ -20,8 +20,9 @@ std::string Quote(const std::string& s) { return "'" + s + "'"; }
 // Consistency of everything the view and the matcher index into. Cheap (O(frames + entries)),
 // so it runs for files and in-memory maps alike; untrusted maps cannot make the matcher read
 // out of bounds.
-Status CheckMatchable(const map::RouteMap& m) {
-  const int64_t n = static_cast<int64_t>(m.frames.size());
+// `segment`: each frame's segment (the view's frame table).
+Status CheckMatchable(const map::RouteMap& m, const std::vector<int32_t>& segment) {
+  const int64_t n = static_cast<int64_t>(segment.size());
   if (n == 0) return Status::Corrupt("the map has no frames");
   if (m.segments.empty()) return Status::Corrupt("the map has no segments");
   int64_t next = 0;
@@ -34,9 +35,9 @@ Status CheckMatchable(const map::RouteMap& m) {
                              std::to_string(next) + " within " + std::to_string(n) + " frames");
     }
     for (int64_t j = seg.first_frame; j < seg.first_frame + seg.frame_count; ++j) {
-      if (m.frames[j].segment != static_cast<int32_t>(s)) {
+      if (segment[static_cast<size_t>(j)] != static_cast<int32_t>(s)) {
         return Status::Corrupt("frames[" + std::to_string(j) +
-                               "].segment = " + std::to_string(m.frames[j].segment) +
+                               "].segment = " + std::to_string(segment[static_cast<size_t>(j)]) +
                                ", but segments[" + std::to_string(s) + "] covers it");
       }
     }
@@ -297,12 +298,57 @@ Result<std::shared_ptr<const MapView>> MapView::Open(const std::string& path,
   read.load_descriptors = true;
   read.verify_checksums = options.verify_checksums;
   read.trusted_keys = options.trusted_keys;
-  auto m = map::ReadRouteMap(path, read);
-  if (!m.ok()) return m.status();
+  // The frames go straight into the compact table, block by block, without their source
+  // names: the view never holds every frame as a map::MapFrame.
   auto view = std::unique_ptr<MapView>(new MapView());
   view->source_ = path;
+  read.frame_sources = false;
+  read.frame_sink = [&view](int64_t first, int64_t total, std::vector<map::MapFrame>* block) {
+    return view->AddFrames(first, total, *block);
+  };
+  auto m = map::ReadRouteMap(path, read);
+  if (!m.ok()) return m.status();
   view->map_ = std::move(m).value();
   return Finish(std::move(view), options);
+}
+
+Status MapView::AddFrames(int64_t first, int64_t total, const std::vector<map::MapFrame>& block) {
+  if (first != num_frames() || total < first + static_cast<int64_t>(block.size())) {
+    return Status::Internal("MapView: frames " + std::to_string(first) + " + " +
+                            std::to_string(block.size()) + " of " + std::to_string(total) +
+                            " do not continue the " + std::to_string(num_frames()) + " held");
+  }
+  const size_t n = static_cast<size_t>(total);
+  if (first == 0) {
+    id_end_.reserve(n);
+    lat_deg_.reserve(n);
+    lon_deg_.reserve(n);
+    segment_.reserve(n);
+    easting_m_.reserve(n);
+    northing_m_.reserve(n);
+  }
+  for (const map::MapFrame& f : block) {
+    ids_ += f.id;
+    id_end_.push_back(ids_.size());
+    lat_deg_.push_back(f.fix.lat_deg);
+    lon_deg_.push_back(f.fix.lon_deg);
+    segment_.push_back(f.segment);
+    const bool positioned =
+        f.gnss_valid() && std::isfinite(f.easting_m) && std::isfinite(f.northing_m);
+    easting_m_.push_back(positioned ? f.easting_m : map::kNaN);
+    northing_m_.push_back(positioned ? f.northing_m : map::kNaN);
+    num_positioned_ += positioned ? 1 : 0;
+  }
+  if (num_frames() == total) ids_.shrink_to_fit();
+  return Status::Ok();
+}
+
+int64_t MapView::frame_table_bytes() const {
+  return static_cast<int64_t>(
+      ids_.capacity() + id_end_.capacity() * sizeof(uint64_t) +
+      (lat_deg_.capacity() + lon_deg_.capacity() + easting_m_.capacity() + northing_m_.capacity()) *
+          sizeof(double) +
+      segment_.capacity() * sizeof(int32_t));
 }
 
 Result<std::shared_ptr<const MapView>> MapView::FromRouteMap(map::RouteMap route_map,
@@ -311,6 +357,9 @@ Result<std::shared_ptr<const MapView>> MapView::FromRouteMap(map::RouteMap route
   MPR_RETURN_IF_ERROR(options.Validate());
   auto view = std::unique_ptr<MapView>(new MapView());
   view->source_ = source.empty() ? "in-memory map" : source;
+  const int64_t n = static_cast<int64_t>(route_map.frames.size());
+  MPR_RETURN_IF_ERROR(view->AddFrames(0, n, route_map.frames));
+  route_map.frames = {};
   view->map_ = std::move(route_map);
   return Finish(std::move(view), options);
 }
@@ -345,21 +394,11 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
     }
     m.channels = std::move(kept);
   }
-  if (Status s = CheckMatchable(m); !s.ok()) return s.WithContext(src);
+  if (Status s = CheckMatchable(m, view->segment_); !s.ok()) return s.WithContext(src);
 
-  const int64_t n = static_cast<int64_t>(m.frames.size());
+  const int64_t n = view->num_frames();
   view->segment_starts_.reserve(m.segments.size());
   for (const map::Segment& s : m.segments) view->segment_starts_.push_back(s.first_frame);
-  view->easting_m_.resize(n);
-  view->northing_m_.resize(n);
-  for (int64_t j = 0; j < n; ++j) {
-    const map::MapFrame& f = m.frames[j];
-    const bool positioned =
-        f.gnss_valid() && std::isfinite(f.easting_m) && std::isfinite(f.northing_m);
-    view->easting_m_[j] = positioned ? f.easting_m : map::kNaN;
-    view->northing_m_[j] = positioned ? f.northing_m : map::kNaN;
-    view->num_positioned_ += positioned ? 1 : 0;
-  }
   if (view->num_positioned_ > 0 && (m.utm_zone < 1 || m.utm_zone > 60)) {
     return Status::Corrupt(
         src + ": frames have UTM positions but utm_zone = " + std::to_string(m.utm_zone));

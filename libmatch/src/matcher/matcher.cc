@@ -704,13 +704,13 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
 
 void Matcher::Impl::DescribeBestFrame(MatchResult* r) const {
   if (r->best_frame == kNoMatch) return;
-  const map::MapFrame& f = view->frame(r->best_frame);
-  r->frame_id = f.id;
+  const ViewFrame f = view->frame(r->best_frame);
+  r->frame_id = std::string(f.id);
   r->segment = f.segment;
   r->segment_name = view->segments()[f.segment].name;
   if (f.gnss_valid()) {
-    r->lat_deg = f.fix.lat_deg;
-    r->lon_deg = f.fix.lon_deg;
+    r->lat_deg = f.lat_deg;
+    r->lon_deg = f.lon_deg;
     r->easting_m = view->easting_m()[r->best_frame];
     r->northing_m = view->northing_m()[r->best_frame];
     r->utm_zone = view->utm_zone();

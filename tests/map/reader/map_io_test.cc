@@ -369,6 +369,115 @@ TEST_CASE("frame blocks and frame-less headers", "[map_io]") {
   REQUIRE(Contains(rows_without_frames.status().message(), "load_frames"));
 }
 
+TEST_CASE("frame sink: the frames block by block, in order, with or without sources", "[map_io]") {
+  TempDir dir;
+  RandomMapOptions o;
+  o.segments = 2;
+  o.min_frames = o.max_frames = 40000;  // two sink blocks and a short third
+  o.dense_f32 = false;
+  o.bow = false;
+  const RouteMap map = MakeRandomMap(31, o);
+  const int64_t n = static_cast<int64_t>(map.frames.size());
+  REQUIRE(n > kFrameSinkBlockRows);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  Result<RouteMap> whole = ReadRouteMap(path);
+  REQUIRE(whole.ok());
+
+  for (bool sources : {true, false}) {
+    INFO("frame_sources = " << sources);
+    ReadOptions read;
+    read.frame_sources = sources;
+    std::vector<MapFrame> got;
+    std::vector<int64_t> firsts;
+    read.frame_sink = [&](int64_t first, int64_t total, std::vector<MapFrame>* block) {
+      REQUIRE(total == n);
+      REQUIRE(first == static_cast<int64_t>(got.size()));
+      REQUIRE(!block->empty());
+      REQUIRE(static_cast<int64_t>(block->size()) <= kFrameSinkBlockRows);
+      firsts.push_back(first);
+      for (MapFrame& f : *block) got.push_back(std::move(f));
+      return Status::Ok();
+    };
+    Result<RouteMap> r = ReadRouteMap(path, read);
+    REQUIRE(r.ok());
+    REQUIRE(r->frames.empty());  // handed to the sink, not kept
+    REQUIRE(firsts == std::vector<int64_t>{0, kFrameSinkBlockRows});
+    REQUIRE(static_cast<int64_t>(got.size()) == n);
+    // Everything else is read as without a sink.
+    REQUIRE(r->grid.frame_index == whole->grid.frame_index);
+    REQUIRE(r->segments.size() == whole->segments.size());
+    REQUIRE(r->channels.size() == whole->channels.size());
+    REQUIRE(r->channels[0].u8 == whole->channels[0].u8);
+    for (int64_t j = 0; j < n; ++j) {
+      const MapFrame& a = got[static_cast<size_t>(j)];
+      const MapFrame& b = whole->frames[static_cast<size_t>(j)];
+      REQUIRE(a.id == b.id);
+      REQUIRE(a.color_source == (sources ? b.color_source : ""));
+      REQUIRE(a.depth_source == (sources ? b.depth_source : ""));
+      REQUIRE(a.infrared_source == (sources ? b.infrared_source : ""));
+      REQUIRE((a.timestamp_s == b.timestamp_s ||
+               (std::isnan(a.timestamp_s) && std::isnan(b.timestamp_s))));
+      REQUIRE(a.gnss_valid() == b.gnss_valid());
+      if (b.gnss_valid()) {
+        REQUIRE(a.fix.lat_deg == b.fix.lat_deg);
+        REQUIRE(a.fix.lon_deg == b.fix.lon_deg);
+        REQUIRE(a.easting_m == b.easting_m);
+        REQUIRE(a.northing_m == b.northing_m);
+      }
+      REQUIRE(a.segment == b.segment);
+    }
+  }
+  // Without the sink, frame_sources = false empties the sources of the kept frames only.
+  ReadOptions no_sources;
+  no_sources.frame_sources = false;
+  Result<RouteMap> bare = ReadRouteMap(path, no_sources);
+  REQUIRE(bare.ok());
+  REQUIRE(bare->frames.size() == whole->frames.size());
+  REQUIRE(bare->frames[5].id == whole->frames[5].id);
+  REQUIRE(bare->frames[5].color_source.empty());
+  REQUIRE(!whole->frames[5].color_source.empty());
+
+  // A sink's error ends the read with that status.
+  ReadOptions failing;
+  int calls = 0;
+  failing.frame_sink = [&](int64_t first, int64_t, std::vector<MapFrame>*) {
+    ++calls;
+    return first > 0 ? Status::Internal("sink full at " + std::to_string(first)) : Status::Ok();
+  };
+  Result<RouteMap> failed = ReadRouteMap(path, failing);
+  REQUIRE(failed.status().code() == StatusCode::kInternal);
+  REQUIRE(Contains(failed.status().message(), "sink full at 65536"));
+  REQUIRE(calls == 2);
+
+  // A sink needs the frames to be read.
+  ReadOptions bad;
+  bad.load_descriptors = false;
+  bad.load_frames = false;
+  bad.frame_sink = [](int64_t, int64_t, std::vector<MapFrame>*) { return Status::Ok(); };
+  Result<RouteMap> refused = ReadRouteMap(path, bad);
+  REQUIRE(refused.status().code() == StatusCode::kInvalidArgument);
+  REQUIRE(Contains(refused.status().message(), "frame_sink"));
+}
+
+TEST_CASE("a damaged source-name dataset is refused even when the sources are not read",
+          "[map_io]") {
+  TempDir dir;
+  const RouteMap map = MakeRandomMap(23);
+  const std::string path = dir.File("m.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  REQUIRE(H5Ldelete(f, "/frames/depth_source", H5P_DEFAULT) >= 0);
+  H5Fclose(f);
+  ReadOptions read;
+  read.frame_sources = false;
+  Result<RouteMap> r = ReadRouteMap(path, read);
+  REQUIRE(r.status().code() == StatusCode::kCorrupt);
+  REQUIRE(Contains(r.status().message(), "depth_source"));
+}
+
 TEST_CASE("versions: newer major refused, newer minor read", "[map_io]") {
   TempDir dir;
   const RouteMap map = MakeRandomMap(31);

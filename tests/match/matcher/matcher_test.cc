@@ -513,6 +513,80 @@ TEST_CASE("map view: channel selection, consistency checks, sharing across threa
   CHECK(ref.size() == queries.size());
 }
 
+TEST_CASE("map view: the compact frame table holds each frame's id, fix and segment",
+          "[matcher][view]") {
+  mpr::test::TempDir tmp;
+  std::mt19937_64 rng(12);
+  // Over one reader block (the view takes a file's frames block by block), two segments.
+  for (double spacing : {1.0, 0.0}) {
+    INFO("spacing " << spacing);
+    const std::vector<int64_t> sizes =
+        spacing > 0 ? std::vector<int64_t>{40000, 30000} : std::vector<int64_t>{30, 20};
+    map::RouteMap m = SyntheticMap(rng, sizes, spacing);
+    // Without the BoW channel: a file needs a vocabulary for it, which the synthetic map lacks.
+    m.channels.erase(std::remove_if(m.channels.begin(), m.channels.end(),
+                                    [](const map::Channel& c) { return c.sparse(); }),
+                     m.channels.end());
+    m.matcher.weights.erase("bow/color");
+    if (spacing > 0) {  // a file carries its grid index
+      std::vector<double> e, no;
+      for (const map::MapFrame& f : m.frames) {
+        e.push_back(f.easting_m);
+        no.push_back(f.northing_m);
+      }
+      auto grid = map::GridIndex::Build(e, no, 15.0);
+      REQUIRE(grid.ok());
+      m.grid = std::move(grid).value();
+    }
+    const std::string path = tmp.File("frames.h5");
+    const Status written = map::WriteRouteMap(m, path);
+    INFO(written.ToString());
+    REQUIRE(written.ok());
+    auto opened = MapView::Open(path);
+    INFO(opened.status().ToString());
+    REQUIRE(opened.ok());
+    for (const std::shared_ptr<const MapView>& v : {*opened, View(m)}) {
+      const int64_t n = static_cast<int64_t>(m.frames.size());
+      REQUIRE(v->num_frames() == n);
+      CHECK(v->route_map().frames.empty());
+      int64_t positioned = 0, id_bytes = 0;
+      for (int64_t j = 0; j < n; ++j) {
+        const map::MapFrame& want = m.frames[static_cast<size_t>(j)];
+        const ViewFrame got = v->frame(j);
+        REQUIRE(got.id == want.id);
+        REQUIRE(got.segment == want.segment);
+        REQUIRE(v->SegmentOf(j) == want.segment);
+        REQUIRE(got.gnss_valid() == want.gnss_valid());
+        if (want.gnss_valid()) {
+          REQUIRE(got.lat_deg == want.fix.lat_deg);
+          REQUIRE(got.lon_deg == want.fix.lon_deg);
+          REQUIRE(v->easting_m()[static_cast<size_t>(j)] == want.easting_m);
+          REQUIRE(v->northing_m()[static_cast<size_t>(j)] == want.northing_m);
+          ++positioned;
+        } else {
+          REQUIRE(std::isnan(v->easting_m()[static_cast<size_t>(j)]));
+        }
+        id_bytes += static_cast<int64_t>(want.id.size());
+      }
+      CHECK(v->num_positioned_frames() == positioned);
+      // Ids + 8 bytes of id offset, 2 x 8 of lat/lon, 4 of segment, 2 x 8 of UTM per frame.
+      CHECK(v->frame_table_bytes() == id_bytes + n * (8 + 16 + 4 + 16));
+      // A match reports its frame from the table.
+      auto mt = Matcher::Create(v, DescriptorOnly());
+      REQUIRE(mt.ok());
+      MatchResult r;
+      for (int64_t j = 11; j < 22; ++j) r = mt->PushDescriptors(DescriptorsOf(m, j));
+      REQUIRE(r.best_frame == 21);
+      CHECK(r.frame_id == m.frames[21].id);
+      CHECK(r.segment == m.frames[21].segment);
+      if (spacing > 0) {
+        CHECK(r.lat_deg == m.frames[21].fix.lat_deg);
+        CHECK(r.lon_deg == m.frames[21].fix.lon_deg);
+      }
+    }
+  }
+}
+
 TEST_CASE("real descriptors: Push(images) equals PushDescriptors of the map's own rows",
           "[matcher][real]") {
   if (!mpr::test::HaveDataset("gardens_point/day_left.txt")) return;

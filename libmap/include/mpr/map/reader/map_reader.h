@@ -20,6 +20,8 @@
 // lock around every HDF5 call, so they may be called from several threads (they serialise).
 #pragma once
 
+#include <cstdint>
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -50,6 +52,17 @@ struct ReadOptions {
   /// stored frame count, so their frame_count values add up to it). Needs load_descriptors = false.
   /// For a caller that reads the frames block by block with ReadFrameRows.
   bool load_frames = true;
+  /// false: the frames' color/depth/infrared source names are not read (they stay empty). A
+  /// matcher reports frame ids, never sources; skipping them saves their strings' memory.
+  bool frame_sources = true;
+  /// Set: the frames are handed to this function in order, in blocks of at most
+  /// kFrameSinkBlockRows frames (`first` = index of the block's first frame, `total` = the map's
+  /// frame count; the function may move the frames out of `block`), instead of being kept in
+  /// RouteMap::frames, which stays empty. The checks are the same as without it; a non-OK status it
+  /// returns ends the read with that status. Lets a reader keep the frames in a form of its own
+  /// (the matcher's compact frame table) without ever holding every frame as a MapFrame. Needs
+  /// load_frames = true.
+  std::function<Status(int64_t first, int64_t total, std::vector<MapFrame>* block)> frame_sink;
   /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
   /// naming the dataset). false skips the check (faster; corruption may go unnoticed).
   bool verify_checksums = true;
@@ -58,10 +71,13 @@ struct ReadOptions {
   /// refused map is never parsed. Empty: no signature check.
   TrustedKeys trusted_keys;
 
-  /// kInvalidArgument naming `channels` if a name is empty or listed twice, or load_frames
-  /// = false with load_descriptors = true.
+  /// kInvalidArgument naming `channels` if a name is empty or listed twice, load_frames =
+  /// false with load_descriptors = true, or a frame_sink with load_frames = false.
   Status Validate() const;
 };
+
+/// Frames per block handed to ReadOptions::frame_sink (the last block may be shorter).
+inline constexpr int64_t kFrameSinkBlockRows = 65536;
 
 /// Reads a map file. Older schema versions are upgraded in memory (result has the current
 /// schema version); a newer major version is kUnsupportedVersion. Every shape, element type

@@ -11,10 +11,12 @@
 // to the file after loading.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -45,6 +47,19 @@ struct MapViewOptions {
 
   /// OK, or an InvalidArgument naming the malformed channel name.
   Status Validate() const;
+};
+
+/// One database frame as the matching view holds it: what a match reports about the frame it
+/// names, no more (the view does not keep timestamps, heights, accuracies or source names, so
+/// that a million-frame view holds about 57 bytes per frame, not the ~240 of map::MapFrame; a
+/// consumer that needs them reads the file with map::ReadRouteMap).
+struct ViewFrame {
+  std::string_view id;  ///< The frame's unique id; points into the view (valid while it lives).
+  double lat_deg = map::kNaN;  ///< WGS84 latitude, degrees; NaN = no fix.
+  double lon_deg = map::kNaN;  ///< WGS84 longitude, degrees; NaN = no fix.
+  int32_t segment = 0;         ///< Index into MapView::segments().
+
+  bool gnss_valid() const { return std::isfinite(lat_deg) && std::isfinite(lon_deg); }
 };
 
 /// The best database frame of one channel for one query.
@@ -159,22 +174,30 @@ class MapView {
 
   /// Where the view came from (the file path, or the `source` given to FromRouteMap).
   const std::string& source() const { return source_; }
-  int64_t num_frames() const { return static_cast<int64_t>(map_.frames.size()); }
-  const map::MapFrame& frame(int64_t j) const { return map_.frames[j]; }
-  const std::vector<map::MapFrame>& frames() const { return map_.frames; }
+  int64_t num_frames() const { return static_cast<int64_t>(segment_.size()); }
+  /// Frame j (precondition: 0 <= j < num_frames()), from the view's compact frame table.
+  ViewFrame frame(int64_t j) const {
+    const size_t k = static_cast<size_t>(j);
+    const uint64_t begin = k == 0 ? 0 : id_end_[k - 1];
+    return ViewFrame{std::string_view(ids_).substr(begin, id_end_[k] - begin), lat_deg_[k],
+                     lon_deg_[k], segment_[k]};
+  }
+  /// Bytes the compact frame table holds (ids, their offsets, lat/lon, segments, positions).
+  int64_t frame_table_bytes() const;
   const std::vector<map::Segment>& segments() const { return map_.segments; }
   /// segments()[s].first_frame for every s (increasing, starting at 0).
   const std::vector<int64_t>& segment_starts() const { return segment_starts_; }
   /// Segment of frame j (precondition: 0 <= j < num_frames()).
-  int32_t SegmentOf(int64_t j) const { return map_.frames[j].segment; }
+  int32_t SegmentOf(int64_t j) const { return segment_[static_cast<size_t>(j)]; }
   /// The matcher parameters stored in the map (defaults of MatcherOptions).
   const map::MatcherParams& stored_params() const { return map_.matcher; }
   int image_width() const { return map_.image_width; }
   int image_height() const { return map_.image_height; }
   const map::VocabularyData& vocabulary() const { return map_.vocabulary; }
-  /// The whole loaded map (only the selected channels are in it), except its `ann` graphs:
-  /// the view moves them into its channels' indices (ChannelView::ann()), so route_map().ann
-  /// is empty.
+  /// The whole loaded map (only the selected channels are in it), except its frames and its
+  /// `ann` graphs: the frames are in the view's compact table (frame(), easting_m(), ...) and the
+  /// graphs in its channels' indices (ChannelView::ann()), so route_map().frames and
+  /// route_map().ann are empty.
   const map::RouteMap& route_map() const { return map_; }
 
   const std::vector<ChannelView>& channels() const { return channels_; }
@@ -208,8 +231,18 @@ class MapView {
   static Result<std::shared_ptr<const MapView>> Finish(std::unique_ptr<MapView> view,
                                                        const MapViewOptions& options);
 
+  // Appends the frames of one block (Open reads them block by block, FromRouteMap passes all)
+  // to the compact table, sized for `total` frames. `first` must equal num_frames().
+  Status AddFrames(int64_t first, int64_t total, const std::vector<map::MapFrame>& block);
+
   std::string source_;
-  map::RouteMap map_;
+  map::RouteMap map_;  // frames and ann moved out (see route_map()).
+  // The compact frame table: ids concatenated, id_end_[j] = end of frame j's id in ids_.
+  std::string ids_;
+  std::vector<uint64_t> id_end_;
+  std::vector<double> lat_deg_;
+  std::vector<double> lon_deg_;
+  std::vector<int32_t> segment_;
   std::vector<ChannelView> channels_;
   std::vector<int64_t> segment_starts_;
   std::vector<double> easting_m_;
