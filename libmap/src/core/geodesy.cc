@@ -5,7 +5,9 @@
 #include <GeographicLib/UTMUPS.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstring>
 #include <exception>
 #include <sstream>
 
@@ -184,6 +186,115 @@ Result<std::pair<int, bool>> ChooseMapZoneFromCoordinates(std::vector<double> la
   if (lats.empty()) return Status::NotFound("no valid GNSS fix to choose a UTM zone from");
   const double lat = Median(std::move(lats));
   double lon = Median(std::move(lons));
+  while (lon >= 180.0) lon -= 360.0;
+  while (lon < -180.0) lon += 360.0;
+  const int zone = UtmZoneFor(lat, lon);
+  if (zone == 0) return Status::Internal("median position has no UTM zone");
+  return std::make_pair(zone, lat >= 0);
+}
+
+namespace {
+
+// Order-preserving key of a finite double (a < b => Key(a) < Key(b); -0 just below +0).
+uint64_t Key(double v) {
+  uint64_t u = 0;
+  std::memcpy(&u, &v, sizeof u);
+  return (u >> 63) != 0 ? ~u : u | (uint64_t{1} << 63);
+}
+double FromKey(uint64_t k) {
+  const uint64_t u = (k >> 63) != 0 ? k & ~(uint64_t{1} << 63) : ~k;
+  double v = 0;
+  std::memcpy(&v, &u, sizeof v);
+  return v;
+}
+
+// The value of 0-based rank `rank` among a stream of keys, found 16 bits at a time.
+struct RadixSelection {
+  int64_t rank = 0;     // still to skip within the prefix
+  uint64_t prefix = 0;  // the key's bits found so far (the top `bits`)
+  int bits = 0;
+  std::vector<int64_t> histogram = std::vector<int64_t>(65536, 0);
+
+  void Count(uint64_t key) {
+    if (bits > 0 && (key >> (64 - bits)) != (prefix >> (64 - bits))) return;
+    ++histogram[(key >> (48 - bits)) & 0xFFFF];
+  }
+  void Settle() {  // after a pass: the next 16 bits
+    int64_t below = 0;
+    for (uint64_t d = 0; d < 65536; ++d) {
+      const int64_t c = histogram[d];
+      if (rank < below + c) {
+        rank -= below;
+        prefix |= d << (48 - bits);
+        break;
+      }
+      below += c;
+    }
+    bits += 16;
+    std::fill(histogram.begin(), histogram.end(), 0);
+  }
+};
+
+}  // namespace
+
+Result<std::pair<int, bool>> ChooseMapZoneStreamed(int64_t count, int64_t block,
+                                                   const CoordinateReader& read) {
+  if (count < 0 || block < 1) {
+    return Status::InvalidArgument("ChooseMapZoneStreamed: " + std::to_string(count) +
+                                   " coordinates in blocks of " + std::to_string(block));
+  }
+  std::vector<double> lats, lons;
+  double ref_lon = kNaN;
+  // Every kept coordinate, longitudes unwrapped around the first kept fix, as
+  // ChooseMapZoneFromCoordinates keeps and unwraps them.
+  auto each = [&](auto&& fn) -> Status {
+    for (int64_t b = 0; b < count; b += block) {
+      const int64_t n = std::min(block, count - b);
+      MPR_RETURN_IF_ERROR(read(b, n, &lats, &lons));
+      if (static_cast<int64_t>(lats.size()) != n || static_cast<int64_t>(lons.size()) != n) {
+        return Status::Internal("ChooseMapZoneStreamed: the reader gave " +
+                                std::to_string(lats.size()) + " latitudes and " +
+                                std::to_string(lons.size()) + " longitudes for " +
+                                std::to_string(n));
+      }
+      for (size_t i = 0; i < lats.size(); ++i) {
+        if (!LatLonInRange(lats[i], lons[i])) continue;
+        if (std::isnan(ref_lon)) ref_lon = lons[i];
+        double lon = lons[i];
+        while (lon - ref_lon > 180.0) lon -= 360.0;
+        while (lon - ref_lon < -180.0) lon += 360.0;
+        fn(lats[i], lon);
+      }
+    }
+    return Status::Ok();
+  };
+  int64_t kept = 0;
+  MPR_RETURN_IF_ERROR(each([&](double, double) { ++kept; }));
+  if (kept == 0) return Status::NotFound("no valid GNSS fix to choose a UTM zone from");
+  // Median as Median() takes it: rank mid, and for an even count the mean with rank mid - 1.
+  const int64_t mid = kept / 2;
+  const bool even = kept % 2 == 0;
+  std::array<RadixSelection, 4> sel;  // lat@mid, lon@mid, lat@mid-1, lon@mid-1
+  sel[0].rank = sel[1].rank = mid;
+  sel[2].rank = sel[3].rank = even ? mid - 1 : mid;
+  for (int pass = 0; pass < 4; ++pass) {
+    MPR_RETURN_IF_ERROR(each([&](double lat, double lon) {
+      const uint64_t kl = Key(lat), ko = Key(lon);
+      sel[0].Count(kl);
+      sel[1].Count(ko);
+      if (even) {
+        sel[2].Count(kl);
+        sel[3].Count(ko);
+      }
+    }));
+    for (RadixSelection& r : sel) r.Settle();
+  }
+  double lat = FromKey(sel[0].prefix);
+  double lon = FromKey(sel[1].prefix);
+  if (even) {
+    lat = 0.5 * (lat + FromKey(sel[2].prefix));
+    lon = 0.5 * (lon + FromKey(sel[3].prefix));
+  }
   while (lon >= 180.0) lon -= 360.0;
   while (lon < -180.0) lon += 360.0;
   const int zone = UtmZoneFor(lat, lon);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <numeric>
 #include <string>
 #include <utility>
@@ -91,6 +92,107 @@ Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
     g.cell_offset.push_back(0);
   } else {
     g.cell_offset.push_back(static_cast<int64_t>(order.size()));
+  }
+  return g;
+}
+
+Result<GridIndex> GridIndex::BuildStreamed(int64_t num_frames, double cell_size_m,
+                                           int64_t block_frames, int64_t max_entries,
+                                           const PositionReader& read, const EntryWriter& write) {
+  if (!(std::isfinite(cell_size_m) && cell_size_m > 0)) {
+    return Status::InvalidArgument("grid index: cell_size_m = " + Num(cell_size_m, 17) +
+                                   " must be finite and > 0");
+  }
+  if (num_frames < 0 || block_frames < 1 || max_entries < 1) {
+    return Status::InvalidArgument("grid index: " + std::to_string(num_frames) +
+                                   " frames, blocks of " + std::to_string(block_frames) +
+                                   ", runs of " + std::to_string(max_entries) + " entries");
+  }
+  std::vector<double> east, north;
+  // Every positioned frame of the positions, in frame order: fn(frame, cx, cy).
+  auto each = [&](auto&& fn) -> Status {
+    for (int64_t b = 0; b < num_frames; b += block_frames) {
+      const int64_t n = std::min(block_frames, num_frames - b);
+      MPR_RETURN_IF_ERROR(read(b, n, &east, &north));
+      if (static_cast<int64_t>(east.size()) != n || static_cast<int64_t>(north.size()) != n) {
+        return Status::Internal("grid index: the reader gave " + std::to_string(east.size()) +
+                                " positions for " + std::to_string(n) + " frames");
+      }
+      for (int64_t i = 0; i < n; ++i) {
+        const double e = east[static_cast<size_t>(i)], no = north[static_cast<size_t>(i)];
+        if (std::isnan(e) && std::isnan(no)) continue;  // No fix.
+        if (!std::isfinite(e) || !std::isfinite(no)) {
+          return Status::InvalidArgument("grid index: frame " + std::to_string(b + i) +
+                                         " has position (" + Num(e, 17) + ", " + Num(no, 17) +
+                                         "); expected both finite or both NaN (no fix)");
+        }
+        int64_t cx = 0, cy = 0;
+        if (!CellOf(e, cell_size_m, &cx) || !CellOf(no, cell_size_m, &cy)) {
+          return Status::InvalidArgument(
+              "grid index: frame " + std::to_string(b + i) + " position (" + Num(e, 17) + ", " +
+              Num(no, 17) + ") is too large for cell size " + Num(cell_size_m, 17) + " m");
+        }
+        fn(b + i, cx, cy);
+      }
+    }
+    return Status::Ok();
+  };
+  GridIndex g;
+  g.cell_size_m = cell_size_m;
+  {
+    std::map<std::pair<int64_t, int64_t>, int64_t> counts;  // sorted by (cx, cy), as Build
+    MPR_RETURN_IF_ERROR(each([&](int64_t, int64_t cx, int64_t cy) { ++counts[{cx, cy}]; }));
+    g.cell_x.reserve(counts.size());
+    g.cell_y.reserve(counts.size());
+    g.cell_offset.reserve(counts.size() + 1);
+    int64_t at = 0;
+    for (const auto& [cell, count] : counts) {
+      g.cell_offset.push_back(at);
+      g.cell_x.push_back(cell.first);
+      g.cell_y.push_back(cell.second);
+      at += count;
+    }
+    g.cell_offset.push_back(at);
+  }
+  const int64_t total = g.cell_offset.back();
+  const size_t cells = g.num_cells();
+  auto less = [&](size_t c, int64_t cx, int64_t cy) {
+    return g.cell_x[c] < cx || (g.cell_x[c] == cx && g.cell_y[c] < cy);
+  };
+  std::vector<int64_t> run, fill;
+  for (size_t c0 = 0; c0 < cells;) {
+    size_t c1 = c0 + 1;  // the run: cells [c0, c1)
+    while (c1 < cells && g.cell_offset[c1 + 1] - g.cell_offset[c0] <= max_entries) ++c1;
+    const int64_t base = g.cell_offset[c0];
+    run.assign(static_cast<size_t>(g.cell_offset[c1] - base), -1);
+    fill.assign(c1 - c0, 0);
+    bool changed = false;  // the reader gave other positions than in the first pass
+    MPR_RETURN_IF_ERROR(each([&](int64_t frame, int64_t cx, int64_t cy) {
+      size_t lo = c0, hi = c1;  // the first cell of the run >= (cx, cy)
+      while (lo < hi) {
+        const size_t mid = lo + (hi - lo) / 2;
+        if (less(mid, cx, cy)) {
+          lo = mid + 1;
+        } else {
+          hi = mid;
+        }
+      }
+      if (lo == c1 || g.cell_x[lo] != cx || g.cell_y[lo] != cy) return;  // not in the run
+      int64_t& k = fill[lo - c0];
+      if (g.cell_offset[lo] + k >= g.cell_offset[lo + 1]) {
+        changed = true;
+        return;
+      }
+      run[static_cast<size_t>(g.cell_offset[lo] - base + k++)] = frame;
+    }));
+    for (size_t c = c0; c < c1 && !changed; ++c) {
+      changed = fill[c - c0] != g.cell_offset[c + 1] - g.cell_offset[c];
+    }
+    if (changed) {
+      return Status::Internal("grid index: the positions changed between passes");
+    }
+    MPR_RETURN_IF_ERROR(write(base, total, run));
+    c0 = c1;
   }
   return g;
 }

@@ -2,11 +2,15 @@
 #include "mpr/map/ops/map_ops.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <memory>
 #include <set>
+#include <tuple>
 #include <unordered_map>
 #include <utility>
 #ifdef __GLIBC__
@@ -460,6 +464,66 @@ void ReleaseFreedMemory() {
 #endif
 }
 
+// Fixed-size records in an anonymous temporary file (std::tmpfile: deleted when closed, and by
+// the system if the process dies), written in order and read back block by block: the merge's
+// per-frame values (id hashes, fixes) go here, not into memory.
+template <typename T>
+class SpillFile {
+ public:
+  SpillFile() = default;
+  SpillFile(const SpillFile&) = delete;
+  SpillFile& operator=(const SpillFile&) = delete;
+  ~SpillFile() {
+    if (file_ != nullptr) std::fclose(file_);
+  }
+  Status Append(const T& value) {
+    if (file_ == nullptr) {
+      file_ = std::tmpfile();
+      if (file_ == nullptr) return Failure("creating");
+    }
+    buffer_.push_back(value);
+    ++size_;
+    return buffer_.size() >= kBuffer ? Flush() : Status::Ok();
+  }
+  int64_t size() const { return size_; }
+  // Records [first, first + count) into `out`.
+  Status Read(int64_t first, int64_t count, std::vector<T>* out) {
+    MPR_RETURN_IF_ERROR(Flush());
+    out->resize(static_cast<size_t>(count));
+    if (count == 0) return Status::Ok();
+    if (file_ == nullptr || first < 0 || count > size_ - first ||
+        fseeko(file_, static_cast<off_t>(first) * static_cast<off_t>(sizeof(T)), SEEK_SET) != 0 ||
+        std::fread(out->data(), sizeof(T), out->size(), file_) != out->size()) {
+      return Failure("reading");
+    }
+    return Status::Ok();
+  }
+
+ private:
+  static constexpr size_t kBuffer = size_t{1} << 14;
+  Status Flush() {
+    if (buffer_.empty()) return Status::Ok();
+    if (fseeko(file_, 0, SEEK_END) != 0 ||
+        std::fwrite(buffer_.data(), sizeof(T), buffer_.size(), file_) != buffer_.size()) {
+      return Failure("writing");
+    }
+    buffer_.clear();
+    return Status::Ok();
+  }
+  static Status Failure(const char* what) {
+    return Status::IoError(std::string("merge: ") + what +
+                           " a temporary file (std::tmpfile): " + std::strerror(errno));
+  }
+  std::FILE* file_ = nullptr;
+  std::vector<T> buffer_;
+  int64_t size_ = 0;
+};
+
+// Frames' values read back from a spill file at a time, and id hashes sorted at a time in the
+// repeated-id search (MergeMapFiles: 512 KiB and 2 MiB).
+constexpr int64_t kSpillBlock = int64_t{1} << 16;
+constexpr int64_t kHashRun = int64_t{1} << 18;
+
 // 64-bit FNV-1a of a frame id: the streaming merge keeps only these (and resolves equal hashes
 // exactly), not every id string.
 uint64_t IdHash(const std::string& prefix, const std::string& id) {
@@ -530,8 +594,10 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   std::vector<RouteMap> headers(n_in);
   std::vector<InputInfo> in(n_in);
   std::vector<std::vector<ChannelExtent>> extents(n_in);
-  std::vector<double> fix_lat, fix_lon;  // valid fixes, for the zone
-  std::vector<uint64_t> id_hashes;       // of the merged ids, for the clash check
+  // Per-frame values, spilled to temporary files rather than held: the valid fixes (for the
+  // zone) and the merged ids' hashes (for the clash check).
+  SpillFile<std::pair<double, double>> fixes;
+  SpillFile<uint64_t> id_hashes;
   std::vector<int64_t> frame_base(n_in, 0);
   std::set<std::string> network_seen;
   StreamedMapLayout layout;
@@ -555,22 +621,13 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     in[k].frames = 0;
     for (const Segment& seg : m.segments) in[k].frames += seg.frame_count;
     frame_base[k] = k == 0 ? 0 : frame_base[k - 1] + in[k - 1].frames;
-    if (k == 0) {  // shards are about equal: avoid regrowing the per-frame vectors
-      const size_t estimate = static_cast<size_t>(in[k].frames) * n_in + 1024;
-      id_hashes.reserve(estimate);
-      fix_lat.reserve(estimate);
-      fix_lon.reserve(estimate);
-    }
     const std::string prefix = prefix_of(k);
     for (int64_t b = 0; b < in[k].frames; b += frame_block) {
       MPR_ASSIGN_OR_RETURN(std::vector<MapFrame> frames,
                            ReadFrameRows(path, b, std::min(frame_block, in[k].frames - b)));
       for (const MapFrame& f : frames) {
-        if (f.fix.valid()) {
-          fix_lat.push_back(f.fix.lat_deg);
-          fix_lon.push_back(f.fix.lon_deg);
-        }
-        id_hashes.push_back(IdHash(prefix, f.id));
+        if (f.fix.valid()) MPR_RETURN_IF_ERROR(fixes.Append({f.fix.lat_deg, f.fix.lon_deg}));
+        MPR_RETURN_IF_ERROR(id_hashes.Append(IdHash(prefix, f.id)));
         layout.id_width = std::max(layout.id_width, prefix.size() + f.id.size());
         layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
         layout.depth_source_width = std::max(layout.depth_source_width, f.depth_source.size());
@@ -591,24 +648,44 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   }
   RouteMap out;
   MPR_RETURN_IF_ERROR(PlanMerge(in, opts, &plan, &out));
-  if (!fix_lat.empty()) {
-    MPR_ASSIGN_OR_RETURN(auto zone,
-                         ChooseMapZoneFromCoordinates(std::move(fix_lat), std::move(fix_lon)));
+  if (fixes.size() > 0) {
+    std::vector<std::pair<double, double>> block;
+    auto read = [&](int64_t first, int64_t count, std::vector<double>* lat,
+                    std::vector<double>* lon) -> Status {
+      MPR_RETURN_IF_ERROR(fixes.Read(first, count, &block));
+      lat->resize(block.size());
+      lon->resize(block.size());
+      for (size_t i = 0; i < block.size(); ++i) std::tie((*lat)[i], (*lon)[i]) = block[i];
+      return Status::Ok();
+    };
+    MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZoneStreamed(fixes.size(), kSpillBlock, read));
     out.utm_zone = zone.first;
     out.utm_north = zone.second;
   }
-  fix_lat = {};
-  fix_lon = {};
 
-  // Frame ids unique across inputs: only hashes are kept; a repeated hash is resolved on the
-  // ids themselves, and the clash reported is the first one in output order, as MergeMaps
-  // reports it.
-  std::sort(id_hashes.begin(), id_hashes.end());
+  // Frame ids unique across inputs: only hashes are kept (on disk); they are searched for
+  // repeats in runs of about kHashRun (hash mod runs = run), each sorted in memory. A repeated
+  // hash is resolved on the ids themselves, and the clash reported is the first one in output
+  // order, as MergeMaps reports it.
   std::set<uint64_t> repeated;
-  for (size_t a = 1; a < id_hashes.size(); ++a) {
-    if (id_hashes[a] == id_hashes[a - 1]) repeated.insert(id_hashes[a]);
+  {
+    const uint64_t runs =
+        static_cast<uint64_t>(std::max<int64_t>(1, (id_hashes.size() + kHashRun - 1) / kHashRun));
+    std::vector<uint64_t> block, run;
+    for (uint64_t r = 0; r < runs; ++r) {
+      run.clear();
+      for (int64_t b = 0; b < id_hashes.size(); b += kSpillBlock) {
+        MPR_RETURN_IF_ERROR(id_hashes.Read(b, std::min(kSpillBlock, id_hashes.size() - b), &block));
+        for (uint64_t h : block) {
+          if (h % runs == r) run.push_back(h);
+        }
+      }
+      std::sort(run.begin(), run.end());
+      for (size_t a = 1; a < run.size(); ++a) {
+        if (run[a] == run[a - 1]) repeated.insert(run[a]);
+      }
+    }
   }
-  id_hashes = {};
   if (!repeated.empty()) {
     std::map<std::string, size_t> owner;  // ids with a repeated hash -> first input
     for (size_t k = 0; k < n_in; ++k) {
@@ -731,7 +808,8 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     }
   }
 
-  MPR_ASSIGN_OR_RETURN(out.grid, writer->BuildGrid(plan.cell));
+  out.grid = GridIndex();  // built by the writer from the frames written
+  out.grid.cell_size_m = plan.cell;
   FinishMerge(in, plan, opts, reprojected, &out, summary);
   MPR_RETURN_IF_ERROR(writer->Finish(std::move(out)));
   writer.reset();

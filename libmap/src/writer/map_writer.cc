@@ -340,7 +340,6 @@ struct StreamedMapWriter::Impl {
       segment;
   std::vector<StreamedChannel> channels;
   int64_t frames = 0;
-  std::vector<double> easting, northing;                  // written positions, NaN = no fix
   std::vector<std::pair<int32_t, int64_t>> segment_runs;  // (segment, frames) in frame order
   bool finished = false;
 };
@@ -433,8 +432,6 @@ Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::
     }
     w.channels.push_back(std::move(sc));
   }
-  w.easting.reserve(n);
-  w.northing.reserve(n);
   return std::unique_ptr<StreamedMapWriter>(new StreamedMapWriter(std::move(impl)));
 }
 
@@ -453,8 +450,6 @@ Status StreamedMapWriter::AppendFrames(const std::vector<MapFrame>& frames) {
       w.segment_runs.push_back({f.segment, 0});
     }
     ++w.segment_runs.back().second;
-    w.easting.push_back(f.gnss_valid() ? f.easting_m : kNaN);
-    w.northing.push_back(f.gnss_valid() ? f.northing_m : kNaN);
   }
   const uint64_t at = static_cast<uint64_t>(w.frames);
   MPR_RETURN_IF_ERROR(w.id.WriteStrings(at, c.id));
@@ -525,9 +520,59 @@ Status StreamedMapWriter::AppendChannelRows(size_t channel, const Channel& rows)
   return Status::Ok();
 }
 
-Result<GridIndex> StreamedMapWriter::BuildGrid(double cell_size_m) const {
-  return GridIndex::Build(impl_->easting, impl_->northing, cell_size_m);
+namespace {
+
+// Frames per block and frame indices per run of the streamed grid build (GridIndex::
+// BuildStreamed): 1 MiB of positions read back and 2 MiB of frame indices at a time.
+constexpr int64_t kGridBlockFrames = int64_t{1} << 16;
+constexpr int64_t kGridRunEntries = int64_t{1} << 18;
+
+// The grid index over the positions written to `root`'s /frames (read back block by block;
+// a frame whose lat/lon is not a valid fix counts as unpositioned, as GridIndex::Build is
+// given NaN for it), written as WriteGrid writes one, without holding the positions or the
+// whole frame index.
+Status WriteStreamedGrid(h5::Group& root, int64_t frames, double cell_size_m) {
+  MPR_ASSIGN_OR_RETURN(h5::Group in, root.OpenGroup("frames"));
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("grid"));
+  std::vector<double> lat, lon;
+  std::vector<uint64_t> dims;
+  auto read = [&](int64_t first, int64_t count, std::vector<double>* e,
+                  std::vector<double>* n) -> Status {
+    const uint64_t f = static_cast<uint64_t>(first), c = static_cast<uint64_t>(count);
+    MPR_RETURN_IF_ERROR(in.ReadRows("easting_m", f, c, e, &dims));
+    MPR_RETURN_IF_ERROR(in.ReadRows("northing_m", f, c, n, &dims));
+    MPR_RETURN_IF_ERROR(in.ReadRows("lat_deg", f, c, &lat, &dims));
+    MPR_RETURN_IF_ERROR(in.ReadRows("lon_deg", f, c, &lon, &dims));
+    for (size_t i = 0; i < e->size(); ++i) {
+      if (!(std::isfinite(lat[i]) && std::isfinite(lon[i]))) (*e)[i] = (*n)[i] = kNaN;
+    }
+    return Status::Ok();
+  };
+  h5::RowWriter index;
+  auto write = [&](int64_t first, int64_t total, const std::vector<int64_t>& entries) -> Status {
+    if (first == 0) {
+      MPR_ASSIGN_OR_RETURN(
+          index, g.CreateArray("frame_index", h5::DType::kInt64, {static_cast<uint64_t>(total)}));
+    }
+    return index.Write(static_cast<uint64_t>(first), entries.size(), entries.data());
+  };
+  MPR_ASSIGN_OR_RETURN(GridIndex grid,
+                       GridIndex::BuildStreamed(frames, cell_size_m, kGridBlockFrames,
+                                                kGridRunEntries, read, write));
+  index = h5::RowWriter();
+  MPR_RETURN_IF_ERROR(g.WriteAttribute("cell_size_m", grid.cell_size_m));
+  MPR_RETURN_IF_ERROR(g.WriteArray("cell_x", Dims1(grid.cell_x.size()), grid.cell_x.data()));
+  MPR_RETURN_IF_ERROR(g.WriteArray("cell_y", Dims1(grid.cell_y.size()), grid.cell_y.data()));
+  MPR_RETURN_IF_ERROR(
+      g.WriteArray("cell_offset", Dims1(grid.cell_offset.size()), grid.cell_offset.data()));
+  if (grid.cell_offset.back() == 0) {  // no entry was written
+    const std::vector<int64_t> none;
+    MPR_RETURN_IF_ERROR(g.WriteArray("frame_index", Dims1(0), none.data()));
+  }
+  return Status::Ok();
 }
+
+}  // namespace
 
 Status StreamedMapWriter::Finish(RouteMap header) {
   Impl& w = *impl_;
@@ -570,8 +615,11 @@ Status StreamedMapWriter::Finish(RouteMap header) {
     return Status::InvalidArgument(path + ": the frames' segment indices do not match the " +
                                    std::to_string(header.segments.size()) + " segments");
   }
-  MPR_RETURN_IF_ERROR(
-      header.grid.Validate(w.easting, w.northing).WithContext(path + ": grid index"));
+  if (header.grid.num_cells() != 0 || !header.grid.frame_index.empty()) {
+    return Status::InvalidArgument(path +
+                                   ": the header carries a grid index; a streamed map's "
+                                   "grid is built by the writer (give its cell size only)");
+  }
   // Everything else is checked as ValidateRouteMap checks it, on a map without frames.
   {
     RouteMap probe;
@@ -602,7 +650,8 @@ Status StreamedMapWriter::Finish(RouteMap header) {
       MPR_RETURN_IF_ERROR(WriteVocabularyGroup(header.vocabulary, root));
     }
     if (!header.networks.empty()) MPR_RETURN_IF_ERROR(WriteNetworks(header.networks, root));
-    MPR_RETURN_IF_ERROR(WriteGrid(header.grid, root));
+    MPR_RETURN_IF_ERROR(
+        WriteStreamedGrid(root, w.frames, header.grid.cell_size_m).WithContext(path));
     MPR_RETURN_IF_ERROR(WriteMatcher(header.matcher, root));
     MPR_RETURN_IF_ERROR(WriteProvenance(header.provenance, root));
   }

@@ -214,6 +214,66 @@ TEST_CASE("ChooseMapZone takes the zone of the median position", "[geodesy]") {
   }
 }
 
+TEST_CASE("ChooseMapZoneStreamed makes ChooseMapZoneFromCoordinates' choice exactly", "[geodesy]") {
+  std::mt19937_64 rng(5);
+  // Coordinates straddling a zone boundary (6 E: zones 31/32) and the equator, so that the
+  // choice turns on the exact medians; duplicates, -0, out-of-range entries, the antimeridian.
+  for (int trial = 0; trial < 400; ++trial) {
+    const size_t n = 1 + rng() % 300;
+    std::vector<double> lat(n), lon(n);
+    const int kind = trial % 4;
+    std::uniform_real_distribution<double> tiny(-1e-9, 1e-9), wide(-1.0, 1.0);
+    for (size_t i = 0; i < n; ++i) {
+      switch (kind) {
+        case 0:  // a hair either side of 6 E and of the equator
+          lat[i] = tiny(rng);
+          lon[i] = 6.0 + tiny(rng);
+          break;
+        case 1:  // few distinct values: many ties
+          lat[i] = (rng() % 3 == 0) ? -0.0 : (rng() % 2 ? 0.0 : 1e-12);
+          lon[i] = 6.0 + static_cast<double>(rng() % 3) * 1e-12 - 1e-12;
+          break;
+        case 2:  // across the antimeridian
+          lat[i] = -16.0 + wide(rng);
+          lon[i] = 180.0 + 0.1 * wide(rng);
+          if (lon[i] >= 180.0) lon[i] -= 360.0;
+          break;
+        default:  // anywhere, some entries out of range (ignored)
+          lat[i] = 90.0 * wide(rng);
+          lon[i] = 180.0 * wide(rng);
+          if (rng() % 10 == 0) lat[i] = 91.0;
+          if (rng() % 10 == 0) lon[i] = std::nan("");
+          break;
+      }
+    }
+    INFO("trial " << trial << ", " << n << " coordinates");
+    const auto want = ChooseMapZoneFromCoordinates(lat, lon);
+    for (int64_t block : {int64_t{1}, int64_t{7}, int64_t{1000}}) {
+      auto read = [&](int64_t first, int64_t count, std::vector<double>* la,
+                      std::vector<double>* lo) {
+        la->assign(lat.begin() + first, lat.begin() + first + count);
+        lo->assign(lon.begin() + first, lon.begin() + first + count);
+        return Status::Ok();
+      };
+      const auto got = ChooseMapZoneStreamed(static_cast<int64_t>(n), block, read);
+      REQUIRE(got.ok() == want.ok());
+      if (want.ok()) {
+        REQUIRE(got->first == want->first);
+        REQUIRE(got->second == want->second);
+      } else {
+        REQUIRE(got.status().code() == want.status().code());
+      }
+    }
+  }
+  // A reader's error is returned; bad arguments are refused.
+  auto failing = [](int64_t, int64_t, std::vector<double>*, std::vector<double>*) {
+    return Status::IoError("disk gone");
+  };
+  CHECK(ChooseMapZoneStreamed(3, 2, failing).status().code() == StatusCode::kIoError);
+  CHECK(ChooseMapZoneStreamed(3, 0, failing).status().code() == StatusCode::kInvalidArgument);
+  CHECK(ChooseMapZoneStreamed(0, 2, failing).status().code() == StatusCode::kNotFound);
+}
+
 TEST_CASE("ProjectFixes leaves frames without a fix NaN and names the bad index", "[geodesy]") {
   std::vector<GnssFix> fixes(3);
   fixes[1].lat_deg = 63.4;

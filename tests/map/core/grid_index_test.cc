@@ -1,5 +1,6 @@
 #include "mpr/map/core/grid_index.h"
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <random>
@@ -79,6 +80,77 @@ TEST_CASE("GridIndex equals brute force on random routes", "[grid]") {
     RandomRoute(rng, 3000, 500000, 5000000, 4.0, 0.2, &e, &n);
     CheckAgainstBruteForce(rng, e, n, cell, 2000, 60.0);
   }
+}
+
+TEST_CASE("GridIndex::BuildStreamed equals Build, in any block and run sizes", "[grid]") {
+  std::mt19937_64 rng(8);
+  std::vector<double> e, n;
+  for (int trial = 0; trial < 12; ++trial) {
+    const size_t frames = trial == 0 ? 0 : 1 + rng() % 4000;
+    RandomRoute(rng, frames, 500000, 5000000, 6.0, trial % 3 == 0 ? 1.0 : 0.3, &e, &n);
+    const double cell = trial % 2 == 0 ? 15.0 : 2.5;
+    const Result<GridIndex> want = GridIndex::Build(e, n, cell);
+    REQUIRE(want.ok());
+    for (const auto& [block, run] :
+         std::vector<std::pair<int64_t, int64_t>>{{1, 1}, {7, 5}, {64, 100}, {100000, 100000}}) {
+      INFO("trial " << trial << ": " << frames << " frames, blocks " << block << ", runs " << run);
+      int reads = 0;
+      auto read = [&](int64_t first, int64_t count, std::vector<double>* ee,
+                      std::vector<double>* nn) {
+        REQUIRE(count <= block);
+        ++reads;
+        ee->assign(e.begin() + first, e.begin() + first + count);
+        nn->assign(n.begin() + first, n.begin() + first + count);
+        return Status::Ok();
+      };
+      std::vector<int64_t> index;
+      auto write = [&](int64_t first, int64_t total, const std::vector<int64_t>& entries) {
+        REQUIRE(first == static_cast<int64_t>(index.size()));
+        REQUIRE(total == static_cast<int64_t>(want->frame_index.size()));
+        // A run holds whole cells, at most `run` entries unless one cell is larger.
+        const auto at = std::find(want->cell_offset.begin(), want->cell_offset.end(), first);
+        REQUIRE(at != want->cell_offset.end());
+        if (static_cast<int64_t>(entries.size()) > run) {
+          REQUIRE(*(at + 1) == first + static_cast<int64_t>(entries.size()));
+        }
+        index.insert(index.end(), entries.begin(), entries.end());
+        return Status::Ok();
+      };
+      const Result<GridIndex> got =
+          GridIndex::BuildStreamed(static_cast<int64_t>(frames), cell, block, run, read, write);
+      REQUIRE(got.ok());
+      CHECK(got->frame_index.empty());
+      CHECK(got->cell_size_m == want->cell_size_m);
+      CHECK(got->cell_x == want->cell_x);
+      CHECK(got->cell_y == want->cell_y);
+      CHECK(got->cell_offset == want->cell_offset);
+      CHECK(index == want->frame_index);
+      // One pass for the cells, then one per run.
+      const int64_t blocks = (static_cast<int64_t>(frames) + block - 1) / block;
+      CHECK(reads % std::max<int64_t>(1, blocks) == 0);
+    }
+  }
+  // Errors: Build's, naming the frame; the reader's; arguments.
+  e = {1.0, kNaN, 3.0};
+  n = {1.0, 2.0, 3.0};
+  auto read = [&](int64_t first, int64_t count, std::vector<double>* ee, std::vector<double>* nn) {
+    ee->assign(e.begin() + first, e.begin() + first + count);
+    nn->assign(n.begin() + first, n.begin() + first + count);
+    return Status::Ok();
+  };
+  auto write = [](int64_t, int64_t, const std::vector<int64_t>&) { return Status::Ok(); };
+  Result<GridIndex> bad = GridIndex::BuildStreamed(3, 15.0, 2, 10, read, write);
+  REQUIRE(!bad.ok());
+  CHECK(bad.status().message().find("frame 1") != std::string::npos);
+  auto failing = [](int64_t, int64_t, std::vector<double>*, std::vector<double>*) {
+    return Status::IoError("disk gone");
+  };
+  CHECK(GridIndex::BuildStreamed(3, 15.0, 2, 10, failing, write).status().code() ==
+        StatusCode::kIoError);
+  CHECK(GridIndex::BuildStreamed(3, 0.0, 2, 10, read, write).status().code() ==
+        StatusCode::kInvalidArgument);
+  CHECK(GridIndex::BuildStreamed(3, 15.0, 0, 10, read, write).status().code() ==
+        StatusCode::kInvalidArgument);
 }
 
 TEST_CASE("GridIndex: negative coordinates (southern points in a northern projection)", "[grid]") {

@@ -1149,10 +1149,35 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
     }
     RouteMap header = bad;
     header.frames.clear();
+    {  // The writer builds the grid itself: a header carrying one is refused.
+      RouteMap with_grid = header;
+      auto w2 = StreamedMapWriter::Create(dir.File("bad2.h5"), layout);
+      REQUIRE(w2.ok());
+      REQUIRE((*w2)->AppendFrames(bad.frames).ok());
+      for (size_t c = 0; c < bad.channels.size(); ++c) {
+        REQUIRE((*w2)->AppendChannelRows(c, bad.channels[c]).ok());
+      }
+      REQUIRE(with_grid.grid.num_cells() > 0);
+      const Status refused = (*w2)->Finish(std::move(with_grid));
+      CHECK(refused.code() == StatusCode::kInvalidArgument);
+      CHECK(refused.message().find("grid") != std::string::npos);
+    }
+    CHECK(!std::filesystem::exists(dir.File("bad2.h5")));
+    header.grid = GridIndex();
+    header.grid.cell_size_m = bad.grid.cell_size_m;
     const Status finished = (*w)->Finish(std::move(header));
     INFO(finished.ToString());
     REQUIRE(finished.ok());
     CHECK(!ValidateMapFile(dir.File("bad.h5")).ok());
+    {  // ... from the positions it wrote: the grid Build makes.
+      auto written = ReadRouteMap(dir.File("bad.h5"));
+      REQUIRE(written.ok());
+      CHECK(written->grid.cell_size_m == bad.grid.cell_size_m);
+      CHECK(written->grid.cell_x == bad.grid.cell_x);
+      CHECK(written->grid.cell_y == bad.grid.cell_y);
+      CHECK(written->grid.cell_offset == bad.grid.cell_offset);
+      CHECK(written->grid.frame_index == bad.grid.frame_index);
+    }
     auto r = MergeMapFiles({dir.File("s2_0.h5"), dir.File("bad.h5")}, dir.File("nan.h5"), {});
     REQUIRE(!r.ok());
     CHECK(r.status().message().find(dir.File("bad.h5")) != std::string::npos);

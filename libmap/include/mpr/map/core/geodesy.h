@@ -6,6 +6,7 @@
 // thread-safe. Angles are degrees, lengths metres.
 #pragma once
 
+#include <functional>
 #include <utility>
 #include <vector>
 
@@ -76,6 +77,17 @@ Result<std::pair<int, bool>> ChooseMapZone(const std::vector<GnssFix>& fixes);
 /// value (they are reordered).
 Result<std::pair<int, bool>> ChooseMapZoneFromCoordinates(std::vector<double> lat_deg,
                                                           std::vector<double> lon_deg);
+
+/// Reads coordinates [first, first + count) into the two vectors (resized to count).
+using CoordinateReader = std::function<Status(
+    int64_t first, int64_t count, std::vector<double>* lat_deg, std::vector<double>* lon_deg)>;
+/// The choice ChooseMapZoneFromCoordinates makes for `count` coordinates, read through `read`
+/// `block` (>= 1) at a time and never held together: the same medians, found exactly by
+/// radix selection on the values' bit patterns (five passes over the coordinates, memory
+/// independent of `count`). For the streaming merge of many shards. Errors as
+/// ChooseMapZoneFromCoordinates', and whatever `read` returns.
+Result<std::pair<int, bool>> ChooseMapZoneStreamed(int64_t count, int64_t block,
+                                                   const CoordinateReader& read);
 
 /// Projects every fix onto (zone, north). Frames whose fix is not valid() get NaN easting and
 /// northing. The error names the index of the first fix that cannot be projected.

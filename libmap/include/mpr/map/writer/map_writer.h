@@ -68,13 +68,13 @@ class StreamedMapWriter {
   /// written; `rows` has the channel's header, dense rows or CSR rows with bow_indptr starting
   /// at 0 (offsets are shifted onto the entries already written).
   Status AppendChannelRows(size_t channel, const Channel& rows);
-  /// The grid index (GridIndex::Build) over the positions of the frames written so far
-  /// (easting/northing of frames with a fix), so the caller need not keep them.
-  Result<GridIndex> BuildGrid(double cell_size_m) const;
   /// Writes everything else from `header` (image size, UTM zone, segments, vocabulary,
-  /// networks, grid, matcher, provenance; its frames and channels are ignored; its
-  /// calibration must be empty, a streamed map has none), checks completeness and the header
-  /// (as ValidateRouteMap would), closes the file and renames it onto the path.
+  /// networks, matcher, provenance; its frames and channels are ignored; its calibration must
+  /// be empty, a streamed map has none), checks completeness and the header (as
+  /// ValidateRouteMap would), closes the file and renames it onto the path. The grid index is
+  /// built here from the positions written (GridIndex::BuildStreamed over the file's own
+  /// frames, read back block by block: the writer never holds a position per frame), with
+  /// cell size header.grid.cell_size_m; header.grid must carry no cells or frame indices.
   Status Finish(RouteMap header);
 
   struct Impl;
