@@ -31,7 +31,13 @@ if [[ -e "$TMP/kill-once" && " \$* " == *" --shard 2/4 "* ]]; then
   rm -f "$TMP/kill-once"
   "$TOOLS/mapbuild" "\$@" &
   pid=\$!
-  sleep 0.5
+  # Killed while it writes its output (its temporary file exists): a fixed delay raced a
+  # build that can finish in about 0.5 s.
+  for _ in \$(seq 10000); do
+    compgen -G "$TMP/maps/day_left.h5.parts/.shard-002-of-004.h5.tmp-*" >/dev/null && break
+    kill -0 \$pid 2>/dev/null || break
+    sleep 0.001
+  done
   kill -9 \$pid
   wait \$pid
   exit \$?
