@@ -151,7 +151,8 @@ int main(int argc, char** argv) {
   app.add_option("--cnn-options", cnn_options,
                  "JSON object of cnn/color params (input_layout nchw|nhwc, swap_rb, mean, scale, "
                  "input_width, input_height, layers, pooling flatten|average|gem, gem_p, "
-                 "l2_normalize, subsample) over the shipped network's options, or over the "
+                 "l2_normalize, subsample, or subsample_count N with subsample_seed S for N "
+                 "randomly drawn values) over the shipped network's options, or over the "
                  "plain defaults with --cnn-model");
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
@@ -189,17 +190,16 @@ int main(int argc, char** argv) {
         base.model_path = o.cnn.model_path;
         base.config_path = o.cnn.config_path;
       }
-      nlohmann::json j = base.ToJson();
+      nlohmann::json extra = nlohmann::json::object();
       if (!cnn_options.empty()) {
-        nlohmann::json extra = nlohmann::json::parse(cnn_options, nullptr, false);
+        extra = nlohmann::json::parse(cnn_options, nullptr, false);
         if (!extra.is_object()) {
           return mpr::tools::Fail("--cnn-options: not a JSON object: " + cnn_options);
         }
-        for (auto it = extra.begin(); it != extra.end(); ++it) j[it.key()] = it.value();
       }
-      if (!cnn_layers.empty()) j["layers"] = cnn_layers;
-      if (cnn_input_size) j["input_width"] = j["input_height"] = *cnn_input_size;
-      auto parsed = mpr::match::CnnOptions::FromJson(j);
+      if (!cnn_layers.empty()) extra["layers"] = cnn_layers;
+      if (cnn_input_size) extra["input_width"] = extra["input_height"] = *cnn_input_size;
+      auto parsed = mpr::match::ApplyCnnOverrides(base, extra);
       if (!parsed.ok()) return mpr::tools::Fail("--cnn-options: " + parsed.status().message());
       o.cnn = std::move(parsed).value();
     }

@@ -83,11 +83,9 @@ int MapevalMatcherCommand::Run() {
   }
   if (datasets.ok() && !cnn_options_.empty()) {
     // cnn channels: the shipped network's options with these keys over them.
-    nlohmann::json j = mpr::match::ShippedCnnOptions().ToJson();
     const nlohmann::json extra = nlohmann::json::parse(cnn_options_, nullptr, false);
     if (!extra.is_object()) return mpr::tools::Fail("--cnn-options: not a JSON object");
-    for (auto it = extra.begin(); it != extra.end(); ++it) j[it.key()] = it.value();
-    auto cnn = mpr::match::CnnOptions::FromJson(j);
+    auto cnn = mpr::match::ApplyCnnOverrides(mpr::match::ShippedCnnOptions(), extra);
     if (!cnn.ok()) return mpr::tools::Fail("--cnn-options: " + cnn.status().message());
     for (auto& d : *datasets) d.cnn = *cnn;
   }

@@ -519,6 +519,49 @@ Result<std::vector<int64_t>> CnnLayerSizes(const CnnOptions& options) {
   return model.layer_sizes;
 }
 
+Result<CnnOptions> ApplyCnnOverrides(const CnnOptions& base, const nlohmann::json& overrides) {
+  if (!overrides.is_object()) {
+    return Status::InvalidArgument("CNN options: not a JSON object: " + overrides.dump());
+  }
+  nlohmann::json j = base.ToJson();
+  int64_t count = 0;
+  uint64_t seed = 0;
+  for (auto it = overrides.begin(); it != overrides.end(); ++it) {
+    if (it.key() == "subsample_count") {
+      if (!it.value().is_number_integer() || it.value().get<int64_t>() < 1) {
+        return Status::InvalidArgument("CNN option subsample_count = " + it.value().dump() +
+                                       " is not an integer >= 1");
+      }
+      count = it.value().get<int64_t>();
+    } else if (it.key() == "subsample_seed") {
+      if (!it.value().is_number_unsigned() &&
+          !(it.value().is_number_integer() && it.value().get<int64_t>() >= 0)) {
+        return Status::InvalidArgument("CNN option subsample_seed = " + it.value().dump() +
+                                       " is not an integer >= 0");
+      }
+      seed = it.value().get<uint64_t>();
+    } else {
+      j[it.key()] = it.value();
+    }
+  }
+  if (overrides.contains("subsample_seed") && count == 0) {
+    return Status::InvalidArgument("CNN option subsample_seed needs subsample_count");
+  }
+  if (count > 0 && overrides.contains("subsample")) {
+    return Status::InvalidArgument("CNN options subsample and subsample_count exclude each other");
+  }
+  if (count > 0) j["subsample"] = nlohmann::json::array();
+  MPR_ASSIGN_OR_RETURN(CnnOptions o, CnnOptions::FromJson(j));
+  if (count == 0) return o;
+  MPR_ASSIGN_OR_RETURN(std::vector<int64_t> sizes, CnnLayerSizes(o));
+  int64_t full = 0;
+  for (int64_t v : sizes) full += v;
+  auto sub = RandomSubsample(full, count, seed);
+  if (!sub.ok()) return sub.status().WithContext("CNN option subsample_count");
+  o.subsample = std::move(sub).value();
+  return o;
+}
+
 CnnOptions ShippedCnnOptions() {
   CnnOptions o;
   const ShippedNetwork& n = ShippedNetworks().front();

@@ -184,6 +184,46 @@ TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
   CHECK_THAT(fractional.status().message(), Catch::Contains("element 1"));
 }
 
+TEST_CASE("ApplyCnnOverrides: keys over a base, and a drawn subsample by count and seed",
+          "[cnn]") {
+  const TinyModel tiny(1);
+  if (!tiny.made) return;
+  auto base = CnnOptions::FromJson(TinyParams(tiny.path));
+  REQUIRE(base.ok());
+  // Plain keys go over the base.
+  auto plain = ApplyCnnOverrides(*base, {{"pooling", "average"}, {"l2_normalize", true}});
+  REQUIRE(plain.ok());
+  CHECK(plain->pooling == "average");
+  CHECK(plain->l2_normalize);
+  CHECK(plain->model_path == base->model_path);
+  // subsample_count draws RandomSubsample over the layers' whole size; the indices are stored.
+  auto drawn = ApplyCnnOverrides(*base, {{"subsample_count", 100}, {"subsample_seed", 7}});
+  INFO(drawn.status().ToString());
+  REQUIRE(drawn.ok());
+  CHECK(drawn->subsample == *RandomSubsample(kRelu1Size + kPoolSize, 100, 7));
+  CHECK(ApplyCnnOverrides(*base, {{"subsample_count", 100}})->subsample ==
+        *RandomSubsample(kRelu1Size + kPoolSize, 100, 0));
+  const std::unique_ptr<Extractor> ex = RequireCnn(drawn->ToJson());
+  CHECK(ex->dimension() == 100);
+  CHECK(ex->params()["subsample"] == nlohmann::json(drawn->subsample));
+  // Over pooled layers the count is of the pooled values.
+  auto pooled = ApplyCnnOverrides(*base, {{"pooling", "average"}, {"subsample_count", 5}});
+  REQUIRE(pooled.ok());
+  CHECK(pooled->subsample == *RandomSubsample(4 + 8, 5, 0));
+  // Errors name the key.
+  for (const nlohmann::json& bad :
+       {nlohmann::json{{"subsample_count", 0}}, nlohmann::json{{"subsample_count", 2.5}},
+        nlohmann::json{{"subsample_seed", 3}}, nlohmann::json{{"subsample_count", 5}, {"subsample_seed", -1}},
+        nlohmann::json{{"subsample_count", 5}, {"subsample", {1, 2}}},
+        nlohmann::json{{"subsample_count", kRelu1Size + kPoolSize + 1}}}) {
+    INFO(bad.dump());
+    auto r = ApplyCnnOverrides(*base, bad);
+    REQUIRE(!r.ok());
+    CHECK_THAT(r.status().message(), Catch::Contains("subsample"));
+  }
+  CHECK(!ApplyCnnOverrides(*base, nlohmann::json::array()).ok());
+}
+
 TEST_CASE("CNN refuses a model whose hash differs and reports load errors as values", "[cnn]") {
   const TinyModel tiny(1);
   if (!tiny.made) return;

@@ -130,6 +130,15 @@ void RegisterCnnExtractor();
 /// (the paper keeps 8192). Error if count < 1 or count > full_size.
 Result<std::vector<int64_t>> RandomSubsample(int64_t full_size, int64_t count, uint64_t seed);
 
+/// `base` with the keys of `overrides` (a JSON object of the keys CnnOptions::ToJson writes)
+/// put over it, as the tools' --cnn-options does. Two more keys ask for a random subsample
+/// rather than listing it: "subsample_count": N (1 <= N <= the layers' size) keeps N values
+/// of the layers' output, drawn by RandomSubsample(size, N, "subsample_seed", default 0), the
+/// size found as CnnLayerSizes finds it (one forward pass); the stored options then hold the
+/// drawn indices, so the channel rebuilds identically. Errors name the key; a list
+/// "subsample" together with "subsample_count" is an error.
+Result<CnnOptions> ApplyCnnOverrides(const CnnOptions& base, const nlohmann::json& overrides);
+
 /// The flattened output size of each of options.layers (or of the final output if empty), found
 /// by one forward pass on a black input; for choosing a subsample. Fails like
 /// CreateCnnExtractor (the subsample and hashes are checked too).
