@@ -669,8 +669,9 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   // order, as MergeMaps reports it.
   std::set<uint64_t> repeated;
   {
+    const int64_t run_size = opts.block_rows > 0 ? opts.block_rows : kHashRun;
     const uint64_t runs =
-        static_cast<uint64_t>(std::max<int64_t>(1, (id_hashes.size() + kHashRun - 1) / kHashRun));
+        static_cast<uint64_t>(std::max<int64_t>(1, (id_hashes.size() + run_size - 1) / run_size));
     std::vector<uint64_t> block, run;
     for (uint64_t r = 0; r < runs; ++r) {
       run.clear();

@@ -1119,11 +1119,16 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
     named.input_names = twice;
     Result<RouteMap> mem = MergeMaps({&back[0], &back[1]}, named);
     REQUIRE(!mem.ok());
-    auto r = MergeMapFiles(twice, dir.File("clash.h5"), {});
-    REQUIRE(!r.ok());
-    CHECK(r.status().ToString() == mem.status().ToString());
-    CHECK(r.status().message().find("occurs in both") != std::string::npos);
-    CHECK(!std::filesystem::exists(dir.File("clash.h5")));
+    // Small blocks: the id hashes are searched in many runs (hash mod runs), same answer.
+    for (int64_t block_rows : {int64_t{0}, int64_t{3}}) {
+      MergeOptions o;
+      o.block_rows = block_rows;
+      auto r = MergeMapFiles(twice, dir.File("clash.h5"), o);
+      REQUIRE(!r.ok());
+      CHECK(r.status().ToString() == mem.status().ToString());
+      CHECK(r.status().message().find("occurs in both") != std::string::npos);
+      CHECK(!std::filesystem::exists(dir.File("clash.h5")));
+    }
   }
   // An input whose rows are invalid (a NaN descriptor) is refused, naming it; nothing is
   // written. WriteRouteMap refuses such a map, the streamed writer (which leaves row checks to

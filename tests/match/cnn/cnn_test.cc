@@ -184,8 +184,7 @@ TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
   CHECK_THAT(fractional.status().message(), Catch::Contains("element 1"));
 }
 
-TEST_CASE("ApplyCnnOverrides: keys over a base, and a drawn subsample by count and seed",
-          "[cnn]") {
+TEST_CASE("ApplyCnnOverrides: keys over a base, and a drawn subsample by count and seed", "[cnn]") {
   const TinyModel tiny(1);
   if (!tiny.made) return;
   auto base = CnnOptions::FromJson(TinyParams(tiny.path));
@@ -213,7 +212,8 @@ TEST_CASE("ApplyCnnOverrides: keys over a base, and a drawn subsample by count a
   // Errors name the key.
   for (const nlohmann::json& bad :
        {nlohmann::json{{"subsample_count", 0}}, nlohmann::json{{"subsample_count", 2.5}},
-        nlohmann::json{{"subsample_seed", 3}}, nlohmann::json{{"subsample_count", 5}, {"subsample_seed", -1}},
+        nlohmann::json{{"subsample_seed", 3}},
+        nlohmann::json{{"subsample_count", 5}, {"subsample_seed", -1}},
         nlohmann::json{{"subsample_count", 5}, {"subsample", {1, 2}}},
         nlohmann::json{{"subsample_count", kRelu1Size + kPoolSize + 1}}}) {
     INFO(bad.dump());

@@ -76,8 +76,9 @@ struct MergeOptions {
   /// Provenance entry of the merge: tool name written as Provenance::tool.
   std::string tool = "mapmerge";
   /// MergeMapFiles: frames and rows of an input read, validated and written at a time, >= 0;
-  /// 0 = about 8 MiB of frame records and descriptors (at least 1024 rows). The result does
-  /// not depend on it.
+  /// 0 = about 8 MiB of frame records and descriptors (at least 1024 rows); when set, also the
+  /// id hashes sorted at a time in the search for repeated ids (0 = 2^18). The result does not
+  /// depend on it.
   int64_t block_rows = 0;
 
   Status Validate() const;  ///< Checks field values alone (not against the inputs).
