@@ -317,16 +317,18 @@ struct FileOpReport {
 /// read whole (options' input_names / input_sha256 are filled from the paths when empty), but
 /// the inputs are streamed so that memory does not grow with their number or size: a first
 /// pass reads each input's header (no frames, grid or rows: ReadOptions::load_frames false)
-/// and its frames block by block (ReadFrameRows) only to collect the fixes, id hashes and
-/// string widths, chooses the channels, zone and segments and checks id uniqueness (equal
-/// hashes resolved on the ids); a second pass reads each input's frames and kept channels'
+/// and its frames block by block (ReadFrameRows) only to collect the fixes and id hashes
+/// (into anonymous temporary files, std::tmpfile) and the string widths, chooses the channels,
+/// the zone (ChooseMapZoneStreamed over the spilled fixes) and segments and checks id
+/// uniqueness (spilled hashes searched in runs; equal hashes resolved on the ids); a second pass reads each input's frames and kept channels'
 /// rows block by block (ReadFrameRows, ReadChannelRows, checksums verified; MergeOptions::
 /// block_rows), validates each block's frames and rows as merged (ValidateRouteMap on that
 /// piece of the output) and appends them to the output (StreamedMapWriter, map_writer.h).
-/// Peak memory: one block (about 8 MiB) plus about 24 bytes per output frame (id hashes and
-/// fix coordinates in the first pass; positions for the grid index in the second, then the
-/// grid's 8 bytes per frame with a fix) plus every input's header (segments, provenance,
-/// channel headers) and one copy of each embedded network (docs/benchmarks.md, "Map merge"). The
+/// Peak memory: one block (about 8 MiB), one run of 2^18 id hashes, the output grid's cells
+/// (the writer builds the grid from the positions it wrote, GridIndex::BuildStreamed), every
+/// input's header (segments, provenance, channel headers) and one copy of each embedded
+/// network; nothing per output frame (docs/benchmarks.md, "Map merge"). Temporary disk: 24
+/// bytes per output frame. The
 /// output is atomic (temporary name, renamed when complete; on error nothing is left). Refuses
 /// (kInvalidArgument) an empty input list, an input given twice and an output path that names
 /// an input (SameFile). One input is accepted (a copy with a merge entry). Inputs are never
