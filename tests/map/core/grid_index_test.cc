@@ -86,13 +86,14 @@ TEST_CASE("GridIndex::BuildStreamed equals Build, in any block and run sizes", "
   std::mt19937_64 rng(8);
   std::vector<double> e, n;
   for (int trial = 0; trial < 12; ++trial) {
-    const size_t frames = trial == 0 ? 0 : 1 + rng() % 4000;
+    const size_t frames = trial == 0 ? 0 : (trial % 4 == 1 ? 1 + rng() % 400 : 1 + rng() % 4000);
     RandomRoute(rng, frames, 500000, 5000000, 6.0, trial % 3 == 0 ? 1.0 : 0.3, &e, &n);
     const double cell = trial % 2 == 0 ? 15.0 : 2.5;
     const Result<GridIndex> want = GridIndex::Build(e, n, cell);
     REQUIRE(want.ok());
     for (const auto& [block, run] :
          std::vector<std::pair<int64_t, int64_t>>{{1, 1}, {7, 5}, {64, 100}, {100000, 100000}}) {
+      if (run == 1 && frames > 500) continue;  // one pass per cell: kept to small routes
       INFO("trial " << trial << ": " << frames << " frames, blocks " << block << ", runs " << run);
       int reads = 0;
       auto read = [&](int64_t first, int64_t count, std::vector<double>* ee,
