@@ -23,6 +23,22 @@ bool LatLonInRange(double lat_deg, double lon_deg) {
          lon_deg >= -180.0 && lon_deg <= 180.0;
 }
 
+// `lon` unwrapped to within 180 degrees of `ref_lon` (the first fix: antimeridian crossings).
+double UnwrappedAround(double lon, double ref_lon) {
+  while (lon - ref_lon > 180.0) lon -= 360.0;
+  while (lon - ref_lon < -180.0) lon += 360.0;
+  return lon;
+}
+
+// The zone and hemisphere of the median position (its longitude wrapped back to [-180, 180)).
+Result<std::pair<int, bool>> ZoneOfMedian(double lat, double lon) {
+  while (lon >= 180.0) lon -= 360.0;
+  while (lon < -180.0) lon += 360.0;
+  const int zone = UtmZoneFor(lat, lon);
+  if (zone == 0) return Status::Internal("median position has no UTM zone");
+  return std::make_pair(zone, lat >= 0);
+}
+
 double Median(std::vector<double> v) {
   const size_t mid = v.size() / 2;
   std::nth_element(v.begin(), v.begin() + mid, v.end());
@@ -173,24 +189,15 @@ Result<std::pair<int, bool>> ChooseMapZoneFromCoordinates(std::vector<double> la
   for (size_t i = 0; i < lats.size(); ++i) {
     if (!LatLonInRange(lats[i], lons[i])) continue;
     if (std::isnan(ref_lon)) ref_lon = lons[i];
-    // Unwrap longitudes to within 180 degrees of the first fix (antimeridian crossings).
-    double lon = lons[i];
-    while (lon - ref_lon > 180.0) lon -= 360.0;
-    while (lon - ref_lon < -180.0) lon += 360.0;
     lats[kept] = lats[i];
-    lons[kept] = lon;
+    lons[kept] = UnwrappedAround(lons[i], ref_lon);
     ++kept;
   }
   lats.resize(kept);
   lons.resize(kept);
   if (lats.empty()) return Status::NotFound("no valid GNSS fix to choose a UTM zone from");
   const double lat = Median(std::move(lats));
-  double lon = Median(std::move(lons));
-  while (lon >= 180.0) lon -= 360.0;
-  while (lon < -180.0) lon += 360.0;
-  const int zone = UtmZoneFor(lat, lon);
-  if (zone == 0) return Status::Internal("median position has no UTM zone");
-  return std::make_pair(zone, lat >= 0);
+  return ZoneOfMedian(lat, Median(std::move(lons)));
 }
 
 namespace {
@@ -260,10 +267,7 @@ Result<std::pair<int, bool>> ChooseMapZoneStreamed(int64_t count, int64_t block,
       for (size_t i = 0; i < lats.size(); ++i) {
         if (!LatLonInRange(lats[i], lons[i])) continue;
         if (std::isnan(ref_lon)) ref_lon = lons[i];
-        double lon = lons[i];
-        while (lon - ref_lon > 180.0) lon -= 360.0;
-        while (lon - ref_lon < -180.0) lon += 360.0;
-        fn(lats[i], lon);
+        fn(lats[i], UnwrappedAround(lons[i], ref_lon));
       }
     }
     return Status::Ok();
@@ -295,11 +299,7 @@ Result<std::pair<int, bool>> ChooseMapZoneStreamed(int64_t count, int64_t block,
     lat = 0.5 * (lat + FromKey(sel[2].prefix));
     lon = 0.5 * (lon + FromKey(sel[3].prefix));
   }
-  while (lon >= 180.0) lon -= 360.0;
-  while (lon < -180.0) lon += 360.0;
-  const int zone = UtmZoneFor(lat, lon);
-  if (zone == 0) return Status::Internal("median position has no UTM zone");
-  return std::make_pair(zone, lat >= 0);
+  return ZoneOfMedian(lat, lon);
 }
 
 Status ProjectFixes(const std::vector<GnssFix>& fixes, int zone, bool north,

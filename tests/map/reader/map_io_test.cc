@@ -29,6 +29,25 @@ bool Contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
 }
 
+// Frame `a` as read equals frame `b`, field by field (NaN == NaN); with `sources` false a's
+// source names must be empty (not read).
+void RequireFrameEqual(const MapFrame& a, const MapFrame& b, bool sources) {
+  REQUIRE(a.id == b.id);
+  REQUIRE(a.color_source == (sources ? b.color_source : ""));
+  REQUIRE(a.depth_source == (sources ? b.depth_source : ""));
+  REQUIRE(a.infrared_source == (sources ? b.infrared_source : ""));
+  REQUIRE(
+      (a.timestamp_s == b.timestamp_s || (std::isnan(a.timestamp_s) && std::isnan(b.timestamp_s))));
+  REQUIRE(a.gnss_valid() == b.gnss_valid());
+  if (b.gnss_valid()) {
+    REQUIRE(a.fix.lat_deg == b.fix.lat_deg);
+    REQUIRE(a.fix.lon_deg == b.fix.lon_deg);
+    REQUIRE(a.easting_m == b.easting_m);
+    REQUIRE(a.northing_m == b.northing_m);
+  }
+  REQUIRE(a.segment == b.segment);
+}
+
 // Overwrites a scalar int32 attribute of the root group with the raw HDF5 API.
 void SetRootIntAttribute(const std::string& path, const char* name, int32_t value) {
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
@@ -323,22 +342,8 @@ TEST_CASE("frame blocks and frame-less headers", "[map_io]") {
     REQUIRE(block.ok());
     REQUIRE(static_cast<int64_t>(block->size()) == count);
     for (int64_t i = 0; i < count; ++i) {
-      const MapFrame& a = (*block)[static_cast<size_t>(i)];
-      const MapFrame& b = map.frames[static_cast<size_t>(first + i)];
-      REQUIRE(a.id == b.id);
-      REQUIRE(a.color_source == b.color_source);
-      REQUIRE(a.depth_source == b.depth_source);
-      REQUIRE(a.infrared_source == b.infrared_source);
-      REQUIRE((a.timestamp_s == b.timestamp_s ||
-               (std::isnan(a.timestamp_s) && std::isnan(b.timestamp_s))));
-      REQUIRE(a.gnss_valid() == b.gnss_valid());
-      if (b.gnss_valid()) {
-        REQUIRE(a.fix.lat_deg == b.fix.lat_deg);
-        REQUIRE(a.fix.lon_deg == b.fix.lon_deg);
-        REQUIRE(a.easting_m == b.easting_m);
-        REQUIRE(a.northing_m == b.northing_m);
-      }
-      REQUIRE(a.segment == b.segment);
+      RequireFrameEqual((*block)[static_cast<size_t>(i)],
+                        map.frames[static_cast<size_t>(first + i)], true);
     }
   }
   Result<std::vector<MapFrame>> outside = ReadFrameRows(path, n - 1, 2);
@@ -410,22 +415,8 @@ TEST_CASE("frame sink: the frames block by block, in order, with or without sour
     REQUIRE(r->channels.size() == whole->channels.size());
     REQUIRE(r->channels[0].u8 == whole->channels[0].u8);
     for (int64_t j = 0; j < n; ++j) {
-      const MapFrame& a = got[static_cast<size_t>(j)];
-      const MapFrame& b = whole->frames[static_cast<size_t>(j)];
-      REQUIRE(a.id == b.id);
-      REQUIRE(a.color_source == (sources ? b.color_source : ""));
-      REQUIRE(a.depth_source == (sources ? b.depth_source : ""));
-      REQUIRE(a.infrared_source == (sources ? b.infrared_source : ""));
-      REQUIRE((a.timestamp_s == b.timestamp_s ||
-               (std::isnan(a.timestamp_s) && std::isnan(b.timestamp_s))));
-      REQUIRE(a.gnss_valid() == b.gnss_valid());
-      if (b.gnss_valid()) {
-        REQUIRE(a.fix.lat_deg == b.fix.lat_deg);
-        REQUIRE(a.fix.lon_deg == b.fix.lon_deg);
-        REQUIRE(a.easting_m == b.easting_m);
-        REQUIRE(a.northing_m == b.northing_m);
-      }
-      REQUIRE(a.segment == b.segment);
+      RequireFrameEqual(got[static_cast<size_t>(j)], whole->frames[static_cast<size_t>(j)],
+                        sources);
     }
   }
   // Without the sink, frame_sources = false empties the sources of the kept frames only.
