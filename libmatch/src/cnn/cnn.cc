@@ -57,19 +57,32 @@ int64_t PoolInto(const cv::Mat& out, const CnnOptions& o, std::vector<float>* fl
   }
   const int64_t channels = out.size[1];
   const int64_t per = channels > 0 ? total / channels : 0;
+  // The positions as H x W (a 3-D output is 1 x rest); cells of a g x g grid over them.
+  const int64_t height = out.dims >= 4 ? out.size[2] : 1;
+  const int64_t width = height > 0 ? per / height : 0;
+  const int64_t g = std::max<int64_t>(1, std::min<int64_t>(o.pool_grid, std::min(height, width)));
+  const int64_t gy = out.dims >= 4 ? g : 1;
   for (int64_t c = 0; c < channels; ++c) {
     const float* q = p + c * per;
-    double acc = 0.0;
-    if (o.pooling == "average") {
-      for (int64_t i = 0; i < per; ++i) acc += q[i];
-      flat->push_back(static_cast<float>(per > 0 ? acc / static_cast<double>(per) : 0.0));
-    } else {  // "gem"
-      for (int64_t i = 0; i < per; ++i) acc += std::pow(std::max<double>(q[i], 1e-6), o.gem_p);
-      const double mean = per > 0 ? acc / static_cast<double>(per) : 0.0;
-      flat->push_back(static_cast<float>(std::pow(mean, 1.0 / o.gem_p)));
+    for (int64_t r = 0; r < gy; ++r) {
+      for (int64_t k = 0; k < g; ++k) {
+        const int64_t y0 = r * height / gy, y1 = (r + 1) * height / gy;
+        const int64_t x0 = k * width / g, x1 = (k + 1) * width / g;
+        double acc = 0.0;
+        int64_t n = 0;
+        for (int64_t y = y0; y < y1; ++y) {
+          for (int64_t x = x0; x < x1; ++x, ++n) {
+            const double v = q[y * width + x];
+            acc += o.pooling == "average" ? v : std::pow(std::max<double>(v, 1e-6), o.gem_p);
+          }
+        }
+        const double mean = n > 0 ? acc / static_cast<double>(n) : 0.0;
+        flat->push_back(
+            static_cast<float>(o.pooling == "average" ? mean : std::pow(mean, 1.0 / o.gem_p)));
+      }
     }
   }
-  return channels;
+  return channels * gy * g;
 }
 
 // The network input for a CV_8UC3 BGR image: blobFromImage's NCHW blob, or for "nhwc" the same
@@ -395,6 +408,9 @@ Status CnnOptions::Validate() const {
   if (!std::isfinite(gem_p) || gem_p < 1.0 || gem_p > 16.0) {
     return bad("gem_p = " + std::to_string(gem_p) + " is outside [1, 16]");
   }
+  if (pool_grid < 1 || pool_grid > 16) {
+    return bad("pool_grid = " + std::to_string(pool_grid) + " is outside [1, 16]");
+  }
   for (size_t i = 0; i < subsample.size(); ++i) {
     if (subsample[i] < 0) {
       return bad("subsample[" + std::to_string(i) + "] = " + std::to_string(subsample[i]) + " < 0");
@@ -404,21 +420,25 @@ Status CnnOptions::Validate() const {
 }
 
 nlohmann::json CnnOptions::ToJson() const {
-  return {{"model_path", model_path},
-          {"config_path", config_path},
-          {"layers", layers},
-          {"input_width", input_width},
-          {"input_height", input_height},
-          {"scale", scale},
-          {"mean", {mean[0], mean[1], mean[2], mean[3]}},
-          {"swap_rb", swap_rb},
-          {"subsample", subsample},
-          {"model_sha256", model_sha256},
-          {"config_sha256", config_sha256},
-          {"input_layout", input_layout},
-          {"pooling", pooling},
-          {"gem_p", gem_p},
-          {"l2_normalize", l2_normalize}};
+  nlohmann::json j = {{"model_path", model_path},
+                      {"config_path", config_path},
+                      {"layers", layers},
+                      {"input_width", input_width},
+                      {"input_height", input_height},
+                      {"scale", scale},
+                      {"mean", {mean[0], mean[1], mean[2], mean[3]}},
+                      {"swap_rb", swap_rb},
+                      {"subsample", subsample},
+                      {"model_sha256", model_sha256},
+                      {"config_sha256", config_sha256},
+                      {"input_layout", input_layout},
+                      {"pooling", pooling},
+                      {"gem_p", gem_p},
+                      {"l2_normalize", l2_normalize}};
+  // Written only when not the default, so that the params of maps built before it existed (and
+  // their digests) are unchanged.
+  if (pool_grid != 1) j["pool_grid"] = pool_grid;
+  return j;
 }
 
 Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
@@ -428,7 +448,7 @@ Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
   MPR_RETURN_IF_ERROR(
       r.CheckKeys({"model_path", "config_path", "layers", "input_width", "input_height", "scale",
                    "mean", "swap_rb", "subsample", "model_sha256", "config_sha256", "input_layout",
-                   "pooling", "gem_p", "l2_normalize"}));
+                   "pooling", "gem_p", "l2_normalize", "pool_grid"}));
   MPR_RETURN_IF_ERROR(r.Read("model_path", &o.model_path));
   MPR_RETURN_IF_ERROR(r.Read("config_path", &o.config_path));
   MPR_RETURN_IF_ERROR(r.Read("layers", &o.layers));
@@ -442,6 +462,7 @@ Result<CnnOptions> CnnOptions::FromJson(const nlohmann::json& json) {
   MPR_RETURN_IF_ERROR(r.Read("input_layout", &o.input_layout));
   MPR_RETURN_IF_ERROR(r.Read("pooling", &o.pooling));
   MPR_RETURN_IF_ERROR(r.Read("gem_p", &o.gem_p));
+  MPR_RETURN_IF_ERROR(r.Read("pool_grid", &o.pool_grid));
   MPR_RETURN_IF_ERROR(r.Read("l2_normalize", &o.l2_normalize));
   if (r.Has("mean")) {
     std::vector<double> m;
@@ -568,7 +589,9 @@ CnnOptions ShippedCnnOptions() {
   o.model_path = kBuiltinPrefix + n.name;
   o.model_sha256 = n.sha256;
   // The layer, input size and pooling measured best across three datasets
-  // (docs/descriptors.md): Conv2d_11 (256 channels, stride 16), GeM p = 3, at 288 x 160.
+  // (docs/descriptors.md): Conv2d_11 (256 channels, stride 16), GeM p = 3, at 288 x 160, pooled
+  // over each cell of a 2 x 2 grid of its 10 x 18 positions (1024 values; chosen on Gardens
+  // Point and Corridor, the walking sets, Nordland held out).
   o.layers = {"MobilenetV1/MobilenetV1/Conv2d_11_pointwise/Relu6"};
   o.input_width = 288;
   o.input_height = 160;
@@ -578,6 +601,7 @@ CnnOptions ShippedCnnOptions() {
   o.scale = 1.0 / 128.0;
   o.pooling = "gem";
   o.gem_p = 3.0;
+  o.pool_grid = 2;
   o.l2_normalize = true;
   return o;
 }

@@ -205,21 +205,32 @@ TEST_CASE("shipped options: pooling, L2 normalisation, layout round-trip and are
   auto back = CnnOptions::FromJson(shipped.ToJson());
   REQUIRE(back.ok());
   CHECK(back->ToJson() == shipped.ToJson());
+  // pool_grid is written only when not 1: the params of maps built before it are unchanged,
+  // and read back as 1.
+  nlohmann::json old_params = shipped.ToJson();
+  old_params.erase("pool_grid");
+  auto old = CnnOptions::FromJson(old_params);
+  REQUIRE(old.ok());
+  CHECK(old->pool_grid == 1);
+  CHECK(!old->ToJson().contains("pool_grid"));
+  CHECK(shipped.ToJson().at("pool_grid") == 2);
   CHECK(back->input_layout == "nhwc");
   CHECK(back->pooling == "gem");
   CHECK(back->l2_normalize);
 
-  // GeM over Conv2d_11's 10 x 18 grid of 256 channels at 288 x 160, unit length; average
-  // and GeM pooling without normalisation are the channel means / generalised means of the
-  // flattened output.
+  // GeM over each 2 x 2 cell of Conv2d_11's 10 x 18 positions of 256 channels at 288 x 160,
+  // unit length; average and GeM pooling without normalisation are the channel means /
+  // generalised means of the flattened output, over all positions or over a grid's cells.
+  CHECK(shipped.pool_grid == 2);
   const std::vector<float> gem = Extract(shipped.ToJson());
-  REQUIRE(gem.size() == 256);
+  REQUIRE(gem.size() == 256 * 4);
   double n2 = 0;
   for (float v : gem) n2 += double(v) * v;
   CHECK(n2 == Approx(1.0).epsilon(1e-5));
   nlohmann::json flat = shipped.ToJson();
   flat["pooling"] = "flatten";
   flat["l2_normalize"] = false;
+  flat.erase("pool_grid");
   const std::vector<float> all = Extract(flat);
   constexpr size_t kCells = 10 * 18;
   REQUIRE(all.size() == 256 * kCells);
@@ -240,11 +251,43 @@ TEST_CASE("shipped options: pooling, L2 normalisation, layout round-trip and are
     CHECK(mean[c] == Approx(m / kCells).margin(1e-5));
     CHECK(g[c] == Approx(std::cbrt(m3 / kCells)).epsilon(1e-4));
   }
+  // Grids: cell (r, k) of a g x g grid holds rows [r 10 / g, (r + 1) 10 / g) and columns
+  // [k 18 / g, (k + 1) 18 / g); values channel-major, then cell row, cell column.
+  for (int grid : {2, 3}) {
+    nlohmann::json cells = gem_raw;
+    cells["pool_grid"] = grid;
+    const std::vector<float> gg = Extract(cells);
+    nlohmann::json cells_avg = avg;
+    cells_avg["pool_grid"] = grid;
+    const std::vector<float> ga = Extract(cells_avg);
+    const size_t per = static_cast<size_t>(grid * grid);
+    REQUIRE(gg.size() == 256 * per);
+    REQUIRE(ga.size() == 256 * per);
+    for (size_t c = 0; c < 256; c += 37) {
+      for (int r = 0; r < grid; ++r) {
+        for (int k = 0; k < grid; ++k) {
+          double m = 0, m3 = 0;
+          int n = 0;
+          for (int y = r * 10 / grid; y < (r + 1) * 10 / grid; ++y) {
+            for (int x = k * 18 / grid; x < (k + 1) * 18 / grid; ++x, ++n) {
+              const double v = all[c * kCells + static_cast<size_t>(y * 18 + x)];
+              m += v;
+              m3 += std::pow(std::max(v, 1e-6), 3.0);
+            }
+          }
+          const size_t at = c * per + static_cast<size_t>(r * grid + k);
+          CHECK(ga[at] == Approx(m / n).margin(1e-5));
+          CHECK(gg[at] == Approx(std::cbrt(m3 / n)).epsilon(1e-4));
+        }
+      }
+    }
+  }
 
   for (const auto& [key, value, text] :
        {std::tuple<const char*, nlohmann::json, const char*>{"pooling", "max", "pooling = 'max'"},
         {"input_layout", "hwc", "input_layout = 'hwc'"},
         {"gem_p", 0.5, "gem_p = 0.5"},
+        {"pool_grid", 17, "pool_grid = 17"},
         {"l2_normalize", "yes", "cnn.l2_normalize must be true or false"}}) {
     nlohmann::json bad = shipped.ToJson();
     bad[key] = value;

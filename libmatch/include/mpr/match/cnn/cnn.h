@@ -69,6 +69,11 @@ struct CnnOptions {
   /// and accept other input sizes than the network was trained at.
   std::string pooling = "flatten";
   double gem_p = 3.0;  ///< GeM exponent, in [1, 16]; used when pooling == "gem".
+  /// Pooled layers ("average", "gem"): pool each of a pool_grid x pool_grid partition of the H x W
+  /// positions (rows [r H / g, (r + 1) H / g), columns likewise) rather than all of them, giving
+  /// C x g x g values per layer (channel-major, then cell row, cell column): a coarse layout
+  /// kept, between pooling (1, the default) and flattening. In [1, 16], at most H and W.
+  int pool_grid = 1;
   /// Scale the final vector (after pooling/subsampling, all layers together) to unit L2 norm
   /// (an all-zero vector stays zero). Then L2 distance is a monotone function of cosine.
   bool l2_normalize = false;
@@ -88,8 +93,8 @@ CnnOptions ShippedCnnOptions();
 
 /// A network compiled into this library.
 struct ShippedNetwork {
-  std::string name;    ///< As in "builtin:<name>".
-  std::string sha256;  ///< Hex SHA-256 of `bytes`.
+  std::string name;                      ///< As in "builtin:<name>".
+  std::string sha256;                    ///< Hex SHA-256 of `bytes`.
   const unsigned char* bytes = nullptr;  ///< Static storage, never freed.
   size_t size = 0;
 };
