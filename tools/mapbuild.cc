@@ -148,12 +148,13 @@ int main(int argc, char** argv) {
   std::optional<int> cnn_input_size;
   app.add_option("--cnn-input-size", cnn_input_size, "CNN input width and height, pixels");
   std::string cnn_options;
-  app.add_option("--cnn-options", cnn_options,
-                 "JSON object of cnn/color params (input_layout nchw|nhwc, swap_rb, mean, scale, "
-                 "input_width, input_height, layers, pooling flatten|average|gem, gem_p, pool_grid, "
-                 "l2_normalize, subsample, or subsample_count N with subsample_seed S for N "
-                 "randomly drawn values) over the shipped network's options, or over the "
-                 "plain defaults with --cnn-model");
+  app.add_option(
+      "--cnn-options", cnn_options,
+      "JSON object of cnn/color params (input_layout nchw|nhwc, swap_rb, mean, scale, "
+      "input_width, input_height, layers, pooling flatten|average|gem, gem_p, pool_grid, "
+      "l2_normalize, subsample, or subsample_count N with subsample_seed S for N "
+      "randomly drawn values) over the shipped network's options, or over the "
+      "plain defaults with --cnn-model");
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     o.calibrate = !no_calibration;

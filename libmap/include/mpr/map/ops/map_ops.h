@@ -320,20 +320,19 @@ struct FileOpReport {
 /// and its frames block by block (ReadFrameRows) only to collect the fixes and id hashes
 /// (into anonymous temporary files, std::tmpfile) and the string widths, chooses the channels,
 /// the zone (ChooseMapZoneStreamed over the spilled fixes) and segments and checks id
-/// uniqueness (spilled hashes searched in runs; equal hashes resolved on the ids); a second pass reads each input's frames and kept channels'
-/// rows block by block (ReadFrameRows, ReadChannelRows, checksums verified; MergeOptions::
-/// block_rows), validates each block's frames and rows as merged (ValidateRouteMap on that
-/// piece of the output) and appends them to the output (StreamedMapWriter, map_writer.h).
-/// Peak memory: one block (about 8 MiB), one run of 2^18 id hashes, the output grid's cells
-/// (the writer builds the grid from the positions it wrote, GridIndex::BuildStreamed), every
-/// input's header (segments, provenance, channel headers) and one copy of each embedded
-/// network; nothing per output frame (docs/benchmarks.md, "Map merge"). Temporary disk: 24
-/// bytes per output frame. The
-/// output is atomic (temporary name, renamed when complete; on error nothing is left). Refuses
-/// (kInvalidArgument) an empty input list, an input given twice and an output path that names
-/// an input (SameFile). One input is accepted (a copy with a merge entry). Inputs are never
-/// opened for writing; an input whose frame or segment count changes between the passes is
-/// kIoError.
+/// uniqueness (spilled hashes searched in runs; equal hashes resolved on the ids); a second pass
+/// reads each input's frames and kept channels' rows block by block (ReadFrameRows,
+/// ReadChannelRows, checksums verified; MergeOptions::block_rows), validates each block's frames
+/// and rows as merged (ValidateRouteMap on that piece of the output) and appends them to the output
+/// (StreamedMapWriter, map_writer.h). Peak memory: one block (about 8 MiB), one run of 2^18 id
+/// hashes, the output grid's cells (the writer builds the grid from the positions it wrote,
+/// GridIndex::BuildStreamed), every input's header (segments, provenance, channel headers) and one
+/// copy of each embedded network; nothing per output frame (docs/benchmarks.md, "Map merge").
+/// Temporary disk: 24 bytes per output frame. The output is atomic (temporary name, renamed when
+/// complete; on error nothing is left). Refuses (kInvalidArgument) an empty input list, an input
+/// given twice and an output path that names an input (SameFile). One input is accepted (a copy
+/// with a merge entry). Inputs are never opened for writing; an input whose frame or segment count
+/// changes between the passes is kIoError.
 Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
                                    const std::string& output_path, const MergeOptions& options,
                                    MergeSummary* summary = nullptr);
