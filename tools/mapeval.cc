@@ -107,9 +107,11 @@ int main(int argc, char** argv) {
       }
       const nlohmann::json user = d.channel_params.value("cnn/color", nlohmann::json::object());
       if (user.is_object() && !user.contains("model_path")) {
-        nlohmann::json base = mpr::match::ShippedCnnOptions().ToJson();
-        for (auto it = user.begin(); it != user.end(); ++it) base[it.key()] = it.value();
-        d.channel_params["cnn/color"] = base;
+        auto cnn = mpr::match::ApplyCnnOverrides(mpr::match::ShippedCnnOptions(), user);
+        if (!cnn.ok()) {
+          return mpr::tools::Fail(cnn.status().WithContext("--channel-params cnn/color"));
+        }
+        d.channel_params["cnn/color"] = cnn->ToJson();
       }
     }
     std::unique_ptr<mpr::tools::Progress> bar;

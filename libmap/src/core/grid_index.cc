@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <numeric>
 #include <string>
 #include <utility>
@@ -140,17 +139,59 @@ Result<GridIndex> GridIndex::BuildStreamed(int64_t num_frames, double cell_size_
   GridIndex g;
   g.cell_size_m = cell_size_m;
   {
-    std::map<std::pair<int64_t, int64_t>, int64_t> counts;  // sorted by (cx, cy), as Build
-    MPR_RETURN_IF_ERROR(each([&](int64_t, int64_t cx, int64_t cy) { ++counts[{cx, cy}]; }));
-    g.cell_x.reserve(counts.size());
-    g.cell_y.reserve(counts.size());
-    g.cell_offset.reserve(counts.size() + 1);
+    // Cells and their counts as sorted (cx, cy, count) records, 24 bytes per cell: each block's
+    // cells are sorted and counted, then merged into the total (at most twice the cells held).
+    struct CellCount {
+      int64_t cx, cy, count;
+      bool operator<(const CellCount& o) const { return cx < o.cx || (cx == o.cx && cy < o.cy); }
+    };
+    std::vector<CellCount> total_cells, block_cells, merged;
+    auto fold = [&] {
+      std::sort(block_cells.begin(), block_cells.end());
+      size_t w = 0;  // counted in place
+      for (size_t i = 0; i < block_cells.size(); ++i) {
+        if (w > 0 && !(block_cells[w - 1] < block_cells[i])) {
+          block_cells[w - 1].count += block_cells[i].count;
+        } else {
+          block_cells[w++] = block_cells[i];
+        }
+      }
+      block_cells.resize(w);
+      merged.clear();
+      merged.reserve(total_cells.size() + block_cells.size());
+      size_t a = 0, b = 0;
+      while (a < total_cells.size() || b < block_cells.size()) {
+        if (b == block_cells.size() ||
+            (a < total_cells.size() && total_cells[a] < block_cells[b])) {
+          merged.push_back(total_cells[a++]);
+        } else if (a == total_cells.size() || block_cells[b] < total_cells[a]) {
+          merged.push_back(block_cells[b++]);
+        } else {
+          merged.push_back(
+              {total_cells[a].cx, total_cells[a].cy, total_cells[a].count + block_cells[b].count});
+          ++a;
+          ++b;
+        }
+      }
+      total_cells.swap(merged);
+      merged = {};
+      block_cells.clear();
+    };
+    MPR_RETURN_IF_ERROR(each([&](int64_t, int64_t cx, int64_t cy) {
+      block_cells.push_back({cx, cy, 1});
+      if (static_cast<int64_t>(block_cells.size()) >= block_frames) fold();
+    }));
+    fold();
+    block_cells = {};
+    g.cell_x.reserve(total_cells.size());
+    g.cell_y.reserve(total_cells.size());
+    g.cell_offset.reserve(total_cells.size() + 1);
     int64_t at = 0;
-    for (const auto& [cell, count] : counts) {
+    for (const CellCount& c : total_cells) {
       g.cell_offset.push_back(at);
-      g.cell_x.push_back(cell.first);
-      g.cell_y.push_back(cell.second);
-      at += count;
+      g.cell_x.push_back(c.cx);
+      g.cell_y.push_back(c.cy);
+      at += c.count;
     }
     g.cell_offset.push_back(at);
   }

@@ -10,11 +10,12 @@
 #include <map>
 #include <memory>
 #include <set>
-#include <tuple>
+#include <type_traits>
 #include <unordered_map>
 #include <utility>
 #ifdef __GLIBC__
 #include <malloc.h>
+#include <unistd.h>
 #endif
 
 #include "map_ops_internal.h"
@@ -368,6 +369,10 @@ Status MergeOptions::Validate() const {
                                    " must be 0 (inputs' size) or a finite size > 0 metres");
   }
   if (tool.empty()) return Status::InvalidArgument("tool must not be empty");
+  if (id_hash_run < 0) {
+    return Status::InvalidArgument("id_hash_run = " + std::to_string(id_hash_run) +
+                                   " must be >= 0");
+  }
   if (block_rows < 0) {
     return Status::InvalidArgument("block_rows = " + std::to_string(block_rows) + " must be >= 0");
   }
@@ -464,23 +469,23 @@ void ReleaseFreedMemory() {
 #endif
 }
 
-// Fixed-size records in an anonymous temporary file (std::tmpfile: deleted when closed, and by
-// the system if the process dies), written in order and read back block by block: the merge's
-// per-frame values (id hashes, fixes) go here, not into memory.
+// Fixed-size records (trivially copyable) in a temporary file beside the merge's output (on
+// the output's file system, whatever /tmp is), unlinked as soon as it is open so that it
+// vanishes when closed or when the process dies; written in order and read back block by
+// block: the merge's per-frame values (id hashes, fixes) go here, not into memory.
 template <typename T>
 class SpillFile {
+  static_assert(std::is_trivially_copyable_v<T>, "records are copied as bytes");
+
  public:
-  SpillFile() = default;
+  explicit SpillFile(std::string near_path) : near_path_(std::move(near_path)) {}
   SpillFile(const SpillFile&) = delete;
   SpillFile& operator=(const SpillFile&) = delete;
   ~SpillFile() {
     if (file_ != nullptr) std::fclose(file_);
   }
   Status Append(const T& value) {
-    if (file_ == nullptr) {
-      file_ = std::tmpfile();
-      if (file_ == nullptr) return Failure("creating");
-    }
+    if (file_ == nullptr) MPR_RETURN_IF_ERROR(Open());
     buffer_.push_back(value);
     ++size_;
     return buffer_.size() >= kBuffer ? Flush() : Status::Ok();
@@ -491,38 +496,68 @@ class SpillFile {
     MPR_RETURN_IF_ERROR(Flush());
     out->resize(static_cast<size_t>(count));
     if (count == 0) return Status::Ok();
-    if (file_ == nullptr || first < 0 || count > size_ - first ||
-        fseeko(file_, static_cast<off_t>(first) * static_cast<off_t>(sizeof(T)), SEEK_SET) != 0 ||
+    if (file_ == nullptr || first < 0 || count > size_ - first) {
+      return Status::Internal("merge: records " + std::to_string(first) + " + " +
+                              std::to_string(count) + " of a spill file of " +
+                              std::to_string(size_));
+    }
+    errno = 0;
+    if (fseeko(file_, static_cast<off_t>(first) * static_cast<off_t>(sizeof(T)), SEEK_SET) != 0 ||
         std::fread(out->data(), sizeof(T), out->size(), file_) != out->size()) {
-      return Failure("reading");
+      return Failure("reading", std::ferror(file_) != 0);
     }
     return Status::Ok();
   }
 
  private:
   static constexpr size_t kBuffer = size_t{1} << 14;
+  Status Open() {
+    std::filesystem::path p(near_path_);
+    std::string name = (p.parent_path().empty() ? std::string() : p.parent_path().string() + "/") +
+                       "." + p.filename().string() + ".spill-XXXXXX";
+    const int fd = mkstemp(name.data());
+    if (fd < 0) return Failure("creating", true, name);
+    unlink(name.c_str());  // nameless from now on: removed when closed
+    file_ = fdopen(fd, "w+b");
+    if (file_ == nullptr) {
+      const Status s = Failure("opening", true, name);
+      close(fd);
+      return s;
+    }
+    return Status::Ok();
+  }
   Status Flush() {
     if (buffer_.empty()) return Status::Ok();
+    errno = 0;
     if (fseeko(file_, 0, SEEK_END) != 0 ||
         std::fwrite(buffer_.data(), sizeof(T), buffer_.size(), file_) != buffer_.size()) {
-      return Failure("writing");
+      return Failure("writing", true);
     }
     buffer_.clear();
     return Status::Ok();
   }
-  static Status Failure(const char* what) {
-    return Status::IoError(std::string("merge: ") + what +
-                           " a temporary file (std::tmpfile): " + std::strerror(errno));
+  Status Failure(const char* what, bool with_errno, const std::string& name = "") const {
+    return Status::IoError(std::string("merge: ") + what + " a temporary file beside " +
+                           near_path_ + (name.empty() ? "" : " (" + name + ")") +
+                           (with_errno && errno != 0 ? std::string(": ") + std::strerror(errno)
+                                                     : std::string(": short read")));
   }
+  std::string near_path_;
   std::FILE* file_ = nullptr;
   std::vector<T> buffer_;
   int64_t size_ = 0;
 };
 
+// A valid fix's coordinates, as spilled.
+struct SpilledFix {
+  double lat_deg;
+  double lon_deg;
+};
+
 // Frames' values read back from a spill file at a time, and id hashes sorted at a time in the
-// repeated-id search (MergeMapFiles: 512 KiB and 2 MiB).
+// repeated-id search (MergeMapFiles: 512 KiB and 8 MiB; one pass over the hashes per run).
 constexpr int64_t kSpillBlock = int64_t{1} << 16;
-constexpr int64_t kHashRun = int64_t{1} << 18;
+constexpr int64_t kHashRun = int64_t{1} << 20;
 
 // 64-bit FNV-1a of a frame id: the streaming merge keeps only these (and resolves equal hashes
 // exactly), not every id string.
@@ -596,8 +631,8 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   std::vector<std::vector<ChannelExtent>> extents(n_in);
   // Per-frame values, spilled to temporary files rather than held: the valid fixes (for the
   // zone) and the merged ids' hashes (for the clash check).
-  SpillFile<std::pair<double, double>> fixes;
-  SpillFile<uint64_t> id_hashes;
+  SpillFile<SpilledFix> fixes(output_path);
+  SpillFile<uint64_t> id_hashes(output_path);
   std::vector<int64_t> frame_base(n_in, 0);
   std::set<std::string> network_seen;
   StreamedMapLayout layout;
@@ -649,13 +684,16 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   RouteMap out;
   MPR_RETURN_IF_ERROR(PlanMerge(in, opts, &plan, &out));
   if (fixes.size() > 0) {
-    std::vector<std::pair<double, double>> block;
+    std::vector<SpilledFix> block;
     auto read = [&](int64_t first, int64_t count, std::vector<double>* lat,
                     std::vector<double>* lon) -> Status {
       MPR_RETURN_IF_ERROR(fixes.Read(first, count, &block));
       lat->resize(block.size());
       lon->resize(block.size());
-      for (size_t i = 0; i < block.size(); ++i) std::tie((*lat)[i], (*lon)[i]) = block[i];
+      for (size_t i = 0; i < block.size(); ++i) {
+        (*lat)[i] = block[i].lat_deg;
+        (*lon)[i] = block[i].lon_deg;
+      }
       return Status::Ok();
     };
     MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZoneStreamed(fixes.size(), kSpillBlock, read));
@@ -669,7 +707,7 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   // order, as MergeMaps reports it.
   std::set<uint64_t> repeated;
   {
-    const int64_t run_size = opts.block_rows > 0 ? opts.block_rows : kHashRun;
+    const int64_t run_size = opts.id_hash_run > 0 ? opts.id_hash_run : kHashRun;
     const uint64_t runs =
         static_cast<uint64_t>(std::max<int64_t>(1, (id_hashes.size() + run_size - 1) / run_size));
     std::vector<uint64_t> block, run;

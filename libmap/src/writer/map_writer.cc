@@ -523,28 +523,28 @@ Status StreamedMapWriter::AppendChannelRows(size_t channel, const Channel& rows)
 namespace {
 
 // Frames per block and frame indices per run of the streamed grid build (GridIndex::
-// BuildStreamed): 1 MiB of positions read back and 2 MiB of frame indices at a time.
+// BuildStreamed): 1 MiB of positions read back and 8 MiB of frame indices at a time (one pass
+// over the positions per run).
 constexpr int64_t kGridBlockFrames = int64_t{1} << 16;
-constexpr int64_t kGridRunEntries = int64_t{1} << 18;
+constexpr int64_t kGridRunEntries = int64_t{1} << 20;
 
 // The grid index over the positions written to `root`'s /frames (read back block by block;
-// a frame whose lat/lon is not a valid fix counts as unpositioned, as GridIndex::Build is
-// given NaN for it), written as WriteGrid writes one, without holding the positions or the
-// whole frame index.
+// a frame whose gnss_valid is 0, i.e. whose lat/lon is not a valid fix, counts as
+// unpositioned, as GridIndex::Build is given NaN for it), written as WriteGrid writes one,
+// without holding the positions or the whole frame index.
 Status WriteStreamedGrid(h5::Group& root, int64_t frames, double cell_size_m) {
   MPR_ASSIGN_OR_RETURN(h5::Group in, root.OpenGroup("frames"));
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("grid"));
-  std::vector<double> lat, lon;
+  std::vector<uint8_t> valid;
   std::vector<uint64_t> dims;
   auto read = [&](int64_t first, int64_t count, std::vector<double>* e,
                   std::vector<double>* n) -> Status {
     const uint64_t f = static_cast<uint64_t>(first), c = static_cast<uint64_t>(count);
     MPR_RETURN_IF_ERROR(in.ReadRows("easting_m", f, c, e, &dims));
     MPR_RETURN_IF_ERROR(in.ReadRows("northing_m", f, c, n, &dims));
-    MPR_RETURN_IF_ERROR(in.ReadRows("lat_deg", f, c, &lat, &dims));
-    MPR_RETURN_IF_ERROR(in.ReadRows("lon_deg", f, c, &lon, &dims));
+    MPR_RETURN_IF_ERROR(in.ReadRows("gnss_valid", f, c, &valid, &dims));
     for (size_t i = 0; i < e->size(); ++i) {
-      if (!(std::isfinite(lat[i]) && std::isfinite(lon[i]))) (*e)[i] = (*n)[i] = kNaN;
+      if (valid[i] == 0) (*e)[i] = (*n)[i] = kNaN;
     }
     return Status::Ok();
   };

@@ -1120,9 +1120,9 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
     Result<RouteMap> mem = MergeMaps({&back[0], &back[1]}, named);
     REQUIRE(!mem.ok());
     // Small blocks: the id hashes are searched in many runs (hash mod runs), same answer.
-    for (int64_t block_rows : {int64_t{0}, int64_t{3}}) {
+    for (int64_t run : {int64_t{0}, int64_t{3}}) {
       MergeOptions o;
-      o.block_rows = block_rows;
+      o.id_hash_run = run;
       auto r = MergeMapFiles(twice, dir.File("clash.h5"), o);
       REQUIRE(!r.ok());
       CHECK(r.status().ToString() == mem.status().ToString());

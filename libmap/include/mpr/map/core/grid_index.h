@@ -42,7 +42,8 @@ struct GridIndex {
   /// the positions or the whole frame_index: one pass over the positions, `block_frames` (>= 1)
   /// at a time, finds the cells; then frame_index goes to `write` in runs of whole cells of at
   /// most `max_entries` (>= 1) entries (a larger cell is a run of its own), one more pass over
-  /// the positions per run. Memory: the cells, one block of positions and one run. Returns
+  /// the positions per run. Memory: the cells (24 bytes each, up to twice that while
+  /// counting), one block of positions and one run. Returns
   /// the cells, offsets and cell size with frame_index left empty (its entries went to
   /// `write`; `write` is not called for an index without entries). Errors: Build's (naming
   /// the frame), an argument out of range, and whatever `read` or `write` returns.

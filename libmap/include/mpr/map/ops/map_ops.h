@@ -76,10 +76,13 @@ struct MergeOptions {
   /// Provenance entry of the merge: tool name written as Provenance::tool.
   std::string tool = "mapmerge";
   /// MergeMapFiles: frames and rows of an input read, validated and written at a time, >= 0;
-  /// 0 = about 8 MiB of frame records and descriptors (at least 1024 rows); when set, also the
-  /// id hashes sorted at a time in the search for repeated ids (0 = 2^18). The result does not
-  /// depend on it.
+  /// 0 = about 8 MiB of frame records and descriptors (at least 1024 rows). The result does
+  /// not depend on it.
   int64_t block_rows = 0;
+  /// MergeMapFiles: id hashes sorted in memory at a time in the search for repeated ids, >= 0;
+  /// 0 = 2^20 (8 MiB). Each run is one pass over the spilled hashes, so small values are for
+  /// tests only. The result does not depend on it.
+  int64_t id_hash_run = 0;
 
   Status Validate() const;  ///< Checks field values alone (not against the inputs).
 };
@@ -318,21 +321,22 @@ struct FileOpReport {
 /// the inputs are streamed so that memory does not grow with their number or size: a first
 /// pass reads each input's header (no frames, grid or rows: ReadOptions::load_frames false)
 /// and its frames block by block (ReadFrameRows) only to collect the fixes and id hashes
-/// (into anonymous temporary files, std::tmpfile) and the string widths, chooses the channels,
-/// the zone (ChooseMapZoneStreamed over the spilled fixes) and segments and checks id
+/// (into temporary files beside the output, unlinked once open) and the string widths, chooses the
+/// channels, the zone (ChooseMapZoneStreamed over the spilled fixes) and segments and checks id
 /// uniqueness (spilled hashes searched in runs; equal hashes resolved on the ids); a second pass
 /// reads each input's frames and kept channels' rows block by block (ReadFrameRows,
 /// ReadChannelRows, checksums verified; MergeOptions::block_rows), validates each block's frames
 /// and rows as merged (ValidateRouteMap on that piece of the output) and appends them to the output
-/// (StreamedMapWriter, map_writer.h). Peak memory: one block (about 8 MiB), one run of 2^18 id
-/// hashes, the output grid's cells (the writer builds the grid from the positions it wrote,
-/// GridIndex::BuildStreamed), every input's header (segments, provenance, channel headers) and one
-/// copy of each embedded network; nothing per output frame (docs/benchmarks.md, "Map merge").
-/// Temporary disk: 24 bytes per output frame. The output is atomic (temporary name, renamed when
-/// complete; on error nothing is left). Refuses (kInvalidArgument) an empty input list, an input
-/// given twice and an output path that names an input (SameFile). One input is accepted (a copy
-/// with a merge entry). Inputs are never opened for writing; an input whose frame or segment count
-/// changes between the passes is kIoError.
+/// (StreamedMapWriter, map_writer.h). Peak memory: one block (about 8 MiB), one run of 2^20 id
+/// hashes (8 MiB), the output grid's cells (24 bytes per non-empty cell, twice that while they
+/// are counted; the writer builds the grid from the positions it wrote, GridIndex::
+/// BuildStreamed), every input's header (segments, provenance, channel headers) and one copy of
+/// each embedded network; nothing else per output frame (docs/benchmarks.md, "Map merge").
+/// Temporary disk beside the output: 24 bytes per output frame. The output is atomic (temporary
+/// name, renamed when complete; on error nothing is left). Refuses (kInvalidArgument) an empty
+/// input list, an input given twice and an output path that names an input (SameFile). One input is
+/// accepted (a copy with a merge entry). Inputs are never opened for writing; an input whose frame
+/// or segment count changes between the passes is kIoError.
 Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
                                    const std::string& output_path, const MergeOptions& options,
                                    MergeSummary* summary = nullptr);

@@ -58,10 +58,12 @@ struct ReadOptions {
   /// Set: the frames are handed to this function in order, in blocks of at most
   /// kFrameSinkBlockRows frames (`first` = index of the block's first frame, `total` = the map's
   /// frame count; the function may move the frames out of `block`), instead of being kept in
-  /// RouteMap::frames, which stays empty. The checks are the same as without it; a non-OK status it
-  /// returns ends the read with that status. Lets a reader keep the frames in a form of its own
-  /// (the matcher's compact frame table) without ever holding every frame as a MapFrame. Needs
-  /// load_frames = true.
+  /// RouteMap::frames, which stays empty. The checks are the same as without it (for a file with
+  /// several faults the first one reported may differ: a block's faults are found before the next
+  /// block is read); a non-OK status it returns ends the read with that status. It is called with
+  /// the process-wide HDF5 lock held: it must not wait for another thread's map I/O. Lets a reader
+  /// keep the frames in a form of its own (the matcher's compact frame table) without ever holding
+  /// every frame as a MapFrame. Needs load_frames = true.
   std::function<Status(int64_t first, int64_t total, std::vector<MapFrame>* block)> frame_sink;
   /// Verify HDF5 Fletcher32 checksums of chunked datasets while reading (a mismatch is kCorrupt
   /// naming the dataset). false skips the check (faster; corruption may go unnoticed).

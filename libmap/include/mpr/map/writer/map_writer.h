@@ -48,8 +48,9 @@ struct StreamedMapLayout {
 /// successful Finish removes the temporary file.
 /// Validation is split: the caller validates each piece's content (MergeMapFiles runs
 /// ValidateRouteMap on every input piece); the writer checks shapes and counts as rows arrive
-/// and, in Finish, that every frame and row was written, the segments cover the frames, the
-/// grid index matches the written positions and the vocabulary is valid.
+/// and, in Finish, that every frame and row was written, the segments cover the frames and
+/// the vocabulary is valid; the grid index is built by Finish from the written positions, so it
+/// matches them by construction.
 /// Threads: holds the process-wide HDF5 lock from Create until it is destroyed; use it from
 /// one thread (other threads' map I/O waits meanwhile).
 class StreamedMapWriter {

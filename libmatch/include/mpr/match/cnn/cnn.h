@@ -72,7 +72,9 @@ struct CnnOptions {
   /// Pooled layers ("average", "gem"): pool each of a pool_grid x pool_grid partition of the H x W
   /// positions (rows [r H / g, (r + 1) H / g), columns likewise) rather than all of them, giving
   /// C x g x g values per layer (channel-major, then cell row, cell column): a coarse layout
-  /// kept, between pooling (1, the default) and flattening. In [1, 16], at most H and W.
+  /// kept, between pooling (1, the default) and flattening. In [1, 16]; a layer with fewer
+  /// positions than g along a side uses g = min(H, W) (a 3-D output, C x rest, is pooled as
+  /// one cell). Unused by "flatten".
   int pool_grid = 1;
   /// Scale the final vector (after pooling/subsampling, all layers together) to unit L2 norm
   /// (an all-zero vector stays zero). Then L2 distance is a monotone function of cosine.
