@@ -22,6 +22,38 @@ bool CellOf(double v, double cell_size_m, int64_t* cell) {
   return true;
 }
 
+// Frame `frame`'s cell: false in *indexed for a frame without a fix (both NaN), an error naming
+// the frame for a half or non-finite position or one too large for the cell size.
+Status PositionCell(int64_t frame, double e, double n, double cell_size_m, bool* indexed,
+                    int64_t* cx, int64_t* cy) {
+  *indexed = !(std::isnan(e) && std::isnan(n));
+  if (!*indexed) return Status::Ok();
+  if (!std::isfinite(e) || !std::isfinite(n)) {
+    return Status::InvalidArgument("grid index: frame " + std::to_string(frame) +
+                                   " has position (" + Num(e, 17) + ", " + Num(n, 17) +
+                                   "); expected both finite or both NaN (no fix)");
+  }
+  if (!CellOf(e, cell_size_m, cx) || !CellOf(n, cell_size_m, cy)) {
+    return Status::InvalidArgument("grid index: frame " + std::to_string(frame) + " position (" +
+                                   Num(e, 17) + ", " + Num(n, 17) +
+                                   ") is too large for cell size " + Num(cell_size_m, 17) + " m");
+  }
+  return Status::Ok();
+}
+
+// The first cell of g in [lo, hi) not less than (cx, cy) in the cells' (x, y) order, or hi.
+size_t FirstCellNotLess(const GridIndex& g, size_t lo, size_t hi, int64_t cx, int64_t cy) {
+  while (lo < hi) {
+    const size_t mid = lo + (hi - lo) / 2;
+    if (g.cell_x[mid] < cx || (g.cell_x[mid] == cx && g.cell_y[mid] < cy)) {
+      lo = mid + 1;
+    } else {
+      hi = mid;
+    }
+  }
+  return lo;
+}
+
 // The single distance predicate shared by the index and any brute-force reference:
 // squared Euclidean distance <= squared radius.
 inline bool Within(double e, double n, double qe, double qn, double r2) {
@@ -50,20 +82,11 @@ Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
   std::vector<int64_t>& order = g.frame_index;
   order.reserve(easting_m.size());
   for (size_t i = 0; i < easting_m.size(); ++i) {
-    const double e = easting_m[i], n = northing_m[i];
-    if (std::isnan(e) && std::isnan(n)) continue;  // No fix.
-    if (!std::isfinite(e) || !std::isfinite(n)) {
-      return Status::InvalidArgument("grid index: frame " + std::to_string(i) + " has position (" +
-                                     Num(e, 17) + ", " + Num(n, 17) +
-                                     "); expected both finite or both NaN (no fix)");
-    }
+    bool indexed = false;
     int64_t cx = 0, cy = 0;
-    if (!CellOf(e, cell_size_m, &cx) || !CellOf(n, cell_size_m, &cy)) {
-      return Status::InvalidArgument("grid index: frame " + std::to_string(i) + " position (" +
-                                     Num(e, 17) + ", " + Num(n, 17) +
-                                     ") is too large for cell size " + Num(cell_size_m, 17) + " m");
-    }
-    order.push_back(static_cast<int64_t>(i));
+    MPR_RETURN_IF_ERROR(PositionCell(static_cast<int64_t>(i), easting_m[i], northing_m[i],
+                                     cell_size_m, &indexed, &cx, &cy));
+    if (indexed) order.push_back(static_cast<int64_t>(i));
   }
   order.shrink_to_fit();
   auto cell = [&](int64_t f) {
@@ -118,19 +141,12 @@ Result<GridIndex> GridIndex::BuildStreamed(int64_t num_frames, double cell_size_
                                 " positions for " + std::to_string(n) + " frames");
       }
       for (int64_t i = 0; i < n; ++i) {
-        const double e = east[static_cast<size_t>(i)], no = north[static_cast<size_t>(i)];
-        if (std::isnan(e) && std::isnan(no)) continue;  // No fix.
-        if (!std::isfinite(e) || !std::isfinite(no)) {
-          return Status::InvalidArgument("grid index: frame " + std::to_string(b + i) +
-                                         " has position (" + Num(e, 17) + ", " + Num(no, 17) +
-                                         "); expected both finite or both NaN (no fix)");
-        }
+        bool indexed = false;
         int64_t cx = 0, cy = 0;
-        if (!CellOf(e, cell_size_m, &cx) || !CellOf(no, cell_size_m, &cy)) {
-          return Status::InvalidArgument(
-              "grid index: frame " + std::to_string(b + i) + " position (" + Num(e, 17) + ", " +
-              Num(no, 17) + ") is too large for cell size " + Num(cell_size_m, 17) + " m");
-        }
+        MPR_RETURN_IF_ERROR(PositionCell(b + i, east[static_cast<size_t>(i)],
+                                         north[static_cast<size_t>(i)], cell_size_m, &indexed, &cx,
+                                         &cy));
+        if (!indexed) continue;  // No fix.
         fn(b + i, cx, cy);
       }
     }
@@ -140,49 +156,36 @@ Result<GridIndex> GridIndex::BuildStreamed(int64_t num_frames, double cell_size_
   g.cell_size_m = cell_size_m;
   {
     // Cells and their counts as sorted (cx, cy, count) records, 24 bytes per cell: each block's
-    // cells are sorted and counted, then merged into the total (at most twice the cells held).
+    // cells are appended, sorted and merged into the counted ones (inplace_merge's buffer: at
+    // most twice the cells held).
     struct CellCount {
       int64_t cx, cy, count;
       bool operator<(const CellCount& o) const { return cx < o.cx || (cx == o.cx && cy < o.cy); }
     };
-    std::vector<CellCount> total_cells, block_cells, merged;
+    std::vector<CellCount> total_cells;
+    size_t counted = 0;  // total_cells[0, counted) sorted with distinct cells
     auto fold = [&] {
-      std::sort(block_cells.begin(), block_cells.end());
-      size_t w = 0;  // counted in place
-      for (size_t i = 0; i < block_cells.size(); ++i) {
-        if (w > 0 && !(block_cells[w - 1] < block_cells[i])) {
-          block_cells[w - 1].count += block_cells[i].count;
+      std::sort(total_cells.begin() + static_cast<std::ptrdiff_t>(counted), total_cells.end());
+      std::inplace_merge(total_cells.begin(),
+                         total_cells.begin() + static_cast<std::ptrdiff_t>(counted),
+                         total_cells.end());
+      size_t w = 0;  // equal neighbours summed in place
+      for (size_t i = 0; i < total_cells.size(); ++i) {
+        if (w > 0 && !(total_cells[w - 1] < total_cells[i])) {
+          total_cells[w - 1].count += total_cells[i].count;
         } else {
-          block_cells[w++] = block_cells[i];
+          total_cells[w++] = total_cells[i];
         }
       }
-      block_cells.resize(w);
-      merged.clear();
-      merged.reserve(total_cells.size() + block_cells.size());
-      size_t a = 0, b = 0;
-      while (a < total_cells.size() || b < block_cells.size()) {
-        if (b == block_cells.size() ||
-            (a < total_cells.size() && total_cells[a] < block_cells[b])) {
-          merged.push_back(total_cells[a++]);
-        } else if (a == total_cells.size() || block_cells[b] < total_cells[a]) {
-          merged.push_back(block_cells[b++]);
-        } else {
-          merged.push_back(
-              {total_cells[a].cx, total_cells[a].cy, total_cells[a].count + block_cells[b].count});
-          ++a;
-          ++b;
-        }
-      }
-      total_cells.swap(merged);
-      merged = {};
-      block_cells.clear();
+      total_cells.resize(w);
+      counted = w;
     };
     MPR_RETURN_IF_ERROR(each([&](int64_t, int64_t cx, int64_t cy) {
-      block_cells.push_back({cx, cy, 1});
-      if (static_cast<int64_t>(block_cells.size()) >= block_frames) fold();
+      total_cells.push_back({cx, cy, 1});
+      if (static_cast<int64_t>(total_cells.size() - counted) >= block_frames) fold();
     }));
     fold();
-    block_cells = {};
+    total_cells.shrink_to_fit();
     g.cell_x.reserve(total_cells.size());
     g.cell_y.reserve(total_cells.size());
     g.cell_offset.reserve(total_cells.size() + 1);
@@ -197,9 +200,6 @@ Result<GridIndex> GridIndex::BuildStreamed(int64_t num_frames, double cell_size_
   }
   const int64_t total = g.cell_offset.back();
   const size_t cells = g.num_cells();
-  auto less = [&](size_t c, int64_t cx, int64_t cy) {
-    return g.cell_x[c] < cx || (g.cell_x[c] == cx && g.cell_y[c] < cy);
-  };
   std::vector<int64_t> run, fill;
   for (size_t c0 = 0; c0 < cells;) {
     size_t c1 = c0 + 1;  // the run: cells [c0, c1)
@@ -209,15 +209,7 @@ Result<GridIndex> GridIndex::BuildStreamed(int64_t num_frames, double cell_size_
     fill.assign(c1 - c0, 0);
     bool changed = false;  // the reader gave other positions than in the first pass
     MPR_RETURN_IF_ERROR(each([&](int64_t frame, int64_t cx, int64_t cy) {
-      size_t lo = c0, hi = c1;  // the first cell of the run >= (cx, cy)
-      while (lo < hi) {
-        const size_t mid = lo + (hi - lo) / 2;
-        if (less(mid, cx, cy)) {
-          lo = mid + 1;
-        } else {
-          hi = mid;
-        }
-      }
+      const size_t lo = FirstCellNotLess(g, c0, c1, cx, cy);
       if (lo == c1 || g.cell_x[lo] != cx || g.cell_y[lo] != cy) return;  // not in the run
       int64_t& k = fill[lo - c0];
       if (g.cell_offset[lo] + k >= g.cell_offset[lo + 1]) {
@@ -277,21 +269,9 @@ std::vector<int64_t> GridIndex::FramesWithin(const std::vector<double>& frame_ea
     const int64_t x0 = static_cast<int64_t>(lo_x), x1 = static_cast<int64_t>(hi_x);
     const int64_t y0 = static_cast<int64_t>(lo_y), y1 = static_cast<int64_t>(hi_y);
     // Cells are sorted by (x, y): find the first cell >= (x0, y0), then walk.
-    size_t lo = 0, hi = num_cells();
-    auto less = [&](size_t c, int64_t x, int64_t y) {
-      return cell_x[c] < x || (cell_x[c] == x && cell_y[c] < y);
-    };
+    size_t lo = 0;
     for (int64_t x = x0; x <= x1; ++x) {
-      // Binary search for the first cell not less than (x, y0) in [lo, num_cells).
-      hi = num_cells();
-      while (lo < hi) {
-        const size_t mid = lo + (hi - lo) / 2;
-        if (less(mid, x, y0)) {
-          lo = mid + 1;
-        } else {
-          hi = mid;
-        }
-      }
+      lo = FirstCellNotLess(*this, lo, num_cells(), x, y0);
       if (lo == num_cells()) break;
       if (cell_x[lo] > x) {
         x = cell_x[lo] - 1;  // Skip empty columns (the loop increments).

@@ -172,16 +172,18 @@ Status WriteNetworks(const std::vector<EmbeddedNetwork>& networks, h5::Group& ro
   return Status::Ok();
 }
 
-Status WriteGrid(const GridIndex& grid, h5::Group& root) {
-  MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("grid"));
+// The /grid group's cell size and cells (not its frame_index).
+Status WriteGridCells(const GridIndex& grid, h5::Group& g) {
   MPR_RETURN_IF_ERROR(g.WriteAttribute("cell_size_m", grid.cell_size_m));
   MPR_RETURN_IF_ERROR(g.WriteArray("cell_x", Dims1(grid.cell_x.size()), grid.cell_x.data()));
   MPR_RETURN_IF_ERROR(g.WriteArray("cell_y", Dims1(grid.cell_y.size()), grid.cell_y.data()));
-  MPR_RETURN_IF_ERROR(
-      g.WriteArray("cell_offset", Dims1(grid.cell_offset.size()), grid.cell_offset.data()));
-  MPR_RETURN_IF_ERROR(
-      g.WriteArray("frame_index", Dims1(grid.frame_index.size()), grid.frame_index.data()));
-  return Status::Ok();
+  return g.WriteArray("cell_offset", Dims1(grid.cell_offset.size()), grid.cell_offset.data());
+}
+
+Status WriteGrid(const GridIndex& grid, h5::Group& root) {
+  MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("grid"));
+  MPR_RETURN_IF_ERROR(WriteGridCells(grid, g));
+  return g.WriteArray("frame_index", Dims1(grid.frame_index.size()), grid.frame_index.data());
 }
 
 Status WriteMatcher(const MatcherParams& m, h5::Group& root) {
@@ -560,11 +562,7 @@ Status WriteStreamedGrid(h5::Group& root, int64_t frames, double cell_size_m) {
                        GridIndex::BuildStreamed(frames, cell_size_m, kGridBlockFrames,
                                                 kGridRunEntries, read, write));
   index = h5::RowWriter();
-  MPR_RETURN_IF_ERROR(g.WriteAttribute("cell_size_m", grid.cell_size_m));
-  MPR_RETURN_IF_ERROR(g.WriteArray("cell_x", Dims1(grid.cell_x.size()), grid.cell_x.data()));
-  MPR_RETURN_IF_ERROR(g.WriteArray("cell_y", Dims1(grid.cell_y.size()), grid.cell_y.data()));
-  MPR_RETURN_IF_ERROR(
-      g.WriteArray("cell_offset", Dims1(grid.cell_offset.size()), grid.cell_offset.data()));
+  MPR_RETURN_IF_ERROR(WriteGridCells(grid, g));
   if (grid.cell_offset.back() == 0) {  // no entry was written
     const std::vector<int64_t> none;
     MPR_RETURN_IF_ERROR(g.WriteArray("frame_index", Dims1(0), none.data()));
