@@ -32,11 +32,10 @@ if [[ -e "$TMP/kill-once" && " \$* " == *" --shard 2/4 "* ]]; then
   "$TOOLS/mapbuild" "\$@" &
   pid=\$!
   # Killed while it writes its output (its temporary file exists): a fixed delay raced a
-  # build that can finish in about 0.5 s.
-  for _ in \$(seq 10000); do
+  # build that can finish in about 0.5 s, and a 1 ms sleep between looks could miss the
+  # write. Polled with shell builtins only (no process per look), until it exits.
+  while kill -0 \$pid 2>/dev/null; do
     compgen -G "$TMP/maps/day_left.h5.parts/.shard-002-of-004.h5.tmp-*" >/dev/null && break
-    kill -0 \$pid 2>/dev/null || break
-    sleep 0.001
   done
   kill -9 \$pid
   wait \$pid
