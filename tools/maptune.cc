@@ -73,6 +73,12 @@ void PrintTable(const nlohmann::json& summary) {
       std::fprintf(stderr, "  weight %-16s %.4f\n", name.c_str(), w.get<double>());
     }
   }
+  if (summary.contains("result") && summary["result"].contains("n_q_sweep_capped")) {
+    std::fprintf(stderr,
+                 "maptune: the n_q sweep stopped at %d: the map's null sample keeps no longer "
+                 "window honest (mapcalibrate --exclusion-frames draws a wider one)\n",
+                 summary["result"]["n_q_sweep_capped"].get<int>());
+  }
   if (summary.contains("result")) {
     const auto& c = summary["result"]["chosen"];
     std::fprintf(stderr,
@@ -189,7 +195,10 @@ int main(int argc, char** argv) {
   sw->add_option("--v-min-values", v_values, "v_min grid, A:B:STEP or a,b,c (v_max = 1/v_min)")
       ->capture_default_str();
   sw->add_option("--sweep-n-q", t.sweep_n_q, "n_q during the v_min sweep")->capture_default_str();
-  sw->add_option("--n-q-range", n_q_range, "n_q sweep A:B[:STEP]")->capture_default_str();
+  sw->add_option("--n-q-range", n_q_range,
+                 "n_q sweep A:B[:STEP] (calibrated decision: at most the null sample's longest "
+                 "honest window, exclusion - rival radius)")
+      ->capture_default_str();
   sw->add_flag("--no-v-sweep", no_v, "Keep the map's stored v_min/v_max");
   sw->add_flag("--no-n-q-sweep", no_nq, "Keep the map's stored n_q");
   auto* objective_opt = sw->add_option("--threshold-objective", objective,

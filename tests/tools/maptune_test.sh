@@ -53,6 +53,7 @@ SMALL=(--population 40 --generations 8 --restarts 2 --elite 2 --seed 5)
   --save-matches "$TMP/matches.json" >"$TMP/summary.json" 2>"$TMP/err" ||
   { cat "$TMP/err" >&2; fail "tuning run failed"; }
 grep -q "maptune: parameters" "$TMP/err" || fail "no parameter table on stderr"
+grep -q "n_q sweep stopped at 15" "$TMP/err" || fail "the capped n_q sweep is not reported"
 for f in summary.json f1_vs_vmin.png f1_vs_nq.png pr_curve.png weights.png; do
   [[ -s "$TMP/report/$f" ]] || fail "report lacks $f"
 done
@@ -61,11 +62,13 @@ import json, sys
 s = json.load(open(sys.argv[1])); p = json.load(open(sys.argv[2]))
 assert p["format"] == "mpr-matcher-params" and p["version"] == 1, p
 assert set(p["weights"]) == {"gist/color", "ldb/color"}, p["weights"]
-assert 3 <= p["n_q"] <= 79 and 0.1 - 1e-9 <= p["v_min"] <= 0.75 + 1e-9, p
+assert 3 <= p["n_q"] <= 15 and 0.1 - 1e-9 <= p["v_min"] <= 0.75 + 1e-9, p
 assert abs(p["v_max"] * p["v_min"] - 1) < 1e-9 and 0 <= p["threshold"] < 1, p
 assert s["params"]["n_q"] == p["n_q"] and s["params"]["weights"] == p["weights"]
 r = s["result"]
-assert len(r["v_min_sweep"]) == 14 and len(r["n_q_sweep"]) == 77
+# The calibrated decision's sweep stops at the null sample's longest honest window (20 - 5).
+assert len(r["v_min_sweep"]) == 14 and len(r["n_q_sweep"]) == 13, len(r["n_q_sweep"])
+assert r["n_q_sweep_capped"] == 15 and r["n_q_sweep"][-1]["n_q"] == 15
 assert len(r["weight_search"]["runs"]) == 2 and s["training"][0]["queries"] == 56
 EOF
 

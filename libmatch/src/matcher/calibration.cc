@@ -66,6 +66,27 @@ Status CalibrationOptions::Validate() const {
   return Status::Ok();
 }
 
+std::vector<float> SortedRatios(const ChannelCalibration& channel) {
+  std::vector<float> out;
+  for (size_t k = 0; k < channel.ratio.size(); ++k)
+    if (k < channel.best.size() && channel.best[k] != kNoMatch) out.push_back(channel.ratio[k]);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+int64_t MaxWindow(const CalibrationOptions& options) {
+  return std::max<int64_t>(
+      0, std::min<int64_t>(options.exclusion_radius_frames - options.rival_radius_frames,
+                           options.walk_length));
+}
+
+CalibrationOptions ForWindow(CalibrationOptions options, int n_q) {
+  options.exclusion_radius_frames =
+      std::max<int64_t>(options.exclusion_radius_frames, n_q + options.rival_radius_frames);
+  options.walk_length = std::max(options.walk_length, n_q);
+  return options;
+}
+
 namespace {
 const ChannelCalibration* FindChannel(const std::vector<ChannelCalibration>& channels,
                                       const std::string& channel) {
@@ -235,9 +256,9 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
 
 Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
-    const CalibrationOptions& options) {
+    const CalibrationOptions& options, int n_q) {
   std::shared_ptr<const Calibration> stored = view.calibration();
-  bool complete = stored != nullptr;
+  bool complete = stored != nullptr && MaxWindow(stored->options) >= n_q;
   for (const std::string& c : channels) complete = complete && stored->Find(c) != nullptr;
   Calibration cal;
   if (complete) {
@@ -246,7 +267,7 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     cal.options.gate_band_frames = options.gate_band_frames;
     cal.options.max_gate_frames = options.max_gate_frames;
   } else {
-    MPR_ASSIGN_OR_RETURN(cal, ComputeCalibration(view, channels, options));
+    MPR_ASSIGN_OR_RETURN(cal, ComputeCalibration(view, channels, ForWindow(options, n_q)));
   }
   // Every channel the sample holds and the view can search (a stored sample may cover
   // channels of weight 0, which the null tables still list).
@@ -352,8 +373,7 @@ Result<Calibration> ComputeCalibration(const MapView& view,
         cc.ratio.push_back(static_cast<float>(r));
       }
     }
-    cc.sorted = cc.ratio;
-    std::sort(cc.sorted.begin(), cc.sorted.end());
+    cc.sorted = SortedRatios(cc);
     cal.channels.push_back(std::move(cc));
   }
   return cal;
@@ -387,12 +407,20 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
       weight[k][c] = cc[c] ? ChannelConfidence(*cc[c], cc[c]->ratio[k]) : 0.0;
   }
   std::vector<int64_t> best(cc.size());
-  // Gate nulls: a window counts only if every pseudo-query in it has a pseudo-gate (a real
-  // gated walk has no abstaining members); last_without[p] = the latest such gap <= p.
+  // A window counts only if every pseudo-query in it could vote: whole-map null, one with a
+  // best match in some channel (a pseudo-query whose exclusion leaves no candidate, on a
+  // segment shorter than the exclusion, is no sample of an off-map place: its empty votes
+  // would make every real score look convincing); gate null, one with a pseudo-gate (a real
+  // gated walk has no abstaining members). last_without[p] = the latest abstainer <= p.
+  auto abstains = [&](size_t p) {
+    if (gate != nullptr) return gate->gate[p].empty();
+    for (size_t c = 0; c < cc.size(); ++c)
+      if (cc[c] != nullptr && cc[c]->best[p] != kNoMatch) return false;
+    return true;
+  };
   std::vector<int64_t> last_without(m, -1);
-  for (size_t p = 0; gate != nullptr && p < m; ++p) {
-    last_without[p] =
-        gate->gate[p].empty() ? static_cast<int64_t>(p) : (p > 0 ? last_without[p - 1] : -1);
+  for (size_t p = 0; p < m; ++p) {
+    last_without[p] = abstains(p) ? static_cast<int64_t>(p) : (p > 0 ? last_without[p - 1] : -1);
   }
   // Every pseudo-query position p and window length w: the cone restarted at p-w+1 (inside
   // p's walk), so each window length gets a sample from every position of every walk.
@@ -401,7 +429,7 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
     if (calibration.walk_start[p]) walk_begin = p;
     for (int w = 1; w <= nq && p + 1 >= walk_begin + static_cast<size_t>(w); ++w) {
       const size_t k0 = p + 1 - static_cast<size_t>(w);
-      if (gate != nullptr && last_without[p] >= static_cast<int64_t>(k0)) continue;
+      if (last_without[p] >= static_cast<int64_t>(k0)) continue;
       scorer.Reset();
       for (size_t k = k0; k <= p; ++k) {
         for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c] ? cc[c]->best[k] : kNoMatch;
@@ -455,8 +483,7 @@ Calibration FromCalibrationData(const map::CalibrationData& d) {
     cc.channel = canonical.ok() ? *canonical : cd.channel;
     cc.best = cd.best;
     cc.ratio = cd.ratio;
-    cc.sorted = cc.ratio;
-    std::sort(cc.sorted.begin(), cc.sorted.end());
+    cc.sorted = SortedRatios(cc);
     c.channels.push_back(std::move(cc));
   }
   return c;

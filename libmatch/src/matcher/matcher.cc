@@ -555,7 +555,7 @@ Status Matcher::Impl::PrepareCalibration(const ConeOptions& cone) {
   for (size_t c = 0; c < channels.size(); ++c) {
     if (weights[c] > 0) searched.push_back(channels[c]);
   }
-  auto resolved = ResolveCalibration(*view, searched, options.calibration);
+  auto resolved = ResolveCalibration(*view, searched, options.calibration, cone.n_q);
   if (!resolved.ok()) return resolved.status().WithContext("matcher: calibration");
   calibration = std::move(resolved).value();
   channel_nulls.assign(channels.size(), nullptr);

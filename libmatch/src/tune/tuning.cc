@@ -235,7 +235,7 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
   if (resolved.decision == DecisionRule::kCalibrated) {
     // The matcher's own choice (Matcher::Create): the stored sample if it covers every
     // channel, else one drawn from the map's descriptors.
-    auto c = ResolveCalibration(view, p.channels, resolved.calibration);
+    auto c = ResolveCalibration(view, p.channels, resolved.calibration, *resolved.n_q);
     if (!c.ok()) return c.status().WithContext("tuning: calibration");
     p.calibration = std::move(c).value();
   }
@@ -458,6 +458,18 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
     if (!problem.calibration) {
       return Status::InvalidArgument(
           "tuning: the calibrated decision needs the map's null sample (the problem has none)");
+    }
+    const int64_t longest = MaxWindow(problem.calibration->options);
+    if (params.n_q > longest) {
+      // The matcher would draw a sample of its own for this window (ResolveCalibration), with
+      // other vote weights than the ones recorded: scoring it here would not be its decision.
+      return Status::InvalidArgument(
+          "tuning: n_q = " + std::to_string(params.n_q) + " is longer than the null sample's "
+          "longest honest window (" + std::to_string(longest) + ": exclusion " +
+          std::to_string(problem.calibration->options.exclusion_radius_frames) +
+          " - rival radius " + std::to_string(problem.calibration->options.rival_radius_frames) +
+          ", walk length " + std::to_string(problem.calibration->options.walk_length) +
+          "); redraw it with mapcalibrate --exclusion-frames N (N >= n_q + rival radius)");
     }
     for (const auto& q : problem.queries) {
       if (q.vote_weight.empty() && !q.best.empty()) {
@@ -868,7 +880,22 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     result.params.n_q = options.sweep_n_q;
   }
   if (options.n_q_min != 0) {
-    for (int n = options.n_q_min; n <= options.n_q_max; n += options.n_q_step) {
+    // Under the calibrated decision only windows the null sample keeps honest (MaxWindow).
+    int n_q_max = options.n_q_max;
+    if (options.decision == DecisionRule::kCalibrated) {
+      const int64_t longest = MaxWindow(problem.calibration->options);
+      if (longest < n_q_max) {
+        n_q_max = static_cast<int>(longest);
+        result.n_q_sweep_capped = n_q_max;
+      }
+      if (n_q_max < options.n_q_min) {
+        return Status::InvalidArgument(
+            "tuning: n_q sweep " + std::to_string(options.n_q_min) + ".." +
+            std::to_string(options.n_q_max) + ": the null sample keeps windows of at most " +
+            std::to_string(longest) + " queries honest (exclusion - rival radius, walk length)");
+      }
+    }
+    for (int n = options.n_q_min; n <= n_q_max; n += options.n_q_step) {
       SweepPoint p;
       p.v_min = result.params.v_min;
       p.v_max = result.params.v_max;
@@ -1036,6 +1063,7 @@ nlohmann::json TuneResultToJson(const TuneResult& r) {
   };
   j["v_min_sweep"] = sweep(r.v_sweep);
   j["n_q_sweep"] = sweep(r.n_q_sweep);
+  if (r.n_q_sweep_capped > 0) j["n_q_sweep_capped"] = r.n_q_sweep_capped;
   nlohmann::json curve = nlohmann::json::array();
   for (const auto& p : r.pr_curve) curve.push_back(ThresholdMetricsToJson(p));
   j["pr_curve"] = curve;

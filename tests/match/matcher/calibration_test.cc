@@ -321,7 +321,7 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
   const MatcherOptions mo = DescriptorOptions(4);
   auto matcher = Matcher::Create(view, mo);
   REQUIRE(matcher.ok());
-  auto cal = ResolveCalibration(*view, kChannels, {});
+  auto cal = ResolveCalibration(*view, kChannels, {}, 4);
   REQUIRE(cal.ok());
   ConeOptions cone;
   cone.n_q = 4;
@@ -396,7 +396,7 @@ void CheckGatedCalibration(const std::vector<int64_t>& segments, uint64_t seed, 
   const MatcherOptions mo = DescriptorOptions();
   auto matcher = Matcher::Create(view, mo);
   REQUIRE(matcher.ok());
-  auto cal = ResolveCalibration(*view, kChannels, {});
+  auto cal = ResolveCalibration(*view, kChannels, {}, 10);
   REQUIRE(cal.ok());
   const int64_t n = view->num_frames();
   const map::RouteMap other = Map(rng, {n}, 0.0);  // Places the map does not hold.
@@ -457,7 +457,7 @@ TEST_CASE(
   {
     // 60-frame segments hold some full pseudo-gates and bands of the small sizes, none of 64.
     auto view = View(Map(rng, std::vector<int64_t>(6, 60), 5.0));
-    auto cal = ResolveCalibration(*view, kChannels, {});
+    auto cal = ResolveCalibration(*view, kChannels, {}, 10);
     REQUIRE(cal.ok());
     std::vector<int64_t> sizes;
     for (const GateNull& g : (*cal)->gate_nulls) sizes.push_back(g.gate_frames);
@@ -472,7 +472,7 @@ TEST_CASE(
   // its rival sought in the whole map.
   const map::RouteMap m = Map(rng, std::vector<int64_t>(20, 15), 5.0);
   auto view = View(m);
-  auto cal = ResolveCalibration(*view, kChannels, {});
+  auto cal = ResolveCalibration(*view, kChannels, {}, 1);
   REQUIRE(cal.ok());
   CHECK((*cal)->gate_nulls.empty());
   CHECK((*cal)->GateNullIndex(7) == -1);
@@ -494,6 +494,119 @@ TEST_CASE(
     CHECK(cm.ratio == Approx(BruteRatio(cv, d.at(cm.channel), cm.frame, rivals)).margin(1e-12));
     CHECK(cm.vote_weight == BruteConfidence((*cal)->Find(cm.channel)->ratio, cm.ratio));
   }
+}
+
+TEST_CASE("a window longer than the stored sample keeps honest gets a null sample of its own",
+          "[calibration][matcher]") {
+  CalibrationOptions o;
+  CHECK(MaxWindow(o) == 15);  // Exclusion 20 - rival radius 5 (walks of 40).
+  o.walk_length = 7;
+  CHECK(MaxWindow(o) == 7);
+  o.exclusion_radius_frames = 3;
+  CHECK(MaxWindow(o) == 0);
+  CHECK(ForWindow({}, 10).exclusion_radius_frames == 20);
+  CHECK(ForWindow({}, 10).walk_length == 40);
+  CHECK(ForWindow({}, 20).exclusion_radius_frames == 25);
+  CHECK(ForWindow({}, 20).walk_length == 40);
+  CHECK(ForWindow({}, 50).exclusion_radius_frames == 55);
+  CHECK(ForWindow({}, 50).walk_length == 50);
+  CHECK(MaxWindow(ForWindow(o, 33)) == 33);
+
+  std::mt19937_64 rng(9);
+  map::RouteMap m = Map(rng, {300}, 0.0);
+  auto stored = CalibrateRouteMap(m);  // Drawn with the defaults: windows up to 15.
+  REQUIRE(stored.ok());
+  m.calibration = *stored;
+  auto view = View(m);
+  auto same = ResolveCalibration(*view, kChannels, {}, 15);
+  REQUIRE(same.ok());
+  CHECK((*same)->frame == view->calibration()->frame);
+  CHECK((*same)->Find("ldb/color")->ratio == view->calibration()->Find("ldb/color")->ratio);
+  for (const int n_q : {16, 50}) {
+    INFO("n_q " << n_q);
+    auto own = ResolveCalibration(*view, kChannels, {}, n_q);
+    REQUIRE(own.ok());
+    CHECK(MaxWindow((*own)->options) >= n_q);
+    auto drawn = ComputeCalibration(*view, kChannels, ForWindow({}, n_q));
+    REQUIRE(drawn.ok());
+    CHECK((*own)->frame == drawn->frame);
+    for (const std::string& c : kChannels) CHECK((*own)->Find(c)->ratio == drawn->Find(c)->ratio);
+  }
+  // A matcher with a 50-query window weighs its full windows against full null windows: an
+  // exact walk along the route is reported beyond query 40 (a sample of 40-frame walks has no
+  // full window of 50, and every query would get confidence 0).
+  MatcherOptions mo = DescriptorOptions(50);
+  mo.gnss_gating = false;
+  auto matcher = Matcher::Create(view, mo);
+  REQUIRE(matcher.ok());
+  MatchResult last;
+  for (int64_t j = 100; j < 160; ++j) last = matcher->PushDescriptors(testing::DescriptorsOf(m, j));
+  CHECK(last.query_index == 59);
+  CHECK(last.confidence > 0.97);
+  CHECK(last.status == MatchStatus::kMatched);
+  CHECK(last.frame_index == 159);
+}
+
+TEST_CASE("a pseudo-query left without candidates is no null sample: a tiny map certifies nothing",
+          "[calibration][matcher]") {
+  std::mt19937_64 rng(10);
+  // One segment of 21 frames: every frame lies within the exclusion (20) of every other.
+  const map::RouteMap tiny = Map(rng, {21}, 0.0);
+  auto view = View(tiny);
+  auto cal = ComputeCalibration(*view, kChannels);
+  REQUIRE(cal.ok());
+  for (const ChannelCalibration& c : cal->channels) {
+    for (int64_t b : c.best) CHECK(b == kNoMatch);
+    CHECK(c.sorted.empty());  // No ratio sample: every vote weighs 0.
+    CHECK(ChannelConfidence(c, 0.0) == 0.0);
+  }
+  ConeOptions cone;
+  cone.weights = {1.0, 1.0, 1.0};
+  cone.num_frames = view->num_frames();
+  auto null = NullScores(*cal, kChannels, cone);
+  REQUIRE(null.ok());
+  for (const auto& w : *null) CHECK(w.empty());  // No window of empty votes counts.
+  // An exact walk along the map is never reported (before: every window of the null had
+  // consensus 0, so any vote at all beat it).
+  MatcherOptions mo = DescriptorOptions();
+  mo.gnss_gating = false;
+  auto matcher = Matcher::Create(view, mo);
+  REQUIRE(matcher.ok());
+  for (int64_t j = 0; j < 21; ++j) {
+    const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(tiny, j));
+    CHECK(r.status == MatchStatus::kNotInMap);
+    CHECK(r.confidence == 0.0);
+  }
+  // Pseudo-queries with candidates keep their place in the sample; the others are left out of
+  // the sorted ratios and of every window that holds them: on a 30-frame segment frames 9..20
+  // have every other frame within 20 of them.
+  const map::RouteMap two = Map(rng, {30}, 0.0);
+  auto v2 = View(two);
+  CalibrationOptions o;
+  o.walk_length = 30;
+  auto c2 = ComputeCalibration(*v2, kChannels, o);
+  REQUIRE(c2.ok());
+  for (const ChannelCalibration& c : c2->channels) {
+    std::vector<float> want;
+    for (size_t k = 0; k < c.best.size(); ++k) {
+      const int64_t f = c2->frame[k];
+      if (f >= 9 && f <= 20) {
+        CHECK(c.best[k] == kNoMatch);
+      } else if (c.channel != "bow/color") {  // BoW may share no word with any candidate.
+        CHECK(c.best[k] != kNoMatch);
+      }
+      if (c.best[k] != kNoMatch) want.push_back(c.ratio[k]);
+    }
+    std::sort(want.begin(), want.end());
+    CHECK(c.sorted == want);
+  }
+  cone.num_frames = v2->num_frames();
+  cone.n_q = 3;
+  auto n2 = NullScores(*c2, kChannels, cone);
+  REQUIRE(n2.ok());
+  // Windows of 3 inside frames 0..8 (7) and 21..29 (7); none holds an abstainer.
+  CHECK((*n2)[2].size() == 14);
+  CHECK((*n2)[0].size() == 18);
 }
 
 }  // namespace mpr::match

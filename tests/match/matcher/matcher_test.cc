@@ -648,7 +648,11 @@ TEST_CASE("real descriptors: Push(images) equals PushDescriptors of the map's ow
   auto nope = MapView::Open(tmp.File("missing.h5"));
   REQUIRE_FALSE(nope.ok());
   CHECK_THAT(nope.status().message(), Catch::Contains("missing.h5"));
-  auto matcher = Matcher::Create(*view);
+  // The paper's decision: 14 frames are too few for a null sample (every frame lies within
+  // the exclusion of every other), so the calibrated decision would certify nothing here.
+  MatcherOptions paper;
+  paper.decision = DecisionRule::kPaper;
+  auto matcher = Matcher::Create(*view, paper);
   INFO(matcher.status().ToString());
   REQUIRE(matcher.ok());
   for (int i = 0; i < 14; ++i) {

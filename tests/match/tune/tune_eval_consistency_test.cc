@@ -213,7 +213,10 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
         with_gate_null += r.gated && problem->calibration->GateNullFor(
                                          r.gate_frames, p.segment_starts, p.num_frames) >= 0;
       }
-      CHECK((with_gate_null > 0) == small_exclusion);
+      // A window longer than the small sample keeps honest (MaxWindow 4) gets a sample of its
+      // own, with the exclusion widened to n_q + rival radius: too wide for gate nulls here.
+      CHECK(MaxWindow(problem->calibration->options) >= n_q);
+      CHECK((with_gate_null > 0) == (small_exclusion && n_q <= MaxWindow(co)));
       const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
       auto outcomes = ScoreWithCone(p, sp, 0);
       REQUIRE(outcomes.ok());
@@ -313,6 +316,61 @@ TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at
     CHECK(r->chosen.precision == e->precision);
     CHECK(r->chosen.inmap_recall == e->inmap_recall);
   }
+}
+
+TEST_CASE("the calibrated n_q sweep stops at the longest window the null sample keeps honest",
+          "[tuning][calibrated]") {
+  const map::RouteMap m = CalibratedMap();
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  MatcherOptions record;
+  record.create_extractors = false;
+  record.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
+  auto recorder = Matcher::Create(*view, record);
+  REQUIRE(recorder.ok());
+  auto problem = MakeTuningProblem(**view, record);
+  REQUIRE(problem.ok());
+  problem->queries.resize(1);
+  RunWalk(m, &*recorder, &problem->queries[0]);
+  const int64_t longest = MaxWindow(problem->calibration->options);
+  REQUIRE(longest == 15);  // Exclusion 20 - rival radius 5.
+  TuneOptions to;
+  to.decision = DecisionRule::kCalibrated;
+  to.search_weights = false;
+  to.v_min_values = {};
+  to.n_q_min = 10;
+  to.n_q_max = 30;
+  to.tolerance_frames = 0;
+  to.threads = 1;
+  auto r = Tune(*problem, to);
+  INFO(r.status().ToString());
+  REQUIRE(r.ok());
+  CHECK(r->n_q_sweep_capped == 15);
+  REQUIRE(r->n_q_sweep.size() == 6);
+  CHECK(r->n_q_sweep.back().n_q == 15);
+  CHECK(r->params.n_q <= 15);
+  CHECK(TuneResultToJson(*r)["n_q_sweep_capped"] == 15);
+  // Within the limit nothing is capped.
+  to.n_q_max = 12;
+  auto within = Tune(*problem, to);
+  REQUIRE(within.ok());
+  CHECK(within->n_q_sweep_capped == 0);
+  CHECK_FALSE(TuneResultToJson(*within).contains("n_q_sweep_capped"));
+  // A sweep wholly beyond it, or scoring a longer window, is refused, naming the limit.
+  to.n_q_min = 16;
+  to.n_q_max = 20;
+  auto beyond = Tune(*problem, to);
+  REQUIRE_FALSE(beyond.ok());
+  CHECK_THAT(beyond.status().message(), Catch::Contains("at most 15"));
+  ScoreParams sp;
+  sp.decision = DecisionRule::kCalibrated;
+  sp.weights = {1.0, 1.0};
+  sp.n_q = 16;
+  auto scored = ScoreWithCone(*problem, sp, 0);
+  REQUIRE_FALSE(scored.ok());
+  CHECK_THAT(scored.status().message(), Catch::Contains("longest honest window (15"));
+  sp.n_q = 15;
+  CHECK(ScoreWithCone(*problem, sp, 0).ok());
 }
 
 }  // namespace

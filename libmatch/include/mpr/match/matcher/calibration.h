@@ -99,13 +99,31 @@ struct CalibrationOptions {
   Status Validate() const;
 };
 
+/// The longest cone window n_q a sample drawn with `options` keeps honest: the votes of a
+/// window of n_q consecutive pseudo-queries must stay more than rival_radius_frames away from
+/// the places of all of them (n_q <= exclusion_radius_frames - rival_radius_frames), and a
+/// full window must fit in a walk (n_q <= walk_length). A longer window would be weighed
+/// against null windows that vote near their own places (a lenient null) or against no full
+/// window at all. 0 if none.
+int64_t MaxWindow(const CalibrationOptions& options);
+/// `options` with exclusion_radius_frames and walk_length raised, where needed, so that
+/// MaxWindow >= n_q.
+CalibrationOptions ForWindow(CalibrationOptions options, int n_q);
+
 /// One channel's null sample, parallel to Calibration::frame.
 struct ChannelCalibration {
   std::string channel;        ///< Canonical name.
   std::vector<int64_t> best;  ///< Best match of each pseudo-query (kNoMatch = none).
   std::vector<float> ratio;   ///< Its distinctiveness ratio, in [0, 1] (1 for none).
-  std::vector<float> sorted;  ///< `ratio` sorted ascending (for Confidence).
+  /// The ratios of the pseudo-queries with a best match (SortedRatios), ascending (for
+  /// ChannelConfidence). A pseudo-query left without candidates by its exclusion is no
+  /// sample: its ratio of 1 would count as "less distinctive than any match" and inflate
+  /// every real vote weight.
+  std::vector<float> sorted;
 };
+
+/// `channel.ratio` of the entries whose best match is not kNoMatch, sorted ascending.
+std::vector<float> SortedRatios(const ChannelCalibration& channel);
 
 /// The null sample of gated queries for one pseudo-gate size (see top), parallel to
 /// Calibration::frame.
@@ -166,12 +184,12 @@ std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival
 Status AddGateNulls(const MapView& view, const std::vector<std::string>& channels,
                     Calibration* calibration);
 
-/// The matcher's and the tuner's one choice of null sample for `channels`: the view's stored
-/// one if it covers every channel, else one drawn from the map's descriptors with `options`;
-/// with its gate nulls added.
+/// The matcher's and the tuner's one choice of null sample for `channels` and cone window
+/// `n_q`: the view's stored one if it covers every channel and its MaxWindow >= n_q, else one
+/// drawn from the map's descriptors with ForWindow(options, n_q); with its gate nulls added.
 Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
-    const CalibrationOptions& options);
+    const CalibrationOptions& options, int n_q);
 
 /// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought
 /// among `candidates` (sorted frame indices; nullptr = all frames) outside the best match's
@@ -200,7 +218,9 @@ Result<Calibration> ComputeCalibration(const MapView& view,
 /// With `gate` (one of calibration.gate_nulls): the null of gated queries, each pseudo-query
 /// voting for its pseudo-gate's best frame with its band-ratio weight and the winner kept in
 /// the last pseudo-query's pseudo-gate (windows holding a pseudo-query without a pseudo-gate
-/// are left out). A channel of cone weight 0 that the sample lacks abstains.
+/// are left out). Without: windows holding a pseudo-query with no best match in any channel
+/// (its exclusion left it no candidate) are left out. A channel of cone weight 0 that the
+/// sample lacks abstains.
 Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibration,
                                                     const std::vector<std::string>& channels,
                                                     const ConeOptions& cone,

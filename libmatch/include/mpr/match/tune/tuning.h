@@ -292,7 +292,10 @@ struct TuneOptions {
                                       0.45, 0.50, 0.55, 0.60, 0.65, 0.70, 0.75};
   int sweep_n_q = 10;  ///< n_q during the v_min sweep, >= 1 (paper default 10).
   int n_q_min = 3;     ///< n_q sweep range, 1 <= n_q_min <= n_q_max (paper 3..79); n_q_min = 0
-  int n_q_max = 79;    ///< skips the n_q sweep (keep initial.n_q).
+  /// skips the n_q sweep (keep initial.n_q). Under kCalibrated the sweep stops at the
+  /// longest window the problem's null sample keeps honest (MaxWindow; 15 with the default
+  /// sample): TuneResult::n_q_sweep_capped.
+  int n_q_max = 79;
   int n_q_step = 1;    ///< >= 1.
   ThresholdObjective threshold_objective = ThresholdObjective::kMaxF1;
   double required_precision = 0.95;  ///< For kRecallAtPrecision, (0, 1].
@@ -330,6 +333,10 @@ struct TuneResult {
   double weights_fitness = 0.0;       ///< Fitness of the combined weights at weight_search_n_q.
   std::vector<SweepPoint> v_sweep;    ///< In grid order.
   std::vector<SweepPoint> n_q_sweep;  ///< In increasing n_q.
+  /// Calibrated decision: the n_q sweep stopped here, below TuneOptions::n_q_max, because
+  /// longer windows would not be weighed honestly against the problem's null sample
+  /// (MaxWindow, calibration.h); 0 = not capped.
+  int n_q_sweep_capped = 0;
   std::vector<ThresholdMetrics> pr_curve;  ///< Of the final parameters on the training data.
   ThresholdMetrics chosen;                 ///< The point picked (training data).
   double average_precision = 0.0;          ///< Of pr_curve.
