@@ -81,9 +81,11 @@ int64_t MaxWindow(const CalibrationOptions& options) {
 }
 
 CalibrationOptions ForWindow(CalibrationOptions options, int n_q) {
+  if (MaxWindow(options) >= n_q) return options;
   options.exclusion_radius_frames =
       std::max<int64_t>(options.exclusion_radius_frames, n_q + options.rival_radius_frames);
-  options.walk_length = std::max(options.walk_length, n_q);
+  // As the defaults' walks of 40 for windows of 10: each walk gives 3 n_q + 1 full windows.
+  options.walk_length = std::max(options.walk_length, 4 * n_q);
   return options;
 }
 
@@ -516,7 +518,7 @@ double ScoreConfidence(const std::vector<double>& sorted_null, double score) {
   if (sorted_null.empty()) return 0.0;
   const auto below =
       std::lower_bound(sorted_null.begin(), sorted_null.end(), score) - sorted_null.begin();
-  return static_cast<double>(below) / static_cast<double>(sorted_null.size());
+  return static_cast<double>(below) / static_cast<double>(sorted_null.size() + 1);
 }
 
 }  // namespace mpr::match

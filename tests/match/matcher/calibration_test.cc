@@ -507,9 +507,10 @@ TEST_CASE("a window longer than the stored sample keeps honest gets a null sampl
   CHECK(ForWindow({}, 10).exclusion_radius_frames == 20);
   CHECK(ForWindow({}, 10).walk_length == 40);
   CHECK(ForWindow({}, 20).exclusion_radius_frames == 25);
-  CHECK(ForWindow({}, 20).walk_length == 40);
+  CHECK(ForWindow({}, 15).walk_length == 40);  // Honest already: unchanged.
+  CHECK(ForWindow({}, 20).walk_length == 80);
   CHECK(ForWindow({}, 50).exclusion_radius_frames == 55);
-  CHECK(ForWindow({}, 50).walk_length == 50);
+  CHECK(ForWindow({}, 50).walk_length == 200);
   CHECK(MaxWindow(ForWindow(o, 33)) == 33);
 
   std::mt19937_64 rng(9);
@@ -607,6 +608,29 @@ TEST_CASE("a pseudo-query left without candidates is no null sample: a tiny map 
   // Windows of 3 inside frames 0..8 (7) and 21..29 (7); none holds an abstainer.
   CHECK((*n2)[2].size() == 14);
   CHECK((*n2)[0].size() == 18);
+}
+
+TEST_CASE("the confidence is a conformal rank: P(confidence > t) <= 1 - t for any null size",
+          "[calibration]") {
+  CHECK(ScoreConfidence({}, 1.0) == 0.0);
+  CHECK(ScoreConfidence({0.1, 0.2, 0.3}, 0.35) == 0.75);
+  CHECK(ScoreConfidence({0.1, 0.2, 0.3}, 0.2) == 0.25);  // Strictly below; ties do not count.
+  CHECK(ScoreConfidence({0.1, 0.2, 0.3}, 0.05) == 0.0);
+  for (const int n : {1, 5, 20, 32, 33, 73, 930}) {
+    std::vector<double> null;
+    for (int k = 1; k <= n; ++k) null.push_back(k);
+    // An off-map window exchangeable with the n null ones ranks 0..n below with equal
+    // probability: score k + 0.5 for rank k.
+    for (const double t : {0.5, 0.9, 0.97, 0.99}) {
+      INFO("n " << n << ", t " << t);
+      int passes = 0;
+      for (int k = 0; k <= n; ++k) passes += ScoreConfidence(null, k + 0.5) > t;
+      CHECK(static_cast<double>(passes) / (n + 1) <= 1.0 - t + 1e-12);
+    }
+    // The largest confidence a null of n windows allows: n / (n + 1).
+    CHECK(ScoreConfidence(null, n + 1.0) == static_cast<double>(n) / (n + 1));
+    CHECK((ScoreConfidence(null, n + 1.0) > 0.97) == (n >= 33));
+  }
 }
 
 }  // namespace mpr::match

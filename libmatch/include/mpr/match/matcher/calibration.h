@@ -26,8 +26,9 @@
 // velocities): NullScores. The evidence of a window is the consensus score of its cone winner
 // (ConeScorer::ConsensusScore: the fused score with no channel counted above the second most
 // supportive one), so that a look-alike that one descriptor keeps matching while the others
-// disagree does not count as a place. The calibrated decision reports a place iff the fraction
-// of null scores below the query's consensus score (its `confidence`) exceeds a threshold
+// disagree does not count as a place. The calibrated decision reports a place iff the conformal
+// rank of the query's consensus score among the null scores (its `confidence`, ScoreConfidence)
+// exceeds a threshold
 // (kDefaultConfidenceThreshold, matcher.h; chosen on one dataset and reported on the others in
 // docs/decision.md). Exclusion around each pseudo-query (not around its whole walk) needs
 // exclusion_radius_frames >= n_q + rival_radius_frames for the votes of a window to stay away
@@ -106,8 +107,9 @@ struct CalibrationOptions {
 /// against null windows that vote near their own places (a lenient null) or against no full
 /// window at all. 0 if none.
 int64_t MaxWindow(const CalibrationOptions& options);
-/// `options` with exclusion_radius_frames and walk_length raised, where needed, so that
-/// MaxWindow >= n_q.
+/// `options` itself if MaxWindow(options) >= n_q, else with exclusion_radius_frames raised to
+/// at least n_q + rival_radius_frames and walk_length to at least 4 x n_q (as the defaults'
+/// 40 for the paper's 10: 3 n_q + 1 full windows per walk).
 CalibrationOptions ForWindow(CalibrationOptions options, int n_q);
 
 /// One channel's null sample, parallel to Calibration::frame.
@@ -253,8 +255,13 @@ Result<map::CalibrationData> CalibrateRouteMap(const map::RouteMap& map,
 map::CalibrationData ToCalibrationData(const Calibration& calibration);
 Calibration FromCalibrationData(const map::CalibrationData& data);
 
-/// Fraction of `sorted_null` strictly below `score` ("confidence" of a fused score); 0 for an
-/// empty sample.
+/// The "confidence" of a consensus score: the number of `sorted_null` entries strictly below
+/// `score` over (size + 1), the conformal rank. If the query's window and the n null windows
+/// are exchangeable (the query is off the map, like the null's pseudo-queries),
+/// P(confidence > t) <= 1 - t for every t and every n: a small null can never certify more
+/// than it holds (with n null windows the largest value is n / (n + 1), so t = 0.97 needs at
+/// least 33 windows), where the plain fraction below (/ n) would let an off-map window that
+/// beats all n of them through with probability 1 / (n + 1). 0 for an empty sample.
 double ScoreConfidence(const std::vector<double>& sorted_null, double score);
 
 }  // namespace mpr::match

@@ -21,9 +21,10 @@
 //     - kCalibrated (default): step 2 also measures each channel's distinctiveness against the
 //       map's own null sample (calibration.h) and the cone counts each vote with that
 //       confidence; the result's `consensus` is S(j*) with no channel counted above the second
-//       most supportive one (ConeScorer::ConsensusScore), its `confidence` the fraction of the
-//       map's off-map pseudo walk windows (same window length) whose consensus is below it;
-//       reported iff confidence > confidence_threshold.
+//       most supportive one (ConeScorer::ConsensusScore), its `confidence` the share of the
+//       map's off-map pseudo walk windows (same window length) whose consensus is below it,
+//       counted as a conformal rank (ScoreConfidence: below / (n + 1)); reported iff
+//       confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
@@ -198,9 +199,9 @@ struct MatchResult {
   /// Calibrated decision: the consensus score of j* (ConeScorer::ConsensusScore), in
   /// [0, score]. NaN under the paper's rule.
   double consensus = map::kNaN;
-  /// Calibrated decision: fraction of the map's off-map pseudo walk windows (same window
-  /// length) whose consensus score is below `consensus`, in [0, 1]; the decision compares it
-  /// with confidence_threshold. NaN under the paper's rule.
+  /// Calibrated decision: the conformal rank of `consensus` among the map's off-map pseudo
+  /// walk windows of the same length (ScoreConfidence: windows below it / (windows + 1)), in
+  /// [0, 1); the decision compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
   /// Calibrated decision: the pseudo-gate size k of the gate null the query was weighed
   /// against (a small gate: band rivals, calibration.h), or 0 for the whole-map null (ungated
