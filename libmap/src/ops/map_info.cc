@@ -118,6 +118,22 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.calibration_channels = static_cast<int64_t>(map.calibration.channels.size());
   s.calibration_walk_length = map.calibration.walk_length;
   s.calibration_exclusion = map.calibration.exclusion;
+  {
+    const CalibrationData& c = map.calibration;
+    const int64_t n_q = map.matcher.n_q;
+    int64_t run = 0;  // Consecutive pseudo-queries with a candidate, in the current walk.
+    for (size_t k = 0; k < c.frame.size(); ++k) {
+      bool has = false;
+      for (const CalibrationChannelData& ch : c.channels)
+        has = has || (k < ch.best.size() && ch.best[k] >= 0);
+      if (k < c.walk_start.size() && c.walk_start[k]) run = 0;
+      run = has ? run + 1 : 0;
+      s.calibration_with_candidates += has;
+      s.calibration_full_windows += n_q >= 1 && run >= n_q;
+    }
+    s.calibration_max_confidence =
+        static_cast<double>(s.calibration_full_windows) / (s.calibration_full_windows + 1);
+  }
   for (const AnnIndexData& a : map.ann) {
     s.ann.push_back({a.channel, a.method, a.m, a.ef_construction, a.max_level + 1,
                      static_cast<int64_t>(a.levels.size() * sizeof(int32_t) +
@@ -262,7 +278,10 @@ nlohmann::json MapSummary::ToJson() const {
     j["calibration"] = {{"pseudo_queries", calibration_pseudo_queries},
                         {"channels", calibration_channels},
                         {"walk_length", calibration_walk_length},
-                        {"exclusion", calibration_exclusion}};
+                        {"exclusion", calibration_exclusion},
+                        {"with_candidates", calibration_with_candidates},
+                        {"full_windows", calibration_full_windows},
+                        {"max_confidence", calibration_max_confidence}};
   } else {
     j["calibration"] = nullptr;
   }
@@ -351,6 +370,13 @@ std::string MapSummary::ToText() const {
       << (calibration_exclusion == "frame"
               ? ""
               : " (outdated sampling, not used by the matcher: run mapcalibrate)")
+      << "\n";
+    o << "                " << calibration_with_candidates << " with candidates, "
+      << calibration_full_windows << " full windows of n_q = " << matcher.n_q
+      << ": highest confidence " << FixedNum(calibration_max_confidence, 3)
+      << (calibration_full_windows == 0
+              ? " (the map is too short to certify a place: every query gets confidence 0)"
+              : "")
       << "\n";
   } else {
     o << "calibration:    none (the matcher draws it at start-up; mapcalibrate stores it)\n";

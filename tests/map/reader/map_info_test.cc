@@ -79,6 +79,38 @@ TEST_CASE("summary of a map without fixes or channels", "[map_info]") {
   REQUIRE(RouteGeoJson(map)["features"].empty());
 }
 
+TEST_CASE("calibration summary: pseudo-queries with candidates, full null windows",
+          "[map_info]") {
+  RouteMap map = mpr::test::MakeRandomMap(12, {});
+  map.matcher.n_q = 3;
+  CalibrationData& c = map.calibration;
+  c.walk_length = 5;
+  c.exclusion = "frame";
+  // Two walks of 5; channel a lacks a match at 1 and 7, channel b at 1, 2 and 7: pseudo-query
+  // 1 and 7 have none, 2 has one (a).
+  c.frame = {0, 1, 2, 3, 4, 10, 11, 12, 13, 14};
+  c.walk_start = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0};
+  c.channels = {{"gist/color", {5, -1, 6, 7, 8, 1, 2, -1, 3, 4}, std::vector<float>(10, 0.5f)},
+                {"ldb/color", {5, -1, -1, 7, 8, 1, 2, -1, 3, 4}, std::vector<float>(10, 0.5f)}};
+  const MapSummary s = SummarizeMap(map);
+  CHECK(s.calibration_pseudo_queries == 10);
+  CHECK(s.calibration_with_candidates == 8);
+  // Runs of 3 with candidates inside one walk: 2-4 only (walk 2 is broken at 7 into 5-6 and
+  // 8-9; no run crosses the walk boundary).
+  CHECK(s.calibration_full_windows == 1);
+  CHECK(s.calibration_max_confidence == 0.5);
+  const nlohmann::json j = s.ToJson();
+  CHECK(j["calibration"]["with_candidates"] == 8);
+  CHECK(j["calibration"]["full_windows"] == 1);
+  CHECK(s.ToText().find("1 full windows of n_q = 3: highest confidence 0.500") !=
+        std::string::npos);
+  for (auto& ch : c.channels) std::fill(ch.best.begin(), ch.best.end(), -1);
+  const MapSummary none = SummarizeMap(map);
+  CHECK(none.calibration_with_candidates == 0);
+  CHECK(none.calibration_full_windows == 0);
+  CHECK(none.ToText().find("too short to certify a place") != std::string::npos);
+}
+
 TEST_CASE("GeoJSON: one LineString per segment, one Point per frame with a fix", "[map_info]") {
   TempDir dir;
   const RouteMap map = mpr::test::MakeRandomMap(21);

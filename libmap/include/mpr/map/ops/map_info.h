@@ -65,6 +65,15 @@ struct MapSummary {
   int64_t calibration_channels = 0;
   int32_t calibration_walk_length = 0;
   std::string calibration_exclusion;  ///< "frame" or "walk" (outdated: mapcalibrate redraws).
+  /// Pseudo-queries with a best match in some channel (the others had no candidate outside
+  /// their exclusion, e.g. on a segment of at most 2 x exclusion + 1 frames: no sample).
+  int64_t calibration_with_candidates = 0;
+  /// Null windows of the map's stored n_q: runs of n_q pseudo-queries of one walk, each with
+  /// a candidate. The calibrated confidence of a full-window query is at most
+  /// full / (full + 1) (the conformal rank), so a map with few of them cannot certify a place
+  /// at a high threshold (33 are needed to exceed 0.97).
+  int64_t calibration_full_windows = 0;
+  double calibration_max_confidence = 0.0;  ///< full / (full + 1).
   /// One ungated-search graph (RouteMap::ann).
   struct Ann {
     std::string channel;
