@@ -396,8 +396,9 @@ int main(int argc, char** argv) {
   app.add_option("--calibration-rival-radius-frames", a.matcher.calibration.rival_radius_frames,
                  "... neighbourhood of a best match without rivals, frames (>= 0)");
   app.add_option("--confidence-threshold", a.matcher.confidence_threshold,
-                 "Calibrated decision: report when the consensus score beats this fraction of the "
-                 "map's off-map pseudo walk windows, in [0, 1) (default 0.97)");
+                 "Calibrated decision: report when the consensus score's conformal rank among the "
+                 "map's off-map pseudo walk windows (below / (windows + 1)) exceeds this, in "
+                 "[0, 1) (default 0.97)");
   app.add_option("--gnss-radius-m", a.matcher.gnss_radius_m, "GNSS gate radius, metres (> 0)");
   app.add_option("--gnss-accuracy-sigma", a.matcher.gnss_accuracy_sigma,
                  "Widen the gate to this many times a fix's accuracy_m (0 = fixed radius)")

@@ -75,8 +75,9 @@ void PrintTable(const nlohmann::json& summary) {
   }
   if (summary.contains("result") && summary["result"].contains("n_q_sweep_capped")) {
     std::fprintf(stderr,
-                 "maptune: the n_q sweep stopped at %d: the map's null sample keeps no longer "
-                 "window honest (mapcalibrate --exclusion-frames draws a wider one)\n",
+                 "maptune: the n_q sweep stopped at %d: the matcher weighs longer windows against "
+                 "another null sample than these matches' (mapcalibrate --exclusion-frames, "
+                 "--walk-length store a wider one)\n",
                  summary["result"]["n_q_sweep_capped"].get<int>());
   }
   if (summary.contains("result")) {

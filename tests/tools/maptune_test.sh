@@ -95,6 +95,13 @@ for p in ps: p.pop("provenance")
 assert ps[0] == ps[1] == ps[2], ps
 EOF
 
+# Saved vote weights belong to the null sample they were weighed against: a map whose stored
+# sample was redrawn (a wider exclusion) refuses them, naming both samples.
+"$TOOLS/mapcalibrate" "$TMP/map.h5" -o "$TMP/wider.h5" --exclusion-frames 22 >/dev/null ||
+  fail "mapcalibrate failed"
+expect_fail 1 "null sample 'stored walk_length=40 exclusion_radius_frames=20.*exclusion_radius_frames=22" \
+  "$MAPTUNE" --map "$TMP/wider.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" -q
+
 # Honest evaluation on the held-apart half: three parameter sets side by side.
 "$MAPTUNE" --map "$TMP/map.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" \
   --evaluate-on "$TMP/test.txt" --evaluate-gt "$TMP/gt_test.csv" >"$TMP/eval.json" 2>"$TMP/err"

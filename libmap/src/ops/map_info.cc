@@ -121,15 +121,23 @@ MapSummary SummarizeMap(const RouteMap& map) {
   {
     const CalibrationData& c = map.calibration;
     const int64_t n_q = map.matcher.n_q;
+    // The matcher's rule (libmatch MaxWindow): the sample serves windows up to exclusion -
+    // rival radius and the walk length; for a longer stored n_q it draws its own.
+    s.calibration_serves_n_q = n_q >= 1 && n_q <= c.exclusion_radius_frames - c.rival_radius_frames &&
+                               n_q <= c.walk_length;
     int64_t run = 0;  // Consecutive pseudo-queries with a candidate, in the current walk.
     for (size_t k = 0; k < c.frame.size(); ++k) {
       bool has = false;
-      for (const CalibrationChannelData& ch : c.channels)
+      for (const CalibrationChannelData& ch : c.channels) {
+        // A channel stored at weight 0 is not searched: its matches cast no vote.
+        const auto w = map.matcher.weights.find(ch.channel);
+        if (w != map.matcher.weights.end() && !(w->second > 0)) continue;
         has = has || (k < ch.best.size() && ch.best[k] >= 0);
+      }
       if (k < c.walk_start.size() && c.walk_start[k]) run = 0;
       run = has ? run + 1 : 0;
       s.calibration_with_candidates += has;
-      s.calibration_full_windows += n_q >= 1 && run >= n_q;
+      s.calibration_full_windows += s.calibration_serves_n_q && run >= n_q;
     }
     s.calibration_max_confidence =
         static_cast<double>(s.calibration_full_windows) / (s.calibration_full_windows + 1);
@@ -280,6 +288,7 @@ nlohmann::json MapSummary::ToJson() const {
                         {"walk_length", calibration_walk_length},
                         {"exclusion", calibration_exclusion},
                         {"with_candidates", calibration_with_candidates},
+                        {"serves_stored_n_q", calibration_serves_n_q},
                         {"full_windows", calibration_full_windows},
                         {"max_confidence", calibration_max_confidence}};
   } else {
@@ -371,13 +380,19 @@ std::string MapSummary::ToText() const {
               ? ""
               : " (outdated sampling, not used by the matcher: run mapcalibrate)")
       << "\n";
-    o << "                " << calibration_with_candidates << " with candidates, "
-      << calibration_full_windows << " full windows of n_q = " << matcher.n_q
-      << ": highest confidence " << FixedNum(calibration_max_confidence, 3)
-      << (calibration_full_windows == 0
-              ? " (the map is too short to certify a place: every query gets confidence 0)"
-              : "")
-      << "\n";
+    o << "                " << calibration_with_candidates << " with candidates, ";
+    if (calibration_serves_n_q) {
+      o << calibration_full_windows << " full windows of n_q = " << matcher.n_q
+        << ": highest confidence of an ungated query " << FixedNum(calibration_max_confidence, 3)
+        << (calibration_full_windows == 0
+                ? " (the map is too short to certify a place: every query gets confidence 0)"
+                : "");
+    } else {
+      o << "too narrow for n_q = " << matcher.n_q
+        << " (the matcher draws a wider sample at start-up; mapcalibrate --exclusion-frames, "
+           "--walk-length store one)";
+    }
+    o << "\n";
   } else {
     o << "calibration:    none (the matcher draws it at start-up; mapcalibrate stores it)\n";
   }

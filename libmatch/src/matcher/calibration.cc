@@ -82,10 +82,13 @@ int64_t MaxWindow(const CalibrationOptions& options) {
 
 CalibrationOptions ForWindow(CalibrationOptions options, int n_q) {
   if (MaxWindow(options) >= n_q) return options;
-  options.exclusion_radius_frames =
-      std::max<int64_t>(options.exclusion_radius_frames, n_q + options.rival_radius_frames);
-  // As the defaults' walks of 40 for windows of 10: each walk gives 3 n_q + 1 full windows.
-  options.walk_length = std::max(options.walk_length, 4 * n_q);
+  options.exclusion_radius_frames = std::max<int64_t>(
+      options.exclusion_radius_frames, int64_t{n_q} + options.rival_radius_frames);
+  // As the defaults' walks of 40 for windows of 10: each walk gives 3 n_q + 1 full windows;
+  // at most the pseudo-query budget (one walk), and never shorter than the window.
+  const int64_t walk = std::min<int64_t>(int64_t{4} * n_q, options.max_pseudo_queries);
+  options.walk_length = static_cast<int>(std::max<int64_t>(
+      {int64_t{options.walk_length}, walk, int64_t{n_q}}));
   return options;
 }
 
@@ -244,7 +247,7 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
         if (!ok) {
           cc.best[i] = kNoMatch;
           cc.ratio[i] = 1.0f;
-        } else {
+        } else if (cc.best[i] != kNoMatch) {  // BoW may share no word with the pseudo-gate.
           cc.sorted.push_back(cc.ratio[i]);
         }
       }
@@ -256,20 +259,51 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
   return Status::Ok();
 }
 
+std::string SampleChoice::Id() const {
+  return std::string(stored ? "stored" : "drawn") + " walk_length=" +
+         std::to_string(options.walk_length) +
+         " exclusion_radius_frames=" + std::to_string(options.exclusion_radius_frames) +
+         " rival_radius_frames=" + std::to_string(options.rival_radius_frames) +
+         " max_pseudo_queries=" + std::to_string(options.max_pseudo_queries);
+}
+
+SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& channels,
+                          const CalibrationOptions& options, int n_q) {
+  std::shared_ptr<const Calibration> stored = view.calibration();
+  bool complete = stored != nullptr;
+  for (const std::string& c : channels) complete = complete && stored->Find(c) != nullptr;
+  const int64_t stored_max = complete ? MaxWindow(stored->options) : 0;
+  SampleChoice s;
+  if (complete && stored_max >= n_q) {
+    s.stored = true;
+    s.options = stored->options;
+    s.n_q_min = 1;
+    s.n_q_max = stored_max;
+  } else if (MaxWindow(options) >= n_q) {
+    s.options = options;
+    s.n_q_min = complete ? stored_max + 1 : 1;  // Below it the stored sample is chosen.
+    s.n_q_max = MaxWindow(options);
+  } else {
+    // Raised for this very window: a neighbouring one raises it otherwise.
+    s.options = ForWindow(options, n_q);
+    s.n_q_min = s.n_q_max = n_q;
+  }
+  return s;
+}
+
 Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
     const CalibrationOptions& options, int n_q) {
+  const SampleChoice choice = ChooseSample(view, channels, options, n_q);
   std::shared_ptr<const Calibration> stored = view.calibration();
-  bool complete = stored != nullptr && MaxWindow(stored->options) >= n_q;
-  for (const std::string& c : channels) complete = complete && stored->Find(c) != nullptr;
   Calibration cal;
-  if (complete) {
+  if (choice.stored) {
     cal = *stored;
     // The stored sample fixes how it was drawn; the gate options are not stored.
     cal.options.gate_band_frames = options.gate_band_frames;
     cal.options.max_gate_frames = options.max_gate_frames;
   } else {
-    MPR_ASSIGN_OR_RETURN(cal, ComputeCalibration(view, channels, ForWindow(options, n_q)));
+    MPR_ASSIGN_OR_RETURN(cal, ComputeCalibration(view, channels, choice.options));
   }
   // Every channel the sample holds and the view can search (a stored sample may cover
   // channels of weight 0, which the null tables still list).
@@ -416,8 +450,10 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
   // gated walk has no abstaining members). last_without[p] = the latest abstainer <= p.
   auto abstains = [&](size_t p) {
     if (gate != nullptr) return gate->gate[p].empty();
-    for (size_t c = 0; c < cc.size(); ++c)
-      if (cc[c] != nullptr && cc[c]->best[p] != kNoMatch) return false;
+    for (size_t c = 0; c < cc.size(); ++c) {
+      const bool counts = c < cone.weights.size() && cone.weights[c] > 0;
+      if (cc[c] != nullptr && counts && cc[c]->best[p] != kNoMatch) return false;
+    }
     return true;
   };
   std::vector<int64_t> last_without(m, -1);

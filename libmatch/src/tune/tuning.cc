@@ -238,6 +238,11 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
     auto c = ResolveCalibration(view, p.channels, resolved.calibration, *resolved.n_q);
     if (!c.ok()) return c.status().WithContext("tuning: calibration");
     p.calibration = std::move(c).value();
+    const SampleChoice choice =
+        ChooseSample(view, p.channels, resolved.calibration, *resolved.n_q);
+    p.calibration_n_q_min = choice.n_q_min;
+    p.calibration_n_q_max = choice.n_q_max;
+    p.calibration_id = choice.Id();
   }
   return p;
 }
@@ -340,7 +345,12 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
   MPR_RETURN_IF_ERROR(problem.Validate());
   nlohmann::json j;
   j["format"] = "mpr-tuning-matches";
-  j["version"] = 4;
+  j["version"] = 5;
+  if (!problem.calibration_id.empty()) {
+    j["null_sample"] = {{"id", problem.calibration_id},
+                        {"n_q_min", problem.calibration_n_q_min},
+                        {"n_q_max", problem.calibration_n_q_max}};
+  }
   j["channels"] = problem.channels;
   j["segment_starts"] = problem.segment_starts;
   j["num_frames"] = problem.num_frames;
@@ -369,11 +379,19 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
     const int version = j.at("version").get<int>();
     // Version 1 has no vote weights, 2 no GNSS gates (which the scorers need to decide gated
     // queries as the matcher does), 3 weighs small-gate votes against the whole map instead of
-    // the gate null: all are refused rather than scored differently from the matcher.
-    if (version != 4) {
+    // the gate null, 4 does not name the null sample its vote weights were weighed against
+    // (and counted pseudo-queries without candidates in it): all are refused rather than
+    // scored differently from the matcher.
+    if (version != 5) {
       return Status::UnsupportedVersion(path + ": version " + j.at("version").dump() +
-                                        " (this build reads version 4; record the matches "
+                                        " (this build reads version 5; record the matches "
                                         "again with this build)");
+    }
+    if (j.contains("null_sample")) {
+      const nlohmann::json& ns = j.at("null_sample");
+      p.calibration_id = ns.at("id").get<std::string>();
+      p.calibration_n_q_min = ns.at("n_q_min").get<int64_t>();
+      p.calibration_n_q_max = ns.at("n_q_max").get<int64_t>();
     }
     p.channels = j.at("channels").get<std::vector<std::string>>();
     p.segment_starts = j.at("segment_starts").get<std::vector<int64_t>>();
@@ -442,6 +460,27 @@ double AveragePrecision(const std::vector<ThresholdMetrics>& curve) {
   return std::clamp(ap.value(), 0.0, 1.0);
 }
 
+Status CheckCalibratedWindow(const TuningProblem& problem, int n_q) {
+  if (!problem.calibration) return Status::InvalidArgument("tuning: the problem has no null sample");
+  // A problem built by hand (no range recorded): the windows its sample keeps honest.
+  const bool recorded = problem.calibration_n_q_max > 0;
+  const int64_t lo = recorded ? problem.calibration_n_q_min : 1;
+  const int64_t hi = recorded ? problem.calibration_n_q_max : MaxWindow(problem.calibration->options);
+  if (n_q >= lo && n_q <= hi) return Status::Ok();
+  // The matcher takes another null sample for this window (ChooseSample), with other vote
+  // weights than the recorded ones: scoring it here would not be its decision.
+  const CalibrationOptions& o = problem.calibration->options;
+  return Status::InvalidArgument(
+      "tuning: n_q = " + std::to_string(n_q) + " is weighed by the matcher against another null "
+      "sample than the one these matches were recorded with, which serves n_q " +
+      std::to_string(lo) + ".." + std::to_string(hi) + " (" + problem.calibration_id +
+      "; a window is honest up to exclusion - rival radius = " +
+      std::to_string(o.exclusion_radius_frames - o.rival_radius_frames) +
+      " and the walk length " + std::to_string(o.walk_length) +
+      "). Store that n_q in the map before recording, or a wider sample (mapcalibrate "
+      "--exclusion-frames, --walk-length); mapmatch --ground-truth evaluates any n_q");
+}
+
 Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                                const ScoreParams& params, int tolerance_frames) {
   ConeOptions co;
@@ -459,18 +498,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       return Status::InvalidArgument(
           "tuning: the calibrated decision needs the map's null sample (the problem has none)");
     }
-    const int64_t longest = MaxWindow(problem.calibration->options);
-    if (params.n_q > longest) {
-      // The matcher would draw a sample of its own for this window (ResolveCalibration), with
-      // other vote weights than the ones recorded: scoring it here would not be its decision.
-      return Status::InvalidArgument(
-          "tuning: n_q = " + std::to_string(params.n_q) + " is longer than the null sample's "
-          "longest honest window (" + std::to_string(longest) + ": exclusion " +
-          std::to_string(problem.calibration->options.exclusion_radius_frames) +
-          " - rival radius " + std::to_string(problem.calibration->options.rival_radius_frames) +
-          ", walk length " + std::to_string(problem.calibration->options.walk_length) +
-          "); redraw it with mapcalibrate --exclusion-frames N (N >= n_q + rival radius)");
-    }
+    MPR_RETURN_IF_ERROR(CheckCalibratedWindow(problem, params.n_q));
     for (const auto& q : problem.queries) {
       if (q.vote_weight.empty() && !q.best.empty()) {
         return Status::InvalidArgument("tuning: traversal '" + q.name +
@@ -751,9 +779,26 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   const bool window_one =
       options.weight_search_n_q == 1 && options.decision == DecisionRule::kPaper;
   if (options.decision == DecisionRule::kCalibrated) {
-    // Fail now, not after the search, if the problem cannot be scored under this rule.
+    // Fail now, not after the search, if the problem cannot be scored under this rule or a
+    // fixed window of a step lies outside the windows its null sample serves.
+    if (!problem.calibration) {
+      return Status::InvalidArgument(
+          "tuning: the calibrated decision needs the map's null sample (the problem has none)");
+    }
+    if (options.search_weights) {
+      MPR_RETURN_IF_ERROR(CheckCalibratedWindow(problem, options.weight_search_n_q)
+                              .WithContext("weight search (--weight-search-n-q)"));
+    }
+    if (!options.v_min_values.empty()) {
+      MPR_RETURN_IF_ERROR(CheckCalibratedWindow(problem, options.sweep_n_q)
+                              .WithContext("v_min sweep (--sweep-n-q)"));
+    }
+    if (options.n_q_min == 0) {
+      MPR_RETURN_IF_ERROR(
+          CheckCalibratedWindow(problem, result.params.n_q).WithContext("the fixed n_q"));
+    }
     ScoreParams probe = result.params;
-    probe.n_q = 1;
+    probe.n_q = static_cast<int>(std::max<int64_t>(1, problem.calibration_n_q_min));
     MPR_RETURN_IF_ERROR(ScoreWithCone(problem, probe, tol).status());
   }
   result.threshold = options.initial_threshold;
@@ -827,6 +872,13 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     } else {
       ScoreParams sp = result.params;
       sp.n_q = options.weight_search_n_q;
+      // Without a search the window may lie outside the ones the problem's null sample serves
+      // (checked above when searching): the fitness is then reported at the smallest served.
+      if (options.decision == DecisionRule::kCalibrated && !options.search_weights &&
+          !CheckCalibratedWindow(problem, sp.n_q).ok()) {
+        sp.n_q = static_cast<int>(std::max<int64_t>(1, problem.calibration_n_q_min));
+        result.weight_search_n_q = sp.n_q;
+      }
       MPR_ASSIGN_OR_RETURN(outcomes, ScoreWithCone(problem, sp, tol));
     }
     result.weights_fitness =
@@ -880,22 +932,29 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     result.params.n_q = options.sweep_n_q;
   }
   if (options.n_q_min != 0) {
-    // Under the calibrated decision only windows the null sample keeps honest (MaxWindow).
-    int n_q_max = options.n_q_max;
+    // Under the calibrated decision only the windows the problem's null sample serves
+    // (CheckCalibratedWindow).
+    int n_q_min = options.n_q_min, n_q_max = options.n_q_max;
     if (options.decision == DecisionRule::kCalibrated) {
-      const int64_t longest = MaxWindow(problem.calibration->options);
-      if (longest < n_q_max) {
-        n_q_max = static_cast<int>(longest);
-        result.n_q_sweep_capped = n_q_max;
-      }
-      if (n_q_max < options.n_q_min) {
+      const bool recorded = problem.calibration_n_q_max > 0;
+      const int64_t lo = recorded ? problem.calibration_n_q_min : 1;
+      const int64_t hi =
+          recorded ? problem.calibration_n_q_max : MaxWindow(problem.calibration->options);
+      n_q_min = static_cast<int>(std::max<int64_t>(n_q_min, lo));
+      n_q_max = static_cast<int>(std::min<int64_t>(n_q_max, hi));
+      if (n_q_max < n_q_min) {
         return Status::InvalidArgument(
             "tuning: n_q sweep " + std::to_string(options.n_q_min) + ".." +
-            std::to_string(options.n_q_max) + ": the null sample keeps windows of at most " +
-            std::to_string(longest) + " queries honest (exclusion - rival radius, walk length)");
+            std::to_string(options.n_q_max) + ": the null sample these matches were weighed "
+            "against serves n_q " + std::to_string(lo) + ".." + std::to_string(hi) + " only (" +
+            problem.calibration_id + ")");
+      }
+      if (n_q_max < options.n_q_max) {  // The last point swept.
+        result.n_q_sweep_capped =
+            n_q_min + (n_q_max - n_q_min) / options.n_q_step * options.n_q_step;
       }
     }
-    for (int n = options.n_q_min; n <= n_q_max; n += options.n_q_step) {
+    for (int n = n_q_min; n <= n_q_max; n += options.n_q_step) {
       SweepPoint p;
       p.v_min = result.params.v_min;
       p.v_max = result.params.v_max;

@@ -83,8 +83,11 @@ TEST_CASE("calibration summary: pseudo-queries with candidates, full null window
           "[map_info]") {
   RouteMap map = mpr::test::MakeRandomMap(12, {});
   map.matcher.n_q = 3;
+  map.matcher.weights.clear();
   CalibrationData& c = map.calibration;
   c.walk_length = 5;
+  c.exclusion_radius_frames = 8;
+  c.rival_radius_frames = 5;  // Windows up to 3 served.
   c.exclusion = "frame";
   // Two walks of 5; channel a lacks a match at 1 and 7, channel b at 1, 2 and 7: pseudo-query
   // 1 and 7 have none, 2 has one (a).
@@ -102,8 +105,21 @@ TEST_CASE("calibration summary: pseudo-queries with candidates, full null window
   const nlohmann::json j = s.ToJson();
   CHECK(j["calibration"]["with_candidates"] == 8);
   CHECK(j["calibration"]["full_windows"] == 1);
-  CHECK(s.ToText().find("1 full windows of n_q = 3: highest confidence 0.500") !=
+  CHECK(s.calibration_serves_n_q);
+  CHECK(j["calibration"]["serves_stored_n_q"] == true);
+  CHECK(s.ToText().find("1 full windows of n_q = 3: highest confidence of an ungated query 0.500") !=
         std::string::npos);
+  // A channel stored at weight 0 casts no vote: pseudo-query 2's only match is gist's.
+  map.matcher.weights = {{"gist/color", 0.0}, {"ldb/color", 1.0}};
+  CHECK(SummarizeMap(map).calibration_with_candidates == 7);
+  map.matcher.weights.clear();
+  // A stored n_q longer than the sample serves: the matcher draws its own.
+  map.matcher.n_q = 4;
+  const MapSummary narrow = SummarizeMap(map);
+  CHECK_FALSE(narrow.calibration_serves_n_q);
+  CHECK(narrow.calibration_full_windows == 0);
+  CHECK(narrow.ToText().find("too narrow for n_q = 4") != std::string::npos);
+  map.matcher.n_q = 3;
   for (auto& ch : c.channels) std::fill(ch.best.begin(), ch.best.end(), -1);
   const MapSummary none = SummarizeMap(map);
   CHECK(none.calibration_with_candidates == 0);

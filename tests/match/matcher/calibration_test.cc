@@ -515,16 +515,42 @@ TEST_CASE("a window longer than the stored sample keeps honest gets a null sampl
 
   std::mt19937_64 rng(9);
   map::RouteMap m = Map(rng, {300}, 0.0);
-  auto stored = CalibrateRouteMap(m);  // Drawn with the defaults: windows up to 15.
+  CalibrationOptions other;  // Not the defaults, so a stored sample is told from a drawn one.
+  other.walk_length = 30;
+  other.exclusion_radius_frames = 18;
+  auto stored = CalibrateRouteMap(m, other);  // Windows up to 13.
   REQUIRE(stored.ok());
   m.calibration = *stored;
   auto view = View(m);
-  auto same = ResolveCalibration(*view, kChannels, {}, 15);
+  auto same = ResolveCalibration(*view, kChannels, {}, 13);
   REQUIRE(same.ok());
+  CHECK((*same)->options.walk_length == 30);
   CHECK((*same)->frame == view->calibration()->frame);
   CHECK((*same)->Find("ldb/color")->ratio == view->calibration()->Find("ldb/color")->ratio);
+  SampleChoice c = ChooseSample(*view, kChannels, {}, 13);
+  CHECK(c.stored);
+  CHECK(c.n_q_min == 1);
+  CHECK(c.n_q_max == 13);
+  // 14 and 15: drawn with the given (default) options, which serve 14..15.
+  c = ChooseSample(*view, kChannels, {}, 14);
+  CHECK_FALSE(c.stored);
+  CHECK(c.options.walk_length == 40);
+  CHECK(c.n_q_min == 14);
+  CHECK(c.n_q_max == 15);
+  auto drawn14 = ResolveCalibration(*view, kChannels, {}, 14);
+  REQUIRE(drawn14.ok());
+  CHECK((*drawn14)->options.walk_length == 40);
+  // A channel the stored sample lacks: drawn, serving 1..15.
+  c = ChooseSample(*view, {"gist/color", "cnn/color"}, {}, 10);
+  CHECK_FALSE(c.stored);
+  CHECK(c.n_q_min == 1);
+  CHECK(c.n_q_max == 15);
+  CHECK(c.Id() != ChooseSample(*view, kChannels, {}, 10).Id());
   for (const int n_q : {16, 50}) {
     INFO("n_q " << n_q);
+    c = ChooseSample(*view, kChannels, {}, n_q);
+    CHECK(c.n_q_min == n_q);  // Raised for this window alone.
+    CHECK(c.n_q_max == n_q);
     auto own = ResolveCalibration(*view, kChannels, {}, n_q);
     REQUIRE(own.ok());
     CHECK(MaxWindow((*own)->options) >= n_q);

@@ -361,16 +361,69 @@ TEST_CASE("the calibrated n_q sweep stops at the longest window the null sample 
   to.n_q_max = 20;
   auto beyond = Tune(*problem, to);
   REQUIRE_FALSE(beyond.ok());
-  CHECK_THAT(beyond.status().message(), Catch::Contains("at most 15"));
+  CHECK_THAT(beyond.status().message(), Catch::Contains("serves n_q 1..15 only"));
   ScoreParams sp;
   sp.decision = DecisionRule::kCalibrated;
   sp.weights = {1.0, 1.0};
   sp.n_q = 16;
   auto scored = ScoreWithCone(*problem, sp, 0);
   REQUIRE_FALSE(scored.ok());
-  CHECK_THAT(scored.status().message(), Catch::Contains("longest honest window (15"));
+  CHECK_THAT(scored.status().message(), Catch::Contains("which serves n_q 1..15"));
   sp.n_q = 15;
   CHECK(ScoreWithCone(*problem, sp, 0).ok());
+  CHECK(problem->calibration_n_q_min == 1);
+  CHECK(problem->calibration_n_q_max == 15);
+  CHECK_THAT(problem->calibration_id, Catch::StartsWith("stored walk_length=40"));
+
+  // Recorded for a window of 20, the matches were weighed against a sample drawn for that
+  // window alone (exclusion 25, walks of 80): the matcher takes the stored one for 1..15 and
+  // another drawn sample for every other window, so only n_q = 20 is scored.
+  MatcherOptions long_record = record;
+  long_record.n_q = 20;
+  auto long_problem = MakeTuningProblem(**view, long_record);
+  REQUIRE(long_problem.ok());
+  CHECK(long_problem->calibration_n_q_min == 20);
+  CHECK(long_problem->calibration_n_q_max == 20);
+  CHECK(long_problem->calibration->options.exclusion_radius_frames == 25);
+  CHECK_THAT(long_problem->calibration_id, Catch::StartsWith("drawn walk_length=80"));
+  auto long_recorder = Matcher::Create(*view, long_record);
+  REQUIRE(long_recorder.ok());
+  long_problem->queries.resize(1);
+  const std::vector<MatchResult> long_results =
+      RunWalk(m, &*long_recorder, &long_problem->queries[0]);
+  for (const int n_q : {10, 15, 19, 21}) {
+    sp.n_q = n_q;
+    INFO("n_q " << n_q);
+    CHECK_FALSE(ScoreWithCone(*long_problem, sp, 0).ok());
+  }
+  sp.n_q = 20;
+  sp.weights = {1.0, 1.0};
+  auto at20 = ScoreWithCone(*long_problem, sp, 0);
+  REQUIRE(at20.ok());
+  for (size_t i = 0; i < long_results.size(); ++i) {  // And it is the matcher's decision.
+    if (long_results[i].status == MatchStatus::kNoCandidates) continue;
+    CHECK((*at20)[i].score == long_results[i].confidence);
+  }
+  // The weight search at n_q 1 is refused before it starts; the sweep covers 20 alone.
+  TuneOptions lt = to;
+  lt.search_weights = true;
+  lt.genetic.population = 4;
+  lt.genetic.generations = 1;
+  lt.genetic.restarts = 1;
+  lt.genetic.elite_count = 1;
+  auto refused = Tune(*long_problem, lt);
+  REQUIRE_FALSE(refused.ok());
+  CHECK_THAT(refused.status().message(), Catch::Contains("weight search"));
+  lt.search_weights = false;
+  lt.n_q_min = 3;
+  lt.n_q_max = 30;
+  lt.initial.weights = {1.0, 1.0};
+  auto swept = Tune(*long_problem, lt);
+  INFO(swept.status().ToString());
+  REQUIRE(swept.ok());
+  REQUIRE(swept->n_q_sweep.size() == 1);
+  CHECK(swept->n_q_sweep[0].n_q == 20);
+  CHECK(swept->params.n_q == 20);
 }
 
 }  // namespace

@@ -405,34 +405,40 @@ TEST_CASE("tuning options and problems are validated, naming the field", "[tunin
 
 TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") {
   test::TempDir dir;
-  const TuningProblem p = Constructed(2);
+  TuningProblem p = Constructed(2);
+  p.calibration_id = "stored walk_length=40 exclusion_radius_frames=20";
+  p.calibration_n_q_min = 1;
+  p.calibration_n_q_max = 15;
   REQUIRE(WriteTuningProblem(p, dir.File("m.json")).ok());
   auto back = ReadTuningProblem(dir.File("m.json"));
   REQUIRE(back.ok());
   CHECK(back->channels == p.channels);
+  CHECK(back->calibration_id == p.calibration_id);  // The null sample the weights belong to.
+  CHECK(back->calibration_n_q_min == 1);
+  CHECK(back->calibration_n_q_max == 15);
   CHECK(back->queries[0].best == p.queries[0].best);
   CHECK(back->queries[0].ground_truth.true_db == p.queries[0].ground_truth.true_db);
   REQUIRE(map::WriteFileAtomically(dir.File("bad.json"), "{\"format\": \"x\"}").ok());
   CHECK_THAT(ReadTuningProblem(dir.File("bad.json")).status().message(),
              Catch::Contains("bad.json"));
-  // Older versions recorded other vote weights (version 3: small gates against the whole map)
-  // or no gates: refused, not scored differently from the matcher.
+  // Older versions recorded other vote weights (version 3: small gates against the whole map;
+  // 4: no null sample named) or no gates: refused, not scored differently from the matcher.
   std::string text;
   {
     auto t = map::ReadFileToString(dir.File("m.json"));
     REQUIRE(t.ok());
     text = *t;
   }
-  const size_t at = text.find("\"version\":4");
+  const size_t at = text.find("\"version\":5");
   REQUIRE(at != std::string::npos);
-  for (const char* old_version : {"1", "2", "3"}) {
+  for (const char* old_version : {"1", "2", "3", "4"}) {
     std::string older = text;
     older.replace(at, 11, std::string("\"version\":") + old_version);
     REQUIRE(map::WriteFileAtomically(dir.File("old.json"), older).ok());
     const Status st = ReadTuningProblem(dir.File("old.json")).status();
     CHECK(st.code() == map::StatusCode::kUnsupportedVersion);
     CHECK_THAT(st.message(), Catch::Contains("version " + std::string(old_version)) &&
-                                 Catch::Contains("version 4"));
+                                 Catch::Contains("version 5"));
   }
 }
 

@@ -68,10 +68,15 @@ struct MapSummary {
   /// Pseudo-queries with a best match in some channel (the others had no candidate outside
   /// their exclusion, e.g. on a segment of at most 2 x exclusion + 1 frames: no sample).
   int64_t calibration_with_candidates = 0;
+  /// Whether the sample serves the map's stored n_q (n_q <= exclusion - rival radius and <=
+  /// walk length, libmatch's MaxWindow); if not, the matcher draws a wider one at start-up
+  /// and the two figures below are 0.
+  bool calibration_serves_n_q = false;
   /// Null windows of the map's stored n_q: runs of n_q pseudo-queries of one walk, each with
-  /// a candidate. The calibrated confidence of a full-window query is at most
-  /// full / (full + 1) (the conformal rank), so a map with few of them cannot certify a place
-  /// at a high threshold (33 are needed to exceed 0.97).
+  /// a candidate in a channel of nonzero stored weight. The calibrated confidence of an
+  /// ungated full-window query is at most full / (full + 1) (the conformal rank), so a map
+  /// with few of them cannot certify a place at a high threshold (33 are needed to exceed
+  /// 0.97); gated queries are ranked against their own, smaller gate nulls.
   int64_t calibration_full_windows = 0;
   double calibration_max_confidence = 0.0;  ///< full / (full + 1).
   /// One ungated-search graph (RouteMap::ann).
@@ -113,7 +118,8 @@ struct MapSummary {
   /// frames_with_fix, route_length_m, bbox {min_lat_deg, max_lat_deg, min_lon_deg,
   /// max_lon_deg} or null, utm {zone, north}, segments [...], channels [...], vocabulary
   /// {fingerprint, words, nodes, branching, depth} or null, networks [{sha256, file_name,
-  /// bytes}], calibration {pseudo_queries, channels, walk_length, exclusion} or null, matcher
+  /// bytes}], calibration {pseudo_queries, channels, walk_length, exclusion, with_candidates,
+  /// serves_stored_n_q, full_windows, max_confidence} or null, matcher
   /// {...}, grid {cell_size_m, cells}, provenance [...], sources {frames_with_names,
   /// absolute_paths}, signature {key_id, valid, error} or null.
   nlohmann::json ToJson() const;

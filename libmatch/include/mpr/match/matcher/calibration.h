@@ -186,9 +186,25 @@ std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival
 Status AddGateNulls(const MapView& view, const std::vector<std::string>& channels,
                     Calibration* calibration);
 
-/// The matcher's and the tuner's one choice of null sample for `channels` and cone window
-/// `n_q`: the view's stored one if it covers every channel and its MaxWindow >= n_q, else one
-/// drawn from the map's descriptors with ForWindow(options, n_q); with its gate nulls added.
+/// Which null sample ResolveCalibration takes for `channels` and cone window `n_q`: the
+/// view's stored one if it covers every channel and its MaxWindow >= n_q, else one drawn
+/// with `options` if their MaxWindow >= n_q, else one drawn with ForWindow(options, n_q).
+struct SampleChoice {
+  bool stored = false;         ///< The view's stored sample (else drawn with `options`).
+  CalibrationOptions options;  ///< How the chosen sample was (or is to be) drawn.
+  /// ResolveCalibration makes this very choice for every window in [n_q_min, n_q_max] (the
+  /// tuner scores only those windows against one problem's sample).
+  int64_t n_q_min = 1;
+  int64_t n_q_max = 1;
+  /// "stored|drawn walk_length=.. exclusion_radius_frames=.. rival_radius_frames=..
+  /// max_pseudo_queries=..": equal ids, equal samples (for the same map and channels).
+  std::string Id() const;
+};
+SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& channels,
+                          const CalibrationOptions& options, int n_q);
+
+/// The matcher's and the tuner's one choice of null sample (ChooseSample), with its gate
+/// nulls added.
 Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
     const CalibrationOptions& options, int n_q);

@@ -99,6 +99,13 @@ struct TuningProblem {
   /// decision: each candidate's null fused scores come from it exactly as the matcher's
   /// (NullScores). Not saved with the problem (WriteTuningProblem): it belongs to the map.
   std::shared_ptr<const Calibration> calibration;
+  /// The windows n_q the matcher weighs against this very sample (SampleChoice: a window
+  /// outside them gets another sample, with other vote weights than the recorded ones, so
+  /// the calibrated decision refuses to score it), and the sample's id (SampleChoice::Id),
+  /// saved with the matches so that matches recorded against another sample are refused.
+  int64_t calibration_n_q_min = 0;
+  int64_t calibration_n_q_max = 0;
+  std::string calibration_id;
 
   /// Checks sizes and ranges; the message names the traversal and query at fault.
   Status Validate() const;
@@ -112,17 +119,20 @@ using TuneProgress = std::function<bool(const std::string& stage, int64_t done, 
 /// (and, when options.decision is kCalibrated, each match's vote weight q_c(i))
 /// (images loaded with LoadImage, descriptors extracted as Matcher::Push would, on `threads`
 /// workers, each with its own Matcher over the shared view). `options` selects the channels and
-/// the GNSS settings (only channels, gnss_radius_m, gnss_gating and gnss_accuracy_sigma matter;
-/// fusion parameters are irrelevant here). A frame that fails (unreadable image) is an error
-/// naming it. The ground truth is left empty.
+/// the GNSS settings (channels, gnss_radius_m, gnss_gating and gnss_accuracy_sigma; under the
+/// calibrated decision also n_q and options.calibration, which choose the null sample the vote
+/// weights are weighed against: ChooseSample; the weights and velocities are irrelevant). A
+/// frame that fails (unreadable image) is an error naming it. The ground truth is left empty.
 Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
                                          const map::Traversal& traversal,
                                          const MatcherOptions& options, int threads,
                                          const TuneProgress& progress = {});
 
 /// An empty problem for `view` with the channels `options` enables (resolved, map order). With
-/// options.decision kCalibrated it carries the map's null sample: the one stored in the map if
-/// it covers every channel, else drawn with options.calibration (as the matcher does).
+/// options.decision kCalibrated it carries the null sample the matcher takes for the resolved
+/// n_q (ResolveCalibration: the map's stored one if it covers every channel and that window,
+/// else drawn with options.calibration), and the windows that same sample serves
+/// (calibration_n_q_min..max).
 Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOptions& options);
 
 /// Reads (JSON) / writes (atomically) a problem, so that tuning can be repeated without
@@ -190,9 +200,15 @@ struct ScoreParams {
 /// the votes are weighed by the recorded vote weights and the score is the confidence of the
 /// fused score against NullScores of the problem's calibration for these exact cone options:
 /// the matcher's arithmetic step for step (tested against it). Fails on invalid params, or,
-/// for the calibrated decision, a problem without calibration or vote weights.
+/// for the calibrated decision, a problem without calibration or vote weights, or a window
+/// params.n_q the problem's null sample does not serve (CheckCalibratedWindow).
 Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                                const ScoreParams& params, int tolerance_frames);
+
+/// OK iff the matcher weighs a window of n_q against the problem's own null sample
+/// (problem.calibration_n_q_min <= n_q <= calibration_n_q_max); else an InvalidArgument that
+/// says which windows it serves and how to get another.
+Status CheckCalibratedWindow(const TuningProblem& problem, int n_q);
 
 /// The batched scorer for n_q = 1 under the paper's rule (any v_min, v_max: a window of one
 /// query makes them irrelevant): the same outcomes as ScoreWithCone with n_q = 1, bit for bit.
@@ -292,9 +308,9 @@ struct TuneOptions {
                                       0.45, 0.50, 0.55, 0.60, 0.65, 0.70, 0.75};
   int sweep_n_q = 10;  ///< n_q during the v_min sweep, >= 1 (paper default 10).
   int n_q_min = 3;     ///< n_q sweep range, 1 <= n_q_min <= n_q_max (paper 3..79); n_q_min = 0
-  /// skips the n_q sweep (keep initial.n_q). Under kCalibrated the sweep stops at the
-  /// longest window the problem's null sample keeps honest (MaxWindow; 15 with the default
-  /// sample): TuneResult::n_q_sweep_capped.
+  /// skips the n_q sweep (keep initial.n_q). Under kCalibrated the sweep covers only the
+  /// windows the problem's null sample serves (TuningProblem::calibration_n_q_min..max; up to
+  /// 15 with the default sample): TuneResult::n_q_sweep_capped.
   int n_q_max = 79;
   int n_q_step = 1;    ///< >= 1.
   ThresholdObjective threshold_objective = ThresholdObjective::kMaxF1;
@@ -333,9 +349,11 @@ struct TuneResult {
   double weights_fitness = 0.0;       ///< Fitness of the combined weights at weight_search_n_q.
   std::vector<SweepPoint> v_sweep;    ///< In grid order.
   std::vector<SweepPoint> n_q_sweep;  ///< In increasing n_q.
-  /// Calibrated decision: the n_q sweep stopped here, below TuneOptions::n_q_max, because
-  /// longer windows would not be weighed honestly against the problem's null sample
-  /// (MaxWindow, calibration.h); 0 = not capped.
+  /// Calibrated decision: the last n_q swept, when the sweep stopped below
+  /// TuneOptions::n_q_max because the matcher weighs longer windows against another null
+  /// sample than the problem's (CheckCalibratedWindow: the default sample keeps windows up to
+  /// 15 honest); 0 = not capped. The sweep also starts no lower than the problem's
+  /// calibration_n_q_min.
   int n_q_sweep_capped = 0;
   std::vector<ThresholdMetrics> pr_curve;  ///< Of the final parameters on the training data.
   ThresholdMetrics chosen;                 ///< The point picked (training data).
