@@ -123,7 +123,8 @@ MapSummary SummarizeMap(const RouteMap& map) {
     const int64_t n_q = map.matcher.n_q;
     // The matcher's rule (libmatch MaxWindow): the sample serves windows up to exclusion -
     // rival radius and the walk length; for a longer stored n_q it draws its own.
-    s.calibration_serves_n_q = n_q >= 1 && n_q <= c.exclusion_radius_frames - c.rival_radius_frames &&
+    s.calibration_serves_n_q = n_q >= 1 &&
+                               n_q <= c.exclusion_radius_frames - c.rival_radius_frames &&
                                n_q <= c.walk_length;
     int64_t run = 0;  // Consecutive pseudo-queries with a candidate, in the current walk.
     for (size_t k = 0; k < c.frame.size(); ++k) {

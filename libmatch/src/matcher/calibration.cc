@@ -82,13 +82,13 @@ int64_t MaxWindow(const CalibrationOptions& options) {
 
 CalibrationOptions ForWindow(CalibrationOptions options, int n_q) {
   if (MaxWindow(options) >= n_q) return options;
-  options.exclusion_radius_frames = std::max<int64_t>(
-      options.exclusion_radius_frames, int64_t{n_q} + options.rival_radius_frames);
+  options.exclusion_radius_frames = std::max<int64_t>(options.exclusion_radius_frames,
+                                                      int64_t{n_q} + options.rival_radius_frames);
   // As the defaults' walks of 40 for windows of 10: each walk gives 3 n_q + 1 full windows;
   // at most the pseudo-query budget (one walk), and never shorter than the window.
   const int64_t walk = std::min<int64_t>(int64_t{4} * n_q, options.max_pseudo_queries);
-  options.walk_length = static_cast<int>(std::max<int64_t>(
-      {int64_t{options.walk_length}, walk, int64_t{n_q}}));
+  options.walk_length =
+      static_cast<int>(std::max<int64_t>({int64_t{options.walk_length}, walk, int64_t{n_q}}));
   return options;
 }
 
@@ -260,8 +260,8 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
 }
 
 std::string SampleChoice::Id() const {
-  return std::string(stored ? "stored" : "drawn") + " walk_length=" +
-         std::to_string(options.walk_length) +
+  return std::string(stored ? "stored" : "drawn") +
+         " walk_length=" + std::to_string(options.walk_length) +
          " exclusion_radius_frames=" + std::to_string(options.exclusion_radius_frames) +
          " rival_radius_frames=" + std::to_string(options.rival_radius_frames) +
          " max_pseudo_queries=" + std::to_string(options.max_pseudo_queries);

@@ -238,8 +238,7 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
     auto c = ResolveCalibration(view, p.channels, resolved.calibration, *resolved.n_q);
     if (!c.ok()) return c.status().WithContext("tuning: calibration");
     p.calibration = std::move(c).value();
-    const SampleChoice choice =
-        ChooseSample(view, p.channels, resolved.calibration, *resolved.n_q);
+    const SampleChoice choice = ChooseSample(view, p.channels, resolved.calibration, *resolved.n_q);
     p.calibration_n_q_min = choice.n_q_min;
     p.calibration_n_q_max = choice.n_q_max;
     p.calibration_id = choice.Id();
@@ -461,22 +460,25 @@ double AveragePrecision(const std::vector<ThresholdMetrics>& curve) {
 }
 
 Status CheckCalibratedWindow(const TuningProblem& problem, int n_q) {
-  if (!problem.calibration) return Status::InvalidArgument("tuning: the problem has no null sample");
+  if (!problem.calibration)
+    return Status::InvalidArgument("tuning: the problem has no null sample");
   // A problem built by hand (no range recorded): the windows its sample keeps honest.
   const bool recorded = problem.calibration_n_q_max > 0;
   const int64_t lo = recorded ? problem.calibration_n_q_min : 1;
-  const int64_t hi = recorded ? problem.calibration_n_q_max : MaxWindow(problem.calibration->options);
+  const int64_t hi =
+      recorded ? problem.calibration_n_q_max : MaxWindow(problem.calibration->options);
   if (n_q >= lo && n_q <= hi) return Status::Ok();
   // The matcher takes another null sample for this window (ChooseSample), with other vote
   // weights than the recorded ones: scoring it here would not be its decision.
   const CalibrationOptions& o = problem.calibration->options;
   return Status::InvalidArgument(
-      "tuning: n_q = " + std::to_string(n_q) + " is weighed by the matcher against another null "
+      "tuning: n_q = " + std::to_string(n_q) +
+      " is weighed by the matcher against another null "
       "sample than the one these matches were recorded with, which serves n_q " +
       std::to_string(lo) + ".." + std::to_string(hi) + " (" + problem.calibration_id +
       "; a window is honest up to exclusion - rival radius = " +
-      std::to_string(o.exclusion_radius_frames - o.rival_radius_frames) +
-      " and the walk length " + std::to_string(o.walk_length) +
+      std::to_string(o.exclusion_radius_frames - o.rival_radius_frames) + " and the walk length " +
+      std::to_string(o.walk_length) +
       "). Store that n_q in the map before recording, or a wider sample (mapcalibrate "
       "--exclusion-frames, --walk-length); mapmatch --ground-truth evaluates any n_q");
 }
@@ -943,11 +945,12 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       n_q_min = static_cast<int>(std::max<int64_t>(n_q_min, lo));
       n_q_max = static_cast<int>(std::min<int64_t>(n_q_max, hi));
       if (n_q_max < n_q_min) {
-        return Status::InvalidArgument(
-            "tuning: n_q sweep " + std::to_string(options.n_q_min) + ".." +
-            std::to_string(options.n_q_max) + ": the null sample these matches were weighed "
-            "against serves n_q " + std::to_string(lo) + ".." + std::to_string(hi) + " only (" +
-            problem.calibration_id + ")");
+        return Status::InvalidArgument("tuning: n_q sweep " + std::to_string(options.n_q_min) +
+                                       ".." + std::to_string(options.n_q_max) +
+                                       ": the null sample these matches were weighed "
+                                       "against serves n_q " +
+                                       std::to_string(lo) + ".." + std::to_string(hi) + " only (" +
+                                       problem.calibration_id + ")");
       }
       if (n_q_max < options.n_q_max) {  // The last point swept.
         result.n_q_sweep_capped =

@@ -79,8 +79,7 @@ TEST_CASE("summary of a map without fixes or channels", "[map_info]") {
   REQUIRE(RouteGeoJson(map)["features"].empty());
 }
 
-TEST_CASE("calibration summary: pseudo-queries with candidates, full null windows",
-          "[map_info]") {
+TEST_CASE("calibration summary: pseudo-queries with candidates, full null windows", "[map_info]") {
   RouteMap map = mpr::test::MakeRandomMap(12, {});
   map.matcher.n_q = 3;
   map.matcher.weights.clear();
@@ -107,8 +106,9 @@ TEST_CASE("calibration summary: pseudo-queries with candidates, full null window
   CHECK(j["calibration"]["full_windows"] == 1);
   CHECK(s.calibration_serves_n_q);
   CHECK(j["calibration"]["serves_stored_n_q"] == true);
-  CHECK(s.ToText().find("1 full windows of n_q = 3: highest confidence of an ungated query 0.500") !=
-        std::string::npos);
+  CHECK(
+      s.ToText().find("1 full windows of n_q = 3: highest confidence of an ungated query 0.500") !=
+      std::string::npos);
   // A channel stored at weight 0 casts no vote: pseudo-query 2's only match is gist's.
   map.matcher.weights = {{"gist/color", 0.0}, {"ldb/color", 1.0}};
   CHECK(SummarizeMap(map).calibration_with_candidates == 7);

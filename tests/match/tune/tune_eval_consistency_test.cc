@@ -102,6 +102,35 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
   return results;
 }
 
+// A problem holding one walk (RunWalk) recorded as ComputeQueryMatches records it: every
+// channel searched at weight 1, under the calibrated decision, with `n_q` (0 = the map's).
+struct Recorded {
+  map::RouteMap map;
+  std::shared_ptr<const MapView> view;
+  MatcherOptions record;
+  TuningProblem problem;
+  std::vector<MatchResult> results;
+};
+Recorded RecordWalk(const map::RouteMap& m, int n_q = 0) {
+  Recorded r;
+  r.map = m;
+  auto v = MapView::FromRouteMap(m);
+  REQUIRE(v.ok());
+  r.view = *v;
+  const std::shared_ptr<const MapView>& view = r.view;
+  r.record.create_extractors = false;
+  r.record.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
+  if (n_q > 0) r.record.n_q = n_q;
+  auto recorder = Matcher::Create(view, r.record);
+  REQUIRE(recorder.ok());
+  auto problem = MakeTuningProblem(*view, r.record);
+  REQUIRE(problem.ok());
+  r.problem = std::move(problem).value();
+  r.problem.queries.resize(1);
+  r.results = RunWalk(m, &*recorder, &r.problem.queries[0]);
+  return r;
+}
+
 void CheckSameFigures(const Evaluation& e, const EvaluationSummary& s,
                       const std::vector<ThresholdMetrics>& curve) {
   const ThresholdMetrics& t = s.at_threshold;
@@ -252,18 +281,9 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
 
 TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at the result",
           "[tuning][calibrated][objective]") {
-  const map::RouteMap m = CalibratedMap();
-  auto view = MapView::FromRouteMap(m);
-  REQUIRE(view.ok());
-  MatcherOptions record;  // As ComputeQueryMatches records: every channel searched, weight 1.
-  record.create_extractors = false;
-  record.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
-  auto recorder = Matcher::Create(*view, record);
-  REQUIRE(recorder.ok());
-  auto problem = MakeTuningProblem(**view, record);
-  REQUIRE(problem.ok());
-  problem->queries.resize(1);
-  RunWalk(m, &*recorder, &problem->queries[0]);
+  Recorded rec = RecordWalk(CalibratedMap());
+  const map::RouteMap& m = rec.map;
+  TuningProblem* problem = &rec.problem;
   for (const bool inmap_objective : {false, true}) {
     INFO("objective " << (inmap_objective ? "inmap-recall-at-precision" : "f1"));
     TuneOptions to;
@@ -320,18 +340,9 @@ TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at
 
 TEST_CASE("the calibrated n_q sweep stops at the longest window the null sample keeps honest",
           "[tuning][calibrated]") {
-  const map::RouteMap m = CalibratedMap();
-  auto view = MapView::FromRouteMap(m);
-  REQUIRE(view.ok());
-  MatcherOptions record;
-  record.create_extractors = false;
-  record.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}};
-  auto recorder = Matcher::Create(*view, record);
-  REQUIRE(recorder.ok());
-  auto problem = MakeTuningProblem(**view, record);
-  REQUIRE(problem.ok());
-  problem->queries.resize(1);
-  RunWalk(m, &*recorder, &problem->queries[0]);
+  Recorded rec = RecordWalk(CalibratedMap());
+  const map::RouteMap& m = rec.map;
+  TuningProblem* problem = &rec.problem;
   const int64_t longest = MaxWindow(problem->calibration->options);
   REQUIRE(longest == 15);  // Exclusion 20 - rival radius 5.
   TuneOptions to;
@@ -378,19 +389,13 @@ TEST_CASE("the calibrated n_q sweep stops at the longest window the null sample 
   // Recorded for a window of 20, the matches were weighed against a sample drawn for that
   // window alone (exclusion 25, walks of 80): the matcher takes the stored one for 1..15 and
   // another drawn sample for every other window, so only n_q = 20 is scored.
-  MatcherOptions long_record = record;
-  long_record.n_q = 20;
-  auto long_problem = MakeTuningProblem(**view, long_record);
-  REQUIRE(long_problem.ok());
+  Recorded long_rec = RecordWalk(m, 20);
+  TuningProblem* long_problem = &long_rec.problem;
+  const std::vector<MatchResult>& long_results = long_rec.results;
   CHECK(long_problem->calibration_n_q_min == 20);
   CHECK(long_problem->calibration_n_q_max == 20);
   CHECK(long_problem->calibration->options.exclusion_radius_frames == 25);
   CHECK_THAT(long_problem->calibration_id, Catch::StartsWith("drawn walk_length=80"));
-  auto long_recorder = Matcher::Create(*view, long_record);
-  REQUIRE(long_recorder.ok());
-  long_problem->queries.resize(1);
-  const std::vector<MatchResult> long_results =
-      RunWalk(m, &*long_recorder, &long_problem->queries[0]);
   for (const int n_q : {10, 15, 19, 21}) {
     sp.n_q = n_q;
     INFO("n_q " << n_q);

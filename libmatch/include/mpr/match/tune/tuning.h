@@ -312,7 +312,7 @@ struct TuneOptions {
   /// windows the problem's null sample serves (TuningProblem::calibration_n_q_min..max; up to
   /// 15 with the default sample): TuneResult::n_q_sweep_capped.
   int n_q_max = 79;
-  int n_q_step = 1;    ///< >= 1.
+  int n_q_step = 1;  ///< >= 1.
   ThresholdObjective threshold_objective = ThresholdObjective::kMaxF1;
   double required_precision = 0.95;  ///< For kRecallAtPrecision, (0, 1].
   bool choose_threshold = true;      ///< false: keep initial.threshold.
