@@ -160,6 +160,28 @@ expect_fail 1 "objective" "$MAPTUNE" --map "$OFF/half.h5" "${OFFQ[@]}" --objecti
   --evaluate-gt "$OFF/gt.csv" --evaluate-tolerance 0 -q >"$OFF/eval.json"
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --ground-truth "$OFF/gt.csv" \
   --tolerance 0 --params "$OFF/p.json" --json >"$OFF/match.json" 2>/dev/null
+# A parameter file with a window longer than the map's null sample serves (n_q 20 > 20 - 5):
+# the matcher draws a wider sample, so maptune records the walk again against it, and its row
+# equals mapmatch's figures.
+$PY -c "import json,sys; p=json.load(open(sys.argv[1])); p['n_q']=20; json.dump(p, open(sys.argv[2],'w'))" \
+  "$OFF/p.json" "$OFF/p20.json"
+"$MAPTUNE" --map "$OFF/half.h5" --evaluate-params "$OFF/p20.json" --evaluate-on "$OFF/query.txt" \
+  --evaluate-gt "$OFF/gt.csv" --evaluate-tolerance 0 -q >"$OFF/eval20.json" ||
+  fail "evaluating an n_q 20 parameter file failed"
+"$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --ground-truth "$OFF/gt.csv" \
+  --tolerance 0 --params "$OFF/p20.json" --json >"$OFF/match20.json" 2>/dev/null
+$PY - "$OFF" <<'EOF' || fail "maptune's n_q 20 row differs from mapmatch"
+import json, sys
+d = sys.argv[1]
+ev, match = [json.load(open(f"{d}/{n}.json")) for n in ("eval20", "match20")]
+rows = {r["label"]: r for r in ev["evaluation"]["results"]}
+row = rows["params file"]
+assert row["null_sample"].startswith("drawn walk_length=80 exclusion_radius_frames=25"), row
+assert rows["map stored"]["null_sample"].startswith("stored walk_length=40"), rows["map stored"]
+t = row["at_threshold"]
+for k in ("tp", "fp", "fn", "tn", "false_alarms", "inmap_precision", "inmap_recall"):
+    assert t[k] == match[k], (k, t[k], match[k])
+EOF
 # --write stores the confidence threshold; mapmatch then uses it without --params.
 cp "$OFF/half.h5" "$OFF/half_w.h5"
 "$MAPTUNE" --map "$OFF/half_w.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" "${GOAL[@]}" \

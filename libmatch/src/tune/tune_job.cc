@@ -1,6 +1,7 @@
 #include "mpr/match/tune/tune_job.h"
 
 #include <filesystem>
+#include <map>
 #include <utility>
 
 #include "mpr/map/core/file_util.h"
@@ -269,13 +270,32 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     const std::vector<Set> sets = {{"paper defaults", paper, DecisionRule::kPaper},
                                    {"map stored", eval_view->stored_params(), decision},
                                    {tuned_label, final_params, decision}};
+    // A calibrated set whose window the walks' null sample does not serve (a parameter file
+    // with a long n_q) is weighed by the matcher against another sample, with other vote
+    // weights: its walks are recorded again with that window (not possible from saved ones).
+    std::map<int, TuningProblem> rerecorded;
     for (const auto& [label, params, rule] : sets) {
       ScoreParams sp = ScoreParamsFromMatcher(params, test.channels);
       sp.decision = rule;
+      const TuningProblem* scored = &test;
+      if (rule == DecisionRule::kCalibrated && !saved_walks &&
+          !CheckCalibratedWindow(test, sp.n_q).ok()) {
+        auto it = rerecorded.find(sp.n_q);
+        if (it == rerecorded.end()) {
+          MatcherOptions own = mo;
+          own.n_q = sp.n_q;
+          MPR_ASSIGN_OR_RETURN(TuningProblem p, MakeTuningProblem(*eval_view, own));
+          MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, own, threads,
+                                       options.check_images, progress, &p));
+          it = rerecorded.emplace(sp.n_q, std::move(p)).first;
+        }
+        scored = &it->second;
+      }
       MPR_ASSIGN_OR_RETURN(EvaluationSummary s,
-                           EvaluateParams(test, sp, ThresholdOf(params, rule), tol, label));
+                           EvaluateParams(*scored, sp, ThresholdOf(params, rule), tol, label));
       nlohmann::json row = EvaluationToJson(s);
       row["channels"] = test.channels;
+      if (rule == DecisionRule::kCalibrated) row["null_sample"] = scored->calibration_id;
       rows.push_back(row);
     }
     summary["evaluation"] = {
