@@ -9,6 +9,7 @@
 #include <string>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/sign/map_signature.h"
@@ -257,6 +258,17 @@ int Run(const Args& a) {
   RegisterCnnExtractor();
   auto matcher = Matcher::Create(*view, mo);
   if (!matcher.ok()) return mpr::tools::Fail(matcher.status());
+  if (const double top = matcher->max_full_window_confidence();
+      top <= *matcher->options().confidence_threshold) {  // False for NaN (paper rule).
+    mpr::tools::Warn("the map's null sample allows a confidence of at most " +
+                     mpr::map::FixedNum(top, 3) + " for a full window of " +
+                     std::to_string(*matcher->options().n_q) +
+                     " queries, not above the "
+                     "threshold " +
+                     mpr::map::FixedNum(*matcher->options().confidence_threshold, 3) +
+                     ": ungated queries will be reported as not in the map (the map is too short "
+                     "for its window; mapinfo shows its null windows)");
+  }
 
   if (a.stdin_mode) return RunStdin(*matcher, a);
   if (!a.video.empty() || a.camera >= 0) return RunLive(*matcher, a);

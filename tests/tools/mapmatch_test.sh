@@ -117,4 +117,15 @@ echo "0,0" >"$T/short_gt.csv"
 expect_rc 1 "short_gt.csv" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" -q \
   --ground-truth "$T/short_gt.csv" --output "$T/failed.jsonl"
 [[ ! -e "$T/failed.jsonl" ]] || fail "output written by a failed run"
+# A map too short for its null sample (15 frames: each lies within the exclusion of every
+# other): the calibrated decision can certify nothing there, and mapmatch says so up front.
+awk -v d="$EX" 'NR<=15 {print d "/" $0}' "$EX/summer.txt" >"$T/tiny.txt"
+"$MAKE_MAP" "$T/tiny.h5" "$T/tiny.txt" - 64 32 500 gist/color ldb/color
+head -6 "$T/winter.csv" >"$T/winter5.csv"
+"$TOOLS/mapmatch" --map "$T/tiny.h5" --query "$T/winter5.csv" -q >"$T/tiny_out" 2>"$T/tiny_err" ||
+  { cat "$T/tiny_err" >&2; fail "mapmatch on the tiny map failed"; }
+grep -q "allows a confidence of at most 0.000 for a full window of 10 queries" "$T/tiny_err" ||
+  { cat "$T/tiny_err" >&2; fail "no warning for a map too short for its null sample"; }
+"$M" --map "$T/tiny.h5" --query "$T/winter5.csv" -q >/dev/null 2>"$T/tiny_err_paper"
+! grep -q "allows a confidence" "$T/tiny_err_paper" || fail "warning under the paper's rule"
 echo "mapmatch tests passed"

@@ -569,6 +569,13 @@ TEST_CASE("a window longer than the stored sample keeps honest gets a null sampl
   MatchResult last;
   for (int64_t j = 100; j < 160; ++j) last = matcher->PushDescriptors(testing::DescriptorsOf(m, j));
   CHECK(last.query_index == 59);
+  // 300 frames in walks of 200: 151 + 51 full windows of 50.
+  CHECK(matcher->max_full_window_confidence() == 202.0 / 203.0);
+  MatcherOptions paper = mo;
+  paper.decision = DecisionRule::kPaper;
+  auto pm = Matcher::Create(view, paper);
+  REQUIRE(pm.ok());
+  CHECK(std::isnan(pm->max_full_window_confidence()));
   CHECK(last.confidence > 0.97);
   CHECK(last.status == MatchStatus::kMatched);
   CHECK(last.frame_index == 159);
@@ -599,6 +606,7 @@ TEST_CASE("a pseudo-query left without candidates is no null sample: a tiny map 
   mo.gnss_gating = false;
   auto matcher = Matcher::Create(view, mo);
   REQUIRE(matcher.ok());
+  CHECK(matcher->max_full_window_confidence() == 0.0);  // No null window: nothing certified.
   for (int64_t j = 0; j < 21; ++j) {
     const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(tiny, j));
     CHECK(r.status == MatchStatus::kNotInMap);

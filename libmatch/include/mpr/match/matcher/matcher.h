@@ -103,7 +103,11 @@ struct MatcherOptions {
   /// (Table 3), else 1. Every key must be an enabled channel. The enabled weights must sum
   /// to > 0. A channel with weight 0 cannot change S and is not searched.
   std::map<std::string, double> weights;
-  std::optional<int> n_q;           ///< Sequence window, queries, >= 1 (paper 10).
+  /// Sequence window, queries, >= 1 (paper 10). Calibrated decision: a window longer than
+  /// the map's stored null sample serves (MaxWindow, 15 for the default sample) is weighed
+  /// against a wider sample drawn at creation (ChooseSample; a start-up cost of about
+  /// 2 x 1200 searches per channel).
+  std::optional<int> n_q;
   std::optional<double> v_min;      ///< Min velocity ratio, map frames/query, >= 0 (0.4).
   std::optional<double> v_max;      ///< Max velocity ratio, finite, >= v_min (2.5).
   std::optional<double> threshold;  ///< Fused score threshold t in [0, 1) (paper 0.16).
@@ -285,6 +289,12 @@ class Matcher {
   const std::vector<std::string>& channels() const;
   const MapView& view() const;
   int64_t queries_since_reset() const;
+  /// Calibrated decision: the highest confidence an ungated query with a full window can get
+  /// on this map, n / (n + 1) for the n null windows of length n_q (ScoreConfidence). If it
+  /// is not above the confidence threshold, no ungated query is ever reported beyond the
+  /// first n_q - 1 queries of a walk (a map too short for its null sample; mapinfo shows the
+  /// same figure). NaN under the paper's rule.
+  double max_full_window_confidence() const;
 
  private:
   struct Impl;
