@@ -256,6 +256,19 @@ class MatcherTest(unittest.TestCase):
         self.assertEqual(o["weights"]["gist/color"], 2.0)
         self.assertEqual(o["gnss_radius_m"], 500)
         self.assertEqual(mt.num_frames, mpr.read_map(REAL).num_frames)
+        # The calibrated decision is the default; the paper's stays selectable.
+        self.assertEqual(o["decision"], "calibrated")
+        self.assertEqual(o["confidence_threshold"], 0.97)
+        top = mt.max_full_window_confidence
+        self.assertTrue(0.0 <= top < 1.0)
+        paper = mpr.Matcher(REAL, decision="paper", confidence_threshold=0.9)
+        self.assertEqual(paper.options["decision"], "paper")
+        self.assertEqual(paper.options["confidence_threshold"], 0.9)
+        self.assertTrue(np.isnan(paper.max_full_window_confidence))
+        r = paper.push(WINTER[50])
+        self.assertEqual(r["decision"], "paper")
+        with self.assertRaisesRegex(mpr.Error, "calibrated"):
+            mpr.Matcher(REAL, decision="sometimes")
 
 
 if __name__ == "__main__":

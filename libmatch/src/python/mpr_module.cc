@@ -343,6 +343,10 @@ class PyMatcher {
         mo.v_max = v.cast<double>();
       } else if (k == "threshold") {
         mo.threshold = v.cast<double>();
+      } else if (k == "decision") {
+        mo.decision = Unwrap(mpr::match::ParseDecisionRule(v.cast<std::string>()));
+      } else if (k == "confidence_threshold") {
+        mo.confidence_threshold = v.cast<double>();
       } else if (k == "gnss_radius_m") {
         mo.gnss_radius_m = v.cast<double>();
       } else if (k == "gnss_gating") {
@@ -366,9 +370,10 @@ class PyMatcher {
       } else {
         throw py::type_error(
             "Matcher: unknown option '" + k +
-            "' (known: channels, weights, n_q, v_min, v_max, threshold, gnss_radius_m, "
-            "gnss_gating, gnss_accuracy_sigma, search, ann_ef_search, ann_min_frames, top_k, "
-            "margin_radius_frames, verify_checksums, trusted_keys)");
+            "' (known: channels, weights, n_q, v_min, v_max, threshold, decision, "
+            "confidence_threshold, gnss_radius_m, gnss_gating, gnss_accuracy_sigma, search, "
+            "ann_ef_search, ann_min_frames, top_k, margin_radius_frames, verify_checksums, "
+            "trusted_keys)");
       }
     }
     mpr::map::Result<mpr::match::Matcher> m = Status::Internal("not created");
@@ -453,6 +458,7 @@ class PyMatcher {
   std::vector<std::string> Channels() const { return matcher_->channels(); }
   int64_t NumFrames() const { return matcher_->view().num_frames(); }
   int64_t QueriesSinceReset() const { return matcher_->queries_since_reset(); }
+  double MaxFullWindowConfidence() const { return matcher_->max_full_window_confidence(); }
   py::dict Options() const {
     const auto& o = matcher_->options();
     py::dict d;
@@ -462,6 +468,8 @@ class PyMatcher {
     d["v_min"] = *o.v_min;
     d["v_max"] = *o.v_max;
     d["threshold"] = *o.threshold;
+    d["decision"] = mpr::match::DecisionRuleName(o.decision);
+    d["confidence_threshold"] = *o.confidence_threshold;
     d["gnss_radius_m"] = *o.gnss_radius_m;
     d["gnss_gating"] = o.gnss_gating;
     d["gnss_accuracy_sigma"] = o.gnss_accuracy_sigma;
@@ -569,7 +577,8 @@ PYBIND11_MODULE(mpr, m) {
       m, "Matcher",
       "Matcher(path, **options): the online matcher over the map at `path`.\n"
       "Options (unset = the map's stored value): channels, weights (dict), n_q, "
-      "v_min, v_max, threshold, gnss_radius_m, gnss_gating (bool), "
+      "v_min, v_max, threshold, decision ('calibrated', the default, or 'paper'), "
+      "confidence_threshold (the calibrated decision's), gnss_radius_m, gnss_gating (bool), "
       "gnss_accuracy_sigma, search ('auto', 'exact' or 'ann': how ungated queries search; each "
       "result's 'search' says which path it took), ann_ef_search, ann_min_frames, top_k, "
       "margin_radius_frames, verify_checksums, trusted_keys "
@@ -591,5 +600,8 @@ PYBIND11_MODULE(mpr, m) {
       .def_property_readonly("channels", &PyMatcher::Channels)
       .def_property_readonly("num_frames", &PyMatcher::NumFrames)
       .def_property_readonly("queries_since_reset", &PyMatcher::QueriesSinceReset)
+      .def_property_readonly("max_full_window_confidence", &PyMatcher::MaxFullWindowConfidence,
+                             "Calibrated decision: the highest confidence a full-window ungated "
+                             "query can get on this map (nan under the paper's rule)")
       .def_property_readonly("options", &PyMatcher::Options, "The resolved options");
 }
