@@ -293,8 +293,9 @@ SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& c
 
 Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
-    const CalibrationOptions& options, int n_q) {
+    const CalibrationOptions& options, int n_q, SampleChoice* chosen) {
   const SampleChoice choice = ChooseSample(view, channels, options, n_q);
+  if (chosen != nullptr) *chosen = choice;
   std::shared_ptr<const Calibration> stored = view.calibration();
   Calibration cal;
   if (choice.stored) {

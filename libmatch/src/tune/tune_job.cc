@@ -13,19 +13,26 @@
 namespace mpr::match {
 namespace {
 
-// Saved matches carry vote weights weighed against one null sample: scoring them against
-// another would not be the matcher's decision.
-Status SameNullSample(const TuningProblem& loaded, const TuningProblem& current,
-                      const std::string& path) {
+// Saved matches (read from `path`) scored with `current`'s null sample, which is not saved with
+// them (it belongs to the map). Their vote weights were weighed against one null sample:
+// scoring them against another would not be the matcher's decision, so that is refused.
+Status AdoptNullSample(const TuningProblem& current, const std::string& path,
+                       TuningProblem* loaded) {
   bool weights = false;
-  for (const auto& q : loaded.queries) weights = weights || !q.vote_weight.empty();
-  if (!weights || current.calibration_id.empty() ||
-      loaded.calibration_id == current.calibration_id) {
-    return Status::Ok();
+  for (const auto& q : loaded->queries) weights = weights || !q.vote_weight.empty();
+  if (weights && !current.calibration_id.empty() &&
+      loaded->calibration_id != current.calibration_id) {
+    return Status::Mismatch(path +
+                            ": the saved vote weights were weighed against the null "
+                            "sample '" +
+                            loaded->calibration_id + "', this run's is '" + current.calibration_id +
+                            "' (another n_q or calibration option; record the matches again)");
   }
-  return Status::Mismatch(path + ": the saved vote weights were weighed against the null sample '" +
-                          loaded.calibration_id + "', this run's is '" + current.calibration_id +
-                          "' (another n_q or calibration option; record the matches again)");
+  loaded->calibration = current.calibration;
+  loaded->calibration_n_q_min = current.calibration_n_q_min;
+  loaded->calibration_n_q_max = current.calibration_n_q_max;
+  loaded->calibration_id = current.calibration_id;
+  return Status::Ok();
 }
 
 // Best matches of each walk against `view`, with its ground truth.
@@ -162,11 +169,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 "set than " +
                                 options.map_path);
       }
-      MPR_RETURN_IF_ERROR(SameNullSample(loaded, problem, options.load_matches));
-      loaded.calibration = problem.calibration;  // The map's, not saved with the matches.
-      loaded.calibration_n_q_min = problem.calibration_n_q_min;
-      loaded.calibration_n_q_max = problem.calibration_n_q_max;
-      loaded.calibration_id = problem.calibration_id;
+      MPR_RETURN_IF_ERROR(AdoptNullSample(problem, options.load_matches, &loaded));
       problem = std::move(loaded);
     } else {
       MPR_RETURN_IF_ERROR(AddWalks(view, options.training, matcher, threads, options.check_images,
@@ -246,11 +249,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 ": the saved matches were computed on another map or channel "
                                 "set than the evaluation map");
       }
-      MPR_RETURN_IF_ERROR(SameNullSample(loaded, test, options.load_matches));
-      loaded.calibration = test.calibration;
-      loaded.calibration_n_q_min = test.calibration_n_q_min;
-      loaded.calibration_n_q_max = test.calibration_n_q_max;
-      loaded.calibration_id = test.calibration_id;
+      MPR_RETURN_IF_ERROR(AdoptNullSample(test, options.load_matches, &loaded));
       test = std::move(loaded);
     } else {
       MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, mo, threads, options.check_images,

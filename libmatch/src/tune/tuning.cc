@@ -235,10 +235,10 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
   if (resolved.decision == DecisionRule::kCalibrated) {
     // The matcher's own choice (Matcher::Create): the stored sample if it covers every
     // channel, else one drawn from the map's descriptors.
-    auto c = ResolveCalibration(view, p.channels, resolved.calibration, *resolved.n_q);
+    SampleChoice choice;
+    auto c = ResolveCalibration(view, p.channels, resolved.calibration, *resolved.n_q, &choice);
     if (!c.ok()) return c.status().WithContext("tuning: calibration");
     p.calibration = std::move(c).value();
-    const SampleChoice choice = ChooseSample(view, p.channels, resolved.calibration, *resolved.n_q);
     p.calibration_n_q_min = choice.n_q_min;
     p.calibration_n_q_max = choice.n_q_max;
     p.calibration_id = choice.Id();
@@ -459,14 +459,21 @@ double AveragePrecision(const std::vector<ThresholdMetrics>& curve) {
   return std::clamp(ap.value(), 0.0, 1.0);
 }
 
+namespace {
+// The windows the problem's null sample serves: the recorded range, or for a problem built by
+// hand (none recorded) the windows its sample keeps honest. Needs problem.calibration.
+std::pair<int64_t, int64_t> ServedWindows(const TuningProblem& problem) {
+  if (problem.calibration_n_q_max > 0) {
+    return {problem.calibration_n_q_min, problem.calibration_n_q_max};
+  }
+  return {1, MaxWindow(problem.calibration->options)};
+}
+}  // namespace
+
 Status CheckCalibratedWindow(const TuningProblem& problem, int n_q) {
   if (!problem.calibration)
     return Status::InvalidArgument("tuning: the problem has no null sample");
-  // A problem built by hand (no range recorded): the windows its sample keeps honest.
-  const bool recorded = problem.calibration_n_q_max > 0;
-  const int64_t lo = recorded ? problem.calibration_n_q_min : 1;
-  const int64_t hi =
-      recorded ? problem.calibration_n_q_max : MaxWindow(problem.calibration->options);
+  const auto [lo, hi] = ServedWindows(problem);
   if (n_q >= lo && n_q <= hi) return Status::Ok();
   // The matcher takes another null sample for this window (ChooseSample), with other vote
   // weights than the recorded ones: scoring it here would not be its decision.
@@ -938,10 +945,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     // (CheckCalibratedWindow).
     int n_q_min = options.n_q_min, n_q_max = options.n_q_max;
     if (options.decision == DecisionRule::kCalibrated) {
-      const bool recorded = problem.calibration_n_q_max > 0;
-      const int64_t lo = recorded ? problem.calibration_n_q_min : 1;
-      const int64_t hi =
-          recorded ? problem.calibration_n_q_max : MaxWindow(problem.calibration->options);
+      const auto [lo, hi] = ServedWindows(problem);
       n_q_min = static_cast<int>(std::max<int64_t>(n_q_min, lo));
       n_q_max = static_cast<int>(std::min<int64_t>(n_q_max, hi));
       if (n_q_max < n_q_min) {

@@ -204,10 +204,10 @@ SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& c
                           const CalibrationOptions& options, int n_q);
 
 /// The matcher's and the tuner's one choice of null sample (ChooseSample), with its gate
-/// nulls added.
+/// nulls added; the choice itself in *chosen if given.
 Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
-    const CalibrationOptions& options, int n_q);
+    const CalibrationOptions& options, int n_q, SampleChoice* chosen = nullptr);
 
 /// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought
 /// among `candidates` (sorted frame indices; nullptr = all frames) outside the best match's
