@@ -99,15 +99,19 @@ int main(int argc, char** argv) {
             ": not valid JSON");
       }
     }
-    // cnn/color without a model of the user's: the shipped network, user keys over its options.
+    // cnn/color: user keys over the shipped network's options (or over the defaults, with a
+    // model of the user's), subsample_count drawn as mapbuild draws it.
     if (std::find(d.channels.begin(), d.channels.end(), "cnn/color") != d.channels.end()) {
       if (d.channel_params.is_null()) d.channel_params = nlohmann::json::object();
       if (!d.channel_params.is_object()) {
         return mpr::tools::Fail("--channel-params: expected a JSON object keyed by channel");
       }
       const nlohmann::json user = d.channel_params.value("cnn/color", nlohmann::json::object());
-      if (user.is_object() && !user.contains("model_path")) {
-        auto cnn = mpr::match::ApplyCnnOverrides(mpr::match::ShippedCnnOptions(), user);
+      {
+        auto cnn = mpr::match::ApplyCnnOverrides(user.is_object() && user.contains("model_path")
+                                                     ? mpr::match::CnnOptions{}
+                                                     : mpr::match::ShippedCnnOptions(),
+                                                 user);
         if (!cnn.ok()) {
           return mpr::tools::Fail(cnn.status().WithContext("--channel-params cnn/color"));
         }

@@ -263,8 +263,7 @@ int Run(const Args& a) {
     mpr::tools::Warn("the map's null sample allows a confidence of at most " +
                      mpr::map::FixedNum(top, 3) + " for a full window of " +
                      std::to_string(*matcher->options().n_q) +
-                     " queries, not above the "
-                     "threshold " +
+                     " queries, not above the threshold " +
                      mpr::map::FixedNum(*matcher->options().confidence_threshold, 3) +
                      ": ungated queries will be reported as not in the map (the map is too short "
                      "for its window; mapinfo shows its null windows)");

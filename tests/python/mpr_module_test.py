@@ -260,7 +260,16 @@ class MatcherTest(unittest.TestCase):
         self.assertEqual(o["decision"], "calibrated")
         self.assertEqual(o["confidence_threshold"], 0.97)
         top = mt.max_full_window_confidence
-        self.assertTrue(0.0 <= top < 1.0)
+        self.assertTrue(0.0 < top < 1.0)
+        # No ungated full-window query gets more than the map's null allows.
+        ungated = mpr.Matcher(REAL, gnss_gating=False)
+        top10 = ungated.max_full_window_confidence
+        self.assertNotEqual(top10, top)  # n_q 10 against n_q 5: other null windows.
+        n_q = ungated.options["n_q"]
+        for k in range(n_q + 5):
+            r = ungated.push(WINTER[k])
+            if k >= n_q - 1:  # Full windows.
+                self.assertLessEqual(r["confidence"], top10)
         paper = mpr.Matcher(REAL, decision="paper", confidence_threshold=0.9)
         self.assertEqual(paper.options["decision"], "paper")
         self.assertEqual(paper.options["confidence_threshold"], 0.9)

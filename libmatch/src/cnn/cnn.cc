@@ -60,29 +60,29 @@ int64_t PoolInto(const cv::Mat& out, const CnnOptions& o, std::vector<float>* fl
   // The positions as H x W (a 3-D output is 1 x rest); cells of a g x g grid over them.
   const int64_t height = out.dims >= 4 ? out.size[2] : 1;
   const int64_t width = height > 0 ? per / height : 0;
+  // A 3-D output has height 1, so its grid is 1 x 1 too.
   const int64_t g = std::max<int64_t>(1, std::min<int64_t>(o.pool_grid, std::min(height, width)));
-  const int64_t gy = out.dims >= 4 ? g : 1;
+  const bool average = o.pooling == "average";
   for (int64_t c = 0; c < channels; ++c) {
     const float* q = p + c * per;
-    for (int64_t r = 0; r < gy; ++r) {
+    for (int64_t r = 0; r < g; ++r) {
+      const int64_t y0 = r * height / g, y1 = (r + 1) * height / g;
       for (int64_t k = 0; k < g; ++k) {
-        const int64_t y0 = r * height / gy, y1 = (r + 1) * height / gy;
         const int64_t x0 = k * width / g, x1 = (k + 1) * width / g;
         double acc = 0.0;
-        int64_t n = 0;
         for (int64_t y = y0; y < y1; ++y) {
-          for (int64_t x = x0; x < x1; ++x, ++n) {
+          for (int64_t x = x0; x < x1; ++x) {
             const double v = q[y * width + x];
-            acc += o.pooling == "average" ? v : std::pow(std::max<double>(v, 1e-6), o.gem_p);
+            acc += average ? v : std::pow(std::max<double>(v, 1e-6), o.gem_p);
           }
         }
+        const int64_t n = (y1 - y0) * (x1 - x0);
         const double mean = n > 0 ? acc / static_cast<double>(n) : 0.0;
-        flat->push_back(
-            static_cast<float>(o.pooling == "average" ? mean : std::pow(mean, 1.0 / o.gem_p)));
+        flat->push_back(static_cast<float>(average ? mean : std::pow(mean, 1.0 / o.gem_p)));
       }
     }
   }
-  return channels * gy * g;
+  return channels * g * g;
 }
 
 // The network input for a CV_8UC3 BGR image: blobFromImage's NCHW blob, or for "nhwc" the same
@@ -544,27 +544,26 @@ Result<CnnOptions> ApplyCnnOverrides(const CnnOptions& base, const nlohmann::jso
   if (!overrides.is_object()) {
     return Status::InvalidArgument("CNN options: not a JSON object: " + overrides.dump());
   }
-  nlohmann::json j = base.ToJson();
+  const ParamReader reader(overrides, "CNN options");
   int64_t count = 0;
-  uint64_t seed = 0;
-  for (auto it = overrides.begin(); it != overrides.end(); ++it) {
-    if (it.key() == "subsample_count") {
-      if (!it.value().is_number_integer() || it.value().get<int64_t>() < 1) {
-        return Status::InvalidArgument("CNN option subsample_count = " + it.value().dump() +
-                                       " is not an integer >= 1");
-      }
-      count = it.value().get<int64_t>();
-    } else if (it.key() == "subsample_seed") {
-      if (!it.value().is_number_unsigned() &&
-          !(it.value().is_number_integer() && it.value().get<int64_t>() >= 0)) {
-        return Status::InvalidArgument("CNN option subsample_seed = " + it.value().dump() +
-                                       " is not an integer >= 0");
-      }
-      seed = it.value().get<uint64_t>();
-    } else {
-      j[it.key()] = it.value();
-    }
+  MPR_RETURN_IF_ERROR(reader.Read("subsample_count", &count));
+  if (reader.Has("subsample_count") && count < 1) {
+    return Status::InvalidArgument("CNN option subsample_count = " + std::to_string(count) +
+                                   " is not >= 1");
   }
+  uint64_t seed = 0;  // Any 64-bit seed (ParamReader reads signed integers only).
+  if (reader.Has("subsample_seed")) {
+    const nlohmann::json& v = overrides.at("subsample_seed");
+    if (!v.is_number_unsigned() && !(v.is_number_integer() && v.get<int64_t>() >= 0)) {
+      return Status::InvalidArgument("CNN option subsample_seed = " + v.dump() +
+                                     " is not an integer >= 0");
+    }
+    seed = v.get<uint64_t>();
+  }
+  nlohmann::json j = base.ToJson();
+  j.update(overrides);
+  j.erase("subsample_count");
+  j.erase("subsample_seed");
   if (overrides.contains("subsample_seed") && count == 0) {
     return Status::InvalidArgument("CNN option subsample_seed needs subsample_count");
   }

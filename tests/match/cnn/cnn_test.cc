@@ -184,6 +184,38 @@ TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
   CHECK_THAT(fractional.status().message(), Catch::Contains("element 1"));
 }
 
+TEST_CASE("CNN grid pooling averages each cell; a layer with fewer positions keeps one cell",
+          "[cnn]") {
+  const TinyModel tiny(2);
+  if (!tiny.made) return;
+  const std::unique_ptr<Extractor> full = RequireCnn(TinyParams(tiny.path));  // Flattened.
+  nlohmann::json p = TinyParams(tiny.path);
+  p["pooling"] = "average";
+  p["pool_grid"] = 2;
+  const std::unique_ptr<Extractor> grid = RequireCnn(p);
+  // relu1 (4 x 24 x 32) gives 4 channels x 2 x 2 cells; pool (8 x 1 x 1) is smaller than the
+  // grid, which is clamped to 1 x 1 there: its 8 values pass through.
+  REQUIRE(grid->dimension() == 4 * 4 + kPoolSize);
+  const cv::Mat img = RandomImage(9);
+  Descriptor f, g;
+  REQUIRE(full->Extract(img, &f).ok());
+  REQUIRE(grid->Extract(img, &g).ok());
+  for (int c = 0; c < 4; ++c) {
+    for (int r = 0; r < 2; ++r) {
+      for (int k = 0; k < 2; ++k) {
+        double sum = 0.0;
+        for (int y = r * 12; y < (r + 1) * 12; ++y)
+          for (int x = k * 16; x < (k + 1) * 16; ++x) sum += f.f32[c * 24 * 32 + y * 32 + x];
+        INFO("channel " << c << " cell " << r << "," << k);
+        CHECK(g.f32[c * 4 + r * 2 + k] == Approx(sum / (12 * 16)).epsilon(1e-5));
+      }
+    }
+  }
+  for (int64_t i = 0; i < kPoolSize; ++i) {
+    CHECK(g.f32[16 + i] == Approx(f.f32[kRelu1Size + i]).epsilon(1e-6));
+  }
+}
+
 TEST_CASE("ApplyCnnOverrides: keys over a base, and a drawn subsample by count and seed", "[cnn]") {
   const TinyModel tiny(1);
   if (!tiny.made) return;
