@@ -61,14 +61,17 @@ inline bool Within(double e, double n, double qe, double qn, double r2) {
   return dx * dx + dy * dy <= r2;
 }
 
+Status CheckCellSize(double cell_size_m) {
+  if (std::isfinite(cell_size_m) && cell_size_m > 0) return Status::Ok();
+  return Status::InvalidArgument("grid index: cell_size_m = " + Num(cell_size_m, 17) +
+                                 " must be finite and > 0");
+}
+
 }  // namespace
 
 Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
                                    const std::vector<double>& northing_m, double cell_size_m) {
-  if (!(std::isfinite(cell_size_m) && cell_size_m > 0)) {
-    return Status::InvalidArgument("grid index: cell_size_m = " + Num(cell_size_m, 17) +
-                                   " must be finite and > 0");
-  }
+  MPR_RETURN_IF_ERROR(CheckCellSize(cell_size_m));
   if (easting_m.size() != northing_m.size()) {
     return Status::InvalidArgument("grid index: " + std::to_string(easting_m.size()) +
                                    " eastings but " + std::to_string(northing_m.size()) +
@@ -121,10 +124,7 @@ Result<GridIndex> GridIndex::Build(const std::vector<double>& easting_m,
 Result<GridIndex> GridIndex::BuildStreamed(int64_t num_frames, double cell_size_m,
                                            int64_t block_frames, int64_t max_entries,
                                            const PositionReader& read, const EntryWriter& write) {
-  if (!(std::isfinite(cell_size_m) && cell_size_m > 0)) {
-    return Status::InvalidArgument("grid index: cell_size_m = " + Num(cell_size_m, 17) +
-                                   " must be finite and > 0");
-  }
+  MPR_RETURN_IF_ERROR(CheckCellSize(cell_size_m));
   if (num_frames < 0 || block_frames < 1 || max_entries < 1) {
     return Status::InvalidArgument("grid index: " + std::to_string(num_frames) +
                                    " frames, blocks of " + std::to_string(block_frames) +

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <type_traits>
 #include <unordered_map>
@@ -540,7 +541,7 @@ class SpillFile {
     return Status::IoError(std::string("merge: ") + what + " a temporary file beside " +
                            near_path_ + (name.empty() ? "" : " (" + name + ")") +
                            (with_errno && errno != 0 ? std::string(": ") + std::strerror(errno)
-                                                     : std::string(": short read")));
+                                                     : std::string(": incomplete")));
   }
   std::string near_path_;
   std::FILE* file_ = nullptr;
@@ -570,17 +571,6 @@ uint64_t IdHash(const std::string& prefix, const std::string& id) {
     }
   }
   return h;
-}
-
-// The frames of one input as merged would be named: ids with prefix (for exact clash checks).
-Result<std::vector<std::string>> MergedIds(const std::string& path, const std::string& prefix) {
-  ReadOptions ro;
-  ro.load_descriptors = false;
-  MPR_ASSIGN_OR_RETURN(RouteMap m, ReadRouteMap(path, ro));
-  std::vector<std::string> ids;
-  ids.reserve(m.frames.size());
-  for (const MapFrame& f : m.frames) ids.push_back(prefix + f.id);
-  return ids;
 }
 
 }  // namespace
@@ -631,8 +621,9 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   std::vector<std::vector<ChannelExtent>> extents(n_in);
   // Per-frame values, spilled to temporary files rather than held: the valid fixes (for the
   // zone) and the merged ids' hashes (for the clash check).
-  SpillFile<SpilledFix> fixes(output_path);
-  SpillFile<uint64_t> id_hashes(output_path);
+  // Each is closed (and its disk space freed) as soon as its search is done.
+  std::optional<SpillFile<SpilledFix>> fixes(std::in_place, output_path);
+  std::optional<SpillFile<uint64_t>> id_hashes(std::in_place, output_path);
   std::vector<int64_t> frame_base(n_in, 0);
   std::set<std::string> network_seen;
   StreamedMapLayout layout;
@@ -661,8 +652,8 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
       MPR_ASSIGN_OR_RETURN(std::vector<MapFrame> frames,
                            ReadFrameRows(path, b, std::min(frame_block, in[k].frames - b)));
       for (const MapFrame& f : frames) {
-        if (f.fix.valid()) MPR_RETURN_IF_ERROR(fixes.Append({f.fix.lat_deg, f.fix.lon_deg}));
-        MPR_RETURN_IF_ERROR(id_hashes.Append(IdHash(prefix, f.id)));
+        if (f.fix.valid()) MPR_RETURN_IF_ERROR(fixes->Append({f.fix.lat_deg, f.fix.lon_deg}));
+        MPR_RETURN_IF_ERROR(id_hashes->Append(IdHash(prefix, f.id)));
         layout.id_width = std::max(layout.id_width, prefix.size() + f.id.size());
         layout.color_source_width = std::max(layout.color_source_width, f.color_source.size());
         layout.depth_source_width = std::max(layout.depth_source_width, f.depth_source.size());
@@ -683,11 +674,11 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   }
   RouteMap out;
   MPR_RETURN_IF_ERROR(PlanMerge(in, opts, &plan, &out));
-  if (fixes.size() > 0) {
+  if (fixes->size() > 0) {
     std::vector<SpilledFix> block;
     auto read = [&](int64_t first, int64_t count, std::vector<double>* lat,
                     std::vector<double>* lon) -> Status {
-      MPR_RETURN_IF_ERROR(fixes.Read(first, count, &block));
+      MPR_RETURN_IF_ERROR(fixes->Read(first, count, &block));
       lat->resize(block.size());
       lon->resize(block.size());
       for (size_t i = 0; i < block.size(); ++i) {
@@ -696,10 +687,11 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
       }
       return Status::Ok();
     };
-    MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZoneStreamed(fixes.size(), kSpillBlock, read));
+    MPR_ASSIGN_OR_RETURN(auto zone, ChooseMapZoneStreamed(fixes->size(), kSpillBlock, read));
     out.utm_zone = zone.first;
     out.utm_north = zone.second;
   }
+  fixes.reset();
 
   // Frame ids unique across inputs: only hashes are kept (on disk); they are searched for
   // repeats in runs of about kHashRun (hash mod runs = run), each sorted in memory. A repeated
@@ -709,12 +701,13 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
   {
     const int64_t run_size = opts.id_hash_run > 0 ? opts.id_hash_run : kHashRun;
     const uint64_t runs =
-        static_cast<uint64_t>(std::max<int64_t>(1, (id_hashes.size() + run_size - 1) / run_size));
+        static_cast<uint64_t>(std::max<int64_t>(1, (id_hashes->size() + run_size - 1) / run_size));
     std::vector<uint64_t> block, run;
     for (uint64_t r = 0; r < runs; ++r) {
       run.clear();
-      for (int64_t b = 0; b < id_hashes.size(); b += kSpillBlock) {
-        MPR_RETURN_IF_ERROR(id_hashes.Read(b, std::min(kSpillBlock, id_hashes.size() - b), &block));
+      for (int64_t b = 0; b < id_hashes->size(); b += kSpillBlock) {
+        MPR_RETURN_IF_ERROR(
+            id_hashes->Read(b, std::min(kSpillBlock, id_hashes->size() - b), &block));
         for (uint64_t h : block) {
           if (h % runs == r) run.push_back(h);
         }
@@ -725,14 +718,21 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
       }
     }
   }
+  id_hashes.reset();
   if (!repeated.empty()) {
+    // Read again block by block, as in pass 1: only the ids with a repeated hash are held.
     std::map<std::string, size_t> owner;  // ids with a repeated hash -> first input
     for (size_t k = 0; k < n_in; ++k) {
-      MPR_ASSIGN_OR_RETURN(std::vector<std::string> ids, MergedIds(input_paths[k], prefix_of(k)));
-      for (const std::string& id : ids) {
-        if (repeated.count(IdHash("", id)) == 0) continue;
-        auto [it, fresh] = owner.emplace(id, k);
-        if (!fresh) return DuplicateId(plan, id, it->second, k);
+      const std::string prefix = prefix_of(k);
+      for (int64_t b = 0; b < in[k].frames; b += frame_block) {
+        MPR_ASSIGN_OR_RETURN(
+            std::vector<MapFrame> frames,
+            ReadFrameRows(input_paths[k], b, std::min(frame_block, in[k].frames - b)));
+        for (const MapFrame& f : frames) {
+          if (repeated.count(IdHash(prefix, f.id)) == 0) continue;
+          auto [it, fresh] = owner.emplace(prefix + f.id, k);
+          if (!fresh) return DuplicateId(plan, prefix + f.id, it->second, k);
+        }
       }
     }
   }
@@ -847,8 +847,7 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     }
   }
 
-  out.grid = GridIndex();  // built by the writer from the frames written
-  out.grid.cell_size_m = plan.cell;
+  out.grid.cell_size_m = plan.cell;  // The writer builds the grid from the frames written.
   FinishMerge(in, plan, opts, reprojected, &out, summary);
   MPR_RETURN_IF_ERROR(writer->Finish(std::move(out)));
   writer.reset();

@@ -105,7 +105,9 @@ TEST_CASE("GridIndex::BuildStreamed equals Build, in any block and run sizes", "
         return Status::Ok();
       };
       std::vector<int64_t> index;
+      int64_t writes = 0;
       auto write = [&](int64_t first, int64_t total, const std::vector<int64_t>& entries) {
+        ++writes;
         REQUIRE(first == static_cast<int64_t>(index.size()));
         REQUIRE(total == static_cast<int64_t>(want->frame_index.size()));
         // A run holds whole cells, at most `run` entries unless one cell is larger.
@@ -126,9 +128,9 @@ TEST_CASE("GridIndex::BuildStreamed equals Build, in any block and run sizes", "
       CHECK(got->cell_y == want->cell_y);
       CHECK(got->cell_offset == want->cell_offset);
       CHECK(index == want->frame_index);
-      // One pass for the cells, then one per run.
+      // One pass for the cells, then one per run (one write each).
       const int64_t blocks = (static_cast<int64_t>(frames) + block - 1) / block;
-      CHECK(reads % std::max<int64_t>(1, blocks) == 0);
+      CHECK(reads == blocks * (1 + writes));
     }
   }
   // Errors: Build's, naming the frame; the reader's; arguments.

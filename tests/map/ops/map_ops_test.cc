@@ -1130,6 +1130,31 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
       CHECK(!std::filesystem::exists(dir.File("clash.h5")));
     }
   }
+  // One clash among otherwise distinct ids (the other shard of the build, one id renamed):
+  // every run must be searched to find it.
+  {
+    const RouteMap a = MakeShard(full, 0, 2);
+    RouteMap b = MakeShard(full, 1, 2);
+    const std::string clashing = a.frames[1].id;
+    b.frames[b.frames.size() / 2].id = clashing;
+    const std::vector<std::string> one = {dir.File("one0.h5"), dir.File("one1.h5")};
+    REQUIRE(WriteRouteMap(a, one[0]).ok());
+    REQUIRE(WriteRouteMap(b, one[1]).ok());
+    MergeOptions named;
+    named.input_names = one;
+    Result<RouteMap> mem = MergeMaps({&a, &b}, named);
+    REQUIRE(!mem.ok());
+    for (int64_t run : {int64_t{0}, int64_t{1}, int64_t{3}}) {
+      INFO("run " << run);
+      MergeOptions o;
+      o.id_hash_run = run;
+      auto r = MergeMapFiles(one, dir.File("one.h5"), o);
+      REQUIRE(!r.ok());
+      CHECK(r.status().ToString() == mem.status().ToString());
+      CHECK(r.status().message().find(clashing) != std::string::npos);
+      CHECK(!std::filesystem::exists(dir.File("one.h5")));
+    }
+  }
   // An input whose rows are invalid (a NaN descriptor) is refused, naming it; nothing is
   // written. WriteRouteMap refuses such a map, the streamed writer (which leaves row checks to
   // its caller) writes it.
