@@ -17,11 +17,14 @@ function(mpr_test name)
   mpr_add_executable(NAME ${name} SOURCES ${A_SOURCES} DEPS mpr_test_main ${A_DEPS})
   # Catch2 v2 is one large header that every test source includes: parse it once per target.
   target_precompile_headers(${name} PRIVATE <catch2/catch.hpp>)
+  # A case name with ';' is split by CMake into names that match no case, and Catch2 passes
+  # when nothing ran: --warn NoTests makes such a ctest case fail instead of passing unseen.
   if(A_CORRUPT_HDF5 AND MPR_CORRUPT_HDF5_ASAN_OPTIONS)
-    catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600
-                         ENVIRONMENT "${MPR_CORRUPT_HDF5_ASAN_OPTIONS}")
+    catch_discover_tests(${name} TEST_PREFIX "${name}:" EXTRA_ARGS --warn NoTests
+                         PROPERTIES TIMEOUT 600 ENVIRONMENT "${MPR_CORRUPT_HDF5_ASAN_OPTIONS}")
   else()
-    catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600)
+    catch_discover_tests(${name} TEST_PREFIX "${name}:" EXTRA_ARGS --warn NoTests
+                         PROPERTIES TIMEOUT 600)
   endif()
 endfunction()
 

@@ -234,7 +234,7 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
   CHECK(parser.warnings()[2] == "line 6: talker BD is not GP/GN/GL/GA/GB");
 }
 
-TEST_CASE("NMEA: GGA-only logs need a date; nothing usable is an error", "[gnss_log]") {
+TEST_CASE("NMEA: GGA-only logs need a date, nothing usable is an error", "[gnss_log]") {
   TempDir dir;
   std::string gga;
   for (int s = 0; s < 3; ++s) {
@@ -267,7 +267,7 @@ TEST_CASE("NMEA: GGA-only logs need a date; nothing usable is an error", "[gnss_
   CHECK_FALSE(o.Validate().ok());
 }
 
-TEST_CASE("GPX: errors name the element; no track points is an error", "[gnss_log]") {
+TEST_CASE("GPX: errors name the element, no track points is an error", "[gnss_log]") {
   TempDir dir;
   const std::string head =
       "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" "

@@ -339,7 +339,7 @@ TEST_CASE("ImportImages: Nordland summer with its real GPS", "[images][real]") {
   CHECK(ProjectFixes(fixes, zone->first, zone->second, &e, &n).ok());
 }
 
-TEST_CASE("ImportImages: GNSS CSV rows name images; errors name file and line", "[images]") {
+TEST_CASE("ImportImages: GNSS CSV rows name images, errors name file and line", "[images]") {
   TempDir dir;
   fs::create_directories(dir.File("imgs/sub"));
   std::string list;
@@ -786,7 +786,7 @@ TEST_CASE("ReadGnssTrack reads a real receiver log", "[derived][real]") {
   CHECK_FALSE(ReadGnssTrack(dir.File("t.csv")).ok());
 }
 
-TEST_CASE("DeriveGnssFromTrack: same route, same positions; deterministic", "[derived][real]") {
+TEST_CASE("DeriveGnssFromTrack: same route, same positions, deterministic", "[derived][real]") {
   if (!HaveDataset("gnss_tracks/fit_garmin_fenix2_run_lake_loops/track.csv") ||
       !HaveDataset("gardens_point/day_right.txt")) {
     return;

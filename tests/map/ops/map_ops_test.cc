@@ -644,7 +644,7 @@ TEST_CASE("trim by time range and segment", "[map_ops][trim]") {
   CHECK(t.frames.size() == 10);
 }
 
-TEST_CASE("trim by bounding box and polygon equals brute force; no fix = outside",
+TEST_CASE("trim by bounding box and polygon equals brute force, no fix = outside",
           "[map_ops][trim][geofence]") {
   if (!test::HaveDataset(kGps)) return;
   TestMapSpec spec = NordlandSpec(400);
@@ -834,7 +834,7 @@ TEST_CASE("spacing keeps a frame only >= X m from the last kept one (constructed
   }
 }
 
-TEST_CASE("trim drops channels; BoW rows follow kept frames; vocabulary follows BoW",
+TEST_CASE("trim drops channels, BoW rows follow kept frames, vocabulary follows BoW",
           "[map_ops][trim]") {
   if (!test::HaveDataset(kGps)) return;
   const RouteMap a = MakeTestMap(NordlandSpec(50));

@@ -156,7 +156,7 @@ TEST_CASE("graph best match equals the exhaustive one on random walks", "[ann]")
   }
 }
 
-TEST_CASE("single-thread builds are reproducible; the stored graph round-trips", "[ann]") {
+TEST_CASE("single-thread builds are reproducible and the stored graph round-trips", "[ann]") {
   map::RouteMap m = WalkMap(400, 3, false);
   HnswBuildOptions o;
   o.threads = 1;

@@ -184,7 +184,7 @@ TEST_CASE("CNN subsample by a stored index list", "[cnn]") {
   CHECK_THAT(fractional.status().message(), Catch::Contains("element 1"));
 }
 
-TEST_CASE("CNN grid pooling averages each cell; a layer with fewer positions keeps one cell",
+TEST_CASE("CNN grid pooling averages each cell, and a layer with fewer positions keeps one cell",
           "[cnn]") {
   const TinyModel tiny(2);
   if (!tiny.made) return;

@@ -19,7 +19,7 @@
 namespace mpr::match {
 namespace {
 
-TEST_CASE("modality and metric names round-trip; ir is an alias", "[descriptor]") {
+TEST_CASE("modality and metric names round-trip, ir is an alias", "[descriptor]") {
   for (Modality m : {Modality::kColor, Modality::kDepth, Modality::kInfrared}) {
     auto parsed = ParseModality(ModalityName(m));
     REQUIRE(parsed.ok());

@@ -111,7 +111,7 @@ TEST_CASE("evaluation count: elites are carried with their fitness", "[genetic]"
   CHECK(calls.load() == r->evaluations);
 }
 
-TEST_CASE("NaN fitness ranks last; progress can cancel", "[genetic]") {
+TEST_CASE("NaN fitness ranks last, and progress can cancel", "[genetic]") {
   const GeneticFitness f = [](const std::vector<double>& x) {
     return x[0] > 0.5 ? std::nan("") : x[0];
   };

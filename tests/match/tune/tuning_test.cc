@@ -305,7 +305,7 @@ TEST_CASE("search with a sequence window gives a useless channel a near-zero wei
   CHECK(w[1] > 0.3);
 }
 
-TEST_CASE("sweeps cover their ranges; the threshold follows the objective", "[tuning][sweeps]") {
+TEST_CASE("sweeps cover their ranges and the threshold follows the objective", "[tuning][sweeps]") {
   const TuningProblem p = Constructed(6);
   TuneOptions o = SmallTune(2, 5);
   auto r = Tune(p, o);
