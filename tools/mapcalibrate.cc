@@ -1,5 +1,6 @@
 // mapcalibrate MAP [-o OUT.h5] [--walk-length N] [--exclusion-frames N]
-//              [--rival-radius-frames N] [--max-pseudo-queries N] [--json]
+//              [--rival-radius-frames N] [--max-pseudo-queries N] [--same-place-radius-m M]
+//              [--json]
 // Stores the calibrated "not in map" decision's null sample in a map (drawn from its own
 // descriptors), writing it atomically; the upgrade path of maps written before schema 1.1 and
 // of merged or trimmed maps. Thin shell over mpr::match::CalibrateMapFile (map_builder.h).
@@ -28,6 +29,10 @@ int main(int argc, char** argv) {
                  "Neighbourhood of a best match without rivals, frames (>= 0)");
   app.add_option("--max-pseudo-queries", options.max_pseudo_queries,
                  "Sampling budget: pseudo-queries at most (>= 1)");
+  app.add_option("--same-place-radius-m", options.same_place_radius_m,
+                 "Frames of two segments within this many metres (plus half a frame step) "
+                 "show one place: excluded with a pseudo-query's place, no rival of a match "
+                 "there (>= 0; 0 = by frames alone)");
   app.add_flag("--json", json, "Print the summary as JSON on stdout");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     auto sum = mpr::match::CalibrateMapFile(input, output, options);

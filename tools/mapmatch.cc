@@ -406,6 +406,9 @@ int main(int argc, char** argv) {
                  "... frames removed on each side of each pseudo-query (>= 0)");
   app.add_option("--calibration-rival-radius-frames", a.matcher.calibration.rival_radius_frames,
                  "... neighbourhood of a best match without rivals, frames (>= 0)");
+  app.add_option("--calibration-same-place-radius-m", a.matcher.calibration.same_place_radius_m,
+                 "... frames of two segments this close (metres, plus half a frame step) show "
+                 "one place (>= 0; 0 = by frames alone)");
   app.add_option("--confidence-threshold", a.matcher.confidence_threshold,
                  "Calibrated decision: report when the consensus score's conformal rank among the "
                  "map's off-map pseudo walk windows (below / (windows + 1)) exceeds this, in "

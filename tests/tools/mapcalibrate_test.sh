@@ -34,7 +34,7 @@ assert any(x["confidence"] is not None for x in a)
 PY
 
 # The upgrade path: a map marked schema 1.0 without the group gets it, in place, and is written
-# at the current version (1.3).
+# at the current version (1.4).
 cp "$T/without.h5" "$T/old.h5"
 $PY - "$T/old.h5" <<'PY'
 import h5py, sys, numpy as np
@@ -45,8 +45,8 @@ PY
 $PY -c "import json; d=json.load(open('$T/cal.json')); assert d['schema_before']=='1.0' and d['pseudo_queries']>100, d"
 [[ $(q "$T/old.h5") -eq $(q "$T/with.h5") ]] || fail "mapcalibrate sample size differs from mapbuild's"
 "$BIN/mapinfo" "$T/old.h5" --validate >/dev/null || fail "calibrated map does not validate"
-"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 3), v" \
-  || fail "not written at the current version 1.3"
+"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 4), v" \
+  || fail "not written at the current version 1.4"
 
 # A sample of schema 1.2 (whole walks excluded, no `exclusion` attribute) is outdated: mapinfo
 # says so, the matcher draws its own (decisions equal the map without a sample), and
@@ -73,8 +73,67 @@ for x, y in zip(a, b):
 PY
 "$BIN/mapcalibrate" "$T/walk.h5" >/dev/null
 "$BIN/mapinfo" "$T/walk.h5" | grep -q "outdated" && fail "mapcalibrate left an outdated sample"
-"$BIN/mapinfo" "$T/walk.h5" --json | $PY -c "import json,sys; assert json.load(sys.stdin)['calibration']['exclusion'] == 'frame'" \
+"$BIN/mapinfo" "$T/walk.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'place' and c['current'], c" \
   || fail "mapcalibrate did not store a current sample"
+
+# A schema 1.3 sample (drawn by frames alone) is current on a map of one positioned segment
+# (the same-place rule excludes nothing there), but not on a map of two surveys of one route:
+# mapinfo says so, the matcher draws its own (decisions equal the map without a sample) and
+# mapcalibrate stores a current one. The second survey is as alike as can be (the summer
+# images again, fixes with seeded noise; derived), the queries a derived night of them.
+frame_sample() {
+  $PY - "$1" <<'PY'
+import h5py, sys, numpy as np
+with h5py.File(sys.argv[1], "r+") as f:
+    f.attrs["schema_version_minor"] = np.int32(3)
+    f["calibration"].attrs["exclusion"] = "frame"
+    del f["calibration"].attrs["same_place_radius_m"]
+PY
+}
+cp "$T/with.h5" "$T/frame1.h5"
+frame_sample "$T/frame1.h5"
+"$BIN/mapinfo" "$T/frame1.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['current'], c" \
+  || fail "a 1.3 sample on a one-survey map is not current"
+EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
+"$BIN/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" --gnss-noise-m 5 \
+  --noise-seed 8 --name summer_again -o "$T/summer2.csv" 2>/dev/null || fail "second survey"
+"$BIN/mapimport" --images "$EX/summer.txt" --derive-night --derived-images-dir "$T/night" \
+  --night-seed 3 --night-exposure 0.3 -o "$T/night.csv" 2>/dev/null || fail "night queries"
+build --traversal "$T/summer2.csv" -o "$T/two.h5" || fail "two-survey build"
+build --traversal "$T/summer2.csv" -o "$T/two_none.h5" --no-calibration || fail "two-survey build"
+"$BIN/mapinfo" "$T/two.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'place' and c['current'], c" \
+  || fail "mapbuild did not store a same-place sample"
+cp "$T/two.h5" "$T/two_frame.h5"
+frame_sample "$T/two_frame.h5"
+"$BIN/mapinfo" "$T/two_frame.h5" | grep -q "without the same-place rule" \
+  || fail "mapinfo does not call a 1.3 sample on a two-survey map outdated"
+"$BIN/mapcalibrate" "$T/two.h5" -o "$T/two_zero.h5" --same-place-radius-m 0 >/dev/null
+for m in two two_frame two_none two_zero; do
+  "$BIN/mapmatch" --map "$T/$m.h5" --query "$T/night.csv" --output "$T/$m.jsonl" 2>/dev/null \
+    || fail "mapmatch $m"
+done
+$PY - "$T/two_frame.jsonl" "$T/two_none.jsonl" "$T/two.jsonl" <<'PY'
+import json, sys
+a, b, c = ([json.loads(l) for l in open(p)] for p in sys.argv[1:4])
+for x, y, z in zip(a, b, c):
+    for k in ("status", "best_frame", "frame_index", "consensus", "confidence"):
+        assert x[k] == y[k], (x["query_index"], k, x[k], y[k])
+        assert x[k] == z[k], (x["query_index"], k, x[k], z[k])
+PY
+[[ $? -eq 0 ]] || fail "a 1.3 sample on a two-survey map was used"
+# By frames alone (radius 0) each place's copy in the other survey is its rival: nothing is
+# reported; with the rule most of the night walk is.
+$PY - "$T/two.jsonl" "$T/two_zero.jsonl" <<'PY' || fail "the same-place rule changed nothing"
+import json, sys
+a, b = ([json.loads(l) for l in open(p)] for p in sys.argv[1:3])
+with_rule = sum(x["status"] == "matched" for x in a)
+without = sum(x["status"] == "matched" for x in b)
+assert len(a) == 240 and with_rule > 120 and without == 0, (with_rule, without)
+PY
+"$BIN/mapcalibrate" "$T/two_frame.h5" >/dev/null
+"$BIN/mapinfo" "$T/two_frame.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'place' and c['current'], c" \
+  || fail "mapcalibrate did not redraw the two-survey sample"
+expect_fail 1 "same_place_radius_m" "$BIN/mapcalibrate" "$T/two.h5" --same-place-radius-m -1
 
 # Trimmed maps carry no sample (frame indices change); mapcalibrate -o adds it to a copy.
 "$BIN/maptrim" "$T/with.h5" -o "$T/trim.h5" --frames 0:120 >/dev/null

@@ -119,6 +119,17 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.calibration_walk_length = map.calibration.walk_length;
   s.calibration_exclusion = map.calibration.exclusion;
   {
+    int64_t positioned_segments = 0;
+    int32_t last = -1;  // Frames are stored segment by segment.
+    for (const MapFrame& f : map.frames) {
+      if (f.gnss_valid() && f.segment != last) {
+        ++positioned_segments;
+        last = f.segment;
+      }
+    }
+    s.calibration_current = CalibrationIsCurrent(map.calibration, positioned_segments);
+  }
+  {
     const CalibrationData& c = map.calibration;
     const int64_t n_q = map.matcher.n_q;
     // The matcher's rule (libmatch MaxWindow): the sample serves windows up to exclusion -
@@ -288,6 +299,7 @@ nlohmann::json MapSummary::ToJson() const {
                         {"channels", calibration_channels},
                         {"walk_length", calibration_walk_length},
                         {"exclusion", calibration_exclusion},
+                        {"current", calibration_current},
                         {"with_candidates", calibration_with_candidates},
                         {"serves_stored_n_q", calibration_serves_n_q},
                         {"full_windows", calibration_full_windows},
@@ -377,8 +389,10 @@ std::string MapSummary::ToText() const {
   if (calibration_pseudo_queries > 0) {
     o << "calibration:    " << calibration_pseudo_queries << " pseudo-queries, "
       << calibration_channels << " channel(s), walks of " << calibration_walk_length << " frames"
-      << (calibration_exclusion == "frame"
-              ? ""
+      << (calibration_current ? ""
+          : calibration_exclusion == "frame"
+              ? " (drawn without the same-place rule on a map whose segments may show one "
+                "place twice: not used by the matcher, run mapcalibrate)"
               : " (outdated sampling, not used by the matcher: run mapcalibrate)")
       << "\n";
     o << "                " << calibration_with_candidates << " with candidates, ";

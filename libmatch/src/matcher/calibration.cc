@@ -17,11 +17,17 @@ double Dissimilarity(const ChannelView& channel, const BestMatch& m) {
   return channel.higher_is_closer() ? 1.0 - m.distance : m.distance;
 }
 
-// Frames of `from` (nullptr = 0..n-1) that are outside [lo, hi] of segment `seg`.
+// Frames of `from` (nullptr = 0..n-1) that are outside [lo, hi] of segment `seg` and not in
+// `also` (sorted; nullptr or empty = none): the frames of other segments that show the same
+// places (SamePlaceFrames).
 std::vector<int64_t> Outside(const MapView& view, const std::vector<int64_t>* from, int32_t seg,
-                             int64_t lo, int64_t hi) {
+                             int64_t lo, int64_t hi, const std::vector<int64_t>* also = nullptr) {
   std::vector<int64_t> out;
-  auto keep = [&](int64_t j) { return view.SegmentOf(j) != seg || j < lo || j > hi; };
+  const bool any_also = also != nullptr && !also->empty();
+  auto keep = [&](int64_t j) {
+    if (view.SegmentOf(j) == seg && j >= lo && j <= hi) return false;
+    return !any_also || !std::binary_search(also->begin(), also->end(), j);
+  };
   if (from) {
     out.reserve(from->size());
     for (int64_t j : *from) {
@@ -36,7 +42,46 @@ std::vector<int64_t> Outside(const MapView& view, const std::vector<int64_t>* fr
   return out;
 }
 
+// Half the longer step from frame j to its positioned neighbours in its own segment, capped
+// at `cap` (0 when it has none).
+double HalfStep(const MapView& view, int64_t j, double cap) {
+  const std::vector<double>& e = view.easting_m();
+  const std::vector<double>& n = view.northing_m();
+  double step = 0.0;
+  for (int64_t k : {j - 1, j + 1}) {
+    if (k < 0 || k >= view.num_frames() || view.SegmentOf(k) != view.SegmentOf(j)) continue;
+    const double d = std::hypot(e[static_cast<size_t>(k)] - e[static_cast<size_t>(j)],
+                                n[static_cast<size_t>(k)] - n[static_cast<size_t>(j)]);
+    if (std::isfinite(d)) step = std::max(step, d);
+  }
+  return std::min(0.5 * step, cap);
+}
+
 }  // namespace
+
+std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
+                                     double radius_m) {
+  std::vector<int64_t> out;
+  if (!(radius_m > 0) || view.num_positioned_segments() < 2 || segment < 0 ||
+      static_cast<size_t>(segment) >= view.segments().size()) {
+    return out;
+  }
+  const int64_t first = view.segment_starts()[static_cast<size_t>(segment)];
+  const int64_t end = first + view.segments()[static_cast<size_t>(segment)].frame_count;
+  const std::vector<double>& e = view.easting_m();
+  const std::vector<double>& n = view.northing_m();
+  for (int64_t j = std::max(lo, first); j <= std::min(hi, end - 1); ++j) {
+    const size_t k = static_cast<size_t>(j);
+    if (!std::isfinite(e[k]) || !std::isfinite(n[k])) continue;
+    const double r = radius_m + HalfStep(view, j, 10.0 * radius_m);
+    for (int64_t f : view.FramesWithin(e[k], n[k], r)) {
+      if (view.SegmentOf(f) != segment) out.push_back(f);
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
 
 Status CalibrationOptions::Validate() const {
   if (walk_length < 1) {
@@ -62,6 +107,10 @@ Status CalibrationOptions::Validate() const {
   if (max_gate_frames < 1) {
     return Status::InvalidArgument(
         "calibration max_gate_frames = " + std::to_string(max_gate_frames) + " must be >= 1");
+  }
+  if (!(std::isfinite(same_place_radius_m) && same_place_radius_m >= 0)) {
+    return Status::InvalidArgument("calibration same_place_radius_m = " +
+                                   map::Num(same_place_radius_m) + " must be finite and >= 0");
   }
   return Status::Ok();
 }
@@ -264,7 +313,8 @@ std::string SampleChoice::Id() const {
          " walk_length=" + std::to_string(options.walk_length) +
          " exclusion_radius_frames=" + std::to_string(options.exclusion_radius_frames) +
          " rival_radius_frames=" + std::to_string(options.rival_radius_frames) +
-         " max_pseudo_queries=" + std::to_string(options.max_pseudo_queries);
+         " max_pseudo_queries=" + std::to_string(options.max_pseudo_queries) +
+         " same_place_radius_m=" + map::Num(options.same_place_radius_m);
 }
 
 SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& channels,
@@ -319,14 +369,17 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
 Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& channel,
                                     const Descriptor& query, const BestMatch& best,
                                     const std::vector<int64_t>* candidates,
-                                    int64_t rival_radius_frames, bool widen) {
+                                    int64_t rival_radius_frames, bool widen,
+                                    double same_place_radius_m) {
   const double d1 = Dissimilarity(channel, best);
   if (!std::isfinite(d1)) return 1.0;
   const int32_t seg = view.SegmentOf(best.frame);
   const int64_t lo = best.frame - rival_radius_frames, hi = best.frame + rival_radius_frames;
-  std::vector<int64_t> rivals = Outside(view, candidates, seg, lo, hi);
+  // The best match's place in the other segments that show it is no rival either.
+  const std::vector<int64_t> twins = SamePlaceFrames(view, seg, lo, hi, same_place_radius_m);
+  std::vector<int64_t> rivals = Outside(view, candidates, seg, lo, hi, &twins);
   if (rivals.empty() && candidates != nullptr && widen)
-    rivals = Outside(view, nullptr, seg, lo, hi);
+    rivals = Outside(view, nullptr, seg, lo, hi, &twins);
   if (rivals.empty()) return 1.0;
   MPR_ASSIGN_OR_RETURN(BestMatch rival, channel.FindBest(query, &rivals));
   if (channel.higher_is_closer()) {
@@ -392,10 +445,13 @@ Result<Calibration> ComputeCalibration(const MapView& view,
     for (const auto& [a, b] : chosen) {
       const int32_t seg = view.SegmentOf(a);
       for (int64_t j = a; j <= b; ++j) {
-        // The pseudo-query's own place and its surroundings are "not in the map" for it.
-        const std::vector<int64_t> candidates =
-            Outside(view, nullptr, seg, j - options.exclusion_radius_frames,
-                    j + options.exclusion_radius_frames);
+        // The pseudo-query's own place and its surroundings are "not in the map" for it, in
+        // its segment and in every other segment that shows them.
+        const int64_t lo = j - options.exclusion_radius_frames;
+        const int64_t hi = j + options.exclusion_radius_frames;
+        const std::vector<int64_t> twins =
+            SamePlaceFrames(view, seg, lo, hi, options.same_place_radius_m);
+        const std::vector<int64_t> candidates = Outside(view, nullptr, seg, lo, hi, &twins);
         const Descriptor q = cv->Row(j);
         BestMatch best;
         if (!candidates.empty()) {
@@ -403,8 +459,9 @@ Result<Calibration> ComputeCalibration(const MapView& view,
         }
         double r = 1.0;
         if (best.frame >= 0) {
-          MPR_ASSIGN_OR_RETURN(r, DistinctivenessRatio(view, *cv, q, best, &candidates,
-                                                       options.rival_radius_frames, false));
+          MPR_ASSIGN_OR_RETURN(
+              r, DistinctivenessRatio(view, *cv, q, best, &candidates, options.rival_radius_frames,
+                                      false, options.same_place_radius_m));
         }
         cc.best.push_back(best.frame);
         cc.ratio.push_back(static_cast<float>(r));
@@ -501,6 +558,8 @@ map::CalibrationData ToCalibrationData(const Calibration& c) {
   d.exclusion_radius_frames = c.options.exclusion_radius_frames;
   d.rival_radius_frames = c.options.rival_radius_frames;
   d.max_pseudo_queries = c.options.max_pseudo_queries;
+  d.exclusion = "place";
+  d.same_place_radius_m = c.options.same_place_radius_m;
   d.frame = c.frame;
   d.walk_start = c.walk_start;
   for (const ChannelCalibration& cc : c.channels)
@@ -514,6 +573,8 @@ Calibration FromCalibrationData(const map::CalibrationData& d) {
   c.options.exclusion_radius_frames = d.exclusion_radius_frames;
   c.options.rival_radius_frames = d.rival_radius_frames;
   c.options.max_pseudo_queries = d.max_pseudo_queries;
+  // A sample drawn by frames alone ("frame") knew no same-place rule.
+  c.options.same_place_radius_m = d.exclusion == "place" ? d.same_place_radius_m : 0.0;
   c.frame = d.frame;
   c.walk_start = d.walk_start;
   for (const map::CalibrationChannelData& cd : d.channels) {

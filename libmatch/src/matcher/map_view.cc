@@ -338,6 +338,10 @@ Status MapView::AddFrames(int64_t first, int64_t total, const std::vector<map::M
     easting_m_.push_back(positioned ? f.easting_m : map::kNaN);
     northing_m_.push_back(positioned ? f.northing_m : map::kNaN);
     num_positioned_ += positioned ? 1 : 0;
+    if (positioned && f.segment != last_positioned_segment_) {
+      ++num_positioned_segments_;
+      last_positioned_segment_ = f.segment;
+    }
   }
   if (num_frames() == total) ids_.shrink_to_fit();
   return Status::Ok();
@@ -447,8 +451,10 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
   }
   m.ann.clear();
   // A sample drawn with whole-walk exclusion (schema 1.1 and 1.2) is not the null distribution
-  // of today's decision: the matcher draws its own (mapcalibrate stores one).
-  if (!m.calibration.empty() && m.calibration.exclusion == "frame") {
+  // of today's decision, nor is one drawn by frames alone (schema 1.3) on a map whose segments
+  // may show one place twice: the matcher draws its own (mapcalibrate stores one).
+  if (!m.calibration.empty() &&
+      map::CalibrationIsCurrent(m.calibration, view->num_positioned_segments_)) {
     view->calibration_ = std::make_shared<const Calibration>(FromCalibrationData(m.calibration));
   }
   return std::shared_ptr<const MapView>(std::move(view));
@@ -485,6 +491,15 @@ Result<std::vector<int64_t>> MapView::FramesNear(const map::GnssFix& fix, double
   auto p = map::ToUtm(fix.lat_deg, fix.lon_deg, map_.utm_zone, map_.utm_north);
   if (!p.ok()) return p.status().WithContext("GNSS gate");
   return map_.grid.FramesWithin(easting_m_, northing_m_, p->easting_m, p->northing_m, radius_m);
+}
+
+std::vector<int64_t> MapView::FramesWithin(double easting_m, double northing_m,
+                                           double radius_m) const {
+  if (num_positioned_ == 0 || !std::isfinite(easting_m) || !std::isfinite(northing_m) ||
+      !(std::isfinite(radius_m) && radius_m > 0)) {
+    return {};
+  }
+  return map_.grid.FramesWithin(easting_m_, northing_m_, easting_m, northing_m, radius_m);
 }
 
 }  // namespace mpr::match

@@ -661,8 +661,9 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
         // gate's few frames outside the neighbourhood would be the best of a handful, not of
         // the map, and make the whole-map null lenient (a gate straddling two segments).
         const std::vector<int64_t>* rivals = gate != nullptr ? nullptr : searched;
-        MPR_ASSIGN_OR_RETURN(cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b,
-                                                            rivals, radius, true));
+        MPR_ASSIGN_OR_RETURN(
+            cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b, rivals, radius, true,
+                                           calibration->options.same_place_radius_m));
         cm.vote_weight = ChannelConfidence(*channel_nulls[c], cm.ratio);
       }
       (*vote_weight)[c] = cm.vote_weight;

@@ -122,6 +122,8 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
     REQUIRE(a.ann[i].neighbors == b.ann[i].neighbors);
   }
   REQUIRE(a.calibration.walk_length == b.calibration.walk_length);
+  REQUIRE(a.calibration.exclusion == b.calibration.exclusion);
+  REQUIRE(a.calibration.same_place_radius_m == b.calibration.same_place_radius_m);
   REQUIRE(a.calibration.exclusion_radius_frames == b.calibration.exclusion_radius_frames);
   REQUIRE(a.calibration.rival_radius_frames == b.calibration.rival_radius_frames);
   REQUIRE(a.calibration.max_pseudo_queries == b.calibration.max_pseudo_queries);

@@ -11,6 +11,7 @@
 #include <catch2/catch.hpp>
 
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/ops/map_ops.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
 #include "synthetic_map.h"
@@ -125,7 +126,7 @@ TEST_CASE("the band of a gated best match stays in its segment, outside its neig
   }
 }
 
-TEST_CASE("gate nulls equal a brute-force recomputation; gate sizes map to buckets",
+TEST_CASE("gate nulls equal a brute-force recomputation, and gate sizes map to buckets",
           "[calibration]") {
   std::mt19937_64 rng(2);
   // Segments long enough for pseudo-gates ahead, behind and none at all; the 15-frame one
@@ -208,11 +209,12 @@ TEST_CASE("gate nulls equal a brute-force recomputation; gate sizes map to bucke
         CHECK(cc.ratio[i] == Approx(r).margin(1e-6));
       }
     }
-    // The null ratios are those of the pseudo-queries that do not abstain.
+    // The null ratios are those of the pseudo-queries that do not abstain and have a best
+    // pseudo-gate frame (BoW may share no word with any: no sample, as in the whole-map null).
     for (const ChannelCalibration& cc : g.channels) {
       std::vector<float> want;
       for (size_t i = 0; i < cal->frame.size(); ++i) {
-        if (!g.gate[i].empty()) want.push_back(cc.ratio[i]);
+        if (!g.gate[i].empty() && cc.best[i] != kNoMatch) want.push_back(cc.ratio[i]);
       }
       std::sort(want.begin(), want.end());
       CHECK(cc.sorted == want);
@@ -665,6 +667,201 @@ TEST_CASE("the confidence is a conformal rank: P(confidence > t) <= 1 - t for an
     CHECK(ScoreConfidence(null, n + 1.0) == static_cast<double>(n) / (n + 1));
     CHECK((ScoreConfidence(null, n + 1.0) > 0.97) == (n >= 33));
   }
+}
+
+namespace {
+
+// A route surveyed twice: `once` (one positioned segment) merged with a copy of itself whose
+// frames sit `shift_m` metres east of the first survey's (same descriptors, ids prefixed).
+map::RouteMap Twice(const map::RouteMap& once, double shift_m) {
+  map::MergeOptions mo;
+  mo.id_prefixes = {"a/", "b/"};
+  mo.join_shards = false;
+  auto merged = map::MergeMaps({&once, &once}, mo);
+  REQUIRE(merged.ok());
+  map::RouteMap m = std::move(merged).value();
+  for (map::MapFrame& f : m.frames) {
+    if (f.segment == 1) f.easting_m += shift_m;
+  }
+  m.grid = {};  // Rebuilt over the moved positions by FromRouteMap.
+  m.calibration = {};
+  return m;
+}
+
+// SamePlaceFrames by brute force: frames of other segments within radius + half the longer
+// own-segment step of some positioned frame of [lo, hi] in `seg`.
+std::vector<int64_t> BruteSamePlace(const MapView& v, int32_t seg, int64_t lo, int64_t hi,
+                                    double radius) {
+  const auto& e = v.easting_m();
+  const auto& n = v.northing_m();
+  auto dist = [&](int64_t a, int64_t b) {
+    return std::hypot(e[static_cast<size_t>(a)] - e[static_cast<size_t>(b)],
+                      n[static_cast<size_t>(a)] - n[static_cast<size_t>(b)]);
+  };
+  std::vector<int64_t> out;
+  for (int64_t f = std::max<int64_t>(lo, 0); f <= std::min(hi, v.num_frames() - 1); ++f) {
+    if (v.SegmentOf(f) != seg || !std::isfinite(e[static_cast<size_t>(f)])) continue;
+    double step = 0;
+    for (int64_t k : {f - 1, f + 1}) {
+      if (k >= 0 && k < v.num_frames() && v.SegmentOf(k) == seg && std::isfinite(dist(f, k)))
+        step = std::max(step, dist(f, k));
+    }
+    const double r = radius + std::min(0.5 * step, 10.0 * radius);
+    for (int64_t g = 0; g < v.num_frames(); ++g) {
+      if (v.SegmentOf(g) != seg && dist(f, g) <= r) out.push_back(g);
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("frames of other segments that show the same places equal a brute-force search",
+          "[calibration]") {
+  std::mt19937_64 rng(21);
+  // Three segments: 0 and 1 along one line (1 shifted 4 m east, frames 3 m apart), 2 along
+  // it with frames 40 m apart (a sparse survey: half its step widens its reach), plus one
+  // segment far away.
+  testing::SyntheticMapOptions o;
+  o.segment_sizes = {30, 30, 5, 10};
+  o.l2_dimension = 8;
+  o.hamming_bytes = 4;
+  o.words = 30;
+  o.offset_m = [](int s, int64_t k, int64_t) {
+    if (s == 0) return std::pair{0.0, 3.0 * k};
+    if (s == 1) return std::pair{4.0, 3.0 * k};
+    if (s == 2) return std::pair{-2.0, 40.0 * k + 7.0};
+    return std::pair{5000.0, 3.0 * k};
+  };
+  auto view = View(testing::SyntheticMap(rng, o));
+  CHECK(view->num_positioned_segments() == 4);
+  for (double radius : {0.5, 2.0, 5.0, 20.0}) {
+    for (int32_t seg = 0; seg < 4; ++seg) {
+      const int64_t first = view->segment_starts()[static_cast<size_t>(seg)];
+      for (int64_t c : {first, first + 3, first + 12}) {
+        for (int64_t half : {0, 2, 20}) {
+          INFO("radius " << radius << " segment " << seg << " centre " << c << " half " << half);
+          CHECK(SamePlaceFrames(*view, seg, c - half, c + half, radius) ==
+                BruteSamePlace(*view, seg, c - half, c + half, radius));
+        }
+      }
+    }
+  }
+  CHECK(SamePlaceFrames(*view, 0, 0, 29, 0.0).empty());  // 0 = by frames alone.
+  // The far segment shows no place of the others, and one survey alone has no twins.
+  CHECK(SamePlaceFrames(*view, 3, 70, 79, 20.0).empty());
+  std::mt19937_64 rng2(22);
+  auto single = View(Map(rng2, {40}, 3.0));
+  CHECK(single->num_positioned_segments() == 1);
+  CHECK(SamePlaceFrames(*single, 0, 0, 39, 20.0).empty());
+}
+
+TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of an off-map place",
+          "[calibration][matcher]") {
+  std::mt19937_64 rng(23);
+  const map::RouteMap once = Map(rng, {120}, 3.0);
+  const map::RouteMap twice_map = Twice(once, 2.0);
+  auto view1 = View(once);
+  auto view2 = View(twice_map);
+  REQUIRE(view2->num_positioned_segments() == 2);
+  const int64_t n = 120;
+  CalibrationOptions with;  // same_place_radius_m 20 (default)
+  CalibrationOptions without = with;
+  without.same_place_radius_m = 0.0;
+  auto cal_with = ComputeCalibration(*view2, kChannels, with);
+  auto cal_without = ComputeCalibration(*view2, kChannels, without);
+  REQUIRE(cal_with.ok());
+  REQUIRE(cal_without.ok());
+  // Place of a frame = its index within its survey. By frames alone nearly every pseudo-query
+  // finds its own place in the other survey; with the rule none comes within the exclusion.
+  for (size_t c = 0; c < kChannels.size(); ++c) {
+    size_t own_without = 0, own_with = 0, counted = 0;
+    for (size_t k = 0; k < cal_with->frame.size(); ++k) {
+      const int64_t p = cal_with->frame[k] % n;
+      const int64_t b1 = cal_with->channels[c].best[k], b0 = cal_without->channels[c].best[k];
+      if (b0 == kNoMatch) continue;
+      ++counted;
+      own_without += std::abs(b0 % n - p) <= with.exclusion_radius_frames ? 1 : 0;
+      if (b1 != kNoMatch) own_with += std::abs(b1 % n - p) <= with.exclusion_radius_frames;
+    }
+    INFO(kChannels[c]);
+    CHECK(counted > 100);
+    CHECK(own_without >= counted * 9 / 10);
+    CHECK(own_with == 0);
+  }
+  // A query at a mapped place: the other survey's copy of it is no rival. Its ratio on the
+  // doubled map equals the one on the single survey (the copies are identical); by frames
+  // alone the copy is the rival, at distance 0: ratio 1, no evidence at all.
+  for (const std::string& name : kChannels) {
+    const ChannelView* c2 = view2->FindChannel(name);
+    const ChannelView* c1 = view1->FindChannel(name);
+    for (int64_t j : {10, 55, 100}) {
+      const Descriptor q = c1->Row(j);
+      auto b2 = c2->FindBest(q, nullptr);
+      auto b1 = c1->FindBest(q, nullptr);
+      REQUIRE(b2.ok());
+      REQUIRE(b1.ok());
+      auto r_with = DistinctivenessRatio(*view2, *c2, q, *b2, nullptr, 5, true, 20.0);
+      auto r_without = DistinctivenessRatio(*view2, *c2, q, *b2, nullptr, 5, true, 0.0);
+      auto r_single = DistinctivenessRatio(*view1, *c1, q, *b1, nullptr, 5, true, 20.0);
+      REQUIRE(r_with.ok());
+      REQUIRE(r_without.ok());
+      REQUIRE(r_single.ok());
+      INFO(name << " frame " << j);
+      CHECK(*r_with == Approx(*r_single));
+      CHECK(*r_with < 1.0);
+      CHECK(*r_without == 1.0);
+    }
+  }
+  // End to end: a walk along the first survey is reported on the doubled map with the rule,
+  // as on the single survey, and never by frames alone.
+  MatcherOptions mo = DescriptorOptions();
+  mo.gnss_gating = false;
+  auto count_reports = [&](const std::shared_ptr<const MapView>& v, double radius) {
+    MatcherOptions o2 = mo;
+    o2.calibration.same_place_radius_m = radius;
+    auto matcher = Matcher::Create(v, o2);
+    REQUIRE(matcher.ok());
+    int reported = 0;
+    for (int64_t j = 0; j < 60; ++j) {
+      const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(once, j));
+      if (r.status == MatchStatus::kMatched) {
+        ++reported;
+        CHECK(std::abs(r.frame_index % n - j) <= 5);
+      }
+    }
+    return reported;
+  };
+  const int single_reports = count_reports(view1, 20.0);
+  CHECK(single_reports >= 40);
+  CHECK(count_reports(view2, 20.0) >= single_reports - 5);
+  CHECK(count_reports(view2, 0.0) == 0);
+}
+
+TEST_CASE("a sample drawn by frames alone is used only where no place can be shown twice",
+          "[calibration]") {
+  std::mt19937_64 rng(24);
+  const map::RouteMap once = Map(rng, {60}, 3.0);
+  map::RouteMap twice_map = Twice(once, 0.0);
+  map::RouteMap single = once;
+  for (map::RouteMap* m : {&single, &twice_map}) {
+    auto v = View(*m);
+    auto cal = ComputeCalibration(*v, kChannels);
+    REQUIRE(cal.ok());
+    m->calibration = ToCalibrationData(*cal);
+    CHECK(m->calibration.exclusion == "place");
+    CHECK(m->calibration.same_place_radius_m == 20.0);
+    CHECK(View(*m)->calibration() != nullptr);  // Current: taken as stored.
+    m->calibration.exclusion = "frame";         // As schema 1.3 wrote it.
+  }
+  auto v1 = View(single);
+  REQUIRE(v1->calibration() != nullptr);  // One positioned segment: both rules agree.
+  CHECK(v1->calibration()->options.same_place_radius_m == 0.0);
+  CHECK(View(twice_map)->calibration() == nullptr);  // Drawn again by the matcher.
+  CHECK(map::CalibrationIsCurrent(single.calibration, 1));
+  CHECK_FALSE(map::CalibrationIsCurrent(twice_map.calibration, 2));
 }
 
 }  // namespace mpr::match

@@ -64,7 +64,11 @@ struct MapSummary {
   int64_t calibration_pseudo_queries = 0;
   int64_t calibration_channels = 0;
   int32_t calibration_walk_length = 0;
-  std::string calibration_exclusion;  ///< "frame" or "walk" (outdated: mapcalibrate redraws).
+  /// "place", "frame" or "walk" (CalibrationData::exclusion).
+  std::string calibration_exclusion;
+  /// Whether the matcher takes the sample as it is (CalibrationIsCurrent); if not, it draws its
+  /// own at start-up and mapcalibrate redraws it.
+  bool calibration_current = false;
   /// Pseudo-queries with a best match in some channel (the others had no candidate outside
   /// their exclusion, e.g. on a segment of at most 2 x exclusion + 1 frames: no sample).
   int64_t calibration_with_candidates = 0;

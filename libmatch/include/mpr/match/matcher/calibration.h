@@ -12,9 +12,12 @@
 // that is merely the least bad of many similar ones (r near 1), whatever the condition.
 //
 // The null distribution comes from the map itself: pseudo-queries are map frames whose own
-// neighbourhood (the frame +- exclusion_radius_frames, within its segment) is removed from its
-// candidates, i.e. places that are "not in the map" but were seen by the same camera on the
-// same route. Their ratios give, per channel, F_c(r) = P_null(ratio > r); a query's
+// neighbourhood (the frame +- exclusion_radius_frames, within its segment, and the frames of
+// other segments that show those places by their GNSS positions: SamePlaceFrames) is removed
+// from its candidates, i.e. places that are "not in the map" but were seen by the same camera
+// on the same route. A best match's neighbourhood, where no rival is sought, reaches into the
+// other segments alike: a map of two surveys of one route must not find a place's twin as its
+// rival. Their ratios give, per channel, F_c(r) = P_null(ratio > r); a query's
 // confidence in channel c is q_c = F_c(r_c): the fraction of off-map places that would look
 // less distinctive. For off-map queries q_c is uniform on [0, 1]; for in-map ones it is near 1.
 // Confidences are quantised to multiples of 1/1024 so that the cone's sums of soft votes are
@@ -96,6 +99,17 @@ struct CalibrationOptions {
   /// Gates of at most this many frames use the band rival and the gate nulls, >= 1; larger
   /// gates hold rivals of their own. Not stored in the map.
   int64_t max_gate_frames = 64;
+  /// Two frames of different segments show the same place when their GNSS positions lie
+  /// within this many metres of each other, widened by half the larger step of the first
+  /// frame's own segment there (SamePlaceFrames), >= 0; 0 = never (frames alone). Then the
+  /// pseudo-query's exclusion and the best match's neighbourhood (no rival there) reach into
+  /// every segment that shows their places: a map of two surveys of one route, a loop or
+  /// overlapping merged maps would otherwise find each place's twin as its rival (ratio near
+  /// 1: a map of a day and a dusk survey of one route certified nothing) and as its
+  /// pseudo-query's best match (a null of places that are in the map). 20 m is twice the worst
+  /// median cross-pass distance of the bundled real receivers (2.5-9.7 m,
+  /// datasets/gnss_tracks/summary.json).
+  double same_place_radius_m = 20.0;
 
   Status Validate() const;
 };
@@ -209,15 +223,28 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
     const CalibrationOptions& options, int n_q, SampleChoice* chosen = nullptr);
 
+/// The frames of segments other than `segment` that show a place of its frames [lo, hi]
+/// (clamped to the segment), sorted and unique: those within `radius_m` + h metres of such a
+/// frame's position, h = half the longer of its steps to its segment neighbours (capped at 10 x
+/// radius_m; 0 without positioned neighbours), so that a survey whose frames lie far apart
+/// still finds the other survey's frame nearest each of its own. Frames without a position
+/// show no known place. Empty when radius_m <= 0 or the map has fewer than two positioned
+/// segments (no search at all then).
+std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
+                                     double radius_m);
+
 /// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought
 /// among `candidates` (sorted frame indices; nullptr = all frames) outside the best match's
-/// neighbourhood; if none is left there and `widen` is true, among all frames outside it (a
-/// small GNSS gate must not leave the ratio undefined). 1 when best.frame < 0 or no rival
-/// exists. Fails only on a descriptor the channel refuses.
+/// neighbourhood (its segment's frames within rival_radius_frames, and their
+/// SamePlaceFrames with `same_place_radius_m` in other segments); if none is left there and
+/// `widen` is true, among all frames outside it (a small GNSS gate must not leave the ratio
+/// undefined). 1 when best.frame < 0 or no rival exists. Fails only on a descriptor the
+/// channel refuses.
 Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& channel,
                                     const Descriptor& query, const BestMatch& best,
                                     const std::vector<int64_t>* candidates,
-                                    int64_t rival_radius_frames, bool widen);
+                                    int64_t rival_radius_frames, bool widen,
+                                    double same_place_radius_m = 0.0);
 
 /// Confidence q = P_null(ratio > r) of one channel, quantised down to a multiple of 1/1024.
 /// An empty null sample gives 0 (no evidence that anything is distinctive).

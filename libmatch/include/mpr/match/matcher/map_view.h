@@ -211,6 +211,10 @@ class MapView {
   bool utm_north() const { return map_.utm_north; }
   /// Number of frames with a GNSS position (they are the only frames a gated query can match).
   int64_t num_positioned_frames() const { return num_positioned_; }
+  /// Number of segments holding at least one frame with a GNSS position. With two or more, the
+  /// map may show one place in several segments (two surveys of a route, a loop, merged maps
+  /// that overlap), which only the positions can tell (calibration.h, SamePlaceFrames).
+  int64_t num_positioned_segments() const { return num_positioned_segments_; }
   /// Per-frame UTM easting/northing in the map's zone, metres (NaN = no fix).
   const std::vector<double>& easting_m() const { return easting_m_; }
   const std::vector<double>& northing_m() const { return northing_m_; }
@@ -221,6 +225,10 @@ class MapView {
   /// ones for a radius of metres to kilometres). Errors: the fix is not valid(), the map has no
   /// positions, or the fix cannot be projected into the map's zone.
   Result<std::vector<int64_t>> FramesNear(const map::GnssFix& fix, double radius_m) const;
+  /// The frames (increasing) within `radius_m` metres of the planar point (easting_m,
+  /// northing_m) of the map's zone, through the grid index; empty when the map has no
+  /// positions, the point is not finite or the radius is not > 0.
+  std::vector<int64_t> FramesWithin(double easting_m, double northing_m, double radius_m) const;
 
   /// The null sample the map carries for the calibrated decision (calibration.h), nullptr if
   /// the map has none (then the matcher draws it from the map's descriptors when created).
@@ -249,6 +257,8 @@ class MapView {
   std::vector<double> northing_m_;
   std::shared_ptr<const Calibration> calibration_;
   int64_t num_positioned_ = 0;
+  int64_t num_positioned_segments_ = 0;
+  int32_t last_positioned_segment_ = -1;  // AddFrames: frames arrive in segment order.
 };
 
 /// Canonical form of a user-written channel name ("ldb/ir" -> "ldb/infrared"); error names it.
