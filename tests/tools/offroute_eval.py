@@ -7,6 +7,11 @@ Recipes (database frames kept, by index of the database list):
   half  frames [0, n/2): the walker leaves the map at the middle
   gap   frames [0, 0.35n) and [0.65n, n) as two segments: a detour through the gap
   last  frames [n/2, n): the walker joins the map at the middle
+  twice  (datasets with GNSS, as for beside) frames [0, n/2) twice, as two segments with the
+        same fixes: the day survey and a derived night survey of it (seeded low-light model,
+        mapimport --derive-night): a map that shows every place twice, as two surveys of one
+        route, a loop or overlapping merged maps do; queries without fixes (the visual
+        evidence alone decides); the ground truth accepts the place's frames in both segments
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -67,10 +72,18 @@ DERIVED_GNSS = {
 BESIDE_OFFSET_M = 8.0
 
 
-def derived_manifest(tools, images, track, speed, interval, out, noise_m=None, seed=0):
+def night_args(work, name):
+    """mapimport arguments of the "twice" recipe's derived night survey (seeded)."""
+    return ["--derive-night", "--derived-images-dir", os.path.join(work, f"{name}_night_images"),
+            "--night-seed", "20261223"]
+
+
+def derived_manifest(tools, images, track, speed, interval, out, noise_m=None, seed=0,
+                     extra=()):
     """Imports an image list with a real track laid along it (and seeded noise)."""
     cmd = [os.path.join(tools, "mapimport"), "--images", images, "--derive-gnss-track", track,
-           "--derive-speed-mps", str(speed), "--frame-interval-s", str(interval), "-o", out]
+           "--derive-speed-mps", str(speed), "--frame-interval-s", str(interval), "-o", out,
+           *extra]
     if noise_m is not None:
         cmd += ["--gnss-noise-m", f"{noise_m:.3f}", "--noise-seed", str(seed),
                 "--noise-correlation-s", "60"]
@@ -122,9 +135,9 @@ def write_noisy_gnss(src, dst, sigma_m, seed):
             out.write(f"{name},{lat:.7f},{lon:.7f}\n")
 
 
-def import_manifest(tools, images, gnss_csv, interval_s, out):
+def import_manifest(tools, images, gnss_csv, interval_s, out, extra=()):
     subprocess.run([os.path.join(tools, "mapimport"), "--images", images, "--gnss", gnss_csv,
-                    "--frame-interval-s", str(interval_s), "-o", out], check=True,
+                    "--frame-interval-s", str(interval_s), "-o", out, *extra], check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -150,6 +163,8 @@ def parts(recipe, n):
         return [(n // 2, n)]
     if recipe == "beside":
         return [(0, n // 2)]
+    if recipe == "twice":
+        return [(0, n // 2), (0, n // 2)]
     if recipe == "gap":
         return [(0, int(0.35 * n)), (int(0.65 * n), n)]
     raise ValueError(recipe)
@@ -160,7 +175,7 @@ def main():
     ap.add_argument("tools")
     ap.add_argument("datasets")
     ap.add_argument("--datasets", dest="names", default="gardens_point,corridor")
-    ap.add_argument("--recipes", default="half,gap,last,beside")
+    ap.add_argument("--recipes", default="half,gap,last,beside,twice")
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")
@@ -204,6 +219,31 @@ def main():
                 query_input = os.path.join(work, f"{name}_beside_q_manifest.csv")
                 with open(query_input, "w") as f:
                     f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
+            elif recipe == "twice":
+                # The first half with fixes, and a derived night survey of it with the same
+                # fixes; queries without fixes (query_input None: the plain list below).
+                night_manifest = os.path.join(work, f"{name}_twice_night_manifest.csv")
+                if gnss:
+                    import_manifest(a.tools, os.path.join(root, dbl), os.path.join(root, gnss[0]),
+                                    gnss[3], night_manifest, night_args(work, name))
+                elif name in DERIVED_GNSS:
+                    track, speed, interval, radius = DERIVED_GNSS[name]
+                    track = os.path.join(a.datasets, track)
+                    db_manifest = os.path.join(work, f"{name}_twice_db_manifest.csv")
+                    derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
+                                     db_manifest)
+                    db_head, db_rows = read_manifest(db_manifest)
+                    derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
+                                     night_manifest, extra=night_args(work, name))
+                    gnss = (None, None, radius, interval)
+                else:
+                    print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
+                    continue
+                night_head, night_rows = read_manifest(night_manifest)
+                assert len(night_rows) == len(db), night_manifest
+                query_input = os.path.join(work, f"{name}_twice_q.txt")  # no fixes
+                with open(query_input, "w") as f:
+                    f.write("".join(x + "\n" for x in q))
             elif recipe == "beside":
                 if name not in DERIVED_GNSS:
                     print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
@@ -224,16 +264,21 @@ def main():
                 gnss = (None, None, radius, interval)
             kept = parts(recipe, len(db))
             prefix = os.path.join(work, f"{name}_{recipe}")
-            mapping = {}  # database place -> map frame index
+            mapping = {}  # database place -> its map frame indices
             trav = []
+            frames = 0
             for s, (lo, hi) in enumerate(kept):
                 p = f"{prefix}_db{s}." + ("csv" if gnss else "txt")
+                # The "twice" recipe's second segment is the night survey of the same places.
+                head, body = (night_head, night_rows) if recipe == "twice" and s == 1 else (
+                    (db_head, db_rows) if gnss else (None, None))
                 with open(p, "w") as f:
                     if gnss:
-                        f.write("".join(db_head))
+                        f.write("".join(head))
                     for i in range(lo, hi):
-                        mapping[i] = len(mapping)
-                        f.write(db_rows[i] if gnss else db[i] + "\n")
+                        mapping.setdefault(i, []).append(frames)
+                        frames += 1
+                        f.write(body[i] if gnss else db[i] + "\n")
                 trav += ["--traversal", p]
             if query_input is None:
                 query_input = base_query = prefix + "_q.txt"
@@ -242,7 +287,8 @@ def main():
             with open(prefix + "_gt.csv", "w") as f:
                 f.write("# derived: map of part of the database traversal; empty = not in map\n")
                 for i in range(len(q)):
-                    acc = sorted(mapping[j] for j in range(i - tol, i + tol + 1) if j in mapping)
+                    acc = sorted(k for j in range(i - tol, i + tol + 1) if j in mapping
+                                 for k in mapping[j])
                     f.write(f"{i}," + " ".join(map(str, acc)) + "\n")
             mp = prefix + ".h5"
             radius_args = ["--gnss-radius-m", str(gnss[2])] if gnss else []

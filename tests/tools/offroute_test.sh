@@ -5,8 +5,10 @@
 # "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each; so does a walker
 # with a GNSS receiver who walks back on a parallel path 8 m beside the mapped half (beside:
 # derived fixes, every off-route query has map frames in its gate and must be refused from the
-# visual evidence). In-map recall is held at its measured level less 0.05 (docs/decision.md:
-# 0.810 / 0.927 / 0.886 / 0.895), so a decision that buys safety by going mute shows. The paper's fixed threshold reports most off-route
+# visual evidence), and so does a map that shows every place twice (twice: the half and a
+# derived night survey of it with the same fixes, queries without fixes). In-map recall is
+# held at its measured level less 0.05 (docs/decision.md: 0.810 / 0.927 / 0.876 / 0.895 /
+# 0.752), so a decision that buys safety by going mute shows. The paper's fixed threshold reports most off-route
 # queries (shown, so the comparison stays measured). The threshold was chosen on this dataset;
 # other datasets are reported by the same script (docs/decision.md), not asserted.
 #   $1 tools dir
@@ -14,7 +16,7 @@ source "$(dirname "$0")/lib.sh"
 BIN="$1"
 need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
-  --recipes half,gap,last,beside --json "$TMP/rows.json" --work "$TMP"
+  --recipes half,gap,last,beside,twice --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" <<'PY'
 import json, sys
 rows = json.load(open(sys.argv[1]))
@@ -26,7 +28,8 @@ for r in rows:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.76, "gap": 0.87, "last": 0.83, "beside": 0.84}[r["recipe"]]
+        floor = {"half": 0.76, "gap": 0.87, "last": 0.83, "beside": 0.84,
+                 "twice": 0.70}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         if r["recipe"] == "beside":
@@ -40,5 +43,5 @@ for r in rows:
 if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
-print("OK: calibrated decision safe on the half, gap, last and beside recipes")
+print("OK: calibrated decision safe on the half, gap, last, beside and twice recipes")
 PY
