@@ -32,6 +32,7 @@ struct Args {
   std::string params;  // Parameter file (maptune --params-out); explicit options win.
   int tolerance = 5;
   bool json = false, stdin_mode = false, quiet = false, no_gnss = false, no_verify = false;
+  bool null_summary = false;
   // The matcher options the command line sets as they are (--n-q, --v-min, ..., --top-k);
   // Run adds the ones parsed from text (weights, decision, search) and the parameter file.
   mpr::match::MatcherOptions matcher;
@@ -216,6 +217,57 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
   return mpr::tools::kExitOk;
 }
 
+// The null an ungated query is ranked against, per window length w: its size n, quantiles
+// (the value below which the fraction p of the windows lie, sorted[floor(p (n - 1))]) and the
+// bar: a consensus score passes the threshold t iff it exceeds sorted[floor(t (n + 1))]
+// (ScoreConfidence: more than t (n + 1) windows strictly below it), none if that index is n
+// or more (no score can pass).
+int PrintNullSummary(const mpr::match::Matcher& matcher, bool json) {
+  const mpr::match::MatcherOptions& o = matcher.options();
+  if (o.decision != mpr::match::DecisionRule::kCalibrated) {
+    return mpr::tools::Fail(mpr::map::Status::InvalidArgument(
+        "--null-summary: the paper's decision has no null sample (use --decision calibrated)"));
+  }
+  const double t = *o.confidence_threshold;
+  auto at = [](const std::vector<double>& v, double p) {
+    return v[static_cast<size_t>(std::floor(p * static_cast<double>(v.size() - 1)))];
+  };
+  nlohmann::json rows = nlohmann::json::array();
+  if (!json) {
+    std::printf("null of the ungated consensus score (threshold %.3f)\n", t);
+    std::printf("%3s %7s %8s %8s %8s %8s %8s\n", "w", "windows", "median", "q90", "q97", "max",
+                "bar");
+  }
+  for (int64_t w = 1; w <= *o.n_q; ++w) {
+    const std::vector<double>& v = matcher.ungated_null_scores(w);
+    const auto k = static_cast<size_t>(std::floor(t * static_cast<double>(v.size() + 1)));
+    nlohmann::json row = {{"window", w}, {"windows", v.size()}};
+    for (const auto& [name, p] : {std::pair{"median", 0.5}, {"q90", 0.9}, {"q97", 0.97}}) {
+      row[name] = v.empty() ? nlohmann::json(nullptr) : nlohmann::json(at(v, p));
+    }
+    row["max"] = v.empty() ? nlohmann::json(nullptr) : nlohmann::json(v.back());
+    row["bar"] = k < v.size() ? nlohmann::json(v[k]) : nlohmann::json(nullptr);
+    if (!json) {
+      auto f = [&](const char* name) {
+        return row[name].is_null() ? std::string("       -")
+                                   : mpr::map::FixedNum(row[name].get<double>(), 4);
+      };
+      std::printf("%3lld %7zu %8s %8s %8s %8s %8s\n", static_cast<long long>(w), v.size(),
+                  f("median").c_str(), f("q90").c_str(), f("q97").c_str(), f("max").c_str(),
+                  f("bar").c_str());
+    }
+    rows.push_back(std::move(row));
+  }
+  if (json) {
+    nlohmann::json j = {{"map", matcher.view().source()},
+                        {"confidence_threshold", t},
+                        {"n_q", *o.n_q},
+                        {"ungated", rows}};
+    std::printf("%s\n", j.dump().c_str());
+  }
+  return 0;
+}
+
 int Run(const Args& a) {
   using namespace mpr::match;
   std::map<std::string, double> weights;
@@ -269,6 +321,7 @@ int Run(const Args& a) {
                      "for its window; mapinfo shows its null windows)");
   }
 
+  if (a.null_summary) return PrintNullSummary(*matcher, a.json);
   if (a.stdin_mode) return RunStdin(*matcher, a);
   if (!a.video.empty() || a.camera >= 0) return RunLive(*matcher, a);
 
@@ -374,6 +427,11 @@ int main(int argc, char** argv) {
   auto* plot = app.add_option("--plot", a.plot, "Query-by-database picture (PNG)");
   auto* pr = app.add_option("--pr-curve", a.pr_curve, "Precision-recall curve (PNG)");
   auto* json = app.add_flag("--json", a.json, "Print the evaluation as one JSON object on stdout");
+  auto* null_summary = app.add_flag(
+      "--null-summary", a.null_summary,
+      "Calibrated decision: print the null of the ungated consensus score per window length "
+      "(windows, quantiles, the score a query must beat to pass the threshold) for the "
+      "options given, and exit without matching (--json: one JSON object)");
   auto* stdin_flag = app.add_flag(
       "--stdin", a.stdin_mode,
       "Streaming: read a manifest header line then rows from stdin, answer each row with one "
@@ -467,7 +525,7 @@ int main(int argc, char** argv) {
   pr->needs(gt);
   (void)output;
   app.callback([&]() {
-    if (!a.stdin_mode && a.query.empty() && a.video.empty() && a.camera < 0) {
+    if (!a.null_summary && !a.stdin_mode && a.query.empty() && a.video.empty() && a.camera < 0) {
       throw CLI::RequiredError("--query (or --stdin, --video, --camera)");
     }
     if ((!a.gnss_nmea.empty() || !a.gpsd.empty()) && a.video.empty() && a.camera < 0) {

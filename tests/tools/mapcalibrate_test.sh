@@ -130,6 +130,26 @@ with_rule = sum(x["status"] == "matched" for x in a)
 without = sum(x["status"] == "matched" for x in b)
 assert len(a) == 240 and with_rule > 120 and without == 0, (with_rule, without)
 PY
+# mapmatch --null-summary prints the null the matcher ranks against: a full-window ungated
+# query is reported iff its consensus beats the bar of the last window length.
+"$BIN/mapmatch" --map "$T/two.h5" --null-summary --json >"$T/null.json" || fail "--null-summary"
+"$BIN/mapmatch" --map "$T/two.h5" --null-summary | grep -q "bar" || fail "--null-summary text"
+$PY - "$T/null.json" "$T/two.jsonl" <<'PY' || fail "--null-summary disagrees with the decisions"
+import json, sys
+s = json.load(open(sys.argv[1]))
+rows = s["ungated"]
+assert len(rows) == s["n_q"] == 10 and s["confidence_threshold"] == 0.97, s
+for r in rows:
+    assert 0 <= r["median"] <= r["q90"] <= r["q97"] <= r["max"] <= 1, r
+    assert r["bar"] is None or r["q97"] <= r["bar"] <= r["max"], r
+bar = rows[-1]["bar"]
+q = [json.loads(l) for l in open(sys.argv[2])]
+full = [x for x in q if x["query_index"] >= 9 and not x["gated"] and x["best_frame"] >= 0]
+assert len(full) > 200, len(full)
+for x in full:
+    assert (x["status"] == "matched") == (x["consensus"] > bar), (x["query_index"], x["consensus"], bar)
+PY
+expect_fail 1 "no null sample" "$BIN/mapmatch" --map "$T/two.h5" --null-summary --decision paper
 "$BIN/mapcalibrate" "$T/two_frame.h5" >/dev/null
 "$BIN/mapinfo" "$T/two_frame.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'place' and c['current'], c" \
   || fail "mapcalibrate did not redraw the two-survey sample"

@@ -23,6 +23,10 @@ accepts the kept map frames within the tolerance of place i; no kept frame = "no
 
 For each dataset and recipe it builds the map with mapbuild, runs mapmatch --ground-truth
 --json with every decision asked for, and prints one row per run; --json writes them all.
+Then, per calibrated run, the consensus scores (the decision's evidence) of the off-route
+queries (max, 90%) and of the in-map queries whose winner is right (15%, median): set beside
+the null's bar (mapmatch --map MAP --null-summary), they show how far the map's own null is
+from the real off-route walk.
 With GNSS (nordland: the train's real GPS; the query side gets seeded Gaussian noise, derived,
 sized as in tools/eval_datasets.json from the largest median cross-pass distance of
 gnss_tracks/summary.json) the gate decides first: an off-route query far from the mapped part
@@ -310,9 +314,24 @@ def main():
                 nim = {i for i in range(len(q))
                        if not any(j in mapping for j in range(i - tol, i + tol + 1))}
                 gate = {"empty_gate": 0, "refused": 0, "reported": 0, "gated_nonempty": 0}
+                # The evidence itself (calibrated decision): consensus scores of the off-route
+                # queries and of the in-map queries whose cone winner is right, to set beside
+                # the null's bar (mapmatch --null-summary).
+                accepted = {}
+                with open(prefix + "_gt.csv") as f:
+                    for line in f:
+                        if not line.startswith("#"):
+                            i, acc = line.rstrip("\n").split(",", 1)
+                            accepted[int(i)] = {int(x) for x in acc.split()}
+                off_cons, in_cons = [], []
                 with open(per_query) as f:
                     for line in f:
                         r = json.loads(line)
+                        if r.get("consensus") is not None and r["status"] != "no_candidates":
+                            if r["query_index"] in nim:
+                                off_cons.append(r["consensus"])
+                            elif r["best_frame"] in accepted[r["query_index"]]:
+                                in_cons.append(r["consensus"])
                         if r["query_index"] not in nim:
                             continue
                         key = {"no_candidates": "empty_gate", "matched": "reported"}.get(
@@ -320,6 +339,12 @@ def main():
                         gate[key] += 1
                         gate["gated_nonempty"] += int(r["gated"] and r["num_candidates"] > 0)
                 e["not_in_map_outcomes"] = gate
+                if decision == "calibrated":
+                    q_at = lambda v, p: sorted(v)[int(p * (len(v) - 1))] if v else None
+                    e["consensus"] = {"off_route_max": max(off_cons) if off_cons else None,
+                                      "off_route_q90": q_at(off_cons, 0.9),
+                                      "inmap_correct_q15": q_at(in_cons, 0.15),
+                                      "inmap_correct_median": q_at(in_cons, 0.5)}
                 rows.append(e)
                 lit = e["literature"]
 
@@ -336,6 +361,15 @@ def main():
                       f"{'%d/%d/%d (%d)' % (gate['empty_gate'], gate['refused'], gate['reported'], gate['gated_nonempty']) if gnss else '-':17} "
                       f"{delays('frames_to_not_in_map'):11} "
                       f"{delays('frames_to_relocalise')}")
+    print("\nconsensus scores, calibrated decision (compare with mapmatch --map MAP --null-summary):")
+    print(f"{'dataset':14} {'recipe':6} {'off max':>8} {'off q90':>8} {'in q15':>8} {'in med':>8}")
+    for e in rows:
+        if e["decision"] != "calibrated":
+            continue
+        c = e["consensus"]
+        g = lambda k: "       -" if c[k] is None else f"{c[k]:8.3f}"
+        print(f"{e['dataset']:14} {e['recipe']:6} {g('off_route_max')} {g('off_route_q90')} "
+              f"{g('inmap_correct_q15')} {g('inmap_correct_median')}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)

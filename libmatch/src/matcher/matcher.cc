@@ -757,6 +757,10 @@ const MatcherOptions& Matcher::options() const { return impl_->options; }
 const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }
 const MapView& Matcher::view() const { return *impl_->view; }
 int64_t Matcher::queries_since_reset() const { return impl_->scorer.queries_since_reset(); }
+const std::vector<double>& Matcher::ungated_null_scores(int64_t w) const {
+  return impl_->null_scores.For(-1, w);
+}
+
 double Matcher::max_full_window_confidence() const {
   if (impl_->options.decision != DecisionRule::kCalibrated) return map::kNaN;
   const size_t n = impl_->null_scores.For(-1, *impl_->options.n_q).size();

@@ -295,6 +295,11 @@ class Matcher {
   /// first n_q - 1 queries of a walk (a map too short for its null sample; mapinfo shows the
   /// same figure). NaN under the paper's rule.
   double max_full_window_confidence() const;
+  /// Calibrated decision: the null sample an ungated query whose window holds w queries is
+  /// ranked against (ScoreConfidence): the consensus scores of the null windows of length w,
+  /// ascending. Empty under the paper's rule and for w outside 1..n_q. Valid as long as the
+  /// matcher lives.
+  const std::vector<double>& ungated_null_scores(int64_t w) const;
 
  private:
   struct Impl;
