@@ -219,9 +219,8 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
 
 // The null an ungated query is ranked against, per window length w: its size n, quantiles
 // (the value below which the fraction p of the windows lie, sorted[floor(p (n - 1))]) and the
-// bar: a consensus score passes the threshold t iff it exceeds sorted[floor(t (n + 1))]
-// (ScoreConfidence: more than t (n + 1) windows strictly below it), none if that index is n
-// or more (no score can pass).
+// bar: a consensus score passes the threshold iff it exceeds the bar (PassingBar), none when
+// no score can pass.
 int PrintNullSummary(const mpr::match::Matcher& matcher, bool json) {
   const mpr::match::MatcherOptions& o = matcher.options();
   if (o.decision != mpr::match::DecisionRule::kCalibrated) {
@@ -240,13 +239,13 @@ int PrintNullSummary(const mpr::match::Matcher& matcher, bool json) {
   }
   for (int64_t w = 1; w <= *o.n_q; ++w) {
     const std::vector<double>& v = matcher.ungated_null_scores(w);
-    const auto k = static_cast<size_t>(std::floor(t * static_cast<double>(v.size() + 1)));
     nlohmann::json row = {{"window", w}, {"windows", v.size()}};
     for (const auto& [name, p] : {std::pair{"median", 0.5}, {"q90", 0.9}, {"q97", 0.97}}) {
       row[name] = v.empty() ? nlohmann::json(nullptr) : nlohmann::json(at(v, p));
     }
     row["max"] = v.empty() ? nlohmann::json(nullptr) : nlohmann::json(v.back());
-    row["bar"] = k < v.size() ? nlohmann::json(v[k]) : nlohmann::json(nullptr);
+    const std::optional<double> bar = mpr::match::PassingBar(v, t);
+    row["bar"] = bar ? nlohmann::json(*bar) : nlohmann::json(nullptr);
     if (!json) {
       auto f = [&](const char* name) {
         return row[name].is_null() ? std::string("       -")

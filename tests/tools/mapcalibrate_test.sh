@@ -57,6 +57,7 @@ import h5py, sys, numpy as np
 with h5py.File(sys.argv[1], "r+") as f:
     f.attrs["schema_version_minor"] = np.int32(2)
     del f["calibration"].attrs["exclusion"]
+    del f["calibration"].attrs["same_place_radius_m"]
     f["calibration"]["frame"][0] = 5  # A different sample: using it would change decisions.
 PY
 "$BIN/mapinfo" "$T/walk.h5" | grep -q "outdated sampling" || fail "mapinfo does not call a 1.2 sample outdated"
@@ -73,7 +74,7 @@ for x, y in zip(a, b):
 PY
 "$BIN/mapcalibrate" "$T/walk.h5" >/dev/null
 "$BIN/mapinfo" "$T/walk.h5" | grep -q "outdated" && fail "mapcalibrate left an outdated sample"
-"$BIN/mapinfo" "$T/walk.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'place' and c['current'], c" \
+"$BIN/mapinfo" "$T/walk.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['same_place_radius_m'] == 20 and c['current'], c" \
   || fail "mapcalibrate did not store a current sample"
 
 # A schema 1.3 sample (drawn by frames alone) is current on a map of one positioned segment
@@ -86,13 +87,12 @@ frame_sample() {
 import h5py, sys, numpy as np
 with h5py.File(sys.argv[1], "r+") as f:
     f.attrs["schema_version_minor"] = np.int32(3)
-    f["calibration"].attrs["exclusion"] = "frame"
     del f["calibration"].attrs["same_place_radius_m"]
 PY
 }
 cp "$T/with.h5" "$T/frame1.h5"
 frame_sample "$T/frame1.h5"
-"$BIN/mapinfo" "$T/frame1.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['current'], c" \
+"$BIN/mapinfo" "$T/frame1.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['same_place_radius_m'] is None and c['current'], c" \
   || fail "a 1.3 sample on a one-survey map is not current"
 EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
 "$BIN/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" --gnss-noise-m 5 \
@@ -101,10 +101,11 @@ EX="$(cd "$(dirname "$0")/../../examples/nordland" && pwd)"
   --night-seed 3 --night-exposure 0.3 -o "$T/night.csv" 2>/dev/null || fail "night queries"
 build --traversal "$T/summer2.csv" -o "$T/two.h5" || fail "two-survey build"
 build --traversal "$T/summer2.csv" -o "$T/two_none.h5" --no-calibration || fail "two-survey build"
-"$BIN/mapinfo" "$T/two.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'place' and c['current'], c" \
+"$BIN/mapinfo" "$T/two.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['same_place_radius_m'] == 20 and c['current'], c" \
   || fail "mapbuild did not store a same-place sample"
 cp "$T/two.h5" "$T/two_frame.h5"
 frame_sample "$T/two_frame.h5"
+"$BIN/mapinfo" "$T/two.h5" | grep -q "same-place radius 20 m" || fail "mapinfo: same-place radius"
 "$BIN/mapinfo" "$T/two_frame.h5" | grep -q "without the same-place rule" \
   || fail "mapinfo does not call a 1.3 sample on a two-survey map outdated"
 "$BIN/mapcalibrate" "$T/two.h5" -o "$T/two_zero.h5" --same-place-radius-m 0 >/dev/null
@@ -143,6 +144,7 @@ for r in rows:
     assert 0 <= r["median"] <= r["q90"] <= r["q97"] <= r["max"] <= 1, r
     assert r["bar"] is None or r["q97"] <= r["bar"] <= r["max"], r
 bar = rows[-1]["bar"]
+assert bar is not None, rows[-1]  # This map's null can certify a place.
 q = [json.loads(l) for l in open(sys.argv[2])]
 full = [x for x in q if x["query_index"] >= 9 and not x["gated"] and x["best_frame"] >= 0]
 assert len(full) > 200, len(full)
@@ -151,7 +153,7 @@ for x in full:
 PY
 expect_fail 1 "no null sample" "$BIN/mapmatch" --map "$T/two.h5" --null-summary --decision paper
 "$BIN/mapcalibrate" "$T/two_frame.h5" >/dev/null
-"$BIN/mapinfo" "$T/two_frame.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'place' and c['current'], c" \
+"$BIN/mapinfo" "$T/two_frame.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['same_place_radius_m'] == 20 and c['current'], c" \
   || fail "mapcalibrate did not redraw the two-survey sample"
 expect_fail 1 "same_place_radius_m" "$BIN/mapcalibrate" "$T/two.h5" --same-place-radius-m -1
 

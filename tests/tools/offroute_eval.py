@@ -7,11 +7,12 @@ Recipes (database frames kept, by index of the database list):
   half  frames [0, n/2): the walker leaves the map at the middle
   gap   frames [0, 0.35n) and [0.65n, n) as two segments: a detour through the gap
   last  frames [n/2, n): the walker joins the map at the middle
-  twice  (datasets with GNSS, as for beside) frames [0, n/2) twice, as two segments with the
-        same fixes: the day survey and a derived night survey of it (seeded low-light model,
-        mapimport --derive-night): a map that shows every place twice, as two surveys of one
-        route, a loop or overlapping merged maps do; queries without fixes (the visual
-        evidence alone decides); the ground truth accepts the place's frames in both segments
+  twice  (datasets with GNSS, as for beside) frames [0, n/2) twice, as two segments: the
+        survey with its fixes and a derived night survey of it (seeded low-light model,
+        mapimport --derive-night) whose fixes get seeded noise as a second pass would (sigma as
+        for the queries below): a map that shows every place twice, as two surveys of one
+        route or overlapping merged maps do; queries without fixes (the visual evidence alone
+        decides); the ground truth accepts the place's frames in both segments
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -224,12 +225,15 @@ def main():
                 with open(query_input, "w") as f:
                     f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
             elif recipe == "twice":
-                # The first half with fixes, and a derived night survey of it with the same
-                # fixes; queries without fixes (query_input None: the plain list below).
+                # The first half with fixes, and a derived night survey of it whose fixes are
+                # a second pass's (seeded noise); queries without fixes (a plain list).
                 night_manifest = os.path.join(work, f"{name}_twice_night_manifest.csv")
+                sigma = query_noise_sigma_m(a.datasets)
                 if gnss:
-                    import_manifest(a.tools, os.path.join(root, dbl), os.path.join(root, gnss[0]),
-                                    gnss[3], night_manifest, night_args(work, name))
+                    noisy_db = os.path.join(work, f"{name}_twice_night_gnss.csv")
+                    write_noisy_gnss(os.path.join(root, gnss[0]), noisy_db, sigma, seed=20261223)
+                    import_manifest(a.tools, os.path.join(root, dbl), noisy_db, gnss[3],
+                                    night_manifest, night_args(work, name))
                 elif name in DERIVED_GNSS:
                     track, speed, interval, radius = DERIVED_GNSS[name]
                     track = os.path.join(a.datasets, track)
@@ -238,7 +242,8 @@ def main():
                                      db_manifest)
                     db_head, db_rows = read_manifest(db_manifest)
                     derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
-                                     night_manifest, extra=night_args(work, name))
+                                     night_manifest, noise_m=sigma, seed=20261223,
+                                     extra=night_args(work, name))
                     gnss = (None, None, radius, interval)
                 else:
                     print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
@@ -314,9 +319,10 @@ def main():
                 nim = {i for i in range(len(q))
                        if not any(j in mapping for j in range(i - tol, i + tol + 1))}
                 gate = {"empty_gate": 0, "refused": 0, "reported": 0, "gated_nonempty": 0}
-                # The evidence itself (calibrated decision): consensus scores of the off-route
-                # queries and of the in-map queries whose cone winner is right, to set beside
-                # the null's bar (mapmatch --null-summary).
+                # The evidence itself (calibrated decision): consensus scores of the ungated
+                # off-route queries and of the ungated in-map queries whose cone winner is
+                # right, to set beside the null's bar (mapmatch --null-summary; gated queries
+                # are ranked against their gate's null instead).
                 accepted = {}
                 with open(prefix + "_gt.csv") as f:
                     for line in f:
@@ -327,7 +333,7 @@ def main():
                 with open(per_query) as f:
                     for line in f:
                         r = json.loads(line)
-                        if r.get("consensus") is not None and r["status"] != "no_candidates":
+                        if r.get("consensus") is not None and not r["gated"]:
                             if r["query_index"] in nim:
                                 off_cons.append(r["consensus"])
                             elif r["best_frame"] in accepted[r["query_index"]]:
@@ -361,7 +367,8 @@ def main():
                       f"{'%d/%d/%d (%d)' % (gate['empty_gate'], gate['refused'], gate['reported'], gate['gated_nonempty']) if gnss else '-':17} "
                       f"{delays('frames_to_not_in_map'):11} "
                       f"{delays('frames_to_relocalise')}")
-    print("\nconsensus scores, calibrated decision (compare with mapmatch --map MAP --null-summary):")
+    print("\nconsensus scores of ungated queries, calibrated decision (compare with mapmatch "
+          "--map MAP --null-summary):")
     print(f"{'dataset':14} {'recipe':6} {'off max':>8} {'off q90':>8} {'in q15':>8} {'in med':>8}")
     for e in rows:
         if e["decision"] != "calibrated":

@@ -6,9 +6,9 @@
 # with a GNSS receiver who walks back on a parallel path 8 m beside the mapped half (beside:
 # derived fixes, every off-route query has map frames in its gate and must be refused from the
 # visual evidence), and so does a map that shows every place twice (twice: the half and a
-# derived night survey of it with the same fixes, queries without fixes). In-map recall is
+# derived night survey of it with second-pass fixes, queries without fixes). In-map recall is
 # held at its measured level less 0.05 (docs/decision.md: 0.810 / 0.927 / 0.876 / 0.895 /
-# 0.752), so a decision that buys safety by going mute shows. The paper's fixed threshold reports most off-route
+# 0.743), so a decision that buys safety by going mute shows. The paper's fixed threshold reports most off-route
 # queries (shown, so the comparison stays measured). The threshold was chosen on this dataset;
 # other datasets are reported by the same script (docs/decision.md), not asserted.
 #   $1 tools dir
@@ -28,7 +28,7 @@ for r in rows:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.76, "gap": 0.87, "last": 0.83, "beside": 0.84,
+        floor = {"half": 0.76, "gap": 0.87, "last": 0.82, "beside": 0.84,
                  "twice": 0.70}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")

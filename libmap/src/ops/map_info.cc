@@ -118,16 +118,16 @@ MapSummary SummarizeMap(const RouteMap& map) {
   s.calibration_channels = static_cast<int64_t>(map.calibration.channels.size());
   s.calibration_walk_length = map.calibration.walk_length;
   s.calibration_exclusion = map.calibration.exclusion;
+  s.calibration_same_place_radius_m = map.calibration.same_place_radius_m.value_or(kNaN);
   {
-    int64_t positioned_segments = 0;
     int32_t last = -1;  // Frames are stored segment by segment.
     for (const MapFrame& f : map.frames) {
       if (f.gnss_valid() && f.segment != last) {
-        ++positioned_segments;
+        ++s.positioned_segments;
         last = f.segment;
       }
     }
-    s.calibration_current = CalibrationIsCurrent(map.calibration, positioned_segments);
+    s.calibration_current = CalibrationIsCurrent(map.calibration, s.positioned_segments);
   }
   {
     const CalibrationData& c = map.calibration;
@@ -300,6 +300,7 @@ nlohmann::json MapSummary::ToJson() const {
                         {"walk_length", calibration_walk_length},
                         {"exclusion", calibration_exclusion},
                         {"current", calibration_current},
+                        {"same_place_radius_m", NumOrNull(calibration_same_place_radius_m)},
                         {"with_candidates", calibration_with_candidates},
                         {"serves_stored_n_q", calibration_serves_n_q},
                         {"full_windows", calibration_full_windows},
@@ -389,6 +390,13 @@ std::string MapSummary::ToText() const {
   if (calibration_pseudo_queries > 0) {
     o << "calibration:    " << calibration_pseudo_queries << " pseudo-queries, "
       << calibration_channels << " channel(s), walks of " << calibration_walk_length << " frames"
+      << (std::isfinite(calibration_same_place_radius_m)
+              ? ", same-place radius " + Num(calibration_same_place_radius_m) + " m" +
+                    (calibration_same_place_radius_m > 0 || positioned_segments < 2
+                         ? ""
+                         : " (0 on a map of several positioned segments: a place shown by two "
+                           "of them is its own rival; mapcalibrate --same-place-radius-m)")
+              : "")
       << (calibration_current ? ""
           : calibration_exclusion == "frame"
               ? " (drawn without the same-place rule on a map whose segments may show one "

@@ -527,9 +527,10 @@ Status ReadCalibration(const h5::Group& root, int64_t frames, RouteMap* map) {
   if (g.HasAttribute("exclusion")) {
     MPR_ASSIGN_OR_RETURN(c.exclusion, g.ReadStringAttribute("exclusion"));
   }
-  c.same_place_radius_m = 0.0;
-  if (c.exclusion == "place") {
-    MPR_ASSIGN_OR_RETURN(c.same_place_radius_m, g.ReadDoubleAttribute("same_place_radius_m"));
+  c.same_place_radius_m.reset();
+  if (g.HasAttribute("same_place_radius_m")) {  // Schema >= 1.4: the same-place rule.
+    MPR_ASSIGN_OR_RETURN(double radius, g.ReadDoubleAttribute("same_place_radius_m"));
+    c.same_place_radius_m = radius;
   }
   MPR_ASSIGN_OR_RETURN(c.walk_length, g.ReadInt32Attribute("walk_length"));
   MPR_ASSIGN_OR_RETURN(c.exclusion_radius_frames, g.ReadInt64Attribute("exclusion_radius_frames"));

@@ -478,13 +478,20 @@ Status ValidateCalibration(const RouteMap& map) {
     return Status::Ok();
   }
   const int64_t frames = static_cast<int64_t>(map.frames.size());
-  if (c.exclusion != "place" && c.exclusion != "frame" && c.exclusion != "walk") {
+  if (c.exclusion != "frame" && c.exclusion != "walk") {
     return Status::Corrupt("calibration: exclusion " + Quote(c.exclusion) +
-                           " is not \"place\", \"frame\" or \"walk\"");
+                           " is neither \"frame\" nor \"walk\"");
   }
-  if (!(std::isfinite(c.same_place_radius_m) && c.same_place_radius_m >= 0)) {
-    return Status::Corrupt("calibration: same_place_radius_m " + Num(c.same_place_radius_m) +
-                           " must be finite and >= 0");
+  if (c.same_place_radius_m.has_value()) {
+    if (c.exclusion != "frame") {
+      return Status::Corrupt(
+          "calibration: same_place_radius_m is given with exclusion \"walk\" (only per-frame "
+          "samples know the same-place rule)");
+    }
+    if (!(std::isfinite(*c.same_place_radius_m) && *c.same_place_radius_m >= 0)) {
+      return Status::Corrupt("calibration: same_place_radius_m " + Num(*c.same_place_radius_m) +
+                             " must be finite and >= 0");
+    }
   }
   if (c.walk_length < 1 || c.exclusion_radius_frames < 0 || c.rival_radius_frames < 0 ||
       c.max_pseudo_queries < 1) {

@@ -207,8 +207,8 @@ Status WriteCalibration(const CalibrationData& c, h5::Group& root) {
   if (c.empty()) return Status::Ok();
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("calibration"));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("exclusion", c.exclusion));
-  if (c.exclusion == "place") {
-    MPR_RETURN_IF_ERROR(g.WriteAttribute("same_place_radius_m", c.same_place_radius_m));
+  if (c.same_place_radius_m) {
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("same_place_radius_m", *c.same_place_radius_m));
   }
   MPR_RETURN_IF_ERROR(g.WriteAttribute("walk_length", c.walk_length));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("exclusion_radius_frames", c.exclusion_radius_frames));

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "mpr/map/core/text_format.h"
 
@@ -70,12 +71,17 @@ std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64
   const int64_t end = first + view.segments()[static_cast<size_t>(segment)].frame_count;
   const std::vector<double>& e = view.easting_m();
   const std::vector<double>& n = view.northing_m();
+  const double cap = 10.0 * radius_m;
+  const double reach = std::min(view.max_half_step_m(), cap);  // Of any frame g.
   for (int64_t j = std::max(lo, first); j <= std::min(hi, end - 1); ++j) {
     const size_t k = static_cast<size_t>(j);
     if (!std::isfinite(e[k]) || !std::isfinite(n[k])) continue;
-    const double r = radius_m + HalfStep(view, j, 10.0 * radius_m);
-    for (int64_t f : view.FramesWithin(e[k], n[k], r)) {
-      if (view.SegmentOf(f) != segment) out.push_back(f);
+    const double hj = HalfStep(view, j, cap);
+    for (int64_t g : view.FramesWithin(e[k], n[k], radius_m + std::max(hj, reach))) {
+      if (view.SegmentOf(g) == segment) continue;
+      const size_t m = static_cast<size_t>(g);
+      const double d = std::hypot(e[m] - e[k], n[m] - n[k]);
+      if (d <= radius_m + std::max(hj, HalfStep(view, g, cap))) out.push_back(g);
     }
   }
   std::sort(out.begin(), out.end());
@@ -314,7 +320,10 @@ std::string SampleChoice::Id() const {
          " exclusion_radius_frames=" + std::to_string(options.exclusion_radius_frames) +
          " rival_radius_frames=" + std::to_string(options.rival_radius_frames) +
          " max_pseudo_queries=" + std::to_string(options.max_pseudo_queries) +
-         " same_place_radius_m=" + map::Num(options.same_place_radius_m);
+         // By frames alone (0), as the ids of samples drawn before the same-place rule read.
+         (options.same_place_radius_m > 0
+              ? " same_place_radius_m=" + map::Num(options.same_place_radius_m)
+              : std::string());
 }
 
 SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& channels,
@@ -437,21 +446,28 @@ Result<Calibration> ComputeCalibration(const MapView& view,
       cal.walk_start.push_back(j == a ? 1 : 0);
     }
   }
+  // The frames of other segments that show each pseudo-query's places, once for every channel.
+  std::vector<std::vector<int64_t>> twins;
+  twins.reserve(cal.frame.size());
+  for (const int64_t j : cal.frame) {
+    twins.push_back(SamePlaceFrames(view, view.SegmentOf(j), j - options.exclusion_radius_frames,
+                                    j + options.exclusion_radius_frames,
+                                    options.same_place_radius_m));
+  }
   for (const std::string& name : channels) {
     const ChannelView* cv = view.FindChannel(name);
     if (cv == nullptr) return Status::NotFound("calibration: no channel " + map::Quote(name));
     ChannelCalibration cc;
     cc.channel = cv->name();
+    size_t index = 0;
     for (const auto& [a, b] : chosen) {
       const int32_t seg = view.SegmentOf(a);
-      for (int64_t j = a; j <= b; ++j) {
+      for (int64_t j = a; j <= b; ++j, ++index) {
         // The pseudo-query's own place and its surroundings are "not in the map" for it, in
         // its segment and in every other segment that shows them.
         const int64_t lo = j - options.exclusion_radius_frames;
         const int64_t hi = j + options.exclusion_radius_frames;
-        const std::vector<int64_t> twins =
-            SamePlaceFrames(view, seg, lo, hi, options.same_place_radius_m);
-        const std::vector<int64_t> candidates = Outside(view, nullptr, seg, lo, hi, &twins);
+        const std::vector<int64_t> candidates = Outside(view, nullptr, seg, lo, hi, &twins[index]);
         const Descriptor q = cv->Row(j);
         BestMatch best;
         if (!candidates.empty()) {
@@ -558,7 +574,7 @@ map::CalibrationData ToCalibrationData(const Calibration& c) {
   d.exclusion_radius_frames = c.options.exclusion_radius_frames;
   d.rival_radius_frames = c.options.rival_radius_frames;
   d.max_pseudo_queries = c.options.max_pseudo_queries;
-  d.exclusion = "place";
+  d.exclusion = "frame";
   d.same_place_radius_m = c.options.same_place_radius_m;
   d.frame = c.frame;
   d.walk_start = c.walk_start;
@@ -574,7 +590,7 @@ Calibration FromCalibrationData(const map::CalibrationData& d) {
   c.options.rival_radius_frames = d.rival_radius_frames;
   c.options.max_pseudo_queries = d.max_pseudo_queries;
   // A sample drawn by frames alone ("frame") knew no same-place rule.
-  c.options.same_place_radius_m = d.exclusion == "place" ? d.same_place_radius_m : 0.0;
+  c.options.same_place_radius_m = d.same_place_radius_m.value_or(0.0);
   c.frame = d.frame;
   c.walk_start = d.walk_start;
   for (const map::CalibrationChannelData& cd : d.channels) {
@@ -617,6 +633,22 @@ double ScoreConfidence(const std::vector<double>& sorted_null, double score) {
   const auto below =
       std::lower_bound(sorted_null.begin(), sorted_null.end(), score) - sorted_null.begin();
   return static_cast<double>(below) / static_cast<double>(sorted_null.size() + 1);
+}
+
+std::optional<double> PassingBar(const std::vector<double>& sorted_null, double threshold) {
+  const size_t n = sorted_null.size();
+  if (n == 0 || !std::isfinite(threshold)) return std::nullopt;
+  const double denominator = static_cast<double>(n + 1);
+  auto passes = [&](size_t b) { return static_cast<double>(b) / denominator > threshold; };
+  // Start just below t (n + 1) and step to the least passing count (rounding may put the
+  // product a hair off the integer).
+  const double guess = std::floor(std::max(0.0, threshold) * denominator);
+  size_t b = guess > 1.0 ? static_cast<size_t>(guess) - 1 : 0;
+  while (b > 0 && passes(b - 1)) --b;
+  while (b <= n && !passes(b)) ++b;
+  if (b > n) return std::nullopt;
+  if (b == 0) return -std::numeric_limits<double>::infinity();  // threshold < 0: any score.
+  return sorted_null[b - 1];
 }
 
 }  // namespace mpr::match

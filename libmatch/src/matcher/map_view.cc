@@ -342,6 +342,13 @@ Status MapView::AddFrames(int64_t first, int64_t total, const std::vector<map::M
       ++num_positioned_segments_;
       last_positioned_segment_ = f.segment;
     }
+    if (positioned && f.segment == previous_segment_) {
+      const double step = std::hypot(f.easting_m - previous_e_, f.northing_m - previous_n_);
+      if (std::isfinite(step)) max_half_step_m_ = std::max(max_half_step_m_, 0.5 * step);
+    }
+    previous_segment_ = f.segment;
+    previous_e_ = positioned ? f.easting_m : map::kNaN;
+    previous_n_ = positioned ? f.northing_m : map::kNaN;
   }
   if (num_frames() == total) ids_.shrink_to_fit();
   return Status::Ok();

@@ -629,9 +629,11 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
     cm.channel = channels[c];
     cm.weight = weights[c];
     if (q[c] == nullptr || empty_gate) continue;  // Weight 0, or every channel abstains.
-    // Ungated through the graph: the rival is sought among the same candidates (it is the
-    // best of them outside the winner's neighbourhood, which ef > 2 * rival radius + 1
-    // candidates always leave; if not, DistinctivenessRatio widens to every frame).
+    // Ungated through the graph: the rival is sought among the same candidates (the nearest
+    // ones found, so the best of them outside the winner's neighbourhood is the rival). On a
+    // map of one survey ef > 2 * rival radius + 1 candidates always leave one; where other
+    // surveys show the place too, their frames of it may use them all up, and then
+    // DistinctivenessRatio widens to every frame (exact, at the cost of a full search).
     const bool ann = gate == nullptr && use_ann[c];
     const std::vector<int64_t>* searched = gate;
     BestMatch b;

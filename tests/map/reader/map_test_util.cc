@@ -238,7 +238,6 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
     c.exclusion_radius_frames = 3;
     c.rival_radius_frames = 2;
     c.max_pseudo_queries = 50;
-    c.exclusion = "place";
     c.same_place_radius_m = 12.5;
     const int64_t n = static_cast<int64_t>(map.frames.size());
     for (int64_t j = 0; j < std::min<int64_t>(n, 12); ++j) {

@@ -688,8 +688,8 @@ map::RouteMap Twice(const map::RouteMap& once, double shift_m) {
   return m;
 }
 
-// SamePlaceFrames by brute force: frames of other segments within radius + half the longer
-// own-segment step of some positioned frame of [lo, hi] in `seg`.
+// SamePlaceFrames by brute force: frames g of other segments within radius + max(h(f), h(g))
+// of some positioned frame f of [lo, hi] in `seg`, h = half the longer own-segment step.
 std::vector<int64_t> BruteSamePlace(const MapView& v, int32_t seg, int64_t lo, int64_t hi,
                                     double radius) {
   const auto& e = v.easting_m();
@@ -698,17 +698,22 @@ std::vector<int64_t> BruteSamePlace(const MapView& v, int32_t seg, int64_t lo, i
     return std::hypot(e[static_cast<size_t>(a)] - e[static_cast<size_t>(b)],
                       n[static_cast<size_t>(a)] - n[static_cast<size_t>(b)]);
   };
+  auto half_step = [&](int64_t f) {
+    double step = 0;
+    for (int64_t k : {f - 1, f + 1}) {
+      if (k >= 0 && k < v.num_frames() && v.SegmentOf(k) == v.SegmentOf(f) &&
+          std::isfinite(dist(f, k)))
+        step = std::max(step, dist(f, k));
+    }
+    return std::min(0.5 * step, 10.0 * radius);
+  };
   std::vector<int64_t> out;
   for (int64_t f = std::max<int64_t>(lo, 0); f <= std::min(hi, v.num_frames() - 1); ++f) {
     if (v.SegmentOf(f) != seg || !std::isfinite(e[static_cast<size_t>(f)])) continue;
-    double step = 0;
-    for (int64_t k : {f - 1, f + 1}) {
-      if (k >= 0 && k < v.num_frames() && v.SegmentOf(k) == seg && std::isfinite(dist(f, k)))
-        step = std::max(step, dist(f, k));
-    }
-    const double r = radius + std::min(0.5 * step, 10.0 * radius);
     for (int64_t g = 0; g < v.num_frames(); ++g) {
-      if (v.SegmentOf(g) != seg && dist(f, g) <= r) out.push_back(g);
+      // Symmetric: either frame's half step widens the radius.
+      if (v.SegmentOf(g) != seg && dist(f, g) <= radius + std::max(half_step(f), half_step(g)))
+        out.push_back(g);
     }
   }
   std::sort(out.begin(), out.end());
@@ -735,8 +740,18 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
     if (s == 2) return std::pair{-2.0, 40.0 * k + 7.0};
     return std::pair{5000.0, 3.0 * k};
   };
-  auto view = View(testing::SyntheticMap(rng, o));
+  map::RouteMap m = testing::SyntheticMap(rng, o);
+  // Some frames without a fix (they show no known place, and their neighbours' steps skip
+  // them), one of them in the sparse survey.
+  for (int64_t j : {5, 6, 40, 62}) {
+    m.frames[static_cast<size_t>(j)].fix = {};
+    m.frames[static_cast<size_t>(j)].easting_m = map::kNaN;
+    m.frames[static_cast<size_t>(j)].northing_m = map::kNaN;
+  }
+  m.grid = {};
+  auto view = View(std::move(m));
   CHECK(view->num_positioned_segments() == 4);
+  CHECK(view->max_half_step_m() == Approx(20.0).epsilon(0.002));  // The sparse survey's 40 m steps.
   for (double radius : {0.5, 2.0, 5.0, 20.0}) {
     for (int32_t seg = 0; seg < 4; ++seg) {
       const int64_t first = view->segment_starts()[static_cast<size_t>(seg)];
@@ -750,6 +765,14 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
     }
   }
   CHECK(SamePlaceFrames(*view, 0, 0, 29, 0.0).empty());  // 0 = by frames alone.
+  // Symmetric: dense frame 10 (y = 30 m) reaches the sparse survey's frame at y = 47 m (17 m
+  // away, beyond 5 m + its own half step of 1.5 m, within 5 m + the sparse frame's 20 m), as
+  // that frame reaches it.
+  const int64_t sparse = view->segment_starts()[2] + 1;  // y = 47 m
+  const std::vector<int64_t> from_dense = SamePlaceFrames(*view, 0, 10, 10, 5.0);
+  CHECK(std::count(from_dense.begin(), from_dense.end(), sparse) == 1);
+  const std::vector<int64_t> from_sparse = SamePlaceFrames(*view, 2, sparse, sparse, 5.0);
+  CHECK(std::count(from_sparse.begin(), from_sparse.end(), int64_t{10}) == 1);
   // The far segment shows no place of the others, and one survey alone has no twins.
   CHECK(SamePlaceFrames(*view, 3, 70, 79, 20.0).empty());
   std::mt19937_64 rng2(22);
@@ -851,10 +874,10 @@ TEST_CASE("a sample drawn by frames alone is used only where no place can be sho
     auto cal = ComputeCalibration(*v, kChannels);
     REQUIRE(cal.ok());
     m->calibration = ToCalibrationData(*cal);
-    CHECK(m->calibration.exclusion == "place");
+    CHECK(m->calibration.exclusion == "frame");
     CHECK(m->calibration.same_place_radius_m == 20.0);
-    CHECK(View(*m)->calibration() != nullptr);  // Current: taken as stored.
-    m->calibration.exclusion = "frame";         // As schema 1.3 wrote it.
+    CHECK(View(*m)->calibration() != nullptr);   // Current: taken as stored.
+    m->calibration.same_place_radius_m.reset();  // As schema 1.3 wrote it.
   }
   auto v1 = View(single);
   REQUIRE(v1->calibration() != nullptr);  // One positioned segment: both rules agree.
@@ -862,6 +885,31 @@ TEST_CASE("a sample drawn by frames alone is used only where no place can be sho
   CHECK(View(twice_map)->calibration() == nullptr);  // Drawn again by the matcher.
   CHECK(map::CalibrationIsCurrent(single.calibration, 1));
   CHECK_FALSE(map::CalibrationIsCurrent(twice_map.calibration, 2));
+}
+
+TEST_CASE("the bar of a threshold decides exactly as the conformal rank does", "[calibration]") {
+  std::mt19937_64 rng(25);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  CHECK_FALSE(PassingBar({}, 0.5).has_value());
+  for (int n : {1, 2, 5, 32, 33, 89, 97, 200}) {
+    std::vector<double> null(static_cast<size_t>(n));
+    for (double& x : null) x = std::floor(u(rng) * 20.0) / 20.0;  // Ties on purpose.
+    std::sort(null.begin(), null.end());
+    // 0.7 with n + 1 = 90 puts t (n + 1) a hair below 63 in double arithmetic.
+    for (double t : {0.0, 0.3, 0.5, 0.7, 0.9, 0.95, 0.97, 0.99}) {
+      const std::optional<double> bar = PassingBar(null, t);
+      std::vector<double> scores = null;
+      for (double x : null) {
+        scores.push_back(std::nextafter(x, 2.0));
+        scores.push_back(std::nextafter(x, -1.0));
+      }
+      scores.push_back(2.0);
+      for (double s : scores) {
+        INFO("n " << n << " t " << t << " score " << s);
+        CHECK((ScoreConfidence(null, s) > t) == (bar.has_value() && s > *bar));
+      }
+    }
+  }
 }
 
 }  // namespace mpr::match

@@ -161,15 +161,16 @@ struct CalibrationChannelData {
 /// calibration.h describes how it is drawn and used). Empty in maps written before schema 1.1
 /// and after operations that renumber frames (merge, trim): the matcher then draws it itself.
 struct CalibrationData {
-  /// What the exclusion radius is measured from: "place" (each pseudo-query's own frame, and
-  /// the frames of other segments within same_place_radius_m of its places: schema >= 1.4),
-  /// "frame" (its own frame only, schema 1.3: the matcher uses such a sample only on a map
-  /// with fewer than two positioned segments, where both rules agree) or "walk" (the
-  /// pseudo-query's whole walk: samples of schema 1.1 and 1.2, which the matcher no longer
-  /// uses). mapcalibrate redraws outdated samples.
-  std::string exclusion = "place";
-  /// With "place": metres within which frames of two segments show one place, >= 0.
-  double same_place_radius_m = 0.0;
+  /// What the exclusion radius is measured from: "frame" (each pseudo-query's own frame,
+  /// schema >= 1.3) or "walk" (the pseudo-query's whole walk: samples of schema 1.1 and 1.2,
+  /// which the matcher no longer uses). mapcalibrate redraws outdated samples.
+  std::string exclusion = "frame";
+  /// Schema >= 1.4, with "frame": metres (>= 0) within which frames of two segments show one
+  /// place (the same-place rule: those frames are excluded with the pseudo-query's own and are
+  /// no rival of a best match). Absent in samples drawn by frames alone (schema 1.3), which
+  /// the matcher uses only on a map with fewer than two positioned segments, where both rules
+  /// give the same sample. An attribute of its own, so that a 1.3 reader still loads the map.
+  std::optional<double> same_place_radius_m;
   int32_t walk_length = 0;              ///< Frames per pseudo walk, >= 1.
   int64_t exclusion_radius_frames = 0;  ///< Frames removed beside each pseudo-query, >= 0.
   int64_t rival_radius_frames = 0;      ///< No rival within this many frames of a best match.
@@ -181,12 +182,12 @@ struct CalibrationData {
   bool empty() const { return frame.empty(); }
 };
 
-/// Whether today's calibrated decision takes a stored sample as it is: one drawn with the
-/// same-place rule ("place"), or by frames alone ("frame") on a map with fewer than two
-/// segments holding positioned frames, where that rule excludes nothing. Others are outdated
-/// (the matcher draws its own; mapcalibrate redraws and stores one).
+/// Whether today's calibrated decision takes a stored sample as it is: one drawn per frame
+/// ("frame") with the same-place rule (same_place_radius_m present), or without it on a map
+/// with fewer than two segments holding positioned frames, where that rule excludes nothing.
+/// Others are outdated (the matcher draws its own; mapcalibrate redraws and stores one).
 inline bool CalibrationIsCurrent(const CalibrationData& c, int64_t positioned_segments) {
-  return c.exclusion == "place" || (c.exclusion == "frame" && positioned_segments < 2);
+  return c.exclusion == "frame" && (c.same_place_radius_m.has_value() || positioned_segments < 2);
 }
 
 /// A navigable small-world graph (HNSW: Malkov and Yashunin, "Efficient and robust approximate

@@ -64,8 +64,12 @@ struct MapSummary {
   int64_t calibration_pseudo_queries = 0;
   int64_t calibration_channels = 0;
   int32_t calibration_walk_length = 0;
-  /// "place", "frame" or "walk" (CalibrationData::exclusion).
+  /// "frame" or "walk" (CalibrationData::exclusion).
   std::string calibration_exclusion;
+  /// The sample's same-place radius, metres; NaN when it was drawn by frames alone.
+  double calibration_same_place_radius_m = kNaN;
+  /// Segments holding frames with a GNSS fix (two or more: a place may be shown twice).
+  int64_t positioned_segments = 0;
   /// Whether the matcher takes the sample as it is (CalibrationIsCurrent); if not, it draws its
   /// own at start-up and mapcalibrate redraws it.
   bool calibration_current = false;

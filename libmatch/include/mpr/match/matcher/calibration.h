@@ -67,6 +67,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -224,12 +225,13 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const CalibrationOptions& options, int n_q, SampleChoice* chosen = nullptr);
 
 /// The frames of segments other than `segment` that show a place of its frames [lo, hi]
-/// (clamped to the segment), sorted and unique: those within `radius_m` + h metres of such a
-/// frame's position, h = half the longer of its steps to its segment neighbours (capped at 10 x
-/// radius_m; 0 without positioned neighbours), so that a survey whose frames lie far apart
-/// still finds the other survey's frame nearest each of its own. Frames without a position
-/// show no known place. Empty when radius_m <= 0 or the map has fewer than two positioned
-/// segments (no search at all then).
+/// (clamped to the segment), sorted and unique: the frames g within radius_m + max(h(f), h(g))
+/// metres of such a frame f, h = half the longer of a frame's steps to its positioned segment
+/// neighbours (capped at 10 x radius_m; 0 without any), so that of two surveys whose frames
+/// lie far apart each finds the other's frame nearest each of its own (the relation is
+/// symmetric). Frames without a position show no known place. Empty when radius_m <= 0 or
+/// the map has fewer than two positioned segments (no search at all then). Frames of the
+/// same segment are never included: a loop within one segment is not detected.
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m);
 
@@ -306,5 +308,11 @@ Calibration FromCalibrationData(const map::CalibrationData& data);
 /// least 33 windows), where the plain fraction below (/ n) would let an off-map window that
 /// beats all n of them through with probability 1 / (n + 1). 0 for an empty sample.
 double ScoreConfidence(const std::vector<double>& sorted_null, double score);
+
+/// The bar of a threshold: ScoreConfidence(sorted_null, s) > threshold iff s > the returned
+/// null value (the b-th smallest, b the least count of windows below with b / (n + 1) >
+/// threshold, evaluated exactly as ScoreConfidence does); nullopt when no score can pass (b >
+/// n, e.g. an empty null).
+std::optional<double> PassingBar(const std::vector<double>& sorted_null, double threshold);
 
 }  // namespace mpr::match

@@ -215,6 +215,9 @@ class MapView {
   /// map may show one place in several segments (two surveys of a route, a loop, merged maps
   /// that overlap), which only the positions can tell (calibration.h, SamePlaceFrames).
   int64_t num_positioned_segments() const { return num_positioned_segments_; }
+  /// Half the longest step between consecutive positioned frames of one segment, metres (0
+  /// without such a pair): how far a frame's place may reach (SamePlaceFrames).
+  double max_half_step_m() const { return max_half_step_m_; }
   /// Per-frame UTM easting/northing in the map's zone, metres (NaN = no fix).
   const std::vector<double>& easting_m() const { return easting_m_; }
   const std::vector<double>& northing_m() const { return northing_m_; }
@@ -259,6 +262,9 @@ class MapView {
   int64_t num_positioned_ = 0;
   int64_t num_positioned_segments_ = 0;
   int32_t last_positioned_segment_ = -1;  // AddFrames: frames arrive in segment order.
+  double max_half_step_m_ = 0.0;
+  int32_t previous_segment_ = -1;  // AddFrames: the previous frame's segment and position.
+  double previous_e_ = map::kNaN, previous_n_ = map::kNaN;
 };
 
 /// Canonical form of a user-written channel name ("ldb/ir" -> "ldb/infrared"); error names it.
