@@ -95,6 +95,16 @@ def derived_manifest(tools, images, track, speed, interval, out, noise_m=None, s
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+def derived_database(tools, datasets, name, images, work, recipe):
+    """The database with a real track laid along it (DERIVED_GNSS): (track, speed, interval,
+    radius, manifest head, manifest rows)."""
+    track, speed, interval, radius = DERIVED_GNSS[name]
+    track = os.path.join(datasets, track)
+    db_manifest = os.path.join(work, f"{name}_{recipe}_db_manifest.csv")
+    derived_manifest(tools, images, track, speed, interval, db_manifest)
+    return (track, speed, interval, radius) + read_manifest(db_manifest)
+
+
 def beside_rows(head, rows):
     """Query rows of the "beside" recipe: the second half walks back 8 m east of the first."""
     cols = [l for l in head if not l.startswith("#")][0].strip().split(",")
@@ -235,12 +245,8 @@ def main():
                     import_manifest(a.tools, os.path.join(root, dbl), noisy_db, gnss[3],
                                     night_manifest, night_args(work, name))
                 elif name in DERIVED_GNSS:
-                    track, speed, interval, radius = DERIVED_GNSS[name]
-                    track = os.path.join(a.datasets, track)
-                    db_manifest = os.path.join(work, f"{name}_twice_db_manifest.csv")
-                    derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
-                                     db_manifest)
-                    db_head, db_rows = read_manifest(db_manifest)
+                    track, speed, interval, radius, db_head, db_rows = derived_database(
+                        a.tools, a.datasets, name, os.path.join(root, dbl), work, recipe)
                     derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
                                      night_manifest, noise_m=sigma, seed=20261223,
                                      extra=night_args(work, name))
@@ -257,12 +263,8 @@ def main():
                 if name not in DERIVED_GNSS:
                     print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
                     continue
-                track, speed, interval, radius = DERIVED_GNSS[name]
-                track = os.path.join(a.datasets, track)
-                db_manifest = os.path.join(work, f"{name}_beside_db_manifest.csv")
-                derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
-                                 db_manifest)
-                db_head, db_rows = read_manifest(db_manifest)
+                track, speed, interval, radius, db_head, db_rows = derived_database(
+                    a.tools, a.datasets, name, os.path.join(root, dbl), work, recipe)
                 q_manifest = os.path.join(work, f"{name}_beside_q_derived.csv")
                 derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
                                  q_manifest, noise_m=query_noise_sigma_m(a.datasets), seed=20261218)
