@@ -156,6 +156,14 @@ expect_fail 1 "no null sample" "$BIN/mapmatch" --map "$T/two.h5" --null-summary 
 "$BIN/mapinfo" "$T/two_frame.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['same_place_radius_m'] == 20 and c['current'], c" \
   || fail "mapcalibrate did not redraw the two-survey sample"
 expect_fail 1 "same_place_radius_m" "$BIN/mapcalibrate" "$T/two.h5" --same-place-radius-m -1
+# A damaged radius in a file is an error naming the file and the attribute.
+cp "$T/two.h5" "$T/bad_radius.h5"
+$PY -c "
+import h5py, sys
+with h5py.File(sys.argv[1], 'r+') as f: f['calibration'].attrs['same_place_radius_m'] = -3.0
+" "$T/bad_radius.h5"
+expect_fail 1 "bad_radius.h5: /calibration/same_place_radius_m" "$BIN/mapinfo" "$T/bad_radius.h5"
+expect_fail 1 "bad_radius.h5: /calibration/same_place_radius_m" "$BIN/mapmatch" --map "$T/bad_radius.h5" --null-summary
 
 # Trimmed maps carry no sample (frame indices change); mapcalibrate -o adds it to a copy.
 "$BIN/maptrim" "$T/with.h5" -o "$T/trim.h5" --frames 0:120 >/dev/null

@@ -392,7 +392,7 @@ std::string MapSummary::ToText() const {
       << calibration_channels << " channel(s), walks of " << calibration_walk_length << " frames"
       << (std::isfinite(calibration_same_place_radius_m)
               ? ", same-place radius " + Num(calibration_same_place_radius_m) + " m" +
-                    (calibration_same_place_radius_m > 0 || positioned_segments < 2
+                    (calibration_same_place_radius_m != 0 || positioned_segments < 2
                          ? ""
                          : " (0 on a map of several positioned segments: a place shown by two "
                            "of them is its own rival; mapcalibrate --same-place-radius-m)")

@@ -13,6 +13,7 @@
 #include "map_upgrade.h"
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 
 namespace mpr::map {
 namespace {
@@ -530,6 +531,10 @@ Status ReadCalibration(const h5::Group& root, int64_t frames, RouteMap* map) {
   c.same_place_radius_m.reset();
   if (g.HasAttribute("same_place_radius_m")) {  // Schema >= 1.4: the same-place rule.
     MPR_ASSIGN_OR_RETURN(double radius, g.ReadDoubleAttribute("same_place_radius_m"));
+    if (!(std::isfinite(radius) && radius >= 0)) {
+      return Status::Corrupt(g.Where("same_place_radius_m") + " = " + Num(radius) +
+                             " must be finite and >= 0");
+    }
     c.same_place_radius_m = radius;
   }
   MPR_ASSIGN_OR_RETURN(c.walk_length, g.ReadInt32Attribute("walk_length"));
