@@ -338,17 +338,6 @@ Status MapView::AddFrames(int64_t first, int64_t total, const std::vector<map::M
     easting_m_.push_back(positioned ? f.easting_m : map::kNaN);
     northing_m_.push_back(positioned ? f.northing_m : map::kNaN);
     num_positioned_ += positioned ? 1 : 0;
-    if (positioned && f.segment != last_positioned_segment_) {
-      ++num_positioned_segments_;
-      last_positioned_segment_ = f.segment;
-    }
-    if (positioned && f.segment == previous_segment_) {
-      const double step = std::hypot(f.easting_m - previous_e_, f.northing_m - previous_n_);
-      if (std::isfinite(step)) max_half_step_m_ = std::max(max_half_step_m_, 0.5 * step);
-    }
-    previous_segment_ = f.segment;
-    previous_e_ = positioned ? f.easting_m : map::kNaN;
-    previous_n_ = positioned ? f.northing_m : map::kNaN;
   }
   if (num_frames() == total) ids_.shrink_to_fit();
   return Status::Ok();
@@ -406,6 +395,23 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
     m.channels = std::move(kept);
   }
   if (Status s = CheckMatchable(m, view->segment_); !s.ok()) return s.WithContext(src);
+  // Positioned segments and the longest step between consecutive positioned frames of one
+  // segment, from the frame table (frames are stored segment by segment).
+  {
+    const std::vector<int32_t>& seg = view->segment_;
+    const std::vector<double>& e = view->easting_m_;
+    const std::vector<double>& n = view->northing_m_;
+    int32_t last_segment = -1;  // Of the latest positioned frame.
+    for (size_t j = 0; j < seg.size(); ++j) {
+      if (!std::isfinite(e[j])) continue;
+      if (seg[j] != last_segment) ++view->num_positioned_segments_;
+      last_segment = seg[j];
+      if (j > 0 && seg[j - 1] == seg[j] && std::isfinite(e[j - 1])) {
+        view->max_half_step_m_ =
+            std::max(view->max_half_step_m_, 0.5 * std::hypot(e[j] - e[j - 1], n[j] - n[j - 1]));
+      }
+    }
+  }
 
   const int64_t n = view->num_frames();
   view->segment_starts_.reserve(m.segments.size());

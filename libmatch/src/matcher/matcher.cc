@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <sstream>
 #include <utility>
 
@@ -765,8 +766,9 @@ const std::vector<double>& Matcher::ungated_null_scores(int64_t w) const {
 
 double Matcher::max_full_window_confidence() const {
   if (impl_->options.decision != DecisionRule::kCalibrated) return map::kNaN;
-  const size_t n = impl_->null_scores.For(-1, *impl_->options.n_q).size();
-  return static_cast<double>(n) / static_cast<double>(n + 1);
+  // The rank of a score above every null window.
+  return ScoreConfidence(impl_->null_scores.For(-1, *impl_->options.n_q),
+                         std::numeric_limits<double>::infinity());
 }
 
 }  // namespace mpr::match

@@ -196,7 +196,8 @@ TEST_CASE("matcher follows a walk and reports per-channel best matches", "[match
   CHECK(r.score == Approx(1.0));  // w = 1 after Reset: all three channels agree on 5.
 }
 
-TEST_CASE("GNSS gating removes a far-away false match, and no fix is matched ungated", "[matcher]") {
+TEST_CASE("GNSS gating removes a far-away false match, and no fix is matched ungated",
+          "[matcher]") {
   std::mt19937_64 rng(3);
   // 200 frames, 5 m apart along a 1 km line.
   map::RouteMap m = SyntheticMap(rng, {200}, 5.0);

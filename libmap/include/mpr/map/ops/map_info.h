@@ -126,8 +126,9 @@ struct MapSummary {
   /// frames_with_fix, route_length_m, bbox {min_lat_deg, max_lat_deg, min_lon_deg,
   /// max_lon_deg} or null, utm {zone, north}, segments [...], channels [...], vocabulary
   /// {fingerprint, words, nodes, branching, depth} or null, networks [{sha256, file_name,
-  /// bytes}], calibration {pseudo_queries, channels, walk_length, exclusion, with_candidates,
-  /// serves_stored_n_q, full_windows, max_confidence} or null, matcher
+  /// bytes}], calibration {pseudo_queries, channels, walk_length, exclusion, current,
+  /// same_place_radius_m (null: drawn by frames alone), with_candidates, serves_stored_n_q,
+  /// full_windows, max_confidence} or null, matcher
   /// {...}, grid {cell_size_m, cells}, provenance [...], sources {frames_with_names,
   /// absolute_paths}, signature {key_id, valid, error} or null.
   nlohmann::json ToJson() const;

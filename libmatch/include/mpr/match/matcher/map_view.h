@@ -260,11 +260,8 @@ class MapView {
   std::vector<double> northing_m_;
   std::shared_ptr<const Calibration> calibration_;
   int64_t num_positioned_ = 0;
-  int64_t num_positioned_segments_ = 0;
-  int32_t last_positioned_segment_ = -1;  // AddFrames: frames arrive in segment order.
-  double max_half_step_m_ = 0.0;
-  int32_t previous_segment_ = -1;  // AddFrames: the previous frame's segment and position.
-  double previous_e_ = map::kNaN, previous_n_ = map::kNaN;
+  int64_t num_positioned_segments_ = 0;  // Finish, from the frame table.
+  double max_half_step_m_ = 0.0;         // Finish, from the frame table.
 };
 
 /// Canonical form of a user-written channel name ("ldb/ir" -> "ldb/infrared"); error names it.
