@@ -295,11 +295,11 @@ def main():
                 query_input = base_query = prefix + "_q.txt"
                 with open(query_input, "w") as f:
                     f.write("".join(x + "\n" for x in q))
+            accepted = [sorted(k for j in range(i - tol, i + tol + 1) if j in mapping
+                               for k in mapping[j]) for i in range(len(q))]
             with open(prefix + "_gt.csv", "w") as f:
                 f.write("# derived: map of part of the database traversal; empty = not in map\n")
-                for i in range(len(q)):
-                    acc = sorted(k for j in range(i - tol, i + tol + 1) if j in mapping
-                                 for k in mapping[j])
+                for i, acc in enumerate(accepted):
                     f.write(f"{i}," + " ".join(map(str, acc)) + "\n")
             mp = prefix + ".h5"
             radius_args = ["--gnss-radius-m", str(gnss[2])] if gnss else []
@@ -318,19 +318,12 @@ def main():
                 e = json.loads(out)
                 e.update(dataset=name, recipe=recipe, decision=decision)
                 # Not-in-map queries by outcome, and how many had a non-empty GNSS gate.
-                nim = {i for i in range(len(q))
-                       if not any(j in mapping for j in range(i - tol, i + tol + 1))}
+                nim = {i for i, acc in enumerate(accepted) if not acc}
                 gate = {"empty_gate": 0, "refused": 0, "reported": 0, "gated_nonempty": 0}
                 # The evidence itself (calibrated decision): consensus scores of the ungated
                 # off-route queries and of the ungated in-map queries whose cone winner is
                 # right, to set beside the null's bar (mapmatch --null-summary; gated queries
                 # are ranked against their gate's null instead).
-                accepted = {}
-                with open(prefix + "_gt.csv") as f:
-                    for line in f:
-                        if not line.startswith("#"):
-                            i, acc = line.rstrip("\n").split(",", 1)
-                            accepted[int(i)] = {int(x) for x in acc.split()}
                 off_cons, in_cons = [], []
                 with open(per_query) as f:
                     for line in f:
