@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <string>
 #include <utility>
 
@@ -266,20 +267,14 @@ std::vector<double> ConeScorer::ChannelSupport(int64_t frame) const {
 
 double ConeScorer::ConsensusScore(int64_t frame) const {
   const std::vector<double> support = ChannelSupport(frame);
-  // The two highest supports among the channels that count.
-  double first = 0.0, second = 0.0;
-  int counted = 0;
+  // The supports of the channels that count, highest first; the cap is the support of the
+  // channel that completes a strict majority of them.
+  std::vector<double> counted;
   for (size_t c = 0; c < support.size(); ++c) {
-    if (!(options_.weights[c] > 0)) continue;
-    ++counted;
-    if (support[c] > first) {
-      second = first;
-      first = support[c];
-    } else if (support[c] > second) {
-      second = support[c];
-    }
+    if (options_.weights[c] > 0) counted.push_back(support[c]);
   }
-  const double cap = counted >= 2 ? second : first;
+  std::sort(counted.begin(), counted.end(), std::greater<double>());
+  const double cap = counted.empty() ? 0.0 : counted[counted.size() / 2];
   double num = 0.0;
   for (size_t c = 0; c < support.size(); ++c) {
     num += options_.weights[c] * std::min(support[c], cap);

@@ -306,14 +306,15 @@ TEST_CASE("channel supports and the consensus score equal their dense definition
         INFO("trial " << trial << " query " << i << " frame " << j);
         const std::vector<double> want = DenseSupport(sc, conf, static_cast<int>(i), j);
         REQUIRE(scorer->ChannelSupport(j) == want);
-        // The cap: the second-highest support among channels of positive weight (the only
-        // one's own support when a single channel counts).
+        // The cap: the (floor(m/2)+1)-th highest support among the m channels of positive
+        // weight (a strict majority: the second of two or three, the third of four or five,
+        // the only one's own support when a single channel counts).
         std::vector<double> counted;
         for (size_t c = 0; c < want.size(); ++c) {
           if (lambda[c] > 0) counted.push_back(want[c]);
         }
         std::sort(counted.rbegin(), counted.rend());
-        const double cap = counted.size() >= 2 ? counted[1] : counted[0];
+        const double cap = counted[counted.size() / 2];
         double num = 0;
         for (size_t c = 0; c < want.size(); ++c) num += lambda[c] * std::min(want[c], cap);
         const double consensus = scorer->ConsensusScore(j);
@@ -391,6 +392,25 @@ TEST_CASE("one channel alone cannot make a consensus", "[cone]") {
   for (int k = 0; k < 4; ++k) REQUIRE(t->Push({20 + k, 20 + k, 90 - 9 * k}).ok());
   const ConeDecision e = t->Decide(0, 0);
   CHECK(t->ConsensusScore(e.best_frame) == Approx(e.best_score));
+}
+
+TEST_CASE("of four channels, two agreeing are no consensus and three are", "[cone]") {
+  // Channels 0 and 1 keep voting for the look-alike run 20, 21, ..; the other two vote
+  // elsewhere: half of the channels is no majority, the consensus at the winner is 0.
+  auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0, 1.0}, {0}, 100});
+  REQUIRE(s.ok());
+  for (int k = 0; k < 4; ++k) REQUIRE(s->Push({20 + k, 20 + k, 60 + 7 * k, 95 - 9 * k}).ok());
+  const ConeDecision d = s->Decide(0, 0);
+  REQUIRE(d.best_frame >= 20);
+  CHECK(d.best_score == Approx(0.5));
+  CHECK(s->ConsensusScore(d.best_frame) == 0.0);
+  // A third channel joins: every agreeing channel keeps its support, the fourth adds nothing.
+  auto t = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0, 1.0}, {0}, 100});
+  REQUIRE(t.ok());
+  for (int k = 0; k < 4; ++k) REQUIRE(t->Push({20 + k, 20 + k, 20 + k, 95 - 9 * k}).ok());
+  const ConeDecision e = t->Decide(0, 0);
+  CHECK(e.best_score == Approx(0.75));
+  CHECK(t->ConsensusScore(e.best_frame) == Approx(0.75));
 }
 
 TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {

@@ -27,9 +27,10 @@
 // the matcher can run its own cone over them, every window sliding along every walk, and obtain
 // the null distribution of the sequence evidence for its exact options (weights, n_q,
 // velocities): NullScores. The evidence of a window is the consensus score of its cone winner
-// (ConeScorer::ConsensusScore: the fused score with no channel counted above the second most
-// supportive one), so that a look-alike that one descriptor keeps matching while the others
-// disagree does not count as a place. The calibrated decision reports a place iff the conformal
+// (ConeScorer::ConsensusScore: the fused score with no channel counted above the support that
+// completes a strict majority of the channels, the second most supportive of two or three), so
+// that a look-alike that a minority of descriptors keeps matching while the others disagree
+// does not count as a place. The calibrated decision reports a place iff the conformal
 // rank of the query's consensus score among the null scores (its `confidence`, ScoreConfidence)
 // exceeds a threshold
 // (kDefaultConfidenceThreshold, matcher.h; chosen on one dataset and reported on the others in

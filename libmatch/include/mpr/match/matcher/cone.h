@@ -130,11 +130,13 @@ class ConeScorer {
   std::vector<double> ChannelSupport(int64_t frame) const;
 
   /// The consensus score of `frame` for the latest query: the fused score with every channel's
-  /// support capped at the second-highest support among the channels of positive weight,
-  ///   S'(i, j) = sum_c lambda_c * min(S_c(i, j), S_(2)(i, j)) / sum_c lambda_c,
-  /// so that one channel alone cannot make a place convincing (a look-alike scene that one
-  /// descriptor keeps matching while the others disagree); with one channel of positive
-  /// weight S' = S. In [0, S(i, j)]; 0 where ChannelSupport is 0.
+  /// support capped at the support that completes a strict majority of the m channels of
+  /// positive weight, the (floor(m/2)+1)-th highest,
+  ///   S'(i, j) = sum_c lambda_c * min(S_c(i, j), S_(floor(m/2)+1)(i, j)) / sum_c lambda_c,
+  /// so that a minority of channels cannot make a place convincing (a look-alike scene that
+  /// one or two descriptors keep matching while the others disagree). For m = 2 and 3 the cap
+  /// is the second-highest support; with m = 1, S' = S. In [0, S(i, j)]; 0 where ChannelSupport
+  /// is 0.
   double ConsensusScore(int64_t frame) const;
 
   const ConeOptions& options() const { return options_; }

@@ -20,8 +20,9 @@
 //  5. j* = argmax_j S (ties: lowest j). The decision (DecisionRule):
 //     - kCalibrated (default): step 2 also measures each channel's distinctiveness against the
 //       map's own null sample (calibration.h) and the cone counts each vote with that
-//       confidence; the result's `consensus` is S(j*) with no channel counted above the second
-//       most supportive one (ConeScorer::ConsensusScore), its `confidence` the share of the
+//       confidence; the result's `consensus` is S(j*) with no channel counted above the one
+//       that completes a strict majority (ConeScorer::ConsensusScore), its `confidence` the
+//       share of the
 //       map's off-map pseudo walk windows (same window length) whose consensus is below it,
 //       counted as a conformal rank (ScoreConfidence: below / (n + 1)); reported iff
 //       confidence > confidence_threshold.
