@@ -13,6 +13,9 @@ Recipes (database frames kept, by index of the database list):
         for the queries below): a map that shows every place twice, as two surveys of one
         route or overlapping merged maps do; queries without fixes (the visual evidence alone
         decides); the ground truth accepts the place's frames in both segments
+  twice_gated  the same map, queried with fixes (nordland: its noisy real fixes; a derived
+        track: the walk along it with the beside recipe's noise): every gate on the mapped
+        half holds frames of both surveys
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -178,7 +181,7 @@ def parts(recipe, n):
         return [(n // 2, n)]
     if recipe == "beside":
         return [(0, n // 2)]
-    if recipe == "twice":
+    if recipe in ("twice", "twice_gated"):
         return [(0, n // 2), (0, n // 2)]
     if recipe == "gap":
         return [(0, int(0.35 * n)), (int(0.65 * n), n)]
@@ -234,7 +237,7 @@ def main():
                 query_input = os.path.join(work, f"{name}_beside_q_manifest.csv")
                 with open(query_input, "w") as f:
                     f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
-            elif recipe == "twice":
+            elif recipe in ("twice", "twice_gated"):
                 # The first half with fixes, and a derived night survey of it whose fixes are
                 # a second pass's (seeded noise); queries without fixes (a plain list).
                 night_manifest = os.path.join(work, f"{name}_twice_night_manifest.csv")
@@ -256,9 +259,14 @@ def main():
                     continue
                 night_head, night_rows = read_manifest(night_manifest)
                 assert len(night_rows) == len(db), night_manifest
-                query_input = os.path.join(work, f"{name}_twice_q.txt")  # no fixes
-                with open(query_input, "w") as f:
-                    f.write("".join(x + "\n" for x in q))
+                if recipe == "twice":
+                    query_input = os.path.join(work, f"{name}_twice_q.txt")  # no fixes
+                    with open(query_input, "w") as f:
+                        f.write("".join(x + "\n" for x in q))
+                elif not base_gnss:  # The walk along the derived track, with noisy fixes.
+                    query_input = os.path.join(work, f"{name}_twice_gated_q.csv")
+                    derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
+                                     query_input, noise_m=sigma, seed=20261218)
             elif recipe == "beside":
                 if name not in DERIVED_GNSS:
                     print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
@@ -281,7 +289,7 @@ def main():
             for s, (lo, hi) in enumerate(kept):
                 p = f"{prefix}_db{s}." + ("csv" if gnss else "txt")
                 # The "twice" recipe's second segment is the night survey of the same places.
-                head, body = (night_head, night_rows) if recipe == "twice" and s == 1 else (
+                head, body = (night_head, night_rows) if recipe.startswith("twice") and s == 1 else (
                     (db_head, db_rows) if gnss else (None, None))
                 with open(p, "w") as f:
                     if gnss:

@@ -35,9 +35,42 @@ map::RouteMap PositionedMap() {
   return m;
 }
 
-// PositionedMap carrying its null sample, as mapbuild stores it.
-map::RouteMap CalibratedMap(const CalibrationOptions& options = {}) {
+// PositionedMap surveyed twice: frames kFrames.. 2 kFrames - 1 are a second segment at the
+// same places, 3 m east, whose descriptors are noisy copies of the first survey's (as a walk
+// on another day sees them), so a query's channels find their best matches in either survey.
+map::RouteMap DoubledMap() {
   map::RouteMap m = PositionedMap();
+  std::mt19937_64 rng(9);
+  std::normal_distribution<float> g(0, 1);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int j = 0; j < kFrames; ++j) {
+    map::MapFrame f = m.frames[static_cast<size_t>(j)];
+    f.id = "second/" + f.id;
+    f.segment = 1;
+    f.easting_m += 3.0;
+    m.frames.push_back(f);
+  }
+  m.segments.push_back({"second walk", kFrames, kFrames, "synthetic"});
+  map::Channel& a = m.channels[0];
+  map::Channel& b = m.channels[1];
+  for (int j = 0; j < kFrames; ++j) {
+    for (int k = 0; k < 8; ++k)
+      a.f32.push_back(a.f32[static_cast<size_t>(j * 8 + k)] + 0.4f * g(rng));
+    for (int k = 0; k < 4; ++k) {
+      uint8_t byte = b.u8[static_cast<size_t>(j * 4 + k)];
+      for (int bit = 0; bit < 8; ++bit) {
+        if (u(rng) < 0.1) byte ^= static_cast<uint8_t>(1u << bit);
+      }
+      b.u8.push_back(byte);
+    }
+  }
+  m.grid = {};
+  return m;
+}
+
+// PositionedMap (or DoubledMap) carrying its null sample, as mapbuild stores it.
+map::RouteMap CalibratedMap(const CalibrationOptions& options = {}, bool doubled = false) {
+  map::RouteMap m = doubled ? DoubledMap() : PositionedMap();
   auto cal = CalibrateRouteMap(m, options);
   REQUIRE(cal.ok());
   m.calibration = *cal;
@@ -95,8 +128,13 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     q->vote_weight.push_back(vote);
     q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
     q->gate.push_back(r.gate_frames);  // As ComputeQueryMatches records it.
-    q->ground_truth.true_db.push_back(off || away ? std::vector<int64_t>{}
-                                                  : std::vector<int64_t>{i});
+    // The place is in the map in every survey that shows it.
+    std::vector<int64_t> truth;
+    if (!off && !away) {
+      truth.push_back(i);
+      if (static_cast<int>(m.frames.size()) >= 2 * kFrames) truth.push_back(i + kFrames);
+    }
+    q->ground_truth.true_db.push_back(truth);
     results.push_back(r);
   }
   return results;
@@ -208,17 +246,20 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   // use it. Vote weights are recorded from the matcher's results (as ComputeQueryMatches does).
   // With the default sample the 40-frame map is too short for gate nulls (gated queries take
   // the whole-map rule); with a small exclusion its gates of 7-8 frames use them.
+  // On the doubled map (two surveys of the route) every vote also counts for its place in the
+  // other survey (place votes, Calibration::PlaceVotes): the tuner must push the same ones.
   const bool small_exclusion = GENERATE(false, true);
+  const bool doubled = GENERATE(false, true);
   CalibrationOptions co;
   if (small_exclusion) {
     co.walk_length = 10;
     co.exclusion_radius_frames = 6;
     co.rival_radius_frames = 2;
   }
-  const map::RouteMap m = CalibratedMap(co);
+  const map::RouteMap m = CalibratedMap(co, doubled);
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
-  INFO("exclusion " << co.exclusion_radius_frames);
+  INFO("exclusion " << co.exclusion_radius_frames << (doubled ? ", doubled map" : ""));
   for (const int n_q : {1, 4, 12}) {
     for (const double threshold : {0.5, 0.8, 0.95}) {
       INFO("n_q " << n_q << ", confidence threshold " << threshold);
@@ -233,10 +274,22 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       auto problem = MakeTuningProblem(**view, mo);
       REQUIRE(problem.ok());
       REQUIRE(problem->calibration != nullptr);
+      CHECK(problem->calibration->has_place_votes() == doubled);
       TuningProblem& p = *problem;
       p.queries.resize(1);
       const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
       REQUIRE(p.Validate().ok());
+      if (doubled) {  // Not vacuous: the channels' best matches lie in both surveys.
+        int in_second = 0, in_first = 0;
+        for (const auto& row : p.queries[0].best) {
+          for (const int64_t b : row) {
+            in_second += b >= kFrames;
+            in_first += b >= 0 && b < kFrames;
+          }
+        }
+        CHECK(in_second >= 5);
+        CHECK(in_first >= 5);
+      }
       int with_gate_null = 0;
       for (const MatchResult& r : results) {
         with_gate_null += r.gated && problem->calibration->GateNullFor(
