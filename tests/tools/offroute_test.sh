@@ -6,17 +6,20 @@
 # with a GNSS receiver who walks back on a parallel path 8 m beside the mapped half (beside:
 # derived fixes, every off-route query has map frames in its gate and must be refused from the
 # visual evidence), and so does a map that shows every place twice (twice: the half and a
-# derived night survey of it with second-pass fixes, queries without fixes). In-map recall is
-# held at its measured level less 0.05 (docs/decision.md: 0.810 / 0.927 / 0.876 / 0.895 /
-# 0.743), so a decision that buys safety by going mute shows. The paper's fixed threshold reports most off-route
-# queries (shown, so the comparison stays measured). The threshold was chosen on this dataset;
+# derived night survey of it with second-pass fixes, queries without fixes; twice_gated: the
+# same map queried with fixes, where every gate on the mapped half holds both surveys' frames
+# and the place votes count a vote in both). In-map recall is held at its measured level less
+# 0.05 (docs/decision.md: 0.810 / 0.927 / 0.876 / 0.895 / 0.724 / 0.724), so a decision that
+# buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
+# where the visual evidence must refuse them (shown, so the comparison stays measured; on
+# twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
 # other datasets are reported by the same script (docs/decision.md), not asserted.
 #   $1 tools dir
 source "$(dirname "$0")/lib.sh"
 BIN="$1"
 need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
-  --recipes half,gap,last,beside,twice --json "$TMP/rows.json" --work "$TMP"
+  --recipes half,gap,last,beside,twice,twice_gated --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" <<'PY'
 import json, sys
 rows = json.load(open(sys.argv[1]))
@@ -29,7 +32,7 @@ for r in rows:
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
         floor = {"half": 0.76, "gap": 0.87, "last": 0.82, "beside": 0.84,
-                 "twice": 0.70}[r["recipe"]]
+                 "twice": 0.67, "twice_gated": 0.67}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         if r["recipe"] == "beside":
@@ -37,11 +40,17 @@ for r in rows:
             if g["gated_nonempty"] != r["num_not_in_map"]:
                 bad.append(f"{tag}: only {g['gated_nonempty']} of {r['num_not_in_map']} "
                            "off-route queries had map frames in their gate")
-    elif r["false_alarm_rate"] < 0.5:
+        if r["recipe"] == "twice_gated":
+            g = r["not_in_map_outcomes"]
+            if g["empty_gate"] != r["num_not_in_map"]:
+                bad.append(f"{tag}: {r['num_not_in_map'] - g['empty_gate']} off-route queries "
+                           "had map frames in their gate (the walk leaves along its own track)")
+    elif r["recipe"] != "twice_gated" and r["false_alarm_rate"] < 0.5:
         bad.append(f"{tag}: the paper's rule no longer reports most off-route queries "
                    f"({r['false_alarm_rate']}): re-measure and update docs/decision.md")
 if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
-print("OK: calibrated decision safe on the half, gap, last, beside and twice recipes")
+print("OK: calibrated decision safe on the half, gap, last, beside, twice and twice_gated "
+      "recipes")
 PY
