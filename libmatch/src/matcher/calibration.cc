@@ -89,31 +89,6 @@ std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64
   return out;
 }
 
-std::vector<int64_t> PlaceReplicas(const MapView& view, int64_t frame, double radius_m) {
-  std::vector<int64_t> out;
-  if (frame < 0 || frame >= view.num_frames()) return out;
-  const std::vector<int64_t> twins =
-      SamePlaceFrames(view, view.SegmentOf(frame), frame, frame, radius_m);
-  const std::vector<double>& e = view.easting_m();
-  const std::vector<double>& n = view.northing_m();
-  const size_t f = static_cast<size_t>(frame);
-  double nearest = 0.0;
-  for (const int64_t g : twins) {  // Sorted: each segment's twins are consecutive.
-    const size_t k = static_cast<size_t>(g);
-    const double d = std::hypot(e[k] - e[f], n[k] - n[f]);
-    if (!out.empty() && view.SegmentOf(out.back()) == view.SegmentOf(g)) {
-      if (d < nearest) {
-        out.back() = g;
-        nearest = d;
-      }
-    } else {
-      out.push_back(g);
-      nearest = d;
-    }
-  }
-  return out;
-}
-
 Status CalibrationOptions::Validate() const {
   if (walk_length < 1) {
     return Status::InvalidArgument("calibration walk_length = " + std::to_string(walk_length) +
@@ -184,13 +159,6 @@ const ChannelCalibration* FindChannel(const std::vector<ChannelCalibration>& cha
 
 const ChannelCalibration* Calibration::Find(const std::string& channel) const {
   return FindChannel(channels, channel);
-}
-
-std::vector<int64_t> Calibration::PlaceVotes(int64_t frame) const {
-  if (frame < 0 || static_cast<size_t>(frame) + 1 >= place_offsets.size()) return {};
-  const size_t f = static_cast<size_t>(frame);
-  return std::vector<int64_t>(place_frames.begin() + place_offsets[f],
-                              place_frames.begin() + place_offsets[f + 1]);
 }
 
 const ChannelCalibration* GateNull::Find(const std::string& channel) const {
@@ -346,42 +314,6 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
   return Status::Ok();
 }
 
-void AddPlaceReplicas(const MapView& view, Calibration* cal) {
-  std::vector<ChannelCalibration*> all;
-  for (ChannelCalibration& cc : cal->channels) all.push_back(&cc);
-  for (GateNull& g : cal->gate_nulls) {
-    for (ChannelCalibration& cc : g.channels) all.push_back(&cc);
-  }
-  for (ChannelCalibration* cc : all) cc->replicas.clear();
-  cal->place_offsets.clear();
-  cal->place_frames.clear();
-  const double radius = cal->options.same_place_radius_m;
-  if (!(radius > 0) || view.num_positioned_segments() < 2) return;
-  cal->place_offsets.reserve(static_cast<size_t>(view.num_frames()) + 1);
-  cal->place_offsets.push_back(0);
-  for (int64_t f = 0; f < view.num_frames(); ++f) {
-    for (const int64_t g : PlaceReplicas(view, f, radius)) cal->place_frames.push_back(g);
-    cal->place_offsets.push_back(static_cast<int64_t>(cal->place_frames.size()));
-  }
-  const int64_t excl = cal->options.exclusion_radius_frames;
-  for (ChannelCalibration* cc : all) cc->replicas.resize(cc->best.size());
-  for (size_t i = 0; i < cal->frame.size(); ++i) {
-    const int64_t p = cal->frame[i];
-    const int32_t seg = view.SegmentOf(p);
-    const std::vector<int64_t> twins = SamePlaceFrames(view, seg, p - excl, p + excl, radius);
-    auto excluded = [&](int64_t f) {
-      return (view.SegmentOf(f) == seg && f >= p - excl && f <= p + excl) ||
-             std::binary_search(twins.begin(), twins.end(), f);
-    };
-    for (ChannelCalibration* cc : all) {
-      if (i >= cc->best.size() || cc->best[i] == kNoMatch) continue;
-      std::vector<int64_t> r = cal->PlaceVotes(cc->best[i]);
-      r.erase(std::remove_if(r.begin(), r.end(), excluded), r.end());
-      cc->replicas[i] = std::move(r);
-    }
-  }
-}
-
 std::string SampleChoice::Id() const {
   return std::string(stored ? "stored" : "drawn") +
          " walk_length=" + std::to_string(options.walk_length) +
@@ -440,7 +372,6 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     if (view.FindChannel(c.channel) != nullptr) names.push_back(c.channel);
   }
   MPR_RETURN_IF_ERROR(AddGateNulls(view, names, &cal));
-  AddPlaceReplicas(view, &cal);
   return std::shared_ptr<const Calibration>(std::make_shared<Calibration>(std::move(cal)));
 }
 
@@ -586,10 +517,6 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
       weight[k][c] = cc[c] ? ChannelConfidence(*cc[c], cc[c]->ratio[k]) : 0.0;
   }
   std::vector<int64_t> best(cc.size());
-  std::vector<std::vector<int64_t>> replicas(cc.size());
-  bool with_replicas = false;
-  for (const ChannelCalibration* f : cc)
-    with_replicas = with_replicas || (f && !f->replicas.empty());
   // A window counts only if every pseudo-query in it could vote: whole-map null, one with a
   // best match in some channel (a pseudo-query whose exclusion leaves no candidate, on a
   // segment shorter than the exclusion, is no sample of an off-map place: its empty votes
@@ -617,12 +544,8 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
       if (last_without[p] >= static_cast<int64_t>(k0)) continue;
       scorer.Reset();
       for (size_t k = k0; k <= p; ++k) {
-        for (size_t c = 0; c < cc.size(); ++c) {
-          best[c] = cc[c] ? cc[c]->best[k] : kNoMatch;
-          replicas[c].clear();
-          if (cc[c] && k < cc[c]->replicas.size()) replicas[c] = cc[c]->replicas[k];
-        }
-        MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k], with_replicas ? &replicas : nullptr));
+        for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c] ? cc[c]->best[k] : kNoMatch;
+        MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k]));
       }
       const ConeDecision d =
           gate ? ConeScorer::DecideFromRuns(

@@ -765,33 +765,6 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
     }
   }
   CHECK(SamePlaceFrames(*view, 0, 0, 29, 0.0).empty());  // 0 = by frames alone.
-  // Place votes: per other segment that shows the frame's place, its nearest frame there.
-  for (double radius : {2.0, 5.0, 20.0}) {
-    for (int64_t f = 0; f < view->num_frames(); ++f) {
-      std::vector<int64_t> want;
-      const auto& e = view->easting_m();
-      const auto& n = view->northing_m();
-      auto dist = [&](int64_t g) {
-        return std::hypot(e[static_cast<size_t>(g)] - e[static_cast<size_t>(f)],
-                          n[static_cast<size_t>(g)] - n[static_cast<size_t>(f)]);
-      };
-      const int32_t seg = view->SegmentOf(f);
-      for (int64_t g : BruteSamePlace(*view, seg, f, f, radius)) {
-        if (!want.empty() && view->SegmentOf(want.back()) == view->SegmentOf(g)) {
-          if (dist(g) < dist(want.back())) want.back() = g;
-        } else {
-          want.push_back(g);
-        }
-      }
-      INFO("radius " << radius << " frame " << f);
-      CHECK(PlaceReplicas(*view, f, radius) == want);
-    }
-  }
-  CHECK(PlaceReplicas(*view, 12, 0.0).empty());
-  CHECK(PlaceReplicas(*view, -1, 20.0).empty());
-  CHECK(PlaceReplicas(*view, view->num_frames(), 20.0).empty());
-  CHECK(PlaceReplicas(*view, 5, 20.0).empty());      // No fix.
-  CHECK(PlaceReplicas(*view, 10, 5.0).size() == 2);  // Segments 1 and 2 show frame 10's place.
   // Symmetric: dense frame 10 (y = 30 m) reaches the sparse survey's frame at y = 47 m (17 m
   // away, beyond 5 m + its own half step of 1.5 m, within 5 m + the sparse frame's 20 m), as
   // that frame reaches it.
