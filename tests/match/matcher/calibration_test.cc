@@ -268,8 +268,9 @@ TEST_CASE("gate nulls equal a brute-force recomputation, and gate sizes map to b
             std::vector<double> sorted = support;
             std::sort(sorted.rbegin(), sorted.rend());
             consensus = 0;
-            for (size_t c = 0; c < 3; ++c)
-              consensus += cone.weights[c] * std::min(support[c], sorted[1]);
+            // The cap completes a strict majority of the channels (cone.h).
+            const double cap = sorted[sorted.size() / 2];
+            for (size_t c = 0; c < 3; ++c) consensus += cone.weights[c] * std::min(support[c], cap);
             consensus /= lambda_sum;
           }
         }
