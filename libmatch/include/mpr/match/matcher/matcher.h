@@ -22,10 +22,9 @@
 //       map's own null sample (calibration.h) and the cone counts each vote with that
 //       confidence; the result's `consensus` is S(j*) with no channel counted above the one
 //       that completes a strict majority (ConeScorer::ConsensusScore), its `confidence` the
-//       share of the
-//       map's off-map pseudo walk windows (same window length) whose consensus is below it,
-//       counted as a conformal rank (ScoreConfidence: below / (n + 1)); reported iff
-//       confidence > confidence_threshold.
+//       share of the map's off-map pseudo walk windows (same window length) whose consensus
+//       is below it, counted as a conformal rank (ScoreConfidence: below / (n + 1)); reported
+//       iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
