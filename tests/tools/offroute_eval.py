@@ -16,6 +16,9 @@ Recipes (database frames kept, by index of the database list):
   twice_gated  the same map, queried with fixes (nordland: its noisy real fixes; a derived
         track: the walk along it with the beside recipe's noise): every gate on the mapped
         half holds frames of both surveys
+  twice_beside  the same map, queried as in the beside recipe: the off-route half walks back
+        8 m beside the mapped half, so its gates hold frames of both surveys and only the
+        visual evidence can refuse it
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -181,7 +184,7 @@ def parts(recipe, n):
         return [(n // 2, n)]
     if recipe == "beside":
         return [(0, n // 2)]
-    if recipe in ("twice", "twice_gated"):
+    if recipe in ("twice", "twice_gated", "twice_beside"):
         return [(0, n // 2), (0, n // 2)]
     if recipe == "gap":
         return [(0, int(0.35 * n)), (int(0.65 * n), n)]
@@ -237,7 +240,7 @@ def main():
                 query_input = os.path.join(work, f"{name}_beside_q_manifest.csv")
                 with open(query_input, "w") as f:
                     f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
-            elif recipe in ("twice", "twice_gated"):
+            elif recipe in ("twice", "twice_gated", "twice_beside"):
                 # The first half with fixes, and a derived night survey of it whose fixes are
                 # a second pass's (seeded noise); queries without fixes (a plain list).
                 night_manifest = os.path.join(work, f"{name}_twice_night_manifest.csv")
@@ -264,9 +267,14 @@ def main():
                     with open(query_input, "w") as f:
                         f.write("".join(x + "\n" for x in q))
                 elif not base_gnss:  # The walk along the derived track, with noisy fixes.
-                    query_input = os.path.join(work, f"{name}_twice_gated_q.csv")
+                    query_input = os.path.join(work, f"{name}_{recipe}_q.csv")
                     derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
                                      query_input, noise_m=sigma, seed=20261218)
+                if recipe == "twice_beside":  # The second half walks back beside the first.
+                    q_head, q_rows = read_manifest(query_input)
+                    query_input = os.path.join(work, f"{name}_twice_beside_q_manifest.csv")
+                    with open(query_input, "w") as f:
+                        f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
             elif recipe == "beside":
                 if name not in DERIVED_GNSS:
                     print(f"{name:14} {recipe:6} (no GNSS for this dataset)")

@@ -745,7 +745,16 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   }
   // The window records abstentions too (an empty gate leaves "undefined" for later queries).
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
-  if (Status s = scorer.Push(best, calibrated ? &vote_weight : nullptr); !s.ok()) {
+  // On a map that shows a place in several surveys each vote counts for it in all of them.
+  std::vector<std::vector<int64_t>> replicas;
+  const bool place_votes = calibrated && calibration->has_place_votes();
+  if (place_votes) {
+    replicas.resize(best.size());
+    for (size_t c = 0; c < best.size(); ++c) replicas[c] = calibration->PlaceVotes(best[c]);
+  }
+  if (Status s =
+          scorer.Push(best, calibrated ? &vote_weight : nullptr, place_votes ? &replicas : nullptr);
+      !s.ok()) {
     return ErrorResult(s, id);
   }
   r.query_index = scorer.queries_since_reset() - 1;
