@@ -196,7 +196,7 @@ def main():
     ap.add_argument("tools")
     ap.add_argument("datasets")
     ap.add_argument("--datasets", dest="names", default="gardens_point,corridor")
-    ap.add_argument("--recipes", default="half,gap,last,beside,twice,twice_gated")
+    ap.add_argument("--recipes", default="half,gap,last,beside,twice,twice_gated,twice_beside")
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")

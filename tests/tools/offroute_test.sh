@@ -7,9 +7,10 @@
 # derived fixes, every off-route query has map frames in its gate and must be refused from the
 # visual evidence), and so does a map that shows every place twice (twice: the half and a
 # derived night survey of it with second-pass fixes, queries without fixes; twice_gated: the
-# same map queried with fixes, where every gate on the mapped half holds both surveys' frames).
-# In-map recall is held at its measured level less 0.05 (docs/decision.md: 0.810 / 0.927 /
-# 0.876 / 0.895 / 0.743 / 0.448), so a decision that
+# same map queried with fixes, where every gate on the mapped half holds both surveys' frames;
+# twice_beside: the same map and the beside walker, every off-route query gated onto both
+# surveys' frames). In-map recall is held at its measured level less 0.05 (docs/decision.md:
+# 0.810 / 0.927 / 0.876 / 0.895 / 0.724 / 0.762 / 0.781), so a decision that
 # buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
 # where the visual evidence must refuse them (shown, so the comparison stays measured; on
 # twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
@@ -19,7 +20,7 @@ source "$(dirname "$0")/lib.sh"
 BIN="$1"
 need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
-  --recipes half,gap,last,beside,twice,twice_gated --json "$TMP/rows.json" --work "$TMP"
+  --recipes half,gap,last,beside,twice,twice_gated,twice_beside --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" <<'PY'
 import json, sys
 rows = json.load(open(sys.argv[1]))
@@ -32,10 +33,10 @@ for r in rows:
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
         floor = {"half": 0.76, "gap": 0.87, "last": 0.82, "beside": 0.84,
-                 "twice": 0.70, "twice_gated": 0.40}[r["recipe"]]
+                 "twice": 0.67, "twice_gated": 0.71, "twice_beside": 0.73}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
-        if r["recipe"] == "beside":
+        if r["recipe"] in ("beside", "twice_beside"):
             g = r["not_in_map_outcomes"]
             if g["gated_nonempty"] != r["num_not_in_map"]:
                 bad.append(f"{tag}: only {g['gated_nonempty']} of {r['num_not_in_map']} "
@@ -51,6 +52,6 @@ for r in rows:
 if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
-print("OK: calibrated decision safe on the half, gap, last, beside, twice and twice_gated "
-      "recipes")
+print("OK: calibrated decision safe on the half, gap, last, beside, twice, twice_gated and "
+      "twice_beside recipes")
 PY
