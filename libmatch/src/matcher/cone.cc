@@ -257,8 +257,9 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
   return runs;
 }
 
-ConeDecision ConeScorer::DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
-                                        int64_t margin_radius_frames) {
+ConeDecision ConeScorer::DecideFromRuns(
+    const std::vector<ScoreRun>& runs, int top_k, int64_t margin_radius_frames,
+    const std::function<bool(const ScoreRun& winner, const ScoreRun& run)>& same_place) {
   ConeDecision out;
   const ScoreRun* best = nullptr;
   for (const ScoreRun& r : runs) {
@@ -275,7 +276,8 @@ ConeDecision ConeScorer::DecideFromRuns(const std::vector<ScoreRun>& runs, int t
   for (const ScoreRun& r : runs) {
     if (&r == best) continue;
     const bool outside = r.segment != best->segment || r.first < ex_lo || r.last > ex_hi;
-    if (outside) out.runner_up_score = std::max(out.runner_up_score, r.score);
+    const bool twin = outside && r.segment != best->segment && same_place && same_place(*best, r);
+    if (outside && !twin) out.runner_up_score = std::max(out.runner_up_score, r.score);
   }
   if (top_k > 0) {
     std::vector<const ScoreRun*> order;

@@ -870,6 +870,7 @@ TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of 
   // as on the single survey, and never by frames alone.
   MatcherOptions mo = DescriptorOptions();
   mo.gnss_gating = false;
+  int with_margin = 0;  // Reports on the doubled map whose margin is not against the twin.
   auto count_reports = [&](const std::shared_ptr<const MapView>& v, double radius) {
     MatcherOptions o2 = mo;
     o2.calibration.same_place_radius_m = radius;
@@ -881,13 +882,18 @@ TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of 
       if (r.status == MatchStatus::kMatched) {
         ++reported;
         CHECK(std::abs(r.frame_index % n - j) <= 5);
+        if (v == view2) with_margin += r.margin > 0.1 * r.score;
       }
     }
     return reported;
   };
   const int single_reports = count_reports(view1, 20.0);
   CHECK(single_reports >= 40);
-  CHECK(count_reports(view2, 20.0) >= single_reports - 5);
+  const int doubled_reports = count_reports(view2, 20.0);
+  CHECK(doubled_reports >= single_reports - 5);
+  // The place votes make the other survey's copy as convincing as the winner; it is the same
+  // place, so the margin is taken against the next place, as on one survey.
+  CHECK(with_margin >= doubled_reports * 9 / 10);
   CHECK(count_reports(view2, 0.0) == 0);
 }
 

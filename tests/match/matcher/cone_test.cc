@@ -413,6 +413,30 @@ TEST_CASE("of four channels, two agreeing are no consensus and three are", "[con
   CHECK(t->ConsensusScore(e.best_frame) == Approx(0.75));
 }
 
+TEST_CASE("the winner's twin in another survey is no rival when a same-place test says so",
+          "[cone]") {
+  // Segment 0 holds frames 0..99, segment 1 frames 100..199; the winner's place 10..12 is
+  // shown by 110..112 in segment 1, which the place votes make as convincing.
+  const std::vector<ScoreRun> runs = {
+      {10, 12, 0, 0.8}, {111, 113, 1, 0.8}, {150, 151, 1, 0.3}, {60, 60, 0, 0.2}};
+  const ConeDecision plain = ConeScorer::DecideFromRuns(runs, 0, 2);
+  CHECK(plain.best_frame == 10);
+  CHECK(plain.runner_up_score == 0.8);  // The twin counts as a rival without the test.
+  auto twin = [](const ScoreRun& w, const ScoreRun& r) {
+    // The winner's span shifted by 100 frames, widened by the margin radius 2.
+    return r.segment == 1 && r.first >= w.first + 100 - 2 && r.last <= w.last + 100 + 2;
+  };
+  const ConeDecision d = ConeScorer::DecideFromRuns(runs, 4, 2, twin);
+  CHECK(d.best_frame == 10);
+  CHECK(d.runner_up_score == 0.3);
+  // The top list still names both copies of the place.
+  REQUIRE(d.top.size() == 4);
+  CHECK(d.top[3].frame == 111);
+  // A run of the other survey beyond the twin's span is a rival.
+  const std::vector<ScoreRun> shifted = {{10, 12, 0, 0.8}, {116, 118, 1, 0.5}};
+  CHECK(ConeScorer::DecideFromRuns(shifted, 0, 2, twin).runner_up_score == 0.5);
+}
+
 TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {
   // A plateau of 12 equal frames (wider than the radius 5) and a lower rival run far away:
   // the runner-up is the rival, not another frame of the winning plateau.

@@ -18,6 +18,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "mpr/map/core/status.h"
@@ -123,8 +124,12 @@ class ConeScorer {
   /// margin_radius_frames >= 0.
   ConeDecision Decide(int top_k, int64_t margin_radius_frames) const;
   /// The same, from runs already computed by ScoreRuns() (or restricted by RestrictRuns).
-  static ConeDecision DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
-                                     int64_t margin_radius_frames);
+  /// `same_place` (optional): true if `run`, of another segment than the winning plateau
+  /// `winner`, shows the winner's place (a map of two surveys: the winner's twin, which the
+  /// place votes make as convincing as the winner); such a run is no rival for the margin.
+  static ConeDecision DecideFromRuns(
+      const std::vector<ScoreRun>& runs, int top_k, int64_t margin_radius_frames,
+      const std::function<bool(const ScoreRun& winner, const ScoreRun& run)>& same_place = nullptr);
   /// The score function of `runs` restricted to `frames` (sorted ascending, unique): the
   /// frames of `frames` that lie in a run, as maximal runs of consecutive frames of equal score
   /// and segment. With a GNSS gate's candidates this keeps the decision inside the gate: the
