@@ -157,12 +157,16 @@ Status ConeScorer::Push(const std::vector<int64_t>& best, const std::vector<doub
       }
     }
   }
+  // Copy the replica lists first (the only step that can fail: allocation), then write the
+  // slot without any step that can, so a failure leaves the state unchanged.
+  std::vector<std::vector<int64_t>> copies;
+  if (replicas != nullptr) copies = *replicas;
   const int64_t slot = count_ % options_.n_q;
   for (size_t c = 0; c < best.size(); ++c) {
     history_[c][slot] = best[c];
     confidence_[c][slot] = confidence ? (*confidence)[c] : 1.0;
     if (replicas != nullptr) {
-      replicas_[c][slot] = (*replicas)[c];
+      replicas_[c][slot].swap(copies[c]);
     } else {
       replicas_[c][slot].clear();
     }
@@ -197,7 +201,11 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
   const auto& st = options_.segment_starts;
 
   std::vector<Event> events;
-  events.reserve(2 * num_channels * w);
+  size_t votes = 0;  // Best matches and their replicas in the window.
+  for (int c = 0; c < num_channels; ++c) {
+    for (int64_t k = i - w + 1; k <= i; ++k) votes += 1 + replicas_[c][k % options_.n_q].size();
+  }
+  events.reserve(2 * votes);
   for (int c = 0; c < num_channels; ++c) {
     for (int64_t k = i - w + 1; k <= i; ++k) {
       const int64_t slot = k % options_.n_q;
