@@ -14,12 +14,8 @@
 //  3. End to end per query frame (Matcher::Push: preprocessing + extraction + matching) on the
 //     12 real color + depth frames of the 7-Scenes fixture at 320x240 with infrared DERIVED as
 //     the grey of the color image, the eight non-CNN channels, against a map built from them.
-//  4. Place votes of a map of two surveys (calibration.h, AddPlaceReplicas): the start-up cost
-//     of the per-frame table and its size, on SYNTHETIC maps of two segments along the same
-//     path of section 1 (the second 3 m beside the first), 10k and 100k frames per survey.
 // Times are thread CPU times (CLOCK_THREAD_CPUTIME_ID; the machine is shared) unless noted.
 //   bench_matcher [--quick]          (--quick: 1k and 10k only)
-//   bench_matcher --place-votes      (section 4 alone)
 //   bench_matcher --load MAP CHANNELS  (child mode: CHANNELS "all" or comma-separated)
 #include <sys/wait.h>
 #include <unistd.h>
@@ -49,7 +45,6 @@
 #include "mpr/map/writer/map_writer.h"
 #include "mpr/match/build/map_builder.h"
 #include "mpr/match/descriptors/preprocess.h"
-#include "mpr/match/matcher/calibration.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
 
@@ -377,43 +372,7 @@ void EndToEnd() {
 
 }  // namespace
 
-void PlaceVotes() {
-  std::printf("\n== 4. place votes of a map of two surveys (AddPlaceReplicas, thread CPU) ==\n");
-  std::printf("%12s %14s %12s %14s %12s\n", "frames/surv", "table_ms", "us/frame", "votes/frame",
-              "table_MiB");
-  for (const int64_t n : {int64_t{10000}, int64_t{100000}}) {
-    std::mt19937_64 rng(44);
-    Synthetic s;
-    s.gist = s.bow = false;
-    mpr::map::RouteMap m = SyntheticMap(2 * n, s, rng);
-    m.segments = {{"first", 0, n, "synthetic"}, {"second", n, n, "synthetic"}};
-    for (int64_t j = 0; j < 2 * n; ++j) {
-      mpr::map::MapFrame& f = m.frames[static_cast<size_t>(j)];
-      f.segment = j < n ? 0 : 1;
-      Position(j % n, &f.easting_m, &f.northing_m);
-      if (j >= n) f.easting_m += 3.0;
-      auto g = mpr::map::FromUtm(f.easting_m, f.northing_m, kZone, true);
-      if (!g.ok()) Die(g.status().ToString());
-      f.fix = *g;
-    }
-    auto view = mpr::match::MapView::FromRouteMap(std::move(m), {}, "synthetic two surveys");
-    if (!view.ok()) Die(view.status().ToString());
-    mpr::match::Calibration cal;  // No pseudo-queries: the table alone.
-    const double us =
-        mpr::bench::ThreadCpuUsOf([&] { mpr::match::AddPlaceReplicas(**view, &cal); });
-    const double frames = static_cast<double>(2 * n);
-    const double mib =
-        static_cast<double>((cal.place_offsets.size() + cal.place_frames.size()) * 8) / 1048576.0;
-    std::printf("%12lld %14.1f %12.2f %14.2f %12.1f\n", static_cast<long long>(n), us / 1000.0,
-                us / frames, static_cast<double>(cal.place_frames.size()) / frames, mib);
-  }
-}
-
 int main(int argc, char** argv) {
-  if (argc == 2 && std::string(argv[1]) == "--place-votes") {
-    PlaceVotes();
-    return 0;
-  }
   if (argc == 4 && std::string(argv[1]) == "--load") {
     LoadChild(argv[2], argv[3]);
     return 0;
@@ -423,6 +382,5 @@ int main(int argc, char** argv) {
   PerQuery(quick);
   Load(argv[0]);
   EndToEnd();
-  PlaceVotes();
   return 0;
 }

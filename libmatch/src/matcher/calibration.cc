@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <map>
 
 #include "mpr/map/core/text_format.h"
 
@@ -90,31 +89,6 @@ std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64
   return out;
 }
 
-std::vector<int64_t> PlaceReplicas(const MapView& view, int64_t frame, double radius_m) {
-  std::vector<int64_t> out;
-  if (frame < 0 || frame >= view.num_frames()) return out;
-  const std::vector<int64_t> twins =
-      SamePlaceFrames(view, view.SegmentOf(frame), frame, frame, radius_m);
-  const std::vector<double>& e = view.easting_m();
-  const std::vector<double>& n = view.northing_m();
-  const size_t f = static_cast<size_t>(frame);
-  double nearest = 0.0;
-  for (const int64_t g : twins) {  // Sorted: each segment's twins are consecutive.
-    const size_t k = static_cast<size_t>(g);
-    const double d = std::hypot(e[k] - e[f], n[k] - n[f]);
-    if (!out.empty() && view.SegmentOf(out.back()) == view.SegmentOf(g)) {
-      if (d < nearest) {
-        out.back() = g;
-        nearest = d;
-      }
-    } else {
-      out.push_back(g);
-      nearest = d;
-    }
-  }
-  return out;
-}
-
 Status CalibrationOptions::Validate() const {
   if (walk_length < 1) {
     return Status::InvalidArgument("calibration walk_length = " + std::to_string(walk_length) +
@@ -187,13 +161,6 @@ const ChannelCalibration* Calibration::Find(const std::string& channel) const {
   return FindChannel(channels, channel);
 }
 
-std::vector<int64_t> Calibration::PlaceVotes(int64_t frame) const {
-  if (frame < 0 || static_cast<size_t>(frame) + 1 >= place_offsets.size()) return {};
-  const size_t f = static_cast<size_t>(frame);
-  return std::vector<int64_t>(place_frames.begin() + place_offsets[f],
-                              place_frames.begin() + place_offsets[f + 1]);
-}
-
 const ChannelCalibration* GateNull::Find(const std::string& channel) const {
   return FindChannel(channels, channel);
 }
@@ -231,8 +198,7 @@ int Calibration::GateNullFor(const std::vector<int64_t>& gate,
 }
 
 std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival_radius,
-                                int64_t band, int64_t exclude_center, int64_t exclude_radius,
-                                const std::vector<int64_t>* exclude_frames) {
+                                int64_t band, int64_t exclude_center, int64_t exclude_radius) {
   std::vector<int64_t> out;
   if (best < 0 || best >= view.num_frames()) return out;
   const int32_t seg = view.SegmentOf(best);
@@ -243,9 +209,6 @@ std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival
   auto take = [&](int64_t j) {
     if (out.size() >= want || j < first || j >= end) return;
     if (seg == exclude_seg && std::abs(j - exclude_center) <= exclude_radius) return;
-    if (exclude_frames != nullptr &&
-        std::binary_search(exclude_frames->begin(), exclude_frames->end(), j))
-      return;
     out.push_back(j);
   };
   // Nearest first, the earlier frame before the later one at the same offset.
@@ -277,30 +240,6 @@ std::vector<int64_t> PseudoGate(const MapView& view, int64_t p, int64_t exclusio
   return g;
 }
 
-// The pseudo-gate of size k on a map whose segments show one place several times: a real gate
-// there holds the frames of every survey near the fix, so the pseudo-gate is the shortest run
-// of PseudoGate's frames, nearest to p first, that together with the frames of other segments
-// showing their places (leaving out `own_twins`, those showing p's excluded places) holds at
-// least k frames; `twins_of(j)` gives a frame's SamePlaceFrames. Sorted.
-template <typename TwinsOf>
-std::vector<int64_t> PseudoGateWithTwins(const std::vector<int64_t>& run, int64_t p, int64_t k,
-                                         const std::vector<int64_t>& own_twins,
-                                         TwinsOf&& twins_of) {
-  std::vector<int64_t> g;
-  if (run.empty()) return g;
-  const bool ahead = run.front() > p;
-  for (size_t m = 0; m < run.size() && static_cast<int64_t>(g.size()) < k; ++m) {
-    const int64_t j = ahead ? run[m] : run[run.size() - 1 - m];
-    g.push_back(j);
-    for (const int64_t t : twins_of(j)) {
-      if (!std::binary_search(own_twins.begin(), own_twins.end(), t)) g.push_back(t);
-    }
-    std::sort(g.begin(), g.end());
-    g.erase(std::unique(g.begin(), g.end()), g.end());
-  }
-  return g;
-}
-
 }  // namespace
 
 Status AddGateNulls(const MapView& view, const std::vector<std::string>& channels,
@@ -312,35 +251,13 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
   sizes.push_back(cal->options.max_gate_frames);
   const int64_t excl = cal->options.exclusion_radius_frames;
   const int64_t radius = cal->options.rival_radius_frames;
-  // Where other segments show the route's places, a pseudo-gate holds their frames too, and a
-  // pseudo-query's own places in them (own_twins) are in no pseudo-gate and no band.
-  const double place_radius = cal->options.same_place_radius_m;
-  const bool twins = place_radius > 0 && view.num_positioned_segments() >= 2;
-  std::vector<std::vector<int64_t>> own_twins(cal->frame.size());
-  std::map<int64_t, std::vector<int64_t>> twins_memo;
-  auto twins_of = [&](int64_t j) -> const std::vector<int64_t>& {
-    auto it = twins_memo.find(j);
-    if (it == twins_memo.end())
-      it =
-          twins_memo.emplace(j, SamePlaceFrames(view, view.SegmentOf(j), j, j, place_radius)).first;
-    return it->second;
-  };
-  if (twins) {
-    for (size_t i = 0; i < cal->frame.size(); ++i) {
-      const int64_t p = cal->frame[i];
-      own_twins[i] = SamePlaceFrames(view, view.SegmentOf(p), p - excl, p + excl, place_radius);
-    }
-  }
   for (int64_t k : sizes) {
     GateNull g;
     g.gate_frames = k;
     g.gate.reserve(cal->frame.size());
     size_t usable = 0;
-    for (size_t i = 0; i < cal->frame.size(); ++i) {
-      const int64_t p = cal->frame[i];
-      std::vector<int64_t> run = PseudoGate(view, p, excl, k);
-      g.gate.push_back(twins ? PseudoGateWithTwins(run, p, k, own_twins[i], twins_of)
-                             : std::move(run));
+    for (int64_t p : cal->frame) {
+      g.gate.push_back(PseudoGate(view, p, excl, k));
       usable += g.gate.back().empty() ? 0 : 1;
     }
     // No segment holds a pseudo-gate this large (nor any larger one): such gates keep the
@@ -360,8 +277,8 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
           const Descriptor q = cv->Row(p);
           MPR_ASSIGN_OR_RETURN(best, cv->FindBest(q, &g.gate[i]));
           if (best.frame >= 0) {
-            const std::vector<int64_t> band = BandFrames(
-                view, best.frame, radius, cal->options.gate_band_frames, p, excl, &own_twins[i]);
+            const std::vector<int64_t> band =
+                BandFrames(view, best.frame, radius, cal->options.gate_band_frames, p, excl);
             if (band.size() < want_band) {
               g.gate[i].clear();  // A short band: the pseudo-query abstains in every channel.
             } else {
@@ -395,42 +312,6 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
     cal->gate_nulls.push_back(std::move(g));
   }
   return Status::Ok();
-}
-
-void AddPlaceReplicas(const MapView& view, Calibration* cal) {
-  std::vector<ChannelCalibration*> all;
-  for (ChannelCalibration& cc : cal->channels) all.push_back(&cc);
-  for (GateNull& g : cal->gate_nulls) {
-    for (ChannelCalibration& cc : g.channels) all.push_back(&cc);
-  }
-  for (ChannelCalibration* cc : all) cc->replicas.clear();
-  cal->place_offsets.clear();
-  cal->place_frames.clear();
-  const double radius = cal->options.same_place_radius_m;
-  if (!(radius > 0) || view.num_positioned_segments() < 2) return;
-  cal->place_offsets.reserve(static_cast<size_t>(view.num_frames()) + 1);
-  cal->place_offsets.push_back(0);
-  for (int64_t f = 0; f < view.num_frames(); ++f) {
-    for (const int64_t g : PlaceReplicas(view, f, radius)) cal->place_frames.push_back(g);
-    cal->place_offsets.push_back(static_cast<int64_t>(cal->place_frames.size()));
-  }
-  const int64_t excl = cal->options.exclusion_radius_frames;
-  for (ChannelCalibration* cc : all) cc->replicas.resize(cc->best.size());
-  for (size_t i = 0; i < cal->frame.size(); ++i) {
-    const int64_t p = cal->frame[i];
-    const int32_t seg = view.SegmentOf(p);
-    const std::vector<int64_t> twins = SamePlaceFrames(view, seg, p - excl, p + excl, radius);
-    auto excluded = [&](int64_t f) {
-      return (view.SegmentOf(f) == seg && f >= p - excl && f <= p + excl) ||
-             std::binary_search(twins.begin(), twins.end(), f);
-    };
-    for (ChannelCalibration* cc : all) {
-      if (i >= cc->best.size() || cc->best[i] == kNoMatch) continue;
-      std::vector<int64_t> r = cal->PlaceVotes(cc->best[i]);
-      r.erase(std::remove_if(r.begin(), r.end(), excluded), r.end());
-      cc->replicas[i] = std::move(r);
-    }
-  }
 }
 
 std::string SampleChoice::Id() const {
@@ -491,7 +372,6 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     if (view.FindChannel(c.channel) != nullptr) names.push_back(c.channel);
   }
   MPR_RETURN_IF_ERROR(AddGateNulls(view, names, &cal));
-  AddPlaceReplicas(view, &cal);
   return std::shared_ptr<const Calibration>(std::make_shared<Calibration>(std::move(cal)));
 }
 
@@ -637,10 +517,6 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
       weight[k][c] = cc[c] ? ChannelConfidence(*cc[c], cc[c]->ratio[k]) : 0.0;
   }
   std::vector<int64_t> best(cc.size());
-  std::vector<std::vector<int64_t>> replicas(cc.size());
-  bool with_replicas = false;
-  for (const ChannelCalibration* f : cc)
-    with_replicas = with_replicas || (f && !f->replicas.empty());
   // A window counts only if every pseudo-query in it could vote: whole-map null, one with a
   // best match in some channel (a pseudo-query whose exclusion leaves no candidate, on a
   // segment shorter than the exclusion, is no sample of an off-map place: its empty votes
@@ -668,12 +544,8 @@ Result<std::vector<std::vector<double>>> NullScores(const Calibration& calibrati
       if (last_without[p] >= static_cast<int64_t>(k0)) continue;
       scorer.Reset();
       for (size_t k = k0; k <= p; ++k) {
-        for (size_t c = 0; c < cc.size(); ++c) {
-          best[c] = cc[c] ? cc[c]->best[k] : kNoMatch;
-          replicas[c].clear();
-          if (cc[c] && k < cc[c]->replicas.size()) replicas[c] = cc[c]->replicas[k];
-        }
-        MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k], with_replicas ? &replicas : nullptr));
+        for (size_t c = 0; c < cc.size(); ++c) best[c] = cc[c] ? cc[c]->best[k] : kNoMatch;
+        MPR_RETURN_IF_ERROR(scorer.Push(best, &weight[k]));
       }
       const ConeDecision d =
           gate ? ConeScorer::DecideFromRuns(

@@ -90,7 +90,6 @@ ConeScorer::ConeScorer(ConeOptions options) : options_(std::move(options)) {
   for (double w : options_.weights) weight_sum_ += w;
   history_.assign(options_.weights.size(), std::vector<int64_t>(options_.n_q, kNoMatch));
   confidence_.assign(options_.weights.size(), std::vector<double>(options_.n_q, 1.0));
-  replicas_.assign(options_.weights.size(), std::vector<std::vector<int64_t>>(options_.n_q));
 }
 
 Result<ConeScorer> ConeScorer::Create(ConeOptions options) {
@@ -101,13 +100,9 @@ Result<ConeScorer> ConeScorer::Create(ConeOptions options) {
 void ConeScorer::Reset() {
   count_ = 0;
   for (auto& h : history_) std::fill(h.begin(), h.end(), kNoMatch);
-  for (auto& r : replicas_) {
-    for (auto& slot : r) slot.clear();
-  }
 }
 
-Status ConeScorer::Push(const std::vector<int64_t>& best, const std::vector<double>* confidence,
-                        const std::vector<std::vector<int64_t>>* replicas) {
+Status ConeScorer::Push(const std::vector<int64_t>& best, const std::vector<double>* confidence) {
   if (best.size() != history_.size()) {
     return Status::InvalidArgument("cone scorer: expected " + std::to_string(history_.size()) +
                                    " best matches, got " + std::to_string(best.size()));
@@ -132,60 +127,16 @@ Status ConeScorer::Push(const std::vector<int64_t>& best, const std::vector<doub
                                      std::to_string(options_.num_frames) + ")");
     }
   }
-  if (replicas != nullptr) {
-    if (replicas->size() != best.size()) {
-      return Status::InvalidArgument("cone scorer: expected " + std::to_string(best.size()) +
-                                     " replica lists, got " + std::to_string(replicas->size()));
-    }
-    for (size_t c = 0; c < best.size(); ++c) {
-      const std::vector<int64_t>& r = (*replicas)[c];
-      if (r.empty()) continue;
-      const std::string where = "cone scorer: replica of channel " + std::to_string(c) + " ";
-      if (best[c] == kNoMatch) return Status::InvalidArgument(where + "of no best match");
-      std::vector<int32_t> segments = {SegmentOf(best[c])};
-      for (const int64_t f : r) {
-        if (f < 0 || f >= options_.num_frames) {
-          return Status::InvalidArgument(where + std::to_string(f) + " outside [0, " +
-                                         std::to_string(options_.num_frames) + ")");
-        }
-        const int32_t s = SegmentOf(f);
-        if (std::find(segments.begin(), segments.end(), s) != segments.end()) {
-          return Status::InvalidArgument(where + std::to_string(f) + ": segment " +
-                                         std::to_string(s) + " already has a vote");
-        }
-        segments.push_back(s);
-      }
-    }
-  }
-  // Copy the replica lists first (the only step that can fail: allocation), then write the
-  // slot without any step that can, so a failure leaves the state unchanged.
-  std::vector<std::vector<int64_t>> copies;
-  if (replicas != nullptr) copies = *replicas;
   const int64_t slot = count_ % options_.n_q;
   for (size_t c = 0; c < best.size(); ++c) {
     history_[c][slot] = best[c];
     confidence_[c][slot] = confidence ? (*confidence)[c] : 1.0;
-    if (replicas != nullptr) {
-      replicas_[c][slot].swap(copies[c]);
-    } else {
-      replicas_[c][slot].clear();
-    }
   }
   ++count_;
   return Status::Ok();
 }
 
 int64_t ConeScorer::window_length() const { return std::min<int64_t>(options_.n_q, count_); }
-
-int64_t ConeScorer::VoteIn(size_t c, int64_t slot, int32_t segment) const {
-  const int64_t b = history_[c][slot];
-  if (b == kNoMatch) return kNoMatch;
-  if (SegmentOf(b) == segment) return b;
-  for (const int64_t r : replicas_[c][slot]) {
-    if (SegmentOf(r) == segment) return r;
-  }
-  return kNoMatch;
-}
 
 int32_t ConeScorer::SegmentOf(int64_t frame) const {
   const auto& st = options_.segment_starts;
@@ -201,32 +152,22 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
   const auto& st = options_.segment_starts;
 
   std::vector<Event> events;
-  size_t votes = 0;  // Best matches and their replicas in the window.
-  for (int c = 0; c < num_channels; ++c) {
-    for (int64_t k = i - w + 1; k <= i; ++k) votes += 1 + replicas_[c][k % options_.n_q].size();
-  }
-  events.reserve(2 * votes);
+  events.reserve(2 * num_channels * w);
   for (int c = 0; c < num_channels; ++c) {
     for (int64_t k = i - w + 1; k <= i; ++k) {
-      const int64_t slot = k % options_.n_q;
-      const int64_t best = history_[c][slot];
-      if (best == kNoMatch) continue;
+      const int64_t b = history_[c][k % options_.n_q];
+      if (b == kNoMatch) continue;
       const int64_t d = i - k;
-      const double q = confidence_[c][slot];
-      // The best match's interval in its segment, and each replica's in its own.
-      const std::vector<int64_t>& replicas = replicas_[c][slot];
-      for (size_t r = 0; r <= replicas.size(); ++r) {
-        const int64_t b = r == 0 ? best : replicas[r - 1];
-        const int32_t s = SegmentOf(b);
-        const int64_t seg_lo = st[s];
-        const int64_t seg_hi =
-            (s + 1 < static_cast<int32_t>(st.size()) ? st[s + 1] : options_.num_frames) - 1;
-        const int64_t lo = FirstAtOrAboveLower(seg_lo, seg_hi, b, d, options_.v_min);
-        const int64_t hi = LastAtOrBelowUpper(seg_lo, seg_hi, b, d, options_.v_max);
-        if (lo > hi) continue;
-        events.push_back({lo, c, q, +1});
-        events.push_back({hi + 1, c, -q, -1});
-      }
+      const int32_t s = SegmentOf(b);
+      const int64_t seg_lo = st[s];
+      const int64_t seg_hi =
+          (s + 1 < static_cast<int32_t>(st.size()) ? st[s + 1] : options_.num_frames) - 1;
+      const int64_t lo = FirstAtOrAboveLower(seg_lo, seg_hi, b, d, options_.v_min);
+      const int64_t hi = LastAtOrBelowUpper(seg_lo, seg_hi, b, d, options_.v_max);
+      if (lo > hi) continue;
+      const double q = confidence_[c][k % options_.n_q];
+      events.push_back({lo, c, q, +1});
+      events.push_back({hi + 1, c, -q, -1});
     }
   }
   if (events.empty()) return runs;
@@ -265,9 +206,8 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
   return runs;
 }
 
-ConeDecision ConeScorer::DecideFromRuns(
-    const std::vector<ScoreRun>& runs, int top_k, int64_t margin_radius_frames,
-    const std::function<bool(const ScoreRun& winner, const ScoreRun& run)>& same_place) {
+ConeDecision ConeScorer::DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
+                                        int64_t margin_radius_frames) {
   ConeDecision out;
   const ScoreRun* best = nullptr;
   for (const ScoreRun& r : runs) {
@@ -284,8 +224,7 @@ ConeDecision ConeScorer::DecideFromRuns(
   for (const ScoreRun& r : runs) {
     if (&r == best) continue;
     const bool outside = r.segment != best->segment || r.first < ex_lo || r.last > ex_hi;
-    const bool twin = outside && r.segment != best->segment && same_place && same_place(*best, r);
-    if (outside && !twin) out.runner_up_score = std::max(out.runner_up_score, r.score);
+    if (outside) out.runner_up_score = std::max(out.runner_up_score, r.score);
   }
   if (top_k > 0) {
     std::vector<const ScoreRun*> order;
@@ -316,8 +255,8 @@ std::vector<double> ConeScorer::ChannelSupport(int64_t frame) const {
     // multiples of 1/1024), then the same division by w.
     double count = 0.0;
     for (int64_t k = i - w + 1; k <= i; ++k) {
-      const int64_t b = VoteIn(static_cast<size_t>(c), k % options_.n_q, seg);
-      if (b == kNoMatch) continue;
+      const int64_t b = history_[c][k % options_.n_q];
+      if (b == kNoMatch || SegmentOf(b) != seg) continue;
       if (ConeContains(frame, b, i - k, options_.v_min, options_.v_max))
         count += confidence_[c][k % options_.n_q];
     }

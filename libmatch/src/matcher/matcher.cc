@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
-#include <functional>
 #include <limits>
 #include <sstream>
 #include <utility>
@@ -683,35 +682,11 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     return;
   }
   // A gated query's answer lies in its gate, whatever earlier votes in the window say.
-  const std::vector<ScoreRun> all = scorer.ScoreRuns();
-  const std::vector<ScoreRun> runs =
-      r->gated ? ConeScorer::RestrictRuns(all, r->gate_frames) : std::vector<ScoreRun>();
-  // With place votes the winner's twin in another survey is as convincing as the winner: a
-  // run there within the frames that show the winner's neighbourhood (SamePlaceFrames of the
-  // plateau widened by the margin radius, as a best match's twins are no rival) is the same
-  // place, no rival. Searched once per decision.
-  const int64_t m = options.margin_radius_frames;
-  std::vector<int64_t> twins;
-  bool twins_found = false;
-  auto twin = [&](const ScoreRun& w, const ScoreRun& x) {
-    if (!twins_found) {
-      twins = SamePlaceFrames(*view, w.segment, w.first - m, w.last + m,
-                              calibration->options.same_place_radius_m);
-      twins_found = true;
-    }
-    int64_t lo = std::numeric_limits<int64_t>::max(), hi = std::numeric_limits<int64_t>::min();
-    for (const int64_t t : twins) {
-      if (view->SegmentOf(t) != x.segment) continue;
-      lo = std::min(lo, t);
-      hi = std::max(hi, t);
-    }
-    return lo <= hi && x.first >= lo && x.last <= hi;
-  };
-  const bool place_votes =
-      options.decision == DecisionRule::kCalibrated && calibration->has_place_votes();
-  const ConeDecision d = ConeScorer::DecideFromRuns(
-      r->gated ? runs : all, options.top_k, m,
-      place_votes ? std::function<bool(const ScoreRun&, const ScoreRun&)>(twin) : nullptr);
+  const ConeDecision d =
+      r->gated
+          ? ConeScorer::DecideFromRuns(ConeScorer::RestrictRuns(scorer.ScoreRuns(), r->gate_frames),
+                                       options.top_k, options.margin_radius_frames)
+          : scorer.Decide(options.top_k, options.margin_radius_frames);
   r->best_frame = d.best_frame;
   r->score = d.best_score;
   r->runner_up_score = d.runner_up_score;
@@ -770,16 +745,7 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   }
   // The window records abstentions too (an empty gate leaves "undefined" for later queries).
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
-  // On a map that shows a place in several surveys each vote counts for it in all of them.
-  std::vector<std::vector<int64_t>> replicas;
-  const bool place_votes = calibrated && calibration->has_place_votes();
-  if (place_votes) {
-    replicas.resize(best.size());
-    for (size_t c = 0; c < best.size(); ++c) replicas[c] = calibration->PlaceVotes(best[c]);
-  }
-  if (Status s =
-          scorer.Push(best, calibrated ? &vote_weight : nullptr, place_votes ? &replicas : nullptr);
-      !s.ok()) {
+  if (Status s = scorer.Push(best, calibrated ? &vote_weight : nullptr); !s.ok()) {
     return ErrorResult(s, id);
   }
   r.query_index = scorer.queries_since_reset() - 1;

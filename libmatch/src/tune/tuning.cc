@@ -535,14 +535,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   for (const auto& q : problem.queries) {
     scorer.Reset();
     for (size_t i = 0; i < q.best.size(); ++i) {
-      // The matcher's place votes (Matcher::Impl::Match), from the same sample.
-      std::vector<std::vector<int64_t>> replicas;
-      const bool place_votes = calibrated && problem.calibration->has_place_votes();
-      if (place_votes) {
-        for (const int64_t b : q.best[i]) replicas.push_back(problem.calibration->PlaceVotes(b));
-      }
-      MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr,
-                                      place_votes ? &replicas : nullptr));
+      MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
         out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
         continue;

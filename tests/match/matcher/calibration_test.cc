@@ -766,33 +766,6 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
     }
   }
   CHECK(SamePlaceFrames(*view, 0, 0, 29, 0.0).empty());  // 0 = by frames alone.
-  // Place votes: per other segment that shows the frame's place, its nearest frame there.
-  for (double radius : {2.0, 5.0, 20.0}) {
-    for (int64_t f = 0; f < view->num_frames(); ++f) {
-      std::vector<int64_t> want;
-      const auto& e = view->easting_m();
-      const auto& n = view->northing_m();
-      auto dist = [&](int64_t g) {
-        return std::hypot(e[static_cast<size_t>(g)] - e[static_cast<size_t>(f)],
-                          n[static_cast<size_t>(g)] - n[static_cast<size_t>(f)]);
-      };
-      const int32_t seg = view->SegmentOf(f);
-      for (int64_t g : BruteSamePlace(*view, seg, f, f, radius)) {
-        if (!want.empty() && view->SegmentOf(want.back()) == view->SegmentOf(g)) {
-          if (dist(g) < dist(want.back())) want.back() = g;
-        } else {
-          want.push_back(g);
-        }
-      }
-      INFO("radius " << radius << " frame " << f);
-      CHECK(PlaceReplicas(*view, f, radius) == want);
-    }
-  }
-  CHECK(PlaceReplicas(*view, 12, 0.0).empty());
-  CHECK(PlaceReplicas(*view, -1, 20.0).empty());
-  CHECK(PlaceReplicas(*view, view->num_frames(), 20.0).empty());
-  CHECK(PlaceReplicas(*view, 5, 20.0).empty());      // No fix.
-  CHECK(PlaceReplicas(*view, 10, 5.0).size() == 2);  // Segments 1 and 2 show frame 10's place.
   // Symmetric: dense frame 10 (y = 30 m) reaches the sparse survey's frame at y = 47 m (17 m
   // away, beyond 5 m + its own half step of 1.5 m, within 5 m + the sparse frame's 20 m), as
   // that frame reaches it.
@@ -870,7 +843,6 @@ TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of 
   // as on the single survey, and never by frames alone.
   MatcherOptions mo = DescriptorOptions();
   mo.gnss_gating = false;
-  int with_margin = 0;  // Reports on the doubled map whose margin is not against the twin.
   auto count_reports = [&](const std::shared_ptr<const MapView>& v, double radius) {
     MatcherOptions o2 = mo;
     o2.calibration.same_place_radius_m = radius;
@@ -882,79 +854,14 @@ TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of 
       if (r.status == MatchStatus::kMatched) {
         ++reported;
         CHECK(std::abs(r.frame_index % n - j) <= 5);
-        if (v == view2) with_margin += r.margin > 0.1 * r.score;
       }
     }
     return reported;
   };
   const int single_reports = count_reports(view1, 20.0);
   CHECK(single_reports >= 40);
-  const int doubled_reports = count_reports(view2, 20.0);
-  CHECK(doubled_reports >= single_reports - 5);
-  // The place votes make the other survey's copy as convincing as the winner; it is the same
-  // place, so the margin is taken against the next place, as on one survey.
-  CHECK(with_margin >= doubled_reports * 9 / 10);
+  CHECK(count_reports(view2, 20.0) >= single_reports - 5);
   CHECK(count_reports(view2, 0.0) == 0);
-}
-
-TEST_CASE("on a map of two surveys a pseudo-gate holds both surveys' frames of its places",
-          "[calibration]") {
-  // A real gate near the route holds every survey's frames there, so with place votes a
-  // pseudo-gate must too: the shortest run of PseudoGate's frames (nearest to the
-  // pseudo-query first) whose places' frames in the other survey bring it to k frames,
-  // never a frame of the pseudo-query's own places in either survey.
-  std::mt19937_64 rng(25);
-  const map::RouteMap once = Map(rng, {120}, 3.0);
-  auto view1 = View(once);
-  auto view2 = View(Twice(once, 2.0));
-  const int64_t n = 120;
-  CalibrationOptions o;
-  o.max_gate_frames = 32;
-  for (const auto& view : {view1, view2}) {
-    auto cal = ComputeCalibration(*view, kChannels, o);
-    REQUIRE(cal.ok());
-    REQUIRE(AddGateNulls(*view, kChannels, &*cal).ok());
-    const bool doubled = view->segments().size() == 2;
-    const int64_t e = o.exclusion_radius_frames;
-    int checked = 0, with_twins = 0;
-    for (const GateNull& g : cal->gate_nulls) {
-      for (size_t i = 0; i < cal->frame.size(); ++i) {
-        const std::vector<int64_t>& gate = g.gate[i];
-        if (gate.empty()) continue;
-        const int64_t p = cal->frame[i];
-        const int32_t seg = view->SegmentOf(p);
-        INFO("k " << g.gate_frames << " pseudo-query " << p);
-        REQUIRE(std::is_sorted(gate.begin(), gate.end()));
-        REQUIRE(std::adjacent_find(gate.begin(), gate.end()) == gate.end());
-        const std::vector<int64_t> own_twins =
-            SamePlaceFrames(*view, seg, p - e, p + e, o.same_place_radius_m);
-        std::vector<int64_t> run, twins;
-        for (const int64_t j : gate) (view->SegmentOf(j) == seg ? run : twins).push_back(j);
-        // The run: consecutive frames just beyond the exclusion, at most k of them.
-        REQUIRE(!run.empty());
-        CHECK(static_cast<int64_t>(run.size()) <= g.gate_frames);
-        CHECK(run.back() - run.front() + 1 == static_cast<int64_t>(run.size()));
-        CHECK((run.front() == p + e + 1 || run.back() == p - e - 1));
-        CHECK(static_cast<int64_t>(gate.size()) >= g.gate_frames);
-        // The others: exactly the run's places in the other survey, none of p's own.
-        std::vector<int64_t> want;
-        for (const int64_t j : run) {
-          for (const int64_t t : SamePlaceFrames(*view, seg, j, j, o.same_place_radius_m)) {
-            if (!std::binary_search(own_twins.begin(), own_twins.end(), t)) want.push_back(t);
-          }
-        }
-        std::sort(want.begin(), want.end());
-        want.erase(std::unique(want.begin(), want.end()), want.end());
-        CHECK(twins == want);
-        for (const int64_t t : twins) CHECK(std::abs(t % n - p % n) > e);
-        if (!doubled) CHECK(static_cast<int64_t>(gate.size()) == g.gate_frames);
-        with_twins += !twins.empty();
-        ++checked;
-      }
-    }
-    CHECK(checked > 500);
-    CHECK((with_twins > 0) == doubled);
-  }
 }
 
 TEST_CASE("a sample drawn by frames alone is used only where no place can be shown twice",

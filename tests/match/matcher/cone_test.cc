@@ -413,30 +413,6 @@ TEST_CASE("of four channels, two agreeing are no consensus and three are", "[con
   CHECK(t->ConsensusScore(e.best_frame) == Approx(0.75));
 }
 
-TEST_CASE("the winner's twin in another survey is no rival when a same-place test says so",
-          "[cone]") {
-  // Segment 0 holds frames 0..99, segment 1 frames 100..199; the winner's place 10..12 is
-  // shown by 110..112 in segment 1, which the place votes make as convincing.
-  const std::vector<ScoreRun> runs = {
-      {10, 12, 0, 0.8}, {111, 113, 1, 0.8}, {150, 151, 1, 0.3}, {60, 60, 0, 0.2}};
-  const ConeDecision plain = ConeScorer::DecideFromRuns(runs, 0, 2);
-  CHECK(plain.best_frame == 10);
-  CHECK(plain.runner_up_score == 0.8);  // The twin counts as a rival without the test.
-  auto twin = [](const ScoreRun& w, const ScoreRun& r) {
-    // The winner's span shifted by 100 frames, widened by the margin radius 2.
-    return r.segment == 1 && r.first >= w.first + 100 - 2 && r.last <= w.last + 100 + 2;
-  };
-  const ConeDecision d = ConeScorer::DecideFromRuns(runs, 4, 2, twin);
-  CHECK(d.best_frame == 10);
-  CHECK(d.runner_up_score == 0.3);
-  // The top list still names both copies of the place.
-  REQUIRE(d.top.size() == 4);
-  CHECK(d.top[3].frame == 111);
-  // A run of the other survey beyond the twin's span is a rival.
-  const std::vector<ScoreRun> shifted = {{10, 12, 0, 0.8}, {116, 118, 1, 0.5}};
-  CHECK(ConeScorer::DecideFromRuns(shifted, 0, 2, twin).runner_up_score == 0.5);
-}
-
 TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {
   // A plateau of 12 equal frames (wider than the radius 5) and a lower rival run far away:
   // the runner-up is the rival, not another frame of the winning plateau.
@@ -550,102 +526,6 @@ TEST_CASE("cone options are validated with the field named", "[cone]") {
   CHECK_THAT(scorer->Push({7}).message(), Catch::Contains("outside [0, 5)"));
   CHECK_THAT(scorer->Push({1, 2}).message(), Catch::Contains("expected 1"));
   CHECK(scorer->queries_since_reset() == 0);
-}
-
-TEST_CASE("place votes (replicas in other segments) equal the dense formula", "[cone]") {
-  std::mt19937_64 rng(2026);
-  std::uniform_int_distribution<int> step(0, 1024);
-  std::uniform_real_distribution<double> u01(0.0, 1.0);
-  int with_replicas = 0;
-  for (int trial = 0; trial < 300; ++trial) {
-    const Scenario sc = RandomScenario(rng);
-    const ConeOptions& o = sc.options;
-    const int num_segments = static_cast<int>(o.segment_starts.size());
-    auto segment_end = [&](int s) {
-      return s + 1 < num_segments ? o.segment_starts[static_cast<size_t>(s) + 1] : o.num_frames;
-    };
-    // conf[k][c], replicas[k][c]: a random frame in about half of the other segments.
-    std::vector<std::vector<double>> conf(sc.best.size());
-    std::vector<std::vector<std::vector<int64_t>>> replicas(sc.best.size());
-    for (size_t k = 0; k < sc.best.size(); ++k) {
-      replicas[k].resize(o.weights.size());
-      for (size_t c = 0; c < o.weights.size(); ++c) {
-        conf[k].push_back(step(rng) / 1024.0);
-        const int64_t b = sc.best[k][c];
-        if (b == kNoMatch) continue;
-        for (int s = 0; s < num_segments; ++s) {
-          if (s == sc.segment_of[b] || u01(rng) < 0.5) continue;
-          const int64_t lo = o.segment_starts[static_cast<size_t>(s)];
-          replicas[k][c].push_back(
-              std::uniform_int_distribution<int64_t>(lo, segment_end(s) - 1)(rng));
-          ++with_replicas;
-        }
-      }
-    }
-    auto scorer = ConeScorer::Create(o);
-    auto plain = ConeScorer::Create(o);
-    REQUIRE((scorer.ok() && plain.ok()));
-    const std::vector<std::vector<int64_t>> none(o.weights.size());
-    double lambda_sum = 0;
-    for (double l : o.weights) lambda_sum += l;
-    for (size_t i = 0; i < sc.best.size(); ++i) {
-      REQUIRE(scorer->Push(sc.best[i], &conf[i], &replicas[i]).ok());
-      // Empty replica lists are the plain cone, bit for bit.
-      auto copy = *plain;
-      REQUIRE(plain->Push(sc.best[i], &conf[i]).ok());
-      REQUIRE(copy.Push(sc.best[i], &conf[i], &none).ok());
-      REQUIRE(Expand(copy.ScoreRuns(), sc) == Expand(plain->ScoreRuns(), sc));
-      const std::vector<double> got = Expand(scorer->ScoreRuns(), sc);
-      const int k0 = std::max(0, static_cast<int>(i) - o.n_q + 1);
-      const double w = static_cast<double>(static_cast<int>(i) - k0 + 1);
-      for (int j = 0; j < static_cast<int>(sc.segment_of.size()); ++j) {
-        // Dense: query k's vote in j's segment is its best match there or its replica there.
-        std::vector<double> support;
-        double num = 0;
-        for (size_t c = 0; c < o.weights.size(); ++c) {
-          double count = 0;
-          for (int k = k0; k <= static_cast<int>(i); ++k) {
-            std::vector<int64_t> votes = replicas[static_cast<size_t>(k)][c];
-            if (sc.best[static_cast<size_t>(k)][c] != kNoMatch)
-              votes.push_back(sc.best[static_cast<size_t>(k)][c]);
-            for (const int64_t b : votes) {
-              if (sc.segment_of[static_cast<size_t>(b)] != sc.segment_of[static_cast<size_t>(j)])
-                continue;
-              if (ConeContains(j, b, static_cast<int64_t>(i) - k, o.v_min, o.v_max))
-                count += conf[static_cast<size_t>(k)][c];
-            }
-          }
-          support.push_back(count / w);
-          num += o.weights[c] * (count / w);
-        }
-        INFO("trial " << trial << " query " << i << " frame " << j);
-        REQUIRE(got[static_cast<size_t>(j)] == num / lambda_sum);
-        REQUIRE(scorer->ChannelSupport(j) == support);
-      }
-    }
-  }
-  CHECK(with_replicas > 1000);
-
-  // Malformed replicas are refused and leave the scorer unchanged.
-  auto s = ConeScorer::Create(ConeOptions{3, 0.4, 2.5, {1.0, 1.0}, {0, 10, 20}, 30});
-  REQUIRE(s.ok());
-  const std::vector<std::vector<int64_t>> same_segment = {{3}, {}};
-  CHECK_FALSE(s->Push({2, 5}, nullptr, &same_segment).ok());
-  const std::vector<std::vector<int64_t>> twice = {{12, 15}, {}};
-  CHECK_FALSE(s->Push({2, 5}, nullptr, &twice).ok());
-  const std::vector<std::vector<int64_t>> of_nothing = {{}, {12}};
-  CHECK_FALSE(s->Push({2, kNoMatch}, nullptr, &of_nothing).ok());
-  const std::vector<std::vector<int64_t>> outside = {{30}, {}};
-  CHECK_FALSE(s->Push({2, 5}, nullptr, &outside).ok());
-  const std::vector<std::vector<int64_t>> one_list = {{12}};
-  CHECK_FALSE(s->Push({2, 5}, nullptr, &one_list).ok());
-  CHECK(s->queries_since_reset() == 0);
-  const std::vector<std::vector<int64_t>> good = {{12, 25}, {}};
-  REQUIRE(s->Push({2, 5}, nullptr, &good).ok());
-  // Frame 12 (segment 1) gets channel 0's vote through the replica; segment 0 both votes.
-  CHECK(s->ChannelSupport(12) == std::vector<double>{1.0, 0.0});
-  CHECK(s->ChannelSupport(2) == std::vector<double>{1.0, 0.0});
-  CHECK(s->ChannelSupport(5) == std::vector<double>{0.0, 1.0});
 }
 
 }  // namespace mpr::match

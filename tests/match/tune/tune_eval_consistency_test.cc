@@ -246,8 +246,8 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   // use it. Vote weights are recorded from the matcher's results (as ComputeQueryMatches does).
   // With the default sample the 40-frame map is too short for gate nulls (gated queries take
   // the whole-map rule); with a small exclusion its gates of 7-8 frames use them.
-  // On the doubled map (two surveys of the route) every vote also counts for its place in the
-  // other survey (place votes, Calibration::PlaceVotes): the tuner must push the same ones.
+  // On the doubled map (two surveys of the route) the same-place rule (calibration.h) shapes
+  // the sample and the rivals: the tuner must still decide as the matcher.
   const bool small_exclusion = GENERATE(false, true);
   const bool doubled = GENERATE(false, true);
   CalibrationOptions co;
@@ -274,7 +274,6 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       auto problem = MakeTuningProblem(**view, mo);
       REQUIRE(problem.ok());
       REQUIRE(problem->calibration != nullptr);
-      CHECK(problem->calibration->has_place_votes() == doubled);
       TuningProblem& p = *problem;
       p.queries.resize(1);
       const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
@@ -316,10 +315,7 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
           CHECK(o.score == results[i].confidence);
         }
       }
-      // Not a vacuous comparison. (On the doubled map with the small exclusion half the
-      // pseudo-queries have no pseudo-gate of 16 frames, so the gates of 10-14 frames meet 17
-      // null windows: the confidence cannot exceed 17/18 < 0.95.)
-      if (n_q <= 4 && (threshold < 0.9 || !(doubled && small_exclusion))) CHECK(reported > 0);
+      if (n_q <= 4) CHECK(reported > 0);  // Not a vacuous comparison.
       EvaluationOptions eo;
       eo.tolerance = 0;
       auto e = Evaluate(results, p.queries[0].ground_truth, eo);

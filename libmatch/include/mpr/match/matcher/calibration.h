@@ -61,12 +61,7 @@
 // sought in the whole map, as an ungated query's (Matcher: a rival among a gate's few frames
 // outside the neighbourhood would make that null lenient). These gate nulls need only the
 // map's descriptors near each pseudo-query (no search of the whole map), so they are derived
-// when a matcher or tuner starts, not stored (AddGateNulls). On a map whose segments show one
-// place several times (two surveys of a route) a real gate holds every survey's frames there
-// and the cone counts a vote for its place in all of them (place votes: AddPlaceReplicas), so
-// a pseudo-gate holds them too: the shortest run of the k frames above, nearest first, that
-// with the frames of other segments showing its places (never those showing the
-// pseudo-query's own) holds at least k frames; bands leave those own frames out as well.
+// when a matcher or tuner starts, not stored (AddGateNulls).
 //
 // Pure functions over a MapView; thread-safe; no state.
 #pragma once
@@ -143,10 +138,6 @@ struct ChannelCalibration {
   /// sample: its ratio of 1 would count as "less distinctive than any match" and inflate
   /// every real vote weight.
   std::vector<float> sorted;
-  /// Empty, or parallel to `best`: the place votes of each best match (PlaceReplicas) that lie
-  /// outside its pseudo-query's exclusion, pushed with it into the null's cone as the matcher
-  /// pushes a query's (AddPlaceReplicas). Derived from the map, never stored.
-  std::vector<std::vector<int64_t>> replicas;
 };
 
 /// `channel.ratio` of the entries whose best match is not kNoMatch, sorted ascending.
@@ -156,10 +147,8 @@ std::vector<float> SortedRatios(const ChannelCalibration& channel);
 /// Calibration::frame.
 struct GateNull {
   int64_t gate_frames = 0;  ///< k: frames per pseudo-gate.
-  /// Each pseudo-query's pseudo-gate, sorted frame indices: gate_frames consecutive frames
-  /// (on a map of several surveys: the shortest run of them that, with the other segments'
-  /// frames of its places, holds at least gate_frames; see top), or empty when its segment
-  /// holds no run of gate_frames frames outside its exclusion, or when a channel's
+  /// Each pseudo-query's pseudo-gate, sorted frame indices: gate_frames consecutive frames,
+  /// or empty when its segment holds no such run outside its exclusion, or when a channel's
   /// best pseudo-gate frame has fewer than 2 x gate_band_frames band frames left by the
   /// exclusion (the pseudo-query abstains: it is in no null ratio and no null window; a band
   /// of fewer frames would make the null more lenient than a query's full band).
@@ -181,18 +170,8 @@ struct Calibration {
   /// some segment holds such a pseudo-gate); empty until AddGateNulls. Derived from the map,
   /// never stored.
   std::vector<GateNull> gate_nulls;
-  /// The place votes of every map frame (PlaceReplicas with options.same_place_radius_m), as
-  /// offsets (num_frames + 1) into place_frames; both empty when a map has fewer than two
-  /// positioned segments or the radius is 0 (no frame has any). Filled by AddPlaceReplicas:
-  /// derived from the map, never stored. The matcher and the tuner push these with every
-  /// calibrated vote, so they count the same votes.
-  std::vector<int64_t> place_offsets;
-  std::vector<int64_t> place_frames;
 
   const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
-  bool has_place_votes() const { return !place_offsets.empty(); }
-  /// The place votes of `frame` (empty for kNoMatch, a frame out of range, or none).
-  std::vector<int64_t> PlaceVotes(int64_t frame) const;
   /// Index into gate_nulls for a gate of `gate_size` frames (the smallest k >= gate_size), or
   /// -1: no gate (gate_size <= 0), a gate larger than options.max_gate_frames or than every
   /// gate null (the map's segments are too short for one), or no gate nulls.
@@ -211,27 +190,17 @@ bool BandIsFull(int64_t first, int64_t end, int64_t best, int64_t rival_radius, 
 
 /// The band of a gated best match (see top): the 2 x `band` frames of `best`'s segment nearest
 /// to it with |j - best| > rival_radius (the earlier first at equal offsets), leaving out the
-/// frames within `exclude_radius` of `exclude_center` (exclude_center < 0: none) and those of
-/// `exclude_frames` (sorted; nullptr: none); fewer when the segment holds fewer. Ascending.
+/// frames within `exclude_radius` of `exclude_center` (exclude_center < 0: none); fewer when
+/// the segment holds fewer. Ascending.
 std::vector<int64_t> BandFrames(const MapView& view, int64_t best, int64_t rival_radius,
                                 int64_t band, int64_t exclude_center = -1,
-                                int64_t exclude_radius = 0,
-                                const std::vector<int64_t>* exclude_frames = nullptr);
+                                int64_t exclude_radius = 0);
 
 /// Fills calibration->gate_nulls (replacing any) from the map's descriptors for `channels`
 /// (canonical names; the stored sample may hold more, e.g. for a view opened with fewer
-/// channels), with the pseudo-gates of several surveys where the sample's
-/// same_place_radius_m > 0 and the map has two or more positioned segments (see top). Fails
-/// if the view lacks one of them.
+/// channels). Fails if the view lacks one of them.
 Status AddGateNulls(const MapView& view, const std::vector<std::string>& channels,
                     Calibration* calibration);
-
-/// Fills place_offsets / place_frames and the `replicas` of every channel of the sample and of
-/// its gate nulls (replacing any), when the sample's same_place_radius_m > 0 and the map has
-/// two or more positioned segments (else clears them): the place votes of every frame, and
-/// those of each pseudo-query's best match that lie outside its exclusion (its own places are
-/// never its votes, in any segment). Costs one SamePlaceFrames search per map frame.
-void AddPlaceReplicas(const MapView& view, Calibration* calibration);
 
 /// Which null sample ResolveCalibration takes for `channels` and cone window `n_q`: the
 /// view's stored one if it covers every channel and its MaxWindow >= n_q, else one drawn
@@ -251,8 +220,7 @@ SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& c
                           const CalibrationOptions& options, int n_q);
 
 /// The matcher's and the tuner's one choice of null sample (ChooseSample), with its gate
-/// nulls and place votes added (AddGateNulls, AddPlaceReplicas); the choice itself in
-/// *chosen if given.
+/// nulls added; the choice itself in *chosen if given.
 Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     const MapView& view, const std::vector<std::string>& channels,
     const CalibrationOptions& options, int n_q, SampleChoice* chosen = nullptr);
@@ -267,15 +235,6 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
 /// same segment are never included: a loop within one segment is not detected.
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m);
-
-/// The place votes of `frame` (ConeScorer::Push's replicas): for every other segment that shows
-/// its place (SamePlaceFrames of the frame alone), the frame of that segment whose position is
-/// nearest to it (the lowest index on a tie), in increasing frame order (one per segment).
-/// Empty where SamePlaceFrames is: radius_m <= 0, fewer than two positioned segments, a frame
-/// without a position or out of range. With them the calibrated cone counts a vote for the
-/// place in every survey that shows it, so that channels whose best matches fall in different
-/// surveys of one route support the same place.
-std::vector<int64_t> PlaceReplicas(const MapView& view, int64_t frame, double radius_m);
 
 /// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought
 /// among `candidates` (sorted frame indices; nullptr = all frames) outside the best match's

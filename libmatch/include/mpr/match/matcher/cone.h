@@ -18,7 +18,6 @@
 #pragma once
 
 #include <cstdint>
-#include <functional>
 #include <vector>
 
 #include "mpr/map/core/status.h"
@@ -99,17 +98,8 @@ class ConeScorer {
   /// a frame index in [0, num_frames). `confidence` (optional, one per channel, in [0, 1])
   /// weighs each vote: S_c then counts sum of confidences instead of votes. nullptr = every
   /// vote weighs 1 (the paper's cone, bit for bit). Use multiples of 1/1024 for exact sums.
-  /// `replicas` (optional, one list per channel) are the place votes of a map that shows a
-  /// place in several segments (two surveys of one route): replicas[c] holds, for at most one
-  /// frame per segment other than best[c]'s, the frame that shows best[c]'s place there
-  /// (PlaceReplicas, calibration.h), and is empty when best[c] is kNoMatch. Each replica votes
-  /// with best[c]'s weight for its interval in its own segment, so S_c(i, j) counts query k's
-  /// vote at j if best[c] or its replica lies in j's segment (never twice: one per segment).
-  /// nullptr = no replicas (the paper's cone per segment).
-  /// Fails (state unchanged) on a wrong size, index or confidence, or a replica in best[c]'s
-  /// segment, in a segment given twice, or of an undefined best match.
-  Status Push(const std::vector<int64_t>& best, const std::vector<double>* confidence = nullptr,
-              const std::vector<std::vector<int64_t>>* replicas = nullptr);
+  /// Fails (state unchanged) on a wrong size, index or confidence.
+  Status Push(const std::vector<int64_t>& best, const std::vector<double>* confidence = nullptr);
 
   /// Queries pushed since the last Reset (the current query is number count-1).
   int64_t queries_since_reset() const { return count_; }
@@ -124,12 +114,8 @@ class ConeScorer {
   /// margin_radius_frames >= 0.
   ConeDecision Decide(int top_k, int64_t margin_radius_frames) const;
   /// The same, from runs already computed by ScoreRuns() (or restricted by RestrictRuns).
-  /// `same_place` (optional): true if `run`, of another segment than the winning plateau
-  /// `winner`, shows the winner's place (a map of two surveys: the winner's twin, which the
-  /// place votes make as convincing as the winner); such a run is no rival for the margin.
-  static ConeDecision DecideFromRuns(
-      const std::vector<ScoreRun>& runs, int top_k, int64_t margin_radius_frames,
-      const std::function<bool(const ScoreRun& winner, const ScoreRun& run)>& same_place = nullptr);
+  static ConeDecision DecideFromRuns(const std::vector<ScoreRun>& runs, int top_k,
+                                     int64_t margin_radius_frames);
   /// The score function of `runs` restricted to `frames` (sorted ascending, unique): the
   /// frames of `frames` that lie in a run, as maximal runs of consecutive frames of equal score
   /// and segment. With a GNSS gate's candidates this keeps the decision inside the gate: the
@@ -165,11 +151,6 @@ class ConeScorer {
   // history_[c][slot]: best match of query q in slot q % n_q.
   std::vector<std::vector<int64_t>> history_;
   std::vector<std::vector<double>> confidence_;  // Vote weight of each history_ entry.
-  // replicas_[c][slot]: the place votes of history_[c][slot] in other segments.
-  std::vector<std::vector<std::vector<int64_t>>> replicas_;
-  // The vote of channel c's query in `slot` that lies in `segment` (the best match or its
-  // replica there), or kNoMatch.
-  int64_t VoteIn(size_t c, int64_t slot, int32_t segment) const;
 };
 
 }  // namespace mpr::match

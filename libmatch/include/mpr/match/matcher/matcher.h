@@ -197,9 +197,7 @@ struct MatchResult {
   double score = 0.0;  ///< S(i, j*) in [0, 1] (0 if no frame has votes).
   /// Highest S(i, j) over frames outside the winner's neighbourhood (another segment, or more
   /// than margin_radius_frames from j*); 0 if none. A second frame of the same plateau as j* is
-  /// not a rival, which is why this is not simply the second-highest frame; nor, under the
-  /// calibrated decision on a map of several surveys (place votes), a run of another segment
-  /// within the frames that show the winner's neighbourhood there (SamePlaceFrames).
+  /// not a rival, which is why this is not simply the second-highest frame.
   double runner_up_score = 0.0;
   double margin = 0.0;  ///< score - runner_up_score, >= 0.
   /// Calibrated decision: the consensus score of j* (ConeScorer::ConsensusScore), in
