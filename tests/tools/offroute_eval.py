@@ -111,6 +111,14 @@ def derived_database(tools, datasets, name, images, work, recipe):
     return (track, speed, interval, radius) + read_manifest(db_manifest)
 
 
+def write_beside(manifest, out):
+    """Writes `manifest` with the beside recipe's fixes (beside_rows) to `out`; returns out."""
+    head, rows = read_manifest(manifest)
+    with open(out, "w") as f:
+        f.write("".join(head) + "".join(beside_rows(head, rows)))
+    return out
+
+
 def beside_rows(head, rows):
     """Query rows of the "beside" recipe: the second half walks back 8 m east of the first."""
     cols = [l for l in head if not l.startswith("#")][0].strip().split(",")
@@ -236,13 +244,12 @@ def main():
             if recipe == "beside" and gnss:
                 # Real fixes (the database's; the query's with their noise): the second half of
                 # the query walk takes the first half's fixes, reversed and moved 8 m east.
-                q_head, q_rows = read_manifest(base_query)
-                query_input = os.path.join(work, f"{name}_beside_q_manifest.csv")
-                with open(query_input, "w") as f:
-                    f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
+                query_input = write_beside(base_query,
+                                           os.path.join(work, f"{name}_beside_q_manifest.csv"))
             elif recipe in ("twice", "twice_gated", "twice_beside"):
                 # The first half with fixes, and a derived night survey of it whose fixes are
-                # a second pass's (seeded noise); queries without fixes (a plain list).
+                # a second pass's (seeded noise); queries without fixes (twice), with them
+                # (twice_gated) or as the beside walker (twice_beside).
                 night_manifest = os.path.join(work, f"{name}_twice_night_manifest.csv")
                 sigma = query_noise_sigma_m(a.datasets)
                 if gnss:
@@ -271,10 +278,8 @@ def main():
                     derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
                                      query_input, noise_m=sigma, seed=20261218)
                 if recipe == "twice_beside":  # The second half walks back beside the first.
-                    q_head, q_rows = read_manifest(query_input)
-                    query_input = os.path.join(work, f"{name}_twice_beside_q_manifest.csv")
-                    with open(query_input, "w") as f:
-                        f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
+                    query_input = write_beside(
+                        query_input, os.path.join(work, f"{name}_twice_beside_q_manifest.csv"))
             elif recipe == "beside":
                 if name not in DERIVED_GNSS:
                     print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
@@ -284,10 +289,8 @@ def main():
                 q_manifest = os.path.join(work, f"{name}_beside_q_derived.csv")
                 derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
                                  q_manifest, noise_m=query_noise_sigma_m(a.datasets), seed=20261218)
-                q_head, q_rows = read_manifest(q_manifest)
-                query_input = os.path.join(work, f"{name}_beside_q_manifest.csv")
-                with open(query_input, "w") as f:
-                    f.write("".join(q_head) + "".join(beside_rows(q_head, q_rows)))
+                query_input = write_beside(q_manifest,
+                                           os.path.join(work, f"{name}_beside_q_manifest.csv"))
                 gnss = (None, None, radius, interval)
             kept = parts(recipe, len(db))
             prefix = os.path.join(work, f"{name}_{recipe}")

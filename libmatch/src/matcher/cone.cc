@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <functional>
 #include <string>
 #include <utility>
@@ -267,14 +268,16 @@ std::vector<double> ConeScorer::ChannelSupport(int64_t frame) const {
 
 double ConeScorer::ConsensusScore(int64_t frame) const {
   const std::vector<double> support = ChannelSupport(frame);
-  // The supports of the channels that count, highest first; the cap is the support of the
-  // channel that completes a strict majority of them.
+  // The supports of the channels that count; the cap is the (m/2+1)-th highest of the m, the
+  // support of the channel that completes a strict majority of them.
   std::vector<double> counted;
   for (size_t c = 0; c < support.size(); ++c) {
     if (options_.weights[c] > 0) counted.push_back(support[c]);
   }
-  std::sort(counted.begin(), counted.end(), std::greater<double>());
-  const double cap = counted.empty() ? 0.0 : counted[counted.size() / 2];
+  const auto kth = counted.begin() + static_cast<std::ptrdiff_t>(counted.size() / 2);
+  if (!counted.empty())
+    std::nth_element(counted.begin(), kth, counted.end(), std::greater<double>());
+  const double cap = counted.empty() ? 0.0 : *kth;
   double num = 0.0;
   for (size_t c = 0; c < support.size(); ++c) {
     num += options_.weights[c] * std::min(support[c], cap);
