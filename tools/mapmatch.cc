@@ -156,6 +156,11 @@ void PrintEvaluation(const mpr::match::Evaluation& e) {
               Fmt(e.false_alarm_rate).c_str());
   std::printf("  in-map precision %s, in-map recall %s\n", Fmt(e.inmap_precision).c_str(),
               Fmt(e.inmap_recall).c_str());
+  std::printf(
+      "  with hindsight (this walk's best threshold, FA <= %s, in-map precision >= %s):"
+      " in-map recall %s at threshold %s\n",
+      Fmt(e.goal_max_false_alarm_rate).c_str(), Fmt(e.goal_min_inmap_precision).c_str(),
+      Fmt(e.hindsight_inmap_recall).c_str(), Fmt(e.hindsight_threshold).c_str());
   std::printf("literature (a wrong in-map report is an FP and a miss)\n");
   std::printf("  precision %s, recall %s, f1 %s, AP %s, recall@100%%P %s\n",
               Fmt(e.lit_precision).c_str(), Fmt(e.lit_recall).c_str(), Fmt(e.lit_f1).c_str(),
@@ -426,7 +431,7 @@ int main(int argc, char** argv) {
   auto* plot = app.add_option("--plot", a.plot, "Query-by-database picture (PNG)");
   auto* pr = app.add_option("--pr-curve", a.pr_curve, "Precision-recall curve (PNG)");
   auto* json = app.add_flag("--json", a.json, "Print the evaluation as one JSON object on stdout");
-  auto* null_summary = app.add_flag(
+  app.add_flag(
       "--null-summary", a.null_summary,
       "Calibrated decision: print the null of the ungated consensus score per window length "
       "(windows, quantiles, the score a query must beat to pass the threshold) for the "

@@ -41,6 +41,11 @@ gets an empty gate ("no_candidates"), one whose gate still holds map frames (nea
 the mapped part) must be refused from the visual evidence. The "gate" column counts the
 not-in-map queries by outcome: empty gate / refused visually / reported (a false alarm), and
 how many of them had a non-empty gate.
+The hindR column is the in-map recall of this walk's best threshold chosen with hindsight (its
+own ground truth) under the goals, false-alarm rate <= 0.02 and in-map precision >= 0.98
+(mapmatch's "hindsight" figure): the most any fixed threshold on that decision's score could
+give on this walk, so inR against hindR is what the default threshold costs, and hindR against
+R@1 what the score's ranking costs.
 Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor,nordland]
        [--decisions calibrated,paper] [--json OUT] [--work DIR] [--reuse-maps]
        [--mapmatch-arg=ARG ...] [--channels LIST]
@@ -216,7 +221,7 @@ def main():
     os.makedirs(work, exist_ok=True)
     rows = []
     print(f"{'dataset':14} {'recipe':6} {'decision':10} {'off':>4} {'FA rate':>8} {'inP':>6} "
-          f"{'inR':>6} {'R@1':>6} {'R@5':>6} {'R@10':>6} {'litAP':>6} {'R@100P':>6} "
+          f"{'inR':>6} {'hindR':>6} {'R@1':>6} {'R@5':>6} {'R@10':>6} {'litAP':>6} {'R@100P':>6} "
           f"{'paperP':>6} {'paperR':>6} {'gate e/v/r (near)':17} leave->NIM  rejoin->ok")
     for name in a.names.split(","):
         folder, dbl, ql, tol, channels, build_args, gnss = DATASETS[name]
@@ -374,7 +379,8 @@ def main():
                                             for d in e[k]) or "-"
                 print(f"{name:14} {recipe:6} {decision:10} {e['num_not_in_map']:4d} "
                       f"{f(e['false_alarm_rate']):>8} {f(e['inmap_precision'])} "
-                      f"{f(e['inmap_recall'])} {f(lit['recall_at'].get('1'))} "
+                      f"{f(e['inmap_recall'])} {f(e['hindsight']['inmap_recall'])} "
+                      f"{f(lit['recall_at'].get('1'))} "
                       f"{f(lit['recall_at'].get('5'))} {f(lit['recall_at'].get('10'))} "
                       f"{f(lit['average_precision'])} {f(lit['recall_at_100p'])} "
                       f"{f(e['precision'])} {f(e['recall'])} "

@@ -55,6 +55,14 @@ Status EvaluationOptions::Validate() const {
                                      "] = " + std::to_string(recall_at[i]) + " must be >= 1");
     }
   }
+  for (const auto& [name, v] :
+       {std::pair<const char*, double>{"goal_max_false_alarm_rate", goal_max_false_alarm_rate},
+        {"goal_min_inmap_precision", goal_min_inmap_precision}}) {
+    if (!(v >= 0.0 && v <= 1.0)) {
+      return Status::InvalidArgument(std::string(name) + " = " + map::Num(v) +
+                                     " must be in [0, 1]");
+    }
+  }
   return Status::Ok();
 }
 
@@ -204,6 +212,26 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
     e.auc_pr = ap.value();
     e.lit_average_precision = lit_ap.value();
   }
+  // The best threshold with hindsight under the goals. Counts, not rates, are compared (a
+  // rate of exactly the goal passes; FA <= rate * off-route queries, TP >= p * reports).
+  e.goal_max_false_alarm_rate = options.goal_max_false_alarm_rate;
+  e.goal_min_inmap_precision = options.goal_min_inmap_precision;
+  if (e.num_in_map > 0) {
+    e.hindsight_inmap_recall = 0.0;
+    for (const SweepStep& st : steps) {
+      const bool safe = e.num_not_in_map == 0 || static_cast<double>(st.false_alarms) <=
+                                                     options.goal_max_false_alarm_rate *
+                                                         static_cast<double>(e.num_not_in_map);
+      const bool precise =
+          static_cast<double>(st.tp) >=
+          options.goal_min_inmap_precision * static_cast<double>(st.reported_in_map);
+      const double recall = static_cast<double>(st.tp) / static_cast<double>(e.num_in_map);
+      if (safe && precise && st.tp > 0 && recall > e.hindsight_inmap_recall) {
+        e.hindsight_inmap_recall = recall;
+        e.hindsight_threshold = st.next_score;
+      }
+    }
+  }
   return e;
 }
 
@@ -248,6 +276,10 @@ nlohmann::json EvaluationToJson(const Evaluation& e, bool with_curve) {
   lit["recall_at_100p"] = NumOrNull(e.lit_recall_at_100p);
   lit["recall_at"] = rk;
   j["literature"] = lit;
+  j["hindsight"] = {{"inmap_recall", NumOrNull(e.hindsight_inmap_recall)},
+                    {"threshold", NumOrNull(e.hindsight_threshold)},
+                    {"max_false_alarm_rate", e.goal_max_false_alarm_rate},
+                    {"min_inmap_precision", e.goal_min_inmap_precision}};
   auto delays = [](const std::vector<TransitionDelay>& v) {
     nlohmann::json a = nlohmann::json::array();
     for (const TransitionDelay& d : v)

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <random>
 
 #include <catch2/catch.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -102,6 +103,93 @@ TEST_CASE("evaluation of a hand-computed example", "[eval]") {
   }
   CHECK(j["pr_curve"].size() == 6);
   CHECK(j["recall_at"]["2"] == Approx(5.0 / 6.0));
+}
+
+TEST_CASE("the hindsight recall is the best threshold under the goals", "[eval]") {
+  // Default goals (FA <= 0.02 of 2 off-route queries: none; in-map precision >= 0.98): only
+  // the top point (q0, q4 at 0.9) qualifies; the next adds q1's wrong report.
+  auto e = Evaluate(HandOutcomes(), HandGroundTruth(), EvaluationOptions{1});
+  REQUIRE(e.ok());
+  CHECK(e->hindsight_inmap_recall == Approx(2.0 / 6.0));
+  CHECK(e->hindsight_threshold == Approx(0.8));
+  // One false alarm allowed, precision >= 0.6: down to q2 at 0.1 (TP 4 of 5 in-map reports,
+  // FA 1); q6 at 0.05 would be the second false alarm.
+  EvaluationOptions loose{1};
+  loose.goal_max_false_alarm_rate = 0.5;
+  loose.goal_min_inmap_precision = 0.6;
+  e = Evaluate(HandOutcomes(), HandGroundTruth(), loose);
+  REQUIRE(e.ok());
+  CHECK(e->hindsight_inmap_recall == Approx(4.0 / 6.0));
+  CHECK(e->hindsight_threshold == Approx(0.05));
+  const auto j = EvaluationToJson(*e);
+  CHECK(j["hindsight"]["inmap_recall"] == Approx(4.0 / 6.0));
+  CHECK(j["hindsight"]["max_false_alarm_rate"] == Approx(0.5));
+  // No point qualifies: recall 0, no threshold; no in-map query: NaN.
+  map::GroundTruth gt;
+  gt.true_db = {{3}, {}};
+  e = Evaluate({Out(true, 9, 0.9, {9}), Out(true, 3, 0.5, {3})}, gt);
+  REQUIRE(e.ok());
+  CHECK(e->hindsight_inmap_recall == 0.0);
+  CHECK(std::isnan(e->hindsight_threshold));
+  CHECK(EvaluationToJson(*e)["hindsight"]["threshold"].is_null());
+  gt.true_db = {{}, {}};
+  e = Evaluate({Out(true, 9, 0.9, {9}), Out(false, -1, 0, {})}, gt);
+  REQUIRE(e.ok());
+  CHECK(std::isnan(e->hindsight_inmap_recall));
+  EvaluationOptions bad;
+  bad.goal_min_inmap_precision = 1.5;
+  CHECK(bad.Validate().code() == map::StatusCode::kInvalidArgument);
+  CHECK(bad.Validate().message().find("goal_min_inmap_precision") != std::string::npos);
+}
+
+TEST_CASE("the hindsight recall equals a brute-force search over thresholds", "[eval]") {
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int n = 1 + static_cast<int>(rng() % 30);
+    map::GroundTruth gt;
+    std::vector<QueryOutcome> out;
+    for (int q = 0; q < n; ++q) {
+      const bool in_map = rng() % 3 != 0;
+      gt.true_db.push_back(in_map ? std::vector<int64_t>{q} : std::vector<int64_t>{});
+      const bool has_best = rng() % 8 != 0;
+      const int64_t frame = has_best ? (rng() % 4 == 0 ? q + 7 : q) : -1;
+      // Few distinct scores, so ties are common.
+      const double score = has_best ? static_cast<double>(1 + rng() % 6) / 8.0 : 0.0;
+      out.push_back(Out(rng() % 2 == 0, frame, score, {}));
+    }
+    EvaluationOptions opt{0};
+    opt.goal_max_false_alarm_rate = static_cast<double>(rng() % 4) / 10.0;
+    opt.goal_min_inmap_precision = 0.5 + static_cast<double>(rng() % 6) / 10.0;
+    auto e = Evaluate(out, gt, opt);
+    REQUIRE(e.ok());
+    // The matcher's rule, score > t, for t just below every score and at the top.
+    int64_t in_map = 0, off = 0;
+    for (int q = 0; q < n; ++q) (gt.true_db[q].empty() ? off : in_map) += 1;
+    double best = in_map > 0 ? 0.0 : std::nan("");
+    for (int k = 0; k <= 8 && in_map > 0; ++k) {
+      const double t = static_cast<double>(k) / 8.0 - 1e-9;
+      int64_t tp = 0, wrong = 0, fa = 0;
+      for (int q = 0; q < n; ++q) {
+        if (out[q].best_frame < 0 || !(out[q].score > t)) continue;
+        if (gt.true_db[q].empty()) {
+          ++fa;
+        } else if (out[q].best_frame == q) {
+          ++tp;
+        } else {
+          ++wrong;
+        }
+      }
+      const bool safe = off == 0 || fa <= opt.goal_max_false_alarm_rate * off;
+      const bool precise = tp >= opt.goal_min_inmap_precision * (tp + wrong);
+      if (safe && precise && tp > 0) best = std::max(best, static_cast<double>(tp) / in_map);
+    }
+    INFO("trial " << trial);
+    if (std::isnan(best)) {
+      CHECK(std::isnan(e->hindsight_inmap_recall));
+    } else {
+      CHECK(e->hindsight_inmap_recall == Approx(best));
+    }
+  }
 }
 
 TEST_CASE("evaluation 0/0 cases are defined", "[eval]") {

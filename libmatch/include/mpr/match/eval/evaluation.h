@@ -34,6 +34,14 @@
 //    queries; inmap_recall = correct reports / in-map queries (NaN when the denominators are 0).
 //    frames_to_not_in_map / frames_to_relocalise: per transition of the ground truth (leaving /
 //    rejoining the map), frames until the first unreported / first correct query.
+//  - Hindsight: hindsight_inmap_recall is the largest in-map recall of any operating point of
+//    the curve (any threshold) whose false-alarm rate is <= goal_max_false_alarm_rate and whose
+//    in-map precision (TP / reports on in-map queries) is >= goal_min_inmap_precision; 0 when no
+//    point meets both (reporting nothing is always safe), NaN when P = 0. hindsight_threshold
+//    is a matcher threshold giving it (PrPoint::threshold; NaN when the recall is 0). The
+//    threshold is chosen with this walk's own ground truth, so no decision can promise more on
+//    this walk from these scores: it separates what the score ranks from what the decision's
+//    fixed threshold keeps (a walk without not-in-map queries has no false-alarm limit).
 //  - The literature's counting (VPR-Bench, Lowry et al. 2016) beside the paper's: a wrong report
 //    on an in-map query is an FP *and* a miss, so lit_recall = TP / P (= inmap_recall),
 //    lit_f1 from lit_precision (= precision) and lit_recall, lit_average_precision and
@@ -74,6 +82,10 @@ struct EvaluationOptions {
   int tolerance = 5;  ///< Accepted frames: true index +- tolerance, frames, >= 0 (paper 5).
   /// K values of recall@K, each >= 1 (1 and 5 are always reported as recall_at_1/_5).
   std::vector<int> recall_at = {1, 5};
+  /// Goals of the hindsight figure: false-alarm rate at most this, in [0, 1].
+  double goal_max_false_alarm_rate = 0.02;
+  /// ... and in-map precision at least this, in [0, 1].
+  double goal_min_inmap_precision = 0.98;
 
   Status Validate() const;
 };
@@ -127,6 +139,10 @@ struct Evaluation {
   double lit_recall_at_100p = map::kNaN;
   std::vector<TransitionDelay> frames_to_not_in_map;
   std::vector<TransitionDelay> frames_to_relocalise;
+  double goal_max_false_alarm_rate = 0.02;  ///< The options' goals, echoed.
+  double goal_min_inmap_precision = 0.98;
+  double hindsight_inmap_recall = map::kNaN;  ///< See the definitions at the top.
+  double hindsight_threshold = map::kNaN;
 };
 
 /// Evaluates `outcomes` (one per query, in query order) against `gt`. Errors: the counts
@@ -139,7 +155,9 @@ Result<Evaluation> Evaluate(const std::vector<MatchResult>& results, const map::
 
 /// JSON object with precision, recall, f1, mean_error (null if NaN), tp, fp, fn, tn,
 /// recall_at_1, recall_at_5, recall_at (object "K" -> value), auc_pr, recall_at_100p,
-/// num_queries, num_in_map, tolerance, and the pr_curve if `with_curve`.
+/// num_queries, num_in_map, the off-route figures, "literature", "hindsight" (object:
+/// inmap_recall, threshold, max_false_alarm_rate, min_inmap_precision), tolerance, and the
+/// pr_curve if `with_curve`.
 nlohmann::json EvaluationToJson(const Evaluation& e, bool with_curve = false);
 
 }  // namespace mpr::match
