@@ -18,6 +18,8 @@ using map::FixedNum;
 const cv::Scalar kBlack(0, 0, 0), kWhite(255, 255, 255), kGrid(225, 225, 225);
 const cv::Scalar kBand(250, 225, 190);  // Light blue (BGR).
 const cv::Scalar kGreen(40, 170, 40), kRed(30, 30, 220), kBlue(200, 90, 20);
+const cv::Scalar kOrange(0, 140, 255);      // False alarms; the literature's curve.
+const cv::Scalar kNotInMap(232, 232, 232);  // Columns of queries the map does not show.
 constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
 
 Status CheckSize(int w, int h, const char* what) {
@@ -142,11 +144,18 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
   const int64_t nq = std::max<int64_t>(1, static_cast<int64_t>(outcomes.size()));
   ax.x_max = static_cast<double>(nq);
   ax.y_max = static_cast<double>(num_db_frames);
-  // Ground-truth band: per query column, the accepted database frames.
+  // Ground-truth band: per query column, the accepted database frames; a query the map does
+  // not show (empty set) gets its whole column shaded grey.
+  int64_t n_not_in_map = 0;
   if (gt) {
     for (size_t q = 0; q < outcomes.size(); ++q) {
       const int x0 = ax.X(static_cast<double>(q));
       const int x1 = std::max(x0 + 1, ax.X(static_cast<double>(q + 1)));
+      if (!gt->InMap(q)) {
+        ++n_not_in_map;
+        cv::rectangle(img, cv::Rect(x0, ax.area.y, x1 - x0, ax.area.height), kNotInMap, cv::FILLED);
+        continue;
+      }
       for (int64_t t : gt->true_db[q]) {
         const double lo = std::max<double>(0, t - options.tolerance);
         const double hi = std::min<double>(num_db_frames, t + options.tolerance + 1);
@@ -161,15 +170,22 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
   const double cell = std::min(static_cast<double>(ax.area.width) / nq,
                                static_cast<double>(ax.area.height) / num_db_frames);
   const int radius = std::clamp(static_cast<int>(cell / 2), 2, 5);
-  int64_t n_tp = 0, n_fp = 0;
+  int64_t n_tp = 0, n_wrong = 0, n_false_alarm = 0;
   for (size_t q = 0; q < outcomes.size(); ++q) {
     const QueryOutcome& o = outcomes[q];
     if (!o.reported || o.best_frame < 0) continue;
     cv::Scalar color = kBlue;
     if (gt) {
-      const bool ok = gt->Accepts(q, o.best_frame, options.tolerance);
-      color = ok ? kGreen : kRed;
-      (ok ? n_tp : n_fp) += 1;
+      if (!gt->InMap(q)) {
+        color = kOrange;
+        ++n_false_alarm;
+      } else if (gt->Accepts(q, o.best_frame, options.tolerance)) {
+        color = kGreen;
+        ++n_tp;
+      } else {
+        color = kRed;
+        ++n_wrong;
+      }
     }
     const cv::Point c(ax.X(q + 0.5), ax.Y(o.best_frame + 0.5));
     cv::circle(img, c, radius, color, cv::FILLED, cv::LINE_AA);
@@ -181,6 +197,7 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
   auto legend = [&](const cv::Scalar& c, const std::string& s, bool band) {
     if (band) {
       cv::rectangle(img, cv::Rect(lx, ly - 9, 14, 10), c, cv::FILLED);
+      cv::rectangle(img, cv::Rect(lx, ly - 9, 14, 10), kBlack, 1);  // Seen on any column.
     } else {
       cv::circle(img, {lx + 7, ly - 4}, 5, c, cv::FILLED, cv::LINE_AA);
     }
@@ -189,8 +206,10 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
   };
   if (gt) {
     legend(kBand, "ground truth +-" + std::to_string(options.tolerance), true);
-    legend(kGreen, "true positive (" + std::to_string(n_tp) + ")", false);
-    legend(kRed, "false positive (" + std::to_string(n_fp) + ")", false);
+    legend(kNotInMap, "not in map (" + std::to_string(n_not_in_map) + " queries)", true);
+    legend(kGreen, "right place (" + std::to_string(n_tp) + ")", false);
+    legend(kRed, "wrong place, query in map (" + std::to_string(n_wrong) + ")", false);
+    legend(kOrange, "false alarm, query not in map (" + std::to_string(n_false_alarm) + ")", false);
   } else {
     legend(kBlue, "reported match", false);
   }
@@ -204,30 +223,72 @@ Status WritePrCurvePlot(const std::string& path, const Evaluation& e,
   Axes ax;
   ax.area = cv::Rect(72, 40, options.width - 72 - 24, options.height - 40 - 62);
   DrawAxes(img, ax, 0.1, 0.1, 1, 1, "recall", "precision", true);
-  // Step curve in the order of the points (increasing recall), starting at recall 0.
+  // Step curves in the order of the points (increasing recall), starting at recall 0: the
+  // paper's recall (a wrong in-map report is an FP only) and the literature's (TP / in-map
+  // queries: a wrong in-map report is an FP and a miss), over the same thresholds.
+  const PrPoint* hindsight = nullptr;
   if (!e.pr_curve.empty()) {
-    std::vector<cv::Point> pts;
-    pts.emplace_back(ax.X(0.0), ax.Y(e.pr_curve.front().precision));
-    for (const PrPoint& p : e.pr_curve) {
-      pts.emplace_back(ax.X(p.recall), pts.back().y);
-      pts.emplace_back(ax.X(p.recall), ax.Y(p.precision));
+    // The literature's first: where the two coincide, the paper's thinner line stays visible.
+    for (const bool literature : {true, false}) {
+      auto recall = [&](const PrPoint& p) { return literature ? p.lit_recall : p.recall; };
+      if (!std::isfinite(recall(e.pr_curve.front()))) continue;  // No in-map query.
+      const cv::Scalar& color = literature ? kOrange : kBlue;
+      std::vector<cv::Point> pts;
+      pts.emplace_back(ax.X(0.0), ax.Y(e.pr_curve.front().precision));
+      for (const PrPoint& p : e.pr_curve) {
+        pts.emplace_back(ax.X(recall(p)), pts.back().y);
+        pts.emplace_back(ax.X(recall(p)), ax.Y(p.precision));
+      }
+      cv::polylines(img, pts, false, color, literature ? 3 : 1, cv::LINE_AA);
+      for (const PrPoint& p : e.pr_curve) {
+        cv::circle(img, {ax.X(recall(p)), ax.Y(p.precision)}, 2, color, cv::FILLED, cv::LINE_AA);
+      }
     }
-    cv::polylines(img, pts, false, kBlue, 2, cv::LINE_AA);
     for (const PrPoint& p : e.pr_curve) {
-      cv::circle(img, {ax.X(p.recall), ax.Y(p.precision)}, 2, kBlue, cv::FILLED, cv::LINE_AA);
+      if (std::isfinite(e.hindsight_threshold) && e.hindsight_inmap_recall > 0 &&
+          p.threshold == e.hindsight_threshold) {
+        hindsight = &p;
+      }
     }
   } else {
     TextCentered(img, "no query had a candidate", ax.area.x + ax.area.width / 2,
                  ax.area.y + ax.area.height / 2, 0.6, kRed);
   }
-  // The matcher's own operating point.
+  // Legend and the operating points, bottom left inside the plot.
+  int ly = ax.area.y + ax.area.height - 12;
+  auto line = [&](const cv::Scalar& c, const std::string& s) {
+    Text(img, s, {ax.area.x + 10, ly}, 0.42, c);
+    ly -= 17;
+  };
+  // The matcher's own operating point, on both curves.
   if (std::isfinite(e.precision) && std::isfinite(e.recall) && e.tp + e.fp > 0) {
     cv::circle(img, {ax.X(e.recall), ax.Y(e.precision)}, 7, kRed, 2, cv::LINE_AA);
-    Text(img, "operating point: P " + FixedNum(e.precision, 3) + ", R " + FixedNum(e.recall, 3),
-         {ax.area.x + 10, ax.area.y + ax.area.height - 12}, 0.45, kRed);
+    if (std::isfinite(e.lit_recall)) {
+      cv::circle(img, {ax.X(e.lit_recall), ax.Y(e.lit_precision)}, 7, kRed, 2, cv::LINE_AA);
+    }
   }
+  if (hindsight != nullptr) {
+    const cv::Point c(ax.X(hindsight->lit_recall), ax.Y(hindsight->precision));
+    cv::rectangle(img, cv::Rect(c.x - 6, c.y - 6, 13, 13), kBlack, 2, cv::LINE_AA);
+    line(kBlack, "  (false alarms <= " + FixedNum(e.goal_max_false_alarm_rate, 2) +
+                     ", in-map P >= " + FixedNum(e.goal_min_inmap_precision, 2) + ")");
+    line(kBlack, "square: best threshold with hindsight, in-map R " +
+                     FixedNum(e.hindsight_inmap_recall, 3) + " at " +
+                     FixedNum(e.hindsight_threshold, 3));
+  }
+  if (e.tp + e.fp > 0) {
+    auto num = [](double v) { return std::isfinite(v) ? FixedNum(v, 3) : std::string("n/a"); };
+    line(kRed, "circles: operating point, false alarms " + std::to_string(e.false_alarms) +
+                   " (rate " + num(e.false_alarm_rate) + "), in-map P " + num(e.inmap_precision) +
+                   ", R " + num(e.inmap_recall));
+  }
+  const std::string ap = std::isfinite(e.lit_average_precision)
+                             ? FixedNum(e.lit_average_precision, 3)
+                             : std::string("n/a");
   const std::string auc = std::isfinite(e.auc_pr) ? FixedNum(e.auc_pr, 3) : "n/a";
-  TextCentered(img, options.title + " (AUC " + auc + ")", options.width / 2, 26, 0.6, kBlack);
+  line(kOrange, "literature: recall = TP / in-map queries (AP " + ap + ")");
+  line(kBlue, "paper: a wrong in-map report is no miss (AUC " + auc + ")");
+  TextCentered(img, options.title, options.width / 2, 26, 0.6, kBlack);
   return WritePng(path, img);
 }
 

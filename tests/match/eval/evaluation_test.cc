@@ -264,7 +264,7 @@ TEST_CASE("plots are valid PNGs of the requested size with the documented colour
   REQUIRE(e.ok());
   MatrixPlotOptions mo;
   mo.width = 640;
-  mo.height = 480;
+  mo.height = 800;
   mo.tolerance = 1;
   const std::string matrix = tmp.File("matrix.png");
   const map::GroundTruth gt = HandGroundTruth();
@@ -272,21 +272,32 @@ TEST_CASE("plots are valid PNGs of the requested size with the documented colour
   REQUIRE(IsPng(matrix));
   cv::Mat img = cv::imread(matrix, cv::IMREAD_COLOR);
   REQUIRE(img.cols == 640);
-  REQUIRE(img.rows == 480);
-  // Plot area (72, 40, 640-96, 480-102): q0 -> TP dot at frame 10 (green), q3 -> FP at 30 (red).
-  const cv::Rect area(72, 40, 640 - 72 - 24, 480 - 40 - 62);
+  REQUIRE(img.rows == 800);
+  // Plot area (72, 40, 640-96, 800-102): q0 -> right place at frame 10 (green), q1 -> wrong
+  // place 13 of an in-map query (red), q3 (not in map) -> false alarm at 30 (orange).
+  const cv::Rect area(72, 40, 640 - 72 - 24, 800 - 40 - 62);
   auto at = [&](double q, double db) {
     const int x = area.x + static_cast<int>(std::lround(q / 8.0 * area.width));
     const int y = area.y + area.height - static_cast<int>(std::lround(db / 40.0 * area.height));
     return img.at<cv::Vec3b>(y, x);
   };
-  const cv::Vec3b tp = at(0.5, 10.5), fp = at(3.5, 30.5), band = at(5.5, 15.5);
+  const cv::Vec3b tp = at(0.5, 10.5), wrong = at(1.5, 13.5), alarm = at(3.5, 30.5),
+                  band = at(5.5, 15.5), off = at(6.5, 20.0);
   CHECK(tp[1] > 150);
   CHECK(tp[2] < 100);  // Green.
-  CHECK(fp[2] > 180);
-  CHECK(fp[1] < 100);        // Red.
+  CHECK(wrong[2] > 180);
+  CHECK(wrong[1] < 100);  // Red.
+  CHECK(alarm[2] > 200);
+  CHECK(alarm[1] > 100);
+  CHECK(alarm[0] < 60);      // Orange.
   CHECK(band[0] > band[2]);  // Light blue band around q5's true frame 15, no dot (FN).
   CHECK(band[0] < 255);
+  // q6's column (not in map, not reported) is grey from bottom to top.
+  CHECK(off[0] == off[1]);
+  CHECK(off[1] == off[2]);
+  CHECK(off[0] < 250);
+  CHECK(off[0] > 200);
+  CHECK(at(6.5, 1.0) == off);
   const std::string pr = tmp.File("pr.png");
   PrPlotOptions po;
   po.width = 500;
@@ -296,15 +307,28 @@ TEST_CASE("plots are valid PNGs of the requested size with the documented colour
   cv::Mat p = cv::imread(pr, cv::IMREAD_COLOR);
   CHECK(p.cols == 500);
   CHECK(p.rows == 400);
-  // Not blank: the curve (blue) is drawn.
-  int blue = 0;
+  // Not blank: both curves are drawn, the paper's (blue) and the literature's (orange).
+  int blue = 0, orange = 0;
   for (int y = 0; y < p.rows; ++y) {
     for (int x = 0; x < p.cols; ++x) {
       const cv::Vec3b v = p.at<cv::Vec3b>(y, x);
       blue += v[0] > 150 && v[2] < 80;
+      orange += v[0] < 60 && v[1] > 100 && v[1] < 180 && v[2] > 200;
     }
   }
   CHECK(blue > 100);
+  CHECK(orange > 100);
+  // The hindsight point (recall 1/3 at precision 1, default goals) is a black square on the
+  // literature's curve: x = 72 + 1/3 * 404, y = 40 (precision 1).
+  {
+    const int cx = 72 + static_cast<int>(std::lround(404.0 / 3.0));
+    // Its left and right sides, below the plot's top border (the curves there are coloured).
+    for (const int x : {cx - 6, cx + 6}) {
+      const cv::Vec3b v = p.at<cv::Vec3b>(44, x);
+      INFO("x " << x << ": " << v);
+      CHECK((v[0] < 90 && v[1] < 90 && v[2] < 90));
+    }
+  }
   // Bad sizes and mismatched ground truth are errors; nothing is written then.
   mo.width = 10;
   CHECK_THAT(WriteMatchMatrixPlot(tmp.File("x.png"), HandOutcomes(), &gt, 40, mo).message(),

@@ -2,11 +2,16 @@
 // file renamed onto the path).
 //  - The query-by-database picture (as the paper's Figure 10, Cheng et al. 2019): x = query
 //    frame, y = database frame (origin bottom left); the ground-truth band (accepted frames,
-//    true index +- tolerance) shaded light blue; each reported match a dot, green for a TP,
-//    red for an FP; axes with ticks and labels, a legend and a title.
+//    true index +- tolerance) shaded light blue, the columns of queries the map does not show
+//    (empty set) light grey; each reported match a dot: green at the right place, red at a
+//    wrong place of an in-map query, orange for a false alarm (a report on a not-in-map
+//    query); axes with ticks and labels, a legend with the counts and a title.
 //  - The precision-recall curve over the threshold (evaluation.h), recall on x, precision on y,
-//    both [0, 1] with ticks every 0.1; the matcher's own operating point circled; AUC in the
-//    title.
+//    both [0, 1] with ticks every 0.1: the paper's recall in blue (its AUC in the legend) and
+//    the literature's (TP / in-map queries) in orange (its AP); the matcher's own operating
+//    point circled on both, with its false alarms and in-map precision / recall; the best
+//    threshold with hindsight under the goals (Evaluation::hindsight_*) a black square on the
+//    literature's curve.
 // Pure functions (they only write the output file); thread-safe.
 #pragma once
 
@@ -14,8 +19,8 @@
 #include <string>
 #include <vector>
 
-#include "mpr/map/import/ground_truth.h"
 #include "mpr/map/core/status.h"
+#include "mpr/map/import/ground_truth.h"
 #include "mpr/match/eval/evaluation.h"
 
 namespace mpr::match {
