@@ -160,7 +160,7 @@ void PrintEvaluation(const mpr::match::Evaluation& e) {
       "  with hindsight (this walk's best threshold, FA <= %s, in-map precision >= %s):"
       " in-map recall %s at threshold %s\n",
       Fmt(e.goal_max_false_alarm_rate).c_str(), Fmt(e.goal_min_inmap_precision).c_str(),
-      Fmt(e.hindsight_inmap_recall).c_str(), Fmt(e.hindsight_threshold).c_str());
+      Fmt(e.hindsight_inmap_recall).c_str(), Fmt(e.hindsight_threshold, 6).c_str());
   std::printf("literature (a wrong in-map report is an FP and a miss)\n");
   std::printf("  precision %s, recall %s, f1 %s, AP %s, recall@100%%P %s\n",
               Fmt(e.lit_precision).c_str(), Fmt(e.lit_recall).c_str(), Fmt(e.lit_f1).c_str(),

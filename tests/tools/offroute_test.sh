@@ -36,11 +36,16 @@ for r in rows:
                  "twice": 0.70, "twice_gated": 0.40, "twice_beside": 0.40}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
-        # The decision's own operating point meets the goals, so the best threshold with
-        # hindsight (mapmatch's figure) can only be as good or better.
-        h = r["hindsight"]["inmap_recall"]
-        if h is None or h < r["inmap_recall"]:
-            bad.append(f"{tag}: hindsight in-map recall {h} < the decision's {r['inmap_recall']}")
+        # Where the decision's own operating point meets the goals the hindsight figure was
+        # computed under (mapmatch's JSON echoes them), the best threshold with hindsight can
+        # only be as good or better.
+        h = r["hindsight"]
+        meets = (r["false_alarm_rate"] <= h["max_false_alarm_rate"] and
+                 r["inmap_precision"] is not None and
+                 r["inmap_precision"] >= h["min_inmap_precision"])
+        if meets and (h["inmap_recall"] is None or h["inmap_recall"] < r["inmap_recall"]):
+            bad.append(f"{tag}: hindsight in-map recall {h['inmap_recall']} < the decision's "
+                       f"{r['inmap_recall']}")
         if r["recipe"] in ("beside", "twice_beside"):
             g = r["not_in_map_outcomes"]
             if g["gated_nonempty"] != r["num_not_in_map"]:

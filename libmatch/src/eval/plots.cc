@@ -118,6 +118,78 @@ void DrawAxes(cv::Mat& img, const Axes& ax, double x_step, double y_step, int x_
   TextVertical(img, y_label, 14, ax.area.y + ax.area.height / 2, 0.55, kBlack);
 }
 
+// The legend: a strip below the x axis's label, so it never covers data. Entries flow left to
+// right and wrap; an entry with `own_row` takes a row of its own, its text shrunk to fit.
+struct LegendEntry {
+  enum Marker { kSwatch, kDot, kNone };
+  cv::Scalar color;
+  std::string text;
+  Marker marker = kNone;
+  bool own_row = false;
+};
+
+constexpr int kLegendRow = 18;
+constexpr double kLegendScale = 0.42;
+
+int MarkerWidth(const LegendEntry& e) { return e.marker == LegendEntry::kNone ? 0 : 20; }
+
+double FitScale(const std::string& s, int width) {
+  double scale = kLegendScale;
+  while (scale > 0.25 && TextSize(s, scale).width > width) scale -= 0.02;
+  return scale;
+}
+
+// Rows the entries take in a strip of `width` pixels.
+int LegendRows(const std::vector<LegendEntry>& entries, int width) {
+  int rows = 0, x = width;  // x = width: the first entry opens a row.
+  for (const LegendEntry& e : entries) {
+    const int w = MarkerWidth(e) + TextSize(e.text, kLegendScale).width + 16;
+    if (e.own_row || x + w > width) {
+      ++rows;
+      x = 0;
+    }
+    x = e.own_row ? width : x + w;
+  }
+  return rows;
+}
+
+// Height of the legend strip, pixels (0 without entries).
+int LegendHeight(const std::vector<LegendEntry>& entries, int width) {
+  const int rows = LegendRows(entries, width);
+  return rows == 0 ? 0 : rows * kLegendRow + 6;
+}
+
+void DrawLegend(cv::Mat& img, const std::vector<LegendEntry>& entries, int left, int top,
+                int width) {
+  int x = width, y = top;
+  for (const LegendEntry& e : entries) {
+    const int w = MarkerWidth(e) + TextSize(e.text, kLegendScale).width + 16;
+    if (e.own_row || x + w > width) {
+      y += kLegendRow;
+      x = 0;
+    }
+    const int px = left + x;
+    if (e.marker == LegendEntry::kSwatch) {
+      cv::rectangle(img, cv::Rect(px, y - 9, 14, 10), e.color, cv::FILLED);
+      cv::rectangle(img, cv::Rect(px, y - 9, 14, 10), kBlack, 1);  // Seen on any colour.
+    } else if (e.marker == LegendEntry::kDot) {
+      cv::circle(img, {px + 7, y - 4}, 5, e.color, cv::FILLED, cv::LINE_AA);
+    }
+    const cv::Scalar& text_color = e.marker == LegendEntry::kNone ? e.color : kBlack;
+    const double scale = e.own_row ? FitScale(e.text, width - MarkerWidth(e)) : kLegendScale;
+    Text(img, e.text, {px + MarkerWidth(e), y}, scale, text_color);
+    x = e.own_row ? width : x + w;
+  }
+}
+
+// The plot area of a picture of `width` x `height` with a legend strip of `legend` pixels:
+// 72 px left for the y ticks and label, 24 right, 40 above for the title, 62 below for the x
+// ticks and label, then the legend. Never less than 40 px high (a tiny picture clips its
+// legend instead).
+cv::Rect PlotArea(int width, int height, int legend) {
+  return cv::Rect(72, 40, width - 72 - 24, std::max(40, height - 40 - 62 - legend));
+}
+
 }  // namespace
 
 Status MatrixPlotOptions::Validate() const {
@@ -138,31 +210,61 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
                             " query results but the ground truth has " +
                             std::to_string(gt->num_queries()) + " queries");
   }
+  // Counts first: the legend's size sets the plot area.
+  int64_t n_not_in_map = 0, n_tp = 0, n_wrong = 0, n_false_alarm = 0;
+  for (size_t q = 0; q < outcomes.size() && gt; ++q) {
+    n_not_in_map += gt->InMap(q) ? 0 : 1;
+    const QueryOutcome& o = outcomes[q];
+    if (!o.reported || o.best_frame < 0) continue;
+    if (!gt->InMap(q)) {
+      ++n_false_alarm;
+    } else if (gt->Accepts(q, o.best_frame, options.tolerance)) {
+      ++n_tp;
+    } else {
+      ++n_wrong;
+    }
+  }
+  std::vector<LegendEntry> legend;
+  if (gt) {
+    legend = {
+        {kBand, "ground truth +-" + std::to_string(options.tolerance), LegendEntry::kSwatch},
+        {kNotInMap, "not in map (" + std::to_string(n_not_in_map) + " queries)",
+         LegendEntry::kSwatch},
+        {kGreen, "right place (" + std::to_string(n_tp) + ")", LegendEntry::kDot},
+        {kRed, "wrong place, query in map (" + std::to_string(n_wrong) + ")", LegendEntry::kDot},
+        {kOrange, "false alarm, query not in map (" + std::to_string(n_false_alarm) + ")",
+         LegendEntry::kDot}};
+  } else {
+    legend = {{kBlue, "reported match", LegendEntry::kDot}};
+  }
+  const int legend_width = options.width - 24;
+  const int legend_height = LegendHeight(legend, legend_width);
   cv::Mat img(options.height, options.width, CV_8UC3, kWhite);
   Axes ax;
-  ax.area = cv::Rect(72, 40, options.width - 72 - 24, options.height - 40 - 62);
+  ax.area = PlotArea(options.width, options.height, legend_height);
   const int64_t nq = std::max<int64_t>(1, static_cast<int64_t>(outcomes.size()));
   ax.x_max = static_cast<double>(nq);
   ax.y_max = static_cast<double>(num_db_frames);
-  // Ground-truth band: per query column, the accepted database frames; a query the map does
-  // not show (empty set) gets its whole column shaded grey.
-  int64_t n_not_in_map = 0;
-  if (gt) {
-    for (size_t q = 0; q < outcomes.size(); ++q) {
-      const int x0 = ax.X(static_cast<double>(q));
-      const int x1 = std::max(x0 + 1, ax.X(static_cast<double>(q + 1)));
-      if (!gt->InMap(q)) {
-        ++n_not_in_map;
-        cv::rectangle(img, cv::Rect(x0, ax.area.y, x1 - x0, ax.area.height), kNotInMap, cv::FILLED);
-        continue;
-      }
-      for (int64_t t : gt->true_db[q]) {
-        const double lo = std::max<double>(0, t - options.tolerance);
-        const double hi = std::min<double>(num_db_frames, t + options.tolerance + 1);
-        if (hi <= lo) continue;
-        const int y0 = ax.Y(hi), y1 = std::max(ax.Y(hi) + 1, ax.Y(lo));
-        cv::rectangle(img, cv::Rect(x0, y0, x1 - x0, y1 - y0), kBand, cv::FILLED);
-      }
+  // Query columns: first the queries the map does not show, whole columns grey; then the
+  // ground-truth band of the others (their accepted frames), so a band is never painted over
+  // by a neighbour's grey column when queries are narrower than a pixel.
+  auto column = [&](size_t q) {
+    const int x0 = ax.X(static_cast<double>(q));
+    return std::make_pair(x0, std::max(x0 + 1, ax.X(static_cast<double>(q + 1))));
+  };
+  for (size_t q = 0; q < outcomes.size() && gt; ++q) {
+    if (gt->InMap(q)) continue;
+    const auto [x0, x1] = column(q);
+    cv::rectangle(img, cv::Rect(x0, ax.area.y, x1 - x0, ax.area.height), kNotInMap, cv::FILLED);
+  }
+  for (size_t q = 0; q < outcomes.size() && gt; ++q) {
+    const auto [x0, x1] = column(q);
+    for (int64_t t : gt->true_db[q]) {
+      const double lo = std::max<double>(0, t - options.tolerance);
+      const double hi = std::min<double>(num_db_frames, t + options.tolerance + 1);
+      if (hi <= lo) continue;
+      const int y0 = ax.Y(hi), y1 = std::max(ax.Y(hi) + 1, ax.Y(lo));
+      cv::rectangle(img, cv::Rect(x0, y0, x1 - x0, y1 - y0), kBand, cv::FILLED);
     }
   }
   DrawAxes(img, ax, NiceStep(ax.x_max, 10), NiceStep(ax.y_max, 10), 0, 0, "query frame",
@@ -170,63 +272,68 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
   const double cell = std::min(static_cast<double>(ax.area.width) / nq,
                                static_cast<double>(ax.area.height) / num_db_frames);
   const int radius = std::clamp(static_cast<int>(cell / 2), 2, 5);
-  int64_t n_tp = 0, n_wrong = 0, n_false_alarm = 0;
   for (size_t q = 0; q < outcomes.size(); ++q) {
     const QueryOutcome& o = outcomes[q];
     if (!o.reported || o.best_frame < 0) continue;
     cv::Scalar color = kBlue;
     if (gt) {
-      if (!gt->InMap(q)) {
-        color = kOrange;
-        ++n_false_alarm;
-      } else if (gt->Accepts(q, o.best_frame, options.tolerance)) {
-        color = kGreen;
-        ++n_tp;
-      } else {
-        color = kRed;
-        ++n_wrong;
-      }
+      color = !gt->InMap(q)                                     ? kOrange
+              : gt->Accepts(q, o.best_frame, options.tolerance) ? kGreen
+                                                                : kRed;
     }
     const cv::Point c(ax.X(q + 0.5), ax.Y(o.best_frame + 0.5));
     cv::circle(img, c, radius, color, cv::FILLED, cv::LINE_AA);
   }
   TextCentered(img, options.title, options.width / 2, 26, 0.6, kBlack, 1);
-  // Legend (top left inside the plot).
-  int ly = ax.area.y + 18;
-  const int lx = ax.area.x + 10;
-  auto legend = [&](const cv::Scalar& c, const std::string& s, bool band) {
-    if (band) {
-      cv::rectangle(img, cv::Rect(lx, ly - 9, 14, 10), c, cv::FILLED);
-      cv::rectangle(img, cv::Rect(lx, ly - 9, 14, 10), kBlack, 1);  // Seen on any column.
-    } else {
-      cv::circle(img, {lx + 7, ly - 4}, 5, c, cv::FILLED, cv::LINE_AA);
-    }
-    Text(img, s, {lx + 20, ly}, 0.45, kBlack);
-    ly += 18;
-  };
-  if (gt) {
-    legend(kBand, "ground truth +-" + std::to_string(options.tolerance), true);
-    legend(kNotInMap, "not in map (" + std::to_string(n_not_in_map) + " queries)", true);
-    legend(kGreen, "right place (" + std::to_string(n_tp) + ")", false);
-    legend(kRed, "wrong place, query in map (" + std::to_string(n_wrong) + ")", false);
-    legend(kOrange, "false alarm, query not in map (" + std::to_string(n_false_alarm) + ")", false);
-  } else {
-    legend(kBlue, "reported match", false);
-  }
+  DrawLegend(img, legend, 12, ax.area.y + ax.area.height + 62, legend_width);
   return WritePng(path, img);
 }
 
 Status WritePrCurvePlot(const std::string& path, const Evaluation& e,
                         const PrPlotOptions& options) {
   MPR_RETURN_IF_ERROR(options.Validate());
+  // The hindsight point (the curve point whose threshold the evaluation names).
+  const PrPoint* hindsight = nullptr;
+  if (std::isfinite(e.hindsight_threshold) && e.hindsight_inmap_recall > 0) {
+    for (const PrPoint& p : e.pr_curve) {
+      if (p.min_score > e.hindsight_threshold && p.threshold <= e.hindsight_threshold) {
+        hindsight = &p;
+      }
+    }
+  }
+  auto num = [](double v) { return std::isfinite(v) ? FixedNum(v, 3) : std::string("n/a"); };
+  std::vector<LegendEntry> legend;
+  legend.push_back({kBlue, "paper: a wrong in-map report is no miss (AUC " + num(e.auc_pr) + ")",
+                    LegendEntry::kNone, true});
+  legend.push_back(
+      {kOrange,
+       "literature: recall = TP / in-map queries (AP " + num(e.lit_average_precision) + ")",
+       LegendEntry::kNone, true});
+  const bool operating = std::isfinite(e.precision) && std::isfinite(e.recall) && e.tp + e.fp > 0;
+  if (operating) {
+    legend.push_back({kRed,
+                      "circles: operating point, false alarms " + std::to_string(e.false_alarms) +
+                          " (rate " + num(e.false_alarm_rate) + "), in-map P " +
+                          num(e.inmap_precision) + ", R " + num(e.inmap_recall),
+                      LegendEntry::kNone, true});
+  }
+  if (hindsight != nullptr) {
+    legend.push_back({kBlack,
+                      "square: best threshold with hindsight (false alarms <= " +
+                          FixedNum(e.goal_max_false_alarm_rate, 2) +
+                          ", in-map P >= " + FixedNum(e.goal_min_inmap_precision, 2) +
+                          "): in-map R " + num(e.hindsight_inmap_recall) + " at " +
+                          FixedNum(e.hindsight_threshold, 4),
+                      LegendEntry::kNone, true});
+  }
+  const int legend_width = options.width - 24;
   cv::Mat img(options.height, options.width, CV_8UC3, kWhite);
   Axes ax;
-  ax.area = cv::Rect(72, 40, options.width - 72 - 24, options.height - 40 - 62);
+  ax.area = PlotArea(options.width, options.height, LegendHeight(legend, legend_width));
   DrawAxes(img, ax, 0.1, 0.1, 1, 1, "recall", "precision", true);
   // Step curves in the order of the points (increasing recall), starting at recall 0: the
   // paper's recall (a wrong in-map report is an FP only) and the literature's (TP / in-map
   // queries: a wrong in-map report is an FP and a miss), over the same thresholds.
-  const PrPoint* hindsight = nullptr;
   if (!e.pr_curve.empty()) {
     // The literature's first: where the two coincide, the paper's thinner line stays visible.
     for (const bool literature : {true, false}) {
@@ -244,24 +351,12 @@ Status WritePrCurvePlot(const std::string& path, const Evaluation& e,
         cv::circle(img, {ax.X(recall(p)), ax.Y(p.precision)}, 2, color, cv::FILLED, cv::LINE_AA);
       }
     }
-    for (const PrPoint& p : e.pr_curve) {
-      if (std::isfinite(e.hindsight_threshold) && e.hindsight_inmap_recall > 0 &&
-          p.threshold == e.hindsight_threshold) {
-        hindsight = &p;
-      }
-    }
   } else {
     TextCentered(img, "no query had a candidate", ax.area.x + ax.area.width / 2,
                  ax.area.y + ax.area.height / 2, 0.6, kRed);
   }
-  // Legend and the operating points, bottom left inside the plot.
-  int ly = ax.area.y + ax.area.height - 12;
-  auto line = [&](const cv::Scalar& c, const std::string& s) {
-    Text(img, s, {ax.area.x + 10, ly}, 0.42, c);
-    ly -= 17;
-  };
   // The matcher's own operating point, on both curves.
-  if (std::isfinite(e.precision) && std::isfinite(e.recall) && e.tp + e.fp > 0) {
+  if (operating) {
     cv::circle(img, {ax.X(e.recall), ax.Y(e.precision)}, 7, kRed, 2, cv::LINE_AA);
     if (std::isfinite(e.lit_recall)) {
       cv::circle(img, {ax.X(e.lit_recall), ax.Y(e.lit_precision)}, 7, kRed, 2, cv::LINE_AA);
@@ -270,25 +365,9 @@ Status WritePrCurvePlot(const std::string& path, const Evaluation& e,
   if (hindsight != nullptr) {
     const cv::Point c(ax.X(hindsight->lit_recall), ax.Y(hindsight->precision));
     cv::rectangle(img, cv::Rect(c.x - 6, c.y - 6, 13, 13), kBlack, 2, cv::LINE_AA);
-    line(kBlack, "  (false alarms <= " + FixedNum(e.goal_max_false_alarm_rate, 2) +
-                     ", in-map P >= " + FixedNum(e.goal_min_inmap_precision, 2) + ")");
-    line(kBlack, "square: best threshold with hindsight, in-map R " +
-                     FixedNum(e.hindsight_inmap_recall, 3) + " at " +
-                     FixedNum(e.hindsight_threshold, 3));
   }
-  if (e.tp + e.fp > 0) {
-    auto num = [](double v) { return std::isfinite(v) ? FixedNum(v, 3) : std::string("n/a"); };
-    line(kRed, "circles: operating point, false alarms " + std::to_string(e.false_alarms) +
-                   " (rate " + num(e.false_alarm_rate) + "), in-map P " + num(e.inmap_precision) +
-                   ", R " + num(e.inmap_recall));
-  }
-  const std::string ap = std::isfinite(e.lit_average_precision)
-                             ? FixedNum(e.lit_average_precision, 3)
-                             : std::string("n/a");
-  const std::string auc = std::isfinite(e.auc_pr) ? FixedNum(e.auc_pr, 3) : "n/a";
-  line(kOrange, "literature: recall = TP / in-map queries (AP " + ap + ")");
-  line(kBlue, "paper: a wrong in-map report is no miss (AUC " + auc + ")");
   TextCentered(img, options.title, options.width / 2, 26, 0.6, kBlack);
+  DrawLegend(img, legend, 12, ax.area.y + ax.area.height + 62, legend_width);
   return WritePng(path, img);
 }
 

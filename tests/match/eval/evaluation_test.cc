@@ -43,6 +43,23 @@ std::vector<QueryOutcome> HandOutcomes() {
   };
 }
 
+// The plot area of a picture: its frame's left edge is the black line at x = 72 (the tick at
+// x = 0 continues it a few pixels below), its bottom edge the black line right from there
+// (the curves and dots leave both alone here).
+cv::Rect PlotAreaOf(const cv::Mat& img) {
+  auto dark = [&](int x, int y) {
+    const cv::Vec3b v = img.at<cv::Vec3b>(y, x);
+    return v[0] < 80 && v[1] < 80 && v[2] < 80;
+  };
+  int bottom = img.rows / 3;  // Inside the area: the curves may cover its top corner.
+  REQUIRE(dark(72, bottom));
+  while (bottom + 1 < img.rows && dark(72, bottom + 1)) ++bottom;
+  while (bottom > 40 && !dark(73, bottom)) --bottom;  // Up from the tick below the corner.
+  int right = 72;
+  while (right + 1 < img.cols && dark(right + 1, bottom)) ++right;
+  return cv::Rect(72, 40, right - 72 + 1, bottom - 40 + 1);
+}
+
 bool IsPng(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   unsigned char sig[8] = {0};
@@ -111,7 +128,7 @@ TEST_CASE("the hindsight recall is the best threshold under the goals", "[eval]"
   auto e = Evaluate(HandOutcomes(), HandGroundTruth(), EvaluationOptions{1});
   REQUIRE(e.ok());
   CHECK(e->hindsight_inmap_recall == Approx(2.0 / 6.0));
-  CHECK(e->hindsight_threshold == Approx(0.8));
+  CHECK(e->hindsight_threshold == Approx(0.85));  // Halfway from 0.9 to the next score, 0.8.
   // One false alarm allowed, precision >= 0.6: down to q2 at 0.1 (TP 4 of 5 in-map reports,
   // FA 1); q6 at 0.05 would be the second false alarm.
   EvaluationOptions loose{1};
@@ -120,7 +137,7 @@ TEST_CASE("the hindsight recall is the best threshold under the goals", "[eval]"
   e = Evaluate(HandOutcomes(), HandGroundTruth(), loose);
   REQUIRE(e.ok());
   CHECK(e->hindsight_inmap_recall == Approx(4.0 / 6.0));
-  CHECK(e->hindsight_threshold == Approx(0.05));
+  CHECK(e->hindsight_threshold == Approx(0.075));
   const auto j = EvaluationToJson(*e);
   CHECK(j["hindsight"]["inmap_recall"] == Approx(4.0 / 6.0));
   CHECK(j["hindsight"]["max_false_alarm_rate"] == Approx(0.5));
@@ -144,7 +161,8 @@ TEST_CASE("the hindsight recall is the best threshold under the goals", "[eval]"
 
 TEST_CASE("the hindsight recall equals a brute-force search over thresholds", "[eval]") {
   std::mt19937 rng(7);
-  for (int trial = 0; trial < 200; ++trial) {
+  int nontrivial = 0;  // Trials whose best recall is > 0.
+  for (int trial = 0; trial < 300; ++trial) {
     const int n = 1 + static_cast<int>(rng() % 30);
     map::GroundTruth gt;
     std::vector<QueryOutcome> out;
@@ -153,21 +171,21 @@ TEST_CASE("the hindsight recall equals a brute-force search over thresholds", "[
       gt.true_db.push_back(in_map ? std::vector<int64_t>{q} : std::vector<int64_t>{});
       const bool has_best = rng() % 8 != 0;
       const int64_t frame = has_best ? (rng() % 4 == 0 ? q + 7 : q) : -1;
-      // Few distinct scores, so ties are common.
-      const double score = has_best ? static_cast<double>(1 + rng() % 6) / 8.0 : 0.0;
+      // Few distinct scores, so ties are common; a best frame may score 0 too.
+      const double score = has_best ? static_cast<double>(rng() % 7) / 8.0 : 0.0;
       out.push_back(Out(rng() % 2 == 0, frame, score, {}));
     }
     EvaluationOptions opt{0};
-    opt.goal_max_false_alarm_rate = static_cast<double>(rng() % 4) / 10.0;
-    opt.goal_min_inmap_precision = 0.5 + static_cast<double>(rng() % 6) / 10.0;
+    opt.goal_max_false_alarm_rate = static_cast<double>(rng() % 4) / 6.0;
+    opt.goal_min_inmap_precision = 0.3 + static_cast<double>(rng() % 8) / 10.0;
     auto e = Evaluate(out, gt, opt);
     REQUIRE(e.ok());
     // The matcher's rule, score > t, for t just below every score and at the top.
     int64_t in_map = 0, off = 0;
     for (int q = 0; q < n; ++q) (gt.true_db[q].empty() ? off : in_map) += 1;
-    double best = in_map > 0 ? 0.0 : std::nan("");
-    for (int k = 0; k <= 8 && in_map > 0; ++k) {
-      const double t = static_cast<double>(k) / 8.0 - 1e-9;
+    // Reports "score > t" (the matcher's rule; every query with a best frame is a candidate):
+    // (true positives, false alarms, wrong in-map reports).
+    auto report = [&](double t) {
       int64_t tp = 0, wrong = 0, fa = 0;
       for (int q = 0; q < n; ++q) {
         if (out[q].best_frame < 0 || !(out[q].score > t)) continue;
@@ -181,15 +199,32 @@ TEST_CASE("the hindsight recall equals a brute-force search over thresholds", "[
       }
       const bool safe = off == 0 || fa <= opt.goal_max_false_alarm_rate * off;
       const bool precise = tp >= opt.goal_min_inmap_precision * (tp + wrong);
-      if (safe && precise && tp > 0) best = std::max(best, static_cast<double>(tp) / in_map);
+      return std::make_pair(tp, safe && precise);
+    };
+    // Every threshold just below a score; thresholds are >= 0, so a best frame scoring 0 is
+    // never reported (nor a curve candidate).
+    double best = in_map > 0 ? 0.0 : std::nan("");
+    for (int k = 0; k <= 8 && in_map > 0; ++k) {
+      const auto [tp, ok] = report(std::max(0.0, static_cast<double>(k) / 8.0 - 1e-9));
+      if (ok && tp > 0) best = std::max(best, static_cast<double>(tp) / in_map);
     }
     INFO("trial " << trial);
     if (std::isnan(best)) {
       CHECK(std::isnan(e->hindsight_inmap_recall));
     } else {
       CHECK(e->hindsight_inmap_recall == Approx(best));
+      nontrivial += best > 0;
+    }
+    // The threshold it names gives that recall within the goals, with the matcher's rule.
+    if (best > 0) {
+      const auto [tp, ok] = report(e->hindsight_threshold);
+      CHECK(ok);
+      CHECK(static_cast<double>(tp) / in_map == Approx(best));
+    } else {
+      CHECK(std::isnan(e->hindsight_threshold));
     }
   }
+  CHECK(nontrivial > 150);
 }
 
 TEST_CASE("evaluation 0/0 cases are defined", "[eval]") {
@@ -264,7 +299,7 @@ TEST_CASE("plots are valid PNGs of the requested size with the documented colour
   REQUIRE(e.ok());
   MatrixPlotOptions mo;
   mo.width = 640;
-  mo.height = 800;
+  mo.height = 480;
   mo.tolerance = 1;
   const std::string matrix = tmp.File("matrix.png");
   const map::GroundTruth gt = HandGroundTruth();
@@ -272,10 +307,13 @@ TEST_CASE("plots are valid PNGs of the requested size with the documented colour
   REQUIRE(IsPng(matrix));
   cv::Mat img = cv::imread(matrix, cv::IMREAD_COLOR);
   REQUIRE(img.cols == 640);
-  REQUIRE(img.rows == 800);
-  // Plot area (72, 40, 640-96, 800-102): q0 -> right place at frame 10 (green), q1 -> wrong
-  // place 13 of an in-map query (red), q3 (not in map) -> false alarm at 30 (orange).
-  const cv::Rect area(72, 40, 640 - 72 - 24, 800 - 40 - 62);
+  REQUIRE(img.rows == 480);
+  // q0 -> right place at frame 10 (green), q1 -> wrong place 13 of an in-map query (red), q3
+  // (not in map) -> false alarm at 30 (orange). The legend lies below the plot area, so it
+  // covers none of them (at 640 x 480 it would cover q3's dot inside the area).
+  const cv::Rect area = PlotAreaOf(img);
+  CHECK(area.width == 640 - 72 - 24);
+  CHECK(area.height < 480 - 40 - 62);  // The legend strip below it.
   auto at = [&](double q, double db) {
     const int x = area.x + static_cast<int>(std::lround(q / 8.0 * area.width));
     const int y = area.y + area.height - static_cast<int>(std::lround(db / 40.0 * area.height));
@@ -319,9 +357,11 @@ TEST_CASE("plots are valid PNGs of the requested size with the documented colour
   CHECK(blue > 100);
   CHECK(orange > 100);
   // The hindsight point (recall 1/3 at precision 1, default goals) is a black square on the
-  // literature's curve: x = 72 + 1/3 * 404, y = 40 (precision 1).
+  // literature's curve: x = 72 + 1/3 of the area's width, y = 40 (precision 1).
   {
-    const int cx = 72 + static_cast<int>(std::lround(404.0 / 3.0));
+    const cv::Rect pa = PlotAreaOf(p);
+    CHECK(pa.width == 500 - 72 - 24);
+    const int cx = 72 + static_cast<int>(std::lround(pa.width / 3.0));
     // Its left and right sides, below the plot's top border (the curves there are coloured).
     for (const int x : {cx - 6, cx + 6}) {
       const cv::Vec3b v = p.at<cv::Vec3b>(44, x);

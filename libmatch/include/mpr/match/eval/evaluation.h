@@ -38,7 +38,8 @@
 //    the curve (any threshold) whose false-alarm rate is <= goal_max_false_alarm_rate and whose
 //    in-map precision (TP / reports on in-map queries) is >= goal_min_inmap_precision; 0 when no
 //    point meets both (reporting nothing is always safe), NaN when P = 0. hindsight_threshold
-//    is a matcher threshold giving it (PrPoint::threshold; NaN when the recall is 0). The
+//    is a matcher threshold giving it, halfway between that point's lowest reported score and
+//    the next lower candidate score (0 below the lowest; NaN when the recall is 0). The
 //    threshold is chosen with this walk's own ground truth, so no decision can promise more on
 //    this walk from these scores: it separates what the score ranks from what the decision's
 //    fixed threshold keeps (a walk without not-in-map queries has no false-alarm limit).
