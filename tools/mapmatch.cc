@@ -2,7 +2,10 @@
 // and evaluates the results against ground truth (evaluation.h), draws the query-by-database
 // picture and the precision-recall curve (plots.h). With --stdin, answers manifest rows as they
 // arrive (query_stream.h).
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -146,7 +149,9 @@ int WriteResults(const std::string& path, const std::vector<mpr::match::MatchRes
   return s.ok() ? mpr::tools::kExitOk : mpr::tools::Fail(s);
 }
 
-void PrintEvaluation(const mpr::match::Evaluation& e) {
+// `threshold_option`: the option the evaluated decision thresholds (--confidence-threshold or
+// --threshold), so the hindsight threshold says its scale.
+void PrintEvaluation(const mpr::match::Evaluation& e, const char* threshold_option) {
   std::printf("queries          %lld (in map: %lld), tolerance +-%d frames\n",
               static_cast<long long>(e.num_queries), static_cast<long long>(e.num_in_map),
               e.tolerance);
@@ -158,9 +163,10 @@ void PrintEvaluation(const mpr::match::Evaluation& e) {
               Fmt(e.inmap_recall).c_str());
   std::printf(
       "  with hindsight (this walk's best threshold, FA <= %s, in-map precision >= %s):"
-      " in-map recall %s at threshold %s\n",
+      " in-map recall %s at %s %s\n",
       Fmt(e.goal_max_false_alarm_rate).c_str(), Fmt(e.goal_min_inmap_precision).c_str(),
-      Fmt(e.hindsight_inmap_recall).c_str(), Fmt(e.hindsight_threshold, 6).c_str());
+      Fmt(e.hindsight_inmap_recall).c_str(), threshold_option,
+      Fmt(e.hindsight_threshold, 6).c_str());
   std::printf("literature (a wrong in-map report is an FP and a miss)\n");
   std::printf("  precision %s, recall %s, f1 %s, AP %s, recall@100%%P %s\n",
               Fmt(e.lit_precision).c_str(), Fmt(e.lit_recall).c_str(), Fmt(e.lit_f1).c_str(),
@@ -274,6 +280,25 @@ int PrintNullSummary(const mpr::match::Matcher& matcher, bool json) {
 
 int Run(const Args& a) {
   using namespace mpr::match;
+  // Outputs first: a bad folder fails now, not after the whole walk, and no output may
+  // replace an input.
+  if (Status s = mpr::tools::CheckOutputs(
+          {{"--output", a.output}, {"--plot", a.plot}, {"--pr-curve", a.pr_curve}},
+          {a.map_path, a.query, a.ground_truth, a.params, a.video,
+           a.gnss_nmea == "-" ? "" : a.gnss_nmea});
+      !s.ok()) {
+    return mpr::tools::Fail(s);
+  }
+  for (const auto& [option, path] :
+       {std::pair<const char*, const std::string&>{"--plot", a.plot}, {"--pr-curve", a.pr_curve}}) {
+    std::string ext = std::filesystem::path(path).extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    if (!path.empty() && ext != ".png") {
+      return mpr::tools::Fail(std::string(option) + " " + path +
+                              ": pictures are written as PNG; name the file *.png");
+    }
+  }
   std::map<std::string, double> weights;
   ParseWeights(a.weights, &weights);
   MapViewOptions vo;
@@ -304,6 +329,17 @@ int Run(const Args& a) {
     auto file = ReadMatcherParamsFile(a.params);
     if (!file.ok()) return mpr::tools::Fail(file.status());
     mo.channels = (*view)->ChannelNames();  // Only the loaded channels take file weights.
+    if (a.channels.empty()) {
+      // Every channel of the map is loaded: a file weight for any other channel names one the
+      // map lacks (with a --channels subset the others are ignored, as documented).
+      for (const auto& [name, w] : file->weights) {
+        if ((*view)->FindChannel(name) == nullptr) {
+          return mpr::tools::Fail(Status::Mismatch(a.params + ": weights name channel '" + name +
+                                                   "', which the map " + a.map_path +
+                                                   " does not have"));
+        }
+      }
+    }
     ApplyMatcherParamsFile(*file, &mo);
   }
   for (const std::string& t : a.trust_network) {
@@ -334,7 +370,10 @@ int Run(const Args& a) {
   for (const std::string& w : traversal->warnings) mpr::tools::Warn(w);
   std::optional<mpr::map::GroundTruth> gt;
   if (!a.ground_truth.empty()) {
-    auto g = mpr::map::ReadGroundTruth(a.ground_truth, traversal->frames.size());
+    // Map frames beyond the map are an error, not silently "in map" (a ground truth of the
+    // whole database traversal against a map of part of it would hide every off-route query).
+    auto g = mpr::map::ReadGroundTruth(a.ground_truth, traversal->frames.size(),
+                                       static_cast<size_t>((*view)->num_frames()));
     if (!g.ok()) return mpr::tools::Fail(g.status());
     gt = std::move(g).value();
   }
@@ -395,7 +434,10 @@ int Run(const Args& a) {
         "extraction %.1f ms, matching %.3f ms\n",
         matched, results.size(), static_cast<long long>((*view)->num_frames()),
         extract_us / n / 1000.0, match_us / n / 1000.0);
-    if (eval) PrintEvaluation(*eval);
+    if (eval) {
+      PrintEvaluation(*eval, mo.decision == DecisionRule::kCalibrated ? "--confidence-threshold"
+                                                                      : "--threshold");
+    }
     if (!a.output.empty()) std::printf("results: %s\n", a.output.c_str());
     if (!a.plot.empty()) std::printf("query-by-database picture: %s\n", a.plot.c_str());
     if (!a.pr_curve.empty()) std::printf("precision-recall curve: %s\n", a.pr_curve.c_str());

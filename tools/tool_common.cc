@@ -4,7 +4,9 @@
 
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <sstream>
+#include <system_error>
 
 #include "mpr/map/core/text_format.h"
 
@@ -90,6 +92,51 @@ void Progress::Update(size_t done) {
 
 void Progress::Finish() {
   if (!quiet_ && tty_) std::fprintf(stderr, "\n");
+}
+
+namespace {
+
+// The path made absolute and normal, following the links of its existing part; the path
+// itself when that fails.
+std::filesystem::path Resolved(const std::string& path) {
+  std::error_code ec;
+  std::filesystem::path p = std::filesystem::weakly_canonical(path, ec);
+  return ec ? std::filesystem::path(path) : p;
+}
+
+}  // namespace
+
+map::Status CheckOutputs(const std::vector<OutputFile>& outputs,
+                         const std::vector<std::string>& inputs) {
+  namespace fs = std::filesystem;
+  for (size_t i = 0; i < outputs.size(); ++i) {
+    const OutputFile& o = outputs[i];
+    if (o.path.empty()) continue;
+    const std::string what = o.option + " " + o.path;
+    const fs::path parent = fs::path(o.path).parent_path();
+    std::error_code ec;
+    if (!parent.empty() && !fs::is_directory(parent, ec)) {
+      return map::Status::NotFound(what + ": the folder " + parent.string() + " does not exist");
+    }
+    if (fs::is_directory(o.path, ec)) {
+      return map::Status::InvalidArgument(what + ": is a folder, not a file");
+    }
+    const fs::path out = Resolved(o.path);
+    for (const std::string& in : inputs) {
+      if (in.empty()) continue;
+      if (Resolved(in) == out ||
+          (fs::exists(in, ec) && fs::exists(o.path, ec) && fs::equivalent(in, o.path, ec))) {
+        return map::Status::InvalidArgument(what + ": is an input of this run (" + in +
+                                            "); it would be replaced");
+      }
+    }
+    for (size_t k = 0; k < i; ++k) {
+      if (!outputs[k].path.empty() && Resolved(outputs[k].path) == out) {
+        return map::Status::InvalidArgument(what + ": also named by " + outputs[k].option);
+      }
+    }
+  }
+  return map::Status::Ok();
 }
 
 }  // namespace mpr::tools

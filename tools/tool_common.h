@@ -37,6 +37,19 @@ std::string FileSize(int64_t bytes);
 /// {"a", "b"}); items are taken as written (not trimmed).
 std::vector<std::string> SplitList(const std::string& text);
 
+/// An output file named on the command line: its option and path ("" = not asked for).
+struct OutputFile {
+  std::string option;
+  std::string path;
+};
+
+/// Checks, before any work, the outputs a tool was asked to write: each one's folder exists,
+/// no output is one of `inputs` (files the tool reads; "" ignored) or another output. Writing
+/// happens atomically later, so a bad path would otherwise fail only after the whole job, and
+/// an output named like an input would replace it. Errors name the option and the path.
+map::Status CheckOutputs(const std::vector<OutputFile>& outputs,
+                         const std::vector<std::string>& inputs);
+
 /// True when stderr is a terminal (progress bars only then).
 bool StderrIsTerminal();
 

@@ -228,6 +228,36 @@ expect "mapmatch: 1x1 query image" "tiny.*1x1 px, smaller than the 8x8 px minimu
   "$MM" --map "$T/good.h5" --query "$T/tiny_list.txt" -q
 expect "mapmatch: a channel the map does not have" "no channel .gist/depth. in the map" \
   "$MM" --map "$T/good.h5" --query "$T/good3.txt" --channels gist/depth -q
+# Ground truth naming map frames beyond the map (a whole traversal's against a map of part of
+# it): refused, not counted as "in map".
+printf '0,0\n1,1\n2,9\n' > "$T/gt_beyond.csv"
+expect "mapmatch: ground truth beyond the map's frames" "gt_beyond.csv:3.*outside" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --ground-truth "$T/gt_beyond.csv" -q
+# A parameter file weighting a channel the map lacks.
+printf '{"format": "mpr-matcher-params", "version": 1, "weights": {"cnn/color": 1.0}}\n' \
+  > "$T/params_cnn.json"
+expect "mapmatch: parameter file names a channel the map lacks" \
+  "params_cnn.json: weights name channel .cnn/color., which the map .*does not have" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --params "$T/params_cnn.json" -q
+# Outputs are checked before any work: a missing folder, an output that is an input, a
+# picture not named .png. Nothing is written and the inputs stay as they were.
+cp "$T/good.h5" "$T/keep.h5"
+expect "mapmatch: output folder missing" "output .*nodir/o.jsonl: the folder .*nodir does not exist" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --output "$T/nodir/o.jsonl" -q
+expect "mapmatch: output is the map" "output .*good.h5: is an input of this run" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --output "$T/good.h5" -q
+expect "mapmatch: picture is the query list" "plot .*good3.txt: is an input of this run" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --plot "$T/good3.txt" -q
+expect "mapmatch: picture not named .png" "plot .*pr.jpg: pictures are written as PNG" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --plot "$T/pr.jpg" -q
+ROWS=$((ROWS + 1))
+if cmp -s "$T/good.h5" "$T/keep.h5" && [ "$(wc -l < "$T/good3.txt")" -eq 3 ] &&
+  [ ! -e "$T/pr.jpg" ] && [ ! -e "$T/nodir" ]; then
+  echo "ok [mapmatch: refused outputs left the inputs as they were and wrote nothing]"
+else
+  echo "FAIL [mapmatch: a refused output changed an input or wrote a file]" >&2
+  FAILED=$((FAILED + 1))
+fi
 
 echo "$ROWS rows, $FAILED failed"
 [ "$FAILED" -eq 0 ]

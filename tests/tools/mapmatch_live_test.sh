@@ -28,15 +28,15 @@ cmp -s "$T/o.jsonl" "$T/stdout.jsonl" || fail "--output differs from stdout"
 grep -q "v.avi: 240 frames processed, 0 dropped" "$T/err" || { cat "$T/err"; fail "summary"; }
 check "$T/o.jsonl" '
 assert len(rows) == 240
-assert [r["frame_index"] for r in rows] == list(range(240))
+assert [r["video_frame_index"] for r in rows] == list(range(240))
 assert all(abs(r["frame_time_s"] - i / 10) < 1e-6 for i, r in enumerate(rows))
 assert all(r["dropped_frames"] == 0 and r["fix"] == "none" and not r["gated"] for r in rows)
 for k in ("status", "best_frame", "score", "lat_deg", "query_index", "channels"): assert k in rows[0], k
-good = sum(r["status"] == "matched" and abs(r["frame_index"] - r["best_frame"]) <= 5 for r in rows)
+good = sum(r["status"] == "matched" and abs(r["video_frame_index"] - r["best_frame"]) <= 5 for r in rows)
 assert good > 200, good  # the video shows the map frames (re-encoded)'
 # --every-s 2: one frame per 2 s of video time.
 "$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 2 -q >"$T/o.jsonl"
-check "$T/o.jsonl" 'assert [r["frame_index"] for r in rows] == list(range(0, 240, 20)), rows'
+check "$T/o.jsonl" 'assert [r["video_frame_index"] for r in rows] == list(range(0, 240, 20)), rows'
 
 # 2. Live policy: the file played as a camera at 1000 fps, faster than the matcher. Every frame
 # is either processed or dropped (counted); nothing queues.
@@ -45,7 +45,7 @@ check "$T/o.jsonl" 'assert [r["frame_index"] for r in rows] == list(range(0, 240
 check "$T/o.jsonl" '
 d = rows[-1]["dropped_frames"]
 assert d > 0 and len(rows) + d == 240, (len(rows), d)
-idx = [r["frame_index"] for r in rows]
+idx = [r["video_frame_index"] for r in rows]
 assert idx == sorted(idx) and len(set(idx)) == len(idx)
 assert all(a["dropped_frames"] <= b["dropped_frames"] for a, b in zip(rows, rows[1:]))'
 grep -q "dropped (newest-frame policy)" "$T/err" || fail "drop summary"
@@ -82,7 +82,7 @@ check "$T/o.jsonl" '
 fresh = [r for r in rows if r["fix"] == "fresh"]
 assert len(fresh) > 0.8 * len(rows), (len(fresh), len(rows))
 assert all(r["gated"] and r["num_candidates"] < 240 and r["fix_age_s"] <= 2 for r in fresh)
-good = sum(r["status"] == "matched" and abs(r["frame_index"] - r["best_frame"]) <= 5 for r in fresh)
+good = sum(r["status"] == "matched" and abs(r["video_frame_index"] - r["best_frame"]) <= 5 for r in fresh)
 assert good > 0.8 * len(fresh), good'
 # The same stream on stdin (a pipe is read as it comes).
 "$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gnss-nmea - <"$T/route.nmea" >"$T/o.jsonl" 2>"$T/err"

@@ -101,10 +101,17 @@ Status WriteFileAtomically(const std::string& path, const std::string& contents)
   AtomicOutput out(path);
   {
     std::ofstream f(out.temp_path(), std::ios::binary | std::ios::trunc);
-    if (!f) return Status::IoError("cannot create " + out.temp_path() + ": " + ErrnoText());
+    // Errors name the file asked for first (the temporary name means nothing to the caller).
+    if (!f) {
+      return Status::IoError("cannot write " + path + " (creating " + out.temp_path() +
+                             "): " + ErrnoText());
+    }
     f.write(contents.data(), static_cast<std::streamsize>(contents.size()));
     f.flush();
-    if (!f) return Status::IoError("cannot write " + out.temp_path() + ": " + ErrnoText());
+    if (!f) {
+      return Status::IoError("cannot write " + path + " (writing " + out.temp_path() +
+                             "): " + ErrnoText());
+    }
   }
   return out.Commit();
 }

@@ -34,7 +34,7 @@ Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
     q.color = f.image;
     LiveResult out;
     out.frame_time_s = f.time_s;
-    out.frame_index = f.index;
+    out.video_frame_index = f.index;
     if (fixes != nullptr) {
       if (auto fix = fixes->Newest()) {
         out.fix_age_s = SteadySeconds() - fix->arrival_s;
@@ -55,7 +55,7 @@ Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
 nlohmann::json LiveResultToJson(const LiveResult& r) {
   nlohmann::json j = MatchResultToJson(r.result);
   j["frame_time_s"] = r.frame_time_s;
-  j["frame_index"] = r.frame_index;
+  j["video_frame_index"] = r.video_frame_index;
   j["dropped_frames"] = r.dropped_frames;
   j["fix"] = r.fix_state;
   j["fix_age_s"] = map::NumOrNull(r.fix_age_s);

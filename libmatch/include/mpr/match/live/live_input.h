@@ -126,7 +126,8 @@ struct LiveMatchOptions {
 struct LiveResult {
   MatchResult result;
   double frame_time_s = 0.0;
-  int64_t frame_index = 0;
+  /// The frame's index in the video or camera stream (result.frame_index is the map frame).
+  int64_t video_frame_index = 0;
   int64_t dropped_frames = 0;  ///< Total so far (FrameSource::dropped).
   /// "fresh" (gated by the fix), "stale" (newest fix too old), "none" (no fix yet, or no fix
   /// source).
@@ -143,8 +144,9 @@ Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
                        const std::function<bool(const LiveResult&)>& on_result,
                        const std::function<void(const std::string&)>& on_notice);
 
-/// The JSON line of a live result: MatchResultToJson plus frame_time_s, frame_index,
-/// dropped_frames, fix ("fresh", "stale", "none") and fix_age_s (null if none).
+/// The JSON line of a live result: MatchResultToJson (whose frame_index is the map frame)
+/// plus frame_time_s, video_frame_index, dropped_frames, fix ("fresh", "stale", "none") and
+/// fix_age_s (null if none).
 nlohmann::json LiveResultToJson(const LiveResult& result);
 
 }  // namespace mpr::match
