@@ -209,11 +209,16 @@ int main(int argc, char** argv) {
                  "Sets --fitness and --threshold-objective together: f1 (best F1; the default) "
                  "or inmap-recall-at-precision (the highest in-map recall whose precision, "
                  "reports on off-route queries counted as false positives, is >= "
-                 "--min-precision)")
+                 "--min-precision, with at most --max-false-alarm-rate of the off-route "
+                 "queries reported)")
       ->excludes(fitness_opt)
       ->excludes(objective_opt);
   sw->add_option("--min-precision", min_precision,
                  "Precision target of --objective inmap-recall-at-precision")
+      ->capture_default_str();
+  sw->add_option("--max-false-alarm-rate", t.max_false_alarm_rate,
+                 "The in-map objectives consider only thresholds reporting at most this fraction "
+                 "of the off-route (not-in-map) training queries, in [0, 1] (1 = no limit)")
       ->capture_default_str();
   sw->add_option("--required-precision", t.required_precision,
                  "Precision required by recall-at-precision")

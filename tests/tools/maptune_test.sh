@@ -16,7 +16,7 @@ help_lists "$MAPTUNE" -- --map --query --ground-truth --tolerance --write --para
   --seed --threads --population --generations --elite --crossover-rate --mutation-rate \
   --restarts --combine --fitness --threshold-objective --required-precision --v-min-values \
   --n-q-range --evaluate-on --evaluate-gt --save-matches --load-matches --weight-search-n-q \
-  --decision --objective --min-precision
+  --decision --objective --min-precision --max-false-alarm-rate
 
 # Usage errors (CLI11 codes) and option errors.
 expect_fail 106 "required" "$MAPTUNE" --query q.txt --ground-truth g.csv
@@ -198,6 +198,8 @@ assert tune["decision"] == "calibrated", tune["decision"]
 assert tune["training"][0]["queries"] == 111 and tune["training"][0]["queries_in_map"] < 111
 chosen = tune["result"]["chosen"]
 assert chosen["precision"] >= 0.9 and chosen["inmap_recall"] > 0, chosen
+# The in-map objective keeps the off-route goal (--max-false-alarm-rate, default 0.02).
+assert chosen["false_alarm_rate"] <= 0.02, chosen
 assert 0 <= p["confidence_threshold"] < 1 and p["confidence_threshold"] == chosen["threshold"], p
 row = [r for r in ev["evaluation"]["results"] if r["label"] == "params file"][0]
 assert row["decision"] == "calibrated" and row["threshold"] == p["confidence_threshold"], row

@@ -100,9 +100,15 @@ void BuildCurve(const std::vector<TuneOutcome>& outcomes, CurveScratch* s) {
   }
 }
 
+// A point within the false-alarm limit of the in-map objectives (no not-in-map query: NaN
+// rate, no limit).
+bool WithinFalseAlarms(const ThresholdMetrics& p, double max_false_alarm_rate) {
+  return !std::isfinite(p.false_alarm_rate) || p.false_alarm_rate <= max_false_alarm_rate;
+}
+
 double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
                         const std::vector<TuneOutcome>& outcomes, FitnessMetric metric,
-                        double target, double fixed_threshold) {
+                        double target, double fixed_threshold, double max_false_alarm_rate) {
   double best = 0.0;
   switch (metric) {
     case FitnessMetric::kF1:
@@ -124,7 +130,8 @@ double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
       return AveragePrecision(curve);
     case FitnessMetric::kInmapRecallAtPrecision:
       for (const auto& p : curve) {
-        if (p.precision >= target && std::isfinite(p.inmap_recall)) {
+        if (p.precision >= target && std::isfinite(p.inmap_recall) &&
+            WithinFalseAlarms(p, max_false_alarm_rate)) {
           best = std::max(best, p.inmap_recall);
         }
       }
@@ -687,13 +694,13 @@ Result<WeightCombine> ParseWeightCombine(const std::string& name) {
 }
 
 double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
-               double fixed_threshold) {
+               double fixed_threshold, double max_false_alarm_rate) {
   if (metric == FitnessMetric::kF1AtThreshold) {
     return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
   }
   CurveScratch s;
   BuildCurve(outcomes, &s);
-  return FitnessFromCurve(s.curve, outcomes, metric, target, fixed_threshold);
+  return FitnessFromCurve(s.curve, outcomes, metric, target, fixed_threshold, max_false_alarm_rate);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -703,6 +710,9 @@ Status TuneOptions::Validate() const {
     return Status::InvalidArgument("tuning options: " + field + " = " + value + " " + why);
   };
   MPR_RETURN_IF_ERROR(genetic.Validate());
+  if (!(max_false_alarm_rate >= 0 && max_false_alarm_rate <= 1)) {
+    return bad("max_false_alarm_rate", Num(max_false_alarm_rate), "must be in [0, 1]");
+  }
   if (!(fitness_target > 0 && fitness_target <= 1)) {
     return bad("fitness_target", Num(fitness_target), "must be in (0, 1]");
   }
@@ -840,7 +850,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       }
       BuildCurve(outcomes, &scratch);
       return FitnessFromCurve(scratch.curve, outcomes, options.fitness, options.fitness_target,
-                              options.fitness_threshold);
+                              options.fitness_threshold, options.max_false_alarm_rate);
     };
     const int64_t total = static_cast<int64_t>(go.restarts) * go.generations;
     GeneticProgress gp;
@@ -890,8 +900,8 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       }
       MPR_ASSIGN_OR_RETURN(outcomes, ScoreWithCone(problem, sp, tol));
     }
-    result.weights_fitness =
-        Fitness(outcomes, options.fitness, options.fitness_target, options.fitness_threshold);
+    result.weights_fitness = Fitness(outcomes, options.fitness, options.fitness_target,
+                                     options.fitness_threshold, options.max_false_alarm_rate);
   }
   result.seconds_weights = Seconds(t0);
 
@@ -909,7 +919,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       CurveScratch s;
       BuildCurve(*outcomes, &s);
       p.fitness = FitnessFromCurve(s.curve, *outcomes, options.fitness, options.fitness_target,
-                                   options.fitness_threshold);
+                                   options.fitness_threshold, options.max_false_alarm_rate);
       p.max_f1 = 0.0;
       for (const auto& m : s.curve) p.max_f1 = std::max(p.max_f1, m.f1);
       return Status::Ok();
@@ -994,7 +1004,8 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
              (p.recall == best->recall && p.precision > best->precision))) {
           best = &p;
         }
-      } else if (p.precision >= options.required_precision && std::isfinite(p.inmap_recall)) {
+      } else if (p.precision >= options.required_precision && std::isfinite(p.inmap_recall) &&
+                 WithinFalseAlarms(p, options.max_false_alarm_rate)) {
         // Points come in decreasing threshold: on a full tie the first (safer) one stays.
         if (best == nullptr || p.inmap_recall > best->inmap_recall ||
             (p.inmap_recall == best->inmap_recall && p.precision > best->precision)) {
@@ -1009,9 +1020,12 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
          (options.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision &&
           !(best->inmap_recall > 0)));
     if (best == nullptr || no_recall) {
+      const bool inmap = options.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision;
       return Status::InvalidArgument(
           "tuning: no threshold reaches precision " + Num(options.required_precision) +
-          " with a recall > 0 on the training queries (lower the required precision)");
+          (inmap ? " and false-alarm rate <= " + Num(options.max_false_alarm_rate) : "") +
+          " with a recall > 0 on the training queries (lower the required precision" +
+          (inmap ? " or raise the false-alarm limit)" : ")"));
     }
     result.chosen = *best;
     result.threshold = best->threshold;

@@ -221,6 +221,33 @@ TEST_CASE("precision-recall curve: every point equals a brute-force threshold ev
   CHECK(m.mean_localization_error_frames == Approx(10.5));
 }
 
+TEST_CASE("the in-map objective keeps false alarms within its limit", "[tuning][metrics]") {
+  // 28 in-map queries, all with the right winner: 20 at 0.9, 5 at 0.6, 3 at 0.5; 50 off-route
+  // queries: one at 0.65, one at 0.55, 48 without votes.
+  std::vector<TuneOutcome> o;
+  auto add = [&](int n, double score, bool in_map) {
+    for (int k = 0; k < n; ++k) o.push_back({score, score > 0, in_map, in_map, in_map ? 0 : -1});
+  };
+  add(20, 0.9, true);
+  add(1, 0.65, false);
+  add(5, 0.6, true);
+  add(1, 0.55, false);
+  add(3, 0.5, true);
+  add(48, 0.0, false);
+  const auto fit = [&](double max_fa) {
+    return Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, max_fa);
+  };
+  // Precision alone (28 / 30 >= 0.9) would report both off-route queries (rate 0.04).
+  CHECK(fit(1.0) == Approx(1.0));
+  CHECK(fit(0.02) == Approx(25.0 / 28));  // One false alarm of 50: the goal's limit.
+  CHECK(fit(0.0) == Approx(20.0 / 28));
+  // The threshold objective follows the same limit (the default is the goal, 0.02).
+  TuneOptions to;
+  CHECK(to.max_false_alarm_rate == 0.02);
+  to.max_false_alarm_rate = 1.5;
+  CHECK_THAT(to.Validate().message(), Catch::Contains("max_false_alarm_rate"));
+}
+
 // 3 channels over 200 queries x 200 frames: channel 0 good, channel 1 fair, channel 2 random.
 TuningProblem Constructed(uint64_t seed) {
   std::mt19937_64 rng(seed);

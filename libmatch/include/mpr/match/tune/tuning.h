@@ -250,7 +250,8 @@ enum class FitnessMetric {
   kPrecisionAtRecall,  ///< Largest precision with recall >= `fitness_target`.
   kAveragePrecision,   ///< Area under the precision-recall curve.
   /// Largest in-map recall (correct reports / in-map queries) over the thresholds whose
-  /// precision (reports on not-in-map queries count as false positives) is >= `fitness_target`.
+  /// precision (reports on not-in-map queries count as false positives) is >= `fitness_target`
+  /// and whose false-alarm rate is <= `max_false_alarm_rate`.
   kInmapRecallAtPrecision,
 };
 /// "f1", "f1-at-threshold", "recall-at-precision", "precision-at-recall", "ap",
@@ -264,8 +265,9 @@ enum class ThresholdObjective {
   kRecallAtPrecision,  ///< The largest recall with precision >= required_precision (ties: the
                        ///< higher precision); if no point qualifies, an error.
   /// The largest in-map recall with precision >= required_precision, counting reports on
-  /// not-in-map queries as false positives (ties: the higher precision, then the higher
-  /// threshold); if no point with in-map recall > 0 qualifies, an error.
+  /// not-in-map queries as false positives, and false-alarm rate <= max_false_alarm_rate
+  /// (ties: the higher precision, then the higher threshold); if no point with in-map recall
+  /// > 0 qualifies, an error.
   kInmapRecallAtPrecision,
 };
 /// "max-f1", "recall-at-precision", "inmap-recall-at-precision".
@@ -280,9 +282,9 @@ enum class WeightCombine {
 const char* WeightCombineName(WeightCombine combine);  ///< "mean", "best".
 Result<WeightCombine> ParseWeightCombine(const std::string& name);
 
-/// The fitness of outcomes by `metric` (target/threshold as in TuneOptions).
+/// The fitness of outcomes by `metric` (target/threshold/false-alarm limit as in TuneOptions).
 double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
-               double fixed_threshold);
+               double fixed_threshold, double max_false_alarm_rate = 0.02);
 
 // ---------------------------------------------------------------------------------------------
 // The tuner.
@@ -315,7 +317,11 @@ struct TuneOptions {
   int n_q_step = 1;  ///< >= 1.
   ThresholdObjective threshold_objective = ThresholdObjective::kMaxF1;
   double required_precision = 0.95;  ///< For kRecallAtPrecision, (0, 1].
-  bool choose_threshold = true;      ///< false: keep initial.threshold.
+  /// The in-map objectives (fitness and threshold kInmapRecallAtPrecision) consider only
+  /// thresholds reporting at most this fraction of the not-in-map queries, [0, 1] (the
+  /// off-route goal, docs/decision.md; 1 = no limit; walks without such queries: no limit).
+  double max_false_alarm_rate = 0.02;
+  bool choose_threshold = true;  ///< false: keep initial.threshold.
 
   /// Starting / fixed values for the steps that are skipped (weights in problem channel order;
   /// empty = all 1). n_q, v_min, v_max, threshold as the matcher's; initial.decision is
