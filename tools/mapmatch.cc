@@ -318,6 +318,15 @@ int Run(const Args& a) {
     if (!rule.ok()) return mpr::tools::Fail(rule.status());
     mo.decision = *rule;
   }
+  // Each decision thresholds its own score; the other's threshold would be silently unused.
+  if (mo.decision == DecisionRule::kCalibrated && a.matcher.threshold) {
+    mpr::tools::Warn("--threshold is the paper decision's; the calibrated decision (the default) "
+                     "reports by --confidence-threshold");
+  }
+  if (mo.decision == DecisionRule::kPaper && a.matcher.confidence_threshold) {
+    mpr::tools::Warn("--confidence-threshold is the calibrated decision's; --decision paper "
+                     "reports by --threshold");
+  }
   {
     auto search = mpr::match::ParseSearchMode(a.search);
     if (!search.ok()) return mpr::tools::Fail(search.status().WithContext("--search"));
@@ -341,6 +350,15 @@ int Run(const Args& a) {
       }
     }
     ApplyMatcherParamsFile(*file, &mo);
+    // maptune records the decision it tuned; its threshold means nothing under the other one.
+    const auto tuned = file->provenance.find("decision");
+    if (tuned != file->provenance.end() && tuned->is_string() &&
+        tuned->get<std::string>() != DecisionRuleName(mo.decision)) {
+      mpr::tools::Warn(a.params + " was tuned for the " + tuned->get<std::string>() +
+                       " decision, but this run uses the " + DecisionRuleName(mo.decision) +
+                       " one (--decision " + tuned->get<std::string>() +
+                       " applies its threshold)");
+    }
   }
   for (const std::string& t : a.trust_network) {
     auto sha = ParseTrustedNetwork(t);

@@ -226,6 +226,9 @@ struct MatchResult {
   int64_t num_candidates = 0;              ///< Frames in the gate (all frames when ungated).
 
   /// Position of best_frame (NaN if none or the frame has no fix); UTM in the map's zone.
+  /// It is the walker's place only when matched(): for any other status best_frame (with
+  /// frame_id, segment and this position) is the winner the decision refused, kept for
+  /// evaluation; never tell a walker a place from it.
   double lat_deg = map::kNaN;
   double lon_deg = map::kNaN;
   double easting_m = map::kNaN;
