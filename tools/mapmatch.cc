@@ -320,12 +320,14 @@ int Run(const Args& a) {
   }
   // Each decision thresholds its own score; the other's threshold would be silently unused.
   if (mo.decision == DecisionRule::kCalibrated && a.matcher.threshold) {
-    mpr::tools::Warn("--threshold is the paper decision's; the calibrated decision (the default) "
-                     "reports by --confidence-threshold");
+    mpr::tools::Warn(
+        "--threshold is the paper decision's; the calibrated decision (the default) "
+        "reports by --confidence-threshold");
   }
   if (mo.decision == DecisionRule::kPaper && a.matcher.confidence_threshold) {
-    mpr::tools::Warn("--confidence-threshold is the calibrated decision's; --decision paper "
-                     "reports by --threshold");
+    mpr::tools::Warn(
+        "--confidence-threshold is the calibrated decision's; --decision paper "
+        "reports by --threshold");
   }
   {
     auto search = mpr::match::ParseSearchMode(a.search);
@@ -356,8 +358,7 @@ int Run(const Args& a) {
         tuned->get<std::string>() != DecisionRuleName(mo.decision)) {
       mpr::tools::Warn(a.params + " was tuned for the " + tuned->get<std::string>() +
                        " decision, but this run uses the " + DecisionRuleName(mo.decision) +
-                       " one (--decision " + tuned->get<std::string>() +
-                       " applies its threshold)");
+                       " one (--decision " + tuned->get<std::string>() + " applies its threshold)");
     }
   }
   for (const std::string& t : a.trust_network) {
@@ -491,11 +492,17 @@ int main(int argc, char** argv) {
   auto* plot = app.add_option("--plot", a.plot, "Query-by-database picture (PNG)");
   auto* pr = app.add_option("--pr-curve", a.pr_curve, "Precision-recall curve (PNG)");
   auto* json = app.add_flag("--json", a.json, "Print the evaluation as one JSON object on stdout");
+  // It matches nothing, so every input and output of a walk is refused beside it.
   app.add_flag(
-      "--null-summary", a.null_summary,
-      "Calibrated decision: print the null of the ungated consensus score per window length "
-      "(windows, quantiles, the score a query must beat to pass the threshold) for the "
-      "options given, and exit without matching (--json: one JSON object)");
+         "--null-summary", a.null_summary,
+         "Calibrated decision: print the null of the ungated consensus score per window length "
+         "(windows, quantiles, the score a query must beat to pass the threshold) for the "
+         "options given, and exit without matching (--json: one JSON object)")
+      ->excludes(query)
+      ->excludes(gt)
+      ->excludes(output)
+      ->excludes(plot)
+      ->excludes(pr);
   auto* stdin_flag = app.add_flag(
       "--stdin", a.stdin_mode,
       "Streaming: read a manifest header line then rows from stdin, answer each row with one "

@@ -240,6 +240,17 @@ int main(int argc, char** argv) {
   app.add_flag("-q,--quiet", quiet, "No progress or table on stderr");
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    // The parameter file is written after the whole search: a bad folder fails now, and it may
+    // not replace an input.
+    {
+      std::vector<std::string> inputs = {o.map_path, o.load_matches, o.evaluate_params};
+      inputs.insert(inputs.end(), queries.begin(), queries.end());
+      inputs.insert(inputs.end(), gts.begin(), gts.end());
+      if (mpr::map::Status s = mpr::tools::CheckOutputs({{"--params-out", o.params_out}}, inputs);
+          !s.ok()) {
+        return mpr::tools::Fail(s);
+      }
+    }
     if (queries.size() != gts.size()) {
       return mpr::tools::Fail("--query and --ground-truth must come in pairs (" +
                               std::to_string(queries.size()) + " vs " + std::to_string(gts.size()) +

@@ -80,6 +80,25 @@ assert ungated["fp"] > gated["fp"], (ungated, gated)   # Gating removes far-away
 rows = list(csv.DictReader(open(sys.argv[3])))
 assert len(rows) == 240 and all(r["gated"] == "0" for r in rows)
 assert rows[0]["channel_frames"].startswith("gist/color=")
+# The paper's rule has no calibrated evidence: consensus empty, every vote weighs 1.
+assert all(r["decision"] == "paper" and r["consensus"] == "" for r in rows)
+assert all(r["channel_vote_weights"] == "gist/color=1" for r in rows), rows[5]
+assert {r["search"] for r in rows} <= {"exact", "ann"}, {r["search"] for r in rows}
+EOF
+# The calibrated decision's evidence is in the CSV too, as in the JSON lines.
+"$TOOLS/mapmatch" --map "$T/summer.h5" --query "$T/winter.csv" -q --no-gnss --channels gist/color \
+  --output "$T/cal.csv" >/dev/null
+"$PY" - "$T/cal.csv" <<'EOF'
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+assert len(rows) == 240 and all(r["decision"] == "calibrated" for r in rows)
+voted = [r for r in rows if r["best_frame"] != "-1"]
+assert voted and all(r["consensus"] != "" and r["confidence"] != "" for r in voted)
+for r in voted:
+    name, w = r["channel_vote_weights"].split("=")
+    assert name == "gist/color" and 0 <= float(w) <= 1, r
+    assert 0 <= float(r["channel_ratios"].split("=")[1]) <= 1, r
+    assert r["null_gate_frames"] == "0" and r["segment_name"] != "", r
 EOF
 
 # 3. Streaming: each row is answered on stdout before the next one is written.

@@ -310,27 +310,35 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
 }
 
 std::string MatchResultCsvHeader() {
-  return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,score,"
-         "runner_up_score,margin,confidence,decision,has_fix,gated,num_candidates,lat_deg,lon_deg,"
-         "easting_m,"
-         "northing_m,utm_zone,extraction_us,matching_us,top_frames,channel_frames,error";
+  return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,segment_name,"
+         "score,runner_up_score,margin,consensus,confidence,null_gate_frames,decision,has_fix,"
+         "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
+         "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
+         "channel_vote_weights,error";
 }
 
 std::string MatchResultToCsvRow(const MatchResult& r) {
-  std::string top, ch;
+  std::string top, ch, ratios, votes;
   for (const ScoredFrame& f : r.top) top += (top.empty() ? "" : ";") + std::to_string(f.frame);
   for (const ChannelMatch& c : r.channels) {
-    ch += (ch.empty() ? "" : ";") + c.channel + "=" + std::to_string(c.frame);
+    const std::string sep = ch.empty() ? "" : ";";
+    ch += sep + c.channel + "=" + std::to_string(c.frame);
+    // The calibrated decision's evidence per channel ("" when it has none).
+    ratios += sep + c.channel + "=" + CsvNum(c.ratio);
+    votes += sep + c.channel + "=" + CsvNum(c.vote_weight);
   }
   std::ostringstream os;
   os << r.query_index << ',' << CsvField(r.query_id) << ',' << MatchStatusName(r.status) << ','
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
-     << ',' << Num(r.score) << ',' << Num(r.runner_up_score) << ',' << Num(r.margin) << ','
-     << CsvNum(r.confidence) << ',' << DecisionRuleName(r.decision) << ',' << (r.has_fix ? 1 : 0)
-     << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ',' << CsvNum(r.lat_deg) << ','
-     << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ',' << CsvNum(r.northing_m) << ','
-     << r.utm_zone << ',' << Num(r.extraction_us) << ',' << Num(r.matching_us) << ',' << top << ','
-     << CsvField(ch) << ',' << CsvField(r.status == MatchStatus::kError ? r.error.message() : "");
+     << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
+     << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
+     << r.null_gate_frames << ',' << DecisionRuleName(r.decision) << ',' << (r.has_fix ? 1 : 0)
+     << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ',' << SearchPathName(r.search)
+     << ',' << CsvNum(r.lat_deg) << ',' << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ','
+     << CsvNum(r.northing_m) << ',' << r.utm_zone << ',' << Num(r.extraction_us) << ','
+     << Num(r.matching_us) << ',' << top << ',' << CsvField(ch) << ',' << CsvField(ratios) << ','
+     << CsvField(votes) << ','
+     << CsvField(r.status == MatchStatus::kError ? r.error.message() : "");
   return os.str();
 }
 
