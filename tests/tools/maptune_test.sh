@@ -22,6 +22,9 @@ help_lists "$MAPTUNE" -- --map --query --ground-truth --tolerance --write --para
 expect_fail 106 "required" "$MAPTUNE" --query q.txt --ground-truth g.csv
 expect_fail 108 "excludes" "$MAPTUNE" --map m.h5 --write --params-out p.json --query q --ground-truth g
 expect_fail 108 "excludes" "$MAPTUNE" --map m.h5 --objective f1 --fitness ap --query q --ground-truth g
+# The parameter file's folder is checked before any work (not after the whole search).
+expect_fail 1 "params-out .*nodir/p.json: the folder .*nodir does not exist" \
+  "$MAPTUNE" --map m.h5 --query q --ground-truth g --params-out "$TMP/nodir/p.json"
 
 CORRIDOR="$DATA/corridor"
 need_dataset "$CORRIDOR/ref.txt"
