@@ -282,12 +282,19 @@ int Run(const Args& a) {
   using namespace mpr::match;
   // Outputs first: a bad folder fails now, not after the whole walk, and no output may
   // replace an input.
-  if (Status s = mpr::tools::CheckOutputs(
-          {{"--output", a.output}, {"--plot", a.plot}, {"--pr-curve", a.pr_curve}},
-          {a.map_path, a.query, a.ground_truth, a.params, a.video,
-           a.gnss_nmea == "-" ? "" : a.gnss_nmea});
-      !s.ok()) {
-    return mpr::tools::Fail(s);
+  const std::vector<mpr::tools::OutputFile> outputs = {
+      {"--output", a.output}, {"--plot", a.plot}, {"--pr-curve", a.pr_curve}};
+  {
+    std::vector<std::string> inputs = {a.map_path,
+                                       a.map_path + ".sig",
+                                       a.query,
+                                       a.ground_truth,
+                                       a.params,
+                                       a.video,
+                                       a.gnss_nmea == "-" ? "" : a.gnss_nmea};
+    inputs.insert(inputs.end(), a.trusted_keys.begin(), a.trusted_keys.end());
+    inputs.insert(inputs.end(), a.trust_network.begin(), a.trust_network.end());
+    if (Status s = mpr::tools::CheckOutputs(outputs, inputs); !s.ok()) return mpr::tools::Fail(s);
   }
   for (const auto& [option, path] :
        {std::pair<const char*, const std::string&>{"--plot", a.plot}, {"--pr-curve", a.pr_curve}}) {
@@ -387,6 +394,16 @@ int Run(const Args& a) {
   auto traversal = mpr::map::LoadTraversal(a.query);
   if (!traversal.ok()) return mpr::tools::Fail(traversal.status());
   for (const std::string& w : traversal->warnings) mpr::tools::Warn(w);
+  {
+    // The images the walk names are inputs too (an output inside an image folder).
+    std::vector<std::string> images;
+    for (const auto& f : traversal->frames) {
+      for (const std::string* p : {&f.color_path, &f.depth_path, &f.infrared_path}) {
+        if (!p->empty()) images.push_back(*p);
+      }
+    }
+    if (Status s = mpr::tools::CheckOutputs(outputs, images); !s.ok()) return mpr::tools::Fail(s);
+  }
   std::optional<mpr::map::GroundTruth> gt;
   if (!a.ground_truth.empty()) {
     // Map frames beyond the map are an error, not silently "in map" (a ground truth of the
@@ -585,12 +602,17 @@ int main(int argc, char** argv) {
   auto* nmea = app.add_option("--gnss-nmea", a.gnss_nmea,
                               "Live fixes: NMEA 0183 stream (serial device, pipe, - for stdin, or "
                               "a log, replayed in real time)");
-  app.add_option("--gpsd", a.gpsd, "Live fixes from gpsd at HOST:PORT (libgps)")->excludes(nmea);
+  auto* gpsd = app.add_option("--gpsd", a.gpsd, "Live fixes from gpsd at HOST:PORT (libgps)")
+                   ->excludes(nmea);
   app.add_option("--max-fix-age-s", a.max_fix_age_s,
                  "A live fix older than this gates nothing (the frame is matched ungated)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   video->excludes(camera)->excludes(query)->excludes(gt)->excludes(stdin_flag);
+  // --null-summary matches nothing: a live source or stream beside it would be ignored.
+  for (CLI::Option* o : {video, camera, stdin_flag, nmea, gpsd}) {
+    app.get_option("--null-summary")->excludes(o);
+  }
   camera->excludes(query)->excludes(gt)->excludes(stdin_flag);
   stdin_flag->excludes(query)->excludes(gt)->excludes(json)->excludes(plot)->excludes(pr);
   pr->needs(gt);

@@ -240,13 +240,17 @@ int main(int argc, char** argv) {
   app.add_flag("-q,--quiet", quiet, "No progress or table on stderr");
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
-    // The parameter file is written after the whole search: a bad folder fails now, and it may
-    // not replace an input.
+    // The parameter file and the saved matches are written after the whole search: a bad
+    // folder fails now (the matches' folder is made if missing), and neither may replace an
+    // input or the other.
     {
-      std::vector<std::string> inputs = {o.map_path, o.load_matches, o.evaluate_params};
-      inputs.insert(inputs.end(), queries.begin(), queries.end());
-      inputs.insert(inputs.end(), gts.begin(), gts.end());
-      if (mpr::map::Status s = mpr::tools::CheckOutputs({{"--params-out", o.params_out}}, inputs);
+      std::vector<std::string> inputs = {o.map_path, o.load_matches, o.evaluate_params,
+                                         o.evaluation_map};
+      for (const auto* list : {&queries, &gts, &eval_queries, &eval_gts}) {
+        inputs.insert(inputs.end(), list->begin(), list->end());
+      }
+      if (mpr::map::Status s = mpr::tools::CheckOutputs(
+              {{"--params-out", o.params_out}, {"--save-matches", o.save_matches, true}}, inputs);
           !s.ok()) {
         return mpr::tools::Fail(s);
       }

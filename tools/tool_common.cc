@@ -109,30 +109,38 @@ std::filesystem::path Resolved(const std::string& path) {
 map::Status CheckOutputs(const std::vector<OutputFile>& outputs,
                          const std::vector<std::string>& inputs) {
   namespace fs = std::filesystem;
+  std::vector<fs::path> resolved(outputs.size());
   for (size_t i = 0; i < outputs.size(); ++i) {
     const OutputFile& o = outputs[i];
     if (o.path.empty()) continue;
     const std::string what = o.option + " " + o.path;
     const fs::path parent = fs::path(o.path).parent_path();
     std::error_code ec;
-    if (!parent.empty() && !fs::is_directory(parent, ec)) {
+    if (!o.creates_folder && !parent.empty() && !fs::is_directory(parent, ec)) {
       return map::Status::NotFound(what + ": the folder " + parent.string() + " does not exist");
     }
     if (fs::is_directory(o.path, ec)) {
       return map::Status::InvalidArgument(what + ": is a folder, not a file");
     }
-    const fs::path out = Resolved(o.path);
-    for (const std::string& in : inputs) {
-      if (in.empty()) continue;
-      if (Resolved(in) == out ||
-          (fs::exists(in, ec) && fs::exists(o.path, ec) && fs::equivalent(in, o.path, ec))) {
-        return map::Status::InvalidArgument(what + ": is an input of this run (" + in +
-                                            "); it would be replaced");
+    resolved[i] = Resolved(o.path);
+    for (size_t k = 0; k < i; ++k) {
+      if (!outputs[k].path.empty() && resolved[k] == resolved[i]) {
+        return map::Status::InvalidArgument(what + ": also named by " + outputs[k].option);
       }
     }
-    for (size_t k = 0; k < i; ++k) {
-      if (!outputs[k].path.empty() && Resolved(outputs[k].path) == out) {
-        return map::Status::InvalidArgument(what + ": also named by " + outputs[k].option);
+  }
+  // Each input resolved once; an existing output is also compared by identity (hard links).
+  for (const std::string& in : inputs) {
+    if (in.empty()) continue;
+    const fs::path r = Resolved(in);
+    for (size_t i = 0; i < outputs.size(); ++i) {
+      if (outputs[i].path.empty()) continue;
+      std::error_code ec;
+      if (r == resolved[i] ||
+          (fs::exists(outputs[i].path, ec) && fs::equivalent(in, outputs[i].path, ec))) {
+        return map::Status::InvalidArgument(outputs[i].option + " " + outputs[i].path +
+                                            ": is an input of this run (" + in +
+                                            "); it would be replaced");
       }
     }
   }

@@ -41,12 +41,14 @@ std::vector<std::string> SplitList(const std::string& text);
 struct OutputFile {
   std::string option;
   std::string path;
+  bool creates_folder = false;  ///< The tool makes a missing folder itself (no folder check).
 };
 
 /// Checks, before any work, the outputs a tool was asked to write: each one's folder exists,
-/// no output is one of `inputs` (files the tool reads; "" ignored) or another output. Writing
-/// happens atomically later, so a bad path would otherwise fail only after the whole job, and
-/// an output named like an input would replace it. Errors name the option and the path.
+/// no output is one of `inputs` (files the tool reads, including the images a traversal names;
+/// "" ignored; links and hard links are followed) or another output. Writing happens
+/// atomically later, so a bad path would otherwise fail only after the whole job, and an
+/// output named like an input would replace it. Errors name the option and the path.
 map::Status CheckOutputs(const std::vector<OutputFile>& outputs,
                          const std::vector<std::string>& inputs);
 

@@ -248,6 +248,10 @@ expect "mapmatch: output is the map" "output .*good.h5: is an input of this run"
   "$MM" --map "$T/good.h5" --query "$T/good3.txt" --output "$T/good.h5" -q
 expect "mapmatch: picture is the query list" "plot .*good3.txt: is an input of this run" \
   "$MM" --map "$T/good.h5" --query "$T/good3.txt" --plot "$T/good3.txt" -q
+cp "$T/img/f0.jpg" "$T/keep_f0.jpg"
+expect "mapmatch: output is an image of the walk" "output .*img/f0.jpg: is an input of this run" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --output "$T/img/f0.jpg" -q
+cmp -s "$T/img/f0.jpg" "$T/keep_f0.jpg" || { echo "FAIL [the walk's image was changed]" >&2; FAILED=$((FAILED + 1)); }
 expect "mapmatch: picture not named .png" "plot .*pr.jpg: pictures are written as PNG" \
   "$MM" --map "$T/good.h5" --query "$T/good3.txt" --plot "$T/pr.jpg" -q
 ROWS=$((ROWS + 1))

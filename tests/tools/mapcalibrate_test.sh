@@ -152,6 +152,9 @@ for x in full:
     assert (x["status"] == "matched") == (x["consensus"] > bar), (x["query_index"], x["consensus"], bar)
 PY
 expect_fail 1 "no null sample" "$BIN/mapmatch" --map "$T/two.h5" --null-summary --decision paper
+# It matches nothing: a walk or a live source beside it would be ignored, so it is refused.
+expect_fail 108 "excludes" "$BIN/mapmatch" --map "$T/two.h5" --null-summary --video "$T/x.avi"
+expect_fail 108 "excludes" "$BIN/mapmatch" --map "$T/two.h5" --null-summary --query "$T/two.h5"
 "$BIN/mapcalibrate" "$T/two_frame.h5" >/dev/null
 "$BIN/mapinfo" "$T/two_frame.h5" --json | $PY -c "import json,sys; c=json.load(sys.stdin)['calibration']; assert c['exclusion'] == 'frame' and c['same_place_radius_m'] == 20 and c['current'], c" \
   || fail "mapcalibrate did not redraw the two-survey sample"

@@ -25,6 +25,11 @@ expect_fail 108 "excludes" "$MAPTUNE" --map m.h5 --objective f1 --fitness ap --q
 # The parameter file's folder is checked before any work (not after the whole search).
 expect_fail 1 "params-out .*nodir/p.json: the folder .*nodir does not exist" \
   "$MAPTUNE" --map m.h5 --query q --ground-truth g --params-out "$TMP/nodir/p.json"
+# Saved matches may not replace an input (the ground truth) or the parameter file.
+expect_fail 1 "save-matches g: is an input of this run" \
+  "$MAPTUNE" --map m.h5 --query q --ground-truth g --save-matches g
+expect_fail 1 "save-matches p.json: also named by --params-out" \
+  "$MAPTUNE" --map m.h5 --query q --ground-truth g --params-out p.json --save-matches p.json
 
 CORRIDOR="$DATA/corridor"
 need_dataset "$CORRIDOR/ref.txt"

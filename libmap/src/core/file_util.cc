@@ -81,17 +81,19 @@ Status AtomicOutput::Commit() {
   if (committed_) return Status::Internal("AtomicOutput committed twice: " + final_path_);
   int fd = open(temp_path_.c_str(), O_RDONLY);
   if (fd < 0) {
-    return Status::IoError("cannot open temporary file " + temp_path_ + ": " + ErrnoText());
+    return Status::IoError("cannot write " + final_path_ + " (opening " + temp_path_ +
+                           "): " + ErrnoText());
   }
   if (fsync(fd) != 0) {
     const std::string err = ErrnoText();
     close(fd);
-    return Status::IoError("cannot flush " + temp_path_ + ": " + err);
+    return Status::IoError("cannot write " + final_path_ + " (flushing " + temp_path_ +
+                           "): " + err);
   }
   close(fd);
   if (std::rename(temp_path_.c_str(), final_path_.c_str()) != 0) {
-    return Status::IoError("cannot rename " + temp_path_ + " to " + final_path_ + ": " +
-                           ErrnoText());
+    return Status::IoError("cannot write " + final_path_ + " (renaming " + temp_path_ +
+                           "): " + ErrnoText());
   }
   committed_ = true;
   return Status::Ok();

@@ -323,7 +323,8 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
   for (const ChannelMatch& c : r.channels) {
     const std::string sep = ch.empty() ? "" : ";";
     ch += sep + c.channel + "=" + std::to_string(c.frame);
-    // The calibrated decision's evidence per channel ("" when it has none).
+    // The calibrated decision's evidence per channel (an empty value, "gist/color=", when it
+    // has none: the paper's rule, a channel without a match).
     ratios += sep + c.channel + "=" + CsvNum(c.ratio);
     votes += sep + c.channel + "=" + CsvNum(c.vote_weight);
   }

@@ -155,6 +155,8 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                     {"channels", problem.channels},
                     {"stored_params", ParamsJson(view->stored_params())}};
   summary["decision"] = DecisionRuleName(decision);
+  // The off-route limit of the in-map objectives, so a summary says what it was tuned under.
+  summary["max_false_alarm_rate"] = options.tune.max_false_alarm_rate;
   summary["outputs"] = nlohmann::json::object();
 
   map::MatcherParams final_params;
@@ -195,6 +197,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                        {"training", summary["training"]},
                                        {"seed", options.tune.genetic.seed},
                                        {"decision", DecisionRuleName(decision)},
+                                       {"max_false_alarm_rate", options.tune.max_false_alarm_rate},
                                        {"fitness", result.fitness_metric},
                                        {"train_f1", result.chosen.f1}};
     if (!options.params_out.empty()) {

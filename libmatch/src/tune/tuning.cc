@@ -1024,8 +1024,9 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       return Status::InvalidArgument(
           "tuning: no threshold reaches precision " + Num(options.required_precision) +
           (inmap ? " and false-alarm rate <= " + Num(options.max_false_alarm_rate) : "") +
-          " with a recall > 0 on the training queries (lower the required precision" +
-          (inmap ? " or raise the false-alarm limit)" : ")"));
+          " with a recall > 0 on the training queries (lower required_precision, maptune "
+          "--min-precision or --required-precision" +
+          (inmap ? "; or raise max_false_alarm_rate, --max-false-alarm-rate)" : ")"));
     }
     result.chosen = *best;
     result.threshold = best->threshold;

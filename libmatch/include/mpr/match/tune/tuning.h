@@ -18,7 +18,8 @@
 //     Every candidate is scored through ConeScorer itself.
 //  3. The threshold from the precision-recall curve of the final (lambda, n_q, v_min, v_max):
 //     the largest F1, the largest recall with precision >= required_precision, or the largest
-//     in-map recall with that precision (reports on not-in-map queries are false positives).
+//     in-map recall with that precision (reports on not-in-map queries are false positives)
+//     reporting at most max_false_alarm_rate of the not-in-map queries.
 // The decision rule tuned (TuneOptions::decision) is the paper's (fused score > t) or the
 // matcher's default calibrated one (confidence > threshold): then every candidate is scored
 // with the recorded vote weights and the map's null sample as the matcher scores it, the curve
