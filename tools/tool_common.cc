@@ -8,6 +8,7 @@
 #include <sstream>
 #include <system_error>
 
+#include "mpr/map/core/file_util.h"
 #include "mpr/map/core/text_format.h"
 
 namespace mpr::tools {
@@ -94,22 +95,9 @@ void Progress::Finish() {
   if (!quiet_ && tty_) std::fprintf(stderr, "\n");
 }
 
-namespace {
-
-// The path made absolute and normal, following the links of its existing part; the path
-// itself when that fails.
-std::filesystem::path Resolved(const std::string& path) {
-  std::error_code ec;
-  std::filesystem::path p = std::filesystem::weakly_canonical(path, ec);
-  return ec ? std::filesystem::path(path) : p;
-}
-
-}  // namespace
-
 map::Status CheckOutputs(const std::vector<OutputFile>& outputs,
                          const std::vector<std::string>& inputs) {
   namespace fs = std::filesystem;
-  std::vector<fs::path> resolved(outputs.size());
   for (size_t i = 0; i < outputs.size(); ++i) {
     const OutputFile& o = outputs[i];
     if (o.path.empty()) continue;
@@ -122,24 +110,20 @@ map::Status CheckOutputs(const std::vector<OutputFile>& outputs,
     if (fs::is_directory(o.path, ec)) {
       return map::Status::InvalidArgument(what + ": is a folder, not a file");
     }
-    resolved[i] = Resolved(o.path);
+    if (fs::exists(o.path, ec) && !fs::is_regular_file(o.path, ec)) {
+      return map::Status::InvalidArgument(
+          what +
+          ": is not a regular file (a device or pipe); outputs are written atomically, "
+          "which would replace it");
+    }
     for (size_t k = 0; k < i; ++k) {
-      if (!outputs[k].path.empty() && resolved[k] == resolved[i]) {
+      if (!outputs[k].path.empty() && map::SameFile(outputs[k].path, o.path)) {
         return map::Status::InvalidArgument(what + ": also named by " + outputs[k].option);
       }
     }
-  }
-  // Each input resolved once; an existing output is also compared by identity (hard links).
-  for (const std::string& in : inputs) {
-    if (in.empty()) continue;
-    const fs::path r = Resolved(in);
-    for (size_t i = 0; i < outputs.size(); ++i) {
-      if (outputs[i].path.empty()) continue;
-      std::error_code ec;
-      if (r == resolved[i] ||
-          (fs::exists(outputs[i].path, ec) && fs::equivalent(in, outputs[i].path, ec))) {
-        return map::Status::InvalidArgument(outputs[i].option + " " + outputs[i].path +
-                                            ": is an input of this run (" + in +
+    for (const std::string& in : inputs) {
+      if (!in.empty() && map::SameFile(in, o.path)) {
+        return map::Status::InvalidArgument(what + ": is an input of this run (" + in +
                                             "); it would be replaced");
       }
     }

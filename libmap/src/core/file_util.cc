@@ -91,6 +91,13 @@ Status AtomicOutput::Commit() {
                            "): " + err);
   }
   close(fd);
+  // Renaming onto a device, a pipe or a folder would replace it (as root, /dev/null itself).
+  struct stat st;
+  if (stat(final_path_.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) {
+    return Status::IoError("cannot write " + final_path_ +
+                           ": it exists and is not a regular file (a device, pipe or folder), "
+                           "which writing it atomically would replace");
+  }
   if (std::rename(temp_path_.c_str(), final_path_.c_str()) != 0) {
     return Status::IoError("cannot write " + final_path_ + " (renaming " + temp_path_ +
                            "): " + ErrnoText());

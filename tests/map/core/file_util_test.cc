@@ -1,5 +1,7 @@
 #include "mpr/map/core/file_util.h"
 
+#include <sys/stat.h>
+
 #include <filesystem>
 
 #include <catch2/catch.hpp>
@@ -45,6 +47,22 @@ TEST_CASE("WriteFileAtomically replaces the file in one step", "[file_util]") {
   Status s = WriteFileAtomically(dir.File("missing/dir/x"), "x");
   CHECK_FALSE(s.ok());
   CHECK_THAT(s.message(), Catch::Contains("missing/dir"));
+}
+
+TEST_CASE("WriteFileAtomically never replaces a device, pipe or folder", "[file_util]") {
+  // Renaming onto /dev/null as root would turn it into a regular file; a FIFO shows the same
+  // without privileges.
+  test::TempDir dir;
+  const std::string fifo = dir.File("pipe");
+  REQUIRE(mkfifo(fifo.c_str(), 0600) == 0);
+  Status s = WriteFileAtomically(fifo, "x");
+  CHECK_FALSE(s.ok());
+  CHECK_THAT(s.message(), Catch::Contains("pipe") && Catch::Contains("not a regular file"));
+  CHECK(fs::is_fifo(fifo));
+  CHECK(CountFiles(dir.path()) == 0);  // The temporary file is gone too.
+  fs::create_directory(dir.File("folder"));
+  CHECK_FALSE(WriteFileAtomically(dir.File("folder"), "x").ok());
+  CHECK(fs::is_directory(dir.File("folder")));
 }
 
 TEST_CASE("SHA-256 of known vectors", "[file_util]") {

@@ -26,7 +26,9 @@ class AtomicOutput {
   /// Path to write to (the temporary file).
   const std::string& temp_path() const { return temp_path_; }
   const std::string& final_path() const { return final_path_; }
-  /// fsyncs the temporary file and renames it onto final_path.
+  /// fsyncs the temporary file and renames it onto final_path. A final_path that exists and is
+  /// not a regular file (a device such as /dev/null, a pipe, a folder) is refused (IoError):
+  /// the rename would replace it.
   Status Commit();
 
  private:
