@@ -53,6 +53,11 @@ struct Args {
 
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
 int RunLive(mpr::match::Matcher& matcher, const Args& a) {
+  // Live results stream as JSON lines (the batch CSV form is not written here).
+  if (a.output.size() >= 4 && a.output.compare(a.output.size() - 4, 4, ".csv") == 0) {
+    return mpr::tools::Fail("--output " + a.output +
+                            ": live results are JSON lines; name the file *.jsonl");
+  }
   mpr::match::FrameSourceOptions fo;
   fo.video_path = a.video;
   fo.camera_index = a.camera;
@@ -608,7 +613,8 @@ int main(int argc, char** argv) {
                  "A live fix older than this gates nothing (the frame is matched ungated)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  video->excludes(camera)->excludes(query)->excludes(gt)->excludes(stdin_flag);
+  video->excludes(camera)->excludes(query)->excludes(gt)->excludes(stdin_flag)->excludes(plot);
+  camera->excludes(plot);  // The pictures need a whole walk (and ground truth for the curve).
   // --null-summary matches nothing: a live source or stream beside it would be ignored.
   for (CLI::Option* o : {video, camera, stdin_flag, nmea, gpsd}) {
     app.get_option("--null-summary")->excludes(o);
