@@ -287,8 +287,11 @@ int Run(const Args& a) {
   using namespace mpr::match;
   // Outputs first: a bad folder fails now, not after the whole walk, and no output may
   // replace an input.
+  // Live results stream into --output line by line (a pipe is fine there); batch ones are
+  // written atomically.
+  const bool live = !a.video.empty() || a.camera >= 0;
   const std::vector<mpr::tools::OutputFile> outputs = {
-      {"--output", a.output}, {"--plot", a.plot}, {"--pr-curve", a.pr_curve}};
+      {"--output", a.output, false, live}, {"--plot", a.plot}, {"--pr-curve", a.pr_curve}};
   {
     std::vector<std::string> inputs = {a.map_path,
                                        a.map_path + ".sig",

@@ -110,7 +110,7 @@ map::Status CheckOutputs(const std::vector<OutputFile>& outputs,
     if (fs::is_directory(o.path, ec)) {
       return map::Status::InvalidArgument(what + ": is a folder, not a file");
     }
-    if (fs::exists(o.path, ec) && !fs::is_regular_file(o.path, ec)) {
+    if (!o.streamed && fs::exists(o.path, ec) && !fs::is_regular_file(o.path, ec)) {
       return map::Status::InvalidArgument(
           what +
           ": is not a regular file (a device or pipe); outputs are written atomically, "

@@ -42,6 +42,8 @@ struct OutputFile {
   std::string option;
   std::string path;
   bool creates_folder = false;  ///< The tool makes a missing folder itself (no folder check).
+  /// Written in place as it goes, not atomically (a live stream): a device or pipe is fine.
+  bool streamed = false;
 };
 
 /// Checks, before any work, the outputs a tool was asked to write: each one's folder exists,
