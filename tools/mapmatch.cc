@@ -177,18 +177,19 @@ void PrintEvaluation(const mpr::match::Evaluation& e, const char* threshold_opti
               Fmt(e.lit_precision).c_str(), Fmt(e.lit_recall).c_str(), Fmt(e.lit_f1).c_str(),
               Fmt(e.lit_average_precision).c_str(), Fmt(e.lit_recall_at_100p).c_str());
   std::printf("paper (a wrong in-map report is an FP only)\n");
-  std::printf("precision        %s\n", Fmt(e.precision).c_str());
-  std::printf("recall           %s\n", Fmt(e.recall).c_str());
-  std::printf("f1               %s\n", Fmt(e.f1).c_str());
-  std::printf("mean error       %s frames (over %lld reported in-map queries)\n",
-              Fmt(e.mean_error, 2).c_str(), static_cast<long long>(e.num_error_samples));
-  std::printf("tp / fp / fn / tn  %lld / %lld / %lld / %lld\n", static_cast<long long>(e.tp),
+  std::printf("  precision      %s\n", Fmt(e.precision).c_str());
+  std::printf("  recall         %s\n", Fmt(e.recall).c_str());
+  std::printf("  f1             %s\n", Fmt(e.f1).c_str());
+  std::printf("  tp / fp / fn / tn  %lld / %lld / %lld / %lld\n", static_cast<long long>(e.tp),
               static_cast<long long>(e.fp), static_cast<long long>(e.fn),
               static_cast<long long>(e.tn));
-  std::printf("recall@1         %s\n", Fmt(e.recall_at_1).c_str());
-  std::printf("recall@5         %s\n", Fmt(e.recall_at_5).c_str());
-  std::printf("auc (PR)         %s\n", Fmt(e.auc_pr).c_str());
-  std::printf("recall@100%%P     %s\n", Fmt(e.recall_at_100p).c_str());
+  std::printf("  auc (PR)       %s\n", Fmt(e.auc_pr).c_str());
+  std::printf("  recall@100%%P   %s\n", Fmt(e.recall_at_100p).c_str());
+  std::printf("retrieval (top frames, whatever the threshold), localisation (reports)\n");
+  std::printf("  recall@1       %s\n", Fmt(e.recall_at_1).c_str());
+  std::printf("  recall@5       %s\n", Fmt(e.recall_at_5).c_str());
+  std::printf("  mean error     %s frames (over %lld reported in-map queries)\n",
+              Fmt(e.mean_error, 2).c_str(), static_cast<long long>(e.num_error_samples));
 }
 
 int RunStdin(mpr::match::Matcher& matcher, const Args& a) {

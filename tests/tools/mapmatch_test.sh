@@ -69,7 +69,7 @@ done
 "$M" --map "$T/summer.h5" --query "$T/winter.csv" --ground-truth "$EX/gt.csv" -q \
   --weights "gist/color=1.5,ldb/color=0.8" --n-q 5 --v-min 0.5 --v-max 2 --threshold 0.2 \
   --gnss-radius-m 800 >"$T/human.txt"
-grep -q "^precision" "$T/human.txt" || fail "human output"
+grep -q "^  precision" "$T/human.txt" || fail "human output"
 grep -q "recall@5" "$T/human.txt" || fail "human output recall@5"
 "$M" --map "$T/summer.h5" --query "$T/winter.csv" --ground-truth "$EX/gt.csv" -q --no-gnss \
   --channels gist/color --json --output "$T/nognss.csv" >"$T/nognss.json"
