@@ -51,6 +51,29 @@ struct Args {
   std::vector<std::string> trust_network;  // --trust-network FILE|SHA256, repeatable.
 };
 
+// A matcher option error names the field ("confidence_threshold = 1.5 must be ..."); say which
+// command-line option sets it, too.
+std::string WithOptionName(const std::string& message) {
+  static const char* const kFields[] = {"confidence_threshold",
+                                        "threshold",
+                                        "n_q",
+                                        "v_min",
+                                        "v_max",
+                                        "gnss_radius_m",
+                                        "top_k",
+                                        "ann_ef_search",
+                                        "ann_min_frames",
+                                        "gnss_accuracy_sigma"};
+  for (const char* f : kFields) {
+    const std::string field = f;
+    if (message.compare(0, field.size() + 1, field + " ") != 0) continue;
+    std::string flag = "--" + field;
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    return message + " (option " + flag + ")";
+  }
+  return message;
+}
+
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
 int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   // Live results stream as JSON lines (the batch CSV form is not written here).
@@ -384,7 +407,7 @@ int Run(const Args& a) {
   }
   RegisterCnnExtractor();
   auto matcher = Matcher::Create(*view, mo);
-  if (!matcher.ok()) return mpr::tools::Fail(matcher.status());
+  if (!matcher.ok()) return mpr::tools::Fail(WithOptionName(matcher.status().message()));
   if (const double top = matcher->max_full_window_confidence();
       top <= *matcher->options().confidence_threshold) {  // False for NaN (paper rule).
     mpr::tools::Warn("the map's null sample allows a confidence of at most " +

@@ -233,6 +233,10 @@ expect "mapmatch: a channel the map does not have" "no channel .gist/depth. in t
 printf '0,0\n1,1\n2,9\n' > "$T/gt_beyond.csv"
 expect "mapmatch: ground truth beyond the map's frames" "gt_beyond.csv:3.*outside" \
   "$MM" --map "$T/good.h5" --query "$T/good3.txt" --ground-truth "$T/gt_beyond.csv" -q
+# A matcher option out of range names the field and the option that sets it.
+expect "mapmatch: confidence threshold out of range" \
+  "confidence_threshold = 1.5 must be in \[0, 1\) \(option --confidence-threshold\)" \
+  "$MM" --map "$T/good.h5" --query "$T/good3.txt" --confidence-threshold 1.5 -q
 # A parameter file weighting a channel the map lacks.
 printf '{"format": "mpr-matcher-params", "version": 1, "weights": {"cnn/color": 1.0}}\n' \
   > "$T/params_cnn.json"
