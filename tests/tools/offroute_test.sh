@@ -10,7 +10,7 @@
 # same map queried with fixes, where every gate on the mapped half holds both surveys' frames;
 # twice_beside: the same map and the beside walker, every off-route query gated onto both
 # surveys' frames). In-map recall is held at its measured level less 0.05 (docs/decision.md:
-# 0.810 / 0.927 / 0.876 / 0.895 / 0.743 / 0.448 / 0.448), so a decision that
+# 0.810 / 0.927 / 0.876 / 0.857 / 0.743 / 0.552 / 0.552), so a decision that
 # buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
 # where the visual evidence must refuse them (shown, so the comparison stays measured; on
 # twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
@@ -32,8 +32,8 @@ for r in rows:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.76, "gap": 0.87, "last": 0.82, "beside": 0.84,
-                 "twice": 0.70, "twice_gated": 0.40, "twice_beside": 0.40}[r["recipe"]]
+        floor = {"half": 0.76, "gap": 0.87, "last": 0.82, "beside": 0.80,
+                 "twice": 0.69, "twice_gated": 0.50, "twice_beside": 0.50}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         # Where the decision's own operating point meets the goals the hindsight figure was

@@ -282,8 +282,7 @@ Status AddGateNulls(const MapView& view, const std::vector<std::string>& channel
             if (band.size() < want_band) {
               g.gate[i].clear();  // A short band: the pseudo-query abstains in every channel.
             } else {
-              MPR_ASSIGN_OR_RETURN(r,
-                                   DistinctivenessRatio(view, *cv, q, best, &band, radius, false));
+              MPR_ASSIGN_OR_RETURN(r, BandContrast(*cv, q, best, band));
             }
           }
         }
@@ -401,6 +400,22 @@ Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& chan
   const double d2 = Dissimilarity(channel, rival);
   if (!(std::isfinite(d2) && d2 > 0)) return 1.0;
   return std::clamp(d1 / d2, 0.0, 1.0);
+}
+
+Result<double> BandContrast(const ChannelView& channel, const Descriptor& query,
+                            const BestMatch& best, const std::vector<int64_t>& band) {
+  if (best.frame < 0 || !std::isfinite(best.distance) || band.empty()) return 1.0;
+  MPR_ASSIGN_OR_RETURN(std::vector<double> d, channel.Distances(query, band));
+  double mean = 0.0;
+  for (double v : d) mean += v;
+  mean /= static_cast<double>(d.size());
+  double sq = 0.0;
+  for (double v : d) sq += (v - mean) * (v - mean);
+  const double sd = std::sqrt(sq / static_cast<double>(d.size()));
+  if (!(sd > 0) || !std::isfinite(sd)) return 1.0;
+  const double z =
+      channel.higher_is_closer() ? (best.distance - mean) / sd : (mean - best.distance) / sd;
+  return 1.0 / (1.0 + std::max(z, 0.0));
 }
 
 double ChannelConfidence(const ChannelCalibration& null, double ratio) {

@@ -663,8 +663,7 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
       if (gate_null >= 0) {
         const std::vector<int64_t> band =
             BandFrames(*view, b.frame, radius, calibration->options.gate_band_frames);
-        MPR_ASSIGN_OR_RETURN(cm.ratio, DistinctivenessRatio(*view, *channel_views[c], *q[c], b,
-                                                            &band, radius, false));
+        MPR_ASSIGN_OR_RETURN(cm.ratio, BandContrast(*channel_views[c], *q[c], b, band));
         cm.vote_weight =
             ChannelConfidence(*gate_nulls[static_cast<size_t>(gate_null)][c], cm.ratio);
       } else {

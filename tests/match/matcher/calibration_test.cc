@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 #include <random>
 
 #include <catch2/catch.hpp>
@@ -61,6 +62,20 @@ double BruteRatio(const ChannelView& c, const Descriptor& q, int64_t b,
   }
   const double d1 = Dis(c, q, b);
   return best_rival > 0 ? std::clamp(d1 / best_rival, 0.0, 1.0) : 1.0;
+}
+
+// The band contrast of docs/decision.md, step 8, by brute force: how many standard deviations
+// of the band's distances the best match lies below their mean, as 1 / (1 + max(z, 0)).
+double BruteContrast(const ChannelView& c, const Descriptor& q, int64_t b,
+                     const std::vector<int64_t>& band) {
+  if (b < 0 || band.empty()) return 1.0;
+  std::vector<double> d;
+  for (int64_t j : band) d.push_back(Dis(c, q, j));
+  const double mean = std::accumulate(d.begin(), d.end(), 0.0) / static_cast<double>(d.size());
+  double var = 0;
+  for (double x : d) var += (x - mean) * (x - mean) / static_cast<double>(d.size());
+  if (!(var > 0)) return 1.0;
+  return 1.0 / (1.0 + std::max(0.0, (mean - Dis(c, q, b)) / std::sqrt(var)));
 }
 
 // The 2 x band frames of best's segment nearest to it beyond r (earlier first at equal
@@ -205,7 +220,7 @@ TEST_CASE("gate nulls equal a brute-force recomputation, and gate sizes map to b
         CHECK(b == brute_best[c]);
         if (b == kNoMatch) continue;
         const Descriptor q = cv.Row(p);
-        const double r = BruteRatio(cv, q, b, BruteBand(*view, b, 2, 3, p, 8));
+        const double r = BruteContrast(cv, q, b, BruteBand(*view, b, 2, 3, p, 8));
         CHECK(cc.ratio[i] == Approx(r).margin(1e-6));
       }
     }
@@ -351,7 +366,7 @@ TEST_CASE("a small gate's votes are weighed against its band and the gate null",
       if (cm.frame < 0) continue;
       const ChannelView& cv = *view->FindChannel(cm.channel);
       const double want =
-          BruteRatio(cv, d[cm.channel], cm.frame, BruteBand(*view, cm.frame, 5, 10));
+          BruteContrast(cv, d[cm.channel], cm.frame, BruteBand(*view, cm.frame, 5, 10));
       CHECK(cm.ratio == Approx(want).margin(1e-12));
       CHECK(cm.vote_weight ==
             BruteConfidence((*cal)->gate_nulls[3].Find(cm.channel)->ratio, cm.ratio));
@@ -430,7 +445,8 @@ void CheckGatedCalibration(const std::vector<int64_t>& segments, uint64_t seed, 
   INFO("off-route: " << off_reported << " of " << off_total << " reported, mean confidence "
                      << off_confidence / off_total << "; on route: " << on_reported << " of "
                      << on_total << "; " << with_gate_null << " queries against a gate null");
-  // Conservative at worst: ratios of 1 (a band frame at least as close as the best) weigh 0.
+  // Conservative at worst: a statistic of 1 (no rival, or a best match no closer than the band
+  // average) weighs 0.
   CHECK(off_reported <= off_total * 6 / 100);
   CHECK(off_confidence / off_total <= 0.6);
   CHECK(on_reported >= on_total * 8 / 10);

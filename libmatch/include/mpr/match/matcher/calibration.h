@@ -249,6 +249,18 @@ Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& chan
                                     int64_t rival_radius_frames, bool widen,
                                     double same_place_radius_m = 0.0);
 
+/// Band contrast of `best` for `query` in `channel` (step 8 of docs/decision.md, a small
+/// gate): how far the best match stands out from its band (BandFrames), in standard
+/// deviations of the query's distances to the band frames, z = (mean - d(best)) / sd (for
+/// similarities (s(best) - mean) / sd), mapped to 1 / (1 + max(z, 0)) in (0, 1] so that, like
+/// a ratio, small is distinctive and 1 is no better than the band's average. 1 when
+/// best.frame < 0, the band is empty or every band frame is equally far. Unlike the ratio to
+/// the single best band frame, one band frame that happens to look alike (a neighbouring
+/// place of the same scenery, common under seasonal change) does not cancel the evidence.
+/// Fails only on a descriptor the channel refuses.
+Result<double> BandContrast(const ChannelView& channel, const Descriptor& query,
+                            const BestMatch& best, const std::vector<int64_t>& band);
+
 /// Confidence q = P_null(ratio > r) of one channel, quantised down to a multiple of 1/1024.
 /// An empty null sample gives 0 (no evidence that anything is distinctive).
 double ChannelConfidence(const ChannelCalibration& null, double ratio);

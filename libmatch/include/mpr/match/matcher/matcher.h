@@ -176,8 +176,9 @@ struct ChannelMatch {
   double weight = 0.0;          ///< lambda_c used.
   int64_t frame = -1;           ///< Best candidate b_c(i), -1 = abstained / no match.
   double distance = map::kNaN;  ///< Its distance (L2, Hamming bits) or BoW similarity; NaN if none.
-  /// Calibrated decision: distinctiveness ratio of the match (calibration.h) and the vote
-  /// weight it gave; NaN / 1 under the paper's rule.
+  /// Calibrated decision: distinctiveness ratio of the match (calibration.h; for a query
+  /// weighed against a gate null, its band contrast, BandContrast) and the vote weight it
+  /// gave; NaN / 1 under the paper's rule.
   double ratio = map::kNaN;
   double vote_weight = 1.0;
 };
