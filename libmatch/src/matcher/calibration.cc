@@ -322,7 +322,9 @@ std::string SampleChoice::Id() const {
          // By frames alone (0), as the ids of samples drawn before the same-place rule read.
          (options.same_place_radius_m > 0
               ? " same_place_radius_m=" + map::Num(options.same_place_radius_m)
-              : std::string());
+              : std::string()) +
+         // The small-gate statistic: matches recorded with the band ratio weigh otherwise.
+         " gate_statistic=band_contrast";
 }
 
 SampleChoice ChooseSample(const MapView& view, const std::vector<std::string>& channels,
@@ -412,10 +414,15 @@ Result<double> BandContrast(const ChannelView& channel, const Descriptor& query,
   double sq = 0.0;
   for (double v : d) sq += (v - mean) * (v - mean);
   const double sd = std::sqrt(sq / static_cast<double>(d.size()));
-  if (!(sd > 0) || !std::isfinite(sd)) return 1.0;
-  const double z =
-      channel.higher_is_closer() ? (best.distance - mean) / sd : (mean - best.distance) / sd;
-  return 1.0 / (1.0 + std::max(z, 0.0));
+  if (!std::isfinite(sd)) return 1.0;  // A NaN or infinite band distance: no evidence.
+  // How much closer than the band's mean the best match is; differences within rounding of
+  // the values are none (identical rows give a mean a few ulps off and an sd near 1e-16).
+  const double closer = channel.higher_is_closer() ? best.distance - mean : mean - best.distance;
+  const double tolerance = 1e-9 * std::max({std::fabs(mean), std::fabs(best.distance),
+                                            std::numeric_limits<double>::min()});
+  if (!(closer > tolerance)) return 1.0;  // No better than the band's average.
+  if (!(sd > tolerance)) return 0.0;      // Better than a band without spread: z -> infinity.
+  return 1.0 / (1.0 + closer / sd);
 }
 
 double ChannelConfidence(const ChannelCalibration& null, double ratio) {

@@ -1,6 +1,6 @@
 // The calibrated decision's null samples against brute-force recomputations: the whole-map
 // pseudo-queries, the band of a gated best match, the gate nulls (pseudo-gates, their best
-// frames and band ratios), the gate-size buckets, the matcher's use of them for a small gate,
+// frames and band contrasts), the gate-size buckets, the matcher's use of them for a small gate,
 // and the calibration of the gated confidence on off-route walks near the route.
 #include "mpr/match/matcher/calibration.h"
 
@@ -74,8 +74,13 @@ double BruteContrast(const ChannelView& c, const Descriptor& q, int64_t b,
   const double mean = std::accumulate(d.begin(), d.end(), 0.0) / static_cast<double>(d.size());
   double var = 0;
   for (double x : d) var += (x - mean) * (x - mean) / static_cast<double>(d.size());
-  if (!(var > 0)) return 1.0;
-  return 1.0 / (1.0 + std::max(0.0, (mean - Dis(c, q, b)) / std::sqrt(var)));
+  // Closer than the mean by more than rounding (1e-9 of the values), in standard deviations;
+  // a band without spread: infinitely many (0), unless the best is no closer (1).
+  const double closer = mean - Dis(c, q, b);
+  const double tol = 1e-9 * std::max({std::fabs(mean), std::fabs(Dis(c, q, b)), 1e-300});
+  if (!(closer > tol)) return 1.0;
+  if (!(std::sqrt(var) > tol)) return 0.0;
+  return 1.0 / (1.0 + closer / std::sqrt(var));
 }
 
 // The 2 x band frames of best's segment nearest to it beyond r (earlier first at equal
@@ -139,6 +144,47 @@ TEST_CASE("the band of a gated best match stays in its segment, outside its neig
       CHECK(BandFrames(*view, b, 2, 4, ex, 6) == BruteBand(*view, b, 2, 4, ex, 6));
     }
   }
+}
+
+TEST_CASE("the band contrast of equal and spread-less bands", "[calibration]") {
+  // Frames 0..29 of one segment; the gist rows of 10..29 (a band around frame 0-5) made equal.
+  std::mt19937_64 rng(11);
+  map::RouteMap m = Map(rng, {30}, 0);
+  map::Channel* gist = nullptr;
+  for (map::Channel& c : m.channels) {
+    if (c.name == "gist/color") gist = &c;
+  }
+  REQUIRE(gist != nullptr);
+  const auto dim = static_cast<size_t>(gist->dimension);
+  for (size_t j = 10; j < 30; ++j) {
+    std::copy(gist->f32.begin() + 10 * dim, gist->f32.begin() + 11 * dim,
+              gist->f32.begin() + j * dim);
+  }
+  auto view = View(m);
+  const ChannelView& cv = *view->FindChannel("gist/color");
+  std::vector<int64_t> band;
+  for (int64_t j = 10; j < 30; ++j) band.push_back(j);
+  auto best_of = [&](const Descriptor& q, int64_t f) {
+    BestMatch b;
+    b.frame = f;
+    b.distance = cv.Distances(q, {f}).value()[0];
+    return b;
+  };
+  // A query equal to the band rows, matched to one of them: no better than the band (the mean
+  // of equal values is a few ulps off; that is no evidence).
+  const Descriptor row = cv.Row(10);
+  auto r = BandContrast(cv, row, best_of(row, 12), band);
+  REQUIRE(r.ok());
+  CHECK(*r == 1.0);
+  // A query equal to frame 3 (the band all equally far from it): closer than a band without
+  // spread, the strongest evidence.
+  const Descriptor q3 = cv.Row(3);
+  r = BandContrast(cv, q3, best_of(q3, 3), band);
+  REQUIRE(r.ok());
+  CHECK(*r == 0.0);
+  // No band, or no best match: 1.
+  CHECK(*BandContrast(cv, q3, best_of(q3, 3), {}) == 1.0);
+  CHECK(*BandContrast(cv, q3, BestMatch{}, band) == 1.0);
 }
 
 TEST_CASE("gate nulls equal a brute-force recomputation, and gate sizes map to buckets",

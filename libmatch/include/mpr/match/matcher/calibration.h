@@ -42,14 +42,15 @@
 // so "is the best match far better than every other place in the map" is the wrong test (under
 // appearance change the right frame is rarely the nearest in the whole map), and a gate too
 // small to hold a rival leaves nothing to compare with. For a gate of at most max_gate_frames
-// frames the rival is instead sought in the best match's *band*: the 2 x gate_band_frames
+// frames the best match is instead compared with its *band* (BandContrast: how far it stands
+// out from the band's distances, not from the closest band frame): the 2 x gate_band_frames
 // frames of its segment nearest to it outside its neighbourhood (more than rival_radius_frames
 // away), i.e. the places just around the matched one ("is the walker at this place rather than
 // near it"); the band has that many frames wherever the segment holds them, so that the null's
 // bands (which also leave out the pseudo-query's own place) compare like with like. The
-// null of that local ratio comes from pseudo-queries whose pseudo-gate is k consecutive frames
+// null of that band contrast comes from pseudo-queries whose pseudo-gate is k consecutive frames
 // just outside their exclusion (places near the route that are not the pseudo-query's own):
-// the best pseudo-gate frame and its band give the null ratio, per channel and per gate size k
+// the best pseudo-gate frame and its band give the null value, per channel and per gate size k
 // in {1, 2, 4, .., max_gate_frames} (a gate of g frames uses the smallest k >= g: the best of
 // more frames looks better by chance, so the null is never more lenient than the gate; a
 // pseudo-query whose segment holds no full pseudo-gate or whose best frame's band is cut short
@@ -98,7 +99,7 @@ struct CalibrationOptions {
   /// >= 1 (2 x rival_radius_frames: as many places to each side as the neighbourhood spans).
   /// Not stored in the map (the gate nulls are derived on load).
   int64_t gate_band_frames = 10;
-  /// Gates of at most this many frames use the band rival and the gate nulls, >= 1; larger
+  /// Gates of at most this many frames use the band contrast and the gate nulls, >= 1; larger
   /// gates hold rivals of their own. Not stored in the map.
   int64_t max_gate_frames = 64;
   /// Two frames of different segments show the same place when their GNSS positions lie
@@ -153,8 +154,9 @@ struct GateNull {
   /// exclusion (the pseudo-query abstains: it is in no null ratio and no null window; a band
   /// of fewer frames would make the null more lenient than a query's full band).
   std::vector<std::vector<int64_t>> gate;
-  /// Per channel: `best` = best match in the pseudo-gate, `ratio` = its band ratio (1 for an
-  /// abstaining pseudo-query), `sorted` = the ratios of the pseudo-queries with a pseudo-gate.
+  /// Per channel: `best` = best match in the pseudo-gate, `ratio` = its band contrast (1 for
+  /// an abstaining pseudo-query), `sorted` = the values of the pseudo-queries with a
+  /// pseudo-gate.
   std::vector<ChannelCalibration> channels;
 
   const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
@@ -253,8 +255,10 @@ Result<double> DistinctivenessRatio(const MapView& view, const ChannelView& chan
 /// gate): how far the best match stands out from its band (BandFrames), in standard
 /// deviations of the query's distances to the band frames, z = (mean - d(best)) / sd (for
 /// similarities (s(best) - mean) / sd), mapped to 1 / (1 + max(z, 0)) in (0, 1] so that, like
-/// a ratio, small is distinctive and 1 is no better than the band's average. 1 when
-/// best.frame < 0, the band is empty or every band frame is equally far. Unlike the ratio to
+/// a ratio, small is distinctive and 1 is no better than the band's average (differences
+/// within 1e-9 of the values count as none). 1 when best.frame < 0, the band is empty or a
+/// band distance is not finite; 0 when the best match is closer than a band without spread
+/// (every band frame equally far). Unlike the ratio to
 /// the single best band frame, one band frame that happens to look alike (a neighbouring
 /// place of the same scenery, common under seasonal change) does not cancel the evidence.
 /// Fails only on a descriptor the channel refuses.

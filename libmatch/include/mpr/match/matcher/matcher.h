@@ -209,7 +209,7 @@ struct MatchResult {
   /// [0, 1); the decision compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
   /// Calibrated decision: the pseudo-gate size k of the gate null the query was weighed
-  /// against (a small gate: band rivals, calibration.h), or 0 for the whole-map null (ungated
+  /// against (a small gate: its band contrast, calibration.h), or 0 for the whole-map null (ungated
   /// queries, larger gates, maps too short for a gate null; always 0 under the paper's rule).
   int64_t null_gate_frames = 0;
   DecisionRule decision = DecisionRule::kCalibrated;  ///< The rule that decided.
