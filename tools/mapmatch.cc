@@ -542,16 +542,17 @@ int main(int argc, char** argv) {
   auto* pr = app.add_option("--pr-curve", a.pr_curve, "Precision-recall curve (PNG)");
   auto* json = app.add_flag("--json", a.json, "Print the evaluation as one JSON object on stdout");
   // It matches nothing, so every input and output of a walk is refused beside it.
-  app.add_flag(
-         "--null-summary", a.null_summary,
-         "Calibrated decision: print the null of the ungated consensus score per window length "
-         "(windows, quantiles, the score a query must beat to pass the threshold) for the "
-         "options given, and exit without matching (--json: one JSON object)")
-      ->excludes(query)
-      ->excludes(gt)
-      ->excludes(output)
-      ->excludes(plot)
-      ->excludes(pr);
+  auto* null_summary =
+      app.add_flag(
+             "--null-summary", a.null_summary,
+             "Calibrated decision: print the null of the ungated consensus score per window length "
+             "(windows, quantiles, the score a query must beat to pass the threshold) for the "
+             "options given, and exit without matching (--json: one JSON object)")
+          ->excludes(query)
+          ->excludes(gt)
+          ->excludes(output)
+          ->excludes(plot)
+          ->excludes(pr);
   auto* stdin_flag = app.add_flag(
       "--stdin", a.stdin_mode,
       "Streaming: read a manifest header line then rows from stdin, answer each row with one "
@@ -644,7 +645,7 @@ int main(int argc, char** argv) {
   camera->excludes(plot);  // The pictures need a whole walk (and ground truth for the curve).
   // --null-summary matches nothing: a live source or stream beside it would be ignored.
   for (CLI::Option* o : {video, camera, stdin_flag, nmea, gpsd}) {
-    app.get_option("--null-summary")->excludes(o);
+    null_summary->excludes(o);
   }
   camera->excludes(query)->excludes(gt)->excludes(stdin_flag);
   stdin_flag->excludes(query)->excludes(gt)->excludes(json)->excludes(plot)->excludes(pr);

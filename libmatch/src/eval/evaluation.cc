@@ -228,12 +228,8 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
       const double recall = static_cast<double>(st.tp) / static_cast<double>(e.num_in_map);
       if (safe && precise && st.tp > 0 && recall > e.hindsight_inmap_recall) {
         e.hindsight_inmap_recall = recall;
-        // Halfway to the next lower score, so a threshold printed with a few digits still
-        // separates the two (the next lower score itself would let its query back in once
-        // rounded down); adjacent doubles: the lower one separates.
-        double t = st.next_score + (st.min_score - st.next_score) / 2;
-        if (!(t < st.min_score)) t = st.next_score;
-        e.hindsight_threshold = t;
+        // Not next_score itself: printed rounded down, it would let its query back in.
+        e.hindsight_threshold = SeparatingThreshold(st);
       }
     }
   }

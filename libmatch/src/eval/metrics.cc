@@ -24,6 +24,11 @@ double RatioOrNaN(int64_t num, int64_t den) {
                  : std::numeric_limits<double>::quiet_NaN();
 }
 
+double SeparatingThreshold(const SweepStep& step) {
+  const double t = step.next_score + (step.min_score - step.next_score) / 2;
+  return t < step.min_score ? t : step.next_score;
+}
+
 void SweepThreshold(const std::vector<SweepQuery>& queries, std::vector<uint32_t>* order,
                     std::vector<SweepStep>* steps) {
   order->clear();

@@ -89,9 +89,7 @@ void BuildCurve(const std::vector<TuneOutcome>& outcomes, CurveScratch* s) {
   FillRates(in_map, not_in_map, 0, 0, &m);
   s->curve.push_back(m);
   for (const SweepStep& st : s->steps) {
-    double t = st.next_score + (st.min_score - st.next_score) / 2;
-    if (!(t < st.min_score)) t = st.next_score;  // Adjacent doubles: the lower one separates.
-    m.threshold = t;
+    m.threshold = SeparatingThreshold(st);
     m.tp = st.tp;
     m.fp = st.fp;
     m.tn = not_in_map - st.false_alarms;

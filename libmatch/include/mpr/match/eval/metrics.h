@@ -59,6 +59,11 @@ struct SweepStep {
 void SweepThreshold(const std::vector<SweepQuery>& queries, std::vector<uint32_t>* order,
                     std::vector<SweepStep>* steps);
 
+/// A threshold t that reports exactly the step's candidates under the rule score > t: halfway
+/// between min_score and next_score, so a t printed with a few digits still separates the two
+/// (adjacent doubles: next_score itself).
+double SeparatingThreshold(const SweepStep& step);
+
 /// Step-wise area under a precision-recall curve (average precision without interpolation):
 /// sum over points, in curve order, of (R_k - R_{k-1}) * P_k, starting from R_0 = `start_recall`.
 class AveragePrecisionSum {
