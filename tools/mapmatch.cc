@@ -15,6 +15,7 @@
 #include "mpr/map/core/text_format.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
+#include "mpr/map/reader/map_reader.h"
 #include "mpr/map/sign/map_signature.h"
 #include "mpr/match/cnn/cnn.h"
 #include "mpr/match/eval/evaluation.h"
@@ -76,11 +77,6 @@ std::string WithOptionName(const std::string& message) {
 
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
 int RunLive(mpr::match::Matcher& matcher, const Args& a) {
-  // Live results stream as JSON lines (the batch CSV form is not written here).
-  if (a.output.size() >= 4 && a.output.compare(a.output.size() - 4, 4, ".csv") == 0) {
-    return mpr::tools::Fail("--output " + a.output +
-                            ": live results are JSON lines; name the file *.jsonl");
-  }
   mpr::match::FrameSourceOptions fo;
   fo.video_path = a.video;
   fo.camera_index = a.camera;
@@ -195,6 +191,18 @@ void PrintEvaluation(const mpr::match::Evaluation& e, const char* threshold_opti
       Fmt(e.goal_max_false_alarm_rate).c_str(), Fmt(e.goal_min_inmap_precision).c_str(),
       Fmt(e.hindsight_inmap_recall).c_str(), threshold_option,
       Fmt(e.hindsight_threshold, 6).c_str());
+  // Per transition of the ground truth, in walk order ("+": the walk ended first).
+  auto delays = [](const std::vector<mpr::match::TransitionDelay>& v) {
+    std::string s;
+    for (const mpr::match::TransitionDelay& d : v) {
+      s += (s.empty() ? "" : ", ") + std::to_string(d.frames) + (d.censored ? "+" : "");
+    }
+    return s.empty() ? std::string("none in this walk") : s;
+  };
+  std::printf("  frames from leaving the map until \"not in map\": %s\n",
+              delays(e.frames_to_not_in_map).c_str());
+  std::printf("  frames from rejoining the map until a correct report: %s\n",
+              delays(e.frames_to_relocalise).c_str());
   std::printf("literature (a wrong in-map report is an FP and a miss)\n");
   std::printf("  precision %s, recall %s, f1 %s, AP %s, recall@100%%P %s\n",
               Fmt(e.lit_precision).c_str(), Fmt(e.lit_recall).c_str(), Fmt(e.lit_f1).c_str(),
@@ -209,8 +217,9 @@ void PrintEvaluation(const mpr::match::Evaluation& e, const char* threshold_opti
   std::printf("  auc (PR)       %s\n", Fmt(e.auc_pr).c_str());
   std::printf("  recall@100%%P   %s\n", Fmt(e.recall_at_100p).c_str());
   std::printf("retrieval (top frames, whatever the threshold), localisation (reports)\n");
-  std::printf("  recall@1       %s\n", Fmt(e.recall_at_1).c_str());
-  std::printf("  recall@5       %s\n", Fmt(e.recall_at_5).c_str());
+  for (const auto& [k, recall] : e.recall_at_k) {
+    std::printf("  recall@%-7d %s\n", k, Fmt(recall).c_str());
+  }
   std::printf("  mean error     %s frames (over %lld reported in-map queries)\n",
               Fmt(e.mean_error, 2).c_str(), static_cast<long long>(e.num_error_samples));
 }
@@ -239,6 +248,17 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
     } else if (!row->has_value()) {
       continue;
     } else {
+      // A row's images are inputs too: --output is written when the stream ends and must not
+      // replace one of them.
+      if (!a.output.empty()) {
+        for (const std::string* p :
+             {&(*row)->color_path, &(*row)->depth_path, &(*row)->infrared_path}) {
+          if (!p->empty() && mpr::map::SameFile(*p, a.output)) {
+            return mpr::tools::Fail("stdin line " + std::to_string(line_no) + ": image " + *p +
+                                    " is the --output file " + a.output + "; nothing was written");
+          }
+        }
+      }
       auto q = mpr::match::LoadQueryFrame(**row, needed);
       if (q.ok()) {
         r = matcher.Push(*q);
@@ -328,6 +348,11 @@ int Run(const Args& a) {
     inputs.insert(inputs.end(), a.trust_network.begin(), a.trust_network.end());
     if (Status s = mpr::tools::CheckOutputs(outputs, inputs); !s.ok()) return mpr::tools::Fail(s);
   }
+  // Live results stream as JSON lines (the batch CSV form is not written there).
+  if (live && a.output.size() >= 4 && a.output.compare(a.output.size() - 4, 4, ".csv") == 0) {
+    return mpr::tools::Fail("--output " + a.output +
+                            ": live results are JSON lines; name the file *.jsonl");
+  }
   for (const auto& [option, path] :
        {std::pair<const char*, const std::string&>{"--plot", a.plot}, {"--pr-curve", a.pr_curve}}) {
     std::string ext = std::filesystem::path(path).extension().string();
@@ -379,15 +404,20 @@ int Run(const Args& a) {
     auto file = ReadMatcherParamsFile(a.params);
     if (!file.ok()) return mpr::tools::Fail(file.status());
     mo.channels = (*view)->ChannelNames();  // Only the loaded channels take file weights.
-    if (a.channels.empty()) {
-      // Every channel of the map is loaded: a file weight for any other channel names one the
-      // map lacks (with a --channels subset the others are ignored, as documented).
-      for (const auto& [name, w] : file->weights) {
-        if ((*view)->FindChannel(name) == nullptr) {
-          return mpr::tools::Fail(Status::Mismatch(a.params + ": weights name channel '" + name +
-                                                   "', which the map " + a.map_path +
-                                                   " does not have"));
-        }
+    // A file weight for a channel the map lacks is refused; one for a channel of the map left
+    // out by --channels is ignored, as documented.
+    std::vector<std::string> in_map = mo.channels;
+    if (!a.channels.empty()) {
+      auto extents = mpr::map::ReadChannelExtents(a.map_path);
+      if (!extents.ok()) return mpr::tools::Fail(extents.status());
+      in_map.clear();
+      for (const auto& e : *extents) in_map.push_back(e.name);
+    }
+    for (const auto& [name, w] : file->weights) {
+      if (std::find(in_map.begin(), in_map.end(), name) == in_map.end()) {
+        return mpr::tools::Fail(Status::Mismatch(a.params + ": weights name channel '" + name +
+                                                 "', which the map " + a.map_path +
+                                                 " does not have"));
       }
     }
     ApplyMatcherParamsFile(*file, &mo);

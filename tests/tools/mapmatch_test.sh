@@ -71,6 +71,11 @@ done
   --gnss-radius-m 800 >"$T/human.txt"
 grep -q "^  precision" "$T/human.txt" || fail "human output"
 grep -q "recall@5" "$T/human.txt" || fail "human output recall@5"
+grep -q "^  recall@10 " "$T/human.txt" || fail "human output recall@10"
+grep -q 'frames from leaving the map until "not in map": ' "$T/human.txt" ||
+  fail "human output: frames until not in map"
+grep -q "frames from rejoining the map until a correct report: " "$T/human.txt" ||
+  fail "human output: frames until relocalised"
 "$M" --map "$T/summer.h5" --query "$T/winter.csv" --ground-truth "$EX/gt.csv" -q --no-gnss \
   --channels gist/color --json --output "$T/nognss.csv" >"$T/nognss.json"
 "$PY" - "$T/nognss.json" "$T/eval.json" "$T/nognss.csv" <<'EOF'
@@ -116,6 +121,9 @@ echo "bad,row" >&$TO
 read -r -t 60 line <&$FROM || fail "no answer to a bad row"
 echo "$line" | grep -q '"status":"error"' || fail "bad row: $line"
 echo "$line" | grep -q 'stdin:5' || fail "bad row names the line: $line"
+# An error row was decided by no rule and searched nothing.
+echo "$line" | "$PY" -c "import json,sys; r=json.loads(sys.stdin.read()); \
+assert r['decision'] is None and r['search'] is None, r" || fail "error row: $line"
 MM_WAIT=$MM_PID
 eval "exec ${TO}>&-"
 wait "$MM_WAIT" || fail "stream exit code"

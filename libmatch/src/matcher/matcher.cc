@@ -280,7 +280,9 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["consensus"] = NumOrNull(r.consensus);
   j["confidence"] = NumOrNull(r.confidence);
   j["null_gate_frames"] = r.null_gate_frames;
-  j["decision"] = DecisionRuleName(r.decision);
+  // An error row was decided by no rule and took no search path.
+  const bool error = r.status == MatchStatus::kError;
+  j["decision"] = error ? nlohmann::json(nullptr) : nlohmann::json(DecisionRuleName(r.decision));
   nlohmann::json top = nlohmann::json::array();
   for (const ScoredFrame& f : r.top) top.push_back({{"frame", f.frame}, {"score", f.score}});
   j["top"] = top;
@@ -296,7 +298,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["channels"] = ch;
   j["has_fix"] = r.has_fix;
   j["gated"] = r.gated;
-  j["search"] = SearchPathName(r.search);
+  j["search"] = error ? nlohmann::json(nullptr) : nlohmann::json(SearchPathName(r.search));
   j["num_candidates"] = r.num_candidates;
   j["lat_deg"] = NumOrNull(r.lat_deg);
   j["lon_deg"] = NumOrNull(r.lon_deg);
@@ -328,17 +330,18 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
     ratios += sep + c.channel + "=" + CsvNum(c.ratio);
     votes += sep + c.channel + "=" + CsvNum(c.vote_weight);
   }
+  const bool error = r.status == MatchStatus::kError;  // Decided by no rule, no search path.
   std::ostringstream os;
   os << r.query_index << ',' << CsvField(r.query_id) << ',' << MatchStatusName(r.status) << ','
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
      << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
-     << r.null_gate_frames << ',' << DecisionRuleName(r.decision) << ',' << (r.has_fix ? 1 : 0)
-     << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ',' << SearchPathName(r.search)
-     << ',' << CsvNum(r.lat_deg) << ',' << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ','
-     << CsvNum(r.northing_m) << ',' << r.utm_zone << ',' << Num(r.extraction_us) << ','
-     << Num(r.matching_us) << ',' << top << ',' << CsvField(ch) << ',' << CsvField(ratios) << ','
-     << CsvField(votes) << ','
+     << r.null_gate_frames << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
+     << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
+     << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
+     << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ',' << CsvNum(r.northing_m) << ','
+     << r.utm_zone << ',' << Num(r.extraction_us) << ',' << Num(r.matching_us) << ',' << top << ','
+     << CsvField(ch) << ',' << CsvField(ratios) << ',' << CsvField(votes) << ','
      << CsvField(r.status == MatchStatus::kError ? r.error.message() : "");
   return os.str();
 }

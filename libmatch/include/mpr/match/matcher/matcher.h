@@ -244,6 +244,8 @@ struct MatchResult {
 };
 
 /// JSON object of a result (keys as the field names; status as MatchStatusName; NaN -> null).
+/// An error row (kError) has "decision" and "search" null, empty in CSV: no rule decided it and
+/// no search was made.
 nlohmann::json MatchResultToJson(const MatchResult& result);
 /// CSV header and row of the scalar fields (top frames joined by ';').
 std::string MatchResultCsvHeader();
