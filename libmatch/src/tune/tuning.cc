@@ -906,7 +906,20 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   // Steps 2 and 3: sweeps, each point through ConeScorer, points in parallel.
   t0 = std::chrono::steady_clock::now();
   auto score_points = [&](std::vector<SweepPoint>* points, const char* stage) -> Status {
-    MPR_RETURN_IF_ERROR(ParallelFor(points->size(), options.threads, [&](size_t k, int) {
+    // Progress per point finished, reported on this thread; after a cancel no point starts.
+    std::atomic<bool> cancelled{false};
+    ParallelForOptions po;
+    po.threads = options.threads;
+    if (progress) {
+      po.progress = [&](size_t done, size_t n) {
+        if (!cancelled.load() &&
+            !progress(stage, static_cast<int64_t>(done), static_cast<int64_t>(n))) {
+          cancelled.store(true);
+        }
+      };
+    }
+    MPR_RETURN_IF_ERROR(ParallelFor(points->size(), po, [&](size_t k, int) {
+      if (cancelled.load()) return Status::Cancelled("tuning cancelled");
       SweepPoint& p = (*points)[k];
       ScoreParams sp = result.params;
       sp.n_q = p.n_q;
@@ -922,7 +935,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       for (const auto& m : s.curve) p.max_f1 = std::max(p.max_f1, m.f1);
       return Status::Ok();
     }));
-    if (progress && !progress(stage, 1, 1)) return Status::Cancelled("tuning cancelled");
+    if (cancelled.load()) return Status::Cancelled("tuning cancelled");
     return Status::Ok();
   };
   if (!options.v_min_values.empty()) {
@@ -1051,6 +1064,7 @@ Result<EvaluationSummary> EvaluateParams(const TuningProblem& problem, const Sco
   EvaluationSummary s;
   s.label = label;
   s.params = params;
+  s.channels = problem.channels;
   s.threshold = threshold;
   s.num_queries = static_cast<int64_t>(outcomes.size());
   s.at_threshold = EvaluateAtThreshold(outcomes, threshold);
@@ -1153,8 +1167,12 @@ nlohmann::json TuneResultToJson(const TuneResult& r) {
 }
 
 nlohmann::json EvaluationToJson(const EvaluationSummary& s) {
+  nlohmann::json weights = nlohmann::json::object();  // By channel name, as in "params".
+  for (size_t c = 0; c < s.channels.size() && c < s.params.weights.size(); ++c) {
+    weights[s.channels[c]] = s.params.weights[c];
+  }
   return {{"label", s.label},
-          {"weights", s.params.weights},
+          {"weights", weights},
           {"n_q", s.params.n_q},
           {"v_min", s.params.v_min},
           {"v_max", s.params.v_max},

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <random>
 #include <sstream>
 
@@ -383,6 +384,36 @@ TEST_CASE("sweeps cover their ranges and the threshold follows the objective", "
   CHECK(s->threshold == 0.3);
   CHECK(s->v_sweep.empty());
   CHECK(s->n_q_sweep.empty());
+}
+
+TEST_CASE("sweeps report progress per point and can be cancelled", "[tuning][sweeps]") {
+  const TuningProblem p = Constructed(6);
+  TuneOptions o = SmallTune(2, 5);
+  o.search_weights = false;
+  o.threads = 2;
+  std::map<std::string, std::vector<std::pair<int64_t, int64_t>>> reports;
+  auto r = Tune(p, o, [&](const std::string& stage, int64_t done, int64_t total) {
+    reports[stage].emplace_back(done, total);
+    return true;
+  });
+  REQUIRE(r.ok());
+  for (const auto& [stage, points] :
+       {std::pair<std::string, size_t>{"v_min sweep", r->v_sweep.size()},
+        {"n_q sweep", r->n_q_sweep.size()}}) {
+    INFO(stage);
+    const auto& v = reports[stage];
+    REQUIRE(v.size() >= 2);  // Not one report of "1 of 1" for the whole sweep.
+    for (size_t k = 0; k < v.size(); ++k) {
+      CHECK(v[k].second == static_cast<int64_t>(points));
+      if (k > 0) CHECK(v[k].first >= v[k - 1].first);
+    }
+    CHECK(v.back().first == static_cast<int64_t>(points));
+  }
+  // A false answer during the v_min sweep cancels the tuning.
+  auto c =
+      Tune(p, o, [](const std::string& stage, int64_t, int64_t) { return stage != "v_min sweep"; });
+  REQUIRE_FALSE(c.ok());
+  CHECK(c.status().code() == map::StatusCode::kCancelled);
 }
 
 TEST_CASE("tuning is deterministic whatever the thread count", "[tuning][determinism]") {

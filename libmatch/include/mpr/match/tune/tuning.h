@@ -385,6 +385,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
 struct EvaluationSummary {
   std::string label;  ///< e.g. "paper defaults", "tuned".
   ScoreParams params;
+  std::vector<std::string> channels;  ///< The problem's channels, the order of params.weights.
   double threshold = 0.16;
   ThresholdMetrics at_threshold;  ///< At `threshold`.
   double max_f1 = 0.0;            ///< Best F1 over thresholds (optimistic: t chosen on test).
