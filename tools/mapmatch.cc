@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 #include <string>
 
@@ -161,12 +162,44 @@ std::string Fmt(double v, int decimals = 4) {
   return buf;
 }
 
-int WriteResults(const std::string& path, const std::vector<mpr::match::MatchResult>& results) {
+// With ground truth each row also says whether the query is in the map, its outcome at the
+// threshold (OffRouteOutcomeName) and, for a report on an in-map query, how many frames it lies
+// from the nearest accepted one.
+int WriteResults(const std::string& path, const std::vector<mpr::match::MatchResult>& results,
+                 const mpr::map::GroundTruth* gt = nullptr,
+                 const mpr::match::Evaluation* eval = nullptr) {
   const bool csv = path.size() >= 4 && path.compare(path.size() - 4, 4, ".csv") == 0;
+  const bool truth = gt != nullptr && eval != nullptr;
   std::string text;
-  if (csv) text = mpr::match::MatchResultCsvHeader() + "\n";
-  for (const auto& r : results) {
-    text += csv ? mpr::match::MatchResultToCsvRow(r) : mpr::match::MatchResultToJson(r).dump();
+  if (csv) {
+    text = mpr::match::MatchResultCsvHeader() + (truth ? ",gt_in_map,outcome,error_frames" : "");
+    text += "\n";
+  }
+  for (size_t q = 0; q < results.size(); ++q) {
+    const mpr::match::MatchResult& r = results[q];
+    std::string outcome;
+    bool in_map = false;
+    std::optional<int64_t> error_frames;
+    if (truth) {
+      in_map = gt->InMap(q);
+      outcome = mpr::match::OffRouteOutcomeName(in_map, eval->classes[q]);
+      if (in_map && r.matched() && r.best_frame >= 0) error_frames = gt->Distance(q, r.best_frame);
+    }
+    if (csv) {
+      text += mpr::match::MatchResultToCsvRow(r);
+      if (truth) {
+        text += std::string(in_map ? ",1," : ",0,") + outcome + "," +
+                (error_frames ? std::to_string(*error_frames) : "");
+      }
+    } else {
+      nlohmann::json j = mpr::match::MatchResultToJson(r);
+      if (truth) {
+        j["gt_in_map"] = in_map;
+        j["outcome"] = outcome;
+        j["error_frames"] = error_frames ? nlohmann::json(*error_frames) : nlohmann::json(nullptr);
+      }
+      text += j.dump();
+    }
     text += "\n";
   }
   Status s = mpr::map::WriteFileAtomically(path, text);
@@ -490,9 +523,6 @@ int Run(const Args& a) {
     match_us += r.matching_us;
     extract_us += r.extraction_us;
   }
-  if (!a.output.empty()) {
-    if (int rc = WriteResults(a.output, results); rc != mpr::tools::kExitOk) return rc;
-  }
   std::vector<QueryOutcome> outcomes;
   for (const MatchResult& r : results) outcomes.push_back(OutcomeOf(r));
   std::optional<Evaluation> eval;
@@ -503,6 +533,10 @@ int Run(const Args& a) {
     auto e = Evaluate(outcomes, *gt, eo);
     if (!e.ok()) return mpr::tools::Fail(e.status());
     eval = std::move(e).value();
+  }
+  if (!a.output.empty()) {
+    const int rc = WriteResults(a.output, results, gt ? &*gt : nullptr, eval ? &*eval : nullptr);
+    if (rc != mpr::tools::kExitOk) return rc;
   }
   if (!a.plot.empty()) {
     MatrixPlotOptions po;
@@ -565,9 +599,12 @@ int main(int argc, char** argv) {
   app.add_option("--tolerance", a.tolerance, "Accepted frames: true index +- this, frames")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  auto* output = app.add_option("--output", a.output,
-                                "Per-query results: one JSON line each (.jsonl), or CSV if the "
-                                "name ends in .csv; written atomically");
+  auto* output =
+      app.add_option("--output", a.output,
+                     "Per-query results: one JSON line each (.jsonl), or CSV if the "
+                     "name ends in .csv; written atomically. With --ground-truth each row "
+                     "also has gt_in_map, outcome (correct, wrong_place, missed, "
+                     "false_alarm, correct_rejection) and error_frames");
   auto* plot = app.add_option("--plot", a.plot, "Query-by-database picture (PNG)");
   auto* pr = app.add_option("--pr-curve", a.pr_curve, "Precision-recall curve (PNG)");
   auto* json = app.add_flag("--json", a.json, "Print the evaluation as one JSON object on stdout");

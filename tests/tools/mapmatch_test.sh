@@ -60,6 +60,19 @@ assert all(r["status"] in ("matched", "not_in_map", "no_candidates") for r in ro
 gated = [r for r in rows if r["gated"]]
 assert len(gated) > 200 and all(r["num_candidates"] < 240 for r in gated)
 assert any(not r["has_fix"] and not r["gated"] for r in rows)  # Frames without a fix.
+# With ground truth each row carries its outcome; their counts are the summary's.
+count = lambda o: sum(r["outcome"] == o for r in rows)
+assert count("correct") == e["tp"] and count("missed") == e["fn"], e
+assert count("wrong_place") + count("false_alarm") == e["fp"], e
+assert count("correct_rejection") == e["tn"] and count("false_alarm") == e["false_alarms"], e
+for r in rows:
+    assert r["outcome"] in ("correct", "wrong_place", "missed", "false_alarm",
+                            "correct_rejection"), r
+    assert r["gt_in_map"] == (r["outcome"] in ("correct", "wrong_place", "missed")), r
+    if r["gt_in_map"] and r["status"] == "matched":
+        assert r["error_frames"] >= 0 and (r["error_frames"] <= 5) == (r["outcome"] == "correct"), r
+    else:
+        assert r["error_frames"] is None, r
 EOF
 for png in matrix pr; do
   head -c 8 "$T/$png.png" | od -An -tx1 | grep -q "89 50 4e 47 0d 0a 1a 0a" || fail "$png.png"
@@ -85,6 +98,8 @@ assert ungated["fp"] > gated["fp"], (ungated, gated)   # Gating removes far-away
 rows = list(csv.DictReader(open(sys.argv[3])))
 assert len(rows) == 240 and all(r["gated"] == "0" for r in rows)
 assert rows[0]["channel_frames"].startswith("gist/color=")
+assert sum(r["outcome"] == "correct" for r in rows) == ungated["tp"], ungated
+assert all(r["gt_in_map"] in ("0", "1") for r in rows)
 # The paper's rule has no calibrated evidence: consensus empty, every vote weighs 1.
 assert all(r["decision"] == "paper" and r["consensus"] == "" for r in rows)
 assert all(r["channel_vote_weights"] == "gist/color=1" for r in rows), rows[5]

@@ -45,6 +45,20 @@ const char* QueryClassName(QueryClass c) {
   return map::NameOf(kNames, c, "?");
 }
 
+const char* OffRouteOutcomeName(bool in_map, QueryClass c) {
+  switch (c) {
+    case QueryClass::kTruePositive:
+      return in_map ? "correct" : "?";
+    case QueryClass::kFalsePositive:
+      return in_map ? "wrong_place" : "false_alarm";
+    case QueryClass::kFalseNegative:
+      return in_map ? "missed" : "?";
+    case QueryClass::kTrueNegative:
+      return in_map ? "?" : "correct_rejection";
+  }
+  return "?";
+}
+
 Status EvaluationOptions::Validate() const {
   if (tolerance < 0) {
     return Status::InvalidArgument("tolerance = " + std::to_string(tolerance) + " must be >= 0");

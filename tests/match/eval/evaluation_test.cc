@@ -113,6 +113,15 @@ TEST_CASE("evaluation of a hand-computed example", "[eval]") {
   REQUIRE(e->classes.size() == 8);
   CHECK(e->classes[1] == QueryClass::kFalsePositive);
   CHECK(e->classes[6] == QueryClass::kTrueNegative);
+  // The per-query outcomes of the off-route counting (mapmatch --output with ground truth).
+  const map::GroundTruth gt = HandGroundTruth();
+  const char* want_outcome[] = {"correct", "wrong_place",       "missed", "false_alarm", "correct",
+                                "missed",  "correct_rejection", "correct"};
+  for (size_t q = 0; q < 8; ++q) {
+    INFO("query " << q);
+    CHECK(std::string(OffRouteOutcomeName(gt.InMap(q), e->classes[q])) == want_outcome[q]);
+  }
+  CHECK(std::string(OffRouteOutcomeName(false, QueryClass::kTruePositive)) == "?");
   const auto j = EvaluationToJson(*e, true);
   for (const char* key : {"precision", "recall", "f1", "mean_error", "tp", "fp", "fn", "tn",
                           "recall_at_1", "recall_at_5", "auc_pr", "recall_at_100p"}) {

@@ -79,6 +79,13 @@ enum class QueryClass { kTruePositive, kFalsePositive, kFalseNegative, kTrueNega
 /// "tp", "fp", "fn", "tn".
 const char* QueryClassName(QueryClass c);
 
+/// A query's outcome in the off-route counting, from its ground truth (in map or not) and its
+/// class at the matcher's threshold: "correct" (reported at an accepted frame), "wrong_place"
+/// (an in-map query reported elsewhere), "missed" (an in-map query not reported),
+/// "false_alarm" (a not-in-map query reported), "correct_rejection" (a not-in-map query not
+/// reported). A not-in-map query has no true positive; such a pair gives "?".
+const char* OffRouteOutcomeName(bool in_map, QueryClass c);
+
 struct EvaluationOptions {
   int tolerance = 5;  ///< Accepted frames: true index +- tolerance, frames, >= 0 (paper 5).
   /// K values of recall@K, each >= 1 (1 and 5 are always reported as recall_at_1/_5).
