@@ -184,10 +184,14 @@ void DrawLegend(cv::Mat& img, const std::vector<LegendEntry>& entries, int left,
 
 // The plot area of a picture of `width` x `height` with a legend strip of `legend` pixels:
 // 72 px left for the y ticks and label, 24 right, 40 above for the title, 62 below for the x
-// ticks and label, then the legend. Never less than 40 px high (a tiny picture clips its
-// legend instead).
+// ticks and label, then the legend. At least 40 px high: PictureHeight grows a picture too
+// small for that, so the legend is never clipped.
+constexpr int kMinAreaHeight = 40;
 cv::Rect PlotArea(int width, int height, int legend) {
-  return cv::Rect(72, 40, width - 72 - 24, std::max(40, height - 40 - 62 - legend));
+  return cv::Rect(72, 40, width - 72 - 24, std::max(kMinAreaHeight, height - 40 - 62 - legend));
+}
+int PictureHeight(int height, int legend) {
+  return std::max(height, 40 + kMinAreaHeight + 62 + legend);
 }
 
 }  // namespace
@@ -239,9 +243,10 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
   }
   const int legend_width = options.width - 24;
   const int legend_height = LegendHeight(legend, legend_width);
-  cv::Mat img(options.height, options.width, CV_8UC3, kWhite);
+  const int height = PictureHeight(options.height, legend_height);
+  cv::Mat img(height, options.width, CV_8UC3, kWhite);
   Axes ax;
-  ax.area = PlotArea(options.width, options.height, legend_height);
+  ax.area = PlotArea(options.width, height, legend_height);
   const int64_t nq = std::max<int64_t>(1, static_cast<int64_t>(outcomes.size()));
   ax.x_max = static_cast<double>(nq);
   ax.y_max = static_cast<double>(num_db_frames);
@@ -327,9 +332,11 @@ Status WritePrCurvePlot(const std::string& path, const Evaluation& e,
                       LegendEntry::kNone, true});
   }
   const int legend_width = options.width - 24;
-  cv::Mat img(options.height, options.width, CV_8UC3, kWhite);
+  const int legend_height = LegendHeight(legend, legend_width);
+  const int height = PictureHeight(options.height, legend_height);
+  cv::Mat img(height, options.width, CV_8UC3, kWhite);
   Axes ax;
-  ax.area = PlotArea(options.width, options.height, LegendHeight(legend, legend_width));
+  ax.area = PlotArea(options.width, height, legend_height);
   DrawAxes(img, ax, 0.1, 0.1, 1, 1, "recall", "precision", true);
   // Step curves in the order of the points (increasing recall), starting at recall 0: the
   // paper's recall (a wrong in-map report is an FP only) and the literature's (TP / in-map

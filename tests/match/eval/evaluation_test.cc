@@ -390,6 +390,29 @@ TEST_CASE("plots are valid PNGs of the requested size with the documented colour
   // Without ground truth: every match in blue.
   REQUIRE(WriteMatchMatrixPlot(tmp.File("nogt.png"), HandOutcomes(), nullptr, 40, mo).ok());
   CHECK(IsPng(tmp.File("nogt.png")));
+  // The smallest pictures grow to hold the plot area and the legend rather than clip it: the
+  // legend's bottom row of pixels stays white (the text ends above the edge).
+  for (const int width : {200, 640}) {
+    mo.width = width;
+    mo.height = 200;
+    po.width = width;
+    po.height = 200;
+    REQUIRE(WriteMatchMatrixPlot(tmp.File("small_m.png"), HandOutcomes(), &gt, 40, mo).ok());
+    REQUIRE(WritePrCurvePlot(tmp.File("small_p.png"), *e, po).ok());
+    for (const char* f : {"small_m.png", "small_p.png"}) {
+      INFO(f << " width " << width);
+      const cv::Mat s = cv::imread(tmp.File(f), cv::IMREAD_COLOR);
+      REQUIRE(s.cols == width);
+      CHECK(s.rows >= 200);
+      if (width == 200) CHECK(s.rows > 200);  // Grown: the legend's many lines need it.
+      bool white = true;
+      for (int x = 0; x < s.cols; ++x) {
+        const cv::Vec3b v = s.at<cv::Vec3b>(s.rows - 1, x);
+        white = white && v[0] == 255 && v[1] == 255 && v[2] == 255;
+      }
+      CHECK(white);
+    }
+  }
 }
 
 }  // namespace mpr::match

@@ -27,7 +27,7 @@ namespace mpr::match {
 
 struct MatrixPlotOptions {
   int width = 900;    ///< Image width, px, in [200, 8000].
-  int height = 800;   ///< Image height, px, in [200, 8000].
+  int height = 800;   ///< Image height, px, in [200, 8000]; taller if the legend needs it.
   int tolerance = 5;  ///< Half-width of the ground-truth band, frames, >= 0.
   std::string title = "query-by-database matches";  ///< Drawn at the top (ASCII).
 
@@ -43,7 +43,7 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
 
 struct PrPlotOptions {
   int width = 700;                                            ///< Image width, px, in [200, 8000].
-  int height = 600;                                           ///< Image height, px, in [200, 8000].
+  int height = 600;  ///< Image height, px, in [200, 8000]; taller if the legend needs it.
   std::string title = "precision-recall over the threshold";  ///< AUC is appended.
 
   Status Validate() const;
