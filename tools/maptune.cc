@@ -2,11 +2,13 @@
 // them on held-apart walks. A thin shell over mpr::match::RunTuneJob (tune_job.h).
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/cnn/cnn.h"
 #include "mpr/match/tune/tune_job.h"
 #include "tool_common.h"
@@ -106,6 +108,30 @@ void PrintTable(const nlohmann::json& summary) {
                    r["recall_at_full_precision"].get<double>(), Rate(m["false_alarm_rate"]).c_str(),
                    Rate(m["inmap_precision"]).c_str(), Rate(m["inmap_recall"]).c_str());
     }
+  }
+}
+
+// On held-apart walks, tuned parameters that do worse than the map's stored ones by the
+// objective tuned for (in-map recall, or F1) were fitted to too few or too unlike training
+// walks; say so, since the table alone is easy to miss.
+void WarnIfTunedWorse(const nlohmann::json& summary) {
+  if (!summary.contains("evaluation") || !summary.contains("result")) return;
+  const bool inmap = summary["result"]["fitness_metric"] == "inmap-recall-at-precision";
+  const char* key = inmap ? "inmap_recall" : "f1";
+  std::optional<double> stored, tuned;
+  for (const auto& r : summary["evaluation"]["results"]) {
+    const auto& v = r["at_threshold"][key];
+    if (!v.is_number()) continue;
+    if (r["label"] == "map stored") stored = v.get<double>();
+    if (r["label"] == "tuned") tuned = v.get<double>();
+  }
+  if (stored && tuned && *tuned < *stored) {
+    mpr::tools::Warn(std::string("on the held-apart walks the tuned parameters do worse than the "
+                                 "map's stored ones (") +
+                     (inmap ? "in-map recall " : "F1 ") + mpr::map::FixedNum(*tuned, 3) +
+                     " against " + mpr::map::FixedNum(*stored, 3) +
+                     "): the training walks may be too few or unlike these; keep the stored "
+                     "parameters (without --write, or mapmatch without --params)");
   }
 }
 
@@ -328,6 +354,7 @@ int main(int argc, char** argv) {
     bar.Finish();
     if (!summary.ok()) return mpr::tools::Fail(summary.status());
     if (!quiet) PrintTable(*summary);
+    WarnIfTunedWorse(*summary);
     std::printf("%s\n", summary->dump(2).c_str());
     return mpr::tools::kExitOk;
   });

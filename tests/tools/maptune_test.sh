@@ -123,6 +123,14 @@ assert e["walks"][0]["queries"] == 55
 for r in e["results"]:
     assert 0 <= r["at_threshold"]["f1"] <= 1 and r["num_queries"] == 55
 EOF
+# maptune warns exactly when the tuned parameters do worse there than the stored ones.
+$PY - "$TMP/eval.json" "$TMP/err" <<'EOF' || fail "held-apart warning"
+import json, sys
+rows = {r["label"]: r for r in json.load(open(sys.argv[1]))["evaluation"]["results"]}
+worse = rows["tuned"]["at_threshold"]["f1"] < rows["map stored"]["at_threshold"]["f1"]
+warned = "do worse than the map's stored ones" in open(sys.argv[2]).read()
+assert worse == warned, (worse, warned)
+EOF
 # Evaluate a parameter file without tuning.
 "$MAPTUNE" --map "$TMP/map.h5" --evaluate-params "$TMP/p2.json" --evaluate-on "$TMP/test.txt" \
   --evaluate-gt "$TMP/gt_test.csv" -q >"$TMP/eval2.json"

@@ -104,31 +104,37 @@ bool WithinFalseAlarms(const ThresholdMetrics& p, double max_false_alarm_rate) {
   return !std::isfinite(p.false_alarm_rate) || p.false_alarm_rate <= max_false_alarm_rate;
 }
 
+// The objectives that choose a point of the curve consider only points below
+// FullWindowCeiling (operating points).
 double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
                         const std::vector<TuneOutcome>& outcomes, FitnessMetric metric,
                         double target, double fixed_threshold, double max_false_alarm_rate) {
+  const double ceiling = FullWindowCeiling(outcomes);
+  auto operating = [&](const ThresholdMetrics& p) { return p.threshold < ceiling; };
   double best = 0.0;
   switch (metric) {
     case FitnessMetric::kF1:
-      for (const auto& p : curve) best = std::max(best, p.f1);
+      for (const auto& p : curve) {
+        if (operating(p)) best = std::max(best, p.f1);
+      }
       return best;
     case FitnessMetric::kF1AtThreshold:
       return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
     case FitnessMetric::kRecallAtPrecision:
       for (const auto& p : curve) {
-        if (p.precision >= target) best = std::max(best, p.recall);
+        if (operating(p) && p.precision >= target) best = std::max(best, p.recall);
       }
       return best;
     case FitnessMetric::kPrecisionAtRecall:
       for (const auto& p : curve) {
-        if (p.recall >= target) best = std::max(best, p.precision);
+        if (operating(p) && p.recall >= target) best = std::max(best, p.precision);
       }
       return best;
     case FitnessMetric::kAveragePrecision:
       return AveragePrecision(curve);
     case FitnessMetric::kInmapRecallAtPrecision:
       for (const auto& p : curve) {
-        if (p.precision >= target && std::isfinite(p.inmap_recall) &&
+        if (operating(p) && p.precision >= target && std::isfinite(p.inmap_recall) &&
             WithinFalseAlarms(p, max_false_alarm_rate)) {
           best = std::max(best, p.inmap_recall);
         }
@@ -423,6 +429,17 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
 
 // ---------------------------------------------------------------------------------------------
 
+double FullWindowCeiling(const std::vector<TuneOutcome>& outcomes) {
+  bool any_full = false;
+  double ceiling = -std::numeric_limits<double>::infinity();
+  for (const TuneOutcome& o : outcomes) {
+    if (!o.full_window) continue;
+    any_full = true;
+    if (o.has_votes) ceiling = std::max(ceiling, o.score);
+  }
+  return any_full ? ceiling : std::numeric_limits<double>::infinity();
+}
+
 ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, double threshold) {
   ThresholdMetrics m;
   m.threshold = threshold;
@@ -543,6 +560,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
         out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
+        out.back().full_window = scorer.window_length() >= params.n_q;
         continue;
       }
       // A gated query's winner lies in its gate (the matcher's rule, Matcher::Impl::Decide).
@@ -561,6 +579,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));
+      out.back().full_window = scorer.window_length() >= params.n_q;
     }
   }
   return out;
@@ -1005,8 +1024,10 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   result.average_precision = AveragePrecision(result.pr_curve);
   if (options.choose_threshold) {
     const ThresholdMetrics* best = nullptr;
+    const double ceiling = FullWindowCeiling(outcomes);
     for (const auto& p : result.pr_curve) {
-      if (!(p.threshold < 1.0)) continue;  // The matcher's t must be < 1.
+      if (!(p.threshold < 1.0)) continue;      // The matcher's t must be < 1.
+      if (!(p.threshold < ceiling)) continue;  // Reports walk starts only.
       if (options.threshold_objective == ThresholdObjective::kMaxF1) {
         if (best == nullptr || p.f1 > best->f1) best = &p;
       } else if (options.threshold_objective == ThresholdObjective::kRecallAtPrecision) {
@@ -1030,12 +1051,22 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
           best->recall == 0) ||
          (options.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision &&
           !(best->inmap_recall > 0)));
+    if (!std::any_of(result.pr_curve.begin(), result.pr_curve.end(),
+                     [&](const ThresholdMetrics& p) { return p.threshold < ceiling; })) {
+      return Status::InvalidArgument(
+          "tuning: at n_q = " + std::to_string(result.params.n_q) +
+          " no threshold reports a query past a walk's first n_q - 1 (the full windows' highest "
+          "score is " +
+          Num(ceiling) +
+          "): a walker would be told a place only at the start of a walk; tune a shorter n_q");
+    }
     if (best == nullptr || no_recall) {
       const bool inmap = options.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision;
       return Status::InvalidArgument(
           "tuning: no threshold reaches precision " + Num(options.required_precision) +
           (inmap ? " and false-alarm rate <= " + Num(options.max_false_alarm_rate) : "") +
-          " with a recall > 0 on the training queries (lower required_precision, maptune "
+          " with a recall > 0 on the training queries, counting only thresholds that report "
+          "some query past a walk's first n_q - 1 (lower required_precision, maptune "
           "--min-precision or --required-precision" +
           (inmap ? "; or raise max_false_alarm_rate, --max-false-alarm-rate)" : ")"));
     }

@@ -475,12 +475,27 @@ TEST_CASE("the calibrated n_q sweep stops at the longest window the null sample 
   lt.n_q_min = 3;
   lt.n_q_max = 30;
   lt.initial.weights = {1.0, 1.0};
+  lt.choose_threshold = false;
   auto swept = Tune(*long_problem, lt);
   INFO(swept.status().ToString());
   REQUIRE(swept.ok());
   REQUIRE(swept->n_q_sweep.size() == 1);
   CHECK(swept->n_q_sweep[0].n_q == 20);
   CHECK(swept->params.n_q == 20);
+  // Every full window of 20 of this walk has confidence 0 (it beats no null window), so a
+  // threshold could report only the walk's first 19 queries: the tuner says so instead of
+  // choosing one.
+  auto at20_outcomes = ScoreWithCone(*long_problem, swept->params, 0);
+  REQUIRE(at20_outcomes.ok());
+  CHECK_FALSE(std::any_of(at20_outcomes->begin(), at20_outcomes->end(), [](const TuneOutcome& o) {
+    return o.full_window && o.has_votes && o.score > 0.0;
+  }));
+  CHECK(swept->n_q_sweep[0].fitness == 0.0);
+  lt.choose_threshold = true;
+  auto refused_threshold = Tune(*long_problem, lt);
+  REQUIRE_FALSE(refused_threshold.ok());
+  CHECK_THAT(refused_threshold.status().message(),
+             Catch::Contains("no threshold reports a query past a walk's first n_q - 1"));
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <random>
 #include <sstream>
@@ -101,6 +102,7 @@ std::vector<TuneOutcome> DenseOutcomes(const TuningProblem& p, const ScoreParams
       }
       TuneOutcome o;
       o.in_map = q.ground_truth.InMap(i);
+      o.full_window = i - k0 + 1 >= s.n_q;
       if (best != kNoMatch) {
         o.has_votes = true;
         o.score = best_score;
@@ -122,6 +124,7 @@ void CheckSame(const std::vector<TuneOutcome>& a, const std::vector<TuneOutcome>
     CHECK(a[i].accepted == b[i].accepted);
     CHECK(a[i].in_map == b[i].in_map);
     CHECK(a[i].error_frames == b[i].error_frames);
+    CHECK(a[i].full_window == b[i].full_window);
   }
 }
 
@@ -247,6 +250,69 @@ TEST_CASE("the in-map objective keeps false alarms within its limit", "[tuning][
   CHECK(to.max_false_alarm_rate == 0.02);
   to.max_false_alarm_rate = 1.5;
   CHECK_THAT(to.Validate().message(), Catch::Contains("max_false_alarm_rate"));
+}
+
+TEST_CASE("thresholds that report only a walk's first queries are no operating points",
+          "[tuning][metrics]") {
+  // Two queries at a walk's start (shorter windows, higher scores), then full windows: one
+  // off-route query at 0.9 and in-map ones at 0.8.
+  std::vector<TuneOutcome> o;
+  auto add = [&](int n, double score, bool in_map, bool full) {
+    for (int k = 0; k < n; ++k) {
+      TuneOutcome t{score, true, in_map, in_map, in_map ? 0 : -1};
+      t.full_window = full;
+      o.push_back(t);
+    }
+  };
+  add(2, 0.99, true, false);
+  add(1, 0.9, false, true);
+  add(10, 0.8, true, true);
+  add(40, 0.0, false, true);
+  CHECK(FullWindowCeiling(o) == 0.9);
+  // Above 0.9 only the walk start is reported (precision 1, no false alarm): not a candidate.
+  // Every threshold below it reports the off-route query (rate 1 / 41 > 0).
+  CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.0) == 0.0);
+  CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.05) == Approx(12.0 / 12));
+  CHECK(Fitness(o, FitnessMetric::kRecallAtPrecision, 1.0, 0.16, 1.0) == 0.0);
+  // Walks shorter than the window: no ceiling.
+  for (auto& t : o) t.full_window = false;
+  CHECK(FullWindowCeiling(o) == std::numeric_limits<double>::infinity());
+  CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.0) == Approx(2.0 / 12));
+
+  // Through Tune: a walk whose first 5 queries are in the map and consistent, then off the map
+  // with random votes. Only thresholds above every full window's score are free of false
+  // alarms, and they report queries 0-4 only (windows of 1-5): the tuner refuses them.
+  TuningProblem p;
+  p.channels = {"gist/color"};
+  p.num_frames = 100;
+  QueryMatches q;
+  q.name = "leaves at 5";
+  std::mt19937_64 rng(5);
+  std::uniform_int_distribution<int64_t> frame(0, 99);
+  for (int64_t i = 0; i < 40; ++i) {
+    q.ground_truth.true_db.push_back(i < 5 ? std::vector<int64_t>{i} : std::vector<int64_t>{});
+    q.best.push_back({i < 5 ? i : frame(rng)});
+  }
+  p.queries.push_back(q);
+  TuneOptions t;
+  t.search_weights = false;
+  t.v_min_values.clear();
+  t.n_q_min = 0;
+  t.initial = {{1.0}, 10, 0.4, 2.5};
+  t.threshold_objective = ThresholdObjective::kInmapRecallAtPrecision;
+  t.required_precision = 0.98;
+  t.threads = 1;
+  auto r = Tune(p, t);
+  REQUIRE_FALSE(r.ok());
+  CHECK_THAT(r.status().message(), Catch::Contains("past a walk's first n_q - 1"));
+  // Without the false-alarm limit a threshold is found, and it reports full windows too.
+  t.max_false_alarm_rate = 1.0;
+  t.required_precision = 0.1;
+  auto free = Tune(p, t);
+  REQUIRE(free.ok());
+  auto outcomes = ScoreWithCone(p, free->params, t.tolerance_frames);
+  REQUIRE(outcomes.ok());
+  CHECK(free->threshold < FullWindowCeiling(*outcomes));
 }
 
 // 3 channels over 200 queries x 200 frames: channel 0 good, channel 1 fair, channel 2 random.

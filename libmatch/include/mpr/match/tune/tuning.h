@@ -154,7 +154,16 @@ struct TuneOutcome {
   bool in_map = false;        ///< The ground truth is non-empty.
   int64_t error_frames = -1;  ///< |j* - nearest true index| (-1 if no votes or not in map).
   double fused_score = 0.0;   ///< S(i, j*) (= score under the paper's rule).
+  /// The query's cone window held n_q queries (false for the first n_q - 1 of a walk).
+  bool full_window = true;
 };
+
+/// The highest score of a query with votes and a full window: a threshold at or above it
+/// reports none of them, only queries at a walk's start, whose shorter windows are weighed
+/// against nulls that allow higher confidences. Such a threshold is no operating point: the
+/// tuner's fitness and threshold choice skip it (a walker past the first n_q - 1 queries would
+/// never be told a place). +infinity when no query has a full window (walks shorter than n_q).
+double FullWindowCeiling(const std::vector<TuneOutcome>& outcomes);
 
 /// Counts and rates at one threshold (see the file comment for the definitions).
 struct ThresholdMetrics {
