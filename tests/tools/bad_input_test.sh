@@ -71,6 +71,9 @@ echo "$T/img/text.png" > "$T/text_list.txt"
 printf '%s\n' "$T/img/f0.jpg" "$T/img/color16.png" "$T/img/f1.jpg" > "$T/color16_list.txt"
 printf '%s\n' "$T/img/f0.jpg" "$T/img/tiny.png" "$T/img/f1.jpg" > "$T/tiny_list.txt"
 printf '%s\n' "$T/img/small.png" > "$T/small_list.txt"
+# A real JPEG cut in the middle of its scan data (libjpeg only warns: "Premature end of JPEG").
+head -c "$(($(wc -c < "$T/img/f2.jpg") / 2))" "$T/img/f2.jpg" > "$T/img/cut.jpg"
+printf '%s\n' "$T/img/f0.jpg" "$T/img/cut.jpg" "$T/img/f1.jpg" > "$T/cut_list.txt"
 # Depth: three color frames, two depth images (missing modality for one frame).
 $PNG "$T/img/d0.png" 64 48 16 1
 $PNG "$T/img/d1.png" 64 48 16 1
@@ -101,6 +104,8 @@ expect_manifest "mapimport: manifest NaN latitude" "manifest_nan.csv:2" manifest
 expect_manifest "mapimport: manifest latitude -91" "manifest_lat.csv:2" manifest_lat.csv
 expect "mapimport: text file named .png" "text.png.*no image decoder" \
   "$MI" --images "$T/text_list.txt" -o "$T/m.csv"
+expect "mapimport --decode-images: truncated JPEG" "cut_list.txt:2: color image .*cut.jpg.: truncated JPEG: its [0-9]+ bytes end before the end-of-image marker" \
+  "$MI" --images "$T/cut_list.txt" --decode-images -o "$T/m.csv"
 expect "mapimport: depth count differs from color" "depth" \
   "$MI" --images "$T/good3.txt" --depth "$T/depth2.txt" -o "$T/m.csv"
 expect "mapimport: 3-channel depth image" "d_rgb.png.*channel" \
@@ -160,6 +165,8 @@ MB="$TOOLS/mapbuild"
 B=(--channels gist/color,ldb/color --image-size 64x48 --threads 1 -q)
 expect "mapbuild: 16-bit color image" "color16.png.*8-bit" \
   "$MB" --traversal "$T/color16_list.txt" -o "$T/b.h5" "${B[@]}"
+expect "mapbuild: truncated JPEG" "cut.jpg: truncated JPEG: its [0-9]+ bytes end before the end-of-image marker" \
+  "$MB" --traversal "$T/cut_list.txt" -o "$T/b.h5" "${B[@]}"
 expect "mapbuild: text file named .png" "text.png" \
   "$MB" --traversal "$T/text_list.txt" -o "$T/b.h5" "${B[@]}"
 expect "mapbuild: 1x1 image" "tiny.png.*1x1 px, smaller than the 8x8 px minimum" \

@@ -191,6 +191,50 @@ bool SameFile(const std::string& a, const std::string& b) {
   return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
 }
 
+Status CheckJpegComplete(const std::string& name, const void* data, size_t size) {
+  const auto* b = static_cast<const unsigned char*>(data);
+  if (size < 2 || b[0] != 0xFF || b[1] != 0xD8) return Status::Ok();
+  auto truncated = [&]() {
+    return Status::Corrupt(name + ": truncated JPEG: its " + std::to_string(size) +
+                           " bytes end before the end-of-image marker");
+  };
+  size_t pos = 2;
+  while (true) {
+    if (pos >= size) return truncated();
+    if (b[pos] != 0xFF) {
+      return Status::Corrupt(name + ": corrupt JPEG: no marker at byte " + std::to_string(pos));
+    }
+    while (pos < size && b[pos] == 0xFF) ++pos;  // Fill bytes before a marker.
+    if (pos >= size) return truncated();
+    const unsigned char marker = b[pos++];
+    if (marker == 0xD9) return Status::Ok();                             // End of image.
+    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) continue;  // No length.
+    if (pos + 2 > size) return truncated();
+    const size_t length = (static_cast<size_t>(b[pos]) << 8) | b[pos + 1];
+    if (length < 2) {
+      return Status::Corrupt(name + ": corrupt JPEG: segment length " + std::to_string(length) +
+                             " at byte " + std::to_string(pos));
+    }
+    if (pos + length > size) return truncated();
+    pos += length;
+    if (marker != 0xDA) continue;
+    // Entropy-coded data of the scan: up to an FF followed by a byte that is neither a
+    // stuffed 00, a restart marker nor another fill byte.
+    while (true) {
+      while (pos < size && b[pos] != 0xFF) ++pos;
+      if (pos + 1 >= size) return truncated();
+      const unsigned char next = b[pos + 1];
+      if (next == 0x00 || (next >= 0xD0 && next <= 0xD7)) {
+        pos += 2;
+      } else if (next == 0xFF) {
+        ++pos;
+      } else {
+        break;  // A marker: the loop above reads it.
+      }
+    }
+  }
+}
+
 std::string UtcNowIso8601() {
   std::time_t t = std::time(nullptr);
   std::tm tm{};

@@ -172,10 +172,17 @@ Status CheckImage(const std::string& path, const std::string& kind, const std::s
                                    "' cannot be read: no image decoder recognises its content");
   }
   if (options.decode_images) {
+    auto bytes = ReadFileToString(path);
+    if (!bytes.ok()) return bytes.status().WithContext(where);
+    // libjpeg only warns on a truncated JPEG, and OpenCV fills in the missing rows.
+    if (Status s = CheckJpegComplete("'" + path + "'", bytes->data(), bytes->size()); !s.ok()) {
+      return Status::InvalidArgument(where + ": " + kind + " image " + s.message());
+    }
     cv::Mat img;
     try {
-      img = cv::imread(
-          path, kind == "depth" ? cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR : cv::IMREAD_COLOR);
+      const cv::Mat buffer(1, static_cast<int>(bytes->size()), CV_8U, bytes->data());
+      img = cv::imdecode(
+          buffer, kind == "depth" ? cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR : cv::IMREAD_COLOR);
     } catch (const cv::Exception& e) {
       return Status::InvalidArgument(where + ": " + kind + " image '" + path +
                                      "' cannot be decoded: " + e.what());

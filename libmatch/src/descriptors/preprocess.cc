@@ -1,10 +1,12 @@
 #include "mpr/match/descriptors/preprocess.h"
 
+#include "mpr/map/core/file_util.h"
 #include "mpr/match/descriptors/json_params.h"
 
 #include <cmath>
 #include <fstream>
 #include <set>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -23,13 +25,20 @@ bool Is8Bit(const cv::Mat& m) { return m.depth() == CV_8U; }
 }  // namespace
 
 Result<cv::Mat> LoadImage(const std::string& path, Modality modality) {
-  // Checked first so that OpenCV does not log its own warning for a missing file.
-  if (!std::ifstream(path, std::ios::binary).good()) {
-    return Status::NotFound(path + ": cannot open image file");
+  // Read once: a truncated JPEG is refused here (libjpeg would only warn and OpenCV fill in
+  // the missing rows), then decoded from the same bytes.
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in.good()) return Status::NotFound(path + ": cannot open image file");
+  const std::streamoff size = in.tellg();
+  std::vector<unsigned char> bytes(size > 0 ? static_cast<size_t>(size) : 0);
+  in.seekg(0);
+  if (size < 0 || !in.read(reinterpret_cast<char*>(bytes.data()), size)) {
+    return Status::IoError(path + ": cannot read image file");
   }
+  MPR_RETURN_IF_ERROR(map::CheckJpegComplete(path, bytes.data(), bytes.size()));
   cv::Mat raw;
   try {
-    raw = cv::imread(path, cv::IMREAD_UNCHANGED);
+    if (!bytes.empty()) raw = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
   } catch (const cv::Exception& e) {
     return Status::IoError(path + ": cannot decode image: " + e.what());
   }

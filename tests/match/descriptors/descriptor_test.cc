@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <fstream>
 #include <random>
 #include <set>
 #include <thread>
@@ -13,6 +14,7 @@
 
 #include "common/test_support.h"
 #include "mpr/map/core/channel_storage.h"
+#include "mpr/map/core/file_util.h"
 #include "mpr/match/descriptors/distance.h"
 #include "mpr/match/descriptors/preprocess.h"
 
@@ -294,6 +296,50 @@ TEST_CASE("LoadImage gives the documented types and names the file on errors", "
   REQUIRE_FALSE(bad16.ok());
   CHECK_THAT(bad16.status().message(), Catch::Contains("c16.png"));
   CHECK_THAT(bad16.status().message(), Catch::Contains("8-bit"));
+}
+
+TEST_CASE("LoadImage refuses every truncation of a JPEG, baseline and progressive",
+          "[preprocess]") {
+  // A textured image (so the scan data holds stuffed FF 00 bytes), with restart markers in one
+  // encoding; every cut before the end-of-image marker is refused (libjpeg alone would only
+  // warn and return the image padded), the whole file and one with bytes after it are not.
+  cv::Mat img(48, 64, CV_8UC3);
+  cv::randu(img, cv::Scalar::all(0), cv::Scalar::all(255));
+  mpr::test::TempDir dir;
+  for (const std::vector<int>& params :
+       {std::vector<int>{cv::IMWRITE_JPEG_QUALITY, 95},
+        std::vector<int>{cv::IMWRITE_JPEG_PROGRESSIVE, 1},
+        std::vector<int>{cv::IMWRITE_JPEG_RST_INTERVAL, 2, cv::IMWRITE_JPEG_OPTIMIZE, 1}}) {
+    std::vector<unsigned char> jpeg;
+    REQUIRE(cv::imencode(".jpg", img, jpeg, params));
+    INFO("encoding " << params[0] << ", " << jpeg.size() << " bytes");
+    CHECK(map::CheckJpegComplete("x", jpeg.data(), jpeg.size()).ok());
+    size_t refused = 0;
+    for (size_t n = 0; n < jpeg.size(); ++n) {  // Every cut, up to the last byte missing.
+      refused += map::CheckJpegComplete("x", jpeg.data(), n).ok() ? 0 : 1;
+    }
+    CHECK(refused == jpeg.size() - 2);  // 0 and 1 bytes are no JPEG stream (nothing to check).
+    // Through LoadImage: half the file is refused naming it; the whole file and trailing bytes
+    // after the end-of-image marker load.
+    const std::string half = dir.File("half.jpg"), whole = dir.File("whole.jpg");
+    std::ofstream(half, std::ios::binary)
+        .write(reinterpret_cast<const char*>(jpeg.data()),
+               static_cast<std::streamsize>(jpeg.size() / 2));
+    auto bad = LoadImage(half, Modality::kColor);
+    REQUIRE_FALSE(bad.ok());
+    CHECK_THAT(bad.status().message(), Catch::Contains("half.jpg") && Catch::Contains("truncated"));
+    std::vector<unsigned char> padded = jpeg;
+    padded.insert(padded.end(), {0x00, 0x00, 'x', 'y'});
+    std::ofstream(whole, std::ios::binary)
+        .write(reinterpret_cast<const char*>(padded.data()),
+               static_cast<std::streamsize>(padded.size()));
+    auto good = LoadImage(whole, Modality::kColor);
+    REQUIRE(good.ok());
+    CHECK(good->size() == img.size());
+  }
+  // Not a JPEG: nothing to check here.
+  const unsigned char png[] = {0x89, 'P', 'N', 'G'};
+  CHECK(map::CheckJpegComplete("x", png, sizeof png).ok());
 }
 
 TEST_CASE("Preprocess refuses tiny images and extreme enlargement", "[preprocess]") {
