@@ -114,6 +114,10 @@ with h5py.File(a) as fa, h5py.File(b) as fb:
     assert all(s.startswith("/") for s in src_a[:120]), src_a[:2]
     assert all(sa.endswith("/" + sb) and not sb.startswith("/") for sa, sb in zip(src_a, src_b)), src_b[:3]
     assert src_b[0] == "images-14500.png", src_b[0]
+    # Frame ids that held a survey path are relative too (the rest are kept as they were).
+    ids_a, ids_b = dec(fa["frames/id"]), dec(fb["frames/id"])
+    assert not any("//" in i or i.startswith("/") for i in ids_b), ids_b[:3]
+    assert all(ia == ib or ia.endswith("/" + ib.split("/")[-1]) for ia, ib in zip(ids_a, ids_b))
     # Hashes kept: the build's input digests are still there, paths now file names.
     def inputs(f):
         out = []

@@ -170,9 +170,9 @@ MapSummary SummarizeMap(const RouteMap& map) {
   for (const MapFrame& f : map.frames) {
     s.frames_with_source_names +=
         !f.color_source.empty() || !f.depth_source.empty() || !f.infrared_source.empty();
-    s.absolute_source_paths += IsAbsoluteSourcePath(f.color_source) +
-                               IsAbsoluteSourcePath(f.depth_source) +
-                               IsAbsoluteSourcePath(f.infrared_source);
+    s.absolute_source_paths +=
+        IsAbsoluteSourcePath(f.color_source) + IsAbsoluteSourcePath(f.depth_source) +
+        IsAbsoluteSourcePath(f.infrared_source) + (FrameIdPathStart(f.id) != std::string::npos);
   }
   for (const Segment& seg : map.segments) {
     s.absolute_source_paths += IsAbsoluteSourcePath(seg.source);

@@ -41,8 +41,86 @@ bool IsAbsoluteSourcePath(const std::string& path) {
          (path[2] == '/' || path[2] == '\\');
 }
 
+size_t FrameIdPathStart(const std::string& id) {
+  if (IsAbsoluteSourcePath(id)) return 0;
+  for (size_t p = id.find('/'); p != std::string::npos; p = id.find('/', p + 1)) {
+    if (IsAbsoluteSourcePath(id.substr(p + 1))) return p + 1;
+  }
+  return std::string::npos;
+}
+
+namespace {
+
+// Frame ids holding a path of the survey machine (FrameIdPathStart), rewritten as documented
+// at StripSourcePaths. Returns how many changed.
+int64_t StripFrameIds(RouteMap* map) {
+  struct Held {
+    size_t frame;
+    std::string prefix, path;
+  };
+  std::vector<std::vector<Held>> per_segment(map->segments.size());
+  std::vector<const std::string*> all;
+  for (size_t s = 0; s < map->segments.size(); ++s) {
+    const Segment& seg = map->segments[s];
+    const int64_t end = std::min<int64_t>(seg.first_frame + seg.frame_count,
+                                          static_cast<int64_t>(map->frames.size()));
+    for (int64_t i = seg.first_frame; i < end; ++i) {
+      const std::string& id = map->frames[static_cast<size_t>(i)].id;
+      const size_t start = FrameIdPathStart(id);
+      if (start == std::string::npos) continue;
+      per_segment[s].push_back({static_cast<size_t>(i), id.substr(0, start), id.substr(start)});
+    }
+  }
+  for (const auto& held : per_segment) {
+    for (const Held& h : held) all.push_back(&h.path);
+  }
+  if (all.empty()) return 0;
+  // The new ids: below the segment's shared folder, or the map's if that makes ids coincide.
+  auto rewrite = [&](bool whole_map) {
+    std::vector<std::pair<size_t, std::string>> out;
+    const std::string map_prefix = CommonFolder(all);
+    for (const auto& held : per_segment) {
+      std::vector<const std::string*> paths;
+      for (const Held& h : held) paths.push_back(&h.path);
+      const std::string prefix = whole_map ? map_prefix : CommonFolder(paths);
+      for (const Held& h : held) {
+        std::string rel = h.path.substr(prefix.size());
+        if (rel.empty() || IsAbsoluteSourcePath(rel)) rel = BaseName(h.path);
+        out.emplace_back(h.frame, h.prefix + rel);
+      }
+    }
+    return out;
+  };
+  auto unique = [&](const std::vector<std::pair<size_t, std::string>>& changed) {
+    std::set<std::string> ids;
+    std::vector<bool> is_changed(map->frames.size(), false);
+    for (const auto& [frame, id] : changed) is_changed[frame] = true;
+    for (size_t i = 0; i < map->frames.size(); ++i) {
+      if (!is_changed[i] && !ids.insert(map->frames[i].id).second) return false;
+    }
+    for (const auto& [frame, id] : changed) {
+      if (!ids.insert(id).second) return false;
+    }
+    return true;
+  };
+  auto changed = rewrite(false);
+  if (!unique(changed)) changed = rewrite(true);
+  if (!unique(changed)) return 0;  // Only if the map's ids were not unique to begin with.
+  int64_t n = 0;
+  for (auto& [frame, id] : changed) {
+    if (map->frames[frame].id != id) {
+      map->frames[frame].id = std::move(id);
+      ++n;
+    }
+  }
+  return n;
+}
+
+}  // namespace
+
 StripSummary StripSourcePaths(RouteMap* map) {
   StripSummary sum;
+  sum.frame_ids = StripFrameIds(map);
   // Frame image names, relative to their segment's common folder per modality.
   for (const Segment& seg : map->segments) {
     const int64_t end = std::min<int64_t>(seg.first_frame + seg.frame_count,

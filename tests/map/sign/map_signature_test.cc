@@ -192,4 +192,46 @@ TEST_CASE("StripSourcePaths keeps names below the segment folder and every hash"
   const mpr::map::StripSummary again = mpr::map::StripSourcePaths(&m);
   CHECK(again.frame_sources == 0);
   CHECK(m.frames[0].color_source == once.frames[0].color_source);
+  CHECK(s.frame_ids == 0);  // "f0".. hold no path.
+}
+
+TEST_CASE("StripSourcePaths makes frame ids that hold survey paths relative, keeping them unique",
+          "[sign]") {
+  CHECK(mpr::map::FrameIdPathStart("/home/s/a.png") == 0);
+  CHECK(mpr::map::FrameIdPathStart("walk1//home/s/a.png") == 6);
+  CHECK(mpr::map::FrameIdPathStart("walk1/left/a.png") == std::string::npos);
+  CHECK(mpr::map::FrameIdPathStart("f0") == std::string::npos);
+  // Two segments (ids behind a segment prefix, as mapbuild gives an absolute image list), one
+  // frame with an id of its own.
+  mpr::map::RouteMap m;
+  const char* ids[] = {"walk1//home/s/w1/img/0.png", "walk1//home/s/w1/img/1.png", "kept-id",
+                       "walk2//data/w2/0.png", "walk2//data/w2/1.png"};
+  for (const char* id : ids) {
+    mpr::map::MapFrame f;
+    f.id = id;
+    m.frames.push_back(f);
+  }
+  m.segments.push_back({"walk1", 0, 3, ""});
+  m.segments.push_back({"walk2", 3, 2, ""});
+  const mpr::map::StripSummary s = mpr::map::StripSourcePaths(&m);
+  CHECK(s.frame_ids == 4);
+  CHECK(m.frames[0].id == "walk1/0.png");
+  CHECK(m.frames[1].id == "walk1/1.png");
+  CHECK(m.frames[2].id == "kept-id");
+  CHECK(m.frames[3].id == "walk2/0.png");
+  CHECK(m.frames[4].id == "walk2/1.png");
+  CHECK(mpr::map::StripSourcePaths(&m).frame_ids == 0);  // Idempotent.
+  // Without prefixes the segments' file names coincide: the map's shared folder is kept below.
+  mpr::map::RouteMap c;
+  for (const char* id : {"/home/s/a/0.png", "/home/s/a/1.png", "/home/s/b/0.png"}) {
+    mpr::map::MapFrame f;
+    f.id = id;
+    c.frames.push_back(f);
+  }
+  c.segments.push_back({"a", 0, 2, ""});
+  c.segments.push_back({"b", 2, 1, ""});
+  CHECK(mpr::map::StripSourcePaths(&c).frame_ids == 3);
+  CHECK(c.frames[0].id == "a/0.png");
+  CHECK(c.frames[1].id == "a/1.png");
+  CHECK(c.frames[2].id == "b/0.png");
 }

@@ -110,8 +110,9 @@ struct MapSummary {
   std::vector<Provenance> provenance;
   /// What the map tells about the machine it was made on (StripSourcePaths, map_ops.h):
   int64_t frames_with_source_names = 0;  ///< Frames naming at least one source image.
-  /// Frame image names, segment sources and provenance input paths that are absolute
-  /// (IsAbsoluteSourcePath): 0 after `maptrim --drop-sources`.
+  /// Frame image names, frame ids holding such a path (FrameIdPathStart), segment sources
+  /// and provenance input paths that are absolute (IsAbsoluteSourcePath): 0 after
+  /// `maptrim --drop-sources`.
   int64_t absolute_source_paths = 0;
   /// The detached signature "<map>.sig" (map_signature.h); files only.
   bool signature_present = false;

@@ -277,6 +277,7 @@ struct StripSummary {
   int64_t frame_sources = 0;     ///< Frame image names shortened (color, depth, infrared).
   int64_t segment_sources = 0;   ///< Segment sources shortened.
   int64_t provenance_paths = 0;  ///< Provenance input paths and config/skipped-frame strings.
+  int64_t frame_ids = 0;         ///< Frame ids that held a path of the survey machine.
 };
 
 /// Removes where the surveyor's files lay from a map, so it can ship: every frame image name
@@ -284,9 +285,19 @@ struct StripSummary {
 /// (so "/home/s/walk1/img/0001.png" -> "0001.png", or "left/0001.png" when a segment mixes
 /// folders); segment sources, provenance input paths and, in provenance configs and skipped
 /// frame notes, every absolute path and every string equal to a segment source or input path
-/// become their file name. SHA-256 digests, frame ids and everything else stay, so merges still
-/// recognise shards (a segment's source and its recorded origin change alike). Idempotent.
+/// become their file name. A frame id that holds such a path (an image list of absolute paths
+/// gives ids like "/home/s/walk1/img/0001.png", or "walk1//home/..." behind a segment prefix;
+/// FrameIdPathStart) keeps its prefix and loses the folder its segment's such ids share, as the
+/// image names do; should two ids of the map then coincide, every such id keeps the path below
+/// the folder all of the map's share instead, so ids stay unique. SHA-256 digests and everything
+/// else stay, so merges still recognise shards (a segment's source and its recorded origin
+/// change alike). Idempotent.
 StripSummary StripSourcePaths(RouteMap* map);
+
+/// Where a path of the survey machine starts in frame id `id`: 0 if the id is one
+/// (IsAbsoluteSourcePath), p + 1 if it follows a prefix ending in '/' at p ("seg//home/s/x.png"
+/// -> 4), npos if it holds none.
+size_t FrameIdPathStart(const std::string& id);
 
 /// True if `path` looks like a path of the machine that made the map (starts with '/' or '~',
 /// or a drive letter "C:\" / "C:/").
