@@ -169,6 +169,11 @@ class MatcherTest(unittest.TestCase):
         self.assertFalse(r["gated"] or r["has_fix"])
         with self.assertRaisesRegex(ValueError, "unknown key 'lat'"):
             mt.push(WINTER[j], fix={"lat": 1, "lon_deg": 2})
+        # A fix given is a position: NaN or out of range is refused, not matched ungated.
+        for bad in [(float("nan"), fix[1]), (fix[0], 200.0), {"lat_deg": None, "lon_deg": 1.0}]:
+            with self.assertRaisesRegex(ValueError, "is no position"):
+                mt.push(WINTER[j], fix=bad)
+        self.assertEqual(mt.queries_since_reset, 3)
 
     def test_push_descriptors_replays_map_rows(self):
         m = mpr.read_map(REAL)
@@ -188,6 +193,20 @@ class MatcherTest(unittest.TestCase):
             mt.push_descriptors({"gist/color": np.zeros(3, np.float32),
                                  "ldb/color": m.channels["ldb/color"][0]})
         self.assertEqual(mt.queries_since_reset, 1)  # An error leaves the walk unchanged.
+        good = {c: m.channels[c][7] for c in mt.channels}
+        # A misspelt channel, the wrong element type, a NaN element: refused, naming the cause.
+        with self.assertRaisesRegex(mpr.Error, "'gist/colour' is not a channel of the map"):
+            mt.push_descriptors(dict(good, **{"gist/colour": m.channels["gist/color"][7]}))
+        with self.assertRaisesRegex(TypeError, r"ldb/color.*uint8 array \(\d+ bytes\), got "
+                                               "dtype float32"):
+            mt.push_descriptors(dict(good, **{"ldb/color": good["ldb/color"].astype(np.float32)}))
+        with self.assertRaisesRegex(TypeError, r"gist/color.*float32 array"):
+            mt.push_descriptors(dict(good, **{"gist/color": np.zeros(1152, np.uint8)}))
+        nan = good["gist/color"].copy()
+        nan[3] = np.nan
+        with self.assertRaisesRegex(mpr.Error, "element 3 is NaN"):
+            mt.push_descriptors(dict(good, **{"gist/color": nan}))
+        self.assertEqual(mt.queries_since_reset, 1)
 
     def test_bad_images(self):
         mt = mpr.Matcher(REAL)

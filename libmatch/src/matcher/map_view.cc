@@ -124,14 +124,25 @@ Status ChannelView::CheckDescriptor(const Descriptor& query) const {
   switch (metric_) {
     case Metric::kL2:
       if (static_cast<int64_t>(query.f32.size()) != dimension()) {
-        return Status::InvalidArgument(where + "expected " + std::to_string(dimension()) +
-                                       " floats, got " + std::to_string(query.f32.size()));
+        return Status::InvalidArgument(
+            where + "expected " + std::to_string(dimension()) + " floats, got " +
+            std::to_string(query.f32.size()) +
+            (query.f32.empty() && !query.u8.empty() ? " (bytes were given)" : ""));
+      }
+      // A NaN or infinite element makes every distance NaN or infinite: no frame is nearest.
+      for (size_t e = 0; e < query.f32.size(); ++e) {
+        if (!std::isfinite(query.f32[e])) {
+          return Status::InvalidArgument(where + "element " + std::to_string(e) + " is " +
+                                         (std::isnan(query.f32[e]) ? "NaN" : "infinite"));
+        }
       }
       break;
     case Metric::kHamming:
       if (static_cast<int64_t>(query.u8.size()) != dimension()) {
-        return Status::InvalidArgument(where + "expected " + std::to_string(dimension()) +
-                                       " bytes, got " + std::to_string(query.u8.size()));
+        return Status::InvalidArgument(
+            where + "expected " + std::to_string(dimension()) + " bytes, got " +
+            std::to_string(query.u8.size()) +
+            (query.u8.empty() && !query.f32.empty() ? " (floats were given)" : ""));
       }
       break;
     case Metric::kBowL1:

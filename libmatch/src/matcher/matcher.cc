@@ -588,6 +588,16 @@ Status Matcher::Impl::PrepareCalibration(const ConeOptions& cone) {
 
 Status Matcher::Impl::CheckInputs(const std::map<std::string, Descriptor>& descriptors,
                                   std::vector<const Descriptor*>* q) const {
+  // A descriptor for a channel the map view lacks is a mistake (a misspelt name), not one of
+  // the map's channels left out of the match.
+  for (const auto& [name, d] : descriptors) {
+    if (view->FindChannel(name) == nullptr) {
+      std::string known;
+      for (const std::string& c : view->ChannelNames()) known += (known.empty() ? "" : ", ") + c;
+      return Status::InvalidArgument("descriptors: " + Quote(name) +
+                                     " is not a channel of the map (channels: " + known + ")");
+    }
+  }
   // Every searched channel needs its descriptor, of the right shape.
   q->assign(channels.size(), nullptr);
   for (size_t c = 0; c < channels.size(); ++c) {

@@ -28,6 +28,7 @@
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/route_map.h"
 #include "mpr/map/core/status.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/sign/map_signature.h"
 #include "mpr/match/descriptors/descriptor.h"
@@ -310,16 +311,23 @@ mpr::map::GnssFix FixArg(const py::object& fix) {
     if (!d.contains("lat_deg") || !d.contains("lon_deg")) {
       throw py::value_error("fix: needs lat_deg and lon_deg");
     }
-    return f;
+  } else {
+    auto t = fix.cast<std::vector<double>>();
+    if (t.size() < 2 || t.size() > 4) {
+      throw py::value_error("fix: expected (lat_deg, lon_deg[, alt_m[, accuracy_m]])");
+    }
+    f.lat_deg = t[0];
+    f.lon_deg = t[1];
+    if (t.size() > 2) f.alt_m = t[2];
+    if (t.size() > 3) f.accuracy_m = t[3];
   }
-  auto t = fix.cast<std::vector<double>>();
-  if (t.size() < 2 || t.size() > 4) {
-    throw py::value_error("fix: expected (lat_deg, lon_deg[, alt_m[, accuracy_m]])");
+  // A fix given is a position: NaN would silently match ungated (None means no fix).
+  if (!(f.lat_deg >= -90 && f.lat_deg <= 90 && f.lon_deg >= -180 && f.lon_deg <= 180)) {
+    throw py::value_error("fix: lat_deg " + mpr::map::Num(f.lat_deg) + ", lon_deg " +
+                          mpr::map::Num(f.lon_deg) +
+                          " is no position (latitude in [-90, 90], longitude in [-180, 180]; "
+                          "fix=None for no fix)");
   }
-  f.lat_deg = t[0];
-  f.lon_deg = t[1];
-  if (t.size() > 2) f.alt_m = t[2];
-  if (t.size() > 3) f.accuracy_m = t[3];
   return f;
 }
 
@@ -431,6 +439,19 @@ class PyMatcher {
       }
       py::array a = py::array::ensure(v);
       if (!a) throw py::type_error("descriptors['" + name + "']: expected a numpy array");
+      // The element type the channel stores: bytes for Hamming, floats for L2 (a silent cast
+      // would otherwise leave the other kind empty and the size error would hide why).
+      if (const mpr::match::ChannelView* cv = matcher_->view().FindChannel(name)) {
+        const bool want_bytes = cv->metric() == mpr::match::Metric::kHamming;
+        const bool is_bytes = a.dtype().is(py::dtype::of<uint8_t>());
+        if (cv->metric() != mpr::match::Metric::kBowL1 && want_bytes != is_bytes) {
+          throw py::type_error("descriptors['" + name + "']: this channel takes " +
+                               (want_bytes ? "a uint8 array (" : "a float32 array (") +
+                               std::to_string(cv->dimension()) +
+                               (want_bytes ? " bytes)" : " values)") + ", got dtype " +
+                               std::string(py::str(a.dtype())));
+        }
+      }
       if (a.dtype().is(py::dtype::of<uint8_t>())) {
         auto u = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(a);
         out.u8.assign(u.data(), u.data() + u.size());
