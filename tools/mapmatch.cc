@@ -432,7 +432,7 @@ int Run(const Args& a) {
     mo.search = *search;
   }
   mo.gnss_gating = !a.no_gnss;
-  mo.top_k = std::max(mo.top_k, 10);
+  if (!a.ground_truth.empty()) mo.top_k = std::max(mo.top_k, 10);  // For recall@10.
   if (!a.params.empty()) {
     auto file = ReadMatcherParamsFile(a.params);
     if (!file.ok()) return mpr::tools::Fail(file.status());
@@ -676,7 +676,7 @@ int main(int argc, char** argv) {
                  "--search auto: use the graphs only for maps with at least this many frames")
       ->capture_default_str();
   app.add_option("--top-k", a.matcher.top_k,
-                 "Candidates kept per query (at least 10 are kept, for recall@10)")
+                 "Candidates kept per query (with --ground-truth at least 10, for recall@10)")
       ->capture_default_str();
   app.add_flag("--no-verify-checksums", a.no_verify, "Skip the map's HDF5 checksum checks");
   app.add_option("--trusted-keys", a.trusted_keys,

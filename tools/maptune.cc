@@ -97,7 +97,7 @@ void PrintTable(const nlohmann::json& summary) {
   if (summary.contains("evaluation")) {
     std::fprintf(stderr, "maptune: evaluation on held-apart walks:\n");
     std::fprintf(stderr, "  %-16s %-10s %9s %9s %9s %9s %9s %9s %7s %7s %7s\n", "parameters",
-                 "decision", "precision", "recall", "F1", "maxF1", "AP", "R@P100", "FA", "inP",
+                 "decision", "precision", "recall", "F1", "maxF1", "AUC", "R@P100", "FA", "inP",
                  "inR");
     for (const auto& r : summary["evaluation"]["results"]) {
       const auto& m = r["at_threshold"];

@@ -373,7 +373,9 @@ struct TuneResult {
   int n_q_sweep_capped = 0;
   std::vector<ThresholdMetrics> pr_curve;  ///< Of the final parameters on the training data.
   ThresholdMetrics chosen;                 ///< The point picked (training data).
-  double average_precision = 0.0;          ///< Of pr_curve.
+  /// Of pr_curve, under the paper's recall (a wrong report is no miss): mapmatch's auc_pr, not
+  /// the literature's AP (evaluation.h).
+  double average_precision = 0.0;
   double seconds_weights = 0.0, seconds_sweeps = 0.0;  ///< Wall-clock time of the steps.
 
   /// The result as matcher parameters (weights keyed by channel; gnss radius of the problem):
