@@ -136,10 +136,15 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
         if (pt.type() != pugi::node_element || LocalName(pt) != "trkpt") continue;
         ++pt_i;
         ++trkpt;
-        const int line = LineOf(text, pt.offset_debug());
-        const std::string where = path + (line > 0 ? ":" + std::to_string(line) : "") + ": trk[" +
-                                  std::to_string(trk_i) + "]/trkseg[" + std::to_string(seg_i) +
-                                  "]/trkpt[" + std::to_string(pt_i) + "]";
+        const std::string xpath = "trk[" + std::to_string(trk_i) + "]/trkseg[" +
+                                  std::to_string(seg_i) + "]/trkpt[" + std::to_string(pt_i) + "]";
+        // A location names the line of the element at fault (a child's own line for its value).
+        auto at = [&](const pugi::xml_node& n, const std::string& child) {
+          const int line = LineOf(text, n.offset_debug());
+          return path + (line > 0 ? ":" + std::to_string(line) : "") + ": " + xpath +
+                 (child.empty() ? "" : "/" + child);
+        };
+        const std::string where = at(pt, "");
         GnssLogPoint p;
         for (const char* attr : {"lat", "lon"}) {
           const pugi::xml_attribute a = pt.attribute(attr);
@@ -157,7 +162,7 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
           if (!c) return Status::Ok();
           const std::string s = Trimmed(c.child_value());
           if (!internal::ParseDouble(s, v)) {
-            return Status::ParseError(where + "/" + child + ": " + Quote(s) + " is not a number");
+            return Status::ParseError(at(c, child) + ": " + Quote(s) + " is not a number");
           }
           return Status::Ok();
         };
@@ -179,7 +184,7 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
           else if (s == "pps")
             p.fix_quality = 3;
           else {
-            return Status::ParseError(where + "/fix: " + Quote(s) +
+            return Status::ParseError(at(f, "fix") + ": " + Quote(s) +
                                       " is not one of none, 2d, 3d, dgps, pps");
           }
         }
@@ -190,7 +195,7 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
         }
         const std::string ts = Trimmed(t.child_value());
         if (!ParseIso8601Utc(ts, &p.utc_unix_s)) {
-          return Status::ParseError(where + "/time: " + Quote(ts) + " is not an ISO 8601 time");
+          return Status::ParseError(at(t, "time") + ": " + Quote(ts) + " is not an ISO 8601 time");
         }
         if (std::isfinite(p.hdop) && p.hdop > 0) p.fix.accuracy_m = p.hdop * options.uere_m;
         log.points.push_back(p);

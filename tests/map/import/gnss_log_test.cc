@@ -288,6 +288,16 @@ TEST_CASE("GPX: errors name the element, no track points is an error", "[gnss_lo
   CHECK(r.status().message().find(
             "lat.gpx:5: trk[1]/trkseg[1]/trkpt[2]: lat 'north' is not a number") !=
         std::string::npos);
+  // A child's value is named at the child's own line, not its track point's.
+  WriteText(dir.File("time.gpx"), head +
+                                      "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\">\n<ele>3</ele>\n"
+                                      "<time>yesterday</time></trkpt>\n</trkseg></trk></gpx>\n");
+  r = ReadGpxLog(dir.File("time.gpx"));
+  REQUIRE_FALSE(r.ok());
+  INFO(r.status().message());
+  CHECK(r.status().message().find(
+            "time.gpx:6: trk[1]/trkseg[1]/trkpt[1]/time: 'yesterday' is not an ISO 8601 time") !=
+        std::string::npos);
   WriteText(dir.File("broken.gpx"),
             head + "<trk><trkseg>\n<trkpt lat=\"1\" lon=\"2\">\n</trk></gpx>\n");
   r = ReadGnssLog(dir.File("broken.gpx"));
