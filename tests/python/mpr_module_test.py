@@ -195,13 +195,17 @@ class MatcherTest(unittest.TestCase):
         self.assertEqual(mt.queries_since_reset, 1)  # An error leaves the walk unchanged.
         good = {c: m.channels[c][7] for c in mt.channels}
         # A misspelt channel, the wrong element type, a NaN element: refused, naming the cause.
-        with self.assertRaisesRegex(mpr.Error, "'gist/colour' is not a channel of the map"):
+        with self.assertRaisesRegex(mpr.Error, "'gist/colour' is not a channel name"):
             mt.push_descriptors(dict(good, **{"gist/colour": m.channels["gist/color"][7]}))
         with self.assertRaisesRegex(TypeError, r"ldb/color.*uint8 array \(\d+ bytes\), got "
                                                "dtype float32"):
             mt.push_descriptors(dict(good, **{"ldb/color": good["ldb/color"].astype(np.float32)}))
         with self.assertRaisesRegex(TypeError, r"gist/color.*float32 array"):
             mt.push_descriptors(dict(good, **{"gist/color": np.zeros(1152, np.uint8)}))
+        # A channel the matcher does not enable is ignored, as documented.
+        only_gist = mpr.Matcher(REAL, gnss_gating=False, channels=["gist/color"])
+        r = only_gist.push_descriptors(good)
+        self.assertEqual([c["channel"] for c in r["channels"]], ["gist/color"])
         nan = good["gist/color"].copy()
         nan[3] = np.nan
         with self.assertRaisesRegex(mpr.Error, "element 3 is NaN"):

@@ -201,9 +201,9 @@ Status CheckJpegComplete(const std::string& name, const void* data, size_t size)
   size_t pos = 2;
   while (true) {
     if (pos >= size) return truncated();
-    if (b[pos] != 0xFF) {
-      return Status::Corrupt(name + ": corrupt JPEG: no marker at byte " + std::to_string(pos));
-    }
+    // Stray bytes before a marker: libjpeg skips them with a warning, and so do we.
+    while (pos < size && b[pos] != 0xFF) ++pos;
+    if (pos >= size) return truncated();
     while (pos < size && b[pos] == 0xFF) ++pos;  // Fill bytes before a marker.
     if (pos >= size) return truncated();
     const unsigned char marker = b[pos++];

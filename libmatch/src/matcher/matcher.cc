@@ -588,14 +588,17 @@ Status Matcher::Impl::PrepareCalibration(const ConeOptions& cone) {
 
 Status Matcher::Impl::CheckInputs(const std::map<std::string, Descriptor>& descriptors,
                                   std::vector<const Descriptor*>* q) const {
-  // A descriptor for a channel the map view lacks is a mistake (a misspelt name), not one of
-  // the map's channels left out of the match.
+  // A key that names no channel at all is a mistake (a misspelt name), not a channel the
+  // match leaves out (those are ignored). The canonical spelling is required, as in the map.
   for (const auto& [name, d] : descriptors) {
-    if (view->FindChannel(name) == nullptr) {
-      std::string known;
-      for (const std::string& c : view->ChannelNames()) known += (known.empty() ? "" : ", ") + c;
-      return Status::InvalidArgument("descriptors: " + Quote(name) +
-                                     " is not a channel of the map (channels: " + known + ")");
+    auto canonical = CanonicalChannelName(name);
+    if (!canonical.ok() || *canonical != name) {
+      std::string loaded;
+      for (const std::string& c : view->ChannelNames()) loaded += (loaded.empty() ? "" : ", ") + c;
+      return Status::InvalidArgument(
+          "descriptors: " + Quote(name) + " is not a channel name" +
+          (canonical.ok() ? " as the map spells it (" + *canonical + ")" : "") +
+          " (loaded channels: " + loaded + ")");
     }
   }
   // Every searched channel needs its descriptor, of the right shape.

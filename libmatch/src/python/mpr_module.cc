@@ -609,14 +609,17 @@ PYBIND11_MODULE(mpr, m) {
       .def("push", &PyMatcher::Push, py::arg("image"), py::arg("fix") = py::none(),
            py::arg("depth") = py::none(), py::arg("infrared") = py::none(), py::arg("id") = "",
            "Matches one query frame. image: numpy uint8 (H, W, 3) BGR array or image path; "
-           "fix: None, (lat_deg, lon_deg[, alt_m[, accuracy_m]]) or a dict with those keys. "
+           "fix: None, (lat_deg, lon_deg[, alt_m[, accuracy_m]]) or a dict with those keys "
+           "(lat_deg, lon_deg finite and in range, else ValueError). "
            "Returns the per-query result as a dict (status, best_frame, frame_index, score, "
            "lat_deg, ...: mapmatch's JSON-line fields). Bad input raises mpr.Error and leaves "
            "the walk unchanged.")
       .def("push_descriptors", &PyMatcher::PushDescriptors, py::arg("descriptors"),
            py::arg("fix") = py::none(),
            "Matches precomputed descriptors: dict channel -> float32 (D,) / uint8 (bytes,) row, "
-           "or for BoW {'indices': words, 'data': weights}. Returns the result dict.")
+           "or for BoW {'indices': words, 'data': weights}, under canonical channel names "
+           "(rows of channels not enabled are ignored; a misspelt name, the wrong dtype or a "
+           "non-finite float raise). Returns the result dict.")
       .def("reset", &PyMatcher::Reset, "Starts a new walk (the next query is index 0).")
       .def_property_readonly("channels", &PyMatcher::Channels)
       .def_property_readonly("num_frames", &PyMatcher::NumFrames)

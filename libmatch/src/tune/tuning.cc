@@ -104,37 +104,32 @@ bool WithinFalseAlarms(const ThresholdMetrics& p, double max_false_alarm_rate) {
   return !std::isfinite(p.false_alarm_rate) || p.false_alarm_rate <= max_false_alarm_rate;
 }
 
-// The objectives that choose a point of the curve consider only points below
-// FullWindowCeiling (operating points).
+// `curve` is BuildCurve's of `outcomes`; both the steady-state ones (SteadyStateOutcomes).
 double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
                         const std::vector<TuneOutcome>& outcomes, FitnessMetric metric,
                         double target, double fixed_threshold, double max_false_alarm_rate) {
-  const double ceiling = FullWindowCeiling(outcomes);
-  auto operating = [&](const ThresholdMetrics& p) { return p.threshold < ceiling; };
   double best = 0.0;
   switch (metric) {
     case FitnessMetric::kF1:
-      for (const auto& p : curve) {
-        if (operating(p)) best = std::max(best, p.f1);
-      }
+      for (const auto& p : curve) best = std::max(best, p.f1);
       return best;
     case FitnessMetric::kF1AtThreshold:
       return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
     case FitnessMetric::kRecallAtPrecision:
       for (const auto& p : curve) {
-        if (operating(p) && p.precision >= target) best = std::max(best, p.recall);
+        if (p.precision >= target) best = std::max(best, p.recall);
       }
       return best;
     case FitnessMetric::kPrecisionAtRecall:
       for (const auto& p : curve) {
-        if (operating(p) && p.recall >= target) best = std::max(best, p.precision);
+        if (p.recall >= target) best = std::max(best, p.precision);
       }
       return best;
     case FitnessMetric::kAveragePrecision:
       return AveragePrecision(curve);
     case FitnessMetric::kInmapRecallAtPrecision:
       for (const auto& p : curve) {
-        if (operating(p) && p.precision >= target && std::isfinite(p.inmap_recall) &&
+        if (p.precision >= target && std::isfinite(p.inmap_recall) &&
             WithinFalseAlarms(p, max_false_alarm_rate)) {
           best = std::max(best, p.inmap_recall);
         }
@@ -429,16 +424,29 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
 
 // ---------------------------------------------------------------------------------------------
 
-double FullWindowCeiling(const std::vector<TuneOutcome>& outcomes) {
-  bool any_full = false;
-  double ceiling = -std::numeric_limits<double>::infinity();
+std::vector<TuneOutcome> SteadyStateOutcomes(const std::vector<TuneOutcome>& outcomes) {
+  std::vector<TuneOutcome> steady;
   for (const TuneOutcome& o : outcomes) {
-    if (!o.full_window) continue;
-    any_full = true;
-    if (o.has_votes) ceiling = std::max(ceiling, o.score);
+    if (o.full_window) steady.push_back(o);
   }
-  return any_full ? ceiling : std::numeric_limits<double>::infinity();
+  return steady.empty() ? outcomes : steady;
 }
+
+namespace {
+
+// The steady-state outcomes without a copy when every window is full (the weight search at
+// n_q = 1, a hot path).
+const std::vector<TuneOutcome>& Steady(const std::vector<TuneOutcome>& outcomes,
+                                       std::vector<TuneOutcome>* storage) {
+  if (std::all_of(outcomes.begin(), outcomes.end(),
+                  [](const TuneOutcome& o) { return o.full_window; })) {
+    return outcomes;
+  }
+  *storage = SteadyStateOutcomes(outcomes);
+  return *storage;
+}
+
+}  // namespace
 
 ThresholdMetrics EvaluateAtThreshold(const std::vector<TuneOutcome>& outcomes, double threshold) {
   ThresholdMetrics m;
@@ -712,12 +720,14 @@ Result<WeightCombine> ParseWeightCombine(const std::string& name) {
 
 double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, double target,
                double fixed_threshold, double max_false_alarm_rate) {
+  std::vector<TuneOutcome> storage;
+  const std::vector<TuneOutcome>& steady = Steady(outcomes, &storage);
   if (metric == FitnessMetric::kF1AtThreshold) {
-    return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
+    return EvaluateAtThreshold(steady, fixed_threshold).f1;
   }
   CurveScratch s;
-  BuildCurve(outcomes, &s);
-  return FitnessFromCurve(s.curve, outcomes, metric, target, fixed_threshold, max_false_alarm_rate);
+  BuildCurve(steady, &s);
+  return FitnessFromCurve(s.curve, steady, metric, target, fixed_threshold, max_false_alarm_rate);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -862,11 +872,13 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
         if (!scored.ok()) return -std::numeric_limits<double>::infinity();
         outcomes = std::move(scored).value();
       }
+      std::vector<TuneOutcome> storage;
+      const std::vector<TuneOutcome>& steady = Steady(outcomes, &storage);
       if (options.fitness == FitnessMetric::kF1AtThreshold) {
-        return EvaluateAtThreshold(outcomes, options.fitness_threshold).f1;
+        return EvaluateAtThreshold(steady, options.fitness_threshold).f1;
       }
-      BuildCurve(outcomes, &scratch);
-      return FitnessFromCurve(scratch.curve, outcomes, options.fitness, options.fitness_target,
+      BuildCurve(steady, &scratch);
+      return FitnessFromCurve(scratch.curve, steady, options.fitness, options.fitness_target,
                               options.fitness_threshold, options.max_false_alarm_rate);
     };
     const int64_t total = static_cast<int64_t>(go.restarts) * go.generations;
@@ -946,9 +958,11 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       sp.v_max = p.v_max;
       auto outcomes = ScoreWithCone(problem, sp, tol);
       if (!outcomes.ok()) return outcomes.status();
+      std::vector<TuneOutcome> storage;
+      const std::vector<TuneOutcome>& steady = Steady(*outcomes, &storage);
       CurveScratch s;
-      BuildCurve(*outcomes, &s);
-      p.fitness = FitnessFromCurve(s.curve, *outcomes, options.fitness, options.fitness_target,
+      BuildCurve(steady, &s);
+      p.fitness = FitnessFromCurve(s.curve, steady, options.fitness, options.fitness_target,
                                    options.fitness_threshold, options.max_false_alarm_rate);
       p.max_f1 = 0.0;
       for (const auto& m : s.curve) p.max_f1 = std::max(p.max_f1, m.f1);
@@ -1023,11 +1037,12 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   result.pr_curve = PrecisionRecallCurve(outcomes);
   result.average_precision = AveragePrecision(result.pr_curve);
   if (options.choose_threshold) {
+    // Chosen on the steady state (SteadyStateOutcomes), reported on every query.
+    const std::vector<ThresholdMetrics> steady_curve =
+        PrecisionRecallCurve(SteadyStateOutcomes(outcomes));
     const ThresholdMetrics* best = nullptr;
-    const double ceiling = FullWindowCeiling(outcomes);
-    for (const auto& p : result.pr_curve) {
-      if (!(p.threshold < 1.0)) continue;      // The matcher's t must be < 1.
-      if (!(p.threshold < ceiling)) continue;  // Reports walk starts only.
+    for (const auto& p : steady_curve) {
+      if (!(p.threshold < 1.0)) continue;  // The matcher's t must be < 1.
       if (options.threshold_objective == ThresholdObjective::kMaxF1) {
         if (best == nullptr || p.f1 > best->f1) best = &p;
       } else if (options.threshold_objective == ThresholdObjective::kRecallAtPrecision) {
@@ -1051,27 +1066,25 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
           best->recall == 0) ||
          (options.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision &&
           !(best->inmap_recall > 0)));
-    if (!std::any_of(result.pr_curve.begin(), result.pr_curve.end(),
-                     [&](const ThresholdMetrics& p) { return p.threshold < ceiling; })) {
+    // Only the "report nothing" point: no full window has a score any threshold passes.
+    if (steady_curve.size() < 2 || !(steady_curve[0].threshold > 0)) {
       return Status::InvalidArgument(
           "tuning: at n_q = " + std::to_string(result.params.n_q) +
-          " no threshold reports a query past a walk's first n_q - 1 (the full windows' highest "
-          "score is " +
-          Num(ceiling) +
-          "): a walker would be told a place only at the start of a walk; tune a shorter n_q");
+          " no full window of the training walks is reported at any threshold (only a walk's "
+          "first n_q - 1 queries could be): tune a shorter n_q");
     }
     if (best == nullptr || no_recall) {
       const bool inmap = options.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision;
       return Status::InvalidArgument(
           "tuning: no threshold reaches precision " + Num(options.required_precision) +
           (inmap ? " and false-alarm rate <= " + Num(options.max_false_alarm_rate) : "") +
-          " with a recall > 0 on the training queries, counting only thresholds that report "
-          "some query past a walk's first n_q - 1 (lower required_precision, maptune "
+          " with a recall > 0 on the training queries past each walk's first n_q - 1 "
+          "(lower required_precision, maptune "
           "--min-precision or --required-precision" +
           (inmap ? "; or raise max_false_alarm_rate, --max-false-alarm-rate)" : ")"));
     }
-    result.chosen = *best;
     result.threshold = best->threshold;
+    result.chosen = EvaluateAtThreshold(outcomes, result.threshold);
   } else {
     result.chosen = EvaluateAtThreshold(outcomes, result.threshold);
   }

@@ -314,6 +314,26 @@ TEST_CASE("LoadImage refuses every truncation of a JPEG, baseline and progressiv
     REQUIRE(cv::imencode(".jpg", img, jpeg, params));
     INFO("encoding " << params[0] << ", " << jpeg.size() << " bytes");
     CHECK(map::CheckJpegComplete("x", jpeg.data(), jpeg.size()).ok());
+    // The encodings hold what the walk must step over: several scans (progressive), restart
+    // markers, stuffed bytes.
+    size_t scans = 0, restarts = 0, stuffed = 0;
+    for (size_t k = 0; k + 1 < jpeg.size(); ++k) {
+      if (jpeg[k] != 0xFF) continue;
+      scans += jpeg[k + 1] == 0xDA;
+      restarts += jpeg[k + 1] >= 0xD0 && jpeg[k + 1] <= 0xD7;
+      stuffed += jpeg[k + 1] == 0x00;
+    }
+    CHECK(stuffed > 0);
+    if (params[0] == cv::IMWRITE_JPEG_PROGRESSIVE) CHECK(scans > 1);
+    if (params[0] == cv::IMWRITE_JPEG_RST_INTERVAL) CHECK(restarts > 0);
+    // Stray bytes between two segments (libjpeg skips them with a warning): still complete.
+    {
+      const size_t app0_end = 4 + ((static_cast<size_t>(jpeg[4]) << 8) | jpeg[5]);
+      REQUIRE(jpeg[2] == 0xFF);
+      std::vector<unsigned char> stray = jpeg;
+      stray.insert(stray.begin() + static_cast<std::ptrdiff_t>(app0_end), {0x01, 0x02, 0x03});
+      CHECK(map::CheckJpegComplete("x", stray.data(), stray.size()).ok());
+    }
     size_t refused = 0;
     for (size_t n = 0; n < jpeg.size(); ++n) {  // Every cut, up to the last byte missing.
       refused += map::CheckJpegComplete("x", jpeg.data(), n).ok() ? 0 : 1;

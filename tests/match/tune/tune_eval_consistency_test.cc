@@ -495,7 +495,8 @@ TEST_CASE("the calibrated n_q sweep stops at the longest window the null sample 
   auto refused_threshold = Tune(*long_problem, lt);
   REQUIRE_FALSE(refused_threshold.ok());
   CHECK_THAT(refused_threshold.status().message(),
-             Catch::Contains("no threshold reports a query past a walk's first n_q - 1"));
+             Catch::Contains("no full window of the training walks is reported at any "
+                             "threshold"));
 }
 
 }  // namespace

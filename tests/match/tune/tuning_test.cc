@@ -204,7 +204,12 @@ TEST_CASE("precision-recall curve: every point equals a brute-force threshold ev
   for (int k = 0; k <= 1000; ++k) {
     CHECK(EvaluateAtThreshold(*outcomes, k / 1000.0).f1 <= best_curve + 1e-12);
   }
-  CHECK(Fitness(*outcomes, FitnessMetric::kF1, 0.9, 0.16) == best_curve);
+  // The fitness counts the queries past each walk's first n_q - 1 (SteadyStateOutcomes).
+  double best_steady = 0;
+  for (const auto& m : PrecisionRecallCurve(SteadyStateOutcomes(*outcomes))) {
+    best_steady = std::max(best_steady, m.f1);
+  }
+  CHECK(Fitness(*outcomes, FitnessMetric::kF1, 0.9, 0.16) == best_steady);
   const double ap = AveragePrecision(curve);
   CHECK(ap > 0);
   CHECK(ap <= 1);
@@ -252,8 +257,7 @@ TEST_CASE("the in-map objective keeps false alarms within its limit", "[tuning][
   CHECK_THAT(to.Validate().message(), Catch::Contains("max_false_alarm_rate"));
 }
 
-TEST_CASE("thresholds that report only a walk's first queries are no operating points",
-          "[tuning][metrics]") {
+TEST_CASE("the tuner chooses by the queries past each walk's first n_q - 1", "[tuning][metrics]") {
   // Two queries at a walk's start (shorter windows, higher scores), then full windows: one
   // off-route query at 0.9 and in-map ones at 0.8.
   std::vector<TuneOutcome> o;
@@ -268,51 +272,94 @@ TEST_CASE("thresholds that report only a walk's first queries are no operating p
   add(1, 0.9, false, true);
   add(10, 0.8, true, true);
   add(40, 0.0, false, true);
-  CHECK(FullWindowCeiling(o) == 0.9);
-  // Above 0.9 only the walk start is reported (precision 1, no false alarm): not a candidate.
-  // Every threshold below it reports the off-route query (rate 1 / 41 > 0).
+  CHECK(SteadyStateOutcomes(o).size() == 51);
+  // Over every query a threshold in (0.9, 0.99) would report the walk start alone (precision
+  // 1, no false alarm); over the steady state it reports nothing, and every lower threshold
+  // reports the off-route query (rate 1 / 41).
   CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.0) == 0.0);
-  CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.05) == Approx(12.0 / 12));
+  CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.05) == Approx(10.0 / 10));
   CHECK(Fitness(o, FitnessMetric::kRecallAtPrecision, 1.0, 0.16, 1.0) == 0.0);
-  // Walks shorter than the window: no ceiling.
+  CHECK(Fitness(o, FitnessMetric::kF1AtThreshold, 0.9, 0.95, 1.0) == 0.0);
+  // Walks shorter than the window: every query counts.
   for (auto& t : o) t.full_window = false;
-  CHECK(FullWindowCeiling(o) == std::numeric_limits<double>::infinity());
+  CHECK(SteadyStateOutcomes(o).size() == o.size());
   CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.0) == Approx(2.0 / 12));
 
-  // Through Tune: a walk whose first 5 queries are in the map and consistent, then off the map
-  // with random votes. Only thresholds above every full window's score are free of false
-  // alarms, and they report queries 0-4 only (windows of 1-5): the tuner refuses them.
+  // Through Tune, against a brute-force choice: walks in the map for 25 queries, then off it
+  // with random votes (the first windows off the map still carry the walk's consistent votes).
   TuningProblem p;
   p.channels = {"gist/color"};
   p.num_frames = 100;
-  QueryMatches q;
-  q.name = "leaves at 5";
   std::mt19937_64 rng(5);
   std::uniform_int_distribution<int64_t> frame(0, 99);
-  for (int64_t i = 0; i < 40; ++i) {
-    q.ground_truth.true_db.push_back(i < 5 ? std::vector<int64_t>{i} : std::vector<int64_t>{});
-    q.best.push_back({i < 5 ? i : frame(rng)});
+  for (int walk = 0; walk < 3; ++walk) {
+    QueryMatches q;
+    q.name = "walk " + std::to_string(walk);
+    for (int64_t i = 0; i < 40; ++i) {
+      const bool in_map = i < 25;
+      q.ground_truth.true_db.push_back(in_map ? std::vector<int64_t>{i + 10 * walk}
+                                              : std::vector<int64_t>{});
+      q.best.push_back({in_map && i % 7 != 3 ? i + 10 * walk : frame(rng)});
+    }
+    p.queries.push_back(q);
   }
-  p.queries.push_back(q);
   TuneOptions t;
   t.search_weights = false;
   t.v_min_values.clear();
   t.n_q_min = 0;
   t.initial = {{1.0}, 10, 0.4, 2.5};
   t.threshold_objective = ThresholdObjective::kInmapRecallAtPrecision;
-  t.required_precision = 0.98;
+  t.required_precision = 0.9;
+  t.max_false_alarm_rate = 0.1;
+  t.tolerance_frames = 1;
   t.threads = 1;
   auto r = Tune(p, t);
-  REQUIRE_FALSE(r.ok());
-  CHECK_THAT(r.status().message(), Catch::Contains("past a walk's first n_q - 1"));
-  // Without the false-alarm limit a threshold is found, and it reports full windows too.
-  t.max_false_alarm_rate = 1.0;
-  t.required_precision = 0.1;
-  auto free = Tune(p, t);
-  REQUIRE(free.ok());
-  auto outcomes = ScoreWithCone(p, free->params, t.tolerance_frames);
-  REQUIRE(outcomes.ok());
-  CHECK(free->threshold < FullWindowCeiling(*outcomes));
+  REQUIRE(r.ok());
+  auto all = ScoreWithCone(p, r->params, t.tolerance_frames);
+  REQUIRE(all.ok());
+  const std::vector<TuneOutcome> steady = SteadyStateOutcomes(*all);
+  CHECK(steady.size() == 3 * 31);
+  // Brute force: every threshold between distinct steady scores; the best in-map recall
+  // meeting both limits on the steady state, ties to the higher threshold.
+  std::vector<double> scores;
+  for (const auto& x : steady) scores.push_back(x.score);
+  std::sort(scores.begin(), scores.end());
+  scores.erase(std::unique(scores.begin(), scores.end()), scores.end());
+  double best_recall = -1, best_t = 0;
+  for (size_t k = scores.size(); k-- > 0;) {
+    const double th = k > 0 ? 0.5 * (scores[k] + scores[k - 1]) : 0.5 * scores[0];
+    const ThresholdMetrics m = EvaluateAtThreshold(steady, th);
+    if (m.precision >= 0.9 && std::isfinite(m.inmap_recall) &&
+        (!std::isfinite(m.false_alarm_rate) || m.false_alarm_rate <= 0.1) &&
+        m.inmap_recall > best_recall) {
+      best_recall = m.inmap_recall;
+      best_t = th;
+    }
+  }
+  REQUIRE(best_recall > 0);
+  CHECK(EvaluateAtThreshold(steady, r->threshold).inmap_recall == best_recall);
+  CHECK(EvaluateAtThreshold(steady, r->threshold).tp == EvaluateAtThreshold(steady, best_t).tp);
+  // The chosen point's figures count every query, as the matcher's evaluation would.
+  const ThresholdMetrics every = EvaluateAtThreshold(*all, r->threshold);
+  CHECK(r->chosen.tp == every.tp);
+  CHECK(r->chosen.fp == every.fp);
+  CHECK(r->chosen.false_alarms == every.false_alarms);
+
+  // A walk that leaves at query 5 has no in-map query past its first 9: nothing to choose by.
+  TuningProblem leaves;
+  leaves.channels = {"gist/color"};
+  leaves.num_frames = 100;
+  QueryMatches q;
+  q.name = "leaves at 5";
+  for (int64_t i = 0; i < 40; ++i) {
+    q.ground_truth.true_db.push_back(i < 5 ? std::vector<int64_t>{i} : std::vector<int64_t>{});
+    q.best.push_back({i < 5 ? i : frame(rng)});
+  }
+  leaves.queries.push_back(q);
+  auto refused = Tune(leaves, t);
+  REQUIRE_FALSE(refused.ok());
+  CHECK_THAT(refused.status().message(),
+             Catch::Contains("with a recall > 0 on the training queries past each walk's first"));
 }
 
 // 3 channels over 200 queries x 200 frames: channel 0 good, channel 1 fair, channel 2 random.
@@ -418,7 +465,14 @@ TEST_CASE("sweeps cover their ranges and the threshold follows the objective", "
   }
   double best_nq = 0;
   for (const auto& s : r->n_q_sweep) best_nq = std::max(best_nq, s.fitness);
-  CHECK(r->chosen.f1 == Approx(best_nq));  // Default fitness = max F1 = threshold objective.
+  // Default fitness = max F1 = threshold objective, both over the steady state (the chosen
+  // point's figures count every query).
+  {
+    auto chosen = ScoreWithCone(p, r->params, o.tolerance_frames);
+    REQUIRE(chosen.ok());
+    CHECK(EvaluateAtThreshold(SteadyStateOutcomes(*chosen), r->threshold).f1 == Approx(best_nq));
+    CHECK(r->chosen.f1 == Approx(EvaluateAtThreshold(*chosen, r->threshold).f1));
+  }
   CHECK(r->threshold >= 0);
   CHECK(r->threshold < 1);
   // A sequence window helps on this problem (isolated errors are outvoted).
@@ -456,7 +510,7 @@ TEST_CASE("sweeps report progress per point and can be cancelled", "[tuning][swe
   const TuningProblem p = Constructed(6);
   TuneOptions o = SmallTune(2, 5);
   o.search_weights = false;
-  o.threads = 2;
+  o.threads = 1;  // The calling thread finishes every point: one report each.
   std::map<std::string, std::vector<std::pair<int64_t, int64_t>>> reports;
   auto r = Tune(p, o, [&](const std::string& stage, int64_t done, int64_t total) {
     reports[stage].emplace_back(done, total);

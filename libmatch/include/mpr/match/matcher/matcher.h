@@ -278,9 +278,10 @@ class Matcher {
 
   /// Extracts the enabled channels' descriptors and matches (see file comment). Never throws.
   MatchResult Push(const QueryFrame& frame);
-  /// Matches precomputed descriptors (replay, tuning): one per enabled channel (others of the
-  /// map view are ignored; a name the view does not have, and a float element that is NaN or
-  /// infinite, give an error result). `fix` invalid = no fix. Never throws.
+  /// Matches precomputed descriptors (replay, tuning): one per enabled channel, keyed by its
+  /// canonical name (descriptors of other channels are ignored; a key that is no canonical
+  /// channel name, e.g. misspelt, and a float element that is NaN or infinite give an error
+  /// result). `fix` invalid = no fix. Never throws.
   MatchResult PushDescriptors(const std::map<std::string, Descriptor>& descriptors,
                               const map::GnssFix& fix = {});
   /// The descriptors Push would match, without matching (state unchanged). Keys are the enabled

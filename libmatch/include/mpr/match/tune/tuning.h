@@ -158,12 +158,14 @@ struct TuneOutcome {
   bool full_window = true;
 };
 
-/// The highest score of a query with votes and a full window: a threshold at or above it
-/// reports none of them, only queries at a walk's start, whose shorter windows are weighed
-/// against nulls that allow higher confidences. Such a threshold is no operating point: the
-/// tuner's fitness and threshold choice skip it (a walker past the first n_q - 1 queries would
-/// never be told a place). +infinity when no query has a full window (walks shorter than n_q).
-double FullWindowCeiling(const std::vector<TuneOutcome>& outcomes);
+/// The outcomes the tuner chooses by: those of the queries with a full window, or all of them
+/// when no query has one (walks shorter than n_q). A walk's first n_q - 1 queries have shorter
+/// windows, weighed against nulls that allow higher confidences (or, under the paper's rule,
+/// normalised by fewer votes); chosen on them, a threshold could report walk starts and
+/// nothing after (a trial: n_q 15 at a confidence threshold of 0.9885 where no full window
+/// reaches 0.988). Every fitness, the sweeps' max_f1 and the threshold choice use these;
+/// the reported curve, AUC and the chosen point's figures count every query.
+std::vector<TuneOutcome> SteadyStateOutcomes(const std::vector<TuneOutcome>& outcomes);
 
 /// Counts and rates at one threshold (see the file comment for the definitions).
 struct ThresholdMetrics {
