@@ -117,7 +117,10 @@ with h5py.File(a) as fa, h5py.File(b) as fb:
     # Frame ids that held a survey path are relative too (the rest are kept as they were).
     ids_a, ids_b = dec(fa["frames/id"]), dec(fb["frames/id"])
     assert not any("//" in i or i.startswith("/") for i in ids_b), ids_b[:3]
-    assert all(ia == ib or ia.endswith("/" + ib.split("/")[-1]) for ia, ib in zip(ids_a, ids_b))
+    # An id that was the image's path is now its stripped name; any other id is unchanged.
+    held = [i for i in range(120) if ids_a[i].startswith("/")]
+    assert all(ids_b[i] == src_b[i] for i in held), [(ids_a[i], ids_b[i]) for i in held[:2]]
+    assert all(ids_b[i] == ids_a[i] for i in range(120) if i not in held)
     # Hashes kept: the build's input digests are still there, paths now file names.
     def inputs(f):
         out = []

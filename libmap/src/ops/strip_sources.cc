@@ -1,5 +1,6 @@
 // StripSourcePaths (map_ops.h): the rules are documented there.
 #include <algorithm>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -52,75 +53,74 @@ size_t FrameIdPathStart(const std::string& id) {
 namespace {
 
 // Frame ids holding a path of the survey machine (FrameIdPathStart), rewritten as documented
-// at StripSourcePaths. Returns how many changed.
-int64_t StripFrameIds(RouteMap* map) {
+// at StripSourcePaths. Returns how many changed; `kept` counts those left as they were.
+int64_t StripFrameIds(RouteMap* map, int64_t* kept) {
   struct Held {
     size_t frame;
-    std::string prefix, path;
+    size_t segment;
+    std::string prefix, rel;
   };
-  std::vector<std::vector<Held>> per_segment(map->segments.size());
-  std::vector<const std::string*> all;
+  std::vector<Held> held;
   for (size_t s = 0; s < map->segments.size(); ++s) {
     const Segment& seg = map->segments[s];
     const int64_t end = std::min<int64_t>(seg.first_frame + seg.frame_count,
                                           static_cast<int64_t>(map->frames.size()));
+    std::vector<Held> mine;
     for (int64_t i = seg.first_frame; i < end; ++i) {
       const std::string& id = map->frames[static_cast<size_t>(i)].id;
       const size_t start = FrameIdPathStart(id);
       if (start == std::string::npos) continue;
-      per_segment[s].push_back({static_cast<size_t>(i), id.substr(0, start), id.substr(start)});
+      mine.push_back({static_cast<size_t>(i), s, id.substr(0, start), id.substr(start)});
+    }
+    std::vector<const std::string*> paths;
+    for (const Held& h : mine) paths.push_back(&h.rel);
+    const std::string folder = CommonFolder(paths);
+    for (Held& h : mine) {
+      std::string rel = h.rel.substr(folder.size());
+      if (rel.empty() || IsAbsoluteSourcePath(rel)) rel = BaseName(h.rel);
+      h.rel = std::move(rel);
+      held.push_back(std::move(h));
     }
   }
-  for (const auto& held : per_segment) {
-    for (const Held& h : held) all.push_back(&h.path);
-  }
-  if (all.empty()) return 0;
-  // The new ids: below the segment's shared folder, or the map's if that makes ids coincide.
-  auto rewrite = [&](bool whole_map) {
-    std::vector<std::pair<size_t, std::string>> out;
-    const std::string map_prefix = CommonFolder(all);
-    for (const auto& held : per_segment) {
-      std::vector<const std::string*> paths;
-      for (const Held& h : held) paths.push_back(&h.path);
-      const std::string prefix = whole_map ? map_prefix : CommonFolder(paths);
-      for (const Held& h : held) {
-        std::string rel = h.path.substr(prefix.size());
-        if (rel.empty() || IsAbsoluteSourcePath(rel)) rel = BaseName(h.path);
-        out.emplace_back(h.frame, h.prefix + rel);
-      }
-    }
-    return out;
+  // Stage 0: prefix + the path below the segment's folder. Stage 1: where a prefix-less id
+  // of a segment coincides with another id, every prefix-less id of that segment gets the
+  // segment's name. Ids still coinciding after that are kept.
+  std::vector<std::string> id(map->frames.size());
+  for (size_t i = 0; i < map->frames.size(); ++i) id[i] = map->frames[i].id;
+  for (const Held& h : held) id[h.frame] = h.prefix + h.rel;
+  auto count = [&]() {
+    std::map<std::string, int> n;
+    for (const std::string& x : id) ++n[x];
+    return n;
   };
-  auto unique = [&](const std::vector<std::pair<size_t, std::string>>& changed) {
-    std::set<std::string> ids;
-    std::vector<bool> is_changed(map->frames.size(), false);
-    for (const auto& [frame, id] : changed) is_changed[frame] = true;
-    for (size_t i = 0; i < map->frames.size(); ++i) {
-      if (!is_changed[i] && !ids.insert(map->frames[i].id).second) return false;
-    }
-    for (const auto& [frame, id] : changed) {
-      if (!ids.insert(id).second) return false;
-    }
-    return true;
-  };
-  auto changed = rewrite(false);
-  if (!unique(changed)) changed = rewrite(true);
-  if (!unique(changed)) return 0;  // Only if the map's ids were not unique to begin with.
-  int64_t n = 0;
-  for (auto& [frame, id] : changed) {
-    if (map->frames[frame].id != id) {
-      map->frames[frame].id = std::move(id);
-      ++n;
+  auto n = count();
+  std::set<size_t> clashing;  // Segments one of whose prefix-less ids coincides with another.
+  for (const Held& h : held) {
+    if (n[id[h.frame]] > 1 && h.prefix.empty()) clashing.insert(h.segment);
+  }
+  for (const Held& h : held) {  // All of such a segment's, so its ids keep one form.
+    if (h.prefix.empty() && clashing.count(h.segment) > 0) {
+      id[h.frame] = map->segments[h.segment].name + "/" + h.rel;
     }
   }
-  return n;
+  n = count();
+  int64_t changed = 0;
+  for (const Held& h : held) {
+    if (n[id[h.frame]] > 1) {
+      ++*kept;
+      continue;
+    }
+    map->frames[h.frame].id = id[h.frame];
+    ++changed;
+  }
+  return changed;
 }
 
 }  // namespace
 
 StripSummary StripSourcePaths(RouteMap* map) {
   StripSummary sum;
-  sum.frame_ids = StripFrameIds(map);
+  sum.frame_ids = StripFrameIds(map, &sum.frame_ids_kept);
   // Frame image names, relative to their segment's common folder per modality.
   for (const Segment& seg : map->segments) {
     const int64_t end = std::min<int64_t>(seg.first_frame + seg.frame_count,

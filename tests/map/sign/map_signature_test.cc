@@ -221,17 +221,58 @@ TEST_CASE("StripSourcePaths makes frame ids that hold survey paths relative, kee
   CHECK(m.frames[3].id == "walk2/0.png");
   CHECK(m.frames[4].id == "walk2/1.png");
   CHECK(mpr::map::StripSourcePaths(&m).frame_ids == 0);  // Idempotent.
-  // Without prefixes the segments' file names coincide: the map's shared folder is kept below.
+  // Without prefixes the segments' file names coincide: the coinciding ones get their
+  // segment's name, and no folder of the survey machine is kept ("home/alice/..." would be).
   mpr::map::RouteMap c;
-  for (const char* id : {"/home/s/a/0.png", "/home/s/a/1.png", "/home/s/b/0.png"}) {
+  for (const char* id : {"/home/alice/w1/img/0.png", "/home/alice/w1/img/1.png",
+                         "/mnt/data/w2/img/0.png", "/mnt/data/w2/img/5.png"}) {
     mpr::map::MapFrame f;
     f.id = id;
     c.frames.push_back(f);
   }
-  c.segments.push_back({"a", 0, 2, ""});
-  c.segments.push_back({"b", 2, 1, ""});
-  CHECK(mpr::map::StripSourcePaths(&c).frame_ids == 3);
-  CHECK(c.frames[0].id == "a/0.png");
-  CHECK(c.frames[1].id == "a/1.png");
-  CHECK(c.frames[2].id == "b/0.png");
+  c.segments.push_back({"walk1", 0, 2, ""});
+  c.segments.push_back({"walk2", 2, 2, ""});
+  CHECK(mpr::map::StripSourcePaths(&c).frame_ids == 4);
+  CHECK(c.frames[0].id == "walk1/0.png");
+  CHECK(c.frames[1].id == "walk1/1.png");  // The segment's ids keep one form.
+  CHECK(c.frames[2].id == "walk2/0.png");
+  CHECK(c.frames[3].id == "walk2/5.png");
+  // An untouched id that a stripped one would repeat: the stripped segment gets the prefix.
+  mpr::map::RouteMap u;
+  for (const char* id : {"0.png", "1.png", "/abs/x/0.png", "/abs/x/2.png"}) {
+    mpr::map::MapFrame f;
+    f.id = id;
+    u.frames.push_back(f);
+  }
+  u.segments.push_back({"a", 0, 2, ""});
+  u.segments.push_back({"b", 2, 2, ""});
+  const mpr::map::StripSummary us = mpr::map::StripSourcePaths(&u);
+  CHECK(us.frame_ids == 2);
+  CHECK(us.frame_ids_kept == 0);
+  CHECK(u.frames[2].id == "b/0.png");
+  CHECK(u.frames[3].id == "b/2.png");
+  // One that even the segment's name cannot tell apart is kept, and counted.
+  mpr::map::RouteMap k;
+  for (const char* id : {"b/0.png", "/abs/x/0.png"}) {
+    mpr::map::MapFrame f;
+    f.id = id;
+    k.frames.push_back(f);
+  }
+  k.segments.push_back({"a", 0, 1, ""});
+  k.segments.push_back({"b", 1, 1, ""});
+  // "/abs/x/0.png" -> "0.png" is free: nothing coincides.
+  CHECK(mpr::map::StripSourcePaths(&k).frame_ids == 1);
+  CHECK(k.frames[1].id == "0.png");
+  mpr::map::RouteMap k2;
+  for (const char* id : {"0.png", "b/0.png", "/abs/x/0.png"}) {
+    mpr::map::MapFrame f;
+    f.id = id;
+    k2.frames.push_back(f);
+  }
+  k2.segments.push_back({"a", 0, 2, ""});
+  k2.segments.push_back({"b", 2, 1, ""});
+  const mpr::map::StripSummary ks = mpr::map::StripSourcePaths(&k2);
+  CHECK(ks.frame_ids == 0);
+  CHECK(ks.frame_ids_kept == 1);
+  CHECK(k2.frames[2].id == "/abs/x/0.png");
 }

@@ -278,6 +278,9 @@ struct StripSummary {
   int64_t segment_sources = 0;   ///< Segment sources shortened.
   int64_t provenance_paths = 0;  ///< Provenance input paths and config/skipped-frame strings.
   int64_t frame_ids = 0;         ///< Frame ids that held a path of the survey machine.
+  /// Such ids left as they were: made relative they would coincide with another id (only
+  /// when a segment's name cannot tell them apart); mapinfo still counts them.
+  int64_t frame_ids_kept = 0;
 };
 
 /// Removes where the surveyor's files lay from a map, so it can ship: every frame image name
@@ -288,10 +291,12 @@ struct StripSummary {
 /// become their file name. A frame id that holds such a path (an image list of absolute paths
 /// gives ids like "/home/s/walk1/img/0001.png", or "walk1//home/..." behind a segment prefix;
 /// FrameIdPathStart) keeps its prefix and loses the folder its segment's such ids share, as the
-/// image names do; should two ids of the map then coincide, every such id keeps the path below
-/// the folder all of the map's share instead, so ids stay unique. SHA-256 digests and everything
-/// else stay, so merges still recognise shards (a segment's source and its recorded origin
-/// change alike). Idempotent.
+/// image names do; where that makes an id without a prefix coincide with another id, all such
+/// ids of its segment are prefixed with the segment's name ("walk2/0001.png"), and an id that
+/// would still coincide is kept (StripSummary::frame_ids_kept). Ids are unique within a map, not across maps: two
+/// stripped maps of one folder layout merge with `mapmerge --prefix-ids`. SHA-256 digests and
+/// everything else stay, so merges still recognise shards (a segment's source and its recorded
+/// origin change alike). Idempotent.
 StripSummary StripSourcePaths(RouteMap* map);
 
 /// Where a path of the survey machine starts in frame id `id`: 0 if the id is one
