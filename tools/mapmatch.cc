@@ -284,12 +284,12 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
       // A row's images are inputs too: --output is written when the stream ends and must not
       // replace one of them.
       if (!a.output.empty()) {
-        for (const std::string* p :
-             {&(*row)->color_path, &(*row)->depth_path, &(*row)->infrared_path}) {
-          if (!p->empty() && mpr::map::SameFile(*p, a.output)) {
-            return mpr::tools::Fail("stdin line " + std::to_string(line_no) + ": image " + *p +
-                                    " is the --output file " + a.output + "; nothing was written");
-          }
+        const Status s = mpr::tools::CheckOutputs(
+            {{"--output", a.output}},
+            {(*row)->color_path, (*row)->depth_path, (*row)->infrared_path});
+        if (!s.ok()) {
+          return mpr::tools::Fail(
+              s.WithContext("stdin line " + std::to_string(line_no) + " (nothing was written)"));
         }
       }
       auto q = mpr::match::LoadQueryFrame(**row, needed);

@@ -261,13 +261,13 @@ cp "$T/img/f1.jpg" "$T/stream_out.jsonl"
 cp "$T/img/f1.jpg" "$T/keep_f1.jpg"
 printf 'frame_id,color\nq0,%s\nq1,%s\n' "$T/img/f0.jpg" "$T/stream_out.jsonl" > "$T/stream_rows.csv"
 expect "mapmatch --stdin: a row's image is the output" \
-  "stdin line 3: image .*stream_out.jsonl is the --output file" \
+  "stdin line 3 \(nothing was written\): --output .*stream_out.jsonl: is an input of this run" \
   sh -c '"$1" --map "$2" --stdin --output "$3" < "$4"' sh "$MM" "$T/good.h5" \
   "$T/stream_out.jsonl" "$T/stream_rows.csv"
 cmp -s "$T/stream_out.jsonl" "$T/keep_f1.jpg" || { echo "FAIL [the streamed row's image was changed]" >&2; FAILED=$((FAILED + 1)); }
-# Live output named .csv: refused before the video is opened (the video does not exist).
+# Live output named .csv: refused before the map or the video is opened (neither exists).
 expect "mapmatch --video: .csv output" "output .*live.csv: live results are JSON lines" \
-  "$MM" --map "$T/good.h5" --video "$T/no_such_video.mp4" --output "$T/live.csv" -q
+  "$MM" --map "$T/no_such_map.h5" --video "$T/no_such_video.mp4" --output "$T/live.csv" -q
 # Outputs are checked before any work: a missing folder, an output that is an input, a
 # picture not named .png. Nothing is written and the inputs stay as they were.
 cp "$T/good.h5" "$T/keep.h5"

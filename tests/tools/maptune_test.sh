@@ -232,6 +232,33 @@ for k in ("tp", "fp", "fn", "tn", "false_alarms"):
     assert match_w[k] == match[k], (k, match_w[k], match[k])
 EOF
 
+# Tuned on too few off-route training queries, the parameters do worse on held-apart walks
+# than the stored ones, and maptune says so (found by a trial). Gardens Point: a map of two
+# parts of day_left (0..59, 120..199), training on day_right 0..99, evaluation on 100..199.
+GP="$DATA/gardens_point"
+need_dataset "$GP/day_left.txt"
+W="$TMP/worse"
+mkdir -p "$W"
+awk -v d="$GP" 'NR<=60 {print d "/" $0}' "$GP/day_left.txt" >"$W/seg_a.txt"
+awk -v d="$GP" 'NR>120 {print d "/" $0}' "$GP/day_left.txt" >"$W/seg_b.txt"
+awk -v d="$GP" 'NR<=100 {print d "/" $0}' "$GP/day_right.txt" >"$W/qa.txt"
+awk -v d="$GP" 'NR>100 {print d "/" $0}' "$GP/day_right.txt" >"$W/qb.txt"
+awk 'BEGIN {for (i = 0; i < 100; ++i) print i "," (i < 60 ? i : "")}' >"$W/gta.csv"
+awk 'BEGIN {for (i = 0; i < 100; ++i) print i "," (i < 20 ? "" : i + 40)}' >"$W/gtb.csv"
+"$MAPBUILD" --traversal "$W/seg_a.txt" --traversal "$W/seg_b.txt" -o "$W/gap.h5" \
+  --channels gist/color,ldb/color --threads 2 -q
+"$MAPTUNE" --map "$W/gap.h5" --query "$W/qa.txt" --ground-truth "$W/gta.csv" \
+  --objective inmap-recall-at-precision --population 100 --generations 20 --restarts 3 \
+  --threads 2 --evaluate-on "$W/qb.txt" --evaluate-gt "$W/gtb.csv" -q >"$W/tune.json" 2>"$W/err" ||
+  { cat "$W/err" >&2; fail "tuning on the two-part map failed"; }
+grep -q "do worse than the map's stored ones (in-map recall" "$W/err" ||
+  { cat "$W/err" >&2; fail "no warning for tuned parameters worse than the stored ones"; }
+$PY - "$W/tune.json" <<'EOF' || fail "two-part map: warning without cause"
+import json, sys
+rows = {r["label"]: r for r in json.load(open(sys.argv[1]))["evaluation"]["results"]}
+assert rows["tuned"]["at_threshold"]["inmap_recall"] < rows["map stored"]["at_threshold"]["inmap_recall"]
+EOF
+
 # A missing map is an error naming it; nothing is written.
 expect_fail 1 "nomap.h5" "$MAPTUNE" --map "$TMP/nomap.h5" --load-matches "$TMP/matches.json" \
   --params-out "$TMP/never.json"

@@ -22,7 +22,9 @@ namespace mpr::match {
 ///   cv::COLOR_BGR2GRAY); 16-bit IR is an error.
 /// - depth: CV_16UC1 (millimetres, 0 and 65535 = invalid) or CV_8UC1, kept as stored;
 ///   3-channel depth is an error.
-/// A missing or unreadable file is an error naming the path.
+/// A missing or unreadable file is an error naming the path; so is a truncated JPEG
+/// (map::CheckJpegComplete, kCorrupt), which libjpeg alone would decode with its missing rows
+/// filled in. The file is read once and decoded from those bytes.
 Result<cv::Mat> LoadImage(const std::string& path, Modality modality);
 
 /// Checks `image` has the type LoadImage produces for `modality`; the message names the
