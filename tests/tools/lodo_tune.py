@@ -128,7 +128,7 @@ def main():
                 ws = " ".join(f"{c.split('/')[0]}={v:.2f}"
                               for c, v in sorted((weights or stored[h]).items()))
                 print(f"{cs:7} {h:3} {label:24} P {m['precision']:.3f} inR {m['inmap_recall']:.3f} "
-                      f"F1 {m['f1']:.3f} maxF1 {r['max_f1']:.3f} AP {r['average_precision']:.3f} "
+                      f"F1 {m['f1']:.3f} maxF1 {r['max_f1']:.3f} AUC {r['average_precision']:.3f} "
                       f"R@P100 {r['recall_at_full_precision']:.3f} "
                       f"err {'-' if err is None else f'{err:.1f}'}  {ws}", flush=True)
                 rows.append({"channels": cs, "held_out": h, "label": label,
