@@ -55,11 +55,14 @@ int main(int argc, char** argv) {
   m.segments = {seg};
   std::vector<map::GnssFix> fixes;
   for (const map::TraversalFrame& f : t->frames) {
-    auto img = match::LoadImage(f.color_path, match::Modality::kColor);
-    if (!img.ok()) return Fail(img.status().message());
-    auto pre = match::Preprocess(*img, match::Modality::kColor, w, h);
-    if (!pre.ok()) return Fail(pre.status().message());
     for (size_t c = 0; c < ex.size(); ++c) {
+      // An infrared channel reads the color image as infrared (grey): a derived stand-in for
+      // tests that need a map with a channel on another modality.
+      const match::Modality modality = ex[c]->modality();
+      auto img = match::LoadImage(f.color_path, modality);
+      if (!img.ok()) return Fail(img.status().message());
+      auto pre = match::Preprocess(*img, modality, w, h);
+      if (!pre.ok()) return Fail(pre.status().message());
       match::Descriptor d;
       auto s = ex[c]->Extract(*pre, &d);
       if (!s.ok()) return Fail(s.message());

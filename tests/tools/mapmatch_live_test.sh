@@ -84,6 +84,12 @@ assert len(fresh) > 0.8 * len(rows), (len(fresh), len(rows))
 assert all(r["gated"] and r["num_candidates"] < 240 and r["fix_age_s"] <= 2 for r in fresh)
 good = sum(r["status"] == "matched" and abs(r["video_frame_index"] - r["best_frame"]) <= 5 for r in fresh)
 assert good > 0.8 * len(fresh), good'
+# A GGA-only receiver (no RMC: no date in the stream) on a pipe: dated by this machine's
+# clock, its fixes gate the frames too.
+grep -v GPRMC "$T/route.nmea" >"$T/gga.nmea"
+"$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gnss-nmea - <"$T/gga.nmea" >"$T/o.jsonl" 2>"$T/err"
+check "$T/o.jsonl" 'assert sum(r["fix"] != "none" for r in rows) >= 1, [r["fix"] for r in rows]'
+! grep -q "before any date" "$T/err" || { cat "$T/err"; fail "GGA-only stream: epochs without a date"; }
 # The same stream on stdin (a pipe is read as it comes).
 "$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gnss-nmea - <"$T/route.nmea" >"$T/o.jsonl" 2>"$T/err"
 grep -q "NMEA stdin: end of the NMEA stream" "$T/err" || { cat "$T/err"; fail "stdin end"; }
@@ -133,5 +139,14 @@ head -c $(($(stat -c %s "$T/v.avi") / 2)) "$T/v.avi" >"$T/half.avi"
 expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
   "$M" --map "$T/m.h5" --video "$T/half.avi" --output "$T/half.jsonl"
 [ "$(wc -l <"$T/half.jsonl")" -gt 50 ] || fail "the frames before the cut were not written"
+# ... played as a camera too (--realtime): the early end is an error, not the end of the file.
+expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
+  "$M" --map "$T/m.h5" --video "$T/half.avi" --realtime -q
+# A map channel on depth or infrared cannot be matched from color frames: refused up front.
+"$MAKE_MAP" "$T/mixed.h5" "$EX/summer.txt" - 64 32 500 gist/color gist/infrared
+expect_fail 1 "live input gives color frames only, but the matcher also uses gist/infrared" \
+  "$M" --map "$T/mixed.h5" --video "$T/v.avi" -q
+"$M" --map "$T/mixed.h5" --video "$T/v.avi" --every-s 8 --channels gist/color -q >"$T/o.jsonl" ||
+  fail "live matching with the color channel alone"
 expect_fail 1 "no such file or device" "$M" --map "$T/m.h5" --video "$T/v.avi" --gnss-nmea "$T/nope.nmea"
 echo "mapmatch live test passed"

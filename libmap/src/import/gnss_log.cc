@@ -220,6 +220,9 @@ std::string NmeaCounts::ToString() const {
   add(no_date, "epoch(s) before any date");
   add(backwards, "epoch(s) not later than the previous");
   if (!skipped.empty()) s += "; skipped: " + skipped;
+  if (stepped_back > 0) {
+    s += "; " + std::to_string(stepped_back) + " epoch(s) kept after the UTC time stepped back";
+  }
   if (other_sentence > 0) s += "; " + std::to_string(other_sentence) + " other sentences ignored";
   return s;
 }
@@ -425,8 +428,16 @@ void NmeaParser::Complete(std::vector<GnssLogPoint>* out) {
   GnssLogPoint p = e.has_gga ? e.gga : e.rmc;
   p.utc_unix_s = static_cast<double>(day_ * kDayMs + e.tod_ms) / 1000.0;
   if (std::isfinite(last_time_s_) && !(p.utc_unix_s > last_time_s_)) {
-    ++counts_.backwards;
-    return;
+    if (!options_.live) {
+      ++counts_.backwards;
+      return;
+    }
+    ++counts_.stepped_back;
+    if (static_cast<int>(warnings_.size()) < options_.max_warnings) {
+      warnings_.push_back("UTC time stepped back from " + FormatIso8601Utc(last_time_s_) + " to " +
+                          FormatIso8601Utc(p.utc_unix_s) +
+                          " (receiver restarted?): the fix is kept");
+    }
   }
   if (e.has_gst && e.sd_lat_m > 0 && e.sd_lon_m > 0) {
     p.fix.accuracy_m = std::hypot(e.sd_lat_m, e.sd_lon_m);

@@ -12,6 +12,8 @@
 #include <mutex>
 #include <thread>
 
+#include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/gnss_log.h"
 #include "mpr/match/live/live_input.h"
 
@@ -87,7 +89,13 @@ class NmeaSource : public FixSource {
     for (; *reported < w.size(); ++*reported) box_.Notice(name_ + ": " + w[*reported]);
   }
   void Run() {
-    map::NmeaParser parser;
+    // Dated by this device's clock until an RMC sentence gives the date, so a GGA-only
+    // receiver yields fixes (only their arrival times decide freshness); a live receiver's
+    // clock may step back (a restart), a replayed log's may not.
+    map::NmeaParserOptions po;
+    po.date = map::UtcNowIso8601().substr(0, 10);
+    po.live = !replay_;
+    map::NmeaParser parser(po);
     std::vector<map::GnssLogPoint> points;
     std::string pending;
     int64_t line_no = 0;
@@ -162,7 +170,7 @@ class GpsdSource : public FixSource {
       if (gps_open(host_.c_str(), port_.c_str(), &data) != 0) {
         if (!was_down) {
           box_.Notice(name() + ": not reachable (" + gps_errstr(errno) +
-                      "); matching ungated, retrying every " + std::to_string(retry_s_) + " s");
+                      "); matching ungated, retrying every " + map::Num(retry_s_) + " s");
           was_down = true;
         }
         SleepUnlessStopped(retry_s_, stop_);
@@ -200,7 +208,7 @@ class GpsdSource : public FixSource {
       gps_close(&data);
       if (lost && !stop_) {
         box_.Notice(name() + ": connection lost; matching ungated, retrying every " +
-                    std::to_string(retry_s_) + " s");
+                    map::Num(retry_s_) + " s");
         was_down = true;
         SleepUnlessStopped(retry_s_, stop_);
       }

@@ -84,6 +84,8 @@ class LiveSource : public FrameSource {
       : capture_(std::move(capture)), options_(o), name_(std::move(name)) {
     const double fps = capture_.get(cv::CAP_PROP_FPS);
     pace_s_ = options_.realtime && fps > 0 ? 1.0 / fps : 0.0;
+    const double n = capture_.get(cv::CAP_PROP_FRAME_COUNT);  // A file played as a camera.
+    expected_ = options_.realtime && n > 0 && std::isfinite(n) ? static_cast<int64_t>(n) : -1;
     start_s_ = SteadySeconds();
     reader_ = std::thread([this] { Read(); });
   }
@@ -108,7 +110,12 @@ class LiveSource : public FrameSource {
         if (frames_ == 0) return Status::IoError(name_ + ": no frame could be read");
         if (!options_.realtime)
           return Status::IoError(name_ + ": the camera stopped delivering frames");
-        return std::optional<LiveFrame>();  // the paced file ended
+        // The paced file ended: early, as VideoFileSource checks (one frame of slack).
+        if (expected_ > 0 && frames_ + 1 < expected_) {
+          return Status::IoError(name_ + ": video ended after " + std::to_string(frames_) + " of " +
+                                 std::to_string(expected_) + " frames (truncated or corrupt)");
+        }
+        return std::optional<LiveFrame>();
       }
       LiveFrame f = std::move(newest_);
       has_frame_ = false;
@@ -168,6 +175,7 @@ class LiveSource : public FrameSource {
   LiveFrame newest_;
   bool has_frame_ = false, ended_ = false, stop_ = false;
   int64_t dropped_ = 0, skipped_ = 0, frames_ = 0;
+  int64_t expected_ = -1;  // Frames a realtime file's container lists; -1 = unknown/camera.
   std::thread reader_;
 };
 

@@ -3,6 +3,7 @@
 
 #include "mpr/map/core/text_format.h"
 #include "mpr/match/live/live_input.h"
+#include "mpr/match/matcher/map_view.h"
 
 namespace mpr::match {
 
@@ -19,6 +20,22 @@ Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
                        const std::function<bool(const LiveResult&)>& on_result,
                        const std::function<void(const std::string&)>& on_notice) {
   MPR_RETURN_IF_ERROR(options.Validate());
+  // Frames come as color images only: a channel on depth or infrared would fail every frame.
+  {
+    std::string others;
+    for (const std::string& c : matcher.channels()) {
+      const ChannelView* cv = matcher.view().FindChannel(c);
+      if (cv != nullptr && matcher.options().weights.at(c) > 0 &&
+          cv->modality() != Modality::kColor) {
+        others += (others.empty() ? "" : ", ") + c;
+      }
+    }
+    if (!others.empty()) {
+      return Status::InvalidArgument(
+          "live input gives color frames only, but the matcher also uses " + others +
+          " (match the color channels alone, e.g. mapmatch --channels gist/color,ldb/color)");
+    }
+  }
   auto notices = [&]() {
     if (fixes == nullptr || !on_notice) return;
     for (const std::string& n : fixes->TakeNotices()) on_notice(n);

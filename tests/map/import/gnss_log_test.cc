@@ -234,6 +234,42 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
   CHECK(parser.warnings()[2] == "line 6: talker BD is not GP/GN/GL/GA/GB");
 }
 
+TEST_CASE("NmeaParser: a log skips a fix whose time steps back, a live stream keeps it",
+          "[gnss_log]") {
+  const std::string gga[] = {
+      Checksummed("GPGGA,120000.00,4811.7614623,N,01137.1671785,E,1,05,2.0,500.0,M,47.5,M,,"),
+      Checksummed("GPGGA,120001.00,4811.7615000,N,01137.1672000,E,1,05,2.0,500.0,M,47.5,M,,"),
+      Checksummed("GPGGA,115900.00,4811.7616000,N,01137.1673000,E,1,05,2.0,500.0,M,47.5,M,,"),
+      Checksummed("GPGGA,115901.00,4811.7617000,N,01137.1674000,E,1,05,2.0,500.0,M,47.5,M,,")};
+  for (const bool live : {false, true}) {
+    INFO("live " << live);
+    NmeaParserOptions o;
+    o.date = "2024-06-01";  // GGA alone carries no date (a live source uses the clock's)
+    o.live = live;
+    NmeaParser parser(o);
+    std::vector<GnssLogPoint> out;
+    int64_t line = 0;
+    for (const std::string& s : gga) parser.FeedLine(s, &out, ++line);
+    parser.Flush(&out);
+    if (!live) {
+      // A log: 11:59:00 and 11:59:01 are not after 12:00:01.
+      CHECK(out.size() == 2);
+      CHECK(parser.counts().backwards == 2);
+    } else {
+      // A live receiver that restarted: the new times are kept (in order from there on).
+      REQUIRE(out.size() == 4);
+      CHECK(parser.counts().stepped_back == 1);
+      CHECK(parser.counts().backwards == 0);
+      CHECK(out[3].utc_unix_s - out[2].utc_unix_s == Approx(1.0));
+      REQUIRE_FALSE(parser.warnings().empty());
+      CHECK_THAT(parser.warnings().back(), Catch::Contains("UTC time stepped back from "
+                                                           "2024-06-01T12:00:01"));
+      CHECK_THAT(parser.counts().ToString(), Catch::Contains("1 epoch(s) kept after the UTC time "
+                                                             "stepped back"));
+    }
+  }
+}
+
 TEST_CASE("NMEA: GGA-only logs need a date, nothing usable is an error", "[gnss_log]") {
   TempDir dir;
   std::string gga;
