@@ -8,6 +8,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <set>
 
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
@@ -464,8 +465,21 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   sum.skipped = static_cast<int64_t>(sum.skipped_frames.size());
   prov.skipped_frames = sum.skipped_frames;
 
-  // Frames and segments.
+  // Frames and segments. Each traversal's segment name is its name, made unique: traversals
+  // of one name (a derived copy of a manifest keeps the name its first line gives) get "_2",
+  // "_3", .. in input order, so their frame ids stay apart.
   const bool prefix_ids = traversals.size() > 1;
+  std::vector<std::string> segment_name(traversals.size());
+  {
+    std::set<std::string> used;
+    for (size_t t = 0; t < traversals.size(); ++t) {
+      std::string name = traversals[t].name;
+      for (int k = 2; used.count(name) > 0; ++k)
+        name = traversals[t].name + "_" + std::to_string(k);
+      used.insert(name);
+      segment_name[t] = name;
+    }
+  }
   std::vector<std::string> image_digest_input(traversals.size());
   std::vector<map::GnssFix> fixes;
   for (size_t k = 0; k < n; ++k) {
@@ -475,7 +489,8 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
     for (const std::string& h : results[k].image_sha256)
       image_digest_input[in.traversal_index] += h;
     map::MapFrame mf;
-    mf.id = prefix_ids ? in.traversal->name + "/" + f.id : f.id;
+    const std::string& seg_name = segment_name[in.traversal_index];
+    mf.id = prefix_ids ? seg_name + "/" + f.id : f.id;
     mf.timestamp_s = f.timestamp_s;
     mf.color_source = f.color_path;
     mf.depth_source = f.depth_path;
@@ -485,9 +500,9 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
         static_cast<size_t>(out.segments.back().first_frame) +
                 static_cast<size_t>(out.segments.back().frame_count) !=
             out.frames.size() ||
-        out.segments.back().name != in.traversal->name) {
+        out.segments.back().name != seg_name) {
       out.segments.push_back(
-          {in.traversal->name, static_cast<int64_t>(out.frames.size()), 0, in.traversal->source});
+          {seg_name, static_cast<int64_t>(out.frames.size()), 0, in.traversal->source});
     }
     out.segments.back().frame_count++;
     mf.segment = static_cast<int32_t>(out.segments.size()) - 1;

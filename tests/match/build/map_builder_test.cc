@@ -80,6 +80,32 @@ TEST_CASE("mapbuild on real Gardens Point images writes a valid map", "[build]")
   CHECK(files == 2);  // db.csv + map.h5
 }
 
+TEST_CASE("traversals of one name become segments of distinct names", "[build]") {
+  if (!test::HaveDataset("gardens_point/day_left.txt")) return;
+  test::TempDir dir;
+  // Both manifests' first lines name the traversal "day_left" (as a derived copy keeps it).
+  const std::string a = GardensManifest(dir, "day_left", 4, "a.csv");
+  const std::string b = GardensManifest(dir, "day_right", 4, "b.csv");
+  for (const std::string& path : {a, b}) {
+    auto t = map::ReadManifest(path);
+    REQUIRE(t.ok());
+    t->name = "day_left";
+    REQUIRE(map::WriteManifest(*t, path).ok());
+  }
+  BuildOptions o = SmallOptions(a);
+  o.traversals = {a, b, a};
+  o.channels = {"gist/color"};
+  o.output = dir.File("map.h5");
+  REQUIRE(BuildMap(o).ok());
+  auto m = map::ReadRouteMap(o.output);
+  REQUIRE(m.ok());
+  REQUIRE(m->segments.size() == 3);
+  CHECK(m->segments[0].name == "day_left");
+  CHECK(m->segments[1].name == "day_left_2");
+  CHECK(m->segments[2].name == "day_left_3");
+  CHECK(m->frames[4].id.rfind("day_left_2/", 0) == 0);
+}
+
 TEST_CASE("mapbuild output does not depend on the thread count", "[build]") {
   if (!test::HaveDataset("gardens_point/day_left.txt")) return;
   test::TempDir dir;
