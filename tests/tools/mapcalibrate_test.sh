@@ -45,6 +45,15 @@ PY
 $PY -c "import json; d=json.load(open('$T/cal.json')); assert d['schema_before']=='1.0' and d['pseudo_queries']>100, d"
 [[ $(q "$T/old.h5") -eq $(q "$T/with.h5") ]] || fail "mapcalibrate sample size differs from mapbuild's"
 "$BIN/mapinfo" "$T/old.h5" --validate >/dev/null || fail "calibrated map does not validate"
+# The rewrite is in the provenance: the tool, its sample options, the map it read and its hash.
+"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "
+import json, sys
+p = json.load(sys.stdin)['provenance']
+assert len(p) == 2 and p[0]['tool'] == 'mapbuild', p
+last = p[-1]
+assert last['tool'] == 'mapcalibrate' and last['config']['walk_length'] == 40, last
+assert last['inputs'][0]['role'] == 'map' and len(last['inputs'][0]['sha256']) == 64, last" \
+  || fail "mapcalibrate left no provenance entry"
 "$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 4), v" \
   || fail "not written at the current version 1.4"
 

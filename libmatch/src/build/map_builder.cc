@@ -738,19 +738,30 @@ Status AddAnnIndices(map::RouteMap* map, const std::vector<std::string>& channel
 namespace {
 
 // What mapindex and mapcalibrate share: reads the map at `input` whole (its schema version into
-// *sum), refuses one without frames, lets `change` add its part, and writes the map atomically
-// to `output` ("" = back to `input`). *sum also gets the frame count and the wall time.
+// *sum), refuses one without frames, lets `change` add its part, records it in the provenance
+// (`tool`, `config`, the input map and its SHA-256, as maptrim and mapmerge do) and writes the
+// map atomically to `output` ("" = back to `input`). *sum also gets the frame count and the
+// wall time.
 template <typename Summary>
 Status RewriteMapFile(const std::string& input, const std::string& output, Summary* sum,
+                      const std::string& tool, nlohmann::json config,
                       const std::function<Status(RouteMap*)>& change) {
   const double t0 = NowSeconds();
   MPR_ASSIGN_OR_RETURN(auto version, map::ReadMapSchemaVersion(input));
   sum->schema_major_before = version.first;
   sum->schema_minor_before = version.second;
+  MPR_ASSIGN_OR_RETURN(const std::string input_sha256, map::Sha256File(input));
   MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input));
   if (route.frames.empty()) return Status::InvalidArgument(input + ": the map has no frames");
   sum->frames = static_cast<int64_t>(route.frames.size());
   MPR_RETURN_IF_ERROR(change(&route));
+  map::Provenance prov;
+  prov.tool = tool;
+  prov.tool_version = MPR_VERSION;
+  prov.created_utc = map::UtcNowIso8601();
+  prov.config = std::move(config);
+  prov.inputs.push_back({"map", input, input_sha256});
+  route.provenance.push_back(std::move(prov));
   MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, output.empty() ? input : output));
   sum->seconds = NowSeconds() - t0;
   return Status::Ok();
@@ -770,30 +781,35 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
   try {
     MPR_RETURN_IF_ERROR(options.Validate());
     IndexSummary sum;
-    MPR_RETURN_IF_ERROR(RewriteMapFile(input, output, &sum, [&](RouteMap* route) -> Status {
-      if (options.remove) {
-        sum.removed = static_cast<int>(route->ann.size());
-        route->ann.clear();
-        return Status::Ok();
-      }
-      std::vector<std::string> old_channels;
-      for (const map::AnnIndexData& a : route->ann) old_channels.push_back(a.channel);
-      auto added =
-          AddAnnIndices(route, options.channels, options.hnsw, &sum.channels, &sum.channel_seconds);
-      if (!added.ok()) return added.WithContext(input);
-      for (const std::string& c : sum.channels) {
-        const map::AnnIndexData* a = route->FindAnn(c);
-        sum.channel_bytes.push_back(
-            a == nullptr ? 0
-                         : static_cast<int64_t>(a->levels.size() * sizeof(int32_t) +
-                                                a->offsets.size() * sizeof(int64_t) +
-                                                a->neighbors.size() * sizeof(int32_t)));
-        if (std::find(old_channels.begin(), old_channels.end(), c) != old_channels.end()) {
-          ++sum.removed;
-        }
-      }
-      return Status::Ok();
-    }));
+    const nlohmann::json config = {{"channels", options.channels},
+                                   {"remove", options.remove},
+                                   {"m", options.hnsw.m},
+                                   {"ef_construction", options.hnsw.ef_construction}};
+    MPR_RETURN_IF_ERROR(
+        RewriteMapFile(input, output, &sum, "mapindex", config, [&](RouteMap* route) -> Status {
+          if (options.remove) {
+            sum.removed = static_cast<int>(route->ann.size());
+            route->ann.clear();
+            return Status::Ok();
+          }
+          std::vector<std::string> old_channels;
+          for (const map::AnnIndexData& a : route->ann) old_channels.push_back(a.channel);
+          auto added = AddAnnIndices(route, options.channels, options.hnsw, &sum.channels,
+                                     &sum.channel_seconds);
+          if (!added.ok()) return added.WithContext(input);
+          for (const std::string& c : sum.channels) {
+            const map::AnnIndexData* a = route->FindAnn(c);
+            sum.channel_bytes.push_back(
+                a == nullptr ? 0
+                             : static_cast<int64_t>(a->levels.size() * sizeof(int32_t) +
+                                                    a->offsets.size() * sizeof(int64_t) +
+                                                    a->neighbors.size() * sizeof(int32_t)));
+            if (std::find(old_channels.begin(), old_channels.end(), c) != old_channels.end()) {
+              ++sum.removed;
+            }
+          }
+          return Status::Ok();
+        }));
     return sum;
   } catch (const std::exception& e) {
     return Status::Internal(std::string("indexing failed: ") + e.what());
@@ -804,15 +820,23 @@ Result<CalibrateSummary> CalibrateMapFile(const std::string& input, const std::s
                                           const CalibrationOptions& options) {
   try {
     CalibrateSummary sum;
-    MPR_RETURN_IF_ERROR(RewriteMapFile(input, output, &sum, [&](RouteMap* route) -> Status {
-      sum.had_calibration = !route->calibration.empty();
-      auto cal = CalibrateRouteMap(*route, options);
-      if (!cal.ok()) return cal.status().WithContext(input);
-      route->calibration = std::move(cal).value();
-      sum.pseudo_queries = static_cast<int64_t>(route->calibration.frame.size());
-      sum.channels = static_cast<int>(route->calibration.channels.size());
-      return Status::Ok();
-    }));
+    const nlohmann::json config = {{"walk_length", options.walk_length},
+                                   {"exclusion_radius_frames", options.exclusion_radius_frames},
+                                   {"rival_radius_frames", options.rival_radius_frames},
+                                   {"max_pseudo_queries", options.max_pseudo_queries},
+                                   {"gate_band_frames", options.gate_band_frames},
+                                   {"max_gate_frames", options.max_gate_frames},
+                                   {"same_place_radius_m", options.same_place_radius_m}};
+    MPR_RETURN_IF_ERROR(
+        RewriteMapFile(input, output, &sum, "mapcalibrate", config, [&](RouteMap* route) -> Status {
+          sum.had_calibration = !route->calibration.empty();
+          auto cal = CalibrateRouteMap(*route, options);
+          if (!cal.ok()) return cal.status().WithContext(input);
+          route->calibration = std::move(cal).value();
+          sum.pseudo_queries = static_cast<int64_t>(route->calibration.frame.size());
+          sum.channels = static_cast<int>(route->calibration.channels.size());
+          return Status::Ok();
+        }));
     return sum;
   } catch (const std::exception& e) {
     return Status::Internal(std::string("calibration failed: ") + e.what());
