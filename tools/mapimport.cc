@@ -125,7 +125,9 @@ int main(int argc, char** argv) {
   app.add_option("--frame-interval-s", job.images.frame_interval_s,
                  "Seconds between frames (timestamps when none; derived-GNSS spacing)")
       ->check(CLI::PositiveNumber);
-  app.add_option("--name", job.images.name, "Traversal name (default: list/folder name)");
+  app.add_option("--name", job.images.name,
+                 "Traversal name in the manifest's first line (default: list/folder name); a "
+                 "label: mapbuild names a segment by the manifest's file name, so choose -o");
   app.add_option("-o,--output", job.output, "Manifest to write (.csv)")->required();
   bool no_check = false, decode = false;
   app.add_flag("--no-check-images", no_check, "Only check that image files exist");

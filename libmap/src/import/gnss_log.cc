@@ -428,7 +428,8 @@ void NmeaParser::Complete(std::vector<GnssLogPoint>* out) {
   GnssLogPoint p = e.has_gga ? e.gga : e.rmc;
   p.utc_unix_s = static_cast<double>(day_ * kDayMs + e.tod_ms) / 1000.0;
   if (std::isfinite(last_time_s_) && !(p.utc_unix_s > last_time_s_)) {
-    if (!options_.live) {
+    // An equal time is the same epoch again (split by a live caller's Flush): never kept.
+    if (!options_.live || p.utc_unix_s == last_time_s_) {
       ++counts_.backwards;
       return;
     }

@@ -87,14 +87,6 @@ Result<Traversal> ReadManifest(const std::string& path, const LoadOptions& optio
   t.source = internal::AbsolutePath(path, ".");
   for (const std::string& c : comments) {
     if (c.compare(0, 8, "derived:") == 0) t.source += "; " + c;
-    // WriteManifest's first line names the traversal ("...; 80 frames, name day_left"): the
-    // name given to the importer outlives the file's name.
-    static const std::string kHead = "mpr traversal manifest", kName = ", name ";
-    const size_t at = c.rfind(kName);
-    if (c.compare(0, kHead.size(), kHead) == 0 && at != std::string::npos &&
-        at + kName.size() < c.size()) {
-      t.name = c.substr(at + kName.size());
-    }
   }
   const std::string dir = internal::ParentDir(path);
   std::vector<std::string> where;

@@ -84,7 +84,7 @@ int64_t StripFrameIds(RouteMap* map, int64_t* kept) {
   }
   // Stage 0: prefix + the path below the segment's folder. Stage 1: where a prefix-less id
   // of a segment coincides with another id, every prefix-less id of that segment gets the
-  // segment's name. Ids still coinciding after that are kept.
+  // segment's name. Stage 2 below.
   std::vector<std::string> id(map->frames.size());
   for (size_t i = 0; i < map->frames.size(); ++i) id[i] = map->frames[i].id;
   for (const Held& h : held) id[h.frame] = h.prefix + h.rel;
@@ -102,6 +102,12 @@ int64_t StripFrameIds(RouteMap* map, int64_t* kept) {
     if (h.prefix.empty() && clashing.count(h.segment) > 0) {
       id[h.frame] = map->segments[h.segment].name + "/" + h.rel;
     }
+  }
+  // Stage 2: ids that still coincide take their frame index ("walk/0001.png#17"): unique
+  // unless another id is spelt so already, in which case the id is kept.
+  n = count();
+  for (const Held& h : held) {
+    if (n[id[h.frame]] > 1) id[h.frame] += "#" + std::to_string(h.frame);
   }
   n = count();
   int64_t changed = 0;

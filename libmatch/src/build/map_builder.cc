@@ -466,8 +466,8 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   prov.skipped_frames = sum.skipped_frames;
 
   // Frames and segments. Each traversal's segment name is its name, made unique: traversals
-  // of one name (a derived copy of a manifest keeps the name its first line gives) get "_2",
-  // "_3", .. in input order, so their frame ids stay apart.
+  // of one name (manifests of one file name in two folders) get "_2", "_3", .. in input
+  // order, so their frame ids stay apart (they used to clash).
   const bool prefix_ids = traversals.size() > 1;
   std::vector<std::string> segment_name(traversals.size());
   {
@@ -739,7 +739,7 @@ namespace {
 
 // What mapindex and mapcalibrate share: reads the map at `input` whole (its schema version into
 // *sum), refuses one without frames, lets `change` add its part, records it in the provenance
-// (`tool`, `config`, the input map and its SHA-256, as maptrim and mapmerge do) and writes the
+// (`tool`, `config`, the input map's file name and SHA-256) and writes the
 // map atomically to `output` ("" = back to `input`). *sum also gets the frame count and the
 // wall time.
 template <typename Summary>
@@ -760,7 +760,9 @@ Status RewriteMapFile(const std::string& input, const std::string& output, Summa
   prov.tool_version = MPR_VERSION;
   prov.created_utc = map::UtcNowIso8601();
   prov.config = std::move(config);
-  prov.inputs.push_back({"map", input, input_sha256});
+  // The file name only: a map stripped for shipping (maptrim --drop-sources) and then indexed
+  // or calibrated must not get the survey machine's folders back; the digest identifies it.
+  prov.inputs.push_back({"map", std::filesystem::path(input).filename().string(), input_sha256});
   route.provenance.push_back(std::move(prov));
   MPR_RETURN_IF_ERROR(map::WriteRouteMap(route, output.empty() ? input : output));
   sum->seconds = NowSeconds() - t0;

@@ -89,12 +89,15 @@ class NmeaSource : public FixSource {
     for (; *reported < w.size(); ++*reported) box_.Notice(name_ + ": " + w[*reported]);
   }
   void Run() {
-    // Dated by this device's clock until an RMC sentence gives the date, so a GGA-only
-    // receiver yields fixes (only their arrival times decide freshness); a live receiver's
-    // clock may step back (a restart), a replayed log's may not.
+    // A live receiver: dated by this machine's clock until an RMC sentence gives the date,
+    // so a GGA-only receiver yields fixes (only their arrival times decide freshness), and
+    // its clock may step back (a restart). A replayed log keeps the importer's rules (its
+    // own dates; a clock date would make its later, earlier-dated fixes "backwards").
     map::NmeaParserOptions po;
-    po.date = map::UtcNowIso8601().substr(0, 10);
-    po.live = !replay_;
+    if (!replay_) {
+      po.date = map::UtcNowIso8601().substr(0, 10);
+      po.live = true;
+    }
     map::NmeaParser parser(po);
     std::vector<map::GnssLogPoint> points;
     std::string pending;

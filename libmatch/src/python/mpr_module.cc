@@ -577,7 +577,9 @@ PYBIND11_MODULE(mpr, m) {
                     "is float32, q8, q4 (L2), binary (Hamming) or sparse (BoW)")
       .def_readonly("matcher_params", &PyMap::matcher_params,
                     "dict: weights, n_q, v_min, v_max, threshold, gnss_radius_m")
-      .def_readonly("provenance", &PyMap::provenance, "list of dicts, one per build or merge")
+      .def_readonly(
+          "provenance", &PyMap::provenance,
+          "list of dicts, one per build, merge or rewrite (maptrim, mapcalibrate, mapindex)")
       .def_readonly("vocabulary_fingerprint", &PyMap::vocabulary_fingerprint)
       .def("__repr__", [](const PyMap& p) {
         return "<mpr.RouteMap '" + p.path + "': " + std::to_string(p.num_frames) + " frames, " +

@@ -104,39 +104,57 @@ bool WithinFalseAlarms(const ThresholdMetrics& p, double max_false_alarm_rate) {
   return !std::isfinite(p.false_alarm_rate) || p.false_alarm_rate <= max_false_alarm_rate;
 }
 
-// `curve` is BuildCurve's of `outcomes`; both the steady-state ones (SteadyStateOutcomes).
+// `curve` is BuildCurve's of `steady` (SteadyStateOutcomes of `all`). The operating point is
+// chosen on the steady state, among thresholds that report some steady-state query; the
+// fitness is the metric over every query at that threshold, so every n_q of a sweep is
+// judged on the same queries (a sweep over the steady state alone would drop more of each
+// walk's start, the longer the window).
 double FitnessFromCurve(const std::vector<ThresholdMetrics>& curve,
-                        const std::vector<TuneOutcome>& outcomes, FitnessMetric metric,
-                        double target, double fixed_threshold, double max_false_alarm_rate) {
-  double best = 0.0;
+                        const std::vector<TuneOutcome>& steady, const std::vector<TuneOutcome>& all,
+                        FitnessMetric metric, double target, double fixed_threshold,
+                        double max_false_alarm_rate) {
+  if (metric == FitnessMetric::kF1AtThreshold) {
+    return EvaluateAtThreshold(all, fixed_threshold).f1;
+  }
+  if (metric == FitnessMetric::kAveragePrecision) return AveragePrecision(curve);
+  const ThresholdMetrics* best = nullptr;
+  for (const auto& p : curve) {
+    if (p.tp + p.fp == 0) continue;  // Reports nothing past the walks' starts.
+    switch (metric) {
+      case FitnessMetric::kF1:
+        if (best == nullptr || p.f1 > best->f1) best = &p;
+        break;
+      case FitnessMetric::kRecallAtPrecision:
+        if (p.precision >= target && (best == nullptr || p.recall > best->recall)) best = &p;
+        break;
+      case FitnessMetric::kPrecisionAtRecall:
+        if (p.recall >= target && (best == nullptr || p.precision > best->precision)) best = &p;
+        break;
+      case FitnessMetric::kInmapRecallAtPrecision:
+        if (p.precision >= target && std::isfinite(p.inmap_recall) &&
+            WithinFalseAlarms(p, max_false_alarm_rate) &&
+            (best == nullptr || p.inmap_recall > best->inmap_recall)) {
+          best = &p;
+        }
+        break;
+      default:
+        break;
+    }
+  }
+  if (best == nullptr) return 0.0;
+  const ThresholdMetrics m = &steady == &all ? *best : EvaluateAtThreshold(all, best->threshold);
   switch (metric) {
     case FitnessMetric::kF1:
-      for (const auto& p : curve) best = std::max(best, p.f1);
-      return best;
-    case FitnessMetric::kF1AtThreshold:
-      return EvaluateAtThreshold(outcomes, fixed_threshold).f1;
+      return m.f1;
     case FitnessMetric::kRecallAtPrecision:
-      for (const auto& p : curve) {
-        if (p.precision >= target) best = std::max(best, p.recall);
-      }
-      return best;
+      return m.recall;
     case FitnessMetric::kPrecisionAtRecall:
-      for (const auto& p : curve) {
-        if (p.recall >= target) best = std::max(best, p.precision);
-      }
-      return best;
-    case FitnessMetric::kAveragePrecision:
-      return AveragePrecision(curve);
+      return m.precision;
     case FitnessMetric::kInmapRecallAtPrecision:
-      for (const auto& p : curve) {
-        if (p.precision >= target && std::isfinite(p.inmap_recall) &&
-            WithinFalseAlarms(p, max_false_alarm_rate)) {
-          best = std::max(best, p.inmap_recall);
-        }
-      }
-      return best;
+      return std::isfinite(m.inmap_recall) ? m.inmap_recall : 0.0;
+    default:
+      return 0.0;
   }
-  return 0.0;
 }
 
 }  // namespace
@@ -722,12 +740,10 @@ double Fitness(const std::vector<TuneOutcome>& outcomes, FitnessMetric metric, d
                double fixed_threshold, double max_false_alarm_rate) {
   std::vector<TuneOutcome> storage;
   const std::vector<TuneOutcome>& steady = Steady(outcomes, &storage);
-  if (metric == FitnessMetric::kF1AtThreshold) {
-    return EvaluateAtThreshold(steady, fixed_threshold).f1;
-  }
   CurveScratch s;
-  BuildCurve(steady, &s);
-  return FitnessFromCurve(s.curve, steady, metric, target, fixed_threshold, max_false_alarm_rate);
+  if (metric != FitnessMetric::kF1AtThreshold) BuildCurve(steady, &s);
+  return FitnessFromCurve(s.curve, steady, outcomes, metric, target, fixed_threshold,
+                          max_false_alarm_rate);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -874,12 +890,10 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       }
       std::vector<TuneOutcome> storage;
       const std::vector<TuneOutcome>& steady = Steady(outcomes, &storage);
-      if (options.fitness == FitnessMetric::kF1AtThreshold) {
-        return EvaluateAtThreshold(steady, options.fitness_threshold).f1;
-      }
-      BuildCurve(steady, &scratch);
-      return FitnessFromCurve(scratch.curve, steady, options.fitness, options.fitness_target,
-                              options.fitness_threshold, options.max_false_alarm_rate);
+      if (options.fitness != FitnessMetric::kF1AtThreshold) BuildCurve(steady, &scratch);
+      return FitnessFromCurve(scratch.curve, steady, outcomes, options.fitness,
+                              options.fitness_target, options.fitness_threshold,
+                              options.max_false_alarm_rate);
     };
     const int64_t total = static_cast<int64_t>(go.restarts) * go.generations;
     GeneticProgress gp;
@@ -962,8 +976,9 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       const std::vector<TuneOutcome>& steady = Steady(*outcomes, &storage);
       CurveScratch s;
       BuildCurve(steady, &s);
-      p.fitness = FitnessFromCurve(s.curve, steady, options.fitness, options.fitness_target,
-                                   options.fitness_threshold, options.max_false_alarm_rate);
+      p.fitness =
+          FitnessFromCurve(s.curve, steady, *outcomes, options.fitness, options.fitness_target,
+                           options.fitness_threshold, options.max_false_alarm_rate);
       p.max_f1 = 0.0;
       for (const auto& m : s.curve) p.max_f1 = std::max(p.max_f1, m.f1);
       return Status::Ok();
@@ -1015,6 +1030,15 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
             n_q_min + (n_q_max - n_q_min) / options.n_q_step * options.n_q_step;
       }
     }
+    // A window longer than every training walk has no steady state to be judged on.
+    size_t longest = 0;
+    for (const auto& q : problem.queries) longest = std::max(longest, q.best.size());
+    if (static_cast<size_t>(n_q_min) > longest) {
+      return Status::InvalidArgument("tuning: n_q sweep from " + std::to_string(n_q_min) +
+                                     ": the longest training walk has " + std::to_string(longest) +
+                                     " queries");
+    }
+    n_q_max = static_cast<int>(std::min<size_t>(static_cast<size_t>(n_q_max), longest));
     for (int n = n_q_min; n <= n_q_max; n += options.n_q_step) {
       SweepPoint p;
       p.v_min = result.params.v_min;
@@ -1043,6 +1067,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     const ThresholdMetrics* best = nullptr;
     for (const auto& p : steady_curve) {
       if (!(p.threshold < 1.0)) continue;  // The matcher's t must be < 1.
+      if (p.tp + p.fp == 0) continue;      // Reports nothing past the walks' starts.
       if (options.threshold_objective == ThresholdObjective::kMaxF1) {
         if (best == nullptr || p.f1 > best->f1) best = &p;
       } else if (options.threshold_objective == ThresholdObjective::kRecallAtPrecision) {
@@ -1085,6 +1110,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     }
     result.threshold = best->threshold;
     result.chosen = EvaluateAtThreshold(outcomes, result.threshold);
+    result.chosen_steady_state = *best;
   } else {
     result.chosen = EvaluateAtThreshold(outcomes, result.threshold);
   }
@@ -1205,6 +1231,7 @@ nlohmann::json TuneResultToJson(const TuneResult& r) {
   for (const auto& p : r.pr_curve) curve.push_back(ThresholdMetricsToJson(p));
   j["pr_curve"] = curve;
   j["chosen"] = ThresholdMetricsToJson(r.chosen);
+  j["chosen_steady_state"] = ThresholdMetricsToJson(r.chosen_steady_state);
   j["average_precision"] = r.average_precision;
   j["seconds_sweeps"] = r.seconds_sweeps;
   return j;

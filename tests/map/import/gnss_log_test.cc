@@ -251,15 +251,18 @@ TEST_CASE("NmeaParser: a log skips a fix whose time steps back, a live stream ke
     int64_t line = 0;
     for (const std::string& s : gga) parser.FeedLine(s, &out, ++line);
     parser.Flush(&out);
+    // The same epoch again after a Flush (a live caller's quiet line): skipped either way.
+    parser.FeedLine(gga[3], &out, ++line);
+    parser.Flush(&out);
     if (!live) {
       // A log: 11:59:00 and 11:59:01 are not after 12:00:01.
       CHECK(out.size() == 2);
-      CHECK(parser.counts().backwards == 2);
+      CHECK(parser.counts().backwards == 3);
     } else {
       // A live receiver that restarted: the new times are kept (in order from there on).
       REQUIRE(out.size() == 4);
       CHECK(parser.counts().stepped_back == 1);
-      CHECK(parser.counts().backwards == 0);
+      CHECK(parser.counts().backwards == 1);
       CHECK(out[3].utc_unix_s - out[2].utc_unix_s == Approx(1.0));
       REQUIRE_FALSE(parser.warnings().empty());
       CHECK_THAT(parser.warnings().back(), Catch::Contains("UTC time stepped back from "

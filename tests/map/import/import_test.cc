@@ -94,14 +94,15 @@ TEST_CASE("Manifest round-trips every field", "[manifest]") {
   Result<Traversal> back = ReadManifest(path);
   REQUIRE(back.ok());
   CHECK(back->name == "walk");
-  // The name written in the first line is read back, whatever the file is called.
+  // The name in the first line is a label: a manifest is named by its file's stem.
   {
     Traversal named = *back;
     named.name = "day_left";
     REQUIRE(WriteManifest(named, dir.File("left.csv")).ok());
+    CHECK_THAT(ReadText(dir.File("left.csv")), Catch::Contains(", name day_left"));
     Result<Traversal> again = ReadManifest(dir.File("left.csv"));
     REQUIRE(again.ok());
-    CHECK(again->name == "day_left");
+    CHECK(again->name == "left");
   }
   CHECK_THAT(back->source, Catch::Contains("; derived: gnss laid along track x (seed 1)"));
   CHECK(DerivedNotes(*back).size() == 1);

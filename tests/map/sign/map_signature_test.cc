@@ -195,6 +195,23 @@ TEST_CASE("StripSourcePaths keeps names below the segment folder and every hash"
   CHECK(s.frame_ids == 0);  // "f0".. hold no path.
 }
 
+// A map of frames with these ids, in segments of these names and frame counts.
+static mpr::map::RouteMap MapOfIds(const std::vector<std::string>& ids,
+                                   const std::vector<std::pair<std::string, int64_t>>& segments) {
+  mpr::map::RouteMap m;
+  for (const std::string& id : ids) {
+    mpr::map::MapFrame f;
+    f.id = id;
+    m.frames.push_back(f);
+  }
+  int64_t first = 0;
+  for (const auto& [name, count] : segments) {
+    m.segments.push_back({name, first, count, ""});
+    first += count;
+  }
+  return m;
+}
+
 TEST_CASE("StripSourcePaths makes frame ids that hold survey paths relative, keeping them unique",
           "[sign]") {
   CHECK(mpr::map::FrameIdPathStart("/home/s/a.png") == 0);
@@ -203,16 +220,9 @@ TEST_CASE("StripSourcePaths makes frame ids that hold survey paths relative, kee
   CHECK(mpr::map::FrameIdPathStart("f0") == std::string::npos);
   // Two segments (ids behind a segment prefix, as mapbuild gives an absolute image list), one
   // frame with an id of its own.
-  mpr::map::RouteMap m;
-  const char* ids[] = {"walk1//home/s/w1/img/0.png", "walk1//home/s/w1/img/1.png", "kept-id",
-                       "walk2//data/w2/0.png", "walk2//data/w2/1.png"};
-  for (const char* id : ids) {
-    mpr::map::MapFrame f;
-    f.id = id;
-    m.frames.push_back(f);
-  }
-  m.segments.push_back({"walk1", 0, 3, ""});
-  m.segments.push_back({"walk2", 3, 2, ""});
+  mpr::map::RouteMap m = MapOfIds({"walk1//home/s/w1/img/0.png", "walk1//home/s/w1/img/1.png",
+                                   "kept-id", "walk2//data/w2/0.png", "walk2//data/w2/1.png"},
+                                  {{"walk1", 3}, {"walk2", 2}});
   const mpr::map::StripSummary s = mpr::map::StripSourcePaths(&m);
   CHECK(s.frame_ids == 4);
   CHECK(m.frames[0].id == "walk1/0.png");
@@ -221,56 +231,35 @@ TEST_CASE("StripSourcePaths makes frame ids that hold survey paths relative, kee
   CHECK(m.frames[3].id == "walk2/0.png");
   CHECK(m.frames[4].id == "walk2/1.png");
   CHECK(mpr::map::StripSourcePaths(&m).frame_ids == 0);  // Idempotent.
-  // Without prefixes the segments' file names coincide: the coinciding ones get their
+  // Without prefixes the segments' file names coincide: the coinciding segments' ids get the
   // segment's name, and no folder of the survey machine is kept ("home/alice/..." would be).
-  mpr::map::RouteMap c;
-  for (const char* id : {"/home/alice/w1/img/0.png", "/home/alice/w1/img/1.png",
-                         "/mnt/data/w2/img/0.png", "/mnt/data/w2/img/5.png"}) {
-    mpr::map::MapFrame f;
-    f.id = id;
-    c.frames.push_back(f);
-  }
-  c.segments.push_back({"walk1", 0, 2, ""});
-  c.segments.push_back({"walk2", 2, 2, ""});
+  mpr::map::RouteMap c = MapOfIds({"/home/alice/w1/img/0.png", "/home/alice/w1/img/1.png",
+                                   "/mnt/data/w2/img/0.png", "/mnt/data/w2/img/5.png"},
+                                  {{"walk1", 2}, {"walk2", 2}});
   CHECK(mpr::map::StripSourcePaths(&c).frame_ids == 4);
   CHECK(c.frames[0].id == "walk1/0.png");
   CHECK(c.frames[1].id == "walk1/1.png");  // The segment's ids keep one form.
   CHECK(c.frames[2].id == "walk2/0.png");
   CHECK(c.frames[3].id == "walk2/5.png");
   // An untouched id that a stripped one would repeat: the stripped segment gets the prefix.
-  mpr::map::RouteMap u;
-  for (const char* id : {"0.png", "1.png", "/abs/x/0.png", "/abs/x/2.png"}) {
-    mpr::map::MapFrame f;
-    f.id = id;
-    u.frames.push_back(f);
-  }
-  u.segments.push_back({"a", 0, 2, ""});
-  u.segments.push_back({"b", 2, 2, ""});
+  mpr::map::RouteMap u =
+      MapOfIds({"0.png", "1.png", "/abs/x/0.png", "/abs/x/2.png"}, {{"a", 2}, {"b", 2}});
   const mpr::map::StripSummary us = mpr::map::StripSourcePaths(&u);
   CHECK(us.frame_ids == 2);
   CHECK(us.frame_ids_kept == 0);
   CHECK(u.frames[2].id == "b/0.png");
   CHECK(u.frames[3].id == "b/2.png");
-  // One that even the segment's name cannot tell apart is kept, and counted.
-  mpr::map::RouteMap k;
-  for (const char* id : {"b/0.png", "/abs/x/0.png"}) {
-    mpr::map::MapFrame f;
-    f.id = id;
-    k.frames.push_back(f);
-  }
-  k.segments.push_back({"a", 0, 1, ""});
-  k.segments.push_back({"b", 1, 1, ""});
-  // "/abs/x/0.png" -> "0.png" is free: nothing coincides.
+  // A relative name that no other id holds needs no prefix.
+  mpr::map::RouteMap free = MapOfIds({"b/0.png", "/abs/x/0.png"}, {{"a", 1}, {"b", 1}});
+  CHECK(mpr::map::StripSourcePaths(&free).frame_ids == 1);
+  CHECK(free.frames[1].id == "0.png");
+  // One that even the segment's name cannot tell apart ("0.png" and "b/0.png" both taken)
+  // takes its frame index; kept only if that is taken too, and counted.
+  mpr::map::RouteMap k = MapOfIds({"0.png", "b/0.png", "/abs/x/0.png"}, {{"a", 2}, {"b", 1}});
   CHECK(mpr::map::StripSourcePaths(&k).frame_ids == 1);
-  CHECK(k.frames[1].id == "0.png");
-  mpr::map::RouteMap k2;
-  for (const char* id : {"0.png", "b/0.png", "/abs/x/0.png"}) {
-    mpr::map::MapFrame f;
-    f.id = id;
-    k2.frames.push_back(f);
-  }
-  k2.segments.push_back({"a", 0, 2, ""});
-  k2.segments.push_back({"b", 2, 1, ""});
+  CHECK(k.frames[2].id == "b/0.png#2");
+  mpr::map::RouteMap k2 =
+      MapOfIds({"0.png", "b/0.png", "/abs/x/0.png", "b/0.png#2"}, {{"a", 2}, {"b", 2}});
   const mpr::map::StripSummary ks = mpr::map::StripSourcePaths(&k2);
   CHECK(ks.frame_ids == 0);
   CHECK(ks.frame_ids_kept == 1);

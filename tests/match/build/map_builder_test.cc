@@ -83,15 +83,11 @@ TEST_CASE("mapbuild on real Gardens Point images writes a valid map", "[build]")
 TEST_CASE("traversals of one name become segments of distinct names", "[build]") {
   if (!test::HaveDataset("gardens_point/day_left.txt")) return;
   test::TempDir dir;
-  // Both manifests' first lines name the traversal "day_left" (as a derived copy keeps it).
-  const std::string a = GardensManifest(dir, "day_left", 4, "a.csv");
-  const std::string b = GardensManifest(dir, "day_right", 4, "b.csv");
-  for (const std::string& path : {a, b}) {
-    auto t = map::ReadManifest(path);
-    REQUIRE(t.ok());
-    t->name = "day_left";
-    REQUIRE(map::WriteManifest(*t, path).ok());
-  }
+  // Two manifests of one file name in two folders (a manifest is named by its file's stem).
+  fs::create_directories(dir.File("x"));
+  fs::create_directories(dir.File("y"));
+  const std::string a = GardensManifest(dir, "day_left", 4, "x/day_left.csv");
+  const std::string b = GardensManifest(dir, "day_right", 4, "y/day_left.csv");
   BuildOptions o = SmallOptions(a);
   o.traversals = {a, b, a};
   o.channels = {"gist/color"};

@@ -204,12 +204,16 @@ TEST_CASE("precision-recall curve: every point equals a brute-force threshold ev
   for (int k = 0; k <= 1000; ++k) {
     CHECK(EvaluateAtThreshold(*outcomes, k / 1000.0).f1 <= best_curve + 1e-12);
   }
-  // The fitness counts the queries past each walk's first n_q - 1 (SteadyStateOutcomes).
-  double best_steady = 0;
-  for (const auto& m : PrecisionRecallCurve(SteadyStateOutcomes(*outcomes))) {
-    best_steady = std::max(best_steady, m.f1);
+  // The fitness: F1 over every query at the threshold of the best F1 over the queries past
+  // each walk's first n_q - 1 (SteadyStateOutcomes), among thresholds reporting one of them.
+  const ThresholdMetrics* best_steady = nullptr;
+  const auto steady_curve = PrecisionRecallCurve(SteadyStateOutcomes(*outcomes));
+  for (const auto& m : steady_curve) {
+    if (m.tp + m.fp > 0 && (best_steady == nullptr || m.f1 > best_steady->f1)) best_steady = &m;
   }
-  CHECK(Fitness(*outcomes, FitnessMetric::kF1, 0.9, 0.16) == best_steady);
+  REQUIRE(best_steady != nullptr);
+  CHECK(Fitness(*outcomes, FitnessMetric::kF1, 0.9, 0.16) ==
+        EvaluateAtThreshold(*outcomes, best_steady->threshold).f1);
   const double ap = AveragePrecision(curve);
   CHECK(ap > 0);
   CHECK(ap <= 1);
@@ -277,9 +281,11 @@ TEST_CASE("the tuner chooses by the queries past each walk's first n_q - 1", "[t
   // 1, no false alarm); over the steady state it reports nothing, and every lower threshold
   // reports the off-route query (rate 1 / 41).
   CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.0) == 0.0);
-  CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.05) == Approx(10.0 / 10));
+  // Chosen on the steady state (below 0.8), counted over every query (12 of 12 in the map).
+  CHECK(Fitness(o, FitnessMetric::kInmapRecallAtPrecision, 0.9, 0.16, 0.05) == Approx(12.0 / 12));
   CHECK(Fitness(o, FitnessMetric::kRecallAtPrecision, 1.0, 0.16, 1.0) == 0.0);
-  CHECK(Fitness(o, FitnessMetric::kF1AtThreshold, 0.9, 0.95, 1.0) == 0.0);
+  // A fixed threshold chooses nothing: every query counts (the walk start: recall 2 / 12).
+  CHECK(Fitness(o, FitnessMetric::kF1AtThreshold, 0.9, 0.95, 1.0) == Approx(2.0 / 7));
   // Walks shorter than the window: every query counts.
   for (auto& t : o) t.full_window = false;
   CHECK(SteadyStateOutcomes(o).size() == o.size());
@@ -465,14 +471,10 @@ TEST_CASE("sweeps cover their ranges and the threshold follows the objective", "
   }
   double best_nq = 0;
   for (const auto& s : r->n_q_sweep) best_nq = std::max(best_nq, s.fitness);
-  // Default fitness = max F1 = threshold objective, both over the steady state (the chosen
-  // point's figures count every query).
-  {
-    auto chosen = ScoreWithCone(p, r->params, o.tolerance_frames);
-    REQUIRE(chosen.ok());
-    CHECK(EvaluateAtThreshold(SteadyStateOutcomes(*chosen), r->threshold).f1 == Approx(best_nq));
-    CHECK(r->chosen.f1 == Approx(EvaluateAtThreshold(*chosen, r->threshold).f1));
-  }
+  // Default fitness = max F1 = threshold objective: chosen on the steady state, counted over
+  // every query, as the chosen point is.
+  CHECK(r->chosen.f1 == Approx(best_nq));
+  CHECK(r->chosen_steady_state.threshold == r->threshold);
   CHECK(r->threshold >= 0);
   CHECK(r->threshold < 1);
   // A sequence window helps on this problem (isolated errors are outvoted).

@@ -87,7 +87,7 @@ struct NmeaCounts {
   int64_t void_fix = 0;        ///< Epochs with RMC status V or GGA fix quality 0: skipped.
   int64_t no_date = 0;         ///< Epochs before any date was known: skipped.
   int64_t backwards = 0;       ///< Epochs not later than the previous fix: skipped.
-  /// Live streams (NmeaParserOptions::live): epochs not later than the previous fix, kept.
+  /// Live streams (NmeaParserOptions::live): epochs earlier than the previous fix, kept.
   int64_t stepped_back = 0;
   int64_t fixes = 0;  ///< Fixes produced.
 
@@ -114,9 +114,10 @@ struct NmeaParserOptions {
   std::string date;     ///< "YYYY-MM-DD" before any RMC date arrives; empty = none.
   /// Keep the text of the first few skipped lines (reason and line number) in warnings().
   int max_warnings = 5;
-  /// A live receiver rather than a log: an epoch whose UTC time is not after the previous
-  /// fix's (the receiver restarted, or corrected a wrong clock) is kept, counted in
+  /// A live receiver rather than a log: an epoch whose UTC time is before the previous fix's
+  /// (the receiver restarted, or corrected a wrong clock) is kept, counted in
   /// NmeaCounts::stepped_back with a warning, where a log skips it (a log's times increase).
+  /// An epoch at the same time as the previous fix is skipped either way.
   bool live = false;
 
   Status Validate() const;

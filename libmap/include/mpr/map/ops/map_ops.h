@@ -292,11 +292,12 @@ struct StripSummary {
 /// gives ids like "/home/s/walk1/img/0001.png", or "walk1//home/..." behind a segment prefix;
 /// FrameIdPathStart) keeps its prefix and loses the folder its segment's such ids share, as the
 /// image names do; where that makes an id without a prefix coincide with another id, all such
-/// ids of its segment are prefixed with the segment's name ("walk2/0001.png"), and an id that
-/// would still coincide is kept (StripSummary::frame_ids_kept). Ids are unique within a map, not across maps: two
-/// stripped maps of one folder layout merge with `mapmerge --prefix-ids`. SHA-256 digests and
-/// everything else stay, so merges still recognise shards (a segment's source and its recorded
-/// origin change alike). Idempotent.
+/// ids of its segment are prefixed with the segment's name ("walk2/0001.png"); an id that still
+/// coincides (segments of one name) takes its frame index ("walk/0001.png#17"), and one that
+/// would coincide even then is kept (StripSummary::frame_ids_kept). Ids are unique within a map,
+/// not across maps: two stripped maps of one folder layout merge with `mapmerge --prefix-ids`.
+/// SHA-256 digests and everything else stay, so merges still recognise shards (a segment's source
+/// and its recorded origin change alike). Idempotent.
 StripSummary StripSourcePaths(RouteMap* map);
 
 /// Where a path of the survey machine starts in frame id `id`: 0 if the id is one

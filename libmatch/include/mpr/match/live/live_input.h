@@ -103,10 +103,10 @@ class FixSource {
 /// An NMEA 0183 stream read with the importer's parser (map::NmeaParser, gnss_log.h): a
 /// serial device, a pipe, "-" (standard input), or a recorded log. A regular file is replayed
 /// in real time by its fixes' UTC times (its first fix arrives at once), so a log recorded with
-/// a video plays along with it; a device or pipe is read as it comes, as a live receiver
-/// (NmeaParserOptions::live: a fix whose UTC time steps back is kept, with a notice). Until an
-/// RMC sentence gives the date, epochs are dated by this machine's clock, so a GGA-only
-/// receiver gives fixes too. Lines the parser skips
+/// a video plays along with it (with the importer's rules). A device or pipe is read as it
+/// comes, as a live receiver (NmeaParserOptions::live: a fix whose UTC time steps back is
+/// kept, with a notice; until an RMC sentence gives the date, epochs are dated by this
+/// machine's clock, so a GGA-only receiver gives fixes too). Lines the parser skips
 /// (bad checksum, garbage) are counted; the first few are reported as notices. The end of the
 /// stream is a notice (fixes then age out).
 Result<std::unique_ptr<FixSource>> OpenNmeaFixSource(const std::string& path);

@@ -279,9 +279,9 @@ class Matcher {
   /// Extracts the enabled channels' descriptors and matches (see file comment). Never throws.
   MatchResult Push(const QueryFrame& frame);
   /// Matches precomputed descriptors (replay, tuning): one per enabled channel, keyed by its
-  /// canonical name (descriptors of other channels are ignored; a key that is no canonical
-  /// channel name, e.g. misspelt, and a float element that is NaN or infinite give an error
-  /// result). `fix` invalid = no fix. Never throws.
+  /// name (aliases such as "ldb/ir" accepted; descriptors of other channels are ignored; a key
+  /// that names no channel, e.g. misspelt, and a float element that is NaN or infinite give an
+  /// error result). `fix` invalid = no fix. Never throws.
   MatchResult PushDescriptors(const std::map<std::string, Descriptor>& descriptors,
                               const map::GnssFix& fix = {});
   /// The descriptors Push would match, without matching (state unchanged). Keys are the enabled

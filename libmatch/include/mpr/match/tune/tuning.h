@@ -163,8 +163,11 @@ struct TuneOutcome {
 /// windows, weighed against nulls that allow higher confidences (or, under the paper's rule,
 /// normalised by fewer votes); chosen on them, a threshold could report walk starts and
 /// nothing after (a trial: n_q 15 at a confidence threshold of 0.9885 where no full window
-/// reaches 0.988). Every fitness, the sweeps' max_f1 and the threshold choice use these;
-/// the reported curve, AUC and the chosen point's figures count every query.
+/// reaches 0.988). Every fitness and the threshold choice choose their operating point on
+/// these (among thresholds that report one of them), and a fitness is then the metric over
+/// every query at that threshold, so all points of an n_q sweep are judged on the same
+/// queries; the sweeps' max_f1, the reported curve and its AUC: over these / every query.
+/// The n_q sweep stops at the longest training walk (a longer window has no steady state).
 std::vector<TuneOutcome> SteadyStateOutcomes(const std::vector<TuneOutcome>& outcomes);
 
 /// Counts and rates at one threshold (see the file comment for the definitions).
@@ -374,7 +377,11 @@ struct TuneResult {
   /// calibration_n_q_min.
   int n_q_sweep_capped = 0;
   std::vector<ThresholdMetrics> pr_curve;  ///< Of the final parameters on the training data.
-  ThresholdMetrics chosen;                 ///< The point picked (training data).
+  /// The point picked, over every training query (the figures mapmatch gives at it).
+  ThresholdMetrics chosen;
+  /// The same threshold over the steady state (SteadyStateOutcomes), where the threshold
+  /// objective's limits (precision, false alarms) hold; chosen may miss them by a walk start.
+  ThresholdMetrics chosen_steady_state;
   /// Of pr_curve, under the paper's recall (a wrong report is no miss): mapmatch's auc_pr, not
   /// the literature's AP (evaluation.h).
   double average_precision = 0.0;
