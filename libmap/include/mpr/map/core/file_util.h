@@ -59,10 +59,11 @@ bool SameFile(const std::string& a, const std::string& b);
 /// For bytes that begin a JPEG stream (FF D8): walks its marker segments (each length-prefixed;
 /// after a start of scan, the entropy-coded data to the next marker, with stuffed FF 00 bytes
 /// and restart markers skipped; stray bytes before a marker skipped, as libjpeg does) and returns
-/// OK once it reaches the end-of-image marker FF D9, whatever follows that. A stream that ends first, or a segment that runs past the end, is
-/// kCorrupt naming `name` and its size. Bytes that are not a JPEG stream: OK (the PNG
-/// and TIFF decoders report their own truncation). Needed because libjpeg only warns ("Premature
-/// end of JPEG file") and OpenCV then returns the image with its missing part filled in.
+/// OK once it reaches the end-of-image marker FF D9, whatever follows that. A stream that ends
+/// first, or a segment that runs past the end, is kCorrupt naming `name` and its size. Bytes that
+/// are not a JPEG stream: OK (the PNG and TIFF decoders report their own truncation). Needed
+/// because libjpeg only warns ("Premature end of JPEG file") and OpenCV then returns the image with
+/// its missing part filled in.
 Status CheckJpegComplete(const std::string& name, const void* data, size_t size);
 
 /// Current UTC time as ISO 8601 ("2026-12-13T22:58:54Z").

@@ -42,7 +42,7 @@ Status WriteMatchMatrixPlot(const std::string& path, const std::vector<QueryOutc
                             const MatrixPlotOptions& options = {});
 
 struct PrPlotOptions {
-  int width = 700;                                            ///< Image width, px, in [200, 8000].
+  int width = 700;   ///< Image width, px, in [200, 8000].
   int height = 600;  ///< Image height, px, in [200, 8000]; taller if the legend needs it.
   std::string title = "precision-recall over the threshold";  ///< AUC is appended.
 
