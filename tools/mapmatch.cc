@@ -162,13 +162,18 @@ std::string Fmt(double v, int decimals = 4) {
   return buf;
 }
 
+// Per-query results named *.csv are CSV, anything else JSON lines.
+bool IsCsvPath(const std::string& path) {
+  return path.size() >= 4 && path.compare(path.size() - 4, 4, ".csv") == 0;
+}
+
 // With ground truth each row also says whether the query is in the map, its outcome at the
 // threshold (OffRouteOutcomeName) and, for a report on an in-map query, how many frames it lies
 // from the nearest accepted one.
 int WriteResults(const std::string& path, const std::vector<mpr::match::MatchResult>& results,
                  const mpr::map::GroundTruth* gt = nullptr,
                  const mpr::match::Evaluation* eval = nullptr) {
-  const bool csv = path.size() >= 4 && path.compare(path.size() - 4, 4, ".csv") == 0;
+  const bool csv = IsCsvPath(path);
   const bool truth = gt != nullptr && eval != nullptr;
   std::string text;
   if (csv) {
@@ -382,7 +387,7 @@ int Run(const Args& a) {
     if (Status s = mpr::tools::CheckOutputs(outputs, inputs); !s.ok()) return mpr::tools::Fail(s);
   }
   // Live results stream as JSON lines (the batch CSV form is not written there).
-  if (live && a.output.size() >= 4 && a.output.compare(a.output.size() - 4, 4, ".csv") == 0) {
+  if (live && IsCsvPath(a.output)) {
     return mpr::tools::Fail("--output " + a.output +
                             ": live results are JSON lines; name the file *.jsonl");
   }

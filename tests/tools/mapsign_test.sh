@@ -114,13 +114,11 @@ with h5py.File(a) as fa, h5py.File(b) as fb:
     assert all(s.startswith("/") for s in src_a[:120]), src_a[:2]
     assert all(sa.endswith("/" + sb) and not sb.startswith("/") for sa, sb in zip(src_a, src_b)), src_b[:3]
     assert src_b[0] == "images-14500.png", src_b[0]
-    # Frame ids that held a survey path are relative too (the rest are kept as they were).
     ids_a, ids_b = dec(fa["frames/id"]), dec(fb["frames/id"])
-    assert not any("//" in i or i.startswith("/") for i in ids_b), ids_b[:3]
-    # An id that was the image's path is now its stripped name; any other id is unchanged.
-    held = [i for i in range(120) if ids_a[i].startswith("/")]
-    assert all(ids_b[i] == src_b[i] for i in held), [(ids_a[i], ids_b[i]) for i in held[:2]]
-    assert all(ids_b[i] == ids_a[i] for i in range(120) if i not in held)
+    # This map names its frames by relative ids (ids holding survey paths are stripped in
+    # mpr_map_sign_tests): stripping leaves them exactly as they were.
+    assert not any(i.startswith("/") or "//" in i for i in ids_a), ids_a[:2]
+    assert ids_b == ids_a[:120], ids_b[:3]
     # Hashes kept: the build's input digests are still there, paths now file names.
     def inputs(f):
         out = []

@@ -126,24 +126,12 @@ Status DeriveNightTraversal(const DerivedNightOptions& options, Traversal* t) {
   std::vector<std::string> paths(t->frames.size());
   for (size_t i = 0; i < t->frames.size(); ++i) {
     const TraversalFrame& f = t->frames[i];
-    // Read once and checked: a truncated JPEG would decode with its missing rows filled in.
-    auto bytes = ReadFileToString(f.color_path);
-    Status complete = bytes.ok()
-                          ? CheckJpegComplete(Quote(f.color_path), bytes->data(), bytes->size())
-                          : bytes.status();
-    if (!complete.ok()) {
+    auto read = internal::ReadImageChecked(f.color_path, cv::IMREAD_COLOR);
+    if (!read.ok()) {
       cleanup();
-      return complete.WithContext("frame " + Quote(f.id) + ": color image");
+      return read.status().WithContext("frame " + Quote(f.id) + ": color image");
     }
-    cv::Mat day;
-    try {
-      if (!bytes->empty()) {
-        day = cv::imdecode(cv::Mat(1, static_cast<int>(bytes->size()), CV_8U, bytes->data()),
-                           cv::IMREAD_COLOR);
-      }
-    } catch (const cv::Exception&) {
-      day.release();
-    }
+    const cv::Mat& day = *read;
     if (day.empty()) {
       cleanup();
       return Status::InvalidArgument("frame " + Quote(f.id) + ": color image " +

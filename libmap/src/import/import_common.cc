@@ -146,6 +146,17 @@ Result<std::vector<ListEntry>> ReadImageListOrFolder(const std::string& path) {
   return entries;
 }
 
+Result<cv::Mat> ReadImageChecked(const std::string& path, int flags) {
+  MPR_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
+  MPR_RETURN_IF_ERROR(CheckJpegComplete("'" + path + "'", bytes.data(), bytes.size()));
+  if (bytes.empty()) return cv::Mat();
+  try {
+    return cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, bytes.data()), flags);
+  } catch (const cv::Exception& e) {
+    return Status::InvalidArgument("'" + path + "' cannot be decoded: " + e.what());
+  }
+}
+
 Status CheckImage(const std::string& path, const std::string& kind, const std::string& where,
                   const LoadOptions& options) {
   if (!options.check_exists && !options.check_images && !options.decode_images) {
@@ -172,21 +183,16 @@ Status CheckImage(const std::string& path, const std::string& kind, const std::s
                                    "' cannot be read: no image decoder recognises its content");
   }
   if (options.decode_images) {
-    auto bytes = ReadFileToString(path);
-    if (!bytes.ok()) return bytes.status().WithContext(where);
-    // libjpeg only warns on a truncated JPEG, and OpenCV fills in the missing rows.
-    if (Status s = CheckJpegComplete("'" + path + "'", bytes->data(), bytes->size()); !s.ok()) {
-      return Status::InvalidArgument(where + ": " + kind + " image " + s.message());
+    auto read = ReadImageChecked(
+        path, kind == "depth" ? cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR : cv::IMREAD_COLOR);
+    if (!read.ok()) {
+      const StatusCode c = read.status().code();
+      if (c == StatusCode::kNotFound || c == StatusCode::kIoError) {
+        return read.status().WithContext(where);
+      }
+      return Status::InvalidArgument(where + ": " + kind + " image " + read.status().message());
     }
-    cv::Mat img;
-    try {
-      const cv::Mat buffer(1, static_cast<int>(bytes->size()), CV_8U, bytes->data());
-      img = cv::imdecode(
-          buffer, kind == "depth" ? cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR : cv::IMREAD_COLOR);
-    } catch (const cv::Exception& e) {
-      return Status::InvalidArgument(where + ": " + kind + " image '" + path +
-                                     "' cannot be decoded: " + e.what());
-    }
+    const cv::Mat& img = *read;
     if (img.empty()) {
       return Status::InvalidArgument(where + ": " + kind + " image '" + path +
                                      "' cannot be decoded (truncated or corrupt)");

@@ -4,9 +4,11 @@
 #include <string>
 #include <vector>
 
-#include "mpr/map/import/import.h"
+#include <opencv2/core.hpp>
+
 #include "mpr/map/core/status.h"
 #include "mpr/map/core/traversal.h"
+#include "mpr/map/import/import.h"
 
 namespace mpr::map::internal {
 
@@ -41,6 +43,12 @@ struct ListEntry {
 /// Reads a list file (paths relative to its folder, '#' comments, blank lines skipped) or a
 /// folder of images. `where` for errors is the list path. Error when the list is empty.
 Result<std::vector<ListEntry>> ReadImageListOrFolder(const std::string& path);
+
+/// Reads an image file once and decodes those bytes (cv::imdecode with `flags`), refusing a
+/// truncated JPEG (CheckJpegComplete: libjpeg only warns, and OpenCV fills in the missing
+/// rows). Errors: the file's read error; kCorrupt "'<path>': truncated JPEG: ..."; a decoder
+/// exception "'<path>' cannot be decoded: ...". An empty Mat: no decoder could decode it.
+Result<cv::Mat> ReadImageChecked(const std::string& path, int flags);
 
 /// Checks one image: exists, is a regular file, and (check_images) OpenCV has a decoder for
 /// its content; (decode_images) decodes fully. `kind` is "color"/"depth"/"infrared".

@@ -27,18 +27,15 @@ bool Is8Bit(const cv::Mat& m) { return m.depth() == CV_8U; }
 Result<cv::Mat> LoadImage(const std::string& path, Modality modality) {
   // Read once: a truncated JPEG is refused here (libjpeg would only warn and OpenCV fill in
   // the missing rows), then decoded from the same bytes.
-  std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in.good()) return Status::NotFound(path + ": cannot open image file");
-  const std::streamoff size = in.tellg();
-  std::vector<unsigned char> bytes(size > 0 ? static_cast<size_t>(size) : 0);
-  in.seekg(0);
-  if (size < 0 || !in.read(reinterpret_cast<char*>(bytes.data()), size)) {
-    return Status::IoError(path + ": cannot read image file");
-  }
-  MPR_RETURN_IF_ERROR(map::CheckJpegComplete(path, bytes.data(), bytes.size()));
+  auto bytes = map::ReadFileToString(path);
+  if (!bytes.ok()) return bytes.status();
+  MPR_RETURN_IF_ERROR(map::CheckJpegComplete(path, bytes->data(), bytes->size()));
   cv::Mat raw;
   try {
-    if (!bytes.empty()) raw = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+    if (!bytes->empty()) {
+      raw = cv::imdecode(cv::Mat(1, static_cast<int>(bytes->size()), CV_8U, bytes->data()),
+                         cv::IMREAD_UNCHANGED);
+    }
   } catch (const cv::Exception& e) {
     return Status::IoError(path + ": cannot decode image: " + e.what());
   }
