@@ -127,7 +127,22 @@ MapSummary SummarizeMap(const RouteMap& map) {
         last = f.segment;
       }
     }
-    s.calibration_current = CalibrationIsCurrent(map.calibration, s.positioned_segments);
+    std::vector<double> e, n;
+    std::vector<int32_t> seg;
+    e.reserve(map.frames.size());
+    n.reserve(map.frames.size());
+    seg.reserve(map.frames.size());
+    for (const MapFrame& f : map.frames) {
+      e.push_back(f.easting_m);
+      n.push_back(f.northing_m);
+      seg.push_back(f.segment);
+    }
+    const double radius =
+        map.calibration.empty() ? kSamePlaceRadiusM : SampleRevisitRadiusM(map.calibration);
+    s.revisited_frames = FindSegmentRevisits(e, n, seg, radius).num_revisited_frames();
+    s.calibration_same_place_loops = map.calibration.same_place_loops;
+    s.calibration_current =
+        CalibrationIsCurrent(map.calibration, s.positioned_segments, s.revisited_frames > 0);
   }
   {
     const CalibrationData& c = map.calibration;
@@ -269,6 +284,7 @@ nlohmann::json MapSummary::ToJson() const {
                     {"source", seg.source}});
   }
   j["segments"] = segs;
+  j["revisited_frames"] = revisited_frames;
   nlohmann::json chans = nlohmann::json::array();
   for (const ChannelSummary& c : channels) {
     chans.push_back({{"name", c.name},
@@ -301,6 +317,7 @@ nlohmann::json MapSummary::ToJson() const {
                         {"exclusion", calibration_exclusion},
                         {"current", calibration_current},
                         {"same_place_radius_m", NumOrNull(calibration_same_place_radius_m)},
+                        {"same_place_loops", calibration_same_place_loops},
                         {"with_candidates", calibration_with_candidates},
                         {"serves_stored_n_q", calibration_serves_n_q},
                         {"full_windows", calibration_full_windows},
@@ -364,6 +381,11 @@ std::string MapSummary::ToText() const {
     o << "UTM zone:       none\n";
   }
   o << "segments:       " << segments.size() << "\n";
+  if (revisited_frames > 0) {
+    o << "revisits:       " << revisited_frames
+      << " frames whose place their own segment shows again (a loop or an out-and-back walk, "
+         "by GNSS position: one place to the calibrated decision)\n";
+  }
   for (size_t i = 0; i < segments.size(); ++i) {
     const Segment& s = segments[i];
     o << "  [" << i << "] " << s.name << ": frames " << s.first_frame << ".."
@@ -399,8 +421,11 @@ std::string MapSummary::ToText() const {
               : "")
       << (calibration_current ? ""
           : calibration_exclusion == "frame"
-              ? " (drawn without the same-place rule on a map whose segments may show one "
-                "place twice: not used by the matcher, run mapcalibrate)"
+              ? (revisited_frames > 0
+                     ? " (drawn without joining the places this map's segments show twice "
+                       "within themselves: not used by the matcher, run mapcalibrate)"
+                     : " (drawn without the same-place rule on a map whose segments may show "
+                       "one place twice: not used by the matcher, run mapcalibrate)")
               : " (outdated sampling, not used by the matcher: run mapcalibrate)")
       << "\n";
     o << "                " << calibration_with_candidates << " with candidates, ";

@@ -537,6 +537,15 @@ Status ReadCalibration(const h5::Group& root, int64_t frames, RouteMap* map) {
     }
     c.same_place_radius_m = radius;
   }
+  c.same_place_loops = false;
+  if (g.HasAttribute("same_place_loops")) {  // Schema >= 1.5: revisits within a segment too.
+    MPR_ASSIGN_OR_RETURN(int32_t loops, g.ReadInt32Attribute("same_place_loops"));
+    if (loops != 0 && loops != 1) {
+      return Status::Corrupt(g.Where("same_place_loops") + " = " + std::to_string(loops) +
+                             " must be 0 or 1");
+    }
+    c.same_place_loops = loops == 1;
+  }
   MPR_ASSIGN_OR_RETURN(c.walk_length, g.ReadInt32Attribute("walk_length"));
   MPR_ASSIGN_OR_RETURN(c.exclusion_radius_frames, g.ReadInt64Attribute("exclusion_radius_frames"));
   MPR_ASSIGN_OR_RETURN(c.rival_radius_frames, g.ReadInt64Attribute("rival_radius_frames"));

@@ -493,6 +493,11 @@ Status ValidateCalibration(const RouteMap& map) {
                              " must be finite and >= 0");
     }
   }
+  if (c.same_place_loops && !c.same_place_radius_m.has_value()) {
+    return Status::Corrupt(
+        "calibration: same_place_loops is given without same_place_radius_m (revisits within a "
+        "segment are part of the same-place rule)");
+  }
   if (c.walk_length < 1 || c.exclusion_radius_frames < 0 || c.rival_radius_frames < 0 ||
       c.max_pseudo_queries < 1) {
     return Status::Corrupt("calibration: walk_length " + std::to_string(c.walk_length) +

@@ -210,6 +210,9 @@ Status WriteCalibration(const CalibrationData& c, h5::Group& root) {
   if (c.same_place_radius_m) {
     MPR_RETURN_IF_ERROR(g.WriteAttribute("same_place_radius_m", *c.same_place_radius_m));
   }
+  if (c.same_place_loops) {
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("same_place_loops", int32_t{1}));
+  }
   MPR_RETURN_IF_ERROR(g.WriteAttribute("walk_length", c.walk_length));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("exclusion_radius_frames", c.exclusion_radius_frames));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("rival_radius_frames", c.rival_radius_frames));

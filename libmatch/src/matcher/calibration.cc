@@ -46,16 +46,7 @@ std::vector<int64_t> Outside(const MapView& view, const std::vector<int64_t>* fr
 // Half the longer step from frame j to its positioned neighbours in its own segment, capped
 // at `cap` (0 when it has none).
 double HalfStep(const MapView& view, int64_t j, double cap) {
-  const std::vector<double>& e = view.easting_m();
-  const std::vector<double>& n = view.northing_m();
-  double step = 0.0;
-  for (int64_t k : {j - 1, j + 1}) {
-    if (k < 0 || k >= view.num_frames() || view.SegmentOf(k) != view.SegmentOf(j)) continue;
-    const double d = std::hypot(e[static_cast<size_t>(k)] - e[static_cast<size_t>(j)],
-                                n[static_cast<size_t>(k)] - n[static_cast<size_t>(j)]);
-    if (std::isfinite(d)) step = std::max(step, d);
-  }
-  return std::min(0.5 * step, cap);
+  return map::HalfStepM(view.easting_m(), view.northing_m(), view.frame_segments(), j, cap);
 }
 
 }  // namespace
@@ -63,25 +54,34 @@ double HalfStep(const MapView& view, int64_t j, double cap) {
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m) {
   std::vector<int64_t> out;
-  if (!(radius_m > 0) || view.num_positioned_segments() < 2 || segment < 0 ||
+  if (!(radius_m > 0) || view.num_positioned_frames() < 2 || segment < 0 ||
       static_cast<size_t>(segment) >= view.segments().size()) {
     return out;
   }
   const int64_t first = view.segment_starts()[static_cast<size_t>(segment)];
   const int64_t end = first + view.segments()[static_cast<size_t>(segment)].frame_count;
-  const std::vector<double>& e = view.easting_m();
-  const std::vector<double>& n = view.northing_m();
-  const double cap = 10.0 * radius_m;
-  const double reach = std::min(view.max_half_step_m(), cap);  // Of any frame g.
-  for (int64_t j = std::max(lo, first); j <= std::min(hi, end - 1); ++j) {
-    const size_t k = static_cast<size_t>(j);
-    if (!std::isfinite(e[k]) || !std::isfinite(n[k])) continue;
-    const double hj = HalfStep(view, j, cap);
-    for (int64_t g : view.FramesWithin(e[k], n[k], radius_m + std::max(hj, reach))) {
-      if (view.SegmentOf(g) == segment) continue;
-      const size_t m = static_cast<size_t>(g);
-      const double d = std::hypot(e[m] - e[k], n[m] - n[k]);
-      if (d <= radius_m + std::max(hj, HalfStep(view, g, cap))) out.push_back(g);
+  lo = std::max(lo, first);
+  hi = std::min(hi, end - 1);
+  // The places the segment itself shows again (a loop, an out-and-back walk).
+  const std::shared_ptr<const map::SegmentRevisits> revisits = view.Revisits(radius_m);
+  if (!revisits->empty()) {
+    for (int64_t j = lo; j <= hi; ++j) revisits->AppendPartners(j, &out);
+  }
+  if (view.num_positioned_segments() >= 2) {
+    const std::vector<double>& e = view.easting_m();
+    const std::vector<double>& n = view.northing_m();
+    const double cap = 10.0 * radius_m;
+    const double reach = std::min(view.max_half_step_m(), cap);  // Of any frame g.
+    for (int64_t j = lo; j <= hi; ++j) {
+      const size_t k = static_cast<size_t>(j);
+      if (!std::isfinite(e[k]) || !std::isfinite(n[k])) continue;
+      const double hj = HalfStep(view, j, cap);
+      for (int64_t g : view.FramesWithin(e[k], n[k], radius_m + std::max(hj, reach))) {
+        if (view.SegmentOf(g) == segment) continue;
+        const size_t m = static_cast<size_t>(g);
+        const double d = std::hypot(e[m] - e[k], n[m] - n[k]);
+        if (d <= radius_m + std::max(hj, HalfStep(view, g, cap))) out.push_back(g);
+      }
     }
   }
   std::sort(out.begin(), out.end());
@@ -598,6 +598,7 @@ map::CalibrationData ToCalibrationData(const Calibration& c) {
   d.max_pseudo_queries = c.options.max_pseudo_queries;
   d.exclusion = "frame";
   d.same_place_radius_m = c.options.same_place_radius_m;
+  d.same_place_loops = true;  // SamePlaceFrames joins revisits within a segment too.
   d.frame = c.frame;
   d.walk_start = c.walk_start;
   for (const ChannelCalibration& cc : c.channels)

@@ -8,6 +8,7 @@
 
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/match/descriptors/distance.h"
 #include "mpr/match/descriptors/orb_bow.h"
@@ -477,8 +478,13 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
   // A sample drawn with whole-walk exclusion (schema 1.1 and 1.2) is not the null distribution
   // of today's decision, nor is one drawn by frames alone (schema 1.3) on a map whose segments
   // may show one place twice: the matcher draws its own (mapcalibrate stores one).
+  // Revisits within a segment at the default radius (made now, so that matching never waits
+  // for them) and at the stored sample's, which decides whether the sample is current.
+  view->Revisits(map::kSamePlaceRadiusM);
   if (!m.calibration.empty() &&
-      map::CalibrationIsCurrent(m.calibration, view->num_positioned_segments_)) {
+      map::CalibrationIsCurrent(
+          m.calibration, view->num_positioned_segments_,
+          !view->Revisits(map::SampleRevisitRadiusM(m.calibration))->empty())) {
     view->calibration_ = std::make_shared<const Calibration>(FromCalibrationData(m.calibration));
   }
   return std::shared_ptr<const MapView>(std::move(view));
@@ -512,9 +518,26 @@ Result<std::vector<int64_t>> MapView::FramesNear(const map::GnssFix& fix, double
   if (num_positioned_ == 0) {
     return Status::InvalidArgument("GNSS gate: " + source_ + " has no frame with a GNSS fix");
   }
+  if (std::fabs(fix.lat_deg) > 90.0 || std::fabs(fix.lon_deg) > 180.0) {
+    return Status::InvalidArgument("GNSS gate: the fix " + map::Num(fix.lat_deg) + ", " +
+                                   map::Num(fix.lon_deg) + " is not a WGS84 position");
+  }
   auto p = map::ToUtm(fix.lat_deg, fix.lon_deg, map_.utm_zone, map_.utm_north);
-  if (!p.ok()) return p.status().WithContext("GNSS gate");
+  // A valid fix that the map's zone cannot hold lies thousands of kilometres from every frame
+  // (a GNSS glitch such as 0, 0, or another continent): no frame is near it.
+  if (!p.ok()) return std::vector<int64_t>{};
   return map_.grid.FramesWithin(easting_m_, northing_m_, p->easting_m, p->northing_m, radius_m);
+}
+
+std::shared_ptr<const map::SegmentRevisits> MapView::Revisits(double radius_m) const {
+  std::lock_guard<std::mutex> lock(revisits_mutex_);
+  for (const auto& [r, table] : revisits_) {
+    if (r == radius_m) return table;
+  }
+  auto table = std::make_shared<const map::SegmentRevisits>(
+      map::FindSegmentRevisits(easting_m_, northing_m_, segment_, radius_m));
+  revisits_.emplace_back(radius_m, table);
+  return table;
 }
 
 std::vector<int64_t> MapView::FramesWithin(double easting_m, double northing_m,

@@ -629,6 +629,9 @@ Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
   if (options.gnss_accuracy_sigma > 0 && std::isfinite(fix.accuracy_m) && fix.accuracy_m > 0) {
     radius = std::max(radius, options.gnss_accuracy_sigma * fix.accuracy_m);
   }
+  // No gate is wider than the Earth: a receiver's absurd accuracy figure (or an overflow of
+  // sigma x accuracy) gates onto the whole map rather than failing the query.
+  radius = std::min(radius, 2.0e7);
   auto g = view->FramesNear(fix, radius);
   if (!g.ok()) return g.status().WithContext("query " + Quote(r->query_id));
   *gate = std::move(g).value();

@@ -939,15 +939,140 @@ TEST_CASE("a sample drawn by frames alone is used only where no place can be sho
     m->calibration = ToCalibrationData(*cal);
     CHECK(m->calibration.exclusion == "frame");
     CHECK(m->calibration.same_place_radius_m == 20.0);
-    CHECK(View(*m)->calibration() != nullptr);   // Current: taken as stored.
+    CHECK(View(*m)->calibration() != nullptr);  // Current: taken as stored.
+    CHECK(m->calibration.same_place_loops);
     m->calibration.same_place_radius_m.reset();  // As schema 1.3 wrote it.
+    m->calibration.same_place_loops = false;
   }
   auto v1 = View(single);
   REQUIRE(v1->calibration() != nullptr);  // One positioned segment: both rules agree.
   CHECK(v1->calibration()->options.same_place_radius_m == 0.0);
   CHECK(View(twice_map)->calibration() == nullptr);  // Drawn again by the matcher.
-  CHECK(map::CalibrationIsCurrent(single.calibration, 1));
-  CHECK_FALSE(map::CalibrationIsCurrent(twice_map.calibration, 2));
+  CHECK(map::CalibrationIsCurrent(single.calibration, 1, false));
+  CHECK_FALSE(map::CalibrationIsCurrent(single.calibration, 1, true));  // A loop in it.
+  CHECK_FALSE(map::CalibrationIsCurrent(twice_map.calibration, 2, false));
+}
+
+namespace {
+
+// A circuit walked as one segment: frames 0..59 north along a street 3 m apart, 60..119 south
+// along a parallel street 30 m east (other places), 120..179 north along the first street
+// again, 1 m east of the first pass, with the first pass's descriptors (the same places
+// seen again).
+map::RouteMap Circuit(std::mt19937_64& rng) {
+  testing::SyntheticMapOptions o;
+  o.segment_sizes = {120};
+  o.l2_dimension = 16;
+  o.hamming_bytes = 8;
+  o.words = 60;
+  o.min_words = 3;
+  o.offset_m = [](int, int64_t k, int64_t) {
+    return k < 60 ? std::pair{0.0, 3.0 * k} : std::pair{30.0, 177.0 - 3.0 * (k - 60)};
+  };
+  const map::RouteMap two_streets = testing::SyntheticMap(rng, o);
+  map::TrimOptions t;
+  t.frames = map::FrameRange{0, 60};
+  auto first = map::TrimMap(two_streets, t);
+  REQUIRE(first.ok());
+  map::MergeOptions mo;
+  mo.id_prefixes = {"lap/", "again/"};
+  mo.join_shards = false;
+  auto merged = map::MergeMaps({&two_streets, &*first}, mo);
+  REQUIRE(merged.ok());
+  map::RouteMap m = std::move(merged).value();
+  for (map::MapFrame& f : m.frames) {
+    if (f.segment == 1) f.easting_m += 1.0;
+    f.segment = 0;
+  }
+  m.segments.resize(1);
+  m.segments[0].frame_count = static_cast<int64_t>(m.frames.size());
+  m.grid = {};
+  m.calibration = {};
+  return m;
+}
+
+}  // namespace
+
+TEST_CASE("a place a walk shows twice within one segment is one place", "[calibration]") {
+  std::mt19937_64 rng(31);
+  const map::RouteMap circuit = Circuit(rng);
+  REQUIRE(circuit.frames.size() == 180);
+  auto view = View(circuit);
+  REQUIRE(view->segments().size() == 1);
+  // The second pass is the first pass's revisit, frame for frame; besides, the other street's
+  // last frame (30 m from the start, but a 29 m step from the next frame, which widens its
+  // place by half of it) shows the start's place.
+  const auto revisits = view->Revisits(20.0);
+  CHECK(revisits->num_revisited_frames() == 122);
+  for (int64_t j : {0, 30, 59}) {
+    const std::vector<int64_t> same = SamePlaceFrames(*view, 0, j, j, 20.0);
+    CHECK(std::find(same.begin(), same.end(), j + 120) != same.end());
+    for (int64_t g : same) CHECK((g >= 120 || (j == 0 && g == 119)));
+    CHECK(SamePlaceFrames(*view, 0, j, j, 0.0).empty());  // Frames alone.
+  }
+  // The null: with the rule no pseudo-query of one pass finds its own place in the other;
+  // by frames alone (nearly) all of them do.
+  CalibrationOptions with, without;
+  without.same_place_radius_m = 0.0;
+  auto cal_with = ComputeCalibration(*view, kChannels, with);
+  auto cal_without = ComputeCalibration(*view, kChannels, without);
+  REQUIRE(cal_with.ok());
+  REQUIRE(cal_without.ok());
+  auto place = [](int64_t j) { return j >= 120 ? j - 120 : j; };  // -1 for the other street.
+  for (size_t c = 0; c < kChannels.size(); ++c) {
+    size_t own_with = 0, own_without = 0, counted = 0;
+    for (size_t k = 0; k < cal_with->frame.size(); ++k) {
+      const int64_t p = cal_with->frame[k];
+      if (p >= 60 && p < 120) continue;  // The other street is shown once.
+      const int64_t b1 = cal_with->channels[c].best[k], b0 = cal_without->channels[c].best[k];
+      if (b0 == kNoMatch || b1 == kNoMatch) continue;
+      ++counted;
+      const bool second_street0 = b0 >= 60 && b0 < 120, second_street1 = b1 >= 60 && b1 < 120;
+      own_without += !second_street0 && std::abs(place(b0) - place(p)) <= 20 ? 1 : 0;
+      own_with += !second_street1 && std::abs(place(b1) - place(p)) <= 20 ? 1 : 0;
+    }
+    INFO(kChannels[c]);
+    CHECK(counted > 60);
+    CHECK(own_without >= counted * 9 / 10);
+    CHECK(own_with == 0);
+  }
+  // End to end: a walk along the first pass is reported on the circuit as on a map of the
+  // first pass alone, and by frames alone (each place its own rival) not at all.
+  map::TrimOptions t;
+  t.frames = map::FrameRange{0, 120};
+  auto once = map::TrimMap(circuit, t);
+  REQUIRE(once.ok());
+  once->calibration = {};
+  MatcherOptions mo = DescriptorOptions();
+  mo.gnss_gating = false;
+  auto count_reports = [&](const std::shared_ptr<const MapView>& v, double radius) {
+    MatcherOptions o2 = mo;
+    o2.calibration.same_place_radius_m = radius;
+    auto matcher = Matcher::Create(v, o2);
+    REQUIRE(matcher.ok());
+    int reported = 0;
+    for (int64_t j = 0; j < 60; ++j) {
+      const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(circuit, j));
+      if (r.status == MatchStatus::kMatched) {
+        ++reported;
+        CHECK(std::abs(place(r.frame_index) - j) <= 5);
+      }
+    }
+    return reported;
+  };
+  const int once_reports = count_reports(View(*once), 20.0);
+  CHECK(once_reports >= 40);
+  CHECK(count_reports(view, 20.0) >= once_reports - 5);
+  CHECK(count_reports(view, 0.0) == 0);
+  // A stored sample that did not join the revisits (schema 1.4) is not used on this map; one
+  // that did is.
+  map::RouteMap stored = circuit;
+  stored.calibration = ToCalibrationData(*cal_with);
+  CHECK(stored.calibration.same_place_loops);
+  CHECK(View(stored)->calibration() != nullptr);
+  stored.calibration.same_place_loops = false;
+  CHECK(View(stored)->calibration() == nullptr);
+  CHECK_FALSE(map::CalibrationIsCurrent(stored.calibration, 1, true));
 }
 
 TEST_CASE("the bar of a threshold decides exactly as the conformal rank does", "[calibration]") {

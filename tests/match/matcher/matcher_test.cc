@@ -286,6 +286,38 @@ TEST_CASE("a gated query's answer lies in its gate, whatever earlier votes say",
   CHECK(ungated->PushDescriptors(DescriptorsOf(copy, 20)).best_frame > 100);
 }
 
+TEST_CASE("a fix the map's zone cannot hold, or an absurd accuracy, is a gate, not an error",
+          "[matcher]") {
+  std::mt19937_64 rng(6);
+  const map::RouteMap m = SyntheticMap(rng, {60}, 5.0);
+  auto view = View(m);
+  MatcherOptions o = DescriptorOnly();
+  auto matcher = Matcher::Create(view, o);
+  REQUIRE(matcher.ok());
+  // A receiver glitch at 0, 0 and a fix on the far side of the Earth: no frame near them.
+  for (const auto& [lat, lon] :
+       {std::pair{0.0, 0.0}, std::pair{-m.frames[0].fix.lat_deg, m.frames[0].fix.lon_deg + 180}}) {
+    map::GnssFix far;
+    far.lat_deg = lat;
+    far.lon_deg = lon > 180 ? lon - 360 : lon;
+    REQUIRE(far.valid());
+    const MatchResult r = matcher->PushDescriptors(DescriptorsOf(m, 5), far);
+    INFO(r.error.ToString());
+    CHECK(r.status == MatchStatus::kNoCandidates);
+    CHECK(r.num_candidates == 0);
+  }
+  // An accuracy so large that sigma x accuracy overflows: the whole map is the gate.
+  o.gnss_accuracy_sigma = 2.0;
+  auto widening = Matcher::Create(view, o);
+  REQUIRE(widening.ok());
+  map::GnssFix huge = m.frames[5].fix;
+  huge.accuracy_m = 1e308;
+  const MatchResult r = widening->PushDescriptors(DescriptorsOf(m, 5), huge);
+  INFO(r.error.ToString());
+  CHECK(r.status != MatchStatus::kError);
+  CHECK(r.num_candidates == 60);
+}
+
 TEST_CASE("an empty gate abstains, is recorded in the window, never votes for frame 0",
           "[matcher]") {
   std::mt19937_64 rng(5);

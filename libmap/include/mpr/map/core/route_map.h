@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mpr/map/core/grid_index.h"
+#include "mpr/map/core/revisits.h"
 #include "mpr/map/core/traversal.h"
 
 namespace mpr::map {
@@ -22,8 +23,9 @@ namespace mpr::map {
 /// Schema version this library writes. Readers refuse a newer major and upgrade older ones.
 inline constexpr int kSchemaVersionMajor = 1;
 /// 1.1 adds the optional /calibration and /networks; 1.2 quantised l2 channels and the
-/// optional /ann (ungated search indices).
-inline constexpr int kSchemaVersionMinor = 4;
+/// optional /ann (ungated search indices); 1.3-1.5 the calibration's sampling marks
+/// (CalibrationData).
+inline constexpr int kSchemaVersionMinor = 5;
 
 /// One database frame.
 struct MapFrame {
@@ -171,6 +173,11 @@ struct CalibrationData {
   /// the matcher uses only on a map with fewer than two positioned segments, where both rules
   /// give the same sample. An attribute of its own, so that a 1.3 reader still loads the map.
   std::optional<double> same_place_radius_m;
+  /// Schema >= 1.5, with same_place_radius_m: the rule also joined the places a walk shows
+  /// twice within one segment (a loop, an out-and-back route: FindSegmentRevisits in
+  /// core/revisits.h). A sample without it is current only on a map without such revisits,
+  /// where both rules give the same sample.
+  bool same_place_loops = false;
   int32_t walk_length = 0;              ///< Frames per pseudo walk, >= 1.
   int64_t exclusion_radius_frames = 0;  ///< Frames removed beside each pseudo-query, >= 0.
   int64_t rival_radius_frames = 0;      ///< No rival within this many frames of a best match.
@@ -182,12 +189,25 @@ struct CalibrationData {
   bool empty() const { return frame.empty(); }
 };
 
-/// Whether today's calibrated decision takes a stored sample as it is: one drawn per frame
-/// ("frame") with the same-place rule (same_place_radius_m present), or without it on a map
-/// with fewer than two segments holding positioned frames, where that rule excludes nothing.
-/// Others are outdated (the matcher draws its own; mapcalibrate redraws and stores one).
-inline bool CalibrationIsCurrent(const CalibrationData& c, int64_t positioned_segments) {
-  return c.exclusion == "frame" && (c.same_place_radius_m.has_value() || positioned_segments < 2);
+/// Whether today's calibrated decision takes a stored sample as it is. It must be drawn per
+/// frame ("frame"); then, with the same-place rule (same_place_radius_m present), it is
+/// current if it also joined revisits within a segment (same_place_loops) or the map has none
+/// at its radius; without the rule (schema 1.3), if the map has fewer than two segments
+/// holding positioned frames and no revisit at the default radius: there the rule excludes
+/// nothing. `revisits` says whether the map has a revisit at SampleRevisitRadiusM(c)
+/// (FindSegmentRevisits). Others are outdated (the matcher draws its own; mapcalibrate
+/// redraws and stores one).
+inline bool CalibrationIsCurrent(const CalibrationData& c, int64_t positioned_segments,
+                                 bool revisits) {
+  if (c.exclusion != "frame") return false;
+  if (!c.same_place_radius_m.has_value()) return positioned_segments < 2 && !revisits;
+  return c.same_place_loops || !revisits;
+}
+
+/// The same-place radius at which CalibrationIsCurrent asks about revisits: the sample's own,
+/// or the default for a sample drawn by frames alone.
+inline double SampleRevisitRadiusM(const CalibrationData& c) {
+  return c.same_place_radius_m.value_or(kSamePlaceRadiusM);
 }
 
 /// A navigable small-world graph (HNSW: Malkov and Yashunin, "Efficient and robust approximate

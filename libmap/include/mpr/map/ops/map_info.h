@@ -70,6 +70,12 @@ struct MapSummary {
   double calibration_same_place_radius_m = kNaN;
   /// Segments holding frames with a GNSS fix (two or more: a place may be shown twice).
   int64_t positioned_segments = 0;
+  /// Frames whose place their own segment shows again (a loop, an out-and-back walk:
+  /// FindSegmentRevisits), at the stored sample's same-place radius (SampleRevisitRadiusM), or
+  /// at the default radius when the map carries no sample.
+  int64_t revisited_frames = 0;
+  /// The sample joined those revisits (schema >= 1.5: CalibrationData::same_place_loops).
+  bool calibration_same_place_loops = false;
   /// Whether the matcher takes the sample as it is (CalibrationIsCurrent); if not, it draws its
   /// own at start-up and mapcalibrate redraws it.
   bool calibration_current = false;

@@ -104,7 +104,9 @@ struct CalibrationOptions {
   int64_t max_gate_frames = 64;
   /// Two frames of different segments show the same place when their GNSS positions lie
   /// within this many metres of each other, widened by half the larger step of the first
-  /// frame's own segment there (SamePlaceFrames), >= 0; 0 = never (frames alone). Then the
+  /// frame's own segment there, and so do two frames of one segment that do so after the walk
+  /// left the place between them (a loop: map/core/revisits.h) (SamePlaceFrames), >= 0;
+  /// 0 = never (frames alone). Then the
   /// pseudo-query's exclusion and the best match's neighbourhood (no rival there) reach into
   /// every segment that shows their places: a map of two surveys of one route, a loop or
   /// overlapping merged maps would otherwise find each place's twin as its rival (ratio near
@@ -112,7 +114,7 @@ struct CalibrationOptions {
   /// pseudo-query's best match (a null of places that are in the map). 20 m is twice the worst
   /// median cross-pass distance of the bundled real receivers (2.5-9.7 m,
   /// datasets/gnss_tracks/summary.json).
-  double same_place_radius_m = 20.0;
+  double same_place_radius_m = map::kSamePlaceRadiusM;
 
   Status Validate() const;
 };
@@ -232,9 +234,10 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
 /// metres of such a frame f, h = half the longer of a frame's steps to its positioned segment
 /// neighbours (capped at 10 x radius_m; 0 without any), so that of two surveys whose frames
 /// lie far apart each finds the other's frame nearest each of its own (the relation is
-/// symmetric). Frames without a position show no known place. Empty when radius_m <= 0 or
-/// the map has fewer than two positioned segments (no search at all then). Frames of the
-/// same segment are never included: a loop within one segment is not detected.
+/// symmetric). Also the frames of `segment` itself that show one of those places again after
+/// the walk left it (a loop, an out-and-back walk: MapView::Revisits, map/core/revisits.h),
+/// outside [lo, hi] by the revisit rule. Frames without a position show no known place. Empty
+/// when radius_m <= 0 or the map has fewer than two positioned frames.
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m);
 

@@ -7,13 +7,15 @@
 // Ownership and thread-safety: a MapView owns all its data (it takes the RouteMap by move or
 // reads it from a file) and is immutable once created; it is handed out as
 // std::shared_ptr<const MapView>, so any number of Matchers, on any number of threads, can share
-// one view concurrently without locking. Every const method is thread-safe. Nothing refers back
-// to the file after loading.
+// one view concurrently. Every const method is thread-safe; only Revisits takes a lock (briefly,
+// to find or fill its per-radius table), the rest of the view is never written after creation.
+// Nothing refers back to the file after loading.
 #pragma once
 
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -189,6 +191,8 @@ class MapView {
   const std::vector<int64_t>& segment_starts() const { return segment_starts_; }
   /// Segment of frame j (precondition: 0 <= j < num_frames()).
   int32_t SegmentOf(int64_t j) const { return segment_[static_cast<size_t>(j)]; }
+  /// Segment of every frame, one entry per frame (frames are stored segment by segment).
+  const std::vector<int32_t>& frame_segments() const { return segment_; }
   /// The matcher parameters stored in the map (defaults of MatcherOptions).
   const map::MatcherParams& stored_params() const { return map_.matcher; }
   int image_width() const { return map_.image_width; }
@@ -218,6 +222,11 @@ class MapView {
   /// Half the longest step between consecutive positioned frames of one segment, metres (0
   /// without such a pair): how far a frame's place may reach (SamePlaceFrames).
   double max_half_step_m() const { return max_half_step_m_; }
+  /// The places the map's segments show twice within themselves (loops, out-and-back walks) at
+  /// same-place radius `radius_m` (map::FindSegmentRevisits over the positions). Tables for
+  /// the default radius and the stored sample's are made when the view is created; another
+  /// radius's is made on first use and kept (thread-safe).
+  std::shared_ptr<const map::SegmentRevisits> Revisits(double radius_m) const;
   /// Per-frame UTM easting/northing in the map's zone, metres (NaN = no fix).
   const std::vector<double>& easting_m() const { return easting_m_; }
   const std::vector<double>& northing_m() const { return northing_m_; }
@@ -225,8 +234,10 @@ class MapView {
   /// The GNSS gate: frames (increasing) whose UTM position (map zone, forced) lies within
   /// `radius_m` (> 0) metres of `fix`, found through the grid index; the same set a linear scan
   /// over the positions gives. Distances are planar UTM distances (within 0.1% of the geodesic
-  /// ones for a radius of metres to kilometres). Errors: the fix is not valid(), the map has no
-  /// positions, or the fix cannot be projected into the map's zone.
+  /// ones for a radius of metres to kilometres). A valid fix that cannot be projected into the
+  /// map's zone (thousands of kilometres away) has an empty gate. Errors: the fix is not
+  /// valid() or outside latitude [-90, 90] / longitude [-180, 180] degrees, the map has no
+  /// positions, or the radius is not finite and > 0.
   Result<std::vector<int64_t>> FramesNear(const map::GnssFix& fix, double radius_m) const;
   /// The frames (increasing) within `radius_m` metres of the planar point (easting_m,
   /// northing_m) of the map's zone, through the grid index; empty when the map has no
@@ -262,6 +273,9 @@ class MapView {
   int64_t num_positioned_ = 0;
   int64_t num_positioned_segments_ = 0;  // Finish, from the frame table.
   double max_half_step_m_ = 0.0;         // Finish, from the frame table.
+  // Revisits per radius (Finish fills the default's and the stored sample's).
+  mutable std::mutex revisits_mutex_;
+  mutable std::vector<std::pair<double, std::shared_ptr<const map::SegmentRevisits>>> revisits_;
 };
 
 /// Canonical form of a user-written channel name ("ldb/ir" -> "ldb/infrared"); error names it.
