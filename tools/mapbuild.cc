@@ -157,6 +157,14 @@ int main(int argc, char** argv) {
       "plain defaults with --cnn-model");
 
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    {
+      // The map must not replace a traversal or the vocabulary it is built from.
+      std::vector<std::string> inputs = o.traversals;
+      inputs.push_back(o.vocabulary_path);
+      if (mpr::map::Status s = mpr::tools::CheckOutputs({{"-o", o.output}}, inputs); !s.ok()) {
+        return mpr::tools::Fail(s);
+      }
+    }
     o.calibrate = !no_calibration;
     if (ann != "none" && ann != "hnsw") {
       return mpr::tools::Fail("--ann: expected hnsw or none, got '" + ann + "'");

@@ -171,6 +171,14 @@ int main(int argc, char** argv) {
                "Print the summary as one JSON object on stdout (output, frames, fixes, depth, "
                "infrared, derived, warnings) instead of the one-line summary");
   return mpr::tools::RunTool(app, argc, argv, [&]() {
+    // The manifest must not replace a file this run reads (the video, a log, a list, a track).
+    if (mpr::map::Status s = mpr::tools::CheckOutputs(
+            {{"-o", job.output}},
+            {job.openmpr, job.traversal, job.images.images, job.images.gnss_csv, job.images.depth,
+             job.images.infrared, job.video.video, job.video.gnss_log, job.derive_track});
+        !s.ok()) {
+      return mpr::tools::Fail(s);
+    }
     if (job.openmpr.empty() && job.images.images.empty() && job.traversal.empty() &&
         job.video.video.empty()) {
       return mpr::tools::Fail(

@@ -54,6 +54,14 @@ int main(int argc, char** argv) {
     mpr::map::InstallCleanupSignalHandlers();
     const mpr::map::Status key = mpr::tools::CheckSignKeyOption(sign_key);
     if (!key.ok()) return mpr::tools::Fail(key);
+    {
+      // The output must replace neither an input map nor the signing key.
+      std::vector<std::string> read = inputs;
+      read.push_back(sign_key);
+      if (mpr::map::Status s = mpr::tools::CheckOutputs({{"-o", output}}, read); !s.ok()) {
+        return mpr::tools::Fail(s);
+      }
+    }
     options.join_shards = !no_join;
     if (prefix_ids) {
       std::set<std::string> seen;

@@ -91,6 +91,11 @@ int main(int argc, char** argv) {
     mpr::map::InstallCleanupSignalHandlers();
     const mpr::map::Status key = mpr::tools::CheckSignKeyOption(sign_key);
     if (!key.ok()) return mpr::tools::Fail(key);
+    // The output must replace neither the map, the fence nor the signing key.
+    if (mpr::map::Status s = mpr::tools::CheckOutputs({{"-o", output}}, {input, polygon, sign_key});
+        !s.ok()) {
+      return mpr::tools::Fail(s);
+    }
     // The values were checked by the validators above; parse them into the options.
     if (!frames.empty()) options.frames = *mpr::map::ParseFrameRange(frames);
     if (!time.empty()) options.time = *mpr::map::ParseTimeRange(time);

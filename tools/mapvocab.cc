@@ -48,6 +48,9 @@ int main(int argc, char** argv) {
   app.add_option("--threads", o.threads, "Worker threads (0 = all cores)")->capture_default_str();
   app.add_flag("-q,--quiet", quiet, "No progress or summary on stderr");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    if (mpr::map::Status s = mpr::tools::CheckOutputs({{"-o", o.output}}, o.traversals); !s.ok()) {
+      return mpr::tools::Fail(s);
+    }
     char x = 0;
     std::istringstream in(image_size);
     if (!(in >> o.image_width >> x >> o.image_height) || x != 'x') {

@@ -292,5 +292,28 @@ else
   FAILED=$((FAILED + 1))
 fi
 
+# The map tools refuse, before any work, an output that would replace a file of the run: the
+# image list, the traversal, the vocabulary, the fence, the signing key. Each stays as it was.
+openssl genpkey -algorithm ed25519 -out "$T/key.pem" 2>/dev/null
+cp "$T/good3.txt" "$T/keep3.txt"
+cp "$T/key.pem" "$T/keep_key.pem"
+expect "mapimport: output is the image list" "error: -o .*good3.txt: is an input of this run" \
+  "$TOOLS/mapimport" --images "$T/good3.txt" -o "$T/good3.txt"
+expect "mapbuild: output is the traversal" "error: -o .*good3.txt: is an input of this run" \
+  "$TOOLS/mapbuild" --traversal "$T/good3.txt" -o "$T/good3.txt" --channels gist/color
+expect "mapvocab: output is the traversal" "error: -o .*good3.txt: is an input of this run" \
+  "$TOOLS/mapvocab" --traversal "$T/good3.txt" -o "$T/good3.txt"
+expect "maptrim: output is the signing key" "error: -o .*key.pem: is an input of this run" \
+  "$TOOLS/maptrim" "$T/good.h5" -o "$T/key.pem" --frames 0:2 --sign-key "$T/key.pem"
+expect "mapmerge: output is the signing key" "error: -o .*key.pem: is an input of this run" \
+  "$TOOLS/mapmerge" "$T/good.h5" "$T/keep.h5" -o "$T/key.pem" --prefix-ids --sign-key "$T/key.pem"
+ROWS=$((ROWS + 1))
+if cmp -s "$T/good3.txt" "$T/keep3.txt" && cmp -s "$T/key.pem" "$T/keep_key.pem"; then
+  echo "ok [refused outputs left the list and the key as they were]"
+else
+  echo "FAIL [a refused output replaced the list or the key]" >&2
+  FAILED=$((FAILED + 1))
+fi
+
 echo "$ROWS rows, $FAILED failed"
 [ "$FAILED" -eq 0 ]
