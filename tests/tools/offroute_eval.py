@@ -19,6 +19,11 @@ Recipes (database frames kept, by index of the database list):
   twice_beside  the same map, queried as in the beside recipe: the off-route half walks back
         8 m beside the mapped half, so its gates hold frames of both surveys and only the
         visual evidence can refuse it
+  loop  (datasets with GNSS, as for beside) frames [0, n/2) with fixes, then a derived dusk
+        revisit of frames [0, 0.15n) (seeded low-light model at exposure 0.5, mapimport
+        --derive-night) at the same places (fixes with seeded noise, as for twice), AS ONE
+        SEGMENT: a circuit that comes back through its start, recorded as one walk; queries
+        without fixes; the ground truth accepts both passes of a place
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -57,6 +62,8 @@ already there; --mapmatch-arg passes one more argument to every mapmatch run (re
 import argparse
 import json
 import math
+import csv
+import io
 import os
 import random
 import subprocess
@@ -88,10 +95,29 @@ DERIVED_GNSS = {
 BESIDE_OFFSET_M = 8.0
 
 
-def night_args(work, name):
-    """mapimport arguments of the "twice" recipe's derived night survey (seeded)."""
-    return ["--derive-night", "--derived-images-dir", os.path.join(work, f"{name}_night_images"),
-            "--night-seed", "20261223"]
+def night_args(work, name, exposure=None):
+    """mapimport arguments of the "twice" recipe's derived night survey (seeded); with an
+    exposure, the "loop" recipe's dusk revisit."""
+    if exposure is None:
+        return ["--derive-night", "--derived-images-dir",
+                os.path.join(work, f"{name}_night_images"), "--night-seed", "20261223"]
+    return ["--derive-night", "--derived-images-dir", os.path.join(work, f"{name}_dusk_images"),
+            "--night-seed", "20261223", "--night-exposure", str(exposure)]
+
+
+def as_revisit(head, row, index, time_shift_s, out_head):
+    """A manifest row of the dusk revisit (header `head`), continuing the walk in one segment
+    (header `out_head`: its columns, the others dropped): its own frame id and a time after
+    the first pass's."""
+    cols = [c.strip() for c in out_head[-1].split(",")]
+    vals = next(csv.reader([row]))
+    rec = dict(zip([c.strip() for c in head[-1].split(",")], vals))
+    rec["frame_id"] = f"revisit_{index:05d}"
+    if rec.get("timestamp_s"):
+        rec["timestamp_s"] = f"{float(rec['timestamp_s']) + time_shift_s:.3f}"
+    out = io.StringIO()
+    csv.writer(out, lineterminator="\n").writerow([rec[c] for c in cols])
+    return out.getvalue()
 
 
 def derived_manifest(tools, images, track, speed, interval, out, noise_m=None, seed=0,
@@ -199,6 +225,8 @@ def parts(recipe, n):
         return [(0, n // 2)]
     if recipe in ("twice", "twice_gated", "twice_beside"):
         return [(0, n // 2), (0, n // 2)]
+    if recipe == "loop":  # One segment: the first half, then its first 15% again.
+        return [(0, n // 2), (0, int(0.15 * n))]
     if recipe == "gap":
         return [(0, int(0.35 * n)), (int(0.65 * n), n)]
     raise ValueError(recipe)
@@ -209,7 +237,7 @@ def main():
     ap.add_argument("tools")
     ap.add_argument("datasets")
     ap.add_argument("--datasets", dest="names", default="gardens_point,corridor")
-    ap.add_argument("--recipes", default="half,gap,last,beside,twice,twice_gated,twice_beside")
+    ap.add_argument("--recipes", default="half,gap,last,beside,twice,twice_gated,twice_beside,loop")
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")
@@ -251,31 +279,32 @@ def main():
                 # the query walk takes the first half's fixes, reversed and moved 8 m east.
                 query_input = write_beside(base_query,
                                            os.path.join(work, f"{name}_beside_q_manifest.csv"))
-            elif recipe in ("twice", "twice_gated", "twice_beside"):
+            elif recipe in ("twice", "twice_gated", "twice_beside", "loop"):
                 # The first half with fixes, and a derived night survey of it whose fixes are
                 # a second pass's (seeded noise); queries without fixes (twice), with them
                 # (twice_gated) or as the beside walker (twice_beside).
-                night_manifest = os.path.join(work, f"{name}_twice_night_manifest.csv")
+                night_manifest = os.path.join(work, f"{name}_{'loop_dusk' if recipe == 'loop' else 'twice_night'}_manifest.csv")
+                night = night_args(work, name, 0.5 if recipe == "loop" else None)
                 sigma = query_noise_sigma_m(a.datasets)
                 if gnss:
                     noisy_db = os.path.join(work, f"{name}_twice_night_gnss.csv")
                     write_noisy_gnss(os.path.join(root, gnss[0]), noisy_db, sigma, seed=20261223)
                     import_manifest(a.tools, os.path.join(root, dbl), noisy_db, gnss[3],
-                                    night_manifest, night_args(work, name))
+                                    night_manifest, night)
                 elif name in DERIVED_GNSS:
                     track, speed, interval, radius, db_head, db_rows = derived_database(
                         a.tools, a.datasets, name, os.path.join(root, dbl), work, recipe)
                     derived_manifest(a.tools, os.path.join(root, dbl), track, speed, interval,
                                      night_manifest, noise_m=sigma, seed=20261223,
-                                     extra=night_args(work, name))
+                                     extra=night)
                     gnss = (None, None, radius, interval)
                 else:
                     print(f"{name:14} {recipe:6} (no GNSS for this dataset)")
                     continue
                 night_head, night_rows = read_manifest(night_manifest)
                 assert len(night_rows) == len(db), night_manifest
-                if recipe == "twice":
-                    query_input = os.path.join(work, f"{name}_twice_q.txt")  # no fixes
+                if recipe in ("twice", "loop"):
+                    query_input = os.path.join(work, f"{name}_{recipe}_q.txt")  # no fixes
                     with open(query_input, "w") as f:
                         f.write("".join(x + "\n" for x in q))
                 elif not base_gnss:  # The walk along the derived track, with noisy fixes.
@@ -303,6 +332,14 @@ def main():
             trav = []
             frames = 0
             for s, (lo, hi) in enumerate(kept):
+                if recipe == "loop" and s == 1:
+                    # The dusk revisit continues the first pass's walk, in its file.
+                    with open(p, "a") as f:
+                        for i in range(lo, hi):
+                            mapping.setdefault(i, []).append(frames)
+                            frames += 1
+                            f.write(as_revisit(night_head, night_rows[i], i, 3600.0, db_head))
+                    continue
                 p = f"{prefix}_db{s}." + ("csv" if gnss else "txt")
                 # The "twice" recipe's second segment is the night survey of the same places.
                 head, body = (night_head, night_rows) if recipe.startswith("twice") and s == 1 else (

@@ -9,8 +9,11 @@
 # derived night survey of it with second-pass fixes, queries without fixes; twice_gated: the
 # same map queried with fixes, where every gate on the mapped half holds both surveys' frames;
 # twice_beside: the same map and the beside walker, every off-route query gated onto both
-# surveys' frames). In-map recall is held at its measured level less 0.05 (docs/decision.md:
-# 0.810 / 0.927 / 0.876 / 0.857 / 0.743 / 0.552 / 0.552), so a decision that
+# surveys' frames), and so does a circuit recorded as one walk (loop: the half, then a derived
+# dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
+# revisit must be told from the walk by position, or the map certifies nothing). In-map recall
+# is held at its measured level less 0.05 (docs/decision.md:
+# 0.810 / 0.927 / 0.876 / 0.857 / 0.743 / 0.552 / 0.552 / 0.562), so a decision that
 # buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
 # where the visual evidence must refuse them (shown, so the comparison stays measured; on
 # twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
@@ -20,7 +23,7 @@ source "$(dirname "$0")/lib.sh"
 BIN="$1"
 need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
-  --recipes half,gap,last,beside,twice,twice_gated,twice_beside --json "$TMP/rows.json" --work "$TMP"
+  --recipes half,gap,last,beside,twice,twice_gated,twice_beside,loop --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" <<'PY'
 import json, sys
 rows = json.load(open(sys.argv[1]))
@@ -33,7 +36,8 @@ for r in rows:
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
         floor = {"half": 0.76, "gap": 0.87, "last": 0.82, "beside": 0.80,
-                 "twice": 0.69, "twice_gated": 0.50, "twice_beside": 0.50}[r["recipe"]]
+                 "twice": 0.69, "twice_gated": 0.50, "twice_beside": 0.50,
+                 "loop": 0.51}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         # Where the decision's own operating point meets the goals the hindsight figure was
@@ -62,6 +66,6 @@ for r in rows:
 if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
-print("OK: calibrated decision safe on the half, gap, last, beside, twice, twice_gated and "
-      "twice_beside recipes")
+print("OK: calibrated decision safe on the half, gap, last, beside, twice, twice_gated, "
+      "twice_beside and loop recipes")
 PY
