@@ -550,6 +550,15 @@ Status ReadCalibration(const h5::Group& root, int64_t frames, RouteMap* map) {
   MPR_ASSIGN_OR_RETURN(c.exclusion_radius_frames, g.ReadInt64Attribute("exclusion_radius_frames"));
   MPR_ASSIGN_OR_RETURN(c.rival_radius_frames, g.ReadInt64Attribute("rival_radius_frames"));
   MPR_ASSIGN_OR_RETURN(c.max_pseudo_queries, g.ReadInt32Attribute("max_pseudo_queries"));
+  if (c.walk_length < 1 || c.walk_length > kMaxCalibrationFrames || c.exclusion_radius_frames < 0 ||
+      c.exclusion_radius_frames > kMaxCalibrationFrames || c.rival_radius_frames < 0 ||
+      c.rival_radius_frames > kMaxCalibrationFrames) {
+    return Status::Corrupt(g.Where() + ": walk_length " + std::to_string(c.walk_length) +
+                           ", exclusion_radius_frames " +
+                           std::to_string(c.exclusion_radius_frames) + ", rival_radius_frames " +
+                           std::to_string(c.rival_radius_frames) + ": out of range (1 / 0 / 0 .. " +
+                           std::to_string(kMaxCalibrationFrames) + ")");
+  }
   MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
   const uint64_t n = static_cast<uint64_t>(count);
   MPR_RETURN_IF_ERROR(ReadExact(g, "frame", {n}, &c.frame));

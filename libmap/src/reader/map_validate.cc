@@ -279,7 +279,10 @@ Status ValidateChannel(const RouteMap& map, const Channel& c, size_t index,
 
 Status ValidateMatcher(const RouteMap& map) {
   const MatcherParams& m = map.matcher;
-  if (m.n_q < 1) return Status::Corrupt("matcher.n_q = " + std::to_string(m.n_q) + " must be >= 1");
+  if (m.n_q < 1 || m.n_q > kMaxWindowQueries) {
+    return Status::Corrupt("matcher.n_q = " + std::to_string(m.n_q) + " must be in [1, " +
+                           std::to_string(kMaxWindowQueries) + "]");
+  }
   if (!(m.v_min > 0) || !std::isfinite(m.v_min)) {
     return Status::Corrupt("matcher.v_min = " + Num(m.v_min, 10) + " must be finite and > 0");
   }
@@ -471,13 +474,8 @@ Status ValidateVocabulary(const VocabularyData& v) {
 
 namespace {
 
-Status ValidateCalibration(const RouteMap& map) {
-  const CalibrationData& c = map.calibration;
-  if (c.empty()) {
-    if (!c.channels.empty()) return Status::Corrupt("calibration: channels without pseudo-queries");
-    return Status::Ok();
-  }
-  const int64_t frames = static_cast<int64_t>(map.frames.size());
+// Everything of a non-empty sample but whether its channels are in the map.
+Status ValidateCalibrationCore(const CalibrationData& c, int64_t frames) {
   if (c.exclusion != "frame" && c.exclusion != "walk") {
     return Status::Corrupt("calibration: exclusion " + Quote(c.exclusion) +
                            " is neither \"frame\" nor \"walk\"");
@@ -498,8 +496,9 @@ Status ValidateCalibration(const RouteMap& map) {
         "calibration: same_place_loops is given without same_place_radius_m (revisits within a "
         "segment are part of the same-place rule)");
   }
-  if (c.walk_length < 1 || c.exclusion_radius_frames < 0 || c.rival_radius_frames < 0 ||
-      c.max_pseudo_queries < 1) {
+  if (c.walk_length < 1 || c.walk_length > kMaxCalibrationFrames || c.exclusion_radius_frames < 0 ||
+      c.exclusion_radius_frames > kMaxCalibrationFrames || c.rival_radius_frames < 0 ||
+      c.rival_radius_frames > kMaxCalibrationFrames || c.max_pseudo_queries < 1) {
     return Status::Corrupt("calibration: walk_length " + std::to_string(c.walk_length) +
                            ", exclusion_radius_frames " +
                            std::to_string(c.exclusion_radius_frames) + ", rival_radius_frames " +
@@ -521,9 +520,6 @@ Status ValidateCalibration(const RouteMap& map) {
     }
   }
   for (const CalibrationChannelData& cc : c.channels) {
-    if (map.FindChannel(cc.channel) == nullptr) {
-      return Status::Corrupt("calibration: channel '" + cc.channel + "' is not in the map");
-    }
     if (cc.best.size() != c.frame.size() || cc.ratio.size() != c.frame.size()) {
       return Status::Corrupt("calibration: channel '" + cc.channel +
                              "' does not have one best match and ratio per pseudo-query");
@@ -533,6 +529,29 @@ Status ValidateCalibration(const RouteMap& map) {
         return Status::Corrupt("calibration: channel '" + cc.channel + "' entry " +
                                std::to_string(i) + " is out of range");
       }
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status ValidateCalibrationData(const CalibrationData& c, int64_t frames) {
+  if (c.empty()) {
+    if (!c.channels.empty()) return Status::Corrupt("calibration: channels without pseudo-queries");
+    return Status::Ok();
+  }
+  return ValidateCalibrationCore(c, frames);
+}
+
+namespace {
+
+Status ValidateCalibration(const RouteMap& map) {
+  const CalibrationData& c = map.calibration;
+  MPR_RETURN_IF_ERROR(ValidateCalibrationData(c, static_cast<int64_t>(map.frames.size())));
+  for (const CalibrationChannelData& cc : c.channels) {
+    if (map.FindChannel(cc.channel) == nullptr) {
+      return Status::Corrupt("calibration: channel '" + cc.channel + "' is not in the map");
     }
   }
   return Status::Ok();

@@ -90,30 +90,22 @@ std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64
 }
 
 Status CalibrationOptions::Validate() const {
-  if (walk_length < 1) {
-    return Status::InvalidArgument("calibration walk_length = " + std::to_string(walk_length) +
-                                   " must be >= 1");
-  }
-  if (exclusion_radius_frames < 0) {
-    return Status::InvalidArgument("calibration exclusion_radius_frames = " +
-                                   std::to_string(exclusion_radius_frames) + " must be >= 0");
-  }
-  if (rival_radius_frames < 0) {
-    return Status::InvalidArgument("calibration rival_radius_frames = " +
-                                   std::to_string(rival_radius_frames) + " must be >= 0");
-  }
-  if (max_pseudo_queries < 1) {
-    return Status::InvalidArgument(
-        "calibration max_pseudo_queries = " + std::to_string(max_pseudo_queries) + " must be >= 1");
-  }
-  if (gate_band_frames < 1) {
-    return Status::InvalidArgument(
-        "calibration gate_band_frames = " + std::to_string(gate_band_frames) + " must be >= 1");
-  }
-  if (max_gate_frames < 1) {
-    return Status::InvalidArgument(
-        "calibration max_gate_frames = " + std::to_string(max_gate_frames) + " must be >= 1");
-  }
+  // Bounded, so that no index arithmetic on them can overflow (and no loop over gate sizes run
+  // away): far beyond any route's frames.
+  const int64_t max = map::kMaxCalibrationFrames;
+  auto in_range = [&](const char* name, int64_t v, int64_t lo, int64_t hi) {
+    return v >= lo && v <= hi
+               ? Status::Ok()
+               : Status::InvalidArgument(std::string("calibration ") + name + " = " +
+                                         std::to_string(v) + " must be in [" + std::to_string(lo) +
+                                         ", " + std::to_string(hi) + "]");
+  };
+  MPR_RETURN_IF_ERROR(in_range("walk_length", walk_length, 1, max));
+  MPR_RETURN_IF_ERROR(in_range("exclusion_radius_frames", exclusion_radius_frames, 0, max));
+  MPR_RETURN_IF_ERROR(in_range("rival_radius_frames", rival_radius_frames, 0, max));
+  MPR_RETURN_IF_ERROR(in_range("max_pseudo_queries", max_pseudo_queries, 1, 10 * max));
+  MPR_RETURN_IF_ERROR(in_range("gate_band_frames", gate_band_frames, 1, max));
+  MPR_RETURN_IF_ERROR(in_range("max_gate_frames", max_gate_frames, 1, 4096));
   if (!(std::isfinite(same_place_radius_m) && same_place_radius_m >= 0)) {
     return Status::InvalidArgument("calibration same_place_radius_m = " +
                                    map::Num(same_place_radius_m) + " must be finite and >= 0");

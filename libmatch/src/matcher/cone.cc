@@ -7,6 +7,8 @@
 #include <string>
 #include <utility>
 
+#include "mpr/map/core/route_map.h"
+
 namespace mpr::match {
 namespace {
 
@@ -52,7 +54,10 @@ struct Event {
 }  // namespace
 
 Status ConeOptions::Validate() const {
-  if (n_q < 1) return Status::InvalidArgument("n_q must be >= 1, got " + std::to_string(n_q));
+  if (n_q < 1 || n_q > map::kMaxWindowQueries) {
+    return Status::InvalidArgument("n_q must be in [1, " + std::to_string(map::kMaxWindowQueries) +
+                                   "], got " + std::to_string(n_q));
+  }
   if (!std::isfinite(v_min) || v_min < 0) {
     return Status::InvalidArgument("v_min must be finite and >= 0, got " + std::to_string(v_min));
   }

@@ -147,7 +147,17 @@ Status ChannelView::CheckDescriptor(const Descriptor& query) const {
       }
       break;
     case Metric::kBowL1:
+      if (!query.f32.empty() || !query.u8.empty()) {
+        return Status::InvalidArgument(where + "a bag of words is expected, got " +
+                                       (query.f32.empty() ? "bytes" : "floats"));
+      }
       for (size_t e = 0; e < query.bow.size(); ++e) {
+        if (query.bow[e].first < 0 || query.bow[e].first >= dimension()) {
+          return Status::InvalidArgument(where + "BoW word " + std::to_string(query.bow[e].first) +
+                                         " of entry " + std::to_string(e) +
+                                         " is not a word of the map's vocabulary (0.." +
+                                         std::to_string(dimension() - 1) + ")");
+        }
         if (e > 0 && query.bow[e].first <= query.bow[e - 1].first) {
           return Status::InvalidArgument(where + "BoW words must be strictly increasing (entry " +
                                          std::to_string(e) + ")");
@@ -370,6 +380,10 @@ Result<std::shared_ptr<const MapView>> MapView::FromRouteMap(map::RouteMap route
   auto view = std::unique_ptr<MapView>(new MapView());
   view->source_ = source.empty() ? "in-memory map" : source;
   const int64_t n = static_cast<int64_t>(route_map.frames.size());
+  // A file's sample is checked as it is read; an in-memory one here, before any index into it.
+  if (Status s = map::ValidateCalibrationData(route_map.calibration, n); !s.ok()) {
+    return s.WithContext(view->source_);
+  }
   MPR_RETURN_IF_ERROR(view->AddFrames(0, n, route_map.frames));
   route_map.frames = {};
   view->map_ = std::move(route_map);

@@ -194,9 +194,10 @@ Result<MatcherOptions> MatcherOptions::Resolve(const MapView& view) const {
   r.v_max = v_max.value_or(p.v_max);
   r.threshold = threshold.value_or(p.threshold);
   r.gnss_radius_m = gnss_radius_m.value_or(p.gnss_radius_m);
-  if (*r.n_q < 1) {
+  if (*r.n_q < 1 || *r.n_q > map::kMaxWindowQueries) {
     return Status::InvalidArgument("n_q = " + std::to_string(*r.n_q) + origin(nq_given) +
-                                   " must be >= 1");
+                                   " must be in [1, " + std::to_string(map::kMaxWindowQueries) +
+                                   "]");
   }
   if (!(std::isfinite(*r.v_min) && *r.v_min >= 0)) {
     return Status::InvalidArgument("v_min = " + Num(*r.v_min) + origin(vmin_given) +
@@ -229,9 +230,10 @@ Result<MatcherOptions> MatcherOptions::Resolve(const MapView& view) const {
   if (top_k < 0 || top_k > 100000) {
     return Status::InvalidArgument("top_k = " + std::to_string(top_k) + " must be in [0, 100000]");
   }
-  if (margin_radius_frames < 0) {
+  if (margin_radius_frames < 0 || margin_radius_frames > map::kMaxCalibrationFrames) {
     return Status::InvalidArgument(
-        "margin_radius_frames = " + std::to_string(margin_radius_frames) + " must be >= 0");
+        "margin_radius_frames = " + std::to_string(margin_radius_frames) + " must be in [0, " +
+        std::to_string(map::kMaxCalibrationFrames) + "]");
   }
   if (ann_min_frames < 0) {
     return Status::InvalidArgument("ann_min_frames = " + std::to_string(ann_min_frames) +

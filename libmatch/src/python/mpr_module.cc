@@ -442,9 +442,14 @@ class PyMatcher {
       // The element type the channel stores: bytes for Hamming, floats for L2 (a silent cast
       // would otherwise leave the other kind empty and the size error would hide why).
       if (const mpr::match::ChannelView* cv = matcher_->view().FindChannel(name)) {
+        if (cv->metric() == mpr::match::Metric::kBowL1) {
+          throw py::type_error("descriptors['" + name +
+                               "']: a BoW channel takes a dict {'indices': words, 'data': "
+                               "weights}, got an array");
+        }
         const bool want_bytes = cv->metric() == mpr::match::Metric::kHamming;
         const bool is_bytes = a.dtype().is(py::dtype::of<uint8_t>());
-        if (cv->metric() != mpr::match::Metric::kBowL1 && want_bytes != is_bytes) {
+        if (want_bytes != is_bytes) {
           throw py::type_error("descriptors['" + name + "']: this channel takes " +
                                (want_bytes ? "a uint8 array (" : "a float32 array (") +
                                std::to_string(cv->dimension()) +

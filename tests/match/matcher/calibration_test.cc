@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <random>
 
@@ -1098,6 +1099,45 @@ TEST_CASE("the bar of a threshold decides exactly as the conformal rank does", "
       }
     }
   }
+}
+
+TEST_CASE("out-of-range sample options and an inconsistent in-memory sample are refused",
+          "[calibration]") {
+  CalibrationOptions o;
+  CHECK(o.Validate().ok());
+  o.max_gate_frames = int64_t{1} << 62;  // The gate-size loop would run away.
+  CHECK_THAT(o.Validate().message(), Catch::Contains("max_gate_frames"));
+  o = {};
+  o.rival_radius_frames = std::numeric_limits<int64_t>::max() - 3;  // b + R would overflow.
+  CHECK_THAT(o.Validate().message(), Catch::Contains("rival_radius_frames"));
+  o = {};
+  o.gate_band_frames = int64_t{1} << 62;
+  CHECK_FALSE(o.Validate().ok());
+  // A sample built in memory is checked like one read from a file, before any index into it.
+  std::mt19937_64 rng(41);
+  map::RouteMap m = Map(rng, {100}, 3.0);
+  auto v = View(m);
+  auto cal = ComputeCalibration(*v, kChannels);
+  REQUIRE(cal.ok());
+  m.calibration = ToCalibrationData(*cal);
+  CHECK(MapView::FromRouteMap(m, {}, "ok").ok());
+  for (int defect = 0; defect < 4; ++defect) {
+    map::RouteMap bad = m;
+    if (defect == 0) bad.calibration.frame[3] = 5000;  // Beyond the map.
+    if (defect == 1) bad.calibration.channels[0].best.pop_back();
+    if (defect == 2) bad.calibration.channels[0].ratio[7] = std::nanf("");
+    if (defect == 3) bad.calibration.exclusion_radius_frames = map::kMaxCalibrationFrames + 1;
+    INFO("defect " << defect);
+    auto view = MapView::FromRouteMap(bad, {}, "in memory");
+    REQUIRE_FALSE(view.ok());
+    CHECK_THAT(view.status().message(), Catch::Contains("calibration"));
+  }
+  // A window longer than any map may store.
+  MatcherOptions mo = DescriptorOptions();
+  mo.n_q = map::kMaxWindowQueries + 1;
+  auto matcher = Matcher::Create(v, mo);
+  REQUIRE_FALSE(matcher.ok());
+  CHECK_THAT(matcher.status().message(), Catch::Contains("n_q = 1001"));
 }
 
 }  // namespace mpr::match

@@ -83,8 +83,8 @@ TEST_CASE("best-candidate search equals a linear scan", "[matcher][best]") {
     auto q = DescriptorsOf(m, src, &rng, trial % 2 ? 0.3f : 3.0f);
     if (trial % 3 == 0) {
       for (uint8_t& b : q["ldb/color"].u8) b ^= static_cast<uint8_t>(rng());
-      q["bow/color"].bow = {{static_cast<uint32_t>(rng() % kWords), 0.5f},
-                            {static_cast<uint32_t>(kWords + 3), 0.5f}};
+      q["bow/color"].bow = {{static_cast<uint32_t>(rng() % (kWords - 1)), 0.5f},
+                            {static_cast<uint32_t>(kWords - 1), 0.5f}};
       std::sort(q["bow/color"].bow.begin(), q["bow/color"].bow.end());
     }
     // Random candidate subset (sometimes empty, sometimes all).
@@ -443,6 +443,26 @@ TEST_CASE("matcher options are validated, naming the field", "[matcher][options]
   CHECK(ok->weights.at("ldb/color") == 0.5);
   CHECK(ok->weights.at("gist/color") == 1.0);  // Stored weight.
   CHECK(ok->weights.size() == 2);
+}
+
+TEST_CASE("a descriptor of the wrong kind for a BoW channel is an error, not an abstention",
+          "[matcher]") {
+  std::mt19937_64 rng(3);
+  const map::RouteMap m = SyntheticMap(rng, {30}, 5.0);
+  auto view = View(m);
+  auto matcher = Matcher::Create(view, DescriptorOnly());
+  REQUIRE(matcher.ok());
+  auto d = DescriptorsOf(m, 3);
+  d["bow/color"].f32 = {0.1f, 0.2f};  // Floats beside (or instead of) the words.
+  MatchResult r = matcher->PushDescriptors(d);
+  CHECK(r.status == MatchStatus::kError);
+  CHECK_THAT(r.error.message(), Catch::Contains("a bag of words is expected, got floats"));
+  d = DescriptorsOf(m, 3);
+  d["bow/color"].bow = {{static_cast<uint32_t>(kWords + 3), 1.0f}};  // Another vocabulary's.
+  r = matcher->PushDescriptors(d);
+  CHECK(r.status == MatchStatus::kError);
+  CHECK_THAT(r.error.message(), Catch::Contains("is not a word of the map's vocabulary"));
+  CHECK(matcher->queries_since_reset() == 0);
 }
 
 TEST_CASE("bad inputs are error results and leave the walk unchanged", "[matcher]") {

@@ -27,6 +27,13 @@ inline constexpr int kSchemaVersionMajor = 1;
 /// (CalibrationData).
 inline constexpr int kSchemaVersionMinor = 5;
 
+/// The longest sequence window (n_q, queries) a map may store or a matcher accept: far beyond
+/// the paper's sweep (3-79), small enough that every per-window table stays a few megabytes.
+inline constexpr int kMaxWindowQueries = 1000;
+/// The largest frame count a null sample's walk length, exclusion or rival radius may have (a
+/// bound, so that index arithmetic on them cannot overflow).
+inline constexpr int64_t kMaxCalibrationFrames = 1000000;
+
 /// One database frame.
 struct MapFrame {
   std::string id;             ///< Unique within the map.

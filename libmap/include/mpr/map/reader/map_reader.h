@@ -135,6 +135,13 @@ Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path);
 /// ungated-search graphs (ValidateAnnIndex, at most one per channel).
 Status ValidateRouteMap(const RouteMap& map);
 
+/// Checks a null sample (route_map.h, CalibrationData) against a map of `frames` frames, all
+/// but whether its channels are in the map: exclusion and same-place attributes, walk length
+/// and radii in range (<= kMaxCalibrationFrames), one walk_start (0/1, the first 1), frame,
+/// best match (-1 or a frame) and ratio (in [0, 1], not NaN) per pseudo-query and channel. An
+/// empty sample passes. ValidateRouteMap runs it; in-memory views (libmatch MapView) too.
+Status ValidateCalibrationData(const CalibrationData& calibration, int64_t frames);
+
 /// Checks one ungated-search graph (route_map.h, AnnIndexData) against the channel it indexes
 /// (the map's channel of that name) in a map of `num_frames` frames: the channel is dense
 /// (metric l2 or hamming), method "hnsw", m in 2..256, ef_construction >= 1,

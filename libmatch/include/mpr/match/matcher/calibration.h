@@ -82,24 +82,25 @@ namespace mpr::match {
 
 /// How the null distribution is sampled.
 struct CalibrationOptions {
-  /// Consecutive frames per pseudo walk, >= 1 (4 x the paper's n_q: each walk gives
-  /// walk_length - n_q + 1 full windows).
+  /// Consecutive frames per pseudo walk, 1 .. map::kMaxCalibrationFrames (4 x the paper's n_q: each
+  /// walk gives walk_length - n_q + 1 full windows).
   int walk_length = 40;
-  /// Frames on each side of a pseudo-query removed from its candidates, >= 0 (2 x the paper's
-  /// n_q): the frames that still show the pseudo-query's place are not "elsewhere".
+  /// Frames on each side of a pseudo-query removed from its candidates, 0 .. kMaxCalibrationFrames
+  /// (2 x the paper's n_q): the frames that still show the pseudo-query's place are not
+  /// "elsewhere".
   int64_t exclusion_radius_frames = 20;
-  /// Neighbourhood of a best match inside which no rival is sought, frames, >= 0 (the
-  /// paper's ground-truth tolerance, 5).
+  /// Neighbourhood of a best match inside which no rival is sought, frames, 0 ..
+  /// kMaxCalibrationFrames (the paper's ground-truth tolerance, 5).
   int64_t rival_radius_frames = 5;
   /// At most this many pseudo-queries (whole, non-overlapping walks, evenly spread over the
-  /// map), >= 1. The cost is about
+  /// map), 1 .. 10 x kMaxCalibrationFrames. The cost is about
   /// 2 x max_pseudo_queries full searches per channel.
   int max_pseudo_queries = 1200;
   /// Width of a gated best match's band, frames on each side beyond rival_radius_frames,
-  /// >= 1 (2 x rival_radius_frames: as many places to each side as the neighbourhood spans).
-  /// Not stored in the map (the gate nulls are derived on load).
+  /// 1 .. kMaxCalibrationFrames (2 x rival_radius_frames: as many places to each side as the
+  /// neighbourhood spans). Not stored in the map (the gate nulls are derived on load).
   int64_t gate_band_frames = 10;
-  /// Gates of at most this many frames use the band contrast and the gate nulls, >= 1; larger
+  /// Gates of at most this many frames use the band contrast and the gate nulls, 1 .. 4096; larger
   /// gates hold rivals of their own. Not stored in the map.
   int64_t max_gate_frames = 64;
   /// Two frames of different segments show the same place when their GNSS positions lie
