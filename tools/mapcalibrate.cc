@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mpr/match/build/map_builder.h"
+#include "sign_key_option.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {
@@ -38,6 +39,9 @@ int main(int argc, char** argv) {
     auto sum = mpr::match::CalibrateMapFile(input, output, options);
     if (!sum.ok()) return mpr::tools::Fail(sum.status());
     const std::string out = output.empty() ? input : output;
+    if (mpr::map::Status s = mpr::tools::RemoveStaleSignature(out); !s.ok()) {
+      return mpr::tools::Fail(s);
+    }
     if (json) {
       nlohmann::json j = {{"map", out},
                           {"frames", sum->frames},

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mpr/match/build/map_builder.h"
+#include "sign_key_option.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {
@@ -41,6 +42,9 @@ int main(int argc, char** argv) {
     auto sum = mpr::match::IndexMapFile(input, output, options);
     if (!sum.ok()) return mpr::tools::Fail(sum.status());
     const std::string out = output.empty() ? input : output;
+    if (mpr::map::Status s = mpr::tools::RemoveStaleSignature(out); !s.ok()) {
+      return mpr::tools::Fail(s);
+    }
     if (json) {
       nlohmann::json ch = nlohmann::json::array();
       for (size_t i = 0; i < sum->channels.size(); ++i) {

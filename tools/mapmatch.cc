@@ -108,7 +108,7 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
           ++errors;
           mpr::tools::Warn(r.result.error.message());
         }
-        const std::string line = mpr::match::LiveResultToJson(r).dump();
+        const std::string line = mpr::map::JsonText(mpr::match::LiveResultToJson(r));
         std::cout << line << std::endl;  // Flushed.
         if (out.is_open()) out << line << std::endl;
         return true;
@@ -203,7 +203,7 @@ int WriteResults(const std::string& path, const std::vector<mpr::match::MatchRes
         j["outcome"] = outcome;
         j["error_frames"] = error_frames ? nlohmann::json(*error_frames) : nlohmann::json(nullptr);
       }
-      text += j.dump();
+      text += mpr::map::JsonText(j);
     }
     text += "\n";
   }
@@ -307,7 +307,7 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
       }
     }
     if (r.status == mpr::match::MatchStatus::kError) mpr::tools::Warn(r.error.message());
-    std::cout << mpr::match::MatchResultToJson(r).dump() << std::endl;  // Flushed.
+    std::cout << mpr::map::JsonText(mpr::match::MatchResultToJson(r)) << std::endl;  // Flushed.
     if (!a.output.empty()) results.push_back(std::move(r));
   }
   if (!parser) return mpr::tools::Fail("stdin: no manifest header line was read");
@@ -360,7 +360,7 @@ int PrintNullSummary(const mpr::match::Matcher& matcher, bool json) {
                         {"confidence_threshold", t},
                         {"n_q", *o.n_q},
                         {"ungated", rows}};
-    std::printf("%s\n", j.dump().c_str());
+    std::printf("%s\n", mpr::map::JsonText(j).c_str());
   }
   return 0;
 }
@@ -564,7 +564,7 @@ int Run(const Args& a) {
     j["errors"] = errors;
     j["mean_matching_us"] = match_us / n;
     j["mean_extraction_us"] = extract_us / n;
-    std::cout << j.dump() << std::endl;
+    std::cout << mpr::map::JsonText(j) << std::endl;
   } else {
     std::printf(
         "matched %zu of %zu query frames against %lld map frames; mean time per query: "

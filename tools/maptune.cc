@@ -11,6 +11,7 @@
 #include "mpr/map/core/text_format.h"
 #include "mpr/match/cnn/cnn.h"
 #include "mpr/match/tune/tune_job.h"
+#include "sign_key_option.h"
 #include "tool_common.h"
 
 namespace {
@@ -353,6 +354,11 @@ int main(int argc, char** argv) {
         });
     bar.Finish();
     if (!summary.ok()) return mpr::tools::Fail(summary.status());
+    if (o.write_map) {
+      if (mpr::map::Status s = mpr::tools::RemoveStaleSignature(o.map_path); !s.ok()) {
+        return mpr::tools::Fail(s);
+      }
+    }
     if (!quiet) PrintTable(*summary);
     WarnIfTunedWorse(*summary);
     std::printf("%s\n", summary->dump(2).c_str());

@@ -1,9 +1,13 @@
 // The --sign-key option of the tools that rewrite a map file (mapmerge, maptrim): the output is
-// signed as mapsign signs it, or a signature left beside it from earlier content is removed.
+// signed as mapsign signs it, or a signature left beside it from earlier content is removed;
+// and that removal alone for the tools that rewrite a map in place (RemoveStaleSignature).
 // Header-only, so that only the tools including it link map_sign.
 #pragma once
 
+#include <cstdio>
+#include <filesystem>
 #include <string>
+#include <system_error>
 
 #include <CLI/CLI.hpp>
 
@@ -33,6 +37,23 @@ inline map::Result<std::string> SignOutput(const std::string& output, const std:
   auto signature = map::SignOrUnsignAfterWrite(output, key_path);
   if (!signature.ok()) return signature.status();
   return *signature ? (*signature)->key_id : std::string();
+}
+
+/// After a tool rewrote `map_path` in place with no key to sign it (mapcalibrate, mapindex,
+/// maptune --write): removes the signature left beside it, which the new content could only
+/// fail, and says so on stderr (mapsign signs the new content).
+inline map::Status RemoveStaleSignature(const std::string& map_path) {
+  std::error_code ec;
+  const bool had = std::filesystem::exists(map::SignaturePath(map_path), ec);
+  auto signature = map::SignOrUnsignAfterWrite(map_path, "");
+  if (!signature.ok()) return signature.status();
+  if (had) {
+    std::fprintf(stderr,
+                 "note: removed %s: the map changed, so its old signature could only fail "
+                 "(sign it again with mapsign)\n",
+                 map::SignaturePath(map_path).c_str());
+  }
+  return map::Status::Ok();
 }
 
 }  // namespace mpr::tools

@@ -2,9 +2,13 @@
 
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <iostream>
 #include <sstream>
 #include <system_error>
 
@@ -51,11 +55,21 @@ int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& bo
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
+  int rc = 0;
   try {
-    return body();
+    rc = body();
   } catch (const std::exception& e) {
     return Fail(e.what());
   }
+  // Results printed to standard output (JSON reports, streamed rows) are output too: a full disk
+  // or a closed pipe there must not end in success.
+  std::cout.flush();
+  const bool cout_failed = std::cout.fail();
+  if ((std::fflush(stdout) != 0 || std::ferror(stdout) != 0 || cout_failed) && rc == 0) {
+    return Fail(std::string("writing to standard output failed") +
+                (errno != 0 ? std::string(": ") + std::strerror(errno) : std::string()));
+  }
+  return rc;
 }
 
 bool StderrIsTerminal() { return isatty(STDERR_FILENO) == 1; }

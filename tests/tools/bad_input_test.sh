@@ -315,5 +315,40 @@ else
   FAILED=$((FAILED + 1))
 fi
 
+# Text that is not UTF-8: an image named in Latin-1 is refused at import, naming the line (the
+# map stores UTF-8, and the device's JSON would fail on it later); a live query row whose id is
+# Latin-1 is answered, its id's bad bytes replaced, and the stream goes on.
+cp "$T/img/f0.jpg" "$T/img/$(printf 'caf\xe9').jpg"
+printf '%s\n' "$T/img/f0.jpg" "$T/img/$(printf 'caf\xe9').jpg" > "$T/latin1.txt"
+expect "mapimport: a Latin-1 file name" "latin1.txt:2: the frame id is not UTF-8 text" \
+  "$TOOLS/mapimport" --images "$T/latin1.txt" -o "$T/latin1.csv"
+printf 'frame_id,color\nok1,%s\n%s,%s\nok2,%s\n' "$T/img/f0.jpg" "$(printf 'caf\xe9')" \
+  "$T/img/f0.jpg" "$T/img/f0.jpg" | "$MM" --map "$T/good.h5" --stdin -q > "$T/latin1.jsonl" \
+  2>"$T/err.txt" || true
+ROWS=$((ROWS + 1))
+if [ "$(wc -l < "$T/latin1.jsonl")" -eq 3 ] &&
+  $PY -c "import json,sys; r=[json.loads(l) for l in open('$T/latin1.jsonl')]; assert r[1]['query_id']=='caf\ufffd' and r[2]['query_id']=='ok2', r"; then
+  echo "ok [mapmatch --stdin: a Latin-1 query id is answered and the stream goes on]"
+else
+  echo "FAIL [mapmatch --stdin: a Latin-1 query id: $(head -c 300 "$T/err.txt")]" >&2
+  FAILED=$((FAILED + 1))
+fi
+# A manifest re-saved with a byte-order mark before its comment line still reads.
+printf '\xef\xbb\xbf# re-saved by an editor\nframe_id,color\na,%s\nb,%s\n' "$T/img/f0.jpg" \
+  "$T/img/f0.jpg" > "$T/bom.csv"
+ROWS=$((ROWS + 1))
+if "$TOOLS/mapimport" --traversal "$T/bom.csv" -o "$T/bom_out.csv" >/dev/null 2>"$T/err.txt"; then
+  echo "ok [a manifest with a byte-order mark reads]"
+else
+  echo "FAIL [a manifest with a byte-order mark: $(head -c 300 "$T/err.txt")]" >&2
+  FAILED=$((FAILED + 1))
+fi
+
+# Results that cannot be written to standard output (a full disk) are a failure, not success.
+expect "mapinfo --json: standard output full" "writing to standard output failed" \
+  sh -c '"$0" "$1" --json > /dev/full' "$TOOLS/mapinfo" "$T/good.h5"
+expect "mapmatch: standard output full" "writing to standard output failed" \
+  sh -c '"$0" --map "$1" --query "$2" -q > /dev/full' "$MM" "$T/good.h5" "$T/good3.txt"
+
 echo "$ROWS rows, $FAILED failed"
 [ "$FAILED" -eq 0 ]

@@ -180,4 +180,15 @@ except mpr.Error as e:
     assert "not in the trusted key set" in str(e) and e.code == "mismatch", (str(e), e.code)
 PYEOF
 fi
+# Tools that rewrite a signed map in place (mapcalibrate, mapindex, maptune --write) remove the
+# signature the new content would fail, and say so.
+cp "$T/m.h5" "$T/re.h5"
+"$S" --key "$T/a.pem" "$T/re.h5" >/dev/null
+[ -f "$T/re.h5.sig" ] || fail "no signature to go stale"
+"$TOOLS/mapcalibrate" "$T/re.h5" >/dev/null 2>"$T/re_err.txt" || fail "mapcalibrate on a signed map"
+[ ! -e "$T/re.h5.sig" ] || fail "mapcalibrate left a stale signature"
+grep -q "note: removed .*re.h5.sig: the map changed" "$T/re_err.txt" || fail "mapcalibrate: no notice"
+"$S" --key "$T/a.pem" "$T/re.h5" >/dev/null
+"$TOOLS/mapindex" "$T/re.h5" >/dev/null 2>"$T/re_err.txt" || fail "mapindex on a signed map"
+[ ! -e "$T/re.h5.sig" ] || fail "mapindex left a stale signature"
 echo "mapsign test passed"

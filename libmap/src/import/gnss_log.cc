@@ -461,7 +461,8 @@ Result<GnssLog> ReadNmeaLog(const std::string& path, const GnssLogOptions& optio
   GnssLog log;
   log.source = internal::AbsolutePath(path, ".");
   log.format = "nmea";
-  size_t start = 0;
+  // A byte-order mark (a log re-saved by an editor) is not part of the first sentence.
+  size_t start = text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0;
   int64_t line = 0;
   while (start < text.size()) {
     size_t end = text.find('\n', start);

@@ -12,6 +12,7 @@
 #include "csv.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 
 namespace fs = std::filesystem;
 
@@ -232,6 +233,19 @@ Status CheckFramesAndWarn(const std::string& name, const std::vector<std::string
     const TraversalFrame& f = t->frames[k];
     const std::string w = k < where.size() && !where[k].empty() ? where[k] : "frame " + f.id;
     if (f.id.empty()) return Status::InvalidArgument(w + ": empty frame id");
+    // The map stores text as UTF-8 (and every JSON report repeats it): a Latin-1 name would be
+    // refused only later, by the device that matches against the map.
+    for (const auto& [what, text] : {std::pair<const char*, const std::string*>{"frame id", &f.id},
+                                     {"color image path", &f.color_path},
+                                     {"depth image path", &f.depth_path},
+                                     {"infrared image path", &f.infrared_path}}) {
+      if (!IsValidUtf8(*text)) {
+        return Status::InvalidArgument(w + ": the " + what +
+                                       " is not UTF-8 text (a file name in another encoding, "
+                                       "e.g. Latin-1?); rename the file or give the frame a "
+                                       "UTF-8 frame_id and path in a manifest");
+      }
+    }
     auto [it, inserted] = first.emplace(f.id, k);
     if (!inserted) {
       const size_t j = it->second;

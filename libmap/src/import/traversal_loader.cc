@@ -23,8 +23,12 @@ std::string Lower(std::string s) {
 std::string FirstDataLine(const std::string& path) {
   std::ifstream in(path);
   std::string line;
+  bool first = true;
   while (std::getline(in, line)) {
     if (!line.empty() && line.back() == '\r') line.pop_back();
+    // A byte-order mark (a manifest re-saved by an editor or a spreadsheet) is no data.
+    if (first && line.compare(0, 3, "\xEF\xBB\xBF") == 0) line.erase(0, 3);
+    first = false;
     const size_t b = line.find_first_not_of(" \t");
     if (b == std::string::npos || line[b] == '#') continue;
     return line;

@@ -74,6 +74,9 @@ Status ValidateSegmentsAndFrames(const RouteMap& map) {
   for (size_t i = 0; i < map.frames.size(); ++i) {
     const MapFrame& f = map.frames[i];
     if (f.id.empty()) return Status::Corrupt("frames[" + std::to_string(i) + "].id is empty");
+    if (!IsValidUtf8(f.id)) {
+      return Status::Corrupt("frames[" + std::to_string(i) + "].id is not UTF-8 text");
+    }
     if (!ids.insert(f.id).second) {
       return Status::Corrupt(FrameName(map, i) + ": duplicate frame id");
     }

@@ -62,7 +62,7 @@ T Unwrap(mpr::map::Result<T> r) {
 }
 
 py::object JsonToPy(const nlohmann::json& j) {
-  return py::module_::import("json").attr("loads")(j.dump());
+  return py::module_::import("json").attr("loads")(mpr::map::JsonText(j));
 }
 
 // A 1-D numpy array holding a copy of `v`.

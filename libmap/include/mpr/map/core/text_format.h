@@ -24,5 +24,11 @@ nlohmann::json NumOrNull(double v);
 std::string CsvField(const std::string& s);
 /// Num(v) for a finite `v`, "" (an empty CSV field = unknown) otherwise.
 std::string CsvNum(double v);
+/// Whether `s` is well-formed UTF-8 (no overlong forms, surrogates or code points beyond
+/// U+10FFFF). Map files and JSON hold text as UTF-8; a Latin-1 file name is not.
+bool IsValidUtf8(const std::string& s);
+/// `j` as one line of JSON text (dump()), with any byte sequence that is not UTF-8 (a query
+/// image's Latin-1 name) replaced by U+FFFD instead of failing the whole output.
+std::string JsonText(const nlohmann::json& j, int indent = -1);
 
 }  // namespace mpr::map
