@@ -42,6 +42,8 @@ int main(int argc, char** argv) {
   app.set_config("--config", "",
                  "Read options from a TOML/INI config file (same names as the "
                  "long options, e.g. image-size = \"320x240\")");
+  // A misspelt key in the config file is an error, not an option silently left at its default.
+  app.allow_config_extras(false);
   app.add_option("--traversal", o.traversals, "Database traversal (repeatable)")->required();
   app.add_option("-o,--output", o.output, "Output map file (.h5), written atomically")->required();
   app.add_option("--channels", channels,

@@ -18,6 +18,8 @@ int main(int argc, char** argv) {
       "mapvocab: train an ORB bag-of-words vocabulary (hierarchical k-majority tree, "
       "TF-IDF) from traversals"};
   app.set_config("--config", "", "Read options from a TOML/INI config file");
+  // A misspelt key in the config file is an error, not an option silently left at its default.
+  app.allow_config_extras(false);
   app.add_option("--traversal", o.traversals, "Training traversal (repeatable)")->required();
   app.add_option("-o,--output", o.output, "Output vocabulary file (.h5), written atomically")
       ->required();

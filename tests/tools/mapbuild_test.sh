@@ -44,6 +44,14 @@ image-size = "160x120"
 gnss-radius-m = 20
 CFG
 "$BIN/mapbuild" --config "$T/build.toml" --traversal "$T/db.txt" -o "$T/c.h5" --quiet
+# A misspelt key is refused, not dropped (the map would be built at the default size).
+printf 'imgae-size = "320x240"\n' > "$T/typo.toml"
+if "$BIN/mapbuild" --config "$T/typo.toml" --traversal "$T/db.txt" -o "$T/typo.h5" --quiet \
+    2>"$T/typo.err"; then
+  fail "mapbuild accepted a config file with an unknown key"
+fi
+grep -q "imgae" "$T/typo.err" || { cat "$T/typo.err"; fail "the config error does not name the key"; }
+[ ! -e "$T/typo.h5" ] || fail "a refused config wrote a map"
 "$BIN/mapinfo" "$T/c.h5" --json > "$T/c.json"
 /usr/bin/python3 - "$T/c.json" <<'PY'
 import json, sys

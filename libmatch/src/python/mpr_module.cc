@@ -477,13 +477,18 @@ class PyMatcher {
   }
 
   void Reset() {
+    py::gil_scoped_release release;  // As for a push: the GIL first, then the mutex.
     std::lock_guard<std::mutex> lock(mu_);
     matcher_->Reset();
   }
 
   std::vector<std::string> Channels() const { return matcher_->channels(); }
   int64_t NumFrames() const { return matcher_->view().num_frames(); }
-  int64_t QueriesSinceReset() const { return matcher_->queries_since_reset(); }
+  int64_t QueriesSinceReset() {
+    py::gil_scoped_release release;
+    std::lock_guard<std::mutex> lock(mu_);  // Another thread's push may be counting.
+    return matcher_->queries_since_reset();
+  }
   double MaxFullWindowConfidence() const { return matcher_->max_full_window_confidence(); }
   py::dict Options() const {
     const auto& o = matcher_->options();

@@ -1,6 +1,8 @@
 #include "mpr/match/tune/params_file.h"
 
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <set>
 #include <sstream>
 
@@ -108,7 +110,9 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path) {
   if (!j.contains("version") || !j["version"].is_number_integer()) {
     return Status::ParseError(path + ": \"version\" must be an integer");
   }
-  if (j["version"].get<int>() > kMatcherParamsVersion) {
+  // Compared as a 64-bit integer: get<int>() would wrap 2^32 + 1 to 1.
+  if (j["version"].is_number_unsigned() &&
+      j["version"].get<uint64_t>() > static_cast<uint64_t>(kMatcherParamsVersion)) {
     return Status::UnsupportedVersion(path + ": version " + j["version"].dump() +
                                       " is newer than this build reads (" +
                                       std::to_string(kMatcherParamsVersion) + ")");
@@ -135,7 +139,17 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path) {
   if (j.contains("n_q")) {
     if (!j["n_q"].is_number_integer())
       return Status::ParseError(path + ": \"n_q\" must be an integer");
-    f.n_q = j["n_q"].get<int>();
+    // Range-checked as a 64-bit integer before narrowing (4294967303 is not n_q = 7).
+    const int64_t n_q = j["n_q"].is_number_unsigned() &&
+                                j["n_q"].get<uint64_t>() >
+                                    static_cast<uint64_t>(std::numeric_limits<int64_t>::max())
+                            ? std::numeric_limits<int64_t>::max()
+                            : j["n_q"].get<int64_t>();
+    if (n_q < 1 || n_q > map::kMaxWindowQueries) {
+      return Status::InvalidArgument(path + ": n_q = " + j["n_q"].dump() + " must be in [1, " +
+                                     std::to_string(map::kMaxWindowQueries) + "]");
+    }
+    f.n_q = static_cast<int>(n_q);
   }
   MPR_RETURN_IF_ERROR(number("v_min", &f.v_min));
   MPR_RETURN_IF_ERROR(number("v_max", &f.v_max));

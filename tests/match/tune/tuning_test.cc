@@ -696,6 +696,13 @@ TEST_CASE("parameter files round-trip and are read back by the matcher's option 
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"nq":3})"),
              Catch::Contains("\"nq\""));
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":9})"), Catch::Contains("version 9"));
+  // Integers beyond int are range-checked, not wrapped (2^32 + 7 is not 7, 2^32 + 1 not 1).
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"n_q":4294967303})"),
+             Catch::Contains("n_q = 4294967303 must be in [1, 1000]"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"n_q":-4294967293})"),
+             Catch::Contains("n_q = -4294967293"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":4294967297})"),
+             Catch::Contains("version 4294967297 is newer"));
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"weights":{"gist/color":-1}})"),
              Catch::Contains("weights['gist/color']"));
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"v_min":0.5,"v_max":0.2})"),

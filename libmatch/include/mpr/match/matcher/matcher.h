@@ -197,8 +197,9 @@ struct MatchResult {
   std::string segment_name;
   double score = 0.0;  ///< S(i, j*) in [0, 1] (0 if no frame has votes).
   /// Highest S(i, j) over frames outside the winner's neighbourhood (another segment, or more
-  /// than margin_radius_frames from j*); 0 if none. A second frame of the same plateau as j* is
-  /// not a rival, which is why this is not simply the second-highest frame.
+  /// than margin_radius_frames from every frame of the plateau of equal scores that starts at
+  /// j*: cone.h, DecideFromRuns); 0 if none. A second frame of that plateau is not a rival,
+  /// which is why this is not simply the second-highest frame.
   double runner_up_score = 0.0;
   double margin = 0.0;  ///< score - runner_up_score, >= 0.
   /// Calibrated decision: the consensus score of j* (ConeScorer::ConsensusScore), in
