@@ -350,5 +350,23 @@ expect "mapinfo --json: standard output full" "writing to standard output failed
 expect "mapmatch: standard output full" "writing to standard output failed" \
   sh -c '"$0" --map "$1" --query "$2" -q > /dev/full' "$MM" "$T/good.h5" "$T/good3.txt"
 
+# A disk that fills while a map is written (here: a file size limit, with SIGXFSZ ignored so
+# that the write fails as on a full disk): exit 1 with HDF5's reason, the old output kept and
+# no temporary file left (HDF5 used to crash at exit on the file whose close had failed).
+cp "$T/good.h5" "$T/full_out.h5"
+expect "maptrim: the disk fills" "File too large" \
+  sh -c 'trap "" XFSZ; ulimit -f 8; exec "$0" "$1" -o "$2" --frames 0:2' "$TOOLS/maptrim" \
+  "$T/keep.h5" "$T/full_out.h5"
+expect "mapbuild: the disk fills" "File too large" \
+  sh -c 'trap "" XFSZ; ulimit -f 8; exec "$0" --traversal "$1" -o "$2" --channels gist/color' \
+  "$TOOLS/mapbuild" "$T/good3.txt" "$T/full_out.h5"
+ROWS=$((ROWS + 1))
+if cmp -s "$T/full_out.h5" "$T/good.h5" && ! ls -a "$T" | grep -q '^\.full_out\.h5\.tmp'; then
+  echo "ok [a failed write kept the old output and left no temporary file]"
+else
+  echo "FAIL [a failed write changed the output or left a temporary file]" >&2
+  FAILED=$((FAILED + 1))
+fi
+
 echo "$ROWS rows, $FAILED failed"
 [ "$FAILED" -eq 0 ]
