@@ -98,9 +98,9 @@ expect_fail 1 "is the same file as input .*full.h5 \(a map cannot be merged with
 
 # Output equal to an input is refused (also via another spelling), nothing is touched.
 sha_full=$(sha256sum <"$TMP/full.h5")
-expect_fail 1 "same file as input" "$MAPMERGE" "$TMP/full.h5" "$TMP/vocab.h5" -o "$TMP/./full.h5"
+expect_fail 1 "is an input of this run" "$MAPMERGE" "$TMP/full.h5" "$TMP/vocab.h5" -o "$TMP/./full.h5"
 ln -s "$TMP/full.h5" "$TMP/link.h5"
-expect_fail 1 "refusing to overwrite" "$MAPMERGE" "$TMP/vocab.h5" "$TMP/full.h5" -o "$TMP/link.h5"
+expect_fail 1 "link.h5: is an input of this run" "$MAPMERGE" "$TMP/vocab.h5" "$TMP/full.h5" -o "$TMP/link.h5"
 [[ "$(sha256sum <"$TMP/full.h5")" == "$sha_full" ]] || fail "input modified"
 
 # Usage errors (CLI11 codes) and unreadable inputs.

@@ -155,8 +155,8 @@ expect_fail 1 "open.geojson: coordinates\[0\]: linear ring is not closed" \
 printf '{"type":"Polygon",' >"$TMP/broken.geojson"
 expect_fail 1 "broken.geojson: not valid JSON" "$MAPTRIM" "$TMP/a.h5" -o "$TMP/x.h5" \
   --polygon "$TMP/broken.geojson"
-expect_fail 1 "same file as input" "$MAPTRIM" "$TMP/a.h5" -o "$TMP/a.h5" --frames 0:10
-expect_fail 1 "same file as input" "$MAPTRIM" "$TMP/a.h5" -o "$TMP/../$(basename "$TMP")/a.h5"
+expect_fail 1 "is an input of this run" "$MAPTRIM" "$TMP/a.h5" -o "$TMP/a.h5" --frames 0:10
+expect_fail 1 "is an input of this run" "$MAPTRIM" "$TMP/a.h5" -o "$TMP/../$(basename "$TMP")/a.h5"
 expect_fail 105 "" "$MAPTRIM" "$TMP/none.h5" -o "$TMP/x.h5"
 [[ ! -e "$TMP/x.h5" ]] || fail "a failed trim left an output"
 ls "$TMP" | grep -q '\.tmp-' && fail "temporary file left behind"

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -735,6 +736,27 @@ TEST_CASE("the confidence is a conformal rank: P(confidence > t) <= 1 - t for an
 
 namespace {
 
+// Reports of a calibrated matcher (same-place radius `radius`, no GNSS) over a walk of frames
+// 0..59 of `walk` (their stored descriptors); every report must be within 5 places of the
+// query, a frame's place being place_of(frame).
+int CountReports(const std::shared_ptr<const MapView>& v, double radius, const map::RouteMap& walk,
+                 const std::function<int64_t(int64_t)>& place_of) {
+  MatcherOptions o = DescriptorOptions();
+  o.gnss_gating = false;
+  o.calibration.same_place_radius_m = radius;
+  auto matcher = Matcher::Create(v, o);
+  REQUIRE(matcher.ok());
+  int reported = 0;
+  for (int64_t j = 0; j < 60; ++j) {
+    const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(walk, j));
+    if (r.status == MatchStatus::kMatched) {
+      ++reported;
+      CHECK(std::abs(place_of(r.frame_index) - j) <= 5);
+    }
+  }
+  return reported;
+}
+
 // A route surveyed twice: `once` (one positioned segment) merged with a copy of itself whose
 // frames sit `shift_m` metres east of the first survey's (same descriptors, ids prefixed).
 map::RouteMap Twice(const map::RouteMap& once, double shift_m) {
@@ -904,22 +926,8 @@ TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of 
   }
   // End to end: a walk along the first survey is reported on the doubled map with the rule,
   // as on the single survey, and never by frames alone.
-  MatcherOptions mo = DescriptorOptions();
-  mo.gnss_gating = false;
   auto count_reports = [&](const std::shared_ptr<const MapView>& v, double radius) {
-    MatcherOptions o2 = mo;
-    o2.calibration.same_place_radius_m = radius;
-    auto matcher = Matcher::Create(v, o2);
-    REQUIRE(matcher.ok());
-    int reported = 0;
-    for (int64_t j = 0; j < 60; ++j) {
-      const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(once, j));
-      if (r.status == MatchStatus::kMatched) {
-        ++reported;
-        CHECK(std::abs(r.frame_index % n - j) <= 5);
-      }
-    }
-    return reported;
+    return CountReports(v, radius, once, [&](int64_t f) { return f % n; });
   };
   const int single_reports = count_reports(view1, 20.0);
   CHECK(single_reports >= 40);
@@ -1044,22 +1052,8 @@ TEST_CASE("a place a walk shows twice within one segment is one place", "[calibr
   auto once = map::TrimMap(circuit, t);
   REQUIRE(once.ok());
   once->calibration = {};
-  MatcherOptions mo = DescriptorOptions();
-  mo.gnss_gating = false;
   auto count_reports = [&](const std::shared_ptr<const MapView>& v, double radius) {
-    MatcherOptions o2 = mo;
-    o2.calibration.same_place_radius_m = radius;
-    auto matcher = Matcher::Create(v, o2);
-    REQUIRE(matcher.ok());
-    int reported = 0;
-    for (int64_t j = 0; j < 60; ++j) {
-      const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(circuit, j));
-      if (r.status == MatchStatus::kMatched) {
-        ++reported;
-        CHECK(std::abs(place(r.frame_index) - j) <= 5);
-      }
-    }
-    return reported;
+    return CountReports(v, radius, circuit, place);
   };
   const int once_reports = count_reports(View(*once), 20.0);
   CHECK(once_reports >= 40);
