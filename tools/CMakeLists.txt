@@ -9,7 +9,7 @@ endfunction()
 # compiled once for every tool (CLI11's header makes it one of the slower sources).
 add_library(mpr_tool_common STATIC tool_common.cc)
 target_include_directories(mpr_tool_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(mpr_tool_common PUBLIC CLI11::CLI11 mpr_map_core)
+target_link_libraries(mpr_tool_common PUBLIC CLI11::CLI11 mpr_map_core mpr_map_reader)
 target_compile_features(mpr_tool_common PUBLIC cxx_std_17)
 mpr_set_warnings(mpr_tool_common)
 mpr_apply_sanitizers(mpr_tool_common)

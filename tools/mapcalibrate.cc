@@ -11,6 +11,7 @@
 
 #include "mpr/match/build/map_builder.h"
 #include "sign_key_option.h"
+#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {
@@ -51,7 +52,7 @@ int main(int argc, char** argv) {
                                                 std::to_string(sum->schema_minor_before)},
                           {"replaced_calibration", sum->had_calibration},
                           {"seconds", sum->seconds}};
-      std::printf("%s\n", j.dump().c_str());
+      std::printf("%s\n", mpr::map::JsonText(j).c_str());
     } else {
       std::printf(
           "mapcalibrate: wrote %s: %lld pseudo-queries over %d channel(s) of %lld frames "

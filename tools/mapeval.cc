@@ -9,6 +9,7 @@
 #include "mapeval_matcher.h"
 #include "mpr/match/cnn/cnn.h"
 #include "mpr/match/eval/descriptor_eval.h"
+#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 namespace {
@@ -132,7 +133,7 @@ int main(int argc, char** argv) {
     if (bar) bar->Finish();
     if (!r.ok()) return mpr::tools::Fail(r.status());
     if (json) {
-      std::printf("%s\n", r->ToJson().dump(2).c_str());
+      std::printf("%s\n", mpr::map::JsonText(r->ToJson(), 2).c_str());
     } else {
       std::printf("database %s (%lld frames), query %s (%lld frames), tolerance %d frames\n",
                   r->database_source.c_str(), static_cast<long long>(r->database_frames),

@@ -8,6 +8,7 @@
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/match/build/map_builder.h"
 #include "mpr/match/cnn/cnn.h"
+#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 namespace mpr::tools {
@@ -120,7 +121,7 @@ int MapevalMatcherCommand::Run() {
   if (bar) bar->Finish();
   if (!r.ok()) return Fail(r.status());
   if (json_) {
-    std::printf("%s\n", r->ToJson().dump(2).c_str());
+    std::printf("%s\n", mpr::map::JsonText(r->ToJson(), 2).c_str());
     return kExitOk;
   }
   for (const auto& d : r->datasets) {

@@ -267,7 +267,7 @@ int main(int argc, char** argv) {
                         {"log_points", v.log_points},
                         {"log_details", v.log_details}};
       }
-      std::printf("%s\n", out.dump().c_str());
+      std::printf("%s\n", mpr::map::JsonText(out).c_str());
     } else {
       std::printf("wrote %s: %s\n", job.output.c_str(), summary.ToString().c_str());
     }

@@ -11,6 +11,7 @@
 
 #include "mpr/match/build/map_builder.h"
 #include "sign_key_option.h"
+#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {
@@ -59,7 +60,7 @@ int main(int argc, char** argv) {
                           {"schema_before", std::to_string(sum->schema_major_before) + "." +
                                                 std::to_string(sum->schema_minor_before)},
                           {"seconds", sum->seconds}};
-      std::printf("%s\n", j.dump().c_str());
+      std::printf("%s\n", mpr::map::JsonText(j).c_str());
     } else {
       std::printf("mapindex: wrote %s (%lld frames, schema %d.%d before)", out.c_str(),
                   static_cast<long long>(sum->frames), sum->schema_major_before,

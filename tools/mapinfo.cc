@@ -6,6 +6,7 @@
 #include <string>
 
 #include "mpr/map/ops/map_info.h"
+#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {
@@ -32,7 +33,7 @@ int main(int argc, char** argv) {
                                     ? nlohmann::json(nullptr)
                                     : nlohmann::json(result->validation.message());
       }
-      std::printf("%s\n", j.dump(2).c_str());
+      std::printf("%s\n", mpr::map::JsonText(j, 2).c_str());
     } else {
       std::fputs(result->summary.ToText().c_str(), stdout);
       if (result->validated && result->validation.ok()) std::printf("validation:     ok\n");

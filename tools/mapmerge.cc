@@ -14,6 +14,7 @@
 #include "mpr/map/ops/map_ops.h"
 #include "mpr/map/sign/map_signature.h"
 #include "sign_key_option.h"
+#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {
@@ -103,7 +104,7 @@ int main(int argc, char** argv) {
       }
       j["utm"] = {{"zone", summary.utm_zone}, {"north", summary.utm_north}};
       j["reprojected_frames"] = summary.reprojected_frames;
-      std::printf("%s\n", j.dump(2).c_str());
+      std::printf("%s\n", mpr::map::JsonText(j, 2).c_str());
       return mpr::tools::kExitOk;
     }
     std::printf("merged %zu maps into %s\n", inputs.size(), output.c_str());

@@ -13,6 +13,7 @@
 #include "mpr/map/ops/map_ops.h"
 #include "mpr/map/sign/map_signature.h"
 #include "sign_key_option.h"
+#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 namespace {
@@ -140,7 +141,7 @@ int main(int argc, char** argv) {
       j["dropped_channels"] = nlohmann::json::array();
       for (const auto& d : s.dropped_channels) j["dropped_channels"].push_back(d.name);
       j["vocabulary_dropped"] = s.vocabulary_dropped;
-      std::printf("%s\n", j.dump(2).c_str());
+      std::printf("%s\n", mpr::map::JsonText(j, 2).c_str());
       return mpr::tools::kExitOk;
     }
     std::printf("trimmed %s into %s\n", input.c_str(), output.c_str());

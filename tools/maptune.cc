@@ -361,7 +361,7 @@ int main(int argc, char** argv) {
     }
     if (!quiet) PrintTable(*summary);
     WarnIfTunedWorse(*summary);
-    std::printf("%s\n", summary->dump(2).c_str());
+    std::printf("%s\n", mpr::map::JsonText(*summary, 2).c_str());
     return mpr::tools::kExitOk;
   });
 }

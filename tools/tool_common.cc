@@ -13,6 +13,7 @@
 #include <system_error>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/reader/map_reader.h"
 #include "mpr/map/core/text_format.h"
 
 namespace mpr::tools {
@@ -50,6 +51,7 @@ std::vector<std::string> SplitList(const std::string& text) {
 void Warn(const std::string& message) { std::fprintf(stderr, "warning: %s\n", message.c_str()); }
 
 int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
+  map::SkipHdf5ShutdownAtExit();  // Before any HDF5 use: a full disk must end in exit 1.
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -63,6 +65,7 @@ int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& bo
   }
   // Results printed to standard output (JSON reports, streamed rows) are output too: a full disk
   // or a closed pipe there must not end in success.
+  errno = 0;
   std::cout.flush();
   const bool cout_failed = std::cout.fail();
   if ((std::fflush(stdout) != 0 || std::ferror(stdout) != 0 || cout_failed) && rc == 0) {

@@ -69,3 +69,36 @@ if bad:
 print("OK: calibrated decision safe on the half, gap, last, beside, twice, twice_gated, "
       "twice_beside and loop recipes")
 PY
+# The loop map as a file: mapinfo counts its revisits and calls its sample current (schema 1.5,
+# same_place_loops); the same sample without the mark (as schema 1.4 wrote it) is outdated and
+# mapcalibrate brings it back; a mark of another value is refused, naming it.
+LOOP="$TMP/gardens_point_loop.h5"
+"$BIN/mapinfo" "$LOOP" --json | $PY -c "
+import json, sys
+j = json.load(sys.stdin)
+assert j['revisited_frames'] >= 40, j['revisited_frames']
+c = j['calibration']
+assert c['same_place_loops'] is True and c['current'] is True, c" || fail "mapinfo: loop map"
+"$BIN/mapinfo" "$LOOP" | grep -q "^revisits: .* frames whose place their own segment shows again" \
+  || fail "mapinfo text: no revisits line"
+cp "$LOOP" "$TMP/old_loop.h5"
+$PY -c "
+import h5py, sys
+with h5py.File(sys.argv[1], 'r+') as f:
+    del f['calibration'].attrs['same_place_loops']
+    f.attrs['schema_version_minor'] = 4" "$TMP/old_loop.h5"
+"$BIN/mapinfo" "$TMP/old_loop.h5" --json | $PY -c "
+import json, sys; c = json.load(sys.stdin)['calibration']
+assert c['current'] is False and c['same_place_loops'] is False, c" || fail "a 1.4 sample on a loop map is current"
+"$BIN/mapinfo" "$TMP/old_loop.h5" | grep -q "drawn without joining the places this map's segments show twice" \
+  || fail "mapinfo: no outdated notice for the 1.4 sample"
+"$BIN/mapcalibrate" "$TMP/old_loop.h5" >/dev/null || fail "mapcalibrate on the 1.4 loop map"
+"$BIN/mapinfo" "$TMP/old_loop.h5" --json | $PY -c "
+import json, sys; c = json.load(sys.stdin)['calibration']
+assert c['current'] is True and c['same_place_loops'] is True, c" || fail "mapcalibrate did not bring the sample up to date"
+cp "$LOOP" "$TMP/bad_loop.h5"
+$PY -c "
+import h5py, numpy as np, sys
+with h5py.File(sys.argv[1], 'r+') as f:
+    f['calibration'].attrs['same_place_loops'] = np.int32(7)" "$TMP/bad_loop.h5"
+expect_fail 1 "same_place_loops.* = 7 must be 0 or 1" "$BIN/mapinfo" "$TMP/bad_loop.h5" --validate

@@ -22,13 +22,6 @@ namespace {
 
 std::recursive_mutex& GlobalMutex() {
   static std::recursive_mutex mutex;
-  // Before the first HDF5 call (every one takes this mutex): no library shutdown at exit. HDF5
-  // 1.10 crashes there (H5F__close_cb) on a file whose close failed, e.g. when the disk filled
-  // while a map was written: the tool had reported the error, kept the old output and removed
-  // the temporary file, then died with SIGSEGV instead of exit 1. Every file is closed by its
-  // owner before exit; the memory HDF5 still holds goes with the process.
-  static const bool no_shutdown = [] { return H5dont_atexit() >= 0; }();
-  (void)no_shutdown;
   return mutex;
 }
 
@@ -50,6 +43,14 @@ class ErrorSilencer {
 };
 
 }  // namespace
+
+void DisableShutdownAtExit() {
+  // HDF5 1.10 crashes in its exit-time shutdown (H5F__close_cb) on a file whose close failed,
+  // e.g. when the disk filled while a map was written: the tool had reported the error, kept
+  // the old output and removed the temporary file, then died with SIGSEGV instead of exit 1.
+  // Only valid before the library's first use; a later call changes nothing.
+  H5dont_atexit();
+}
 
 struct Lock::Impl {
   std::unique_lock<std::recursive_mutex> lock{GlobalMutex()};

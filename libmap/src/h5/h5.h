@@ -21,6 +21,10 @@
 
 namespace mpr::map::h5 {
 
+/// Turns HDF5's own shutdown at process exit off (H5dont_atexit): for programs that own their
+/// process, called before any other HDF5 use (see map_reader.h, SkipHdf5ShutdownAtExit).
+void DisableShutdownAtExit();
+
 /// Holds the process-wide HDF5 lock (recursive) and silences HDF5's stderr printing while
 /// alive. Construct one at the top of every public entry point that touches HDF5.
 class Lock {

@@ -242,8 +242,8 @@ Status CheckFramesAndWarn(const std::string& name, const std::vector<std::string
       if (!IsValidUtf8(*text)) {
         return Status::InvalidArgument(w + ": the " + what +
                                        " is not UTF-8 text (a file name in another encoding, "
-                                       "e.g. Latin-1?); rename the file or give the frame a "
-                                       "UTF-8 frame_id and path in a manifest");
+                                       "e.g. Latin-1?): the map stores names as UTF-8; rename "
+                                       "the file (or its folder), e.g. convmv -f latin1 -t utf8");
       }
     }
     auto [it, inserted] = first.emplace(f.id, k);

@@ -744,6 +744,8 @@ Status ReadOptions::Validate() const {
   return Status::Ok();
 }
 
+void SkipHdf5ShutdownAtExit() { h5::DisableShutdownAtExit(); }
+
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options) {
   MPR_RETURN_IF_ERROR(options.Validate());
   MPR_RETURN_IF_ERROR(VerifyMapFile(path, options.trusted_keys));  // before HDF5 sees it

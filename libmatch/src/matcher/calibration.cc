@@ -312,8 +312,11 @@ std::string SampleChoice::Id() const {
          " rival_radius_frames=" + std::to_string(options.rival_radius_frames) +
          " max_pseudo_queries=" + std::to_string(options.max_pseudo_queries) +
          // By frames alone (0), as the ids of samples drawn before the same-place rule read.
+         // Since schema 1.5 the rule joins revisits within a segment too: matches recorded
+         // before weigh a loop's places otherwise.
          (options.same_place_radius_m > 0
-              ? " same_place_radius_m=" + map::Num(options.same_place_radius_m)
+              ? " same_place_radius_m=" + map::Num(options.same_place_radius_m) +
+                    " same_place_loops=1"
               : std::string()) +
          // The small-gate statistic: matches recorded with the band ratio weigh otherwise.
          " gate_statistic=band_contrast";

@@ -492,13 +492,13 @@ Result<std::shared_ptr<const MapView>> MapView::Finish(std::unique_ptr<MapView> 
   // A sample drawn with whole-walk exclusion (schema 1.1 and 1.2) is not the null distribution
   // of today's decision, nor is one drawn by frames alone (schema 1.3) on a map whose segments
   // may show one place twice: the matcher draws its own (mapcalibrate stores one).
-  // Revisits within a segment at the default radius (made now, so that matching never waits
-  // for them) and at the stored sample's, which decides whether the sample is current.
-  view->Revisits(map::kSamePlaceRadiusM);
-  if (!m.calibration.empty() &&
-      map::CalibrationIsCurrent(
-          m.calibration, view->num_positioned_segments_,
-          !view->Revisits(map::SampleRevisitRadiusM(m.calibration))->empty())) {
+  // A sample drawn before revisits within a segment were joined is current only if the map has
+  // none at its radius (the table is made only then; otherwise on first use, by the
+  // calibrated decision).
+  const map::CalibrationData& c = m.calibration;
+  const bool revisits = !c.empty() && c.exclusion == "frame" && !c.same_place_loops &&
+                        !view->Revisits(map::SampleRevisitRadiusM(c))->empty();
+  if (!c.empty() && map::CalibrationIsCurrent(c, view->num_positioned_segments_, revisits)) {
     view->calibration_ = std::make_shared<const Calibration>(FromCalibrationData(m.calibration));
   }
   return std::shared_ptr<const MapView>(std::move(view));
@@ -544,14 +544,24 @@ Result<std::vector<int64_t>> MapView::FramesNear(const map::GnssFix& fix, double
 }
 
 std::shared_ptr<const map::SegmentRevisits> MapView::Revisits(double radius_m) const {
+  static const auto kNone = std::make_shared<const map::SegmentRevisits>();
+  if (!(std::isfinite(radius_m) && radius_m > 0) || num_positioned_ < 3) return kNone;
+  {
+    std::lock_guard<std::mutex> lock(revisits_mutex_);
+    for (const auto& [r, table] : revisits_) {
+      if (r == radius_m) return table;
+    }
+  }
+  // Built without the lock (it can take a second on a city-scale map), so that matchers
+  // sharing the view are not held up; a table another thread built meanwhile wins.
+  auto built = std::make_shared<const map::SegmentRevisits>(
+      map::FindSegmentRevisits(easting_m_, northing_m_, segment_, radius_m));
   std::lock_guard<std::mutex> lock(revisits_mutex_);
   for (const auto& [r, table] : revisits_) {
     if (r == radius_m) return table;
   }
-  auto table = std::make_shared<const map::SegmentRevisits>(
-      map::FindSegmentRevisits(easting_m_, northing_m_, segment_, radius_m));
-  revisits_.emplace_back(radius_m, table);
-  return table;
+  revisits_.emplace_back(radius_m, built);
+  return built;
 }
 
 std::vector<int64_t> MapView::FramesWithin(double easting_m, double northing_m,

@@ -1067,6 +1067,10 @@ TEST_CASE("a place a walk shows twice within one segment is one place", "[calibr
   CHECK(View(stored)->calibration() != nullptr);
   stored.calibration.same_place_loops = false;
   CHECK(View(stored)->calibration() == nullptr);
+  // Matches saved against a sample name it; one drawn by today's rule says it joins revisits,
+  // so matches recorded before it are refused on such a map rather than weighed otherwise.
+  CHECK_THAT(ChooseSample(*view, kChannels, CalibrationOptions{}, 10).Id(),
+             Catch::Contains("same_place_radius_m=20 same_place_loops=1"));
   CHECK_FALSE(map::CalibrationIsCurrent(stored.calibration, 1, true));
 }
 

@@ -142,6 +142,13 @@ Status ValidateRouteMap(const RouteMap& map);
 /// empty sample passes. ValidateRouteMap runs it; in-memory views (libmatch MapView) too.
 Status ValidateCalibrationData(const CalibrationData& calibration, int64_t frames);
 
+/// For a program that owns its process (the command-line tools), called first thing: HDF5's
+/// own shutdown at exit is skipped. HDF5 1.10 crashes there (SIGSEGV) on a file whose close
+/// failed, e.g. on a full disk, after the tool has reported the error and cleaned up; every
+/// file this library opens is closed by its owner before exit. Libraries and host processes
+/// (Python with h5py) keep HDF5's default. Has no effect once HDF5 is in use.
+void SkipHdf5ShutdownAtExit();
+
 /// Checks one ungated-search graph (route_map.h, AnnIndexData) against the channel it indexes
 /// (the map's channel of that name) in a map of `num_frames` frames: the channel is dense
 /// (metric l2 or hamming), method "hnsw", m in 2..256, ef_construction >= 1,

@@ -236,8 +236,8 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
 /// neighbours (capped at 10 x radius_m; 0 without any), so that of two surveys whose frames
 /// lie far apart each finds the other's frame nearest each of its own (the relation is
 /// symmetric). Also the frames of `segment` itself that show one of those places again after
-/// the walk left it (a loop, an out-and-back walk: MapView::Revisits, map/core/revisits.h),
-/// outside [lo, hi] by the revisit rule. Frames without a position show no known place. Empty
+/// the walk left it (a loop, an out-and-back walk: MapView::Revisits, map/core/revisits.h);
+/// those may include frames of [lo, hi] itself on a short loop (callers drop [lo, hi]). Frames without a position show no known place. Empty
 /// when radius_m <= 0 or the map has fewer than two positioned frames.
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m);

@@ -7,8 +7,9 @@
 // Ownership and thread-safety: a MapView owns all its data (it takes the RouteMap by move or
 // reads it from a file) and is immutable once created; it is handed out as
 // std::shared_ptr<const MapView>, so any number of Matchers, on any number of threads, can share
-// one view concurrently. Every const method is thread-safe; only Revisits takes a lock (briefly,
-// to find or fill its per-radius table), the rest of the view is never written after creation.
+// one view concurrently. Every const method is thread-safe; only Revisits takes a lock (to look
+// up or add its per-radius table, never while building one), the rest of the view is never
+// written after creation.
 // Nothing refers back to the file after loading.
 #pragma once
 
@@ -223,9 +224,10 @@ class MapView {
   /// without such a pair): how far a frame's place may reach (SamePlaceFrames).
   double max_half_step_m() const { return max_half_step_m_; }
   /// The places the map's segments show twice within themselves (loops, out-and-back walks) at
-  /// same-place radius `radius_m` (map::FindSegmentRevisits over the positions). Tables for
-  /// the default radius and the stored sample's are made when the view is created; another
-  /// radius's is made on first use and kept (thread-safe).
+  /// same-place radius `radius_m` (map::FindSegmentRevisits over the positions; an empty
+  /// table for a radius that is not finite and > 0). Made on first use per radius and kept
+  /// (thread-safe; the stored sample's radius's at creation when the sample predates the
+  /// revisit rule, to tell whether it is current). Cost: about 1 s per million frames.
   std::shared_ptr<const map::SegmentRevisits> Revisits(double radius_m) const;
   /// Per-frame UTM easting/northing in the map's zone, metres (NaN = no fix).
   const std::vector<double>& easting_m() const { return easting_m_; }
