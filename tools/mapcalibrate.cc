@@ -9,9 +9,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/build/map_builder.h"
 #include "sign_key_option.h"
-#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {

@@ -7,9 +7,9 @@
 #include <sstream>
 
 #include "mapeval_matcher.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/cnn/cnn.h"
 #include "mpr/match/eval/descriptor_eval.h"
-#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 namespace {

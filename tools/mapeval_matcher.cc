@@ -6,9 +6,9 @@
 
 #include "eval_datasets_builtin.h"
 #include "mpr/map/core/channel_storage.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/build/map_builder.h"
 #include "mpr/match/cnn/cnn.h"
-#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 namespace mpr::tools {

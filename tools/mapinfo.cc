@@ -5,8 +5,8 @@
 #include <cstdio>
 #include <string>
 
-#include "mpr/map/ops/map_info.h"
 #include "mpr/map/core/text_format.h"
+#include "mpr/map/ops/map_info.h"
 #include "tool_common.h"
 
 int main(int argc, char** argv) {

@@ -10,10 +10,10 @@
 #include <nlohmann/json.hpp>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/ops/map_ops.h"
 #include "mpr/map/sign/map_signature.h"
 #include "sign_key_option.h"
-#include "mpr/map/core/text_format.h"
 #include "tool_common.h"
 
 namespace {

@@ -13,8 +13,8 @@
 #include <system_error>
 
 #include "mpr/map/core/file_util.h"
-#include "mpr/map/reader/map_reader.h"
 #include "mpr/map/core/text_format.h"
+#include "mpr/map/reader/map_reader.h"
 
 namespace mpr::tools {
 namespace {

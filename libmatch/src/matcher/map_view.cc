@@ -152,7 +152,7 @@ Status ChannelView::CheckDescriptor(const Descriptor& query) const {
                                        (query.f32.empty() ? "bytes" : "floats"));
       }
       for (size_t e = 0; e < query.bow.size(); ++e) {
-        if (query.bow[e].first < 0 || query.bow[e].first >= dimension()) {
+        if (static_cast<int64_t>(query.bow[e].first) >= dimension()) {
           return Status::InvalidArgument(where + "BoW word " + std::to_string(query.bow[e].first) +
                                          " of entry " + std::to_string(e) +
                                          " is not a word of the map's vocabulary (0.." +

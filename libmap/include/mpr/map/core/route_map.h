@@ -177,8 +177,9 @@ struct CalibrationData {
   /// Schema >= 1.4, with "frame": metres (>= 0) within which frames of two segments show one
   /// place (the same-place rule: those frames are excluded with the pseudo-query's own and are
   /// no rival of a best match). Absent in samples drawn by frames alone (schema 1.3), which
-  /// the matcher uses only on a map with fewer than two positioned segments and no revisit within a segment, where both rules
-  /// give the same sample. An attribute of its own, so that a 1.3 reader still loads the map.
+  /// the matcher uses only on a map with fewer than two positioned segments and no revisit within a
+  /// segment, where both rules give the same sample. An attribute of its own, so that a 1.3 reader
+  /// still loads the map.
   std::optional<double> same_place_radius_m;
   /// Schema >= 1.5, with same_place_radius_m: the rule also joined the places a walk shows
   /// twice within one segment (a loop, an out-and-back route: FindSegmentRevisits in

@@ -237,8 +237,9 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
 /// lie far apart each finds the other's frame nearest each of its own (the relation is
 /// symmetric). Also the frames of `segment` itself that show one of those places again after
 /// the walk left it (a loop, an out-and-back walk: MapView::Revisits, map/core/revisits.h);
-/// those may include frames of [lo, hi] itself on a short loop (callers drop [lo, hi]). Frames without a position show no known place. Empty
-/// when radius_m <= 0 or the map has fewer than two positioned frames.
+/// those may include frames of [lo, hi] itself on a short loop (callers drop [lo, hi]). Frames
+/// without a position show no known place. Empty when radius_m <= 0 or the map has fewer than two
+/// positioned frames.
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m);
 
