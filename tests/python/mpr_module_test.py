@@ -173,6 +173,9 @@ class MatcherTest(unittest.TestCase):
         for bad in [(float("nan"), fix[1]), (fix[0], 200.0), {"lat_deg": None, "lon_deg": 1.0}]:
             with self.assertRaisesRegex(ValueError, "is no position"):
                 mt.push(WINTER[j], fix=bad)
+        for acc in [-1.0, 0.0, float("inf")]:  # As the CLI: finite and > 0 (None = unknown).
+            with self.assertRaisesRegex(ValueError, "accuracy_m .* must be finite and > 0"):
+                mt.push(WINTER[j], fix={"lat_deg": fix[0], "lon_deg": fix[1], "accuracy_m": acc})
         self.assertEqual(mt.queries_since_reset, 3)
 
     def test_push_descriptors_replays_map_rows(self):

@@ -16,6 +16,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
 #include <cstring>
 #include <map>
 #include <memory>
@@ -327,6 +328,17 @@ mpr::map::GnssFix FixArg(const py::object& fix) {
                           mpr::map::Num(f.lon_deg) +
                           " is no position (latitude in [-90, 90], longitude in [-180, 180]; "
                           "fix=None for no fix)");
+  }
+  // As the CLI's fixes: an accuracy is a 1-sigma radius, finite and > 0 (None = unknown); a
+  // negative or infinite one would silently change the gate's width.
+  if (!std::isnan(f.accuracy_m) && !(std::isfinite(f.accuracy_m) && f.accuracy_m > 0)) {
+    throw py::value_error("fix: accuracy_m " + mpr::map::Num(f.accuracy_m) +
+                          " must be finite and > 0 metres (None for unknown)");
+  }
+  if (!std::isnan(f.alt_m) && !std::isfinite(f.alt_m)) {
+    throw py::value_error("fix: alt_m " + mpr::map::Num(f.alt_m) +
+                          " must be finite (None for "
+                          "unknown)");
   }
   return f;
 }
