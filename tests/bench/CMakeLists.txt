@@ -75,3 +75,8 @@ endif()
 # BGR conversion and image encoding (run under taskset -c 0; see docs/benchmarks.md).
 mpr_add_executable(NAME bench_video_costs SOURCES bench_video_costs.cc
                    DEPS opencv_core opencv_imgcodecs opencv_videoio)
+
+# Revisits within a segment (the calibrated decision's loop table): time and size, 4 walks.
+mpr_add_executable(NAME bench_revisits SOURCES bench_revisits.cc DEPS mpr_map_core)
+add_custom_target(run_bench_revisits COMMAND bench_revisits DEPENDS bench_revisits USES_TERMINAL)
+add_dependencies(bench run_bench_revisits)

@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <cstdint>
-#include <limits>
 #include <set>
 #include <sstream>
 
@@ -139,14 +138,15 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path) {
   if (j.contains("n_q")) {
     if (!j["n_q"].is_number_integer())
       return Status::ParseError(path + ": \"n_q\" must be an integer");
-    // Range-checked as a 64-bit integer before narrowing (4294967303 is not n_q = 7).
-    const int64_t n_q = j["n_q"].is_number_unsigned() &&
-                                j["n_q"].get<uint64_t>() >
-                                    static_cast<uint64_t>(std::numeric_limits<int64_t>::max())
-                            ? std::numeric_limits<int64_t>::max()
-                            : j["n_q"].get<int64_t>();
-    if (n_q < 1 || n_q > map::kMaxWindowQueries) {
-      return Status::InvalidArgument(path + ": n_q = " + j["n_q"].dump() + " must be in [1, " +
+    // Range-checked before narrowing (4294967303 is not n_q = 7); an unsigned value beyond
+    // int64 is out of range too.
+    const nlohmann::json& v = j["n_q"];
+    const bool in_range = v.is_number_unsigned()
+                              ? v.get<uint64_t>() <= static_cast<uint64_t>(map::kMaxWindowQueries)
+                              : v.get<int64_t>() <= map::kMaxWindowQueries;
+    const int64_t n_q = in_range ? v.get<int64_t>() : 0;
+    if (n_q < 1) {
+      return Status::InvalidArgument(path + ": n_q = " + v.dump() + " must be in [1, " +
                                      std::to_string(map::kMaxWindowQueries) + "]");
     }
     f.n_q = static_cast<int>(n_q);

@@ -37,9 +37,9 @@ double HalfStepM(const std::vector<double>& easting_m, const std::vector<double>
 
 /// The same-segment revisits of a map, as adjacency lists of runs: the partners of frame j are
 /// the frames of the runs run_first[k] .. run_last[k] for k in offset[j] .. offset[j + 1] - 1
-/// (runs disjoint and increasing; a pass of a loop is a run, so laps of a circuit cost a run
-/// each rather than a frame each). Symmetric (g is a partner of f iff f is one of g).
-/// Immutable once built; safe to share between threads.
+/// (runs disjoint and increasing; a pass of a loop is one run, or a few where GNSS noise
+/// drops a frame, so laps of a circuit cost runs rather than frames). Symmetric (g is a partner of
+/// f iff f is one of g). Immutable once built; safe to share between threads.
 struct SegmentRevisits {
   std::vector<int64_t> offset;     ///< frames + 1 entries, offset[0] = 0; empty when none.
   std::vector<int64_t> run_first;  ///< Per run, its first frame.
@@ -59,7 +59,8 @@ struct SegmentRevisits {
 /// radius_m is not > 0 (or not finite). Cost: a tree of bounding boxes over the frames, then
 /// per positioned frame two searches for where the walk leaves it and one search for its
 /// partners among the frames beyond those (a walker standing still for S frames costs
-/// O(log n) per frame, not S); memory: one run per pass of a revisited place.
+/// O(log n) per frame, not S); memory: runs of consecutive partners (a pass of a revisited
+/// place is one or a few runs), 16 bytes each.
 SegmentRevisits FindSegmentRevisits(const std::vector<double>& easting_m,
                                     const std::vector<double>& northing_m,
                                     const std::vector<int32_t>& segment, double radius_m);

@@ -227,7 +227,8 @@ class MapView {
   /// same-place radius `radius_m` (map::FindSegmentRevisits over the positions; an empty
   /// table for a radius that is not finite and > 0). Made on first use per radius and kept
   /// (thread-safe; the stored sample's radius's at creation when the sample predates the
-  /// revisit rule, to tell whether it is current). Cost: about 1 s per million frames.
+  /// revisit rule, to tell whether it is current). Cost: about 1.2 s per million frames of a
+  /// route that never comes back (docs/benchmarks.md, bench_revisits).
   std::shared_ptr<const map::SegmentRevisits> Revisits(double radius_m) const;
   /// Per-frame UTM easting/northing in the map's zone, metres (NaN = no fix).
   const std::vector<double>& easting_m() const { return easting_m_; }
