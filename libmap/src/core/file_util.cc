@@ -125,6 +125,51 @@ Status WriteFileAtomically(const std::string& path, const std::string& contents)
   return out.Commit();
 }
 
+Status AtomicOutputBatch::Write(const std::string& path, const void* data, size_t size) {
+  if (committed_) return Status::Internal("AtomicOutputBatch written after Commit: " + path);
+  auto out = std::make_unique<AtomicOutput>(path);
+  {
+    std::ofstream f(out->temp_path(), std::ios::binary | std::ios::trunc);
+    if (!f) {
+      return Status::IoError("cannot write " + path + " (creating " + out->temp_path() +
+                             "): " + ErrnoText());
+    }
+    f.write(static_cast<const char*>(data), static_cast<std::streamsize>(size));
+    f.flush();
+    if (!f) {
+      return Status::IoError("cannot write " + path + " (writing " + out->temp_path() +
+                             "): " + ErrnoText());
+    }
+  }
+  outputs_.push_back(std::move(out));
+  return Status::Ok();
+}
+
+Status AtomicOutputBatch::Commit() {
+  if (committed_) return Status::Internal("AtomicOutputBatch committed twice");
+  // Everything that can be checked before the first rename is: so a folder or a device among
+  // the final paths, or a file that cannot be flushed, replaces nothing.
+  for (const auto& out : outputs_) {
+    struct stat st;
+    if (stat(out->final_path().c_str(), &st) == 0 && !S_ISREG(st.st_mode)) {
+      return Status::IoError("cannot write " + out->final_path() +
+                             ": it exists and is not a regular file (a device, pipe or folder), "
+                             "which writing it atomically would replace");
+    }
+    const int fd = open(out->temp_path().c_str(), O_RDONLY);
+    if (fd < 0 || fsync(fd) != 0) {
+      const std::string err = ErrnoText();
+      if (fd >= 0) close(fd);
+      return Status::IoError("cannot write " + out->final_path() + " (flushing " +
+                             out->temp_path() + "): " + err);
+    }
+    close(fd);
+  }
+  for (const auto& out : outputs_) MPR_RETURN_IF_ERROR(out->Commit());
+  committed_ = true;
+  return Status::Ok();
+}
+
 void InstallCleanupSignalHandlers() {
   static std::once_flag once;
   std::call_once(once, [] {

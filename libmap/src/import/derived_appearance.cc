@@ -115,11 +115,9 @@ Status DeriveNightTraversal(const DerivedNightOptions& options, Traversal* t) {
                            (ec ? ": " + ec.message() : ""));
   }
   const std::string dir = internal::AbsolutePath(options.frames_dir, ".");
-  std::vector<std::string> written;
-  auto cleanup = [&written] {
-    std::error_code e;
-    for (const std::string& f : written) fs::remove(f, e);
-  };
+  // Under temporary names until every image is derived: a failure leaves the folder as it was
+  // (an earlier run's images of the same names included).
+  AtomicOutputBatch staged;
   std::vector<int> params;
   if (options.image_format == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, 95};
   std::vector<unsigned char> encoded;
@@ -128,35 +126,26 @@ Status DeriveNightTraversal(const DerivedNightOptions& options, Traversal* t) {
     const TraversalFrame& f = t->frames[i];
     auto read = internal::ReadImageChecked(f.color_path, cv::IMREAD_COLOR);
     if (!read.ok()) {
-      cleanup();
       return read.status().WithContext("frame " + Quote(f.id) + ": color image");
     }
     const cv::Mat& day = *read;
     if (day.empty()) {
-      cleanup();
       return Status::InvalidArgument("frame " + Quote(f.id) + ": color image " +
                                      Quote(f.color_path) + " cannot be read");
     }
     Result<cv::Mat> night = DeriveNightImage(day, options, options.seed + i);
     if (!night.ok()) {
-      cleanup();
       return night.status().WithContext("frame " + Quote(f.id));
     }
     const std::string out = dir + "/" + std::to_string(i) + "_" +
                             fs::path(f.color_path).stem().string() + "." + options.image_format;
     if (!cv::imencode("." + options.image_format, *night, encoded, params)) {
-      cleanup();
       return Status::Internal("encoding " + out + " failed");
     }
-    Status s = WriteFileAtomically(
-        out, std::string(reinterpret_cast<const char*>(encoded.data()), encoded.size()));
-    if (!s.ok()) {
-      cleanup();
-      return s;
-    }
-    written.push_back(out);
+    MPR_RETURN_IF_ERROR(staged.Write(out, encoded.data(), encoded.size()));
     paths[i] = out;
   }
+  MPR_RETURN_IF_ERROR(staged.Commit());
   for (size_t i = 0; i < t->frames.size(); ++i) t->frames[i].color_path = paths[i];
   t->source += "; derived: night appearance (" + options.ToString() + ") of the color images";
   return Status::Ok();

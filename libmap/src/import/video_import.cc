@@ -34,22 +34,6 @@ uint64_t BigEndian(const unsigned char* p, int bytes) {
   return v;
 }
 
-// Removes the listed files unless released (a failed import leaves no frames behind).
-class WrittenFiles {
- public:
-  ~WrittenFiles() {
-    if (released_) return;
-    std::error_code ec;
-    for (const std::string& f : files_) fs::remove(f, ec);
-  }
-  void Add(const std::string& f) { files_.push_back(f); }
-  void Release() { released_ = true; }
-
- private:
-  std::vector<std::string> files_;
-  bool released_ = false;
-};
-
 std::string Range(double a, double b) { return FormatIso8601Utc(a) + " .. " + FormatIso8601Utc(b); }
 
 }  // namespace
@@ -194,7 +178,10 @@ struct ImportContext {
 struct PassOutput {
   std::vector<TraversalFrame> frames;
   std::vector<std::string> warnings;
-  WrittenFiles written;
+  // The frames, under temporary names until the import succeeds: a failed import (or a
+  // keyframe pass given up for the exact one) leaves the folder as it was, an earlier
+  // import's frames of the same names included.
+  AtomicOutputBatch staged;
   std::vector<unsigned char> encoded;  // reused encoding buffer
   int64_t decoded = 0, with_fix = 0, outside_log = 0, in_gap = 0;
   int width = 0, height = 0;
@@ -217,10 +204,7 @@ Status KeepFrame(const ImportContext& c, double rel, const cv::Mat& image, PassO
   if (!cv::imencode("." + o.image_format, image, out->encoded, c.encode_params)) {
     return Status::Internal("encoding frame " + file + " failed");
   }
-  MPR_RETURN_IF_ERROR(WriteFileAtomically(
-      out_path,
-      std::string(reinterpret_cast<const char*>(out->encoded.data()), out->encoded.size())));
-  out->written.Add(out_path);
+  MPR_RETURN_IF_ERROR(out->staged.Write(out_path, out->encoded.data(), out->encoded.size()));
   const double utc = c.t0 + rel;
   TraversalFrame f;
   f.id = file;
@@ -655,7 +639,7 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
     if (fallback.empty()) {
       sum.frame_choice = "keyframes";
     } else {
-      out.reset();  // removes the frames it wrote
+      out.reset();  // removes the frames it staged
       sum.exact_marks = 0;
       notes.push_back(options.video + ": frames at keyframes not used (" + fallback +
                       "); every frame decoded");
@@ -691,7 +675,7 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
   for (std::string& w : out->warnings) t.warnings.push_back(std::move(w));
   sum.kept = static_cast<int64_t>(t.frames.size());
   for (const std::string& w : log.warnings) t.warnings.push_back(w);
-  out->written.Release();
+  MPR_RETURN_IF_ERROR(out->staged.Commit());
   if (summary) *summary = sum;
   return t;
 }

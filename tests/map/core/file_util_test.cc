@@ -65,6 +65,44 @@ TEST_CASE("WriteFileAtomically never replaces a device, pipe or folder", "[file_
   CHECK(fs::is_directory(dir.File("folder")));
 }
 
+TEST_CASE("AtomicOutputBatch: all files or none, earlier files kept", "[file_util]") {
+  test::TempDir dir;
+  const std::string a = dir.File("a.txt"), b = dir.File("b.txt");
+  REQUIRE(WriteFileAtomically(a, "old a").ok());
+  {
+    AtomicOutputBatch batch;
+    REQUIRE(batch.Write(a, "new a", 5).ok());
+    REQUIRE(batch.Write(b, "new b", 5).ok());
+    CHECK(batch.size() == 2);
+    CHECK(*ReadFileToString(a) == "old a");
+    CHECK_FALSE(fs::exists(b));
+  }  // destroyed without Commit
+  CHECK(*ReadFileToString(a) == "old a");
+  CHECK(CountFiles(dir.path()) == 1);
+
+  AtomicOutputBatch batch;
+  REQUIRE(batch.Write(a, "new a", 5).ok());
+  REQUIRE(batch.Write(b, "new b", 5).ok());
+  REQUIRE(batch.Commit().ok());
+  CHECK(*ReadFileToString(a) == "new a");
+  CHECK(*ReadFileToString(b) == "new b");
+  CHECK(CountFiles(dir.path()) == 2);
+  CHECK_FALSE(batch.Commit().ok());  // at most once
+  CHECK_FALSE(batch.Write(a, "x", 1).ok());
+
+  // A folder among the final paths is refused before anything is renamed.
+  fs::create_directory(dir.File("c"));
+  AtomicOutputBatch refused;
+  REQUIRE(refused.Write(a, "third", 5).ok());
+  REQUIRE(refused.Write(dir.File("c"), "x", 1).ok());
+  Status s = refused.Commit();
+  CHECK_THAT(s.message(), Catch::Contains("/c: it exists and is not a regular file"));
+  CHECK(*ReadFileToString(a) == "new a");
+
+  Status missing = AtomicOutputBatch().Write(dir.File("missing/x"), "x", 1);
+  CHECK_THAT(missing.message(), Catch::Contains("cannot write") && Catch::Contains("missing/x"));
+}
+
 TEST_CASE("SHA-256 of known vectors", "[file_util]") {
   CHECK(Sha256Hex("abc", 3) == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
   test::TempDir dir;

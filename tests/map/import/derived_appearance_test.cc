@@ -3,10 +3,13 @@
 #include "mpr/map/import/derived_appearance.h"
 
 #include <filesystem>
+#include <iterator>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/test_support.h"
+#include "mpr/map/core/file_util.h"
 #include "mpr/map/import/import.h"
 
 namespace fs = std::filesystem;
@@ -94,6 +97,17 @@ TEST_CASE("DeriveNightTraversal writes labelled night frames on real images", "[
   REQUIRE_FALSE(s.ok());
   CHECK_THAT(s.message(), Catch::Contains("broken.jpg"));
   CHECK(fs::is_empty(dir.File("night2")));
+
+  // Re-run into the first run's folder: the failure leaves its images as they were.
+  std::vector<std::string> before;
+  for (const TraversalFrame& f : t->frames) before.push_back(*ReadFileToString(f.color_path));
+  o.frames_dir = dir.File("night");
+  o.seed = 6;  // different images under the same names
+  REQUIRE_FALSE(DeriveNightTraversal(o, &*u).ok());
+  for (size_t i = 0; i < t->frames.size(); ++i) {
+    CHECK(*ReadFileToString(t->frames[i].color_path) == before[i]);
+  }
+  CHECK(std::distance(fs::directory_iterator(dir.File("night")), fs::directory_iterator()) == 3);
 }
 
 }  // namespace

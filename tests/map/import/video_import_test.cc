@@ -251,3 +251,30 @@ TEST_CASE("frames at keyframes: option checks", "[video]") {
   CHECK(o.Validate().message().find("keyframe_tolerance_s: needs at_keyframes") !=
         std::string::npos);
 }
+
+TEST_CASE("a failed import into a folder leaves an earlier import's frames as they were",
+          "[video]") {
+  Fixture fx;
+  std::map<std::string, std::string> before;
+  for (const auto& e : fs::directory_iterator(fx.dir.File("all")))
+    before[e.path().string()] = Bytes(e.path().string());
+  REQUIRE(before.size() == static_cast<size_t>(kFrames));
+  // A log that spans the video but with one 200 s gap over it: every frame is decoded and
+  // encoded under the earlier import's names, then the import fails (no frame has a fix).
+  const std::string gap_gpx = fx.dir.File("gap.gpx");
+  WriteText(gap_gpx,
+            "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" creator=\"test\" "
+            "xmlns=\"http://www.topografix.com/GPX/1/1\"><trk><trkseg>\n"
+            "<trkpt lat=\"59.9\" lon=\"10.7\"><time>2023-11-14T22:11:20Z</time></trkpt>\n"
+            "<trkpt lat=\"59.9001\" lon=\"10.7001\"><time>2023-11-14T22:14:40Z</time></trkpt>\n"
+            "</trkseg></trk></gpx>\n");
+  VideoImportOptions o = Options(fx.video, gap_gpx, fx.dir.File("all"), 1 / kFps);
+  o.jpeg_quality = 50;  // so that a frame written under an earlier name would differ
+  Result<Traversal> t = ImportVideo(o);
+  REQUIRE_FALSE(t.ok());
+  CHECK_THAT(t.status().message(), Catch::Contains("got a fix"));
+  std::map<std::string, std::string> after;
+  for (const auto& e : fs::directory_iterator(fx.dir.File("all")))
+    after[e.path().string()] = Bytes(e.path().string());
+  CHECK(after == before);  // same names, same bytes, no temporary file left
+}

@@ -1,7 +1,9 @@
 // File helpers shared by every writer: atomic output and content hashes.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -39,6 +41,37 @@ class AtomicOutput {
 
 /// Writes `contents` atomically to `path` (via AtomicOutput).
 Status WriteFileAtomically(const std::string& path, const std::string& contents);
+
+/// A set of output files that appear together or not at all: Write() puts each under a
+/// temporary name beside its final path (an AtomicOutput); Commit() renames them all onto their
+/// final paths. Destroyed without Commit() (an error part-way through an import), it removes the
+/// temporary files and every final path keeps what it held before, so a failed re-run into a
+/// folder leaves an earlier run's files as they were. Commit() first flushes every file and
+/// checks every final path (a final path that exists and is not a regular file is refused before
+/// anything is renamed); a rename that still fails part-way leaves the files before it renamed
+/// and is reported naming the file. The signal handlers of InstallCleanupSignalHandlers() know
+/// only the first 64 live temporary files of the process; a SIGKILL or SIGINT during a large
+/// batch can leave hidden temporary files ("." + name + ".tmp-<pid>-<n>"), never a partial or
+/// half-replaced final file. Not thread-safe per object.
+class AtomicOutputBatch {
+ public:
+  AtomicOutputBatch() = default;
+  AtomicOutputBatch(const AtomicOutputBatch&) = delete;
+  AtomicOutputBatch& operator=(const AtomicOutputBatch&) = delete;
+  AtomicOutputBatch(AtomicOutputBatch&&) = default;
+  AtomicOutputBatch& operator=(AtomicOutputBatch&&) = default;
+
+  /// Writes `size` bytes for `path` under its temporary name. Error names `path`.
+  Status Write(const std::string& path, const void* data, size_t size);
+  /// Renames every written file onto its final path; at most once.
+  Status Commit();
+  /// Files written so far.
+  size_t size() const { return outputs_.size(); }
+
+ private:
+  std::vector<std::unique_ptr<AtomicOutput>> outputs_;
+  bool committed_ = false;
+};
 
 /// Installs SIGINT/SIGTERM handlers that delete every live AtomicOutput temporary file and then
 /// re-raise the signal with the default action (exit status 128+signal). Idempotent.
