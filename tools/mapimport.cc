@@ -64,12 +64,12 @@ int main(int argc, char** argv) {
                                      "(camera clock correction)");
   auto* every_s = app.add_option("--every-s", job.video.every_s,
                                  "Keep one frame per this many seconds of video")
-                      ->check(CLI::PositiveNumber)
+                      ->check(mpr::tools::FinitePositive())
                       ->needs(video);
   auto* every_m = app.add_option("--every-m", job.video.every_m,
                                  "Keep one frame per this many metres walked (from the fixes; "
                                  "time fallback where there is none)")
-                      ->check(CLI::PositiveNumber)
+                      ->check(mpr::tools::FinitePositive())
                       ->needs(video);
   every_s->excludes(every_m);
   auto* keyframes = app.add_flag("--keyframes", job.video.at_keyframes,
@@ -80,15 +80,15 @@ int main(int argc, char** argv) {
   app.add_option("--keyframe-tolerance-s", job.video.keyframe_tolerance_s,
                  "With --keyframes: farthest a keyframe may be from its mark, seconds, in (0, S/2] "
                  "(default S/2)")
-      ->check(CLI::PositiveNumber)
+      ->check(mpr::tools::FinitePositive())
       ->needs(keyframes);
   app.add_option("--fallback-every-s", job.video.fallback_every_s,
                  "With --every-m: seconds between kept frames where there is no fix")
-      ->check(CLI::PositiveNumber)
+      ->check(mpr::tools::FinitePositive())
       ->needs(every_m);
   app.add_option("--max-gap-s", job.video.interpolation.max_gap_s,
                  "Longest log gap, seconds, across which a fix is interpolated (default 10)")
-      ->check(CLI::PositiveNumber)
+      ->check(mpr::tools::FinitePositive())
       ->needs(gnss_log);
   app.add_option("--hdop-uere-m", job.video.log.uere_m,
                  "accuracy_m = HDOP * this (metres, default 5) when the log has no GST")
@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
       ->needs(images);
   app.add_option("--frame-interval-s", job.images.frame_interval_s,
                  "Seconds between frames (timestamps when none; derived-GNSS spacing)")
-      ->check(CLI::PositiveNumber);
+      ->check(mpr::tools::FinitePositive());
   app.add_option("--name", job.images.name,
                  "Traversal name in the manifest's first line (default: list/folder name); a "
                  "label: mapbuild names a segment by the manifest's file name, so choose -o");
@@ -140,7 +140,7 @@ int main(int argc, char** argv) {
       ->needs(track);
   app.add_option("--derive-speed-mps", job.derive.speed_mps,
                  "Walking speed along the track, m/s (spacing = speed * frame interval)")
-      ->check(CLI::PositiveNumber)
+      ->check(mpr::tools::FinitePositive())
       ->needs(track);
   app.add_flag("--derive-fit-track", job.derive.fit_to_track,
                "Spread the traversal over the whole track instead of using the speed")
@@ -148,11 +148,11 @@ int main(int argc, char** argv) {
   auto* noise = app.add_option("--gnss-noise-m", job.noise.sigma_m,
                                "Add seeded Gauss-Markov GNSS noise with this per-axis 1-sigma, "
                                "metres (see schemas/traversal_manifest.md)")
-                    ->check(CLI::NonNegativeNumber);
+                    ->check(mpr::tools::FiniteNonNegative());
   app.add_option("--noise-seed", job.noise.seed, "Noise seed")->needs(noise);
   app.add_option("--noise-correlation-s", job.noise.correlation_time_s,
                  "Noise correlation time, seconds")
-      ->check(CLI::PositiveNumber)
+      ->check(mpr::tools::FinitePositive())
       ->needs(noise);
   auto* night = app.add_flag("--derive-night", job.derive_night,
                              "Replace the color images by a seeded low-light model of the same "

@@ -49,6 +49,7 @@ struct Args {
   std::string video, gnss_nmea, gpsd;
   int camera = -1;
   double every_s = 0, max_fix_age_s = 2.0;
+  double stall_timeout_s = mpr::match::FrameSourceOptions().stall_timeout_s;
   bool realtime = false;
   std::vector<std::string> trust_network;  // --trust-network FILE|SHA256, repeatable.
 };
@@ -83,6 +84,7 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   fo.camera_index = a.camera;
   fo.every_s = a.every_s;
   fo.realtime = a.realtime;
+  fo.stall_timeout_s = a.stall_timeout_s;
   auto frames = mpr::match::FrameSource::Open(fo);
   if (!frames.ok()) return mpr::tools::Fail(frames.status());
   std::unique_ptr<mpr::match::FixSource> fixes;
@@ -602,7 +604,7 @@ int main(int argc, char** argv) {
   auto* gt = app.add_option("--ground-truth", a.ground_truth,
                             "Ground truth (query_index,db_index... CSV or OpenMPR of.txt)");
   app.add_option("--tolerance", a.tolerance, "Accepted frames: true index +- this, frames")
-      ->check(CLI::NonNegativeNumber)
+      ->check(mpr::tools::FiniteNonNegative())
       ->capture_default_str();
   auto* output =
       app.add_option("--output", a.output,
@@ -698,12 +700,17 @@ int main(int argc, char** argv) {
   auto* camera = app.add_option("--camera", a.camera,
                                 "Live input: camera index (V4L2); the newest frame is matched, "
                                 "older ones are dropped and counted")
-                     ->check(CLI::NonNegativeNumber);
+                     ->check(mpr::tools::FiniteNonNegative());
   app.add_option("--every-s", a.every_s, "Match one frame per this many seconds of video time")
-      ->check(CLI::NonNegativeNumber);
+      ->check(mpr::tools::FiniteNonNegative());
   app.add_flag("--realtime", a.realtime,
                "Play --video at its frame rate as a camera would (newest-frame policy)")
       ->needs(video);
+  app.add_option("--stall-timeout-s", a.stall_timeout_s,
+                 "A camera (or --realtime video) that delivers no frame for this long ends the "
+                 "run with an error")
+      ->check(mpr::tools::FinitePositive())
+      ->capture_default_str();
   auto* nmea = app.add_option("--gnss-nmea", a.gnss_nmea,
                               "Live fixes: NMEA 0183 stream (serial device, pipe, - for stdin, or "
                               "a log, replayed in real time)");
@@ -711,7 +718,7 @@ int main(int argc, char** argv) {
                    ->excludes(nmea);
   app.add_option("--max-fix-age-s", a.max_fix_age_s,
                  "A live fix older than this gates nothing (the frame is matched ungated)")
-      ->check(CLI::PositiveNumber)
+      ->check(mpr::tools::FinitePositive())
       ->capture_default_str();
   video->excludes(camera)->excludes(query)->excludes(gt)->excludes(stdin_flag)->excludes(plot);
   camera->excludes(plot);  // The pictures need a whole walk (and ground truth for the curve).

@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   app.add_option("--grid-cell-size-m", options.grid_cell_size_m,
                  "Grid index cell edge of the output, metres (default: the inputs' common size; "
                  "inputs that differ need this)")
-      ->check(CLI::PositiveNumber);
+      ->check(mpr::tools::FinitePositive());
   std::string sign_key;
   mpr::tools::AddSignKeyOption(app, &sign_key);
   app.add_flag("--json", json, "Print the summary as one JSON object");

@@ -54,7 +54,7 @@ int main(int argc, char** argv) {
                  "without a timestamp are outside")
       ->check(ParsedBy(mpr::map::ParseTimeRange, "A:B"));
   app.add_option("--segment", segment, "Keep only this segment (0-based index)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(mpr::tools::FiniteNonNegative());
   app.add_option("--bbox", bbox,
                  "Geofence box LAT0,LON0,LAT1,LON1: two opposite corners, degrees, inclusive")
       ->check(ParsedBy(mpr::map::ParseGeoBox, "LAT0,LON0,LAT1,LON1"));
@@ -64,7 +64,7 @@ int main(int argc, char** argv) {
   app.add_option("--min-spacing-m", options.min_spacing_m,
                  "Keep a frame only if it is at least this far (metres, UTM) from the last kept "
                  "frame of its segment; 0 = off")
-      ->check(CLI::NonNegativeNumber);
+      ->check(mpr::tools::FiniteNonNegative());
   auto* keep_opt = app.add_option("--keep-channels", keep,
                                   "Comma-separated channels to keep (e.g. gist/color,ldb/color)")
                        ->check(ParsedBy(mpr::map::ParseNameList, "LIST"));
@@ -76,7 +76,7 @@ int main(int argc, char** argv) {
                  "Split a segment where at least this many frames were removed between two kept "
                  "ones (0 = never split; default: the smallest gap the map's v_min cannot "
                  "bridge, 2 for v_min = 0.4)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(mpr::tools::FiniteNonNegative());
   app.add_flag("--drop-sources", options.drop_sources,
                "Ship without the survey machine's paths: image names become relative to their "
                "segment's folder, traversal and provenance paths become file names (hashes kept)");

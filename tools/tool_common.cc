@@ -24,6 +24,27 @@ double NowSeconds() {
 }
 }  // namespace
 
+namespace {
+CLI::Validator FiniteCheck(bool allow_zero) {
+  return CLI::Validator(
+      [allow_zero](std::string& text) -> std::string {
+        const std::string rule = allow_zero ? ">= 0" : "> 0";
+        char* end = nullptr;
+        errno = 0;
+        const double v = std::strtod(text.c_str(), &end);
+        const bool parsed = !text.empty() && end == text.c_str() + text.size() && errno == 0;
+        if (!parsed || !std::isfinite(v) || v < 0 || (v == 0 && !allow_zero)) {
+          return "'" + text + "' must be a finite number " + rule;
+        }
+        return std::string();
+      },
+      allow_zero ? "NUMBER>=0" : "NUMBER>0");
+}
+}  // namespace
+
+CLI::Validator FinitePositive() { return FiniteCheck(false); }
+CLI::Validator FiniteNonNegative() { return FiniteCheck(true); }
+
 int Fail(const std::string& message) {
   std::fprintf(stderr, "error: %s\n", message.c_str());
   return kExitError;

@@ -29,6 +29,11 @@ void Warn(const std::string& message);
 /// exception once (exit 1), so each tool's main is `return RunTool(app, argc, argv, body)`.
 int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
 
+/// Checks of numeric options whose message states the rule ("0 must be a finite number > 0");
+/// CLI11's PositiveNumber / NonNegativeNumber print a range up to 1.8e308 and accept inf.
+CLI::Validator FinitePositive();
+CLI::Validator FiniteNonNegative();
+
 /// A file size for the tools' summaries: "512 B", "1.5 KiB", "2.25 MiB" (MiB above 1 MiB);
 /// "?" for a negative (unknown) size.
 std::string FileSize(int64_t bytes);

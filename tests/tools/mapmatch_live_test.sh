@@ -2,7 +2,8 @@
 # mapmatch live input: --video (every kept frame, --every-s), --realtime (newest-frame policy,
 # drops counted), --gnss-nmea (a file replayed in real time, stdin, garbage lines), --gpsd with a
 # real gpsd (gpsfake on 127.0.0.1 replaying the real 4Seasons NMEA log), gpsd absent and gpsd
-# going away (matching goes on ungated and says so), an absent camera and a truncated video.
+# going away (matching goes on ungated and says so), an absent camera, a truncated video and a
+# source that stalls.
 # Videos are derived (real Nordland summer frames enlarged to 640x480, MJPG). The NMEA log laid
 # along the map's route is derived from the map's own real GPS (one epoch per video frame).
 # $1 = tools dir, $2 = make_match_test_map, $3 = make_test_video.
@@ -142,6 +143,18 @@ expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
 # ... played as a camera too (--realtime): the early end is an error, not the end of the file.
 expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
   "$M" --map "$T/m.h5" --video "$T/half.avi" --realtime -q
+# A source that stalls (a camera unplugged mid-walk: here a pipe whose writer stops sending and
+# stays open, so the reader blocks inside FFmpeg for good) ends the run with an error after
+# --stall-timeout-s, and the tool exits: it does not wait for the blocked reader.
+mkfifo "$T/stall.avi"
+(head -c 300000 "$T/v.avi"; exec sleep 60) >"$T/stall.avi" 2>/dev/null &
+WRITER=$!
+expect_fail 1 "stall.avi: no frame for 1.0+ s \\(camera stalled or unplugged\\)" \
+  timeout 30 "$M" --map "$T/m.h5" --video "$T/stall.avi" --realtime --stall-timeout-s 1 \
+  --output "$T/stall.jsonl"
+kill "$WRITER" 2>/dev/null || true; wait "$WRITER" 2>/dev/null || true
+[ "$(wc -l <"$T/stall.jsonl")" -gt 5 ] || fail "the frames before the stall were not written"
+expect_fail 105 "^--stall-timeout-s: .0. must be a finite number > 0" "$M" --map "$T/m.h5" --video "$T/v.avi" --stall-timeout-s 0
 # A map channel on depth or infrared cannot be matched from color frames: refused up front.
 "$MAKE_MAP" "$T/mixed.h5" "$EX/summer.txt" - 64 32 500 gist/color gist/infrared
 expect_fail 1 "live input gives color frames only, but the matcher also uses gist/infrared" \

@@ -2,6 +2,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <memory>
 #include <mutex>
 #include <thread>
 
@@ -77,50 +78,64 @@ class VideoFileSource : public FrameSource {
   double next_s_ = 0;
 };
 
-// A live source: a reader thread keeps only the newest frame.
+// A live source: a reader thread keeps only the newest frame. The thread shares the capture and
+// the frame slot with the source (State), so that a source destroyed while the reader is stuck
+// inside the driver (a stalled or unplugged camera never returns from read) does not wait for
+// it: the destructor waits at most stall_timeout_s (not at all once Next() reported the stall),
+// then leaves the thread to finish on its own (it owns its share of the state and touches
+// nothing else).
 class LiveSource : public FrameSource {
  public:
   LiveSource(cv::VideoCapture capture, const FrameSourceOptions& o, std::string name)
-      : capture_(std::move(capture)), options_(o), name_(std::move(name)) {
-    const double fps = capture_.get(cv::CAP_PROP_FPS);
-    pace_s_ = options_.realtime && fps > 0 ? 1.0 / fps : 0.0;
-    const double n = capture_.get(cv::CAP_PROP_FRAME_COUNT);  // A file played as a camera.
+      : s_(std::make_shared<State>()), options_(o), name_(std::move(name)) {
+    s_->capture = std::move(capture);
+    const double fps = s_->capture.get(cv::CAP_PROP_FPS);
+    s_->pace_s = options_.realtime && fps > 0 ? 1.0 / fps : 0.0;
+    const double n = s_->capture.get(cv::CAP_PROP_FRAME_COUNT);  // A file played as a camera.
     expected_ = options_.realtime && n > 0 && std::isfinite(n) ? static_cast<int64_t>(n) : -1;
-    start_s_ = SteadySeconds();
-    reader_ = std::thread([this] { Read(); });
+    s_->start_s = SteadySeconds();
+    reader_ = std::thread([state = s_] { Read(*state); });
   }
   ~LiveSource() override {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      stop_ = true;
+    std::unique_lock<std::mutex> lock(s_->mu);
+    s_->stop = true;
+    s_->cv.notify_all();
+    const auto timeout = std::chrono::duration<double>(stalled_ ? 0.0 : options_.stall_timeout_s);
+    const bool finished = s_->cv.wait_for(lock, timeout, [this] { return s_->finished; });
+    lock.unlock();
+    if (finished) {
+      reader_.join();
+    } else {
+      reader_.detach();  // stuck in the driver; it releases the capture when read returns
     }
-    cv_.notify_all();
-    reader_.join();
   }
   Result<std::optional<LiveFrame>> Next() override {
-    std::unique_lock<std::mutex> lock(mu_);
+    State& s = *s_;
+    std::unique_lock<std::mutex> lock(s.mu);
     const auto timeout = std::chrono::duration<double>(options_.stall_timeout_s);
     while (true) {
-      if (!cv_.wait_for(lock, timeout, [this] { return has_frame_ || ended_; })) {
+      if (!s.cv.wait_for(lock, timeout, [&s] { return s.has_frame || s.ended; })) {
+        stalled_ = true;
         return Status::IoError(name_ + ": no frame for " +
                                std::to_string(options_.stall_timeout_s) +
                                " s (camera stalled or unplugged)");
       }
-      if (!has_frame_) {
-        if (frames_ == 0) return Status::IoError(name_ + ": no frame could be read");
+      if (!s.has_frame) {
+        if (s.frames == 0) return Status::IoError(name_ + ": no frame could be read");
         if (!options_.realtime)
           return Status::IoError(name_ + ": the camera stopped delivering frames");
         // The paced file ended: early, as VideoFileSource checks (one frame of slack).
-        if (expected_ > 0 && frames_ + 1 < expected_) {
-          return Status::IoError(name_ + ": video ended after " + std::to_string(frames_) + " of " +
-                                 std::to_string(expected_) + " frames (truncated or corrupt)");
+        if (expected_ > 0 && s.frames + 1 < expected_) {
+          return Status::IoError(name_ + ": video ended after " + std::to_string(s.frames) +
+                                 " of " + std::to_string(expected_) +
+                                 " frames (truncated or corrupt)");
         }
         return std::optional<LiveFrame>();
       }
-      LiveFrame f = std::move(newest_);
-      has_frame_ = false;
+      LiveFrame f = std::move(s.newest);
+      s.has_frame = false;
       if (options_.every_s > 0 && f.time_s + 1e-9 < next_s_) {
-        ++skipped_;
+        ++s.skipped;
         continue;
       }
       next_s_ = f.time_s + options_.every_s;
@@ -129,52 +144,63 @@ class LiveSource : public FrameSource {
   }
   bool live() const override { return true; }
   int64_t dropped() const override {
-    std::lock_guard<std::mutex> lock(mu_);
-    return dropped_;
+    std::lock_guard<std::mutex> lock(s_->mu);
+    return s_->dropped;
   }
   int64_t skipped() const override {
-    std::lock_guard<std::mutex> lock(mu_);
-    return skipped_;
+    std::lock_guard<std::mutex> lock(s_->mu);
+    return s_->skipped;
   }
   std::string name() const override { return name_; }
 
  private:
-  void Read() {
+  // What the reader thread and the source share; mu guards everything below it.
+  struct State {
+    cv::VideoCapture capture;  // read by the reader thread only, once it started
+    double pace_s = 0, start_s = 0;
+    std::mutex mu;
+    std::condition_variable cv;
+    LiveFrame newest;
+    bool has_frame = false, ended = false, stop = false, finished = false;
+    int64_t dropped = 0, skipped = 0, frames = 0;
+  };
+
+  static void Read(State& s) {
     int64_t index = 0;
     while (true) {
       {
-        std::lock_guard<std::mutex> lock(mu_);
-        if (stop_) return;
+        std::lock_guard<std::mutex> lock(s.mu);
+        if (s.stop) break;
       }
       cv::Mat image;
-      if (!capture_.read(image)) break;
-      double t = SteadySeconds() - start_s_;
-      if (pace_s_ > 0) {  // a file played as a camera: frame k is due at k / fps
-        t = static_cast<double>(index) * pace_s_;
-        const double wait = start_s_ + t - SteadySeconds();
+      if (!s.capture.read(image)) {
+        std::lock_guard<std::mutex> lock(s.mu);
+        s.ended = true;
+        break;
+      }
+      double t = SteadySeconds() - s.start_s;
+      if (s.pace_s > 0) {  // a file played as a camera: frame k is due at k / fps
+        t = static_cast<double>(index) * s.pace_s;
+        const double wait = s.start_s + t - SteadySeconds();
         if (wait > 0) std::this_thread::sleep_for(std::chrono::duration<double>(wait));
       }
-      std::lock_guard<std::mutex> lock(mu_);
-      if (has_frame_) ++dropped_;  // the matcher did not take the previous one in time
-      newest_ = LiveFrame{image, t, index++};
-      has_frame_ = true;
-      ++frames_;
-      cv_.notify_all();
+      std::lock_guard<std::mutex> lock(s.mu);
+      if (s.has_frame) ++s.dropped;  // the matcher did not take the previous one in time
+      s.newest = LiveFrame{image, t, index++};
+      s.has_frame = true;
+      ++s.frames;
+      s.cv.notify_all();
     }
-    std::lock_guard<std::mutex> lock(mu_);
-    ended_ = true;
-    cv_.notify_all();
+    std::lock_guard<std::mutex> lock(s.mu);
+    s.finished = true;
+    s.cv.notify_all();
   }
 
-  cv::VideoCapture capture_;
+  std::shared_ptr<State> s_;
   FrameSourceOptions options_;
   std::string name_;
-  double pace_s_ = 0, start_s_ = 0, next_s_ = 0;
-  mutable std::mutex mu_;
-  std::condition_variable cv_;
-  LiveFrame newest_;
-  bool has_frame_ = false, ended_ = false, stop_ = false;
-  int64_t dropped_ = 0, skipped_ = 0, frames_ = 0;
+  double next_s_ = 0;
+  bool stalled_ = false;   // Next() found no frame for stall_timeout_s
   int64_t expected_ = -1;  // Frames a realtime file's container lists; -1 = unknown/camera.
   std::thread reader_;
 };

@@ -49,6 +49,8 @@ struct FrameSourceOptions {
   /// frame only, drops counted): how a camera faster than the matcher behaves.
   bool realtime = false;
   /// A live source that delivers no frame for this long is an error (never hang), seconds, > 0.
+  /// Destroying a live source waits at most this long for its reader thread (none after a
+  /// stall was reported): a reader stuck in the driver is left to finish on its own.
   double stall_timeout_s = 5.0;
 
   Status Validate() const;  ///< Names the bad field.
