@@ -280,6 +280,98 @@ Status CheckJpegComplete(const std::string& name, const void* data, size_t size)
   }
 }
 
+namespace {
+
+Status CheckPixels(const std::string& name, const char* format, uint64_t width, uint64_t height,
+                   int64_t max_pixels) {
+  if (width == 0 || height == 0) {
+    return Status::Corrupt(name + ": corrupt " + format + ": its header gives a size of " +
+                           std::to_string(width) + " x " + std::to_string(height) + " pixels");
+  }
+  if (width * height > static_cast<uint64_t>(max_pixels)) {
+    return Status::InvalidArgument(name + ": " + format + " of " + std::to_string(width) + " x " +
+                                   std::to_string(height) + " pixels, more than the " +
+                                   std::to_string(max_pixels) +
+                                   " pixels an image may have; scale it down first");
+  }
+  return Status::Ok();
+}
+
+uint64_t Be32(const unsigned char* p) {
+  return (uint64_t{p[0]} << 24) | (uint64_t{p[1]} << 16) | (uint64_t{p[2]} << 8) | p[3];
+}
+
+// The size in a JPEG's first start-of-frame segment (the segments before the first scan).
+Status CheckJpegSize(const std::string& name, const unsigned char* b, size_t size,
+                     int64_t max_pixels) {
+  size_t pos = 2;
+  while (pos + 4 <= size) {
+    while (pos < size && b[pos] != 0xFF) ++pos;
+    while (pos < size && b[pos] == 0xFF) ++pos;
+    if (pos + 3 > size) break;
+    const unsigned char marker = b[pos++];
+    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) continue;
+    if (marker == 0xDA || marker == 0xD9) break;  // a scan before any frame header
+    const size_t length = (static_cast<size_t>(b[pos]) << 8) | b[pos + 1];
+    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 &&
+                     marker != 0xCC;
+    if (sof) {
+      if (length < 7 || pos + 7 > size) break;
+      const uint64_t height = (uint64_t{b[pos + 3]} << 8) | b[pos + 4];
+      const uint64_t width = (uint64_t{b[pos + 5]} << 8) | b[pos + 6];
+      // A height of 0 is legal in JPEG (given later by a DNL marker): the width still counts.
+      if (height == 0) return CheckPixels(name, "JPEG", width, 1, max_pixels);
+      return CheckPixels(name, "JPEG", width, height, max_pixels);
+    }
+    pos += length;
+  }
+  return Status::Ok();  // libjpeg reports a JPEG without a frame header
+}
+
+Status CheckPng(const std::string& name, const unsigned char* b, size_t size,
+                int64_t max_pixels) {
+  auto truncated = [&]() {
+    return Status::Corrupt(name + ": truncated PNG: its " + std::to_string(size) +
+                           " bytes end before the IEND chunk");
+  };
+  size_t pos = 8;
+  bool first = true;
+  while (true) {
+    if (pos + 8 > size) return truncated();
+    const uint64_t length = Be32(b + pos);
+    const std::string type(reinterpret_cast<const char*>(b + pos + 4), 4);
+    if (length > 0x7FFFFFFFu) {
+      return Status::Corrupt(name + ": corrupt PNG: chunk length " + std::to_string(length) +
+                             " at byte " + std::to_string(pos));
+    }
+    if (pos + 12 + length > size) return truncated();
+    if (first) {
+      if (type != "IHDR" || length < 8) {
+        return Status::Corrupt(name + ": corrupt PNG: its first chunk is not a header (IHDR)");
+      }
+      MPR_RETURN_IF_ERROR(CheckPixels(name, "PNG", Be32(b + pos + 8), Be32(b + pos + 12),
+                                      max_pixels));
+      first = false;
+    }
+    if (type == "IEND") return Status::Ok();
+    pos += 12 + length;
+  }
+}
+
+}  // namespace
+
+Status CheckImageBytes(const std::string& name, const void* data, size_t size,
+                       int64_t max_pixels) {
+  const auto* b = static_cast<const unsigned char*>(data);
+  if (size >= 2 && b[0] == 0xFF && b[1] == 0xD8) {
+    MPR_RETURN_IF_ERROR(CheckJpegComplete(name, data, size));
+    return CheckJpegSize(name, b, size, max_pixels);
+  }
+  static const unsigned char kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  if (size >= 8 && std::memcmp(b, kPng, 8) == 0) return CheckPng(name, b, size, max_pixels);
+  return Status::Ok();
+}
+
 std::string UtcNowIso8601() {
   std::time_t t = std::time(nullptr);
   std::tm tm{};

@@ -149,7 +149,7 @@ Result<std::vector<ListEntry>> ReadImageListOrFolder(const std::string& path) {
 
 Result<cv::Mat> ReadImageChecked(const std::string& path, int flags) {
   MPR_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
-  MPR_RETURN_IF_ERROR(CheckJpegComplete("'" + path + "'", bytes.data(), bytes.size()));
+  MPR_RETURN_IF_ERROR(CheckImageBytes("'" + path + "'", bytes.data(), bytes.size()));
   if (bytes.empty()) return cv::Mat();
   try {
     return cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, bytes.data()), flags);

@@ -25,11 +25,11 @@ bool Is8Bit(const cv::Mat& m) { return m.depth() == CV_8U; }
 }  // namespace
 
 Result<cv::Mat> LoadImage(const std::string& path, Modality modality) {
-  // Read once: a truncated JPEG is refused here (libjpeg would only warn and OpenCV fill in
-  // the missing rows), then decoded from the same bytes.
+  // Read once: a truncated JPEG or PNG, or one too large to decode, is refused here (libjpeg
+  // would only warn and OpenCV fill in the missing rows), then decoded from the same bytes.
   auto bytes = map::ReadFileToString(path);
   if (!bytes.ok()) return bytes.status();
-  MPR_RETURN_IF_ERROR(map::CheckJpegComplete(path, bytes->data(), bytes->size()));
+  MPR_RETURN_IF_ERROR(map::CheckImageBytes(path, bytes->data(), bytes->size()));
   cv::Mat raw;
   try {
     if (!bytes->empty()) {

@@ -362,6 +362,67 @@ TEST_CASE("LoadImage refuses every truncation of a JPEG, baseline and progressiv
   CHECK(map::CheckJpegComplete("x", png, sizeof png).ok());
 }
 
+TEST_CASE("CheckImageBytes: a PNG cut anywhere, and sizes over the limit", "[preprocess]") {
+  mpr::test::TempDir dir;
+  cv::Mat img(48, 64, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::Mat depth(48, 64, CV_16UC1);
+  cv::randu(depth, 0, 60000);
+  for (const cv::Mat& m : {img, depth}) {
+    std::vector<unsigned char> png;
+    REQUIRE(cv::imencode(".png", m, png));
+    CHECK(map::CheckImageBytes("x", png.data(), png.size()).ok());
+    size_t refused = 0;
+    for (size_t n = 0; n < png.size(); ++n) {  // Every cut, up to the last byte missing.
+      refused += map::CheckImageBytes("x", png.data(), n).ok() ? 0 : 1;
+    }
+    CHECK(refused == png.size() - 8);  // under 8 bytes: no PNG signature, nothing to check
+    // Its size against a limit below it (64 x 48 = 3072 pixels).
+    CHECK(map::CheckImageBytes("x", png.data(), png.size(), 3072).ok());
+    Status over = map::CheckImageBytes("x", png.data(), png.size(), 3071);
+    CHECK(over.code() == map::StatusCode::kInvalidArgument);
+    CHECK_THAT(over.message(), Catch::Contains("x: PNG of 64 x 48 pixels, more than the 3071"));
+    // Through LoadImage: a cut PNG is named truncated (OpenCV alone says it cannot read it).
+    const std::string half = dir.File("half.png");
+    std::ofstream(half, std::ios::binary)
+        .write(reinterpret_cast<const char*>(png.data()),
+               static_cast<std::streamsize>(png.size() / 2));
+    auto bad = LoadImage(half, m.depth() == CV_8U ? Modality::kColor : Modality::kDepth);
+    REQUIRE_FALSE(bad.ok());
+    CHECK_THAT(bad.status().message(), Catch::Contains("half.png: truncated PNG"));
+  }
+  // Headers that claim 30000 x 30000 pixels (2.7 GB decoded) are refused before decoding.
+  std::vector<unsigned char> png, jpeg;
+  REQUIRE(cv::imencode(".png", img, png));
+  REQUIRE(cv::imencode(".jpg", img, jpeg));
+  for (int k : {16, 20}) {  // IHDR width, height (big-endian 32-bit)
+    png[k] = 0;
+    png[k + 1] = 0;
+    png[k + 2] = 30000 >> 8;
+    png[k + 3] = 30000 & 0xFF;
+  }
+  size_t sof = 0;
+  for (size_t k = 2; k + 1 < jpeg.size() && sof == 0; ++k) {
+    if (jpeg[k] == 0xFF && jpeg[k + 1] == 0xC0) sof = k;
+  }
+  REQUIRE(sof > 0);
+  for (size_t k : {sof + 5, sof + 7}) {  // height, width (big-endian 16-bit)
+    jpeg[k] = 30000 >> 8;
+    jpeg[k + 1] = 30000 & 0xFF;
+  }
+  for (const auto& [name, bytes] : {std::pair{"big.png", png}, std::pair{"big.jpg", jpeg}}) {
+    const std::string path = dir.File(name);
+    std::ofstream(path, std::ios::binary)
+        .write(reinterpret_cast<const char*>(bytes.data()),
+               static_cast<std::streamsize>(bytes.size()));
+    auto big = LoadImage(path, Modality::kColor);
+    REQUIRE_FALSE(big.ok());
+    CHECK_THAT(big.status().message(),
+               Catch::Contains(name) && Catch::Contains("of 30000 x 30000 pixels, more than the " +
+                                                        std::to_string(map::kMaxImagePixels)));
+  }
+}
+
 TEST_CASE("Preprocess refuses tiny images and extreme enlargement", "[preprocess]") {
   for (const cv::Size size : {cv::Size(1, 1), cv::Size(7, 40), cv::Size(40, 7)}) {
     auto r = Preprocess(cv::Mat(size, CV_8UC3, cv::Scalar(1, 2, 3)), Modality::kColor, 32, 32);

@@ -99,6 +99,20 @@ bool SameFile(const std::string& a, const std::string& b);
 /// its missing part filled in.
 Status CheckJpegComplete(const std::string& name, const void* data, size_t size);
 
+/// The most pixels an image may have to be decoded (16384 x 8192: above any camera frame the
+/// product reads, a 360-degree 8K panorama included). A larger image would need gigabytes
+/// before anything could refuse it (a 30000 x 30000 PNG decodes to 2.7 GB).
+inline constexpr int64_t kMaxImagePixels = int64_t{1} << 27;
+
+/// Checks image bytes before they are decoded: a JPEG stream as CheckJpegComplete; a PNG stream
+/// chunk by chunk up to its IEND chunk (a stream that ends first, or a chunk that runs past the
+/// end, is kCorrupt naming `name`: a truncated PNG, where OpenCV says only that it cannot read
+/// the image); for either, the size its header gives (JPEG start of frame, PNG IHDR) must not
+/// exceed `max_pixels` (kInvalidArgument naming the size and the limit). Other formats: OK (the
+/// decoder reports its own errors, and OpenCV's limit, OPENCV_IO_MAX_IMAGE_PIXELS, applies).
+Status CheckImageBytes(const std::string& name, const void* data, size_t size,
+                       int64_t max_pixels = kMaxImagePixels);
+
 /// Current UTC time as ISO 8601 ("2026-12-13T22:58:54Z").
 std::string UtcNowIso8601();
 
