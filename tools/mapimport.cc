@@ -94,6 +94,12 @@ int main(int argc, char** argv) {
                  "accuracy_m = HDOP * this (metres, default 5) when the log has no GST")
       ->check(CLI::Range(1e-3, 100.0))
       ->needs(gnss_log);
+  app.add_option("--max-speed-mps", job.video.log.max_speed_mps,
+                 "A log point farther from both neighbours than this speed allows (they agreeing "
+                 "with each other) is a glitch and skipped; a jump the log stays at is kept, "
+                 "with a warning (m/s, default 150)")
+      ->check(CLI::Range(1e-3, 1e4))
+      ->needs(gnss_log);
   app.add_option("--nmea-date", job.video.log.nmea_date,
                  "UTC date YYYY-MM-DD for NMEA logs without RMC sentences")
       ->needs(gnss_log);

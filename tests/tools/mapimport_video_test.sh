@@ -6,7 +6,7 @@
 # imported, through GPX and through NMEA (same fixes), a map is built from the left video and
 # the right video is matched against it (ground truth: same index).
 # Also: --keyframes, --every-m against the track's length, the MP4 creation time as the default start,
-# and the options' usage errors.
+# a glitch point in the log (skipped, warned about), and the options' usage errors.
 #   mapimport_video_test.sh TOOLS_DIR MAKE_TEST_VIDEO
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS=$1
@@ -209,4 +209,32 @@ for r in o:
     assert r["timestamp_s"] in base, r  # shifted by 2.5 s = 5 frames of the 0.5 s import
     assert r["lat_deg"] == base[r["timestamp_s"]]["lat_deg"], r
 EOF
+# One glitch point (the receiver's 0,0) in the GPX: skipped and warned about, every frame's fix
+# stays on the walk (within a few metres of the clean log's: interpolated across the gap).
+"$PY" - "$T/walk.gpx" "$T/glitch.gpx" <<'EOF'
+import re, sys
+text = open(sys.argv[1]).read()
+pts = [m.start() for m in re.finditer("<trkpt ", text)]
+k = pts[len(pts) // 2]
+end = text.index(">", k)
+open(sys.argv[2], "w").write(text[:k] + '<trkpt lat="0.0" lon="0.0"' + text[end:])
+EOF
+"$MI" --video "$T/left.mp4" --gnss-log "$T/glitch.gpx" --video-start-utc "$VSTART" --every-s 10 \
+  --frames-dir "$T/frames_g" -o "$T/glitch.csv" >/dev/null 2>"$T/glitch.err"
+grep -Eq "glitch.gpx: point at .* \(0.0000000, 0.0000000\) would need [0-9]+ m/s, more than max_speed_mps 150: a glitch, skipped" \
+  "$T/glitch.err" || { cat "$T/glitch.err"; fail "glitch warning"; }
+"$PY" - "$T/glitch.csv" "$T/left_gpx.csv" <<'EOF'
+import csv, math, sys
+def rows(p):
+    return list(csv.DictReader(l for l in open(p) if not l.startswith("#")))
+g, base = rows(sys.argv[1]), {r["timestamp_s"]: r for r in rows(sys.argv[2])}
+assert len(g) == 10, len(g)
+for r in g:
+    b = base[r["timestamp_s"]]
+    dn = (float(r["lat_deg"]) - float(b["lat_deg"])) * 111e3
+    de = (float(r["lon_deg"]) - float(b["lon_deg"])) * 111e3 * math.cos(math.radians(float(b["lat_deg"])))
+    assert math.hypot(dn, de) < 10, (r, b)
+EOF
+expect_fail 105 "max-speed-mps" "$MI" --video "$T/left.mp4" --gnss-log "$T/glitch.gpx" \
+  --every-s 10 --frames-dir "$T/frames_g" -o "$T/x.csv" --max-speed-mps 0
 echo "mapimport video tests passed"

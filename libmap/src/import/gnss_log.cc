@@ -127,27 +127,95 @@ void CivilFromDays(int64_t z, int* y, int* m, int* d) {
   *y = static_cast<int>(yoe + era * 400 + (*m <= 2));
 }
 
-Status FinishLog(GnssLog* log) {
+namespace {
+
+// True if going from a to b needs more than max_speed_mps (with kGlitchSlackM of noise).
+bool TooFast(const GnssLogPoint& a, const GnssLogPoint& b, double max_speed_mps, double* speed) {
+  const double d = GeodesicDistanceM(a.fix.lat_deg, a.fix.lon_deg, b.fix.lat_deg, b.fix.lon_deg);
+  const double dt = b.utc_unix_s - a.utc_unix_s;
+  *speed = d / dt;
+  return d > max_speed_mps * dt + kGlitchSlackM;
+}
+
+}  // namespace
+
+Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
   std::vector<GnssLogPoint> kept;
   kept.reserve(log->points.size());
   int64_t dropped = 0;
+  std::string first_back;
+  int warned = 0;
+  auto warn = [&](const std::string& w) {
+    if (warned++ < 5) log->warnings.push_back(log->source + ": " + w);
+  };
   for (GnssLogPoint& p : log->points) {
     if (!kept.empty() && !(p.utc_unix_s > kept.back().utc_unix_s)) {
       ++dropped;
-      if (log->warnings.size() < 5) {
-        log->warnings.push_back(log->source + ": point at " + FormatIso8601Utc(p.utc_unix_s) +
-                                " is not later than the one before it (" +
-                                FormatIso8601Utc(kept.back().utc_unix_s) + "); skipped");
-      }
+      const std::string what = "point at " + FormatIso8601Utc(p.utc_unix_s) +
+                               " is not later than the one before it (" +
+                               FormatIso8601Utc(kept.back().utc_unix_s) + ")";
+      if (first_back.empty()) first_back = what;
+      warn(what + "; skipped");
       continue;
     }
     kept.push_back(p);
   }
-  log->points = std::move(kept);
-  log->skipped += dropped;
+  const int64_t total = static_cast<int64_t>(log->points.size());
+  if (dropped > 0 && 2 * dropped > total) {
+    return Status::InvalidArgument(log->source + ": " + std::to_string(dropped) + " of " +
+                                   std::to_string(total) +
+                                   " points are not later than the point before them, so the "
+                                   "log is not in time order (the first: " +
+                                   first_back + ")");
+  }
+  // Glitches: a point too far from both kept neighbours that agree with each other.
+  std::vector<GnssLogPoint> clean;
+  clean.reserve(kept.size());
+  int64_t glitches = 0, jumps = 0;
+  const double vmax = options.max_speed_mps;
+  for (size_t i = 0; i < kept.size(); ++i) {
+    const GnssLogPoint& p = kept[i];
+    double v_in = 0, v_out = 0, v_skip = 0;
+    bool glitch = false;
+    if (!clean.empty() && i + 1 < kept.size()) {
+      glitch = TooFast(clean.back(), p, vmax, &v_in) && TooFast(p, kept[i + 1], vmax, &v_out) &&
+               !TooFast(clean.back(), kept[i + 1], vmax, &v_skip);
+    } else if (clean.empty() && i + 2 < kept.size()) {  // the first point
+      glitch = TooFast(p, kept[i + 1], vmax, &v_out) &&
+               !TooFast(kept[i + 1], kept[i + 2], vmax, &v_skip);
+      v_in = v_out;
+    } else if (!clean.empty() && i + 1 == kept.size() && clean.size() >= 2) {  // the last
+      glitch = TooFast(clean.back(), p, vmax, &v_in) &&
+               !TooFast(clean[clean.size() - 2], clean.back(), vmax, &v_skip);
+    }
+    if (glitch) {
+      ++glitches;
+      warn("point at " + FormatIso8601Utc(p.utc_unix_s) + " (" + FixedNum(p.fix.lat_deg, 7) + ", " +
+           FixedNum(p.fix.lon_deg, 7) + ") would need " + FixedNum(v_in, 0) +
+           " m/s, more than max_speed_mps " + Num(vmax) + ": a glitch, skipped");
+      continue;
+    }
+    if (!clean.empty() && TooFast(clean.back(), p, vmax, &v_in)) {
+      ++jumps;
+      warn("the position jumps at " + FormatIso8601Utc(p.utc_unix_s) + " (" + FixedNum(v_in, 0) +
+           " m/s from the point before, more than max_speed_mps " + Num(vmax) +
+           ") and stays there; kept");
+    }
+    clean.push_back(p);
+  }
+  log->points = std::move(clean);
+  log->skipped += dropped + glitches;
   if (dropped > 0) {
     log->details += (log->details.empty() ? "" : "; ") + std::to_string(dropped) +
                     " point(s) not later than their predecessor skipped";
+  }
+  if (glitches > 0) {
+    log->details += (log->details.empty() ? "" : "; ") + std::to_string(glitches) +
+                    " glitch point(s) skipped";
+  }
+  if (jumps > 0) {
+    log->details += (log->details.empty() ? "" : "; ") + std::to_string(jumps) +
+                    " jump(s) faster than max_speed_mps kept";
   }
   if (log->points.empty()) {
     return Status::InvalidArgument(log->source + ": no usable fix" +
@@ -193,6 +261,10 @@ Status GnssLogOptions::Validate() const {
     }
   }
   if (gpsbabel_program.empty()) return Status::InvalidArgument("gpsbabel_program: empty");
+  if (!(std::isfinite(max_speed_mps) && max_speed_mps > 0 && max_speed_mps <= 1e4)) {
+    return Status::InvalidArgument("max_speed_mps: " + Num(max_speed_mps) +
+                                   " is outside (0, 10000] m/s");
+  }
   if (!(std::isfinite(uere_m) && uere_m > 0 && uere_m <= 100)) {
     return Status::InvalidArgument("uere_m: " + Num(uere_m) + " is outside (0, 100] m");
   }
@@ -489,7 +561,7 @@ Result<GnssLog> ReadNmeaLog(const std::string& path, const GnssLogOptions& optio
     return Status::InvalidArgument(path + ": no usable fix (" + log.details +
                                    "); the log has no RMC date: give the date (nmea_date)");
   }
-  MPR_RETURN_IF_ERROR(internal::FinishLog(&log));
+  MPR_RETURN_IF_ERROR(internal::FinishLog(&log, options));
   return log;
 }
 
@@ -566,7 +638,7 @@ Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& option
     log.details = std::to_string(no_position) + " row(s) without position, " +
                   std::to_string(no_time) + " without time skipped";
   }
-  MPR_RETURN_IF_ERROR(internal::FinishLog(&log));
+  MPR_RETURN_IF_ERROR(internal::FinishLog(&log, options));
   return log;
 }
 

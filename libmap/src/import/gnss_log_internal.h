@@ -15,8 +15,10 @@ int64_t DaysFromCivil(int64_t y, int m, int d);
 /// Inverse of DaysFromCivil.
 void CivilFromDays(int64_t days, int* y, int* m, int* d);
 
-/// Drops points not later than their predecessor (counted in skipped and details, first few
-/// in warnings); error "<source>: no usable fix (<details>)" when nothing is left.
-Status FinishLog(GnssLog* log);
+/// Drops points not later than their predecessor, then glitches (options.max_speed_mps), each
+/// counted in skipped and details, the first few in warnings; errors: more than half the points
+/// not later than their predecessor (not in time order), and "<source>: no usable fix
+/// (<details>)" when nothing is left.
+Status FinishLog(GnssLog* log, const GnssLogOptions& options);
 
 }  // namespace mpr::map::internal

@@ -94,6 +94,36 @@ class TempFolder {
   std::string path_;
 };
 
+// Puts the segments (their points begin at `starts`, in document order) in the order of their
+// first times, keeping each segment's points as they are: a device that lists its newest track
+// first gives the same log as one that lists the oldest first. Ties keep the document order.
+void SortSegmentsByTime(const std::vector<size_t>& starts, GnssLog* log) {
+  std::vector<std::pair<size_t, size_t>> segments;  // [begin, end) of non-empty segments
+  for (size_t k = 0; k < starts.size(); ++k) {
+    const size_t end = k + 1 < starts.size() ? starts[k + 1] : log->points.size();
+    if (end > starts[k]) segments.emplace_back(starts[k], end);
+  }
+  auto first_time = [&](const std::pair<size_t, size_t>& seg) {
+    return log->points[seg.first].utc_unix_s;
+  };
+  const bool ordered = std::is_sorted(segments.begin(), segments.end(), [&](auto& a, auto& b) {
+    return first_time(a) < first_time(b);
+  });
+  if (ordered) return;
+  std::stable_sort(segments.begin(), segments.end(),
+                   [&](auto& a, auto& b) { return first_time(a) < first_time(b); });
+  std::vector<GnssLogPoint> points;
+  points.reserve(log->points.size());
+  for (const auto& [b, e] : segments) {
+    points.insert(points.end(), log->points.begin() + static_cast<std::ptrdiff_t>(b),
+                  log->points.begin() + static_cast<std::ptrdiff_t>(e));
+  }
+  log->points = std::move(points);
+  log->warnings.push_back(log->source +
+                          ": the track segments are not listed in time order; read in the "
+                          "order of their first times");
+}
+
 // `path` names the file in messages; `source` is GnssLog::source.
 Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
                              const std::string& source, const GnssLogOptions& options) {
@@ -116,6 +146,7 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
   log.format = "gpx";
   int64_t trkpt = 0, no_time = 0, no_fix = 0, rtept = 0, wpt = 0;
   int trk_i = 0;
+  std::vector<size_t> segment_starts;  // index in log.points of each segment's first point
   for (pugi::xml_node trk = gpx.first_child(); trk; trk = trk.next_sibling()) {
     if (trk.type() != pugi::node_element) continue;
     const std::string tn = LocalName(trk);
@@ -131,6 +162,7 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
     for (pugi::xml_node seg = trk.first_child(); seg; seg = seg.next_sibling()) {
       if (seg.type() != pugi::node_element || LocalName(seg) != "trkseg") continue;
       ++seg_i;
+      segment_starts.push_back(log.points.size());
       int pt_i = 0;
       for (pugi::xml_node pt = seg.first_child(); pt; pt = pt.next_sibling()) {
         if (pt.type() != pugi::node_element || LocalName(pt) != "trkpt") continue;
@@ -210,12 +242,13 @@ Result<GnssLog> ParseGpxText(const std::string& text, const std::string& path,
                    " waypoint(s), which are planned positions, not a recording"
              : ""));
   }
+  SortSegmentsByTime(segment_starts, &log);
   log.skipped = no_time + no_fix;
   if (log.skipped > 0) {
     log.details = std::to_string(trkpt) + " track points; skipped: " + std::to_string(no_time) +
                   " without <time>, " + std::to_string(no_fix) + " with <fix>none</fix>";
   }
-  MPR_RETURN_IF_ERROR(internal::FinishLog(&log));
+  MPR_RETURN_IF_ERROR(internal::FinishLog(&log, options));
   return log;
 }
 

@@ -364,6 +364,122 @@ TEST_CASE("GPX: errors name the element, no track points is an error", "[gnss_lo
   CHECK(r->skipped == 2);
 }
 
+namespace {
+
+// A GPX track point at `t` seconds after 2020-01-01T00:00:00Z, `east_m` east of 59.9 N 10.7 E.
+std::string Trkpt(int t, double east_m) {
+  char when[32];
+  std::snprintf(when, sizeof(when), "2020-01-01T%02d:%02d:%02dZ", t / 3600, t / 60 % 60, t % 60);
+  char line[160];
+  std::snprintf(line, sizeof(line), "<trkpt lat=\"59.9\" lon=\"%.8f\"><time>%s</time></trkpt>\n",
+                10.7 + east_m / 55800.0, when);  // about 55.8 km per degree of longitude there
+  return line;
+}
+
+std::string Gpx(const std::vector<std::vector<std::string>>& tracks) {
+  std::string s = "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" creator=\"t\" "
+                  "xmlns=\"http://www.topografix.com/GPX/1/1\">\n";
+  for (const auto& points : tracks) {
+    s += "<trk><trkseg>\n";
+    for (const std::string& p : points) s += p;
+    s += "</trkseg></trk>\n";
+  }
+  return s + "</gpx>\n";
+}
+
+bool AnyWarning(const GnssLog& log, const std::string& text) {
+  for (const std::string& w : log.warnings) {
+    if (w.find(text) != std::string::npos) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+TEST_CASE("GPX: tracks listed newest first are read in time order", "[gnss_log]") {
+  TempDir dir;
+  std::vector<std::string> first, second;
+  for (int t = 0; t < 20; ++t) first.push_back(Trkpt(t, 1.4 * t));
+  for (int t = 30; t < 50; ++t) second.push_back(Trkpt(t, 1.4 * t));
+  WriteText(dir.File("old_first.gpx"), Gpx({first, second}));
+  WriteText(dir.File("new_first.gpx"), Gpx({second, first}));
+  Result<GnssLog> a = ReadGnssLog(dir.File("old_first.gpx"));
+  Result<GnssLog> b = ReadGnssLog(dir.File("new_first.gpx"));
+  REQUIRE(a.ok());
+  REQUIRE(b.ok());
+  REQUIRE(a->points.size() == 40);
+  REQUIRE(b->points.size() == 40);  // before: the older track's 20 points were dropped
+  for (size_t i = 0; i < 40; ++i) CHECK(a->points[i].utc_unix_s == b->points[i].utc_unix_s);
+  CHECK(b->skipped == 0);
+  CHECK(AnyWarning(*b, "not listed in time order"));
+  CHECK_FALSE(AnyWarning(*a, "not listed in time order"));
+
+  // Points that go back in time within a segment, for most of the log: not a log in time order.
+  std::vector<std::string> backwards;
+  for (int t = 20; t > 0; --t) backwards.push_back(Trkpt(t, 1.4 * t));
+  WriteText(dir.File("backwards.gpx"), Gpx({backwards}));
+  Result<GnssLog> c = ReadGnssLog(dir.File("backwards.gpx"));
+  REQUIRE_FALSE(c.ok());
+  CHECK_THAT(c.status().message(),
+             Catch::Contains("backwards.gpx: 19 of 20 points are not later than the point "
+                             "before them, so the log is not in time order (the first: point at "
+                             "2020-01-01T00:00:19.000Z is not later than the one before it "
+                             "(2020-01-01T00:00:20.000Z))"));
+}
+
+TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kept",
+          "[gnss_log]") {
+  TempDir dir;
+  // A walk at 1.4 m/s, one point per second; brute force: which points need more than
+  // max_speed_mps (+ slack) from both neighbours while the neighbours agree.
+  auto walk = [](int n) {
+    std::vector<std::string> pts;
+    for (int t = 0; t < n; ++t) pts.push_back(Trkpt(t, 1.4 * t));
+    return pts;
+  };
+  std::vector<std::string> spike = walk(30);
+  spike[10] = Trkpt(10, 5000);  // 5 km off for one epoch
+  spike[0] = Trkpt(0, -3000);   // the first point off
+  spike[29] = Trkpt(29, 9000);  // the last point off
+  WriteText(dir.File("spike.gpx"), Gpx({spike}));
+  Result<GnssLog> log = ReadGnssLog(dir.File("spike.gpx"));
+  REQUIRE(log.ok());
+  REQUIRE(log->points.size() == 27);
+  for (const GnssLogPoint& p : log->points) {
+    CHECK(p.utc_unix_s != log->points.front().utc_unix_s - 1);
+    const double t = p.utc_unix_s - log->points.front().utc_unix_s + 1;  // first kept: t = 1
+    CHECK(t != 10);
+    CHECK(std::abs((p.fix.lon_deg - 10.7) * 55800.0 - 1.4 * t) < 1e-3);
+  }
+  CHECK(log->skipped == 3);
+  CHECK_THAT(log->details, Catch::Contains("3 glitch point(s) skipped"));
+  CHECK(AnyWarning(*log, "point at 2020-01-01T00:00:10.000Z (59.9000000, 10.7896057) would need 5002 m/s"));
+  CHECK(AnyWarning(*log, "a glitch, skipped"));
+
+  // A jump of 2 km that the walk stays at (a relocked receiver): kept, with a warning.
+  std::vector<std::string> jump = walk(30);
+  for (int t = 15; t < 30; ++t) jump[t] = Trkpt(t, 2000 + 1.4 * t);
+  WriteText(dir.File("jump.gpx"), Gpx({jump}));
+  Result<GnssLog> j = ReadGnssLog(dir.File("jump.gpx"));
+  REQUIRE(j.ok());
+  CHECK(j->points.size() == 30);
+  CHECK(AnyWarning(*j, "the position jumps at 2020-01-01T00:00:15.000Z (2007 m/s"));
+  CHECK_THAT(j->details, Catch::Contains("1 jump(s) faster than max_speed_mps kept"));
+
+  // The limit is an option: a 3 m/s limit makes the 1.4 m/s walk clean still (the slack), and
+  // a spike of 150 m in 1 s is kept under the default limit, dropped under 10 m/s.
+  std::vector<std::string> small = walk(30);
+  small[12] = Trkpt(12, 1.4 * 12 + 150);
+  WriteText(dir.File("small.gpx"), Gpx({small}));
+  GnssLogOptions o;
+  CHECK(ReadGnssLog(dir.File("small.gpx"), o)->points.size() == 30);
+  o.max_speed_mps = 10;
+  CHECK(ReadGnssLog(dir.File("small.gpx"), o)->points.size() == 29);
+  o.max_speed_mps = 0;
+  CHECK_THAT(ReadGnssLog(dir.File("small.gpx"), o).status().message(),
+             Catch::Contains("max_speed_mps: 0 is outside (0, 10000] m/s"));
+}
+
 TEST_CASE("gpsbabel: a missing program and a failing conversion are clear errors", "[gnss_log]") {
   TempDir dir;
   WriteText(dir.File("x.fit"), "not a fit file");

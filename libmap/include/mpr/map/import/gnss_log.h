@@ -70,10 +70,20 @@ struct GnssLogOptions {
   /// UTC date "YYYY-MM-DD" for NMEA logs without RMC sentences (GGA carries only the time of
   /// day); empty = take dates from RMC only (GGA epochs before the first RMC are skipped).
   std::string nmea_date;
+  /// A point that lies farther from both its neighbours than this speed (plus kGlitchSlackM)
+  /// allows, while the neighbours agree with each other at that speed, is a glitch (a lost lock,
+  /// a multipath jump, a 0,0 position): dropped, counted and warned about. A jump the next points
+  /// stay at is kept, with a warning. Metres per second, in (0, 10000]; the default is above any
+  /// surveying vehicle (a high-speed train runs at 83 m/s).
+  double max_speed_mps = 150.0;
 
   /// Names the bad field.
   Status Validate() const;
 };
+
+/// Distance a point may lie beyond what max_speed_mps allows before it counts as a glitch,
+/// metres: GNSS noise between close epochs (10 Hz) looks like a high speed.
+inline constexpr double kGlitchSlackM = 100.0;
 
 /// Why NMEA lines were not used (NmeaParser::counts()).
 struct NmeaCounts {
@@ -165,8 +175,10 @@ class NmeaParser {
 struct GnssLog {
   std::string source;  ///< Absolute path of the file read.
   std::string format;  ///< "gpx", "nmea", "csv" or "gpsbabel:<fmt>".
-  /// Strictly increasing utc_unix_s, each with a valid fix. Points without a time, or not
-  /// later than their predecessor, are dropped and counted (skipped).
+  /// Strictly increasing utc_unix_s, each with a valid fix. Points without a time, not later
+  /// than their predecessor, or glitches (GnssLogOptions::max_speed_mps) are dropped and
+  /// counted (skipped). A log of which more than half the points are not later than their
+  /// predecessor is an error (it is not in time order).
   std::vector<GnssLogPoint> points;
   int64_t skipped = 0;                ///< Points / sentences / rows not used, all reasons.
   std::string details;                ///< Per-format counts (NmeaCounts::ToString for NMEA).
@@ -185,7 +197,8 @@ struct GnssLog {
 /// XML/CSV (file:line / element), gpsbabel missing or failing (its stderr is quoted).
 Result<GnssLog> ReadGnssLog(const std::string& path, const GnssLogOptions& options = {});
 
-/// GPX 1.0 / 1.1 (pugixml): every <trkpt> of every <trk>/<trkseg> in document order (GPX
+/// GPX 1.0 / 1.1 (pugixml): every <trkpt> of every <trk>/<trkseg>, the segments in the order of
+/// their first times (devices that list the newest track first), points in document order (GPX
 /// without track points but with <rtept>/<wpt> is an error saying so; routes and waypoints are
 /// plans, not recordings). Reads lat/lon attributes, <ele>, <geoidheight>, <time> (ISO 8601,
 /// 'Z' or +hh:mm offset, fractions allowed), <hdop>, <fix> (none -> point skipped as no fix).
