@@ -386,15 +386,17 @@ def main():
                 # right, to set beside the null's bar (mapmatch --null-summary; gated queries
                 # are ranked against their gate's null instead).
                 off_cons, in_cons = [], []
+                # Rows are joined to the ground truth by position, as mapmatch does: a row's
+                # query_index counts the matcher's successful queries (-1 for an error row).
                 with open(per_query) as f:
-                    for line in f:
+                    for q, line in enumerate(f):
                         r = json.loads(line)
                         if r.get("consensus") is not None and not r["gated"]:
-                            if r["query_index"] in nim:
+                            if q in nim:
                                 off_cons.append(r["consensus"])
-                            elif r["best_frame"] in accepted[r["query_index"]]:
+                            elif r["best_frame"] in accepted[q]:
                                 in_cons.append(r["consensus"])
-                        if r["query_index"] not in nim:
+                        if q not in nim:
                             continue
                         key = {"no_candidates": "empty_gate", "matched": "reported"}.get(
                             r["status"], "refused")

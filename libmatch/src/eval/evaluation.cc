@@ -138,12 +138,13 @@ Result<Evaluation> Evaluate(const std::vector<QueryOutcome>& outcomes, const map
   e.inmap_recall = RatioOrNaN(e.tp, e.num_in_map);
   e.lit_precision = PrecisionOf(e.tp, e.fp);
   e.lit_recall = RatioOrNaN(e.tp, e.num_in_map);
-  e.lit_f1 = std::isfinite(e.lit_recall) && e.lit_precision + e.lit_recall > 0
-                 ? F1Of(e.lit_precision, e.lit_recall)
-                 : map::kNaN;
+  // F1 = 0 when P + R = 0 (metrics.h), as the paper's F1; NaN only without in-map queries.
+  e.lit_f1 = std::isfinite(e.lit_recall) ? F1Of(e.lit_precision, e.lit_recall) : map::kNaN;
   // Frames from leaving the map (first query of a run of not-in-map queries) until the first
-  // query that is not reported, and from rejoining it until the first correct report. A run
-  // that ends before the answer comes counts its whole length (censored) and is flagged.
+  // query that is not reported, and from rejoining it until the first correct report: the
+  // queries of the run before the answering one (0 = answered at once). A run that ends before
+  // the answer comes counts its whole length (censored) and is flagged. A walk's first run is
+  // no transition (a walk that starts off the map never left it).
   for (size_t q = 1; q < outcomes.size(); ++q) {
     const bool in_map = gt.InMap(q);
     if (in_map == gt.InMap(q - 1)) continue;

@@ -70,6 +70,28 @@ bool IsPng(const std::string& path) {
 
 }  // namespace
 
+TEST_CASE("F1 is 0, not undefined, when every report is wrong", "[eval]") {
+  // Both counts: P = 0 and R = 0, so F1 = 0 (metrics.h: the one 0/0 rule), the paper's and the
+  // literature's alike; the literature's is NaN only without in-map queries.
+  map::GroundTruth gt;
+  gt.true_db = {{10}, {11}, {}};
+  EvaluationOptions opt;
+  opt.tolerance = 0;
+  auto e = Evaluate({Out(true, 40, 0.9, {40}), Out(true, 41, 0.8, {41}), Out(true, 5, 0.7, {5})},
+                    gt, opt);
+  REQUIRE(e.ok());
+  CHECK(e->tp == 0);
+  CHECK(e->f1 == 0.0);
+  CHECK(e->lit_precision == 0.0);
+  CHECK(e->lit_recall == 0.0);
+  CHECK(e->lit_f1 == 0.0);
+  map::GroundTruth none;
+  none.true_db = {{}, {}};
+  auto n = Evaluate({Out(true, 40, 0.9, {40}), Out(false, 41, 0.1, {41})}, none, opt);
+  REQUIRE(n.ok());
+  CHECK(std::isnan(n->lit_f1));
+}
+
 TEST_CASE("evaluation of a hand-computed example", "[eval]") {
   EvaluationOptions opt;
   opt.tolerance = 1;

@@ -33,7 +33,11 @@
 //    (NaN without such queries); inmap_precision = correct reports / reports on in-map
 //    queries; inmap_recall = correct reports / in-map queries (NaN when the denominators are 0).
 //    frames_to_not_in_map / frames_to_relocalise: per transition of the ground truth (leaving /
-//    rejoining the map), frames until the first unreported / first correct query.
+//    rejoining the map: a query whose in-map flag differs from the query before it, so a walk's
+//    first run is none), the queries of the new run before its first unreported / first
+//    correct one (0 = at once); a run that ends first counts its whole length, flagged as
+//    censored (printed "N+"). With a ground truth widened by a tolerance, rejoining begins at
+//    the first query the widened set accepts, up to the tolerance before the first mapped place.
 //  - Hindsight: hindsight_inmap_recall is the largest in-map recall of any operating point of
 //    the curve (any threshold) whose false-alarm rate is <= goal_max_false_alarm_rate and whose
 //    in-map precision (TP / reports on in-map queries) is >= goal_min_inmap_precision; 0 when no
