@@ -1,12 +1,13 @@
 // mapsign --key KEY.pem MAP...          sign maps (writes MAP.sig beside each, atomically)
 // mapsign --verify --trusted-keys PUB.pem[,...] MAP...   check them as a device would
 // Ed25519 through OpenSSL; the format and the rules are in mpr/map/sign/map_signature.h. Thin
-// shell over SignMapFile / VerifyMapFile.
+// shell over ValidateMapFile (only a valid map is signed), SignMapFile and VerifyMapFile.
 #include <cstdio>
 #include <string>
 #include <vector>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/reader/map_reader.h"
 #include "mpr/map/sign/map_signature.h"
 #include "tool_common.h"
 
@@ -45,6 +46,11 @@ int main(int argc, char** argv) {
       return mpr::tools::kExitOk;
     }
     for (const std::string& m : maps) {
+      // Only a valid map is signed: a device trusts what carries a signature, so a file that
+      // is not a map, or a damaged one, must not get one.
+      if (mpr::map::Status v = mpr::map::ValidateMapFile(m); !v.ok()) {
+        return mpr::tools::Fail(v.WithContext(m + ": not signed"));
+      }
       auto s = mpr::map::SignMapFile(m, key);
       if (!s.ok()) return mpr::tools::Fail(s.status());
       std::printf("%s: signed by key %s -> %s\n", m.c_str(), s->key_id.c_str(),

@@ -3,7 +3,8 @@
 # report of what a map carries, and Ed25519 signatures (mapsign; --sign-key of maptrim and
 # mapmerge), checked by mapmatch --trusted-keys and the Python module before HDF5 opens the
 # file: a good map, a tampered byte, a wrong key, an unsigned map, a tampered signature, signed
-# trimmed and merged maps, a stale signature. $1 = tools dir, $2 = make_match_test_map.
+# trimmed and merged maps, a stale signature; a file that is not a map or a damaged map is not
+# signed. $1 = tools dir, $2 = make_match_test_map.
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS=$1
 MAKE_MAP=$2
@@ -31,6 +32,25 @@ match "$T/m.h5" >/dev/null
 [ "$(info "$T/m.h5" 'j["signature"]')" = None ] || fail "mapinfo --json: unsigned"
 # A trusted set is configured: the unsigned map is refused.
 expect_fail 1 "m.h5: unsigned map \(no .*m.h5.sig\) refused" match "$T/m.h5" --trusted-keys "$T/a.pub.pem"
+
+# Only a valid map is signed: a file that is not a map, and a map with a damaged dataset, get
+# no signature (a device trusts what carries one).
+echo "not a map" >"$T/text.h5"
+expect_fail 1 "text.h5: not signed: .*text.h5: not an HDF5 file" "$S" --key "$T/a.pem" "$T/text.h5"
+[ ! -e "$T/text.h5.sig" ] || fail "a file that is not a map was signed"
+cp "$T/m.h5" "$T/damaged.h5"
+"$PY" - "$T/damaged.h5" <<'EOF'
+import h5py, sys
+with h5py.File(sys.argv[1], "r") as f:  # a byte of the first descriptor chunk, on disk
+    offset = f["/channels/gist/color/data"].id.get_chunk_info(0).byte_offset
+with open(sys.argv[1], "r+b") as f:
+    f.seek(offset + 5)
+    b = f.read(1)
+    f.seek(offset + 5)
+    f.write(bytes([b[0] ^ 0xFF]))
+EOF
+expect_fail 1 "damaged.h5: not signed: .*checksum" "$S" --key "$T/a.pem" "$T/damaged.h5"
+[ ! -e "$T/damaged.h5.sig" ] || fail "a damaged map was signed"
 
 # Signed: accepted by the key (alone or in a set of two), by mapsign --verify and mapinfo.
 "$S" --key "$T/a.pem" "$T/m.h5" | grep -q "signed by key" || fail "mapsign output"
