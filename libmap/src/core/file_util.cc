@@ -313,8 +313,8 @@ Status CheckJpegSize(const std::string& name, const unsigned char* b, size_t siz
     if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) continue;
     if (marker == 0xDA || marker == 0xD9) break;  // a scan before any frame header
     const size_t length = (static_cast<size_t>(b[pos]) << 8) | b[pos + 1];
-    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 &&
-                     marker != 0xCC;
+    const bool sof =
+        marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
     if (sof) {
       if (length < 7 || pos + 7 > size) break;
       const uint64_t height = (uint64_t{b[pos + 3]} << 8) | b[pos + 4];
@@ -328,8 +328,7 @@ Status CheckJpegSize(const std::string& name, const unsigned char* b, size_t siz
   return Status::Ok();  // libjpeg reports a JPEG without a frame header
 }
 
-Status CheckPng(const std::string& name, const unsigned char* b, size_t size,
-                int64_t max_pixels) {
+Status CheckPng(const std::string& name, const unsigned char* b, size_t size, int64_t max_pixels) {
   auto truncated = [&]() {
     return Status::Corrupt(name + ": truncated PNG: its " + std::to_string(size) +
                            " bytes end before the IEND chunk");
@@ -349,8 +348,8 @@ Status CheckPng(const std::string& name, const unsigned char* b, size_t size,
       if (type != "IHDR" || length < 8) {
         return Status::Corrupt(name + ": corrupt PNG: its first chunk is not a header (IHDR)");
       }
-      MPR_RETURN_IF_ERROR(CheckPixels(name, "PNG", Be32(b + pos + 8), Be32(b + pos + 12),
-                                      max_pixels));
+      MPR_RETURN_IF_ERROR(
+          CheckPixels(name, "PNG", Be32(b + pos + 8), Be32(b + pos + 12), max_pixels));
       first = false;
     }
     if (type == "IEND") return Status::Ok();
@@ -360,8 +359,7 @@ Status CheckPng(const std::string& name, const unsigned char* b, size_t size,
 
 }  // namespace
 
-Status CheckImageBytes(const std::string& name, const void* data, size_t size,
-                       int64_t max_pixels) {
+Status CheckImageBytes(const std::string& name, const void* data, size_t size, int64_t max_pixels) {
   const auto* b = static_cast<const unsigned char*>(data);
   if (size >= 2 && b[0] == 0xFF && b[1] == 0xD8) {
     MPR_RETURN_IF_ERROR(CheckJpegComplete(name, data, size));

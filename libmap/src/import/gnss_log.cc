@@ -210,8 +210,8 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
                     " point(s) not later than their predecessor skipped";
   }
   if (glitches > 0) {
-    log->details += (log->details.empty() ? "" : "; ") + std::to_string(glitches) +
-                    " glitch point(s) skipped";
+    log->details +=
+        (log->details.empty() ? "" : "; ") + std::to_string(glitches) + " glitch point(s) skipped";
   }
   if (jumps > 0) {
     log->details += (log->details.empty() ? "" : "; ") + std::to_string(jumps) +

@@ -377,8 +377,9 @@ std::string Trkpt(int t, double east_m) {
 }
 
 std::string Gpx(const std::vector<std::vector<std::string>>& tracks) {
-  std::string s = "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" creator=\"t\" "
-                  "xmlns=\"http://www.topografix.com/GPX/1/1\">\n";
+  std::string s =
+      "<?xml version=\"1.0\"?>\n<gpx version=\"1.1\" creator=\"t\" "
+      "xmlns=\"http://www.topografix.com/GPX/1/1\">\n";
   for (const auto& points : tracks) {
     s += "<trk><trkseg>\n";
     for (const std::string& p : points) s += p;
@@ -427,8 +428,7 @@ TEST_CASE("GPX: tracks listed newest first are read in time order", "[gnss_log]"
                              "(2020-01-01T00:00:20.000Z))"));
 }
 
-TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kept",
-          "[gnss_log]") {
+TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kept", "[gnss_log]") {
   TempDir dir;
   // A walk at 1.4 m/s, one point per second; brute force: which points need more than
   // max_speed_mps (+ slack) from both neighbours while the neighbours agree.
@@ -453,7 +453,8 @@ TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kep
   }
   CHECK(log->skipped == 3);
   CHECK_THAT(log->details, Catch::Contains("3 glitch point(s) skipped"));
-  CHECK(AnyWarning(*log, "point at 2020-01-01T00:00:10.000Z (59.9000000, 10.7896057) would need 5002 m/s"));
+  CHECK(AnyWarning(
+      *log, "point at 2020-01-01T00:00:10.000Z (59.9000000, 10.7896057) would need 5002 m/s"));
   CHECK(AnyWarning(*log, "a glitch, skipped"));
 
   // A jump of 2 km that the walk stays at (a relocked receiver): kept, with a warning.
