@@ -389,14 +389,14 @@ def main():
                 # Rows are joined to the ground truth by position, as mapmatch does: a row's
                 # query_index counts the matcher's successful queries (-1 for an error row).
                 with open(per_query) as f:
-                    for q, line in enumerate(f):
+                    for qi, line in enumerate(f):
                         r = json.loads(line)
                         if r.get("consensus") is not None and not r["gated"]:
-                            if q in nim:
+                            if qi in nim:
                                 off_cons.append(r["consensus"])
-                            elif r["best_frame"] in accepted[q]:
+                            elif r["best_frame"] in accepted[qi]:
                                 in_cons.append(r["consensus"])
-                        if q not in nim:
+                        if qi not in nim:
                             continue
                         key = {"no_candidates": "empty_gate", "matched": "reported"}.get(
                             r["status"], "refused")
