@@ -1,4 +1,5 @@
-"""Tests of the `mpr` Python module (run by ctest with /usr/bin/python3).
+"""Tests of the `mpr` Python module (run by ctest with /usr/bin/python3): reading maps, matching,
+threads, and the API contract an app relies on (argument errors, paths, close, interpreter exit).
 
 usage: mpr_module_test.py MAKE_MATCH_TEST_MAP MAKE_TEST_MAP SOURCE_DIR
 The maps are made by the C++ test helpers: a real one (examples/nordland summer, real GPS,
@@ -85,7 +86,9 @@ class ReadMapTest(unittest.TestCase):
         self.assertEqual(m.utm_zone, 33)  # Nordland railway, Norway
         # The real GPS of gps_summer.csv, frame by frame.
         gps = {}
-        for line in open(os.path.join(EX, "gps_summer.csv")).read().splitlines()[1:]:
+        with open(os.path.join(EX, "gps_summer.csv")) as f:
+            gps_lines = f.read().splitlines()[1:]
+        for line in gps_lines:
             name, lat, lon = line.split(",")
             gps[os.path.basename(name)] = (float(lat), float(lon))
         checked = 0
@@ -119,7 +122,8 @@ class ReadMapTest(unittest.TestCase):
         self.assertIn("nothere.h5: no such file", str(e.exception))
         self.assertEqual(e.exception.code, "not found")
         text = os.path.join(TMP, "text.h5")
-        open(text, "w").write("not a map\n")
+        with open(text, "w") as f:
+            f.write("not a map\n")
         with self.assertRaisesRegex(mpr.Error, "text.h5: not an HDF5 file"):
             mpr.read_map(text)
         with self.assertRaisesRegex(mpr.Error, "no channel 'gist/depth'"):
@@ -304,6 +308,183 @@ class MatcherTest(unittest.TestCase):
         self.assertEqual(r["decision"], "paper")
         with self.assertRaisesRegex(mpr.Error, "calibrated"):
             mpr.Matcher(REAL, decision="sometimes")
+
+
+class ApiContractTest(unittest.TestCase):
+    """The contract an app relies on: wrong Python types are TypeError naming the argument,
+    bad values ValueError, never a bare RuntimeError; paths of every kind; an explicit close."""
+
+    def test_empty_trusted_keys_refused(self):
+        # An empty key set would open unsigned and tampered maps: refused, not "no check".
+        for keys in ([], "", " , "):
+            with self.assertRaisesRegex(ValueError, "trusted_keys: no key file given"):
+                mpr.read_map(REAL, trusted_keys=keys)
+            with self.assertRaisesRegex(ValueError, "trusted_keys: no key file given"):
+                mpr.Matcher(REAL, trusted_keys=keys)
+        # Spaces inside a key's path are kept (only those around each item are dropped).
+        with self.assertRaisesRegex(mpr.Error, "/no such/my keys/k.pub"):
+            mpr.read_map(REAL, trusted_keys=" /no such/my keys/k.pub , ")
+        with self.assertRaisesRegex(mpr.Error, "/no such/k.pub"):
+            mpr.Matcher(REAL, trusted_keys=[__import__("pathlib").Path("/no such/k.pub")])
+        with self.assertRaisesRegex(ValueError, "channels: empty"):
+            mpr.Matcher(REAL, channels=[])
+
+    def test_wrong_types_name_the_argument(self):
+        mt = mpr.Matcher(REAL)
+        img = mpr.load_image(WINTER[0])
+        for fix, pattern in [("64.9,13", "fix: expected None"), (5, "fix: expected None"),
+                             (["64.9", "13"], r"fix\[0\]: expected a number or None, got str"),
+                             ({"lat_deg": "64.9", "lon_deg": 13},
+                              r"fix\['lat_deg'\]: expected a number or None, got str")]:
+            with self.assertRaisesRegex(TypeError, pattern):
+                mt.push(img, fix=fix)
+        self.assertEqual(mt.queries_since_reset, 0)
+        m = mpr.read_map(REAL)
+        j = int(np.flatnonzero(np.isfinite(m.lat_deg))[10])
+        # None for an unknown altitude in the tuple form, as in the dict form.
+        r = mt.push(img, fix=(m.lat_deg[j], m.lon_deg[j], None, 5.0))
+        self.assertTrue(r["gated"])
+        for kw, pattern in [({"n_q": "10"}, "n_q: expected an int, got str"),
+                            ({"n_q": 10.5}, "n_q: expected an int, got float"),
+                            ({"n_q": None}, "n_q: expected an int, got NoneType"),
+                            ({"weights": [1, 2]}, "weights: expected a dict"),
+                            ({"gnss_gating": "no"}, "gnss_gating: expected True or False"),
+                            ({"decision": None}, "decision: expected a str"),
+                            ({"threshold": "high"}, "threshold: expected a number")]:
+            with self.assertRaisesRegex(TypeError, pattern):
+                mpr.Matcher(REAL, **kw)
+        with self.assertRaisesRegex(ValueError, "n_q: 1099511627776 is out of range"):
+            mpr.Matcher(REAL, n_q=2 ** 40)
+        with self.assertRaisesRegex(ValueError, r"shape \(H, W\) or \(H, W, C\) with C = 1, 3 "
+                                                r"or 4, got \(32, 64, 2\)"):
+            mt.push(np.zeros((32, 64, 2), np.uint8))
+        with self.assertRaisesRegex(ValueError, r"an empty image, shape \(0, 64, 3\)"):
+            mt.push(np.zeros((0, 64, 3), np.uint8))
+
+    def test_paths(self):
+        import pathlib
+        m = mpr.read_map(pathlib.Path(REAL))
+        self.assertEqual(m.num_frames, mpr.read_map(REAL.encode()).num_frames)
+        # The file's own schema version.
+        with h5py.File(REAL, "r") as f:
+            want = (int(f.attrs["schema_version_major"]), int(f.attrs["schema_version_minor"]))
+        self.assertEqual(m.schema_version, want)
+        mt = mpr.Matcher(pathlib.Path(REAL), gnss_gating=False)
+        with self.assertRaisesRegex(ValueError, "path: the path holds a NUL byte"):
+            mpr.Matcher(REAL + "\x00junk")
+        with self.assertRaisesRegex(ValueError, "path: the path holds a NUL byte"):
+            mpr.read_map(REAL + "\x00junk")
+        with self.assertRaisesRegex(TypeError, "path: expected a path"):
+            mpr.read_map(5)
+        # An image whose name is not UTF-8 (os.fsencode's surrogate escapes) and a bytes path.
+        odd = os.path.join(TMP.encode(), b"caf\xe9.png")
+        with open(WINTER[3], "rb") as src, open(odd, "wb") as dst:
+            dst.write(src.read())
+        r_odd = mt.push(os.fsdecode(odd))
+        mt.reset()
+        r_bytes = mt.push(odd)
+        mt.reset()
+        r_ref = mt.push(WINTER[3])
+        self.assertEqual(r_odd["best_frame"], r_ref["best_frame"])
+        self.assertEqual(r_bytes["best_frame"], r_ref["best_frame"])
+        self.assertEqual(mpr.load_image(odd).shape, mpr.load_image(WINTER[3]).shape)
+
+    def test_push_descriptors_checks_and_id(self):
+        m = mpr.read_map(REAL)
+        mt = mpr.Matcher(REAL, gnss_gating=False)
+        good = {c: m.channels[c][7] for c in mt.channels}
+        r = mt.push_descriptors(good, id="row7")
+        self.assertEqual(r["query_id"], "row7")
+        with self.assertRaisesRegex(TypeError, r"gist/color.*float32 array.*got dtype int32"):
+            mt.push_descriptors(dict(good, **{"gist/color": good["gist/color"].astype(np.int32)}))
+        with self.assertRaisesRegex(ValueError, "gist/color.*expected a 1-D row"):
+            mt.push_descriptors(dict(good, **{"gist/color": good["gist/color"].reshape(-1, 2)}))
+        with self.assertRaisesRegex(TypeError, "gist/color.*takes a 1-D float32 array, got dict"):
+            mt.push_descriptors(dict(good, **{"gist/color": {"indices": [1], "data": [1.0]}}))
+        # A row of a channel that is not enabled is ignored, whatever it holds.
+        only_gist = mpr.Matcher(REAL, gnss_gating=False, channels=["gist/color"])
+        only_gist.push_descriptors(dict(good, **{"ldb/color": "not a row"}))
+        self.assertEqual(mt.queries_since_reset, 1)
+
+    def test_map_locked_by_a_writer_is_not_corrupt(self):
+        # Another process holds the file open for writing (HDF5 locks it): an I/O error saying
+        # so, not "corrupt" (an app could delete a good map for that).
+        import shutil
+        locked = os.path.join(TMP, "locked.h5")
+        shutil.copy(REAL, locked)
+        holder = subprocess.Popen(
+            [sys.executable, "-c", "import h5py, sys\n"
+             f"f = h5py.File({locked!r}, 'r+')\nprint('open', flush=True)\nsys.stdin.read()"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        try:
+            self.assertEqual(holder.stdout.readline().strip(), "open")
+            with self.assertRaisesRegex(mpr.Error, "locked.h5: the file is locked by another "
+                                                   "process") as e:
+                mpr.read_map(locked)
+            self.assertEqual(e.exception.code, "I/O error")
+        finally:
+            holder.communicate("", timeout=60)
+        self.assertEqual(mpr.read_map(locked).num_frames, mpr.read_map(REAL).num_frames)
+
+    def test_close(self):
+        mt = mpr.Matcher(REAL, gnss_gating=False)
+        mt.push(WINTER[0])
+        mt.close()
+        mt.close()  # idempotent
+        for call in (lambda: mt.push(WINTER[1]), lambda: mt.channels, lambda: mt.reset(),
+                     lambda: mt.queries_since_reset, lambda: mt.options):
+            with self.assertRaisesRegex(mpr.Error, "the matcher is closed"):
+                call()
+        with mpr.Matcher(REAL, gnss_gating=False) as w:
+            self.assertEqual(w.push(WINTER[0])["query_index"], 0)
+        with self.assertRaisesRegex(mpr.Error, "the matcher is closed"):
+            w.push(WINTER[0])
+
+    def test_daemon_threads_at_exit(self):
+        # Daemon threads still matching when the interpreter exits: Python ends them when they
+        # ask for the GIL back; that must not abort the process (it did, rc 134, in 3 of 5).
+        script = (
+            "import threading, time, numpy as np, mpr\n"
+            f"m = mpr.Matcher({REAL!r}, gnss_gating=False)\n"
+            "big = np.random.default_rng(1).integers(0, 256, (1200, 1600, 3), dtype=np.uint8)\n"
+            "def run():\n"
+            "    while True: m.push(big)\n"
+            "for _ in range(2): threading.Thread(target=run, daemon=True).start()\n"
+            "time.sleep(0.3)\n")
+        env = dict(os.environ, PYTHONPATH=os.path.dirname(mpr.__file__))
+        for _ in range(5):
+            p = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                               text=True, timeout=120)
+            self.assertEqual(p.returncode, 0, p.stderr)
+
+    def test_gil_released_while_decoding_a_file(self):
+        # As test_gil_released_while_matching, for a path: the file is decoded without the GIL.
+        from PIL import Image
+        rng = np.random.default_rng(4)  # seeded noise image (derived data, not a camera image)
+        big = os.path.join(TMP, "big.jpg")
+        Image.fromarray(rng.integers(0, 256, (3000, 4000, 3), dtype=np.uint8)).save(big, quality=90)
+        samples, stop = [], threading.Event()
+
+        def tick():
+            while not stop.is_set():
+                samples.append(time.perf_counter())
+
+        t = threading.Thread(target=tick)
+        t.start()
+        spans = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            mpr.load_image(big)
+            spans.append((t0, time.perf_counter()))
+        stop.set()
+        t.join()
+        ratios = []
+        for t0, t1 in spans:
+            inside = [t0] + [s for s in samples if t0 < s < t1] + [t1]
+            ratios.append(max(b - a for a, b in zip(inside, inside[1:])) / (t1 - t0))
+        ratios.sort()
+        # With the GIL held through the decode the largest gap is the whole call (ratio ~1).
+        self.assertLess(ratios[len(ratios) // 2], 0.6, (ratios, spans))
 
 
 if __name__ == "__main__":

@@ -1110,7 +1110,17 @@ Result<File> File::Open(const std::string& path, Mode mode, bool verify_checksum
   const hid_t id =
       H5Fopen(path.c_str(), mode == Mode::kReadOnly ? H5F_ACC_RDONLY : H5F_ACC_RDWR, H5P_DEFAULT);
   if (id < 0) {
-    return H5Failure(StatusCode::kCorrupt, path, "opening HDF5 file (truncated or damaged?)");
+    // HDF5 1.10 locks a file it opens; one held open for writing elsewhere (h5py "r+", a
+    // tool still writing it) is refused with "unable to lock file". That is no damage: a caller
+    // told "corrupt" might delete or re-fetch a good map.
+    const std::string stack = ErrorStackText();
+    if (stack.find("unable to lock file") != std::string::npos) {
+      return Status::IoError(path +
+                             ": the file is locked by another process that has it open for "
+                             "writing; try again when it is closed (" +
+                             stack + ")");
+    }
+    return Status::Corrupt(path + ": opening HDF5 file (truncated or damaged?) failed: " + stack);
   }
   return File(std::make_shared<Handle>(id, &H5Fclose), path, verify_checksums);
 }

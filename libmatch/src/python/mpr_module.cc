@@ -6,10 +6,12 @@
 // - Errors: every library Status that is not OK becomes `mpr.Error` (a RuntimeError) whose
 //   message is the library's message unchanged and whose `code` attribute is the StatusCode
 //   name ("not found", "corrupt", ...). Wrong Python types are TypeError / ValueError.
-// - The GIL is released while a map is read and while a frame is matched (extraction and
-//   matching are pure C++), so other Python threads run meanwhile. A Matcher is not
-//   thread-safe (it holds the walk): each PyMatcher serialises its own calls with a mutex,
-//   taken after the GIL has been released (never the other way round, so no deadlock).
+// - The GIL is released while a map is read, while an image file is decoded and while a frame
+//   is matched (pure C++), so other Python threads run meanwhile; it is taken back outside any
+//   destructor (WithoutGil), so a daemon thread ended at interpreter exit does not abort the
+//   process. A Matcher is not thread-safe (it holds the walk): each PyMatcher serialises its
+//   own calls with a mutex. No thread waits for the GIL while holding that mutex, so taking it
+//   either way round cannot deadlock (pushes take it without the GIL, close() with it).
 // - Results are the per-query output of mapmatch (MatchResultToJson) turned into a dict, so the
 //   Python fields are exactly the JSON-line fields, NaN as None.
 #include <pybind11/numpy.h>
@@ -60,6 +62,56 @@ template <typename T>
 T Unwrap(mpr::map::Result<T> r) {
   if (!r.ok()) Raise(r.status());
   return std::move(r).value();
+}
+
+// Runs f with the GIL released and takes it back outside any destructor: at interpreter exit
+// Python ends a daemon thread that asks for the GIL back (pthread_exit, a forced unwind), and a
+// forced unwind out of a destructor (py::gil_scoped_release's) aborts the process. f must not
+// touch Python objects.
+template <typename F>
+auto WithoutGil(F&& f) -> decltype(f()) {
+  PyThreadState* state = PyEval_SaveThread();
+  std::exception_ptr error;
+  decltype(f()) result{};
+  try {
+    result = f();
+  } catch (...) {
+    error = std::current_exception();
+  }
+  PyEval_RestoreThread(state);
+  if (error) std::rethrow_exception(error);
+  return result;
+}
+
+std::string TypeName(const py::handle& h) {
+  return py::str(py::type::handle_of(h).attr("__name__")).cast<std::string>();
+}
+
+// h as T, or TypeError naming `what` and what it takes (pybind11's own cast error is a bare
+// RuntimeError naming nothing).
+template <typename T>
+T Cast(const py::handle& h, const std::string& what, const char* expected) {
+  try {
+    return h.cast<T>();
+  } catch (const py::cast_error&) {
+    throw py::type_error(what + ": expected " + expected + ", got " + TypeName(h));
+  }
+}
+
+// A file path argument: str, bytes or os.PathLike, as the file system's bytes (os.fsencode:
+// names that are not UTF-8 survive); a NUL byte would silently cut the path short.
+std::string PathArg(const py::handle& h, const std::string& what) {
+  if (!(py::isinstance<py::str>(h) || py::isinstance<py::bytes>(h) ||
+        py::isinstance(h, py::module_::import("os").attr("PathLike")))) {
+    throw py::type_error(what + ": expected a path (str, bytes or os.PathLike), got " +
+                         TypeName(h));
+  }
+  const std::string p = py::module_::import("os").attr("fsencode")(h).cast<std::string>();
+  if (p.find('\0') != std::string::npos) {
+    throw py::value_error(what + ": the path holds a NUL byte");
+  }
+  if (p.empty()) throw py::value_error(what + ": empty path");
+  return p;
 }
 
 py::object JsonToPy(const nlohmann::json& j) {
@@ -201,43 +253,94 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
   return p;
 }
 
+// A list of names: a list of str, or one comma-separated str (spaces around each item
+// dropped). Empty is refused: "no channels" or "no keys" is never meant as "all" or "none".
 std::vector<std::string> ChannelList(const py::handle& h, const char* what) {
+  std::vector<std::string> out;
   if (py::isinstance<py::str>(h)) {
-    std::vector<std::string> out;
-    std::string s = h.cast<std::string>(), item;
-    for (size_t a = 0; a <= s.size(); ++a) {
-      if (a == s.size() || s[a] == ',') {
-        if (!item.empty()) out.push_back(item);
-        item.clear();
-      } else if (s[a] != ' ') {
-        item += s[a];
+    const std::string s = h.cast<std::string>();
+    size_t a = 0;
+    while (a <= s.size()) {
+      size_t b = s.find(',', a);
+      if (b == std::string::npos) b = s.size();
+      const size_t x = s.find_first_not_of(' ', a);
+      if (x != std::string::npos && x < b) {
+        const size_t y = s.find_last_not_of(' ', b - 1);
+        out.push_back(s.substr(x, y - x + 1));
       }
+      a = b + 1;
     }
-    return out;
+  } else {
+    out = Cast<std::vector<std::string>>(h, what,
+                                         "a list of channel names or a comma-separated string");
   }
-  try {
-    return h.cast<std::vector<std::string>>();
-  } catch (const py::cast_error&) {
-    throw py::type_error(std::string(what) +
-                         ": expected a list of channel names or a "
-                         "comma-separated string");
+  if (out.empty()) {
+    throw py::value_error(std::string(what) + ": empty (None for every channel)");
   }
+  return out;
 }
 
-PyMap ReadMap(const std::string& path, py::object channels, bool verify_checksums,
+// PEM public key files: a path, a list of paths, or one comma-separated str. An empty set is
+// refused: it would open unsigned and tampered maps, the opposite of what was asked for.
+std::vector<std::string> TrustedKeyFiles(const py::handle& h) {
+  std::vector<std::string> out;
+  if (py::isinstance<py::str>(h)) {
+    const std::string s = h.cast<std::string>();
+    size_t a = 0;
+    while (a <= s.size()) {
+      size_t b = s.find(',', a);
+      if (b == std::string::npos) b = s.size();
+      const size_t x = s.find_first_not_of(' ', a);
+      if (x != std::string::npos && x < b) {
+        const size_t y = s.find_last_not_of(' ', b - 1);
+        out.push_back(PathArg(py::str(s.substr(x, y - x + 1)), "trusted_keys"));
+      }
+      a = b + 1;
+    }
+  } else if (py::isinstance<py::bytes>(h) ||
+             py::isinstance(h, py::module_::import("os").attr("PathLike"))) {
+    out.push_back(PathArg(h, "trusted_keys"));
+  } else if (py::isinstance<py::sequence>(h)) {
+    for (const py::handle item : py::reinterpret_borrow<py::sequence>(h)) {
+      out.push_back(PathArg(item, "trusted_keys"));
+    }
+  } else {
+    throw py::type_error(
+        "trusted_keys: expected PEM public key files (a path, a list of paths "
+        "or a comma-separated str), got " +
+        TypeName(h));
+  }
+  if (out.empty()) {
+    throw py::value_error(
+        "trusted_keys: no key file given; a map is then checked against no key at all. Give "
+        "at least one PEM public key file, or trusted_keys=None for no signature check");
+  }
+  return out;
+}
+
+PyMap ReadMap(const py::object& path_arg, py::object channels, bool verify_checksums,
               py::object trusted_keys) {
+  const std::string path = PathArg(path_arg, "path");
   mpr::map::ReadOptions o;
   if (!channels.is_none()) o.channels = ChannelList(channels, "channels");
   if (!trusted_keys.is_none()) {
-    o.trusted_keys = Unwrap(mpr::map::ReadTrustedKeys(ChannelList(trusted_keys, "trusted_keys")));
+    o.trusted_keys = Unwrap(mpr::map::ReadTrustedKeys(TrustedKeyFiles(trusted_keys)));
   }
   o.verify_checksums = verify_checksums;
-  mpr::map::Result<mpr::map::RouteMap> r = Status::Internal("not read");
-  {
-    py::gil_scoped_release release;
-    r = mpr::map::ReadRouteMap(path, o);
-  }
-  return ToPyMap(Unwrap(std::move(r)), path);
+  using Read =
+      std::pair<mpr::map::Result<mpr::map::RouteMap>, mpr::map::Result<std::pair<int, int>>>;
+  auto read = std::make_unique<Read>(Status::Internal("not read"), Status::Internal("not read"));
+  WithoutGil([&] {
+    read->first = mpr::map::ReadRouteMap(path, o);
+    // The file's own version (the reader brings older content up to date in memory).
+    if (read->first.ok()) read->second = mpr::map::ReadMapSchemaVersion(path);
+    return 0;
+  });
+  PyMap p = ToPyMap(Unwrap(std::move(read->first)), path);
+  const std::pair<int, int> version = Unwrap(std::move(read->second));
+  p.schema_major = version.first;
+  p.schema_minor = version.second;
+  return p;
 }
 
 // A numpy uint8 array as a cv::Mat sharing its memory (the array must outlive the Mat).
@@ -261,32 +364,70 @@ cv::Mat MatFromArray(const py::array& a, const char* what, bool allow_u16) {
     return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)),
                    CV_MAKETYPE(depth, 1), const_cast<void*>(a.data()));
   }
+  std::string shape = "(";
+  for (py::ssize_t k = 0; k < a.ndim(); ++k) {
+    shape += (k ? ", " : "") + std::to_string(a.shape(k));
+  }
+  shape += a.ndim() == 1 ? ",)" : ")";
+  if ((a.ndim() == 2 || a.ndim() == 3) && (a.shape(0) == 0 || a.shape(1) == 0)) {
+    throw py::value_error(std::string(what) + ": an empty image, shape " + shape);
+  }
+  if (a.ndim() == 2) {
+    return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)),
+                   CV_MAKETYPE(depth, 1), const_cast<void*>(a.data()));
+  }
   if (a.ndim() == 3 && (a.shape(2) == 1 || a.shape(2) == 3 || a.shape(2) == 4)) {
     return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)),
                    CV_MAKETYPE(depth, static_cast<int>(a.shape(2))), const_cast<void*>(a.data()));
   }
-  throw py::value_error(std::string(what) + ": expected shape (H, W) or (H, W, C), got " +
-                        std::to_string(a.ndim()) + " dimensions");
+  throw py::value_error(std::string(what) +
+                        ": expected shape (H, W) or (H, W, C) with C = 1, 3 or 4, got " + shape);
 }
 
 bool IsPath(const py::handle& h) {
-  return py::isinstance<py::str>(h) ||
+  return py::isinstance<py::str>(h) || py::isinstance<py::bytes>(h) ||
          py::isinstance(h, py::module_::import("os").attr("PathLike"));
 }
 
-// image: numpy array or a path; keeps `keep` alive for the Mat's lifetime.
-cv::Mat ImageArg(const py::object& h, mpr::match::Modality modality, const char* what,
-                 std::vector<py::array>* keep) {
-  if (h.is_none()) return {};
+// One image argument: an array (shared as `mat`, kept alive by `keep`) or a file to load,
+// which is decoded with the GIL released (LoadPaths).
+struct ImageInput {
+  cv::Mat* target = nullptr;
+  std::string path;
+  mpr::match::Modality modality = mpr::match::Modality::kColor;
+};
+
+void ImageArg(const py::object& h, mpr::match::Modality modality, const char* what,
+              std::vector<py::array>* keep, cv::Mat* target, std::vector<ImageInput>* paths) {
+  if (h.is_none()) return;
   if (IsPath(h)) {
-    const std::string p = py::str(py::module_::import("os").attr("fspath")(h));
-    return Unwrap(mpr::match::LoadImage(p, modality));
+    paths->push_back({target, PathArg(h, what), modality});
+    return;
   }
   if (!py::isinstance<py::array>(h)) {
-    throw py::type_error(std::string(what) + ": expected a numpy array or an image path");
+    throw py::type_error(std::string(what) + ": expected a numpy array or an image path, got " +
+                         TypeName(h));
   }
   keep->push_back(py::reinterpret_borrow<py::array>(h));
-  return MatFromArray(keep->back(), what, modality == mpr::match::Modality::kDepth);
+  *target = MatFromArray(keep->back(), what, modality == mpr::match::Modality::kDepth);
+}
+
+// Decodes the files; call without the GIL. The first failure is returned.
+Status LoadPaths(const std::vector<ImageInput>& paths) {
+  for (const ImageInput& p : paths) {
+    mpr::map::Result<cv::Mat> img = mpr::match::LoadImage(p.path, p.modality);
+    if (!img.ok()) return img.status();
+    *p.target = std::move(img).value();
+  }
+  return Status::Ok();
+}
+
+double FixNumber(const py::handle& h, const std::string& what) {
+  if (h.is_none()) return mpr::map::kNaN;
+  if (py::isinstance<py::str>(h) || py::isinstance<py::bytes>(h)) {
+    throw py::type_error(what + ": expected a number or None, got " + TypeName(h));
+  }
+  return Cast<double>(h, what, "a number or None");
 }
 
 mpr::map::GnssFix FixArg(const py::object& fix) {
@@ -296,7 +437,7 @@ mpr::map::GnssFix FixArg(const py::object& fix) {
     py::dict d = fix;
     for (auto item : d) {
       const std::string k = py::str(item.first);
-      const double v = item.second.is_none() ? mpr::map::kNaN : item.second.cast<double>();
+      const double v = FixNumber(item.second, "fix['" + k + "']");
       if (k == "lat_deg")
         f.lat_deg = v;
       else if (k == "lon_deg")
@@ -313,9 +454,20 @@ mpr::map::GnssFix FixArg(const py::object& fix) {
       throw py::value_error("fix: needs lat_deg and lon_deg");
     }
   } else {
-    auto t = fix.cast<std::vector<double>>();
+    if (!py::isinstance<py::sequence>(fix) || py::isinstance<py::str>(fix) ||
+        py::isinstance<py::bytes>(fix)) {
+      throw py::type_error(
+          "fix: expected None, (lat_deg, lon_deg[, alt_m[, accuracy_m]]) or a dict with "
+          "those keys, got " +
+          TypeName(fix));
+    }
+    std::vector<double> t;
+    for (const py::handle item : py::reinterpret_borrow<py::sequence>(fix)) {
+      t.push_back(FixNumber(item, "fix[" + std::to_string(t.size()) + "]"));
+    }
     if (t.size() < 2 || t.size() > 4) {
-      throw py::value_error("fix: expected (lat_deg, lon_deg[, alt_m[, accuracy_m]])");
+      throw py::value_error("fix: expected (lat_deg, lon_deg[, alt_m[, accuracy_m]]), got " +
+                            std::to_string(t.size()) + " values");
     }
     f.lat_deg = t[0];
     f.lon_deg = t[1];
@@ -345,48 +497,72 @@ mpr::map::GnssFix FixArg(const py::object& fix) {
 
 class PyMatcher {
  public:
-  PyMatcher(const std::string& path, const py::kwargs& kw) {
+  PyMatcher(const py::object& path_arg, const py::kwargs& kw) {
+    const std::string path = PathArg(path_arg, "path");
     mpr::match::MapViewOptions vo;
     mpr::match::MatcherOptions mo;
     for (auto item : kw) {
       const std::string k = py::str(item.first);
       py::handle v = item.second;
+      auto number = [&] { return Cast<double>(v, k, "a number"); };
+      auto integer = [&] { return Cast<int64_t>(v, k, "an int"); };
+      auto small_int = [&] {
+        const int64_t x = integer();
+        if (x < std::numeric_limits<int>::min() || x > std::numeric_limits<int>::max()) {
+          throw py::value_error(k + ": " + std::to_string(x) + " is out of range");
+        }
+        return static_cast<int>(x);
+      };
+      auto flag = [&] {
+        if (!py::isinstance<py::bool_>(v)) {
+          throw py::type_error(k + ": expected True or False, got " + TypeName(v));
+        }
+        return v.cast<bool>();
+      };
+      auto text = [&] {
+        if (!py::isinstance<py::str>(v)) {
+          throw py::type_error(k + ": expected a str, got " + TypeName(v));
+        }
+        return v.cast<std::string>();
+      };
       if (k == "channels") {
         vo.channels = ChannelList(v, "channels");
       } else if (k == "weights") {
-        mo.weights = v.cast<std::map<std::string, double>>();
+        mo.weights = Cast<std::map<std::string, double>>(v, k, "a dict channel -> weight");
       } else if (k == "n_q") {
-        mo.n_q = v.cast<int>();
+        mo.n_q = small_int();
       } else if (k == "v_min") {
-        mo.v_min = v.cast<double>();
+        mo.v_min = number();
       } else if (k == "v_max") {
-        mo.v_max = v.cast<double>();
+        mo.v_max = number();
       } else if (k == "threshold") {
-        mo.threshold = v.cast<double>();
+        mo.threshold = number();
       } else if (k == "decision") {
-        mo.decision = Unwrap(mpr::match::ParseDecisionRule(v.cast<std::string>()));
+        mo.decision = Unwrap(mpr::match::ParseDecisionRule(text()));
       } else if (k == "confidence_threshold") {
-        mo.confidence_threshold = v.cast<double>();
+        mo.confidence_threshold = number();
       } else if (k == "gnss_radius_m") {
-        mo.gnss_radius_m = v.cast<double>();
+        mo.gnss_radius_m = number();
       } else if (k == "gnss_gating") {
-        mo.gnss_gating = v.cast<bool>();
+        mo.gnss_gating = flag();
       } else if (k == "gnss_accuracy_sigma") {
-        mo.gnss_accuracy_sigma = v.cast<double>();
+        mo.gnss_accuracy_sigma = number();
       } else if (k == "search") {
-        mo.search = Unwrap(mpr::match::ParseSearchMode(v.cast<std::string>()));
+        mo.search = Unwrap(mpr::match::ParseSearchMode(text()));
       } else if (k == "ann_ef_search") {
-        mo.ann_ef_search = v.cast<int>();
+        mo.ann_ef_search = small_int();
       } else if (k == "ann_min_frames") {
-        mo.ann_min_frames = v.cast<int64_t>();
+        mo.ann_min_frames = integer();
       } else if (k == "top_k") {
-        mo.top_k = v.cast<int>();
+        mo.top_k = small_int();
       } else if (k == "margin_radius_frames") {
-        mo.margin_radius_frames = v.cast<int64_t>();
+        mo.margin_radius_frames = integer();
       } else if (k == "verify_checksums") {
-        vo.verify_checksums = v.cast<bool>();
+        vo.verify_checksums = flag();
       } else if (k == "trusted_keys") {
-        vo.trusted_keys = Unwrap(mpr::map::ReadTrustedKeys(ChannelList(v, "trusted_keys")));
+        if (!v.is_none()) {
+          vo.trusted_keys = Unwrap(mpr::map::ReadTrustedKeys(TrustedKeyFiles(v)));
+        }
       } else {
         throw py::type_error(
             "Matcher: unknown option '" + k +
@@ -396,113 +572,201 @@ class PyMatcher {
             "trusted_keys)");
       }
     }
-    mpr::map::Result<mpr::match::Matcher> m = Status::Internal("not created");
-    {
-      py::gil_scoped_release release;
+    auto m =
+        std::make_unique<mpr::map::Result<mpr::match::Matcher>>(Status::Internal("not created"));
+    WithoutGil([&] {
       auto view = mpr::match::MapView::Open(path, vo);
       if (!view.ok()) {
-        m = view.status();
+        *m = view.status();
       } else {
-        m = mpr::match::Matcher::Create(*view, mo);
+        *m = mpr::match::Matcher::Create(*view, mo);
       }
-    }
-    matcher_ = std::make_unique<mpr::match::Matcher>(Unwrap(std::move(m)));
+      return 0;
+    });
+    matcher_ = std::make_unique<mpr::match::Matcher>(Unwrap(std::move(*m)));
   }
 
   py::object Push(const py::object& image, const py::object& fix, const py::object& depth,
                   const py::object& infrared, const std::string& id) {
     std::vector<py::array> keep;
+    std::vector<ImageInput> paths;
     mpr::match::QueryFrame q;
     q.id = id;
-    q.color = ImageArg(image, mpr::match::Modality::kColor, "image", &keep);
-    q.depth = ImageArg(depth, mpr::match::Modality::kDepth, "depth", &keep);
-    q.infrared = ImageArg(infrared, mpr::match::Modality::kInfrared, "infrared", &keep);
+    ImageArg(image, mpr::match::Modality::kColor, "image", &keep, &q.color, &paths);
+    ImageArg(depth, mpr::match::Modality::kDepth, "depth", &keep, &q.depth, &paths);
+    ImageArg(infrared, mpr::match::Modality::kInfrared, "infrared", &keep, &q.infrared, &paths);
     q.fix = FixArg(fix);
-    mpr::match::MatchResult r;
-    {
-      py::gil_scoped_release release;
+    // Files are decoded without the GIL (a large JPEG takes a good part of a second) and
+    // outside the matcher's mutex (other threads' pushes go on meanwhile).
+    auto r = std::make_unique<mpr::match::MatchResult>();
+    WithoutGil([&] {
+      const Status loaded = LoadPaths(paths);
+      if (!loaded.ok()) {
+        r->status = mpr::match::MatchStatus::kError;
+        r->error = loaded;
+        return 0;
+      }
       std::lock_guard<std::mutex> lock(mu_);
-      r = matcher_->Push(q);
-    }
-    return Finish(r);
+      if (!matcher_) {
+        r->status = mpr::match::MatchStatus::kError;
+        r->error = Closed();
+        return 0;
+      }
+      *r = matcher_->Push(q);
+      return 0;
+    });
+    return Finish(*r);
   }
 
-  py::object PushDescriptors(const py::dict& descriptors, const py::object& fix) {
+  py::object PushDescriptors(const py::dict& descriptors, const py::object& fix,
+                             const std::string& id) {
+    Check();
+    const std::vector<std::string> enabled = matcher_->channels();
     std::map<std::string, mpr::match::Descriptor> d;
     for (auto item : descriptors) {
       const std::string name = py::str(item.first);
       mpr::match::Descriptor& out = d[name];
       py::handle v = item.second;
-      if (py::isinstance<py::dict>(v)) {  // BoW: {"indices": words, "data": weights}
+      const std::string what = "descriptors['" + name + "']";
+      // Only the rows of enabled channels are read; the matcher ignores the others (map
+      // channels not enabled) or names a misspelt one, whatever the row holds.
+      if (std::find(enabled.begin(), enabled.end(), name) == enabled.end()) continue;
+      const mpr::match::ChannelView* cv = matcher_->view().FindChannel(name);
+      if (cv == nullptr) continue;
+      const bool bow = cv->metric() == mpr::match::Metric::kBowL1;
+      if (bow != py::isinstance<py::dict>(v)) {
+        throw py::type_error(
+            what + ": " +
+            (bow ? "a BoW channel takes a dict {'indices': words, 'data': weights}, got "
+                 : std::string("this channel takes a 1-D ") +
+                       (cv->metric() == mpr::match::Metric::kHamming ? "uint8" : "float32") +
+                       " array, got ") +
+            TypeName(v));
+      }
+      if (bow) {
         py::dict s = py::reinterpret_borrow<py::dict>(v);
         if (!s.contains("indices") || !s.contains("data")) {
-          throw py::value_error("descriptors['" + name +
-                                "']: a BoW row needs 'indices' and 'data'");
+          throw py::value_error(what + ": a BoW row needs 'indices' and 'data'");
         }
-        auto w = s["indices"].cast<std::vector<uint32_t>>();
-        auto x = s["data"].cast<std::vector<float>>();
+        py::array words = py::array::ensure(s["indices"]);
+        py::array weights = py::array::ensure(s["data"]);
+        const char wk = words ? words.dtype().kind() : '?';
+        const char xk = weights ? weights.dtype().kind() : '?';
+        if (!words || !(wk == 'i' || wk == 'u') || words.ndim() != 1) {
+          throw py::type_error(what + ": 'indices' must be a 1-D sequence of integer word ids");
+        }
+        if (!weights || !(xk == 'f' || xk == 'i' || xk == 'u') || weights.ndim() != 1) {
+          throw py::type_error(what + ": 'data' must be a 1-D sequence of numbers");
+        }
+        auto w = py::array_t<int64_t, py::array::c_style | py::array::forcecast>::ensure(words);
+        auto x = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(weights);
         if (w.size() != x.size()) {
-          throw py::value_error("descriptors['" + name + "']: 'indices' has " +
-                                std::to_string(w.size()) + " entries but 'data' has " +
-                                std::to_string(x.size()));
+          throw py::value_error(what + ": 'indices' has " + std::to_string(w.size()) +
+                                " entries but 'data' has " + std::to_string(x.size()));
         }
-        for (size_t k = 0; k < w.size(); ++k) out.bow.emplace_back(w[k], x[k]);
+        for (py::ssize_t k = 0; k < w.size(); ++k) {
+          const int64_t word = w.data()[k];
+          if (word < 0 || word > std::numeric_limits<uint32_t>::max()) {
+            throw py::value_error(what + ": word id " + std::to_string(word) +
+                                  " is not a vocabulary word (ids are >= 0)");
+          }
+          out.bow.emplace_back(static_cast<uint32_t>(word), x.data()[k]);
+        }
         continue;
       }
       py::array a = py::array::ensure(v);
-      if (!a) throw py::type_error("descriptors['" + name + "']: expected a numpy array");
+      if (!a) throw py::type_error(what + ": expected a numpy array, got " + TypeName(v));
       // The element type the channel stores: bytes for Hamming, floats for L2 (a silent cast
-      // would otherwise leave the other kind empty and the size error would hide why).
-      if (const mpr::match::ChannelView* cv = matcher_->view().FindChannel(name)) {
-        if (cv->metric() == mpr::match::Metric::kBowL1) {
-          throw py::type_error("descriptors['" + name +
-                               "']: a BoW channel takes a dict {'indices': words, 'data': "
-                               "weights}, got an array");
-        }
-        const bool want_bytes = cv->metric() == mpr::match::Metric::kHamming;
-        const bool is_bytes = a.dtype().is(py::dtype::of<uint8_t>());
-        if (want_bytes != is_bytes) {
-          throw py::type_error("descriptors['" + name + "']: this channel takes " +
-                               (want_bytes ? "a uint8 array (" : "a float32 array (") +
-                               std::to_string(cv->dimension()) +
-                               (want_bytes ? " bytes)" : " values)") + ", got dtype " +
-                               std::string(py::str(a.dtype())));
-        }
+      // would otherwise leave the other kind empty and the size error would hide why; an
+      // integer row for an L2 channel is a mistake, not a descriptor).
+      const bool want_bytes = cv->metric() == mpr::match::Metric::kHamming;
+      const bool ok_type =
+          want_bytes ? a.dtype().is(py::dtype::of<uint8_t>()) : a.dtype().kind() == 'f';
+      if (!ok_type) {
+        throw py::type_error(what + ": this channel takes " +
+                             (want_bytes ? "a uint8 array (" : "a float32 array (") +
+                             std::to_string(cv->dimension()) +
+                             (want_bytes ? " bytes)" : " values)") + ", got dtype " +
+                             std::string(py::str(a.dtype())));
       }
-      if (a.dtype().is(py::dtype::of<uint8_t>())) {
+      if (a.ndim() != 1) {
+        throw py::value_error(what + ": expected a 1-D row, got an array of " +
+                              std::to_string(a.ndim()) + " dimensions");
+      }
+      if (want_bytes) {
         auto u = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(a);
         out.u8.assign(u.data(), u.data() + u.size());
       } else {
         auto f = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(a);
-        if (!f) throw py::type_error("descriptors['" + name + "']: not convertible to float32");
+        if (!f) throw py::type_error(what + ": not convertible to float32");
         out.f32.assign(f.data(), f.data() + f.size());
       }
     }
     const mpr::map::GnssFix f = FixArg(fix);
-    mpr::match::MatchResult r;
-    {
-      py::gil_scoped_release release;
+    auto r = std::make_unique<mpr::match::MatchResult>();
+    WithoutGil([&] {
       std::lock_guard<std::mutex> lock(mu_);
-      r = matcher_->PushDescriptors(d, f);
-    }
-    return Finish(r);
+      if (!matcher_) {
+        r->status = mpr::match::MatchStatus::kError;
+        r->error = Closed();
+        return 0;
+      }
+      *r = matcher_->PushDescriptors(d, f);
+      return 0;
+    });
+    if (r->status != mpr::match::MatchStatus::kError) r->query_id = id;
+    return Finish(*r);
   }
 
   void Reset() {
-    py::gil_scoped_release release;  // As for a push: the GIL first, then the mutex.
-    std::lock_guard<std::mutex> lock(mu_);
-    matcher_->Reset();
+    WithoutGil([&] {  // As for a push: the GIL first, then the mutex.
+      std::lock_guard<std::mutex> lock(mu_);
+      if (matcher_) matcher_->Reset();
+      return 0;
+    });
+    Check();
   }
 
-  std::vector<std::string> Channels() const { return matcher_->channels(); }
-  int64_t NumFrames() const { return matcher_->view().num_frames(); }
-  int64_t QueriesSinceReset() {
-    py::gil_scoped_release release;
-    std::lock_guard<std::mutex> lock(mu_);  // Another thread's push may be counting.
-    return matcher_->queries_since_reset();
+  // Releases the map (its memory and file) now; later calls raise mpr.Error. Waits for a
+  // push running on another thread. Idempotent.
+  void Close() {
+    std::unique_ptr<mpr::match::Matcher> gone;
+    {
+      // Taken with the GIL held (so no reader holding the GIL sees the matcher go away under
+      // it); safe because no thread waits for the GIL while holding the mutex.
+      std::lock_guard<std::mutex> lock(mu_);
+      gone = std::move(matcher_);
+    }
+    WithoutGil([&] {
+      gone.reset();
+      return 0;
+    });
   }
-  double MaxFullWindowConfidence() const { return matcher_->max_full_window_confidence(); }
-  py::dict Options() const {
+
+  std::vector<std::string> Channels() {
+    Check();
+    return matcher_->channels();
+  }
+  int64_t NumFrames() {
+    Check();
+    return matcher_->view().num_frames();
+  }
+  int64_t QueriesSinceReset() {
+    int64_t n = -1;
+    WithoutGil([&] {
+      std::lock_guard<std::mutex> lock(mu_);  // Another thread's push may be counting.
+      if (matcher_) n = matcher_->queries_since_reset();
+      return 0;
+    });
+    Check();
+    return n;
+  }
+  double MaxFullWindowConfidence() {
+    Check();
+    return matcher_->max_full_window_confidence();
+  }
+  py::dict Options() {
+    Check();
     const auto& o = matcher_->options();
     py::dict d;
     d["channels"] = o.channels;
@@ -530,14 +794,26 @@ class PyMatcher {
     return JsonToPy(mpr::match::MatchResultToJson(r));
   }
 
+  static Status Closed() {
+    return Status::InvalidArgument("the matcher is closed (Matcher.close() or a with block)");
+  }
+  // Raises mpr.Error if closed. A close() on another thread between this check and a
+  // read of the matcher's fixed facts (channels, options) is the caller's race.
+  void Check() {
+    if (!matcher_) Raise(Closed());
+  }
+
   std::unique_ptr<mpr::match::Matcher> matcher_;
   std::mutex mu_;
 };
 
 py::array LoadImagePy(const py::object& path, const std::string& modality) {
   const auto m = Unwrap(mpr::match::ParseModality(modality));
-  const std::string p = py::str(py::module_::import("os").attr("fspath")(path));
-  cv::Mat img = Unwrap(mpr::match::LoadImage(p, m));
+  const std::string p = PathArg(path, "path");
+  cv::Mat img;
+  std::vector<ImageInput> input = {{&img, p, m}};
+  const Status loaded = WithoutGil([&] { return LoadPaths(input); });
+  if (!loaded.ok()) Raise(loaded);
   const bool u16 = img.depth() == CV_16U;
   std::vector<py::ssize_t> shape = {img.rows, img.cols};
   if (img.channels() > 1) shape.push_back(img.channels());
@@ -569,7 +845,8 @@ PYBIND11_MODULE(mpr, m) {
       .def_readonly("num_frames", &PyMap::num_frames)
       .def_property_readonly(
           "schema_version",
-          [](const PyMap& p) { return py::make_tuple(p.schema_major, p.schema_minor); })
+          [](const PyMap& p) { return py::make_tuple(p.schema_major, p.schema_minor); },
+          "(major, minor) of the file as stored; the reader brings older content up to date")
       .def_readonly("image_width", &PyMap::image_width, "Working image width, px")
       .def_readonly("image_height", &PyMap::image_height, "Working image height, px")
       .def_readonly("utm_zone", &PyMap::utm_zone,
@@ -610,9 +887,10 @@ PYBIND11_MODULE(mpr, m) {
 
   m.def("read_map", &ReadMap, py::arg("path"), py::arg("channels") = py::none(),
         py::arg("verify_checksums") = true, py::arg("trusted_keys") = py::none(),
-        "Reads a route map file (all channels, or only `channels`: list or comma-separated). "
-        "trusted_keys: PEM Ed25519 public key files; if given, a map not signed by one of them "
-        "(mapsign) is refused before HDF5 opens it.");
+        "Reads a route map file (path: str, bytes or os.PathLike; all channels, or only "
+        "`channels`: a non-empty list or comma-separated str). trusted_keys: PEM Ed25519 "
+        "public key files (a path, a list, or comma-separated; at least one); if given, a map "
+        "not signed by one of them (mapsign) is refused before HDF5 opens it.");
 
   m.def("load_image", &LoadImagePy, py::arg("path"), py::arg("modality") = "color",
         "Loads an image as the matcher does: color -> uint8 (H, W, 3) BGR, infrared -> uint8 "
@@ -629,22 +907,34 @@ PYBIND11_MODULE(mpr, m) {
       "margin_radius_frames, verify_checksums, trusted_keys "
       "(PEM public key files: only maps signed by one of them are opened).\n"
       "Calls on one Matcher are serialised; use one Matcher per walk.")
-      .def(py::init<const std::string&, const py::kwargs&>(), py::arg("path"))
+      .def(py::init<const py::object&, const py::kwargs&>(), py::arg("path"))
       .def("push", &PyMatcher::Push, py::arg("image"), py::arg("fix") = py::none(),
            py::arg("depth") = py::none(), py::arg("infrared") = py::none(), py::arg("id") = "",
-           "Matches one query frame. image: numpy uint8 (H, W, 3) BGR array or image path; "
+           "Matches one query frame. image: numpy uint8 (H, W, 3) BGR array or image path "
+           "(str, bytes or os.PathLike; decoded with the GIL released); "
            "fix: None, (lat_deg, lon_deg[, alt_m[, accuracy_m]]) or a dict with those keys "
-           "(lat_deg, lon_deg finite and in range, else ValueError). "
-           "Returns the per-query result as a dict (status, best_frame, frame_index, score, "
-           "lat_deg, ...: mapmatch's JSON-line fields). Bad input raises mpr.Error and leaves "
-           "the walk unchanged.")
+           "(None for an unknown altitude or accuracy; lat_deg, lon_deg finite and in range, "
+           "else ValueError). Returns the per-query result as a dict (status, best_frame, "
+           "frame_index, score, lat_deg, ...: mapmatch's JSON-line fields). Wrong Python types "
+           "raise TypeError, bad values ValueError, what the library refuses (an unreadable "
+           "image, a closed matcher) mpr.Error; each leaves the walk unchanged.")
       .def("push_descriptors", &PyMatcher::PushDescriptors, py::arg("descriptors"),
-           py::arg("fix") = py::none(),
-           "Matches precomputed descriptors: dict channel -> float32 (D,) / uint8 (bytes,) row, "
-           "or for BoW {'indices': words, 'data': weights}, under canonical channel names "
-           "(rows of channels not enabled are ignored; a misspelt name, the wrong dtype or a "
-           "non-finite float raise). Returns the result dict.")
+           py::arg("fix") = py::none(), py::arg("id") = "",
+           "Matches precomputed descriptors: dict channel -> 1-D float32 (D,) / uint8 (bytes,) "
+           "row, or for BoW {'indices': integer word ids, 'data': weights}, under canonical "
+           "channel names (rows of map channels not enabled are ignored, whatever they hold; a "
+           "misspelt name, the wrong dtype or shape or a non-finite float raise). id is echoed "
+           "as the result's query_id. Returns the result dict.")
       .def("reset", &PyMatcher::Reset, "Starts a new walk (the next query is index 0).")
+      .def("close", &PyMatcher::Close,
+           "Releases the map now (memory and file; waits for a push on another thread); "
+           "later calls raise mpr.Error. Also done by a with block's end. Idempotent.")
+      .def("__enter__", [](py::object self) { return self; })
+      .def("__exit__",
+           [](PyMatcher& m, const py::object&, const py::object&, const py::object&) {
+             m.Close();
+             return false;
+           })
       .def_property_readonly("channels", &PyMatcher::Channels)
       .def_property_readonly("num_frames", &PyMatcher::NumFrames)
       .def_property_readonly("queries_since_reset", &PyMatcher::QueriesSinceReset)
