@@ -33,6 +33,33 @@ WINTER = [os.path.join(EX, line.strip()) for line in open(os.path.join(EX, "wint
           if line.strip() and not line.startswith("#")]
 
 
+def gil_gap_ratios(call, times):
+    """Runs call() `times` times while a Python thread records the time of every loop turn.
+    With the GIL held through a call's C++ part that thread cannot run meanwhile; released, its
+    samples cover the call without a long gap. Returns each call's largest gap / its duration
+    (sorted) and the calls' (start, end) times."""
+    samples, stop = [], threading.Event()
+
+    def tick():
+        while not stop.is_set():
+            samples.append(time.perf_counter())
+
+    t = threading.Thread(target=tick)
+    t.start()
+    spans = []
+    for _ in range(times):
+        t0 = time.perf_counter()
+        call()
+        spans.append((t0, time.perf_counter()))
+    stop.set()
+    t.join()
+    ratios = []
+    for t0, t1 in spans:
+        inside = [t0] + [s for s in samples if t0 < s < t1] + [t1]
+        ratios.append(max(b - a for a, b in zip(inside, inside[1:])) / (t1 - t0))
+    return sorted(ratios), spans
+
+
 def h5str(ds):
     return [x.decode() if isinstance(x, bytes) else x for x in ds[()]]
 
@@ -232,32 +259,11 @@ class MatcherTest(unittest.TestCase):
         self.assertEqual(mt.queries_since_reset, 0)
 
     def test_gil_released_while_matching(self):
-        # A Python thread records the time of every loop turn while this thread pushes large
-        # frames. With the GIL held through a push, that thread could not run for the push's
-        # whole C++ part; released, its samples cover the push without a long gap.
+        # Large frames (gil_gap_ratios: another thread's samples cover a released push).
         mt = mpr.Matcher(REAL, gnss_gating=False)
         rng = np.random.default_rng(3)  # seeded noise frame (derived data, not a camera image)
         big = rng.integers(0, 256, size=(1800, 2400, 3), dtype=np.uint8)
-        samples, stop = [], threading.Event()
-
-        def tick():
-            while not stop.is_set():
-                samples.append(time.perf_counter())
-
-        t = threading.Thread(target=tick)
-        t.start()
-        spans = []
-        for _ in range(8):
-            t0 = time.perf_counter()
-            mt.push(big)
-            spans.append((t0, time.perf_counter()))
-        stop.set()
-        t.join()
-        ratios = []
-        for t0, t1 in spans:
-            inside = [t0] + [s for s in samples if t0 < s < t1] + [t1]
-            ratios.append(max(b - a for a, b in zip(inside, inside[1:])) / (t1 - t0))
-        ratios.sort()
+        ratios, spans = gil_gap_ratios(lambda: mt.push(big), 8)
         # Measured on the 2-core machine: median 0.2 released, 0.6 with the GIL held.
         self.assertLess(ratios[len(ratios) // 2], 0.4, (ratios, spans))
 
@@ -463,26 +469,7 @@ class ApiContractTest(unittest.TestCase):
         rng = np.random.default_rng(4)  # seeded noise image (derived data, not a camera image)
         big = os.path.join(TMP, "big.jpg")
         Image.fromarray(rng.integers(0, 256, (3000, 4000, 3), dtype=np.uint8)).save(big, quality=90)
-        samples, stop = [], threading.Event()
-
-        def tick():
-            while not stop.is_set():
-                samples.append(time.perf_counter())
-
-        t = threading.Thread(target=tick)
-        t.start()
-        spans = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            mpr.load_image(big)
-            spans.append((t0, time.perf_counter()))
-        stop.set()
-        t.join()
-        ratios = []
-        for t0, t1 in spans:
-            inside = [t0] + [s for s in samples if t0 < s < t1] + [t1]
-            ratios.append(max(b - a for a, b in zip(inside, inside[1:])) / (t1 - t0))
-        ratios.sort()
+        ratios, spans = gil_gap_ratios(lambda: mpr.load_image(big), 5)
         # With the GIL held through the decode the largest gap is the whole call (ratio ~1).
         self.assertLess(ratios[len(ratios) // 2], 0.6, (ratios, spans))
 

@@ -253,23 +253,29 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
   return p;
 }
 
+// The items of a comma-separated list, spaces around each dropped, empty items left out.
+std::vector<std::string> SplitCommaList(const std::string& s) {
+  std::vector<std::string> out;
+  size_t a = 0;
+  while (a <= s.size()) {
+    size_t b = s.find(',', a);
+    if (b == std::string::npos) b = s.size();
+    const size_t x = s.find_first_not_of(' ', a);
+    if (x != std::string::npos && x < b) {
+      const size_t y = s.find_last_not_of(' ', b - 1);
+      out.push_back(s.substr(x, y - x + 1));
+    }
+    a = b + 1;
+  }
+  return out;
+}
+
 // A list of names: a list of str, or one comma-separated str (spaces around each item
 // dropped). Empty is refused: "no channels" or "no keys" is never meant as "all" or "none".
 std::vector<std::string> ChannelList(const py::handle& h, const char* what) {
   std::vector<std::string> out;
   if (py::isinstance<py::str>(h)) {
-    const std::string s = h.cast<std::string>();
-    size_t a = 0;
-    while (a <= s.size()) {
-      size_t b = s.find(',', a);
-      if (b == std::string::npos) b = s.size();
-      const size_t x = s.find_first_not_of(' ', a);
-      if (x != std::string::npos && x < b) {
-        const size_t y = s.find_last_not_of(' ', b - 1);
-        out.push_back(s.substr(x, y - x + 1));
-      }
-      a = b + 1;
-    }
+    out = SplitCommaList(h.cast<std::string>());
   } else {
     out = Cast<std::vector<std::string>>(h, what,
                                          "a list of channel names or a comma-separated string");
@@ -285,17 +291,8 @@ std::vector<std::string> ChannelList(const py::handle& h, const char* what) {
 std::vector<std::string> TrustedKeyFiles(const py::handle& h) {
   std::vector<std::string> out;
   if (py::isinstance<py::str>(h)) {
-    const std::string s = h.cast<std::string>();
-    size_t a = 0;
-    while (a <= s.size()) {
-      size_t b = s.find(',', a);
-      if (b == std::string::npos) b = s.size();
-      const size_t x = s.find_first_not_of(' ', a);
-      if (x != std::string::npos && x < b) {
-        const size_t y = s.find_last_not_of(' ', b - 1);
-        out.push_back(PathArg(py::str(s.substr(x, y - x + 1)), "trusted_keys"));
-      }
-      a = b + 1;
+    for (const std::string& item : SplitCommaList(h.cast<std::string>())) {
+      out.push_back(PathArg(py::str(item), "trusted_keys"));
     }
   } else if (py::isinstance<py::bytes>(h) ||
              py::isinstance(h, py::module_::import("os").attr("PathLike"))) {
