@@ -113,6 +113,18 @@ expect_fail 1 "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
 [ ! -e "$T/x.h5" ] || fail "a failed build left $T/x.h5"
 set +e; "$BIN/mapbuild" -o "$T/x.h5" 2>/dev/null; rc=$?; set -e
 [ $rc -ne 0 ] && [ $rc -ne 1 ] || fail "missing --traversal should be a CLI11 usage error, got $rc"
+# A fix that cannot be projected onto the map's UTM zone (the far side of the earth: a GPS
+# glitch) is named by its traversal file and frame id.
+{
+  echo "frame_id,timestamp_s,color,lat_deg,lon_deg"
+  k=0
+  while read -r p; do
+    lon=153.03; [ $k -eq 3 ] && lon=-27.0
+    echo "f$k,$k,$p,-27.47$k,$lon"; k=$((k + 1))
+  done < <(head -n 6 "$T/db.txt")
+} > "$T/far.csv"
+expect_fail 1 "far.csv: frame 'f3' \(lat -27.473, lon -27\) in the map's UTM zone 56S: .*cannot be projected" \
+  "$BIN/mapbuild" --traversal "$T/far.csv" -o "$T/x.h5" --channels gist/color --quiet
 # --skip-bad-frames skips an unreadable or missing image in a list or a manifest (one corrupt
 # JPEG or one lost file must not stop the build) and records it in the provenance; without the
 # flag it is an error.

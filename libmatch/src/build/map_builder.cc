@@ -13,6 +13,7 @@
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
@@ -528,7 +529,22 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
     MPR_ASSIGN_OR_RETURN(auto zone, map::ChooseMapZone(fixes));
     out.utm_zone = zone.first;
     out.utm_north = zone.second;
-    MPR_RETURN_IF_ERROR(map::ProjectFixes(fixes, zone.first, zone.second, &easting, &northing));
+    if (Status s = map::ProjectFixes(fixes, zone.first, zone.second, &easting, &northing);
+        !s.ok()) {
+      // Name the frame as the surveyor knows it: its id and the traversal file it came from.
+      for (size_t i = 0; i < fixes.size(); ++i) {
+        if (!fixes[i].valid()) continue;
+        if (map::ToUtm(fixes[i].lat_deg, fixes[i].lon_deg, zone.first, zone.second).ok()) continue;
+        const map::Segment& seg = out.segments[static_cast<size_t>(out.frames[i].segment)];
+        return map::ToUtm(fixes[i].lat_deg, fixes[i].lon_deg, zone.first, zone.second)
+            .status()
+            .WithContext(seg.source + ": frame '" + out.frames[i].id + "' (lat " +
+                         map::Num(fixes[i].lat_deg) + ", lon " + map::Num(fixes[i].lon_deg) +
+                         ") in the map's UTM zone " + std::to_string(zone.first) +
+                         (zone.second ? "N" : "S"));
+      }
+      return s;
+    }
   }
   for (size_t i = 0; i < out.frames.size(); ++i) {
     out.frames[i].easting_m = easting[i];
