@@ -45,12 +45,14 @@ int main(int argc, char** argv) {
       }
       return mpr::tools::kExitOk;
     }
+    // Only valid maps are signed: a device trusts what carries a signature, so a file that is
+    // not a map, or a damaged one, must not get one. All are checked before any is signed.
     for (const std::string& m : maps) {
-      // Only a valid map is signed: a device trusts what carries a signature, so a file that
-      // is not a map, or a damaged one, must not get one.
       if (mpr::map::Status v = mpr::map::ValidateMapFile(m); !v.ok()) {
-        return mpr::tools::Fail(v.WithContext(m + ": not signed"));
+        return mpr::tools::Fail(v.WithContext(m + ": not signed (nor any other map given)"));
       }
+    }
+    for (const std::string& m : maps) {
       auto s = mpr::map::SignMapFile(m, key);
       if (!s.ok()) return mpr::tools::Fail(s.status());
       std::printf("%s: signed by key %s -> %s\n", m.c_str(), s->key_id.c_str(),

@@ -366,6 +366,8 @@ class ApiContractTest(unittest.TestCase):
             mt.push(np.zeros((32, 64, 2), np.uint8))
         with self.assertRaisesRegex(ValueError, r"an empty image, shape \(0, 64, 3\)"):
             mt.push(np.zeros((0, 64, 3), np.uint8))
+        with self.assertRaisesRegex(ValueError, r"an empty image, shape \(0, 64\)"):
+            mt.push(np.zeros((0, 64), np.uint8))
 
     def test_paths(self):
         import pathlib
@@ -441,6 +443,20 @@ class ApiContractTest(unittest.TestCase):
                      lambda: mt.queries_since_reset, lambda: mt.options):
             with self.assertRaisesRegex(mpr.Error, "the matcher is closed"):
                 call()
+        # Python code run during a call (a row's __array__) closes the matcher: the call ends
+        # with mpr.Error, the process does not crash (it did: the matcher was freed under it).
+        m = mpr.read_map(REAL)
+        victim = mpr.Matcher(REAL, gnss_gating=False)
+        row = m.channels["gist/color"][3]
+
+        class Closing:
+            def __array__(self, dtype=None):
+                victim.close()
+                return row
+
+        with self.assertRaisesRegex(mpr.Error, "the matcher is closed"):
+            victim.push_descriptors({"gist/color": Closing(),
+                                     "ldb/color": m.channels["ldb/color"][3]})
         with mpr.Matcher(REAL, gnss_gating=False) as w:
             self.assertEqual(w.push(WINTER[0])["query_index"], 0)
         with self.assertRaisesRegex(mpr.Error, "the matcher is closed"):

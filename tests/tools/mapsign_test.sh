@@ -36,8 +36,10 @@ expect_fail 1 "m.h5: unsigned map \(no .*m.h5.sig\) refused" match "$T/m.h5" --t
 # Only a valid map is signed: a file that is not a map, and a map with a damaged dataset, get
 # no signature (a device trusts what carries one).
 echo "not a map" >"$T/text.h5"
-expect_fail 1 "text.h5: not signed: .*text.h5: not an HDF5 file" "$S" --key "$T/a.pem" "$T/text.h5"
+expect_fail 1 "text.h5: not signed \(nor any other map given\): .*text.h5: not an HDF5 file" \
+  "$S" --key "$T/a.pem" "$T/m.h5" "$T/text.h5"
 [ ! -e "$T/text.h5.sig" ] || fail "a file that is not a map was signed"
+[ ! -e "$T/m.h5.sig" ] || fail "a valid map was signed although another map given was refused"
 cp "$T/m.h5" "$T/damaged.h5"
 "$PY" - "$T/damaged.h5" <<'EOF'
 import h5py, sys
@@ -49,7 +51,7 @@ with open(sys.argv[1], "r+b") as f:
     f.seek(offset + 5)
     f.write(bytes([b[0] ^ 0xFF]))
 EOF
-expect_fail 1 "damaged.h5: not signed: .*checksum" "$S" --key "$T/a.pem" "$T/damaged.h5"
+expect_fail 1 "damaged.h5: not signed .*checksum" "$S" --key "$T/a.pem" "$T/damaged.h5"
 [ ! -e "$T/damaged.h5.sig" ] || fail "a damaged map was signed"
 
 # Signed: accepted by the key (alone or in a set of two), by mapsign --verify and mapinfo.

@@ -1114,10 +1114,18 @@ Result<File> File::Open(const std::string& path, Mode mode, bool verify_checksum
     // tool still writing it) is refused with "unable to lock file". That is no damage: a caller
     // told "corrupt" might delete or re-fetch a good map.
     const std::string stack = ErrorStackText();
-    if (stack.find("unable to lock file") != std::string::npos) {
+    if (stack.find("nable to lock file") != std::string::npos) {
+      // EAGAIN / EWOULDBLOCK (errno 11): held by another process; anything else: the file
+      // system takes no locks at all.
+      if (stack.find("errno = 11,") != std::string::npos) {
+        return Status::IoError(path +
+                               ": the file is locked by another process that has it open for "
+                               "writing; try again when it is closed (" +
+                               stack + ")");
+      }
       return Status::IoError(path +
-                             ": the file is locked by another process that has it open for "
-                             "writing; try again when it is closed (" +
+                             ": the file system refused the lock HDF5 takes on the file (on a "
+                             "file system without locks, set HDF5_USE_FILE_LOCKING=FALSE) (" +
                              stack + ")");
     }
     return Status::Corrupt(path + ": opening HDF5 file (truncated or damaged?) failed: " + stack);

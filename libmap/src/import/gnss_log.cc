@@ -142,7 +142,7 @@ bool TooFast(const GnssLogPoint& a, const GnssLogPoint& b, double max_speed_mps,
 Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
   std::vector<GnssLogPoint> kept;
   kept.reserve(log->points.size());
-  int64_t dropped = 0;
+  int64_t dropped = 0, went_back = 0;
   std::string first_back;
   int warned = 0;
   auto warn = [&](const std::string& w) {
@@ -151,57 +151,106 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
   for (GnssLogPoint& p : log->points) {
     if (!kept.empty() && !(p.utc_unix_s > kept.back().utc_unix_s)) {
       ++dropped;
+      const bool back = p.utc_unix_s < kept.back().utc_unix_s;  // equal: a repeated time
       const std::string what = "point at " + FormatIso8601Utc(p.utc_unix_s) +
-                               " is not later than the one before it (" +
+                               (back ? " is earlier than the one before it ("
+                                     : " repeats the time of the one before it (") +
                                FormatIso8601Utc(kept.back().utc_unix_s) + ")";
-      if (first_back.empty()) first_back = what;
+      if (back && first_back.empty()) first_back = what;
+      went_back += back ? 1 : 0;
       warn(what + "; skipped");
       continue;
     }
     kept.push_back(p);
   }
+  // A log whose time goes back for most of its points is not in time order (a log with
+  // repeated times, as a 5 Hz logger writing whole seconds makes, is: its repeats are dropped).
   const int64_t total = static_cast<int64_t>(log->points.size());
-  if (dropped > 0 && 2 * dropped > total) {
-    return Status::InvalidArgument(log->source + ": " + std::to_string(dropped) + " of " +
+  if (went_back > 0 && 2 * went_back > total) {
+    return Status::InvalidArgument(log->source + ": " + std::to_string(went_back) + " of " +
                                    std::to_string(total) +
-                                   " points are not later than the point before them, so the "
-                                   "log is not in time order (the first: " +
+                                   " points are earlier than the point before them, so the log "
+                                   "is not in time order (the first: " +
                                    first_back + ")");
   }
-  // Glitches: a point too far from both kept neighbours that agree with each other.
-  std::vector<GnssLogPoint> clean;
-  clean.reserve(kept.size());
-  int64_t glitches = 0, jumps = 0;
+  // Glitches (GnssLogOptions::max_speed_mps). From the last point kept, P, a point q that P
+  // cannot reach starts either a glitch burst, if a later point within kGlitchWindowS can be
+  // reached from P again (the burst is dropped), or a jump, if not: kept when the log stays at
+  // the new place for kGlitchWindowS and goes on, else q alone is a glitch. The first point P
+  // is the first of three points in a row that agree (within kGlitchWindowS of the start; the
+  // points before it are kept if they agree with it, else dropped as glitches). A log of two
+  // points is kept as it is.
   const double vmax = options.max_speed_mps;
-  for (size_t i = 0; i < kept.size(); ++i) {
-    const GnssLogPoint& p = kept[i];
-    double v_in = 0, v_out = 0, v_skip = 0;
-    bool glitch = false;
-    if (!clean.empty() && i + 1 < kept.size()) {
-      glitch = TooFast(clean.back(), p, vmax, &v_in) && TooFast(p, kept[i + 1], vmax, &v_out) &&
-               !TooFast(clean.back(), kept[i + 1], vmax, &v_skip);
-    } else if (clean.empty() && i + 2 < kept.size()) {  // the first point
-      glitch = TooFast(p, kept[i + 1], vmax, &v_out) &&
-               !TooFast(kept[i + 1], kept[i + 2], vmax, &v_skip);
-      v_in = v_out;
-    } else if (!clean.empty() && i + 1 == kept.size() && clean.size() >= 2) {  // the last
-      glitch = TooFast(clean.back(), p, vmax, &v_in) &&
-               !TooFast(clean[clean.size() - 2], clean.back(), vmax, &v_skip);
+  double speed = 0;
+  auto reach = [&](const GnssLogPoint& a, const GnssLogPoint& b) {
+    return !TooFast(a, b, vmax, &speed);
+  };
+  int64_t glitches = 0, jumps = 0;
+  auto glitch = [&](const GnssLogPoint& q, const GnssLogPoint& from) {
+    ++glitches;
+    double v = 0;
+    TooFast(from, q, vmax, &v);
+    warn("point at " + FormatIso8601Utc(q.utc_unix_s) + " (" + FixedNum(q.fix.lat_deg, 7) + ", " +
+         FixedNum(q.fix.lon_deg, 7) + ") would need " + FixedNum(v, 0) +
+         " m/s, more than max_speed_mps " + Num(vmax) + ": a glitch, skipped");
+  };
+  // Two points cannot say which of them is wrong: such a log is kept as it is.
+  const size_t n = kept.size() >= 3 ? kept.size() : 0;
+  size_t start = 0;
+  for (size_t s = 0; s + 2 < n && kept[s].utc_unix_s - kept[0].utc_unix_s <= kGlitchWindowS; ++s) {
+    if (reach(kept[s], kept[s + 1]) && reach(kept[s + 1], kept[s + 2])) {
+      start = s;
+      break;
     }
-    if (glitch) {
-      ++glitches;
-      warn("point at " + FormatIso8601Utc(p.utc_unix_s) + " (" + FixedNum(p.fix.lat_deg, 7) + ", " +
-           FixedNum(p.fix.lon_deg, 7) + ") would need " + FixedNum(v_in, 0) +
-           " m/s, more than max_speed_mps " + Num(vmax) + ": a glitch, skipped");
+  }
+  std::vector<GnssLogPoint> clean;
+  if (n == 0) clean = kept;
+  clean.reserve(n);
+  for (size_t i = 0; i < start; ++i) {
+    if (reach(kept[i], kept[start])) {
+      clean.push_back(kept[i]);
+    } else {
+      glitch(kept[i], kept[start]);
+    }
+  }
+  for (size_t i = start; i < n;) {
+    const GnssLogPoint& q = kept[i];
+    if (clean.empty() || reach(clean.back(), q)) {
+      clean.push_back(q);
+      ++i;
       continue;
     }
-    if (!clean.empty() && TooFast(clean.back(), p, vmax, &v_in)) {
+    const GnssLogPoint& from = clean.back();
+    size_t back = i + 1;  // the first point after q that P reaches again, within the window
+    while (back < n && kept[back].utc_unix_s - q.utc_unix_s <= kGlitchWindowS &&
+           !reach(from, kept[back])) {
+      ++back;
+    }
+    if (back < n && kept[back].utc_unix_s - q.utc_unix_s <= kGlitchWindowS) {
+      for (size_t k = i; k < back; ++k) glitch(kept[k], from);
+      i = back;
+      continue;
+    }
+    // A jump stays if the log holds the new place, each point agreeing with the one before,
+    // for kGlitchWindowS and goes on past it; a departure the log ends in is not known to stay.
+    size_t end = i + 1;
+    while (end < n && kept[end].utc_unix_s - q.utc_unix_s <= kGlitchWindowS &&
+           reach(kept[end - 1], kept[end])) {
+      ++end;
+    }
+    const bool stays = end < n && kept[end].utc_unix_s - q.utc_unix_s > kGlitchWindowS;
+    if (stays) {
       ++jumps;
-      warn("the position jumps at " + FormatIso8601Utc(p.utc_unix_s) + " (" + FixedNum(v_in, 0) +
+      double v = 0;
+      TooFast(from, q, vmax, &v);
+      warn("the position jumps at " + FormatIso8601Utc(q.utc_unix_s) + " (" + FixedNum(v, 0) +
            " m/s from the point before, more than max_speed_mps " + Num(vmax) +
            ") and stays there; kept");
+      clean.push_back(q);
+    } else {
+      glitch(q, from);
     }
-    clean.push_back(p);
+    ++i;
   }
   log->points = std::move(clean);
   log->skipped += dropped + glitches;

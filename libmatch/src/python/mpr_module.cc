@@ -357,10 +357,6 @@ cv::Mat MatFromArray(const py::array& a, const char* what, bool allow_u16) {
                           "(numpy.ascontiguousarray)");
   }
   const int depth = u8 ? CV_8U : CV_16U;
-  if (a.ndim() == 2) {
-    return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)),
-                   CV_MAKETYPE(depth, 1), const_cast<void*>(a.data()));
-  }
   std::string shape = "(";
   for (py::ssize_t k = 0; k < a.ndim(); ++k) {
     shape += (k ? ", " : "") + std::to_string(a.shape(k));
@@ -580,7 +576,7 @@ class PyMatcher {
       }
       return 0;
     });
-    matcher_ = std::make_unique<mpr::match::Matcher>(Unwrap(std::move(*m)));
+    matcher_ = std::make_shared<mpr::match::Matcher>(Unwrap(std::move(*m)));
   }
 
   py::object Push(const py::object& image, const py::object& fix, const py::object& depth,
@@ -617,8 +613,8 @@ class PyMatcher {
 
   py::object PushDescriptors(const py::dict& descriptors, const py::object& fix,
                              const std::string& id) {
-    Check();
-    const std::vector<std::string> enabled = matcher_->channels();
+    const std::shared_ptr<mpr::match::Matcher> live = Live();  // alive for this call
+    const std::vector<std::string> enabled = live->channels();
     std::map<std::string, mpr::match::Descriptor> d;
     for (auto item : descriptors) {
       const std::string name = py::str(item.first);
@@ -628,7 +624,7 @@ class PyMatcher {
       // Only the rows of enabled channels are read; the matcher ignores the others (map
       // channels not enabled) or names a misspelt one, whatever the row holds.
       if (std::find(enabled.begin(), enabled.end(), name) == enabled.end()) continue;
-      const mpr::match::ChannelView* cv = matcher_->view().FindChannel(name);
+      const mpr::match::ChannelView* cv = live->view().FindChannel(name);
       if (cv == nullptr) continue;
       const bool bow = cv->metric() == mpr::match::Metric::kBowL1;
       if (bow != py::isinstance<py::dict>(v)) {
@@ -724,10 +720,10 @@ class PyMatcher {
     Check();
   }
 
-  // Releases the map (its memory and file) now; later calls raise mpr.Error. Waits for a
-  // push running on another thread. Idempotent.
+  // Releases the map (its memory and file) now, or when a call that is looking at it ends;
+  // later calls raise mpr.Error. Waits for a push running on another thread. Idempotent.
   void Close() {
-    std::unique_ptr<mpr::match::Matcher> gone;
+    std::shared_ptr<mpr::match::Matcher> gone;
     {
       // Taken with the GIL held (so no reader holding the GIL sees the matcher go away under
       // it); safe because no thread waits for the GIL while holding the mutex.
@@ -740,14 +736,8 @@ class PyMatcher {
     });
   }
 
-  std::vector<std::string> Channels() {
-    Check();
-    return matcher_->channels();
-  }
-  int64_t NumFrames() {
-    Check();
-    return matcher_->view().num_frames();
-  }
+  std::vector<std::string> Channels() { return Live()->channels(); }
+  int64_t NumFrames() { return Live()->view().num_frames(); }
   int64_t QueriesSinceReset() {
     int64_t n = -1;
     WithoutGil([&] {
@@ -758,13 +748,10 @@ class PyMatcher {
     Check();
     return n;
   }
-  double MaxFullWindowConfidence() {
-    Check();
-    return matcher_->max_full_window_confidence();
-  }
+  double MaxFullWindowConfidence() { return Live()->max_full_window_confidence(); }
   py::dict Options() {
-    Check();
-    const auto& o = matcher_->options();
+    const std::shared_ptr<mpr::match::Matcher> live = Live();
+    const auto& o = live->options();
     py::dict d;
     d["channels"] = o.channels;
     d["weights"] = o.weights;
@@ -794,13 +781,20 @@ class PyMatcher {
   static Status Closed() {
     return Status::InvalidArgument("the matcher is closed (Matcher.close() or a with block)");
   }
-  // Raises mpr.Error if closed. A close() on another thread between this check and a
-  // read of the matcher's fixed facts (channels, options) is the caller's race.
+  // Raises mpr.Error if closed.
   void Check() {
     if (!matcher_) Raise(Closed());
   }
+  // The matcher, kept alive by the returned reference for a call that holds the GIL while it
+  // looks at it (a close() meanwhile takes effect when the call ends); mpr.Error if closed.
+  std::shared_ptr<mpr::match::Matcher> Live() {
+    Check();
+    return matcher_;
+  }
 
-  std::unique_ptr<mpr::match::Matcher> matcher_;
+  // Shared so that a call holding the GIL keeps the matcher it looked at alive: Python code
+  // it runs (a row's __array__, a key's __str__, a garbage collection) may call close().
+  std::shared_ptr<mpr::match::Matcher> matcher_;
   std::mutex mu_;
 };
 

@@ -422,10 +422,22 @@ TEST_CASE("GPX: tracks listed newest first are read in time order", "[gnss_log]"
   Result<GnssLog> c = ReadGnssLog(dir.File("backwards.gpx"));
   REQUIRE_FALSE(c.ok());
   CHECK_THAT(c.status().message(),
-             Catch::Contains("backwards.gpx: 19 of 20 points are not later than the point "
+             Catch::Contains("backwards.gpx: 19 of 20 points are earlier than the point "
                              "before them, so the log is not in time order (the first: point at "
-                             "2020-01-01T00:00:19.000Z is not later than the one before it "
+                             "2020-01-01T00:00:19.000Z is earlier than the one before it "
                              "(2020-01-01T00:00:20.000Z))"));
+
+  // A 5 Hz logger writing whole seconds repeats each time 5 times: in time order, its repeats
+  // are dropped (not refused as out of order).
+  std::string csv = "utc_unix_s,lat,lon\n";
+  for (int k = 0; k < 30; ++k) {
+    csv += std::to_string(1577836800 + k / 5) + ",59.9," + std::to_string(10.7 + 1e-6 * k) + "\n";
+  }
+  WriteText(dir.File("repeats.csv"), csv);
+  Result<GnssLog> r = ReadGnssLog(dir.File("repeats.csv"));
+  REQUIRE(r.ok());
+  CHECK(r->points.size() == 6);
+  CHECK(AnyWarning(*r, "repeats the time of the one before it"));
 }
 
 TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kept", "[gnss_log]") {
@@ -456,6 +468,26 @@ TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kep
   CHECK(AnyWarning(
       *log, "point at 2020-01-01T00:00:10.000Z (59.9000000, 10.7896057) would need 5002 m/s"));
   CHECK(AnyWarning(*log, "a glitch, skipped"));
+
+  // Bursts: two 0,0 fixes in a row in the middle, two before the receiver locks, and 0,0 at
+  // t = 0 and t = 2 around a good point: every 0,0 point dropped, every walk point kept.
+  auto zero = [](int t) {
+    char when[32];
+    std::snprintf(when, sizeof(when), "2020-01-01T00:00:%02dZ", t);
+    return std::string("<trkpt lat=\"0\" lon=\"0\"><time>") + when + "</time></trkpt>\n";
+  };
+  for (const std::vector<int>& zeros :
+       std::vector<std::vector<int>>{{3, 4}, {0, 1}, {0, 2}, {27, 28, 29}, {10, 11, 12, 13}}) {
+    std::vector<std::string> burst = walk(30);
+    for (int t : zeros) burst[t] = zero(t);
+    WriteText(dir.File("burst.gpx"), Gpx({burst}));
+    Result<GnssLog> b = ReadGnssLog(dir.File("burst.gpx"));
+    REQUIRE(b.ok());
+    INFO("0,0 at " << zeros.front() << " .. " << zeros.back());
+    CHECK(b->points.size() == 30 - zeros.size());
+    for (const GnssLogPoint& p : b->points) CHECK(p.fix.lat_deg == Approx(59.9));
+    CHECK(b->skipped == static_cast<int64_t>(zeros.size()));
+  }
 
   // A jump of 2 km that the walk stays at (a relocked receiver): kept, with a warning.
   std::vector<std::string> jump = walk(30);

@@ -99,10 +99,11 @@ bool SameFile(const std::string& a, const std::string& b);
 /// its missing part filled in.
 Status CheckJpegComplete(const std::string& name, const void* data, size_t size);
 
-/// The most pixels an image may have to be decoded (16384 x 8192: above any camera frame the
-/// product reads, a 360-degree 8K panorama included). A larger image would need gigabytes
-/// before anything could refuse it (a 30000 x 30000 PNG decodes to 2.7 GB).
-inline constexpr int64_t kMaxImagePixels = int64_t{1} << 27;
+/// The most pixels an image may have to be decoded (2^28 = 16384 x 16384: above a 200 MP
+/// phone photo, 16320 x 12240, and any video frame; 800 MB decoded as 8-bit BGR). A larger
+/// image would need gigabytes before anything could refuse it (a 30000 x 30000 PNG decodes to
+/// 2.7 GB).
+inline constexpr int64_t kMaxImagePixels = int64_t{1} << 28;
 
 /// Checks image bytes before they are decoded: a JPEG stream as CheckJpegComplete; a PNG stream
 /// chunk by chunk up to its IEND chunk (a stream that ends first, or a chunk that runs past the

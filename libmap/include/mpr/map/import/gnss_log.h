@@ -70,11 +70,14 @@ struct GnssLogOptions {
   /// UTC date "YYYY-MM-DD" for NMEA logs without RMC sentences (GGA carries only the time of
   /// day); empty = take dates from RMC only (GGA epochs before the first RMC are skipped).
   std::string nmea_date;
-  /// A point that lies farther from both its neighbours than this speed (plus kGlitchSlackM)
-  /// allows, while the neighbours agree with each other at that speed, is a glitch (a lost lock,
-  /// a multipath jump, a 0,0 position): dropped, counted and warned about. A jump the next points
-  /// stay at is kept, with a warning. Metres per second, in (0, 10000]; the default is above any
-  /// surveying vehicle (a high-speed train runs at 83 m/s).
+  /// Glitches: from the last point kept, a point the log could not reach at this speed (plus
+  /// kGlitchSlackM) starts a glitch burst if a later point within kGlitchWindowS is reachable
+  /// again (the burst is dropped, counted and warned about: a lost lock, a 0,0 position), or a
+  /// jump the log stays at for kGlitchWindowS and goes on past (kept, with a warning; one the
+  /// log ends in is dropped). The first point kept is the first of three in a row that agree. This catches errors of hundreds of metres and more; smaller
+  /// multipath errors are within what GNSS noise between close epochs can be and are left to
+  /// the fixes' accuracy. Metres per second, in (0, 10000]; the default is above any surveying
+  /// vehicle (a high-speed train runs at 83 m/s).
   double max_speed_mps = 150.0;
 
   /// Names the bad field.
@@ -84,6 +87,9 @@ struct GnssLogOptions {
 /// Distance a point may lie beyond what max_speed_mps allows before it counts as a glitch,
 /// metres: GNSS noise between close epochs (10 Hz) looks like a high speed.
 inline constexpr double kGlitchSlackM = 100.0;
+/// Longest glitch burst, seconds: a receiver without a lock for longer gives no fixes rather
+/// than wrong ones, so a longer departure that comes back is taken as the walk's.
+inline constexpr double kGlitchWindowS = 10.0;
 
 /// Why NMEA lines were not used (NmeaParser::counts()).
 struct NmeaCounts {
@@ -177,8 +183,8 @@ struct GnssLog {
   std::string format;  ///< "gpx", "nmea", "csv" or "gpsbabel:<fmt>".
   /// Strictly increasing utc_unix_s, each with a valid fix. Points without a time, not later
   /// than their predecessor, or glitches (GnssLogOptions::max_speed_mps) are dropped and
-  /// counted (skipped). A log of which more than half the points are not later than their
-  /// predecessor is an error (it is not in time order).
+  /// counted (skipped). A log of which more than half the points are earlier than their
+  /// predecessor is an error (it is not in time order); repeated times are only dropped.
   std::vector<GnssLogPoint> points;
   int64_t skipped = 0;                ///< Points / sentences / rows not used, all reasons.
   std::string details;                ///< Per-format counts (NmeaCounts::ToString for NMEA).
