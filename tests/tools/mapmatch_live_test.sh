@@ -149,7 +149,7 @@ expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
 mkfifo "$T/stall.avi"
 (head -c 300000 "$T/v.avi"; exec sleep 60) >"$T/stall.avi" 2>/dev/null &
 WRITER=$!
-expect_fail 1 "stall.avi: no frame for 1.0+ s \\(camera stalled or unplugged\\)" \
+expect_fail 1 "stall.avi: no frame for 1 s \\(camera stalled or unplugged\\)" \
   timeout 30 "$M" --map "$T/m.h5" --video "$T/stall.avi" --realtime --stall-timeout-s 1 \
   --output "$T/stall.jsonl"
 kill "$WRITER" 2>/dev/null || true; wait "$WRITER" 2>/dev/null || true

@@ -8,6 +8,7 @@
 
 #include <opencv2/videoio.hpp>
 
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/live/live_input.h"
 
 namespace mpr::match {
@@ -116,8 +117,7 @@ class LiveSource : public FrameSource {
     while (true) {
       if (!s.cv.wait_for(lock, timeout, [&s] { return s.has_frame || s.ended; })) {
         stalled_ = true;
-        return Status::IoError(name_ + ": no frame for " +
-                               std::to_string(options_.stall_timeout_s) +
+        return Status::IoError(name_ + ": no frame for " + map::Num(options_.stall_timeout_s) +
                                " s (camera stalled or unplugged)");
       }
       if (!s.has_frame) {
