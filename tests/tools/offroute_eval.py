@@ -53,7 +53,7 @@ give on this walk, so inR against hindR is what the default threshold costs, and
 R@1 what the score's ranking costs.
 Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor,nordland]
        [--decisions calibrated,paper] [--json OUT] [--work DIR] [--reuse-maps]
-       [--mapmatch-arg=ARG ...] [--channels LIST]
+       [--mapmatch-arg=ARG ...] [--channels LIST] [--swap]
 --work keeps the maps, query lists and ground truths (<work>/<dataset>_<recipe>.h5, _q.txt,
 _gt.csv: also the training walks of `maptune`); --reuse-maps skips building a map that is
 already there; --mapmatch-arg passes one more argument to every mapmatch run (repeatable, e.g.
@@ -244,6 +244,10 @@ def main():
     ap.add_argument("--reuse-maps", action="store_true")
     ap.add_argument("--channels", help="channels of every map (default: the dataset's)")
     ap.add_argument("--mapmatch-arg", action="append", default=[])
+    ap.add_argument("--swap", action="store_true",
+                    help="map from the query traversal, queried with the database one (the "
+                         "same place convention both ways): conditions the constants were "
+                         "not chosen on")
     a = ap.parse_args()
     work = a.work or tempfile.mkdtemp(prefix="offroute_")
     os.makedirs(work, exist_ok=True)
@@ -253,6 +257,9 @@ def main():
           f"{'paperP':>6} {'paperR':>6} {'gate e/v/r (near)':17} leave->NIM  rejoin->ok")
     for name in a.names.split(","):
         folder, dbl, ql, tol, channels, build_args, gnss = DATASETS[name]
+        if a.swap:
+            dbl, ql = ql, dbl
+            gnss = (gnss[1], gnss[0], gnss[2], gnss[3]) if gnss else None
         channels = a.channels or channels
         root = os.path.join(a.datasets, folder)
         db = read_list(os.path.join(root, dbl))
