@@ -112,27 +112,88 @@ void PrintTable(const nlohmann::json& summary) {
   }
 }
 
-// On held-apart walks, tuned parameters that do worse than the map's stored ones by the
-// objective tuned for (in-map recall, or F1) were fitted to too few or too unlike training
-// walks; say so, since the table alone is easy to miss.
-void WarnIfTunedWorse(const nlohmann::json& summary) {
-  if (!summary.contains("evaluation") || !summary.contains("result")) return;
-  const bool inmap = summary["result"]["fitness_metric"] == "inmap-recall-at-precision";
-  const char* key = inmap ? "inmap_recall" : "f1";
-  std::optional<double> stored, tuned;
-  for (const auto& r : summary["evaluation"]["results"]) {
-    const auto& v = r["at_threshold"][key];
-    if (!v.is_number()) continue;
-    if (r["label"] == "map stored") stored = v.get<double>();
-    if (r["label"] == "tuned") tuned = v.get<double>();
+// Warnings a surveyor must not miss in the table:
+// - on held-apart walks, tuned parameters that do worse than the map's stored ones by the
+//   objective tuned for (in-map recall, or F1), or that report more off-route queries or
+//   break the in-map objective's own limits (false alarms, in-map precision) where the stored
+//   ones keep them: fitted to too few or too unlike training walks;
+// - a calibrated threshold below the confidence's own guarantee (1 - the false-alarm limit)
+//   that rests on too few off-route training queries to show the limit: with none of k
+//   off-route queries reported, the rate is shown <= a (95% one-sided) only for
+//   k >= ln(0.05) / ln(1 - a), 149 queries for a = 0.02.
+void WarnIfTunedUnsafe(const nlohmann::json& summary, double min_inmap_precision) {
+  const double max_fa = summary.value("max_false_alarm_rate", 0.02);
+  const bool inmap = summary.contains("result") &&
+                     summary["result"]["fitness_metric"] == "inmap-recall-at-precision";
+  int64_t off = 0;  // off-route training queries
+  if (summary.contains("training")) {
+    for (const auto& w : summary["training"]) {
+      off += w.value("queries", int64_t{0}) - w.value("queries_in_map", int64_t{0});
+    }
   }
-  if (stored && tuned && *tuned < *stored) {
+  if (inmap && summary.contains("training") && off == 0) {
+    mpr::tools::Warn("the training walks hold no off-route query, so the false-alarm limit (" +
+                     mpr::map::Num(max_fa) +
+                     ") was not checked: walk off the route in a training walk, or check the "
+                     "result on a held-apart walk that does (--evaluate-on)");
+  }
+  if (summary.contains("result") && summary["decision"] == "calibrated") {
+    const double t = summary["params"].value("confidence_threshold", 1.0);
+    const double needed = max_fa > 0 && max_fa < 1 ? std::log(0.05) / std::log(1 - max_fa) : 0;
+    if (t < 1 - max_fa && static_cast<double>(off) < needed) {
+      mpr::tools::Warn(
+          "the tuned confidence threshold " + mpr::map::FixedNum(t, 4) + " is below " +
+          mpr::map::FixedNum(1 - max_fa, 4) +
+          ", under which the calibration no longer keeps an off-route walk's false alarms "
+          "<= " +
+          mpr::map::Num(max_fa) + " (a window off the route passes with probability up to " +
+          mpr::map::FixedNum(1 - t, 2) + "), and the training walks' " + std::to_string(off) +
+          " off-route queries cannot show that limit (it takes " +
+          std::to_string(static_cast<int64_t>(std::ceil(needed))) +
+          " with none reported); check it on held-apart walks with off-route queries "
+          "(--evaluate-on) before --write");
+    }
+  }
+  if (!summary.contains("evaluation") || !summary.contains("result")) return;
+  const nlohmann::json* stored = nullptr;
+  const nlohmann::json* tuned = nullptr;
+  for (const auto& r : summary["evaluation"]["results"]) {
+    if (r["label"] == "map stored") stored = &r["at_threshold"];
+    if (r["label"] == "tuned") tuned = &r["at_threshold"];
+  }
+  if (stored == nullptr || tuned == nullptr) return;
+  auto get = [](const nlohmann::json& m, const char* k) -> std::optional<double> {
+    if (!m.contains(k) || !m[k].is_number()) return std::nullopt;
+    return m[k].get<double>();
+  };
+  const char* key = inmap ? "inmap_recall" : "f1";
+  const auto s_obj = get(*stored, key), t_obj = get(*tuned, key);
+  if (s_obj && t_obj && *t_obj < *s_obj) {
     mpr::tools::Warn(std::string("on the held-apart walks the tuned parameters do worse than the "
                                  "map's stored ones (") +
-                     (inmap ? "in-map recall " : "F1 ") + mpr::map::FixedNum(*tuned, 3) +
-                     " against " + mpr::map::FixedNum(*stored, 3) +
+                     (inmap ? "in-map recall " : "F1 ") + mpr::map::FixedNum(*t_obj, 3) +
+                     " against " + mpr::map::FixedNum(*s_obj, 3) +
                      "): the training walks may be too few or unlike these; keep the stored "
                      "parameters (without --write, or mapmatch without --params)");
+  }
+  const auto s_fa = get(*stored, "false_alarm_rate"), t_fa = get(*tuned, "false_alarm_rate");
+  if (s_fa && t_fa && *t_fa > *s_fa && *t_fa > max_fa) {
+    mpr::tools::Warn("on the held-apart walks the tuned parameters report " +
+                     mpr::map::FixedNum(*t_fa, 3) +
+                     " of the off-route queries (false alarms: a "
+                     "confident wrong place for a walker off the route) against " +
+                     mpr::map::FixedNum(*s_fa, 3) + " with the map's stored ones, above the " +
+                     mpr::map::Num(max_fa) +
+                     " limit; keep the stored parameters (without --write, or mapmatch without "
+                     "--params)");
+  }
+  const auto s_p = get(*stored, "inmap_precision"), t_p = get(*tuned, "inmap_precision");
+  if (inmap && s_p && t_p && *t_p < *s_p && *t_p < min_inmap_precision) {
+    mpr::tools::Warn("on the held-apart walks the tuned parameters' in-map precision is " +
+                     mpr::map::FixedNum(*t_p, 3) + " against " + mpr::map::FixedNum(*s_p, 3) +
+                     " with the map's stored ones, below the " +
+                     mpr::map::Num(min_inmap_precision) +
+                     " asked for (--min-precision); keep the stored parameters");
   }
 }
 
@@ -177,7 +238,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--channels", channels,
                  "Comma-separated channel subset (default: all of the map)");
-  app.add_option("--gnss-radius-m", gnss_radius, "GNSS gate radius, metres (default: the map's)");
+  app.add_option("--gnss-radius-m", gnss_radius, "GNSS gate radius, metres (default: the map's)")
+      ->check(mpr::tools::FinitePositive());
   app.add_flag("--no-gnss", no_gnss, "Ignore the query fixes (ungated matching)");
   app.add_option("--decision", decision,
                  "Decision rule tuned: calibrated (the matcher's default; its confidence "
@@ -259,7 +321,8 @@ int main(int argc, char** argv) {
   app.add_option("--evaluate-gt", eval_gts, "Ground truth of the preceding --evaluate-on");
   app.add_option("--evaluate-map", o.evaluation_map, "Map of the evaluation walks (default --map)");
   app.add_option("--evaluate-tolerance", o.evaluation_tolerance_frames,
-                 "Ground-truth tolerance of the evaluation walks, frames (default --tolerance)");
+                 "Ground-truth tolerance of the evaluation walks, frames (default --tolerance)")
+      ->check(mpr::tools::FiniteNonNegative());
   app.add_option("--evaluate-params", o.evaluate_params,
                  "Evaluate this parameter file (no tuning) against paper defaults, on the "
                  "--evaluate-on walks or the walks saved in --load-matches");
@@ -276,9 +339,15 @@ int main(int argc, char** argv) {
       for (const auto* list : {&queries, &gts, &eval_queries, &eval_gts}) {
         inputs.insert(inputs.end(), list->begin(), list->end());
       }
-      if (mpr::map::Status s = mpr::tools::CheckOutputs(
-              {{"--params-out", o.params_out}, {"--save-matches", o.save_matches, true}}, inputs);
-          !s.ok()) {
+      std::vector<mpr::tools::OutputFile> outputs = {{"--params-out", o.params_out},
+                                                     {"--save-matches", o.save_matches, true}};
+      if (!o.report_dir.empty()) {  // the report's files, so that no output replaces another
+        for (const char* f :
+             {"summary.json", "f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png", "weights.png"}) {
+          outputs.push_back({"--report", o.report_dir + "/" + f, true});
+        }
+      }
+      if (mpr::map::Status s = mpr::tools::CheckOutputs(outputs, inputs); !s.ok()) {
         return mpr::tools::Fail(s);
       }
     }
@@ -360,7 +429,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!quiet) PrintTable(*summary);
-    WarnIfTunedWorse(*summary);
+    WarnIfTunedUnsafe(*summary, min_precision);
     std::printf("%s\n", mpr::map::JsonText(*summary, 2).c_str());
     return mpr::tools::kExitOk;
   });

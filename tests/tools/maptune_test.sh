@@ -171,6 +171,29 @@ expect_fail 1 "objective" "$MAPTUNE" --map "$OFF/half.h5" "${OFFQ[@]}" --objecti
 "$MAPTUNE" --map "$OFF/half.h5" "${OFFQ[@]}" "${SMALL[@]}" "${GOAL[@]}" \
   --save-matches "$OFF/m.json" --params-out "$OFF/p.json" >"$OFF/tune.json" 2>"$OFF/err" ||
   { cat "$OFF/err" >&2; fail "off-route tuning failed"; }
+# Outputs come after the held-apart walks: a bad evaluation walk (ground truth beyond the map)
+# fails the run with nothing written and the map untouched (they were written before).
+awk -F, '{print $1 ",999"}' "$OFF/gt.csv" >"$OFF/gt_beyond.csv"
+cp "$OFF/half.h5" "$OFF/half_w.h5"
+before=$(md5sum <"$OFF/half_w.h5")
+for out in "--params-out $OFF/never.json" --write; do
+  # shellcheck disable=SC2086  # $out is one option, or an option and its value
+  expect_fail 1 "gt_beyond.csv:1: .*999" "$MAPTUNE" --map "$OFF/half_w.h5" \
+    --load-matches "$OFF/m.json" "${SMALL[@]}" "${GOAL[@]}" --tolerance 0 $out \
+    --evaluate-on "$OFF/query.txt" --evaluate-gt "$OFF/gt_beyond.csv"
+done
+[[ ! -e "$OFF/never.json" ]] || fail "a failed evaluation left the tuned parameter file"
+[[ "$(md5sum <"$OFF/half_w.h5")" == "$before" ]] || fail "a failed evaluation rewrote the map"
+# Training walks without an in-map query: nothing to tune for, said so.
+awk -F, '{print $1 ","}' "$OFF/gt.csv" >"$OFF/gt_none.csv"
+expect_fail 1 "the training walks hold no in-map query" "$MAPTUNE" --map "$OFF/half.h5" \
+  --query "$OFF/query.txt" --ground-truth "$OFF/gt_none.csv" --tolerance 0 "${SMALL[@]}"
+# The report's files are outputs too: a parameter file among them is refused before any work.
+mkdir -p "$OFF/rep"
+expect_fail 1 "--report .*rep/summary.json: also named by --params-out" "$MAPTUNE" --map "$OFF/half.h5" \
+  --load-matches "$OFF/m.json" "${SMALL[@]}" --report "$OFF/rep" --params-out "$OFF/rep/summary.json"
+expect_fail 105 "--gnss-radius-m: '-5' must be a finite number > 0" "$MAPTUNE" \
+  --map "$OFF/half.h5" --load-matches "$OFF/m.json" --gnss-radius-m -5
 # The tuned parameters evaluated on the training walk by maptune and matched by mapmatch.
 "$MAPTUNE" --map "$OFF/half.h5" --evaluate-params "$OFF/p.json" --evaluate-on "$OFF/query.txt" \
   --evaluate-gt "$OFF/gt.csv" --evaluate-tolerance 0 -q >"$OFF/eval.json"
@@ -253,10 +276,18 @@ awk 'BEGIN {for (i = 0; i < 100; ++i) print i "," (i < 20 ? "" : i + 40)}' >"$W/
   { cat "$W/err" >&2; fail "tuning on the two-part map failed"; }
 grep -q "do worse than the map's stored ones (in-map recall" "$W/err" ||
   { cat "$W/err" >&2; fail "no warning for tuned parameters worse than the stored ones"; }
-$PY - "$W/tune.json" <<'EOF' || fail "two-part map: warning without cause"
+$PY - "$W/tune.json" "$W/err" <<'EOF' || fail "two-part map: warning without cause, or missing"
 import json, sys
-rows = {r["label"]: r for r in json.load(open(sys.argv[1]))["evaluation"]["results"]}
+j = json.load(open(sys.argv[1]))
+err = open(sys.argv[2]).read()
+rows = {r["label"]: r for r in j["evaluation"]["results"]}
 assert rows["tuned"]["at_threshold"]["inmap_recall"] < rows["map stored"]["at_threshold"]["inmap_recall"]
+# 40 off-route training queries cannot show a false-alarm rate <= 0.02 (it takes 149): a
+# threshold below 0.98, the calibration's own guarantee, is warned about.
+t = j["params"]["confidence_threshold"]
+assert ("is below 0.9800" in err) == (t < 0.98), (t, err)
+fa = {k: rows[k]["at_threshold"]["false_alarm_rate"] for k in ("tuned", "map stored")}
+assert ("report" in err and "of the off-route queries" in err) == (fa["tuned"] > fa["map stored"] and fa["tuned"] > 0.02), (fa, err)
 EOF
 
 # A missing map is an error naming it; nothing is written.

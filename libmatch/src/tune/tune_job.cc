@@ -1,6 +1,7 @@
 #include "mpr/match/tune/tune_job.h"
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <utility>
 
@@ -161,6 +162,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
 
   map::MatcherParams final_params;
   std::string tuned_label = "tuned";
+  std::function<Status()> write_outputs;  // set when tuning: the tuned parameters' outputs
   if (options.evaluate_params.empty()) {
     if (!options.load_matches.empty()) {
       MPR_ASSIGN_OR_RETURN(TuningProblem loaded, ReadTuningProblem(options.load_matches));
@@ -182,6 +184,14 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
       summary["outputs"]["matches"] = options.save_matches;
     }
     summary["training"] = WalksJson(problem);
+    int64_t in_map = 0;
+    for (const auto& w : summary["training"]) in_map += w["queries_in_map"].get<int64_t>();
+    if (in_map == 0) {
+      return Status::InvalidArgument(
+          "tuning: the training walks hold no in-map query (their ground truth puts every "
+          "query off the map): there is no place to learn to report; add walks along the "
+          "mapped route");
+    }
     TuneOptions to = options.tune;
     if (to.initial.weights.empty()) {
       to.initial = ScoreParamsFromMatcher(view->stored_params(), problem.channels);
@@ -200,20 +210,26 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                        {"max_false_alarm_rate", options.tune.max_false_alarm_rate},
                                        {"fitness", result.fitness_metric},
                                        {"train_f1", result.chosen.f1}};
-    if (!options.params_out.empty()) {
-      MPR_RETURN_IF_ERROR(WriteMatcherParamsFile(
-          ParamsFileFromMatcherParams(final_params, provenance), options.params_out));
-      summary["outputs"]["params"] = options.params_out;
-    }
-    if (options.write_map) {
-      MPR_RETURN_IF_ERROR(WriteMatcherParamsIntoMap(options.map_path, final_params));
-      summary["outputs"]["map"] = options.map_path;
-    }
-    if (!options.report_dir.empty()) {
-      MPR_RETURN_IF_ERROR(WriteTunePlots(result, options.report_dir));
-      summary["outputs"]["plots"] = {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png",
-                                     "weights.png"};
-    }
+    // Written once the held-apart walks are evaluated too: a failure there (a bad list, a
+    // Ctrl-C) leaves every output and the map as they were.
+    write_outputs = [&options, &summary, final_params, provenance,
+                     result = std::move(result)]() -> Status {
+      if (!options.params_out.empty()) {
+        MPR_RETURN_IF_ERROR(WriteMatcherParamsFile(
+            ParamsFileFromMatcherParams(final_params, provenance), options.params_out));
+        summary["outputs"]["params"] = options.params_out;
+      }
+      if (options.write_map) {
+        MPR_RETURN_IF_ERROR(WriteMatcherParamsIntoMap(options.map_path, final_params));
+        summary["outputs"]["map"] = options.map_path;
+      }
+      if (!options.report_dir.empty()) {
+        MPR_RETURN_IF_ERROR(WriteTunePlots(result, options.report_dir));
+        summary["outputs"]["plots"] = {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png",
+                                       "weights.png"};
+      }
+      return Status::Ok();
+    };
   } else {
     MPR_ASSIGN_OR_RETURN(MatcherParamsFile file, ReadMatcherParamsFile(options.evaluate_params));
     MatcherOptions mo = options.matcher;
@@ -306,6 +322,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
         {"tolerance_frames", tol},
         {"results", rows}};
   }
+  if (write_outputs) MPR_RETURN_IF_ERROR(write_outputs());
   if (!options.report_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(options.report_dir, ec);
