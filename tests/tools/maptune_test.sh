@@ -184,6 +184,13 @@ for out in "--params-out $OFF/never.json" --write; do
 done
 [[ ! -e "$OFF/never.json" ]] || fail "a failed evaluation left the tuned parameter file"
 [[ "$(md5sum <"$OFF/half_w.h5")" == "$before" ]] || fail "a failed evaluation rewrote the map"
+# Saved matches belong to their map: another map of as many frames and segments (the other
+# half of the reference walk) refuses them (its frame ids differ).
+awk -v d="$CORRIDOR" 'NR>55 {print d "/" $0}' "$CORRIDOR/ref.txt" >"$OFF/ref_other.txt"
+"$MAPBUILD" --traversal "$OFF/ref_other.txt" -o "$OFF/other.h5" --channels gist/color,ldb/color \
+  --threads 2 -q
+expect_fail 1 "m.json: the saved matches were computed on another map" "$MAPTUNE" \
+  --map "$OFF/other.h5" --load-matches "$OFF/m.json" "${SMALL[@]}"
 # Training walks without an in-map query: nothing to tune for, said so.
 awk -F, '{print $1 ","}' "$OFF/gt.csv" >"$OFF/gt_none.csv"
 expect_fail 1 "the training walks hold no in-map query" "$MAPTUNE" --map "$OFF/half.h5" \

@@ -61,6 +61,12 @@ Status AddWalks(const std::shared_ptr<const MapView>& view, const std::vector<Qu
   return Status::Ok();
 }
 
+// Saved matches belong to the map whose frame ids they were recorded on (an old file without
+// a fingerprint is taken on its frame count and segments, as before).
+bool SameMap(const std::string& saved, const std::string& current) {
+  return saved.empty() || current.empty() || saved == current;
+}
+
 nlohmann::json WalksJson(const TuningProblem& p) {
   nlohmann::json a = nlohmann::json::array();
   for (const auto& q : p.queries) {
@@ -167,7 +173,8 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     if (!options.load_matches.empty()) {
       MPR_ASSIGN_OR_RETURN(TuningProblem loaded, ReadTuningProblem(options.load_matches));
       if (loaded.channels != problem.channels || loaded.num_frames != problem.num_frames ||
-          loaded.segment_starts != problem.segment_starts) {
+          loaded.segment_starts != problem.segment_starts ||
+          !SameMap(loaded.map_fingerprint, problem.map_fingerprint)) {
         return Status::Mismatch(options.load_matches +
                                 ": the saved matches were computed on another map or channel "
                                 "set than " +
@@ -263,7 +270,8 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     if (saved_walks) {
       MPR_ASSIGN_OR_RETURN(TuningProblem loaded, ReadTuningProblem(options.load_matches));
       if (loaded.channels != test.channels || loaded.num_frames != test.num_frames ||
-          loaded.segment_starts != test.segment_starts) {
+          loaded.segment_starts != test.segment_starts ||
+          !SameMap(loaded.map_fingerprint, test.map_fingerprint)) {
         return Status::Mismatch(options.load_matches +
                                 ": the saved matches were computed on another map or channel "
                                 "set than the evaluation map");

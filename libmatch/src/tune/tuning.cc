@@ -256,6 +256,14 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
   p.segment_starts = view.segment_starts();
   p.num_frames = view.num_frames();
   p.gnss_radius_m = *resolved.gnss_radius_m;
+  {
+    std::string ids;
+    for (int64_t j = 0; j < view.num_frames(); ++j) {
+      ids += view.frame(j).id;
+      ids += '\n';
+    }
+    p.map_fingerprint = map::Sha256Hex(ids.data(), ids.size());
+  }
   if (resolved.decision == DecisionRule::kCalibrated) {
     // The matcher's own choice (Matcher::Create): the stored sample if it covers every
     // channel, else one drawn from the map's descriptors.
@@ -374,6 +382,7 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
                         {"n_q_min", problem.calibration_n_q_min},
                         {"n_q_max", problem.calibration_n_q_max}};
   }
+  if (!problem.map_fingerprint.empty()) j["map_fingerprint"] = problem.map_fingerprint;
   j["channels"] = problem.channels;
   j["segment_starts"] = problem.segment_starts;
   j["num_frames"] = problem.num_frames;
@@ -416,6 +425,8 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
       p.calibration_n_q_min = ns.at("n_q_min").get<int64_t>();
       p.calibration_n_q_max = ns.at("n_q_max").get<int64_t>();
     }
+    if (j.contains("map_fingerprint"))
+      p.map_fingerprint = j.at("map_fingerprint").get<std::string>();
     p.channels = j.at("channels").get<std::vector<std::string>>();
     p.segment_starts = j.at("segment_starts").get<std::vector<int64_t>>();
     p.num_frames = j.at("num_frames").get<int64_t>();
