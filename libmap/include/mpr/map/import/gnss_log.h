@@ -74,10 +74,11 @@ struct GnssLogOptions {
   /// kGlitchSlackM) starts a glitch burst if a later point within kGlitchWindowS is reachable
   /// again (the burst is dropped, counted and warned about: a lost lock, a 0,0 position), or a
   /// jump the log stays at for kGlitchWindowS and goes on past (kept, with a warning; one the
-  /// log ends in is dropped). The first point kept is the first of three in a row that agree. This catches errors of hundreds of metres and more; smaller
-  /// multipath errors are within what GNSS noise between close epochs can be and are left to
-  /// the fixes' accuracy. Metres per second, in (0, 10000]; the default is above any surveying
-  /// vehicle (a high-speed train runs at 83 m/s).
+  /// log ends in is dropped). The first point kept is the first of three in a row that agree.
+  /// This catches errors of hundreds of metres and more; smaller multipath errors are within
+  /// what GNSS noise between close epochs can be and are left to the fixes' accuracy. Metres
+  /// per second, in (0, 10000]; the default is above any surveying vehicle (a high-speed train
+  /// runs at 83 m/s).
   double max_speed_mps = 150.0;
 
   /// Names the bad field.
