@@ -121,7 +121,8 @@ void PrintTable(const nlohmann::json& summary) {
 //   that rests on too few off-route training queries to show the limit: with none of k
 //   off-route queries reported, the rate is shown <= a (95% one-sided) only for
 //   k >= ln(0.05) / ln(1 - a), 149 queries for a = 0.02.
-void WarnIfTunedUnsafe(const nlohmann::json& summary, double min_inmap_precision) {
+void WarnIfTunedUnsafe(const nlohmann::json& summary, double min_inmap_precision,
+                       bool inmap_threshold) {
   const double max_fa = summary.value("max_false_alarm_rate", 0.02);
   const bool inmap = summary.contains("result") &&
                      summary["result"]["fitness_metric"] == "inmap-recall-at-precision";
@@ -188,12 +189,13 @@ void WarnIfTunedUnsafe(const nlohmann::json& summary, double min_inmap_precision
                      "--params)");
   }
   const auto s_p = get(*stored, "inmap_precision"), t_p = get(*tuned, "inmap_precision");
-  if (inmap && s_p && t_p && *t_p < *s_p && *t_p < min_inmap_precision) {
+  if (inmap_threshold && s_p && t_p && *t_p < *s_p && *t_p < min_inmap_precision) {
     mpr::tools::Warn("on the held-apart walks the tuned parameters' in-map precision is " +
                      mpr::map::FixedNum(*t_p, 3) + " against " + mpr::map::FixedNum(*s_p, 3) +
                      " with the map's stored ones, below the " +
                      mpr::map::Num(min_inmap_precision) +
-                     " asked for (--min-precision); keep the stored parameters");
+                     " asked for (--min-precision / --required-precision); keep the stored "
+                     "parameters");
   }
 }
 
@@ -429,7 +431,9 @@ int main(int argc, char** argv) {
       }
     }
     if (!quiet) PrintTable(*summary);
-    WarnIfTunedUnsafe(*summary, min_precision);
+    WarnIfTunedUnsafe(
+        *summary, t.required_precision,
+        t.threshold_objective == mpr::match::ThresholdObjective::kInmapRecallAtPrecision);
     std::printf("%s\n", mpr::map::JsonText(*summary, 2).c_str());
     return mpr::tools::kExitOk;
   });

@@ -191,6 +191,12 @@ awk -v d="$CORRIDOR" 'NR>55 {print d "/" $0}' "$CORRIDOR/ref.txt" >"$OFF/ref_oth
   --threads 2 -q
 expect_fail 1 "m.json: the saved matches were computed on another map" "$MAPTUNE" \
   --map "$OFF/other.h5" --load-matches "$OFF/m.json" "${SMALL[@]}"
+# A report folder that cannot be made (its parent is a file) fails before any work, the map
+# untouched (the map was written before the report).
+echo x >"$OFF/afile"
+expect_fail 1 "afile/rep: the report folder cannot be made" "$MAPTUNE" --map "$OFF/half_w.h5" \
+  --load-matches "$OFF/m.json" "${SMALL[@]}" --write --report "$OFF/afile/rep"
+[[ "$(md5sum <"$OFF/half_w.h5")" == "$before" ]] || fail "a failed report rewrote the map"
 # Training walks without an in-map query: nothing to tune for, said so.
 awk -F, '{print $1 ","}' "$OFF/gt.csv" >"$OFF/gt_none.csv"
 expect_fail 1 "the training walks hold no in-map query" "$MAPTUNE" --map "$OFF/half.h5" \
@@ -277,6 +283,44 @@ awk 'BEGIN {for (i = 0; i < 100; ++i) print i "," (i < 60 ? i : "")}' >"$W/gta.c
 awk 'BEGIN {for (i = 0; i < 100; ++i) print i "," (i < 20 ? "" : i + 40)}' >"$W/gtb.csv"
 "$MAPBUILD" --traversal "$W/seg_a.txt" --traversal "$W/seg_b.txt" -o "$W/gap.h5" \
   --channels gist/color,ldb/color --threads 2 -q
+# --write refused when the held-apart walks show the tuned parameters less safe: trained on the
+# in-map part of the training walk alone (no off-route query, so the tuner sees no cost in a
+# low threshold), held apart on the other walk with its 20 off-route queries.
+head -n 60 "$W/qa.txt" >"$W/qa_in.txt"
+head -n 60 "$W/gta.csv" >"$W/gta_in.csv"
+cp "$W/gap.h5" "$W/gap_r.h5"
+before_r=$(md5sum <"$W/gap_r.h5")
+expect_fail 1 "--write refused, the map is unchanged: on the held-apart walks the tuned parameters report" \
+  "$MAPTUNE" --map "$W/gap_r.h5" --query "$W/qa_in.txt" --ground-truth "$W/gta_in.csv" \
+  "${SMALL[@]}" --objective inmap-recall-at-precision --threads 2 --write \
+  --evaluate-on "$W/qb.txt" --evaluate-gt "$W/gtb.csv"
+[[ "$(md5sum <"$W/gap_r.h5")" == "$before_r" ]] || fail "an unsafe tuning was written into the map"
+# With --write: the map is written only if the held-apart walks show the tuned parameters as
+# safe as the stored ones (false alarms, in-map precision); the report is written either way.
+cp "$W/gap.h5" "$W/gap_w.h5"
+before_w=$(md5sum <"$W/gap_w.h5")
+rc=0
+"$MAPTUNE" --map "$W/gap_w.h5" --query "$W/qa.txt" --ground-truth "$W/gta.csv" \
+  --objective inmap-recall-at-precision --population 100 --generations 20 --restarts 3 \
+  --threads 2 --evaluate-on "$W/qb.txt" --evaluate-gt "$W/gtb.csv" -q --write --report "$W/rep" \
+  >/dev/null 2>"$W/err" || rc=$?
+state=changed
+[[ "$(md5sum <"$W/gap_w.h5")" == "$before_w" ]] && state=same
+$PY - "$W/rep/summary.json" "$rc" "$W/err" "$state" <<'EOF' ||
+import json, sys
+j, rc, err, map_state = json.load(open(sys.argv[1])), int(sys.argv[2]), open(sys.argv[3]).read(), sys.argv[4]
+rows = {r["label"]: r["at_threshold"] for r in j["evaluation"]["results"]}
+t, s = rows["tuned"], rows["map stored"]
+fa_t, fa_s = t["false_alarm_rate"] or 0, s["false_alarm_rate"] or 0
+p_t, p_s = t["inmap_precision"], s["inmap_precision"]
+unsafe = (fa_t > fa_s and fa_t > 0.02) or (p_t is not None and p_s is not None and p_t < p_s and p_t < 0.98)
+if unsafe:
+    assert rc == 1 and "--write refused, the map is unchanged" in err and map_state == "same", (rc, err, map_state)
+else:
+    assert rc == 0 and map_state == "changed", (rc, err, map_state)
+EOF
+  { cat "$W/err" >&2; fail "--write against the held-apart walks' safety"; }
+# Without --write: it succeeds, and warns that the tuned parameters do worse.
 "$MAPTUNE" --map "$W/gap.h5" --query "$W/qa.txt" --ground-truth "$W/gta.csv" \
   --objective inmap-recall-at-precision --population 100 --generations 20 --restarts 3 \
   --threads 2 --evaluate-on "$W/qb.txt" --evaluate-gt "$W/gtb.csv" -q >"$W/tune.json" 2>"$W/err" ||

@@ -173,6 +173,25 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
                                    "is not in time order (the first: " +
                                    first_back + ")");
   }
+  // A fix at exactly 0, 0 is a receiver's placeholder for "no position" (some loggers write it
+  // before the first lock or after losing it), never a surveyed place: dropped, however many
+  // in a row (as a run they would agree with each other and pass for a jump that stays).
+  int64_t zeros = 0;
+  {
+    std::vector<GnssLogPoint> nonzero;
+    nonzero.reserve(kept.size());
+    for (const GnssLogPoint& p : kept) {
+      if (p.fix.lat_deg == 0 && p.fix.lon_deg == 0) {
+        if (zeros++ == 0) {
+          warn("point at " + FormatIso8601Utc(p.utc_unix_s) +
+               " is at 0, 0 (a receiver's no-position placeholder); every such point skipped");
+        }
+        continue;
+      }
+      nonzero.push_back(p);
+    }
+    kept = std::move(nonzero);
+  }
   // Glitches (GnssLogOptions::max_speed_mps). From the last point kept, P, a point q that P
   // cannot reach starts either a glitch burst, if a later point within kGlitchWindowS can be
   // reached from P again (the burst is dropped), or a jump, if not: kept when the log stays at
@@ -197,7 +216,9 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
   // Two points cannot say which of them is wrong: such a log is kept as it is.
   const size_t n = kept.size() >= 3 ? kept.size() : 0;
   size_t start = 0;
-  for (size_t s = 0; s + 2 < n && kept[s].utc_unix_s - kept[0].utc_unix_s <= kGlitchWindowS; ++s) {
+  // (At least the first two candidates, however far apart a sparse log's fixes are.)
+  for (size_t s = 0;
+       s + 2 < n && (s < 2 || kept[s].utc_unix_s - kept[0].utc_unix_s <= kGlitchWindowS); ++s) {
     if (reach(kept[s], kept[s + 1]) && reach(kept[s + 1], kept[s + 2])) {
       start = s;
       break;
@@ -221,24 +242,26 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
       continue;
     }
     const GnssLogPoint& from = clean.back();
-    size_t back = i + 1;  // the first point after q that P reaches again, within the window
-    while (back < n && kept[back].utc_unix_s - q.utc_unix_s <= kGlitchWindowS &&
-           !reach(from, kept[back])) {
-      ++back;
-    }
-    if (back < n && kept[back].utc_unix_s - q.utc_unix_s <= kGlitchWindowS) {
+    // The first point after q that P reaches again, within the window (the very next point
+    // always counts, however far apart a sparse log's fixes are).
+    auto in_window = [&](size_t k) {
+      return k == i + 1 || kept[k].utc_unix_s - q.utc_unix_s <= kGlitchWindowS;
+    };
+    size_t back = i + 1;
+    while (back < n && in_window(back) && !reach(from, kept[back])) ++back;
+    if (back < n && in_window(back)) {
       for (size_t k = i; k < back; ++k) glitch(kept[k], from);
       i = back;
       continue;
     }
-    // A jump stays if the log holds the new place, each point agreeing with the one before,
-    // for kGlitchWindowS and goes on past it; a departure the log ends in is not known to stay.
+    // A jump stays if the log holds the new place, each point agreeing with the one before, for
+    // kGlitchWindowS and goes on past it (at least one more point there); a departure the log
+    // ends in is not known to stay.
     size_t end = i + 1;
-    while (end < n && kept[end].utc_unix_s - q.utc_unix_s <= kGlitchWindowS &&
-           reach(kept[end - 1], kept[end])) {
-      ++end;
-    }
-    const bool stays = end < n && kept[end].utc_unix_s - q.utc_unix_s > kGlitchWindowS;
+    while (end < n && in_window(end) && reach(kept[end - 1], kept[end])) ++end;
+    const bool held = end > i + 1 && (kept[end - 1].utc_unix_s - q.utc_unix_s >= kGlitchWindowS ||
+                                      (end < n && reach(kept[end - 1], kept[end])));
+    const bool stays = held && end < n;
     if (stays) {
       ++jumps;
       double v = 0;
@@ -253,7 +276,11 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
     ++i;
   }
   log->points = std::move(clean);
-  log->skipped += dropped + glitches;
+  log->skipped += dropped + glitches + zeros;
+  if (zeros > 0) {
+    log->details +=
+        (log->details.empty() ? "" : "; ") + std::to_string(zeros) + " point(s) at 0, 0 skipped";
+  }
   if (dropped > 0) {
     log->details += (log->details.empty() ? "" : "; ") + std::to_string(dropped) +
                     " point(s) not later than their predecessor skipped";

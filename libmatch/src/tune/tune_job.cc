@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
 #include "mpr/match/matcher/map_view.h"
@@ -57,6 +58,44 @@ Status AddWalks(const std::shared_ptr<const MapView>& view, const std::vector<Qu
     q.name = w.traversal;
     q.ground_truth = std::move(gt);
     problem->queries.push_back(std::move(q));
+  }
+  return Status::Ok();
+}
+
+// On held-apart walks, tuned parameters that report more off-route queries than the stored
+// ones and more than the limit, or (in-map objective) give a lower in-map precision than the
+// stored ones and below the target, are not written into the map (maptune --write): the map
+// would tell walkers off the route a confident wrong place more often than it does now.
+Status HeldApartSafety(const nlohmann::json& summary, const TuneOptions& tune) {
+  if (!summary.contains("evaluation")) return Status::Ok();
+  const nlohmann::json* stored = nullptr;
+  const nlohmann::json* tuned = nullptr;
+  for (const auto& r : summary["evaluation"]["results"]) {
+    if (r["label"] == "map stored") stored = &r["at_threshold"];
+    if (r["label"] == "tuned") tuned = &r["at_threshold"];
+  }
+  if (stored == nullptr || tuned == nullptr) return Status::Ok();
+  auto num = [](const nlohmann::json& m, const char* k) {
+    return m.contains(k) && m[k].is_number() ? m[k].get<double>() : map::kNaN;
+  };
+  const double s_fa = num(*stored, "false_alarm_rate"), t_fa = num(*tuned, "false_alarm_rate");
+  if (t_fa > s_fa && t_fa > tune.max_false_alarm_rate) {
+    return Status::Mismatch(
+        "--write refused, the map is unchanged: on the held-apart walks the tuned parameters "
+        "report " +
+        map::FixedNum(t_fa, 3) + " of the off-route queries against " + map::FixedNum(s_fa, 3) +
+        " with the map's stored ones (limit " + map::Num(tune.max_false_alarm_rate) +
+        "); the tuned parameters are in --params-out / --report if given");
+  }
+  const double s_p = num(*stored, "inmap_precision"), t_p = num(*tuned, "inmap_precision");
+  if (tune.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision && t_p < s_p &&
+      t_p < tune.required_precision) {
+    return Status::Mismatch(
+        "--write refused, the map is unchanged: on the held-apart walks the tuned parameters' "
+        "in-map precision is " +
+        map::FixedNum(t_p, 3) + " against " + map::FixedNum(s_p, 3) +
+        " with the map's stored ones (target " + map::Num(tune.required_precision) +
+        "); the tuned parameters are in --params-out / --report if given");
   }
   return Status::Ok();
 }
@@ -145,6 +184,14 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
       return Status::IoError(options.map_path + ": the map is not writable (--write)");
     }
   }
+  if (!options.report_dir.empty()) {  // made now: a folder that cannot be made fails first
+    std::error_code ec;
+    std::filesystem::create_directories(options.report_dir, ec);
+    if (ec || !std::filesystem::is_directory(options.report_dir)) {
+      return Status::IoError(options.report_dir + ": the report folder cannot be made" +
+                             (ec ? ": " + ec.message() : ""));
+    }
+  }
   const int threads = options.tune.threads;
   const DecisionRule decision = options.tune.decision;
   // Best matches are recorded under the rule being tuned (vote weights for the calibrated one).
@@ -168,7 +215,8 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
 
   map::MatcherParams final_params;
   std::string tuned_label = "tuned";
-  std::function<Status()> write_outputs;  // set when tuning: the tuned parameters' outputs
+  // Set when tuning: the tuned parameters' files (parameter file, plots), and the map.
+  std::function<Status()> write_outputs, write_map;
   if (options.evaluate_params.empty()) {
     if (!options.load_matches.empty()) {
       MPR_ASSIGN_OR_RETURN(TuningProblem loaded, ReadTuningProblem(options.load_matches));
@@ -181,14 +229,11 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 options.map_path);
       }
       MPR_RETURN_IF_ERROR(AdoptNullSample(problem, options.load_matches, &loaded));
+      if (loaded.map_fingerprint.empty()) loaded.map_fingerprint = problem.map_fingerprint;
       problem = std::move(loaded);
     } else {
       MPR_RETURN_IF_ERROR(AddWalks(view, options.training, matcher, threads, options.check_images,
                                    progress, &problem));
-    }
-    if (!options.save_matches.empty()) {
-      MPR_RETURN_IF_ERROR(WriteTuningProblem(problem, options.save_matches));
-      summary["outputs"]["matches"] = options.save_matches;
     }
     summary["training"] = WalksJson(problem);
     int64_t in_map = 0;
@@ -198,6 +243,10 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
           "tuning: the training walks hold no in-map query (their ground truth puts every "
           "query off the map): there is no place to learn to report; add walks along the "
           "mapped route");
+    }
+    if (!options.save_matches.empty()) {
+      MPR_RETURN_IF_ERROR(WriteTuningProblem(problem, options.save_matches));
+      summary["outputs"]["matches"] = options.save_matches;
     }
     TuneOptions to = options.tune;
     if (to.initial.weights.empty()) {
@@ -226,16 +275,15 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
             ParamsFileFromMatcherParams(final_params, provenance), options.params_out));
         summary["outputs"]["params"] = options.params_out;
       }
-      if (options.write_map) {
-        MPR_RETURN_IF_ERROR(WriteMatcherParamsIntoMap(options.map_path, final_params));
-        summary["outputs"]["map"] = options.map_path;
-      }
       if (!options.report_dir.empty()) {
         MPR_RETURN_IF_ERROR(WriteTunePlots(result, options.report_dir));
         summary["outputs"]["plots"] = {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png",
                                        "weights.png"};
       }
       return Status::Ok();
+    };
+    write_map = [&options, final_params]() {
+      return WriteMatcherParamsIntoMap(options.map_path, final_params);
     };
   } else {
     MPR_ASSIGN_OR_RETURN(MatcherParamsFile file, ReadMatcherParamsFile(options.evaluate_params));
@@ -330,15 +378,22 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
         {"tolerance_frames", tol},
         {"results", rows}};
   }
+  // The files first, the map last (a failure writing a file leaves the map as it was); and
+  // the map not at all if the held-apart walks show the tuned parameters less safe than the
+  // stored ones.
   if (write_outputs) MPR_RETURN_IF_ERROR(write_outputs());
+  Status refused = Status::Ok();
+  if (options.write_map && write_map) {
+    refused = HeldApartSafety(summary, options.tune);
+    if (refused.ok()) summary["outputs"]["map"] = options.map_path;
+  }
   if (!options.report_dir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(options.report_dir, ec);
-    if (ec) return Status::IoError(options.report_dir + ": " + ec.message());
     const std::string path = options.report_dir + "/summary.json";
     MPR_RETURN_IF_ERROR(map::WriteFileAtomically(path, summary.dump(2) + "\n"));
     summary["outputs"]["summary"] = path;
   }
+  if (!refused.ok()) return refused;
+  if (options.write_map && write_map) MPR_RETURN_IF_ERROR(write_map());
   return summary;
 }
 

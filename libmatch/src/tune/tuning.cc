@@ -257,12 +257,19 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
   p.num_frames = view.num_frames();
   p.gnss_radius_m = *resolved.gnss_radius_m;
   {
-    std::string ids;
+    // Frame ids, positions and segment names: two maps of as many frames whose ids repeat
+    // (bare file names numbered alike) still differ in where their frames are or in their
+    // segments' names.
+    std::string text;
+    char pos[64];
     for (int64_t j = 0; j < view.num_frames(); ++j) {
-      ids += view.frame(j).id;
-      ids += '\n';
+      const ViewFrame f = view.frame(j);
+      std::snprintf(pos, sizeof(pos), " %.9g %.9g %d\n", f.lat_deg, f.lon_deg, f.segment);
+      text += f.id;
+      text += pos;
     }
-    p.map_fingerprint = map::Sha256Hex(ids.data(), ids.size());
+    for (const map::Segment& seg : view.segments()) text += seg.name + "\n";
+    p.map_fingerprint = map::Sha256Hex(text.data(), text.size());
   }
   if (resolved.decision == DecisionRule::kCalibrated) {
     // The matcher's own choice (Matcher::Create): the stored sample if it covers every

@@ -469,25 +469,58 @@ TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kep
       *log, "point at 2020-01-01T00:00:10.000Z (59.9000000, 10.7896057) would need 5002 m/s"));
   CHECK(AnyWarning(*log, "a glitch, skipped"));
 
-  // Bursts: two 0,0 fixes in a row in the middle, two before the receiver locks, and 0,0 at
-  // t = 0 and t = 2 around a good point: every 0,0 point dropped, every walk point kept.
+  // Bursts of a far-off position (50 km west, the same place each time, so the burst's points
+  // agree with each other): two in a row in the middle, two before the receiver locks, one at
+  // t = 0 and t = 2 around a good point, three at the end, four in the middle: every burst
+  // point dropped, every walk point kept.
+  auto far = [](int t) { return Trkpt(t, -50000); };
+  for (const std::vector<int>& bad :
+       std::vector<std::vector<int>>{{3, 4}, {0, 1}, {0, 2}, {27, 28, 29}, {10, 11, 12, 13}}) {
+    std::vector<std::string> burst = walk(30);
+    for (int t : bad) burst[t] = far(t);
+    WriteText(dir.File("burst.gpx"), Gpx({burst}));
+    Result<GnssLog> b = ReadGnssLog(dir.File("burst.gpx"));
+    REQUIRE(b.ok());
+    INFO("burst at " << bad.front() << " .. " << bad.back());
+    CHECK(b->points.size() == 30 - bad.size());
+    for (const GnssLogPoint& p : b->points) CHECK(p.fix.lon_deg > 10.69);
+    CHECK(b->skipped == static_cast<int64_t>(bad.size()));
+  }
+  // Fixes at exactly 0, 0 (a receiver's no-position placeholder) are dropped however long the
+  // run: five before the lock, fifteen in the middle.
   auto zero = [](int t) {
     char when[32];
     std::snprintf(when, sizeof(when), "2020-01-01T00:00:%02dZ", t);
     return std::string("<trkpt lat=\"0\" lon=\"0\"><time>") + when + "</time></trkpt>\n";
   };
-  for (const std::vector<int>& zeros :
-       std::vector<std::vector<int>>{{3, 4}, {0, 1}, {0, 2}, {27, 28, 29}, {10, 11, 12, 13}}) {
-    std::vector<std::string> burst = walk(30);
-    for (int t : zeros) burst[t] = zero(t);
-    WriteText(dir.File("burst.gpx"), Gpx({burst}));
-    Result<GnssLog> b = ReadGnssLog(dir.File("burst.gpx"));
-    REQUIRE(b.ok());
-    INFO("0,0 at " << zeros.front() << " .. " << zeros.back());
-    CHECK(b->points.size() == 30 - zeros.size());
-    for (const GnssLogPoint& p : b->points) CHECK(p.fix.lat_deg == Approx(59.9));
-    CHECK(b->skipped == static_cast<int64_t>(zeros.size()));
-  }
+  std::vector<std::string> zeros = walk(50);
+  for (int t = 0; t < 5; ++t) zeros[t] = zero(t);
+  for (int t = 20; t < 35; ++t) zeros[t] = zero(t);
+  WriteText(dir.File("zeros.gpx"), Gpx({zeros}));
+  Result<GnssLog> z = ReadGnssLog(dir.File("zeros.gpx"));
+  REQUIRE(z.ok());
+  CHECK(z->points.size() == 30);
+  CHECK_THAT(z->details, Catch::Contains("20 point(s) at 0, 0 skipped"));
+  CHECK(AnyWarning(*z, "a receiver's no-position placeholder"));
+  // A sparse log (a train at 30 m/s, a fix every 12 s, longer than the 10 s window): one point
+  // 5 km off in the middle and the first point 5 km off are glitches, not jumps.
+  auto sparse = [](int k, double off_m) {
+    const int t = 12 * k;
+    char when[32];
+    std::snprintf(when, sizeof(when), "2020-01-01T%02d:%02d:%02dZ", t / 3600, t / 60 % 60, t % 60);
+    char line[160];
+    std::snprintf(line, sizeof(line), "<trkpt lat=\"59.9\" lon=\"%.8f\"><time>%s</time></trkpt>\n",
+                  10.7 + (360.0 * k + off_m) / 55800.0, when);
+    return std::string(line);
+  };
+  std::vector<std::string> train;
+  for (int k = 0; k < 20; ++k) train.push_back(sparse(k, k == 0 || k == 10 ? 5000 : 0));
+  WriteText(dir.File("train.gpx"), Gpx({train}));
+  Result<GnssLog> tr = ReadGnssLog(dir.File("train.gpx"));
+  REQUIRE(tr.ok());
+  CHECK(tr->points.size() == 18);
+  CHECK_THAT(tr->details, Catch::Contains("2 glitch point(s) skipped"));
+  CHECK_THAT(tr->details, !Catch::Contains("jump"));
 
   // A jump of 2 km that the walk stays at (a relocked receiver): kept, with a warning.
   std::vector<std::string> jump = walk(30);

@@ -107,9 +107,10 @@ struct TuningProblem {
   int64_t calibration_n_q_min = 0;
   int64_t calibration_n_q_max = 0;
   std::string calibration_id;
-  /// SHA-256 (hex) of the map's frame ids, one per line, in frame order: which map the best
-  /// matches index into, saved with them (two maps of as many frames and segments, e.g. the
-  /// two halves of a route, are told apart). "" = unknown (matches saved before 2026-12-24).
+  /// SHA-256 (hex) of the map's frames (id, position, segment; then the segment names): which
+  /// map the best matches index into, saved with them (two maps of as many frames and
+  /// segments, e.g. the two halves of a route, are told apart; rewriting a map's parameters,
+  /// sample or index keeps it). "" = unknown (matches saved before 2026-12-24).
   std::string map_fingerprint;
 
   /// Checks sizes and ranges; the message names the traversal and query at fault.
