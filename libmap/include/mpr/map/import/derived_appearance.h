@@ -52,11 +52,12 @@ struct DerivedNightOptions {
 Result<cv::Mat> DeriveNightImage(const cv::Mat& image, const DerivedNightOptions& options,
                                  uint64_t seed);
 
-/// Replaces every frame's color image by its night version, written atomically to
-/// options.frames_dir as "<frame index>_<original file stem>.<format>" and labels `t` as
-/// derived. Depth and infrared are left as they are (active sensors see no night). Errors: an
-/// unreadable image (names the frame), a folder or file that cannot be written; on error no
-/// derived file is left behind.
+/// Replaces every frame's color image by its night version, written to options.frames_dir as
+/// "<frame index>_<original file stem>.<format>" and labels `t` as derived. Depth and infrared
+/// are left as they are (active sensors see no night). The images are renamed into place
+/// together once all are derived (AtomicOutputBatch). Errors: an unreadable image (names the
+/// frame), a folder or file that cannot be written; on error the folder is as it was (an
+/// earlier run's images of the same names included).
 Status DeriveNightTraversal(const DerivedNightOptions& options, Traversal* t);
 
 }  // namespace mpr::map

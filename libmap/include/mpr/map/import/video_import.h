@@ -5,9 +5,10 @@
 //
 // Stateless and thread-safe (one call decodes one video; OpenCV may use its own threads),
 // except that at_keyframes sets an environment variable for the moment of one open (see there).
-// Nothing is printed. Frame files are each written atomically (temporary file + rename); when
-// the import fails, the frame files it wrote are removed again, and the manifest is written by
-// the caller (RunImportJob) only on success.
+// Nothing is printed. Frame files are written under temporary names and renamed into place
+// together when the import succeeds (AtomicOutputBatch); when it fails the folder is as it was,
+// an earlier import's frames of the same names included, and the manifest is written by the
+// caller (RunImportJob) only on success.
 #pragma once
 
 #include <cstdint>
