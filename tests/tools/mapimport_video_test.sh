@@ -209,19 +209,21 @@ for r in o:
     assert r["timestamp_s"] in base, r  # shifted by 2.5 s = 5 frames of the 0.5 s import
     assert r["lat_deg"] == base[r["timestamp_s"]]["lat_deg"], r
 EOF
-# One glitch point (the receiver's 0,0) in the GPX: skipped and warned about, every frame's fix
-# stays on the walk (within a few metres of the clean log's: interpolated across the gap).
+# One glitch point (half a degree off, 55 km: a multipath or relock jump) in the GPX: skipped
+# and warned about, every frame's fix stays on the walk (within a few metres of the clean
+# log's: interpolated across the gap).
 "$PY" - "$T/walk.gpx" "$T/glitch.gpx" <<'EOF'
 import re, sys
 text = open(sys.argv[1]).read()
 pts = [m.start() for m in re.finditer("<trkpt ", text)]
 k = pts[len(pts) // 2]
 end = text.index(">", k)
-open(sys.argv[2], "w").write(text[:k] + '<trkpt lat="0.0" lon="0.0"' + text[end:])
+lat, lon = (float(x) for x in re.findall(r'(?:lat|lon)="([-0-9.]+)"', text[k:end]))
+open(sys.argv[2], "w").write(text[:k] + f'<trkpt lat="{lat + 0.5:.7f}" lon="{lon:.7f}"' + text[end:])
 EOF
 "$MI" --video "$T/left.mp4" --gnss-log "$T/glitch.gpx" --video-start-utc "$VSTART" --every-s 10 \
   --frames-dir "$T/frames_g" -o "$T/glitch.csv" >/dev/null 2>"$T/glitch.err"
-grep -Eq "glitch.gpx: point at .* \(0.0000000, 0.0000000\) would need [0-9]+ m/s, more than max_speed_mps 150: a glitch, skipped" \
+grep -Eq "glitch.gpx: point at .* \([-0-9.]+, [-0-9.]+\) would need [0-9]+ m/s, more than max_speed_mps 150: a glitch, skipped" \
   "$T/glitch.err" || { cat "$T/glitch.err"; fail "glitch warning"; }
 "$PY" - "$T/glitch.csv" "$T/left_gpx.csv" <<'EOF'
 import csv, math, sys
