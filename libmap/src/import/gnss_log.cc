@@ -142,12 +142,33 @@ bool TooFast(const GnssLogPoint& a, const GnssLogPoint& b, double max_speed_mps,
 Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
   std::vector<GnssLogPoint> kept;
   kept.reserve(log->points.size());
-  int64_t dropped = 0, went_back = 0;
-  std::string first_back;
   int warned = 0;
   auto warn = [&](const std::string& w) {
     if (warned++ < 5) log->warnings.push_back(log->source + ": " + w);
   };
+  // A fix at exactly 0, 0 is a receiver's placeholder for "no position" (some loggers write it
+  // before the first lock or after losing it), never a surveyed place: dropped, however many
+  // in a row (as a run they would agree with each other and pass for a jump that stays).
+  // Dropped first, so that a real fix logged at a placeholder's time is not taken for a
+  // repeat of it.
+  int64_t zeros = 0;
+  {
+    std::vector<GnssLogPoint> nonzero;
+    nonzero.reserve(log->points.size());
+    for (const GnssLogPoint& p : log->points) {
+      if (p.fix.lat_deg == 0 && p.fix.lon_deg == 0) {
+        if (zeros++ == 0) {
+          warn("point at " + FormatIso8601Utc(p.utc_unix_s) +
+               " is at 0, 0 (a receiver's no-position placeholder); every such point skipped");
+        }
+        continue;
+      }
+      nonzero.push_back(p);
+    }
+    log->points = std::move(nonzero);
+  }
+  int64_t dropped = 0, went_back = 0;
+  std::string first_back;
   for (GnssLogPoint& p : log->points) {
     if (!kept.empty() && !(p.utc_unix_s > kept.back().utc_unix_s)) {
       ++dropped;
@@ -172,25 +193,6 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
                                    " points are earlier than the point before them, so the log "
                                    "is not in time order (the first: " +
                                    first_back + ")");
-  }
-  // A fix at exactly 0, 0 is a receiver's placeholder for "no position" (some loggers write it
-  // before the first lock or after losing it), never a surveyed place: dropped, however many
-  // in a row (as a run they would agree with each other and pass for a jump that stays).
-  int64_t zeros = 0;
-  {
-    std::vector<GnssLogPoint> nonzero;
-    nonzero.reserve(kept.size());
-    for (const GnssLogPoint& p : kept) {
-      if (p.fix.lat_deg == 0 && p.fix.lon_deg == 0) {
-        if (zeros++ == 0) {
-          warn("point at " + FormatIso8601Utc(p.utc_unix_s) +
-               " is at 0, 0 (a receiver's no-position placeholder); every such point skipped");
-        }
-        continue;
-      }
-      nonzero.push_back(p);
-    }
-    kept = std::move(nonzero);
   }
   // Glitches (GnssLogOptions::max_speed_mps). From the last point kept, P, a point q that P
   // cannot reach starts either a glitch burst, if a later point within kGlitchWindowS can be
@@ -259,9 +261,12 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
     // ends in is not known to stay.
     size_t end = i + 1;
     while (end < n && in_window(end) && reach(kept[end - 1], kept[end])) ++end;
-    const bool held = end > i + 1 && (kept[end - 1].utc_unix_s - q.utc_unix_s >= kGlitchWindowS ||
-                                      (end < n && reach(kept[end - 1], kept[end])));
-    const bool stays = held && end < n;
+    // Held: every point after q within the window agrees (the run ended at the window's end,
+    // not at a disagreement; a glitch just past the window does not undo it), and the log goes
+    // on past it.
+    const bool stays =
+        end > i + 1 && end < n &&
+        (!in_window(end) || kept[end - 1].utc_unix_s - q.utc_unix_s >= kGlitchWindowS);
     if (stays) {
       ++jumps;
       double v = 0;

@@ -1,5 +1,6 @@
 #include "mpr/match/tune/tune_job.h"
 
+#include <cmath>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -85,9 +86,12 @@ Status HeldApartSafety(const nlohmann::json& summary, const TuneOptions& tune) {
         "report " +
         map::FixedNum(t_fa, 3) + " of the off-route queries against " + map::FixedNum(s_fa, 3) +
         " with the map's stored ones (limit " + map::Num(tune.max_false_alarm_rate) +
-        "); the tuned parameters are in --params-out / --report if given");
+        "); the tuned parameters are in the --report summary, if given");
   }
-  const double s_p = num(*stored, "inmap_precision"), t_p = num(*tuned, "inmap_precision");
+  // Stored parameters that report no in-map place make no wrong report: precision 1.
+  const double s_p_raw = num(*stored, "inmap_precision");
+  const double s_p = std::isnan(s_p_raw) ? 1.0 : s_p_raw;
+  const double t_p = num(*tuned, "inmap_precision");
   if (tune.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision && t_p < s_p &&
       t_p < tune.required_precision) {
     return Status::Mismatch(
@@ -95,7 +99,7 @@ Status HeldApartSafety(const nlohmann::json& summary, const TuneOptions& tune) {
         "in-map precision is " +
         map::FixedNum(t_p, 3) + " against " + map::FixedNum(s_p, 3) +
         " with the map's stored ones (target " + map::Num(tune.required_precision) +
-        "); the tuned parameters are in --params-out / --report if given");
+        "); the tuned parameters are in the --report summary, if given");
   }
   return Status::Ok();
 }
@@ -385,7 +389,11 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
   Status refused = Status::Ok();
   if (options.write_map && write_map) {
     refused = HeldApartSafety(summary, options.tune);
-    if (refused.ok()) summary["outputs"]["map"] = options.map_path;
+    if (refused.ok()) {
+      summary["outputs"]["map"] = options.map_path;
+    } else {
+      summary["write_refused"] = refused.message();
+    }
   }
   if (!options.report_dir.empty()) {
     const std::string path = options.report_dir + "/summary.json";

@@ -502,6 +502,28 @@ TEST_CASE("GNSS logs: a single glitch point is dropped, a jump that stays is kep
   CHECK(z->points.size() == 30);
   CHECK_THAT(z->details, Catch::Contains("20 point(s) at 0, 0 skipped"));
   CHECK(AnyWarning(*z, "a receiver's no-position placeholder"));
+  // A real jump held for the whole window, then one glitch just past it: the jump and the
+  // points held at the new place are kept, only the glitch is dropped.
+  std::vector<std::string> held = walk(60);
+  for (int t = 31; t < 60; ++t) held[t] = Trkpt(t, 2200 + 1.4 * t);
+  held[42] = Trkpt(42, -40000);
+  WriteText(dir.File("held.gpx"), Gpx({held}));
+  Result<GnssLog> h = ReadGnssLog(dir.File("held.gpx"));
+  REQUIRE(h.ok());
+  CHECK(h->points.size() == 59);
+  CHECK_THAT(h->details, Catch::Contains("1 glitch point(s) skipped") &&
+                             Catch::Contains("1 jump(s) faster than max_speed_mps kept"));
+  // A placeholder at a real fix's whole second (a 5 Hz logger before its lock): the real fix
+  // is kept, not taken for a repeat of the placeholder's time.
+  std::string csv = "utc_unix_s,lat,lon\n1577836800,0,0\n";
+  for (int k = 0; k < 10; ++k) {
+    csv += std::to_string(1577836800 + k) + ",59.9," + std::to_string(10.7 + 2e-5 * k) + "\n";
+  }
+  WriteText(dir.File("lock.csv"), csv);
+  Result<GnssLog> lk = ReadGnssLog(dir.File("lock.csv"));
+  REQUIRE(lk.ok());
+  CHECK(lk->points.size() == 10);
+  CHECK(lk->points.front().utc_unix_s == 1577836800);
   // A sparse log (a train at 30 m/s, a fix every 12 s, longer than the 10 s window): one point
   // 5 km off in the middle and the first point 5 km off are glitches, not jumps.
   auto sparse = [](int k, double off_m) {
