@@ -2,7 +2,6 @@
 // them on held-apart walks. A thin shell over mpr::match::RunTuneJob (tune_job.h).
 #include <cmath>
 #include <cstdio>
-#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -114,15 +113,14 @@ void PrintTable(const nlohmann::json& summary) {
 
 // Warnings a surveyor must not miss in the table:
 // - on held-apart walks, tuned parameters that do worse than the map's stored ones by the
-//   objective tuned for (in-map recall, or F1), or that report more off-route queries or
-//   break the in-map objective's own limits (false alarms, in-map precision) where the stored
-//   ones keep them: fitted to too few or too unlike training walks;
+//   objective tuned for (in-map recall, or F1), or that are less safe than them (the library's
+//   judgement, evaluation.tuned_less_safe, on which --write is refused): fitted to too few or
+//   too unlike training walks;
 // - a calibrated threshold below the confidence's own guarantee (1 - the false-alarm limit)
 //   that rests on too few off-route training queries to show the limit: with none of k
 //   off-route queries reported, the rate is shown <= a (95% one-sided) only for
 //   k >= ln(0.05) / ln(1 - a), 149 queries for a = 0.02.
-void WarnIfTunedUnsafe(const nlohmann::json& summary, double min_inmap_precision,
-                       bool inmap_threshold) {
+void WarnIfTunedUnsafe(const nlohmann::json& summary) {
   const double max_fa = summary.value("max_false_alarm_rate", 0.02);
   const bool inmap = summary.contains("result") &&
                      summary["result"]["fitness_metric"] == "inmap-recall-at-precision";
@@ -156,46 +154,29 @@ void WarnIfTunedUnsafe(const nlohmann::json& summary, double min_inmap_precision
     }
   }
   if (!summary.contains("evaluation") || !summary.contains("result")) return;
+  const nlohmann::json& ev = summary["evaluation"];
+  if (ev.contains("tuned_less_safe") && ev["tuned_less_safe"].is_string()) {
+    mpr::tools::Warn(ev["tuned_less_safe"].get<std::string>() +
+                     "; keep the stored parameters (without --write, or mapmatch without "
+                     "--params)");
+  }
   const nlohmann::json* stored = nullptr;
   const nlohmann::json* tuned = nullptr;
-  for (const auto& r : summary["evaluation"]["results"]) {
+  for (const auto& r : ev["results"]) {
     if (r["label"] == "map stored") stored = &r["at_threshold"];
     if (r["label"] == "tuned") tuned = &r["at_threshold"];
   }
   if (stored == nullptr || tuned == nullptr) return;
-  auto get = [](const nlohmann::json& m, const char* k) -> std::optional<double> {
-    if (!m.contains(k) || !m[k].is_number()) return std::nullopt;
-    return m[k].get<double>();
-  };
   const char* key = inmap ? "inmap_recall" : "f1";
-  const auto s_obj = get(*stored, key), t_obj = get(*tuned, key);
-  if (s_obj && t_obj && *t_obj < *s_obj) {
+  if ((*stored)[key].is_number() && (*tuned)[key].is_number() &&
+      (*tuned)[key].get<double>() < (*stored)[key].get<double>()) {
     mpr::tools::Warn(std::string("on the held-apart walks the tuned parameters do worse than the "
                                  "map's stored ones (") +
-                     (inmap ? "in-map recall " : "F1 ") + mpr::map::FixedNum(*t_obj, 3) +
-                     " against " + mpr::map::FixedNum(*s_obj, 3) +
+                     (inmap ? "in-map recall " : "F1 ") +
+                     mpr::map::FixedNum((*tuned)[key].get<double>(), 3) + " against " +
+                     mpr::map::FixedNum((*stored)[key].get<double>(), 3) +
                      "): the training walks may be too few or unlike these; keep the stored "
                      "parameters (without --write, or mapmatch without --params)");
-  }
-  const auto s_fa = get(*stored, "false_alarm_rate"), t_fa = get(*tuned, "false_alarm_rate");
-  if (s_fa && t_fa && *t_fa > *s_fa && *t_fa > max_fa) {
-    mpr::tools::Warn("on the held-apart walks the tuned parameters report " +
-                     mpr::map::FixedNum(*t_fa, 3) +
-                     " of the off-route queries (false alarms: a "
-                     "confident wrong place for a walker off the route) against " +
-                     mpr::map::FixedNum(*s_fa, 3) + " with the map's stored ones, above the " +
-                     mpr::map::Num(max_fa) +
-                     " limit; keep the stored parameters (without --write, or mapmatch without "
-                     "--params)");
-  }
-  const auto s_p = get(*stored, "inmap_precision"), t_p = get(*tuned, "inmap_precision");
-  if (inmap_threshold && s_p && t_p && *t_p < *s_p && *t_p < min_inmap_precision) {
-    mpr::tools::Warn("on the held-apart walks the tuned parameters' in-map precision is " +
-                     mpr::map::FixedNum(*t_p, 3) + " against " + mpr::map::FixedNum(*s_p, 3) +
-                     " with the map's stored ones, below the " +
-                     mpr::map::Num(min_inmap_precision) +
-                     " asked for (--min-precision / --required-precision); keep the stored "
-                     "parameters");
   }
 }
 
@@ -431,9 +412,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!quiet) PrintTable(*summary);
-    WarnIfTunedUnsafe(
-        *summary, t.required_precision,
-        t.threshold_objective == mpr::match::ThresholdObjective::kInmapRecallAtPrecision);
+    WarnIfTunedUnsafe(*summary);
     std::printf("%s\n", mpr::map::JsonText(*summary, 2).c_str());
     return mpr::tools::kExitOk;
   });

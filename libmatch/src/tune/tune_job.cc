@@ -2,8 +2,8 @@
 
 #include <cmath>
 #include <filesystem>
-#include <functional>
 #include <map>
+#include <optional>
 #include <utility>
 
 #include "mpr/map/core/file_util.h"
@@ -65,43 +65,39 @@ Status AddWalks(const std::shared_ptr<const MapView>& view, const std::vector<Qu
 
 // On held-apart walks, tuned parameters that report more off-route queries than the stored
 // ones and more than the limit, or (in-map objective) give a lower in-map precision than the
-// stored ones and below the target, are not written into the map (maptune --write): the map
-// would tell walkers off the route a confident wrong place more often than it does now.
-Status HeldApartSafety(const nlohmann::json& summary, const TuneOptions& tune) {
-  if (!summary.contains("evaluation")) return Status::Ok();
+// stored ones and below the target, are less safe: the map would tell walkers off the route a
+// confident wrong place more often than it does now. Returns why, or "" (also without both
+// rows). maptune warns with it and RunTuneJob refuses --write on it.
+std::string LessSafeOnHeldApartWalks(const nlohmann::json& rows, const TuneOptions& tune) {
   const nlohmann::json* stored = nullptr;
   const nlohmann::json* tuned = nullptr;
-  for (const auto& r : summary["evaluation"]["results"]) {
+  for (const auto& r : rows) {
     if (r["label"] == "map stored") stored = &r["at_threshold"];
     if (r["label"] == "tuned") tuned = &r["at_threshold"];
   }
-  if (stored == nullptr || tuned == nullptr) return Status::Ok();
+  if (stored == nullptr || tuned == nullptr) return "";
   auto num = [](const nlohmann::json& m, const char* k) {
     return m.contains(k) && m[k].is_number() ? m[k].get<double>() : map::kNaN;
   };
   const double s_fa = num(*stored, "false_alarm_rate"), t_fa = num(*tuned, "false_alarm_rate");
-  if (t_fa > s_fa && t_fa > tune.max_false_alarm_rate) {
-    return Status::Mismatch(
-        "--write refused, the map is unchanged: on the held-apart walks the tuned parameters "
-        "report " +
-        map::FixedNum(t_fa, 3) + " of the off-route queries against " + map::FixedNum(s_fa, 3) +
-        " with the map's stored ones (limit " + map::Num(tune.max_false_alarm_rate) +
-        "); the tuned parameters are in the --report summary, if given");
-  }
   // Stored parameters that report no in-map place make no wrong report: precision 1.
   const double s_p_raw = num(*stored, "inmap_precision");
   const double s_p = std::isnan(s_p_raw) ? 1.0 : s_p_raw;
   const double t_p = num(*tuned, "inmap_precision");
-  if (tune.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision && t_p < s_p &&
-      t_p < tune.required_precision) {
-    return Status::Mismatch(
-        "--write refused, the map is unchanged: on the held-apart walks the tuned parameters' "
-        "in-map precision is " +
-        map::FixedNum(t_p, 3) + " against " + map::FixedNum(s_p, 3) +
-        " with the map's stored ones (target " + map::Num(tune.required_precision) +
-        "); the tuned parameters are in the --report summary, if given");
+  std::string what;
+  if (t_fa > s_fa && t_fa > tune.max_false_alarm_rate) {
+    what = "parameters report " + map::FixedNum(t_fa, 3) + " of the off-route queries against " +
+           map::FixedNum(s_fa, 3) + " with the map's stored ones (limit " +
+           map::Num(tune.max_false_alarm_rate) + ")";
+  } else if (tune.threshold_objective == ThresholdObjective::kInmapRecallAtPrecision && t_p < s_p &&
+             t_p < tune.required_precision) {
+    what = "parameters' in-map precision is " + map::FixedNum(t_p, 3) + " against " +
+           map::FixedNum(s_p, 3) + " with the map's stored ones (target " +
+           map::Num(tune.required_precision) + ")";
+  } else {
+    return "";
   }
-  return Status::Ok();
+  return "on the held-apart walks the tuned " + what;
 }
 
 // Saved matches belong to the map whose frame ids they were recorded on (an old file without
@@ -219,8 +215,8 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
 
   map::MatcherParams final_params;
   std::string tuned_label = "tuned";
-  // Set when tuning: the tuned parameters' files (parameter file, plots), and the map.
-  std::function<Status()> write_outputs, write_map;
+  std::optional<TuneResult> tuned;  // set when tuning (its outputs are written at the end)
+  nlohmann::json provenance;
   if (options.evaluate_params.empty()) {
     if (!options.load_matches.empty()) {
       MPR_ASSIGN_OR_RETURN(TuningProblem loaded, ReadTuningProblem(options.load_matches));
@@ -261,34 +257,16 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     final_params = result.ToMatcherParams(problem.gnss_radius_m, view->stored_params());
     summary["result"] = TuneResultToJson(result);
     summary["params"] = ParamsJson(final_params);
-    const nlohmann::json provenance = {{"tool", "maptune"},
-                                       {"created_utc", map::UtcNowIso8601()},
-                                       {"map", options.map_path},
-                                       {"training", summary["training"]},
-                                       {"seed", options.tune.genetic.seed},
-                                       {"decision", DecisionRuleName(decision)},
-                                       {"max_false_alarm_rate", options.tune.max_false_alarm_rate},
-                                       {"fitness", result.fitness_metric},
-                                       {"train_f1", result.chosen.f1}};
-    // Written once the held-apart walks are evaluated too: a failure there (a bad list, a
-    // Ctrl-C) leaves every output and the map as they were.
-    write_outputs = [&options, &summary, final_params, provenance,
-                     result = std::move(result)]() -> Status {
-      if (!options.params_out.empty()) {
-        MPR_RETURN_IF_ERROR(WriteMatcherParamsFile(
-            ParamsFileFromMatcherParams(final_params, provenance), options.params_out));
-        summary["outputs"]["params"] = options.params_out;
-      }
-      if (!options.report_dir.empty()) {
-        MPR_RETURN_IF_ERROR(WriteTunePlots(result, options.report_dir));
-        summary["outputs"]["plots"] = {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png",
-                                       "weights.png"};
-      }
-      return Status::Ok();
-    };
-    write_map = [&options, final_params]() {
-      return WriteMatcherParamsIntoMap(options.map_path, final_params);
-    };
+    provenance = {{"tool", "maptune"},
+                  {"created_utc", map::UtcNowIso8601()},
+                  {"map", options.map_path},
+                  {"training", summary["training"]},
+                  {"seed", options.tune.genetic.seed},
+                  {"decision", DecisionRuleName(decision)},
+                  {"max_false_alarm_rate", options.tune.max_false_alarm_rate},
+                  {"fitness", result.fitness_metric},
+                  {"train_f1", result.chosen.f1}};
+    tuned = std::move(result);
   } else {
     MPR_ASSIGN_OR_RETURN(MatcherParamsFile file, ReadMatcherParamsFile(options.evaluate_params));
     MatcherOptions mo = options.matcher;
@@ -382,26 +360,44 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
         {"tolerance_frames", tol},
         {"results", rows}};
   }
-  // The files first, the map last (a failure writing a file leaves the map as it was); and
-  // the map not at all if the held-apart walks show the tuned parameters less safe than the
-  // stored ones.
-  if (write_outputs) MPR_RETURN_IF_ERROR(write_outputs());
-  Status refused = Status::Ok();
-  if (options.write_map && write_map) {
-    refused = HeldApartSafety(summary, options.tune);
-    if (refused.ok()) {
-      summary["outputs"]["map"] = options.map_path;
-    } else {
-      summary["write_refused"] = refused.message();
+  // Written once the held-apart walks are evaluated too (a failure there, a bad list or a
+  // Ctrl-C, leaves every output and the map as they were): the files first, the map last (a
+  // failure writing a file leaves the map as it was), and the map not at all if the held-apart
+  // walks show the tuned parameters less safe than the stored ones.
+  std::string refused;
+  if (tuned) {
+    if (summary.contains("evaluation")) {
+      const std::string why =
+          LessSafeOnHeldApartWalks(summary["evaluation"]["results"], options.tune);
+      summary["evaluation"]["tuned_less_safe"] =
+          why.empty() ? nlohmann::json() : nlohmann::json(why);
+      if (options.write_map && !why.empty()) {
+        refused = "--write refused, the map is unchanged: " + why +
+                  "; the tuned parameters are in the --report summary, if given";
+        summary["write_refused"] = refused;
+      }
     }
+    if (!options.params_out.empty()) {
+      MPR_RETURN_IF_ERROR(WriteMatcherParamsFile(
+          ParamsFileFromMatcherParams(final_params, provenance), options.params_out));
+      summary["outputs"]["params"] = options.params_out;
+    }
+    if (!options.report_dir.empty()) {
+      MPR_RETURN_IF_ERROR(WriteTunePlots(*tuned, options.report_dir));
+      summary["outputs"]["plots"] = {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png",
+                                     "weights.png"};
+    }
+    if (options.write_map && refused.empty()) summary["outputs"]["map"] = options.map_path;
   }
   if (!options.report_dir.empty()) {
     const std::string path = options.report_dir + "/summary.json";
     MPR_RETURN_IF_ERROR(map::WriteFileAtomically(path, summary.dump(2) + "\n"));
     summary["outputs"]["summary"] = path;
   }
-  if (!refused.ok()) return refused;
-  if (options.write_map && write_map) MPR_RETURN_IF_ERROR(write_map());
+  if (!refused.empty()) return Status::Mismatch(refused);
+  if (tuned && options.write_map) {
+    MPR_RETURN_IF_ERROR(WriteMatcherParamsIntoMap(options.map_path, final_params));
+  }
   return summary;
 }
 
