@@ -24,6 +24,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -70,17 +71,22 @@ T Unwrap(mpr::map::Result<T> r) {
 // touch Python objects.
 template <typename F>
 auto WithoutGil(F&& f) -> decltype(f()) {
+  using R = decltype(f());
   PyThreadState* state = PyEval_SaveThread();
   std::exception_ptr error;
-  decltype(f()) result{};
+  std::conditional_t<std::is_void_v<R>, int, R> result{};
   try {
-    result = f();
+    if constexpr (std::is_void_v<R>) {
+      f();
+    } else {
+      result = f();
+    }
   } catch (...) {
     error = std::current_exception();
   }
   PyEval_RestoreThread(state);
   if (error) std::rethrow_exception(error);
-  return result;
+  if constexpr (!std::is_void_v<R>) return result;
 }
 
 std::string TypeName(const py::handle& h) {
@@ -324,17 +330,15 @@ PyMap ReadMap(const py::object& path_arg, py::object channels, bool verify_check
     o.trusted_keys = Unwrap(mpr::map::ReadTrustedKeys(TrustedKeyFiles(trusted_keys)));
   }
   o.verify_checksums = verify_checksums;
-  using Read =
-      std::pair<mpr::map::Result<mpr::map::RouteMap>, mpr::map::Result<std::pair<int, int>>>;
-  auto read = std::make_unique<Read>(Status::Internal("not read"), Status::Internal("not read"));
+  mpr::map::Result<mpr::map::RouteMap> map = Status::Internal("not read");
+  mpr::map::Result<std::pair<int, int>> file_version = Status::Internal("not read");
   WithoutGil([&] {
-    read->first = mpr::map::ReadRouteMap(path, o);
+    map = mpr::map::ReadRouteMap(path, o);
     // The file's own version (the reader brings older content up to date in memory).
-    if (read->first.ok()) read->second = mpr::map::ReadMapSchemaVersion(path);
-    return 0;
+    if (map.ok()) file_version = mpr::map::ReadMapSchemaVersion(path);
   });
-  PyMap p = ToPyMap(Unwrap(std::move(read->first)), path);
-  const std::pair<int, int> version = Unwrap(std::move(read->second));
+  PyMap p = ToPyMap(Unwrap(std::move(map)), path);
+  const std::pair<int, int> version = Unwrap(std::move(file_version));
   p.schema_major = version.first;
   p.schema_minor = version.second;
   return p;
@@ -565,18 +569,12 @@ class PyMatcher {
             "trusted_keys)");
       }
     }
-    auto m =
-        std::make_unique<mpr::map::Result<mpr::match::Matcher>>(Status::Internal("not created"));
+    mpr::map::Result<mpr::match::Matcher> m = Status::Internal("not created");
     WithoutGil([&] {
       auto view = mpr::match::MapView::Open(path, vo);
-      if (!view.ok()) {
-        *m = view.status();
-      } else {
-        *m = mpr::match::Matcher::Create(*view, mo);
-      }
-      return 0;
+      m = view.ok() ? mpr::match::Matcher::Create(*view, mo) : view.status();
     });
-    matcher_ = std::make_shared<mpr::match::Matcher>(Unwrap(std::move(*m)));
+    matcher_ = std::make_shared<mpr::match::Matcher>(Unwrap(std::move(m)));
   }
 
   py::object Push(const py::object& image, const py::object& fix, const py::object& depth,
@@ -591,24 +589,23 @@ class PyMatcher {
     q.fix = FixArg(fix);
     // Files are decoded without the GIL (a large JPEG takes a good part of a second) and
     // outside the matcher's mutex (other threads' pushes go on meanwhile).
-    auto r = std::make_unique<mpr::match::MatchResult>();
+    mpr::match::MatchResult r;
     WithoutGil([&] {
       const Status loaded = LoadPaths(paths);
       if (!loaded.ok()) {
-        r->status = mpr::match::MatchStatus::kError;
-        r->error = loaded;
-        return 0;
+        r.status = mpr::match::MatchStatus::kError;
+        r.error = loaded;
+        return;
       }
       std::lock_guard<std::mutex> lock(mu_);
       if (!matcher_) {
-        r->status = mpr::match::MatchStatus::kError;
-        r->error = Closed();
-        return 0;
+        r.status = mpr::match::MatchStatus::kError;
+        r.error = Closed();
+        return;
       }
-      *r = matcher_->Push(q);
-      return 0;
+      r = matcher_->Push(q);
     });
-    return Finish(*r);
+    return Finish(r);
   }
 
   py::object PushDescriptors(const py::dict& descriptors, const py::object& fix,
@@ -696,26 +693,24 @@ class PyMatcher {
       }
     }
     const mpr::map::GnssFix f = FixArg(fix);
-    auto r = std::make_unique<mpr::match::MatchResult>();
+    mpr::match::MatchResult r;
     WithoutGil([&] {
       std::lock_guard<std::mutex> lock(mu_);
       if (!matcher_) {
-        r->status = mpr::match::MatchStatus::kError;
-        r->error = Closed();
-        return 0;
+        r.status = mpr::match::MatchStatus::kError;
+        r.error = Closed();
+        return;
       }
-      *r = matcher_->PushDescriptors(d, f);
-      return 0;
+      r = matcher_->PushDescriptors(d, f);
     });
-    if (r->status != mpr::match::MatchStatus::kError) r->query_id = id;
-    return Finish(*r);
+    if (r.status != mpr::match::MatchStatus::kError) r.query_id = id;
+    return Finish(r);
   }
 
   void Reset() {
     WithoutGil([&] {  // As for a push: the GIL first, then the mutex.
       std::lock_guard<std::mutex> lock(mu_);
       if (matcher_) matcher_->Reset();
-      return 0;
     });
     Check();
   }
@@ -730,10 +725,7 @@ class PyMatcher {
       std::lock_guard<std::mutex> lock(mu_);
       gone = std::move(matcher_);
     }
-    WithoutGil([&] {
-      gone.reset();
-      return 0;
-    });
+    WithoutGil([&] { gone.reset(); });
   }
 
   std::vector<std::string> Channels() { return Live()->channels(); }
@@ -743,7 +735,6 @@ class PyMatcher {
     WithoutGil([&] {
       std::lock_guard<std::mutex> lock(mu_);  // Another thread's push may be counting.
       if (matcher_) n = matcher_->queries_since_reset();
-      return 0;
     });
     Check();
     return n;
