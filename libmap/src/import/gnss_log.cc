@@ -282,21 +282,13 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
   }
   log->points = std::move(clean);
   log->skipped += dropped + glitches + zeros;
-  if (zeros > 0) {
-    log->details +=
-        (log->details.empty() ? "" : "; ") + std::to_string(zeros) + " point(s) at 0, 0 skipped";
-  }
-  if (dropped > 0) {
-    log->details += (log->details.empty() ? "" : "; ") + std::to_string(dropped) +
-                    " point(s) not later than their predecessor skipped";
-  }
-  if (glitches > 0) {
-    log->details +=
-        (log->details.empty() ? "" : "; ") + std::to_string(glitches) + " glitch point(s) skipped";
-  }
-  if (jumps > 0) {
-    log->details += (log->details.empty() ? "" : "; ") + std::to_string(jumps) +
-                    " jump(s) faster than max_speed_mps kept";
+  // Counts of what was skipped or kept despite the speed limit, "; "-separated.
+  for (const auto& [count, what] : {std::pair{zeros, " point(s) at 0, 0 skipped"},
+                                    {dropped, " point(s) not later than their predecessor skipped"},
+                                    {glitches, " glitch point(s) skipped"},
+                                    {jumps, " jump(s) faster than max_speed_mps kept"}}) {
+    if (count > 0)
+      log->details += (log->details.empty() ? "" : "; ") + std::to_string(count) + what;
   }
   if (log->points.empty()) {
     return Status::InvalidArgument(log->source + ": no usable fix" +
