@@ -77,8 +77,8 @@ AtomicOutput::~AtomicOutput() {
   UnregisterLive(temp_path_);
 }
 
-Status AtomicOutput::Commit() {
-  if (committed_) return Status::Internal("AtomicOutput committed twice: " + final_path_);
+Status AtomicOutput::Flush() {
+  if (flushed_) return Status::Ok();
   int fd = open(temp_path_.c_str(), O_RDONLY);
   if (fd < 0) {
     return Status::IoError("cannot write " + final_path_ + " (opening " + temp_path_ +
@@ -91,6 +91,13 @@ Status AtomicOutput::Commit() {
                            "): " + err);
   }
   close(fd);
+  flushed_ = true;
+  return Status::Ok();
+}
+
+Status AtomicOutput::Commit() {
+  if (committed_) return Status::Internal("AtomicOutput committed twice: " + final_path_);
+  MPR_RETURN_IF_ERROR(Flush());
   // Renaming onto a device, a pipe or a folder would replace it (as root, /dev/null itself).
   struct stat st;
   if (stat(final_path_.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) {
@@ -156,14 +163,7 @@ Status AtomicOutputBatch::Commit() {
                              ": it exists and is not a regular file (a device, pipe or folder), "
                              "which writing it atomically would replace");
     }
-    const int fd = open(out->temp_path().c_str(), O_RDONLY);
-    if (fd < 0 || fsync(fd) != 0) {
-      const std::string err = ErrnoText();
-      if (fd >= 0) close(fd);
-      return Status::IoError("cannot write " + out->final_path() + " (flushing " +
-                             out->temp_path() + "): " + err);
-    }
-    close(fd);
+    MPR_RETURN_IF_ERROR(out->Flush());
   }
   for (const auto& out : outputs_) MPR_RETURN_IF_ERROR(out->Commit());
   committed_ = true;

@@ -28,8 +28,10 @@ class AtomicOutput {
   /// Path to write to (the temporary file).
   const std::string& temp_path() const { return temp_path_; }
   const std::string& final_path() const { return final_path_; }
-  /// fsyncs the temporary file and renames it onto final_path. A final_path that exists and is
-  /// not a regular file (a device such as /dev/null, a pipe, a folder) is refused (IoError):
+  /// fsyncs the temporary file (once: Commit does not repeat it). Error names final_path.
+  Status Flush();
+  /// Flushes (if not yet) and renames the temporary file onto final_path. A final_path that exists
+  /// and is not a regular file (a device such as /dev/null, a pipe, a folder) is refused (IoError):
   /// the rename would replace it.
   Status Commit();
 
@@ -37,6 +39,7 @@ class AtomicOutput {
   std::string final_path_;
   std::string temp_path_;
   bool committed_ = false;
+  bool flushed_ = false;
 };
 
 /// Writes `contents` atomically to `path` (via AtomicOutput).
