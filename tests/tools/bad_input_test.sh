@@ -214,6 +214,17 @@ for tool in mapinfo mapmatch; do
   expect "$tool: vocabulary parent out of range" "vocabulary/node_parent" run "$T/bad/vocab_parent.h5"
   expect "$tool: flipped bit in a descriptor chunk" "channels/ldb/color/data" run "$T/bad/flipped_bit.h5"
 done
+# A map that declares 2^36 frames: an error naming the file, not an exception out of the reader
+# or the matching view. Not under AddressSanitizer, whose allocator ends the process on an
+# allocation it cannot serve instead of letting it fail (its builds set ASAN_OPTIONS).
+if [ -z "${ASAN_OPTIONS:-}" ]; then
+  expect "mapinfo: map declaring 2^36 frames" "huge_frames.h5: out of memory reading the map" \
+    "$MP" --validate "$T/bad/huge_frames.h5"
+  expect "mapmatch: map declaring 2^36 frames" "huge_frames.h5: out of memory reading the map" \
+    "$MM" --map "$T/bad/huge_frames.h5" --query "$T/good.txt" -q
+else
+  echo "skip [map declaring 2^36 frames]: not under AddressSanitizer (it aborts a failed allocation)"
+fi
 expect "mapmatch: descriptor params disagree with stored dimension" "gist/color.*dimension|dimension.*gist/color" \
   "$MM" --map "$T/bad/dimension_params.h5" --query "$T/good.txt" -q
 # A zero-frame map is valid by the schema (N = 0, S = 0): mapinfo describes it, mapmatch refuses.

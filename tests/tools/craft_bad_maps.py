@@ -18,6 +18,10 @@ exactly one invariant the reader or the matcher relies on:
   vocab_parent.h5       /vocabulary/node_parent[1] = 999999
   flipped_bit.h5        one bit flipped inside a chunk of /channels/ldb/color/data (raw bytes)
   zero_frames.h5        a map with no frames, no segments and empty channels (valid by schema)
+  huge_frames.h5        /frames/count = 2**36 with every /frames dataset that long, chunked and
+                        never written (fill values; lat/lon NaN, so the first blocks are valid
+                        unpositioned frames): a 3 MB file that declares far more frames than any
+                        process can hold
 
 Prints one line per file written. Datasets are rewritten in place (same dtype and shape), so
 chunking, filters and checksums of the other objects stay as the writer made them.
@@ -143,6 +147,20 @@ def main():
         f.attrs.modify("utm_zone", np.asarray(0, dtype=f.attrs["utm_zone"].dtype))
         if "calibration" in f:  # its pseudo-queries are frames: none are left
             del f["calibration"]
+    written.append(p)
+
+    p = copy(good, outdir, "huge_frames.h5")
+    with h5py.File(p, "r+") as f:
+        n = 2 ** 36
+        g = f["frames"]
+        for name in list(g.keys()):
+            d = g[name]
+            dtype, rest = d.dtype, d.shape[1:]
+            del g[name]
+            g.create_dataset(name, shape=(n,) + rest, dtype=dtype, chunks=(1024,) + rest,
+                             fillvalue=np.nan if dtype.kind == "f" else None)
+        g.attrs.modify("count", np.asarray(n, dtype=g.attrs["count"].dtype))
+        f["segments/frame_count"][0] = n
     written.append(p)
 
     for p in written:

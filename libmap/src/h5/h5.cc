@@ -253,6 +253,19 @@ Status CheckNoNul(const std::string& value, const std::string& where) {
   return Status::Ok();
 }
 
+// The product of dims[from..] into *product, false when it exceeds `limit` (checked factor by
+// factor, so a shape whose product wraps around 2^64 cannot pass for a small one).
+bool BoundedProduct(const std::vector<uint64_t>& dims, size_t from, uint64_t limit,
+                    uint64_t* product) {
+  uint64_t p = 1;
+  for (size_t i = from; i < dims.size(); ++i) {
+    if (dims[i] != 0 && p > limit / dims[i]) return false;
+    p *= dims[i];
+  }
+  *product = p;
+  return true;
+}
+
 std::vector<uint64_t> SpaceDims(hid_t space) {
   const int rank = H5Sget_simple_extent_ndims(space);
   std::vector<uint64_t> dims;
@@ -943,11 +956,11 @@ Status Group::ReadArrayImpl(const std::string& name, std::vector<T>* out,
   const Handle& dset = opened.dset;
   const Handle& space = opened.space;
   std::vector<uint64_t> shape = SpaceDims(space.id());
-  uint64_t count = 1;
-  for (uint64_t d : shape) count *= d;
   // Guard against absurd sizes from corrupt metadata before allocating.
-  if (count > (uint64_t{1} << 40) / sizeof(T)) {
-    return Status::Corrupt(where + ": dataset claims " + std::to_string(count) + " elements");
+  uint64_t count = 0;
+  if (!BoundedProduct(shape, 0, (uint64_t{1} << 40) / sizeof(T), &count)) {
+    return Status::Corrupt(where + ": dataset claims more than " +
+                           std::to_string((uint64_t{1} << 40) / sizeof(T)) + " elements");
   }
   out->assign(static_cast<size_t>(count), T{});
   if (count > 0) {
@@ -992,11 +1005,12 @@ Status Group::ReadRowsImpl(const std::string& name, uint64_t first_row, uint64_t
                            std::to_string(count) + " are outside its " +
                            std::to_string(shape.empty() ? 0 : shape[0]) + " rows");
   }
-  uint64_t row_elems = 1;
-  for (size_t i = 1; i < shape.size(); ++i) row_elems *= shape[i];
-  if (count > 0 && row_elems > (uint64_t{1} << 40) / sizeof(T) / count) {
-    return Status::Corrupt(where + ": dataset claims " + std::to_string(row_elems) +
-                           " elements per row");
+  uint64_t row_elems = 0;
+  if (!BoundedProduct(shape, 1, (uint64_t{1} << 40) / sizeof(T), &row_elems) ||
+      (count > 0 && row_elems > (uint64_t{1} << 40) / sizeof(T) / count)) {
+    return Status::Corrupt(where + ": dataset claims more than " +
+                           std::to_string((uint64_t{1} << 40) / sizeof(T)) + " elements in " +
+                           std::to_string(count) + " rows");
   }
   out->assign(static_cast<size_t>(count * row_elems), T{});
   if (count > 0 && row_elems > 0) {

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <new>
 #include <set>
 #include <utility>
 
@@ -54,6 +55,13 @@ Status CheckShape(const h5::Group& g, const std::string& name, h5::DType dtype,
 
 Result<std::vector<std::string>> ReadStringsExact(const h5::Group& g, const std::string& name,
                                                   uint64_t n) {
+  // The shape first: a dataset that claims far more strings than expected is refused before
+  // any buffer is sized by it.
+  MPR_ASSIGN_OR_RETURN(h5::DatasetInfo info, g.DatasetInfoOf(name));
+  if (info.dims.size() != 1 || info.dims[0] != n) {
+    return Status::Corrupt(g.Where(name) + ": shape " + DimsText(info.dims) + ", expected [" +
+                           std::to_string(n) + "]");
+  }
   MPR_ASSIGN_OR_RETURN(std::vector<std::string> v, g.ReadStrings(name));
   if (v.size() != n) {
     return Status::Corrupt(g.Where(name) + ": " + std::to_string(v.size()) + " strings, expected " +
@@ -753,7 +761,17 @@ Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& option
   MPR_ASSIGN_OR_RETURN(
       internal::OpenedMap opened,
       internal::OpenMapForReading(path, format::kMapFormat, options.verify_checksums));
-  return DecodeMap(opened.file.Root(), options);
+  // Sizes come from the file: one that declares more than this process can hold (a corrupt
+  // or crafted extent) is an error value naming the file, never an exception out of the reader.
+  try {
+    return DecodeMap(opened.file.Root(), options);
+  } catch (const std::bad_alloc&) {
+    return Status::Corrupt(path +
+                           ": out of memory reading the map (its declared sizes exceed "
+                           "what this process can hold)");
+  } catch (const std::exception& e) {
+    return Status::Internal(path + ": unexpected exception reading the map: " + e.what());
+  }
 }
 
 Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {

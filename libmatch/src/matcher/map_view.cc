@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <new>
 #include <utility>
 
 #include "mpr/map/core/channel_storage.h"
@@ -312,8 +313,43 @@ Result<BestMatch> ChannelView::FindBestApprox(const Descriptor& query, int ef, H
 // ---------------------------------------------------------------------------------------------
 // MapView
 
+namespace {
+
+// Runs a view constructor, turning an exception (an allocation the map's sizes ask for that
+// this process cannot hold; anything unexpected) into an error value naming the map: the
+// on-device API never throws.
+template <typename Fn>
+Result<std::shared_ptr<const MapView>> NoThrow(const std::string& source, Fn&& fn) {
+  try {
+    return fn();
+  } catch (const std::bad_alloc&) {
+    return Status::Corrupt(source +
+                           ": out of memory building the matching view (the map's "
+                           "declared sizes exceed what this process can hold)");
+  } catch (const std::exception& e) {
+    return Status::Internal(source +
+                            ": unexpected exception building the matching view: " + e.what());
+  } catch (...) {
+    return Status::Internal(source + ": unexpected exception building the matching view");
+  }
+}
+
+}  // namespace
+
 Result<std::shared_ptr<const MapView>> MapView::Open(const std::string& path,
                                                      const MapViewOptions& options) {
+  return NoThrow(path, [&] { return OpenUnguarded(path, options); });
+}
+
+Result<std::shared_ptr<const MapView>> MapView::FromRouteMap(map::RouteMap route_map,
+                                                             const MapViewOptions& options,
+                                                             const std::string& source) {
+  return NoThrow(source.empty() ? "in-memory map" : source,
+                 [&] { return FromRouteMapUnguarded(std::move(route_map), options, source); });
+}
+
+Result<std::shared_ptr<const MapView>> MapView::OpenUnguarded(const std::string& path,
+                                                              const MapViewOptions& options) {
   MPR_RETURN_IF_ERROR(options.Validate());
   map::ReadOptions read;
   for (const std::string& c : options.channels) read.channels.push_back(*CanonicalChannelName(c));
@@ -373,9 +409,9 @@ int64_t MapView::frame_table_bytes() const {
       segment_.capacity() * sizeof(int32_t));
 }
 
-Result<std::shared_ptr<const MapView>> MapView::FromRouteMap(map::RouteMap route_map,
-                                                             const MapViewOptions& options,
-                                                             const std::string& source) {
+Result<std::shared_ptr<const MapView>> MapView::FromRouteMapUnguarded(map::RouteMap route_map,
+                                                                      const MapViewOptions& options,
+                                                                      const std::string& source) {
   MPR_RETURN_IF_ERROR(options.Validate());
   auto view = std::unique_ptr<MapView>(new MapView());
   view->source_ = source.empty() ? "in-memory map" : source;

@@ -11,6 +11,9 @@
 // up or add its per-radius table, never while building one), the rest of the view is never
 // written after creation.
 // Nothing refers back to the file after loading.
+// Errors: Open and FromRouteMap never throw. A map whose sizes ask for more memory than the
+// process can hold (a corrupt or crafted extent) is an error value naming the map, as is any
+// unexpected exception while the view is built.
 #pragma once
 
 #include <cmath>
@@ -253,6 +256,12 @@ class MapView {
 
  private:
   MapView() = default;
+  // Open and FromRouteMap without their exception boundary.
+  static Result<std::shared_ptr<const MapView>> OpenUnguarded(const std::string& path,
+                                                              const MapViewOptions& options);
+  static Result<std::shared_ptr<const MapView>> FromRouteMapUnguarded(map::RouteMap map,
+                                                                      const MapViewOptions& options,
+                                                                      const std::string& source);
   static Result<std::shared_ptr<const MapView>> Finish(std::unique_ptr<MapView> view,
                                                        const MapViewOptions& options);
 
