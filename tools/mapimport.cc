@@ -60,8 +60,10 @@ int main(int argc, char** argv) {
                  "UTC time of the first frame, ISO 8601 (default: the MP4/MOV creation time)")
       ->needs(video);
   auto* time_offset = app.add_option("--time-offset-s", job.video.time_offset_s,
-                                     "Seconds added to every frame / photo capture time "
-                                     "(camera clock correction)");
+                                     "Seconds added to the camera clock's times: every "
+                                     "video frame's, and a photo's EXIF DateTimeOriginal (with "
+                                     "or without an offset tag; a GPS time stamp is satellite "
+                                     "time and is not shifted)");
   auto* every_s = app.add_option("--every-s", job.video.every_s,
                                  "Keep one frame per this many seconds of video")
                       ->check(mpr::tools::FinitePositive())
@@ -218,6 +220,7 @@ int main(int argc, char** argv) {
       job.images.gnss_log = job.video.gnss_log;
       job.images.log = job.video.log;
       job.images.interpolation = job.video.interpolation;
+      job.images.time_offset_s = job.video.time_offset_s;  // the photos' camera clock
       job.video = mpr::map::VideoImportOptions();
     }
     if (time_offset->count() > 0) {
@@ -225,7 +228,7 @@ int main(int argc, char** argv) {
         return mpr::tools::Fail(
             "--time-offset-s goes with --video, --gnss-log or --gnss-from-exif");
       }
-      job.images.time_offset_s = job.video.time_offset_s;
+      if (job.images.gnss_from_exif) job.images.time_offset_s = job.video.time_offset_s;
     }
     if (job.images.gnss_from_exif && !job.images.gnss_csv.empty()) {
       return mpr::tools::Fail("--gnss-from-exif and --gnss are alternatives: give one");

@@ -8,7 +8,9 @@ function(mpr_tool_test name script)
   set_tests_properties(tool:${name} PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77
     ENVIRONMENT "MPR_DATASETS_DIR_DEFAULT=${MPR_DATASETS_DIR};MPR_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endfunction()
-mpr_tool_test(mapimport mapimport_test.sh)
+# Photos with EXIF capture times: a test helper tags copies of real frames (libexiv2).
+mpr_add_executable(NAME tag_test_photo SOURCES tag_test_photo.cc DEPS CLI11::CLI11 exiv2lib)
+mpr_tool_test(mapimport mapimport_test.sh $<TARGET_FILE:tag_test_photo>)
 mpr_tool_test(mapmerge mapmerge_test.sh $<TARGET_FILE:make_ops_test_map>)
 mpr_tool_test(maptrim maptrim_test.sh $<TARGET_FILE:make_ops_test_map>)
 mpr_tool_test(mapinfo mapinfo_test.sh $<TARGET_FILE:make_test_map>)

@@ -84,6 +84,48 @@ expect_fail 1 "longer than track" "$MAPIMPORT" --images "$DATA/gardens_point/day
 expect_fail 1 "no GNSS fix" "$MAPIMPORT" --images "$DATA/gardens_point/day_left.txt" \
   --gnss-noise-m 3 -o "$TMP/x.csv"
 
+# Photos whose EXIF times are the camera's clock on UTC+2 without a time zone tag, matched to a
+# real GNSS log (fenix 2 run, UTC): --time-offset-s -7200 puts them on the log. A fourth photo
+# carries a GPS time stamp (satellite time), which the offset must not shift. DERIVED tags on
+# real Gardens Point frames (tag_test_photo).
+TAG="$2"
+mkdir -p "$TMP/exif"
+for k in 0 1 2 3; do
+  src="$DATA/gardens_point/day_left/Image00$k.jpg"
+  case $k in
+    0) "$TAG" "$src" "$TMP/exif/p0.jpg" --original "2015:08:15 16:46:49" ;;
+    1) "$TAG" "$src" "$TMP/exif/p1.jpg" --original "2015:08:15 16:46:51" ;;
+    2) "$TAG" "$src" "$TMP/exif/p2.jpg" --original "2015:08:15 16:46:52" ;;
+    3) "$TAG" "$src" "$TMP/exif/p3.jpg" --original "2015:08:15 16:46:50" \
+         --gps-utc "2015:08:15 14:46:50" ;;
+  esac
+done
+"$MAPIMPORT" --images "$TMP/exif" --gnss-log "$TRACK" --time-offset-s -7200 \
+  -o "$TMP/exif.csv" >"$TMP/exif_out" 2>&1 || { cat "$TMP/exif_out" >&2; fail "exif import"; }
+grep -q "3 photo(s) timed by the camera clock without a time zone.*time offset (-7200 s)" \
+  "$TMP/exif_out" || { cat "$TMP/exif_out" >&2; fail "no warning about the camera clock"; }
+grep -q "mixed capture times: 1 photo(s) by their GPS time stamp" "$TMP/exif_out" ||
+  { cat "$TMP/exif_out" >&2; fail "no warning about mixed time sources"; }
+"$PY" - "$TMP/exif.csv" "$TRACK" <<'PY'
+import csv, sys
+rows = list(csv.DictReader(l for l in open(sys.argv[1]) if not l.startswith("#")))
+track = {float(r["utc_unix_s"]): r for r in csv.DictReader(open(sys.argv[2]))}
+ids = [r["frame_id"].split("/")[-1] for r in rows]
+assert ids == ["p0.jpg", "p3.jpg", "p1.jpg", "p2.jpg"], ids
+for r, t in zip(rows, [1439650009, 1439650010, 1439650011, 1439650012]):
+    assert abs(float(r["timestamp_s"]) - t) < 1e-6, (r["frame_id"], r["timestamp_s"], t)
+    assert r["lat_deg"] not in ("", "nan"), r
+    if float(t) in track:  # on a log sample: the fix is that sample's
+        assert abs(float(r["lat_deg"]) - float(track[float(t)]["lat"])) < 1e-7, r
+PY
+# Without the offset the camera-clock photos lie two hours after the log: only the GPS-stamped
+# one gets a fix.
+"$MAPIMPORT" --images "$TMP/exif" --gnss-log "$TRACK" -o "$TMP/exif0.csv" >"$TMP/exif_out" 2>&1
+grep -q "set a time offset if the camera was not on UTC" "$TMP/exif_out" ||
+  { cat "$TMP/exif_out" >&2; fail "no hint about the time offset"; }
+[[ $(grep -v '^#' "$TMP/exif0.csv" | awk -F, 'NR > 1 && $4 != "" && $4 != "nan"' | wc -l) -eq 1 ]] ||
+  { cat "$TMP/exif0.csv" >&2; fail "without the offset, only the GPS-stamped photo has a fix"; }
+
 # OpenMPR layout built from the real 7-Scenes RGB-D files (the JPEG color is copied under a .png
 # name, which OpenCV reads by content; infrared is a copy of the color image, since the fixture
 # has none: this checks the layout, not the modality).

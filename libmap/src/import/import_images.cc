@@ -10,6 +10,7 @@
 #include "csv.h"
 #include "import_common.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/exif.h"
 
 namespace fs = std::filesystem;
@@ -153,12 +154,21 @@ Status ApplyExif(const ImageImportOptions& options, const std::vector<std::strin
     for (const std::string& w : log.warnings) t->warnings.push_back(w);
   }
   std::vector<size_t> untimed;
+  int64_t by_gps = 0, by_clock = 0, by_clock_without_zone = 0;
   for (size_t k = 0; k < t->frames.size(); ++k) {
     TraversalFrame& f = t->frames[k];
     Result<PhotoGeotag> g = ReadPhotoGeotag(f.color_path);
     if (!g.ok()) return g.status().WithContext(where[k]);
-    f.timestamp_s =
-        std::isfinite(g->capture_utc_s) ? g->capture_utc_s + options.time_offset_s : kNaN;
+    // The offset corrects the camera's clock; a GPS time stamp is satellite time already.
+    const bool gps_time = g->time_source == "gps";
+    if (std::isfinite(g->capture_utc_s)) {
+      by_gps += gps_time ? 1 : 0;
+      by_clock += gps_time ? 0 : 1;
+      by_clock_without_zone += g->time_source == "original+offset" || gps_time ? 0 : 1;
+    }
+    f.timestamp_s = std::isfinite(g->capture_utc_s)
+                        ? g->capture_utc_s + (gps_time ? 0.0 : options.time_offset_s)
+                        : kNaN;
     if (!std::isfinite(f.timestamp_s)) untimed.push_back(k);
     if (options.gnss_from_exif) {
       f.fix = g->fix;
@@ -174,6 +184,19 @@ Status ApplyExif(const ImageImportOptions& options, const std::vector<std::strin
   if (untimed.size() > 5) {
     t->warnings.push_back(std::to_string(untimed.size() - 5) +
                           " more photos without an EXIF capture time");
+  }
+  if (by_clock_without_zone > 0) {
+    t->warnings.push_back(
+        std::to_string(by_clock_without_zone) +
+        " photo(s) timed by the camera clock without a time zone (EXIF DateTimeOriginal, no "
+        "OffsetTimeOriginal), taken as UTC" +
+        (options.time_offset_s != 0.0 ? " + the time offset (" + Num(options.time_offset_s) + " s)"
+                                      : "; set a time offset if the camera was not on UTC"));
+  }
+  if (by_gps > 0 && by_clock > 0) {
+    t->warnings.push_back("mixed capture times: " + std::to_string(by_gps) +
+                          " photo(s) by their GPS time stamp (not shifted by the time offset), " +
+                          std::to_string(by_clock) + " by the camera clock");
   }
   std::stable_sort(
       t->frames.begin(), t->frames.end(), [](const TraversalFrame& a, const TraversalFrame& b) {

@@ -214,3 +214,65 @@ TEST_CASE("geotagged photos: ordered by capture time, from EXIF or matched to a 
   o.gnss_csv = "x.csv";
   CHECK_FALSE(o.Validate().ok());
 }
+
+TEST_CASE("the time offset corrects the camera clock, never a GPS time stamp", "[exif][dataset]") {
+  if (!HaveDataset("gardens_point/day_left.txt")) return;
+  TempDir dir;
+  // True capture times 12:00:00, 12:00:01, 12:00:02 UTC (2020-06-01). a: GPS time stamp (and a
+  // camera clock two hours ahead); b: camera clock on UTC+2 without a zone tag; c: camera
+  // clock tagged +02:00 but running 30 s late. Offset -7200: a stays, b is put right, c ends
+  // 7200 s early (the offset is the caller's statement about this camera's clock).
+  const char* names[3] = {"a.jpg", "b.jpg", "c.jpg"};
+  for (int k = 0; k < 3; ++k) {
+    fs::copy_file(DatasetPath("gardens_point/day_left/Image00" + std::to_string(k) + ".jpg"),
+                  dir.File(names[k]));
+  }
+  Tag a;
+  a.lat = -27.47;
+  a.lon = 153.03;
+  a.gps_date = "2020:06:01";
+  a.gps_time = "12/1 0/1 0/1";
+  a.original = "2020:06:01 14:00:00";
+  WriteTag(dir.File("a.jpg"), a);
+  Tag b;
+  b.gps = false;
+  b.original = "2020:06:01 14:00:01";
+  WriteTag(dir.File("b.jpg"), b);
+  Tag c;
+  c.gps = false;
+  c.original = "2020:06:01 13:59:32";
+  c.offset = "+02:00";
+  WriteTag(dir.File("c.jpg"), c);
+  WriteText(dir.File("list.txt"), "a.jpg\nb.jpg\nc.jpg\n");
+
+  ImageImportOptions o;
+  o.images = dir.File("list.txt");
+  o.gnss_from_exif = true;
+  o.time_offset_s = -7200;
+  Result<Traversal> t = ImportImages(o);
+  REQUIRE(t.ok());
+  REQUIRE(t->frames.size() == 3);
+  const double noon = 1590969600.0 + 12 * 3600;  // 2020-06-01T12:00:00Z
+  CHECK(t->frames[0].id == "c.jpg");
+  CHECK(t->frames[0].timestamp_s == Approx(noon - 28 - 7200).margin(1e-6));
+  CHECK(t->frames[1].id == "a.jpg");
+  CHECK(t->frames[1].timestamp_s == Approx(noon).margin(1e-6));
+  CHECK(t->frames[2].id == "b.jpg");
+  CHECK(t->frames[2].timestamp_s == Approx(noon + 1).margin(1e-6));
+  std::string warnings;
+  for (const std::string& w : t->warnings) warnings += w + "\n";
+  INFO(warnings);
+  CHECK(warnings.find("1 photo(s) timed by the camera clock without a time zone") !=
+        std::string::npos);
+  CHECK(warnings.find("mixed capture times: 1 photo(s) by their GPS time stamp") !=
+        std::string::npos);
+  CHECK(warnings.find("2 by the camera clock") != std::string::npos);
+
+  // Every photo tagged by GPS time: no warning, and the offset changes nothing.
+  WriteText(dir.File("list_a.txt"), "a.jpg\n");
+  o.images = dir.File("list_a.txt");
+  t = ImportImages(o);
+  REQUIRE(t.ok());
+  CHECK(t->frames[0].timestamp_s == Approx(noon).margin(1e-6));
+  CHECK(t->warnings.empty());
+}

@@ -96,8 +96,12 @@ struct ImageImportOptions {
   std::string gnss_log;
   GnssLogOptions log;                     ///< How to read gnss_log.
   FixInterpolationOptions interpolation;  ///< Gap limit for gnss_log.
-  /// Seconds added to EXIF capture times, finite (e.g. -7200 for a camera clock on UTC+2
-  /// without an EXIF offset tag).
+  /// Seconds added to the capture times that come from the camera's clock (EXIF
+  /// DateTimeOriginal, with or without OffsetTimeOriginal), finite: e.g. -7200 for a camera on
+  /// UTC+2 without an offset tag, or a clock found to run 40 s late. A GPS time stamp
+  /// (GPSDateStamp + GPSTimeStamp) is satellite time and is not shifted. The traversal's
+  /// warnings count photos timed by a clock without a time zone (taken as UTC) and a set that
+  /// mixes GPS and camera-clock times.
   double time_offset_s = 0.0;
 
   /// With gnss_from_exif or gnss_log, frames are ordered by capture time (stable; photos
