@@ -4,7 +4,7 @@ mpr_test(mpr_match_descriptors_tests
                  descriptors/parallel_test.cc descriptors/orb_bow_test.cc
                  descriptors/vocabulary_test.cc descriptors/bow_index_test.cc
                  descriptors/json_params_test.cc
-         DEPS mpr_match_descriptors opencv_imgcodecs)
+         DEPS mpr_match_descriptors opencv_imgcodecs exiv2lib)
 # The CNN tests generate models with /usr/bin/python3 + onnx (cnn/make_tiny_cnn.py, and the
 # converter and numpy reference in libmatch/src/cnn/networks/).
 mpr_test(mpr_match_cnn_tests SOURCES cnn/cnn_test.cc cnn/cnn_network_test.cc DEPS mpr_match_cnn opencv_imgproc)

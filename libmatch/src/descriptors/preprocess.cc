@@ -31,10 +31,15 @@ Result<cv::Mat> LoadImage(const std::string& path, Modality modality) {
   if (!bytes.ok()) return bytes.status();
   MPR_RETURN_IF_ERROR(map::CheckImageBytes(path, bytes->data(), bytes->size()));
   cv::Mat raw;
+  // Color and infrared photos are turned upright by their EXIF Orientation tag, as every viewer
+  // shows them (a phone held in portrait writes landscape pixels and Orientation 6): any flags
+  // but IMREAD_UNCHANGED make OpenCV apply it, and these keep the bit depth and the channels
+  // for the checks below. Depth is decoded exactly as stored.
+  const int flags = modality == Modality::kDepth ? cv::IMREAD_UNCHANGED
+                                                 : cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR;
   try {
     if (!bytes->empty()) {
-      raw = cv::imdecode(cv::Mat(1, static_cast<int>(bytes->size()), CV_8U, bytes->data()),
-                         cv::IMREAD_UNCHANGED);
+      raw = cv::imdecode(cv::Mat(1, static_cast<int>(bytes->size()), CV_8U, bytes->data()), flags);
     }
   } catch (const cv::Exception& e) {
     return Status::IoError(path + ": cannot decode image: " + e.what());

@@ -9,6 +9,7 @@
 #include <set>
 #include <thread>
 
+#include <exiv2/exiv2.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -296,6 +297,40 @@ TEST_CASE("LoadImage gives the documented types and names the file on errors", "
   REQUIRE_FALSE(bad16.ok());
   CHECK_THAT(bad16.status().message(), Catch::Contains("c16.png"));
   CHECK_THAT(bad16.status().message(), Catch::Contains("8-bit"));
+}
+
+TEST_CASE("LoadImage turns a photo upright by its EXIF Orientation, depth as stored",
+          "[preprocess]") {
+  if (!mpr::test::HaveDataset("gardens_point/day_left/Image000.jpg")) return;
+  mpr::test::TempDir dir;
+  const cv::Mat upright =
+      cv::imread(mpr::test::DatasetPath("gardens_point/day_left/Image000.jpg"), cv::IMREAD_COLOR);
+  REQUIRE(!upright.empty());
+  REQUIRE(upright.cols != upright.rows);
+  // A phone held in portrait: pixels stored turned a quarter counter-clockwise, Orientation 6
+  // ("turn 90 degrees clockwise to show").
+  cv::Mat stored;
+  cv::rotate(upright, stored, cv::ROTATE_90_COUNTERCLOCKWISE);
+  const std::vector<int> q100 = {cv::IMWRITE_JPEG_QUALITY, 100};
+  REQUIRE(cv::imwrite(dir.File("upright.jpg"), upright, q100));
+  REQUIRE(cv::imwrite(dir.File("turned.jpg"), stored, q100));
+  {
+    Exiv2::Image::AutoPtr img = Exiv2::ImageFactory::open(dir.File("turned.jpg"));
+    img->readMetadata();
+    img->exifData()["Exif.Image.Orientation"] = uint16_t{6};
+    img->writeMetadata();
+  }
+  auto a = LoadImage(dir.File("upright.jpg"), Modality::kColor);
+  auto b = LoadImage(dir.File("turned.jpg"), Modality::kColor);
+  REQUIRE(a.ok());
+  REQUIRE(b.ok());
+  REQUIRE(b->size() == a->size());
+  cv::Mat diff;
+  cv::absdiff(*a, *b, diff);
+  CHECK(cv::mean(diff)[0] < 2.0);  // the same picture, up to JPEG re-encoding
+  auto ir = LoadImage(dir.File("turned.jpg"), Modality::kInfrared);
+  REQUIRE(ir.ok());
+  CHECK(ir->size() == a->size());
 }
 
 TEST_CASE("LoadImage refuses every truncation of a JPEG, baseline and progressive",

@@ -15,7 +15,8 @@
 
 namespace mpr::match {
 
-/// Loads an image file for a modality (cv::IMREAD_UNCHANGED, then):
+/// Loads an image file for a modality (color and infrared turned upright by their EXIF
+/// Orientation tag, as viewers show them; depth exactly as stored), then:
 /// - color: CV_8UC3 BGR. Grey files are expanded to three equal channels, BGRA drops alpha;
 ///   16-bit color is an error naming the file.
 /// - infrared: CV_8UC1. Color IR files are converted to grey (BGR -> Y of ITU-R BT.601, as
