@@ -43,9 +43,13 @@ bool IsAbsoluteSourcePath(const std::string& path) {
 }
 
 size_t FrameIdPathStart(const std::string& id) {
-  if (IsAbsoluteSourcePath(id)) return 0;
-  for (size_t p = id.find('/'); p != std::string::npos; p = id.find('/', p + 1)) {
-    if (IsAbsoluteSourcePath(id.substr(p + 1))) return p + 1;
+  // Candidates: the start, and just after each '/' or ':' (a segment prefix "seg/", a merge
+  // prefix "stem:"). Just after a ':', a letter and ':' are one more merge prefix, not a drive
+  // ("a:b:/x" is the prefix "a:b:" and the path "/x").
+  for (size_t p = 0; p < id.size(); ++p) {
+    if (p > 0 && id[p - 1] != '/' && id[p - 1] != ':') continue;
+    if (p > 0 && id[p - 1] == ':' && p + 1 < id.size() && id[p + 1] == ':') continue;
+    if (IsAbsoluteSourcePath(id.substr(p))) return p;
   }
   return std::string::npos;
 }

@@ -218,6 +218,23 @@ TEST_CASE("StripSourcePaths makes frame ids that hold survey paths relative, kee
   CHECK(mpr::map::FrameIdPathStart("walk1//home/s/a.png") == 6);
   CHECK(mpr::map::FrameIdPathStart("walk1/left/a.png") == std::string::npos);
   CHECK(mpr::map::FrameIdPathStart("f0") == std::string::npos);
+  // Behind a merge prefix (mapmerge --prefix-ids: "<file stem>:"), also twice merged; after a
+  // ':' a letter and ':' are one more prefix, not a drive.
+  CHECK(mpr::map::FrameIdPathStart("gp40:/work/gp/day_left/Image000.jpg") == 5);
+  CHECK(mpr::map::FrameIdPathStart("a:b:/x/0.png") == 4);
+  CHECK(mpr::map::FrameIdPathStart("walk:C:\\survey\\0.png") == 7);
+  CHECK(mpr::map::FrameIdPathStart("walk/C:/survey/0.png") == 5);
+  CHECK(mpr::map::FrameIdPathStart("C:/survey/0.png") == 0);
+  CHECK(mpr::map::FrameIdPathStart("gp40:Image000.jpg") == std::string::npos);
+  {
+    mpr::map::RouteMap p = MapOfIds(
+        {"gp40:/work/gp/left/0.png", "gp40:/work/gp/left/1.png", "eq30:/work/gp/left/0.png"},
+        {{"gp40", 2}, {"eq30", 1}});
+    CHECK(mpr::map::StripSourcePaths(&p).frame_ids == 3);
+    CHECK(p.frames[0].id == "gp40:0.png");
+    CHECK(p.frames[1].id == "gp40:1.png");
+    CHECK(p.frames[2].id == "eq30:0.png");
+  }
   // Two segments (ids behind a segment prefix, as mapbuild gives an absolute image list), one
   // frame with an id of its own.
   mpr::map::RouteMap m = MapOfIds({"walk1//home/s/w1/img/0.png", "walk1//home/s/w1/img/1.png",

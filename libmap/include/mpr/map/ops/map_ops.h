@@ -289,7 +289,8 @@ struct StripSummary {
 /// folders); segment sources, provenance input paths and, in provenance configs and skipped
 /// frame notes, every absolute path and every string equal to a segment source or input path
 /// become their file name. A frame id that holds such a path (an image list of absolute paths
-/// gives ids like "/home/s/walk1/img/0001.png", or "walk1//home/..." behind a segment prefix;
+/// gives ids like "/home/s/walk1/img/0001.png", or "walk1//home/..." behind a segment prefix,
+/// "walk1:/home/..." behind a merge prefix;
 /// FrameIdPathStart) keeps its prefix and loses the folder its segment's such ids share, as the
 /// image names do; where that makes an id without a prefix coincide with another id, all such
 /// ids of its segment are prefixed with the segment's name ("walk2/0001.png"); an id that still
@@ -301,8 +302,9 @@ struct StripSummary {
 StripSummary StripSourcePaths(RouteMap* map);
 
 /// Where a path of the survey machine starts in frame id `id`: 0 if the id is one
-/// (IsAbsoluteSourcePath), p + 1 if it follows a prefix ending in '/' at p ("seg//home/s/x.png"
-/// -> 4), npos if it holds none.
+/// (IsAbsoluteSourcePath), p + 1 if it follows a prefix ending in '/' or ':' at p
+/// ("seg//home/s/x.png" -> 4, mapmerge --prefix-ids' "walk1:/home/s/x.png" -> 6; after a ':',
+/// "b:" is one more merge prefix, not a drive), npos if it holds none.
 size_t FrameIdPathStart(const std::string& id);
 
 /// True if `path` looks like a path of the machine that made the map (starts with '/' or '~',
