@@ -100,6 +100,27 @@ fi
 leftover=$(find "$T/int" -name '*.tmp-*' | wc -l)
 [ "$leftover" -eq 0 ] || fail "temporary files left after SIGINT: $(ls -a "$T/int")"
 
+# A traversal with depth for all frames but one (real 7-Scenes RGB-D frames): the default
+# channels leave depth out and say so; asking for a depth channel names the frame.
+S="$DATA/sevenscenes_stairs_mini/seq-01"
+need_dataset "$S"
+{
+  echo "frame_id,timestamp_s,color,depth"
+  for k in 0 1 2; do
+    d="$S/frame-00000$k.depth.png"
+    [ "$k" = 1 ] && d=""
+    echo "f$k,$k,$S/frame-00000$k.color.jpg,$d"
+  done
+} > "$T/rgbd_gap.csv"
+"$BIN/mapbuild" --traversal "$T/rgbd_gap.csv" -o "$T/rgbd_gap.h5" --image-size 64x48 \
+  --vocab-branching 4 --vocab-depth 2 2>"$T/rgbd_err" >/dev/null ||
+  { cat "$T/rgbd_err" >&2; fail "default build of a traversal with a depth gap"; }
+grep -q 'no depth channels: 2 frames have depth images but not all (.*frame 1 (.f1.) has none)' \
+  "$T/rgbd_err" ||
+  { cat "$T/rgbd_err" >&2; fail "no warning about the frames without depth"; }
+expect_fail 1 'gist/depth needs depth images but traversal .* has none for 1 of its 3 frames, the first frame 1 \(.f1.\)' \
+  "$BIN/mapbuild" --traversal "$T/rgbd_gap.csv" -o "$T/x.h5" --channels gist/depth --image-size 64x48
+
 # CLI failures: exit 1 with a message naming the problem; nothing written.
 expect_fail 1 "bow/depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels bow/depth
 expect_fail 1 "nosuch" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels nosuch/color

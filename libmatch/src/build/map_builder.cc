@@ -73,22 +73,34 @@ Result<cv::Mat> LoadModality(const TraversalFrame& frame, Modality m, int width,
   return pre;
 }
 
+// How many frames of `t` lack an image of `m` (depth or infrared), and the first of them (its
+// index in the traversal and its id).
+struct MissingModality {
+  int64_t frames = 0;
+  std::string first;
+};
+MissingModality FramesWithout(const Traversal& t, Modality m) {
+  MissingModality out;
+  for (size_t i = 0; i < t.frames.size(); ++i) {
+    const TraversalFrame& f = t.frames[i];
+    const std::string& path = m == Modality::kDepth ? f.depth_path : f.infrared_path;
+    if (!path.empty()) continue;
+    if (out.frames++ == 0) out.first = "frame " + std::to_string(i) + " (" + map::Quote(f.id) + ")";
+  }
+  return out;
+}
+
 Status CheckChannelsAgainstInputs(const std::vector<ChannelName>& channels,
                                   const std::vector<Traversal>& traversals) {
   for (const ChannelName& c : channels) {
+    if (c.modality != Modality::kDepth && c.modality != Modality::kInfrared) continue;
     for (const Traversal& t : traversals) {
-      if (c.modality == Modality::kDepth && !t.HasDepth()) {
-        return Status::InvalidArgument("channel " + c.ToString() +
-                                       " needs depth images but "
-                                       "traversal " +
-                                       t.source + " has none for some frames");
-      }
-      if (c.modality == Modality::kInfrared && !t.HasInfrared()) {
-        return Status::InvalidArgument("channel " + c.ToString() +
-                                       " needs infrared images but "
-                                       "traversal " +
-                                       t.source + " has none for some frames");
-      }
+      const MissingModality missing = FramesWithout(t, c.modality);
+      if (missing.frames == 0) continue;
+      return Status::InvalidArgument(
+          "channel " + c.ToString() + " needs " + ModalityName(c.modality) +
+          " images but traversal " + t.source + " has none for " + std::to_string(missing.frames) +
+          " of its " + std::to_string(t.frames.size()) + " frames, the first " + missing.first);
     }
   }
   return Status::Ok();
@@ -285,6 +297,26 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   std::vector<std::string> channel_names =
       options.channels.empty() ? DefaultChannels(all_depth, all_ir, !options.cnn.model_path.empty())
                                : options.channels;
+  if (options.channels.empty()) {
+    // A modality some frames have and others lack is left out of the default channels: said,
+    // so that one missing depth file does not drop every depth channel unnoticed.
+    for (Modality m : {Modality::kDepth, Modality::kInfrared}) {
+      int64_t with = 0;
+      std::string first;
+      for (const Traversal& t : traversals) {
+        const MissingModality missing = FramesWithout(t, m);
+        with += static_cast<int64_t>(t.frames.size()) - missing.frames;
+        if (first.empty() && missing.frames > 0) first = t.source + " " + missing.first;
+      }
+      if (with > 0 && !first.empty()) {
+        sum.warnings.push_back(std::string("no ") + ModalityName(m) +
+                               " channels: " + std::to_string(with) + " frames have " +
+                               ModalityName(m) + " images but not all (" + first +
+                               " has none); name the channels to build them, or fix "
+                               "the traversal");
+      }
+    }
+  }
   std::vector<ChannelName> channels;
   for (const std::string& n : channel_names) {
     MPR_ASSIGN_OR_RETURN(ChannelName c, ParseChannelName(n));
