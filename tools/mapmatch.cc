@@ -4,7 +4,9 @@
 // arrive (query_stream.h).
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -85,6 +87,16 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   fo.every_s = a.every_s;
   fo.realtime = a.realtime;
   fo.stall_timeout_s = a.stall_timeout_s;
+  if (!a.video.empty() && !a.realtime && (!a.gnss_nmea.empty() || !a.gpsd.empty())) {
+    // Fixes arrive in real time, a recorded video is read as fast as it decodes: every frame
+    // would be gated by the fixes of the first second. A recorded walk is matched by time
+    // through its manifest (mapimport --video --gnss-log, then --query).
+    return mpr::tools::Fail(
+        std::string(a.gpsd.empty() ? "--gnss-nmea" : "--gpsd") +
+        " with --video needs --realtime (fixes arrive in real time); to match a recorded "
+        "video with its recorded log by time, import them (mapimport --video FILE --gnss-log "
+        "LOG) and match the manifest with --query");
+  }
   auto frames = mpr::match::FrameSource::Open(fo);
   if (!frames.ok()) return mpr::tools::Fail(frames.status());
   std::unique_ptr<mpr::match::FixSource> fixes;
@@ -102,7 +114,8 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   mpr::match::LiveMatchOptions lo;
   lo.max_fix_age_s = a.max_fix_age_s;
   int64_t processed = 0, errors = 0;
-  const mpr::map::Status s = mpr::match::RunLiveMatching(
+  std::string write_error;  // the first failed write: the stream stops there
+  mpr::map::Status s = mpr::match::RunLiveMatching(
       matcher, **frames, fixes.get(), lo,
       [&](const mpr::match::LiveResult& r) {
         ++processed;
@@ -110,12 +123,40 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
           ++errors;
           mpr::tools::Warn(r.result.error.message());
         }
-        const std::string line = mpr::map::JsonText(mpr::match::LiveResultToJson(r));
-        std::cout << line << std::endl;  // Flushed.
-        if (out.is_open()) out << line << std::endl;
+        // One write per line (a reader of the pipe or the file never sees half a line from a
+        // split write), flushed, and checked: a full disk or a reader gone (SIGPIPE ignored, as
+        // under systemd) ends the stream now, not after the camera has run for hours.
+        const std::string line = mpr::map::JsonText(mpr::match::LiveResultToJson(r)) + "\n";
+        errno = 0;
+        std::cout.write(line.data(), static_cast<std::streamsize>(line.size()));
+        std::cout.flush();
+        if (!std::cout) {
+          write_error = std::string("standard output: write failed") +
+                        (errno != 0 ? std::string(": ") + std::strerror(errno) : "");
+          return false;
+        }
+        if (out.is_open()) {
+          errno = 0;
+          out.write(line.data(), static_cast<std::streamsize>(line.size()));
+          out.flush();
+          if (!out) {
+            write_error = a.output + ": write failed" +
+                          (errno != 0 ? std::string(": ") + std::strerror(errno) : "");
+            return false;
+          }
+        }
         return true;
       },
       [](const std::string& notice) { mpr::tools::Warn(notice); });
+  if (out.is_open()) {
+    out.close();
+    if (!out && write_error.empty()) write_error = a.output + ": write failed on closing";
+  }
+  if (!write_error.empty()) {
+    std::cout.clear();  // reported here, not again by the tool's exit check
+    s = mpr::map::Status::IoError(write_error + " after " + std::to_string(processed) +
+                                  " frames; the stream was stopped");
+  }
   if (!a.quiet) {
     std::fprintf(stderr,
                  "%s: %lld frames processed, %lld dropped (newest-frame policy), %lld skipped "

@@ -20,6 +20,11 @@ export PATH="$PATH:/usr/sbin"  # gpsfake starts /usr/sbin/gpsd
 "$M" --help >"$TMP/help.txt" && grep -q -- "--gpsd" "$TMP/help.txt" || fail "--help"
 "$MAKE_MAP" "$T/m.h5" "$EX/summer.txt" "$EX/gps_summer.csv" 64 32 500 gist/color ldb/color
 "$MAKE_VIDEO" --list "$EX/summer.txt" -o "$T/v.avi" --fps 10 --size 640x480 --fourcc MJPG >/dev/null
+# Shorter walks for the fix-source cases, played in real time: 4 s and 8 s.
+"$MAKE_VIDEO" --list "$EX/summer.txt" -o "$T/short.avi" --fps 10 --size 640x480 --fourcc MJPG \
+  --limit 40 >/dev/null
+"$MAKE_VIDEO" --list "$EX/summer.txt" -o "$T/mid.avi" --fps 10 --size 640x480 --fourcc MJPG \
+  --limit 80 >/dev/null
 # check FILE.jsonl PYTHON: rows = the JSON lines.
 check() { "$PY" -c "import json, sys; rows = [json.loads(l) for l in open('$1')]; $2"; }
 
@@ -88,20 +93,23 @@ assert good > 0.8 * len(fresh), good'
 # A GGA-only receiver (no RMC: no date in the stream) on a pipe: dated by this machine's
 # clock, its fixes gate the frames too.
 grep -v GPRMC "$T/route.nmea" >"$T/gga.nmea"
-"$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gnss-nmea - <"$T/gga.nmea" >"$T/o.jsonl" 2>"$T/err"
+"$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 --gnss-nmea - <"$T/gga.nmea" \
+  >"$T/o.jsonl" 2>"$T/err"
 check "$T/o.jsonl" 'assert sum(r["fix"] != "none" for r in rows) >= 1, [r["fix"] for r in rows]'
 ! grep -q "before any date" "$T/err" || { cat "$T/err"; fail "GGA-only stream: epochs without a date"; }
 # The same stream on stdin (a pipe is read as it comes).
-"$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gnss-nmea - <"$T/route.nmea" >"$T/o.jsonl" 2>"$T/err"
+"$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 --gnss-nmea - <"$T/route.nmea" \
+  >"$T/o.jsonl" 2>"$T/err"
 grep -q "NMEA stdin: end of the NMEA stream" "$T/err" || { cat "$T/err"; fail "stdin end"; }
-check "$T/o.jsonl" 'assert len(rows) == 6 and all(r["fix"] in ("fresh", "stale", "none") for r in rows)'
+check "$T/o.jsonl" 'assert len(rows) == 4 and all(r["fix"] in ("fresh", "stale", "none") for r in rows)'
 
 # 4. gpsd absent: said once, every frame ungated, exit 0, no hang.
-timeout 120 "$M" --map "$T/m.h5" --video "$T/v.avi" --every-s 4 --gpsd 127.0.0.1:1 >"$T/o.jsonl" 2>"$T/err" \
-  || { cat "$T/err"; fail "gpsd absent: exit"; }
+timeout 120 "$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 --gpsd 127.0.0.1:1 \
+  >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "gpsd absent: exit"; }
 grep -q "gpsd 127.0.0.1:1: not reachable" "$T/err" || { cat "$T/err"; fail "gpsd absent message"; }
-check "$T/o.jsonl" 'assert len(rows) == 6 and all(r["fix"] == "none" and not r["gated"] for r in rows)'
-expect_fail 1 "not HOST:PORT" "$M" --map "$T/m.h5" --video "$T/v.avi" --gpsd nohost
+[ "$(grep -c "not reachable" "$T/err")" -eq 1 ] || { cat "$T/err"; fail "gpsd absent said more than once"; }
+check "$T/o.jsonl" 'assert len(rows) == 4 and all(r["fix"] == "none" and not r["gated"] for r in rows)'
+expect_fail 1 "not HOST:PORT" "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --gpsd nohost
 
 # 5. A real gpsd (gpsfake on 127.0.0.1) replaying the real 4Seasons NMEA log (Munich, far from
 # this map: gated frames have an empty gate), then gone mid-run.
@@ -161,5 +169,115 @@ expect_fail 1 "live input gives color frames only, but the matcher also uses gis
   "$M" --map "$T/mixed.h5" --video "$T/v.avi" -q
 "$M" --map "$T/mixed.h5" --video "$T/v.avi" --every-s 8 --channels gist/color -q >"$T/o.jsonl" ||
   fail "live matching with the color channel alone"
-expect_fail 1 "no such file or device" "$M" --map "$T/m.h5" --video "$T/v.avi" --gnss-nmea "$T/nope.nmea"
+expect_fail 1 "no such file or device" "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime \
+  --gnss-nmea "$T/nope.nmea"
+# 7. Fix sources that misbehave.
+# A recorded video read as fast as it decodes cannot meet fixes that arrive in real time.
+expect_fail 1 "--gnss-nmea with --video needs --realtime" \
+  "$M" --map "$T/m.h5" --video "$T/v.avi" --gnss-nmea "$T/route.nmea"
+expect_fail 1 "--gpsd with --video needs --realtime" \
+  "$M" --map "$T/m.h5" --video "$T/v.avi" --gpsd 127.0.0.1:2947
+# A folder is no NMEA source.
+expect_fail 1 "$T: a directory, not an NMEA log" \
+  "$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --gnss-nmea "$T"
+# A full disk under --output (and a reader gone from standard output) stops the stream with an
+# error naming it, at once.
+expect_fail 1 "/dev/full: write failed: No space left on device after 1 frames" \
+  "$M" --map "$T/m.h5" --video "$T/short.avi" --output /dev/full
+expect_fail 1 "standard output: write failed: No space left on device after 1 frames" \
+  sh -c "exec '$M' --map '$T/m.h5' --video '$T/short.avi' >/dev/full"
+# A recorded log whose receiver took 3 s to lock (void RMC epochs first) plays from its first
+# epoch: no fix for the first 3 s of the walk, then fresh ones (it played from its first fix,
+# 3 s early, before).
+"$PY" - "$T/route.nmea" "$T/late_lock.nmea" <<'PYEOF'
+import sys
+lines = [l for l in open(sys.argv[1]) if l.startswith("$GPRMC")]
+def ck(b):
+    s = 0
+    for c in b: s ^= ord(c)
+    return "$%s*%02X" % (b, s)
+with open(sys.argv[2], "w") as out:
+    for i, l in enumerate(lines[:80]):
+        f = l.split("*")[0][1:].split(",")
+        if i < 30:  # 3 s at 10 Hz before the first lock: status V, no position
+            f = f[:2] + ["V", "", "", "", ""] + f[7:]
+        out.write(ck(",".join(f)) + "\r\n")
+PYEOF
+"$M" --map "$T/m.h5" --video "$T/mid.avi" --realtime --gnss-nmea "$T/late_lock.nmea" \
+  >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "late-lock log"; }
+check "$T/o.jsonl" '
+early = [r["fix"] for r in rows if r["frame_time_s"] < 2.5]
+late = [r["fix"] for r in rows if 4.0 < r["frame_time_s"] < 7.0]
+assert early and all(f == "none" for f in early), early
+assert late and sum(f == "fresh" for f in late) > 0.8 * len(late), late'
+# A FIFO with no writer yet does not hang the tool; a writer that comes, goes and comes back is
+# said to end and be back, and its fixes gate again.
+mkfifo "$T/gps.fifo"
+(sleep 2; head -40 "$T/route.nmea" >"$T/gps.fifo"; sleep 2; head -40 "$T/route.nmea" >"$T/gps.fifo") &
+FEEDER=$!
+timeout 60 "$M" --map "$T/m.h5" --video "$T/mid.avi" --realtime --gnss-nmea "$T/gps.fifo" \
+  >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "NMEA FIFO"; }
+wait "$FEEDER" || true
+grep -q "gps.fifo: end of the NMEA stream.*reopening it every 1 s" "$T/err" ||
+  { cat "$T/err"; fail "FIFO end not said"; }
+grep -q "gps.fifo: NMEA stream back" "$T/err" || { cat "$T/err"; fail "FIFO return not said"; }
+check "$T/o.jsonl" '
+assert all(r["fix"] == "none" for r in rows if r["frame_time_s"] < 1.0), "a fix before the writer"
+assert any(r["fix"] == "fresh" for r in rows if r["frame_time_s"] > 4.5), "no fix after the return"'
+# A port that accepts connections but is not gpsd (another service): said once, no fix, no
+# "connected".
+"$PY" - "$T/silent.port" <<'PYEOF' &
+import socket, sys, time
+s = socket.socket(); s.bind(("127.0.0.1", 0)); s.listen(8)
+open(sys.argv[1], "w").write(str(s.getsockname()[1]))
+s.settimeout(30)
+conns = []
+end = time.time() + 30
+while time.time() < end:
+    try:
+        c, _ = s.accept(); conns.append(c)  # accepted, never answered
+    except socket.timeout:
+        break
+PYEOF
+SILENT=$!
+for _ in $(seq 50); do [ -s "$T/silent.port" ] && break; sleep 0.1; done
+"$M" --map "$T/m.h5" --video "$T/mid.avi" --realtime --every-s 1 \
+  --gpsd "127.0.0.1:$(cat "$T/silent.port")" >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "silent port"; }
+kill "$SILENT" 2>/dev/null || true
+grep -q "connected, but it does not answer as gpsd" "$T/err" || { cat "$T/err"; fail "not-gpsd notice"; }
+! grep -q ": connected$" "$T/err" || { cat "$T/err"; fail "a silent port was called connected"; }
+check "$T/o.jsonl" 'assert all(r["fix"] == "none" for r in rows)'
+# A real gpsd whose receiver loses its position but still sees satellites: gpsd goes on sending
+# SKY reports without a position. The last fix must age out (it stayed "fresh" for as long as
+# the SKY reports came, before).
+"$PY" - "$T/route.nmea" "$T/sky_only.nmea" <<'PYEOF'
+import sys
+src = open(sys.argv[1]).read().splitlines()
+def ck(b):
+    s = 0
+    for c in b: s ^= ord(c)
+    return "$%s*%02X" % (b, s)
+gsv = ck("GPGSV,1,1,04,03,45,111,40,04,30,270,38,06,60,010,42,13,20,292,35")
+rmc = [l for l in src if l.startswith("$GPRMC,")]
+gga = [l for l in src if l.startswith("$GPGGA,") and len(l) > 30]  # not the garbage line
+with open(sys.argv[2], "w") as out:
+    for r, g in list(zip(rmc, gga))[:150]:  # 450 sentences with positions: 9 s at 0.02 s each
+        out.write(r + "\r\n" + g + "\r\n" + gsv + "\r\n")
+    for _ in range(1200):
+        out.write(gsv + "\r\n")
+PYEOF
+PORT=$((20000 + RANDOM % 20000))
+gpsfake -q -n -c 0.02 -P "$PORT" "$T/sky_only.nmea" >"$T/gpsfake2.log" 2>&1 &
+GPSFAKE=$!
+for _ in $(seq 50); do gpspipe -w -n 3 "127.0.0.1:$PORT" >/dev/null 2>&1 && break; sleep 0.2; done
+"$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --gpsd "127.0.0.1:$PORT" >"$T/o.jsonl" 2>"$T/err" ||
+  { cat "$T/err"; fail "gpsd with SKY reports only"; }
+kill "$GPSFAKE" 2>/dev/null || true; wait "$GPSFAKE" 2>/dev/null || true
+check "$T/o.jsonl" '
+fresh = [r["frame_time_s"] for r in rows if r["fix"] == "fresh"]
+assert fresh, "no fix from gpsd at all"
+# Positions stop 9 s into the log (gpsfake started before the walk), SKY reports go on for 24 s:
+# from 14 s on, every frame must be past the 2 s fix age.
+late = [r["fix"] for r in rows if r["frame_time_s"] > 14]
+assert late and all(f == "stale" for f in late), late'
 echo "mapmatch live test passed"

@@ -85,7 +85,8 @@ bool ParseCoordinate(std::string_view value, std::string_view hemi, bool latitud
 }
 
 bool KnownTalker(std::string_view t) {
-  return t == "GP" || t == "GN" || t == "GL" || t == "GA" || t == "GB";
+  // GPS, multi-GNSS, GLONASS, Galileo, BeiDou (GB; BD on older receivers), QZSS.
+  return t == "GP" || t == "GN" || t == "GL" || t == "GA" || t == "GB" || t == "BD" || t == "GQ";
 }
 
 int HexDigit(char c) {
@@ -441,11 +442,22 @@ void NmeaParser::FeedLine(std::string_view line, std::vector<GnssLogPoint>* out,
   }
   if (!KnownTalker(talker)) {
     Skip(&counts_.other_talker, line_number,
-         "talker " + std::string(talker) + " is not GP/GN/GL/GA/GB");
+         "talker " + std::string(talker) + " is not GP/GN/GL/GA/GB/BD/GQ");
     return;
   }
   const std::string name(address);
   int64_t tod = 0;
+  if (f.size() >= 2 && f[1].empty()) {
+    // A receiver before its first lock sends sentences without a time (RMC status V, GGA
+    // quality 0 or empty): a void epoch, not a malformed line.
+    const bool no_fix = type == "RMC"   ? f.size() > 2 && f[2] == "V"
+                        : type == "GGA" ? f.size() > 6 && (f[6].empty() || f[6] == "0")
+                                        : false;
+    if (no_fix) {
+      ++counts_.void_fix;
+      return;
+    }
+  }
   if (f.size() < 2 || !ParseTimeOfDay(f[1], &tod)) {
     Skip(&counts_.malformed, line_number, name + ": time of day missing or malformed");
     return;
@@ -556,7 +568,11 @@ void NmeaParser::Flush(std::vector<GnssLogPoint>* out) {
 void NmeaParser::Complete(std::vector<GnssLogPoint>* out) {
   const Epoch e = epoch_;
   epoch_ = Epoch();
-  if (!e.has_gga && !e.has_rmc) return;  // a lone GST: no position to give
+  if (!e.has_gga && !e.has_rmc) return;      // a lone GST: no position to give
+  if (!std::isfinite(first_epoch_utc_s_)) {  // dated epochs only, fixes or not
+    const int64_t day = e.rmc_day >= 0 ? e.rmc_day : day_;
+    if (day >= 0) first_epoch_utc_s_ = static_cast<double>(day * kDayMs + e.tod_ms) / 1000.0;
+  }
   if (e.void_fix) {
     ++counts_.void_fix;
     return;

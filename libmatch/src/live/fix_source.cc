@@ -54,28 +54,48 @@ void SleepUnlessStopped(double s, const std::atomic<bool>& stop) {
   while (!stop && SteadySeconds() < end) std::this_thread::sleep_for(std::chrono::milliseconds(20));
 }
 
+// What an NMEA source reads: standard input and a recorded log end for good at their end; a
+// stream (a FIFO, a serial device, a socket) may come back: it is reopened.
+enum class NmeaInput { kStdin, kLog, kStream };
+
+// Opens `path` without blocking (a FIFO with no writer, a serial line without carrier detect),
+// then makes reads blocking again (they only follow a poll that saw data). -1 with errno.
+int OpenNmeaPath(const std::string& path) {
+  const int fd = open(path.c_str(), O_RDONLY | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) return -1;
+  const int flags = fcntl(fd, F_GETFL);
+  if (flags >= 0) fcntl(fd, F_SETFL, flags & ~O_NONBLOCK);
+  return fd;
+}
+
 class NmeaSource : public FixSource {
  public:
-  NmeaSource(int fd, std::string name, bool replay)
-      : fd_(fd), name_(std::move(name)), replay_(replay) {
+  NmeaSource(int fd, std::string path, NmeaInput input)
+      : fd_(fd),
+        path_(std::move(path)),
+        name_(input == NmeaInput::kStdin ? "NMEA stdin" : path_),
+        input_(input) {
     thread_ = std::thread([this] { Run(); });
   }
   ~NmeaSource() override {
     stop_ = true;
     thread_.join();
-    if (fd_ != STDIN_FILENO) close(fd_);
+    if (fd_ >= 0 && fd_ != STDIN_FILENO) close(fd_);
   }
   std::optional<ArrivedFix> Newest() const override { return box_.Newest(); }
   std::vector<std::string> TakeNotices() override { return box_.Take(); }
   std::string name() const override { return name_; }
 
  private:
-  void Emit(std::vector<map::GnssLogPoint>* points) {
+  void Emit(std::vector<map::GnssLogPoint>* points, const map::NmeaParser& parser) {
     for (const map::GnssLogPoint& p : *points) {
-      if (replay_ && std::isfinite(p.utc_unix_s)) {  // a recorded log plays in real time
+      if (input_ == NmeaInput::kLog && std::isfinite(p.utc_unix_s)) {
+        // A recorded log plays in real time from its first dated epoch (a receiver's void
+        // epochs before its first lock count: the recording started there), which arrives
+        // when the source starts.
         if (!std::isfinite(first_utc_)) {
-          first_utc_ = p.utc_unix_s;
-          start_ = SteadySeconds();
+          const double first = parser.first_epoch_utc_s();
+          first_utc_ = std::isfinite(first) && first <= p.utc_unix_s ? first : p.utc_unix_s;
         }
         SleepUnlessStopped(start_ + (p.utc_unix_s - first_utc_) - SteadySeconds(), stop_);
         if (stop_) return;
@@ -88,67 +108,101 @@ class NmeaSource : public FixSource {
     const auto& w = parser.warnings();
     for (; *reported < w.size(); ++*reported) box_.Notice(name_ + ": " + w[*reported]);
   }
+  // Reads until the stream ends or fails (false: stop_ was set). *failure says how it ended.
+  bool ReadUntilEnd(map::NmeaParser* parser, std::vector<map::GnssLogPoint>* points,
+                    int64_t* line_no, size_t* reported, std::string* failure) {
+    std::string pending;
+    char buf[4096];
+    while (!stop_) {
+      pollfd p{fd_, POLLIN, 0};
+      const int ready = poll(&p, 1, 100);
+      if (ready == 0) {  // quiet line: the current epoch is complete as far as we know
+        parser->Flush(points);
+        Emit(points, *parser);
+        continue;
+      }
+      const ssize_t n = ready < 0 ? -1 : read(fd_, buf, sizeof buf);
+      if (n <= 0) {
+        if (n < 0 && (errno == EINTR || errno == EAGAIN)) continue;
+        *failure = n < 0 ? std::string("read failed: ") + std::strerror(errno)
+                         : std::string("end of the NMEA stream");
+        if (!pending.empty()) parser->FeedLine(pending, points, ++*line_no);
+        parser->Flush(points);
+        Emit(points, *parser);
+        ReportSkips(*parser, reported);
+        return true;
+      }
+      if (lost_announced_) {
+        box_.Notice(name_ + ": NMEA stream back");
+        lost_announced_ = false;
+      }
+      pending.append(buf, static_cast<size_t>(n));
+      size_t start = 0, nl;
+      while ((nl = pending.find('\n', start)) != std::string::npos) {
+        parser->FeedLine(std::string_view(pending).substr(start, nl - start), points, ++*line_no);
+        start = nl + 1;
+        Emit(points, *parser);
+        if (stop_) return false;
+      }
+      pending.erase(0, start);
+      if (pending.size() > 65536) pending.clear();  // no newline in 64 KiB: not NMEA
+      ReportSkips(*parser, reported);
+    }
+    return false;
+  }
   void Run() {
     // A live receiver: dated by this machine's clock until an RMC sentence gives the date,
     // so a GGA-only receiver yields fixes (only their arrival times decide freshness), and
     // its clock may step back (a restart). A replayed log keeps the importer's rules (its
     // own dates; a clock date would make its later, earlier-dated fixes "backwards").
     map::NmeaParserOptions po;
-    if (!replay_) {
+    if (input_ != NmeaInput::kLog) {
       po.date = map::UtcNowIso8601().substr(0, 10);
       po.live = true;
     }
     map::NmeaParser parser(po);
     std::vector<map::GnssLogPoint> points;
-    std::string pending;
     int64_t line_no = 0;
     size_t reported = 0;
-    char buf[4096];
+    start_ = SteadySeconds();
+    std::string failure;
     while (!stop_) {
-      pollfd p{fd_, POLLIN, 0};
-      const int ready = poll(&p, 1, 100);
-      if (ready == 0) {  // quiet line: the current epoch is complete as far as we know
-        parser.Flush(&points);
-        Emit(&points);
-        continue;
-      }
-      const ssize_t n = ready < 0 ? -1 : read(fd_, buf, sizeof buf);
-      if (n <= 0) {
-        if (n < 0 && (errno == EINTR || errno == EAGAIN)) continue;
-        if (!pending.empty()) parser.FeedLine(pending, &points, ++line_no);
-        parser.Flush(&points);
-        Emit(&points);
-        ReportSkips(parser, &reported);
-        box_.Notice(name_ + ": " +
-                    (n < 0 ? std::string("read failed: ") + std::strerror(errno)
-                           : std::string("end of the NMEA stream")) +
-                    " (" + parser.counts().ToString() +
-                    "); frames are matched ungated once "
-                    "the last fix is too old");
+      if (!ReadUntilEnd(&parser, &points, &line_no, &reported, &failure)) return;
+      if (input_ != NmeaInput::kStream) {
+        box_.Notice(name_ + ": " + failure + " (" + parser.counts().ToString() +
+                    "); frames are matched ungated once the last fix is too old");
         return;
       }
-      pending.append(buf, static_cast<size_t>(n));
-      size_t start = 0, nl;
-      while ((nl = pending.find('\n', start)) != std::string::npos) {
-        parser.FeedLine(std::string_view(pending).substr(start, nl - start), &points, ++line_no);
-        start = nl + 1;
-        Emit(&points);
-        if (stop_) return;
+      // A FIFO whose writer closed, a receiver unplugged: reopened every second until it
+      // is back (said once each way, however often a reopened stream ends again without
+      // data); meanwhile fixes age out.
+      if (!lost_announced_) {
+        box_.Notice(name_ + ": " + failure + " (" + parser.counts().ToString() +
+                    "); matching ungated once the last fix is too old, reopening it every 1 s");
+        lost_announced_ = true;
       }
-      pending.erase(0, start);
-      if (pending.size() > 65536) pending.clear();  // no newline in 64 KiB: not NMEA
-      ReportSkips(parser, &reported);
+      close(fd_);
+      fd_ = -1;
+      while (!stop_ && fd_ < 0) {
+        SleepUnlessStopped(1.0, stop_);
+        if (!stop_) fd_ = OpenNmeaPath(path_);
+      }
     }
   }
 
   int fd_;
-  std::string name_;
-  bool replay_;
+  std::string path_, name_;
+  NmeaInput input_;
   double first_utc_ = map::kNaN, start_ = 0;
+  bool lost_announced_ = false;  // the end of a stream was said, its return not yet
   FixBox box_;
   std::atomic<bool> stop_{false};
   std::thread thread_;
 };
+
+// How long a connection may stay silent before it is taken for something other than gpsd
+// (gpsd answers a connection with its VERSION message at once).
+constexpr double kGpsdGreetingS = 5.0;
 
 class GpsdSource : public FixSource {
  public:
@@ -162,64 +216,84 @@ class GpsdSource : public FixSource {
   }
   std::optional<ArrivedFix> Newest() const override { return box_.Newest(); }
   std::vector<std::string> TakeNotices() override { return box_.Take(); }
-  std::string name() const override { return "gpsd " + host_ + ":" + port_; }
+  std::string name() const override {
+    return "gpsd " + (host_.find(':') != std::string::npos ? "[" + host_ + "]" : host_) + ":" +
+           port_;
+  }
 
  private:
+  // What the last notice said, so that each state is reported once.
+  enum class State { kStarting, kUp, kUnreachable, kLost, kNotGpsd };
+
+  void Say(State state, const std::string& text) {
+    if (state_ == state) return;
+    state_ = state;
+    if (!text.empty()) box_.Notice(name() + ": " + text);
+  }
+  std::string Retrying() const {
+    return "; matching ungated, retrying every " + map::Num(retry_s_) + " s";
+  }
   void Run() {
-    bool was_down = false, ever_up = false;
     while (!stop_) {
       gps_data_t data;
       std::memset(&data, 0, sizeof data);
       if (gps_open(host_.c_str(), port_.c_str(), &data) != 0) {
-        if (!was_down) {
-          box_.Notice(name() + ": not reachable (" + gps_errstr(errno) +
-                      "); matching ungated, retrying every " + map::Num(retry_s_) + " s");
-          was_down = true;
-        }
+        Say(State::kUnreachable,
+            std::string("not reachable (") + gps_errstr(errno) + ")" + Retrying());
         SleepUnlessStopped(retry_s_, stop_);
         continue;
       }
-      if (was_down || !ever_up) {
-        if (was_down) box_.Notice(name() + ": connected");
-        was_down = false;
-        ever_up = true;
-      }
       gps_stream(&data, WATCH_ENABLE | WATCH_JSON, nullptr);
-      bool lost = false;
+      // "connected" only once gpsd has spoken: a port that accepts the connection but is not
+      // gpsd (another service, a proxy) is no source of fixes.
+      bool gpsd = false, lost = false;
+      double last_utc = map::kNaN;
+      const double connected_at = SteadySeconds();
       while (!stop_ && !lost) {
         if (!gps_waiting(&data, 200000)) {  // 0.2 s: re-check stop_
+          if (!gpsd && SteadySeconds() - connected_at > kGpsdGreetingS) break;
           continue;
         }
         errno = 0;
+        data.set = 0;  // what this read brings: a SKY report carries no position
         if (gps_read(&data, nullptr, 0) < 0) {
           lost = true;
           break;
         }
+        if (!gpsd && (data.set & (VERSION_SET | MODE_SET | LATLON_SET | SATELLITE_SET)) != 0) {
+          gpsd = true;
+          Say(State::kUp, state_ == State::kStarting ? "" : "connected");
+        }
         if ((data.set & LATLON_SET) && data.fix.mode >= MODE_2D &&
             std::isfinite(data.fix.latitude) && std::isfinite(data.fix.longitude)) {
+          const double utc = data.fix.time.tv_sec > 0
+                                 ? data.fix.time.tv_sec + data.fix.time.tv_nsec * 1e-9
+                                 : map::kNaN;
+          // A report repeating the last fix's time is not a new fix.
+          if (std::isfinite(utc) && std::isfinite(last_utc) && !(utc > last_utc)) continue;
           map::GnssFix f;
           f.lat_deg = data.fix.latitude;
           f.lon_deg = data.fix.longitude;
           if (data.fix.mode >= MODE_3D && std::isfinite(data.fix.altHAE)) f.alt_m = data.fix.altHAE;
-          const double utc = data.fix.time.tv_sec > 0
-                                 ? data.fix.time.tv_sec + data.fix.time.tv_nsec * 1e-9
-                                 : map::kNaN;
           box_.Put(f, utc);
+          if (std::isfinite(utc)) last_utc = utc;
         }
       }
       gps_stream(&data, WATCH_DISABLE, nullptr);
       gps_close(&data);
-      if (lost && !stop_) {
-        box_.Notice(name() + ": connection lost; matching ungated, retrying every " +
-                    map::Num(retry_s_) + " s");
-        was_down = true;
-        SleepUnlessStopped(retry_s_, stop_);
+      if (stop_) break;
+      if (!gpsd) {
+        Say(State::kNotGpsd, "connected, but it does not answer as gpsd" + Retrying());
+      } else {
+        Say(State::kLost, "connection lost" + Retrying());
       }
+      SleepUnlessStopped(retry_s_, stop_);
     }
   }
 
   std::string host_, port_;
   double retry_s_;
+  State state_ = State::kStarting;
   FixBox box_;
   std::atomic<bool> stop_{false};
   std::thread thread_;
@@ -229,22 +303,38 @@ class GpsdSource : public FixSource {
 
 Result<std::unique_ptr<FixSource>> OpenNmeaFixSource(const std::string& path) {
   if (path == "-") {
-    return std::unique_ptr<FixSource>(new NmeaSource(STDIN_FILENO, "NMEA stdin", false));
+    return std::unique_ptr<FixSource>(new NmeaSource(STDIN_FILENO, path, NmeaInput::kStdin));
   }
-  const int fd = open(path.c_str(), O_RDONLY | O_NOCTTY | O_CLOEXEC);
+  const int fd = OpenNmeaPath(path);
   if (fd < 0) {
     if (errno == ENOENT) return Status::NotFound(path + ": no such file or device");
     return Status::IoError(path + ": cannot be opened: " + std::strerror(errno));
   }
   struct stat st;
-  const bool regular = fstat(fd, &st) == 0 && S_ISREG(st.st_mode);
-  return std::unique_ptr<FixSource>(new NmeaSource(fd, path, regular));
+  if (fstat(fd, &st) != 0) {
+    const int e = errno;
+    close(fd);
+    return Status::IoError(path + ": cannot be examined: " + std::strerror(e));
+  }
+  NmeaInput input = NmeaInput::kStream;
+  if (S_ISREG(st.st_mode)) {
+    input = NmeaInput::kLog;
+  } else if (!S_ISFIFO(st.st_mode) && !S_ISCHR(st.st_mode) && !S_ISSOCK(st.st_mode)) {
+    close(fd);
+    return Status::InvalidArgument(
+        path + ": " + (S_ISDIR(st.st_mode) ? "a directory" : "neither a file nor a stream") +
+        ", not an NMEA log, pipe or serial device");
+  }
+  return std::unique_ptr<FixSource>(new NmeaSource(fd, path, input));
 }
 
 Result<std::unique_ptr<FixSource>> OpenGpsdFixSource(const std::string& host_port, double retry_s) {
   const size_t colon = host_port.rfind(':');
-  const std::string host = colon == std::string::npos ? "" : host_port.substr(0, colon);
+  std::string host = colon == std::string::npos ? "" : host_port.substr(0, colon);
   const std::string port = colon == std::string::npos ? "" : host_port.substr(colon + 1);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {  // "[::1]:2947"
+    host = host.substr(1, host.size() - 2);
+  }
   if (host.empty() || port.empty() || port.find_first_not_of("0123456789") != std::string::npos ||
       port.size() > 5 || std::stoi(port) < 1 || std::stoi(port) > 65535) {
     return Status::InvalidArgument("gpsd: '" + host_port +

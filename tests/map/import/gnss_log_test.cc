@@ -205,7 +205,7 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
   CHECK(out[0].fix.lat_deg == Approx(48 + 11.7613024 / 60).epsilon(1e-12));
   CHECK(std::isnan(out[0].fix.accuracy_m));  // RMC has no HDOP
   // A talker we do not take, a void RMC epoch, and an other sentence.
-  parser.FeedLine(Checksummed("BDGGA,000001.00,4811.7,N,01137.1,E,1,05,2.0,500.0,M,47.5,M,,"), &out,
+  parser.FeedLine(Checksummed("INGGA,000001.00,4811.7,N,01137.1,E,1,05,2.0,500.0,M,47.5,M,,"), &out,
                   6);
   parser.FeedLine(Checksummed("GPRMC,000002.00,V,,,,,,,010121,,,N"), &out, 7);
   parser.FeedLine(Checksummed("GPGSV,3,1,11,03,03,111,00,04,15,270,00,06,01,010,00,13,06,292,00"),
@@ -231,7 +231,7 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
   REQUIRE(parser.warnings().size() == 3);
   CHECK(parser.warnings()[0].rfind("line 3: bad checksum", 0) == 0);
   CHECK(parser.warnings()[1] == "line 4: no checksum ('*hh')");
-  CHECK(parser.warnings()[2] == "line 6: talker BD is not GP/GN/GL/GA/GB");
+  CHECK(parser.warnings()[2] == "line 6: talker IN is not GP/GN/GL/GA/GB/BD/GQ");
 }
 
 TEST_CASE("NmeaParser: a log skips a fix whose time steps back, a live stream keeps it",
@@ -647,4 +647,30 @@ TEST_CASE("ISO 8601 times", "[gnss_log]") {
   CHECK_FALSE(ParseIso8601Utc("2020-13-07T12:46:37Z", &t));
   CHECK_FALSE(ParseIso8601Utc("2020-10-07T12:46", &t));
   CHECK_FALSE(ParseIso8601Utc("2020-10-07T12:46:37Zjunk", &t));
+}
+
+TEST_CASE(
+    "NmeaParser: sentences before the first lock are void epochs, and the log's start is "
+    "its first dated epoch",
+    "[gnss_log]") {
+  NmeaParser parser;
+  std::vector<GnssLogPoint> out;
+  // A u-blox receiver before lock: no time at all, then time and date but no fix, then fixes.
+  parser.FeedLine(Checksummed("GPRMC,,V,,,,,,,,,,N"), &out, 1);
+  parser.FeedLine(Checksummed("GPGGA,,,,,,0,00,99.99,,,,,,"), &out, 2);
+  CHECK(std::isnan(parser.first_epoch_utc_s()));
+  parser.FeedLine(Checksummed("GPRMC,120000.00,V,,,,,,,010121,,,N"), &out, 3);
+  parser.FeedLine(
+      Checksummed("GPRMC,120005.00,A,4811.7614623,N,01137.1671785,E,0.0,0.0,010121,,,A"), &out, 4);
+  parser.Flush(&out);
+  REQUIRE(out.size() == 1);
+  CHECK(FormatIso8601Utc(out[0].utc_unix_s) == "2021-01-01T12:00:05.000Z");
+  CHECK(FormatIso8601Utc(parser.first_epoch_utc_s()) == "2021-01-01T12:00:00.000Z");
+  CHECK(parser.counts().void_fix == 3);
+  CHECK(parser.counts().malformed == 0);
+  CHECK(parser.warnings().empty());
+  // A sentence with a fix but no time is malformed, as before.
+  parser.FeedLine(Checksummed("GPRMC,,A,4811.7614623,N,01137.1671785,E,0.0,0.0,010121,,,A"), &out,
+                  5);
+  CHECK(parser.counts().malformed == 1);
 }

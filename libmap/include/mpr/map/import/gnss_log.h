@@ -99,9 +99,10 @@ struct NmeaCounts {
   int64_t bad_checksum = 0;    ///< '*hh' present but wrong: skipped.
   int64_t no_checksum = 0;     ///< No '*hh' (required for GGA/RMC/GST): skipped.
   int64_t malformed = 0;       ///< Not '$'/'!'..., bad fields, bad coordinates: skipped.
-  int64_t other_talker = 0;    ///< GGA/RMC/GST from a talker other than GP/GN/GL/GA/GB.
+  int64_t other_talker = 0;    ///< GGA/RMC/GST from a talker other than GP/GN/GL/GA/GB/BD/GQ.
   int64_t other_sentence = 0;  ///< Well-formed sentences of other types (GSA, GSV, VTG, ...).
-  int64_t void_fix = 0;        ///< Epochs with RMC status V or GGA fix quality 0: skipped.
+  int64_t void_fix = 0;        ///< Epochs with RMC status V or GGA fix quality 0 (also
+                               ///< sentences without a time before a first lock): skipped.
   int64_t no_date = 0;         ///< Epochs before any date was known: skipped.
   int64_t backwards = 0;       ///< Epochs not later than the previous fix: skipped.
   /// Live streams (NmeaParserOptions::live): epochs earlier than the previous fix, kept.
@@ -153,6 +154,9 @@ class NmeaParser {
   void Flush(std::vector<GnssLogPoint>* out);
 
   const NmeaCounts& counts() const { return counts_; }
+  /// UTC of the first completed epoch whose date is known, with a fix or void (a receiver
+  /// before lock), NaN before one: where a recorded log starts.
+  double first_epoch_utc_s() const { return first_epoch_utc_s_; }
   /// "line N: <reason>" for the first options.max_warnings skipped lines.
   const std::vector<std::string>& warnings() const { return warnings_; }
 
@@ -176,6 +180,7 @@ class NmeaParser {
   int64_t day_ = -1;          // current UTC day (days since 1970), -1 = unknown
   int64_t last_tod_ms_ = -1;  // time of day of the last completed epoch
   double last_time_s_ = kNaN;
+  double first_epoch_utc_s_ = kNaN;
 };
 
 /// A whole log, time-ordered.

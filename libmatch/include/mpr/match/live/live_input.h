@@ -17,9 +17,11 @@
 // measured on this machine's clock at arrival, not from the fix's UTC time, so a device clock
 // that is off does not matter.
 //
-// Threads: each source owns one reader thread, stopped and joined by its destructor; their
-// public methods are thread-safe. RunLiveMatching runs on the caller's thread. No function
-// here prints: notices (a source failing, gpsd going away and back) go to a callback.
+// Threads: a live frame source and each fix source own one reader thread, stopped by their
+// destructor; their public methods are thread-safe. A video file read as a recording
+// (`realtime` false) has no thread: it decodes on the caller's thread inside Next(), and is
+// used from one thread. RunLiveMatching runs on the caller's thread. No function here
+// prints: notices (a source failing, gpsd going away and back) go to a callback.
 #pragma once
 
 #include <atomic>
@@ -103,19 +105,30 @@ class FixSource {
 };
 
 /// An NMEA 0183 stream read with the importer's parser (map::NmeaParser, gnss_log.h): a
-/// serial device, a pipe, "-" (standard input), or a recorded log. A regular file is replayed
-/// in real time by its fixes' UTC times (its first fix arrives at once), so a log recorded with
-/// a video plays along with it (with the importer's rules). A device or pipe is read as it
-/// comes, as a live receiver (NmeaParserOptions::live: a fix whose UTC time steps back is
-/// kept, with a notice; until an RMC sentence gives the date, epochs are dated by this
-/// machine's clock, so a GGA-only receiver gives fixes too). Lines the parser skips
-/// (bad checksum, garbage) are counted; the first few are reported as notices. The end of the
-/// stream is a notice (fixes then age out).
+/// serial device, a pipe or FIFO, "-" (standard input), or a recorded log. A regular file is
+/// replayed in real time by its UTC times, from its first dated epoch (void epochs of a
+/// receiver before its first lock included; it arrives when the source opens), so a log
+/// recorded with a video played in real time plays along with it (with the importer's rules).
+/// A device or pipe is read as it comes, as a live receiver (NmeaParserOptions::live: a fix
+/// whose UTC time steps back is kept, with a notice; until an RMC sentence gives the date,
+/// epochs are dated by this machine's clock, so a GGA-only receiver gives fixes too); it is
+/// opened without waiting for a writer or a carrier, and when it ends (a FIFO's writer
+/// closes, a receiver is unplugged) it is reopened every second, with one notice when it goes
+/// and one when it is back. Lines the parser skips (bad checksum, garbage) are counted; the
+/// first few are reported as notices. The end of standard input or of a log is a notice
+/// (fixes then age out). Errors: a missing path, one that cannot be opened, a directory or
+/// another file type that is neither a file nor a stream.
+/// Fixes arrive in real time: frames read faster than real time (a video file not played as
+/// a camera) do not meet them; match a recorded walk by time through its manifest instead.
 Result<std::unique_ptr<FixSource>> OpenNmeaFixSource(const std::string& path);
 
-/// gpsd (host:port, e.g. "127.0.0.1:2947") through libgps, watched in JSON mode. When gpsd is
-/// not running or goes away, the source reports it once, keeps retrying every retry_s seconds
-/// and reports when it is back; meanwhile it has no fresh fix. Never blocks the caller.
+/// gpsd (host:port, e.g. "127.0.0.1:2947", "[::1]:2947") through libgps, watched in JSON
+/// mode. Only position reports (TPV with a 2D/3D fix, a time later than the last one's) are
+/// fixes: the satellite reports gpsd goes on sending after the receiver loses its position
+/// refresh nothing, so the last fix ages out. When gpsd is not running or goes away, the
+/// source reports it once, keeps retrying every retry_s seconds and reports when it is back;
+/// a port that accepts the connection but sends nothing gpsd would within 5 s is reported
+/// once as not gpsd. Meanwhile it has no fresh fix. Never blocks the caller.
 /// Errors: a malformed "HOST:PORT".
 Result<std::unique_ptr<FixSource>> OpenGpsdFixSource(const std::string& host_port,
                                                      double retry_s = 1.0);
