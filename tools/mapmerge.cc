@@ -83,6 +83,7 @@ int main(int argc, char** argv) {
     const std::string signed_by = *signed_by_key;
     int64_t in_bytes = 0;
     for (int64_t b : report->input_file_bytes) in_bytes += b;
+    for (const std::string& w : summary.warnings) mpr::tools::Warn(w);
     if (json) {
       nlohmann::json j;
       j["output"] = output;
@@ -97,6 +98,7 @@ int main(int argc, char** argv) {
       j["frames"] = summary.output_frames;
       j["segments"] = summary.output_segments;
       j["joined_segments"] = summary.joined_segments;
+      j["warnings"] = summary.warnings;
       j["channels"] = summary.channels;
       j["dropped_channels"] = nlohmann::json::array();
       for (const auto& d : summary.dropped_channels) {

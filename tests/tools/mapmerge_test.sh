@@ -49,6 +49,14 @@ assert len(j["provenance"]) == 4
 # --no-join-shards keeps the pieces apart.
 "$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/apart.h5" --no-join-shards >"$TMP/out"
 grep -Eq "in 3 segments \(0 joined" "$TMP/out" || { cat "$TMP/out"; fail "--no-join-shards"; }
+! grep -q "out of order" "$TMP/out" || { cat "$TMP/out"; fail "shards in order called out of order"; }
+# Shards out of order cannot be joined: merged as they are, and said.
+"$MAPMERGE" "$TMP/shard3.h5" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/wrong.h5" --json \
+  >"$TMP/json" 2>"$TMP/err"
+grep -q "input #[23] (.*shard[12].h5) holds frames .* which come before frames .* of input #1 (.*shard3.h5): the inputs are out of order" \
+  "$TMP/err" || { cat "$TMP/err"; fail "shards out of order not said"; }
+"$PY" -c 'import json,sys; j=json.load(open(sys.argv[1])); assert any("out of order" in w for w in j["warnings"]), j' \
+  "$TMP/json" || fail "--json warnings"
 
 # Real shards: `mapbuild --shard K/3` on the bundled Nordland example (real images and GPS),
 # merged, equal one `mapbuild` of the whole traversal (every dataset outside /provenance).

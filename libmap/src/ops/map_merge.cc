@@ -23,6 +23,7 @@
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
 
@@ -155,6 +156,7 @@ struct MergePlan {
   std::vector<std::vector<int32_t>> segment_of;  // per input, per own segment: output segment
   std::vector<SegmentOrigin> out_origins;
   int64_t joined = 0;
+  std::vector<std::string> warnings;
   double cell = 0;
   bool any_sparse = false;
 };
@@ -232,6 +234,8 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
   plan->segment_of.assign(n_in, {});
   plan->out_origins.clear();
   plan->joined = 0;
+  plan->warnings.clear();
+  std::vector<size_t> input_of;  // per output segment: the input it came from
   int64_t frame_base = 0;
   for (size_t k = 0; k < n_in; ++k) {
     const RouteMap& m = *in[k].header;
@@ -252,10 +256,30 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
         po.last_frame = origins[s].last_frame;
         ++plan->joined;
       } else {
+        // Parts of one traversal given out of order (shard 3 before shard 1) cannot be joined:
+        // said, since the route then has a break where it has none.
+        const SegmentOrigin& o = origins[s];
+        for (size_t e = 0; e < plan->out_origins.size() && o.first_frame >= 0; ++e) {
+          const SegmentOrigin& p = plan->out_origins[e];
+          if (input_of[e] == k || p.source != o.source || p.name != o.name || p.space != o.space ||
+              p.first_frame <= o.last_frame) {
+            continue;
+          }
+          plan->warnings.push_back(
+              "input #" + std::to_string(k + 1) + " (" + plan->names[k] + ") holds frames " +
+              std::to_string(o.first_frame) + ".." + std::to_string(o.last_frame) + " of " +
+              Quote(o.name) + ", which come before frames " + std::to_string(p.first_frame) + ".." +
+              std::to_string(p.last_frame) + " of input #" + std::to_string(input_of[e] + 1) +
+              " (" + plan->names[input_of[e]] +
+              "): the inputs are out of order, so these parts stay separate segments (give the "
+              "shards of one build in order to join them)");
+          break;
+        }
         Segment ns = seg;
         ns.first_frame = frame_base + seg.first_frame;
         out->segments.push_back(ns);
         plan->out_origins.push_back(origins[s]);
+        input_of.push_back(k);
       }
       plan->segment_of[k].push_back(static_cast<int32_t>(out->segments.size() - 1));
     }
@@ -354,6 +378,7 @@ void FinishMerge(const std::vector<InputInfo>& in, const MergePlan& plan,
     summary->output_frames = plan.total_frames;
     summary->output_segments = static_cast<int64_t>(out->segments.size());
     summary->joined_segments = plan.joined;
+    summary->warnings = plan.warnings;
     summary->channels = plan.kept;
     summary->dropped_channels = plan.dropped;
     summary->utm_zone = out->utm_zone;

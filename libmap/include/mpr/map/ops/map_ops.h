@@ -98,8 +98,11 @@ struct MergeSummary {
   std::vector<int64_t> input_frames;  ///< Frames of each input.
   int64_t output_frames = 0;
   int64_t output_segments = 0;
-  int64_t joined_segments = 0;        ///< Segment pairs joined because they continue each other.
-  std::vector<std::string> channels;  ///< Channels of the output, in output order.
+  int64_t joined_segments = 0;  ///< Segment pairs joined because they continue each other.
+  /// Inputs that hold parts of one traversal out of order (shard 3 before shard 1): their
+  /// parts stay separate segments.
+  std::vector<std::string> warnings;
+  std::vector<std::string> channels;             ///< Channels of the output, in output order.
   std::vector<DroppedChannel> dropped_channels;  ///< Only with common_channels.
   int32_t utm_zone = 0;                          ///< Output zone, 0 = no fixes.
   bool utm_north = true;
