@@ -130,6 +130,11 @@ grep -q "set a time offset if the camera was not on UTC" "$TMP/exif_out" ||
 # name, which OpenCV reads by content; infrared is a copy of the color image, since the fixture
 # has none: this checks the layout, not the modality).
 S="$DATA/sevenscenes_stairs_mini/seq-01"
+# The RGB-D folder itself given as photos: its 16-bit depth PNGs are refused as color images,
+# named (they used to be imported as color frames, and only mapbuild failed on them).
+expect_fail 1 "frame-000000.depth.png' is a 16-bit PNG \\(a depth image\\?\\); color images must be 8-bit" \
+  "$MAPIMPORT" --images "$S" -o "$TMP/x.csv"
+[[ ! -e "$TMP/x.csv" ]] || fail "output written on a refused import"
 mkdir -p "$TMP/omp"
 for k in 0 1 2; do
   p=$((k * 5 + 1))  # prefixes 1, 6, 11: numeric order differs from lexicographic

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <system_error>
 
@@ -182,6 +184,21 @@ Status CheckImage(const std::string& path, const std::string& kind, const std::s
   if (!readable) {
     return Status::InvalidArgument(where + ": " + kind + " image '" + path +
                                    "' cannot be read: no image decoder recognises its content");
+  }
+  if (kind != "depth") {
+    // A 16-bit PNG among color or infrared images is a depth image (an RGB-D folder imported
+    // as a list of photos): its header says so, without decoding it.
+    unsigned char head[26] = {};
+    std::ifstream in(path, std::ios::binary);
+    in.read(reinterpret_cast<char*>(head), sizeof head);
+    static const unsigned char kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+    if (in.gcount() == static_cast<std::streamsize>(sizeof head) &&
+        std::memcmp(head, kPng, 8) == 0 && std::memcmp(head + 12, "IHDR", 4) == 0 &&
+        head[24] == 16) {
+      return Status::InvalidArgument(where + ": " + kind + " image '" + path +
+                                     "' is a 16-bit PNG (a depth image?); " + kind +
+                                     " images must be 8-bit");
+    }
   }
   if (options.decode_images) {
     auto read = ReadImageChecked(
