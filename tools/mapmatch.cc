@@ -170,20 +170,9 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   return mpr::tools::kExitOk;
 }
 
-std::vector<std::string> SplitList(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    const size_t a = item.find_first_not_of(' '), b = item.find_last_not_of(' ');
-    if (a != std::string::npos) out.push_back(item.substr(a, b - a + 1));
-  }
-  return out;
-}
-
 // "gist/color=1.5,ldb/ir=0.8" -> map. Error text for CLI11's validator ("" = ok).
 std::string ParseWeights(const std::string& text, std::map<std::string, double>* out) {
-  for (const std::string& item : SplitList(text)) {
+  for (const std::string& item : mpr::tools::SplitList(text)) {
     const size_t eq = item.find('=');
     if (eq == std::string::npos || eq == 0 || eq + 1 == item.size()) {
       return "expected CHANNEL=WEIGHT, got '" + item + "'";
@@ -310,6 +299,8 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
   int64_t line_no = 0;
   std::optional<mpr::match::ManifestRowParser> parser;
   std::vector<mpr::match::MatchResult> results;
+  int64_t failed = 0;
+  std::string first_error;
   const auto needed = mpr::match::NeededModalities(matcher);
   while (std::getline(std::cin, line)) {
     ++line_no;
@@ -349,12 +340,33 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
         r.query_id = (*row)->id;
       }
     }
-    if (r.status == mpr::match::MatchStatus::kError) mpr::tools::Warn(r.error.message());
-    std::cout << mpr::map::JsonText(mpr::match::MatchResultToJson(r)) << std::endl;  // Flushed.
+    if (r.status == mpr::match::MatchStatus::kError) {
+      mpr::tools::Warn(r.error.message());
+      if (failed++ == 0) first_error = r.error.message();
+    }
+    // One write per answer, flushed and checked: a reader gone (SIGPIPE ignored) or a full
+    // disk ends the stream now.
+    const std::string out = mpr::map::JsonText(mpr::match::MatchResultToJson(r)) + "\n";
+    errno = 0;
+    std::cout.write(out.data(), static_cast<std::streamsize>(out.size()));
+    std::cout.flush();
+    if (!std::cout) {
+      const std::string why = errno != 0 ? std::string(": ") + std::strerror(errno) : "";
+      std::cout.clear();
+      return mpr::tools::Fail("standard output: write failed" + why + " at stdin line " +
+                              std::to_string(line_no) + "; the stream was stopped");
+    }
     if (!a.output.empty()) results.push_back(std::move(r));
   }
   if (!parser) return mpr::tools::Fail("stdin: no manifest header line was read");
-  if (!a.output.empty()) return WriteResults(a.output, results);
+  if (!a.output.empty()) {
+    if (const int rc = WriteResults(a.output, results); rc != mpr::tools::kExitOk) return rc;
+  }
+  // As for a query list and a video: rows that failed make the run fail, after every row was
+  // answered (each error row is on standard output where it came).
+  if (failed > 0) {
+    return mpr::tools::Fail(std::to_string(failed) + " stdin rows failed; first: " + first_error);
+  }
   return mpr::tools::kExitOk;
 }
 
@@ -447,7 +459,7 @@ int Run(const Args& a) {
   std::map<std::string, double> weights;
   ParseWeights(a.weights, &weights);
   MapViewOptions vo;
-  vo.channels = SplitList(a.channels);
+  vo.channels = mpr::tools::SplitList(a.channels);
   vo.verify_checksums = !a.no_verify;
   if (!a.trusted_keys.empty()) {
     auto keys = mpr::map::ReadTrustedKeys(a.trusted_keys);
@@ -494,13 +506,8 @@ int Run(const Args& a) {
       in_map.clear();
       for (const auto& e : *extents) in_map.push_back(e.name);
     }
-    for (const auto& [name, w] : file->weights) {
-      if (std::find(in_map.begin(), in_map.end(), name) == in_map.end()) {
-        return mpr::tools::Fail(Status::Mismatch(a.params + ": weights name channel '" + name +
-                                                 "', which the map " + a.map_path +
-                                                 " does not have"));
-      }
-    }
+    const Status channels_ok = CheckParamsFileChannels(*file, in_map, a.params, a.map_path);
+    if (!channels_ok.ok()) return mpr::tools::Fail(channels_ok);
     ApplyMatcherParamsFile(*file, &mo);
     // maptune records the decision it tuned; its threshold means nothing under the other one.
     const auto tuned = file->provenance.find("decision");

@@ -64,7 +64,8 @@ std::vector<std::string> SplitList(const std::string& text) {
   std::string item;
   std::istringstream in(text);
   while (std::getline(in, item, ',')) {
-    if (!item.empty()) out.push_back(item);
+    const size_t a = item.find_first_not_of(' '), b = item.find_last_not_of(' ');
+    if (a != std::string::npos) out.push_back(item.substr(a, b - a + 1));
   }
   return out;
 }

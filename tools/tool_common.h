@@ -38,8 +38,8 @@ CLI::Validator FiniteNonNegative();
 /// "?" for a negative (unknown) size.
 std::string FileSize(int64_t bytes);
 
-/// The items of a comma-separated list option, in order, empty items dropped ("a,,b" ->
-/// {"a", "b"}); items are taken as written (not trimmed).
+/// The items of a comma-separated list option, in order, each without the spaces around it,
+/// empty items dropped ("a, ,b" -> {"a", "b"}; "gist/color, ldb/color" as written by hand).
 std::vector<std::string> SplitList(const std::string& text);
 
 /// An output file named on the command line: its option and path ("" = not asked for).

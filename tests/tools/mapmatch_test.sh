@@ -141,7 +141,11 @@ echo "$line" | "$PY" -c "import json,sys; r=json.loads(sys.stdin.read()); \
 assert r['decision'] is None and r['search'] is None, r" || fail "error row: $line"
 MM_WAIT=$MM_PID
 eval "exec ${TO}>&-"
-wait "$MM_WAIT" || fail "stream exit code"
+# Every row was answered; the row that failed makes the run fail at the end, as for a query list.
+rc=0
+wait "$MM_WAIT" || rc=$?
+[[ $rc -eq 1 ]] || fail "stream exit code $rc, expected 1 (one row failed)"
+grep -q "1 stdin rows failed; first: stdin:5" "$T/stream.err" || { cat "$T/stream.err"; fail "stream failure summary"; }
 
 # 4. Bad inputs.
 expect_rc 1 "missing.h5" -- "$M" --map "$T/missing.h5" --query "$T/winter.csv"

@@ -135,6 +135,12 @@ EOF
 "$MAPTUNE" --map "$TMP/map.h5" --evaluate-params "$TMP/p2.json" --evaluate-on "$TMP/test.txt" \
   --evaluate-gt "$TMP/gt_test.csv" -q >"$TMP/eval2.json"
 grep -q '"params file"' "$TMP/eval2.json" || fail "no params file row"
+# ... one made for another map (a channel this map lacks) is refused, as by mapmatch --params.
+printf '{"format": "mpr-matcher-params", "version": 1, "weights": {"cnn/color": 1.0}}\n' \
+  >"$TMP/p_cnn.json"
+expect_fail 1 "p_cnn.json: weights name channel 'cnn/color', which the map .*map.h5 does not have" \
+  "$MAPTUNE" --map "$TMP/map.h5" --evaluate-params "$TMP/p_cnn.json" --evaluate-on "$TMP/test.txt" \
+  --evaluate-gt "$TMP/gt_test.csv" -q
 
 # --write stores the parameters in the map: a run that keeps everything reads them back.
 cp "$TMP/map.h5" "$TMP/map_w.h5"

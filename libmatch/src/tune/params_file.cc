@@ -1,5 +1,6 @@
 #include "mpr/match/tune/params_file.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <set>
@@ -184,6 +185,18 @@ void ApplyMatcherParamsFile(const MatcherParamsFile& file, MatcherOptions* optio
   if (!options->threshold) options->threshold = file.threshold;
   if (!options->gnss_radius_m) options->gnss_radius_m = file.gnss_radius_m;
   if (!options->confidence_threshold) options->confidence_threshold = file.confidence_threshold;
+}
+
+Status CheckParamsFileChannels(const MatcherParamsFile& file,
+                               const std::vector<std::string>& map_channels,
+                               const std::string& file_name, const std::string& map_name) {
+  for (const auto& [name, w] : file.weights) {
+    if (std::find(map_channels.begin(), map_channels.end(), name) == map_channels.end()) {
+      return Status::Mismatch(file_name + ": weights name channel '" + name + "', which the map " +
+                              map_name + " does not have");
+    }
+  }
+  return Status::Ok();
 }
 
 Status WriteMatcherParamsIntoMap(const std::string& path, const map::MatcherParams& params) {

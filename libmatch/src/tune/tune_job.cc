@@ -10,6 +10,7 @@
 #include "mpr/map/core/text_format.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
+#include "mpr/map/reader/map_reader.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/tune/params_file.h"
 
@@ -174,6 +175,81 @@ Status TuneJobOptions::Validate() const {
   return tune.Validate();
 }
 
+namespace {
+
+// Warnings a surveyor must not miss in the table:
+// - on held-apart walks, tuned parameters that do worse than the map's stored ones by the
+//   objective tuned for (in-map recall, or F1), or that are less safe than them (the library's
+//   judgement, evaluation.tuned_less_safe, on which --write is refused): fitted to too few or
+//   too unlike training walks;
+// - a calibrated threshold below the confidence's own guarantee (1 - the false-alarm limit)
+//   that rests on too few off-route training queries to show the limit: with none of k
+//   off-route queries reported, the rate is shown <= a (95% one-sided) only for
+//   k >= ln(0.05) / ln(1 - a), 149 queries for a = 0.02.
+std::vector<std::string> TuningWarnings(const nlohmann::json& summary) {
+  std::vector<std::string> out;
+  const double max_fa = summary.value("max_false_alarm_rate", 0.02);
+  const bool inmap = summary.contains("result") &&
+                     summary["result"]["fitness_metric"] == "inmap-recall-at-precision";
+  int64_t off = 0;  // off-route training queries
+  if (summary.contains("training")) {
+    for (const auto& w : summary["training"]) {
+      off += w.value("queries", int64_t{0}) - w.value("queries_in_map", int64_t{0});
+    }
+  }
+  if (inmap && summary.contains("training") && off == 0) {
+    out.push_back("the training walks hold no off-route query, so the false-alarm limit (" +
+                  map::Num(max_fa) +
+                  ") was not checked: walk off the route in a training walk, or check the "
+                  "result on a held-apart walk that does (--evaluate-on)");
+  }
+  if (summary.contains("result") && summary["decision"] == "calibrated") {
+    const double t = summary["params"].value("confidence_threshold", 1.0);
+    const double needed = max_fa > 0 && max_fa < 1 ? std::log(0.05) / std::log(1 - max_fa) : 0;
+    if (t < 1 - max_fa && static_cast<double>(off) < needed) {
+      out.push_back(
+          "the tuned confidence threshold " + map::FixedNum(t, 4) + " is below " +
+          map::FixedNum(1 - max_fa, 4) +
+          ", under which the calibration no longer keeps an off-route walk's false alarms "
+          "<= " +
+          map::Num(max_fa) + " (a window off the route passes with probability up to " +
+          map::FixedNum(1 - t, 2) + "), and the training walks' " + std::to_string(off) +
+          " off-route queries cannot show that limit (it takes " +
+          std::to_string(static_cast<int64_t>(std::ceil(needed))) +
+          " with none reported); check it on held-apart walks with off-route queries "
+          "(--evaluate-on) before --write");
+    }
+  }
+  if (!summary.contains("evaluation") || !summary.contains("result")) return out;
+  const nlohmann::json& ev = summary["evaluation"];
+  if (ev.contains("tuned_less_safe") && ev["tuned_less_safe"].is_string()) {
+    out.push_back(ev["tuned_less_safe"].get<std::string>() +
+                  "; keep the stored parameters (without --write, or mapmatch without "
+                  "--params)");
+  }
+  const nlohmann::json* stored = nullptr;
+  const nlohmann::json* tuned = nullptr;
+  for (const auto& r : ev["results"]) {
+    if (r["label"] == "map stored") stored = &r["at_threshold"];
+    if (r["label"] == "tuned") tuned = &r["at_threshold"];
+  }
+  if (stored == nullptr || tuned == nullptr) return out;
+  const char* key = inmap ? "inmap_recall" : "f1";
+  if ((*stored)[key].is_number() && (*tuned)[key].is_number() &&
+      (*tuned)[key].get<double>() < (*stored)[key].get<double>()) {
+    out.push_back(std::string("on the held-apart walks the tuned parameters do worse than the "
+                              "map's stored ones (") +
+                  (inmap ? "in-map recall " : "F1 ") +
+                  map::FixedNum((*tuned)[key].get<double>(), 3) + " against " +
+                  map::FixedNum((*stored)[key].get<double>(), 3) +
+                  "): the training walks may be too few or unlike these; keep the stored "
+                  "parameters (without --write, or mapmatch without --params)");
+  }
+  return out;
+}
+
+}  // namespace
+
 Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgress& progress) {
   MPR_RETURN_IF_ERROR(options.Validate());
   if (options.write_map) {
@@ -269,6 +345,12 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     tuned = std::move(result);
   } else {
     MPR_ASSIGN_OR_RETURN(MatcherParamsFile file, ReadMatcherParamsFile(options.evaluate_params));
+    MPR_ASSIGN_OR_RETURN(std::vector<map::ChannelExtent> extents,
+                         map::ReadChannelExtents(options.map_path));
+    std::vector<std::string> stored;
+    for (const map::ChannelExtent& e : extents) stored.push_back(e.name);
+    MPR_RETURN_IF_ERROR(
+        CheckParamsFileChannels(file, stored, options.evaluate_params, options.map_path));
     MatcherOptions mo = options.matcher;
     mo.channels = problem.channels;
     ApplyMatcherParamsFile(file, &mo);
@@ -389,6 +471,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     }
     if (options.write_map && refused.empty()) summary["outputs"]["map"] = options.map_path;
   }
+  summary["warnings"] = TuningWarnings(summary);
   if (!options.report_dir.empty()) {
     const std::string path = options.report_dir + "/summary.json";
     MPR_RETURN_IF_ERROR(map::WriteFileAtomically(path, summary.dump(2) + "\n"));

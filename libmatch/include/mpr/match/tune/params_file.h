@@ -58,6 +58,14 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path);
 /// MatcherOptions::Validate / Resolve against the map.
 void ApplyMatcherParamsFile(const MatcherParamsFile& file, MatcherOptions* options);
 
+/// kMismatch naming `file_name`, the channel and `map_name` if `file` weights a channel that
+/// is not among `map_channels` (every channel the map stores, not only those a run loads:
+/// a weight for a channel the run leaves out is ignored by ApplyMatcherParamsFile, one for a
+/// channel the map lacks is a file made for another map).
+Status CheckParamsFileChannels(const MatcherParamsFile& file,
+                               const std::vector<std::string>& map_channels,
+                               const std::string& file_name, const std::string& map_name);
+
 /// Reads the map at `path` whole, replaces its matcher parameters by `params` (weights must
 /// name channels of the map; stored weights of channels `params` does not name are kept), and
 /// writes it back atomically to the same path (WriteRouteMap:

@@ -55,7 +55,9 @@ struct TuneJobOptions {
 
 /// Runs the job; the returned JSON is the summary (also written as report_dir/summary.json):
 /// "map", "training", "result" (TuneResultToJson), "params" (as written), "evaluation" (array
-/// of EvaluationToJson per parameter set and walk set), "outputs". `progress` as in Tune.
+/// of EvaluationToJson per parameter set and walk set), "warnings" (what a surveyor must not
+/// miss: tuned parameters worse or less safe than the stored ones on the held-apart walks, a
+/// threshold too few off-route training queries support), "outputs". `progress` as in Tune.
 Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgress& progress = {});
 
 }  // namespace mpr::match
