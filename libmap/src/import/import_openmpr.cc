@@ -176,6 +176,7 @@ std::string NumericKey(const std::string& s) {
 }  // namespace
 
 Result<Traversal> ImportOpenMpr(const std::string& dir_in, const LoadOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
   std::error_code ec;
   if (!fs::is_directory(dir_in, ec)) {
     return Status::NotFound(dir_in + ": not a folder (expected an OpenMPR traversal folder)");

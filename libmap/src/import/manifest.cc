@@ -45,6 +45,7 @@ std::string PathForManifest(const std::string& path, const std::string& dir) {
 }  // namespace
 
 Result<Traversal> ReadManifest(const std::string& path, const LoadOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
   std::vector<std::string> comments;
   MPR_ASSIGN_OR_RETURN(std::vector<internal::CsvRecord> records,
                        internal::ReadCsvFile(path, ',', &comments));

@@ -47,6 +47,7 @@ bool LooksLikeManifestHeader(const std::string& line) {
 }  // namespace
 
 Result<Traversal> LoadTraversal(const std::string& path, const LoadOptions& options) {
+  MPR_RETURN_IF_ERROR(options.Validate());
   std::error_code ec;
   if (path.empty()) return Status::InvalidArgument("empty traversal path");
   if (!fs::exists(path, ec)) {

@@ -169,6 +169,7 @@ cv::Mat GradientMagnitude(const cv::Mat& grey) {
 }
 
 Status ComputeLdb(const cv::Mat& image, const LdbOptions& options, std::vector<uint8_t>* out) {
+  MPR_RETURN_IF_ERROR(options.Validate());  // an empty grid list has no largest grid
   if (image.type() != CV_8UC1 && image.type() != CV_32FC1) {
     return Status::InvalidArgument(
         "LDB needs a CV_8UC1 or CV_32FC1 image, got " +

@@ -788,13 +788,18 @@ Status TuneOptions::Validate() const {
                  "must be finite and > 0");
     }
   }
-  if (weight_search_n_q < 1) {
-    return bad("weight_search_n_q", std::to_string(weight_search_n_q), "must be >= 1");
+  // Windows up to map::kMaxWindowQueries, as the cone and the map accept: refused here, not
+  // part-way through a sweep.
+  const std::string window_range = "must be in [1, " + std::to_string(map::kMaxWindowQueries) + "]";
+  auto bad_window = [&](int n) { return n < 1 || n > map::kMaxWindowQueries; };
+  if (bad_window(weight_search_n_q)) {
+    return bad("weight_search_n_q", std::to_string(weight_search_n_q), window_range);
   }
-  if (sweep_n_q < 1) return bad("sweep_n_q", std::to_string(sweep_n_q), "must be >= 1");
-  if (n_q_min != 0 && (n_q_min < 1 || n_q_max < n_q_min)) {
+  if (bad_window(sweep_n_q)) return bad("sweep_n_q", std::to_string(sweep_n_q), window_range);
+  if (n_q_min != 0 && (bad_window(n_q_min) || bad_window(n_q_max) || n_q_max < n_q_min)) {
     return bad("n_q_min..n_q_max", std::to_string(n_q_min) + ".." + std::to_string(n_q_max),
-               "must satisfy 1 <= n_q_min <= n_q_max (or n_q_min = 0 to skip)");
+               "must satisfy 1 <= n_q_min <= n_q_max <= " + std::to_string(map::kMaxWindowQueries) +
+                   " (or n_q_min = 0 to skip)");
   }
   if (n_q_step < 1) return bad("n_q_step", std::to_string(n_q_step), "must be >= 1");
   if (!(required_precision > 0 && required_precision <= 1)) {
@@ -806,10 +811,11 @@ Status TuneOptions::Validate() const {
                  "must be finite and >= 0");
     }
   }
-  if (initial.n_q < 1) return bad("initial.n_q", std::to_string(initial.n_q), "must be >= 1");
-  if (!(initial.v_min >= 0 && std::isfinite(initial.v_max) && initial.v_max >= initial.v_min)) {
+  if (bad_window(initial.n_q)) return bad("initial.n_q", std::to_string(initial.n_q), window_range);
+  // > 0 as a map stores it (maptrim's gap rule divides by it): a tuned result is written there.
+  if (!(initial.v_min > 0 && std::isfinite(initial.v_max) && initial.v_max >= initial.v_min)) {
     return bad("initial.v_min/v_max", Num(initial.v_min) + "/" + Num(initial.v_max),
-               "must satisfy 0 <= v_min <= v_max, finite");
+               "must satisfy 0 < v_min <= v_max, finite");
   }
   if (!(initial_threshold >= 0 && initial_threshold < 1)) {
     return bad("initial_threshold", Num(initial_threshold), "must be in [0, 1)");

@@ -131,7 +131,7 @@ struct EmbeddedNetwork {
 /// Default matcher parameters stored in the map (paper defaults, algorithm.md section 3).
 struct MatcherParams {
   std::map<std::string, double> weights;  ///< Per channel name, >= 0.
-  int32_t n_q = 10;                       ///< Sequence window length, >= 1.
+  int32_t n_q = 10;                       ///< Sequence window length, 1 .. kMaxWindowQueries.
   double v_min = 0.4;                     ///< Min velocity ratio, > 0.
   double v_max = 2.5;                     ///< Max velocity ratio, >= v_min.
   double threshold = 0.16;                ///< Fused score threshold in [0, 1).

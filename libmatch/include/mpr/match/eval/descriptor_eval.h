@@ -37,6 +37,8 @@ struct SadBaselineOptions {
 };
 
 /// The baseline image (CV_32FC1, height x width) of an 8-bit grey or BGR image.
+/// Precondition: options.Validate().ok() and a non-empty image (the evaluations check both
+/// before they call it; OpenCV throws otherwise).
 cv::Mat SadBaselineImage(const cv::Mat& image, const SadBaselineOptions& options);
 
 /// Mean absolute difference of two baseline images of equal size.

@@ -42,7 +42,7 @@ inline bool ConeContains(int64_t j, int64_t b, int64_t d, double v_min, double v
 
 /// Options of a ConeScorer.
 struct ConeOptions {
-  int n_q = 10;                 ///< Window length, queries, >= 1.
+  int n_q = 10;                 ///< Window length, queries, 1 .. map::kMaxWindowQueries.
   double v_min = 0.4;           ///< Minimum velocity ratio (database frames per query), >= 0.
   double v_max = 2.5;           ///< Maximum velocity ratio, finite, >= v_min.
   std::vector<double> weights;  ///< lambda_c per channel, each finite and >= 0, sum > 0.

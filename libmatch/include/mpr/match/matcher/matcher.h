@@ -103,12 +103,14 @@ struct MatcherOptions {
   /// (Table 3), else 1. Every key must be an enabled channel. The enabled weights must sum
   /// to > 0. A channel with weight 0 cannot change S and is not searched.
   std::map<std::string, double> weights;
-  /// Sequence window, queries, >= 1 (paper 10). Calibrated decision: a window longer than
-  /// the map's stored null sample serves (MaxWindow, 15 for the default sample) is weighed
-  /// against a wider sample drawn at creation (ChooseSample; a start-up cost of about
-  /// 2 x 1200 searches per channel).
+  /// Sequence window, queries, 1 .. map::kMaxWindowQueries (paper 10). Calibrated decision: a
+  /// window longer than the map's stored null sample serves (MaxWindow, 15 for the default sample)
+  /// is weighed against a wider sample drawn at creation (ChooseSample; a start-up cost of about 2
+  /// x 1200 searches per channel).
   std::optional<int> n_q;
-  std::optional<double> v_min;      ///< Min velocity ratio, map frames/query, >= 0 (0.4).
+  /// Min velocity ratio, map frames/query, finite >= 0 (0.4; 0 admits a walker standing
+  /// still; a map stores v_min > 0).
+  std::optional<double> v_min;
   std::optional<double> v_max;      ///< Max velocity ratio, finite, >= v_min (2.5).
   std::optional<double> threshold;  ///< Fused score threshold t in [0, 1) (paper 0.16).
   DecisionRule decision = DecisionRule::kCalibrated;  ///< See the file comment, step 5.
@@ -132,10 +134,11 @@ struct MatcherOptions {
   /// Candidates the graph search keeps and the exact re-rank scores, 1..4096. More: higher
   /// agreement with the exact search, slower (docs/benchmarks.md measures both).
   int ann_ef_search = 96;
-  /// Candidate frames kept in MatchResult::top (for recall@K), >= 0.
+  /// Candidate frames kept in MatchResult::top (for recall@K), 0 .. 100000.
   int top_k = 5;
-  /// Radius of the winner's neighbourhood excluded when finding the runner-up, frames, >= 0
-  /// (default 5, the paper's ground-truth tolerance). See MatchResult::margin.
+  /// Radius of the winner's neighbourhood excluded when finding the runner-up, frames,
+  /// 0 .. map::kMaxCalibrationFrames (default 5, the paper's ground-truth tolerance). See
+  /// MatchResult::margin.
   int64_t margin_radius_frames = 5;
   /// false: no extractors are built (for maps whose extractor cannot be rebuilt here, e.g. a
   /// CNN model file absent); then only PushDescriptors works and Push returns an error.

@@ -322,17 +322,19 @@ struct TuneOptions {
   int tolerance_frames = 5;         ///< Ground-truth tolerance, frames, >= 0 (paper 5).
 
   bool search_weights = true;  ///< false: keep initial.weights (step 1 skipped).
-  /// Window during the weight search, >= 1. 1 = the paper (and the fast batched scorer); a
-  /// larger window scores each candidate through ConeScorer at initial.v_min/v_max (slower).
+  /// Window during the weight search, 1 .. map::kMaxWindowQueries (as every window below). 1 = the
+  /// paper (and the fast batched scorer); a larger window scores each candidate through ConeScorer
+  /// at initial.v_min/v_max (slower).
   int weight_search_n_q = 1;
   /// v_min grid, each finite > 0 (v_max = 1/v_min); empty = skip (keep initial v_min/v_max).
   std::vector<double> v_min_values = {0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40,
                                       0.45, 0.50, 0.55, 0.60, 0.65, 0.70, 0.75};
   int sweep_n_q = 10;  ///< n_q during the v_min sweep, >= 1 (paper default 10).
-  int n_q_min = 3;     ///< n_q sweep range, 1 <= n_q_min <= n_q_max (paper 3..79); n_q_min = 0
+  /// n_q sweep range, 1 <= n_q_min <= n_q_max <= map::kMaxWindowQueries (paper 3..79); n_q_min = 0
   /// skips the n_q sweep (keep initial.n_q). Under kCalibrated the sweep covers only the
   /// windows the problem's null sample serves (TuningProblem::calibration_n_q_min..max; up to
   /// 15 with the default sample): TuneResult::n_q_sweep_capped.
+  int n_q_min = 3;
   int n_q_max = 79;
   int n_q_step = 1;  ///< >= 1.
   ThresholdObjective threshold_objective = ThresholdObjective::kMaxF1;
@@ -344,7 +346,8 @@ struct TuneOptions {
   bool choose_threshold = true;  ///< false: keep initial.threshold.
 
   /// Starting / fixed values for the steps that are skipped (weights in problem channel order;
-  /// empty = all 1). n_q, v_min, v_max, threshold as the matcher's; initial.decision is
+  /// empty = all 1). n_q, v_max, threshold as the matcher's, but v_min > 0 (as a map stores
+  /// it: the result is written there); initial.decision is
   /// ignored (`decision` rules). initial_threshold is the threshold of `decision` (fused score
   /// or confidence).
   ScoreParams initial;
