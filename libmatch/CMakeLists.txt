@@ -7,11 +7,13 @@
 #   ann          match_ann          HNSW graphs over dense channels (FAISS)   (descriptors, map_reader)
 #   matcher      match_matcher      read-only map view + online matcher       (ann, descriptors, map_reader)
 #   live         match_live         video/camera frames, NMEA/gpsd fixes      (matcher, map_import)
-#   eval         match_eval         metrics, PR curves, pictures, harnesses   (matcher, map_import)
+#   eval         match_eval         metrics, PR curves, pictures, harnesses   (matcher, map_import;
+#                                   the option structs of build/ and cnn/ by header only: the
+#                                   map builder is passed in as a function, never linked)
 #   tune         match_tune         GA weight search, sweeps, params files    (eval, map_writer)
 #   build        match_build        mapbuild / mapvocab pipelines             (descriptors, matcher, map_import, map_writer)
-# The on-device matcher (src/matcher/) includes only mpr/match/descriptors/, mpr/match/matcher/
-# and mpr/map/{core,reader}/ headers.
+# The on-device matcher (src/matcher/) includes only mpr/match/{descriptors,ann,matcher}/ and
+# mpr/map/{core,reader,sign}/ headers.
 # The on-device matcher links neither the map writer nor the DNN module.
 set(MATCH_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
