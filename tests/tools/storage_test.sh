@@ -96,6 +96,9 @@ h5diff -q "$T/ab.h5" "$T/q8.h5" /channels/gist/color/data /channels/gist/color/d
 expect_fail 1 "quantisation parameters.*maptrim --storage" \
   "$BIN/mapmerge" "$T/a.h5" "$T/b32.h5" -o "$T/bad.h5"
 [[ ! -e "$T/bad.h5" ]] || fail "a refused merge left an output"
+# float32 against q8: the message says how to make them agree.
+expect_fail 1 "storage 'q8' vs 'float32' \(give every input one storage first: maptrim --storage" \
+  "$BIN/mapmerge" "$T/a.h5" "$T/f32.h5" -o "$T/bad.h5"
 
 # Bad requests name the option and the channel.
 expect_fail 1 "storage 'q9' is not float32, q8 or q4" build "$T/x.h5" --storage q9

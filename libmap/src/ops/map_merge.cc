@@ -42,18 +42,20 @@ std::string ChannelDifference(const Channel& a, const RouteMap& map_a, const Cha
   if (a.kind != b.kind) return diff("kind", a.kind, b.kind);
   if (a.modality != b.modality) return diff("modality", a.modality, b.modality);
   if (a.metric != b.metric) return diff("metric", a.metric, b.metric);
+  // Quantised rows (their element type follows the storage) are concatenated as they are, so every
+  // input must share the quantisation (not re-quantised: that would add a second rounding). Shards
+  // are built float32, merged, and the merged map converted once (maptrim --storage).
+  if (a.quantization != b.quantization) {
+    return diff("storage", StorageName(a), StorageName(b)) +
+           " (give every input one storage first: maptrim --storage, e.g. float32 for all, "
+           "then quantise the merged map)";
+  }
   if (a.element_type != b.element_type) {
     return diff("element type", internal::ElementTypeName(a.element_type),
                 internal::ElementTypeName(b.element_type));
   }
   if (a.dimension != b.dimension) {
     return diff("dimension", std::to_string(a.dimension), std::to_string(b.dimension));
-  }
-  // Quantised rows are concatenated as they are, so every input must share the quantisation
-  // (not re-quantised: that would add a second rounding). Shards are built float32, merged,
-  // and the merged map converted once (maptrim --storage).
-  if (a.quantization != b.quantization) {
-    return diff("storage", StorageName(a), StorageName(b));
   }
   if (a.quant_offset != b.quant_offset || a.quant_scale != b.quant_scale) {
     return "quantisation parameters (quant_offset/quant_scale trained on each input's own "
