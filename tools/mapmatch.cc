@@ -154,8 +154,8 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   }
   if (!write_error.empty()) {
     std::cout.clear();  // reported here, not again by the tool's exit check
-    s = mpr::map::Status::IoError(write_error + " after " + std::to_string(processed) +
-                                  " frames; the stream was stopped");
+    s = mpr::map::Status::IoError(write_error + " after " + std::to_string(processed - 1) +
+                                  " complete lines; the stream was stopped");
   }
   if (!a.quiet) {
     std::fprintf(stderr,

@@ -119,7 +119,8 @@ head -3000 "$NMEA_REAL" | tail -n +2 >"$T/real.nmea"  # whole lines only
 PORT=$((20000 + RANDOM % 20000))
 gpsfake -q -n -c 0.01 -P "$PORT" "$T/real.nmea" >"$T/gpsfake.log" 2>&1 &
 GPSFAKE=$!
-trap 'kill $GPSFAKE 2>/dev/null || true; rm -rf "$TMP"' EXIT
+FEEDER= SILENT=
+trap 'kill $GPSFAKE $FEEDER $SILENT 2>/dev/null || true; rm -rf "$TMP"' EXIT
 for _ in $(seq 50); do gpspipe -w -n 3 "127.0.0.1:$PORT" >/dev/null 2>&1 && break; sleep 0.2; done
 "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --gpsd "127.0.0.1:$PORT" >"$T/o.jsonl" 2>"$T/err" &
 MM=$!
@@ -182,9 +183,9 @@ expect_fail 1 "$T: a directory, not an NMEA log" \
   "$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --gnss-nmea "$T"
 # A full disk under --output (and a reader gone from standard output) stops the stream with an
 # error naming it, at once.
-expect_fail 1 "/dev/full: write failed: No space left on device after 1 frames" \
+expect_fail 1 "/dev/full: write failed: No space left on device after 0 complete lines" \
   "$M" --map "$T/m.h5" --video "$T/short.avi" --output /dev/full
-expect_fail 1 "standard output: write failed: No space left on device after 1 frames" \
+expect_fail 1 "standard output: write failed: No space left on device after 0 complete lines" \
   sh -c "exec '$M' --map '$T/m.h5' --video '$T/short.avi' >/dev/full"
 # A recorded log whose receiver took 3 s to lock (void RMC epochs first) plays from its first
 # epoch: no fix for the first 3 s of the walk, then fresh ones (it played from its first fix,
@@ -210,20 +211,47 @@ early = [r["fix"] for r in rows if r["frame_time_s"] < 2.5]
 late = [r["fix"] for r in rows if 4.0 < r["frame_time_s"] < 7.0]
 assert early and all(f == "none" for f in early), early
 assert late and sum(f == "fresh" for f in late) > 0.8 * len(late), late'
+# ... but void epochs dated far earlier (many receivers date them 1980-01-06 before lock) are a
+# placeholder, not the start of the recording: replayed from the first fix, with a notice.
+sed -E '/^\$GPRMC,[0-9.]+,V/s/,[0-9]{6},,,/,060180,,,/' "$T/late_lock.nmea" | "$PY" -c '
+import sys
+for l in sys.stdin:
+    b = l.strip()[1:].split("*")[0]
+    s = 0
+    for c in b: s ^= ord(c)
+    print("$%s*%02X" % (b, s), end="\r\n")' >"$T/late_1980.nmea"
+grep -q ",060180," "$T/late_1980.nmea" || fail "no 1980 void epoch in the derived log"
+"$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --gnss-nmea "$T/late_1980.nmea" \
+  >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "1980-dated void epochs"; }
+grep -q "dated 1980-01-06.*replayed from the first fix" "$T/err" || { cat "$T/err"; fail "1980 notice"; }
+check "$T/o.jsonl" 'assert sum(r["fix"] == "fresh" for r in rows) > 0.5 * len(rows), [r["fix"] for r in rows]'
 # A FIFO with no writer yet does not hang the tool; a writer that comes, goes and comes back is
 # said to end and be back, and its fixes gate again.
+# The writer's clock starts once mapmatch holds the FIFO open (the walk starts then, within
+# milliseconds), not when the test spawns it: a slow start-up cannot shift it.
 mkfifo "$T/gps.fifo"
-(sleep 2; head -40 "$T/route.nmea" >"$T/gps.fifo"; sleep 2; head -40 "$T/route.nmea" >"$T/gps.fifo") &
+"$M" --map "$T/m.h5" --video "$T/mid.avi" --realtime --gnss-nmea "$T/gps.fifo" \
+  >"$T/o.jsonl" 2>"$T/err" &
+MMF=$!
+for _ in $(seq 300); do
+  ls -l "/proc/$MMF/fd" 2>/dev/null | grep -q "gps.fifo" && break
+  sleep 0.1
+done
+# (The feeder is a subshell: without its own EXIT trap, killing it would run this script's.)
+(trap - EXIT; sleep 1; head -40 "$T/route.nmea" >"$T/gps.fifo"; sleep 2
+ head -40 "$T/route.nmea" >"$T/gps.fifo") &
 FEEDER=$!
-timeout 60 "$M" --map "$T/m.h5" --video "$T/mid.avi" --realtime --gnss-nmea "$T/gps.fifo" \
-  >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "NMEA FIFO"; }
-wait "$FEEDER" || true
+timeout 60 tail --pid="$MMF" -f /dev/null || fail "mapmatch hung on an NMEA FIFO"
+wait "$MMF" || { cat "$T/err"; fail "NMEA FIFO"; }
+kill "$FEEDER" 2>/dev/null || true; wait "$FEEDER" 2>/dev/null || true; FEEDER=
 grep -q "gps.fifo: end of the NMEA stream.*reopening it every 1 s" "$T/err" ||
   { cat "$T/err"; fail "FIFO end not said"; }
 grep -q "gps.fifo: NMEA stream back" "$T/err" || { cat "$T/err"; fail "FIFO return not said"; }
 check "$T/o.jsonl" '
-assert all(r["fix"] == "none" for r in rows if r["frame_time_s"] < 1.0), "a fix before the writer"
-assert any(r["fix"] == "fresh" for r in rows if r["frame_time_s"] > 4.5), "no fix after the return"'
+assert all(r["fix"] == "none" for r in rows if r["frame_time_s"] < 0.5), "a fix before the writer"
+# The first writer fixes (at about 1 s) are 2 s old by 3 s: a fresh fix after 4.2 s comes
+# from the second writer, read after the reopen.
+assert any(r["fix"] == "fresh" for r in rows if r["frame_time_s"] > 4.2), "no fix after the return"'
 # A port that accepts connections but is not gpsd (another service): said once, no fix, no
 # "connected".
 "$PY" - "$T/silent.port" <<'PYEOF' &
@@ -243,7 +271,7 @@ SILENT=$!
 for _ in $(seq 50); do [ -s "$T/silent.port" ] && break; sleep 0.1; done
 "$M" --map "$T/m.h5" --video "$T/mid.avi" --realtime --every-s 1 \
   --gpsd "127.0.0.1:$(cat "$T/silent.port")" >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "silent port"; }
-kill "$SILENT" 2>/dev/null || true
+kill "$SILENT" 2>/dev/null || true; SILENT=
 grep -q "connected, but it does not answer as gpsd" "$T/err" || { cat "$T/err"; fail "not-gpsd notice"; }
 ! grep -q ": connected$" "$T/err" || { cat "$T/err"; fail "a silent port was called connected"; }
 check "$T/o.jsonl" 'assert all(r["fix"] == "none" for r in rows)'
@@ -276,8 +304,11 @@ kill "$GPSFAKE" 2>/dev/null || true; wait "$GPSFAKE" 2>/dev/null || true
 check "$T/o.jsonl" '
 fresh = [r["frame_time_s"] for r in rows if r["fix"] == "fresh"]
 assert fresh, "no fix from gpsd at all"
-# Positions stop 9 s into the log (gpsfake started before the walk), SKY reports go on for 24 s:
-# from 14 s on, every frame must be past the 2 s fix age.
-late = [r["fix"] for r in rows if r["frame_time_s"] > 14]
-assert late and all(f == "stale" for f in late), late'
+# Positions stop 9 s into the log (later if gpsfake runs slow), SKY reports go on for 24 s more:
+# the frames after the last fresh one must all be stale, and for a long stretch of the walk
+# (the old source kept the fix fresh until the SKY reports stopped, past the end of the walk).
+last = max(fresh)
+after = [r["fix"] for r in rows if r["frame_time_s"] > last]
+assert last < 19, last
+assert after and all(f == "stale" for f in after), after'
 echo "mapmatch live test passed"

@@ -55,18 +55,22 @@ void SleepUnlessStopped(double s, const std::atomic<bool>& stop) {
 }
 
 // What an NMEA source reads: standard input and a recorded log end for good at their end; a
-// stream (a FIFO, a serial device, a socket) may come back: it is reopened.
+// stream (a FIFO, a serial device) may come back: it is reopened.
 enum class NmeaInput { kStdin, kLog, kStream };
 
-// Opens `path` without blocking (a FIFO with no writer, a serial line without carrier detect),
-// then makes reads blocking again (they only follow a poll that saw data). -1 with errno.
+// Opens `path` without blocking (a FIFO with no writer, a serial line without carrier detect);
+// reads stay non-blocking (another reader of the same FIFO or tty may take the data between
+// poll and read: EAGAIN, not a reader thread stuck in read). -1 with errno.
 int OpenNmeaPath(const std::string& path) {
-  const int fd = open(path.c_str(), O_RDONLY | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
-  if (fd < 0) return -1;
-  const int flags = fcntl(fd, F_GETFL);
-  if (flags >= 0) fcntl(fd, F_SETFL, flags & ~O_NONBLOCK);
-  return fd;
+  return open(path.c_str(), O_RDONLY | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
 }
+
+bool IsStream(const struct stat& st) { return S_ISFIFO(st.st_mode) || S_ISCHR(st.st_mode); }
+
+// The longest stretch of void epochs before a recorded log's first fix that counts as part of
+// the recording: a receiver acquiring lock takes seconds to minutes. Void epochs dated far
+// earlier carry a receiver's placeholder date (many send 1980-01-06 before lock).
+constexpr double kMaxLeadInS = 600.0;
 
 class NmeaSource : public FixSource {
  public:
@@ -95,7 +99,14 @@ class NmeaSource : public FixSource {
         // when the source starts.
         if (!std::isfinite(first_utc_)) {
           const double first = parser.first_epoch_utc_s();
-          first_utc_ = std::isfinite(first) && first <= p.utc_unix_s ? first : p.utc_unix_s;
+          const double lead = p.utc_unix_s - first;
+          first_utc_ =
+              std::isfinite(lead) && lead >= 0 && lead <= kMaxLeadInS ? first : p.utc_unix_s;
+          if (std::isfinite(lead) && lead > kMaxLeadInS) {
+            box_.Notice(name_ + ": its void epochs before the first fix are dated " +
+                        map::FormatIso8601Utc(first) +
+                        " (a receiver's date before lock): replayed from the first fix");
+          }
         }
         SleepUnlessStopped(start_ + (p.utc_unix_s - first_utc_) - SteadySeconds(), stop_);
         if (stop_) return;
@@ -132,6 +143,7 @@ class NmeaSource : public FixSource {
         ReportSkips(*parser, reported);
         return true;
       }
+      got_data_ = true;
       if (lost_announced_) {
         box_.Notice(name_ + ": NMEA stream back");
         lost_announced_ = false;
@@ -173,20 +185,33 @@ class NmeaSource : public FixSource {
                     "); frames are matched ungated once the last fix is too old");
         return;
       }
-      // A FIFO whose writer closed, a receiver unplugged: reopened every second until it
-      // is back (said once each way, however often a reopened stream ends again without
-      // data); meanwhile fixes age out.
+      // A FIFO whose writer closed, a receiver unplugged: reopened until it is back (said
+      // once each way, however often a reopened stream ends again without data); meanwhile
+      // fixes age out. A stream that delivered data is reopened at once, before the old
+      // descriptor is closed (a FIFO keeps a reader, so a writer that comes back at once
+      // loses nothing); one that ended without data, after a second.
       if (!lost_announced_) {
         box_.Notice(name_ + ": " + failure + " (" + parser.counts().ToString() +
                     "); matching ungated once the last fix is too old, reopening it every 1 s");
         lost_announced_ = true;
       }
+      if (!got_data_) SleepUnlessStopped(1.0, stop_);
+      int next = stop_ ? -1 : OpenNmeaPath(path_);
       close(fd_);
       fd_ = -1;
-      while (!stop_ && fd_ < 0) {
+      while (!stop_ && next < 0) {
         SleepUnlessStopped(1.0, stop_);
-        if (!stop_) fd_ = OpenNmeaPath(path_);
+        if (!stop_) next = OpenNmeaPath(path_);
       }
+      if (next < 0) return;
+      struct stat st;
+      if (fstat(next, &st) != 0 || !IsStream(st)) {  // the path is now a file, a folder, ...
+        close(next);
+        box_.Notice(name_ + ": no longer a pipe or device; not reopened again");
+        return;
+      }
+      fd_ = next;
+      got_data_ = false;
     }
   }
 
@@ -195,6 +220,7 @@ class NmeaSource : public FixSource {
   NmeaInput input_;
   double first_utc_ = map::kNaN, start_ = 0;
   bool lost_announced_ = false;  // the end of a stream was said, its return not yet
+  bool got_data_ = false;        // bytes came since the stream was (re)opened
   FixBox box_;
   std::atomic<bool> stop_{false};
   std::thread thread_;
@@ -238,8 +264,10 @@ class GpsdSource : public FixSource {
       gps_data_t data;
       std::memset(&data, 0, sizeof data);
       if (gps_open(host_.c_str(), port_.c_str(), &data) != 0) {
+        // After "connection lost" or "not gpsd", an unreachable retry is the same outage.
+        const bool said = state_ == State::kLost || state_ == State::kNotGpsd;
         Say(State::kUnreachable,
-            std::string("not reachable (") + gps_errstr(errno) + ")" + Retrying());
+            said ? "" : std::string("not reachable (") + gps_errstr(errno) + ")" + Retrying());
         SleepUnlessStopped(retry_s_, stop_);
         continue;
       }
@@ -250,15 +278,22 @@ class GpsdSource : public FixSource {
       double last_utc = map::kNaN;
       const double connected_at = SteadySeconds();
       while (!stop_ && !lost) {
-        if (!gps_waiting(&data, 200000)) {  // 0.2 s: re-check stop_
-          if (!gpsd && SteadySeconds() - connected_at > kGpsdGreetingS) break;
-          continue;
-        }
+        // Checked on every turn: a peer that keeps sending what is not gpsd never goes quiet.
+        if (!gpsd && SteadySeconds() - connected_at > kGpsdGreetingS) break;
+        if (!gps_waiting(&data, 200000)) continue;  // 0.2 s: re-check stop_
         errno = 0;
         data.set = 0;  // what this read brings: a SKY report carries no position
-        if (gps_read(&data, nullptr, 0) < 0) {
+        const int n = gps_read(&data, nullptr, 0);
+        if (n < 0) {
           lost = true;
           break;
+        }
+        if (n == 0) {
+          // Bytes without a whole line (gps_waiting stays true on them): wait for more on the
+          // socket instead of spinning.
+          pollfd pf{data.gps_fd, POLLIN, 0};
+          poll(&pf, 1, 200);
+          continue;
         }
         if (!gpsd && (data.set & (VERSION_SET | MODE_SET | LATLON_SET | SATELLITE_SET)) != 0) {
           gpsd = true;
@@ -269,8 +304,9 @@ class GpsdSource : public FixSource {
           const double utc = data.fix.time.tv_sec > 0
                                  ? data.fix.time.tv_sec + data.fix.time.tv_nsec * 1e-9
                                  : map::kNaN;
-          // A report repeating the last fix's time is not a new fix.
-          if (std::isfinite(utc) && std::isfinite(last_utc) && !(utc > last_utc)) continue;
+          // A report repeating the last fix's time is not a new fix; an earlier time (a log
+          // replayed in a loop, a receiver correcting its clock) is one.
+          if (std::isfinite(utc) && utc == last_utc) continue;
           map::GnssFix f;
           f.lat_deg = data.fix.latitude;
           f.lon_deg = data.fix.longitude;
@@ -319,7 +355,7 @@ Result<std::unique_ptr<FixSource>> OpenNmeaFixSource(const std::string& path) {
   NmeaInput input = NmeaInput::kStream;
   if (S_ISREG(st.st_mode)) {
     input = NmeaInput::kLog;
-  } else if (!S_ISFIFO(st.st_mode) && !S_ISCHR(st.st_mode) && !S_ISSOCK(st.st_mode)) {
+  } else if (!IsStream(st)) {
     close(fd);
     return Status::InvalidArgument(
         path + ": " + (S_ISDIR(st.st_mode) ? "a directory" : "neither a file nor a stream") +
