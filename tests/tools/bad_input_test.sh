@@ -218,10 +218,13 @@ done
 # or the matching view. Not under AddressSanitizer, whose allocator ends the process on an
 # allocation it cannot serve instead of letting it fail (its builds set ASAN_OPTIONS).
 if [ -z "${ASAN_OPTIONS:-}" ]; then
+  # Under a 4 GB address-space limit, so that the refused allocation fails whatever the
+  # kernel's overcommit policy (with overcommit_memory=1 it would be granted and touched).
+  limited() { sh -c 'ulimit -v 4000000 && exec "$@"' sh "$@"; }
   expect "mapinfo: map declaring 2^36 frames" "huge_frames.h5: out of memory reading the map" \
-    "$MP" --validate "$T/bad/huge_frames.h5"
+    limited "$MP" --validate "$T/bad/huge_frames.h5"
   expect "mapmatch: map declaring 2^36 frames" "huge_frames.h5: out of memory reading the map" \
-    "$MM" --map "$T/bad/huge_frames.h5" --query "$T/good.txt" -q
+    limited "$MM" --map "$T/bad/huge_frames.h5" --query "$T/good.txt" -q
 else
   echo "skip [map declaring 2^36 frames]: not under AddressSanitizer (it aborts a failed allocation)"
 fi

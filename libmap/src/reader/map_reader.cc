@@ -754,27 +754,35 @@ Status ReadOptions::Validate() const {
 
 void SkipHdf5ShutdownAtExit() { h5::DisableShutdownAtExit(); }
 
-Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options) {
+namespace {
+
+// Sizes come from the file: one that declares more than this process can hold (a corrupt or
+// crafted extent, an old-schema map upgraded on reading) is an error value naming the file,
+// never an exception out of the reader.
+template <typename Fn>
+auto Guarded(const std::string& path, Fn&& fn) -> decltype(fn()) {
+  try {
+    return fn();
+  } catch (const std::bad_alloc&) {
+    return Status::Corrupt(path +
+                           ": out of memory reading the map (its declared sizes exceed what "
+                           "this process can hold)");
+  } catch (const std::exception& e) {
+    return Status::Internal(path + ": unexpected exception reading the map: " + e.what());
+  }
+}
+
+Result<RouteMap> ReadRouteMapUnguarded(const std::string& path, const ReadOptions& options) {
   MPR_RETURN_IF_ERROR(options.Validate());
   MPR_RETURN_IF_ERROR(VerifyMapFile(path, options.trusted_keys));  // before HDF5 sees it
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(
       internal::OpenedMap opened,
       internal::OpenMapForReading(path, format::kMapFormat, options.verify_checksums));
-  // Sizes come from the file: one that declares more than this process can hold (a corrupt
-  // or crafted extent) is an error value naming the file, never an exception out of the reader.
-  try {
-    return DecodeMap(opened.file.Root(), options);
-  } catch (const std::bad_alloc&) {
-    return Status::Corrupt(path +
-                           ": out of memory reading the map (its declared sizes exceed "
-                           "what this process can hold)");
-  } catch (const std::exception& e) {
-    return Status::Internal(path + ": unexpected exception reading the map: " + e.what());
-  }
+  return DecodeMap(opened.file.Root(), options);
 }
 
-Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {
+Result<std::vector<ChannelExtent>> ReadChannelExtentsUnguarded(const std::string& path) {
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
                        internal::OpenMapForReading(path, format::kMapFormat, true));
@@ -806,8 +814,8 @@ Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {
   return out;
 }
 
-Result<std::vector<MapFrame>> ReadFrameRows(const std::string& path, int64_t first_row,
-                                            int64_t count, bool verify_checksums) {
+Result<std::vector<MapFrame>> ReadFrameRowsUnguarded(const std::string& path, int64_t first_row,
+                                                     int64_t count, bool verify_checksums) {
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
                        internal::OpenMapForReading(path, format::kMapFormat, verify_checksums));
@@ -826,10 +834,10 @@ Result<std::vector<MapFrame>> ReadFrameRows(const std::string& path, int64_t fir
   return out;
 }
 
-Result<std::vector<Channel>> ReadChannelRows(const std::string& path,
-                                             const std::vector<std::string>& channels,
-                                             int64_t first_row, int64_t count,
-                                             bool verify_checksums) {
+Result<std::vector<Channel>> ReadChannelRowsUnguarded(const std::string& path,
+                                                      const std::vector<std::string>& channels,
+                                                      int64_t first_row, int64_t count,
+                                                      bool verify_checksums) {
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
                        internal::OpenMapForReading(path, format::kMapFormat, verify_checksums));
@@ -903,7 +911,7 @@ Result<std::vector<Channel>> ReadChannelRows(const std::string& path,
   return out;
 }
 
-Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path) {
+Result<std::pair<int, int>> ReadMapSchemaVersionUnguarded(const std::string& path) {
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(h5::File file, h5::File::Open(path, h5::File::Mode::kReadOnly));
   h5::Group root = file.Root();
@@ -917,7 +925,7 @@ Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path) {
   return std::make_pair(major, minor);
 }
 
-Result<VocabularyData> ReadVocabularyFile(const std::string& path) {
+Result<VocabularyData> ReadVocabularyFileUnguarded(const std::string& path) {
   h5::Lock lock;
   MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
                        internal::OpenMapForReading(path, format::kVocabularyFormat, true));
@@ -925,6 +933,39 @@ Result<VocabularyData> ReadVocabularyFile(const std::string& path) {
   MPR_RETURN_IF_ERROR(ReadVocabularyGroup(opened.file.Root(), true, &v));
   MPR_RETURN_IF_ERROR(ValidateVocabulary(v).WithContext(path));
   return v;
+}
+
+}  // namespace
+
+Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options) {
+  return Guarded(path, [&] { return ReadRouteMapUnguarded(path, options); });
+}
+
+Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {
+  return Guarded(path, [&] { return ReadChannelExtentsUnguarded(path); });
+}
+
+Result<std::vector<MapFrame>> ReadFrameRows(const std::string& path, int64_t first_row,
+                                            int64_t count, bool verify_checksums) {
+  return Guarded(path,
+                 [&] { return ReadFrameRowsUnguarded(path, first_row, count, verify_checksums); });
+}
+
+Result<std::pair<int, int>> ReadMapSchemaVersion(const std::string& path) {
+  return Guarded(path, [&] { return ReadMapSchemaVersionUnguarded(path); });
+}
+
+Result<VocabularyData> ReadVocabularyFile(const std::string& path) {
+  return Guarded(path, [&] { return ReadVocabularyFileUnguarded(path); });
+}
+
+Result<std::vector<Channel>> ReadChannelRows(const std::string& path,
+                                             const std::vector<std::string>& channels,
+                                             int64_t first_row, int64_t count,
+                                             bool verify_checksums) {
+  return Guarded(path, [&] {
+    return ReadChannelRowsUnguarded(path, channels, first_row, count, verify_checksums);
+  });
 }
 
 }  // namespace mpr::map

@@ -86,8 +86,8 @@ inline constexpr int64_t kFrameSinkBlockRows = 65536;
 /// and index the decoder relies on (array lengths, CSR offsets, word ids, segment bounds, grid
 /// offsets, gnss_valid vs coordinates) is checked before use (kCorrupt naming the object); the
 /// full semantic checks (UTM vs lat/lon, L1 norms, grid vs positions, ...) are
-/// ValidateRouteMap's. Never throws: sizes the file declares that this process cannot hold
-/// are kCorrupt naming the file.
+/// ValidateRouteMap's. None of the readers here throws: sizes a file declares that this
+/// process cannot hold (an old-schema map upgraded on reading too) are kCorrupt naming the file.
 Result<RouteMap> ReadRouteMap(const std::string& path, const ReadOptions& options = {});
 
 /// Stored extent of one channel of a map file.
