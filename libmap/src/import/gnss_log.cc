@@ -450,9 +450,10 @@ void NmeaParser::FeedLine(std::string_view line, std::vector<GnssLogPoint>* out,
   if (f.size() >= 2 && f[1].empty()) {
     // A receiver before its first lock sends sentences without a time (RMC status V, GGA
     // quality 0 or empty): a void epoch, not a malformed line.
+    // (An empty GST before lock has no time either: no error model to give.)
     const bool no_fix = type == "RMC"   ? f.size() > 2 && f[2] == "V"
                         : type == "GGA" ? f.size() > 6 && (f[6].empty() || f[6] == "0")
-                                        : false;
+                                        : type == "GST";
     if (no_fix) {
       ++counts_.void_fix;
       return;

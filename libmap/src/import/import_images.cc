@@ -193,6 +193,11 @@ Status ApplyExif(const ImageImportOptions& options, const std::vector<std::strin
         (options.time_offset_s != 0.0 ? " + the time offset (" + Num(options.time_offset_s) + " s)"
                                       : "; set a time offset if the camera was not on UTC"));
   }
+  if (options.time_offset_s != 0.0 && by_gps > 0 && by_clock == 0) {
+    t->warnings.push_back("the time offset (" + Num(options.time_offset_s) +
+                          " s) was not applied: every timed photo has a GPS time stamp "
+                          "(satellite time)");
+  }
   if (by_gps > 0 && by_clock > 0) {
     t->warnings.push_back("mixed capture times: " + std::to_string(by_gps) +
                           " photo(s) by their GPS time stamp (not shifted by the time offset), " +

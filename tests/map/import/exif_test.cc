@@ -268,11 +268,16 @@ TEST_CASE("the time offset corrects the camera clock, never a GPS time stamp", "
         std::string::npos);
   CHECK(warnings.find("2 by the camera clock") != std::string::npos);
 
-  // Every photo tagged by GPS time: no warning, and the offset changes nothing.
+  // Every photo tagged by GPS time: the offset changes nothing, and says so.
   WriteText(dir.File("list_a.txt"), "a.jpg\n");
   o.images = dir.File("list_a.txt");
   t = ImportImages(o);
   REQUIRE(t.ok());
   CHECK(t->frames[0].timestamp_s == Approx(noon).margin(1e-6));
+  REQUIRE(t->warnings.size() == 1);
+  CHECK(t->warnings[0].find("the time offset (-7200 s) was not applied") != std::string::npos);
+  o.time_offset_s = 0;
+  t = ImportImages(o);
+  REQUIRE(t.ok());
   CHECK(t->warnings.empty());
 }
