@@ -141,6 +141,8 @@ int main(int argc, char** argv) {
       j["dropped_channels"] = nlohmann::json::array();
       for (const auto& d : s.dropped_channels) j["dropped_channels"].push_back(d.name);
       j["vocabulary_dropped"] = s.vocabulary_dropped;
+      j["ann_dropped"] = s.ann_dropped;
+      j["calibration_dropped"] = s.calibration_dropped;
       std::printf("%s\n", mpr::map::JsonText(j, 2).c_str());
       return mpr::tools::kExitOk;
     }
@@ -159,6 +161,17 @@ int main(int argc, char** argv) {
       std::printf("  dropped:   %s\n", d.name.c_str());
     }
     if (s.vocabulary_dropped) std::printf("  vocabulary dropped (no BoW channel left)\n");
+    if (!s.ann_dropped.empty()) {
+      std::string names;
+      for (const std::string& c : s.ann_dropped) names += (names.empty() ? "" : ", ") + c;
+      std::printf("  dropped:   the ungated-search graphs of %s (mapindex adds them again)\n",
+                  names.c_str());
+    }
+    if (s.calibration_dropped) {
+      std::printf(
+          "  dropped:   the null sample (mapcalibrate draws it again; without it the "
+          "matcher draws one at start-up)\n");
+    }
     const int64_t saved = in_bytes >= 0 && out_bytes >= 0 ? in_bytes - out_bytes : 0;
     std::printf("  file size: %s -> %s (%s %s, %.1f%%)\n", mpr::tools::FileSize(in_bytes).c_str(),
                 mpr::tools::FileSize(out_bytes).c_str(), saved >= 0 ? "saved" : "grew by",

@@ -131,6 +131,8 @@ expect_fail 1 "depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --cha
 expect_fail 1 "vocabulary" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" \
   --channels bow/color --shard 1/2
 expect_fail 1 "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
+expect_fail 1 "ann_index: not with shards .*index the merged map \(mapindex\)" \
+  "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels gist/color --shard 1/2 --ann hnsw
 [ ! -e "$T/x.h5" ] || fail "a failed build left $T/x.h5"
 set +e; "$BIN/mapbuild" -o "$T/x.h5" 2>/dev/null; rc=$?; set -e
 [ $rc -ne 0 ] && [ $rc -ne 1 ] || fail "missing --traversal should be a CLI11 usage error, got $rc"

@@ -118,9 +118,11 @@ expect_fail 1 "neighbors.5. = 999999" "$BIN/mapinfo" "$T/q4bad.h5" --validate
 expect_fail 1 "neighbors.5. = 999999" "$BIN/mapmatch" --map "$T/q4bad.h5" \
   --query "$T/winter.csv" --no-gnss -q
 
-# Operations that change the frame set drop the graphs.
-"$BIN/maptrim" "$T/ann.h5" -o "$T/trim.h5" --frames 0:120 >/dev/null
+# A trimmed map carries no graphs (nor a null sample), and maptrim says so.
+"$BIN/maptrim" "$T/ann.h5" -o "$T/trim.h5" --frames 0:120 >"$T/trim.out"
 [[ -z $(graphs "$T/trim.h5") ]] || fail "a trimmed map kept its graphs"
+grep -q "dropped:   the ungated-search graphs of .*(mapindex adds them again)" "$T/trim.out" ||
+  { cat "$T/trim.out"; fail "maptrim did not say it dropped the graphs"; }
 "$BIN/mapmerge" "$T/ann.h5" "$T/old.h5" -o "$T/merged.h5" --prefix-ids >/dev/null
 [[ -z $(graphs "$T/merged.h5") ]] || fail "a merged map kept graphs"
 

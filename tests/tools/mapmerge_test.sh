@@ -50,6 +50,12 @@ assert len(j["provenance"]) == 4
 "$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/apart.h5" --no-join-shards >"$TMP/out"
 grep -Eq "in 3 segments \(0 joined" "$TMP/out" || { cat "$TMP/out"; fail "--no-join-shards"; }
 ! grep -q "out of order" "$TMP/out" || { cat "$TMP/out"; fail "shards in order called out of order"; }
+# A shard left out (a job that failed): merged without its frames, and said.
+"$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard3.h5" -o "$TMP/gap.h5" >"$TMP/out" 2>"$TMP/err"
+grep -Eq "frames [0-9]+\.\.[0-9]+ of a sharded build of 120 frames are in no input \(a shard missing\?\)" \
+  "$TMP/err" || { cat "$TMP/err"; fail "a missing shard not said"; }
+"$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" "$TMP/shard3.h5" -o "$TMP/all.h5" >"$TMP/out" 2>"$TMP/err"
+! grep -q "in no input" "$TMP/err" || { cat "$TMP/err"; fail "a complete set of shards called incomplete"; }
 # Shards out of order cannot be joined: merged as they are, and said.
 "$MAPMERGE" "$TMP/shard3.h5" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/wrong.h5" --json \
   >"$TMP/json" 2>"$TMP/err"
@@ -70,6 +76,11 @@ if [[ -x "$TOOLS/mapbuild" && -x "$TOOLS/mapimport" && -f "$EXAMPLE/summer.txt" 
   "$MAPMERGE" "$TMP/real1.h5" "$TMP/real2.h5" "$TMP/real3.h5" -o "$TMP/real_merged.h5" >"$TMP/out"
   grep -Eq "frames: +240 in 1 segments \(2 joined" "$TMP/out" || { cat "$TMP/out"; fail "real shards"; }
   same_content "$TMP/real_merged.h5" "$TMP/real_full.h5" || fail "merged real shards differ from one build"
+  # A shard built with other matcher defaults: the first input's are kept, and that is said.
+  "$TOOLS/mapbuild" "${BUILD[@]}" --shard 3/3 --n-q 5 -o "$TMP/real3b.h5" >/dev/null
+  "$MAPMERGE" "$TMP/real1.h5" "$TMP/real2.h5" "$TMP/real3b.h5" -o "$TMP/real_b.h5" >"$TMP/out" 2>"$TMP/err"
+  grep -q "input #3 (.*real3b.h5) stores other matcher parameters than input #1 (n_q 10 vs 5)" \
+    "$TMP/err" || { cat "$TMP/err"; fail "differing matcher parameters not said"; }
 else
   echo "note: mapbuild/mapimport not built or examples missing: real-shard case not run"
 fi

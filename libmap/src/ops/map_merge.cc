@@ -5,6 +5,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -32,6 +33,26 @@ namespace {
 
 using internal::SegmentOrigin;
 using nlohmann::json;
+
+// What differs between two maps' stored matcher parameters, "field a vs b, ..."; "" if none.
+std::string MatcherDifference(const MatcherParams& a, const MatcherParams& b) {
+  std::string out;
+  auto add = [&out](const std::string& field, const std::string& x, const std::string& y) {
+    if (x != y) out += (out.empty() ? "" : ", ") + field + " " + x + " vs " + y;
+  };
+  add("n_q", std::to_string(a.n_q), std::to_string(b.n_q));
+  add("v_min", Num(a.v_min), Num(b.v_min));
+  add("v_max", Num(a.v_max), Num(b.v_max));
+  add("threshold", Num(a.threshold), Num(b.threshold));
+  add("gnss_radius_m", Num(a.gnss_radius_m), Num(b.gnss_radius_m));
+  auto ct = [](const std::optional<double>& t) { return t ? Num(*t) : std::string("unset"); };
+  add("confidence_threshold", ct(a.confidence_threshold), ct(b.confidence_threshold));
+  for (const auto& [name, w] : a.weights) {
+    const auto it = b.weights.find(name);
+    if (it != b.weights.end()) add("weight of " + name, Num(w), Num(it->second));
+  }
+  return out;
+}
 
 // What differs between two channels' headers (and BoW vocabularies); "" if they agree.
 std::string ChannelDifference(const Channel& a, const RouteMap& map_a, const Channel& b,
@@ -277,6 +298,22 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
               "shards of one build in order to join them)");
           break;
         }
+        // The same traversal from another build of the traversal list (it changed between
+        // shards): its frames do not line up with the earlier parts.
+        for (size_t e = 0; e < plan->out_origins.size() && !o.space.empty(); ++e) {
+          const SegmentOrigin& p = plan->out_origins[e];
+          if (input_of[e] == k || p.space.empty() || p.space == o.space || p.source != o.source ||
+              p.name != o.name) {
+            continue;
+          }
+          plan->warnings.push_back(
+              "input #" + std::to_string(k + 1) + " (" + plan->names[k] + ") continues " +
+              Quote(o.name) + " from another build of " + Quote(o.source) + " than input #" +
+              std::to_string(input_of[e] + 1) + " (" + plan->names[input_of[e]] +
+              "): the traversal changed between the shards; build every "
+              "shard from one version");
+          break;
+        }
         Segment ns = seg;
         ns.first_frame = frame_base + seg.first_frame;
         out->segments.push_back(ns);
@@ -286,6 +323,49 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
       plan->segment_of[k].push_back(static_cast<int32_t>(out->segments.size() - 1));
     }
     frame_base += in[k].frames;
+  }
+  // Shards of one build that leave frames out (a shard missing, or one of another split): the
+  // build's frames ("space" = the build's traversal list and frame count) are checked for gaps.
+  std::map<std::string, std::vector<std::pair<int64_t, int64_t>>> covered;
+  std::set<std::string> unknown;  // a part whose bounds are not known (skipped frames inside)
+  for (const SegmentOrigin& o : plan->out_origins) {
+    if (o.space.rfind("mapbuild:", 0) != 0) continue;
+    if (o.first_frame < 0 || o.last_frame < o.first_frame) {
+      unknown.insert(o.space);
+      continue;
+    }
+    covered[o.space].push_back({o.first_frame, o.last_frame});
+  }
+  for (auto& [space, parts] : covered) {
+    if (unknown.count(space) > 0) continue;
+    int64_t total = -1;
+    const size_t colon = space.rfind(':');
+    if (colon != std::string::npos) total = std::atoll(space.c_str() + colon + 1);
+    if (total <= 0) continue;
+    std::sort(parts.begin(), parts.end());
+    std::vector<std::string> gaps;
+    int64_t next = 0;
+    for (const auto& [a, b] : parts) {
+      if (a > next) gaps.push_back(std::to_string(next) + ".." + std::to_string(a - 1));
+      next = std::max(next, b + 1);
+    }
+    if (next < total) gaps.push_back(std::to_string(next) + ".." + std::to_string(total - 1));
+    if (gaps.empty()) continue;
+    std::string list;
+    for (const std::string& g : gaps) list += (list.empty() ? "" : ", ") + g;
+    plan->warnings.push_back("frames " + list + " of a sharded build of " + std::to_string(total) +
+                             " frames are in no input (a shard missing?): the merged map lacks "
+                             "them");
+  }
+
+  // The output keeps input 0's matcher parameters: another input's differing ones are said.
+  for (size_t k = 1; k < n_in; ++k) {
+    const std::string d = MatcherDifference(first.matcher, in[k].header->matcher);
+    if (d.empty()) continue;
+    plan->warnings.push_back("input #" + std::to_string(k + 1) + " (" + plan->names[k] +
+                             ") stores other matcher parameters than input #1 (" + d +
+                             "); the merged map keeps input #1's (set others afterwards with "
+                             "maptune --write, or at match time)");
   }
 
   // Channel headers in input 0's order.

@@ -205,6 +205,12 @@ Status BuildOptions::Validate() const {
         "storage: not with shards (each would train its own quantisation); build float32 "
         "shards, merge them, and convert the merged map (maptrim --storage)");
   }
+  if (shard_count > 1 && ann_index) {
+    // A graph links the frames of one map: a shard's would not survive the merge.
+    return Status::InvalidArgument(
+        "ann_index: not with shards (a graph of one shard's frames does not survive the merge); "
+        "build the shards without it, merge them, and index the merged map (mapindex)");
+  }
   for (const auto& [name, q] : storage.per_channel) {
     auto parsed = ParseChannelName(name);
     if (!parsed.ok()) return parsed.status().WithContext("storage");

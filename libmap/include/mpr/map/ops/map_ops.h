@@ -261,6 +261,11 @@ struct TrimSummary {
   std::vector<DroppedChannel> dropped_channels;  ///< Removed by keep/drop.
   bool vocabulary_dropped = false;               ///< The input's vocabulary was removed
                                                  ///< because no BoW channel remains.
+  /// Channels whose ungated-search graph the input had and the output has not (a trimmed map
+  /// carries none: mapindex adds them again), and whether its null sample was dropped (a
+  /// trimmed map carries none: mapcalibrate draws it again).
+  std::vector<std::string> ann_dropped;
+  bool calibration_dropped = false;
 };
 
 /// Returns a new map holding the frames `options` keeps (in order, re-indexed) with their rows

@@ -68,8 +68,8 @@ struct BuildOptions {
   /// 2 x calibration.max_pseudo_queries searches per channel after extraction.
   bool calibrate = true;
   CalibrationOptions calibration;  ///< How the null sample is drawn.
-  /// Store an ungated-search graph (hnsw_index.h) of every dense channel (not for shards: a
-  /// merge renumbers frames; mapindex adds graphs to a merged map). Costs about
+  /// Store an ungated-search graph (hnsw_index.h) of every dense channel (refused for shards:
+  /// a merge renumbers frames; mapindex adds graphs to a merged map). Costs about
   /// ann.ef_construction * log(frames) distance computations per frame.
   bool ann_index = false;
   HnswBuildOptions ann;             ///< How the graphs are built (threads 0 = `threads`).
