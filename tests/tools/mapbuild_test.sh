@@ -131,6 +131,9 @@ expect_fail 1 "depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --cha
 expect_fail 1 "vocabulary" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" \
   --channels bow/color --shard 1/2
 expect_fail 1 "input" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/db.txt"
+# A working size too small for ORB keypoints: the vocabulary error says which frames at what size.
+expect_fail 1 "ORB features of [0-9]+ frames at the working size 16x16 px .*no descriptors in any image" \
+  "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels bow/color --image-size 16x16
 expect_fail 1 "ann_index: not with shards .*index the merged map \(mapindex\)" \
   "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels gist/color --shard 1/2 --ann hnsw
 [ ! -e "$T/x.h5" ] || fail "a failed build left $T/x.h5"

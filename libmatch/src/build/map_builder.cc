@@ -90,6 +90,14 @@ MissingModality FramesWithout(const Traversal& t, Modality m) {
   return out;
 }
 
+// Names what a vocabulary was trained on, for its errors ("no descriptors in any image" at a
+// working size too small for ORB keypoints).
+std::string OrbInputText(size_t frames, int width, int height) {
+  return "ORB features of " + std::to_string(frames) + " frames at the working size " +
+         std::to_string(width) + "x" + std::to_string(height) +
+         " px (too small for keypoints? a larger --image-size)";
+}
+
 Status CheckChannelsAgainstInputs(const std::vector<ChannelName>& channels,
                                   const std::vector<Traversal>& traversals) {
   for (const ChannelName& c : channels) {
@@ -397,7 +405,12 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
                            options.orb, threads, {}, options.skip_bad_frames));
       VocabularyOptions vo = options.vocabulary;
       vo.threads = threads;
-      MPR_ASSIGN_OR_RETURN(out.vocabulary, TrainVocabulary(orb, vo));
+      auto trained = TrainVocabulary(orb, vo);
+      if (!trained.ok()) {
+        return trained.status().WithContext(
+            OrbInputText(frames.size(), options.image_width, options.image_height));
+      }
+      out.vocabulary = std::move(trained).value();
       out.vocabulary.params["orb"] = options.orb.ToJson();
       out.vocabulary.params["image_width"] = options.image_width;
       out.vocabulary.params["image_height"] = options.image_height;
@@ -729,7 +742,12 @@ Result<map::VocabularyData> TrainVocabularyFromTraversals(const VocabularyBuildO
                                           options.image_height, options.orb, threads, progress));
     VocabularyOptions vo = options.vocabulary;
     vo.threads = threads;
-    MPR_ASSIGN_OR_RETURN(map::VocabularyData v, TrainVocabulary(orb, vo));
+    auto trained = TrainVocabulary(orb, vo);
+    if (!trained.ok()) {
+      return trained.status().WithContext(
+          OrbInputText(frames.size(), options.image_width, options.image_height));
+    }
+    map::VocabularyData v = std::move(trained).value();
     v.params["orb"] = options.orb.ToJson();
     v.params["image_width"] = options.image_width;
     v.params["image_height"] = options.image_height;
