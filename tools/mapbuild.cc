@@ -75,7 +75,8 @@ int main(int argc, char** argv) {
   std::string ann = "none";
   app.add_option("--ann", ann,
                  "Ungated-search graph of every dense channel: hnsw or none (a 1M-frame graph "
-                 "is too slow to build on a device; shards never get one, mapindex adds it)")
+                 "is too slow to build on a device; refused with --shard: index the merged map "
+                 "with mapindex)")
       ->capture_default_str();
   app.add_option("--ann-m", o.ann.m, "HNSW links per frame (2*m on the base layer), 2..256")
       ->capture_default_str();

@@ -150,7 +150,10 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
       [](const std::string& notice) { mpr::tools::Warn(notice); });
   if (out.is_open()) {
     out.close();
-    if (!out && write_error.empty()) write_error = a.output + ": write failed on closing";
+    if (!out && write_error.empty()) {
+      s = mpr::map::Status::IoError(a.output + ": write failed on closing, after " +
+                                    std::to_string(processed) + " lines");
+    }
   }
   if (!write_error.empty()) {
     std::cout.clear();  // reported here, not again by the tool's exit check

@@ -212,7 +212,7 @@ late = [r["fix"] for r in rows if 4.0 < r["frame_time_s"] < 7.0]
 assert early and all(f == "none" for f in early), early
 assert late and sum(f == "fresh" for f in late) > 0.8 * len(late), late'
 # ... but void epochs dated far earlier (many receivers date them 1980-01-06 before lock) are a
-# placeholder, not the start of the recording: replayed from the first fix, with a notice.
+# placeholder, not the start of the recording: replayed from the first correctly dated epoch.
 sed -E '/^\$GPRMC,[0-9.]+,V/s/,[0-9]{6},,,/,060180,,,/' "$T/late_lock.nmea" | "$PY" -c '
 import sys
 for l in sys.stdin:
@@ -223,7 +223,6 @@ for l in sys.stdin:
 grep -q ",060180," "$T/late_1980.nmea" || fail "no 1980 void epoch in the derived log"
 "$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --gnss-nmea "$T/late_1980.nmea" \
   >"$T/o.jsonl" 2>"$T/err" || { cat "$T/err"; fail "1980-dated void epochs"; }
-grep -q "dated 1980-01-06.*replayed from the first fix" "$T/err" || { cat "$T/err"; fail "1980 notice"; }
 check "$T/o.jsonl" 'assert sum(r["fix"] == "fresh" for r in rows) > 0.5 * len(rows), [r["fix"] for r in rows]'
 # A FIFO with no writer yet does not hang the tool; a writer that comes, goes and comes back is
 # said to end and be back, and its fixes gate again.

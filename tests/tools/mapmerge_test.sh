@@ -56,6 +56,10 @@ grep -Eq "frames [0-9]+\.\.[0-9]+ of a sharded build of 120 frames are in no inp
   "$TMP/err" || { cat "$TMP/err"; fail "a missing shard not said"; }
 "$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" "$TMP/shard3.h5" -o "$TMP/all.h5" >"$TMP/out" 2>"$TMP/err"
 ! grep -q "in no input" "$TMP/err" || { cat "$TMP/err"; fail "a complete set of shards called incomplete"; }
+# A trimmed piece of a whole build is a part by choice: merged with a shard, no gap is said.
+"$TOOLS/maptrim" "$TMP/full.h5" -o "$TMP/piece.h5" --frames 0:50 >/dev/null
+"$MAPMERGE" "$TMP/piece.h5" "$TMP/shard3.h5" -o "$TMP/piece3.h5" >"$TMP/out" 2>"$TMP/err"
+! grep -q "in no input" "$TMP/err" || { cat "$TMP/err"; fail "a trimmed piece called a missing shard"; }
 # Shards out of order cannot be joined: merged as they are, and said.
 "$MAPMERGE" "$TMP/shard3.h5" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/wrong.h5" --json \
   >"$TMP/json" 2>"$TMP/err"

@@ -569,10 +569,17 @@ void NmeaParser::Flush(std::vector<GnssLogPoint>* out) {
 void NmeaParser::Complete(std::vector<GnssLogPoint>* out) {
   const Epoch e = epoch_;
   epoch_ = Epoch();
-  if (!e.has_gga && !e.has_rmc) return;      // a lone GST: no position to give
-  if (!std::isfinite(first_epoch_utc_s_)) {  // dated epochs only, fixes or not
+  if (!e.has_gga && !e.has_rmc) return;  // a lone GST: no position to give
+  {                                      // dated epochs only, fixes or not
     const int64_t day = e.rmc_day >= 0 ? e.rmc_day : day_;
-    if (day >= 0) first_epoch_utc_s_ = static_cast<double>(day * kDayMs + e.tod_ms) / 1000.0;
+    if (day >= 0) {
+      const double t = static_cast<double>(day * kDayMs + e.tod_ms) / 1000.0;
+      if (!std::isfinite(run_start_utc_s_) || t < last_epoch_utc_s_ ||
+          t - last_epoch_utc_s_ > kMaxEpochJumpS) {
+        run_start_utc_s_ = t;
+      }
+      last_epoch_utc_s_ = t;
+    }
   }
   if (e.void_fix) {
     ++counts_.void_fix;

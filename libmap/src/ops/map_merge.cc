@@ -34,8 +34,22 @@ namespace {
 using internal::SegmentOrigin;
 using nlohmann::json;
 
+// True if `m` is one shard of a sharded mapbuild, as written (its last provenance entry is
+// that build's, with a shard count above 1): a trimmed or merged map, or a whole build, is not.
+bool IsBuildShard(const RouteMap& m) {
+  if (m.provenance.empty()) return false;
+  const Provenance& p = m.provenance.back();
+  if (p.tool != "mapbuild" || !p.config.is_object()) return false;
+  const auto shard = p.config.find("shard");
+  if (shard == p.config.end() || !shard->is_object()) return false;
+  const auto count = shard->find("count");
+  return count != shard->end() && count->is_number_integer() && count->get<int64_t>() > 1;
+}
+
 // What differs between two maps' stored matcher parameters, "field a vs b, ..."; "" if none.
-std::string MatcherDifference(const MatcherParams& a, const MatcherParams& b) {
+// Weights are compared for the `kept` channels (absent = "none").
+std::string MatcherDifference(const MatcherParams& a, const MatcherParams& b,
+                              const std::vector<std::string>& kept) {
   std::string out;
   auto add = [&out](const std::string& field, const std::string& x, const std::string& y) {
     if (x != y) out += (out.empty() ? "" : ", ") + field + " " + x + " vs " + y;
@@ -47,10 +61,11 @@ std::string MatcherDifference(const MatcherParams& a, const MatcherParams& b) {
   add("gnss_radius_m", Num(a.gnss_radius_m), Num(b.gnss_radius_m));
   auto ct = [](const std::optional<double>& t) { return t ? Num(*t) : std::string("unset"); };
   add("confidence_threshold", ct(a.confidence_threshold), ct(b.confidence_threshold));
-  for (const auto& [name, w] : a.weights) {
-    const auto it = b.weights.find(name);
-    if (it != b.weights.end()) add("weight of " + name, Num(w), Num(it->second));
-  }
+  auto weight = [](const MatcherParams& m, const std::string& name) {
+    const auto it = m.weights.find(name);
+    return it == m.weights.end() ? std::string("none") : Num(it->second);
+  };
+  for (const std::string& name : kept) add("weight of " + name, weight(a, name), weight(b, name));
   return out;
 }
 
@@ -258,7 +273,9 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
   plan->out_origins.clear();
   plan->joined = 0;
   plan->warnings.clear();
-  std::vector<size_t> input_of;  // per output segment: the input it came from
+  std::vector<size_t> input_of;   // per output segment: the input it came from
+  std::vector<bool> shard(n_in);  // the input is one shard of a sharded build, as written
+  for (size_t k = 0; k < n_in; ++k) shard[k] = IsBuildShard(*in[k].header);
   int64_t frame_base = 0;
   for (size_t k = 0; k < n_in; ++k) {
     const RouteMap& m = *in[k].header;
@@ -300,10 +317,10 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
         }
         // The same traversal from another build of the traversal list (it changed between
         // shards): its frames do not line up with the earlier parts.
-        for (size_t e = 0; e < plan->out_origins.size() && !o.space.empty(); ++e) {
+        for (size_t e = 0; e < plan->out_origins.size() && !o.space.empty() && shard[k]; ++e) {
           const SegmentOrigin& p = plan->out_origins[e];
-          if (input_of[e] == k || p.space.empty() || p.space == o.space || p.source != o.source ||
-              p.name != o.name) {
+          if (input_of[e] == k || !shard[input_of[e]] || p.space.empty() || p.space == o.space ||
+              p.source != o.source || p.name != o.name) {
             continue;
           }
           plan->warnings.push_back(
@@ -326,11 +343,14 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
   }
   // Shards of one build that leave frames out (a shard missing, or one of another split): the
   // build's frames ("space" = the build's traversal list and frame count) are checked for gaps.
+  // Only sets made of shards as written: a trimmed piece or a whole build of the same
+  // traversals is a part by choice.
   std::map<std::string, std::vector<std::pair<int64_t, int64_t>>> covered;
-  std::set<std::string> unknown;  // a part whose bounds are not known (skipped frames inside)
-  for (const SegmentOrigin& o : plan->out_origins) {
+  std::set<std::string> unknown;  // bounds not known (skipped frames inside), or not a shard
+  for (size_t e = 0; e < plan->out_origins.size(); ++e) {
+    const SegmentOrigin& o = plan->out_origins[e];
     if (o.space.rfind("mapbuild:", 0) != 0) continue;
-    if (o.first_frame < 0 || o.last_frame < o.first_frame) {
+    if (!shard[input_of[e]] || o.first_frame < 0 || o.last_frame < o.first_frame) {
       unknown.insert(o.space);
       continue;
     }
@@ -360,7 +380,7 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
 
   // The output keeps input 0's matcher parameters: another input's differing ones are said.
   for (size_t k = 1; k < n_in; ++k) {
-    const std::string d = MatcherDifference(first.matcher, in[k].header->matcher);
+    const std::string d = MatcherDifference(first.matcher, in[k].header->matcher, plan->kept);
     if (d.empty()) continue;
     plan->warnings.push_back("input #" + std::to_string(k + 1) + " (" + plan->names[k] +
                              ") stores other matcher parameters than input #1 (" + d +

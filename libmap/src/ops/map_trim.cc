@@ -369,7 +369,11 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
     summary->channels = kept;
     summary->dropped_channels = dropped;
     summary->vocabulary_dropped = vocabulary_dropped;
-    for (const AnnIndexData& a : input.ann) summary->ann_dropped.push_back(a.channel);
+    for (const AnnIndexData& a : input.ann) {  // of the kept channels (the others are gone)
+      if (std::find(kept.begin(), kept.end(), a.channel) != kept.end()) {
+        summary->ann_dropped.push_back(a.channel);
+      }
+    }
     summary->calibration_dropped = !input.calibration.empty();
   }
   return out;

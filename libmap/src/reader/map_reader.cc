@@ -769,6 +769,8 @@ auto Guarded(const std::string& path, Fn&& fn) -> decltype(fn()) {
                            "this process can hold)");
   } catch (const std::exception& e) {
     return Status::Internal(path + ": unexpected exception reading the map: " + e.what());
+  } catch (...) {
+    return Status::Internal(path + ": unexpected exception reading the map");
   }
 }
 

@@ -67,11 +67,6 @@ int OpenNmeaPath(const std::string& path) {
 
 bool IsStream(const struct stat& st) { return S_ISFIFO(st.st_mode) || S_ISCHR(st.st_mode); }
 
-// The longest stretch of void epochs before a recorded log's first fix that counts as part of
-// the recording: a receiver acquiring lock takes seconds to minutes. Void epochs dated far
-// earlier carry a receiver's placeholder date (many send 1980-01-06 before lock).
-constexpr double kMaxLeadInS = 600.0;
-
 class NmeaSource : public FixSource {
  public:
   NmeaSource(int fd, std::string path, NmeaInput input)
@@ -94,19 +89,13 @@ class NmeaSource : public FixSource {
   void Emit(std::vector<map::GnssLogPoint>* points, const map::NmeaParser& parser) {
     for (const map::GnssLogPoint& p : *points) {
       if (input_ == NmeaInput::kLog && std::isfinite(p.utc_unix_s)) {
-        // A recorded log plays in real time from its first dated epoch (a receiver's void
-        // epochs before its first lock count: the recording started there), which arrives
-        // when the source starts.
+        // A recorded log plays in real time from the start of its run of dated epochs that
+        // leads to the fix (a receiver's void epochs before its first lock count: the
+        // recording started there; placeholder-dated ones do not), which arrives when the
+        // source starts.
         if (!std::isfinite(first_utc_)) {
-          const double first = parser.first_epoch_utc_s();
-          const double lead = p.utc_unix_s - first;
-          first_utc_ =
-              std::isfinite(lead) && lead >= 0 && lead <= kMaxLeadInS ? first : p.utc_unix_s;
-          if (std::isfinite(lead) && lead > kMaxLeadInS) {
-            box_.Notice(name_ + ": its void epochs before the first fix are dated " +
-                        map::FormatIso8601Utc(first) +
-                        " (a receiver's date before lock): replayed from the first fix");
-          }
+          const double start = parser.run_start_utc_s();
+          first_utc_ = std::isfinite(start) && start <= p.utc_unix_s ? start : p.utc_unix_s;
         }
         SleepUnlessStopped(start_ + (p.utc_unix_s - first_utc_) - SteadySeconds(), stop_);
         if (stop_) return;

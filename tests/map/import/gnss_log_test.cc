@@ -658,17 +658,29 @@ TEST_CASE(
   // A u-blox receiver before lock: no time at all, then time and date but no fix, then fixes.
   parser.FeedLine(Checksummed("GPRMC,,V,,,,,,,,,,N"), &out, 1);
   parser.FeedLine(Checksummed("GPGGA,,,,,,0,00,99.99,,,,,,"), &out, 2);
-  CHECK(std::isnan(parser.first_epoch_utc_s()));
+  CHECK(std::isnan(parser.run_start_utc_s()));
   parser.FeedLine(Checksummed("GPRMC,120000.00,V,,,,,,,010121,,,N"), &out, 3);
   parser.FeedLine(
       Checksummed("GPRMC,120005.00,A,4811.7614623,N,01137.1671785,E,0.0,0.0,010121,,,A"), &out, 4);
   parser.Flush(&out);
   REQUIRE(out.size() == 1);
   CHECK(FormatIso8601Utc(out[0].utc_unix_s) == "2021-01-01T12:00:05.000Z");
-  CHECK(FormatIso8601Utc(parser.first_epoch_utc_s()) == "2021-01-01T12:00:00.000Z");
+  CHECK(FormatIso8601Utc(parser.run_start_utc_s()) == "2021-01-01T12:00:00.000Z");
   CHECK(parser.counts().void_fix == 3);
   CHECK(parser.counts().malformed == 0);
   CHECK(parser.warnings().empty());
+  // Void epochs with a placeholder date before lock start a run of their own: the first
+  // correctly dated epoch begins the run the log is replayed from.
+  NmeaParser lock;
+  std::vector<GnssLogPoint> pts;
+  lock.FeedLine(Checksummed("GPRMC,000700.800,V,,,,,0.00,0.00,060180,,,N"), &pts, 1);
+  lock.FeedLine(Checksummed("GPRMC,000701.800,V,,,,,0.00,0.00,060180,,,N"), &pts, 2);
+  lock.FeedLine(Checksummed("GPRMC,115950.00,V,,,,,,,010121,,,N"), &pts, 3);
+  lock.FeedLine(Checksummed("GPRMC,120000.00,A,4811.7614623,N,01137.1671785,E,0.0,0.0,010121,,,A"),
+                &pts, 4);
+  lock.Flush(&pts);
+  REQUIRE(pts.size() == 1);
+  CHECK(FormatIso8601Utc(lock.run_start_utc_s()) == "2021-01-01T11:59:50.000Z");
   // A sentence with a fix but no time is malformed, as before.
   parser.FeedLine(Checksummed("GPRMC,,A,4811.7614623,N,01137.1671785,E,0.0,0.0,010121,,,A"), &out,
                   5);

@@ -154,9 +154,13 @@ class NmeaParser {
   void Flush(std::vector<GnssLogPoint>* out);
 
   const NmeaCounts& counts() const { return counts_; }
-  /// UTC of the first completed epoch whose date is known, with a fix or void (a receiver
-  /// before lock), NaN before one: where a recorded log starts.
-  double first_epoch_utc_s() const { return first_epoch_utc_s_; }
+  /// UTC of the first epoch of the latest run of dated epochs (with a fix or void: a receiver
+  /// before lock) in which no epoch is more than kMaxEpochJumpS later or at all earlier than
+  /// the one before; NaN before a dated epoch. Where a recorded log's current stretch starts:
+  /// void epochs a receiver dates with a placeholder before lock (many send 1980-01-06) start
+  /// a run of their own, which the first correctly dated epoch ends.
+  double run_start_utc_s() const { return run_start_utc_s_; }
+  static constexpr double kMaxEpochJumpS = 600.0;
   /// "line N: <reason>" for the first options.max_warnings skipped lines.
   const std::vector<std::string>& warnings() const { return warnings_; }
 
@@ -180,7 +184,8 @@ class NmeaParser {
   int64_t day_ = -1;          // current UTC day (days since 1970), -1 = unknown
   int64_t last_tod_ms_ = -1;  // time of day of the last completed epoch
   double last_time_s_ = kNaN;
-  double first_epoch_utc_s_ = kNaN;
+  double run_start_utc_s_ = kNaN;
+  double last_epoch_utc_s_ = kNaN;  // the latest dated epoch, fix or void
 };
 
 /// A whole log, time-ordered.
