@@ -79,6 +79,18 @@ std::string WithOptionName(const std::string& message) {
   return message;
 }
 
+// Writes `line` (ending in '\n') in one write, flushed, so that a reader of the pipe or file
+// never sees half a line from a split write. "" if it went through, else "<name>: write
+// failed[: reason]": a full disk or a reader gone (SIGPIPE ignored, as under systemd) stops a
+// stream at once, not after the camera has run for hours.
+std::string WriteLine(std::ostream& out, const std::string& name, const std::string& line) {
+  errno = 0;
+  out.write(line.data(), static_cast<std::streamsize>(line.size()));
+  out.flush();
+  if (out) return "";
+  return name + ": write failed" + (errno != 0 ? std::string(": ") + std::strerror(errno) : "");
+}
+
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
 int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   mpr::match::FrameSourceOptions fo;
@@ -123,29 +135,10 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
           ++errors;
           mpr::tools::Warn(r.result.error.message());
         }
-        // One write per line (a reader of the pipe or the file never sees half a line from a
-        // split write), flushed, and checked: a full disk or a reader gone (SIGPIPE ignored, as
-        // under systemd) ends the stream now, not after the camera has run for hours.
         const std::string line = mpr::map::JsonText(mpr::match::LiveResultToJson(r)) + "\n";
-        errno = 0;
-        std::cout.write(line.data(), static_cast<std::streamsize>(line.size()));
-        std::cout.flush();
-        if (!std::cout) {
-          write_error = std::string("standard output: write failed") +
-                        (errno != 0 ? std::string(": ") + std::strerror(errno) : "");
-          return false;
-        }
-        if (out.is_open()) {
-          errno = 0;
-          out.write(line.data(), static_cast<std::streamsize>(line.size()));
-          out.flush();
-          if (!out) {
-            write_error = a.output + ": write failed" +
-                          (errno != 0 ? std::string(": ") + std::strerror(errno) : "");
-            return false;
-          }
-        }
-        return true;
+        write_error = WriteLine(std::cout, "standard output", line);
+        if (write_error.empty() && out.is_open()) write_error = WriteLine(out, a.output, line);
+        return write_error.empty();
       },
       [](const std::string& notice) { mpr::tools::Warn(notice); });
   if (out.is_open()) {
@@ -347,17 +340,12 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
       mpr::tools::Warn(r.error.message());
       if (failed++ == 0) first_error = r.error.message();
     }
-    // One write per answer, flushed and checked: a reader gone (SIGPIPE ignored) or a full
-    // disk ends the stream now.
-    const std::string out = mpr::map::JsonText(mpr::match::MatchResultToJson(r)) + "\n";
-    errno = 0;
-    std::cout.write(out.data(), static_cast<std::streamsize>(out.size()));
-    std::cout.flush();
-    if (!std::cout) {
-      const std::string why = errno != 0 ? std::string(": ") + std::strerror(errno) : "";
-      std::cout.clear();
-      return mpr::tools::Fail("standard output: write failed" + why + " at stdin line " +
-                              std::to_string(line_no) + "; the stream was stopped");
+    const std::string failed_write = WriteLine(
+        std::cout, "standard output", mpr::map::JsonText(mpr::match::MatchResultToJson(r)) + "\n");
+    if (!failed_write.empty()) {
+      std::cout.clear();  // reported here, not again by the tool's exit check
+      return mpr::tools::Fail(failed_write + " at stdin line " + std::to_string(line_no) +
+                              "; the stream was stopped");
     }
     if (!a.output.empty()) results.push_back(std::move(r));
   }

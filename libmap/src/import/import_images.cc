@@ -164,7 +164,7 @@ Status ApplyExif(const ImageImportOptions& options, const std::vector<std::strin
     if (std::isfinite(g->capture_utc_s)) {
       by_gps += gps_time ? 1 : 0;
       by_clock += gps_time ? 0 : 1;
-      by_clock_without_zone += g->time_source == "original+offset" || gps_time ? 0 : 1;
+      by_clock_without_zone += g->time_source == "original (camera clock taken as UTC)" ? 1 : 0;
     }
     f.timestamp_s = std::isfinite(g->capture_utc_s)
                         ? g->capture_utc_s + (gps_time ? 0.0 : options.time_offset_s)

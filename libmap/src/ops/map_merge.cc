@@ -296,40 +296,36 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
         po.last_frame = origins[s].last_frame;
         ++plan->joined;
       } else {
-        // Parts of one traversal given out of order (shard 3 before shard 1) cannot be joined:
-        // said, since the route then has a break where it has none.
+        // Earlier parts of the same traversal from another input: given out of order (shard
+        // 3 before shard 1), they cannot be joined, and the route has a break where it has
+        // none; from another build of the traversal list (it changed between the shards),
+        // their frames do not line up. Each said once per part.
         const SegmentOrigin& o = origins[s];
-        for (size_t e = 0; e < plan->out_origins.size() && o.first_frame >= 0; ++e) {
+        bool order_said = false, build_said = false;
+        for (size_t e = 0; e < plan->out_origins.size(); ++e) {
           const SegmentOrigin& p = plan->out_origins[e];
-          if (input_of[e] == k || p.source != o.source || p.name != o.name || p.space != o.space ||
-              p.first_frame <= o.last_frame) {
-            continue;
+          if (input_of[e] == k || p.source != o.source || p.name != o.name) continue;
+          if (p.space == o.space) {
+            if (order_said || o.first_frame < 0 || p.first_frame <= o.last_frame) continue;
+            plan->warnings.push_back(
+                "input #" + std::to_string(k + 1) + " (" + plan->names[k] + ") holds frames " +
+                std::to_string(o.first_frame) + ".." + std::to_string(o.last_frame) + " of " +
+                Quote(o.name) + ", which come before frames " + std::to_string(p.first_frame) +
+                ".." + std::to_string(p.last_frame) + " of input #" +
+                std::to_string(input_of[e] + 1) + " (" + plan->names[input_of[e]] +
+                "): the inputs are out of order, so these parts stay separate segments (give the "
+                "shards of one build in order to join them)");
+            order_said = true;
+          } else if (!build_said && shard[k] && shard[input_of[e]] && !p.space.empty() &&
+                     !o.space.empty()) {
+            plan->warnings.push_back(
+                "input #" + std::to_string(k + 1) + " (" + plan->names[k] + ") continues " +
+                Quote(o.name) + " from another build of " + Quote(o.source) + " than input #" +
+                std::to_string(input_of[e] + 1) + " (" + plan->names[input_of[e]] +
+                "): the traversal changed between the shards; build every "
+                "shard from one version");
+            build_said = true;
           }
-          plan->warnings.push_back(
-              "input #" + std::to_string(k + 1) + " (" + plan->names[k] + ") holds frames " +
-              std::to_string(o.first_frame) + ".." + std::to_string(o.last_frame) + " of " +
-              Quote(o.name) + ", which come before frames " + std::to_string(p.first_frame) + ".." +
-              std::to_string(p.last_frame) + " of input #" + std::to_string(input_of[e] + 1) +
-              " (" + plan->names[input_of[e]] +
-              "): the inputs are out of order, so these parts stay separate segments (give the "
-              "shards of one build in order to join them)");
-          break;
-        }
-        // The same traversal from another build of the traversal list (it changed between
-        // shards): its frames do not line up with the earlier parts.
-        for (size_t e = 0; e < plan->out_origins.size() && !o.space.empty() && shard[k]; ++e) {
-          const SegmentOrigin& p = plan->out_origins[e];
-          if (input_of[e] == k || !shard[input_of[e]] || p.space.empty() || p.space == o.space ||
-              p.source != o.source || p.name != o.name) {
-            continue;
-          }
-          plan->warnings.push_back(
-              "input #" + std::to_string(k + 1) + " (" + plan->names[k] + ") continues " +
-              Quote(o.name) + " from another build of " + Quote(o.source) + " than input #" +
-              std::to_string(input_of[e] + 1) + " (" + plan->names[input_of[e]] +
-              "): the traversal changed between the shards; build every "
-              "shard from one version");
-          break;
         }
         Segment ns = seg;
         ns.first_frame = frame_base + seg.first_frame;
