@@ -19,7 +19,8 @@ int main(int argc, char** argv) {
   app.add_flag("--json", json, "Print one JSON object instead of the readable summary");
   app.add_flag("--validate", options.validate,
                "Check every invariant of the schema (shapes, indices, UTM, grid index, "
-               "checksums); exit 1 naming the first violation");
+               "checksums) and that a signature MAP.sig beside it verifies with the key it names; exit "
+               "1 naming the first violation");
   app.add_option("--geojson", options.geojson_path,
                  "Write the route as GeoJSON (LineString per segment, Point per frame)");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {

@@ -61,6 +61,7 @@ match "$T/m.h5" --trusted-keys "$T/b.pub.pem,$T/a.pub.pem" >/dev/null
 match "$T/m.h5" --trusted-keys "$T/both.pub.pem" >/dev/null
 "$S" --verify --trusted-keys "$T/a.pub.pem" "$T/m.h5" | grep -q "signature valid" || fail verify
 [ "$(info "$T/m.h5" 'j["signature"]["valid"]')" = True ] || fail "mapinfo: valid"
+"$TOOLS/mapinfo" --validate "$T/m.h5" | grep -q "^validation: *ok" || fail "mapinfo --validate: signed"
 KEY_A=$(info "$T/m.h5" 'j["signature"]["key_id"]')
 [[ $KEY_A =~ ^[0-9a-f]{16}$ ]] || fail "key id $KEY_A"
 
@@ -104,7 +105,20 @@ PYEOF
 expect_fail 1 "t.h5: the Ed25519 signature in .*t.h5.sig does not verify with key $KEY_A" \
   match "$T/t.h5" --trusted-keys "$T/a.pub.pem"
 [ "$(info "$T/t.h5" 'j["signature"]["valid"]')" = False ] || fail "mapinfo: invalid signature"
+# --validate fails on it (every reader with a trusted key set would refuse the map), and
+# --json says why.
+expect_fail 1 "signature: .*t.h5: the Ed25519 signature in .*t.h5.sig does not verify" \
+  "$TOOLS/mapinfo" --validate "$T/t.h5"
+"$TOOLS/mapinfo" --validate --json "$T/t.h5" >"$TMP/j" 2>/dev/null && fail "mapinfo --validate --json: exit 0"
+"$PY" -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["valid"] is False and "does not verify" in j["validation_error"], j["validation_error"]' "$TMP/j" || fail "mapinfo --validate --json: signature"
+# A signature of other bytes (a map rebuilt or edited after signing, with the old .sig copied
+# beside it).
+"$TOOLS/maptrim" "$T/m.h5" -o "$T/o.h5" --frames 0:120 >/dev/null
+cp "$T/m.h5.sig" "$T/o.h5.sig"
+expect_fail 1 "signature: .*o.h5: content differs from what was signed" \
+  "$TOOLS/mapinfo" --validate "$T/o.h5"
 echo "garbage" >"$T/t.h5.sig"
+expect_fail 1 "signature: .*t.h5.sig:1: expected 'mpr-map-signature 1'" "$TOOLS/mapinfo" --validate "$T/t.h5"
 expect_fail 1 "t.h5.sig:1: expected 'mpr-map-signature 1'" match "$T/t.h5" --trusted-keys "$T/a.pub.pem"
 
 # Bad keys.

@@ -250,6 +250,10 @@ Result<MapInfoResult> RunMapInfo(const MapInfoOptions& options) {
   if (options.validate) {
     result.validated = true;
     result.validation = ValidateRouteMap(map).WithContext(options.map_path);
+    if (result.validation.ok() && result.summary.signature_present &&
+        !result.summary.signature_valid) {
+      result.validation = Status::Corrupt("signature: " + result.summary.signature_error);
+    }
   }
   if (!options.geojson_path.empty() && result.validation.ok()) {
     MPR_RETURN_IF_ERROR(WriteRouteGeoJson(map, options.geojson_path));
