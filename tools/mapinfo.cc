@@ -17,10 +17,11 @@ int main(int argc, char** argv) {
   bool json = false;
   app.add_option("MAP", options.map_path, "Route map file (.h5)")->required();
   app.add_flag("--json", json, "Print one JSON object instead of the readable summary");
-  app.add_flag("--validate", options.validate,
-               "Check every invariant of the schema (shapes, indices, UTM, grid index, "
-               "checksums) and that a signature MAP.sig beside it verifies with the key it names; exit "
-               "1 naming the first violation");
+  app.add_flag(
+      "--validate", options.validate,
+      "Check every invariant of the schema (shapes, indices, UTM, grid index, "
+      "checksums) and that a signature MAP.sig beside it verifies with the key it names; exit "
+      "1 naming the first violation");
   app.add_option("--geojson", options.geojson_path,
                  "Write the route as GeoJSON (LineString per segment, Point per frame)");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {

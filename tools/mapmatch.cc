@@ -3,8 +3,10 @@
 // picture and the precision-recall curve (plots.h). With --stdin, answers manifest rows as they
 // arrive (query_stream.h).
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <cerrno>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -91,6 +93,26 @@ std::string WriteLine(std::ostream& out, const std::string& name, const std::str
   return name + ": write failed" + (errno != 0 ? std::string(": ") + std::strerror(errno) : "");
 }
 
+// A live stream has no end of its own (a camera): SIGINT (Ctrl-C), SIGTERM (systemd stop) and
+// SIGHUP stop it between two frames, so the last line is whole and the summary is printed; a
+// second signal ends the process at once (the handler resets itself).
+std::atomic<bool> g_live_stop{false};
+volatile std::sig_atomic_t g_live_stop_signal = 0;
+static_assert(std::atomic<bool>::is_always_lock_free, "set from a signal handler");
+
+extern "C" void LiveStopHandler(int sig) {
+  g_live_stop_signal = sig;
+  g_live_stop.store(true);
+}
+
+void InstallLiveStopHandlers() {
+  struct sigaction sa {};
+  sa.sa_handler = LiveStopHandler;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESETHAND | SA_RESTART;
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) sigaction(sig, &sa, nullptr);
+}
+
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
 int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   mpr::match::FrameSourceOptions fo;
@@ -125,6 +147,8 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
   }
   mpr::match::LiveMatchOptions lo;
   lo.max_fix_age_s = a.max_fix_age_s;
+  lo.stop = &g_live_stop;
+  InstallLiveStopHandlers();
   int64_t processed = 0, errors = 0;
   std::string write_error;  // the first failed write: the stream stops there
   mpr::map::Status s = mpr::match::RunLiveMatching(
@@ -153,13 +177,16 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
     s = mpr::map::Status::IoError(write_error + " after " + std::to_string(processed - 1) +
                                   " complete lines; the stream was stopped");
   }
+  const int stop_signal = g_live_stop_signal;
   if (!a.quiet) {
     std::fprintf(stderr,
                  "%s: %lld frames processed, %lld dropped (newest-frame policy), %lld skipped "
-                 "(--every-s)\n",
+                 "(--every-s)%s%s\n",
                  (*frames)->name().c_str(), static_cast<long long>(processed),
                  static_cast<long long>((*frames)->dropped()),
-                 static_cast<long long>((*frames)->skipped()));
+                 static_cast<long long>((*frames)->skipped()),
+                 stop_signal != 0 ? "; stopped by SIG" : "",
+                 stop_signal != 0 ? sigabbrev_np(stop_signal) : "");
   }
   if (!s.ok()) return mpr::tools::Fail(s);
   if (errors > 0) return mpr::tools::Fail(std::to_string(errors) + " frames failed");

@@ -18,6 +18,9 @@ mpr_test(mpr_match_matcher_tests
 # .ci/sanitize.sh can run it alone under ThreadSanitizer.
 mpr_test(mpr_match_concurrency_tests SOURCES matcher/concurrency_test.cc matcher/synthetic_map.cc
          DEPS mpr_match_matcher)
+# The live loop (frames from a source, a stop request between two frames).
+mpr_test(mpr_match_live_tests SOURCES live/live_matching_test.cc matcher/synthetic_map.cc
+         DEPS mpr_match_live mpr_match_matcher)
 # Evaluation: metrics, query streams, descriptor and matcher evaluation on real data.
 mpr_test(mpr_match_eval_tests
          SOURCES eval/evaluation_test.cc eval/query_stream_test.cc eval/descriptor_eval_test.cc

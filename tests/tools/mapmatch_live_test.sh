@@ -56,6 +56,26 @@ assert idx == sorted(idx) and len(set(idx)) == len(idx)
 assert all(a["dropped_frames"] <= b["dropped_frames"] for a, b in zip(rows, rows[1:]))'
 grep -q "dropped (newest-frame policy)" "$T/err" || fail "drop summary"
 
+# A stream is stopped by a signal (Ctrl-C, systemd's SIGTERM) between two frames: exit 0, the
+# summary printed, every line of stdout and --output whole. The 24 s video at 10 fps in real
+# time is stopped once 5 lines are out.
+for sig in INT TERM; do
+  rm -f "$T/stop.jsonl"
+  "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --output "$T/stop.jsonl" \
+    >"$T/stop_stdout.jsonl" 2>"$T/err" &
+  PID=$!
+  for _ in $(seq 300); do
+    [ -f "$T/stop.jsonl" ] && [ "$(wc -l <"$T/stop.jsonl")" -ge 5 ] && break
+    sleep 0.1
+  done
+  kill -s "$sig" "$PID"
+  rc=0; wait "$PID" || rc=$?
+  [ "$rc" = 0 ] || { cat "$T/err"; fail "SIG$sig: exit $rc"; }
+  grep -q "frames processed, .*; stopped by SIG$sig" "$T/err" || { cat "$T/err"; fail "SIG$sig summary"; }
+  cmp -s "$T/stop.jsonl" "$T/stop_stdout.jsonl" || fail "SIG$sig: --output differs from stdout"
+  check "$T/stop.jsonl" 'assert 5 <= len(rows) < 240, len(rows)'
+done
+
 # 3. NMEA along the route (derived from the map's real GPS, one epoch per frame at 10 Hz), played
 # in real time with the video: frames are gated by fresh fixes and matched within the gate.
 "$PY" - "$EX/gps_summer.csv" "$EX/summer.txt" "$T/route.nmea" <<'PYEOF'

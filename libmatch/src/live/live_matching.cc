@@ -40,9 +40,11 @@ Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
     if (fixes == nullptr || !on_notice) return;
     for (const std::string& n : fixes->TakeNotices()) on_notice(n);
   };
-  while (true) {
+  auto stopped = [&]() { return options.stop != nullptr && options.stop->load(); };
+  while (!stopped()) {
     auto next = frames.Next();
     notices();
+    if (stopped()) return Status::Ok();
     if (!next.ok()) return next.status();
     if (!next->has_value()) return Status::Ok();
     LiveFrame& f = **next;
@@ -67,6 +69,7 @@ Status RunLiveMatching(Matcher& matcher, FrameSource& frames, FixSource* fixes,
     out.dropped_frames = frames.dropped();
     if (on_result && !on_result(out)) return Status::Ok();
   }
+  return Status::Ok();
 }
 
 nlohmann::json LiveResultToJson(const LiveResult& r) {

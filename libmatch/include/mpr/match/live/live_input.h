@@ -137,6 +137,11 @@ Result<std::unique_ptr<FixSource>> OpenGpsdFixSource(const std::string& host_por
 struct LiveMatchOptions {
   /// Newest fix older than this (seconds since it arrived) is not used, > 0, finite.
   double max_fix_age_s = 2.0;
+  /// When set, RunLiveMatching stops cleanly (returns OK, as at the end of the frames) once
+  /// this reads true: checked before each frame is taken and before it is matched, so a stop
+  /// takes effect within one frame (at most the source's stall timeout when no frame comes).
+  /// A signal handler may set it (lock-free). Not owned; must outlive the call.
+  const std::atomic<bool>* stop = nullptr;
   Status Validate() const;
 };
 
@@ -153,7 +158,8 @@ struct LiveResult {
   double fix_age_s = map::kNaN;  ///< Age of the newest fix when matched, NaN if none.
 };
 
-/// Reads `frames` to its end (or until `on_result` returns false), matching each with
+/// Reads `frames` to its end (or until `on_result` returns false, or `options.stop` is set),
+/// matching each with
 /// `matcher` (fixes from `fixes`, may be null), and calls `on_result` per processed frame and
 /// `on_notice` for the sources' notices. A frame the matcher refuses is a result with status
 /// kError (the walk goes on). Returns the frame source's error, if it failed. Frames are
