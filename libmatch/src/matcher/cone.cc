@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdlib>
 #include <functional>
 #include <string>
 #include <utility>
@@ -288,6 +289,18 @@ double ConeScorer::ConsensusScore(int64_t frame) const {
     num += options_.weights[c] * std::min(support[c], cap);
   }
   return num / weight_sum_;
+}
+
+bool ConeScorer::CurrentSupport(int64_t frame, int64_t tolerance_frames) const {
+  if (count_ == 0 || frame < 0 || frame >= options_.num_frames) return false;
+  const int64_t slot = (count_ - 1) % options_.n_q;
+  const int32_t seg = SegmentOf(frame);
+  for (size_t c = 0; c < history_.size(); ++c) {
+    const int64_t b = history_[c][slot];
+    if (!(options_.weights[c] > 0) || b == kNoMatch || !(confidence_[c][slot] > 0)) continue;
+    if (SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) return true;
+  }
+  return false;
 }
 
 std::vector<ScoreRun> ConeScorer::RestrictRuns(const std::vector<ScoreRun>& runs,

@@ -282,6 +282,9 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["consensus"] = NumOrNull(r.consensus);
   j["confidence"] = NumOrNull(r.confidence);
   j["null_gate_frames"] = r.null_gate_frames;
+  j["current_support"] = r.decision == DecisionRule::kCalibrated && r.status != MatchStatus::kError
+                             ? nlohmann::json(r.current_support)
+                             : nlohmann::json(nullptr);
   // An error row was decided by no rule and took no search path.
   const bool error = r.status == MatchStatus::kError;
   j["decision"] = error ? nlohmann::json(nullptr) : nlohmann::json(DecisionRuleName(r.decision));
@@ -725,6 +728,9 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     const int64_t w = scorer.window_length();
     r->consensus = scorer.ConsensusScore(d.best_frame);
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
+    r->current_support =
+        scorer.CurrentSupport(d.best_frame, calibration->options.rival_radius_frames);
+    if (!r->current_support) r->confidence = 0.0;
     if (gate_null >= 0) {
       r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
     }

@@ -620,6 +620,11 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                            : -1;
         value = ScoreConfidence(null_scores.For(g, scorer.window_length()),
                                 scorer.ConsensusScore(d.best_frame));
+        // The query itself must see the place (Matcher::Impl::Decide).
+        if (!scorer.CurrentSupport(d.best_frame,
+                                   problem.calibration->options.rival_radius_frames)) {
+          value = 0.0;
+        }
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

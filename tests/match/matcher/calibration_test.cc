@@ -563,6 +563,52 @@ TEST_CASE(
   }
 }
 
+TEST_CASE("a walker who leaves the route mid-segment is not placed where the window points",
+          "[calibration][matcher]") {
+  // The walk follows map frames 60..79 exactly, then leaves the route while the map goes on:
+  // its next queries are places the map does not hold (frames of another synthetic route).
+  // The window's last in-map votes still line up ahead of the walker for a few queries, and
+  // the consensus there beats the null; only where some match of the query itself happens to
+  // fall near the line's end (a random off-map match does, with 3 channels, about once in six
+  // queries here) may it still be reported.
+  std::mt19937_64 rng(17);
+  const map::RouteMap m = Map(rng, {200}, 0.0);
+  std::mt19937_64 other_rng(18);
+  const map::RouteMap elsewhere = Map(other_rng, {40}, 0.0);
+  auto view = View(m);
+  auto matcher = Matcher::Create(view, DescriptorOptions());
+  REQUIRE(matcher.ok());
+  int reported_on = 0;
+  for (int64_t j = 60; j < 80; ++j) {
+    const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(m, j));
+    reported_on += r.matched();
+    CHECK(r.current_support);  // Every channel matched the query's own frame.
+  }
+  CHECK(reported_on >= 15);
+  const double threshold = *matcher->options().confidence_threshold;
+  int window_alone = 0, reported = 0, refused_by_current_support = 0;
+  for (int64_t k = 0; k < 10; ++k) {
+    const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(elsewhere, k));
+    INFO("off-route query " << k << ": frame " << r.best_frame << " consensus " << r.consensus);
+    CHECK(MatchResultToJson(r).at("current_support") == r.current_support);
+    const bool beats_null =
+        ScoreConfidence(matcher->ungated_null_scores(10), r.consensus) > threshold;
+    window_alone += beats_null;
+    reported += r.matched();
+    if (!r.current_support) {
+      CHECK_FALSE(r.matched());
+      CHECK(r.confidence == 0.0);
+      refused_by_current_support += beats_null;
+    } else {
+      CHECK(r.matched() == beats_null);
+    }
+  }
+  // The first queries off the route: the window alone would have placed them.
+  CHECK(window_alone >= 4);
+  CHECK(refused_by_current_support >= 3);
+  CHECK(reported <= window_alone - 3);
+}
+
 TEST_CASE("a window longer than the stored sample keeps honest gets a null sample of its own",
           "[calibration][matcher]") {
   CalibrationOptions o;

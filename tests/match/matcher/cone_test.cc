@@ -413,6 +413,40 @@ TEST_CASE("of four channels, two agreeing are no consensus and three are", "[con
   CHECK(t->ConsensusScore(e.best_frame) == Approx(0.75));
 }
 
+TEST_CASE("current support: some channel of the latest query votes near the frame", "[cone]") {
+  // Two segments: [0, 50) and [50, 100). Channel 2 has weight 0.
+  auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 0.0}, {0, 50}, 100});
+  REQUIRE(s.ok());
+  CHECK_FALSE(s->CurrentSupport(20, 5));  // Before the first query.
+  // A walker that went along 10, 11, 12 and now sees nothing near the line's end.
+  for (int k = 0; k < 3; ++k) REQUIRE(s->Push({10 + k, 10 + k, 10 + k}).ok());
+  const std::vector<double> full = {1.0, 1.0, 1.0};
+  const std::vector<double> weights = {1.0, 0.0, 1.0};
+  REQUIRE(s->Push({30, 40, 14}, &weights).ok());
+  const ConeDecision d = s->Decide(0, 0);
+  REQUIRE(d.best_frame >= 12);
+  REQUIRE(d.best_frame <= 16);
+  // Only channel 1 (vote weight 0) and channel 2 (fusion weight 0) vote near the winner: the
+  // older votes alone carry it.
+  CHECK(d.best_score > 0);
+  CHECK_FALSE(s->CurrentSupport(d.best_frame, 5));
+  CHECK(s->CurrentSupport(30, 0));        // Channel 0's own vote.
+  CHECK(s->CurrentSupport(35, 5));        // At the tolerance...
+  CHECK_FALSE(s->CurrentSupport(36, 5));  // ...and beyond it.
+  CHECK_FALSE(s->CurrentSupport(40, 5));  // Channel 1's vote weighs 0.
+  CHECK_FALSE(s->CurrentSupport(-1, 5));  // Outside the map.
+  CHECK_FALSE(s->CurrentSupport(100, 5));
+  // A vote never supports a frame of another segment, however near.
+  auto t = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
+  REQUIRE(t.ok());
+  REQUIRE(t->Push({48, 48, 48}, &full).ok());
+  CHECK(t->CurrentSupport(45, 5));
+  CHECK_FALSE(t->CurrentSupport(51, 5));
+  // Reset starts a new walk.
+  t->Reset();
+  CHECK_FALSE(t->CurrentSupport(48, 5));
+}
+
 TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {
   // A plateau of 12 equal frames (wider than the radius 5) and a lower rival run far away:
   // the runner-up is the rival, not another frame of the winning plateau.

@@ -139,6 +139,16 @@ class ConeScorer {
   /// is 0.
   double ConsensusScore(int64_t frame) const;
 
+  /// Whether the latest query itself sees `frame`: true iff some channel of positive weight
+  /// has a vote of positive weight from the latest query in frame's segment within
+  /// `tolerance_frames` of it (|b_c(i) - frame| <= tolerance). The cone's winner can be carried
+  /// by older votes alone, extrapolated along the walk: after the walker left the route in the
+  /// middle of a segment, turned back, was carried elsewhere, or walks faster than v_max, the
+  /// window's earlier queries still line up ahead of them while nothing the walker sees now
+  /// points there. False before the first Push and for a frame outside [0, num_frames);
+  /// tolerance >= 0.
+  bool CurrentSupport(int64_t frame, int64_t tolerance_frames) const;
+
   const ConeOptions& options() const { return options_; }
 
  private:

@@ -23,8 +23,10 @@
 //       confidence; the result's `consensus` is S(j*) with no channel counted above the one
 //       that completes a strict majority (ConeScorer::ConsensusScore), its `confidence` the
 //       share of the map's off-map pseudo walk windows (same window length) whose consensus
-//       is below it, counted as a conformal rank (ScoreConfidence: below / (n + 1)); reported
-//       iff confidence > confidence_threshold.
+//       is below it, counted as a conformal rank (ScoreConfidence: below / (n + 1)), or 0
+//       when no channel's match of the query itself lies within the null sample's rival
+//       radius of j* (ConeScorer::CurrentSupport); reported iff confidence >
+//       confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
@@ -210,8 +212,14 @@ struct MatchResult {
   double consensus = map::kNaN;
   /// Calibrated decision: the conformal rank of `consensus` among the map's off-map pseudo
   /// walk windows of the same length (ScoreConfidence: windows below it / (windows + 1)), in
-  /// [0, 1); the decision compares it with confidence_threshold. NaN under the paper's rule.
+  /// [0, 1); 0 when the query itself does not see j* (current_support false); the decision
+  /// compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
+  /// Calibrated decision: whether some channel's match of this query lies within the rival
+  /// radius of j* (ConeScorer::CurrentSupport): a place that nothing the walker sees now points
+  /// at is not reported, however well the window's older matches line up with it. False under
+  /// the paper's rule (JSON null).
+  bool current_support = false;
   /// Calibrated decision: the pseudo-gate size k of the gate null the query was weighed
   /// against (a small gate: its band contrast, calibration.h), or 0 for the whole-map null (ungated
   /// queries, larger gates, maps too short for a gate null; always 0 under the paper's rule).
