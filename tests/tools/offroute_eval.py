@@ -24,6 +24,10 @@ Recipes (database frames kept, by index of the database list):
         --derive-night) at the same places (fixes with seeded noise, as for twice), AS ONE
         SEGMENT: a circuit that comes back through its start, recorded as one walk; queries
         without fixes; the ground truth accepts both passes of a place
+  leave_mid  (datasets without GNSS) frames [0, n/2), queried with queries [0, n/4) and then
+        [5n/8, n): the walker leaves the route at a quarter of it while the map goes on for
+        another quarter (it turns off into unmapped streets), so the window's last in-map
+        votes line up with map places ahead of a walker who is no longer there
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -51,7 +55,7 @@ own ground truth) under the goals, false-alarm rate <= 0.02 and in-map precision
 (mapmatch's "hindsight" figure): the most any fixed threshold on that decision's score could
 give on this walk, so inR against hindR is what the default threshold costs, and hindR against
 R@1 what the score's ranking costs.
-Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor,nordland]
+Usage: offroute_eval.py TOOLS_DIR DATASETS_DIR [--datasets gardens_point,corridor]
        [--decisions calibrated,paper] [--json OUT] [--work DIR] [--reuse-maps]
        [--mapmatch-arg=ARG ...] [--channels LIST] [--swap]
 --work keeps the maps, query lists and ground truths (<work>/<dataset>_<recipe>.h5, _q.txt,
@@ -221,7 +225,7 @@ def parts(recipe, n):
         return [(0, n // 2)]
     if recipe == "last":
         return [(n // 2, n)]
-    if recipe == "beside":
+    if recipe in ("beside", "leave_mid"):
         return [(0, n // 2)]
     if recipe in ("twice", "twice_gated", "twice_beside"):
         return [(0, n // 2), (0, n // 2)]
@@ -237,7 +241,8 @@ def main():
     ap.add_argument("tools")
     ap.add_argument("datasets")
     ap.add_argument("--datasets", dest="names", default="gardens_point,corridor")
-    ap.add_argument("--recipes", default="half,gap,last,beside,twice,twice_gated,twice_beside,loop")
+    ap.add_argument("--recipes",
+                    default="half,gap,last,leave_mid,beside,twice,twice_gated,twice_beside,loop")
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")
@@ -359,12 +364,22 @@ def main():
                         frames += 1
                         f.write(body[i] if gnss else db[i] + "\n")
                 trav += ["--traversal", p]
+            # The query walk as places of the query list, in walking order.
+            order = list(range(len(q)))
+            if recipe == "leave_mid":
+                if gnss:
+                    print(f"{name:14} {recipe:6} (recipe for datasets without GNSS)")
+                    continue
+                order = list(range(len(q) // 4)) + list(range(5 * len(q) // 8, len(q)))
+                query_input = prefix + "_q.txt"
+                with open(query_input, "w") as f:
+                    f.write("".join(q[i] + "\n" for i in order))
             if query_input is None:
                 query_input = base_query = prefix + "_q.txt"
                 with open(query_input, "w") as f:
                     f.write("".join(x + "\n" for x in q))
             accepted = [sorted(k for j in range(i - tol, i + tol + 1) if j in mapping
-                               for k in mapping[j]) for i in range(len(q))]
+                               for k in mapping[j]) for i in order]
             with open(prefix + "_gt.csv", "w") as f:
                 f.write("# derived: map of part of the database traversal; empty = not in map\n")
                 for i, acc in enumerate(accepted):

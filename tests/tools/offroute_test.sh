@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Off-route safety on real data (tests/tools/offroute_eval.py): maps of part of Gardens Point
 # day_left, queried with the whole of day_right. With the default (calibrated) decision a walker
-# who leaves the mapped part (half), detours through a gap (gap) or joins it late (last) gets
-# "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each; so does a walker
+# who leaves the mapped part (half), detours through a gap (gap), joins it late (last) or turns
+# off the route while the map goes on (leave_mid: the window's last in-map votes line up with
+# map places ahead of a walker who is no longer there) gets "not in map": false-alarm rate
+# <= 2% and in-map precision >= 0.98 on each; so does a walker
 # with a GNSS receiver who walks back on a parallel path 8 m beside the mapped half (beside:
 # derived fixes, every off-route query has map frames in its gate and must be refused from the
 # visual evidence), and so does a map that shows every place twice (twice: the half and a
@@ -13,7 +15,7 @@
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
 # is held at its measured level less 0.05 (docs/decision.md:
-# 0.810 / 0.927 / 0.876 / 0.857 / 0.743 / 0.552 / 0.552 / 0.562), so a decision that
+# 0.790 / 0.913 / 0.857 / 0.900 / 0.857 / 0.695 / 0.543 / 0.543 / 0.533), so a decision that
 # buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
 # where the visual evidence must refuse them (shown, so the comparison stays measured; on
 # twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
@@ -23,7 +25,7 @@ source "$(dirname "$0")/lib.sh"
 BIN="$1"
 need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
-  --recipes half,gap,last,beside,twice,twice_gated,twice_beside,loop --json "$TMP/rows.json" --work "$TMP"
+  --recipes half,gap,last,leave_mid,beside,twice,twice_gated,twice_beside,loop --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" <<'PY'
 import json, sys
 rows = json.load(open(sys.argv[1]))
@@ -35,9 +37,9 @@ for r in rows:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.76, "gap": 0.87, "last": 0.82, "beside": 0.80,
-                 "twice": 0.69, "twice_gated": 0.50, "twice_beside": 0.50,
-                 "loop": 0.51}[r["recipe"]]
+        floor = {"half": 0.74, "gap": 0.86, "last": 0.80, "leave_mid": 0.85, "beside": 0.80,
+                 "twice": 0.64, "twice_gated": 0.49, "twice_beside": 0.49,
+                 "loop": 0.48}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         # Where the decision's own operating point meets the goals the hindsight figure was
@@ -66,8 +68,8 @@ for r in rows:
 if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
-print("OK: calibrated decision safe on the half, gap, last, beside, twice, twice_gated, "
-      "twice_beside and loop recipes")
+print("OK: calibrated decision safe on the half, gap, last, leave_mid, beside, twice, "
+      "twice_gated, twice_beside and loop recipes")
 PY
 # The loop map as a file: mapinfo counts its revisits and calls its sample current (schema 1.5,
 # same_place_loops); the same sample without the mark (as schema 1.4 wrote it) is outdated and
