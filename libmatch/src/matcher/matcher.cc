@@ -219,6 +219,10 @@ Result<MatcherOptions> MatcherOptions::Resolve(const MapView& view) const {
     return Status::InvalidArgument("gnss_accuracy_sigma = " + Num(gnss_accuracy_sigma) +
                                    " must be finite and >= 0");
   }
+  if (!(stationary_fraction >= 0 && stationary_fraction < 1)) {
+    return Status::InvalidArgument("stationary_fraction = " + Num(stationary_fraction) +
+                                   " must be in [0, 1)");
+  }
   r.confidence_threshold =
       confidence_threshold.value_or(p.confidence_threshold.value_or(kDefaultConfidenceThreshold));
   if (!(std::isfinite(*r.confidence_threshold) && *r.confidence_threshold >= 0 &&
@@ -282,6 +286,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["consensus"] = NumOrNull(r.consensus);
   j["confidence"] = NumOrNull(r.confidence);
   j["null_gate_frames"] = r.null_gate_frames;
+  j["stationary"] = r.stationary;
   j["current_support"] = r.decision == DecisionRule::kCalibrated && r.status != MatchStatus::kError
                              ? nlohmann::json(r.current_support)
                              : nlohmann::json(nullptr);
@@ -318,7 +323,8 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
 
 std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,segment_name,"
-         "score,runner_up_score,margin,consensus,confidence,null_gate_frames,decision,has_fix,"
+         "score,runner_up_score,margin,consensus,confidence,null_gate_frames,current_support,"
+         "stationary,decision,has_fix,"
          "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
          "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
          "channel_vote_weights,error";
@@ -341,7 +347,9 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
      << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
-     << r.null_gate_frames << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
+     << r.null_gate_frames << ','
+     << (error || r.decision != DecisionRule::kCalibrated ? "" : r.current_support ? "1" : "0")
+     << ',' << (r.stationary ? 1 : 0) << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
      << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
      << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ',' << CsvNum(r.northing_m) << ','
@@ -373,6 +381,14 @@ struct Matcher::Impl {
   std::vector<bool> use_ann;
   std::unique_ptr<HnswScratch> ann_scratch;
   std::vector<int64_t> ann_candidates;
+  // Stationary queries (MatcherOptions::stationary_fraction): per channel the map's typical
+  // step (0 = the channel does not count: BoW, weight 0, no consecutive frames), and the
+  // descriptors and fix of the last query that entered the window (none after Reset).
+  std::vector<double> step;
+  std::vector<Descriptor> last_entered;
+  map::GnssFix last_entered_fix;
+  bool has_last_entered = false;
+  int64_t queries = 0;  // Matched queries since Reset (MatchResult::query_index).
 
   // The steps of one query (file comment of matcher.h).
   Status CheckInputs(const std::map<std::string, Descriptor>& descriptors,
@@ -385,6 +401,20 @@ struct Matcher::Impl {
                         std::vector<double>* vote_weight);
   void Decide(bool empty_gate, int gate_null, MatchResult* r) const;
   void DescribeBestFrame(MatchResult* r) const;
+  // The typical step of each channel that counts for stationarity.
+  void ComputeSteps();
+  // Keeps the descriptors of the channels that count, and the fix, of a query entering.
+  void Enter(const std::vector<const Descriptor*>& q, const map::GnssFix& fix,
+             std::vector<Descriptor>* last, map::GnssFix* last_fix) const {
+    last->assign(q.size(), Descriptor{});
+    for (size_t c = 0; c < q.size(); ++c) {
+      if (q[c] != nullptr && step[c] > 0) (*last)[c] = *q[c];
+    }
+    *last_fix = fix;
+  }
+  // Whether query q (fix) shows what `last` (last_fix) showed; false without a last query.
+  bool Stationary(const std::vector<const Descriptor*>& q, const map::GnssFix& fix,
+                  const std::vector<Descriptor>* last, const map::GnssFix& last_fix) const;
   // The null sample of the searched channels (the view's stored one, else computed from the
   // map's own descriptors) and the null fused scores for these exact cone options.
   Status PrepareCalibration(const ConeOptions& cone);
@@ -470,6 +500,7 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
     if (any_ann) impl->ann_scratch = std::make_unique<HnswScratch>(num_frames);
     if (resolved->decision == DecisionRule::kCalibrated) {
       MPR_RETURN_IF_ERROR(impl->PrepareCalibration(cone));
+      impl->ComputeSteps();
     }
     return Matcher(std::move(impl));
   } catch (const std::exception& e) {
@@ -730,7 +761,8 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
     r->current_support =
         scorer.CurrentSupport(d.best_frame, calibration->options.rival_radius_frames);
-    if (!r->current_support) r->confidence = 0.0;
+    // No new evidence (a stationary query) or none for j* from the query itself: no report.
+    if (!r->current_support || r->stationary) r->confidence = 0.0;
     if (gate_null >= 0) {
       r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
     }
@@ -779,22 +811,137 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
     return ErrorResult(s, id);
   }
   // The window records abstentions too (an empty gate leaves "undefined" for later queries).
+  // A stationary query's picture is already in it.
   const bool calibrated = options.decision == DecisionRule::kCalibrated;
-  if (Status s = scorer.Push(best, calibrated ? &vote_weight : nullptr); !s.ok()) {
-    return ErrorResult(s, id);
+  r.stationary = Stationary(q, fix, has_last_entered ? &last_entered : nullptr, last_entered_fix);
+  if (!r.stationary) {
+    if (Status s = scorer.Push(best, calibrated ? &vote_weight : nullptr); !s.ok()) {
+      return ErrorResult(s, id);
+    }
+    if (calibrated) Enter(q, fix, &last_entered, &last_entered_fix);
+    has_last_entered = calibrated;
   }
-  r.query_index = scorer.queries_since_reset() - 1;
+  r.query_index = queries++;
   Decide(empty_gate, gate_null, &r);
   DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
   return r;
 }
 
-void Matcher::Reset() { impl_->scorer.Reset(); }
+namespace {
+
+// Distance between two descriptors of one dense channel, in the channel's units (L2 not
+// squared, Hamming bits); NaN when they do not compare (sizes differ).
+double DenseDistance(Metric metric, const Descriptor& a, const Descriptor& b) {
+  if (metric == Metric::kL2) {
+    if (a.f32.size() != b.f32.size()) return map::kNaN;
+    double sum = 0.0;
+    for (size_t k = 0; k < a.f32.size(); ++k) {
+      const double d = static_cast<double>(a.f32[k]) - static_cast<double>(b.f32[k]);
+      sum += d * d;
+    }
+    return std::sqrt(sum);
+  }
+  if (a.u8.size() != b.u8.size()) return map::kNaN;
+  int64_t bits = 0;
+  for (size_t k = 0; k < a.u8.size(); ++k) bits += __builtin_popcount(a.u8[k] ^ b.u8[k]);
+  return static_cast<double>(bits);
+}
+
+}  // namespace
+
+void Matcher::Impl::ComputeSteps() {
+  step.assign(channels.size(), 0.0);
+  if (!(options.stationary_fraction > 0)) return;
+  // Consecutive frame pairs of one segment, at most 1000 spread evenly over the map.
+  std::vector<int64_t> firsts;
+  const int64_t n = view->num_frames();
+  for (int64_t j = 0; j + 1 < n; ++j) {
+    if (view->SegmentOf(j) == view->SegmentOf(j + 1)) firsts.push_back(j);
+  }
+  if (firsts.empty()) return;
+  const size_t pairs = std::min<size_t>(firsts.size(), 1000);
+  for (size_t c = 0; c < channels.size(); ++c) {
+    const ChannelView& cv = *channel_views[c];
+    if (!(weights[c] > 0) || cv.metric() == Metric::kBowL1) continue;
+    std::vector<double> d;
+    d.reserve(pairs);
+    for (size_t p = 0; p < pairs; ++p) {
+      const int64_t j = firsts[p * firsts.size() / pairs];
+      const double x = DenseDistance(cv.metric(), cv.Row(j), cv.Row(j + 1));
+      if (std::isfinite(x)) d.push_back(x);
+    }
+    if (d.empty()) continue;
+    std::nth_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2), d.end());
+    step[c] = d[d.size() / 2];
+  }
+}
+
+bool Matcher::Impl::Stationary(const std::vector<const Descriptor*>& q, const map::GnssFix& fix,
+                               const std::vector<Descriptor>* last,
+                               const map::GnssFix& last_entered_fix) const {
+  if (last == nullptr || options.decision != DecisionRule::kCalibrated ||
+      !(options.stationary_fraction > 0)) {
+    return false;
+  }
+  if (fix.valid() && last_entered_fix.valid()) {
+    // Planar distance on the sphere (metres; exact enough at gate scale).
+    constexpr double kEarthRadiusM = 6371008.8;
+    constexpr double kRad = 3.14159265358979323846 / 180.0;
+    const double dlat = (fix.lat_deg - last_entered_fix.lat_deg) * kRad;
+    const double dlon = (fix.lon_deg - last_entered_fix.lon_deg) * kRad *
+                        std::cos(0.5 * (fix.lat_deg + last_entered_fix.lat_deg) * kRad);
+    if (kEarthRadiusM * std::hypot(dlat, dlon) > *options.gnss_radius_m) return false;
+  }
+  bool counted = false;
+  for (size_t c = 0; c < q.size(); ++c) {
+    if (!(step[c] > 0) || q[c] == nullptr) continue;
+    const double d = DenseDistance(channel_views[c]->metric(), *q[c], (*last)[c]);
+    if (!(d <= options.stationary_fraction * step[c])) return false;
+    counted = true;
+  }
+  return counted;
+}
+
+Result<std::vector<uint8_t>> Matcher::StationaryFlags(
+    const std::vector<std::map<std::string, Descriptor>>& walk,
+    const std::vector<map::GnssFix>& fixes) const {
+  try {
+    if (fixes.size() != walk.size()) {
+      return Status::InvalidArgument("stationary flags: " + std::to_string(walk.size()) +
+                                     " queries but " + std::to_string(fixes.size()) + " fixes");
+    }
+    std::vector<uint8_t> out(walk.size(), 0);
+    std::vector<Descriptor> last;
+    map::GnssFix last_fix;
+    bool has_last = false;
+    for (size_t i = 0; i < walk.size(); ++i) {
+      std::vector<const Descriptor*> q;
+      MPR_RETURN_IF_ERROR(impl_->CheckInputs(walk[i], &q).WithContext("query " +
+                                                                      std::to_string(i)));
+      out[i] = impl_->Stationary(q, fixes[i], has_last ? &last : nullptr, last_fix) ? 1 : 0;
+      if (out[i] == 0 && impl_->options.decision == DecisionRule::kCalibrated) {
+        impl_->Enter(q, fixes[i], &last, &last_fix);
+        has_last = true;
+      }
+    }
+    return out;
+  } catch (const std::exception& e) {
+    return Status::Internal(std::string("matcher: unexpected exception: ") + e.what());
+  }
+}
+
+void Matcher::Reset() {
+  impl_->scorer.Reset();
+  impl_->has_last_entered = false;
+  impl_->last_entered.clear();
+  impl_->last_entered_fix = map::GnssFix{};
+  impl_->queries = 0;
+}
 const MatcherOptions& Matcher::options() const { return impl_->options; }
 const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }
 const MapView& Matcher::view() const { return *impl_->view; }
-int64_t Matcher::queries_since_reset() const { return impl_->scorer.queries_since_reset(); }
+int64_t Matcher::queries_since_reset() const { return impl_->queries; }
 const std::vector<double>& Matcher::ungated_null_scores(int64_t w) const {
   return impl_->null_scores.For(-1, w);
 }

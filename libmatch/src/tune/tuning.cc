@@ -189,6 +189,11 @@ Status TuningProblem::Validate() const {
           "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.empty_gate.size()) +
           " empty-gate flags for " + std::to_string(q.best.size()) + " queries");
     }
+    if (!q.stationary.empty() && q.stationary.size() != q.best.size()) {
+      return Status::InvalidArgument(
+          "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.stationary.size()) +
+          " stationary flags for " + std::to_string(q.best.size()) + " queries");
+    }
     if (!q.gate.empty() && q.gate.size() != q.best.size()) {
       return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' has " +
                                      std::to_string(q.gate.size()) + " gates for " +
@@ -323,6 +328,9 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
   out.empty_gate.assign(n, 0);
   out.gate.assign(n, {});
   if (calibrated) out.vote_weight.assign(n, std::vector<double>(channels.size(), 1.0));
+  // Under the calibrated decision the descriptors are kept for the stationary flags, which
+  // depend on the order of the walk (Matcher::StationaryFlags).
+  std::vector<std::map<std::string, Descriptor>> walk_descriptors(calibrated ? n : 0);
   std::atomic<bool> cancel{false};
   ParallelForOptions each;
   each.threads = workers;
@@ -357,9 +365,12 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
     load(need[static_cast<int>(Modality::kDepth)], f.depth_path, Modality::kDepth, &q.depth);
     load(need[static_cast<int>(Modality::kInfrared)], f.infrared_path, Modality::kInfrared,
          &q.infrared);
+    std::map<std::string, Descriptor> descriptors;
+    if (st.ok()) st = matcher.ComputeDescriptors(q, &descriptors);
     if (st.ok()) {
       matcher.Reset();  // Only the best matches matter; keep the window trivially small.
-      const MatchResult r = matcher.Push(q);
+      const MatchResult r = matcher.PushDescriptors(descriptors, q.fix);
+      if (calibrated) walk_descriptors[i] = std::move(descriptors);
       if (r.status == MatchStatus::kError) {
         st = r.error;
       } else {
@@ -376,6 +387,12 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
     }
     return Status::Ok();
   }));
+  if (calibrated) {
+    std::vector<map::GnssFix> fixes;
+    fixes.reserve(static_cast<size_t>(n));
+    for (const auto& f : traversal.frames) fixes.push_back(f.fix);
+    MPR_ASSIGN_OR_RETURN(out.stationary, matchers[0].StationaryFlags(walk_descriptors, fixes));
+  }
   return out;
 }
 
@@ -383,7 +400,7 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
   MPR_RETURN_IF_ERROR(problem.Validate());
   nlohmann::json j;
   j["format"] = "mpr-tuning-matches";
-  j["version"] = 5;
+  j["version"] = 6;
   if (!problem.calibration_id.empty()) {
     j["null_sample"] = {{"id", problem.calibration_id},
                         {"n_q_min", problem.calibration_n_q_min},
@@ -402,6 +419,7 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
                            {"gate", q.gate},
                            {"ground_truth", q.ground_truth.true_db}};
     if (!q.vote_weight.empty()) walk["vote_weight"] = q.vote_weight;
+    if (!q.stationary.empty()) walk["stationary"] = q.stationary;
     j["queries"].push_back(std::move(walk));
   }
   return map::WriteFileAtomically(path, j.dump() + "\n");
@@ -419,11 +437,12 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
     // Version 1 has no vote weights, 2 no GNSS gates (which the scorers need to decide gated
     // queries as the matcher does), 3 weighs small-gate votes against the whole map instead of
     // the gate null, 4 does not name the null sample its vote weights were weighed against
-    // (and counted pseudo-queries without candidates in it): all are refused rather than
-    // scored differently from the matcher.
-    if (version != 5) {
+    // (and counted pseudo-queries without candidates in it), 5 does not say which queries were
+    // stationary (MatcherOptions::stationary_fraction): all are refused rather than scored
+    // differently from the matcher.
+    if (version != 6) {
       return Status::UnsupportedVersion(path + ": version " + j.at("version").dump() +
-                                        " (this build reads version 5; record the matches "
+                                        " (this build reads version 6; record the matches "
                                         "again with this build)");
     }
     if (j.contains("null_sample")) {
@@ -447,6 +466,7 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
       if (q.contains("vote_weight")) {
         m.vote_weight = q.at("vote_weight").get<std::vector<std::vector<double>>>();
       }
+      if (q.contains("stationary")) m.stationary = q.at("stationary").get<std::vector<uint8_t>>();
       m.ground_truth.true_db = q.at("ground_truth").get<std::vector<std::vector<int64_t>>>();
       p.queries.push_back(std::move(m));
     }
@@ -601,7 +621,10 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   for (const auto& q : problem.queries) {
     scorer.Reset();
     for (size_t i = 0; i < q.best.size(); ++i) {
-      MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
+      // A stationary query's picture is already in the window (the matcher's rule).
+      if (!(calibrated && q.Stationary(i))) {
+        MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
+      }
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
         out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
         out.back().full_window = scorer.window_length() >= params.n_q;
@@ -620,9 +643,9 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                            : -1;
         value = ScoreConfidence(null_scores.For(g, scorer.window_length()),
                                 scorer.ConsensusScore(d.best_frame));
-        // The query itself must see the place (Matcher::Impl::Decide).
-        if (!scorer.CurrentSupport(d.best_frame,
-                                   problem.calibration->options.rival_radius_frames)) {
+        // The query itself must see the place and bring new evidence (Matcher::Impl::Decide).
+        if (q.Stationary(i) || !scorer.CurrentSupport(
+                                   d.best_frame, problem.calibration->options.rival_radius_frames)) {
           value = 0.0;
         }
       }

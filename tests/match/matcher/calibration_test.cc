@@ -609,6 +609,76 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
   CHECK(reported <= window_alone - 3);
 }
 
+TEST_CASE("a walker standing still is counted once: stationary queries do not enter the window",
+          "[calibration][matcher]") {
+  std::mt19937_64 rng(23);
+  const map::RouteMap m = Map(rng, {200}, 5.0);
+  std::mt19937_64 other_rng(24);
+  const map::RouteMap elsewhere = Map(other_rng, {40}, 0.0);
+  auto view = View(m);
+  for (const double fraction : {0.25, 0.0}) {
+    INFO("stationary_fraction " << fraction);
+    MatcherOptions mo = DescriptorOptions();
+    mo.stationary_fraction = fraction;
+    auto matcher = Matcher::Create(view, mo);
+    REQUIRE(matcher.ok());
+    std::vector<std::map<std::string, Descriptor>> walk;
+    std::vector<map::GnssFix> fixes;
+    std::vector<uint8_t> flags;
+    auto push = [&](const std::map<std::string, Descriptor>& d, const map::GnssFix& fix) {
+      walk.push_back(d);
+      fixes.push_back(fix);
+      const MatchResult r = matcher->PushDescriptors(d, fix);
+      REQUIRE(r.status != MatchStatus::kError);
+      CHECK(r.query_index == static_cast<int64_t>(walk.size()) - 1);
+      CHECK(MatchResultToJson(r).at("stationary") == r.stationary);
+      flags.push_back(r.stationary ? 1 : 0);
+      return r;
+    };
+    // Along the route (frames 5 m apart, no fix: ungated), then standing off it: the same
+    // off-map picture 12 times.
+    for (int64_t j = 60; j < 75; ++j) CHECK_FALSE(push(testing::DescriptorsOf(m, j), {}).stationary);
+    const auto off = testing::DescriptorsOf(elsewhere, 3);
+    const MatchResult first = push(off, {});
+    CHECK_FALSE(first.stationary);
+    for (int k = 0; k < 12; ++k) {
+      const MatchResult r = push(off, {});
+      CHECK(r.stationary == (fraction > 0));
+      if (fraction > 0) {
+        // No new evidence: not reported; the unchanged window's winner is the first's.
+        CHECK(r.best_frame == first.best_frame);
+        CHECK(r.confidence == 0.0);
+        CHECK_FALSE(r.matched());
+      }
+    }
+    // Another picture with a fix, then the same picture with a fix far from it: the walker
+    // moved while the camera saw no change; then again at that fix: standing.
+    const auto off2 = testing::DescriptorsOf(elsewhere, 9);
+    map::GnssFix here = m.frames[70].fix;
+    map::GnssFix far = here;
+    far.lat_deg += 0.001;  // About 111 m north, beyond the 15 m gate radius.
+    CHECK_FALSE(push(off2, here).stationary);
+    CHECK_FALSE(push(off2, far).stationary);
+    CHECK(push(off2, far).stationary == (fraction > 0));
+    auto recomputed = matcher->StationaryFlags(walk, fixes);
+    REQUIRE(recomputed.ok());
+    CHECK(*recomputed == flags);
+    // The paper's decision counts every query.
+    MatcherOptions paper = mo;
+    paper.decision = DecisionRule::kPaper;
+    auto pm = Matcher::Create(view, paper);
+    REQUIRE(pm.ok());
+    auto none = pm->StationaryFlags(walk, fixes);
+    REQUIRE(none.ok());
+    CHECK(std::count(none->begin(), none->end(), 1) == 0);
+    CHECK_FALSE(matcher->StationaryFlags(walk, {}).ok());
+  }
+  MatcherOptions bad = DescriptorOptions();
+  bad.stationary_fraction = 1.0;
+  CHECK_THAT(Matcher::Create(view, bad).status().message(),
+             Catch::Contains("stationary_fraction"));
+}
+
 TEST_CASE("a window longer than the stored sample keeps honest gets a null sample of its own",
           "[calibration][matcher]") {
   CalibrationOptions o;

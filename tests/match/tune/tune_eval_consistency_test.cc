@@ -99,10 +99,44 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
   std::vector<MatchResult> results;
   matcher->Reset();
   q->name = "off-route walk";
+  Descriptor a, b;
+  map::GnssFix last_fix;
+  int last_place = 0;  // Where a standing walker stands.
   for (int i = 0; i < kFrames; ++i) {
     const bool off = i >= 14 && i < 22;
     const bool away = i >= 22 && i < 26;
-    Descriptor a, b;
+    // The walker stands still for a while on the route and off it: the picture of the query
+    // before, again (stationary under the calibrated decision).
+    const bool standing = (i >= 7 && i < 10) || (i >= 17 && i < 20);
+    if (standing) {
+      MatchResult r = matcher->PushDescriptors({{"gist/color", a}, {"ldb/color", b}}, last_fix);
+      REQUIRE(r.status != MatchStatus::kError);
+      CHECK(r.stationary == (matcher->options().decision == DecisionRule::kCalibrated));
+      std::vector<int64_t> best;
+      std::vector<double> vote;
+      for (const ChannelMatch& c : r.channels) {
+        best.push_back(c.frame);
+        vote.push_back(c.vote_weight);
+      }
+      q->best.push_back(best);
+      q->vote_weight.push_back(vote);
+      q->empty_gate.push_back(0);
+      q->gate.push_back(r.gate_frames);
+      q->stationary.push_back(r.stationary ? 1 : 0);
+      std::vector<int64_t> truth;
+      if (!off) {
+        truth.push_back(last_place);
+        if (static_cast<int>(m.frames.size()) >= 2 * kFrames) {
+          truth.push_back(last_place + kFrames);
+        }
+      }
+      q->ground_truth.true_db.push_back(truth);
+      results.push_back(std::move(r));
+      continue;
+    }
+    a = Descriptor{};
+    b = Descriptor{};
+    last_place = i;
     for (int k = 0; k < 8; ++k) {
       a.f32.push_back(off ? g(rng) : m.channels[0].f32[i * 8 + k] + 0.6f * g(rng));
     }
@@ -115,6 +149,7 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     }
     map::GnssFix fix = m.frames[i].fix;
     if (away) fix.lon_deg += 0.009;  // 500 m east.
+    last_fix = fix;
     MatchResult r = matcher->PushDescriptors({{"gist/color", a}, {"ldb/color", b}}, fix);
     REQUIRE(r.status != MatchStatus::kError);
     REQUIRE((r.status == MatchStatus::kNoCandidates) == away);
@@ -128,6 +163,7 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     q->vote_weight.push_back(vote);
     q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
     q->gate.push_back(r.gate_frames);  // As ComputeQueryMatches records it.
+    q->stationary.push_back(r.stationary ? 1 : 0);
     // The place is in the map in every survey that shows it.
     std::vector<int64_t> truth;
     if (!off && !away) {

@@ -609,16 +609,16 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
     REQUIRE(t.ok());
     text = *t;
   }
-  const size_t at = text.find("\"version\":5");
+  const size_t at = text.find("\"version\":6");
   REQUIRE(at != std::string::npos);
-  for (const char* old_version : {"1", "2", "3", "4"}) {
+  for (const char* old_version : {"1", "2", "3", "4", "5"}) {
     std::string older = text;
     older.replace(at, 11, std::string("\"version\":") + old_version);
     REQUIRE(map::WriteFileAtomically(dir.File("old.json"), older).ok());
     const Status st = ReadTuningProblem(dir.File("old.json")).status();
     CHECK(st.code() == map::StatusCode::kUnsupportedVersion);
     CHECK_THAT(st.message(), Catch::Contains("version " + std::string(old_version)) &&
-                                 Catch::Contains("version 5"));
+                                 Catch::Contains("version 6"));
   }
 }
 

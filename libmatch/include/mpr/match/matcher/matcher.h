@@ -25,8 +25,9 @@
 //       share of the map's off-map pseudo walk windows (same window length) whose consensus
 //       is below it, counted as a conformal rank (ScoreConfidence: below / (n + 1)), or 0
 //       when no channel's match of the query itself lies within the null sample's rival
-//       radius of j* (ConeScorer::CurrentSupport); reported iff confidence >
-//       confidence_threshold.
+//       radius of j* (ConeScorer::CurrentSupport) or the query is stationary (it shows what
+//       the last query that entered the window showed: MatcherOptions::stationary_fraction;
+//       it does not enter the window); reported iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
@@ -128,6 +129,23 @@ struct MatcherOptions {
   /// max(gnss_radius_m, gnss_accuracy_sigma * accuracy_m) (a poor fix widens its own gate).
   /// 0 = the paper's fixed radius. Finite, >= 0.
   double gnss_accuracy_sigma = 0.0;
+  /// Calibrated decision: a query whose every dense (L2 or Hamming) channel of positive
+  /// weight lies within this fraction of the map's typical step (the median distance between
+  /// consecutive map frames of a segment, per channel) from the last query that entered the
+  /// window is *stationary*: the walker has not moved, its picture is the one already counted:
+  /// it does not enter the window again and is not reported (result `stationary`, confidence
+  /// 0; best_frame is the unchanged window's winner within the query's own gate). An
+  /// application holds the last answer while `stationary` is true: the matcher does not
+  /// re-assert a place from no new evidence (a camera that sees no change while the walker
+  /// moves on, in the dark or facing a wall, would otherwise repeat a place left behind).
+  /// Without this a chance match seen while standing was counted once per query until the
+  /// window was full of it. Not stationary: the
+  /// first query of a walk, and a query whose fix lies more than gnss_radius_m from the fix of
+  /// that last query (the walker moved while the camera saw no change). BoW channels do not
+  /// count (their keypoints change with sensor noise alone). 0 = every query enters the
+  /// window. In [0, 1). Measured (docs/decision.md, "Standing still"): consecutive frames of a
+  /// walk lie at 0.4 or more of a step, a standing camera's (noise, sway) below 0.16.
+  double stationary_fraction = 0.25;
   /// Ungated search of the dense channels (see SearchMode). kAnn fails at creation, naming
   /// the channel, if a searched dense channel has no graph.
   SearchMode search = SearchMode::kAuto;
@@ -212,7 +230,8 @@ struct MatchResult {
   double consensus = map::kNaN;
   /// Calibrated decision: the conformal rank of `consensus` among the map's off-map pseudo
   /// walk windows of the same length (ScoreConfidence: windows below it / (windows + 1)), in
-  /// [0, 1); 0 when the query itself does not see j* (current_support false); the decision
+  /// [0, 1); 0 when the query itself does not see j* (current_support false) or is stationary;
+  /// the decision
   /// compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
   /// Calibrated decision: whether some channel's match of this query lies within the rival
@@ -220,6 +239,10 @@ struct MatchResult {
   /// at is not reported, however well the window's older matches line up with it. False under
   /// the paper's rule (JSON null).
   bool current_support = false;
+  /// Calibrated decision: the query showed what the last query that entered the window showed
+  /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
+  /// (confidence 0); best_frame is the unchanged window's winner within its own gate.
+  bool stationary = false;
   /// Calibrated decision: the pseudo-gate size k of the gate null the query was weighed
   /// against (a small gate: its band contrast, calibration.h), or 0 for the whole-map null (ungated
   /// queries, larger gates, maps too short for a gate null; always 0 under the paper's rule).
@@ -300,6 +323,13 @@ class Matcher {
   /// channels' canonical names.
   Status ComputeDescriptors(const QueryFrame& frame,
                             std::map<std::string, Descriptor>* descriptors) const;
+  /// For a walk's descriptors and fixes in order (as PushDescriptors takes them, from a fresh
+  /// walk), which queries would be stationary (MatcherOptions::stationary_fraction): 1 each.
+  /// State unchanged. Errors: sizes that differ, a descriptor PushDescriptors refuses (naming
+  /// the query). The tuner records these with the matches (QueryMatches::stationary).
+  Result<std::vector<uint8_t>> StationaryFlags(
+      const std::vector<std::map<std::string, Descriptor>>& walk,
+      const std::vector<map::GnssFix>& fixes) const;
   /// Starts a new walk (the window is emptied; the next query is i = 0).
   void Reset();
 

@@ -80,9 +80,15 @@ struct QueryMatches {
   /// not depend on the fusion parameters. Empty = not recorded: the walk can then be scored
   /// under the paper's rule only.
   std::vector<std::vector<double>> vote_weight;
+  /// stationary[i] = 1: query i showed what the last query before it that entered the window
+  /// showed (MatchResult::stationary, Matcher::StationaryFlags): under the calibrated decision
+  /// it does not enter the window and is decided on the unchanged one, as the matcher does.
+  /// Empty = none (the paper's decision never uses them).
+  std::vector<uint8_t> stationary;
   map::GroundTruth ground_truth;  ///< One entry per query (true_db indices are map frames).
 
   bool EmptyGate(size_t i) const { return i < empty_gate.size() && empty_gate[i] != 0; }
+  bool Stationary(size_t i) const { return i < stationary.size() && stationary[i] != 0; }
   /// Query i's gate, or nullptr when it was not gated.
   const std::vector<int64_t>* Gate(size_t i) const {
     return i < gate.size() && !gate[i].empty() ? &gate[i] : nullptr;
