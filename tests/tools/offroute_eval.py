@@ -28,6 +28,12 @@ Recipes (database frames kept, by index of the database list):
         [5n/8, n): the walker leaves the route at a quarter of it while the map goes on for
         another quarter (it turns off into unmapped streets), so the window's last in-map
         votes line up with map places ahead of a walker who is no longer there
+  stand_off  (datasets without GNSS) frames [0, n/2), queried with queries [0, 5n/8], the
+        walker then standing still at place 5n/8 (off the map) for 20 queries (the same
+        picture again; derived), then walking on to the end
+  alternate  (datasets without GNSS) frames [0, n/2), queried with stretches of 5-15 queries
+        (seeded) taken in turn from the mapped half, in order, and from the unmapped half: a
+        walker who keeps leaving the route and coming back
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -225,7 +231,7 @@ def parts(recipe, n):
         return [(0, n // 2)]
     if recipe == "last":
         return [(n // 2, n)]
-    if recipe in ("beside", "leave_mid"):
+    if recipe in ("beside", "leave_mid", "stand_off", "alternate"):
         return [(0, n // 2)]
     if recipe in ("twice", "twice_gated", "twice_beside"):
         return [(0, n // 2), (0, n // 2)]
@@ -242,7 +248,8 @@ def main():
     ap.add_argument("datasets")
     ap.add_argument("--datasets", dest="names", default="gardens_point,corridor")
     ap.add_argument("--recipes",
-                    default="half,gap,last,leave_mid,beside,twice,twice_gated,twice_beside,loop")
+                    default="half,gap,last,leave_mid,stand_off,alternate,beside,twice,"
+                            "twice_gated,twice_beside,loop")
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
     ap.add_argument("--work")
@@ -366,14 +373,35 @@ def main():
                 trav += ["--traversal", p]
             # The query walk as places of the query list, in walking order.
             order = list(range(len(q)))
-            if recipe == "leave_mid":
+            if recipe in ("leave_mid", "stand_off", "alternate"):
                 if gnss:
                     print(f"{name:14} {recipe:6} (recipe for datasets without GNSS)")
                     continue
-                order = list(range(len(q) // 4)) + list(range(5 * len(q) // 8, len(q)))
-                query_input = prefix + "_q.txt"
+                nq = len(q)
+                if recipe == "leave_mid":
+                    order = list(range(nq // 4)) + list(range(5 * nq // 8, nq))
+                elif recipe == "stand_off":
+                    stand = 5 * nq // 8
+                    order = list(range(stand + 1)) + [stand] * 20 + list(range(stand + 1, nq))
+                else:
+                    rng = random.Random(20261224)
+                    order, on, off, turn = [], 0, nq // 2 + tol + 1, 0
+                    while on < nq // 2 and off < nq:
+                        k = rng.randint(5, 15)
+                        if turn % 2 == 0:
+                            order += list(range(on, min(on + k, nq // 2)))
+                            on += k
+                        else:
+                            order += list(range(off, min(off + k, nq)))
+                            off += k
+                        turn += 1
+                # A manifest: a place seen again is a frame of its own (ids are unique).
+                query_input = prefix + "_q.csv"
                 with open(query_input, "w") as f:
-                    f.write("".join(q[i] + "\n" for i in order))
+                    f.write("# derived query walk of the " + recipe + " recipe\n"
+                            "frame_id,timestamp_s,color\n")
+                    for k, i in enumerate(order):
+                        f.write(f"q{k:05d}_{i},{k},{os.path.join(root, q[i])}\n")
             if query_input is None:
                 query_input = base_query = prefix + "_q.txt"
                 with open(query_input, "w") as f:
