@@ -100,17 +100,29 @@ std::atomic<bool> g_live_stop{false};
 volatile std::sig_atomic_t g_live_stop_signal = 0;
 static_assert(std::atomic<bool>::is_always_lock_free, "set from a signal handler");
 
+constexpr int kLiveStopSignals[] = {SIGINT, SIGTERM, SIGHUP};
+
 extern "C" void LiveStopHandler(int sig) {
-  g_live_stop_signal = sig;
+  if (g_live_stop_signal == 0) g_live_stop_signal = sig;  // The first one is the reason.
   g_live_stop.store(true);
+  // Any second signal ends the process at once (sigaction is async-signal-safe).
+  struct sigaction dfl {};
+  dfl.sa_handler = SIG_DFL;
+  sigemptyset(&dfl.sa_mask);
+  for (int s : kLiveStopSignals) sigaction(s, &dfl, nullptr);
 }
 
 void InstallLiveStopHandlers() {
   struct sigaction sa {};
   sa.sa_handler = LiveStopHandler;
   sigemptyset(&sa.sa_mask);
-  sa.sa_flags = SA_RESETHAND | SA_RESTART;
-  for (int sig : {SIGINT, SIGTERM, SIGHUP}) sigaction(sig, &sa, nullptr);
+  for (int s : kLiveStopSignals) sigaddset(&sa.sa_mask, s);
+  sa.sa_flags = SA_RESTART;
+  for (int s : kLiveStopSignals) sigaction(s, &sa, nullptr);
+}
+
+const char* LiveStopSignalName(int sig) {
+  return sig == SIGINT ? "SIGINT" : sig == SIGTERM ? "SIGTERM" : sig == SIGHUP ? "SIGHUP" : "a signal";
 }
 
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.
@@ -185,8 +197,8 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
                  (*frames)->name().c_str(), static_cast<long long>(processed),
                  static_cast<long long>((*frames)->dropped()),
                  static_cast<long long>((*frames)->skipped()),
-                 stop_signal != 0 ? "; stopped by SIG" : "",
-                 stop_signal != 0 ? sigabbrev_np(stop_signal) : "");
+                 stop_signal != 0 ? "; stopped by " : "",
+                 stop_signal != 0 ? LiveStopSignalName(stop_signal) : "");
   }
   if (!s.ok()) return mpr::tools::Fail(s);
   if (errors > 0) return mpr::tools::Fail(std::to_string(errors) + " frames failed");

@@ -412,9 +412,11 @@ struct Matcher::Impl {
     }
     *last_fix = fix;
   }
-  // Whether query q (fix) shows what `last` (last_fix) showed; false without a last query.
+  // Whether query q (fix) shows what `last` (last_fix) showed in the channels `counted` (null:
+  // every channel with a step); false without a last query.
   bool Stationary(const std::vector<const Descriptor*>& q, const map::GnssFix& fix,
-                  const std::vector<Descriptor>* last, const map::GnssFix& last_fix) const;
+                  const std::vector<Descriptor>* last, const map::GnssFix& last_fix,
+                  const std::vector<bool>* counted = nullptr) const;
   // The null sample of the searched channels (the view's stored one, else computed from the
   // map's own descriptors) and the null fused scores for these exact cone options.
   Status PrepareCalibration(const ConeOptions& cone);
@@ -879,34 +881,47 @@ void Matcher::Impl::ComputeSteps() {
 
 bool Matcher::Impl::Stationary(const std::vector<const Descriptor*>& q, const map::GnssFix& fix,
                                const std::vector<Descriptor>* last,
-                               const map::GnssFix& last_entered_fix) const {
+                               const map::GnssFix& last_entered_fix,
+                               const std::vector<bool>* counted) const {
   if (last == nullptr || options.decision != DecisionRule::kCalibrated ||
       !(options.stationary_fraction > 0)) {
     return false;
   }
-  if (fix.valid() && last_entered_fix.valid()) {
-    // Planar distance on the sphere (metres; exact enough at gate scale).
+  if (options.gnss_gating && fix.valid() && last_entered_fix.valid()) {
+    // Moved farther than a gate of either fix reaches (a poor fix widens its gate, as in
+    // Gate): planar distance on the sphere (metres; exact enough at gate scale).
+    double radius = *options.gnss_radius_m;
+    for (const map::GnssFix* f : {&fix, &last_entered_fix}) {
+      if (options.gnss_accuracy_sigma > 0 && std::isfinite(f->accuracy_m) && f->accuracy_m > 0) {
+        radius = std::max(radius, options.gnss_accuracy_sigma * f->accuracy_m);
+      }
+    }
     constexpr double kEarthRadiusM = 6371008.8;
     constexpr double kRad = 3.14159265358979323846 / 180.0;
     const double dlat = (fix.lat_deg - last_entered_fix.lat_deg) * kRad;
     const double dlon = (fix.lon_deg - last_entered_fix.lon_deg) * kRad *
                         std::cos(0.5 * (fix.lat_deg + last_entered_fix.lat_deg) * kRad);
-    if (kEarthRadiusM * std::hypot(dlat, dlon) > *options.gnss_radius_m) return false;
+    if (kEarthRadiusM * std::hypot(dlat, dlon) > radius) return false;
   }
-  bool counted = false;
+  bool any = false;
   for (size_t c = 0; c < q.size(); ++c) {
-    if (!(step[c] > 0) || q[c] == nullptr) continue;
+    if (!(step[c] > 0) || q[c] == nullptr || (counted != nullptr && !(*counted)[c])) continue;
     const double d = DenseDistance(channel_views[c]->metric(), *q[c], (*last)[c]);
     if (!(d <= options.stationary_fraction * step[c])) return false;
-    counted = true;
+    any = true;
   }
-  return counted;
+  return any;
 }
 
 Result<std::vector<uint8_t>> Matcher::StationaryFlags(
     const std::vector<std::map<std::string, Descriptor>>& walk,
-    const std::vector<map::GnssFix>& fixes) const {
+    const std::vector<map::GnssFix>& fixes, const std::vector<bool>* counted) const {
   try {
+    if (counted != nullptr && counted->size() != impl_->channels.size()) {
+      return Status::InvalidArgument("stationary flags: " + std::to_string(counted->size()) +
+                                     " channel marks for " +
+                                     std::to_string(impl_->channels.size()) + " channels");
+    }
     if (fixes.size() != walk.size()) {
       return Status::InvalidArgument("stationary flags: " + std::to_string(walk.size()) +
                                      " queries but " + std::to_string(fixes.size()) + " fixes");
@@ -919,7 +934,8 @@ Result<std::vector<uint8_t>> Matcher::StationaryFlags(
       std::vector<const Descriptor*> q;
       MPR_RETURN_IF_ERROR(impl_->CheckInputs(walk[i], &q).WithContext("query " +
                                                                       std::to_string(i)));
-      out[i] = impl_->Stationary(q, fixes[i], has_last ? &last : nullptr, last_fix) ? 1 : 0;
+      out[i] =
+          impl_->Stationary(q, fixes[i], has_last ? &last : nullptr, last_fix, counted) ? 1 : 0;
       if (out[i] == 0 && impl_->options.decision == DecisionRule::kCalibrated) {
         impl_->Enter(q, fixes[i], &last, &last_fix);
         has_last = true;
@@ -940,6 +956,11 @@ void Matcher::Reset() {
 }
 const MatcherOptions& Matcher::options() const { return impl_->options; }
 const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }
+std::vector<bool> Matcher::stationary_channels() const {
+  std::vector<bool> out(impl_->channels.size(), false);
+  for (size_t c = 0; c < out.size() && c < impl_->step.size(); ++c) out[c] = impl_->step[c] > 0;
+  return out;
+}
 const MapView& Matcher::view() const { return *impl_->view; }
 int64_t Matcher::queries_since_reset() const { return impl_->queries; }
 const std::vector<double>& Matcher::ungated_null_scores(int64_t w) const {

@@ -189,10 +189,13 @@ Status TuningProblem::Validate() const {
           "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.empty_gate.size()) +
           " empty-gate flags for " + std::to_string(q.best.size()) + " queries");
     }
-    if (!q.stationary.empty() && q.stationary.size() != q.best.size()) {
-      return Status::InvalidArgument(
-          "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.stationary.size()) +
-          " stationary flags for " + std::to_string(q.best.size()) + " queries");
+    for (const auto& [mask, flags] : q.stationary) {
+      if (mask == 0 || (c < 32 && (mask >> c) != 0) || flags.size() != q.best.size()) {
+        return Status::InvalidArgument(
+            "tuning problem: traversal '" + q.name + "' has stationary flags for channel set " +
+            std::to_string(mask) + " (" + std::to_string(flags.size()) + " for " +
+            std::to_string(q.best.size()) + " queries of " + std::to_string(c) + " channels)");
+      }
     }
     if (!q.gate.empty() && q.gate.size() != q.best.size()) {
       return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' has " +
@@ -388,10 +391,32 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
     return Status::Ok();
   }));
   if (calibrated) {
+    // One entry per non-empty subset of the channels that can count (every channel is
+    // recorded at weight 1; a tuned weight of 0 leaves a channel out, as in the matcher).
     std::vector<map::GnssFix> fixes;
     fixes.reserve(static_cast<size_t>(n));
     for (const auto& f : traversal.frames) fixes.push_back(f.fix);
-    MPR_ASSIGN_OR_RETURN(out.stationary, matchers[0].StationaryFlags(walk_descriptors, fixes));
+    const std::vector<bool> can = matchers[0].stationary_channels();
+    std::vector<size_t> dense;
+    for (size_t c = 0; c < can.size(); ++c) {
+      if (can[c]) dense.push_back(c);
+    }
+    if (dense.size() > 10 || channels.size() > 32) {
+      return Status::InvalidArgument("tuning: more than 10 dense channels (" +
+                                     std::to_string(dense.size()) + ")");
+    }
+    for (uint32_t sub = 1; sub < (1u << dense.size()); ++sub) {
+      std::vector<bool> counted(can.size(), false);
+      uint32_t mask = 0;
+      for (size_t k = 0; k < dense.size(); ++k) {
+        if ((sub >> k) & 1u) {
+          counted[dense[k]] = true;
+          mask |= 1u << dense[k];
+        }
+      }
+      MPR_ASSIGN_OR_RETURN(out.stationary[mask],
+                           matchers[0].StationaryFlags(walk_descriptors, fixes, &counted));
+    }
   }
   return out;
 }
@@ -419,7 +444,11 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
                            {"gate", q.gate},
                            {"ground_truth", q.ground_truth.true_db}};
     if (!q.vote_weight.empty()) walk["vote_weight"] = q.vote_weight;
-    if (!q.stationary.empty()) walk["stationary"] = q.stationary;
+    if (!q.stationary.empty()) {
+      nlohmann::json st = nlohmann::json::object();
+      for (const auto& [mask, flags] : q.stationary) st[std::to_string(mask)] = flags;
+      walk["stationary"] = std::move(st);
+    }
     j["queries"].push_back(std::move(walk));
   }
   return map::WriteFileAtomically(path, j.dump() + "\n");
@@ -466,7 +495,13 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
       if (q.contains("vote_weight")) {
         m.vote_weight = q.at("vote_weight").get<std::vector<std::vector<double>>>();
       }
-      if (q.contains("stationary")) m.stationary = q.at("stationary").get<std::vector<uint8_t>>();
+      if (q.contains("stationary")) {
+        for (const auto& [key, flags] : q.at("stationary").items()) {
+          const unsigned long mask = std::stoul(key);
+          if (mask == 0 || mask > 0xffffffffUL) throw std::invalid_argument("stationary: " + key);
+          m.stationary[static_cast<uint32_t>(mask)] = flags.get<std::vector<uint8_t>>();
+        }
+      }
       m.ground_truth.true_db = q.at("ground_truth").get<std::vector<std::vector<int64_t>>>();
       p.queries.push_back(std::move(m));
     }
@@ -618,11 +653,17 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   }
   std::vector<TuneOutcome> out;
   out.reserve(problem.num_queries());
+  uint32_t positive = 0;  // The channels of positive weight (those that count when dense).
+  for (size_t c = 0; c < params.weights.size() && c < 32; ++c) {
+    if (params.weights[c] > 0) positive |= 1u << c;
+  }
   for (const auto& q : problem.queries) {
     scorer.Reset();
+    const std::vector<uint8_t>* stationary_flags = calibrated ? q.StationaryFor(positive) : nullptr;
     for (size_t i = 0; i < q.best.size(); ++i) {
       // A stationary query's picture is already in the window (the matcher's rule).
-      if (!(calibrated && q.Stationary(i))) {
+      const bool stationary = stationary_flags != nullptr && (*stationary_flags)[i] != 0;
+      if (!stationary) {
         MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
       }
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
@@ -644,7 +685,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         value = ScoreConfidence(null_scores.For(g, scorer.window_length()),
                                 scorer.ConsensusScore(d.best_frame));
         // The query itself must see the place and bring new evidence (Matcher::Impl::Decide).
-        if (q.Stationary(i) || !scorer.CurrentSupport(
+        if (stationary || !scorer.CurrentSupport(
                                    d.best_frame, problem.calibration->options.rival_radius_frames)) {
           value = 0.0;
         }

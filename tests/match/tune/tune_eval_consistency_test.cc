@@ -100,6 +100,9 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
   matcher->Reset();
   q->name = "off-route walk";
   Descriptor a, b;
+  std::vector<uint8_t> stationary;  // Both channels (dense, positive weight) count.
+  std::vector<std::map<std::string, Descriptor>> walk;
+  std::vector<map::GnssFix> fixes;
   map::GnssFix last_fix;
   int last_place = 0;  // Where a standing walker stands.
   for (int i = 0; i < kFrames; ++i) {
@@ -109,7 +112,9 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     // before, again (stationary under the calibrated decision).
     const bool standing = (i >= 7 && i < 10) || (i >= 17 && i < 20);
     if (standing) {
-      MatchResult r = matcher->PushDescriptors({{"gist/color", a}, {"ldb/color", b}}, last_fix);
+      walk.push_back({{"gist/color", a}, {"ldb/color", b}});
+      fixes.push_back(last_fix);
+      MatchResult r = matcher->PushDescriptors(walk.back(), last_fix);
       REQUIRE(r.status != MatchStatus::kError);
       CHECK(r.stationary == (matcher->options().decision == DecisionRule::kCalibrated));
       std::vector<int64_t> best;
@@ -122,7 +127,7 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
       q->vote_weight.push_back(vote);
       q->empty_gate.push_back(0);
       q->gate.push_back(r.gate_frames);
-      q->stationary.push_back(r.stationary ? 1 : 0);
+      stationary.push_back(r.stationary ? 1 : 0);
       std::vector<int64_t> truth;
       if (!off) {
         truth.push_back(last_place);
@@ -150,7 +155,9 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     map::GnssFix fix = m.frames[i].fix;
     if (away) fix.lon_deg += 0.009;  // 500 m east.
     last_fix = fix;
-    MatchResult r = matcher->PushDescriptors({{"gist/color", a}, {"ldb/color", b}}, fix);
+    walk.push_back({{"gist/color", a}, {"ldb/color", b}});
+    fixes.push_back(fix);
+    MatchResult r = matcher->PushDescriptors(walk.back(), fix);
     REQUIRE(r.status != MatchStatus::kError);
     REQUIRE((r.status == MatchStatus::kNoCandidates) == away);
     std::vector<int64_t> best;
@@ -163,7 +170,7 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     q->vote_weight.push_back(vote);
     q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
     q->gate.push_back(r.gate_frames);  // As ComputeQueryMatches records it.
-    q->stationary.push_back(r.stationary ? 1 : 0);
+    stationary.push_back(r.stationary ? 1 : 0);
     // The place is in the map in every survey that shows it.
     std::vector<int64_t> truth;
     if (!off && !away) {
@@ -172,6 +179,18 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     }
     q->ground_truth.true_db.push_back(truth);
     results.push_back(r);
+  }
+  if (matcher->options().decision == DecisionRule::kCalibrated) {
+    CHECK(std::count(stationary.begin(), stationary.end(), 1) == 6);  // Not vacuous.
+    // As ComputeQueryMatches records them: one entry per subset of the channels that count
+    // (a tuned weight of 0 leaves a channel out), each the matcher's own flags for it.
+    for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
+      const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0};
+      auto flags = matcher->StationaryFlags(walk, fixes, &counted);
+      REQUIRE(flags.ok());
+      q->stationary[mask] = *flags;
+    }
+    CHECK(q->stationary[0b11] == stationary);
   }
   return results;
 }

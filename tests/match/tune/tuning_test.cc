@@ -589,6 +589,8 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
   p.calibration_id = "stored walk_length=40 exclusion_radius_frames=20";
   p.calibration_n_q_min = 1;
   p.calibration_n_q_max = 15;
+  p.queries[0].stationary[1] = std::vector<uint8_t>(p.queries[0].best.size(), 0);
+  p.queries[0].stationary[1].back() = 1;
   REQUIRE(WriteTuningProblem(p, dir.File("m.json")).ok());
   auto back = ReadTuningProblem(dir.File("m.json"));
   REQUIRE(back.ok());
@@ -597,6 +599,7 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
   CHECK(back->calibration_n_q_min == 1);
   CHECK(back->calibration_n_q_max == 15);
   CHECK(back->queries[0].best == p.queries[0].best);
+  CHECK(back->queries[0].stationary == p.queries[0].stationary);
   CHECK(back->queries[0].ground_truth.true_db == p.queries[0].ground_truth.true_db);
   REQUIRE(map::WriteFileAtomically(dir.File("bad.json"), "{\"format\": \"x\"}").ok());
   CHECK_THAT(ReadTuningProblem(dir.File("bad.json")).status().message(),

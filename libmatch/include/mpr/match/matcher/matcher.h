@@ -134,17 +134,20 @@ struct MatcherOptions {
   /// consecutive map frames of a segment, per channel) from the last query that entered the
   /// window is *stationary*: the walker has not moved, its picture is the one already counted:
   /// it does not enter the window again and is not reported (result `stationary`, confidence
-  /// 0; best_frame is the unchanged window's winner within the query's own gate). An
-  /// application holds the last answer while `stationary` is true: the matcher does not
-  /// re-assert a place from no new evidence (a camera that sees no change while the walker
-  /// moves on, in the dark or facing a wall, would otherwise repeat a place left behind).
+  /// 0; best_frame is the unchanged window's winner within the query's own gate): the
+  /// matcher does not re-assert a place from no new evidence (a camera that sees no change
+  /// while the walker moves on, in the dark or facing a wall, would otherwise repeat a place
+  /// left behind). An application may keep telling the last place only while it knows
+  /// otherwise that the walker stands (no step counted, GNSS still); a walk that starts at
+  /// rest is reported once it moves.
   /// Without this a chance match seen while standing was counted once per query until the
   /// window was full of it. Not stationary: the
   /// first query of a walk, and a query whose fix lies more than gnss_radius_m from the fix of
   /// that last query (the walker moved while the camera saw no change). BoW channels do not
   /// count (their keypoints change with sensor noise alone). 0 = every query enters the
-  /// window. In [0, 1). Measured (docs/decision.md, "Standing still"): consecutive frames of a
-  /// walk lie at 0.4 or more of a step, a standing camera's (noise, sway) below 0.16.
+  /// window. In [0, 1). Measured (docs/decision.md, "Standing still"): consecutive frames of
+  /// walks lie at 0.4 or more of a step (Gardens Point, Corridor), a standing camera's (derived
+  /// sensor noise and sway) below 0.16.
   double stationary_fraction = 0.25;
   /// Ungated search of the dense channels (see SearchMode). kAnn fails at creation, naming
   /// the channel, if a searched dense channel has no graph.
@@ -234,9 +237,10 @@ struct MatchResult {
   /// the decision
   /// compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
-  /// Calibrated decision: whether some channel's match of this query lies within the rival
-  /// radius of j* (ConeScorer::CurrentSupport): a place that nothing the walker sees now points
-  /// at is not reported, however well the window's older matches line up with it. False under
+  /// Calibrated decision: whether some channel's match of the latest query that entered the
+  /// window (this one, unless it is stationary) lies within the rival radius of j* in j*'s
+  /// segment (ConeScorer::CurrentSupport): a place that nothing the walker sees now points at
+  /// is not reported, however well the window's older matches line up with it. False under
   /// the paper's rule (JSON null).
   bool current_support = false;
   /// Calibrated decision: the query showed what the last query that entered the window showed
@@ -325,11 +329,19 @@ class Matcher {
                             std::map<std::string, Descriptor>* descriptors) const;
   /// For a walk's descriptors and fixes in order (as PushDescriptors takes them, from a fresh
   /// walk), which queries would be stationary (MatcherOptions::stationary_fraction): 1 each.
+  /// `counted` (one per channel; null = stationary_channels()) restricts the channels that
+  /// count to a subset of stationary_channels(): the flags a matcher whose other channels had
+  /// weight 0 would find (the tuner records them for every subset, since its weights vary).
   /// State unchanged. Errors: sizes that differ, a descriptor PushDescriptors refuses (naming
-  /// the query). The tuner records these with the matches (QueryMatches::stationary).
+  /// the query).
   Result<std::vector<uint8_t>> StationaryFlags(
       const std::vector<std::map<std::string, Descriptor>>& walk,
-      const std::vector<map::GnssFix>& fixes) const;
+      const std::vector<map::GnssFix>& fixes, const std::vector<bool>* counted = nullptr) const;
+  /// Per enabled channel, whether it counts for stationarity: dense (L2, Hamming), positive
+  /// weight, and the map has consecutive frames to measure its step. All false under the
+  /// paper's decision or with stationary_fraction 0. A fix moved farther than the gate radius
+  /// (widened by gnss_accuracy_sigma as the gate is, and only with gnss_gating) ends it.
+  std::vector<bool> stationary_channels() const;
   /// Starts a new walk (the window is emptied; the next query is i = 0).
   void Reset();
 

@@ -41,6 +41,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -80,15 +81,25 @@ struct QueryMatches {
   /// not depend on the fusion parameters. Empty = not recorded: the walk can then be scored
   /// under the paper's rule only.
   std::vector<std::vector<double>> vote_weight;
-  /// stationary[i] = 1: query i showed what the last query before it that entered the window
-  /// showed (MatchResult::stationary, Matcher::StationaryFlags): under the calibrated decision
-  /// it does not enter the window and is decided on the unchanged one, as the matcher does.
-  /// Empty = none (the paper's decision never uses them).
-  std::vector<uint8_t> stationary;
+  /// stationary[mask][i] = 1: query i showed what the last query before it that entered the
+  /// window showed (MatchResult::stationary, Matcher::StationaryFlags) in the dense channels
+  /// of `mask` (bit c = channels[c]); under the calibrated decision it then does not enter the
+  /// window and is not reported, as the matcher does. Which channels count depends on which
+  /// have positive weight, so one entry per non-empty subset of the dense channels; a scorer
+  /// uses the entry of the dense channels its weights keep. Empty = none (the paper's
+  /// decision never uses them).
+  std::map<uint32_t, std::vector<uint8_t>> stationary;
   map::GroundTruth ground_truth;  ///< One entry per query (true_db indices are map frames).
 
   bool EmptyGate(size_t i) const { return i < empty_gate.size() && empty_gate[i] != 0; }
-  bool Stationary(size_t i) const { return i < stationary.size() && stationary[i] != 0; }
+  /// The flags of the channels of `positive` (bit c: channels[c] has positive weight): the
+  /// entry of those of them that are dense (the union of the masks); nullptr if none count.
+  const std::vector<uint8_t>* StationaryFor(uint32_t positive) const {
+    uint32_t dense = 0;
+    for (const auto& kv : stationary) dense |= kv.first;
+    const auto it = stationary.find(positive & dense);
+    return it == stationary.end() ? nullptr : &it->second;
+  }
   /// Query i's gate, or nullptr when it was not gated.
   const std::vector<int64_t>* Gate(size_t i) const {
     return i < gate.size() && !gate[i].empty() ? &gate[i] : nullptr;
