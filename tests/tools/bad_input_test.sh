@@ -163,7 +163,7 @@ expect "mapimport: log and video do not overlap" "the GNSS log .*walk.gpx \(2020
 # ---- mapbuild ---------------------------------------------------------------------------------
 MB="$TOOLS/mapbuild"
 B=(--channels gist/color,ldb/color --image-size 64x48 --threads 1 -q)
-expect "mapbuild: 16-bit color image" "color16.png.*8-bit" \
+expect "mapbuild: 16-bit color image" "color16_list.txt:2: color image '.*color16.png' is a 16-bit PNG \(a depth image\?\); color images must be 8-bit" \
   "$MB" --traversal "$T/color16_list.txt" -o "$T/b.h5" "${B[@]}"
 expect "mapbuild: truncated JPEG" "cut.jpg: truncated JPEG: its [0-9]+ bytes end before the end-of-image marker" \
   "$MB" --traversal "$T/cut_list.txt" -o "$T/b.h5" "${B[@]}"
@@ -243,7 +243,7 @@ expect "mapmatch: zero-frame map" "zero_frames.h5.*no frames" \
 expect "mapmatch: not an HDF5 file" "good.txt" "$MM" --map "$T/good.txt" --query "$T/good.txt" -q
 expect "mapinfo: empty file" "empty.txt" "$MP" "$T/empty.txt"
 expect "mapinfo: missing file" "nothere.h5" "$MP" "$T/nothere.h5"
-expect "mapmatch: 16-bit color query image" "color16.png.*8-bit" \
+expect "mapmatch: 16-bit color query image" "color16_list.txt:2: color image '.*color16.png' is a 16-bit PNG \(a depth image\?\); color images must be 8-bit" \
   "$MM" --map "$T/good.h5" --query "$T/color16_list.txt" -q
 expect "mapmatch: 1x1 query image" "tiny.*1x1 px, smaller than the 8x8 px minimum" \
   "$MM" --map "$T/good.h5" --query "$T/tiny_list.txt" -q

@@ -141,7 +141,8 @@ without = sum(x["status"] == "matched" for x in b)
 assert len(a) == 240 and with_rule > 120 and without == 0, (with_rule, without)
 PY
 # mapmatch --null-summary prints the null the matcher ranks against: a full-window ungated
-# query is reported iff its consensus beats the bar of the last window length.
+# query is reported iff its consensus beats the bar of the last window length (and the query
+# itself sees the place, and is not stationary: steps 9-10 of docs/decision.md).
 "$BIN/mapmatch" --map "$T/two.h5" --null-summary --json >"$T/null.json" || fail "--null-summary"
 "$BIN/mapmatch" --map "$T/two.h5" --null-summary | grep -q "bar" || fail "--null-summary text"
 $PY - "$T/null.json" "$T/two.jsonl" <<'PY' || fail "--null-summary disagrees with the decisions"
@@ -158,7 +159,10 @@ q = [json.loads(l) for l in open(sys.argv[2])]
 full = [x for x in q if x["query_index"] >= 9 and not x["gated"] and x["best_frame"] >= 0]
 assert len(full) > 200, len(full)
 for x in full:
-    assert (x["status"] == "matched") == (x["consensus"] > bar), (x["query_index"], x["consensus"], bar)
+    beats = x["consensus"] > bar and x["current_support"] and not x["stationary"]
+    assert (x["status"] == "matched") == beats, (x["query_index"], x["consensus"], bar)
+assert sum(x["consensus"] > bar for x in full) > 100, "vacuous"
+assert all(x["confidence"] == 0 for x in full if not x["current_support"])
 PY
 expect_fail 1 "no null sample" "$BIN/mapmatch" --map "$T/two.h5" --null-summary --decision paper
 # It matches nothing: a walk or a live source beside it would be ignored, so it is refused.
