@@ -122,7 +122,10 @@ void InstallLiveStopHandlers() {
 }
 
 const char* LiveStopSignalName(int sig) {
-  return sig == SIGINT ? "SIGINT" : sig == SIGTERM ? "SIGTERM" : sig == SIGHUP ? "SIGHUP" : "a signal";
+  return sig == SIGINT    ? "SIGINT"
+         : sig == SIGTERM ? "SIGTERM"
+         : sig == SIGHUP  ? "SIGHUP"
+                          : "a signal";
 }
 
 // --video / --camera: one JSON line per processed frame on stdout (and --output), flushed.

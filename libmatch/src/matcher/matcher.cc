@@ -348,7 +348,9 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
      << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
      << r.null_gate_frames << ','
-     << (error || r.decision != DecisionRule::kCalibrated ? "" : r.current_support ? "1" : "0")
+     << (error || r.decision != DecisionRule::kCalibrated ? ""
+         : r.current_support                              ? "1"
+                                                          : "0")
      << ',' << (r.stationary ? 1 : 0) << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
      << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
@@ -932,8 +934,8 @@ Result<std::vector<uint8_t>> Matcher::StationaryFlags(
     bool has_last = false;
     for (size_t i = 0; i < walk.size(); ++i) {
       std::vector<const Descriptor*> q;
-      MPR_RETURN_IF_ERROR(impl_->CheckInputs(walk[i], &q).WithContext("query " +
-                                                                      std::to_string(i)));
+      MPR_RETURN_IF_ERROR(
+          impl_->CheckInputs(walk[i], &q).WithContext("query " + std::to_string(i)));
       out[i] =
           impl_->Stationary(q, fixes[i], has_last ? &last : nullptr, last_fix, counted) ? 1 : 0;
       if (out[i] == 0 && impl_->options.decision == DecisionRule::kCalibrated) {

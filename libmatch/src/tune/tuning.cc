@@ -686,7 +686,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                 scorer.ConsensusScore(d.best_frame));
         // The query itself must see the place and bring new evidence (Matcher::Impl::Decide).
         if (stationary || !scorer.CurrentSupport(
-                                   d.best_frame, problem.calibration->options.rival_radius_frames)) {
+                              d.best_frame, problem.calibration->options.rival_radius_frames)) {
           value = 0.0;
         }
       }

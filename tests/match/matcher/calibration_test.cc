@@ -637,7 +637,8 @@ TEST_CASE("a walker standing still is counted once: stationary queries do not en
     };
     // Along the route (frames 5 m apart, no fix: ungated), then standing off it: the same
     // off-map picture 12 times.
-    for (int64_t j = 60; j < 75; ++j) CHECK_FALSE(push(testing::DescriptorsOf(m, j), {}).stationary);
+    for (int64_t j = 60; j < 75; ++j)
+      CHECK_FALSE(push(testing::DescriptorsOf(m, j), {}).stationary);
     const auto off = testing::DescriptorsOf(elsewhere, 3);
     const MatchResult first = push(off, {});
     CHECK_FALSE(first.stationary);
@@ -675,8 +676,7 @@ TEST_CASE("a walker standing still is counted once: stationary queries do not en
   }
   MatcherOptions bad = DescriptorOptions();
   bad.stationary_fraction = 1.0;
-  CHECK_THAT(Matcher::Create(view, bad).status().message(),
-             Catch::Contains("stationary_fraction"));
+  CHECK_THAT(Matcher::Create(view, bad).status().message(), Catch::Contains("stationary_fraction"));
 }
 
 TEST_CASE("a window longer than the stored sample keeps honest gets a null sample of its own",
