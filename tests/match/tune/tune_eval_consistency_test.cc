@@ -111,55 +111,29 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     // The walker stands still for a while on the route and off it: the picture of the query
     // before, again (stationary under the calibrated decision).
     const bool standing = (i >= 7 && i < 10) || (i >= 17 && i < 20);
-    if (standing) {
-      walk.push_back({{"gist/color", a}, {"ldb/color", b}});
-      fixes.push_back(last_fix);
-      MatchResult r = matcher->PushDescriptors(walk.back(), last_fix);
-      REQUIRE(r.status != MatchStatus::kError);
-      CHECK(r.stationary == (matcher->options().decision == DecisionRule::kCalibrated));
-      std::vector<int64_t> best;
-      std::vector<double> vote;
-      for (const ChannelMatch& c : r.channels) {
-        best.push_back(c.frame);
-        vote.push_back(c.vote_weight);
+    if (!standing) {
+      a = Descriptor{};
+      b = Descriptor{};
+      last_place = i;
+      for (int k = 0; k < 8; ++k) {
+        a.f32.push_back(off ? g(rng) : m.channels[0].f32[i * 8 + k] + 0.6f * g(rng));
       }
-      q->best.push_back(best);
-      q->vote_weight.push_back(vote);
-      q->empty_gate.push_back(0);
-      q->gate.push_back(r.gate_frames);
-      stationary.push_back(r.stationary ? 1 : 0);
-      std::vector<int64_t> truth;
-      if (!off) {
-        truth.push_back(last_place);
-        if (static_cast<int>(m.frames.size()) >= 2 * kFrames) {
-          truth.push_back(last_place + kFrames);
+      for (int k = 0; k < 4; ++k) {
+        uint8_t byte = off ? static_cast<uint8_t>(rng()) : m.channels[1].u8[i * 4 + k];
+        for (int bit = 0; bit < 8; ++bit) {
+          if (u(rng) < 0.2) byte ^= static_cast<uint8_t>(1u << bit);
         }
+        b.u8.push_back(byte);
       }
-      q->ground_truth.true_db.push_back(truth);
-      results.push_back(std::move(r));
-      continue;
+      last_fix = m.frames[i].fix;
+      if (away) last_fix.lon_deg += 0.009;  // 500 m east.
     }
-    a = Descriptor{};
-    b = Descriptor{};
-    last_place = i;
-    for (int k = 0; k < 8; ++k) {
-      a.f32.push_back(off ? g(rng) : m.channels[0].f32[i * 8 + k] + 0.6f * g(rng));
-    }
-    for (int k = 0; k < 4; ++k) {
-      uint8_t byte = off ? static_cast<uint8_t>(rng()) : m.channels[1].u8[i * 4 + k];
-      for (int bit = 0; bit < 8; ++bit) {
-        if (u(rng) < 0.2) byte ^= static_cast<uint8_t>(1u << bit);
-      }
-      b.u8.push_back(byte);
-    }
-    map::GnssFix fix = m.frames[i].fix;
-    if (away) fix.lon_deg += 0.009;  // 500 m east.
-    last_fix = fix;
     walk.push_back({{"gist/color", a}, {"ldb/color", b}});
-    fixes.push_back(fix);
-    MatchResult r = matcher->PushDescriptors(walk.back(), fix);
+    fixes.push_back(last_fix);
+    MatchResult r = matcher->PushDescriptors(walk.back(), last_fix);
     REQUIRE(r.status != MatchStatus::kError);
     REQUIRE((r.status == MatchStatus::kNoCandidates) == away);
+    CHECK(r.stationary == (standing && matcher->options().decision == DecisionRule::kCalibrated));
     std::vector<int64_t> best;
     std::vector<double> vote;
     for (const ChannelMatch& c : r.channels) {
@@ -171,11 +145,11 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
     q->gate.push_back(r.gate_frames);  // As ComputeQueryMatches records it.
     stationary.push_back(r.stationary ? 1 : 0);
-    // The place is in the map in every survey that shows it.
+    // The place (where a standing walker stands) is in the map in every survey that shows it.
     std::vector<int64_t> truth;
     if (!off && !away) {
-      truth.push_back(i);
-      if (static_cast<int>(m.frames.size()) >= 2 * kFrames) truth.push_back(i + kFrames);
+      truth.push_back(last_place);
+      if (static_cast<int>(m.frames.size()) >= 2 * kFrames) truth.push_back(last_place + kFrames);
     }
     q->ground_truth.true_db.push_back(truth);
     results.push_back(r);
