@@ -674,6 +674,33 @@ TEST_CASE("a walker standing still is counted once: stationary queries do not en
     CHECK(std::count(none->begin(), none->end(), 1) == 0);
     CHECK_FALSE(matcher->StationaryFlags(walk, {}).ok());
   }
+  {
+    // The boundary: a picture that moved by 0.1 of the map's typical step in every dense
+    // channel is stationary, one that moved by 0.5 of it in one of them is not (the step is
+    // the median distance between consecutive map frames; BoW does not count).
+    auto matcher = Matcher::Create(view, DescriptorOptions());
+    REQUIRE(matcher.ok());
+    const ChannelView& gist = *view->FindChannel("gist/color");
+    std::vector<double> steps;
+    for (int64_t j = 0; j + 1 < view->num_frames(); ++j) {
+      steps.push_back(*gist.Distances(gist.Row(j), {j + 1}).value().begin());
+    }
+    std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
+    const double step = steps[steps.size() / 2];
+    const auto base = testing::DescriptorsOf(m, 100);
+    auto moved = [&](double fraction) {
+      auto d = base;
+      // Along one axis by fraction x step (L2); the bits and words unchanged.
+      d.at("gist/color").f32[0] += static_cast<float>(fraction * step);
+      return d;
+    };
+    CHECK_FALSE(matcher->PushDescriptors(base).stationary);
+    CHECK(matcher->PushDescriptors(moved(0.1)).stationary);
+    CHECK(matcher->PushDescriptors(moved(0.2)).stationary);
+    CHECK_FALSE(matcher->PushDescriptors(moved(0.5)).stationary);
+    // Compared with the last query that entered (moved 0.5), not with the first.
+    CHECK(matcher->PushDescriptors(moved(0.6)).stationary);
+  }
   MatcherOptions bad = DescriptorOptions();
   bad.stationary_fraction = 1.0;
   CHECK_THAT(Matcher::Create(view, bad).status().message(), Catch::Contains("stationary_fraction"));
