@@ -156,7 +156,12 @@ for r in rows:
 bar = rows[-1]["bar"]
 assert bar is not None, rows[-1]  # This map's null can certify a place.
 q = [json.loads(l) for l in open(sys.argv[2])]
-full = [x for x in q if x["query_index"] >= 9 and not x["gated"] and x["best_frame"] >= 0]
+# Full windows: n_q queries have entered (a stationary query does not enter).
+entered, full = 0, []
+for x in q:
+    entered += not x["stationary"]
+    if entered >= 10 and not x["gated"] and x["best_frame"] >= 0:
+        full.append(x)
 assert len(full) > 200, len(full)
 for x in full:
     beats = x["consensus"] > bar and x["current_support"] and not x["stationary"]

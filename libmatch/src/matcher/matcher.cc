@@ -287,9 +287,12 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["confidence"] = NumOrNull(r.confidence);
   j["null_gate_frames"] = r.null_gate_frames;
   j["stationary"] = r.stationary;
-  j["current_support"] = r.decision == DecisionRule::kCalibrated && r.status != MatchStatus::kError
-                             ? nlohmann::json(r.current_support)
-                             : nlohmann::json(nullptr);
+  // Not evaluated: the paper's rule, an error, an empty gate.
+  const bool supported_known = r.decision == DecisionRule::kCalibrated &&
+                               r.status != MatchStatus::kError &&
+                               r.status != MatchStatus::kNoCandidates;
+  j["current_support"] =
+      supported_known ? nlohmann::json(r.current_support) : nlohmann::json(nullptr);
   // An error row was decided by no rule and took no search path.
   const bool error = r.status == MatchStatus::kError;
   j["decision"] = error ? nlohmann::json(nullptr) : nlohmann::json(DecisionRuleName(r.decision));
@@ -348,9 +351,10 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
      << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
      << r.null_gate_frames << ','
-     << (error || r.decision != DecisionRule::kCalibrated ? ""
-         : r.current_support                              ? "1"
-                                                          : "0")
+     << (error || r.status == MatchStatus::kNoCandidates || r.decision != DecisionRule::kCalibrated
+             ? ""
+         : r.current_support ? "1"
+                             : "0")
      << ',' << (r.stationary ? 1 : 0) << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
      << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','

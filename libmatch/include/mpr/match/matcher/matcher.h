@@ -15,7 +15,8 @@
 //     exactly); the calibrated decision then seeks the rival among the same candidates.
 //     MatchResult::search reports which path a query took.
 //  3. Cone scores over the last n_q best matches, votes confined to the voting match's segment,
-//     divided by w = min(n_q, i+1) (cone.h: interval form, exactly the dense formula).
+//     divided by w = min(n_q, queries that entered the window; under the calibrated decision
+//     a stationary query does not) (cone.h: interval form, exactly the dense formula).
 //  4. Fusion S = sum_c lambda_c S_c / sum_c lambda_c.
 //  5. j* = argmax_j S (ties: lowest j). The decision (DecisionRule):
 //     - kCalibrated (default): step 2 also measures each channel's distinctiveness against the
@@ -24,8 +25,9 @@
 //       that completes a strict majority (ConeScorer::ConsensusScore), its `confidence` the
 //       share of the map's off-map pseudo walk windows (same window length) whose consensus
 //       is below it, counted as a conformal rank (ScoreConfidence: below / (n + 1)), or 0
-//       when no channel's match of the query itself lies within the null sample's rival
-//       radius of j* (ConeScorer::CurrentSupport) or the query is stationary (it shows what
+//       when no channel of positive weight has a match of positive vote weight from the
+//       query itself within the null sample's rival radius of j* in its segment
+//       (ConeScorer::CurrentSupport) or the query is stationary (it shows what
 //       the last query that entered the window showed: MatcherOptions::stationary_fraction;
 //       it does not enter the window); reported iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
@@ -143,11 +145,13 @@ struct MatcherOptions {
   /// Without this a chance match seen while standing was counted once per query until the
   /// window was full of it. Not stationary: the
   /// first query of a walk, and a query whose fix lies more than gnss_radius_m from the fix of
-  /// that last query (the walker moved while the camera saw no change). BoW channels do not
+  /// that last query, widened by gnss_accuracy_sigma as the gate is (only with gnss_gating:
+  /// the walker moved while the camera saw no change). BoW channels do not
   /// count (their keypoints change with sensor noise alone). 0 = every query enters the
   /// window. In [0, 1). Measured (docs/decision.md, "Standing still"): consecutive frames of
   /// walks lie at 0.4 or more of a step (Gardens Point, Corridor), a standing camera's (derived
-  /// sensor noise and sway) below 0.16.
+  /// sensor noise and sway) at most 0.16. Set from C++ only (the command line and Python use
+  /// the default, which the tuner records with).
   double stationary_fraction = 0.25;
   /// Ungated search of the dense channels (see SearchMode). kAnn fails at creation, naming
   /// the channel, if a searched dense channel has no graph.
@@ -237,11 +241,12 @@ struct MatchResult {
   /// the decision
   /// compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
-  /// Calibrated decision: whether some channel's match of the latest query that entered the
-  /// window (this one, unless it is stationary) lies within the rival radius of j* in j*'s
-  /// segment (ConeScorer::CurrentSupport): a place that nothing the walker sees now points at
-  /// is not reported, however well the window's older matches line up with it. False under
-  /// the paper's rule (JSON null).
+  /// Calibrated decision: whether some channel of positive weight has a match of positive
+  /// vote weight from the latest query that entered the window (this one, unless it is
+  /// stationary) within the rival radius of j* in j*'s segment (ConeScorer::CurrentSupport): a
+  /// place that nothing the walker sees now points at is not reported, however well the window's
+  /// older matches line up with it. False under the paper's rule and for an empty gate (JSON null:
+  /// not evaluated).
   bool current_support = false;
   /// Calibrated decision: the query showed what the last query that entered the window showed
   /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
@@ -353,9 +358,9 @@ class Matcher {
   int64_t queries_since_reset() const;
   /// Calibrated decision: the highest confidence an ungated query with a full window can get
   /// on this map, n / (n + 1) for the n null windows of length n_q (ScoreConfidence). If it
-  /// is not above the confidence threshold, no ungated query is ever reported beyond the
-  /// first n_q - 1 queries of a walk (a map too short for its null sample; mapinfo shows the
-  /// same figure). NaN under the paper's rule.
+  /// is not above the confidence threshold, no ungated query is ever reported once n_q
+  /// queries of a walk have entered the window (a map too short for its null sample; mapinfo shows
+  /// the same figure). NaN under the paper's rule.
   double max_full_window_confidence() const;
   /// Calibrated decision: the null sample an ungated query whose window holds w queries is
   /// ranked against (ScoreConfidence): the consensus scores of the null windows of length w,

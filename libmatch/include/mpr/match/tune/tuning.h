@@ -176,7 +176,8 @@ struct TuneOutcome {
   bool in_map = false;        ///< The ground truth is non-empty.
   int64_t error_frames = -1;  ///< |j* - nearest true index| (-1 if no votes or not in map).
   double fused_score = 0.0;   ///< S(i, j*) (= score under the paper's rule).
-  /// The query's cone window held n_q queries (false for the first n_q - 1 of a walk).
+  /// The query's cone window held n_q queries (false until n_q queries of the walk entered
+  /// it; a stationary query does not enter).
   bool full_window = true;
 };
 
