@@ -9,7 +9,9 @@
 #include <utility>
 
 #include "mpr/map/core/enum_names.h"
+#include "mpr/map/core/geodesy.h"
 #include "mpr/map/core/text_format.h"
+#include "mpr/match/descriptors/distance.h"
 #include "mpr/match/descriptors/preprocess.h"
 
 namespace mpr::match {
@@ -400,6 +402,16 @@ struct Matcher::Impl {
   Status CheckInputs(const std::map<std::string, Descriptor>& descriptors,
                      std::vector<const Descriptor*>* q) const;
   Status Gate(const map::GnssFix& fix, MatchResult* r, std::vector<int64_t>* gate) const;
+  // The gate radius of a fix, metres: gnss_radius_m, widened to gnss_accuracy_sigma x its
+  // accuracy for a poor fix; never wider than the Earth (a receiver's absurd accuracy figure,
+  // or an overflow of sigma x accuracy, gates onto the whole map rather than failing).
+  double GateRadius(const map::GnssFix& fix) const {
+    double radius = *options.gnss_radius_m;
+    if (options.gnss_accuracy_sigma > 0 && std::isfinite(fix.accuracy_m) && fix.accuracy_m > 0) {
+      radius = std::max(radius, options.gnss_accuracy_sigma * fix.accuracy_m);
+    }
+    return std::min(radius, 2.0e7);
+  }
   // gate_null: the query's gate null (Calibration::GateNullFor), -1 for the whole-map null.
   int GateNull(const MatchResult& r) const;
   Status BestPerChannel(const std::vector<const Descriptor*>& q, const std::vector<int64_t>* gate,
@@ -669,14 +681,7 @@ Status Matcher::Impl::Gate(const map::GnssFix& fix, MatchResult* r,
     r->num_candidates = view->num_frames();
     return Status::Ok();
   }
-  double radius = *options.gnss_radius_m;
-  if (options.gnss_accuracy_sigma > 0 && std::isfinite(fix.accuracy_m) && fix.accuracy_m > 0) {
-    radius = std::max(radius, options.gnss_accuracy_sigma * fix.accuracy_m);
-  }
-  // No gate is wider than the Earth: a receiver's absurd accuracy figure (or an overflow of
-  // sigma x accuracy) gates onto the whole map rather than failing the query.
-  radius = std::min(radius, 2.0e7);
-  auto g = view->FramesNear(fix, radius);
+  auto g = view->FramesNear(fix, GateRadius(fix));
   if (!g.ok()) return g.status().WithContext("query " + Quote(r->query_id));
   *gate = std::move(g).value();
   r->num_candidates = static_cast<int64_t>(gate->size());
@@ -843,17 +848,10 @@ namespace {
 double DenseDistance(Metric metric, const Descriptor& a, const Descriptor& b) {
   if (metric == Metric::kL2) {
     if (a.f32.size() != b.f32.size()) return map::kNaN;
-    double sum = 0.0;
-    for (size_t k = 0; k < a.f32.size(); ++k) {
-      const double d = static_cast<double>(a.f32[k]) - static_cast<double>(b.f32[k]);
-      sum += d * d;
-    }
-    return std::sqrt(sum);
+    return L2Distance(a.f32.data(), b.f32.data(), a.f32.size());
   }
   if (a.u8.size() != b.u8.size()) return map::kNaN;
-  int64_t bits = 0;
-  for (size_t k = 0; k < a.u8.size(); ++k) bits += __builtin_popcount(a.u8[k] ^ b.u8[k]);
-  return static_cast<double>(bits);
+  return HammingDistance(a.u8.data(), b.u8.data(), a.u8.size());
 }
 
 }  // namespace
@@ -894,20 +892,10 @@ bool Matcher::Impl::Stationary(const std::vector<const Descriptor*>& q, const ma
     return false;
   }
   if (options.gnss_gating && fix.valid() && last_entered_fix.valid()) {
-    // Moved farther than a gate of either fix reaches (a poor fix widens its gate, as in
-    // Gate): planar distance on the sphere (metres; exact enough at gate scale).
-    double radius = *options.gnss_radius_m;
-    for (const map::GnssFix* f : {&fix, &last_entered_fix}) {
-      if (options.gnss_accuracy_sigma > 0 && std::isfinite(f->accuracy_m) && f->accuracy_m > 0) {
-        radius = std::max(radius, options.gnss_accuracy_sigma * f->accuracy_m);
-      }
-    }
-    constexpr double kEarthRadiusM = 6371008.8;
-    constexpr double kRad = 3.14159265358979323846 / 180.0;
-    const double dlat = (fix.lat_deg - last_entered_fix.lat_deg) * kRad;
-    const double dlon = (fix.lon_deg - last_entered_fix.lon_deg) * kRad *
-                        std::cos(0.5 * (fix.lat_deg + last_entered_fix.lat_deg) * kRad);
-    if (kEarthRadiusM * std::hypot(dlat, dlon) > radius) return false;
+    // Moved farther than the gate of either fix reaches (a poor fix widens its gate).
+    const double moved = map::GeodesicDistanceM(fix.lat_deg, fix.lon_deg, last_entered_fix.lat_deg,
+                                                last_entered_fix.lon_deg);
+    if (moved > std::max(GateRadius(fix), GateRadius(last_entered_fix))) return false;
   }
   bool any = false;
   for (size_t c = 0; c < q.size(); ++c) {

@@ -563,6 +563,24 @@ TEST_CASE(
   }
 }
 
+namespace {
+
+// A route map and, apart from it, a second synthetic route whose frames are places the first
+// does not hold (off-route queries).
+struct OnAndOff {
+  map::RouteMap map;
+  map::RouteMap elsewhere;
+  std::shared_ptr<const MapView> view;
+};
+OnAndOff OnAndOffMaps(uint64_t seed, double spacing_m) {
+  std::mt19937_64 rng(seed), other_rng(seed + 1);
+  OnAndOff o{Map(rng, {200}, spacing_m), Map(other_rng, {40}, 0.0), nullptr};
+  o.view = View(o.map);
+  return o;
+}
+
+}  // namespace
+
 TEST_CASE("a walker who leaves the route mid-segment is not placed where the window points",
           "[calibration][matcher]") {
   // The walk follows map frames 60..79 exactly, then leaves the route while the map goes on:
@@ -571,12 +589,10 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
   // the consensus there beats the null; only where some match of the query itself happens to
   // fall near the line's end (a random off-map match does, with 3 channels, about once in six
   // queries here) may it still be reported.
-  std::mt19937_64 rng(17);
-  const map::RouteMap m = Map(rng, {200}, 0.0);
-  std::mt19937_64 other_rng(18);
-  const map::RouteMap elsewhere = Map(other_rng, {40}, 0.0);
-  auto view = View(m);
-  auto matcher = Matcher::Create(view, DescriptorOptions());
+  const OnAndOff maps = OnAndOffMaps(17, 0.0);
+  const map::RouteMap& m = maps.map;
+  const map::RouteMap& elsewhere = maps.elsewhere;
+  auto matcher = Matcher::Create(maps.view, DescriptorOptions());
   REQUIRE(matcher.ok());
   int reported_on = 0;
   for (int64_t j = 60; j < 80; ++j) {
@@ -611,11 +627,10 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
 
 TEST_CASE("a walker standing still is counted once: stationary queries do not enter the window",
           "[calibration][matcher]") {
-  std::mt19937_64 rng(23);
-  const map::RouteMap m = Map(rng, {200}, 5.0);
-  std::mt19937_64 other_rng(24);
-  const map::RouteMap elsewhere = Map(other_rng, {40}, 0.0);
-  auto view = View(m);
+  const OnAndOff maps = OnAndOffMaps(23, 5.0);
+  const map::RouteMap& m = maps.map;
+  const map::RouteMap& elsewhere = maps.elsewhere;
+  const std::shared_ptr<const MapView>& view = maps.view;
   for (const double fraction : {0.25, 0.0}) {
     INFO("stationary_fraction " << fraction);
     MatcherOptions mo = DescriptorOptions();
