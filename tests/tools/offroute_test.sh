@@ -44,7 +44,7 @@ for r in rows:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
         floor = {"half": 0.74, "gap": 0.86, "last": 0.80, "leave_mid": 0.85, "stand_off": 0.74,
                  "alternate": 0.34, "beside": 0.80,
-                 "twice": 0.64, "twice_gated": 0.49, "twice_beside": 0.49,
+                 "twice": 0.70, "twice_gated": 0.49, "twice_beside": 0.49,
                  "loop": 0.48}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")

@@ -89,6 +89,40 @@ std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64
   return out;
 }
 
+SamePlaceTable SamePlaceTable::Build(const MapView& view, double radius_m) {
+  SamePlaceTable t;
+  if (!(radius_m > 0) || view.num_positioned_frames() < 2 ||
+      (view.num_positioned_segments() < 2 && view.Revisits(radius_m)->empty())) {
+    return t;
+  }
+  t.segment_starts_ = view.segment_starts();
+  t.segment_starts_.push_back(view.num_frames());
+  t.offsets_.reserve(static_cast<size_t>(view.num_frames()) + 1);
+  t.offsets_.push_back(0);
+  for (int64_t j = 0; j < view.num_frames(); ++j) {
+    const std::vector<int64_t> twins = SamePlaceFrames(view, view.SegmentOf(j), j, j, radius_m);
+    t.frames_.insert(t.frames_.end(), twins.begin(), twins.end());
+    t.offsets_.push_back(static_cast<int64_t>(t.frames_.size()));
+  }
+  if (t.frames_.empty()) return SamePlaceTable();
+  return t;
+}
+
+std::vector<int64_t> SamePlaceTable::Twins(int32_t segment, int64_t lo, int64_t hi) const {
+  std::vector<int64_t> out;
+  if (frames_.empty() || segment < 0 || static_cast<size_t>(segment) + 1 >= segment_starts_.size())
+    return out;
+  lo = std::max(lo, segment_starts_[static_cast<size_t>(segment)]);
+  hi = std::min(hi, segment_starts_[static_cast<size_t>(segment) + 1] - 1);
+  for (int64_t j = lo; j <= hi; ++j) {
+    out.insert(out.end(), frames_.begin() + offsets_[static_cast<size_t>(j)],
+               frames_.begin() + offsets_[static_cast<size_t>(j) + 1]);
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
 Status CalibrationOptions::Validate() const {
   // Bounded, so that no index arithmetic on them can overflow (and no loop over gate sizes run
   // away): far beyond any route's frames.

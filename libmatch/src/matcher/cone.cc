@@ -291,7 +291,8 @@ double ConeScorer::ConsensusScore(int64_t frame) const {
   return num / weight_sum_;
 }
 
-bool ConeScorer::CurrentSupport(int64_t frame, int64_t tolerance_frames) const {
+bool ConeScorer::CurrentSupport(int64_t frame, int64_t tolerance_frames,
+                                const std::vector<int64_t>* twins) const {
   if (count_ == 0 || frame < 0 || frame >= options_.num_frames) return false;
   const int64_t slot = (count_ - 1) % options_.n_q;
   const int32_t seg = SegmentOf(frame);
@@ -299,6 +300,7 @@ bool ConeScorer::CurrentSupport(int64_t frame, int64_t tolerance_frames) const {
     const int64_t b = history_[c][slot];
     if (!(options_.weights[c] > 0) || b == kNoMatch || !(confidence_[c][slot] > 0)) continue;
     if (SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) return true;
+    if (twins != nullptr && std::binary_search(twins->begin(), twins->end(), b)) return true;
   }
   return false;
 }

@@ -516,6 +516,9 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
                                                {},
                                                std::move(use_ann),
                                                nullptr,
+                                               {},
+                                               {},
+                                               {},
                                                {}});
     if (any_ann) impl->ann_scratch = std::make_unique<HnswScratch>(num_frames);
     if (resolved->decision == DecisionRule::kCalibrated) {
@@ -772,8 +775,15 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     const int64_t w = scorer.window_length();
     r->consensus = scorer.ConsensusScore(d.best_frame);
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
-    r->current_support =
-        scorer.CurrentSupport(d.best_frame, calibration->options.rival_radius_frames);
+    const int64_t radius = calibration->options.rival_radius_frames;
+    r->current_support = scorer.CurrentSupport(d.best_frame, radius);
+    if (!r->current_support && d.best_frame != kNoMatch) {
+      // The query may see j*'s place in another survey of it (or a later pass of the walk).
+      const std::vector<int64_t> twins =
+          SamePlaceFrames(*view, view->SegmentOf(d.best_frame), d.best_frame - radius,
+                          d.best_frame + radius, calibration->options.same_place_radius_m);
+      r->current_support = scorer.CurrentSupport(d.best_frame, radius, &twins);
+    }
     // No new evidence (a stationary query) or none for j* from the query itself: no report.
     if (!r->current_support || r->stationary) r->confidence = 0.0;
     if (gate_null >= 0) {

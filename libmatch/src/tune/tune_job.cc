@@ -33,6 +33,7 @@ Status AdoptNullSample(const TuningProblem& current, const std::string& path,
                             "' (another n_q or calibration option; record the matches again)");
   }
   loaded->calibration = current.calibration;
+  loaded->same_place = current.same_place;
   loaded->calibration_n_q_min = current.calibration_n_q_min;
   loaded->calibration_n_q_max = current.calibration_n_q_max;
   loaded->calibration_id = current.calibration_id;

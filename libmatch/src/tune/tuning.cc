@@ -286,6 +286,8 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
     auto c = ResolveCalibration(view, p.channels, resolved.calibration, *resolved.n_q, &choice);
     if (!c.ok()) return c.status().WithContext("tuning: calibration");
     p.calibration = std::move(c).value();
+    p.same_place = std::make_shared<const SamePlaceTable>(
+        SamePlaceTable::Build(view, p.calibration->options.same_place_radius_m));
     p.calibration_n_q_min = choice.n_q_min;
     p.calibration_n_q_max = choice.n_q_max;
     p.calibration_id = choice.Id();
@@ -685,10 +687,14 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         value = ScoreConfidence(null_scores.For(g, scorer.window_length()),
                                 scorer.ConsensusScore(d.best_frame));
         // The query itself must see the place and bring new evidence (Matcher::Impl::Decide).
-        if (stationary || !scorer.CurrentSupport(
-                              d.best_frame, problem.calibration->options.rival_radius_frames)) {
-          value = 0.0;
+        const int64_t radius = problem.calibration->options.rival_radius_frames;
+        bool supported = scorer.CurrentSupport(d.best_frame, radius);
+        if (!supported && problem.same_place != nullptr && d.best_frame != kNoMatch) {
+          const std::vector<int64_t> twins = problem.same_place->Twins(
+              scorer.SegmentOf(d.best_frame), d.best_frame - radius, d.best_frame + radius);
+          supported = scorer.CurrentSupport(d.best_frame, radius, &twins);
         }
+        if (stationary || !supported) value = 0.0;
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

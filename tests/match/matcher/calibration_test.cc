@@ -625,6 +625,47 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
   CHECK(reported <= window_alone - 3);
 }
 
+TEST_CASE("a query that sees the place in another survey supports it where the window runs",
+          "[calibration][matcher]") {
+  // Two surveys of one route (segments at the same places, 3 m apart, descriptors seen on two
+  // days: unrelated). The walk follows the second survey, then its latest query matches the
+  // first survey's frame of the next place in every channel. The window's line still runs in
+  // the second survey and wins there; the query itself sees that very place, in the other
+  // survey, so the winner has current support. By frames alone (no same-place rule) it has
+  // none: the query's votes lie in another segment.
+  std::mt19937_64 rng(31);
+  testing::SyntheticMapOptions so;
+  so.segment_sizes = {120, 120};
+  so.l2_dimension = 16;
+  so.hamming_bytes = 8;
+  so.words = 60;
+  so.min_words = 3;
+  so.offset_m = [](int s, int64_t k, int64_t) { return std::pair{3.0 * s, 3.0 * k}; };
+  const map::RouteMap m = testing::SyntheticMap(rng, so);
+  const int64_t n = 120;
+  auto view = View(m);
+  REQUIRE(view->num_positioned_segments() == 2);
+  for (const double radius : {20.0, 0.0}) {
+    INFO("same-place radius " << radius);
+    MatcherOptions o = DescriptorOptions();
+    o.calibration.same_place_radius_m = radius;
+    auto matcher = Matcher::Create(view, o);
+    REQUIRE(matcher.ok());
+    for (int64_t k = 60; k < 70; ++k) {
+      const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(m, n + k));
+      REQUIRE(r.best_frame >= n);  // Along the second survey.
+    }
+    const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(m, 70));
+    INFO("winner " << r.best_frame << " confidence " << r.confidence);
+    for (const ChannelMatch& c : r.channels) CHECK(c.frame == 70);  // The first survey's.
+    REQUIRE(r.best_frame >= n + 65);  // The window's line, in the second survey.
+    REQUIRE(r.best_frame <= n + 75);
+    CHECK(r.current_support == (radius > 0));
+    CHECK(r.matched() == (radius > 0));
+    if (radius == 0.0) CHECK(r.confidence == 0.0);
+  }
+}
+
 TEST_CASE("a walker standing still is counted once: stationary queries do not enter the window",
           "[calibration][matcher]") {
   const OnAndOff maps = OnAndOffMaps(23, 5.0);
@@ -1007,7 +1048,22 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
         }
       }
     }
+    // The table the tuner keeps answers as SamePlaceFrames does, for every frame's
+    // neighbourhood (clamped to its segment).
+    const SamePlaceTable table = SamePlaceTable::Build(*view, radius);
+    CHECK_FALSE(table.empty());
+    for (int64_t j = 0; j < view->num_frames(); ++j) {
+      const int32_t seg = view->SegmentOf(j);
+      for (int64_t half : {0, 5}) {
+        INFO("radius " << radius << " frame " << j << " half " << half);
+        CHECK(table.Twins(seg, j - half, j + half) ==
+              SamePlaceFrames(*view, seg, j - half, j + half, radius));
+      }
+    }
+    CHECK(table.Twins(-1, 0, 5).empty());
+    CHECK(table.Twins(4, 0, 5).empty());
   }
+  CHECK(SamePlaceTable::Build(*view, 0.0).empty());
   CHECK(SamePlaceFrames(*view, 0, 0, 29, 0.0).empty());  // 0 = by frames alone.
   // Symmetric: dense frame 10 (y = 30 m) reaches the sparse survey's frame at y = 47 m (17 m
   // away, beyond 5 m + its own half step of 1.5 m, within 5 m + the sparse frame's 20 m), as
@@ -1023,6 +1079,7 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
   auto single = View(Map(rng2, {40}, 3.0));
   CHECK(single->num_positioned_segments() == 1);
   CHECK(SamePlaceFrames(*single, 0, 0, 39, 20.0).empty());
+  CHECK(SamePlaceTable::Build(*single, 20.0).empty());  // Nothing to keep: no cost.
 }
 
 TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of an off-map place",

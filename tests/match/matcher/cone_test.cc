@@ -442,6 +442,17 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   REQUIRE(t->Push({48, 48, 48}, &full).ok());
   CHECK(t->CurrentSupport(45, 5));
   CHECK_FALSE(t->CurrentSupport(51, 5));
+  // ...unless that frame shows the place again (another survey of it: the twins given).
+  const std::vector<int64_t> twins_of_60 = {9, 47, 48, 49};
+  CHECK(t->CurrentSupport(60, 5, &twins_of_60));
+  const std::vector<int64_t> other_twins = {9, 47, 49};
+  CHECK_FALSE(t->CurrentSupport(60, 5, &other_twins));
+  CHECK_FALSE(t->CurrentSupport(60, 5, nullptr));
+  // A twin that only channel 2's vote (fusion weight 0 on s) hits supports nothing.
+  const std::vector<int64_t> twin_of_14 = {14};
+  CHECK_FALSE(s->CurrentSupport(80, 5, &twin_of_14));
+  const std::vector<int64_t> twin_of_30 = {30};
+  CHECK(s->CurrentSupport(80, 5, &twin_of_30));
   // Reset starts a new walk.
   t->Reset();
   CHECK_FALSE(t->CurrentSupport(48, 5));

@@ -360,6 +360,103 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   }
 }
 
+TEST_CASE("the tuner finds current support in another survey of the place as the matcher does",
+          "[tuning][consistency][calibrated]") {
+  // Two surveys of the route at the same places (3 m apart) whose descriptors are unrelated
+  // (two days). The walk follows the second survey, then its queries are the first survey's
+  // next places: for a few queries the window's line still wins in the second survey, carried
+  // there by older votes, while the latest query sees that place only in the first survey.
+  map::RouteMap m = PositionedMap();
+  for (int j = 0; j < kFrames; ++j) {
+    map::MapFrame f = m.frames[static_cast<size_t>(j)];
+    f.id = "second/" + f.id;
+    f.segment = 1;
+    f.easting_m += 3.0;
+    m.frames.push_back(f);
+  }
+  m.segments.push_back({"second walk", kFrames, kFrames, "synthetic"});
+  std::mt19937_64 rng(10);
+  testing::AddRandomDenseChannels(&rng, &m);
+  m.grid = {};
+  auto cal = CalibrateRouteMap(m, {});
+  REQUIRE(cal.ok());
+  m.calibration = *cal;
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.weights = {{"gist/color", 0.6}, {"ldb/color", 0.4}};
+  mo.n_q = 8;
+  auto matcher = Matcher::Create(*view, mo);
+  REQUIRE(matcher.ok());
+  auto problem = MakeTuningProblem(**view, mo);
+  REQUIRE(problem.ok());
+  REQUIRE(problem->same_place != nullptr);
+  CHECK_FALSE(problem->same_place->empty());
+  problem->queries.resize(1);
+  QueryMatches& q = problem->queries[0];
+  q.name = "two surveys";
+  std::vector<std::map<std::string, Descriptor>> walk;
+  std::vector<MatchResult> results;
+  auto row = [&](int64_t j) {
+    Descriptor a, b;
+    for (int k = 0; k < 8; ++k) a.f32.push_back(m.channels[0].f32[static_cast<size_t>(j * 8 + k)]);
+    for (int k = 0; k < 4; ++k) b.u8.push_back(m.channels[1].u8[static_cast<size_t>(j * 4 + k)]);
+    return std::map<std::string, Descriptor>{{"gist/color", a}, {"ldb/color", b}};
+  };
+  int by_twin = 0;
+  for (int i = 0; i < 20; ++i) {
+    const int64_t place = 5 + i;
+    const int64_t frame = i < 12 ? kFrames + place : place;  // Second survey, then the first.
+    walk.push_back(row(frame));
+    const MatchResult r = matcher->PushDescriptors(walk.back());
+    REQUIRE(r.status != MatchStatus::kError);
+    std::vector<int64_t> best;
+    std::vector<double> vote;
+    bool near_in_segment = false;
+    for (const ChannelMatch& c : r.channels) {
+      best.push_back(c.frame);
+      vote.push_back(c.vote_weight);
+      near_in_segment = near_in_segment || (c.vote_weight > 0 && r.best_frame != kNoMatch &&
+                                            (c.frame >= kFrames) == (r.best_frame >= kFrames) &&
+                                            std::abs(c.frame - r.best_frame) <= 5);
+    }
+    by_twin += r.current_support && !near_in_segment;
+    q.best.push_back(best);
+    q.vote_weight.push_back(vote);
+    q.empty_gate.push_back(0);
+    q.gate.emplace_back();
+    q.ground_truth.true_db.push_back({place, kFrames + place});
+    results.push_back(r);
+  }
+  for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
+    const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0};
+    auto flags = matcher->StationaryFlags(walk, std::vector<map::GnssFix>(walk.size()), &counted);
+    REQUIRE(flags.ok());
+    q.stationary[mask] = *flags;
+  }
+  REQUIRE(problem->Validate().ok());
+  CHECK(by_twin >= 1);  // Not vacuous: some winner is supported from the other survey only.
+  const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
+  auto outcomes = ScoreWithCone(*problem, sp, 0);
+  REQUIRE(outcomes.ok());
+  REQUIRE(outcomes->size() == results.size());
+  for (size_t i = 0; i < results.size(); ++i) {
+    INFO("query " << i << " winner " << results[i].best_frame);
+    CHECK((*outcomes)[i].score == results[i].confidence);
+  }
+  // Without the table the tuner would refuse those winners, unlike the matcher.
+  TuningProblem bare = *problem;
+  bare.same_place = nullptr;
+  auto refused = ScoreWithCone(bare, sp, 0);
+  REQUIRE(refused.ok());
+  int differ = 0;
+  for (size_t i = 0; i < results.size(); ++i) {
+    differ += (*refused)[i].score != results[i].confidence;
+  }
+  CHECK(differ == by_twin);
+}
+
 TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at the result",
           "[tuning][calibrated][objective]") {
   Recorded rec = RecordWalk(CalibratedMap());

@@ -243,6 +243,27 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m);
 
+/// SamePlaceFrames of every frame of a map, kept for deciding many queries without the view
+/// (the tuner's current-support test, ConeScorer::CurrentSupport): Twins(segment, lo, hi)
+/// equals SamePlaceFrames(view, segment, lo, hi, radius_m) for the view and radius it was
+/// built from. Built only where a place can be shown twice (two positioned segments, or a
+/// segment that revisits a place); otherwise empty, and Twins is empty. Immutable after Build,
+/// so safe to share between threads.
+class SamePlaceTable {
+ public:
+  SamePlaceTable() = default;
+  static SamePlaceTable Build(const MapView& view, double radius_m);
+
+  /// Sorted, unique; [lo, hi] is clamped to the segment (an unknown segment: empty).
+  std::vector<int64_t> Twins(int32_t segment, int64_t lo, int64_t hi) const;
+  bool empty() const { return frames_.empty(); }
+
+ private:
+  std::vector<int64_t> segment_starts_;  // Segment s spans [starts[s], starts[s + 1]).
+  std::vector<int64_t> offsets_;         // Frame j's twins: frames_[offsets_[j] .. offsets_[j+1]).
+  std::vector<int64_t> frames_;
+};
+
 /// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought
 /// among `candidates` (sorted frame indices; nullptr = all frames) outside the best match's
 /// neighbourhood (its segment's frames within rival_radius_frames, and their

@@ -145,15 +145,21 @@ class ConeScorer {
   /// by older votes alone, extrapolated along the walk: after the walker left the route in the
   /// middle of a segment, turned back, was carried elsewhere, or walks faster than v_max, the
   /// window's earlier queries still line up ahead of them while nothing the walker sees now
-  /// points there. False before the first Push and for a frame outside [0, num_frames);
+  /// points there. A vote on one of `twins` (sorted frame indices; nullptr = none) counts as
+  /// well: the frames of other surveys, or of a later pass of the same walk, that show the
+  /// places frame - tolerance .. frame + tolerance (SamePlaceFrames, calibration.h), so that a
+  /// query matched in one survey supports the same place where the window's line runs in
+  /// another. False before the first Push and for a frame outside [0, num_frames);
   /// tolerance >= 0.
-  bool CurrentSupport(int64_t frame, int64_t tolerance_frames) const;
+  bool CurrentSupport(int64_t frame, int64_t tolerance_frames,
+                      const std::vector<int64_t>* twins = nullptr) const;
 
   const ConeOptions& options() const { return options_; }
+  /// The segment of a frame in [0, num_frames) (options().segment_starts).
+  int32_t SegmentOf(int64_t frame) const;
 
  private:
   explicit ConeScorer(ConeOptions options);
-  int32_t SegmentOf(int64_t frame) const;
 
   ConeOptions options_;
   double weight_sum_ = 0.0;

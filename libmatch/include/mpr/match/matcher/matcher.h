@@ -26,8 +26,9 @@
 //       share of the map's off-map pseudo walk windows (same window length) whose consensus
 //       is below it, counted as a conformal rank (ScoreConfidence: below / (n + 1)), or 0
 //       when no channel of positive weight has a match of positive vote weight from the
-//       query itself within the null sample's rival radius of j* in its segment
-//       (ConeScorer::CurrentSupport) or the query is stationary (it shows what
+//       query itself within the null sample's rival radius of j* in its segment, or on a
+//       frame of another survey showing those places (ConeScorer::CurrentSupport,
+//       SamePlaceFrames), or the query is stationary (it shows what
 //       the last query that entered the window showed: MatcherOptions::stationary_fraction;
 //       it does not enter the window); reported iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
@@ -243,7 +244,9 @@ struct MatchResult {
   double confidence = map::kNaN;
   /// Calibrated decision: whether some channel of positive weight has a match of positive
   /// vote weight from the latest query that entered the window (this one, unless it is
-  /// stationary) within the rival radius of j* in j*'s segment (ConeScorer::CurrentSupport): a
+  /// stationary) within the rival radius of j* in j*'s segment, or on a frame of another
+  /// survey (or a later pass of the walk) that shows one of those places (SamePlaceFrames with
+  /// the sample's same-place radius; ConeScorer::CurrentSupport): a
   /// place that nothing the walker sees now points at is not reported, however well the window's
   /// older matches line up with it. False under the paper's rule and for an empty gate (JSON null:
   /// not evaluated).

@@ -117,6 +117,10 @@ struct TuningProblem {
   /// decision: each candidate's null fused scores come from it exactly as the matcher's
   /// (NullScores). Not saved with the problem (WriteTuningProblem): it belongs to the map.
   std::shared_ptr<const Calibration> calibration;
+  /// The map's frames that show a place twice (SamePlaceTable, with the sample's same-place
+  /// radius), for the current-support test as the matcher makes it; derived from the map with
+  /// the sample, not saved. nullptr or empty: no place is shown twice.
+  std::shared_ptr<const SamePlaceTable> same_place;
   /// The windows n_q the matcher weighs against this very sample (SampleChoice: a window
   /// outside them gets another sample, with other vote weights than the recorded ones, so
   /// the calibrated decision refuses to score it), and the sample's id (SampleChoice::Id),
