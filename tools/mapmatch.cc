@@ -747,6 +747,12 @@ int main(int argc, char** argv) {
                  "Calibrated decision: report when the consensus score's conformal rank among the "
                  "map's off-map pseudo walk windows (below / (windows + 1)) exceeds this, in "
                  "[0, 1) (default 0.97)");
+  app.add_option("--stationary-fraction", a.matcher.stationary_fraction,
+                 "Calibrated decision: a query whose dense channels all lie within this fraction "
+                 "of the map's typical frame step of the last query that entered the window (fix "
+                 "within the gate radius) is stationary: not entered, not reported; in [0, 1), "
+                 "0 = off")
+      ->capture_default_str();
   app.add_option("--gnss-radius-m", a.matcher.gnss_radius_m, "GNSS gate radius, metres (> 0)");
   app.add_option("--gnss-accuracy-sigma", a.matcher.gnss_accuracy_sigma,
                  "Widen the gate to this many times a fix's accuracy_m (0 = fixed radius)")

@@ -155,6 +155,11 @@ int main(int argc, char** argv) {
   app.add_option("--gnss-radius-m", gnss_radius, "GNSS gate radius, metres (default: the map's)")
       ->check(mpr::tools::FinitePositive());
   app.add_flag("--no-gnss", no_gnss, "Ignore the query fixes (ungated matching)");
+  app.add_option("--stationary-fraction", o.matcher.stationary_fraction,
+                 "Calibrated decision: the matcher's stationary test (mapmatch "
+                 "--stationary-fraction) the walks are recorded and scored with; in [0, 1), "
+                 "0 = off. Saved matches keep it; loading them with another is refused")
+      ->capture_default_str();
   app.add_option("--decision", decision,
                  "Decision rule tuned: calibrated (the matcher's default; its confidence "
                  "threshold) or paper (the fused-score threshold)")

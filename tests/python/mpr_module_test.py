@@ -315,6 +315,28 @@ class MatcherTest(unittest.TestCase):
         with self.assertRaisesRegex(mpr.Error, "calibrated"):
             mpr.Matcher(REAL, decision="sometimes")
 
+    def test_stationary_fraction(self):
+        # The same picture twice: the second is stationary (not entered, not reported) by
+        # default, and an ordinary query with the test off.
+        m = mpr.read_map(REAL)
+        for fraction, stationary in ((None, True), (0.0, False)):
+            kw = {} if fraction is None else {"stationary_fraction": fraction}
+            mt = mpr.Matcher(REAL, gnss_gating=False, **kw)
+            self.assertEqual(mt.options["stationary_fraction"],
+                             0.25 if fraction is None else fraction)
+            row = {c: m.channels[c][40] for c in mt.channels}
+            self.assertFalse(mt.push_descriptors(row)["stationary"])
+            r = mt.push_descriptors(row)
+            self.assertEqual(r["stationary"], stationary)
+            if stationary:
+                self.assertEqual(r["confidence"], 0.0)
+                self.assertNotEqual(r["status"], "matched")
+            self.assertEqual(mt.queries_since_reset, 2)
+        with self.assertRaisesRegex(mpr.Error, "stationary_fraction"):
+            mpr.Matcher(REAL, stationary_fraction=1.0)
+        with self.assertRaisesRegex(TypeError, "stationary_fraction"):
+            mpr.Matcher(REAL, stationary_fraction="a quarter")
+
 
 class ApiContractTest(unittest.TestCase):
     """The contract an app relies on: wrong Python types are TypeError naming the argument,

@@ -174,4 +174,27 @@ grep -q "allows a confidence of at most 0.000 for a full window of 10 queries" "
   { cat "$T/tiny_err" >&2; fail "no warning for a map too short for its null sample"; }
 "$M" --map "$T/tiny.h5" --query "$T/winter5.csv" -q >/dev/null 2>"$T/tiny_err_paper"
 ! grep -q "allows a confidence" "$T/tiny_err_paper" || fail "warning under the paper's rule"
+# The stationary test (calibrated decision): a frame shown twice in a row (a walker who
+# stops) is stationary the second time, not entered and not reported; --stationary-fraction 0
+# turns the test off; a fraction outside [0, 1) is refused naming it.
+{ head -21 "$T/winter.csv"; sed -n 21p "$T/winter.csv" | sed 's/^[^,]*,/standing_again,/'; } \
+  >"$T/stand.csv"
+for f in default 0; do
+  extra=(); [[ $f == default ]] || extra=(--stationary-fraction "$f")
+  "$TOOLS/mapmatch" --map "$T/summer.h5" --query "$T/stand.csv" --no-gnss -q "${extra[@]}" \
+    --output "$T/stand_$f.jsonl" >/dev/null || fail "mapmatch --stationary-fraction $f"
+  "$PY" - "$T/stand_$f.jsonl" "$f" <<'EOF' || fail "stationary flags ($f)"
+import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1])]
+assert len(rows) == 21 and [r["query_index"] for r in rows] == list(range(21)), len(rows)
+flags = [r["stationary"] for r in rows]
+if sys.argv[2] == "default":
+    assert flags == [False] * 20 + [True], flags
+    assert rows[20]["confidence"] == 0.0 and rows[20]["status"] != "matched", rows[20]
+else:
+    assert not any(flags), flags
+EOF
+done
+expect_rc 1 "stationary_fraction = 1" -- "$TOOLS/mapmatch" --map "$T/summer.h5" \
+  --query "$T/stand.csv" -q --stationary-fraction 1
 echo "mapmatch tests passed"

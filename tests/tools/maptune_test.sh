@@ -16,7 +16,7 @@ help_lists "$MAPTUNE" -- --map --query --ground-truth --tolerance --write --para
   --seed --threads --population --generations --elite --crossover-rate --mutation-rate \
   --restarts --combine --fitness --threshold-objective --required-precision --v-min-values \
   --n-q-range --evaluate-on --evaluate-gt --save-matches --load-matches --weight-search-n-q \
-  --decision --objective --min-precision --max-false-alarm-rate
+  --decision --objective --min-precision --max-false-alarm-rate --stationary-fraction
 
 # Usage errors (CLI11 codes) and option errors.
 expect_fail 106 "required" "$MAPTUNE" --query q.txt --ground-truth g.csv
@@ -109,6 +109,20 @@ EOF
   fail "mapcalibrate failed"
 expect_fail 1 "null sample 'stored walk_length=40 exclusion_radius_frames=20.*exclusion_radius_frames=22" \
   "$MAPTUNE" --map "$TMP/wider.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" -q
+
+# Saved stationary flags belong to the fraction they were recorded with (the matcher's
+# default here, saved with them): a run with another refuses them, naming both; an
+# out-of-range fraction is refused.
+$PY - "$TMP/matches.json" <<'EOF' || fail "saved matches lack their stationary fraction"
+import json, sys
+assert json.load(open(sys.argv[1]))["stationary_fraction"] == 0.25
+EOF
+expect_fail 1 "recorded with stationary_fraction 0.25, this run's is 0.1 " \
+  "$MAPTUNE" --map "$TMP/map.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" \
+  --stationary-fraction 0.1 -q
+expect_fail 1 "stationary_fraction = 1 must be in \[0, 1\)" \
+  "$MAPTUNE" --map "$TMP/map.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" \
+  --stationary-fraction 1 -q
 
 # Honest evaluation on the held-apart half: three parameter sets side by side.
 "$MAPTUNE" --map "$TMP/map.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" \

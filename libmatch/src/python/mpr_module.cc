@@ -554,6 +554,8 @@ class PyMatcher {
         mo.top_k = small_int();
       } else if (k == "margin_radius_frames") {
         mo.margin_radius_frames = integer();
+      } else if (k == "stationary_fraction") {
+        mo.stationary_fraction = number();
       } else if (k == "verify_checksums") {
         vo.verify_checksums = flag();
       } else if (k == "trusted_keys") {
@@ -565,8 +567,8 @@ class PyMatcher {
             "Matcher: unknown option '" + k +
             "' (known: channels, weights, n_q, v_min, v_max, threshold, decision, "
             "confidence_threshold, gnss_radius_m, gnss_gating, gnss_accuracy_sigma, search, "
-            "ann_ef_search, ann_min_frames, top_k, margin_radius_frames, verify_checksums, "
-            "trusted_keys)");
+            "ann_ef_search, ann_min_frames, top_k, margin_radius_frames, stationary_fraction, "
+            "verify_checksums, trusted_keys)");
       }
     }
     mpr::map::Result<mpr::match::Matcher> m = Status::Internal("not created");
@@ -760,6 +762,7 @@ class PyMatcher {
     d["ann_min_frames"] = o.ann_min_frames;
     d["top_k"] = o.top_k;
     d["margin_radius_frames"] = o.margin_radius_frames;
+    d["stationary_fraction"] = o.stationary_fraction;
     return d;
   }
 
@@ -886,7 +889,9 @@ PYBIND11_MODULE(mpr, m) {
       "confidence_threshold (the calibrated decision's), gnss_radius_m, gnss_gating (bool), "
       "gnss_accuracy_sigma, search ('auto', 'exact' or 'ann': how ungated queries search; each "
       "result's 'search' says which path it took), ann_ef_search, ann_min_frames, top_k, "
-      "margin_radius_frames, verify_checksums, trusted_keys "
+      "margin_radius_frames, stationary_fraction (calibrated decision: a query within this "
+      "fraction of the map's typical frame step of the last query that entered the window is "
+      "stationary, in [0, 1), 0 = off), verify_checksums, trusted_keys "
       "(PEM public key files: only maps signed by one of them are opened).\n"
       "Calls on one Matcher are serialised; use one Matcher per walk.")
       .def(py::init<const py::object&, const py::kwargs&>(), py::arg("path"))

@@ -32,6 +32,18 @@ Status AdoptNullSample(const TuningProblem& current, const std::string& path,
                             loaded->calibration_id + "', this run's is '" + current.calibration_id +
                             "' (another n_q or calibration option; record the matches again)");
   }
+  // The stationary flags decide which queries enter the window, as the matcher's fraction
+  // would: flags recorded with another fraction are another walk.
+  bool flags = false;
+  for (const auto& q : loaded->queries) flags = flags || !q.stationary.empty();
+  if (flags && loaded->stationary_fraction != current.stationary_fraction) {
+    return Status::Mismatch(path +
+                            ": the saved stationary flags were recorded with "
+                            "stationary_fraction " +
+                            map::Num(loaded->stationary_fraction) + ", this run's is " +
+                            map::Num(current.stationary_fraction) +
+                            " (pass the same --stationary-fraction or record the matches again)");
+  }
   loaded->calibration = current.calibration;
   loaded->same_place = current.same_place;
   loaded->calibration_n_q_min = current.calibration_n_q_min;
@@ -286,6 +298,9 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                     {"channels", problem.channels},
                     {"stored_params", ParamsJson(view->stored_params())}};
   summary["decision"] = DecisionRuleName(decision);
+  if (decision == DecisionRule::kCalibrated) {
+    summary["stationary_fraction"] = problem.stationary_fraction;  // Not a stored parameter.
+  }
   // The off-route limit of the in-map objectives, so a summary says what it was tuned under.
   summary["max_false_alarm_rate"] = options.tune.max_false_alarm_rate;
   summary["outputs"] = nlohmann::json::object();

@@ -170,6 +170,10 @@ Status TuningProblem::Validate() const {
   if (segment_starts.empty() || segment_starts[0] != 0) {
     return Status::InvalidArgument("tuning problem: segment_starts must start with 0");
   }
+  if (!(stationary_fraction >= 0 && stationary_fraction < 1)) {
+    return Status::InvalidArgument(
+        "tuning problem: stationary_fraction = " + Num(stationary_fraction) + " must be in [0, 1)");
+  }
   for (size_t s = 1; s < segment_starts.size(); ++s) {
     if (segment_starts[s] <= segment_starts[s - 1] || segment_starts[s] >= num_frames) {
       return Status::InvalidArgument("tuning problem: segment_starts[" + std::to_string(s) +
@@ -264,6 +268,7 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
   p.segment_starts = view.segment_starts();
   p.num_frames = view.num_frames();
   p.gnss_radius_m = *resolved.gnss_radius_m;
+  p.stationary_fraction = resolved.stationary_fraction;
   {
     // Frame ids, positions and segment names: two maps of as many frames whose ids repeat
     // (bare file names numbered alike) still differ in where their frames are or in their
@@ -438,6 +443,7 @@ Status WriteTuningProblem(const TuningProblem& problem, const std::string& path)
   j["segment_starts"] = problem.segment_starts;
   j["num_frames"] = problem.num_frames;
   j["gnss_radius_m"] = problem.gnss_radius_m;
+  j["stationary_fraction"] = problem.stationary_fraction;
   j["queries"] = nlohmann::json::array();
   for (const auto& q : problem.queries) {
     nlohmann::json walk = {{"name", q.name},
@@ -488,6 +494,8 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
     p.segment_starts = j.at("segment_starts").get<std::vector<int64_t>>();
     p.num_frames = j.at("num_frames").get<int64_t>();
     p.gnss_radius_m = j.at("gnss_radius_m").get<double>();
+    // Before the fraction was recorded it could not be set: every flag used 0.25.
+    p.stationary_fraction = j.value("stationary_fraction", 0.25);
     for (const auto& q : j.at("queries")) {
       QueryMatches m;
       m.name = q.at("name").get<std::string>();

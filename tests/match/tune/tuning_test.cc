@@ -591,9 +591,11 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
   p.calibration_n_q_max = 15;
   p.queries[0].stationary[1] = std::vector<uint8_t>(p.queries[0].best.size(), 0);
   p.queries[0].stationary[1].back() = 1;
+  p.stationary_fraction = 0.125;
   REQUIRE(WriteTuningProblem(p, dir.File("m.json")).ok());
   auto back = ReadTuningProblem(dir.File("m.json"));
   REQUIRE(back.ok());
+  CHECK(back->stationary_fraction == 0.125);  // What the stationary flags were recorded with.
   CHECK(back->channels == p.channels);
   CHECK(back->calibration_id == p.calibration_id);  // The null sample the weights belong to.
   CHECK(back->calibration_n_q_min == 1);
@@ -612,6 +614,21 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
     REQUIRE(t.ok());
     text = *t;
   }
+  // Matches saved before the fraction was recorded were all recorded with the only value
+  // there was then, 0.25.
+  {
+    const std::string key = "\"stationary_fraction\":0.125,";
+    std::string unrecorded = text;
+    const size_t k = unrecorded.find(key);
+    REQUIRE(k != std::string::npos);
+    unrecorded.erase(k, key.size());
+    REQUIRE(map::WriteFileAtomically(dir.File("unrecorded.json"), unrecorded).ok());
+    auto u = ReadTuningProblem(dir.File("unrecorded.json"));
+    REQUIRE(u.ok());
+    CHECK(u->stationary_fraction == 0.25);
+  }
+  p.stationary_fraction = 1.0;
+  CHECK_THAT(p.Validate().message(), Catch::Contains("stationary_fraction = 1"));
   const size_t at = text.find("\"version\":6");
   REQUIRE(at != std::string::npos);
   for (const char* old_version : {"1", "2", "3", "4", "5"}) {

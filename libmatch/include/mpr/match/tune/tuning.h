@@ -133,6 +133,10 @@ struct TuningProblem {
   /// segments, e.g. the two halves of a route, are told apart; rewriting a map's parameters,
   /// sample or index keeps it). "" = unknown (matches saved before 2026-12-24).
   std::string map_fingerprint;
+  /// The MatcherOptions::stationary_fraction the walks' stationary flags were recorded with
+  /// (saved with them; matches saved before it was recorded were all recorded with 0.25).
+  /// Saved matches are refused by a run with another fraction (tune_job.h).
+  double stationary_fraction = 0.25;
 
   /// Checks sizes and ranges; the message names the traversal and query at fault.
   Status Validate() const;
