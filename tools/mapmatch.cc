@@ -550,6 +550,14 @@ int Run(const Args& a) {
                        " decision, but this run uses the " + DecisionRuleName(mo.decision) +
                        " one (--decision " + tuned->get<std::string>() + " applies its threshold)");
     }
+    // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).
+    const auto fraction = file->provenance.find("stationary_fraction");
+    if (mo.decision == DecisionRule::kCalibrated && fraction != file->provenance.end() &&
+        fraction->is_number() && fraction->get<double>() != mo.stationary_fraction) {
+      mpr::tools::Warn(a.params + " was tuned with --stationary-fraction " +
+                       mpr::map::Num(fraction->get<double>()) + ", but this run uses " +
+                       mpr::map::Num(mo.stationary_fraction) + " (pass the same to decide alike)");
+    }
   }
   for (const std::string& t : a.trust_network) {
     auto sha = ParseTrustedNetwork(t);

@@ -232,6 +232,17 @@ expect_fail 105 "--gnss-radius-m: '-5' must be a finite number > 0" "$MAPTUNE" \
   --evaluate-gt "$OFF/gt.csv" --evaluate-tolerance 0 -q >"$OFF/eval.json"
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --ground-truth "$OFF/gt.csv" \
   --tolerance 0 --params "$OFF/p.json" --json >"$OFF/match.json" 2>/dev/null
+# The stationary test the parameters were tuned with is recorded with them (it is not a map
+# parameter); a matcher run with another one is told.
+$PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['stationary_fraction'] == 0.25" \
+  "$OFF/p.json" || fail "params file lacks its stationary fraction"
+"$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p.json" -q \
+  --stationary-fraction 0.1 >/dev/null 2>"$OFF/sf_err" || fail "mapmatch --stationary-fraction 0.1"
+grep -q "p.json was tuned with --stationary-fraction 0.25, but this run uses 0.1" "$OFF/sf_err" ||
+  { cat "$OFF/sf_err" >&2; fail "no warning for another stationary fraction"; }
+"$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p.json" -q \
+  >/dev/null 2>"$OFF/sf_err" || fail "mapmatch --params"
+! grep -q "stationary-fraction" "$OFF/sf_err" || fail "a warning for the same stationary fraction"
 # A parameter file with a window longer than the map's null sample serves (n_q 20 > 20 - 5):
 # the matcher draws a wider sample, so maptune records the walk again against it, and its row
 # equals mapmatch's figures.

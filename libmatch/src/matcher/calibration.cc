@@ -89,38 +89,41 @@ std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64
   return out;
 }
 
-SamePlaceTable SamePlaceTable::Build(const MapView& view, double radius_m) {
+bool AnyIn(const std::vector<int64_t>& twins, int64_t lo, int64_t hi) {
+  const auto it = std::lower_bound(twins.begin(), twins.end(), lo);
+  return it != twins.end() && *it <= hi;
+}
+
+SamePlaceTable SamePlaceTable::Build(const MapView& view, double radius_m,
+                                     std::vector<int64_t> frames) {
   SamePlaceTable t;
-  if (!(radius_m > 0) || view.num_positioned_frames() < 2 ||
-      (view.num_positioned_segments() < 2 && view.Revisits(radius_m)->empty())) {
-    return t;
-  }
-  t.segment_starts_ = view.segment_starts();
-  t.segment_starts_.push_back(view.num_frames());
-  t.offsets_.reserve(static_cast<size_t>(view.num_frames()) + 1);
+  frames.erase(std::remove_if(frames.begin(), frames.end(),
+                              [&](int64_t f) { return f < 0 || f >= view.num_frames(); }),
+               frames.end());
+  std::sort(frames.begin(), frames.end());
+  frames.erase(std::unique(frames.begin(), frames.end()), frames.end());
+  t.frames_ = std::move(frames);
+  t.offsets_.reserve(t.frames_.size() + 1);
   t.offsets_.push_back(0);
-  for (int64_t j = 0; j < view.num_frames(); ++j) {
-    const std::vector<int64_t> twins = SamePlaceFrames(view, view.SegmentOf(j), j, j, radius_m);
-    t.frames_.insert(t.frames_.end(), twins.begin(), twins.end());
-    t.offsets_.push_back(static_cast<int64_t>(t.frames_.size()));
+  for (const int64_t f : t.frames_) {
+    const std::vector<int64_t> row = SamePlaceFrames(view, view.SegmentOf(f), f, f, radius_m);
+    t.twins_.insert(t.twins_.end(), row.begin(), row.end());
+    t.offsets_.push_back(static_cast<int64_t>(t.twins_.size()));
   }
-  if (t.frames_.empty()) return SamePlaceTable();
   return t;
 }
 
-std::vector<int64_t> SamePlaceTable::Twins(int32_t segment, int64_t lo, int64_t hi) const {
-  std::vector<int64_t> out;
-  if (frames_.empty() || segment < 0 || static_cast<size_t>(segment) + 1 >= segment_starts_.size())
-    return out;
-  lo = std::max(lo, segment_starts_[static_cast<size_t>(segment)]);
-  hi = std::min(hi, segment_starts_[static_cast<size_t>(segment) + 1] - 1);
-  for (int64_t j = lo; j <= hi; ++j) {
-    out.insert(out.end(), frames_.begin() + offsets_[static_cast<size_t>(j)],
-               frames_.begin() + offsets_[static_cast<size_t>(j) + 1]);
-  }
-  std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
-  return out;
+bool SamePlaceTable::Covers(int64_t frame) const {
+  return std::binary_search(frames_.begin(), frames_.end(), frame);
+}
+
+bool SamePlaceTable::ShowsPlaceIn(int64_t frame, int64_t lo, int64_t hi) const {
+  const auto at = std::lower_bound(frames_.begin(), frames_.end(), frame);
+  if (at == frames_.end() || *at != frame) return false;
+  const size_t k = static_cast<size_t>(at - frames_.begin());
+  const auto first = twins_.begin() + offsets_[k], last = twins_.begin() + offsets_[k + 1];
+  const auto it = std::lower_bound(first, last, lo);
+  return it != last && *it <= hi;
 }
 
 Status CalibrationOptions::Validate() const {
@@ -402,6 +405,9 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
     if (view.FindChannel(c.channel) != nullptr) names.push_back(c.channel);
   }
   MPR_RETURN_IF_ERROR(AddGateNulls(view, names, &cal));
+  const double radius = cal.options.same_place_radius_m;
+  cal.places_shown_twice = radius > 0 && view.num_positioned_frames() >= 2 &&
+                           (view.num_positioned_segments() >= 2 || !view.Revisits(radius)->empty());
   return std::shared_ptr<const Calibration>(std::make_shared<Calibration>(std::move(cal)));
 }
 

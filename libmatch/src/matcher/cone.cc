@@ -291,16 +291,23 @@ double ConeScorer::ConsensusScore(int64_t frame) const {
   return num / weight_sum_;
 }
 
-bool ConeScorer::CurrentSupport(int64_t frame, int64_t tolerance_frames,
-                                const std::vector<int64_t>* twins) const {
+bool ConeScorer::CurrentSupport(
+    int64_t frame, int64_t tolerance_frames,
+    const std::function<bool(int64_t vote, int64_t lo, int64_t hi)>& shows_place) const {
   if (count_ == 0 || frame < 0 || frame >= options_.num_frames) return false;
   const int64_t slot = (count_ - 1) % options_.n_q;
   const int32_t seg = SegmentOf(frame);
+  const auto& st = options_.segment_starts;
+  const int64_t seg_end = static_cast<size_t>(seg) + 1 < st.size()
+                              ? st[static_cast<size_t>(seg) + 1]
+                              : options_.num_frames;
+  const int64_t lo = std::max(frame - tolerance_frames, st[static_cast<size_t>(seg)]);
+  const int64_t hi = std::min(frame + tolerance_frames, seg_end - 1);
   for (size_t c = 0; c < history_.size(); ++c) {
     const int64_t b = history_[c][slot];
     if (!(options_.weights[c] > 0) || b == kNoMatch || !(confidence_[c][slot] > 0)) continue;
     if (SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) return true;
-    if (twins != nullptr && std::binary_search(twins->begin(), twins->end(), b)) return true;
+    if (shows_place && shows_place(b, lo, hi)) return true;
   }
   return false;
 }

@@ -777,12 +777,13 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
     const int64_t radius = calibration->options.rival_radius_frames;
     r->current_support = scorer.CurrentSupport(d.best_frame, radius);
-    if (!r->current_support && d.best_frame != kNoMatch) {
-      // The query may see j*'s place in another survey of it (or a later pass of the walk).
-      const std::vector<int64_t> twins =
-          SamePlaceFrames(*view, view->SegmentOf(d.best_frame), d.best_frame - radius,
-                          d.best_frame + radius, calibration->options.same_place_radius_m);
-      r->current_support = scorer.CurrentSupport(d.best_frame, radius, &twins);
+    if (!r->current_support && d.best_frame != kNoMatch && calibration->places_shown_twice) {
+      // The query may see j*'s place in another survey of it (or another pass of the walk).
+      const double same_place = calibration->options.same_place_radius_m;
+      r->current_support =
+          scorer.CurrentSupport(d.best_frame, radius, [&](int64_t b, int64_t lo, int64_t hi) {
+            return AnyIn(SamePlaceFrames(*view, view->SegmentOf(b), b, b, same_place), lo, hi);
+          });
     }
     // No new evidence (a stationary query) or none for j* from the query itself: no report.
     if (!r->current_support || r->stationary) r->confidence = 0.0;

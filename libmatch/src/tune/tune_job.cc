@@ -32,11 +32,12 @@ Status AdoptNullSample(const TuningProblem& current, const std::string& path,
                             loaded->calibration_id + "', this run's is '" + current.calibration_id +
                             "' (another n_q or calibration option; record the matches again)");
   }
-  // The stationary flags decide which queries enter the window, as the matcher's fraction
-  // would: flags recorded with another fraction are another walk.
+  // Under the calibrated decision the stationary flags decide which queries enter the window,
+  // as the matcher's fraction would: flags recorded with another fraction are another walk.
   bool flags = false;
   for (const auto& q : loaded->queries) flags = flags || !q.stationary.empty();
-  if (flags && loaded->stationary_fraction != current.stationary_fraction) {
+  if (flags && current.calibration != nullptr &&
+      loaded->stationary_fraction != current.stationary_fraction) {
     return Status::Mismatch(path +
                             ": the saved stationary flags were recorded with "
                             "stationary_fraction " +
@@ -45,7 +46,6 @@ Status AdoptNullSample(const TuningProblem& current, const std::string& path,
                             " (pass the same --stationary-fraction or record the matches again)");
   }
   loaded->calibration = current.calibration;
-  loaded->same_place = current.same_place;
   loaded->calibration_n_q_min = current.calibration_n_q_min;
   loaded->calibration_n_q_max = current.calibration_n_q_max;
   loaded->calibration_id = current.calibration_id;
@@ -74,6 +74,7 @@ Status AddWalks(const std::shared_ptr<const MapView>& view, const std::vector<Qu
     q.ground_truth = std::move(gt);
     problem->queries.push_back(std::move(q));
   }
+  AttachSamePlace(*view, problem);
   return Status::Ok();
 }
 
@@ -321,6 +322,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 options.map_path);
       }
       MPR_RETURN_IF_ERROR(AdoptNullSample(problem, options.load_matches, &loaded));
+      AttachSamePlace(*view, &loaded);
       if (loaded.map_fingerprint.empty()) loaded.map_fingerprint = problem.map_fingerprint;
       problem = std::move(loaded);
     } else {
@@ -358,6 +360,9 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                   {"max_false_alarm_rate", options.tune.max_false_alarm_rate},
                   {"fitness", result.fitness_metric},
                   {"train_f1", result.chosen.f1}};
+    // Not a stored parameter: a matcher run with another fraction decides other queries.
+    if (decision == DecisionRule::kCalibrated)
+      provenance["stationary_fraction"] = problem.stationary_fraction;
     tuned = std::move(result);
   } else {
     MPR_ASSIGN_OR_RETURN(MatcherParamsFile file, ReadMatcherParamsFile(options.evaluate_params));
@@ -405,6 +410,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 "set than the evaluation map");
       }
       MPR_RETURN_IF_ERROR(AdoptNullSample(test, options.load_matches, &loaded));
+      AttachSamePlace(*eval_view, &loaded);
       test = std::move(loaded);
     } else {
       MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, mo, threads, options.check_images,

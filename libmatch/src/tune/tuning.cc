@@ -291,13 +291,23 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
     auto c = ResolveCalibration(view, p.channels, resolved.calibration, *resolved.n_q, &choice);
     if (!c.ok()) return c.status().WithContext("tuning: calibration");
     p.calibration = std::move(c).value();
-    p.same_place = std::make_shared<const SamePlaceTable>(
-        SamePlaceTable::Build(view, p.calibration->options.same_place_radius_m));
     p.calibration_n_q_min = choice.n_q_min;
     p.calibration_n_q_max = choice.n_q_max;
     p.calibration_id = choice.Id();
   }
   return p;
+}
+
+void AttachSamePlace(const MapView& view, TuningProblem* problem) {
+  problem->same_place = nullptr;
+  if (problem->calibration == nullptr || !problem->calibration->places_shown_twice) return;
+  std::vector<int64_t> votes;
+  for (const QueryMatches& q : problem->queries) {
+    for (const std::vector<int64_t>& row : q.best)
+      votes.insert(votes.end(), row.begin(), row.end());
+  }
+  problem->same_place = std::make_shared<const SamePlaceTable>(SamePlaceTable::Build(
+      view, problem->calibration->options.same_place_radius_m, std::move(votes)));
 }
 
 Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
@@ -696,11 +706,27 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                 scorer.ConsensusScore(d.best_frame));
         // The query itself must see the place and bring new evidence (Matcher::Impl::Decide).
         const int64_t radius = problem.calibration->options.rival_radius_frames;
-        bool supported = scorer.CurrentSupport(d.best_frame, radius);
-        if (!supported && problem.same_place != nullptr && d.best_frame != kNoMatch) {
-          const std::vector<int64_t> twins = problem.same_place->Twins(
-              scorer.SegmentOf(d.best_frame), d.best_frame - radius, d.best_frame + radius);
-          supported = scorer.CurrentSupport(d.best_frame, radius, &twins);
+        bool supported = !stationary && scorer.CurrentSupport(d.best_frame, radius);
+        if (!stationary && !supported && d.best_frame != kNoMatch &&
+            problem.calibration->places_shown_twice) {
+          // The query may see j*'s place in another survey (the matcher's test).
+          const SamePlaceTable* table = problem.same_place.get();
+          int64_t missing = kNoMatch;
+          supported =
+              scorer.CurrentSupport(d.best_frame, radius, [&](int64_t b, int64_t lo, int64_t hi) {
+                if (table == nullptr || !table->Covers(b)) {
+                  missing = b;
+                  return false;
+                }
+                return table->ShowsPlaceIn(b, lo, hi);
+              });
+          if (missing != kNoMatch) {
+            return Status::InvalidArgument(
+                "tuning: walk '" + q.name + "' query " + std::to_string(i) + " votes for frame " +
+                std::to_string(missing) +
+                ", whose same-place frames the problem lacks (the map shows places twice: "
+                "AttachSamePlace after recording or loading the walks)");
+          }
         }
         if (stationary || !supported) value = 0.0;
       }

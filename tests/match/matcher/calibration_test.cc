@@ -973,6 +973,46 @@ map::RouteMap Twice(const map::RouteMap& once, double shift_m) {
   return m;
 }
 
+// The relation is symmetric (the current-support test relies on it: "vote b shows a place of
+// j*'s neighbourhood" is asked of b's own same-place frames), and the tuner's table of some
+// frames answers as SamePlaceFrames does.
+void CheckSamePlaceTable(const MapView& view, double radius) {
+  const int64_t n = view.num_frames();
+  std::vector<std::vector<int64_t>> twins(static_cast<size_t>(n));
+  for (int64_t j = 0; j < n; ++j) {
+    twins[static_cast<size_t>(j)] = SamePlaceFrames(view, view.SegmentOf(j), j, j, radius);
+  }
+  int64_t pairs = 0;
+  for (int64_t a = 0; a < n; ++a) {
+    for (const int64_t b : twins[static_cast<size_t>(a)]) {
+      if (b == a) continue;
+      INFO("radius " << radius << ": " << a << " shows the place of " << b);
+      const auto& back = twins[static_cast<size_t>(b)];
+      CHECK(std::binary_search(back.begin(), back.end(), a));
+      ++pairs;
+    }
+  }
+  CHECK(pairs > 0);
+  // Every other frame, some twice, one outside the map: rows for the frames kept only.
+  std::vector<int64_t> some;
+  for (int64_t j = 0; j < n; j += 2) some.push_back(j);
+  some.push_back(0);
+  some.push_back(n);
+  const SamePlaceTable table = SamePlaceTable::Build(view, radius, some);
+  CHECK(table.size() == static_cast<size_t>((n + 1) / 2));
+  CHECK_FALSE(table.Covers(n));
+  for (int64_t j = 0; j < n; ++j) {
+    CHECK(table.Covers(j) == (j % 2 == 0));
+    for (int64_t lo = 0; lo < n; lo += 3) {
+      for (const int64_t w : {0, 4}) {
+        INFO("radius " << radius << " frame " << j << " [" << lo << ", " << lo + w << "]");
+        CHECK(table.ShowsPlaceIn(j, lo, lo + w) ==
+              (j % 2 == 0 && AnyIn(twins[static_cast<size_t>(j)], lo, lo + w)));
+      }
+    }
+  }
+}
+
 // SamePlaceFrames by brute force: frames g of other segments within radius + max(h(f), h(g))
 // of some positioned frame f of [lo, hi] in `seg`, h = half the longer own-segment step.
 std::vector<int64_t> BruteSamePlace(const MapView& v, int32_t seg, int64_t lo, int64_t hi,
@@ -1048,22 +1088,8 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
         }
       }
     }
-    // The table the tuner keeps answers as SamePlaceFrames does, for every frame's
-    // neighbourhood (clamped to its segment).
-    const SamePlaceTable table = SamePlaceTable::Build(*view, radius);
-    CHECK_FALSE(table.empty());
-    for (int64_t j = 0; j < view->num_frames(); ++j) {
-      const int32_t seg = view->SegmentOf(j);
-      for (int64_t half : {0, 5}) {
-        INFO("radius " << radius << " frame " << j << " half " << half);
-        CHECK(table.Twins(seg, j - half, j + half) ==
-              SamePlaceFrames(*view, seg, j - half, j + half, radius));
-      }
-    }
-    CHECK(table.Twins(-1, 0, 5).empty());
-    CHECK(table.Twins(4, 0, 5).empty());
+    CheckSamePlaceTable(*view, radius);
   }
-  CHECK(SamePlaceTable::Build(*view, 0.0).empty());
   CHECK(SamePlaceFrames(*view, 0, 0, 29, 0.0).empty());  // 0 = by frames alone.
   // Symmetric: dense frame 10 (y = 30 m) reaches the sparse survey's frame at y = 47 m (17 m
   // away, beyond 5 m + its own half step of 1.5 m, within 5 m + the sparse frame's 20 m), as
@@ -1079,7 +1105,6 @@ TEST_CASE("frames of other segments that show the same places equal a brute-forc
   auto single = View(Map(rng2, {40}, 3.0));
   CHECK(single->num_positioned_segments() == 1);
   CHECK(SamePlaceFrames(*single, 0, 0, 39, 20.0).empty());
-  CHECK(SamePlaceTable::Build(*single, 20.0).empty());  // Nothing to keep: no cost.
 }
 
 TEST_CASE("a place surveyed twice is neither its own rival nor a null sample of an off-map place",
@@ -1234,6 +1259,7 @@ TEST_CASE("a place a walk shows twice within one segment is one place", "[calibr
     for (int64_t g : same) CHECK((g >= 120 || (j == 0 && g == 119)));
     CHECK(SamePlaceFrames(*view, 0, j, j, 0.0).empty());  // Frames alone.
   }
+  CheckSamePlaceTable(*view, 20.0);  // Revisits within the segment: symmetric, tabled alike.
   // The null: with the rule no pseudo-query of one pass finds its own place in the other;
   // by frames alone (nearly) all of them do.
   CalibrationOptions with, without;

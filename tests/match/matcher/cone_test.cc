@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <random>
+#include <tuple>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -442,17 +443,30 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   REQUIRE(t->Push({48, 48, 48}, &full).ok());
   CHECK(t->CurrentSupport(45, 5));
   CHECK_FALSE(t->CurrentSupport(51, 5));
-  // ...unless that frame shows the place again (another survey of it: the twins given).
-  const std::vector<int64_t> twins_of_60 = {9, 47, 48, 49};
-  CHECK(t->CurrentSupport(60, 5, &twins_of_60));
-  const std::vector<int64_t> other_twins = {9, 47, 49};
-  CHECK_FALSE(t->CurrentSupport(60, 5, &other_twins));
-  CHECK_FALSE(t->CurrentSupport(60, 5, nullptr));
-  // A twin that only channel 2's vote (fusion weight 0 on s) hits supports nothing.
-  const std::vector<int64_t> twin_of_14 = {14};
-  CHECK_FALSE(s->CurrentSupport(80, 5, &twin_of_14));
-  const std::vector<int64_t> twin_of_30 = {30};
-  CHECK(s->CurrentSupport(80, 5, &twin_of_30));
+  // ...unless the vote shows one of the frame's places (another survey of it): the test is
+  // asked about the frame's neighbourhood clamped to its segment.
+  std::vector<std::tuple<int64_t, int64_t, int64_t>> asked;
+  auto shows = [&](int64_t shown_lo, int64_t shown_hi) {
+    return [&asked, shown_lo, shown_hi](int64_t b, int64_t lo, int64_t hi) {
+      asked.emplace_back(b, lo, hi);
+      return b == 48 && shown_lo <= hi && shown_hi >= lo;
+    };
+  };
+  CHECK(t->CurrentSupport(60, 5, shows(58, 58)));
+  CHECK(asked == std::vector<std::tuple<int64_t, int64_t, int64_t>>{{48, 55, 65}});
+  asked.clear();
+  CHECK(t->CurrentSupport(52, 5, shows(50, 50)));  // Clamped to the segment [50, 100).
+  CHECK(asked == std::vector<std::tuple<int64_t, int64_t, int64_t>>{{48, 50, 57}});
+  CHECK_FALSE(t->CurrentSupport(60, 5, shows(70, 80)));
+  CHECK_FALSE(t->CurrentSupport(60, 5, {}));
+  // Only votes of positive weight in channels of positive weight are asked about.
+  asked.clear();
+  CHECK_FALSE(s->CurrentSupport(80, 5, [&](int64_t b, int64_t lo, int64_t hi) {
+    asked.emplace_back(b, lo, hi);
+    return b == 14 || b == 40;
+  }));
+  CHECK(asked == std::vector<std::tuple<int64_t, int64_t, int64_t>>{{30, 75, 85}});
+  CHECK(s->CurrentSupport(80, 5, [](int64_t b, int64_t, int64_t) { return b == 30; }));
   // Reset starts a new walk.
   t->Reset();
   CHECK_FALSE(t->CurrentSupport(48, 5));

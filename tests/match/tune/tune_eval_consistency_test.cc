@@ -8,6 +8,7 @@
 
 #include <catch2/catch.hpp>
 
+#include "common/test_support.h"
 #include "match/tune/tune_test_maps.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/match/eval/evaluation.h"
@@ -195,6 +196,7 @@ Recorded RecordWalk(const map::RouteMap& m, int n_q = 0) {
   r.problem = std::move(problem).value();
   r.problem.queries.resize(1);
   r.results = RunWalk(m, &*recorder, &r.problem.queries[0]);
+  AttachSamePlace(*view, &r.problem);
   return r;
 }
 
@@ -307,6 +309,9 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       p.queries.resize(1);
       const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
       REQUIRE(p.Validate().ok());
+      CHECK(p.calibration->places_shown_twice == doubled);
+      AttachSamePlace(**view, &p);
+      CHECK((p.same_place != nullptr) == doubled);
       if (doubled) {  // Not vacuous: the channels' best matches lie in both surveys.
         int in_second = 0, in_first = 0;
         for (const auto& row : p.queries[0].best) {
@@ -391,8 +396,7 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
   REQUIRE(matcher.ok());
   auto problem = MakeTuningProblem(**view, mo);
   REQUIRE(problem.ok());
-  REQUIRE(problem->same_place != nullptr);
-  CHECK_FALSE(problem->same_place->empty());
+  REQUIRE(problem->calibration->places_shown_twice);
   problem->queries.resize(1);
   QueryMatches& q = problem->queries[0];
   q.name = "two surveys";
@@ -436,6 +440,12 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
     q.stationary[mask] = *flags;
   }
   REQUIRE(problem->Validate().ok());
+  // Without the votes' same-place rows the tuner cannot decide as the matcher: refused.
+  auto unattached = ScoreWithCone(*problem, ScoreParamsOf(*matcher, {0.6, 0.4}), 0);
+  REQUIRE_FALSE(unattached.ok());
+  CHECK_THAT(unattached.status().message(), Catch::Contains("AttachSamePlace"));
+  AttachSamePlace(**view, &*problem);
+  REQUIRE(problem->same_place != nullptr);
   CHECK(by_twin >= 1);  // Not vacuous: some winner is supported from the other survey only.
   const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
   auto outcomes = ScoreWithCone(*problem, sp, 0);
@@ -445,16 +455,17 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
     INFO("query " << i << " winner " << results[i].best_frame);
     CHECK((*outcomes)[i].score == results[i].confidence);
   }
-  // Without the table the tuner would refuse those winners, unlike the matcher.
-  TuningProblem bare = *problem;
-  bare.same_place = nullptr;
-  auto refused = ScoreWithCone(bare, sp, 0);
-  REQUIRE(refused.ok());
-  int differ = 0;
-  for (size_t i = 0; i < results.size(); ++i) {
-    differ += (*refused)[i].score != results[i].confidence;
-  }
-  CHECK(differ == by_twin);
+  // Saved and loaded, the matches are scored alike once their rows are attached again.
+  test::TempDir dir;
+  REQUIRE(WriteTuningProblem(*problem, dir.File("m.json")).ok());
+  auto loaded = ReadTuningProblem(dir.File("m.json"));
+  REQUIRE(loaded.ok());
+  loaded->calibration = problem->calibration;
+  CHECK(loaded->same_place == nullptr);
+  AttachSamePlace(**view, &*loaded);
+  auto again = ScoreWithCone(*loaded, sp, 0);
+  REQUIRE(again.ok());
+  for (size_t i = 0; i < results.size(); ++i) CHECK((*again)[i].score == (*outcomes)[i].score);
 }
 
 TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at the result",

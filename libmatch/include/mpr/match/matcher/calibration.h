@@ -175,6 +175,11 @@ struct Calibration {
   /// some segment holds such a pseudo-gate); empty until AddGateNulls. Derived from the map,
   /// never stored.
   std::vector<GateNull> gate_nulls;
+  /// Whether the map shows some place twice (two positioned segments, or a segment that comes
+  /// back to a place, by options.same_place_radius_m): then a query's vote in one survey may
+  /// support a winner in another (ConeScorer::CurrentSupport), and the tuner needs its votes'
+  /// same-place rows (SamePlaceTable). Set by ResolveCalibration; derived, never stored.
+  bool places_shown_twice = false;
 
   const ChannelCalibration* Find(const std::string& channel) const;  ///< nullptr if absent.
   /// Index into gate_nulls for a gate of `gate_size` frames (the smallest k >= gate_size), or
@@ -243,25 +248,30 @@ Result<std::shared_ptr<const Calibration>> ResolveCalibration(
 std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64_t lo, int64_t hi,
                                      double radius_m);
 
-/// SamePlaceFrames of every frame of a map, kept for deciding many queries without the view
-/// (the tuner's current-support test, ConeScorer::CurrentSupport): Twins(segment, lo, hi)
-/// equals SamePlaceFrames(view, segment, lo, hi, radius_m) for the view and radius it was
-/// built from. Built only where a place can be shown twice (two positioned segments, or a
-/// segment that revisits a place); otherwise empty, and Twins is empty. Immutable after Build,
-/// so safe to share between threads.
+/// Whether the sorted frames `twins` hold one of [lo, hi].
+bool AnyIn(const std::vector<int64_t>& twins, int64_t lo, int64_t hi);
+
+/// SamePlaceFrames(view, segment of b, b, b, radius_m) of some map frames b (a tuning
+/// problem's recorded votes), kept for deciding many queries without the view (the tuner's
+/// current-support test, ConeScorer::CurrentSupport). The relation is symmetric (a frame shows
+/// b's place iff b shows its place), so "vote b shows a place of [lo, hi]" is AnyIn(twins of
+/// b, lo, hi), which is the matcher's test. Immutable after Build, so safe to share between
+/// threads.
 class SamePlaceTable {
  public:
   SamePlaceTable() = default;
-  static SamePlaceTable Build(const MapView& view, double radius_m);
+  /// Rows for `frames` (any order; duplicates and frames outside the map are left out).
+  static SamePlaceTable Build(const MapView& view, double radius_m, std::vector<int64_t> frames);
 
-  /// Sorted, unique; [lo, hi] is clamped to the segment (an unknown segment: empty).
-  std::vector<int64_t> Twins(int32_t segment, int64_t lo, int64_t hi) const;
-  bool empty() const { return frames_.empty(); }
+  bool Covers(int64_t frame) const;
+  /// Whether frame's row holds one of [lo, hi]; false for a frame not covered.
+  bool ShowsPlaceIn(int64_t frame, int64_t lo, int64_t hi) const;
+  size_t size() const { return frames_.size(); }  ///< Frames covered.
 
  private:
-  std::vector<int64_t> segment_starts_;  // Segment s spans [starts[s], starts[s + 1]).
-  std::vector<int64_t> offsets_;         // Frame j's twins: frames_[offsets_[j] .. offsets_[j+1]).
-  std::vector<int64_t> frames_;
+  std::vector<int64_t> frames_;   // Covered frames, ascending.
+  std::vector<int64_t> offsets_;  // Row k: twins_[offsets_[k] .. offsets_[k + 1]), ascending.
+  std::vector<int64_t> twins_;
 };
 
 /// Distinctiveness ratio (see top) of `best` for `query` in `channel`: the rival is sought

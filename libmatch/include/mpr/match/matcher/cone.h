@@ -18,6 +18,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "mpr/map/core/status.h"
@@ -145,14 +146,15 @@ class ConeScorer {
   /// by older votes alone, extrapolated along the walk: after the walker left the route in the
   /// middle of a segment, turned back, was carried elsewhere, or walks faster than v_max, the
   /// window's earlier queries still line up ahead of them while nothing the walker sees now
-  /// points there. A vote on one of `twins` (sorted frame indices; nullptr = none) counts as
-  /// well: the frames of other surveys, or of a later pass of the same walk, that show the
-  /// places frame - tolerance .. frame + tolerance (SamePlaceFrames, calibration.h), so that a
-  /// query matched in one survey supports the same place where the window's line runs in
-  /// another. False before the first Push and for a frame outside [0, num_frames);
-  /// tolerance >= 0.
-  bool CurrentSupport(int64_t frame, int64_t tolerance_frames,
-                      const std::vector<int64_t>* twins = nullptr) const;
+  /// points there. A vote b elsewhere counts as well if `shows_place(b, lo, hi)` is true:
+  /// whether b shows one of the places of frames [lo, hi] = frame - tolerance .. frame +
+  /// tolerance clamped to frame's segment (a frame of another survey, or of another pass of
+  /// the same walk: SamePlaceFrames, calibration.h), so that a query matched in one survey
+  /// supports the same place where the window's line runs in another. Empty = no such test.
+  /// False before the first Push and for a frame outside [0, num_frames); tolerance >= 0.
+  bool CurrentSupport(
+      int64_t frame, int64_t tolerance_frames,
+      const std::function<bool(int64_t vote, int64_t lo, int64_t hi)>& shows_place = {}) const;
 
   const ConeOptions& options() const { return options_; }
   /// The segment of a frame in [0, num_frames) (options().segment_starts).

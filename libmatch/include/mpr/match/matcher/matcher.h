@@ -245,7 +245,7 @@ struct MatchResult {
   /// Calibrated decision: whether some channel of positive weight has a match of positive
   /// vote weight from the latest query that entered the window (this one, unless it is
   /// stationary) within the rival radius of j* in j*'s segment, or on a frame of another
-  /// survey (or a later pass of the walk) that shows one of those places (SamePlaceFrames with
+  /// survey (or another pass of the walk) that shows one of those places (SamePlaceFrames with
   /// the sample's same-place radius; ConeScorer::CurrentSupport): a
   /// place that nothing the walker sees now points at is not reported, however well the window's
   /// older matches line up with it. False under the paper's rule and for an empty gate (JSON null:

@@ -117,9 +117,11 @@ struct TuningProblem {
   /// decision: each candidate's null fused scores come from it exactly as the matcher's
   /// (NullScores). Not saved with the problem (WriteTuningProblem): it belongs to the map.
   std::shared_ptr<const Calibration> calibration;
-  /// The map's frames that show a place twice (SamePlaceTable, with the sample's same-place
-  /// radius), for the current-support test as the matcher makes it; derived from the map with
-  /// the sample, not saved. nullptr or empty: no place is shown twice.
+  /// The same-place rows of every recorded vote frame (AttachSamePlace), for the
+  /// current-support test as the matcher makes it on a map that shows some place twice
+  /// (calibration->places_shown_twice); derived from the map, not saved. The calibrated
+  /// scorers refuse a problem on such a map whose rows miss a vote (attach after recording or
+  /// loading the walks).
   std::shared_ptr<const SamePlaceTable> same_place;
   /// The windows n_q the matcher weighs against this very sample (SampleChoice: a window
   /// outside them gets another sample, with other vote weights than the recorded ones, so
@@ -165,6 +167,12 @@ Result<QueryMatches> ComputeQueryMatches(std::shared_ptr<const MapView> view,
 /// else drawn with options.calibration), and the windows that same sample serves
 /// (calibration_n_q_min..max).
 Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOptions& options);
+
+/// Fills problem->same_place with the rows (SamePlaceTable, the sample's same-place radius) of
+/// every frame its walks vote for, when it is a calibrated problem on a map that shows some
+/// place twice; else leaves it null. `view` is the map the problem was made for. Call it once
+/// the walks are recorded or loaded (the tuning job does).
+void AttachSamePlace(const MapView& view, TuningProblem* problem);
 
 /// Reads (JSON) / writes (atomically) a problem, so that tuning can be repeated without
 /// extracting descriptors again (maptune --save-matches / --load-matches).
