@@ -34,6 +34,10 @@ Recipes (database frames kept, by index of the database list):
   alternate  (datasets without GNSS) frames [0, n/2), queried with stretches of 5-15 queries
         (seeded) taken in turn from the mapped half, in order, and from the unmapped half: a
         walker who keeps leaving the route and coming back
+  back  (datasets without GNSS) frames [0, n/2), queried with the whole other traversal in
+        reverse order: the route walked the other way, first the unmapped half, then the
+        mapped one from its end to its start (the calibrated decision refuses a window that
+        goes against the map's direction: its figure is the wrong reports, not the recall)
   beside  (datasets with GNSS: nordland's real fixes, or a derived track: gardens_point)
         frames [0, n/2) with fixes, the walker with a GNSS receiver: queries [0, n/2) at their
         own places, then queries [n/2, n) walk back along a parallel path 8 m beside the mapped
@@ -231,7 +235,7 @@ def parts(recipe, n):
         return [(0, n // 2)]
     if recipe == "last":
         return [(n // 2, n)]
-    if recipe in ("beside", "leave_mid", "stand_off", "alternate"):
+    if recipe in ("beside", "leave_mid", "stand_off", "alternate", "back"):
         return [(0, n // 2)]
     if recipe in ("twice", "twice_gated", "twice_beside"):
         return [(0, n // 2), (0, n // 2)]
@@ -248,7 +252,7 @@ def main():
     ap.add_argument("datasets")
     ap.add_argument("--datasets", dest="names", default="gardens_point,corridor")
     ap.add_argument("--recipes",
-                    default="half,gap,last,leave_mid,stand_off,alternate,beside,twice,"
+                    default="half,gap,last,leave_mid,stand_off,alternate,back,beside,twice,"
                             "twice_gated,twice_beside,loop")
     ap.add_argument("--decisions", default="calibrated,paper")
     ap.add_argument("--json")
@@ -373,13 +377,15 @@ def main():
                 trav += ["--traversal", p]
             # The query walk as places of the query list, in walking order.
             order = list(range(len(q)))
-            if recipe in ("leave_mid", "stand_off", "alternate"):
+            if recipe in ("leave_mid", "stand_off", "alternate", "back"):
                 if gnss:
                     print(f"{name:14} {recipe:6} (recipe for datasets without GNSS)")
                     continue
                 nq = len(q)
                 if recipe == "leave_mid":
                     order = list(range(nq // 4)) + list(range(5 * nq // 8, nq))
+                elif recipe == "back":
+                    order = list(range(nq - 1, -1, -1))
                 elif recipe == "stand_off":
                     stand = 5 * nq // 8
                     order = list(range(stand + 1)) + [stand] * 20 + list(range(stand + 1, nq))

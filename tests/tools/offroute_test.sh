@@ -6,7 +6,9 @@
 # map places ahead of a walker who is no longer there) or stands still off it (stand_off)
 # gets "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each (a walker who
 # keeps leaving and rejoining, alternate, is held to its measured 4 false alarms of 94, 0.043:
-# above the 2% goal, docs/decision.md); so does a walker
+# above the 2% goal, docs/decision.md), and a walker going the route the other way (back) is
+# told at most 2 wrong places (1 measured: the window is refused as going against the map's
+# direction); so does a walker
 # with a GNSS receiver who walks back on a parallel path 8 m beside the mapped half (beside:
 # derived fixes, every off-route query has map frames in its gate and must be refused from the
 # visual evidence), and so does a map that shows every place twice (twice: the half and a
@@ -17,7 +19,7 @@
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
 # is held at its measured level less 0.05 (docs/decision.md:
-# 0.790 / 0.913 / 0.857 / 0.900 / 0.790 / 0.396 / 0.857 / 0.695 / 0.543 / 0.543 / 0.533), so a
+# 0.781 / 0.907 / 0.857 / 0.880 / 0.781 / 0.375 / 0.848 / 0.733 / 0.552 / 0.552 / 0.552), so a
 # decision that
 # buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
 # where the visual evidence must refuse them (shown, so the comparison stays measured; on
@@ -28,7 +30,7 @@ source "$(dirname "$0")/lib.sh"
 BIN="$1"
 need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.txt"
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
-  --recipes half,gap,last,leave_mid,stand_off,alternate,beside,twice,twice_gated,twice_beside,loop \
+  --recipes half,gap,last,leave_mid,stand_off,alternate,back,beside,twice,twice_gated,twice_beside,loop \
   --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" <<'PY'
 import json, sys
@@ -40,6 +42,13 @@ for r in rows:
         fa_limit = 0.05 if r["recipe"] == "alternate" else 0.02
         if not r["false_alarm_rate"] <= fa_limit:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > {fa_limit}")
+        if r["recipe"] == "back":
+            # The route walked the other way: refused as a walk against the map's direction,
+            # so what counts is the wrong places told (measured 1; 7 before that test).
+            wrong = r["fp"] - r["false_alarms"]
+            if wrong > 2:
+                bad.append(f"{tag}: {wrong} wrong places told to a walker going the other way")
+            continue
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
         floor = {"half": 0.74, "gap": 0.86, "last": 0.80, "leave_mid": 0.85, "stand_off": 0.74,
@@ -75,7 +84,7 @@ if bad:
     print("FAIL:\n  " + "\n  ".join(bad), file=sys.stderr)
     sys.exit(1)
 print("OK: calibrated decision safe on the half, gap, last, leave_mid, stand_off, alternate, "
-      "beside, twice, twice_gated, twice_beside and loop recipes")
+      "back, beside, twice, twice_gated, twice_beside and loop recipes")
 PY
 # The loop map as a file: mapinfo counts its revisits and calls its sample current (schema 1.5,
 # same_place_loops); the same sample without the mark (as schema 1.4 wrote it) is outdated and

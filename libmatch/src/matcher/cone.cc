@@ -150,7 +150,17 @@ int32_t ConeScorer::SegmentOf(int64_t frame) const {
   return static_cast<int32_t>(std::upper_bound(st.begin(), st.end(), frame) - st.begin() - 1);
 }
 
-std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
+std::vector<ScoreRun> ConeScorer::ScoreRuns() const { return DirectionRuns(false); }
+
+std::vector<ScoreRun> ConeScorer::ReverseScoreRuns() const { return DirectionRuns(true); }
+
+double ConeScorer::BestScore(const std::vector<ScoreRun>& runs) {
+  double best = 0.0;
+  for (const ScoreRun& r : runs) best = std::max(best, r.score);
+  return best;
+}
+
+std::vector<ScoreRun> ConeScorer::DirectionRuns(bool reverse) const {
   std::vector<ScoreRun> runs;
   const int64_t w = window_length();
   if (w == 0) return runs;
@@ -169,9 +179,14 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const {
       const int64_t seg_lo = st[s];
       const int64_t seg_hi =
           (s + 1 < static_cast<int32_t>(st.size()) ? st[s + 1] : options_.num_frames) - 1;
-      const int64_t lo = FirstAtOrAboveLower(seg_lo, seg_hi, b, d, options_.v_min);
-      const int64_t hi = LastAtOrBelowUpper(seg_lo, seg_hi, b, d, options_.v_max);
-      if (lo > hi) continue;
+      // Reverse: the forward cone over the segment's frames mirrored (f -> seg_lo + seg_hi - f).
+      const int64_t mirror = seg_lo + seg_hi;
+      const int64_t vb = reverse ? mirror - b : b;
+      const int64_t vlo = FirstAtOrAboveLower(seg_lo, seg_hi, vb, d, options_.v_min);
+      const int64_t vhi = LastAtOrBelowUpper(seg_lo, seg_hi, vb, d, options_.v_max);
+      if (vlo > vhi) continue;
+      const int64_t lo = reverse ? mirror - vhi : vlo;
+      const int64_t hi = reverse ? mirror - vlo : vhi;
       const double q = confidence_[c][k % options_.n_q];
       events.push_back({lo, c, q, +1});
       events.push_back({hi + 1, c, -q, -1});

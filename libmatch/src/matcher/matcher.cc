@@ -295,6 +295,8 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
                                r.status != MatchStatus::kNoCandidates;
   j["current_support"] =
       supported_known ? nlohmann::json(r.current_support) : nlohmann::json(nullptr);
+  j["against_direction"] =
+      supported_known ? nlohmann::json(r.against_direction) : nlohmann::json(nullptr);
   // An error row was decided by no rule and took no search path.
   const bool error = r.status == MatchStatus::kError;
   j["decision"] = error ? nlohmann::json(nullptr) : nlohmann::json(DecisionRuleName(r.decision));
@@ -329,7 +331,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
 std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,segment_name,"
          "score,runner_up_score,margin,consensus,confidence,null_gate_frames,current_support,"
-         "stationary,decision,has_fix,"
+         "against_direction,stationary,decision,has_fix,"
          "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
          "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
          "channel_vote_weights,error";
@@ -357,6 +359,11 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
              ? ""
          : r.current_support ? "1"
                              : "0")
+     << ','
+     << (error || r.status == MatchStatus::kNoCandidates || r.decision != DecisionRule::kCalibrated
+             ? ""
+         : r.against_direction ? "1"
+                               : "0")
      << ',' << (r.stationary ? 1 : 0) << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
      << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
@@ -785,8 +792,15 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
             return AnyIn(SamePlaceFrames(*view, view->SegmentOf(b), b, b, same_place), lo, hi);
           });
     }
-    // No new evidence (a stationary query) or none for j* from the query itself: no report.
-    if (!r->current_support || r->stationary) r->confidence = 0.0;
+    // A window that lines up better against the map's direction than along it: the walker may
+    // be going the route's way back, where the forward cone's winner lies behind them.
+    const std::vector<ScoreRun> reverse = scorer.ReverseScoreRuns();
+    r->against_direction = AgainstDirection(
+        d.best_score, ConeScorer::BestScore(
+                          r->gated ? ConeScorer::RestrictRuns(reverse, r->gate_frames) : reverse));
+    // No new evidence (a stationary query), none for j* from the query itself, or a walk the
+    // forward cone does not describe: no report.
+    if (!r->current_support || r->stationary || r->against_direction) r->confidence = 0.0;
     if (gate_null >= 0) {
       r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
     }

@@ -666,6 +666,54 @@ TEST_CASE("a query that sees the place in another survey supports it where the w
   }
 }
 
+TEST_CASE("a walker going the route's way back is not told the place behind them",
+          "[calibration][matcher]") {
+  // The map's frames in reverse order: the forward cone's winner lies behind the walker (at a
+  // higher frame, where the older votes point), and before the direction test it was reported
+  // whenever some channel of the query matched within the rival radius of it. Now the window
+  // is recognised as a walk against the map's direction and nothing is reported; walked the
+  // map's way, the same frames are reported as before. One channel (bow/color) of every query
+  // matches the place 11 frames behind the walker, as a channel that lags does.
+  const OnAndOff maps = OnAndOffMaps(19, 0.0);
+  const map::RouteMap& m = maps.map;
+  for (const bool backwards : {false, true}) {
+    INFO((backwards ? "backwards" : "forwards"));
+    auto matcher = Matcher::Create(maps.view, DescriptorOptions());
+    REQUIRE(matcher.ok());
+    const double threshold = *matcher->options().confidence_threshold;
+    int against = 0, reported = 0, full = 0, window_alone = 0;
+    for (int64_t k = 0; k < 30; ++k) {
+      const int64_t j = backwards ? 129 - k : 100 + k;
+      std::map<std::string, Descriptor> q = testing::DescriptorsOf(m, j);
+      q["bow/color"] = testing::DescriptorsOf(m, backwards ? j + 11 : j - 11).at("bow/color");
+      const MatchResult r = matcher->PushDescriptors(q);
+      REQUIRE(r.status != MatchStatus::kError);
+      CHECK(MatchResultToJson(r).at("against_direction") == r.against_direction);
+      if (r.against_direction) {
+        CHECK_FALSE(r.matched());
+        CHECK(r.confidence == 0.0);
+      }
+      if (r.matched()) CHECK(std::abs(r.frame_index - j) <= 5);  // Never a wrong place.
+      if (k >= 9) {
+        ++full;
+        against += r.against_direction;
+        reported += r.matched();
+        // What the forward winner alone would have been told (before the direction test).
+        window_alone += r.current_support &&
+                        ScoreConfidence(matcher->ungated_null_scores(10), r.consensus) > threshold;
+      }
+    }
+    if (backwards) {
+      CHECK(against == full);  // Every full window goes the other way.
+      CHECK(reported == 0);
+      CHECK(window_alone >= 5);  // Not vacuous: those would have been wrong places, behind the walker.
+    } else {
+      CHECK(against == 0);
+      CHECK(reported >= full - 2);
+    }
+  }
+}
+
 TEST_CASE("a walker standing still is counted once: stationary queries do not enter the window",
           "[calibration][matcher]") {
   const OnAndOff maps = OnAndOffMaps(23, 5.0);

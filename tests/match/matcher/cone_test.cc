@@ -19,6 +19,9 @@ struct DenseReference {
   double v_min, v_max;
   std::vector<double> weights;
   std::vector<int> segment_of;  // Per database frame.
+  // The reverse cone (ConeScorer::ReverseScoreRuns): the same formula on the frames of each
+  // segment mirrored, f -> first + last - f.
+  bool reverse = false;
 
   // conf[k][c]: vote weight of b_c(k) (empty = every vote weighs 1, the paper's cone).
   std::vector<std::vector<double>> Matrix(const std::vector<std::vector<int64_t>>& best,
@@ -38,7 +41,12 @@ struct DenseReference {
             const int64_t b = best[k][c];
             if (b < 0) continue;
             if (segment_of[b] != segment_of[j]) continue;
-            const double dj = j, db = static_cast<double>(b), dk = i - k;
+            int64_t first = j, last = j;
+            while (first > 0 && segment_of[first - 1] == segment_of[j]) --first;
+            while (last + 1 < num_db && segment_of[last + 1] == segment_of[j]) ++last;
+            const int64_t mj = reverse ? first + last - j : j;
+            const int64_t mb = reverse ? first + last - b : b;
+            const double dj = static_cast<double>(mj), db = static_cast<double>(mb), dk = i - k;
             if (dj - dk * v_max <= db && db <= dj - dk * v_min)
               count += conf.empty() ? 1.0 : conf[k][c];
           }
@@ -260,6 +268,64 @@ TEST_CASE("confidence-weighted votes equal the dense formula, and weight 1 is th
   CHECK(!s->Push({2}, &bad).ok());
   const std::vector<double> two = {0.5, 0.5};
   CHECK(!s->Push({2}, &two).ok());
+}
+
+TEST_CASE("reverse cone scores equal the mirrored dense formula on random inputs", "[cone]") {
+  std::mt19937_64 rng(78);
+  std::uniform_int_distribution<int> step(0, 1024);
+  for (int trial = 0; trial < 300; ++trial) {
+    const Scenario sc = RandomScenario(rng);
+    std::vector<std::vector<double>> conf(sc.best.size());
+    for (auto& row : conf) {
+      for (size_t c = 0; c < sc.options.weights.size(); ++c) row.push_back(step(rng) / 1024.0);
+    }
+    DenseReference ref{sc.options.n_q, sc.options.v_min, sc.options.v_max, sc.options.weights,
+                       sc.segment_of, true};
+    const auto dense = ref.Matrix(sc.best, conf);
+    auto s = ConeScorer::Create(sc.options);
+    REQUIRE(s.ok());
+    for (size_t i = 0; i < sc.best.size(); ++i) {
+      REQUIRE(s->Push(sc.best[i], &conf[i]).ok());
+      const std::vector<ScoreRun> runs = s->ReverseScoreRuns();
+      const std::vector<double> got = Expand(runs, sc);
+      double best = 0;
+      for (size_t j = 0; j < got.size(); ++j) {
+        INFO("trial " << trial << " query " << i << " frame " << j);
+        REQUIRE(got[j] == dense[i][j]);
+        best = std::max(best, got[j]);
+      }
+      REQUIRE(ConeScorer::BestScore(runs) == best);
+    }
+  }
+}
+
+TEST_CASE("a walk against the frame order scores in the reverse cone, not the forward one",
+          "[cone]") {
+  auto s = ConeScorer::Create(ConeOptions{10, 0.4, 2.5, {1.0, 1.0}, {0, 100}, 200});
+  REQUIRE(s.ok());
+  // Frames 90, 89, .., 81 of segment 0: every vote lies in the reverse cone of frame 81.
+  for (int k = 0; k < 10; ++k) REQUIRE(s->Push({90 - k, 90 - k}).ok());
+  const std::vector<ScoreRun> rev = s->ReverseScoreRuns();
+  CHECK(ConeScorer::BestScore(rev) == 1.0);
+  const ConeDecision rd = ConeScorer::DecideFromRuns(rev, 0, 0);
+  CHECK(rd.best_frame == 81);
+  // Forward, the same votes line up only a few at a time (behind the walker, at a higher frame).
+  const ConeDecision fd = s->Decide(0, 0);
+  CHECK(fd.best_score <= 0.6);
+  CHECK(fd.best_frame > 85);
+  CHECK(AgainstDirection(fd.best_score, ConeScorer::BestScore(rev)));
+  // The mirror is per segment: the same walk in segment 1 (frames 190 .. 181).
+  s->Reset();
+  for (int k = 0; k < 10; ++k) REQUIRE(s->Push({190 - k, 190 - k}).ok());
+  CHECK(ConeScorer::DecideFromRuns(s->ReverseScoreRuns(), 0, 0).best_frame == 181);
+  // Forward along the order it is the other way round; a tie within the margin is no direction.
+  s->Reset();
+  for (int k = 0; k < 10; ++k) REQUIRE(s->Push({81 + k, 81 + k}).ok());
+  CHECK(s->Decide(0, 0).best_score == 1.0);
+  CHECK_FALSE(AgainstDirection(1.0, ConeScorer::BestScore(s->ReverseScoreRuns())));
+  CHECK_FALSE(AgainstDirection(0.5, 0.5 * kReverseMargin));
+  CHECK(AgainstDirection(0.5, 0.5 * kReverseMargin + 1e-9));
+  CHECK_FALSE(AgainstDirection(0.0, 0.0));
 }
 
 // Per-channel supports S_c(i, j) of the dense formula (before fusion).

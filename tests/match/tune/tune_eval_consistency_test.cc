@@ -36,6 +36,19 @@ map::RouteMap PositionedMap() {
   return m;
 }
 
+// Appends the frames of a second survey of `m`'s kFrames places (segment 1, 3 m east); their
+// descriptors are the caller's.
+void AddSecondSurveyFrames(map::RouteMap* m) {
+  for (int j = 0; j < kFrames; ++j) {
+    map::MapFrame f = m->frames[static_cast<size_t>(j)];
+    f.id = "second/" + f.id;
+    f.segment = 1;
+    f.easting_m += 3.0;
+    m->frames.push_back(f);
+  }
+  m->segments.push_back({"second walk", kFrames, kFrames, "synthetic"});
+}
+
 // PositionedMap surveyed twice: frames kFrames.. 2 kFrames - 1 are a second segment at the
 // same places, 3 m east, whose descriptors are noisy copies of the first survey's (as a walk
 // on another day sees them), so a query's channels find their best matches in either survey.
@@ -44,14 +57,7 @@ map::RouteMap DoubledMap() {
   std::mt19937_64 rng(9);
   std::normal_distribution<float> g(0, 1);
   std::uniform_real_distribution<double> u(0, 1);
-  for (int j = 0; j < kFrames; ++j) {
-    map::MapFrame f = m.frames[static_cast<size_t>(j)];
-    f.id = "second/" + f.id;
-    f.segment = 1;
-    f.easting_m += 3.0;
-    m.frames.push_back(f);
-  }
-  m.segments.push_back({"second walk", kFrames, kFrames, "synthetic"});
+  AddSecondSurveyFrames(&m);
   map::Channel& a = m.channels[0];
   map::Channel& b = m.channels[1];
   for (int j = 0; j < kFrames; ++j) {
@@ -372,14 +378,7 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
   // next places: for a few queries the window's line still wins in the second survey, carried
   // there by older votes, while the latest query sees that place only in the first survey.
   map::RouteMap m = PositionedMap();
-  for (int j = 0; j < kFrames; ++j) {
-    map::MapFrame f = m.frames[static_cast<size_t>(j)];
-    f.id = "second/" + f.id;
-    f.segment = 1;
-    f.easting_m += 3.0;
-    m.frames.push_back(f);
-  }
-  m.segments.push_back({"second walk", kFrames, kFrames, "synthetic"});
+  AddSecondSurveyFrames(&m);
   std::mt19937_64 rng(10);
   testing::AddRandomDenseChannels(&rng, &m);
   m.grid = {};
@@ -466,6 +465,75 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
   auto again = ScoreWithCone(*loaded, sp, 0);
   REQUIRE(again.ok());
   for (size_t i = 0; i < results.size(); ++i) CHECK((*again)[i].score == (*outcomes)[i].score);
+}
+
+TEST_CASE("the tuner refuses a walk against the map's direction as the matcher does",
+          "[tuning][consistency][calibrated]") {
+  // The route walked back (frames 39 .. 0, noisy descriptors), with fixes (small gates: the
+  // reverse cone restricted to the gate) and without (ungated).
+  const bool with_fixes = GENERATE(false, true);
+  INFO((with_fixes ? "gated" : "ungated"));
+  const map::RouteMap m = CalibratedMap();
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.n_q = 6;
+  mo.weights = {{"gist/color", 0.6}, {"ldb/color", 0.4}};
+  auto matcher = Matcher::Create(*view, mo);
+  REQUIRE(matcher.ok());
+  auto problem = MakeTuningProblem(**view, mo);
+  REQUIRE(problem.ok());
+  problem->queries.resize(1);
+  QueryMatches& q = problem->queries[0];
+  q.name = "way back";
+  std::mt19937_64 rng(12);
+  std::normal_distribution<float> g(0, 1);
+  std::vector<std::map<std::string, Descriptor>> walk;
+  std::vector<map::GnssFix> fixes;
+  std::vector<MatchResult> results;
+  int against = 0;
+  for (int i = 0; i < kFrames; ++i) {
+    const int j = kFrames - 1 - i;
+    Descriptor a, b;
+    for (int k = 0; k < 8; ++k) a.f32.push_back(m.channels[0].f32[j * 8 + k] + 0.5f * g(rng));
+    for (int k = 0; k < 4; ++k) b.u8.push_back(m.channels[1].u8[j * 4 + k]);
+    walk.push_back({{"gist/color", a}, {"ldb/color", b}});
+    fixes.push_back(with_fixes ? m.frames[static_cast<size_t>(j)].fix : map::GnssFix{});
+    const MatchResult r = matcher->PushDescriptors(walk.back(), fixes.back());
+    REQUIRE(r.status != MatchStatus::kError);
+    REQUIRE(r.gated == with_fixes);
+    against += r.against_direction;
+    std::vector<int64_t> best;
+    std::vector<double> vote;
+    for (const ChannelMatch& c : r.channels) {
+      best.push_back(c.frame);
+      vote.push_back(c.vote_weight);
+    }
+    q.best.push_back(best);
+    q.vote_weight.push_back(vote);
+    q.empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
+    q.gate.push_back(r.gate_frames);
+    q.ground_truth.true_db.push_back({j});
+    results.push_back(r);
+  }
+  for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
+    const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0};
+    auto flags = matcher->StationaryFlags(walk, fixes, &counted);
+    REQUIRE(flags.ok());
+    q.stationary[mask] = *flags;
+  }
+  AttachSamePlace(**view, &*problem);
+  REQUIRE(problem->Validate().ok());
+  CHECK(against >= kFrames / 2);  // Not vacuous.
+  auto outcomes = ScoreWithCone(*problem, ScoreParamsOf(*matcher, {0.6, 0.4}), 0);
+  REQUIRE(outcomes.ok());
+  REQUIRE(outcomes->size() == results.size());
+  for (size_t i = 0; i < results.size(); ++i) {
+    INFO("query " << i << " against " << results[i].against_direction);
+    CHECK((*outcomes)[i].score == results[i].confidence);
+    if (results[i].against_direction) CHECK((*outcomes)[i].score == 0.0);
+  }
 }
 
 TEST_CASE("a calibrated tuning run: the chosen point is the matcher's figures at the result",

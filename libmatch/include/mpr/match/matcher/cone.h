@@ -41,6 +41,18 @@ inline bool ConeContains(int64_t j, int64_t b, int64_t d, double v_min, double v
   return dj - dd * v_max <= db && db <= dj - dd * v_min;
 }
 
+/// How much better the reverse cone must score than the forward one before a window counts as
+/// a walk against the map's direction (AgainstDirection): votes stuck on one frame (a slow
+/// walker, a camera that sees little change) score alike both ways, and a tie is no direction.
+inline constexpr double kReverseMargin = 1.05;
+
+/// Whether a window's best reverse score (ConeScorer::ReverseScoreRuns) says the walk goes
+/// against the map's frame order rather than along it (best forward score): reverse_best >
+/// kReverseMargin * forward_best. Scores in [0, 1].
+inline bool AgainstDirection(double forward_best, double reverse_best) {
+  return reverse_best > kReverseMargin * forward_best;
+}
+
 /// Options of a ConeScorer.
 struct ConeOptions {
   int n_q = 10;                 ///< Window length, queries, 1 .. map::kMaxWindowQueries.
@@ -110,6 +122,12 @@ class ConeScorer {
   /// The score function S(i, .) of the latest query as maximal runs of equal positive score,
   /// in increasing frame order. Empty before the first Push.
   std::vector<ScoreRun> ScoreRuns() const;
+  /// The same for a walk going along the segments against their frame order (a walker on the
+  /// way back): S_rev(i, j) counts the votes with j + d*v_min <= b <= j + d*v_max, i.e. the
+  /// cone mirrored within each vote's segment (frame f -> first + last - f).
+  std::vector<ScoreRun> ReverseScoreRuns() const;
+  /// The highest score of `runs` (0 for none).
+  static double BestScore(const std::vector<ScoreRun>& runs);
 
   /// The decision for the latest query (see ConeDecision). top_k >= 0;
   /// margin_radius_frames >= 0.
@@ -162,6 +180,7 @@ class ConeScorer {
 
  private:
   explicit ConeScorer(ConeOptions options);
+  std::vector<ScoreRun> DirectionRuns(bool reverse) const;
 
   ConeOptions options_;
   double weight_sum_ = 0.0;

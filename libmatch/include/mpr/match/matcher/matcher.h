@@ -30,7 +30,10 @@
 //       frame of another survey showing those places (ConeScorer::CurrentSupport,
 //       SamePlaceFrames), or the query is stationary (it shows what
 //       the last query that entered the window showed: MatcherOptions::stationary_fraction;
-//       it does not enter the window); reported iff confidence > confidence_threshold.
+//       it does not enter the window), or the window lines up better against the map's
+//       frame order than along it (against_direction: the route walked the other way,
+//       ConeScorer::ReverseScoreRuns, AgainstDirection); reported iff confidence >
+//       confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
@@ -251,6 +254,11 @@ struct MatchResult {
   /// older matches line up with it. False under the paper's rule and for an empty gate (JSON null:
   /// not evaluated).
   bool current_support = false;
+  /// Calibrated decision: the window's matches line up better against the map's frame order
+  /// than along it (ConeScorer::ReverseScoreRuns scores higher, within the gate if gated, than
+  /// the forward winner): the walker may be going the route's way back, where the forward
+  /// winner lies behind them; not reported (confidence 0). False under the paper's rule.
+  bool against_direction = false;
   /// Calibrated decision: the query showed what the last query that entered the window showed
   /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
   /// (confidence 0); best_frame is the unchanged window's winner within its own gate.
