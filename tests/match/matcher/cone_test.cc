@@ -140,6 +140,17 @@ Scenario RandomScenario(std::mt19937_64& rng) {
   return sc;
 }
 
+// Vote weights in multiples of 1/1024 (exact sums), one per query and channel of `sc`.
+std::vector<std::vector<double>> RandomVoteWeights(std::mt19937_64& rng,
+                                                   std::uniform_int_distribution<int>& step,
+                                                   const Scenario& sc) {
+  std::vector<std::vector<double>> conf(sc.best.size());
+  for (auto& row : conf) {
+    for (size_t c = 0; c < sc.options.weights.size(); ++c) row.push_back(step(rng) / 1024.0);
+  }
+  return conf;
+}
+
 // Expands runs into a dense vector, checking the runs' own invariants on the way.
 std::vector<double> Expand(const std::vector<ScoreRun>& runs, const Scenario& sc) {
   std::vector<double> v(sc.segment_of.size(), 0.0);
@@ -238,10 +249,7 @@ TEST_CASE("confidence-weighted votes equal the dense formula, and weight 1 is th
   std::uniform_int_distribution<int> step(0, 1024);
   for (int trial = 0; trial < 300; ++trial) {
     const Scenario sc = RandomScenario(rng);
-    std::vector<std::vector<double>> conf(sc.best.size());
-    for (auto& row : conf) {
-      for (size_t c = 0; c < sc.options.weights.size(); ++c) row.push_back(step(rng) / 1024.0);
-    }
+    const std::vector<std::vector<double>> conf = RandomVoteWeights(rng, step, sc);
     DenseReference ref{sc.options.n_q, sc.options.v_min, sc.options.v_max, sc.options.weights,
                        sc.segment_of};
     const auto dense = ref.Matrix(sc.best, conf);
@@ -275,12 +283,9 @@ TEST_CASE("reverse cone scores equal the mirrored dense formula on random inputs
   std::uniform_int_distribution<int> step(0, 1024);
   for (int trial = 0; trial < 300; ++trial) {
     const Scenario sc = RandomScenario(rng);
-    std::vector<std::vector<double>> conf(sc.best.size());
-    for (auto& row : conf) {
-      for (size_t c = 0; c < sc.options.weights.size(); ++c) row.push_back(step(rng) / 1024.0);
-    }
-    DenseReference ref{sc.options.n_q, sc.options.v_min, sc.options.v_max, sc.options.weights,
-                       sc.segment_of, true};
+    const std::vector<std::vector<double>> conf = RandomVoteWeights(rng, step, sc);
+    DenseReference ref{sc.options.n_q,     sc.options.v_min, sc.options.v_max,
+                       sc.options.weights, sc.segment_of,    true};
     const auto dense = ref.Matrix(sc.best, conf);
     auto s = ConeScorer::Create(sc.options);
     REQUIRE(s.ok());
@@ -357,10 +362,7 @@ TEST_CASE("channel supports and the consensus score equal their dense definition
     double wsum = 0;
     for (double w : sc.options.weights) wsum += w;
     if (!(wsum > 0)) sc.options.weights.back() = 1.0;
-    std::vector<std::vector<double>> conf(sc.best.size());
-    for (auto& row : conf) {
-      for (size_t c = 0; c < sc.options.weights.size(); ++c) row.push_back(step(rng) / 1024.0);
-    }
+    const std::vector<std::vector<double>> conf = RandomVoteWeights(rng, step, sc);
     auto scorer = ConeScorer::Create(sc.options);
     REQUIRE(scorer.ok());
     const std::vector<double>& lambda = sc.options.weights;
