@@ -18,7 +18,7 @@
 # surveys' frames), and so does a circuit recorded as one walk (loop: the half, then a derived
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
-# is held at its measured level less 0.05 (docs/decision.md:
+# is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
 # 0.781 / 0.907 / 0.857 / 0.880 / 0.781 / 0.375 / 0.848 / 0.733 / 0.552 / 0.552 / 0.552), so a
 # decision that
 # buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
@@ -32,9 +32,10 @@ need_dataset "$DATA/gardens_point/day_left.txt" "$DATA/gardens_point/day_right.t
 $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
   --recipes half,gap,last,leave_mid,stand_off,alternate,back,beside,twice,twice_gated,twice_beside,loop \
   --json "$TMP/rows.json" --work "$TMP"
-$PY - "$TMP/rows.json" <<'PY'
+$PY - "$TMP/rows.json" "$TMP" <<'PY'
 import json, sys
 rows = json.load(open(sys.argv[1]))
+tmp = sys.argv[2]
 bad = []
 for r in rows:
     tag = f"{r['dataset']}/{r['recipe']}/{r['decision']}"
@@ -48,6 +49,13 @@ for r in rows:
             wrong = r["fp"] - r["false_alarms"]
             if wrong > 2:
                 bad.append(f"{tag}: {wrong} wrong places told to a walker going the other way")
+            # Not vacuous: the walk really goes against the map (most in-map windows say so).
+            per_query = [json.loads(l) for l in open(f"{tmp}/{r['dataset']}_back_calibrated.jsonl")]
+            inmap = [x for x in per_query if x["gt_in_map"]]
+            against = sum(bool(x["against_direction"]) for x in inmap)
+            if against < len(inmap) // 2:
+                bad.append(f"{tag}: only {against} of {len(inmap)} in-map queries went against "
+                           "the map's direction")
             continue
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")

@@ -160,6 +160,21 @@ double ConeScorer::BestScore(const std::vector<ScoreRun>& runs) {
   return best;
 }
 
+double ConeScorer::ReverseBestNear(int64_t frame, const std::vector<int64_t>* gate) const {
+  if (frame < 0 || frame >= options_.num_frames || count_ == 0) return 0.0;
+  const int32_t seg = SegmentOf(frame);
+  const int64_t span = static_cast<int64_t>(
+      std::ceil(2.0 * static_cast<double>(window_length() - 1) * options_.v_max));
+  const int64_t lo = frame - span, hi = frame + span;
+  std::vector<ScoreRun> runs = ReverseScoreRuns();
+  if (gate != nullptr) runs = RestrictRuns(runs, *gate);
+  double best = 0.0;
+  for (const ScoreRun& r : runs) {
+    if (r.segment == seg && r.last >= lo && r.first <= hi) best = std::max(best, r.score);
+  }
+  return best;
+}
+
 std::vector<ScoreRun> ConeScorer::DirectionRuns(bool reverse) const {
   std::vector<ScoreRun> runs;
   const int64_t w = window_length();

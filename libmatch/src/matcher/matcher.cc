@@ -794,10 +794,8 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     }
     // A window that lines up better against the map's direction than along it: the walker may
     // be going the route's way back, where the forward cone's winner lies behind them.
-    const std::vector<ScoreRun> reverse = scorer.ReverseScoreRuns();
     r->against_direction = AgainstDirection(
-        d.best_score, ConeScorer::BestScore(
-                          r->gated ? ConeScorer::RestrictRuns(reverse, r->gate_frames) : reverse));
+        d.best_score, scorer.ReverseBestNear(d.best_frame, r->gated ? &r->gate_frames : nullptr));
     // No new evidence (a stationary query), none for j* from the query itself, or a walk the
     // forward cone does not describe: no report.
     if (!r->current_support || r->stationary || r->against_direction) r->confidence = 0.0;

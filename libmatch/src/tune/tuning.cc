@@ -731,14 +731,8 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         if (stationary || !supported) value = 0.0;
         // A walk against the map's direction (the matcher's test, Matcher::Impl::Decide); only
         // where it can change the value (a second cone sweep per query otherwise).
-        if (value > 0) {
-          const std::vector<ScoreRun> reverse = scorer.ReverseScoreRuns();
-          if (AgainstDirection(d.best_score,
-                               ConeScorer::BestScore(gate ? ConeScorer::RestrictRuns(reverse, *gate)
-                                                          : reverse))) {
-            value = 0.0;
-          }
-        }
+        if (value > 0 && AgainstDirection(d.best_score, scorer.ReverseBestNear(d.best_frame, gate)))
+          value = 0.0;
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

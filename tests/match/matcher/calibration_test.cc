@@ -706,12 +706,21 @@ TEST_CASE("a walker going the route's way back is not told the place behind them
     if (backwards) {
       CHECK(against == full);  // Every full window goes the other way.
       CHECK(reported == 0);
-      CHECK(window_alone >= 5);  // Not vacuous: those would have been wrong places, behind the walker.
+      CHECK(window_alone >=
+            5);  // Not vacuous: those would have been wrong places, behind the walker.
     } else {
       CHECK(against == 0);
       CHECK(reported >= full - 2);
     }
   }
+  // Under the paper's rule the test is not made: JSON null (and an empty CSV field).
+  MatcherOptions paper = DescriptorOptions();
+  paper.decision = DecisionRule::kPaper;
+  auto pm = Matcher::Create(maps.view, paper);
+  REQUIRE(pm.ok());
+  const MatchResult pr = pm->PushDescriptors(testing::DescriptorsOf(m, 120));
+  CHECK_FALSE(pr.against_direction);
+  CHECK(MatchResultToJson(pr).at("against_direction").is_null());
 }
 
 TEST_CASE("a walker standing still is counted once: stationary queries do not enter the window",

@@ -328,9 +328,57 @@ TEST_CASE("a walk against the frame order scores in the reverse cone, not the fo
   for (int k = 0; k < 10; ++k) REQUIRE(s->Push({81 + k, 81 + k}).ok());
   CHECK(s->Decide(0, 0).best_score == 1.0);
   CHECK_FALSE(AgainstDirection(1.0, ConeScorer::BestScore(s->ReverseScoreRuns())));
+  // Only the reverse runs near the forward winner, in its segment and gate, are compared.
+  s->Reset();
+  for (int k = 0; k < 10; ++k) REQUIRE(s->Push({90 - k, 90 - k}).ok());
+  const int64_t behind = s->Decide(0, 0).best_frame;
+  CHECK(s->ReverseBestNear(behind, nullptr) == 1.0);  // The walker's place, 81, is near.
+  CHECK(s->ReverseBestNear(199, nullptr) == 0.0);     // Another segment.
+  const std::vector<int64_t> gate = {88, 89, 90};
+  CHECK(s->ReverseBestNear(behind, &gate) < 1.0);  // 81 lies outside the gate.
+  CHECK(s->ReverseBestNear(kNoMatch, nullptr) == 0.0);
   CHECK_FALSE(AgainstDirection(0.5, 0.5 * kReverseMargin));
   CHECK(AgainstDirection(0.5, 0.5 * kReverseMargin + 1e-9));
   CHECK_FALSE(AgainstDirection(0.0, 0.0));
+}
+
+TEST_CASE("a map surveyed both ways: the way back's segment does not count against a walk out",
+          "[cone]") {
+  // Segment 0 = places 0..99 in walking order, segment 1 = the same places walked back (frame
+  // 100 + k shows place 99 - k). A walker going out sees each place once; each channel's match
+  // falls in either survey at random. The forward line lies in segment 0, the reverse one in
+  // segment 1. A winner in segment 0 is the walker's place: the reverse line in the other
+  // segment does not count against it. A winner in segment 1 is the forward cone's place
+  // behind the walker (the way back walked out): refused.
+  std::mt19937_64 rng(5);
+  std::bernoulli_distribution second(0.5);
+  auto s = ConeScorer::Create(ConeOptions{10, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 100}, 200});
+  REQUIRE(s.ok());
+  int full = 0, right_refused = 0, right = 0, behind = 0, behind_refused = 0;
+  int whole_map_against = 0;
+  for (int64_t p = 0; p < 100; ++p) {
+    std::vector<int64_t> votes;
+    for (int c = 0; c < 3; ++c) votes.push_back(second(rng) ? 199 - p : p);
+    REQUIRE(s->Push(votes).ok());
+    if (p < 9) continue;
+    ++full;
+    const ConeDecision d = s->Decide(0, 0);
+    const bool against = AgainstDirection(d.best_score, s->ReverseBestNear(d.best_frame, nullptr));
+    if (d.best_frame < 100) {
+      ++right;
+      right_refused += against;
+    } else {
+      ++behind;
+      behind_refused += against;
+    }
+    whole_map_against +=
+        AgainstDirection(d.best_score, ConeScorer::BestScore(s->ReverseScoreRuns()));
+  }
+  CHECK(right >= full / 3);
+  CHECK(right_refused == 0);
+  CHECK(behind_refused == behind);
+  // Compared over the whole map, right winners would be refused too.
+  CHECK(whole_map_against > behind);
 }
 
 // Per-channel supports S_c(i, j) of the dense formula (before fusion).

@@ -128,6 +128,12 @@ class ConeScorer {
   std::vector<ScoreRun> ReverseScoreRuns() const;
   /// The highest score of `runs` (0 for none).
   static double BestScore(const std::vector<ScoreRun>& runs);
+  /// The highest reverse score (ReverseScoreRuns) near `frame`: in its segment, within
+  /// 2 (w - 1) v_max frames of it (as far as a walk against the frame order can put the
+  /// forward winner from the walker's place), and among `gate` (sorted; nullptr = every
+  /// frame). 0 for kNoMatch. Another segment is left out: a map surveyed both ways holds the
+  /// way back as a segment of its own, where a walker going out lines up in reverse.
+  double ReverseBestNear(int64_t frame, const std::vector<int64_t>* gate) const;
 
   /// The decision for the latest query (see ConeDecision). top_k >= 0;
   /// margin_radius_frames >= 0.

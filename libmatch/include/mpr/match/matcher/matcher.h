@@ -241,7 +241,8 @@ struct MatchResult {
   double consensus = map::kNaN;
   /// Calibrated decision: the conformal rank of `consensus` among the map's off-map pseudo
   /// walk windows of the same length (ScoreConfidence: windows below it / (windows + 1)), in
-  /// [0, 1); 0 when the query itself does not see j* (current_support false) or is stationary;
+  /// [0, 1); 0 when the query itself does not see j* (current_support false), is stationary
+  /// or goes against the map's direction (against_direction);
   /// the decision
   /// compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
@@ -255,9 +256,11 @@ struct MatchResult {
   /// not evaluated).
   bool current_support = false;
   /// Calibrated decision: the window's matches line up better against the map's frame order
-  /// than along it (ConeScorer::ReverseScoreRuns scores higher, within the gate if gated, than
-  /// the forward winner): the walker may be going the route's way back, where the forward
-  /// winner lies behind them; not reported (confidence 0). False under the paper's rule.
+  /// than along it: the best reverse score near j* (ConeScorer::ReverseBestNear: j*'s segment,
+  /// within the gate if gated) exceeds kReverseMargin (1.05) x the forward winner's
+  /// (AgainstDirection): the walker may be going the route's way back, where the forward
+  /// winner lies behind them; not reported (confidence 0). False under the paper's rule and
+  /// for an empty gate (JSON null: not evaluated).
   bool against_direction = false;
   /// Calibrated decision: the query showed what the last query that entered the window showed
   /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
