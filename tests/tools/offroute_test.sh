@@ -94,6 +94,35 @@ if bad:
 print("OK: calibrated decision safe on the half, gap, last, leave_mid, stand_off, alternate, "
       "back, beside, twice, twice_gated, twice_beside and loop recipes")
 PY
+# maptune decides as mapmatch on the map of two surveys (the twice map: a query's vote in one
+# survey supports the winner in the other; the tuner keeps the same-place rows of its walks'
+# votes, recorded or loaded, and refuses to score without them): tuning from the recorded and
+# from the saved matches gives one parameter file, and its figures by maptune equal mapmatch's.
+TW="$TMP/gardens_point_twice"
+TUNE=(--no-weight-search --v-min-values 0.4 --n-q-range 10:10 --tolerance 0 -q)
+"$BIN/maptune" --map "$TW.h5" --query "${TW}_q.txt" --ground-truth "${TW}_gt.csv" "${TUNE[@]}" \
+  --save-matches "$TMP/tw_m.json" --params-out "$TMP/tw_p.json" >/dev/null 2>&1 ||
+  fail "maptune on the twice map"
+"$BIN/maptune" --map "$TW.h5" --load-matches "$TMP/tw_m.json" "${TUNE[@]}" \
+  --params-out "$TMP/tw_p2.json" >/dev/null 2>&1 || fail "maptune --load-matches on the twice map"
+"$BIN/maptune" --map "$TW.h5" --evaluate-params "$TMP/tw_p.json" --evaluate-on "${TW}_q.txt" \
+  --evaluate-gt "${TW}_gt.csv" --evaluate-tolerance 0 -q >"$TMP/tw_eval.json" 2>/dev/null ||
+  fail "maptune --evaluate-params on the twice map"
+"$BIN/mapmatch" --map "$TW.h5" --query "${TW}_q.txt" --ground-truth "${TW}_gt.csv" \
+  --tolerance 0 --params "$TMP/tw_p.json" --json >"$TMP/tw_match.json" 2>/dev/null
+$PY - "$TMP" <<'PY' || fail "maptune and mapmatch disagree on the twice map"
+import json, sys
+d = sys.argv[1]
+ev, match, p1, p2 = [json.load(open(f"{d}/{n}.json"))
+                     for n in ("tw_eval", "tw_match", "tw_p", "tw_p2")]
+p1.pop("provenance")
+p2.pop("provenance")
+assert p1 == p2, (p1, p2)
+t = {r["label"]: r for r in ev["evaluation"]["results"]}["params file"]["at_threshold"]
+for k in ("tp", "fp", "fn", "tn", "false_alarms", "inmap_precision", "inmap_recall"):
+    assert t[k] == match[k], (k, t[k], match[k])
+assert match["tp"] > 50, match["tp"]  # Not vacuous.
+PY
 # The loop map as a file: mapinfo counts its revisits and calls its sample current (schema 1.5,
 # same_place_loops); the same sample without the mark (as schema 1.4 wrote it) is outdated and
 # mapcalibrate brings it back; a mark of another value is refused, naming it.
