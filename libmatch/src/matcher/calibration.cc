@@ -89,9 +89,19 @@ std::vector<int64_t> SamePlaceFrames(const MapView& view, int32_t segment, int64
   return out;
 }
 
+namespace {
+
+// Whether the ascending range [first, last) holds one of [lo, hi].
+template <typename It>
+bool AnyInRange(It first, It last, int64_t lo, int64_t hi) {
+  const It it = std::lower_bound(first, last, lo);
+  return it != last && *it <= hi;
+}
+
+}  // namespace
+
 bool AnyIn(const std::vector<int64_t>& twins, int64_t lo, int64_t hi) {
-  const auto it = std::lower_bound(twins.begin(), twins.end(), lo);
-  return it != twins.end() && *it <= hi;
+  return AnyInRange(twins.begin(), twins.end(), lo, hi);
 }
 
 SamePlaceTable SamePlaceTable::Build(const MapView& view, double radius_m,
@@ -121,9 +131,7 @@ bool SamePlaceTable::ShowsPlaceIn(int64_t frame, int64_t lo, int64_t hi) const {
   const auto at = std::lower_bound(frames_.begin(), frames_.end(), frame);
   if (at == frames_.end() || *at != frame) return false;
   const size_t k = static_cast<size_t>(at - frames_.begin());
-  const auto first = twins_.begin() + offsets_[k], last = twins_.begin() + offsets_[k + 1];
-  const auto it = std::lower_bound(first, last, lo);
-  return it != last && *it <= hi;
+  return AnyInRange(twins_.begin() + offsets_[k], twins_.begin() + offsets_[k + 1], lo, hi);
 }
 
 Status CalibrationOptions::Validate() const {

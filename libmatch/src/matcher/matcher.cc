@@ -271,6 +271,19 @@ Status MatcherOptions::Validate(const MapView& view) const {
 // ---------------------------------------------------------------------------------------------
 // Serialisation
 
+namespace {
+
+// Whether the calibrated decision's window tests (current support, direction) were made: not
+// under the paper's rule, for an error or for an empty gate (JSON null, empty CSV field).
+bool WindowTestsMade(const MatchResult& r) {
+  return r.decision == DecisionRule::kCalibrated && r.status != MatchStatus::kError &&
+         r.status != MatchStatus::kNoCandidates;
+}
+
+const char* Flag01(bool made, bool value) { return !made ? "" : value ? "1" : "0"; }
+
+}  // namespace
+
 nlohmann::json MatchResultToJson(const MatchResult& r) {
   nlohmann::json j;
   j["query_index"] = r.query_index;
@@ -289,14 +302,9 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["confidence"] = NumOrNull(r.confidence);
   j["null_gate_frames"] = r.null_gate_frames;
   j["stationary"] = r.stationary;
-  // Not evaluated: the paper's rule, an error, an empty gate.
-  const bool supported_known = r.decision == DecisionRule::kCalibrated &&
-                               r.status != MatchStatus::kError &&
-                               r.status != MatchStatus::kNoCandidates;
-  j["current_support"] =
-      supported_known ? nlohmann::json(r.current_support) : nlohmann::json(nullptr);
-  j["against_direction"] =
-      supported_known ? nlohmann::json(r.against_direction) : nlohmann::json(nullptr);
+  const bool tested = WindowTestsMade(r);
+  j["current_support"] = tested ? nlohmann::json(r.current_support) : nlohmann::json(nullptr);
+  j["against_direction"] = tested ? nlohmann::json(r.against_direction) : nlohmann::json(nullptr);
   // An error row was decided by no rule and took no search path.
   const bool error = r.status == MatchStatus::kError;
   j["decision"] = error ? nlohmann::json(nullptr) : nlohmann::json(DecisionRuleName(r.decision));
@@ -354,18 +362,10 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
      << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
-     << r.null_gate_frames << ','
-     << (error || r.status == MatchStatus::kNoCandidates || r.decision != DecisionRule::kCalibrated
-             ? ""
-         : r.current_support ? "1"
-                             : "0")
-     << ','
-     << (error || r.status == MatchStatus::kNoCandidates || r.decision != DecisionRule::kCalibrated
-             ? ""
-         : r.against_direction ? "1"
-                               : "0")
-     << ',' << (r.stationary ? 1 : 0) << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
-     << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
+     << r.null_gate_frames << ',' << Flag01(WindowTestsMade(r), r.current_support) << ','
+     << Flag01(WindowTestsMade(r), r.against_direction) << ',' << (r.stationary ? 1 : 0) << ','
+     << (error ? "" : DecisionRuleName(r.decision)) << ',' << (r.has_fix ? 1 : 0) << ','
+     << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
      << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ',' << CsvNum(r.northing_m) << ','
      << r.utm_zone << ',' << Num(r.extraction_us) << ',' << Num(r.matching_us) << ',' << top << ','

@@ -19,8 +19,9 @@ namespace {
 
 // Saved matches (read from `path`) scored with `current`'s null sample, which is not saved with
 // them (it belongs to the map). Their vote weights were weighed against one null sample:
-// scoring them against another would not be the matcher's decision, so that is refused.
-Status AdoptNullSample(const TuningProblem& current, const std::string& path,
+// scoring them against another would not be the matcher's decision, so that is refused. The
+// same-place rows of their votes are derived from `view`, the map they were recorded on.
+Status AdoptNullSample(const MapView& view, const TuningProblem& current, const std::string& path,
                        TuningProblem* loaded) {
   bool weights = false;
   for (const auto& q : loaded->queries) weights = weights || !q.vote_weight.empty();
@@ -49,6 +50,7 @@ Status AdoptNullSample(const TuningProblem& current, const std::string& path,
   loaded->calibration_n_q_min = current.calibration_n_q_min;
   loaded->calibration_n_q_max = current.calibration_n_q_max;
   loaded->calibration_id = current.calibration_id;
+  AttachSamePlace(view, loaded);
   return Status::Ok();
 }
 
@@ -321,8 +323,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 "set than " +
                                 options.map_path);
       }
-      MPR_RETURN_IF_ERROR(AdoptNullSample(problem, options.load_matches, &loaded));
-      AttachSamePlace(*view, &loaded);
+      MPR_RETURN_IF_ERROR(AdoptNullSample(*view, problem, options.load_matches, &loaded));
       if (loaded.map_fingerprint.empty()) loaded.map_fingerprint = problem.map_fingerprint;
       problem = std::move(loaded);
     } else {
@@ -409,8 +410,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 ": the saved matches were computed on another map or channel "
                                 "set than the evaluation map");
       }
-      MPR_RETURN_IF_ERROR(AdoptNullSample(test, options.load_matches, &loaded));
-      AttachSamePlace(*eval_view, &loaded);
+      MPR_RETURN_IF_ERROR(AdoptNullSample(*eval_view, test, options.load_matches, &loaded));
       test = std::move(loaded);
     } else {
       MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, mo, threads, options.check_images,

@@ -154,8 +154,8 @@ struct MatcherOptions {
   /// count (their keypoints change with sensor noise alone). 0 = every query enters the
   /// window. In [0, 1). Measured (docs/decision.md, "Standing still"): consecutive frames of
   /// walks lie at 0.4 or more of a step (Gardens Point, Corridor), a standing camera's (derived
-  /// sensor noise and sway) at most 0.16. Set from C++ only (the command line and Python use
-  /// the default, which the tuner records with).
+  /// sensor noise and sway) at most 0.16. mapmatch / maptune --stationary-fraction, Python
+  /// stationary_fraction; saved tuning matches record the value they were found with.
   double stationary_fraction = 0.25;
   /// Ungated search of the dense channels (see SearchMode). kAnn fails at creation, naming
   /// the channel, if a searched dense channel has no graph.
