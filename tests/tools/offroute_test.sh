@@ -18,10 +18,11 @@
 # surveys' frames), and so does a circuit recorded as one walk (loop: the half, then a derived
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
-# is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
-# 0.781 / 0.907 / 0.857 / 0.880 / 0.781 / 0.375 / 0.848 / 0.733 / 0.552 / 0.552 / 0.552), so a
-# decision that
-# buys safety by going mute shows. The paper's fixed threshold reports most off-route queries
+# is held near its measured level (floors 0.02-0.05 below it; docs/decision.md:
+# 0.867 / 0.907 / 0.867 / 0.920 / 0.867 / 0.385 / 0.848 / 0.752 / 0.552 / 0.552 / 0.562; the
+# half map at its goal, 0.85), so a decision that buys safety by going mute shows; on the half
+# map part of that recall comes from queries that continue a placed walker's track
+# (continues_track: the map's end, where one query's window alone is not convincing). The paper's fixed threshold reports most off-route queries
 # where the visual evidence must refuse them (shown, so the comparison stays measured; on
 # twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
 # other datasets are reported by the same script (docs/decision.md), not asserted.
@@ -59,10 +60,10 @@ for r in rows:
             continue
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.74, "gap": 0.86, "last": 0.80, "leave_mid": 0.85, "stand_off": 0.74,
+        floor = {"half": 0.85, "gap": 0.86, "last": 0.82, "leave_mid": 0.88, "stand_off": 0.82,
                  "alternate": 0.34, "beside": 0.80,
-                 "twice": 0.70, "twice_gated": 0.49, "twice_beside": 0.49,
-                 "loop": 0.48}[r["recipe"]]
+                 "twice": 0.71, "twice_gated": 0.49, "twice_beside": 0.49,
+                 "loop": 0.50}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         # Where the decision's own operating point meets the goals the hindsight figure was
@@ -75,6 +76,16 @@ for r in rows:
         if meets and (h["inmap_recall"] is None or h["inmap_recall"] < r["inmap_recall"]):
             bad.append(f"{tag}: hindsight in-map recall {h['inmap_recall']} < the decision's "
                        f"{r['inmap_recall']}")
+        per_query = [json.loads(l)
+                     for l in open(f"{tmp}/{r['dataset']}_{r['recipe']}_calibrated.jsonl")]
+        if r["recipe"] == "half":
+            # Not vacuous: some right reports continue a track (without it the half map's
+            # in-map recall is 0.781, below its floor).
+            carried = [x for x in per_query if x["status"] == "matched" and x["continues_track"]]
+            if not any(x["outcome"] == "correct" for x in carried):
+                bad.append(f"{tag}: no report continues a track")
+        if any(x["continues_track"] for x in per_query if x["gated"]):
+            bad.append(f"{tag}: a gated query continued a track")
         if r["recipe"] in ("beside", "twice_beside"):
             g = r["not_in_map_outcomes"]
             if g["gated_nonempty"] != r["num_not_in_map"]:

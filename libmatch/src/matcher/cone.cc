@@ -342,6 +342,33 @@ bool ConeScorer::CurrentSupport(
   return false;
 }
 
+bool ConeScorer::MajorityNear(int64_t frame, int64_t tolerance_frames) const {
+  if (count_ == 0 || frame < 0 || frame >= options_.num_frames) return false;
+  const int64_t slot = (count_ - 1) % options_.n_q;
+  const int32_t seg = SegmentOf(frame);
+  int64_t counted = 0, near = 0;
+  for (size_t c = 0; c < history_.size(); ++c) {
+    if (!(options_.weights[c] > 0)) continue;
+    ++counted;
+    const int64_t b = history_[c][slot];
+    if (b != kNoMatch && SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) ++near;
+  }
+  return counted > 0 && near >= counted / 2 + 1;
+}
+
+double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double previous_confidence,
+                       int64_t frame, double own, int64_t tolerance_frames, bool* continued) {
+  const int64_t n = scorer.options().num_frames;
+  const bool holds = own > 0 && previous_frame != kNoMatch && frame != kNoMatch &&
+                     previous_frame >= 0 && previous_frame < n && frame >= 0 && frame < n &&
+                     scorer.SegmentOf(previous_frame) == scorer.SegmentOf(frame) &&
+                     frame >= previous_frame &&
+                     static_cast<double>(frame - previous_frame) <= scorer.options().v_max &&
+                     scorer.MajorityNear(frame, tolerance_frames);
+  if (continued != nullptr) *continued = holds;
+  return holds ? std::max(own, previous_confidence) : own;
+}
+
 std::vector<ScoreRun> ConeScorer::RestrictRuns(const std::vector<ScoreRun>& runs,
                                                const std::vector<int64_t>& frames) {
   std::vector<ScoreRun> out;

@@ -305,6 +305,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   const bool tested = WindowTestsMade(r);
   j["current_support"] = tested ? nlohmann::json(r.current_support) : nlohmann::json(nullptr);
   j["against_direction"] = tested ? nlohmann::json(r.against_direction) : nlohmann::json(nullptr);
+  j["continues_track"] = tested ? nlohmann::json(r.continues_track) : nlohmann::json(nullptr);
   // An error row was decided by no rule and took no search path.
   const bool error = r.status == MatchStatus::kError;
   j["decision"] = error ? nlohmann::json(nullptr) : nlohmann::json(DecisionRuleName(r.decision));
@@ -339,7 +340,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
 std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,segment_name,"
          "score,runner_up_score,margin,consensus,confidence,null_gate_frames,current_support,"
-         "against_direction,stationary,decision,has_fix,"
+         "against_direction,continues_track,stationary,decision,has_fix,"
          "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
          "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
          "channel_vote_weights,error";
@@ -363,7 +364,8 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
      << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
      << r.null_gate_frames << ',' << Flag01(WindowTestsMade(r), r.current_support) << ','
-     << Flag01(WindowTestsMade(r), r.against_direction) << ',' << (r.stationary ? 1 : 0) << ','
+     << Flag01(WindowTestsMade(r), r.against_direction) << ','
+     << Flag01(WindowTestsMade(r), r.continues_track) << ',' << (r.stationary ? 1 : 0) << ','
      << (error ? "" : DecisionRuleName(r.decision)) << ',' << (r.has_fix ? 1 : 0) << ','
      << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
@@ -403,6 +405,10 @@ struct Matcher::Impl {
   std::vector<Descriptor> last_entered;
   map::GnssFix last_entered_fix;
   bool has_last_entered = false;
+  // Calibrated decision: the previous query's winner and confidence (the track a query may
+  // continue, TrackConfidence); none after Reset, an empty gate or a query without a winner.
+  int64_t track_frame = kNoMatch;
+  double track_confidence = 0.0;
   int64_t queries = 0;  // Matched queries since Reset (MatchResult::query_index).
 
   // The steps of one query (file comment of matcher.h).
@@ -799,6 +805,13 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     // No new evidence (a stationary query), none for j* from the query itself, or a walk the
     // forward cone does not describe: no report.
     if (!r->current_support || r->stationary || r->against_direction) r->confidence = 0.0;
+    // An ungated query that goes on from the previous query's place, with most of its own
+    // channels matching there, keeps that query's confidence (a gate puts every match near
+    // the fix, so there the agreement is no visual evidence).
+    if (!r->gated) {
+      r->confidence = TrackConfidence(scorer, track_frame, track_confidence, d.best_frame,
+                                      r->confidence, radius, &r->continues_track);
+    }
     if (gate_null >= 0) {
       r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
     }
@@ -859,6 +872,9 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   }
   r.query_index = queries++;
   Decide(empty_gate, gate_null, &r);
+  const bool has_winner = r.status != MatchStatus::kNoCandidates && r.best_frame != kNoMatch;
+  track_frame = has_winner ? r.best_frame : kNoMatch;
+  track_confidence = has_winner && std::isfinite(r.confidence) ? r.confidence : 0.0;
   DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
   return r;
@@ -970,6 +986,8 @@ void Matcher::Reset() {
   impl_->last_entered.clear();
   impl_->last_entered_fix = map::GnssFix{};
   impl_->queries = 0;
+  impl_->track_frame = kNoMatch;
+  impl_->track_confidence = 0.0;
 }
 const MatcherOptions& Matcher::options() const { return impl_->options; }
 const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }

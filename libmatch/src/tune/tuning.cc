@@ -679,6 +679,9 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   }
   for (const auto& q : problem.queries) {
     scorer.Reset();
+    // The previous query's winner and confidence (the matcher's track state).
+    int64_t track_frame = kNoMatch;
+    double track_value = 0.0;
     const std::vector<uint8_t>* stationary_flags = calibrated ? q.StationaryFor(positive) : nullptr;
     for (size_t i = 0; i < q.best.size(); ++i) {
       // A stationary query's picture is already in the window (the matcher's rule).
@@ -687,6 +690,8 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
       }
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
+        track_frame = kNoMatch;
+        track_value = 0.0;
         out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
         out.back().full_window = scorer.window_length() >= params.n_q;
         continue;
@@ -733,6 +738,11 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         // where it can change the value (a second cone sweep per query otherwise).
         if (value > 0 && AgainstDirection(d.best_score, scorer.ReverseBestNear(d.best_frame, gate)))
           value = 0.0;
+        // An ungated query may continue the previous query's track (the matcher's rule).
+        if (gate == nullptr)
+          value = TrackConfidence(scorer, track_frame, track_value, d.best_frame, value, radius);
+        track_frame = d.best_frame;
+        track_value = d.best_frame != kNoMatch ? value : 0.0;
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

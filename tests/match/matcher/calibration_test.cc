@@ -625,6 +625,110 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
   CHECK(reported <= window_alone - 3);
 }
 
+// Map frame j's descriptors seen badly, half like another map frame's: gist blended with
+// frame `other`'s (a weight `mix` of it), each ldb bit taken from `other` with probability
+// `mix`, BoW replaced by `other`'s words. For mix a little below 0.5 the best match of gist and
+// ldb usually stays j, but barely closer than `other` (a ratio near the null's).
+std::map<std::string, Descriptor> SeenBadly(const map::RouteMap& m, int64_t j, int64_t other,
+                                            double mix, std::mt19937_64& rng) {
+  std::map<std::string, Descriptor> d = testing::DescriptorsOf(m, j);
+  const std::map<std::string, Descriptor> o = testing::DescriptorsOf(m, other);
+  std::vector<float>& g = d.at("gist/color").f32;
+  const std::vector<float>& og = o.at("gist/color").f32;
+  for (size_t k = 0; k < g.size(); ++k) g[k] = static_cast<float>((1.0 - mix) * g[k] + mix * og[k]);
+  std::bernoulli_distribution theirs(mix);
+  std::vector<uint8_t>& l = d.at("ldb/color").u8;
+  const std::vector<uint8_t>& ol = o.at("ldb/color").u8;
+  for (size_t k = 0; k < l.size(); ++k) {
+    for (int bit = 0; bit < 8; ++bit) {
+      const uint8_t mask = static_cast<uint8_t>(1u << bit);
+      if (theirs(rng)) l[k] = static_cast<uint8_t>((l[k] & ~mask) | (ol[k] & mask));
+    }
+  }
+  d.at("bow/color") = o.at("bow/color");
+  return d;
+}
+
+TEST_CASE("a placed walker stays placed while most of the channels keep matching the place ahead",
+          "[calibration][matcher]") {
+  // On the route: map frames 60..89 exactly, then 90..119 seen badly (SeenBadly: BoW lost,
+  // gist and ldb barely distinctive), then places the map does not hold. A query continues the
+  // previous one's track (continues_track) iff its own confidence is > 0, its winner lies in
+  // the previous winner's segment 0 .. v_max frames ahead, and two of its three channels match
+  // within the rival radius of it; its confidence is then the higher of its own and the
+  // previous query's. Recomputed here from each result's own fields. The threshold is set
+  // between the first queries' confidence (windows shorter than n_q, against their own null)
+  // and every later window's own, so that after the first queries only the track reports.
+  const OnAndOff maps = OnAndOffMaps(17, 0.0);
+  const map::RouteMap& m = maps.map;
+  auto walk = [&](Matcher& matcher, std::vector<MatchResult>* out) {
+    std::mt19937_64 rng(91);
+    matcher.Reset();
+    out->clear();
+    for (int64_t k = 0; k < 70; ++k) {
+      const int64_t truth = 60 + k;
+      out->push_back(
+          k < 30   ? matcher.PushDescriptors(testing::DescriptorsOf(m, truth))
+          : k < 60 ? matcher.PushDescriptors(SeenBadly(m, truth, (truth + 100) % 200, 0.4, rng))
+                   : matcher.PushDescriptors(testing::DescriptorsOf(maps.elsewhere, k - 60)));
+      REQUIRE(out->back().status != MatchStatus::kError);
+      REQUIRE_FALSE(out->back().stationary);
+    }
+  };
+  auto probe = Matcher::Create(maps.view, DescriptorOptions());
+  REQUIRE(probe.ok());
+  const double v_max = *probe->options().v_max;
+  std::vector<MatchResult> results;
+  walk(*probe, &results);
+  // Each query's own confidence, from its consensus and the null of its window length.
+  std::vector<double> own;
+  for (size_t k = 0; k < results.size(); ++k) {
+    const MatchResult& r = results[k];
+    const int64_t w = std::min<int64_t>(static_cast<int64_t>(k) + 1, 10);
+    own.push_back(r.current_support && !r.against_direction
+                      ? ScoreConfidence(probe->ungated_null_scores(w), r.consensus)
+                      : 0.0);
+  }
+  const double full_max = *std::max_element(own.begin() + 10, own.end());
+  REQUIRE(own[0] > full_max);
+  MatcherOptions o = DescriptorOptions();
+  o.confidence_threshold = (own[0] + full_max) / 2;
+  auto matcher = Matcher::Create(maps.view, o);
+  REQUIRE(matcher.ok());
+  walk(*matcher, &results);
+  int carried = 0;
+  int64_t first_break = -1;
+  for (size_t k = 0; k < results.size(); ++k) {
+    const MatchResult& r = results[k];
+    INFO("query " << k << ": frame " << r.best_frame << " confidence " << r.confidence);
+    int near = 0;
+    for (const ChannelMatch& c : r.channels)
+      near += c.frame != kNoMatch && std::abs(c.frame - r.best_frame) <= 5;
+    const int64_t previous = k == 0 ? kNoMatch : results[k - 1].best_frame;
+    const bool continues = own[k] > 0 && previous != kNoMatch && r.best_frame != kNoMatch &&
+                           r.best_frame >= previous &&
+                           static_cast<double>(r.best_frame - previous) <= v_max && near >= 2;
+    CHECK(r.continues_track == continues);
+    CHECK(MatchResultToJson(r).at("continues_track") == continues);
+    const double expected = continues ? std::max(own[k], results[k - 1].confidence) : own[k];
+    CHECK(r.confidence == expected);
+    CHECK(r.matched() == (r.confidence > *o.confidence_threshold));
+    if (r.matched()) CHECK(std::abs(r.best_frame - (60 + static_cast<int64_t>(k))) <= 5);
+    if (k >= 10) {
+      CHECK_FALSE(own[k] > *o.confidence_threshold);  // Only the track can report it.
+      carried += r.matched();
+      if (!r.matched() && first_break < 0) first_break = static_cast<int64_t>(k);
+    }
+    if (first_break >= 0) CHECK_FALSE(r.matched());  // A broken track does not resume.
+    if (k >= 60) CHECK_FALSE(r.continues_track);     // The walker off the route.
+  }
+  // The exact stretch stays placed through its track; it ends in the badly seen stretch, where
+  // one query's channels no longer agree.
+  CHECK(carried >= 20);
+  CHECK(first_break >= 30);
+  CHECK(first_break < 60);
+}
+
 TEST_CASE("a query that sees the place in another survey supports it where the window runs",
           "[calibration][matcher]") {
   // Two surveys of one route (segments at the same places, 3 m apart, descriptors seen on two

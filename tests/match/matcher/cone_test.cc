@@ -3,6 +3,7 @@
 #include "mpr/match/matcher/cone.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <random>
 #include <tuple>
 #include <vector>
@@ -586,6 +587,83 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   // Reset starts a new walk.
   t->Reset();
   CHECK_FALSE(t->CurrentSupport(48, 5));
+}
+
+TEST_CASE("majority near: most channels of positive weight match near the frame", "[cone]") {
+  // Random walks of 1-5 channels (some of weight 0, some abstaining) on two segments, against
+  // the definition: a strict majority of the m channels of positive weight have the latest
+  // query's best match in the frame's segment within the tolerance, whatever its vote weight.
+  std::mt19937 rng(20261224);
+  for (int trial = 0; trial < 300; ++trial) {
+    const int nc = 1 + static_cast<int>(rng() % 5);
+    std::vector<double> lambda(static_cast<size_t>(nc));
+    for (double& l : lambda) l = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 3);
+    if (std::none_of(lambda.begin(), lambda.end(), [](double l) { return l > 0; })) lambda[0] = 1;
+    auto s = ConeScorer::Create(ConeOptions{3, 0.4, 2.5, lambda, {0, 40}, 80});
+    REQUIRE(s.ok());
+    CHECK_FALSE(s->MajorityNear(10, 5));  // Before the first query.
+    std::vector<int64_t> best;
+    std::vector<double> conf;
+    for (int k = 0; k < 1 + static_cast<int>(rng() % 4); ++k) {
+      best.assign(static_cast<size_t>(nc), kNoMatch);
+      conf.assign(static_cast<size_t>(nc), 0.0);
+      for (int c = 0; c < nc; ++c) {
+        if (rng() % 6 != 0) best[static_cast<size_t>(c)] = static_cast<int64_t>(rng() % 80);
+        conf[static_cast<size_t>(c)] = static_cast<double>(rng() % 3) / 2.0;  // 0 counts too.
+      }
+      REQUIRE(s->Push(best, &conf).ok());
+    }
+    const int64_t tol = static_cast<int64_t>(rng() % 8);
+    for (int64_t f = -1; f <= 80; ++f) {
+      int m = 0, near = 0;
+      for (int c = 0; c < nc; ++c) {
+        if (!(lambda[static_cast<size_t>(c)] > 0)) continue;
+        ++m;
+        const int64_t b = best[static_cast<size_t>(c)];
+        if (f >= 0 && f < 80 && b != kNoMatch && (b < 40) == (f < 40) && std::abs(b - f) <= tol)
+          ++near;
+      }
+      INFO("trial " << trial << " frame " << f);
+      CHECK(s->MajorityNear(f, tol) == (m > 0 && near >= m / 2 + 1));
+    }
+  }
+}
+
+TEST_CASE("a query continues the previous query's track only going on from its place", "[cone]") {
+  // Three channels of positive weight on two segments [0, 50) and [50, 100); v_max 2.5.
+  auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
+  REQUIRE(s.ok());
+  const std::vector<double> full = {1.0, 1.0, 1.0};
+  REQUIRE(s->Push({20, 21, 70}, &full).ok());  // Two of three channels match near 20.
+  bool continued = true;
+  // Going on 0, 1 or 2 frames from the previous winner: the previous confidence, if higher.
+  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 5, &continued) == 0.99);
+  CHECK(continued);
+  CHECK(TrackConfidence(*s, 20, 0.99, 20, 0.3, 5) == 0.99);
+  CHECK(TrackConfidence(*s, 18, 0.1, 20, 0.3, 5, &continued) == 0.3);  // Its own is higher.
+  CHECK(continued);
+  // Three frames ahead is faster than v_max; a winner behind the previous one goes back.
+  CHECK(TrackConfidence(*s, 17, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK_FALSE(continued);
+  CHECK(TrackConfidence(*s, 21, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK_FALSE(continued);
+  // A query refused by its own tests (confidence 0) continues nothing; nor does one after a
+  // query without a winner, or from another segment.
+  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.0, 5, &continued) == 0.0);
+  CHECK_FALSE(continued);
+  CHECK(TrackConfidence(*s, kNoMatch, 0.99, 20, 0.3, 5) == 0.3);
+  CHECK(TrackConfidence(*s, 18, 0.99, kNoMatch, 0.3, 5) == 0.3);
+  auto t = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
+  REQUIRE(t.ok());
+  REQUIRE(t->Push({50, 51, 52}, &full).ok());
+  CHECK(TrackConfidence(*t, 49, 0.99, 50, 0.3, 5) == 0.3);  // 49 ends segment 0.
+  CHECK(TrackConfidence(*t, 50, 0.99, 51, 0.3, 5) == 0.99);
+  // Most channels must match near the winner, whatever the older votes say.
+  CHECK(TrackConfidence(*s, 28, 0.99, 28, 0.3, 5, &continued) == 0.3);  // 20, 21: 8, 7 away.
+  CHECK_FALSE(continued);
+  REQUIRE(s->Push({20, 80, 70}, &full).ok());  // One of three near 20 now.
+  CHECK(TrackConfidence(*s, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK_FALSE(continued);
 }
 
 TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {

@@ -99,7 +99,8 @@ ScoreParams ScoreParamsOf(const Matcher& matcher, std::vector<double> weights) {
 // The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
 // beside it (the gate holds frames; descriptors of no map place), 22-25 far away (empty gate),
 // 26-39 back on frames 26-39. Returns the matcher's results; fills the problem's walk.
-std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, QueryMatches* q) {
+std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, QueryMatches* q,
+                                 bool with_fixes = true) {
   std::mt19937_64 rng(21);
   std::normal_distribution<float> g(0, 1);
   std::uniform_real_distribution<double> u(0, 1);
@@ -132,14 +133,14 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
         }
         b.u8.push_back(byte);
       }
-      last_fix = m.frames[i].fix;
-      if (away) last_fix.lon_deg += 0.009;  // 500 m east.
+      last_fix = with_fixes ? m.frames[i].fix : map::GnssFix{};
+      if (away && with_fixes) last_fix.lon_deg += 0.009;  // 500 m east.
     }
     walk.push_back({{"gist/color", a}, {"ldb/color", b}});
     fixes.push_back(last_fix);
     MatchResult r = matcher->PushDescriptors(walk.back(), last_fix);
     REQUIRE(r.status != MatchStatus::kError);
-    REQUIRE((r.status == MatchStatus::kNoCandidates) == away);
+    REQUIRE((r.status == MatchStatus::kNoCandidates) == (away && with_fixes));
     CHECK(r.stationary == (standing && matcher->options().decision == DecisionRule::kCalibrated));
     std::vector<int64_t> best;
     std::vector<double> vote;
@@ -287,6 +288,8 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   // the sample and the rivals: the tuner must still decide as the matcher.
   const bool small_exclusion = GENERATE(false, true);
   const bool doubled = GENERATE(false, true);
+  // Without fixes (ungated) a query may continue the previous query's track (TrackConfidence).
+  const bool with_fixes = GENERATE(true, false);
   CalibrationOptions co;
   if (small_exclusion) {
     co.walk_length = 10;
@@ -296,7 +299,8 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   const map::RouteMap m = CalibratedMap(co, doubled);
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
-  INFO("exclusion " << co.exclusion_radius_frames << (doubled ? ", doubled map" : ""));
+  INFO("exclusion " << co.exclusion_radius_frames << (doubled ? ", doubled map" : "")
+                    << (with_fixes ? ", gated" : ", ungated"));
   for (const int n_q : {1, 4, 12}) {
     for (const double threshold : {0.5, 0.8, 0.95}) {
       INFO("n_q " << n_q << ", confidence threshold " << threshold);
@@ -313,7 +317,7 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       REQUIRE(problem->calibration != nullptr);
       TuningProblem& p = *problem;
       p.queries.resize(1);
-      const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0]);
+      const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0], with_fixes);
       REQUIRE(p.Validate().ok());
       CHECK(p.calibration->places_shown_twice == doubled);
       AttachSamePlace(**view, &p);
@@ -337,7 +341,15 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       // A window longer than the small sample keeps honest (MaxWindow 4) gets a sample of its
       // own, with the exclusion widened to n_q + rival radius: too wide for gate nulls here.
       CHECK(MaxWindow(problem->calibration->options) >= n_q);
-      CHECK((with_gate_null > 0) == (small_exclusion && n_q <= MaxWindow(co)));
+      CHECK((with_gate_null > 0) == (with_fixes && small_exclusion && n_q <= MaxWindow(co)));
+      int continued = 0;  // Queries whose confidence the track raised (tracked in the tuner too).
+      for (size_t i = 1; i < results.size(); ++i) {
+        continued += results[i].continues_track &&
+                     results[i].confidence == results[i - 1].confidence &&
+                     results[i].confidence > 0;
+      }
+      if (with_fixes) CHECK(continued == 0);  // Gated queries never continue a track.
+      if (!with_fixes && n_q > 1) CHECK(continued > 0);
       const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
       auto outcomes = ScoreWithCone(p, sp, 0);
       REQUIRE(outcomes.ok());

@@ -53,6 +53,26 @@ inline bool AgainstDirection(double forward_best, double reverse_best) {
   return reverse_best > kReverseMargin * forward_best;
 }
 
+class ConeScorer;
+
+/// The confidence of the latest query of `scorer` when it may continue the previous query's
+/// track: max(own, previous_confidence) if all of
+///   - own > 0 (the query passed the calibrated decision's own tests and beat some null window),
+///   - the previous query had a winner, `previous_frame` != kNoMatch, in the segment of `frame`,
+///   - 0 <= frame - previous_frame <= v_max (the cone's fastest walk in one query; exact in
+///     double arithmetic),
+///   - scorer.MajorityNear(frame, tolerance_frames): most of the query's own channels match
+///     within the tolerance of the place;
+/// else `own`. The caller decides only ungated queries this way (a GNSS gate puts every best
+/// match near the fix, so "most channels match near the place" is no visual evidence there).
+/// With the previous query's confidence itself continued, "confidence > t" then holds iff the
+/// query is certified at t or continues, through an unbroken chain of such queries, one that
+/// was: the threshold stays the one number compared (and the tuner's curves stay exact).
+/// `continued`, if given, says whether the conditions held.
+double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double previous_confidence,
+                       int64_t frame, double own, int64_t tolerance_frames,
+                       bool* continued = nullptr);
+
 /// Options of a ConeScorer.
 struct ConeOptions {
   int n_q = 10;                 ///< Window length, queries, 1 .. map::kMaxWindowQueries.
@@ -179,6 +199,13 @@ class ConeScorer {
   bool CurrentSupport(
       int64_t frame, int64_t tolerance_frames,
       const std::function<bool(int64_t vote, int64_t lo, int64_t hi)>& shows_place = {}) const;
+
+  /// Whether the latest query's own best matches place it at `frame`: true iff a strict
+  /// majority (floor(m/2) + 1) of the m channels of positive weight have the latest query's
+  /// best match in frame's segment within `tolerance_frames` of it, whatever their vote
+  /// weights (the paper's hard votes). False before the first Push, for a frame outside
+  /// [0, num_frames) and when no channel has positive weight; tolerance >= 0.
+  bool MajorityNear(int64_t frame, int64_t tolerance_frames) const;
 
   const ConeOptions& options() const { return options_; }
   /// The segment of a frame in [0, num_frames) (options().segment_starts).

@@ -32,8 +32,10 @@
 //       the last query that entered the window showed: MatcherOptions::stationary_fraction;
 //       it does not enter the window), or the window lines up better against the map's
 //       frame order than along it (against_direction: the route walked the other way,
-//       ConeScorer::ReverseScoreRuns, AgainstDirection); reported iff confidence >
-//       confidence_threshold.
+//       ConeScorer::ReverseScoreRuns, AgainstDirection); an ungated query that goes on
+//       from the previous query's place with most of its channels matching there keeps that
+//       query's confidence where it is higher (continues_track, TrackConfidence); reported
+//       iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
@@ -242,9 +244,9 @@ struct MatchResult {
   /// Calibrated decision: the conformal rank of `consensus` among the map's off-map pseudo
   /// walk windows of the same length (ScoreConfidence: windows below it / (windows + 1)), in
   /// [0, 1); 0 when the query itself does not see j* (current_support false), is stationary
-  /// or goes against the map's direction (against_direction);
-  /// the decision
-  /// compares it with confidence_threshold. NaN under the paper's rule.
+  /// or goes against the map's direction (against_direction); the previous query's
+  /// confidence where that is higher and the query continues its track (continues_track).
+  /// The decision compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
   /// Calibrated decision: whether some channel of positive weight has a match of positive
   /// vote weight from the latest query that entered the window (this one, unless it is
@@ -262,6 +264,16 @@ struct MatchResult {
   /// winner lies behind them; not reported (confidence 0). False under the paper's rule and
   /// for an empty gate (JSON null: not evaluated).
   bool against_direction = false;
+  /// Calibrated decision, ungated queries: the query goes on from the previous query's
+  /// place (TrackConfidence, cone.h: its own confidence is > 0, its winner lies in the
+  /// previous query's segment 0 .. v_max frames ahead of that query's winner, and a strict
+  /// majority of its channels of positive weight have their best match within the rival
+  /// radius of its winner), so its confidence is at least the previous query's: a walker
+  /// placed with confidence stays placed while what they see keeps agreeing with the place
+  /// ahead, though one query's window alone would not certify it (the map's end, scenery that
+  /// changes slowly). False for gated queries (a gate puts every match near the fix), under
+  /// the paper's rule and for an empty gate (JSON null: not evaluated).
+  bool continues_track = false;
   /// Calibrated decision: the query showed what the last query that entered the window showed
   /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
   /// (confidence 0); best_frame is the unchanged window's winner within its own gate.
