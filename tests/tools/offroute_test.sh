@@ -18,9 +18,9 @@
 # surveys' frames), and so does a circuit recorded as one walk (loop: the half, then a derived
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
-# is held near its measured level (floors 0.02-0.05 below it; docs/decision.md:
-# 0.867 / 0.907 / 0.867 / 0.920 / 0.867 / 0.385 / 0.848 / 0.752 / 0.552 / 0.552 / 0.562; the
-# half map at its goal, 0.85), so a decision that buys safety by going mute shows; on the half
+# is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
+# 0.914 / 0.913 / 0.867 / 0.940 / 0.914 / 0.385 / 0.848 / 0.838 / 0.552 / 0.552 / 0.610), so
+# a decision that buys safety by going mute shows; on the half
 # map part of that recall comes from queries that continue a placed walker's track
 # (continues_track: the map's end, where one query's window alone is not convincing). The paper's fixed threshold reports most off-route queries
 # where the visual evidence must refuse them (shown, so the comparison stays measured; on
@@ -60,10 +60,10 @@ for r in rows:
             continue
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.85, "gap": 0.86, "last": 0.82, "leave_mid": 0.88, "stand_off": 0.82,
+        floor = {"half": 0.88, "gap": 0.88, "last": 0.83, "leave_mid": 0.90, "stand_off": 0.88,
                  "alternate": 0.34, "beside": 0.80,
-                 "twice": 0.71, "twice_gated": 0.49, "twice_beside": 0.49,
-                 "loop": 0.50}[r["recipe"]]
+                 "twice": 0.80, "twice_gated": 0.49, "twice_beside": 0.49,
+                 "loop": 0.57}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         # Where the decision's own operating point meets the goals the hindsight figure was

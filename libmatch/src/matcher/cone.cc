@@ -362,8 +362,9 @@ double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double 
   const bool holds = own > 0 && previous_frame != kNoMatch && frame != kNoMatch &&
                      previous_frame >= 0 && previous_frame < n && frame >= 0 && frame < n &&
                      scorer.SegmentOf(previous_frame) == scorer.SegmentOf(frame) &&
-                     frame >= previous_frame &&
-                     static_cast<double>(frame - previous_frame) <= scorer.options().v_max &&
+                     frame - previous_frame >= -tolerance_frames &&
+                     static_cast<double>(frame - previous_frame) <=
+                         scorer.options().v_max + static_cast<double>(tolerance_frames) &&
                      scorer.MajorityNear(frame, tolerance_frames);
   if (continued != nullptr) *continued = holds;
   return holds ? std::max(own, previous_confidence) : own;

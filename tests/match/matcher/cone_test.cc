@@ -630,23 +630,30 @@ TEST_CASE("majority near: most channels of positive weight match near the frame"
 }
 
 TEST_CASE("a query continues the previous query's track only going on from its place", "[cone]") {
-  // Three channels of positive weight on two segments [0, 50) and [50, 100); v_max 2.5.
+  // Three channels of positive weight on two segments [0, 50) and [50, 100); v_max 2.5,
+  // tolerance 5: the winner may lie -5 .. 7.5 frames from the previous one.
   auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
   REQUIRE(s.ok());
   const std::vector<double> full = {1.0, 1.0, 1.0};
   REQUIRE(s->Push({20, 21, 70}, &full).ok());  // Two of three channels match near 20.
   bool continued = true;
-  // Going on 0, 1 or 2 frames from the previous winner: the previous confidence, if higher.
+  // Going on from the previous winner: the previous confidence, if higher.
   CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 5, &continued) == 0.99);
   CHECK(continued);
   CHECK(TrackConfidence(*s, 20, 0.99, 20, 0.3, 5) == 0.99);
+  CHECK(TrackConfidence(*s, 13, 0.99, 20, 0.3, 5) == 0.99);            // 7 <= 2.5 + 5.
+  CHECK(TrackConfidence(*s, 25, 0.99, 20, 0.3, 5) == 0.99);            // 5 back: the tolerance.
   CHECK(TrackConfidence(*s, 18, 0.1, 20, 0.3, 5, &continued) == 0.3);  // Its own is higher.
   CHECK(continued);
-  // Three frames ahead is faster than v_max; a winner behind the previous one goes back.
-  CHECK(TrackConfidence(*s, 17, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  // Farther ahead than v_max + tolerance, or farther back than the tolerance: no track.
+  CHECK(TrackConfidence(*s, 12, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
-  CHECK(TrackConfidence(*s, 21, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK(TrackConfidence(*s, 26, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
+  // The channels must lie within the tolerance too: within 0 of 20 only channel 0 does,
+  // within 1 channels 0 and 1.
+  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 0) == 0.3);
+  CHECK(TrackConfidence(*s, 19, 0.99, 20, 0.3, 1) == 0.99);
   // A query refused by its own tests (confidence 0) continues nothing; nor does one after a
   // query without a winner, or from another segment.
   CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.0, 5, &continued) == 0.0);
@@ -659,7 +666,7 @@ TEST_CASE("a query continues the previous query's track only going on from its p
   CHECK(TrackConfidence(*t, 49, 0.99, 50, 0.3, 5) == 0.3);  // 49 ends segment 0.
   CHECK(TrackConfidence(*t, 50, 0.99, 51, 0.3, 5) == 0.99);
   // Most channels must match near the winner, whatever the older votes say.
-  CHECK(TrackConfidence(*s, 28, 0.99, 28, 0.3, 5, &continued) == 0.3);  // 20, 21: 8, 7 away.
+  CHECK(TrackConfidence(*s, 24, 0.99, 28, 0.3, 5, &continued) == 0.3);  // 20, 21: 8, 7 away.
   CHECK_FALSE(continued);
   REQUIRE(s->Push({20, 80, 70}, &full).ok());  // One of three near 20 now.
   CHECK(TrackConfidence(*s, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);

@@ -59,8 +59,9 @@ class ConeScorer;
 /// track: max(own, previous_confidence) if all of
 ///   - own > 0 (the query passed the calibrated decision's own tests and beat some null window),
 ///   - the previous query had a winner, `previous_frame` != kNoMatch, in the segment of `frame`,
-///   - 0 <= frame - previous_frame <= v_max (the cone's fastest walk in one query; exact in
-///     double arithmetic),
+///   - -tolerance <= frame - previous_frame <= v_max + tolerance: within the tolerance of
+///     the stretch the cone's fastest walk covers in one query (the winner of a window moves
+///     by a few frames along a place as its votes change; exact in double arithmetic),
 ///   - scorer.MajorityNear(frame, tolerance_frames): most of the query's own channels match
 ///     within the tolerance of the place;
 /// else `own`. The caller decides only ungated queries this way (a GNSS gate puts every best

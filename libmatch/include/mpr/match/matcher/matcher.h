@@ -266,7 +266,8 @@ struct MatchResult {
   bool against_direction = false;
   /// Calibrated decision, ungated queries: the query goes on from the previous query's
   /// place (TrackConfidence, cone.h: its own confidence is > 0, its winner lies in the
-  /// previous query's segment 0 .. v_max frames ahead of that query's winner, and a strict
+  /// previous query's segment within the rival radius of the stretch from that query's winner
+  /// to v_max frames ahead of it, and a strict
   /// majority of its channels of positive weight have their best match within the rival
   /// radius of its winner), so its confidence is at least the previous query's: a walker
   /// placed with confidence stays placed while what they see keeps agreeing with the place
