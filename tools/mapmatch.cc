@@ -405,8 +405,9 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
 
 // The null an ungated query is ranked against, per window length w: its size n, quantiles
 // (the value below which the fraction p of the windows lie, sorted[floor(p (n - 1))]) and the
-// bar: a consensus score passes the threshold iff it exceeds the bar (PassingBar), none when
-// no score can pass.
+// bar: a window's own consensus score passes the threshold iff it exceeds the bar
+// (PassingBar; window_confidence), none when no score can pass. A query that continues a
+// track may be reported below it (continues_track).
 int PrintNullSummary(const mpr::match::Matcher& matcher, bool json) {
   const mpr::match::MatcherOptions& o = matcher.options();
   if (o.decision != mpr::match::DecisionRule::kCalibrated) {
@@ -753,8 +754,9 @@ int main(int argc, char** argv) {
                  "one place (>= 0; 0 = by frames alone)");
   app.add_option("--confidence-threshold", a.matcher.confidence_threshold,
                  "Calibrated decision: report when the consensus score's conformal rank among the "
-                 "map's off-map pseudo walk windows (below / (windows + 1)) exceeds this, in "
-                 "[0, 1) (default 0.97)");
+                 "map's off-map pseudo walk windows (below / (windows + 1)), or that of the "
+                 "track an ungated query continues (continues_track), exceeds this, in [0, 1) "
+                 "(default 0.97)");
   app.add_option("--stationary-fraction", a.matcher.stationary_fraction,
                  "Calibrated decision: a query whose dense channels all lie within this fraction "
                  "of the map's typical frame step of the last query that entered the window (fix "

@@ -27,7 +27,7 @@ mpr_test(mpr_match_eval_tests
                  eval/eval_datasets_test.cc eval/matcher_eval_test.cc
          DEPS mpr_match_eval mpr_match_build opencv_imgcodecs)
 mpr_test(mpr_match_tune_tests SOURCES tune/genetic_test.cc tune/tuning_test.cc
-                                     tune/tune_eval_consistency_test.cc
+                                     tune/tune_eval_consistency_test.cc matcher/synthetic_map.cc
          DEPS mpr_match_tune mpr_map_writer)
 mpr_test(mpr_match_build_tests SOURCES build/map_builder_test.cc ../map/reader/map_test_compare.cc
          DEPS mpr_match_build mpr_map_reader opencv_imgcodecs opencv_imgproc)

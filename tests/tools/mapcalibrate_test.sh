@@ -141,9 +141,10 @@ without = sum(x["status"] == "matched" for x in b)
 assert len(a) == 240 and with_rule > 120 and without == 0, (with_rule, without)
 PY
 # mapmatch --null-summary prints the null the matcher ranks against: a full-window ungated
-# query is reported iff its consensus beats the bar of the last window length (and the query
-# itself sees the place, is not stationary and goes the map's way: steps 9-11 of
-# docs/decision.md).
+# query's own window passes the threshold (window_confidence) iff its consensus beats the bar
+# of the last window length (and the query itself sees the place, is not stationary and goes
+# the map's way: steps 9-11 of docs/decision.md); it is reported iff that, or it continues a
+# track whose confidence passes (step 12).
 "$BIN/mapmatch" --map "$T/two.h5" --null-summary --json >"$T/null.json" || fail "--null-summary"
 "$BIN/mapmatch" --map "$T/two.h5" --null-summary | grep -q "bar" || fail "--null-summary text"
 $PY - "$T/null.json" "$T/two.jsonl" <<'PY' || fail "--null-summary disagrees with the decisions"
@@ -167,7 +168,11 @@ assert len(full) > 200, len(full)
 for x in full:
     beats = (x["consensus"] > bar and x["current_support"] and not x["stationary"] and
              not x["against_direction"])
-    assert (x["status"] == "matched") == beats, (x["query_index"], x["consensus"], bar)
+    assert (x["window_confidence"] > 0.97) == beats, (x["query_index"], x["consensus"], bar)
+    carried = x["continues_track"] and x["confidence"] > 0.97
+    assert (x["status"] == "matched") == (beats or carried), x["query_index"]
+    if not x["continues_track"]:
+        assert x["confidence"] == x["window_confidence"], x["query_index"]
 assert sum(x["consensus"] > bar for x in full) > 100, "vacuous"
 assert all(x["confidence"] == 0 for x in full if not x["current_support"])
 PY

@@ -19,7 +19,7 @@
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
 # is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
-# 0.914 / 0.913 / 0.867 / 0.940 / 0.914 / 0.385 / 0.848 / 0.838 / 0.552 / 0.552 / 0.610), so
+# 0.905 / 0.907 / 0.867 / 0.920 / 0.905 / 0.385 / 0.848 / 0.800 / 0.552 / 0.552 / 0.610), so
 # a decision that buys safety by going mute shows; on the half
 # map part of that recall comes from queries that continue a placed walker's track
 # (continues_track: the map's end, where one query's window alone is not convincing). The paper's fixed threshold reports most off-route queries
@@ -62,7 +62,7 @@ for r in rows:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
         floor = {"half": 0.88, "gap": 0.88, "last": 0.83, "leave_mid": 0.90, "stand_off": 0.88,
                  "alternate": 0.34, "beside": 0.80,
-                 "twice": 0.80, "twice_gated": 0.49, "twice_beside": 0.49,
+                 "twice": 0.77, "twice_gated": 0.49, "twice_beside": 0.49,
                  "loop": 0.57}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
@@ -78,12 +78,15 @@ for r in rows:
                        f"{r['inmap_recall']}")
         per_query = [json.loads(l)
                      for l in open(f"{tmp}/{r['dataset']}_{r['recipe']}_calibrated.jsonl")]
-        if r["recipe"] == "half":
-            # Not vacuous: some right reports continue a track (without it the half map's
-            # in-map recall is 0.781, below its floor).
-            carried = [x for x in per_query if x["status"] == "matched" and x["continues_track"]]
-            if not any(x["outcome"] == "correct" for x in carried):
-                bad.append(f"{tag}: no report continues a track")
+        # Reports that only a track makes (their own window does not pass the threshold).
+        carried = [x for x in per_query if x["status"] == "matched" and
+                   not x["window_confidence"] > 0.97]
+        if not all(x["continues_track"] for x in carried):
+            bad.append(f"{tag}: a report below the threshold continues no track")
+        if r["recipe"] == "half" and sum(x["outcome"] == "correct" for x in carried) < 5:
+            # Not vacuous: the map's end is placed through the track (without it the half
+            # map's in-map recall is 0.781, below its floor).
+            bad.append(f"{tag}: fewer than 5 right reports continue a track")
         if any(x["continues_track"] for x in per_query if x["gated"]):
             bad.append(f"{tag}: a gated query continued a track")
         if r["recipe"] in ("beside", "twice_beside"):

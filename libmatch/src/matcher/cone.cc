@@ -358,13 +358,16 @@ bool ConeScorer::MajorityNear(int64_t frame, int64_t tolerance_frames) const {
 
 double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double previous_confidence,
                        int64_t frame, double own, int64_t tolerance_frames, bool* continued) {
-  const int64_t n = scorer.options().num_frames;
-  const bool holds = own > 0 && previous_frame != kNoMatch && frame != kNoMatch &&
+  const ConeOptions& o = scorer.options();
+  const int64_t n = o.num_frames;
+  const auto positive =
+      std::count_if(o.weights.begin(), o.weights.end(), [](double w) { return w > 0; });
+  const bool holds = own > 0 && positive >= 2 && previous_frame != kNoMatch && frame != kNoMatch &&
                      previous_frame >= 0 && previous_frame < n && frame >= 0 && frame < n &&
                      scorer.SegmentOf(previous_frame) == scorer.SegmentOf(frame) &&
-                     frame - previous_frame >= -tolerance_frames &&
+                     frame >= previous_frame &&
                      static_cast<double>(frame - previous_frame) <=
-                         scorer.options().v_max + static_cast<double>(tolerance_frames) &&
+                         o.v_max + static_cast<double>(tolerance_frames) &&
                      scorer.MajorityNear(frame, tolerance_frames);
   if (continued != nullptr) *continued = holds;
   return holds ? std::max(own, previous_confidence) : own;

@@ -300,6 +300,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["margin"] = r.margin;
   j["consensus"] = NumOrNull(r.consensus);
   j["confidence"] = NumOrNull(r.confidence);
+  j["window_confidence"] = NumOrNull(r.window_confidence);
   j["null_gate_frames"] = r.null_gate_frames;
   j["stationary"] = r.stationary;
   const bool tested = WindowTestsMade(r);
@@ -339,7 +340,8 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
 
 std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,segment_name,"
-         "score,runner_up_score,margin,consensus,confidence,null_gate_frames,current_support,"
+         "score,runner_up_score,margin,consensus,confidence,window_confidence,null_gate_frames,"
+         "current_support,"
          "against_direction,continues_track,stationary,decision,has_fix,"
          "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
          "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
@@ -363,7 +365,8 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)
      << ',' << Num(r.margin) << ',' << CsvNum(r.consensus) << ',' << CsvNum(r.confidence) << ','
-     << r.null_gate_frames << ',' << Flag01(WindowTestsMade(r), r.current_support) << ','
+     << CsvNum(r.window_confidence) << ',' << r.null_gate_frames << ','
+     << Flag01(WindowTestsMade(r), r.current_support) << ','
      << Flag01(WindowTestsMade(r), r.against_direction) << ','
      << Flag01(WindowTestsMade(r), r.continues_track) << ',' << (r.stationary ? 1 : 0) << ','
      << (error ? "" : DecisionRuleName(r.decision)) << ',' << (r.has_fix ? 1 : 0) << ','
@@ -406,7 +409,9 @@ struct Matcher::Impl {
   map::GnssFix last_entered_fix;
   bool has_last_entered = false;
   // Calibrated decision: the previous query's winner and confidence (the track a query may
-  // continue, TrackConfidence); none after Reset, an empty gate or a query without a winner.
+  // continue, TrackConfidence): set by an ungated query with a winner, cleared by a gated
+  // one, an empty gate, a query without a winner and Reset, left as it is by a stationary
+  // query (no new evidence either way).
   int64_t track_frame = kNoMatch;
   double track_confidence = 0.0;
   int64_t queries = 0;  // Matched queries since Reset (MatchResult::query_index).
@@ -805,6 +810,7 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     // No new evidence (a stationary query), none for j* from the query itself, or a walk the
     // forward cone does not describe: no report.
     if (!r->current_support || r->stationary || r->against_direction) r->confidence = 0.0;
+    r->window_confidence = r->confidence;
     // An ungated query that goes on from the previous query's place, with most of its own
     // channels matching there, keeps that query's confidence (a gate puts every match near
     // the fix, so there the agreement is no visual evidence).
@@ -872,9 +878,11 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   }
   r.query_index = queries++;
   Decide(empty_gate, gate_null, &r);
-  const bool has_winner = r.status != MatchStatus::kNoCandidates && r.best_frame != kNoMatch;
-  track_frame = has_winner ? r.best_frame : kNoMatch;
-  track_confidence = has_winner && std::isfinite(r.confidence) ? r.confidence : 0.0;
+  if (!r.stationary) {
+    const bool passes = !r.gated && r.best_frame != kNoMatch && std::isfinite(r.confidence);
+    track_frame = passes ? r.best_frame : kNoMatch;
+    track_confidence = passes ? r.confidence : 0.0;
+  }
   DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
   return r;

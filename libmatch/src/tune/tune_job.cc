@@ -228,7 +228,9 @@ std::vector<std::string> TuningWarnings(const nlohmann::json& summary) {
           map::FixedNum(1 - max_fa, 4) +
           ", under which the calibration no longer keeps an off-route walk's false alarms "
           "<= " +
-          map::Num(max_fa) + " (a window off the route passes with probability up to " +
+          map::Num(max_fa) +
+          " (a window off the route that continues no track passes with "
+          "probability up to " +
           map::FixedNum(1 - t, 2) + "), and the training walks' " + std::to_string(off) +
           " off-route queries cannot show that limit (it takes " +
           std::to_string(static_cast<int64_t>(std::ceil(needed))) +

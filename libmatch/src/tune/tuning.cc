@@ -690,8 +690,10 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
       }
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
-        track_frame = kNoMatch;
-        track_value = 0.0;
+        if (!stationary) {
+          track_frame = kNoMatch;
+          track_value = 0.0;
+        }
         out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
         out.back().full_window = scorer.window_length() >= params.n_q;
         continue;
@@ -741,8 +743,11 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         // An ungated query may continue the previous query's track (the matcher's rule).
         if (gate == nullptr)
           value = TrackConfidence(scorer, track_frame, track_value, d.best_frame, value, radius);
-        track_frame = d.best_frame;
-        track_value = d.best_frame != kNoMatch ? value : 0.0;
+        if (!stationary) {  // Only an ungated query passes a track on (the matcher's rule).
+          const bool passes = gate == nullptr && d.best_frame != kNoMatch;
+          track_frame = passes ? d.best_frame : kNoMatch;
+          track_value = passes ? value : 0.0;
+        }
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

@@ -631,7 +631,7 @@ TEST_CASE("majority near: most channels of positive weight match near the frame"
 
 TEST_CASE("a query continues the previous query's track only going on from its place", "[cone]") {
   // Three channels of positive weight on two segments [0, 50) and [50, 100); v_max 2.5,
-  // tolerance 5: the winner may lie -5 .. 7.5 frames from the previous one.
+  // tolerance 5: the winner may lie 0 .. 7.5 frames ahead of the previous one.
   auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
   REQUIRE(s.ok());
   const std::vector<double> full = {1.0, 1.0, 1.0};
@@ -642,13 +642,12 @@ TEST_CASE("a query continues the previous query's track only going on from its p
   CHECK(continued);
   CHECK(TrackConfidence(*s, 20, 0.99, 20, 0.3, 5) == 0.99);
   CHECK(TrackConfidence(*s, 13, 0.99, 20, 0.3, 5) == 0.99);            // 7 <= 2.5 + 5.
-  CHECK(TrackConfidence(*s, 25, 0.99, 20, 0.3, 5) == 0.99);            // 5 back: the tolerance.
   CHECK(TrackConfidence(*s, 18, 0.1, 20, 0.3, 5, &continued) == 0.3);  // Its own is higher.
   CHECK(continued);
-  // Farther ahead than v_max + tolerance, or farther back than the tolerance: no track.
+  // Farther ahead than v_max + tolerance, or any step back: no track.
   CHECK(TrackConfidence(*s, 12, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
-  CHECK(TrackConfidence(*s, 26, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK(TrackConfidence(*s, 21, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
   // The channels must lie within the tolerance too: within 0 of 20 only channel 0 does,
   // within 1 channels 0 and 1.
@@ -670,6 +669,21 @@ TEST_CASE("a query continues the previous query's track only going on from its p
   CHECK_FALSE(continued);
   REQUIRE(s->Push({20, 80, 70}, &full).ok());  // One of three near 20 now.
   CHECK(TrackConfidence(*s, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK_FALSE(continued);
+  // Two channels of positive weight must both match; one alone is no second look (its match
+  // near the place is what the query's current support already asked).
+  auto two = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 0.0, 1.0}, {0, 50}, 100});
+  REQUIRE(two.ok());
+  REQUIRE(two->Push({20, 90, 22}, &full).ok());
+  CHECK(TrackConfidence(*two, 19, 0.99, 20, 0.3, 5) == 0.99);
+  REQUIRE(two->Push({20, 20, 40}, &full).ok());  // The weight-0 channel does not count.
+  CHECK(TrackConfidence(*two, 19, 0.99, 20, 0.3, 5) == 0.3);
+  auto one = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 0.0}, {0, 50}, 100});
+  REQUIRE(one.ok());
+  const std::vector<double> full2 = {1.0, 1.0};
+  REQUIRE(one->Push({20, 20}, &full2).ok());
+  CHECK(one->MajorityNear(20, 5));
+  CHECK(TrackConfidence(*one, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
 }
 

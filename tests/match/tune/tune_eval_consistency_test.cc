@@ -9,6 +9,7 @@
 #include <catch2/catch.hpp>
 
 #include "common/test_support.h"
+#include "match/matcher/synthetic_map.h"
 #include "match/tune/tune_test_maps.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/match/eval/evaluation.h"
@@ -99,8 +100,12 @@ ScoreParams ScoreParamsOf(const Matcher& matcher, std::vector<double> weights) {
 // The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
 // beside it (the gate holds frames; descriptors of no map place), 22-25 far away (empty gate),
 // 26-39 back on frames 26-39. Returns the matcher's results; fills the problem's walk.
+// Which queries of RunWalk carry a fix: every one, none, or some (queries 0-6, the far-away
+// queries 22-25 with their empty gates and 30-33: gated and ungated queries in turn).
+enum class Fixes { kAll, kNone, kSome };
+
 std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, QueryMatches* q,
-                                 bool with_fixes = true) {
+                                 Fixes fixes_of = Fixes::kAll) {
   std::mt19937_64 rng(21);
   std::normal_distribution<float> g(0, 1);
   std::uniform_real_distribution<double> u(0, 1);
@@ -116,6 +121,8 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
   for (int i = 0; i < kFrames; ++i) {
     const bool off = i >= 14 && i < 22;
     const bool away = i >= 22 && i < 26;
+    const bool with_fix = fixes_of == Fixes::kAll ||
+                          (fixes_of == Fixes::kSome && (i < 7 || away || (i >= 30 && i < 34)));
     // The walker stands still for a while on the route and off it: the picture of the query
     // before, again (stationary under the calibrated decision).
     const bool standing = (i >= 7 && i < 10) || (i >= 17 && i < 20);
@@ -133,14 +140,15 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
         }
         b.u8.push_back(byte);
       }
-      last_fix = with_fixes ? m.frames[i].fix : map::GnssFix{};
-      if (away && with_fixes) last_fix.lon_deg += 0.009;  // 500 m east.
+      last_fix = m.frames[i].fix;
+      if (away) last_fix.lon_deg += 0.009;  // 500 m east.
     }
+    if (!with_fix) last_fix = map::GnssFix{};
     walk.push_back({{"gist/color", a}, {"ldb/color", b}});
     fixes.push_back(last_fix);
     MatchResult r = matcher->PushDescriptors(walk.back(), last_fix);
     REQUIRE(r.status != MatchStatus::kError);
-    REQUIRE((r.status == MatchStatus::kNoCandidates) == (away && with_fixes));
+    REQUIRE((r.status == MatchStatus::kNoCandidates) == (away && with_fix));
     CHECK(r.stationary == (standing && matcher->options().decision == DecisionRule::kCalibrated));
     std::vector<int64_t> best;
     std::vector<double> vote;
@@ -288,8 +296,9 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   // the sample and the rivals: the tuner must still decide as the matcher.
   const bool small_exclusion = GENERATE(false, true);
   const bool doubled = GENERATE(false, true);
-  // Without fixes (ungated) a query may continue the previous query's track (TrackConfidence).
-  const bool with_fixes = GENERATE(true, false);
+  // Without a fix (ungated) a query may continue the previous query's track (TrackConfidence);
+  // a gated query, an empty gate and a stationary one hand it on differently.
+  const Fixes fixes_of = GENERATE(Fixes::kAll, Fixes::kNone, Fixes::kSome);
   CalibrationOptions co;
   if (small_exclusion) {
     co.walk_length = 10;
@@ -299,8 +308,8 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   const map::RouteMap m = CalibratedMap(co, doubled);
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
-  INFO("exclusion " << co.exclusion_radius_frames << (doubled ? ", doubled map" : "")
-                    << (with_fixes ? ", gated" : ", ungated"));
+  INFO("exclusion " << co.exclusion_radius_frames << (doubled ? ", doubled map" : "") << ", fixes "
+                    << static_cast<int>(fixes_of));
   for (const int n_q : {1, 4, 12}) {
     for (const double threshold : {0.5, 0.8, 0.95}) {
       INFO("n_q " << n_q << ", confidence threshold " << threshold);
@@ -317,7 +326,7 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       REQUIRE(problem->calibration != nullptr);
       TuningProblem& p = *problem;
       p.queries.resize(1);
-      const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0], with_fixes);
+      const std::vector<MatchResult> results = RunWalk(m, &*matcher, &p.queries[0], fixes_of);
       REQUIRE(p.Validate().ok());
       CHECK(p.calibration->places_shown_twice == doubled);
       AttachSamePlace(**view, &p);
@@ -341,15 +350,16 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       // A window longer than the small sample keeps honest (MaxWindow 4) gets a sample of its
       // own, with the exclusion widened to n_q + rival radius: too wide for gate nulls here.
       CHECK(MaxWindow(problem->calibration->options) >= n_q);
-      CHECK((with_gate_null > 0) == (with_fixes && small_exclusion && n_q <= MaxWindow(co)));
-      int continued = 0;  // Queries whose confidence the track raised (tracked in the tuner too).
-      for (size_t i = 1; i < results.size(); ++i) {
-        continued += results[i].continues_track &&
-                     results[i].confidence == results[i - 1].confidence &&
-                     results[i].confidence > 0;
+      CHECK((with_gate_null > 0) ==
+            (fixes_of != Fixes::kNone && small_exclusion && n_q <= MaxWindow(co)));
+      // Tracks are continued by ungated queries only (raised values: the test of the track
+      // below; on these noisy 40-frame walks every window that continues one already ranks
+      // at the top).
+      for (const MatchResult& r : results) {
+        if (r.gated) CHECK_FALSE(r.continues_track);
+        if (!r.continues_track && r.status != MatchStatus::kNoCandidates)
+          CHECK(r.confidence == r.window_confidence);
       }
-      if (with_fixes) CHECK(continued == 0);  // Gated queries never continue a track.
-      if (!with_fixes && n_q > 1) CHECK(continued > 0);
       const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
       auto outcomes = ScoreWithCone(p, sp, 0);
       REQUIRE(outcomes.ok());
@@ -381,6 +391,118 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       CHECK_FALSE(ScoreWithCone(bare, sp, 0).ok());
     }
   }
+}
+
+TEST_CASE("the tuner continues a placed walker's track as the matcher does",
+          "[tuning][evaluation][consistency][calibrated]") {
+  // A 200-frame map of three channels with fixes 10 m apart; each walk follows frames 60..
+  // exactly. Its first windows, shorter than n_q, rank higher against their own nulls than the
+  // full ones, so the track raises the later queries' confidence to the first one's until
+  // something clears it. Walk 0: a standing walker (keeps the track), then a far-away fix
+  // (an empty gate: clears it), then places the map does not hold; walk 1: a gated stretch
+  // (clears it), then ungated again. The tuner's values equal the matcher's confidences,
+  // query for query.
+  std::mt19937_64 rng(17), other_rng(18);
+  testing::SyntheticMapOptions so;
+  so.segment_sizes = {200};
+  so.l2_dimension = 16;
+  so.hamming_bytes = 8;
+  so.words = 60;
+  so.min_words = 3;
+  so.offset_m = [](int, int64_t, int64_t j) { return std::pair{0.0, 10.0 * j}; };
+  const map::RouteMap m = testing::SyntheticMap(rng, so);
+  so.segment_sizes = {40};
+  so.offset_m = {};
+  const map::RouteMap elsewhere = testing::SyntheticMap(other_rng, so);
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  auto matcher = Matcher::Create(*view, mo);
+  REQUIRE(matcher.ok());
+  auto problem = MakeTuningProblem(**view, mo);
+  REQUIRE(problem.ok());
+  TuningProblem& p = *problem;
+  p.queries.resize(2);
+  std::vector<std::vector<MatchResult>> results(2);
+  for (int w = 0; w < 2; ++w) {
+    QueryMatches& q = p.queries[static_cast<size_t>(w)];
+    q.name = "track walk " + std::to_string(w);
+    matcher->Reset();
+    std::vector<std::map<std::string, Descriptor>> walk;
+    std::vector<map::GnssFix> fixes;
+    int64_t place = 60;
+    for (int k = 0; k < 40; ++k) {
+      const bool standing = w == 0 && (k == 8 || k == 9);  // The picture of query 7 again.
+      const bool far = w == 0 && k == 15;                  // An empty gate.
+      const bool off = w == 0 && k >= 25 && k < 29;        // Places not in the map.
+      const bool gated = w == 1 && k >= 12 && k < 16;
+      if (!standing && !off) ++place;
+      walk.push_back(off        ? testing::DescriptorsOf(elsewhere, k)
+                     : standing ? walk.back()
+                                : testing::DescriptorsOf(m, place));
+      map::GnssFix fix;
+      if (gated || far) fix = m.frames[static_cast<size_t>(place)].fix;
+      if (far) fix.lon_deg += 0.05;
+      fixes.push_back(fix);
+      const MatchResult r = matcher->PushDescriptors(walk.back(), fix);
+      REQUIRE(r.status != MatchStatus::kError);
+      REQUIRE((r.status == MatchStatus::kNoCandidates) == far);
+      REQUIRE(r.gated == (gated || far));
+      REQUIRE(r.stationary == standing);
+      std::vector<int64_t> best;
+      std::vector<double> vote;
+      for (const ChannelMatch& c : r.channels) {
+        best.push_back(c.frame);
+        vote.push_back(c.vote_weight);
+      }
+      q.best.push_back(best);
+      q.vote_weight.push_back(vote);
+      q.empty_gate.push_back(far ? 1 : 0);
+      q.gate.push_back(r.gate_frames);
+      q.ground_truth.true_db.push_back(off ? std::vector<int64_t>{} : std::vector<int64_t>{place});
+      results[static_cast<size_t>(w)].push_back(r);
+    }
+    for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {  // The dense channels, as recorded.
+      const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
+      auto flags = matcher->StationaryFlags(walk, fixes, &counted);
+      REQUIRE(flags.ok());
+      q.stationary[mask] = *flags;
+    }
+  }
+  REQUIRE(p.Validate().ok());
+  // Whether the track raised query k of walk w above its own window's confidence.
+  auto raised = [&](int w, int k) {
+    const MatchResult& r = results[static_cast<size_t>(w)][static_cast<size_t>(k)];
+    return r.continues_track && r.confidence > r.window_confidence;
+  };
+  int raised_before = 0;
+  for (int k = 1; k < 8; ++k) raised_before += raised(0, k);
+  CHECK(raised_before >= 5);  // Not vacuous.
+  CHECK(raised(0, 10));       // Across the standing walker: the track is kept.
+  CHECK(raised(0, 14));
+  for (int k = 16; k < 40; ++k) CHECK_FALSE(raised(0, k));  // The empty gate cleared it.
+  CHECK(raised(1, 11));
+  for (int k = 12; k < 40; ++k) CHECK_FALSE(raised(1, k));  // The gated stretch cleared it.
+  ScoreParams sp;
+  sp.weights = {1.0, 1.0, 1.0};
+  sp.n_q = *matcher->options().n_q;
+  sp.v_min = *matcher->options().v_min;
+  sp.v_max = *matcher->options().v_max;
+  sp.decision = DecisionRule::kCalibrated;
+  auto outcomes = ScoreWithCone(p, sp, 0);
+  REQUIRE(outcomes.ok());
+  size_t o = 0;
+  for (int w = 0; w < 2; ++w) {
+    for (const MatchResult& r : results[static_cast<size_t>(w)]) {
+      INFO("walk " << w << " query " << r.query_index << " continues " << r.continues_track);
+      REQUIRE(o < outcomes->size());
+      if (r.status != MatchStatus::kNoCandidates) CHECK((*outcomes)[o].score == r.confidence);
+      ++o;
+    }
+  }
+  CHECK(o == outcomes->size());
 }
 
 TEST_CASE("the tuner finds current support in another survey of the place as the matcher does",

@@ -58,14 +58,19 @@ class ConeScorer;
 /// The confidence of the latest query of `scorer` when it may continue the previous query's
 /// track: max(own, previous_confidence) if all of
 ///   - own > 0 (the query passed the calibrated decision's own tests and beat some null window),
+///   - at least two channels have positive weight (with one, "most of the channels" is the
+///     current-support test the query already passed: no second look),
 ///   - the previous query had a winner, `previous_frame` != kNoMatch, in the segment of `frame`,
-///   - -tolerance <= frame - previous_frame <= v_max + tolerance: within the tolerance of
-///     the stretch the cone's fastest walk covers in one query (the winner of a window moves
-///     by a few frames along a place as its votes change; exact in double arithmetic),
+///   - 0 <= frame - previous_frame <= v_max + tolerance: ahead along the map's order, at most
+///     the cone's fastest walk in one query plus the tolerance (the winner of a window moves
+///     by a few frames along a place as its votes change; exact in double arithmetic); a step
+///     back breaks the track,
 ///   - scorer.MajorityNear(frame, tolerance_frames): most of the query's own channels match
 ///     within the tolerance of the place;
-/// else `own`. The caller decides only ungated queries this way (a GNSS gate puts every best
-/// match near the fix, so "most channels match near the place" is no visual evidence there).
+/// else `own`. The caller decides only ungated queries this way and passes a track on only
+/// from an ungated query (a GNSS gate puts every best match near the fix, so "most channels
+/// match near the place" is no visual evidence there, and a gated confidence is ranked
+/// against another null).
 /// With the previous query's confidence itself continued, "confidence > t" then holds iff the
 /// query is certified at t or continues, through an unbroken chain of such queries, one that
 /// was: the threshold stays the one number compared (and the tuner's curves stay exact).

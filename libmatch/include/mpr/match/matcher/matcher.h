@@ -248,6 +248,10 @@ struct MatchResult {
   /// confidence where that is higher and the query continues its track (continues_track).
   /// The decision compares it with confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
+  /// Calibrated decision: the confidence of this query's window alone (the conformal rank, 0
+  /// when refused as above), before any track it continues raised it; NaN under the paper's
+  /// rule. confidence == window_confidence unless continues_track.
+  double window_confidence = map::kNaN;
   /// Calibrated decision: whether some channel of positive weight has a match of positive
   /// vote weight from the latest query that entered the window (this one, unless it is
   /// stationary) within the rival radius of j* in j*'s segment, or on a frame of another
@@ -265,10 +269,11 @@ struct MatchResult {
   /// for an empty gate (JSON null: not evaluated).
   bool against_direction = false;
   /// Calibrated decision, ungated queries: the query goes on from the previous query's
-  /// place (TrackConfidence, cone.h: its own confidence is > 0, its winner lies in the
-  /// previous query's segment within the rival radius of the stretch from that query's winner
-  /// to v_max frames ahead of it, and a strict
-  /// majority of its channels of positive weight have their best match within the rival
+  /// place (TrackConfidence, cone.h: the previous query was ungated and not stationary, or
+  /// the last such one before stationary queries; this query's own confidence is > 0; its
+  /// winner lies in that query's segment 0 .. v_max + rival radius frames ahead of that
+  /// query's winner; and a strict majority, at least two, of its channels of positive weight
+  /// have their best match within the rival
   /// radius of its winner), so its confidence is at least the previous query's: a walker
   /// placed with confidence stays placed while what they see keeps agreeing with the place
   /// ahead, though one query's window alone would not certify it (the map's end, scenery that
