@@ -100,6 +100,21 @@ ScoreParams ScoreParamsOf(const Matcher& matcher, std::vector<double> weights) {
 // The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
 // beside it (the gate holds frames; descriptors of no map place), 22-25 far away (empty gate),
 // 26-39 back on frames 26-39. Returns the matcher's results; fills the problem's walk.
+// Appends a matcher result to a recorded walk as ComputeQueryMatches records it: each
+// channel's best frame and vote weight, whether the gate was empty, and the gate.
+void RecordResult(const MatchResult& r, QueryMatches* q) {
+  std::vector<int64_t> best;
+  std::vector<double> vote;
+  for (const ChannelMatch& c : r.channels) {
+    best.push_back(c.frame);
+    vote.push_back(c.vote_weight);
+  }
+  q->best.push_back(best);
+  q->vote_weight.push_back(vote);
+  q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
+  q->gate.push_back(r.gate_frames);
+}
+
 // Which queries of RunWalk carry a fix: every one, none, or some (queries 0-6, the far-away
 // queries 22-25 with their empty gates and 30-33: gated and ungated queries in turn).
 enum class Fixes { kAll, kNone, kSome };
@@ -150,16 +165,7 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
     REQUIRE(r.status != MatchStatus::kError);
     REQUIRE((r.status == MatchStatus::kNoCandidates) == (away && with_fix));
     CHECK(r.stationary == (standing && matcher->options().decision == DecisionRule::kCalibrated));
-    std::vector<int64_t> best;
-    std::vector<double> vote;
-    for (const ChannelMatch& c : r.channels) {
-      best.push_back(c.frame);
-      vote.push_back(c.vote_weight);
-    }
-    q->best.push_back(best);
-    q->vote_weight.push_back(vote);
-    q->empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
-    q->gate.push_back(r.gate_frames);  // As ComputeQueryMatches records it.
+    RecordResult(r, q);
     stationary.push_back(r.stationary ? 1 : 0);
     // The place (where a standing walker stands) is in the map in every survey that shows it.
     std::vector<int64_t> truth;
@@ -451,16 +457,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
       REQUIRE((r.status == MatchStatus::kNoCandidates) == far);
       REQUIRE(r.gated == (gated || far));
       REQUIRE(r.stationary == standing);
-      std::vector<int64_t> best;
-      std::vector<double> vote;
-      for (const ChannelMatch& c : r.channels) {
-        best.push_back(c.frame);
-        vote.push_back(c.vote_weight);
-      }
-      q.best.push_back(best);
-      q.vote_weight.push_back(vote);
-      q.empty_gate.push_back(far ? 1 : 0);
-      q.gate.push_back(r.gate_frames);
+      RecordResult(r, &q);
       q.ground_truth.true_db.push_back(off ? std::vector<int64_t>{} : std::vector<int64_t>{place});
       results[static_cast<size_t>(w)].push_back(r);
     }
@@ -638,16 +635,7 @@ TEST_CASE("the tuner refuses a walk against the map's direction as the matcher d
     REQUIRE(r.status != MatchStatus::kError);
     REQUIRE(r.gated == with_fixes);
     against += r.against_direction;
-    std::vector<int64_t> best;
-    std::vector<double> vote;
-    for (const ChannelMatch& c : r.channels) {
-      best.push_back(c.frame);
-      vote.push_back(c.vote_weight);
-    }
-    q.best.push_back(best);
-    q.vote_weight.push_back(vote);
-    q.empty_gate.push_back(r.status == MatchStatus::kNoCandidates ? 1 : 0);
-    q.gate.push_back(r.gate_frames);
+    RecordResult(r, &q);
     q.ground_truth.true_db.push_back({j});
     results.push_back(r);
   }
