@@ -551,6 +551,22 @@ int Run(const Args& a) {
                        " decision, but this run uses the " + DecisionRuleName(mo.decision) +
                        " one (--decision " + tuned->get<std::string>() + " applies its threshold)");
     }
+    // ...for the calibrated one, the revision of the decision it was tuned under (maptune's
+    // files since the track of step 12 record it; older ones were tuned without the track)...
+    if (mo.decision == DecisionRule::kCalibrated && tuned != file->provenance.end() &&
+        tuned->is_string() && tuned->get<std::string>() == "calibrated") {
+      const auto rev = file->provenance.find("decision_revision");
+      const int64_t revision =
+          rev != file->provenance.end() && rev->is_number_integer() ? rev->get<int64_t>() : 0;
+      if (revision < mpr::match::kCalibratedDecisionRevision) {
+        mpr::tools::Warn(
+            a.params + " was tuned under an earlier calibrated decision (" +
+            (revision > 0 ? "revision " + std::to_string(revision) : "before revision 12") +
+            "; this one is revision " + std::to_string(mpr::match::kCalibratedDecisionRevision) +
+            ", where a placed walker's track reports more queries at the same threshold, "
+            "docs/decision.md step 12): tune again with maptune");
+      }
+    }
     // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).
     const auto fraction = file->provenance.find("stationary_fraction");
     if (mo.decision == DecisionRule::kCalibrated && fraction != file->provenance.end() &&

@@ -236,6 +236,20 @@ expect_fail 105 "--gnss-radius-m: '-5' must be a finite number > 0" "$MAPTUNE" \
 # parameter); a matcher run with another one is told.
 $PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['stationary_fraction'] == 0.25" \
   "$OFF/p.json" || fail "params file lacks its stationary fraction"
+# ...and so is the revision of the calibrated decision it was tuned under: a file without it
+# (tuned before the track, docs/decision.md step 12) or with an older one is flagged.
+$PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['decision_revision'] == 12" \
+  "$OFF/p.json" || fail "params file lacks its decision revision"
+$PY - "$OFF/p.json" "$OFF/p_old.json" <<'PY'
+import json, sys
+p = json.load(open(sys.argv[1]))
+del p["provenance"]["decision_revision"]
+json.dump(p, open(sys.argv[2], "w"))
+PY
+"$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
+  >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (an older file)"
+grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12; this one is revision 12" \
+  "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file tuned before the track"; }
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p.json" -q \
   --stationary-fraction 0.1 >/dev/null 2>"$OFF/sf_err" || fail "mapmatch --stationary-fraction 0.1"
 grep -q "p.json was tuned with --stationary-fraction 0.25, but this run uses 0.1" "$OFF/sf_err" ||
@@ -243,6 +257,7 @@ grep -q "p.json was tuned with --stationary-fraction 0.25, but this run uses 0.1
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p.json" -q \
   >/dev/null 2>"$OFF/sf_err" || fail "mapmatch --params"
 ! grep -q "stationary-fraction" "$OFF/sf_err" || fail "a warning for the same stationary fraction"
+! grep -q "earlier calibrated decision" "$OFF/sf_err" || fail "a warning for the current revision"
 # A parameter file with a window longer than the map's null sample serves (n_q 20 > 20 - 5):
 # the matcher draws a wider sample, so maptune records the walk again against it, and its row
 # equals mapmatch's figures.

@@ -364,8 +364,10 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                   {"fitness", result.fitness_metric},
                   {"train_f1", result.chosen.f1}};
     // Not a stored parameter: a matcher run with another fraction decides other queries.
-    if (decision == DecisionRule::kCalibrated)
+    if (decision == DecisionRule::kCalibrated) {
       provenance["stationary_fraction"] = problem.stationary_fraction;
+      provenance["decision_revision"] = kCalibratedDecisionRevision;
+    }
     tuned = std::move(result);
   } else {
     MPR_ASSIGN_OR_RETURN(MatcherParamsFile file, ReadMatcherParamsFile(options.evaluate_params));

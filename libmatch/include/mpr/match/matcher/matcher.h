@@ -73,6 +73,13 @@ const char* DecisionRuleName(DecisionRule rule);
 /// Parses DecisionRuleName's names; the error lists them.
 Result<DecisionRule> ParseDecisionRule(const std::string& name);
 
+/// The revision of the calibrated decision: the number of its last step in docs/decision.md
+/// (12: a placed walker's track, continues_track). A threshold tuned under an earlier
+/// revision reports other queries under this one (the track reports more at the same value),
+/// so maptune records the revision it tuned under and mapmatch says when a parameter file's
+/// is older.
+inline constexpr int kCalibratedDecisionRevision = 12;
+
 /// How ungated queries search the dense channels (gated queries are always exact).
 enum class SearchMode {
   kAuto,   ///< Through a channel's graph when it has one and the map has >= ann_min_frames.
