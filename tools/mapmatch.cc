@@ -551,20 +551,27 @@ int Run(const Args& a) {
                        " decision, but this run uses the " + DecisionRuleName(mo.decision) +
                        " one (--decision " + tuned->get<std::string>() + " applies its threshold)");
     }
-    // ...for the calibrated one, the revision of the decision it was tuned under (maptune's
-    // files since the track of step 12 record it; older ones were tuned without the track)...
-    if (mo.decision == DecisionRule::kCalibrated && tuned != file->provenance.end() &&
-        tuned->is_string() && tuned->get<std::string>() == "calibrated") {
+    // ...for the calibrated one, the revision of the decision its threshold was tuned under,
+    // when that threshold is used (maptune's files since the track of step 12 record it;
+    // older ones were tuned without the track)...
+    if (mo.decision == DecisionRule::kCalibrated && !a.matcher.confidence_threshold &&
+        file->confidence_threshold && tuned != file->provenance.end() && tuned->is_string() &&
+        tuned->get<std::string>() == "calibrated") {
       const auto rev = file->provenance.find("decision_revision");
-      const int64_t revision =
-          rev != file->provenance.end() && rev->is_number_integer() ? rev->get<int64_t>() : 0;
-      if (revision < mpr::match::kCalibratedDecisionRevision) {
+      const double revision =
+          rev != file->provenance.end() && rev->is_number() ? rev->get<double>() : 0.0;
+      const int current = mpr::match::kCalibratedDecisionRevision;
+      if (revision != current) {
         mpr::tools::Warn(
-            a.params + " was tuned under an earlier calibrated decision (" +
-            (revision > 0 ? "revision " + std::to_string(revision) : "before revision 12") +
-            "; this one is revision " + std::to_string(mpr::match::kCalibratedDecisionRevision) +
+            a.params + " was tuned under " +
+            (revision > current ? "a later calibrated decision (revision " +
+                                      mpr::map::Num(revision) + ") than this matcher's"
+             : revision > 0
+                 ? "an earlier calibrated decision (revision " + mpr::map::Num(revision) + ")"
+                 : "an earlier calibrated decision (before revision 12)") +
+            "; this one is revision " + std::to_string(current) +
             ", where a placed walker's track reports more queries at the same threshold, "
-            "docs/decision.md step 12): tune again with maptune");
+            "docs/decision.md step 12: tune again with maptune, or give --confidence-threshold");
       }
     }
     // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).
@@ -726,7 +733,8 @@ int main(int argc, char** argv) {
       app.add_flag(
              "--null-summary", a.null_summary,
              "Calibrated decision: print the null of the ungated consensus score per window length "
-             "(windows, quantiles, the score a query must beat to pass the threshold) for the "
+             "(windows, quantiles, the score a query's own window must beat to pass the "
+             "threshold; a query that continues a track may be reported below it) for the "
              "options given, and exit without matching (--json: one JSON object)")
           ->excludes(query)
           ->excludes(gt)

@@ -248,8 +248,12 @@ json.dump(p, open(sys.argv[2], "w"))
 PY
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
   >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (an older file)"
-grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12; this one is revision 12" \
+grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12); this one is revision 12" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file tuned before the track"; }
+# Its threshold unused (given on the command line), the file's revision does not matter.
+"$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
+  --confidence-threshold 0.97 >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (threshold given)"
+! grep -q "calibrated decision" "$OFF/rev_err" || fail "a revision warning for an unused threshold"
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p.json" -q \
   --stationary-fraction 0.1 >/dev/null 2>"$OFF/sf_err" || fail "mapmatch --stationary-fraction 0.1"
 grep -q "p.json was tuned with --stationary-fraction 0.25, but this run uses 0.1" "$OFF/sf_err" ||

@@ -19,7 +19,7 @@
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
 # is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
-# 0.905 / 0.907 / 0.867 / 0.920 / 0.905 / 0.385 / 0.848 / 0.800 / 0.552 / 0.552 / 0.610), so
+# 0.867 / 0.907 / 0.867 / 0.920 / 0.867 / 0.385 / 0.848 / 0.752 / 0.552 / 0.552 / 0.562), so
 # a decision that buys safety by going mute shows; on the half
 # map part of that recall comes from queries that continue a placed walker's track
 # (continues_track: the map's end, where one query's window alone is not convincing). The paper's fixed threshold reports most off-route queries
@@ -60,10 +60,10 @@ for r in rows:
             continue
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
-        floor = {"half": 0.88, "gap": 0.88, "last": 0.83, "leave_mid": 0.90, "stand_off": 0.88,
+        floor = {"half": 0.85, "gap": 0.87, "last": 0.83, "leave_mid": 0.89, "stand_off": 0.83,
                  "alternate": 0.34, "beside": 0.80,
-                 "twice": 0.77, "twice_gated": 0.49, "twice_beside": 0.49,
-                 "loop": 0.57}[r["recipe"]]
+                 "twice": 0.72, "twice_gated": 0.49, "twice_beside": 0.49,
+                 "loop": 0.53}[r["recipe"]]
         if r["inmap_recall"] < floor:
             bad.append(f"{tag}: inmap_recall {r['inmap_recall']} < {floor}")
         # Where the decision's own operating point meets the goals the hindsight figure was

@@ -366,8 +366,7 @@ double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double 
                      previous_frame >= 0 && previous_frame < n && frame >= 0 && frame < n &&
                      scorer.SegmentOf(previous_frame) == scorer.SegmentOf(frame) &&
                      frame >= previous_frame &&
-                     static_cast<double>(frame - previous_frame) <=
-                         o.v_max + static_cast<double>(tolerance_frames) &&
+                     static_cast<double>(frame - previous_frame) <= o.v_max &&
                      scorer.MajorityNear(frame, tolerance_frames);
   if (continued != nullptr) *continued = holds;
   return holds ? std::max(own, previous_confidence) : own;

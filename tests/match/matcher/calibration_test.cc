@@ -654,7 +654,7 @@ TEST_CASE("a placed walker stays placed while most of the channels keep matching
   // On the route: map frames 60..89 exactly, then 90..119 seen badly (SeenBadly: BoW lost,
   // gist and ldb barely distinctive), then places the map does not hold. A query continues the
   // previous one's track (continues_track) iff its own confidence is > 0, its winner lies in
-  // the previous winner's segment 0 .. v_max + 5 frames ahead of it (the rival radius is 5),
+  // the previous winner's segment 0 .. v_max frames ahead of it (the rival radius is 5),
   // and two of its three channels match within the rival radius of it; its confidence is
   // then the higher of its own and the previous query's. Recomputed here from each result's own
   // fields. The threshold is set between the first queries' confidence (windows shorter than n_q,
@@ -708,7 +708,7 @@ TEST_CASE("a placed walker stays placed while most of the channels keep matching
     const int64_t previous = k == 0 ? kNoMatch : results[k - 1].best_frame;
     const bool continues = own[k] > 0 && previous != kNoMatch && r.best_frame != kNoMatch &&
                            r.best_frame >= previous &&
-                           static_cast<double>(r.best_frame - previous) <= v_max + 5 && near >= 2;
+                           static_cast<double>(r.best_frame - previous) <= v_max && near >= 2;
     CHECK(r.window_confidence == own[k]);
     CHECK(r.continues_track == continues);
     CHECK(MatchResultToJson(r).at("continues_track") == continues);

@@ -630,8 +630,8 @@ TEST_CASE("majority near: most channels of positive weight match near the frame"
 }
 
 TEST_CASE("a query continues the previous query's track only going on from its place", "[cone]") {
-  // Three channels of positive weight on two segments [0, 50) and [50, 100); v_max 2.5,
-  // tolerance 5: the winner may lie 0 .. 7.5 frames ahead of the previous one.
+  // Three channels of positive weight on two segments [0, 50) and [50, 100); v_max 2.5: the
+  // winner may lie 0 .. 2.5 frames ahead of the previous one.
   auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
   REQUIRE(s.ok());
   const std::vector<double> full = {1.0, 1.0, 1.0};
@@ -641,11 +641,11 @@ TEST_CASE("a query continues the previous query's track only going on from its p
   CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 5, &continued) == 0.99);
   CHECK(continued);
   CHECK(TrackConfidence(*s, 20, 0.99, 20, 0.3, 5) == 0.99);
-  CHECK(TrackConfidence(*s, 13, 0.99, 20, 0.3, 5) == 0.99);            // 7 <= 2.5 + 5.
+  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 1) == 0.99);  // 2 <= 2.5, channels within 1.
   CHECK(TrackConfidence(*s, 18, 0.1, 20, 0.3, 5, &continued) == 0.3);  // Its own is higher.
   CHECK(continued);
-  // Farther ahead than v_max + tolerance, or any step back: no track.
-  CHECK(TrackConfidence(*s, 12, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  // Farther ahead than v_max, or any step back: no track.
+  CHECK(TrackConfidence(*s, 17, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
   CHECK(TrackConfidence(*s, 21, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);

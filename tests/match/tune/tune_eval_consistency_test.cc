@@ -406,8 +406,9 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   // full ones, so the track raises the later queries' confidence to the first one's until
   // something clears it. Walk 0: a standing walker (keeps the track), then a far-away fix
   // (an empty gate: clears it), then places the map does not hold; walk 1: a gated stretch
-  // (clears it), then ungated again. The tuner's values equal the matcher's confidences,
-  // query for query.
+  // (clears it), then ungated again; walk 2: gated first (its first windows rank highest, as
+  // gated queries against the gate null), then ungated, which must not inherit those ranks.
+  // The tuner's values equal the matcher's confidences, query for query.
   std::mt19937_64 rng(17), other_rng(18);
   testing::SyntheticMapOptions so;
   so.segment_sizes = {200};
@@ -430,9 +431,9 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   auto problem = MakeTuningProblem(**view, mo);
   REQUIRE(problem.ok());
   TuningProblem& p = *problem;
-  p.queries.resize(2);
-  std::vector<std::vector<MatchResult>> results(2);
-  for (int w = 0; w < 2; ++w) {
+  p.queries.resize(3);
+  std::vector<std::vector<MatchResult>> results(3);
+  for (int w = 0; w < 3; ++w) {
     QueryMatches& q = p.queries[static_cast<size_t>(w)];
     q.name = "track walk " + std::to_string(w);
     matcher->Reset();
@@ -443,7 +444,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
       const bool standing = w == 0 && (k == 8 || k == 9);  // The picture of query 7 again.
       const bool far = w == 0 && k == 15;                  // An empty gate.
       const bool off = w == 0 && k >= 25 && k < 29;        // Places not in the map.
-      const bool gated = w == 1 && k >= 12 && k < 16;
+      const bool gated = (w == 1 && k >= 12 && k < 16) || (w == 2 && k < 4);
       if (!standing && !off) ++place;
       walk.push_back(off        ? testing::DescriptorsOf(elsewhere, k)
                      : standing ? walk.back()
@@ -482,6 +483,17 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   for (int k = 16; k < 40; ++k) CHECK_FALSE(raised(0, k));  // The empty gate cleared it.
   CHECK(raised(1, 11));
   for (int k = 12; k < 40; ++k) CHECK_FALSE(raised(1, k));  // The gated stretch cleared it.
+  // The ungated queries after the gated start carry only their own ranks: none exceeds the
+  // highest window rank among them so far. Not vacuous: the gated start ranks above all of
+  // them, so a gated query passing its confidence on would raise them.
+  CHECK_FALSE(results[2][4].continues_track);
+  double highest = 0.0;
+  for (int k = 4; k < 40; ++k) {
+    const MatchResult& r = results[2][static_cast<size_t>(k)];
+    highest = std::max(highest, r.window_confidence);
+    CHECK(r.confidence <= highest);
+  }
+  CHECK(results[2][3].confidence > highest);
   ScoreParams sp;
   sp.weights = {1.0, 1.0, 1.0};
   sp.n_q = *matcher->options().n_q;
@@ -491,7 +503,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   auto outcomes = ScoreWithCone(p, sp, 0);
   REQUIRE(outcomes.ok());
   size_t o = 0;
-  for (int w = 0; w < 2; ++w) {
+  for (int w = 0; w < 3; ++w) {
     for (const MatchResult& r : results[static_cast<size_t>(w)]) {
       INFO("walk " << w << " query " << r.query_index << " continues " << r.continues_track);
       REQUIRE(o < outcomes->size());

@@ -61,10 +61,9 @@ class ConeScorer;
 ///   - at least two channels have positive weight (with one, "most of the channels" is the
 ///     current-support test the query already passed: no second look),
 ///   - the previous query had a winner, `previous_frame` != kNoMatch, in the segment of `frame`,
-///   - 0 <= frame - previous_frame <= v_max + tolerance: ahead along the map's order, at most
-///     the cone's fastest walk in one query plus the tolerance (the winner of a window moves
-///     by a few frames along a place as its votes change; exact in double arithmetic); a step
-///     back breaks the track,
+///   - 0 <= frame - previous_frame <= v_max: ahead along the map's order by at most the cone's
+///     fastest walk in one query (exact in double arithmetic); a step back or a jump breaks
+///     the track,
 ///   - scorer.MajorityNear(frame, tolerance_frames): most of the query's own channels match
 ///     within the tolerance of the place;
 /// else `own`. The caller decides only ungated queries this way and passes a track on only

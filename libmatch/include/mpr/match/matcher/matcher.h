@@ -278,8 +278,8 @@ struct MatchResult {
   /// Calibrated decision, ungated queries: the query goes on from the previous query's
   /// place (TrackConfidence, cone.h: the previous query was ungated and not stationary, or
   /// the last such one before stationary queries; this query's own confidence is > 0; its
-  /// winner lies in that query's segment 0 .. v_max + rival radius frames ahead of that
-  /// query's winner; and a strict majority, at least two, of its channels of positive weight
+  /// winner lies in that query's segment 0 .. v_max frames ahead of that query's winner; and
+  /// a strict majority, at least two, of its channels of positive weight
   /// have their best match within the rival
   /// radius of its winner), so its confidence is at least the previous query's: a walker
   /// placed with confidence stays placed while what they see keeps agreeing with the place
