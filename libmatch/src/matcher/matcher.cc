@@ -411,7 +411,8 @@ struct Matcher::Impl {
   // Calibrated decision: the previous query's winner and confidence (the track a query may
   // continue, TrackConfidence): set by an ungated query with a winner, cleared by a gated
   // one, an empty gate, a query without a winner and Reset, left as it is by a stationary
-  // query (no new evidence either way).
+  // query (no new evidence either way, gated or not) and by a query that fails (it changes
+  // no state, the window included).
   int64_t track_frame = kNoMatch;
   double track_confidence = 0.0;
   int64_t queries = 0;  // Matched queries since Reset (MatchResult::query_index).
