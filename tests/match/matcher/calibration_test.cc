@@ -25,12 +25,7 @@ namespace {
 const std::vector<std::string> kChannels = {"gist/color", "ldb/color", "bow/color"};
 
 map::RouteMap Map(std::mt19937_64& rng, const std::vector<int64_t>& segments, double spacing_m) {
-  testing::SyntheticMapOptions o;
-  o.segment_sizes = segments;
-  o.l2_dimension = 16;
-  o.hamming_bytes = 8;
-  o.words = 60;
-  o.min_words = 3;
+  testing::SyntheticMapOptions o = testing::SmallMapOptions(segments);
   if (spacing_m > 0) {
     o.offset_m = [spacing_m](int, int64_t, int64_t j) { return std::pair{0.0, spacing_m * j}; };
   }
@@ -1372,12 +1367,7 @@ namespace {
 // again, 1 m east of the first pass, with the first pass's descriptors (the same places
 // seen again).
 map::RouteMap Circuit(std::mt19937_64& rng) {
-  testing::SyntheticMapOptions o;
-  o.segment_sizes = {120};
-  o.l2_dimension = 16;
-  o.hamming_bytes = 8;
-  o.words = 60;
-  o.min_words = 3;
+  testing::SyntheticMapOptions o = testing::SmallMapOptions({120});
   o.offset_m = [](int, int64_t k, int64_t) {
     return k < 60 ? std::pair{0.0, 3.0 * k} : std::pair{30.0, 177.0 - 3.0 * (k - 60)};
   };

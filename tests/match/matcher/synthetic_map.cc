@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include <catch2/catch.hpp>
 
@@ -69,6 +70,16 @@ map::RouteMap SyntheticMap(std::mt19937_64& rng, const SyntheticMapOptions& opti
   m.channels = {l2, ham, bow};
   m.matcher.weights = options.weights;
   return m;
+}
+
+SyntheticMapOptions SmallMapOptions(std::vector<int64_t> segments) {
+  SyntheticMapOptions o;
+  o.segment_sizes = std::move(segments);
+  o.l2_dimension = 16;
+  o.hamming_bytes = 8;
+  o.words = 60;
+  o.min_words = 3;
+  return o;
 }
 
 std::map<std::string, Descriptor> DescriptorsOf(const map::RouteMap& m, int64_t j) {

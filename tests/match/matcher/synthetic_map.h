@@ -32,6 +32,10 @@ struct SyntheticMapOptions {
       {"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
 };
 
+/// The small maps of the calibration and tuning tests: 16 gist floats, 8 ldb bytes, 3-12 of
+/// 60 BoW words per row, in `segments`, without fixes.
+SyntheticMapOptions SmallMapOptions(std::vector<int64_t> segments);
+
 /// The map (see the file comment); draws from `rng` in a fixed order (L2, bits, BoW rows).
 map::RouteMap SyntheticMap(std::mt19937_64& rng, const SyntheticMapOptions& options);
 

@@ -410,12 +410,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   // gated queries against the gate null), then ungated, which must not inherit those ranks.
   // The tuner's values equal the matcher's confidences, query for query.
   std::mt19937_64 rng(17), other_rng(18);
-  testing::SyntheticMapOptions so;
-  so.segment_sizes = {200};
-  so.l2_dimension = 16;
-  so.hamming_bytes = 8;
-  so.words = 60;
-  so.min_words = 3;
+  testing::SyntheticMapOptions so = testing::SmallMapOptions({200});
   so.offset_m = [](int, int64_t, int64_t j) { return std::pair{0.0, 10.0 * j}; };
   const map::RouteMap m = testing::SyntheticMap(rng, so);
   so.segment_sizes = {40};
