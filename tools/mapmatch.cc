@@ -562,14 +562,16 @@ int Run(const Args& a) {
           rev != file->provenance.end() && rev->is_number() ? rev->get<double>() : 0.0;
       const int current = mpr::match::kCalibratedDecisionRevision;
       if (revision != current) {
+        std::string tuned_under = "an earlier calibrated decision (before revision 12)";
+        if (revision > current) {
+          tuned_under = "a later calibrated decision (revision " + mpr::map::Num(revision) +
+                        ") than this matcher's";
+        } else if (revision > 0) {
+          tuned_under = "an earlier calibrated decision (revision " + mpr::map::Num(revision) + ")";
+        }
         mpr::tools::Warn(
-            a.params + " was tuned under " +
-            (revision > current ? "a later calibrated decision (revision " +
-                                      mpr::map::Num(revision) + ") than this matcher's"
-             : revision > 0
-                 ? "an earlier calibrated decision (revision " + mpr::map::Num(revision) + ")"
-                 : "an earlier calibrated decision (before revision 12)") +
-            "; this one is revision " + std::to_string(current) +
+            a.params + " was tuned under " + tuned_under + "; this one is revision " +
+            std::to_string(current) +
             ", where a placed walker's track reports more queries at the same threshold, "
             "docs/decision.md step 12: tune again with maptune, or give --confidence-threshold");
       }

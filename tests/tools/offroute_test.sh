@@ -20,10 +20,10 @@
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
 # is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
 # 0.867 / 0.907 / 0.867 / 0.920 / 0.867 / 0.385 / 0.848 / 0.752 / 0.552 / 0.552 / 0.562), so
-# a decision that buys safety by going mute shows; on the half
-# map part of that recall comes from queries that continue a placed walker's track
-# (continues_track: the map's end, where one query's window alone is not convincing). The paper's fixed threshold reports most off-route queries
-# where the visual evidence must refuse them (shown, so the comparison stays measured; on
+# a decision that buys safety by going mute shows; on the half map part of that recall comes
+# from queries that continue a placed walker's track (continues_track: the map's end, where one
+# query's window alone is not convincing). The paper's fixed threshold reports most off-route
+# queries where the visual evidence must refuse them (shown, so the comparison stays measured; on
 # twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
 # other datasets are reported by the same script (docs/decision.md), not asserted.
 #   $1 tools dir
@@ -41,6 +41,8 @@ bad = []
 for r in rows:
     tag = f"{r['dataset']}/{r['recipe']}/{r['decision']}"
     if r["decision"] == "calibrated":
+        per_query = [json.loads(l)
+                     for l in open(f"{tmp}/{r['dataset']}_{r['recipe']}_calibrated.jsonl")]
         fa_limit = 0.05 if r["recipe"] == "alternate" else 0.02
         if not r["false_alarm_rate"] <= fa_limit:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > {fa_limit}")
@@ -51,7 +53,6 @@ for r in rows:
             if wrong > 2:
                 bad.append(f"{tag}: {wrong} wrong places told to a walker going the other way")
             # Not vacuous: the walk really goes against the map (most in-map windows say so).
-            per_query = [json.loads(l) for l in open(f"{tmp}/{r['dataset']}_back_calibrated.jsonl")]
             inmap = [x for x in per_query if x["gt_in_map"]]
             against = sum(bool(x["against_direction"]) for x in inmap)
             if against < len(inmap) // 2:
@@ -76,8 +77,6 @@ for r in rows:
         if meets and (h["inmap_recall"] is None or h["inmap_recall"] < r["inmap_recall"]):
             bad.append(f"{tag}: hindsight in-map recall {h['inmap_recall']} < the decision's "
                        f"{r['inmap_recall']}")
-        per_query = [json.loads(l)
-                     for l in open(f"{tmp}/{r['dataset']}_{r['recipe']}_calibrated.jsonl")]
         # Reports that only a track makes (their own window does not pass the threshold).
         carried = [x for x in per_query if x["status"] == "matched" and
                    not x["window_confidence"] > 0.97]

@@ -154,12 +154,6 @@ std::vector<ScoreRun> ConeScorer::ScoreRuns() const { return DirectionRuns(false
 
 std::vector<ScoreRun> ConeScorer::ReverseScoreRuns() const { return DirectionRuns(true); }
 
-double ConeScorer::BestScore(const std::vector<ScoreRun>& runs) {
-  double best = 0.0;
-  for (const ScoreRun& r : runs) best = std::max(best, r.score);
-  return best;
-}
-
 double ConeScorer::ReverseBestNear(int64_t frame, const std::vector<int64_t>* gate) const {
   if (frame < 0 || frame >= options_.num_frames || count_ == 0) return 0.0;
   const int32_t seg = SegmentOf(frame);
@@ -362,12 +356,12 @@ double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double 
   const int64_t n = o.num_frames;
   const auto positive =
       std::count_if(o.weights.begin(), o.weights.end(), [](double w) { return w > 0; });
-  const bool holds = own > 0 && positive >= 2 && previous_frame != kNoMatch && frame != kNoMatch &&
-                     previous_frame >= 0 && previous_frame < n && frame >= 0 && frame < n &&
-                     scorer.SegmentOf(previous_frame) == scorer.SegmentOf(frame) &&
-                     frame >= previous_frame &&
-                     static_cast<double>(frame - previous_frame) <= o.v_max &&
-                     scorer.MajorityNear(frame, tolerance_frames);
+  // kNoMatch (-1) lies outside [0, n).
+  const bool holds =
+      own > 0 && positive >= 2 && previous_frame >= 0 && previous_frame < n && frame >= 0 &&
+      frame < n && scorer.SegmentOf(previous_frame) == scorer.SegmentOf(frame) &&
+      frame >= previous_frame && static_cast<double>(frame - previous_frame) <= o.v_max &&
+      scorer.MajorityNear(frame, tolerance_frames);
   if (continued != nullptr) *continued = holds;
   return holds ? std::max(own, previous_confidence) : own;
 }

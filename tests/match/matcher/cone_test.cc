@@ -13,6 +13,13 @@
 namespace mpr::match {
 namespace {
 
+// The highest score of `runs` (0 for none).
+double BestScore(const std::vector<ScoreRun>& runs) {
+  double best = 0.0;
+  for (const ScoreRun& r : runs) best = std::max(best, r.score);
+  return best;
+}
+
 // Dense reference: the whole score matrix S(i, j) for every query i of one walk, straight from
 // the formula. best[i][c] = b_c(i) or -1.
 struct DenseReference {
@@ -300,7 +307,7 @@ TEST_CASE("reverse cone scores equal the mirrored dense formula on random inputs
         REQUIRE(got[j] == dense[i][j]);
         best = std::max(best, got[j]);
       }
-      REQUIRE(ConeScorer::BestScore(runs) == best);
+      REQUIRE(BestScore(runs) == best);
     }
   }
 }
@@ -312,14 +319,14 @@ TEST_CASE("a walk against the frame order scores in the reverse cone, not the fo
   // Frames 90, 89, .., 81 of segment 0: every vote lies in the reverse cone of frame 81.
   for (int k = 0; k < 10; ++k) REQUIRE(s->Push({90 - k, 90 - k}).ok());
   const std::vector<ScoreRun> rev = s->ReverseScoreRuns();
-  CHECK(ConeScorer::BestScore(rev) == 1.0);
+  CHECK(BestScore(rev) == 1.0);
   const ConeDecision rd = ConeScorer::DecideFromRuns(rev, 0, 0);
   CHECK(rd.best_frame == 81);
   // Forward, the same votes line up only a few at a time (behind the walker, at a higher frame).
   const ConeDecision fd = s->Decide(0, 0);
   CHECK(fd.best_score <= 0.6);
   CHECK(fd.best_frame > 85);
-  CHECK(AgainstDirection(fd.best_score, ConeScorer::BestScore(rev)));
+  CHECK(AgainstDirection(fd.best_score, BestScore(rev)));
   // The mirror is per segment: the same walk in segment 1 (frames 190 .. 181).
   s->Reset();
   for (int k = 0; k < 10; ++k) REQUIRE(s->Push({190 - k, 190 - k}).ok());
@@ -328,7 +335,7 @@ TEST_CASE("a walk against the frame order scores in the reverse cone, not the fo
   s->Reset();
   for (int k = 0; k < 10; ++k) REQUIRE(s->Push({81 + k, 81 + k}).ok());
   CHECK(s->Decide(0, 0).best_score == 1.0);
-  CHECK_FALSE(AgainstDirection(1.0, ConeScorer::BestScore(s->ReverseScoreRuns())));
+  CHECK_FALSE(AgainstDirection(1.0, BestScore(s->ReverseScoreRuns())));
   // Only the reverse runs near the forward winner, in its segment and gate, are compared.
   s->Reset();
   for (int k = 0; k < 10; ++k) REQUIRE(s->Push({90 - k, 90 - k}).ok());
@@ -372,8 +379,7 @@ TEST_CASE("a map surveyed both ways: the way back's segment does not count again
       ++behind;
       behind_refused += against;
     }
-    whole_map_against +=
-        AgainstDirection(d.best_score, ConeScorer::BestScore(s->ReverseScoreRuns()));
+    whole_map_against += AgainstDirection(d.best_score, BestScore(s->ReverseScoreRuns()));
   }
   CHECK(right >= full / 3);
   CHECK(right_refused == 0);

@@ -151,8 +151,6 @@ class ConeScorer {
   /// way back): S_rev(i, j) counts the votes with j + d*v_min <= b <= j + d*v_max, i.e. the
   /// cone mirrored within each vote's segment (frame f -> first + last - f).
   std::vector<ScoreRun> ReverseScoreRuns() const;
-  /// The highest score of `runs` (0 for none).
-  static double BestScore(const std::vector<ScoreRun>& runs);
   /// The highest reverse score (ReverseScoreRuns) near `frame`: in its segment, within
   /// 2 (w - 1) v_max frames of it (as far as a walk against the frame order can put the
   /// forward winner from the walker's place), and among `gate` (sorted; nullptr = every
