@@ -238,7 +238,7 @@ $PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['stat
   "$OFF/p.json" || fail "params file lacks its stationary fraction"
 # ...and so is the revision of the calibrated decision it was tuned under: a file without it
 # (tuned before the track, docs/decision.md step 12) or with an older one is flagged.
-$PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['decision_revision'] == 12" \
+$PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['decision_revision'] == 13" \
   "$OFF/p.json" || fail "params file lacks its decision revision"
 $PY - "$OFF/p.json" "$OFF/p_old.json" <<'PY'
 import json, sys
@@ -248,8 +248,19 @@ json.dump(p, open(sys.argv[2], "w"))
 PY
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
   >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (an older file)"
-grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12); this one is revision 12" \
+grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12); this one is revision 13" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file tuned before the track"; }
+# A file tuned under revision 12 (the track without its progress rule) is flagged too.
+$PY - "$OFF/p.json" "$OFF/p_12.json" <<'PY'
+import json, sys
+p = json.load(open(sys.argv[1]))
+p["provenance"]["decision_revision"] = 12
+json.dump(p, open(sys.argv[2], "w"))
+PY
+"$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_12.json" -q \
+  >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (a revision-12 file)"
+grep -q "p_12.json was tuned under an earlier calibrated decision (revision 12); this one is revision 13" \
+  "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file of revision 12"; }
 # Its threshold unused (given on the command line), the file's revision does not matter.
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
   --confidence-threshold 0.97 >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (threshold given)"

@@ -350,20 +350,31 @@ bool ConeScorer::MajorityNear(int64_t frame, int64_t tolerance_frames) const {
   return counted > 0 && near >= counted / 2 + 1;
 }
 
-double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double previous_confidence,
-                       int64_t frame, double own, int64_t tolerance_frames, bool* continued) {
+double TrackConfidence(const ConeScorer& scorer, const Track& previous, int64_t frame, double own,
+                       int64_t tolerance_frames, Track* next, bool* continued) {
   const ConeOptions& o = scorer.options();
   const int64_t n = o.num_frames;
+  const int64_t query = scorer.queries_since_reset();
   const auto positive =
       std::count_if(o.weights.begin(), o.weights.end(), [](double w) { return w > 0; });
   // kNoMatch (-1) lies outside [0, n).
   const bool holds =
-      own > 0 && positive >= 2 && previous_frame >= 0 && previous_frame < n && frame >= 0 &&
-      frame < n && scorer.SegmentOf(previous_frame) == scorer.SegmentOf(frame) &&
-      frame >= previous_frame && static_cast<double>(frame - previous_frame) <= o.v_max &&
+      own > 0 && positive >= 2 && previous.frame >= 0 && previous.frame < n && frame >= 0 &&
+      frame < n && scorer.SegmentOf(previous.frame) == scorer.SegmentOf(frame) &&
+      frame >= previous.frame && static_cast<double>(frame - previous.frame) <= o.v_max &&
+      static_cast<double>(frame - previous.source_frame) >=
+          o.v_min * static_cast<double>(query - previous.source_query) -
+              kTrackProgressSlackFrames &&
       scorer.MajorityNear(frame, tolerance_frames);
   if (continued != nullptr) *continued = holds;
-  return holds ? std::max(own, previous_confidence) : own;
+  const bool carried = holds && previous.confidence > own;
+  if (next != nullptr) {
+    next->frame = frame;
+    next->confidence = carried ? previous.confidence : own;
+    next->source_frame = carried ? previous.source_frame : frame;
+    next->source_query = carried ? previous.source_query : query;
+  }
+  return carried ? previous.confidence : own;
 }
 
 std::vector<ScoreRun> ConeScorer::RestrictRuns(const std::vector<ScoreRun>& runs,

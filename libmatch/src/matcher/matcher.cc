@@ -408,13 +408,12 @@ struct Matcher::Impl {
   std::vector<Descriptor> last_entered;
   map::GnssFix last_entered_fix;
   bool has_last_entered = false;
-  // Calibrated decision: the previous query's winner and confidence (the track a query may
-  // continue, TrackConfidence): set by an ungated query with a winner, cleared by a gated
-  // one, an empty gate, a query without a winner and Reset, left as it is by a stationary
-  // query (no new evidence either way, gated or not) and by a query that fails (it changes
-  // no state, the window included).
-  int64_t track_frame = kNoMatch;
-  double track_confidence = 0.0;
+  // Calibrated decision: the track a query may continue (the previous query's winner and
+  // confidence, and the chain's source: TrackConfidence): set by an ungated query with a
+  // winner, cleared by a gated one, an empty gate, a query without a winner and Reset, left as
+  // it is by a stationary query (no new evidence either way, gated or not) and by a query that
+  // fails (it changes no state, the window included).
+  Track track = {};
   int64_t queries = 0;  // Matched queries since Reset (MatchResult::query_index).
 
   // The steps of one query (file comment of matcher.h).
@@ -436,7 +435,9 @@ struct Matcher::Impl {
   Status BestPerChannel(const std::vector<const Descriptor*>& q, const std::vector<int64_t>* gate,
                         bool empty_gate, int gate_null, MatchResult* r, std::vector<int64_t>* best,
                         std::vector<double>* vote_weight);
-  void Decide(bool empty_gate, int gate_null, MatchResult* r) const;
+  // Fills the decision fields of `r`; `*next` becomes the track an ungated calibrated query
+  // with a winner passes on (TrackConfidence), unchanged otherwise.
+  void Decide(bool empty_gate, int gate_null, MatchResult* r, Track* next) const;
   void DescribeBestFrame(MatchResult* r) const;
   // The typical step of each channel that counts for stationarity.
   void ComputeSteps();
@@ -773,7 +774,7 @@ Status Matcher::Impl::BestPerChannel(const std::vector<const Descriptor*>& q,
   return Status::Ok();
 }
 
-void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const {
+void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r, Track* next) const {
   r->decision = options.decision;
   if (empty_gate) {
     r->status = DecideOutcome(true, kNoMatch, 0.0, 0.0);
@@ -816,8 +817,8 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r) const
     // channels matching there, keeps that query's confidence (a gate puts every match near
     // the fix, so there the agreement is no visual evidence).
     if (!r->gated) {
-      r->confidence = TrackConfidence(scorer, track_frame, track_confidence, d.best_frame,
-                                      r->confidence, radius, &r->continues_track);
+      r->confidence = TrackConfidence(scorer, track, d.best_frame, r->confidence, radius, next,
+                                      &r->continues_track);
     }
     if (gate_null >= 0) {
       r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
@@ -878,11 +879,12 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
     has_last_entered = calibrated;
   }
   r.query_index = queries++;
-  Decide(empty_gate, gate_null, &r);
+  Track next;
+  Decide(empty_gate, gate_null, &r, &next);
   if (!r.stationary) {
-    const bool passes = !r.gated && r.best_frame != kNoMatch && std::isfinite(r.confidence);
-    track_frame = passes ? r.best_frame : kNoMatch;
-    track_confidence = passes ? r.confidence : 0.0;
+    const bool passes =
+        calibrated && !r.gated && r.best_frame != kNoMatch && std::isfinite(r.confidence);
+    track = passes ? next : Track{};
   }
   DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
@@ -995,8 +997,7 @@ void Matcher::Reset() {
   impl_->last_entered.clear();
   impl_->last_entered_fix = map::GnssFix{};
   impl_->queries = 0;
-  impl_->track_frame = kNoMatch;
-  impl_->track_confidence = 0.0;
+  impl_->track = Track{};
 }
 const MatcherOptions& Matcher::options() const { return impl_->options; }
 const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }

@@ -679,9 +679,8 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   }
   for (const auto& q : problem.queries) {
     scorer.Reset();
-    // The previous query's winner and confidence (the matcher's track state).
-    int64_t track_frame = kNoMatch;
-    double track_value = 0.0;
+    // The track a query may continue (the matcher's track state).
+    Track track;
     const std::vector<uint8_t>* stationary_flags = calibrated ? q.StationaryFor(positive) : nullptr;
     for (size_t i = 0; i < q.best.size(); ++i) {
       // A stationary query's picture is already in the window (the matcher's rule).
@@ -690,10 +689,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
       }
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
-        if (!stationary) {
-          track_frame = kNoMatch;
-          track_value = 0.0;
-        }
+        if (!stationary) track = Track{};
         out.push_back(MakeOutcome(q.ground_truth, i, kNoMatch, 0.0, 0.0, tolerance_frames));
         out.back().full_window = scorer.window_length() >= params.n_q;
         continue;
@@ -741,12 +737,12 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         if (value > 0 && AgainstDirection(d.best_score, scorer.ReverseBestNear(d.best_frame, gate)))
           value = 0.0;
         // An ungated query may continue the previous query's track (the matcher's rule).
+        Track next;
         if (gate == nullptr)
-          value = TrackConfidence(scorer, track_frame, track_value, d.best_frame, value, radius);
+          value = TrackConfidence(scorer, track, d.best_frame, value, radius, &next);
         if (!stationary) {  // Only an ungated query passes a track on (the matcher's rule).
           const bool passes = gate == nullptr && d.best_frame != kNoMatch;
-          track_frame = passes ? d.best_frame : kNoMatch;
-          track_value = passes ? value : 0.0;
+          track = passes ? next : Track{};
         }
       }
       out.push_back(

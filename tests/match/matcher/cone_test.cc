@@ -635,6 +635,16 @@ TEST_CASE("majority near: most channels of positive weight match near the frame"
   }
 }
 
+// TrackConfidence with a previous track that is its own source (the query just before the
+// latest one of `scorer`, certified by its own window).
+double Continue(const ConeScorer& scorer, int64_t previous_frame, double previous_confidence,
+                int64_t frame, double own, int64_t tolerance, bool* continued = nullptr) {
+  const Track previous{previous_frame, previous_confidence, previous_frame,
+                       scorer.queries_since_reset() - 1};
+  Track next;
+  return TrackConfidence(scorer, previous, frame, own, tolerance, &next, continued);
+}
+
 TEST_CASE("a query continues the previous query's track only going on from its place", "[cone]") {
   // Three channels of positive weight on two segments [0, 50) and [50, 100); v_max 2.5: the
   // winner may lie 0 .. 2.5 frames ahead of the previous one.
@@ -644,53 +654,117 @@ TEST_CASE("a query continues the previous query's track only going on from its p
   REQUIRE(s->Push({20, 21, 70}, &full).ok());  // Two of three channels match near 20.
   bool continued = true;
   // Going on from the previous winner: the previous confidence, if higher.
-  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 5, &continued) == 0.99);
+  CHECK(Continue(*s, 18, 0.99, 20, 0.3, 5, &continued) == 0.99);
   CHECK(continued);
-  CHECK(TrackConfidence(*s, 20, 0.99, 20, 0.3, 5) == 0.99);
-  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 1) == 0.99);  // 2 <= 2.5, channels within 1.
-  CHECK(TrackConfidence(*s, 18, 0.1, 20, 0.3, 5, &continued) == 0.3);  // Its own is higher.
+  CHECK(Continue(*s, 20, 0.99, 20, 0.3, 5) == 0.99);
+  CHECK(Continue(*s, 18, 0.99, 20, 0.3, 1) == 0.99);            // 2 <= 2.5, channels within 1.
+  CHECK(Continue(*s, 18, 0.1, 20, 0.3, 5, &continued) == 0.3);  // Its own is higher.
   CHECK(continued);
   // Farther ahead than v_max, or any step back: no track.
-  CHECK(TrackConfidence(*s, 17, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK(Continue(*s, 17, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
-  CHECK(TrackConfidence(*s, 21, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK(Continue(*s, 21, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
   // The channels must lie within the tolerance too: within 0 of 20 only channel 0 does,
   // within 1 channels 0 and 1.
-  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.3, 0) == 0.3);
-  CHECK(TrackConfidence(*s, 19, 0.99, 20, 0.3, 1) == 0.99);
+  CHECK(Continue(*s, 18, 0.99, 20, 0.3, 0) == 0.3);
+  CHECK(Continue(*s, 19, 0.99, 20, 0.3, 1) == 0.99);
   // A query refused by its own tests (confidence 0) continues nothing; nor does one after a
   // query without a winner, or from another segment.
-  CHECK(TrackConfidence(*s, 18, 0.99, 20, 0.0, 5, &continued) == 0.0);
+  CHECK(Continue(*s, 18, 0.99, 20, 0.0, 5, &continued) == 0.0);
   CHECK_FALSE(continued);
-  CHECK(TrackConfidence(*s, kNoMatch, 0.99, 20, 0.3, 5) == 0.3);
-  CHECK(TrackConfidence(*s, 18, 0.99, kNoMatch, 0.3, 5) == 0.3);
+  CHECK(Continue(*s, kNoMatch, 0.99, 20, 0.3, 5) == 0.3);
+  CHECK(Continue(*s, 18, 0.99, kNoMatch, 0.3, 5) == 0.3);
   auto t = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
   REQUIRE(t.ok());
   REQUIRE(t->Push({50, 51, 52}, &full).ok());
-  CHECK(TrackConfidence(*t, 49, 0.99, 50, 0.3, 5) == 0.3);  // 49 ends segment 0.
-  CHECK(TrackConfidence(*t, 50, 0.99, 51, 0.3, 5) == 0.99);
+  CHECK(Continue(*t, 49, 0.99, 50, 0.3, 5) == 0.3);  // 49 ends segment 0.
+  CHECK(Continue(*t, 50, 0.99, 51, 0.3, 5) == 0.99);
   // Most channels must match near the winner, whatever the older votes say.
-  CHECK(TrackConfidence(*s, 24, 0.99, 28, 0.3, 5, &continued) == 0.3);  // 20, 21: 8, 7 away.
+  CHECK(Continue(*s, 24, 0.99, 28, 0.3, 5, &continued) == 0.3);  // 20, 21: 8, 7 away.
   CHECK_FALSE(continued);
   REQUIRE(s->Push({20, 80, 70}, &full).ok());  // One of three near 20 now.
-  CHECK(TrackConfidence(*s, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK(Continue(*s, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
   // Two channels of positive weight must both match; one alone is no second look (its match
   // near the place is what the query's current support already asked).
   auto two = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 0.0, 1.0}, {0, 50}, 100});
   REQUIRE(two.ok());
   REQUIRE(two->Push({20, 90, 22}, &full).ok());
-  CHECK(TrackConfidence(*two, 19, 0.99, 20, 0.3, 5) == 0.99);
+  CHECK(Continue(*two, 19, 0.99, 20, 0.3, 5) == 0.99);
   REQUIRE(two->Push({20, 20, 40}, &full).ok());  // The weight-0 channel does not count.
-  CHECK(TrackConfidence(*two, 19, 0.99, 20, 0.3, 5) == 0.3);
+  CHECK(Continue(*two, 19, 0.99, 20, 0.3, 5) == 0.3);
   auto one = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 0.0}, {0, 50}, 100});
   REQUIRE(one.ok());
   const std::vector<double> full2 = {1.0, 1.0};
   REQUIRE(one->Push({20, 20}, &full2).ok());
   CHECK(one->MajorityNear(20, 5));
-  CHECK(TrackConfidence(*one, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);
+  CHECK(Continue(*one, 19, 0.99, 20, 0.3, 5, &continued) == 0.3);
   CHECK_FALSE(continued);
+}
+
+TEST_CASE("a track keeps up with the cone's slowest walk from its source", "[cone]") {
+  // Three channels, one segment of 100 frames, v_min 0.4, v_max 2.5. Query 0 is certified by
+  // its own window at frame 20 (confidence 0.99); later queries see little of their own (0.3)
+  // and carry it while their winners go on at >= v_min frames per query from frame 20, within
+  // kTrackProgressSlackFrames (1).
+  const std::vector<double> full = {1.0, 1.0, 1.0};
+  auto walk = [&](const std::vector<int64_t>& winners, std::vector<double>* values,
+                  std::vector<bool>* continued) {
+    auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0}, 100});
+    REQUIRE(s.ok());
+    Track track;
+    for (size_t i = 0; i < winners.size(); ++i) {
+      const int64_t f = winners[i];
+      REQUIRE(s->Push({f, f, f}, &full).ok());  // Every channel matches the winner.
+      const double own = i == 0 ? 0.99 : 0.3;
+      Track next;
+      bool c = false;
+      values->push_back(TrackConfidence(*s, track, f, own, 5, &next, &c));
+      continued->push_back(c);
+      track = next;
+    }
+  };
+  std::vector<double> v;
+  std::vector<bool> c;
+  // Standing on one frame: the chain may lie v_min * k - 1 behind its source after k queries,
+  // so queries 1 and 2 (0.4, 0.8 <= 1) carry it and query 3 (1.2 > 1) breaks it; query 4 then
+  // continues query 3's own value, 0.3.
+  walk({20, 20, 20, 20, 20}, &v, &c);
+  CHECK(v == std::vector<double>{0.99, 0.99, 0.99, 0.3, 0.3});
+  CHECK(c == std::vector<bool>{false, true, true, false, true});
+  // Walking at 0.5 frames per query (above v_min): carried for as long as the walk goes on.
+  v.clear();
+  c.clear();
+  walk({20, 20, 21, 21, 22, 22, 23, 23, 24, 24, 25}, &v, &c);
+  CHECK(std::count(v.begin(), v.end(), 0.99) == 11);
+  // Creeping, 2 frames in 8 queries (below v_min): the chain ends where it falls more than a
+  // frame behind the slowest line, at query 8 (2 < 0.4 * 8 - 1).
+  v.clear();
+  c.clear();
+  walk({20, 20, 20, 21, 21, 22, 22, 22, 22, 22}, &v, &c);
+  CHECK(v == std::vector<double>{0.99, 0.99, 0.99, 0.99, 0.99, 0.99, 0.99, 0.99, 0.3, 0.3});
+  CHECK_FALSE(c[8]);
+  // The track a query passes on: its own source where its own value is at least the carried
+  // one, the previous source where the previous value was carried.
+  auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0}, 100});
+  REQUIRE(s.ok());
+  REQUIRE(s->Push({30, 30, 30}, &full).ok());
+  REQUIRE(s->Push({31, 31, 31}, &full).ok());
+  const Track previous{30, 0.99, 28, 0};
+  Track next;
+  CHECK(TrackConfidence(*s, previous, 31, 0.3, 5, &next) == 0.99);
+  CHECK(next.frame == 31);
+  CHECK(next.confidence == 0.99);
+  CHECK(next.source_frame == 28);
+  CHECK(next.source_query == 0);
+  CHECK(TrackConfidence(*s, previous, 31, 0.995, 5, &next) == 0.995);
+  CHECK(next.confidence == 0.995);
+  CHECK(next.source_frame == 31);
+  CHECK(next.source_query == 2);
+  CHECK(TrackConfidence(*s, previous, 31, 0.0, 5, &next) == 0.0);  // Refused: its own.
+  CHECK(next.confidence == 0.0);
+  CHECK(next.source_frame == 31);
 }
 
 TEST_CASE("the margin's rival lies outside the whole winning plateau", "[cone]") {

@@ -509,6 +509,90 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   CHECK(o == outcomes->size());
 }
 
+TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
+          "[tuning][evaluation][consistency][calibrated]") {
+  // The walk of the test above, without fixes, on a matcher that does not look for standing
+  // walkers: 12 queries along frames 61.., then the walker creeps on at one frame per three
+  // queries (the same picture three times, counted as new votes), slower than the cone's
+  // v_min. The track carries the first queries' confidence only while the chain keeps up with
+  // v_min from its source (TrackConfidence); the tuner must end it at the same queries.
+  std::mt19937_64 rng(17);
+  testing::SyntheticMapOptions so = testing::SmallMapOptions({200});
+  const map::RouteMap m = testing::SyntheticMap(rng, so);
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.stationary_fraction = 0.0;
+  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  auto matcher = Matcher::Create(*view, mo);
+  REQUIRE(matcher.ok());
+  auto problem = MakeTuningProblem(**view, mo);
+  REQUIRE(problem.ok());
+  TuningProblem& p = *problem;
+  p.queries.resize(1);
+  QueryMatches& q = p.queries[0];
+  q.name = "creeping walk";
+  std::vector<std::map<std::string, Descriptor>> walk;
+  std::vector<map::GnssFix> fixes;
+  std::vector<MatchResult> results;
+  for (int k = 0; k < 40; ++k) {
+    const int64_t place = k < 4 ? 61 + k : 65 + (k - 4) / 4;
+    walk.push_back(testing::DescriptorsOf(m, place));
+    fixes.emplace_back();
+    const MatchResult r = matcher->PushDescriptors(walk.back(), fixes.back());
+    REQUIRE(r.status != MatchStatus::kError);
+    REQUIRE_FALSE(r.stationary);
+    RecordResult(r, &q);
+    q.ground_truth.true_db.push_back({place});
+    results.push_back(r);
+  }
+  for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
+    const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
+    auto flags = matcher->StationaryFlags(walk, fixes, &counted);
+    REQUIRE(flags.ok());
+    q.stationary[mask] = *flags;
+  }
+  REQUIRE(p.Validate().ok());
+  // Queries whose every other condition of the track holds (TrackConfidence: own confidence,
+  // a step of 0 .. v_max from the previous winner, most channels near) but which do not
+  // continue it: the progress the chain lacks ended it there. Not vacuous: there is one, and
+  // the track raised queries before it.
+  const int64_t radius = p.calibration->options.rival_radius_frames;
+  const double v_max = *matcher->options().v_max;
+  int ended = 0, raised = 0;
+  for (size_t k = 1; k < results.size(); ++k) {
+    const MatchResult& r = results[k];
+    const MatchResult& prev = results[k - 1];
+    raised += r.continues_track && r.confidence > r.window_confidence;
+    int near = 0;
+    for (const ChannelMatch& c : r.channels) near += std::abs(c.frame - r.best_frame) <= radius;
+    const int64_t step = r.best_frame - prev.best_frame;
+    const bool others_hold = r.window_confidence > 0 && prev.best_frame != kNoMatch &&
+                             r.best_frame != kNoMatch && step >= 0 &&
+                             static_cast<double>(step) <= v_max && near >= 2;
+    if (others_hold && !r.continues_track) {
+      ++ended;
+      CHECK(r.confidence == r.window_confidence);
+    }
+  }
+  CHECK(raised >= 3);
+  CHECK(ended >= 1);
+  ScoreParams sp;
+  sp.weights = {1.0, 1.0, 1.0};
+  sp.n_q = *matcher->options().n_q;
+  sp.v_min = *matcher->options().v_min;
+  sp.v_max = v_max;
+  sp.decision = DecisionRule::kCalibrated;
+  auto outcomes = ScoreWithCone(p, sp, 0);
+  REQUIRE(outcomes.ok());
+  REQUIRE(outcomes->size() == results.size());
+  for (size_t k = 0; k < results.size(); ++k) {
+    INFO("query " << k << " continues " << results[k].continues_track);
+    CHECK((*outcomes)[k].score == results[k].confidence);
+  }
+}
+
 TEST_CASE("the tuner finds current support in another survey of the place as the matcher does",
           "[tuning][consistency][calibrated]") {
   // Two surveys of the route at the same places (3 m apart) whose descriptors are unrelated

@@ -55,28 +55,49 @@ inline bool AgainstDirection(double forward_best, double reverse_best) {
 
 class ConeScorer;
 
-/// The confidence of the latest query of `scorer` when it may continue the previous query's
-/// track: max(own, previous_confidence) if all of
+/// A placed walker's track: what the next query may continue (TrackConfidence). The default
+/// is no track.
+struct Track {
+  int64_t frame = kNoMatch;  ///< The previous query's winner; kNoMatch = no track.
+  double confidence = 0.0;   ///< Its confidence, in [0, 1].
+  /// The winner of the query whose own window gave `confidence` (the chain's source), and the
+  /// scorer's queries_since_reset() when it was pushed.
+  int64_t source_frame = kNoMatch;
+  int64_t source_query = 0;
+};
+
+/// Frames a continued track's winner may lie behind the slowest walk from its source: the
+/// winner is a whole frame, the line v_min * queries is not.
+inline constexpr double kTrackProgressSlackFrames = 1.0;
+
+/// The confidence of the latest query of `scorer` (pushed, winner `frame`, own confidence
+/// `own`) when it may continue `previous`: max(own, previous.confidence) if all of
 ///   - own > 0 (the query passed the calibrated decision's own tests and beat some null window),
 ///   - at least two channels have positive weight (with one, "most of the channels" is the
 ///     current-support test the query already passed: no second look),
-///   - the previous query had a winner, `previous_frame` != kNoMatch, in the segment of `frame`,
-///   - 0 <= frame - previous_frame <= v_max: ahead along the map's order by at most the cone's
+///   - the previous query had a winner, previous.frame != kNoMatch, in the segment of `frame`,
+///   - 0 <= frame - previous.frame <= v_max: ahead along the map's order by at most the cone's
 ///     fastest walk in one query (exact in double arithmetic); a step back or a jump breaks
 ///     the track,
+///   - the chain keeps up with the cone's slowest walk from its source: frame -
+///     previous.source_frame >= v_min * (queries since the source) - kTrackProgressSlackFrames
+///     (a chain that stands on one frame or creeps is no walk the cone describes: a look-alike
+///     the channels keep agreeing on after the walker left would otherwise be carried on for
+///     as long as it lasts),
 ///   - scorer.MajorityNear(frame, tolerance_frames): most of the query's own channels match
 ///     within the tolerance of the place;
-/// else `own`. The caller decides only ungated queries this way and passes a track on only
-/// from an ungated query (a GNSS gate puts every best match near the fix, so "most channels
-/// match near the place" is no visual evidence there, and a gated confidence is ranked
-/// against another null).
+/// else `own`. `*next` becomes the track this query passes on: its winner and returned
+/// confidence, with the previous source where the previous confidence was carried and this
+/// query as its own source otherwise. The caller decides only ungated queries this way and
+/// passes a track on only from an ungated query (a GNSS gate puts every best match near the
+/// fix, so "most channels match near the place" is no visual evidence there, and a gated
+/// confidence is ranked against another null).
 /// With the previous query's confidence itself continued, "confidence > t" then holds iff the
-/// query is certified at t or continues, through an unbroken chain of such queries, one that
-/// was: the threshold stays the one number compared (and the tuner's curves stay exact).
-/// `continued`, if given, says whether the conditions held.
-double TrackConfidence(const ConeScorer& scorer, int64_t previous_frame, double previous_confidence,
-                       int64_t frame, double own, int64_t tolerance_frames,
-                       bool* continued = nullptr);
+/// query is certified at t or continues, through an unbroken chain of such queries, the
+/// chain's source, which was: the threshold stays the one number compared (and the tuner's
+/// curves stay exact). `continued`, if given, says whether the conditions held.
+double TrackConfidence(const ConeScorer& scorer, const Track& previous, int64_t frame, double own,
+                       int64_t tolerance_frames, Track* next, bool* continued = nullptr);
 
 /// Options of a ConeScorer.
 struct ConeOptions {

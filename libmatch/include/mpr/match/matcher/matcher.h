@@ -33,8 +33,9 @@
 //       it does not enter the window), or the window lines up better against the map's
 //       frame order than along it (against_direction: the route walked the other way,
 //       ConeScorer::ReverseScoreRuns, AgainstDirection); an ungated query that goes on
-//       from the previous query's place with most of its channels matching there keeps that
-//       query's confidence where it is higher (continues_track, TrackConfidence); reported
+//       from the previous query's place with most of its channels matching there, and whose
+//       chain keeps up with the cone's slowest walk, keeps that query's confidence where it
+//       is higher (continues_track, TrackConfidence); reported
 //       iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
@@ -74,11 +75,11 @@ const char* DecisionRuleName(DecisionRule rule);
 Result<DecisionRule> ParseDecisionRule(const std::string& name);
 
 /// The revision of the calibrated decision: the number of its last step in docs/decision.md
-/// (12: a placed walker's track, continues_track). A threshold tuned under an earlier
-/// revision reports other queries under this one (the track reports more at the same value),
-/// so maptune records the revision it tuned under and mapmatch says when a parameter file's
-/// is older.
-inline constexpr int kCalibratedDecisionRevision = 12;
+/// (13: a placed walker's track keeps up with the cone's slowest walk; 12: the track,
+/// continues_track). A threshold tuned under another revision reports other queries under
+/// this one (the track reports more at the same value), so maptune records the revision it
+/// tuned under and mapmatch says when a parameter file's is another.
+inline constexpr int kCalibratedDecisionRevision = 13;
 
 /// How ungated queries search the dense channels (gated queries are always exact).
 enum class SearchMode {
@@ -279,8 +280,9 @@ struct MatchResult {
   /// place (TrackConfidence, cone.h: the previous query was ungated and not stationary, or
   /// the last such one before stationary queries; this query's own confidence is > 0; its
   /// winner lies in that query's segment 0 .. v_max frames ahead of that query's winner; and
-  /// a strict majority, at least two, of its channels of positive weight
-  /// have their best match within the rival
+  /// the chain of such queries keeps up with v_min frames per query from the query whose own
+  /// window gave its confidence, within kTrackProgressSlackFrames; and a strict majority, at
+  /// least two, of its channels of positive weight have their best match within the rival
   /// radius of its winner), so its confidence is at least the previous query's: a walker
   /// placed with confidence stays placed while what they see keeps agreeing with the place
   /// ahead, though one query's window alone would not certify it (the map's end, scenery that
