@@ -58,6 +58,26 @@ struct Args {
   std::vector<std::string> trust_network;  // --trust-network FILE|SHA256, repeatable.
 };
 
+// Warns when a calibrated threshold was chosen under another revision of the calibrated
+// decision than this matcher's (kCalibratedDecisionRevision): the decision may report other
+// queries at the same threshold. `what` begins the message ("X was tuned under "); `revision`
+// is the recorded one (nullopt: none recorded, i.e. chosen before revisions were recorded).
+void WarnOfRevision(const std::string& what, std::optional<int64_t> revision) {
+  const int current = mpr::match::kCalibratedDecisionRevision;
+  if (revision && *revision == current) return;
+  std::string under = "an earlier calibrated decision (before revision 12)";
+  if (revision && *revision > current) {
+    under = "a later calibrated decision (revision " + std::to_string(*revision) +
+            ") than this matcher's";
+  } else if (revision) {
+    under = "an earlier calibrated decision (revision " + std::to_string(*revision) + ")";
+  }
+  mpr::tools::Warn(what + under + "; this one is revision " + std::to_string(current) +
+                   ", which may report other queries at the same threshold (docs/decision.md, "
+                   "the steps after the threshold's revision): tune again with maptune, or "
+                   "give --confidence-threshold");
+}
+
 // A matcher option error names the field ("confidence_threshold = 1.5 must be ..."); say which
 // command-line option sets it, too.
 std::string WithOptionName(const std::string& message) {
@@ -558,23 +578,10 @@ int Run(const Args& a) {
         file->confidence_threshold && tuned != file->provenance.end() && tuned->is_string() &&
         tuned->get<std::string>() == "calibrated") {
       const auto rev = file->provenance.find("decision_revision");
-      const double revision =
-          rev != file->provenance.end() && rev->is_number() ? rev->get<double>() : 0.0;
-      const int current = mpr::match::kCalibratedDecisionRevision;
-      if (revision != current) {
-        std::string tuned_under = "an earlier calibrated decision (before revision 12)";
-        if (revision > current) {
-          tuned_under = "a later calibrated decision (revision " + mpr::map::Num(revision) +
-                        ") than this matcher's";
-        } else if (revision > 0) {
-          tuned_under = "an earlier calibrated decision (revision " + mpr::map::Num(revision) + ")";
-        }
-        mpr::tools::Warn(
-            a.params + " was tuned under " + tuned_under + "; this one is revision " +
-            std::to_string(current) +
-            ", where a placed walker's track reports more queries at the same threshold, "
-            "docs/decision.md step 12: tune again with maptune, or give --confidence-threshold");
-      }
+      WarnOfRevision(a.params + " was tuned under ",
+                     rev != file->provenance.end() && rev->is_number_integer()
+                         ? std::optional<int64_t>(rev->get<int64_t>())
+                         : std::nullopt);
     }
     // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).
     const auto fraction = file->provenance.find("stationary_fraction");
@@ -584,6 +591,15 @@ int Run(const Args& a) {
                        mpr::map::Num(fraction->get<double>()) + ", but this run uses " +
                        mpr::map::Num(mo.stationary_fraction) + " (pass the same to decide alike)");
     }
+  }
+  // A calibrated threshold stored in the map (maptune --write), used when neither the command
+  // line nor a parameter file gives one: the revision it was chosen under.
+  if (const mpr::map::MatcherParams& stored = (*view)->stored_params();
+      mo.decision == DecisionRule::kCalibrated && !mo.confidence_threshold &&
+      stored.confidence_threshold) {
+    WarnOfRevision("the confidence threshold stored in " + a.map_path + " was chosen under ",
+                   stored.decision_revision ? std::optional<int64_t>(*stored.decision_revision)
+                                            : std::nullopt);
   }
   for (const std::string& t : a.trust_network) {
     auto sha = ParseTrustedNetwork(t);

@@ -137,7 +137,9 @@ need_dataset "$NMEA_REAL"
 command -v gpsfake >/dev/null || fail "gpsfake missing (apt-get install gpsd gpsd-clients)"
 head -3000 "$NMEA_REAL" | tail -n +2 >"$T/real.nmea"  # whole lines only
 PORT=$((20000 + RANDOM % 20000))
-gpsfake -q -n -c 0.01 -P "$PORT" "$T/real.nmea" >"$T/gpsfake.log" 2>&1 &
+# gpsfake leaves its control socket (gpsfake-PID.sock in $TMPDIR) behind when it is killed:
+# inside this test's directory it goes with it.
+TMPDIR="$T" gpsfake -q -n -c 0.01 -P "$PORT" "$T/real.nmea" >"$T/gpsfake.log" 2>&1 &
 GPSFAKE=$!
 FEEDER= SILENT=
 trap 'kill $GPSFAKE $FEEDER $SILENT 2>/dev/null || true; rm -rf "$TMP"' EXIT
@@ -314,7 +316,7 @@ with open(sys.argv[2], "w") as out:
         out.write(gsv + "\r\n")
 PYEOF
 PORT=$((20000 + RANDOM % 20000))
-gpsfake -q -n -c 0.02 -P "$PORT" "$T/sky_only.nmea" >"$T/gpsfake2.log" 2>&1 &
+TMPDIR="$T" gpsfake -q -n -c 0.02 -P "$PORT" "$T/sky_only.nmea" >"$T/gpsfake2.log" 2>&1 &
 GPSFAKE=$!
 for _ in $(seq 50); do gpspipe -w -n 3 "127.0.0.1:$PORT" >/dev/null 2>&1 && break; sleep 0.2; done
 "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --gpsd "127.0.0.1:$PORT" >"$T/o.jsonl" 2>"$T/err" ||

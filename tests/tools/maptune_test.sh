@@ -300,8 +300,32 @@ cp "$OFF/half.h5" "$OFF/half_w.h5"
 "$MAPTUNE" --map "$OFF/half_w.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" "${GOAL[@]}" \
   --tolerance 0 --write -q >"$OFF/w.json"
 "$TOOLS/mapmatch" --map "$OFF/half_w.h5" --query "$OFF/query.txt" --ground-truth "$OFF/gt.csv" \
-  --tolerance 0 --json >"$OFF/match_w.json" 2>/dev/null
+  --tolerance 0 --json >"$OFF/match_w.json" 2>"$OFF/match_w_err"
+! grep -q "calibrated decision" "$OFF/match_w_err" || fail "a revision warning for a map just tuned"
 "$TOOLS/mapinfo" "$OFF/half_w.h5" --json >"$OFF/info.json"
+# The stored threshold records the decision's revision; a map whose threshold was written
+# before it was recorded, or under revision 12, is flagged when its threshold is used.
+$PY - "$OFF/half_w.h5" "$OFF/half_norev.h5" "$OFF/half_rev12.h5" <<'EOF' || fail "revision maps"
+import shutil, sys
+import h5py
+with h5py.File(sys.argv[1], "r") as f:
+    assert f["matcher"].attrs["decision_revision"] == 13, dict(f["matcher"].attrs)
+for dst, rev in ((sys.argv[2], None), (sys.argv[3], 12)):
+    shutil.copy(sys.argv[1], dst)
+    with h5py.File(dst, "r+") as f:
+        del f["matcher"].attrs["decision_revision"]
+        if rev is not None:
+            f["matcher"].attrs.create("decision_revision", rev, dtype="int32")
+EOF
+for case in "norev:(before revision 12)" "rev12:(revision 12)"; do
+  "$TOOLS/mapmatch" --map "$OFF/half_${case%%:*}.h5" --query "$OFF/query.txt" -q >/dev/null \
+    2>"$OFF/rev_map_err" || fail "mapmatch on the ${case%%:*} map"
+  grep -qF "the confidence threshold stored in $OFF/half_${case%%:*}.h5 was chosen under an earlier calibrated decision ${case#*:}; this one is revision 13" \
+    "$OFF/rev_map_err" || { cat "$OFF/rev_map_err" >&2; fail "no warning for the ${case%%:*} map"; }
+  "$TOOLS/mapmatch" --map "$OFF/half_${case%%:*}.h5" --query "$OFF/query.txt" -q \
+    --confidence-threshold 0.97 >/dev/null 2>"$OFF/rev_map_err" || fail "mapmatch (threshold given)"
+  ! grep -q "calibrated decision" "$OFF/rev_map_err" || fail "a warning for an unused stored threshold"
+done
 $PY - "$OFF" <<'EOF' || fail "maptune and mapmatch disagree on the off-route walk"
 import json, sys
 d = sys.argv[1]
@@ -325,6 +349,7 @@ walk = tune["training"][0]
 assert match["num_not_in_map"] == walk["queries"] - walk["queries_in_map"] > 50, (match, walk)
 assert w["params"]["confidence_threshold"] == p["confidence_threshold"], (w["params"], p)
 assert info["matcher"]["confidence_threshold"] == p["confidence_threshold"], info["matcher"]
+assert info["matcher"]["decision_revision"] == 13, info["matcher"]
 for k in ("tp", "fp", "fn", "tn", "false_alarms"):
     assert match_w[k] == match[k], (k, match_w[k], match[k])
 EOF

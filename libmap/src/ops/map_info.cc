@@ -353,6 +353,7 @@ nlohmann::json MapSummary::ToJson() const {
   if (matcher.confidence_threshold) {
     j["matcher"]["confidence_threshold"] = *matcher.confidence_threshold;
   }
+  if (matcher.decision_revision) j["matcher"]["decision_revision"] = *matcher.decision_revision;
   j["grid"] = {{"cell_size_m", grid_cell_size_m}, {"cells", grid_cells}};
   nlohmann::json prov = nlohmann::json::array();
   for (const Provenance& p : provenance) prov.push_back(ProvenanceJson(p));
@@ -463,6 +464,7 @@ std::string MapSummary::ToText() const {
   o << "matcher:        n_q=" << matcher.n_q << " v=[" << matcher.v_min << ", " << matcher.v_max
     << "] threshold=" << matcher.threshold << " gnss_radius=" << matcher.gnss_radius_m << " m";
   if (matcher.confidence_threshold) o << " confidence_threshold=" << *matcher.confidence_threshold;
+  if (matcher.decision_revision) o << " (decision revision " << *matcher.decision_revision << ")";
   o << "\n";
   if (!matcher.weights.empty()) {
     o << "  weights:";

@@ -61,6 +61,10 @@ std::string MatcherDifference(const MatcherParams& a, const MatcherParams& b,
   add("gnss_radius_m", Num(a.gnss_radius_m), Num(b.gnss_radius_m));
   auto ct = [](const std::optional<double>& t) { return t ? Num(*t) : std::string("unset"); };
   add("confidence_threshold", ct(a.confidence_threshold), ct(b.confidence_threshold));
+  auto rev = [](const std::optional<int32_t>& r) {
+    return r ? std::to_string(*r) : std::string("unset");
+  };
+  add("decision_revision", rev(a.decision_revision), rev(b.decision_revision));
   auto weight = [](const MatcherParams& m, const std::string& name) {
     const auto it = m.weights.find(name);
     return it == m.weights.end() ? std::string("none") : Num(it->second);

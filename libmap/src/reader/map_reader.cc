@@ -521,6 +521,11 @@ Status ReadMatcher(const h5::Group& root, RouteMap* map) {
     MPR_ASSIGN_OR_RETURN(double c, g.ReadDoubleAttribute("confidence_threshold"));
     m.confidence_threshold = c;
   }
+  m.decision_revision.reset();
+  if (g.HasAttribute("decision_revision")) {
+    MPR_ASSIGN_OR_RETURN(int32_t r, g.ReadInt32Attribute("decision_revision"));
+    m.decision_revision = r;
+  }
   return Status::Ok();
 }
 

@@ -300,6 +300,11 @@ Status ValidateMatcher(const RouteMap& map) {
     return Status::Corrupt("matcher.confidence_threshold = " + Num(*m.confidence_threshold, 10) +
                            " must be in [0, 1)");
   }
+  if (m.decision_revision && !(*m.decision_revision >= 1 && m.confidence_threshold)) {
+    return Status::Corrupt(
+        "matcher.decision_revision = " + std::to_string(*m.decision_revision) +
+        (*m.decision_revision >= 1 ? " without a confidence_threshold" : " must be >= 1"));
+  }
   if (!(m.gnss_radius_m > 0) || !std::isfinite(m.gnss_radius_m)) {
     return Status::Corrupt("matcher.gnss_radius_m = " + Num(m.gnss_radius_m, 10) +
                            " must be finite and > 0");

@@ -200,6 +200,9 @@ Status WriteMatcher(const MatcherParams& m, h5::Group& root) {
   if (m.confidence_threshold) {
     MPR_RETURN_IF_ERROR(g.WriteAttribute("confidence_threshold", *m.confidence_threshold));
   }
+  if (m.decision_revision) {
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("decision_revision", *m.decision_revision));
+  }
   return Status::Ok();
 }
 

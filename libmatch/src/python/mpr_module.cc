@@ -236,6 +236,9 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
   if (m.matcher.confidence_threshold) {
     p.matcher_params["confidence_threshold"] = *m.matcher.confidence_threshold;
   }
+  if (m.matcher.decision_revision) {
+    p.matcher_params["decision_revision"] = *m.matcher.decision_revision;
+  }
   for (const auto& pr : m.provenance) {
     py::dict d;
     d["tool"] = pr.tool;

@@ -957,8 +957,10 @@ map::MatcherParams TuneResult::ToMatcherParams(double gnss_radius_m,
   p.v_max = params.v_max;
   p.threshold = other.threshold;
   p.confidence_threshold = other.confidence_threshold;
+  p.decision_revision = other.decision_revision;
   if (params.decision == DecisionRule::kCalibrated) {
     p.confidence_threshold = threshold;
+    p.decision_revision = kCalibratedDecisionRevision;
   } else {
     p.threshold = threshold;
   }

@@ -732,6 +732,17 @@ TEST_CASE("ValidateRouteMap names the first violation", "[map_io]") {
       {"matcher.threshold", [](RouteMap& m) { m.matcher.threshold = 1.5; }},
       {"matcher.v_max", [](RouteMap& m) { m.matcher.v_max = 0.1; }},
       {"matcher.n_q", [](RouteMap& m) { m.matcher.n_q = 0; }},
+      {"matcher.confidence_threshold", [](RouteMap& m) { m.matcher.confidence_threshold = 1.0; }},
+      {"matcher.decision_revision = 0 must be >= 1",
+       [](RouteMap& m) {
+         m.matcher.confidence_threshold = 0.97;
+         m.matcher.decision_revision = 0;
+       }},
+      {"matcher.decision_revision = 13 without a confidence_threshold",
+       [](RouteMap& m) {
+         m.matcher.confidence_threshold.reset();
+         m.matcher.decision_revision = 13;
+       }},
       {"not in the map", [](RouteMap& m) { m.matcher.weights["cnn/color"] = 1; }},
       {"duplicate channel name", [](RouteMap& m) { m.channels.push_back(m.channels[0]); }},
       {"image size", [](RouteMap& m) { m.image_width = 0; }},

@@ -103,6 +103,8 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
   REQUIRE(a.matcher.v_max == b.matcher.v_max);
   REQUIRE(a.matcher.threshold == b.matcher.threshold);
   REQUIRE(a.matcher.gnss_radius_m == b.matcher.gnss_radius_m);
+  REQUIRE(a.matcher.confidence_threshold == b.matcher.confidence_threshold);
+  REQUIRE(a.matcher.decision_revision == b.matcher.decision_revision);
   REQUIRE(a.grid.cell_size_m == b.grid.cell_size_m);
   REQUIRE(a.grid.cell_x == b.grid.cell_x);
   REQUIRE(a.grid.cell_y == b.grid.cell_y);

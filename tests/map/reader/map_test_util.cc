@@ -191,6 +191,12 @@ RouteMap MakeRandomMap(uint32_t seed, const RandomMapOptions& o) {
   map.matcher.v_max = 2.0 + unit(rng);
   map.matcher.threshold = 0.9 * unit(rng);
   map.matcher.gnss_radius_m = 5.0 + 25.0 * unit(rng);
+  // A calibrated threshold (maptune --write) in two of three maps, with its decision's revision
+  // in one of those.
+  if (rng() % 3 != 0) {
+    map.matcher.confidence_threshold = 0.99 * unit(rng);
+    if (rng() % 2 == 0) map.matcher.decision_revision = 1 + static_cast<int32_t>(rng() % 20);
+  }
   if (o.networks > 0) {
     Channel c = ChannelHeader("cnn", "color", "l2", ElementType::kFloat32, 16);
     c.params = {{"model_path", "/models/net0.onnx"}, {"other_sha256", nlohmann::json::array()}};

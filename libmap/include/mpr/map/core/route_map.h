@@ -140,6 +140,12 @@ struct MatcherParams {
   /// the matcher's default (kDefaultConfidenceThreshold). Optional attribute: maps written
   /// before it existed read as unset.
   std::optional<double> confidence_threshold;
+  /// The revision of the calibrated decision that `confidence_threshold` was chosen under
+  /// (maptune --write records the matcher's kCalibratedDecisionRevision): the decision may
+  /// report other queries at the same threshold under another revision. >= 1, set only with
+  /// confidence_threshold; unset = unknown (thresholds written before it was recorded).
+  /// Optional attribute.
+  std::optional<int32_t> decision_revision;
 };
 
 /// One input of a map build.

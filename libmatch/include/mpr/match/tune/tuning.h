@@ -431,7 +431,8 @@ struct TuneResult {
 
   /// The result as matcher parameters (weights keyed by channel; gnss radius of the problem):
   /// `threshold` goes to MatcherParams::threshold (paper rule) or confidence_threshold
-  /// (calibrated); the other rule's threshold is taken from `other`.
+  /// (calibrated, with decision_revision = kCalibratedDecisionRevision); the other rule's
+  /// threshold (and the revision with a confidence threshold) is taken from `other`.
   map::MatcherParams ToMatcherParams(double gnss_radius_m,
                                      const map::MatcherParams& other = {}) const;
 };
