@@ -44,6 +44,9 @@ Recipes (database frames kept, by index of the database list):
         half (fix of query i = the fix of query n-1-i, moved 8 m east; derived): every
         off-route query with a fix has map frames inside its gate, so only the visual evidence
         can refuse it
+--night-queries replaces the query traversal by its derived night (seeded low-light model,
+mapimport --derive-night, seed 20261225) in every recipe: a map surveyed by day, walked at night
+(derived; no real night traversal is available here).
 Ground truth: query i (same index convention as the dataset: query i shows database place i)
 accepts the kept map frames within the tolerance of place i; no kept frame = "not in map".
 
@@ -117,6 +120,29 @@ def night_args(work, name, exposure=None):
                 os.path.join(work, f"{name}_night_images"), "--night-seed", "20261223"]
     return ["--derive-night", "--derived-images-dir", os.path.join(work, f"{name}_dusk_images"),
             "--night-seed", "20261223", "--night-exposure", str(exposure)]
+
+
+def night_query_list(tools, images, work, name, reuse):
+    """The derived night (seeded low-light model, mapimport --derive-night) of the image list
+    `images`, as a list file of absolute paths in the same order; kept with --reuse-maps."""
+    out = os.path.join(work, f"{name}_q_night.txt")
+    if reuse and os.path.exists(out):
+        return out
+    manifest = os.path.join(work, f"{name}_q_night_manifest.csv")
+    subprocess.run([os.path.join(tools, "mapimport"), "--images", images, "-o", manifest,
+                    "--derive-night", "--derived-images-dir",
+                    os.path.join(work, f"{name}_q_night_images"), "--night-seed", "20261225"],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    head, rows = read_manifest(manifest)
+    color = head[-1].strip().split(",").index("color")
+    base = os.path.dirname(os.path.abspath(manifest))
+    with open(out + ".tmp", "w") as f:
+        f.write("# derived: night appearance of " + images + " (mapimport --derive-night, "
+                "seed 20261225)\n")
+        for r in rows:
+            f.write(os.path.join(base, next(csv.reader([r]))[color]) + "\n")
+    os.replace(out + ".tmp", out)
+    return out
 
 
 def as_revisit(head, row, index, time_shift_s, out_head):
@@ -264,6 +290,10 @@ def main():
                     help="map from the query traversal, queried with the database one (the "
                          "same place convention both ways): conditions the constants were "
                          "not chosen on")
+    ap.add_argument("--night-queries", action="store_true",
+                    help="query with the derived night of the query traversal (mapimport "
+                         "--derive-night, seeded; derived): a day map walked at night, on top "
+                         "of every recipe, a condition the constants were not chosen on")
     a = ap.parse_args()
     work = a.work or tempfile.mkdtemp(prefix="offroute_")
     os.makedirs(work, exist_ok=True)
@@ -279,7 +309,12 @@ def main():
         channels = a.channels or channels
         root = os.path.join(a.datasets, folder)
         db = read_list(os.path.join(root, dbl))
-        q = read_list(os.path.join(root, ql))
+        query_list = os.path.join(root, ql)
+        if a.night_queries:
+            # The whole query traversal at night (derived once per dataset, seeded), as a list
+            # of absolute paths that stands for the query list below.
+            query_list = night_query_list(a.tools, query_list, work, name, a.reuse_maps)
+        q = read_list(query_list)
         query_input = None
         if gnss:
             # Manifests with fixes: the whole database (split below) and the noisy query.
@@ -293,7 +328,7 @@ def main():
             write_noisy_gnss(os.path.join(root, q_csv), noisy, query_noise_sigma_m(a.datasets),
                              seed=20261217)
             query_input = os.path.join(work, f"{name}_q_manifest.csv")
-            import_manifest(a.tools, os.path.join(root, ql), noisy, interval, query_input)
+            import_manifest(a.tools, query_list, noisy, interval, query_input)
         base_gnss, base_query = gnss, query_input
         for recipe in a.recipes.split(","):
             gnss, query_input = base_gnss, base_query
@@ -332,7 +367,7 @@ def main():
                         f.write("".join(x + "\n" for x in q))
                 elif not base_gnss:  # The walk along the derived track, with noisy fixes.
                     query_input = os.path.join(work, f"{name}_{recipe}_q.csv")
-                    derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
+                    derived_manifest(a.tools, query_list, track, speed, interval,
                                      query_input, noise_m=sigma, seed=20261218)
                 if recipe == "twice_beside":  # The second half walks back beside the first.
                     query_input = write_beside(
@@ -344,7 +379,7 @@ def main():
                 track, speed, interval, radius, db_head, db_rows = derived_database(
                     a.tools, a.datasets, name, os.path.join(root, dbl), work, recipe)
                 q_manifest = os.path.join(work, f"{name}_beside_q_derived.csv")
-                derived_manifest(a.tools, os.path.join(root, ql), track, speed, interval,
+                derived_manifest(a.tools, query_list, track, speed, interval,
                                  q_manifest, noise_m=query_noise_sigma_m(a.datasets), seed=20261218)
                 query_input = write_beside(q_manifest,
                                            os.path.join(work, f"{name}_beside_q_manifest.csv"))
@@ -407,7 +442,7 @@ def main():
                     f.write("# derived query walk of the " + recipe + " recipe\n"
                             "frame_id,timestamp_s,color\n")
                     for k, i in enumerate(order):
-                        f.write(f"q{k:05d}_{i},{k},{os.path.join(root, q[i])}\n")
+                        f.write(f"q{k:05d}_{i},{k},{q[i]}\n")
             if query_input is None:
                 query_input = base_query = prefix + "_q.txt"
                 with open(query_input, "w") as f:
