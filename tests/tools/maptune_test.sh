@@ -238,7 +238,7 @@ $PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['stat
   "$OFF/p.json" || fail "params file lacks its stationary fraction"
 # ...and so is the revision of the calibrated decision it was tuned under: a file without it
 # (tuned before the track, docs/decision.md step 12) or with an older one is flagged.
-$PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['decision_revision'] == 13" \
+$PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['decision_revision'] == 14" \
   "$OFF/p.json" || fail "params file lacks its decision revision"
 $PY - "$OFF/p.json" "$OFF/p_old.json" <<'PY'
 import json, sys
@@ -248,7 +248,7 @@ json.dump(p, open(sys.argv[2], "w"))
 PY
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
   >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (an older file)"
-grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12); this one is revision 13" \
+grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12); this one is revision 14" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file tuned before the track"; }
 # A file tuned under revision 12 (the track without its progress rule) is flagged too.
 $PY - "$OFF/p.json" "$OFF/p_12.json" <<'PY'
@@ -259,7 +259,7 @@ json.dump(p, open(sys.argv[2], "w"))
 PY
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_12.json" -q \
   >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (a revision-12 file)"
-grep -q "p_12.json was tuned under an earlier calibrated decision (revision 12); this one is revision 13" \
+grep -q "p_12.json was tuned under an earlier calibrated decision (revision 12); this one is revision 14" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file of revision 12"; }
 # Its threshold unused (given on the command line), the file's revision does not matter.
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
@@ -309,7 +309,7 @@ $PY - "$OFF/half_w.h5" "$OFF/half_norev.h5" "$OFF/half_rev12.h5" <<'EOF' || fail
 import shutil, sys
 import h5py
 with h5py.File(sys.argv[1], "r") as f:
-    assert f["matcher"].attrs["decision_revision"] == 13, dict(f["matcher"].attrs)
+    assert f["matcher"].attrs["decision_revision"] == 14, dict(f["matcher"].attrs)
 for dst, rev in ((sys.argv[2], None), (sys.argv[3], 12)):
     shutil.copy(sys.argv[1], dst)
     with h5py.File(dst, "r+") as f:
@@ -320,7 +320,7 @@ EOF
 for case in "norev:(before revision 12)" "rev12:(revision 12)"; do
   "$TOOLS/mapmatch" --map "$OFF/half_${case%%:*}.h5" --query "$OFF/query.txt" -q >/dev/null \
     2>"$OFF/rev_map_err" || fail "mapmatch on the ${case%%:*} map"
-  grep -qF "the confidence threshold stored in $OFF/half_${case%%:*}.h5 was chosen under an earlier calibrated decision ${case#*:}; this one is revision 13" \
+  grep -qF "the confidence threshold stored in $OFF/half_${case%%:*}.h5 was chosen under an earlier calibrated decision ${case#*:}; this one is revision 14" \
     "$OFF/rev_map_err" || { cat "$OFF/rev_map_err" >&2; fail "no warning for the ${case%%:*} map"; }
   "$TOOLS/mapmatch" --map "$OFF/half_${case%%:*}.h5" --query "$OFF/query.txt" -q \
     --confidence-threshold 0.97 >/dev/null 2>"$OFF/rev_map_err" || fail "mapmatch (threshold given)"
@@ -349,7 +349,7 @@ walk = tune["training"][0]
 assert match["num_not_in_map"] == walk["queries"] - walk["queries_in_map"] > 50, (match, walk)
 assert w["params"]["confidence_threshold"] == p["confidence_threshold"], (w["params"], p)
 assert info["matcher"]["confidence_threshold"] == p["confidence_threshold"], info["matcher"]
-assert info["matcher"]["decision_revision"] == 13, info["matcher"]
+assert info["matcher"]["decision_revision"] == 14, info["matcher"]
 for k in ("tp", "fp", "fn", "tn", "false_alarms"):
     assert match_w[k] == match[k], (k, match_w[k], match[k])
 EOF

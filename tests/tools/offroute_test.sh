@@ -5,7 +5,7 @@
 # off the route while the map goes on (leave_mid: the window's last in-map votes line up with
 # map places ahead of a walker who is no longer there) or stands still off it (stand_off)
 # gets "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each (a walker who
-# keeps leaving and rejoining, alternate, is held to its measured 4 false alarms of 94, 0.043:
+# keeps leaving and rejoining, alternate, is held to its measured 3 false alarms of 94, 0.032:
 # above the 2% goal, docs/decision.md), and a walker going the route the other way (back) is
 # told at most 2 wrong places (1 measured: the window is refused as going against the map's
 # direction); so does a walker
@@ -19,10 +19,11 @@
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
 # is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
-# 0.867 / 0.907 / 0.867 / 0.920 / 0.867 / 0.385 / 0.848 / 0.752 / 0.552 / 0.552 / 0.562), so
+# 0.867 / 0.900 / 0.867 / 0.920 / 0.867 / 0.385 / 0.848 / 0.752 / 0.552 / 0.552 / 0.552), so
 # a decision that buys safety by going mute shows; on the half map part of that recall comes
 # from queries that continue a placed walker's track (continues_track: the map's end, where one
-# query's window alone is not convincing). The paper's fixed threshold reports most off-route
+# query's window alone is not convincing), and every ungated report has a vote of the query
+# itself near its place weighing at least 0.1 (kMinSupportVoteWeight). The paper's fixed threshold reports most off-route
 # queries where the visual evidence must refuse them (shown, so the comparison stays measured; on
 # twice_gated every off-route query has an empty gate). The threshold was chosen on this dataset;
 # other datasets are reported by the same script (docs/decision.md), not asserted.
@@ -43,7 +44,7 @@ for r in rows:
     if r["decision"] == "calibrated":
         per_query = [json.loads(l)
                      for l in open(f"{tmp}/{r['dataset']}_{r['recipe']}_calibrated.jsonl")]
-        fa_limit = 0.05 if r["recipe"] == "alternate" else 0.02
+        fa_limit = 0.035 if r["recipe"] == "alternate" else 0.02
         if not r["false_alarm_rate"] <= fa_limit:
             bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > {fa_limit}")
         if r["recipe"] == "back":
@@ -86,6 +87,18 @@ for r in rows:
             # Not vacuous: the map's end is placed through the track (without it the half
             # map's in-map recall is 0.781, below its floor).
             bad.append(f"{tag}: fewer than 5 right reports continue a track")
+        # Every ungated report (its own window's or a track's, which needs the query's own
+        # confidence > 0): the query itself votes near the place with weight >= 0.1 (on the
+        # maps of one survey, where no other survey's frame can show the place).
+        if r["recipe"] not in ("twice", "twice_gated", "twice_beside", "loop"):
+            for x in per_query:
+                if x["status"] != "matched" or x["gated"]:
+                    continue
+                if not any(c["weight"] > 0 and c["frame"] is not None and
+                           abs(c["frame"] - x["best_frame"]) <= 5 and c["vote_weight"] >= 0.1
+                           for c in x["channels"]):
+                    bad.append(f"{tag}: query {x['query_index']} reported without a vote of "
+                               "weight >= 0.1 near its place")
         if any(x["continues_track"] for x in per_query if x["gated"]):
             bad.append(f"{tag}: a gated query continued a track")
         if r["recipe"] in ("beside", "twice_beside"):

@@ -329,7 +329,10 @@ bool ConeScorer::CurrentSupport(
   const int64_t hi = std::min(frame + tolerance_frames, seg_end - 1);
   for (size_t c = 0; c < history_.size(); ++c) {
     const int64_t b = history_[c][slot];
-    if (!(options_.weights[c] > 0) || b == kNoMatch || !(confidence_[c][slot] > 0)) continue;
+    if (!(options_.weights[c] > 0) || b == kNoMatch ||
+        !(confidence_[c][slot] >= kMinSupportVoteWeight)) {
+      continue;
+    }
     if (SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) return true;
     if (shows_place && shows_place(b, lo, hi)) return true;
   }

@@ -560,6 +560,16 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   CHECK_FALSE(s->CurrentSupport(40, 5));  // Channel 1's vote weighs 0.
   CHECK_FALSE(s->CurrentSupport(-1, 5));  // Outside the map.
   CHECK_FALSE(s->CurrentSupport(100, 5));
+  // A vote supports its place only if it weighs at least kMinSupportVoteWeight (0.1): one
+  // that 90% of the null's votes beat is no sign that the walker sees the place. Weights are
+  // multiples of 1/1024 (the decision's rounding): 102/1024 < 0.1 <= 103/1024.
+  for (const auto& [w, supports] : {std::pair{102.0 / 1024, false}, std::pair{103.0 / 1024, true},
+                                    std::pair{kMinSupportVoteWeight, true}}) {
+    INFO("vote weight " << w);
+    const std::vector<double> one = {w, 0.0, 1.0};
+    REQUIRE(s->Push({30, 40, 14}, &one).ok());
+    CHECK(s->CurrentSupport(30, 0) == supports);
+  }
   // A vote never supports a frame of another segment, however near.
   auto t = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
   REQUIRE(t.ok());
@@ -582,7 +592,7 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   CHECK(asked == std::vector<std::tuple<int64_t, int64_t, int64_t>>{{48, 50, 57}});
   CHECK_FALSE(t->CurrentSupport(60, 5, shows(70, 80)));
   CHECK_FALSE(t->CurrentSupport(60, 5, {}));
-  // Only votes of positive weight in channels of positive weight are asked about.
+  // Only votes of at least kMinSupportVoteWeight in channels of positive weight are asked about.
   asked.clear();
   CHECK_FALSE(s->CurrentSupport(80, 5, [&](int64_t b, int64_t lo, int64_t hi) {
     asked.emplace_back(b, lo, hi);

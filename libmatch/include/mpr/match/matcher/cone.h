@@ -99,6 +99,13 @@ inline constexpr double kTrackProgressSlackFrames = 1.0;
 double TrackConfidence(const ConeScorer& scorer, const Track& previous, int64_t frame, double own,
                        int64_t tolerance_frames, Track* next, bool* continued = nullptr);
 
+/// The least vote weight with which the latest query's vote supports a place
+/// (ConeScorer::CurrentSupport). A calibrated vote weighs the share of the map's off-map
+/// pseudo-queries whose ratio its own beats (uniform on [0, 1] for a place not in the map), so
+/// a vote that 90% of them beat is no sign that the walker sees the place: it is where a
+/// walker who just left the route has one of their chance matches. The paper's votes weigh 1.
+inline constexpr double kMinSupportVoteWeight = 0.1;
+
 /// Options of a ConeScorer.
 struct ConeOptions {
   int n_q = 10;                 ///< Window length, queries, 1 .. map::kMaxWindowQueries.
@@ -209,11 +216,11 @@ class ConeScorer {
   double ConsensusScore(int64_t frame) const;
 
   /// Whether the latest query itself sees `frame`: true iff some channel of positive weight
-  /// has a vote of positive weight from the latest query in frame's segment within
-  /// `tolerance_frames` of it (|b_c(i) - frame| <= tolerance). The cone's winner can be carried
-  /// by older votes alone, extrapolated along the walk: after the walker left the route in the
-  /// middle of a segment, turned back, was carried elsewhere, or walks faster than v_max, the
-  /// window's earlier queries still line up ahead of them while nothing the walker sees now
+  /// has a vote from the latest query weighing at least kMinSupportVoteWeight in frame's
+  /// segment within `tolerance_frames` of it (|b_c(i) - frame| <= tolerance). The cone's winner can
+  /// be carried by older votes alone, extrapolated along the walk: after the walker left the route
+  /// in the middle of a segment, turned back, was carried elsewhere, or walks faster than v_max,
+  /// the window's earlier queries still line up ahead of them while nothing the walker sees now
   /// points there. A vote b elsewhere counts as well if `shows_place(b, lo, hi)` is true:
   /// whether b shows one of the places of frames [lo, hi] = frame - tolerance .. frame +
   /// tolerance clamped to frame's segment (a frame of another survey, or of another pass of

@@ -25,7 +25,8 @@
 //       that completes a strict majority (ConeScorer::ConsensusScore), its `confidence` the
 //       share of the map's off-map pseudo walk windows (same window length) whose consensus
 //       is below it, counted as a conformal rank (ScoreConfidence: below / (n + 1)), or 0
-//       when no channel of positive weight has a match of positive vote weight from the
+//       when no channel of positive weight has a match of vote weight >= 0.1
+//       (kMinSupportVoteWeight) from the
 //       query itself within the null sample's rival radius of j* in its segment, or on a
 //       frame of another survey showing those places (ConeScorer::CurrentSupport,
 //       SamePlaceFrames), or the query is stationary (it shows what
@@ -75,11 +76,12 @@ const char* DecisionRuleName(DecisionRule rule);
 Result<DecisionRule> ParseDecisionRule(const std::string& name);
 
 /// The revision of the calibrated decision: the number of its last step in docs/decision.md
-/// (13: a placed walker's track keeps up with the cone's slowest walk; 12: the track,
-/// continues_track). A threshold tuned under another revision reports other queries under
-/// this one (the track reports more at the same value), so maptune records the revision it
-/// tuned under and mapmatch says when a parameter file's is another.
-inline constexpr int kCalibratedDecisionRevision = 13;
+/// (14: the query's supporting vote must weigh at least kMinSupportVoteWeight; 13: a placed
+/// walker's track keeps up with the cone's slowest walk; 12: the track, continues_track). A
+/// threshold tuned under another revision reports other queries under this one (the track
+/// reports more at the same value), so maptune records the revision it tuned under and
+/// mapmatch says when a parameter file's is another.
+inline constexpr int kCalibratedDecisionRevision = 14;
 
 /// How ungated queries search the dense channels (gated queries are always exact).
 enum class SearchMode {
@@ -260,9 +262,9 @@ struct MatchResult {
   /// when refused as above), before any track it continues raised it; NaN under the paper's
   /// rule. confidence == window_confidence unless continues_track.
   double window_confidence = map::kNaN;
-  /// Calibrated decision: whether some channel of positive weight has a match of positive
-  /// vote weight from the latest query that entered the window (this one, unless it is
-  /// stationary) within the rival radius of j* in j*'s segment, or on a frame of another
+  /// Calibrated decision: whether some channel of positive weight has a match of vote weight
+  /// >= kMinSupportVoteWeight (0.1) from the latest query that entered the window (this one, unless
+  /// it is stationary) within the rival radius of j* in j*'s segment, or on a frame of another
   /// survey (or another pass of the walk) that shows one of those places (SamePlaceFrames with
   /// the sample's same-place radius; ConeScorer::CurrentSupport): a
   /// place that nothing the walker sees now points at is not reported, however well the window's
