@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cctype>
 #include <cerrno>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
@@ -61,11 +62,13 @@ struct Args {
 // Warns when a calibrated threshold was chosen under another revision of the calibrated
 // decision than this matcher's (kCalibratedDecisionRevision): the decision may report other
 // queries at the same threshold. `what` begins the message ("X was tuned under "); `revision`
-// is the recorded one (nullopt: none recorded, i.e. chosen before revisions were recorded).
-void WarnOfRevision(const std::string& what, std::optional<int64_t> revision) {
+// is the recorded one; `unrecorded` says what no record means (parameter files have recorded
+// it since revision 12, thresholds stored in maps since revision 14).
+void WarnOfRevision(const std::string& what, std::optional<int64_t> revision,
+                    const std::string& unrecorded) {
   const int current = mpr::match::kCalibratedDecisionRevision;
   if (revision && *revision == current) return;
-  std::string under = "an earlier calibrated decision (before revision 12)";
+  std::string under = unrecorded;
   if (revision && *revision > current) {
     under = "a later calibrated decision (revision " + std::to_string(*revision) +
             ") than this matcher's";
@@ -578,10 +581,12 @@ int Run(const Args& a) {
         file->confidence_threshold && tuned != file->provenance.end() && tuned->is_string() &&
         tuned->get<std::string>() == "calibrated") {
       const auto rev = file->provenance.find("decision_revision");
-      WarnOfRevision(a.params + " was tuned under ",
-                     rev != file->provenance.end() && rev->is_number_integer()
-                         ? std::optional<int64_t>(rev->get<int64_t>())
-                         : std::nullopt);
+      std::optional<int64_t> revision;
+      if (rev != file->provenance.end() && rev->is_number()) {
+        revision = static_cast<int64_t>(std::floor(rev->get<double>()));
+      }
+      WarnOfRevision(a.params + " was tuned under ", revision,
+                     "an earlier calibrated decision (before revision 12)");
     }
     // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).
     const auto fraction = file->provenance.find("stationary_fraction");
@@ -597,9 +602,11 @@ int Run(const Args& a) {
   if (const mpr::map::MatcherParams& stored = (*view)->stored_params();
       mo.decision == DecisionRule::kCalibrated && !mo.confidence_threshold &&
       stored.confidence_threshold) {
-    WarnOfRevision("the confidence threshold stored in " + a.map_path + " was chosen under ",
-                   stored.decision_revision ? std::optional<int64_t>(*stored.decision_revision)
-                                            : std::nullopt);
+    WarnOfRevision(
+        "the confidence threshold stored in " + a.map_path + " was chosen under ",
+        stored.decision_revision ? std::optional<int64_t>(*stored.decision_revision) : std::nullopt,
+        "an earlier calibrated decision (revision 13 or earlier: maps did not record "
+        "the revision before 14)");
   }
   for (const std::string& t : a.trust_network) {
     auto sha = ParseTrustedNetwork(t);

@@ -35,7 +35,8 @@ $PY "$(dirname "$0")/offroute_eval.py" "$BIN" "$DATA" --datasets gardens_point \
   --recipes half,gap,last,leave_mid,stand_off,alternate,back,beside,twice,twice_gated,twice_beside,loop \
   --json "$TMP/rows.json" --work "$TMP"
 $PY - "$TMP/rows.json" "$TMP" <<'PY'
-import json, sys
+import bisect, json, sys
+import h5py
 rows = json.load(open(sys.argv[1]))
 tmp = sys.argv[2]
 bad = []
@@ -91,11 +92,16 @@ for r in rows:
         # confidence > 0): the query itself votes near the place with weight >= 0.1 (on the
         # maps of one survey, where no other survey's frame can show the place).
         if r["recipe"] not in ("twice", "twice_gated", "twice_beside", "loop"):
+            with h5py.File(f"{tmp}/{r['dataset']}_{r['recipe']}.h5", "r") as f:
+                starts = list(f["segments/first_frame"][()])
+                radius = int(f["calibration"].attrs["rival_radius_frames"])
+            seg = lambda frame: bisect.bisect_right(starts, frame) - 1
             for x in per_query:
                 if x["status"] != "matched" or x["gated"]:
                     continue
-                if not any(c["weight"] > 0 and c["frame"] is not None and
-                           abs(c["frame"] - x["best_frame"]) <= 5 and c["vote_weight"] >= 0.1
+                j = x["best_frame"]
+                if not any(c["weight"] > 0 and c["frame"] >= 0 and seg(c["frame"]) == seg(j) and
+                           abs(c["frame"] - j) <= radius and c["vote_weight"] >= 0.1
                            for c in x["channels"]):
                     bad.append(f"{tag}: query {x['query_index']} reported without a vote of "
                                "weight >= 0.1 near its place")
