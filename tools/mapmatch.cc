@@ -63,7 +63,7 @@ struct Args {
 // decision than this matcher's (kCalibratedDecisionRevision): the decision may report other
 // queries at the same threshold. `what` begins the message ("X was tuned under "); `revision`
 // is the recorded one; `unrecorded` says what no record means (parameter files have recorded
-// it since revision 12, thresholds stored in maps since revision 14).
+// it since revision 12, thresholds stored in maps since late in revision 13).
 void WarnOfRevision(const std::string& what, std::optional<int64_t> revision,
                     const std::string& unrecorded) {
   const int current = mpr::match::kCalibratedDecisionRevision;
@@ -605,8 +605,8 @@ int Run(const Args& a) {
     WarnOfRevision(
         "the confidence threshold stored in " + a.map_path + " was chosen under ",
         stored.decision_revision ? std::optional<int64_t>(*stored.decision_revision) : std::nullopt,
-        "an earlier calibrated decision (revision 13 or earlier: maps did not record "
-        "the revision before 14)");
+        "an earlier calibrated decision (revision 13 or earlier: maps stored no revision "
+        "then)");
   }
   for (const std::string& t : a.trust_network) {
     auto sha = ParseTrustedNetwork(t);

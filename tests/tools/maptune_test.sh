@@ -317,7 +317,7 @@ for dst, rev in ((sys.argv[2], None), (sys.argv[3], 12)):
         if rev is not None:
             f["matcher"].attrs.create("decision_revision", rev, dtype="int32")
 EOF
-for case in "norev:(revision 13 or earlier: maps did not record the revision before 14)" \
+for case in "norev:(revision 13 or earlier: maps stored no revision then)" \
   "rev12:(revision 12)"; do
   "$TOOLS/mapmatch" --map "$OFF/half_${case%%:*}.h5" --query "$OFF/query.txt" -q >/dev/null \
     2>"$OFF/rev_map_err" || fail "mapmatch on the ${case%%:*} map"
