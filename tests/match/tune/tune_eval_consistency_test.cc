@@ -97,6 +97,15 @@ ScoreParams ScoreParamsOf(const Matcher& matcher, std::vector<double> weights) {
   return sp;
 }
 
+// A matcher over the three channels, each of weight 1, fed descriptors (no extractors); the
+// calibrated decision by default.
+MatcherOptions ThreeChannelOptions() {
+  MatcherOptions mo;
+  mo.create_extractors = false;
+  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  return mo;
+}
+
 // The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
 // beside it (the gate holds frames; descriptors of no map place), 22-25 far away (empty gate),
 // 26-39 back on frames 26-39. Returns the matcher's results; fills the problem's walk.
@@ -418,9 +427,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   const map::RouteMap elsewhere = testing::SyntheticMap(other_rng, so);
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
-  MatcherOptions mo;
-  mo.create_extractors = false;
-  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
+  const MatcherOptions mo = ThreeChannelOptions();
   auto matcher = Matcher::Create(*view, mo);
   REQUIRE(matcher.ok());
   auto problem = MakeTuningProblem(**view, mo);
@@ -489,13 +496,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
     CHECK(r.confidence <= highest);
   }
   CHECK(results[2][3].confidence > highest);
-  ScoreParams sp;
-  sp.weights = {1.0, 1.0, 1.0};
-  sp.n_q = *matcher->options().n_q;
-  sp.v_min = *matcher->options().v_min;
-  sp.v_max = *matcher->options().v_max;
-  sp.decision = DecisionRule::kCalibrated;
-  auto outcomes = ScoreWithCone(p, sp, 0);
+  auto outcomes = ScoreWithCone(p, ScoreParamsOf(*matcher, {1.0, 1.0, 1.0}), 0);
   REQUIRE(outcomes.ok());
   size_t o = 0;
   for (int w = 0; w < 3; ++w) {
@@ -521,10 +522,8 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
   const map::RouteMap m = testing::SyntheticMap(rng, so);
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
-  MatcherOptions mo;
-  mo.create_extractors = false;
+  MatcherOptions mo = ThreeChannelOptions();
   mo.stationary_fraction = 0.0;
-  mo.weights = {{"gist/color", 1.0}, {"ldb/color", 1.0}, {"bow/color", 1.0}};
   auto matcher = Matcher::Create(*view, mo);
   REQUIRE(matcher.ok());
   auto problem = MakeTuningProblem(**view, mo);
@@ -576,13 +575,7 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
   }
   CHECK(raised >= 3);
   CHECK(ended >= 1);
-  ScoreParams sp;
-  sp.weights = {1.0, 1.0, 1.0};
-  sp.n_q = *matcher->options().n_q;
-  sp.v_min = *matcher->options().v_min;
-  sp.v_max = v_max;
-  sp.decision = DecisionRule::kCalibrated;
-  auto outcomes = ScoreWithCone(p, sp, 0);
+  auto outcomes = ScoreWithCone(p, ScoreParamsOf(*matcher, {1.0, 1.0, 1.0}), 0);
   REQUIRE(outcomes.ok());
   REQUIRE(outcomes->size() == results.size());
   for (size_t k = 0; k < results.size(); ++k) {
