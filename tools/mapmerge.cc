@@ -106,6 +106,8 @@ int main(int argc, char** argv) {
       }
       j["utm"] = {{"zone", summary.utm_zone}, {"north", summary.utm_north}};
       j["reprojected_frames"] = summary.reprojected_frames;
+      j["ann_dropped"] = summary.ann_dropped;
+      j["calibration_dropped"] = summary.calibration_dropped;
       std::printf("%s\n", mpr::map::JsonText(j, 2).c_str());
       return mpr::tools::kExitOk;
     }
@@ -131,6 +133,19 @@ int main(int argc, char** argv) {
                   static_cast<long long>(summary.reprojected_frames));
     } else {
       std::printf("  utm zone:  none (no frame has a fix)\n");
+    }
+    if (!summary.ann_dropped.empty()) {
+      std::string names;
+      for (const std::string& c : summary.ann_dropped) names += (names.empty() ? "" : ", ") + c;
+      std::printf(
+          "  dropped:   the inputs' ungated-search graphs of %s (mapindex builds them "
+          "for the merged map)\n",
+          names.c_str());
+    }
+    if (summary.calibration_dropped) {
+      std::printf(
+          "  dropped:   the inputs' null samples (mapcalibrate draws one for the merged map; "
+          "without it the matcher draws one at start-up)\n");
     }
     std::printf("  file size: %s (inputs together %s)\n",
                 mpr::tools::FileSize(report->output_file_bytes).c_str(),

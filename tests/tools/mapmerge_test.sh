@@ -46,6 +46,27 @@ assert len(j["provenance"]) == 4
 "$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/m12.h5" --json >"$TMP/json"
 "$PY" -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["frames"] == 80 and j["joined_segments"] == 1, j' \
   "$TMP/json" || fail "--json summary"
+# Derived parts of the inputs (the null sample, the ungated-search graphs) describe their own
+# frames: the merge drops them and says so, naming the tools that build them again.
+"$PY" -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["calibration_dropped"] is False and j["ann_dropped"] == [], j' \
+  "$TMP/json" || fail "--json: derived parts dropped from maps without them"
+"$TOOLS/mapcalibrate" "$TMP/shard1.h5" -o "$TMP/cal1.h5" >/dev/null 2>&1 || fail "mapcalibrate"
+"$TOOLS/mapindex" "$TMP/shard2.h5" -o "$TMP/idx2.h5" >/dev/null 2>&1 || fail "mapindex"
+"$MAPMERGE" "$TMP/cal1.h5" "$TMP/idx2.h5" -o "$TMP/derived.h5" >"$TMP/out" ||
+  fail "merge of maps with derived parts"
+grep -q "dropped:   the inputs' null samples (mapcalibrate" "$TMP/out" || { cat "$TMP/out"; fail "null sample drop not said"; }
+grep -q "dropped:   the inputs' ungated-search graphs of .* (mapindex" "$TMP/out" ||
+  { cat "$TMP/out"; fail "graph drop not said"; }
+"$MAPMERGE" "$TMP/cal1.h5" "$TMP/idx2.h5" -o "$TMP/derived2.h5" --json >"$TMP/json"
+"$PY" - "$TMP/json" "$TMP/derived2.h5" <<'EOF' || fail "--json: derived parts dropped"
+import json, sys
+import h5py
+j = json.load(open(sys.argv[1]))
+assert j["calibration_dropped"] is True, j
+assert j["ann_dropped"] and all(c in j["channels"] for c in j["ann_dropped"]), j
+with h5py.File(sys.argv[2], "r") as f:
+    assert "calibration" not in f and "ann" not in f, list(f)
+EOF
 # --no-join-shards keeps the pieces apart.
 "$MAPMERGE" "$TMP/shard1.h5" "$TMP/shard2.h5" -o "$TMP/apart.h5" --no-join-shards >"$TMP/out"
 grep -Eq "in 3 segments \(0 joined" "$TMP/out" || { cat "$TMP/out"; fail "--no-join-shards"; }

@@ -187,6 +187,7 @@ struct InputInfo {
   const RouteMap* header = nullptr;
   int64_t frames = 0;
   std::vector<SegmentOrigin> origins;
+  DerivedParts derived;  // What the input carries that the merge drops.
 };
 
 // The parts of the merged map fixed by the inputs' headers.
@@ -486,6 +487,15 @@ void FinishMerge(const std::vector<InputInfo>& in, const MergePlan& plan,
     summary->utm_zone = out->utm_zone;
     summary->utm_north = out->utm_north;
     summary->reprojected_frames = reprojected;
+    for (const InputInfo& i : in) {
+      summary->calibration_dropped = summary->calibration_dropped || i.derived.calibration;
+      for (const std::string& c : i.derived.ann_channels) {
+        const bool kept = std::find(plan.kept.begin(), plan.kept.end(), c) != plan.kept.end();
+        const bool listed = std::find(summary->ann_dropped.begin(), summary->ann_dropped.end(),
+                                      c) != summary->ann_dropped.end();
+        if (kept && !listed) summary->ann_dropped.push_back(c);
+      }
+    }
   }
 }
 
@@ -524,6 +534,8 @@ Result<RouteMap> MergeMaps(const std::vector<const RouteMap*>& inputs, const Mer
     const RouteMap& m = *inputs[k];
     in[k].header = &m;
     in[k].frames = static_cast<int64_t>(m.frames.size());
+    in[k].derived.calibration = !m.calibration.empty();
+    for (const AnnIndexData& a : m.ann) in[k].derived.ann_channels.push_back(a.channel);
     for (const Channel& c : m.channels) {
       if (c.num_rows() != in[k].frames) {
         return Status::InvalidArgument("channel '" + c.name + "' of " + plan.names[k] + " has " +
@@ -769,6 +781,7 @@ Result<FileOpReport> MergeMapFiles(const std::vector<std::string>& input_paths,
     const auto size = std::filesystem::file_size(path, ec);
     report.input_file_bytes.push_back(ec ? -1 : static_cast<int64_t>(size));
     MPR_ASSIGN_OR_RETURN(extents[k], ReadChannelExtents(path));
+    MPR_ASSIGN_OR_RETURN(in[k].derived, ReadDerivedParts(path));
 
     in[k].header = &m;
     in[k].frames = 0;

@@ -952,6 +952,30 @@ Result<std::vector<ChannelExtent>> ReadChannelExtents(const std::string& path) {
   return Guarded(path, [&] { return ReadChannelExtentsUnguarded(path); });
 }
 
+Result<DerivedParts> ReadDerivedParts(const std::string& path) {
+  return Guarded(path, [&]() -> Result<DerivedParts> {
+    h5::Lock lock;
+    MPR_ASSIGN_OR_RETURN(internal::OpenedMap opened,
+                         internal::OpenMapForReading(path, format::kMapFormat, true));
+    const h5::Group root = opened.file.Root();
+    DerivedParts parts;
+    parts.calibration = root.HasGroup("calibration");
+    if (root.HasGroup("ann")) {
+      MPR_ASSIGN_OR_RETURN(h5::Group ann, root.OpenGroup("ann"));
+      MPR_ASSIGN_OR_RETURN(std::vector<std::string> kinds, ann.ChildNames());
+      for (const std::string& kind : kinds) {
+        if (!ann.HasGroup(kind)) continue;  // An attribute-only child is no graph.
+        MPR_ASSIGN_OR_RETURN(h5::Group kind_group, ann.OpenGroup(kind));
+        MPR_ASSIGN_OR_RETURN(std::vector<std::string> modalities, kind_group.ChildNames());
+        for (const std::string& modality : modalities) {
+          if (kind_group.HasGroup(modality)) parts.ann_channels.push_back(kind + "/" + modality);
+        }
+      }
+    }
+    return parts;
+  });
+}
+
 Result<std::vector<MapFrame>> ReadFrameRows(const std::string& path, int64_t first_row,
                                             int64_t count, bool verify_checksums) {
   return Guarded(path,

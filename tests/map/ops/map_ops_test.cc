@@ -379,6 +379,19 @@ TEST_CASE("pieces that do not continue each other are not joined", "[map_ops][me
   MergeSummary s;
   const RouteMap m = Merge({&p1, &p3}, {}, &s);
   CHECK(s.joined_segments == 0);
+  CHECK_FALSE(s.calibration_dropped);
+  CHECK(s.ann_dropped.empty());
+  // An input's null sample and graphs describe its own frames: dropped, and said.
+  RouteMap derived = p3;
+  derived.calibration.frame = {0};
+  AnnIndexData graph;
+  graph.channel = derived.channels[0].name;
+  derived.ann.push_back(graph);
+  const RouteMap md = Merge({&p1, &derived}, {}, &s);
+  CHECK(md.calibration.empty());
+  CHECK(md.ann.empty());
+  CHECK(s.calibration_dropped);
+  CHECK(s.ann_dropped == std::vector<std::string>{derived.channels[0].name});
   REQUIRE(m.segments.size() == 2);
   CHECK(m.segments[1].first_frame == 30);
   // Wrong order: p3 then p1 (60..99 is not continued by 0..29).

@@ -97,6 +97,16 @@ struct ChannelExtent {
   int64_t bow_entries = 0;  ///< Length of a BoW channel's word/weight arrays; 0 if dense.
 };
 
+/// The derived parts a map file carries, from its object names only (no array is read; older
+/// schema versions are upgraded first): the calibrated decision's null sample (/calibration)
+/// and the channels with an ungated-search graph (/ann), which a merge does not carry over.
+struct DerivedParts {
+  bool calibration = false;
+  std::vector<std::string> ann_channels;  ///< "<kind>/<modality>", in /ann's order.
+};
+/// Errors as ReadRouteMap.
+Result<DerivedParts> ReadDerivedParts(const std::string& path);
+
 /// Every channel's extent, in the map's channel order, from attributes and dataset shapes only
 /// (no array is read; older schema versions are upgraded first). Lets a caller size an output
 /// before reading rows (MergeMapFiles). Errors as ReadRouteMap.
