@@ -577,16 +577,21 @@ int Run(const Args& a) {
     // ...for the calibrated one, the revision of the decision its threshold was tuned under,
     // when that threshold is used (maptune's files since the track of step 12 record it;
     // older ones were tuned without the track)...
+    // A file tuned for the paper decision carries the map's calibrated threshold, with the
+    // revision the map recorded for it, if any.
+    const auto rev = file->provenance.find("decision_revision");
+    std::optional<int64_t> revision;
+    if (rev != file->provenance.end() && rev->is_number()) {
+      revision = static_cast<int64_t>(std::floor(rev->get<double>()));
+    }
+    const bool tuned_calibrated = tuned != file->provenance.end() && tuned->is_string() &&
+                                  tuned->get<std::string>() == "calibrated";
     if (mo.decision == DecisionRule::kCalibrated && !a.matcher.confidence_threshold &&
-        file->confidence_threshold && tuned != file->provenance.end() && tuned->is_string() &&
-        tuned->get<std::string>() == "calibrated") {
-      const auto rev = file->provenance.find("decision_revision");
-      std::optional<int64_t> revision;
-      if (rev != file->provenance.end() && rev->is_number()) {
-        revision = static_cast<int64_t>(std::floor(rev->get<double>()));
-      }
-      WarnOfRevision(a.params + " was tuned under ", revision,
-                     "an earlier calibrated decision (before revision 12)");
+        file->confidence_threshold && (tuned_calibrated || revision)) {
+      WarnOfRevision(tuned_calibrated
+                         ? a.params + " was tuned under "
+                         : a.params + "'s confidence threshold (its map's) was chosen under ",
+                     revision, "an earlier calibrated decision (before revision 12)");
     }
     // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).
     const auto fraction = file->provenance.find("stationary_fraction");

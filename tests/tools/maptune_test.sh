@@ -327,6 +327,17 @@ for case in "norev:(revision 13 or earlier: maps stored no revision then)" \
     --confidence-threshold 0.97 >/dev/null 2>"$OFF/rev_map_err" || fail "mapmatch (threshold given)"
   ! grep -q "calibrated decision" "$OFF/rev_map_err" || fail "a warning for an unused stored threshold"
 done
+# A file tuned for the paper decision carries the map's calibrated threshold, and with it the
+# revision the map recorded; used under the calibrated decision, that revision is checked too.
+"$MAPTUNE" --map "$OFF/half_rev12.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" \
+  --decision paper --tolerance 0 --params-out "$OFF/p_paper.json" -q >/dev/null 2>&1 ||
+  fail "maptune --decision paper"
+$PY -c "import json,sys; p=json.load(open(sys.argv[1])); v=p['provenance']; assert v['decision'] == 'paper' and v['decision_revision'] == 12 and 'confidence_threshold' in p, v" \
+  "$OFF/p_paper.json" || fail "a paper-tuned file lacks its map threshold's revision"
+"$TOOLS/mapmatch" --map "$OFF/half_rev12.h5" --query "$OFF/query.txt" --params "$OFF/p_paper.json" \
+  -q >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (a paper-tuned file)"
+grep -qF "p_paper.json's confidence threshold (its map's) was chosen under an earlier calibrated decision (revision 12); this one is revision 14" \
+  "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no revision warning for a paper-tuned file"; }
 $PY - "$OFF" <<'EOF' || fail "maptune and mapmatch disagree on the off-route walk"
 import json, sys
 d = sys.argv[1]

@@ -367,6 +367,9 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     if (decision == DecisionRule::kCalibrated) {
       provenance["stationary_fraction"] = problem.stationary_fraction;
       provenance["decision_revision"] = kCalibratedDecisionRevision;
+    } else if (final_params.confidence_threshold && final_params.decision_revision) {
+      // The map's calibrated threshold, carried into the file: the revision it was chosen under.
+      provenance["decision_revision"] = *final_params.decision_revision;
     }
     tuned = std::move(result);
   } else {
