@@ -584,14 +584,19 @@ int Run(const Args& a) {
     if (rev != file->provenance.end() && rev->is_number()) {
       revision = static_cast<int64_t>(std::floor(rev->get<double>()));
     }
-    const bool tuned_calibrated = tuned != file->provenance.end() && tuned->is_string() &&
-                                  tuned->get<std::string>() == "calibrated";
+    auto tuned_for = [&](const char* rule) {
+      return tuned != file->provenance.end() && tuned->is_string() &&
+             tuned->get<std::string>() == rule;
+    };
     if (mo.decision == DecisionRule::kCalibrated && !a.matcher.confidence_threshold &&
-        file->confidence_threshold && (tuned_calibrated || revision)) {
-      WarnOfRevision(tuned_calibrated
-                         ? a.params + " was tuned under "
-                         : a.params + "'s confidence threshold (its map's) was chosen under ",
-                     revision, "an earlier calibrated decision (before revision 12)");
+        file->confidence_threshold) {
+      if (tuned_for("calibrated")) {
+        WarnOfRevision(a.params + " was tuned under ", revision,
+                       "an earlier calibrated decision (before revision 12)");
+      } else if (tuned_for("paper")) {
+        WarnOfRevision(a.params + "'s confidence threshold (its map's) was chosen under ",
+                       revision, "an unrecorded revision of the calibrated decision");
+      }
     }
     // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).
     const auto fraction = file->provenance.find("stationary_fraction");

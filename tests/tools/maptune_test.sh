@@ -338,6 +338,14 @@ $PY -c "import json,sys; p=json.load(open(sys.argv[1])); v=p['provenance']; asse
   -q >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (a paper-tuned file)"
 grep -qF "p_paper.json's confidence threshold (its map's) was chosen under an earlier calibrated decision (revision 12); this one is revision 14" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no revision warning for a paper-tuned file"; }
+# ...and from a map that recorded none, the file records none either: flagged as unrecorded.
+"$MAPTUNE" --map "$OFF/half_norev.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" \
+  --decision paper --tolerance 0 --params-out "$OFF/p_paper0.json" -q >/dev/null 2>&1 ||
+  fail "maptune --decision paper (a map without a revision)"
+"$TOOLS/mapmatch" --map "$OFF/half_norev.h5" --query "$OFF/query.txt" \
+  --params "$OFF/p_paper0.json" -q >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (paper)"
+grep -qF "p_paper0.json's confidence threshold (its map's) was chosen under an unrecorded revision of the calibrated decision; this one is revision 14" \
+  "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for an unrecorded revision"; }
 $PY - "$OFF" <<'EOF' || fail "maptune and mapmatch disagree on the off-route walk"
 import json, sys
 d = sys.argv[1]

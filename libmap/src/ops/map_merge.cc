@@ -489,12 +489,13 @@ void FinishMerge(const std::vector<InputInfo>& in, const MergePlan& plan,
     summary->reprojected_frames = reprojected;
     for (const InputInfo& i : in) {
       summary->calibration_dropped = summary->calibration_dropped || i.derived.calibration;
-      for (const std::string& c : i.derived.ann_channels) {
-        const bool kept = std::find(plan.kept.begin(), plan.kept.end(), c) != plan.kept.end();
-        const bool listed = std::find(summary->ann_dropped.begin(), summary->ann_dropped.end(),
-                                      c) != summary->ann_dropped.end();
-        if (kept && !listed) summary->ann_dropped.push_back(c);
-      }
+    }
+    for (const std::string& c : plan.kept) {  // In the output's channel order.
+      const bool graph = std::any_of(in.begin(), in.end(), [&](const InputInfo& i) {
+        const auto& a = i.derived.ann_channels;
+        return std::find(a.begin(), a.end(), c) != a.end();
+      });
+      if (graph) summary->ann_dropped.push_back(c);
     }
   }
 }

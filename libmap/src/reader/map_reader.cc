@@ -964,7 +964,7 @@ Result<DerivedParts> ReadDerivedParts(const std::string& path) {
       MPR_ASSIGN_OR_RETURN(h5::Group ann, root.OpenGroup("ann"));
       MPR_ASSIGN_OR_RETURN(std::vector<std::string> kinds, ann.ChildNames());
       for (const std::string& kind : kinds) {
-        if (!ann.HasGroup(kind)) continue;  // An attribute-only child is no graph.
+        if (!ann.HasGroup(kind)) continue;  // A dataset is no graph.
         MPR_ASSIGN_OR_RETURN(h5::Group kind_group, ann.OpenGroup(kind));
         MPR_ASSIGN_OR_RETURN(std::vector<std::string> modalities, kind_group.ChildNames());
         for (const std::string& modality : modalities) {

@@ -102,7 +102,7 @@ struct ChannelExtent {
 /// and the channels with an ungated-search graph (/ann), which a merge does not carry over.
 struct DerivedParts {
   bool calibration = false;
-  std::vector<std::string> ann_channels;  ///< "<kind>/<modality>", in /ann's order.
+  std::vector<std::string> ann_channels;  ///< "<kind>/<modality>", in name order.
 };
 /// Errors as ReadRouteMap.
 Result<DerivedParts> ReadDerivedParts(const std::string& path);
