@@ -594,8 +594,8 @@ int Run(const Args& a) {
         WarnOfRevision(a.params + " was tuned under ", revision,
                        "an earlier calibrated decision (before revision 12)");
       } else if (tuned_for("paper")) {
-        WarnOfRevision(a.params + "'s confidence threshold (its map's) was chosen under ",
-                       revision, "an unrecorded revision of the calibrated decision");
+        WarnOfRevision(a.params + "'s confidence threshold (its map's) was chosen under ", revision,
+                       "an unrecorded revision of the calibrated decision");
       }
     }
     // ...and, for the calibrated one, the stationary test it tuned with (not a map parameter).

@@ -109,8 +109,8 @@ struct MergeSummary {
   int64_t reprojected_frames = 0;  ///< Frames re-projected because their input's zone differed.
   /// Derived parts of the inputs that the merged map does not carry (they describe the inputs'
   /// frames, not the union's): the kept channels whose ungated-search graph some input had, in
-  /// the output's channel order (mapindex builds them again), and whether some input had a null sample (mapcalibrate
-  /// draws it again; without one the matcher draws it at start-up).
+  /// the output's channel order (mapindex builds them again), and whether some input had a null
+  /// sample (mapcalibrate draws it again; without one the matcher draws it at start-up).
   std::vector<std::string> ann_dropped;
   bool calibration_dropped = false;
 };
