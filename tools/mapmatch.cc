@@ -567,33 +567,30 @@ int Run(const Args& a) {
     if (!channels_ok.ok()) return mpr::tools::Fail(channels_ok);
     ApplyMatcherParamsFile(*file, &mo);
     // maptune records the decision it tuned; its threshold means nothing under the other one.
-    const auto tuned = file->provenance.find("decision");
-    if (tuned != file->provenance.end() && tuned->is_string() &&
-        tuned->get<std::string>() != DecisionRuleName(mo.decision)) {
-      mpr::tools::Warn(a.params + " was tuned for the " + tuned->get<std::string>() +
+    const auto tuned_entry = file->provenance.find("decision");
+    const std::string tuned = tuned_entry != file->provenance.end() && tuned_entry->is_string()
+                                  ? tuned_entry->get<std::string>()
+                                  : std::string();
+    if (!tuned.empty() && tuned != DecisionRuleName(mo.decision)) {
+      mpr::tools::Warn(a.params + " was tuned for the " + tuned +
                        " decision, but this run uses the " + DecisionRuleName(mo.decision) +
-                       " one (--decision " + tuned->get<std::string>() + " applies its threshold)");
+                       " one (--decision " + tuned + " applies its threshold)");
     }
-    // ...for the calibrated one, the revision of the decision its threshold was tuned under,
-    // when that threshold is used (maptune's files since the track of step 12 record it;
-    // older ones were tuned without the track)...
-    // A file tuned for the paper decision carries the map's calibrated threshold, with the
-    // revision the map recorded for it, if any.
+    // ...for the calibrated one, when the file's calibrated threshold is used, the revision of
+    // the decision it was chosen under: maptune's files since the track of step 12 record it
+    // (older ones were tuned without the track), and a file tuned for the paper decision
+    // carries the map's calibrated threshold with the revision the map recorded for it...
     const auto rev = file->provenance.find("decision_revision");
     std::optional<int64_t> revision;
     if (rev != file->provenance.end() && rev->is_number()) {
       revision = static_cast<int64_t>(std::floor(rev->get<double>()));
     }
-    auto tuned_for = [&](const char* rule) {
-      return tuned != file->provenance.end() && tuned->is_string() &&
-             tuned->get<std::string>() == rule;
-    };
     if (mo.decision == DecisionRule::kCalibrated && !a.matcher.confidence_threshold &&
         file->confidence_threshold) {
-      if (tuned_for("calibrated")) {
+      if (tuned == "calibrated") {
         WarnOfRevision(a.params + " was tuned under ", revision,
                        "an earlier calibrated decision (before revision 12)");
-      } else if (tuned_for("paper")) {
+      } else if (tuned == "paper") {
         WarnOfRevision(a.params + "'s confidence threshold (its map's) was chosen under ", revision,
                        "an unrecorded revision of the calibrated decision");
       }

@@ -879,13 +879,11 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
     has_last_entered = calibrated;
   }
   r.query_index = queries++;
+  // Decide fills `next` only for an ungated calibrated query; any other query passes on no
+  // track (nor does one without a winner: next.frame is kNoMatch).
   Track next;
   Decide(empty_gate, gate_null, &r, &next);
-  if (!r.stationary) {
-    const bool passes =
-        calibrated && !r.gated && r.best_frame != kNoMatch && std::isfinite(r.confidence);
-    track = passes ? next : Track{};
-  }
+  if (!r.stationary) track = next;
   DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
   return r;

@@ -736,14 +736,12 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         // where it can change the value (a second cone sweep per query otherwise).
         if (value > 0 && AgainstDirection(d.best_score, scorer.ReverseBestNear(d.best_frame, gate)))
           value = 0.0;
-        // An ungated query may continue the previous query's track (the matcher's rule).
+        // An ungated query may continue the previous query's track, and only an ungated one
+        // passes a track on: `next` stays no track otherwise (the matcher's rule).
         Track next;
         if (gate == nullptr)
           value = TrackConfidence(scorer, track, d.best_frame, value, radius, &next);
-        if (!stationary) {  // Only an ungated query passes a track on (the matcher's rule).
-          const bool passes = gate == nullptr && d.best_frame != kNoMatch;
-          track = passes ? next : Track{};
-        }
+        if (!stationary) track = next;
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

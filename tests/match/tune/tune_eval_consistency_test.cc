@@ -106,6 +106,21 @@ MatcherOptions ThreeChannelOptions() {
   return mo;
 }
 
+// A matcher on `view` with `mo`, and the tuning problem of `walks` (empty) walks to record.
+struct MatcherAndProblem {
+  Matcher matcher;
+  TuningProblem problem;
+};
+MatcherAndProblem MakeMatcherAndProblem(const std::shared_ptr<const MapView>& view,
+                                        const MatcherOptions& mo, size_t walks) {
+  auto matcher = Matcher::Create(view, mo);
+  REQUIRE(matcher.ok());
+  auto problem = MakeTuningProblem(*view, mo);
+  REQUIRE(problem.ok());
+  problem->queries.resize(walks);
+  return {std::move(matcher).value(), std::move(problem).value()};
+}
+
 // The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
 // beside it (the gate holds frames; descriptors of no map place), 22-25 far away (empty gate),
 // 26-39 back on frames 26-39. Returns the matcher's results; fills the problem's walk.
@@ -427,18 +442,14 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
   const map::RouteMap elsewhere = testing::SyntheticMap(other_rng, so);
   auto view = MapView::FromRouteMap(m);
   REQUIRE(view.ok());
-  const MatcherOptions mo = ThreeChannelOptions();
-  auto matcher = Matcher::Create(*view, mo);
-  REQUIRE(matcher.ok());
-  auto problem = MakeTuningProblem(**view, mo);
-  REQUIRE(problem.ok());
-  TuningProblem& p = *problem;
-  p.queries.resize(3);
+  MatcherAndProblem mp = MakeMatcherAndProblem(*view, ThreeChannelOptions(), 3);
+  Matcher& matcher = mp.matcher;
+  TuningProblem& p = mp.problem;
   std::vector<std::vector<MatchResult>> results(3);
   for (int w = 0; w < 3; ++w) {
     QueryMatches& q = p.queries[static_cast<size_t>(w)];
     q.name = "track walk " + std::to_string(w);
-    matcher->Reset();
+    matcher.Reset();
     std::vector<std::map<std::string, Descriptor>> walk;
     std::vector<map::GnssFix> fixes;
     int64_t place = 60;
@@ -455,7 +466,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
       if (gated || far) fix = m.frames[static_cast<size_t>(place)].fix;
       if (far) fix.lon_deg += 0.05;
       fixes.push_back(fix);
-      const MatchResult r = matcher->PushDescriptors(walk.back(), fix);
+      const MatchResult r = matcher.PushDescriptors(walk.back(), fix);
       REQUIRE(r.status != MatchStatus::kError);
       REQUIRE((r.status == MatchStatus::kNoCandidates) == far);
       REQUIRE(r.gated == (gated || far));
@@ -466,7 +477,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
     }
     for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {  // The dense channels, as recorded.
       const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
-      auto flags = matcher->StationaryFlags(walk, fixes, &counted);
+      auto flags = matcher.StationaryFlags(walk, fixes, &counted);
       REQUIRE(flags.ok());
       q.stationary[mask] = *flags;
     }
@@ -496,7 +507,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
     CHECK(r.confidence <= highest);
   }
   CHECK(results[2][3].confidence > highest);
-  auto outcomes = ScoreWithCone(p, ScoreParamsOf(*matcher, {1.0, 1.0, 1.0}), 0);
+  auto outcomes = ScoreWithCone(p, ScoreParamsOf(matcher, {1.0, 1.0, 1.0}), 0);
   REQUIRE(outcomes.ok());
   size_t o = 0;
   for (int w = 0; w < 3; ++w) {
@@ -524,12 +535,9 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
   REQUIRE(view.ok());
   MatcherOptions mo = ThreeChannelOptions();
   mo.stationary_fraction = 0.0;
-  auto matcher = Matcher::Create(*view, mo);
-  REQUIRE(matcher.ok());
-  auto problem = MakeTuningProblem(**view, mo);
-  REQUIRE(problem.ok());
-  TuningProblem& p = *problem;
-  p.queries.resize(1);
+  MatcherAndProblem mp = MakeMatcherAndProblem(*view, mo, 1);
+  Matcher& matcher = mp.matcher;
+  TuningProblem& p = mp.problem;
   QueryMatches& q = p.queries[0];
   q.name = "creeping walk";
   std::vector<std::map<std::string, Descriptor>> walk;
@@ -539,7 +547,7 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
     const int64_t place = k < 4 ? 61 + k : 65 + (k - 4) / 4;
     walk.push_back(testing::DescriptorsOf(m, place));
     fixes.emplace_back();
-    const MatchResult r = matcher->PushDescriptors(walk.back(), fixes.back());
+    const MatchResult r = matcher.PushDescriptors(walk.back(), fixes.back());
     REQUIRE(r.status != MatchStatus::kError);
     REQUIRE_FALSE(r.stationary);
     RecordResult(r, &q);
@@ -548,7 +556,7 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
   }
   for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
     const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
-    auto flags = matcher->StationaryFlags(walk, fixes, &counted);
+    auto flags = matcher.StationaryFlags(walk, fixes, &counted);
     REQUIRE(flags.ok());
     q.stationary[mask] = *flags;
   }
@@ -559,7 +567,7 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
   // previous query's confidence was higher than its own (so the end changed its value), and
   // the track raised queries before it.
   const int64_t radius = p.calibration->options.rival_radius_frames;
-  const double v_max = *matcher->options().v_max;
+  const double v_max = *matcher.options().v_max;
   int ended = 0, raised = 0;
   for (size_t k = 1; k < results.size(); ++k) {
     const MatchResult& r = results[k];
@@ -575,7 +583,7 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
   }
   CHECK(raised >= 3);
   CHECK(ended >= 1);
-  auto outcomes = ScoreWithCone(p, ScoreParamsOf(*matcher, {1.0, 1.0, 1.0}), 0);
+  auto outcomes = ScoreWithCone(p, ScoreParamsOf(matcher, {1.0, 1.0, 1.0}), 0);
   REQUIRE(outcomes.ok());
   REQUIRE(outcomes->size() == results.size());
   for (size_t k = 0; k < results.size(); ++k) {

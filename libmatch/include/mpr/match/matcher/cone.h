@@ -88,14 +88,14 @@ inline constexpr double kTrackProgressSlackFrames = 1.0;
 ///     within the tolerance of the place;
 /// else `own`. `*next` becomes the track this query passes on: its winner and returned
 /// confidence, with the previous source where the previous confidence was carried and this
-/// query as its own source otherwise. The caller decides only ungated queries this way and
-/// passes a track on only from an ungated query (a GNSS gate puts every best match near the
-/// fix, so "most channels match near the place" is no visual evidence there, and a gated
-/// confidence is ranked against another null).
-/// With the previous query's confidence itself continued, "confidence > t" then holds iff the
-/// query is certified at t or continues, through an unbroken chain of such queries, the
-/// chain's source, which was: the threshold stays the one number compared (and the tuner's
-/// curves stay exact). `continued`, if given, says whether the conditions held.
+/// query as its own source otherwise (no track if `frame` is kNoMatch). The caller decides only
+/// ungated queries this way and passes a track on only from an ungated query (a GNSS gate puts
+/// every best match near the fix, so "most channels match near the place" is no visual evidence
+/// there, and a gated confidence is ranked against another null). With the previous query's
+/// confidence itself continued, "confidence > t" then holds iff the query is certified at t or
+/// continues, through an unbroken chain of such queries, the chain's source, which was: the
+/// threshold stays the one number compared (and the tuner's curves stay exact). `continued`, if
+/// given, says whether the conditions held.
 double TrackConfidence(const ConeScorer& scorer, const Track& previous, int64_t frame, double own,
                        int64_t tolerance_frames, Track* next, bool* continued = nullptr);
 
