@@ -9,6 +9,9 @@ source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fa
 TOOLS="$1"
 MAPTUNE="$TOOLS/maptune"
 MAPBUILD="$TOOLS/mapbuild"
+# The calibrated decision's revision (kCalibratedDecisionRevision, matcher.h): what maptune
+# records and mapmatch compares with.
+export REV=15
 
 
 # --help names the fixed interface and the search options.
@@ -238,7 +241,7 @@ $PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['stat
   "$OFF/p.json" || fail "params file lacks its stationary fraction"
 # ...and so is the revision of the calibrated decision it was tuned under: a file without it
 # (tuned before the track, docs/decision.md step 12) or with an older one is flagged.
-$PY -c "import json,sys; assert json.load(open(sys.argv[1]))['provenance']['decision_revision'] == 14" \
+$PY -c "import json,os,sys; assert json.load(open(sys.argv[1]))['provenance']['decision_revision'] == int(os.environ['REV'])" \
   "$OFF/p.json" || fail "params file lacks its decision revision"
 $PY - "$OFF/p.json" "$OFF/p_old.json" <<'PY'
 import json, sys
@@ -248,7 +251,7 @@ json.dump(p, open(sys.argv[2], "w"))
 PY
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
   >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (an older file)"
-grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12); this one is revision 14" \
+grep -q "p_old.json was tuned under an earlier calibrated decision (before revision 12); this one is revision $REV" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file tuned before the track"; }
 # A file tuned under revision 12 (the track without its progress rule) is flagged too.
 $PY - "$OFF/p.json" "$OFF/p_12.json" <<'PY'
@@ -259,7 +262,7 @@ json.dump(p, open(sys.argv[2], "w"))
 PY
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_12.json" -q \
   >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (a revision-12 file)"
-grep -q "p_12.json was tuned under an earlier calibrated decision (revision 12); this one is revision 14" \
+grep -q "p_12.json was tuned under an earlier calibrated decision (revision 12); this one is revision $REV" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for a file of revision 12"; }
 # Its threshold unused (given on the command line), the file's revision does not matter.
 "$TOOLS/mapmatch" --map "$OFF/half.h5" --query "$OFF/query.txt" --params "$OFF/p_old.json" -q \
@@ -306,10 +309,10 @@ cp "$OFF/half.h5" "$OFF/half_w.h5"
 # The stored threshold records the decision's revision; a map whose threshold was written
 # before it was recorded, or under revision 12, is flagged when its threshold is used.
 $PY - "$OFF/half_w.h5" "$OFF/half_norev.h5" "$OFF/half_rev12.h5" <<'EOF' || fail "revision maps"
-import shutil, sys
+import os, shutil, sys
 import h5py
 with h5py.File(sys.argv[1], "r") as f:
-    assert f["matcher"].attrs["decision_revision"] == 14, dict(f["matcher"].attrs)
+    assert f["matcher"].attrs["decision_revision"] == int(os.environ["REV"]), dict(f["matcher"].attrs)
 for dst, rev in ((sys.argv[2], None), (sys.argv[3], 12)):
     shutil.copy(sys.argv[1], dst)
     with h5py.File(dst, "r+") as f:
@@ -321,7 +324,7 @@ for case in "norev:(revision 13 or earlier: maps stored no revision then)" \
   "rev12:(revision 12)"; do
   "$TOOLS/mapmatch" --map "$OFF/half_${case%%:*}.h5" --query "$OFF/query.txt" -q >/dev/null \
     2>"$OFF/rev_map_err" || fail "mapmatch on the ${case%%:*} map"
-  grep -qF "the confidence threshold stored in $OFF/half_${case%%:*}.h5 was chosen under an earlier calibrated decision ${case#*:}; this one is revision 14" \
+  grep -qF "the confidence threshold stored in $OFF/half_${case%%:*}.h5 was chosen under an earlier calibrated decision ${case#*:}; this one is revision $REV" \
     "$OFF/rev_map_err" || { cat "$OFF/rev_map_err" >&2; fail "no warning for the ${case%%:*} map"; }
   "$TOOLS/mapmatch" --map "$OFF/half_${case%%:*}.h5" --query "$OFF/query.txt" -q \
     --confidence-threshold 0.97 >/dev/null 2>"$OFF/rev_map_err" || fail "mapmatch (threshold given)"
@@ -336,7 +339,7 @@ $PY -c "import json,sys; p=json.load(open(sys.argv[1])); v=p['provenance']; asse
   "$OFF/p_paper.json" || fail "a paper-tuned file lacks its map threshold's revision"
 "$TOOLS/mapmatch" --map "$OFF/half_rev12.h5" --query "$OFF/query.txt" --params "$OFF/p_paper.json" \
   -q >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (a paper-tuned file)"
-grep -qF "p_paper.json's confidence threshold (its map's) was chosen under an earlier calibrated decision (revision 12); this one is revision 14" \
+grep -qF "p_paper.json's confidence threshold (its map's) was chosen under an earlier calibrated decision (revision 12); this one is revision $REV" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no revision warning for a paper-tuned file"; }
 # ...and from a map that recorded none, the file records none either: flagged as unrecorded.
 "$MAPTUNE" --map "$OFF/half_norev.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" \
@@ -344,10 +347,10 @@ grep -qF "p_paper.json's confidence threshold (its map's) was chosen under an ea
   fail "maptune --decision paper (a map without a revision)"
 "$TOOLS/mapmatch" --map "$OFF/half_norev.h5" --query "$OFF/query.txt" \
   --params "$OFF/p_paper0.json" -q >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (paper)"
-grep -qF "p_paper0.json's confidence threshold (its map's) was chosen under an unrecorded revision of the calibrated decision; this one is revision 14" \
+grep -qF "p_paper0.json's confidence threshold (its map's) was chosen under an unrecorded revision of the calibrated decision; this one is revision $REV" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no warning for an unrecorded revision"; }
 $PY - "$OFF" <<'EOF' || fail "maptune and mapmatch disagree on the off-route walk"
-import json, sys
+import json, os, sys
 d = sys.argv[1]
 tune, ev, match, w, match_w, info, p = [json.load(open(f"{d}/{n}.json")) for n in
                                           ("tune", "eval", "match", "w", "match_w", "info", "p")]
@@ -369,7 +372,7 @@ walk = tune["training"][0]
 assert match["num_not_in_map"] == walk["queries"] - walk["queries_in_map"] > 50, (match, walk)
 assert w["params"]["confidence_threshold"] == p["confidence_threshold"], (w["params"], p)
 assert info["matcher"]["confidence_threshold"] == p["confidence_threshold"], info["matcher"]
-assert info["matcher"]["decision_revision"] == 14, info["matcher"]
+assert info["matcher"]["decision_revision"] == int(os.environ["REV"]), info["matcher"]
 for k in ("tp", "fp", "fn", "tn", "false_alarms"):
     assert match_w[k] == match[k], (k, match_w[k], match[k])
 EOF

@@ -4,11 +4,12 @@
 # who leaves the mapped part (half), detours through a gap (gap), joins it late (last) or turns
 # off the route while the map goes on (leave_mid: the window's last in-map votes line up with
 # map places ahead of a walker who is no longer there) or stands still off it (stand_off)
-# gets "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each (a walker who
-# keeps leaving and rejoining, alternate, is held to its measured 3 false alarms of 94, 0.032:
-# above the 2% goal, docs/decision.md), and a walker going the route the other way (back) is
-# told at most 2 wrong places (1 measured: the window is refused as going against the map's
-# direction); so does a walker
+# gets "not in map": false-alarm rate <= 2% and in-map precision >= 0.98 on each, the walker
+# who keeps leaving and rejoining (alternate: 1 false alarm of 94 measured, 3 before a walker
+# lost for two queries had to be found again from what they saw since, docs/decision.md step
+# 15) included, and a walker going the route the other way (back) is told at most 1 wrong
+# place (none measured: the window is refused as going against the map's direction); so does
+# a walker
 # with a GNSS receiver who walks back on a parallel path 8 m beside the mapped half (beside:
 # derived fixes, every off-route query has map frames in its gate and must be refused from the
 # visual evidence), and so does a map that shows every place twice (twice: the half and a
@@ -19,7 +20,7 @@
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
 # is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
-# 0.867 / 0.900 / 0.867 / 0.920 / 0.867 / 0.385 / 0.848 / 0.752 / 0.552 / 0.552 / 0.552), so
+# 0.867 / 0.900 / 0.867 / 0.920 / 0.867 / 0.333 / 0.848 / 0.752 / 0.552 / 0.552 / 0.552), so
 # a decision that buys safety by going mute shows; on the half map part of that recall comes
 # from queries that continue a placed walker's track (continues_track: the map's end, where one
 # query's window alone is not convincing), and every ungated report has a vote of the query
@@ -45,14 +46,21 @@ for r in rows:
     if r["decision"] == "calibrated":
         per_query = [json.loads(l)
                      for l in open(f"{tmp}/{r['dataset']}_{r['recipe']}_calibrated.jsonl")]
-        fa_limit = 0.035 if r["recipe"] == "alternate" else 0.02
-        if not r["false_alarm_rate"] <= fa_limit:
-            bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > {fa_limit}")
+        if not r["false_alarm_rate"] <= 0.02:
+            bad.append(f"{tag}: false_alarm_rate {r['false_alarm_rate']} > 0.02")
+        if r["recipe"] == "alternate":
+            # Not vacuous: the walker who keeps leaving is lost (two unsupported queries in a
+            # row) and judged on what they saw since, and is found again that way.
+            if not any(x["lost"] for x in per_query):
+                bad.append(f"{tag}: the walker was never lost")
+            if not any(x["since_lost"] and x["outcome"] == "correct" for x in per_query):
+                bad.append(f"{tag}: no right report while judged since a loss")
         if r["recipe"] == "back":
             # The route walked the other way: refused as a walk against the map's direction,
-            # so what counts is the wrong places told (measured 1; 7 before that test).
+            # so what counts is the wrong places told (measured 0; 7 before that test, 1 before
+            # the lost walker's rule).
             wrong = r["fp"] - r["false_alarms"]
-            if wrong > 2:
+            if wrong > 1:
                 bad.append(f"{tag}: {wrong} wrong places told to a walker going the other way")
             # Not vacuous: the walk really goes against the map (most in-map windows say so).
             inmap = [x for x in per_query if x["gt_in_map"]]
@@ -64,7 +72,7 @@ for r in rows:
         if r["inmap_precision"] is None or r["inmap_precision"] < 0.98:
             bad.append(f"{tag}: inmap_precision {r['inmap_precision']} < 0.98")
         floor = {"half": 0.85, "gap": 0.87, "last": 0.83, "leave_mid": 0.89, "stand_off": 0.83,
-                 "alternate": 0.34, "beside": 0.80,
+                 "alternate": 0.30, "beside": 0.80,
                  "twice": 0.72, "twice_gated": 0.49, "twice_beside": 0.49,
                  "loop": 0.53}[r["recipe"]]
         if r["inmap_recall"] < floor:

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
-#include <cstdlib>
 #include <functional>
 #include <string>
 #include <utility>
@@ -315,10 +314,10 @@ double ConeScorer::ConsensusScore(int64_t frame) const {
   return num / weight_sum_;
 }
 
-bool ConeScorer::CurrentSupport(
+double ConeScorer::SupportWeight(
     int64_t frame, int64_t tolerance_frames,
     const std::function<bool(int64_t vote, int64_t lo, int64_t hi)>& shows_place) const {
-  if (count_ == 0 || frame < 0 || frame >= options_.num_frames) return false;
+  if (count_ == 0 || frame < 0 || frame >= options_.num_frames) return 0.0;
   const int64_t slot = (count_ - 1) % options_.n_q;
   const int32_t seg = SegmentOf(frame);
   const auto& st = options_.segment_starts;
@@ -327,16 +326,23 @@ bool ConeScorer::CurrentSupport(
                               : options_.num_frames;
   const int64_t lo = std::max(frame - tolerance_frames, st[static_cast<size_t>(seg)]);
   const int64_t hi = std::min(frame + tolerance_frames, seg_end - 1);
+  double best = 0.0;
   for (size_t c = 0; c < history_.size(); ++c) {
     const int64_t b = history_[c][slot];
-    if (!(options_.weights[c] > 0) || b == kNoMatch ||
-        !(confidence_[c][slot] >= kMinSupportVoteWeight)) {
-      continue;
+    const double q = confidence_[c][slot];
+    if (!(options_.weights[c] > 0) || b == kNoMatch || !(q > best)) continue;
+    if ((SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) ||
+        (shows_place && shows_place(b, lo, hi))) {
+      best = q;
     }
-    if (SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) return true;
-    if (shows_place && shows_place(b, lo, hi)) return true;
   }
-  return false;
+  return best;
+}
+
+bool ConeScorer::CurrentSupport(
+    int64_t frame, int64_t tolerance_frames,
+    const std::function<bool(int64_t vote, int64_t lo, int64_t hi)>& shows_place) const {
+  return SupportWeight(frame, tolerance_frames, shows_place) >= kMinSupportVoteWeight;
 }
 
 bool ConeScorer::MajorityNear(int64_t frame, int64_t tolerance_frames) const {
@@ -400,6 +406,30 @@ std::vector<ScoreRun> ConeScorer::RestrictRuns(const std::vector<ScoreRun>& runs
 
 ConeDecision ConeScorer::Decide(int top_k, int64_t margin_radius_frames) const {
   return DecideFromRuns(ScoreRuns(), top_k, margin_radius_frames);
+}
+
+void SinceLost::Reset() {
+  lost_ = false;
+  unsupported_ = 0;
+  queries_ = 0;
+}
+
+Status SinceLost::Push(const std::vector<int64_t>& best, const std::vector<double>* vote_weight) {
+  if (!lost_) return Status::Ok();
+  MPR_RETURN_IF_ERROR(since_->Push(best, vote_weight));
+  if (++queries_ >= since_->options().n_q) lost_ = false;
+  return Status::Ok();
+}
+
+bool SinceLost::Record(const ConeScorer& window, bool supported) {
+  unsupported_ = supported ? 0 : unsupported_ + 1;
+  if (unsupported_ < kLostAfterUnsupported) return false;
+  if (!since_) since_ = window;  // Its options; the history is reset below.
+  since_->Reset();
+  lost_ = true;
+  unsupported_ = 0;
+  queries_ = 0;
+  return true;
 }
 
 }  // namespace mpr::match

@@ -305,8 +305,11 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   j["stationary"] = r.stationary;
   const bool tested = WindowTestsMade(r);
   j["current_support"] = tested ? nlohmann::json(r.current_support) : nlohmann::json(nullptr);
+  j["support_weight"] = tested ? nlohmann::json(r.support_weight) : nlohmann::json(nullptr);
   j["against_direction"] = tested ? nlohmann::json(r.against_direction) : nlohmann::json(nullptr);
   j["continues_track"] = tested ? nlohmann::json(r.continues_track) : nlohmann::json(nullptr);
+  j["lost"] = tested ? nlohmann::json(r.lost) : nlohmann::json(nullptr);
+  j["since_lost"] = tested ? nlohmann::json(r.since_lost) : nlohmann::json(nullptr);
   // An error row was decided by no rule and took no search path.
   const bool error = r.status == MatchStatus::kError;
   j["decision"] = error ? nlohmann::json(nullptr) : nlohmann::json(DecisionRuleName(r.decision));
@@ -342,7 +345,7 @@ std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,segment_name,"
          "score,runner_up_score,margin,consensus,confidence,window_confidence,null_gate_frames,"
          "current_support,"
-         "against_direction,continues_track,stationary,decision,has_fix,"
+         "against_direction,continues_track,lost,since_lost,stationary,decision,has_fix,"
          "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
          "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
          "channel_vote_weights,error";
@@ -368,9 +371,10 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << CsvNum(r.window_confidence) << ',' << r.null_gate_frames << ','
      << Flag01(WindowTestsMade(r), r.current_support) << ','
      << Flag01(WindowTestsMade(r), r.against_direction) << ','
-     << Flag01(WindowTestsMade(r), r.continues_track) << ',' << (r.stationary ? 1 : 0) << ','
-     << (error ? "" : DecisionRuleName(r.decision)) << ',' << (r.has_fix ? 1 : 0) << ','
-     << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
+     << Flag01(WindowTestsMade(r), r.continues_track) << ',' << Flag01(WindowTestsMade(r), r.lost)
+     << ',' << (WindowTestsMade(r) ? std::to_string(r.since_lost) : std::string()) << ','
+     << (r.stationary ? 1 : 0) << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
+     << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
      << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ',' << CsvNum(r.northing_m) << ','
      << r.utm_zone << ',' << Num(r.extraction_us) << ',' << Num(r.matching_us) << ',' << top << ','
@@ -414,6 +418,9 @@ struct Matcher::Impl {
   // it is by a stationary query (no new evidence either way, gated or not) and by a query that
   // fails (it changes no state, the window included).
   Track track = {};
+  // Calibrated decision: the window of the queries since the walker was last lost
+  // (SinceLost; fed the window's votes, told each decision).
+  SinceLost since_lost;
   int64_t queries = 0;  // Matched queries since Reset (MatchResult::query_index).
 
   // The steps of one query (file comment of matcher.h).
@@ -796,15 +803,17 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r, Track
     r->consensus = scorer.ConsensusScore(d.best_frame);
     r->confidence = ScoreConfidence(null_scores.For(gate_null, w), r->consensus);
     const int64_t radius = calibration->options.rival_radius_frames;
-    r->current_support = scorer.CurrentSupport(d.best_frame, radius);
-    if (!r->current_support && d.best_frame != kNoMatch && calibration->places_shown_twice) {
+    if (d.best_frame != kNoMatch && calibration->places_shown_twice) {
       // The query may see j*'s place in another survey of it (or another pass of the walk).
       const double same_place = calibration->options.same_place_radius_m;
-      r->current_support =
-          scorer.CurrentSupport(d.best_frame, radius, [&](int64_t b, int64_t lo, int64_t hi) {
+      r->support_weight =
+          scorer.SupportWeight(d.best_frame, radius, [&](int64_t b, int64_t lo, int64_t hi) {
             return AnyIn(SamePlaceFrames(*view, view->SegmentOf(b), b, b, same_place), lo, hi);
           });
+    } else {
+      r->support_weight = scorer.SupportWeight(d.best_frame, radius);
     }
+    r->current_support = r->support_weight >= kMinSupportVoteWeight;
     // A window that lines up better against the map's direction than along it: the walker may
     // be going the route's way back, where the forward cone's winner lies behind them.
     r->against_direction = AgainstDirection(
@@ -812,6 +821,14 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r, Track
     // No new evidence (a stationary query), none for j* from the query itself, or a walk the
     // forward cone does not describe: no report.
     if (!r->current_support || r->stationary || r->against_direction) r->confidence = 0.0;
+    // A walker lost a few queries ago is found again only from what they saw since.
+    r->since_lost = since_lost.queries();
+    if (r->since_lost > 0 && r->confidence > 0) {
+      const ConeScorer& since = since_lost.window();
+      r->confidence =
+          std::min(r->confidence, ScoreConfidence(null_scores.For(gate_null, since.window_length()),
+                                                  since.ConsensusScore(d.best_frame)));
+    }
     r->window_confidence = r->confidence;
     // An ungated query that goes on from the previous query's place, with most of its own
     // channels matching there, keeps that query's confidence (a gate puts every match near
@@ -877,6 +894,9 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
     }
     if (calibrated) Enter(q, fix, &last_entered, &last_entered_fix);
     has_last_entered = calibrated;
+    if (calibrated) {
+      if (Status s = since_lost.Push(best, &vote_weight); !s.ok()) return ErrorResult(s, id);
+    }
   }
   r.query_index = queries++;
   // Decide fills `next` only for an ungated calibrated query; any other query passes on no
@@ -884,6 +904,11 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   Track next;
   Decide(empty_gate, gate_null, &r, &next);
   if (!r.stationary) track = next;
+  // A query that entered the window with a winner tells whether the walker is lost.
+  if (calibrated && !r.stationary && !empty_gate && r.best_frame != kNoMatch) {
+    r.lost = since_lost.Record(scorer, r.current_support);
+    if (r.lost) track = Track{};
+  }
   DescribeBestFrame(&r);
   r.matching_us = MicrosSince(t0);
   return r;
@@ -996,6 +1021,7 @@ void Matcher::Reset() {
   impl_->last_entered_fix = map::GnssFix{};
   impl_->queries = 0;
   impl_->track = Track{};
+  impl_->since_lost.Reset();
 }
 const MatcherOptions& Matcher::options() const { return impl_->options; }
 const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }

@@ -681,12 +681,15 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
     scorer.Reset();
     // The track a query may continue (the matcher's track state).
     Track track;
+    // The window of the queries since the walker was last lost (the matcher's SinceLost).
+    SinceLost since_lost;
     const std::vector<uint8_t>* stationary_flags = calibrated ? q.StationaryFor(positive) : nullptr;
     for (size_t i = 0; i < q.best.size(); ++i) {
       // A stationary query's picture is already in the window (the matcher's rule).
       const bool stationary = stationary_flags != nullptr && (*stationary_flags)[i] != 0;
       if (!stationary) {
         MPR_RETURN_IF_ERROR(scorer.Push(q.best[i], calibrated ? &q.vote_weight[i] : nullptr));
+        if (calibrated) MPR_RETURN_IF_ERROR(since_lost.Push(q.best[i], &q.vote_weight[i]));
       }
       if (q.EmptyGate(i)) {  // The matcher's "no candidates": nothing can be reported.
         if (!stationary) track = Track{};
@@ -709,39 +712,54 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                 scorer.ConsensusScore(d.best_frame));
         // The query itself must see the place and bring new evidence (Matcher::Impl::Decide).
         const int64_t radius = problem.calibration->options.rival_radius_frames;
-        bool supported = !stationary && scorer.CurrentSupport(d.best_frame, radius);
-        if (!stationary && !supported && d.best_frame != kNoMatch &&
-            problem.calibration->places_shown_twice) {
+        double support = 0.0;
+        int64_t missing = kNoMatch;
+        if (stationary) {
+          // No new evidence: nothing to support.
+        } else if (d.best_frame != kNoMatch && problem.calibration->places_shown_twice) {
           // The query may see j*'s place in another survey (the matcher's test).
           const SamePlaceTable* table = problem.same_place.get();
-          int64_t missing = kNoMatch;
-          supported =
-              scorer.CurrentSupport(d.best_frame, radius, [&](int64_t b, int64_t lo, int64_t hi) {
+          support =
+              scorer.SupportWeight(d.best_frame, radius, [&](int64_t b, int64_t lo, int64_t hi) {
                 if (table == nullptr || !table->Covers(b)) {
                   missing = b;
                   return false;
                 }
                 return table->ShowsPlaceIn(b, lo, hi);
               });
-          if (missing != kNoMatch) {
-            return Status::InvalidArgument(
-                "tuning: walk '" + q.name + "' query " + std::to_string(i) + " votes for frame " +
-                std::to_string(missing) +
-                ", whose same-place frames the problem lacks (the map shows places twice: "
-                "AttachSamePlace after recording or loading the walks)");
-          }
+        } else {
+          support = scorer.SupportWeight(d.best_frame, radius);
         }
-        if (stationary || !supported) value = 0.0;
+        if (missing != kNoMatch) {
+          return Status::InvalidArgument(
+              "tuning: walk '" + q.name + "' query " + std::to_string(i) + " votes for frame " +
+              std::to_string(missing) +
+              ", whose same-place frames the problem lacks (the map shows places twice: "
+              "AttachSamePlace after recording or loading the walks)");
+        }
+        if (!(support >= kMinSupportVoteWeight)) value = 0.0;
         // A walk against the map's direction (the matcher's test, Matcher::Impl::Decide); only
         // where it can change the value (a second cone sweep per query otherwise).
         if (value > 0 && AgainstDirection(d.best_score, scorer.ReverseBestNear(d.best_frame, gate)))
           value = 0.0;
+        // A walker lost a few queries ago, from what they saw since (the matcher's rule).
+        if (since_lost.queries() > 0 && value > 0) {
+          const ConeScorer& since = since_lost.window();
+          value = std::min(value, ScoreConfidence(null_scores.For(g, since.window_length()),
+                                                  since.ConsensusScore(d.best_frame)));
+        }
         // An ungated query may continue the previous query's track, and only an ungated one
         // passes a track on: `next` stays no track otherwise (the matcher's rule).
         Track next;
-        if (gate == nullptr)
+        if (gate == nullptr) {
           value = TrackConfidence(scorer, track, d.best_frame, value, radius, &next);
+        }
         if (!stationary) track = next;
+        // A query that entered the window with a winner tells whether the walker is lost.
+        if (!stationary && d.best_frame != kNoMatch &&
+            since_lost.Record(scorer, support >= kMinSupportVoteWeight)) {
+          track = Track{};
+        }
       }
       out.push_back(
           MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));

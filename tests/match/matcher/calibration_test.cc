@@ -574,6 +574,37 @@ OnAndOff OnAndOffMaps(uint64_t seed, double spacing_m) {
   return o;
 }
 
+// The cap on query k's confidence after the walker was lost (SinceLost, cone.h): the rank of
+// the consensus score at its winner of the votes of the queries since the loss alone, among the
+// ungated null windows of their number, recomputed from the results' own fields (channel frames
+// and vote weights; no query of these walks is stationary); 1 when k is not so judged.
+double SinceLostCap(const Matcher& matcher, const std::vector<MatchResult>& results, size_t k) {
+  const MatchResult& r = results[k];
+  if (r.since_lost <= 0) return 1.0;
+  REQUIRE(static_cast<int64_t>(k) + 1 >= r.since_lost);
+  ConeOptions cone;
+  cone.n_q = *matcher.options().n_q;
+  cone.v_min = *matcher.options().v_min;
+  cone.v_max = *matcher.options().v_max;
+  for (const std::string& c : matcher.channels())
+    cone.weights.push_back(matcher.options().weights.at(c));
+  cone.segment_starts = matcher.view().segment_starts();
+  cone.num_frames = matcher.view().num_frames();
+  auto since = ConeScorer::Create(cone);
+  REQUIRE(since.ok());
+  for (size_t i = k + 1 - static_cast<size_t>(r.since_lost); i <= k; ++i) {
+    std::vector<int64_t> best;
+    std::vector<double> weight;
+    for (const ChannelMatch& c : results[i].channels) {
+      best.push_back(c.frame);
+      weight.push_back(c.frame == kNoMatch ? 0.0 : c.vote_weight);
+    }
+    REQUIRE(since->Push(best, &weight).ok());
+  }
+  return ScoreConfidence(matcher.ungated_null_scores(r.since_lost),
+                         since->ConsensusScore(r.best_frame));
+}
+
 }  // namespace
 
 TEST_CASE("a walker who leaves the route mid-segment is not placed where the window points",
@@ -597,27 +628,47 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
   }
   CHECK(reported_on >= 15);
   const double threshold = *matcher->options().confidence_threshold;
-  int window_alone = 0, reported = 0, refused_by_current_support = 0;
+  int window_alone = 0, reported = 0, refused_by_current_support = 0, refused_since_lost = 0;
+  int64_t unsupported_run = 0, lost_at = -1;
+  std::vector<MatchResult> off;
   for (int64_t k = 0; k < 10; ++k) {
-    const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(elsewhere, k));
+    off.push_back(matcher->PushDescriptors(testing::DescriptorsOf(elsewhere, k)));
+    const MatchResult& r = off.back();
     INFO("off-route query " << k << ": frame " << r.best_frame << " consensus " << r.consensus);
     CHECK(MatchResultToJson(r).at("current_support") == r.current_support);
     const bool beats_null =
         ScoreConfidence(matcher->ungated_null_scores(10), r.consensus) > threshold;
     window_alone += beats_null;
     reported += r.matched();
+    // Two unsupported queries in a row make the walker lost (kLostAfterUnsupported); the next
+    // n_q - 1 queries are judged on the queries since as well.
+    // (since_lost counts from the loss before this query: a query that is itself lost was
+    // judged as the one before it left it.)
+    CHECK(r.since_lost == (lost_at >= 0 && k - lost_at < 10 ? k - lost_at : 0));
+    unsupported_run = r.current_support ? 0 : unsupported_run + 1;
+    CHECK(r.lost == (unsupported_run == kLostAfterUnsupported));
+    if (r.lost) {
+      unsupported_run = 0;
+      lost_at = k;  // The latest loss.
+    }
     if (!r.current_support) {
       CHECK_FALSE(r.matched());
       CHECK(r.confidence == 0.0);
       refused_by_current_support += beats_null;
     } else {
-      CHECK(r.matched() == beats_null);
+      const double cap = SinceLostCap(*matcher, off, static_cast<size_t>(k));
+      CHECK(r.matched() == (beats_null && cap > threshold));
+      refused_since_lost += beats_null && !(cap > threshold);
     }
   }
   // The first queries off the route: the window alone would have placed them.
   CHECK(window_alone >= 4);
   CHECK(refused_by_current_support >= 3);
-  CHECK(reported <= window_alone - 3);
+  CHECK(lost_at >= 0);
+  // The chance matches that fall near the line's end after the loss are refused too: what
+  // the walker saw since does not place them there.
+  CHECK(refused_since_lost >= 1);
+  CHECK(reported == window_alone - refused_by_current_support - refused_since_lost);
 }
 
 // Map frame j's descriptors seen badly, half like another map frame's: gist blended with
@@ -682,7 +733,8 @@ TEST_CASE("a placed walker stays placed while most of the channels keep matching
     const MatchResult& r = results[k];
     const int64_t w = std::min<int64_t>(static_cast<int64_t>(k) + 1, 10);
     own.push_back(r.current_support && !r.against_direction
-                      ? ScoreConfidence(probe->ungated_null_scores(w), r.consensus)
+                      ? std::min(ScoreConfidence(probe->ungated_null_scores(w), r.consensus),
+                                 SinceLostCap(*probe, results, k))
                       : 0.0);
   }
   const double full_max = *std::max_element(own.begin() + 10, own.end());
@@ -701,8 +753,9 @@ TEST_CASE("a placed walker stays placed while most of the channels keep matching
     for (const ChannelMatch& c : r.channels)
       near += c.frame != kNoMatch && std::abs(c.frame - r.best_frame) <= 5;
     const int64_t previous = k == 0 ? kNoMatch : results[k - 1].best_frame;
-    const bool continues = own[k] > 0 && previous != kNoMatch && r.best_frame != kNoMatch &&
-                           r.best_frame >= previous &&
+    // A walker lost at the previous query has no track (SinceLost).
+    const bool continues = own[k] > 0 && previous != kNoMatch && !results[k - 1].lost &&
+                           r.best_frame != kNoMatch && r.best_frame >= previous &&
                            static_cast<double>(r.best_frame - previous) <= v_max && near >= 2;
     CHECK(r.window_confidence == own[k]);
     CHECK(r.continues_track == continues);

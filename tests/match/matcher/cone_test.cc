@@ -592,7 +592,13 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   CHECK(asked == std::vector<std::tuple<int64_t, int64_t, int64_t>>{{48, 50, 57}});
   CHECK_FALSE(t->CurrentSupport(60, 5, shows(70, 80)));
   CHECK_FALSE(t->CurrentSupport(60, 5, {}));
-  // Only votes of at least kMinSupportVoteWeight in channels of positive weight are asked about.
+  // SupportWeight: the heaviest such vote (CurrentSupport compares it with the least weight).
+  CHECK(s->SupportWeight(30, 0) == kMinSupportVoteWeight);
+  CHECK(s->SupportWeight(40, 5) == 0.0);  // Channel 1's vote weighs 0.
+  CHECK(s->SupportWeight(14, 5) == 0.0);  // Channel 2 has fusion weight 0.
+  CHECK(t->SupportWeight(45, 5) == 1.0);
+  CHECK(t->SupportWeight(60, 5, shows(58, 58)) == 1.0);
+  // Only votes of positive weight in channels of positive weight are asked about.
   asked.clear();
   CHECK_FALSE(s->CurrentSupport(80, 5, [&](int64_t b, int64_t lo, int64_t hi) {
     asked.emplace_back(b, lo, hi);
@@ -603,6 +609,59 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   // Reset starts a new walk.
   t->Reset();
   CHECK_FALSE(t->CurrentSupport(48, 5));
+}
+
+TEST_CASE("a walker is lost after two unsupported queries, until the window renews", "[cone]") {
+  auto window = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0}, {0}, 100});
+  REQUIRE(window.ok());
+  SinceLost lost;
+  const std::vector<double> full = {1.0, 1.0};
+  // Each step: the query enters the window (Push of both), then its decision is recorded.
+  auto step = [&](int64_t frame, bool supported) {
+    const std::vector<int64_t> best = {frame, frame};
+    REQUIRE(window->Push(best, &full).ok());
+    REQUIRE(lost.Push(best, &full).ok());
+    return lost.Record(*window, supported);
+  };
+  CHECK(lost.queries() == 0);
+  CHECK_FALSE(step(10, true));
+  CHECK_FALSE(step(11, false));  // One unsupported query is not lost...
+  CHECK_FALSE(step(12, true));   // ...and a supported one ends the run.
+  CHECK_FALSE(step(13, false));
+  CHECK(lost.queries() == 0);
+  CHECK(step(70, false));      // The second in a row: lost...
+  CHECK(lost.queries() == 0);  // ...judged, as it was, on the window alone.
+  CHECK_FALSE(step(71, true));
+  REQUIRE(lost.queries() == 1);  // The queries since the loss, and only they.
+  CHECK(lost.window().window_length() == 1);
+  CHECK(lost.window().ConsensusScore(71) == 1.0);
+  CHECK(window->ConsensusScore(71) < 1.0);
+  CHECK_FALSE(step(72, true));
+  CHECK_FALSE(step(73, true));
+  CHECK(lost.queries() == 3);
+  CHECK(lost.window().window_length() == 3);
+  CHECK_FALSE(step(74, true));  // The 4th (n_q) since: the window holds only them.
+  CHECK(lost.queries() == 0);
+  // Lost again while lost: the count starts over at the new loss.
+  CHECK_FALSE(step(20, false));
+  CHECK(step(21, false));
+  CHECK_FALSE(step(22, false));
+  CHECK(lost.queries() == 1);
+  CHECK(step(23, false));
+  CHECK(lost.queries() == 0);
+  CHECK_FALSE(step(24, true));
+  CHECK(lost.queries() == 1);
+  CHECK(lost.window().window_length() == 1);
+  // Reset: a new walk, not lost, no run.
+  lost.Reset();
+  CHECK(lost.queries() == 0);
+  CHECK_FALSE(step(30, false));
+  CHECK(step(31, false));
+  // A bad push leaves it unchanged (the window's own error).
+  CHECK_FALSE(lost.Push({200, 1}, &full).ok());
+  CHECK(lost.queries() == 0);
+  REQUIRE(lost.Push({32, 32}, &full).ok());
+  CHECK(lost.queries() == 1);
 }
 
 TEST_CASE("majority near: most channels of positive weight match near the frame", "[cone]") {

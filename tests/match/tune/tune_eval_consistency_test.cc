@@ -592,6 +592,87 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
   }
 }
 
+TEST_CASE("the tuner judges a lost walker on what they saw since, as the matcher does",
+          "[tuning][evaluation][consistency][calibrated]") {
+  // Walks of a 200-frame map of three channels without fixes: frames 60..79 exactly, then
+  // `away` places the map does not hold, then the route again from frame 80 + away (the walker
+  // rejoins it further on). Two unsupported queries in a row make the walker lost
+  // (SinceLost): their track ends and the next n_q - 1 queries are capped by the rank of what
+  // they saw since. The tuner's values equal the matcher's confidences, query for query.
+  std::mt19937_64 rng(17), other_rng(18);
+  testing::SyntheticMapOptions so = testing::SmallMapOptions({200});
+  const map::RouteMap m = testing::SyntheticMap(rng, so);
+  so.segment_sizes = {40};
+  const map::RouteMap elsewhere = testing::SyntheticMap(other_rng, so);
+  auto view = MapView::FromRouteMap(m);
+  REQUIRE(view.ok());
+  const std::vector<int> aways = {2, 4, 8};
+  MatcherAndProblem mp = MakeMatcherAndProblem(*view, ThreeChannelOptions(), aways.size());
+  Matcher& matcher = mp.matcher;
+  TuningProblem& p = mp.problem;
+  const int64_t n_q = *matcher.options().n_q;
+  std::vector<std::vector<MatchResult>> results(aways.size());
+  int lost = 0, capped = 0, reported_since = 0;
+  for (size_t w = 0; w < aways.size(); ++w) {
+    QueryMatches& q = p.queries[w];
+    q.name = "walk away " + std::to_string(aways[w]);
+    matcher.Reset();
+    std::vector<std::map<std::string, Descriptor>> walk;
+    std::vector<map::GnssFix> fixes;
+    for (int k = 0; k < 50; ++k) {
+      const bool off = k >= 20 && k < 20 + aways[w];
+      const int64_t place = 60 + k;
+      walk.push_back(off ? testing::DescriptorsOf(elsewhere, k) : testing::DescriptorsOf(m, place));
+      fixes.emplace_back();
+      const MatchResult r = matcher.PushDescriptors(walk.back(), fixes.back());
+      REQUIRE(r.status != MatchStatus::kError);
+      REQUIRE_FALSE(r.stationary);
+      RecordResult(r, &q);
+      q.ground_truth.true_db.push_back(off ? std::vector<int64_t>{} : std::vector<int64_t>{place});
+      results[w].push_back(r);
+      INFO("walk " << w << " query " << k);
+      CHECK(r.since_lost < n_q);
+      if (r.lost) CHECK_FALSE(r.current_support);
+      lost += r.lost;
+      // The window's own rank, before the cap: capped where what the walker saw since the
+      // loss ranks lower.
+      const int64_t length = std::min<int64_t>(k + 1, n_q);
+      const double window_rank =
+          r.current_support && !r.against_direction
+              ? ScoreConfidence(matcher.ungated_null_scores(length), r.consensus)
+              : 0.0;
+      if (r.since_lost == 0) CHECK(r.window_confidence == window_rank);
+      if (r.since_lost > 0) {
+        CHECK(r.window_confidence <= window_rank);
+        capped += r.window_confidence < window_rank;
+        reported_since += r.matched();
+      }
+    }
+    for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {  // The dense channels, as recorded.
+      const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
+      auto flags = matcher.StationaryFlags(walk, fixes, &counted);
+      REQUIRE(flags.ok());
+      q.stationary[mask] = *flags;
+    }
+  }
+  REQUIRE(p.Validate().ok());
+  CHECK(lost >= 2);            // Not vacuous: walkers were lost...
+  CHECK(capped >= 1);          // ...the cap lowered a confidence...
+  CHECK(reported_since >= 1);  // ...and the walker was found again before the window renewed.
+  auto outcomes = ScoreWithCone(p, ScoreParamsOf(matcher, {1.0, 1.0, 1.0}), 0);
+  REQUIRE(outcomes.ok());
+  size_t o = 0;
+  for (size_t w = 0; w < aways.size(); ++w) {
+    for (const MatchResult& r : results[w]) {
+      INFO("walk " << w << " query " << r.query_index << " since lost " << r.since_lost);
+      REQUIRE(o < outcomes->size());
+      CHECK((*outcomes)[o].score == r.confidence);
+      ++o;
+    }
+  }
+  CHECK(o == outcomes->size());
+}
+
 TEST_CASE("the tuner finds current support in another survey of the place as the matcher does",
           "[tuning][consistency][calibrated]") {
   // Two surveys of the route at the same places (3 m apart) whose descriptors are unrelated

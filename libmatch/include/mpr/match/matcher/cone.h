@@ -19,6 +19,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "mpr/map/core/status.h"
@@ -231,6 +232,14 @@ class ConeScorer {
       int64_t frame, int64_t tolerance_frames,
       const std::function<bool(int64_t vote, int64_t lo, int64_t hi)>& shows_place = {}) const;
 
+  /// The greatest vote weight among the latest query's votes that CurrentSupport would count
+  /// for `frame` at any least weight (channels of positive weight, votes of positive weight in
+  /// frame's segment within `tolerance_frames`, or showing one of those places); 0 when there
+  /// is none. CurrentSupport is SupportWeight(...) >= kMinSupportVoteWeight.
+  double SupportWeight(
+      int64_t frame, int64_t tolerance_frames,
+      const std::function<bool(int64_t vote, int64_t lo, int64_t hi)>& shows_place = {}) const;
+
   /// Whether the latest query's own best matches place it at `frame`: true iff a strict
   /// majority (floor(m/2) + 1) of the m channels of positive weight have the latest query's
   /// best match in frame's segment within `tolerance_frames` of it, whatever their vote
@@ -252,6 +261,52 @@ class ConeScorer {
   // history_[c][slot]: best match of query q in slot q % n_q.
   std::vector<std::vector<int64_t>> history_;
   std::vector<std::vector<double>> confidence_;  // Vote weight of each history_ entry.
+};
+
+/// Queries in a row that enter the window with a winner none of their own votes supports
+/// (ConeScorer::CurrentSupport false) after which the walker counts as lost (SinceLost). One
+/// such query is common on the route (a frame where no channel matches well); two in a row
+/// are where a walker who left it is, while the window's older votes still line up ahead.
+inline constexpr int64_t kLostAfterUnsupported = 2;
+
+/// The calibrated decision's view of a walker who was lost: after kLostAfterUnsupported
+/// unsupported queries in a row, the window's votes from before say where the walker was, not
+/// where they are, and a window of n_q that is part on the map, part off it is a transition
+/// the map's null (windows wholly off it) does not price. So until the window holds only
+/// queries that came after the loss (n_q of them), a second window of those queries alone is
+/// kept, and a query's confidence is at most the rank of that window's consensus score at the
+/// query's winner (ConeScorer::ConsensusScore) among the null windows of its length: the
+/// walker must be found again from what they saw since. Fed the same votes as the window, in
+/// order: Push after the window's Push of each query that enters it, Record after the query's
+/// decision. Not thread-safe; copyable (a value-type member of a matcher or a scoring loop).
+class SinceLost {
+ public:
+  /// Starts a new walk: not lost, no unsupported query counted.
+  void Reset();
+
+  /// A query entered the window with these votes (the arguments of the window's Push, which
+  /// succeeded): counted into the window since the loss, if the walker is lost; the n_q-th
+  /// such query ends the loss (the window then holds no older vote).
+  Status Push(const std::vector<int64_t>& best, const std::vector<double>* vote_weight);
+
+  /// A query that entered the window with a winner was decided, its winner `supported` by its
+  /// own votes or not (ConeScorer::CurrentSupport): the kLostAfterUnsupported-th unsupported
+  /// one in a row makes the walker lost (returns true: the caller ends the walker's track,
+  /// TrackConfidence, as the query belongs to no placed walk). `window` is the matcher's
+  /// window (its options give the second window's).
+  bool Record(const ConeScorer& window, bool supported);
+
+  /// Queries since the loss that entered the window while it still holds older ones, 1 ..
+  /// n_q - 1; 0 when the walker is not lost (or was lost at the latest query).
+  int64_t queries() const { return lost_ ? queries_ : 0; }
+  /// The window of the queries since the loss; only when queries() > 0.
+  const ConeScorer& window() const { return *since_; }
+
+ private:
+  bool lost_ = false;
+  int64_t unsupported_ = 0;  // Unsupported queries in a row.
+  int64_t queries_ = 0;      // Queries since the loss.
+  std::optional<ConeScorer> since_;
 };
 
 }  // namespace mpr::match

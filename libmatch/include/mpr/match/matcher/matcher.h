@@ -36,8 +36,10 @@
 //       ConeScorer::ReverseScoreRuns, AgainstDirection); an ungated query that goes on
 //       from the previous query's place with most of its channels matching there, and whose
 //       chain keeps up with the cone's slowest walk, keeps that query's confidence where it
-//       is higher (continues_track, TrackConfidence); reported
-//       iff confidence > confidence_threshold.
+//       is higher (continues_track, TrackConfidence); after two unsupported queries in a
+//       row the walker is lost (lost: the track ends) and the next n_q - 1 queries' confidence
+//       is at most the rank of the queries since the loss alone (since_lost, SinceLost);
+//       reported iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
 //
@@ -76,12 +78,13 @@ const char* DecisionRuleName(DecisionRule rule);
 Result<DecisionRule> ParseDecisionRule(const std::string& name);
 
 /// The revision of the calibrated decision: the number of its last step in docs/decision.md
-/// (14: the query's supporting vote must weigh at least kMinSupportVoteWeight; 13: a placed
-/// walker's track keeps up with the cone's slowest walk; 12: the track, continues_track). A
+/// (15: a walker lost for two queries is found again only from what they saw since,
+/// SinceLost; 14: the query's supporting vote must weigh at least kMinSupportVoteWeight; 13: a
+/// placed walker's track keeps up with the cone's slowest walk; 12: the track, continues_track). A
 /// threshold tuned under another revision reports other queries under this one (the track
 /// reports more at the same value), so maptune records the revision it tuned under and
 /// mapmatch says when a parameter file's is another.
-inline constexpr int kCalibratedDecisionRevision = 14;
+inline constexpr int kCalibratedDecisionRevision = 15;
 
 /// How ungated queries search the dense channels (gated queries are always exact).
 enum class SearchMode {
@@ -271,6 +274,10 @@ struct MatchResult {
   /// older matches line up with it. False under the paper's rule and for an empty gate (JSON null:
   /// not evaluated).
   bool current_support = false;
+  /// Calibrated decision: the greatest vote weight among the latest query's votes that support
+  /// j* as current_support counts them (ConeScorer::SupportWeight), in [0, 1]; 0 when none
+  /// does, under the paper's rule and for an empty gate.
+  double support_weight = 0.0;
   /// Calibrated decision: the window's matches line up better against the map's frame order
   /// than along it: the best reverse score near j* (ConeScorer::ReverseBestNear: j*'s segment,
   /// within the gate if gated) exceeds kReverseMargin (1.05) x the forward winner's
@@ -291,6 +298,18 @@ struct MatchResult {
   /// changes slowly). False for gated queries (a gate puts every match near the fix), under
   /// the paper's rule and for an empty gate (JSON null: not evaluated).
   bool continues_track = false;
+  /// Calibrated decision: this query is the kLostAfterUnsupported-th (2nd) in a row that entered
+  /// the window with a winner its own votes do not support (current_support false): the walker
+  /// counts as lost (SinceLost, cone.h), their track ends, and the next n_q - 1 queries are
+  /// judged also on the window of the queries since (since_lost). False under the paper's rule
+  /// and for an empty gate (JSON null: not evaluated).
+  bool lost = false;
+  /// Calibrated decision: queries since the walker was last lost (lost) that entered the
+  /// window while it still holds votes from before, 1 .. n_q - 1, and then confidence is at
+  /// most the rank of the consensus score at best_frame of those queries alone among the null
+  /// windows of their number (the walker must be found again from what they saw since); 0
+  /// otherwise, under the paper's rule and for an empty gate.
+  int64_t since_lost = 0;
   /// Calibrated decision: the query showed what the last query that entered the window showed
   /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
   /// (confidence 0); best_frame is the unchanged window's winner within its own gate.
