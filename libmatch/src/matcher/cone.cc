@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdlib>
 #include <functional>
 #include <string>
 #include <utility>
@@ -334,6 +335,7 @@ double ConeScorer::SupportWeight(
     if ((SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) ||
         (shows_place && shows_place(b, lo, hi))) {
       best = q;
+      if (best >= 1.0) break;  // No vote weighs more.
     }
   }
   return best;
@@ -408,24 +410,26 @@ ConeDecision ConeScorer::Decide(int top_k, int64_t margin_radius_frames) const {
   return DecideFromRuns(ScoreRuns(), top_k, margin_radius_frames);
 }
 
+SinceLost::SinceLost(const ConeScorer& window) : since_(window) { since_.Reset(); }
+
 void SinceLost::Reset() {
   lost_ = false;
   unsupported_ = 0;
   queries_ = 0;
+  since_.Reset();
 }
 
 Status SinceLost::Push(const std::vector<int64_t>& best, const std::vector<double>* vote_weight) {
   if (!lost_) return Status::Ok();
-  MPR_RETURN_IF_ERROR(since_->Push(best, vote_weight));
-  if (++queries_ >= since_->options().n_q) lost_ = false;
+  MPR_RETURN_IF_ERROR(since_.Push(best, vote_weight));
+  if (++queries_ >= since_.options().n_q) lost_ = false;
   return Status::Ok();
 }
 
-bool SinceLost::Record(const ConeScorer& window, bool supported) {
+bool SinceLost::Record(bool supported) {
   unsupported_ = supported ? 0 : unsupported_ + 1;
   if (unsupported_ < kLostAfterUnsupported) return false;
-  if (!since_) since_ = window;  // Its options; the history is reset below.
-  since_->Reset();
+  since_.Reset();
   lost_ = true;
   unsupported_ = 0;
   queries_ = 0;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <utility>
 
@@ -345,10 +346,10 @@ std::string MatchResultCsvHeader() {
   return "query_index,query_id,status,frame_index,best_frame,frame_id,segment,segment_name,"
          "score,runner_up_score,margin,consensus,confidence,window_confidence,null_gate_frames,"
          "current_support,"
-         "against_direction,continues_track,lost,since_lost,stationary,decision,has_fix,"
+         "against_direction,continues_track,stationary,decision,has_fix,"
          "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
          "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
-         "channel_vote_weights,error";
+         "channel_vote_weights,error,support_weight,lost,since_lost";
 }
 
 std::string MatchResultToCsvRow(const MatchResult& r) {
@@ -371,15 +372,19 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      << CsvNum(r.window_confidence) << ',' << r.null_gate_frames << ','
      << Flag01(WindowTestsMade(r), r.current_support) << ','
      << Flag01(WindowTestsMade(r), r.against_direction) << ','
-     << Flag01(WindowTestsMade(r), r.continues_track) << ',' << Flag01(WindowTestsMade(r), r.lost)
-     << ',' << (WindowTestsMade(r) ? std::to_string(r.since_lost) : std::string()) << ','
-     << (r.stationary ? 1 : 0) << ',' << (error ? "" : DecisionRuleName(r.decision)) << ','
-     << (r.has_fix ? 1 : 0) << ',' << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
+     << Flag01(WindowTestsMade(r), r.continues_track) << ',' << (r.stationary ? 1 : 0) << ','
+     << (error ? "" : DecisionRuleName(r.decision)) << ',' << (r.has_fix ? 1 : 0) << ','
+     << (r.gated ? 1 : 0) << ',' << r.num_candidates << ','
      << (error ? "" : SearchPathName(r.search)) << ',' << CsvNum(r.lat_deg) << ','
      << CsvNum(r.lon_deg) << ',' << CsvNum(r.easting_m) << ',' << CsvNum(r.northing_m) << ','
      << r.utm_zone << ',' << Num(r.extraction_us) << ',' << Num(r.matching_us) << ',' << top << ','
      << CsvField(ch) << ',' << CsvField(ratios) << ',' << CsvField(votes) << ','
-     << CsvField(r.status == MatchStatus::kError ? r.error.message() : "");
+     << CsvField(r.status == MatchStatus::kError ? r.error.message() : "")
+     << ','
+     // Added after the first columns, at the end (readers by position keep their columns).
+     << (WindowTestsMade(r) ? CsvNum(r.support_weight) : std::string()) << ','
+     << Flag01(WindowTestsMade(r), r.lost) << ','
+     << (WindowTestsMade(r) ? std::to_string(r.since_lost) : std::string());
   return os.str();
 }
 
@@ -419,8 +424,8 @@ struct Matcher::Impl {
   // fails (it changes no state, the window included).
   Track track = {};
   // Calibrated decision: the window of the queries since the walker was last lost
-  // (SinceLost; fed the window's votes, told each decision).
-  SinceLost since_lost;
+  // (SinceLost; fed the window's votes, told each decision); made with the matcher.
+  std::optional<SinceLost> since_lost = std::nullopt;
   int64_t queries = 0;  // Matched queries since Reset (MatchResult::query_index).
 
   // The steps of one query (file comment of matcher.h).
@@ -548,6 +553,7 @@ Result<Matcher> Matcher::Create(std::shared_ptr<const MapView> view,
                                                {},
                                                {}});
     if (any_ann) impl->ann_scratch = std::make_unique<HnswScratch>(num_frames);
+    impl->since_lost.emplace(impl->scorer);
     if (resolved->decision == DecisionRule::kCalibrated) {
       MPR_RETURN_IF_ERROR(impl->PrepareCalibration(cone));
       impl->ComputeSteps();
@@ -822,9 +828,9 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r, Track
     // forward cone does not describe: no report.
     if (!r->current_support || r->stationary || r->against_direction) r->confidence = 0.0;
     // A walker lost a few queries ago is found again only from what they saw since.
-    r->since_lost = since_lost.queries();
+    r->since_lost = since_lost->queries();
     if (r->since_lost > 0 && r->confidence > 0) {
-      const ConeScorer& since = since_lost.window();
+      const ConeScorer& since = since_lost->window();
       r->confidence =
           std::min(r->confidence, ScoreConfidence(null_scores.For(gate_null, since.window_length()),
                                                   since.ConsensusScore(d.best_frame)));
@@ -895,7 +901,8 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
     if (calibrated) Enter(q, fix, &last_entered, &last_entered_fix);
     has_last_entered = calibrated;
     if (calibrated) {
-      if (Status s = since_lost.Push(best, &vote_weight); !s.ok()) return ErrorResult(s, id);
+      // Cannot fail after the window's Push of the same votes (SinceLost::Push).
+      if (Status s = since_lost->Push(best, &vote_weight); !s.ok()) return ErrorResult(s, id);
     }
   }
   r.query_index = queries++;
@@ -906,7 +913,7 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   if (!r.stationary) track = next;
   // A query that entered the window with a winner tells whether the walker is lost.
   if (calibrated && !r.stationary && !empty_gate && r.best_frame != kNoMatch) {
-    r.lost = since_lost.Record(scorer, r.current_support);
+    r.lost = since_lost->Record(r.current_support);
     if (r.lost) track = Track{};
   }
   DescribeBestFrame(&r);
@@ -1021,7 +1028,7 @@ void Matcher::Reset() {
   impl_->last_entered_fix = map::GnssFix{};
   impl_->queries = 0;
   impl_->track = Track{};
-  impl_->since_lost.Reset();
+  impl_->since_lost->Reset();
 }
 const MatcherOptions& Matcher::options() const { return impl_->options; }
 const std::vector<std::string>& Matcher::channels() const { return impl_->channels; }

@@ -682,7 +682,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
     // The track a query may continue (the matcher's track state).
     Track track;
     // The window of the queries since the walker was last lost (the matcher's SinceLost).
-    SinceLost since_lost;
+    SinceLost since_lost(scorer);
     const std::vector<uint8_t>* stationary_flags = calibrated ? q.StationaryFor(positive) : nullptr;
     for (size_t i = 0; i < q.best.size(); ++i) {
       // A stationary query's picture is already in the window (the matcher's rule).
@@ -757,7 +757,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         if (!stationary) track = next;
         // A query that entered the window with a winner tells whether the walker is lost.
         if (!stationary && d.best_frame != kNoMatch &&
-            since_lost.Record(scorer, support >= kMinSupportVoteWeight)) {
+            since_lost.Record(support >= kMinSupportVoteWeight)) {
           track = Track{};
         }
       }

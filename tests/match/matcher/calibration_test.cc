@@ -635,7 +635,12 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
     off.push_back(matcher->PushDescriptors(testing::DescriptorsOf(elsewhere, k)));
     const MatchResult& r = off.back();
     INFO("off-route query " << k << ": frame " << r.best_frame << " consensus " << r.consensus);
-    CHECK(MatchResultToJson(r).at("current_support") == r.current_support);
+    const nlohmann::json j = MatchResultToJson(r);
+    CHECK(j.at("current_support") == r.current_support);
+    CHECK(j.at("support_weight") == r.support_weight);
+    CHECK(r.current_support == (r.support_weight >= kMinSupportVoteWeight));
+    CHECK(j.at("lost") == r.lost);
+    CHECK(j.at("since_lost") == r.since_lost);
     const bool beats_null =
         ScoreConfidence(matcher->ungated_null_scores(10), r.consensus) > threshold;
     window_alone += beats_null;
@@ -644,7 +649,8 @@ TEST_CASE("a walker who leaves the route mid-segment is not placed where the win
     // n_q - 1 queries are judged on the queries since as well.
     // (since_lost counts from the loss before this query: a query that is itself lost was
     // judged as the one before it left it.)
-    CHECK(r.since_lost == (lost_at >= 0 && k - lost_at < 10 ? k - lost_at : 0));
+    const int64_t n_q = *matcher->options().n_q;
+    CHECK(r.since_lost == (lost_at >= 0 && k - lost_at < n_q ? k - lost_at : 0));
     unsupported_run = r.current_support ? 0 : unsupported_run + 1;
     CHECK(r.lost == (unsupported_run == kLostAfterUnsupported));
     if (r.lost) {
@@ -874,7 +880,25 @@ TEST_CASE("a walker going the route's way back is not told the place behind them
   REQUIRE(pm.ok());
   const MatchResult pr = pm->PushDescriptors(testing::DescriptorsOf(m, 120));
   CHECK_FALSE(pr.against_direction);
-  CHECK(MatchResultToJson(pr).at("against_direction").is_null());
+  for (const char* key : {"against_direction", "support_weight", "lost", "since_lost"}) {
+    INFO(key);
+    CHECK(MatchResultToJson(pr).at(key).is_null());
+  }
+  // The CSV's last columns (support_weight, lost, since_lost): empty for the paper's rule,
+  // the values under the calibrated one.
+  const std::string header = MatchResultCsvHeader();
+  const std::string last_columns = ",error,support_weight,lost,since_lost";
+  REQUIRE(header.size() > last_columns.size());
+  CHECK(header.substr(header.size() - last_columns.size()) == last_columns);
+  const std::string paper_row = MatchResultToCsvRow(pr);
+  CHECK(paper_row.substr(paper_row.size() - 3) == ",,,");
+  auto cm = Matcher::Create(maps.view, DescriptorOptions());
+  REQUIRE(cm.ok());
+  const MatchResult cr = cm->PushDescriptors(testing::DescriptorsOf(m, 120));
+  REQUIRE(cr.current_support);
+  const std::string row = MatchResultToCsvRow(cr);
+  const std::string tail = ",1,0,0";  // Support weight 1 (every channel matched the frame).
+  CHECK(row.substr(row.size() - tail.size()) == tail);
 }
 
 TEST_CASE("a walker standing still is counted once: stationary queries do not enter the window",

@@ -598,6 +598,18 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
   CHECK(s->SupportWeight(14, 5) == 0.0);  // Channel 2 has fusion weight 0.
   CHECK(t->SupportWeight(45, 5) == 1.0);
   CHECK(t->SupportWeight(60, 5, shows(58, 58)) == 1.0);
+  // The heaviest of several supporting votes, whatever their order; a heavier vote elsewhere
+  // does not count; a vote below kMinSupportVoteWeight has a weight but no support.
+  auto u = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0}, 100});
+  REQUIRE(u.ok());
+  const std::vector<double> mixed = {0.25, 0.75, 0.9};
+  REQUIRE(u->Push({20, 22, 60}, &mixed).ok());
+  CHECK(u->SupportWeight(21, 5) == 0.75);
+  CHECK(u->SupportWeight(60, 5) == 0.9);
+  const std::vector<double> light = {0.05, 0.9, 0.0};
+  REQUIRE(u->Push({20, 60, 21}, &light).ok());
+  CHECK(u->SupportWeight(21, 5) == 0.05);
+  CHECK_FALSE(u->CurrentSupport(21, 5));
   // Only votes of positive weight in channels of positive weight are asked about.
   asked.clear();
   CHECK_FALSE(s->CurrentSupport(80, 5, [&](int64_t b, int64_t lo, int64_t hi) {
@@ -614,14 +626,14 @@ TEST_CASE("current support: some channel of the latest query votes near the fram
 TEST_CASE("a walker is lost after two unsupported queries, until the window renews", "[cone]") {
   auto window = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0}, {0}, 100});
   REQUIRE(window.ok());
-  SinceLost lost;
+  SinceLost lost(*window);
   const std::vector<double> full = {1.0, 1.0};
   // Each step: the query enters the window (Push of both), then its decision is recorded.
   auto step = [&](int64_t frame, bool supported) {
     const std::vector<int64_t> best = {frame, frame};
     REQUIRE(window->Push(best, &full).ok());
     REQUIRE(lost.Push(best, &full).ok());
-    return lost.Record(*window, supported);
+    return lost.Record(supported);
   };
   CHECK(lost.queries() == 0);
   CHECK_FALSE(step(10, true));
@@ -642,15 +654,15 @@ TEST_CASE("a walker is lost after two unsupported queries, until the window rene
   CHECK(lost.window().window_length() == 3);
   CHECK_FALSE(step(74, true));  // The 4th (n_q) since: the window holds only them.
   CHECK(lost.queries() == 0);
-  // Lost again while lost: the count starts over at the new loss.
+  // A new loss starts the count over, also while the walker is still lost.
   CHECK_FALSE(step(20, false));
-  CHECK(step(21, false));
+  CHECK(step(21, false));  // Lost (not lost before: the window had renewed).
   CHECK_FALSE(step(22, false));
   CHECK(lost.queries() == 1);
-  CHECK(step(23, false));
+  CHECK(step(23, false));  // Lost again while lost...
   CHECK(lost.queries() == 0);
   CHECK_FALSE(step(24, true));
-  CHECK(lost.queries() == 1);
+  CHECK(lost.queries() == 1);  // ...the second window holds query 24 alone.
   CHECK(lost.window().window_length() == 1);
   // Reset: a new walk, not lost, no run.
   lost.Reset();

@@ -390,6 +390,22 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
         if (!r.continues_track && r.status != MatchStatus::kNoCandidates)
           CHECK(r.confidence == r.window_confidence);
       }
+      // Walkers are lost here (SinceLost: two unsupported queries in a row) and judged on what
+      // they saw since, gated ones against the gate's null too: the comparison below covers
+      // that state with the rest. Not vacuous with the longest window (with n_q = 1 the window
+      // renews at once).
+      int lost = 0, since = 0, gated_since = 0;
+      for (const MatchResult& r : results) {
+        lost += r.lost;
+        since += r.since_lost > 0 && r.window_confidence > 0;
+        gated_since += r.since_lost > 0 && r.gated;
+        if (n_q == 1) CHECK(r.since_lost == 0);
+      }
+      if (n_q == 12) {
+        CHECK(lost > 0);
+        CHECK(since > 0);
+        if (fixes_of == Fixes::kAll) CHECK(gated_since > 0);
+      }
       const ScoreParams sp = ScoreParamsOf(*matcher, {0.6, 0.4});
       auto outcomes = ScoreWithCone(p, sp, 0);
       REQUIRE(outcomes.ok());

@@ -19,7 +19,6 @@
 
 #include <cstdint>
 #include <functional>
-#include <optional>
 #include <vector>
 
 #include "mpr/map/core/status.h"
@@ -274,39 +273,46 @@ inline constexpr int64_t kLostAfterUnsupported = 2;
 /// where they are, and a window of n_q that is part on the map, part off it is a transition
 /// the map's null (windows wholly off it) does not price. So until the window holds only
 /// queries that came after the loss (n_q of them), a second window of those queries alone is
-/// kept, and a query's confidence is at most the rank of that window's consensus score at the
-/// query's winner (ConeScorer::ConsensusScore) among the null windows of its length: the
-/// walker must be found again from what they saw since. Fed the same votes as the window, in
-/// order: Push after the window's Push of each query that enters it, Record after the query's
-/// decision. Not thread-safe; copyable (a value-type member of a matcher or a scoring loop).
+/// kept, and a query's own window confidence (before any track it continues, TrackConfidence)
+/// is at most the rank of that window's consensus score at the query's winner
+/// (ConeScorer::ConsensusScore) among the null windows of its length: the walker must be found
+/// again from what they saw since. Fed the same votes as the window, in order: Push after the
+/// window's Push of each query that enters it, Record after the query's decision. Not
+/// thread-safe; copyable (a member of a matcher or of a scoring loop, one per walk).
 class SinceLost {
  public:
+  /// For walks scored by `window`: the second window takes its options (n_q, velocities,
+  /// weights, segments), not its history. Allocates once, here.
+  explicit SinceLost(const ConeScorer& window);
+
   /// Starts a new walk: not lost, no unsupported query counted.
   void Reset();
 
-  /// A query entered the window with these votes (the arguments of the window's Push, which
-  /// succeeded): counted into the window since the loss, if the walker is lost; the n_q-th
-  /// such query ends the loss (the window then holds no older vote).
+  /// A query entered the window with these votes (the arguments of the window's Push, after
+  /// it succeeded): counted into the second window if the walker is lost; the n_q-th such
+  /// query ends the loss (the window then holds no older vote). Fails exactly when the
+  /// window's Push of the same arguments fails (the same options check them), so after the
+  /// window's succeeded it does not; nothing changes on failure.
   Status Push(const std::vector<int64_t>& best, const std::vector<double>* vote_weight);
 
   /// A query that entered the window with a winner was decided, its winner `supported` by its
   /// own votes or not (ConeScorer::CurrentSupport): the kLostAfterUnsupported-th unsupported
-  /// one in a row makes the walker lost (returns true: the caller ends the walker's track,
-  /// TrackConfidence, as the query belongs to no placed walk). `window` is the matcher's
-  /// window (its options give the second window's).
-  bool Record(const ConeScorer& window, bool supported);
+  /// one in a row makes the walker lost, or lost again (returns true: the caller ends the
+  /// walker's track, TrackConfidence, as the query belongs to no placed walk). Allocates
+  /// nothing.
+  bool Record(bool supported);
 
   /// Queries since the loss that entered the window while it still holds older ones, 1 ..
   /// n_q - 1; 0 when the walker is not lost (or was lost at the latest query).
   int64_t queries() const { return lost_ ? queries_ : 0; }
-  /// The window of the queries since the loss; only when queries() > 0.
-  const ConeScorer& window() const { return *since_; }
+  /// The window of the queries since the loss (meaningful when queries() > 0).
+  const ConeScorer& window() const { return since_; }
 
  private:
   bool lost_ = false;
   int64_t unsupported_ = 0;  // Unsupported queries in a row.
   int64_t queries_ = 0;      // Queries since the loss.
-  std::optional<ConeScorer> since_;
+  ConeScorer since_;
 };
 
 }  // namespace mpr::match

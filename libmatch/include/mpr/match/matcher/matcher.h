@@ -37,8 +37,9 @@
 //       from the previous query's place with most of its channels matching there, and whose
 //       chain keeps up with the cone's slowest walk, keeps that query's confidence where it
 //       is higher (continues_track, TrackConfidence); after two unsupported queries in a
-//       row the walker is lost (lost: the track ends) and the next n_q - 1 queries' confidence
-//       is at most the rank of the queries since the loss alone (since_lost, SinceLost);
+//       row the walker is lost (lost: the track ends) and the next n_q - 1 queries' own
+//       window confidence is at most the rank of the queries since the loss alone
+//       (since_lost, SinceLost; a track begun after the loss carries such capped values);
 //       reported iff confidence > confidence_threshold.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
 // Only past and present queries are used (causal).
@@ -257,13 +258,15 @@ struct MatchResult {
   /// Calibrated decision: the conformal rank of `consensus` among the map's off-map pseudo
   /// walk windows of the same length (ScoreConfidence: windows below it / (windows + 1)), in
   /// [0, 1); 0 when the query itself does not see j* (current_support false), is stationary
-  /// or goes against the map's direction (against_direction); the previous query's
-  /// confidence where that is higher and the query continues its track (continues_track).
-  /// The decision compares it with confidence_threshold. NaN under the paper's rule.
+  /// or goes against the map's direction (against_direction); at most the rank of the queries
+  /// since a loss alone while since_lost > 0; the previous query's confidence where that is
+  /// higher and the query continues its track (continues_track; a walker's track ends when
+  /// they are lost, so what it carries then was capped alike). The decision compares it with
+  /// confidence_threshold. NaN under the paper's rule.
   double confidence = map::kNaN;
   /// Calibrated decision: the confidence of this query's window alone (the conformal rank, 0
-  /// when refused as above), before any track it continues raised it; NaN under the paper's
-  /// rule. confidence == window_confidence unless continues_track.
+  /// when refused as above, capped while since_lost > 0), before any track it continues raised
+  /// it; NaN under the paper's rule. confidence == window_confidence unless continues_track.
   double window_confidence = map::kNaN;
   /// Calibrated decision: whether some channel of positive weight has a match of vote weight
   /// >= kMinSupportVoteWeight (0.1) from the latest query that entered the window (this one, unless
@@ -274,9 +277,11 @@ struct MatchResult {
   /// older matches line up with it. False under the paper's rule and for an empty gate (JSON null:
   /// not evaluated).
   bool current_support = false;
-  /// Calibrated decision: the greatest vote weight among the latest query's votes that support
-  /// j* as current_support counts them (ConeScorer::SupportWeight), in [0, 1]; 0 when none
-  /// does, under the paper's rule and for an empty gate.
+  /// Calibrated decision: the greatest vote weight among the votes of the latest query that
+  /// entered the window (for a stationary query, the one it repeats) that support j* as
+  /// current_support counts them (ConeScorer::SupportWeight), in [0, 1]; current_support iff
+  /// >= kMinSupportVoteWeight. 0 when none does and under the paper's rule; JSON null and an
+  /// empty CSV field for an empty gate (not evaluated).
   double support_weight = 0.0;
   /// Calibrated decision: the window's matches line up better against the map's frame order
   /// than along it: the best reverse score near j* (ConeScorer::ReverseBestNear: j*'s segment,
@@ -301,14 +306,17 @@ struct MatchResult {
   /// Calibrated decision: this query is the kLostAfterUnsupported-th (2nd) in a row that entered
   /// the window with a winner its own votes do not support (current_support false): the walker
   /// counts as lost (SinceLost, cone.h), their track ends, and the next n_q - 1 queries are
-  /// judged also on the window of the queries since (since_lost). False under the paper's rule
-  /// and for an empty gate (JSON null: not evaluated).
+  /// judged also on the window of the queries since (since_lost). Stationary queries and
+  /// empty gates neither count nor break the run. False under the paper's rule and for an
+  /// empty gate (JSON null: not evaluated).
   bool lost = false;
   /// Calibrated decision: queries since the walker was last lost (lost) that entered the
-  /// window while it still holds votes from before, 1 .. n_q - 1, and then confidence is at
-  /// most the rank of the consensus score at best_frame of those queries alone among the null
-  /// windows of their number (the walker must be found again from what they saw since); 0
-  /// otherwise, under the paper's rule and for an empty gate.
+  /// window while it still holds votes from before, 1 .. n_q - 1, and then window_confidence
+  /// is at most the rank of the consensus score at best_frame of those queries alone among the
+  /// null windows of their number (the same null as the window's: the gate null for a gated
+  /// query), so the walker must be found again from what they saw since; 0 otherwise and
+  /// under the paper's rule; JSON null for an empty gate. (A lost query itself was judged as
+  /// the one before it left it: its since_lost counts from the loss before.)
   int64_t since_lost = 0;
   /// Calibrated decision: the query showed what the last query that entered the window showed
   /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
