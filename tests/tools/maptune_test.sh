@@ -166,13 +166,17 @@ cp "$TMP/map.h5" "$TMP/map_w.h5"
 "$MAPTUNE" --map "$TMP/map_w.h5" --load-matches "$TMP/matches.json" --no-weight-search \
   --no-v-sweep --no-n-q-sweep --keep-threshold -q >"$TMP/r.json"
 $PY - "$TMP/w.json" "$TMP/r.json" "$TMP/p2.json" <<'EOF' || fail "written map parameters differ"
-import json, sys
+import json, os, sys
 w, r, p = [json.load(open(f)) for f in sys.argv[1:]]
 assert w["outputs"]["map"].endswith("map_w.h5")
 assert w["map"]["stored_params"]["n_q"] == 10  # Before writing: the paper default.
 assert r["map"]["stored_params"] == w["params"], (r["map"]["stored_params"], w["params"])
 assert r["params"] == w["params"]
-pp = dict(p); pp.pop("provenance"); pp.pop("format"); pp.pop("version")
+# The summary's parameters name the revision of their confidence threshold, which the
+# parameter file keeps in its provenance.
+assert w["params"]["decision_revision"] == int(os.environ["REV"]), w["params"]
+pp = dict(p); prov = pp.pop("provenance"); pp.pop("format"); pp.pop("version")
+pp["decision_revision"] = prov["decision_revision"]
 assert pp == w["params"], (pp, w["params"])
 EOF
 # Off-route training: a map of the first half of the reference walk (frames 0..55), the whole
@@ -371,6 +375,8 @@ for k in ("tp", "fp", "fn", "tn", "precision", "recall", "f1", "false_alarms",
 walk = tune["training"][0]
 assert match["num_not_in_map"] == walk["queries"] - walk["queries_in_map"] > 50, (match, walk)
 assert w["params"]["confidence_threshold"] == p["confidence_threshold"], (w["params"], p)
+# Evaluating the file: its threshold's revision, from its provenance.
+assert ev["params"]["decision_revision"] == p["provenance"]["decision_revision"], ev["params"]
 assert info["matcher"]["confidence_threshold"] == p["confidence_threshold"], info["matcher"]
 assert info["matcher"]["decision_revision"] == int(os.environ["REV"]), info["matcher"]
 for k in ("tp", "fp", "fn", "tn", "false_alarms"):

@@ -138,6 +138,11 @@ nlohmann::json ParamsJson(const map::MatcherParams& p) {
                       {"v_min", p.v_min},         {"v_max", p.v_max},
                       {"threshold", p.threshold}, {"gnss_radius_m", p.gnss_radius_m}};
   if (p.confidence_threshold) j["confidence_threshold"] = *p.confidence_threshold;
+  // The calibrated decision's revision the threshold was chosen under (the map's
+  // matcher/decision_revision; a parameter file's provenance).
+  if (p.confidence_threshold && p.decision_revision) {
+    j["decision_revision"] = *p.decision_revision;
+  }
   return j;
 }
 
@@ -391,6 +396,18 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     final_params.threshold = *resolved.threshold;
     final_params.gnss_radius_m = *resolved.gnss_radius_m;
     final_params.confidence_threshold = resolved.confidence_threshold;
+    // The revision of the threshold used: the file's own (its provenance), or the map's
+    // (none for one given with the run).
+    if (options.matcher.confidence_threshold) {
+      final_params.decision_revision.reset();
+    } else if (file.confidence_threshold) {
+      const auto rev = file.provenance.find("decision_revision");
+      if (rev != file.provenance.end() && rev->is_number_integer()) {
+        final_params.decision_revision = rev->get<int32_t>();
+      }
+    } else if (resolved.confidence_threshold) {
+      final_params.decision_revision = view->stored_params().decision_revision;
+    }
     summary["params"] = ParamsJson(final_params);
     tuned_label = "params file";
   }
