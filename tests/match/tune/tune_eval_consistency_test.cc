@@ -121,6 +121,22 @@ MatcherAndProblem MakeMatcherAndProblem(const std::shared_ptr<const MapView>& vi
   return {std::move(matcher).value(), std::move(problem).value()};
 }
 
+// Records a walk's stationary flags as ComputeQueryMatches does: one entry per subset of the
+// dense channels (the first two; the others, BoW, never count), each the matcher's own flags
+// for it (a tuned weight of 0 leaves a channel out).
+void RecordStationaryFlags(const Matcher& matcher,
+                           const std::vector<std::map<std::string, Descriptor>>& walk,
+                           const std::vector<map::GnssFix>& fixes, QueryMatches* q) {
+  for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
+    std::vector<bool> counted(matcher.channels().size(), false);
+    counted[0] = (mask & 1u) != 0;
+    counted[1] = (mask & 2u) != 0;
+    auto flags = matcher.StationaryFlags(walk, fixes, &counted);
+    REQUIRE(flags.ok());
+    q->stationary[mask] = *flags;
+  }
+}
+
 // The walk: queries 0-13 on frames 0-13 (noisy descriptors), 14-21 off the route with fixes
 // beside it (the gate holds frames; descriptors of no map place), 22-25 far away (empty gate),
 // 26-39 back on frames 26-39. Returns the matcher's results; fills the problem's walk.
@@ -202,14 +218,7 @@ std::vector<MatchResult> RunWalk(const map::RouteMap& m, Matcher* matcher, Query
   }
   if (matcher->options().decision == DecisionRule::kCalibrated) {
     CHECK(std::count(stationary.begin(), stationary.end(), 1) == 6);  // Not vacuous.
-    // As ComputeQueryMatches records them: one entry per subset of the channels that count
-    // (a tuned weight of 0 leaves a channel out), each the matcher's own flags for it.
-    for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
-      const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0};
-      auto flags = matcher->StationaryFlags(walk, fixes, &counted);
-      REQUIRE(flags.ok());
-      q->stationary[mask] = *flags;
-    }
+    RecordStationaryFlags(*matcher, walk, fixes, q);
     CHECK(q->stationary[0b11] == stationary);
   }
   return results;
@@ -491,12 +500,7 @@ TEST_CASE("the tuner continues a placed walker's track as the matcher does",
       q.ground_truth.true_db.push_back(off ? std::vector<int64_t>{} : std::vector<int64_t>{place});
       results[static_cast<size_t>(w)].push_back(r);
     }
-    for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {  // The dense channels, as recorded.
-      const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
-      auto flags = matcher.StationaryFlags(walk, fixes, &counted);
-      REQUIRE(flags.ok());
-      q.stationary[mask] = *flags;
-    }
+    RecordStationaryFlags(matcher, walk, fixes, &q);
   }
   REQUIRE(p.Validate().ok());
   // Whether the track raised query k of walk w above its own window's confidence.
@@ -570,12 +574,7 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
     q.ground_truth.true_db.push_back({place});
     results.push_back(r);
   }
-  for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
-    const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
-    auto flags = matcher.StationaryFlags(walk, fixes, &counted);
-    REQUIRE(flags.ok());
-    q.stationary[mask] = *flags;
-  }
+  RecordStationaryFlags(matcher, walk, fixes, &q);
   REQUIRE(p.Validate().ok());
   // Queries whose every other condition of the track holds (TrackConfidence: own confidence,
   // a step of 0 .. v_max from the previous winner, most channels near) but which do not
@@ -664,12 +663,7 @@ TEST_CASE("the tuner judges a lost walker on what they saw since, as the matcher
         reported_since += r.matched();
       }
     }
-    for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {  // The dense channels, as recorded.
-      const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0, false};
-      auto flags = matcher.StationaryFlags(walk, fixes, &counted);
-      REQUIRE(flags.ok());
-      q.stationary[mask] = *flags;
-    }
+    RecordStationaryFlags(matcher, walk, fixes, &q);
   }
   REQUIRE(p.Validate().ok());
   CHECK(lost >= 2);            // Not vacuous: walkers were lost...
@@ -750,12 +744,7 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
     q.ground_truth.true_db.push_back({place, kFrames + place});
     results.push_back(r);
   }
-  for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
-    const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0};
-    auto flags = matcher->StationaryFlags(walk, std::vector<map::GnssFix>(walk.size()), &counted);
-    REQUIRE(flags.ok());
-    q.stationary[mask] = *flags;
-  }
+  RecordStationaryFlags(*matcher, walk, std::vector<map::GnssFix>(walk.size()), &q);
   REQUIRE(problem->Validate().ok());
   // Without the votes' same-place rows the tuner cannot decide as the matcher: refused.
   auto unattached = ScoreWithCone(*problem, ScoreParamsOf(*matcher, {0.6, 0.4}), 0);
@@ -826,12 +815,7 @@ TEST_CASE("the tuner refuses a walk against the map's direction as the matcher d
     q.ground_truth.true_db.push_back({j});
     results.push_back(r);
   }
-  for (const uint32_t mask : {0b01u, 0b10u, 0b11u}) {
-    const std::vector<bool> counted = {(mask & 1u) != 0, (mask & 2u) != 0};
-    auto flags = matcher->StationaryFlags(walk, fixes, &counted);
-    REQUIRE(flags.ok());
-    q.stationary[mask] = *flags;
-  }
+  RecordStationaryFlags(*matcher, walk, fixes, &q);
   AttachSamePlace(**view, &*problem);
   REQUIRE(problem->Validate().ok());
   CHECK(against >= kFrames / 2);  // Not vacuous.
