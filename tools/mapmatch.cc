@@ -580,11 +580,8 @@ int Run(const Args& a) {
     // the decision it was chosen under: maptune's files since the track of step 12 record it
     // (older ones were tuned without the track), and a file tuned for the paper decision
     // carries the map's calibrated threshold with the revision the map recorded for it...
-    const auto rev = file->provenance.find("decision_revision");
     std::optional<int64_t> revision;
-    if (rev != file->provenance.end() && rev->is_number()) {
-      revision = static_cast<int64_t>(std::floor(rev->get<double>()));
-    }
+    if (const auto rev = mpr::match::ProvenanceDecisionRevision(*file)) revision = *rev;
     if (mo.decision == DecisionRule::kCalibrated && !a.matcher.confidence_threshold &&
         file->confidence_threshold) {
       if (tuned == "calibrated") {

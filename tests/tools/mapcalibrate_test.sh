@@ -143,8 +143,10 @@ PY
 # mapmatch --null-summary prints the null the matcher ranks against: a full-window ungated
 # query's own window passes the threshold (window_confidence) iff its consensus beats the bar
 # of the last window length (and the query itself sees the place, is not stationary and goes
-# the map's way: steps 9-11 of docs/decision.md); it is reported iff that, or it continues a
-# track whose confidence passes (step 12).
+# the map's way: steps 9-11 of docs/decision.md), unless the walker was lost a few queries
+# before (since_lost > 0: the queries since must place them too, step 15, so it may pass only
+# if it beats the bar); it is reported iff its window passes, or it continues a track whose
+# confidence passes (step 12).
 "$BIN/mapmatch" --map "$T/two.h5" --null-summary --json >"$T/null.json" || fail "--null-summary"
 "$BIN/mapmatch" --map "$T/two.h5" --null-summary | grep -q "bar" || fail "--null-summary text"
 $PY - "$T/null.json" "$T/two.jsonl" <<'PY' || fail "--null-summary disagrees with the decisions"
@@ -168,9 +170,13 @@ assert len(full) > 200, len(full)
 for x in full:
     beats = (x["consensus"] > bar and x["current_support"] and not x["stationary"] and
              not x["against_direction"])
-    assert (x["window_confidence"] > 0.97) == beats, (x["query_index"], x["consensus"], bar)
+    passes = x["window_confidence"] > 0.97
+    if x["since_lost"]:
+        assert beats or not passes, (x["query_index"], x["consensus"], bar)
+    else:
+        assert passes == beats, (x["query_index"], x["consensus"], bar)
     carried = x["continues_track"] and x["confidence"] > 0.97
-    assert (x["status"] == "matched") == (beats or carried), x["query_index"]
+    assert (x["status"] == "matched") == (passes or carried), x["query_index"]
     if not x["continues_track"]:
         assert x["confidence"] == x["window_confidence"], x["query_index"]
 assert sum(x["consensus"] > bar for x in full) > 100, "vacuous"

@@ -19,7 +19,7 @@
 # surveys' frames), and so does a circuit recorded as one walk (loop: the half, then a derived
 # dusk revisit of its first 15% at the same places, one segment, queries without fixes: the
 # revisit must be told from the walk by position, or the map certifies nothing). In-map recall
-# is held near its measured level (floors 0.03-0.05 below it; docs/decision.md:
+# is held near its measured level (floors 0.02-0.06 below it; docs/decision.md:
 # 0.867 / 0.900 / 0.867 / 0.920 / 0.867 / 0.333 / 0.848 / 0.752 / 0.552 / 0.552 / 0.552), so
 # a decision that buys safety by going mute shows; on the half map part of that recall comes
 # from queries that continue a placed walker's track (continues_track: the map's end, where one

@@ -901,7 +901,8 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
     if (calibrated) Enter(q, fix, &last_entered, &last_entered_fix);
     has_last_entered = calibrated;
     if (calibrated) {
-      // Cannot fail after the window's Push of the same votes (SinceLost::Push).
+      // Cannot fail after the window's Push of the same votes (SinceLost::Push); if it ever
+      // did, the window would already hold this query.
       if (Status s = since_lost->Push(best, &vote_weight); !s.ok()) return ErrorResult(s, id);
     }
   }

@@ -187,6 +187,15 @@ void ApplyMatcherParamsFile(const MatcherParamsFile& file, MatcherOptions* optio
   if (!options->confidence_threshold) options->confidence_threshold = file.confidence_threshold;
 }
 
+std::optional<int32_t> ProvenanceDecisionRevision(const MatcherParamsFile& file) {
+  if (!file.provenance.is_object()) return std::nullopt;
+  const auto it = file.provenance.find("decision_revision");
+  if (it == file.provenance.end() || !it->is_number()) return std::nullopt;
+  const double v = it->get<double>();
+  if (!(v >= 1 && v <= 2147483647.0) || v != std::floor(v)) return std::nullopt;
+  return static_cast<int32_t>(v);
+}
+
 Status CheckParamsFileChannels(const MatcherParamsFile& file,
                                const std::vector<std::string>& map_channels,
                                const std::string& file_name, const std::string& map_name) {

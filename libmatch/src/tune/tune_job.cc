@@ -401,10 +401,7 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     if (options.matcher.confidence_threshold) {
       final_params.decision_revision.reset();
     } else if (file.confidence_threshold) {
-      const auto rev = file.provenance.find("decision_revision");
-      if (rev != file.provenance.end() && rev->is_number_integer()) {
-        final_params.decision_revision = rev->get<int32_t>();
-      }
+      final_params.decision_revision = ProvenanceDecisionRevision(file);
     } else if (resolved.confidence_threshold) {
       final_params.decision_revision = view->stored_params().decision_revision;
     }

@@ -677,12 +677,14 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
   for (size_t c = 0; c < params.weights.size() && c < 32; ++c) {
     if (params.weights[c] > 0) positive |= 1u << c;
   }
+  // The window of the queries since the walker was last lost (the matcher's SinceLost), reset
+  // with the window for each walk.
+  SinceLost since_lost(scorer);
   for (const auto& q : problem.queries) {
     scorer.Reset();
+    since_lost.Reset();
     // The track a query may continue (the matcher's track state).
     Track track;
-    // The window of the queries since the walker was last lost (the matcher's SinceLost).
-    SinceLost since_lost(scorer);
     const std::vector<uint8_t>* stationary_flags = calibrated ? q.StationaryFor(positive) : nullptr;
     for (size_t i = 0; i < q.best.size(); ++i) {
       // A stationary query's picture is already in the window (the matcher's rule).

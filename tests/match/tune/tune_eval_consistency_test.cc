@@ -122,8 +122,9 @@ MatcherAndProblem MakeMatcherAndProblem(const std::shared_ptr<const MapView>& vi
 }
 
 // Records a walk's stationary flags as ComputeQueryMatches does: one entry per subset of the
-// dense channels (the first two; the others, BoW, never count), each the matcher's own flags
-// for it (a tuned weight of 0 leaves a channel out).
+// dense channels, each the matcher's own flags for it (a tuned weight of 0 leaves a channel
+// out). The walks here have gist and ldb first and, with three channels, BoW third, which
+// never counts.
 void RecordStationaryFlags(const Matcher& matcher,
                            const std::vector<std::map<std::string, Descriptor>>& walk,
                            const std::vector<map::GnssFix>& fixes, QueryMatches* q) {

@@ -681,6 +681,25 @@ TEST_CASE("parameter files round-trip and are read back by the matcher's option 
   CHECK(*file->n_q == 17);
   CHECK(*file->v_max == 1.0 / 0.35);  // Exact: JSON numbers round-trip.
   CHECK(file->provenance["tool"] == "test");
+  // The decision revision a file's provenance records: a whole number >= 1, or none.
+  CHECK_FALSE(ProvenanceDecisionRevision(*file));
+  MatcherParamsFile rev = *file;
+  for (const auto& [value, want] :
+       std::vector<std::pair<nlohmann::json, std::optional<int32_t>>>{{15, 15},
+                                                                      {15.0, 15},
+                                                                      {1, 1},
+                                                                      {15.5, std::nullopt},
+                                                                      {0, std::nullopt},
+                                                                      {-3, std::nullopt},
+                                                                      {"15", std::nullopt},
+                                                                      {1e12, std::nullopt},
+                                                                      {nullptr, std::nullopt}}) {
+    INFO(value.dump());
+    rev.provenance["decision_revision"] = value;
+    CHECK(ProvenanceDecisionRevision(rev) == want);
+  }
+  rev.provenance = nlohmann::json::array();  // Free-form: not an object at all.
+  CHECK_FALSE(ProvenanceDecisionRevision(rev));
 
   auto view = MapView::FromRouteMap(SmallMap(), {}, "small");
   INFO(view.status().ToString());

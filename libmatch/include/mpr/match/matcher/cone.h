@@ -290,9 +290,10 @@ class SinceLost {
 
   /// A query entered the window with these votes (the arguments of the window's Push, after
   /// it succeeded): counted into the second window if the walker is lost; the n_q-th such
-  /// query ends the loss (the window then holds no older vote). Fails exactly when the
-  /// window's Push of the same arguments fails (the same options check them), so after the
-  /// window's succeeded it does not; nothing changes on failure.
+  /// query ends the loss (the window then holds no older vote). Checks the votes only while
+  /// lost, and then fails only where the window's Push of the same arguments fails (the same
+  /// options check them): after the window's succeeded it does not. Nothing changes on
+  /// failure.
   Status Push(const std::vector<int64_t>& best, const std::vector<double>* vote_weight);
 
   /// A query that entered the window with a winner was decided, its winner `supported` by its

@@ -6,6 +6,7 @@
 // map's stored parameters) in charge. All functions are thread-safe (no shared state).
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
@@ -57,6 +58,11 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path);
 /// ignored; otherwise all file weights are taken. The result is checked later by
 /// MatcherOptions::Validate / Resolve against the map.
 void ApplyMatcherParamsFile(const MatcherParamsFile& file, MatcherOptions* options);
+
+/// The calibrated decision's revision that `file`'s provenance records (maptune's
+/// "decision_revision": the one its confidence threshold was chosen under), if it is a whole
+/// number in [1, INT32_MAX]; none otherwise (not recorded, or not a revision).
+std::optional<int32_t> ProvenanceDecisionRevision(const MatcherParamsFile& file);
 
 /// kMismatch naming `file_name`, the channel and `map_name` if `file` weights a channel that
 /// is not among `map_channels` (every channel the map stores, not only those a run loads:
