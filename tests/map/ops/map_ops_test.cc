@@ -600,6 +600,19 @@ TEST_CASE("common_channels keeps only the channels every input shares and agrees
   CHECK(m.matcher.weights.count("bow/color") == 0);
   CHECK(m.matcher.weights.count("gist/color") == 1);
   CHECK(m.FindChannel("ldb/color")->u8.size() == 80 * 174);
+  CHECK(s.ann_dropped.empty());
+  // Ungated-search graphs of the inputs are dropped and said, but only for channels the output
+  // keeps: a dropped channel's graph goes with it (dropped_channels says why).
+  RouteMap with_graphs = a;
+  for (const char* c : {"gist/depth", "ldb/color", "bow/color"}) {
+    AnnIndexData graph;
+    graph.channel = c;
+    with_graphs.ann.push_back(graph);
+  }
+  MergeSummary sg;
+  const RouteMap mg = Merge({&with_graphs, &b}, o, &sg);
+  CHECK(mg.ann.empty());
+  CHECK(sg.ann_dropped == std::vector<std::string>{"ldb/color"});
 
   // Nothing in common: an error listing why.
   TestMapSpec sc = sb;
