@@ -572,9 +572,16 @@ int Run(const Args& a) {
                                   ? tuned_entry->get<std::string>()
                                   : std::string();
     if (!tuned.empty() && tuned != DecisionRuleName(mo.decision)) {
-      mpr::tools::Warn(a.params + " was tuned for the " + tuned +
-                       " decision, but this run uses the " + DecisionRuleName(mo.decision) +
-                       " one (--decision " + tuned + " applies its threshold)");
+      // A file tuned for the paper decision may carry its map's calibrated threshold, which
+      // this run then uses (checked for its revision below); its tuned one is the paper's.
+      const bool carried = mo.decision == DecisionRule::kCalibrated &&
+                           !a.matcher.confidence_threshold && file->confidence_threshold;
+      mpr::tools::Warn(
+          a.params + " was tuned for the " + tuned + " decision, but this run uses the " +
+          DecisionRuleName(mo.decision) + " one (--decision " + tuned +
+          " applies its tuned threshold" +
+          (carried ? "; this run uses the calibrated threshold it carries from its map" : "") +
+          ")");
     }
     // ...for the calibrated one, when the file's calibrated threshold is used, the revision of
     // the decision it was chosen under: maptune's files since the track of step 12 record it

@@ -345,6 +345,8 @@ $PY -c "import json,sys; p=json.load(open(sys.argv[1])); v=p['provenance']; asse
   -q >/dev/null 2>"$OFF/rev_err" || fail "mapmatch --params (a paper-tuned file)"
 grep -qF "p_paper.json's confidence threshold (its map's) was chosen under an earlier calibrated decision (revision 12); this one is revision $REV" \
   "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no revision warning for a paper-tuned file"; }
+grep -qF "p_paper.json was tuned for the paper decision, but this run uses the calibrated one (--decision paper applies its tuned threshold; this run uses the calibrated threshold it carries from its map)" \
+  "$OFF/rev_err" || { cat "$OFF/rev_err" >&2; fail "no decision warning for a paper-tuned file"; }
 # ...and from a map that recorded none, the file records none either: flagged as unrecorded.
 "$MAPTUNE" --map "$OFF/half_norev.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" \
   --decision paper --tolerance 0 --params-out "$OFF/p_paper0.json" -q >/dev/null 2>&1 ||
