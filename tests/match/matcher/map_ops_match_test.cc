@@ -11,8 +11,8 @@
 #include "common/test_support.h"
 #include "map/ops/ops_test_maps.h"
 #include "mpr/map/core/geodesy.h"
-#include "mpr/map/reader/map_reader.h"
 #include "mpr/map/ops/map_ops.h"
+#include "mpr/map/reader/map_reader.h"
 #include "mpr/match/matcher/map_view.h"
 #include "mpr/match/matcher/matcher.h"
 
