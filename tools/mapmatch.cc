@@ -64,7 +64,7 @@ struct Args {
 // queries at the same threshold. `what` begins the message ("X was tuned under "); `revision`
 // is the recorded one; `unrecorded` says what no record means (parameter files have recorded
 // it since revision 12, thresholds stored in maps since late in revision 13).
-void WarnOfRevision(const std::string& what, std::optional<int64_t> revision,
+void WarnOfRevision(const std::string& what, std::optional<int32_t> revision,
                     const std::string& unrecorded) {
   const int current = mpr::match::kCalibratedDecisionRevision;
   if (revision && *revision == current) return;
@@ -571,26 +571,26 @@ int Run(const Args& a) {
     const std::string tuned = tuned_entry != file->provenance.end() && tuned_entry->is_string()
                                   ? tuned_entry->get<std::string>()
                                   : std::string();
+    // Whether this run uses the file's calibrated threshold (a file tuned for the paper
+    // decision carries its map's).
+    const bool file_threshold_used = mo.decision == DecisionRule::kCalibrated &&
+                                     !a.matcher.confidence_threshold &&
+                                     file->confidence_threshold.has_value();
     if (!tuned.empty() && tuned != DecisionRuleName(mo.decision)) {
-      // A file tuned for the paper decision may carry its map's calibrated threshold, which
-      // this run then uses (checked for its revision below); its tuned one is the paper's.
-      const bool carried = mo.decision == DecisionRule::kCalibrated &&
-                           !a.matcher.confidence_threshold && file->confidence_threshold;
-      mpr::tools::Warn(
-          a.params + " was tuned for the " + tuned + " decision, but this run uses the " +
-          DecisionRuleName(mo.decision) + " one (--decision " + tuned +
-          " applies its tuned threshold" +
-          (carried ? "; this run uses the calibrated threshold it carries from its map" : "") +
-          ")");
+      mpr::tools::Warn(a.params + " was tuned for the " + tuned +
+                       " decision, but this run uses the " + DecisionRuleName(mo.decision) +
+                       " one (--decision " + tuned + " applies its tuned threshold" +
+                       (file_threshold_used
+                            ? "; this run uses the calibrated threshold it carries from its map"
+                            : "") +
+                       ")");
     }
     // ...for the calibrated one, when the file's calibrated threshold is used, the revision of
     // the decision it was chosen under: maptune's files since the track of step 12 record it
     // (older ones were tuned without the track), and a file tuned for the paper decision
     // carries the map's calibrated threshold with the revision the map recorded for it...
-    std::optional<int64_t> revision;
-    if (const auto rev = mpr::match::ProvenanceDecisionRevision(*file)) revision = *rev;
-    if (mo.decision == DecisionRule::kCalibrated && !a.matcher.confidence_threshold &&
-        file->confidence_threshold) {
+    if (file_threshold_used) {
+      const std::optional<int32_t> revision = mpr::match::ProvenanceDecisionRevision(*file);
       if (tuned == "calibrated") {
         WarnOfRevision(a.params + " was tuned under ", revision,
                        "an earlier calibrated decision (before revision 12)");
@@ -615,7 +615,7 @@ int Run(const Args& a) {
       stored.confidence_threshold) {
     WarnOfRevision(
         "the confidence threshold stored in " + a.map_path + " was chosen under ",
-        stored.decision_revision ? std::optional<int64_t>(*stored.decision_revision) : std::nullopt,
+        stored.decision_revision,
         "an earlier calibrated decision (revision 13 or earlier: maps stored no revision "
         "then)");
   }

@@ -121,8 +121,7 @@ int main(int argc, char** argv) {
                 static_cast<long long>(summary.output_frames),
                 static_cast<long long>(summary.output_segments),
                 static_cast<long long>(summary.joined_segments));
-    std::string channels;
-    for (const std::string& c : summary.channels) channels += (channels.empty() ? "" : ", ") + c;
+    const std::string channels = mpr::tools::JoinNames(summary.channels);
     std::printf("  channels:  %s\n", channels.empty() ? "(none)" : channels.c_str());
     for (const auto& d : summary.dropped_channels) {
       std::printf("  dropped:   %s (%s)\n", d.name.c_str(), d.reason.c_str());
@@ -135,8 +134,7 @@ int main(int argc, char** argv) {
       std::printf("  utm zone:  none (no frame has a fix)\n");
     }
     if (!summary.ann_dropped.empty()) {
-      std::string names;
-      for (const std::string& c : summary.ann_dropped) names += (names.empty() ? "" : ", ") + c;
+      const std::string names = mpr::tools::JoinNames(summary.ann_dropped);
       std::printf(
           "  dropped:   the inputs' ungated-search graphs of %s (mapindex builds them "
           "for the merged map)\n",

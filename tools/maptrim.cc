@@ -154,16 +154,14 @@ int main(int argc, char** argv) {
     std::printf("  segments:  %lld -> %lld (%lld extra from splits at gaps)\n",
                 static_cast<long long>(s.input_segments), static_cast<long long>(s.output_segments),
                 static_cast<long long>(s.split_segments));
-    std::string channels;
-    for (const std::string& c : s.channels) channels += (channels.empty() ? "" : ", ") + c;
+    const std::string channels = mpr::tools::JoinNames(s.channels);
     std::printf("  channels:  %s\n", channels.empty() ? "(none)" : channels.c_str());
     for (const auto& d : s.dropped_channels) {
       std::printf("  dropped:   %s\n", d.name.c_str());
     }
     if (s.vocabulary_dropped) std::printf("  vocabulary dropped (no BoW channel left)\n");
     if (!s.ann_dropped.empty()) {
-      std::string names;
-      for (const std::string& c : s.ann_dropped) names += (names.empty() ? "" : ", ") + c;
+      const std::string names = mpr::tools::JoinNames(s.ann_dropped);
       std::printf("  dropped:   the ungated-search graphs of %s (mapindex adds them again)\n",
                   names.c_str());
     }

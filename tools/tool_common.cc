@@ -52,6 +52,12 @@ int Fail(const std::string& message) {
 
 int Fail(const map::Status& status) { return Fail(status.message()); }
 
+std::string JoinNames(const std::vector<std::string>& names) {
+  std::string out;
+  for (const std::string& n : names) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
+
 std::string FileSize(int64_t bytes) {
   if (bytes < 0) return "?";
   if (bytes < 1024) return std::to_string(bytes) + " B";

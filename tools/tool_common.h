@@ -38,6 +38,9 @@ CLI::Validator FiniteNonNegative();
 /// "?" for a negative (unknown) size.
 std::string FileSize(int64_t bytes);
 
+/// Names for the tools' summaries, ", "-separated, in order ("" for none).
+std::string JoinNames(const std::vector<std::string>& names);
+
 /// The items of a comma-separated list option, in order, each without the spaces around it,
 /// empty items dropped ("a, ,b" -> {"a", "b"}; "gist/color, ldb/color" as written by hand).
 std::vector<std::string> SplitList(const std::string& text);

@@ -701,6 +701,14 @@ double ScoreConfidence(const std::vector<double>& sorted_null, double score) {
   return static_cast<double>(below) / static_cast<double>(sorted_null.size() + 1);
 }
 
+double CapSinceLost(const SinceLost& since_lost, const NullTables& nulls, int gate_index,
+                    int64_t frame, double confidence) {
+  if (since_lost.queries() <= 0 || !(confidence > 0)) return confidence;
+  const ConeScorer& since = since_lost.window();
+  return std::min(confidence, ScoreConfidence(nulls.For(gate_index, since.window_length()),
+                                              since.ConsensusScore(frame)));
+}
+
 std::optional<double> PassingBar(const std::vector<double>& sorted_null, double threshold) {
   const size_t n = sorted_null.size();
   if (n == 0 || !std::isfinite(threshold)) return std::nullopt;

@@ -829,12 +829,7 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r, Track
     if (!r->current_support || r->stationary || r->against_direction) r->confidence = 0.0;
     // A walker lost a few queries ago is found again only from what they saw since.
     r->since_lost = since_lost->queries();
-    if (r->since_lost > 0 && r->confidence > 0) {
-      const ConeScorer& since = since_lost->window();
-      r->confidence =
-          std::min(r->confidence, ScoreConfidence(null_scores.For(gate_null, since.window_length()),
-                                                  since.ConsensusScore(d.best_frame)));
-    }
+    r->confidence = CapSinceLost(*since_lost, null_scores, gate_null, d.best_frame, r->confidence);
     r->window_confidence = r->confidence;
     // An ungated query that goes on from the previous query's place, with most of its own
     // channels matching there, keeps that query's confidence (a gate puts every match near

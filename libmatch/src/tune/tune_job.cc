@@ -396,14 +396,12 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     final_params.threshold = *resolved.threshold;
     final_params.gnss_radius_m = *resolved.gnss_radius_m;
     final_params.confidence_threshold = resolved.confidence_threshold;
-    // The revision of the threshold used: the file's own (its provenance), or the map's
-    // (none for one given with the run).
-    if (options.matcher.confidence_threshold) {
-      final_params.decision_revision.reset();
-    } else if (file.confidence_threshold) {
-      final_params.decision_revision = ProvenanceDecisionRevision(file);
-    } else if (resolved.confidence_threshold) {
-      final_params.decision_revision = view->stored_params().decision_revision;
+    // The revision of the threshold used: the file's own (its provenance), or the map's; none
+    // for one given with the run.
+    if (!options.matcher.confidence_threshold) {
+      final_params.decision_revision = file.confidence_threshold
+                                           ? ProvenanceDecisionRevision(file)
+                                           : view->stored_params().decision_revision;
     }
     summary["params"] = ParamsJson(final_params);
     tuned_label = "params file";

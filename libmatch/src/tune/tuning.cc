@@ -739,17 +739,14 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
               ", whose same-place frames the problem lacks (the map shows places twice: "
               "AttachSamePlace after recording or loading the walks)");
         }
-        if (!(support >= kMinSupportVoteWeight)) value = 0.0;
+        const bool supported = support >= kMinSupportVoteWeight;
+        if (!supported) value = 0.0;
         // A walk against the map's direction (the matcher's test, Matcher::Impl::Decide); only
         // where it can change the value (a second cone sweep per query otherwise).
         if (value > 0 && AgainstDirection(d.best_score, scorer.ReverseBestNear(d.best_frame, gate)))
           value = 0.0;
         // A walker lost a few queries ago, from what they saw since (the matcher's rule).
-        if (since_lost.queries() > 0 && value > 0) {
-          const ConeScorer& since = since_lost.window();
-          value = std::min(value, ScoreConfidence(null_scores.For(g, since.window_length()),
-                                                  since.ConsensusScore(d.best_frame)));
-        }
+        value = CapSinceLost(since_lost, null_scores, g, d.best_frame, value);
         // An ungated query may continue the previous query's track, and only an ungated one
         // passes a track on: `next` stays no track otherwise (the matcher's rule).
         Track next;
@@ -758,8 +755,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         }
         if (!stationary) track = next;
         // A query that entered the window with a winner tells whether the walker is lost.
-        if (!stationary && d.best_frame != kNoMatch &&
-            since_lost.Record(support >= kMinSupportVoteWeight)) {
+        if (!stationary && d.best_frame != kNoMatch && since_lost.Record(supported)) {
           track = Track{};
         }
       }

@@ -362,6 +362,14 @@ Calibration FromCalibrationData(const map::CalibrationData& data);
 /// beats all n of them through with probability 1 / (n + 1). 0 for an empty sample.
 double ScoreConfidence(const std::vector<double>& sorted_null, double score);
 
+/// A window confidence judged also on what a lost walker saw since (SinceLost, cone.h): while
+/// since_lost.queries() > 0, the lesser of `confidence` and the rank (ScoreConfidence) of the
+/// consensus score at `frame` of the queries since the loss among `nulls`' windows of their
+/// number for `gate_index` (the query's own null); `confidence` otherwise and where it is 0.
+/// The matcher and the tuner both decide through it.
+double CapSinceLost(const SinceLost& since_lost, const NullTables& nulls, int gate_index,
+                    int64_t frame, double confidence);
+
 /// The bar of a threshold: ScoreConfidence(sorted_null, s) > threshold iff s > the returned
 /// null value (the b-th smallest, b the least count of windows below with b / (n + 1) >
 /// threshold, evaluated exactly as ScoreConfidence does); nullopt when no score can pass (b >
