@@ -42,7 +42,9 @@ int main(int argc, char** argv) {
       "the filters remove frames from their middle, so sequence votes never cross a gap. "
       "Frames without a GNSS fix are outside any geofence (--bbox, --polygon) and are kept by "
       "--min-spacing-m. BoW rows follow the kept frames; the vocabulary is dropped with the "
-      "last BoW channel."};
+      "last BoW channel. A trim that keeps every frame keeps the null sample and the "
+      "ungated-search graphs of the channels whose rows it leaves as they were; any other "
+      "drops them (and says so)."};
   app.add_option("MAP", input, "Input map (.h5)")->required()->check(CLI::ExistingFile);
   app.add_option("-o,--output", output, "Output map (.h5), written atomically; must not be MAP")
       ->required();
@@ -141,7 +143,9 @@ int main(int argc, char** argv) {
       j["dropped_channels"] = nlohmann::json::array();
       for (const auto& d : s.dropped_channels) j["dropped_channels"].push_back(d.name);
       j["vocabulary_dropped"] = s.vocabulary_dropped;
+      j["ann_kept"] = s.ann_kept;
       j["ann_dropped"] = s.ann_dropped;
+      j["calibration_kept"] = s.calibration_kept;
       j["calibration_dropped"] = s.calibration_dropped;
       std::printf("%s\n", mpr::map::JsonText(j, 2).c_str());
       return mpr::tools::kExitOk;
@@ -160,6 +164,14 @@ int main(int argc, char** argv) {
       std::printf("  dropped:   %s\n", d.name.c_str());
     }
     if (s.vocabulary_dropped) std::printf("  vocabulary dropped (no BoW channel left)\n");
+    if (!s.ann_kept.empty() || s.calibration_kept) {
+      std::string what = s.calibration_kept ? "the null sample" : "";
+      if (!s.ann_kept.empty()) {
+        what += std::string(what.empty() ? "" : " and ") + "the ungated-search graphs of " +
+                mpr::tools::JoinNames(s.ann_kept);
+      }
+      std::printf("  kept:      %s (every frame and those rows unchanged)\n", what.c_str());
+    }
     if (!s.ann_dropped.empty()) {
       const std::string names = mpr::tools::JoinNames(s.ann_dropped);
       std::printf("  dropped:   the ungated-search graphs of %s (mapindex adds them again)\n",

@@ -3,8 +3,9 @@
 # of every dense channel (schema 1.2 /ann, mapinfo shows it, --validate checks it), mapmatch
 # without GNSS reports search "ann" through it and "exact" with --search exact, with fixes
 # "gated"; graphs over q8/q4 codes agree with the exhaustive compact search; mapindex adds
-# graphs to a map without them (also one marked schema 1.1) and --remove drops them; trimmed
-# and merged maps carry none; bad input fails naming the file.
+# graphs to a map without them (also one marked schema 1.1) and --remove drops them; merged
+# maps and trims that change the frames carry none, a trim that keeps every frame keeps the
+# graphs of unchanged rows and the null sample; bad input fails naming the file.
 #   $1 tools dir
 source "$(dirname "$0")/lib.sh"
 BIN="$1"
@@ -125,6 +126,96 @@ grep -q "dropped:   the ungated-search graphs of .*(mapindex adds them again)" "
   { cat "$T/trim.out"; fail "maptrim did not say it dropped the graphs"; }
 "$BIN/mapmerge" "$T/ann.h5" "$T/old.h5" -o "$T/merged.h5" --prefix-ids >/dev/null
 [[ -z $(graphs "$T/merged.h5") ]] || fail "a merged map kept graphs"
+
+# A trim that keeps every frame and a channel's rows keeps what was computed from them: the
+# map fit to ship (--drop-sources) carries the graphs and the null sample bit for bit, and
+# matches exactly as the map it came from; a dropped channel takes its graph and its part of
+# the sample along; other storage for one channel drops its graph and the sample (drawn from
+# its rows), not the other channel's graph.
+"$BIN/maptrim" "$T/ann.h5" -o "$T/ship.h5" --drop-sources >"$T/ship.out"
+[[ $(graphs "$T/ship.h5") == "gist/color,ldb/color" ]] || fail "--drop-sources dropped graphs"
+grep -q "kept:      the null sample and the ungated-search graphs of gist/color, ldb/color (every frame and those rows unchanged)" \
+  "$T/ship.out" || { cat "$T/ship.out"; fail "maptrim did not say what it kept"; }
+! grep -q "dropped:   the" "$T/ship.out" || { cat "$T/ship.out"; fail "maptrim said it dropped derived parts"; }
+# derived A B [CHANNEL...]: /ann and /calibration of B equal A's (only CHANNELs' parts when
+# given), every dataset and attribute.
+derived() {
+  $PY - "$@" <<'PY'
+import sys
+import h5py
+import numpy as np
+a_path, b_path, only = sys.argv[1], sys.argv[2], sys.argv[3:]
+def items(f, root):
+    out = {}
+    def visit(name, obj):
+        if only and name.startswith("channels/") and name.count("/") >= 2 and \
+                "/".join(name.split("/")[1:3]) not in only:
+            return
+        if only and root == "ann" and name.count("/") >= 1 and "/".join(name.split("/")[:2]) not in only:
+            return
+        out[name] = obj[()] if isinstance(obj, h5py.Dataset) else None
+        for k, v in obj.attrs.items():
+            if not (root == "calibration" and name == "channels" and k == "count"):
+                out[name + "@" + k] = v
+    g = f[root]
+    for k, v in g.attrs.items():
+        if not (root == "ann" and k == "count"):
+            out["@" + k] = v
+    g.visititems(visit)
+    return out
+with h5py.File(a_path, "r") as fa, h5py.File(b_path, "r") as fb:
+    for root in ("ann", "calibration"):
+        if root not in fb:
+            continue
+        x, y = items(fa, root), items(fb, root)
+        assert set(y) <= set(x), (root, sorted(set(y) - set(x)))
+        for k in y:
+            assert np.array_equal(np.asarray(x[k]), np.asarray(y[k])), (root, k)
+        if not only:
+            assert set(x) == set(y), (root, sorted(set(x) - set(y)))
+PY
+}
+derived "$T/ann.h5" "$T/ship.h5" || fail "--drop-sources changed the graphs or the null sample"
+decisions() {
+  $PY -c "
+import json, sys
+for l in open(sys.argv[1]):
+    r = json.loads(l)
+    print(r['status'], r['best_frame'], r['confidence'], r['search'], [c['frame'] for c in r['channels']])
+" "$1"
+}
+for m in ann ship; do
+  "$BIN/mapmatch" --map "$T/$m.h5" --query "$T/winter.csv" --no-gnss --search ann -q \
+    --output "$T/$m.cmp.jsonl" >/dev/null 2>&1
+done
+[[ "$(decisions "$T/ann.cmp.jsonl")" == "$(decisions "$T/ship.cmp.jsonl")" ]] ||
+  fail "the shipped map matches otherwise than the map it came from"
+$PY -c "import json,sys; assert any(json.loads(l)['search'] == 'ann' for l in open(sys.argv[1]))" \
+  "$T/ship.cmp.jsonl" || fail "the shipped map's queries did not use its graphs"
+# The kept sample is the one mapcalibrate draws for the trimmed map.
+"$BIN/mapcalibrate" "$T/ship.h5" -o "$T/ship_cal.h5" >/dev/null
+$PY - "$T/ship.h5" "$T/ship_cal.h5" <<'PY' || fail "the kept sample is not the one mapcalibrate draws"
+import sys
+import h5py
+import numpy as np
+with h5py.File(sys.argv[1], "r") as a, h5py.File(sys.argv[2], "r") as b:
+    names = []
+    a["calibration"].visit(names.append)
+    for n in names:
+        if isinstance(a["calibration"][n], h5py.Dataset):
+            assert np.array_equal(a["calibration"][n][()], b["calibration"][n][()]), n
+    assert dict(a["calibration"].attrs) == dict(b["calibration"].attrs)
+PY
+"$BIN/maptrim" "$T/ann.h5" -o "$T/gist.h5" --drop-channels ldb/color --json >"$T/gist.json"
+[[ $(graphs "$T/gist.h5") == "gist/color" ]] || fail "--drop-channels: $(graphs "$T/gist.h5")"
+$PY -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['ann_kept'] == ['gist/color'] and j['ann_dropped'] == [] and j['calibration_kept'] and not j['calibration_dropped'], j" \
+  "$T/gist.json" || fail "--drop-channels --json: kept and dropped parts"
+derived "$T/ann.h5" "$T/gist.h5" gist/color || fail "--drop-channels changed the kept channel's parts"
+"$BIN/mapinfo" "$T/gist.h5" --validate >/dev/null || fail "the channel-dropped map does not validate"
+"$BIN/maptrim" "$T/ann.h5" -o "$T/gq8.h5" --storage gist/color=q8 --json >"$T/gq8.json"
+[[ $(graphs "$T/gq8.h5") == "ldb/color" ]] || fail "--storage gist/color=q8: $(graphs "$T/gq8.h5")"
+$PY -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['ann_kept'] == ['ldb/color'] and j['ann_dropped'] == ['gist/color'] and not j['calibration_kept'] and j['calibration_dropped'], j" \
+  "$T/gq8.json" || fail "--storage --json: kept and dropped parts"
 
 # Bad input.
 expect_fail 1 "nothere.h5" "$BIN/mapindex" "$T/nothere.h5"

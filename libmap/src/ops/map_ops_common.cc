@@ -216,6 +216,13 @@ std::string DescribeJsonDifference(const json& a, const json& b, const std::stri
 
 Channel CopyChannelHeader(const Channel& src) { return src.HeaderOnly(); }
 
+bool SameRows(const Channel& a, const Channel& b) {
+  return a.metric == b.metric && a.element_type == b.element_type && a.dimension == b.dimension &&
+         a.quantization == b.quantization && a.quant_offset == b.quant_offset &&
+         a.quant_scale == b.quant_scale && a.f32 == b.f32 && a.u8 == b.u8 &&
+         a.bow_indptr == b.bow_indptr && a.bow_word == b.bow_word && a.bow_weight == b.bow_weight;
+}
+
 void AppendChannelRows(const Channel& src, int64_t begin, int64_t end, Channel* dst) {
   if (end <= begin) return;
   if (src.sparse()) {

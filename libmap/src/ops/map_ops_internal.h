@@ -67,6 +67,11 @@ Channel CopyChannelHeader(const Channel& src);
 /// Appends rows [begin, end) of `src` to `dst` (same header). Precondition: the rows exist.
 void AppendChannelRows(const Channel& src, int64_t begin, int64_t end, Channel* dst);
 
+/// Whether two channels hold the same rows bit for bit: the same metric, element type, dimension
+/// and quantisation (offsets and scales included) and equal row arrays. What a channel's
+/// ungated-search graph and null sample were computed from, so either stays valid while it holds.
+bool SameRows(const Channel& a, const Channel& b);
+
 /// Removes the weights of channels the map no longer has.
 void PruneMatcherWeights(RouteMap* map);
 

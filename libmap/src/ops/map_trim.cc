@@ -343,6 +343,38 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
   MPR_RETURN_IF_ERROR(internal::RebuildGrid(input.grid.cell_size_m, &out));
   MPR_RETURN_IF_ERROR(ApplyStorage(options.storage, &out));
 
+  // The null sample and the ungated-search graphs are computed from the frames and the rows:
+  // while the trim keeps every frame (so every segment as it was) and a channel's rows as they
+  // were (no other storage), they still hold and are kept (a trim that only drops source paths
+  // or channels need not rebuild them); otherwise they are dropped.
+  const bool every_frame = runs.size() == 1 && runs[0].first == 0 && runs[0].second == n &&
+                           out.segments.size() == input.segments.size();
+  auto unchanged = [&](const std::string& name) {
+    const Channel* before = input.FindChannel(name);
+    const Channel* after = out.FindChannel(name);
+    return every_frame && before != nullptr && after != nullptr &&
+           internal::SameRows(*before, *after);
+  };
+  std::vector<std::string> ann_kept, ann_dropped;
+  for (const AnnIndexData& a : input.ann) {  // of the kept channels (the others are gone)
+    if (std::find(kept.begin(), kept.end(), a.channel) == kept.end()) continue;
+    if (unchanged(a.channel)) {
+      out.ann.push_back(a);
+      ann_kept.push_back(a.channel);
+    } else {
+      ann_dropped.push_back(a.channel);
+    }
+  }
+  bool calibration_kept = !input.calibration.empty() && every_frame;
+  for (const std::string& name : kept) calibration_kept = calibration_kept && unchanged(name);
+  if (calibration_kept) {
+    out.calibration = input.calibration;
+    out.calibration.channels.clear();
+    for (const CalibrationChannelData& c : input.calibration.channels) {
+      if (out.FindChannel(c.channel) != nullptr) out.calibration.channels.push_back(c);
+    }
+  }
+
   out.provenance = input.provenance;
   json config = TrimConfig(options);
   config["split_min_gap_frames"] = min_gap;  // the effective value
@@ -369,12 +401,10 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
     summary->channels = kept;
     summary->dropped_channels = dropped;
     summary->vocabulary_dropped = vocabulary_dropped;
-    for (const AnnIndexData& a : input.ann) {  // of the kept channels (the others are gone)
-      if (std::find(kept.begin(), kept.end(), a.channel) != kept.end()) {
-        summary->ann_dropped.push_back(a.channel);
-      }
-    }
-    summary->calibration_dropped = !input.calibration.empty();
+    summary->ann_kept = ann_kept;
+    summary->ann_dropped = ann_dropped;
+    summary->calibration_kept = calibration_kept;
+    summary->calibration_dropped = !input.calibration.empty() && !calibration_kept;
   }
   return out;
 }

@@ -10,6 +10,7 @@
 
 #include "common/test_support.h"
 #include "map/ops/ops_test_maps.h"
+#include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
 #include "mpr/map/reader/map_reader.h"
@@ -919,6 +920,120 @@ TEST_CASE("trim drops channels, BoW rows follow kept frames, vocabulary follows 
   o.keep_channels = {"gist/color"};
   o.drop_channels = {"ldb/color"};
   CHECK(!TrimMap(a, o).ok());
+}
+
+// A valid graph over `frames` frames with no links (every frame on layer 0 only): enough for
+// what a trim does with it, which is to keep or drop it whole.
+AnnIndexData LinklessGraph(const std::string& channel, int64_t frames) {
+  AnnIndexData g;
+  g.channel = channel;
+  g.m = 2;
+  g.ef_construction = 8;
+  g.levels.assign(static_cast<size_t>(frames), 1);
+  for (int64_t i = 0; i <= frames; ++i) g.offsets.push_back(4 * i);
+  g.neighbors.assign(static_cast<size_t>(4 * frames), -1);
+  return g;
+}
+
+TEST_CASE("a trim keeps the null sample and the graphs while frames and rows stay as they were",
+          "[map_ops][trim]") {
+  if (!test::HaveDataset(kGps)) return;
+  RouteMap a = MakeTestMap(NordlandSpec(50));
+  const int64_t n = static_cast<int64_t>(a.frames.size());
+  CalibrationData& cal = a.calibration;
+  cal.same_place_radius_m = 20.0;
+  cal.walk_length = 3;
+  cal.exclusion_radius_frames = 20;
+  cal.rival_radius_frames = 5;
+  cal.max_pseudo_queries = 1200;
+  cal.frame = {0, 1, 2, 30, 31, 32};
+  cal.walk_start = {1, 0, 0, 1, 0, 0};
+  for (const Channel& c : a.channels) {
+    CalibrationChannelData cc;
+    cc.channel = c.name;
+    cc.best = {40, 41, 42, 3, 4, -1};
+    cc.ratio = {0.5f, 0.6f, 0.7f, 0.8f, 0.9f, 1.0f};
+    cal.channels.push_back(cc);
+  }
+  a.ann = {LinklessGraph("gist/color", n), LinklessGraph("ldb/color", n)};
+  REQUIRE(ValidateRouteMap(a).ok());
+  auto same_calibration = [](const CalibrationData& x, const CalibrationData& y) {
+    return x.frame == y.frame && x.walk_start == y.walk_start && x.walk_length == y.walk_length &&
+           x.exclusion == y.exclusion && x.same_place_radius_m == y.same_place_radius_m &&
+           x.exclusion_radius_frames == y.exclusion_radius_frames &&
+           x.rival_radius_frames == y.rival_radius_frames;
+  };
+  auto graphs = [](const RouteMap& m) {
+    std::vector<std::string> names;
+    for (const AnnIndexData& g : m.ann) names.push_back(g.channel);
+    return names;
+  };
+
+  // Source paths dropped, every frame and row kept: both stay, bit for bit.
+  TrimOptions o;
+  o.drop_sources = true;
+  TrimSummary s;
+  RouteMap t = Trim(a, o, &s);
+  CHECK(same_calibration(t.calibration, a.calibration));
+  REQUIRE(t.calibration.channels.size() == 3);
+  CHECK(t.calibration.channels[2].best == a.calibration.channels[2].best);
+  CHECK(t.calibration.channels[2].ratio == a.calibration.channels[2].ratio);
+  REQUIRE(t.ann.size() == 2);
+  CHECK(t.ann[1].neighbors == a.ann[1].neighbors);
+  CHECK(t.ann[1].offsets == a.ann[1].offsets);
+  CHECK(s.calibration_kept);
+  CHECK_FALSE(s.calibration_dropped);
+  CHECK(s.ann_kept == std::vector<std::string>{"gist/color", "ldb/color"});
+  CHECK(s.ann_dropped.empty());
+
+  // A channel dropped: its graph and its part of the sample go with it, the rest stays.
+  o = TrimOptions();
+  o.drop_channels = {"ldb/color"};
+  t = Trim(a, o, &s);
+  CHECK(same_calibration(t.calibration, a.calibration));
+  REQUIRE(t.calibration.channels.size() == 2);
+  CHECK(t.calibration.channels[0].channel == "gist/color");
+  CHECK(t.calibration.channels[1].channel == "bow/color");
+  CHECK(graphs(t) == std::vector<std::string>{"gist/color"});
+  CHECK(s.calibration_kept);
+  CHECK(s.ann_kept == std::vector<std::string>{"gist/color"});
+  CHECK(s.ann_dropped.empty());
+
+  // Other storage for one channel: its rows change, so its graph and the sample (drawn from
+  // them) are dropped; the other channel's graph stays.
+  o = TrimOptions();
+  auto q8 = ParseStorageSpec({"gist/color=q8"});
+  REQUIRE(q8.ok());
+  o.storage = *q8;
+  t = Trim(a, o, &s);
+  CHECK(t.calibration.empty());
+  CHECK(graphs(t) == std::vector<std::string>{"ldb/color"});
+  CHECK(s.calibration_dropped);
+  CHECK_FALSE(s.calibration_kept);
+  CHECK(s.ann_kept == std::vector<std::string>{"ldb/color"});
+  CHECK(s.ann_dropped == std::vector<std::string>{"gist/color"});
+
+  // The same storage again is no change.
+  auto f32 = ParseStorageSpec({"float32"});
+  REQUIRE(f32.ok());
+  o.storage = *f32;
+  t = Trim(a, o, &s);
+  CHECK(s.calibration_kept);
+  CHECK(graphs(t).size() == 2);
+
+  // One frame fewer: the frames change, both are dropped.
+  for (const auto& range : {FrameRangeOptions(0, n - 1), FrameRangeOptions(1, std::nullopt)}) {
+    t = Trim(a, range, &s);
+    CHECK(t.calibration.empty());
+    CHECK(t.ann.empty());
+    CHECK(s.calibration_dropped);
+    CHECK(s.ann_kept.empty());
+    CHECK(s.ann_dropped == std::vector<std::string>{"gist/color", "ldb/color"});
+  }
+  // Every frame passes a filter that is set: nothing changes.
+  t = Trim(a, FrameRangeOptions(0, n), &s);
+  CHECK(s.calibration_kept);
+  CHECK(graphs(t).size() == 2);
 }
 
 TEST_CASE("trim refuses bad options and empty results with clear messages", "[map_ops][trim]") {

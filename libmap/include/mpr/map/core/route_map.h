@@ -233,7 +233,8 @@ inline double SampleRevisitRadiusM(const CalibrationData& c) {
 /// above, so offsets[i+1] - offsets[i] = 2*m + (levels[i]-1)*m. A slot holds a frame index, or
 /// -1 when unused (a layer's list ends at its first -1). The reader checks all of this
 /// (ValidateAnnIndex in reader/map_reader.h). Absent in maps before schema 1.2, and dropped by
-/// operations that change the frame set (merge, trim): mapindex adds it again.
+/// operations that change the frame set or the channel's rows (a merge; a trim that removes
+/// frames or converts the storage): mapindex adds it again.
 struct AnnIndexData {
   std::string channel;             ///< Channel name, as in `channels`.
   std::string method = "hnsw";     ///< The only method: "hnsw".

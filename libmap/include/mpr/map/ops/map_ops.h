@@ -267,10 +267,14 @@ struct TrimSummary {
   std::vector<DroppedChannel> dropped_channels;  ///< Removed by keep/drop.
   bool vocabulary_dropped = false;               ///< The input's vocabulary was removed
                                                  ///< because no BoW channel remains.
-  /// Channels whose ungated-search graph the input had and the output has not (a trimmed map
-  /// carries none: mapindex adds them again), and whether its null sample was dropped (a
-  /// trimmed map carries none: mapcalibrate draws it again).
+  /// The input's ungated-search graphs and null sample describe its frames and rows: a trim
+  /// that keeps every frame keeps the graph of each channel whose rows it leaves as they were
+  /// (no --storage conversion) and the sample if it leaves every kept channel's rows so (the
+  /// sample of a dropped channel goes with it); any other trim drops them (mapindex and
+  /// mapcalibrate build them again). Kept and dropped graphs name the output's channels.
+  std::vector<std::string> ann_kept;
   std::vector<std::string> ann_dropped;
+  bool calibration_kept = false;
   bool calibration_dropped = false;
 };
 
@@ -278,8 +282,10 @@ struct TrimSummary {
 /// in every kept channel (BoW rows follow their frames), segments recomputed (split at gaps,
 /// see split_min_gap_frames; segments left empty disappear), the grid index rebuilt with the
 /// input's cell size, the UTM zone kept (0 if no kept frame has a fix), the vocabulary kept while a
-/// BoW channel remains, matcher weights of dropped channels removed, and the input's provenance
-/// plus a trim entry (config: the filters and segment_origins; inputs: the map). Errors:
+/// BoW channel remains, matcher weights of dropped channels removed, the null sample and the
+/// ungated-search graphs kept only where they still hold (TrimSummary::ann_kept), and the
+/// input's provenance plus a trim entry (config: the filters and segment_origins; inputs: the
+/// map). Errors:
 /// invalid options (kInvalidArgument), a segment/frame bound outside the map
 /// (kInvalidArgument), unknown channel (kNotFound), nothing left (kInvalidArgument "no frame
 /// passes the filters" / "no channel left"). `summary` (optional, out) says what was done.

@@ -188,7 +188,7 @@ struct CalibrateSummary {
 /// the calibrated decision's null sample of every channel from its stored descriptors and
 /// writes the map with it atomically to `output` ("" or the input's path = in place, only
 /// once the new file is complete). This is the upgrade path of maps older than schema 1.1,
-/// and of merged or trimmed maps (which carry no sample).
+/// and of merged maps and trimmed maps whose frames or rows changed (which carry no sample).
 Result<CalibrateSummary> CalibrateMapFile(const std::string& input, const std::string& output,
                                           const CalibrationOptions& options = {});
 
