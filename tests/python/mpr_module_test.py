@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import textwrap
 import threading
 import time
 import unittest
@@ -483,6 +484,56 @@ class ApiContractTest(unittest.TestCase):
             self.assertEqual(w.push(WINTER[0])["query_index"], 0)
         with self.assertRaisesRegex(mpr.Error, "the matcher is closed"):
             w.push(WINTER[0])
+
+    def test_objects_made_by_new_alone_raise(self):
+        # cls.__new__(cls) without __init__ (as copy and pickle machinery call it) gives an
+        # object whose C++ part was never made: every attribute and method raises TypeError
+        # (pybind11 2.10 handed them raw storage: RouteMap.__new__(RouteMap).accuracy_m crashed
+        # the interpreter). Run in a child process so that a crash is a failure, not the end.
+        script = textwrap.dedent("""
+            import copy, sys
+            import numpy as np
+            import mpr
+            calls = 0
+            for cls in (mpr.RouteMap, mpr.Matcher):
+                obj = cls.__new__(cls)
+                for name in dir(cls):
+                    # The module's own attributes (an inherited __repr__ reads no C++ part).
+                    if name not in vars(cls) or (name.startswith("_") and
+                                                 name not in ("__repr__", "__exit__")):
+                        continue
+                    attr = getattr(cls, name)
+                    if isinstance(attr, property):
+                        call = lambda: getattr(obj, name)
+                    elif name == "__exit__":
+                        call = lambda: obj.__exit__(None, None, None)
+                    elif name == "push":
+                        call = lambda: obj.push(np.zeros((8, 8, 3), np.uint8))
+                    elif name == "push_descriptors":
+                        call = lambda: obj.push_descriptors({})
+                    else:
+                        call = lambda: getattr(obj, name)()
+                    try:
+                        call()
+                    except TypeError as e:
+                        assert "was made by calling mpr." + cls.__name__ + ".__new__" in str(e), e
+                        calls += 1
+                    else:
+                        sys.exit(f"{cls.__name__}.{name} did not raise")
+            # A copy of a real map object goes through __new__ too: refused, not crashed.
+            try:
+                copy.copy(mpr.read_map(sys.argv[1])).num_frames
+            except TypeError:
+                calls += 1
+            print(calls)
+        """)
+        env = dict(os.environ, PYTHONPATH=os.path.dirname(mpr.__file__))
+        out = subprocess.run([sys.executable, "-c", script, REAL], capture_output=True, text=True,
+                             env=env, timeout=120)
+        self.assertEqual(out.returncode, 0, out.stderr + out.stdout)
+        self.assertGreaterEqual(int(out.stdout.split()[-1]), 30)
+        # Still made the normal way.
+        self.assertGreater(mpr.read_map(REAL).num_frames, 0)
 
     def test_daemon_threads_at_exit(self):
         # Daemon threads still matching when the interpreter exits: Python ends them when they

@@ -14,6 +14,9 @@
 //   either way round cannot deadlock (pushes take it without the GIL, close() with it).
 // - Results are the per-query output of mapmatch (MatchResultToJson) turned into a dict, so the
 //   Python fields are exactly the JSON-line fields, NaN as None.
+// - Every attribute and method reaches its C++ object through Self<T>, which raises TypeError
+//   for an object made by cls.__new__(cls) alone (copy.copy, pickle, a careless subclass):
+//   pybind11 2.10 would run the method on storage no constructor ever touched.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -118,6 +121,40 @@ std::string PathArg(const py::handle& h, const std::string& what) {
   }
   if (p.empty()) throw py::value_error(what + ": empty path");
   return p;
+}
+
+// The C++ object behind `self`, an instance of the bound class T. An instance made by calling
+// T.__new__(T) directly (copy and pickle machinery do that) has none: its __init__ never ran,
+// and pybind11 2.10 would hand a method uninitialised storage (a crash), so that is a
+// TypeError here.
+template <typename T>
+T& Self(py::handle self) {
+  const py::detail::type_info* info = py::detail::get_type_info(typeid(T));
+  if (info == nullptr || !PyObject_TypeCheck(self.ptr(), info->type)) {
+    throw py::type_error("expected an mpr object of the bound type");
+  }
+  auto* inst = reinterpret_cast<py::detail::instance*>(self.ptr());
+  const py::detail::value_and_holder vh = inst->get_value_and_holder(info);
+  if (!vh.holder_constructed() || vh.value_ptr() == nullptr) {
+    const std::string name = info->type->tp_name;
+    throw py::type_error(name + " object holds nothing: it was made by calling " + name +
+                         ".__new__ directly (objects come from mpr.read_map and mpr.Matcher)");
+  }
+  return *vh.value_ptr<T>();
+}
+
+// A method of T bound with its self checked first (Self<T>).
+template <typename T, typename R, typename... A>
+auto OnSelf(R (T::*method)(A...)) {
+  return [method](py::handle self, A... a) -> R {
+    return (Self<T>(self).*method)(std::forward<A>(a)...);
+  };
+}
+
+// A read-only field of T, its self checked first (Self<T>); a copy for Python.
+template <typename T, typename D>
+auto FieldOf(D T::*field) {
+  return [field](py::handle self) -> D { return Self<T>(self).*field; };
 }
 
 py::object JsonToPy(const nlohmann::json& j) {
@@ -829,46 +866,61 @@ PYBIND11_MODULE(mpr, m) {
   py::class_<PyMap>(m, "RouteMap",
                     "A route map read by read_map: copies of the file's content as numpy "
                     "arrays, lists and dicts.")
-      .def_readonly("path", &PyMap::path)
-      .def_readonly("num_frames", &PyMap::num_frames)
+      .def_property_readonly("path", FieldOf(&PyMap::path))
+      .def_property_readonly("num_frames", FieldOf(&PyMap::num_frames))
       .def_property_readonly(
           "schema_version",
-          [](const PyMap& p) { return py::make_tuple(p.schema_major, p.schema_minor); },
+          [](py::handle self) {
+            const PyMap& p = Self<PyMap>(self);
+            return py::make_tuple(p.schema_major, p.schema_minor);
+          },
           "(major, minor) of the file as stored; the reader brings older content up to date")
-      .def_readonly("image_width", &PyMap::image_width, "Working image width, px")
-      .def_readonly("image_height", &PyMap::image_height, "Working image height, px")
-      .def_readonly("utm_zone", &PyMap::utm_zone,
-                    "UTM zone 1..60 of easting/northing, 0 = no fixes")
-      .def_readonly("utm_north", &PyMap::utm_north)
-      .def_readonly("frame_ids", &PyMap::frame_ids, "Per frame: its id (list of str)")
-      .def_readonly("color_sources", &PyMap::color_sources,
-                    "Per frame: the color image's name as stored ('' if dropped)")
-      .def_readonly("lat_deg", &PyMap::lat_deg, "float64 (N,), WGS84 degrees, NaN = no fix")
-      .def_readonly("lon_deg", &PyMap::lon_deg, "float64 (N,), WGS84 degrees, NaN = no fix")
-      .def_readonly("alt_m", &PyMap::alt_m, "float64 (N,), metres, NaN = unknown")
-      .def_readonly("accuracy_m", &PyMap::accuracy_m, "float64 (N,), metres, NaN = unknown")
-      .def_readonly("easting_m", &PyMap::easting_m, "float64 (N,), UTM in utm_zone, metres")
-      .def_readonly("northing_m", &PyMap::northing_m, "float64 (N,), UTM in utm_zone, metres")
-      .def_readonly("timestamp_s", &PyMap::timestamp_s, "float64 (N,), seconds, NaN = unknown")
-      .def_readonly("segment", &PyMap::segment, "int32 (N,), segment index of each frame")
-      .def_readonly("segments", &PyMap::segments,
-                    "list of dicts: name, first_frame, frame_count, source")
-      .def_readonly("channels", &PyMap::channels,
-                    "dict name -> rows (one per frame): float32 (N, D) for L2 channels (decoded "
-                    "for q8/q4 channels), uint8 "
-                    "(N, bytes) for Hamming channels; a BoW channel is a CSR dict {'indptr': "
-                    "int64 (N+1,), 'indices': uint32 word ids, 'data': float32 weights, "
-                    "'shape': (N, words)}: row r is indices/data[indptr[r]:indptr[r+1]]")
-      .def_readonly("channel_info", &PyMap::channel_info,
-                    "dict name -> {kind, modality, metric, dimension, storage, params}; storage "
-                    "is float32, q8, q4 (L2), binary (Hamming) or sparse (BoW)")
-      .def_readonly("matcher_params", &PyMap::matcher_params,
-                    "dict: weights, n_q, v_min, v_max, threshold, gnss_radius_m")
-      .def_readonly(
-          "provenance", &PyMap::provenance,
+      .def_property_readonly("image_width", FieldOf(&PyMap::image_width), "Working image width, px")
+      .def_property_readonly("image_height", FieldOf(&PyMap::image_height),
+                             "Working image height, px")
+      .def_property_readonly("utm_zone", FieldOf(&PyMap::utm_zone),
+                             "UTM zone 1..60 of easting/northing, 0 = no fixes")
+      .def_property_readonly("utm_north", FieldOf(&PyMap::utm_north))
+      .def_property_readonly("frame_ids", FieldOf(&PyMap::frame_ids),
+                             "Per frame: its id (list of str)")
+      .def_property_readonly("color_sources", FieldOf(&PyMap::color_sources),
+                             "Per frame: the color image's name as stored ('' if dropped)")
+      .def_property_readonly("lat_deg", FieldOf(&PyMap::lat_deg),
+                             "float64 (N,), WGS84 degrees, NaN = no fix")
+      .def_property_readonly("lon_deg", FieldOf(&PyMap::lon_deg),
+                             "float64 (N,), WGS84 degrees, NaN = no fix")
+      .def_property_readonly("alt_m", FieldOf(&PyMap::alt_m), "float64 (N,), metres, NaN = unknown")
+      .def_property_readonly("accuracy_m", FieldOf(&PyMap::accuracy_m),
+                             "float64 (N,), metres, NaN = unknown")
+      .def_property_readonly("easting_m", FieldOf(&PyMap::easting_m),
+                             "float64 (N,), UTM in utm_zone, metres")
+      .def_property_readonly("northing_m", FieldOf(&PyMap::northing_m),
+                             "float64 (N,), UTM in utm_zone, metres")
+      .def_property_readonly("timestamp_s", FieldOf(&PyMap::timestamp_s),
+                             "float64 (N,), seconds, NaN = unknown")
+      .def_property_readonly("segment", FieldOf(&PyMap::segment),
+                             "int32 (N,), segment index of each frame")
+      .def_property_readonly("segments", FieldOf(&PyMap::segments),
+                             "list of dicts: name, first_frame, frame_count, source")
+      .def_property_readonly(
+          "channels", FieldOf(&PyMap::channels),
+          "dict name -> rows (one per frame): float32 (N, D) for L2 channels (decoded "
+          "for q8/q4 channels), uint8 "
+          "(N, bytes) for Hamming channels; a BoW channel is a CSR dict {'indptr': "
+          "int64 (N+1,), 'indices': uint32 word ids, 'data': float32 weights, "
+          "'shape': (N, words)}: row r is indices/data[indptr[r]:indptr[r+1]]")
+      .def_property_readonly(
+          "channel_info", FieldOf(&PyMap::channel_info),
+          "dict name -> {kind, modality, metric, dimension, storage, params}; storage "
+          "is float32, q8, q4 (L2), binary (Hamming) or sparse (BoW)")
+      .def_property_readonly("matcher_params", FieldOf(&PyMap::matcher_params),
+                             "dict: weights, n_q, v_min, v_max, threshold, gnss_radius_m")
+      .def_property_readonly(
+          "provenance", FieldOf(&PyMap::provenance),
           "list of dicts, one per build, merge or rewrite (maptrim, mapcalibrate, mapindex)")
-      .def_readonly("vocabulary_fingerprint", &PyMap::vocabulary_fingerprint)
-      .def("__repr__", [](const PyMap& p) {
+      .def_property_readonly("vocabulary_fingerprint", FieldOf(&PyMap::vocabulary_fingerprint))
+      .def("__repr__", [](py::handle self) {
+        const PyMap& p = Self<PyMap>(self);
         return "<mpr.RouteMap '" + p.path + "': " + std::to_string(p.num_frames) + " frames, " +
                std::to_string(py::len(p.channels)) + " channels>";
       });
@@ -898,7 +950,7 @@ PYBIND11_MODULE(mpr, m) {
       "(PEM public key files: only maps signed by one of them are opened).\n"
       "Calls on one Matcher are serialised; use one Matcher per walk.")
       .def(py::init<const py::object&, const py::kwargs&>(), py::arg("path"))
-      .def("push", &PyMatcher::Push, py::arg("image"), py::arg("fix") = py::none(),
+      .def("push", OnSelf(&PyMatcher::Push), py::arg("image"), py::arg("fix") = py::none(),
            py::arg("depth") = py::none(), py::arg("infrared") = py::none(), py::arg("id") = "",
            "Matches one query frame. image: numpy uint8 (H, W, 3) BGR array or image path "
            "(str, bytes or os.PathLike; decoded with the GIL released); "
@@ -908,28 +960,29 @@ PYBIND11_MODULE(mpr, m) {
            "frame_index, score, lat_deg, ...: mapmatch's JSON-line fields). Wrong Python types "
            "raise TypeError, bad values ValueError, what the library refuses (an unreadable "
            "image, a closed matcher) mpr.Error; each leaves the walk unchanged.")
-      .def("push_descriptors", &PyMatcher::PushDescriptors, py::arg("descriptors"),
+      .def("push_descriptors", OnSelf(&PyMatcher::PushDescriptors), py::arg("descriptors"),
            py::arg("fix") = py::none(), py::arg("id") = "",
            "Matches precomputed descriptors: dict channel -> 1-D float32 (D,) / uint8 (bytes,) "
            "row, or for BoW {'indices': integer word ids, 'data': weights}, under canonical "
            "channel names (rows of map channels not enabled are ignored, whatever they hold; a "
            "misspelt name, the wrong dtype or shape or a non-finite float raise). id is echoed "
            "as the result's query_id. Returns the result dict.")
-      .def("reset", &PyMatcher::Reset, "Starts a new walk (the next query is index 0).")
-      .def("close", &PyMatcher::Close,
+      .def("reset", OnSelf(&PyMatcher::Reset), "Starts a new walk (the next query is index 0).")
+      .def("close", OnSelf(&PyMatcher::Close),
            "Releases the map now (memory and file; waits for a push on another thread); "
            "later calls raise mpr.Error. Also done by a with block's end. Idempotent.")
       .def("__enter__", [](py::object self) { return self; })
       .def("__exit__",
-           [](PyMatcher& m, const py::object&, const py::object&, const py::object&) {
-             m.Close();
+           [](py::handle self, const py::object&, const py::object&, const py::object&) {
+             Self<PyMatcher>(self).Close();
              return false;
            })
-      .def_property_readonly("channels", &PyMatcher::Channels)
-      .def_property_readonly("num_frames", &PyMatcher::NumFrames)
-      .def_property_readonly("queries_since_reset", &PyMatcher::QueriesSinceReset)
-      .def_property_readonly("max_full_window_confidence", &PyMatcher::MaxFullWindowConfidence,
+      .def_property_readonly("channels", OnSelf(&PyMatcher::Channels))
+      .def_property_readonly("num_frames", OnSelf(&PyMatcher::NumFrames))
+      .def_property_readonly("queries_since_reset", OnSelf(&PyMatcher::QueriesSinceReset))
+      .def_property_readonly("max_full_window_confidence",
+                             OnSelf(&PyMatcher::MaxFullWindowConfidence),
                              "Calibrated decision: the highest confidence a full-window ungated "
                              "query can get on this map (nan under the paper's rule)")
-      .def_property_readonly("options", &PyMatcher::Options, "The resolved options");
+      .def_property_readonly("options", OnSelf(&PyMatcher::Options), "The resolved options");
 }
