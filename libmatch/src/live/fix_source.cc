@@ -8,7 +8,9 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
+#include <memory>
 #include <mutex>
 #include <thread>
 
@@ -219,109 +221,145 @@ class NmeaSource : public FixSource {
 // (gpsd answers a connection with its VERSION message at once).
 constexpr double kGpsdGreetingS = 5.0;
 
+// How long the destructor waits for the connection thread to end: it ends within 0.2 s of a
+// stop request unless libgps is inside a connection attempt (gps_open connects in blocking
+// mode, and a host that drops the handshake keeps it there for minutes).
+constexpr double kGpsdStopWaitS = 2.0;
+
 class GpsdSource : public FixSource {
  public:
   GpsdSource(std::string host, std::string port, double retry_s)
-      : host_(std::move(host)), port_(std::move(port)), retry_s_(retry_s) {
-    thread_ = std::thread([this] { Run(); });
+      : shared_(std::make_shared<Shared>(std::move(host), std::move(port), retry_s)) {
+    // Detached, holding the state it uses: a thread stuck in a connection attempt must not
+    // keep the caller (a walk that ended, a Ctrl-C) waiting for the system's timeout.
+    std::thread([s = shared_] {
+      s->Run();
+      s->Finished();
+    }).detach();
   }
   ~GpsdSource() override {
-    stop_ = true;
-    thread_.join();
+    shared_->stop = true;
+    shared_->WaitFinished(kGpsdStopWaitS);
   }
-  std::optional<ArrivedFix> Newest() const override { return box_.Newest(); }
-  std::vector<std::string> TakeNotices() override { return box_.Take(); }
-  std::string name() const override {
-    return "gpsd " + (host_.find(':') != std::string::npos ? "[" + host_ + "]" : host_) + ":" +
-           port_;
-  }
+  std::optional<ArrivedFix> Newest() const override { return shared_->box.Newest(); }
+  std::vector<std::string> TakeNotices() override { return shared_->box.Take(); }
+  std::string name() const override { return shared_->name(); }
 
  private:
-  // What the last notice said, so that each state is reported once.
-  enum class State { kStarting, kUp, kUnreachable, kLost, kNotGpsd };
+  // Everything the connection thread touches; shared with it, so that it may outlive the
+  // source.
+  struct Shared {
+    Shared(std::string host, std::string port, double retry_s)
+        : host_(std::move(host)), port_(std::move(port)), retry_s_(retry_s) {}
 
-  void Say(State state, const std::string& text) {
-    if (state_ == state) return;
-    state_ = state;
-    if (!text.empty()) box_.Notice(name() + ": " + text);
-  }
-  std::string Retrying() const {
-    return "; matching ungated, retrying every " + map::Num(retry_s_) + " s";
-  }
-  void Run() {
-    while (!stop_) {
-      gps_data_t data;
-      std::memset(&data, 0, sizeof data);
-      if (gps_open(host_.c_str(), port_.c_str(), &data) != 0) {
-        // After "connection lost" or "not gpsd", an unreachable retry is the same outage.
-        const bool said = state_ == State::kLost || state_ == State::kNotGpsd;
-        Say(State::kUnreachable,
-            said ? "" : std::string("not reachable (") + gps_errstr(errno) + ")" + Retrying());
-        SleepUnlessStopped(retry_s_, stop_);
-        continue;
-      }
-      gps_stream(&data, WATCH_ENABLE | WATCH_JSON, nullptr);
-      // "connected" only once gpsd has spoken: a port that accepts the connection but is not
-      // gpsd (another service, a proxy) is no source of fixes.
-      bool gpsd = false, lost = false;
-      double last_utc = map::kNaN;
-      const double connected_at = SteadySeconds();
-      while (!stop_ && !lost) {
-        // Checked on every turn: a peer that keeps sending what is not gpsd never goes quiet.
-        if (!gpsd && SteadySeconds() - connected_at > kGpsdGreetingS) break;
-        if (!gps_waiting(&data, 200000)) continue;  // 0.2 s: re-check stop_
-        errno = 0;
-        data.set = 0;  // what this read brings: a SKY report carries no position
-        const int n = gps_read(&data, nullptr, 0);
-        if (n < 0) {
-          lost = true;
-          break;
-        }
-        if (n == 0) {
-          // Bytes without a whole line (gps_waiting stays true on them): wait for more on the
-          // socket instead of spinning.
-          pollfd pf{data.gps_fd, POLLIN, 0};
-          poll(&pf, 1, 200);
+    std::string name() const {
+      return "gpsd " + (host_.find(':') != std::string::npos ? "[" + host_ + "]" : host_) + ":" +
+             port_;
+    }
+    void Finished() {
+      std::lock_guard<std::mutex> lock(done_mu_);
+      done_ = true;
+      done_cv_.notify_all();
+    }
+    // Waits at most `s` seconds for Run to return; true if it did.
+    bool WaitFinished(double s) {
+      std::unique_lock<std::mutex> lock(done_mu_);
+      return done_cv_.wait_for(lock, std::chrono::duration<double>(s), [&] { return done_; });
+    }
+
+    // What the last notice said, so that each state is reported once.
+    enum class State { kStarting, kUp, kUnreachable, kLost, kNotGpsd };
+
+    void Say(State state, const std::string& text) {
+      if (state_ == state) return;
+      state_ = state;
+      if (!text.empty()) box.Notice(name() + ": " + text);
+    }
+    std::string Retrying() const {
+      return "; matching ungated, retrying every " + map::Num(retry_s_) + " s";
+    }
+    void Run() {
+      while (!stop) {
+        gps_data_t data;
+        std::memset(&data, 0, sizeof data);
+        if (gps_open(host_.c_str(), port_.c_str(), &data) != 0) {
+          // After "connection lost" or "not gpsd", an unreachable retry is the same outage.
+          const bool said = state_ == State::kLost || state_ == State::kNotGpsd;
+          Say(State::kUnreachable,
+              said ? "" : std::string("not reachable (") + gps_errstr(errno) + ")" + Retrying());
+          SleepUnlessStopped(retry_s_, stop);
           continue;
         }
-        if (!gpsd && (data.set & (VERSION_SET | MODE_SET | LATLON_SET | SATELLITE_SET)) != 0) {
-          gpsd = true;
-          Say(State::kUp, state_ == State::kStarting ? "" : "connected");
+        gps_stream(&data, WATCH_ENABLE | WATCH_JSON, nullptr);
+        // "connected" only once gpsd has spoken: a port that accepts the connection but is not
+        // gpsd (another service, a proxy) is no source of fixes.
+        bool gpsd = false, lost = false;
+        double last_utc = map::kNaN;
+        const double connected_at = SteadySeconds();
+        while (!stop && !lost) {
+          // Checked on every turn: a peer that keeps sending what is not gpsd never goes quiet.
+          if (!gpsd && SteadySeconds() - connected_at > kGpsdGreetingS) break;
+          if (!gps_waiting(&data, 200000)) continue;  // 0.2 s: re-check stop
+          errno = 0;
+          data.set = 0;  // what this read brings: a SKY report carries no position
+          const int n = gps_read(&data, nullptr, 0);
+          if (n < 0) {
+            lost = true;
+            break;
+          }
+          if (n == 0) {
+            // Bytes without a whole line (gps_waiting stays true on them): wait for more on the
+            // socket instead of spinning.
+            pollfd pf{data.gps_fd, POLLIN, 0};
+            poll(&pf, 1, 200);
+            continue;
+          }
+          if (!gpsd && (data.set & (VERSION_SET | MODE_SET | LATLON_SET | SATELLITE_SET)) != 0) {
+            gpsd = true;
+            Say(State::kUp, state_ == State::kStarting ? "" : "connected");
+          }
+          if ((data.set & LATLON_SET) && data.fix.mode >= MODE_2D &&
+              std::isfinite(data.fix.latitude) && std::isfinite(data.fix.longitude)) {
+            const double utc = data.fix.time.tv_sec > 0
+                                   ? data.fix.time.tv_sec + data.fix.time.tv_nsec * 1e-9
+                                   : map::kNaN;
+            // A report repeating the last fix's time is not a new fix; an earlier time (a log
+            // replayed in a loop, a receiver correcting its clock) is one.
+            if (std::isfinite(utc) && utc == last_utc) continue;
+            map::GnssFix f;
+            f.lat_deg = data.fix.latitude;
+            f.lon_deg = data.fix.longitude;
+            if (data.fix.mode >= MODE_3D && std::isfinite(data.fix.altHAE))
+              f.alt_m = data.fix.altHAE;
+            box.Put(f, utc);
+            if (std::isfinite(utc)) last_utc = utc;
+          }
         }
-        if ((data.set & LATLON_SET) && data.fix.mode >= MODE_2D &&
-            std::isfinite(data.fix.latitude) && std::isfinite(data.fix.longitude)) {
-          const double utc = data.fix.time.tv_sec > 0
-                                 ? data.fix.time.tv_sec + data.fix.time.tv_nsec * 1e-9
-                                 : map::kNaN;
-          // A report repeating the last fix's time is not a new fix; an earlier time (a log
-          // replayed in a loop, a receiver correcting its clock) is one.
-          if (std::isfinite(utc) && utc == last_utc) continue;
-          map::GnssFix f;
-          f.lat_deg = data.fix.latitude;
-          f.lon_deg = data.fix.longitude;
-          if (data.fix.mode >= MODE_3D && std::isfinite(data.fix.altHAE)) f.alt_m = data.fix.altHAE;
-          box_.Put(f, utc);
-          if (std::isfinite(utc)) last_utc = utc;
+        gps_stream(&data, WATCH_DISABLE, nullptr);
+        gps_close(&data);
+        if (stop) break;
+        if (!gpsd) {
+          Say(State::kNotGpsd, "connected, but it does not answer as gpsd" + Retrying());
+        } else {
+          Say(State::kLost, "connection lost" + Retrying());
         }
+        SleepUnlessStopped(retry_s_, stop);
       }
-      gps_stream(&data, WATCH_DISABLE, nullptr);
-      gps_close(&data);
-      if (stop_) break;
-      if (!gpsd) {
-        Say(State::kNotGpsd, "connected, but it does not answer as gpsd" + Retrying());
-      } else {
-        Say(State::kLost, "connection lost" + Retrying());
-      }
-      SleepUnlessStopped(retry_s_, stop_);
     }
-  }
 
-  std::string host_, port_;
-  double retry_s_;
-  State state_ = State::kStarting;
-  FixBox box_;
-  std::atomic<bool> stop_{false};
-  std::thread thread_;
+    FixBox box;
+    std::atomic<bool> stop{false};
+
+   private:
+    std::string host_, port_;
+    double retry_s_;
+    State state_ = State::kStarting;
+    std::mutex done_mu_;
+    std::condition_variable done_cv_;
+    bool done_ = false;
+  };
+
+  std::shared_ptr<Shared> shared_;
 };
 
 }  // namespace

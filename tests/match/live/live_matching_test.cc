@@ -1,12 +1,20 @@
 // RunLiveMatching's loop: every frame a source delivers is matched and reported in order, and a
 // stop request (LiveMatchOptions::stop, set by a signal handler on a device) ends the stream
 // cleanly between two frames.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <atomic>
+#include <chrono>
 #include <functional>
 #include <memory>
 #include <optional>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -116,6 +124,49 @@ TEST_CASE("a stop request ends a live stream between two frames", "[live]") {
     FakeFrames frames(3, {});
     CHECK(Run(matcher, frames, nullptr) == std::vector<int64_t>{0, 1, 2});
   }
+}
+
+TEST_CASE("a gpsd source stuck connecting is destroyed without waiting for the system", "[live]") {
+  // A listener on 127.0.0.1 that never accepts, its queue full: the kernel drops every further
+  // handshake, so a connect() there stays blocked until the system gives up (about 2 min).
+  const int listener = socket(AF_INET, SOCK_STREAM, 0);
+  REQUIRE(listener >= 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  REQUIRE(bind(listener, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0);
+  REQUIRE(listen(listener, 0) == 0);
+  socklen_t len = sizeof addr;
+  REQUIRE(getsockname(listener, reinterpret_cast<sockaddr*>(&addr), &len) == 0);
+  std::vector<int> fillers;
+  bool full = false;
+  for (int i = 0; i < 16 && !full; ++i) {
+    const int c = socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK, 0);
+    REQUIRE(c >= 0);
+    fillers.push_back(c);
+    const int r = connect(c, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
+    if (r == 0) continue;
+    REQUIRE(errno == EINPROGRESS);
+    pollfd pf{c, POLLOUT, 0};
+    full = poll(&pf, 1, 300) == 0;  // still connecting: the queue is full
+  }
+  REQUIRE(full);
+
+  auto source = OpenGpsdFixSource("127.0.0.1:" + std::to_string(ntohs(addr.sin_port)), 1.0);
+  REQUIRE(source.ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // inside gps_open by now
+  CHECK_FALSE((*source)->Newest().has_value());
+  const auto t0 = std::chrono::steady_clock::now();
+  source->reset();
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // The attempt was still blocked (so the destructor used its whole wait, 2 s) and the
+  // destructor did not wait for the system's connect timeout.
+  INFO("waited " << waited << " s");
+  CHECK(waited >= 1.5);
+  CHECK(waited < 10.0);
+  for (int c : fillers) close(c);
+  close(listener);
 }
 
 }  // namespace

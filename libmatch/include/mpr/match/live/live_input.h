@@ -128,7 +128,10 @@ Result<std::unique_ptr<FixSource>> OpenNmeaFixSource(const std::string& path);
 /// refresh nothing, so the last fix ages out. When gpsd is not running or goes away, the
 /// source reports it once, keeps retrying every retry_s seconds and reports when it is back;
 /// a port that accepts the connection but sends nothing gpsd would within 5 s is reported
-/// once as not gpsd. Meanwhile it has no fresh fix. Never blocks the caller.
+/// once as not gpsd. Meanwhile it has no fresh fix. Never blocks the caller: destroying the
+/// source waits at most 2 s for its connection thread, which a connection attempt to a host
+/// that drops the handshake keeps in the system for minutes (that thread then ends on its
+/// own, holding only its own state).
 /// Errors: a malformed "HOST:PORT".
 Result<std::unique_ptr<FixSource>> OpenGpsdFixSource(const std::string& host_port,
                                                      double retry_s = 1.0);
