@@ -14,7 +14,7 @@
 set(MAP_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
 mpr_add_library(NAME mpr_map_core ALIAS map_core INCLUDE_ROOT ${MAP_ROOT}
-  SOURCES src/core/status.cc src/core/text_format.cc src/core/file_util.cc src/core/route_map.cc src/core/channel_storage.cc src/core/traversal.cc src/core/geodesy.cc
+  SOURCES src/core/status.cc src/core/text_format.cc src/core/file_util.cc src/core/route_map.cc src/core/channel_storage.cc src/core/rows_digest.cc src/core/traversal.cc src/core/geodesy.cc
           src/core/grid_index.cc src/core/revisits.cc
   PUBLIC_DEPS nlohmann_json::nlohmann_json
   PRIVATE_DEPS mpr_GeographicLib OpenSSL::Crypto)

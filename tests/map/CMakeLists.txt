@@ -2,6 +2,7 @@
 mpr_test(mpr_map_core_tests
          SOURCES core/status_test.cc core/file_util_test.cc core/geodesy_test.cc core/channel_storage_test.cc
                  core/grid_index_test.cc core/revisits_test.cc core/text_format_test.cc core/enum_names_test.cc
+                 core/rows_digest_test.cc
          DEPS mpr_map_core)
 mpr_test(mpr_map_import_tests SOURCES import/import_test.cc import/gnss_log_test.cc
                                       import/exif_test.cc import/derived_appearance_test.cc

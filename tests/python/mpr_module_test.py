@@ -500,7 +500,8 @@ class ApiContractTest(unittest.TestCase):
                 for name in dir(cls):
                     # The module's own attributes (an inherited __repr__ reads no C++ part).
                     if name not in vars(cls) or (name.startswith("_") and
-                                                 name not in ("__repr__", "__exit__")):
+                                                 name not in ("__repr__", "__enter__",
+                                                              "__exit__")):
                         continue
                     attr = getattr(cls, name)
                     if isinstance(attr, property):

@@ -127,6 +127,10 @@ def main():
             for modality in f["channels"][kind].keys():
                 g = f["channels"][kind][modality]
                 g.attrs.modify("rows", np.asarray(0, dtype=g.attrs["rows"].dtype))
+                # The good map's row digest no longer describes the emptied rows; without one
+                # the channel is as valid as one written before schema 1.6.
+                if "rows_sha256" in g.attrs:
+                    del g.attrs["rows_sha256"]
                 if "data" in g:
                     d = g["data"]
                     attrs = dict(d.attrs)

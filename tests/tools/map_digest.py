@@ -39,6 +39,10 @@ def digest_array(data):
 def digest_attrs(obj):
     items = []
     for k in sorted(obj.attrs.keys()):
+        # A channel's row digest (schema 1.6) is a function of its rows, which are digested
+        # themselves: leaving it out keeps the digests of maps written before it comparable.
+        if k == "rows_sha256":
+            continue
         v = obj.attrs[k]
         if isinstance(v, bytes):
             v = v.decode()

@@ -34,7 +34,7 @@ assert any(x["confidence"] is not None for x in a)
 PY
 
 # The upgrade path: a map marked schema 1.0 without the group gets it, in place, and is written
-# at the current version (1.5).
+# at the current version (1.6).
 cp "$T/without.h5" "$T/old.h5"
 $PY - "$T/old.h5" <<'PY'
 import h5py, sys, numpy as np
@@ -54,8 +54,8 @@ last = p[-1]
 assert last['tool'] == 'mapcalibrate' and last['config']['walk_length'] == 40, last
 assert last['inputs'][0]['role'] == 'map' and len(last['inputs'][0]['sha256']) == 64, last" \
   || fail "mapcalibrate left no provenance entry"
-"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 5), v" \
-  || fail "not written at the current version 1.5"
+"$BIN/mapinfo" "$T/old.h5" --json | $PY -c "import json,sys; v=json.load(sys.stdin)['schema_version']; assert (v['major'], v['minor']) == (1, 6), v" \
+  || fail "not written at the current version 1.6"
 
 # A sample of schema 1.2 (whole walks excluded, no `exclusion` attribute) is outdated: mapinfo
 # says so, the matcher draws its own (decisions equal the map without a sample), and

@@ -217,6 +217,55 @@ derived "$T/ann.h5" "$T/gist.h5" gist/color || fail "--drop-channels changed the
 $PY -c "import json,sys; j=json.load(open(sys.argv[1])); assert j['ann_kept'] == ['ldb/color'] and j['ann_dropped'] == ['gist/color'] and not j['calibration_kept'] and j['calibration_dropped'], j" \
   "$T/gq8.json" || fail "--storage --json: kept and dropped parts"
 
+# A graph is bound to the rows it was built over (schema 1.6 row digests): one grafted from
+# another map of as many frames (other rows: the winter traversal) is refused by every reader,
+# naming the channel and the way out; mapindex rebuilds it (and --remove drops it) without
+# reading it. A graph without a digest (written before 1.6) reads as before, and mapinfo says
+# it is not bound.
+"$BIN/mapbuild" --traversal "$T/winter.csv" --channels gist/color,ldb/color --image-size 64x32 \
+  --gist-internal-width 64 --gist-internal-height 32 --gnss-radius-m 500 --quiet \
+  -o "$T/other.h5" --ann hnsw --ann-m 8
+$PY - "$T/ann.h5" "$T/other.h5" "$T/graft.h5" "$T/unbound.h5" <<'PY' || fail "grafting a graph"
+import shutil, sys
+import h5py
+mine, other, graft, unbound = sys.argv[1:]
+shutil.copy(mine, graft)
+shutil.copy(mine, unbound)
+with h5py.File(graft, "r+") as f, h5py.File(other, "r") as o:
+    assert f["ann/gist/color"].attrs["rows_sha256"] == f["channels/gist/color"].attrs["rows_sha256"]
+    assert o["channels/gist/color"].attrs["rows_sha256"] != f["channels/gist/color"].attrs["rows_sha256"]
+    del f["ann/gist/color"]
+    o.copy(o["ann/gist/color"], f["ann/gist"], "color")
+with h5py.File(unbound, "r+") as f:
+    for c in ("gist/color", "ldb/color"):
+        del f["ann/" + c].attrs["rows_sha256"]
+PY
+for tool in "$BIN/mapinfo $T/graft.h5" "$BIN/mapmatch --map $T/graft.h5 --query $T/winter.csv -q"; do
+  expect_fail 1 "graft.h5.*ann 'gist/color': built over other rows .* mapindex MAP builds every graph again" $tool
+done
+"$BIN/mapindex" "$T/graft.h5" -o "$T/mended.h5" --threads 1 >/dev/null || fail "mapindex did not mend a grafted graph"
+"$BIN/mapinfo" "$T/mended.h5" --validate >/dev/null || fail "the mended map does not validate"
+"$BIN/mapindex" "$T/graft.h5" -o "$T/cleared.h5" --remove >"$T/cleared.out" || fail "mapindex --remove on a grafted graph"
+grep -q "2 graph(s) removed" "$T/cleared.out" || { cat "$T/cleared.out"; fail "--remove count"; }
+[[ -z $(graphs "$T/cleared.h5") ]] || fail "--remove left graphs"
+# Rows changed in the file behind the digests' back: mapinfo --validate recomputes them.
+cp "$T/ann.h5" "$T/edited.h5"
+$PY -c "
+import h5py, sys
+with h5py.File(sys.argv[1], 'r+') as f: f['channels/gist/color/data'][7, 3] += 0.5
+" "$T/edited.h5"
+"$BIN/mapinfo" "$T/edited.h5" >/dev/null || fail "mapinfo without --validate read the edited map"
+expect_fail 1 "edited.h5: channel 'gist/color': rows_sha256 .* does not match its rows" \
+  "$BIN/mapinfo" "$T/edited.h5" --validate
+"$BIN/mapinfo" "$T/unbound.h5" | grep -q "ann index:      gist/color: .*not bound to the rows (written before schema 1.6" ||
+  fail "mapinfo does not say a graph is unbound"
+"$BIN/mapinfo" "$T/ann.h5" --json | $PY -c "import json,sys; assert all(a['bound_to_rows'] for a in json.load(sys.stdin)['ann'])" ||
+  fail "mapinfo --json: bound graphs"
+"$BIN/mapmatch" --map "$T/unbound.h5" --query "$T/winter.csv" --no-gnss --search ann -q \
+  --output "$T/unbound.cmp.jsonl" >/dev/null 2>&1 || fail "an unbound graph is not read as before"
+[[ "$(decisions "$T/ann.cmp.jsonl")" == "$(decisions "$T/unbound.cmp.jsonl")" ]] ||
+  fail "an unbound graph matches otherwise"
+
 # Bad input.
 expect_fail 1 "nothere.h5" "$BIN/mapindex" "$T/nothere.h5"
 echo "not a map" >"$T/bad.h5"

@@ -35,7 +35,7 @@ for m in f32 q8 q4; do "$BIN/mapinfo" "$T/$m.h5" --validate > /dev/null; done
 "$BIN/mapinfo" "$T/q8.h5" > "$T/q8.txt"
 grep -Eq "gist/color: l2, uint8 x [0-9]+, storage q8, 30 rows, .* \(([0-9.]+) bytes/frame\)" \
   "$T/q8.txt" || { cat "$T/q8.txt"; fail "mapinfo does not show the q8 storage"; }
-grep -q "schema version: 1.5" "$T/q8.txt" || fail "mapinfo: schema version"
+grep -q "schema version: 1.6" "$T/q8.txt" || fail "mapinfo: schema version"
 for m in f32 q8 q4; do "$BIN/mapinfo" "$T/$m.h5" --json > "$T/$m.json"; done
 $PY - "$T/f32.json" "$T/q8.json" "$T/q4.json" <<'PY'
 import json, sys

@@ -166,6 +166,7 @@ Status ConvertChannelStorage(Channel* c, Quantization q) {
                                    ") cannot be quantised: only l2 channels can");
   }
   if (q == c->quantization) return Status::Ok();
+  c->rows_sha256.clear();  // Other rows from here on: the stored digest no longer holds.
   if (!c->quantized()) {
     for (size_t k = 0; k < c->f32.size(); ++k) {
       if (!std::isfinite(c->f32[k])) {

@@ -173,7 +173,8 @@ MapSummary SummarizeMap(const RouteMap& map) {
     s.ann.push_back({a.channel, a.method, a.m, a.ef_construction, a.max_level + 1,
                      static_cast<int64_t>(a.levels.size() * sizeof(int32_t) +
                                           a.offsets.size() * sizeof(int64_t) +
-                                          a.neighbors.size() * sizeof(int32_t))});
+                                          a.neighbors.size() * sizeof(int32_t)),
+                     !a.rows_sha256.empty()});
   }
   for (const EmbeddedNetwork& n : map.networks) {
     s.networks.push_back({n.sha256, n.file_name, static_cast<int64_t>(n.bytes.size())});
@@ -250,6 +251,9 @@ Result<MapInfoResult> RunMapInfo(const MapInfoOptions& options) {
   if (options.validate) {
     result.validated = true;
     result.validation = ValidateRouteMap(map).WithContext(options.map_path);
+    if (result.validation.ok()) {
+      result.validation = CheckRowDigests(map).WithContext(options.map_path);
+    }
     if (result.validation.ok() && result.summary.signature_present &&
         !result.summary.signature_valid) {
       result.validation = Status::Corrupt("signature: " + result.summary.signature_error);
@@ -336,7 +340,8 @@ nlohmann::json MapSummary::ToJson() const {
                         {"m", a.m},
                         {"ef_construction", a.ef_construction},
                         {"layers", a.layers},
-                        {"bytes", a.bytes}});
+                        {"bytes", a.bytes},
+                        {"bound_to_rows", a.bound}});
   }
   j["networks"] = nlohmann::json::array();
   for (const Network& n : networks) {
@@ -455,7 +460,10 @@ std::string MapSummary::ToText() const {
   for (const Ann& a : ann) {
     o << "ann index:      " << a.channel << ": " << a.method << " m=" << a.m
       << " ef_construction=" << a.ef_construction << ", " << a.layers << " layers, "
-      << Bytes(a.bytes) << "\n";
+      << Bytes(a.bytes)
+      << (a.bound ? ""
+                  : ", not bound to the rows (written before schema 1.6; mapindex rebuilds it)")
+      << "\n";
   }
   for (const Network& n : networks) {
     o << "network:        " << n.file_name << ", " << n.bytes << " bytes, SHA-256 " << n.sha256

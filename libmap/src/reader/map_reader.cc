@@ -398,6 +398,18 @@ Status ReadChannel(const h5::Group& g, int64_t frames, bool load, int64_t vocabu
   return Status::Ok();
 }
 
+// The optional `rows_sha256` attribute of a channel or graph group (schema >= 1.6): 64
+// lowercase hex digits, or "" when absent.
+Result<std::string> ReadRowsDigest(const h5::Group& g) {
+  if (!g.HasAttribute("rows_sha256")) return std::string();
+  MPR_ASSIGN_OR_RETURN(std::string d, g.ReadStringAttribute("rows_sha256"));
+  if (d.size() != 64 || d.find_first_not_of("0123456789abcdef") != std::string::npos) {
+    return Status::Corrupt(g.Where("rows_sha256") + " = '" + d +
+                           "' is not 64 lowercase hex digits");
+  }
+  return d;
+}
+
 Status ReadChannels(const h5::Group& root, const ReadOptions& options, int64_t frames,
                     RouteMap* map, bool* need_vocabulary) {
   MPR_ASSIGN_OR_RETURN(h5::Group channels, root.OpenGroup("channels"));
@@ -450,6 +462,7 @@ Status ReadChannels(const h5::Group& root, const ReadOptions& options, int64_t f
     MPR_ASSIGN_OR_RETURN(h5::Group g, channels.OpenGroup(e.group));
     Channel c;
     MPR_RETURN_IF_ERROR(ReadChannel(g, frames, options.load_descriptors, vocabulary_words, &c));
+    MPR_ASSIGN_OR_RETURN(c.rows_sha256, ReadRowsDigest(g));
     map->channels.push_back(std::move(c));
   }
   return Status::Ok();
@@ -632,6 +645,11 @@ Status ReadAnn(const h5::Group& root, int64_t frames, RouteMap* map) {
     MPR_ASSIGN_OR_RETURN(d.ef_construction, a.ReadInt32Attribute("ef_construction"));
     MPR_ASSIGN_OR_RETURN(d.max_level, a.ReadInt32Attribute("max_level"));
     MPR_ASSIGN_OR_RETURN(d.entry_point, a.ReadInt32Attribute("entry_point"));
+    MPR_ASSIGN_OR_RETURN(d.rows_sha256, ReadRowsDigest(a));
+    if (!d.rows_sha256.empty() && ch.rows_sha256.empty()) {
+      return Status::Corrupt(a.Where("rows_sha256") +
+                             ": the graph is bound to rows but its channel carries no digest");
+    }
     MPR_RETURN_IF_ERROR(ReadExact(a, "levels", {n}, &d.levels));
     MPR_RETURN_IF_ERROR(ReadExact(a, "offsets", {n + 1}, &d.offsets));
     std::vector<uint64_t> dims;
@@ -732,7 +750,9 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
   if (options.load_frames) MPR_RETURN_IF_ERROR(ReadCalibration(root, frame_count, &map));
   // The graphs are search structures over the descriptor rows: read with them.
-  if (options.load_descriptors) MPR_RETURN_IF_ERROR(ReadAnn(root, frame_count, &map));
+  if (options.load_descriptors && options.load_ann) {
+    MPR_RETURN_IF_ERROR(ReadAnn(root, frame_count, &map));
+  }
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));
   return map;
 }

@@ -12,6 +12,7 @@
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/rows_digest.h"
 #include "mpr/map/core/text_format.h"
 
 namespace mpr::map {
@@ -574,6 +575,14 @@ Status ValidateAnnIndex(const AnnIndexData& a, const Channel& c, int64_t n) {
                            " is not l2 or hamming (only dense channels are indexed)");
   }
   if (a.method != "hnsw") return Status::Corrupt(where + "method '" + a.method + "' is not hnsw");
+  // A graph bound to other rows than the channel's (grafted from another map of as many
+  // frames, or left over after the rows changed) would lead its searches astray.
+  if (!a.rows_sha256.empty() && !c.rows_sha256.empty() && a.rows_sha256 != c.rows_sha256) {
+    return Status::Corrupt(where + "built over other rows (rows_sha256 " + a.rows_sha256 +
+                           ") than the channel holds (" + c.rows_sha256 +
+                           "): mapindex MAP builds every graph again, mapindex MAP --remove "
+                           "drops them");
+  }
   if (a.m < 2 || a.m > 256) {
     return Status::Corrupt(where + "m = " + std::to_string(a.m) + " is outside 2..256");
   }
@@ -679,7 +688,21 @@ Status ValidateMapFile(const std::string& path) {
   options.load_descriptors = true;
   options.verify_checksums = true;
   MPR_ASSIGN_OR_RETURN(RouteMap map, ReadRouteMap(path, options));
-  return ValidateRouteMap(map).WithContext(path);
+  MPR_RETURN_IF_ERROR(ValidateRouteMap(map).WithContext(path));
+  return CheckRowDigests(map).WithContext(path);
+}
+
+Status CheckRowDigests(const RouteMap& map) {
+  for (const Channel& c : map.channels) {
+    if (c.rows_sha256.empty()) continue;  // Written before schema 1.6, or made in memory.
+    const std::string actual = ChannelRowsSha256(c);
+    if (actual.empty()) return Status::Internal("SHA-256 is not available (OpenSSL)");
+    if (actual != c.rows_sha256) {
+      return Status::Corrupt("channel '" + c.name + "': rows_sha256 " + c.rows_sha256 +
+                             " does not match its rows (" + actual + ")");
+    }
+  }
+  return Status::Ok();
 }
 
 }  // namespace mpr::map

@@ -2,6 +2,8 @@
 #include "mpr/map/writer/map_writer.h"
 
 #include <algorithm>
+#include <map>
+#include <memory>
 #include <set>
 #include <utility>
 
@@ -9,6 +11,7 @@
 #include "h5/map_format.h"
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/rows_digest.h"
 
 namespace mpr::map {
 namespace {
@@ -113,13 +116,19 @@ Status WriteChannelHeader(const Channel& c, size_t index, int64_t rows, h5::Grou
   return Status::Ok();
 }
 
-Status WriteChannels(const RouteMap& map, h5::Group& root) {
+// `digests` (out): each channel's row digest, computed from its rows, by name.
+Status WriteChannels(const RouteMap& map, h5::Group& root,
+                     std::map<std::string, std::string>* digests) {
   MPR_ASSIGN_OR_RETURN(h5::Group channels, root.CreateGroup("channels"));
   MPR_RETURN_IF_ERROR(channels.WriteAttribute("count", static_cast<int64_t>(map.channels.size())));
   for (size_t i = 0; i < map.channels.size(); ++i) {
     const Channel& c = map.channels[i];
     MPR_ASSIGN_OR_RETURN(h5::Group g, channels.CreateGroup(format::ChannelGroupName(c)));
     MPR_RETURN_IF_ERROR(WriteChannelHeader(c, i, c.num_rows(), g));
+    const std::string digest = ChannelRowsSha256(c);
+    if (digest.empty()) return Status::Internal("SHA-256 is not available (OpenSSL)");
+    MPR_RETURN_IF_ERROR(g.WriteAttribute("rows_sha256", digest));
+    (*digests)[c.name] = digest;
     const uint64_t rows = static_cast<uint64_t>(c.num_rows());
     if (c.sparse()) {
       MPR_RETURN_IF_ERROR(g.WriteArray("indptr", Dims1(c.bow_indptr.size()), c.bow_indptr.data()));
@@ -234,12 +243,25 @@ Status WriteCalibration(const CalibrationData& c, h5::Group& root) {
   return Status::Ok();
 }
 
-Status WriteAnn(const std::vector<AnnIndexData>& list, h5::Group& root) {
+// `digests`: the channels' row digests as written (WriteChannels). A graph bound to other rows
+// than its channel's is refused: it was built before the rows changed.
+Status WriteAnn(const std::vector<AnnIndexData>& list,
+                const std::map<std::string, std::string>& digests, h5::Group& root) {
   if (list.empty()) return Status::Ok();
+  for (const AnnIndexData& a : list) {
+    const auto it = digests.find(a.channel);
+    if (!a.rows_sha256.empty() && (it == digests.end() || it->second != a.rows_sha256)) {
+      return Status::InvalidArgument("ann '" + a.channel +
+                                     "': the graph was built over other rows than the channel "
+                                     "holds now (its rows changed since): build it again");
+    }
+  }
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("ann"));
   MPR_RETURN_IF_ERROR(g.WriteAttribute("count", static_cast<int64_t>(list.size())));
   for (const AnnIndexData& a : list) {
     MPR_ASSIGN_OR_RETURN(h5::Group ch, g.CreateGroup(a.channel));
+    if (!a.rows_sha256.empty())
+      MPR_RETURN_IF_ERROR(ch.WriteAttribute("rows_sha256", a.rows_sha256));
     MPR_RETURN_IF_ERROR(ch.WriteAttribute("method", a.method));
     MPR_RETURN_IF_ERROR(ch.WriteAttribute("m", a.m));
     MPR_RETURN_IF_ERROR(ch.WriteAttribute("ef_construction", a.ef_construction));
@@ -293,13 +315,14 @@ Status WriteMapContents(const RouteMap& map, h5::Group& root) {
   MPR_RETURN_IF_ERROR(root.WriteAttribute("utm_hemisphere", map.utm_north ? "north" : "south"));
   MPR_RETURN_IF_ERROR(WriteFrames(map, root));
   MPR_RETURN_IF_ERROR(WriteSegments(map, root));
-  MPR_RETURN_IF_ERROR(WriteChannels(map, root));
+  std::map<std::string, std::string> digests;
+  MPR_RETURN_IF_ERROR(WriteChannels(map, root, &digests));
   if (!map.vocabulary.empty()) MPR_RETURN_IF_ERROR(WriteVocabularyGroup(map.vocabulary, root));
   if (!map.networks.empty()) MPR_RETURN_IF_ERROR(WriteNetworks(map.networks, root));
   MPR_RETURN_IF_ERROR(WriteGrid(map.grid, root));
   MPR_RETURN_IF_ERROR(WriteMatcher(map.matcher, root));
   MPR_RETURN_IF_ERROR(WriteCalibration(map.calibration, root));
-  MPR_RETURN_IF_ERROR(WriteAnn(map.ann, root));
+  MPR_RETURN_IF_ERROR(WriteAnn(map.ann, digests, root));
   MPR_RETURN_IF_ERROR(WriteProvenance(map.provenance, root));
   return Status::Ok();
 }
@@ -335,6 +358,7 @@ struct StreamedChannel {
   h5::RowWriter weight;
   int64_t rows = 0;
   int64_t entries = 0;
+  std::unique_ptr<ChannelRowsDigest> digest;  // of the rows appended so far
 };
 
 }  // namespace
@@ -427,6 +451,7 @@ Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::
     MPR_ASSIGN_OR_RETURN(h5::Group g, channels.CreateGroup(format::ChannelGroupName(c)));
     MPR_RETURN_IF_ERROR(WriteChannelHeader(c, i, w.layout.frames, g));
     StreamedChannel sc;
+    sc.digest = std::make_unique<ChannelRowsDigest>(c, w.layout.frames);
     if (c.sparse()) {
       const uint64_t nnz = static_cast<uint64_t>(w.layout.bow_entries[i]);
       MPR_ASSIGN_OR_RETURN(sc.indptr, g.CreateArray("indptr", h5::DType::kInt64, {n + 1}));
@@ -498,6 +523,18 @@ Status StreamedMapWriter::AppendChannelRows(size_t channel, const Channel& rows)
                                    std::to_string(rows.dimension) + ") do not fit");
   }
   const int64_t n = rows.num_rows();
+  // Whole rows only, and CSR offsets that never go back (what is written is what is hashed).
+  if (!c.sparse()) {
+    const size_t stored =
+        c.element_type == ElementType::kFloat32 ? rows.f32.size() : rows.u8.size();
+    const int64_t per_row = c.element_type == ElementType::kFloat32 ? c.dimension : RowBytes(c);
+    if (static_cast<int64_t>(stored) != n * per_row) {
+      return Status::InvalidArgument(where + ": " + std::to_string(stored) +
+                                     " values are not whole rows of " + std::to_string(per_row));
+    }
+  } else if (!std::is_sorted(rows.bow_indptr.begin(), rows.bow_indptr.end())) {
+    return Status::InvalidArgument(where + ": CSR row offsets go back");
+  }
   if (n > w.layout.frames - sc.rows) {
     return Status::InvalidArgument(where + ": " + std::to_string(sc.rows + n) +
                                    " rows appended to a map of " + std::to_string(w.layout.frames) +
@@ -527,6 +564,7 @@ Status StreamedMapWriter::AppendChannelRows(size_t channel, const Channel& rows)
   } else {
     MPR_RETURN_IF_ERROR(sc.data.Write(at, static_cast<uint64_t>(n), rows.u8.data()));
   }
+  sc.digest->Add(rows);
   sc.rows += n;
   return Status::Ok();
 }
@@ -661,6 +699,14 @@ Status StreamedMapWriter::Finish(RouteMap header) {
         WriteStreamedGrid(root, w.frames, header.grid.cell_size_m).WithContext(path));
     MPR_RETURN_IF_ERROR(WriteMatcher(header.matcher, root));
     MPR_RETURN_IF_ERROR(WriteProvenance(header.provenance, root));
+    MPR_ASSIGN_OR_RETURN(h5::Group channels, root.OpenGroup("channels"));
+    for (size_t i = 0; i < w.channels.size(); ++i) {
+      MPR_ASSIGN_OR_RETURN(h5::Group g,
+                           channels.OpenGroup(format::ChannelGroupName(w.layout.channels[i])));
+      const std::string digest = w.channels[i].digest->Finish();
+      if (digest.empty()) return Status::Internal("SHA-256 is not available (OpenSSL)");
+      MPR_RETURN_IF_ERROR(g.WriteAttribute("rows_sha256", digest));
+    }
   }
   // Close every dataset, then the file, then rename.
   for (h5::RowWriter* r : {&w.id, &w.color, &w.depth, &w.infrared, &w.timestamp, &w.lat, &w.lon,

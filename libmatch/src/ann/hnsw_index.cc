@@ -15,6 +15,7 @@
 #include <utility>
 
 #include "mpr/map/core/channel_storage.h"
+#include "mpr/map/core/rows_digest.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/match/descriptors/distance.h"
 
@@ -208,6 +209,7 @@ Result<map::AnnIndexData> BuildHnswIndex(const map::Channel& channel,
       return Status::Internal("ann: building the graph of " + channel.name + ": " + failure);
     map::AnnIndexData d;
     d.channel = channel.name;
+    d.rows_sha256 = map::ChannelRowsSha256(channel);  // The rows the graph is built over.
     d.method = "hnsw";
     d.m = options.m;
     d.ef_construction = options.ef_construction;

@@ -817,13 +817,14 @@ namespace {
 template <typename Summary>
 Status RewriteMapFile(const std::string& input, const std::string& output, Summary* sum,
                       const std::string& tool, nlohmann::json config,
-                      const std::function<Status(RouteMap*)>& change) {
+                      const std::function<Status(RouteMap*)>& change,
+                      const map::ReadOptions& read = {}) {
   const double t0 = NowSeconds();
   MPR_ASSIGN_OR_RETURN(auto version, map::ReadMapSchemaVersion(input));
   sum->schema_major_before = version.first;
   sum->schema_minor_before = version.second;
   MPR_ASSIGN_OR_RETURN(const std::string input_sha256, map::Sha256File(input));
-  MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input));
+  MPR_ASSIGN_OR_RETURN(RouteMap route, map::ReadRouteMap(input, read));
   if (route.frames.empty()) return Status::InvalidArgument(input + ": the map has no frames");
   sum->frames = static_cast<int64_t>(route.frames.size());
   MPR_RETURN_IF_ERROR(change(&route));
@@ -859,14 +860,24 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
                                    {"remove", options.remove},
                                    {"m", options.hnsw.m},
                                    {"ef_construction", options.hnsw.ef_construction}};
-    MPR_RETURN_IF_ERROR(
-        RewriteMapFile(input, output, &sum, "mapindex", config, [&](RouteMap* route) -> Status {
+    // Removing or rebuilding every graph: the old ones are neither read nor checked, so that a
+    // map whose graphs the reader refuses (built over other rows) can be mended.
+    const bool every = options.remove || options.channels.empty();
+    map::ReadOptions read;
+    read.load_ann = !every;
+    std::vector<std::string> old_channels;
+    if (every) {
+      MPR_ASSIGN_OR_RETURN(map::DerivedParts parts, map::ReadDerivedParts(input));
+      old_channels = parts.ann_channels;
+    }
+    MPR_RETURN_IF_ERROR(RewriteMapFile(
+        input, output, &sum, "mapindex", config,
+        [&](RouteMap* route) -> Status {
           if (options.remove) {
-            sum.removed = static_cast<int>(route->ann.size());
+            sum.removed = static_cast<int>(old_channels.size());
             route->ann.clear();
             return Status::Ok();
           }
-          std::vector<std::string> old_channels;
           for (const map::AnnIndexData& a : route->ann) old_channels.push_back(a.channel);
           auto added = AddAnnIndices(route, options.channels, options.hnsw, &sum.channels,
                                      &sum.channel_seconds);
@@ -883,7 +894,8 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
             }
           }
           return Status::Ok();
-        }));
+        },
+        read));
     return sum;
   } catch (const std::exception& e) {
     return Status::Internal(std::string("indexing failed: ") + e.what());

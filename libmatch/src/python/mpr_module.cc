@@ -971,7 +971,11 @@ PYBIND11_MODULE(mpr, m) {
       .def("close", OnSelf(&PyMatcher::Close),
            "Releases the map now (memory and file; waits for a push on another thread); "
            "later calls raise mpr.Error. Also done by a with block's end. Idempotent.")
-      .def("__enter__", [](py::object self) { return self; })
+      .def("__enter__",
+           [](py::object self) {
+             Self<PyMatcher>(self);
+             return self;
+           })
       .def("__exit__",
            [](py::handle self, const py::object&, const py::object&, const py::object&) {
              Self<PyMatcher>(self).Close();

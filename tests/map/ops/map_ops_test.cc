@@ -1202,6 +1202,12 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
       REQUIRE(a.ok());
       REQUIRE(b.ok());
       CHECK(ContentDifference(*a, *b) == "");
+      // The streamed writer's row digests (fed block by block) are the whole-map writer's.
+      REQUIRE(a->channels.size() == b->channels.size());
+      for (size_t c = 0; c < a->channels.size(); ++c) {
+        CHECK(b->channels[c].rows_sha256.size() == 64);
+        CHECK(b->channels[c].rows_sha256 == a->channels[c].rows_sha256);
+      }
       CHECK(b->calibration.empty());
       REQUIRE(b->networks.size() == 1);
       CHECK(b->networks[0].bytes == net.bytes);

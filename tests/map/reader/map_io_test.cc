@@ -15,6 +15,7 @@
 #include "map/reader/map_test_util.h"
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/rows_digest.h"
 
 namespace fs = std::filesystem;
 using namespace mpr::map;
@@ -660,6 +661,143 @@ TEST_CASE("ungated-search graphs: subsets read, corrupt arrays refused naming th
     RouteMap twice = map;
     twice.ann.push_back(twice.ann[0]);
     CHECK(Contains(ValidateRouteMap(twice).message(), "two indices"));
+  }
+}
+
+// Sets the string attribute `name` of the object at `object` (a group path) to `value` of the
+// attribute's own fixed length, or deletes the attribute when `value` is empty.
+void SetStringAttribute(const std::string& path, const char* object, const char* name,
+                        const std::string& value) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  if (value.empty()) {
+    REQUIRE(H5Adelete_by_name(f, object, name, H5P_DEFAULT) >= 0);
+  } else {
+    // Replaced by a new attribute of the writer's kind (fixed-length UTF-8, NUL-padded).
+    REQUIRE(H5Adelete_by_name(f, object, name, H5P_DEFAULT) >= 0);
+    const hid_t o = H5Oopen(f, object, H5P_DEFAULT);
+    REQUIRE(o >= 0);
+    const hid_t t = H5Tcopy(H5T_C_S1);
+    H5Tset_size(t, value.size());
+    H5Tset_strpad(t, H5T_STR_NULLPAD);
+    H5Tset_cset(t, H5T_CSET_UTF8);
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t a = H5Acreate2(o, name, t, space, H5P_DEFAULT, H5P_DEFAULT);
+    REQUIRE(a >= 0);
+    REQUIRE(H5Awrite(a, t, value.data()) >= 0);
+    H5Aclose(a);
+    H5Sclose(space);
+    H5Tclose(t);
+    H5Oclose(o);
+  }
+  H5Fclose(f);
+}
+
+// Adds `delta` to element (row, col) of a 2-D float dataset.
+void NudgeFloat(const std::string& path, const char* dataset, hsize_t row, hsize_t col,
+                float delta) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  const hid_t d = H5Dopen2(f, dataset, H5P_DEFAULT);
+  REQUIRE(d >= 0);
+  const hid_t space = H5Dget_space(d);
+  const hsize_t at[2] = {row, col};
+  H5Sselect_elements(space, H5S_SELECT_SET, 1, at);
+  const hsize_t one = 1;
+  const hid_t mem = H5Screate_simple(1, &one, nullptr);
+  float v = 0;
+  REQUIRE(H5Dread(d, H5T_NATIVE_FLOAT, mem, space, H5P_DEFAULT, &v) >= 0);
+  v += delta;
+  REQUIRE(H5Dwrite(d, H5T_NATIVE_FLOAT, mem, space, H5P_DEFAULT, &v) >= 0);
+  H5Sclose(mem);
+  H5Sclose(space);
+  H5Dclose(d);
+  H5Fclose(f);
+}
+
+TEST_CASE("row digests bind each graph to the rows it was built over", "[map_io][ann]") {
+  TempDir dir;
+  RandomMapOptions o{1, 20, 20, 1.0};
+  o.ann = true;
+  RouteMap map = MakeRandomMap(62, o);
+  for (AnnIndexData& a : map.ann) a.rows_sha256 = ChannelRowsSha256(*map.FindChannel(a.channel));
+  const std::string path = dir.File("bound.h5");
+  REQUIRE(WriteRouteMap(map, path).ok());
+  {
+    Result<RouteMap> back = ReadRouteMap(path);
+    INFO(back.status().ToString());
+    REQUIRE(back.ok());
+    for (const Channel& c : back->channels) {
+      INFO(c.name);
+      CHECK(c.rows_sha256 == ChannelRowsSha256(c));
+      CHECK(c.rows_sha256 == ChannelRowsSha256(*map.FindChannel(c.name)));
+    }
+    REQUIRE(back->ann.size() == 2);
+    for (const AnnIndexData& a : back->ann) {
+      CHECK(a.rows_sha256 == back->FindChannel(a.channel)->rows_sha256);
+    }
+    REQUIRE(ValidateMapFile(path).ok());
+    // Rewritten as read: the same digests, the graphs still bound.
+    REQUIRE(WriteRouteMap(*back, dir.File("again.h5")).ok());
+    Result<RouteMap> again = ReadRouteMap(dir.File("again.h5"));
+    REQUIRE(again.ok());
+    CHECK(again->ann[0].rows_sha256 == back->ann[0].rows_sha256);
+  }
+  SECTION("a graph whose rows changed since it was built is not written") {
+    RouteMap m = map;
+    m.FindChannel("gist/color")->f32[5] += 1.0f;
+    const Status st = WriteRouteMap(m, dir.File("stale.h5"));
+    INFO(st.ToString());
+    CHECK(st.code() == StatusCode::kInvalidArgument);
+    CHECK(Contains(st.message(), "ann 'gist/color': the graph was built over other rows"));
+    CHECK_FALSE(fs::exists(dir.File("stale.h5")));
+    m.ann[0].rows_sha256.clear();  // Unbound (as a graph read from an older file): written.
+    CHECK(WriteRouteMap(m, dir.File("unbound.h5")).ok());
+  }
+  SECTION("a graph grafted from another map of as many frames is refused when read") {
+    RouteMap other = MakeRandomMap(63, o);
+    REQUIRE(other.frames.size() == map.frames.size());
+    const std::string foreign = ChannelRowsSha256(*other.FindChannel("gist/color"));
+    REQUIRE(foreign != map.ann[0].rows_sha256);
+    SetStringAttribute(path, "/ann/gist/color", "rows_sha256", foreign);
+    RequireReadCorrupt(path, {"ann 'gist/color'", "built over other rows", foreign,
+                              "mapindex MAP builds every graph again"});
+    ReadOptions headers;
+    headers.load_descriptors = false;
+    CHECK(ReadRouteMap(path, headers).ok());  // Graphs are not read without the rows.
+    ReadOptions ldb;
+    ldb.channels = {"ldb/infrared"};
+    CHECK(ReadRouteMap(path, ldb).ok());  // Nor the graph of a channel not read.
+  }
+  SECTION("rows changed in the file are found by ValidateMapFile") {
+    NudgeFloat(path, "/channels/gist/color/data", 3, 2, 0.5f);
+    CHECK(ReadRouteMap(path).ok());  // The digests still agree with each other.
+    const Status st = ValidateMapFile(path);
+    INFO(st.ToString());
+    CHECK(st.code() == StatusCode::kCorrupt);
+    CHECK(Contains(st.message(), "channel 'gist/color': rows_sha256"));
+    CHECK(Contains(st.message(), "does not match its rows"));
+  }
+  SECTION("files written before the digests: unbound graphs read as they are") {
+    SetStringAttribute(path, "/ann/gist/color", "rows_sha256", "");
+    Result<RouteMap> r = ReadRouteMap(path);
+    REQUIRE(r.ok());
+    CHECK(r->ann[0].rows_sha256.empty());
+    SetStringAttribute(path, "/ann/ldb/infrared", "rows_sha256", "");
+    SetStringAttribute(path, "/channels/gist/color", "rows_sha256", "");
+    SetStringAttribute(path, "/channels/ldb/infrared", "rows_sha256", "");
+    CHECK(ValidateMapFile(path).ok());  // Nothing to check the rows against.
+    // A graph bound to rows its channel does not state is refused.
+    const std::string p2 = dir.File("half.h5");
+    REQUIRE(WriteRouteMap(map, p2).ok());
+    SetStringAttribute(p2, "/channels/ldb/infrared", "rows_sha256", "");
+    RequireReadCorrupt(p2, {"/ann/ldb/infrared", "rows_sha256", "carries no digest"});
+  }
+  SECTION("a malformed digest is refused naming the attribute") {
+    SetStringAttribute(path, "/channels/ldb/infrared", "rows_sha256", std::string(64, 'G'));
+    RequireReadCorrupt(path, {"/channels/ldb/infrared", "rows_sha256", "64 lowercase hex"});
   }
 }
 

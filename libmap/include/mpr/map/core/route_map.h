@@ -24,8 +24,9 @@ namespace mpr::map {
 inline constexpr int kSchemaVersionMajor = 1;
 /// 1.1 adds the optional /calibration and /networks; 1.2 quantised l2 channels and the
 /// optional /ann (ungated search indices); 1.3-1.5 the calibration's sampling marks
-/// (CalibrationData).
-inline constexpr int kSchemaVersionMinor = 5;
+/// (CalibrationData); 1.6 the row digests that bind a graph to its channel's rows
+/// (core/rows_digest.h).
+inline constexpr int kSchemaVersionMinor = 6;
 
 /// The longest sequence window (n_q, queries) a map may store or a matcher accept: far beyond
 /// the paper's sweep (3-79), small enough that every per-window table stays a few megabytes.
@@ -92,6 +93,12 @@ struct Channel {
   std::vector<int64_t> bow_indptr;  ///< Sparse rows: size frames+1 (kind "bow").
   std::vector<uint32_t> bow_word;
   std::vector<float> bow_weight;
+  /// The digest of the rows (ChannelRowsSha256, core/rows_digest.h) as the file stored it
+  /// (schema >= 1.6); "" when unknown (an older file, a channel made in memory). Writers
+  /// compute the digest they write from the rows; the graph check of ValidateRouteMap compares
+  /// with this field, so whatever changes a channel's rows in place clears it
+  /// (ConvertChannelStorage does); HeaderOnly leaves it "".
+  std::string rows_sha256;
 
   bool sparse() const { return kind == "bow"; }
   bool quantized() const { return quantization != Quantization::kNone; }
@@ -174,7 +181,8 @@ struct CalibrationChannelData {
 
 /// The map's own null sample for the calibrated "not in map" decision (libmatch
 /// calibration.h describes how it is drawn and used). Empty in maps written before schema 1.1
-/// and after operations that renumber frames (merge, trim): the matcher then draws it itself.
+/// and after operations that renumber frames or change rows (a merge; a trim that removes
+/// frames or converts a channel's storage): the matcher then draws it itself.
 struct CalibrationData {
   /// What the exclusion radius is measured from: "frame" (each pseudo-query's own frame,
   /// schema >= 1.3) or "walk" (the pseudo-query's whole walk: samples of schema 1.1 and 1.2,
@@ -245,6 +253,10 @@ struct AnnIndexData {
   std::vector<int32_t> levels;     ///< Per frame, the number of layers it is on, 1..64.
   std::vector<int64_t> offsets;    ///< frames + 1 entries, offsets[0] = 0 (see above).
   std::vector<int32_t> neighbors;  ///< offsets[frames] slots: frame index or -1.
+  /// The digest of the rows the graph was built over (ChannelRowsSha256 of its channel when it
+  /// was built; schema >= 1.6): it must equal the channel's. "" = unbound (a graph written
+  /// before 1.6, accepted as it is; mapindex rebuilds it bound).
+  std::string rows_sha256;
 
   int64_t num_frames() const { return static_cast<int64_t>(levels.size()); }
 };

@@ -101,6 +101,9 @@ struct MapSummary {
     int32_t ef_construction = 0;
     int32_t layers = 0;  ///< max_level + 1.
     int64_t bytes = 0;   ///< In-memory size of its arrays, bytes.
+    /// Bound to its channel's rows by their digest (schema >= 1.6; the reader checked they
+    /// agree); false for a graph written before (accepted as it is).
+    bool bound = false;
   };
   std::vector<Ann> ann;  ///< Empty: ungated queries are searched exhaustively.
   /// One embedded network file (RouteMap::networks), without its bytes.

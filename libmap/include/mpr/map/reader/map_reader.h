@@ -52,6 +52,10 @@ struct ReadOptions {
   /// stored frame count, so their frame_count values add up to it). Needs load_descriptors = false.
   /// For a caller that reads the frames block by block with ReadFrameRows.
   bool load_frames = true;
+  /// With load_descriptors: read the ungated-search graphs of the loaded channels. false: none
+  /// is read (RouteMap::ann stays empty, nor is any checked), for a caller that rebuilds or
+  /// drops every graph (mapindex) and so must open a map whose graphs would be refused.
+  bool load_ann = true;
   /// false: the frames' color/depth/infrared source names are not read (they stay empty). A
   /// matcher reports frame ids, never sources; skipping them saves their strings' memory.
   bool frame_sources = true;
@@ -165,12 +169,19 @@ void SkipHdf5ShutdownAtExit();
 /// (metric l2 or hamming), method "hnsw", m in 2..256, ef_construction >= 1,
 /// one level in 1..64 per frame, max_level = max(levels) - 1, entry_point a frame on the top
 /// layer, offsets start at 0 and step by exactly 2*m + (levels[i]-1)*m, neighbors has
-/// offsets[frames] slots each a frame index or -1. The message names the channel and the field
-/// ("ann 'ldb/color': neighbors[1234] = 99999 is not a frame index or -1"). The reader runs it
-/// on every graph it loads, so a matcher never follows a link out of range.
+/// offsets[frames] slots each a frame index or -1, and where both carry a row digest (schema
+/// >= 1.6) the graph's rows_sha256 equals the channel's. The message names the channel and
+/// the field ("ann 'ldb/color': neighbors[1234] = 99999 is not a frame index or -1"). The
+/// reader runs it on every graph it loads, so a matcher never follows a link out of range.
 Status ValidateAnnIndex(const AnnIndexData& ann, const Channel& channel, int64_t num_frames);
 
-/// Reads the whole file (every dataset, checksums verified) and validates it. The message
+/// Each channel of `map` that carries a stored row digest (Channel::rows_sha256, schema >= 1.6)
+/// holds the rows it was computed from: the digest recomputed from the rows (which must be
+/// loaded) is kCorrupt naming the channel if it differs. Channels without one pass.
+Status CheckRowDigests(const RouteMap& map);
+
+/// Reads the whole file (every dataset, checksums verified) and validates it, each channel's
+/// stored row digest (schema >= 1.6) recomputed from its rows (CheckRowDigests). The message
 /// names the file and the first violation.
 Status ValidateMapFile(const std::string& path);
 
