@@ -61,23 +61,34 @@ void SetRootIntAttribute(const std::string& path, const char* name, int32_t valu
   H5Fclose(f);
 }
 
-// Overwrites element `index` of a 1-D dataset.
+// Reads the element of `dataset` at `coords` (one per dimension) as `type`, lets `change` alter
+// it and writes it back.
 template <typename T>
-void SetElement(const std::string& path, const char* dataset, hsize_t index, T value, hid_t type) {
+void ChangeElement(const std::string& path, const char* dataset, const std::vector<hsize_t>& coords,
+                   hid_t type, const std::function<void(T&)>& change) {
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
   REQUIRE(f >= 0);
   const hid_t d = H5Dopen2(f, dataset, H5P_DEFAULT);
   REQUIRE(d >= 0);
   const hid_t space = H5Dget_space(d);
-  H5Sselect_elements(space, H5S_SELECT_SET, 1, &index);
+  H5Sselect_elements(space, H5S_SELECT_SET, 1, coords.data());
   const hsize_t one = 1;
   const hid_t mem = H5Screate_simple(1, &one, nullptr);
+  T value{};
+  REQUIRE(H5Dread(d, type, mem, space, H5P_DEFAULT, &value) >= 0);
+  change(value);
   REQUIRE(H5Dwrite(d, type, mem, space, H5P_DEFAULT, &value) >= 0);
   H5Sclose(mem);
   H5Sclose(space);
   H5Dclose(d);
   H5Fclose(f);
+}
+
+// Overwrites element `index` of a 1-D dataset.
+template <typename T>
+void SetElement(const std::string& path, const char* dataset, hsize_t index, T value, hid_t type) {
+  ChangeElement<T>(path, dataset, {index}, type, [&](T& v) { v = value; });
 }
 
 // Writes `map` to `path`, reads it back and requires every field to be equal.
@@ -694,29 +705,6 @@ void SetStringAttribute(const std::string& path, const char* object, const char*
   H5Fclose(f);
 }
 
-// Adds `delta` to element (row, col) of a 2-D float dataset.
-void NudgeFloat(const std::string& path, const char* dataset, hsize_t row, hsize_t col,
-                float delta) {
-  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-  REQUIRE(f >= 0);
-  const hid_t d = H5Dopen2(f, dataset, H5P_DEFAULT);
-  REQUIRE(d >= 0);
-  const hid_t space = H5Dget_space(d);
-  const hsize_t at[2] = {row, col};
-  H5Sselect_elements(space, H5S_SELECT_SET, 1, at);
-  const hsize_t one = 1;
-  const hid_t mem = H5Screate_simple(1, &one, nullptr);
-  float v = 0;
-  REQUIRE(H5Dread(d, H5T_NATIVE_FLOAT, mem, space, H5P_DEFAULT, &v) >= 0);
-  v += delta;
-  REQUIRE(H5Dwrite(d, H5T_NATIVE_FLOAT, mem, space, H5P_DEFAULT, &v) >= 0);
-  H5Sclose(mem);
-  H5Sclose(space);
-  H5Dclose(d);
-  H5Fclose(f);
-}
-
 TEST_CASE("row digests bind each graph to the rows it was built over", "[map_io][ann]") {
   TempDir dir;
   RandomMapOptions o{1, 20, 20, 1.0};
@@ -772,7 +760,8 @@ TEST_CASE("row digests bind each graph to the rows it was built over", "[map_io]
     CHECK(ReadRouteMap(path, ldb).ok());  // Nor the graph of a channel not read.
   }
   SECTION("rows changed in the file are found by ValidateMapFile") {
-    NudgeFloat(path, "/channels/gist/color/data", 3, 2, 0.5f);
+    ChangeElement<float>(path, "/channels/gist/color/data", {3, 2}, H5T_NATIVE_FLOAT,
+                         [](float& v) { v += 0.5f; });
     CHECK(ReadRouteMap(path).ok());  // The digests still agree with each other.
     const Status st = ValidateMapFile(path);
     INFO(st.ToString());
