@@ -257,7 +257,13 @@ with h5py.File(sys.argv[1], 'r+') as f: f['channels/gist/color/data'][7, 3] += 0
 "$BIN/mapinfo" "$T/edited.h5" >/dev/null || fail "mapinfo without --validate read the edited map"
 expect_fail 1 "edited.h5: channel 'gist/color': rows_sha256 .* does not match its rows" \
   "$BIN/mapinfo" "$T/edited.h5" --validate
-"$BIN/mapinfo" "$T/unbound.h5" | grep -q "ann index:      gist/color: .*not bound to the rows (written before schema 1.6" ||
+# Rewriting it keeps the graph built over the old rows: refused, naming the way out; mapindex
+# indexes the rows as they are now and records their digest afresh.
+expect_fail 1 "ann 'gist/color': the graph was built over other rows than the channel holds now .*mapindex MAP builds it again" \
+  "$BIN/mapcalibrate" "$T/edited.h5" -o "$T/edited_cal.h5"
+"$BIN/mapindex" "$T/edited.h5" -o "$T/edited_idx.h5" --threads 1 >/dev/null || fail "mapindex did not mend edited rows"
+"$BIN/mapinfo" "$T/edited_idx.h5" --validate >/dev/null || fail "the re-indexed edited map does not validate"
+"$BIN/mapinfo" "$T/unbound.h5" | grep -q "ann index:      gist/color: .*not bound to the rows (built before schema 1.6" ||
   fail "mapinfo does not say a graph is unbound"
 "$BIN/mapinfo" "$T/ann.h5" --json | $PY -c "import json,sys; assert all(a['bound_to_rows'] for a in json.load(sys.stdin)['ann'])" ||
   fail "mapinfo --json: bound graphs"

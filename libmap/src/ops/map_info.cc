@@ -461,8 +461,7 @@ std::string MapSummary::ToText() const {
     o << "ann index:      " << a.channel << ": " << a.method << " m=" << a.m
       << " ef_construction=" << a.ef_construction << ", " << a.layers << " layers, "
       << Bytes(a.bytes)
-      << (a.bound ? ""
-                  : ", not bound to the rows (written before schema 1.6; mapindex rebuilds it)")
+      << (a.bound ? "" : ", not bound to the rows (built before schema 1.6; mapindex rebuilds it)")
       << "\n";
   }
   for (const Network& n : networks) {

@@ -253,7 +253,8 @@ Status WriteAnn(const std::vector<AnnIndexData>& list,
     if (!a.rows_sha256.empty() && (it == digests.end() || it->second != a.rows_sha256)) {
       return Status::InvalidArgument("ann '" + a.channel +
                                      "': the graph was built over other rows than the channel "
-                                     "holds now (its rows changed since): build it again");
+                                     "holds now (its rows changed since): mapindex MAP builds "
+                                     "it again");
     }
   }
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.CreateGroup("ann"));

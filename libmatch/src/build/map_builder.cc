@@ -873,6 +873,10 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
     MPR_RETURN_IF_ERROR(RewriteMapFile(
         input, output, &sum, "mapindex", config,
         [&](RouteMap* route) -> Status {
+          // The graphs are built over the rows as stored, and the rows' digests are written
+          // afresh from them: a channel whose rows changed behind its stored digest (mapinfo
+          // --validate says so) is indexed as it now is, and its graph is bound to it.
+          for (map::Channel& c : route->channels) c.rows_sha256.clear();
           if (options.remove) {
             sum.removed = static_cast<int>(old_channels.size());
             route->ann.clear();

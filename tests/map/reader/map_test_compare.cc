@@ -122,6 +122,7 @@ void RequireMapsEqual(const map::RouteMap& a, const map::RouteMap& b) {
     REQUIRE(a.ann[i].levels == b.ann[i].levels);
     REQUIRE(a.ann[i].offsets == b.ann[i].offsets);
     REQUIRE(a.ann[i].neighbors == b.ann[i].neighbors);
+    REQUIRE(a.ann[i].rows_sha256 == b.ann[i].rows_sha256);
   }
   REQUIRE(a.calibration.walk_length == b.calibration.walk_length);
   REQUIRE(a.calibration.exclusion == b.calibration.exclusion);

@@ -166,7 +166,8 @@ Status WriteRouteGeoJson(const RouteMap& map, const std::string& path);
 /// What `mapinfo` does, as one library call.
 struct MapInfoOptions {
   std::string map_path;  ///< Map file to summarise. Required.
-  /// Also run ValidateRouteMap on the map read (checksums verified) and, when a signature
+  /// Also run ValidateRouteMap on the map read (checksums verified), recompute every channel's
+  /// stored row digest from its rows (CheckRowDigests) and, when a signature
   /// "<map>.sig" lies beside it, check that it verifies with the key it names (a map whose
   /// bytes changed after signing fails: every reader with a trusted key set would refuse it).
   bool validate = false;
