@@ -1,22 +1,27 @@
 #include "mpr/map/core/text_format.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 
 namespace mpr::map {
 
+// std::to_chars writes what printf's %g / %f would in the "C" locale, whatever locale the
+// process (an app embedding the library) has set: a decimal point, never a comma.
 std::string Num(double v, int significant_digits) {
   char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*g", std::clamp(significant_digits, 1, 17), v);
-  return buf;
+  const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general,
+                               std::clamp(significant_digits, 1, 17));
+  return std::string(buf, r.ptr);
 }
 
 std::string FixedNum(double v, int decimals) {
   char buf[512];
-  std::snprintf(buf, sizeof buf, "%.*f", std::clamp(decimals, 0, 17), v);
-  return buf;
+  const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::fixed,
+                               std::clamp(decimals, 0, 17));
+  return std::string(buf, r.ptr);
 }
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }

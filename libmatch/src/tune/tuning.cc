@@ -11,6 +11,7 @@
 
 #include "mpr/map/core/enum_names.h"
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/descriptors/preprocess.h"
 #include "mpr/match/eval/metrics.h"
@@ -273,13 +274,14 @@ Result<TuningProblem> MakeTuningProblem(const MapView& view, const MatcherOption
     // Frame ids, positions and segment names: two maps of as many frames whose ids repeat
     // (bare file names numbered alike) still differ in where their frames are or in their
     // segments' names.
+    // Positions as printf's %.9g in the "C" locale, whatever locale an embedding app has set
+    // (map::Num): a comma would make every map look like another.
     std::string text;
-    char pos[64];
     for (int64_t j = 0; j < view.num_frames(); ++j) {
       const ViewFrame f = view.frame(j);
-      std::snprintf(pos, sizeof(pos), " %.9g %.9g %d\n", f.lat_deg, f.lon_deg, f.segment);
       text += f.id;
-      text += pos;
+      text += " " + map::Num(f.lat_deg, 9) + " " + map::Num(f.lon_deg, 9) + " " +
+              std::to_string(f.segment) + "\n";
     }
     for (const map::Segment& seg : view.segments()) text += seg.name + "\n";
     p.map_fingerprint = map::Sha256Hex(text.data(), text.size());

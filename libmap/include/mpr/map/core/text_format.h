@@ -10,10 +10,13 @@
 
 namespace mpr::map {
 
-/// `v` with up to `significant_digits` significant digits (printf "%.*g"), e.g. 0.16, 1e-05,
-/// 12345.6789; "nan", "inf", "-inf" for non-finite values. significant_digits in [1, 17].
+/// `v` with up to `significant_digits` significant digits (printf "%.*g" in the "C" locale),
+/// e.g. 0.16, 1e-05, 12345.6789; "nan", "inf", "-inf" for non-finite values.
+/// significant_digits in [1, 17]. Independent of the process's locale (a decimal point, never a
+/// comma, in an app that set LC_NUMERIC).
 std::string Num(double v, int significant_digits = 12);
-/// `v` with exactly `decimals` digits after the point (printf "%.*f"), decimals in [0, 17].
+/// `v` with exactly `decimals` digits after the point (printf "%.*f" in the "C" locale),
+/// decimals in [0, 17]; independent of the process's locale, as Num.
 std::string FixedNum(double v, int decimals);
 /// `s` in single quotes, for names inside messages: Quote("a.h5") = "'a.h5'".
 std::string Quote(const std::string& s);
