@@ -241,10 +241,20 @@ with h5py.File(unbound, "r+") as f:
         del f["ann/" + c].attrs["rows_sha256"]
 PY
 for tool in "$BIN/mapinfo $T/graft.h5" "$BIN/mapmatch --map $T/graft.h5 --query $T/winter.csv -q"; do
-  expect_fail 1 "graft.h5.*ann 'gist/color': built over other rows .* mapindex MAP builds every graph again" $tool
+  expect_fail 1 "graft.h5.*ann 'gist/color': built over other rows .* mapindex MAP --channels gist/color builds it again" $tool
 done
 "$BIN/mapindex" "$T/graft.h5" -o "$T/mended.h5" --threads 1 >/dev/null || fail "mapindex did not mend a grafted graph"
 "$BIN/mapinfo" "$T/mended.h5" --validate >/dev/null || fail "the mended map does not validate"
+# The grafted channel alone, the other graph kept as it was.
+"$BIN/mapindex" "$T/graft.h5" -o "$T/mended_gist.h5" --channels gist/color --threads 1 >/dev/null ||
+  fail "mapindex --channels did not mend the grafted graph"
+"$BIN/mapinfo" "$T/mended_gist.h5" --validate >/dev/null || fail "the channel-mended map does not validate"
+$PY -c "
+import h5py, sys, numpy as np
+with h5py.File(sys.argv[1], 'r') as a, h5py.File(sys.argv[2], 'r') as b:
+    assert np.array_equal(a['ann/ldb/color/neighbors'][()], b['ann/ldb/color/neighbors'][()])
+    assert b['ann/gist/color'].attrs['rows_sha256'] == b['channels/gist/color'].attrs['rows_sha256']
+" "$T/ann.h5" "$T/mended_gist.h5" || fail "mapindex --channels: the other graph changed or the rebuilt one is unbound"
 "$BIN/mapindex" "$T/graft.h5" -o "$T/cleared.h5" --remove >"$T/cleared.out" || fail "mapindex --remove on a grafted graph"
 grep -q "2 graph(s) removed" "$T/cleared.out" || { cat "$T/cleared.out"; fail "--remove count"; }
 [[ -z $(graphs "$T/cleared.h5") ]] || fail "--remove left graphs"

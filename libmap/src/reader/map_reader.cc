@@ -627,13 +627,15 @@ Status ReadCalibration(const h5::Group& root, int64_t frames, RouteMap* map) {
 // is validated in full here (links in range, offsets consistent): a matcher follows its links
 // without further checks.
 // `frames`: the map's frame count.
-Status ReadAnn(const h5::Group& root, int64_t frames, RouteMap* map) {
+Status ReadAnn(const h5::Group& root, int64_t frames, const std::vector<std::string>& skip,
+               RouteMap* map) {
   if (!root.HasGroup("ann")) return Status::Ok();
   MPR_ASSIGN_OR_RETURN(h5::Group g, root.OpenGroup("ann"));
   MPR_ASSIGN_OR_RETURN(int64_t count, ReadCount(g));
   (void)count;
   const uint64_t n = static_cast<uint64_t>(frames);
   for (const Channel& ch : map->channels) {
+    if (std::find(skip.begin(), skip.end(), ch.name) != skip.end()) continue;
     if (!g.HasGroup(ch.kind)) continue;
     MPR_ASSIGN_OR_RETURN(h5::Group kind, g.OpenGroup(ch.kind));
     if (!kind.HasGroup(ch.modality)) continue;
@@ -751,7 +753,7 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   if (options.load_frames) MPR_RETURN_IF_ERROR(ReadCalibration(root, frame_count, &map));
   // The graphs are search structures over the descriptor rows: read with them.
   if (options.load_descriptors && options.load_ann) {
-    MPR_RETURN_IF_ERROR(ReadAnn(root, frame_count, &map));
+    MPR_RETURN_IF_ERROR(ReadAnn(root, frame_count, options.skip_ann, &map));
   }
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));
   return map;

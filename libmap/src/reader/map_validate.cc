@@ -580,8 +580,8 @@ Status ValidateAnnIndex(const AnnIndexData& a, const Channel& c, int64_t n) {
   if (!a.rows_sha256.empty() && !c.rows_sha256.empty() && a.rows_sha256 != c.rows_sha256) {
     return Status::Corrupt(where + "built over other rows (rows_sha256 " + a.rows_sha256 +
                            ") than the channel holds (" + c.rows_sha256 +
-                           "): mapindex MAP builds every graph again, mapindex MAP --remove "
-                           "drops them");
+                           "): mapindex MAP --channels " + a.channel +
+                           " builds it again, mapindex MAP --remove drops every graph");
   }
   if (a.m < 2 || a.m > 256) {
     return Status::Corrupt(where + "m = " + std::to_string(a.m) + " is outside 2..256");

@@ -860,16 +860,18 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
                                    {"remove", options.remove},
                                    {"m", options.hnsw.m},
                                    {"ef_construction", options.hnsw.ef_construction}};
-    // Removing or rebuilding every graph: the old ones are neither read nor checked, so that a
-    // map whose graphs the reader refuses (built over other rows) can be mended.
+    // The graphs about to be rebuilt or removed are neither read nor checked, so that a map
+    // whose graphs the reader refuses (built over other rows) can be mended; the others are
+    // kept as they are.
     const bool every = options.remove || options.channels.empty();
     map::ReadOptions read;
     read.load_ann = !every;
-    std::vector<std::string> old_channels;
-    if (every) {
-      MPR_ASSIGN_OR_RETURN(map::DerivedParts parts, map::ReadDerivedParts(input));
-      old_channels = parts.ann_channels;
+    for (const std::string& c : options.channels) {
+      auto canon = CanonicalChannelName(c);
+      read.skip_ann.push_back(canon.ok() ? *canon : c);
     }
+    MPR_ASSIGN_OR_RETURN(map::DerivedParts parts, map::ReadDerivedParts(input));
+    const std::vector<std::string> old_channels = parts.ann_channels;
     MPR_RETURN_IF_ERROR(RewriteMapFile(
         input, output, &sum, "mapindex", config,
         [&](RouteMap* route) -> Status {
@@ -882,7 +884,6 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
             route->ann.clear();
             return Status::Ok();
           }
-          for (const map::AnnIndexData& a : route->ann) old_channels.push_back(a.channel);
           auto added = AddAnnIndices(route, options.channels, options.hnsw, &sum.channels,
                                      &sum.channel_seconds);
           if (!added.ok()) return added.WithContext(input);

@@ -751,7 +751,7 @@ TEST_CASE("row digests bind each graph to the rows it was built over", "[map_io]
     REQUIRE(foreign != map.ann[0].rows_sha256);
     SetStringAttribute(path, "/ann/gist/color", "rows_sha256", foreign);
     RequireReadCorrupt(path, {"ann 'gist/color'", "built over other rows", foreign,
-                              "mapindex MAP builds every graph again"});
+                              "mapindex MAP --channels gist/color builds it again"});
     ReadOptions headers;
     headers.load_descriptors = false;
     CHECK(ReadRouteMap(path, headers).ok());  // Graphs are not read without the rows.

@@ -56,6 +56,9 @@ struct ReadOptions {
   /// is read (RouteMap::ann stays empty, nor is any checked), for a caller that rebuilds or
   /// drops every graph (mapindex) and so must open a map whose graphs would be refused.
   bool load_ann = true;
+  /// With load_ann: the graphs of these channels ("<kind>/<modality>") are neither read nor
+  /// checked (a caller that rebuilds them, mapindex --channels, must open a map it mends).
+  std::vector<std::string> skip_ann;
   /// false: the frames' color/depth/infrared source names are not read (they stay empty). A
   /// matcher reports frame ids, never sources; skipping them saves their strings' memory.
   bool frame_sources = true;
