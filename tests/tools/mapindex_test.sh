@@ -165,6 +165,7 @@ def items(f, root):
     return out
 with h5py.File(a_path, "r") as fa, h5py.File(b_path, "r") as fb:
     for root in ("ann", "calibration"):
+        assert (root in fa) == (root in fb), root
         if root not in fb:
             continue
         x, y = items(fa, root), items(fb, root)

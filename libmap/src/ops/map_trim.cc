@@ -347,8 +347,7 @@ Result<RouteMap> TrimMap(const RouteMap& input, const TrimOptions& options, Trim
   // while the trim keeps every frame (so every segment as it was) and a channel's rows as they
   // were (no other storage), they still hold and are kept (a trim that only drops source paths
   // or channels need not rebuild them); otherwise they are dropped.
-  const bool every_frame = runs.size() == 1 && runs[0].first == 0 && runs[0].second == n &&
-                           out.segments.size() == input.segments.size();
+  const bool every_frame = runs.size() == 1 && runs[0].first == 0 && runs[0].second == n;
   auto unchanged = [&](const std::string& name) {
     const Channel* before = input.FindChannel(name);
     const Channel* after = out.FindChannel(name);

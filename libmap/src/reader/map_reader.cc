@@ -752,7 +752,7 @@ Result<RouteMap> DecodeMap(const h5::Group& root, const ReadOptions& options) {
   MPR_RETURN_IF_ERROR(ReadMatcher(root, &map));
   if (options.load_frames) MPR_RETURN_IF_ERROR(ReadCalibration(root, frame_count, &map));
   // The graphs are search structures over the descriptor rows: read with them.
-  if (options.load_descriptors && options.load_ann) {
+  if (options.load_descriptors) {
     MPR_RETURN_IF_ERROR(ReadAnn(root, frame_count, options.skip_ann, &map));
   }
   MPR_RETURN_IF_ERROR(ReadProvenance(root, &map));

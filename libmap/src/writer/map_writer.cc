@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <utility>
 
@@ -359,7 +360,7 @@ struct StreamedChannel {
   h5::RowWriter weight;
   int64_t rows = 0;
   int64_t entries = 0;
-  std::unique_ptr<ChannelRowsDigest> digest;  // of the rows appended so far
+  std::optional<ChannelRowsDigest> digest;  // of the rows appended so far
 };
 
 }  // namespace
@@ -452,7 +453,7 @@ Result<std::unique_ptr<StreamedMapWriter>> StreamedMapWriter::Create(const std::
     MPR_ASSIGN_OR_RETURN(h5::Group g, channels.CreateGroup(format::ChannelGroupName(c)));
     MPR_RETURN_IF_ERROR(WriteChannelHeader(c, i, w.layout.frames, g));
     StreamedChannel sc;
-    sc.digest = std::make_unique<ChannelRowsDigest>(c, w.layout.frames);
+    sc.digest.emplace(c, w.layout.frames);
     if (c.sparse()) {
       const uint64_t nnz = static_cast<uint64_t>(w.layout.bow_entries[i]);
       MPR_ASSIGN_OR_RETURN(sc.indptr, g.CreateArray("indptr", h5::DType::kInt64, {n + 1}));

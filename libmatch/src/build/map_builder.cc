@@ -863,15 +863,17 @@ Result<IndexSummary> IndexMapFile(const std::string& input, const std::string& o
     // The graphs about to be rebuilt or removed are neither read nor checked, so that a map
     // whose graphs the reader refuses (built over other rows) can be mended; the others are
     // kept as they are.
-    const bool every = options.remove || options.channels.empty();
-    map::ReadOptions read;
-    read.load_ann = !every;
-    for (const std::string& c : options.channels) {
-      auto canon = CanonicalChannelName(c);
-      read.skip_ann.push_back(canon.ok() ? *canon : c);
-    }
     MPR_ASSIGN_OR_RETURN(map::DerivedParts parts, map::ReadDerivedParts(input));
     const std::vector<std::string> old_channels = parts.ann_channels;
+    map::ReadOptions read;
+    if (options.remove || options.channels.empty()) {
+      read.skip_ann = old_channels;
+    } else {
+      for (const std::string& c : options.channels) {
+        auto canon = CanonicalChannelName(c);
+        read.skip_ann.push_back(canon.ok() ? *canon : c);
+      }
+    }
     MPR_RETURN_IF_ERROR(RewriteMapFile(
         input, output, &sum, "mapindex", config,
         [&](RouteMap* route) -> Status {

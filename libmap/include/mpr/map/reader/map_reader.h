@@ -52,12 +52,10 @@ struct ReadOptions {
   /// stored frame count, so their frame_count values add up to it). Needs load_descriptors = false.
   /// For a caller that reads the frames block by block with ReadFrameRows.
   bool load_frames = true;
-  /// With load_descriptors: read the ungated-search graphs of the loaded channels. false: none
-  /// is read (RouteMap::ann stays empty, nor is any checked), for a caller that rebuilds or
-  /// drops every graph (mapindex) and so must open a map whose graphs would be refused.
-  bool load_ann = true;
-  /// With load_ann: the graphs of these channels ("<kind>/<modality>") are neither read nor
-  /// checked (a caller that rebuilds them, mapindex --channels, must open a map it mends).
+  /// With load_descriptors the ungated-search graphs of the loaded channels are read, but for
+  /// these channels' ("<kind>/<modality>"): theirs are neither read nor checked, for a caller
+  /// that rebuilds or drops them (mapindex) and so must open a map whose graphs would be
+  /// refused.
   std::vector<std::string> skip_ann;
   /// false: the frames' color/depth/infrared source names are not read (they stay empty). A
   /// matcher reports frame ids, never sources; skipping them saves their strings' memory.
