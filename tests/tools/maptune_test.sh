@@ -11,7 +11,7 @@ MAPTUNE="$TOOLS/maptune"
 MAPBUILD="$TOOLS/mapbuild"
 # The calibrated decision's revision (kCalibratedDecisionRevision, matcher.h): what maptune
 # records and mapmatch compares with.
-export REV=15
+export REV=16
 
 
 # --help names the fixed interface and the search options.

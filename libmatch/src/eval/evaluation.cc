@@ -32,8 +32,14 @@ QueryOutcome OutcomeOf(const MatchResult& r) {
   // The value the decision thresholds: the confidence (calibrated) or the fused score (paper).
   const double value = r.decision == DecisionRule::kCalibrated ? r.confidence : r.score;
   o.score = r.best_frame >= 0 && std::isfinite(value) ? value : 0.0;
+  // The place told first (the window's winner, top[0], unless the place lies a frame behind
+  // it), then the window's ranking.
   o.top.reserve(r.top.size());
-  for (const ScoredFrame& f : r.top) o.top.push_back(f.frame);
+  if (r.best_frame >= 0 && !r.top.empty()) o.top.push_back(r.best_frame);
+  for (const ScoredFrame& f : r.top) {
+    if (o.top.size() == r.top.size()) break;
+    if (f.frame != r.best_frame) o.top.push_back(f.frame);
+  }
   return o;
 }
 

@@ -361,6 +361,32 @@ bool ConeScorer::MajorityNear(int64_t frame, int64_t tolerance_frames) const {
   return counted > 0 && near >= counted / 2 + 1;
 }
 
+int64_t ConeScorer::ReportedPlace(int64_t frame, int64_t tolerance_frames,
+                                  const std::vector<int64_t>* gate) const {
+  if (count_ == 0 || frame < 1 || frame >= options_.num_frames) return frame;
+  const int32_t seg = SegmentOf(frame);
+  if (SegmentOf(frame - 1) != seg) return frame;
+  if (gate != nullptr && !std::binary_search(gate->begin(), gate->end(), frame - 1)) return frame;
+  const int64_t slot = (count_ - 1) % options_.n_q;
+  int64_t counted = 0;
+  std::vector<int64_t> near;
+  near.reserve(history_.size());
+  for (size_t c = 0; c < history_.size(); ++c) {
+    if (!(options_.weights[c] > 0)) continue;
+    ++counted;
+    const int64_t b = history_[c][slot];
+    if (b != kNoMatch && SegmentOf(b) == seg && std::abs(b - frame) <= tolerance_frames) {
+      near.push_back(b);
+    }
+  }
+  if (counted == 0 || static_cast<int64_t>(near.size()) < counted / 2 + 1) return frame;
+  std::sort(near.begin(), near.end());
+  const size_t m = near.size();
+  // Twice the median, in integers: median <= frame - 1 iff 2 median <= 2 (frame - 1).
+  const int64_t twice_median = m % 2 == 1 ? 2 * near[m / 2] : near[m / 2 - 1] + near[m / 2];
+  return twice_median <= 2 * (frame - 1) ? frame - 1 : frame;
+}
+
 double TrackConfidence(const ConeScorer& scorer, const Track& previous, int64_t frame, double own,
                        int64_t tolerance_frames, Track* next, bool* continued) {
   const ConeOptions& o = scorer.options();

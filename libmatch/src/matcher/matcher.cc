@@ -293,6 +293,7 @@ nlohmann::json MatchResultToJson(const MatchResult& r) {
   if (r.status == MatchStatus::kError) j["error"] = r.error.message();
   j["frame_index"] = r.frame_index;
   j["best_frame"] = r.best_frame;
+  j["window_winner"] = r.window_winner;
   j["frame_id"] = r.frame_id;
   j["segment"] = r.segment;
   j["segment_name"] = r.segment_name;
@@ -349,7 +350,7 @@ std::string MatchResultCsvHeader() {
          "against_direction,continues_track,stationary,decision,has_fix,"
          "gated,num_candidates,search,lat_deg,lon_deg,easting_m,northing_m,utm_zone,"
          "extraction_us,matching_us,top_frames,channel_frames,channel_ratios,"
-         "channel_vote_weights,error,support_weight,lost,since_lost";
+         "channel_vote_weights,error,support_weight,lost,since_lost,window_winner";
 }
 
 std::string MatchResultToCsvRow(const MatchResult& r) {
@@ -384,7 +385,8 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
      // Added after the first columns, at the end (readers by position keep their columns).
      << (WindowTestsMade(r) ? CsvNum(r.support_weight) : std::string()) << ','
      << Flag01(WindowTestsMade(r), r.lost) << ','
-     << (WindowTestsMade(r) ? std::to_string(r.since_lost) : std::string());
+     << (WindowTestsMade(r) ? std::to_string(r.since_lost) : std::string()) << ','
+     << r.window_winner;
   return os.str();
 }
 
@@ -799,6 +801,7 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r, Track
           ? ConeScorer::DecideFromRuns(ConeScorer::RestrictRuns(scorer.ScoreRuns(), r->gate_frames),
                                        options.top_k, options.margin_radius_frames)
           : scorer.Decide(options.top_k, options.margin_radius_frames);
+  r->window_winner = d.best_frame;
   r->best_frame = d.best_frame;
   r->score = d.best_score;
   r->runner_up_score = d.runner_up_score;
@@ -842,10 +845,14 @@ void Matcher::Impl::Decide(bool empty_gate, int gate_null, MatchResult* r, Track
       r->null_gate_frames = calibration->gate_nulls[static_cast<size_t>(gate_null)].gate_frames;
     }
     r->status = DecideOutcome(false, d.best_frame, r->confidence, *options.confidence_threshold);
+    // The place told: one frame behind the window's winner where most of the query's own
+    // channels see it (the cone's winner leans ahead of them).
+    r->best_frame =
+        scorer.ReportedPlace(d.best_frame, radius, r->gated ? &r->gate_frames : nullptr);
   } else {
     r->status = DecideOutcome(false, d.best_frame, d.best_score, *options.threshold);
   }
-  if (r->status == MatchStatus::kMatched) r->frame_index = d.best_frame;
+  if (r->status == MatchStatus::kMatched) r->frame_index = r->best_frame;
 }
 
 void Matcher::Impl::DescribeBestFrame(MatchResult* r) const {

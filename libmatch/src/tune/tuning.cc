@@ -707,6 +707,7 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
                                         ConeScorer::RestrictRuns(scorer.ScoreRuns(), *gate), 0, 0)
                                   : scorer.Decide(0, 0);
       double value = d.best_score;
+      int64_t place = d.best_frame;  // The place told (the matcher's best_frame).
       if (calibrated) {
         // A small gate's query against the gate null, as the matcher (Matcher::Impl::Decide).
         const int g = gate ? problem.calibration->GateNullFor(*gate, problem.segment_starts,
@@ -760,9 +761,9 @@ Result<std::vector<TuneOutcome>> ScoreWithCone(const TuningProblem& problem,
         if (!stationary && d.best_frame != kNoMatch && since_lost.Record(supported)) {
           track = Track{};
         }
+        place = scorer.ReportedPlace(d.best_frame, radius, gate);  // The matcher's place.
       }
-      out.push_back(
-          MakeOutcome(q.ground_truth, i, d.best_frame, value, d.best_score, tolerance_frames));
+      out.push_back(MakeOutcome(q.ground_truth, i, place, value, d.best_score, tolerance_frames));
       out.back().full_window = scorer.window_length() >= params.n_q;
     }
   }

@@ -319,6 +319,18 @@ TEST_CASE("outcomes of match results", "[eval]") {
   r.status = MatchStatus::kMatched;
   r.frame_index = 7;
   CHECK(OutcomeOf(r).reported);
+  // The place told a frame behind the window's winner comes first, then the window's ranking
+  // without it, as many answers as the ranking holds (recall@K counts the first K).
+  r.window_winner = 7;
+  r.best_frame = r.frame_index = 6;
+  r.top = {{7, 0.3}, {6, 0.2}, {8, 0.1}};
+  o = OutcomeOf(r);
+  CHECK(o.best_frame == 6);
+  CHECK(o.top == std::vector<int64_t>{6, 7, 8});
+  r.top = {{7, 0.3}, {8, 0.2}, {9, 0.1}};
+  CHECK(OutcomeOf(r).top == std::vector<int64_t>{6, 7, 8});
+  r.top.clear();
+  CHECK(OutcomeOf(r).top.empty());
 }
 
 TEST_CASE("plots are valid PNGs of the requested size with the documented colours",

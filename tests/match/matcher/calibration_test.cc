@@ -884,21 +884,69 @@ TEST_CASE("a walker going the route's way back is not told the place behind them
     INFO(key);
     CHECK(MatchResultToJson(pr).at(key).is_null());
   }
-  // The CSV's last columns (support_weight, lost, since_lost): empty for the paper's rule,
-  // the values under the calibrated one.
+  // The CSV's last columns (support_weight, lost, since_lost; window_winner for either rule):
+  // empty for the paper's rule, the values under the calibrated one.
   const std::string header = MatchResultCsvHeader();
-  const std::string last_columns = ",error,support_weight,lost,since_lost";
+  const std::string last_columns = ",error,support_weight,lost,since_lost,window_winner";
   REQUIRE(header.size() > last_columns.size());
   CHECK(header.substr(header.size() - last_columns.size()) == last_columns);
   const std::string paper_row = MatchResultToCsvRow(pr);
-  CHECK(paper_row.substr(paper_row.size() - 3) == ",,,");
+  REQUIRE(pr.window_winner >= 0);
+  const std::string paper_tail = ",,,," + std::to_string(pr.window_winner);
+  CHECK(paper_row.substr(paper_row.size() - paper_tail.size()) == paper_tail);
   auto cm = Matcher::Create(maps.view, DescriptorOptions());
   REQUIRE(cm.ok());
   const MatchResult cr = cm->PushDescriptors(testing::DescriptorsOf(m, 120));
   REQUIRE(cr.current_support);
   const std::string row = MatchResultToCsvRow(cr);
-  const std::string tail = ",1,0,0";  // Support weight 1 (every channel matched the frame).
+  // Support weight 1 (every channel matched the frame), not lost, no loss, the winner.
+  const std::string tail = ",1,0,0," + std::to_string(cr.window_winner);
   CHECK(row.substr(row.size() - tail.size()) == tail);
+}
+
+TEST_CASE("the place told lies a frame behind a window winner that leans ahead of the query",
+          "[calibration][matcher]") {
+  // A walk of one frame per query along frames 100..109, every channel matching exactly; query
+  // 10 (true place 110) has gist a frame ahead (111) and ldb, bow a frame behind (109). The
+  // frame one ahead of the line collects every older vote the line does, so gist's vote puts
+  // the window's winner at 111; the query's own channels (median 109) place the walker behind
+  // it, and the frame told is 110. The paper's rule tells its winner.
+  const OnAndOff maps = OnAndOffMaps(23, 10.0);
+  const map::RouteMap& m = maps.map;
+  for (const DecisionRule rule : {DecisionRule::kCalibrated, DecisionRule::kPaper}) {
+    INFO(DecisionRuleName(rule));
+    MatcherOptions mo = DescriptorOptions();
+    mo.decision = rule;
+    if (rule == DecisionRule::kPaper) mo.threshold = 0.0;
+    auto matcher = Matcher::Create(maps.view, mo);
+    REQUIRE(matcher.ok());
+    for (int64_t k = 0; k < 10; ++k) {
+      const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(m, 100 + k));
+      REQUIRE(r.status != MatchStatus::kError);
+      CHECK(r.best_frame == r.window_winner);  // Every channel at the winner: no step.
+    }
+    std::map<std::string, Descriptor> q = testing::DescriptorsOf(m, 109);
+    q["gist/color"] = testing::DescriptorsOf(m, 111).at("gist/color");
+    const MatchResult r = matcher->PushDescriptors(q);
+    REQUIRE(r.status != MatchStatus::kError);
+    REQUIRE(r.window_winner == 111);
+    REQUIRE_FALSE(r.top.empty());
+    CHECK(r.top[0].frame == 111);  // The window's ranking is the cone's.
+    const nlohmann::json j = MatchResultToJson(r);
+    CHECK(j.at("window_winner") == 111);
+    if (rule == DecisionRule::kCalibrated) {
+      CHECK(r.best_frame == 110);
+      REQUIRE(r.matched());  // Every channel supports it: certified.
+      CHECK(r.frame_index == 110);
+      CHECK(r.frame_id == m.frames[110].id);
+      CHECK(r.lat_deg == m.frames[110].fix.lat_deg);
+      CHECK(r.easting_m == m.frames[110].easting_m);
+      CHECK(j.at("best_frame") == 110);
+    } else {
+      CHECK(r.best_frame == 111);
+      CHECK(r.frame_index == 111);
+    }
+  }
 }
 
 TEST_CASE("a walker standing still is counted once: stationary queries do not enter the window",

@@ -716,6 +716,101 @@ TEST_CASE("majority near: most channels of positive weight match near the frame"
   }
 }
 
+TEST_CASE("the place told: one frame behind the winner where most channels see it so", "[cone]") {
+  // Three channels of weight 1 on segments [0, 50) and [50, 100); radius 5.
+  auto s = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0}, {0, 50}, 100});
+  REQUIRE(s.ok());
+  CHECK(s->ReportedPlace(20, 5, nullptr) == 20);  // Before the first query.
+  REQUIRE(s->Push({19, 19, 21}).ok());
+  CHECK(s->ReportedPlace(20, 5, nullptr) == 19);  // Median 19 <= 19.
+  CHECK(s->ReportedPlace(19, 5, nullptr) == 19);  // Median 19 is not behind 19.
+  CHECK(s->ReportedPlace(21, 5, nullptr) == 20);  // Median 19 <= 20: one frame only.
+  CHECK(s->ReportedPlace(20, 0, nullptr) == 20);  // No channel within 0 frames.
+  CHECK(s->ReportedPlace(kNoMatch, 5, nullptr) == kNoMatch);
+  const std::vector<int64_t> gate = {18, 20, 21};
+  CHECK(s->ReportedPlace(20, 5, &gate) == 20);  // Frame 19 lies outside the gate.
+  const std::vector<int64_t> gate19 = {19, 20};
+  CHECK(s->ReportedPlace(20, 5, &gate19) == 19);
+  // Only one channel near: no majority.
+  REQUIRE(s->Push({19, 70, kNoMatch}).ok());
+  CHECK(s->ReportedPlace(20, 5, nullptr) == 20);
+  // The winner at a segment's first frame stays: the frame before is another segment's.
+  REQUIRE(s->Push({49, 50, 50}).ok());
+  CHECK(s->ReportedPlace(50, 5, nullptr) == 50);
+  // Two channels near of an even count: the mean of the middle two decides.
+  auto four = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0, 1.0}, {0}, 100});
+  REQUIRE(four.ok());
+  REQUIRE(four->Push({29, 30, 31, 30}).ok());  // Median 30 of 29, 30, 30, 31.
+  CHECK(four->ReportedPlace(31, 5, nullptr) == 30);
+  CHECK(four->ReportedPlace(30, 5, nullptr) == 30);
+  REQUIRE(four->Push({28, 30, 31, 29}).ok());  // Median 29.5 of 28, 29, 30, 31.
+  CHECK(four->ReportedPlace(30, 5, nullptr) == 30);
+  CHECK(four->ReportedPlace(31, 5, nullptr) == 30);
+  // A channel of weight 0 neither counts toward the majority nor the median.
+  auto weighted = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 0.0, 1.0}, {0}, 100});
+  REQUIRE(weighted.ok());
+  REQUIRE(weighted->Push({40, 10, 40}).ok());
+  CHECK(weighted->ReportedPlace(41, 5, nullptr) == 40);
+}
+
+TEST_CASE("the place told equals its definition on random walks", "[cone]") {
+  // Random walks of 1-5 channels (some of weight 0, some abstaining) on two segments and random
+  // gates, against the definition written out directly.
+  std::mt19937 rng(20261225);
+  int stepped = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    const int nc = 1 + static_cast<int>(rng() % 5);
+    std::vector<double> lambda(static_cast<size_t>(nc));
+    for (double& l : lambda) l = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 3);
+    if (std::none_of(lambda.begin(), lambda.end(), [](double l) { return l > 0; })) lambda[0] = 1;
+    auto s = ConeScorer::Create(ConeOptions{3, 0.4, 2.5, lambda, {0, 40}, 80});
+    REQUIRE(s.ok());
+    std::vector<int64_t> best;
+    const int64_t centre = static_cast<int64_t>(rng() % 80);
+    for (int k = 0; k < 1 + static_cast<int>(rng() % 4); ++k) {
+      best.assign(static_cast<size_t>(nc), kNoMatch);
+      for (int c = 0; c < nc; ++c) {
+        // Mostly near one place, so that majorities occur.
+        const int64_t b = centre + static_cast<int64_t>(rng() % 9) - 4;
+        if (rng() % 6 != 0 && b >= 0 && b < 80) best[static_cast<size_t>(c)] = b;
+      }
+      REQUIRE(s->Push(best).ok());
+    }
+    std::vector<int64_t> gate;
+    for (int64_t f = 0; f < 80; ++f) {
+      if (rng() % 3 != 0) gate.push_back(f);
+    }
+    const int64_t tol = static_cast<int64_t>(rng() % 8);
+    for (int64_t f = -1; f <= 80; ++f) {
+      std::vector<int64_t> near;
+      for (int c = 0; c < nc; ++c) {
+        const int64_t b = best[static_cast<size_t>(c)];
+        if (lambda[static_cast<size_t>(c)] > 0 && f >= 0 && f < 80 && b != kNoMatch &&
+            (b < 40) == (f < 40) && std::abs(b - f) <= tol) {
+          near.push_back(b);
+        }
+      }
+      const bool majority = s->MajorityNear(f, tol);
+      std::sort(near.begin(), near.end());
+      const double median = near.empty() ? 0.0
+                                         : (static_cast<double>(near[(near.size() - 1) / 2]) +
+                                            static_cast<double>(near[near.size() / 2])) /
+                                               2.0;
+      const bool before_in_segment = f >= 1 && f < 80 && ((f - 1) < 40) == (f < 40);
+      for (const std::vector<int64_t>* g : {static_cast<const std::vector<int64_t>*>(nullptr),
+                                            static_cast<const std::vector<int64_t>*>(&gate)}) {
+        const bool in_gate = g == nullptr || std::find(g->begin(), g->end(), f - 1) != g->end();
+        const bool step =
+            majority && before_in_segment && in_gate && median <= static_cast<double>(f - 1);
+        INFO("trial " << trial << " frame " << f << (g ? " gated" : ""));
+        CHECK(s->ReportedPlace(f, tol, g) == (step ? f - 1 : f));
+        stepped += step;
+      }
+    }
+  }
+  CHECK(stepped > 100);  // The walks exercise the step, not only its refusal.
+}
+
 // TrackConfidence with a previous track that is its own source (the query just before the
 // latest one of `scorer`, certified by its own window).
 double Continue(const ConeScorer& scorer, int64_t previous_frame, double previous_confidence,

@@ -185,7 +185,8 @@ TEST_CASE("matcher follows a walk and reports per-channel best matches", "[match
     if (r.matched() && r.frame_index == truth) ++correct;
     CHECK(r.margin == Approx(r.score - r.runner_up_score));
     CHECK(r.top.size() <= 5);
-    if (!r.top.empty()) CHECK(r.top[0].frame == r.best_frame);
+    if (!r.top.empty()) CHECK(r.top[0].frame == r.window_winner);
+    CHECK((r.best_frame == r.window_winner || r.best_frame == r.window_winner - 1));
   }
   CHECK(correct >= 38);
   matcher->Reset();

@@ -14,14 +14,17 @@
 //    sweep of the PR curve are metrics.h, which the tuner (mpr/match/tune/tuning.h) uses too.
 //  - mean_error = mean of |reported - nearest listed true index| (GroundTruth::Distance) over
 //    reported queries with a non-empty set (TPs and the FPs of in-map queries); NaN if none.
-//  - recall@K: the fraction of in-map queries whose top-K frames by fused score
-//    (MatchResult::top, (score desc, frame asc), only frames with score > 0) contain an accepted
-//    frame, whatever the threshold. NaN when P = 0. Requires MatcherOptions::top_k >= K.
-//  - PR curve over the threshold: every query with a best frame j* (score > 0) is a candidate,
-//    correct iff j* is accepted. For each distinct candidate score s, in decreasing order, the
-//    operating point "report every query with score >= s" (the matcher's rule score > t for
-//    any t in [s_next, s), s_next = the next lower distinct score or 0; PrPoint::threshold is
-//    that t = s_next), with precision and recall as above (FN = in-map queries not reported
+//  - recall@K: the fraction of in-map queries whose first K answers contain an accepted frame,
+//    whatever the threshold: the place told (MatchResult::best_frame), then the frames by fused
+//    score (MatchResult::top, (score desc, frame asc), only frames with score > 0) without it,
+//    so recall@1 is whether the place told is right (under the paper's rule the place told is
+//    top[0]). NaN when P = 0. Requires MatcherOptions::top_k >= K.
+//  - PR curve over the threshold: every query with a place told (best_frame, score > 0) is a
+//    candidate, correct iff that place is accepted. For each distinct candidate score s, in
+//    decreasing order, the operating point "report every query with score >= s" (the
+//    matcher's rule score > t for any t in [s_next, s), s_next = the next lower distinct score
+//    or 0; PrPoint::threshold is that t = s_next), with precision and recall as above (FN =
+//    in-map queries not reported
 //    at that point). Queries without candidates are never reported. Lowering the threshold
 //    only adds reports, so TP grows and FN shrinks: recall is non-decreasing along the curve.
 //  - auc_pr: step-wise area, sum_k (R_k - R_{k-1}) * P_k over the points in curve order with
@@ -70,10 +73,14 @@ namespace mpr::match {
 
 /// One query's outcome, as evaluated.
 struct QueryOutcome {
-  bool reported = false;     ///< The matcher reported a frame (status kMatched).
-  int64_t best_frame = -1;   ///< j* (the reported frame when reported); -1 = no candidate.
-  double score = 0.0;        ///< S(j*) in [0, 1]; 0 when best_frame == -1.
-  std::vector<int64_t> top;  ///< Top-K frames by fused score.
+  bool reported = false;  ///< The matcher reported a frame (status kMatched).
+  /// The place told (MatchResult::best_frame; the reported frame when reported); -1 = no
+  /// candidate.
+  int64_t best_frame = -1;
+  double score = 0.0;  ///< The value the decision thresholds; 0 when best_frame == -1.
+  /// The first answers: best_frame, then the top frames by fused score without it (as many as
+  /// MatchResult::top holds).
+  std::vector<int64_t> top;
 };
 
 /// The outcome of a MatchResult (errors and kNoCandidates: not reported, no candidate).

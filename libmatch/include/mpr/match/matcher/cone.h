@@ -246,6 +246,23 @@ class ConeScorer {
   /// [0, num_frames) and when no channel has positive weight; tolerance >= 0.
   bool MajorityNear(int64_t frame, int64_t tolerance_frames) const;
 
+  /// The place the calibrated decision reports for the window's winner `frame`: frame - 1 when
+  /// the latest query's own best matches of the channels of positive weight put a strict
+  /// majority within `tolerance_frames` of `frame` in its segment (MajorityNear), the median of
+  /// those matches (of an even number, the mean of the middle two) lies at least one frame
+  /// behind `frame`, and frame - 1 lies in frame's segment and in `gate` (sorted ascending;
+  /// nullptr = every frame); else `frame` (also for kNoMatch and a frame outside
+  /// [0, num_frames)). Why: a vote from d queries back counts for d v_min .. d v_max frames
+  /// ahead of its match, so along a walk of one frame per query the frame one ahead of the
+  /// place collects every vote the place does but the latest query's own; one vote of the
+  /// latest query a frame ahead, or a tie broken the other way, puts the winner ahead of the
+  /// walker, and the cone's winner leans ahead of the channels' own matches on every measured
+  /// survey (docs/decision.md, step 16). The step is one frame, backwards only, and only toward
+  /// where most of the query's own channels place it; the window's winner itself (confidence,
+  /// support, track) is unchanged.
+  int64_t ReportedPlace(int64_t frame, int64_t tolerance_frames,
+                        const std::vector<int64_t>* gate) const;
+
   const ConeOptions& options() const { return options_; }
   /// The segment of a frame in [0, num_frames) (options().segment_starts).
   int32_t SegmentOf(int64_t frame) const;

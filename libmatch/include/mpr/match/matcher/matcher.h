@@ -40,8 +40,12 @@
 //       row the walker is lost (lost: the track ends) and the next n_q - 1 queries' own
 //       window confidence is at most the rank of the queries since the loss alone
 //       (since_lost, SinceLost; a track begun after the loss carries such capped values);
-//       reported iff confidence > confidence_threshold.
-//     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019).
+//       reported iff confidence > confidence_threshold; the place told is j* - 1 where a
+//       strict majority of the query's own channels match within the rival radius of j* and
+//       their median lies behind it (ConeScorer::ReportedPlace: the cone's winner leans ahead),
+//       else j*.
+//     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019); the
+//       place told is j*.
 // Only past and present queries are used (causal).
 //
 // Errors are values: no function here throws (every entry point catches at the boundary and
@@ -79,13 +83,14 @@ const char* DecisionRuleName(DecisionRule rule);
 Result<DecisionRule> ParseDecisionRule(const std::string& name);
 
 /// The revision of the calibrated decision: the number of its last step in docs/decision.md
-/// (15: a walker lost for two queries is found again only from what they saw since,
+/// (16: the place told may lie one frame behind the window's winner, ConeScorer::ReportedPlace;
+/// 15: a walker lost for two queries is found again only from what they saw since,
 /// SinceLost; 14: the query's supporting vote must weigh at least kMinSupportVoteWeight; 13: a
 /// placed walker's track keeps up with the cone's slowest walk; 12: the track, continues_track). A
 /// threshold tuned under another revision reports other queries under this one (the track
 /// reports more at the same value), so maptune records the revision it tuned under and
 /// mapmatch says when a parameter file's is another.
-inline constexpr int kCalibratedDecisionRevision = 15;
+inline constexpr int kCalibratedDecisionRevision = 16;
 
 /// How ungated queries search the dense channels (gated queries are always exact).
 enum class SearchMode {
@@ -240,12 +245,21 @@ struct MatchResult {
   int64_t query_index = -1;  ///< i, counted from the last Reset (-1 for errors).
   std::string query_id;      ///< Echo of QueryFrame::id ("" for PushDescriptors).
 
-  int64_t frame_index = -1;  ///< The reported map frame j*; -1 unless kMatched.
-  int64_t best_frame = -1;   ///< j* whether or not above the threshold; -1 if S == 0 everywhere.
-  std::string frame_id;      ///< Id of best_frame ("" if none).
-  int32_t segment = -1;      ///< Segment of best_frame.
+  int64_t frame_index = -1;  ///< The reported map frame: best_frame when kMatched, else -1.
+  /// The place the decision puts the walker at, whether or not it is reported: under the paper's
+  /// rule window_winner; under the calibrated decision window_winner or the frame before it
+  /// (ConeScorer::ReportedPlace: where most of the query's own channels place it behind the
+  /// window's winner), in window_winner's segment and, for a gated query, in its gate. -1 if S
+  /// == 0 everywhere.
+  int64_t best_frame = -1;
+  /// j* = argmax_j S(i, j) (ties: lowest j), the window's winner whether or not reported: the
+  /// frame score, consensus, confidence, current support and the track are about (step 5
+  /// above); -1 if S == 0 everywhere.
+  int64_t window_winner = -1;
+  std::string frame_id;  ///< Id of best_frame ("" if none).
+  int32_t segment = -1;  ///< Segment of best_frame (and of window_winner).
   std::string segment_name;
-  double score = 0.0;  ///< S(i, j*) in [0, 1] (0 if no frame has votes).
+  double score = 0.0;  ///< S(i, j*) in [0, 1], j* = window_winner (0 if no frame has votes).
   /// Highest S(i, j) over frames outside the winner's neighbourhood (another segment, or more
   /// than margin_radius_frames from every frame of the plateau of equal scores that starts at
   /// j*: cone.h, DecideFromRuns); 0 if none. A second frame of that plateau is not a rival,
@@ -327,7 +341,9 @@ struct MatchResult {
   /// queries, larger gates, maps too short for a gate null; always 0 under the paper's rule).
   int64_t null_gate_frames = 0;
   DecisionRule decision = DecisionRule::kCalibrated;  ///< The rule that decided.
-  std::vector<ScoredFrame> top;  ///< Up to top_k frames by (score desc, frame asc), score > 0.
+  /// Up to top_k frames by (score desc, frame asc), score > 0: the window's ranking (top[0] is
+  /// window_winner, which best_frame may lie one frame behind).
+  std::vector<ScoredFrame> top;
 
   std::vector<ChannelMatch> channels;  ///< One per enabled channel, in options order.
   bool has_fix = false;                ///< The query came with a valid fix.

@@ -187,10 +187,12 @@ struct TuneOutcome {
   /// The value the decision thresholds: S(i, j*) in [0, 1] under the paper's rule, the
   /// confidence of S(i, j*) under the calibrated one; 0 when no frame has votes.
   double score = 0.0;
-  bool has_votes = false;     ///< Some frame has S > 0 (a match can be reported).
-  bool accepted = false;      ///< j* is accepted by the ground truth (within the tolerance).
+  bool has_votes = false;  ///< Some frame has S > 0 (a match can be reported).
+  /// The place told (the matcher's best_frame: j*, or the frame before it under the calibrated
+  /// decision, ConeScorer::ReportedPlace) is accepted by the ground truth (within the tolerance).
+  bool accepted = false;
   bool in_map = false;        ///< The ground truth is non-empty.
-  int64_t error_frames = -1;  ///< |j* - nearest true index| (-1 if no votes or not in map).
+  int64_t error_frames = -1;  ///< |place told - nearest true index| (-1: no votes, not in map).
   double fused_score = 0.0;   ///< S(i, j*) (= score under the paper's rule).
   /// The query's cone window held n_q queries (false until n_q queries of the walk entered
   /// it; a stationary query does not enter).
