@@ -173,10 +173,13 @@ class MatcherTest(unittest.TestCase):
             self.assertEqual(img.shape[2], 3)
             rb = b.push(img, id="w%d" % i)
             for r in (ra, rb):
-                for k in ["status", "best_frame", "frame_index", "score", "lat_deg", "query_index",
-                          "channels", "top", "gated", "num_candidates"]:
+                for k in ["status", "best_frame", "window_winner", "frame_index", "score",
+                          "lat_deg", "query_index", "channels", "top", "gated", "num_candidates"]:
                     self.assertIn(k, r)
-            for k in ["status", "best_frame", "frame_index", "score", "top", "query_id"]:
+                # The place told is the window's winner or the frame before it.
+                self.assertIn(r["window_winner"] - r["best_frame"], (0, 1))
+            for k in ["status", "best_frame", "window_winner", "frame_index", "score", "top",
+                      "query_id"]:
                 self.assertEqual(ra[k], rb[k], k)
             self.assertEqual(ra["query_index"], i)
             self.assertFalse(ra["gated"])

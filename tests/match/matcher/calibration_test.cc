@@ -602,7 +602,7 @@ double SinceLostCap(const Matcher& matcher, const std::vector<MatchResult>& resu
     REQUIRE(since->Push(best, &weight).ok());
   }
   return ScoreConfidence(matcher.ungated_null_scores(r.since_lost),
-                         since->ConsensusScore(r.best_frame));
+                         since->ConsensusScore(r.window_winner));
 }
 
 }  // namespace
@@ -754,15 +754,15 @@ TEST_CASE("a placed walker stays placed while most of the channels keep matching
   int64_t first_break = -1;
   for (size_t k = 0; k < results.size(); ++k) {
     const MatchResult& r = results[k];
-    INFO("query " << k << ": frame " << r.best_frame << " confidence " << r.confidence);
+    INFO("query " << k << ": frame " << r.window_winner << " confidence " << r.confidence);
     int near = 0;
     for (const ChannelMatch& c : r.channels)
-      near += c.frame != kNoMatch && std::abs(c.frame - r.best_frame) <= 5;
-    const int64_t previous = k == 0 ? kNoMatch : results[k - 1].best_frame;
+      near += c.frame != kNoMatch && std::abs(c.frame - r.window_winner) <= 5;
+    const int64_t previous = k == 0 ? kNoMatch : results[k - 1].window_winner;
     // A walker lost at the previous query has no track (SinceLost).
     const bool continues = own[k] > 0 && previous != kNoMatch && !results[k - 1].lost &&
-                           r.best_frame != kNoMatch && r.best_frame >= previous &&
-                           static_cast<double>(r.best_frame - previous) <= v_max && near >= 2;
+                           r.window_winner != kNoMatch && r.window_winner >= previous &&
+                           static_cast<double>(r.window_winner - previous) <= v_max && near >= 2;
     CHECK(r.window_confidence == own[k]);
     CHECK(r.continues_track == continues);
     CHECK(MatchResultToJson(r).at("continues_track") == continues);
@@ -813,13 +813,13 @@ TEST_CASE("a query that sees the place in another survey supports it where the w
     REQUIRE(matcher.ok());
     for (int64_t k = 60; k < 70; ++k) {
       const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(m, n + k));
-      REQUIRE(r.best_frame >= n);  // Along the second survey.
+      REQUIRE(r.window_winner >= n);  // Along the second survey.
     }
     const MatchResult r = matcher->PushDescriptors(testing::DescriptorsOf(m, 70));
-    INFO("winner " << r.best_frame << " confidence " << r.confidence);
+    INFO("winner " << r.window_winner << " confidence " << r.confidence);
     for (const ChannelMatch& c : r.channels) CHECK(c.frame == 70);  // The first survey's.
-    REQUIRE(r.best_frame >= n + 65);  // The window's line, in the second survey.
-    REQUIRE(r.best_frame <= n + 75);
+    REQUIRE(r.window_winner >= n + 65);  // The window's line, in the second survey.
+    REQUIRE(r.window_winner <= n + 75);
     CHECK(r.current_support == (radius > 0));
     CHECK(r.matched() == (radius > 0));
     if (radius == 0.0) CHECK(r.confidence == 0.0);

@@ -78,7 +78,7 @@ std::vector<Query> Walk(const map::RouteMap& m, uint64_t seed, int64_t start, do
 // The fields of a result that must be identical between runs (timings excluded).
 struct Summary {
   MatchStatus status;
-  int64_t frame_index, best_frame;
+  int64_t frame_index, best_frame, window_winner;
   double score, runner_up;
   std::vector<int64_t> channel_frames;
   std::vector<int64_t> top;
@@ -86,14 +86,16 @@ struct Summary {
   int64_t candidates;
   bool operator==(const Summary& o) const {
     return status == o.status && frame_index == o.frame_index && best_frame == o.best_frame &&
-           score == o.score && runner_up == o.runner_up && channel_frames == o.channel_frames &&
-           top == o.top && gated == o.gated && candidates == o.candidates;
+           window_winner == o.window_winner && score == o.score && runner_up == o.runner_up &&
+           channel_frames == o.channel_frames && top == o.top && gated == o.gated &&
+           candidates == o.candidates;
   }
 };
 
 Summary Summarise(const MatchResult& r) {
-  Summary s{r.status, r.frame_index, r.best_frame,    r.score, r.runner_up_score, {},
-            {},       r.gated,       r.num_candidates};
+  Summary s{r.status, r.frame_index,     r.best_frame, r.window_winner,
+            r.score,  r.runner_up_score, {},           {},
+            r.gated,  r.num_candidates};
   for (const ChannelMatch& c : r.channels) s.channel_frames.push_back(c.frame);
   for (const ScoredFrame& t : r.top) s.top.push_back(t.frame);
   return s;

@@ -590,10 +590,10 @@ TEST_CASE("the tuner ends a creeping walker's track as the matcher does",
     const MatchResult& prev = results[k - 1];
     raised += r.continues_track && r.confidence > r.window_confidence;
     int near = 0;
-    for (const ChannelMatch& c : r.channels) near += std::abs(c.frame - r.best_frame) <= radius;
-    const int64_t step = r.best_frame - prev.best_frame;
-    const bool others_hold = r.window_confidence > 0 && prev.best_frame != kNoMatch &&
-                             r.best_frame != kNoMatch && step >= 0 &&
+    for (const ChannelMatch& c : r.channels) near += std::abs(c.frame - r.window_winner) <= radius;
+    const int64_t step = r.window_winner - prev.window_winner;
+    const bool others_hold = r.window_confidence > 0 && prev.window_winner != kNoMatch &&
+                             r.window_winner != kNoMatch && step >= 0 &&
                              static_cast<double>(step) <= v_max && near >= 2;
     if (others_hold && !r.continues_track && prev.confidence > r.window_confidence) ++ended;
   }
@@ -733,9 +733,9 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
     for (const ChannelMatch& c : r.channels) {
       best.push_back(c.frame);
       vote.push_back(c.vote_weight);
-      near_in_segment = near_in_segment || (c.vote_weight > 0 && r.best_frame != kNoMatch &&
-                                            (c.frame >= kFrames) == (r.best_frame >= kFrames) &&
-                                            std::abs(c.frame - r.best_frame) <= 5);
+      near_in_segment = near_in_segment || (c.vote_weight > 0 && r.window_winner != kNoMatch &&
+                                            (c.frame >= kFrames) == (r.window_winner >= kFrames) &&
+                                            std::abs(c.frame - r.window_winner) <= 5);
     }
     by_twin += r.current_support && !near_in_segment;
     q.best.push_back(best);
@@ -759,7 +759,7 @@ TEST_CASE("the tuner finds current support in another survey of the place as the
   REQUIRE(outcomes.ok());
   REQUIRE(outcomes->size() == results.size());
   for (size_t i = 0; i < results.size(); ++i) {
-    INFO("query " << i << " winner " << results[i].best_frame);
+    INFO("query " << i << " winner " << results[i].window_winner);
     CHECK((*outcomes)[i].score == results[i].confidence);
   }
   // Saved and loaded, the matches are scored alike once their rows are attached again.
