@@ -61,9 +61,9 @@ struct Args {
 
 // Warns when a calibrated threshold was chosen under another revision of the calibrated
 // decision than this matcher's (kCalibratedDecisionRevision): the decision may report other
-// queries at the same threshold. `what` begins the message ("X was tuned under "); `revision`
-// is the recorded one; `unrecorded` says what no record means (parameter files have recorded
-// it since revision 12, thresholds stored in maps since late in revision 13).
+// queries, or tell other places, at the same threshold. `what` begins the message ("X was tuned
+// under "); `revision` is the recorded one; `unrecorded` says what no record means (parameter files
+// have recorded it since revision 12, thresholds stored in maps since late in revision 13).
 void WarnOfRevision(const std::string& what, std::optional<int32_t> revision,
                     const std::string& unrecorded) {
   const int current = mpr::match::kCalibratedDecisionRevision;

@@ -485,7 +485,7 @@ def main():
                         if r.get("consensus") is not None and not r["gated"]:
                             if qi in nim:
                                 off_cons.append(r["consensus"])
-                            elif r["best_frame"] in accepted[qi]:
+                            elif r["window_winner"] in accepted[qi]:  # Consensus is j*'s.
                                 in_cons.append(r["consensus"])
                         if qi not in nim:
                             continue

@@ -107,12 +107,15 @@ for r in rows:
             for x in per_query:
                 if x["status"] != "matched" or x["gated"]:
                     continue
-                j = x["best_frame"]
+                j = x["window_winner"]  # The support is the window's winner's.
                 if not any(c["weight"] > 0 and c["frame"] >= 0 and seg(c["frame"]) == seg(j) and
                            abs(c["frame"] - j) <= radius and c["vote_weight"] >= 0.1
                            for c in x["channels"]):
                     bad.append(f"{tag}: query {x['query_index']} reported without a vote of "
-                               "weight >= 0.1 near its place")
+                               "weight >= 0.1 near its window's winner")
+                if x["best_frame"] not in (j, j - 1):
+                    bad.append(f"{tag}: query {x['query_index']} told {x['best_frame']}, "
+                               f"neither its window's winner {j} nor the frame before it")
         if any(x["continues_track"] for x in per_query if x["gated"]):
             bad.append(f"{tag}: a gated query continued a track")
         if r["recipe"] in ("beside", "twice_beside"):

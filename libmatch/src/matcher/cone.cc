@@ -365,7 +365,8 @@ int64_t ConeScorer::ReportedPlace(int64_t frame, int64_t tolerance_frames,
                                   const std::vector<int64_t>* gate) const {
   if (count_ == 0 || frame < 1 || frame >= options_.num_frames) return frame;
   const int32_t seg = SegmentOf(frame);
-  if (SegmentOf(frame - 1) != seg) return frame;
+  // frame - 1 then lies in frame's segment: the median of matches in it lies behind frame only
+  // if frame is not the segment's first.
   if (gate != nullptr && !std::binary_search(gate->begin(), gate->end(), frame - 1)) return frame;
   const int64_t slot = (count_ - 1) % options_.n_q;
   int64_t counted = 0;

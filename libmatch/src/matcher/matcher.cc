@@ -915,7 +915,7 @@ MatchResult Matcher::Impl::Match(const std::map<std::string, Descriptor>& descri
   Decide(empty_gate, gate_null, &r, &next);
   if (!r.stationary) track = next;
   // A query that entered the window with a winner tells whether the walker is lost.
-  if (calibrated && !r.stationary && !empty_gate && r.best_frame != kNoMatch) {
+  if (calibrated && !r.stationary && !empty_gate && r.window_winner != kNoMatch) {
     r.lost = since_lost->Record(r.current_support);
     if (r.lost) track = Track{};
   }

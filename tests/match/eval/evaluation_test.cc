@@ -331,6 +331,26 @@ TEST_CASE("outcomes of match results", "[eval]") {
   CHECK(OutcomeOf(r).top == std::vector<int64_t>{6, 7, 8});
   r.top.clear();
   CHECK(OutcomeOf(r).top.empty());
+  // Evaluated, recall@1 and the report count the place told (6), not the window's winner (7):
+  // the ground truth accepts 6 alone at tolerance 0; recall@2 counts the winner too.
+  r.top = {{7, 0.3}, {8, 0.2}};
+  r.confidence = 0.99;
+  map::GroundTruth gt;
+  gt.true_db = {{6}};
+  EvaluationOptions eo;
+  eo.tolerance = 0;
+  eo.recall_at = {1, 2};
+  auto e = Evaluate(std::vector<MatchResult>{r}, gt, eo);
+  REQUIRE(e.ok());
+  CHECK(e->recall_at_1 == 1.0);
+  CHECK(e->tp == 1);
+  gt.true_db = {{7}};
+  e = Evaluate(std::vector<MatchResult>{r}, gt, eo);
+  REQUIRE(e.ok());
+  CHECK(e->recall_at_1 == 0.0);
+  CHECK(e->tp == 0);
+  REQUIRE(e->recall_at_k.size() == 2);
+  CHECK(e->recall_at_k[1] == std::pair<int, double>{2, 1.0});
 }
 
 TEST_CASE("plots are valid PNGs of the requested size with the documented colours",

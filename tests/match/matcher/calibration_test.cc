@@ -931,9 +931,20 @@ TEST_CASE("the place told lies a frame behind a window winner that leans ahead o
     REQUIRE(r.status != MatchStatus::kError);
     REQUIRE(r.window_winner == 111);
     REQUIRE_FALSE(r.top.empty());
-    CHECK(r.top[0].frame == 111);  // The window's ranking is the cone's.
+    CHECK(r.top[0].frame == 111);      // The window's ranking is the cone's.
+    CHECK(r.score == r.top[0].score);  // The score is the winner's.
     const nlohmann::json j = MatchResultToJson(r);
     CHECK(j.at("window_winner") == 111);
+    // CSV: best_frame is the fifth column, window_winner the last.
+    const std::string row = MatchResultToCsvRow(r);
+    std::vector<std::string> cells;
+    for (size_t at = 0, comma; at <= row.size(); at = comma + 1) {
+      comma = row.find(',', at);
+      if (comma == std::string::npos) comma = row.size();
+      cells.push_back(row.substr(at, comma - at));
+    }
+    REQUIRE(cells.size() > 5);
+    CHECK(cells.back() == "111");
     if (rule == DecisionRule::kCalibrated) {
       CHECK(r.best_frame == 110);
       REQUIRE(r.matched());  // Every channel supports it: certified.
@@ -942,10 +953,38 @@ TEST_CASE("the place told lies a frame behind a window winner that leans ahead o
       CHECK(r.lat_deg == m.frames[110].fix.lat_deg);
       CHECK(r.easting_m == m.frames[110].easting_m);
       CHECK(j.at("best_frame") == 110);
+      CHECK(cells[4] == "110");
     } else {
       CHECK(r.best_frame == 111);
       CHECK(r.frame_index == 111);
+      CHECK(cells[4] == "111");
     }
+  }
+  // The same walk, the last query with a fix at frame 111 (frames 10 m apart): a gate of 5 m
+  // holds 111 alone, where every channel matches and the place told is 111; one of 25 m holds
+  // 109 .. 113, where ldb and bow find 109 again and the place told is 110, inside the gate.
+  // (A gate that leaves the frame before out is ConeScorer::ReportedPlace's test.)
+  for (const double radius_m : {5.0, 25.0}) {
+    INFO("gate radius " << radius_m);
+    MatcherOptions mo = DescriptorOptions();
+    mo.gnss_radius_m = radius_m;
+    auto matcher = Matcher::Create(maps.view, mo);
+    REQUIRE(matcher.ok());
+    for (int64_t k = 0; k < 10; ++k) {
+      REQUIRE(matcher->PushDescriptors(testing::DescriptorsOf(m, 100 + k)).status !=
+              MatchStatus::kError);
+    }
+    std::map<std::string, Descriptor> q = testing::DescriptorsOf(m, 109);
+    q["gist/color"] = testing::DescriptorsOf(m, 111).at("gist/color");
+    const MatchResult r = matcher->PushDescriptors(q, m.frames[111].fix);
+    REQUIRE(r.status != MatchStatus::kError);
+    REQUIRE(r.gated);
+    CHECK(std::binary_search(r.gate_frames.begin(), r.gate_frames.end(), int64_t{110}) ==
+          (radius_m > 10));
+    REQUIRE(r.window_winner == 111);
+    for (const ChannelMatch& c : r.channels) UNSCOPED_INFO(c.channel << " " << c.frame);
+    CHECK(r.best_frame == (radius_m > 10 ? 110 : 111));
+    CHECK(std::binary_search(r.gate_frames.begin(), r.gate_frames.end(), r.best_frame));
   }
 }
 
@@ -985,7 +1024,9 @@ TEST_CASE("a walker standing still is counted once: stationary queries do not en
       const MatchResult r = push(off, {});
       CHECK(r.stationary == (fraction > 0));
       if (fraction > 0) {
-        // No new evidence: not reported; the unchanged window's winner is the first's.
+        // No new evidence: not reported; the unchanged window's winner is the first's, and so
+        // is the place told for it (from the votes of the query it repeats).
+        CHECK(r.window_winner == first.window_winner);
         CHECK(r.best_frame == first.best_frame);
         CHECK(r.confidence == 0.0);
         CHECK_FALSE(r.matched());

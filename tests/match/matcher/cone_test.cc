@@ -734,9 +734,11 @@ TEST_CASE("the place told: one frame behind the winner where most channels see i
   // Only one channel near: no majority.
   REQUIRE(s->Push({19, 70, kNoMatch}).ok());
   CHECK(s->ReportedPlace(20, 5, nullptr) == 20);
-  // The winner at a segment's first frame stays: the frame before is another segment's.
+  // The winner at a segment's first frame stays (the frame before is another segment's): the
+  // matches counted lie in its segment, none behind it.
   REQUIRE(s->Push({49, 50, 50}).ok());
   CHECK(s->ReportedPlace(50, 5, nullptr) == 50);
+  CHECK(s->ReportedPlace(51, 5, nullptr) == 50);
   // Two channels near of an even count: the mean of the middle two decides.
   auto four = ConeScorer::Create(ConeOptions{4, 0.4, 2.5, {1.0, 1.0, 1.0, 1.0}, {0}, 100});
   REQUIRE(four.ok());
@@ -790,7 +792,8 @@ TEST_CASE("the place told equals its definition on random walks", "[cone]") {
           near.push_back(b);
         }
       }
-      const bool majority = s->MajorityNear(f, tol);
+      const auto m = std::count_if(lambda.begin(), lambda.end(), [](double l) { return l > 0; });
+      const bool majority = static_cast<int64_t>(near.size()) >= m / 2 + 1;
       std::sort(near.begin(), near.end());
       const double median = near.empty() ? 0.0
                                          : (static_cast<double>(near[(near.size() - 1) / 2]) +

@@ -350,6 +350,7 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
   REQUIRE(view.ok());
   INFO("exclusion " << co.exclusion_radius_frames << (doubled ? ", doubled map" : "") << ", fixes "
                     << static_cast<int>(fixes_of));
+  int stepped = 0;  // Queries told the frame before their window's winner.
   for (const int n_q : {1, 4, 12}) {
     for (const double threshold : {0.5, 0.8, 0.95}) {
       INFO("n_q " << n_q << ", confidence threshold " << threshold);
@@ -431,6 +432,12 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
         if (results[i].status != MatchStatus::kNoCandidates) {
           CHECK(o.fused_score == results[i].score);
           CHECK(o.score == results[i].confidence);
+          // The tuner judges the place the matcher tells (ConeScorer::ReportedPlace).
+          const map::GroundTruth& gt = p.queries[0].ground_truth;
+          const int64_t told = results[i].best_frame;
+          CHECK(o.accepted == (told != kNoMatch && gt.Accepts(i, told, 0)));
+          if (told != kNoMatch && gt.InMap(i)) CHECK(o.error_frames == gt.Distance(i, told));
+          stepped += told != results[i].window_winner;
         }
       }
       if (n_q <= 4) CHECK(reported > 0);  // Not a vacuous comparison.
@@ -447,6 +454,9 @@ TEST_CASE("the tuner decides and scores as the matcher under the calibrated deci
       CHECK_FALSE(ScoreWithCone(bare, sp, 0).ok());
     }
   }
+  // The comparison covers the place told behind the winner (3-18 queries per walk set; none
+  // on the doubled map without fixes, whose channels seldom agree within the winner's survey).
+  if (!(doubled && fixes_of == Fixes::kNone)) CHECK(stepped > 0);
 }
 
 TEST_CASE("the tuner continues a placed walker's track as the matcher does",

@@ -36,10 +36,12 @@ struct SweepQuery {
   /// of the sweep iff `has_best` and score > 0 (a decision "value > t" with t >= 0 can report
   /// nothing else).
   double score = 0.0;
-  bool has_best = false;     ///< A best frame j* exists (some frame has votes).
-  bool accepted = false;     ///< j* is accepted by the ground truth.
+  /// A place is told (some frame has votes): the matcher's best_frame (j*, or under the
+  /// calibrated decision possibly the frame before it, ConeScorer::ReportedPlace).
+  bool has_best = false;
+  bool accepted = false;     ///< The place told is accepted by the ground truth.
   bool in_map = false;       ///< The ground truth is non-empty.
-  int64_t error_frames = 0;  ///< |j* - nearest true index| (used for in-map candidates).
+  int64_t error_frames = 0;  ///< |place told - nearest true index| (in-map candidates).
 };
 
 /// The counts after reporting every candidate with score >= min_score.

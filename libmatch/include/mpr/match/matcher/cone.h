@@ -250,12 +250,12 @@ class ConeScorer {
   /// the latest query's own best matches of the channels of positive weight put a strict
   /// majority within `tolerance_frames` of `frame` in its segment (MajorityNear), the median of
   /// those matches (of an even number, the mean of the middle two) lies at least one frame
-  /// behind `frame`, and frame - 1 lies in frame's segment and in `gate` (sorted ascending;
-  /// nullptr = every frame); else `frame` (also for kNoMatch and a frame outside
-  /// [0, num_frames)). Why: a vote from d queries back counts for d v_min .. d v_max frames
-  /// ahead of its match, so along a walk of one frame per query the frame one ahead of the
-  /// place collects every vote the place does but the latest query's own; one vote of the
-  /// latest query a frame ahead, or a tie broken the other way, puts the winner ahead of the
+  /// behind `frame` (so frame - 1 lies in frame's segment), and frame - 1 lies in `gate`
+  /// (sorted ascending; nullptr = every frame); else `frame` (also for kNoMatch and a frame
+  /// outside [0, num_frames)). Why: a vote from d queries back counts for d v_min .. d v_max
+  /// frames ahead of its match, so along a walk of one frame per query the frame one ahead of
+  /// the place collects every vote the place does but the latest query's own; one vote of the
+  /// latest query a frame ahead, or older votes a little fast, put the winner ahead of the
   /// walker, and the cone's winner leans ahead of the channels' own matches on every measured
   /// survey (docs/decision.md, step 16). The step is one frame, backwards only, and only toward
   /// where most of the query's own channels place it; the window's winner itself (confidence,

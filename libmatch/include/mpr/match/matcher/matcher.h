@@ -41,9 +41,9 @@
 //       window confidence is at most the rank of the queries since the loss alone
 //       (since_lost, SinceLost; a track begun after the loss carries such capped values);
 //       reported iff confidence > confidence_threshold; the place told is j* - 1 where a
-//       strict majority of the query's own channels match within the rival radius of j* and
-//       their median lies behind it (ConeScorer::ReportedPlace: the cone's winner leans ahead),
-//       else j*.
+//       strict majority of the query's own channels (a stationary query: those of the query it
+//       repeats) match within the rival radius of j* and their median lies behind it
+//       (ConeScorer::ReportedPlace: the cone's winner leans ahead), else j*.
 //     - kPaper: every vote counts 1; reported iff S(j*) > threshold (Cheng et al. 2019); the
 //       place told is j*.
 // Only past and present queries are used (causal).
@@ -87,8 +87,9 @@ Result<DecisionRule> ParseDecisionRule(const std::string& name);
 /// 15: a walker lost for two queries is found again only from what they saw since,
 /// SinceLost; 14: the query's supporting vote must weigh at least kMinSupportVoteWeight; 13: a
 /// placed walker's track keeps up with the cone's slowest walk; 12: the track, continues_track). A
-/// threshold tuned under another revision reports other queries under this one (the track
-/// reports more at the same value), so maptune records the revision it tuned under and
+/// threshold tuned under another revision may report other queries, or other places, under this
+/// one (the track reports more at the same value; the place told changes which reports are
+/// right, so the threshold a tuner chooses), so maptune records the revision it tuned under and
 /// mapmatch says when a parameter file's is another.
 inline constexpr int kCalibratedDecisionRevision = 16;
 
@@ -161,7 +162,7 @@ struct MatcherOptions {
   /// consecutive map frames of a segment, per channel) from the last query that entered the
   /// window is *stationary*: the walker has not moved, its picture is the one already counted:
   /// it does not enter the window again and is not reported (result `stationary`, confidence
-  /// 0; best_frame is the unchanged window's winner within the query's own gate): the
+  /// 0; window_winner is the unchanged window's winner within the query's own gate): the
   /// matcher does not re-assert a place from no new evidence (a camera that sees no change
   /// while the walker moves on, in the dark or facing a wall, would otherwise repeat a place
   /// left behind). An application may keep telling the last place only while it knows
@@ -248,9 +249,9 @@ struct MatchResult {
   int64_t frame_index = -1;  ///< The reported map frame: best_frame when kMatched, else -1.
   /// The place the decision puts the walker at, whether or not it is reported: under the paper's
   /// rule window_winner; under the calibrated decision window_winner or the frame before it
-  /// (ConeScorer::ReportedPlace: where most of the query's own channels place it behind the
-  /// window's winner), in window_winner's segment and, for a gated query, in its gate. -1 if S
-  /// == 0 everywhere.
+  /// (ConeScorer::ReportedPlace: where most of the channels of the query, or of the query a
+  /// stationary one repeats, place it behind the window's winner), in window_winner's segment
+  /// and, for a gated query, in its gate. -1 if S == 0 everywhere.
   int64_t best_frame = -1;
   /// j* = argmax_j S(i, j) (ties: lowest j), the window's winner whether or not reported: the
   /// frame score, consensus, confidence, current support and the track are about (step 5
@@ -326,7 +327,7 @@ struct MatchResult {
   bool lost = false;
   /// Calibrated decision: queries since the walker was last lost (lost) that entered the
   /// window while it still holds votes from before, 1 .. n_q - 1, and then window_confidence
-  /// is at most the rank of the consensus score at best_frame of those queries alone among the
+  /// is at most the rank of the consensus score at window_winner of those queries alone among the
   /// null windows of their number (the same null as the window's: the gate null for a gated
   /// query), so the walker must be found again from what they saw since; 0 otherwise and
   /// under the paper's rule; JSON null for an empty gate. (A lost query itself was judged as
@@ -334,7 +335,8 @@ struct MatchResult {
   int64_t since_lost = 0;
   /// Calibrated decision: the query showed what the last query that entered the window showed
   /// (MatcherOptions::stationary_fraction): it did not enter the window and is not reported
-  /// (confidence 0); best_frame is the unchanged window's winner within its own gate.
+  /// (confidence 0); window_winner is the unchanged window's winner within its own gate, and
+  /// best_frame the place told for it from the votes of the query it repeats.
   bool stationary = false;
   /// Calibrated decision: the pseudo-gate size k of the gate null the query was weighed
   /// against (a small gate: its band contrast, calibration.h), or 0 for the whole-map null (ungated
@@ -358,7 +360,7 @@ struct MatchResult {
 
   /// Position of best_frame (NaN if none or the frame has no fix); UTM in the map's zone.
   /// It is the walker's place only when matched(): for any other status best_frame (with
-  /// frame_id, segment and this position) is the winner the decision refused, kept for
+  /// frame_id, segment and this position) is the place the decision refused to tell, kept for
   /// evaluation; never tell a walker a place from it.
   double lat_deg = map::kNaN;
   double lon_deg = map::kNaN;
