@@ -184,6 +184,12 @@ Status ValidateChannel(const RouteMap& map, const Channel& c, size_t index,
       const int64_t e = c.bow_indptr[r + 1];
       if (e < b)
         return Status::Corrupt(where + ": bow_indptr decreases at row " + std::to_string(r));
+      // From 0, non-decreasing: this bounds every entry the row reads.
+      if (e > static_cast<int64_t>(c.bow_word.size())) {
+        return Status::Corrupt(where + ": bow_indptr[" + std::to_string(r + 1) +
+                               "] = " + std::to_string(e) + " exceeds the entry count " +
+                               std::to_string(c.bow_word.size()));
+      }
       double sum = 0;
       for (int64_t k = b; k < e; ++k) {
         if (c.bow_word[k] >= dim) {

@@ -34,6 +34,11 @@ Result<BowInvertedIndex> BowInvertedIndex::Build(const map::Channel& channel, in
   index.word_begin_.assign(num_words + 1, 0);
   for (int64_t r = 0; r < rows; ++r) {
     if (indptr[r + 1] < indptr[r]) return bad("bow_indptr decreases at row " + std::to_string(r));
+    // indptr[0] = 0 and non-decreasing, so this bounds every entry the row reads.
+    if (indptr[r + 1] > entries) {
+      return bad("bow_indptr[" + std::to_string(r + 1) + "] = " + std::to_string(indptr[r + 1]) +
+                 " exceeds the " + std::to_string(entries) + " entries");
+    }
     for (int64_t e = indptr[r]; e < indptr[r + 1]; ++e) {
       const uint32_t w = channel.bow_word[e];
       const float x = channel.bow_weight[e];

@@ -285,6 +285,23 @@ TEST_CASE("empty optional parts round-trip", "[map_io]") {
   }
 }
 
+TEST_CASE("a BoW row pointer past the entries is refused before any entry is read", "[map_io]") {
+  // First 0 and last the entry count, as required, but a row in between points past the
+  // entries: the row before it would read beyond the words (checked in memory, no file).
+  RandomMapOptions o;
+  o.dense_f32 = o.dense_u8 = false;
+  RouteMap map = MakeRandomMap(11, o);
+  Channel* bow = map.FindChannel("bow/color");
+  REQUIRE(bow != nullptr);
+  REQUIRE(bow->bow_indptr.size() >= 3);
+  bow->bow_indptr[1] = static_cast<int64_t>(bow->bow_word.size()) + 7;
+  const Status st = ValidateRouteMap(map);
+  INFO(st.ToString());
+  CHECK(st.code() == StatusCode::kCorrupt);
+  CHECK(Contains(st.message(), "bow_indptr[1]"));
+  CHECK(Contains(st.message(), "exceeds the entry count"));
+}
+
 TEST_CASE("channel subsets and header-only reads", "[map_io]") {
   TempDir dir;
   const RouteMap map = MakeRandomMap(21);

@@ -158,6 +158,12 @@ TEST_CASE("inverted index refuses a malformed CSR channel, naming the row", "[bo
   x.bow_indptr[1] = 3;
   x.bow_indptr[2] = 2;
   CHECK(!BowInvertedIndex::Build(x, 5).ok());
+  // Ends right, but row 0 points past the entries (5): refused before row 0 is read.
+  x = c;
+  x.bow_indptr[1] = 10;
+  r = BowInvertedIndex::Build(x, 5);
+  REQUIRE(!r.ok());
+  CHECK_THAT(r.status().message(), Catch::Contains("bow_indptr[1] = 10 exceeds the 5 entries"));
 }
 
 }  // namespace
