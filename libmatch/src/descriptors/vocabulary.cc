@@ -413,7 +413,14 @@ Result<map::VocabularyData> TrainVocabulary(
   size_t total = 0;
   for (size_t i = 0; i < per_image_descriptors.size(); ++i) {
     const cv::Mat& m = per_image_descriptors[i];
-    if (m.empty()) continue;
+    // An image without descriptors has none to give; rows of zero bytes are no descriptors
+    // (OpenCV calls such a matrix empty, yet it keeps its row count).
+    if (m.empty() && (m.rows == 0 || m.dims != 2)) continue;
+    if (m.cols == 0) {
+      return Status::InvalidArgument("vocabulary training: descriptors of image " +
+                                     std::to_string(i) + " are " + std::to_string(m.rows) +
+                                     " rows of 0 bytes");
+    }
     if (m.type() != CV_8UC1 || m.dims != 2) {
       return Status::InvalidArgument("vocabulary training: descriptors of image " +
                                      std::to_string(i) + " are not a 2-D CV_8UC1 matrix");
@@ -430,8 +437,8 @@ Result<map::VocabularyData> TrainVocabulary(
     return Status::InvalidArgument("vocabulary training: no descriptors in any image");
   if (total > std::numeric_limits<uint32_t>::max()) {
     return Status::InvalidArgument(
-        "vocabulary training: more than 2^32-1 descriptors; set "
-        "max_descriptors");
+        "vocabulary training: more than 2^32-1 descriptors in all (each is indexed with 32 "
+        "bits before max_descriptors subsamples them): give fewer images");
   }
 
   // All descriptors, contiguous, with their image.
@@ -441,6 +448,7 @@ Result<map::VocabularyData> TrainVocabulary(
     size_t row = 0;
     for (size_t i = 0; i < per_image_descriptors.size(); ++i) {
       const cv::Mat& m = per_image_descriptors[i];
+      if (m.empty()) continue;  // Checked above: no descriptors.
       for (int r = 0; r < m.rows; ++r, ++row) {
         std::memcpy(data.data() + row * bytes, m.ptr<uint8_t>(r), bytes);
         image_of[row] = static_cast<uint32_t>(i);
@@ -547,6 +555,7 @@ Result<map::VocabularyData> TrainVocabulary(
       for (size_t i; (i = next++) < images;) {
         const cv::Mat& m = per_image_descriptors[i];
         auto& w = image_words[i];
+        if (m.empty()) continue;  // No descriptors: no words.
         for (int r = 0; r < m.rows; ++r) w.push_back(voc->Quantize(m.ptr<uint8_t>(r)));
         std::sort(w.begin(), w.end());
         w.erase(std::unique(w.begin(), w.end()), w.end());

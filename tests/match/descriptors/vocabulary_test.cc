@@ -388,6 +388,16 @@ TEST_CASE("degenerate training input", "[vocabulary]") {
     auto t = TrainVocabulary(typed, o);
     REQUIRE(!t.ok());
     CHECK_THAT(t.status().message(), Catch::Contains("image 1"));
+    // Rows of zero bytes (a matrix OpenCV calls empty, with a row count): refused, not read.
+    std::vector<cv::Mat> hollow = RandomImages(2, 10, 1);
+    hollow.push_back(cv::Mat(5, 0, CV_8UC1));
+    auto h = TrainVocabulary(hollow, o);
+    REQUIRE(!h.ok());
+    CHECK_THAT(h.status().message(), Catch::Contains("image 2 are 5 rows of 0 bytes"));
+    // No rows at all is an image without descriptors, as cv::Mat() is.
+    std::vector<cv::Mat> none_rows = RandomImages(2, 10, 1);
+    none_rows.push_back(cv::Mat(0, 32, CV_8UC1));
+    CHECK(TrainVocabulary(none_rows, o).ok());
     o.branching = 1;
     auto b = TrainVocabulary(RandomImages(2, 10, 1), o);
     REQUIRE(!b.ok());
