@@ -3,9 +3,12 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <optional>
 #include <set>
+#include <string>
+#include <type_traits>
 
 #include "mpr/map/core/text_format.h"
 #include "mpr/map/import/derived_gnss.h"
@@ -72,6 +75,18 @@ class Fields {
     if (!Has(key)) return Status::Ok();
     const json& v = object_.at(key);
     if (!v.is_number_integer()) return Error(Key(key), "must be an integer, got " + v.dump());
+    // In range of the field's (signed) type: a wider value would wrap (4294967616 read as 320).
+    static_assert(std::is_signed_v<Int> && sizeof(Int) <= sizeof(int64_t));
+    constexpr int64_t kMin = std::numeric_limits<Int>::min();
+    constexpr int64_t kMax = std::numeric_limits<Int>::max();
+    const bool fits = v.is_number_unsigned() ? v.get<uint64_t>() <= static_cast<uint64_t>(kMax)
+                                             : v.get<int64_t>() >= kMin && v.get<int64_t>() <= kMax;
+    if (!fits) {
+      return Error(Key(key), "must be an integer in " +
+                                 std::to_string(std::numeric_limits<Int>::min()) + " .. " +
+                                 std::to_string(std::numeric_limits<Int>::max()) + ", got " +
+                                 v.dump());
+    }
     *out = v.get<Int>();
     return Status::Ok();
   }
@@ -299,7 +314,7 @@ Result<MatcherEvalDataset> ParseDataset(const Fields& f, const EvalDatasetsOptio
 
   values["tolerance"] = std::to_string(options.tolerance);
   values["listed_within"] = std::to_string(listed_within);
-  values["accepted_within"] = std::to_string(options.tolerance + listed_within);
+  values["accepted_within"] = std::to_string(int64_t{options.tolerance} + listed_within);
   values["gnss_radius_m"] = FixedNum(d.gnss_radius_m, 0);
   std::vector<std::string> notes;
   MPR_RETURN_IF_ERROR(f.Strings("notes", false, &notes));

@@ -150,6 +150,14 @@ TEST_CASE("dataset description errors name the file and the key", "[eval_dataset
   CHECK_THAT(ErrorAfter(f, [](json& j) { j["format"] = "other"; }), Contains("d.json: format"));
   CHECK_THAT(ErrorAfter(f, [](json& j) { j["version"] = 2; }),
              Contains("d.json: version: 2 is not supported"));
+  // Integers wider than their field are refused, not wrapped (2^32 + 1 would read as 1).
+  CHECK_THAT(ErrorAfter(f, [](json& j) { j["version"] = 4294967297LL; }),
+             Contains("d.json: version: must be an integer in -2147483648 .. 2147483647"));
+  CHECK_THAT(ErrorAfter(f, [](json& j) { j["datasets"][0]["image_width"] = 4294967616LL; }),
+             Contains("d.json: datasets[0].image_width: must be an integer in"));
+  CHECK_THAT(
+      ErrorAfter(f, [](json& j) { j["datasets"][0]["image_width"] = 18446744073709551615ULL; }),
+      Contains("got 18446744073709551615"));
   CHECK_THAT(ErrorAfter(f, [](json& j) { j.erase("receiver_summary"); }),
              Contains("d.json: receiver_summary: required when a side has noise"));
   EvalDatasetsOptions only = f.Options();
