@@ -28,11 +28,13 @@ Result<std::vector<CsvRecord>> ParseCsv(const std::string& text, const std::stri
     return s.substr(b, e - b);
   };
   while (i < n) {
-    // Start of a record: skip comment and blank lines.
-    size_t eol = text.find('\n', i);
+    // Start of a record: skip comment and blank lines, ended as records are (LF, CRLF or a
+    // bare CR).
+    size_t eol = text.find_first_of("\r\n", i);
     if (eol == std::string::npos) eol = n;
-    std::string raw = text.substr(i, eol - i);
-    if (!raw.empty() && raw.back() == '\r') raw.pop_back();
+    const std::string raw = text.substr(i, eol - i);
+    const size_t next_line =
+        eol + (eol + 1 < n && text[eol] == '\r' && text[eol + 1] == '\n' ? 2 : 1);
     const std::string trimmed = trim(raw);
     if (trimmed.empty() || (!raw.empty() && raw[0] == '#')) {
       if (comments && !raw.empty() && raw[0] == '#') {
@@ -40,7 +42,7 @@ Result<std::vector<CsvRecord>> ParseCsv(const std::string& text, const std::stri
         size_t b = c.find_first_not_of(" \t");
         comments->push_back(b == std::string::npos ? "" : c.substr(b));
       }
-      i = eol + 1;
+      i = next_line;
       ++line;
       continue;
     }

@@ -138,23 +138,25 @@ Result<GroundTruth> FromCsv(const std::string& path, const std::string& text, si
   }
   if (rows.empty()) return Status::ParseError(path + ": ground-truth file has no rows");
   const size_t n = num_queries != 0 ? num_queries : static_cast<size_t>(rows.rbegin()->first) + 1;
-  GroundTruth gt;
-  gt.true_db.resize(n);
+  // Every query 0..n-1 has its row before any is stored: a lone large index is an error
+  // naming the first missing query, not an allocation of that many.
   size_t expect = 0;
-  for (auto& [q, entry] : rows) {
+  for (const auto& [q, entry] : rows) {
     if (static_cast<size_t>(q) != expect) {
       return Status::ParseError(path + ": no row for query " + std::to_string(expect) +
                                 " (every query 0.." + std::to_string(n - 1) +
                                 " needs a line; a line with only the query index means "
                                 "'not in map')");
     }
-    gt.true_db[q] = std::move(entry.second);
     ++expect;
   }
   if (expect != n) {
     return Status::ParseError(path + ": no row for query " + std::to_string(expect) +
                               " (the query traversal has " + std::to_string(n) + " frames)");
   }
+  GroundTruth gt;
+  gt.true_db.resize(n);
+  for (auto& [q, entry] : rows) gt.true_db[static_cast<size_t>(q)] = std::move(entry.second);
   return gt;
 }
 

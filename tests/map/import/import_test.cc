@@ -148,6 +148,24 @@ TEST_CASE("Manifest: columns by header name, optional columns, quoting", "[manif
   CHECK_FALSE(t->frames[1].fix.valid());
   CHECK(std::isnan(t->frames[0].timestamp_s));
   CHECK(t->NumFixes() == 1);
+  // Lines ended by a bare CR (a classic Mac "CSV"): comments and blank lines end there too,
+  // so no row after a comment is lost, and errors name the right line.
+  WriteText(dir.File("cr.csv"),
+            "# a comment\r"
+            "lon_deg,color,frame_id,lat_deg\r"
+            "# another\r"
+            "10.5,a.png,one,63.25\r"
+            "\r"
+            ",\"b c.png\",\"two\",\r");
+  Result<Traversal> cr = ReadManifest(dir.File("cr.csv"));
+  INFO(cr.status().ToString());
+  REQUIRE(cr.ok());
+  REQUIRE(cr->frames.size() == 2);
+  CHECK(cr->frames[1].id == "two");
+  WriteText(dir.File("cr_bad.csv"), "# c\rframe_id,color\rx,a.png,3\r");
+  Result<Traversal> bad = ReadManifest(dir.File("cr_bad.csv"));
+  REQUIRE_FALSE(bad.ok());
+  CHECK_THAT(bad.status().message(), Catch::Contains("cr_bad.csv:3: 3 fields"));
 }
 
 TEST_CASE("Manifest: bad input is an error naming file and line", "[manifest]") {
@@ -711,6 +729,8 @@ TEST_CASE("ReadGroundTruth: CSV variants and errors", "[gt]") {
   };
   const std::vector<Case> cases = {
       {"0,1\n2,3\n", "no row for query 1"},
+      // One huge index: the first missing query is named before anything is allocated.
+      {"0,1\n5000000000,3\n", "no row for query 1"},
       {"0,1\n1,2\n0,3\n", "gt.csv:3: query 0 listed again (first at line 1)"},
       {"0,x\n", "gt.csv:1: 'x' is not an integer"},
       {"0,-2\n", "gt.csv:1: negative database index"},
