@@ -58,6 +58,15 @@ Status ParseRing(const json& j, const std::string& where, Ring* ring) {
     if (!std::isfinite(lat) || lat < -90.0 || lat > 90.0) {
       return Status::ParseError(At(pw, "latitude " + p[1].dump() + " is outside [-90, 90]"));
     }
+    // An edge over more than half the globe in longitude is almost always a ring that crosses
+    // the antimeridian (179 -> -179), which straight lon/lat edges would read as a band
+    // 358 degrees wide: refused, naming the position, rather than fence the wrong frames.
+    if (!ring->empty() && std::abs(lon - ring->back().first) > 180.0) {
+      return Status::ParseError(
+          At(pw, "the edge from longitude " + j[k - 1][0].dump() + " to " + p[0].dump() +
+                     " spans more than 180 degrees: a ring that crosses the antimeridian must "
+                     "be split at +-180 into a MultiPolygon (RFC 7946 3.1.9)"));
+    }
     ring->emplace_back(lon, lat);
   }
   if (ring->front() != ring->back()) {
@@ -172,6 +181,8 @@ Result<GeoFence> ParseGeoJsonFence(const std::string& text, const std::string& s
   try {
     doc = json::parse(text);
   } catch (const json::parse_error& e) {  // nlohmann's message carries the byte position
+    return Status::ParseError(source_name + ": not valid JSON: " + e.what());
+  } catch (const json::exception& e) {  // A number out of range (1e400) is no parse_error.
     return Status::ParseError(source_name + ": not valid JSON: " + e.what());
   }
   if (!doc.is_object()) return Status::ParseError(source_name + ": top level must be an object");

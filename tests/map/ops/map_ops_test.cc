@@ -326,6 +326,22 @@ TEST_CASE("ParseGeoJsonFence errors name the file and the place", "[map_ops][geo
             .find("features[0].geometry: type 'LineString'") != std::string::npos);
   CHECK(err(R"({"type":"FeatureCollection","features":[]})").find("no Polygon") !=
         std::string::npos);
+  // A number beyond double's range is a JSON error, not an escaping exception.
+  CHECK(err(R"({"type":"Polygon","coordinates":[[[1e400,0],[1,0],[1,1],[1e400,0]]]})")
+            .find("not valid JSON") != std::string::npos);
+  // A ring across the antimeridian (179 -> -179) would be a band 358 degrees wide: refused.
+  CHECK(err(R"({"type":"Polygon","coordinates":[[[179,0],[-179,0],[-179,1],[179,1],[179,0]]]})")
+            .find("coordinates[0][1]: the edge from longitude 179 to -179 spans more than 180") !=
+        std::string::npos);
+  // Split at the antimeridian it is accepted, and fences both sides.
+  auto split = ParseGeoJsonFence(
+      R"({"type":"MultiPolygon","coordinates":[[[[179,0],[180,0],[180,1],[179,1],[179,0]]],)"
+      R"([[[-180,0],[-179,0],[-179,1],[-180,1],[-180,0]]]]})",
+      "split.geojson");
+  REQUIRE(split.ok());
+  CHECK(split->Contains(0.5, 179.5));
+  CHECK(split->Contains(0.5, -179.5));
+  CHECK_FALSE(split->Contains(0.5, 0.0));
   auto missing = ReadGeoJsonFenceFile("/nonexistent/fence.geojson");
   REQUIRE(!missing.ok());
   CHECK(missing.status().message().find("/nonexistent/fence.geojson") != std::string::npos);

@@ -164,7 +164,8 @@ struct GeoPolygon {
 /// polygon if inside its outer ring and in none of its holes, and inside the fence if inside
 /// any polygon. Points exactly on an edge may fall either side (no tolerance is applied).
 /// Edges are straight in lon/lat, not geodesics; a polygon must not cross the antimeridian
-/// (RFC 7946 3.1.9: split it). Plain data; Contains is const and thread-safe.
+/// (RFC 7946 3.1.9: split it; ParseGeoJsonFence refuses an edge over 180 degrees of longitude).
+/// Plain data; Contains is const and thread-safe.
 struct GeoFence {
   std::vector<GeoPolygon> polygons;
   std::string source;  ///< Where it was read from (file path), for messages and provenance.
@@ -174,7 +175,9 @@ struct GeoFence {
 
 /// Parses GeoJSON text holding polygons: a Polygon or MultiPolygon geometry, a Feature with
 /// such a geometry, or a FeatureCollection whose features all have one (their union). Rings
-/// must have >= 4 positions, first == last, finite lon in [-180, 180] and lat in [-90, 90].
+/// must have >= 4 positions, first == last, finite lon in [-180, 180] and lat in [-90, 90],
+/// and no edge spanning more than 180 degrees of longitude (a ring across the antimeridian:
+/// split it at +-180 into a MultiPolygon).
 /// Holes are respected. Errors (kParseError) start with `source_name` and name the offending
 /// feature / polygon / ring / position ("fence.geojson: features[2].geometry: type 'Point' is
 /// not a Polygon or MultiPolygon").
