@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <exception>
 
 #include <exiv2/exiv2.hpp>
 
@@ -61,7 +62,10 @@ Result<PhotoGeotag> ReadPhotoGeotag(const std::string& path) {
     // Position.
     const double lat = Dms(d, "Exif.GPSInfo.GPSLatitude");
     const double lon = Dms(d, "Exif.GPSInfo.GPSLongitude");
-    if (std::isfinite(lat) && std::isfinite(lon)) {
+    // "V" (void): the receiver had no fix when the photo was taken, whatever the position
+    // tags hold; exactly (0, 0) is the placeholder cameras write then (no route lies there).
+    const bool void_fix = Text(d, "Exif.GPSInfo.GPSStatus").rfind('V', 0) == 0;
+    if (std::isfinite(lat) && std::isfinite(lon) && !void_fix && !(lat == 0.0 && lon == 0.0)) {
       const std::string lat_ref = Text(d, "Exif.GPSInfo.GPSLatitudeRef");
       const std::string lon_ref = Text(d, "Exif.GPSInfo.GPSLongitudeRef");
       g.fix.lat_deg = lat_ref == "S" ? -lat : lat;
@@ -118,6 +122,8 @@ Result<PhotoGeotag> ReadPhotoGeotag(const std::string& path) {
     }
     return g;
   } catch (const Exiv2::AnyError& e) {
+    return Status::ParseError(path + ": EXIF cannot be read: " + e.what());
+  } catch (const std::exception& e) {  // libexiv2's own range checks throw standard ones too.
     return Status::ParseError(path + ": EXIF cannot be read: " + e.what());
   }
 }

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <tuple>
 
 #include <exiv2/exiv2.hpp>
 
@@ -37,6 +38,7 @@ struct Tag {
   double lat = 0, lon = 0, alt = 0;
   std::string gps_date, gps_time;  // "2015:08:15", "14/1 55/1 85/10"
   std::string original, offset;    // "2015:08:15 16:55:10", "+02:00"
+  std::string status;              // GPSStatus: "A" (fix), "V" (void), "" (none)
 };
 
 void WriteTag(const std::string& path, const Tag& t) {
@@ -51,6 +53,7 @@ void WriteTag(const std::string& path, const Tag& t) {
     d["Exif.GPSInfo.GPSLongitude"] = DmsRational(t.lon);
     d["Exif.GPSInfo.GPSAltitudeRef"] = "0";
     d["Exif.GPSInfo.GPSAltitude"] = std::to_string(std::llround(t.alt * 10)) + "/10";
+    if (!t.status.empty()) d["Exif.GPSInfo.GPSStatus"] = t.status;
   }
   if (!t.gps_date.empty()) {
     d["Exif.GPSInfo.GPSDateStamp"] = t.gps_date;
@@ -111,6 +114,25 @@ TEST_CASE("EXIF geotags: position, altitude, capture time in three forms", "[exi
   CHECK(std::isnan(g->capture_utc_s));
   std::ofstream(dir.File("text.jpg")) << "not a JPEG";
   CHECK_FALSE(ReadPhotoGeotag(dir.File("text.jpg")).ok());
+  // A receiver without a fix: GPSStatus "V" (void) whatever the position says, or the (0, 0)
+  // placeholder; "A" (active) keeps the position.
+  Tag v = a;
+  v.status = "V";
+  Tag zero = a;
+  zero.lat = zero.lon = 0;
+  Tag active = a;
+  active.status = "A";
+  for (const auto& [name, tag, valid] :
+       {std::tuple{"v.jpg", v, false}, std::tuple{"zero.jpg", zero, false},
+        std::tuple{"active.jpg", active, true}}) {
+    INFO(name);
+    fs::copy_file(src, dir.File(name));
+    WriteTag(dir.File(name), tag);
+    g = ReadPhotoGeotag(dir.File(name));
+    REQUIRE(g.ok());
+    CHECK(g->fix.valid() == valid);
+    CHECK(g->time_source == "gps");  // The time stays.
+  }
 }
 
 TEST_CASE("geotagged photos: ordered by capture time, from EXIF or matched to a log",

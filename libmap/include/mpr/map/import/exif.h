@@ -13,8 +13,10 @@ namespace mpr::map {
 struct PhotoGeotag {
   /// From Exif.GPSInfo.GPSLatitude/Ref, GPSLongitude/Ref (degrees, minutes, seconds
   /// rationals) and GPSAltitude/Ref (metres; Ref 1 = below sea level). Invalid (no fix) when
-  /// the photo has no GPS position. alt_m is the GPS altitude as EXIF defines it (above sea
-  /// level); accuracy_m is Exif.GPSInfo.GPSHPositioningError when present, else NaN.
+  /// the photo has no GPS position, when GPSStatus is "V" (the receiver had no fix: void) or
+  /// when the position is exactly (0, 0) (what cameras write without a fix). alt_m is the GPS
+  /// altitude as EXIF defines it (above sea level); accuracy_m is Exif.GPSInfo.GPSHPositioningError
+  /// when present, else NaN.
   GnssFix fix;
   /// Capture time, UTC Unix seconds; NaN when the photo has none. Taken from, in order:
   /// GPSDateStamp + GPSTimeStamp (UTC by definition); DateTimeOriginal + OffsetTimeOriginal
@@ -26,8 +28,8 @@ struct PhotoGeotag {
 };
 
 /// Reads the geotag of one image file. Missing tags are not errors (NaN / invalid fix).
-/// Errors: the file cannot be opened or its metadata cannot be parsed (message names the
-/// file), malformed GPS values (e.g. a latitude beyond 90 degrees).
+/// Errors: the file cannot be opened or its metadata cannot be parsed, libexiv2 fails in any
+/// way (message names the file), malformed GPS values (e.g. a latitude beyond 90 degrees).
 Result<PhotoGeotag> ReadPhotoGeotag(const std::string& path);
 
 }  // namespace mpr::map
