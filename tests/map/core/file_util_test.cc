@@ -49,6 +49,39 @@ TEST_CASE("WriteFileAtomically replaces the file in one step", "[file_util]") {
   CHECK_THAT(s.message(), Catch::Contains("missing/dir"));
 }
 
+TEST_CASE("WriteFileAtomically writes through a symbolic link and keeps the file's mode",
+          "[file_util]") {
+  // A map shipped as current.h5 -> v3.h5, rewritten in place: v3.h5 gets the new contents and
+  // current.h5 stays a link to it; the replaced file's permission bits carry over.
+  test::TempDir dir;
+  fs::create_directory(dir.File("maps"));
+  const std::string target = dir.File("maps/v3.h5");
+  REQUIRE(WriteFileAtomically(target, "old").ok());
+  REQUIRE(chmod(target.c_str(), 0640) == 0);
+  const std::string link = dir.File("current.h5");
+  fs::create_symlink("maps/v3.h5", link);
+  REQUIRE(WriteFileAtomically(link, "new").ok());
+  CHECK(fs::is_symlink(link));
+  CHECK(fs::read_symlink(link) == fs::path("maps/v3.h5"));
+  auto back = ReadFileToString(target);
+  REQUIRE(back.ok());
+  CHECK(*back == "new");
+  struct stat st;
+  REQUIRE(stat(target.c_str(), &st) == 0);
+  CHECK((st.st_mode & 07777) == 0640);
+  // No temporary file left beside the target, nor beside the link.
+  for (const std::string& d : {dir.File("maps"), dir.path()}) {
+    for (const auto& e : fs::directory_iterator(d)) {
+      CHECK(e.path().filename().string().rfind(".", 0) != 0);
+    }
+  }
+  // A dangling link is replaced by the file, as any path that names no file is created.
+  const std::string dangling = dir.File("dangling.h5");
+  fs::create_symlink("maps/none.h5", dangling);
+  REQUIRE(WriteFileAtomically(dangling, "x").ok());
+  CHECK(fs::is_regular_file(fs::symlink_status(dangling)));
+}
+
 TEST_CASE("WriteFileAtomically never replaces a device, pipe or folder", "[file_util]") {
   // Renaming onto /dev/null as root would turn it into a regular file; a FIFO shows the same
   // without privileges.

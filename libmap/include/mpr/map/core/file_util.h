@@ -19,7 +19,9 @@ namespace mpr::map {
 /// when InstallCleanupSignalHandlers() was called. Not thread-safe per object.
 class AtomicOutput {
  public:
-  /// Picks the temporary name; does not create anything.
+  /// Picks the temporary name; does not create anything. A final_path that is a symbolic link
+  /// to a file is written through it: the temporary file lies beside the link's target, which
+  /// Commit replaces (the link stays a link).
   explicit AtomicOutput(std::string final_path);
   ~AtomicOutput();
   AtomicOutput(const AtomicOutput&) = delete;
@@ -30,13 +32,15 @@ class AtomicOutput {
   const std::string& final_path() const { return final_path_; }
   /// fsyncs the temporary file (once: Commit does not repeat it). Error names final_path.
   Status Flush();
-  /// Flushes (if not yet) and renames the temporary file onto final_path. A final_path that exists
-  /// and is not a regular file (a device such as /dev/null, a pipe, a folder) is refused (IoError):
-  /// the rename would replace it.
+  /// Flushes (if not yet) and renames the temporary file onto final_path (through a symbolic
+  /// link: onto its target). A final_path that exists and is not a regular file (a device such
+  /// as /dev/null, a pipe, a folder) is refused (IoError): the rename would replace it. The file
+  /// replaced keeps its permission bits (the new one takes them; its owner is the writer's).
   Status Commit();
 
  private:
   std::string final_path_;
+  std::string target_path_;  // final_path_, or the file a symbolic link there points to.
   std::string temp_path_;
   bool committed_ = false;
   bool flushed_ = false;
