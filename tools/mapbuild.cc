@@ -216,7 +216,6 @@ int main(int argc, char** argv) {
       o.cnn = std::move(parsed).value();
     }
     mpr::match::RegisterCnnExtractor();
-    mpr::map::InstallCleanupSignalHandlers();
     mpr::tools::Progress bar("mapbuild", 0, quiet);
     auto summary =
         mpr::match::BuildMap(o, [&](size_t done, size_t total) { bar.Update(done, total); });

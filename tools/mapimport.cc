@@ -242,7 +242,6 @@ int main(int argc, char** argv) {
     if (job.derive_night && job.night.frames_dir.empty()) {
       return mpr::tools::Fail("--derive-night needs --derived-images-dir DIR");
     }
-    mpr::map::InstallCleanupSignalHandlers();
     mpr::map::ImportSummary summary;
     mpr::map::Result<mpr::map::Traversal> t = mpr::map::RunImportJob(job, &summary);
     if (!t.ok()) return mpr::tools::Fail(t.status());

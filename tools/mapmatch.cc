@@ -740,7 +740,6 @@ int Run(const Args& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  mpr::map::InstallCleanupSignalHandlers();
   CLI::App app{
       "mapmatch: match query frames against a route map with the online OpenMPR matcher "
       "(GNSS gate, per-channel best match, cone sequence score, weighted fusion, threshold), "

@@ -52,7 +52,6 @@ int main(int argc, char** argv) {
   mpr::tools::AddSignKeyOption(app, &sign_key);
   app.add_flag("--json", json, "Print the summary as one JSON object");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
-    mpr::map::InstallCleanupSignalHandlers();
     const mpr::map::Status key = mpr::tools::CheckSignKeyOption(sign_key);
     if (!key.ok()) return mpr::tools::Fail(key);
     {

@@ -34,7 +34,6 @@ int main(int argc, char** argv) {
     if (verify && trusted.empty()) throw CLI::RequiredError("--trusted-keys");
   });
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
-    mpr::map::InstallCleanupSignalHandlers();
     if (verify) {
       auto keys = mpr::map::ReadTrustedKeys(trusted);
       if (!keys.ok()) return mpr::tools::Fail(keys.status());

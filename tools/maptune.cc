@@ -326,7 +326,6 @@ int main(int argc, char** argv) {
     if (no_nq) t.n_q_min = 0;
     t.choose_threshold = !keep_threshold;
     mpr::match::RegisterCnnExtractor();
-    mpr::map::InstallCleanupSignalHandlers();
 
     std::string stage;
     mpr::tools::Progress bar("maptune", 0, quiet);

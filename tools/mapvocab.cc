@@ -59,7 +59,6 @@ int main(int argc, char** argv) {
       return mpr::tools::Fail("--image-size: expected WxH such as 320x240, got '" + image_size +
                               "'");
     }
-    mpr::map::InstallCleanupSignalHandlers();
     mpr::tools::Progress bar("mapvocab ORB", 0, quiet);
     auto v = mpr::match::TrainVocabularyFromTraversals(
         o, [&](size_t done, size_t total) { bar.Update(done, total); });

@@ -85,6 +85,9 @@ int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& bo
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
+  // Every tool writes its outputs through temporary files: SIGINT / SIGTERM / SIGHUP remove
+  // them (a live stream then installs its own stop handler over these).
+  map::InstallCleanupSignalHandlers();
   int rc = 0;
   try {
     rc = body();

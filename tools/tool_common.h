@@ -27,6 +27,8 @@ void Warn(const std::string& message);
 
 /// Parses with CLI11 and runs `body`; catches CLI11 parse errors (their exit codes) and any
 /// exception once (exit 1), so each tool's main is `return RunTool(app, argc, argv, body)`.
+/// Before `body` it installs map::InstallCleanupSignalHandlers(): an interrupted tool leaves
+/// no temporary file of its outputs behind.
 int RunTool(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
 
 /// Checks of numeric options whose message states the rule ("0 must be a finite number > 0");
