@@ -669,12 +669,14 @@ Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& option
   MPR_ASSIGN_OR_RETURN(std::vector<internal::CsvRecord> records, internal::ReadCsvFile(path));
   if (records.empty()) return Status::ParseError(path + ": empty GNSS log (no header)");
   const internal::CsvRecord& h = records[0];
-  int t_c = -1, lat_c = -1, lon_c = -1, alt_c = -1, acc_c = -1, hdop_c = -1;
+  int t_c = -1, t_ms_c = -1, lat_c = -1, lon_c = -1, alt_c = -1, acc_c = -1, hdop_c = -1;
   for (size_t i = 0; i < h.fields.size(); ++i) {
     const std::string& f = h.fields[i];
     const int c = static_cast<int>(i);
     if (f == "utc_unix_s" || f == "timestamp_s")
       t_c = c;
+    else if (f == "utc_ms" || f == "utc_unix_ms")  // A u-blox receiver's log: UTC milliseconds.
+      t_ms_c = c;
     else if (f == "lat" || f == "lat_deg")
       lat_c = c;
     else if (f == "lon" || f == "lon_deg")
@@ -690,8 +692,12 @@ Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& option
   if (lat_c < 0 || lon_c < 0) {
     return Status::ParseError(w0 + ": header lacks lat/lat_deg and lon/lon_deg columns");
   }
+  // Seconds win over milliseconds when a log has both.
+  const bool millis = t_c < 0 && t_ms_c >= 0;
+  if (millis) t_c = t_ms_c;
   if (t_c < 0) {
-    return Status::ParseError(w0 + ": header lacks a time column (utc_unix_s or timestamp_s)");
+    return Status::ParseError(
+        w0 + ": header lacks a time column (utc_unix_s, timestamp_s, utc_ms or utc_unix_ms)");
   }
   GnssLog log;
   log.source = internal::AbsolutePath(path, ".");
@@ -720,6 +726,7 @@ Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& option
     MPR_RETURN_IF_ERROR(number(acc_c, "accuracy_m", &p.fix.accuracy_m));
     MPR_RETURN_IF_ERROR(number(hdop_c, "hdop", &p.hdop));
     MPR_RETURN_IF_ERROR(number(t_c, h.fields[t_c].c_str(), &p.utc_unix_s));
+    if (millis) p.utc_unix_s /= 1000.0;
     MPR_RETURN_IF_ERROR(CheckFix(p.fix, w));
     if (!std::isfinite(p.utc_unix_s)) {
       ++no_time;

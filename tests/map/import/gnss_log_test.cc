@@ -149,6 +149,26 @@ TEST_CASE("our CSV reader reads track.csv exactly", "[gnss_log][dataset]") {
   CHECK(std::isnan(log->points[0].fix.accuracy_m));  // no HDOP, no accuracy: none invented
 }
 
+TEST_CASE("a u-blox receiver's CSV log (comma2k19) reads with its millisecond UTC column",
+          "[gnss_log][dataset]") {
+  // t_boot_s (seconds since the receiver booted) is no time of day and is ignored; utc_ms is
+  // UTC in milliseconds. The reference is the file itself, decoded here independently.
+  const std::string rel = "gnss_tracks/comma2k19_example_1min_highway/live_gnss_ublox.csv";
+  if (!HaveDataset(rel)) return;
+  Result<GnssLog> log = ReadGnssLog(DatasetPath(rel));  // auto-detected
+  INFO(log.status().ToString());
+  REQUIRE(log.ok());
+  CHECK(log->format == "csv");
+  RefTable ref = ReadRef(DatasetPath(rel));
+  const int ms = ref.Col("utc_ms");
+  ref.names[static_cast<size_t>(ms)] = "utc_unix_s";
+  for (auto& row : ref.rows) row[static_cast<size_t>(ms)] /= 1000.0;
+  REQUIRE(ref.rows.size() == 579);
+  CompareWithTrack(*log, DropNonIncreasing(ref), 0.0, 0.0);
+  CHECK(log->points.front().utc_unix_s == Approx(1533226488.299).margin(1e-6));
+  CHECK(log->end_s() - log->start_s() == Approx(59.7).margin(1e-6));  // 10 Hz for a minute
+}
+
 TEST_CASE("NMEA log (Septentrio, 4Seasons) matches its GGA decoding", "[gnss_log][dataset]") {
   const std::string rel = "gnss_tracks/4seasons_2020-10-07_14-47-51/septentrio.nmea";
   if (!HaveDataset(rel)) return;

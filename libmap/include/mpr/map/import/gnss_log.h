@@ -226,9 +226,11 @@ Result<GnssLog> ReadGpxLog(const std::string& path, const GnssLogOptions& option
 /// NMEA 0183 text read through NmeaParser line by line.
 Result<GnssLog> ReadNmeaLog(const std::string& path, const GnssLogOptions& options = {});
 
-/// Our CSV: a header with utc_unix_s (or timestamp_s), lat (or lat_deg), lon (or lon_deg), and
-/// optionally alt_m, accuracy_m, hdop; other columns (speed_mps, ...) are ignored. This is
-/// the layout of datasets/gnss_tracks/*/track.csv. Rows with empty lat/lon are skipped.
+/// Our CSV: a header with utc_unix_s (or timestamp_s; or, in milliseconds, utc_ms or utc_unix_ms
+/// as a u-blox receiver's CSV log has it: seconds win where both are present), lat (or
+/// lat_deg), lon (or lon_deg), and optionally alt_m, accuracy_m, hdop; other columns
+/// (speed_mps, t_boot_s, ...) are ignored. This is the layout of datasets/gnss_tracks/*/
+/// track.csv. Rows with empty lat/lon are skipped.
 Result<GnssLog> ReadCsvLog(const std::string& path, const GnssLogOptions& options = {});
 
 /// Runs `gpsbabel -i <fmt> -f <path> -o gpx,gpxver=1.1 -F <tmp>/log.gpx` in a temporary folder
