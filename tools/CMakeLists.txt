@@ -16,7 +16,7 @@ mpr_apply_sanitizers(mpr_tool_common)
 
 mpr_tool(mapimport mpr_map_import)
 mpr_tool(mapinfo mpr_map_ops mpr_map_import)
-mpr_tool(mapbuild mpr_match_build mpr_match_cnn)
+mpr_tool(mapbuild mpr_match_build mpr_match_cnn mpr_map_sign)
 mpr_tool(mapvocab mpr_match_build mpr_map_writer)
 mpr_tool(mapeval mpr_match_eval)
 # `mapeval matcher`: its own source; it passes the map builder to match_eval. Its dataset

@@ -6,6 +6,7 @@
 #include "mpr/map/core/file_util.h"
 #include "mpr/match/build/map_builder.h"
 #include "mpr/match/cnn/cnn.h"
+#include "sign_key_option.h"
 #include "tool_common.h"
 
 namespace {
@@ -159,11 +160,18 @@ int main(int argc, char** argv) {
       "randomly drawn values) over the shipped network's options, or over the "
       "plain defaults with --cnn-model");
 
+  std::string sign_key;
+  mpr::tools::AddSignKeyOption(app, &sign_key);
+
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
+    if (mpr::map::Status key = mpr::tools::CheckSignKeyOption(sign_key); !key.ok()) {
+      return mpr::tools::Fail(key);
+    }
     {
-      // The map must not replace a traversal or the vocabulary it is built from.
+      // The map must not replace a traversal, the vocabulary it is built from or the key.
       std::vector<std::string> inputs = o.traversals;
       inputs.push_back(o.vocabulary_path);
+      inputs.push_back(sign_key);
       if (mpr::map::Status s = mpr::tools::CheckOutputs({{"-o", o.output}}, inputs); !s.ok()) {
         return mpr::tools::Fail(s);
       }
@@ -221,6 +229,10 @@ int main(int argc, char** argv) {
         mpr::match::BuildMap(o, [&](size_t done, size_t total) { bar.Update(done, total); });
     bar.Finish();
     if (!summary.ok()) return mpr::tools::Fail(summary.status());
+    // A rebuilt map is signed anew, or a signature of the map it replaced is removed (devices
+    // that trust the key would refuse the new map under the old signature).
+    auto signed_by = mpr::tools::SignOutput(o.output, sign_key);
+    if (!signed_by.ok()) return mpr::tools::Fail(signed_by.status());
     for (const std::string& w : summary->warnings) mpr::tools::Warn(w);
     for (const std::string& s : summary->skipped_frames) mpr::tools::Warn("skipped " + s);
     if (!quiet) {
@@ -231,6 +243,10 @@ int main(int argc, char** argv) {
                    static_cast<long long>(summary->skipped), summary->channels.size(),
                    summary->seconds, summary->frames_per_second,
                    static_cast<long long>(summary->file_bytes));
+      if (!signed_by->empty()) {
+        std::fprintf(stderr, "mapbuild: signed %s.sig with key %s\n", o.output.c_str(),
+                     signed_by->c_str());
+      }
     }
     return mpr::tools::kExitOk;
   });

@@ -190,6 +190,23 @@ match "$T/merged.h5" --trusted-keys "$T/a.pub.pem" >/dev/null
 [ ! -e "$T/merged.h5.sig" ] || fail "stale signature left"
 expect_fail 1 "unsigned map" match "$T/merged.h5" --trusted-keys "$T/a.pub.pem"
 
+# mapbuild signs a map as it builds it (--sign-key), and a rebuild without the key removes the
+# signature of the map it replaces.
+"$TOOLS/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" --name summer \
+  -o "$T/summer.csv" 2>/dev/null
+build() {
+  "$TOOLS/mapbuild" --traversal "$T/summer.csv" -o "$T/built.h5" --channels gist/color \
+    --image-size 64x32 --gist-internal-width 64 --gist-internal-height 32 -q "$@"
+}
+expect_fail 1 "--sign-key: .*q.csv: not a PEM private key" build --sign-key "$T/q.csv"
+[ ! -e "$T/built.h5" ] || fail "mapbuild built with an unusable key"
+build --sign-key "$T/a.pem"
+[ "$(info "$T/built.h5" 'j["signature"]["key_id"]')" = "$KEY_A" ] || fail "mapbuild --sign-key"
+match "$T/built.h5" --trusted-keys "$T/a.pub.pem" >/dev/null
+build
+[ ! -e "$T/built.h5.sig" ] || fail "mapbuild left the replaced map's signature"
+expect_fail 1 "unsigned map" match "$T/built.h5" --trusted-keys "$T/a.pub.pem"
+
 # The Python module refuses the same way (when it is built).
 if [ -d "$BUILD/python" ]; then
   cp "$T/m.h5" "$T/t.h5"; cp "$T/m.h5.sig" "$T/t.h5.sig"
