@@ -506,9 +506,9 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
       summary["outputs"]["params"] = options.params_out;
     }
     if (!options.report_dir.empty()) {
-      MPR_RETURN_IF_ERROR(WriteTunePlots(*tuned, options.report_dir));
-      summary["outputs"]["plots"] = {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png",
-                                     "weights.png"};
+      MPR_ASSIGN_OR_RETURN(std::vector<std::string> plots,
+                           WriteTunePlots(*tuned, options.report_dir));
+      summary["outputs"]["plots"] = plots;  // Those written: a skipped sweep has none.
     }
     if (options.write_map && refused.empty()) summary["outputs"]["map"] = options.map_path;
   }

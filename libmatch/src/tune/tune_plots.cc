@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "mpr/map/core/file_util.h"
 #include "mpr/map/core/text_format.h"
 #include "mpr/match/descriptors/descriptor.h"
 #include "mpr/match/tune/tuning.h"
@@ -71,17 +72,20 @@ Frame MakeFrame(const std::string& title, const std::string& xlabel, const std::
   return f;
 }
 
-Status Save(const cv::Mat& img, const std::string& path) {
+// Encodes `img` as PNG into `batch` (written under a temporary name; the caller commits).
+Status Save(const cv::Mat& img, const std::string& path, map::AtomicOutputBatch* batch) {
+  std::vector<uchar> buf;
   try {
-    if (!cv::imwrite(path, img)) return Status::IoError(path + ": cannot write PNG");
+    if (!cv::imencode(".png", img, buf)) return Status::IoError(path + ": PNG encoding failed");
   } catch (const cv::Exception& e) {
-    return Status::IoError(path + ": " + e.what());
+    return Status::IoError(path + ": PNG encoding failed: " + e.what());
   }
-  return Status::Ok();
+  return batch->Write(path, buf.data(), buf.size());
 }
 
 Status SweepPlot(const std::vector<SweepPoint>& pts, bool by_v_min, double chosen,
-                 const std::string& metric, const std::string& path) {
+                 const std::string& metric, const std::string& path,
+                 map::AtomicOutputBatch* batch) {
   double x0 = 1e300, x1 = -1e300, y1 = 0.0;
   for (const auto& p : pts) {
     const double x = by_v_min ? p.v_min : p.n_q;
@@ -113,22 +117,27 @@ Status SweepPlot(const std::vector<SweepPoint>& pts, bool by_v_min, double chose
   Text(&f.img, "blue: max F1 over t", {kLeft + 10, kTop + 20}, 0.45, kBlue);
   if (metric != "f1")
     Text(&f.img, "orange: fitness (" + metric + ")", {kLeft + 10, kTop + 40}, 0.45, kOrange);
-  return Save(f.img, path);
+  return Save(f.img, path, batch);
 }
 
 }  // namespace
 
-Status WriteTunePlots(const TuneResult& r, const std::string& dir) {
+Result<std::vector<std::string>> WriteTunePlots(const TuneResult& r, const std::string& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return Status::IoError(dir + ": cannot create directory: " + ec.message());
   const std::string& metric = r.fitness_metric;
+  map::AtomicOutputBatch batch;  // Every picture, or none (earlier ones kept as they were).
+  std::vector<std::string> names;
   if (!r.v_sweep.empty()) {
     MPR_RETURN_IF_ERROR(
-        SweepPlot(r.v_sweep, true, r.params.v_min, metric, dir + "/f1_vs_vmin.png"));
+        SweepPlot(r.v_sweep, true, r.params.v_min, metric, dir + "/f1_vs_vmin.png", &batch));
+    names.push_back("f1_vs_vmin.png");
   }
   if (!r.n_q_sweep.empty()) {
-    MPR_RETURN_IF_ERROR(SweepPlot(r.n_q_sweep, false, r.params.n_q, metric, dir + "/f1_vs_nq.png"));
+    MPR_RETURN_IF_ERROR(
+        SweepPlot(r.n_q_sweep, false, r.params.n_q, metric, dir + "/f1_vs_nq.png", &batch));
+    names.push_back("f1_vs_nq.png");
   }
   {
     Frame f = MakeFrame("Precision-recall over the threshold t (training queries)", "recall",
@@ -143,7 +152,8 @@ Status WriteTunePlots(const TuneResult& r, const std::string& dir) {
         "t = " + FixedNum(r.threshold, 3) + "  P = " + FixedNum(r.chosen.precision, 3) +
         "  R = " + FixedNum(r.chosen.recall, 3) + "  F1 = " + FixedNum(r.chosen.f1, 3);
     Text(&f.img, label, {kLeft + 10, kHeight - kBottom - 15}, 0.5, kRed);
-    MPR_RETURN_IF_ERROR(Save(f.img, dir + "/pr_curve.png"));
+    MPR_RETURN_IF_ERROR(Save(f.img, dir + "/pr_curve.png", &batch));
+    names.push_back("pr_curve.png");
   }
   {
     const size_t n = r.channels.size();
@@ -171,9 +181,11 @@ Status WriteTunePlots(const TuneResult& r, const std::string& dir) {
       }
       Text(&f.img, r.channels[c], f.Map(x + 0.5, 0.0) + cv::Point(0, 20), 0.5, kBlack, true);
     }
-    MPR_RETURN_IF_ERROR(Save(f.img, dir + "/weights.png"));
+    MPR_RETURN_IF_ERROR(Save(f.img, dir + "/weights.png", &batch));
+    names.push_back("weights.png");
   }
-  return Status::Ok();
+  MPR_RETURN_IF_ERROR(batch.Commit());
+  return names;
 }
 
 }  // namespace mpr::match

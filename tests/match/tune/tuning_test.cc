@@ -954,10 +954,26 @@ TEST_CASE("the report pictures are written", "[tuning][plots]") {
   auto r = Tune(p, o);
   REQUIRE(r.ok());
   test::TempDir dir;
-  REQUIRE(WriteTunePlots(*r, dir.File("report")).ok());
+  auto names = WriteTunePlots(*r, dir.File("report"));
+  REQUIRE(names.ok());
+  CHECK(*names ==
+        std::vector<std::string>{"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png", "weights.png"});
   for (const char* f : {"f1_vs_vmin.png", "f1_vs_nq.png", "pr_curve.png", "weights.png"}) {
     CHECK(std::filesystem::file_size(dir.File(std::string("report/") + f)) > 1000);
   }
+  // Only what was written is named, and nothing else is left in the folder (no temporary).
+  TuneResult no_sweeps = *r;
+  no_sweeps.v_sweep.clear();
+  no_sweeps.n_q_sweep.clear();
+  auto fewer = WriteTunePlots(no_sweeps, dir.File("fewer"));
+  REQUIRE(fewer.ok());
+  CHECK(*fewer == std::vector<std::string>{"pr_curve.png", "weights.png"});
+  size_t files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir.File("fewer"))) {
+    ++files;
+    CHECK(e.path().filename().string().rfind(".", 0) != 0);
+  }
+  CHECK(files == 2);
   const nlohmann::json j = TuneResultToJson(*r);
   CHECK(j["params"]["weights"].size() == 3);
   CHECK(j["n_q_sweep"].size() == 77);

@@ -481,7 +481,9 @@ nlohmann::json ThresholdMetricsToJson(const ThresholdMetrics& m);
 /// Writes the pictures of a tuning run into directory `dir` (created if missing): f1_vs_vmin.png,
 /// f1_vs_nq.png, pr_curve.png (the chosen point marked), weights.png (bar chart; paper weights
 /// beside, scaled to the same maximum, for channels the paper has). Sweeps that were skipped
-/// give no picture. Errors name the file.
-Status WriteTunePlots(const TuneResult& result, const std::string& dir);
+/// give no picture. Returns the names written, in that order. All the pictures appear together
+/// or none does (map::AtomicOutputBatch: a failure leaves the folder's earlier pictures as they
+/// were). Errors name the file.
+Result<std::vector<std::string>> WriteTunePlots(const TuneResult& result, const std::string& dir);
 
 }  // namespace mpr::match
