@@ -502,7 +502,9 @@ void NmeaParser::FeedLine(std::string_view line, std::vector<GnssLogPoint>* out,
     begin_epoch();
     epoch_.has_gga = true;
     epoch_.gga = p;
-    if (quality == 0) epoch_.void_fix = true;
+    // 0: no fix; 6: estimated (dead reckoning), 7: manual input, 8: simulator: no position the
+    // receiver measured, so no place a frame may be tied to.
+    if (quality == 0 || quality >= 6) epoch_.void_fix = true;
   } else if (type == "RMC") {
     if (f.size() < 10) {
       Skip(&counts_.malformed, line_number,
@@ -543,7 +545,11 @@ void NmeaParser::FeedLine(std::string_view line, std::vector<GnssLogPoint>* out,
     epoch_.has_rmc = true;
     epoch_.rmc = p;
     if (day >= 0) epoch_.rmc_day = day;
-    if (!valid) epoch_.void_fix = true;
+    // NMEA 2.3's mode indicator: N (not valid), E (estimated), M (manual), S (simulator) are no
+    // measured fix whatever the status says (A autonomous, D differential, F/R RTK, P precise).
+    const bool unmeasured_mode = f.size() > 12 && f[12].size() == 1 &&
+                                 std::string_view("NEMS").find(f[12][0]) != std::string_view::npos;
+    if (!valid || unmeasured_mode) epoch_.void_fix = true;
   } else {  // GST
     double sd_lat = kNaN, sd_lon = kNaN;
     if (f.size() < 8 || !ToDouble(f[6], &sd_lat) || !ToDouble(f[7], &sd_lon)) {

@@ -247,6 +247,29 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
   CHECK(c.void_fix == 1);
   CHECK(c.other_sentence == 1);
   CHECK(c.fixes == 3);
+  // Positions the receiver did not measure: GGA quality 6 (dead reckoning), 7 (manual), 8
+  // (simulator), RMC mode E/M/S/N; GGA 5 (RTK float) and RMC mode D (differential) are fixes.
+  NmeaParser more(NmeaParserOptions{});
+  std::vector<GnssLogPoint> got;
+  int line = 0;
+  for (const std::string& body :
+       {std::string("GPRMC,120000.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,010121,,,A"),
+        std::string("GPGGA,120001.00,4811.7613024,N,01137.1665137,E,6,05,2.0,500.0,M,47.5,M,,"),
+        std::string("GPGGA,120002.00,4811.7613024,N,01137.1665137,E,7,05,2.0,500.0,M,47.5,M,,"),
+        std::string("GPGGA,120003.00,4811.7613024,N,01137.1665137,E,8,05,2.0,500.0,M,47.5,M,,"),
+        std::string("GPRMC,120004.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,010121,,,E"),
+        std::string("GPRMC,120005.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,010121,,,S"),
+        std::string("GPRMC,120006.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,010121,,,D"),
+        std::string("GPGGA,120007.00,4811.7613024,N,01137.1665137,E,5,05,2.0,500.0,M,47.5,M,,")}) {
+    more.FeedLine(Checksummed(body), &got, ++line);
+  }
+  more.Flush(&got);
+  CHECK(more.counts().void_fix == 5);
+  REQUIRE(got.size() == 3);
+  CHECK(FormatIso8601Utc(got[0].utc_unix_s) == "2021-01-01T12:00:00.000Z");
+  CHECK(FormatIso8601Utc(got[1].utc_unix_s) == "2021-01-01T12:00:06.000Z");
+  CHECK(FormatIso8601Utc(got[2].utc_unix_s) == "2021-01-01T12:00:07.000Z");
+  CHECK(got[2].fix_quality == 5);
   // Skipped lines are kept as warnings (epochs skipped for no date / void are only counted).
   REQUIRE(parser.warnings().size() == 3);
   CHECK(parser.warnings()[0].rfind("line 3: bad checksum", 0) == 0);

@@ -101,10 +101,12 @@ struct NmeaCounts {
   int64_t malformed = 0;       ///< Not '$'/'!'..., bad fields, bad coordinates: skipped.
   int64_t other_talker = 0;    ///< GGA/RMC/GST from a talker other than GP/GN/GL/GA/GB/BD/GQ.
   int64_t other_sentence = 0;  ///< Well-formed sentences of other types (GSA, GSV, VTG, ...).
-  int64_t void_fix = 0;        ///< Epochs with RMC status V or GGA fix quality 0 (also
-                               ///< sentences without a time before a first lock): skipped.
-  int64_t no_date = 0;         ///< Epochs before any date was known: skipped.
-  int64_t backwards = 0;       ///< Epochs not later than the previous fix: skipped.
+  /// Epochs with no measured fix: RMC status V or mode N/E/M/S (not valid, estimated, manual,
+  /// simulator), GGA fix quality 0, 6 (dead reckoning), 7 (manual) or 8 (simulator); also
+  /// sentences without a time before a first lock. Skipped.
+  int64_t void_fix = 0;
+  int64_t no_date = 0;    ///< Epochs before any date was known: skipped.
+  int64_t backwards = 0;  ///< Epochs not later than the previous fix: skipped.
   /// Live streams (NmeaParserOptions::live): epochs earlier than the previous fix, kept.
   int64_t stepped_back = 0;
   int64_t fixes = 0;  ///< Fixes produced.
