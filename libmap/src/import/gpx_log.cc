@@ -79,7 +79,10 @@ std::string FindProgram(const std::string& name) {
 class TempFolder {
  public:
   TempFolder() {
-    std::string tmpl = (fs::temp_directory_path() / "mpr-gpsbabel-XXXXXX").string();
+    std::error_code ec;  // A bad TMPDIR: /tmp, and mkdtemp says whether it works.
+    fs::path base = fs::temp_directory_path(ec);
+    if (ec) base = "/tmp";
+    std::string tmpl = (base / "mpr-gpsbabel-XXXXXX").string();
     if (mkdtemp(tmpl.data()) != nullptr) path_ = tmpl;
   }
   ~TempFolder() {
@@ -266,7 +269,10 @@ Result<GnssLog> ReadGpsbabelLog(const std::string& path, const std::string& gpsb
   o.format = GnssLogFormat::kGpsbabel;
   o.gpsbabel_format = gpsbabel_format;
   MPR_RETURN_IF_ERROR(o.Validate());
-  if (!fs::exists(path)) return Status::NotFound(path + ": no such file");
+  std::error_code ec;  // (The throwing form would escape on EACCES or a long name.)
+  if (!fs::exists(path, ec)) {
+    return Status::NotFound(path + ": no such file" + (ec ? " (" + ec.message() + ")" : ""));
+  }
   const std::string program = FindProgram(options.gpsbabel_program);
   if (program.empty()) {
     return Status::NotFound(path + ": reading format " + Quote(gpsbabel_format) +

@@ -60,7 +60,7 @@ Result<double> ReadMp4CreationTime(const std::string& path) {
     } else if (box == 0) {
       box = end - pos;
     }
-    if (box < header || pos + box > end) {
+    if (box < header || box > end - pos) {  // (pos + box could wrap for a 64-bit size.)
       return Status::Corrupt(path + ": MP4 box '" + type + "' at byte " + std::to_string(pos) +
                              " has a bad size");
     }
@@ -577,7 +577,11 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
   sum.log_points = static_cast<int64_t>(log.points.size());
   sum.log_details = log.details;
 
-  if (!fs::exists(options.video)) return Status::NotFound(options.video + ": no such file");
+  std::error_code exists_ec;  // (The throwing form would escape on EACCES or a long name.)
+  if (!fs::exists(options.video, exists_ec)) {
+    return Status::NotFound(options.video + ": no such file" +
+                            (exists_ec ? " (" + exists_ec.message() + ")" : ""));
+  }
   double start = options.video_start_utc_s;
   sum.start_from = "option";
   if (std::isnan(start)) {
@@ -619,7 +623,8 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
 
   std::error_code ec;
   fs::create_directories(options.frames_dir, ec);
-  if (!fs::is_directory(options.frames_dir)) {
+  std::error_code dir_ec;
+  if (!fs::is_directory(options.frames_dir, dir_ec)) {
     return Status::IoError(options.frames_dir + ": cannot create the frames folder" +
                            (ec ? ": " + ec.message() : ""));
   }

@@ -278,3 +278,46 @@ TEST_CASE("a failed import into a folder leaves an earlier import's frames as th
     after[e.path().string()] = Bytes(e.path().string());
   CHECK(after == before);  // same names, same bytes, no temporary file left
 }
+
+namespace {
+
+// The bytes of an ISO base media box: 32-bit size (or 1 and a 64-bit size after the type).
+std::string Box(const std::string& type, const std::string& payload, uint64_t large_size = 0) {
+  std::string b;
+  auto be = [&](uint64_t v, int bytes) {
+    for (int i = bytes - 1; i >= 0; --i) b.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+  };
+  if (large_size != 0) {
+    be(1, 4);
+    b += type;
+    be(large_size, 8);
+  } else {
+    be(8 + payload.size(), 4);
+    b += type;
+  }
+  return b + payload;
+}
+
+}  // namespace
+
+TEST_CASE("the MP4 creation time: read from moov/mvhd, damaged sizes refused", "[video]") {
+  mpr::test::TempDir dir;
+  // mvhd version 0: version+flags (4), creation (4) = 2024-05-01T09:30:00Z in MP4 seconds
+  // (from 1904-01-01: 2082844800 s before 1970), modification (4).
+  const uint64_t created = 1714555800ULL + 2082844800ULL;
+  std::string mvhd(12, '\0');
+  for (int i = 0; i < 4; ++i) mvhd[4 + i] = static_cast<char>((created >> (8 * (3 - i))) & 0xff);
+  const std::string good = Box("ftyp", "isom") + Box("moov", Box("mvhd", mvhd));
+  mpr::map::Status w = mpr::map::WriteFileAtomically(dir.File("good.mp4"), good);
+  REQUIRE(w.ok());
+  auto t = mpr::map::ReadMp4CreationTime(dir.File("good.mp4"));
+  INFO(t.status().ToString());
+  REQUIRE(t.ok());
+  CHECK(*t == 1714555800.0);
+  // A 64-bit box size near 2^64 (pos + size wraps): refused as a bad size, not walked into.
+  const std::string wrap = Box("ftyp", "isom") + Box("free", "", ~uint64_t{0} - 4) + good;
+  REQUIRE(mpr::map::WriteFileAtomically(dir.File("wrap.mp4"), wrap).ok());
+  auto bad = mpr::map::ReadMp4CreationTime(dir.File("wrap.mp4"));
+  REQUIRE_FALSE(bad.ok());
+  CHECK_THAT(bad.status().message(), Catch::Contains("MP4 box 'free' at byte 12 has a bad size"));
+}
