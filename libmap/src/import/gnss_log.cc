@@ -168,6 +168,31 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
     }
     log->points = std::move(nonzero);
   }
+  // A lone time glitch: a point later than the one after it, where the points around it are
+  // in order (a clock that jumped ahead for one point). Compared only with the last point
+  // kept, it would make every later point look earlier and be dropped.
+  int64_t time_glitches = 0;
+  {
+    std::vector<GnssLogPoint>& pts = log->points;
+    std::vector<GnssLogPoint> in_order;
+    in_order.reserve(pts.size());
+    for (size_t i = 0; i < pts.size(); ++i) {
+      // (A log in reverse order has no such point: there the next point is ahead of its next.)
+      const bool glitch = i + 1 < pts.size() && pts[i].utc_unix_s > pts[i + 1].utc_unix_s &&
+                          (i + 2 >= pts.size() || pts[i + 1].utc_unix_s < pts[i + 2].utc_unix_s) &&
+                          (in_order.empty() || in_order.back().utc_unix_s < pts[i + 1].utc_unix_s);
+      if (glitch) {
+        warn("point at " + FormatIso8601Utc(pts[i].utc_unix_s) +
+             " is later than the one after it (" + FormatIso8601Utc(pts[i + 1].utc_unix_s) +
+             ") while the points around it are in order: "
+             "a time glitch, skipped");
+        ++time_glitches;
+        continue;
+      }
+      in_order.push_back(pts[i]);
+    }
+    pts = std::move(in_order);
+  }
   int64_t dropped = 0, went_back = 0;
   std::string first_back;
   for (GnssLogPoint& p : log->points) {
@@ -282,9 +307,10 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
     ++i;
   }
   log->points = std::move(clean);
-  log->skipped += dropped + glitches + zeros;
+  log->skipped += dropped + glitches + zeros + time_glitches;
   // Counts of what was skipped or kept despite the speed limit, "; "-separated.
   for (const auto& [count, what] : {std::pair{zeros, " point(s) at 0, 0 skipped"},
+                                    {time_glitches, " time glitch point(s) skipped"},
                                     {dropped, " point(s) not later than their predecessor skipped"},
                                     {glitches, " glitch point(s) skipped"},
                                     {jumps, " jump(s) faster than max_speed_mps kept"}}) {

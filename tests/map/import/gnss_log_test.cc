@@ -470,6 +470,29 @@ TEST_CASE("GPX: tracks listed newest first are read in time order", "[gnss_log]"
                              "2020-01-01T00:00:19.000Z is earlier than the one before it "
                              "(2020-01-01T00:00:20.000Z))"));
 
+  // One point whose clock jumped hours ahead, in the middle of a log in order: that point
+  // alone is skipped (compared with it, every later point would look earlier).
+  std::vector<std::string> jumped;
+  for (int t = 0; t < 20; ++t) jumped.push_back(Trkpt(t == 7 ? 20000 : t, 1.4 * t));
+  WriteText(dir.File("jumped.gpx"), Gpx({jumped}));
+  Result<GnssLog> j = ReadGnssLog(dir.File("jumped.gpx"));
+  INFO(j.status().ToString());
+  REQUIRE(j.ok());
+  CHECK(j->points.size() == 19);
+  CHECK(AnyWarning(*j, "a time glitch, skipped"));
+  CHECK(j->skipped == 1);
+  CHECK_THAT(j->details, Catch::Contains("1 time glitch point(s) skipped"));
+  for (size_t i = 1; i < j->points.size(); ++i) {
+    CHECK(j->points[i].utc_unix_s > j->points[i - 1].utc_unix_s);
+  }
+  // The same at the log's first point.
+  jumped[7] = Trkpt(7, 1.4 * 7);
+  jumped[0] = Trkpt(20000, 0.0);
+  WriteText(dir.File("jumped0.gpx"), Gpx({jumped}));
+  Result<GnssLog> j0 = ReadGnssLog(dir.File("jumped0.gpx"));
+  REQUIRE(j0.ok());
+  CHECK(j0->points.size() == 19);
+
   // A 5 Hz logger writing whole seconds repeats each time 5 times: in time order, its repeats
   // are dropped (not refused as out of order).
   std::string csv = "utc_unix_s,lat,lon\n";

@@ -194,10 +194,13 @@ class NmeaParser {
 struct GnssLog {
   std::string source;  ///< Absolute path of the file read.
   std::string format;  ///< "gpx", "nmea", "csv" or "gpsbabel:<fmt>".
-  /// Strictly increasing utc_unix_s, each with a valid fix. Points without a time, not later
-  /// than their predecessor, or glitches (GnssLogOptions::max_speed_mps) are dropped and
-  /// counted (skipped). A log of which more than half the points are earlier than their
-  /// predecessor is an error (it is not in time order); repeated times are only dropped.
+  /// Strictly increasing utc_unix_s, each with a valid fix. Points without a time, time
+  /// glitches (a point later than the one after it while the points around it are in order:
+  /// a clock that jumped ahead once), points not later than their predecessor, or position
+  /// glitches (GnssLogOptions::max_speed_mps) are dropped and counted (skipped). A log of
+  /// which more than half the points are earlier than their predecessor is an error (it is
+  /// not in time order); repeated times are only dropped. (NMEA: the parser drops an epoch
+  /// not later than the fix before it, NmeaCounts::backwards.)
   std::vector<GnssLogPoint> points;
   int64_t skipped = 0;                ///< Points / sentences / rows not used, all reasons.
   std::string details;                ///< Per-format counts (NmeaCounts::ToString for NMEA).
