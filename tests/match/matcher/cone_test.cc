@@ -676,6 +676,18 @@ TEST_CASE("a walker is lost after two unsupported queries, until the window rene
   CHECK(lost.queries() == 1);
 }
 
+namespace {
+
+// Weights of `nc` channels for the random walks: some 0, at least one positive.
+std::vector<double> RandomWeights(std::mt19937& rng, int nc) {
+  std::vector<double> lambda(static_cast<size_t>(nc));
+  for (double& l : lambda) l = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 3);
+  if (std::none_of(lambda.begin(), lambda.end(), [](double l) { return l > 0; })) lambda[0] = 1;
+  return lambda;
+}
+
+}  // namespace
+
 TEST_CASE("majority near: most channels of positive weight match near the frame", "[cone]") {
   // Random walks of 1-5 channels (some of weight 0, some abstaining) on two segments, against
   // the definition: a strict majority of the m channels of positive weight have the latest
@@ -683,9 +695,7 @@ TEST_CASE("majority near: most channels of positive weight match near the frame"
   std::mt19937 rng(20261224);
   for (int trial = 0; trial < 300; ++trial) {
     const int nc = 1 + static_cast<int>(rng() % 5);
-    std::vector<double> lambda(static_cast<size_t>(nc));
-    for (double& l : lambda) l = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 3);
-    if (std::none_of(lambda.begin(), lambda.end(), [](double l) { return l > 0; })) lambda[0] = 1;
+    const std::vector<double> lambda = RandomWeights(rng, nc);
     auto s = ConeScorer::Create(ConeOptions{3, 0.4, 2.5, lambda, {0, 40}, 80});
     REQUIRE(s.ok());
     CHECK_FALSE(s->MajorityNear(10, 5));  // Before the first query.
@@ -762,9 +772,7 @@ TEST_CASE("the place told equals its definition on random walks", "[cone]") {
   int stepped = 0;
   for (int trial = 0; trial < 300; ++trial) {
     const int nc = 1 + static_cast<int>(rng() % 5);
-    std::vector<double> lambda(static_cast<size_t>(nc));
-    for (double& l : lambda) l = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 3);
-    if (std::none_of(lambda.begin(), lambda.end(), [](double l) { return l > 0; })) lambda[0] = 1;
+    const std::vector<double> lambda = RandomWeights(rng, nc);
     auto s = ConeScorer::Create(ConeOptions{3, 0.4, 2.5, lambda, {0, 40}, 80});
     REQUIRE(s.ok());
     std::vector<int64_t> best;
