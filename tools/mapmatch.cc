@@ -135,12 +135,14 @@ extern "C" void LiveStopHandler(int sig) {
   for (int s : kLiveStopSignals) sigaction(s, &dfl, nullptr);
 }
 
-void InstallLiveStopHandlers() {
+// `restart`: blocked system calls go on after the signal (a frame source polls the flag);
+// without it a blocking read returns (EINTR), as the --stdin loop needs to see the stop.
+void InstallLiveStopHandlers(bool restart = true) {
   struct sigaction sa {};
   sa.sa_handler = LiveStopHandler;
   sigemptyset(&sa.sa_mask);
   for (int s : kLiveStopSignals) sigaddset(&sa.sa_mask, s);
-  sa.sa_flags = SA_RESTART;
+  sa.sa_flags = restart ? SA_RESTART : 0;
   for (int s : kLiveStopSignals) sigaction(s, &sa, nullptr);
 }
 
@@ -357,13 +359,17 @@ void PrintEvaluation(const mpr::match::Evaluation& e, const char* threshold_opti
 
 int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
   std::string line;
-  int64_t line_no = 0;
+  int64_t line_no = 0, answered = 0;
   std::optional<mpr::match::ManifestRowParser> parser;
   std::vector<mpr::match::MatchResult> results;
   int64_t failed = 0;
   std::string first_error;
   const auto needed = mpr::match::NeededModalities(matcher);
-  while (std::getline(std::cin, line)) {
+  // A stream that does not end (a pipe from a camera script) is stopped by SIGINT / SIGTERM /
+  // SIGHUP between two rows: the rows answered so far are written to --output as a finished
+  // stream's would be (a second signal ends the process at once).
+  InstallLiveStopHandlers(false);
+  while (!g_live_stop.load() && std::getline(std::cin, line)) {
     ++line_no;
     if (!parser) {
       const size_t t = line.find_first_not_of(" \t\r");
@@ -412,7 +418,13 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
       return mpr::tools::Fail(failed_write + " at stdin line " + std::to_string(line_no) +
                               "; the stream was stopped");
     }
+    ++answered;
     if (!a.output.empty()) results.push_back(std::move(r));
+  }
+  if (const int sig = g_live_stop_signal; sig != 0) {
+    std::cin.clear();
+    std::fprintf(stderr, "mapmatch: stdin stream stopped by %s after %lld rows answered\n",
+                 LiveStopSignalName(sig), static_cast<long long>(answered));
   }
   if (!parser) return mpr::tools::Fail("stdin: no manifest header line was read");
   if (!a.output.empty()) {
@@ -779,7 +791,8 @@ int main(int argc, char** argv) {
   auto* stdin_flag = app.add_flag(
       "--stdin", a.stdin_mode,
       "Streaming: read a manifest header line then rows from stdin, answer each row with one "
-      "JSON line on stdout (flushed) before reading the next");
+      "JSON line on stdout (flushed) before reading the next; SIGINT/SIGTERM/SIGHUP stop it "
+      "between rows (the rows answered go to --output)");
   app.add_option("--stdin-base", a.stdin_base,
                  "Folder that relative image paths of --stdin rows are relative to")
       ->capture_default_str();

@@ -147,6 +147,27 @@ wait "$MM_WAIT" || rc=$?
 [[ $rc -eq 1 ]] || fail "stream exit code $rc, expected 1 (one row failed)"
 grep -q "1 stdin rows failed; first: stdin:5" "$T/stream.err" || { cat "$T/stream.err"; fail "stream failure summary"; }
 
+# A stream without an end, stopped by SIGINT between rows: the rows answered are written to
+# --output, the run ends normally and says why.
+coproc MS { exec "$M" --map "$T/summer.h5" --stdin --output "$T/stopped.jsonl" 2>"$T/stop.err"; }
+TO=${MS[1]}
+FROM=${MS[0]}
+MS_WAIT=$MS_PID
+sed -n 1p "$T/winter.csv" >&$TO
+for i in 2 3; do
+  sed -n "${i}p" "$T/winter.csv" >&$TO
+  read -r -t 60 line <&$FROM || fail "no answer to row $i before the stop"
+done
+kill -INT "$MS_WAIT"
+# A stream that did not stop fails, not hangs.
+timeout 60 tail --pid="$MS_WAIT" -f /dev/null || { kill -KILL "$MS_WAIT"; fail "--stdin did not stop on SIGINT"; }
+rc=0
+wait "$MS_WAIT" || rc=$?
+eval "exec ${TO}>&-"
+[[ $rc -eq 0 ]] || { cat "$T/stop.err"; fail "stopped stream exit code $rc, expected 0"; }
+grep -q "stdin stream stopped by SIGINT after 2 rows answered" "$T/stop.err" || { cat "$T/stop.err"; fail "stop message"; }
+[ "$(wc -l <"$T/stopped.jsonl")" -eq 2 ] || fail "the rows answered before the stop were not written"
+
 # 4. Bad inputs.
 expect_rc 1 "missing.h5" -- "$M" --map "$T/missing.h5" --query "$T/winter.csv"
 expect_rc 105 "CHANNEL=WEIGHT" -- "$M" --map "$T/summer.h5" --query "$T/winter.csv" --weights gist/color
