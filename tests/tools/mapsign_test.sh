@@ -191,8 +191,10 @@ match "$T/merged.h5" --trusted-keys "$T/a.pub.pem" >/dev/null
 expect_fail 1 "unsigned map" match "$T/merged.h5" --trusted-keys "$T/a.pub.pem"
 
 # mapbuild signs a map as it builds it (--sign-key), and a rebuild without the key removes the
-# signature of the map it replaces.
-"$TOOLS/mapimport" --images "$EX/summer.txt" --gnss "$EX/gps_summer.csv" --name summer \
+# signature of the map it replaces (a walk of 30 frames: quick to build three times).
+sed -n '1,30s|^|'"$EX"'/|p' "$EX/summer.txt" >"$T/summer30.txt"
+{ head -1 "$EX/gps_summer.csv"; sed -n '2,31s|^|'"$EX"'/|p' "$EX/gps_summer.csv"; } >"$T/gps30.csv"
+"$TOOLS/mapimport" --images "$T/summer30.txt" --gnss "$T/gps30.csv" --name summer \
   -o "$T/summer.csv" 2>/dev/null
 build() {
   "$TOOLS/mapbuild" --traversal "$T/summer.csv" -o "$T/built.h5" --channels gist/color \
