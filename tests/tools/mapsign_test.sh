@@ -198,7 +198,7 @@ sed -n '1,30s|^|'"$EX"'/|p' "$EX/summer.txt" >"$T/summer30.txt"
   -o "$T/summer.csv" 2>/dev/null
 build() {
   "$TOOLS/mapbuild" --traversal "$T/summer.csv" -o "$T/built.h5" --channels gist/color \
-    --image-size 64x32 --gist-internal-width 64 --gist-internal-height 32 -q "$@"
+    --image-size 64x32 --gist-internal-width 64 --gist-internal-height 32 --no-calibration -q "$@"
 }
 expect_fail 1 "--sign-key: .*q.csv: not a PEM private key" build --sign-key "$T/q.csv"
 [ ! -e "$T/built.h5" ] || fail "mapbuild built with an unusable key"
