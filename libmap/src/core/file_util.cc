@@ -64,15 +64,7 @@ std::string ErrnoText() { return std::strerror(errno); }
 }  // namespace
 
 AtomicOutput::AtomicOutput(std::string final_path) : final_path_(std::move(final_path)) {
-  // Through a symbolic link (current.h5 -> v3.h5) the file it names is replaced, not the link;
-  // a dangling link or any failure leaves the path as given.
-  target_path_ = final_path_;
-  std::error_code ec;
-  if (fs::is_symlink(final_path_, ec)) {
-    const fs::path resolved = fs::canonical(final_path_, ec);
-    if (!ec) target_path_ = resolved.string();
-  }
-  fs::path p(target_path_);
+  fs::path p(final_path_);
   std::string name = p.filename().string();
   std::string dir = p.parent_path().string();
   temp_path_ = (dir.empty() ? std::string() : dir + "/") + "." + name + ".tmp-" +
@@ -108,18 +100,16 @@ Status AtomicOutput::Commit() {
   MPR_RETURN_IF_ERROR(Flush());
   // Renaming onto a device, a pipe or a folder would replace it (as root, /dev/null itself).
   struct stat st;
-  const bool exists = stat(target_path_.c_str(), &st) == 0;
+  const bool exists = stat(final_path_.c_str(), &st) == 0;
   if (exists && !S_ISREG(st.st_mode)) {
     return Status::IoError("cannot write " + final_path_ +
                            ": it exists and is not a regular file (a device, pipe or folder), "
                            "which writing it atomically would replace");
   }
-  // The replaced file's permission bits carry over (a map kept read-only for others stays so).
-  if (exists && chmod(temp_path_.c_str(), st.st_mode & 07777) != 0) {
-    return Status::IoError("cannot write " + final_path_ + " (setting the mode of " + temp_path_ +
-                           "): " + ErrnoText());
-  }
-  if (std::rename(temp_path_.c_str(), target_path_.c_str()) != 0) {
+  // The replaced file's permission bits carry over (a map kept private stays so); best effort:
+  // a file system that refuses chmod (some network mounts) keeps the new file's own mode.
+  if (exists) (void)chmod(temp_path_.c_str(), st.st_mode & 07777);
+  if (std::rename(temp_path_.c_str(), final_path_.c_str()) != 0) {
     return Status::IoError("cannot write " + final_path_ + " (renaming " + temp_path_ +
                            "): " + ErrnoText());
   }
@@ -187,9 +177,13 @@ Status AtomicOutputBatch::Commit() {
 void InstallCleanupSignalHandlers() {
   static std::once_flag once;
   std::call_once(once, [] {
-    std::signal(SIGINT, CleanupSignalHandler);
-    std::signal(SIGTERM, CleanupSignalHandler);
-    std::signal(SIGHUP, CleanupSignalHandler);
+    for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
+      // A signal the process was started ignoring (nohup, a background job's SIGINT) stays
+      // ignored: handling it would end a run its caller meant to survive the signal.
+      struct sigaction old {};
+      if (sigaction(sig, nullptr, &old) == 0 && old.sa_handler == SIG_IGN) continue;
+      std::signal(sig, CleanupSignalHandler);
+    }
   });
 }
 

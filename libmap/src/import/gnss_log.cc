@@ -529,8 +529,8 @@ void NmeaParser::FeedLine(std::string_view line, std::vector<GnssLogPoint>* out,
     epoch_.has_gga = true;
     epoch_.gga = p;
     // 0: no fix; 6: estimated (dead reckoning), 7: manual input, 8: simulator: no position the
-    // receiver measured, so no place a frame may be tied to.
-    if (quality == 0 || quality >= 6) epoch_.void_fix = true;
+    // receiver measured, so no place a frame may be tied to (9, some receivers' SBAS, is one).
+    if (quality == 0 || (quality >= 6 && quality <= 8)) epoch_.void_fix = true;
   } else if (type == "RMC") {
     if (f.size() < 10) {
       Skip(&counts_.malformed, line_number,

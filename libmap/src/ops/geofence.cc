@@ -61,7 +61,9 @@ Status ParseRing(const json& j, const std::string& where, Ring* ring) {
     // An edge over more than half the globe in longitude is almost always a ring that crosses
     // the antimeridian (179 -> -179), which straight lon/lat edges would read as a band
     // 358 degrees wide: refused, naming the position, rather than fence the wrong frames.
-    if (!ring->empty() && std::abs(lon - ring->back().first) > 180.0) {
+    // (An edge from -180 to 180 runs along the antimeridian or a pole: a whole-world fence.)
+    if (!ring->empty() && std::abs(lon - ring->back().first) > 180.0 &&
+        !(std::abs(lon) == 180.0 && std::abs(ring->back().first) == 180.0)) {
       return Status::ParseError(
           At(pw, "the edge from longitude " + j[k - 1][0].dump() + " to " + p[0].dump() +
                      " spans more than 180 degrees: a ring that crosses the antimeridian must "

@@ -1,7 +1,10 @@
 #include "mpr/map/core/file_util.h"
 
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <csignal>
 #include <filesystem>
 
 #include <catch2/catch.hpp>
@@ -49,37 +52,49 @@ TEST_CASE("WriteFileAtomically replaces the file in one step", "[file_util]") {
   CHECK_THAT(s.message(), Catch::Contains("missing/dir"));
 }
 
-TEST_CASE("WriteFileAtomically writes through a symbolic link and keeps the file's mode",
+TEST_CASE("WriteFileAtomically keeps the replaced file's mode; a link is replaced, not followed",
           "[file_util]") {
-  // A map shipped as current.h5 -> v3.h5, rewritten in place: v3.h5 gets the new contents and
-  // current.h5 stays a link to it; the replaced file's permission bits carry over.
   test::TempDir dir;
-  fs::create_directory(dir.File("maps"));
-  const std::string target = dir.File("maps/v3.h5");
+  const std::string target = dir.File("v3.h5");
   REQUIRE(WriteFileAtomically(target, "old").ok());
   REQUIRE(chmod(target.c_str(), 0640) == 0);
-  const std::string link = dir.File("current.h5");
-  fs::create_symlink("maps/v3.h5", link);
-  REQUIRE(WriteFileAtomically(link, "new").ok());
-  CHECK(fs::is_symlink(link));
-  CHECK(fs::read_symlink(link) == fs::path("maps/v3.h5"));
-  auto back = ReadFileToString(target);
-  REQUIRE(back.ok());
-  CHECK(*back == "new");
+  REQUIRE(WriteFileAtomically(target, "new").ok());
   struct stat st;
   REQUIRE(stat(target.c_str(), &st) == 0);
   CHECK((st.st_mode & 07777) == 0640);
-  // No temporary file left beside the target, nor beside the link.
-  for (const std::string& d : {dir.File("maps"), dir.path()}) {
-    for (const auto& e : fs::directory_iterator(d)) {
-      CHECK(e.path().filename().string().rfind(".", 0) != 0);
-    }
+  // current.h5 -> v3.h5: the name given gets the new file (its signature, current.h5.sig, is
+  // the one checked against it), v3.h5 keeps what it held.
+  const std::string link = dir.File("current.h5");
+  fs::create_symlink("v3.h5", link);
+  REQUIRE(WriteFileAtomically(link, "newer").ok());
+  CHECK_FALSE(fs::is_symlink(link));
+  CHECK(*ReadFileToString(link) == "newer");
+  CHECK(*ReadFileToString(target) == "new");
+  for (const auto& e : fs::directory_iterator(dir.path())) {
+    CHECK(e.path().filename().string().rfind(".", 0) != 0);  // No temporary file left.
   }
-  // A dangling link is replaced by the file, as any path that names no file is created.
-  const std::string dangling = dir.File("dangling.h5");
-  fs::create_symlink("maps/none.h5", dangling);
-  REQUIRE(WriteFileAtomically(dangling, "x").ok());
-  CHECK(fs::is_regular_file(fs::symlink_status(dangling)));
+}
+
+TEST_CASE("the cleanup handlers leave a signal the process ignores ignored (nohup)",
+          "[file_util]") {
+  // In a child process: the handlers are installed once per process.
+  const pid_t child = fork();
+  REQUIRE(child >= 0);
+  if (child == 0) {
+    std::signal(SIGHUP, SIG_IGN);  // As nohup starts a program.
+    InstallCleanupSignalHandlers();
+    struct sigaction hup {
+    }, term{};
+    sigaction(SIGHUP, nullptr, &hup);
+    sigaction(SIGTERM, nullptr, &term);
+    _exit(hup.sa_handler == SIG_IGN && term.sa_handler != SIG_DFL && term.sa_handler != SIG_IGN
+              ? 0
+              : 1);
+  }
+  int status = 0;
+  REQUIRE(waitpid(child, &status, 0) == child);
+  CHECK(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 0);
 }
 
 TEST_CASE("WriteFileAtomically never replaces a device, pipe or folder", "[file_util]") {

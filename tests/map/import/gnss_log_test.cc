@@ -260,12 +260,14 @@ TEST_CASE("NmeaParser: incremental, checksums, talkers, void fixes, dates", "[gn
         std::string("GPRMC,120004.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,010121,,,E"),
         std::string("GPRMC,120005.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,010121,,,S"),
         std::string("GPRMC,120006.00,A,4811.7613024,N,01137.1665137,E,1.0,90.0,010121,,,D"),
-        std::string("GPGGA,120007.00,4811.7613024,N,01137.1665137,E,5,05,2.0,500.0,M,47.5,M,,")}) {
+        std::string("GPGGA,120007.00,4811.7613024,N,01137.1665137,E,5,05,2.0,500.0,M,47.5,M,,"),
+        std::string("GPGGA,120008.00,4811.7613024,N,01137.1665137,E,9,05,2.0,500.0,M,47.5,M,,")}) {
     more.FeedLine(Checksummed(body), &got, ++line);
   }
   more.Flush(&got);
   CHECK(more.counts().void_fix == 5);
-  REQUIRE(got.size() == 3);
+  REQUIRE(got.size() == 4);  // Quality 9 (SBAS on some receivers) is a measured fix.
+  CHECK(got[3].fix_quality == 9);
   CHECK(FormatIso8601Utc(got[0].utc_unix_s) == "2021-01-01T12:00:00.000Z");
   CHECK(FormatIso8601Utc(got[1].utc_unix_s) == "2021-01-01T12:00:06.000Z");
   CHECK(FormatIso8601Utc(got[2].utc_unix_s) == "2021-01-01T12:00:07.000Z");

@@ -342,6 +342,12 @@ TEST_CASE("ParseGeoJsonFence errors name the file and the place", "[map_ops][geo
   CHECK(split->Contains(0.5, 179.5));
   CHECK(split->Contains(0.5, -179.5));
   CHECK_FALSE(split->Contains(0.5, 0.0));
+  // The whole world (edges from -180 to 180 along the poles) is no antimeridian crossing.
+  auto world = ParseGeoJsonFence(
+      R"({"type":"Polygon","coordinates":[[[-180,-90],[180,-90],[180,90],[-180,90],[-180,-90]]]})",
+      "world.geojson");
+  REQUIRE(world.ok());
+  CHECK(world->Contains(10.0, 20.0));
   auto missing = ReadGeoJsonFenceFile("/nonexistent/fence.geojson");
   REQUIRE(!missing.ok());
   CHECK(missing.status().message().find("/nonexistent/fence.geojson") != std::string::npos);

@@ -19,9 +19,9 @@ namespace mpr::map {
 /// when InstallCleanupSignalHandlers() was called. Not thread-safe per object.
 class AtomicOutput {
  public:
-  /// Picks the temporary name; does not create anything. A final_path that is a symbolic link
-  /// to a file is written through it: the temporary file lies beside the link's target, which
-  /// Commit replaces (the link stays a link).
+  /// Picks the temporary name; does not create anything. (A final_path that is a symbolic link
+  /// is replaced by the new file, the link's target left as it was: a signature beside the
+  /// name given, MAP.sig, stays the one that name's content is checked against.)
   explicit AtomicOutput(std::string final_path);
   ~AtomicOutput();
   AtomicOutput(const AtomicOutput&) = delete;
@@ -32,15 +32,14 @@ class AtomicOutput {
   const std::string& final_path() const { return final_path_; }
   /// fsyncs the temporary file (once: Commit does not repeat it). Error names final_path.
   Status Flush();
-  /// Flushes (if not yet) and renames the temporary file onto final_path (through a symbolic
-  /// link: onto its target). A final_path that exists and is not a regular file (a device such
-  /// as /dev/null, a pipe, a folder) is refused (IoError): the rename would replace it. The file
-  /// replaced keeps its permission bits (the new one takes them; its owner is the writer's).
+  /// Flushes (if not yet) and renames the temporary file onto final_path. A final_path that
+  /// exists and is not a regular file (a device such as /dev/null, a pipe, a folder) is refused
+  /// (IoError): the rename would replace it. The new file takes the permission bits of the one
+  /// it replaces where the file system allows (its owner is the writer's).
   Status Commit();
 
  private:
   std::string final_path_;
-  std::string target_path_;  // final_path_, or the file a symbolic link there points to.
   std::string temp_path_;
   bool committed_ = false;
   bool flushed_ = false;
