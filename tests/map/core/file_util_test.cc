@@ -52,7 +52,7 @@ TEST_CASE("WriteFileAtomically replaces the file in one step", "[file_util]") {
   CHECK_THAT(s.message(), Catch::Contains("missing/dir"));
 }
 
-TEST_CASE("WriteFileAtomically keeps the replaced file's mode; a link is replaced, not followed",
+TEST_CASE("WriteFileAtomically keeps the replaced file's mode, and replaces a link, not its target",
           "[file_util]") {
   test::TempDir dir;
   const std::string target = dir.File("v3.h5");
