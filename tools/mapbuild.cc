@@ -244,8 +244,8 @@ int main(int argc, char** argv) {
                    summary->seconds, summary->frames_per_second,
                    static_cast<long long>(summary->file_bytes));
       if (!signed_by->empty()) {
-        std::fprintf(stderr, "mapbuild: signed %s.sig with key %s\n", o.output.c_str(),
-                     signed_by->c_str());
+        std::fprintf(stderr, "mapbuild: signed %s with key %s\n",
+                     mpr::map::SignaturePath(o.output).c_str(), signed_by->c_str());
       }
     }
     return mpr::tools::kExitOk;

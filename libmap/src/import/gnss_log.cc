@@ -173,14 +173,14 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
   // kept, it would make every later point look earlier and be dropped.
   int64_t time_glitches = 0;
   {
+    // Compacted in place: points [0, w) are those kept, and i >= w reads ahead unchanged.
     std::vector<GnssLogPoint>& pts = log->points;
-    std::vector<GnssLogPoint> in_order;
-    in_order.reserve(pts.size());
+    size_t w = 0;
     for (size_t i = 0; i < pts.size(); ++i) {
       // (A log in reverse order has no such point: there the next point is ahead of its next.)
       const bool glitch = i + 1 < pts.size() && pts[i].utc_unix_s > pts[i + 1].utc_unix_s &&
                           (i + 2 >= pts.size() || pts[i + 1].utc_unix_s < pts[i + 2].utc_unix_s) &&
-                          (in_order.empty() || in_order.back().utc_unix_s < pts[i + 1].utc_unix_s);
+                          (w == 0 || pts[w - 1].utc_unix_s < pts[i + 1].utc_unix_s);
       if (glitch) {
         warn("point at " + FormatIso8601Utc(pts[i].utc_unix_s) +
              " is later than the one after it (" + FormatIso8601Utc(pts[i + 1].utc_unix_s) +
@@ -189,9 +189,10 @@ Status FinishLog(GnssLog* log, const GnssLogOptions& options) {
         ++time_glitches;
         continue;
       }
-      in_order.push_back(pts[i]);
+      if (w != i) pts[w] = std::move(pts[i]);
+      ++w;
     }
-    pts = std::move(in_order);
+    pts.resize(w);
   }
   int64_t dropped = 0, went_back = 0;
   std::string first_back;
