@@ -1,8 +1,10 @@
 #include "common/test_support.h"
 
+#include <clocale>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <locale>
 #include <random>
 
 namespace fs = std::filesystem;
@@ -68,5 +70,48 @@ TempDir::~TempDir() {
 }
 
 std::string TempDir::File(const std::string& name) const { return path_ + "/" + name; }
+
+namespace {
+
+constexpr const char* kCommaLocale = "de_DE.UTF-8";
+
+bool SetCommaLocale() {
+  if (!std::setlocale(LC_ALL, kCommaLocale)) return false;
+  try {
+    std::locale::global(std::locale(kCommaLocale));
+  } catch (const std::exception&) {
+    std::setlocale(LC_ALL, "C");
+    return false;
+  }
+  return std::string(std::localeconv()->decimal_point) == ",";
+}
+
+}  // namespace
+
+CommaDecimalLocale::CommaDecimalLocale() {
+  active_ = SetCommaLocale();
+  if (!active_) {
+    // glibc reads LOCPATH at every setlocale: a locale compiled here is found by the next one.
+    const std::string cmd =
+        "localedef -i de_DE -f UTF-8 '" + dir_.File(kCommaLocale) + "' >/dev/null 2>&1";
+    if (std::system(cmd.c_str()) == 0 && setenv("LOCPATH", dir_.path().c_str(), 1) == 0) {
+      set_locpath_ = true;
+      active_ = SetCommaLocale();
+    }
+  }
+  if (active_) return;
+  if (InCi()) {
+    FAIL("no comma-decimal locale (" << kCommaLocale
+                                     << "): install Debian's 'locales' (localedef) for this test");
+  } else {
+    WARN("SKIPPED: no comma-decimal locale (" << kCommaLocale << ") and localedef failed");
+  }
+}
+
+CommaDecimalLocale::~CommaDecimalLocale() {
+  std::locale::global(std::locale::classic());
+  std::setlocale(LC_ALL, "C");
+  if (set_locpath_) unsetenv("LOCPATH");
+}
 
 }  // namespace mpr::test

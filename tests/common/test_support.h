@@ -43,4 +43,25 @@ class TempDir {
   std::string path_;
 };
 
+/// Switches the whole process to a locale whose decimal point is a comma and whose numbers are
+/// grouped (de_DE.UTF-8: setlocale(LC_ALL) and the C++ global locale), as an app embedding the
+/// libraries may (a Python program after locale.setlocale, a GUI after
+/// std::locale::global(std::locale(""))); restores "C" and the classic locale on destruction.
+/// A system without that locale gets one compiled by localedef into a temporary folder
+/// (LOCPATH). active() is false when neither works: in CI a failed check, elsewhere a warning
+/// that the test is skipped. Not thread-safe (the locale is the process's).
+class CommaDecimalLocale {
+ public:
+  CommaDecimalLocale();
+  ~CommaDecimalLocale();
+  CommaDecimalLocale(const CommaDecimalLocale&) = delete;
+  CommaDecimalLocale& operator=(const CommaDecimalLocale&) = delete;
+  bool active() const { return active_; }
+
+ private:
+  TempDir dir_;
+  bool active_ = false;
+  bool set_locpath_ = false;
+};
+
 }  // namespace mpr::test

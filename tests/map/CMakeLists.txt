@@ -6,7 +6,7 @@ mpr_test(mpr_map_core_tests
          DEPS mpr_map_core)
 mpr_test(mpr_map_import_tests SOURCES import/import_test.cc import/gnss_log_test.cc
                                       import/exif_test.cc import/derived_appearance_test.cc
-                                      import/video_import_test.cc
+                                      import/video_import_test.cc import/locale_test.cc
          DEPS mpr_map_import opencv_core opencv_imgcodecs opencv_imgproc opencv_videoio exiv2lib)
 mpr_test(mpr_map_ops_tests SOURCES ops/map_ops_test.cc ops/ops_test_maps.cc
          DEPS mpr_map_ops)

@@ -5,6 +5,9 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
+
+#include <locale.h>
 
 namespace mpr::map {
 
@@ -22,6 +25,13 @@ std::string FixedNum(double v, int decimals) {
   const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::fixed,
                                std::clamp(decimals, 0, 17));
   return std::string(buf, r.ptr);
+}
+
+double StrtodC(const char* text, char** end) {
+  // One "C" locale object for the process (newlocale is thread-safe; the object is never freed,
+  // as the process's own locale objects are not).
+  static const locale_t c_locale = newlocale(LC_ALL_MASK, "C", static_cast<locale_t>(nullptr));
+  return c_locale ? strtod_l(text, end, c_locale) : std::strtod(text, end);
 }
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }

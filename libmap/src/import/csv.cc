@@ -6,6 +6,7 @@
 #include <cstdlib>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 
 namespace mpr::map::internal {
 
@@ -143,7 +144,7 @@ bool ParseDouble(const std::string& s, double* out, bool allow_nonfinite) {
   if (s.empty()) return false;
   errno = 0;
   char* end = nullptr;
-  const double v = std::strtod(s.c_str(), &end);
+  const double v = StrtodC(s.c_str(), &end);
   if (end != s.c_str() + s.size()) return false;
   if (errno == ERANGE && std::isinf(v)) return false;
   if (!allow_nonfinite && !std::isfinite(v)) return false;
@@ -165,12 +166,12 @@ bool ParseInt64(const std::string& s, int64_t* out) {
 
 std::string FormatDouble(double v) {
   if (std::isnan(v)) return "";
-  char buf[64];
+  std::string out;
   for (int precision = 15; precision <= 17; ++precision) {
-    std::snprintf(buf, sizeof(buf), "%.*g", precision, v);
-    if (std::strtod(buf, nullptr) == v) break;
+    out = Num(v, precision);
+    if (StrtodC(out.c_str(), nullptr) == v) break;
   }
-  return buf;
+  return out;
 }
 
 }  // namespace mpr::map::internal

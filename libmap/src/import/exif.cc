@@ -8,6 +8,7 @@
 
 #include "gnss_log_internal.h"
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/gnss_log.h"
 
 namespace mpr::map {
@@ -106,7 +107,7 @@ Result<PhotoGeotag> ReadPhotoGeotag(const std::string& path) {
     if (ParseExifDateTime(Text(d, "Exif.Photo.DateTimeOriginal"), &local)) {
       const std::string sub = Text(d, "Exif.Photo.SubSecTimeOriginal");
       if (!sub.empty() && sub.find_first_not_of("0123456789 ") == std::string::npos) {
-        local += std::atof(("0." + sub).c_str());
+        local += StrtodC(("0." + sub).c_str(), nullptr);
       }
       const std::string off = Text(d, "Exif.Photo.OffsetTimeOriginal");  // "+02:00"
       int oh = 0, om = 0;

@@ -866,7 +866,7 @@ bool ParseIso8601Utc(const std::string& text, double* unix_s) {
     size_t j = i + 1;
     while (j < s.size() && std::isdigit(static_cast<unsigned char>(s[j]))) ++j;
     if (j == i + 1) return false;
-    sec += std::strtod(("0." + s.substr(i + 1, j - i - 1)).c_str(), nullptr);
+    sec += StrtodC(("0." + s.substr(i + 1, j - i - 1)).c_str(), nullptr);
     i = j;
   }
   if (h > 23 || mi > 59 || sec >= 61) return false;

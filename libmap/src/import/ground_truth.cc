@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
+#include <locale>
 #include <map>
 #include <sstream>
 
@@ -183,6 +184,7 @@ Result<GroundTruth> ReadGroundTruth(const std::string& path, size_t num_queries,
 
 Status WriteGroundTruth(const GroundTruth& gt, const std::string& path) {
   std::ostringstream os;
+  os.imbue(std::locale::classic());  // No digit grouping from an app's global locale.
   os << "# query_index,db_index... (0-based; a query with no db index is not in the map)\n";
   for (size_t q = 0; q < gt.true_db.size(); ++q) {
     os << q;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <locale>
 #include <map>
 #include <set>
 #include <sstream>
@@ -153,6 +154,7 @@ Status WriteManifest(const Traversal& t, const std::string& path) {
   use[kLon] = use[kLat];
   const std::string dir = internal::ParentDir(path);
   std::ostringstream os;
+  os.imbue(std::locale::classic());  // No digit grouping from an app's global locale.
   os << "# mpr traversal manifest (schemas/traversal_manifest.md); " << t.frames.size()
      << " frames";
   if (!t.name.empty()) os << ", name " << t.name;

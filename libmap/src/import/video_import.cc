@@ -144,8 +144,7 @@ Status VideoImportOptions::Validate() const {
 }
 
 std::string VideoImportSummary::ToString() const {
-  char fps_text[32];
-  std::snprintf(fps_text, sizeof(fps_text), "%.6g", fps);
+  const std::string fps_text = Num(fps, 6);
   const std::string size_fps = std::to_string(width) + "x" + std::to_string(height) + ", " +
                                fps_text + " fps" + (truncated ? ", truncated" : "");
   std::string s = frame_choice == "keyframes"

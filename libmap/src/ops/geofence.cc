@@ -5,6 +5,7 @@
 #include <string>
 
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 
 namespace mpr::map {
 namespace {
@@ -136,8 +137,7 @@ Status ParseFeature(const json& f, const std::string& where, GeoFence* fence) {
 
 Status GeoBox::Validate() const {
   auto bad = [](const char* field, double v, const char* range) {
-    return Status::InvalidArgument(std::string(field) + " = " + std::to_string(v) + " is outside " +
-                                   range);
+    return Status::InvalidArgument(std::string(field) + " = " + Num(v) + " is outside " + range);
   };
   if (!(min_lat_deg >= -90.0 && min_lat_deg <= 90.0))
     return bad("min_lat_deg", min_lat_deg, "[-90, 90]");

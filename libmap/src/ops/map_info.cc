@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <locale>
 #include <sstream>
 
 #include "mpr/map/core/channel_storage.h"
@@ -374,6 +375,7 @@ nlohmann::json MapSummary::ToJson() const {
 
 std::string MapSummary::ToText() const {
   std::ostringstream o;
+  o.imbue(std::locale::classic());  // No digit grouping from an app's global locale.
   if (!path.empty()) o << "map:            " << path << "\n";
   if (file_size_bytes >= 0) {
     o << "file size:      " << Bytes(file_size_bytes) << " (" << file_size_bytes << " bytes)\n";

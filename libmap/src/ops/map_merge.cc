@@ -241,9 +241,8 @@ Status PlanMerge(const std::vector<InputInfo>& in, const MergeOptions& options, 
           "); descriptors computed at different sizes cannot be compared");
     }
     if (options.grid_cell_size_m == 0.0 && m.grid.cell_size_m != first.grid.cell_size_m) {
-      return Status::Mismatch("grid cell size of " + names[k] + " (" +
-                              std::to_string(m.grid.cell_size_m) + " m) differs from " + names[0] +
-                              " (" + std::to_string(first.grid.cell_size_m) +
+      return Status::Mismatch("grid cell size of " + names[k] + " (" + Num(m.grid.cell_size_m) +
+                              " m) differs from " + names[0] + " (" + Num(first.grid.cell_size_m) +
                               " m); set MergeOptions::grid_cell_size_m (--grid-cell-size-m)");
     }
   }

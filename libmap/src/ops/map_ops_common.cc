@@ -11,6 +11,7 @@
 
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/ops/map_ops.h"
 
 #ifndef MPR_VERSION
@@ -302,7 +303,7 @@ bool ParseDouble(const std::string& s, double* out) {
   if (s.empty()) return false;
   errno = 0;
   char* end = nullptr;
-  *out = std::strtod(s.c_str(), &end);
+  *out = StrtodC(s.c_str(), &end);
   return errno == 0 && end == s.c_str() + s.size() && std::isfinite(*out);
 }
 

@@ -144,7 +144,7 @@ Status TrimOptions::Validate() const {
     }
   }
   if (!(min_spacing_m >= 0.0) || !std::isfinite(min_spacing_m)) {
-    return Status::InvalidArgument("min_spacing_m = " + std::to_string(min_spacing_m) +
+    return Status::InvalidArgument("min_spacing_m = " + Num(min_spacing_m) +
                                    " must be finite and >= 0 metres");
   }
   if (!keep_channels.empty() && !drop_channels.empty()) {

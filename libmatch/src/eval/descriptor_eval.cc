@@ -13,6 +13,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "mpr/map/core/text_format.h"
 #include "mpr/map/import/ground_truth.h"
 #include "mpr/map/import/import.h"
 #include "mpr/match/descriptors/distance.h"
@@ -141,8 +142,11 @@ std::string DescriptorEvalResult::ToTable() const {
   out += line;
   for (const ChannelRetrieval& c : channels) {
     const std::string frac = std::to_string(c.correct) + "/" + std::to_string(c.queries);
-    std::snprintf(line, sizeof(line), "%-14s %9.3f %11s %12.1f %12.2f\n", c.channel.c_str(),
-                  c.recall_at_1, frac.c_str(), c.mean_error_frames, c.extract_ms_per_frame);
+    // Numbers through FixedNum: printf's %f would follow an embedding app's LC_NUMERIC.
+    std::snprintf(line, sizeof(line), "%-14s %9s %11s %12s %12s\n", c.channel.c_str(),
+                  map::FixedNum(c.recall_at_1, 3).c_str(), frac.c_str(),
+                  map::FixedNum(c.mean_error_frames, 1).c_str(),
+                  map::FixedNum(c.extract_ms_per_frame, 2).c_str());
     out += line;
   }
   return out;

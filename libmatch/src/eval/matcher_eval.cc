@@ -504,10 +504,12 @@ std::string MatcherEvalResult::ToTable() const {
     const Evaluation& e = r.evaluation;
     const std::string gnss = r.gated ? FixedNum(r.gnss_radius_m, 0) : "-";
     const std::string err = std::isfinite(e.mean_error) ? FixedNum(e.mean_error, 1) : "n/a";
-    std::snprintf(line, sizeof(line),
-                  "%-14s %-12s %4d %7s %6.3f %6.3f %6.3f %8s %6.3f %6.3f %6.0f\n",
-                  r.dataset.c_str(), r.method.c_str(), r.n_q, gnss.c_str(), e.precision, e.recall,
-                  e.f1, err.c_str(), e.recall_at_1, e.auc_pr, r.matching_us_per_query);
+    // Numbers through FixedNum: printf's %f would follow an embedding app's LC_NUMERIC.
+    auto f3 = [](double v) { return FixedNum(v, 3); };
+    std::snprintf(line, sizeof(line), "%-14s %-12s %4d %7s %6s %6s %6s %8s %6s %6s %6s\n",
+                  r.dataset.c_str(), r.method.c_str(), r.n_q, gnss.c_str(), f3(e.precision).c_str(),
+                  f3(e.recall).c_str(), f3(e.f1).c_str(), err.c_str(), f3(e.recall_at_1).c_str(),
+                  f3(e.auc_pr).c_str(), FixedNum(r.matching_us_per_query, 0).c_str());
     o << line;
   }
   return o.str();

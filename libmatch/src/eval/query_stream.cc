@@ -6,6 +6,7 @@
 #include <cstdlib>
 
 #include "mpr/map/core/geodesy.h"
+#include "mpr/map/core/text_format.h"
 #include "mpr/match/descriptors/preprocess.h"
 
 namespace mpr::match {
@@ -34,7 +35,7 @@ Status ParseNumber(const std::string& text, const std::string& where, double* ou
   }
   errno = 0;
   char* end = nullptr;
-  const double v = std::strtod(text.c_str(), &end);
+  const double v = map::StrtodC(text.c_str(), &end);
   if (end != text.c_str() + text.size() || errno == ERANGE || !std::isfinite(v)) {
     return Status::ParseError(where + ": '" + text + "' is not a finite number");
   }

@@ -9,7 +9,7 @@ namespace mpr::match {
 
 Status LiveMatchOptions::Validate() const {
   if (!(max_fix_age_s > 0) || !std::isfinite(max_fix_age_s)) {
-    return Status::InvalidArgument("max_fix_age_s = " + std::to_string(max_fix_age_s) +
+    return Status::InvalidArgument("max_fix_age_s = " + map::Num(max_fix_age_s) +
                                    " is not finite > 0");
   }
   return Status::Ok();

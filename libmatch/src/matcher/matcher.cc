@@ -5,6 +5,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <locale>
 #include <optional>
 #include <sstream>
 #include <utility>
@@ -366,6 +367,7 @@ std::string MatchResultToCsvRow(const MatchResult& r) {
   }
   const bool error = r.status == MatchStatus::kError;  // Decided by no rule, no search path.
   std::ostringstream os;
+  os.imbue(std::locale::classic());  // No digit grouping from an app's global locale.
   os << r.query_index << ',' << CsvField(r.query_id) << ',' << MatchStatusName(r.status) << ','
      << r.frame_index << ',' << r.best_frame << ',' << CsvField(r.frame_id) << ',' << r.segment
      << ',' << CsvField(r.segment_name) << ',' << Num(r.score) << ',' << Num(r.runner_up_score)

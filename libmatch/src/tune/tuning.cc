@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <locale>
 #include <optional>
 #include <sstream>
 #include <utility>
@@ -21,6 +22,7 @@ namespace {
 
 std::string Num(double v) {
   std::ostringstream s;
+  s.imbue(std::locale::classic());  // A decimal point whatever an app's global locale.
   s.precision(10);
   s << v;
   return s.str();

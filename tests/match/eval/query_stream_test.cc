@@ -3,6 +3,9 @@
 
 #include <catch2/catch.hpp>
 
+#include "common/test_support.h"
+#include "mpr/match/matcher/matcher.h"
+
 namespace mpr::match {
 
 TEST_CASE("CSV lines split with RFC 4180 quoting", "[stream]") {
@@ -62,6 +65,29 @@ TEST_CASE("loading a query frame needs the modalities' images", "[stream]") {
   q = LoadQueryFrame(f, {});
   REQUIRE(q.ok());
   CHECK(q->color.empty());
+}
+
+TEST_CASE("stream rows and result rows ignore a comma-decimal locale", "[stream][locale]") {
+  test::CommaDecimalLocale comma;
+  if (!comma.active()) return;
+  auto p = ManifestRowParser::Create("frame_id,color,timestamp_s,lat_deg,lon_deg", 1, "/data");
+  REQUIRE(p.ok());
+  auto r = p->ParseRow("f0,0.png,1600000000.25,64.5,13.25", 2);
+  REQUIRE(r.ok());
+  REQUIRE(r->has_value());
+  CHECK((*r)->timestamp_s == 1600000000.25);
+  CHECK((*r)->fix.lat_deg == 64.5);
+  CHECK((*r)->fix.lon_deg == 13.25);
+  MatchResult m;
+  m.query_index = 12345;
+  m.status = MatchStatus::kMatched;
+  m.frame_index = 1234;
+  m.best_frame = 1234;
+  m.score = 0.5;
+  m.confidence = 0.975;
+  const std::string row = MatchResultToCsvRow(m);
+  CHECK_THAT(row, Catch::StartsWith("12345,,matched,1234,1234,"));
+  CHECK_THAT(row, Catch::Contains(",0.5,") && Catch::Contains(",0.975,"));
 }
 
 }  // namespace mpr::match

@@ -18,6 +18,10 @@ std::string Num(double v, int significant_digits = 12);
 /// `v` with exactly `decimals` digits after the point (printf "%.*f" in the "C" locale),
 /// decimals in [0, 17]; independent of the process's locale, as Num.
 std::string FixedNum(double v, int decimals);
+/// std::strtod in the "C" locale: the same grammar, white space, range handling and errno, but
+/// always '.' as the decimal point, whatever LC_NUMERIC the process (an app embedding the
+/// library) has set; std::strtod there reads "59.33" as 59 and stops at the point.
+double StrtodC(const char* text, char** end);
 /// `s` in single quotes, for names inside messages: Quote("a.h5") = "'a.h5'".
 std::string Quote(const std::string& s);
 /// A JSON number, or null when `v` is not finite (JSON has no NaN).
