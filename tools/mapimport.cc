@@ -261,6 +261,7 @@ int main(int argc, char** argv) {
                         {"width", v.width},
                         {"height", v.height},
                         {"container_frames", v.container_frames},
+                        {"container_frames_exact", v.container_frames_exact},
                         {"video_frames", v.video_frames},
                         {"decoded", v.decoded},
                         {"frame_choice", v.frame_choice},

@@ -6,7 +6,8 @@
 # imported, through GPX and through NMEA (same fixes), a map is built from the left video and
 # the right video is matched against it (ground truth: same index).
 # Also: --keyframes, --every-m against the track's length, the MP4 creation time as the default start,
-# a glitch point in the log (skipped, warned about), and the options' usage errors.
+# a glitch point in the log (skipped, warned about), the options' usage errors, and Matroska
+# files whose duration runs past the video or that are cut short (a warning, not an error).
 #   mapimport_video_test.sh TOOLS_DIR MAKE_TEST_VIDEO
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"  # TMP, PY, DATA, fail, expect_fail, need_dataset
 TOOLS=$1
@@ -239,4 +240,39 @@ for r in g:
 EOF
 expect_fail 105 "max-speed-mps" "$MI" --video "$T/left.mp4" --gnss-log "$T/glitch.gpx" \
   --every-s 10 --frames-dir "$T/frames_g" -o "$T/x.csv" --max-speed-mps 0
+# Matroska lists a duration, no frame count (OpenCV's count is duration x fps), and the duration
+# is the container's: audio past the last video frame makes it longer. Such a file (here the
+# Duration element raised by 3 s) is imported with a warning, not refused as truncated; a
+# Matroska file cut short is too. MP4 and AVI state their counts: a short read stays an error
+# (bad_input_test.sh).
+head -40 "$T/left.txt" >"$T/left40.txt"
+"$MKVIDEO" --list "$T/left40.txt" -o "$T/short.mkv" --fps 10 --size 320x180 --fourcc MJPG >/dev/null
+"$PY" - "$T/short.mkv" "$T/longer.mkv" <<'EOF'
+import struct, sys
+d = bytearray(open(sys.argv[1], "rb").read())
+i = d.find(b"\x44\x89\x88")  # Segment Info Duration, an 8-byte float in milliseconds
+assert i > 0 and struct.unpack(">d", d[i + 3:i + 11])[0] == 4000.0, i
+d[i + 3:i + 11] = struct.pack(">d", 7000.0)
+open(sys.argv[2], "wb").write(d)
+EOF
+head -c $(($(stat -c %s "$T/short.mkv") / 2)) "$T/short.mkv" >"$T/cut.mkv"
+for v in short longer cut; do
+  "$MI" --video "$T/$v.mkv" --gnss-log "$T/walk.gpx" --video-start-utc "$VSTART" --every-s 0.5 \
+    --frames-dir "$T/frames_$v" -o "$T/$v.csv" --json >"$T/$v.json" 2>"$T/$v.err" ||
+    { cat "$T/$v.err"; fail "Matroska video $v refused"; }
+done
+"$PY" - "$T" <<'EOF'
+import json, sys
+T = sys.argv[1]
+short, longer, cut = (json.load(open(f"{T}/{v}.json")) for v in ("short", "longer", "cut"))
+assert short["video"]["decoded"] == 40 and short["frames"] == 8 and not short["warnings"], short
+assert short["video"]["container_frames_exact"] is False, short["video"]
+assert longer["video"]["container_frames"] == 70 and longer["frames"] == 8, longer["video"]
+assert not longer["video"]["truncated"], longer["video"]
+w = longer["warnings"]
+assert len(w) == 1 and "lists no frame count" in w[0] and "7 s, about 70 frames" in w[0], w
+assert 0 < cut["frames"] < 8 and "lists no frame count" in cut["warnings"][0], cut
+assert json.load(open(f"{T}/left_gpx.json"))["video"]["container_frames_exact"] is True
+EOF
+grep -q "lists no frame count" "$T/longer.err" || fail "Matroska warning not printed"
 echo "mapimport video tests passed"

@@ -90,6 +90,63 @@ Result<double> ReadMp4CreationTime(const std::string& path) {
   return Status::NotFound(path + ": no MP4/MOV 'moov/mvhd' box, so no creation time");
 }
 
+namespace {
+
+// Whether the container states its video stream's frame count, so that OpenCV's
+// CAP_PROP_FRAME_COUNT (FFmpeg's nb_frames when set, else round(duration x fps)) is a count and
+// not an estimate: AVI (its headers count the frames) and ISO BMFF (MP4/MOV) whose sample tables
+// list every frame, i.e. without movie fragments ('mvex' in moov, 'moof' at the top level).
+// Matroska/WebM, MPEG-TS and FLV state only a duration.
+bool ContainerCountsFrames(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  unsigned char h[16];
+  if (!in || !in.read(reinterpret_cast<char*>(h), 12)) return false;
+  if (std::string(reinterpret_cast<char*>(h), 4) == "RIFF" &&
+      std::string(reinterpret_cast<char*>(h + 8), 4) == "AVI ") {
+    return true;
+  }
+  in.seekg(0, std::ios::end);
+  const uint64_t size = static_cast<uint64_t>(in.tellg());
+  uint64_t pos = 0, end = size;
+  bool in_moov = false, iso = false, moov_seen = false;
+  while (pos + 8 <= end) {
+    in.seekg(static_cast<std::streamoff>(pos));
+    if (!in.read(reinterpret_cast<char*>(h), 8)) return false;
+    uint64_t box = BigEndian(h, 4);
+    const std::string type(reinterpret_cast<char*>(h + 4), 4);
+    uint64_t header = 8;
+    if (box == 1) {
+      if (!in.read(reinterpret_cast<char*>(h + 8), 8)) return false;
+      box = BigEndian(h + 8, 8);
+      header = 16;
+    } else if (box == 0) {
+      box = end - pos;
+    }
+    if (box < header || box > end - pos) return false;
+    if (pos == 0 && !in_moov) {
+      iso = type == "ftyp" || type == "moov" || type == "mdat" || type == "free" ||
+            type == "wide" || type == "skip";
+      if (!iso) return false;
+    }
+    if (type == "moof" || (in_moov && type == "mvex")) return false;
+    if (!in_moov && type == "moov") {
+      in_moov = moov_seen = true;
+      end = pos + box;
+      pos += header;
+      continue;
+    }
+    pos += box;
+    if (in_moov && pos >= end) {  // Back to the top level after moov's last child.
+      in_moov = false;
+      pos = end;
+      end = size;
+    }
+  }
+  return iso && moov_seen;
+}
+
+}  // namespace
+
 Status VideoImportOptions::Validate() const {
   if (video.empty()) return Status::InvalidArgument("video: empty");
   if (gnss_log.empty()) return Status::InvalidArgument("gnss_log: empty");
@@ -167,9 +224,10 @@ namespace {
 struct ImportContext {
   const VideoImportOptions* options = nullptr;
   const GnssLog* log = nullptr;
-  double t0 = 0;           // UTC of the first frame (start + offset)
-  std::string frames_dir;  // absolute
-  std::string stem;        // the video's file stem
+  double t0 = 0;                        // UTC of the first frame (start + offset)
+  bool container_frames_exact = false;  // VideoImportSummary::container_frames_exact
+  std::string frames_dir;               // absolute
+  std::string stem;                     // the video's file stem
   std::vector<int> encode_params;
 };
 
@@ -222,10 +280,23 @@ Status KeepFrame(const ImportContext& c, double rel, const cv::Mat& image, PassO
 }
 
 // The container's frame count against the frames read: more than one short = truncated or
-// damaged (an error unless skip_bad_frames; then a warning).
+// damaged (an error unless skip_bad_frames; then a warning). A count that is only the
+// container's duration x fps (exact = false) cannot tell a cut file from audio that runs past
+// the last video frame: a warning, and the frames read are kept.
 Status CheckComplete(const VideoImportOptions& o, int64_t read, int64_t container_frames,
-                     double last_rel, const char* what_read, PassOutput* out) {
+                     bool exact, double fps, double last_rel, const char* what_read,
+                     PassOutput* out) {
   if (container_frames <= 0 || read + 1 >= container_frames) return Status::Ok();
+  if (!exact) {
+    out->warnings.push_back(
+        o.video + ": " + what_read + " ended at " + Num(last_rel, 6) + " s, after " +
+        std::to_string(read) + " frames; the container lists no frame count, and its duration (" +
+        (fps > 0 ? Num(static_cast<double>(container_frames) / fps, 6) + " s, " : "") + "about " +
+        std::to_string(container_frames) +
+        " frames) runs longer: the file is truncated, or another stream (audio) runs past the "
+        "video; the frames read are kept");
+    return Status::Ok();
+  }
   const std::string what = o.video + ": truncated or damaged: " + what_read + " stopped after " +
                            std::to_string(read) + " of the " + std::to_string(container_frames) +
                            " frames the container lists (at " + Num(last_rel, 6) + " s)";
@@ -310,7 +381,8 @@ Status ExactPass(const ImportContext& c, int64_t container_frames, double fps,
   if (out->decoded == 0) return Status::Corrupt(o.video + ": no frame could be decoded");
   out->last_rel = prev_pts - first_pts;
   out->video_frames = out->decoded;
-  return CheckComplete(o, out->decoded, container_frames, prev_pts - first_pts, "decoding", out);
+  return CheckComplete(o, out->decoded, container_frames, c.container_frames_exact, fps,
+                       prev_pts - first_pts, "decoding", out);
 }
 
 // The packets of the video stream, read without decoding (OpenCV's demuxer-only mode).
@@ -386,7 +458,8 @@ Status KeyframePass(const ImportContext& c, int64_t container_frames, double fps
   const double t_end = static_cast<double>(scan.packets - 1) * period;
   out->last_rel = t_end;
   out->video_frames = scan.packets;
-  MPR_RETURN_IF_ERROR(CheckComplete(o, scan.packets, container_frames, t_end, "reading", out));
+  MPR_RETURN_IF_ERROR(CheckComplete(o, scan.packets, container_frames, c.container_frames_exact,
+                                    fps, t_end, "reading", out));
   // Marks k * every_s up to the last frame (half a frame late counts, as in the exact pass).
   const int64_t marks = static_cast<int64_t>(std::floor((t_end + half) / o.every_s)) + 1;
   {
@@ -605,10 +678,12 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
     const double count = cap.get(cv::CAP_PROP_FRAME_COUNT);
     sum.container_frames = count > 0 && std::isfinite(count) ? static_cast<int64_t>(count) : 0;
   }
+  sum.container_frames_exact = sum.container_frames > 0 && ContainerCountsFrames(options.video);
   ImportContext c;
   c.options = &options;
   c.log = &log;
   c.t0 = start + options.time_offset_s;
+  c.container_frames_exact = sum.container_frames_exact;
   if (sum.container_frames > 0 && sum.fps > 0) {
     const double duration = static_cast<double>(sum.container_frames) / sum.fps;
     if (c.t0 + duration < log.start_s() || c.t0 > log.end_s()) {

@@ -87,9 +87,13 @@ struct VideoImportSummary {
   std::string start_from;           ///< "option" or "container creation time".
   double fps = kNaN;                ///< Container frame rate.
   int width = 0, height = 0;        ///< Frame size, px.
-  int64_t container_frames = 0;     ///< Frame count the container states (0 = unknown).
-  int64_t video_frames = 0;         ///< Frames in the video as read (decoded, or demuxed).
-  int64_t decoded = 0;              ///< Frames decoded (grabbed; a seek decodes more inside).
+  /// Frame count from the container (0 = unknown): stated by AVI and by MP4/MOV without movie
+  /// fragments (container_frames_exact); otherwise FFmpeg's estimate, duration x fps, where the
+  /// duration is the container's and may include audio beyond the last video frame.
+  int64_t container_frames = 0;
+  bool container_frames_exact = false;
+  int64_t video_frames = 0;  ///< Frames in the video as read (decoded, or demuxed).
+  int64_t decoded = 0;       ///< Frames decoded (grabbed; a seek decodes more inside).
   /// "every frame" or "keyframes" (at_keyframes used; a fallback leaves "every frame").
   std::string frame_choice;
   int64_t keyframes = 0;    ///< Keyframes in the video (at_keyframes only).
