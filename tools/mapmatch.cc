@@ -124,26 +124,39 @@ volatile std::sig_atomic_t g_live_stop_signal = 0;
 static_assert(std::atomic<bool>::is_always_lock_free, "set from a signal handler");
 
 constexpr int kLiveStopSignals[] = {SIGINT, SIGTERM, SIGHUP};
+constexpr int kNumLiveStopSignals = 3;
+// What each stop signal did before the stop handler took it over (the cleanup handlers that
+// remove temporary outputs, or the default action), and whether it was taken over.
+struct sigaction g_live_previous[kNumLiveStopSignals];
+bool g_live_handled[kNumLiveStopSignals] = {};
 
 extern "C" void LiveStopHandler(int sig) {
   if (g_live_stop_signal == 0) g_live_stop_signal = sig;  // The first one is the reason.
   g_live_stop.store(true);
-  // Any second signal ends the process at once (sigaction is async-signal-safe).
-  struct sigaction dfl {};
-  dfl.sa_handler = SIG_DFL;
-  sigemptyset(&dfl.sa_mask);
-  for (int s : kLiveStopSignals) sigaction(s, &dfl, nullptr);
+  // A second signal does what it did before at once: the cleanup handlers remove the
+  // temporary --output and end the process (sigaction is async-signal-safe).
+  for (int i = 0; i < kNumLiveStopSignals; ++i) {
+    if (g_live_handled[i]) sigaction(kLiveStopSignals[i], &g_live_previous[i], nullptr);
+  }
 }
 
 // `restart`: blocked system calls go on after the signal (a frame source polls the flag);
 // without it a blocking read returns (EINTR), as the --stdin loop needs to see the stop.
+// A signal the process was started ignoring (nohup's SIGHUP, SIGINT of a background job) stays
+// ignored: its caller meant the run to survive it.
 void InstallLiveStopHandlers(bool restart = true) {
   struct sigaction sa {};
   sa.sa_handler = LiveStopHandler;
   sigemptyset(&sa.sa_mask);
   for (int s : kLiveStopSignals) sigaddset(&sa.sa_mask, s);
   sa.sa_flags = restart ? SA_RESTART : 0;
-  for (int s : kLiveStopSignals) sigaction(s, &sa, nullptr);
+  for (int i = 0; i < kNumLiveStopSignals; ++i) {
+    struct sigaction old {};
+    if (sigaction(kLiveStopSignals[i], nullptr, &old) != 0 || old.sa_handler == SIG_IGN) continue;
+    g_live_previous[i] = old;
+    g_live_handled[i] = true;
+    sigaction(kLiveStopSignals[i], &sa, nullptr);
+  }
 }
 
 const char* LiveStopSignalName(int sig) {
@@ -180,11 +193,15 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
     if (!f.ok()) return mpr::tools::Fail(f.status());
     fixes = std::move(f).value();
   }
+  // --output streams (a device, a pipe or a file a reader follows): it is opened, replacing
+  // what it held, with the first frame's line, so a run refused before its first frame (a
+  // map channel the camera cannot feed) leaves an earlier file as it was.
   std::ofstream out;
-  if (!a.output.empty()) {
+  auto open_output = [&]() -> std::string {
+    if (a.output.empty() || out.is_open()) return "";
     out.open(a.output);
-    if (!out) return mpr::tools::Fail(a.output + ": cannot be written");
-  }
+    return out ? "" : a.output + ": cannot be written";
+  };
   mpr::match::LiveMatchOptions lo;
   lo.max_fix_age_s = a.max_fix_age_s;
   lo.stop = &g_live_stop;
@@ -200,11 +217,14 @@ int RunLive(mpr::match::Matcher& matcher, const Args& a) {
           mpr::tools::Warn(r.result.error.message());
         }
         const std::string line = mpr::map::JsonText(mpr::match::LiveResultToJson(r)) + "\n";
-        write_error = WriteLine(std::cout, "standard output", line);
+        // --output first: a reader gone from standard output does not cost the file the line.
+        write_error = open_output();
         if (write_error.empty() && out.is_open()) write_error = WriteLine(out, a.output, line);
+        if (write_error.empty()) write_error = WriteLine(std::cout, "standard output", line);
         return write_error.empty();
       },
       [](const std::string& notice) { mpr::tools::Warn(notice); });
+  if (s.ok() && write_error.empty()) write_error = open_output();  // a stream without frames
   if (out.is_open()) {
     out.close();
     if (!out && write_error.empty()) {
@@ -413,13 +433,16 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
     }
     const std::string failed_write = WriteLine(
         std::cout, "standard output", mpr::map::JsonText(mpr::match::MatchResultToJson(r)) + "\n");
-    if (!failed_write.empty()) {
-      std::cout.clear();  // reported here, not again by the tool's exit check
-      return mpr::tools::Fail(failed_write + " at stdin line " + std::to_string(line_no) +
-                              "; the stream was stopped");
-    }
     ++answered;
     if (!a.output.empty()) results.push_back(std::move(r));
+    if (!failed_write.empty()) {
+      std::cout.clear();  // reported here, not again by the tool's exit check
+      // The rows answered, this one too, still go to --output.
+      if (!a.output.empty()) WriteResults(a.output, results);
+      return mpr::tools::Fail(failed_write + " at stdin line " + std::to_string(line_no) +
+                              "; the stream was stopped" +
+                              (a.output.empty() ? "" : "; --output holds the rows answered"));
+    }
   }
   if (const int sig = g_live_stop_signal; sig != 0) {
     std::cin.clear();
@@ -877,8 +900,9 @@ int main(int argc, char** argv) {
       ->needs(video);
   app.add_option("--stall-timeout-s", a.stall_timeout_s,
                  "A camera (or --realtime video) that delivers no frame for this long ends the "
-                 "run with an error")
+                 "run with an error (at most a week)")
       ->check(mpr::tools::FinitePositive())
+      ->check(CLI::Range(0.0, mpr::match::FrameSourceOptions::kMaxStallTimeoutS))
       ->capture_default_str();
   auto* nmea = app.add_option("--gnss-nmea", a.gnss_nmea,
                               "Live fixes: NMEA 0183 stream (serial device, pipe, - for stdin, or "

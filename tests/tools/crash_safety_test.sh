@@ -68,8 +68,12 @@ run_killed() {
   dir=$(dirname "$out")
   base=$(basename "$out")
   delay_ms=$(( (RANDOM * 32768 + RANDOM) % (max_ms * 12 / 10 + 1) ))
+  # Job control on while it starts: a background job of a script otherwise starts with SIGINT
+  # ignored, and the tools keep a signal they were started ignoring ignored (as nohup expects).
+  set -m
   "$@" >/dev/null 2>&1 &
   pid=$!
+  set +m
   sleep "$(awk -v ms="$delay_ms" 'BEGIN { printf "%.3f", ms / 1000 }')"
   kill -"$sig" "$pid" 2>/dev/null || true
   set +e

@@ -86,9 +86,13 @@ fi
 # SIGINT during a build: no output, no temporary file left.
 sed "s|^|$DATA/gardens_point/|" "$DATA/gardens_point/day_left.txt" > "$T/all.txt"
 mkdir "$T/int"
+# (Job control on while it starts: a script's background job would start with SIGINT ignored,
+# which the tools respect.)
+set -m
 "$BIN/mapbuild" --traversal "$T/all.txt" -o "$T/int/map.h5" --channels gist/color,ldb/color \
   --threads 1 --quiet &
 pid=$!
+set +m
 sleep 1.5
 kill -INT $pid || true
 set +e; wait $pid; rc=$?; set -e

@@ -61,9 +61,13 @@ grep -q "dropped (newest-frame policy)" "$T/err" || fail "drop summary"
 # time is stopped once 5 lines are out.
 for sig in INT TERM; do
   rm -f "$T/stop.jsonl"
+  # Job control on while it starts: a script's background job would start with SIGINT ignored,
+  # which mapmatch respects (as nohup's SIGHUP below).
+  set -m
   "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime --output "$T/stop.jsonl" \
     >"$T/stop_stdout.jsonl" 2>"$T/err" &
   PID=$!
+  set +m
   for _ in $(seq 300); do
     [ -f "$T/stop.jsonl" ] && [ "$(wc -l <"$T/stop.jsonl")" -ge 5 ] && break
     sleep 0.1
@@ -75,6 +79,23 @@ for sig in INT TERM; do
   cmp -s "$T/stop.jsonl" "$T/stop_stdout.jsonl" || fail "SIG$sig: --output differs from stdout"
   check "$T/stop.jsonl" 'assert 5 <= len(rows) < 240, len(rows)'
 done
+# A signal the run was started ignoring (nohup's SIGHUP) stays ignored: the run goes on until
+# SIGINT stops it.
+rm -f "$T/hup.jsonl"
+set -m
+(trap '' HUP; exec "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime >"$T/hup.jsonl" 2>"$T/err") &
+PID=$!
+set +m
+for _ in $(seq 300); do
+  [ -f "$T/hup.jsonl" ] && [ "$(wc -l <"$T/hup.jsonl")" -ge 3 ] && break
+  sleep 0.1
+done
+kill -s HUP "$PID"
+sleep 1
+kill -0 "$PID" 2>/dev/null || { cat "$T/err"; fail "SIGHUP ended a run started with SIGHUP ignored"; }
+kill -s INT "$PID"
+rc=0; wait "$PID" || rc=$?
+[ "$rc" = 0 ] && grep -q "; stopped by SIGINT" "$T/err" || { cat "$T/err"; fail "nohup run: exit $rc"; }
 
 # 3. NMEA along the route (derived from the map's real GPS, one epoch per frame at 10 Hz), played
 # in real time with the video: frames are gated by fresh fixes and matched within the gate.
@@ -113,15 +134,25 @@ assert good > 0.8 * len(fresh), good'
 # A GGA-only receiver (no RMC: no date in the stream) on a pipe: dated by this machine's
 # clock, its fixes gate the frames too.
 grep -v GPRMC "$T/route.nmea" >"$T/gga.nmea"
-"$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 --gnss-nmea - <"$T/gga.nmea" \
-  >"$T/o.jsonl" 2>"$T/err"
+cat "$T/gga.nmea" | "$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 \
+  --gnss-nmea - >"$T/o.jsonl" 2>"$T/err"
 check "$T/o.jsonl" 'assert sum(r["fix"] != "none" for r in rows) >= 1, [r["fix"] for r in rows]'
 ! grep -q "before any date" "$T/err" || { cat "$T/err"; fail "GGA-only stream: epochs without a date"; }
-# The same stream on stdin (a pipe is read as it comes).
-"$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 --gnss-nmea - <"$T/route.nmea" \
-  >"$T/o.jsonl" 2>"$T/err"
+# The same stream on stdin through a pipe is read as it comes.
+cat "$T/route.nmea" | "$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 \
+  --gnss-nmea - >"$T/o.jsonl" 2>"$T/err"
 grep -q "NMEA stdin: end of the NMEA stream" "$T/err" || { cat "$T/err"; fail "stdin end"; }
 check "$T/o.jsonl" 'assert len(rows) == 4 and all(r["fix"] in ("fresh", "stale", "none") for r in rows)'
+# Standard input redirected from the log file is that log, replayed in real time: the first
+# frames are gated near the route's start (read as a stream, every fix came at once and the
+# route's last fix, 24 s ahead, gated them).
+"$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 --gnss-nmea - <"$T/route.nmea" \
+  >"$T/o.jsonl" 2>"$T/err"
+check "$T/o.jsonl" '
+assert len(rows) == 4, len(rows)
+fresh = [r for r in rows if r["fix"] == "fresh"]
+assert len(fresh) >= 3, rows
+assert all(r["gated"] and r["best_frame"] <= r["video_frame_index"] + 10 for r in fresh), fresh'
 
 # 4. gpsd absent: said once, every frame ungated, exit 0, no hang.
 timeout 120 "$M" --map "$T/m.h5" --video "$T/short.avi" --realtime --every-s 1 --gpsd 127.0.0.1:1 \
@@ -186,10 +217,13 @@ expect_fail 1 "stall.avi: no frame for 1 s \\(camera stalled or unplugged\\)" \
 kill "$WRITER" 2>/dev/null || true; wait "$WRITER" 2>/dev/null || true
 [ "$(wc -l <"$T/stall.jsonl")" -gt 5 ] || fail "the frames before the stall were not written"
 expect_fail 105 "^--stall-timeout-s: .0. must be a finite number > 0" "$M" --map "$T/m.h5" --video "$T/v.avi" --stall-timeout-s 0
+expect_fail 105 "^--stall-timeout-s: Value 1e10 not in range" "$M" --map "$T/m.h5" --video "$T/v.avi" --stall-timeout-s 1e10
 # A map channel on depth or infrared cannot be matched from color frames: refused up front.
 "$MAKE_MAP" "$T/mixed.h5" "$EX/summer.txt" - 64 32 500 gist/color gist/infrared
+echo '{"earlier": "results"}' >"$T/prev.jsonl"
 expect_fail 1 "live input gives color frames only, but the matcher also uses gist/infrared" \
-  "$M" --map "$T/mixed.h5" --video "$T/v.avi" -q
+  "$M" --map "$T/mixed.h5" --video "$T/v.avi" -q --output "$T/prev.jsonl"
+grep -q earlier "$T/prev.jsonl" || fail "a refused live run emptied its --output"
 "$M" --map "$T/mixed.h5" --video "$T/v.avi" --every-s 8 --channels gist/color -q >"$T/o.jsonl" ||
   fail "live matching with the color channel alone"
 expect_fail 1 "no such file or device" "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime \
@@ -273,6 +307,37 @@ assert all(r["fix"] == "none" for r in rows if r["frame_time_s"] < 0.5), "a fix 
 # The first writer fixes (at about 1 s) are 2 s old by 3 s: a fresh fix after 4.2 s comes
 # from the second writer, read after the reopen.
 assert any(r["fix"] == "fresh" for r in rows if r["frame_time_s"] > 4.2), "no fix after the return"'
+# A gpsd whose connection is reset (gpsd killed with unread data, a tunnel dropped): libgps's
+# last write to it raised SIGPIPE, which ended the whole run. Now: "connection lost", matching
+# goes on ungated, exit 0.
+"$PY" - "$T/rst.port" <<'PYEOF' &
+import socket, struct, sys, time
+s = socket.socket(); s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+s.bind(("127.0.0.1", 0)); s.listen(8)
+open(sys.argv[1], "w").write(str(s.getsockname()[1]))
+c, _ = s.accept()
+c.sendall(b'{"class":"VERSION","release":"3.22","rev":"3.22","proto_major":3,"proto_minor":14}\n')
+for i in range(10):
+    c.sendall(b'{"class":"TPV","device":"/dev/x","mode":3,"time":"2024-06-01T12:00:%02d.000Z",'
+              b'"lat":64.88452,"lon":13.06927,"altHAE":10.0}\n' % i)
+    time.sleep(0.1)
+c.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+c.close()  # a reset, not a close
+s.settimeout(10)
+try:
+    s.accept()[0].close()  # the retry
+except socket.timeout:
+    pass
+PYEOF
+RST=$!
+for _ in $(seq 50); do [ -s "$T/rst.port" ] && break; sleep 0.1; done
+rc=0
+"$M" --map "$T/m.h5" --video "$T/mid.avi" --realtime --every-s 1 \
+  --gpsd "127.0.0.1:$(cat "$T/rst.port")" >"$T/o.jsonl" 2>"$T/err" || rc=$?
+kill "$RST" 2>/dev/null || true; wait "$RST" 2>/dev/null || true
+[ "$rc" = 0 ] || { cat "$T/err"; fail "a reset gpsd connection ended the run (exit $rc)"; }
+grep -q "connection lost" "$T/err" || { cat "$T/err"; fail "reset gpsd: no 'connection lost'"; }
+check "$T/o.jsonl" 'assert len(rows) >= 6 and rows[-1]["fix"] != "fresh", rows[-1]'
 # A port that accepts connections but is not gpsd (another service): said once, no fix, no
 # "connected".
 "$PY" - "$T/silent.port" <<'PYEOF' &

@@ -90,14 +90,9 @@ Result<double> ReadMp4CreationTime(const std::string& path) {
   return Status::NotFound(path + ": no MP4/MOV 'moov/mvhd' box, so no creation time");
 }
 
-namespace {
-
-// Whether the container states its video stream's frame count, so that OpenCV's
-// CAP_PROP_FRAME_COUNT (FFmpeg's nb_frames when set, else round(duration x fps)) is a count and
-// not an estimate: AVI (its headers count the frames) and ISO BMFF (MP4/MOV) whose sample tables
-// list every frame, i.e. without movie fragments ('mvex' in moov, 'moof' at the top level).
-// Matroska/WebM, MPEG-TS and FLV state only a duration.
-bool ContainerCountsFrames(const std::string& path) {
+// AVI counts its frames in its headers, ISO BMFF (MP4/MOV) lists every frame in its sample
+// tables unless it is fragmented ('mvex' in moov, 'moof' at the top level).
+bool VideoContainerCountsFrames(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   unsigned char h[16];
   if (!in || !in.read(reinterpret_cast<char*>(h), 12)) return false;
@@ -144,8 +139,6 @@ bool ContainerCountsFrames(const std::string& path) {
   }
   return iso && moov_seen;
 }
-
-}  // namespace
 
 Status VideoImportOptions::Validate() const {
   if (video.empty()) return Status::InvalidArgument("video: empty");
@@ -678,7 +671,8 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options, VideoImportSumm
     const double count = cap.get(cv::CAP_PROP_FRAME_COUNT);
     sum.container_frames = count > 0 && std::isfinite(count) ? static_cast<int64_t>(count) : 0;
   }
-  sum.container_frames_exact = sum.container_frames > 0 && ContainerCountsFrames(options.video);
+  sum.container_frames_exact =
+      sum.container_frames > 0 && VideoContainerCountsFrames(options.video);
   ImportContext c;
   c.options = &options;
   c.log = &log;

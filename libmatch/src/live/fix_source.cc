@@ -1,7 +1,12 @@
 // NMEA and gpsd fix sources (live_input.h: the fix policy).
 #include <fcntl.h>
 #include <gps.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <poll.h>
+#include <pthread.h>
+#include <signal.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -74,7 +79,7 @@ class NmeaSource : public FixSource {
   NmeaSource(int fd, std::string path, NmeaInput input)
       : fd_(fd),
         path_(std::move(path)),
-        name_(input == NmeaInput::kStdin ? "NMEA stdin" : path_),
+        name_(fd == STDIN_FILENO ? "NMEA stdin" : path_),
         input_(input) {
     thread_ = std::thread([this] { Run(); });
   }
@@ -279,6 +284,13 @@ class GpsdSource : public FixSource {
       return "; matching ungated, retrying every " + map::Num(retry_s_) + " s";
     }
     void Run() {
+      // libgps writes to the socket with write(): on a connection the peer reset that raises
+      // SIGPIPE, which would end the whole process. Blocked in this thread, the write fails
+      // with EPIPE instead (the signal stays pending on this thread and goes with it).
+      sigset_t pipe_set;
+      sigemptyset(&pipe_set);
+      sigaddset(&pipe_set, SIGPIPE);
+      pthread_sigmask(SIG_BLOCK, &pipe_set, nullptr);
       while (!stop) {
         gps_data_t data;
         std::memset(&data, 0, sizeof data);
@@ -290,6 +302,14 @@ class GpsdSource : public FixSource {
           SleepUnlessStopped(retry_s_, stop);
           continue;
         }
+        // A peer that vanishes without closing (a host that rebooted, a network that dropped)
+        // sends nothing, and gpsd may be silent for long anyway: TCP keepalive probes find the
+        // dead connection in about 20 s, so it is reported lost and retried.
+        const int on = 1, idle_s = 10, interval_s = 3, probes = 3;
+        setsockopt(data.gps_fd, SOL_SOCKET, SO_KEEPALIVE, &on, sizeof on);
+        setsockopt(data.gps_fd, IPPROTO_TCP, TCP_KEEPIDLE, &idle_s, sizeof idle_s);
+        setsockopt(data.gps_fd, IPPROTO_TCP, TCP_KEEPINTVL, &interval_s, sizeof interval_s);
+        setsockopt(data.gps_fd, IPPROTO_TCP, TCP_KEEPCNT, &probes, sizeof probes);
         gps_stream(&data, WATCH_ENABLE | WATCH_JSON, nullptr);
         // "connected" only once gpsd has spoken: a port that accepts the connection but is not
         // gpsd (another service, a proxy) is no source of fixes.
@@ -318,7 +338,11 @@ class GpsdSource : public FixSource {
             gpsd = true;
             Say(State::kUp, state_ == State::kStarting ? "" : "connected");
           }
-          if ((data.set & LATLON_SET) && data.fix.mode >= MODE_2D &&
+          // Dead reckoning alone, a surveyed-in time receiver and a simulator give no measured
+          // position (as NMEA's GGA qualities 6-8 and RMC modes E/M/S, which the parser refuses).
+          const bool measured = data.fix.status != STATUS_DR && data.fix.status != STATUS_TIME &&
+                                data.fix.status != STATUS_SIM;
+          if ((data.set & LATLON_SET) && data.fix.mode >= MODE_2D && measured &&
               std::isfinite(data.fix.latitude) && std::isfinite(data.fix.longitude)) {
             const double utc = data.fix.time.tv_sec > 0
                                    ? data.fix.time.tv_sec + data.fix.time.tv_nsec * 1e-9
@@ -331,11 +355,18 @@ class GpsdSource : public FixSource {
             f.lon_deg = data.fix.longitude;
             if (data.fix.mode >= MODE_3D && std::isfinite(data.fix.altHAE))
               f.alt_m = data.fix.altHAE;
+            // gpsd's error estimates are 95% figures per axis (its UERE constants are): the
+            // 1-sigma horizontal accuracy the gate widens by is hypot(epx, epy) / 1.96, as NMEA's
+            // GST gives hypot(sd_lat, sd_lon); eph alone when the axes are missing.
+            const double sigma95 = std::isfinite(data.fix.epx) && std::isfinite(data.fix.epy)
+                                       ? std::hypot(data.fix.epx, data.fix.epy)
+                                       : data.fix.eph;
+            if (std::isfinite(sigma95) && sigma95 > 0) f.accuracy_m = sigma95 / 1.96;
             box.Put(f, utc);
             if (std::isfinite(utc)) last_utc = utc;
           }
         }
-        gps_stream(&data, WATCH_DISABLE, nullptr);
+        if (!lost) gps_stream(&data, WATCH_DISABLE, nullptr);  // nothing to tell a dead peer
         gps_close(&data);
         if (stop) break;
         if (!gpsd) {
@@ -366,7 +397,13 @@ class GpsdSource : public FixSource {
 
 Result<std::unique_ptr<FixSource>> OpenNmeaFixSource(const std::string& path) {
   if (path == "-") {
-    return std::unique_ptr<FixSource>(new NmeaSource(STDIN_FILENO, path, NmeaInput::kStdin));
+    // Standard input redirected from a recorded log (`< walk.nmea`) is that log, replayed in
+    // real time; read as a live stream it would deliver every fix at once, and the route's
+    // last fix would gate the first frames.
+    struct stat st;
+    const bool file = fstat(STDIN_FILENO, &st) == 0 && S_ISREG(st.st_mode);
+    return std::unique_ptr<FixSource>(
+        new NmeaSource(STDIN_FILENO, path, file ? NmeaInput::kLog : NmeaInput::kStdin));
   }
   const int fd = OpenNmeaPath(path);
   if (fd < 0) {

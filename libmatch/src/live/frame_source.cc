@@ -9,6 +9,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "mpr/map/core/text_format.h"
+#include "mpr/map/import/video_import.h"
 #include "mpr/match/live/live_input.h"
 
 namespace mpr::match {
@@ -28,8 +29,9 @@ Status FrameSourceOptions::Validate() const {
   if (realtime && video_path.empty()) {
     return Status::InvalidArgument("realtime applies to a video file (a camera is live anyway)");
   }
-  if (!(stall_timeout_s > 0) || !std::isfinite(stall_timeout_s)) {
-    return Status::InvalidArgument("stall_timeout_s must be finite > 0");
+  if (!(stall_timeout_s > 0 && stall_timeout_s <= kMaxStallTimeoutS)) {
+    return Status::InvalidArgument("stall_timeout_s = " + map::Num(stall_timeout_s) +
+                                   " is outside (0, " + map::Num(kMaxStallTimeoutS) + "] s");
   }
   return Status::Ok();
 }
@@ -43,9 +45,25 @@ class VideoFileSource : public FrameSource {
       : capture_(std::move(capture)), options_(o) {
     fps_ = capture_.get(cv::CAP_PROP_FPS);
     const double n = capture_.get(cv::CAP_PROP_FRAME_COUNT);
-    expected_ = n > 0 && std::isfinite(n) ? static_cast<int64_t>(n) : -1;
+    // Only a stated count proves a cut file (a Matroska duration may include longer audio).
+    expected_ = n > 0 && std::isfinite(n) && map::VideoContainerCountsFrames(o.video_path)
+                    ? static_cast<int64_t>(n)
+                    : -1;
   }
   Result<std::optional<LiveFrame>> Next() override {
+    try {
+      return NextFrame();
+    } catch (const std::exception& e) {  // OpenCV's backends throw cv::Exception on some faults
+      return Status::IoError(options_.video_path + ": reading a frame failed: " + e.what());
+    }
+  }
+  bool live() const override { return false; }
+  int64_t dropped() const override { return 0; }
+  int64_t skipped() const override { return skipped_; }
+  std::string name() const override { return options_.video_path; }
+
+ private:
+  Result<std::optional<LiveFrame>> NextFrame() {
     cv::Mat image;
     while (capture_.read(image)) {
       const int64_t index = read_++;
@@ -58,7 +76,7 @@ class VideoFileSource : public FrameSource {
       next_s_ = t + options_.every_s;
       return std::optional<LiveFrame>(LiveFrame{image, t, index});
     }
-    // FFmpeg estimates the count from the duration for some containers: allow one frame.
+    // One frame of slack, as the importer allows.
     if (expected_ > 0 && read_ + 1 < expected_) {
       return Status::IoError(options_.video_path + ": video ended after " + std::to_string(read_) +
                              " of " + std::to_string(expected_) + " frames (truncated or corrupt)");
@@ -66,12 +84,7 @@ class VideoFileSource : public FrameSource {
     if (read_ == 0) return Status::IoError(options_.video_path + ": no frame could be decoded");
     return std::optional<LiveFrame>();
   }
-  bool live() const override { return false; }
-  int64_t dropped() const override { return 0; }
-  int64_t skipped() const override { return skipped_; }
-  std::string name() const override { return options_.video_path; }
 
- private:
   cv::VideoCapture capture_;
   FrameSourceOptions options_;
   double fps_ = 0;
@@ -93,7 +106,10 @@ class LiveSource : public FrameSource {
     const double fps = s_->capture.get(cv::CAP_PROP_FPS);
     s_->pace_s = options_.realtime && fps > 0 ? 1.0 / fps : 0.0;
     const double n = s_->capture.get(cv::CAP_PROP_FRAME_COUNT);  // A file played as a camera.
-    expected_ = options_.realtime && n > 0 && std::isfinite(n) ? static_cast<int64_t>(n) : -1;
+    expected_ = options_.realtime && n > 0 && std::isfinite(n) &&
+                        map::VideoContainerCountsFrames(options_.video_path)
+                    ? static_cast<int64_t>(n)
+                    : -1;
     s_->start_s = SteadySeconds();
     reader_ = std::thread([state = s_] { Read(*state); });
   }
@@ -121,6 +137,8 @@ class LiveSource : public FrameSource {
                                " s (camera stalled or unplugged)");
       }
       if (!s.has_frame) {
+        if (!s.error.empty())
+          return Status::IoError(name_ + ": reading a frame failed: " + s.error);
         if (s.frames == 0) return Status::IoError(name_ + ": no frame could be read");
         if (!options_.realtime)
           return Status::IoError(name_ + ": the camera stopped delivering frames");
@@ -162,6 +180,7 @@ class LiveSource : public FrameSource {
     std::condition_variable cv;
     LiveFrame newest;
     bool has_frame = false, ended = false, stop = false, finished = false;
+    std::string error;  // what the reader caught (it ended there)
     int64_t dropped = 0, skipped = 0, frames = 0;
   };
 
@@ -173,9 +192,19 @@ class LiveSource : public FrameSource {
         if (s.stop) break;
       }
       cv::Mat image;
-      if (!s.capture.read(image)) {
+      bool ok = false;
+      std::string error;
+      try {  // An exception must not leave the thread (std::terminate): it ends the source.
+        ok = s.capture.read(image);
+      } catch (const std::exception& e) {
+        error = e.what();
+      } catch (...) {
+        error = "unknown exception";
+      }
+      if (!ok) {
         std::lock_guard<std::mutex> lock(s.mu);
         s.ended = true;
+        s.error = error;
         break;
       }
       double t = SteadySeconds() - s.start_s;

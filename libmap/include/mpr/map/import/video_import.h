@@ -133,4 +133,12 @@ Result<Traversal> ImportVideo(const VideoImportOptions& options,
 /// an ISO base media file, no `mvhd`, or a zero creation time (the muxer did not set one).
 Result<double> ReadMp4CreationTime(const std::string& path);
 
+/// Whether the video file's container states its frame count, so that OpenCV's
+/// CAP_PROP_FRAME_COUNT (FFmpeg's nb_frames when set, else round(duration x fps)) is a count and
+/// not an estimate: AVI, and MP4/MOV without movie fragments. False for Matroska/WebM, MPEG-TS,
+/// FLV, fragmented MP4 and unreadable files, whose count is the container's duration x fps; that
+/// duration may include audio past the last video frame, so a shorter read is no proof of a cut
+/// file. Reads the file's box headers only.
+bool VideoContainerCountsFrames(const std::string& path);
+
 }  // namespace mpr::map

@@ -50,10 +50,13 @@ struct FrameSourceOptions {
   /// Treat the video file as a live source paced at its frame rate (reader thread, newest
   /// frame only, drops counted): how a camera faster than the matcher behaves.
   bool realtime = false;
-  /// A live source that delivers no frame for this long is an error (never hang), seconds, > 0.
-  /// Destroying a live source waits at most this long for its reader thread (none after a
-  /// stall was reported): a reader stuck in the driver is left to finish on its own.
+  /// A live source that delivers no frame for this long is an error (never hang), seconds, in
+  /// (0, kMaxStallTimeoutS]. Destroying a live source waits at most this long for its reader
+  /// thread (none after a stall was reported): a reader stuck in the driver is left to finish
+  /// on its own.
   double stall_timeout_s = 5.0;
+  /// The longest stall_timeout_s (a week; longer waits overflow the clocks' nanosecond counts).
+  static constexpr double kMaxStallTimeoutS = 7 * 24 * 3600.0;
 
   Status Validate() const;  ///< Names the bad field.
 };
@@ -72,8 +75,9 @@ class FrameSource {
   static Result<std::unique_ptr<FrameSource>> Open(const FrameSourceOptions& options);
   virtual ~FrameSource() = default;
   /// The next frame to process; std::nullopt at the end of a file. Errors: a file that ends
-  /// before the frame count its header gives ("ended after K of N frames"), a live source that
-  /// stopped delivering for stall_timeout_s.
+  /// before the frame count its header states ("ended after K of N frames"; AVI and
+  /// unfragmented MP4/MOV only, map::VideoContainerCountsFrames), a live source that stopped
+  /// delivering for stall_timeout_s, a decoder that threw. Never throws.
   virtual Result<std::optional<LiveFrame>> Next() = 0;
   virtual bool live() const = 0;
   /// Frames a live source replaced by a newer one before they were processed.
