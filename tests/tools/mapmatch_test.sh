@@ -167,6 +167,16 @@ eval "exec ${TO}>&-"
 [[ $rc -eq 0 ]] || { cat "$T/stop.err"; fail "stopped stream exit code $rc, expected 0"; }
 grep -q "stdin stream stopped by SIGINT after 2 rows answered" "$T/stop.err" || { cat "$T/stop.err"; fail "stop message"; }
 [ "$(wc -l <"$T/stopped.jsonl")" -eq 2 ] || fail "the rows answered before the stop were not written"
+# Standard output failing mid-stream (its reader gone while SIGPIPE is ignored, as under
+# systemd) stops the stream with an error, and --output still holds every row answered.
+rm -f "$T/gone.jsonl"
+rc=0
+(trap '' PIPE; "$M" --map "$T/summer.h5" --stdin --output "$T/gone.jsonl" <"$T/winter.csv" \
+  2>"$T/gone.err" | head -2 >/dev/null; exit "${PIPESTATUS[0]}") || rc=$?
+[[ $rc -eq 1 ]] || { cat "$T/gone.err"; fail "stdout gone: exit $rc, expected 1"; }
+grep -q "standard output: write failed.*--output holds the rows answered" "$T/gone.err" ||
+  { cat "$T/gone.err"; fail "stdout gone: message"; }
+[ "$(wc -l <"$T/gone.jsonl")" -ge 3 ] || fail "stdout gone: the rows answered were not written"
 
 # 4. Bad inputs.
 expect_rc 1 "missing.h5" -- "$M" --map "$T/missing.h5" --query "$T/winter.csv"
