@@ -209,6 +209,10 @@ expect_fail 1 "half.avi: video ended after [0-9]+ of 240 frames" \
 # stays open, so the reader blocks inside FFmpeg for good) ends the run with an error after
 # --stall-timeout-s, and the tool exits: it does not wait for the blocked reader.
 mkfifo "$T/stall.avi"
+# Without --realtime a pipe would be read in order on the matching thread, where a stalled
+# writer blocks it for good: refused up front (before anything opens the pipe).
+expect_fail 1 "stall.avi: not a regular file \\(a pipe, device or network stream\\): it is live input" \
+  timeout 30 "$M" --map "$T/m.h5" --video "$T/stall.avi"
 (head -c 300000 "$T/v.avi"; exec sleep 60) >"$T/stall.avi" 2>/dev/null &
 WRITER=$!
 expect_fail 1 "stall.avi: no frame for 1 s \\(camera stalled or unplugged\\)" \

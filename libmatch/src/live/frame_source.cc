@@ -6,6 +6,8 @@
 #include <mutex>
 #include <thread>
 
+#include <sys/stat.h>
+
 #include <opencv2/videoio.hpp>
 
 #include "mpr/map/core/text_format.h"
@@ -208,8 +210,13 @@ class LiveSource : public FrameSource {
         break;
       }
       double t = SteadySeconds() - s.start_s;
-      if (s.pace_s > 0) {  // a file played as a camera: frame k is due at k / fps
-        t = static_cast<double>(index) * s.pace_s;
+      if (s.pace_s > 0) {
+        // A file played as a camera: each frame is due at its presentation time (a variable
+        // frame rate, common in phone videos, keeps its timing; FFmpeg gives none for the first
+        // frame); k / fps where the container gives no time.
+        const double pts_s = s.capture.get(cv::CAP_PROP_POS_MSEC) / 1000.0;
+        t = index > 0 && pts_s > 0 && std::isfinite(pts_s) ? pts_s
+                                                           : static_cast<double>(index) * s.pace_s;
         const double wait = s.start_s + t - SteadySeconds();
         if (wait > 0) std::this_thread::sleep_for(std::chrono::duration<double>(wait));
       }
@@ -245,6 +252,20 @@ Result<std::unique_ptr<FrameSource>> FrameSource::Open(const FrameSourceOptions&
       return Status::NotFound(name + " cannot be opened (no such device, or it is busy)");
     }
     return std::unique_ptr<FrameSource>(new LiveSource(std::move(capture), options, name));
+  }
+  if (!options.realtime) {
+    // Read in order on the caller's thread, a pipe, device or network stream whose writer
+    // stalls would block it for good (no stall timeout, no stop between frames): such input
+    // is live, read by the reader thread with its stall timeout.
+    struct stat st;
+    const bool exists = stat(options.video_path.c_str(), &st) == 0;
+    if ((exists && !S_ISREG(st.st_mode)) ||
+        (!exists && options.video_path.find("://") != std::string::npos)) {
+      return Status::InvalidArgument(
+          options.video_path +
+          ": not a regular file (a pipe, device or network stream): it is live input; read it "
+          "with realtime (newest frame, stall timeout; mapmatch --realtime)");
+    }
   }
   if (!capture.open(options.video_path) || !capture.isOpened()) {
     return Status::NotFound(options.video_path + ": cannot be opened as a video");

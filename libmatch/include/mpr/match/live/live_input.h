@@ -47,8 +47,10 @@ struct FrameSourceOptions {
   /// Process one frame per every_s seconds of video time (file) or of arrival time (camera);
   /// 0 = every frame. Finite, >= 0.
   double every_s = 0.0;
-  /// Treat the video file as a live source paced at its frame rate (reader thread, newest
-  /// frame only, drops counted): how a camera faster than the matcher behaves.
+  /// Treat the video file as a live source, each frame due at its presentation time (reader
+  /// thread, newest frame only, drops counted): how a camera faster than the matcher behaves.
+  /// Required for a video_path that is not a regular file (a pipe, device or network stream):
+  /// read in order without it, a stalled writer would block the caller for good.
   bool realtime = false;
   /// A live source that delivers no frame for this long is an error (never hang), seconds, in
   /// (0, kMaxStallTimeoutS]. Destroying a live source waits at most this long for its reader
@@ -71,7 +73,8 @@ struct LiveFrame {
 /// A video file or camera. Create with Open.
 class FrameSource {
  public:
-  /// Opens the source; errors: "FILE: cannot be opened as a video", "camera N cannot be opened".
+  /// Opens the source; errors: "FILE: cannot be opened as a video", "camera N cannot be opened",
+  /// "FILE: not a regular file ..." (a pipe or stream without realtime).
   static Result<std::unique_ptr<FrameSource>> Open(const FrameSourceOptions& options);
   virtual ~FrameSource() = default;
   /// The next frame to process; std::nullopt at the end of a file. Errors: a file that ends
