@@ -40,9 +40,9 @@ int main(int argc, char** argv) {
   CLI::App app{
       "mapbuild: turn database traversals (multimodal images + GNSS) into one route map.\n"
       "Each traversal (manifest CSV, OpenMPR folder, image folder or list) becomes a segment."};
-  app.set_config("--config", "",
-                 "Read options from a TOML/INI config file (same names as the "
-                 "long options, e.g. image-size = \"320x240\")");
+  auto* config = app.set_config("--config", "",
+                                "Read options from a TOML/INI config file (same names as the "
+                                "long options, e.g. image-size = \"320x240\")");
   // A misspelt key in the config file is an error, not an option silently left at its default.
   app.allow_config_extras(false);
   app.add_option("--traversal", o.traversals, "Database traversal (repeatable)")->required();
@@ -52,9 +52,13 @@ int main(int argc, char** argv) {
                  "paper's channels the inputs' modalities allow)");
   app.add_option("--image-size", image_size, "Working image size WxH, pixels")
       ->capture_default_str();
-  app.add_option("--vocabulary", o.vocabulary_path,
-                 "Reuse this vocabulary file (from mapvocab); default: train from the inputs");
-  app.add_option("--threads", o.threads, "Worker threads (0 = all cores)")->capture_default_str();
+  std::vector<CLI::Option*> vocab_training;  // options of a vocabulary trained here
+  auto* vocabulary_opt =
+      app.add_option("--vocabulary", o.vocabulary_path,
+                     "Reuse this vocabulary file (from mapvocab); default: train from the inputs");
+  app.add_option("--threads", o.threads, "Worker threads (0 = all cores)")
+      ->check(CLI::Range(0, mpr::match::kMaxBuildThreads))
+      ->capture_default_str();
   app.add_option("--shard", shard,
                  "Build the K-th (1-based) of N equal frame ranges, K/N; merge the shards with "
                  "mapmerge (needs --vocabulary for BoW channels)")
@@ -130,23 +134,28 @@ int main(int argc, char** argv) {
   app.add_option("--orb-levels", o.orb.num_levels, "ORB pyramid levels")->capture_default_str();
   app.add_option("--orb-fast-threshold", o.orb.fast_threshold, "ORB FAST threshold, grey levels")
       ->capture_default_str();
-  app.add_option("--vocab-branching", o.vocabulary.branching,
-                 "Vocabulary branching factor (when training)")
-      ->capture_default_str();
-  app.add_option("--vocab-depth", o.vocabulary.depth, "Vocabulary depth (levels)")
-      ->capture_default_str();
-  app.add_option("--vocab-seed", o.vocabulary.seed, "Vocabulary training seed")
-      ->capture_default_str();
-  app.add_option("--vocab-max-descriptors", o.vocabulary.max_descriptors,
-                 "Descriptors used for clustering (0 = all)")
-      ->capture_default_str();
-  app.add_option("--vocab-frame-stride", o.vocabulary_frame_stride,
-                 "Train the vocabulary on every n-th frame")
-      ->capture_default_str();
-  app.add_option("--cnn-model", o.cnn.model_path,
-                 "Your own CNN model (.onnx, or .caffemodel with --cnn-config) for cnn/color; "
-                 "default: the shipped MobileNetV1-0.5 trunk. The file is stored in the map");
-  app.add_option("--cnn-config", o.cnn.config_path, "Caffe prototxt for --cnn-model");
+  vocab_training.push_back(app.add_option("--vocab-branching", o.vocabulary.branching,
+                                          "Vocabulary branching factor (when training)")
+                               ->capture_default_str());
+  vocab_training.push_back(
+      app.add_option("--vocab-depth", o.vocabulary.depth, "Vocabulary depth (levels)")
+          ->capture_default_str());
+  vocab_training.push_back(
+      app.add_option("--vocab-seed", o.vocabulary.seed, "Vocabulary training seed")
+          ->capture_default_str());
+  vocab_training.push_back(app.add_option("--vocab-max-descriptors", o.vocabulary.max_descriptors,
+                                          "Descriptors used for clustering (0 = all)")
+                               ->capture_default_str());
+  vocab_training.push_back(app.add_option("--vocab-frame-stride", o.vocabulary_frame_stride,
+                                          "Train the vocabulary on every n-th frame")
+                               ->capture_default_str());
+  for (CLI::Option* v : vocab_training) v->excludes(vocabulary_opt);
+  auto* cnn_model_opt =
+      app.add_option("--cnn-model", o.cnn.model_path,
+                     "Your own CNN model (.onnx, or .caffemodel with --cnn-config) for cnn/color; "
+                     "default: the shipped MobileNetV1-0.5 trunk. The file is stored in the map");
+  app.add_option("--cnn-config", o.cnn.config_path, "Caffe prototxt for --cnn-model")
+      ->needs(cnn_model_opt);
   app.add_option("--cnn-layers", cnn_layers, "CNN layer names whose outputs are used")
       ->delimiter(',');
   std::optional<int> cnn_input_size;
@@ -168,10 +177,14 @@ int main(int argc, char** argv) {
       return mpr::tools::Fail(key);
     }
     {
-      // The map must not replace a traversal, the vocabulary it is built from or the key.
+      // The map must not replace a traversal, the vocabulary it is built from, the network,
+      // the config file or the key (the traversals' images: checked by BuildMap once read).
       std::vector<std::string> inputs = o.traversals;
       inputs.push_back(o.vocabulary_path);
+      inputs.push_back(o.cnn.model_path);
+      inputs.push_back(o.cnn.config_path);
       inputs.push_back(sign_key);
+      for (const std::string& c : config->results()) inputs.push_back(c);
       if (mpr::map::Status s = mpr::tools::CheckOutputs({{"-o", o.output}}, inputs); !s.ok()) {
         return mpr::tools::Fail(s);
       }

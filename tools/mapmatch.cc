@@ -381,7 +381,28 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
   std::string line;
   int64_t line_no = 0, answered = 0;
   std::optional<mpr::match::ManifestRowParser> parser;
-  std::vector<mpr::match::MatchResult> results;
+  // --output: each answered row is appended under a temporary name as it is answered (a stream
+  // that runs for hours keeps no rows in memory) and the file is put in place when the stream
+  // ends, is stopped, or its standard output fails; a run that fails before (a bad header, a
+  // row naming the --output as an image) leaves an earlier file as it was.
+  std::optional<mpr::map::AtomicOutput> out_file;
+  std::ofstream out;
+  std::string out_error;
+  const bool out_csv = !a.output.empty() && IsCsvPath(a.output);
+  if (!a.output.empty()) {
+    out_file.emplace(a.output);
+    out.open(out_file->temp_path(), std::ios::binary | std::ios::trunc);
+    if (!out) return mpr::tools::Fail(a.output + ": cannot be written");
+    if (out_csv) out_error = WriteLine(out, a.output, mpr::match::MatchResultCsvHeader() + "\n");
+  }
+  auto finish_output = [&]() -> int {
+    if (!out_file) return mpr::tools::kExitOk;
+    out.close();
+    if (!out_error.empty()) return mpr::tools::Fail(out_error);
+    if (!out) return mpr::tools::Fail(a.output + ": write failed on closing");
+    const Status c = out_file->Commit();
+    return c.ok() ? mpr::tools::kExitOk : mpr::tools::Fail(c);
+  };
   int64_t failed = 0;
   std::string first_error;
   const auto needed = mpr::match::NeededModalities(matcher);
@@ -431,17 +452,25 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
       mpr::tools::Warn(r.error.message());
       if (failed++ == 0) first_error = r.error.message();
     }
-    const std::string failed_write = WriteLine(
-        std::cout, "standard output", mpr::map::JsonText(mpr::match::MatchResultToJson(r)) + "\n");
+    const std::string json_line = mpr::map::JsonText(mpr::match::MatchResultToJson(r)) + "\n";
+    const std::string failed_write = WriteLine(std::cout, "standard output", json_line);
     ++answered;
-    if (!a.output.empty()) results.push_back(std::move(r));
+    if (out_file && out_error.empty()) {
+      out_error =
+          WriteLine(out, a.output, out_csv ? mpr::match::MatchResultToCsvRow(r) + "\n" : json_line);
+      if (!out_error.empty()) {
+        return mpr::tools::Fail(out_error + " at stdin line " + std::to_string(line_no) +
+                                "; the stream was stopped (nothing was written)");
+      }
+    }
     if (!failed_write.empty()) {
       std::cout.clear();  // reported here, not again by the tool's exit check
       // The rows answered, this one too, still go to --output.
-      if (!a.output.empty()) WriteResults(a.output, results);
-      return mpr::tools::Fail(failed_write + " at stdin line " + std::to_string(line_no) +
-                              "; the stream was stopped" +
-                              (a.output.empty() ? "" : "; --output holds the rows answered"));
+      const int rc = finish_output();
+      return mpr::tools::Fail(
+          failed_write + " at stdin line " + std::to_string(line_no) + "; the stream was stopped" +
+          (a.output.empty() || rc != mpr::tools::kExitOk ? ""
+                                                         : "; --output holds the rows answered"));
     }
   }
   if (const int sig = g_live_stop_signal; sig != 0) {
@@ -450,9 +479,7 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
                  LiveStopSignalName(sig), static_cast<long long>(answered));
   }
   if (!parser) return mpr::tools::Fail("stdin: no manifest header line was read");
-  if (!a.output.empty()) {
-    if (const int rc = WriteResults(a.output, results); rc != mpr::tools::kExitOk) return rc;
-  }
+  if (const int rc = finish_output(); rc != mpr::tools::kExitOk) return rc;
   // As for a query list and a video: rows that failed make the run fail, after every row was
   // answered (each error row is on standard output where it came).
   if (failed > 0) {
@@ -815,7 +842,8 @@ int main(int argc, char** argv) {
       "--stdin", a.stdin_mode,
       "Streaming: read a manifest header line then rows from stdin, answer each row with one "
       "JSON line on stdout (flushed) before reading the next; SIGINT/SIGTERM/SIGHUP stop it "
-      "between rows (the rows answered go to --output)");
+      "between rows (the rows answered go to --output, which is written as they are answered "
+      "under a temporary name and put in place when the stream ends)");
   app.add_option("--stdin-base", a.stdin_base,
                  "Folder that relative image paths of --stdin rows are relative to")
       ->capture_default_str();

@@ -47,7 +47,9 @@ int main(int argc, char** argv) {
   app.add_option("--frame-stride", o.frame_stride, "Use every n-th frame")->capture_default_str();
   app.add_option("--orb-features", o.orb.num_features, "ORB keypoints per image (max)")
       ->capture_default_str();
-  app.add_option("--threads", o.threads, "Worker threads (0 = all cores)")->capture_default_str();
+  app.add_option("--threads", o.threads, "Worker threads (0 = all cores)")
+      ->check(CLI::Range(0, mpr::match::kMaxBuildThreads))
+      ->capture_default_str();
   app.add_flag("-q,--quiet", quiet, "No progress or summary on stderr");
   return mpr::tools::RunTool(app, argc, argv, [&]() -> int {
     if (mpr::map::Status s = mpr::tools::CheckOutputs({{"-o", o.output}}, o.traversals); !s.ok()) {

@@ -126,6 +126,27 @@ expect_fail 1 'gist/depth needs depth images but traversal .* has none for 1 of 
   "$BIN/mapbuild" --traversal "$T/rgbd_gap.csv" -o "$T/x.h5" --channels gist/depth --image-size 64x48
 
 # CLI failures: exit 1 with a message naming the problem; nothing written.
+# The map never replaces a file the run reads: one of its survey images (checked once the
+# traversal is read, before any descriptor), its config file.
+cp "$(sed -n 2p "$T/db.txt")" "$T/Image001.jpg"
+sed "2s|.*|$T/Image001.jpg|" "$T/db.txt" >"$T/own.txt"
+IMG_SHA=$(sha256sum <"$T/Image001.jpg")
+expect_fail 1 "output .*Image001.jpg is an image of traversal .*own.txt \\(frame 1," \
+  "$BIN/mapbuild" --traversal "$T/own.txt" -o "$T/Image001.jpg" --channels gist/color
+[ "$(sha256sum <"$T/Image001.jpg")" = "$IMG_SHA" ] || fail "mapbuild wrote over a survey image"
+printf 'traversal = ["%s"]\noutput = "%s"\nchannels = "gist/color"\n' "$T/db.txt" "$T/own.toml" \
+  >"$T/own.toml"
+expect_fail 1 "-o .*own.toml: is an input of this run" "$BIN/mapbuild" --config "$T/own.toml"
+grep -q '^channels = "gist/color"$' "$T/own.toml" || fail "mapbuild wrote over its config file"
+# Options that contradict each other or are out of range: refused before any work.
+expect_fail 105 "--threads: Value 100000 not in range 0 to 256" \
+  "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --threads 100000
+expect_fail 108 "--vocabulary excludes --vocab-depth" \
+  "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --vocabulary "$T/a.h5" --vocab-depth 3
+expect_fail 107 "--cnn-config requires --cnn-model" \
+  "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --cnn-config "$T/deploy.prototxt"
+expect_fail 1 "matcher.n_q: 1001 is outside \\[1, 1000\\]" \
+  "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --n-q 1001
 expect_fail 1 "bow/depth" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels bow/depth
 expect_fail 1 "nosuch" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --channels nosuch/color
 expect_fail 1 "image-size" "$BIN/mapbuild" --traversal "$T/db.txt" -o "$T/x.h5" --image-size 320by240

@@ -158,6 +158,8 @@ for i in 2 3; do
   sed -n "${i}p" "$T/winter.csv" >&$TO
   read -r -t 60 line <&$FROM || fail "no answer to row $i before the stop"
 done
+# --output is put in place when the stream ends, not before (its rows go to a temporary file).
+[ ! -e "$T/stopped.jsonl" ] || fail "--stdin --output appeared before the stream ended"
 kill -INT "$MS_WAIT"
 # A stream that did not stop fails, not hangs.
 timeout 60 tail --pid="$MS_WAIT" -f /dev/null || { kill -KILL "$MS_WAIT"; fail "--stdin did not stop on SIGINT"; }
@@ -167,6 +169,27 @@ eval "exec ${TO}>&-"
 [[ $rc -eq 0 ]] || { cat "$T/stop.err"; fail "stopped stream exit code $rc, expected 0"; }
 grep -q "stdin stream stopped by SIGINT after 2 rows answered" "$T/stop.err" || { cat "$T/stop.err"; fail "stop message"; }
 [ "$(wc -l <"$T/stopped.jsonl")" -eq 2 ] || fail "the rows answered before the stop were not written"
+# A finished stream's --output holds what a query list's does, CSV and JSON lines alike.
+for ext in csv jsonl; do
+  "$M" --map "$T/summer.h5" --stdin --output "$T/streamed.$ext" <"$T/winter.csv" >/dev/null 2>&1 ||
+    true  # (rows whose images are missing fail the run at the end, after every row)
+  "$M" --map "$T/summer.h5" --query "$T/winter.csv" --output "$T/listed.$ext" -q >/dev/null 2>&1 ||
+    true
+  "$PY" - "$T/streamed.$ext" "$T/listed.$ext" <<'EOF' || fail "--stdin --output $ext differs from --query's"
+import csv, json, sys
+def rows(p):  # every field but the measured times
+    if p.endswith(".csv"):
+        r = list(csv.DictReader(open(p)))
+    else:
+        r = [json.loads(l) for l in open(p)]
+    for x in r:
+        x.pop("extraction_us"); x.pop("matching_us")
+    return r
+a, b = rows(sys.argv[1]), rows(sys.argv[2])
+assert len(a) == len(b) > 10 and a == b, (len(a), len(b))
+assert open(sys.argv[1]).readline() == open(sys.argv[2]).readline()  # the same CSV header
+EOF
+done
 # Standard output failing mid-stream (its reader gone while SIGPIPE is ignored, as under
 # systemd) stops the stream with an error, and --output still holds every row answered.
 rm -f "$T/gone.jsonl"

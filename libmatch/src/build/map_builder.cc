@@ -10,6 +10,8 @@
 #include <memory>
 #include <set>
 
+#include <sys/stat.h>
+
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
@@ -140,7 +142,8 @@ Result<std::vector<Traversal>> LoadTraversals(const std::vector<std::string>& pa
   return out;
 }
 
-// ORB descriptors of the given frames and modalities, in (frame, modality) order.
+// ORB descriptors of the given frames and modalities, in (frame, modality) order; with
+// skip_bad_frames the images that cannot be read are left out.
 Result<std::vector<cv::Mat>> OrbForVocabulary(const std::vector<const TraversalFrame*>& frames,
                                               const std::vector<Modality>& modalities, int width,
                                               int height, const OrbOptions& orb, int threads,
@@ -148,6 +151,7 @@ Result<std::vector<cv::Mat>> OrbForVocabulary(const std::vector<const TraversalF
                                               bool skip_bad_frames = false) {
   const size_t n = frames.size() * modalities.size();
   std::vector<cv::Mat> out(n);
+  std::vector<char> skipped(n, 0);
   ParallelForOptions each;
   each.threads = threads;
   each.progress = progress;
@@ -160,15 +164,24 @@ Result<std::vector<cv::Mat>> OrbForVocabulary(const std::vector<const TraversalF
     };
     std::string sha;
     auto img = LoadModality(f, m, width, height, &sha);
-    // A bad frame gives no descriptors (an empty Mat, as a frame without keypoints); the map
-    // build skips and records it when it extracts the frame's channels.
-    if (!img.ok() && skip_bad_frames) return Status::Ok();
+    // A bad frame is left out of the training (the map build skips and records it when it
+    // extracts the frame's channels): it is no image of the map, so it must not count in the
+    // words' inverse document frequencies. (A good frame without keypoints does count.)
+    if (!img.ok() && skip_bad_frames) {
+      skipped[k] = 1;
+      return Status::Ok();
+    }
     if (!img.ok()) return failed(img.status());
     auto d = ExtractOrbDescriptors(*img, orb);
     if (!d.ok()) return failed(d.status());
     out[k] = std::move(d).value();
     return Status::Ok();
   }));
+  size_t kept = 0;
+  for (size_t k = 0; k < n; ++k) {
+    if (!skipped[k]) out[kept++] = std::move(out[k]);
+  }
+  out.resize(kept);
   return out;
 }
 
@@ -187,6 +200,46 @@ std::vector<std::string> DefaultChannels(bool has_depth, bool has_infrared, bool
   return out;
 }
 
+namespace {
+
+// The map must not replace a file the build reads: a survey image (lost for good, while the
+// map keeps its hash), the network, the vocabulary. Checked once the traversals are read and
+// before any descriptor is computed; an output that does not exist yet is none of them.
+Status CheckOutputIsNoInput(const BuildOptions& options, const std::vector<Traversal>& traversals) {
+  if (options.output.empty()) return Status::Ok();
+  struct stat out;
+  if (stat(options.output.c_str(), &out) != 0) return Status::Ok();
+  auto same = [&out](const std::string& path) {
+    struct stat st;
+    return !path.empty() && stat(path.c_str(), &st) == 0 && st.st_dev == out.st_dev &&
+           st.st_ino == out.st_ino;
+  };
+  auto refuse = [&options](const std::string& what) {
+    return Status::InvalidArgument("output " + options.output + " is " + what +
+                                   "; it would be replaced (choose another map name)");
+  };
+  for (const auto& [what, path] :
+       {std::pair<const char*, const std::string&>{"the CNN model", options.cnn.model_path},
+        {"the CNN config", options.cnn.config_path},
+        {"the vocabulary", options.vocabulary_path}}) {
+    if (same(path)) return refuse(std::string(what) + " " + path + " of this build");
+  }
+  for (const Traversal& t : traversals) {
+    for (size_t i = 0; i < t.frames.size(); ++i) {
+      const map::TraversalFrame& f = t.frames[i];
+      for (const std::string* p : {&f.color_path, &f.depth_path, &f.infrared_path}) {
+        if (same(*p)) {
+          return refuse("an image of traversal " + t.source + " (frame " + std::to_string(i) +
+                        ", '" + f.id + "': " + *p + ")");
+        }
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status BuildOptions::Validate() const {
   if (traversals.empty()) return Status::InvalidArgument("traversals: at least one is required");
   if (image_width < 16 || image_width > 4096) {
@@ -197,8 +250,13 @@ Status BuildOptions::Validate() const {
     return Status::InvalidArgument("image_height: " + std::to_string(image_height) +
                                    " px is outside [16, 4096]");
   }
-  if (!(cell_size_m >= 0.0)) return Status::InvalidArgument("cell_size_m: must be >= 0");
-  if (threads < 0) return Status::InvalidArgument("threads: must be >= 0");
+  if (!(cell_size_m >= 0.0) || !std::isfinite(cell_size_m)) {
+    return Status::InvalidArgument("cell_size_m: must be finite and >= 0");
+  }
+  if (threads < 0 || threads > kMaxBuildThreads) {
+    return Status::InvalidArgument("threads: " + std::to_string(threads) + " is outside [0, " +
+                                   std::to_string(kMaxBuildThreads) + "] (0 = every core)");
+  }
   if (shard_count < 1) return Status::InvalidArgument("shard_count: must be >= 1");
   if (shard_index < 0 || shard_index >= shard_count) {
     return Status::InvalidArgument("shard_index: " + std::to_string(shard_index) +
@@ -237,17 +295,28 @@ Status BuildOptions::Validate() const {
   MPR_RETURN_IF_ERROR(ldb.Validate().WithContext("ldb"));
   MPR_RETURN_IF_ERROR(orb.Validate().WithContext("orb"));
   MPR_RETURN_IF_ERROR(vocabulary.Validate().WithContext("vocabulary"));
+  // As the writer's check of the finished map (ValidateRouteMap) will, before hours of work.
   const map::MatcherParams& m = matcher;
-  if (m.n_q < 1) return Status::InvalidArgument("matcher.n_q: must be >= 1");
-  if (!(m.v_min > 0.0)) return Status::InvalidArgument("matcher.v_min: must be > 0");
-  if (!(m.v_max >= m.v_min)) return Status::InvalidArgument("matcher.v_max: must be >= v_min");
+  if (m.n_q < 1 || m.n_q > map::kMaxWindowQueries) {
+    return Status::InvalidArgument("matcher.n_q: " + std::to_string(m.n_q) + " is outside [1, " +
+                                   std::to_string(map::kMaxWindowQueries) + "]");
+  }
+  if (!(m.v_min > 0.0) || !std::isfinite(m.v_min)) {
+    return Status::InvalidArgument("matcher.v_min: must be finite and > 0");
+  }
+  if (!(m.v_max >= m.v_min) || !std::isfinite(m.v_max)) {
+    return Status::InvalidArgument("matcher.v_max: must be finite and >= v_min");
+  }
   if (!(m.threshold >= 0.0 && m.threshold < 1.0)) {
     return Status::InvalidArgument("matcher.threshold: must be in [0, 1)");
   }
-  if (!(m.gnss_radius_m > 0.0))
-    return Status::InvalidArgument("matcher.gnss_radius_m: must be > 0");
+  if (!(m.gnss_radius_m > 0.0) || !std::isfinite(m.gnss_radius_m)) {
+    return Status::InvalidArgument("matcher.gnss_radius_m: must be finite and > 0");
+  }
   for (const auto& [name, w] : m.weights) {
-    if (!(w >= 0.0)) return Status::InvalidArgument("matcher.weights: " + name + " is negative");
+    if (!(w >= 0.0) || !std::isfinite(w)) {
+      return Status::InvalidArgument("matcher.weights: " + name + " must be finite and >= 0");
+    }
   }
   if (Status c = calibration.Validate(); !c.ok()) return c;
   return Status::Ok();
@@ -301,6 +370,7 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
   for (const Traversal& t : traversals) {
     for (const std::string& w : t.warnings) sum.warnings.push_back(t.source + ": " + w);
   }
+  MPR_RETURN_IF_ERROR(CheckOutputIsNoInput(options, traversals));
 
   // Channels.
   bool all_depth = true, all_ir = true;
@@ -441,7 +511,12 @@ Result<map::RouteMap> BuildRouteMap(const BuildOptions& options, BuildSummary* s
       const nlohmann::json used = e->params();
       MPR_ASSIGN_OR_RETURN(std::vector<map::EmbeddedNetwork> files, NetworkFilesToEmbed(used));
       for (map::EmbeddedNetwork& f : files) {
-        prov.inputs.push_back({"model", used.value("model_path", std::string()), f.sha256});
+        // The files come model first, then a Caffe prototxt: each under its own role and path.
+        const bool config = !used.value("config_path", std::string()).empty() &&
+                            used.value("config_sha256", std::string()) == f.sha256;
+        prov.inputs.push_back({config ? "model_config" : "model",
+                               used.value(config ? "config_path" : "model_path", std::string()),
+                               f.sha256});
         const bool known =
             std::any_of(out.networks.begin(), out.networks.end(),
                         [&f](const map::EmbeddedNetwork& x) { return x.sha256 == f.sha256; });
@@ -706,7 +781,10 @@ Status VocabularyBuildOptions::Validate() const {
     return Status::InvalidArgument("image_width/image_height: must be >= 16 px");
   }
   if (frame_stride < 1) return Status::InvalidArgument("frame_stride: must be >= 1");
-  if (threads < 0) return Status::InvalidArgument("threads: must be >= 0");
+  if (threads < 0 || threads > kMaxBuildThreads) {
+    return Status::InvalidArgument("threads: " + std::to_string(threads) + " is outside [0, " +
+                                   std::to_string(kMaxBuildThreads) + "] (0 = every core)");
+  }
   MPR_RETURN_IF_ERROR(orb.Validate().WithContext("orb"));
   return vocabulary.Validate().WithContext("vocabulary");
 }

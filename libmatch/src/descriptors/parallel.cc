@@ -49,10 +49,21 @@ map::Status ParallelFor(size_t n, const ParallelForOptions& options,
     }
   };
   std::vector<std::thread> pool;
-  pool.reserve(static_cast<size_t>(threads > 0 ? threads - 1 : 0));
-  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
-  work(0);
+  map::Status spawn_status;
+  try {
+    pool.reserve(static_cast<size_t>(threads > 0 ? threads - 1 : 0));
+    for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
+  } catch (const std::exception& e) {
+    // No thread to be had (a memory or process limit): the threads started stop at their next
+    // item and are joined; the work is not done.
+    spawn_status = map::Status::Internal(
+        std::string("cannot start worker thread ") + std::to_string(pool.size() + 1) + " of " +
+        std::to_string(threads) + ": " + e.what() + " (fewer threads)");
+    failed.store(true);
+  }
+  if (spawn_status.ok()) work(0);
   for (std::thread& t : pool) t.join();
+  if (!spawn_status.ok()) return spawn_status;
   if (failed.load()) return first_status;
   if (options.progress) options.progress(n, n);
   return map::Status::Ok();

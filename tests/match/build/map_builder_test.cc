@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 
 #include <catch2/catch.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -10,6 +11,7 @@
 
 #include "common/test_support.h"
 #include "map/reader/map_test_util.h"
+#include "mpr/map/core/file_util.h"
 #include "mpr/map/import/import.h"
 #include "mpr/map/reader/map_reader.h"
 #include "mpr/map/writer/map_writer.h"
@@ -150,6 +152,49 @@ TEST_CASE("mapbuild stops on a corrupt image, or skips it with skip_bad_frames",
   REQUIRE(m->provenance[0].skipped_frames.size() == 1);
   CHECK_THAT(m->provenance[0].skipped_frames[0], Catch::Contains("corrupt.jpg"));
   for (const auto& f : m->frames) CHECK(f.id != t->frames[3].id);
+
+  // With a BoW channel the skipped frame is no image of the vocabulary either: its words'
+  // inverse document frequencies are those of a build of the good frames alone.
+  o.channels = {"bow/color"};
+  o.output = dir.File("bow_skipped.h5");
+  REQUIRE(BuildMap(o).ok());
+  map::Traversal good = *t;
+  good.frames.erase(good.frames.begin() + 3);
+  REQUIRE(map::WriteManifest(good, dir.File("good.csv")).ok());
+  BuildOptions g = o;
+  g.traversals = {dir.File("good.csv")};
+  g.skip_bad_frames = false;
+  g.output = dir.File("bow_good.h5");
+  REQUIRE(BuildMap(g).ok());
+  auto a = map::ReadRouteMap(o.output), b = map::ReadRouteMap(g.output);
+  REQUIRE(a.ok());
+  REQUIRE(b.ok());
+  CHECK(a->vocabulary.fingerprint == b->vocabulary.fingerprint);
+  CHECK(a->vocabulary.params["num_images"] == 5);
+  CHECK(b->vocabulary.params["num_images"] == 5);
+  RequireSameChannels(*a, *b);
+}
+
+TEST_CASE("mapbuild refuses to write its map over one of its images", "[build]") {
+  if (!test::HaveDataset("gardens_point/day_left.txt")) return;
+  test::TempDir dir;
+  auto t = map::LoadTraversal(test::DatasetPath("gardens_point/day_left.txt"));
+  REQUIRE(t.ok());
+  t->frames.resize(4);
+  const std::string copy = dir.File("Image002.jpg");
+  fs::copy_file(t->frames[2].color_path, copy);
+  t->frames[2].color_path = copy;
+  REQUIRE(map::WriteManifest(*t, dir.File("db.csv")).ok());
+  const auto before = map::Sha256File(copy);
+  REQUIRE(before.ok());
+  BuildOptions o = SmallOptions(dir.File("db.csv"));
+  o.channels = {"gist/color"};
+  o.output = copy;
+  auto r = BuildMap(o);
+  REQUIRE_FALSE(r.ok());
+  CHECK_THAT(r.status().message(),
+             Catch::Contains("is an image of traversal") && Catch::Contains("frame 2"));
+  CHECK(*map::Sha256File(copy) == *before);
 }
 
 TEST_CASE("a vocabulary trained by mapvocab is reused by mapbuild", "[build]") {
@@ -321,6 +366,20 @@ TEST_CASE("BuildOptions::Validate names the bad field", "[build]") {
   o.channels = {"gist/color"};
   o.matcher.v_max = 0.1;
   CHECK_THAT(o.Validate().message(), Catch::Contains("v_max"));
+  // What the finished map's own check would refuse is refused before any work.
+  o.matcher.v_max = std::numeric_limits<double>::infinity();
+  CHECK_THAT(o.Validate().message(), Catch::Contains("v_max"));
+  o.matcher.v_max = 2.5;
+  o.matcher.n_q = map::kMaxWindowQueries + 1;
+  CHECK_THAT(o.Validate().message(), Catch::Contains("matcher.n_q: 1001 is outside [1, 1000]"));
+  o.matcher.n_q = 10;
+  o.matcher.gnss_radius_m = std::numeric_limits<double>::infinity();
+  CHECK_THAT(o.Validate().message(), Catch::Contains("gnss_radius_m"));
+  o.matcher.gnss_radius_m = 15;
+  o.threads = kMaxBuildThreads + 1;
+  CHECK_THAT(o.Validate().message(), Catch::Contains("threads: 257 is outside [0, 256]"));
+  o.threads = kMaxBuildThreads;
+  CHECK(o.Validate().ok());
 }
 
 }  // namespace

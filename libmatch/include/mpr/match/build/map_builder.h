@@ -48,6 +48,10 @@
 
 namespace mpr::match {
 
+/// The most worker threads a build or a vocabulary training takes (the vocabulary trainer's
+/// own limit); more are refused before any work, not left to fail in the thread library.
+inline constexpr int kMaxBuildThreads = 256;
+
 /// The channels built when none are named: the paper's eight non-CNN channels whose modality
 /// every input traversal has (cnn/color is added when a CNN model is given).
 std::vector<std::string> DefaultChannels(bool has_depth, bool has_infrared, bool has_cnn_model);
@@ -78,7 +82,7 @@ struct BuildOptions {
   double cell_size_m = 0.0;         ///< Grid cell edge, metres, >= 0; 0 = gnss radius.
   map::MatcherParams matcher;       ///< Default matcher parameters stored in the map;
                                     ///< empty weights = paper weights of the channels.
-  int threads = 0;                  ///< Worker threads, >= 0; 0 = all cores.
+  int threads = 0;                  ///< Worker threads, 0 .. kMaxBuildThreads; 0 = all cores.
   int shard_index = 0;              ///< 0-based shard to build, in [0, shard_count).
   int shard_count = 1;              ///< Number of shards, >= 1.
   bool skip_bad_frames = false;     ///< Skip (and record) bad frames instead of failing.
@@ -129,7 +133,7 @@ struct VocabularyBuildOptions {
   OrbOptions orb;                ///< ORB parameters.
   VocabularyOptions vocabulary;  ///< Tree shape, iterations, seed, subsample.
   int frame_stride = 1;          ///< Use every n-th frame, >= 1.
-  int threads = 0;               ///< Worker threads for ORB extraction; 0 = all cores.
+  int threads = 0;  ///< Worker threads for ORB extraction, 0 .. kMaxBuildThreads; 0 = all cores.
 
   Status Validate() const;
 };
