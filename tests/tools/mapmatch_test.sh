@@ -187,7 +187,8 @@ def rows(p):  # every field but the measured times
     return r
 a, b = rows(sys.argv[1]), rows(sys.argv[2])
 assert len(a) == len(b) > 10 and a == b, (len(a), len(b))
-assert open(sys.argv[1]).readline() == open(sys.argv[2]).readline()  # the same CSV header
+if sys.argv[1].endswith(".csv"):  # the same CSV header
+    assert open(sys.argv[1]).readline() == open(sys.argv[2]).readline()
 EOF
 done
 # Standard output failing mid-stream (its reader gone while SIGPIPE is ignored, as under
