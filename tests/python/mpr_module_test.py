@@ -423,6 +423,70 @@ class ApiContractTest(unittest.TestCase):
         self.assertEqual(r_bytes["best_frame"], r_ref["best_frame"])
         self.assertEqual(mpr.load_image(odd).shape, mpr.load_image(WINTER[3]).shape)
 
+    def test_pickled_arrays_and_aliases(self):
+        # Arrays that came through pickle (a frame from a multiprocessing.Queue) carry an equal
+        # but separate dtype object: taken like any other (they were refused as "uint8").
+        import pickle
+        m = mpr.read_map(REAL)
+        mt = mpr.Matcher(REAL, gnss_gating=False)
+        frame = pickle.loads(pickle.dumps(mpr.load_image(WINTER[3])))
+        r_pickled = mt.push(frame)
+        mt.reset()
+        self.assertEqual(r_pickled["best_frame"], mt.push(WINTER[3])["best_frame"])
+        mt.reset()
+        rows = {c: pickle.loads(pickle.dumps(m.channels[c][7])) for c in mt.channels}
+        self.assertEqual(mt.push_descriptors(rows)["channels"][1]["frame"], 7)
+        # A big-endian uint16 is not the native one the depth image needs.
+        with self.assertRaisesRegex(TypeError, "uint8 or uint16"):
+            mt.push(frame, depth=np.zeros((32, 64), ">u2"))
+        # A channel under its alias ("ldb/ir") is that channel: its row was replaced by an
+        # empty one before.
+        ir = os.path.join(TMP, "ir.h5")
+        subprocess.run([MAKE_MATCH_MAP, ir, os.path.join(EX, "summer.txt"), "-", "64", "32",
+                        "500", "gist/color", "ldb/infrared"], check=True)
+        mi = mpr.read_map(ir)
+        mt = mpr.Matcher(ir)
+        row = {"gist/color": mi.channels["gist/color"][7],
+               "ldb/ir": mi.channels["ldb/infrared"][7]}
+        r = mt.push_descriptors(row)
+        self.assertEqual({c["channel"]: c["frame"] for c in r["channels"]},
+                         {"gist/color": 7, "ldb/infrared": 7})
+        with self.assertRaisesRegex(ValueError, "given twice"):
+            mt.push_descriptors(dict(row, **{"ldb/infrared": mi.channels["ldb/infrared"][7]}))
+
+    def test_names_that_are_not_utf8(self):
+        # Library messages and map fields holding bytes that are not UTF-8 (a Latin-1 path) are
+        # str with surrogate escapes (os.fsdecode's), never a UnicodeDecodeError.
+        missing = os.path.join(TMP.encode(), b"\xffmissing.h5")
+        with self.assertRaises(mpr.Error) as e:
+            mpr.read_map(missing)
+        self.assertEqual(os.fsencode(str(e.exception)).count(b"\xffmissing.h5"), 1)
+        with self.assertRaises(mpr.Error):
+            mpr.Matcher(missing)
+        latin = os.path.join(TMP.encode(), b"\xffmap.h5")
+        with open(REAL, "rb") as src, open(latin, "wb") as dst:
+            dst.write(src.read())
+        m = mpr.read_map(latin)
+        self.assertEqual(os.fsencode(m.path), latin)
+        self.assertIn("frames", repr(m))
+        odd = os.path.join(TMP, "odd.h5")
+        with open(REAL, "rb") as src, open(odd, "wb") as dst:
+            dst.write(src.read())
+        with h5py.File(odd, "r+") as f:
+            ids = f["frames/id"]
+            ids[0] = b"/data/\xffimg.jpg"
+        self.assertEqual(os.fsencode(mpr.read_map(odd).frame_ids[0]), b"/data/\xffimg.jpg")
+
+    def test_verify_checksums_takes_a_bool_only(self):
+        with self.assertRaises(TypeError):
+            mpr.read_map(REAL, verify_checksums=None)
+        with self.assertRaises(TypeError):
+            mpr.read_map(REAL, verify_checksums=0)
+        self.assertEqual(mpr.read_map(REAL, verify_checksums=False).num_frames,
+                         mpr.read_map(REAL).num_frames)
+        # channels=None means every channel, for the Matcher as for read_map.
+        self.assertEqual(mpr.Matcher(REAL, channels=None).channels, mpr.Matcher(REAL).channels)
+
     def test_push_descriptors_checks_and_id(self):
         m = mpr.read_map(REAL)
         mt = mpr.Matcher(REAL, gnss_gating=False)

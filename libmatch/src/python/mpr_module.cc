@@ -23,6 +23,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -49,6 +50,30 @@ namespace {
 
 using mpr::map::Status;
 
+// Text from the library or the file (a message naming a path, a frame id, a source path) as
+// a str, bytes that are not UTF-8 kept as surrogates (os.fsdecode's "surrogateescape"; os.fsencode
+// gives the bytes back): a Latin-1 file name in a message or a map never raises
+// UnicodeDecodeError instead of the answer or the mpr.Error.
+py::str FsStr(const std::string& s) {
+  PyObject* o =
+      PyUnicode_DecodeUTF8(s.data(), static_cast<Py_ssize_t>(s.size()), "surrogateescape");
+  if (!o) throw py::error_already_set();
+  return py::reinterpret_steal<py::str>(o);
+}
+
+// Whether `dt` is the element type T in native byte order. Compared by type number, not by
+// identity: a dtype that came through pickle (a frame from a multiprocessing.Queue) or carries
+// metadata is an equal but separate object.
+template <typename T>
+bool IsDtype(const py::dtype& dt) {
+  const py::dtype want = py::dtype::of<T>();
+  if (dt.num() != want.num() || dt.itemsize() != want.itemsize() || dt.has_fields()) return false;
+  const char order = dt.byteorder();  // '=' native, '|' not applicable, '<' / '>' explicit
+  const uint16_t probe = 1;
+  const bool little = *reinterpret_cast<const uint8_t*>(&probe) == 1;
+  return order == '=' || order == '|' || (order == '<' && little) || (order == '>' && !little);
+}
+
 py::object& ErrorType() {
   static py::object* type = nullptr;  // Set once at import; lives as long as the module.
   if (!type) type = new py::object();
@@ -56,7 +81,7 @@ py::object& ErrorType() {
 }
 
 [[noreturn]] void Raise(const Status& s) {
-  py::object error = ErrorType()(s.message());
+  py::object error = ErrorType()(FsStr(s.message()));
   error.attr("code") = mpr::map::StatusCodeName(s.code());
   PyErr_SetObject(ErrorType().ptr(), error.ptr());
   throw py::error_already_set();
@@ -213,8 +238,8 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
   p.num_frames = static_cast<int64_t>(m.frames.size());
   std::vector<int32_t> seg;
   for (const auto& f : m.frames) {
-    p.frame_ids.append(f.id);
-    p.color_sources.append(f.color_source);
+    p.frame_ids.append(FsStr(f.id));
+    p.color_sources.append(FsStr(f.color_source));
     seg.push_back(f.segment);
   }
   p.segment = Array1(seg);
@@ -227,10 +252,10 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
   p.timestamp_s = FrameColumn(m, [](const mpr::map::MapFrame& f) { return f.timestamp_s; });
   for (const auto& s : m.segments) {
     py::dict d;
-    d["name"] = s.name;
+    d["name"] = FsStr(s.name);
     d["first_frame"] = s.first_frame;
     d["frame_count"] = s.frame_count;
-    d["source"] = s.source;
+    d["source"] = FsStr(s.source);
     p.segments.append(d);
   }
   const int64_t n = p.num_frames;
@@ -286,12 +311,14 @@ PyMap ToPyMap(const mpr::map::RouteMap& m, const std::string& path) {
     for (const auto& in : pr.inputs) {
       py::dict i;
       i["role"] = in.role;
-      i["path"] = in.path;
+      i["path"] = FsStr(in.path);
       i["sha256"] = in.sha256;
       inputs.append(i);
     }
     d["inputs"] = inputs;
-    d["skipped_frames"] = pr.skipped_frames;
+    py::list skipped;
+    for (const std::string& f : pr.skipped_frames) skipped.append(FsStr(f));
+    d["skipped_frames"] = skipped;
     p.provenance.append(d);
   }
   p.vocabulary_fingerprint =
@@ -388,8 +415,8 @@ PyMap ReadMap(const py::object& path_arg, py::object channels, bool verify_check
 // color: HxWx3 (BGR); infrared: HxW; depth: HxW uint8 or uint16.
 cv::Mat MatFromArray(const py::array& a, const char* what, bool allow_u16) {
   const auto dt = a.dtype();
-  const bool u8 = dt.is(py::dtype::of<uint8_t>());
-  const bool u16 = dt.is(py::dtype::of<uint16_t>());
+  const bool u8 = IsDtype<uint8_t>(dt);
+  const bool u16 = IsDtype<uint16_t>(dt);
   if (!u8 && !(allow_u16 && u16)) {
     throw py::type_error(std::string(what) + ": expected a numpy uint8" +
                          (allow_u16 ? " or uint16" : "") + " array, got dtype " +
@@ -408,6 +435,11 @@ cv::Mat MatFromArray(const py::array& a, const char* what, bool allow_u16) {
   shape += a.ndim() == 1 ? ",)" : ")";
   if ((a.ndim() == 2 || a.ndim() == 3) && (a.shape(0) == 0 || a.shape(1) == 0)) {
     throw py::value_error(std::string(what) + ": an empty image, shape " + shape);
+  }
+  constexpr py::ssize_t kMaxSide = std::numeric_limits<int>::max();  // cv::Mat's rows, cols
+  if (a.ndim() >= 2 && (a.shape(0) > kMaxSide || a.shape(1) > kMaxSide)) {
+    throw py::value_error(std::string(what) + ": an image of shape " + shape +
+                          " has a side beyond what an image can hold (2^31 - 1)");
   }
   if (a.ndim() == 2) {
     return cv::Mat(static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1)),
@@ -563,6 +595,7 @@ class PyMatcher {
         return v.cast<std::string>();
       };
       if (k == "channels") {
+        if (v.is_none()) continue;  // None = every channel of the map, as for read_map
         vo.channels = ChannelList(v, "channels");
       } else if (k == "weights") {
         mo.weights = Cast<std::map<std::string, double>>(v, k, "a dict channel -> weight");
@@ -656,13 +689,23 @@ class PyMatcher {
     const std::vector<std::string> enabled = live->channels();
     std::map<std::string, mpr::match::Descriptor> d;
     for (auto item : descriptors) {
-      const std::string name = py::str(item.first);
-      mpr::match::Descriptor& out = d[name];
+      const std::string given = py::str(item.first);
+      // An alias ("ldb/ir") is the channel's canonical name ("ldb/infrared"), as the matcher
+      // takes it: the row goes under that name (an empty row under the alias would replace it).
+      std::string name = given;
+      if (auto c = mpr::match::ParseChannelName(given); c.ok()) name = c->ToString();
       py::handle v = item.second;
-      const std::string what = "descriptors['" + name + "']";
+      const std::string what = "descriptors['" + given + "']";
       // Only the rows of enabled channels are read; the matcher ignores the others (map
       // channels not enabled) or names a misspelt one, whatever the row holds.
-      if (std::find(enabled.begin(), enabled.end(), name) == enabled.end()) continue;
+      if (std::find(enabled.begin(), enabled.end(), name) == enabled.end()) {
+        d[given];
+        continue;
+      }
+      if (d.count(name) != 0) {
+        throw py::value_error(what + ": channel " + name + " is given twice (under two names)");
+      }
+      mpr::match::Descriptor& out = d[name];
       const mpr::match::ChannelView* cv = live->view().FindChannel(name);
       if (cv == nullptr) continue;
       const bool bow = cv->metric() == mpr::match::Metric::kBowL1;
@@ -712,8 +755,7 @@ class PyMatcher {
       // would otherwise leave the other kind empty and the size error would hide why; an
       // integer row for an L2 channel is a mistake, not a descriptor).
       const bool want_bytes = cv->metric() == mpr::match::Metric::kHamming;
-      const bool ok_type =
-          want_bytes ? a.dtype().is(py::dtype::of<uint8_t>()) : a.dtype().kind() == 'f';
+      const bool ok_type = want_bytes ? IsDtype<uint8_t>(a.dtype()) : a.dtype().kind() == 'f';
       if (!ok_type) {
         throw py::type_error(what + ": this channel takes " +
                              (want_bytes ? "a uint8 array (" : "a float32 array (") +
@@ -866,7 +908,7 @@ PYBIND11_MODULE(mpr, m) {
   py::class_<PyMap>(m, "RouteMap",
                     "A route map read by read_map: copies of the file's content as numpy "
                     "arrays, lists and dicts.")
-      .def_property_readonly("path", FieldOf(&PyMap::path))
+      .def_property_readonly("path", [](py::handle self) { return FsStr(Self<PyMap>(self).path); })
       .def_property_readonly("num_frames", FieldOf(&PyMap::num_frames))
       .def_property_readonly(
           "schema_version",
@@ -921,12 +963,12 @@ PYBIND11_MODULE(mpr, m) {
       .def_property_readonly("vocabulary_fingerprint", FieldOf(&PyMap::vocabulary_fingerprint))
       .def("__repr__", [](py::handle self) {
         const PyMap& p = Self<PyMap>(self);
-        return "<mpr.RouteMap '" + p.path + "': " + std::to_string(p.num_frames) + " frames, " +
-               std::to_string(py::len(p.channels)) + " channels>";
+        return FsStr("<mpr.RouteMap '" + p.path + "': " + std::to_string(p.num_frames) +
+                     " frames, " + std::to_string(py::len(p.channels)) + " channels>");
       });
 
   m.def("read_map", &ReadMap, py::arg("path"), py::arg("channels") = py::none(),
-        py::arg("verify_checksums") = true, py::arg("trusted_keys") = py::none(),
+        py::arg("verify_checksums").noconvert() = true, py::arg("trusted_keys") = py::none(),
         "Reads a route map file (path: str, bytes or os.PathLike; all channels, or only "
         "`channels`: a non-empty list or comma-separated str). trusted_keys: PEM Ed25519 "
         "public key files (a path, a list, or comma-separated; at least one); if given, a map "
