@@ -19,8 +19,9 @@ head -24 "$DATA/day_left.txt" | sed "s|^|$DATA/|" > "$T/list.txt"
 sha_inputs() { sha256sum "$T/list.txt" $(cat "$T/list.txt") | sha256sum | cut -d' ' -f1; }
 BEFORE=$(sha_inputs)
 
-BUILD=(--traversal "$T/list.txt" --channels gist/color,ldb/color,bow/color --image-size 160x120
-       --vocab-branching 4 --vocab-depth 2 --threads 2 -q)
+BUILD_WITH=(--traversal "$T/list.txt" --channels gist/color,ldb/color,bow/color
+            --image-size 160x120 --threads 2 -q)  # and a vocabulary: trained or given
+BUILD=("${BUILD_WITH[@]}" --vocab-branching 4 --vocab-depth 2)
 
 # Reference outputs (and their durations in ms).
 now_ms() { date +%s%3N; }
@@ -50,7 +51,7 @@ check_output() {
   [ -e "$out" ] || return 0
   if [ "$kind" = vocab ]; then
     # A vocabulary file is complete iff mapbuild accepts it.
-    "$TOOLS/mapbuild" "${BUILD[@]}" --vocabulary "$out" -o "$T/check.h5" >/dev/null 2>&1 \
+    "$TOOLS/mapbuild" "${BUILD_WITH[@]}" --vocabulary "$out" -o "$T/check.h5" >/dev/null 2>&1 \
       || fail "$out exists but is not a readable vocabulary"
     rm -f "$T/check.h5"
   else

@@ -643,6 +643,11 @@ Status StreamedMapWriter::Finish(RouteMap header) {
   if (!header.calibration.empty()) {
     return Status::InvalidArgument(path + ": a streamed map carries no calibration sample");
   }
+  if (!header.ann.empty()) {  // It would be dropped silently: no graph is written here.
+    return Status::InvalidArgument(path +
+                                   ": a streamed map carries no ungated-search graph (index the "
+                                   "finished map with mapindex)");
+  }
   // Segments cover the written frames in order, and every frame names its segment.
   int64_t next = 0;
   for (size_t s = 0; s < header.segments.size(); ++s) {

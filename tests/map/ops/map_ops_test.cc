@@ -1362,6 +1362,22 @@ TEST_CASE("streamed file merge equals the in-memory merge", "[map_ops][merge][st
       CHECK(refused.message().find("grid") != std::string::npos);
     }
     CHECK(!std::filesystem::exists(dir.File("bad2.h5")));
+    {  // It writes no ungated-search graph: a header carrying one is refused, not dropped.
+      RouteMap with_ann = header;
+      with_ann.grid = GridIndex();
+      with_ann.grid.cell_size_m = bad.grid.cell_size_m;
+      with_ann.ann.emplace_back();
+      auto w3 = StreamedMapWriter::Create(dir.File("bad3.h5"), layout);
+      REQUIRE(w3.ok());
+      REQUIRE((*w3)->AppendFrames(bad.frames).ok());
+      for (size_t c = 0; c < bad.channels.size(); ++c) {
+        REQUIRE((*w3)->AppendChannelRows(c, bad.channels[c]).ok());
+      }
+      const Status refused = (*w3)->Finish(std::move(with_ann));
+      CHECK(refused.code() == StatusCode::kInvalidArgument);
+      CHECK(refused.message().find("ungated-search graph") != std::string::npos);
+    }
+    CHECK(!std::filesystem::exists(dir.File("bad3.h5")));
     header.grid = GridIndex();
     header.grid.cell_size_m = bad.grid.cell_size_m;
     const Status finished = (*w)->Finish(std::move(header));

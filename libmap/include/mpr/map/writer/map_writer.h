@@ -50,7 +50,8 @@ struct StreamedMapLayout {
 /// ValidateRouteMap on every input piece); the writer checks shapes and counts as rows arrive
 /// and, in Finish, that every frame and row was written, the segments cover the frames and
 /// the vocabulary is valid; the grid index is built by Finish from the written positions, so it
-/// matches them by construction.
+/// matches them by construction. A header with a calibration sample or ungated-search graphs is
+/// refused (neither is written here: mapcalibrate / mapindex add them to the finished map).
 /// Threads: holds the process-wide HDF5 lock from Create until it is destroyed; use it from
 /// one thread (other threads' map I/O waits meanwhile).
 class StreamedMapWriter {
