@@ -59,6 +59,13 @@ grep -q "dropped (newest-frame policy)" "$T/err" || fail "drop summary"
 # A stream is stopped by a signal (Ctrl-C, systemd's SIGTERM) between two frames: exit 0, the
 # summary printed, every line of stdout and --output whole. The 24 s video at 10 fps in real
 # time is stopped once 5 lines are out.
+# wait_lines FILE N: until FILE holds N lines (30 s at most).
+wait_lines() {
+  for _ in $(seq 300); do
+    [ -f "$1" ] && [ "$(wc -l <"$1")" -ge "$2" ] && return 0
+    sleep 0.1
+  done
+}
 for sig in INT TERM; do
   rm -f "$T/stop.jsonl"
   # Job control on while it starts: a script's background job would start with SIGINT ignored,
@@ -68,10 +75,7 @@ for sig in INT TERM; do
     >"$T/stop_stdout.jsonl" 2>"$T/err" &
   PID=$!
   set +m
-  for _ in $(seq 300); do
-    [ -f "$T/stop.jsonl" ] && [ "$(wc -l <"$T/stop.jsonl")" -ge 5 ] && break
-    sleep 0.1
-  done
+  wait_lines "$T/stop.jsonl" 5
   kill -s "$sig" "$PID"
   rc=0; wait "$PID" || rc=$?
   [ "$rc" = 0 ] || { cat "$T/err"; fail "SIG$sig: exit $rc"; }
@@ -86,10 +90,7 @@ set -m
 (trap '' HUP; exec "$M" --map "$T/m.h5" --video "$T/v.avi" --realtime >"$T/hup.jsonl" 2>"$T/err") &
 PID=$!
 set +m
-for _ in $(seq 300); do
-  [ -f "$T/hup.jsonl" ] && [ "$(wc -l <"$T/hup.jsonl")" -ge 3 ] && break
-  sleep 0.1
-done
+wait_lines "$T/hup.jsonl" 3
 kill -s HUP "$PID"
 sleep 1
 kill -0 "$PID" 2>/dev/null || { cat "$T/err"; fail "SIGHUP ended a run started with SIGHUP ignored"; }

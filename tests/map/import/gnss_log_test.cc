@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "common/test_support.h"
+#include "map/import/nmea_test_util.h"
 
 using namespace mpr::map;
 using namespace mpr::test;  // DatasetPath, HaveDataset, TempDir, WriteText
@@ -84,14 +85,6 @@ void CompareWithTrack(const GnssLog& log, const RefTable& ref, double latlon_tol
     }
   }
   INFO(alts << " altitudes compared");
-}
-
-std::string Checksummed(const std::string& body) {
-  unsigned sum = 0;
-  for (char c : body) sum ^= static_cast<unsigned char>(c);
-  char buf[8];
-  std::snprintf(buf, sizeof(buf), "*%02X", sum);
-  return "$" + body + buf;
 }
 
 }  // namespace

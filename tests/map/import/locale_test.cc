@@ -7,6 +7,7 @@
 #include <cstdlib>
 
 #include "common/test_support.h"
+#include "map/import/nmea_test_util.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/text_format.h"
 #include "mpr/map/import/gnss_log.h"
@@ -22,14 +23,6 @@ std::string ReadText(const std::string& path) {
   Result<std::string> s = ReadFileToString(path);
   REQUIRE(s.ok());
   return *s;
-}
-
-std::string Checksummed(const std::string& body) {
-  unsigned sum = 0;
-  for (char c : body) sum ^= static_cast<unsigned char>(c);
-  char buf[8];
-  std::snprintf(buf, sizeof(buf), "*%02X", sum);
-  return "$" + body + buf;
 }
 
 }  // namespace
