@@ -54,3 +54,16 @@ mpr_tool_test(mapsign mapsign_test.sh $<TARGET_FILE:make_match_test_map>)
 # mapmatch live input (video, realtime policy, NMEA, gpsd via gpsfake).
 mpr_tool_test(mapmatch_live mapmatch_live_test.sh $<TARGET_FILE:make_match_test_map>
               $<TARGET_FILE:make_test_video>)
+
+# The longest runs start first. ctest -j orders tests by COST when it has no timing record of an
+# earlier run in the build folder (CI's clean clone); defined last, these would otherwise start
+# last and leave one core working alone on them at the end (minutes under the sanitizers).
+# Seconds measured 2026-12-25 on 2 cores: the ASan+UBSan run where it runs them, else release.
+foreach(long IN ITEMS mapmatch_live:300 maptune:210 offroute:200 bad_input:130 mapcalibrate:95
+                      mapindex:80 mapimport_video:75 mapmatch:55 crash_safety:40 mapbuild:38
+                      mapeval_descriptors:30 mapsign:20 device_example:15)
+  string(REPLACE ":" ";" long "${long}")
+  list(GET long 0 name)
+  list(GET long 1 seconds)
+  set_tests_properties(tool:${name} PROPERTIES COST ${seconds})
+endforeach()
