@@ -67,8 +67,14 @@ AtomicOutput::AtomicOutput(std::string final_path) : final_path_(std::move(final
   fs::path p(final_path_);
   std::string name = p.filename().string();
   std::string dir = p.parent_path().string();
-  temp_path_ = (dir.empty() ? std::string() : dir + "/") + "." + name + ".tmp-" +
-               std::to_string(getpid()) + "-" + std::to_string(g_counter.fetch_add(1));
+  const std::string suffix =
+      ".tmp-" + std::to_string(getpid()) + "-" + std::to_string(g_counter.fetch_add(1));
+  // A name near the file system's limit (255 bytes) still gets a temporary name that fits: its
+  // copy in the temporary name is shortened (the pid and counter keep it unique), so a long
+  // output name does not fail only when the finished work is written.
+  constexpr size_t kNameMax = 255;
+  if (1 + name.size() + suffix.size() > kNameMax) name.resize(kNameMax - 1 - suffix.size());
+  temp_path_ = (dir.empty() ? std::string() : dir + "/") + "." + name + suffix;
   RegisterLive(temp_path_);
 }
 

@@ -242,6 +242,28 @@ Status CheckOutputIsNoInput(const BuildOptions& options, const std::vector<Trave
 
 Status BuildOptions::Validate() const {
   if (traversals.empty()) return Status::InvalidArgument("traversals: at least one is required");
+  // The map records its inputs' paths (provenance) as UTF-8: a path in another encoding is
+  // refused here, not when the finished map is written.
+  for (const auto& [field, path] :
+       {std::pair<std::string, std::string>{"vocabulary_path", vocabulary_path},
+        {"cnn.model_path", cnn.model_path},
+        {"cnn.config_path", cnn.config_path}}) {
+    if (!map::IsValidUtf8(path)) {
+      return Status::InvalidArgument(field +
+                                     ": the path is not UTF-8 text (a name in another "
+                                     "encoding, e.g. Latin-1?): the map records its "
+                                     "inputs' paths as UTF-8; rename it, e.g. convmv -f "
+                                     "latin1 -t utf8");
+    }
+  }
+  for (size_t i = 0; i < traversals.size(); ++i) {
+    if (!map::IsValidUtf8(traversals[i])) {
+      return Status::InvalidArgument(
+          "traversals[" + std::to_string(i) + "] " + traversals[i] +
+          ": the path is not UTF-8 text (a name in another encoding, e.g. Latin-1?): the map "
+          "records its inputs' paths as UTF-8; rename it, e.g. convmv -f latin1 -t utf8");
+    }
+  }
   if (image_width < 16 || image_width > 4096) {
     return Status::InvalidArgument("image_width: " + std::to_string(image_width) +
                                    " px is outside [16, 4096]");

@@ -38,6 +38,22 @@ TEST_CASE("AtomicOutput leaves nothing without Commit", "[file_util]") {
   CHECK(CountFiles(dir.path()) == 0);
 }
 
+TEST_CASE("an output name near the 255-byte limit is written atomically too", "[file_util]") {
+  // Its temporary name ("." + name + ".tmp-PID-N") would pass the limit: the copy of the name
+  // in it is shortened, and the file lands under its own name.
+  test::TempDir dir;
+  for (size_t len : {200u, 240u, 255u}) {
+    const std::string target = dir.File(std::string(len - 3, 'm') + ".h5");
+    AtomicOutput probe(target);
+    CHECK(fs::path(probe.temp_path()).filename().string().size() <= 255);
+    REQUIRE(WriteFileAtomically(target, "content").ok());
+    auto back = ReadFileToString(target);
+    REQUIRE(back.ok());
+    CHECK(*back == "content");
+  }
+  CHECK(CountFiles(dir.path()) == 3);
+}
+
 TEST_CASE("WriteFileAtomically replaces the file in one step", "[file_util]") {
   test::TempDir dir;
   const std::string target = dir.File("a.txt");

@@ -380,6 +380,13 @@ TEST_CASE("BuildOptions::Validate names the bad field", "[build]") {
   CHECK_THAT(o.Validate().message(), Catch::Contains("threads: 257 is outside [0, 256]"));
   o.threads = kMaxBuildThreads;
   CHECK(o.Validate().ok());
+  // Paths the map records must be UTF-8 (refused up front, not when the map is written).
+  o.traversals = {"lat/caf\xe9.csv"};
+  CHECK_THAT(o.Validate().message(),
+             Catch::Contains("traversals[0]") && Catch::Contains("not UTF-8 text"));
+  o.traversals = {"x.csv"};
+  o.vocabulary_path = "v\xff.h5";
+  CHECK_THAT(o.Validate().message(), Catch::Contains("vocabulary_path: the path is not UTF-8"));
 }
 
 }  // namespace
