@@ -462,4 +462,47 @@ EOF
 expect_fail 1 "nomap.h5" "$MAPTUNE" --map "$TMP/nomap.h5" --load-matches "$TMP/matches.json" \
   --params-out "$TMP/never.json"
 [[ ! -e "$TMP/never.json" ]] || fail "output written despite an error"
+# Gated walks: a parameter set is scored with its own gate radius, as mapmatch with it gates
+# (the walks were recorded at the run's radius, and every set was scored there: a parameter
+# file's 250 m, the map's stored 500 m under a run at 100 m). The run's --gnss-radius-m, given,
+# wins over a file's, as in mapmatch. The bundled Nordland example: real GPS, the winter side
+# with seeded noise (as examples/run_demo.sh).
+NX="${MPR_SOURCE_DIR:?}/examples/nordland"
+G="$TMP/gated"
+mkdir -p "$G"
+"$TOOLS/mapimport" --images "$NX/summer.txt" --gnss "$NX/gps_summer.csv" --name summer \
+  -o "$G/summer.csv" >/dev/null
+"$TOOLS/mapimport" --images "$NX/winter.txt" --gnss "$NX/gps_winter.csv" --name winter \
+  --gnss-noise-m 10 --noise-seed 7 --noise-correlation-s 60 --frame-interval-s 10 \
+  -o "$G/winter.csv" >/dev/null
+"$MAPBUILD" --traversal "$G/summer.csv" -o "$G/n.h5" --channels gist/color --image-size 64x32 \
+  --gist-internal-width 64 --gist-internal-height 32 --gnss-radius-m 500 -q
+printf '{"format": "mpr-matcher-params", "version": 1, "gnss_radius_m": 250}\n' >"$G/p250.json"
+for radius in file 100; do
+  "$MAPTUNE" --map "$G/n.h5" --evaluate-params "$G/p250.json" --evaluate-on "$G/winter.csv" \
+    --evaluate-gt "$NX/gt.csv" --evaluate-tolerance 2 \
+    $([ $radius = 100 ] && echo --gnss-radius-m 100) -q >"$G/eval_$radius.json"
+done
+"$TOOLS/mapmatch" --map "$G/n.h5" --query "$G/winter.csv" --ground-truth "$NX/gt.csv" \
+  --tolerance 2 --params "$G/p250.json" --json >"$G/match_p250.json" 2>/dev/null
+"$TOOLS/mapmatch" --map "$G/n.h5" --query "$G/winter.csv" --ground-truth "$NX/gt.csv" \
+  --tolerance 2 --params "$G/p250.json" --gnss-radius-m 100 --json >"$G/match_p100.json" \
+  2>/dev/null
+"$TOOLS/mapmatch" --map "$G/n.h5" --query "$G/winter.csv" --ground-truth "$NX/gt.csv" \
+  --tolerance 2 --json >"$G/match_stored.json" 2>/dev/null
+$PY - "$G" <<'EOF' || fail "maptune's gated rows differ from mapmatch"
+import json, sys
+d = sys.argv[1]
+def rows(run):
+    return {r["label"]: r for r in json.load(open(f"{d}/eval_{run}.json"))["evaluation"]["results"]}
+for run, label, name, radius in (("file", "params file", "p250", 250),
+                                 ("file", "map stored", "stored", 500),
+                                 ("100", "params file", "p100", 100),
+                                 ("100", "map stored", "stored", 500)):
+    row, match = rows(run)[label], json.load(open(f"{d}/match_{name}.json"))
+    assert row["gnss_radius_m"] == radius, (run, label, row["gnss_radius_m"])
+    for k in ("tp", "fp", "fn", "tn", "false_alarms"):
+        assert row["at_threshold"][k] == match[k], (run, label, k, row["at_threshold"][k], match[k])
+assert rows("100")["paper defaults"]["gnss_radius_m"] == 100
+EOF
 echo "maptune tests passed"

@@ -451,22 +451,32 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                    {tuned_label, final_params, decision}};
     // A calibrated set whose window the walks' null sample does not serve (a parameter file
     // with a long n_q) is weighed by the matcher against another sample, with other vote
-    // weights: its walks are recorded again with that window (not possible from saved ones).
-    std::map<int, TuningProblem> rerecorded;
+    // weights; a set with a gate radius of its own (the map's stored parameters, a parameter
+    // file) gates its queries with that radius, as mapmatch with those parameters does: its
+    // walks are recorded again with that window and radius (not possible from saved ones; the
+    // row then says the radius it was scored at). The paper's defaults are scored at the run's
+    // radius: the gate is the deployment's, not the paper's.
+    std::map<std::pair<int, double>, TuningProblem> rerecorded;
     for (const auto& [label, params, rule] : sets) {
       ScoreParams sp = ScoreParamsFromMatcher(params, test.channels);
       sp.decision = rule;
       const TuningProblem* scored = &test;
-      if (rule == DecisionRule::kCalibrated && !saved_walks &&
-          !CheckCalibratedWindow(test, sp.n_q).ok()) {
-        auto it = rerecorded.find(sp.n_q);
+      const bool other_window =
+          rule == DecisionRule::kCalibrated && !CheckCalibratedWindow(test, sp.n_q).ok();
+      const bool other_radius =
+          mo.gnss_gating && label != "paper defaults" && params.gnss_radius_m != test.gnss_radius_m;
+      if (!saved_walks && (other_window || other_radius)) {
+        const std::pair<int, double> key(other_window ? sp.n_q : 0,
+                                         other_radius ? params.gnss_radius_m : 0.0);
+        auto it = rerecorded.find(key);
         if (it == rerecorded.end()) {
           MatcherOptions own = mo;
-          own.n_q = sp.n_q;
+          if (other_window) own.n_q = sp.n_q;
+          if (other_radius) own.gnss_radius_m = params.gnss_radius_m;
           MPR_ASSIGN_OR_RETURN(TuningProblem p, MakeTuningProblem(*eval_view, own));
           MPR_RETURN_IF_ERROR(AddWalks(eval_view, options.evaluation, own, threads,
                                        options.check_images, progress, &p));
-          it = rerecorded.emplace(sp.n_q, std::move(p)).first;
+          it = rerecorded.emplace(key, std::move(p)).first;
         }
         scored = &it->second;
       }
@@ -474,6 +484,8 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                            EvaluateParams(*scored, sp, ThresholdOf(params, rule), tol, label));
       nlohmann::json row = EvaluationToJson(s);
       row["channels"] = test.channels;
+      // The gate the row's queries had (a saved walk keeps the one it was recorded with).
+      row["gnss_radius_m"] = mo.gnss_gating ? nlohmann::json(scored->gnss_radius_m) : nullptr;
       if (rule == DecisionRule::kCalibrated) row["null_sample"] = scored->calibration_id;
       rows.push_back(row);
     }

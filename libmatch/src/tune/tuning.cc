@@ -1006,6 +1006,9 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
   result.params = options.initial;
   result.params.decision = options.decision;
   if (result.params.weights.empty()) result.params.weights.assign(nc, 1.0);
+  // Without an n_q sweep the window is kept (initial.n_q): the velocities are swept at it, not
+  // at sweep_n_q, so the chosen v_min/v_max are those of the window that is kept.
+  const int v_sweep_n_q = options.n_q_min == 0 ? result.params.n_q : options.sweep_n_q;
   // The batched scorer knows the paper's unweighted votes only.
   const bool window_one =
       options.weight_search_n_q == 1 && options.decision == DecisionRule::kPaper;
@@ -1021,8 +1024,8 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
                               .WithContext("weight search (--weight-search-n-q)"));
     }
     if (!options.v_min_values.empty()) {
-      MPR_RETURN_IF_ERROR(CheckCalibratedWindow(problem, options.sweep_n_q)
-                              .WithContext("v_min sweep (--sweep-n-q)"));
+      MPR_RETURN_IF_ERROR(
+          CheckCalibratedWindow(problem, v_sweep_n_q).WithContext("v_min sweep (--sweep-n-q)"));
     }
     if (options.n_q_min == 0) {
       MPR_RETURN_IF_ERROR(
@@ -1160,7 +1163,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
       SweepPoint p;
       p.v_min = v;
       p.v_max = 1.0 / v;
-      p.n_q = options.sweep_n_q;
+      p.n_q = v_sweep_n_q;
       result.v_sweep.push_back(p);
     }
     MPR_RETURN_IF_ERROR(score_points(&result.v_sweep, "v_min sweep"));
@@ -1176,7 +1179,7 @@ Result<TuneResult> Tune(const TuningProblem& problem, const TuneOptions& options
     }
     result.params.v_min = best->v_min;
     result.params.v_max = best->v_max;
-    result.params.n_q = options.sweep_n_q;
+    result.params.n_q = v_sweep_n_q;
   }
   if (options.n_q_min != 0) {
     // Under the calibrated decision only the windows the problem's null sample serves

@@ -506,6 +506,15 @@ TEST_CASE("sweeps cover their ranges and the threshold follows the objective", "
   CHECK(s->threshold == 0.3);
   CHECK(s->v_sweep.empty());
   CHECK(s->n_q_sweep.empty());
+  // Without the n_q sweep but with the v sweep the window is kept too, and the velocities are
+  // swept at it (they were swept at sweep_n_q, and that window was kept instead).
+  TuneOptions keep_window = skip;
+  keep_window.v_min_values = {0.3, 0.4, 0.5};
+  auto k = Tune(p, keep_window);
+  REQUIRE(k.ok());
+  CHECK(k->params.n_q == 7);
+  REQUIRE(k->v_sweep.size() == 3);
+  for (const auto& v : k->v_sweep) CHECK(v.n_q == 7);
 }
 
 TEST_CASE("sweeps report progress per point and can be cancelled", "[tuning][sweeps]") {

@@ -365,7 +365,8 @@ struct TuneOptions {
   /// v_min grid, each finite > 0 (v_max = 1/v_min); empty = skip (keep initial v_min/v_max).
   std::vector<double> v_min_values = {0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40,
                                       0.45, 0.50, 0.55, 0.60, 0.65, 0.70, 0.75};
-  int sweep_n_q = 10;  ///< n_q during the v_min sweep, >= 1 (paper default 10).
+  int sweep_n_q = 10;  ///< n_q during the v_min sweep, >= 1 (paper default 10); without an
+                       ///< n_q sweep (n_q_min = 0) the sweep runs at initial.n_q instead.
   /// n_q sweep range, 1 <= n_q_min <= n_q_max <= map::kMaxWindowQueries (paper 3..79); n_q_min = 0
   /// skips the n_q sweep (keep initial.n_q). Under kCalibrated the sweep covers only the
   /// windows the problem's null sample serves (TuningProblem::calibration_n_q_min..max; up to
