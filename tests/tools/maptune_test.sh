@@ -234,6 +234,9 @@ expect_fail 1 "--report .*rep/summary.json: also named by --params-out" "$MAPTUN
   --load-matches "$OFF/m.json" "${SMALL[@]}" --report "$OFF/rep" --params-out "$OFF/rep/summary.json"
 expect_fail 105 "--gnss-radius-m: '-5' must be a finite number > 0" "$MAPTUNE" \
   --map "$OFF/half.h5" --load-matches "$OFF/m.json" --gnss-radius-m -5
+# The gate is in the saved best matches: another radius is refused, not ignored.
+expect_fail 1 "m.json: the saved matches were recorded with a 15 m GNSS gate, this run asks for 60 m" \
+  "$MAPTUNE" --map "$OFF/half.h5" --load-matches "$OFF/m.json" --gnss-radius-m 60 -q
 # The tuned parameters evaluated on the training walk by maptune and matched by mapmatch.
 "$MAPTUNE" --map "$OFF/half.h5" --evaluate-params "$OFF/p.json" --evaluate-on "$OFF/query.txt" \
   --evaluate-gt "$OFF/gt.csv" --evaluate-tolerance 0 -q >"$OFF/eval.json"

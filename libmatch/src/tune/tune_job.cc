@@ -330,6 +330,14 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
                                 "set than " +
                                 options.map_path);
       }
+      // The gate is in the saved best matches: a radius given with this run cannot change it.
+      if (options.matcher.gnss_radius_m && loaded.gnss_radius_m != problem.gnss_radius_m) {
+        return Status::Mismatch(options.load_matches + ": the saved matches were recorded with a " +
+                                map::Num(loaded.gnss_radius_m) +
+                                " m GNSS gate, this run asks for " +
+                                map::Num(problem.gnss_radius_m) +
+                                " m; record the walks again (--query) to tune at that radius");
+      }
       MPR_RETURN_IF_ERROR(AdoptNullSample(*view, problem, options.load_matches, &loaded));
       if (loaded.map_fingerprint.empty()) loaded.map_fingerprint = problem.map_fingerprint;
       problem = std::move(loaded);
