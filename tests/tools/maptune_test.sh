@@ -234,6 +234,12 @@ expect_fail 1 "--report .*rep/summary.json: also named by --params-out" "$MAPTUN
   --load-matches "$OFF/m.json" "${SMALL[@]}" --report "$OFF/rep" --params-out "$OFF/rep/summary.json"
 expect_fail 105 "--gnss-radius-m: '-5' must be a finite number > 0" "$MAPTUNE" \
   --map "$OFF/half.h5" --load-matches "$OFF/m.json" --gnss-radius-m -5
+# The strictest limit, no false alarm at all, is one no number of off-route training queries
+# can show: the low-threshold warning is given (it was not, at 0).
+"$MAPTUNE" --map "$OFF/half.h5" --load-matches "$OFF/m.json" "${SMALL[@]}" "${GOAL[@]}" \
+  --tolerance 0 --max-false-alarm-rate 0 -q >/dev/null 2>"$OFF/fa0_err" || fail "maptune at FA 0"
+grep -q "no number of them shows a rate of 0" "$OFF/fa0_err" ||
+  { cat "$OFF/fa0_err" >&2; fail "no low-threshold warning at --max-false-alarm-rate 0"; }
 # The gate is in the saved best matches: another radius is refused, not ignored.
 expect_fail 1 "m.json: the saved matches were recorded with a 15 m GNSS gate, this run asks for 60 m" \
   "$MAPTUNE" --map "$OFF/half.h5" --load-matches "$OFF/m.json" --gnss-radius-m 60 -q

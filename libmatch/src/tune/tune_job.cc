@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <optional>
 #include <utility>
@@ -226,7 +227,11 @@ std::vector<std::string> TuningWarnings(const nlohmann::json& summary) {
   }
   if (summary.contains("result") && summary["decision"] == "calibrated") {
     const double t = summary["params"].value("confidence_threshold", 1.0);
-    const double needed = max_fa > 0 && max_fa < 1 ? std::log(0.05) / std::log(1 - max_fa) : 0;
+    // Off-route queries it takes, none reported, to show the limit at 95% confidence; a limit of
+    // 0 no finite number shows.
+    const double needed = max_fa <= 0  ? std::numeric_limits<double>::infinity()
+                          : max_fa < 1 ? std::log(0.05) / std::log(1 - max_fa)
+                                       : 0;
     if (t < 1 - max_fa && static_cast<double>(off) < needed) {
       out.push_back(
           "the tuned confidence threshold " + map::FixedNum(t, 4) + " is below " +
@@ -237,10 +242,13 @@ std::vector<std::string> TuningWarnings(const nlohmann::json& summary) {
           " (a window off the route that continues no track passes with "
           "probability up to " +
           map::FixedNum(1 - t, 2) + "), and the training walks' " + std::to_string(off) +
-          " off-route queries cannot show that limit (it takes " +
-          std::to_string(static_cast<int64_t>(std::ceil(needed))) +
-          " with none reported); check it on held-apart walks with off-route queries "
-          "(--evaluate-on) before --write");
+          " off-route queries cannot show that limit (" +
+          (std::isfinite(needed)
+               ? "it takes " + std::to_string(static_cast<int64_t>(std::ceil(needed))) +
+                     " with none reported"
+               : std::string("no number of them shows a rate of 0")) +
+          "); check it on held-apart walks with off-route queries (--evaluate-on) before "
+          "--write");
     }
   }
   if (!summary.contains("evaluation") || !summary.contains("result")) return out;
