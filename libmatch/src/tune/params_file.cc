@@ -110,6 +110,10 @@ Result<MatcherParamsFile> ReadMatcherParamsFile(const std::string& path) {
   if (!j.contains("version") || !j["version"].is_number_integer()) {
     return Status::ParseError(path + ": \"version\" must be an integer");
   }
+  if (j["version"].is_number_unsigned() ? j["version"].get<uint64_t>() < 1
+                                        : j["version"].get<int64_t>() < 1) {
+    return Status::ParseError(path + ": \"version\" " + j["version"].dump() + " must be >= 1");
+  }
   // Compared as a 64-bit integer: get<int>() would wrap 2^32 + 1 to 1.
   if (j["version"].is_number_unsigned() &&
       j["version"].get<uint64_t>() > static_cast<uint64_t>(kMatcherParamsVersion)) {

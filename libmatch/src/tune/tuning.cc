@@ -191,6 +191,26 @@ Status TuningProblem::Validate() const {
           "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.best.size()) +
           " queries but ground truth for " + std::to_string(q.ground_truth.num_queries()));
     }
+    for (size_t i = 0; i < q.best.size(); ++i) {
+      for (int64_t f : q.best[i]) {
+        if (f < -1 || f >= num_frames) {
+          return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
+                                         std::to_string(i) + ": best match " + std::to_string(f) +
+                                         " is neither -1 (none) nor a frame of the map's " +
+                                         std::to_string(num_frames));
+        }
+      }
+    }
+    for (size_t i = 0; i < q.ground_truth.true_db.size(); ++i) {
+      for (int64_t f : q.ground_truth.true_db[i]) {
+        if (f < 0 || f >= num_frames) {
+          return Status::InvalidArgument("tuning problem: traversal '" + q.name + "' query " +
+                                         std::to_string(i) + ": ground-truth frame " +
+                                         std::to_string(f) + " is not a frame of the map's " +
+                                         std::to_string(num_frames));
+        }
+      }
+    }
     if (!q.empty_gate.empty() && q.empty_gate.size() != q.best.size()) {
       return Status::InvalidArgument(
           "tuning problem: traversal '" + q.name + "' has " + std::to_string(q.empty_gate.size()) +
@@ -510,23 +530,66 @@ Result<TuningProblem> ReadTuningProblem(const std::string& path) {
     p.gnss_radius_m = j.at("gnss_radius_m").get<double>();
     // Before the fraction was recorded it could not be set: every flag used 0.25.
     p.stationary_fraction = j.value("stationary_fraction", 0.25);
+    // Integers read as written: nlohmann's get<> would truncate 1.5 to 1 and wrap 300 in a
+    // uint8_t; an error names the field.
+    auto integer = [](const nlohmann::json& v, int64_t lo, int64_t hi, const std::string& what) {
+      if (!v.is_number_integer() || v.get<int64_t>() < lo ||
+          (v.is_number_unsigned() && v.get<uint64_t>() > static_cast<uint64_t>(hi)) ||
+          v.get<int64_t>() > hi) {
+        throw std::invalid_argument(what + ": " + v.dump() + " is not an integer in [" +
+                                    std::to_string(lo) + ", " + std::to_string(hi) + "]");
+      }
+      return v.get<int64_t>();
+    };
+    auto rows = [&](const nlohmann::json& v, int64_t lo, const std::string& what) {
+      if (!v.is_array()) throw std::invalid_argument(what + ": expected a list of lists");
+      std::vector<std::vector<int64_t>> out;
+      for (size_t i = 0; i < v.size(); ++i) {
+        if (!v[i].is_array())
+          throw std::invalid_argument(what + "[" + std::to_string(i) + "]: expected a list");
+        std::vector<int64_t> row;
+        for (size_t k = 0; k < v[i].size(); ++k) {
+          row.push_back(integer(v[i][k], lo, std::numeric_limits<int64_t>::max(),
+                                what + "[" + std::to_string(i) + "][" + std::to_string(k) + "]"));
+        }
+        out.push_back(std::move(row));
+      }
+      return out;
+    };
+    auto flags = [&](const nlohmann::json& v, const std::string& what) {
+      if (!v.is_array()) throw std::invalid_argument(what + ": expected a list of 0 / 1");
+      std::vector<uint8_t> out;
+      for (size_t i = 0; i < v.size(); ++i) {
+        out.push_back(
+            static_cast<uint8_t>(integer(v[i], 0, 1, what + "[" + std::to_string(i) + "]")));
+      }
+      return out;
+    };
+    if (!j.at("queries").is_array()) throw std::invalid_argument("queries: expected a list");
     for (const auto& q : j.at("queries")) {
       QueryMatches m;
       m.name = q.at("name").get<std::string>();
-      m.best = q.at("best").get<std::vector<std::vector<int64_t>>>();
-      if (q.contains("empty_gate")) m.empty_gate = q.at("empty_gate").get<std::vector<uint8_t>>();
-      if (q.contains("gate")) m.gate = q.at("gate").get<std::vector<std::vector<int64_t>>>();
+      const std::string where = "queries['" + m.name + "']";
+      m.best = rows(q.at("best"), -1, where + ".best");
+      if (q.contains("empty_gate")) m.empty_gate = flags(q.at("empty_gate"), where + ".empty_gate");
+      if (q.contains("gate")) m.gate = rows(q.at("gate"), 0, where + ".gate");
       if (q.contains("vote_weight")) {
         m.vote_weight = q.at("vote_weight").get<std::vector<std::vector<double>>>();
       }
       if (q.contains("stationary")) {
-        for (const auto& [key, flags] : q.at("stationary").items()) {
-          const unsigned long mask = std::stoul(key);
-          if (mask == 0 || mask > 0xffffffffUL) throw std::invalid_argument("stationary: " + key);
-          m.stationary[static_cast<uint32_t>(mask)] = flags.get<std::vector<uint8_t>>();
+        for (const auto& [key, stationary] : q.at("stationary").items()) {
+          const bool digits = !key.empty() && key.size() <= 10 &&
+                              key.find_first_not_of("0123456789") == std::string::npos;
+          const unsigned long long mask = digits ? std::stoull(key) : 0;
+          if (mask == 0 || mask > 0xffffffffULL) {
+            throw std::invalid_argument(where + ".stationary: key '" + key +
+                                        "' is not a channel mask in [1, 2^32 - 1]");
+          }
+          m.stationary[static_cast<uint32_t>(mask)] =
+              flags(stationary, where + ".stationary['" + key + "']");
         }
       }
-      m.ground_truth.true_db = q.at("ground_truth").get<std::vector<std::vector<int64_t>>>();
+      m.ground_truth.true_db = rows(q.at("ground_truth"), 0, where + ".ground_truth");
       p.queries.push_back(std::move(m));
     }
   } catch (const std::exception& e) {

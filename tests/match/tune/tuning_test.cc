@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <map>
 #include <random>
@@ -636,6 +637,40 @@ TEST_CASE("tuning problems round-trip through their JSON file", "[tuning][io]") 
     REQUIRE(u.ok());
     CHECK(u->stationary_fraction == 0.25);
   }
+  // Integers are read as written and every index is checked: a fractional best match, a flag
+  // of 300, a ground-truth frame beyond the map are errors naming the field, not truncated,
+  // wrapped or taken.
+  {
+    const nlohmann::json good = nlohmann::json::parse(text);
+    auto refused = [&](const std::function<void(nlohmann::json&)>& edit) {
+      nlohmann::json j = good;
+      edit(j);
+      REQUIRE(map::WriteFileAtomically(dir.File("edited.json"), j.dump()).ok());
+      auto r = ReadTuningProblem(dir.File("edited.json"));
+      REQUIRE_FALSE(r.ok());
+      return r.status().message();
+    };
+    CHECK_THAT(
+        refused([](nlohmann::json& j) { j["queries"][0]["best"][0][0] = 1.5; }),
+        Catch::Contains("edited.json") && Catch::Contains(".best[0][0]: 1.5 is not an integer"));
+    CHECK_THAT(refused([](nlohmann::json& j) {
+                 j["queries"][0]["empty_gate"] = nlohmann::json::array();
+                 for (size_t i = 0; i < j["queries"][0]["best"].size(); ++i) {
+                   j["queries"][0]["empty_gate"].push_back(i == 0 ? 300 : 0);
+                 }
+               }),
+               Catch::Contains(".empty_gate[0]: 300 is not an integer in [0, 1]"));
+    CHECK_THAT(refused([&](nlohmann::json& j) {
+                 j["queries"][0]["ground_truth"][0] = {p.num_frames + 3};
+               }),
+               Catch::Contains("ground-truth frame " + std::to_string(p.num_frames + 3)));
+    CHECK_THAT(refused([&](nlohmann::json& j) { j["queries"][0]["best"][0][0] = p.num_frames; }),
+               Catch::Contains("best match " + std::to_string(p.num_frames)));
+    CHECK_THAT(refused([](nlohmann::json& j) {
+                 j["queries"][0]["stationary"] = {{"x1", {0}}};
+               }),
+               Catch::Contains("key 'x1' is not a channel mask"));
+  }
   p.stationary_fraction = 1.0;
   CHECK_THAT(p.Validate().message(), Catch::Contains("stationary_fraction = 1"));
   const size_t at = text.find("\"version\":6");
@@ -744,6 +779,10 @@ TEST_CASE("parameter files round-trip and are read back by the matcher's option 
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"nq":3})"),
              Catch::Contains("\"nq\""));
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":9})"), Catch::Contains("version 9"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":0})"),
+             Catch::Contains("\"version\" 0 must be >= 1"));
+  CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":-7})"),
+             Catch::Contains("\"version\" -7 must be >= 1"));
   // Integers beyond int are range-checked, not wrapped (2^32 + 7 is not 7, 2^32 + 1 not 1).
   CHECK_THAT(bad(R"({"format":"mpr-matcher-params","version":1,"n_q":4294967303})"),
              Catch::Contains("n_q = 4294967303 must be in [1, 1000]"));
