@@ -127,6 +127,14 @@ expect_fail 1 "stationary_fraction = 1 must be in \[0, 1\)" \
   "$MAPTUNE" --map "$TMP/map.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" \
   --stationary-fraction 1 -q
 
+# Tuned on a subset of the map's channels, the parameters are that subset's: said, since
+# mapmatch fuses every channel unless told --channels.
+"$MAPTUNE" --map "$TMP/map.h5" --query "$TMP/train.txt" --ground-truth "$TMP/gt_train.csv" \
+  --channels gist/color "${SMALL[@]}" --params-out "$TMP/p_gist.json" -q >/dev/null \
+  2>"$TMP/subset_err" || { cat "$TMP/subset_err" >&2; fail "maptune on a channel subset"; }
+grep -q "tuned on a subset of the map's channels (gist/color): mapmatch fuses every channel of the map, also ldb/color" \
+  "$TMP/subset_err" || { cat "$TMP/subset_err" >&2; fail "no channel-subset warning"; }
+
 # Honest evaluation on the held-apart half: three parameter sets side by side.
 "$MAPTUNE" --map "$TMP/map.h5" --load-matches "$TMP/matches.json" "${SMALL[@]}" \
   --evaluate-on "$TMP/test.txt" --evaluate-gt "$TMP/gt_test.csv" >"$TMP/eval.json" 2>"$TMP/err"

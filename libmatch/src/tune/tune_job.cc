@@ -1,5 +1,6 @@
 #include "mpr/match/tune/tune_job.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -541,6 +542,27 @@ Result<nlohmann::json> RunTuneJob(const TuneJobOptions& options, const TuneProgr
     if (options.write_map && refused.empty()) summary["outputs"]["map"] = options.map_path;
   }
   summary["warnings"] = TuningWarnings(summary);
+  if (tuned && (!options.params_out.empty() || options.write_map)) {
+    // Tuned on a channel subset, the parameters are the subset's; mapmatch fuses every channel
+    // of the map unless told otherwise.
+    auto extents = map::ReadChannelExtents(options.map_path);
+    if (extents.ok() && extents->size() > problem.channels.size()) {
+      std::string subset, others;
+      for (const std::string& c : problem.channels) subset += (subset.empty() ? "" : ", ") + c;
+      for (const map::ChannelExtent& e : *extents) {
+        if (std::find(problem.channels.begin(), problem.channels.end(), e.name) ==
+            problem.channels.end()) {
+          others += (others.empty() ? "" : ", ") + e.name;
+        }
+      }
+      summary["warnings"].push_back(
+          "tuned on a subset of the map's channels (" + subset +
+          "): mapmatch fuses every channel of the map, also " + others +
+          ", unless its --channels names the subset, and the tuned threshold holds only for the "
+          "subset's fusion" +
+          (options.write_map ? " (--write keeps the other channels' stored weights)" : ""));
+    }
+  }
   if (!options.report_dir.empty()) {
     const std::string path = options.report_dir + "/summary.json";
     MPR_RETURN_IF_ERROR(map::WriteFileAtomically(path, summary.dump(2) + "\n"));
