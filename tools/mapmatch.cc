@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -124,7 +125,7 @@ volatile std::sig_atomic_t g_live_stop_signal = 0;
 static_assert(std::atomic<bool>::is_always_lock_free, "set from a signal handler");
 
 constexpr int kLiveStopSignals[] = {SIGINT, SIGTERM, SIGHUP};
-constexpr int kNumLiveStopSignals = 3;
+constexpr int kNumLiveStopSignals = static_cast<int>(std::size(kLiveStopSignals));
 // What each stop signal did before the stop handler took it over (the cleanup handlers that
 // remove temporary outputs, or the default action), and whether it was taken over.
 struct sigaction g_live_previous[kNumLiveStopSignals];
@@ -387,18 +388,19 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
   // row naming the --output as an image) leaves an earlier file as it was.
   std::optional<mpr::map::AtomicOutput> out_file;
   std::ofstream out;
-  std::string out_error;
   const bool out_csv = !a.output.empty() && IsCsvPath(a.output);
   if (!a.output.empty()) {
     out_file.emplace(a.output);
     out.open(out_file->temp_path(), std::ios::binary | std::ios::trunc);
     if (!out) return mpr::tools::Fail(a.output + ": cannot be written");
-    if (out_csv) out_error = WriteLine(out, a.output, mpr::match::MatchResultCsvHeader() + "\n");
+    if (out_csv) {
+      const std::string e = WriteLine(out, a.output, mpr::match::MatchResultCsvHeader() + "\n");
+      if (!e.empty()) return mpr::tools::Fail(e);
+    }
   }
   auto finish_output = [&]() -> int {
     if (!out_file) return mpr::tools::kExitOk;
     out.close();
-    if (!out_error.empty()) return mpr::tools::Fail(out_error);
     if (!out) return mpr::tools::Fail(a.output + ": write failed on closing");
     const Status c = out_file->Commit();
     return c.ok() ? mpr::tools::kExitOk : mpr::tools::Fail(c);
@@ -455,8 +457,8 @@ int RunStdin(mpr::match::Matcher& matcher, const Args& a) {
     const std::string json_line = mpr::map::JsonText(mpr::match::MatchResultToJson(r)) + "\n";
     const std::string failed_write = WriteLine(std::cout, "standard output", json_line);
     ++answered;
-    if (out_file && out_error.empty()) {
-      out_error =
+    if (out_file) {
+      const std::string out_error =
           WriteLine(out, a.output, out_csv ? mpr::match::MatchResultToCsvRow(r) + "\n" : json_line);
       if (!out_error.empty()) {
         return mpr::tools::Fail(out_error + " at stdin line " + std::to_string(line_no) +

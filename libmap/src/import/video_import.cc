@@ -36,6 +36,38 @@ uint64_t BigEndian(const unsigned char* p, int bytes) {
 
 std::string Range(double a, double b) { return FormatIso8601Utc(a) + " .. " + FormatIso8601Utc(b); }
 
+// An ISO base media (MP4/MOV) box header.
+struct BoxHeader {
+  std::string type;
+  uint64_t size = 0;    // the whole box, bytes (a size of 0 = to `end`, resolved)
+  uint64_t header = 8;  // 8, or 16 with a 64-bit size
+};
+
+// Reads the box header at `pos` of a box that lies within `end`; false when it cannot be read.
+// The size is not checked against `end` (the callers say what a bad one means).
+bool ReadBoxHeader(std::ifstream& in, uint64_t pos, uint64_t end, BoxHeader* b) {
+  unsigned char h[16];
+  in.seekg(static_cast<std::streamoff>(pos));
+  if (!in.read(reinterpret_cast<char*>(h), 8)) return false;
+  b->size = BigEndian(h, 4);
+  b->type.assign(reinterpret_cast<char*>(h + 4), 4);
+  b->header = 8;
+  if (b->size == 1) {
+    if (!in.read(reinterpret_cast<char*>(h + 8), 8)) return false;
+    b->size = BigEndian(h + 8, 8);
+    b->header = 16;
+  } else if (b->size == 0) {
+    b->size = end - pos;
+  }
+  return true;
+}
+
+// Whether a file's first box can start an ISO base media file.
+bool IsFirstIsoBox(const std::string& type) {
+  return type == "ftyp" || type == "moov" || type == "mdat" || type == "free" || type == "wide" ||
+         type == "skip";
+}
+
 }  // namespace
 
 Result<double> ReadMp4CreationTime(const std::string& path) {
@@ -47,25 +79,15 @@ Result<double> ReadMp4CreationTime(const std::string& path) {
   uint64_t pos = 0, end = size;
   bool in_moov = false;
   while (pos + 8 <= end) {
-    unsigned char h[16];
-    in.seekg(static_cast<std::streamoff>(pos));
-    if (!in.read(reinterpret_cast<char*>(h), 8)) break;
-    uint64_t box = BigEndian(h, 4);
-    const std::string type(reinterpret_cast<char*>(h + 4), 4);
-    uint64_t header = 8;
-    if (box == 1) {
-      if (!in.read(reinterpret_cast<char*>(h + 8), 8)) break;
-      box = BigEndian(h + 8, 8);
-      header = 16;
-    } else if (box == 0) {
-      box = end - pos;
-    }
+    BoxHeader b;
+    if (!ReadBoxHeader(in, pos, end, &b)) break;
+    const std::string& type = b.type;
+    const uint64_t box = b.size, header = b.header;
     if (box < header || box > end - pos) {  // (pos + box could wrap for a 64-bit size.)
       return Status::Corrupt(path + ": MP4 box '" + type + "' at byte " + std::to_string(pos) +
                              " has a bad size");
     }
-    if (!in_moov && pos == 0 && type != "ftyp" && type != "moov" && type != "mdat" &&
-        type != "free" && type != "wide" && type != "skip") {
+    if (!in_moov && pos == 0 && !IsFirstIsoBox(type)) {
       return Status::InvalidArgument(path +
                                      ": not an MP4/MOV file (no ISO base media boxes), "
                                      "so it has no creation time to read");
@@ -105,22 +127,13 @@ bool VideoContainerCountsFrames(const std::string& path) {
   uint64_t pos = 0, end = size;
   bool in_moov = false, iso = false, moov_seen = false;
   while (pos + 8 <= end) {
-    in.seekg(static_cast<std::streamoff>(pos));
-    if (!in.read(reinterpret_cast<char*>(h), 8)) return false;
-    uint64_t box = BigEndian(h, 4);
-    const std::string type(reinterpret_cast<char*>(h + 4), 4);
-    uint64_t header = 8;
-    if (box == 1) {
-      if (!in.read(reinterpret_cast<char*>(h + 8), 8)) return false;
-      box = BigEndian(h + 8, 8);
-      header = 16;
-    } else if (box == 0) {
-      box = end - pos;
-    }
+    BoxHeader b;
+    if (!ReadBoxHeader(in, pos, end, &b)) return false;
+    const std::string& type = b.type;
+    const uint64_t box = b.size, header = b.header;
     if (box < header || box > end - pos) return false;
     if (pos == 0 && !in_moov) {
-      iso = type == "ftyp" || type == "moov" || type == "mdat" || type == "free" ||
-            type == "wide" || type == "skip";
+      iso = IsFirstIsoBox(type);
       if (!iso) return false;
     }
     if (type == "moof" || (in_moov && type == "mvex")) return false;

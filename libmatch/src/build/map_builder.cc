@@ -10,8 +10,6 @@
 #include <memory>
 #include <set>
 
-#include <sys/stat.h>
-
 #include "mpr/map/core/channel_storage.h"
 #include "mpr/map/core/file_util.h"
 #include "mpr/map/core/geodesy.h"
@@ -206,13 +204,10 @@ namespace {
 // map keeps its hash), the network, the vocabulary. Checked once the traversals are read and
 // before any descriptor is computed; an output that does not exist yet is none of them.
 Status CheckOutputIsNoInput(const BuildOptions& options, const std::vector<Traversal>& traversals) {
-  if (options.output.empty()) return Status::Ok();
-  struct stat out;
-  if (stat(options.output.c_str(), &out) != 0) return Status::Ok();
-  auto same = [&out](const std::string& path) {
-    struct stat st;
-    return !path.empty() && stat(path.c_str(), &st) == 0 && st.st_dev == out.st_dev &&
-           st.st_ino == out.st_ino;
+  std::error_code ec;
+  if (options.output.empty() || !std::filesystem::exists(options.output, ec)) return Status::Ok();
+  auto same = [&options](const std::string& path) {
+    return !path.empty() && map::SameFile(path, options.output);
   };
   auto refuse = [&options](const std::string& what) {
     return Status::InvalidArgument("output " + options.output + " is " + what +
@@ -238,30 +233,31 @@ Status CheckOutputIsNoInput(const BuildOptions& options, const std::vector<Trave
   return Status::Ok();
 }
 
+// threads in [0, kMaxBuildThreads] (0 = every core).
+Status CheckThreads(int threads) {
+  if (threads >= 0 && threads <= kMaxBuildThreads) return Status::Ok();
+  return Status::InvalidArgument("threads: " + std::to_string(threads) + " is outside [0, " +
+                                 std::to_string(kMaxBuildThreads) + "] (0 = every core)");
+}
+
 }  // namespace
 
 Status BuildOptions::Validate() const {
   if (traversals.empty()) return Status::InvalidArgument("traversals: at least one is required");
   // The map records its inputs' paths (provenance) as UTF-8: a path in another encoding is
   // refused here, not when the finished map is written.
-  for (const auto& [field, path] :
-       {std::pair<std::string, std::string>{"vocabulary_path", vocabulary_path},
-        {"cnn.model_path", cnn.model_path},
-        {"cnn.config_path", cnn.config_path}}) {
+  std::vector<std::pair<std::string, std::string>> paths = {{"vocabulary_path", vocabulary_path},
+                                                            {"cnn.model_path", cnn.model_path},
+                                                            {"cnn.config_path", cnn.config_path}};
+  for (size_t i = 0; i < traversals.size(); ++i) {
+    paths.emplace_back("traversals[" + std::to_string(i) + "] " + traversals[i], traversals[i]);
+  }
+  for (const auto& [field, path] : paths) {
     if (!map::IsValidUtf8(path)) {
       return Status::InvalidArgument(field +
                                      ": the path is not UTF-8 text (a name in another "
-                                     "encoding, e.g. Latin-1?): the map records its "
-                                     "inputs' paths as UTF-8; rename it, e.g. convmv -f "
-                                     "latin1 -t utf8");
-    }
-  }
-  for (size_t i = 0; i < traversals.size(); ++i) {
-    if (!map::IsValidUtf8(traversals[i])) {
-      return Status::InvalidArgument(
-          "traversals[" + std::to_string(i) + "] " + traversals[i] +
-          ": the path is not UTF-8 text (a name in another encoding, e.g. Latin-1?): the map "
-          "records its inputs' paths as UTF-8; rename it, e.g. convmv -f latin1 -t utf8");
+                                     "encoding, e.g. Latin-1?): the map records its inputs' "
+                                     "paths as UTF-8; rename it, e.g. convmv -f latin1 -t utf8");
     }
   }
   if (image_width < 16 || image_width > 4096) {
@@ -275,10 +271,7 @@ Status BuildOptions::Validate() const {
   if (!(cell_size_m >= 0.0) || !std::isfinite(cell_size_m)) {
     return Status::InvalidArgument("cell_size_m: must be finite and >= 0");
   }
-  if (threads < 0 || threads > kMaxBuildThreads) {
-    return Status::InvalidArgument("threads: " + std::to_string(threads) + " is outside [0, " +
-                                   std::to_string(kMaxBuildThreads) + "] (0 = every core)");
-  }
+  MPR_RETURN_IF_ERROR(CheckThreads(threads));
   if (shard_count < 1) return Status::InvalidArgument("shard_count: must be >= 1");
   if (shard_index < 0 || shard_index >= shard_count) {
     return Status::InvalidArgument("shard_index: " + std::to_string(shard_index) +
@@ -803,10 +796,7 @@ Status VocabularyBuildOptions::Validate() const {
     return Status::InvalidArgument("image_width/image_height: must be >= 16 px");
   }
   if (frame_stride < 1) return Status::InvalidArgument("frame_stride: must be >= 1");
-  if (threads < 0 || threads > kMaxBuildThreads) {
-    return Status::InvalidArgument("threads: " + std::to_string(threads) + " is outside [0, " +
-                                   std::to_string(kMaxBuildThreads) + "] (0 = every core)");
-  }
+  MPR_RETURN_IF_ERROR(CheckThreads(threads));
   MPR_RETURN_IF_ERROR(orb.Validate().WithContext("orb"));
   return vocabulary.Validate().WithContext("vocabulary");
 }

@@ -40,17 +40,23 @@ Status FrameSourceOptions::Validate() const {
 
 namespace {
 
+// The frame count the file's container states (CAP_PROP_FRAME_COUNT where the container counts
+// its frames, map::VideoContainerCountsFrames), else -1: a Matroska duration may include longer
+// audio, so only a stated count proves a cut file.
+int64_t StatedFrameCount(const cv::VideoCapture& capture, const std::string& path) {
+  const double n = capture.get(cv::CAP_PROP_FRAME_COUNT);
+  return n > 0 && std::isfinite(n) && map::VideoContainerCountsFrames(path)
+             ? static_cast<int64_t>(n)
+             : -1;
+}
+
 // A file read in order: every kept frame is processed.
 class VideoFileSource : public FrameSource {
  public:
   VideoFileSource(cv::VideoCapture capture, const FrameSourceOptions& o)
       : capture_(std::move(capture)), options_(o) {
     fps_ = capture_.get(cv::CAP_PROP_FPS);
-    const double n = capture_.get(cv::CAP_PROP_FRAME_COUNT);
-    // Only a stated count proves a cut file (a Matroska duration may include longer audio).
-    expected_ = n > 0 && std::isfinite(n) && map::VideoContainerCountsFrames(o.video_path)
-                    ? static_cast<int64_t>(n)
-                    : -1;
+    expected_ = StatedFrameCount(capture_, o.video_path);
   }
   Result<std::optional<LiveFrame>> Next() override {
     try {
@@ -107,11 +113,8 @@ class LiveSource : public FrameSource {
     s_->capture = std::move(capture);
     const double fps = s_->capture.get(cv::CAP_PROP_FPS);
     s_->pace_s = options_.realtime && fps > 0 ? 1.0 / fps : 0.0;
-    const double n = s_->capture.get(cv::CAP_PROP_FRAME_COUNT);  // A file played as a camera.
-    expected_ = options_.realtime && n > 0 && std::isfinite(n) &&
-                        map::VideoContainerCountsFrames(options_.video_path)
-                    ? static_cast<int64_t>(n)
-                    : -1;
+    // A file played as a camera.
+    expected_ = options_.realtime ? StatedFrameCount(s_->capture, options_.video_path) : -1;
     s_->start_s = SteadySeconds();
     reader_ = std::thread([state = s_] { Read(*state); });
   }
